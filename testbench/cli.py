@@ -1,0 +1,43 @@
+"""The ``fxbench`` command line: one subcommand per concern, each in its own module.
+
+Each module named in :data:`COMMANDS` provides ``configure_parser(parser)`` and
+``main(args) -> int``; this file only dispatches.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+#: subcommand -> (module implementing it, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "export": ("testbench.exporter.cli", "build plant FMUs from the Modelica sources"),
+    "check-fmu": ("testbench.check_fmu", "inspect, validate and briefly simulate any FMU"),
+    "run": ("testbench.campaign.cli", "run a MiL campaign and write its report"),
+    "report": ("testbench.report.cli", "(re)build the HTML report of a run directory"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="fxbench", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (module_name, help_text) in COMMANDS.items():
+        module = importlib.import_module(module_name)
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        module.configure_parser(p)
+        p.set_defaults(_module=module)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    return int(args._module.main(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
