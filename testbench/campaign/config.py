@@ -1,0 +1,363 @@
+"""Campaign configuration: a TOML file (or the built-in paper campaign), validated.
+
+Schema (all keys; the built-in ``default.toml`` next to this file is the paper's campaign)::
+
+    [campaign]
+    name = "paper"                 # part of the run directory's name
+    description = "..."
+    identification = "dyno_ident"  # scenario of kind "identification" (manoeuvre 1)
+    manoeuvres = ["dyno_valid", "jturn", "sine_steer"]   # validation scenarios
+    cases = ["clean", "noise", "interference"]
+    methods = ["cffsir", "csir", "aff", "pio_model", "pi_classic", "kalman"]
+    seed = 2025                    # campaign seed, combined with each scenario's seed
+    scenario_dirs = []             # extra scenario folders/files, relative to the config file
+    solver = "cvode"               # plant integrator (testbench.plant.SOLVERS)
+
+    [disturbance]
+    level = 0.05                   # 5 %
+    [disturbance.interference]     # testbench.disturbances.InterferenceParams
+    spike_rate = 10.0 ...
+
+    [tuning]                       # the fair-evaluation procedure (docs/runs.md)
+    budget = 4                     # grid points evaluated per method (the same for all)
+    metric = "rmse"                # score on the held-out identification run
+    [tuning.grid.<method>]         # hyperparameter -> list of values; product = budget points
+    [tuning.fixed.<method>]        # hyperparameters held fixed (not tuned)
+
+    [[criteria]]                   # acceptance criteria, evaluated by testbench.report
+
+Every problem is reported at once with the file, the key and the valid keys or values.
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..disturbances import CASES, DisturbanceCase, DisturbanceError, InterferenceParams
+from ..scenarios import Scenario, ScenarioError, available_scenarios, load_scenario
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = ["ConfigError", "CampaignConfig", "DEFAULT_CONFIG", "METHOD_IDS", "load_config"]
+
+#: the built-in campaign (the paper's evaluation)
+DEFAULT_CONFIG = Path(__file__).resolve().parent / "default.toml"
+#: method ids known to the testbench (docs/architecture.md)
+METHOD_IDS: tuple[str, ...] = ("cffsir", "csir", "aff", "pio_model", "pi_classic", "kalman")
+SOLVERS = ("cvode", "rk4", "euler")
+
+_TOP = {"campaign", "disturbance", "tuning", "criteria"}
+_CAMPAIGN_KEYS = {
+    "name": str,
+    "description": str,
+    "identification": str,
+    "manoeuvres": list,
+    "cases": list,
+    "methods": list,
+    "seed": int,
+    "scenario_dirs": list,
+    "solver": str,
+    "quick": bool,
+}
+_TUNING_KEYS = {"budget", "metric", "grid", "fixed"}
+_TUNING_METRICS = ("rmse", "mae", "mse", "max_abs")
+
+
+class ConfigError(ValueError):
+    """A campaign configuration is invalid."""
+
+
+@dataclass(frozen=True)
+class CampaignConfig:
+    """A validated campaign configuration.
+
+    Attributes
+    ----------
+    name, description : str
+    identification : Scenario
+        The identification scenario (already shortened when ``quick``).
+    manoeuvres : tuple of Scenario
+        The validation scenarios.
+    cases : tuple of DisturbanceCase
+    methods : tuple of str
+    seed : int
+    solver : str
+    tuning_budget : int
+    tuning_metric : str
+    grids : dict method -> dict hyperparameter -> list
+    fixed : dict method -> dict hyperparameter -> value
+    quick : bool
+    raw : dict
+        The configuration as parsed (written to the run directory as ``config.toml``).
+    source : Path or None
+    """
+
+    name: str
+    description: str
+    identification: Scenario
+    manoeuvres: tuple[Scenario, ...]
+    cases: tuple[DisturbanceCase, ...]
+    methods: tuple[str, ...]
+    seed: int
+    solver: str
+    tuning_budget: int
+    tuning_metric: str
+    grids: dict[str, dict[str, list]]
+    fixed: dict[str, dict[str, Any]]
+    quick: bool
+    raw: dict[str, Any] = field(repr=False)
+    source: Path | None = None
+
+    def grid_points(self, method: str) -> list[dict[str, Any]]:
+        """The hyperparameter points of ``method`` (product of its grid, plus fixed values)."""
+        grid = self.grids.get(method, {})
+        keys = sorted(grid)
+        fixed = self.fixed.get(method, {})
+        return [dict(fixed, **dict(zip(keys, vals))) for vals in itertools.product(*(grid[k] for k in keys))]
+
+    def case(self, name: str) -> DisturbanceCase:
+        """The disturbance case called ``name``."""
+        for c in self.cases:
+            if c.name == name:
+                return c
+        raise ConfigError(f"case {name!r} is not in this campaign; cases: {[c.name for c in self.cases]}")
+
+    def scenario(self, name: str) -> Scenario:
+        """The scenario (identification or validation) called ``name``."""
+        for s in (self.identification, *self.manoeuvres):
+            if s.name == name:
+                return s
+        raise ConfigError(f"scenario {name!r} is not in this campaign")
+
+
+def _read(path: Path) -> dict[str, Any]:
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(f"configuration file {str(path)!r} does not exist") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read the configuration ({exc.strerror})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+
+
+def _check_type(value: Any, typ: type, where: str, problems: list[str]) -> bool:
+    if typ in (int, float) and isinstance(value, bool):
+        ok = False
+    else:
+        ok = isinstance(value, typ)
+    if not ok:
+        problems.append(f"{where}: expected {typ.__name__}, got {value!r}")
+    return ok
+
+
+def load_config(path: str | Path | None = None, quick: bool = False) -> CampaignConfig:
+    """Load and validate a campaign configuration.
+
+    Parameters
+    ----------
+    path : str, Path or None
+        TOML file; None means the built-in paper campaign (``default.toml``).
+    quick : bool
+        Use every scenario's ``[quick]`` variant (shorter, fewer runs).
+
+    Returns
+    -------
+    CampaignConfig
+
+    Raises
+    ------
+    ConfigError
+        With every problem found (file, key, what was expected, valid keys/values).
+    """
+    src = DEFAULT_CONFIG if path is None else Path(path)
+    raw = _read(src)
+    if isinstance(raw.get("campaign"), dict) and raw["campaign"].get("quick") is True:
+        quick = True
+    where = str(src)
+    problems: list[str] = []
+    for key in raw:
+        if key not in _TOP:
+            problems.append(f"{where}: unknown table [{key}]; valid tables: {sorted(_TOP)}")
+    camp = raw.get("campaign", {})
+    if not isinstance(camp, dict):
+        raise ConfigError(f"{where}: [campaign] must be a table")
+    for key, value in camp.items():
+        if key not in _CAMPAIGN_KEYS:
+            problems.append(f"{where} [campaign]: unknown key {key!r}; valid keys: {sorted(_CAMPAIGN_KEYS)}")
+        else:
+            _check_type(value, _CAMPAIGN_KEYS[key], f"{where} [campaign].{key}", problems)
+    for key in ("identification", "manoeuvres"):
+        if key not in camp:
+            problems.append(f"{where} [campaign]: missing required key {key!r}")
+    if problems:
+        raise ConfigError("invalid configuration:\n  " + "\n  ".join(problems))
+
+    dirs = [(src.parent / d).resolve() for d in camp.get("scenario_dirs", [])]
+    try:
+        known = available_scenarios(dirs)
+    except ScenarioError as exc:
+        raise ConfigError(f"{where} [campaign].scenario_dirs: {exc}") from None
+
+    def scen(name: Any, key: str) -> Scenario | None:
+        if not isinstance(name, str) or name not in known:
+            problems.append(
+                f"{where} [campaign].{key}: unknown scenario {name!r}; valid scenarios: {sorted(known)}"
+            )
+            return None
+        try:
+            s = load_scenario(name, dirs)
+        except ScenarioError as exc:
+            problems.append(str(exc))
+            return None
+        return s.quick_version() if quick else s
+
+    ident = scen(camp["identification"], "identification")
+    if ident is not None and (ident.kind != "identification" or ident.plant != "ChassisDynamometer"):
+        problems.append(
+            f"{where} [campaign].identification: scenario {ident.name!r} must be an identification "
+            f"run on the ChassisDynamometer (kind={ident.kind!r}, plant={ident.plant!r})"
+        )
+    mans = []
+    for name in camp["manoeuvres"]:
+        s = scen(name, "manoeuvres")
+        if s is not None:
+            if s.kind != "validation":
+                problems.append(
+                    f"{where} [campaign].manoeuvres: {name!r} is an {s.kind} scenario; manoeuvres "
+                    "must be validation scenarios (no estimator sees Fx on them)"
+                )
+            mans.append(s)
+    if len({s.name for s in mans}) != len(mans):
+        problems.append(f"{where} [campaign].manoeuvres: a scenario is listed twice")
+    if not camp["manoeuvres"]:
+        problems.append(f"{where} [campaign].manoeuvres: needs at least one scenario")
+
+    case_names = camp.get("cases", list(CASES))
+    for c in case_names:
+        if c not in CASES:
+            problems.append(f"{where} [campaign].cases: unknown case {c!r}; valid cases: {list(CASES)}")
+    methods = camp.get("methods", list(METHOD_IDS))
+    for m in methods:
+        if m not in METHOD_IDS:
+            problems.append(f"{where} [campaign].methods: unknown method {m!r}; valid methods: {list(METHOD_IDS)}")
+    if not methods:
+        problems.append(f"{where} [campaign].methods: needs at least one method")
+    if len(set(methods)) != len(methods) or len(set(case_names)) != len(case_names):
+        problems.append(f"{where} [campaign]: a method or case is listed twice")
+    seed = camp.get("seed", 0)
+    if isinstance(seed, int) and seed < 0:
+        problems.append(f"{where} [campaign].seed: expected a non-negative integer, got {seed!r}")
+    solver = camp.get("solver", "cvode")
+    if solver not in SOLVERS:
+        problems.append(f"{where} [campaign].solver: expected one of {list(SOLVERS)}, got {solver!r}")
+
+    dist = raw.get("disturbance", {})
+    level, interf = 0.05, InterferenceParams()
+    if not isinstance(dist, dict):
+        problems.append(f"{where} [disturbance]: must be a table")
+        dist = {}
+    for key in dist:
+        if key not in ("level", "interference"):
+            problems.append(f"{where} [disturbance]: unknown key {key!r}; valid keys: ['interference', 'level']")
+    if "level" in dist:
+        value = dist["level"]
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        if not ok or not (math.isfinite(float(value)) and 0 <= float(value) < 1):
+            problems.append(f"{where} [disturbance].level: expected a number in [0, 1), got {value!r}")
+        else:
+            level = float(value)
+    try:
+        interf = InterferenceParams.from_mapping(
+            dist.get("interference", {}), f"{where} [disturbance.interference]"
+        )
+    except (DisturbanceError, TypeError, ValueError) as exc:
+        problems.append(str(exc))
+    cases: list[DisturbanceCase] = []
+    for c in case_names:
+        if c in CASES:
+            try:
+                cases.append(DisturbanceCase(c, level, interf))
+            except DisturbanceError as exc:
+                problems.append(str(exc))
+
+    tuning = raw.get("tuning", {})
+    for key in tuning:
+        if key not in _TUNING_KEYS:
+            problems.append(f"{where} [tuning]: unknown key {key!r}; valid keys: {sorted(_TUNING_KEYS)}")
+    budget = tuning.get("budget", 4)
+    if not (isinstance(budget, int) and not isinstance(budget, bool) and budget >= 1):
+        problems.append(f"{where} [tuning].budget: expected an integer >= 1, got {budget!r}")
+        budget = 1
+    metric = tuning.get("metric", "rmse")
+    if metric not in _TUNING_METRICS:
+        problems.append(f"{where} [tuning].metric: expected one of {list(_TUNING_METRICS)}, got {metric!r}")
+    grids: dict[str, dict[str, list]] = {}
+    fixed: dict[str, dict[str, Any]] = {}
+    for table, target in (("grid", grids), ("fixed", fixed)):
+        section = tuning.get(table, {})
+        if not isinstance(section, dict):
+            problems.append(f"{where} [tuning.{table}]: must be a table of methods")
+            continue
+        for m, params in section.items():
+            if m not in METHOD_IDS:
+                problems.append(
+                    f"{where} [tuning.{table}]: unknown method {m!r}; valid methods: {list(METHOD_IDS)}"
+                )
+                continue
+            if not isinstance(params, dict):
+                problems.append(f"{where} [tuning.{table}.{m}]: must be a table")
+                continue
+            target[m] = dict(params)
+    for m in methods:
+        grid = grids.get(m, {})
+        for k, v in grid.items():
+            if not isinstance(v, list) or not v:
+                problems.append(f"{where} [tuning.grid.{m}].{k}: expected a non-empty list, got {v!r}")
+        sizes = [len(v) for v in grid.values() if isinstance(v, list)]
+        n_points = math.prod(sizes) if sizes else 1
+        if isinstance(budget, int) and n_points != budget:
+            problems.append(
+                f"{where} [tuning.grid.{m}]: {n_points} grid point(s), but the budget is {budget} "
+                "for every method (same budget for all: the fairness rule)"
+            )
+        overlap = sorted(set(grid) & set(fixed.get(m, {})))
+        if overlap:
+            problems.append(f"{where} [tuning.{m}]: {overlap} both in grid and fixed")
+
+    criteria = raw.get("criteria", [])
+    if not isinstance(criteria, list):
+        problems.append(f"{where}: [[criteria]] must be an array of tables")
+
+    if problems:
+        raise ConfigError("invalid configuration:\n  " + "\n  ".join(problems))
+    resolved = copy.deepcopy(raw)
+    resolved.setdefault("campaign", {})["scenario_dirs"] = [str(d) for d in dirs]
+    resolved["campaign"]["quick"] = bool(quick)
+    return CampaignConfig(
+        name=camp.get("name", src.stem),
+        description=camp.get("description", ""),
+        identification=ident,  # type: ignore[arg-type]
+        manoeuvres=tuple(mans),
+        cases=tuple(cases),
+        methods=tuple(methods),
+        seed=int(seed),
+        solver=solver,
+        tuning_budget=budget,
+        tuning_metric=metric,
+        grids=grids,
+        fixed=fixed,
+        quick=bool(quick),
+        raw=resolved,
+        source=src,
+    )

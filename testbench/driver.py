@@ -1,0 +1,333 @@
+"""Driver and controller of a manoeuvre: speed PI -> per-wheel voltages, steering profile,
+dynamometer throttle with voltage excitation.
+
+The driver sees the plant's clean outputs (vehicle speed, wheel speeds), never the disturbed
+measurements, so every disturbance case of a manoeuvre drives the same trajectory and the
+comparison between cases is paired too. The plant is open-loop with respect to the estimators.
+
+Vehicle (:class:`VehicleDriver`)
+    Speed PI on :math:`e = v_{ref}(t) - v_x` gives the total wheel torque demand
+
+    .. math:: T = m_{ff}\\, r\\, \\dot v_{ref} + K_p e + K_i \\int e\\,dt \\quad [\\mathrm{N\\,m}],
+
+    split over the wheels by the fractions ``split`` (sum 1): :math:`T_j = s_j T`. Each hub
+    motor's voltage is the quasi-static inverse of the armature equation,
+    :math:`U_j = R_n T_j / K_t + K_a \\omega_j`, clipped to ``[-u_max, u_max]``; the integrator
+    stops while a voltage is clipped (anti-windup by conditional integration).
+    The steering profile gives the road-wheel angle :math:`\\delta = \\delta_{sw} / i_s`.
+
+Dynamometer (:class:`DynoDriver`)
+    Throttle opening :math:`\\theta \\in [0, 1]` of the current segment, reached by a ramp of
+    ``throttle_rate`` [1/s], gives :math:`U = \\theta u_{max}`; an optional pseudo-random binary
+    excitation of amplitude ``excitation`` :math:`u_{max}` (switching every ``excitation_period``
+    seconds with probability 1/2, seeded) is added for persistent excitation, as with the
+    voltage excitation signals of the paper's bench (Wang et al. 2025, section 2.2).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .signals import WHEELS
+
+__all__ = [
+    "DriverError",
+    "PiecewiseLinear",
+    "SteeringProfile",
+    "VehicleDriverSpec",
+    "VehicleDriver",
+    "DynoDriverSpec",
+    "DynoDriver",
+]
+
+
+class DriverError(ValueError):
+    """A driver, speed-profile or steering definition is invalid."""
+
+
+@dataclass(frozen=True)
+class PiecewiseLinear:
+    """Piecewise-linear function of time from breakpoints ``(t, value)``, held at both ends.
+
+    Parameters
+    ----------
+    points : sequence of (float, float)
+        Breakpoints with strictly increasing time [s] and values [unit of the profile].
+    """
+
+    points: tuple[tuple[float, float], ...]
+
+    def __post_init__(self) -> None:
+        pts = tuple((float(t), float(v)) for t, v in self.points)
+        if not pts:
+            raise DriverError("a profile needs at least one (t, value) breakpoint")
+        ts = [p[0] for p in pts]
+        if any(b <= a for a, b in zip(ts, ts[1:])):
+            raise DriverError(f"profile breakpoint times must increase strictly, got {ts}")
+        object.__setattr__(self, "points", pts)
+        object.__setattr__(self, "_t", np.array(ts))
+        object.__setattr__(self, "_v", np.array([p[1] for p in pts]))
+
+    def value(self, t: float) -> float:
+        """Value at time ``t`` [s]."""
+        return float(np.interp(t, self._t, self._v))
+
+    def slope(self, t: float) -> float:
+        """Derivative at ``t`` [unit/s] (right derivative at breakpoints, 0 outside)."""
+        ts, vs = self._t, self._v
+        if t < ts[0] or t >= ts[-1]:
+            return 0.0
+        k = int(np.searchsorted(ts, t, side="right")) - 1
+        return float((vs[k + 1] - vs[k]) / (ts[k + 1] - ts[k]))
+
+
+@dataclass(frozen=True)
+class SteeringProfile:
+    """Steering-wheel angle profile; :meth:`delta` returns the road-wheel angle.
+
+    Attributes
+    ----------
+    kind : {"none", "step", "sine"}
+    t0 : float
+        Start of the manoeuvre [s].
+    amplitude_deg : float
+        Steering-wheel amplitude [deg].
+    rate_deg_s : float
+        Steering-wheel rate of the step's ramp [deg/s] (ISO 7401 step steer uses a fast ramp,
+        a few hundred deg/s).
+    frequency_hz : float
+        Sine frequency [Hz].
+    ratio : float
+        Steering ratio, steering-wheel angle / road-wheel angle [-].
+    """
+
+    kind: str = "none"
+    t0: float = 0.0
+    amplitude_deg: float = 0.0
+    rate_deg_s: float = 300.0
+    frequency_hz: float = 0.5
+    ratio: float = 16.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("none", "step", "sine"):
+            raise DriverError(f"steering kind must be 'none', 'step' or 'sine', got {self.kind!r}")
+        for name in ("rate_deg_s", "frequency_hz", "ratio"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise DriverError(f"steering parameter {name!r} must be > 0, got {v!r}")
+
+    def steering_wheel_deg(self, t: float) -> float:
+        """Steering-wheel angle at ``t`` [deg]."""
+        if self.kind == "none" or t < self.t0:
+            return 0.0
+        tau = t - self.t0
+        if self.kind == "step":
+            ramp = abs(self.amplitude_deg) / self.rate_deg_s
+            return self.amplitude_deg * min(1.0, tau / ramp) if ramp > 0 else self.amplitude_deg
+        return self.amplitude_deg * math.sin(2.0 * math.pi * self.frequency_hz * tau)
+
+    def delta(self, t: float) -> float:
+        """Road-wheel angle at ``t`` [rad]."""
+        return math.radians(self.steering_wheel_deg(t)) / self.ratio
+
+
+@dataclass(frozen=True)
+class VehicleDriverSpec:
+    """Parameters of the vehicle driver (``[driver]`` table of a vehicle scenario).
+
+    Attributes
+    ----------
+    speed_profile : PiecewiseLinear
+        Target speed [m/s] over time [s].
+    kp : float
+        Proportional gain [N m / (m/s)].
+    ki : float
+        Integral gain [N m / m].
+    mass_ff : float
+        Mass used by the acceleration feed-forward [kg] (0 disables it).
+    radius : float
+        Wheel radius used by the feed-forward [m].
+    split : tuple of 4 floats
+        Torque fractions FL, FR, RL, RR (sum 1) [-].
+    R_nominal : float
+        Winding resistance of the voltage inverse [Ohm].
+    Kt, Ka : float
+        Torque constant [N m/A] and back-EMF constant [V s/rad] of the voltage inverse.
+    u_max : float
+        Voltage limit [V].
+    """
+
+    speed_profile: PiecewiseLinear
+    kp: float = 400.0
+    ki: float = 200.0
+    mass_ff: float = 1200.0
+    radius: float = 0.3
+    split: tuple[float, float, float, float] = (0.25, 0.25, 0.25, 0.25)
+    R_nominal: float = 0.25
+    Kt: float = 0.8
+    Ka: float = 0.8
+    u_max: float = 300.0
+
+    def __post_init__(self) -> None:
+        if len(self.split) != 4 or not math.isclose(sum(self.split), 1.0, rel_tol=1e-9):
+            raise DriverError(f"driver 'split' needs 4 fractions summing to 1, got {list(self.split)}")
+        for name in ("radius", "R_nominal", "Kt", "Ka", "u_max"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise DriverError(f"driver parameter {name!r} must be > 0, got {v!r}")
+
+
+@dataclass
+class VehicleDriver:
+    """Closed-loop speed driver of the 4WID vehicle (see the module docstring)."""
+
+    spec: VehicleDriverSpec
+    steering: SteeringProfile
+    dt: float
+    _integral: float = field(default=0.0, init=False)
+
+    def reset(self) -> None:
+        """Clear the PI integrator."""
+        self._integral = 0.0
+
+    def command(self, t: float, y: Mapping[str, float]) -> dict[str, float]:
+        """Plant inputs for the sample at ``t`` [s] from the clean plant outputs ``y``.
+
+        Returns
+        -------
+        dict
+            ``U_FL..U_RR`` [V] and ``delta`` [rad].
+        """
+        s = self.spec
+        e = s.speed_profile.value(t) - y["vx"]
+        torque = s.mass_ff * s.radius * s.speed_profile.slope(t) + s.kp * e + s.ki * self._integral
+        out: dict[str, float] = {}
+        clipped = False
+        for frac, w in zip(s.split, WHEELS):
+            u = s.R_nominal * frac * torque / s.Kt + s.Ka * y[f"w_{w}"]
+            if u > s.u_max:
+                u, clipped = s.u_max, True
+            elif u < -s.u_max:
+                u, clipped = -s.u_max, True
+            out[f"U_{w}"] = u
+        if not clipped:
+            self._integral += e * self.dt
+        out["delta"] = self.steering.delta(t)
+        return out
+
+
+@dataclass(frozen=True)
+class DynoSegment:
+    """One dynamometer run from standstill: a throttle opening held for ``duration``.
+
+    Attributes
+    ----------
+    throttle : float
+        Throttle opening in [0, 1] [-].
+    duration : float
+        Length of the run [s].
+    """
+
+    throttle: float
+    duration: float
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.throttle <= 1.0:
+            raise DriverError(f"segment throttle must be in [0, 1], got {self.throttle!r}")
+        if not (math.isfinite(self.duration) and self.duration > 0):
+            raise DriverError(f"segment duration must be > 0 s, got {self.duration!r}")
+
+
+__all__.append("DynoSegment")
+
+
+@dataclass(frozen=True)
+class DynoDriverSpec:
+    """Parameters of the dynamometer driver (``[driver]`` table of a dynamometer scenario).
+
+    Attributes
+    ----------
+    u_max : float
+        Voltage at full throttle [V].
+    throttle_rate : float
+        Throttle ramp rate [1/s].
+    excitation : float
+        PRBS amplitude as a fraction of ``u_max`` [-] (0 disables it).
+    excitation_period : float
+        PRBS clock period [s].
+    """
+
+    u_max: float = 300.0
+    throttle_rate: float = 2.0
+    excitation: float = 0.0
+    excitation_period: float = 0.05
+
+    def __post_init__(self) -> None:
+        for name in ("u_max", "throttle_rate", "excitation_period"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise DriverError(f"driver parameter {name!r} must be > 0, got {v!r}")
+        if not 0.0 <= self.excitation <= 1.0:
+            raise DriverError(f"driver 'excitation' must be in [0, 1], got {self.excitation!r}")
+
+
+@dataclass
+class DynoDriver:
+    """Open-loop throttle driver of the dynamometer (see the module docstring).
+
+    Parameters
+    ----------
+    spec : DynoDriverSpec
+    segment : DynoSegment
+        The run being driven.
+    dt : float
+        Sample time [s].
+    rng : numpy.random.Generator
+        Source of the PRBS (seeded by the cell).
+    """
+
+    spec: DynoDriverSpec
+    segment: DynoSegment
+    dt: float
+    rng: np.random.Generator
+    _prbs: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        n = int(math.ceil(self.segment.duration / self.spec.excitation_period)) + 2
+        flips = self.rng.random(n) < 0.5
+        self._prbs = np.where(np.cumsum(flips) % 2 == 0, 1.0, -1.0)
+
+    def reset(self) -> None:
+        """Nothing to clear: the driver is open-loop."""
+
+    def throttle(self, t: float) -> float:
+        """Throttle opening at ``t`` [s] within the segment [-]."""
+        return min(self.segment.throttle, self.spec.throttle_rate * t)
+
+    def command(self, t: float, y: Mapping[str, float] | None = None) -> dict[str, float]:
+        """Plant input ``U`` [V] at time ``t`` [s] of the segment."""
+        s = self.spec
+        u = self.throttle(t) * s.u_max
+        if s.excitation > 0 and self.throttle(t) > 0:
+            k = min(int(t / s.excitation_period), self._prbs.size - 1)
+            u += s.excitation * s.u_max * self._prbs[k]
+        return {"U": min(max(u, 0.0), s.u_max)}
+
+
+def as_points(value: Sequence[Sequence[float]], where: str) -> PiecewiseLinear:
+    """Parse a TOML list of ``[t, value]`` pairs into a :class:`PiecewiseLinear`."""
+    try:
+        pts = tuple((float(a), float(b)) for a, b in value)
+    except (TypeError, ValueError) as exc:
+        raise DriverError(f"{where}: expected a list of [t, value] pairs, got {value!r}") from exc
+    try:
+        return PiecewiseLinear(pts)
+    except DriverError as exc:
+        raise DriverError(f"{where}: {exc}") from exc
+
+
+__all__.append("as_points")

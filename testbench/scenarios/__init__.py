@@ -1,0 +1,431 @@
+"""Scenarios of the MiL runs as data: one TOML file per manoeuvre, loaded and validated here.
+
+The built-in scenarios live next to this file (``*.toml``); a campaign configuration may name
+further folders or files of its own (``scenario_dirs``). The schema, with every key, is in
+``docs/runs.md``; in short::
+
+    [scenario]            name, title, description, kind ("identification" | "validation"),
+                          plant ("Vehicle4WIDEV" | "ChassisDynamometer"), dt [s], duration [s]
+                          (vehicle), score_from [s], seed, eig_every [samples]
+    [quick]               duration [s] (vehicle) | segment_duration [s], segments (dynamometer)
+    [plant_parameters]    FMU parameter start values by FMU name (e.g. thermal parameters)
+    [driver]              see testbench.driver (VehicleDriverSpec / DynoDriverSpec)
+    [steering]            vehicle only, see testbench.driver.SteeringProfile
+    [[segments]]          dynamometer only: throttle [-], duration [s]; each a run from standstill
+    [sensors]             see testbench.sensors.SensorSpec
+    [disturbance_reference]  U [V], i [A], w [rad/s], Fx [N]: reference levels r_c of the
+                          disturbance cases (testbench.disturbances)
+
+Every problem found in a file is reported at once, naming the file, the key, what was expected
+and what arrived (:class:`ScenarioError`).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from ..driver import (
+    DriverError,
+    DynoDriverSpec,
+    DynoSegment,
+    SteeringProfile,
+    VehicleDriverSpec,
+    as_points,
+)
+from ..sensors import SensorError, SensorSpec
+from ..signals import WHEELS
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = [
+    "BUILTIN_DIR",
+    "KINDS",
+    "PLANTS",
+    "Scenario",
+    "ScenarioError",
+    "available_scenarios",
+    "load_scenario",
+    "parse_scenario",
+]
+
+#: folder of the built-in scenarios
+BUILTIN_DIR = Path(__file__).resolve().parent
+KINDS = ("identification", "validation")
+PLANTS = ("Vehicle4WIDEV", "ChassisDynamometer")
+#: channels that carry a disturbance reference level, and their units
+REFERENCE_CHANNELS = {"U": "V", "i": "A", "w": "rad/s", "Fx": "N"}
+
+_TABLES = {
+    "scenario",
+    "quick",
+    "plant_parameters",
+    "driver",
+    "steering",
+    "segments",
+    "sensors",
+    "disturbance_reference",
+}
+_SCENARIO_KEYS = {
+    "name": str,
+    "title": str,
+    "description": str,
+    "kind": str,
+    "plant": str,
+    "dt": float,
+    "duration": float,
+    "score_from": float,
+    "seed": int,
+    "eig_every": int,
+}
+_REQUIRED = ("name", "kind", "plant", "dt", "seed")
+
+
+class ScenarioError(ValueError):
+    """A scenario file is invalid or a scenario name is unknown."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One manoeuvre, fully specified.
+
+    Attributes
+    ----------
+    name, title, description : str
+    kind : {"identification", "validation"}
+        Identification runs give the identifier the measured Fx (dynamometer torque sensor).
+    plant : {"Vehicle4WIDEV", "ChassisDynamometer"}
+    dt : float
+        Sample time [s].
+    seed : int
+        Base seed (PRBS, disturbance streams).
+    score_from : float
+        Samples earlier than this, within each run, are not scored [s].
+    eig_every : int
+        Eigenvalues are recorded every this many samples [-].
+    plant_parameters : dict str -> float
+        FMU parameter start values.
+    driver : VehicleDriverSpec or DynoDriverSpec
+    steering : SteeringProfile or None
+    segments : tuple of DynoSegment
+        The runs; a vehicle scenario has one run (throttle unused) of its duration.
+    sensors : SensorSpec
+    references : dict str -> float
+        Disturbance reference levels of the channels ``U``, ``i``, ``w``, ``Fx``.
+    source : Path or None
+        File the scenario came from.
+    quick : dict
+        The ``[quick]`` table.
+    """
+
+    name: str
+    title: str
+    description: str
+    kind: str
+    plant: str
+    dt: float
+    seed: int
+    score_from: float
+    eig_every: int
+    plant_parameters: dict[str, float]
+    driver: VehicleDriverSpec | DynoDriverSpec
+    steering: SteeringProfile | None
+    segments: tuple[DynoSegment, ...]
+    sensors: SensorSpec
+    references: dict[str, float]
+    source: Path | None = None
+    quick: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def wheels(self) -> tuple[str, ...]:
+        """Wheel names of the plant (``("FL",)`` for the dynamometer)."""
+        return WHEELS if self.plant == "Vehicle4WIDEV" else ("FL",)
+
+    @property
+    def duration(self) -> float:
+        """Total simulated time over all runs [s]."""
+        return float(sum(s.duration for s in self.segments))
+
+    def samples(self, segment: DynoSegment) -> int:
+        """Number of samples of one run."""
+        return int(round(segment.duration / self.dt))
+
+    def quick_version(self) -> "Scenario":
+        """The shorter scenario of ``--quick`` (``[quick]`` table; unchanged when absent)."""
+        q = self.quick
+        if self.plant == "Vehicle4WIDEV":
+            d = float(q.get("duration", self.duration))
+            return replace(self, segments=(replace(self.segments[0], duration=min(d, self.duration)),))
+        segs = self.segments[: int(q.get("segments", len(self.segments)))]
+        if "segment_duration" in q:
+            segs = tuple(replace(s, duration=min(s.duration, float(q["segment_duration"]))) for s in segs)
+        return replace(self, segments=tuple(segs))
+
+
+def available_scenarios(extra: Iterable[Path | str] = ()) -> dict[str, Path]:
+    """Scenario name -> file, built-in ones first, then ``extra`` folders or files (later wins).
+
+    The name of a scenario is its file stem (the ``name`` key must agree).
+    """
+    found: dict[str, Path] = {}
+    for p in sorted(BUILTIN_DIR.glob("*.toml")):
+        found[p.stem] = p
+    for item in extra:
+        p = Path(item)
+        if p.is_dir():
+            for f in sorted(p.glob("*.toml")):
+                found[f.stem] = f
+        elif p.is_file():
+            found[p.stem] = p
+        else:
+            raise ScenarioError(f"scenario folder or file {str(p)!r} does not exist")
+    return found
+
+
+def load_scenario(name_or_path: str | Path, extra: Iterable[Path | str] = ()) -> Scenario:
+    """Load a scenario by name (built-in or in ``extra``) or by path of a TOML file.
+
+    Raises
+    ------
+    ScenarioError
+        Unknown name (the message lists the valid names) or an invalid file.
+    """
+    p = Path(name_or_path)
+    if p.suffix == ".toml" and p.is_file():
+        return parse_scenario(p)
+    known = available_scenarios(extra)
+    if str(name_or_path) not in known:
+        raise ScenarioError(
+            f"unknown scenario {str(name_or_path)!r}; valid scenarios: {sorted(known)}"
+        )
+    return parse_scenario(known[str(name_or_path)])
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read scenario file ({exc.strerror})") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: not valid TOML: {exc}") from exc
+
+
+def _convert(value: Any, typ: type, where: str, problems: list[str]) -> Any:
+    if typ is float and isinstance(value, (int, float)) and not isinstance(value, bool):
+        if not math.isfinite(float(value)):
+            problems.append(f"{where}: expected a finite number, got {value!r}")
+        return float(value)
+    if typ is int and isinstance(value, int) and not isinstance(value, bool):
+        return value
+    if typ is str and isinstance(value, str):
+        return value
+    if typ is tuple and isinstance(value, list):
+        return tuple(value)
+    if typ is list and isinstance(value, list):
+        return value
+    problems.append(f"{where}: expected {typ.__name__}, got {value!r}")
+    return None
+
+
+def _table(data: Mapping[str, Any], key: str, where: str, problems: list[str]) -> dict[str, Any]:
+    value = data.get(key, {})
+    if not isinstance(value, dict):
+        problems.append(f"{where}[{key}]: expected a table, got {value!r}")
+        return {}
+    return value
+
+
+def _typed_keys(
+    table: Mapping[str, Any], types: Mapping[str, type], where: str, problems: list[str]
+) -> dict[str, Any]:
+    out = {}
+    for key, value in table.items():
+        if key not in types:
+            problems.append(f"{where}: unknown key {key!r}; valid keys: {sorted(types)}")
+            continue
+        conv = _convert(value, types[key], f"{where}.{key}", problems)
+        if conv is not None:
+            out[key] = conv
+    return out
+
+
+def _dataclass_types(cls: type) -> dict[str, type]:
+    mapping = {"float": float, "int": int, "str": str, "tuple": tuple, "PiecewiseLinear": list}
+    out = {}
+    for name, f in cls.__dataclass_fields__.items():
+        if name.startswith("_"):
+            continue
+        ann = f.type if isinstance(f.type, str) else f.type.__name__
+        base = ann.split("[")[0]
+        out[name] = mapping.get(base, float)
+    return out
+
+
+def parse_scenario(path: Path | str) -> Scenario:
+    """Read and validate one scenario file (all problems reported together)."""
+    path = Path(path)
+    data = _read_toml(path)
+    where = str(path)
+    problems: list[str] = []
+    for key in data:
+        if key not in _TABLES:
+            problems.append(f"{where}: unknown table [{key}]; valid tables: {sorted(_TABLES)}")
+    head = _typed_keys(_table(data, "scenario", where, problems), _SCENARIO_KEYS, f"{where} [scenario]", problems)
+    for key in _REQUIRED:
+        if key not in head and not any(f"[scenario].{key}:" in p for p in problems):
+            problems.append(f"{where} [scenario]: missing required key {key!r}")
+    if problems and not all(k in head for k in ("kind", "plant")):
+        raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
+    kind, plant = head.get("kind"), head.get("plant")
+    if kind not in KINDS:
+        problems.append(f"{where} [scenario].kind: expected one of {list(KINDS)}, got {kind!r}")
+    if plant not in PLANTS:
+        problems.append(f"{where} [scenario].plant: expected one of {list(PLANTS)}, got {plant!r}")
+    if "name" in head and head["name"] != path.stem:
+        problems.append(
+            f"{where} [scenario].name: must equal the file name stem {path.stem!r}, got {head['name']!r}"
+        )
+    dt = head.get("dt", 1e-3)
+    if not dt > 0:
+        problems.append(f"{where} [scenario].dt: expected > 0 s, got {dt!r}")
+    if head.get("seed", 0) < 0:
+        problems.append(f"{where} [scenario].seed: expected a non-negative integer, got {head['seed']!r}")
+    if problems:
+        raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
+
+    params_raw = _table(data, "plant_parameters", where, problems)
+    params = {}
+    for k, v in params_raw.items():
+        conv = _convert(v, float, f"{where} [plant_parameters].{k}", problems)
+        if conv is not None:
+            params[k] = conv
+
+    sensors = SensorSpec()
+    try:
+        sensors = SensorSpec.from_mapping(_table(data, "sensors", where, problems), f"{where} [sensors]")
+    except SensorError as exc:
+        problems.append(str(exc))
+
+    refs_raw = _typed_keys(
+        _table(data, "disturbance_reference", where, problems),
+        {k: float for k in REFERENCE_CHANNELS},
+        f"{where} [disturbance_reference]",
+        problems,
+    )
+    needed = ("U", "i", "w") + (("Fx",) if kind == "identification" else ())
+    for ch in needed:
+        if ch not in refs_raw:
+            problems.append(
+                f"{where} [disturbance_reference]: missing key {ch!r} ({REFERENCE_CHANNELS[ch]})"
+            )
+        elif not refs_raw[ch] >= 0:
+            problems.append(f"{where} [disturbance_reference].{ch}: expected >= 0, got {refs_raw[ch]!r}")
+
+    driver_raw = _table(data, "driver", where, problems)
+    driver: VehicleDriverSpec | DynoDriverSpec | None = None
+    steering = None
+    segments: tuple[DynoSegment, ...] = ()
+    quick_types: dict[str, type]
+    if plant == "Vehicle4WIDEV":
+        quick_types = {"duration": float}
+        if "segments" in data:
+            problems.append(f"{where}: [[segments]] is for dynamometer scenarios only")
+        kw = _typed_keys(driver_raw, _dataclass_types(VehicleDriverSpec), f"{where} [driver]", problems)
+        if "speed_profile" not in kw:
+            problems.append(f"{where} [driver]: missing required key 'speed_profile' ([[t, v], ...])")
+        try:
+            if "speed_profile" in kw:
+                kw["speed_profile"] = as_points(kw["speed_profile"], f"{where} [driver].speed_profile")
+            if "split" in kw:
+                kw["split"] = tuple(float(x) for x in kw["split"])
+            if not problems:
+                driver = VehicleDriverSpec(**kw)
+        except (DriverError, TypeError, ValueError) as exc:
+            problems.append(f"{where} [driver]: {exc}")
+        st = _typed_keys(
+            _table(data, "steering", where, problems),
+            _dataclass_types(SteeringProfile),
+            f"{where} [steering]",
+            problems,
+        )
+        try:
+            steering = SteeringProfile(**st)
+        except DriverError as exc:
+            problems.append(f"{where} [steering]: {exc}")
+        duration = head.get("duration")
+        if duration is None or not duration > 0:
+            problems.append(f"{where} [scenario].duration: expected > 0 s, got {duration!r}")
+        else:
+            segments = (DynoSegment(throttle=0.0, duration=duration),)
+    else:
+        quick_types = {"segment_duration": float, "segments": int}
+        if "steering" in data:
+            problems.append(f"{where}: [steering] is for vehicle scenarios only")
+        if "duration" in head:
+            problems.append(
+                f"{where} [scenario].duration: a dynamometer scenario's duration is the sum of "
+                "its [[segments]]; remove the key"
+            )
+        kw = _typed_keys(driver_raw, _dataclass_types(DynoDriverSpec), f"{where} [driver]", problems)
+        try:
+            driver = DynoDriverSpec(**kw)
+        except DriverError as exc:
+            problems.append(f"{where} [driver]: {exc}")
+        raw_segs = data.get("segments", [])
+        if not isinstance(raw_segs, list) or not raw_segs:
+            problems.append(f"{where}: needs at least one [[segments]] entry (throttle, duration)")
+            raw_segs = []
+        segs = []
+        for n, seg in enumerate(raw_segs):
+            sw = f"{where} [[segments]] #{n + 1}"
+            kw = _typed_keys(seg, {"throttle": float, "duration": float}, sw, problems)
+            missing = [k for k in ("throttle", "duration") if k not in kw and k not in seg]
+            if missing:
+                problems.append(f"{sw}: missing key(s) {missing}")
+                continue
+            try:
+                segs.append(DynoSegment(**kw))
+            except (DriverError, TypeError) as exc:
+                problems.append(f"{sw}: {exc}")
+        segments = tuple(segs)
+        if kind == "identification" and len(segments) < 2:
+            problems.append(
+                f"{where}: an identification scenario needs >= 2 [[segments]] (the last is held out "
+                "for tuning the hyperparameters)"
+            )
+    quick = _typed_keys(_table(data, "quick", where, problems), quick_types, f"{where} [quick]", problems)
+    score_from = head.get("score_from", 0.5)
+    if score_from < 0:
+        problems.append(f"{where} [scenario].score_from: expected >= 0 s, got {score_from!r}")
+    eig_every = head.get("eig_every", 10)
+    if eig_every < 1:
+        problems.append(f"{where} [scenario].eig_every: expected >= 1, got {eig_every!r}")
+    if problems:
+        raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
+    return Scenario(
+        name=head["name"],
+        title=head.get("title", head["name"]),
+        description=head.get("description", ""),
+        kind=kind,
+        plant=plant,
+        dt=dt,
+        seed=head["seed"],
+        score_from=score_from,
+        eig_every=eig_every,
+        plant_parameters=params,
+        driver=driver,
+        steering=steering,
+        segments=segments,
+        sensors=sensors,
+        references={k: float(v) for k, v in refs_raw.items()},
+        source=path,
+        quick=quick,
+    )
