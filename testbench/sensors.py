@@ -68,7 +68,8 @@ class QuantisedSensor:
 
     def __post_init__(self) -> None:
         _positive("lsb", self.lsb, allow_zero=True)
-        _positive("full_scale", self.full_scale)
+        if not (self.full_scale > 0):  # inf allowed: no saturation
+            raise SensorError(f"sensor parameter 'full_scale' must be > 0, got {self.full_scale!r}")
 
     def measure(self, value: float) -> float:
         """Measured value of the true ``value`` [signal unit]."""

@@ -298,7 +298,7 @@ def parse_scenario(path: Path | str) -> Scenario:
         problems.append(f"{where} [scenario].dt: expected > 0 s, got {dt!r}")
     if head.get("seed", 0) < 0:
         problems.append(f"{where} [scenario].seed: expected a non-negative integer, got {head['seed']!r}")
-    if problems:
+    if kind not in KINDS or plant not in PLANTS:
         raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
 
     params_raw = _table(data, "plant_parameters", where, problems)
@@ -346,7 +346,7 @@ def parse_scenario(path: Path | str) -> Scenario:
                 kw["speed_profile"] = as_points(kw["speed_profile"], f"{where} [driver].speed_profile")
             if "split" in kw:
                 kw["split"] = tuple(float(x) for x in kw["split"])
-            if not problems:
+            if "speed_profile" in kw:
                 driver = VehicleDriverSpec(**kw)
         except (DriverError, TypeError, ValueError) as exc:
             problems.append(f"{where} [driver]: {exc}")
@@ -361,7 +361,9 @@ def parse_scenario(path: Path | str) -> Scenario:
         except DriverError as exc:
             problems.append(f"{where} [steering]: {exc}")
         duration = head.get("duration")
-        if duration is None or not duration > 0:
+        if duration is None and any("[scenario].duration:" in p for p in problems):
+            pass
+        elif duration is None or not duration > 0:
             problems.append(f"{where} [scenario].duration: expected > 0 s, got {duration!r}")
         else:
             segments = (DynoSegment(throttle=0.0, duration=duration),)

@@ -1,0 +1,172 @@
+"""Scenario files, their validation errors, and the driver/steering profiles."""
+
+from __future__ import annotations
+
+import math
+import textwrap
+
+import numpy as np
+import pytest
+
+from testbench.driver import (
+    DriverError,
+    DynoDriver,
+    DynoDriverSpec,
+    DynoSegment,
+    PiecewiseLinear,
+    SteeringProfile,
+    VehicleDriver,
+    VehicleDriverSpec,
+)
+from testbench.scenarios import ScenarioError, available_scenarios, load_scenario, parse_scenario
+
+BUILTIN = ("dyno_ident", "dyno_valid", "jturn", "sine_steer")
+
+
+@pytest.mark.parametrize("name", BUILTIN)
+def test_builtin_scenarios_load(name):
+    s = load_scenario(name)
+    assert s.name == name and s.dt == 1e-3
+    q = s.quick_version()
+    assert 0 < q.duration < s.duration
+    assert s.kind == ("identification" if name == "dyno_ident" else "validation")
+    if s.kind == "identification":
+        assert "Fx" in s.references and len(q.segments) >= 2
+
+
+def test_unknown_scenario_lists_valid_ones():
+    with pytest.raises(ScenarioError, match=r"unknown scenario 'jturn2'.*'jturn'.*'sine_steer'"):
+        load_scenario("jturn2")
+
+
+def _write(tmp_path, name, text):
+    p = tmp_path / f"{name}.toml"
+    p.write_text(textwrap.dedent(text))
+    return p
+
+
+VEHICLE = """
+    [scenario]
+    name = "{name}"
+    kind = "validation"
+    plant = "Vehicle4WIDEV"
+    dt = 0.001
+    duration = 2.0
+    seed = 1
+    [driver]
+    speed_profile = [[0.0, 10.0], [2.0, 12.0]]
+    [steering]
+    kind = "sine"
+    amplitude_deg = 10.0
+    [disturbance_reference]
+    U = 40.0
+    i = 20.0
+    w = 30.0
+"""
+
+
+def test_user_scenario_in_extra_folder(tmp_path):
+    _write(tmp_path, "my_turn", VEHICLE.format(name="my_turn"))
+    assert "my_turn" in available_scenarios([tmp_path])
+    s = load_scenario("my_turn", [tmp_path])
+    assert s.duration == 2.0 and s.steering.kind == "sine"
+
+
+def test_malformed_scenario_reports_every_problem(tmp_path):
+    text = VEHICLE.format(name="bad").replace("dt = 0.001", "dt = 0.001\nsamplerate = 1000") \
+        .replace("kp_gain", "").replace("[steering]", "[steering]\nshape = 'step'") \
+        .replace("w = 30.0", "w = 'fast'")
+    p = _write(tmp_path, "bad", text)
+    with pytest.raises(ScenarioError) as err:
+        parse_scenario(p)
+    msg = str(err.value)
+    assert str(p) in msg
+    assert "unknown key 'samplerate'; valid keys: [" in msg and "'duration'" in msg
+    assert "[steering]: unknown key 'shape'" in msg and "'amplitude_deg'" in msg
+    assert "[disturbance_reference].w: expected float, got 'fast'" in msg
+
+
+@pytest.mark.parametrize(
+    "edit, match",
+    [
+        (lambda t: t.replace('kind = "validation"', 'kind = "training"'), r"kind: expected one of \['identification', 'validation'\]"),
+        (lambda t: t.replace('plant = "Vehicle4WIDEV"', 'plant = "Bus"'), r"plant: expected one of"),
+        (lambda t: t.replace("seed = 1\n", ""), r"missing required key 'seed'"),
+        (lambda t: t.replace('name = "x"', 'name = "y"'), r"must equal the file name stem 'x'"),
+        (lambda t: t + "\n[extras]\na = 1\n", r"unknown table \[extras\]"),
+        (lambda t: t.replace("[[0.0, 10.0], [2.0, 12.0]]", "[[1.0, 10.0], [0.5, 12.0]]"), r"times must increase"),
+        (lambda t: t + "\n[[segments]]\nthrottle = 0.1\nduration = 1.0\n", r"\[\[segments\]\] is for dynamometer"),
+        (lambda t: t.replace("i = 20.0\n", ""), r"missing key 'i' \(A\)"),
+        (lambda t: "this is = = not toml", r"not valid TOML"),
+    ],
+    ids=["kind", "plant", "seed", "name", "table", "profile", "segments", "reference", "toml"],
+)
+def test_scenario_errors(tmp_path, edit, match):
+    p = _write(tmp_path, "x", edit(VEHICLE.format(name="x")))
+    with pytest.raises(ScenarioError, match=match):
+        parse_scenario(p)
+
+
+def test_identification_needs_two_segments(tmp_path):
+    p = _write(tmp_path, "idn", """
+        [scenario]
+        name = "idn"
+        kind = "identification"
+        plant = "ChassisDynamometer"
+        dt = 0.001
+        seed = 3
+        [[segments]]
+        throttle = 0.2
+        duration = 1.0
+        [disturbance_reference]
+        U = 1.0
+        i = 1.0
+        w = 1.0
+        Fx = 1.0
+    """)
+    with pytest.raises(ScenarioError, match=r"needs >= 2 \[\[segments\]\]"):
+        parse_scenario(p)
+
+
+def test_piecewise_linear_and_steering_step_ramp():
+    p = PiecewiseLinear(((0.0, 10.0), (2.0, 14.0)))
+    assert p.value(1.0) == 12.0 and p.slope(1.0) == 2.0 and p.value(5.0) == 14.0 and p.slope(5.0) == 0.0
+    s = SteeringProfile("step", t0=1.0, amplitude_deg=45.0, rate_deg_s=300.0, ratio=15.0)
+    assert s.delta(0.99) == 0.0
+    assert s.steering_wheel_deg(1.0 + 0.075) == pytest.approx(22.5)  # half way up the ramp
+    assert s.delta(2.0) == pytest.approx(math.radians(45.0) / 15.0)
+    sine = SteeringProfile("sine", t0=0.0, amplitude_deg=30.0, frequency_hz=0.5, ratio=16.0)
+    assert sine.steering_wheel_deg(0.5) == pytest.approx(30.0)
+    with pytest.raises(DriverError, match="steering kind"):
+        SteeringProfile("ramp")
+
+
+def test_vehicle_driver_holds_speed_on_a_point_mass():
+    """Closed loop with a point-mass car and ideal motors: the PI removes a constant road load."""
+    spec = VehicleDriverSpec(PiecewiseLinear(((0.0, 15.0), (10.0, 15.0))), kp=400.0, ki=200.0)
+    drv = VehicleDriver(spec, SteeringProfile(), 1e-3)
+    m, r, R, Kt, Ka, F_load = 1200.0, spec.radius, spec.R_nominal, spec.Kt, spec.Ka, 300.0
+    v = 14.0
+    for _ in range(20_000):
+        w = v / r
+        u = drv.command(0.0, {"vx": v, **{f"w_{x}": w for x in ("FL", "FR", "RL", "RR")}})
+        torque = sum(Kt * (u[f"U_{x}"] - Ka * w) / R for x in ("FL", "FR", "RL", "RR"))  # quasi-static current
+        v += 1e-3 * (torque / r - F_load) / m
+    assert v == pytest.approx(15.0, abs=1e-3)
+    # the integrator holds exactly the road-load torque
+    assert spec.ki * drv._integral == pytest.approx(F_load * r, rel=1e-3)
+
+
+def test_dyno_driver_throttle_ramp_and_prbs_reproducible():
+    spec = DynoDriverSpec(u_max=300.0, throttle_rate=1.0, excitation=0.02, excitation_period=0.02)
+    seg = DynoSegment(throttle=0.2, duration=2.0)
+    a = DynoDriver(spec, seg, 1e-3, np.random.default_rng(5))
+    b = DynoDriver(spec, seg, 1e-3, np.random.default_rng(5))
+    ua = np.array([a.command(k * 1e-3)["U"] for k in range(2000)])
+    ub = np.array([b.command(k * 1e-3)["U"] for k in range(2000)])
+    assert ua.tobytes() == ub.tobytes()
+    assert ua[0] == 0.0
+    late = ua[500:]  # throttle reached 0.2 at 0.2 s
+    np.testing.assert_allclose(np.abs(late - 60.0), 6.0, rtol=1e-12)
+    with pytest.raises(DriverError, match=r"throttle must be in \[0, 1\]"):
+        DynoSegment(throttle=1.5, duration=1.0)
