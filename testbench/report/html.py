@@ -1,0 +1,360 @@
+"""Assembling ``index.html``: one self-contained file (inline CSS, inline SVG, a few lines of
+inline JavaScript for the wheel selector), deterministic for a given run directory.
+
+The page carries a Content-Security-Policy that forbids every network fetch, so a report can
+never load anything from outside, even if a string slipped through escaping.
+"""
+
+from __future__ import annotations
+
+import re
+from typing import Sequence
+
+from .. import __version__
+from .criteria import Check
+from .figures import eigen_figure, fmt_value, fx_figure, trace_layout, zoom_window
+from .reference import CITATION_FULL, published_table_for
+from .rundir import RunData
+from .svg import esc
+from .tables import (case_label, cells_table, comparisons, criteria_table, eig_error_table,
+                     order_cases, summary_table, value_html, wheel_table)
+
+_SEP = " \u00b7 "
+_CSP = ("default-src 'none'; style-src 'unsafe-inline'; script-src 'unsafe-inline'; "
+        "img-src data:; base-uri 'none'; form-action 'none'")
+
+_CSS = """
+:root{--fg:#1b1b1b;--muted:#5f6368;--line:#d5d8dc;--bg:#fafafa;--accent:#0d47a1;
+--good:#1b5e20;--goodbg:#e8f5e9;--bad:#b71c1c;--badbg:#fdecea;--pub:#f4f1fa}
+*{box-sizing:border-box}
+body{margin:0;font:14px/1.45 system-ui,-apple-system,"Segoe UI",Roboto,"DejaVu Sans",sans-serif;
+color:var(--fg);background:var(--bg)}
+header{background:#fff;border-bottom:1px solid var(--line);padding:14px 28px 10px}
+header h1{margin:0 0 2px;font-size:21px}
+header .sub{color:var(--muted);font-size:13px}
+nav{position:sticky;top:0;z-index:5;background:#fff;border-bottom:1px solid var(--line);
+padding:6px 28px;display:flex;gap:18px;align-items:center;flex-wrap:wrap;font-size:13px}
+nav a{color:var(--accent);text-decoration:none}
+nav label{margin-left:auto}
+main{padding:8px 28px 40px;max-width:1180px}
+h2{font-size:18px;margin:26px 0 8px;border-bottom:2px solid var(--accent);padding-bottom:3px}
+h3{font-size:15px;margin:20px 0 6px}
+h4{font-size:14px;margin:14px 0 4px;color:#333}
+p.note{color:var(--muted);font-size:12.5px;margin:4px 0 10px}
+.verdict-banner{margin:10px 0 4px;padding:9px 14px;border-radius:4px;font-weight:600}
+.verdict-banner.pass{background:var(--goodbg);color:var(--good);border:1px solid #a5d6a7}
+.verdict-banner.fail{background:var(--badbg);color:var(--bad);border:1px solid #ef9a9a}
+.verdict-banner.none{background:#eef2f7;color:#37474f;border:1px solid #cfd8dc}
+.glance{background:#fff;border:1px solid var(--line);border-left:4px solid var(--accent);
+padding:8px 14px;margin:10px 0}
+.glance ul{margin:4px 0;padding-left:20px}
+table{border-collapse:collapse;background:#fff;margin:6px 0 12px;font-size:13px}
+th,td{border:1px solid var(--line);padding:3px 8px;vertical-align:top}
+thead th{background:#eceff1;font-weight:600;text-align:center}
+td.num{text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap}
+th.pub,td.pub{background:var(--pub)}
+th.case{text-align:left;font-weight:600;background:#f7f7f7;max-width:150px}
+tr.ratio-row td{border-top:1.5px solid #9e9e9e;font-style:italic}
+td.ratio.good{color:var(--good)} td.ratio.bad{color:var(--bad);font-weight:700}
+tr.failed td,tr.failed th{background:var(--badbg)}
+tr.error td{background:#fff8e1}
+.criteria tr.passed td.verdict{color:var(--good);font-weight:700}
+.criteria tr.failed td.verdict{color:var(--bad);font-weight:700}
+.criteria tr.error td.verdict{color:#e65100;font-weight:700}
+span.cite{font-weight:400;font-size:11.5px;color:var(--muted)}
+table.kv{margin:0;font-size:12.5px} table.kv th{text-align:left;background:#f7f7f7;font-weight:600}
+code,pre{font-family:ui-monospace,"DejaVu Sans Mono",monospace;font-size:12px}
+pre{background:#fff;border:1px solid var(--line);padding:8px;overflow:auto;max-height:420px}
+figure{margin:8px 0 18px;background:#fff;border:1px solid var(--line);padding:6px}
+figcaption{font-size:12.5px;color:var(--muted);margin-top:2px}
+svg.plot{display:block;max-width:100%;height:auto}
+svg.plot text{font-family:system-ui,"DejaVu Sans",sans-serif;fill:#333}
+svg.plot .tick{font-size:10px} svg.plot .ptitle{font-size:12px;font-weight:600}
+svg.plot .alabel{font-size:11px} svg.plot .legend{font-size:11.5px}
+.wfig{display:none}
+body[data-wheel="FL"] .wfig[data-wheel="FL"],body[data-wheel="FR"] .wfig[data-wheel="FR"],
+body[data-wheel="RL"] .wfig[data-wheel="RL"],body[data-wheel="RR"] .wfig[data-wheel="RR"],
+.wfig.single{display:block}
+details{margin:4px 0 10px} summary{cursor:pointer;color:var(--accent)}
+footer{color:var(--muted);font-size:12px;padding:14px 28px;border-top:1px solid var(--line)}
+@media print{
+ body{background:#fff;font-size:11px} nav{display:none} main{max-width:none;padding:0 8px}
+ header{padding:4px 8px} h2{break-after:avoid} figure,table{break-inside:avoid}
+ pre{max-height:none;white-space:pre-wrap} details > *{display:block}
+ .verdict-banner,th.pub,td.pub,tr.failed td{-webkit-print-color-adjust:exact;
+ print-color-adjust:exact}
+}
+"""
+
+_JS = """
+(function(){var s=document.getElementById('wheel-select');if(!s){return;}
+function set(w){document.body.setAttribute('data-wheel',w);
+var n=document.querySelectorAll('.wheel-name');for(var i=0;i<n.length;i++){n[i].textContent=w;}}
+s.addEventListener('change',function(){set(s.value);});set(s.value);})();
+"""
+
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_-]+", "-", text).strip("-") or "x"
+
+
+def _validation_manoeuvres(run: RunData) -> list[str]:
+    mans = [c.manoeuvre for c in run.cells if c.kind == "validation"]
+    if not run.cells:
+        mans = sorted(set(run.metrics.loc[run.metrics["metric"] != "eig_err", "manoeuvre"]))
+    mans = list(dict.fromkeys(mans))
+
+    def key(man: str) -> tuple[int, str]:
+        pub = published_table_for(man)
+        return (pub.number if pub else 99, man)
+    return sorted(mans, key=key)
+
+
+def _verdict(checks: Sequence[Check] | None, run: RunData) -> str:
+    failed_cells = [c for c in run.cells if c.state != "done"]
+    parts = []
+    cls = "none"
+    if checks:
+        bad = [c for c in checks if not c.passed]
+        cls = "fail" if bad else "pass"
+        parts.append(f"Acceptance criteria: {len(checks) - len(bad)} of {len(checks)} checks "
+                     f"passed" + (f", {len(bad)} FAILED" if bad else ""))
+    else:
+        parts.append("No acceptance criteria declared in the configuration")
+    if failed_cells:
+        cls = "fail"
+        parts.append(f"{len(failed_cells)} of {len(run.cells)} cells FAILED")
+    else:
+        parts.append(f"all {len(run.cells)} cells completed")
+    return f'<div class="verdict-banner {cls}" id="verdict">{esc(_SEP.join(parts))}</div>'
+
+
+def _glance(run: RunData, checks: Sequence[Check] | None) -> str:
+    comps = comparisons(run)
+    items = []
+    bad = [c for c in checks or () if not c.passed]
+    if bad:
+        items.append(f'<li><strong>{len(bad)} acceptance check(s) failed</strong> '
+                     '(<a href="#criteria">all criteria</a>):<ul>' + "".join(
+                         f"<li>{esc(c.test_name)}: {esc(c.message)}</li>" for c in bad)
+                     + "</ul></li>")
+    if not comps:
+        items.append("<li>No validation cell has both CFF-SIR and C-SIR results, so the two "
+                     "cannot be compared in this run.</li>")
+    else:
+        worse = [c for c in comps if not c.beats]
+        if worse:
+            items.append(f"<li><strong>CFF-SIR does not beat C-SIR in {len(worse)} of "
+                         f"{len(comps)} validation cells</strong> (mean error or MSE not lower):"
+                         "<ul>" + "".join(
+                             f"<li>{esc(c.manoeuvre)} / {esc(case_label(c.case))}: mean error "
+                             f"{fmt_value(c.mae[0])} N vs {fmt_value(c.mae[1])} N, MSE "
+                             f"{fmt_value(c.mse[0])} vs {fmt_value(c.mse[1])} N\u00b2</li>"
+                             for c in worse) + "</ul></li>")
+        else:
+            items.append(f"<li>CFF-SIR has a lower mean error and a lower MSE than C-SIR in "
+                         f"all {len(comps)} validation cells of this run.</li>")
+        better = [c for c in comps if c.beats]
+        if better and worse:
+            items.append(f"<li>CFF-SIR beats C-SIR on both measures in {len(better)} cells: "
+                         + esc(", ".join(f"{c.manoeuvre}/{c.case}" for c in better)) + ".</li>")
+    failed = [c for c in run.cells if c.state != "done"]
+    if failed:
+        items.append("<li><strong>Failed cells:</strong> " + esc(", ".join(
+            c.cell_id for c in failed)) + " (errors in the run facts).</li>")
+    return '<div class="glance" id="at-a-glance"><strong>At a glance</strong><ul>' \
+        + "".join(items) + "</ul></div>"
+
+
+def _summary_section(run: RunData, checks: Sequence[Check] | None) -> str:
+    out = ['<section id="summary"><h2>Summary</h2>', _glance(run, checks)]
+    out.append(
+        '<p class="note">Our figures: <em>mean error</em> is the mean absolute error of the '
+        "estimated Fx against the plant's true Fx [N], MSE its mean square [N\u00b2], NRMSE the "
+        "RMSE as a percentage of the peak |Fx|, each averaged over the wheels, on validation "
+        "runs that no estimator saw during identification or tuning. The columns on a violet "
+        "background are <strong>published reference values</strong> from the paper (" +
+        esc(CITATION_FULL) + "); the paper does not state their units or how its mean error is "
+        "formed, so compare ratios, not magnitudes. A ratio CFF-SIR / C-SIR below 1 means "
+        "CFF-SIR is better; ratios of 1 or more are marked in red.</p>")
+    for man in _validation_manoeuvres(run):
+        pub = published_table_for(man)
+        caption = f"Table {pub.number} of the paper: {pub.title}" if pub else \
+            "no published counterpart"
+        out.append(f'<h3 id="sum-{esc(_slug(man))}">Manoeuvre {esc(man)} '
+                   f'<span class="cite">({esc(caption)})</span></h3>')
+        out.append(summary_table(run, man, f"summary-{_slug(man)}"))
+        out.append(f"<details><summary>all metrics of {esc(man)} per wheel</summary>"
+                   f"{wheel_table(run, man)}</details>")
+    if checks:
+        out.append('<h3 id="criteria">Acceptance criteria</h3>' + criteria_table(checks))
+    out.append("</section>")
+    return "".join(out)
+
+
+def _hint(cell) -> object:
+    for key in ("zoom_window", "events", "event_times"):
+        if key in cell.extra:
+            return cell.extra[key]
+    return None
+
+
+def _traces_section(run: RunData) -> tuple[str, int]:
+    out = ['<section id="traces"><h2>Fx traces</h2>',
+           '<p class="note">True Fx (black) against every estimate, for the wheel chosen in the '
+           'selector at the top (dynamometer runs have one wheel). Right: zoom on the '
+           "interesting window (shaded yellow on the left), taken from the scenario metadata "
+           "when it names one, otherwise the window of the largest |dFx/dt| after the first 5 % "
+           "of the run. Below: the error estimate \u2212 true. Traces are decimated for "
+           "plotting (minimum and maximum per pixel column, which keeps every peak); the metrics "
+           "use every sample.</p>"]
+    figures = 0
+    vcells = [c for c in run.cells if c.kind == "validation"]
+    order = {m: i for i, m in enumerate(_validation_manoeuvres(run))}
+    vcells.sort(key=lambda c: (order.get(c.manoeuvre, 99), order_cases([c.case, *[
+        x.case for x in vcells if x.manoeuvre == c.manoeuvre]]).index(c.case)))
+    current = None
+    for cell in vcells:
+        if cell.manoeuvre != current:
+            current = cell.manoeuvre
+            out.append(f'<h3 id="tr-{esc(_slug(current))}">{esc(current)}</h3>')
+        out.append(f'<h4>{esc(current)} \u00b7 {esc(case_label(cell.case))}</h4>')
+        traces = run.load_traces(cell.cell_id) if cell.state == "done" else None
+        if traces is None:
+            why = f"cell {cell.state}: {cell.error}" if cell.state != "done" else \
+                "no traces.parquet"
+            out.append(f'<p class="note">No traces ({esc(why)}).</p>')
+            continue
+        wheels, methods = trace_layout(list(traces.columns))
+        if not wheels:
+            out.append('<p class="note">The traces hold no fx_true_&lt;wheel&gt; column.</p>')
+            continue
+        t = traces["t"].to_numpy(dtype=float)
+        true = traces[[f"fx_true_{w}" for w in wheels]].to_numpy(dtype=float)
+        window = zoom_window(t, true, _hint(cell))
+        methods = [m for m in methods if all(f"fx_{m}_{w}" in traces.columns for w in wheels)]
+        single = len(wheels) == 1
+        for w in wheels:
+            ident = f"fx-{_slug(cell.cell_id)}-{w}"
+            fig = fx_figure(traces, w, methods, ident,
+                            f"Fx {cell.manoeuvre} {cell.case} wheel {w}", window)
+            figures += 1
+            cls = "wfig single" if single else "wfig"
+            out.append(f'<figure class="{cls}" data-wheel="{w}" id="{esc(ident)}">{fig.svg}'
+                       f"<figcaption>{esc(cell.cell_id)}, wheel {w}: {fig.samples} samples; zoom "
+                       f"{window.t0:.3g}\u2013{window.t1:.3g} s ({esc(window.source)}).</figcaption>"
+                       "</figure>")
+    out.append("</section>")
+    return "".join(out), figures
+
+
+def _identification_section(run: RunData) -> tuple[str, int]:
+    out = ['<section id="identification"><h2>Identification</h2>',
+           '<p class="note">Eigenvalues of the identified discrete model A over the '
+           "identification runs (coloured) against the plant's true eigenvalues computed from "
+           "its time-varying winding resistance (black, dashed); one row per method, real parts "
+           "left, imaginary parts right. Below: the tracking error per method.</p>"]
+    figures = 0
+    icells = [c for c in run.cells if c.kind == "identification"]
+    ident = run.identification
+    for cell in icells:
+        out.append(f"<h3>{esc(cell.manoeuvre)} \u00b7 {esc(case_label(cell.case))}</h3>")
+        rows = None if ident is None else ident[ident["cell_id"] == cell.cell_id]
+        if rows is None or rows.empty:
+            why = f"cell {cell.state}: {cell.error}" if cell.state != "done" else \
+                "no eigenvalue tracks in identification.parquet"
+            out.append(f'<p class="note">No eigenvalue trajectories ({esc(why)}).</p>')
+            continue
+        wheels = [w for w in ("FL", "FR", "RL", "RR") if w in set(rows["wheel"])]
+        for w in wheels:
+            fid = f"eig-{_slug(cell.cell_id)}-{w}"
+            svg = eigen_figure(rows[rows["wheel"] == w], fid,
+                               f"eigenvalues {cell.manoeuvre} {cell.case} wheel {w}")
+            figures += 1
+            cls = "wfig single" if len(wheels) == 1 else "wfig"
+            out.append(f'<figure class="{cls}" data-wheel="{w}" id="{esc(fid)}">{svg}'
+                       f"<figcaption>{esc(cell.cell_id)}, wheel {w}.</figcaption></figure>")
+    if not icells:
+        out.append('<p class="note">This run has no identification cells.</p>')
+    out.append("<h3>Eigenvalue tracking error</h3>" + eig_error_table(run))
+    out.append("</section>")
+    return "".join(out), figures
+
+
+_FACT_KEYS = (
+    ("git", "Git"), ("git_commit", "Git commit"), ("versions", "Versions"),
+    ("fmus", "FMUs (names and hashes)"), ("seeds", "Seeds"),
+    ("hyperparameters", "Hyperparameters"), ("tuning", "How hyperparameters were chosen"),
+    ("hyperparameter_selection", "How hyperparameters were chosen"),
+    ("start_time", "Start time"), ("end_time", "End time"), ("wall_time_s", "Wall time [s]"),
+)
+
+
+def _facts_section(run: RunData) -> str:
+    meta = run.metadata
+    out = ['<section id="facts"><h2>Run facts</h2>']
+    rows = [f"<tr><th>run directory</th><td>{esc(run.name)}</td></tr>"]
+    shown = set()
+    for key, label in _FACT_KEYS:
+        if key in meta:
+            shown.add(key)
+            rows.append(f"<tr><th>{esc(label)}</th><td>{value_html(meta[key])}</td></tr>")
+    for key, value in meta.items():
+        if key not in shown:
+            rows.append(f"<tr><th>{esc(key)}</th><td>{value_html(value)}</td></tr>")
+    out.append(f'<table class="kv" id="facts-table">{"".join(rows)}</table>')
+    out.append("<h3>Cells</h3>" + cells_table(run))
+    out.append("<h3>Configuration as run (config.toml)</h3>")
+    out.append(f'<pre id="config-text">{esc(run.config_text) or "(no config.toml)"}</pre>')
+    out.append("</section>")
+    return "".join(out)
+
+
+def render_report(run: RunData, checks: Sequence[Check] | None) -> str:
+    """The complete HTML document of a run.
+
+    Parameters
+    ----------
+    run : RunData
+    checks : sequence of Check or None
+        Evaluated acceptance criteria (None or empty: none declared).
+
+    Returns
+    -------
+    str
+        HTML text; identical for identical inputs (no render time is embedded).
+    """
+    summary = _summary_section(run, checks)
+    traces, _ = _traces_section(run)
+    ident, _ = _identification_section(run)
+    facts = _facts_section(run)
+    commit = run.metadata.get("git_commit")
+    if not commit and isinstance(run.metadata.get("git"), dict):
+        commit = run.metadata["git"].get("commit")
+    sub = [f"run {run.name}"]
+    if commit:
+        sub.append(f"commit {commit}")
+    if "wall_time_s" in run.metadata and isinstance(run.metadata["wall_time_s"], (int, float)):
+        sub.append(f"wall time {run.metadata['wall_time_s']:.1f} s")
+    wheel_opts = "".join(f'<option value="{w}">{w}</option>' for w in ("FL", "FR", "RL", "RR"))
+    return (
+        "<!DOCTYPE html>\n"
+        '<html lang="en"><head><meta charset="utf-8">'
+        f'<meta http-equiv="Content-Security-Policy" content="{_CSP}">'
+        '<meta name="viewport" content="width=device-width, initial-scale=1">'
+        f'<meta name="generator" content="fxbench {esc(__version__)}">'
+        f"<title>fxbench report \u00b7 {esc(run.name)}</title>"
+        f"<style>{_CSS}</style></head>\n"
+        '<body data-wheel="FL">'
+        "<header><h1>Longitudinal tire force estimation: MiL report</h1>"
+        f'<div class="sub">{esc(_SEP.join(sub))}</div>'
+        f"{_verdict(checks, run)}</header>"
+        '<nav><a href="#summary">Summary</a><a href="#traces">Fx traces</a>'
+        '<a href="#identification">Identification</a><a href="#facts">Run facts</a>'
+        '<label>wheel <select id="wheel-select" aria-label="wheel shown in the figures">'
+        f"{wheel_opts}</select></label></nav>\n"
+        f"<main>{summary}\n{traces}\n{ident}\n{facts}</main>\n"
+        f"<footer>Generated by fxbench {esc(__version__)} from the run directory "
+        f"{esc(run.name)}. Published reference values: {esc(CITATION_FULL)}.</footer>"
+        f"<script>{_JS}</script></body></html>\n")
+

@@ -1,0 +1,96 @@
+"""JUnit XML and criteria.json for acceptance verdicts, read by CI systems.
+
+One ``<testcase>`` per check (criterion x selected combination); a violated bound is a
+``<failure>`` whose message holds the measured value, a check with nothing to judge (unknown
+name, failed cell) is an ``<error>``.  The output is deterministic: no wall-clock timestamps.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import xml.etree.ElementTree as ET
+from typing import Any, Sequence
+
+from .criteria import Check
+
+# characters XML 1.0 cannot carry at all
+_XML_ILLEGAL = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ufffe\uffff]")
+
+
+def _clean(text: str) -> str:
+    return _XML_ILLEGAL.sub("\N{REPLACEMENT CHARACTER}", text)
+
+
+def junit_xml(checks: Sequence[Check], suite_name: str,
+              properties: dict[str, str] | None = None) -> str:
+    """Render checks as a JUnit XML document.
+
+    Parameters
+    ----------
+    checks : sequence of Check
+    suite_name : str
+        Name of the ``<testsuite>`` (the run's name).
+    properties : dict, optional
+        Extra ``<property>`` entries (run directory, git commit, ...).
+
+    Returns
+    -------
+    str
+        The XML text, UTF-8 declared.
+    """
+    failures = sum(c.status == "failed" for c in checks)
+    errors = sum(c.status == "error" for c in checks)
+    root = ET.Element("testsuites", name="fxbench MiL acceptance criteria",
+                      tests=str(len(checks)), failures=str(failures), errors=str(errors))
+    suite = ET.SubElement(root, "testsuite", name=_clean(f"fxbench.{suite_name}"),
+                          tests=str(len(checks)), failures=str(failures), errors=str(errors),
+                          skipped="0")
+    if properties:
+        props = ET.SubElement(suite, "properties")
+        for key, value in properties.items():
+            ET.SubElement(props, "property", name=_clean(key), value=_clean(str(value)))
+    for check in checks:
+        case = ET.SubElement(suite, "testcase", name=_clean(check.test_name),
+                             classname=_clean(f"fxbench.criteria.{check.criterion.metric}"),
+                             time="0")
+        if check.status == "failed":
+            el = ET.SubElement(case, "failure", message=_clean(check.message),
+                               type="CriterionFailed")
+            el.text = _clean(_details(check))
+        elif check.status == "error":
+            el = ET.SubElement(case, "error", message=_clean(check.message),
+                               type="CriterionNotEvaluable")
+            el.text = _clean(_details(check))
+        else:
+            out = ET.SubElement(case, "system-out")
+            out.text = _clean(check.message)
+    ET.indent(root)
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") \
+        + "\n"
+
+
+def _details(check: Check) -> str:
+    spec = json.dumps(check.criterion.spec(), sort_keys=True)
+    return f"{check.message}\ncriterion: {spec}"
+
+
+def criteria_json(checks: Sequence[Check]) -> str:
+    """Render checks as the ``criteria.json`` document.
+
+    Returns
+    -------
+    str
+        JSON with ``passed``, ``failed``, ``errors`` counts, the criteria specs and every check.
+    """
+    specs: dict[int, dict[str, Any]] = {}
+    for c in checks:
+        specs.setdefault(c.criterion.index, c.criterion.spec())
+    doc = {
+        "passed": sum(c.status == "passed" for c in checks),
+        "failed": sum(c.status == "failed" for c in checks),
+        "errors": sum(c.status == "error" for c in checks),
+        "criteria": [specs[i] for i in sorted(specs)],
+        "checks": [c.to_json() for c in checks],
+    }
+    return json.dumps(doc, indent=2, sort_keys=False) + "\n"

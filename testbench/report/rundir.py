@@ -1,0 +1,265 @@
+"""Reading a run directory (layout in docs/architecture.md) into typed records.
+
+This is the report's only reader of run files; everything downstream works on
+:class:`RunData`.  Problems are collected and raised together as :class:`RunDirError`, naming
+the file and what was expected.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+#: Columns of metrics.csv / metrics.parquet (docs/architecture.md).
+METRIC_COLUMNS = ("manoeuvre", "case", "method", "wheel", "metric", "value", "unit")
+#: Columns of identification.parquet.
+IDENT_COLUMNS = ("cell_id", "t", "method", "wheel", "k", "eig_re", "eig_im", "true_re", "true_im")
+#: Wheel order used everywhere.
+WHEELS = ("FL", "FR", "RL", "RR")
+
+
+class RunDirError(ValueError):
+    """A run directory is missing a file or holds a malformed one."""
+
+
+@dataclass(frozen=True)
+class CellStatus:
+    """Contents of ``cells/<cell_id>/status.json``.
+
+    Attributes
+    ----------
+    cell_id, manoeuvre, case, kind : str
+        Identity of the cell; kind is ``"identification"`` or ``"validation"``.
+    state : str
+        ``"done"`` or ``"failed"`` (anything else is shown as is, e.g. an interrupted cell).
+    error : str or None
+        Error message of a failed cell.
+    wall_time_s : float or None
+        Wall time of the cell [s].
+    extra : dict
+        Any further keys (scenario metadata such as event times), kept for display.
+    """
+
+    cell_id: str
+    manoeuvre: str
+    case: str
+    kind: str
+    state: str
+    error: str | None
+    wall_time_s: float | None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class RunData:
+    """Everything the report needs from one run directory.
+
+    Attributes
+    ----------
+    path : Path
+        The run directory.
+    config : dict
+        Parsed ``config.toml`` (empty when absent).
+    config_text : str
+        Verbatim ``config.toml``.
+    metadata : dict
+        Parsed ``metadata.json`` (empty when absent).
+    cells : list of CellStatus
+        Sorted by kind (identification first), then manoeuvre, then case.
+    metrics : pandas.DataFrame
+        Tidy metrics table with :data:`METRIC_COLUMNS` (may be empty).
+    identification : pandas.DataFrame or None
+        Eigenvalue tracks, or None when the file is absent.
+    """
+
+    path: Path
+    config: dict[str, Any]
+    config_text: str
+    metadata: dict[str, Any]
+    cells: list[CellStatus]
+    metrics: pd.DataFrame
+    identification: pd.DataFrame | None
+
+    @property
+    def name(self) -> str:
+        """Run name: the run directory's name."""
+        return self.path.name
+
+    def traces_file(self, cell_id: str) -> Path:
+        """Path of a cell's ``traces.parquet``."""
+        return self.path / "cells" / cell_id / "traces.parquet"
+
+    def load_traces(self, cell_id: str) -> pd.DataFrame | None:
+        """A cell's traces, or None when the file does not exist."""
+        path = self.traces_file(cell_id)
+        if not path.is_file():
+            return None
+        try:
+            df = pd.read_parquet(path)
+        except Exception as exc:  # pyarrow raises several types for corrupt files
+            raise RunDirError(f"{path}: cannot read Parquet traces: {exc}") from exc
+        if "t" not in df.columns:
+            raise RunDirError(f"{path}: expected a column 't' [s]; columns are {list(df.columns)}")
+        return df
+
+    def cell(self, manoeuvre: str, case: str) -> CellStatus | None:
+        """The cell of a manoeuvre and case, or None."""
+        for c in self.cells:
+            if c.manoeuvre == manoeuvre and c.case == case:
+                return c
+        return None
+
+
+_KIND_ORDER = {"identification": 0, "validation": 1}
+
+
+def _read_status(path: Path, problems: list[str]) -> CellStatus | None:
+    try:
+        raw = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as exc:
+        problems.append(f"{path}: cannot read JSON: {exc}")
+        return None
+    if not isinstance(raw, dict):
+        problems.append(f"{path}: expected a JSON object, got {type(raw).__name__}")
+        return None
+    missing = [k for k in ("cell_id", "manoeuvre", "case", "kind", "state") if k not in raw]
+    if missing:
+        problems.append(f"{path}: missing key(s) {missing}; keys present: {sorted(raw)}")
+        return None
+    known = {"cell_id", "manoeuvre", "case", "kind", "state", "error", "wall_time_s"}
+    wall = raw.get("wall_time_s")
+    return CellStatus(
+        cell_id=str(raw["cell_id"]),
+        manoeuvre=str(raw["manoeuvre"]),
+        case=str(raw["case"]),
+        kind=str(raw["kind"]),
+        state=str(raw["state"]),
+        error=None if raw.get("error") is None else str(raw["error"]),
+        wall_time_s=float(wall) if isinstance(wall, (int, float)) else None,
+        extra={k: v for k, v in raw.items() if k not in known},
+    )
+
+
+def _read_metrics(run_dir: Path, problems: list[str]) -> pd.DataFrame:
+    pq, csv = run_dir / "metrics.parquet", run_dir / "metrics.csv"
+    try:
+        if pq.is_file():
+            df, src = pd.read_parquet(pq), pq
+        elif csv.is_file():
+            df, src = pd.read_csv(csv, keep_default_na=False, na_values=[""]), csv
+        else:
+            return pd.DataFrame({c: pd.Series(dtype=object) for c in METRIC_COLUMNS})
+    except Exception as exc:
+        problems.append(f"{run_dir}: cannot read the metrics table: {exc}")
+        return pd.DataFrame({c: pd.Series(dtype=object) for c in METRIC_COLUMNS})
+    missing = [c for c in METRIC_COLUMNS if c not in df.columns]
+    if missing:
+        problems.append(f"{src}: missing column(s) {missing}; expected {list(METRIC_COLUMNS)}, "
+                        f"found {list(df.columns)}")
+        return pd.DataFrame({c: pd.Series(dtype=object) for c in METRIC_COLUMNS})
+    df = df.loc[:, list(METRIC_COLUMNS)].copy()
+    for c in ("manoeuvre", "case", "method", "wheel", "metric", "unit"):
+        df[c] = df[c].fillna("").astype(str)
+    df["value"] = pd.to_numeric(df["value"], errors="coerce").astype(float)
+    return df
+
+
+def load_run(run_dir: str | os.PathLike[str]) -> RunData:
+    """Read a run directory.
+
+    Parameters
+    ----------
+    run_dir : path-like
+        A directory written by ``fxbench run`` (or following its layout).
+
+    Returns
+    -------
+    RunData
+
+    Raises
+    ------
+    RunDirError
+        When the directory does not exist, or one of its files is malformed (all problems are
+        listed together).
+    """
+    path = Path(run_dir)
+    if not path.is_dir():
+        raise RunDirError(f"run directory {str(path)!r} does not exist or is not a directory")
+    problems: list[str] = []
+    config: dict[str, Any] = {}
+    config_text = ""
+    cfg_path = path / "config.toml"
+    if cfg_path.is_file():
+        config_text = cfg_path.read_text(encoding="utf-8")
+        try:
+            config = tomllib.loads(config_text)
+        except tomllib.TOMLDecodeError as exc:
+            problems.append(f"{cfg_path}: invalid TOML: {exc}")
+    metadata: dict[str, Any] = {}
+    meta_path = path / "metadata.json"
+    if meta_path.is_file():
+        try:
+            metadata = json.loads(meta_path.read_text(encoding="utf-8"))
+        except json.JSONDecodeError as exc:
+            problems.append(f"{meta_path}: invalid JSON: {exc}")
+        if not isinstance(metadata, dict):
+            problems.append(f"{meta_path}: expected a JSON object, got {type(metadata).__name__}")
+            metadata = {}
+    cells: list[CellStatus] = []
+    cells_dir = path / "cells"
+    if cells_dir.is_dir():
+        for status_path in sorted(cells_dir.glob("*/status.json")):
+            st = _read_status(status_path, problems)
+            if st is not None:
+                cells.append(st)
+    if not cells_dir.is_dir() and not cfg_path.is_file() and not meta_path.is_file():
+        problems.append(f"{path}: not a run directory (no config.toml, metadata.json or cells/)")
+    cells.sort(key=lambda c: (_KIND_ORDER.get(c.kind, 2), c.manoeuvre, c.case, c.cell_id))
+    metrics = _read_metrics(path, problems)
+    ident = None
+    ident_path = path / "identification.parquet"
+    if ident_path.is_file():
+        try:
+            ident = pd.read_parquet(ident_path)
+        except Exception as exc:
+            problems.append(f"{ident_path}: cannot read Parquet: {exc}")
+        else:
+            missing = [c for c in IDENT_COLUMNS if c not in ident.columns]
+            if missing:
+                problems.append(f"{ident_path}: missing column(s) {missing}; expected "
+                                f"{list(IDENT_COLUMNS)}")
+                ident = None
+    if problems:
+        raise RunDirError("; ".join(problems))
+    return RunData(path, config, config_text, metadata, cells, metrics, ident)
+
+
+def write_atomic(path: Path, data: str | bytes) -> None:
+    """Write a file atomically: a temporary file in the same folder, then ``os.replace``.
+
+    Parameters
+    ----------
+    path : Path
+        Destination.
+    data : str or bytes
+        Contents (str is written as UTF-8).
+    """
+    payload = data.encode("utf-8") if isinstance(data, str) else data
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(payload)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise

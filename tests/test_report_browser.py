@@ -1,0 +1,221 @@
+"""The report in real headless Chromium: loads offline with no console errors and no network
+requests, tables hold the expected cells, plots are rendered, the wheel selector works, and a
+screenshot is written to test-artifacts/.
+
+Chromium is driven over the DevTools protocol on a pipe (``--remote-debugging-pipe``: JSON
+messages separated by NUL bytes on file descriptors 3 and 4), which needs nothing but the
+Debian ``chromium`` package: no driver download, no websocket library.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import queue
+import shutil
+import subprocess
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from report_fixtures import FixtureSpec, write_run
+from testbench.report import finish_run
+
+ROOT = Path(__file__).resolve().parents[1]
+ARTIFACTS = ROOT / "test-artifacts"
+CHROMIUM = shutil.which("chromium") or ("/usr/bin/chromium" if Path("/usr/bin/chromium").exists()
+                                        else None)
+FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+         "--disable-background-networking", "--disable-component-update", "--disable-sync",
+         "--disable-extensions", "--disable-default-apps", "--hide-scrollbars",
+         "--mute-audio", "--remote-debugging-pipe"]
+
+pytestmark = pytest.mark.browser
+
+
+class CDPError(RuntimeError):
+    """A DevTools command failed or timed out."""
+
+
+class Chromium:
+    """Minimal DevTools-protocol client over Chromium's debugging pipe.
+
+    Parameters
+    ----------
+    binary : str
+        Path of the chromium executable.
+    """
+
+    def __init__(self, binary: str) -> None:
+        self.profile = tempfile.mkdtemp(prefix="fxbench-chromium-")
+        to_child_r, self._to_child = os.pipe()
+        self._from_child, from_child_w = os.pipe()
+
+        def wire() -> None:  # runs in the child: the pipe ends become fds 3 (in) and 4 (out)
+            # copy first: dup2(fd, fd) would keep close-on-exec, and the ends may sit on 3/4
+            a, b = os.dup(to_child_r), os.dup(from_child_w)
+            os.dup2(a, 3)
+            os.dup2(b, 4)
+
+        # os.pipe fds are non-inheritable (PEP 446); only the dup2 copies reach chromium
+        self.proc = subprocess.Popen(
+            [binary, *FLAGS, f"--user-data-dir={self.profile}", "about:blank"],
+            preexec_fn=wire, close_fds=False, stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        os.close(to_child_r)
+        os.close(from_child_w)
+        self._next_id = 0
+        self._replies: dict[int, dict] = {}
+        self._cond = threading.Condition()
+        self.events: queue.Queue[dict] = queue.Queue()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+        self.session: str | None = None
+
+    def _read(self) -> None:
+        buf = b""
+        while True:
+            try:
+                chunk = os.read(self._from_child, 1 << 16)
+            except OSError:
+                break
+            if not chunk:
+                break
+            buf += chunk
+            while b"\0" in buf:
+                raw, buf = buf.split(b"\0", 1)
+                msg = json.loads(raw)
+                if "id" in msg:
+                    with self._cond:
+                        self._replies[msg["id"]] = msg
+                        self._cond.notify_all()
+                else:
+                    self.events.put(msg)
+
+    def send(self, method: str, params: dict | None = None, session: bool = True,
+             timeout: float = 30.0) -> dict:
+        """Send one command and wait for its result."""
+        self._next_id += 1
+        msg: dict[str, Any] = {"id": self._next_id, "method": method, "params": params or {}}
+        if session and self.session:
+            msg["sessionId"] = self.session
+        os.write(self._to_child, json.dumps(msg).encode() + b"\0")
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while msg["id"] not in self._replies:
+                left = deadline - time.monotonic()
+                if left <= 0 or self.proc.poll() is not None:
+                    raise CDPError(f"{method}: no reply within {timeout} s")
+                self._cond.wait(min(left, 0.5))
+            reply = self._replies.pop(msg["id"])
+        if "error" in reply:
+            raise CDPError(f"{method}: {reply['error']}")
+        return reply.get("result", {})
+
+    def open_page(self, width: int = 1280, height: int = 900) -> None:
+        """Create a page target, attach to it and enable the domains the tests watch."""
+        target = self.send("Target.createTarget", {"url": "about:blank"}, session=False)
+        att = self.send("Target.attachToTarget", {"targetId": target["targetId"],
+                                                  "flatten": True}, session=False)
+        self.session = att["sessionId"]
+        for domain in ("Page", "Runtime", "Log", "Network"):
+            self.send(f"{domain}.enable")
+        self.send("Emulation.setDeviceMetricsOverride", {
+            "width": width, "height": height, "deviceScaleFactor": 1, "mobile": False})
+
+    def navigate(self, url: str, timeout: float = 60.0) -> list[dict]:
+        """Load a URL, wait for its load event; returns every event seen meanwhile."""
+        self.drain()
+        self.send("Page.navigate", {"url": url})
+        seen, deadline = [], time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            try:
+                ev = self.events.get(timeout=0.5)
+            except queue.Empty:
+                continue
+            seen.append(ev)
+            if ev.get("method") == "Page.loadEventFired":
+                time.sleep(0.3)          # let late console messages arrive
+                return seen + self.drain()
+        raise CDPError(f"{url}: no load event within {timeout} s")
+
+    def drain(self) -> list[dict]:
+        """Events queued so far."""
+        out = []
+        while True:
+            try:
+                out.append(self.events.get_nowait())
+            except queue.Empty:
+                return out
+
+    def evaluate(self, expression: str) -> Any:
+        """Evaluate JavaScript in the page and return its JSON value."""
+        res = self.send("Runtime.evaluate", {"expression": expression, "returnByValue": True})
+        if "exceptionDetails" in res:
+            raise CDPError(f"evaluate {expression[:60]!r}: {res['exceptionDetails']}")
+        return res["result"].get("value")
+
+    def screenshot(self, path: Path, clip: dict | None = None) -> None:
+        """Write a PNG of the page (or of a clip rectangle in CSS px)."""
+        params: dict[str, Any] = {"format": "png", "captureBeyondViewport": True}
+        if clip:
+            params["clip"] = {**clip, "scale": 1}
+        data = self.send("Page.captureScreenshot", params)["data"]
+        path.write_bytes(base64.b64decode(data))
+
+    def close(self) -> None:
+        """Close the browser and remove its profile."""
+        try:
+            self.send("Browser.close", session=False, timeout=5)
+        except (CDPError, OSError):
+            pass
+        try:
+            self.proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+        for fd in (self._to_child, self._from_child):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        shutil.rmtree(self.profile, ignore_errors=True)
+
+
+def problems_in(events: list[dict], page_url: str) -> tuple[list[str], list[str]]:
+    """Console errors/warnings and network requests other than the page itself."""
+    console, network = [], []
+    for ev in events:
+        method, p = ev.get("method"), ev.get("params", {})
+        if method == "Runtime.consoleAPICalled" and p.get("type") in ("error", "warning",
+                                                                       "assert"):
+            console.append(json.dumps(p.get("args")))
+        elif method == "Runtime.exceptionThrown":
+            console.append(json.dumps(p.get("exceptionDetails")))
+        elif method == "Log.entryAdded" and p["entry"].get("level") in ("error", "warning"):
+            console.append(p["entry"].get("text", ""))
+        elif method == "Network.requestWillBeSent":
+            url = p["request"]["url"]
+            if url != page_url:
+                network.append(url)
+    return console, network
+
+
+@pytest.fixture(scope="module")
+def browser():
+    """A headless Chromium; missing Chromium fails under CI=true instead of skipping."""
+    if CHROMIUM is None:
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail("chromium not found (CI=true): install Debian's chromium package")
+        pytest.skip("chromium not installed (install Debian's chromium package)")
+    b = Chromium(CHROMIUM)
+    try:
+        b.open_page()
+        yield b
+    finally:
+        b.close()
