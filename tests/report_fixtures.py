@@ -149,7 +149,8 @@ def write_run(root: Path, spec: FixtureSpec | None = None) -> Path:
         "wall_time_s": 30.0,
     }
     (run / "metadata.json").write_text(json.dumps(meta, indent=2), encoding="utf-8")
-    config = (f"# synthetic fixture configuration\nname = {json.dumps('fixture ' + MARKUP)}\n"
-              f'methods = {json.dumps(methods)}\n' + spec.criteria_toml)
+    config = ("# synthetic fixture configuration (test data)\n[campaign]\n"
+              f"name = {json.dumps('fixture ' + MARKUP)}\n"
+              f"methods = {json.dumps(methods)}\n" + spec.criteria_toml)
     (run / "config.toml").write_text(config, encoding="utf-8")
     return run
