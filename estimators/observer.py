@@ -1,0 +1,365 @@
+"""Proportional-integral observers that estimate the tire force Fx (``ALGORITHM.md`` 2).
+
+Both observers run in discrete time on the ZOH model of the EDWM (or on an identified model in
+physical coordinates, ``C = I``):
+
+.. math::
+
+    x[t+1] = A_d x[t] + B_d U[t] + D_d F_x[t], \\qquad y[t] = x[t] = [i, \\omega]^T
+
+Observer, per sample, with output error ``e[t] = y[t] - \\hat x[t]``:
+
+.. math::
+
+    \\hat F_x[t] &= q[t] + K_p e[t] \\\\
+    \\hat x[t+1] &= A_d \\hat x[t] + B_d U[t] + D_d \\hat F_x[t] + K_g e[t] \\\\
+    q[t+1] &= q[t] + K_i e[t]
+
+The classic PI observer has ``K_p = 0`` (``Fx^ = q``, integral action only). The improved PIO
+adds the proportional term on the derivative of the output error, ``dFx^/dt = Ki e + Kp de/dt``:
+integrated, it is the direct term ``K_p e`` (``ALGORITHM.md`` 2: no differentiation of noisy y).
+
+Error dynamics (``e_x = x - \\hat x``, ``e_q = F_x - q``, constant Fx):
+
+.. math::
+
+    \\begin{bmatrix} e_x \\\\ e_q \\end{bmatrix}[t+1] =
+    \\underbrace{\\begin{bmatrix} A_d - L_x & D_d \\\\ -K_i & 1 \\end{bmatrix}}_{A_e}
+    \\begin{bmatrix} e_x \\\\ e_q \\end{bmatrix}[t], \\qquad L_x = K_g + D_d K_p,
+    \\qquad F_x - \\hat F_x = e_q - K_p e_x
+
+Design rule (closed-form pole placement on the augmented pair ``([[Ad, Dd], [0, 1]], [I, 0])``):
+with the projector ``Pi = Dd Dd^T / |Dd|^2`` onto the force direction and discrete poles
+``p1, p2`` (the force pair, real or complex conjugate) and ``p3`` (real),
+
+.. math::
+
+    A_d - L_x = (p_1 + p_2 - 1) \\Pi + p_3 (I - \\Pi), \\qquad
+    K_i = (1 - p_1)(1 - p_2)\\, D_d^T / |D_d|^2
+
+gives ``eig(A_e) = {p1, p2, p3}`` exactly. Both observers use the same ``L_x, K_i`` (the same
+error poles). The improved PIO then chooses ``K_p`` to minimise the summed squared force error
+after a unit step of Fx, ``sum_k (e_q - K_p e_x)^2`` over ``z_k = A_e^(k-1) [D_d; 1]``: with
+``W`` solving the Lyapunov equation ``W = A_e W A_e^T + z_1 z_1^T``,
+``K_p = pinv(W_xx) W_xq`` (then ``K_g = L_x - D_d K_p``). Since ``K_p = 0`` (classic) is one
+candidate, the improved PIO's step-error energy is never larger; ``kp_scale`` in [0, 1] shrinks
+``K_p`` to trade speed for noise (``K_p e`` passes measurement noise straight to Fx^).
+
+The poles are given in the s-plane [rad/s] and mapped with ``z = exp(s Ts)``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+from .edwm import EDWMParams, continuous_matrices, discretize
+from .errors import ObserverDesignError
+
+__all__ = ["PIObserver", "ObserverGains", "design_gains", "DEFAULT_POLES"]
+
+#: default continuous-time error poles [rad/s]: force pair, then the remaining state direction
+DEFAULT_POLES = (-60.0, -60.0, -200.0)
+
+
+class ObserverGains:
+    """Gains of a discrete PI observer and its error-system matrix.
+
+    Attributes
+    ----------
+    Kg : numpy.ndarray
+        State correction gain, shape (2, 2).
+    Ki : numpy.ndarray
+        Integral gain, shape (2,) [N per unit of output error, per sample].
+    Kp : numpy.ndarray
+        Proportional (direct) force gain, shape (2,); zero for the classic observer.
+    Ae : numpy.ndarray
+        Error-system matrix, shape (3, 3).
+    """
+
+    def __init__(self, Kg: np.ndarray, Ki: np.ndarray, Kp: np.ndarray, Ae: np.ndarray) -> None:
+        self.Kg, self.Ki, self.Kp, self.Ae = Kg, Ki, Kp, Ae
+
+    def error_eigenvalues(self) -> np.ndarray:
+        """Eigenvalues of the error system (all inside the unit circle for a valid design)."""
+        return np.linalg.eigvals(self.Ae)
+
+
+def _discrete_poles(poles: Sequence[complex], Ts: float) -> tuple[complex, complex, float]:
+    if len(poles) != 3:
+        raise ObserverDesignError(f"poles must have 3 entries [rad/s], got {len(poles)}")
+    s = [complex(p) for p in poles]
+    if any(not (math.isfinite(p.real) and math.isfinite(p.imag)) for p in s):
+        raise ObserverDesignError(f"poles must be finite, got {list(poles)}")
+    if any(p.real >= 0 for p in s):
+        raise ObserverDesignError(f"poles must have negative real parts [rad/s], got {list(poles)}")
+    s1, s2, s3 = s
+    if abs(s3.imag) > 0:
+        raise ObserverDesignError(
+            f"the third pole (remaining state direction) must be real, got {s3}"
+        )
+    if abs(s1.imag) > 0 or abs(s2.imag) > 0:
+        if abs(s1 - s2.conjugate()) > 1e-9 * abs(s1):
+            raise ObserverDesignError(
+                f"complex force poles must be a conjugate pair, got {s1} and {s2}"
+            )
+    z1, z2, z3 = (np.exp(p * Ts) for p in (s1, s2, s3))
+    return complex(z1), complex(z2), float(np.real(z3))
+
+
+def design_gains(
+    Ad: np.ndarray,
+    Dd: np.ndarray,
+    Ts: float,
+    poles: Sequence[complex] = DEFAULT_POLES,
+    improved: bool = True,
+    kp_scale: float = 1.0,
+) -> ObserverGains:
+    """Observer gains by the closed-form pole placement of the module docstring.
+
+    Parameters
+    ----------
+    Ad : numpy.ndarray
+        Discrete state matrix in output coordinates (C = I), shape (2, 2).
+    Dd : numpy.ndarray
+        Discrete Fx input column, shape (2,) or (2, 1).
+    Ts : float
+        Sample time [s].
+    poles : sequence of 3 complex
+        Continuous error poles [rad/s]: the force pair (real or conjugate), then a real pole.
+    improved : bool
+        True: improved PIO (optimal ``Kp``); False: classic PI observer (``Kp = 0``).
+    kp_scale : float
+        Factor in [0, 1] on the optimal ``Kp``.
+
+    Raises
+    ------
+    ObserverDesignError
+        If ``Dd`` is zero (Fx unobservable), the poles are invalid, or the resulting error
+        system is not stable.
+    """
+    Ad = np.asarray(Ad, dtype=float)
+    dd = np.asarray(Dd, dtype=float).reshape(-1)
+    nx = Ad.shape[0]
+    if Ad.shape != (nx, nx) or dd.shape != (nx,):
+        raise ObserverDesignError(f"Ad must be (n, n) and Dd (n,), got {Ad.shape} and {dd.shape}")
+    if not (np.all(np.isfinite(Ad)) and np.all(np.isfinite(dd))):
+        raise ObserverDesignError("Ad or Dd contains NaN/Inf")
+    dn2 = float(dd @ dd)
+    if not dn2 > 0.0:
+        raise ObserverDesignError("Dd is zero: Fx does not act on the states and is unobservable")
+    if not (0.0 <= kp_scale <= 1.0):
+        raise ObserverDesignError(f"kp_scale must be in [0, 1], got {kp_scale!r}")
+    p1, p2, p3 = _discrete_poles(poles, Ts)
+    phi1 = float(np.real(p1 + p2)) - 1.0
+    kappa = float(np.real((1.0 - p1) * (1.0 - p2)))
+    Pi = np.outer(dd, dd) / dn2
+    Phi = phi1 * Pi + p3 * (np.eye(nx) - Pi)
+    Lx = Ad - Phi
+    Ki = kappa * dd / dn2
+    Ae = np.zeros((nx + 1, nx + 1))
+    Ae[:nx, :nx] = Phi
+    Ae[:nx, nx] = dd
+    Ae[nx, :nx] = -Ki
+    Ae[nx, nx] = 1.0
+    rho = float(np.max(np.abs(np.linalg.eigvals(Ae))))
+    if not rho < 1.0:
+        raise ObserverDesignError(f"error dynamics not stable: spectral radius {rho:.6g} >= 1")
+    Kp = np.zeros(nx)
+    if improved and kp_scale > 0.0:
+        z1 = np.concatenate([dd, [1.0]])
+        W = _dlyap(Ae, np.outer(z1, z1))
+        Kp = kp_scale * (np.linalg.pinv(W[:nx, :nx], rcond=1e-12) @ W[:nx, nx])
+    Kg = Lx - np.outer(dd, Kp)
+    return ObserverGains(Kg, Ki, Kp, Ae)
+
+
+def _dlyap(A: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """Solve ``W = A W A^T + Q`` for small A by the Kronecker form (exact, stable A)."""
+    k = A.shape[0]
+    lhs = np.eye(k * k) - np.kron(A, A)
+    W = np.linalg.solve(lhs, Q.reshape(-1)).reshape(k, k)
+    return 0.5 * (W + W.T)
+
+
+class PIObserver:
+    """Discrete PI observer of Fx for one electric drive wheel (classic or improved PIO).
+
+    Parameters
+    ----------
+    Ad, Bd, Dd : numpy.ndarray
+        Discrete model in output coordinates: ``Ad`` (2, 2), ``Bd`` (2,) for U, ``Dd`` (2,) for
+        Fx. See :meth:`from_params`, :meth:`from_continuous` for the other constructors.
+    Ts : float
+        Sample time [s].
+    improved : bool
+        Improved PIO (True, default) or classic PI observer (False).
+    poles : sequence of 3 complex
+        Continuous error poles [rad/s] (module docstring), default :data:`DEFAULT_POLES`.
+    kp_scale : float
+        Shrink factor in [0, 1] on the optimal proportional gain (improved PIO only).
+    C : numpy.ndarray, optional
+        Output matrix if the model is not in output coordinates (square, invertible): the
+        model is transformed with ``T = C`` first.
+    fx0 : float
+        Initial force estimate [N].
+    nonfinite : {"raise", "skip"}
+        Policy for NaN/Inf samples: raise ``ValueError``, or skip the correction (the
+        observer predicts with the model and keeps its last force estimate; a NaN in ``U``
+        holds the whole state).
+
+    Attributes
+    ----------
+    x_hat : numpy.ndarray
+        Current state estimate ``[i, w]`` [A, rad/s].
+    fx_hat : float
+        Last force estimate [N].
+    innovation : numpy.ndarray
+        Last output error ``e = y - x_hat`` [A, rad/s].
+    gains : ObserverGains
+    """
+
+    def __init__(
+        self,
+        Ad: np.ndarray,
+        Bd: np.ndarray,
+        Dd: np.ndarray,
+        Ts: float,
+        *,
+        improved: bool = True,
+        poles: Sequence[complex] = DEFAULT_POLES,
+        kp_scale: float = 1.0,
+        C: np.ndarray | None = None,
+        fx0: float = 0.0,
+        nonfinite: str = "raise",
+    ) -> None:
+        if nonfinite not in ("raise", "skip"):
+            raise ValueError(f"nonfinite must be 'raise' or 'skip', got {nonfinite!r}")
+        self.Ts = float(Ts)
+        if not (math.isfinite(self.Ts) and self.Ts > 0):
+            raise ValueError(f"Ts must be finite and > 0 [s], got {Ts!r}")
+        self.improved = bool(improved)
+        self.poles = tuple(poles)
+        self.kp_scale = float(kp_scale)
+        self.nonfinite = nonfinite
+        self.set_model(Ad, Bd, Dd, C=C)
+        self.x_hat = np.zeros(self.Ad.shape[0])
+        self.q = float(fx0)
+        self.fx_hat = float(fx0)
+        self.innovation = np.zeros(self.Ad.shape[0])
+        self._started = False
+        self.n_samples_ = 0
+        self.n_skipped_ = 0
+
+    # ------------------------------------------------------------ builders
+    @classmethod
+    def from_params(cls, params: EDWMParams, Ts: float, **kwargs: object) -> "PIObserver":
+        """Observer on the exact ZOH discretisation of the EDWM with physical ``params``."""
+        d = discretize(params, Ts)
+        return cls(d.Ad, d.Bd, d.Dd, Ts, **kwargs)
+
+    @classmethod
+    def from_continuous(
+        cls, A: np.ndarray, B: np.ndarray, D: np.ndarray, Ts: float, **kwargs: object
+    ) -> "PIObserver":
+        """Observer from continuous ``A`` (2, 2), ``B`` (2,) for U, ``D`` (2,) for Fx (ZOH)."""
+        from .edwm import ContinuousEDWM
+
+        A = np.asarray(A, dtype=float)
+        cont = ContinuousEDWM(A, np.asarray(B, float).reshape(-1, 1),
+                              np.asarray(D, float).reshape(-1, 1), np.eye(A.shape[0]))
+        d = discretize(cont, Ts)
+        return cls(d.Ad, d.Bd, d.Dd, Ts, **kwargs)
+
+    @classmethod
+    def from_continuous_params(cls, params: EDWMParams, Ts: float, **kw: object) -> "PIObserver":
+        """Same as :meth:`from_params` (continuous matrices of ``params``, then exact ZOH)."""
+        c = continuous_matrices(params)
+        return cls.from_continuous(c.A, c.B, c.D, Ts, **kw)
+
+    # -------------------------------------------------------------- model
+    def set_model(
+        self, Ad: np.ndarray, Bd: np.ndarray, Dd: np.ndarray, C: np.ndarray | None = None
+    ) -> None:
+        """Replace the model (and redesign the gains), keeping the current estimates.
+
+        Raises
+        ------
+        ObserverDesignError
+            If the gains cannot be designed for the new model (the old model is kept).
+        """
+        Ad = np.array(Ad, dtype=float)
+        nx = Ad.shape[0]
+        Bd = np.array(Bd, dtype=float).reshape(nx)
+        Dd = np.array(Dd, dtype=float).reshape(nx)
+        if C is not None:
+            C = np.asarray(C, dtype=float)
+            if C.shape != (nx, nx):
+                raise ObserverDesignError(f"C must be square ({nx}, {nx}), got {C.shape}")
+            cond = np.linalg.cond(C)
+            if not (np.isfinite(cond) and cond < 1e10):
+                raise ObserverDesignError(f"C is singular (cond={cond:.3g})")
+            Ci = np.linalg.inv(C)
+            Ad, Bd, Dd = C @ Ad @ Ci, C @ Bd, C @ Dd
+        if not np.all(np.isfinite(Bd)):
+            raise ObserverDesignError("Bd contains NaN/Inf")
+        gains = design_gains(Ad, Dd, self.Ts, self.poles, self.improved, self.kp_scale)
+        self.Ad, self.Bd, self.Dd, self.gains = Ad, Bd, Dd, gains
+
+    def eigenvalues(self) -> np.ndarray:
+        """Discrete eigenvalues of the model ``Ad`` in use."""
+        return np.linalg.eigvals(self.Ad).astype(complex)
+
+    def error_eigenvalues(self) -> np.ndarray:
+        """Eigenvalues of the observer error system."""
+        return self.gains.error_eigenvalues()
+
+    # ------------------------------------------------------------- update
+    def reset(self, x0: np.ndarray | None = None, fx0: float = 0.0) -> None:
+        """Restart; the first sample initialises ``x_hat`` to the measurement unless ``x0``."""
+        self.q = float(fx0)
+        self.fx_hat = float(fx0)
+        self.innovation = np.zeros(self.Ad.shape[0])
+        if x0 is None:
+            self._started = False
+            self.x_hat = np.zeros(self.Ad.shape[0])
+        else:
+            self.x_hat = np.asarray(x0, dtype=float).reshape(self.Ad.shape[0]).copy()
+            self._started = True
+
+    def update(self, u_t: float, y_t: np.ndarray) -> float:
+        """Process one sample: voltage ``u_t`` [V], measurement ``y_t = [i, w]`` [A, rad/s].
+
+        Returns
+        -------
+        float
+            Force estimate ``Fx^[t]`` [N] (from measurements up to ``t``).
+        """
+        u = float(np.asarray(u_t, dtype=float).reshape(-1)[0]) if np.ndim(u_t) else float(u_t)
+        y = np.asarray(y_t, dtype=float).reshape(-1)
+        if y.shape[0] != self.Ad.shape[0]:
+            raise ValueError(f"y_t must have shape ({self.Ad.shape[0]},), got {np.shape(y_t)}")
+        self.n_samples_ += 1
+        g = self.gains
+        if not (math.isfinite(u) and np.isfinite(y).all()):
+            if self.nonfinite == "raise":
+                raise ValueError(
+                    f"non-finite sample {self.n_samples_ - 1}: u_t={u}, y_t={y.tolist()} "
+                    "(policy nonfinite='raise')"
+                )
+            self.n_skipped_ += 1
+            if math.isfinite(u) and self._started:
+                self.x_hat = self.Ad @ self.x_hat + self.Bd * u + self.Dd * self.fx_hat
+            return self.fx_hat
+        if not self._started:
+            self.x_hat = y.copy()
+            self._started = True
+        e = y - self.x_hat
+        fx = self.q + float(g.Kp @ e)
+        self.x_hat = self.Ad @ self.x_hat + self.Bd * u + self.Dd * fx + g.Kg @ e
+        self.q += float(g.Ki @ e)
+        self.innovation = e
+        self.fx_hat = fx
+        return fx

@@ -1,0 +1,508 @@
+"""Per-wheel Fx estimators as the testbench runs them (one object per wheel and method).
+
+Every estimator has the loop interface of ``docs/architecture.md``::
+
+    est.update(U, i, w) -> Fx_hat [N]      # measured voltage [V], current [A], speed [rad/s]
+    est.eigenvalues() -> complex ndarray or None   # discrete eigenvalues of the model in use
+
+Method ids and what they build (:func:`make_estimator`):
+
+``pio_model``
+    Mode 1, model-based: nominal physical parameters, exact ZOH model, improved PIO.
+``pi_classic``
+    Baseline: the same nominal model with the classic PI observer (``Kp = 0``).
+``kalman``
+    Baseline: Kalman filter with Fx as random-walk state on the nominal model (or on the
+    identified model with ``model="identified"``).
+``csir``, ``cffsir``, ``aff``
+    Modes 2 and 3: the discrete EDWM identified from dynamometer data with measured Fx
+    (inputs ``[U, Fx]``, outputs ``[i, w]``) by the recursive identifier of that variant,
+    converted to physical coordinates (``T = C^``, so ``C = I``), running the improved PIO.
+    With ``online=True`` (mode 3, default) the identifier keeps running on the validation data
+    with ``[U, Fx^]`` as its input and the observer takes every accepted new model.
+
+See ``docs/method.md`` for the equations.
+
+Example
+-------
+>>> from estimators.edwm import EDWMParams
+>>> est = make_estimator("pio_model", Ts=1e-3, params=EDWMParams())
+>>> round(est.update(0.0, 0.0, 0.0), 6)
+0.0
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass
+from typing import Protocol, Sequence
+
+import numpy as np
+
+from .edwm import EDWMParams, discretize
+from .errors import ModelExtractionError, NotReadyError, ObserverDesignError
+from .kalman import FxKalmanFilter
+from .observer import DEFAULT_POLES, PIObserver
+from .recursive import RecursiveN4SID
+from .statespace import StateSpaceModel
+
+__all__ = [
+    "METHODS",
+    "SUBSPACE_METHODS",
+    "FxEstimator",
+    "ModelBasedEstimator",
+    "SubspaceFxEstimator",
+    "OnlineIdentifier",
+    "IdentificationResult",
+    "make_identifier",
+    "identify",
+    "make_estimator",
+    "physical_edwm",
+]
+
+METHODS = ("cffsir", "csir", "aff", "pio_model", "pi_classic", "kalman")
+SUBSPACE_METHODS = ("cffsir", "csir", "aff")
+
+#: default hyperparameters of the subspace methods (per method)
+SUBSPACE_DEFAULTS = {
+    "csir": {"block_rows": 10, "window": 500, "beta": 1.0, "update_every": 10},
+    "cffsir": {"block_rows": 10, "window": 500, "beta": 0.995, "update_every": 10},
+    "aff": {"block_rows": 10, "window": 500, "beta": 0.998, "update_every": 10},
+}
+
+
+class FxEstimator(Protocol):
+    """What the testbench loop calls, per wheel and method."""
+
+    def update(self, U: float, i: float, w: float) -> float:  # pragma: no cover - protocol
+        ...
+
+    def eigenvalues(self) -> np.ndarray | None:  # pragma: no cover - protocol
+        ...
+
+
+# --------------------------------------------------------------------------- model-based
+class ModelBasedEstimator:
+    """An observer (PI, improved PIO or Kalman) on a fixed model.
+
+    Parameters
+    ----------
+    core : PIObserver or FxKalmanFilter
+        The filter; its ``update(u, y)`` returns Fx^.
+    method : str
+        Method id (for messages and reports).
+    """
+
+    def __init__(self, core: PIObserver | FxKalmanFilter, method: str) -> None:
+        self.core = core
+        self.method = method
+
+    def update(self, U: float, i: float, w: float) -> float:
+        """One sample: voltage ``U`` [V], current ``i`` [A], wheel speed ``w`` [rad/s] -> Fx^ [N]."""
+        return self.core.update(U, (i, w))
+
+    def eigenvalues(self) -> np.ndarray:
+        """Discrete eigenvalues of the model in use."""
+        return self.core.eigenvalues()
+
+
+# ------------------------------------------------------------------------- identification
+class OnlineIdentifier:
+    """Recursive identifier of the discrete EDWM from ``[U, Fx]`` -> ``[i, w]`` samples.
+
+    Signals are divided by fixed ``scales = (U [V], Fx [N], i [A], w [rad/s])`` before they enter
+    the identifier (better conditioning with noise; the exact noise-free result does not depend
+    on them) and the model is converted back.
+
+    Parameters
+    ----------
+    variant : str
+        ``"csir"``, ``"cffsir"``, ``"aff"`` (or ``"rn4sid"``, ``"ff"``).
+    Ts : float
+        Sample time [s].
+    block_rows, window, beta, update_every
+        See :class:`estimators.recursive.RecursiveN4SID` (order ``n = 2`` is fixed).
+    scales : sequence of 4 float, optional
+        Signal scales; None means 1 (no scaling).
+    **options
+        Further :class:`RecursiveN4SID` options (``feedthrough`` defaults to False here: the EDWM
+        has no direct feedthrough).
+    """
+
+    def __init__(
+        self,
+        variant: str,
+        Ts: float,
+        *,
+        block_rows: int = 10,
+        window: int | None = 500,
+        beta: float = 1.0,
+        update_every: int = 10,
+        scales: Sequence[float] | None = None,
+        **options: object,
+    ) -> None:
+        opts = {"feedthrough": False, **options}
+        if variant in ("rn4sid", "ff"):
+            window = None
+        self.Ts = float(Ts)
+        self.rec = RecursiveN4SID(
+            2, 2, 2, block_rows, variant, beta=beta, window=window,
+            update_every=update_every, dt=self.Ts, **opts,
+        )
+        sc = np.ones(4) if scales is None else np.asarray(scales, dtype=float).reshape(-1)
+        if sc.shape != (4,) or not np.all(np.isfinite(sc)) or np.any(sc <= 0):
+            raise ValueError(f"scales must be 4 finite values > 0 (U, Fx, i, w), got {scales!r}")
+        self.scales = sc
+        self._inv_su = 1.0 / sc[:2]
+        self._inv_sy = 1.0 / sc[2:]
+        self._phys: StateSpaceModel | None = None
+        self._phys_error: str | None = None
+
+    def update(self, U: float, Fx: float, i: float, w: float) -> bool:
+        """Feed one sample; returns True when a new model was extracted."""
+        u = np.array((U, Fx), dtype=float) * self._inv_su
+        y = np.array((i, w), dtype=float) * self._inv_sy
+        new = self.rec.update(u, y)
+        if new:
+            self._phys = None
+        return new
+
+    def has_model(self) -> bool:
+        """Whether a model has been identified."""
+        return self.rec.has_model()
+
+    def model_physical(self) -> StateSpaceModel:
+        """Current model in physical units and coordinates: ``x = [i, w]``, ``C = I``,
+        ``B = [B_U, B_Fx]`` (2, 2), ``D = 0``.
+
+        Raises
+        ------
+        NotReadyError
+            No model yet.
+        ModelExtractionError
+            The identified ``C`` cannot be inverted.
+        """
+        if self._phys is None:
+            model = self.rec.model()
+            su, sy = self.scales[:2], self.scales[2:]
+            unscaled = StateSpaceModel(
+                model.A, model.B / su[None, :], model.C * sy[:, None],
+                model.D * sy[:, None] / su[None, :], self.Ts, model.singular_values,
+            )
+            self._phys = unscaled.to_physical()
+        return self._phys
+
+    def eigenvalues(self) -> np.ndarray | None:
+        """Discrete eigenvalues of the current model, or None before the first model."""
+        if not self.rec.has_model():
+            return None
+        return self.rec.eigenvalues()
+
+
+@dataclass
+class IdentificationResult:
+    """Outcome of :func:`identify`: the final physical model and the identifier holding it.
+
+    Attributes
+    ----------
+    method : str
+    model : StateSpaceModel
+        Physical-coordinate model (``C = I``, ``B = [B_U, B_Fx]``).
+    identifier : OnlineIdentifier
+        The identifier after the data (its window holds the last identification columns); the
+        online estimators continue from a copy of it.
+    eigenvalue_track : numpy.ndarray
+        Discrete eigenvalues after each sample, shape (N, 2) (NaN before the first model).
+    """
+
+    method: str
+    model: StateSpaceModel
+    identifier: OnlineIdentifier
+    eigenvalue_track: np.ndarray
+
+
+def make_identifier(
+    method: str, Ts: float, *, scales: Sequence[float] | None = None, **hyper: object
+) -> OnlineIdentifier:
+    """An :class:`OnlineIdentifier` configured for a subspace method id.
+
+    Parameters
+    ----------
+    method : str
+        ``"csir"``, ``"cffsir"`` or ``"aff"``.
+    Ts : float
+        Sample time [s].
+    scales : sequence of 4 float, optional
+        Signal scales (U, Fx, i, w).
+    **hyper
+        ``block_rows``, ``window``, ``beta``, ``update_every`` (defaults per method in
+        :data:`SUBSPACE_DEFAULTS`) and any :class:`RecursiveN4SID` option.
+    """
+    if method not in SUBSPACE_METHODS:
+        raise ValueError(
+            f"unknown identification method {method!r}; valid: {list(SUBSPACE_METHODS)}"
+        )
+    cfg = {**SUBSPACE_DEFAULTS[method], **hyper}
+    return OnlineIdentifier(method, Ts, scales=scales, **cfg)
+
+
+def identify(
+    method: str,
+    U: np.ndarray,
+    Fx: np.ndarray,
+    i: np.ndarray,
+    w: np.ndarray,
+    Ts: float,
+    *,
+    scales: Sequence[float] | None = None,
+    **hyper: object,
+) -> IdentificationResult:
+    """Identify the discrete EDWM offline from dynamometer data with measured Fx (mode 2).
+
+    The recursive identifier of ``method`` runs over the whole record (so the result is what
+    that variant knows at the end of the record; the eigenvalue track is returned too).
+
+    Parameters
+    ----------
+    U, Fx, i, w : numpy.ndarray
+        Voltage [V], measured force [N], current [A], wheel speed [rad/s], each shape (N,).
+    Ts : float
+        Sample time [s].
+    scales : sequence of 4 float, optional
+        Signal scales; default: the RMS of each signal over the record.
+    **hyper
+        As :func:`make_identifier`.
+
+    Raises
+    ------
+    ValueError
+        Arrays of different lengths or with NaN/Inf.
+    NotReadyError
+        If no model could be identified (too little or not exciting data); the message says why.
+    """
+    arrays = []
+    for name, a in (("U", U), ("Fx", Fx), ("i", i), ("w", w)):
+        arr = np.asarray(a, dtype=float).reshape(-1)
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"identification data {name!r} contains NaN/Inf")
+        arrays.append(arr)
+    N = arrays[0].shape[0]
+    if any(a.shape[0] != N for a in arrays):
+        raise ValueError(
+            "identification arrays must have equal length, got "
+            + ", ".join(f"{n}={a.shape[0]}" for n, a in zip(("U", "Fx", "i", "w"), arrays))
+        )
+    if scales is None:
+        rms = np.array([math.sqrt(float(np.mean(a * a))) for a in arrays])
+        scales = np.where(rms > 0, rms, 1.0)
+    ident = make_identifier(method, Ts, scales=scales, **hyper)
+    track = np.full((N, 2), np.nan + 0j)
+    Ua, Fa, ia, wa = arrays
+    for t in range(N):
+        ident.update(Ua[t], Fa[t], ia[t], wa[t])
+        ev = ident.eigenvalues()
+        if ev is not None:
+            track[t] = ev
+    model = ident.model_physical()
+    return IdentificationResult(method, model, ident, track)
+
+
+def physical_edwm(model: StateSpaceModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(Ad, Bd_U, Dd_Fx)`` of a physical-coordinate model (``C = I``, inputs ``[U, Fx]``)."""
+    if model.n != 2 or model.m != 2 or not np.allclose(model.C, np.eye(2)):
+        raise ModelExtractionError(
+            "expected a physical-coordinate EDWM model (n = 2, inputs [U, Fx], C = I)"
+        )
+    return model.A, model.B[:, 0], model.B[:, 1]
+
+
+# --------------------------------------------------------------------------- subspace
+class SubspaceFxEstimator:
+    """Identified EDWM + improved PIO, optionally adapting online (modes 2 and 3).
+
+    Parameters
+    ----------
+    identification : IdentificationResult
+        The offline identification (its identifier is copied, not shared).
+    Ts : float
+        Sample time [s].
+    online : bool
+        Mode 3 (True): feed ``[U, Fx^] -> [i, w]`` to the identifier and take new models.
+        Mode 2 (False): keep the offline model.
+    poles, kp_scale
+        Observer design (see :mod:`estimators.observer`).
+    max_spectral_radius : float
+        Online models with an eigenvalue of modulus >= this are rejected (the EDWM is stable).
+
+    Attributes
+    ----------
+    models_accepted_, models_rejected_ : int
+        Online model updates taken / refused (a refused model leaves the observer unchanged).
+    last_rejection_ : str or None
+        Why the last online model was refused.
+    """
+
+    def __init__(
+        self,
+        identification: IdentificationResult,
+        Ts: float,
+        *,
+        online: bool = True,
+        poles: Sequence[complex] = DEFAULT_POLES,
+        kp_scale: float = 1.0,
+        max_spectral_radius: float = 1.0,
+        nonfinite: str = "raise",
+    ) -> None:
+        self.method = identification.method
+        self.Ts = float(Ts)
+        if identification.identifier.Ts != self.Ts:
+            raise ValueError(
+                f"Ts={Ts} differs from the identification sample time "
+                f"{identification.identifier.Ts}"
+            )
+        self.online = bool(online)
+        self.identifier = copy.deepcopy(identification.identifier) if online else None
+        Ad, Bu, Dd = physical_edwm(identification.model)
+        self.observer = PIObserver(
+            Ad, Bu, Dd, Ts, improved=True, poles=poles, kp_scale=kp_scale, nonfinite=nonfinite
+        )
+        self.max_spectral_radius = float(max_spectral_radius)
+        self.nonfinite = nonfinite
+        self.models_accepted_ = 0
+        self.models_rejected_ = 0
+        self.last_rejection_: str | None = None
+        self._prev: tuple[float, float, float] | None = None
+
+    def update(self, U: float, i: float, w: float) -> float:
+        """One sample: ``U`` [V], ``i`` [A], ``w`` [rad/s] -> Fx^ [N]."""
+        fx = self.observer.update(U, (i, w))
+        if self.identifier is not None:
+            # Fx^[t] is computed from y[t], which depends on Fx up to t-1: it estimates the
+            # force that acted over the previous sample, so it is paired with U[t-1], y[t-1].
+            prev = self._prev
+            finite = math.isfinite(U) and math.isfinite(i) and math.isfinite(w)
+            self._prev = (U, i, w) if finite else None
+            if prev is not None and math.isfinite(fx) and finite:
+                if self.identifier.update(prev[0], fx, prev[1], prev[2]):
+                    self._take_model()
+        return fx
+
+    def _take_model(self) -> None:
+        try:
+            model = self.identifier.model_physical()
+        except (ModelExtractionError, NotReadyError, np.linalg.LinAlgError) as exc:
+            self._reject(str(exc))
+            return
+        rho = float(np.max(np.abs(model.eigenvalues())))
+        if not (np.all(np.isfinite(model.A)) and np.all(np.isfinite(model.B))):
+            self._reject("model contains NaN/Inf")
+            return
+        if not rho < self.max_spectral_radius:
+            self._reject(f"unstable model (spectral radius {rho:.6g})")
+            return
+        try:
+            self.observer.set_model(model.A, model.B[:, 0], model.B[:, 1])
+        except ObserverDesignError as exc:
+            self._reject(str(exc))
+            return
+        self.models_accepted_ += 1
+
+    def _reject(self, why: str) -> None:
+        self.models_rejected_ += 1
+        self.last_rejection_ = why
+
+    def eigenvalues(self) -> np.ndarray:
+        """Discrete eigenvalues of the model the observer uses now."""
+        return self.observer.eigenvalues()
+
+
+# ----------------------------------------------------------------------------- factory
+_OBSERVER_KEYS = {"poles", "kp_scale", "nonfinite"}
+_KALMAN_KEYS = {"meas_std", "process_std", "fx_rate_std", "fx0", "fx0_std", "nonfinite", "model"}
+_SUBSPACE_KEYS = {"online", "poles", "kp_scale", "max_spectral_radius", "nonfinite"}
+
+
+def make_estimator(
+    method: str,
+    Ts: float,
+    *,
+    params: EDWMParams | None = None,
+    identification: IdentificationResult | None = None,
+    **hyper: object,
+) -> FxEstimator:
+    """Build the per-wheel estimator of a method id.
+
+    Parameters
+    ----------
+    method : str
+        One of :data:`METHODS`: ``cffsir``, ``csir``, ``aff``, ``pio_model``, ``pi_classic``,
+        ``kalman``.
+    Ts : float
+        Sample time [s].
+    params : EDWMParams, optional
+        Nominal physical parameters (required by ``pio_model``, ``pi_classic`` and by ``kalman``
+        unless ``model="identified"``).
+    identification : IdentificationResult, optional
+        From :func:`identify` with the same method (required by ``cffsir``, ``csir``, ``aff``;
+        by ``kalman`` with ``model="identified"``).
+    **hyper
+        Explicit hyperparameters:
+
+        * ``pio_model``, ``pi_classic``: ``poles`` (3 continuous poles [rad/s]), ``kp_scale``
+          (``pio_model`` only), ``nonfinite``.
+        * ``kalman``: ``meas_std``, ``process_std``, ``fx_rate_std``, ``fx0``, ``fx0_std``,
+          ``nonfinite``, ``model`` ("nominal" or "identified").
+        * ``cffsir``, ``csir``, ``aff``: ``online`` (mode 3, default True), ``poles``,
+          ``kp_scale``, ``max_spectral_radius``, ``nonfinite``. The identifier's own
+          hyperparameters (``block_rows``, ``window``, ``beta``, ...) are those given to
+          :func:`identify`.
+
+    Raises
+    ------
+    ValueError
+        Unknown method or hyperparameter (the message lists the valid ones), a missing
+        ``params``/``identification``, or an identification made with another method.
+    """
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; valid methods: {list(METHODS)}")
+    allowed = {
+        "pio_model": _OBSERVER_KEYS,
+        "pi_classic": _OBSERVER_KEYS - {"kp_scale"},
+        "kalman": _KALMAN_KEYS,
+    }.get(method, _SUBSPACE_KEYS)
+    unknown = sorted(set(hyper) - allowed)
+    if unknown:
+        raise ValueError(
+            f"unknown hyperparameter(s) {unknown} for method {method!r}; valid: {sorted(allowed)}"
+        )
+    if method in ("pio_model", "pi_classic"):
+        if not isinstance(params, EDWMParams):
+            raise ValueError(f"method {method!r} needs params=EDWMParams(...) (nominal model)")
+        obs = PIObserver.from_params(params, Ts, improved=(method == "pio_model"), **hyper)
+        return ModelBasedEstimator(obs, method)
+    if method == "kalman":
+        kw = dict(hyper)
+        which = kw.pop("model", "nominal")
+        if which == "nominal":
+            if not isinstance(params, EDWMParams):
+                raise ValueError("method 'kalman' needs params=EDWMParams(...) (or model='identified')")
+            d = discretize(params, Ts)
+            Ad, Bu, Dd = d.Ad, d.Bd, d.Dd
+        elif which == "identified":
+            if identification is None:
+                raise ValueError("kalman with model='identified' needs identification=...")
+            Ad, Bu, Dd = physical_edwm(identification.model)
+        else:
+            raise ValueError(f"kalman model must be 'nominal' or 'identified', got {which!r}")
+        return ModelBasedEstimator(FxKalmanFilter(Ad, Bu, Dd, Ts, **kw), method)
+    if identification is None:
+        raise ValueError(
+            f"method {method!r} needs identification=identify({method!r}, U, Fx, i, w, Ts, ...) "
+            "from dynamometer data with measured Fx"
+        )
+    if identification.method != method:
+        raise ValueError(
+            f"identification was made with method {identification.method!r}, not {method!r}"
+        )
+    return SubspaceFxEstimator(identification, Ts, **hyper)

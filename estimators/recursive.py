@@ -1,0 +1,623 @@
+"""Recursive subspace identification, one sample at a time (``ALGORITHM.md`` 4-6).
+
+Variants
+--------
+``"rn4sid"``
+    Plain recursive N4SID (section 4): every column ever seen stays, weight 1.
+``"ff"``
+    Forgetting factor ``beta`` (section 4a): column weights ``beta^age``.
+``"csir"``
+    C-SIR (section 5): exact sliding window of the last ``window`` columns, weight 1.
+``"cffsir"``
+    CFF-SIR (section 6, the paper's method): window plus forgetting ``beta^age`` plus
+    block-row weighting ``T = diag(beta^(i-1) I, ..., I)`` inside each column.
+``"aff"``
+    Adaptive forgetting on top of CFF-SIR (the paper's outlook): ``beta_t`` in
+    ``[beta_min, beta]`` from the normalised residual of each new column outside the
+    identified subspace (see :class:`RecursiveN4SID`).
+
+The recursion
+-------------
+The three quantities of the paper, ``P = (U W U^T)^-1``, ``G = Y W U^T`` and
+``Xi = Y W Y^T - G P G^T``, are kept together with ``H = G P`` in one symmetric *swept* matrix
+
+.. math::
+
+    S = \\begin{bmatrix} -P & H^T \\\\ H & \\Xi \\end{bmatrix}
+
+Adding a column ``(u, y)`` with forgetting ``beta`` (4a) is one rank-one update and a
+diagonal scaling: with ``v = [P u; e]``, ``e = y - H u = y - G P u`` and
+``alpha = 1 / (beta + u^T P u)``,
+
+.. math::
+
+    S \\leftarrow D_\\beta (S + \\alpha v v^T) D_\\beta, \\quad
+    D_\\beta = \\mathrm{diag}(\\beta^{-1/2} I_{mi}, \\beta^{1/2} I_{li})
+
+which reproduces ``P <- (P - alpha Pu Pu^T)/beta``, ``Xi <- beta (Xi + alpha e e^T)`` of
+``ALGORITHM.md`` 4a exactly (and ``H <- H + alpha e (Pu)^T``). Removing the oldest column of
+the window, already scaled by the square root of its weight (``beta^(p/2)`` for constant
+``beta``, section 6), is the rank-one downdate
+
+.. math::
+
+    S \\leftarrow S - v_1 v_1^T / d, \\quad v_1 = [P u_1; \\varepsilon], \\quad
+    \\varepsilon = y_1 - G P u_1, \\quad d = 1 - u_1^T P u_1
+
+which is the paper's correction ``dXi = y1 y1^T - G (P - P2) G^T - y1 u1^T P2 G^T
+- (G - y1 u1^T) P2 u1 y1^T`` simplified (it equals ``eps eps^T / d``; the identity is tested).
+
+Numerical care
+--------------
+* ``S`` stays *exactly* symmetric in floating point: only symmetric rank-one terms
+  ``c v v^T`` and symmetric diagonal scalings are applied.
+* Drift control: every ``refresh_every`` columns ``S`` is recomputed from the data it
+  represents (the stored window, or the weighted moment matrix ``M = sum w phi phi^T`` kept for
+  the variants without window) with a Cholesky factorisation. Rounding errors of the
+  recursion therefore cannot accumulate beyond ``refresh_every`` steps (tested over 1e6
+  samples).
+* Excitation: a downdate with ``d <= downdate_tol`` (the remaining window would be singular)
+  or a condition estimate ``trace(P) trace(U W U^T) > 1/rcond_tol`` means the input is no longer
+  exciting. The recursion then stops, the last model is kept (``excitation_ok_`` False,
+  ``excitation_losses_`` counts the events) and it restarts from the data once
+  ``U W U^T`` is well conditioned again (checked every ``check_every`` columns).
+
+Non-finite samples
+------------------
+Policy ``nonfinite="raise"`` (default): a NaN/Inf in ``u_t`` or ``y_t`` raises ``ValueError``.
+``nonfinite="skip"``: the sample is dropped, and because every Hankel column spans ``i``
+consecutive samples, no column containing it is formed (the sample buffer restarts). NaN never
+enters ``S``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.linalg import LinAlgError
+
+from .errors import InsufficientExcitationError, ModelExtractionError, NotReadyError
+from .statespace import StateSpaceModel
+from .subspace_core import (
+    RCOND_TOL,
+    Compression,
+    block_row_weights,
+    compression_from_moments,
+    extract_model,
+)
+from .validation import check_beta, check_orders, check_positive_int
+
+__all__ = ["RecursiveN4SID", "VARIANTS"]
+
+VARIANTS = ("rn4sid", "ff", "csir", "cffsir", "aff")
+_WINDOWED = ("csir", "cffsir", "aff")
+
+_OPTION_DEFAULTS = {
+    "feedthrough": True,
+    "row_weighting": None,  # None: True for cffsir/aff, False otherwise
+    "refresh_every": 2000,
+    "check_every": None,  # None: block_rows
+    "rcond_tol": RCOND_TOL,
+    "downdate_tol": 1e-9,
+    "min_columns": None,  # None: m*block_rows + n
+    "nonfinite": "raise",
+    "dt": None,
+    # adaptive forgetting ("aff")
+    "beta_min": None,  # None: max(0.5, 1 - 10 (1 - beta)), and <= beta
+    "aff_threshold": 10.0,
+    "aff_tau_fast": None,  # None: block_rows [columns]
+    "aff_tau_slow": None,  # None: 4 * window [columns]
+}
+
+
+class RecursiveN4SID:
+    """Recursive subspace identifier fed one sample at a time.
+
+    Parameters
+    ----------
+    n : int
+        Model order.
+    m : int
+        Number of inputs (EDWM: 2, ``[U, Fx]``).
+    l : int
+        Number of outputs (EDWM: 2, ``[i, w]``).
+    block_rows : int
+        Block rows ``i`` of the Hankel columns (each column spans ``i`` samples).
+    variant : str
+        One of ``"rn4sid"``, ``"ff"``, ``"csir"``, ``"cffsir"``, ``"aff"``.
+    beta : float
+        Forgetting factor in (0, 1]. Must be 1 for ``"rn4sid"`` and ``"csir"``. For ``"aff"`` it
+        is the upper bound (and nominal value) of the adapted factor.
+    window : int, optional
+        Window ``p`` [columns] of ``"csir"``, ``"cffsir"``, ``"aff"`` (required there, refused
+        otherwise); at least ``m*block_rows + n``.
+    update_every : int
+        Extract a new model every this many columns (model extraction costs one ``eigh`` of the
+        ``l i x l i`` matrix ``Xi`` and a small least-squares problem).
+    **options
+        ``feedthrough`` (bool, estimate D; default True), ``row_weighting`` (bool; default True
+        for cffsir/aff), ``refresh_every`` (columns between exact recomputations, default 2000),
+        ``check_every`` (columns between excitation checks while not running, default
+        ``block_rows``), ``rcond_tol`` (1e-12), ``downdate_tol`` (1e-9), ``min_columns``
+        (columns before the first start, default ``m*block_rows + n``), ``nonfinite``
+        ("raise" or "skip"), ``dt`` (sample time [s] stored on models), and for ``"aff"``:
+        ``beta_min``, ``aff_threshold`` (kappa, default 10), ``aff_tau_fast`` (default
+        ``block_rows``), ``aff_tau_slow`` (default ``4 window``) [columns].
+
+    Notes
+    -----
+    Adaptive forgetting (``"aff"``): for each new column the a-priori residual
+    ``e = y - G P u`` lies in the identified subspace ``span(T_l Gamma)`` when the system is
+    unchanged and noise-free, so ``r_t = |S_perp^T e|^2`` measures novelty (``S_perp`` from the
+    last extraction). With ``s_t`` a slow exponential mean of ``r`` (time constant
+    ``aff_tau_slow``, updated only while ``r_t <= kappa s_t``) and ``z_t`` a fast exponential mean
+    (``aff_tau_fast``) of ``r_t / s_t``,
+
+    .. math::
+
+        \\beta_t = \\beta_{max} - (\\beta_{max} - \\beta_{min})\\,
+        \\mathrm{clip}\\left(\\frac{z_t - 1}{\\kappa - 1}, 0, 1\\right)
+
+    i.e. the nominal ``beta`` while the residual is at its usual level, down to ``beta_min``
+    when it is ``kappa`` times larger. Column weights become products of the past ``beta_t``;
+    the window removal uses the exact product, so the batch twin still holds.
+
+    Attributes
+    ----------
+    n_samples_ : int
+        Samples accepted so far.
+    n_columns_ : int
+        Hankel columns formed so far.
+    n_skipped_ : int
+        Samples dropped by ``nonfinite="skip"``.
+    excitation_ok_ : bool
+        Whether the recursion is currently running on well-conditioned data.
+    excitation_losses_ : int
+        How many times excitation was lost.
+    beta_ : float
+        Forgetting factor applied to the last column.
+    last_error_ : str or None
+        Why the last model extraction failed, if it did.
+    """
+
+    def __init__(
+        self,
+        n: int,
+        m: int,
+        l: int,  # noqa: E741
+        block_rows: int,
+        variant: str,
+        beta: float = 1.0,
+        window: int | None = None,
+        update_every: int = 1,
+        **options: object,
+    ) -> None:
+        unknown = sorted(set(options) - set(_OPTION_DEFAULTS))
+        if unknown:
+            raise ValueError(
+                f"unknown option(s) {unknown} for RecursiveN4SID; valid options: "
+                f"{sorted(_OPTION_DEFAULTS)}"
+            )
+        opts = {**_OPTION_DEFAULTS, **options}
+        if variant not in VARIANTS:
+            raise ValueError(f"variant must be one of {list(VARIANTS)}, got {variant!r}")
+        self.n = check_positive_int(n, "n")
+        self.m = check_positive_int(m, "m")
+        self.l = check_positive_int(l, "l")
+        check_orders(self.n, block_rows, self.l)
+        self.block_rows = int(block_rows)
+        self.variant = variant
+        self.beta = check_beta(beta)
+        if variant in ("rn4sid", "csir") and self.beta != 1.0:
+            raise ValueError(
+                f"beta must be 1 for variant {variant!r} (no forgetting), got {beta!r}; use "
+                "'ff' or 'cffsir' for forgetting"
+            )
+        i = self.block_rows
+        self.mi = self.m * i
+        self.li = self.l * i
+        need = self.mi + self.n
+        if variant in _WINDOWED:
+            if window is None:
+                raise ValueError(f"window is required for variant {variant!r}")
+            window = check_positive_int(window, "window")
+            if window < need:
+                raise ValueError(
+                    f"window={window} is too small for block_rows={i}: need at least "
+                    f"m*block_rows + n = {need} columns (so that U U^T is invertible and Xi has "
+                    "rank n); several times that is advisable with noise"
+                )
+        elif window is not None:
+            raise ValueError(
+                f"window is only used by variants {list(_WINDOWED)}, not {variant!r}"
+            )
+        self.window = window
+        self.update_every = check_positive_int(update_every, "update_every")
+        self.feedthrough = bool(opts["feedthrough"])
+        rw = opts["row_weighting"]
+        self.row_weighting = (variant in ("cffsir", "aff")) if rw is None else bool(rw)
+        self.row_beta = self.beta if (self.row_weighting and self.beta != 1.0) else None
+        self.refresh_every = check_positive_int(opts["refresh_every"], "refresh_every")
+        ce = opts["check_every"]
+        self.check_every = i if ce is None else check_positive_int(ce, "check_every")
+        self.rcond_tol = float(opts["rcond_tol"])
+        self.downdate_tol = float(opts["downdate_tol"])
+        mc = opts["min_columns"]
+        self.min_columns = need if mc is None else check_positive_int(mc, "min_columns")
+        if self.min_columns < need:
+            raise ValueError(f"min_columns must be >= m*block_rows + n = {need}, got {mc!r}")
+        if window is not None and self.min_columns > window:
+            raise ValueError(f"min_columns={self.min_columns} exceeds window={window}")
+        if opts["nonfinite"] not in ("raise", "skip"):
+            raise ValueError(f"nonfinite must be 'raise' or 'skip', got {opts['nonfinite']!r}")
+        self.nonfinite = opts["nonfinite"]
+        self.dt = None if opts["dt"] is None else float(opts["dt"])
+        # adaptive forgetting
+        if variant == "aff":
+            bmin = opts["beta_min"]
+            if bmin is None:
+                bmin = min(self.beta, max(0.5, 1.0 - 10.0 * (1.0 - self.beta)))
+            self.beta_min = check_beta(bmin, "beta_min")
+            if self.beta_min > self.beta:
+                raise ValueError(
+                    f"beta_min={self.beta_min} must not exceed beta={self.beta} (the upper bound)"
+                )
+            kappa = float(opts["aff_threshold"])
+            if not kappa > 1.0:
+                raise ValueError(f"aff_threshold must be > 1, got {opts['aff_threshold']!r}")
+            self.aff_threshold = kappa
+            tf = opts["aff_tau_fast"]
+            ts = opts["aff_tau_slow"]
+            self.aff_tau_fast = float(i if tf is None else tf)
+            self.aff_tau_slow = float(4 * window if ts is None else ts)
+            if not (self.aff_tau_fast >= 1.0 and self.aff_tau_slow >= 1.0):
+                raise ValueError("aff_tau_fast and aff_tau_slow must be >= 1 [columns]")
+        else:
+            for key in ("beta_min", "aff_threshold", "aff_tau_fast", "aff_tau_slow"):
+                if key in options:
+                    raise ValueError(f"option {key!r} is only used by variant 'aff'")
+        self._tm = block_row_weights(self.row_beta, i, self.m)
+        self._tl = block_row_weights(self.row_beta, i, self.l)
+        self._reset_state()
+
+    # ------------------------------------------------------------------ state
+    def _reset_state(self) -> None:
+        i, d = self.block_rows, self.mi + self.li
+        self._ub = np.zeros((2 * i, self.m))
+        self._yb = np.zeros((2 * i, self.l))
+        self._pos = 0
+        self._run = 0  # consecutive valid samples in the buffer
+        self._phi = np.empty(d)
+        self._S = np.zeros((d, d))
+        self._M = np.zeros((d, d)) if self.window is None else None
+        if self.window is not None:
+            self._ring = np.zeros((self.window, d))
+            self._ring_logw = np.zeros(self.window)
+            self._ring_pos = 0
+            self._ring_count = 0
+        self._logw = 0.0  # cumulative sum of log(beta_t)
+        self._running = False
+        self._tried_start = False
+        self._since_refresh = 0
+        self._since_check = 0
+        self._since_extract = 0
+        self._model: StateSpaceModel | None = None
+        self._Sperp: np.ndarray | None = None
+        self._scale_fixed = None
+        if self.beta != 1.0 and self.variant != "aff":
+            self._scale_fixed = self._scaling(self.beta)
+        self._aff_slow = None
+        self._aff_fast = 1.0
+        self.beta_ = self.beta
+        self.n_samples_ = 0
+        self.n_columns_ = 0
+        self.n_skipped_ = 0
+        self.excitation_ok_ = False
+        self.excitation_losses_ = 0
+        self.extraction_failures_ = 0
+        self.last_error_: str | None = None
+
+    def reset(self) -> None:
+        """Forget all data (hyperparameters are kept)."""
+        self._reset_state()
+
+    def _scaling(self, beta: float) -> np.ndarray:
+        dg = np.concatenate([np.full(self.mi, beta**-0.5), np.full(self.li, beta**0.5)])
+        return np.outer(dg, dg)
+
+    # ----------------------------------------------------------------- update
+    def update(self, u_t: np.ndarray, y_t: np.ndarray) -> bool:
+        """Feed one sample ``u_t`` (m,) and ``y_t`` (l,).
+
+        Returns
+        -------
+        bool
+            True if a new model was extracted at this sample.
+        """
+        u = np.asarray(u_t, dtype=float).reshape(-1)
+        y = np.asarray(y_t, dtype=float).reshape(-1)
+        if u.shape[0] != self.m or y.shape[0] != self.l:
+            raise ValueError(
+                f"u_t must have shape ({self.m},) and y_t shape ({self.l},), got "
+                f"{np.shape(u_t)} and {np.shape(y_t)}"
+            )
+        if not (np.isfinite(u).all() and np.isfinite(y).all()):
+            if self.nonfinite == "raise":
+                raise ValueError(
+                    f"non-finite sample at sample {self.n_samples_}: u_t={u.tolist()}, "
+                    f"y_t={y.tolist()} (policy nonfinite='raise'; use nonfinite='skip' to drop "
+                    "such samples)"
+                )
+            self.n_skipped_ += 1
+            self._run = 0
+            return False
+        i = self.block_rows
+        k = self._pos
+        self._ub[k] = u
+        self._ub[k + i] = u
+        self._yb[k] = y
+        self._yb[k + i] = y
+        self._pos = (k + 1) % i
+        self.n_samples_ += 1
+        self._run += 1
+        if self._run < i:
+            return False
+        s0 = self._pos
+        phi = self._phi
+        np.multiply(self._ub[s0 : s0 + i].reshape(-1), self._tm, out=phi[: self.mi])
+        np.multiply(self._yb[s0 : s0 + i].reshape(-1), self._tl, out=phi[self.mi :])
+        return self.update_column(phi[: self.mi], phi[self.mi :], _weighted=True)
+
+    def update_column(self, u_col: np.ndarray, y_col: np.ndarray, _weighted: bool = False) -> bool:
+        """Feed one Hankel column directly: ``u_col`` (m i,), ``y_col`` (l i,).
+
+        Used by :meth:`update`; public for tests and for data already arranged in columns.
+        The block-row weighting (if any) is applied here unless the column is pre-weighted.
+        """
+        if _weighted:
+            phi = self._phi
+        else:
+            uc = np.asarray(u_col, dtype=float).reshape(-1)
+            yc = np.asarray(y_col, dtype=float).reshape(-1)
+            if uc.shape[0] != self.mi or yc.shape[0] != self.li:
+                raise ValueError(
+                    f"u_col must have shape ({self.mi},) and y_col ({self.li},), got "
+                    f"{np.shape(u_col)} and {np.shape(y_col)}"
+                )
+            if not (np.isfinite(uc).all() and np.isfinite(yc).all()):
+                raise ValueError("u_col / y_col contain NaN or Inf")
+            phi = np.concatenate([uc * self._tm, yc * self._tl])
+        self.n_columns_ += 1
+        beta = self._next_beta(phi) if self.variant == "aff" else self.beta
+        self.beta_ = beta
+        self._add(phi, beta)
+        self._since_refresh += 1
+        if self._running and self._since_refresh >= self.refresh_every:
+            self._restart(refresh=True)
+        if not self._running:
+            self._since_check += 1
+            if self._count() >= self.min_columns and (
+                self._since_check >= self.check_every or not self._tried_start
+            ):
+                self._tried_start = True
+                self._since_check = 0
+                self._restart(refresh=False)
+                if self._running:
+                    return self._extract()
+            return False
+        self._since_extract += 1
+        if self._since_extract >= self.update_every:
+            return self._extract()
+        return False
+
+    def _count(self) -> int:
+        return self._ring_count if self.window is not None else self.n_columns_
+
+    def _add(self, phi: np.ndarray, beta: float) -> None:
+        mi = self.mi
+        S = self._S
+        logb = 0.0 if beta == 1.0 else math.log(beta)
+        self._logw += logb
+        if self._M is not None:
+            if beta != 1.0:
+                self._M *= beta
+            self._M += np.multiply.outer(phi, phi)
+        if self._running:
+            u = phi[:mi]
+            v = S[:, :mi] @ u
+            np.negative(v, out=v)
+            v[mi:] += phi[mi:]
+            denom = beta + float(u @ v[:mi])
+            S += np.multiply.outer(v / denom, v)
+            if beta != 1.0:
+                S *= self._scale_fixed if self._scale_fixed is not None else self._scaling(beta)
+        if self.window is not None:
+            slot = self._ring_pos
+            if self._ring_count == self.window:
+                old = self._ring[slot]
+                if self._running:
+                    wgt = math.exp(self._logw - self._ring_logw[slot])
+                    self._downdate(old * math.sqrt(wgt))
+            else:
+                self._ring_count += 1
+            self._ring[slot] = phi
+            self._ring_logw[slot] = self._logw
+            self._ring_pos = (slot + 1) % self.window
+
+    def _downdate(self, phi1: np.ndarray) -> None:
+        mi = self.mi
+        S = self._S
+        u1 = phi1[:mi]
+        v = S[:, :mi] @ u1
+        np.negative(v, out=v)
+        v[mi:] += phi1[mi:]
+        d = 1.0 - float(u1 @ v[:mi])
+        if not d > self.downdate_tol:
+            self._lose_excitation(
+                f"downdate denominator 1 - u1^T P u1 = {d:.3g} <= {self.downdate_tol:.3g}"
+            )
+            return
+        S -= np.multiply.outer(v / d, v)
+
+    def _lose_excitation(self, why: str) -> None:
+        self._running = False
+        self.excitation_ok_ = False
+        self.excitation_losses_ += 1
+        self.last_error_ = f"insufficient excitation: {why}"
+        self._since_check = 0
+
+    # --------------------------------------------------------- exact restart
+    def _window_moments(self) -> np.ndarray:
+        cnt = self._ring_count
+        if cnt < self.window:
+            rows = self._ring[:cnt]
+            lw = self._ring_logw[:cnt]
+        else:
+            rows = self._ring
+            lw = self._ring_logw
+        w = np.exp(self._logw - lw)
+        return (rows * w[:, None]).T @ rows
+
+    def _moments(self) -> np.ndarray:
+        return self._window_moments() if self.window is not None else self._M
+
+    def _restart(self, refresh: bool) -> None:
+        """(Re)compute S exactly from the represented data (drift control / (re)start)."""
+        self._since_refresh = 0
+        # renormalise the cumulative log weight so it cannot grow without bound
+        if self.window is not None:
+            self._ring_logw -= self._logw
+        self._logw = 0.0
+        try:
+            comp = compression_from_moments(self._moments(), self.mi, self.rcond_tol)
+        except (InsufficientExcitationError, LinAlgError) as exc:
+            if self._running:
+                self._lose_excitation(str(exc))
+            else:
+                self.last_error_ = str(exc)
+            return
+        self._set_swept(comp)
+        if not self._running:
+            self._running = True
+            self.excitation_ok_ = True
+            self._since_extract = 0
+
+    def _set_swept(self, comp: Compression) -> None:
+        mi = self.mi
+        S = self._S
+        S[:mi, :mi] = -comp.P
+        S[mi:, :mi] = comp.H
+        S[:mi, mi:] = comp.H.T
+        S[mi:, mi:] = comp.Xi
+
+    # ---------------------------------------------------------- model access
+    def _extract(self) -> bool:
+        self._since_extract = 0
+        mi = self.mi
+        S = self._S
+        # cheap excitation check: trace(P) trace(U W U^T) >= cond(U W U^T)
+        if self._M is not None:
+            cond_bound = -np.trace(S[:mi, :mi]) * np.trace(self._M[:mi, :mi])
+            if not cond_bound * self.rcond_tol < 1.0:
+                self._lose_excitation(f"cond(U U^T) bound {cond_bound:.3g}")
+                return False
+        try:
+            model, Sp = extract_model(
+                S[mi:, mi:], S[mi:, :mi], self.n, self.m, self.l, self.block_rows,
+                row_beta=self.row_beta, feedthrough=self.feedthrough, dt=self.dt,
+            )
+        except (ModelExtractionError, np.linalg.LinAlgError) as exc:
+            self.extraction_failures_ += 1
+            self.last_error_ = str(exc)
+            return False
+        self._model = model
+        self._Sperp = Sp
+        return True
+
+    def model(self) -> StateSpaceModel:
+        """The current identified model ``(A, B, C, D)``.
+
+        Raises
+        ------
+        NotReadyError
+            Before the first successful model extraction.
+        """
+        if self._model is None:
+            why = f" ({self.last_error_})" if self.last_error_ else ""
+            raise NotReadyError(
+                f"no model yet: {self.n_columns_} Hankel columns seen, need at least "
+                f"{self.min_columns} exciting columns{why}"
+            )
+        return self._model
+
+    def has_model(self) -> bool:
+        """Whether :meth:`model` would return a model."""
+        return self._model is not None
+
+    def eigenvalues(self) -> np.ndarray:
+        """Discrete eigenvalues of the current ``A`` (complex, shape (n,))."""
+        return self.model().eigenvalues()
+
+    def _require_running(self) -> None:
+        if not self._running:
+            raise NotReadyError(
+                "the recursion is not running (not enough exciting data yet, or excitation "
+                "was lost)"
+            )
+
+    @property
+    def P(self) -> np.ndarray:
+        """``(U W U^T)^-1`` of the represented data, shape (m i, m i) (a copy)."""
+        self._require_running()
+        return -self._S[: self.mi, : self.mi]
+
+    @property
+    def Xi(self) -> np.ndarray:
+        """Data compression matrix ``Xi``, shape (l i, l i) (a copy)."""
+        self._require_running()
+        return self._S[self.mi :, self.mi :].copy()
+
+    @property
+    def H(self) -> np.ndarray:
+        """``G P``, shape (l i, m i) (a copy)."""
+        self._require_running()
+        return self._S[self.mi :, : self.mi].copy()
+
+    @property
+    def G(self) -> np.ndarray:
+        """``Y W U^T`` of the represented data, shape (l i, m i) (a copy)."""
+        return self._moments()[self.mi :, : self.mi].copy()
+
+    def column_weights(self) -> np.ndarray:
+        """Current weights of the stored window columns, oldest first (windowed variants)."""
+        if self.window is None:
+            raise ValueError(f"variant {self.variant!r} keeps no window")
+        cnt = self._ring_count
+        if cnt < self.window:
+            lw = self._ring_logw[:cnt]
+        else:
+            lw = np.roll(self._ring_logw, -self._ring_pos)
+        return np.exp(self._logw - lw)
+
+    # ----------------------------------------------------- adaptive forgetting
+    def _next_beta(self, phi: np.ndarray) -> float:
+        if not self._running or self._Sperp is None:
+            return self.beta
+        mi = self.mi
+        S = self._S
+        e = phi[mi:] - S[mi:, :mi] @ phi[:mi]
+        proj = self._Sperp.T @ e
+        r = float(proj @ proj)
+        floor = 1e-300 + 1e-24 * float(e @ e)
+        if self._aff_slow is None:
+            self._aff_slow = max(r, floor)
+            return self.beta
+        slow = max(self._aff_slow, floor)
+        ratio = r / slow
+        kappa = self.aff_threshold
+        if ratio <= kappa:
+            self._aff_slow += (r - self._aff_slow) / self.aff_tau_slow
+        self._aff_fast += (ratio - self._aff_fast) / self.aff_tau_fast
+        frac = min(max((self._aff_fast - 1.0) / (kappa - 1.0), 0.0), 1.0)
+        return self.beta - (self.beta - self.beta_min) * frac

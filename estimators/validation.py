@@ -1,0 +1,66 @@
+"""Argument validation shared by the estimators (clear ``ValueError`` messages)."""
+
+from __future__ import annotations
+
+import numbers
+
+import numpy as np
+
+__all__ = ["check_io_arrays", "check_orders", "check_beta", "check_positive_int"]
+
+
+def check_positive_int(value: object, name: str, minimum: int = 1) -> int:
+    """Validate an integer ``>= minimum``."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def check_io_arrays(u: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Validate ``u`` (N, m) and ``y`` (N, l): 2-D (1-D = one channel), equal N, finite."""
+    arrays = []
+    for name, x in (("u", u), ("y", y)):
+        a = np.asarray(x, dtype=float)
+        if a.ndim == 1:
+            a = a[:, None]
+        if a.ndim != 2:
+            raise ValueError(f"{name} must have shape (N, channels), got shape {a.shape}")
+        bad = ~np.isfinite(a)
+        if bad.any():
+            row = int(np.argwhere(bad)[0][0])
+            raise ValueError(
+                f"{name} contains NaN/Inf ({int(bad.sum())} values, first at sample {row}); "
+                "remove or interpolate them before identification"
+            )
+        arrays.append(a)
+    if arrays[0].shape[0] != arrays[1].shape[0]:
+        raise ValueError(
+            f"u and y must have the same number of samples, got {arrays[0].shape[0]} and "
+            f"{arrays[1].shape[0]}"
+        )
+    return arrays[0], arrays[1]
+
+
+def check_orders(n: int, block_rows: int, l: int) -> None:  # noqa: E741
+    """Validate the order ``n`` and ``block_rows`` against the number of outputs ``l``."""
+    if not isinstance(block_rows, numbers.Integral) or block_rows < 2:
+        raise ValueError(f"block_rows must be an integer >= 2, got {block_rows!r}")
+    if not isinstance(n, numbers.Integral) or n < 1:
+        raise ValueError(f"n must be a positive integer, got {n!r}")
+    if n > l * (block_rows - 1):
+        raise ValueError(
+            f"n={n} is too large for l={l} outputs and block_rows={block_rows}: need "
+            f"n <= l*(block_rows-1) = {l * (block_rows - 1)} (n > l*block_rows is never "
+            "identifiable); increase block_rows"
+        )
+
+
+def check_beta(beta: float, name: str = "beta") -> float:
+    """Validate a forgetting factor in (0, 1]."""
+    try:
+        b = float(beta)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number in (0, 1], got {beta!r}") from None
+    if not (0.0 < b <= 1.0):
+        raise ValueError(f"{name} must be in (0, 1], got {beta!r}")
+    return b
