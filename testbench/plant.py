@@ -376,12 +376,11 @@ class _CVode:
     def _rhs(self, t: float, y: int, ydot: int, user_data: Any) -> int:
         try:
             p = self.p
-            p._set_time(t)
             if self.dummy:
+                p._set_time(t)
                 ctypes.c_double.from_address(self._vec_data(ydot)).value = 0.0
             else:
-                p._set_x(self._vec_data(y), p._nx)
-                p._get_dx(self._vec_data(ydot), p._nx)
+                p._derivatives(t, self._vec_data(y), self._vec_data(ydot), p._nx)
             return 0
         except FMIStatusError as exc:
             if exc.status == 2:  # Discard: ask CVODE for a smaller step
@@ -493,10 +492,7 @@ class _FixedStep:
             p._get_z(self.z_old, p._nz)
 
     def _f(self, t: float, xbuf: Any, out: Any) -> None:
-        p = self.p
-        p._set_time(t)
-        p._set_x(xbuf, p._nx)
-        p._get_dx(out, p._nx)
+        self.p._derivatives(t, xbuf, out, self.p._nx)
         self.n_rhs += 1
 
     def integrate_span(self, t0: float, t1: float, dt_sample: float) -> tuple[float, bool]:
@@ -984,8 +980,28 @@ class Plant:
             if st:
                 check(n_z, st)
 
-        self._set_time, self._set_x, self._get_x = set_time, set_x, get_x
-        self._get_dx, self._get_z = get_dx, get_z
+        last_t = [math.nan]
+
+        def derivatives(t: float, x: Any, dx: Any, n: int) -> None:
+            # one frame per right-hand side: time (only when it changed), states, derivatives
+            if t != last_t[0]:
+                st = f_time(inst, t)
+                if st:
+                    check(n_time, st)
+                last_t[0] = t
+            st = f_setx(inst, x, n)
+            if st:
+                check(n_setx, st)
+            st = f_dx(inst, dx, n)
+            if st:
+                check(n_dx, st)
+
+        def set_time_tracked(t: float) -> None:
+            set_time(t)
+            last_t[0] = t
+
+        self._set_time, self._set_x, self._get_x = set_time_tracked, set_x, get_x
+        self._get_dx, self._get_z, self._derivatives = get_dx, get_z, derivatives
 
     def _set_start(self, var: Any, value: Any) -> None:
         from fmpy.fmi1 import FMICallException

@@ -1,0 +1,96 @@
+/* FMI 3.0 Co-Simulation test FMU "PointMass": m s'' = F, stepped exactly for a force held
+ * over the step:  s += v h + F h^2 / (2 m),  v += F h / m.
+ * Only the functions a co-simulation host calls are implemented; every other FMI 3.0
+ * function exists (hosts look them up) and returns fmi3Error. */
+#include <stdlib.h>
+#include <string.h>
+#include <stdio.h>
+#include "fmi3PlatformTypes.h"
+
+#define EXPORT __attribute__((visibility("default")))
+#define TOKEN "{8c4e810f-3df3-4a00-8276-176fa3c9f004}"
+typedef enum { OK = 0, WARNING, DISCARD, ERROR, FATAL } Status;
+typedef void (*LogFn)(void *env, int status, const char *category, const char *message);
+enum { TIME = 0, F = 1, S = 2, V = 3, MASS = 4, NR = 5 };
+
+typedef struct { double r[NR]; void *env; LogFn log; } Inst;
+
+static void logmsg(Inst *m, const char *msg) { if (m->log) m->log(m->env, ERROR, "error", msg); }
+
+EXPORT const char *fmi3GetVersion(void) { return "3.0"; }
+EXPORT int fmi3SetDebugLogging(void *c, fmi3Boolean on, size_t n, const char *const cat[]) { return OK; }
+EXPORT void *fmi3InstantiateCoSimulation(const char *name, const char *token, const char *res,
+        fmi3Boolean visible, fmi3Boolean logging, fmi3Boolean eventMode, fmi3Boolean early,
+        const fmi3ValueReference req[], size_t nreq, void *env, LogFn log, void *intermediate) {
+    Inst *m;
+    if (!token || strcmp(token, TOKEN) != 0) { if (log) log(env, ERROR, "error", "wrong instantiation token"); return NULL; }
+    m = (Inst *)calloc(1, sizeof(Inst));
+    if (!m) return NULL;
+    m->env = env; m->log = log;
+    m->r[S] = 0.0; m->r[V] = 1.0; m->r[MASS] = 2.0;
+    return m;
+}
+EXPORT void *fmi3InstantiateModelExchange(void) { return NULL; }
+EXPORT void *fmi3InstantiateScheduledExecution(void) { return NULL; }
+EXPORT void fmi3FreeInstance(void *c) { free(c); }
+EXPORT int fmi3EnterInitializationMode(void *c, fmi3Boolean td, fmi3Float64 tol, fmi3Float64 t0, fmi3Boolean sd, fmi3Float64 t1) {
+    ((Inst *)c)->r[TIME] = t0; return OK;
+}
+EXPORT int fmi3ExitInitializationMode(void *c) { return OK; }
+EXPORT int fmi3EnterStepMode(void *c) { return OK; }
+EXPORT int fmi3Terminate(void *c) { return OK; }
+EXPORT int fmi3Reset(void *c) { Inst *m = (Inst *)c; m->r[S] = 0.0; m->r[V] = 1.0; m->r[MASS] = 2.0; m->r[F] = 0.0; return OK; }
+EXPORT int fmi3GetFloat64(void *c, const fmi3ValueReference vr[], size_t n, fmi3Float64 v[], size_t nv) {
+    Inst *m = (Inst *)c; size_t i;
+    if (nv != n) { logmsg(m, "fmi3GetFloat64: arrays not supported"); return ERROR; }
+    for (i = 0; i < n; i++) {
+        if (vr[i] >= NR) { char b[96]; snprintf(b, sizeof b, "fmi3GetFloat64: unknown value reference %u", (unsigned)vr[i]); logmsg(m, b); return ERROR; }
+        v[i] = m->r[vr[i]];
+    }
+    return OK;
+}
+EXPORT int fmi3SetFloat64(void *c, const fmi3ValueReference vr[], size_t n, const fmi3Float64 v[], size_t nv) {
+    Inst *m = (Inst *)c; size_t i;
+    if (nv != n) { logmsg(m, "fmi3SetFloat64: arrays not supported"); return ERROR; }
+    for (i = 0; i < n; i++) {
+        if (vr[i] == TIME || vr[i] >= NR) { char b[96]; snprintf(b, sizeof b, "fmi3SetFloat64: cannot set value reference %u", (unsigned)vr[i]); logmsg(m, b); return ERROR; }
+        if (vr[i] == MASS && !(v[i] > 0)) { logmsg(m, "fmi3SetFloat64: body.m must be positive"); return ERROR; }
+        m->r[vr[i]] = v[i];
+    }
+    return OK;
+}
+EXPORT int fmi3DoStep(void *c, fmi3Float64 t, fmi3Float64 h, fmi3Boolean ns, fmi3Boolean *event,
+                      fmi3Boolean *term, fmi3Boolean *early, fmi3Float64 *last) {
+    Inst *m = (Inst *)c;
+    double a = m->r[F] / m->r[MASS];
+    if (h <= 0) { logmsg(m, "fmi3DoStep: step size must be positive"); return ERROR; }
+    m->r[S] += m->r[V] * h + 0.5 * a * h * h;
+    m->r[V] += a * h;
+    m->r[TIME] = t + h;
+    *event = fmi3False; *term = fmi3False; *early = fmi3False; *last = t + h;
+    return OK;
+}
+
+#define UNSUPPORTED(name) EXPORT int name(void) { return ERROR; }
+UNSUPPORTED(fmi3ActivateModelPartition) UNSUPPORTED(fmi3CompletedIntegratorStep)
+UNSUPPORTED(fmi3DeserializeFMUState) UNSUPPORTED(fmi3EnterConfigurationMode)
+UNSUPPORTED(fmi3EnterContinuousTimeMode) UNSUPPORTED(fmi3EnterEventMode)
+UNSUPPORTED(fmi3EvaluateDiscreteStates) UNSUPPORTED(fmi3ExitConfigurationMode)
+UNSUPPORTED(fmi3FreeFMUState) UNSUPPORTED(fmi3GetAdjointDerivative) UNSUPPORTED(fmi3GetBinary)
+UNSUPPORTED(fmi3GetBoolean) UNSUPPORTED(fmi3GetClock) UNSUPPORTED(fmi3GetContinuousStateDerivatives)
+UNSUPPORTED(fmi3GetContinuousStates) UNSUPPORTED(fmi3GetDirectionalDerivative)
+UNSUPPORTED(fmi3GetEventIndicators) UNSUPPORTED(fmi3GetFMUState) UNSUPPORTED(fmi3GetFloat32)
+UNSUPPORTED(fmi3GetInt16) UNSUPPORTED(fmi3GetInt32) UNSUPPORTED(fmi3GetInt64) UNSUPPORTED(fmi3GetInt8)
+UNSUPPORTED(fmi3GetIntervalDecimal) UNSUPPORTED(fmi3GetIntervalFraction)
+UNSUPPORTED(fmi3GetNominalsOfContinuousStates) UNSUPPORTED(fmi3GetNumberOfContinuousStates)
+UNSUPPORTED(fmi3GetNumberOfEventIndicators) UNSUPPORTED(fmi3GetNumberOfVariableDependencies)
+UNSUPPORTED(fmi3GetOutputDerivatives) UNSUPPORTED(fmi3GetShiftDecimal) UNSUPPORTED(fmi3GetShiftFraction)
+UNSUPPORTED(fmi3GetString) UNSUPPORTED(fmi3GetUInt16) UNSUPPORTED(fmi3GetUInt32) UNSUPPORTED(fmi3GetUInt64)
+UNSUPPORTED(fmi3GetUInt8) UNSUPPORTED(fmi3GetVariableDependencies) UNSUPPORTED(fmi3SerializeFMUState)
+UNSUPPORTED(fmi3SerializedFMUStateSize) UNSUPPORTED(fmi3SetBinary) UNSUPPORTED(fmi3SetBoolean)
+UNSUPPORTED(fmi3SetClock) UNSUPPORTED(fmi3SetContinuousStates) UNSUPPORTED(fmi3SetFMUState)
+UNSUPPORTED(fmi3SetFloat32) UNSUPPORTED(fmi3SetInt16) UNSUPPORTED(fmi3SetInt32) UNSUPPORTED(fmi3SetInt64)
+UNSUPPORTED(fmi3SetInt8) UNSUPPORTED(fmi3SetIntervalDecimal) UNSUPPORTED(fmi3SetIntervalFraction)
+UNSUPPORTED(fmi3SetShiftDecimal) UNSUPPORTED(fmi3SetShiftFraction) UNSUPPORTED(fmi3SetString)
+UNSUPPORTED(fmi3SetTime) UNSUPPORTED(fmi3SetUInt16) UNSUPPORTED(fmi3SetUInt32) UNSUPPORTED(fmi3SetUInt64)
+UNSUPPORTED(fmi3SetUInt8) UNSUPPORTED(fmi3UpdateDiscreteStates)
