@@ -1,0 +1,45 @@
+"""``fxbench export [MODEL ...] [--backend casadi|openmodelica] [--out DIR]``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from .api import BACKENDS, MODELS, export_model
+from .errors import ExportError
+
+
+def configure_parser(parser: argparse.ArgumentParser) -> None:
+    """Add the arguments of ``fxbench export`` to ``parser``."""
+    parser.add_argument("models", nargs="*", metavar="MODEL",
+                        help=f"models to export (default: all of {', '.join(MODELS)})")
+    parser.add_argument("--backend", choices=BACKENDS, default="casadi",
+                        help="casadi: pymoca + casadi, FMI 3.0 Model Exchange (default); "
+                             "openmodelica: omc through OMPython, FMI 2.0 ME + CS")
+    parser.add_argument("--out", metavar="DIR", default=None,
+                        help="output folder (default: fmu/ of the repository)")
+    parser.add_argument("--modelica-dir", metavar="DIR", default=None,
+                        help="folder with the Modelica sources (default: modelica/)")
+    parser.add_argument("--fmi-version", choices=("3.0", "2.0"), default=None,
+                        help="FMI version (casadi backend: 3.0, or 2.0 through the FMI 2 wrapper)")
+
+
+def main(args: argparse.Namespace) -> int:
+    """Export the requested models; user errors give a message on stderr and exit code 1."""
+    models = args.models or list(MODELS)
+    unknown = [m for m in models if m not in MODELS]
+    if unknown:
+        print(f"fxbench export: error: unknown model(s) {', '.join(unknown)}; known models: "
+              f"{', '.join(MODELS)}", file=sys.stderr)
+        return 2
+    for name in models:
+        t0 = time.perf_counter()
+        try:
+            path = export_model(name, out_dir=args.out, backend=args.backend,
+                                fmi_version=args.fmi_version, modelica_dir=args.modelica_dir)
+        except ExportError as exc:
+            print(f"fxbench export: error: {name}: {exc}", file=sys.stderr)
+            return 1
+        print(f"{path}  ({time.perf_counter() - t0:.1f} s)")
+    return 0

@@ -1,0 +1,91 @@
+"""Minimal, independent FMI 3.0 Model Exchange stepper for the exporter's own tests.
+
+Deliberately separate from :mod:`testbench.plant` so that the exported FMUs are checked against
+theory without depending on the plant code under test elsewhere. Inputs are piecewise constant:
+the solver (fmpy's SUNDIALS CVode, BDF) is re-initialised whenever an input changes, so it never
+integrates across an input step.
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi3 import FMU3Model
+from fmpy.sundials import CVodeSolver
+
+
+class Me3Stepper:
+    """Instantiate an FMI 3 ME FMU, initialise it and integrate it sample by sample.
+
+    Parameters
+    ----------
+    path
+        The ``.fmu`` file.
+    start_values
+        Parameter / state start values by variable name, set before initialisation.
+    rtol
+        Relative tolerance of CVode (absolute tolerance: rtol times the state nominals).
+    """
+
+    def __init__(self, path: Path | str, start_values: dict[str, float] | None = None,
+                 rtol: float = 1e-8, max_step: float = 1e-3):
+        self.md = read_model_description(str(path))
+        self._dir = tempfile.mkdtemp(prefix="fxb_step_")
+        extract(str(path), self._dir)
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.fmu = FMU3Model(guid=self.md.instantiationToken, unzipDirectory=self._dir,
+                             modelIdentifier=self.md.modelExchange.modelIdentifier,
+                             instanceName="test")
+        self.fmu.instantiate()
+        self.fmu.enterInitializationMode(startTime=0.0)
+        for name, value in (start_values or {}).items():
+            self.fmu.setFloat64([self.vr[name]], [float(value)])
+        self.fmu.exitInitializationMode()
+        self.fmu.updateDiscreteStates()
+        self.fmu.enterContinuousTimeMode()
+        self.nx = self.md.numberOfContinuousStates
+        self.t = 0.0
+        self._rtol = rtol
+        self._max_step = max_step
+        self._solver = None
+
+    def _make_solver(self):
+        class _NoInput:
+            def apply(self, t):
+                return None
+
+        self._solver = CVodeSolver(
+            nx=self.nx, nz=0,
+            get_x=self.fmu.getContinuousStates, set_x=self.fmu.setContinuousStates,
+            get_dx=self.fmu.getContinuousStateDerivatives, get_z=self.fmu.getEventIndicators,
+            get_nominals=self.fmu.getNominalsOfContinuousStates, set_time=self.fmu.setTime,
+            input=_NoInput(), startTime=self.t, maxStep=self._max_step,
+            relativeTolerance=self._rtol, maxNumSteps=100000)
+
+    def set(self, values: dict[str, float]) -> None:
+        """Set inputs; the solver restarts at the current time."""
+        names = list(values)
+        self.fmu.setFloat64([self.vr[n] for n in names], [float(values[n]) for n in names])
+        if self._solver is not None:
+            self._solver.reset(self.t)
+
+    def advance(self, t_next: float) -> None:
+        """Integrate to ``t_next`` [s]."""
+        if self._solver is None:
+            self._make_solver()
+        _, _, t = self._solver.step(self.t, t_next)
+        self.fmu.setTime(t_next)
+        self.fmu.completedIntegratorStep()
+        self.t = t_next
+
+    def get(self, names: list[str]) -> np.ndarray:
+        return np.array(self.fmu.getFloat64([self.vr[n] for n in names], len(names)))
+
+    def close(self) -> None:
+        self.fmu.terminate()
+        self.fmu.freeInstance()
+        shutil.rmtree(self._dir, ignore_errors=True)
