@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import TextIO
 
 from .criteria import CriteriaError
 from .finish import RunOutcome, finish_run
@@ -19,8 +20,9 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
                      "(missing run directory, malformed criteria).")
 
 
-def print_outcome(outcome: RunOutcome, stream=sys.stdout) -> None:
-    """Print the verdict lines of a finished run, the report path last."""
+def print_outcome(outcome: RunOutcome, stream: TextIO | None = None) -> None:
+    """Print the verdict lines of a finished run, the report path last (default: stdout)."""
+    stream = stream if stream is not None else sys.stdout
     for check in outcome.checks:
         if not check.passed:
             print(f"criterion {check.status.upper()}: {check.test_name}: {check.message}",

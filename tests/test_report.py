@@ -1,0 +1,336 @@
+"""The HTML report built from synthetic run directories (tests/report_fixtures.py): structure
+checked with an HTML parser, every inline SVG parsed as XML, table cells against the planted
+metrics and the published values, escaping of user data, determinism, the CLI's exit codes."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import xml.etree.ElementTree as ET
+from html.parser import HTMLParser
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from report_fixtures import MARKUP, FixtureSpec, write_run
+from testbench.report import RunDirError, finish_run
+from testbench.report import cli as report_cli
+from testbench.report.figures import fmt_value
+from testbench.report.reference import PUBLISHED, published_table_for
+
+VOID = {"area", "base", "br", "col", "embed", "hr", "img", "input", "link", "meta", "source",
+        "track", "wbr"}
+SVG_VOID = {"path", "line", "rect", "circle", "polyline", "polygon", "stop", "use"}
+
+
+class Structure(HTMLParser):
+    """Collects nesting errors, ids, element counts, tables (cell texts) and attributes."""
+
+    def __init__(self) -> None:
+        super().__init__(convert_charrefs=True)
+        self.stack: list[str] = []
+        self.errors: list[str] = []
+        self.ids: list[str] = []
+        self.count: dict[str, int] = {}
+        self.attrs: list[tuple[str, str, str]] = []
+        self.tables: dict[str, list[list[str]]] = {}
+        self._table: list[str] = []
+        self._cells: list[list[str]] = []     # open td/th (nested tables nest cells)
+        self.text: list[str] = []
+
+    def handle_starttag(self, tag, attrs):
+        self.count[tag] = self.count.get(tag, 0) + 1
+        for k, v in attrs:
+            self.attrs.append((tag, k, v or ""))
+            if k == "id":
+                self.ids.append(v)
+        if tag == "table":
+            tid = dict(attrs).get("id") or f"table{self.count['table']}"
+            self._table.append(tid)
+            self.tables[tid] = []
+        elif tag == "tr" and self._table:
+            self.tables[self._table[-1]].append([])
+        elif tag in ("td", "th") and self._table:
+            self._cells.append([])
+        elif tag == "br" and self._cells:
+            self._cells[-1].append(" ")
+        if tag not in VOID:
+            self.stack.append(tag)
+
+    def handle_startendtag(self, tag, attrs):
+        self.count[tag] = self.count.get(tag, 0) + 1
+        for k, v in attrs:
+            self.attrs.append((tag, k, v or ""))
+        if tag not in VOID and tag not in SVG_VOID:
+            self.errors.append(f"self-closing non-void <{tag}/>")
+
+    def handle_endtag(self, tag):
+        if tag in VOID:
+            return
+        if not self.stack or self.stack[-1] != tag:
+            self.errors.append(f"</{tag}> closes <{self.stack[-1] if self.stack else None}>")
+            return
+        self.stack.pop()
+        if tag in ("td", "th") and self._cells and self._table:
+            text = " ".join("".join(self._cells.pop()).split())
+            rows = self.tables[self._table[-1]]
+            if rows:
+                rows[-1].append(text)
+            if self._cells:
+                self._cells[-1].append(" " + text + " ")
+        elif tag == "table":
+            self._table.pop()
+
+    def handle_data(self, data):
+        self.text.append(data)
+        if self._cells:
+            self._cells[-1].append(data)
+
+
+def parse(html_text: str) -> Structure:
+    s = Structure()
+    s.feed(html_text)
+    s.close()
+    return s
+
+
+@pytest.fixture(scope="module")
+def fixture_run(tmp_path_factory):
+    """A fixture run with one cell where C-SIR wins, one failed cell and criteria."""
+    spec = FixtureSpec(
+        cell_errors={("jturn", "noise"): {"cffsir": (3.0, 5.0)}},
+        failed=[("sine_steering", "interference")],
+        criteria_toml='[[criteria]]\nname = "CFF-SIR beats C-SIR <i>everywhere</i>"\n'
+                      'metric = "mae"\nmethod = "cffsir"\nbetter_than = "csir"\n')
+    run = write_run(tmp_path_factory.mktemp("report"), spec)
+    outcome = finish_run(run)
+    html_text = outcome.index_html.read_text(encoding="utf-8")
+    return run, outcome, html_text, parse(html_text)
+
+
+def metric(run: Path, man: str, case: str, method: str, name: str, wheel: str = "mean"):
+    m = pd.read_csv(run / "metrics.csv")
+    row = m[(m.manoeuvre == man) & (m.case == case) & (m.method == method) & (m.wheel == wheel)
+            & (m.metric == name)]
+    assert len(row) == 1
+    return float(row.value.iloc[0])
+
+
+def test_html_is_well_formed_and_self_contained(fixture_run):
+    _, _, html_text, s = fixture_run
+    assert html_text.startswith("<!DOCTYPE html>")
+    assert s.errors == [] and s.stack == []
+    assert len(s.ids) == len(set(s.ids)), "duplicate element ids"
+    # nothing that could fetch: no external scripts, stylesheets, images, frames or urls
+    for tag, key, value in s.attrs:
+        assert not (key in ("src", "href") and not value.startswith("#")), (tag, key, value)
+        assert not key.startswith("on"), f"inline event handler {key} on <{tag}>"
+    assert "http://" not in html_text.replace('xmlns="http://www.w3.org/2000/svg"', "")
+    assert "url(http" not in html_text and "@import" not in html_text
+    assert s.count.get("script") == 1 and s.count.get("style") == 1
+    assert "Content-Security-Policy" in html_text and "default-src 'none'" in html_text
+
+
+def test_every_svg_is_well_formed_xml_with_paths(fixture_run):
+    _, _, html_text, s = fixture_run
+    chunks = html_text.split("<svg ")[1:]
+    assert len(chunks) == s.count["svg"] > 0
+    for chunk in chunks:
+        svg = "<svg " + chunk.split("</svg>")[0] + "</svg>"
+        root = ET.fromstring(svg)
+        paths = root.findall(".//{http://www.w3.org/2000/svg}path")
+        assert paths, "a figure without any plotted line"
+        assert all(len(p.get("d")) > 10 for p in paths)
+
+
+def test_sections_in_reading_order(fixture_run):
+    _, _, html_text, _ = fixture_run
+    pos = [html_text.index(f'<section id="{sid}">')
+           for sid in ("summary", "traces", "identification", "facts")]
+    assert pos == sorted(pos)
+    assert html_text.index('id="at-a-glance"') < html_text.index('id="summary-jturn"')
+
+
+def test_summary_table_cells_match_metrics_and_published(fixture_run):
+    run, _, _, s = fixture_run
+    rows = s.tables["summary-jturn"]
+    assert rows[0][:3] == ["working condition", "method", "this run (mean over wheels)"]
+    assert "published reference values Wang et al. 2025, Algorithms 18(7):409, Table 1" \
+        in rows[0][3]
+    assert rows[1] == ["mean error [N]", "MSE [N²]", "RMSE [N]", "NRMSE [%]",
+                       "mean error [unit not stated]", "MSE [unit not stated]"]
+    clean = rows[2:6]
+    assert clean[0][:2] == ["without noise or interference", "CFF-SIR"]
+    assert clean[0][2:6] == [fmt_value(metric(run, "jturn", "clean", "cffsir", k))
+                             for k in ("mae", "mse", "rmse", "nrmse_pct")]
+    assert clean[0][6:] == ["0.9337", "0.4377"]
+    assert clean[1][0] == "C-SIR" and clean[1][5:] == ["1.857", "0.9604"]
+    assert clean[2][0] == "model-based PIO" and clean[2][5:] == ["", ""]
+    ratio = clean[3]
+    assert ratio[0] == "CFF-SIR / C-SIR"
+    ours = metric(run, "jturn", "clean", "cffsir", "mae") / \
+        metric(run, "jturn", "clean", "csir", "mae")
+    assert ratio[1] == fmt_value(ours)
+    assert ratio[5] == fmt_value(0.9337 / 1.8566) == "0.5029"
+
+
+def test_where_cffsir_loses_is_stated(fixture_run):
+    run, _, html_text, s = fixture_run
+    text = " ".join(" ".join(s.text).split())
+    assert "CFF-SIR does not beat C-SIR in 1 of 8 validation cells" in text
+    mae = fmt_value(metric(run, "jturn", "noise", "cffsir", "mae"))
+    assert f"jturn / with noise: mean error {mae} N" in text
+    # the losing ratio is marked
+    noise_rows = s.tables["summary-jturn"][6:10]
+    assert noise_rows[3][0] == "CFF-SIR / C-SIR"
+    assert float(noise_rows[3][1]) > 1
+    assert 'class="num ratio bad"' in html_text
+
+
+def test_failed_cell_and_criteria_shown(fixture_run):
+    _, outcome, html_text, s = fixture_run
+    assert outcome.failed_cells == ["sine_steering__interference"]
+    assert "1 of 12 cells FAILED" in html_text
+    rows = s.tables["summary-sine_steering"]
+    failed = [r for r in rows if r and r[0] == "with interference"]
+    assert failed and failed[0][1].startswith("cell sine_steering__interference failed: "
+                                              "FMU error in Vehicle4WIDEV")
+    crit = s.tables["criteria-table"]
+    verdicts = {(r[3], r[4]): r[0] for r in crit[1:]}
+    assert verdicts[("jturn", "noise")] == "FAIL"
+    assert verdicts[("jturn", "clean")] == "PASS"
+    assert verdicts[("sine_steering", "interference")] == "ERROR"
+    assert outcome.failed == 2
+
+
+def test_identification_and_facts(fixture_run):
+    _, _, html_text, s = fixture_run
+    eig = s.tables["eig-error-table"]
+    assert eig[0] == ["manoeuvre", "case", "method", "FL [-]", "mean [-]"]
+    assert ["dyno_ident", "clean", "CFF-SIR", fmt_value(0.0005 * np.sqrt(2)),
+            fmt_value(0.0005 * np.sqrt(2))] in eig
+    assert 'id="eig-dyno_ident__clean-FL"' in html_text
+    facts = {r[0]: r[1] for r in s.tables["facts-table"] if len(r) == 2}
+    assert facts["Git commit"] == "0123456789abcdef0123456789abcdef01234567"
+    assert facts["Wall time [s]"] == "30"
+    assert "ab" * 32 in facts["FMUs (names and hashes)"]
+    assert "grid search on identification data only" in facts["How hyperparameters were chosen"]
+    cells = s.tables["cells-table"]
+    assert len(cells) == 1 + 12
+
+
+def test_markup_in_user_data_is_escaped(tmp_path):
+    evil = 'evil<svg onload="alert(1)">'
+    spec = FixtureSpec(validation=("jturn",), identification=(), cases=("clean",),
+                       errors={"cffsir": (1.0, 1.0), evil: (0.0, 1.0)}, n=400,
+                       criteria_toml=f'[[criteria]]\nname = "{MARKUP.replace(chr(34), "")}"\n'
+                                     'metric = "mae"\nmethod = "cffsir"\nmax = 100.0\n')
+    outcome = finish_run(write_run(tmp_path, spec))
+    text = outcome.index_html.read_text(encoding="utf-8")
+    s = parse(text)
+    assert MARKUP not in text and evil not in text
+    assert "&lt;script&gt;alert(&quot;x&quot;)&lt;/script&gt;&lt;b&gt;bold&lt;/b&gt;&amp;amp;" \
+        in text  # model name in metadata and config
+    assert "evil&lt;svg onload=&quot;alert(1)&quot;&gt;" in text   # method id in SVG legend
+    assert s.count.get("script") == 1 and s.count.get("b", 0) == 0
+    assert not [a for a in s.attrs if a[1].startswith("on")]
+    assert s.errors == []
+    for chunk in text.split("<svg ")[1:]:
+        ET.fromstring("<svg " + chunk.split("</svg>")[0] + "</svg>")
+
+
+def test_rebuilding_gives_identical_files(fixture_run, tmp_path):
+    run, outcome, _, _ = fixture_run
+    copy = tmp_path / run.name
+    shutil.copytree(run, copy)
+    before = {n: (run / n).read_bytes() for n in ("index.html", "junit.xml", "criteria.json")}
+    again = finish_run(copy)
+    assert again.failed == outcome.failed
+    for name, data in before.items():
+        assert (copy / name).read_bytes() == data, name
+
+
+def test_file_size_and_decimation_note(fixture_run):
+    _, outcome, html_text, _ = fixture_run
+    # 11 cells x 3000 samples x up to 4 wheels x 4 series: decimation keeps it to a few MB
+    assert outcome.index_html.stat().st_size < 6_000_000
+    assert "decimated for plotting (minimum and maximum per pixel column" in html_text
+
+
+def test_published_table_mapping():
+    assert published_table_for("jturn").number == 1
+    assert published_table_for("sine_steer").number == 2
+    assert published_table_for("dyno_valid").number == 3
+    assert published_table_for("dyno_ident", kind="identification") is None
+    assert published_table_for("lane_change") is None
+    # the paper's printed figures (ALGORITHM.md, Tables 1-3), spot checks
+    assert PUBLISHED["dynamometer"].get("noise", "csir").mean_square_error == 3.9512
+    assert PUBLISHED["sine"].get("interference", "cffsir").mean_error == 1.3417
+
+
+# --- CLI ---------------------------------------------------------------------------------
+
+def run_cli(run_dir) -> int:
+    parser = argparse.ArgumentParser()
+    report_cli.configure_parser(parser)
+    return report_cli.main(parser.parse_args([str(run_dir)]))
+
+
+@pytest.mark.parametrize("bound, code", [(1e6, 0), (1e-6, 1)], ids=["pass", "fail"])
+def test_cli_exit_code_follows_criteria(tmp_path, capsys, bound, code):
+    spec = FixtureSpec(validation=("jturn",), identification=(), cases=("clean",), n=300,
+                       criteria_toml=f'[[criteria]]\nmetric = "rmse"\nmethod = "cffsir"\n'
+                                     f'manoeuvre = "jturn"\ncase = "clean"\nmax = {bound}\n')
+    run = write_run(tmp_path, spec)
+    assert run_cli(run) == code
+    out = capsys.readouterr().out.strip().splitlines()
+    assert out[-1] == str(run / "index.html")
+    root = ET.parse(run / "junit.xml").getroot()
+    assert root.get("failures") == str(code)
+    case = root.find("testsuite/testcase")
+    rmse = metric(run, "jturn", "clean", "cffsir", "rmse")
+    if code:
+        assert f"rmse of cffsir on jturn/clean (wheel mean) = {rmse:.6g} N: > max 1e-06 N" \
+            == case.find("failure").get("message")
+        assert any(line.startswith("criterion FAILED: ") for line in out)
+    else:
+        assert case.find("failure") is None
+    doc = json.loads((run / "criteria.json").read_text())
+    assert doc["failed"] == code and doc["checks"][0]["value"] == pytest.approx(rmse, rel=1e-12)
+
+
+def test_cli_failed_cell_exit_1(tmp_path, capsys):
+    spec = FixtureSpec(validation=("jturn",), identification=(), cases=("clean", "noise"),
+                       n=300, failed=[("jturn", "noise")])
+    assert run_cli(write_run(tmp_path, spec)) == 1
+    assert "cell FAILED: jturn__noise" in capsys.readouterr().out
+
+
+def test_cli_usage_errors_exit_2_without_traceback(tmp_path, capsys):
+    assert run_cli(tmp_path / "nope") == 2
+    err = capsys.readouterr().err
+    assert "fxbench report: error: run directory" in err and "does not exist" in err
+    assert "Traceback" not in err
+    run = write_run(tmp_path, FixtureSpec(validation=("jturn",), identification=(),
+                                          cases=("clean",), n=300,
+                                          criteria_toml='[[criteria]]\nmetric = "nrmse"\n'
+                                                        'method = "cffsir"\nmax = 1\n'))
+    assert run_cli(run) == 2
+    err = capsys.readouterr().err
+    assert "config.toml: criteria[0]: 'metric' must be one of" in err
+
+
+def test_malformed_run_files_named(tmp_path):
+    run = write_run(tmp_path, FixtureSpec(validation=("jturn",), identification=(),
+                                          cases=("clean",), n=300))
+    (run / "cells" / "jturn__clean" / "status.json").write_text('{"cell_id": "x"}')
+    pd.DataFrame({"a": [1]}).to_csv(run / "metrics.csv", index=False)
+    (run / "metrics.parquet").unlink()
+    with pytest.raises(RunDirError) as info:
+        finish_run(run)
+    msg = str(info.value)
+    assert "status.json: missing key(s) ['manoeuvre', 'case', 'kind', 'state']" in msg
+    assert "metrics.csv: missing column(s) ['manoeuvre'," in msg
