@@ -1,0 +1,190 @@
+"""Third-party FMUs (hand-written C, other variable names) loaded through a TOML mapping file
+and stepped in lockstep; every trajectory is checked against the closed-form solution."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from testbench.plant import ParameterError, Plant
+
+_spec = importlib.util.spec_from_file_location(
+    "build_fmus", Path(__file__).parent / "fmu_sources" / "build_fmus.py"
+)
+build_fmus = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(build_fmus)
+
+
+@pytest.fixture(scope="session")
+def fmus(tmp_path_factory) -> dict[str, Path]:
+    return build_fmus.build_all(tmp_path_factory.getbasetemp() / "third_party_fmus")
+
+
+def _mapping(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "mapping.toml"
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+def test_fmi2_cs_lag_through_mapping_matches_exact_discretisation(fmus, tmp_path):
+    # signal U [V] drives the FMU input at half scale: FMU value = U / 0.5; output in mV
+    mapping = _mapping(tmp_path, """
+        [inputs]
+        U = { variable = "ctrl.u_in", scale = 0.5 }
+        [outputs]
+        y_mV = { variable = "lag.y", scale = 1000.0 }
+    """)
+    tau, K, dt = 0.02, 3.0, 1e-3
+    rng = np.random.default_rng(7)
+    with Plant.from_fmu(fmus["lag_cs"], signals=mapping,
+                        parameters={"lag.tau": tau, "lag.K": K}) as plant:
+        assert plant.fmi_version == "2.0" and plant.interface == "CoSimulation"
+        plant.reset(0.0)
+        y = 0.5
+        e = math.exp(-dt / tau)
+        for _ in range(300):
+            U = float(rng.uniform(-5, 5))
+            plant.set_inputs({"U": U})
+            plant.advance(dt)
+            y = y * e + K * (U / 0.5) * (1 - e)
+            np.testing.assert_allclose(plant.outputs()["y_mV"], 1000.0 * y, rtol=1e-12, atol=1e-9)
+        assert plant.time == pytest.approx(0.3, abs=1e-12)
+
+
+def test_fmi2_cs_fixed_step_fmu_refuses_a_changed_step(fmus, tmp_path):
+    mapping = _mapping(tmp_path, '[inputs]\nu = "ctrl.u_in"\n[outputs]\ny = "lag.y"\n')
+    with Plant.from_fmu(fmus["lag_cs"], signals=mapping) as plant:
+        plant.reset()
+        plant.advance(1e-3)
+        with pytest.raises(ValueError, match="cannot handle a variable step size"):
+            plant.advance(2e-3)
+
+
+def test_fmi3_cs_point_mass_matches_closed_form_with_varying_steps(fmus, tmp_path):
+    mapping = _mapping(tmp_path, """
+        [inputs]
+        force = "push.F"
+        [outputs]
+        position = "body.s"
+        speed = "body.v"
+    """)
+    m = 3.0
+    rng = np.random.default_rng(3)
+    with Plant.from_fmu(fmus["mass_cs3"], signals=mapping, parameters={"body.m": m}) as plant:
+        assert plant.fmi_version == "3.0" and plant.interface == "CoSimulation"
+        plant.reset(0.0)
+        s, v = 0.0, 1.0  # start values of the FMU
+        for _ in range(200):
+            F, h = float(rng.uniform(-10, 10)), float(rng.uniform(1e-4, 2e-3))
+            plant.set_inputs({"force": F})
+            plant.advance(h)
+            s, v = s + v * h + F * h * h / (2 * m), v + F * h / m
+            out = plant.outputs()
+            np.testing.assert_allclose([out["position"], out["speed"]], [s, v], rtol=1e-12, atol=1e-12)
+
+
+def _stiff_reference(u: np.ndarray, dt: float, t_switch: float) -> np.ndarray:
+    """Exact samples of x' = A x + B g(t) u (ZOH u, g = 1 then 2 from t_switch)."""
+    A = np.array([[-1.0e4, 50.0], [20.0, -5.0]])
+    B = np.array([1.0e4, 3.0])
+
+    def flow(x, uu, h):
+        M = expm(np.block([[A, B[:, None]], [np.zeros((1, 3))]]) * h)
+        return M[:2, :2] @ x + M[:2, 2] * uu
+
+    x = np.array([1.0, -0.5])
+    out = []
+    for k, uk in enumerate(u):
+        t0, t1 = k * dt, (k + 1) * dt
+        if t0 < t_switch < t1:
+            x = flow(x, uk, t_switch - t0)
+            x = flow(x, 2 * uk, t1 - t_switch)
+        else:
+            x = flow(x, uk * (2.0 if t0 >= t_switch else 1.0), dt)
+        out.append(x.copy())
+    return np.array(out)
+
+
+@pytest.mark.parametrize(
+    "solver, kwargs, tol",
+    [("cvode", {"rtol": 1e-9}, 2e-6), ("rk4", {"substeps": 50}, 1e-6)],
+    ids=["cvode", "rk4-50"],
+)
+def test_fmi2_me_stiff_linear_matches_matrix_exponential(fmus, tmp_path, solver, kwargs, tol):
+    mapping = _mapping(tmp_path, """
+        [inputs]
+        u = "drive.u"
+        [outputs]
+        x1 = "plant.x1"
+        x2 = "sensor.y2"
+    """)
+    dt, n, t_switch = 1e-3, 60, 0.0205  # time event between two samples
+    u = np.random.default_rng(11).uniform(-1, 1, n)
+    ref = _stiff_reference(u, dt, t_switch)
+    with Plant.from_fmu(fmus["stiff_me"], signals=mapping, solver=solver, **kwargs) as plant:
+        plant.reset(0.0)
+        got = []
+        for uk in u:
+            plant.set_inputs({"u": float(uk)})
+            plant.advance(dt)
+            got.append(plant.output_array())
+    np.testing.assert_allclose(np.array(got), ref, rtol=0, atol=tol)
+
+
+def _ball_height(t: float, h0: float = 1.0, g: float = 9.81, e: float = 0.8) -> float:
+    t_hit = math.sqrt(2 * h0 / g)
+    if t < t_hit:
+        return h0 - 0.5 * g * t * t
+    v, t0 = e * g * t_hit, t_hit
+    while True:
+        flight = 2 * v / g
+        if t < t0 + flight:
+            tau = t - t0
+            return v * tau - 0.5 * g * tau * tau
+        t0, v = t0 + flight, e * v
+
+
+@pytest.mark.parametrize(
+    "solver, kwargs, tol",
+    # RK4 detects the event at the end of a substep (h = 1e-5 s): error ~ g t_hit h
+    [("cvode", {"rtol": 1e-9}, 1e-6), ("rk4", {"substeps": 100}, 1e-4)],
+    ids=["cvode", "rk4-100"],
+)
+def test_fmi2_me_state_event_bouncing_ball_matches_closed_form(fmus, tmp_path, solver, kwargs, tol):
+    mapping = _mapping(tmp_path, '[outputs]\nheight = "h_out"\n')
+    dt = 1e-3
+    with Plant.from_fmu(fmus["ball_me"], signals=mapping, solver=solver, **kwargs) as plant:
+        plant.reset(0.0)
+        assert plant.input_names == ()
+        got, want = [], []
+        for k in range(1, 1501):  # two bounces: t = 0.452 s and 1.174 s
+            plant.advance(dt)
+            got.append(plant.outputs()["height"])
+            want.append(_ball_height(k * dt))
+    np.testing.assert_allclose(got, want, rtol=0, atol=tol)
+
+
+def test_parameters_are_validated_by_name_type_and_bounds(fmus, tmp_path):
+    mapping = _mapping(tmp_path, '[outputs]\nheight = "h_out"\n')
+    with pytest.raises(ParameterError, match=r"unknown parameter 'ee'.*Close matches: e"):
+        Plant.from_fmu(fmus["ball_me"], signals=mapping, parameters={"ee": 0.5})
+    with pytest.raises(ParameterError, match=r"'e' = 1.5 is outside \[0, 1\]"):
+        Plant.from_fmu(fmus["ball_me"], signals=mapping, parameters={"e": 1.5})
+    with pytest.raises(ParameterError, match=r"'g' expects a real number, got 'fast'"):
+        Plant.from_fmu(fmus["ball_me"], signals=mapping, parameters={"g": "fast"})
+    with pytest.raises(ParameterError, match=r"'h_out' .* cannot be given a start value"):
+        Plant.from_fmu(fmus["ball_me"], signals=mapping, parameters={"h_out": 1.0})
+
+
+def test_state_start_value_is_a_parameter(fmus, tmp_path):
+    mapping = _mapping(tmp_path, '[outputs]\nheight = "h_out"\n')
+    with Plant.from_fmu(fmus["ball_me"], signals=mapping, parameters={"ball.h": 2.0}) as plant:
+        plant.reset(0.0)
+        plant.advance(0.1)
+        assert plant.outputs()["height"] == pytest.approx(_ball_height(0.1, h0=2.0), abs=1e-5)
