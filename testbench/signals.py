@@ -340,6 +340,22 @@ def default_map(model_description: Any) -> SignalMap:
     return builtin_map(name)
 
 
+def identity_map(model_description: Any) -> SignalMap:
+    """All real inputs and outputs of an FMU under their own names (for inspection).
+
+    Used by ``fxbench check-fmu`` to simulate an FMU that has neither a built-in map nor a
+    mapping file; signal names are then the FMU variable names.
+    """
+    ins, outs = [], []
+    for v in model_description.modelVariables:
+        if v.type in _REAL_TYPES and v.type != "Float32" and not v.dimensions:
+            if v.causality == "input":
+                ins.append(SignalBinding(v.name, v.name))
+            elif v.causality == "output":
+                outs.append(SignalBinding(v.name, v.name))
+    return SignalMap(tuple(ins), tuple(outs), None, "the FMU's own inputs and outputs")
+
+
 def resolve(signal_map: SignalMap, model_description: Any) -> dict[str, Any]:
     """Look up the FMU variable of every binding; collect all problems into one error.
 

@@ -1,0 +1,130 @@
+"""``fxbench check-fmu``: output and exit codes for good, broken, foreign and stale FMUs."""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import shutil
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from testbench import check_fmu
+
+_spec = importlib.util.spec_from_file_location(
+    "build_fmus", Path(__file__).parent / "fmu_sources" / "build_fmus.py"
+)
+build_fmus = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(build_fmus)
+
+
+@pytest.fixture(scope="session")
+def fmus(tmp_path_factory) -> dict[str, Path]:
+    return build_fmus.build_all(tmp_path_factory.getbasetemp() / "third_party_fmus")
+
+
+def run(argv: list[str], capsys) -> tuple[int, str, str]:
+    parser = argparse.ArgumentParser(prog="fxbench check-fmu")
+    check_fmu.configure_parser(parser)
+    code = check_fmu.main(parser.parse_args([str(a) for a in argv]))
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def _rewrite(src: Path, dst: Path, member: str, transform) -> Path:
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == member:
+                data = transform(data)
+            zout.writestr(item, data)
+    return dst
+
+
+def test_third_party_fmu_without_mapping_is_described_validated_and_simulated(fmus, capsys):
+    code, out, err = run([fmus["stiff_me"], "--input", "drive.u=0.5", "--stop-time", "0.03"],
+                         capsys)
+    assert code == 0, err
+    assert "FMI version    2.0" in out
+    assert "Interfaces     Model Exchange" in out
+    assert "linux64" in out
+    assert "p.a11" in out and "-10000" in out  # parameter with its start value
+    assert "Validation     0 problem(s)" in out
+    assert "30 steps of 0.001 s, inputs held at drive.u=0.5" in out
+    assert "sensor.y" in out.split("Simulation")[1]
+    assert out.rstrip().endswith("OK")
+
+
+def test_co_simulation_fmu_through_a_mapping_file(fmus, tmp_path, capsys):
+    mapping = tmp_path / "mass.toml"
+    mapping.write_text('[inputs]\nforce = "push.F"\n[outputs]\nposition = "body.s"\n')
+    code, out, err = run([fmus["mass_cs3"], "--mapping", mapping, "--input", "force=4",
+                          "--stop-time", "1", "--step", "0.01"], capsys)
+    assert code == 0, err
+    assert "FMI version    3.0" in out and "Co-Simulation" in out
+    assert f"Signal map     mapping file {mapping}" in out
+    # s(1) = v0 t + F t^2 / (2 m) = 1 + 4 / 4 = 2 m (closed form; default m = 2 kg)
+    last_row = [line for line in out.splitlines() if line.strip().startswith("position")][0]
+    assert last_row.split()[-1] == "2"
+
+
+def test_mistyped_mapped_variable_is_named_with_close_matches(fmus, tmp_path, capsys):
+    mapping = tmp_path / "typo.toml"
+    mapping.write_text('[inputs]\nu = "drive.uu"\n[outputs]\ny = "sensor.y"\n')
+    code, out, err = run([fmus["stiff_me"], "--mapping", mapping], capsys)
+    assert code == 2
+    assert "FMU has no variable 'drive.uu'" in err
+    assert "Close matches: drive.u" in err
+    assert "Traceback" not in err
+
+
+def test_not_a_zip_and_missing_file(tmp_path, capsys):
+    bad = tmp_path / "broken.fmu"
+    bad.write_bytes(b"this is not a zip archive")
+    code, _, err = run([bad], capsys)
+    assert code == 2 and "not a zip archive" in err
+    code, _, err = run([tmp_path / "nothing.fmu"], capsys)
+    assert code == 2 and "FMU not found" in err
+
+
+def test_fmu_without_binary_for_this_platform_suggests_compiling(tmp_path, capsys):
+    fmu = build_fmus.build_fmu("ball_me", tmp_path, binary=False, sources=True)
+    code, out, err = run([fmu], capsys)
+    assert code == 1
+    assert "no binary for this platform (linux64" in err
+    assert "python -m fmpy compile" in err
+    assert "Platforms      c-code" in out
+
+
+def test_validation_problems_are_listed_and_fail(fmus, tmp_path, capsys):
+    broken = _rewrite(fmus["lag_cs"], tmp_path / "lag_bad_unit.fmu", "modelDescription.xml",
+                      lambda xml: xml.replace(b'unit="s" min', b'unit="ms" min'))
+    code, out, _ = run([broken, "--no-simulate"], capsys)
+    assert code == 1
+    assert "Validation     1 problem(s)" in out
+    assert 'unit "ms"' in out
+    assert "1 problem(s) found" in out
+
+
+def test_stale_fxbench_fmu_is_reported(tmp_path, capsys):
+    exporter = pytest.importorskip("testbench.exporter")
+    fmu = Path(exporter.ensure_fmu("ElectricDriveWheel"))
+
+    def other_hash(raw: bytes) -> bytes:
+        meta = json.loads(raw)
+        meta["modelica_sha256"] = "0" * 64
+        return json.dumps(meta).encode()
+
+    stale = _rewrite(fmu, tmp_path / "ElectricDriveWheel.fmu", "resources/fxbench.json",
+                     other_hash)
+    code, out, _ = run([stale, "--no-simulate"], capsys)
+    assert code == 1
+    assert "STALE" in out and "fxbench export" in out
+
+    fresh = shutil.copy(fmu, tmp_path / "fresh.fmu")
+    code, out, err = run([fresh, "--input", "U=10", "--stop-time", "0.01"], capsys)
+    assert code == 0, err
+    assert "up to date with modelica/" in out
+    assert "built-in map of ElectricDriveWheel" in out
