@@ -167,7 +167,7 @@ def test_summary_table_cells_match_metrics_and_published(fixture_run):
     assert clean[0][2:6] == [fmt_value(metric(run, "jturn", "clean", "cffsir", k))
                              for k in ("mae", "mse", "rmse", "nrmse_pct")]
     assert clean[0][6:] == ["0.9337", "0.4377"]
-    assert clean[1][0] == "C-SIR" and clean[1][5:] == ["1.857", "0.9604"]
+    assert clean[1][0] == "C-SIR" and clean[1][5:] == ["1.8566", "0.9604"]
     assert clean[2][0] == "model-based PIO" and clean[2][5:] == ["", ""]
     ratio = clean[3]
     assert ratio[0] == "CFF-SIR / C-SIR"

@@ -23,8 +23,11 @@ from typing import Any
 
 import pytest
 
+import pandas as pd
+
 from report_fixtures import FixtureSpec, write_run
 from testbench.report import finish_run
+from testbench.report.figures import fmt_value
 
 ROOT = Path(__file__).resolve().parents[1]
 ARTIFACTS = ROOT / "test-artifacts"
@@ -219,3 +222,93 @@ def browser():
         yield b
     finally:
         b.close()
+
+
+@pytest.fixture(scope="module")
+def fixture_report(tmp_path_factory) -> Path:
+    """index.html of a synthetic run directory (test data)."""
+    spec = FixtureSpec(cell_errors={("jturn", "noise"): {"cffsir": (3.0, 5.0)}},
+                       criteria_toml='[[criteria]]\nmetric = "mae"\nmethod = "cffsir"\n'
+                                     'better_than = "csir"\n')
+    return finish_run(write_run(tmp_path_factory.mktemp("browser"), spec)).index_html
+
+
+def load(browser: Chromium, index: Path) -> tuple[list[str], list[str]]:
+    url = index.resolve().as_uri()
+    events = browser.navigate(url)
+    return problems_in(events, url)
+
+
+JS_TABLE = """JSON.stringify(Array.from(document.querySelectorAll('#%s tr')).map(
+  tr => Array.from(tr.children).map(c => c.textContent.trim().replace(/\\s+/g, ' '))))"""
+
+JS_PLOTS = """JSON.stringify(Array.from(document.querySelectorAll('svg.plot')).map(svg => {
+  const r = svg.getBoundingClientRect();
+  const paths = Array.from(svg.querySelectorAll('path'));
+  const visible = r.width > 0 && r.height > 0;
+  return {visible: visible, width: r.width, height: r.height, paths: paths.length,
+          drawn: visible ? paths.filter(p => p.getBBox().width > 0).length : 0};
+}))"""
+
+
+def test_fixture_report_loads_offline_without_console_errors(browser, fixture_report):
+    console, network = load(browser, fixture_report)
+    assert console == []
+    assert network == []
+    assert browser.evaluate("document.title").startswith("fxbench report")
+
+
+def test_fixture_report_tables_and_plots(browser, fixture_report):
+    load(browser, fixture_report)
+    rows = json.loads(browser.evaluate(JS_TABLE % "summary-jturn"))
+    m = pd.read_csv(fixture_report.parent / "metrics.csv")
+    row = m[(m.manoeuvre == "jturn") & (m.case == "clean") & (m.method == "cffsir")
+            & (m.wheel == "mean") & (m.metric == "mae")]
+    assert rows[2][:3] == ["without noise or interference", "CFF-SIR",
+                           fmt_value(float(row.value.iloc[0]))]
+    assert rows[2][-2:] == ["0.9337", "0.4377"]
+    plots = json.loads(browser.evaluate(JS_PLOTS))
+    visible = [p for p in plots if p["visible"]]
+    # wheel FL of the 6 four-wheel validation cells, 3 dynamometer validation cells and
+    # 3 identification cells (single wheel: always shown)
+    assert len(visible) == 12
+    assert len(plots) == 6 * 4 + 3 + 3
+    assert all(p["drawn"] == p["paths"] > 0 for p in visible)
+    assert all(p["width"] > 600 for p in visible)
+
+
+def test_wheel_selector_switches_figures(browser, fixture_report):
+    load(browser, fixture_report)
+    shown = """JSON.stringify(Array.from(document.querySelectorAll('figure.wfig:not(.single)'))
+      .filter(f => f.offsetParent !== null).map(f => f.dataset.wheel))"""
+    before = json.loads(browser.evaluate(shown))
+    browser.evaluate("""(() => {const s = document.getElementById('wheel-select');
+      s.value = 'RR'; s.dispatchEvent(new Event('change')); return 1;})()""")
+    after = json.loads(browser.evaluate(shown))
+    assert before and set(before) == {"FL"}
+    assert len(after) == len(before) and set(after) == {"RR"}
+
+
+def test_fixture_report_screenshot(browser, fixture_report):
+    load(browser, fixture_report)
+    ARTIFACTS.mkdir(exist_ok=True)
+    out = ARTIFACTS / "report-fixture-top.png"
+    browser.screenshot(out, {"x": 0, "y": 0, "width": 1280, "height": 1600})
+    assert out.stat().st_size > 20_000
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_csp_blocks_any_network_access(browser, fixture_report):
+    load(browser, fixture_report)
+    res = browser.send("Runtime.evaluate", {
+        "expression": "fetch('http://127.0.0.1:9/probe').then(() => 'fetched', () => 'blocked')",
+        "awaitPromise": True, "returnByValue": True})
+    assert res["result"]["value"] == "blocked"
+    time.sleep(0.3)
+    events = browser.drain()
+    sent = [e for e in events if e.get("method") == "Network.requestWillBeSent"
+            and "127.0.0.1:9" in e["params"]["request"]["url"]]
+    csp = [e for e in events if e.get("method") in ("Log.entryAdded", "Runtime.consoleAPICalled")
+           and "Content Security Policy" in json.dumps(e)]
+    assert sent == [], "the page's CSP let a request out"
+    assert csp, "no Content-Security-Policy violation reported"

@@ -157,8 +157,9 @@ def summary_table(run: RunData, manoeuvre: str, table_id: str) -> str:
                           for k, v in vals.items())
             if pub is not None:
                 pv = pub.get(case, meth)
-                tr += (f'<td class="num pub">{fmt_value(pv.mean_error)}</td>'
-                       f'<td class="num pub">{fmt_value(pv.mean_square_error)}</td>'
+                # as printed in the paper (4 decimals)
+                tr += (f'<td class="num pub">{pv.mean_error:.4f}</td>'
+                       f'<td class="num pub">{pv.mean_square_error:.4f}</td>'
                        if pv is not None else '<td class="pub"></td><td class="pub"></td>')
             rows.append(tr + "</tr>")
         if {"cffsir", "csir"} <= set(meths):
