@@ -1,0 +1,195 @@
+"""Exported plant FMUs against theory: matrix exponential, independent scipy integration of the
+equations of docs/plant.md (tests/reference_models.py), and physical sanity checks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg
+from scipy.optimize import brentq
+
+import reference_models as ref
+from exported_fmus import exported_fmus  # noqa: F401  (session fixture)
+from fmu_stepper import Me3Stepper
+
+DT = 1e-3
+
+
+def run(path, start, segments, names, rtol=1e-9):
+    """Step an FMU over piecewise-constant input segments; sample 0 is the initial state."""
+    s = Me3Stepper(path, start, rtol=rtol)
+    try:
+        rows = [s.get(names)]
+        k = 0
+        for t_end, inputs in segments:
+            s.set(inputs)
+            n_end = int(round(t_end / DT))
+            while k < n_end:
+                k += 1
+                s.advance(k * DT)
+                rows.append(s.get(names))
+        return np.array(rows)
+    finally:
+        s.close()
+
+
+# ---------------------------------------------------------------- EDWM against exact solution
+@pytest.mark.parametrize("U,Fx,R20", [(100.0, 200.0, 0.25), (-50.0, -300.0, 0.4),
+                                      (250.0, 0.0, 0.12)], ids=["drive", "brake", "lowR"])
+def test_edwm_matches_matrix_exponential(exported_fmus, U, Fx, R20):
+    """Linear EDWM (thermal off): x(t) = e^{At} x0 + A^{-1}(e^{At} - I)(B U + D Fx)."""
+    y = run(exported_fmus["ElectricDriveWheel"], {"thermal": 0.0, "R20": R20},
+            [(1.0, {"U": U, "Fx": Fx})], ["i", "w", "R"], rtol=1e-10)
+    A, B, D = ref.edwm_matrices(R=R20)
+    # exact discretisation: x[k+1] = Ad x[k] + Bd (B U + D Fx), same at every sample
+    Ad = scipy.linalg.expm(A * DT)
+    gd = np.linalg.solve(A, (Ad - np.eye(2)) @ (B * U + D * Fx))
+    x = np.zeros(2)
+    exact = [x]
+    for _ in range(len(y) - 1):
+        x = Ad @ x + gd
+        exact.append(x)
+    exact = np.array(exact)
+    scale = np.abs(exact).max(axis=0)
+    np.testing.assert_allclose(y[:, :2], exact, rtol=1e-6, atol=1e-7 * scale.max())
+    np.testing.assert_allclose(y[:, 2], R20, rtol=0, atol=1e-15)
+
+
+def test_edwm_eigenvalues_sensible_for_1ms():
+    A, _, _ = ref.edwm_matrices()
+    lam = np.linalg.eigvals(A)
+    assert np.all(lam.real < 0)
+    assert 100 < np.max(np.abs(lam)) < 1000  # electrical pole of a few hundred 1/s
+    assert np.max(np.abs(lam)) * DT < 1.0
+
+
+def test_heating_raises_R_monotonically(exported_fmus):
+    """Constant current-producing voltage with the wheel held by a large Fx: R rises every sample,
+    and follows R20 (1 + alphaCu (T - 293.15)) of the independently integrated temperature."""
+    y = run(exported_fmus["ElectricDriveWheel"], {}, [(2.0, {"U": 40.0, "Fx": 300.0})],
+            ["R", "i", "w"])
+    R = y[:, 0]
+    assert np.all(np.diff(R[1:]) > 0), "R must increase strictly while the winding heats"
+    assert R[-1] > R[0] * 1.001
+    model = _EdwmThermal()
+    t, out = ref.simulate(model, [(2.0, (40.0, 300.0))], DT)
+    np.testing.assert_allclose(R, out["R"], rtol=1e-7)
+    np.testing.assert_allclose(y[:, 1], out["i"], rtol=1e-5, atol=1e-4)
+
+
+class _EdwmThermal:
+    def initial_state(self):
+        return np.array([0.0, 0.0, 293.15])
+
+    def evaluate(self, x, U, Fx):
+        dx, R = ref.edwm_rhs(x, U, Fx)
+        return dx, {"i": x[0], "w": x[1], "R": R}
+
+
+# ------------------------------------------------------ vehicle against independent integration
+VEHICLE_OUT = ["vx", "vy", "yaw_rate", "ax", "ay"] + [
+    f"{s}_{w}" for s in ("i", "w", "Fx", "Fz", "R") for w in ref.WHEELS]
+
+
+def _u(fl, fr, rl, rr, delta):
+    return {"U_FL": fl, "U_FR": fr, "U_RL": rl, "U_RR": rr, "delta": delta}
+
+
+#: steering + acceleration profile: cruise, accelerate, steer left, torque-vectored right turn
+PROFILE = [(0.5, (40.0, 40.0, 40.0, 40.0, 0.0)), (1.2, (80.0, 80.0, 80.0, 80.0, 0.0)),
+           (2.0, (80.0, 80.0, 80.0, 80.0, 0.06)), (2.5, (20.0, 20.0, 20.0, 20.0, 0.0)),
+           (3.0, (60.0, 90.0, 60.0, 90.0, -0.04))]
+
+
+@pytest.fixture(scope="module")
+def vehicle_profile(exported_fmus):
+    segments = [(t, _u(*a)) for t, a in PROFILE]
+    y = run(exported_fmus["Vehicle4WIDEV"], {"vx0": 10.0}, segments, VEHICLE_OUT)
+    model = ref.VehicleReference(vehicle={"vx0": 10.0})
+    _, out = ref.simulate(model, [(t, (np.array(a[:4]), a[4])) for t, a in PROFILE], DT,
+                          rtol=1e-10, atol=1e-10)
+    return y, out
+
+
+def test_vehicle_matches_independent_integration(vehicle_profile):
+    """Tolerance: 1e-5 relative plus 1e-5 of each signal's range (CVode rtol 1e-9 in the FMU
+    against scipy Radau rtol 1e-10 on the documented equations)."""
+    y, out = vehicle_profile
+    for k, name in enumerate(VEHICLE_OUT):
+        r = out[name]
+        np.testing.assert_allclose(y[:, k], r, rtol=1e-5, atol=1e-5 * (np.ptp(r) + 1e-3),
+                                   err_msg=name)
+
+
+def test_vehicle_profile_is_not_trivial(vehicle_profile):
+    """The profile exercises what it claims: acceleration, both turn directions, load transfer."""
+    _, out = vehicle_profile
+    assert out["ax"].max() > 1.0
+    assert out["yaw_rate"].max() > 0.1 and out["yaw_rate"].min() < -0.05
+    assert np.ptp(out["Fz_FL"]) > 300.0
+    assert np.abs(out["Fx_RR"]).max() > 300.0
+
+
+def test_four_loads_sum_to_weight(vehicle_profile):
+    y, _ = vehicle_profile
+    fz = y[:, [VEHICLE_OUT.index(f"Fz_{w}") for w in ref.WHEELS]].sum(axis=1)
+    np.testing.assert_allclose(fz, 1200.0 * 9.81, rtol=1e-12)
+
+
+def test_symmetric_inputs_give_zero_yaw(exported_fmus):
+    y = run(exported_fmus["Vehicle4WIDEV"], {"vx0": 5.0},
+            [(0.5, _u(60.0, 60.0, 60.0, 60.0, 0.0)), (1.0, _u(-20.0, -20.0, -20.0, -20.0, 0.0))],
+            ["yaw_rate", "vy", "ay", "vx"])
+    assert np.abs(y[:, :3]).max() < 1e-12
+    assert np.ptp(y[:, 3]) > 0.1
+
+
+def test_steady_speed_where_traction_equals_resistance(exported_fmus):
+    """Voltage for a steady 20 m/s computed from theory (inverse magic formula, EDWM steady
+    state); the FMU settles at that speed with sum Fx = drag + rolling resistance."""
+    v = 20.0
+    p, e, tire = ref.VEHICLE, ref.EDWM, ref.TIRE
+    resist = 0.5 * p["rho"] * p["CdA"] * v * v + p["fr"] * p["m"] * p["g"] * np.tanh(v / p["vRoll"])
+    L = p["lf"] + p["lr"]
+    fz = {"F": p["m"] * p["g"] * p["lr"] / (2 * L), "R": p["m"] * p["g"] * p["lf"] / (2 * L)}
+    # per-axle wheel force that gives equal voltage on all wheels: solve for the common U
+    vref = np.hypot(v, tire["vLow"])
+
+    def wheel_state(U, axle):
+        # steady EDWM + tire: kappa such that Fx(kappa) balances the motor at w = (v + vref k)/r
+        def g(kap):
+            w = (v + vref * kap) / e["r"]
+            i = (U - e["Ka"] * w) / e["R20"]
+            return e["Kt"] * i - e["b"] * w - e["r"] * ref.tire_forces(kap, 0.0, fz[axle])[0]
+        kap = brentq(g, -0.05, 0.05, xtol=1e-15)
+        return ref.tire_forces(kap, 0.0, fz[axle])[0]
+
+    U = brentq(lambda U: 2 * wheel_state(U, "F") + 2 * wheel_state(U, "R") - resist, 40.0, 90.0,
+               xtol=1e-12)
+    s = Me3Stepper(exported_fmus["Vehicle4WIDEV"], {"vx0": v, "thermalModel": 0.0}, rtol=1e-9)
+    try:
+        s.set(_u(U, U, U, U, 0.0))
+        s.advance(80.0)
+        y = s.get(["vx", "ax", "Fx_FL", "Fx_FR", "Fx_RL", "Fx_RR"])
+    finally:
+        s.close()
+    assert abs(y[1]) < 1e-4
+    np.testing.assert_allclose(y[0], v, rtol=1e-4)
+    np.testing.assert_allclose(y[2:].sum(), resist, rtol=1e-3)
+
+
+# ------------------------------------------------------------------------------- dynamometer
+def test_dyno_matches_independent_integration(exported_fmus):
+    profile = [(0.3, 20.0), (1.0, 60.0), (1.5, 120.0), (2.0, 10.0)]
+    names = ["i", "w", "Fx", "Fx_sensor", "w_roller", "R"]
+    y = run(exported_fmus["ChassisDynamometer"], {}, [(t, {"U": U}) for t, U in profile], names)
+    _, out = ref.simulate(ref.DynoReference(), [(t, (U,)) for t, U in profile], DT,
+                          rtol=1e-10, atol=1e-10)
+    for k, name in enumerate(names):
+        r = out[name]
+        np.testing.assert_allclose(y[:, k], r, rtol=1e-5, atol=1e-5 * (np.ptp(r) + 1e-3),
+                                   err_msg=name)
+    # the sensor-derived force follows the true force once the sensor lag has passed
+    assert np.ptp(out["Fx"]) > 100.0
+    late = slice(int(0.1 / DT), None)
+    assert np.abs(y[late, 3] - y[late, 2]).max() < 0.1 * np.ptp(out["Fx"])
