@@ -300,7 +300,10 @@ def _facts_section(run: RunData) -> str:
             shown.add(key)
             rows.append(f"<tr><th>{esc(label)}</th><td>{value_html(meta[key])}</td></tr>")
     for key, value in meta.items():
-        if key not in shown:
+        if key == "config":          # the same as config.toml, shown verbatim below
+            rows.append("<tr><th>config</th><td>see <a href=\"#config-text\">the configuration "
+                        "as run</a></td></tr>")
+        elif key not in shown:
             rows.append(f"<tr><th>{esc(key)}</th><td>{value_html(value)}</td></tr>")
     out.append(f'<table class="kv" id="facts-table">{"".join(rows)}</table>')
     out.append("<h3>Cells</h3>" + cells_table(run))
