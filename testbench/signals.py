@@ -151,7 +151,9 @@ def close_matches(name: str, candidates: Iterable[str], n: int = 5) -> list[str]
     if len(found) < n:
         lower = name.lower()
         for c in cands:
-            if c not in found and (lower in c.lower() or c.lower().endswith(lower)):
+            cl = c.lower()
+            # substring, or a per-wheel name of a single-wheel signal ("w_FL" -> "w")
+            if c not in found and (lower in cl or lower.startswith(cl + "_")):
                 found.append(c)
                 if len(found) == n:
                     break
@@ -408,9 +410,15 @@ def resolve(signal_map: SignalMap, model_description: Any) -> dict[str, Any]:
                 continue
             if section == "inputs" and var.causality != "input":
                 inputs = [n for n, v in variables.items() if v.causality == "input"]
+                hint = close_matches(b.variable, inputs)
+                hint_text = (
+                    f" Close matches: {', '.join(hint)}." if hint
+                    else f" FMU inputs: {', '.join(inputs[:10]) or 'none'}"
+                    + (", ..." if len(inputs) > 10 else "") + "."
+                )
                 problems.append(
                     f"input signal {b.signal!r}: variable {b.variable!r} has causality "
-                    f"{var.causality!r}, expected 'input'.{_suggest(b.variable, inputs)}"
+                    f"{var.causality!r}, expected 'input'.{hint_text}"
                 )
                 continue
             if var.shape not in (None, (), (1,)) or var.dimensions:

@@ -1,0 +1,281 @@
+"""Plant stepping and signal maps: FMI 3 ME (casadi-exported) against the matrix exponential,
+our EDWM FMU against the exact linear solution, the Plant API contract and its errors."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import textwrap
+import zipfile
+from pathlib import Path
+
+import fmpy
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from testbench.plant import FMUFileError, Plant, PlantStateError
+from testbench.signals import (
+    PLANT_SIGNALS,
+    MappingError,
+    MappingFileError,
+    SignalBinding,
+    SignalMap,
+    builtin_map,
+    default_map,
+    load_mapping,
+    resolve,
+)
+
+A_TINY = np.array([[-2.0e4, 0.0], [1.0, -1.0]])  # stiff: eigenvalues -2e4 and -1 1/s
+B_TINY = np.array([1.0, 0.0])
+
+
+@pytest.fixture(scope="session")
+def casadi_fmu(tmp_path_factory) -> Path:
+    """A tiny FMI 3.0 ME FMU exported by casadi's DaeBuilder and compiled with gcc."""
+    ca = pytest.importorskip("casadi")
+    work = tmp_path_factory.mktemp("casadi_tiny")
+    dae = ca.DaeBuilder("tiny")
+    u = dae.add("u", "input", "continuous", dict(start=0.0))
+    a = dae.add("a", "parameter", "tunable", dict(start=-1.0))
+    x1 = dae.add("x1", "local", "continuous", dict(start=1.0, initial="exact"))
+    x2 = dae.add("x2", "local", "continuous", dict(start=0.0, initial="exact"))
+    y = dae.add("y", "output", "continuous")
+    dae.eq(dae.der(x1), a * x1 + u)
+    dae.eq(dae.der(x2), x1 - x2)
+    dae.eq(y, x1 + 2 * x2)
+    cwd = os.getcwd()
+    os.chdir(work)
+    try:
+        files = dae.export_fmu()
+    finally:
+        os.chdir(cwd)
+    pkg = work / "pkg"
+    (pkg / "binaries" / fmpy.platform_tuple).mkdir(parents=True)
+    c_files = [work / Path(f).name for f in files if f.endswith(".c")]
+    subprocess.run(
+        ["gcc", "-O2", "-shared", "-fPIC", "-fvisibility=hidden",
+         f"-I{Path(fmpy.__file__).parent / 'c-code'}", *map(str, c_files),
+         "-o", str(pkg / "binaries" / fmpy.platform_tuple / "tiny.so"), "-lm"],
+        check=True, capture_output=True,
+    )
+    fmu = work / "tiny.fmu"
+    with zipfile.ZipFile(fmu, "w") as zf:
+        zf.write(work / "modelDescription.xml", "modelDescription.xml")
+        zf.write(pkg / "binaries" / fmpy.platform_tuple / "tiny.so",
+                 f"binaries/{fmpy.platform_tuple}/tiny.so")
+    return fmu
+
+
+@pytest.fixture()
+def tiny_map(tmp_path) -> Path:
+    path = tmp_path / "tiny.toml"
+    path.write_text('[inputs]\nu = "u"\n[outputs]\ny = "y"\nx1 = "x1"\n')
+    return path
+
+
+def _zoh_reference(A, B, C, x0, u, dt):
+    n = A.shape[0]
+    M = expm(np.block([[A, B[:, None]], [np.zeros((1, n + 1))]]) * dt)
+    x, out = np.array(x0, float), []
+    for uk in u:
+        x = M[:n, :n] @ x + M[:n, n] * uk
+        out.append(C @ x)
+    return np.array(out)
+
+
+@pytest.mark.parametrize(
+    "solver, kwargs, atol",
+    [("cvode", {"rtol": 1e-9}, 1e-6), ("rk4", {"substeps": 200}, 1e-7)],
+    ids=["cvode", "rk4-200"],
+)
+def test_fmi3_me_stiff_linear_matches_matrix_exponential(casadi_fmu, tiny_map, solver, kwargs,
+                                                         atol):
+    dt = 1e-3
+    u = np.random.default_rng(5).uniform(-100, 100, 200)  # a jump at every sample
+    C = np.array([[1.0, 2.0], [1.0, 0.0]])
+    ref = _zoh_reference(A_TINY, B_TINY, C, [1.0, 0.0], u, dt)
+    with Plant.from_fmu(casadi_fmu, signals=tiny_map, parameters={"a": A_TINY[0, 0]},
+                        solver=solver, **kwargs) as plant:
+        assert plant.fmi_version == "3.0" and plant.interface == "ModelExchange"
+        plant.reset(0.0)
+        got = []
+        for uk in u:
+            plant.set_inputs({"u": float(uk)})
+            plant.advance(dt)
+            got.append(plant.output_array())
+        stats = plant.stats()
+    np.testing.assert_allclose(np.array(got), ref, rtol=0, atol=atol * np.abs(ref).max())
+    assert stats["steps"] > 0 and stats["rhs_evaluations"] >= stats["steps"]
+
+
+def test_reset_restarts_from_the_start_values_and_parameters(casadi_fmu, tiny_map):
+    u = np.linspace(-5, 5, 30)
+    C = np.array([[1.0, 2.0], [1.0, 0.0]])
+    ref = _zoh_reference(np.array([[-50.0, 0.0], [1.0, -1.0]]), B_TINY, C, [1.0, 0.0], u, 1e-3)
+    with Plant.from_fmu(casadi_fmu, signals=tiny_map, parameters={"a": -50.0},
+                        rtol=1e-10) as plant:
+        for t0 in (0.0, 2.5):
+            plant.reset(t0)
+            assert plant.time == t0
+            got = []
+            for uk in u:
+                plant.set_input_array([uk])
+                plant.advance(1e-3)
+                got.append(plant.output_array())
+            np.testing.assert_allclose(np.array(got), ref, rtol=1e-7, atol=1e-9)
+            assert plant.time == pytest.approx(t0 + 0.03, abs=1e-12)
+
+
+def test_plant_api_errors_and_life_cycle(casadi_fmu, tiny_map):
+    plant = Plant.from_fmu(casadi_fmu, signals=tiny_map)
+    assert plant.input_names == ("u",) and plant.output_names == ("y", "x1")
+    with pytest.raises(PlantStateError, match="call reset"):
+        plant.advance(1e-3)
+    plant.reset()
+    with pytest.raises(KeyError, match="'uu' is not an input signal.*Close matches: u"):
+        plant.set_inputs({"uu": 1.0})
+    with pytest.raises(ValueError, match="non-finite input value for u"):
+        plant.set_inputs({"u": float("nan")})
+    with pytest.raises(ValueError, match="dt must be a positive number"):
+        plant.advance(0.0)
+    out = plant.outputs()
+    assert list(out) == ["y", "x1"] and out["x1"] == pytest.approx(1.0)
+    unzipped = plant._unzipdir
+    assert unzipped.is_dir()
+    plant.close()
+    assert not unzipped.exists()
+    with pytest.raises(PlantStateError, match="closed"):
+        plant.reset()
+    plant.close()  # idempotent
+
+
+def test_from_fmu_argument_errors(casadi_fmu, tiny_map, tmp_path):
+    with pytest.raises(ValueError, match="solver must be one of cvode, rk4, euler, got 'ode45'"):
+        Plant.from_fmu(casadi_fmu, signals=tiny_map, solver="ode45")
+    with pytest.raises(FMUFileError, match="has no CoSimulation interface"):
+        Plant.from_fmu(casadi_fmu, signals=tiny_map, interface="cs")
+    with pytest.raises(MappingError, match="'tiny' is not one of the fxbench plants"):
+        Plant.from_fmu(casadi_fmu)
+    not_zip = tmp_path / "x.fmu"
+    not_zip.write_text("hello")
+    with pytest.raises(FMUFileError, match="not a zip archive"):
+        Plant.from_fmu(not_zip, signals=tiny_map)
+    empty = tmp_path / "empty.fmu"
+    with zipfile.ZipFile(empty, "w") as zf:
+        zf.writestr("readme.txt", "no model description")
+    with pytest.raises(FMUFileError, match="no modelDescription.xml"):
+        Plant.from_fmu(empty, signals=tiny_map)
+
+
+# ------------------------------------------------------------------ signal maps
+
+
+def _write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "map.toml"
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+def test_builtin_maps_are_the_identity_over_the_declared_signals():
+    for kind, (ins, outs) in PLANT_SIGNALS.items():
+        smap = builtin_map(f"FxBench.{kind}")
+        assert smap.input_signals == ins and smap.output_signals == outs
+        assert all(b.signal == b.variable and b.is_identity for b in smap.inputs + smap.outputs)
+    assert len(PLANT_SIGNALS["Vehicle4WIDEV"][1]) == 25
+    with pytest.raises(MappingError, match="no built-in signal map for model 'Vehicle'.*"
+                                           "Close matches: Vehicle4WIDEV"):
+        builtin_map("Vehicle")
+
+
+def test_mapping_file_errors_name_file_line_and_key(tmp_path):
+    with pytest.raises(MappingFileError, match="mapping file not found: .*nope.toml"):
+        load_mapping(tmp_path / "nope.toml")
+    with pytest.raises(MappingFileError, match=r"TOML syntax error in mapping file .*map.toml.*line 3"):
+        load_mapping(_write(tmp_path, '[inputs]\nU = "a"\nI = \n'))
+    with pytest.raises(MappingFileError, match=r"unknown section\(s\) output; expected"):
+        load_mapping(_write(tmp_path, '[output]\ni = "a"\n'))
+    with pytest.raises(MappingFileError, match=r"\[outputs\] w: 'scale' must be nonzero"):
+        load_mapping(_write(tmp_path, '[outputs]\nw = { variable = "hub.w", scale = 0 }\n'))
+    with pytest.raises(MappingFileError, match=r"\[outputs\] w: unknown key\(s\) sign"):
+        load_mapping(_write(tmp_path, '[outputs]\nw = { variable = "hub.w", sign = -1 }\n'))
+    with pytest.raises(MappingFileError, match="plant = 'EDWM' is not a testbench plant"):
+        load_mapping(_write(tmp_path, '[fmu]\nplant = "EDWM"\n[outputs]\ni = "a"\n'))
+    with pytest.raises(MappingFileError, match=r"\[outputs\] w_FL is not an output signal of "
+                                               r"ElectricDriveWheel.*Close matches: w"):
+        load_mapping(_write(tmp_path, '[fmu]\nplant = "ElectricDriveWheel"\n'
+                                      '[outputs]\nw_FL = "hub.w"\n'))
+    with pytest.raises(MappingFileError, match="signal 'U' is mapped twice"):
+        load_mapping(_write(tmp_path, '[inputs]\nU = "a"\n[outputs]\nU = "b"\n'))
+
+
+def test_mapping_file_scale_offset_and_missing_signals(tmp_path):
+    smap = load_mapping(_write(tmp_path, """
+        [fmu]
+        plant = "ElectricDriveWheel"
+        [inputs]
+        U = "drive.v"
+        [outputs]
+        w = { variable = "hub.rpm", scale = 0.10471975511965977, offset = 0.0 }
+    """))
+    assert smap.plant_kind == "ElectricDriveWheel"
+    assert smap.outputs[0].scale == pytest.approx(np.pi / 30)
+    assert smap.missing_signals() == ("Fx", "i", "R")
+
+
+def test_resolve_reports_every_problem_with_close_matches(casadi_fmu):
+    md = fmpy.read_model_description(str(casadi_fmu))
+    smap = SignalMap(
+        inputs=(SignalBinding("U", "y"),),
+        outputs=(SignalBinding("i", "x_1"),),
+        source="test",
+    )
+    with pytest.raises(MappingError) as info:
+        resolve(smap, md)
+    text = str(info.value)
+    assert "input signal 'U': variable 'y' has causality 'output', expected 'input'" in text
+    assert "FMU inputs: u" in text
+    assert "output signal 'i': FMU has no variable 'x_1'. Close matches: x1" in text
+    with pytest.raises(MappingError, match="'tiny' is not one of the fxbench plants"):
+        default_map(md)
+
+
+# ------------------------------------------------------------------ our FMUs
+
+
+@pytest.fixture(scope="module")
+def edwm_fmu() -> Path:
+    exporter = pytest.importorskip("testbench.exporter")
+    return Path(exporter.ensure_fmu("ElectricDriveWheel"))
+
+
+@pytest.mark.parametrize("solver, kwargs, rtol", [("cvode", {"rtol": 1e-9}, 1e-6),
+                                                   ("rk4", {"substeps": 4}, 1e-6)],
+                         ids=["cvode", "rk4-4"])
+def test_edwm_fmu_with_constant_inputs_matches_the_linear_solution(edwm_fmu, solver, kwargs,
+                                                                   rtol):
+    # ALGORITHM.md section 1 with the winding temperature frozen (thermal = 0):
+    #   L di/dt = U - R i - Ka w,   J dw/dt = Kt i - b w - r Fx
+    p = dict(R20=0.25, L=1e-3, Ka=0.8, Kt=0.8, J=1.2, b=0.05, r=0.3)
+    U, Fx, dt, n = 48.0, 150.0, 1e-3, 400
+    A = np.array([[-p["R20"] / p["L"], -p["Ka"] / p["L"]], [p["Kt"] / p["J"], -p["b"] / p["J"]]])
+    B = np.array([[1 / p["L"], 0.0], [0.0, -p["r"] / p["J"]]])
+    M = expm(np.block([[A, B], [np.zeros((2, 4))]]) * dt)
+    x, ref = np.zeros(2), []
+    for _ in range(n):
+        x = M[:2, :2] @ x + M[:2, 2:] @ np.array([U, Fx])
+        ref.append(x.copy())
+    with Plant.from_fmu(edwm_fmu, parameters={**p, "thermal": 0.0}, solver=solver,
+                        **kwargs) as plant:
+        assert plant.input_names == ("U", "Fx") and plant.output_names == ("i", "w", "R")
+        plant.reset(0.0, inputs={"U": U, "Fx": Fx})
+        got = []
+        for _ in range(n):
+            plant.advance(dt)
+            y = plant.outputs()
+            got.append([y["i"], y["w"]])
+            assert y["R"] == pytest.approx(p["R20"], rel=1e-12)
+    ref = np.array(ref)
+    scale = np.abs(ref).max(axis=0)  # compare each signal relative to its own range
+    np.testing.assert_allclose(np.array(got) / scale, ref / scale, rtol=0, atol=rtol)
