@@ -48,9 +48,9 @@ __all__ = [
 class EDWMParams:
     """Physical parameters of one electric drive wheel (all strictly positive, SI units).
 
-    The defaults describe a plausible direct-drive hub motor of a small (about 1200 kg)
-    four-wheel-drive car. They are assumptions, not values from the paper (which prints none):
-    electrical time constant L/R = 10 ms, Ka = Kt (ideal motor in SI units), a 0.3 m wheel.
+    The defaults are those of the plant's Modelica model ``FxBench`` (winding at 20 degC) so the
+    nominal model-based estimators match the plant as built; like there they are assumptions for
+    the hub motor of a small (about 1200 kg) car, not values from the paper (which prints none).
 
     Parameters
     ----------
@@ -70,12 +70,12 @@ class EDWMParams:
         Effective rolling radius of the wheel [m].
     """
 
-    R: float = 0.05
-    L: float = 0.5e-3
-    Ka: float = 2.0
-    Kt: float = 2.0
-    J: float = 1.5
-    b: float = 0.1
+    R: float = 0.25
+    L: float = 1.0e-3
+    Ka: float = 0.8
+    Kt: float = 0.8
+    J: float = 1.2
+    b: float = 0.05
     r: float = 0.3
 
     def __post_init__(self) -> None:

@@ -29,21 +29,31 @@ Error dynamics (``e_x = x - \\hat x``, ``e_q = F_x - q``, constant Fx):
     \\qquad F_x - \\hat F_x = e_q - K_p e_x
 
 Design rule (closed-form pole placement on the augmented pair ``([[Ad, Dd], [0, 1]], [I, 0])``):
-with the projector ``Pi = Dd Dd^T / |Dd|^2`` onto the force direction and discrete poles
-``p1, p2`` (the force pair, real or complex conjugate) and ``p3`` (real),
+with ``c = [0, 1/D_d,w]^T`` (so ``c^T D_d = 1``: the force is read from the wheel-speed error),
+the oblique projector ``Pi = D_d c^T`` onto the force direction, and discrete poles ``p1, p2``
+(the force pair, real or complex conjugate) and ``p3`` (real, the remaining, mostly current,
+direction),
 
 .. math::
 
-    A_d - L_x = (p_1 + p_2 - 1) \\Pi + p_3 (I - \\Pi), \\qquad
-    K_i = (1 - p_1)(1 - p_2)\\, D_d^T / |D_d|^2
+    A_d - L_x = (p_1 + p_2 - 1) \Pi + p_3 (I - \Pi), \qquad
+    K_i = (1 - p_1)(1 - p_2)\, c^T
 
-gives ``eig(A_e) = {p1, p2, p3}`` exactly. Both observers use the same ``L_x, K_i`` (the same
-error poles). The improved PIO then chooses ``K_p`` to minimise the summed squared force error
-after a unit step of Fx, ``sum_k (e_q - K_p e_x)^2`` over ``z_k = A_e^(k-1) [D_d; 1]``: with
-``W`` solving the Lyapunov equation ``W = A_e W A_e^T + z_1 z_1^T``,
-``K_p = pinv(W_xx) W_xq`` (then ``K_g = L_x - D_d K_p``). Since ``K_p = 0`` (classic) is one
-candidate, the improved PIO's step-error energy is never larger; ``kp_scale`` in [0, 1] shrinks
-``K_p`` to trade speed for noise (``K_p e`` passes measurement noise straight to Fx^).
+gives ``eig(A_e) = {p1, p2, p3}`` exactly: ``span{[D_d; 0], [0; 1]}`` is invariant with
+characteristic polynomial ``z^2 - (1 + p1 + p2 - 1) z + (p1 + p2 - 1) + (1-p1)(1-p2)``, and
+``[v; 0]`` with ``c^T v = 0`` is an eigenvector for ``p3``. Reading Fx from the wheel-speed
+channel only keeps the force estimate insensitive to errors of the electrical equation (for
+example the winding resistance ``R`` drifting with temperature): the mechanical equation
+``J dw/dt = Kt i - b w - r Fx`` does not contain ``R``. A fast ``p3`` makes the current
+estimate follow the measured current.
+
+Both observers use the same ``L_x, K_i`` (the same error poles). The improved PIO then chooses
+``K_p = gamma c^T`` to minimise the summed squared force error after a unit step of Fx,
+``sum_k (e_q - K_p e_x)^2`` over ``z_k = A_e^(k-1) [D_d; 1]``: with ``W`` solving the Lyapunov
+equation ``W = A_e W A_e^T + z_1 z_1^T``, ``gamma = c^T W_xq / (c^T W_xx c)`` (then
+``K_g = L_x - D_d K_p``). Since ``K_p = 0`` (classic) is one candidate, the improved PIO's
+step-error energy is never larger; ``kp_scale`` in [0, 1] shrinks ``K_p`` to trade speed for
+noise (``K_p e`` passes measurement noise straight to Fx^).
 
 The poles are given in the s-plane [rad/s] and mapped with ``z = exp(s Ts)``.
 """
@@ -61,7 +71,7 @@ from .errors import ObserverDesignError
 __all__ = ["PIObserver", "ObserverGains", "design_gains", "DEFAULT_POLES"]
 
 #: default continuous-time error poles [rad/s]: force pair, then the remaining state direction
-DEFAULT_POLES = (-60.0, -60.0, -200.0)
+DEFAULT_POLES = (-60.0, -60.0, -2000.0)
 
 
 class ObserverGains:
@@ -147,18 +157,21 @@ def design_gains(
         raise ObserverDesignError(f"Ad must be (n, n) and Dd (n,), got {Ad.shape} and {dd.shape}")
     if not (np.all(np.isfinite(Ad)) and np.all(np.isfinite(dd))):
         raise ObserverDesignError("Ad or Dd contains NaN/Inf")
-    dn2 = float(dd @ dd)
-    if not dn2 > 0.0:
-        raise ObserverDesignError("Dd is zero: Fx does not act on the states and is unobservable")
+    if not abs(dd[-1]) > 1e-300:
+        raise ObserverDesignError(
+            "Dd has no wheel-speed component: Fx does not act on w and is unobservable"
+        )
+    c = np.zeros(nx)
+    c[-1] = 1.0 / dd[-1]  # c^T Dd = 1, c reads the wheel-speed channel only
     if not (0.0 <= kp_scale <= 1.0):
         raise ObserverDesignError(f"kp_scale must be in [0, 1], got {kp_scale!r}")
     p1, p2, p3 = _discrete_poles(poles, Ts)
     phi1 = float(np.real(p1 + p2)) - 1.0
     kappa = float(np.real((1.0 - p1) * (1.0 - p2)))
-    Pi = np.outer(dd, dd) / dn2
+    Pi = np.outer(dd, c)  # oblique projector onto span(Dd) along ker(c^T)
     Phi = phi1 * Pi + p3 * (np.eye(nx) - Pi)
     Lx = Ad - Phi
-    Ki = kappa * dd / dn2
+    Ki = kappa * c
     Ae = np.zeros((nx + 1, nx + 1))
     Ae[:nx, :nx] = Phi
     Ae[:nx, nx] = dd
@@ -171,7 +184,9 @@ def design_gains(
     if improved and kp_scale > 0.0:
         z1 = np.concatenate([dd, [1.0]])
         W = _dlyap(Ae, np.outer(z1, z1))
-        Kp = kp_scale * (np.linalg.pinv(W[:nx, :nx], rcond=1e-12) @ W[:nx, nx])
+        # Kp = gamma c^T; J(gamma) = W_qq - 2 gamma c^T W_xq + gamma^2 c^T W_xx c
+        gamma = float(c @ W[:nx, nx]) / float(c @ W[:nx, :nx] @ c)
+        Kp = kp_scale * gamma * c
     Kg = Lx - np.outer(dd, Kp)
     return ObserverGains(Kg, Ki, Kp, Ae)
 

@@ -317,6 +317,30 @@ def physical_edwm(model: StateSpaceModel) -> tuple[np.ndarray, np.ndarray, np.nd
     return model.A, model.B[:, 0], model.B[:, 1]
 
 
+def zoh_integral(Ad: np.ndarray, Ts: float) -> np.ndarray:
+    """``Gamma = int_0^Ts expm(A t) dt = A^-1 (Ad - I)`` for ``Ad = expm(A Ts)``.
+
+    Computed from the eigenvalues ``lambda`` of ``Ad``: ``Gamma = V diag(Ts (lambda - 1) /
+    log(lambda)) V^-1`` (``Ts`` for ``lambda = 1``).
+
+    Raises
+    ------
+    ValueError
+        If ``Ad`` has an eigenvalue on the closed negative real axis (no real logarithm) or is
+        not diagonalisable.
+    """
+    lam, V = np.linalg.eig(Ad)
+    if np.any((np.abs(lam.imag) <= 1e-12 * np.abs(lam)) & (lam.real <= 0)):
+        raise ValueError(f"Ad has eigenvalues {lam} on the non-positive real axis")
+    if np.linalg.cond(V) > 1e8:
+        raise ValueError("Ad is (nearly) defective")
+    loglam = np.log(lam.astype(complex))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        f = np.where(np.abs(loglam) > 1e-12, Ts * (lam - 1.0) / loglam, Ts)
+    G = (V * f) @ np.linalg.inv(V)
+    return np.real_if_close(G, tol=1e6).real
+
+
 # --------------------------------------------------------------------------- subspace
 class SubspaceFxEstimator:
     """Identified EDWM + improved PIO, optionally adapting online (modes 2 and 3).
@@ -352,6 +376,7 @@ class SubspaceFxEstimator:
         poles: Sequence[complex] = DEFAULT_POLES,
         kp_scale: float = 1.0,
         max_spectral_radius: float = 1.0,
+        accept_samples: int = 200,
         nonfinite: str = "raise",
     ) -> None:
         self.method = identification.method
@@ -364,6 +389,8 @@ class SubspaceFxEstimator:
         self.online = bool(online)
         self.identifier = copy.deepcopy(identification.identifier) if online else None
         Ad, Bu, Dd = physical_edwm(identification.model)
+        # Fx column anchor (mode 3): continuous Fx input vector of the offline model
+        self._Dc = np.linalg.solve(zoh_integral(Ad, self.Ts), Dd)
         self.observer = PIObserver(
             Ad, Bu, Dd, Ts, improved=True, poles=poles, kp_scale=kp_scale, nonfinite=nonfinite
         )
@@ -373,6 +400,14 @@ class SubspaceFxEstimator:
         self.models_rejected_ = 0
         self.last_rejection_: str | None = None
         self._prev: tuple[float, float, float] | None = None
+        if not (isinstance(accept_samples, int) and accept_samples >= 1):
+            raise ValueError(f"accept_samples must be an integer >= 1, got {accept_samples!r}")
+        self.accept_samples = accept_samples
+        # recent aligned samples for the acceptance test: [U, Fx^, i, w, i+, w+]
+        self._buf = np.zeros((accept_samples, 6))
+        self._buf_n = 0
+        self._buf_pos = 0
+        self._inv_sy = 1.0 / identification.identifier.scales[2:]
 
     def update(self, U: float, i: float, w: float) -> float:
         """One sample: ``U`` [V], ``i`` [A], ``w`` [rad/s] -> Fx^ [N]."""
@@ -384,6 +419,10 @@ class SubspaceFxEstimator:
             finite = math.isfinite(U) and math.isfinite(i) and math.isfinite(w)
             self._prev = (U, i, w) if finite else None
             if prev is not None and math.isfinite(fx) and finite:
+                row = self._buf[self._buf_pos]
+                row[0], row[1], row[2], row[3], row[4], row[5] = prev[0], fx, prev[1], prev[2], i, w
+                self._buf_pos = (self._buf_pos + 1) % self.accept_samples
+                self._buf_n = min(self._buf_n + 1, self.accept_samples)
                 if self.identifier.update(prev[0], fx, prev[1], prev[2]):
                     self._take_model()
         return fx
@@ -401,12 +440,41 @@ class SubspaceFxEstimator:
         if not rho < self.max_spectral_radius:
             self._reject(f"unstable model (spectral radius {rho:.6g})")
             return
+        # Online the force input is the observer's own estimate, so the gain of the Fx column
+        # is not identifiable (B_Fx k with Fx^/k fits as well): keep the continuous Fx input
+        # vector of the offline identification (measured Fx) and recompute its ZOH column.
+        try:
+            Dd_new = zoh_integral(model.A, self.Ts) @ self._Dc
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            self._reject(f"no continuous-time equivalent of the model ({exc})")
+            return
+        model = StateSpaceModel(
+            model.A, np.column_stack([model.B[:, 0], Dd_new]), model.C, model.D, model.dt
+        )
+        if self._buf_n < self.accept_samples:
+            self._reject("not enough recent samples for the acceptance test")
+            return
+        j_new = self._prediction_cost(model.A, model.B)
+        obs = self.observer
+        j_old = self._prediction_cost(obs.Ad, np.column_stack([obs.Bd, obs.Dd]))
+        if not j_new <= j_old:
+            self._reject(
+                f"one-step prediction cost {j_new:.6g} not below the current model's {j_old:.6g}"
+            )
+            return
         try:
             self.observer.set_model(model.A, model.B[:, 0], model.B[:, 1])
         except ObserverDesignError as exc:
             self._reject(str(exc))
             return
         self.models_accepted_ += 1
+
+    def _prediction_cost(self, A: np.ndarray, B: np.ndarray) -> float:
+        """Scaled mean-square one-step prediction error of ``[i, w]`` over the recent samples."""
+        buf = self._buf
+        pred = buf[:, 2:4] @ A.T + buf[:, 0:2] @ B.T
+        err = (buf[:, 4:6] - pred) * self._inv_sy
+        return float(np.mean(err * err))
 
     def _reject(self, why: str) -> None:
         self.models_rejected_ += 1
@@ -420,7 +488,9 @@ class SubspaceFxEstimator:
 # ----------------------------------------------------------------------------- factory
 _OBSERVER_KEYS = {"poles", "kp_scale", "nonfinite"}
 _KALMAN_KEYS = {"meas_std", "process_std", "fx_rate_std", "fx0", "fx0_std", "nonfinite", "model"}
-_SUBSPACE_KEYS = {"online", "poles", "kp_scale", "max_spectral_radius", "nonfinite"}
+_SUBSPACE_KEYS = {
+    "online", "poles", "kp_scale", "max_spectral_radius", "accept_samples", "nonfinite"
+}
 
 
 def make_estimator(

@@ -151,7 +151,8 @@ class RecursiveN4SID:
     ``e = y - G P u`` lies in the identified subspace ``span(T_l Gamma)`` when the system is
     unchanged and noise-free, so ``r_t = |S_perp^T e|^2`` measures novelty (``S_perp`` from the
     last extraction). With ``s_t`` a slow exponential mean of ``r`` (time constant
-    ``aff_tau_slow``, updated only while ``r_t <= kappa s_t``) and ``z_t`` a fast exponential mean
+    ``aff_tau_slow``, a running mean over the first ``aff_tau_slow`` columns, updated only while
+    ``r_t <= kappa s_t``) and ``z_t`` a fast exponential mean
     (``aff_tau_fast``) of ``r_t / s_t``,
 
     .. math::
@@ -429,7 +430,8 @@ class RecursiveN4SID:
             np.negative(v, out=v)
             v[mi:] += phi[mi:]
             denom = beta + float(u @ v[:mi])
-            S += np.multiply.outer(v / denom, v)
+            v *= 1.0 / math.sqrt(denom)  # outer(v, v) of one vector is exactly symmetric
+            S += np.multiply.outer(v, v)
             if beta != 1.0:
                 S *= self._scale_fixed if self._scale_fixed is not None else self._scaling(beta)
         if self.window is not None:
@@ -458,7 +460,8 @@ class RecursiveN4SID:
                 f"downdate denominator 1 - u1^T P u1 = {d:.3g} <= {self.downdate_tol:.3g}"
             )
             return
-        S -= np.multiply.outer(v / d, v)
+        v *= 1.0 / math.sqrt(d)
+        S -= np.multiply.outer(v, v)
 
     def _lose_excitation(self, why: str) -> None:
         self._running = False
@@ -612,12 +615,15 @@ class RecursiveN4SID:
         floor = 1e-300 + 1e-24 * float(e @ e)
         if self._aff_slow is None:
             self._aff_slow = max(r, floor)
+            self._aff_count = 1
             return self.beta
         slow = max(self._aff_slow, floor)
         ratio = r / slow
         kappa = self.aff_threshold
-        if ratio <= kappa:
-            self._aff_slow += (r - self._aff_slow) / self.aff_tau_slow
+        if ratio <= kappa or self._aff_count < self.aff_tau_fast:
+            # running mean at first, then exponential with time constant aff_tau_slow
+            self._aff_count += 1
+            self._aff_slow += (r - self._aff_slow) / min(self._aff_count, self.aff_tau_slow)
         self._aff_fast += (ratio - self._aff_fast) / self.aff_tau_fast
         frac = min(max((self._aff_fast - 1.0) / (kappa - 1.0), 0.0), 1.0)
         return self.beta - (self.beta - self.beta_min) * frac

@@ -120,9 +120,12 @@ def n4sid(
         check_beta(row_beta, "row_beta")
     Uh = hankel_columns(u2, block_rows) * block_row_weights(row_beta, block_rows, m)
     Yh = hankel_columns(y2, block_rows) * block_row_weights(row_beta, block_rows, l)
-    comp = compression_from_moments(moments(Uh, Yh, w), m * block_rows, rcond_tol)
+    M = moments(Uh, Yh, w)
+    mi = m * block_rows
+    comp = compression_from_moments(M, mi, rcond_tol)
     model, _ = extract_model(
-        comp.Xi, comp.H, n, m, l, block_rows, row_beta=row_beta, feedthrough=feedthrough, dt=dt
+        comp.Xi, comp.H, n, m, l, block_rows, row_beta=row_beta, feedthrough=feedthrough, dt=dt,
+        ref_energy=float(np.trace(M[mi:, mi:])),
     )
     return model
 

@@ -173,6 +173,7 @@ def extract_model(
     row_beta: float | None = None,
     feedthrough: bool = True,
     dt: float | None = None,
+    ref_energy: float | None = None,
 ) -> tuple[StateSpaceModel, np.ndarray]:
     """State-space model from the compression ``Xi`` and ``H = G P`` (``ALGORITHM.md`` 3, 6).
 
@@ -193,6 +194,9 @@ def extract_model(
        for ``c = 0..i-1``: ``i (l i - n)`` equations for the ``(l + n) m`` unknowns
        (when ``feedthrough`` is False, ``D = 0`` and only ``B`` is solved for).
 
+    ``ref_energy`` (optional, e.g. ``trace(Y W Y^T)``) makes the rank test absolute: singular
+    values below ``1e-12 ref_energy`` count as zero (rounding level).
+
     Returns
     -------
     model : StateSpaceModel
@@ -211,7 +215,8 @@ def extract_model(
         raise ModelExtractionError("Xi or G P contains NaN/Inf; cannot extract a model")
     evals, evecs = np.linalg.eigh(Xi)
     sv = np.clip(evals[::-1], 0.0, None)
-    if sv[0] <= 0.0 or sv[n - 1] <= 1e-13 * sv[0]:
+    floor = 1e-13 * sv[0] if ref_energy is None else max(1e-13 * sv[0], 1e-12 * ref_energy)
+    if sv[0] <= 0.0 or sv[n - 1] <= floor:
         raise ModelExtractionError(
             f"Xi has fewer than n={n} significant singular values "
             f"(sigma_1={sv[0]:.3g}, sigma_n={sv[n - 1]:.3g}): the data carry no "

@@ -1,0 +1,52 @@
+"""Shared data generators for the estimator tests (seeded, noise-free unless stated)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from estimators.edwm import EDWMParams, discretize
+
+TS = 1e-3
+
+
+def simulate_lti(A, B, C, D, u, x0=None):
+    """Simulate ``x+ = A x + B u``, ``y = C x + D u``; returns y (N, l)."""
+    A, B, C, D = (np.atleast_2d(np.asarray(M, float)) for M in (A, B, C, D))
+    x = np.zeros(A.shape[0]) if x0 is None else np.asarray(x0, float)
+    y = np.empty((u.shape[0], C.shape[0]))
+    for t in range(u.shape[0]):
+        y[t] = C @ x + D @ u[t]
+        x = A @ x + B @ u[t]
+    return y
+
+
+def edwm_io(N, seed=0, params=None, Ts=TS):
+    """Persistently exciting ``[U, Fx]`` (random binary U, Gaussian Fx) and the EDWM outputs."""
+    rng = np.random.default_rng(seed)
+    p = params or EDWMParams()
+    d = discretize(p, Ts)
+    U = 100.0 + 20.0 * np.sign(rng.standard_normal(N))
+    F = 600.0 + 200.0 * rng.standard_normal(N)
+    u = np.column_stack([U, F])
+    B = np.hstack([d.Bd, d.Dd])
+    y = simulate_lti(d.Ad, B, np.eye(2), np.zeros((2, 2)), u)
+    return u, y, d
+
+
+def random_stable_system(n, m, l, seed, radius=0.9):  # noqa: E741
+    """A random real stable MIMO system (A, B, C, D)."""
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((n, n))
+    A *= radius / max(abs(np.linalg.eigvals(A)))
+    return A, rng.standard_normal((n, m)), rng.standard_normal((l, n)), rng.standard_normal((l, m))
+
+
+def simulate_edwm_scalar(params, Ts, U, F, x0=(0.0, 0.0)):
+    """EDWM outputs ``[i, w]`` (N, 2) for voltage U (N,) and force F (N,) (exact ZOH)."""
+    d = discretize(params, Ts)
+    x = np.array(x0, float)
+    y = np.empty((len(U), 2))
+    for t in range(len(U)):
+        y[t] = x
+        x = d.Ad @ x + d.Bd[:, 0] * U[t] + d.Dd[:, 0] * F[t]
+    return y
