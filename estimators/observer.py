@@ -1,32 +1,32 @@
-"""Proportional-integral observers that estimate the tire force Fx (``ALGORITHM.md`` 2).
+r"""Proportional-integral observers that estimate the tire force Fx (``ALGORITHM.md`` 2).
 
 Both observers run in discrete time on the ZOH model of the EDWM (or on an identified model in
 physical coordinates, ``C = I``):
 
 .. math::
 
-    x[t+1] = A_d x[t] + B_d U[t] + D_d F_x[t], \\qquad y[t] = x[t] = [i, \\omega]^T
+    x[t+1] = A_d x[t] + B_d U[t] + D_d F_x[t], \qquad y[t] = x[t] = [i, \omega]^T
 
-Observer, per sample, with output error ``e[t] = y[t] - \\hat x[t]``:
+Observer, per sample, with output error ``e[t] = y[t] - \hat x[t]``:
 
 .. math::
 
-    \\hat F_x[t] &= q[t] + K_p e[t] \\\\
-    \\hat x[t+1] &= A_d \\hat x[t] + B_d U[t] + D_d \\hat F_x[t] + K_g e[t] \\\\
+    \hat F_x[t] &= q[t] + K_p e[t] \\
+    \hat x[t+1] &= A_d \hat x[t] + B_d U[t] + D_d \hat F_x[t] + K_g e[t] \\
     q[t+1] &= q[t] + K_i e[t]
 
 The classic PI observer has ``K_p = 0`` (``Fx^ = q``, integral action only). The improved PIO
 adds the proportional term on the derivative of the output error, ``dFx^/dt = Ki e + Kp de/dt``:
 integrated, it is the direct term ``K_p e`` (``ALGORITHM.md`` 2: no differentiation of noisy y).
 
-Error dynamics (``e_x = x - \\hat x``, ``e_q = F_x - q``, constant Fx):
+Error dynamics (``e_x = x - \hat x``, ``e_q = F_x - q``, constant Fx):
 
 .. math::
 
-    \\begin{bmatrix} e_x \\\\ e_q \\end{bmatrix}[t+1] =
-    \\underbrace{\\begin{bmatrix} A_d - L_x & D_d \\\\ -K_i & 1 \\end{bmatrix}}_{A_e}
-    \\begin{bmatrix} e_x \\\\ e_q \\end{bmatrix}[t], \\qquad L_x = K_g + D_d K_p,
-    \\qquad F_x - \\hat F_x = e_q - K_p e_x
+    \begin{bmatrix} e_x \\ e_q \end{bmatrix}[t+1] =
+    \underbrace{\begin{bmatrix} A_d - L_x & D_d \\ -K_i & 1 \end{bmatrix}}_{A_e}
+    \begin{bmatrix} e_x \\ e_q \end{bmatrix}[t], \qquad L_x = K_g + D_d K_p,
+    \qquad F_x - \hat F_x = e_q - K_p e_x
 
 Design rule (closed-form pole placement on the augmented pair ``([[Ad, Dd], [0, 1]], [I, 0])``):
 with ``c = [0, 1/D_d,w]^T`` (so ``c^T D_d = 1``: the force is read from the wheel-speed error),

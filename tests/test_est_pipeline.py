@@ -1,0 +1,118 @@
+"""The per-wheel estimators the testbench runs: factory, identification, modes 1-3."""
+
+import numpy as np
+import pytest
+
+from est_helpers import TS, edwm_io, simulate_edwm_scalar
+from estimators.edwm import EDWMParams, continuous_matrices, discretize
+from estimators.errors import NotReadyError
+from estimators.pipeline import METHODS, SUBSPACE_METHODS, identify, make_estimator, zoh_integral
+
+P = EDWMParams()
+
+
+@pytest.fixture(scope="module")
+def identified():
+    u, y, _ = edwm_io(2000, seed=21)
+    return {m: identify(m, u[:, 0], u[:, 1], y[:, 0], y[:, 1], TS) for m in SUBSPACE_METHODS}
+
+
+def _validation(N=2500, seed=22):
+    rng = np.random.default_rng(seed)
+    t = np.arange(N) * TS
+    U = 120.0 + 30.0 * np.sin(2 * np.pi * 2 * t) + 10.0 * np.sign(rng.standard_normal(N))
+    F = 400.0 + np.where(t > 1.0, 500.0, 0.0)
+    return U, F, simulate_edwm_scalar(P, TS, U, F)
+
+
+@pytest.mark.parametrize("method", SUBSPACE_METHODS)
+def test_identify_gives_physical_model(identified, method):
+    d = discretize(P, TS)
+    res = identified[method]
+    np.testing.assert_allclose(res.model.A, d.Ad, atol=1e-8)
+    np.testing.assert_allclose(res.model.B, np.hstack([d.Bd, d.Dd]), rtol=1e-6, atol=1e-12)
+    np.testing.assert_allclose(res.model.C, np.eye(2))
+    track = res.eigenvalue_track
+    assert track.shape == (2000, 2) and np.isnan(track[0]).all() and np.isfinite(track[-1]).all()
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_every_method_recovers_a_force_step_noise_free(identified, method):
+    U, F, y = _validation()
+    est = make_estimator(method, TS, params=P, identification=identified.get(method))
+    fx = np.array([est.update(U[k], y[k, 0], y[k, 1]) for k in range(len(U))])
+    assert np.all(np.isfinite(fx))
+    # constant force after the step: integral action (observers) and the random-walk state
+    # (Kalman) remove the error; exact or exactly identified models
+    tol = 1.0 if method == "kalman" else 1e-3
+    assert np.abs(fx[-300:] - F[-300:]).max() < tol
+    ev = est.eigenvalues()
+    np.testing.assert_allclose(np.sort_complex(ev),
+                               np.sort_complex(np.linalg.eigvals(discretize(P, TS).Ad)), atol=1e-7)
+
+
+def test_online_mode_on_lti_data_keeps_the_model(identified):
+    U, F, y = _validation(seed=23)
+    est = make_estimator("cffsir", TS, identification=identified["cffsir"], online=True)
+    fx = np.array([est.update(U[k], y[k, 0], y[k, 1]) for k in range(len(U))])
+    assert np.abs(fx[-300:] - F[-300:]).max() < 1e-2
+    assert est.models_accepted_ + est.models_rejected_ > 0  # the identifier did run
+
+
+def test_online_mode_follows_resistance_drift_without_diverging(identified):
+    N = 4000
+    rng = np.random.default_rng(24)
+    t = np.arange(N) * TS
+    U = 120.0 + 30.0 * np.sin(2 * np.pi * 2 * t) + 10.0 * np.sign(rng.standard_normal(N))
+    F = 500.0 + 200.0 * np.sin(2 * np.pi * t)
+    R = 0.25 + 0.15 * np.clip(t - 0.5, 0.0, 2.0) / 2.0
+    x = np.zeros(2)
+    y = np.empty((N, 2))
+    for k in range(N):
+        d = discretize(P.with_R(R[k]), TS)
+        y[k] = x
+        x = d.Ad @ x + d.Bd[:, 0] * U[k] + d.Dd[:, 0] * F[k]
+    for method in SUBSPACE_METHODS:
+        est = make_estimator(method, TS, identification=identified[method])
+        fx = np.array([est.update(U[k], y[k, 0], y[k, 1]) for k in range(N)])
+        assert np.all(np.isfinite(fx)), method
+        assert np.max(np.abs(np.abs(est.eigenvalues()))) < 1.0, method
+        assert np.mean(np.abs(fx[-1000:] - F[-1000:])) < 500.0, method
+
+
+def test_zoh_integral_matches_closed_form():
+    c = continuous_matrices(P)
+    d = discretize(P, TS)
+    G = zoh_integral(d.Ad, TS)
+    np.testing.assert_allclose(G, np.linalg.solve(c.A, d.Ad - np.eye(2)), rtol=1e-9)
+
+
+def test_factory_errors(identified):
+    with pytest.raises(ValueError, match=r"unknown method 'foo'; valid methods: \['cffsir'"):
+        make_estimator("foo", TS, params=P)
+    with pytest.raises(ValueError, match=r"unknown hyperparameter\(s\) \['window'\] for method "
+                                         r"'pio_model'; valid: \['kp_scale', 'nonfinite', 'poles'\]"):
+        make_estimator("pio_model", TS, params=P, window=3)
+    with pytest.raises(ValueError, match="'pi_classic' needs params=EDWMParams"):
+        make_estimator("pi_classic", TS)
+    with pytest.raises(ValueError, match="'csir' needs identification=identify"):
+        make_estimator("csir", TS, params=P)
+    with pytest.raises(ValueError, match="made with method 'csir', not 'cffsir'"):
+        make_estimator("cffsir", TS, identification=identified["csir"])
+    with pytest.raises(ValueError, match="kalman model must be 'nominal' or 'identified'"):
+        make_estimator("kalman", TS, params=P, model="other")
+
+
+def test_identify_errors():
+    u, y, _ = edwm_io(300, seed=1)
+    with pytest.raises(ValueError, match="equal length, got U=300, Fx=299"):
+        identify("cffsir", u[:, 0], u[:, 1][:-1], y[:, 0], y[:, 1], TS)
+    bad = y[:, 1].copy()
+    bad[5] = np.nan
+    with pytest.raises(ValueError, match="'w' contains NaN/Inf"):
+        identify("cffsir", u[:, 0], u[:, 1], y[:, 0], bad, TS)
+    with pytest.raises(ValueError, match="unknown identification method 'ff'"):
+        identify("ff", u[:, 0], u[:, 1], y[:, 0], y[:, 1], TS)
+    const = np.full(300, 100.0)
+    with pytest.raises(NotReadyError, match="insufficient excitation"):
+        identify("csir", const, u[:, 1], y[:, 0], y[:, 1], TS, window=200)
