@@ -23,9 +23,13 @@ class ModelicaSyntaxError(ExportError, SyntaxError):
         if column is not None and lineno is not None:
             where += f":{column}"
         super().__init__(f"Modelica syntax error in {where}: {message}")
+        self.msg = message
         self.filename = filename
         self.lineno = lineno
         self.offset = column
+
+    def __str__(self) -> str:
+        return str(self.args[0])
 
 
 class UnknownModelError(ExportError, ValueError):

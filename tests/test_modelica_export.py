@@ -1,0 +1,476 @@
+"""Exporter: FMU validity, binary hygiene, rebuild from sources, tunable parameters, initial
+values, staleness detection, and the user errors of ``fxbench export``."""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import json
+import math
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
+
+import reference_models as ref
+from exported_fmus import exported_fmus  # noqa: F401  (session fixture)
+from fmu_stepper import Me3Stepper
+from testbench.exporter import (
+    MODELS,
+    AlgebraicLoopError,
+    BackendUnavailableError,
+    FmuFileError,
+    ModelicaSourceError,
+    ModelicaSyntaxError,
+    UnknownModelError,
+    UnsupportedConstructError,
+    ensure_fmu,
+    export_model,
+    fmu_metadata,
+    fmu_source_hash,
+    is_stale,
+    source_hash,
+)
+from testbench.exporter import cli, openmodelica
+from testbench.exporter.sources import DEFAULT_MODELICA_DIR
+
+REAL_PACKAGE = DEFAULT_MODELICA_DIR / "FxBench" / "package.mo"
+
+
+def write_package(folder: Path, body: str) -> Path:
+    """A Modelica package FxBench holding ``body`` in ``folder/FxBench/package.mo``."""
+    pkg = folder / "FxBench"
+    pkg.mkdir(parents=True, exist_ok=True)
+    path = pkg / "package.mo"
+    path.write_text(f"package FxBench \"test package\"\n{body}\nend FxBench;\n")
+    return path
+
+
+def run_cli(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="fxbench export")
+    cli.configure_parser(parser)
+    return cli.main(parser.parse_args(argv))
+
+
+# ---------------------------------------------------------------------------- FMU validity
+@pytest.mark.parametrize("name", MODELS)
+def test_validate_fmu_reports_no_problem(exported_fmus, name):
+    assert validate_fmu(str(exported_fmus[name])) == []
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_model_description_contract(exported_fmus, name):
+    md = read_model_description(str(exported_fmus[name]))
+    assert md.fmiVersion == "3.0" and md.modelExchange is not None
+    assert md.variableNamingConvention == "structured"
+    names = {v.name for v in md.modelVariables}
+    assert not [n for n in names if n.startswith("__")]
+    time_var = [v for v in md.modelVariables if v.causality == "independent"]
+    assert [(v.name, v.valueReference) for v in time_var] == [("time", 0)]
+    params = [v for v in md.modelVariables if v.causality == "parameter"]
+    assert params and all(v.variability == "tunable" and v.start is not None for v in params)
+    assert all(v.description for v in params), "every parameter carries its description"
+    exact_states = {v.valueReference for v in md.modelVariables
+                    if v.initial == "exact" and v.causality in ("local", "output")}
+    assert not exact_states & {u.variable.valueReference for u in md.initialUnknowns}
+
+
+def test_signal_names_are_the_testbench_names(exported_fmus):
+    """Top-level inputs/outputs equal docs/architecture.md, so the built-in mapping is identity."""
+    expected = {
+        "Vehicle4WIDEV": (
+            {f"U_{w}" for w in ref.WHEELS} | {"delta"},
+            {f"{s}_{w}" for s in ("i", "w", "Fx", "Fz", "R") for w in ref.WHEELS}
+            | {"vx", "vy", "yaw_rate", "ax", "ay"}),
+        "ChassisDynamometer": ({"U"}, {"i", "w", "Fx", "Fx_sensor", "w_roller", "R"}),
+        "ElectricDriveWheel": ({"U", "Fx"}, {"i", "w", "R"}),
+    }
+    for name, (inputs, outputs) in expected.items():
+        md = read_model_description(str(exported_fmus[name]))
+        assert {v.name for v in md.modelVariables if v.causality == "input"} == inputs
+        assert {v.name for v in md.modelVariables if v.causality == "output"} == outputs
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_binary_needs_only_libc_and_libm_and_exports_only_fmi3(exported_fmus, name, tmp_path):
+    with zipfile.ZipFile(exported_fmus[name]) as zf:
+        zf.extractall(tmp_path)
+    so = tmp_path / "binaries" / "x86_64-linux" / f"{name}.so"
+    dyn = subprocess.run(["readelf", "-d", str(so)], capture_output=True, text=True, check=True)
+    needed = {line.split("[")[1].rstrip("]") for line in dyn.stdout.splitlines() if "NEEDED" in line}
+    assert needed and needed <= {"libc.so.6", "libm.so.6"}
+    syms = subprocess.run(["nm", "-D", "--defined-only", str(so)], capture_output=True,
+                          text=True, check=True)
+    exported = [line.split()[-1] for line in syms.stdout.splitlines() if line.strip()]
+    assert exported and all(s.startswith("fmi3") for s in exported), exported
+
+
+def test_vehicle_binary_links_libm_for_its_math(exported_fmus, tmp_path):
+    with zipfile.ZipFile(exported_fmus["Vehicle4WIDEV"]) as zf:
+        zf.extractall(tmp_path)
+    dyn = subprocess.run(["readelf", "-d", str(tmp_path / "binaries/x86_64-linux/Vehicle4WIDEV.so")],
+                         capture_output=True, text=True, check=True).stdout
+    assert "libm.so.6" in dyn
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_fmu_carries_sources_and_source_hash(exported_fmus, name):
+    with zipfile.ZipFile(exported_fmus[name]) as zf:
+        files = set(zf.namelist())
+        meta = json.loads(zf.read("resources/fxbench.json"))
+    assert {f"sources/{name}.c", f"sources/{name}_wrap.c", "sources/buildDescription.xml"} <= files
+    assert meta["modelica_sha256"] == source_hash() == fmu_source_hash(exported_fmus[name])
+    assert meta["model"] == f"FxBench.{name}" and meta["fmi_version"] == "3.0"
+    assert not is_stale(exported_fmus[name])
+
+
+def _strip_binaries(src: Path, dst: Path) -> None:
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            if not item.filename.startswith("binaries/"):
+                zout.writestr(item, zin.read(item.filename))
+
+
+def _fmpy_compile_and_compare(src: Path, tmp_path: Path, start, inputs, names, t_end):
+    rebuilt = tmp_path / src.name
+    _strip_binaries(src, rebuilt)
+    with zipfile.ZipFile(rebuilt) as zf:
+        assert not [n for n in zf.namelist() if n.startswith("binaries/")]
+    proc = subprocess.run([sys.executable, "-m", "fmpy", "compile", str(rebuilt)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    results = []
+    for path in (src, rebuilt):
+        s = Me3Stepper(path, start)
+        s.set(inputs)
+        for k in range(1, int(round(t_end / 1e-3)) + 1):
+            s.advance(k * 1e-3)
+        results.append(s.get(names))
+        s.close()
+    np.testing.assert_allclose(results[1], results[0], rtol=1e-10, atol=1e-12)
+
+
+def test_fmpy_compile_rebuilds_binary_from_carried_sources(exported_fmus, tmp_path):
+    _fmpy_compile_and_compare(exported_fmus["ElectricDriveWheel"], tmp_path, {},
+                              {"U": 80.0, "Fx": 100.0}, ["i", "w", "R"], 0.2)
+
+
+@pytest.mark.slow
+def test_fmpy_compile_rebuilds_vehicle(exported_fmus, tmp_path):
+    u = {"U_FL": 50.0, "U_FR": 60.0, "U_RL": 50.0, "U_RR": 60.0, "delta": 0.02}
+    _fmpy_compile_and_compare(exported_fmus["Vehicle4WIDEV"], tmp_path, {"vx0": 8.0}, u,
+                              ["vx", "yaw_rate", "Fx_FL", "w_RR", "Fz_FR"], 0.3)
+
+
+# ------------------------------------------------------------------- runtime behaviour
+def test_start_value_parameters_change_the_dynamics(exported_fmus):
+    """R20, L, J set through start values: the FMU follows the matrix exponential of the new A."""
+    import scipy.linalg
+
+    params = {"R20": 0.4, "L": 2e-3, "J": 0.8, "thermal": 0.0}
+    s = Me3Stepper(exported_fmus["ElectricDriveWheel"], params, rtol=1e-10)
+    s.set({"U": 120.0, "Fx": 150.0})
+    s.advance(0.05)
+    x = s.get(["i", "w", "R"])
+    s.close()
+    A, B, D = ref.edwm_matrices(R=0.4, L=2e-3, J=0.8)
+    ex = scipy.linalg.expm(A * 0.05)
+    exact = np.linalg.solve(A, (ex - np.eye(2)) @ (B * 120.0 + D * 150.0))
+    np.testing.assert_allclose(x[:2], exact, rtol=1e-6)
+    assert x[2] == pytest.approx(0.4, abs=1e-15)
+    A0, B0, D0 = ref.edwm_matrices()
+    default = np.linalg.solve(A0, (scipy.linalg.expm(A0 * 0.05) - np.eye(2)) @ (B0 * 120 + D0 * 150))
+    assert abs(x[0] - default[0]) > 0.1 * abs(default[0])
+
+
+@pytest.mark.parametrize("vx0,r", [(0.0, 0.3), (12.0, 0.3), (12.0, 0.28)])
+def test_vehicle_initial_wheel_speed_follows_parameters(exported_fmus, vx0, r):
+    """Calculated initial states: every wheel starts rolling at vx0 / rWheel."""
+    s = Me3Stepper(exported_fmus["Vehicle4WIDEV"], {"vx0": vx0, "rWheel": r})
+    y = s.get(["vx", "w_FL", "w_FR", "w_RL", "w_RR"])
+    s.close()
+    np.testing.assert_allclose(y, [vx0] + [vx0 / r] * 4, rtol=1e-15)
+
+
+def test_time_readable_and_unknown_value_reference_rejected(exported_fmus):
+    s = Me3Stepper(exported_fmus["ElectricDriveWheel"])
+    s.set({"U": 1.0, "Fx": 0.0})
+    s.advance(0.25)
+    assert s.fmu.getFloat64([0], 1)[0] == pytest.approx(0.25, abs=0)
+    with pytest.raises(Exception, match="fmi3GetFloat64"):
+        s.fmu.getFloat64([10**6], 1)
+    with pytest.raises(Exception, match="fmi3SetFloat64"):
+        s.fmu.setFloat64([0], [3.0])
+    s.close()
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_state_nominals_from_modelica(exported_fmus, name):
+    md = read_model_description(str(exported_fmus[name]))
+    expected = [float(d.variable.derivative.nominal or 1.0)
+                for d in md.derivatives]
+    s = Me3Stepper(exported_fmus[name])
+    buf = (ctypes.c_double * len(expected))()
+    s.fmu.getNominalsOfContinuousStates(buf, len(expected))
+    got = list(buf)
+    s.close()
+    assert list(got) == pytest.approx(expected, rel=1e-15)
+    assert any(v != 1.0 for v in expected)
+
+
+def test_event_indicators_and_completed_step_are_not_errors(exported_fmus):
+    s = Me3Stepper(exported_fmus["ChassisDynamometer"])
+    s.fmu.getEventIndicators((ctypes.c_double * 1)(), 0)  # fatal in the raw casadi export
+    enter, terminate = s.fmu.completedIntegratorStep()
+    assert (enter, terminate) == (False, False)
+    s.close()
+
+
+# --------------------------------------------------------- translation of Modelica constructs
+def test_division_atan_noevent_smooth_and_initial_equation(tmp_path):
+    """x(0) from an initial equation, der(x) = -a x + noEvent(atan(1))/c + smooth(1, 0):
+    closed form x(t) = (x0 - q/a) e^{-a t} + q/a with q = pi/(4 c)."""
+    write_package(tmp_path / "mo", """
+  model Closed "closed-form test"
+    parameter Real a(unit = "1/s") = 2.0 "rate";
+    parameter Real c(unit = "1") = 0.5 "divisor";
+    parameter Real xInit(unit = "1") = 1.5 "initial value";
+    output Real x(start = 0.0, fixed = false) "state";
+  initial equation
+    x = 2 * xInit;
+  equation
+    der(x) = -a * x + noEvent(atan(1.0)) / c + smooth(1, 0.0);
+  end Closed;""")
+    fmu = export_model("Closed", out_dir=tmp_path / "out", modelica_dir=tmp_path / "mo")
+    assert validate_fmu(str(fmu)) == []
+    for xinit in (1.5, -0.5):
+        s = Me3Stepper(fmu, {"xInit": xinit}, rtol=1e-11)
+        x = [s.get(["x"])[0]]
+        for k in range(1, 501):
+            s.advance(k * 1e-3)
+            x.append(s.get(["x"])[0])
+        s.close()
+        t = np.arange(501) * 1e-3
+        q = math.pi / 4 / 0.5
+        exact = (2 * xinit - q / 2.0) * np.exp(-2.0 * t) + q / 2.0
+        np.testing.assert_allclose(x, exact, rtol=1e-7, atol=1e-9)
+
+
+@pytest.mark.parametrize("body,match", [
+    ("""  model M "m"
+    Real x(start = 0, fixed = true) "x";
+  equation
+    der(x) = 1;
+    when x > 1 then
+      reinit(x, 0);
+    end when;
+  end M;""", "when-equation"),
+    ("""  model M "m"
+    Real x(start = 0, fixed = true) "x";
+    discrete Real y(start = 0) "y";
+  equation
+    der(x) = pre(y);
+    y = 1;
+  end M;""", r"pre\(\)"),
+    ("""  function f "f"
+    input Real u;
+    output Real y;
+  algorithm
+    y := 2 * u;
+  end f;
+  model M "m"
+    Real x(start = 0, fixed = true) "x";
+  equation
+    der(x) = f(x);
+  end M;""", r"function 'FxBench.f\(\)'"),
+], ids=["when", "pre", "user-function"])
+def test_unsupported_construct_is_named(tmp_path, body, match):
+    write_package(tmp_path, body)
+    with pytest.raises(UnsupportedConstructError, match=match):
+        export_model("M", out_dir=tmp_path / "out", modelica_dir=tmp_path)
+
+
+def test_nonlinear_algebraic_loop_is_named(tmp_path):
+    write_package(tmp_path, """  model M "m"
+    input Real u "u";
+    Real a "a";
+    Real b "b";
+    Real x(start = 0, fixed = true) "x";
+  equation
+    a = b ^ 3 + u;
+    b = sin(a);
+    der(x) = a;
+  end M;""")
+    with pytest.raises(AlgebraicLoopError, match=r"nonlinear algebraic loop in (a, b|b, a)"):
+        export_model("M", out_dir=tmp_path / "out", modelica_dir=tmp_path)
+
+
+def test_self_referential_modifier_is_reported(tmp_path):
+    write_package(tmp_path, """  model S "s"
+    parameter Real k = 1 "k";
+    Real x(start = 0, fixed = true) "x";
+  equation
+    der(x) = -k * x;
+  end S;
+  model M "m"
+    parameter Real k = 2 "k";
+    S s(k = k) "sub";
+  end M;""")
+    with pytest.raises(UnsupportedConstructError, match=r"s\.k"):
+        export_model("M", out_dir=tmp_path / "out", modelica_dir=tmp_path)
+
+
+# -------------------------------------------------------------------- bad input, errors
+def test_missing_modelica_folder(tmp_path):
+    with pytest.raises(ModelicaSourceError, match=r"does not exist"):
+        export_model("ElectricDriveWheel", out_dir=tmp_path, modelica_dir=tmp_path / "nope")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(ModelicaSourceError, match=r"no \.mo file"):
+        source_hash(tmp_path / "empty")
+
+
+def test_syntax_error_names_file_and_line(tmp_path):
+    path = write_package(tmp_path, """  model M "m"
+    Real x(start = 0, fixed = true) "x";
+  equation
+    der(x) = -x
+  end M;""")
+    with pytest.raises(ModelicaSyntaxError, match=rf"{path}:6"):
+        export_model("M", out_dir=tmp_path / "out", modelica_dir=tmp_path)
+
+
+def test_unknown_model_name(tmp_path):
+    with pytest.raises(UnknownModelError, match=r"unknown model 'Nope'.*ElectricDriveWheel"):
+        export_model("Nope", out_dir=tmp_path)
+    with pytest.raises(UnknownModelError, match=r"known models"):
+        ensure_fmu("Nope", fmu_dir=tmp_path)
+
+
+def test_fmi2_without_wrapper_module_is_a_clear_error(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "testbench.exporter.fmi2", None)
+    with pytest.raises(BackendUnavailableError, match=r"fmi2\.py"):
+        export_model("ElectricDriveWheel", out_dir=tmp_path, fmi_version="2.0")
+
+
+# ---------------------------------------------------------------------------- staleness
+def test_staleness_detection_and_rebuild(tmp_path):
+    mo = tmp_path / "mo" / "FxBench"
+    mo.mkdir(parents=True)
+    shutil.copy(REAL_PACKAGE, mo / "package.mo")
+    out = tmp_path / "fmu"
+    path = ensure_fmu("ElectricDriveWheel", fmu_dir=out, modelica_dir=tmp_path / "mo")
+    first = fmu_source_hash(path)
+    assert first == source_hash(tmp_path / "mo") and not is_stale(path, tmp_path / "mo")
+    mtime = path.stat().st_mtime_ns
+    assert ensure_fmu("ElectricDriveWheel", fmu_dir=out, modelica_dir=tmp_path / "mo") == path
+    assert path.stat().st_mtime_ns == mtime, "a fresh FMU is not rebuilt"
+    with open(mo / "package.mo", "a") as f:
+        f.write("\n// edited\n")
+    assert is_stale(path, tmp_path / "mo")
+    ensure_fmu("ElectricDriveWheel", fmu_dir=out, modelica_dir=tmp_path / "mo")
+    assert fmu_source_hash(path) == source_hash(tmp_path / "mo") != first
+    assert not is_stale(path, tmp_path / "mo")
+
+
+def test_fmu_without_metadata_or_corrupt_is_stale(exported_fmus, tmp_path):
+    foreign = tmp_path / "foreign.fmu"
+    with zipfile.ZipFile(exported_fmus["ElectricDriveWheel"]) as zin, \
+            zipfile.ZipFile(foreign, "w") as zout:
+        for item in zin.infolist():
+            if item.filename != "resources/fxbench.json":
+                zout.writestr(item, zin.read(item.filename))
+    assert fmu_source_hash(foreign) is None and fmu_metadata(foreign) is None
+    assert is_stale(foreign)
+    corrupt = tmp_path / "corrupt.fmu"
+    corrupt.write_text("not a zip")
+    with pytest.raises(FmuFileError, match=r"not a zip archive"):
+        fmu_source_hash(corrupt)
+    assert is_stale(corrupt)
+    with pytest.raises(FmuFileError, match=r"does not exist"):
+        fmu_source_hash(tmp_path / "missing.fmu")
+    assert is_stale(tmp_path / "missing.fmu")
+
+
+# ------------------------------------------------------------------------------ CLI errors
+def test_cli_exports_and_reports(tmp_path, capsys):
+    assert run_cli(["ElectricDriveWheel", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "ElectricDriveWheel.fmu").is_file()
+    assert str(tmp_path / "ElectricDriveWheel.fmu") in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("setup,argv,code,match", [
+    (None, ["Nope"], 2, r"unknown model\(s\) Nope; known models: ElectricDriveWheel"),
+    (None, ["ElectricDriveWheel", "--modelica-dir", "{tmp}/missing"], 1, r"does not exist"),
+    ("syntax", ["ElectricDriveWheel", "--modelica-dir", "{tmp}/mo"], 1,
+     r"syntax error in .*package\.mo:4"),
+    ("when", ["ElectricDriveWheel", "--modelica-dir", "{tmp}/mo"], 1, r"when-equation"),
+    (None, ["ElectricDriveWheel", "--backend", "openmodelica", "--out", "{tmp}"], 1, r"omc"),
+], ids=["unknown-model", "missing-mo", "syntax-error", "unsupported", "no-omc"])
+def test_cli_user_errors_exit_nonzero_without_traceback(tmp_path, capsys, monkeypatch, setup,
+                                                        argv, code, match):
+    monkeypatch.setattr(openmodelica.shutil, "which", lambda name: None)
+    if setup == "syntax":
+        write_package(tmp_path / "mo", "  model ElectricDriveWheel \"e\"\n  Real x\n  end ElectricDriveWheel;")
+    elif setup == "when":
+        write_package(tmp_path / "mo", """  model ElectricDriveWheel "e"
+    Real x(start = 0, fixed = true) "x";
+  equation
+    der(x) = 1;
+    when x > 1 then
+      reinit(x, 0);
+    end when;
+  end ElectricDriveWheel;""")
+    rc = run_cli([a.replace("{tmp}", str(tmp_path)) for a in argv])
+    err = capsys.readouterr().err
+    assert rc == code
+    assert "Traceback" not in err
+    assert __import__("re").search(match, err), err
+
+
+# ---------------------------------------------------------------------- OpenModelica backend
+def test_openmodelica_backend_without_omc_says_how_to_get_it(tmp_path, monkeypatch):
+    monkeypatch.setattr(openmodelica.shutil, "which", lambda name: None)
+    with pytest.raises(BackendUnavailableError, match=r"'omc'.*not on PATH.*openmodelica\.org"):
+        export_model("Vehicle4WIDEV", out_dir=tmp_path, backend="openmodelica")
+
+
+class _FakeOmc:
+    """Stands in for OMPython's session: records the commands, writes an FMU on buildModelFMU."""
+
+    def __init__(self, build_dir_holder):
+        self.commands = []
+        self.cwd = None
+
+    def sendExpression(self, expr):
+        self.commands.append(expr)
+        if expr.startswith("loadFile("):
+            return True
+        if expr.startswith("cd("):
+            self.cwd = Path(expr[4:-2])
+            return str(self.cwd)
+        if expr.startswith("buildModelFMU("):
+            fmu = self.cwd / "Vehicle4WIDEV.fmu"
+            with zipfile.ZipFile(fmu, "w") as zf:
+                zf.writestr("modelDescription.xml", '<fmiModelDescription fmiVersion="2.0"/>')
+            return str(fmu)
+        return ""
+
+
+def test_openmodelica_backend_up_to_calling_omc(tmp_path, monkeypatch):
+    fake = _FakeOmc(None)
+    monkeypatch.setattr(openmodelica, "default_session", lambda: fake)
+    path = export_model("Vehicle4WIDEV", out_dir=tmp_path, backend="openmodelica")
+    load, cd, build = fake.commands[:3]
+    assert load == f'loadFile("{REAL_PACKAGE.as_posix()}")'
+    assert cd.startswith("cd(") and ".build" in cd
+    assert build.startswith("buildModelFMU(FxBench.Vehicle4WIDEV, ")
+    assert 'version="2.0"' in build and 'fmuType="me_cs"' in build
+    meta = fmu_metadata(path)
+    assert meta["backend"] == "openmodelica" and meta["fmi_version"] == "2.0"
+    assert meta["modelica_sha256"] == source_hash()
