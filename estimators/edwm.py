@@ -46,7 +46,7 @@ __all__ = [
 
 @dataclass(frozen=True)
 class EDWMParams:
-    """Physical parameters of one electric drive wheel (all strictly positive, SI units).
+    """Physical parameters of one electric drive wheel (SI units; all > 0 except ``b >= 0``).
 
     The defaults are those of the plant's Modelica model ``FxBench`` (winding at 20 degC) so the
     nominal model-based estimators match the plant as built; like there they are assumptions for
@@ -87,8 +87,10 @@ class EDWMParams:
             except (TypeError, ValueError):
                 problems.append(f"{f.name}={value!r} is not a number")
                 continue
-            if not math.isfinite(fvalue) or fvalue <= 0.0:
-                problems.append(f"{f.name}={value!r} must be finite and > 0")
+            lower_ok = fvalue >= 0.0 if f.name == "b" else fvalue > 0.0
+            if not math.isfinite(fvalue) or not lower_ok:
+                bound = ">= 0" if f.name == "b" else "> 0"
+                problems.append(f"{f.name}={value!r} must be finite and {bound}")
             object.__setattr__(self, f.name, fvalue)
         if problems:
             raise ValueError("invalid EDWMParams: " + "; ".join(problems))

@@ -1,0 +1,15 @@
+"""The examples in the estimators' docstrings run (doctests in CI)."""
+
+import doctest
+import importlib
+
+import pytest
+
+MODULES = ["estimators.edwm", "estimators.subspace", "estimators.pipeline",
+           "estimators.statespace", "estimators.observer", "estimators.recursive"]
+
+
+@pytest.mark.parametrize("name", MODULES)
+def test_docstring_examples(name):
+    result = doctest.testmod(importlib.import_module(name), optionflags=doctest.ELLIPSIS)
+    assert result.failed == 0
