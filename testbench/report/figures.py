@@ -215,44 +215,41 @@ def eigen_figure(track: pd.DataFrame, ident: str, title: str) -> str:
     Returns
     -------
     str
-        SVG markup: one row per method, real parts left, imaginary parts right.
+        SVG markup: one row per method, real parts left and imaginary parts right (the real
+        parts span the row when the method's and the plant's eigenvalues are all real).
     """
     methods = order_methods(sorted(set(track["method"])))
-    row_h, gap = 150, 58
+    row_h, gap = 130, 56
     height = 40 + len(methods) * (row_h + gap)
     panels = []
-    dashes = (None, "5 3", "1.5 2.5", "8 3 2 3")
-    im = track[["eig_im", "true_im"]].to_numpy(dtype=float)
-    real_only = bool(np.all(np.abs(im[np.isfinite(im)]) < 1e-12))
-    parts = (("eig_re", "true_re"),) if real_only else (("eig_re", "true_re"),
-                                                       ("eig_im", "true_im"))
-    pw = 922 if real_only else 430
     for r, m in enumerate(methods):
         rows = track[track["method"] == m].sort_values(["k", "t"])
         top = 44 + r * (row_h + gap)
         t = rows["t"].to_numpy(dtype=float)
         tl = (float(t.min()), float(t.max())) if t.size and t.max() > t.min() else (0.0, 1.0)
+        im = rows[["eig_im", "true_im"]].to_numpy(dtype=float)
+        real_only = bool(np.all(np.abs(im[np.isfinite(im)]) < 1e-12))
+        parts = (("eig_re", "true_re"),) if real_only else (("eig_re", "true_re"),
+                                                           ("eig_im", "true_im"))
+        width = 922 if real_only else 430
         for j, (part, tpart) in enumerate(parts):
-            lines = []
-            est_vals, true_vals = [], []
+            lines, est_vals, true_vals = [], [], []
             for k, grp in rows.groupby("k", sort=True):
                 tk = grp["t"].to_numpy(dtype=float)
-                ev = grp[part].to_numpy(dtype=float)
-                tv = grp[tpart].to_numpy(dtype=float)
-                est_vals.append(ev)
-                true_vals.append(tv)
-                dash = dashes[int(k) % len(dashes)]
-                lines.append(Line(f"true eigenvalue {k}", tk, tv, colour_for("true"),
-                                  dash="4 3", width=1.5))
-                lines.append(Line(f"{method_label(m)} eigenvalue {k}", tk, ev,
-                                  colour_for(m, r), dash=dash, width=1.2))
+                est_vals.append(grp[part].to_numpy(dtype=float))
+                true_vals.append(grp[tpart].to_numpy(dtype=float))
+                lines.append(Line(f"{method_label(m)} eigenvalue {k}", tk, est_vals[-1],
+                                  colour_for(m, r), width=1.4))
+                lines.append(Line(f"true eigenvalue {k}", tk, true_vals[-1], colour_for("true"),
+                                  dash="5 3", width=1.2))
             lim = robust_limits(est_vals, anchor=true_vals)
             name = "Re" if j == 0 else "Im"
-            suffix = " (all eigenvalues real)" if real_only else ""
-            panels.append(Panel(_L1 if j == 0 else _L1 + 430 + 62, top, pw, row_h, tl, lim,
-                                lines, title=f"{method_label(m)}: {name}(\u03bb) of A{suffix}",
-                                xlabel="t [s]", ylabel=f"{name}(\u03bb) [-]"))
-    legend = [("true (plant, from R(t))", colour_for("true"), "4 3")] + [
+            note = " (all eigenvalues real)" if real_only else ""
+            panels.append(Panel(_L1 + j * (430 + 62), top, width, row_h, tl, lim, lines,
+                                title=f"{method_label(m)}: {name}(\u03bb) of A{note}",
+                                xlabel="t [s]" if r == len(methods) - 1 else "",
+                                ylabel=f"{name}(\u03bb) [-]"))
+    legend = [("true (plant, from R(t))", colour_for("true"), "5 3")] + [
         (method_label(m), colour_for(m, i), None) for i, m in enumerate(methods)]
     return render_figure(panels, 1000, height, ident, title, legend)
 

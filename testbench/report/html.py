@@ -53,6 +53,7 @@ th,td{border:1px solid var(--line);padding:3px 8px;vertical-align:top}
 thead th{background:#eceff1;font-weight:600;text-align:center}
 td.num{text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap}
 th.pub,td.pub{background:var(--pub)}
+tbody th{text-align:left}
 th.case{text-align:left;font-weight:600;background:#f7f7f7;max-width:150px}
 tr.ratio-row td{border-top:1.5px solid #9e9e9e;font-style:italic}
 td.ratio.good{color:var(--good)} td.ratio.bad{color:var(--bad);font-weight:700}

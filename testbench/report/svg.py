@@ -171,7 +171,7 @@ class Panel:
 
 def robust_limits(arrays: Sequence[np.ndarray], anchor: Sequence[np.ndarray] = (),
                   pad: float = 0.06) -> tuple[float, float]:
-    """y-limits covering the anchor arrays fully and the others between their 0.5/99.5 %.
+    """y-limits covering the anchor arrays fully and the others between their 1/99 % points.
 
     A diverging estimate thus cannot flatten the true trace; its excursions are clipped.
     """
@@ -185,7 +185,7 @@ def robust_limits(arrays: Sequence[np.ndarray], anchor: Sequence[np.ndarray] = (
         a = np.asarray(a, dtype=float)
         a = a[np.isfinite(a)]
         if a.size:
-            p_lo, p_hi = np.percentile(a, [0.5, 99.5])
+            p_lo, p_hi = np.percentile(a, [1.0, 99.0])
             lo, hi = min(lo, float(p_lo)), max(hi, float(p_hi))
     if not (math.isfinite(lo) and math.isfinite(hi)):
         return -1.0, 1.0
@@ -200,7 +200,16 @@ def _num(v: float) -> str:
     return s[:-2] if s.endswith(".0") else s
 
 
+#: path coordinates are written as integers in units of 1/_SUB px (then scaled back)
+_SUB = 2
+
+
 def _path(line: Line, panel: Panel, buckets: int) -> str:
+    """One decimated series as a compact path: integer sub-pixel coordinates, relative steps.
+
+    Relative steps are differences of the rounded absolute positions, so no rounding error
+    accumulates along the path.
+    """
     x, y = decimate_minmax(line.x, line.y, buckets, t_range=panel.xlim)
     if x.size == 0:
         return ""
@@ -210,12 +219,20 @@ def _path(line: Line, panel: Panel, buckets: int) -> str:
     px = panel.left + (x - x0) * sx
     # clamp far outliers so the path stays short and finite; the clip path hides them
     py = np.clip(panel.top + (y1 - y) * sy, panel.top - panel.height, panel.top + 2 * panel.height)
-    pts = " ".join(f"{_num(a)},{_num(b)}" for a, b in zip(px, py))
-    first, _, rest = pts.partition(" ")
-    d = f"M{first}" + (f" L{rest}" if rest else "")
+    ix = np.rint(px * _SUB).astype(np.int64)
+    iy = np.rint(py * _SUB).astype(np.int64)
+    keep = np.r_[True, (np.diff(ix) != 0) | (np.diff(iy) != 0)]   # drop repeated points
+    ix, iy = ix[keep], iy[keep]
+    dx, dy = np.diff(ix).tolist(), np.diff(iy).tolist()
+    d = f"M{ix[0]},{iy[0]}"
+    if dx:
+        d += "l" + " ".join(f"{a},{b}" for a, b in zip(dx, dy))
+    else:
+        d += "h0.01"    # a single point still shows as a dot with round caps
     dash = f' stroke-dasharray="{esc(line.dash)}"' if line.dash else ""
-    return (f'<path d="{d}" fill="none" stroke="{esc(line.colour)}" '
-            f'stroke-width="{line.width:g}"{dash} stroke-linejoin="round">'
+    return (f'<path transform="scale({1 / _SUB:g})" vector-effect="non-scaling-stroke" '
+            f'd="{d}" fill="none" stroke="{esc(line.colour)}" stroke-width="{line.width:g}"'
+            f'{dash} stroke-linejoin="round" stroke-linecap="round">'
             f"<title>{esc(line.label)}</title></path>")
 
 
