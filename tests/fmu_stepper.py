@@ -29,10 +29,13 @@ class Me3Stepper:
         Parameter / state start values by variable name, set before initialisation.
     rtol
         Relative tolerance of CVode (absolute tolerance: rtol times the state nominals).
+    restart
+        Re-initialise CVode at every input change (default, exact for step inputs); with False
+        CVode keeps its history and only stops at each sample time (``CVodeSetStopTime``).
     """
 
     def __init__(self, path: Path | str, start_values: dict[str, float] | None = None,
-                 rtol: float = 1e-8, max_step: float = 1e-3):
+                 rtol: float = 1e-8, max_step: float = 1e-3, restart: bool = True):
         self.md = read_model_description(str(path))
         self._dir = tempfile.mkdtemp(prefix="fxb_step_")
         extract(str(path), self._dir)
@@ -52,6 +55,16 @@ class Me3Stepper:
         self._rtol = rtol
         self._max_step = max_step
         self._solver = None
+        self._restart = restart
+        self._stop = None
+        if not restart:
+            from ctypes import c_double, c_int, c_void_p
+
+            from fmpy.sundials.libraries import sundials_cvode
+
+            self._stop = sundials_cvode["CVodeSetStopTime"]
+            self._stop.argtypes = [c_void_p, c_double]
+            self._stop.restype = c_int
 
     def _make_solver(self):
         class _NoInput:
@@ -70,13 +83,15 @@ class Me3Stepper:
         """Set inputs; the solver restarts at the current time."""
         names = list(values)
         self.fmu.setFloat64([self.vr[n] for n in names], [float(values[n]) for n in names])
-        if self._solver is not None:
+        if self._solver is not None and self._restart:
             self._solver.reset(self.t)
 
     def advance(self, t_next: float) -> None:
         """Integrate to ``t_next`` [s]."""
         if self._solver is None:
             self._make_solver()
+        if self._stop is not None:
+            self._stop(self._solver.cvode_mem, t_next)
         _, _, t = self._solver.step(self.t, t_next)
         self.fmu.setTime(t_next)
         self.fmu.completedIntegratorStep()
