@@ -2,11 +2,18 @@
 
 from __future__ import annotations
 
+import re
+import subprocess
+import sys
+from pathlib import Path
+
 import pandas as pd
 import pytest
 
 from report_fixtures import FixtureSpec, write_run
 from testbench.mil import MilLookupError, MilResult
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture
@@ -44,3 +51,26 @@ def test_check_criteria_raises_with_every_failure(result):
                                              r"  failed: csir mae better than cffsir "
                                              r"\[csir jturn/clean/mean\]"):
         result.check_criteria()
+
+
+def doc_example() -> str:
+    """The pytest example of docs/report.md (the python block that enables the plugin)."""
+    text = (ROOT / "docs" / "report.md").read_text(encoding="utf-8")
+    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    examples = [b for b in blocks if 'pytest_plugins = ["testbench.mil"]' in b]
+    assert len(examples) == 1, "docs/report.md must hold exactly one pytest example"
+    return examples[0]
+
+
+@pytest.mark.slow
+def test_documented_example_runs(tmp_path):
+    """Runs the example of docs/report.md with pytest, as a user would (a real MiL run)."""
+    (tmp_path / "test_my_mil.py").write_text(doc_example(), encoding="utf-8")
+    proc = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "--rootdir",
+         str(tmp_path), "--basetemp", str(tmp_path / "tmp"), "test_my_mil.py"],
+        cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-2000:]
+    assert "1 passed" in proc.stdout
+    runs = list((tmp_path / "tmp").glob("test_jturn_estimation0/reports/*/index.html"))
+    assert len(runs) == 1
