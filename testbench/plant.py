@@ -589,7 +589,7 @@ class Plant:
         solver: str = "cvode",
         *,
         interface: str | None = None,
-        rtol: float = 1e-6,
+        rtol: float | None = None,
         substeps: int = 10,
         max_num_steps: int = 5000,
         instance_name: str | None = None,
@@ -610,8 +610,10 @@ class Plant:
             Integrator for Model Exchange (ignored for Co-Simulation).
         interface : {"ModelExchange", "CoSimulation", "me", "cs"} or None
             Which interface to use when the FMU has both; default Model Exchange.
-        rtol : float
-            Relative tolerance of CVODE [-]; absolute tolerance is ``rtol * nominal`` per state.
+        rtol : float, optional
+            Relative tolerance [-] of CVODE (default 1e-6; absolute tolerance is
+            ``rtol * nominal`` per state).  For a Co-Simulation FMU it is passed as the
+            experiment tolerance (only when given), for the FMU's own integrator.
         substeps : int
             Substeps per ``advance`` for ``"rk4"``/``"euler"`` (h = dt / substeps).
         max_num_steps : int
@@ -632,7 +634,7 @@ class Plant:
             raise ValueError(f"solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
         if not (isinstance(substeps, int) and substeps >= 1):
             raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
-        if not (0.0 < rtol < 1.0):
+        if rtol is not None and not (0.0 < rtol < 1.0):
             raise ValueError(f"rtol must be in (0, 1), got {rtol!r}")
 
         md = read_fmu_description(path)
@@ -855,12 +857,15 @@ class Plant:
         for p in self._params:
             self._set_start(p.variable, p.value)
         self._write_inputs()
+        # the tolerance is handed to a co-simulation FMU's own integrator (when given)
+        tol_given = self.interface == "CoSimulation" and self._rtol is not None
+        tol = c_double(self._rtol if tol_given else 0.0)
         if self._fmi3:
-            calls.call("fmi3EnterInitializationMode", False, c_double(0.0), c_double(t0),
+            calls.call("fmi3EnterInitializationMode", tol_given, tol, c_double(t0),
                        False, c_double(0.0))
             calls.call("fmi3ExitInitializationMode")
         else:
-            calls.call("fmi2SetupExperiment", 0, c_double(0.0), c_double(t0), 0, c_double(0.0))
+            calls.call("fmi2SetupExperiment", int(tol_given), tol, c_double(t0), 0, c_double(0.0))
             calls.call("fmi2EnterInitializationMode")
             calls.call("fmi2ExitInitializationMode")
         self._t = float(t0)
@@ -869,7 +874,7 @@ class Plant:
         if self.interface == "ModelExchange":
             self._event_iteration(initial=True)
             if self.solver == "cvode":
-                self._integrator = _CVode(self, self._rtol, self._max_num_steps)
+                self._integrator = _CVode(self, self._rtol or 1e-6, self._max_num_steps)
             else:
                 self._integrator = _FixedStep(self, self.solver, self._substeps)
         self._inputs_dirty = False

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import subprocess
+import sys
 import textwrap
 import zipfile
 from pathlib import Path
@@ -65,6 +66,9 @@ def casadi_fmu(tmp_path_factory) -> Path:
         zf.write(work / "modelDescription.xml", "modelDescription.xml")
         zf.write(pkg / "binaries" / fmpy.platform_tuple / "tiny.so",
                  f"binaries/{fmpy.platform_tuple}/tiny.so")
+        for f in work.iterdir():
+            if f.suffix in (".c", ".h"):
+                zf.write(f, f"sources/{f.name}")
     return fmu
 
 
@@ -279,3 +283,117 @@ def test_edwm_fmu_with_constant_inputs_matches_the_linear_solution(edwm_fmu, sol
     ref = np.array(ref)
     scale = np.abs(ref).max(axis=0)  # compare each signal relative to its own range
     np.testing.assert_allclose(np.array(got) / scale, ref / scale, rtol=0, atol=rtol)
+
+
+# ------------------------------------------------------------------ FMI 2.0 wrapper
+
+
+@pytest.fixture(scope="session")
+def casadi_fmi2(casadi_fmu, tmp_path_factory) -> Path:
+    from testbench.exporter.fmi2 import fmi3_to_fmi2
+
+    return fmi3_to_fmi2(casadi_fmu, tmp_path_factory.mktemp("fmi2") / "tiny2.fmu")
+
+
+@pytest.mark.parametrize(
+    "options, atol",
+    [({"interface": "cs", "rtol": 1e-9}, 1e-6), ({"interface": "me", "rtol": 1e-9}, 1e-6)],
+    ids=["co-simulation", "model-exchange"],
+)
+def test_fmi2_wrapper_of_a_casadi_fmu_matches_matrix_exponential(casadi_fmi2, tiny_map, options,
+                                                                 atol):
+    dt = 1e-3
+    u = np.random.default_rng(9).uniform(-100, 100, 200)
+    C = np.array([[1.0, 2.0], [1.0, 0.0]])
+    ref = _zoh_reference(A_TINY, B_TINY, C, [1.0, 0.0], u, dt)
+    with Plant.from_fmu(casadi_fmi2, signals=tiny_map, parameters={"a": A_TINY[0, 0]},
+                        **options) as plant:
+        assert plant.fmi_version == "2.0"
+        plant.reset(0.0)
+        got = []
+        for uk in u:
+            plant.set_inputs({"u": float(uk)})
+            plant.advance(dt)
+            got.append(plant.output_array())
+    np.testing.assert_allclose(np.array(got), ref, rtol=0, atol=atol * np.abs(ref).max())
+
+
+def test_fmi2_wrapper_input_errors(casadi_fmu, tmp_path):
+    from testbench.exporter.fmi2 import Fmi2WrapError, fmi3_to_fmi2
+
+    bad = tmp_path / "bad.fmu"
+    bad.write_text("not a zip")
+    with pytest.raises(Fmi2WrapError, match="not an FMU"):
+        fmi3_to_fmi2(bad, tmp_path / "out.fmu")
+    no_src = tmp_path / "nosrc.fmu"
+    with zipfile.ZipFile(casadi_fmu) as zin, zipfile.ZipFile(no_src, "w") as zout:
+        for item in zin.infolist():
+            if not item.filename.startswith("sources/"):
+                zout.writestr(item, zin.read(item.filename))
+    with pytest.raises(Fmi2WrapError, match=r"has no sources/tiny.c"):
+        fmi3_to_fmi2(no_src, tmp_path / "out.fmu")
+    assert not (tmp_path / "out.fmu").exists()
+
+
+@pytest.fixture(scope="module")
+def edwm_fmi2(edwm_fmu, tmp_path_factory) -> Path:
+    from testbench.exporter.fmi2 import fmi3_to_fmi2
+
+    return fmi3_to_fmi2(edwm_fmu, tmp_path_factory.mktemp("edwm2") / "ElectricDriveWheel.fmu")
+
+
+def test_fmi2_edwm_validates_and_links_only_libc_and_libm(edwm_fmi2, tmp_path):
+    from fmpy.validation import validate_fmu
+
+    assert validate_fmu(str(edwm_fmi2)) == []
+    md = fmpy.read_model_description(str(edwm_fmi2))
+    assert md.fmiVersion == "2.0" and md.modelExchange and md.coSimulation
+    assert md.coSimulation.canHandleVariableCommunicationStepSize
+    with zipfile.ZipFile(edwm_fmi2) as zf:
+        zf.extract("binaries/linux64/ElectricDriveWheel.so", tmp_path)
+        assert "resources/fxbench.json" in zf.namelist()
+    readelf = subprocess.run(["readelf", "-d", str(tmp_path / "binaries/linux64/ElectricDriveWheel.so")],
+                             capture_output=True, text=True, check=True).stdout
+    needed = sorted(line.split("[")[1].rstrip("]") for line in readelf.splitlines() if "NEEDED" in line)
+    assert needed == ["libc.so.6", "libm.so.6"]
+
+
+def _edwm_reference(p, U, Fx, dt, n):
+    A = np.array([[-p["R20"] / p["L"], -p["Ka"] / p["L"]], [p["Kt"] / p["J"], -p["b"] / p["J"]]])
+    B = np.array([[1 / p["L"], 0.0], [0.0, -p["r"] / p["J"]]])
+    M = expm(np.block([[A, B], [np.zeros((2, 4))]]) * dt)
+    x, ref = np.zeros(2), []
+    for k in range(n):
+        x = M[:2, :2] @ x + M[:2, 2:] @ np.array([U[k], Fx])
+        ref.append(x.copy())
+    return np.array(ref)
+
+
+@pytest.mark.slow
+def test_fmi2_edwm_co_simulation_matches_linear_solution_and_rebuilds_from_sources(edwm_fmi2,
+                                                                                  tmp_path):
+    p = dict(R20=0.25, L=1e-3, Ka=0.8, Kt=0.8, J=1.2, b=0.05, r=0.3)
+    n, dt, Fx = 300, 1e-3, 120.0
+    U = 40 + 10 * np.sign(np.sin(np.arange(n) * 0.1))  # square wave: a jump every 31 ms
+    ref = _edwm_reference(p, U, Fx, dt, n)
+    rebuilt = tmp_path / "rebuilt.fmu"
+    with zipfile.ZipFile(edwm_fmi2) as zin, zipfile.ZipFile(rebuilt, "w") as zout:
+        for item in zin.infolist():
+            if not item.filename.startswith("binaries/"):
+                zout.writestr(item, zin.read(item.filename))
+    subprocess.run([sys.executable, "-m", "fmpy", "compile", str(rebuilt)], check=True,
+                   capture_output=True)
+    with zipfile.ZipFile(rebuilt) as zf:
+        assert "binaries/linux64/ElectricDriveWheel.so" in zf.namelist()
+    for fmu in (edwm_fmi2, rebuilt):
+        with Plant.from_fmu(fmu, parameters={**p, "thermal": 0.0}, interface="cs",
+                            rtol=1e-8) as plant:
+            plant.reset(0.0, inputs={"Fx": Fx})
+            got = []
+            for k in range(n):
+                plant.set_inputs({"U": float(U[k])})
+                plant.advance(dt)
+                y = plant.outputs()
+                got.append([y["i"], y["w"]])
+        scale = np.abs(ref).max(axis=0)
+        np.testing.assert_allclose(np.array(got) / scale, ref / scale, rtol=0, atol=1e-7)
