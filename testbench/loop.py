@@ -17,8 +17,11 @@ At every sample :math:`t_k = k\\,T_s` of every run (segment) of a scenario:
 
 No estimator is ever given an Fx signal here: the measured force of identification runs is
 recorded (column ``fx_meas_FL``) for the identifier, which works on the recorded data
-(:mod:`testbench.campaign.identification`). A non-finite estimate or a plant error stops the
-cell with a :class:`CellError` naming the method, wheel and time.
+(:mod:`testbench.campaign.identification`). A plant error stops the cell with a
+:class:`CellError`. A method that cannot be built, raises, or returns a non-finite estimate is
+stopped for that wheel (its column is NaN from then on) and the failure, naming the method,
+wheel and time, is reported in ``failures``; the other methods go on, so one diverging
+estimator does not hide the comparison of the others.
 """
 
 from __future__ import annotations
@@ -99,6 +102,7 @@ def simulate(
     methods: tuple[str, ...] = (),
     progress: Callable[[int], None] | None = None,
     profile: LoopProfile | None = None,
+    failures: dict[str, str] | None = None,
 ) -> pd.DataFrame:
     """Run every segment of ``scenario`` in lockstep and return the traces.
 
@@ -121,6 +125,9 @@ def simulate(
         Called with the number of samples done since the previous call.
     profile : LoopProfile, optional
         Filled with the wall time per part of the loop (adds a little overhead).
+    failures : dict, optional
+        Filled with ``"<method>/<wheel>" -> message`` for every estimator that failed (a builder
+        may also return an exception instance in place of an estimator that could not be built).
 
     Returns
     -------
@@ -138,6 +145,7 @@ def simulate(
                 _run_segment(
                     scenario, case, _segment_seed(seed, s_idx), s_idx, seg, t_offset, plant,
                     estimator_builder, methods, progress, profile,
+                    failures if failures is not None else {},
                 )
             )
             t_offset += scenario.samples(seg) * scenario.dt
@@ -158,6 +166,7 @@ def _run_segment(
     methods: tuple[str, ...],
     progress: Callable[[int], None] | None,
     profile: LoopProfile | None,
+    failures: dict[str, str],
 ) -> pd.DataFrame:
     dt = scenario.dt
     n = scenario.samples(seg)
@@ -238,7 +247,15 @@ def _run_segment(
     smeas = {w: sensors.speed[w].measure for w in wheels}
     prof = profile
     clock = time.perf_counter
-    est_items = {w: list(ests.get(w, {}).items()) for w in wheels}
+    est_items: dict[str, list] = {}
+    for w in wheels:
+        est_items[w] = []
+        for m, est in ests.get(w, {}).items():
+            if isinstance(est, BaseException):
+                failures.setdefault(f"{m}/{w}", f"could not be built: {type(est).__name__}: {est}")
+                c_est[(m, w)][:] = math.nan
+            else:
+                est_items[w].append((m, est))
     in_buf = np.zeros(len(in_names))
     in_pos = {name: in_names.index(name) for name in in_names}
     report_every = 100
@@ -270,18 +287,25 @@ def _run_segment(
             prof.sensors += t3 - t2
         for w in wheels:
             Um, im, wm = meas[w]
+            dead = None
             for m, est in est_items[w]:
                 if prof is not None:
                     te = clock()
-                fx_hat = est.update(Um, im, wm)
+                try:
+                    fx_hat = float(est.update(Um, im, wm))
+                    why = None if math.isfinite(fx_hat) else f"non-finite Fx estimate ({fx_hat!r})"
+                except Exception as exc:  # one method failing must not stop the others
+                    why = f"{type(exc).__name__}: {exc}"
                 if prof is not None:
                     prof.estimators[m] = prof.estimators.get(m, 0.0) + clock() - te
-                if not math.isfinite(fx_hat):
-                    raise CellError(
-                        f"method {m!r} returned a non-finite Fx estimate ({fx_hat!r}) for wheel "
-                        f"{w} at t = {t_offset + t:.3f} s (run {s_idx + 1})"
-                    )
+                if why is not None:
+                    failures.setdefault(f"{m}/{w}", f"{why} at t = {t_offset + t:.3f} s (run {s_idx + 1})")
+                    c_est[(m, w)][k:] = math.nan
+                    dead = (dead or []) + [m]
+                    continue
                 c_est[(m, w)][k] = fx_hat
+            if dead:
+                est_items[w] = [(m, e) for m, e in est_items[w] if m not in dead]
         if prof is not None:
             t4 = clock()
         t_col[k] = t_offset + t

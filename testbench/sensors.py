@@ -152,14 +152,13 @@ class GearPulseSpeedSensor:
     def measure(self, w: float) -> float:
         """Advance by one sample with true speed ``w`` [rad/s]; return the measured speed [rad/s].
 
-        The first call only sets the initial speed (no time has elapsed yet).
+        The first call only sets the initial speed (no time has elapsed yet) and returns it.
         """
         if not self._started:
             self._started = True
             self._w_prev = w
-            if self.method == "count":
-                # steady state at the initial speed, so a moving wheel does not read 0 at first
-                self._held = w
+            # the pickup has been running before the record starts: it reads the initial speed
+            self._held = w
             return self._held
         th0 = self._theta
         th1 = th0 + 0.5 * (self._w_prev + w) * self.dt

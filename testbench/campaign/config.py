@@ -55,7 +55,7 @@ DEFAULT_CONFIG = Path(__file__).resolve().parent / "default.toml"
 METHOD_IDS: tuple[str, ...] = ("cffsir", "csir", "aff", "pio_model", "pi_classic", "kalman")
 SOLVERS = ("cvode", "rk4", "euler")
 
-_TOP = {"campaign", "disturbance", "tuning", "criteria"}
+_TOP = {"campaign", "disturbance", "tuning", "criteria", "plants"}
 _CAMPAIGN_KEYS = {
     "name": str,
     "description": str,
@@ -96,6 +96,8 @@ class CampaignConfig:
     grids : dict method -> dict hyperparameter -> list
     fixed : dict method -> dict hyperparameter -> value
     quick : bool
+    plants : dict plant -> {"fmu": str, "signals": str or None}
+        FMUs replacing the built-in ones (``[plants.<name>]``: ``fmu``, ``signals``).
     raw : dict
         The configuration as parsed (written to the run directory as ``config.toml``).
     source : Path or None
@@ -114,6 +116,7 @@ class CampaignConfig:
     grids: dict[str, dict[str, list]]
     fixed: dict[str, dict[str, Any]]
     quick: bool
+    plants: dict[str, dict[str, Any]]
     raw: dict[str, Any] = field(repr=False)
     source: Path | None = None
 
@@ -335,6 +338,29 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
         if overlap:
             problems.append(f"{where} [tuning.{m}]: {overlap} both in grid and fixed")
 
+    plants: dict[str, dict[str, Any]] = {}
+    for pname, spec in raw.get("plants", {}).items():
+        pw = f"{where} [plants.{pname}]"
+        if pname not in ("Vehicle4WIDEV", "ChassisDynamometer"):
+            problems.append(f"{pw}: unknown plant; valid plants: ['ChassisDynamometer', 'Vehicle4WIDEV']")
+            continue
+        if not isinstance(spec, dict) or "fmu" not in spec:
+            problems.append(f"{pw}: expected a table with key 'fmu' (and optionally 'signals')")
+            continue
+        bad = sorted(set(spec) - {"fmu", "signals"})
+        if bad:
+            problems.append(f"{pw}: unknown key(s) {bad}; valid keys: ['fmu', 'signals']")
+        fmu = (src.parent / str(spec["fmu"])).resolve()
+        if not fmu.is_file():
+            problems.append(f"{pw}.fmu: FMU file {str(fmu)!r} does not exist")
+        sig = spec.get("signals")
+        sig_path = None
+        if sig is not None:
+            sig_path = (src.parent / str(sig)).resolve()
+            if not sig_path.is_file():
+                problems.append(f"{pw}.signals: mapping file {str(sig_path)!r} does not exist")
+        plants[pname] = {"fmu": str(fmu), "signals": str(sig_path) if sig_path else None}
+
     criteria = raw.get("criteria", [])
     if not isinstance(criteria, list):
         problems.append(f"{where}: [[criteria]] must be an array of tables")
@@ -344,6 +370,8 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
     resolved = copy.deepcopy(raw)
     resolved.setdefault("campaign", {})["scenario_dirs"] = [str(d) for d in dirs]
     resolved["campaign"]["quick"] = bool(quick)
+    if plants:
+        resolved["plants"] = {k: {kk: vv for kk, vv in v.items() if vv is not None} for k, v in plants.items()}
     return CampaignConfig(
         name=camp.get("name", src.stem),
         description=camp.get("description", ""),
@@ -358,6 +386,7 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
         grids=grids,
         fixed=fixed,
         quick=bool(quick),
+        plants=plants,
         raw=resolved,
         source=src,
     )

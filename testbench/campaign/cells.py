@@ -1,0 +1,287 @@
+"""Cells: one manoeuvre x one disturbance case, as a self-contained task.
+
+:func:`execute_cell` is what an executor runs (in this process, a worker process, or a Dask
+worker): it takes a :class:`CellTask` (everything the cell needs, picklable) and returns a
+:class:`CellOutcome` (its traces and results, or its error). It never raises for a failure of
+the cell itself; the error is returned and recorded, so the other cells go on.
+"""
+
+from __future__ import annotations
+
+import time
+import traceback
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from estimators.edwm import EDWMParams
+
+from ..disturbances import DisturbanceCase
+from ..loop import CellError, simulate
+from ..scenarios import Scenario
+from .identification import eigen_tracks, tune_and_fit
+from .methods import build_estimator, split_hyper
+
+__all__ = ["CellTask", "CellOutcome", "execute_cell", "cell_id_of"]
+
+
+def cell_id_of(manoeuvre: str, case: str) -> str:
+    """``<manoeuvre>__<case>`` (docs/architecture.md)."""
+    return f"{manoeuvre}__{case}"
+
+
+@dataclass
+class CellTask:
+    """Everything one cell needs (picklable).
+
+    Attributes
+    ----------
+    cell_id : str
+    scenario : Scenario
+    case : DisturbanceCase
+    methods : tuple of str
+    seed : int
+        Seed of the cell's random streams.
+    fmu_path : str
+        Plant FMU.
+    signals : str or None
+        Signal-mapping TOML of a third-party FMU (None: built-in map).
+    solver : str
+        Plant integrator.
+    params : EDWMParams
+        Nominal EDWM parameters (model-based methods, true eigenvalues).
+    grids : dict method -> list of points
+        Identification cells: the tuning grid.
+    tuning_metric : str
+    fits : dict method -> {"identification", "est_kw"}
+        Validation cells: what the identification cell of the same case chose and fitted.
+    fits_errors : dict method -> str
+        Validation cells: methods the identification cell could not fit, and why.
+    progress : object with ``put((cell_id, n))`` or None
+    """
+
+    cell_id: str
+    scenario: Scenario
+    case: DisturbanceCase
+    methods: tuple[str, ...]
+    seed: int
+    fmu_path: str
+    signals: str | None
+    solver: str
+    params: EDWMParams
+    grids: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
+    tuning_metric: str = "rmse"
+    fits: dict[str, Any] = field(default_factory=dict)
+    fits_errors: dict[str, str] = field(default_factory=dict)
+    progress: Any = None
+
+    @property
+    def kind(self) -> str:
+        """``"identification"`` or ``"validation"``."""
+        return self.scenario.kind
+
+    def total_samples(self) -> int:
+        """Samples simulated by the cell (for progress bars)."""
+        return sum(self.scenario.samples(s) for s in self.scenario.segments)
+
+
+@dataclass
+class CellOutcome:
+    """What a cell returns.
+
+    Attributes
+    ----------
+    cell_id, manoeuvre, case, kind : str
+    state : {"done", "failed"}
+    error : str or None
+    traceback : str or None
+    wall_time_s : float
+    traces : pandas.DataFrame or None
+    tracks : pandas.DataFrame or None
+        Eigenvalue tracks (identification cells).
+    tuning : dict or None
+        Tuning record (identification cells).
+    fits : dict or None
+        Fitted identifications for the validation cells (identification cells).
+    info : dict
+        Extra keys for ``status.json`` (seed, measurement error ratios, ...).
+    """
+
+    cell_id: str
+    manoeuvre: str
+    case: str
+    kind: str
+    state: str
+    error: str | None
+    traceback: str | None
+    wall_time_s: float
+    traces: pd.DataFrame | None = None
+    tracks: pd.DataFrame | None = None
+    tuning: dict[str, Any] | None = None
+    fits: dict[str, Any] | None = None
+    fits_errors: dict[str, str] = field(default_factory=dict)
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def status(self) -> dict[str, Any]:
+        """The ``status.json`` record."""
+        return {
+            "cell_id": self.cell_id,
+            "manoeuvre": self.manoeuvre,
+            "case": self.case,
+            "kind": self.kind,
+            "state": self.state,
+            "error": self.error,
+            "wall_time_s": self.wall_time_s,
+            **self.info,
+        }
+
+
+class _Progress:
+    """Batches progress messages (a queue put per 500 samples at most)."""
+
+    def __init__(self, channel: Any, cell_id: str, every: int = 500) -> None:
+        self.channel, self.cell_id, self.every, self.pending = channel, cell_id, every, 0
+
+    def __call__(self, n: int) -> None:
+        self.pending += n
+        if self.pending >= self.every:
+            self.flush()
+
+    def flush(self) -> None:
+        if self.pending and self.channel is not None:
+            try:
+                self.channel.put((self.cell_id, self.pending))
+            except Exception:  # progress is best-effort, never fails a cell
+                pass
+        self.pending = 0
+
+
+def _plant_factory(task: CellTask):
+    from ..plant import Plant
+
+    def make() -> Any:
+        return Plant.from_fmu(
+            task.fmu_path,
+            signals=task.signals,
+            parameters=task.scenario.plant_parameters,
+            solver=task.solver,
+        )
+
+    return make
+
+
+def _error_ratios(traces: pd.DataFrame, wheels: tuple[str, ...]) -> dict[str, float]:
+    """RMS(measured - true) / RMS(true) per channel over the cell (the achieved disturbance)."""
+    out = {}
+    for ch in ("U", "i", "w"):
+        num = den = 0.0
+        for w in wheels:
+            meas, true = traces[f"{ch}_{w}"].to_numpy(), traces[f"{ch}_true_{w}"].to_numpy()
+            num += float(np.mean((meas - true) ** 2))
+            den += float(np.mean(true**2))
+        out[ch] = float(np.sqrt(num / den)) if den > 0 else float("nan")
+    if "fx_meas_FL" in traces:
+        true = traces["fx_true_FL"].to_numpy()
+        out["Fx"] = float(np.sqrt(np.mean((traces["fx_meas_FL"].to_numpy() - true) ** 2) / np.mean(true**2)))
+    return out
+
+
+def _validation(task: CellTask, progress: _Progress) -> CellOutcome:
+    Ts = task.scenario.dt
+    fits: Mapping[str, Any] = task.fits
+
+    def builder(wheel: str) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for m in task.methods:
+            if m not in fits:
+                out[m] = RuntimeError(f"no identification/tuning result: {fits_errors.get(m, 'missing')}")
+                continue
+            try:
+                out[m] = build_estimator(m, Ts, task.params, fits[m]["identification"], fits[m]["est_kw"])
+            except Exception as exc:  # recorded by the loop as this method's failure
+                out[m] = exc
+        return out
+
+    fits_errors: Mapping[str, str] = task.fits_errors
+    failures: dict[str, str] = {}
+    traces = simulate(
+        task.scenario, task.case, task.seed, _plant_factory(task), builder, task.methods,
+        progress, failures=failures,
+    )
+    failed_methods = _failed_methods(failures, task.methods, task.scenario.wheels)
+    if len(failed_methods) == len(task.methods):
+        raise CellError("every method failed: " + "; ".join(f"{k}: {v}" for k, v in failures.items()))
+    out = _outcome(task, "done", traces=traces)
+    out.info["method_failures"] = failures
+    return out
+
+
+def _failed_methods(failures: Mapping[str, str], methods: tuple[str, ...], wheels: tuple[str, ...]) -> list[str]:
+    return [m for m in methods if any(f"{m}/{w}" in failures for w in wheels)]
+
+
+def _identification(task: CellTask, progress: _Progress) -> CellOutcome:
+    Ts = task.scenario.dt
+    traces = simulate(task.scenario, task.case, task.seed, _plant_factory(task), None, (), progress)
+    tuning, fits, heldout, failed = tune_and_fit(
+        traces, task.methods, task.grids, task.tuning_metric, Ts, task.params
+    )
+    held = traces["segment"].to_numpy() == traces["segment"].max()
+    for m in task.methods:
+        col = np.full(len(traces), np.nan)
+        if m in heldout:
+            col[held] = heldout[m]
+        traces[f"fx_{m}_FL"] = col
+    chosen_ident = {m: split_hyper(m, tuning[m]["chosen"])[0] for m in fits}
+    track_errors: dict[str, str] = {}
+    tracks = eigen_tracks(traces, task.methods, fits, task.params, Ts, task.scenario.eig_every,
+                          task.cell_id, chosen_ident, track_errors)
+    summary = {
+        m: {"chosen": t["chosen"],
+            "score": None if t["chosen_index"] is None else t["scores"][t["chosen_index"]]}
+        for m, t in tuning.items()
+    }
+    out = _outcome(task, "done", traces=traces, tracks=tracks, tuning=tuning, fits=fits)
+    out.info["hyperparameters"] = summary
+    out.info["method_failures"] = {**{f"{m}/FL": f"tuning: {e}" for m, e in failed.items()},
+                                   **{f"{m}/FL": f"eigenvalue track: {e}" for m, e in track_errors.items()}}
+    out.fits_errors = {m: f"tuning failed: {e}" for m, e in failed.items()}
+    return out
+
+
+def _outcome(task: CellTask, state: str, **kw: Any) -> CellOutcome:
+    return CellOutcome(
+        cell_id=task.cell_id,
+        manoeuvre=task.scenario.name,
+        case=task.case.name,
+        kind=task.kind,
+        state=state,
+        error=kw.pop("error", None),
+        traceback=kw.pop("tb", None),
+        wall_time_s=0.0,
+        **kw,
+    )
+
+
+def execute_cell(task: CellTask) -> CellOutcome:
+    """Run one cell; failures are returned as a ``failed`` outcome with the error message."""
+    t0 = time.perf_counter()
+    progress = _Progress(task.progress, task.cell_id)
+    try:
+        if task.kind == "identification":
+            out = _identification(task, progress)
+        else:
+            out = _validation(task, progress)
+        out.info["error_ratio"] = _error_ratios(out.traces, task.scenario.wheels)
+    except Exception as exc:
+        msg = str(exc) if isinstance(exc, CellError) else f"{type(exc).__name__}: {exc}"
+        out = _outcome(task, "failed", error=msg, tb=traceback.format_exc())
+    progress.flush()
+    out.wall_time_s = time.perf_counter() - t0
+    out.info["seed"] = task.seed
+    out.info["samples"] = task.total_samples()
+    out.info["duration_s"] = task.scenario.duration
+    return out

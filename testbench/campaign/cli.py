@@ -1,0 +1,121 @@
+"""``fxbench run``: run a MiL campaign and write its report.
+
+Exit codes: 0 all cells done and every acceptance criterion passed; 1 a cell or a criterion
+failed; 2 a user error (bad configuration, missing FMU, bad run directory); 130 interrupted
+(finished cells are kept: ``fxbench run --resume RUN_DIR`` completes the run).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+__all__ = ["configure_parser", "main"]
+
+EPILOG = """\
+The default CONFIG is the paper's campaign (identification on the chassis dynamometer, then the
+dynamometer validation run, the J-turn and the variable-speed sine steering, each clean, with 5 %
+noise and with 5 % interference, for every method). The run directory (reports/<time>-<config>/)
+is printed, and the path of its index.html on the last line.
+
+exit status: 0 all cells done and all criteria passed; 1 a cell or a criterion failed;
+2 user error; 130 interrupted (resume with --resume RUN_DIR).
+"""
+
+
+def configure_parser(parser: argparse.ArgumentParser) -> None:
+    """Add the options of ``fxbench run`` to ``parser``."""
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    parser.epilog = EPILOG
+    parser.add_argument("config", nargs="?", metavar="CONFIG", default=None,
+                        help="campaign TOML file (default: the built-in paper campaign)")
+    parser.add_argument("--quick", action="store_true",
+                        help="every manoeuvre and case, shorter and fewer runs (well under a minute)")
+    parser.add_argument("--jobs", "-j", type=int, default=None, metavar="N",
+                        help=f"parallel worker processes (default: the machine's cores, {os.cpu_count()})")
+    parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                        help="submit the cells to a dask.distributed scheduler, e.g. tcp://host:8786")
+    parser.add_argument("--resume", metavar="RUN_DIR", default=None,
+                        help="complete an interrupted run (keeps its finished cells)")
+    parser.add_argument("--reports-dir", metavar="DIR", default="reports",
+                        help="where new run directories are created (default: reports/)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def _error(msg: str) -> int:
+    print(f"fxbench run: error: {msg}", file=sys.stderr)
+    return 2
+
+
+def _summary(run_dir: Path) -> list[str]:
+    """CFF-SIR vs C-SIR per validation cell (mean over wheels of mae), for the console."""
+    import pandas as pd
+
+    p = run_dir / "metrics.csv"
+    if not p.exists():
+        return []
+    m = pd.read_csv(p)
+    sel = m[(m.wheel == "mean") & (m.metric == "mae") & m.method.isin(["cffsir", "csir"])]
+    if sel.empty:
+        return []
+    tab = sel.pivot_table(index=["manoeuvre", "case"], columns="method", values="value", sort=False)
+    lines = ["mean absolute Fx error [N], mean over wheels (this run; CFF-SIR vs C-SIR):"]
+    for (man, case), row in tab.iterrows():
+        c, s = row.get("cffsir"), row.get("csir")
+        verdict = ""
+        if pd.notna(c) and pd.notna(s):
+            verdict = "CFF-SIR better" if c < s else ("equal" if c == s else "C-SIR better")
+        lines.append(f"  {man:<12} {case:<13} cffsir {c:10.4g}  csir {s:10.4g}  {verdict}")
+    return lines
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run ``fxbench run`` with parsed ``args``; returns the exit status."""
+    from .config import ConfigError, load_config
+    from .executors import ExecutorError
+    from .runner import CampaignError, CampaignInterrupted, run_campaign
+
+    if args.jobs is not None and args.jobs < 1:
+        return _error(f"--jobs must be >= 1, got {args.jobs}")
+    try:
+        if args.resume:
+            run_dir_in = Path(args.resume)
+            if not (run_dir_in / "config.toml").is_file():
+                return _error(f"--resume {args.resume}: not a run directory (no config.toml)")
+            if args.config or args.quick:
+                return _error("--resume takes the configuration of the run directory; "
+                              "do not give CONFIG or --quick with it")
+            cfg = load_config(run_dir_in / "config.toml")
+        else:
+            cfg = load_config(args.config, quick=args.quick)
+        run_dir = run_campaign(cfg, reports_dir=Path(args.reports_dir), jobs=args.jobs,
+                               scheduler=args.scheduler, resume=args.resume,
+                               progress=not args.no_progress)
+    except (ConfigError, CampaignError, ExecutorError) as exc:
+        return _error(str(exc))
+    except CampaignInterrupted as exc:
+        print(f"fxbench run: interrupted; finished cells are kept in {exc.run_dir}", file=sys.stderr)
+        print(f"resume with: fxbench run --resume {exc.run_dir}", file=sys.stderr)
+        print(exc.run_dir)
+        return 130
+    from .rundir import read_json
+
+    meta = read_json(run_dir / "metadata.json")
+    failed_cells = [c for c, s in meta.get("cells", {}).items() if s != "done"]
+    for line in _summary(run_dir):
+        print(line)
+    if failed_cells:
+        print(f"{len(failed_cells)} cell(s) failed: {', '.join(failed_cells)} "
+              f"(see cells/<id>/status.json)", file=sys.stderr)
+    print(f"run directory: {run_dir}")
+    try:
+        from ..report import finish_run
+    except ImportError as exc:  # the report package is part of fxbench; say so if it is broken
+        print(f"fxbench run: the report could not be built ({exc})", file=sys.stderr)
+        print(run_dir)
+        return 1
+    outcome = finish_run(run_dir)
+    print(outcome.index_html)
+    return 1 if (failed_cells or outcome.failed) else 0

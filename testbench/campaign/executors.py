@@ -1,0 +1,201 @@
+"""Executors of cells: in-process, local processes, or a Dask distributed cluster.
+
+A cell is a pure task, ``execute_cell(task) -> CellOutcome`` (configuration in, results out);
+the executors only differ in where it runs. The campaign writes the returned results, so workers
+never write into the run directory (a Dask worker may be another machine; it needs the FMU files
+at the same paths, e.g. a shared file system).
+
+Progress: a worker reports samples done through a queue (a ``multiprocessing`` manager queue for
+local processes, a ``distributed.Queue`` for Dask), drained by the campaign's progress bars.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import multiprocessing
+import queue as queue_mod
+import uuid
+from collections.abc import Callable, Iterable
+from typing import Any
+
+__all__ = ["ExecutorError", "InlineExecutor", "ProcessExecutor", "DaskExecutor", "make_executor"]
+
+
+class ExecutorError(RuntimeError):
+    """The executor could not be started (e.g. no Dask scheduler at the address)."""
+
+
+class _Done:
+    """A finished task, with the interface the campaign uses of a future."""
+
+    def __init__(self, value: Any = None, error: BaseException | None = None) -> None:
+        self._value, self._error = value, error
+
+    def done(self) -> bool:
+        return True
+
+    def result(self) -> Any:
+        if self._error is not None:
+            raise self._error
+        return self._value
+
+    def cancel(self) -> bool:
+        return False
+
+
+class InlineExecutor:
+    """Runs every task in the calling process, at submission (``--jobs 1``)."""
+
+    name = "inline"
+
+    def __init__(self) -> None:
+        self._progress: Callable[[str, int], None] | None = None
+
+    def progress_channel(self, sink: Callable[[str, int], None]) -> Any:
+        """Return the object a task uses to report progress; ``sink(cell_id, n)`` receives it."""
+        self._progress = sink
+        return _DirectChannel(sink)
+
+    def poll_progress(self) -> list[tuple[str, int]]:
+        """Progress messages waiting (none: inline progress is delivered directly)."""
+        return []
+
+    def submit(self, fn: Callable[..., Any], *args: Any) -> _Done:
+        try:
+            return _Done(fn(*args))
+        except Exception as exc:  # the task itself records its errors; this is a bug guard
+            return _Done(error=exc)
+
+    def wait(self, futures: Iterable[Any], timeout: float) -> tuple[list[Any], list[Any]]:
+        futs = list(futures)
+        return futs, []
+
+    def shutdown(self, cancel: bool = False) -> None:
+        pass
+
+
+class _DirectChannel:
+    def __init__(self, sink: Callable[[str, int], None]) -> None:
+        self._sink = sink
+
+    def put(self, item: tuple[str, int]) -> None:
+        self._sink(*item)
+
+
+class ProcessExecutor:
+    """A pool of ``jobs`` local worker processes (spawned: no state shared with the parent)."""
+
+    name = "processes"
+
+    def __init__(self, jobs: int) -> None:
+        ctx = multiprocessing.get_context("spawn")
+        self._manager = ctx.Manager()
+        self._queue = self._manager.Queue()
+        self._pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx)
+
+    def progress_channel(self, sink: Callable[[str, int], None]) -> Any:
+        return self._queue
+
+    def poll_progress(self) -> list[tuple[str, int]]:
+        out = []
+        while True:
+            try:
+                out.append(self._queue.get_nowait())
+            except queue_mod.Empty:
+                return out
+            except (EOFError, OSError):  # manager gone (shutdown)
+                return out
+
+    def submit(self, fn: Callable[..., Any], *args: Any) -> cf.Future:
+        return self._pool.submit(fn, *args)
+
+    def wait(self, futures: Iterable[Any], timeout: float) -> tuple[list[Any], list[Any]]:
+        done, pending = cf.wait(list(futures), timeout=timeout, return_when=cf.FIRST_COMPLETED)
+        return list(done), list(pending)
+
+    def shutdown(self, cancel: bool = False) -> None:
+        if cancel:
+            # terminate running workers too (Ctrl-C): finished cells are already written
+            for p in list(getattr(self._pool, "_processes", {}).values()):
+                p.terminate()
+        self._pool.shutdown(wait=not cancel, cancel_futures=cancel)
+        try:
+            self._manager.shutdown()
+        except Exception:  # pragma: no cover - manager already gone
+            pass
+
+
+class DaskExecutor:
+    """Submits tasks to a dask.distributed scheduler at ``address`` (``--scheduler``)."""
+
+    name = "dask"
+
+    def __init__(self, address: str) -> None:
+        try:
+            from distributed import Client, Queue
+        except ImportError as exc:  # pragma: no cover - dependency of the package
+            raise ExecutorError("--scheduler needs dask.distributed: pip install 'dask[distributed]'") from exc
+        try:
+            self._client = Client(address, timeout="10s", set_as_default=False)
+        except (OSError, TimeoutError) as exc:
+            raise ExecutorError(f"cannot connect to the Dask scheduler at {address!r}: {exc}") from None
+        self._queue_name = f"fxbench-progress-{uuid.uuid4().hex}"
+        self._queue = Queue(self._queue_name, client=self._client)
+
+    def progress_channel(self, sink: Callable[[str, int], None]) -> Any:
+        return _DaskChannel(self._queue_name)
+
+    def poll_progress(self) -> list[tuple[str, int]]:
+        out = []
+        try:
+            n = self._queue.qsize()
+            if n:
+                got = self._queue.get(batch=n)
+                out.extend(tuple(x) for x in got)
+        except Exception:  # pragma: no cover - scheduler gone
+            pass
+        return out
+
+    def submit(self, fn: Callable[..., Any], *args: Any) -> Any:
+        return self._client.submit(fn, *args, pure=False)
+
+    def wait(self, futures: Iterable[Any], timeout: float) -> tuple[list[Any], list[Any]]:
+        from distributed import wait
+        from distributed.utils import TimeoutError as DTimeout
+
+        futs = list(futures)
+        try:
+            res = wait(futs, timeout=timeout, return_when="FIRST_COMPLETED")
+        except (TimeoutError, DTimeout):
+            return [], futs
+        return list(res.done), list(res.not_done)
+
+    def shutdown(self, cancel: bool = False) -> None:
+        self._client.close()
+
+
+class _DaskChannel:
+    """Picklable progress channel: looks the named queue up on the worker."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self._q = None
+
+    def __getstate__(self) -> dict:
+        return {"name": self.name, "_q": None}
+
+    def put(self, item: tuple[str, int]) -> None:
+        if self._q is None:
+            from distributed import Queue
+
+            self._q = Queue(self.name)
+        self._q.put(list(item))
+
+
+def make_executor(jobs: int, scheduler: str | None) -> InlineExecutor | ProcessExecutor | DaskExecutor:
+    """The executor for ``--jobs`` / ``--scheduler``."""
+    if scheduler:
+        return DaskExecutor(scheduler)
+    if jobs <= 1:
+        return InlineExecutor()
+    return ProcessExecutor(jobs)

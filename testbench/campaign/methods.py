@@ -1,0 +1,134 @@
+"""The estimation methods as the campaign builds them, on top of :mod:`estimators.pipeline`.
+
+A hyperparameter point (one entry of a tuning grid, plus the fixed values) is split into the
+identifier's keywords (:func:`estimators.pipeline.identify`: ``block_rows``, ``window``, ``beta``,
+...) and the estimator's keywords (:func:`estimators.pipeline.make_estimator`: ``poles``,
+``kp_scale``, ``meas_std``, ...). The nominal physical parameters of the model-based methods are
+the plant FMU's own start values (with the scenario's overrides), so ``pio_model`` runs on the
+plant's exact nominal model except for the winding resistance, which drifts with temperature.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from estimators.edwm import EDWMParams
+from estimators.pipeline import METHODS, SUBSPACE_METHODS, identify, make_estimator
+
+__all__ = [
+    "IDENTIFIER_KEYS",
+    "METHODS",
+    "SUBSPACE_METHODS",
+    "EDWM_PARAMETER_NAMES",
+    "split_hyper",
+    "nominal_params",
+    "fit_identification",
+    "build_estimator",
+]
+
+#: keywords that configure the recursive identifier (the rest go to make_estimator)
+IDENTIFIER_KEYS = frozenset(
+    {
+        "block_rows", "window", "beta", "update_every", "scales", "feedthrough", "row_weighting",
+        "refresh_every", "check_every", "rcond_tol", "downdate_tol", "min_columns", "beta_min",
+        "aff_threshold", "aff_tau_fast", "aff_tau_slow",
+    }
+)
+#: EDWMParams field -> FMU parameter name (our Vehicle4WIDEV and ChassisDynamometer)
+EDWM_PARAMETER_NAMES = {
+    "R": "motorR20",
+    "L": "motorL",
+    "Ka": "motorKa",
+    "Kt": "motorKt",
+    "J": "wheelJ",
+    "b": "wheelB",
+    "r": "rWheel",
+}
+
+
+def _tuples(value: Any) -> Any:
+    # TOML gives lists; observer poles are sequences, fine either way, but keep them hashable
+    if isinstance(value, list):
+        return tuple(_tuples(v) for v in value)
+    return value
+
+
+def split_hyper(method: str, point: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Split a hyperparameter point into (identifier keywords, estimator keywords)."""
+    ident, est = {}, {}
+    for k, v in point.items():
+        if method in SUBSPACE_METHODS and k in IDENTIFIER_KEYS:
+            ident[k] = _tuples(v) if k != "scales" else list(v)
+        else:
+            est[k] = _tuples(v)
+    return ident, est
+
+
+def nominal_params(fmu_path: Path | str, overrides: Mapping[str, float]) -> EDWMParams:
+    """EDWM parameters of a plant FMU: its start values, overridden by the scenario's values.
+
+    Raises
+    ------
+    ValueError
+        If the FMU lacks one of the parameters of :data:`EDWM_PARAMETER_NAMES` (a third-party
+        plant must then be given them through the scenario's ``[plant_parameters]``).
+    """
+    from fmpy import read_model_description
+
+    md = read_model_description(str(fmu_path))
+    starts = {v.name: v.start for v in md.modelVariables}
+    values = {}
+    missing = []
+    for field, name in EDWM_PARAMETER_NAMES.items():
+        if name in overrides:
+            values[field] = float(overrides[name])
+        elif starts.get(name) is not None:
+            values[field] = float(starts[name])
+        else:
+            missing.append(name)
+    if missing:
+        raise ValueError(
+            f"{fmu_path}: the FMU has no start value for EDWM parameter(s) {missing}; give them in "
+            "the scenario's [plant_parameters]"
+        )
+    return EDWMParams(**values)
+
+
+def fit_identification(
+    method: str, data: Mapping[str, np.ndarray], Ts: float, ident_kw: Mapping[str, Any]
+) -> Any:
+    """Identify the EDWM with the recursive identifier of ``method`` from identification data.
+
+    Parameters
+    ----------
+    data : mapping
+        ``U`` [V], ``Fx`` (measured) [N], ``i`` [A], ``w`` [rad/s], each shape (N,).
+
+    Returns
+    -------
+    estimators.pipeline.IdentificationResult or None
+        None for methods without identification.
+    """
+    if method not in SUBSPACE_METHODS:
+        return None
+    return identify(method, data["U"], data["Fx"], data["i"], data["w"], Ts, **dict(ident_kw))
+
+
+def build_estimator(
+    method: str, Ts: float, params: EDWMParams, identification: Any, est_kw: Mapping[str, Any]
+) -> Any:
+    """One per-wheel estimator (``update(U, i, w) -> Fx_hat``)."""
+    if method in SUBSPACE_METHODS:
+        return make_estimator(method, Ts, identification=identification, **dict(est_kw))
+    kw = dict(est_kw)
+    if method == "kalman" and kw.get("model") == "identified":
+        return make_estimator(method, Ts, identification=identification, **kw)
+    return make_estimator(method, Ts, params=params, **kw)
+
+
+if tuple(METHODS) != ("cffsir", "csir", "aff", "pio_model", "pi_classic", "kalman"):  # pragma: no cover
+    raise ImportError(f"estimators.pipeline.METHODS changed: {METHODS}; update the campaign")

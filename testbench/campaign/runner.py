@@ -1,0 +1,461 @@
+"""``run_campaign``: cells of a campaign, scheduled on an executor, written to a run directory.
+
+Order: the identification cell of each disturbance case first (dynamometer runs with measured
+Fx, hyperparameter tuning, identification); as soon as it is done, the validation cells of the
+same case (every manoeuvre) are submitted with what it fitted. A failed identification cell
+fails the validation cells of its case (recorded with the reason); any other failure stays in
+its cell.
+
+Seeds: every cell of a manoeuvre uses ``SeedSequence([campaign seed, scenario seed])``, so the
+three cases of a manoeuvre drive the same trajectory (same PRBS, same driver) and differ only in
+the disturbance added to the measurements (its streams are keyed by the case and the channel).
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ..metrics import cell_metrics, identification_metrics
+from .cells import CellOutcome, CellTask, cell_id_of, execute_cell
+from .config import CampaignConfig, ConfigError, load_config
+from .executors import make_executor
+from .identification import measured_data
+from .methods import fit_identification, nominal_params, split_hyper
+from .rundir import (
+    atomic_write_text,
+    cell_dir,
+    finished_cells,
+    new_run_dir,
+    read_json,
+    write_csv,
+    write_json,
+    write_parquet,
+)
+
+__all__ = ["CampaignError", "CampaignInterrupted", "run_campaign", "cell_seed", "TUNING_PROCEDURE"]
+
+TUNING_PROCEDURE = (
+    "hold-out grid search on identification data only: for every method the same number of "
+    "grid points ([tuning].budget) is evaluated; each point is fitted on all identification runs "
+    "but the last (the identifier sees the measured force), then run as in validation on the last "
+    "run (no force given) and scored by [tuning].metric against that run's measured force; the "
+    "lowest score wins (ties: first in grid order); the winner is refitted on all identification "
+    "runs. Validation runs are never used."
+)
+
+
+class CampaignError(RuntimeError):
+    """The campaign cannot start (missing FMU, unreadable run directory, ...)."""
+
+
+class CampaignInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a campaign; finished cells are kept in :attr:`run_dir`."""
+
+    def __init__(self, run_dir: Path) -> None:
+        super().__init__(str(run_dir))
+        self.run_dir = run_dir
+
+
+def cell_seed(campaign_seed: int, scenario_seed: int) -> int:
+    """Seed of the cells of one manoeuvre (see the module docstring)."""
+    return int(np.random.SeedSequence([int(campaign_seed), int(scenario_seed)]).generate_state(1)[0])
+
+
+def _versions() -> dict[str, str | None]:
+    out: dict[str, str | None] = {"python": platform.python_version(), "platform": platform.platform()}
+    for dist in ("fxbench", "numpy", "scipy", "pandas", "pyarrow", "fmpy", "casadi", "pymoca",
+                 "dask", "distributed", "tqdm"):
+        try:
+            out[dist] = importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
+            out[dist] = None
+    return out
+
+
+def _git() -> dict[str, Any]:
+    root = Path(__file__).resolve().parents[2]
+    try:
+        commit = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10
+        )
+        if commit.returncode != 0:
+            return {"commit": None, "dirty": None}
+        dirty = subprocess.run(
+            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True, text=True, timeout=10,
+        )
+        return {"commit": commit.stdout.strip(), "dirty": bool(dirty.stdout.strip())}
+    except (OSError, subprocess.SubprocessError):
+        return {"commit": None, "dirty": None}
+
+
+def _resolve_fmus(cfg: CampaignConfig) -> dict[str, dict[str, Any]]:
+    plants = sorted({cfg.identification.plant, *(s.plant for s in cfg.manoeuvres)})
+    out = {}
+    for name in plants:
+        override = cfg.plants.get(name)
+        if override is not None:
+            path = Path(override["fmu"])
+            if not path.is_file():
+                raise CampaignError(f"plant {name}: FMU file {str(path)!r} does not exist")
+            signals = override.get("signals")
+        else:
+            try:
+                from ..exporter import ensure_fmu
+            except ImportError as exc:
+                raise CampaignError(f"cannot build the {name} FMU: exporter unavailable ({exc})") from exc
+            try:
+                path = Path(ensure_fmu(name))
+            except Exception as exc:
+                raise CampaignError(f"cannot build the {name} FMU: {exc}") from exc
+            signals = None
+        try:
+            from ..exporter import fmu_source_hash
+
+            src_hash = fmu_source_hash(path)
+        except Exception:
+            src_hash = None
+        import hashlib
+
+        out[name] = {
+            "path": str(path),
+            "signals": signals,
+            "modelica_sha256": src_hash,
+            "fmu_sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
+        }
+    return out
+
+
+def _tasks(cfg: CampaignConfig, fmus: dict[str, dict[str, Any]]) -> tuple[dict[str, CellTask], dict[str, list[str]]]:
+    tasks: dict[str, CellTask] = {}
+    depends: dict[str, list[str]] = {}
+    params_cache: dict[tuple, Any] = {}
+
+    def params_of(scen):
+        key = (scen.plant, tuple(sorted(scen.plant_parameters.items())))
+        if key not in params_cache:
+            try:
+                params_cache[key] = nominal_params(fmus[scen.plant]["path"], scen.plant_parameters)
+            except ValueError as exc:
+                raise CampaignError(str(exc)) from None
+        return params_cache[key]
+
+    ident = cfg.identification
+    for case in cfg.cases:
+        iid = cell_id_of(ident.name, case.name)
+        tasks[iid] = CellTask(
+            cell_id=iid, scenario=ident, case=case, methods=cfg.methods,
+            seed=cell_seed(cfg.seed, ident.seed), fmu_path=fmus[ident.plant]["path"],
+            signals=fmus[ident.plant]["signals"], solver=cfg.solver, params=params_of(ident),
+            grids={m: cfg.grid_points(m) for m in cfg.methods}, tuning_metric=cfg.tuning_metric,
+        )
+        depends[iid] = []
+        for scen in cfg.manoeuvres:
+            vid = cell_id_of(scen.name, case.name)
+            tasks[vid] = CellTask(
+                cell_id=vid, scenario=scen, case=case, methods=cfg.methods,
+                seed=cell_seed(cfg.seed, scen.seed), fmu_path=fmus[scen.plant]["path"],
+                signals=fmus[scen.plant]["signals"], solver=cfg.solver, params=params_of(scen),
+            )
+            depends[vid] = [iid]
+    return tasks, depends
+
+
+def _write_outcome(run_dir: Path, out: CellOutcome) -> None:
+    d = cell_dir(run_dir, out.cell_id)
+    d.mkdir(parents=True, exist_ok=True)
+    if out.traces is not None:
+        write_parquet(d / "traces.parquet", out.traces)
+    if out.tracks is not None:
+        write_parquet(d / "eigenvalues.parquet", out.tracks)
+    if out.tuning is not None:
+        write_json(d / "tuning.json", out.tuning)
+    if out.traceback:
+        atomic_write_text(d / "error.txt", out.traceback)
+    write_json(d / "status.json", out.status())  # last: marks the cell finished
+
+
+def _refit(task: CellTask, run_dir: Path) -> tuple[dict[str, Any], dict[str, str]]:
+    """Fits of an identification cell finished earlier (resume): recomputed from its saved
+    traces (training runs) and chosen hyperparameters; the identification is deterministic, so
+    this is the fit the cell had."""
+    d = cell_dir(run_dir, task.cell_id)
+    traces = pd.read_parquet(d / "traces.parquet")
+    tuning = read_json(d / "tuning.json")
+    seg = traces["segment"].to_numpy()
+    data = measured_data(traces, seg < seg.max())
+    fits, errors = {}, {}
+    for m in task.methods:
+        if m not in tuning:
+            raise CampaignError(f"{d / 'tuning.json'}: no entry for method {m!r}")
+        if tuning[m]["chosen"] is None:
+            errors[m] = "tuning failed (see tuning.json)"
+            continue
+        ident_kw, est_kw = split_hyper(m, tuning[m]["chosen"])
+        fits[m] = {"identification": fit_identification(m, data, task.scenario.dt, ident_kw),
+                   "est_kw": est_kw}
+    return fits, errors
+
+
+def _assemble(run_dir: Path, cfg: CampaignConfig, tasks: dict[str, CellTask]) -> dict[str, Any]:
+    """metrics.csv/.parquet and identification.parquet from the saved files of done cells."""
+    frames, tracks = [], []
+    states = {}
+    for cid, task in tasks.items():
+        d = cell_dir(run_dir, cid)
+        st = read_json(d / "status.json") if (d / "status.json").exists() else None
+        states[cid] = st["state"] if st else "missing"
+        if not st or st["state"] != "done":
+            continue
+        if task.kind == "validation":
+            traces = pd.read_parquet(d / "traces.parquet")
+            frames.append(cell_metrics(traces, task.scenario.name, task.case.name, task.methods,
+                                       task.scenario.wheels))
+        else:
+            tr = pd.read_parquet(d / "eigenvalues.parquet")
+            tracks.append(tr)
+            frames.append(identification_metrics(tr, task.scenario.name, task.case.name,
+                                                 task.scenario.score_from))
+    cols = ["manoeuvre", "case", "method", "wheel", "metric", "value", "unit"]
+    metrics = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=cols)
+    write_csv(run_dir / "metrics.csv", metrics)
+    write_parquet(run_dir / "metrics.parquet", metrics)
+    if tracks:
+        write_parquet(run_dir / "identification.parquet", pd.concat(tracks, ignore_index=True))
+    return states
+
+
+def _metadata(cfg: CampaignConfig, fmus: dict, tasks: dict[str, CellTask], run_dir: Path,
+              start: float, state: str, executor: str, jobs: int) -> dict[str, Any]:
+    hyper = {}
+    for cid, task in tasks.items():
+        p = cell_dir(run_dir, cid) / "tuning.json"
+        if task.kind == "identification" and p.exists():
+            tun = read_json(p)
+            hyper[task.case.name] = {
+                m: {"chosen": t["chosen"],
+                    "score": None if t["chosen_index"] is None else t["scores"][t["chosen_index"]],
+                    "scores": t["scores"], "points": t["points"]}
+                for m, t in tun.items()
+            }
+    meta_path = run_dir / "metadata.json"
+    previous = read_json(meta_path) if meta_path.exists() else {}
+    return {
+        "fxbench": "fxbench run",
+        "config_name": cfg.name,
+        "quick": cfg.quick,
+        "state": state,
+        "versions": _versions(),
+        "git": _git(),
+        "fmus": fmus,
+        "seeds": {"campaign": cfg.seed, **{cid: t.seed for cid, t in tasks.items()}},
+        "methods": list(cfg.methods),
+        "cases": [c.name for c in cfg.cases],
+        "disturbance": {"level": cfg.cases[0].level if cfg.cases else None,
+                        "interference": vars(cfg.cases[0].interference) if cfg.cases else None},
+        "tuning": {"procedure": TUNING_PROCEDURE, "budget": cfg.tuning_budget,
+                   "metric": cfg.tuning_metric, "reference": "measured force of the held-out run",
+                   "chosen": hyper},
+        "config": cfg.raw,
+        "executor": {"kind": executor, "jobs": jobs},
+        "runs": previous.get("runs", []) + [{"start": time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(start)),
+                                             "end": time.strftime("%Y-%m-%dT%H:%M:%S"),
+                                             "wall_time_s": time.time() - start, "state": state}],
+        "start_time": previous.get("start_time", time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(start))),
+        "end_time": time.strftime("%Y-%m-%dT%H:%M:%S"),
+        "wall_time_s": sum(r["wall_time_s"] for r in previous.get("runs", [])) + time.time() - start,
+    }
+
+
+def _write_config(run_dir: Path, cfg: CampaignConfig) -> None:
+    import tomli_w
+
+    atomic_write_text(run_dir / "config.toml", tomli_w.dumps(cfg.raw))
+
+
+def run_campaign(
+    cfg: CampaignConfig | None,
+    reports_dir: Path | str = Path("reports"),
+    jobs: int | None = None,
+    scheduler: str | None = None,
+    resume: Path | str | None = None,
+    progress: bool = True,
+) -> Path:
+    """Run (or resume) a campaign and return its run directory.
+
+    Parameters
+    ----------
+    cfg : CampaignConfig or None
+        The configuration; with ``resume`` and None, the run directory's ``config.toml``.
+    reports_dir : Path
+        Parent of new run directories.
+    jobs : int, optional
+        Local worker processes (default: the machine's cores; 1 runs in this process).
+    scheduler : str, optional
+        Address of a dask.distributed scheduler; cells are submitted there instead.
+    resume : Path, optional
+        Run directory of an interrupted run: its finished cells are kept, the rest are run.
+    progress : bool
+        Show a progress bar per cell on stderr.
+
+    Raises
+    ------
+    CampaignError
+        The campaign cannot start.
+    CampaignInterrupted
+        On Ctrl-C (finished cells are kept; resume with ``resume=run_dir``).
+    """
+    import os
+
+    start = time.time()
+    if resume is not None:
+        run_dir = Path(resume)
+        if not (run_dir / "config.toml").is_file():
+            raise CampaignError(f"{run_dir} is not a run directory (no config.toml)")
+        if cfg is None:
+            try:
+                cfg = load_config(run_dir / "config.toml")
+            except ConfigError as exc:
+                raise CampaignError(f"cannot resume {run_dir}: {exc}") from None
+    else:
+        if cfg is None:
+            raise CampaignError("run_campaign needs a configuration (or resume=RUN_DIR)")
+        run_dir = new_run_dir(Path(reports_dir), cfg.name + ("-quick" if cfg.quick else ""))
+        _write_config(run_dir, cfg)
+    jobs = int(jobs) if jobs else (os.cpu_count() or 1)
+    if jobs < 1:
+        raise CampaignError(f"jobs must be >= 1, got {jobs}")
+    fmus = _resolve_fmus(cfg)
+    tasks, depends = _tasks(cfg, fmus)
+    done = set(finished_cells(run_dir)) & set(tasks)
+    todo = [cid for cid in tasks if cid not in done]
+    executor = make_executor(min(jobs, max(1, len(todo))), scheduler)
+    exec_name = executor.name
+    bars = _Bars(tasks, done, progress)
+    channel = executor.progress_channel(bars.update)
+    fits: dict[str, dict[str, Any]] = {}
+    fit_errors: dict[str, dict[str, str]] = {}
+    state = "interrupted"
+    try:
+        for cid in done:
+            if tasks[cid].kind == "identification":
+                fits[cid], fit_errors[cid] = _refit(tasks[cid], run_dir)
+        running: dict[Any, str] = {}
+        submitted: set[str] = set()
+
+        def submit_ready() -> None:
+            for cid in todo:
+                if cid in submitted:
+                    continue
+                deps = depends[cid]
+                if any(d not in done for d in deps):
+                    failed = [d for d in deps if d in finished_states and finished_states[d] != "done"]
+                    if failed:
+                        out = CellOutcome(
+                            cid, tasks[cid].scenario.name, tasks[cid].case.name, tasks[cid].kind,
+                            "failed", f"not run: identification cell {failed[0]} failed", None, 0.0,
+                        )
+                        _write_outcome(run_dir, out)
+                        finished_states[cid] = "failed"
+                        submitted.add(cid)
+                        bars.finish(cid, "failed")
+                    continue
+                task = tasks[cid]
+                task.progress = channel
+                if deps:
+                    task.fits = fits[deps[0]]
+                    task.fits_errors = fit_errors.get(deps[0], {})
+                submitted.add(cid)
+                bars.start(cid)
+                running[executor.submit(execute_cell, task)] = cid
+
+        finished_states: dict[str, str] = {cid: "done" for cid in done}
+        submit_ready()
+        while running:
+            finished, _ = executor.wait(list(running), timeout=0.2)
+            for cid, n in executor.poll_progress():
+                bars.update(cid, n)
+            for fut in finished:
+                cid = running.pop(fut)
+                try:
+                    out = fut.result()
+                except Exception as exc:  # worker crashed (e.g. killed): record, go on
+                    t = tasks[cid]
+                    out = CellOutcome(cid, t.scenario.name, t.case.name, t.kind, "failed",
+                                      f"worker failed: {type(exc).__name__}: {exc}", None, 0.0)
+                _write_outcome(run_dir, out)
+                finished_states[cid] = out.state
+                bars.finish(cid, out.state)
+                if out.state == "done":
+                    done.add(cid)
+                    if out.fits is not None:
+                        fits[cid] = out.fits
+                        fit_errors[cid] = out.fits_errors
+            submit_ready()
+        state = "done"
+    except KeyboardInterrupt:
+        executor.shutdown(cancel=True)
+        bars.close()
+        _assemble(run_dir, cfg, tasks)
+        write_json(run_dir / "metadata.json", _metadata(cfg, fmus, tasks, run_dir, start, state, exec_name, jobs))
+        raise CampaignInterrupted(run_dir) from None
+    executor.shutdown()
+    bars.close()
+    states = _assemble(run_dir, cfg, tasks)
+    state = "done" if all(s == "done" for s in states.values()) else "failed"
+    meta = _metadata(cfg, fmus, tasks, run_dir, start, state, exec_name, jobs)
+    meta["cells"] = states
+    write_json(run_dir / "metadata.json", meta)
+    return run_dir
+
+
+class _Bars:
+    """One tqdm bar per cell on stderr (samples simulated)."""
+
+    def __init__(self, tasks: dict[str, CellTask], done: set[str], enabled: bool) -> None:
+        self.enabled = enabled
+        self.bars: dict[str, Any] = {}
+        if not enabled:
+            return
+        from tqdm import tqdm
+
+        width = max(len(c) for c in tasks)
+        for pos, (cid, task) in enumerate(tasks.items()):
+            total = task.total_samples()
+            bar = tqdm(total=total, desc=cid.ljust(width), position=pos, file=sys.stderr,
+                       unit="smp", unit_scale=True, leave=True, dynamic_ncols=True,
+                       bar_format="{desc} {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} {postfix}")
+            if cid in done:
+                bar.n = total
+                bar.set_postfix_str("done (earlier run)")
+            self.bars[cid] = bar
+
+    def start(self, cid: str) -> None:
+        if self.enabled:
+            self.bars[cid].set_postfix_str("running")
+
+    def update(self, cid: str, n: int) -> None:
+        if self.enabled and cid in self.bars:
+            self.bars[cid].update(n)
+
+    def finish(self, cid: str, state: str) -> None:
+        if self.enabled:
+            bar = self.bars[cid]
+            if state == "done":
+                bar.n = bar.total
+            bar.set_postfix_str(state)
+            bar.refresh()
+
+    def close(self) -> None:
+        for bar in self.bars.values():
+            bar.close()
+        self.bars = {}
