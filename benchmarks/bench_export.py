@@ -49,14 +49,15 @@ def bench_plant(path: Path, start: dict, inputs, seconds: float, solver: str = "
     plant = Plant.from_fmu(path, parameters=start, solver=solver)
     plant.reset(t0=0.0)
     n = int(round(seconds / 1e-3))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for k in range(n):
         plant.set_inputs(inputs(k * 1e-3))
         plant.advance(1e-3)
         plant.outputs()
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    stats = plant._integrator.stats() if getattr(plant, "_integrator", None) else {}
     plant.close()
-    return n / wall
+    return n / wall, n / cpu, stats
 
 
 def bench_raw(path: Path, start: dict, inputs, seconds: float, restart: bool) -> float:
@@ -65,14 +66,14 @@ def bench_raw(path: Path, start: dict, inputs, seconds: float, restart: bool) ->
 
     s = Me3Stepper(path, start, rtol=1e-6, restart=restart)
     n = int(round(seconds / 1e-3))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for k in range(n):
         s.set(inputs(k * 1e-3))
         s.advance((k + 1) * 1e-3)
         s.get(list(inputs(0.0)))
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     s.close()
-    return n / wall
+    return n / wall, n / cpu
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -86,15 +87,16 @@ def main(argv: list[str] | None = None) -> int:
              ("ElectricDriveWheel", {}, edwm_inputs)]
     for name, start, inputs in cases:
         try:
-            rate = bench_plant(paths[name], start, inputs, args.seconds)
-            print(f"lockstep {name:20s} Plant/cvode     {rate:10.0f} steps/s (1 ms steps, "
-                  f"{args.seconds:g} s simulated)")
+            rate, cpu_rate, stats = bench_plant(paths[name], start, inputs, args.seconds)
+            print(f"lockstep {name:20s} Plant/cvode     {rate:8.0f} steps/s wall, "
+                  f"{cpu_rate:8.0f} per CPU s (1 ms steps, {args.seconds:g} s simulated; {stats})")
         except ImportError as exc:
             print(f"lockstep {name:20s} Plant/cvode     unavailable ({exc})")
         for restart in (True, False):
-            rate = bench_raw(paths[name], start, inputs, args.seconds, restart)
+            rate, cpu_rate = bench_raw(paths[name], start, inputs, args.seconds, restart)
             how = "re-initialised every sample" if restart else "stop time per sample, no restart"
-            print(f"lockstep {name:20s} raw fmpy/cvode  {rate:10.0f} steps/s (CVode {how})")
+            print(f"lockstep {name:20s} raw fmpy/cvode  {rate:8.0f} steps/s wall, "
+                  f"{cpu_rate:8.0f} per CPU s (CVode {how})")
     return 0
 
 

@@ -17,7 +17,7 @@ WHEELS = ("FL", "FR", "RL", "RR")
 EDWM = dict(R20=0.25, L=1e-3, Ka=0.8, Kt=0.8, J=1.2, b=0.05, r=0.3, alphaCu=3.93e-3,
             Cth=2000.0, Rth=0.1, Tamb=293.15, thermal=1.0)
 TIRE = dict(Fz0=3000.0, FzMin=50.0, mu0=1.0, dmu=-0.1, CKx=20.0, Cx=1.65, Ex=0.1, CKy=15.0,
-            Cy=1.3, Ey=0.1, sigmaX=0.3, sigmaY=0.5, vLow=0.5)
+            Cy=1.3, Ey=0.1, sigmaX=0.3, sigmaY=0.5, vLow=0.5, dX=1500.0)
 VEHICLE = dict(m=1200.0, Iz=1500.0, lf=1.1, lr=1.3, tw=1.45, h=0.5, g=9.81, rho=1.2, CdA=0.64,
                fr=0.012, vRoll=0.1, tauLT=0.05, vx0=0.0)
 DYNO = dict(Rroller=0.6, Jroller=108.0, Fz=3000.0, roadA=35.0, roadB=1.0, roadC=0.1, vRoad=0.1,
@@ -46,8 +46,9 @@ def _mf(B, C, D, E, s):
     return D * math.sin(C * math.atan(B * s - E * (B * s - math.atan(B * s))))
 
 
-def tire_forces(kappa, alpha, Fz, p=TIRE):
-    """Fx, Fy [N] of the magic formula with friction ellipse (docs/plant.md section 2)."""
+def tire_forces(kappa, alpha, Fz, p=TIRE, dkappa=0.0):
+    """Fx, Fy [N] of the magic formula with friction ellipse and carcass damping
+    dX sigmaX dkappa/dt (docs/plant.md section 2); ``dkappa`` = 0 gives the steady forces."""
     FzE = max(Fz, p["FzMin"])
     Dx = p["mu0"] * (1.0 + p["dmu"] * (FzE - p["Fz0"]) / p["Fz0"]) * FzE
     Dy = Dx
@@ -57,7 +58,7 @@ def tire_forces(kappa, alpha, Fz, p=TIRE):
     Fy0 = _mf(By, p["Cy"], Dy, p["Ey"], alpha)
     lam2 = (Fx0 / Dx) ** 2 + (Fy0 / Dy) ** 2
     s = 1.0 / math.sqrt(lam2) if lam2 > 1.0 else 1.0
-    return s * Fx0, s * Fy0
+    return s * Fx0 + p["dX"] * p["sigmaX"] * dkappa, s * Fy0
 
 
 def slip_rates(kappa, alpha, vx, vy, w, r, p=TIRE):
@@ -106,8 +107,8 @@ class VehicleReference:
             d = delta if wn in ("FL", "FR") else 0.0
             vxw = vxj * math.cos(d) + vyj * math.sin(d)
             vyw = -vxj * math.sin(d) + vyj * math.cos(d)
-            Fx, Fy = tire_forces(kap, alp, Fz[wn], self.t)
             dkap, dalp = slip_rates(kap, alp, vxw, vyw, w, e["r"], self.t)
+            Fx, Fy = tire_forces(kap, alp, Fz[wn], self.t, dkap)
             de, R = edwm_rhs((i, w, T), U[k], Fx, e)
             dx[5 + 5 * k: 10 + 5 * k] = [de[0], de[1], de[2], dkap, dalp]
             Fxb[wn] = Fx * math.cos(d) - Fy * math.sin(d)
@@ -143,8 +144,8 @@ class DynoReference:
         d = self.d
         i, w, T, kap, wr, Ts = x
         vs = d["Rroller"] * wr
-        Fx, _ = tire_forces(kap, 0.0, d["Fz"], self.t)
         dkap, _ = slip_rates(kap, 0.0, vs, 0.0, w, self.e["r"], self.t)
+        Fx, _ = tire_forces(kap, 0.0, d["Fz"], self.t, dkap)
         de, R = edwm_rhs((i, w, T), U, Fx, self.e)
         Fload = d["roadA"] * math.tanh(vs / d["vRoad"]) + d["roadB"] * vs + d["roadC"] * vs * abs(vs)
         dwr = d["Rroller"] * (Fx - Fload) / d["Jroller"]

@@ -40,6 +40,7 @@ package FxBench "Plant models of the fxbench testbench: electric drive wheel, ti
     parameter Real sigmaX(unit = "m") = 0.3 "Longitudinal relaxation length (assumption: about the rolling radius)";
     parameter Real sigmaY(unit = "m") = 0.5 "Lateral relaxation length (assumption: typical passenger tire)";
     parameter Real vLow(unit = "m/s") = 0.5 "Speed scale of the low-speed slip treatment: sqrt(vx^2 + vLow^2) replaces |vx|";
+    parameter Real dX(unit = "N.s/m") = 1500.0 "Longitudinal carcass damping on the deflection rate sigmaX dkappa/dt (assumption: damps the wheel-tire wind-up mode near standstill to about 0.5)";
     Real Fz(unit = "N") "Vertical wheel load";
     Real vx(unit = "m/s") "Longitudinal velocity of the wheel centre in the wheel frame";
     Real vy(unit = "m/s") "Lateral velocity of the wheel centre in the wheel frame";
@@ -59,6 +60,7 @@ package FxBench "Plant models of the fxbench testbench: electric drive wheel, ti
     Real scale(unit = "1") "Friction-ellipse scaling factor";
     Real Fx(unit = "N") "Longitudinal tire force (wheel frame)";
     Real Fy(unit = "N") "Lateral tire force (wheel frame)";
+    Real Fdamp(unit = "N") "Carcass damping force (zero in steady slip)";
   equation
     vref = sqrt(vx ^ 2 + vLow ^ 2);
     sigmaX * der(kappa) = rr * w - vx - vref * kappa;
@@ -72,7 +74,8 @@ package FxBench "Plant models of the fxbench testbench: electric drive wheel, ti
     Fy0 = Dy * sin(Cy * atan(By * alpha - Ey * (By * alpha - atan(By * alpha))));
     lam2 = (Fx0 / Dx) ^ 2 + (Fy0 / Dy) ^ 2;
     scale = if lam2 > 1.0 then 1.0 / sqrt(lam2) else 1.0;
-    Fx = scale * Fx0;
+    Fdamp = dX * sigmaX * der(kappa);
+    Fx = scale * Fx0 + Fdamp;
     Fy = scale * Fy0;
   end Tire;
   model Vehicle4WIDEV "Four-wheel independent drive electric vehicle: planar body (vx, vy, yaw rate), quasi-static load transfer, drag, rolling resistance, front steering, four EDWMs and four tires"
@@ -112,6 +115,7 @@ package FxBench "Plant models of the fxbench testbench: electric drive wheel, ti
     parameter Real tireSigmaX(unit = "m") = 0.3 "Tire longitudinal relaxation length (assumption)";
     parameter Real tireSigmaY(unit = "m") = 0.5 "Tire lateral relaxation length (assumption)";
     parameter Real tireVLow(unit = "m/s") = 0.5 "Tire low-speed slip speed scale";
+    parameter Real tireDX(unit = "N.s/m") = 1500.0 "Tire longitudinal carcass damping (assumption)";
     input Real U_FL(unit = "V") "Motor voltage, front left";
     input Real U_FR(unit = "V") "Motor voltage, front right";
     input Real U_RL(unit = "V") "Motor voltage, rear left";
@@ -143,13 +147,13 @@ package FxBench "Plant models of the fxbench testbench: electric drive wheel, ti
     output Real ax(unit = "m/s2") "Longitudinal acceleration (body frame)";
     output Real ay(unit = "m/s2") "Lateral acceleration (body frame)";
     ElectricDriveWheel wheelFL(R20 = motorR20, L = motorL, Ka = motorKa, Kt = motorKt, J = wheelJ, b = wheelB, r = rWheel, Cth = motorCth, Rth = motorRth, Tamb = ambientT, thermal = thermalModel, w(start = vx0 / rWheel)) "Electric drive wheel FL";
-    Tire tireFL(Fz0 = tireFz0, mu0 = tireMu0, dmu = tireDmu, CKx = tireCKx, Cx = tireCx, Ex = tireEx, CKy = tireCKy, Cy = tireCy, Ey = tireEy, sigmaX = tireSigmaX, sigmaY = tireSigmaY, vLow = tireVLow) "Tire FL";
+    Tire tireFL(Fz0 = tireFz0, mu0 = tireMu0, dmu = tireDmu, CKx = tireCKx, Cx = tireCx, Ex = tireEx, CKy = tireCKy, Cy = tireCy, Ey = tireEy, sigmaX = tireSigmaX, sigmaY = tireSigmaY, vLow = tireVLow, dX = tireDX) "Tire FL";
     ElectricDriveWheel wheelFR(R20 = motorR20, L = motorL, Ka = motorKa, Kt = motorKt, J = wheelJ, b = wheelB, r = rWheel, Cth = motorCth, Rth = motorRth, Tamb = ambientT, thermal = thermalModel, w(start = vx0 / rWheel)) "Electric drive wheel FR";
-    Tire tireFR(Fz0 = tireFz0, mu0 = tireMu0, dmu = tireDmu, CKx = tireCKx, Cx = tireCx, Ex = tireEx, CKy = tireCKy, Cy = tireCy, Ey = tireEy, sigmaX = tireSigmaX, sigmaY = tireSigmaY, vLow = tireVLow) "Tire FR";
+    Tire tireFR(Fz0 = tireFz0, mu0 = tireMu0, dmu = tireDmu, CKx = tireCKx, Cx = tireCx, Ex = tireEx, CKy = tireCKy, Cy = tireCy, Ey = tireEy, sigmaX = tireSigmaX, sigmaY = tireSigmaY, vLow = tireVLow, dX = tireDX) "Tire FR";
     ElectricDriveWheel wheelRL(R20 = motorR20, L = motorL, Ka = motorKa, Kt = motorKt, J = wheelJ, b = wheelB, r = rWheel, Cth = motorCth, Rth = motorRth, Tamb = ambientT, thermal = thermalModel, w(start = vx0 / rWheel)) "Electric drive wheel RL";
-    Tire tireRL(Fz0 = tireFz0, mu0 = tireMu0, dmu = tireDmu, CKx = tireCKx, Cx = tireCx, Ex = tireEx, CKy = tireCKy, Cy = tireCy, Ey = tireEy, sigmaX = tireSigmaX, sigmaY = tireSigmaY, vLow = tireVLow) "Tire RL";
+    Tire tireRL(Fz0 = tireFz0, mu0 = tireMu0, dmu = tireDmu, CKx = tireCKx, Cx = tireCx, Ex = tireEx, CKy = tireCKy, Cy = tireCy, Ey = tireEy, sigmaX = tireSigmaX, sigmaY = tireSigmaY, vLow = tireVLow, dX = tireDX) "Tire RL";
     ElectricDriveWheel wheelRR(R20 = motorR20, L = motorL, Ka = motorKa, Kt = motorKt, J = wheelJ, b = wheelB, r = rWheel, Cth = motorCth, Rth = motorRth, Tamb = ambientT, thermal = thermalModel, w(start = vx0 / rWheel)) "Electric drive wheel RR";
-    Tire tireRR(Fz0 = tireFz0, mu0 = tireMu0, dmu = tireDmu, CKx = tireCKx, Cx = tireCx, Ex = tireEx, CKy = tireCKy, Cy = tireCy, Ey = tireEy, sigmaX = tireSigmaX, sigmaY = tireSigmaY, vLow = tireVLow) "Tire RR";
+    Tire tireRR(Fz0 = tireFz0, mu0 = tireMu0, dmu = tireDmu, CKx = tireCKx, Cx = tireCx, Ex = tireEx, CKy = tireCKy, Cy = tireCy, Ey = tireEy, sigmaX = tireSigmaX, sigmaY = tireSigmaY, vLow = tireVLow, dX = tireDX) "Tire RR";
     Real axLT(unit = "m/s2", start = 0.0, fixed = true, nominal = 1.0) "Longitudinal acceleration seen by the load transfer (lagged)";
     Real ayLT(unit = "m/s2", start = 0.0, fixed = true, nominal = 1.0) "Lateral acceleration seen by the load transfer (lagged)";
     Real FxbFL(unit = "N") "Tire force FL along the body x axis";
@@ -264,6 +268,7 @@ package FxBench "Plant models of the fxbench testbench: electric drive wheel, ti
     parameter Real tireEx(unit = "1") = 0.1 "Tire longitudinal curvature factor (assumption)";
     parameter Real tireSigmaX(unit = "m") = 0.3 "Tire longitudinal relaxation length (assumption)";
     parameter Real tireVLow(unit = "m/s") = 0.5 "Tire low-speed slip speed scale";
+    parameter Real tireDX(unit = "N.s/m") = 1500.0 "Tire longitudinal carcass damping (assumption)";
     input Real U(unit = "V") "Motor voltage";
     output Real i(unit = "A") "Motor current";
     output Real w(unit = "rad/s") "Wheel speed";
@@ -272,7 +277,7 @@ package FxBench "Plant models of the fxbench testbench: electric drive wheel, ti
     output Real w_roller(unit = "rad/s", start = 0.0, fixed = true, nominal = 30.0) "Roller speed";
     output Real R(unit = "Ohm") "Winding resistance";
     ElectricDriveWheel wheel(R20 = motorR20, L = motorL, Ka = motorKa, Kt = motorKt, J = wheelJ, b = wheelB, r = rWheel, Cth = motorCth, Rth = motorRth, Tamb = ambientT, thermal = thermalModel) "Electric drive wheel on the roller";
-    Tire tire(Fz0 = tireFz0, mu0 = tireMu0, dmu = tireDmu, CKx = tireCKx, Cx = tireCx, Ex = tireEx, sigmaX = tireSigmaX, vLow = tireVLow) "Tire on the roller";
+    Tire tire(Fz0 = tireFz0, mu0 = tireMu0, dmu = tireDmu, CKx = tireCKx, Cx = tireCx, Ex = tireEx, sigmaX = tireSigmaX, vLow = tireVLow, dX = tireDX) "Tire on the roller";
     Real vRollerSurface(unit = "m/s") "Roller surface speed";
     Real Fload(unit = "N") "Road-load force at the roller surface";
     Real Tsensor(unit = "N.m", start = 0.0, fixed = true, nominal = 100.0) "Torque sensor reading (shaft torque to the absorber, first-order sensor)";
