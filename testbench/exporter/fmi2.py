@@ -597,6 +597,22 @@ def _convert_description(md3: Path, model_id: str, sources: list[str]) -> tuple[
     return xml, n_x, n_z, token
 
 
+def _build_sources(fmu_tree: Path, model_c: Path) -> list[str]:
+    """C files of the FMI 3 build (``sources/buildDescription.xml``, else every ``.c``)."""
+    bd = fmu_tree / "sources" / "buildDescription.xml"
+    if bd.is_file():
+        try:
+            names = [el.get("name") for el in ET.parse(bd).getroot().iter("SourceFile")]
+        except ET.ParseError as exc:
+            raise _fail(bd, f"cannot parse: {exc}") from None
+        missing = [n for n in names if not (fmu_tree / "sources" / n).is_file()]
+        if missing:
+            raise _fail(bd, f"lists missing source file(s) {', '.join(missing)}")
+        if names:
+            return names
+    return sorted(f.name for f in (fmu_tree / "sources").glob("*.c"))
+
+
 def _compile(src: Path, sources: list[str], binary: Path) -> None:
     import fmpy
 
@@ -661,7 +677,7 @@ def wrap_fmi3_tree(fmu_tree: Path, out_dir: Path, model_identifier: str | None =
     for f in src3.iterdir():
         if f.suffix in (".c", ".h"):
             shutil.copy(f, out_dir / "sources" / f.name)
-    sources = [WRAPPER_FILE, model_c.name]
+    sources = [WRAPPER_FILE] + [f for f in _build_sources(fmu_tree, model_c) if f != wrap_c.name]
     xml, n_x, n_z, token = _convert_description(md3, model_id, sources)
     wrapper = (WRAPPER_C.replace("@WRAP@", wrap_c.name).replace("@NX@", str(n_x))
                .replace("@NZ@", str(n_z)).replace("@GUID@", token).replace("@TOKEN@", token))
