@@ -334,3 +334,21 @@ def test_malformed_run_files_named(tmp_path):
     msg = str(info.value)
     assert "status.json: missing key(s) ['manoeuvre', 'case', 'kind', 'state']" in msg
     assert "metrics.csv: missing column(s) ['manoeuvre'," in msg
+
+
+def test_non_finite_metrics_are_stated(tmp_path):
+    run = write_run(tmp_path, FixtureSpec(validation=("jturn",), identification=(),
+                                          cases=("clean", "noise"), n=300))
+    m = pd.read_parquet(run / "metrics.parquet")
+    diverged = (m.method == "cffsir") & (m.case == "noise")
+    m.loc[diverged, "value"] = np.nan
+    m.to_parquet(run / "metrics.parquet", index=False)
+    html_text = finish_run(run).index_html.read_text(encoding="utf-8")
+    s = parse(html_text)
+    text = " ".join(" ".join(s.text).split())
+    assert "Non-finite metrics (NaN or inf: the estimate diverged or broke down) for CFF-SIR " \
+           "on jturn/noise." in text
+    assert "in 0 of 1 validation cell" not in text
+    assert "CFF-SIR has a lower mean error and a lower MSE than C-SIR in all 1 validation" in text
+    noise = [r for r in s.tables["summary-jturn"] if r and r[0] == "with noise"][0]
+    assert noise[1:6] == ["CFF-SIR", "NaN", "NaN", "NaN", "NaN"]

@@ -15,6 +15,7 @@ import os
 import queue
 import shutil
 import subprocess
+import sys
 import tempfile
 import threading
 import time
@@ -312,3 +313,78 @@ def test_csp_blocks_any_network_access(browser, fixture_report):
            and "Content Security Policy" in json.dumps(e)]
     assert sent == [], "the page's CSP let a request out"
     assert csp, "no Content-Security-Policy violation reported"
+
+
+# --- the report of a real quick run (fxbench run --quick) ------------------------------------
+
+@pytest.fixture(scope="module")
+def quick_report(tmp_path_factory) -> Path:
+    """``fxbench run --quick`` in a temporary reports folder; returns its index.html."""
+    reports = tmp_path_factory.mktemp("quick") / "reports"
+    proc = subprocess.run(
+        [sys.executable, "-m", "testbench.cli", "run", "--quick", "--no-progress",
+         "--reports-dir", str(reports)],
+        cwd=ROOT, capture_output=True, text=True, timeout=900)
+    lines = proc.stdout.strip().splitlines()
+    assert proc.returncode in (0, 1), proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert lines, proc.stderr[-3000:]
+    index = Path(lines[-1])
+    assert index.name == "index.html" and index.is_file(), lines[-3:]
+    assert index.parent.parent == reports
+    return index
+
+
+@pytest.mark.slow
+def test_quick_run_report_in_chromium(browser, quick_report):
+    console, network = load(browser, quick_report)
+    assert console == [], console
+    assert network == [], network
+    run = quick_report.parent
+    m = pd.read_csv(run / "metrics.csv")
+    statuses = [json.loads(p.read_text()) for p in sorted(run.glob("cells/*/status.json"))]
+    validation = sorted({s["manoeuvre"] for s in statuses if s["kind"] == "validation"})
+    assert validation, "the quick run has no validation manoeuvre"
+    for man in validation:
+        rows = json.loads(browser.evaluate(JS_TABLE % f"summary-{man}"))
+        assert rows, f"no summary table for {man}"
+        cells = {}          # (case label, method label) -> row, following the rowspan
+        case = None
+        for r in rows[2:]:
+            if r and r[0] in ("without noise or interference", "with noise",
+                              "with interference"):
+                case, r = r[0], r[1:]
+            cells[(case, r[0])] = r
+        for s in statuses:
+            if s["manoeuvre"] != man or s["state"] != "done":
+                continue
+            label = {"clean": "without noise or interference", "noise": "with noise",
+                     "interference": "with interference"}[s["case"]]
+            for method, name in (("cffsir", "CFF-SIR"), ("csir", "C-SIR")):
+                sel = m[(m.manoeuvre == man) & (m.case == s["case"]) & (m.method == method)
+                        & (m.wheel == "mean") & (m.metric == "mae")]
+                assert (label, name) in cells, (man, label, name)
+                assert cells[(label, name)][1] == fmt_value(float(sel.value.iloc[0]))
+    plots = [p for p in json.loads(browser.evaluate(JS_PLOTS)) if p["visible"]]
+    assert plots and all(p["drawn"] == p["paths"] > 0 for p in plots)
+    ARTIFACTS.mkdir(exist_ok=True)
+    top = ARTIFACTS / "report-quick-top.png"
+    browser.screenshot(top, {"x": 0, "y": 0, "width": 1280, "height": 1500})
+    rect = json.loads(browser.evaluate(
+        "JSON.stringify(document.getElementById('traces').getBoundingClientRect())"))
+    traces = ARTIFACTS / "report-quick-traces.png"
+    browser.screenshot(traces, {"x": 0, "y": rect["y"] + browser.evaluate("window.scrollY"),
+                                "width": 1280, "height": 1300})
+    for png in (top, traces):
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+
+
+@pytest.mark.slow
+def test_quick_run_report_rebuilds_identically(quick_report, tmp_path):
+    run = quick_report.parent
+    copy = tmp_path / run.name
+    shutil.copytree(run, copy)
+    proc = subprocess.run([sys.executable, "-m", "testbench.cli", "report", str(copy)],
+                          cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode in (0, 1), proc.stderr
+    assert proc.stdout.strip().splitlines()[-1] == str(copy / "index.html")
+    assert (copy / "index.html").read_bytes() == quick_report.read_bytes()

@@ -256,10 +256,12 @@ def eigen_figure(track: pd.DataFrame, ident: str, title: str) -> str:
 
 def fmt_value(v: float | None) -> str:
     """Table number format: 4 significant digits without exponent below 1e6."""
-    if v is None or (isinstance(v, float) and math.isnan(v)):
+    if v is None:
         return "\u2013"
+    if math.isnan(v):
+        return "NaN"
     if not math.isfinite(v):
-        return str(v)
+        return "inf" if v > 0 else "-inf"
     a = abs(v)
     if a == 0:
         return "0"

@@ -12,12 +12,13 @@ from typing import Sequence
 
 from .. import __version__
 from .criteria import Check
-from .figures import eigen_figure, fmt_value, fx_figure, trace_layout, zoom_window
+from .figures import (eigen_figure, fmt_value, fx_figure, method_label, trace_layout,
+                      zoom_window)
 from .reference import CITATION_FULL, published_table_for
 from .rundir import RunData
 from .svg import esc
 from .tables import (case_label, cells_table, comparisons, criteria_table, eig_error_table,
-                     order_cases, summary_table, value_html, wheel_table)
+                     non_finite, order_cases, summary_table, value_html, wheel_table)
 
 _SEP = " \u00b7 "
 _CSP = ("default-src 'none'; style-src 'unsafe-inline'; script-src 'unsafe-inline'; "
@@ -99,6 +100,11 @@ def _slug(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_-]+", "-", text).strip("-") or "x"
 
 
+def _n(count: int, noun: str) -> str:
+    """'1 cell', '3 cells'."""
+    return f"{count} {noun}{'' if count == 1 else 's'}"
+
+
 def _validation_manoeuvres(run: RunData) -> list[str]:
     mans = [c.manoeuvre for c in run.cells if c.kind == "validation"]
     if not run.cells:
@@ -135,7 +141,7 @@ def _glance(run: RunData, checks: Sequence[Check] | None) -> str:
     items = []
     bad = [c for c in checks or () if not c.passed]
     if bad:
-        items.append(f'<li><strong>{len(bad)} acceptance check(s) failed</strong> '
+        items.append(f'<li><strong>{_n(len(bad), "acceptance check")} failed</strong> '
                      '(<a href="#criteria">all criteria</a>):<ul>' + "".join(
                          f"<li>{esc(c.test_name)}: {esc(c.message)}</li>" for c in bad)
                      + "</ul></li>")
@@ -146,7 +152,8 @@ def _glance(run: RunData, checks: Sequence[Check] | None) -> str:
         worse = [c for c in comps if not c.beats]
         if worse:
             items.append(f"<li><strong>CFF-SIR does not beat C-SIR in {len(worse)} of "
-                         f"{len(comps)} validation cells</strong> (mean error or MSE not lower):"
+                         f"{_n(len(comps), 'validation cell')}</strong> (mean error or MSE not "
+                         "lower; cells where either is missing or not finite are left out):"
                          "<ul>" + "".join(
                              f"<li>{esc(c.manoeuvre)} / {esc(case_label(c.case))}: mean error "
                              f"{fmt_value(c.mae[0])} N vs {fmt_value(c.mae[1])} N, MSE "
@@ -154,11 +161,18 @@ def _glance(run: RunData, checks: Sequence[Check] | None) -> str:
                              for c in worse) + "</ul></li>")
         else:
             items.append(f"<li>CFF-SIR has a lower mean error and a lower MSE than C-SIR in "
-                         f"all {len(comps)} validation cells of this run.</li>")
+                         f"all {_n(len(comps), 'validation cell')} of this run where both have finite "
+                         "values.</li>")
         better = [c for c in comps if c.beats]
         if better and worse:
-            items.append(f"<li>CFF-SIR beats C-SIR on both measures in {len(better)} cells: "
+            items.append(f"<li>CFF-SIR beats C-SIR on both measures in {_n(len(better), 'cell')}: "
                          + esc(", ".join(f"{c.manoeuvre}/{c.case}" for c in better)) + ".</li>")
+    nan = non_finite(run)
+    if nan:
+        items.append("<li><strong>Non-finite metrics</strong> (NaN or inf: the estimate diverged "
+                     "or broke down) for " + esc(", ".join(
+                         f"{method_label(meth)} on {man}/{case}" for man, case, meth in nan))
+                     + ".</li>")
     failed = [c for c in run.cells if c.state != "done"]
     if failed:
         items.append("<li><strong>Failed cells:</strong> " + esc(", ".join(

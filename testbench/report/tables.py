@@ -48,6 +48,14 @@ def unit_html(unit: str) -> str:
     return esc(unit).replace("^2", "\u00b2")
 
 
+def non_finite(run: RunData) -> list[tuple[str, str, str]]:
+    """(manoeuvre, case, method) of validation metrics (wheel mean) that are NaN or inf."""
+    m = run.metrics[(run.metrics["wheel"] == "mean") & (run.metrics["metric"] != "eig_err")]
+    bad = m[~m["value"].map(lambda v: math.isfinite(v))]
+    out = sorted({(r.manoeuvre, r.case, r.method) for r in bad.itertuples()})
+    return out
+
+
 @dataclass(frozen=True)
 class Comparison:
     """CFF-SIR against C-SIR in one validation cell (wheel mean)."""
