@@ -306,8 +306,11 @@ class RecursiveN4SID:
         self._model: StateSpaceModel | None = None
         self._Sperp: np.ndarray | None = None
         self._scale_fixed = None
+        self._neg_dg = None
         if self.beta != 1.0 and self.variant != "aff":
             self._scale_fixed = self._scaling(self.beta)
+            self._neg_dg = self._neg_diag(self.beta)
+        self._U2 = np.empty((self.mi, 2))
         self._aff_slow = None
         self._aff_fast = 1.0
         self.beta_ = self.beta
@@ -336,14 +339,20 @@ class RecursiveN4SID:
         bool
             True if a new model was extracted at this sample.
         """
-        u = np.asarray(u_t, dtype=float).reshape(-1)
-        y = np.asarray(y_t, dtype=float).reshape(-1)
-        if u.shape[0] != self.m or y.shape[0] != self.l:
-            raise ValueError(
-                f"u_t must have shape ({self.m},) and y_t shape ({self.l},), got "
-                f"{np.shape(u_t)} and {np.shape(y_t)}"
-            )
-        if not (np.isfinite(u).all() and np.isfinite(y).all()):
+        u = np.asarray(u_t, dtype=float)
+        y = np.asarray(y_t, dtype=float)
+        if u.shape != (self.m,) or y.shape != (self.l,):
+            u = u.reshape(-1)
+            y = y.reshape(-1)
+            if u.shape[0] != self.m or y.shape[0] != self.l:
+                raise ValueError(
+                    f"u_t must have shape ({self.m},) and y_t shape ({self.l},), got "
+                    f"{np.shape(u_t)} and {np.shape(y_t)}"
+                )
+        # cheap finiteness test (one dot each); the exact test only if it fails (overflow)
+        if not (math.isfinite(u @ u) and math.isfinite(y @ y)) and not (
+            np.isfinite(u).all() and np.isfinite(y).all()
+        ):
             if self.nonfinite == "raise":
                 raise ValueError(
                     f"non-finite sample at sample {self.n_samples_}: u_t={u.tolist()}, "
@@ -424,7 +433,10 @@ class RecursiveN4SID:
             if beta != 1.0:
                 self._M *= beta
             self._M += np.multiply.outer(phi, phi)
-        if self._running:
+        full = self.window is not None and self._ring_count == self.window
+        if self._running and full:
+            self._add_and_remove(phi, beta)
+        elif self._running:
             u = phi[:mi]
             v = S[:, :mi] @ u
             np.negative(v, out=v)
@@ -436,16 +448,55 @@ class RecursiveN4SID:
                 S *= self._scale_fixed if self._scale_fixed is not None else self._scaling(beta)
         if self.window is not None:
             slot = self._ring_pos
-            if self._ring_count == self.window:
-                old = self._ring[slot]
-                if self._running:
-                    wgt = math.exp(self._logw - self._ring_logw[slot])
-                    self._downdate(old * math.sqrt(wgt))
-            else:
+            if not full:
                 self._ring_count += 1
             self._ring[slot] = phi
             self._ring_logw[slot] = self._logw
             self._ring_pos = (slot + 1) % self.window
+
+    def _add_and_remove(self, phi: np.ndarray, beta: float) -> None:
+        """Add the new column and remove the oldest window column with one matrix product.
+
+        The downdate vector ``v1 = [P' u1; y1 - H' u1]`` needs ``S'[:, :mi] u1`` of the
+        *updated* ``S' = D (S + a v v^T) D``; it equals ``D (S[:, :mi] u1~ + a v (v_u . u1~))``
+        with ``u1~ = beta^-1/2 u1``, so both products come from one ``S[:, :mi] @ [u, u1~]``.
+        """
+        mi = self.mi
+        S = self._S
+        slot = self._ring_pos
+        old = self._ring[slot]
+        s1 = math.sqrt(math.exp(self._logw - self._ring_logw[slot]))
+        U2 = self._U2
+        U2[:, 0] = phi[:mi]
+        binv = 1.0 if beta == 1.0 else beta**-0.5
+        np.multiply(old[:mi], s1 * binv, out=U2[:, 1])
+        W = S[:, :mi] @ U2
+        v = W[:, 0]
+        np.negative(v, out=v)
+        v[mi:] += phi[mi:]
+        a = 1.0 / (beta + float(phi[:mi] @ v[:mi]))
+        w = W[:, 1]
+        w += (a * float(v[:mi] @ U2[:, 1])) * v
+        if beta == 1.0:
+            np.negative(w, out=w)
+        else:
+            w *= self._neg_dg if self.variant != "aff" else self._neg_diag(beta)
+        w[mi:] += old[mi:] * s1
+        d = 1.0 - s1 * float(old[:mi] @ w[:mi])
+        v *= math.sqrt(a)
+        S += np.multiply.outer(v, v)
+        if beta != 1.0:
+            S *= self._scale_fixed if self._scale_fixed is not None else self._scaling(beta)
+        if not d > self.downdate_tol:
+            self._lose_excitation(
+                f"downdate denominator 1 - u1^T P u1 = {d:.3g} <= {self.downdate_tol:.3g}"
+            )
+            return
+        w *= 1.0 / math.sqrt(d)
+        S -= np.multiply.outer(w, w)
+
+    def _neg_diag(self, beta: float) -> np.ndarray:
+        return -np.concatenate([np.full(self.mi, beta**-0.5), np.full(self.li, beta**0.5)])
 
     def _downdate(self, phi1: np.ndarray) -> None:
         mi = self.mi

@@ -209,9 +209,9 @@ def extract_model(
     ModelExtractionError
         If ``Xi`` carries no n-dimensional signal subspace (rank < n) or is not finite.
     """
-    i = block_rows
-    li = l * i
-    if not np.all(np.isfinite(Xi)) or not np.all(np.isfinite(H)):
+    plan = _plan(n, m, l, block_rows, row_beta, feedthrough)
+    i, li, q = block_rows, plan.li, plan.q
+    if not (np.isfinite(Xi).all() and np.isfinite(H).all()):
         raise ModelExtractionError("Xi or G P contains NaN/Inf; cannot extract a model")
     evals, evecs = np.linalg.eigh(Xi)
     sv = np.clip(evals[::-1], 0.0, None)
@@ -224,31 +224,23 @@ def extract_model(
         )
     Sn = evecs[:, li - n :][:, ::-1]
     Sp = evecs[:, : li - n]
-    beta = 1.0 if row_beta is None else float(row_beta)
     up = Sn[:-l]
-    dn = Sn[l:]
-    A = beta * np.linalg.solve(up.T @ up, up.T @ dn)
-    C = Sn[:l] / beta ** (i - 1)
-    tl = block_row_weights(row_beta, i, l)
-    tm = block_row_weights(row_beta, i, m)
-    Gam = Sn / tl[:, None]
-    Gp = Sp * tl[:, None]
-    Hu = (H / tl[:, None]) * tm[None, :]
-    Mp = Gp.T @ Hu  # (q, m i)
-    q = li - n
-    nunk = (l + n) if feedthrough else n
-    Lbig = np.empty((i * q, nunk))
-    Rbig = np.empty((i * q, m))
-    for c in range(i):
-        rows = slice(c * q, (c + 1) * q)
-        off = l if feedthrough else 0
-        if feedthrough:
-            Lbig[rows, :l] = Gp[c * l : (c + 1) * l].T
-        if c < i - 1:
-            Lbig[rows, off:] = Gp[(c + 1) * l :].T @ Gam[: (i - 1 - c) * l]
-        else:
-            Lbig[rows, off:] = 0.0
-        Rbig[rows] = Mp[:, c * m : (c + 1) * m]
+    A = plan.beta * np.linalg.solve(up.T @ up, up.T @ Sn[l:])
+    C = Sn[:l] * plan.c_scale
+    Gam = Sn * plan.inv_tl[:, None]  # (l i, n), blocks C A^k
+    Gp = Sp * plan.tl[:, None]  # (l i, q), left annihilator of Gam
+    Mp = Gp.T @ (H * plan.h_scale)  # Gamma_perp^T G P, (q, m i)
+    # X[r, :, k] = Gp_r^T Gam_k for all block pairs in one batched product; then
+    # N_c = sum_k X[c+1+k, k] by a fixed 0/1 selection (the block diagonals r - k = c + 1)
+    X = np.matmul(Gp.reshape(i, l, q).transpose(0, 2, 1), Gam.reshape(i, l, n).transpose(1, 0, 2)
+                  .reshape(l, i * n))  # (i, q, i n)
+    X = X.reshape(i, q, i, n).transpose(0, 2, 1, 3).reshape(i * i, q * n)
+    N = (plan.select @ X).reshape(i * q, n)  # row block c: N_c (q, n)
+    if feedthrough:
+        Lbig = np.hstack([Gp.reshape(i, l, q).transpose(0, 2, 1).reshape(i * q, l), N])
+    else:
+        Lbig = N
+    Rbig = Mp.reshape(q, i, m).transpose(1, 0, 2).reshape(i * q, m)
     theta, *_ = np.linalg.lstsq(Lbig, Rbig, rcond=None)
     if feedthrough:
         D = theta[:l]
@@ -257,3 +249,36 @@ def extract_model(
         D = np.zeros((l, m))
         B = theta
     return StateSpaceModel(A, B, C, D, dt, sv), Sp
+
+
+class _Plan(NamedTuple):
+    li: int
+    q: int
+    beta: float
+    c_scale: float
+    tl: np.ndarray
+    inv_tl: np.ndarray
+    h_scale: np.ndarray
+    select: np.ndarray
+
+
+_PLANS: dict[tuple, _Plan] = {}
+
+
+def _plan(n: int, m: int, l: int, i: int, row_beta: float | None, feedthrough: bool) -> _Plan:  # noqa: E741
+    """Constant arrays of :func:`extract_model` for one configuration (cached)."""
+    key = (n, m, l, i, row_beta, feedthrough)
+    plan = _PLANS.get(key)
+    if plan is None:
+        beta = 1.0 if row_beta is None else float(row_beta)
+        tl = block_row_weights(row_beta, i, l)
+        tm = block_row_weights(row_beta, i, m)
+        select = np.zeros((i, i * i))
+        for c in range(i):
+            for k in range(i - 1 - c):
+                select[c, (c + 1 + k) * i + k] = 1.0
+        plan = _Plan(l * i, l * i - n, beta, beta ** -(i - 1), tl, 1.0 / tl,
+                     (1.0 / tl)[:, None] * tm[None, :], select)
+        if len(_PLANS) < 64:
+            _PLANS[key] = plan
+    return plan
