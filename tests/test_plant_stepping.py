@@ -397,3 +397,55 @@ def test_fmi2_edwm_co_simulation_matches_linear_solution_and_rebuilds_from_sourc
                 got.append([y["i"], y["w"]])
         scale = np.abs(ref).max(axis=0)
         np.testing.assert_allclose(np.array(got) / scale, ref / scale, rtol=0, atol=1e-7)
+
+
+@pytest.fixture(scope="module")
+def vehicle_fmu() -> Path:
+    exporter = pytest.importorskip("testbench.exporter")
+    return Path(exporter.ensure_fmu("Vehicle4WIDEV"))
+
+
+def _drive(plant: Plant, n: int, steer: bool) -> np.ndarray:
+    """Launch from standstill (the stiff low-speed tire), then accelerate and steer."""
+    t = np.arange(n) * 1e-3
+    out = []
+    plant.reset(0.0)
+    for k in range(n):
+        U = 30.0 + 20.0 * min(t[k] / 0.5, 1.0)
+        delta = 0.04 * np.sin(2 * np.pi * 1.0 * t[k]) if steer else 0.0
+        plant.set_inputs({"U_FL": U, "U_FR": U, "U_RL": U, "U_RR": U, "delta": delta})
+        plant.advance(1e-3)
+        out.append(plant.output_array())
+    return np.array(out)
+
+
+@pytest.mark.slow
+def test_vehicle_fmu_steps_alike_with_three_independent_integrators(vehicle_fmu, tmp_path):
+    from testbench.exporter.fmi2 import fmi3_to_fmi2
+
+    n = 1500
+    with Plant.from_fmu(vehicle_fmu, solver="cvode", rtol=1e-9) as plant:
+        names = plant.output_names
+        bdf = _drive(plant, n, steer=True)
+    with Plant.from_fmu(vehicle_fmu, solver="rk4", substeps=10) as plant:
+        rk4 = _drive(plant, n, steer=True)
+    cs_fmu = fmi3_to_fmi2(vehicle_fmu, tmp_path / "Vehicle4WIDEV.fmu")
+    with Plant.from_fmu(cs_fmu, interface="cs", rtol=1e-9) as plant:
+        dopri = _drive(plant, n, steer=True)
+    scale = np.maximum(np.abs(bdf).max(axis=0), 1e-9)
+    for other in (rk4, dopri):
+        worst = np.abs(other - bdf).max(axis=0) / scale
+        assert worst.max() < 5e-5, dict(zip(names, worst))  # of each signal's range
+    col = {s: j for j, s in enumerate(names)}
+    assert bdf[-1, col["vx"]] > 1.0  # it drove off
+    assert np.abs(bdf[:, col["yaw_rate"]]).max() > 1e-3  # and turned
+
+
+def test_vehicle_fmu_symmetric_drive_has_no_yaw_and_carries_its_weight(vehicle_fmu):
+    with Plant.from_fmu(vehicle_fmu, solver="rk4", substeps=4) as plant:
+        y = _drive(plant, 400, steer=False)
+        col = {s: j for j, s in enumerate(plant.output_names)}
+    assert np.abs(y[:, col["yaw_rate"]]).max() < 1e-9
+    assert np.abs(y[:, col["vy"]]).max() < 1e-9
+    fz = y[:, [col[f"Fz_{w}"] for w in ("FL", "FR", "RL", "RR")]].sum(axis=1)
+    np.testing.assert_allclose(fz, 1200.0 * 9.81, rtol=1e-9)  # default m = 1200 kg
