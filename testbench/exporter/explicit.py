@@ -192,6 +192,61 @@ def _blocks(residuals: list[ca.MX], unknowns: list[ca.MX]):
     return [blocks[b] for b in order]
 
 
+def _initial_values(flat: FlatModel, states, params, dep_syms, dep_vals) -> list[object]:
+    """Initial value of each state: a float, or an MX expression of the parameters.
+
+    Initial equations (which must be linear in the states they determine) take precedence over
+    start values; start values may be expressions of parameters.
+    """
+    model = flat.model
+
+    def subst_dep(expr):
+        return ca.substitute(expr, ca.vertcat(*dep_syms), ca.vertcat(*dep_vals)) if dep_syms else expr
+
+    init: list[object] = []
+    for v in states:
+        start = v.start
+        if isinstance(start, ca.MX):
+            start = subst_dep(start)
+        number = _num(start)
+        init.append(number if number is not None else (start if isinstance(start, ca.MX) else 0.0))
+    if model.initial_equations:
+        x = ca.vertcat(*[v.symbol for v in states])
+        r = subst_dep(ca.vertcat(*[ca.MX(e) for e in model.initial_equations]))
+        jac = ca.jacobian(r, x)
+        if ca.depends_on(jac, x):
+            raise UnsupportedConstructError(
+                f"initial equations of {flat.name} are nonlinear in the states; only linear "
+                f"initial equations (e.g. x = expression of parameters) are supported"
+            )
+        used = [k for k in range(x.numel()) if jac[:, k].nnz() > 0]
+        if len(used) != r.numel():
+            raise UnsupportedConstructError(
+                f"initial equations of {flat.name}: {r.numel()} equations involve "
+                f"{len(used)} states; need exactly one equation per initialised state"
+            )
+        xs = ca.vertcat(*[x[k] for k in used])
+        others = [k for k in range(x.numel()) if k not in used]
+        r0 = ca.substitute(r, xs, ca.DM.zeros(xs.numel()))
+        if others:
+            r0 = ca.substitute(r0, ca.vertcat(*[x[k] for k in others]),
+                               ca.vertcat(*[ca.MX(init[k]) for k in others]))
+        sol = ca.solve(ca.jacobian(r, xs), -r0)
+        for j, k in enumerate(used):
+            value = sol[j]
+            init[k] = _num(value) if value.is_constant() else value
+    param_names = {_name(p) for p in params}
+    for v, value in zip(states, init):
+        if isinstance(value, ca.MX):
+            free = sorted({_name(s) for s in ca.symvar(value)} - param_names)
+            if free:
+                raise UnsupportedConstructError(
+                    f"initial value of state '{_name(v.symbol)}' in {flat.name} depends on "
+                    f"{', '.join(free)}; only expressions of parameters are supported"
+                )
+    return init
+
+
 def make_explicit(flat: FlatModel) -> ExplicitModel:
     """Solve the residual equations of ``flat`` for derivatives and algebraic variables.
 
@@ -245,44 +300,7 @@ def make_explicit(flat: FlatModel) -> ExplicitModel:
             max=_attr(v, "max"),
         )
 
-    # Initial values: initial equations (linear in the states) take precedence over start.
-    init: list[object] = []
-    for v in states:
-        start = v.start
-        if dep_syms and isinstance(start, ca.MX):
-            start = ca.substitute(start, ca.vertcat(*dep_syms), ca.vertcat(*dep_vals))
-        number = _num(start)
-        if number is None and not isinstance(start, ca.MX):
-            number = 0.0
-        init.append(number if number is not None else start)
-    if model.initial_equations:
-        x = ca.vertcat(*[v.symbol for v in states])
-        r = ca.vertcat(*[ca.MX(e) for e in model.initial_equations])
-        if dep_syms:
-            r = ca.substitute(r, ca.vertcat(*dep_syms), ca.vertcat(*dep_vals))
-        jac = ca.jacobian(r, x)
-        if ca.depends_on(jac, x):
-            raise UnsupportedConstructError(
-                f"initial equations of {flat.name} are nonlinear in the states; only linear "
-                f"initial equations (e.g. x = expression of parameters) are supported"
-            )
-        used = [k for k in range(x.numel()) if jac[:, k].nnz() > 0]
-        if len(used) != r.numel():
-            raise UnsupportedConstructError(
-                f"initial equations of {flat.name}: {r.numel()} equations involve "
-                f"{len(used)} states; need one equation per initialised state"
-            )
-        xs = ca.vertcat(*[x[k] for k in used])
-        jac_u = ca.jacobian(r, xs)
-        fixed = ca.vertcat(*[ca.MX(i) if isinstance(i, ca.MX) else ca.MX(i)
-                             for k, i in enumerate(init) if k not in used]) if len(used) < len(init) else None
-        r0 = ca.substitute(r, xs, ca.DM.zeros(xs.numel()))
-        others = [x[k] for k in range(x.numel()) if k not in used]
-        if others:
-            r0 = ca.substitute(r0, ca.vertcat(*others), fixed)
-        sol = ca.solve(jac_u, -r0)
-        for j, k in enumerate(used):
-            init[k] = sol[j]
+    init = _initial_values(flat, states, [v.symbol for v, _ in independent], dep_syms, dep_vals)
 
     outputs = [v for v in algs if "output" in getattr(v, "prefixes", [])]
     state_outputs = [v for v in states if _name(v.symbol) in model.outputs]

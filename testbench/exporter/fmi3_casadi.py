@@ -103,16 +103,15 @@ def init_function(model: ExplicitModel, model_id: str, calculated: list[str]) ->
     return ca.Function(f"{model_id}_fxb_init", [p], [ca.vertcat(*exprs)], ["p"], ["x0"])
 
 
-def fix_model_description(path: Path, model: ExplicitModel, dae: ca.DaeBuilder,
-                          calculated: list[str], metadata: dict) -> None:
+def fix_model_description(path: Path, model: ExplicitModel, calculated: list[str]) -> None:
     """Rewrite casadi's modelDescription.xml so that ``validate_fmu`` reports no problem.
 
     * helper variables ``__assign__...__`` are removed (illegal under "structured" naming and
       of no use to a host);
     * ``InitialUnknowns`` lists exactly the outputs and states with initial="calculated" and
       all state derivatives (casadi also lists states with initial="exact");
-    * units are declared in ``UnitDefinitions``; the model gets its description, a default
-      experiment with the 1 ms step of the testbench, and the Modelica source hash.
+    * units are declared in ``UnitDefinitions``; the model gets its description and a default
+      experiment with the 1 ms step of the testbench.
     """
     tree = ET.parse(path)
     root = tree.getroot()
@@ -239,7 +238,7 @@ def export_fmi3(model: ExplicitModel, build_dir: Path, model_id: str, metadata: 
     wrap = src / f"{model_id}_wrap.c"
     wrap.write_text(patch_wrapper(wrap.read_text(), model_id, nominals, init_vrs))
     write_build_description(src / "buildDescription.xml", model_id, c_files)
-    fix_model_description(fmu / "modelDescription.xml", model, dae, calculated, metadata)
+    fix_model_description(fmu / "modelDescription.xml", model, calculated)
     (fmu / "resources").mkdir()
     (fmu / "resources" / "fxbench.json").write_text(json.dumps(metadata, indent=2, sort_keys=True))
     compile_binary(src, c_files, fmu / "binaries" / PLATFORM_TUPLE / f"{model_id}.so", model_id)

@@ -18,8 +18,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import casadi as ca
-
 from .errors import UnknownModelError, UnsupportedConstructError
 
 #: Modelica function name -> casadi MX method name
@@ -105,8 +103,6 @@ class _Rewriter:
                 )
         elif isinstance(node, (ast.WhenEquation, ast.WhenStatement)):
             self.problems.append("when-equation/statement (events are not supported)")
-        elif isinstance(node, ast.ConnectClause):
-            pass
         self._descend(node)
         return node
 
@@ -233,11 +229,3 @@ def flatten_model(tree, package: str, name: str) -> FlatModel:
     return FlatModel(name=name, description=cls.comment or "", model=model,
                      comments=comments, units=units)
 
-
-def mx_is_numeric(expr) -> bool:
-    """True when ``expr`` is a plain number or a constant CasADi expression."""
-    if isinstance(expr, (int, float)):
-        return True
-    if isinstance(expr, (ca.MX, ca.SX, ca.DM)):
-        return bool(expr.is_constant())
-    return False
