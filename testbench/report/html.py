@@ -161,8 +161,8 @@ def _glance(run: RunData, checks: Sequence[Check] | None) -> str:
                              for c in worse) + "</ul></li>")
         else:
             items.append(f"<li>CFF-SIR has a lower mean error and a lower MSE than C-SIR in "
-                         f"all {_n(len(comps), 'validation cell')} of this run where both have finite "
-                         "values.</li>")
+                         f"all {_n(len(comps), 'validation cell')} of this run where both "
+                         "have finite values.</li>")
         better = [c for c in comps if c.beats]
         if better and worse:
             items.append(f"<li>CFF-SIR beats C-SIR on both measures in {_n(len(better), 'cell')}: "
@@ -257,8 +257,8 @@ def _traces_section(run: RunData) -> tuple[str, int]:
             cls = "wfig single" if single else "wfig"
             out.append(f'<figure class="{cls}" data-wheel="{w}" id="{esc(ident)}">{fig.svg}'
                        f"<figcaption>{esc(cell.cell_id)}, wheel {w}: {fig.samples} samples; zoom "
-                       f"{window.t0:.3g}\u2013{window.t1:.3g} s ({esc(window.source)}).</figcaption>"
-                       "</figure>")
+                       f"{window.t0:.3g}\u2013{window.t1:.3g} s ({esc(window.source)})."
+                       "</figcaption></figure>")
     out.append("</section>")
     return "".join(out), figures
 

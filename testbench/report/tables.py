@@ -15,7 +15,7 @@ import pandas as pd
 
 from .criteria import METRICS, Check
 from .figures import fmt_value, method_label, order_methods
-from .reference import CITATION, PublishedTable, published_table_for
+from .reference import CITATION, published_table_for
 from .rundir import WHEELS, RunData
 from .svg import esc
 
@@ -298,10 +298,3 @@ def _scalar(v: Any) -> str:
         return f"{v:.10g}"
     return str(v)
 
-
-def published_ratio(pub: PublishedTable, case: str) -> tuple[float, float] | None:
-    """Published CFF-SIR / C-SIR ratios (mean error, MSE) for a case, or None."""
-    a, b = pub.get(case, "cffsir"), pub.get(case, "csir")
-    if a is None or b is None:
-        return None
-    return a.mean_error / b.mean_error, a.mean_square_error / b.mean_square_error
