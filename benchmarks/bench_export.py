@@ -4,7 +4,8 @@
 
 Prints figures only (no pass/fail): export time of each model with the default backend, and
 the rate of lockstep steps (set inputs, advance 1 ms, read outputs) of the vehicle and the EDWM
-FMU through ``testbench.plant.Plant`` with the accurate integrator (CVODE, BDF) and, for
+FMU through ``testbench.plant.Plant`` with the accurate integrator (CVODE, BDF), with inputs
+changing at every sample and ("held") set once and held, and, for
 comparison, through a minimal fmpy loop (tests/fmu_stepper.py) that either re-initialises CVode
 at each input change or only sets its stop time at each sample.
 Target on the 2-core project machine: >= 30,000 accurate vehicle steps per second.
@@ -43,7 +44,9 @@ def edwm_inputs(t: float) -> dict[str, float]:
             "Fx": 200.0 + 50.0 * math.sin(2.0 * math.pi * 3.0 * t)}
 
 
-def bench_plant(path: Path, start: dict, inputs, seconds: float, solver: str = "cvode") -> float:
+def bench_plant(path: Path, start: dict, inputs, seconds: float, solver: str = "cvode",
+                hold: bool = False):
+    """Lockstep through testbench.plant; ``hold``: inputs set once and then held constant."""
     from testbench.plant import Plant
 
     plant = Plant.from_fmu(path, parameters=start, solver=solver)
@@ -51,7 +54,8 @@ def bench_plant(path: Path, start: dict, inputs, seconds: float, solver: str = "
     n = int(round(seconds / 1e-3))
     t0, c0 = time.perf_counter(), time.process_time()
     for k in range(n):
-        plant.set_inputs(inputs(k * 1e-3))
+        if not hold or k == 0:
+            plant.set_inputs(inputs(k * 1e-3))
         plant.advance(1e-3)
         plant.outputs()
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
@@ -87,9 +91,13 @@ def main(argv: list[str] | None = None) -> int:
              ("ElectricDriveWheel", {}, edwm_inputs)]
     for name, start, inputs in cases:
         try:
-            rate, cpu_rate, stats = bench_plant(paths[name], start, inputs, args.seconds)
-            print(f"lockstep {name:20s} Plant/cvode     {rate:8.0f} steps/s wall, "
-                  f"{cpu_rate:8.0f} per CPU s (1 ms steps, {args.seconds:g} s simulated; {stats})")
+            for hold in (False, True):
+                rate, cpu_rate, stats = bench_plant(paths[name], start, inputs, args.seconds,
+                                                    hold=hold)
+                label = "Plant/cvode held" if hold else "Plant/cvode     "
+                print(f"lockstep {name:20s} {label}{rate:8.0f} steps/s wall, "
+                      f"{cpu_rate:8.0f} per CPU s (1 ms steps, {args.seconds:g} s simulated; "
+                      f"{stats})")
         except ImportError as exc:
             print(f"lockstep {name:20s} Plant/cvode     unavailable ({exc})")
         for restart in (True, False):
