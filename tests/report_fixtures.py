@@ -138,13 +138,16 @@ def write_run(root: Path, spec: FixtureSpec | None = None) -> Path:
         pd.concat(ident_rows, ignore_index=True).to_parquet(run / "identification.parquet",
                                                             index=False)
     meta = {
-        "git_commit": "0123456789abcdef0123456789abcdef01234567",
+        "git": {"commit": "0123456789abcdef0123456789abcdef01234567", "dirty": False},
         "versions": {"fxbench": "0.1.0", "python": "3.11", "numpy": np.__version__},
         "fmus": [{"name": spec.model_name, "path": f"fmu/{spec.model_name}.fmu",
                   "sha256": "ab" * 32, "variables": [f"i_FL{MARKUP}"]}],
         "seeds": {"noise": 1, "interference": 2},
-        "hyperparameters": {"cffsir": {"p": 200, "beta": 0.995}, "csir": {"p": 200}},
-        "tuning": "grid search on identification data only (fixture)",
+        "tuning": {"procedure": "grid search on identification data only (fixture)",
+                   "budget": 2, "metric": "rmse",
+                   "chosen": {case: {m: {"chosen": {"window": 500, "beta": 0.995},
+                                         "score": 1.5, "points": 2} for m in methods}
+                              for case in spec.cases}},
         "start_time": "2026-12-14T12:00:00Z", "end_time": "2026-12-14T12:00:30Z",
         "wall_time_s": 30.0,
     }

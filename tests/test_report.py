@@ -214,10 +214,14 @@ def test_identification_and_facts(fixture_run):
             fmt_value(0.0005 * np.sqrt(2))] in eig
     assert 'id="eig-dyno_ident__clean-FL"' in html_text
     facts = {r[0]: r[1] for r in s.tables["facts-table"] if len(r) == 2}
-    assert facts["Git commit"] == "0123456789abcdef0123456789abcdef01234567"
+    assert facts["Git"] == "commit = 0123456789abcdef0123456789abcdef01234567; dirty = false"
     assert facts["Wall time [s]"] == "30"
     assert "ab" * 32 in facts["FMUs (names and hashes)"]
     assert "grid search on identification data only" in facts["How hyperparameters were chosen"]
+    hyper = s.tables["hyper-table"]
+    assert hyper[0] == ["case", "method", "chosen hyperparameters", "score", "grid points"]
+    assert hyper[1] == ["clean", "CFF-SIR", "window = 500; beta = 0.995", "1.500", "2"]
+    assert len(hyper) == 1 + 3 * 3
     cells = s.tables["cells-table"]
     assert len(cells) == 1 + 12
 

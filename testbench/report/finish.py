@@ -71,9 +71,8 @@ def finish_run(run_dir: str | os.PathLike[str]) -> RunOutcome:
     junit_path = json_path = None
     if criteria:
         props = {"run_dir": run.name}
-        commit = run.metadata.get("git_commit")
-        if commit:
-            props["git_commit"] = str(commit)
+        if run.git_commit:
+            props["git_commit"] = run.git_commit
         junit_path, json_path = run.path / "junit.xml", run.path / "criteria.json"
         write_atomic(junit_path, junit_xml(checks, run.name, props))
         write_atomic(json_path, criteria_json(checks))

@@ -18,7 +18,8 @@ from .reference import CITATION_FULL, published_table_for
 from .rundir import RunData
 from .svg import esc
 from .tables import (case_label, cells_table, comparisons, criteria_table, eig_error_table,
-                     non_finite, order_cases, summary_table, value_html, wheel_table)
+                     hyperparameter_table, non_finite, order_cases, summary_table, value_html,
+                     wheel_table)
 
 _SEP = " \u00b7 "
 _CSP = ("default-src 'none'; style-src 'unsafe-inline'; script-src 'unsafe-inline'; "
@@ -64,6 +65,7 @@ tr.error td{background:#fff8e1}
 .criteria tr.failed td.verdict{color:var(--bad);font-weight:700}
 .criteria tr.error td.verdict{color:#e65100;font-weight:700}
 span.cite{font-weight:400;font-size:11.5px;color:var(--muted)}
+span.k{color:#455a64}
 table.kv{margin:0;font-size:12.5px} table.kv th{text-align:left;background:#f7f7f7;font-weight:600}
 code,pre{font-family:ui-monospace,"DejaVu Sans Mono",monospace;font-size:12px}
 pre{background:#fff;border:1px solid var(--line);padding:8px;overflow:auto;max-height:420px}
@@ -311,9 +313,18 @@ def _facts_section(run: RunData) -> str:
     rows = [f"<tr><th>run directory</th><td>{esc(run.name)}</td></tr>"]
     shown = set()
     for key, label in _FACT_KEYS:
-        if key in meta:
-            shown.add(key)
-            rows.append(f"<tr><th>{esc(label)}</th><td>{value_html(meta[key])}</td></tr>")
+        if key not in meta:
+            continue
+        shown.add(key)
+        value = meta[key]
+        if key == "tuning" and isinstance(value, dict) and "chosen" in value:
+            table = hyperparameter_table(value["chosen"])
+            if table is not None:
+                rest = {k: v for k, v in value.items() if k != "chosen"}
+                rows.append(f"<tr><th>{esc(label)}</th><td>{value_html(rest)}"
+                            f"<h4>chosen per identification case</h4>{table}</td></tr>")
+                continue
+        rows.append(f"<tr><th>{esc(label)}</th><td>{value_html(value)}</td></tr>")
     for key, value in meta.items():
         if key == "config":          # the same as config.toml, shown verbatim below
             rows.append("<tr><th>config</th><td>see <a href=\"#config-text\">the configuration "
@@ -346,9 +357,7 @@ def render_report(run: RunData, checks: Sequence[Check] | None) -> str:
     traces, _ = _traces_section(run)
     ident, _ = _identification_section(run)
     facts = _facts_section(run)
-    commit = run.metadata.get("git_commit")
-    if not commit and isinstance(run.metadata.get("git"), dict):
-        commit = run.metadata["git"].get("commit")
+    commit = run.git_commit
     sub = [f"run {run.name}"]
     if commit:
         sub.append(f"commit {commit}")

@@ -88,6 +88,14 @@ class RunData:
     identification: pd.DataFrame | None
 
     @property
+    def git_commit(self) -> str | None:
+        """Git commit of the run (``git.commit`` or ``git_commit`` in metadata.json)."""
+        git = self.metadata.get("git")
+        commit = git.get("commit") if isinstance(git, dict) else None
+        commit = commit or self.metadata.get("git_commit")
+        return str(commit) if commit else None
+
+    @property
     def name(self) -> str:
         """Run name: the run directory's name."""
         return self.path.name

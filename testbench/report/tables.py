@@ -272,11 +272,23 @@ def cells_table(run: RunData) -> str:
             f'</thead><tbody>{"".join(rows)}</tbody></table>')
 
 
+def _is_scalar(v: Any) -> bool:
+    return v is None or isinstance(v, (str, int, float, bool))
+
+
 def value_html(value: Any, depth: int = 0) -> str:
-    """Any JSON value as nested HTML (dicts as key/value tables), every string escaped."""
+    """Any JSON value as nested HTML, every string escaped.
+
+    Small dicts of scalars (at most 6 entries) are written inline as ``key = value; ...``,
+    other dicts as key/value tables, lists of scalars comma-separated.
+    """
     if isinstance(value, dict):
         if not value:
             return "<em>empty</em>"
+        if len(value) <= 6 and all(_is_scalar(v) and len(_scalar(v)) <= 40
+                                   for v in value.values()):
+            return "; ".join(f"<span class=\"k\">{esc(k)}</span> = {esc(_scalar(v))}"
+                             for k, v in value.items())
         rows = "".join(f'<tr><th>{esc(k)}</th><td>{value_html(v, depth + 1)}</td></tr>'
                        for k, v in value.items())
         return f'<table class="kv">{rows}</table>'
@@ -298,3 +310,31 @@ def _scalar(v: Any) -> str:
         return f"{v:.10g}"
     return str(v)
 
+
+
+def hyperparameter_table(chosen: Any) -> str | None:
+    """The chosen hyperparameters as a (case, method) table, or None for another layout.
+
+    Expects ``{case: {method: {"chosen": {name: value}, "score": float, "points": int}}}``
+    (``metadata.json`` -> ``tuning.chosen`` as written by the campaign).
+    """
+    if not isinstance(chosen, dict) or not chosen:
+        return None
+    rows = []
+    for case, per_method in chosen.items():
+        if not isinstance(per_method, dict):
+            return None
+        for method in order_methods(list(per_method)):
+            rec = per_method[method]
+            if not isinstance(rec, dict) or not isinstance(rec.get("chosen"), dict):
+                return None
+            params = "; ".join(f"{esc(k)} = {esc(_scalar(v))}" for k, v in rec["chosen"].items())
+            score = rec.get("score")
+            score_txt = fmt_value(float(score)) if isinstance(score, (int, float)) else \
+                esc(_scalar(score))
+            rows.append(f"<tr><td>{esc(case)}</td><td>{esc(method_label(method))}</td>"
+                        f"<td>{params}</td><td class=\"num\">{score_txt}</td>"
+                        f"<td class=\"num\">{esc(_scalar(rec.get('points')))}</td></tr>")
+    return ('<table class="detail" id="hyper-table"><thead><tr><th>case</th><th>method</th>'
+            "<th>chosen hyperparameters</th><th>score</th><th>grid points</th></tr></thead>"
+            f'<tbody>{"".join(rows)}</tbody></table>')
