@@ -92,8 +92,7 @@ footer{color:var(--muted);font-size:12px;padding:14px 28px;border-top:1px solid 
 
 _JS = """
 (function(){var s=document.getElementById('wheel-select');if(!s){return;}
-function set(w){document.body.setAttribute('data-wheel',w);
-var n=document.querySelectorAll('.wheel-name');for(var i=0;i<n.length;i++){n[i].textContent=w;}}
+function set(w){document.body.setAttribute('data-wheel',w);}
 s.addEventListener('change',function(){set(s.value);});set(s.value);})();
 """
 
