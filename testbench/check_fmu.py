@@ -208,6 +208,16 @@ def check(args: argparse.Namespace, out: TextIO | None = None, err: TextIO | Non
 
     out = sys.stdout if out is None else out
     err = sys.stderr if err is None else err
+
+    try:  # usage errors first, before any output
+        _parse_inputs(args.input)
+        for flag, value in (("--step", args.step), ("--stop-time", args.stop_time)):
+            if value is not None and not (value > 0 and math.isfinite(value)):
+                raise ValueError(f"{flag} must be a positive number of seconds, got {value}")
+    except ValueError as exc:
+        print(f"error: {exc}", file=err)
+        return 2
+
     path: Path = args.path
     try:
         md = read_fmu_description(path)

@@ -80,6 +80,17 @@ def test_mistyped_mapped_variable_is_named_with_close_matches(fmus, tmp_path, ca
     assert "Traceback" not in err
 
 
+def test_bad_options_are_usage_errors(fmus, capsys):
+    code, out, err = run([fmus["stiff_me"], "--step", "-0.001"], capsys)
+    assert code == 2 and out == ""
+    assert "--step must be a positive number of seconds, got -0.001" in err
+    code, out, err = run([fmus["stiff_me"], "--input", "drive.u:1"], capsys)
+    assert code == 2 and "--input expects SIGNAL=VALUE with a number, got 'drive.u:1'" in err
+    code, out, err = run([fmus["stiff_me"], "--input", "U=1"], capsys)
+    assert code == 1
+    assert "--input: U not an input signal; inputs are drive.u" in err
+
+
 def test_not_a_zip_and_missing_file(tmp_path, capsys):
     bad = tmp_path / "broken.fmu"
     bad.write_bytes(b"this is not a zip archive")
