@@ -51,6 +51,8 @@ def _error(msg: str) -> int:
 
 def _summary(run_dir: Path) -> list[str]:
     """CFF-SIR vs C-SIR per validation cell (mean over wheels of mae), for the console."""
+    import math
+
     import pandas as pd
 
     p = run_dir / "metrics.csv"
@@ -60,14 +62,19 @@ def _summary(run_dir: Path) -> list[str]:
     sel = m[(m.wheel == "mean") & (m.metric == "mae") & m.method.isin(["cffsir", "csir"])]
     if sel.empty:
         return []
-    tab = sel.pivot_table(index=["manoeuvre", "case"], columns="method", values="value", sort=False)
+    tab = sel.pivot_table(index=["manoeuvre", "case"], columns="method", values="value",
+                          sort=False, dropna=False)
+
+    def fmt(v: object) -> str:
+        return f"{v:10.4g}" if isinstance(v, float) and math.isfinite(v) else f"{'n/a':>10}"
+
     lines = ["mean absolute Fx error [N], mean over wheels (this run; CFF-SIR vs C-SIR):"]
     for (man, case), row in tab.iterrows():
-        c, s = row.get("cffsir"), row.get("csir")
+        c, s = row.get("cffsir", float("nan")), row.get("csir", float("nan"))
         verdict = ""
-        if pd.notna(c) and pd.notna(s):
+        if math.isfinite(c) and math.isfinite(s):
             verdict = "CFF-SIR better" if c < s else ("equal" if c == s else "C-SIR better")
-        lines.append(f"  {man:<12} {case:<13} cffsir {c:10.4g}  csir {s:10.4g}  {verdict}")
+        lines.append(f"  {man:<12} {case:<13} cffsir {fmt(c)}  csir {fmt(s)}  {verdict}")
     return lines
 
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import multiprocessing
 import queue as queue_mod
+import time
 import uuid
 from collections.abc import Callable, Iterable
 from typing import Any
@@ -160,15 +161,14 @@ class DaskExecutor:
         return self._client.submit(fn, *args, pure=False)
 
     def wait(self, futures: Iterable[Any], timeout: float) -> tuple[list[Any], list[Any]]:
-        from distributed import wait
-        from distributed.utils import TimeoutError as DTimeout
-
+        # poll the futures' states (distributed.wait would need a default client)
         futs = list(futures)
-        try:
-            res = wait(futs, timeout=timeout, return_when="FIRST_COMPLETED")
-        except (TimeoutError, DTimeout):
-            return [], futs
-        return list(res.done), list(res.not_done)
+        deadline = time.monotonic() + timeout
+        while True:
+            done = [f for f in futs if f.done()]
+            if done or time.monotonic() >= deadline:
+                return done, [f for f in futs if not f.done()]
+            time.sleep(0.02)
 
     def shutdown(self, cancel: bool = False) -> None:
         self._client.close()

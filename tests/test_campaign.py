@@ -1,0 +1,426 @@
+"""Campaigns: files and metrics of a run, reproducibility, failures, resume, Dask == local,
+configuration errors, and the model-based observer on the clean dynamometer (observer theory)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from testbench.campaign import CampaignInterrupted, ConfigError, load_config, run_campaign
+from testbench.campaign import cells as cells_mod
+from testbench.disturbances import DisturbanceCase
+from testbench.loop import simulate
+from testbench.scenarios import load_scenario
+from testbench.sensors import SensorSpec
+from testbench.signals import WHEELS
+
+TINY_SCENARIOS = {
+    "tiny_ident": """
+        [scenario]
+        name = "tiny_ident"
+        kind = "identification"
+        plant = "ChassisDynamometer"
+        dt = 0.001
+        score_from = 0.2
+        seed = 11
+        eig_every = 20
+        [driver]
+        u_max = 300.0
+        throttle_rate = 2.0
+        excitation = 0.03
+        excitation_period = 0.001
+        [[segments]]
+        throttle = 0.2
+        duration = 0.6
+        [[segments]]
+        throttle = 0.15
+        duration = 0.5
+        [plant_parameters]
+        Jroller = 10.0
+        [disturbance_reference]
+        U = 60.0
+        i = 40.0
+        w = 60.0
+        Fx = 100.0
+    """,
+    "tiny_dyno": """
+        [scenario]
+        name = "tiny_dyno"
+        kind = "validation"
+        plant = "ChassisDynamometer"
+        dt = 0.001
+        score_from = 0.2
+        seed = 22
+        [driver]
+        u_max = 300.0
+        [[segments]]
+        throttle = 0.18
+        duration = 0.5
+        [plant_parameters]
+        Jroller = 10.0
+        [disturbance_reference]
+        U = 60.0
+        i = 40.0
+        w = 60.0
+    """,
+    "tiny_turn": """
+        [scenario]
+        name = "tiny_turn"
+        kind = "validation"
+        plant = "Vehicle4WIDEV"
+        dt = 0.001
+        duration = 0.4
+        score_from = 0.1
+        seed = 33
+        [plant_parameters]
+        vx0 = 15.0
+        [driver]
+        speed_profile = [[0.0, 15.0], [1.0, 15.0]]
+        [steering]
+        kind = "step"
+        t0 = 0.1
+        amplitude_deg = 30.0
+        [disturbance_reference]
+        U = 50.0
+        i = 30.0
+        w = 50.0
+    """,
+}
+
+TINY_CONFIG = """
+    [campaign]
+    name = "tiny"
+    identification = "tiny_ident"
+    manoeuvres = ["tiny_dyno", "tiny_turn"]
+    cases = ["clean", "noise"]
+    methods = ["csir", "pio_model", "kalman"]
+    seed = {seed}
+    scenario_dirs = ["scenarios"]
+    [tuning]
+    budget = 2
+    metric = "rmse"
+    [tuning.grid.csir]
+    window = [100, 200]
+    [tuning.fixed.csir]
+    block_rows = 5
+    update_every = 10
+    [tuning.grid.pio_model]
+    poles = [[-60.0, -60.0, -200.0], [-120.0, -120.0, -400.0]]
+    [tuning.grid.kalman]
+    fx_rate_std = [1000.0, 8000.0]
+"""
+TINY_CELLS = [f"{m}__{c}" for m in ("tiny_ident", "tiny_dyno", "tiny_turn") for c in ("clean", "noise")]
+
+
+def write_tiny_campaign(folder: Path, seed: int = 7, extra: str = "") -> Path:
+    """A small campaign (3 scenarios x 2 cases x 3 methods) for fast end-to-end tests."""
+    (folder / "scenarios").mkdir(parents=True, exist_ok=True)
+    for name, text in TINY_SCENARIOS.items():
+        (folder / "scenarios" / f"{name}.toml").write_text(textwrap.dedent(text))
+    cfg = folder / "tiny.toml"
+    cfg.write_text(textwrap.dedent(TINY_CONFIG.format(seed=seed)) + textwrap.dedent(extra))
+    return cfg
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    base = tmp_path_factory.mktemp("tiny")
+    cfg = load_config(write_tiny_campaign(base))
+    run_dir = run_campaign(cfg, reports_dir=base / "reports", jobs=1, progress=False)
+    return cfg, run_dir
+
+
+def _independent_metrics(run_dir: Path, cell: str, methods, wheels) -> dict:
+    tr = pd.read_parquet(run_dir / "cells" / cell / "traces.parquet")
+    sc = tr["scored"].to_numpy()
+    out = {}
+    for m in methods:
+        per = []
+        for w in wheels:
+            e = tr[f"fx_{m}_{w}"].to_numpy()[sc] - tr[f"fx_true_{w}"].to_numpy()[sc]
+            per.append(np.mean(np.abs(e)))
+            out[(m, w, "mae")] = per[-1]
+            out[(m, w, "rmse")] = np.sqrt(np.mean(e**2))
+            out[(m, w, "nrmse_pct")] = 100 * np.sqrt(np.mean(e**2)) / np.max(np.abs(tr[f"fx_true_{w}"].to_numpy()[sc]))
+        out[(m, "mean", "mae")] = np.mean(per)
+    return out
+
+
+def test_run_directory_has_every_cell_file_and_metric(tiny_run):
+    cfg, run_dir = tiny_run
+    for f in ("config.toml", "metadata.json", "metrics.csv", "metrics.parquet", "identification.parquet"):
+        assert (run_dir / f).is_file(), f
+    for cell in TINY_CELLS:
+        st = json.loads((run_dir / "cells" / cell / "status.json").read_text())
+        assert st["state"] == "done", st
+        assert st["kind"] == ("identification" if cell.startswith("tiny_ident") else "validation")
+        assert (run_dir / "cells" / cell / "traces.parquet").is_file()
+    tr = pd.read_parquet(run_dir / "cells" / "tiny_turn__noise" / "traces.parquet")
+    for w in WHEELS:
+        for c in (f"fx_true_{w}", f"U_{w}", f"i_{w}", f"w_{w}", *(f"fx_{m}_{w}" for m in cfg.methods)):
+            assert c in tr, c
+    assert {"t", "vx", "vy", "yaw_rate", "delta"} <= set(tr.columns)
+    assert len(tr) == 400 and np.allclose(np.diff(tr.t), 1e-3)
+    m = pd.read_csv(run_dir / "metrics.csv")
+    assert list(m.columns) == ["manoeuvre", "case", "method", "wheel", "metric", "value", "unit"]
+    for man, wheels in (("tiny_dyno", ["FL"]), ("tiny_turn", list(WHEELS))):
+        for case in ("clean", "noise"):
+            for meth in cfg.methods:
+                for w in wheels + ["mean"]:
+                    got = set(m[(m.manoeuvre == man) & (m.case == case) & (m.method == meth) & (m.wheel == w)].metric)
+                    assert got == {"mae", "mse", "rmse", "max_abs", "nrmse_pct"}, (man, case, meth, w)
+    eig = m[m.metric == "eig_err"]
+    assert set(eig.manoeuvre) == {"tiny_ident"} and set(eig.case) == {"clean", "noise"}
+    assert np.all(np.isfinite(eig.value)) and np.all(eig.value >= 0)
+    ident = pd.read_parquet(run_dir / "identification.parquet")
+    assert {"cell_id", "t", "method", "wheel", "k", "eig_re", "eig_im", "true_re", "true_im"} <= set(ident.columns)
+    meta = json.loads((run_dir / "metadata.json").read_text())
+    assert meta["state"] == "done" and meta["versions"]["numpy"] == np.__version__
+    assert set(meta["fmus"]) == {"ChassisDynamometer", "Vehicle4WIDEV"}
+    assert all(len(f["fmu_sha256"]) == 64 for f in meta["fmus"].values())
+    assert "commit" in meta["git"] and meta["seeds"]["campaign"] == 7
+    chosen = meta["tuning"]["chosen"]["clean"]
+    assert set(chosen) == set(cfg.methods) and all(len(v["scores"]) == 2 for v in chosen.values())
+    assert "held-out" in meta["tuning"]["procedure"] or "hold-out" in meta["tuning"]["procedure"]
+
+
+def test_saved_metrics_equal_metrics_recomputed_from_traces(tiny_run):
+    cfg, run_dir = tiny_run
+    m = pd.read_parquet(run_dir / "metrics.parquet")
+    for cell, man, case, wheels in (("tiny_turn__noise", "tiny_turn", "noise", WHEELS),
+                                    ("tiny_dyno__clean", "tiny_dyno", "clean", ["FL"])):
+        ref = _independent_metrics(run_dir, cell, cfg.methods, wheels)
+        for (meth, w, k), v in ref.items():
+            got = m[(m.manoeuvre == man) & (m.case == case) & (m.method == meth) & (m.wheel == w) & (m.metric == k)]
+            assert got.value.item() == pytest.approx(v, rel=1e-12, abs=1e-12), (cell, meth, w, k)
+    # CSV carries the same values as Parquet (full precision)
+    csv = pd.read_csv(run_dir / "metrics.csv")
+    np.testing.assert_allclose(csv.value.to_numpy(), m.value.to_numpy(), rtol=1e-15)
+
+
+def test_no_estimator_sees_fx_on_validation_and_truth_is_clean(tiny_run):
+    _, run_dir = tiny_run
+    tr = pd.read_parquet(run_dir / "cells" / "tiny_dyno__noise" / "traces.parquet")
+    assert "fx_meas_FL" not in tr  # only identification runs measure the force
+    # the disturbance acts on measurements only: true signals equal the clean cell's
+    clean = pd.read_parquet(run_dir / "cells" / "tiny_dyno__clean" / "traces.parquet")
+    np.testing.assert_array_equal(tr.fx_true_FL.to_numpy(), clean.fx_true_FL.to_numpy())
+    np.testing.assert_array_equal(tr.i_true_FL.to_numpy(), clean.i_true_FL.to_numpy())
+    assert not np.array_equal(tr.i_FL.to_numpy(), clean.i_FL.to_numpy())
+    err = np.std(tr.i_FL - tr.i_true_FL)
+    assert err == pytest.approx(0.05 * 40.0, rel=0.1)  # 5 % of the reference, plus quantisation
+
+
+def test_same_seed_identical_traces_other_seed_other_noise(tiny_run, tmp_path):
+    cfg, run_dir = tiny_run
+    again = run_campaign(load_config(write_tiny_campaign(tmp_path / "a")), reports_dir=tmp_path / "r1",
+                         jobs=1, progress=False)
+    other = run_campaign(load_config(write_tiny_campaign(tmp_path / "b", seed=8)), reports_dir=tmp_path / "r2",
+                         jobs=1, progress=False)
+    for cell in TINY_CELLS:
+        a = pd.read_parquet(run_dir / "cells" / cell / "traces.parquet")
+        b = pd.read_parquet(again / "cells" / cell / "traces.parquet")
+        pd.testing.assert_frame_equal(a, b, check_exact=True)
+    a = pd.read_parquet(run_dir / "cells" / "tiny_turn__noise" / "traces.parquet")
+    c = pd.read_parquet(other / "cells" / "tiny_turn__noise" / "traces.parquet")
+    na, nc = a.w_FL - a.w_true_FL, c.w_FL - c.w_true_FL
+    assert abs(np.corrcoef(na, nc)[0, 1]) < 0.2  # independent noise realisations
+
+
+def test_failing_cell_is_recorded_and_the_others_finish(tmp_path, monkeypatch):
+    real = cells_mod._validation
+
+    def flaky(task, progress):
+        if task.cell_id == "tiny_turn__clean":
+            raise RuntimeError("injected plant failure at t = 0.2 s")
+        return real(task, progress)
+
+    monkeypatch.setattr(cells_mod, "_validation", flaky)
+    run_dir = run_campaign(load_config(write_tiny_campaign(tmp_path)), reports_dir=tmp_path / "r",
+                           jobs=1, progress=False)
+    st = json.loads((run_dir / "cells" / "tiny_turn__clean" / "status.json").read_text())
+    assert st["state"] == "failed" and "injected plant failure" in st["error"]
+    assert "RuntimeError" in (run_dir / "cells" / "tiny_turn__clean" / "error.txt").read_text()
+    for cell in set(TINY_CELLS) - {"tiny_turn__clean"}:
+        assert json.loads((run_dir / "cells" / cell / "status.json").read_text())["state"] == "done"
+    meta = json.loads((run_dir / "metadata.json").read_text())
+    assert meta["state"] == "failed" and meta["cells"]["tiny_turn__clean"] == "failed"
+    m = pd.read_csv(run_dir / "metrics.csv")
+    assert not ((m.manoeuvre == "tiny_turn") & (m.case == "clean")).any()
+    assert ((m.manoeuvre == "tiny_turn") & (m.case == "noise")).any()
+
+
+def test_a_diverging_method_is_recorded_without_stopping_the_others(tmp_path, monkeypatch):
+    from testbench.campaign import methods as methods_mod
+
+    real = methods_mod.build_estimator
+
+    class Diverging:
+        def __init__(self, est):
+            self.est, self.n = est, 0
+
+        def update(self, U, i, w):
+            self.n += 1
+            return float("nan") if self.n > 50 else self.est.update(U, i, w)
+
+        def eigenvalues(self):
+            return self.est.eigenvalues()
+
+    def build(method, *a, **k):
+        est = real(method, *a, **k)
+        return Diverging(est) if method == "kalman" else est
+
+    monkeypatch.setattr(cells_mod, "build_estimator", build)
+    run_dir = run_campaign(load_config(write_tiny_campaign(tmp_path)), reports_dir=tmp_path / "r",
+                           jobs=1, progress=False)
+    st = json.loads((run_dir / "cells" / "tiny_dyno__clean" / "status.json").read_text())
+    assert st["state"] == "done"
+    assert "non-finite Fx estimate" in st["method_failures"]["kalman/FL"]
+    m = pd.read_csv(run_dir / "metrics.csv")
+    sel = m[(m.manoeuvre == "tiny_dyno") & (m.case == "clean")]
+    assert sel[sel.method == "kalman"].value.isna().all()  # the results say so
+    assert np.isfinite(sel[sel.method == "pio_model"].value).all()
+
+
+def test_interrupted_run_keeps_finished_cells_and_resume_completes_it(tiny_run, tmp_path, monkeypatch):
+    _, reference = tiny_run
+    real = cells_mod.execute_cell
+    calls = []
+
+    def interrupt_third(task):
+        calls.append(task.cell_id)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(task)
+
+    from testbench.campaign import runner as runner_mod
+
+    monkeypatch.setattr(runner_mod, "execute_cell", interrupt_third)
+    cfg = load_config(write_tiny_campaign(tmp_path))
+    with pytest.raises(CampaignInterrupted) as exc:
+        run_campaign(cfg, reports_dir=tmp_path / "r", jobs=1, progress=False)
+    run_dir = exc.value.run_dir
+    done_before = {c: (run_dir / "cells" / c / "traces.parquet").stat().st_mtime_ns
+                   for c in TINY_CELLS if (run_dir / "cells" / c / "status.json").exists()}
+    assert len(done_before) == 2
+    assert json.loads((run_dir / "metadata.json").read_text())["state"] == "interrupted"
+    monkeypatch.setattr(runner_mod, "execute_cell", real)
+    assert run_campaign(None, resume=run_dir, jobs=1, progress=False) == run_dir
+    for c, mtime in done_before.items():  # kept, not recomputed
+        assert (run_dir / "cells" / c / "traces.parquet").stat().st_mtime_ns == mtime
+    for cell in TINY_CELLS:  # and the resumed run equals an uninterrupted one
+        a = pd.read_parquet(reference / "cells" / cell / "traces.parquet")
+        b = pd.read_parquet(run_dir / "cells" / cell / "traces.parquet")
+        pd.testing.assert_frame_equal(a, b, check_exact=True)
+    pd.testing.assert_frame_equal(pd.read_parquet(reference / "metrics.parquet"),
+                                  pd.read_parquet(run_dir / "metrics.parquet"), check_exact=True)
+    meta = json.loads((run_dir / "metadata.json").read_text())
+    assert meta["state"] == "done" and [r["state"] for r in meta["runs"]] == ["interrupted", "done"]
+
+
+@pytest.mark.slow
+def test_dask_local_cluster_and_process_pool_equal_inline(tiny_run, tmp_path):
+    from distributed import LocalCluster
+
+    _, reference = tiny_run
+    cfg = load_config(write_tiny_campaign(tmp_path))
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        dask_dir = run_campaign(cfg, reports_dir=tmp_path / "dask", scheduler=cluster.scheduler_address,
+                                progress=False)
+    pool_dir = run_campaign(cfg, reports_dir=tmp_path / "pool", jobs=2, progress=False)
+    for other in (dask_dir, pool_dir):
+        for cell in TINY_CELLS:
+            pd.testing.assert_frame_equal(pd.read_parquet(reference / "cells" / cell / "traces.parquet"),
+                                          pd.read_parquet(other / "cells" / cell / "traces.parquet"),
+                                          check_exact=True)
+        pd.testing.assert_frame_equal(pd.read_parquet(reference / "metrics.parquet"),
+                                      pd.read_parquet(other / "metrics.parquet"), check_exact=True)
+    assert json.loads((dask_dir / "metadata.json").read_text())["executor"]["kind"] == "dask"
+
+
+def test_model_based_observer_on_clean_dyno_follows_observer_theory():
+    """Exact parameters, constant R, ideal sensors: the PI observers have integral action, so a
+    constant Fx is tracked with zero error, and a slowly varying Fx (the roller spinning up) with
+    the ramp lag of a type-1 loop: e = -(1/|p1| + 1/|p2|) dFx/dt for the classic observer
+    (poles p1, p2 of the force pair); the improved PIO removes most of that lag."""
+    from estimators.observer import DEFAULT_POLES
+
+    from testbench.campaign.methods import build_estimator, nominal_params
+    from testbench.exporter import ensure_fmu
+    from testbench.plant import Plant
+
+    s = load_scenario("dyno_valid")
+    pp = dict(s.plant_parameters, thermalModel=0.0)
+    s = dataclasses.replace(
+        s, plant_parameters=pp, segments=s.segments[:1],
+        sensors=SensorSpec(voltage_lsb=0.0, current_lsb=0.0, force_lsb=0.0, speed_teeth=100000,
+                           speed_timer_tick=0.0, speed_edges=1),
+    )
+    fmu = ensure_fmu("ChassisDynamometer")
+    p = nominal_params(fmu, pp)
+    tr = simulate(s, DisturbanceCase("clean"), 1, lambda: Plant.from_fmu(fmu, parameters=pp),
+                  lambda w: {m: build_estimator(m, s.dt, p, None, {}) for m in ("pi_classic", "pio_model")},
+                  ("pi_classic", "pio_model"))
+    late = tr.t.to_numpy() >= 1.0  # past the observers' start-up transient
+    dfx = np.gradient(tr.fx_true_FL.to_numpy(), s.dt)[late]
+    tau = 1 / abs(DEFAULT_POLES[0]) + 1 / abs(DEFAULT_POLES[1])
+    e_pi = (tr.fx_pi_classic_FL - tr.fx_true_FL).to_numpy()[late]
+    e_pio = (tr.fx_pio_model_FL - tr.fx_true_FL).to_numpy()[late]
+    np.testing.assert_allclose(e_pi, -tau * dfx, rtol=0.15, atol=0.05)
+    assert np.all(np.abs(e_pio) <= 0.05 * tau * np.abs(dfx) + 0.05)
+    # near steady state (|dFx/dt| < 30 N/s, against Fx of about 400 N) the improved PIO is within 0.1 N
+    steady = np.abs(dfx) < 30.0
+    assert steady.sum() > 100 and np.max(np.abs(e_pio[steady])) < 0.1
+
+
+def _cfg_file(tmp_path, text):
+    p = tmp_path / "c.toml"
+    p.write_text(textwrap.dedent(text))
+    return p
+
+
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturnn"]\n',
+         r"unknown scenario 'jturnn'; valid scenarios: \[.*'jturn'.*\]"),
+        ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["cff"]\n',
+         r"unknown method 'cff'; valid methods: \['cffsir', 'csir', 'aff', 'pio_model', 'pi_classic', 'kalman'\]"),
+        ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nseeds = 3\n',
+         r"unknown key 'seeds'; valid keys: \[.*'seed'.*\]"),
+        ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\ncases = ["rain"]\n',
+         r"unknown case 'rain'; valid cases: \['clean', 'noise', 'interference'\]"),
+        ('[campaign]\nidentification = "jturn"\nmanoeuvres = ["jturn"]\n', r"must be an identification run"),
+        ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["dyno_ident"]\n', r"manoeuvres must be validation"),
+        ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["csir", "kalman"]\n'
+         '[tuning]\nbudget = 2\n[tuning.grid.csir]\nwindow = [100, 200]\n[tuning.grid.kalman]\nfx_rate_std = [1.0]\n',
+         r"\[tuning.grid.kalman\]: 1 grid point\(s\), but the budget is 2"),
+        ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\n[plants.Vehicle4WIDEV]\nfmu = "nope.fmu"\n',
+         r"FMU file '.*nope.fmu' does not exist"),
+        ('[campaign]\nmanoeuvres = ["jturn"]\n', r"missing required key 'identification'"),
+        ('[campain]\n', r"unknown table \[campain\]"),
+    ],
+    ids=["scenario", "method", "key", "case", "ident-kind", "manoeuvre-kind", "budget", "missing-fmu",
+         "required", "table"],
+)
+def test_config_errors_name_the_key_and_the_valid_values(tmp_path, text, match):
+    with pytest.raises(ConfigError, match=match):
+        load_config(_cfg_file(tmp_path, text))
+
+
+def test_default_and_quick_configs():
+    full, quick = load_config(None), load_config(None, quick=True)
+    assert [s.name for s in full.manoeuvres] == ["dyno_valid", "jturn", "sine_steer"]
+    assert [c.name for c in full.cases] == ["clean", "noise", "interference"]
+    assert set(full.methods) == {"cffsir", "csir", "aff", "pio_model", "pi_classic", "kalman"}
+    assert all(len(full.grid_points(m)) == full.tuning_budget for m in full.methods)  # same budget
+    assert quick.identification.duration < full.identification.duration
+    assert all(q.duration < f.duration for q, f in zip(quick.manoeuvres, full.manoeuvres))
+    with pytest.raises(ConfigError, match="does not exist"):
+        load_config("/nonexistent/campaign.toml")

@@ -1,0 +1,112 @@
+"""``fxbench run`` from the command line: the quick campaign end to end, user errors."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from test_campaign import TINY_CELLS, write_tiny_campaign
+
+from testbench.cli import main as cli_main
+from testbench.signals import WHEELS
+
+
+def _fxbench(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "testbench.cli", "run", *args], cwd=cwd,
+                          capture_output=True, text=True, timeout=600)
+
+
+@pytest.mark.slow
+def test_quick_campaign_end_to_end(tmp_path):
+    res = _fxbench("--quick", "--reports-dir", str(tmp_path / "reports"), cwd=tmp_path)
+    assert res.returncode in (0, 1), res.stderr  # 1 only if a criterion or a cell failed
+    lines = res.stdout.strip().splitlines()
+    index = Path(lines[-1])
+    assert index.name == "index.html" and index.is_file()  # last line: the report
+    run_dir = index.parent
+    assert any(str(run_dir) in line for line in lines[:-1])  # the run directory is printed
+    assert "Traceback" not in res.stderr
+    cells = [f"{m}__{c}" for m in ("dyno_ident", "dyno_valid", "jturn", "sine_steer")
+             for c in ("clean", "noise", "interference")]
+    states = {c: json.loads((run_dir / "cells" / c / "status.json").read_text())["state"] for c in cells}
+    assert all(s == "done" for s in states.values()), states
+    assert res.returncode == 0 or "criteria" in res.stdout + res.stderr or "failed" in res.stderr
+    m = pd.read_parquet(run_dir / "metrics.parquet")
+    methods = ["cffsir", "csir", "aff", "pio_model", "pi_classic", "kalman"]
+    for man, wheels in (("dyno_valid", ["FL"]), ("jturn", WHEELS), ("sine_steer", WHEELS)):
+        for case in ("clean", "noise", "interference"):
+            for meth in methods:
+                sel = m[(m.manoeuvre == man) & (m.case == case) & (m.method == meth)]
+                assert set(sel.wheel) == set(wheels) | {"mean"}
+                assert set(sel.metric) == {"mae", "mse", "rmse", "max_abs", "nrmse_pct"}
+                # recomputed from the saved traces (independently of testbench.metrics)
+                tr = pd.read_parquet(run_dir / "cells" / f"{man}__{case}" / "traces.parquet")
+                sc = tr.scored.to_numpy()
+                mse = [np.mean((tr[f"fx_{meth}_{w}"].to_numpy()[sc] - tr[f"fx_true_{w}"].to_numpy()[sc]) ** 2)
+                       for w in wheels]
+                saved = sel[(sel.wheel == "mean") & (sel.metric == "mse")].value.item()
+                np.testing.assert_allclose(saved, np.mean(mse), rtol=1e-12, equal_nan=True)
+    assert set(m[m.metric == "eig_err"].manoeuvre) == {"dyno_ident"}
+    for f in ("config.toml", "metadata.json", "metrics.csv", "identification.parquet"):
+        assert (run_dir / f).is_file()
+
+
+def test_cli_tiny_campaign_prints_run_dir_then_index(tmp_path, capsys):
+    cfg = write_tiny_campaign(tmp_path)
+    code = cli_main(["run", str(cfg), "--jobs", "1", "--no-progress", "--reports-dir", str(tmp_path / "r")])
+    out = capsys.readouterr().out.strip().splitlines()
+    assert code == 0
+    assert Path(out[-1]).name == "index.html" and Path(out[-1]).is_file()
+    run_dir = Path(out[-1]).parent
+    assert out[-2] == f"run directory: {run_dir}"
+    assert sorted(p.name for p in (run_dir / "cells").iterdir()) == sorted(TINY_CELLS)
+    assert any("csir" in line for line in out)  # no cffsir in this config: summary skips it
+
+
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (["nonexistent.toml"], "configuration file 'nonexistent.toml' does not exist"),
+        (["--resume", "."], "not a run directory"),
+        (["--jobs", "0"], "--jobs must be >= 1"),
+    ],
+    ids=["missing-config", "bad-resume", "jobs"],
+)
+def test_cli_user_errors_exit_2_without_traceback(tmp_path, monkeypatch, capsys, args, match):
+    monkeypatch.chdir(tmp_path)
+    code = cli_main(["run", *args, "--reports-dir", str(tmp_path / "r")])
+    err = capsys.readouterr().err
+    assert code == 2 and match in err and "Traceback" not in err
+
+
+def test_cli_malformed_config_names_key(tmp_path, capsys):
+    cfg = write_tiny_campaign(tmp_path, extra="\n[disturbance]\nlevl = 0.05\n")
+    code = cli_main(["run", str(cfg), "--no-progress", "--reports-dir", str(tmp_path / "r")])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "unknown key 'levl'; valid keys: ['interference', 'level']" in err
+
+
+def test_cli_failed_cell_exit_1(tmp_path, capsys, monkeypatch):
+    from testbench.campaign import cells as cells_mod
+
+    real = cells_mod._validation
+
+    def fail_one(task, progress):
+        if task.cell_id == "tiny_dyno__noise":
+            raise RuntimeError("FMU error injected")
+        return real(task, progress)
+
+    monkeypatch.setattr(cells_mod, "_validation", fail_one)
+    code = cli_main(["run", str(write_tiny_campaign(tmp_path)), "--jobs", "1", "--no-progress",
+                     "--reports-dir", str(tmp_path / "r")])
+    cap = capsys.readouterr()
+    assert code == 1
+    assert "1 cell(s) failed: tiny_dyno__noise" in cap.err
+    assert Path(cap.out.strip().splitlines()[-1]).name == "index.html"
