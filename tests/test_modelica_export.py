@@ -198,16 +198,30 @@ def test_vehicle_initial_wheel_speed_follows_parameters(exported_fmus, vx0, r):
     np.testing.assert_allclose(y, [vx0] + [vx0 / r] * 4, rtol=1e-15)
 
 
-def test_time_readable_and_unknown_value_reference_rejected(exported_fmus):
+def test_time_readable_and_unknown_value_reference_rejected(exported_fmus, capsys):
     s = Me3Stepper(exported_fmus["ElectricDriveWheel"])
     s.set({"U": 1.0, "Fx": 0.0})
     s.advance(0.25)
     assert s.fmu.getFloat64([0], 1)[0] == pytest.approx(0.25, abs=0)
     with pytest.raises(Exception, match="fmi3GetFloat64"):
         s.fmu.getFloat64([10**6], 1)
+    assert "fmi3GetFloat64: invalid value reference 1000000" in capsys.readouterr().out
     with pytest.raises(Exception, match="fmi3SetFloat64"):
         s.fmu.setFloat64([0], [3.0])
+    assert "fmi3SetFloat64: invalid value reference 0" in capsys.readouterr().out
     s.close()
+
+
+def test_wrong_instantiation_token_is_refused(exported_fmus, tmp_path, capsys):
+    from fmpy import extract
+    from fmpy.fmi3 import FMU3Model
+
+    extract(str(exported_fmus["ElectricDriveWheel"]), str(tmp_path))
+    fmu = FMU3Model(guid="{not-this-model}", unzipDirectory=str(tmp_path),
+                    modelIdentifier="ElectricDriveWheel", instanceName="wrong")
+    with pytest.raises(Exception, match="Failed to instantiate"):
+        fmu.instantiate()
+    assert "instantiationToken does not match this binary" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("name", MODELS)

@@ -12,6 +12,7 @@ import contextlib
 import os
 import shutil
 import subprocess
+import threading
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -27,15 +28,23 @@ PLATFORM_TUPLE = "x86_64-linux"
 CFLAGS = ["-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-std=c99"]
 
 
+_CWD_LOCK = threading.Lock()
+
+
 @contextlib.contextmanager
 def _cwd(path: Path):
-    """casadi writes the FMU files into the current directory (not thread safe)."""
-    old = os.getcwd()
-    os.chdir(path)
-    try:
-        yield
-    finally:
-        os.chdir(old)
+    """casadi writes the FMU files into the current directory: change it for the export only.
+
+    Exports in threads of one process are serialised by a lock; other threads of the process
+    that use relative paths during an export would still see the changed directory.
+    """
+    with _CWD_LOCK:
+        old = os.getcwd()
+        os.chdir(path)
+        try:
+            yield
+        finally:
+            os.chdir(old)
 
 
 def _opts(var, **extra) -> dict:
@@ -235,8 +244,9 @@ def export_fmi3(model: ExplicitModel, build_dir: Path, model_id: str, metadata: 
         c_files.append(f"{model_id}_fxb_init.c")
     init_vrs = [dae.value_reference(name) for name in calculated]
     nominals = [v.nominal or 1.0 for v in model.states]
+    token = ET.parse(fmu / "modelDescription.xml").getroot().get("instantiationToken", "")
     wrap = src / f"{model_id}_wrap.c"
-    wrap.write_text(patch_wrapper(wrap.read_text(), model_id, nominals, init_vrs))
+    wrap.write_text(patch_wrapper(wrap.read_text(), model_id, nominals, init_vrs, token))
     write_build_description(src / "buildDescription.xml", model_id, c_files)
     fix_model_description(fmu / "modelDescription.xml", model, calculated)
     (fmu / "resources").mkdir()

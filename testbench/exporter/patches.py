@@ -38,7 +38,8 @@ def _patch_in_function(text: str, signature: str, old: str, new: str, what: str)
     return text[:start] + body + text[end:]
 
 
-def patch_wrapper(text: str, model_id: str, nominals: list[float], init_vrs: list[int]) -> str:
+def patch_wrapper(text: str, model_id: str, nominals: list[float], init_vrs: list[int],
+                  token: str) -> str:
     """Return the patched wrapper source.
 
     Parameters
@@ -52,11 +53,15 @@ def patch_wrapper(text: str, model_id: str, nominals: list[float], init_vrs: lis
     init_vrs
         Value references of the states computed at initialisation by ``<model_id>_fxb_init``
         (from initial equations or parameter-dependent start values), in its output order.
+    token
+        The ``instantiationToken`` of the model description (checked at instantiation).
     """
+    if not re.fullmatch(r"[0-9A-Za-z{}\-]+", token):
+        raise ExportError(f"unexpected instantiation token {token!r} in the model description")
     # 1. Bounds-checked value references: the generated code indexes var_offset[vr] unchecked.
     text, n = re.subn(
         r"\n(\s+)vr = (valueReferences|unknowns|knowns)\[i\];\n",
-        r"\n\1vr = \2[i];\n\1if (vr >= N_VAR) return fmi3Error;\n",
+        r"\n\1vr = \2[i];\n\1if (vr >= N_VAR) return fxb_error(m, __func__, vr);\n",
         text,
     )
     if n < 6:
@@ -72,8 +77,8 @@ def patch_wrapper(text: str, model_id: str, nominals: list[float], init_vrs: lis
     )
     text = _patch_in_function(
         text, "FMI3_Export fmi3Status fmi3SetFloat64(",
-        "    if (vr >= N_VAR) return fmi3Error;\n",
-        "    if (vr >= N_VAR || vr == 0) return fmi3Error;\n",
+        "    if (vr >= N_VAR) return fxb_error(m, __func__, vr);\n",
+        "    if (vr >= N_VAR || vr == 0) return fxb_error(m, __func__, vr);\n",
         "time not settable",
     )
 
@@ -81,7 +86,8 @@ def patch_wrapper(text: str, model_id: str, nominals: list[float], init_vrs: lis
     text = _replace_once(
         text, "  int up_to_date;\n",
         "  int up_to_date;\n  // fxbench patch: in initialization mode (states follow parameters)\n"
-        "  int fxb_init_mode;\n",
+        "  int fxb_init_mode;\n  // fxbench patch: logger of the host\n"
+        "  fmi3LogMessageCallback fxb_log;\n  fmi3InstanceEnvironment fxb_env;\n",
         "init flag",
     )
     init_code = [
@@ -92,11 +98,23 @@ def patch_wrapper(text: str, model_id: str, nominals: list[float], init_vrs: lis
         + (", ".join(str(v) for v in init_vrs) or "0") + "};",
         "#endif",
     ]
+    init_code += ["#include <stdio.h>", "#include <string.h>",
+                  f'#define FXB_TOKEN "{token}"']
     text = _replace_once(text, f'#include "{model_id}.h"\n',
                          f'#include "{model_id}.h"\n' + "\n".join(init_code) + "\n",
                          "init include")
     nominal_values = ", ".join(f"{v:.17g}" for v in nominals) or "0"
     helper = f"""
+// fxbench patch: reject an unknown value reference with a logged error (no out-of-bounds read)
+static fmi3Status fxb_error(casadi_fmi_memory* m, const char* function, fmi3ValueReference vr) {{
+  char msg[160];
+  if (m && m->fxb_log) {{
+    snprintf(msg, sizeof msg, "%s: invalid value reference %u (time is 0, variables 1..%d)",
+             function, (unsigned)vr, N_VAR - 1);
+    m->fxb_log(m->fxb_env, fmi3Error, "logStatusError", msg);
+  }}
+  return fmi3Error;
+}}
 // fxbench patch: nominal values of the continuous states (casadi reports all ones)
 static const double fxb_x_nominal[N_X > 0 ? N_X : 1] = {{{nominal_values}}};
 #if FXB_N_INIT > 0
@@ -148,6 +166,25 @@ int evaluate(casadi_fmi_memory* m) {{"""
         "#if FXB_N_INIT > 0\n  if (m->fxb_init_mode && fxb_initialize(m)) return fmi3Error;\n#endif\n"
         "  m->fxb_init_mode = 0;\n  m->up_to_date = 0;\n",
         "exit init",
+    )
+
+    # 3b. Instantiation checks the token and keeps the host's logger.
+    text = _patch_in_function(
+        text, "FMI3_Export fmi3Instance fmi3InstantiateModelExchange(",
+        "  // Allocate memory structure\n",
+        "  // fxbench patch: refuse a model description of another build\n"
+        "  if (!instantiationToken || strcmp(instantiationToken, FXB_TOKEN) != 0) {\n"
+        "    if (logMessage) logMessage(instanceEnvironment, fmi3Error, \"logStatusError\",\n"
+        "        \"instantiationToken does not match this binary (\" FXB_TOKEN \")\");\n"
+        "    return 0;\n  }\n  // Allocate memory structure\n",
+        "token check",
+    )
+    text = _patch_in_function(
+        text, "FMI3_Export fmi3Instance fmi3InstantiateModelExchange(",
+        "    m->instance_name = instanceName;\n",
+        "    m->instance_name = instanceName;\n    m->fxb_log = logMessage;\n"
+        "    m->fxb_env = instanceEnvironment;\n",
+        "keep logger",
     )
 
     # 4. No event indicators is not an error.
