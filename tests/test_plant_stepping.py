@@ -449,3 +449,27 @@ def test_vehicle_fmu_symmetric_drive_has_no_yaw_and_carries_its_weight(vehicle_f
     assert np.abs(y[:, col["vy"]]).max() < 1e-9
     fz = y[:, [col[f"Fz_{w}"] for w in ("FL", "FR", "RL", "RR")]].sum(axis=1)
     np.testing.assert_allclose(fz, 1200.0 * 9.81, rtol=1e-9)  # default m = 1200 kg
+
+
+def test_ensure_fmi2_builds_once_and_rebuilds_when_the_fmi3_fmu_changes(tmp_path):
+    exporter = pytest.importorskip("testbench.exporter")
+    from testbench.exporter.fmi2 import ensure_fmi2
+
+    src = Path(exporter.ensure_fmu("ElectricDriveWheel"))
+    fmu_dir = tmp_path / "fmu"
+    fmu_dir.mkdir()
+    (fmu_dir / src.name).write_bytes(src.read_bytes())
+    first = ensure_fmi2("ElectricDriveWheel", fmu_dir)
+    assert first == fmu_dir / "fmi2" / "ElectricDriveWheel.fmu"
+    stamp = first.stat().st_mtime_ns
+    assert ensure_fmi2("ElectricDriveWheel", fmu_dir).stat().st_mtime_ns == stamp  # reused
+    assert not exporter.is_stale(first)  # carries the Modelica hash of its original
+    # a changed FMI 3 original (same model, other bytes) -> rebuilt
+    with zipfile.ZipFile(fmu_dir / src.name, "a") as zf:
+        zf.writestr("documentation/note.txt", "changed")
+    again = ensure_fmi2("ElectricDriveWheel", fmu_dir)
+    assert again.stat().st_mtime_ns != stamp
+    with Plant.from_fmu(again, interface="cs") as plant:
+        plant.reset(0.0, inputs={"U": 10.0})
+        plant.advance(0.01)
+        assert plant.outputs()["i"] > 0.0

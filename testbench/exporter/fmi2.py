@@ -20,8 +20,10 @@ compiles that wrapper in the same translation unit with its functions renamed
 The binary links only libc and libm.  The FMU carries all its sources, so
 ``python -m fmpy compile`` rebuilds it.
 
-API: :func:`fmi3_to_fmi2` (zipped FMU in, zipped FMU out) and :func:`wrap_fmi3_tree`
-(unzipped trees, used by :func:`testbench.exporter.export_model`).
+API: :func:`fmi3_to_fmi2` (zipped FMU in, zipped FMU out), :func:`wrap_fmi3_tree`
+(unzipped trees, used by :func:`testbench.exporter.export_model`) and :func:`ensure_fmi2`
+(``fmu/fmi2/<name>.fmu``, rebuilt when its FMI 3 original changed: the fast lockstep path,
+``Plant.from_fmu(ensure_fmi2(name), interface="cs")``).
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
-__all__ = ["fmi3_to_fmi2", "wrap_fmi3_tree", "Fmi2WrapError", "WRAPPER_FILE"]
+__all__ = ["fmi3_to_fmi2", "wrap_fmi3_tree", "ensure_fmi2", "Fmi2WrapError", "WRAPPER_FILE"]
 
 WRAPPER_FILE = "fxbench_fmi2.c"
 """Name of the FMI 2 wrapper source inside the FMU's ``sources/``."""
@@ -700,6 +702,26 @@ def wrap_fmi3_tree(fmu_tree: Path, out_dir: Path, model_identifier: str | None =
     return out_dir
 
 
+def _sha256(path: Path) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _wrapped_from(fmu: Path) -> str | None:
+    try:
+        with zipfile.ZipFile(fmu) as zf:
+            meta = json.loads(zf.read("resources/fxbench.json"))
+    except (OSError, KeyError, zipfile.BadZipFile, json.JSONDecodeError):
+        return None
+    value = meta.get("wrapped_fmi3_sha256") if isinstance(meta, dict) else None
+    return value if isinstance(value, str) else None
+
+
 def fmi3_to_fmi2(fmi3_fmu: Path, out: Path) -> Path:
     """Turn one of our casadi FMI 3.0 ME FMUs into an FMI 2.0 ME + CS FMU at ``out``.
 
@@ -727,7 +749,18 @@ def fmi3_to_fmi2(fmi3_fmu: Path, out: Path) -> Path:
         tree3 = Path(tmp) / "fmi3"
         with zipfile.ZipFile(fmi3_fmu) as zf:
             zf.extractall(tree3)
-        tree2 = wrap_fmi3_tree(tree3, Path(tmp) / "fmi2")
+        meta_path = tree3 / "resources" / "fxbench.json"
+        metadata = None
+        if meta_path.is_file():
+            try:
+                metadata = json.loads(meta_path.read_text())
+            except json.JSONDecodeError:
+                metadata = None
+        if isinstance(metadata, dict):
+            metadata = dict(metadata, fmi_version="2.0", wrapped_fmi3_sha256=_sha256(fmi3_fmu))
+        else:
+            metadata = None
+        tree2 = wrap_fmi3_tree(tree3, Path(tmp) / "fmi2", metadata=metadata)
         out.parent.mkdir(parents=True, exist_ok=True)
         partial = out.with_name(out.name + ".partial")
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
@@ -735,4 +768,38 @@ def fmi3_to_fmi2(fmi3_fmu: Path, out: Path) -> Path:
                 if f.is_file():
                     zf.write(f, f.relative_to(tree2).as_posix())
         partial.replace(out)
+    return out
+
+
+def ensure_fmi2(name: str, fmu_dir: Path | str | None = None,
+                modelica_dir: Path | str | None = None) -> Path:
+    """Path of ``<fmu_dir>/fmi2/<name>.fmu``, the FMI 2.0 ME+CS twin of ``<fmu_dir>/<name>.fmu``.
+
+    The FMI 3.0 FMU comes from :func:`testbench.exporter.ensure_fmu` (exported first if missing
+    or stale); the FMI 2.0 one is rebuilt when it is missing or was wrapped from another FMI 3.0
+    file (SHA-256 recorded in its ``resources/fxbench.json``).  Safe to call from several
+    processes at once (file lock).
+
+    Returns
+    -------
+    Path
+        The FMI 2.0 FMU; step it fast with ``Plant.from_fmu(path, interface="cs")``.
+    """
+    import fcntl
+
+    from .api import ensure_fmu
+
+    src = Path(ensure_fmu(name, fmu_dir, modelica_dir))
+    out = src.parent / "fmi2" / f"{name}.fmu"
+    digest = _sha256(src)
+    if out.is_file() and _wrapped_from(out) == digest:
+        return out
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with open(out.parent / f".{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            if not (out.is_file() and _wrapped_from(out) == digest):
+                fmi3_to_fmi2(src, out)
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
     return out
