@@ -116,3 +116,53 @@ def test_identify_errors():
     const = np.full(300, 100.0)
     with pytest.raises(NotReadyError, match="insufficient excitation"):
         identify("csir", const, u[:, 1], y[:, 0], y[:, 1], TS, window=200)
+
+
+def _smooth_force_data(N=3000, seed=30):
+    """EDWM with a continuously varying force, integrated finely within each sample."""
+    rng = np.random.default_rng(seed)
+    c = continuous_matrices(P)
+    sub = 20
+    h = TS / sub
+    U = 100.0 + 20.0 * np.sign(rng.standard_normal(N))
+    freqs = rng.uniform(5.0, 60.0, 6)
+    phases = rng.uniform(0, 2 * np.pi, 6)
+
+    def force(t):
+        return 600.0 + 80.0 * np.sum(np.sin(2 * np.pi * freqs * t + phases))
+
+    from scipy.linalg import expm
+    Ah = expm(c.A * h)
+    Gh = np.linalg.solve(c.A, Ah - np.eye(2))
+    x = np.zeros(2)
+    y = np.empty((N, 2))
+    F = np.empty(N)
+    for k in range(N):
+        y[k] = x
+        F[k] = force(k * TS)
+        for s in range(sub):  # force held over h = Ts/20, close to continuous
+            x = Ah @ x + Gh @ (c.B[:, 0] * U[k] + c.D[:, 0] * force((k + (s + 0.5) / sub) * TS))
+    return U, F, y
+
+
+def test_midpoint_alignment_reduces_force_column_bias():
+    U, F, y = _smooth_force_data()
+    Dd = discretize(P, TS).Dd[:, 0]
+    errs = {}
+    for al in ("zoh", "midpoint"):
+        res = identify("csir", U, F, y[:, 0], y[:, 1], TS, block_rows=3, window=1000,
+                       fx_alignment=al)
+        errs[al] = np.abs(res.model.B[:, 1] - Dd).max() / np.abs(Dd).max()
+    # a force varying within the sample breaks the ZOH assumption; the interval average
+    # is its second-order correct replacement
+    assert errs["midpoint"] < 0.5 * errs["zoh"]
+    with pytest.raises(ValueError, match="fx_alignment must be 'zoh' or 'midpoint'"):
+        identify("csir", U, F, y[:, 0], y[:, 1], TS, fx_alignment="foh")
+
+
+def test_nominal_force_column(identified):
+    est = make_estimator("csir", TS, params=P, identification=identified["csir"],
+                         force_column="nominal", online=False)
+    np.testing.assert_allclose(est.observer.Dd, discretize(P, TS).Dd[:, 0], rtol=1e-7)
+    with pytest.raises(ValueError, match="force_column='nominal' needs params"):
+        make_estimator("csir", TS, identification=identified["csir"], force_column="nominal")
