@@ -392,6 +392,37 @@ def test_staleness_detection_and_rebuild(tmp_path):
     assert not is_stale(path, tmp_path / "mo")
 
 
+def _ensure_in_process(fmu_dir):
+    """Worker: count the exports it runs in builds.log, then ensure the FMU."""
+    from testbench.exporter import api
+
+    original = api.export_model
+
+    def counting(*args, **kwargs):
+        with open(Path(fmu_dir) / "builds.log", "a") as log:
+            log.write("build\n")
+        return original(*args, **kwargs)
+
+    api.export_model = counting
+    path = ensure_fmu("ElectricDriveWheel", fmu_dir=fmu_dir)
+    return str(path)
+
+
+def test_parallel_ensure_fmu_builds_once(tmp_path):
+    """Workers starting together: one builds under the lock, the others reuse its FMU."""
+    import multiprocessing
+
+    out = tmp_path / "fmu"
+    out.mkdir()
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Pool(2) as pool:
+        results = pool.map(_ensure_in_process, [str(out)] * 2)
+    assert set(results) == {str(out / "ElectricDriveWheel.fmu")}
+    assert (out / "builds.log").read_text().count("build") == 1
+    assert validate_fmu(str(out / "ElectricDriveWheel.fmu")) == []
+    assert not list(out.glob("*.tmp"))
+
+
 def test_fmu_without_metadata_or_corrupt_is_stale(exported_fmus, tmp_path):
     foreign = tmp_path / "foreign.fmu"
     with zipfile.ZipFile(exported_fmus["ElectricDriveWheel"]) as zin, \

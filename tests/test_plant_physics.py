@@ -121,6 +121,23 @@ def test_vehicle_matches_independent_integration(vehicle_profile):
                                    err_msg=name)
 
 
+def test_launch_from_standstill_is_well_posed(exported_fmus):
+    """From vx = 0 the relaxation-length slip stays regular: the FMU matches the independent
+    integration, the wheels never turn backwards, and the car moves off."""
+    segments = [(0.6, (70.0, 70.0, 70.0, 70.0, 0.0))]
+    names = ["vx", "w_FL", "w_RR", "Fx_FL", "Fx_RR", "i_FL"]
+    y = run(exported_fmus["Vehicle4WIDEV"], {"vx0": 0.0},
+            [(t, _u(*a)) for t, a in segments], names)
+    _, out = ref.simulate(ref.VehicleReference(), [(t, (np.array(a[:4]), a[4])) for t, a in segments],
+                          DT, rtol=1e-10, atol=1e-10)
+    for k, name in enumerate(names):
+        r = out[name]
+        np.testing.assert_allclose(y[:, k], r, rtol=1e-5, atol=1e-5 * (np.ptp(r) + 1e-3),
+                                   err_msg=name)
+    assert y[:, 1:3].min() >= 0.0
+    assert y[-1, 0] > 0.5
+
+
 def test_vehicle_profile_is_not_trivial(vehicle_profile):
     """The profile exercises what it claims: acceleration, both turn directions, load transfer."""
     _, out = vehicle_profile
