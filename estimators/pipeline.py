@@ -157,7 +157,7 @@ class OnlineIdentifier:
         self._inv_su = 1.0 / sc[:2]
         self._inv_sy = 1.0 / sc[2:]
         self._phys: StateSpaceModel | None = None
-        self._phys_error: str | None = None
+        self._eig: np.ndarray | None = None
 
     def update(self, U: float, Fx: float, i: float, w: float) -> bool:
         """Feed one sample; returns True when a new model was extracted."""
@@ -166,6 +166,7 @@ class OnlineIdentifier:
         new = self.rec.update(u, y)
         if new:
             self._phys = None
+            self._eig = None
         return new
 
     def has_model(self) -> bool:
@@ -197,7 +198,9 @@ class OnlineIdentifier:
         """Discrete eigenvalues of the current model, or None before the first model."""
         if not self.rec.has_model():
             return None
-        return self.rec.eigenvalues()
+        if self._eig is None:
+            self._eig = self.rec.eigenvalues()
+        return self._eig.copy()
 
 
 @dataclass
