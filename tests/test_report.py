@@ -356,3 +356,14 @@ def test_non_finite_metrics_are_stated(tmp_path):
     assert "CFF-SIR has a lower mean error and a lower MSE than C-SIR in all 1 validation" in text
     noise = [r for r in s.tables["summary-jturn"] if r and r[0] == "with noise"][0]
     assert noise[1:6] == ["CFF-SIR", "NaN", "NaN", "NaN", "NaN"]
+
+
+def test_ids_stay_unique_for_names_that_sanitise_alike(tmp_path):
+    spec = FixtureSpec(validation=("j turn", "j-turn", "j<turn>"), identification=(),
+                       cases=("clean",), n=300)
+    text = finish_run(write_run(tmp_path, spec)).index_html.read_text(encoding="utf-8")
+    s = parse(text)
+    assert s.errors == []
+    assert len(s.ids) == len(set(s.ids))
+    summaries = [i for i in s.ids if i.startswith("summary-")]
+    assert len(summaries) == 3 and "summary-j-turn" in summaries

@@ -7,6 +7,7 @@ never load anything from outside, even if a string slipped through escaping.
 
 from __future__ import annotations
 
+import hashlib
 import re
 from typing import Sequence
 
@@ -98,7 +99,11 @@ s.addEventListener('change',function(){set(s.value);});set(s.value);})();
 
 
 def _slug(text: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_-]+", "-", text).strip("-") or "x"
+    """An id-safe form of a name; names that needed changes get a short hash (unique ids)."""
+    safe = re.sub(r"[^A-Za-z0-9_-]+", "-", text).strip("-") or "x"
+    if safe != text:
+        safe += "-" + hashlib.sha1(text.encode("utf-8")).hexdigest()[:8]
+    return safe
 
 
 def _n(count: int, noun: str) -> str:
@@ -227,8 +232,8 @@ def _traces_section(run: RunData) -> tuple[str, int]:
     figures = 0
     vcells = [c for c in run.cells if c.kind == "validation"]
     order = {m: i for i, m in enumerate(_validation_manoeuvres(run))}
-    vcells.sort(key=lambda c: (order.get(c.manoeuvre, 99), order_cases([c.case, *[
-        x.case for x in vcells if x.manoeuvre == c.manoeuvre]]).index(c.case)))
+    case_rank = {c: i for i, c in enumerate(order_cases(sorted({x.case for x in vcells})))}
+    vcells.sort(key=lambda c: (order.get(c.manoeuvre, 99), case_rank[c.case]))
     current = None
     for cell in vcells:
         if cell.manoeuvre != current:
