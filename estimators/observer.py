@@ -322,6 +322,9 @@ class PIObserver:
             raise ObserverDesignError("Bd contains NaN/Inf")
         gains = design_gains(Ad, Dd, self.Ts, self.poles, self.improved, self.kp_scale)
         self.Ad, self.Bd, self.Dd, self.gains = Ad, Bd, Dd, gains
+        if nx == 2:
+            self._c = tuple(float(v) for v in (
+                *Ad.ravel(), *Bd, *Dd, *gains.Kg.ravel(), *gains.Ki, *gains.Kp))
 
     def eigenvalues(self) -> np.ndarray:
         """Discrete eigenvalues of the model ``Ad`` in use."""
@@ -352,10 +355,20 @@ class PIObserver:
         float
             Force estimate ``Fx^[t]`` [N] (from measurements up to ``t``).
         """
-        u = float(np.asarray(u_t, dtype=float).reshape(-1)[0]) if np.ndim(u_t) else float(u_t)
-        y = np.asarray(y_t, dtype=float).reshape(-1)
-        if y.shape[0] != self.Ad.shape[0]:
-            raise ValueError(f"y_t must have shape ({self.Ad.shape[0]},), got {np.shape(y_t)}")
+        nx = self.Ad.shape[0]
+        try:
+            u = float(u_t)
+        except TypeError:
+            u = float(np.asarray(u_t, dtype=float).reshape(-1)[0])
+        if nx == 2 and len(y_t) == 2:
+            y0, y1 = float(y_t[0]), float(y_t[1])
+            if math.isfinite(u) and math.isfinite(y0) and math.isfinite(y1):
+                return self._update2(u, y0, y1)
+            y = np.array([y0, y1])
+        else:
+            y = np.asarray(y_t, dtype=float).reshape(-1)
+            if y.shape[0] != nx:
+                raise ValueError(f"y_t must have shape ({nx},), got {np.shape(y_t)}")
         self.n_samples_ += 1
         g = self.gains
         if not (math.isfinite(u) and np.isfinite(y).all()):
@@ -376,5 +389,26 @@ class PIObserver:
         self.x_hat = self.Ad @ self.x_hat + self.Bd * u + self.Dd * fx + g.Kg @ e
         self.q += float(g.Ki @ e)
         self.innovation = e
+        self.fx_hat = fx
+        return fx
+
+    def _update2(self, u: float, y0: float, y1: float) -> float:
+        """The same update in scalar arithmetic for two states (about 10x less overhead)."""
+        self.n_samples_ += 1
+        if not self._started:
+            self.x_hat = np.array([y0, y1])
+            self._started = True
+        x = self.x_hat
+        x0, x1 = float(x[0]), float(x[1])
+        (a00, a01, a10, a11, b0, b1, d0, d1, g00, g01, g10, g11, ki0, ki1, kp0, kp1) = self._c
+        e0 = y0 - x0
+        e1 = y1 - x1
+        fx = self.q + kp0 * e0 + kp1 * e1
+        x[0] = a00 * x0 + a01 * x1 + b0 * u + d0 * fx + g00 * e0 + g01 * e1
+        x[1] = a10 * x0 + a11 * x1 + b1 * u + d1 * fx + g10 * e0 + g11 * e1
+        self.q += ki0 * e0 + ki1 * e1
+        inn = self.innovation
+        inn[0] = e0
+        inn[1] = e1
         self.fx_hat = fx
         return fx
