@@ -268,7 +268,16 @@ class _CVode:
     tolerance (the history carries the pre-jump derivative); CVODE's own first-step estimate
     after the restart did better than reusing the last step size.  The stop time is set to
     the sample end, so CVODE never integrates past an input change.
+
+    The Newton Jacobian comes from the FMU's directional derivatives when it provides them,
+    else from difference quotients computed here, and is reused across restarts for up to
+    ``JAC_MAX_AGE`` samples: CVODE asks for one after every restart, but the dynamics change
+    little over a few milliseconds and a modified Newton iteration only needs an
+    approximation.  A second request within one sample (a convergence failure) always gets a
+    fresh Jacobian.  This removes ``nx`` right-hand-side evaluations per sample.
     """
+
+    JAC_MAX_AGE = 10
 
     def __init__(self, plant: "Plant", rtol: float, max_num_steps: int):
         from fmpy.sundials import (
@@ -339,6 +348,33 @@ class _CVode:
             self.mem, ctypes.cast(self.LS, vp), ctypes.cast(self.A, vp)))
         self._ok("CVodeSetMaxNumSteps", fn("CVodeSetMaxNumSteps", [vp, ctypes.c_long])(
             self.mem, max_num_steps))
+        if not self.dummy:
+            from fmpy.sundials.libraries import sundials_sunmatrixdense
+
+            data_fn = sundials_sunmatrixdense["SUNDenseMatrix_Data"]
+            data_fn.argtypes = [vp]
+            data_fn.restype = c_void_p
+            n = self.nx
+            self.jac_data = np.ctypeslib.as_array(
+                (c_double * (n * n)).from_address(data_fn(ctypes.cast(self.A, vp))))
+            self.jac_cache = np.zeros((n, n))  # row-major copy of the last fresh Jacobian
+            self.jac_age = self.JAC_MAX_AGE + 1
+            self.jac_fresh_this_sample = False
+            self.jac_evals = 0
+            self.jac_x = _realbuf(n)
+            self.jac_xa = np.ctypeslib.as_array(self.jac_x, (n,))
+            self.jac_f0 = _realbuf(n)
+            self.jac_f0a = np.ctypeslib.as_array(self.jac_f0, (n,))
+            self.jac_col = _realbuf(n)
+            self.jac_cola = np.ctypeslib.as_array(self.jac_col, (n,))
+            self.jac_seed = _realbuf(n)
+            self.jac_seeda = np.ctypeslib.as_array(self.jac_seed, (n,))
+            self.jac_nominal = np.array(atol) / rtol
+            jac_type = ctypes.CFUNCTYPE(c_int, c_double, c_void_p, c_void_p, c_void_p, c_void_p,
+                                        c_void_p, c_void_p, c_void_p)
+            self.j_ = jac_type(self._jacobian)
+            self._ok("CVodeSetJacFn", fn("CVodeSetJacFn", [vp, vp])(
+                self.mem, ctypes.cast(self.j_, vp)))
         self._ok("SUNContext_PushErrHandler", SUNContext_PushErrHandler(self.ctx, self.eh_, None))
 
         self._set_stop = fn("CVodeSetStopTime", [vp, c_double])
@@ -391,6 +427,47 @@ class _CVode:
             self.callback_exc = exc
             return -1
 
+    def _jacobian(self, t: float, y: int, fy: int, J: Any, user_data: Any,
+                  t1: Any, t2: Any, t3: Any) -> int:
+        try:
+            if self.jac_fresh_this_sample or self.jac_age >= self.JAC_MAX_AGE:
+                self._fresh_jacobian(t, y, fy)
+            # SUNDIALS dense matrices are column-major
+            self.jac_data[:] = self.jac_cache.T.ravel()
+            self.jac_fresh_this_sample = True
+            return 0
+        except BaseException as exc:  # noqa: BLE001 - re-raised after CVODE returns
+            self.callback_exc = exc
+            return -1
+
+    def _fresh_jacobian(self, t: float, y: int, fy: int | None) -> None:
+        """Jacobian at (t, y) into ``jac_cache``; ``fy`` = f(t, y) if known (else evaluated)."""
+        p, n = self.p, self.nx
+        ctypes.memmove(self.jac_x, self._vec_data(y), 8 * n)
+        if p._directional is not None:
+            p._set_time(t)
+            p._set_x(self.jac_x, n)
+            for j in range(n):
+                self.jac_seeda[:] = 0.0
+                self.jac_seeda[j] = 1.0
+                p._directional(self.jac_seed, self.jac_col)
+                self.jac_cache[:, j] = self.jac_cola
+        else:
+            if fy:
+                ctypes.memmove(self.jac_f0, self._vec_data(fy), 8 * n)
+            else:
+                p._derivatives(t, self.jac_x, self.jac_f0, n)
+            x = self.jac_xa
+            for j in range(n):
+                xj = x[j]
+                d = 1.5e-8 * max(abs(xj), self.jac_nominal[j])
+                x[j] = xj + d
+                p._derivatives(t, self.jac_x, self.jac_col, n)
+                self.jac_cache[:, j] = (self.jac_cola - self.jac_f0a) / d
+                x[j] = xj
+        self.jac_age = 0
+        self.jac_evals += 1
+
     def _roots(self, t: float, y: int, gout: int, user_data: Any) -> int:
         try:
             p = self.p
@@ -421,6 +498,9 @@ class _CVode:
         self.load_states()
         self._ok("CVodeReInit", self._reinit_fn(self.mem, t, self.y_addr))
         self.reinits += 1
+        if not self.dummy:
+            self.jac_age += 1
+            self.jac_fresh_this_sample = False
 
     def integrate(self, t_target: float) -> tuple[float, bool]:
         """Integrate to ``t_target`` or to the first root; return (time reached, root found)."""
@@ -451,6 +531,7 @@ class _CVode:
             "jacobian_setups": out["LinSolvSetups"],
             "error_test_failures": out["ErrTestFails"],
             "reinits": self.reinits,
+            "jacobian_evaluations": 0 if self.dummy else self.jac_evals,
         }
 
     def free(self) -> None:
@@ -593,6 +674,7 @@ class Plant:
         substeps: int = 10,
         max_num_steps: int = 5000,
         instance_name: str | None = None,
+        directional_derivatives: bool = True,
     ) -> "Plant":
         """Load an FMU and prepare it for lockstep stepping (call :meth:`reset` next).
 
@@ -620,6 +702,9 @@ class Plant:
             CVODE's limit of internal steps per ``advance``.
         instance_name : str, optional
             FMU instance name (default: the model identifier).
+        directional_derivatives : bool
+            Let CVODE's Jacobian come from the FMU's directional derivatives when the FMU
+            declares them (else, or when False, from difference quotients).
 
         Raises
         ------
@@ -677,6 +762,7 @@ class Plant:
         self._substeps = substeps
         self._max_num_steps = max_num_steps
         self._label = f"FMU {path.name} ({md.modelName})"
+        self.use_directional_derivatives = bool(directional_derivatives)
         self._params = self._validate_parameters(parameters or {})
 
         self._unzipdir = Path(fmpy.extract(str(path)))
@@ -790,6 +876,10 @@ class Plant:
         )
 
         self._nx = len(md.derivatives) if self.interface == "ModelExchange" else 0
+        self._provides_directional = (
+            self.interface == "ModelExchange" and self.use_directional_derivatives
+            and _provides_directional_derivatives(self._path, self._fmi3, md)
+        )
         self._nz = (md.numberOfEventIndicators or 0) if self.interface == "ModelExchange" else 0
         if self.interface == "ModelExchange":
             me = md.modelExchange
@@ -1007,6 +1097,29 @@ class Plant:
 
         self._set_time, self._set_x, self._get_x = set_time_tracked, set_x, get_x
         self._get_dx, self._get_z, self._derivatives = get_dx, get_z, derivatives
+        self._directional = None
+        if self._provides_directional and self._nx:
+            md = self.model_description
+            dvr = _vrbuf(d.variable.valueReference for d in md.derivatives)
+            xvr = _vrbuf(d.variable.derivative.valueReference for d in md.derivatives)
+            nx = self._nx
+            n_dd = f"{p}GetDirectionalDerivative"
+            if fmi3:
+                f_dd = calls.fresh(n_dd, [vp, vp, sz, vp, sz, vp, sz, vp, sz])
+
+                def directional(seed: Any, out: Any) -> None:
+                    st = f_dd(inst, dvr, nx, xvr, nx, seed, nx, out, nx)
+                    if st:
+                        check(n_dd, st)
+            else:
+                f_dd = calls.fresh(n_dd, [vp, vp, sz, vp, sz, vp, vp])
+
+                def directional(seed: Any, out: Any) -> None:
+                    st = f_dd(inst, dvr, nx, xvr, nx, seed, out)
+                    if st:
+                        check(n_dd, st)
+
+            self._directional = directional
 
     def _set_start(self, var: Any, value: Any) -> None:
         from fmpy.fmi1 import FMICallException
@@ -1300,6 +1413,18 @@ class Plant:
             f"Plant({self._label}, FMI {self.fmi_version} {self.interface}, "
             f"solver={self.solver}, t={self._t:g} s)"
         )
+
+
+def _provides_directional_derivatives(path: Path, fmi3: bool, md: Any) -> bool:
+    """Whether the ME interface declares directional derivatives (fmpy reads only FMI 2's)."""
+    if not fmi3:
+        return bool(md.modelExchange.providesDirectionalDerivative)
+    import xml.etree.ElementTree as ET
+
+    with zipfile.ZipFile(path) as zf:
+        root = ET.fromstring(zf.read("modelDescription.xml"))
+    me = root.find("ModelExchange")
+    return me is not None and me.get("providesDirectionalDerivatives") in ("true", "1")
 
 
 def _convert(var: Any, value: Any) -> Any:

@@ -473,3 +473,22 @@ def test_ensure_fmi2_builds_once_and_rebuilds_when_the_fmi3_fmu_changes(tmp_path
         plant.reset(0.0, inputs={"U": 10.0})
         plant.advance(0.01)
         assert plant.outputs()["i"] > 0.0
+
+
+@pytest.mark.parametrize("directional", [True, False], ids=["directional-derivatives", "difference-quotients"])
+def test_cvode_jacobian_of_the_edwm_is_the_analytic_one(edwm_fmu, directional):
+    # at i = 0 the winding-temperature coupling vanishes: the Jacobian of (i, w, T) is
+    #   [[-R/L, -Ka/L, 0], [Kt/J, -b/J, 0], [0, 0, -1/(Cth Rth)]]  (thermal model on)
+    p = dict(R20=0.25, L=1e-3, Ka=0.8, Kt=0.8, J=1.2, b=0.05, Cth=2000.0, Rth=0.1)
+    with Plant.from_fmu(edwm_fmu, parameters=p, directional_derivatives=directional) as plant:
+        plant.reset(0.0)
+        integ = plant._integrator
+        assert (plant._directional is not None) == directional
+        integ._fresh_jacobian(0.0, integ.y_addr, None)
+        names = [d.variable.derivative.name for d in plant.model_description.derivatives]
+        J = integ.jac_cache.copy()
+    order = [names.index(n) for n in ("i", "w", "T")]
+    want = np.array([[-p["R20"] / p["L"], -p["Ka"] / p["L"], 0.0],
+                     [p["Kt"] / p["J"], -p["b"] / p["J"], 0.0],
+                     [0.0, 0.0, -1.0 / (p["Cth"] * p["Rth"])]])
+    np.testing.assert_allclose(J[np.ix_(order, order)], want, rtol=1e-6, atol=1e-6)
