@@ -101,6 +101,7 @@ class FxKalmanFilter:
         ms = np.asarray(meas_std, dtype=float)
         self.R = np.diag(ms**2)
         self.fx0, self.fx0_std = float(fx0), float(fx0_std)
+        self._eye3 = np.eye(3)
         self.reset()
 
     @classmethod
@@ -150,18 +151,23 @@ class FxKalmanFilter:
             self.Pz[:2, :2] = self.R
             self._started = True
         else:
-            H = self.Hm
-            nu = y - H @ self.z
-            S = H @ self.Pz @ H.T + self.R
-            K = np.linalg.solve(S, H @ self.Pz).T  # P H^T S^-1 (S, P symmetric)
+            # H = [I 0]: S = P[:2, :2] + R, P H^T = P[:, :2]; 2x2 inverse in closed form
+            Pz = self.Pz
+            PHt = Pz[:, :2]
+            S = PHt[:2] + self.R
+            det = S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]
+            Sinv = np.array([[S[1, 1], -S[0, 1]], [-S[1, 0], S[0, 0]]]) / det
+            K = PHt @ Sinv
+            nu = y - self.z[:2]
             self.z = self.z + K @ nu
-            IKH = np.eye(3) - K @ H
+            IKH = self._eye3.copy()
+            IKH[:, :2] -= K
             # Joseph form: (I-KH) P (I-KH)^T + K R K^T stays symmetric positive definite
-            P = IKH @ self.Pz @ IKH.T + K @ self.R @ K.T
+            P = IKH @ Pz @ IKH.T + K @ self.R @ K.T
             self.Pz = 0.5 * (P + P.T)
             self.innovation = nu
             self.innovation_cov = S
-            self.nis = float(nu @ np.linalg.solve(S, nu))
+            self.nis = float(nu @ Sinv @ nu)
         fx = float(self.z[2])
         if math.isfinite(u):
             self.z = self.F @ self.z + self.Gu * u
