@@ -152,9 +152,9 @@ def _ball_height(t: float, h0: float = 1.0, g: float = 9.81, e: float = 0.8) -> 
 
 @pytest.mark.parametrize(
     "solver, kwargs, tol",
-    # RK4 detects the event at the end of a substep (h = 1e-5 s): error ~ g t_hit h
-    [("cvode", {"rtol": 1e-9}, 1e-6), ("rk4", {"substeps": 100}, 1e-4)],
-    ids=["cvode", "rk4-100"],
+    # RK4 detects the event at the end of a substep (h = 5e-5 s): error < |v| h = 2.2e-4 m
+    [("cvode", {"rtol": 1e-9}, 1e-6), ("rk4", {"substeps": 20}, 5e-4)],
+    ids=["cvode", "rk4-20"],
 )
 def test_fmi2_me_state_event_bouncing_ball_matches_closed_form(fmus, tmp_path, solver, kwargs, tol):
     mapping = _mapping(tmp_path, '[outputs]\nheight = "h_out"\n')
@@ -163,7 +163,7 @@ def test_fmi2_me_state_event_bouncing_ball_matches_closed_form(fmus, tmp_path, s
         plant.reset(0.0)
         assert plant.input_names == ()
         got, want = [], []
-        for k in range(1, 1501):  # two bounces: t = 0.452 s and 1.174 s
+        for k in range(1, 1251):  # two bounces: t = 0.452 s and 1.174 s
             plant.advance(dt)
             got.append(plant.outputs()["height"])
             want.append(_ball_height(k * dt))
