@@ -5,7 +5,9 @@
 Prints figures only (no pass/fail): export time of each model with the default backend, and
 the rate of lockstep steps (set inputs, advance 1 ms, read outputs) of the vehicle and the EDWM
 FMU through ``testbench.plant.Plant`` with the accurate integrator (CVODE, BDF), with inputs
-changing at every sample and ("held") set once and held, and, for
+changing at every sample and ("held") set once and held; with the plant's RK4 (1 substep per
+sample); through the FMU's own Co-Simulation interface (RK4 embedded in C, 0.5 ms substeps);
+and, for
 comparison, through a minimal fmpy loop (tests/fmu_stepper.py) that either re-initialises CVode
 at each input change or only sets its stop time at each sample.
 Target on the 2-core project machine: >= 30,000 accurate vehicle steps per second.
@@ -45,11 +47,12 @@ def edwm_inputs(t: float) -> dict[str, float]:
 
 
 def bench_plant(path: Path, start: dict, inputs, seconds: float, solver: str = "cvode",
-                hold: bool = False):
+                hold: bool = False, interface: str = "me", **options):
     """Lockstep through testbench.plant; ``hold``: inputs set once and then held constant."""
     from testbench.plant import Plant
 
-    plant = Plant.from_fmu(path, parameters=start, solver=solver)
+    plant = Plant.from_fmu(path, parameters=start, solver=solver, interface=interface,
+                           **options)
     plant.reset(t0=0.0)
     n = int(round(seconds / 1e-3))
     t0, c0 = time.perf_counter(), time.process_time()
@@ -98,6 +101,12 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"lockstep {name:20s} {label}{rate:8.0f} steps/s wall, "
                       f"{cpu_rate:8.0f} per CPU s (1 ms steps, {args.seconds:g} s simulated; "
                       f"{stats})")
+            variants = [("Plant/rk4 x1     ", dict(solver="rk4", substeps=1)),
+                        ("Plant/CS (RK4)   ", dict(interface="cs"))]
+            for label, options in variants:
+                rate, cpu_rate, _ = bench_plant(paths[name], start, inputs, args.seconds, **options)
+                print(f"lockstep {name:20s} {label}{rate:8.0f} steps/s wall, "
+                      f"{cpu_rate:8.0f} per CPU s")
         except ImportError as exc:
             print(f"lockstep {name:20s} Plant/cvode     unavailable ({exc})")
         for restart in (True, False):

@@ -104,3 +104,40 @@ class Me3Stepper:
         self.fmu.terminate()
         self.fmu.freeInstance()
         shutil.rmtree(self._dir, ignore_errors=True)
+
+
+class Cs3Stepper:
+    """The FMU's own FMI 3 Co-Simulation interface (embedded RK4), one ``doStep`` per sample."""
+
+    def __init__(self, path: Path | str, start_values: dict[str, float] | None = None):
+        from fmpy.fmi3 import FMU3Slave
+
+        self.md = read_model_description(str(path))
+        self._dir = tempfile.mkdtemp(prefix="fxb_cs_")
+        extract(str(path), self._dir)
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.fmu = FMU3Slave(guid=self.md.instantiationToken, unzipDirectory=self._dir,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier,
+                             instanceName="test_cs")
+        self.fmu.instantiate()
+        self.fmu.enterInitializationMode(startTime=0.0)
+        for name, value in (start_values or {}).items():
+            self.fmu.setFloat64([self.vr[name]], [float(value)])
+        self.fmu.exitInitializationMode()
+        self.t = 0.0
+
+    def set(self, values: dict[str, float]) -> None:
+        names = list(values)
+        self.fmu.setFloat64([self.vr[n] for n in names], [float(values[n]) for n in names])
+
+    def advance(self, t_next: float) -> None:
+        self.fmu.doStep(currentCommunicationPoint=self.t, communicationStepSize=t_next - self.t)
+        self.t = t_next
+
+    def get(self, names: list[str]) -> np.ndarray:
+        return np.array(self.fmu.getFloat64([self.vr[n] for n in names], len(names)))
+
+    def close(self) -> None:
+        self.fmu.terminate()
+        self.fmu.freeInstance()
+        shutil.rmtree(self._dir, ignore_errors=True)

@@ -20,7 +20,7 @@ from fmpy.validation import validate_fmu
 
 import reference_models as ref
 from exported_fmus import exported_fmus  # noqa: F401  (session fixture)
-from fmu_stepper import Me3Stepper
+from fmu_stepper import Cs3Stepper, Me3Stepper
 from testbench.exporter import (
     MODELS,
     AlgebraicLoopError,
@@ -68,6 +68,8 @@ def test_validate_fmu_reports_no_problem(exported_fmus, name):
 def test_model_description_contract(exported_fmus, name):
     md = read_model_description(str(exported_fmus[name]))
     assert md.fmiVersion == "3.0" and md.modelExchange is not None
+    assert md.coSimulation is not None
+    assert md.coSimulation.modelIdentifier == md.modelExchange.modelIdentifier == name
     assert md.variableNamingConvention == "structured"
     names = {v.name for v in md.modelVariables}
     assert not [n for n in names if n.startswith("__")]
@@ -209,6 +211,15 @@ def test_time_readable_and_unknown_value_reference_rejected(exported_fmus, capsy
     with pytest.raises(Exception, match="fmi3SetFloat64"):
         s.fmu.setFloat64([0], [3.0])
     assert "fmi3SetFloat64: invalid value reference 0" in capsys.readouterr().out
+    s.close()
+
+
+def test_do_step_rejects_wrong_communication_point(exported_fmus, capsys):
+    s = Cs3Stepper(exported_fmus["ElectricDriveWheel"])
+    s.advance(1e-3)
+    with pytest.raises(Exception, match="fmi3DoStep"):
+        s.fmu.doStep(currentCommunicationPoint=0.5, communicationStepSize=1e-3)
+    assert "communication point the current time" in capsys.readouterr().out
     s.close()
 
 

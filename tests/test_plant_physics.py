@@ -10,14 +10,15 @@ from scipy.optimize import brentq
 
 import reference_models as ref
 from exported_fmus import exported_fmus  # noqa: F401  (session fixture)
-from fmu_stepper import Me3Stepper
+from fmu_stepper import Cs3Stepper, Me3Stepper
 
 DT = 1e-3
 
 
-def run(path, start, segments, names, rtol=1e-9):
-    """Step an FMU over piecewise-constant input segments; sample 0 is the initial state."""
-    s = Me3Stepper(path, start, rtol=rtol)
+def run(path, start, segments, names, rtol=1e-9, cs=False):
+    """Step an FMU over piecewise-constant input segments; sample 0 is the initial state.
+    ``cs``: through the FMU's Co-Simulation interface (embedded RK4) instead of CVode."""
+    s = Cs3Stepper(path, start) if cs else Me3Stepper(path, start, rtol=rtol)
     try:
         rows = [s.get(names)]
         k = 0
@@ -53,6 +54,22 @@ def test_edwm_matches_matrix_exponential(exported_fmus, U, Fx, R20):
     scale = np.abs(exact).max(axis=0)
     np.testing.assert_allclose(y[:, :2], exact, rtol=1e-6, atol=1e-7 * scale.max())
     np.testing.assert_allclose(y[:, 2], R20, rtol=0, atol=1e-15)
+
+
+def test_edwm_cosimulation_rk4_matches_matrix_exponential(exported_fmus):
+    """The embedded RK4 (2 substeps per 1 ms) is accurate to about (h lambda)^4 / 120."""
+    U, Fx = 120.0, -150.0
+    y = run(exported_fmus["ElectricDriveWheel"], {"thermal": 0.0},
+            [(1.0, {"U": U, "Fx": Fx})], ["i", "w"], cs=True)
+    A, B, D = ref.edwm_matrices()
+    Ad = scipy.linalg.expm(A * DT)
+    gd = np.linalg.solve(A, (Ad - np.eye(2)) @ (B * U + D * Fx))
+    x, exact = np.zeros(2), [np.zeros(2)]
+    for _ in range(len(y) - 1):
+        x = Ad @ x + gd
+        exact.append(x)
+    exact = np.array(exact)
+    np.testing.assert_allclose(y, exact, rtol=1e-5, atol=1e-5 * np.abs(exact).max())
 
 
 def test_edwm_eigenvalues_sensible_for_1ms():
@@ -136,6 +153,18 @@ def test_launch_from_standstill_is_well_posed(exported_fmus):
                                    err_msg=name)
     assert y[:, 1:3].min() >= 0.0
     assert y[-1, 0] > 0.5
+
+
+def test_vehicle_cosimulation_matches_independent_integration(exported_fmus, vehicle_profile):
+    """Co-Simulation interface (embedded RK4, 0.5 ms substeps) over the same profile:
+    within 1e-5 of each signal's range of the scipy reference."""
+    _, out = vehicle_profile
+    segments = [(t, _u(*a)) for t, a in PROFILE]
+    y = run(exported_fmus["Vehicle4WIDEV"], {"vx0": 10.0}, segments, VEHICLE_OUT, cs=True)
+    for k, name in enumerate(VEHICLE_OUT):
+        r = out[name]
+        np.testing.assert_allclose(y[:, k], r, rtol=0, atol=1e-5 * (np.ptp(r) + 1e-3),
+                                   err_msg=name)
 
 
 def test_vehicle_profile_is_not_trivial(vehicle_profile):

@@ -129,6 +129,11 @@ def fix_model_description(path: Path, model: ExplicitModel, calculated: list[str
     root.set("variableNamingConvention", "structured")
     variables = root.find("ModelVariables")
     structure = root.find("ModelStructure")
+    me = root.find("ModelExchange")
+    cs = ET.Element("CoSimulation", modelIdentifier=me.get("modelIdentifier"),
+                    canHandleVariableCommunicationStepSize="true",
+                    canBeInstantiatedOnlyOncePerProcess="false")
+    root.insert(list(root).index(me) + 1, cs)
     removed = set()
     for var in list(variables):
         if var.get("name", "").startswith("__"):

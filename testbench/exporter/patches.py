@@ -12,6 +12,9 @@ import re
 from .errors import ExportError
 
 _CASADI_VERSION = "3.8.2"
+#: Longest internal step of the embedded RK4 of fmi3DoStep [s]: 2 substeps per 1 ms sample;
+#: RK4 is stable for |lambda| h < 2.78, i.e. |lambda| < 5500 1/s (the plants: about 250 1/s).
+CS_MAX_STEP = 5e-4
 
 
 def _replace_once(text: str, old: str, new: str, what: str) -> str:
@@ -99,7 +102,9 @@ def patch_wrapper(text: str, model_id: str, nominals: list[float], init_vrs: lis
         "#endif",
     ]
     init_code += ["#include <stdio.h>", "#include <string.h>",
-                  f'#define FXB_TOKEN "{token}"']
+                  f'#define FXB_TOKEN "{token}"',
+                  "/* longest internal RK4 step of fmi3DoStep [s]; override with -DFXB_CS_MAX_STEP=... */",
+                  "#ifndef FXB_CS_MAX_STEP", f"#define FXB_CS_MAX_STEP {CS_MAX_STEP!r}", "#endif"]
     text = _replace_once(text, f'#include "{model_id}.h"\n',
                          f'#include "{model_id}.h"\n' + "\n".join(init_code) + "\n",
                          "init include")
@@ -208,8 +213,86 @@ int evaluate(casadi_fmi_memory* m) {{"""
                          "  for (i = 0; i < nContinuousStates; ++i) nominals[i] = fxb_x_nominal[i];\n",
                          "nominals")
 
+    # 8. Co-Simulation: the same model stepped by an embedded classical RK4 (casadi: none).
+    text = _patch_in_function(
+        text, "FMI3_Export fmi3Instance fmi3InstantiateCoSimulation(",
+        "  // Not implemented\n  return 0;\n",
+        "  // fxbench patch: same instance as Model Exchange, advanced by fmi3DoStep\n"
+        "  (void)eventModeUsed;\n  (void)earlyReturnAllowed;\n"
+        "  (void)requiredIntermediateVariables;\n  (void)nRequiredIntermediateVariables;\n"
+        "  (void)intermediateUpdate;\n"
+        "  return fmi3InstantiateModelExchange(instanceName, instantiationToken, resourcePath,\n"
+        "      visible, loggingOn, instanceEnvironment, logMessage);\n",
+        "instantiate co-simulation",
+    )
+    text = _patch_in_function(
+        text, "FMI3_Export fmi3Status fmi3EnterStepMode(",
+        "  // Not implemented\n  return fmi3Fatal;\n",
+        "  (void)instance;\n  // fxbench patch: no event mode, nothing to do\n  return fmi3OK;\n",
+        "enter step mode",
+    )
+    text = _patch_in_function(
+        text, "FMI3_Export fmi3Status fmi3DoStep(",
+        "  // Not implemented\n  return fmi3Fatal;\n",
+        DO_STEP,
+        "do step",
+    )
+
     # 7. Directional derivative entry points must stay visible under -fvisibility=hidden.
     for name in ("fmi3GetDirectionalDerivative", "fmi3GetAdjointDerivative"):
         text = _replace_once(text, f"\nfmi3Status {name}(", f"\nFMI3_Export fmi3Status {name}(",
                              f"export {name}")
     return text
+
+
+#: Body of fmi3DoStep: classical RK4 with equal substeps no longer than FXB_CS_MAX_STEP [s].
+DO_STEP = r"""  // fxbench patch: classical Runge-Kutta 4 with equal substeps <= FXB_CS_MAX_STEP
+  casadi_fmi_memory* m = (casadi_fmi_memory*)instance;
+  double x0[N_X > 0 ? N_X : 1], xs[N_X > 0 ? N_X : 1], acc[N_X > 0 ? N_X : 1];
+  double t, h, tol;
+  size_t i, j, n;
+  int stage;
+  static const double stage_c[4] = {0.0, 0.5, 0.5, 1.0};
+  static const double stage_b[4] = {1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0};
+  (void)noSetFMUStatePriorToCurrentPoint;
+  if (eventHandlingNeeded) *eventHandlingNeeded = fmi3False;
+  if (terminateSimulation) *terminateSimulation = fmi3False;
+  if (earlyReturn) *earlyReturn = fmi3False;
+  tol = 1e-9 * (1.0 + (currentCommunicationPoint < 0 ? -currentCommunicationPoint
+                                                     : currentCommunicationPoint));
+  if (!(communicationStepSize > 0.0) || currentCommunicationPoint - m->t > tol
+      || m->t - currentCommunicationPoint > tol) {
+    if (m->fxb_log) m->fxb_log(m->fxb_env, fmi3Error, "logStatusError",
+        "fmi3DoStep: step size must be > 0 and the communication point the current time");
+    if (lastSuccessfulTime) *lastSuccessfulTime = m->t;
+    return fmi3Error;
+  }
+  n = (size_t)(communicationStepSize / FXB_CS_MAX_STEP);
+  if ((double)n * FXB_CS_MAX_STEP < communicationStepSize * (1.0 - 1e-12)) ++n;
+  if (n < 1) n = 1;
+  h = communicationStepSize / (double)n;
+  t = currentCommunicationPoint;
+  for (j = 0; j < n; ++j) {
+    for (i = 0; i < N_X; ++i) x0[i] = xs[i] = m->v[x_vr[i]];
+    for (i = 0; i < N_X; ++i) acc[i] = 0.0;
+    for (stage = 0; stage < 4; ++stage) {
+      m->t = t + stage_c[stage] * h;
+      for (i = 0; i < N_X; ++i) m->v[x_vr[i]] = xs[i];
+      if (evaluate(m)) {
+        m->up_to_date = 0;
+        if (lastSuccessfulTime) *lastSuccessfulTime = t;
+        return fmi3Error;
+      }
+      for (i = 0; i < N_X; ++i) {
+        acc[i] += stage_b[stage] * m->xdot[i];
+        if (stage < 3) xs[i] = x0[i] + stage_c[stage + 1] * h * m->xdot[i];
+      }
+    }
+    for (i = 0; i < N_X; ++i) m->v[x_vr[i]] = x0[i] + h * acc[i];
+    t = currentCommunicationPoint + (double)(j + 1) * h;
+  }
+  m->t = currentCommunicationPoint + communicationStepSize;
+  m->up_to_date = 0;
+  if (lastSuccessfulTime) *lastSuccessfulTime = m->t;
+  return fmi3OK;
+"""
