@@ -129,7 +129,9 @@ def main(argv: list[str] | None = None) -> int:
         for name, path in fmus.items():
             smap = identity_map(read_fmu_description(path))
             configs = ME_CONFIGS if name.endswith("_me") else [("cvode", {})]
-            bench_fmu(f"test FMU {name}", path, n, configs, signals=smap)
+            # the ball comes to rest (infinitely many bounces) near t = 4 s: stop before
+            samples = min(n, 1500) if name == "ball_me" else n
+            bench_fmu(f"test FMU {name}", path, samples, configs, signals=smap)
     return 0
 
 
