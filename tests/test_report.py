@@ -367,3 +367,16 @@ def test_ids_stay_unique_for_names_that_sanitise_alike(tmp_path):
     assert len(s.ids) == len(set(s.ids))
     summaries = [i for i in s.ids if i.startswith("summary-")]
     assert len(summaries) == 3 and "summary-j-turn" in summaries
+
+
+def test_ratio_overview(fixture_run):
+    run, _, _, s = fixture_run
+    rows = s.tables["ratio-overview"]
+    assert rows[0] == ["manoeuvre", "without noise or interference", "with noise",
+                       "with interference"]
+    by_man = {r[0]: r[1:] for r in rows[1:]}
+    assert list(by_man) == ["jturn", "sine_steering", "dyno_validation"]   # paper table order
+    ours = metric(run, "jturn", "noise", "cffsir", "mae") / \
+        metric(run, "jturn", "noise", "csir", "mae")
+    assert by_man["jturn"][1] == f"{fmt_value(ours)} (published {0.9886 / 2.2607:.3f})"
+    assert by_man["sine_steering"][2] == "\u2013 (published 0.449)"     # the failed cell

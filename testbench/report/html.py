@@ -19,8 +19,8 @@ from .reference import CITATION_FULL, published_table_for
 from .rundir import RunData
 from .svg import esc
 from .tables import (case_label, cells_table, comparisons, criteria_table, eig_error_table,
-                     hyperparameter_table, non_finite, order_cases, summary_table, value_html,
-                     wheel_table)
+                     hyperparameter_table, non_finite, order_cases, ratio_overview,
+                     summary_table, value_html, wheel_table)
 
 _SEP = " \u00b7 "
 _CSP = ("default-src 'none'; style-src 'unsafe-inline'; script-src 'unsafe-inline'; "
@@ -67,6 +67,11 @@ tr.error td{background:#fff8e1}
 .criteria tr.error td.verdict{color:#e65100;font-weight:700}
 span.cite{font-weight:400;font-size:11.5px;color:var(--muted)}
 span.k{color:#455a64}
+table.overview caption{caption-side:top;text-align:left;font-size:12.5px;color:var(--muted);
+padding:2px 0 4px}
+table.overview td{min-width:150px}
+.ours-ratio{font-weight:700} .ours-ratio.good{color:var(--good)} .ours-ratio.bad{color:var(--bad)}
+.pub-ratio{color:var(--muted);font-size:12px}
 table.kv{margin:0;font-size:12.5px} table.kv th{text-align:left;background:#f7f7f7;font-weight:600}
 code,pre{font-family:ui-monospace,"DejaVu Sans Mono",monospace;font-size:12px}
 pre{background:#fff;border:1px solid var(--line);padding:8px;overflow:auto;max-height:420px}
@@ -188,7 +193,8 @@ def _glance(run: RunData, checks: Sequence[Check] | None) -> str:
 
 
 def _summary_section(run: RunData, checks: Sequence[Check] | None) -> str:
-    out = ['<section id="summary"><h2>Summary</h2>', _glance(run, checks)]
+    out = ['<section id="summary"><h2>Summary</h2>', _glance(run, checks),
+           ratio_overview(run, _validation_manoeuvres(run))]
     out.append(
         '<p class="note">Our figures: <em>mean error</em> is the mean absolute error of the '
         "estimated Fx against the plant's true Fx [N], MSE its mean square [N\u00b2], NRMSE the "

@@ -338,3 +338,36 @@ def hyperparameter_table(chosen: Any) -> str | None:
     return ('<table class="detail" id="hyper-table"><thead><tr><th>case</th><th>method</th>'
             "<th>chosen hyperparameters</th><th>score</th><th>grid points</th></tr></thead>"
             f'<tbody>{"".join(rows)}</tbody></table>')
+
+
+def ratio_overview(run: RunData, manoeuvres: Sequence[str]) -> str:
+    """Manoeuvre x case table of the CFF-SIR / C-SIR ratio of the mean error (ours, and the
+    published one beside it); empty string when no cell has both methods."""
+    m = run.metrics[(run.metrics["wheel"] == "mean") & (run.metrics["metric"] == "mae")]
+    cases = order_cases(sorted({c.case for c in run.cells if c.kind == "validation"}
+                               | set(m["case"])))
+    rows, any_value = [], False
+    for man in manoeuvres:
+        pub = published_table_for(man)
+        tds = []
+        for case in cases:
+            mc = m[(m["manoeuvre"] == man) & (m["case"] == case)]
+            ours = _ratio(_value(mc, method="cffsir"), _value(mc, method="csir"))
+            any_value |= ours is not None
+            cell = ('<span class="ours-ratio">\u2013</span>' if ours is None else
+                    f'<span class="ours-ratio {"bad" if ours >= 1 else "good"}">'
+                    f"{fmt_value(ours)}</span>")
+            a, b = (pub.get(case, "cffsir"), pub.get(case, "csir")) if pub else (None, None)
+            if a is not None and b is not None:
+                ratio = a.mean_error / b.mean_error
+                cell += f' <span class="pub-ratio">(published {ratio:.3f})</span>'
+            tds.append(f'<td class="num" data-case="{esc(case)}">{cell}</td>')
+        rows.append(f'<tr data-manoeuvre="{esc(man)}"><th>{esc(man)}</th>{"".join(tds)}</tr>')
+    if not any_value:
+        return ""
+    head = "<tr><th>manoeuvre</th>" + "".join(
+        f"<th>{esc(case_label(c))}</th>" for c in cases) + "</tr>"
+    return ('<table class="overview" id="ratio-overview"><caption>Mean error ratio CFF-SIR / '
+            "C-SIR per validation cell (below 1: CFF-SIR better); in brackets the ratio of the "
+            f"published reference values ({esc(CITATION)})</caption><thead>{head}</thead>"
+            f'<tbody>{"".join(rows)}</tbody></table>')
