@@ -188,3 +188,62 @@ def test_state_start_value_is_a_parameter(fmus, tmp_path):
         plant.reset(0.0)
         plant.advance(0.1)
         assert plant.outputs()["height"] == pytest.approx(_ball_height(0.1, h0=2.0), abs=1e-5)
+
+
+def _with_extra_variable(src: Path, dst: Path, xml_variable: bytes) -> Path:
+    """Copy of an FMU whose model description declares one more variable (unknown to its C)."""
+    import zipfile
+
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                data = data.replace(b"  </ModelVariables>", xml_variable + b"\n  </ModelVariables>")
+            zout.writestr(item, data)
+    return dst
+
+
+def test_failing_fmi_calls_name_the_function_and_carry_the_fmu_log(fmus, tmp_path):
+    from testbench.plant import FMIStatusError
+
+    fmu2 = _with_extra_variable(
+        fmus["stiff_me"], tmp_path / "stiff_extra.fmu",
+        b'    <ScalarVariable name="ghost.u" valueReference="99" causality="input" '
+        b'variability="continuous"><Real start="0"/></ScalarVariable>')
+    mapping = _mapping(tmp_path, '[inputs]\nu = "ghost.u"\n[outputs]\ny = "sensor.y"\n')
+    with Plant.from_fmu(fmu2, signals=mapping) as plant:
+        with pytest.raises(FMIStatusError, match=r"fmi2SetReal returned 3 \(Error\); FMU log: "
+                                                 r".*unknown value reference 99"):
+            plant.reset(0.0)
+
+    fmu3 = _with_extra_variable(
+        fmus["mass_cs3"], tmp_path / "mass_extra.fmu",
+        b'    <Float64 name="ghost.y" valueReference="77" causality="output" '
+        b'variability="continuous"/>')
+    mapping = _mapping(tmp_path, '[outputs]\ny = "ghost.y"\n')
+    with Plant.from_fmu(fmu3, signals=mapping) as plant:
+        plant.reset(0.0)
+        plant.advance(1e-3)
+        with pytest.raises(FMIStatusError, match=r"fmi3GetFloat64 returned 3 \(Error\); FMU log: "
+                                                 r".*unknown value reference 77") as info:
+            plant.outputs()
+        assert info.value.function == "fmi3GetFloat64" and info.value.status == 3
+
+
+def test_two_instances_of_one_fmu_step_independently(fmus, tmp_path):
+    mapping = _mapping(tmp_path, '[inputs]\nu = "ctrl.u_in"\n[outputs]\ny = "lag.y"\n')
+    a = Plant.from_fmu(fmus["lag_cs"], signals=mapping)
+    b = Plant.from_fmu(fmus["lag_cs"], signals=mapping, parameters={"lag.K": 5.0})
+    with a, b:
+        a.reset()
+        b.reset()
+        e = math.exp(-1e-3 / 0.05)
+        ya = yb = 0.5
+        for k in range(50):
+            a.set_inputs({"u": 1.0})
+            b.set_inputs({"u": -1.0})
+            a.advance(1e-3)
+            b.advance(1e-3)
+            ya, yb = ya * e + 2.0 * (1 - e), yb * e - 5.0 * (1 - e)
+        assert a.outputs()["y"] == pytest.approx(ya, rel=1e-12)
+        assert b.outputs()["y"] == pytest.approx(yb, rel=1e-12)
