@@ -235,6 +235,9 @@ def parse_criteria(raw: Any, source: str = "config.toml") -> list[Criterion]:
                             f"got {bad_wheels}")
         vmax = _number(table.get("max"), "max", where, problems)
         vmin = _number(table.get("min"), "min", where, problems)
+        if vmax is not None and vmin is not None and vmin > vmax:
+            problems.append(f"{where}: 'min' ({vmin:g}) is larger than 'max' ({vmax:g}); "
+                            "no value can pass")
         better = table.get("better_than")
         if better is not None and (not isinstance(better, str) or not better):
             problems.append(f"{where}: 'better_than' must be a method id string; got {better!r}")
