@@ -71,7 +71,8 @@ def test_all_problems_reported_together():
                         {"metric": "mae", "method": "cffsir"},
                         {"metric": "mae", "method": "cffsir", "wheel": "XX", "max": 1},
                         {"metric": "mae", "method": "cffsir", "max": 1, "factor": 2.0},
-                        {"metric": "mae", "method": "cffsir", "max": 1, "min": 2}],
+                        {"metric": "mae", "method": "cffsir", "max": 1, "min": 2},
+                        {"metric": "mae", "method": "csir", "better_than": "csir"}],
                        source="my.toml")
     text = str(info.value)
     assert "my.toml: criteria[0]: 'method' is required" in text
@@ -80,6 +81,7 @@ def test_all_problems_reported_together():
     assert "my.toml: criteria[2]: 'wheel' must be one of" in text and "['XX']" in text
     assert "my.toml: criteria[3]: 'factor' is only meaningful with 'better_than'" in text
     assert "my.toml: criteria[4]: 'min' (2) is larger than 'max' (1); no value can pass" in text
+    assert "my.toml: criteria[5]: 'better_than' = 'csir' is also the method judged" in text
 
 
 def test_criteria_must_be_array_of_tables():

@@ -242,6 +242,8 @@ def parse_criteria(raw: Any, source: str = "config.toml") -> list[Criterion]:
         if better is not None and (not isinstance(better, str) or not better):
             problems.append(f"{where}: 'better_than' must be a method id string; got {better!r}")
             better = None
+        if better is not None and better in method:
+            problems.append(f"{where}: 'better_than' = {better!r} is also the method judged")
         factor = _number(table.get("factor", 1.0), "factor", where, problems)
         if factor is not None and factor <= 0:
             problems.append(f"{where}: 'factor' must be > 0; got {factor!r}")
