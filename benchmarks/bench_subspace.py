@@ -5,6 +5,9 @@ the median per-sample cost of ``RecursiveN4SID.update`` for every variant with m
 every sample and every 10 samples [us], the cost of one batch ``n4sid`` over the same window
 [us], their ratio, and a breakdown of where the time goes (column update vs model extraction).
 
+Times are CPU times of this process (``time.process_time``), so that other jobs on a shared
+machine inflate them less than wall-clock times would; the load average is printed.
+
 Run:  python benchmarks/bench_subspace.py [--repeats 5] [--samples 2000]
 """
 
@@ -64,10 +67,10 @@ def per_sample_us(variant: str, update_every: int, u, y, warm: int, repeats: int
                              feedthrough=False, **VARIANTS[variant])
         for t in range(warm):
             rec.update(u[t], y[t])
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for t in range(warm, len(u)):
             rec.update(u[t], y[t])
-        times.append((time.perf_counter() - t0) / (len(u) - warm) * 1e6)
+        times.append((time.process_time() - t0) / (len(u) - warm) * 1e6)
     return statistics.median(times)
 
 
@@ -76,11 +79,11 @@ def batch_us(u, y, repeats: int) -> float:
     times = []
     for r in range(repeats):
         s = 1000 + r
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for k in range(20):
             n4sid(u[s + k: s + k + span], y[s + k: s + k + span], N_ORDER, ROWS,
                   feedthrough=False)
-        times.append((time.perf_counter() - t0) / 20 * 1e6)
+        times.append((time.process_time() - t0) / 20 * 1e6)
     return statistics.median(times)
 
 
@@ -93,17 +96,17 @@ def extraction_us(u, y, repeats: int) -> float:
     Xi, H = rec._S[mi:, mi:].copy(), rec._S[mi:, :mi].copy()
     times = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for _ in range(200):
             extract_model(Xi, H, N_ORDER, M_IN, L_OUT, ROWS, row_beta=rec.row_beta,
                           feedthrough=False)
-        times.append((time.perf_counter() - t0) / 200 * 1e6)
+        times.append((time.process_time() - t0) / 200 * 1e6)
     eig = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for _ in range(200):
             np.linalg.eigh(Xi)
-        eig.append((time.perf_counter() - t0) / 200 * 1e6)
+        eig.append((time.process_time() - t0) / 200 * 1e6)
     return statistics.median(times), statistics.median(eig)
 
 

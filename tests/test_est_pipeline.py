@@ -166,3 +166,11 @@ def test_nominal_force_column(identified):
     np.testing.assert_allclose(est.observer.Dd, discretize(P, TS).Dd[:, 0], rtol=1e-7)
     with pytest.raises(ValueError, match="force_column='nominal' needs params"):
         make_estimator("csir", TS, identification=identified["csir"], force_column="nominal")
+
+
+def test_online_identifier_scales_validated():
+    from estimators.pipeline import make_identifier
+    with pytest.raises(ValueError, match=r"scales must be 4 finite values > 0 \(U, Fx, i, w\)"):
+        make_identifier("cffsir", TS, scales=(1.0, 0.0, 1.0, 1.0))
+    ident = make_identifier("cffsir", TS)
+    assert ident.eigenvalues() is None and not ident.has_model()

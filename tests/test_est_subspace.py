@@ -117,3 +117,18 @@ def test_n4sid_rank_deficient_xi_reported():
     y = u @ np.array([[1.0, 0.5], [0.0, 2.0]])  # static map: no state at all
     with pytest.raises(ModelExtractionError, match="fewer than n=2 significant singular values"):
         n4sid(u, y, 2, 5)
+
+
+def test_statespace_physical_coordinates_and_simulation():
+    A, B, C, D = random_stable_system(2, 2, 2, seed=8)
+    model = StateSpaceModel(A, B, C, D, dt=1e-3)
+    phys = model.to_physical()
+    np.testing.assert_allclose(phys.C, np.eye(2))
+    np.testing.assert_allclose(phys.markov_parameters(6), model.markov_parameters(6), atol=1e-12)
+    rng = np.random.default_rng(0)
+    u = rng.standard_normal((50, 2))
+    np.testing.assert_allclose(phys.simulate(u), model.simulate(u), atol=1e-12)
+    with pytest.raises(ModelExtractionError, match="physical coordinates need n == l"):
+        StateSpaceModel(np.eye(3) * 0.5, np.ones((3, 2)), np.ones((2, 3)), np.zeros((2, 2))).to_physical()
+    with pytest.raises(ModelExtractionError, match="C is singular or ill-conditioned"):
+        StateSpaceModel(A, B, np.ones((2, 2)), D).to_physical()
