@@ -377,8 +377,21 @@ def test_unknown_model_name(tmp_path):
         ensure_fmu("Nope", fmu_dir=tmp_path)
 
 
+def test_fmi2_hook_wraps_the_fmi3_sources(tmp_path):
+    """fmi_version="2.0" hands the FMI 3 tree to testbench.exporter.fmi2 (ME + CS, FMI 2.0)."""
+    path = export_model("ElectricDriveWheel", out_dir=tmp_path, fmi_version="2.0")
+    md = read_model_description(str(path))
+    assert md.fmiVersion == "2.0" and md.modelExchange and md.coSimulation
+    assert validate_fmu(str(path)) == []
+    meta = fmu_metadata(path)
+    assert meta["fmi_version"] == "2.0" and meta["modelica_sha256"] == source_hash()
+
+
 def test_fmi2_without_wrapper_module_is_a_clear_error(tmp_path, monkeypatch):
+    import testbench.exporter as package
+
     monkeypatch.setitem(sys.modules, "testbench.exporter.fmi2", None)
+    monkeypatch.delattr(package, "fmi2", raising=False)
     with pytest.raises(BackendUnavailableError, match=r"fmi2\.py"):
         export_model("ElectricDriveWheel", out_dir=tmp_path, fmi_version="2.0")
 
