@@ -25,6 +25,7 @@ Procedure of one identification cell (one disturbance case):
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -118,10 +119,19 @@ def tune_and_fit(
         best_fit: Any = None
         best_fx: np.ndarray | None = None
         best: int | None = None
+        cache: dict[str, Any] = {}  # points differing only in observer keywords share a fit
         for n, point in enumerate(points):
             ident_kw, est_kw = split_hyper(m, point)
+            key = repr(sorted(ident_kw.items()))
             try:
-                fit = fit_identification(m, train, Ts, ident_kw)
+                if key not in cache:
+                    try:
+                        cache[key] = fit_identification(m, train, Ts, ident_kw)
+                    except Exception as exc:
+                        cache[key] = exc
+                fit = cache[key]
+                if isinstance(fit, Exception):
+                    raise fit
                 est = build_estimator(m, Ts, params, fit, est_kw)
                 fx = _run_estimator(est, held)
                 s = _score(fx[scored], held["Fx"][scored], metric)
@@ -143,6 +153,7 @@ def tune_and_fit(
             )
             continue
         if best_fit is not None:
+            best_fit = copy.copy(best_fit)  # the cached fit may be shared by other points
             best_fit.eigenvalue_track = np.empty((0, 2), dtype=complex)  # not needed downstream
         fits[m] = {"identification": best_fit, "est_kw": split_hyper(m, points[best])[1]}
         heldout[m] = best_fx

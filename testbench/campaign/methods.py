@@ -35,7 +35,7 @@ IDENTIFIER_KEYS = frozenset(
     {
         "block_rows", "window", "beta", "update_every", "scales", "feedthrough", "row_weighting",
         "refresh_every", "check_every", "rcond_tol", "downdate_tol", "min_columns", "beta_min",
-        "aff_threshold", "aff_tau_fast", "aff_tau_slow",
+        "aff_threshold", "aff_tau_fast", "aff_tau_slow", "fx_alignment", "check_every",
     }
 )
 #: EDWMParams field -> FMU parameter name (our Vehicle4WIDEV and ChassisDynamometer)
@@ -123,7 +123,8 @@ def build_estimator(
 ) -> Any:
     """One per-wheel estimator (``update(U, i, w) -> Fx_hat``)."""
     if method in SUBSPACE_METHODS:
-        return make_estimator(method, Ts, identification=identification, **dict(est_kw))
+        # params: used by the hybrid force_column="nominal" (wheel radius and inertia)
+        return make_estimator(method, Ts, params=params, identification=identification, **dict(est_kw))
     kw = dict(est_kw)
     if method == "kalman" and kw.get("model") == "identified":
         return make_estimator(method, Ts, identification=identification, **kw)
