@@ -263,9 +263,9 @@ class _CVode:
 
     Every sample is a fresh initial-value problem: the inputs are held constant over it
     (zero-order hold) and jump between samples, so CVODE is re-initialised (``CVodeReInit``)
-    whenever the inputs changed, with the last step size as its first step.  Continuing the
-    BDF history across an input jump was measured to be ~100x less accurate at the same
-    tolerance (the history carries the pre-jump derivative); CVODE's own first-step estimate
+    whenever the inputs changed.  Continuing the BDF history across an input jump was
+    measured to be ~100x less accurate at the same tolerance on a stiff test system (the
+    history carries the pre-jump derivative); CVODE's own first-step estimate
     after the restart did better than reusing the last step size.  The stop time is set to
     the sample end, so CVODE never integrates past an input change.
 
@@ -560,7 +560,6 @@ class _FixedStep:
         self.z_new = _realbuf(max(plant._nz, 1))
         self.zo = np.ctypeslib.as_array(self.z_old, (max(plant._nz, 1),))[: plant._nz]
         self.zn = np.ctypeslib.as_array(self.z_new, (max(plant._nz, 1),))[: plant._nz]
-        self.h_nominal = 0.0
         self.n_steps = 0
         self.n_rhs = 0
         self.reinit(plant._t)
@@ -1048,7 +1047,9 @@ class Plant:
             f"{p}GetEventIndicators",
         )
         f_time = calls.fresh(n_time, [vp, c_double])
-        f_setx, f_getx, f_dx, f_z = (calls.fresh(n, [vp, vp, sz]) for n in (n_setx, n_getx, n_dx, n_z))
+        f_setx, f_getx, f_dx, f_z = (
+            calls.fresh(n, [vp, vp, sz]) for n in (n_setx, n_getx, n_dx, n_z)
+        )
 
         def set_time(t: float) -> None:
             st = f_time(inst, t)
@@ -1160,7 +1161,8 @@ class Plant:
             for _ in range(1000):
                 for x in b:
                     x.value = False
-                calls.check("fmi3UpdateDiscreteStates", f(calls.instance, *(byref(x) for x in b[:5]), byref(nxt)))
+                status = f(calls.instance, *(byref(x) for x in b), byref(nxt))
+                calls.check("fmi3UpdateDiscreteStates", status)
                 need, term, _nominals, values, defined = (x.value for x in b)
                 changed |= values
                 if term:
@@ -1170,7 +1172,8 @@ class Plant:
                 if not need:
                     break
             else:
-                raise IntegrationError(f"{self._label}: event iteration did not converge at t={self._t:.9g} s")
+                raise IntegrationError(
+                    f"{self._label}: event iteration did not converge at t={self._t:.9g} s")
             self._next_event = nxt.value if defined else math.inf
             calls.call("fmi3EnterContinuousTimeMode")
         else:
@@ -1190,7 +1193,8 @@ class Plant:
                         f"{self._label}: fmi2NewDiscreteStates asked to terminate at "
                         f"t={self._t:.9g} s", "fmi2NewDiscreteStates")
             else:
-                raise IntegrationError(f"{self._label}: event iteration did not converge at t={self._t:.9g} s")
+                raise IntegrationError(
+                    f"{self._label}: event iteration did not converge at t={self._t:.9g} s")
             self._next_event = info.nextEventTime if info.nextEventTimeDefined else math.inf
             calls.call("fmi2EnterContinuousTimeMode")
         # the equations may have changed at the event: restart the integrator from here
@@ -1326,7 +1330,8 @@ class Plant:
         else:
             if not hasattr(self, "_f_do_step"):
                 self._f_do_step = calls.raw("fmi2DoStep")
-            calls.check("fmi2DoStep", self._f_do_step(calls.instance, c_double(self._t), c_double(dt), 1))
+            status = self._f_do_step(calls.instance, c_double(self._t), c_double(dt), 1)
+            calls.check("fmi2DoStep", status)
         self._t += dt
 
     def outputs(self) -> dict[str, float]:
@@ -1449,7 +1454,8 @@ def _convert(var: Any, value: Any) -> Any:
         raise ParameterError(f"{name!r} is of type {t}, which cannot be set as a parameter")
     else:
         if isinstance(value, (bool, np.bool_)) or not (
-            isinstance(value, (int, np.integer)) or (isinstance(value, float) and value.is_integer())
+            isinstance(value, (int, np.integer))
+            or (isinstance(value, float) and value.is_integer())
         ):
             raise ParameterError(f"{name!r} expects an integer ({t}), got {value!r}")
         value = int(value)

@@ -196,7 +196,8 @@ def test_builtin_maps_are_the_identity_over_the_declared_signals():
 def test_mapping_file_errors_name_file_line_and_key(tmp_path):
     with pytest.raises(MappingFileError, match="mapping file not found: .*nope.toml"):
         load_mapping(tmp_path / "nope.toml")
-    with pytest.raises(MappingFileError, match=r"TOML syntax error in mapping file .*map.toml.*line 3"):
+    with pytest.raises(MappingFileError,
+                       match=r"TOML syntax error in mapping file .*map.toml.*line 3"):
         load_mapping(_write(tmp_path, '[inputs]\nU = "a"\nI = \n'))
     with pytest.raises(MappingFileError, match=r"unknown section\(s\) output; expected"):
         load_mapping(_write(tmp_path, '[output]\ni = "a"\n'))
@@ -352,9 +353,11 @@ def test_fmi2_edwm_validates_and_links_only_libc_and_libm(edwm_fmi2, tmp_path):
     with zipfile.ZipFile(edwm_fmi2) as zf:
         zf.extract("binaries/linux64/ElectricDriveWheel.so", tmp_path)
         assert "resources/fxbench.json" in zf.namelist()
-    readelf = subprocess.run(["readelf", "-d", str(tmp_path / "binaries/linux64/ElectricDriveWheel.so")],
-                             capture_output=True, text=True, check=True).stdout
-    needed = sorted(line.split("[")[1].rstrip("]") for line in readelf.splitlines() if "NEEDED" in line)
+    binary = tmp_path / "binaries/linux64/ElectricDriveWheel.so"
+    readelf = subprocess.run(["readelf", "-d", str(binary)], capture_output=True, text=True,
+                             check=True).stdout
+    needed = sorted(line.split("[")[1].rstrip("]")
+                    for line in readelf.splitlines() if "NEEDED" in line)
     assert needed == ["libc.so.6", "libm.so.6"]
 
 
@@ -475,7 +478,8 @@ def test_ensure_fmi2_builds_once_and_rebuilds_when_the_fmi3_fmu_changes(tmp_path
         assert plant.outputs()["i"] > 0.0
 
 
-@pytest.mark.parametrize("directional", [True, False], ids=["directional-derivatives", "difference-quotients"])
+@pytest.mark.parametrize("directional", [True, False],
+                         ids=["directional-derivatives", "difference-quotients"])
 def test_cvode_jacobian_of_the_edwm_is_the_analytic_one(edwm_fmu, directional):
     # at i = 0 the winding-temperature coupling vanishes: the Jacobian of (i, w, T) is
     #   [[-R/L, -Ka/L, 0], [Kt/J, -b/J, 0], [0, 0, -1/(Cth Rth)]]  (thermal model on)

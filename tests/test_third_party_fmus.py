@@ -86,7 +86,8 @@ def test_fmi3_cs_point_mass_matches_closed_form_with_varying_steps(fmus, tmp_pat
             plant.advance(h)
             s, v = s + v * h + F * h * h / (2 * m), v + F * h / m
             out = plant.outputs()
-            np.testing.assert_allclose([out["position"], out["speed"]], [s, v], rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose([out["position"], out["speed"]], [s, v],
+                                       rtol=1e-12, atol=1e-12)
 
 
 def _stiff_reference(u: np.ndarray, dt: float, t_switch: float) -> np.ndarray:
