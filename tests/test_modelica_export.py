@@ -78,6 +78,7 @@ def test_model_description_contract(exported_fmus, name):
     params = [v for v in md.modelVariables if v.causality == "parameter"]
     assert params and all(v.variability == "tunable" and v.start is not None for v in params)
     assert all(v.description for v in params), "every parameter carries its description"
+    assert all(v.unit for v in params), "every parameter carries its unit"
     exact_states = {v.valueReference for v in md.modelVariables
                     if v.initial == "exact" and v.causality in ("local", "output")}
     assert not exact_states & {u.variable.valueReference for u in md.initialUnknowns}
