@@ -264,17 +264,20 @@ def test_division_atan_noevent_smooth_and_initial_equation(tmp_path):
     closed form x(t) = (x0 - q/a) e^{-a t} + q/a with q = pi/(4 c)."""
     write_package(tmp_path / "mo", """
   model Closed "closed-form test"
-    parameter Real a(unit = "1/s") = 2.0 "rate";
+    constant Real two(unit = "1") = 2.0 "a constant: substituted, not tunable";
+    parameter Real a(unit = "1/s") = two "rate";
     parameter Real c(unit = "1") = 0.5 "divisor";
     parameter Real xInit(unit = "1") = 1.5 "initial value";
     output Real x(start = 0.0, fixed = false) "state";
   initial equation
-    x = 2 * xInit;
+    x = two * xInit;
   equation
     der(x) = -a * x + noEvent(atan(1.0)) / c + smooth(1, 0.0);
   end Closed;""")
     fmu = export_model("Closed", out_dir=tmp_path / "out", modelica_dir=tmp_path / "mo")
     assert validate_fmu(str(fmu)) == []
+    md = read_model_description(str(fmu))
+    assert {v.name for v in md.modelVariables if v.causality == "parameter"} == {"a", "c", "xInit"}
     for xinit in (1.5, -0.5):
         s = Me3Stepper(fmu, {"xInit": xinit}, rtol=1e-11)
         x = [s.get(["x"])[0]]

@@ -103,7 +103,8 @@ def _name(sym) -> str:
 
 
 def resolve_parameters(flat: FlatModel):
-    """Split parameters into independent (numeric value) and dependent (expression) ones.
+    """Split parameters into independent (numeric value) and dependent (expression) ones;
+    constants are always substituted.
 
     Returns
     -------
@@ -114,7 +115,10 @@ def resolve_parameters(flat: FlatModel):
     model = flat.model
     independent = []
     dep_syms, dep_vals = [], []
-    for v in list(model.parameters) + list(model.constants):
+    for v in model.constants:  # Modelica constants are substituted, never tunable
+        dep_syms.append(v.symbol)
+        dep_vals.append(ca.MX(v.value))
+    for v in model.parameters:
         value = v.value
         number = _num(value)
         if number is not None:
