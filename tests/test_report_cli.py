@@ -89,3 +89,16 @@ def test_fxbench_run_exit_code_and_junit_follow_the_criteria(tmp_path):
     assert again.stdout.strip().splitlines()[-1] == str(index)
     root = ET.parse(run / "junit.xml").getroot()
     assert (root.get("tests"), root.get("failures")) == ("1", "0")
+
+
+def test_fxbench_run_rejects_malformed_criteria_before_running(tmp_path):
+    config = tmp_path / "bad.toml"
+    config.write_text(SMALL + '[[criteria]]\nmetric = "nrmse"\nmethod = "cffsir"\nmaxx = 1\n',
+                      encoding="utf-8")
+    proc = fxbench("run", str(config), "--quick", "--no-progress",
+                   "--reports-dir", str(tmp_path / "reports"), cwd=tmp_path)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert f"{config}: criteria[0]: unknown key(s) ['maxx']; valid keys:" in proc.stderr
+    assert f"{config}: criteria[0]: 'metric' must be one of" in proc.stderr
+    assert not (tmp_path / "reports").exists() or not any((tmp_path / "reports").iterdir())

@@ -364,6 +364,13 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
     criteria = raw.get("criteria", [])
     if not isinstance(criteria, list):
         problems.append(f"{where}: [[criteria]] must be an array of tables")
+    else:  # the report evaluates them after the run: check their syntax before it starts
+        from ..report.criteria import CriteriaError, parse_criteria
+
+        try:
+            parse_criteria(criteria, source=where)
+        except CriteriaError as exc:
+            problems.extend(line.strip() for line in str(exc).splitlines()[1:])
 
     if problems:
         raise ConfigError("invalid configuration:\n  " + "\n  ".join(problems))
