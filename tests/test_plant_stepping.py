@@ -32,11 +32,37 @@ A_TINY = np.array([[-2.0e4, 0.0], [1.0, -1.0]])  # stiff: eigenvalues -2e4 and -
 B_TINY = np.array([1.0, 0.0])
 
 
+def _pack_casadi(dae, name: str, work: Path) -> Path:
+    """Export a DaeBuilder model (FMI 3.0 ME), compile it with gcc, zip it with its sources."""
+    cwd = os.getcwd()
+    os.chdir(work)
+    try:
+        files = dae.export_fmu()
+    finally:
+        os.chdir(cwd)
+    binary = work / "binaries" / fmpy.platform_tuple / f"{name}.so"
+    binary.parent.mkdir(parents=True)
+    c_files = [work / Path(f).name for f in files if f.endswith(".c")]
+    subprocess.run(
+        ["gcc", "-O2", "-shared", "-fPIC", "-fvisibility=hidden",
+         f"-I{Path(fmpy.__file__).parent / 'c-code'}", *map(str, c_files),
+         "-o", str(binary), "-lm"],
+        check=True, capture_output=True,
+    )
+    fmu = work / f"{name}.fmu"
+    with zipfile.ZipFile(fmu, "w") as zf:
+        zf.write(work / "modelDescription.xml", "modelDescription.xml")
+        zf.write(binary, f"binaries/{fmpy.platform_tuple}/{name}.so")
+        for f in work.iterdir():
+            if f.suffix in (".c", ".h"):
+                zf.write(f, f"sources/{f.name}")
+    return fmu
+
+
 @pytest.fixture(scope="session")
 def casadi_fmu(tmp_path_factory) -> Path:
-    """A tiny FMI 3.0 ME FMU exported by casadi's DaeBuilder and compiled with gcc."""
+    """A tiny stiff linear FMI 3.0 ME FMU exported by casadi's DaeBuilder."""
     ca = pytest.importorskip("casadi")
-    work = tmp_path_factory.mktemp("casadi_tiny")
     dae = ca.DaeBuilder("tiny")
     u = dae.add("u", "input", "continuous", dict(start=0.0))
     a = dae.add("a", "parameter", "tunable", dict(start=-1.0))
@@ -46,30 +72,22 @@ def casadi_fmu(tmp_path_factory) -> Path:
     dae.eq(dae.der(x1), a * x1 + u)
     dae.eq(dae.der(x2), x1 - x2)
     dae.eq(y, x1 + 2 * x2)
-    cwd = os.getcwd()
-    os.chdir(work)
-    try:
-        files = dae.export_fmu()
-    finally:
-        os.chdir(cwd)
-    pkg = work / "pkg"
-    (pkg / "binaries" / fmpy.platform_tuple).mkdir(parents=True)
-    c_files = [work / Path(f).name for f in files if f.endswith(".c")]
-    subprocess.run(
-        ["gcc", "-O2", "-shared", "-fPIC", "-fvisibility=hidden",
-         f"-I{Path(fmpy.__file__).parent / 'c-code'}", *map(str, c_files),
-         "-o", str(pkg / "binaries" / fmpy.platform_tuple / "tiny.so"), "-lm"],
-        check=True, capture_output=True,
-    )
-    fmu = work / "tiny.fmu"
-    with zipfile.ZipFile(fmu, "w") as zf:
-        zf.write(work / "modelDescription.xml", "modelDescription.xml")
-        zf.write(pkg / "binaries" / fmpy.platform_tuple / "tiny.so",
-                 f"binaries/{fmpy.platform_tuple}/tiny.so")
-        for f in work.iterdir():
-            if f.suffix in (".c", ".h"):
-                zf.write(f, f"sources/{f.name}")
-    return fmu
+    return _pack_casadi(dae, "tiny", tmp_path_factory.mktemp("casadi_tiny"))
+
+
+@pytest.fixture(scope="session")
+def casadi_ball(tmp_path_factory) -> Path:
+    """A bouncing ball (state event, casadi ``when``/``reinit``) as FMI 3.0 ME."""
+    ca = pytest.importorskip("casadi")
+    dae = ca.DaeBuilder("cball")
+    h = dae.add("h", "local", "continuous", dict(start=1.0, initial="exact"))
+    v = dae.add("v", "local", "continuous", dict(start=0.0, initial="exact"))
+    height = dae.add("height", "output", "continuous")
+    dae.eq(dae.der(h), v)
+    dae.eq(dae.der(v), -9.81)
+    dae.eq(height, h)
+    dae.when(h < 0, [dae.reinit("v", -0.8 * v)])
+    return _pack_casadi(dae, "cball", tmp_path_factory.mktemp("casadi_ball"))
 
 
 @pytest.fixture()
@@ -496,3 +514,31 @@ def test_cvode_jacobian_of_the_edwm_is_the_analytic_one(edwm_fmu, directional):
                      [p["Kt"] / p["J"], -p["b"] / p["J"], 0.0],
                      [0.0, 0.0, -1.0 / (p["Cth"] * p["Rth"])]])
     np.testing.assert_allclose(J[np.ix_(order, order)], want, rtol=1e-6, atol=1e-6)
+
+
+def _ball_height(t: float, h0: float = 1.0, g: float = 9.81, e: float = 0.8) -> float:
+    t_hit = (2 * h0 / g) ** 0.5
+    if t < t_hit:
+        return h0 - 0.5 * g * t * t
+    v, t0 = e * g * t_hit, t_hit
+    while t >= t0 + 2 * v / g:
+        t0, v = t0 + 2 * v / g, e * v
+    return v * (t - t0) - 0.5 * g * (t - t0) ** 2
+
+
+@pytest.mark.parametrize("fmi2, interface", [(False, None), (True, "cs"), (True, "me")],
+                         ids=["fmi3-me-cvode", "fmi2-cs-wrapper", "fmi2-me-cvode"])
+def test_state_events_of_a_casadi_fmu_in_every_path(casadi_ball, tmp_path, fmi2, interface):
+    from testbench.exporter.fmi2 import fmi3_to_fmi2
+
+    fmu = fmi3_to_fmi2(casadi_ball, tmp_path / "cball2.fmu") if fmi2 else casadi_ball
+    mapping = tmp_path / "ball.toml"
+    mapping.write_text('[outputs]\nheight = "height"\n')
+    with Plant.from_fmu(fmu, signals=mapping, interface=interface, rtol=1e-9) as plant:
+        plant.reset(0.0)
+        got, want = [], []
+        for k in range(1, 1251):  # bounces at 0.452 s and 1.174 s
+            plant.advance(1e-3)
+            got.append(plant.outputs()["height"])
+            want.append(_ball_height(k * 1e-3))
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-7)
