@@ -506,6 +506,13 @@ def test_cli_user_errors_exit_nonzero_without_traceback(tmp_path, capsys, monkey
     assert __import__("re").search(match, err), err
 
 
+def test_console_script_user_error_has_no_traceback(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "testbench.cli", "export", "Nope"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "unknown model(s) Nope" in proc.stderr and "Traceback" not in proc.stderr
+
+
 # ---------------------------------------------------------------------- OpenModelica backend
 def test_openmodelica_backend_without_omc_says_how_to_get_it(tmp_path, monkeypatch):
     monkeypatch.setattr(openmodelica.shutil, "which", lambda name: None)
