@@ -60,6 +60,15 @@ class StateSpaceModel:
         object.__setattr__(self, "C", C)
         object.__setattr__(self, "D", D)
 
+    @classmethod
+    def _trusted(cls, A, B, C, D, dt=None, singular_values=None) -> "StateSpaceModel":
+        """Build without conversions from float arrays of consistent shapes (internal, hot path)."""
+        obj = object.__new__(cls)
+        for name, value in (("A", A), ("B", B), ("C", C), ("D", D), ("dt", dt),
+                            ("singular_values", singular_values)):
+            object.__setattr__(obj, name, value)
+        return obj
+
     @property
     def n(self) -> int:
         """State dimension."""

@@ -23,6 +23,7 @@ The *swept* matrix ``S = [[-P, H^T], [H, Xi]]`` is what the recursion updates (s
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -211,7 +212,10 @@ def extract_model(
     """
     plan = _plan(n, m, l, block_rows, row_beta, feedthrough)
     i, li, q = block_rows, plan.li, plan.q
-    if not (np.isfinite(Xi).all() and np.isfinite(H).all()):
+    # one reduction each (a sum of finite values overflowing is left to the exact test)
+    if not math.isfinite(float(Xi.sum()) + float(H.sum())) and not (
+        np.isfinite(Xi).all() and np.isfinite(H).all()
+    ):
         raise ModelExtractionError("Xi or G P contains NaN/Inf; cannot extract a model")
     evals, evecs = np.linalg.eigh(Xi)
     sv = np.clip(evals[::-1], 0.0, None)
@@ -230,25 +234,29 @@ def extract_model(
     Gam = Sn * plan.inv_tl[:, None]  # (l i, n), blocks C A^k
     Gp = Sp * plan.tl[:, None]  # (l i, q), left annihilator of Gam
     Mp = Gp.T @ (H * plan.h_scale)  # Gamma_perp^T G P, (q, m i)
-    # X[r, :, k] = Gp_r^T Gam_k for all block pairs in one batched product; then
-    # N_c = sum_k X[c+1+k, k] by a fixed 0/1 selection (the block diagonals r - k = c + 1)
-    X = np.matmul(Gp.reshape(i, l, q).transpose(0, 2, 1), Gam.reshape(i, l, n).transpose(1, 0, 2)
-                  .reshape(l, i * n))  # (i, q, i n)
-    X = X.reshape(i, q, i, n).transpose(0, 2, 1, 3).reshape(i * i, q * n)
-    N = (plan.select @ X).reshape(i * q, n)  # row block c: N_c (q, n)
+    # N_c = sum_k Gp_(c+1+k)^T Gam_k = Gp^T (Gam shifted down by c+1 blocks): all c at once
+    # with the block-shifted copy T of Gam (filled by one precomputed scatter)
+    T = np.zeros(li * i * n)
+    T[plan.shift_dst] = Gam.ravel()[plan.shift_src]
+    N = (Gp.T @ T.reshape(li, i * n)).reshape(q, i, n).transpose(1, 0, 2).reshape(i * q, n)
     if feedthrough:
         Lbig = np.hstack([Gp.reshape(i, l, q).transpose(0, 2, 1).reshape(i * q, l), N])
     else:
         Lbig = N
     Rbig = Mp.reshape(q, i, m).transpose(1, 0, 2).reshape(i * q, m)
-    theta, *_ = np.linalg.lstsq(Lbig, Rbig, rcond=None)
+    # normal equations of the tall, small least-squares problem ((l+n) or n unknowns), with
+    # lstsq as the fallback when they are singular
+    try:
+        theta = np.linalg.solve(Lbig.T @ Lbig, Lbig.T @ Rbig)
+    except np.linalg.LinAlgError:
+        theta = np.linalg.lstsq(Lbig, Rbig, rcond=None)[0]
     if feedthrough:
         D = theta[:l]
         B = theta[l:]
     else:
         D = np.zeros((l, m))
         B = theta
-    return StateSpaceModel(A, B, C, D, dt, sv), Sp
+    return StateSpaceModel._trusted(A, B, C, D, dt, sv), Sp
 
 
 class _Plan(NamedTuple):
@@ -259,7 +267,8 @@ class _Plan(NamedTuple):
     tl: np.ndarray
     inv_tl: np.ndarray
     h_scale: np.ndarray
-    select: np.ndarray
+    shift_dst: np.ndarray
+    shift_src: np.ndarray
 
 
 _PLANS: dict[tuple, _Plan] = {}
@@ -273,12 +282,18 @@ def _plan(n: int, m: int, l: int, i: int, row_beta: float | None, feedthrough: b
         beta = 1.0 if row_beta is None else float(row_beta)
         tl = block_row_weights(row_beta, i, l)
         tm = block_row_weights(row_beta, i, m)
-        select = np.zeros((i, i * i))
+        # T (l i, i n): column block c holds Gam shifted down by c + 1 block rows
+        dst, src = [], []
         for c in range(i):
             for k in range(i - 1 - c):
-                select[c, (c + 1 + k) * i + k] = 1.0
+                for a in range(l):
+                    for b in range(n):
+                        row = (c + 1 + k) * l + a
+                        dst.append(row * (i * n) + c * n + b)
+                        src.append((k * l + a) * n + b)
         plan = _Plan(l * i, l * i - n, beta, beta ** -(i - 1), tl, 1.0 / tl,
-                     (1.0 / tl)[:, None] * tm[None, :], select)
+                     (1.0 / tl)[:, None] * tm[None, :], np.array(dst, dtype=np.intp),
+                     np.array(src, dtype=np.intp))
         if len(_PLANS) < 64:
             _PLANS[key] = plan
     return plan
