@@ -139,3 +139,17 @@ def test_stale_fxbench_fmu_is_reported(tmp_path, capsys):
     assert code == 0, err
     assert "up to date with modelica/" in out
     assert "built-in map of ElectricDriveWheel" in out
+
+
+def test_fxbench_command_line_exit_codes_without_traceback(fmus, tmp_path):
+    import subprocess
+    import sys
+
+    bad = tmp_path / "bad.fmu"
+    bad.write_text("not an FMU")
+    for path, code, text in ((bad, 2, "not a zip archive"), (fmus["lag_cs"], 0, "OK")):
+        proc = subprocess.run([sys.executable, "-m", "testbench.cli", "check-fmu", str(path),
+                               "--stop-time", "0.01"], capture_output=True, text=True)
+        assert proc.returncode == code, proc.stderr
+        assert text in proc.stdout + proc.stderr
+        assert "Traceback" not in proc.stderr
