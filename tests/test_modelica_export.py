@@ -236,6 +236,24 @@ def test_wrong_instantiation_token_is_refused(exported_fmus, tmp_path, capsys):
     assert "instantiationToken does not match this binary" in capsys.readouterr().out
 
 
+def test_directional_derivatives_are_the_edwm_matrices(exported_fmus):
+    """fmi3GetDirectionalDerivative of (der(i), der(w)) w.r.t. (i, w) and (U, Fx) gives A, B, D."""
+    s = Me3Stepper(exported_fmus["ElectricDriveWheel"], {"thermal": 0.0})
+    s.set({"U": 30.0, "Fx": 50.0})
+    s.advance(0.01)
+    vr = s.vr
+    unknowns = [vr["der(i)"], vr["der(w)"]]
+    A, B, D = ref.edwm_matrices()
+    for col, known in enumerate(["i", "w"]):
+        got = s.fmu.getDirectionalDerivative(unknowns, [vr[known]], [1.0])
+        np.testing.assert_allclose(got, A[:, col], rtol=1e-12)
+    np.testing.assert_allclose(s.fmu.getDirectionalDerivative(unknowns, [vr["U"]], [1.0]), B,
+                               rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(s.fmu.getDirectionalDerivative(unknowns, [vr["Fx"]], [1.0]), D,
+                               rtol=1e-12, atol=1e-12)
+    s.close()
+
+
 @pytest.mark.parametrize("name", MODELS)
 def test_state_nominals_from_modelica(exported_fmus, name):
     md = read_model_description(str(exported_fmus[name]))
