@@ -40,8 +40,10 @@ __all__ = [
     "SteeringProfile",
     "VehicleDriverSpec",
     "VehicleDriver",
+    "DynoSegment",
     "DynoDriverSpec",
     "DynoDriver",
+    "as_points",
 ]
 
 
@@ -242,9 +244,6 @@ class DynoSegment:
             raise DriverError(f"segment duration must be > 0 s, got {self.duration!r}")
 
 
-__all__.append("DynoSegment")
-
-
 @dataclass(frozen=True)
 class DynoDriverSpec:
     """Parameters of the dynamometer driver (``[driver]`` table of a dynamometer scenario).
@@ -330,4 +329,3 @@ def as_points(value: Sequence[Sequence[float]], where: str) -> PiecewiseLinear:
         raise DriverError(f"{where}: {exc}") from exc
 
 
-__all__.append("as_points")

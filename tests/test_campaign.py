@@ -154,6 +154,11 @@ def _independent_metrics(run_dir: Path, cell: str, methods, wheels) -> dict:
 
 def test_run_directory_has_every_cell_file_and_metric(tiny_run):
     cfg, run_dir = tiny_run
+    import re
+
+    assert re.fullmatch(r"\d{8}-\d{6}-tiny", run_dir.name)
+    assert not list(run_dir.rglob("*.tmp"))  # atomic writes leave no temporary files
+    assert load_config(run_dir / "config.toml").methods == cfg.methods  # the resolved config reloads
     for f in ("config.toml", "metadata.json", "metrics.csv", "metrics.parquet", "identification.parquet"):
         assert (run_dir / f).is_file(), f
     for cell in TINY_CELLS:

@@ -26,6 +26,7 @@ __all__ = [
     "atomic_write_text",
     "write_json",
     "write_parquet",
+    "write_csv",
     "read_json",
     "new_run_dir",
     "cell_dir",
@@ -149,5 +150,3 @@ def finished_cells(run_dir: Path) -> dict[str, dict[str, Any]]:
             out[d.name] = st
     return out
 
-
-__all__.append("write_csv")

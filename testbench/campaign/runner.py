@@ -13,7 +13,9 @@ the disturbance added to the measurements (its streams are keyed by the case and
 
 from __future__ import annotations
 
+import hashlib
 import importlib.metadata
+import os
 import platform
 import subprocess
 import sys
@@ -124,8 +126,6 @@ def _resolve_fmus(cfg: CampaignConfig) -> dict[str, dict[str, Any]]:
             src_hash = fmu_source_hash(path)
         except Exception:
             src_hash = None
-        import hashlib
-
         out[name] = {
             "path": str(path),
             "signals": signals,
@@ -314,9 +314,8 @@ def run_campaign(
     CampaignInterrupted
         On Ctrl-C (finished cells are kept; resume with ``resume=run_dir``).
     """
-    import os
-
     start = time.time()
+    early = make_executor(1, scheduler) if scheduler else None  # fail before creating a run dir
     if resume is not None:
         run_dir = Path(resume)
         if not (run_dir / "config.toml").is_file():
@@ -334,11 +333,16 @@ def run_campaign(
     jobs = int(jobs) if jobs else (os.cpu_count() or 1)
     if jobs < 1:
         raise CampaignError(f"jobs must be >= 1, got {jobs}")
-    fmus = _resolve_fmus(cfg)
-    tasks, depends = _tasks(cfg, fmus)
+    try:
+        fmus = _resolve_fmus(cfg)
+        tasks, depends = _tasks(cfg, fmus)
+    except BaseException:
+        if early is not None:
+            early.shutdown()
+        raise
     done = set(finished_cells(run_dir)) & set(tasks)
     todo = [cid for cid in tasks if cid not in done]
-    executor = make_executor(min(jobs, max(1, len(todo))), scheduler)
+    executor = early or make_executor(min(jobs, max(1, len(todo))), None)
     exec_name = executor.name
     bars = _Bars(tasks, done, progress)
     channel = executor.progress_channel(bars.update)
