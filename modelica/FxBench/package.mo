@@ -1,6 +1,6 @@
 package FxBench "Plant models of the fxbench testbench: electric drive wheel, tire, 4WID vehicle, chassis dynamometer"
 
-  model ElectricDriveWheel "Electric drive wheel model (EDWM): hub motor and wheel, with optional winding temperature (ALGORITHM.md section 1)"
+  model ElectricDriveWheel "Electric drive wheel model (EDWM): hub motor and wheel, with optional winding temperature (docs/plant.md section 1)"
     parameter Real R20(unit = "Ohm") = 0.25 "Winding resistance at 20 degC (assumption: hub motor of a small EV, 0.1-0.5 Ohm range)";
     parameter Real L(unit = "H") = 1.0e-3 "Winding inductance (assumption: 1 mH, electrical pole near R/L = 250 1/s)";
     parameter Real Ka(unit = "V.s/rad") = 0.8 "Back-EMF constant (assumption: equal to Kt in SI units, ideal machine)";
@@ -78,6 +78,7 @@ package FxBench "Plant models of the fxbench testbench: electric drive wheel, ti
     Fx = scale * Fx0 + Fdamp;
     Fy = scale * Fy0;
   end Tire;
+
   model Vehicle4WIDEV "Four-wheel independent drive electric vehicle: planar body (vx, vy, yaw rate), quasi-static load transfer, drag, rolling resistance, front steering, four EDWMs and four tires"
     parameter Real m(unit = "kg") = 1200.0 "Vehicle mass including wheels (assumption: small four-seat hub-motor car)";
     parameter Real Iz(unit = "kg.m2") = 1500.0 "Yaw moment of inertia (assumption: about 0.9 m lf lr)";
@@ -99,10 +100,12 @@ package FxBench "Plant models of the fxbench testbench: electric drive wheel, ti
     parameter Real wheelJ(unit = "kg.m2") = 1.2 "Wheel plus rotor inertia (assumption)";
     parameter Real wheelB(unit = "N.m.s/rad") = 0.05 "Viscous friction of bearing and rotor (assumption)";
     parameter Real rWheel(unit = "m") = 0.3 "Effective rolling radius (assumption: 195/55 R16)";
+    parameter Real motorAlphaCu(unit = "1/K") = 3.93e-3 "Temperature coefficient of the copper winding resistance (handbook value)";
     parameter Real motorCth(unit = "J/K") = 2000.0 "Winding thermal capacity (assumption)";
     parameter Real motorRth(unit = "K/W") = 0.1 "Winding thermal resistance to ambient (assumption)";
     parameter Real ambientT(unit = "K") = 293.15 "Ambient temperature";
     parameter Real thermalModel(unit = "1") = 1.0 "Winding temperature model switch: 1 = on, 0 = off";
+    parameter Real tireFzMin(unit = "N") = 50.0 "Lower bound of the tire load used in the force law";
     parameter Real tireFz0(unit = "N") = 3000.0 "Tire nominal load (assumption: quarter of the vehicle weight)";
     parameter Real tireMu0(unit = "1") = 1.0 "Tire peak friction coefficient at nominal load (dry asphalt)";
     parameter Real tireDmu(unit = "1") = -0.1 "Tire friction load sensitivity (typical)";
@@ -146,14 +149,14 @@ package FxBench "Plant models of the fxbench testbench: electric drive wheel, ti
     output Real yaw_rate(unit = "rad/s", start = 0.0, fixed = true, nominal = 0.5) "Yaw rate";
     output Real ax(unit = "m/s2") "Longitudinal acceleration (body frame)";
     output Real ay(unit = "m/s2") "Lateral acceleration (body frame)";
-    ElectricDriveWheel wheelFL(R20 = motorR20, L = motorL, Ka = motorKa, Kt = motorKt, J = wheelJ, b = wheelB, r = rWheel, Cth = motorCth, Rth = motorRth, Tamb = ambientT, thermal = thermalModel, w(start = vx0 / rWheel)) "Electric drive wheel FL";
-    Tire tireFL(Fz0 = tireFz0, mu0 = tireMu0, dmu = tireDmu, CKx = tireCKx, Cx = tireCx, Ex = tireEx, CKy = tireCKy, Cy = tireCy, Ey = tireEy, sigmaX = tireSigmaX, sigmaY = tireSigmaY, vLow = tireVLow, dX = tireDX) "Tire FL";
-    ElectricDriveWheel wheelFR(R20 = motorR20, L = motorL, Ka = motorKa, Kt = motorKt, J = wheelJ, b = wheelB, r = rWheel, Cth = motorCth, Rth = motorRth, Tamb = ambientT, thermal = thermalModel, w(start = vx0 / rWheel)) "Electric drive wheel FR";
-    Tire tireFR(Fz0 = tireFz0, mu0 = tireMu0, dmu = tireDmu, CKx = tireCKx, Cx = tireCx, Ex = tireEx, CKy = tireCKy, Cy = tireCy, Ey = tireEy, sigmaX = tireSigmaX, sigmaY = tireSigmaY, vLow = tireVLow, dX = tireDX) "Tire FR";
-    ElectricDriveWheel wheelRL(R20 = motorR20, L = motorL, Ka = motorKa, Kt = motorKt, J = wheelJ, b = wheelB, r = rWheel, Cth = motorCth, Rth = motorRth, Tamb = ambientT, thermal = thermalModel, w(start = vx0 / rWheel)) "Electric drive wheel RL";
-    Tire tireRL(Fz0 = tireFz0, mu0 = tireMu0, dmu = tireDmu, CKx = tireCKx, Cx = tireCx, Ex = tireEx, CKy = tireCKy, Cy = tireCy, Ey = tireEy, sigmaX = tireSigmaX, sigmaY = tireSigmaY, vLow = tireVLow, dX = tireDX) "Tire RL";
-    ElectricDriveWheel wheelRR(R20 = motorR20, L = motorL, Ka = motorKa, Kt = motorKt, J = wheelJ, b = wheelB, r = rWheel, Cth = motorCth, Rth = motorRth, Tamb = ambientT, thermal = thermalModel, w(start = vx0 / rWheel)) "Electric drive wheel RR";
-    Tire tireRR(Fz0 = tireFz0, mu0 = tireMu0, dmu = tireDmu, CKx = tireCKx, Cx = tireCx, Ex = tireEx, CKy = tireCKy, Cy = tireCy, Ey = tireEy, sigmaX = tireSigmaX, sigmaY = tireSigmaY, vLow = tireVLow, dX = tireDX) "Tire RR";
+    ElectricDriveWheel wheelFL(R20 = motorR20, L = motorL, Ka = motorKa, Kt = motorKt, J = wheelJ, b = wheelB, r = rWheel, alphaCu = motorAlphaCu, Cth = motorCth, Rth = motorRth, Tamb = ambientT, thermal = thermalModel, w(start = vx0 / rWheel)) "Electric drive wheel FL";
+    Tire tireFL(FzMin = tireFzMin, Fz0 = tireFz0, mu0 = tireMu0, dmu = tireDmu, CKx = tireCKx, Cx = tireCx, Ex = tireEx, CKy = tireCKy, Cy = tireCy, Ey = tireEy, sigmaX = tireSigmaX, sigmaY = tireSigmaY, vLow = tireVLow, dX = tireDX) "Tire FL";
+    ElectricDriveWheel wheelFR(R20 = motorR20, L = motorL, Ka = motorKa, Kt = motorKt, J = wheelJ, b = wheelB, r = rWheel, alphaCu = motorAlphaCu, Cth = motorCth, Rth = motorRth, Tamb = ambientT, thermal = thermalModel, w(start = vx0 / rWheel)) "Electric drive wheel FR";
+    Tire tireFR(FzMin = tireFzMin, Fz0 = tireFz0, mu0 = tireMu0, dmu = tireDmu, CKx = tireCKx, Cx = tireCx, Ex = tireEx, CKy = tireCKy, Cy = tireCy, Ey = tireEy, sigmaX = tireSigmaX, sigmaY = tireSigmaY, vLow = tireVLow, dX = tireDX) "Tire FR";
+    ElectricDriveWheel wheelRL(R20 = motorR20, L = motorL, Ka = motorKa, Kt = motorKt, J = wheelJ, b = wheelB, r = rWheel, alphaCu = motorAlphaCu, Cth = motorCth, Rth = motorRth, Tamb = ambientT, thermal = thermalModel, w(start = vx0 / rWheel)) "Electric drive wheel RL";
+    Tire tireRL(FzMin = tireFzMin, Fz0 = tireFz0, mu0 = tireMu0, dmu = tireDmu, CKx = tireCKx, Cx = tireCx, Ex = tireEx, CKy = tireCKy, Cy = tireCy, Ey = tireEy, sigmaX = tireSigmaX, sigmaY = tireSigmaY, vLow = tireVLow, dX = tireDX) "Tire RL";
+    ElectricDriveWheel wheelRR(R20 = motorR20, L = motorL, Ka = motorKa, Kt = motorKt, J = wheelJ, b = wheelB, r = rWheel, alphaCu = motorAlphaCu, Cth = motorCth, Rth = motorRth, Tamb = ambientT, thermal = thermalModel, w(start = vx0 / rWheel)) "Electric drive wheel RR";
+    Tire tireRR(FzMin = tireFzMin, Fz0 = tireFz0, mu0 = tireMu0, dmu = tireDmu, CKx = tireCKx, Cx = tireCx, Ex = tireEx, CKy = tireCKy, Cy = tireCy, Ey = tireEy, sigmaX = tireSigmaX, sigmaY = tireSigmaY, vLow = tireVLow, dX = tireDX) "Tire RR";
     Real axLT(unit = "m/s2", start = 0.0, fixed = true, nominal = 1.0) "Longitudinal acceleration seen by the load transfer (lagged)";
     Real ayLT(unit = "m/s2", start = 0.0, fixed = true, nominal = 1.0) "Lateral acceleration seen by the load transfer (lagged)";
     Real FxbFL(unit = "N") "Tire force FL along the body x axis";
@@ -256,10 +259,12 @@ package FxBench "Plant models of the fxbench testbench: electric drive wheel, ti
     parameter Real wheelJ(unit = "kg.m2") = 1.2 "Wheel plus rotor inertia (assumption)";
     parameter Real wheelB(unit = "N.m.s/rad") = 0.05 "Viscous friction of bearing and rotor (assumption)";
     parameter Real rWheel(unit = "m") = 0.3 "Effective rolling radius (assumption)";
+    parameter Real motorAlphaCu(unit = "1/K") = 3.93e-3 "Temperature coefficient of the copper winding resistance (handbook value)";
     parameter Real motorCth(unit = "J/K") = 2000.0 "Winding thermal capacity (assumption)";
     parameter Real motorRth(unit = "K/W") = 0.1 "Winding thermal resistance to ambient (assumption)";
     parameter Real ambientT(unit = "K") = 293.15 "Ambient temperature";
     parameter Real thermalModel(unit = "1") = 1.0 "Winding temperature model switch: 1 = on, 0 = off";
+    parameter Real tireFzMin(unit = "N") = 50.0 "Lower bound of the tire load used in the force law";
     parameter Real tireFz0(unit = "N") = 3000.0 "Tire nominal load";
     parameter Real tireMu0(unit = "1") = 1.0 "Tire peak friction coefficient on the roller surface (assumption)";
     parameter Real tireDmu(unit = "1") = -0.1 "Tire friction load sensitivity (typical)";
@@ -276,8 +281,8 @@ package FxBench "Plant models of the fxbench testbench: electric drive wheel, ti
     output Real Fx_sensor(unit = "N") "Tire force derived from the roller torque sensor, (T_sensor + Jroller dw_roller/dt) / Rroller";
     output Real w_roller(unit = "rad/s", start = 0.0, fixed = true, nominal = 30.0) "Roller speed";
     output Real R(unit = "Ohm") "Winding resistance";
-    ElectricDriveWheel wheel(R20 = motorR20, L = motorL, Ka = motorKa, Kt = motorKt, J = wheelJ, b = wheelB, r = rWheel, Cth = motorCth, Rth = motorRth, Tamb = ambientT, thermal = thermalModel) "Electric drive wheel on the roller";
-    Tire tire(Fz0 = tireFz0, mu0 = tireMu0, dmu = tireDmu, CKx = tireCKx, Cx = tireCx, Ex = tireEx, sigmaX = tireSigmaX, vLow = tireVLow, dX = tireDX) "Tire on the roller";
+    ElectricDriveWheel wheel(R20 = motorR20, L = motorL, Ka = motorKa, Kt = motorKt, J = wheelJ, b = wheelB, r = rWheel, alphaCu = motorAlphaCu, Cth = motorCth, Rth = motorRth, Tamb = ambientT, thermal = thermalModel) "Electric drive wheel on the roller";
+    Tire tire(FzMin = tireFzMin, Fz0 = tireFz0, mu0 = tireMu0, dmu = tireDmu, CKx = tireCKx, Cx = tireCx, Ex = tireEx, sigmaX = tireSigmaX, vLow = tireVLow, dX = tireDX) "Tire on the roller";
     Real vRollerSurface(unit = "m/s") "Roller surface speed";
     Real Fload(unit = "N") "Road-load force at the roller surface";
     Real Tsensor(unit = "N.m", start = 0.0, fixed = true, nominal = 100.0) "Torque sensor reading (shaft torque to the absorber, first-order sensor)";
