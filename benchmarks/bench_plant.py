@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from testbench.plant import Plant
+from testbench.plant import Plant, read_fmu_description
 
 ROOT = Path(__file__).resolve().parents[1]
 DT = 1e-3
@@ -107,7 +107,10 @@ def main(argv: list[str] | None = None) -> int:
             except Exception as exc:  # noqa: BLE001
                 print(f"{model:<28} not available: {exc}")
                 continue
-            bench_fmu(model, path, n, ME_CONFIGS)
+            configs = list(ME_CONFIGS)
+            if read_fmu_description(path).coSimulation is not None:
+                configs.append(("cvode", {"interface": "cs"}))  # the FMU's own doStep
+            bench_fmu(model, path, n, configs)
             if args.fmi2:
                 from testbench.exporter.fmi2 import fmi3_to_fmi2
 
@@ -122,7 +125,6 @@ def main(argv: list[str] | None = None) -> int:
     build_fmus = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(build_fmus)
     from testbench.signals import identity_map
-    from testbench.plant import read_fmu_description
 
     with tempfile.TemporaryDirectory() as tmp:
         fmus = build_fmus.build_all(Path(tmp))
