@@ -1,7 +1,8 @@
 """The ``fxbench`` command line: one subcommand per concern, each in its own module.
 
 Each module named in :data:`COMMANDS` provides ``configure_parser(parser)`` and
-``main(args) -> int``; this file only dispatches.
+``main(args) -> int``; this file only dispatches, and imports the module of the chosen
+subcommand alone, so one subcommand's dependencies never break another.
 """
 
 from __future__ import annotations
@@ -19,19 +20,26 @@ COMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="fxbench", description=__doc__.splitlines()[0])
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """Parser with every subcommand listed; only ``command``'s module is imported."""
+    parser = argparse.ArgumentParser(
+        prog="fxbench",
+        description="fxbench: model-in-the-loop testbench for longitudinal tire force estimation.",
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (module_name, help_text) in COMMANDS.items():
-        module = importlib.import_module(module_name)
         p = sub.add_parser(name, help=help_text, description=help_text)
-        module.configure_parser(p)
-        p.set_defaults(_module=module)
+        if name == command:
+            module = importlib.import_module(module_name)
+            module.configure_parser(p)
+            p.set_defaults(_module=module)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    command = next((a for a in argv if not a.startswith("-")), None)
+    parser = build_parser(command if command in COMMANDS else None)
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()
