@@ -380,3 +380,17 @@ def test_ratio_overview(fixture_run):
         metric(run, "jturn", "noise", "csir", "mae")
     assert by_man["jturn"][1] == f"{fmt_value(ours)} (published {0.9886 / 2.2607:.3f})"
     assert by_man["sine_steering"][2] == "\u2013 (published 0.449)"     # the failed cell
+
+
+def test_ratio_of_a_non_finite_value_is_nan(tmp_path):
+    run = write_run(tmp_path, FixtureSpec(validation=("jturn",), identification=(),
+                                          cases=("clean",), n=300))
+    m = pd.read_parquet(run / "metrics.parquet")
+    m.loc[m.method == "csir", "value"] = np.inf
+    m.to_parquet(run / "metrics.parquet", index=False)
+    s = parse(finish_run(run).index_html.read_text(encoding="utf-8"))
+    assert s.tables["ratio-overview"][1][1] == "NaN (published 0.503)"
+    ratio_row = [r for r in s.tables["summary-jturn"] if r and r[0] == "CFF-SIR / C-SIR"][0]
+    assert ratio_row[1:5] == ["NaN"] * 4
+    csir = [r for r in s.tables["summary-jturn"] if r and r[0] == "C-SIR"][0]
+    assert csir[1:5] == ["inf"] * 4

@@ -95,16 +95,19 @@ def comparisons(run: RunData) -> list[Comparison]:
 
 
 def _ratio(a: float | None, b: float | None) -> float | None:
-    if a is None or b is None or not (math.isfinite(a) and math.isfinite(b)) or b == 0:
+    """a / b; None when a value is missing, NaN when one is not finite or b is 0."""
+    if a is None or b is None:
         return None
+    if not (math.isfinite(a) and math.isfinite(b)) or b == 0:
+        return math.nan
     return a / b
 
 
 def _ratio_cell(r: float | None, published: bool = False) -> str:
     """A ratio cell; ratios >= 1 (CFF-SIR not better) are marked "bad"."""
     pub = " pub" if published else ""
-    if r is None:
-        return f'<td class="num{pub}">\u2013</td>'
+    if r is None or math.isnan(r):
+        return f'<td class="num{pub}">{fmt_value(r)}</td>'
     cls = "bad" if r >= 1 else "good"
     return f'<td class="num ratio {cls}{pub}">{fmt_value(r)}</td>'
 
@@ -354,7 +357,8 @@ def ratio_overview(run: RunData, manoeuvres: Sequence[str]) -> str:
             mc = m[(m["manoeuvre"] == man) & (m["case"] == case)]
             ours = _ratio(_value(mc, method="cffsir"), _value(mc, method="csir"))
             any_value |= ours is not None
-            cell = ('<span class="ours-ratio">\u2013</span>' if ours is None else
+            cell = (f'<span class="ours-ratio">{fmt_value(ours)}</span>'
+                    if ours is None or math.isnan(ours) else
                     f'<span class="ours-ratio {"bad" if ours >= 1 else "good"}">'
                     f"{fmt_value(ours)}</span>")
             a, b = (pub.get(case, "cffsir"), pub.get(case, "csir")) if pub else (None, None)
