@@ -397,6 +397,11 @@ def test_unknown_model_name(tmp_path):
         export_model("Nope", out_dir=tmp_path)
     with pytest.raises(UnknownModelError, match=r"known models"):
         ensure_fmu("Nope", fmu_dir=tmp_path)
+    other = tmp_path / "other" / "Other"
+    other.mkdir(parents=True)
+    (other / "package.mo").write_text("package Other \"o\"\nend Other;\n")
+    with pytest.raises(UnknownModelError, match=r"package 'FxBench' not found.*Other"):
+        export_model("M", out_dir=tmp_path, modelica_dir=tmp_path / "other")
 
 
 def test_fmi2_hook_wraps_the_fmi3_sources(tmp_path):
@@ -507,7 +512,8 @@ def test_cli_user_errors_exit_nonzero_without_traceback(tmp_path, capsys, monkey
                                                         argv, code, match):
     monkeypatch.setattr(openmodelica.shutil, "which", lambda name: None)
     if setup == "syntax":
-        write_package(tmp_path / "mo", "  model ElectricDriveWheel \"e\"\n  Real x\n  end ElectricDriveWheel;")
+        write_package(tmp_path / "mo",
+                      "  model ElectricDriveWheel \"e\"\n  Real x\n  end ElectricDriveWheel;")
     elif setup == "when":
         write_package(tmp_path / "mo", """  model ElectricDriveWheel "e"
     Real x(start = 0, fixed = true) "x";

@@ -151,9 +151,10 @@ class FlatModel:
 def _class_of(tree, package: str, name: str):
     pkg = tree.classes.get(package)
     if pkg is None:
+        builtin = ("Real", "Integer", "Boolean", "String", "StateSelect", "Clock")
+        found = ", ".join(k for k in tree.classes if k not in builtin) or "none"
         raise UnknownModelError(
-            f"Modelica package '{package}' not found in the sources (classes found: "
-            f"{', '.join(k for k in tree.classes if k not in ('Real', 'Integer', 'Boolean', 'String', 'StateSelect', 'Clock'))})"
+            f"Modelica package '{package}' not found in the sources (top-level classes: {found})"
         )
     cls = pkg.classes.get(name)
     if cls is None or cls.type not in ("model", "block", "class"):
