@@ -6,7 +6,7 @@ every estimator method and recording, and the real-time factor (simulated s per 
 With ``--campaign`` it also times ``fxbench run`` (default campaign or ``--quick``) with
 ``--jobs 1`` and ``--jobs 2``.
 
-    python benchmarks/bench_loop.py [--duration S] [--campaign] [--quick]
+    python benchmarks/bench_loop.py [--duration S] [--campaign | --campaign-only] [--quick]
 
 Figures depend on the machine and its load (other processes share the cores).
 """
@@ -100,9 +100,11 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=3.0, help="simulated seconds per vehicle cell")
     ap.add_argument("--campaign", action="store_true", help="also time whole campaigns")
     ap.add_argument("--quick", action="store_true", help="time the quick campaign instead of the default")
+    ap.add_argument("--campaign-only", action="store_true", help="skip the per-cell breakdown")
     a = ap.parse_args()
-    bench_cells(a.duration)
-    if a.campaign:
+    if not a.campaign_only:
+        bench_cells(a.duration)
+    if a.campaign or a.campaign_only:
         print()
         bench_campaign(a.quick)
 
