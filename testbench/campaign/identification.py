@@ -86,7 +86,8 @@ def tune_and_fit(
     -------
     tuning : dict
         Per method: ``chosen`` (the point), ``scores`` (one per point, None if it failed),
-        ``errors`` (message per failed point), ``points``.
+        ``errors`` (message per failed point), ``points``, and for subspace methods ``model``
+        (the winning identified ``A``, ``B_U``, ``B_Fx`` and eigenvalues).
     fits : dict
         Per method: ``{"identification": IdentificationResult or None, "est_kw": dict}`` for
         the validation cells.
@@ -153,6 +154,12 @@ def tune_and_fit(
             )
             continue
         if best_fit is not None:
+            mod = best_fit.model
+            ev = np.linalg.eigvals(mod.A)
+            tuning[m]["model"] = {  # the winning identified model, physical coordinates (C = I)
+                "A": mod.A.tolist(), "B_U": mod.B[:, 0].tolist(), "B_Fx": mod.B[:, 1].tolist(),
+                "eigenvalues_re": ev.real.tolist(), "eigenvalues_im": ev.imag.tolist(),
+            }
             best_fit = copy.copy(best_fit)  # the cached fit may be shared by other points
             best_fit.eigenvalue_track = np.empty((0, 2), dtype=complex)  # not needed downstream
         fits[m] = {"identification": best_fit, "est_kw": split_hyper(m, points[best])[1]}
