@@ -4,8 +4,8 @@
 through fmpy.  The loop calls it once per sample (typically every 1 ms for thousands of samples),
 so the hot path uses value references resolved once, preallocated ctypes buffers and the raw FMI
 functions of the shared library; every FMI status is checked in one place
-(:meth:`_FmiCalls.check`) and a failure names the FMI function, its status and the FMU's last
-log messages.
+(:meth:`testbench.fmi_calls.FmiCalls.check`) and a failure names the FMI function, its status
+and the FMU's last log messages.
 
 Model Exchange FMUs are integrated by one of
 
@@ -22,6 +22,12 @@ Model Exchange FMUs are integrated by one of
     indicator at the end of a substep (not localised inside it).
 
 Co-Simulation FMUs are advanced with ``DoStep``.
+
+This module holds :class:`Plant`; its parts live in :mod:`testbench.plant_errors` (the
+exceptions), :mod:`testbench.fmu_file` (reading and checking the FMU file),
+:mod:`testbench.fmi_calls` (the status-checked FMI calls and ctypes buffers) and
+:mod:`testbench.integrators` (CVODE and the fixed-step methods).  The exceptions,
+:data:`SOLVERS`, :func:`read_fmu_description` and :func:`binary_platforms` are re-exported here.
 """
 
 from __future__ import annotations
@@ -30,15 +36,31 @@ import ctypes
 import difflib
 import math
 import shutil
-import zipfile
-from collections import deque
-from ctypes import byref, c_double, c_int, c_uint, c_void_p
+from ctypes import byref, c_double
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any, Mapping
 
 import numpy as np
 
+from testbench.fmi_calls import FmiCalls, real_buffer, vr_buffer
+from testbench.fmu_file import (
+    binary_platforms,
+    choose_interface,
+    provides_directional_derivatives,
+    read_fmu_description,
+    require_binary,
+)
+from testbench.integrators import SOLVERS, CVodeIntegrator, FixedStepIntegrator
+from testbench.plant_errors import (
+    FMIStatusError,
+    FMUFileError,
+    FMUPlatformError,
+    IntegrationError,
+    ParameterError,
+    PlantError,
+    PlantStateError,
+)
 from testbench.signals import (
     MappingError,
     SignalMap,
@@ -61,566 +83,8 @@ __all__ = [
     "binary_platforms",
 ]
 
-SOLVERS = ("cvode", "rk4", "euler")
-"""Integrators available for Model Exchange FMUs."""
 
-_STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 _REAL = ("Real", "Float64", "Float32")
-
-
-class PlantError(RuntimeError):
-    """Base class of the runtime failures of a plant."""
-
-
-class FMUFileError(ValueError):
-    """The FMU file is missing, not a zip archive, or has no valid modelDescription.xml."""
-
-
-class FMUPlatformError(FMUFileError):
-    """The FMU has no binary for this platform (or for the requested interface)."""
-
-
-class ParameterError(ValueError):
-    """A parameter name, type or value does not fit the FMU."""
-
-
-class FMIStatusError(PlantError):
-    """An FMI function returned Discard, Error or Fatal (or asked to terminate)."""
-
-    def __init__(self, message: str, function: str = "", status: int = 0):
-        super().__init__(message)
-        self.function = function
-        self.status = status
-
-
-class IntegrationError(PlantError):
-    """The Model Exchange integrator failed (e.g. CVODE could not reach the next sample)."""
-
-
-class PlantStateError(PlantError):
-    """A plant method was called in the wrong state (e.g. ``advance`` before ``reset``)."""
-
-
-# --------------------------------------------------------------------------------------------
-# FMU file inspection (no binary loaded)
-# --------------------------------------------------------------------------------------------
-
-
-def read_fmu_description(path: str | Path) -> Any:
-    """Read and parse the ``modelDescription.xml`` of an FMU, with clear errors.
-
-    Parameters
-    ----------
-    path : str or Path
-        The ``.fmu`` file.
-
-    Returns
-    -------
-    fmpy.model_description.ModelDescription
-
-    Raises
-    ------
-    FMUFileError
-        Missing file, not a zip archive, no or unparsable ``modelDescription.xml``,
-        FMI version other than 2.0 / 3.0.
-    """
-    import fmpy
-
-    path = Path(path)
-    if not path.is_file():
-        raise FMUFileError(f"FMU not found: {path}")
-    if not zipfile.is_zipfile(path):
-        raise FMUFileError(f"{path} is not an FMU: not a zip archive (corrupt or wrong file?)")
-    try:
-        with zipfile.ZipFile(path) as zf:
-            names = zf.namelist()
-            bad = zf.testzip()
-    except (zipfile.BadZipFile, OSError) as exc:
-        raise FMUFileError(f"{path} is a corrupt zip archive: {exc}") from None
-    if bad is not None:
-        raise FMUFileError(f"{path} is a corrupt zip archive: member {bad!r} fails its CRC check")
-    if "modelDescription.xml" not in names:
-        raise FMUFileError(f"{path} is not an FMU: it has no modelDescription.xml at its root")
-    try:
-        md = fmpy.read_model_description(str(path), validate=False)
-    except Exception as exc:  # fmpy raises bare Exception for XML problems
-        raise FMUFileError(f"{path}: cannot parse modelDescription.xml: {exc}") from None
-    if md.fmiVersion not in ("2.0", "3.0"):
-        raise FMUFileError(
-            f"{path}: FMI version {md.fmiVersion!r} is not supported; expected 2.0 or 3.0"
-        )
-    return md
-
-
-def binary_platforms(path: str | Path) -> list[str]:
-    """Platforms the FMU has binaries for (``binaries/<platform>/``), plus ``"c-code"``."""
-    import fmpy
-
-    return list(fmpy.supported_platforms(str(path)))
-
-
-def _this_platform(fmi_version: str) -> str:
-    import fmpy
-
-    return fmpy.platform if fmi_version == "2.0" else fmpy.platform_tuple
-
-
-def _interface_of(md: Any, interface: str | None, path: Path) -> str:
-    available = [
-        name
-        for name, attr in (("ModelExchange", md.modelExchange), ("CoSimulation", md.coSimulation))
-        if attr is not None
-    ]
-    if not available:
-        raise FMUFileError(f"{path}: declares neither Model Exchange nor Co-Simulation")
-    if interface is None:
-        return available[0]
-    aliases = {"me": "ModelExchange", "cs": "CoSimulation"}
-    wanted = aliases.get(interface.lower(), interface)
-    if wanted not in ("ModelExchange", "CoSimulation"):
-        raise ValueError(
-            f"interface must be 'ModelExchange' ('me') or 'CoSimulation' ('cs'), got {interface!r}"
-        )
-    if wanted not in available:
-        raise FMUFileError(f"{path}: has no {wanted} interface (it offers {', '.join(available)})")
-    return wanted
-
-
-# --------------------------------------------------------------------------------------------
-# FMI calls: status checks in one place, raw functions for the hot path
-# --------------------------------------------------------------------------------------------
-
-
-class _FmiCalls:
-    """Raw FMI 2/3 functions of one instance with one status check."""
-
-    def __init__(self, fmu: Any, fmi3: bool, name: str):
-        self.fmu = fmu
-        self.fmi3 = fmi3
-        self.name = name
-        self.log: deque[str] = deque(maxlen=20)
-        self.warnings = 0
-        self.instance: Any = None
-
-    def raw(self, fname: str) -> Any:
-        """fmpy's function object (argtypes as fmpy declared them)."""
-        return getattr(self.fmu.dll, fname)
-
-    def fresh(self, fname: str, argtypes: list) -> Any:
-        """A new function object for ``fname`` with our own argtypes (fmpy's stays as is)."""
-        f = self.fmu.dll[fname]
-        f.argtypes = argtypes
-        f.restype = c_int
-        return f
-
-    def check(self, fname: str, status: int) -> None:
-        """Raise :class:`FMIStatusError` naming ``fname`` when ``status`` is above Warning."""
-        if status == 0:
-            return
-        if status == 1:
-            self.warnings += 1
-            return
-        label = _STATUS[status] if 0 <= status < len(_STATUS) else "illegal status"
-        tail = ("; FMU log: " + " | ".join(self.log)) if self.log else ""
-        raise FMIStatusError(
-            f"{self.name}: {fname} returned {status} ({label}){tail}", fname, status
-        )
-
-    def call(self, fname: str, *args: Any) -> None:
-        """Call an FMI function on the instance and check its status."""
-        self.check(fname, self.raw(fname)(self.instance, *args))
-
-    # logger callbacks -----------------------------------------------------------------
-    def log2(self, env: Any, instance: Any, status: int, category: Any, message: Any) -> None:
-        self._record(status, category, message)
-
-    def log3(self, env: Any, status: int, category: Any, message: Any) -> None:
-        self._record(status, category, message)
-
-    def _record(self, status: int, category: Any, message: Any) -> None:
-        label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
-        text = message.decode("utf-8", "replace") if message else ""
-        cat = category.decode("utf-8", "replace") if category else ""
-        self.log.append(f"[{label}{'/' + cat if cat else ''}] {text}")
-
-
-def _realbuf(n: int) -> Any:
-    return (c_double * max(n, 1))()
-
-
-def _vrbuf(vrs: Iterable[int]) -> Any:
-    vrs = list(vrs)
-    return (c_uint * max(len(vrs), 1))(*vrs)
-
-
-# --------------------------------------------------------------------------------------------
-# Model Exchange integrators
-# --------------------------------------------------------------------------------------------
-
-
-class _CVode:
-    """CVODE (BDF + dense Newton) over the FMU's state vector, driven sample by sample.
-
-    Every sample is a fresh initial-value problem: the inputs are held constant over it
-    (zero-order hold) and jump between samples, so CVODE is re-initialised (``CVodeReInit``)
-    whenever the inputs changed.  Continuing the BDF history across an input jump was
-    measured to be ~100x less accurate at the same tolerance on a stiff test system (the
-    history carries the pre-jump derivative); CVODE's own first-step estimate
-    after the restart did better than reusing the last step size.  The stop time is set to
-    the sample end, so CVODE never integrates past an input change.
-
-    The Newton Jacobian comes from the FMU's directional derivatives when it provides them,
-    else from difference quotients computed here, and is reused across restarts for up to
-    ``JAC_MAX_AGE`` samples: CVODE asks for one after every restart, but the dynamics change
-    little over a few milliseconds and a modified Newton iteration only needs an
-    approximation.  A second request within one sample (a convergence failure) always gets a
-    fresh Jacobian.  This removes ``nx`` right-hand-side evaluations per sample.
-    """
-
-    JAC_MAX_AGE = 10
-
-    def __init__(self, plant: "Plant", rtol: float, max_num_steps: int):
-        from fmpy.sundials import (
-            CV_BDF,
-            N_VNew_Serial,
-            NV_DATA_S,
-            SUN_COMM_NULL,
-            SUNContext,
-            SUNContext_Create,
-            SUNContext_PushErrHandler,
-            SUNDenseMatrix,
-            SUNErrHandlerFn,
-            SUNLinSol_Dense,
-        )
-        from fmpy.sundials.libraries import sundials_cvode, sundials_nvecserial
-
-        def fn(name: str, argtypes: list, restype: Any = c_int) -> Any:
-            f = sundials_cvode[name]  # a fresh function object: our own argtypes
-            f.argtypes = argtypes
-            f.restype = restype
-            return f
-
-        self.p = plant
-        nx = plant._nx
-        self.nx = max(nx, 1)
-        self.dummy = nx == 0
-        self.error: str | None = None
-        self.callback_exc: BaseException | None = None
-        self.mem: Any = None
-
-        self.ctx = SUNContext()
-        self._ok("SUNContext_Create", SUNContext_Create(SUN_COMM_NULL, byref(self.ctx)))
-        self.y = N_VNew_Serial(self.nx, self.ctx)
-        self.abstol = N_VNew_Serial(self.nx, self.ctx)
-        self.y_addr = ctypes.cast(self.y, c_void_p).value
-        data_of = sundials_nvecserial["N_VGetArrayPointer_Serial"]
-        data_of.argtypes = [c_void_p]
-        data_of.restype = c_void_p
-        self._data_of = data_of
-        self._data: dict[int, int] = {}
-        self.ydata = data_of(self.y_addr)
-        self.yarr = np.ctypeslib.as_array(NV_DATA_S(self.y), (self.nx,))
-        atol = np.ctypeslib.as_array(NV_DATA_S(self.abstol), (self.nx,))
-        self.load_states()
-        atol[:] = rtol * (plant._nominals() if not self.dummy else 1.0)
-
-        create = fn("CVodeCreate", [c_int, c_void_p], c_void_p)
-        self.mem = create(CV_BDF, self.ctx)
-        if not self.mem:
-            raise IntegrationError(f"{plant._label}: CVodeCreate failed")
-        rhs_type = ctypes.CFUNCTYPE(c_int, c_double, c_void_p, c_void_p, c_void_p)
-        root_type = ctypes.CFUNCTYPE(c_int, c_double, c_void_p, c_void_p, c_void_p)
-        self.f_ = rhs_type(self._rhs)
-        self.g_ = root_type(self._roots)
-        self.eh_ = SUNErrHandlerFn(self._on_error)
-        vp = c_void_p
-        self._ok("CVodeInit", fn("CVodeInit", [vp, vp, c_double, vp])(
-            self.mem, ctypes.cast(self.f_, vp), plant._t, self.y_addr))
-        self._ok("CVodeSVtolerances", fn("CVodeSVtolerances", [vp, c_double, vp])(
-            self.mem, rtol, ctypes.cast(self.abstol, vp)))
-        if plant._nz:
-            self._ok("CVodeRootInit", fn("CVodeRootInit", [vp, c_int, vp])(
-                self.mem, plant._nz, ctypes.cast(self.g_, vp)))
-            self._ok("CVodeSetNoInactiveRootWarn", fn("CVodeSetNoInactiveRootWarn", [vp])(self.mem))
-        self.A = SUNDenseMatrix(self.nx, self.nx, self.ctx)
-        self.LS = SUNLinSol_Dense(self.y, self.A, self.ctx)
-        self._ok("CVodeSetLinearSolver", fn("CVodeSetLinearSolver", [vp, vp, vp])(
-            self.mem, ctypes.cast(self.LS, vp), ctypes.cast(self.A, vp)))
-        self._ok("CVodeSetMaxNumSteps", fn("CVodeSetMaxNumSteps", [vp, ctypes.c_long])(
-            self.mem, max_num_steps))
-        if not self.dummy:
-            from fmpy.sundials.libraries import sundials_sunmatrixdense
-
-            data_fn = sundials_sunmatrixdense["SUNDenseMatrix_Data"]
-            data_fn.argtypes = [vp]
-            data_fn.restype = c_void_p
-            n = self.nx
-            self.jac_data = np.ctypeslib.as_array(
-                (c_double * (n * n)).from_address(data_fn(ctypes.cast(self.A, vp))))
-            self.jac_cache = np.zeros((n, n))  # row-major copy of the last fresh Jacobian
-            self.jac_age = self.JAC_MAX_AGE + 1
-            self.jac_fresh_this_sample = False
-            self.jac_evals = 0
-            self.jac_x = _realbuf(n)
-            self.jac_xa = np.ctypeslib.as_array(self.jac_x, (n,))
-            self.jac_f0 = _realbuf(n)
-            self.jac_f0a = np.ctypeslib.as_array(self.jac_f0, (n,))
-            self.jac_col = _realbuf(n)
-            self.jac_cola = np.ctypeslib.as_array(self.jac_col, (n,))
-            self.jac_seed = _realbuf(n)
-            self.jac_seeda = np.ctypeslib.as_array(self.jac_seed, (n,))
-            self.jac_nominal = np.array(atol) / rtol
-            jac_type = ctypes.CFUNCTYPE(c_int, c_double, c_void_p, c_void_p, c_void_p, c_void_p,
-                                        c_void_p, c_void_p, c_void_p)
-            self.j_ = jac_type(self._jacobian)
-            self._ok("CVodeSetJacFn", fn("CVodeSetJacFn", [vp, vp])(
-                self.mem, ctypes.cast(self.j_, vp)))
-        self._ok("SUNContext_PushErrHandler", SUNContext_PushErrHandler(self.ctx, self.eh_, None))
-
-        self._set_stop = fn("CVodeSetStopTime", [vp, c_double])
-        self._reinit_fn = fn("CVodeReInit", [vp, c_double, vp])
-        self._cvode = fn("CVode", [vp, c_double, vp, vp, c_int])
-        self._get_long = {
-            k: fn(f"CVodeGetNum{k}", [vp, vp])
-            for k in ("Steps", "RhsEvals", "LinSolvSetups", "ErrTestFails")
-        }
-        self.totals = {k: 0 for k in self._get_long}
-        self.reinits = 0
-        self.tret = c_double(0.0)
-        self.tret_addr = ctypes.addressof(self.tret)
-
-    def _ok(self, fname: str, flag: int) -> None:
-        if flag < 0:
-            detail = f": {self.error}" if self.error else ""
-            raise IntegrationError(f"{self.p._label}: {fname} failed with flag {flag}{detail}")
-
-    def _on_error(self, line, func, file, msg, err_code, user_data, ctx) -> None:
-        self.error = f"{func.decode()} ({err_code}): {msg.decode()}"
-
-    def load_states(self) -> None:
-        if self.dummy:
-            self.yarr[:] = 0.0
-        else:
-            self.p._get_x(self.ydata, self.p._nx)
-
-    def _vec_data(self, vec: int) -> int:
-        data = self._data.get(vec)
-        if data is None:
-            data = self._data[vec] = self._data_of(vec)
-        return data
-
-    def _rhs(self, t: float, y: int, ydot: int, user_data: Any) -> int:
-        try:
-            p = self.p
-            if self.dummy:
-                p._set_time(t)
-                ctypes.c_double.from_address(self._vec_data(ydot)).value = 0.0
-            else:
-                p._derivatives(t, self._vec_data(y), self._vec_data(ydot), p._nx)
-            return 0
-        except FMIStatusError as exc:
-            if exc.status == 2:  # Discard: ask CVODE for a smaller step
-                return 1
-            self.callback_exc = exc
-            return -1
-        except BaseException as exc:  # noqa: BLE001 - re-raised after CVODE returns
-            self.callback_exc = exc
-            return -1
-
-    def _jacobian(self, t: float, y: int, fy: int, J: Any, user_data: Any,
-                  t1: Any, t2: Any, t3: Any) -> int:
-        try:
-            if self.jac_fresh_this_sample or self.jac_age >= self.JAC_MAX_AGE:
-                self._fresh_jacobian(t, y, fy)
-            # SUNDIALS dense matrices are column-major
-            self.jac_data[:] = self.jac_cache.T.ravel()
-            self.jac_fresh_this_sample = True
-            return 0
-        except BaseException as exc:  # noqa: BLE001 - re-raised after CVODE returns
-            self.callback_exc = exc
-            return -1
-
-    def _fresh_jacobian(self, t: float, y: int, fy: int | None) -> None:
-        """Jacobian at (t, y) into ``jac_cache``; ``fy`` = f(t, y) if known (else evaluated)."""
-        p, n = self.p, self.nx
-        ctypes.memmove(self.jac_x, self._vec_data(y), 8 * n)
-        if p._directional is not None:
-            p._set_time(t)
-            p._set_x(self.jac_x, n)
-            for j in range(n):
-                self.jac_seeda[:] = 0.0
-                self.jac_seeda[j] = 1.0
-                p._directional(self.jac_seed, self.jac_col)
-                self.jac_cache[:, j] = self.jac_cola
-        else:
-            if fy:
-                ctypes.memmove(self.jac_f0, self._vec_data(fy), 8 * n)
-            else:
-                p._derivatives(t, self.jac_x, self.jac_f0, n)
-            x = self.jac_xa
-            for j in range(n):
-                xj = x[j]
-                d = 1.5e-8 * max(abs(xj), self.jac_nominal[j])
-                x[j] = xj + d
-                p._derivatives(t, self.jac_x, self.jac_col, n)
-                self.jac_cache[:, j] = (self.jac_cola - self.jac_f0a) / d
-                x[j] = xj
-        self.jac_age = 0
-        self.jac_evals += 1
-
-    def _roots(self, t: float, y: int, gout: int, user_data: Any) -> int:
-        try:
-            p = self.p
-            p._set_time(t)
-            if not self.dummy:
-                p._set_x(self._vec_data(y), p._nx)
-            p._get_z(gout, p._nz)
-            return 0
-        except BaseException as exc:  # noqa: BLE001
-            self.callback_exc = exc
-            return -1
-
-    def _counters(self) -> dict[str, int]:
-        n = ctypes.c_long()
-        out = {}
-        for k, f in self._get_long.items():
-            f(self.mem, byref(n))
-            out[k] = n.value
-        return out
-
-    def _accumulate(self) -> None:
-        for k, v in self._counters().items():
-            self.totals[k] += v
-
-    def reinit(self, t: float) -> None:
-        """Restart from the FMU's current states at time t (after an event or input jump)."""
-        self._accumulate()
-        self.load_states()
-        self._ok("CVodeReInit", self._reinit_fn(self.mem, t, self.y_addr))
-        self.reinits += 1
-        if not self.dummy:
-            self.jac_age += 1
-            self.jac_fresh_this_sample = False
-
-    def integrate(self, t_target: float) -> tuple[float, bool]:
-        """Integrate to ``t_target`` or to the first root; return (time reached, root found)."""
-        self._set_stop(self.mem, t_target)
-        flag = self._cvode(self.mem, t_target, self.y_addr, self.tret_addr, 1)
-        if self.callback_exc is not None:
-            exc, self.callback_exc = self.callback_exc, None
-            raise exc
-        if flag < 0:
-            detail = f": {self.error}" if self.error else ""
-            raise IntegrationError(
-                f"{self.p._label}: CVODE failed (flag {flag}) integrating from "
-                f"t={self.p._t:.9g} s to {t_target:.9g} s{detail}"
-            )
-        t = self.tret.value
-        p = self.p
-        p._set_time(t)
-        if not self.dummy:
-            p._set_x(self.ydata, p._nx)
-        return t, flag == 2  # CV_ROOT_RETURN
-
-    def stats(self) -> dict[str, int]:
-        live = self._counters()  # CVODE's counters restart at every CVodeReInit
-        out = {k: self.totals[k] + live[k] for k in live}
-        return {
-            "steps": out["Steps"],
-            "rhs_evaluations": out["RhsEvals"],
-            "jacobian_setups": out["LinSolvSetups"],
-            "error_test_failures": out["ErrTestFails"],
-            "reinits": self.reinits,
-            "jacobian_evaluations": 0 if self.dummy else self.jac_evals,
-        }
-
-    def free(self) -> None:
-        from fmpy.sundials import CVodeFree
-
-        if self.mem:
-            CVodeFree(byref(c_void_p(self.mem)))
-            self.mem = None
-
-
-class _FixedStep:
-    """Explicit Euler or classical RK4 with ``substeps`` equal substeps per ``advance``."""
-
-    def __init__(self, plant: "Plant", method: str, substeps: int):
-        self.p = plant
-        self.method = method
-        self.substeps = substeps
-        n = max(plant._nx, 1)
-        self.x = _realbuf(n)
-        self.xa = np.ctypeslib.as_array(self.x, (n,))[: plant._nx]
-        self.tmp = _realbuf(n)
-        self.tmpa = np.ctypeslib.as_array(self.tmp, (n,))[: plant._nx]
-        self.k = [_realbuf(n) for _ in range(4)]
-        self.ka = [np.ctypeslib.as_array(b, (n,))[: plant._nx] for b in self.k]
-        self.z_old = _realbuf(max(plant._nz, 1))
-        self.z_new = _realbuf(max(plant._nz, 1))
-        self.zo = np.ctypeslib.as_array(self.z_old, (max(plant._nz, 1),))[: plant._nz]
-        self.zn = np.ctypeslib.as_array(self.z_new, (max(plant._nz, 1),))[: plant._nz]
-        self.n_steps = 0
-        self.n_rhs = 0
-        self.reinit(plant._t)
-
-    def reinit(self, t: float) -> None:
-        p = self.p
-        if p._nx:
-            p._get_x(self.x, p._nx)
-        if p._nz:
-            p._get_z(self.z_old, p._nz)
-
-    def _f(self, t: float, xbuf: Any, out: Any) -> None:
-        self.p._derivatives(t, xbuf, out, self.p._nx)
-        self.n_rhs += 1
-
-    def integrate_span(self, t0: float, t1: float, dt_sample: float) -> tuple[float, bool]:
-        """Substeps from t0 toward t1 (h = dt_sample / substeps); stop early at a state event."""
-        p = self.p
-        h_nom = dt_sample / self.substeps
-        t = t0
-        while t1 - t > 1e-12 * max(1.0, abs(t1)):
-            h = min(h_nom, t1 - t)
-            if t1 - (t + h) < 1e-9 * h_nom:
-                h = t1 - t
-            if p._nx:
-                self._substep(t, h)
-            t = t + h if t1 - (t + h) > 1e-12 * max(1.0, abs(t1)) else t1
-            p._set_time(t)
-            if p._nx:
-                p._set_x(self.x, p._nx)
-            self.n_steps += 1
-            if p._nz:
-                p._get_z(self.z_new, p._nz)
-                crossed = bool(np.any((self.zo > 0) != (self.zn > 0)))
-                self.zo[:] = self.zn
-                if crossed:
-                    return t, True
-            if p._completed_step():
-                return t, True
-        return t, False
-
-    def _substep(self, t: float, h: float) -> None:
-        x, k = self.xa, self.ka
-        if self.method == "euler":
-            self._f(t, self.x, self.k[0])
-            x += h * k[0]
-            return
-        self._f(t, self.x, self.k[0])
-        self.tmpa[:] = x + 0.5 * h * k[0]
-        self._f(t + 0.5 * h, self.tmp, self.k[1])
-        self.tmpa[:] = x + 0.5 * h * k[1]
-        self._f(t + 0.5 * h, self.tmp, self.k[2])
-        self.tmpa[:] = x + h * k[2]
-        self._f(t + h, self.tmp, self.k[3])
-        x += (h / 6.0) * (k[0] + 2.0 * k[1] + 2.0 * k[2] + k[3])
-
-    def stats(self) -> dict[str, int]:
-        return {"steps": self.n_steps, "rhs_evaluations": self.n_rhs}
-
-    def free(self) -> None:
-        pass
 
 
 # --------------------------------------------------------------------------------------------
@@ -722,24 +186,9 @@ class Plant:
             raise ValueError(f"rtol must be in (0, 1), got {rtol!r}")
 
         md = read_fmu_description(path)
-        kind = _interface_of(md, interface, path)
+        kind = choose_interface(md, interface, path)
         iface = md.modelExchange if kind == "ModelExchange" else md.coSimulation
-        platform = _this_platform(md.fmiVersion)
-        with zipfile.ZipFile(path) as zf:
-            names = set(zf.namelist())
-        lib = f"binaries/{platform}/{iface.modelIdentifier}{fmpy.sharedLibraryExtension}"
-        if lib not in names:
-            have = [p for p in binary_platforms(path) if p != "c-code"]
-            has_src = any(n.startswith("sources/") and n.endswith(".c") for n in names)
-            hint = (
-                f" It carries C sources: build a binary with `python -m fmpy compile {path}`."
-                if has_src
-                else ""
-            )
-            raise FMUPlatformError(
-                f"{path}: no binary for this platform ({platform}; expected {lib}); "
-                f"it has binaries for: {', '.join(have) or 'none'}.{hint}"
-            )
+        require_binary(path, md, iface)
 
         if signals is None:
             smap = default_map(md)
@@ -783,7 +232,7 @@ class Plant:
                 )
             except Exception as exc:  # fmpy: missing library or missing FMI function
                 raise FMUPlatformError(f"{self._label}: cannot load its binary: {exc}") from None
-            self._calls = _FmiCalls(self._fmu, self._fmi3, self._label)
+            self._calls = FmiCalls(self._fmu, self._fmi3, self._label)
             self._bind(smap, variables)
         except BaseException:
             self._remove_files()
@@ -852,11 +301,11 @@ class Plant:
 
         in_vars = floats(smap.inputs)
         out_vars = floats(smap.outputs)
-        self._in_vr = _vrbuf(v.valueReference for v in in_vars)
-        self._out_vr = _vrbuf(v.valueReference for v in out_vars)
+        self._in_vr = vr_buffer(v.valueReference for v in in_vars)
+        self._out_vr = vr_buffer(v.valueReference for v in out_vars)
         self._n_in, self._n_out = len(in_vars), len(out_vars)
-        self._in_buf = _realbuf(self._n_in)
-        self._out_buf = _realbuf(self._n_out)
+        self._in_buf = real_buffer(self._n_in)
+        self._out_buf = real_buffer(self._n_out)
         self._in_arr = np.ctypeslib.as_array(self._in_buf, (max(self._n_in, 1),))[: self._n_in]
         self._out_arr = np.ctypeslib.as_array(self._out_buf, (max(self._n_out, 1),))[: self._n_out]
         self._in_scale = np.array([b.scale for b in smap.inputs])
@@ -877,7 +326,7 @@ class Plant:
         self._nx = len(md.derivatives) if self.interface == "ModelExchange" else 0
         self._provides_directional = (
             self.interface == "ModelExchange" and self.use_directional_derivatives
-            and _provides_directional_derivatives(self._path, self._fmi3, md)
+            and provides_directional_derivatives(self._path, self._fmi3, md)
         )
         self._nz = (md.numberOfEventIndicators or 0) if self.interface == "ModelExchange" else 0
         if self.interface == "ModelExchange":
@@ -885,35 +334,11 @@ class Plant:
             self._needs_completed = not (
                 getattr(me, "completedIntegratorStepNotNeeded", False)
             ) if fmi3 else bool(getattr(me, "needsCompletedIntegratorStep", True))
-            self._enter_event = c_int(0)
-            self._terminate = c_int(0)
-            cname = "fmi3CompletedIntegratorStep" if fmi3 else "fmi2CompletedIntegratorStep"
-            f_completed = calls.fresh(cname, [c_void_p, ctypes.c_bool if fmi3 else c_int,
-                                              c_void_p, c_void_p])
-            if fmi3:
-                self._enter_event = ctypes.c_bool(False)
-                self._terminate = ctypes.c_bool(False)
-            ee, te = self._enter_event, self._terminate
-            ee_addr, te_addr = ctypes.addressof(ee), ctypes.addressof(te)
-            check = calls.check
-
-            def completed() -> bool:
-                ee.value = False
-                te.value = False
-                st = f_completed(calls.instance, True, ee_addr, te_addr)
-                if st:
-                    check(cname, st)
-                if te.value:
-                    raise FMIStatusError(
-                        f"{self._label}: {cname} asked to terminate at t={self._t:.9g} s",
-                        cname,
-                    )
-                return bool(ee.value)
-
+            completed = calls.completed_step(lambda: self._t)
             self._completed_step = completed if self._needs_completed else (lambda: False)
 
     def _nominals(self) -> np.ndarray:
-        buf = _realbuf(self._nx)
+        buf = real_buffer(self._nx)
         name = (
             "fmi3GetNominalsOfContinuousStates" if self._fmi3
             else "fmi2GetNominalsOfContinuousStates"
@@ -963,9 +388,9 @@ class Plant:
         if self.interface == "ModelExchange":
             self._event_iteration(initial=True)
             if self.solver == "cvode":
-                self._integrator = _CVode(self, self._rtol or 1e-6, self._max_num_steps)
+                self._integrator = CVodeIntegrator(self, self._rtol or 1e-6, self._max_num_steps)
             else:
-                self._integrator = _FixedStep(self, self.solver, self._substeps)
+                self._integrator = FixedStepIntegrator(self, self.solver, self._substeps)
         self._inputs_dirty = False
         self._inputs_changed = False
 
@@ -1004,123 +429,16 @@ class Plant:
 
     def _make_hot_path(self) -> None:
         """Closures over the raw FMI functions of this instance, one status check each."""
-        calls, fmi3 = self._calls, self._fmi3
-        inst = calls.instance
-        check = calls.check
-        vp, sz = c_void_p, ctypes.c_size_t
-        if fmi3:
-            gname, sname = "fmi3GetFloat64", "fmi3SetFloat64"
-            get = calls.fresh(gname, [vp, vp, sz, vp, sz])
-            set_ = calls.fresh(sname, [vp, vp, sz, vp, sz])
-
-            def get_real(vr: Any, n: int, buf: Any) -> None:
-                st = get(inst, vr, n, buf, n)
-                if st:
-                    check(gname, st)
-
-            def set_real(vr: Any, n: int, buf: Any) -> None:
-                st = set_(inst, vr, n, buf, n)
-                if st:
-                    check(sname, st)
-        else:
-            gname, sname = "fmi2GetReal", "fmi2SetReal"
-            get = calls.fresh(gname, [vp, vp, sz, vp])
-            set_ = calls.fresh(sname, [vp, vp, sz, vp])
-
-            def get_real(vr: Any, n: int, buf: Any) -> None:
-                st = get(inst, vr, n, buf)
-                if st:
-                    check(gname, st)
-
-            def set_real(vr: Any, n: int, buf: Any) -> None:
-                st = set_(inst, vr, n, buf)
-                if st:
-                    check(sname, st)
-
-        self._get_real, self._set_real = get_real, set_real
+        calls = self._calls
+        self._get_real, self._set_real = calls.real_accessors()
         if self.interface != "ModelExchange":
             return
-        p = "fmi3" if fmi3 else "fmi2"
-        n_time, n_setx, n_getx, n_dx, n_z = (
-            f"{p}SetTime", f"{p}SetContinuousStates", f"{p}GetContinuousStates",
-            f"{p}GetContinuousStateDerivatives" if fmi3 else "fmi2GetDerivatives",
-            f"{p}GetEventIndicators",
-        )
-        f_time = calls.fresh(n_time, [vp, c_double])
-        f_setx, f_getx, f_dx, f_z = (
-            calls.fresh(n, [vp, vp, sz]) for n in (n_setx, n_getx, n_dx, n_z)
-        )
-
-        def set_time(t: float) -> None:
-            st = f_time(inst, t)
-            if st:
-                check(n_time, st)
-
-        def set_x(buf: Any, n: int) -> None:
-            st = f_setx(inst, buf, n)
-            if st:
-                check(n_setx, st)
-
-        def get_x(buf: Any, n: int) -> None:
-            st = f_getx(inst, buf, n)
-            if st:
-                check(n_getx, st)
-
-        def get_dx(buf: Any, n: int) -> None:
-            st = f_dx(inst, buf, n)
-            if st:
-                check(n_dx, st)
-
-        def get_z(buf: Any, n: int) -> None:
-            st = f_z(inst, buf, n)
-            if st:
-                check(n_z, st)
-
-        last_t = [math.nan]
-
-        def derivatives(t: float, x: Any, dx: Any, n: int) -> None:
-            # one frame per right-hand side: time (only when it changed), states, derivatives
-            if t != last_t[0]:
-                st = f_time(inst, t)
-                if st:
-                    check(n_time, st)
-                last_t[0] = t
-            st = f_setx(inst, x, n)
-            if st:
-                check(n_setx, st)
-            st = f_dx(inst, dx, n)
-            if st:
-                check(n_dx, st)
-
-        def set_time_tracked(t: float) -> None:
-            set_time(t)
-            last_t[0] = t
-
-        self._set_time, self._set_x, self._get_x = set_time_tracked, set_x, get_x
-        self._get_dx, self._get_z, self._derivatives = get_dx, get_z, derivatives
+        me = calls.model_exchange_functions()
+        self._set_time, self._set_x, self._get_x = me.set_time, me.set_x, me.get_x
+        self._get_z, self._derivatives = me.get_z, me.derivatives
         self._directional = None
         if self._provides_directional and self._nx:
-            md = self.model_description
-            dvr = _vrbuf(d.variable.valueReference for d in md.derivatives)
-            xvr = _vrbuf(d.variable.derivative.valueReference for d in md.derivatives)
-            nx = self._nx
-            n_dd = f"{p}GetDirectionalDerivative"
-            if fmi3:
-                f_dd = calls.fresh(n_dd, [vp, vp, sz, vp, sz, vp, sz, vp, sz])
-
-                def directional(seed: Any, out: Any) -> None:
-                    st = f_dd(inst, dvr, nx, xvr, nx, seed, nx, out, nx)
-                    if st:
-                        check(n_dd, st)
-            else:
-                f_dd = calls.fresh(n_dd, [vp, vp, sz, vp, sz, vp, vp])
-
-                def directional(seed: Any, out: Any) -> None:
-                    st = f_dd(inst, dvr, nx, xvr, nx, seed, out)
-                    if st:
-                        check(n_dd, st)
-
-            self._directional = directional
+            self._directional = calls.directional_derivative(self.model_description.derivatives)
 
     def _set_start(self, var: Any, value: Any) -> None:
         from fmpy.fmi1 import FMICallException
@@ -1271,12 +589,12 @@ class Plant:
         if self._inputs_dirty:
             self._event_iteration()  # discrete inputs changed: includes a restart
             self._inputs_dirty = False
-        elif self._inputs_changed and isinstance(self._integrator, _CVode):
+        elif self._inputs_changed and isinstance(self._integrator, CVodeIntegrator):
             self._integrator.reinit(self._t)
         self._inputs_changed = False
         t_end = self._t + dt
         integ = self._integrator
-        cvode = isinstance(integ, _CVode)
+        cvode = isinstance(integ, CVodeIntegrator)
         while self._t < t_end:
             target = t_end
             time_event = self._t < self._next_event <= t_end + 1e-12 * max(1.0, abs(t_end))
@@ -1418,18 +736,6 @@ class Plant:
             f"Plant({self._label}, FMI {self.fmi_version} {self.interface}, "
             f"solver={self.solver}, t={self._t:g} s)"
         )
-
-
-def _provides_directional_derivatives(path: Path, fmi3: bool, md: Any) -> bool:
-    """Whether the ME interface declares directional derivatives (fmpy reads only FMI 2's)."""
-    if not fmi3:
-        return bool(md.modelExchange.providesDirectionalDerivative)
-    import xml.etree.ElementTree as ET
-
-    with zipfile.ZipFile(path) as zf:
-        root = ET.fromstring(zf.read("modelDescription.xml"))
-    me = root.find("ModelExchange")
-    return me is not None and me.get("providesDirectionalDerivatives") in ("true", "1")
 
 
 def _convert(var: Any, value: Any) -> Any:
