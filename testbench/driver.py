@@ -26,6 +26,7 @@ Dynamometer (:class:`DynoDriver`)
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -45,6 +46,10 @@ __all__ = [
     "DynoDriver",
     "as_points",
 ]
+
+
+_U_KEYS = tuple(f"U_{w}" for w in WHEELS)
+_W_KEYS = tuple(f"w_{w}" for w in WHEELS)
 
 
 class DriverError(ValueError):
@@ -71,20 +76,27 @@ class PiecewiseLinear:
         if any(b <= a for a, b in zip(ts, ts[1:])):
             raise DriverError(f"profile breakpoint times must increase strictly, got {ts}")
         object.__setattr__(self, "points", pts)
-        object.__setattr__(self, "_t", np.array(ts))
-        object.__setattr__(self, "_v", np.array([p[1] for p in pts]))
+        object.__setattr__(self, "_tl", ts)
 
     def value(self, t: float) -> float:
-        """Value at time ``t`` [s]."""
-        return float(np.interp(t, self._t, self._v))
+        """Value at time ``t`` [s] (linear between breakpoints, held outside)."""
+        pts = self.points
+        if t <= pts[0][0]:
+            return pts[0][1]
+        if t >= pts[-1][0]:
+            return pts[-1][1]
+        k = bisect.bisect_right(self._tl, t) - 1
+        (t0, v0), (t1, v1) = pts[k], pts[k + 1]
+        return v0 + (v1 - v0) * (t - t0) / (t1 - t0)
 
     def slope(self, t: float) -> float:
         """Derivative at ``t`` [unit/s] (right derivative at breakpoints, 0 outside)."""
-        ts, vs = self._t, self._v
-        if t < ts[0] or t >= ts[-1]:
+        pts = self.points
+        if t < pts[0][0] or t >= pts[-1][0]:
             return 0.0
-        k = int(np.searchsorted(ts, t, side="right")) - 1
-        return float((vs[k + 1] - vs[k]) / (ts[k + 1] - ts[k]))
+        k = bisect.bisect_right(self._tl, t) - 1
+        (t0, v0), (t1, v1) = pts[k], pts[k + 1]
+        return (v1 - v0) / (t1 - t0)
 
 
 @dataclass(frozen=True)
@@ -209,13 +221,13 @@ class VehicleDriver:
         torque = s.mass_ff * s.radius * s.speed_profile.slope(t) + s.kp * e + s.ki * self._integral
         out: dict[str, float] = {}
         clipped = False
-        for frac, w in zip(s.split, WHEELS):
-            u = s.R_nominal * frac * torque / s.Kt + s.Ka * y[f"w_{w}"]
+        for frac, u_key, w_key in zip(s.split, _U_KEYS, _W_KEYS):
+            u = s.R_nominal * frac * torque / s.Kt + s.Ka * y[w_key]
             if u > s.u_max:
                 u, clipped = s.u_max, True
             elif u < -s.u_max:
                 u, clipped = -s.u_max, True
-            out[f"U_{w}"] = u
+            out[u_key] = u
         if not clipped:
             self._integral += e * self.dt
         out["delta"] = self.steering.delta(t)

@@ -232,10 +232,11 @@ def _run_segment(
     else:
         c_roller = col("w_roller")
         c_fxm = col("fx_meas_FL") if ident else None
-    d_u = {w: dist[f"U_{w}"] for w in wheels}
-    d_i = {w: dist[f"i_{w}"] for w in wheels}
-    d_w = {w: dist[f"w_{w}"] for w in wheels}
-    d_fx = dist.get("Fx_FL")
+    # Python floats: indexing a list is several times cheaper than a numpy scalar per sample
+    d_u = {w: dist[f"U_{w}"].tolist() for w in wheels}
+    d_i = {w: dist[f"i_{w}"].tolist() for w in wheels}
+    d_w = {w: dist[f"w_{w}"].tolist() for w in wheels}
+    d_fx = dist["Fx_FL"].tolist() if "Fx_FL" in dist else None
     ix_i = {w: idx[names_i[w]] for w in wheels}
     ix_w = {w: idx[names_w[w]] for w in wheels}
     ix_fx = {w: idx[names_fx[w]] for w in wheels}
