@@ -25,7 +25,7 @@ def _fxbench(*args: str, cwd: Path) -> subprocess.CompletedProcess:
 @pytest.mark.slow
 def test_quick_campaign_end_to_end(tmp_path):
     res = _fxbench("--quick", "--reports-dir", str(tmp_path / "reports"), cwd=tmp_path)
-    assert res.returncode in (0, 1), res.stderr  # 1 only if a criterion or a cell failed
+    assert res.returncode == 0, res.stderr  # every cell done, no criterion in the default config
     lines = res.stdout.strip().splitlines()
     index = Path(lines[-1])
     assert index.name == "index.html" and index.is_file()  # last line: the report
@@ -36,7 +36,6 @@ def test_quick_campaign_end_to_end(tmp_path):
              for c in ("clean", "noise", "interference")]
     states = {c: json.loads((run_dir / "cells" / c / "status.json").read_text())["state"] for c in cells}
     assert all(s == "done" for s in states.values()), states
-    assert res.returncode == 0 or "criteria" in res.stdout + res.stderr or "failed" in res.stderr
     m = pd.read_parquet(run_dir / "metrics.parquet")
     methods = ["cffsir", "csir", "aff", "pio_model", "pi_classic", "kalman"]
     for man, wheels in (("dyno_valid", ["FL"]), ("jturn", WHEELS), ("sine_steer", WHEELS)):
