@@ -77,14 +77,15 @@ import math
 import numpy as np
 from scipy.linalg import LinAlgError
 
+from . import _kernels as K
 from .errors import InsufficientExcitationError, ModelExtractionError, NotReadyError
 from .statespace import StateSpaceModel
 from .subspace_core import (
     RCOND_TOL,
     Compression,
+    _extract_model_full,
     block_row_weights,
     compression_from_moments,
-    extract_model,
 )
 from .validation import check_beta, check_orders, check_positive_int
 
@@ -109,6 +110,46 @@ _OPTION_DEFAULTS = {
     "aff_tau_fast": None,  # None: block_rows [columns]
     "aff_tau_slow": None,  # None: 4 * window [columns]
 }
+
+
+class _IntState:
+    """Attribute stored in the shared int64 state array ``_ist`` (read by the kernels)."""
+
+    __slots__ = ("idx", "as_bool")
+
+    def __init__(self, idx: int, as_bool: bool = False) -> None:
+        self.idx = idx
+        self.as_bool = as_bool
+
+    def __get__(self, obj, objtype=None):
+        if obj is None:
+            return self
+        v = obj._ist[self.idx]
+        return bool(v) if self.as_bool else int(v)
+
+    def __set__(self, obj, value) -> None:
+        obj._ist[self.idx] = int(value)
+
+
+class _FloatState:
+    """Attribute stored in the shared float64 state array ``_fst`` (NaN <-> None if asked)."""
+
+    __slots__ = ("idx", "none_is_nan")
+
+    def __init__(self, idx: int, none_is_nan: bool = False) -> None:
+        self.idx = idx
+        self.none_is_nan = none_is_nan
+
+    def __get__(self, obj, objtype=None):
+        if obj is None:
+            return self
+        v = float(obj._fst[self.idx])
+        if self.none_is_nan and math.isnan(v):
+            return None
+        return v
+
+    def __set__(self, obj, value) -> None:
+        obj._fst[self.idx] = math.nan if value is None else float(value)
 
 
 class RecursiveN4SID:
@@ -147,6 +188,13 @@ class RecursiveN4SID:
 
     Notes
     -----
+    Two implementations of the same arithmetic share the state: compiled kernels
+    (:mod:`estimators._kernels`, numba, compiled on the first ``update``) and the pure-numpy
+    path, used when numba is absent or ``FXBENCH_NO_NUMBA=1``. They agree to rounding.
+    The compiled model extraction finds the leading subspace of ``Xi`` by a few warm-started
+    subspace iterations (full ``eigh`` as fallback); its models carry only the ``n + 1``
+    leading singular values of ``Xi`` in ``singular_values`` (the numpy path: all ``l i``).
+
     Adaptive forgetting (``"aff"``): for each new column the a-priori residual
     ``e = y - G P u`` lies in the identified subspace ``span(T_l Gamma)`` when the system is
     unchanged and noise-free, so ``r_t = |S_perp^T e|^2`` measures novelty (``S_perp`` from the
@@ -181,6 +229,27 @@ class RecursiveN4SID:
     last_error_ : str or None
         Why the last model extraction failed, if it did.
     """
+
+    # scalar state shared with the compiled kernels (see estimators._kernels)
+    _pos = _IntState(K.I_POS)
+    _run = _IntState(K.I_RUN)
+    _ring_pos = _IntState(K.I_RING_POS)
+    _ring_count = _IntState(K.I_RING_COUNT)
+    _running = _IntState(K.I_RUNNING, as_bool=True)
+    _since_refresh = _IntState(K.I_SINCE_REFRESH)
+    _since_extract = _IntState(K.I_SINCE_EXTRACT)
+    _aff_count = _IntState(K.I_AFF_COUNT)
+    n_samples_ = _IntState(K.I_N_SAMPLES)
+    n_columns_ = _IntState(K.I_N_COLUMNS)
+    _logw = _FloatState(K.F_LOGW)
+    beta_ = _FloatState(K.F_BETA_LAST)
+    _aff_slow = _FloatState(K.F_AFF_SLOW, none_is_nan=True)
+    _aff_fast = _FloatState(K.F_AFF_FAST)
+
+    #: subspace iterations of the compiled extraction before falling back to the full eigh
+    SUBSPACE_MAXITER = 12
+    #: convergence: Ritz residual norms <= this times the gap theta_n - theta_(n+1)
+    SUBSPACE_TOL = 1e-12
 
     def __init__(
         self,
@@ -285,19 +354,40 @@ class RecursiveN4SID:
     # ------------------------------------------------------------------ state
     def _reset_state(self) -> None:
         i, d = self.block_rows, self.mi + self.li
-        self._ub = np.zeros((2 * i, self.m))
-        self._yb = np.zeros((2 * i, self.l))
-        self._pos = 0
-        self._run = 0  # consecutive valid samples in the buffer
+        self._ist = np.zeros(K.N_IST, dtype=np.int64)
+        self._fst = np.zeros(K.N_FST)
+        ist, fst = self._ist, self._fst
+        ist[K.I_ROWS] = i
+        ist[K.I_MI] = self.mi
+        ist[K.I_WINDOW] = 0 if self.window is None else self.window
+        ist[K.I_REFRESH_EVERY] = self.refresh_every
+        ist[K.I_UPDATE_EVERY] = self.update_every
+        ist[K.I_AFF] = self.variant == "aff"
+        ist[K.I_HAS_M] = self.window is None
+        ist[K.I_N] = self.n
+        fst[K.F_BETA] = self.beta
+        fst[K.F_DOWNDATE_TOL] = self.downdate_tol
+        if self.variant == "aff":
+            fst[K.F_BETA_MIN] = self.beta_min
+            fst[K.F_KAPPA] = self.aff_threshold
+            fst[K.F_TAU_FAST] = self.aff_tau_fast
+            fst[K.F_TAU_SLOW] = self.aff_tau_slow
+        self._buf = np.zeros((2 * i, self.m + self.l))  # [u, y] samples, stored twice
+        self._ub = self._buf[:, : self.m]
+        self._yb = self._buf[:, self.m :]
+        self._wts = np.concatenate([self._tm, self._tl])
+        self._work = np.zeros((7, d))
         self._phi = np.empty(d)
         self._S = np.zeros((d, d))
         self._M = np.zeros((d, d)) if self.window is None else None
+        self._Q = np.zeros((self.li, min(self.n + 1, self.li)))  # warm start of the extraction
         if self.window is not None:
             self._ring = np.zeros((self.window, d))
             self._ring_logw = np.zeros(self.window)
-            self._ring_pos = 0
-            self._ring_count = 0
-        self._logw = 0.0  # cumulative sum of log(beta_t)
+        # the same arrays for the kernels (placeholders where a variant has none)
+        self._Mk = self._M if self._M is not None else np.zeros((1, 1))
+        self._ringk = self._ring if self.window is not None else np.zeros((1, d))
+        self._ring_logwk = self._ring_logw if self.window is not None else np.zeros(1)
         self._running = False
         self._tried_start = False
         self._since_refresh = 0
@@ -314,13 +404,19 @@ class RecursiveN4SID:
         self._aff_slow = None
         self._aff_fast = 1.0
         self.beta_ = self.beta
-        self.n_samples_ = 0
-        self.n_columns_ = 0
         self.n_skipped_ = 0
         self.excitation_ok_ = False
         self.excitation_losses_ = 0
         self.extraction_failures_ = 0
         self.last_error_: str | None = None
+        self.subspace_iterations_ = 0
+        # compiled kernels, looked up (and compiled, once per process) on the first update
+        self._kern = None
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the compiled kernels run this identifier (known after the first update)."""
+        return bool(self._kern)
 
     def reset(self) -> None:
         """Forget all data (hyperparameters are kept)."""
@@ -349,6 +445,22 @@ class RecursiveN4SID:
                     f"u_t must have shape ({self.m},) and y_t shape ({self.l},), got "
                     f"{np.shape(u_t)} and {np.shape(y_t)}"
                 )
+        kern = self._kern
+        if kern is None:
+            kern = self._kern = K.get() or False
+        if kern:
+            code = kern[0](u, y, self._buf, self._wts, self._S, self._Mk, self._ringk,
+                           self._ring_logwk, self._Q, self._work, self._ist, self._fst)
+            if code == K.ADDED or code == K.FILLING:
+                return False
+            if code == K.EXTRACT:
+                return self._extract()
+            if code == K.SLOW_PATH:
+                if self._ist[K.I_LOST]:
+                    self._ist[K.I_LOST] = 0
+                    self._lose_excitation(self._downdate_msg(self._fst[K.F_LAST_D]))
+                return self._after_add()
+            # K.NONFINITE: nothing was changed; the policy below applies
         # cheap finiteness test (one dot each); the exact test only if it fails (overflow)
         if not (math.isfinite(u @ u) and math.isfinite(y @ y)) and not (
             np.isfinite(u).all() and np.isfinite(y).all()
@@ -403,6 +515,10 @@ class RecursiveN4SID:
         self.beta_ = beta
         self._add(phi, beta)
         self._since_refresh += 1
+        return self._after_add()
+
+    def _after_add(self) -> bool:
+        """Refresh, (re)start and extraction schedule after a column was added."""
         if self._running and self._since_refresh >= self.refresh_every:
             self._restart(refresh=True)
         if not self._running:
@@ -488,12 +604,13 @@ class RecursiveN4SID:
         if beta != 1.0:
             S *= self._scale_fixed if self._scale_fixed is not None else self._scaling(beta)
         if not d > self.downdate_tol:
-            self._lose_excitation(
-                f"downdate denominator 1 - u1^T P u1 = {d:.3g} <= {self.downdate_tol:.3g}"
-            )
+            self._lose_excitation(self._downdate_msg(d))
             return
         w *= 1.0 / math.sqrt(d)
         S -= np.multiply.outer(w, w)
+
+    def _downdate_msg(self, d: float) -> str:
+        return f"downdate denominator 1 - u1^T P u1 = {d:.3g} <= {self.downdate_tol:.3g}"
 
     def _neg_diag(self, beta: float) -> np.ndarray:
         return -np.concatenate([np.full(self.mi, beta**-0.5), np.full(self.li, beta**0.5)])
@@ -568,6 +685,11 @@ class RecursiveN4SID:
     # ---------------------------------------------------------- model access
     def _extract(self) -> bool:
         self._since_extract = 0
+        if self._kern:
+            return self._extract_compiled()
+        return self._extract_numpy()
+
+    def _extract_numpy(self) -> bool:
         mi = self.mi
         S = self._S
         # cheap excitation check: trace(P) trace(U W U^T) >= cond(U W U^T)
@@ -577,7 +699,7 @@ class RecursiveN4SID:
                 self._lose_excitation(f"cond(U U^T) bound {cond_bound:.3g}")
                 return False
         try:
-            model, Sp = extract_model(
+            model, Sn, Sp = _extract_model_full(
                 S[mi:, mi:], S[mi:, :mi], self.n, self.m, self.l, self.block_rows,
                 row_beta=self.row_beta, feedthrough=self.feedthrough, dt=self.dt,
             )
@@ -587,7 +709,30 @@ class RecursiveN4SID:
             return False
         self._model = model
         self._Sperp = Sp
+        # warm start of the compiled extraction: the n + 1 leading eigenvectors
+        k = self._Q.shape[1]
+        self._Q[:, : self.n] = Sn
+        if k > self.n:
+            self._Q[:, self.n] = Sp[:, -1]
+        self._ist[K.I_HAS_Q] = 1
         return True
+
+    def _extract_compiled(self) -> bool:
+        """Model extraction by the compiled kernel; the numpy path decides the hard cases."""
+        status, A, B, C, D, sv, info, iters = self._kern[1](
+            self._S, self._Mk, self._Q, self._ist, self.n, self.m, self.l, self.block_rows,
+            -1.0 if self.row_beta is None else self.row_beta, self.feedthrough,
+            self.rcond_tol, self._M is not None, self.SUBSPACE_TOL, self.SUBSPACE_MAXITER,
+        )
+        if status == K.OK:
+            self.subspace_iterations_ = iters
+            self._model = StateSpaceModel._trusted(A, B, C, D, self.dt, sv)
+            self._Sperp = None
+            return True
+        if status == K.COND_FAIL:
+            self._lose_excitation(f"cond(U U^T) bound {info:.3g}")
+            return False
+        return self._extract_numpy()
 
     def model(self) -> StateSpaceModel:
         """The current identified model ``(A, B, C, D)``.

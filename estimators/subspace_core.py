@@ -198,6 +198,9 @@ def extract_model(
     ``ref_energy`` (optional, e.g. ``trace(Y W Y^T)``) makes the rank test absolute: singular
     values below ``1e-12 ref_energy`` count as zero (rounding level).
 
+    The basis ``S_n`` is made unique by a sign convention (largest-magnitude entry of each
+    vector positive), so the realisation of the model does not depend on the eigensolver.
+
     Returns
     -------
     model : StateSpaceModel
@@ -210,6 +213,24 @@ def extract_model(
     ModelExtractionError
         If ``Xi`` carries no n-dimensional signal subspace (rank < n) or is not finite.
     """
+    model, _, Sp = _extract_model_full(Xi, H, n, m, l, block_rows, row_beta, feedthrough, dt,
+                                       ref_energy)
+    return model, Sp
+
+
+def _extract_model_full(
+    Xi: np.ndarray,
+    H: np.ndarray,
+    n: int,
+    m: int,
+    l: int,  # noqa: E741
+    block_rows: int,
+    row_beta: float | None = None,
+    feedthrough: bool = True,
+    dt: float | None = None,
+    ref_energy: float | None = None,
+) -> tuple[StateSpaceModel, np.ndarray, np.ndarray]:
+    """:func:`extract_model` that also returns ``S_n`` (l i, n): ``(model, S_n, S_perp)``."""
     plan = _plan(n, m, l, block_rows, row_beta, feedthrough)
     i, li, q = block_rows, plan.li, plan.q
     # one reduction each (a sum of finite values overflowing is left to the exact test)
@@ -227,6 +248,11 @@ def extract_model(
             f"{n}-dimensional state information"
         )
     Sn = evecs[:, li - n :][:, ::-1]
+    # sign convention (shared with the compiled path, estimators._kernels): the entry of
+    # largest magnitude of each basis vector is positive, so the realisation does not depend
+    # on the eigensolver's arbitrary signs
+    big = np.abs(Sn).argmax(axis=0)
+    Sn = Sn * np.where(Sn[big, np.arange(n)] < 0.0, -1.0, 1.0)
     Sp = evecs[:, : li - n]
     up = Sn[:-l]
     A = plan.beta * np.linalg.solve(up.T @ up, up.T @ Sn[l:])
@@ -256,7 +282,7 @@ def extract_model(
     else:
         D = np.zeros((l, m))
         B = theta
-    return StateSpaceModel._trusted(A, B, C, D, dt, sv), Sp
+    return StateSpaceModel._trusted(A, B, C, D, dt, sv), Sn, Sp
 
 
 class _Plan(NamedTuple):
