@@ -1,0 +1,193 @@
+"""Compiled kernels (numba) of RecursiveN4SID == the numpy path == the batch formulas."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from est_helpers import edwm_io
+from estimators import _kernels
+from estimators.recursive import RecursiveN4SID
+from estimators.subspace_core import batch_compression, extract_model
+
+ROOT = Path(__file__).resolve().parents[1]
+
+needs_numba = pytest.mark.skipif(
+    not _kernels.numba_enabled(), reason="numba not installed or FXBENCH_NO_NUMBA set"
+)
+
+I_ROWS = 6
+
+
+def _pair(*args, **kwargs):
+    """The same identifier twice: compiled kernels and the forced numpy path."""
+    fast = RecursiveN4SID(*args, **kwargs)
+    slow = RecursiveN4SID(*args, **kwargs)
+    slow._kern = False  # numpy path (what FXBENCH_NO_NUMBA=1 selects for the whole process)
+    return fast, slow
+
+
+def _rel(a, b):
+    return np.abs(a - b).max() / np.abs(b).max()
+
+
+def _noisy_edwm(N, seed):
+    u, y, _ = edwm_io(N, seed=seed)
+    rng = np.random.default_rng(seed + 100)
+    return u, y + 0.01 * y.std(axis=0) * rng.standard_normal(y.shape)
+
+
+def _batch_weights(variant, beta, window, ncol):
+    age = np.arange(ncol)[::-1].astype(float)
+    w = beta**age
+    if window is not None:
+        w = np.where(age < window, w, 0.0)
+    return w
+
+
+CASES = [
+    ("rn4sid", 1.0, None, 10**9),
+    ("ff", 0.99, None, 10**9),
+    ("csir", 1.0, 200, 10**9),
+    ("cffsir", 0.99, 200, 10**9),
+    ("cffsir", 0.95, 100, 700),  # with exact refreshes in between
+    ("aff", 0.995, 200, 10**9),
+]
+
+
+@needs_numba
+@pytest.mark.parametrize("variant,beta,window,refresh", CASES,
+                         ids=[f"{c[0]}-{c[1]}-{c[3]}" for c in CASES])
+def test_compiled_equals_numpy_and_batch(variant, beta, window, refresh):
+    u, y = _noisy_edwm(1600, seed=21)
+    fast, slow = _pair(2, 2, 2, I_ROWS, variant, beta=beta, window=window, update_every=7,
+                       refresh_every=refresh, feedthrough=(variant == "csir"))
+    worst = 0.0
+    for t in range(len(u)):
+        new_f = fast.update(u[t], y[t])
+        new_s = slow.update(u[t], y[t])
+        assert new_f == new_s
+        assert fast.beta_ == pytest.approx(slow.beta_, rel=1e-12, abs=0)
+        if new_f:
+            mf, ms = fast.model(), slow.model()
+            for name in "ABCD":
+                a, b = getattr(mf, name), getattr(ms, name)
+                scale = max(np.abs(b).max(), 1e-300)
+                worst = max(worst, np.abs(a - b).max() / scale)
+            n = mf.n
+            sv = ms.singular_values
+            np.testing.assert_allclose(mf.singular_values[:n], sv[:n], rtol=0,
+                                       atol=1e-11 * sv[0])
+    assert fast.compiled and not slow.compiled
+    assert worst < 1e-10
+    assert fast.n_columns_ == slow.n_columns_ == len(u) - I_ROWS + 1
+    for name in ("P", "G", "H", "Xi"):
+        # rounding of the recursion (not refreshed here) accumulates to ~1e-12 in both paths
+        assert _rel(getattr(fast, name), getattr(slow, name)) < 1e-11, name
+    np.testing.assert_array_equal(fast._S, fast._S.T)  # exactly symmetric
+    # both equal the batch formula over the data they represent
+    ncol = fast.n_columns_
+    if variant == "aff":
+        w = np.zeros(ncol)
+        w[-window:] = fast.column_weights()
+    else:
+        w = _batch_weights(variant, beta, window, ncol)
+    ref = batch_compression(u, y, I_ROWS, w, row_beta=fast.row_beta)
+    for name in ("P", "G", "H", "Xi"):
+        assert _rel(getattr(fast, name), getattr(ref, name)) < 1e-9, name
+
+
+@needs_numba
+def test_compiled_extraction_fallback_to_full_eigh():
+    """Without subspace iterations the kernel falls back to eigh: same models."""
+    u, y = _noisy_edwm(900, seed=5)
+    fast, slow = _pair(2, 2, 2, 10, "cffsir", beta=0.99, window=300, update_every=10)
+    fast.SUBSPACE_MAXITER = 0
+    for t in range(len(u)):
+        fast.update(u[t], y[t])
+        slow.update(u[t], y[t])
+    assert fast.compiled and fast.subspace_iterations_ == -1  # -1: full eigh was used
+    for name in "ABCD":
+        np.testing.assert_allclose(getattr(fast.model(), name), getattr(slow.model(), name),
+                                   rtol=1e-10, atol=1e-12)
+
+
+@needs_numba
+def test_compiled_model_recovers_true_system_noise_free():
+    u, y, d = edwm_io(1500, seed=5)
+    rec = RecursiveN4SID(2, 2, 2, 10, "cffsir", beta=0.995, window=200, update_every=3,
+                         feedthrough=False)
+    for t in range(len(u)):
+        if rec.update(u[t], y[t]) and t > 1400:
+            break  # the model belongs to the current Xi
+    assert rec.compiled and t < len(u) - 1
+    model = rec.model()
+    np.testing.assert_allclose(np.sort_complex(model.eigenvalues()),
+                               np.sort_complex(np.linalg.eigvals(d.Ad)), atol=1e-8)
+    B = np.hstack([d.Bd, d.Dd])
+    true = type(model)(d.Ad, B, np.eye(2), np.zeros((2, 2))).markov_parameters(10)
+    np.testing.assert_allclose(model.markov_parameters(10), true, rtol=1e-7,
+                               atol=1e-8 * np.abs(true).max())
+    # the batch extraction of the same compression gives the same realisation (sign convention)
+    ref, _ = extract_model(rec.Xi, rec.H, 2, 2, 2, 10, row_beta=rec.row_beta,
+                           feedthrough=False)
+    for name in "ABC":
+        np.testing.assert_allclose(getattr(model, name), getattr(ref, name), rtol=1e-9,
+                                   atol=1e-12)
+
+
+@needs_numba
+def test_compiled_excitation_loss_and_nonfinite_skip_match_numpy():
+    """Constant input after exciting data: the downdate fails in both paths the same way."""
+    rng = np.random.default_rng(3)
+    N = 700
+    u = rng.standard_normal((N, 2))
+    u[400:] = 1.0
+    y = rng.standard_normal((N, 2))
+    y[250] = np.nan
+    fast, slow = _pair(2, 2, 2, 4, "csir", window=60, update_every=5, nonfinite="skip")
+    for t in range(N):
+        assert fast.update(u[t], y[t]) == slow.update(u[t], y[t])
+    assert fast.n_skipped_ == slow.n_skipped_ == 1
+    assert fast.excitation_losses_ == slow.excitation_losses_ >= 1
+    assert fast.excitation_ok_ is slow.excitation_ok_ is False
+    assert fast.last_error_ == slow.last_error_
+    assert "insufficient excitation" in fast.last_error_
+
+
+@needs_numba
+def test_compiled_nonfinite_raise_leaves_state_untouched():
+    fast = RecursiveN4SID(2, 2, 2, 4, "rn4sid")
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        fast.update(rng.standard_normal(2), rng.standard_normal(2))
+    S = fast._S.copy()
+    n = fast.n_samples_
+    with pytest.raises(ValueError, match=r"non-finite sample at sample 50"):
+        fast.update(np.array([np.inf, 0.0]), np.zeros(2))
+    assert fast.n_samples_ == n
+    np.testing.assert_array_equal(fast._S, S)
+
+
+def _run_python(code: str, env_extra: dict) -> str:
+    env = {**os.environ, **env_extra, "PYTHONPATH": str(ROOT)}
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=env, timeout=120, cwd=ROOT)
+    assert res.returncode == 0, res.stderr
+    return res.stdout.strip()
+
+
+def test_numba_is_not_imported_at_import_time_and_env_switch():
+    code = (
+        "import sys, numpy as np\n"
+        "import estimators.recursive as r, estimators.pipeline\n"
+        "print('numba' in sys.modules)\n"
+        "rec = r.RecursiveN4SID(2, 2, 2, 3, 'rn4sid')\n"
+        "rec.update(np.zeros(2), np.zeros(2))\n"
+        "print(rec.compiled)\n"
+    )
+    out = _run_python(code, {"FXBENCH_NO_NUMBA": "1"}).splitlines()
+    assert out == ["False", "False"]
