@@ -5,6 +5,12 @@ the median per-sample cost of ``RecursiveN4SID.update`` for every variant with m
 every sample and every 10 samples [us], the cost of one batch ``n4sid`` over the same window
 [us], their ratio, and a breakdown of where the time goes (column update vs model extraction).
 
+Both implementations of ``RecursiveN4SID`` are timed: the compiled kernels
+(:mod:`estimators._kernels`, numba) and the pure-numpy path (``FXBENCH_NO_NUMBA=1``). The batch
+baseline is the library's own ``estimators.subspace.n4sid`` (numpy: Hankel moments by one BLAS
+product, Cholesky, ``eigh`` of ``Xi``, least squares), unchanged. The first-call compile cost
+of the kernels is measured in a fresh process with an empty numba cache, then with the cache.
+
 Times are CPU times of this process (``time.process_time``), so that other jobs on a shared
 machine inflate them less than wall-clock times would; the load average is printed.
 
@@ -16,7 +22,9 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -29,6 +37,7 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from estimators import _kernels  # noqa: E402
 from estimators.edwm import EDWMParams, discretize  # noqa: E402
 from estimators.recursive import RecursiveN4SID  # noqa: E402
 from estimators.subspace import n4sid  # noqa: E402
@@ -60,18 +69,41 @@ def edwm_data(N: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     return u, y
 
 
-def per_sample_us(variant: str, update_every: int, u, y, warm: int, repeats: int) -> float:
+def per_sample_us(variant: str, update_every: int, u, y, warm: int, repeats: int,
+                  compiled: bool = True) -> float:
     times = []
     for _ in range(repeats):
         rec = RecursiveN4SID(N_ORDER, M_IN, L_OUT, ROWS, variant, update_every=update_every,
                              feedthrough=False, **VARIANTS[variant])
+        if not compiled:
+            rec._kern = False  # the numpy path, as with FXBENCH_NO_NUMBA=1
         for t in range(warm):
             rec.update(u[t], y[t])
         t0 = time.process_time()
         for t in range(warm, len(u)):
             rec.update(u[t], y[t])
         times.append((time.process_time() - t0) / (len(u) - warm) * 1e6)
+        if compiled and not rec.compiled:
+            raise RuntimeError("the compiled kernels are not in use (numba missing?)")
     return statistics.median(times)
+
+
+def compile_cost_s() -> tuple[float, float]:
+    """First-call kernel compile time [s] in a fresh process: empty cache, then cached."""
+    code = ("import numpy as np; from estimators import _kernels as K; "
+            "from estimators.recursive import RecursiveN4SID as R; "
+            "r = R(2, 2, 2, 3, 'rn4sid'); r.update(np.zeros(2), np.zeros(2)); "
+            "print(K.compile_seconds())")
+    root = str(Path(__file__).resolve().parents[1])
+    out = []
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache, "PYTHONPATH": root}
+        env.pop("FXBENCH_NO_NUMBA", None)
+        for _ in range(2):
+            res = subprocess.run([sys.executable, "-c", code], env=env, cwd=root,
+                                 capture_output=True, text=True, check=True)
+            out.append(float(res.stdout.strip().splitlines()[-1]))
+    return out[0], out[1]
 
 
 def batch_us(u, y, repeats: int) -> float:
@@ -110,6 +142,25 @@ def extraction_us(u, y, repeats: int) -> float:
     return statistics.median(times), statistics.median(eig)
 
 
+def compiled_extraction_us(u, y, repeats: int) -> tuple[float, float]:
+    """Cost of one compiled extraction [us] (update_every=10 minus no extraction) and the mean
+    number of subspace iterations it needed (a full eigh counts as 0 here, reported apart)."""
+    warm = 1000
+    iters = []
+    for _ in range(1):
+        rec = RecursiveN4SID(N_ORDER, M_IN, L_OUT, ROWS, "cffsir", update_every=10,
+                             feedthrough=False, **VARIANTS["cffsir"])
+        for t in range(len(u)):
+            if rec.update(u[t], y[t]) and t >= warm:
+                iters.append(rec.subspace_iterations_)
+    t10 = per_sample_us("cffsir", 10, u, y, warm, repeats)
+    t0 = per_sample_us("cffsir", 10**9, u, y, warm, repeats)
+    fallbacks = sum(1 for k in iters if k < 0)
+    if fallbacks:
+        print(f"  ({fallbacks} of {len(iters)} extractions fell back to the full eigh)")
+    return (t10 - t0) * 10, statistics.mean(k for k in iters if k >= 0)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
@@ -121,18 +172,34 @@ def main(argv: list[str] | None = None) -> int:
           f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}")
     print(f"n={N_ORDER} m={M_IN} l={L_OUT} block_rows={ROWS} window={WINDOW}; "
           f"median of {args.repeats} repeats x {args.samples} samples")
+    if not _kernels.numba_enabled():
+        print("numba not available or FXBENCH_NO_NUMBA set: only the numpy path is timed")
+    else:
+        first, cached = compile_cost_s()
+        print(f"kernel compile on first use: {first:.2f} s (empty cache), {cached:.2f} s "
+              "(numba cache of this checkout)")
     tb = batch_us(u, y, args.repeats)
-    print(f"batch n4sid over one window ({WINDOW + ROWS - 1} samples): {tb:9.1f} us")
-    print(f"{'variant':8s} {'every 1 [us]':>13s} {'every 10 [us]':>14s} {'no extr. [us]':>14s} "
-          f"{'batch/rec(1)':>13s} {'batch/rec(10)':>14s}")
-    for v in VARIANTS:
-        t1 = per_sample_us(v, 1, u, y, warm, args.repeats)
-        t10 = per_sample_us(v, 10, u, y, warm, args.repeats)
-        t0 = per_sample_us(v, 10**9, u, y, warm, args.repeats)
-        print(f"{v:8s} {t1:13.1f} {t10:14.1f} {t0:14.1f} {tb / t1:13.1f} {tb / t10:14.1f}")
+    print(f"batch estimators.subspace.n4sid (numpy) over one window ({WINDOW + ROWS - 1} "
+          f"samples): {tb:9.1f} us")
+    paths = [("numpy", False)]
+    if _kernels.numba_enabled():
+        paths.insert(0, ("compiled", True))
+    for label, compiled in paths:
+        print(f"RecursiveN4SID.update, {label} path [us per sample]")
+        print(f"{'variant':8s} {'every 1':>9s} {'every 10':>9s} {'no extr.':>9s} "
+              f"{'batch/rec(1)':>13s} {'batch/rec(10)':>14s}")
+        for v in VARIANTS:
+            t1 = per_sample_us(v, 1, u, y, warm, args.repeats, compiled)
+            t10 = per_sample_us(v, 10, u, y, warm, args.repeats, compiled)
+            t0 = per_sample_us(v, 10**9, u, y, warm, args.repeats, compiled)
+            print(f"{v:8s} {t1:9.1f} {t10:9.1f} {t0:9.1f} {tb / t1:13.1f} {tb / t10:14.1f}")
     te, teig = extraction_us(u, y, args.repeats)
-    print(f"model extraction alone: {te:.1f} us (of which eigh of the {L_OUT * ROWS}x"
+    print(f"numpy model extraction alone: {te:.1f} us (of which eigh of the {L_OUT * ROWS}x"
           f"{L_OUT * ROWS} Xi: {teig:.1f} us)")
+    if _kernels.numba_enabled():
+        tc, iters = compiled_extraction_us(u, y, args.repeats)
+        print(f"compiled model extraction alone (every 10 samples, warm start): {tc:.1f} us, "
+              f"{iters:.2f} subspace iterations on average")
     return 0
 
 

@@ -11,8 +11,9 @@ call overhead, by one compiled call each:
 :func:`extract`
     Model extraction from ``S``: the leading ``n`` eigenvectors of ``Xi`` by warm-started
     orthogonal (subspace) iteration with ``n + 1`` vectors from the previous basis, a
-    Rayleigh-Ritz step and a residual test, falling back to the full ``eigh`` when it does not
-    converge; then ``A``, ``C`` and the least-squares ``B``, ``D`` written with the projector
+    Rayleigh-Ritz step (cyclic Jacobi on the small ``(n+1) x (n+1)`` matrix) and a residual
+    test; without a previous basis or when it does not converge, the numpy path (full
+    ``eigh``) extracts the model and provides the next warm start; then ``A``, ``C`` and the least-squares ``B``, ``D`` written with the projector
     ``I - S_n S_n^T`` instead of an explicit complement basis (same normal equations).
 
 The arithmetic is the one of the numpy path in :mod:`estimators.recursive` and
@@ -284,6 +285,71 @@ def _step_py(u, y, buf, wts, S, M, ring, ring_logw, Q, work, ist, fst):  # pragm
     return ADDED
 
 
+def _jacobi_eigh_py(T):  # pragma: no cover
+    """Eigen-decomposition of a small symmetric matrix by cyclic Jacobi rotations.
+
+    Returns ``(w, V)`` with ascending eigenvalues ``w`` and orthonormal eigenvectors ``V``
+    (columns), like ``numpy.linalg.eigh`` (``T`` is left unchanged).
+    """
+    k = T.shape[0]
+    Awk = T.copy()
+    V = np.eye(k)
+    for _ in range(60):
+        off = 0.0
+        dia = 0.0
+        for p in range(k):
+            dia += Awk[p, p] * Awk[p, p]
+            for q in range(p + 1, k):
+                off += Awk[p, q] * Awk[p, q]
+        if off <= 1e-36 * dia or off == 0.0:
+            break
+        for p in range(k - 1):
+            for q in range(p + 1, k):
+                apq = Awk[p, q]
+                if apq == 0.0:
+                    continue
+                tau = (Awk[q, q] - Awk[p, p]) / (2.0 * apq)
+                if tau >= 0.0:
+                    t = 1.0 / (tau + math.sqrt(1.0 + tau * tau))
+                else:
+                    t = -1.0 / (-tau + math.sqrt(1.0 + tau * tau))
+                c = 1.0 / math.sqrt(1.0 + t * t)
+                s = t * c
+                for r in range(k):
+                    x = Awk[r, p]
+                    z = Awk[r, q]
+                    Awk[r, p] = c * x - s * z
+                    Awk[r, q] = s * x + c * z
+                for r in range(k):
+                    x = Awk[p, r]
+                    z = Awk[q, r]
+                    Awk[p, r] = c * x - s * z
+                    Awk[q, r] = s * x + c * z
+                Awk[p, q] = 0.0
+                Awk[q, p] = 0.0
+                for r in range(k):
+                    x = V[r, p]
+                    z = V[r, q]
+                    V[r, p] = c * x - s * z
+                    V[r, q] = s * x + c * z
+    w = np.empty(k)
+    for p in range(k):
+        w[p] = Awk[p, p]
+    # ascending order (insertion sort of the few eigenpairs)
+    for p in range(1, k):
+        q = p
+        while q > 0 and w[q - 1] > w[q]:
+            x = w[q - 1]
+            w[q - 1] = w[q]
+            w[q] = x
+            for r in range(k):
+                x = V[r, q - 1]
+                V[r, q - 1] = V[r, q]
+                V[r, q] = x
+            q -= 1
+    return w, V
+
+
 def _chol_solve_py(Nm, R):  # pragma: no cover
     """Solve ``Nm X = R`` for a small symmetric positive definite ``Nm`` (in place on copies).
 
@@ -328,8 +394,9 @@ def _extract_py(S, M, Q, ist, n, m, l, i, row_beta, feedthrough, rcond_tol, chec
 
     Returns ``(status, A, B, C, D, sv, info, iterations)``: ``status`` OK, COND_FAIL (``info`` =
     the condition bound) or FALLBACK (let the numpy path decide: not finite, rank deficient,
-    singular least-squares system); ``sv`` the ``n + 1`` leading eigenvalues of ``Xi``
-    (``n`` when ``l i = n``); ``iterations`` the subspace iterations used (-1: full eigh).
+    singular least-squares system, no warm start or no convergence within ``maxiter``
+    iterations); ``sv`` the ``n + 1`` leading eigenvalues of ``Xi`` (``n`` when ``l i = n``);
+    ``iterations`` the subspace iterations used (-1: not converged).
     """
     d = S.shape[0]
     mi = d - (l * i)
@@ -364,90 +431,86 @@ def _extract_py(S, M, Q, ist, n, m, l, i, row_beta, feedthrough, rcond_tol, chec
     theta = np.zeros(k)
     iters = -1
     converged = False
-    if ist[I_HAS_Q] != 0 and k <= li:
+    if ist[I_HAS_Q] == 0 or k > li:
+        return FALLBACK, A, B, C, D, sv, 0.0, -1
+    for a in range(li):
+        for c in range(k):
+            Qw[a, c] = Q[a, c]
+    Z = np.empty((li, k))
+    T = np.empty((k, k))
+    for it in range(maxiter + 1):
+        # Z = Xi Qw
         for a in range(li):
             for c in range(k):
-                Qw[a, c] = Q[a, c]
-        Z = np.empty((li, k))
-        T = np.empty((k, k))
-        for it in range(maxiter + 1):
-            # Z = Xi Qw
-            for a in range(li):
-                for c in range(k):
-                    s = 0.0
-                    for b in range(li):
-                        s += Xi[a, b] * Qw[b, c]
-                    Z[a, c] = s
-            # Ritz: T = Qw^T Z, eigen-pairs in descending order
-            for c1 in range(k):
-                for c2 in range(c1, k):
-                    s = 0.0
-                    for a in range(li):
-                        s += Qw[a, c1] * Z[a, c2]
-                    T[c1, c2] = s
-                    T[c2, c1] = s
-            tw, tv = np.linalg.eigh(T)
-            Qn = np.zeros((li, k))
-            Zn = np.zeros((li, k))
-            for c in range(k):
-                src = k - 1 - c
-                theta[c] = tw[src]
-                for a in range(li):
-                    sq = 0.0
-                    sz = 0.0
-                    for c2 in range(k):
-                        sq += Qw[a, c2] * tv[c2, src]
-                        sz += Z[a, c2] * tv[c2, src]
-                    Qn[a, c] = sq
-                    Zn[a, c] = sz
-            gap = theta[n - 1] - (theta[n] if k > n else 0.0)
-            worst = 0.0
-            for c in range(n):
+                s = 0.0
+                for b in range(li):
+                    s += Xi[a, b] * Qw[b, c]
+                Z[a, c] = s
+        # Ritz: T = Qw^T Z, eigen-pairs in descending order
+        for c1 in range(k):
+            for c2 in range(c1, k):
                 s = 0.0
                 for a in range(li):
-                    x = Zn[a, c] - theta[c] * Qn[a, c]
-                    s += x * x
-                worst = max(worst, math.sqrt(s))
-            Qw = Qn
-            if gap > 0.0 and worst <= tol * gap:
-                converged = True
-                iters = it
-                break
-            if it == maxiter:
-                break
-            # next block: orthonormalise Zn (modified Gram-Schmidt, twice)
-            ok = True
+                    s += Qw[a, c1] * Z[a, c2]
+                T[c1, c2] = s
+                T[c2, c1] = s
+        tw, tv = _jacobi_eigh(T)
+        Qn = np.zeros((li, k))
+        Zn = np.zeros((li, k))
+        for c in range(k):
+            src = k - 1 - c
+            theta[c] = tw[src]
+            for a in range(li):
+                sq = 0.0
+                sz = 0.0
+                for c2 in range(k):
+                    sq += Qw[a, c2] * tv[c2, src]
+                    sz += Z[a, c2] * tv[c2, src]
+                Qn[a, c] = sq
+                Zn[a, c] = sz
+        gap = theta[n - 1] - (theta[n] if k > n else 0.0)
+        worst = 0.0
+        for c in range(n):
+            s = 0.0
+            for a in range(li):
+                x = Zn[a, c] - theta[c] * Qn[a, c]
+                s += x * x
+            worst = max(worst, math.sqrt(s))
+        Qw = Qn
+        if gap > 0.0 and worst <= tol * gap:
+            converged = True
+            iters = it
+            break
+        if it == maxiter:
+            break
+        # next block: orthonormalise Zn (modified Gram-Schmidt, twice)
+        ok = True
+        for c in range(k):
+            for a in range(li):
+                Qw[a, c] = Zn[a, c]
+        for _ in range(2):
             for c in range(k):
-                for a in range(li):
-                    Qw[a, c] = Zn[a, c]
-            for _ in range(2):
-                for c in range(k):
-                    for c2 in range(c):
-                        s = 0.0
-                        for a in range(li):
-                            s += Qw[a, c2] * Qw[a, c]
-                        for a in range(li):
-                            Qw[a, c] -= s * Qw[a, c2]
+                for c2 in range(c):
                     s = 0.0
                     for a in range(li):
-                        s += Qw[a, c] * Qw[a, c]
-                    nrm = math.sqrt(s)
-                    if not nrm > 0.0:
-                        ok = False
-                        break
+                        s += Qw[a, c2] * Qw[a, c]
                     for a in range(li):
-                        Qw[a, c] /= nrm
-                if not ok:
+                        Qw[a, c] -= s * Qw[a, c2]
+                s = 0.0
+                for a in range(li):
+                    s += Qw[a, c] * Qw[a, c]
+                nrm = math.sqrt(s)
+                if not nrm > 0.0:
+                    ok = False
                     break
+                for a in range(li):
+                    Qw[a, c] /= nrm
             if not ok:
                 break
+        if not ok:
+            break
     if not converged:
-        ev, V = np.linalg.eigh(Xi)
-        Qw = np.empty((li, k))
-        for c in range(k):
-            theta[c] = ev[li - 1 - c]
-            for a in range(li):
-                Qw[a, c] = V[a, li - 1 - c]
+        return FALLBACK, A, B, C, D, sv, 0.0, -1
     for c in range(k):
         sv[c] = max(theta[c], 0.0)
     if sv[0] <= 0.0 or sv[n - 1] <= 1e-13 * sv[0]:
@@ -602,6 +665,7 @@ def get() -> tuple | None:
         f8m = nt.float64[:, ::1]
         i8v = nt.int64[::1]
         g = globals()
+        g["_jacobi_eigh"] = numba.njit(nt.Tuple((f8v_c, f8m))(f8m), **jit)(_jacobi_eigh_py)
         g["_chol_solve"] = numba.njit(
             nt.Tuple((nt.boolean, f8m))(f8m, f8m), **jit
         )(_chol_solve_py)

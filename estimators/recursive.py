@@ -690,6 +690,7 @@ class RecursiveN4SID:
         return self._extract_numpy()
 
     def _extract_numpy(self) -> bool:
+        self.subspace_iterations_ = -1  # full eigh
         mi = self.mi
         S = self._S
         # cheap excitation check: trace(P) trace(U W U^T) >= cond(U W U^T)
