@@ -388,6 +388,8 @@ class RecursiveN4SID:
         self._Mk = self._M if self._M is not None else np.zeros((1, 1))
         self._ringk = self._ring if self.window is not None else np.zeros((1, d))
         self._ring_logwk = self._ring_logw if self.window is not None else np.zeros(1)
+        self._kargs = (self._buf, self._wts, self._S, self._Mk, self._ringk, self._ring_logwk,
+                       self._Q, self._work, self._ist, self._fst)
         self._running = False
         self._tried_start = False
         self._since_refresh = 0
@@ -411,6 +413,22 @@ class RecursiveN4SID:
         self.last_error_: str | None = None
         self.subspace_iterations_ = 0
         # compiled kernels, looked up (and compiled, once per process) on the first update
+        self._kern = None
+
+    def __getstate__(self) -> dict:
+        # compiled kernels are per process (looked up again after unpickling / copying); the
+        # views and the argument tuple are rebuilt so that they alias the copied arrays
+        state = self.__dict__.copy()
+        for key in ("_kern", "_kargs", "_ub", "_yb"):
+            state.pop(key, None)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._ub = self._buf[:, : self.m]
+        self._yb = self._buf[:, self.m :]
+        self._kargs = (self._buf, self._wts, self._S, self._Mk, self._ringk, self._ring_logwk,
+                       self._Q, self._work, self._ist, self._fst)
         self._kern = None
 
     @property
@@ -449,8 +467,7 @@ class RecursiveN4SID:
         if kern is None:
             kern = self._kern = K.get() or False
         if kern:
-            code = kern[0](u, y, self._buf, self._wts, self._S, self._Mk, self._ringk,
-                           self._ring_logwk, self._Q, self._work, self._ist, self._fst)
+            code = kern[0](u, y, *self._kargs)
             if code == K.ADDED or code == K.FILLING:
                 return False
             if code == K.EXTRACT:

@@ -191,3 +191,22 @@ def test_numba_is_not_imported_at_import_time_and_env_switch():
     )
     out = _run_python(code, {"FXBENCH_NO_NUMBA": "1"}).splitlines()
     assert out == ["False", "False"]
+
+
+@pytest.mark.parametrize("how", ["deepcopy", "pickle"])
+def test_copies_continue_like_the_original(how):
+    """A copy (the online estimators continue from a deep copy) owns its arrays and kernels."""
+    import copy
+    import pickle
+
+    u, y = _noisy_edwm(700, seed=8)
+    rec = RecursiveN4SID(2, 2, 2, 6, "cffsir", beta=0.99, window=120, update_every=5)
+    for t in range(400):
+        rec.update(u[t], y[t])
+    twin = copy.deepcopy(rec) if how == "deepcopy" else pickle.loads(pickle.dumps(rec))
+    assert np.shares_memory(twin._ub, twin._buf) and not np.shares_memory(twin._buf, rec._buf)
+    for t in range(400, 700):
+        assert rec.update(u[t], y[t]) == twin.update(u[t], y[t])
+    np.testing.assert_array_equal(twin._S, rec._S)
+    for name in "ABCD":
+        np.testing.assert_array_equal(getattr(twin.model(), name), getattr(rec.model(), name))
