@@ -22,10 +22,10 @@ from estimators.edwm import EDWMParams
 from ..disturbances import DisturbanceCase
 from ..loop import CellError, simulate
 from ..scenarios import Scenario
-from .identification import eigen_tracks, tune_and_fit
-from .methods import build_estimator, split_hyper
+from .identification import eigen_tracks, measured_data, tune_and_fit
+from .methods import build_estimator, fit_identification, split_hyper
 
-__all__ = ["CellTask", "CellOutcome", "execute_cell", "cell_id_of"]
+__all__ = ["CellTask", "CellOutcome", "execute_cell", "cell_id_of", "ident_spec_of", "refit"]
 
 
 def cell_id_of(manoeuvre: str, case: str) -> str:
@@ -56,10 +56,12 @@ class CellTask:
     grids : dict method -> list of points
         Identification cells: the tuning grid.
     tuning_metric : str
-    fits : dict method -> {"identification", "est_kw"}
-        Validation cells: what the identification cell of the same case chose and fitted.
-    fits_errors : dict method -> str
-        Validation cells: methods the identification cell could not fit, and why.
+    ident_spec : dict or None
+        Validation cells: what the identification cell of the same case chose, as data:
+        ``{"data": {"U", "Fx", "i", "w"} training arrays, "chosen": {method: point},
+        "errors": {method: message}}``. The worker refits the winning identification from it
+        (deterministic, so the fit equals the one that won the tuning); fitted identifier
+        objects never cross process boundaries.
     progress : object with ``put((cell_id, n))`` or None
     """
 
@@ -74,8 +76,7 @@ class CellTask:
     params: EDWMParams
     grids: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
     tuning_metric: str = "rmse"
-    fits: dict[str, Any] = field(default_factory=dict)
-    fits_errors: dict[str, str] = field(default_factory=dict)
+    ident_spec: dict[str, Any] | None = None
     progress: Any = None
 
     @property
@@ -104,8 +105,8 @@ class CellOutcome:
         Eigenvalue tracks (identification cells).
     tuning : dict or None
         Tuning record (identification cells).
-    fits : dict or None
-        Fitted identifications for the validation cells (identification cells).
+    ident_spec : dict or None
+        Identification cells: the ``ident_spec`` of the validation cells of the same case.
     info : dict
         Extra keys for ``status.json`` (seed, measurement error ratios, ...).
     """
@@ -121,8 +122,7 @@ class CellOutcome:
     traces: pd.DataFrame | None = None
     tracks: pd.DataFrame | None = None
     tuning: dict[str, Any] | None = None
-    fits: dict[str, Any] | None = None
-    fits_errors: dict[str, str] = field(default_factory=dict)
+    ident_spec: dict[str, Any] | None = None
     info: dict[str, Any] = field(default_factory=dict)
 
     def status(self) -> dict[str, Any]:
@@ -189,9 +189,28 @@ def _error_ratios(traces: pd.DataFrame, wheels: tuple[str, ...]) -> dict[str, fl
     return out
 
 
+def refit(spec: Mapping[str, Any], methods: tuple[str, ...], Ts: float) -> tuple[dict[str, Any], dict[str, str]]:
+    """Fits of the chosen points from an ``ident_spec`` -> (fits, errors per method)."""
+    fits: dict[str, Any] = {}
+    errors = {m: f"identification cell: {e}" for m, e in spec.get("errors", {}).items()}
+    for m in methods:
+        if m not in spec["chosen"]:
+            errors.setdefault(m, "identification cell: no chosen hyperparameters")
+            continue
+        ident_kw, est_kw = split_hyper(m, spec["chosen"][m])
+        try:
+            fits[m] = {"identification": fit_identification(m, spec["data"], Ts, ident_kw),
+                       "est_kw": est_kw}
+        except Exception as exc:
+            errors[m] = f"identification failed: {type(exc).__name__}: {exc}"
+    return fits, errors
+
+
 def _validation(task: CellTask, progress: _Progress) -> CellOutcome:
     Ts = task.scenario.dt
-    fits: Mapping[str, Any] = task.fits
+    if task.ident_spec is None:
+        raise CellError(f"cell {task.cell_id}: no identification result to start from")
+    fits, fits_errors = refit(task.ident_spec, task.methods, Ts)
 
     def builder(wheel: str) -> dict[str, Any]:
         out: dict[str, Any] = {}
@@ -205,7 +224,6 @@ def _validation(task: CellTask, progress: _Progress) -> CellOutcome:
                 out[m] = exc
         return out
 
-    fits_errors: Mapping[str, str] = task.fits_errors
     failures: dict[str, str] = {}
     traces = simulate(
         task.scenario, task.case, task.seed, _plant_factory(task), builder, task.methods,
@@ -244,12 +262,22 @@ def _identification(task: CellTask, progress: _Progress) -> CellOutcome:
             "score": None if t["chosen_index"] is None else t["scores"][t["chosen_index"]]}
         for m, t in tuning.items()
     }
-    out = _outcome(task, "done", traces=traces, tracks=tracks, tuning=tuning, fits=fits)
+    out = _outcome(task, "done", traces=traces, tracks=tracks, tuning=tuning,
+                   ident_spec=ident_spec_of(traces, tuning, failed))
     out.info["hyperparameters"] = summary
     out.info["method_failures"] = {**{f"{m}/FL": f"tuning: {e}" for m, e in failed.items()},
                                    **{f"{m}/FL": f"eigenvalue track: {e}" for m, e in track_errors.items()}}
-    out.fits_errors = {m: f"tuning failed: {e}" for m, e in failed.items()}
     return out
+
+
+def ident_spec_of(traces: pd.DataFrame, tuning: Mapping[str, Any], failed: Mapping[str, str]) -> dict[str, Any]:
+    """The ``ident_spec`` of an identification cell: its training runs and chosen points."""
+    seg = traces["segment"].to_numpy()
+    return {
+        "data": measured_data(traces, seg < seg.max()),
+        "chosen": {m: t["chosen"] for m, t in tuning.items() if t["chosen"] is not None},
+        "errors": {m: f"tuning failed: {e}" for m, e in failed.items()},
+    }
 
 
 def _outcome(task: CellTask, state: str, **kw: Any) -> CellOutcome:

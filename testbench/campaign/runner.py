@@ -27,11 +27,10 @@ import numpy as np
 import pandas as pd
 
 from ..metrics import cell_metrics, identification_metrics
-from .cells import CellOutcome, CellTask, cell_id_of, execute_cell
+from .cells import CellOutcome, CellTask, cell_id_of, execute_cell, ident_spec_of
 from .config import CampaignConfig, ConfigError, load_config
 from .executors import make_executor
-from .identification import measured_data
-from .methods import fit_identification, nominal_params, split_hyper
+from .methods import nominal_params
 from .rundir import (
     atomic_write_text,
     cell_dir,
@@ -184,26 +183,18 @@ def _write_outcome(run_dir: Path, out: CellOutcome) -> None:
     write_json(d / "status.json", out.status())  # last: marks the cell finished
 
 
-def _refit(task: CellTask, run_dir: Path) -> tuple[dict[str, Any], dict[str, str]]:
-    """Fits of an identification cell finished earlier (resume): recomputed from its saved
-    traces (training runs) and chosen hyperparameters; the identification is deterministic, so
-    this is the fit the cell had."""
+def _spec_from_files(task: CellTask, run_dir: Path) -> dict[str, Any]:
+    """``ident_spec`` of an identification cell finished earlier (resume), from its saved
+    traces and tuning record."""
     d = cell_dir(run_dir, task.cell_id)
     traces = pd.read_parquet(d / "traces.parquet")
     tuning = read_json(d / "tuning.json")
-    seg = traces["segment"].to_numpy()
-    data = measured_data(traces, seg < seg.max())
-    fits, errors = {}, {}
-    for m in task.methods:
-        if m not in tuning:
-            raise CampaignError(f"{d / 'tuning.json'}: no entry for method {m!r}")
-        if tuning[m]["chosen"] is None:
-            errors[m] = "tuning failed (see tuning.json)"
-            continue
-        ident_kw, est_kw = split_hyper(m, tuning[m]["chosen"])
-        fits[m] = {"identification": fit_identification(m, data, task.scenario.dt, ident_kw),
-                   "est_kw": est_kw}
-    return fits, errors
+    missing = [m for m in task.methods if m not in tuning]
+    if missing:
+        raise CampaignError(f"{d / 'tuning.json'}: no entry for method(s) {missing}")
+    failed = {m: "every grid point failed (see tuning.json)" for m in task.methods
+              if tuning[m]["chosen"] is None}
+    return ident_spec_of(traces, {m: tuning[m] for m in task.methods}, failed)
 
 
 def _assemble(run_dir: Path, cfg: CampaignConfig, tasks: dict[str, CellTask]) -> dict[str, Any]:
@@ -346,13 +337,12 @@ def run_campaign(
     exec_name = executor.name
     bars = _Bars(tasks, done, progress)
     channel = executor.progress_channel(bars.update)
-    fits: dict[str, dict[str, Any]] = {}
-    fit_errors: dict[str, dict[str, str]] = {}
+    specs: dict[str, dict[str, Any]] = {}
     state = "interrupted"
     try:
         for cid in done:
             if tasks[cid].kind == "identification":
-                fits[cid], fit_errors[cid] = _refit(tasks[cid], run_dir)
+                specs[cid] = _spec_from_files(tasks[cid], run_dir)
         running: dict[Any, str] = {}
         submitted: set[str] = set()
 
@@ -376,8 +366,7 @@ def run_campaign(
                 task = tasks[cid]
                 task.progress = channel
                 if deps:
-                    task.fits = fits[deps[0]]
-                    task.fits_errors = fit_errors.get(deps[0], {})
+                    task.ident_spec = specs[deps[0]]
                 submitted.add(cid)
                 bars.start(cid)
                 running[executor.submit(execute_cell, task)] = cid
@@ -401,9 +390,8 @@ def run_campaign(
                 bars.finish(cid, out.state)
                 if out.state == "done":
                     done.add(cid)
-                    if out.fits is not None:
-                        fits[cid] = out.fits
-                        fit_errors[cid] = out.fits_errors
+                    if out.ident_spec is not None:
+                        specs[cid] = out.ident_spec
             submit_ready()
         state = "done"
     except KeyboardInterrupt:
