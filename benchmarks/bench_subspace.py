@@ -3,7 +3,9 @@
 Prints, for n = 2, m = 2, l = 2, block_rows = 10, window = 500 (the issue's configuration):
 the median per-sample cost of ``RecursiveN4SID.update`` for every variant with model extraction
 every sample and every 10 samples [us], the cost of one batch ``n4sid`` over the same window
-[us], their ratio, and a breakdown of where the time goes (column update vs model extraction).
+[us], their ratio (median of per-repeat ratios, the batch timed next to each repeat), the
+per-wheel online estimators of ``estimators.pipeline``, and a breakdown of where the time goes
+(column update vs model extraction).
 
 Both implementations of ``RecursiveN4SID`` are timed: the compiled kernels
 (:mod:`estimators._kernels`, numba) and the pure-numpy path (``FXBENCH_NO_NUMBA=1``). The batch
@@ -39,6 +41,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from estimators import _kernels  # noqa: E402
 from estimators.edwm import EDWMParams, discretize  # noqa: E402
+from estimators.pipeline import identify, make_estimator  # noqa: E402
 from estimators.recursive import RecursiveN4SID  # noqa: E402
 from estimators.subspace import n4sid  # noqa: E402
 from estimators.subspace_core import extract_model  # noqa: E402
@@ -119,6 +122,19 @@ def batch_us(u, y, repeats: int) -> float:
     return statistics.median(times)
 
 
+def paired(variant: str, update_every: int, u, y, warm: int, repeats: int,
+           compiled: bool) -> tuple[float, float]:
+    """Median per-sample cost [us] and median ratio batch / recursive, the batch re-run timed
+    right before each recursive repeat (so that both see the same machine load)."""
+    times, ratios = [], []
+    for _ in range(repeats):
+        tb = batch_us(u, y, 1)
+        t = per_sample_us(variant, update_every, u, y, warm, 1, compiled)
+        times.append(t)
+        ratios.append(tb / t)
+    return statistics.median(times), statistics.median(ratios)
+
+
 def extraction_us(u, y, repeats: int) -> float:
     rec = RecursiveN4SID(N_ORDER, M_IN, L_OUT, ROWS, "cffsir", update_every=10**9,
                          feedthrough=False, **VARIANTS["cffsir"])
@@ -161,6 +177,25 @@ def compiled_extraction_us(u, y, repeats: int) -> tuple[float, float]:
     return (t10 - t0) * 10, statistics.mean(k for k in iters if k >= 0)
 
 
+def per_wheel_us(method: str, u, y, repeats: int, compiled: bool) -> float:
+    """CPU time per ``update(U, i, w)`` [us] of the online per-wheel estimator (mode 3:
+    identifier with its defaults + improved PIO + model acceptance test)."""
+    n_id = 3000
+    res = identify(method, u[:n_id, 0], u[:n_id, 1], y[:n_id, 0], y[:n_id, 1], 1e-3)
+    times = []
+    for _ in range(repeats):
+        est = make_estimator(method, 1e-3, identification=res, online=True)
+        if not compiled:
+            est.identifier.rec._kern = False
+        t0 = time.process_time()
+        for t in range(n_id, len(u)):
+            est.update(u[t, 0], y[t, 0], y[t, 1])
+        times.append((time.process_time() - t0) / (len(u) - n_id) * 1e6)
+        if est.identifier.rec.compiled != compiled:
+            raise RuntimeError("unexpected implementation in use")
+    return statistics.median(times)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
@@ -189,10 +224,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{'variant':8s} {'every 1':>9s} {'every 10':>9s} {'no extr.':>9s} "
               f"{'batch/rec(1)':>13s} {'batch/rec(10)':>14s}")
         for v in VARIANTS:
-            t1 = per_sample_us(v, 1, u, y, warm, args.repeats, compiled)
-            t10 = per_sample_us(v, 10, u, y, warm, args.repeats, compiled)
+            t1, r1 = paired(v, 1, u, y, warm, args.repeats, compiled)
+            t10, r10 = paired(v, 10, u, y, warm, args.repeats, compiled)
             t0 = per_sample_us(v, 10**9, u, y, warm, args.repeats, compiled)
-            print(f"{v:8s} {t1:9.1f} {t10:9.1f} {t0:9.1f} {tb / t1:13.1f} {tb / t10:14.1f}")
+            print(f"{v:8s} {t1:9.1f} {t10:9.1f} {t0:9.1f} {r1:13.1f} {r10:14.1f}")
+    uw, yw = edwm_data(3000 + args.samples, seed=1)
+    for label, compiled in paths:
+        figs = ", ".join(f"{m} {per_wheel_us(m, uw, yw, args.repeats, compiled):.1f}"
+                         for m in ("cffsir", "csir", "aff"))
+        print(f"per-wheel online estimator update(U, i, w), {label} path [us]: {figs}")
     te, teig = extraction_us(u, y, args.repeats)
     print(f"numpy model extraction alone: {te:.1f} us (of which eigh of the {L_OUT * ROWS}x"
           f"{L_OUT * ROWS} Xi: {teig:.1f} us)")

@@ -135,11 +135,13 @@ def _step_py(u, y, buf, wts, S, M, ring, ring_logw, Q, work, ist, fst):  # pragm
         e = work[1]
         ee = 0.0
         for a in range(li):
-            s = phi[mi + a]
-            for b in range(mi):
-                s -= S[mi + a, b] * phi[b]
-            e[a] = s
-            ee += s * s
+            e[a] = phi[mi + a]
+        for b in range(mi):
+            pb = phi[b]
+            for a in range(li):
+                e[a] -= S[b, mi + a] * pb
+        for a in range(li):
+            ee += e[a] * e[a]
         coef = work[2]
         for c in range(n):
             s = 0.0
@@ -173,11 +175,13 @@ def _step_py(u, y, buf, wts, S, M, ring, ring_logw, Q, work, ist, fst):  # pragm
     logw = fst[F_LOGW]
     # ---- moment matrix of the variants without window
     if ist[I_HAS_M] != 0:
-        for a in range(d):
-            for b in range(d):
-                if beta != 1.0:
+        if beta != 1.0:
+            for a in range(d):
+                for b in range(d):
                     M[a, b] = M[a, b] * beta + phi[a] * phi[b]
-                else:
+        else:
+            for a in range(d):
+                for b in range(d):
                     M[a, b] = M[a, b] + phi[a] * phi[b]
     window = ist[I_WINDOW]
     full = window > 0 and ist[I_RING_COUNT] == window
@@ -192,13 +196,35 @@ def _step_py(u, y, buf, wts, S, M, ring, ring_logw, Q, work, ist, fst):  # pragm
     v = work[4]
     alpha = 0.0
     denom = 1.0
+    w = work[6]
+    u2 = work[5]
+    if running and full:
+        slot = ist[I_RING_POS]
+        s1 = math.sqrt(math.exp(logw - ring_logw[slot]))
+        binv = 1.0 if beta == 1.0 else beta**-0.5
+        for b in range(mi):
+            u2[b] = ring[slot, b] * (s1 * binv)
     if running:
-        # v = [P u; y - H u] = -S[:, :mi] u + [0; y]
+        # v = [P u; y - H u] = -S[:, :mi] u + [0; y], and (full window) S[:, :mi] u2: by the
+        # symmetry of S as sums of rows of S (the same terms in the same order as the dot
+        # products, but independent across a, so the compiler can vectorise)
         for a in range(d):
-            s = 0.0
+            v[a] = 0.0
+            w[a] = 0.0
+        if full:
             for b in range(mi):
-                s += S[a, b] * phi[b]
-            v[a] = -s
+                pb = phi[b]
+                qb = u2[b]
+                for a in range(d):
+                    v[a] += S[b, a] * pb
+                    w[a] += S[b, a] * qb
+        else:
+            for b in range(mi):
+                pb = phi[b]
+                for a in range(d):
+                    v[a] += S[b, a] * pb
+        for a in range(d):
+            v[a] = -v[a]
         for a in range(mi, d):
             v[a] += phi[a]
         s = 0.0
@@ -207,21 +233,11 @@ def _step_py(u, y, buf, wts, S, M, ring, ring_logw, Q, work, ist, fst):  # pragm
         denom = beta + s
         alpha = 1.0 / denom
     if running and full:
-        slot = ist[I_RING_POS]
-        s1 = math.sqrt(math.exp(logw - ring_logw[slot]))
-        binv = 1.0 if beta == 1.0 else beta**-0.5
-        u2 = work[5]
-        for b in range(mi):
-            u2[b] = ring[slot, b] * (s1 * binv)
-        w = work[6]
         vu = 0.0
         for b in range(mi):
             vu += v[b] * u2[b]
         for a in range(d):
-            s = 0.0
-            for b in range(mi):
-                s += S[a, b] * u2[b]
-            w[a] = s + (alpha * vu) * v[a]
+            w[a] = w[a] + (alpha * vu) * v[a]
         if beta == 1.0:
             for a in range(d):
                 w[a] = -w[a]
@@ -242,15 +258,24 @@ def _step_py(u, y, buf, wts, S, M, ring, ring_logw, Q, work, ist, fst):  # pragm
             sd = 1.0 / math.sqrt(dd)
             for a in range(d):
                 w[a] *= sd
-        for a in range(d):
-            for b in range(a, d):
-                x = S[a, b] + v[a] * v[b]
-                if beta != 1.0:
-                    x = x * (dg[a] * dg[b])
-                if ok:
-                    x = x - w[a] * w[b]
-                S[a, b] = x
-                S[b, a] = x
+        # full matrix, row by row: every term is a symmetric product (v_a v_b = v_b v_a,
+        # d_a d_b = d_b d_a exactly), so S stays exactly symmetric
+        if beta != 1.0 and ok:
+            for a in range(d):
+                for b in range(d):
+                    S[a, b] = (S[a, b] + v[a] * v[b]) * (dg[a] * dg[b]) - w[a] * w[b]
+        elif beta != 1.0:
+            for a in range(d):
+                for b in range(d):
+                    S[a, b] = (S[a, b] + v[a] * v[b]) * (dg[a] * dg[b])
+        elif ok:
+            for a in range(d):
+                for b in range(d):
+                    S[a, b] = (S[a, b] + v[a] * v[b]) - w[a] * w[b]
+        else:
+            for a in range(d):
+                for b in range(d):
+                    S[a, b] = S[a, b] + v[a] * v[b]
         if not ok:
             fst[F_LAST_D] = dd
             ist[I_LOST] = 1
@@ -259,13 +284,14 @@ def _step_py(u, y, buf, wts, S, M, ring, ring_logw, Q, work, ist, fst):  # pragm
         sa = 1.0 / math.sqrt(denom)
         for a in range(d):
             v[a] *= sa
-        for a in range(d):
-            for b in range(a, d):
-                x = S[a, b] + v[a] * v[b]
-                if beta != 1.0:
-                    x = x * (dg[a] * dg[b])
-                S[a, b] = x
-                S[b, a] = x
+        if beta != 1.0:
+            for a in range(d):
+                for b in range(d):
+                    S[a, b] = (S[a, b] + v[a] * v[b]) * (dg[a] * dg[b])
+        else:
+            for a in range(d):
+                for b in range(d):
+                    S[a, b] = S[a, b] + v[a] * v[b]
     if window > 0:
         slot = ist[I_RING_POS]
         if not full:

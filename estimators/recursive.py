@@ -62,6 +62,13 @@ Numerical care
   ``excitation_losses_`` counts the events) and it restarts from the data once
   ``U W U^T`` is well conditioned again (checked every ``check_every`` columns).
 
+Implementations
+---------------
+The per-sample work and the model extraction run as compiled numba kernels
+(:mod:`estimators._kernels`, compiled lazily on the first ``update`` and cached on disk) or,
+when numba is absent or ``FXBENCH_NO_NUMBA=1`` is set, as the numpy code of this module. Both
+operate on the same state arrays and agree to rounding (tested).
+
 Non-finite samples
 ------------------
 Policy ``nonfinite="raise"`` (default): a NaN/Inf in ``u_t`` or ``y_t`` raises ``ValueError``.
@@ -174,8 +181,8 @@ class RecursiveN4SID:
         Window ``p`` [columns] of ``"csir"``, ``"cffsir"``, ``"aff"`` (required there, refused
         otherwise); at least ``m*block_rows + n``.
     update_every : int
-        Extract a new model every this many columns (model extraction costs one ``eigh`` of the
-        ``l i x l i`` matrix ``Xi`` and a small least-squares problem).
+        Extract a new model every this many columns (model extraction: the leading subspace of
+        the ``l i x l i`` matrix ``Xi`` and a small least-squares problem).
     **options
         ``feedthrough`` (bool, estimate D; default True), ``row_weighting`` (bool; default True
         for cffsir/aff), ``refresh_every`` (columns between exact recomputations, default 2000),
