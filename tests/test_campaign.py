@@ -329,6 +329,32 @@ def test_interrupted_run_keeps_finished_cells_and_resume_completes_it(tiny_run, 
     assert meta["state"] == "done" and [r["state"] for r in meta["runs"]] == ["interrupted", "done"]
 
 
+def crash_in_one_cell(task):
+    """Stands in for execute_cell in spawned workers: the worker process dies on one cell."""
+    import os
+
+    if task.cell_id == "tiny_dyno__clean":
+        os._exit(70)  # like a segfault in native code (an FMU)
+    return cells_mod.execute_cell(task)
+
+
+@pytest.mark.slow
+def test_a_worker_crash_fails_only_its_cell(tiny_run, tmp_path, monkeypatch):
+    from testbench.campaign import runner as runner_mod
+
+    _, reference = tiny_run
+    monkeypatch.setattr(runner_mod, "execute_cell", crash_in_one_cell)
+    run_dir = run_campaign(load_config(write_tiny_campaign(tmp_path)), reports_dir=tmp_path / "r",
+                           jobs=2, progress=False)
+    st = json.loads((run_dir / "cells" / "tiny_dyno__clean" / "status.json").read_text())
+    assert st["state"] == "failed" and "worker process died while running this cell alone" in st["error"]
+    for cell in set(TINY_CELLS) - {"tiny_dyno__clean"}:
+        assert json.loads((run_dir / "cells" / cell / "status.json").read_text())["state"] == "done"
+        pd.testing.assert_frame_equal(pd.read_parquet(reference / "cells" / cell / "traces.parquet"),
+                                      pd.read_parquet(run_dir / "cells" / cell / "traces.parquet"),
+                                      check_exact=True)
+
+
 @pytest.mark.slow
 def test_dask_local_cluster_and_process_pool_equal_inline(tiny_run, tmp_path):
     from distributed import LocalCluster

@@ -71,6 +71,13 @@ class InlineExecutor:
         futs = list(futures)
         return futs, []
 
+    def is_broken(self, exc: BaseException) -> bool:
+        """Whether ``exc`` means the executor itself died (never, in process)."""
+        return False
+
+    def restart(self) -> None:
+        pass
+
     def shutdown(self, cancel: bool = False) -> None:
         pass
 
@@ -89,10 +96,20 @@ class ProcessExecutor:
     name = "processes"
 
     def __init__(self, jobs: int) -> None:
-        ctx = multiprocessing.get_context("spawn")
-        self._manager = ctx.Manager()
+        self._ctx = multiprocessing.get_context("spawn")
+        self._jobs = jobs
+        self._manager = self._ctx.Manager()
         self._queue = self._manager.Queue()
-        self._pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx)
+        self._pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=self._ctx)
+
+    def is_broken(self, exc: BaseException) -> bool:
+        """Whether ``exc`` means a worker process died (the pool is then unusable)."""
+        return isinstance(exc, cf.process.BrokenProcessPool)
+
+    def restart(self) -> None:
+        """Replace a broken pool by a fresh one (same number of workers)."""
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        self._pool = cf.ProcessPoolExecutor(max_workers=self._jobs, mp_context=self._ctx)
 
     def progress_channel(self, sink: Callable[[str, int], None]) -> Any:
         return self._queue
@@ -169,6 +186,13 @@ class DaskExecutor:
             if done or time.monotonic() >= deadline:
                 return done, [f for f in futs if not f.done()]
             time.sleep(0.02)
+
+    def is_broken(self, exc: BaseException) -> bool:
+        """Dask reschedules the tasks of a dead worker itself (KilledWorker after retries)."""
+        return False
+
+    def restart(self) -> None:
+        pass
 
     def shutdown(self, cancel: bool = False) -> None:
         self._client.close()

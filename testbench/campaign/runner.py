@@ -346,7 +346,29 @@ def run_campaign(
         running: dict[Any, str] = {}
         submitted: set[str] = set()
 
+        suspects: list[str] = []  # cells that were running when a worker process died
+
+        def submit(cid: str) -> None:
+            bars.start(cid)
+            try:
+                running[executor.submit(execute_cell, tasks[cid])] = cid
+            except Exception as exc:
+                if not executor.is_broken(exc):
+                    raise
+                # the pool died since the last wait: what ran on it are suspects
+                for other in list(running.values()):
+                    if other not in suspects:
+                        suspects.append(other)
+                running.clear()
+                executor.restart()
+                running[executor.submit(execute_cell, tasks[cid])] = cid
+
         def submit_ready() -> None:
+            if suspects:
+                # isolation: run the suspects one at a time, so a crash names its cell
+                if not running:
+                    submit(suspects[0])
+                return
             for cid in todo:
                 if cid in submitted:
                     continue
@@ -368,8 +390,9 @@ def run_campaign(
                 if deps:
                     task.ident_spec = specs[deps[0]]
                 submitted.add(cid)
-                bars.start(cid)
-                running[executor.submit(execute_cell, task)] = cid
+                submit(cid)
+                if suspects:
+                    return
 
         finished_states: dict[str, str] = {cid: "done" for cid in done}
         submit_ready()
@@ -377,14 +400,30 @@ def run_campaign(
             finished, _ = executor.wait(list(running), timeout=0.2)
             for cid, n in executor.poll_progress():
                 bars.update(cid, n)
+            broken = False
             for fut in finished:
                 cid = running.pop(fut)
                 try:
                     out = fut.result()
-                except Exception as exc:  # worker crashed (e.g. killed): record, go on
+                except Exception as exc:  # the worker process died or the task could not run
                     t = tasks[cid]
-                    out = CellOutcome(cid, t.scenario.name, t.case.name, t.kind, "failed",
-                                      f"worker failed: {type(exc).__name__}: {exc}", None, 0.0)
+                    if executor.is_broken(exc):
+                        broken = True
+                        if suspects and suspects[0] == cid:  # it crashed running alone
+                            suspects.pop(0)
+                            msg = ("the worker process died while running this cell alone "
+                                   f"(a crash in native code, e.g. the FMU): {exc}")
+                        else:
+                            if cid not in suspects:
+                                suspects.append(cid)
+                            continue
+                    else:
+                        msg = f"worker failed: {type(exc).__name__}: {exc}"
+                    out = CellOutcome(cid, t.scenario.name, t.case.name, t.kind, "failed", msg,
+                                      None, 0.0)
+                else:
+                    if suspects and suspects[0] == cid:
+                        suspects.pop(0)
                 _write_outcome(run_dir, out)
                 finished_states[cid] = out.state
                 bars.finish(cid, out.state)
@@ -392,6 +431,13 @@ def run_campaign(
                     done.add(cid)
                     if out.ident_spec is not None:
                         specs[cid] = out.ident_spec
+            if broken:
+                # every other future of the dead pool fails too: collect them as suspects
+                for fut, cid in list(running.items()):
+                    if cid not in suspects:
+                        suspects.append(cid)
+                running.clear()
+                executor.restart()
             submit_ready()
         state = "done"
     except KeyboardInterrupt:
@@ -433,6 +479,7 @@ class _Bars:
 
     def start(self, cid: str) -> None:
         if self.enabled:
+            self.bars[cid].reset()  # a cell re-run after a worker crash starts again
             self.bars[cid].set_postfix_str("running")
 
     def update(self, cid: str, n: int) -> None:
