@@ -585,10 +585,10 @@ def _extract_py(S, M, Q, ist, n, m, l, i, row_beta, feedthrough, rcond_tol, chec
         for a in range(li):
             for b in range(nu):
                 K[a, b] = 0.0
+        tmc = beta ** (i - 1 - c)  # block c of T_m and of T_l
         if feedthrough:
-            tlc = beta ** (i - 1 - c)
             for a in range(l):
-                K[c * l + a, a] = tlc
+                K[c * l + a, a] = tmc
         # shifted block rows: row (c+1+kk) l + a <- T_l^-1 Sn row kk l + a, times T_l there
         fac = beta ** -(c + 1)
         for kk in range(i - 1 - c):
@@ -616,10 +616,9 @@ def _extract_py(S, M, Q, ist, n, m, l, i, row_beta, feedthrough, rcond_tol, chec
                 Nm[b1, b2] += s
             for j in range(m):
                 col = c * m + j
-                tm = beta ** (i - 1 - c)
                 s = 0.0
                 for a in range(li):
-                    s += K[a, b1] * (S[mi + a, col] * tm)
+                    s += K[a, b1] * (S[mi + a, col] * tmc)
                 Rm[b1, j] += s
     for b1 in range(nu):
         for b2 in range(b1):
