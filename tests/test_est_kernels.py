@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from est_helpers import edwm_io
+from est_helpers import edwm_io, random_stable_system, simulate_lti
 from estimators import _kernels
 from estimators.recursive import RecursiveN4SID
 from estimators.subspace_core import batch_compression, extract_model
@@ -210,3 +210,26 @@ def test_copies_continue_like_the_original(how):
     np.testing.assert_array_equal(twin._S, rec._S)
     for name in "ABCD":
         np.testing.assert_array_equal(getattr(twin.model(), name), getattr(rec.model(), name))
+
+
+@needs_numba
+@pytest.mark.parametrize("n,m,l,variant", [(3, 1, 2, "cffsir"), (1, 2, 1, "ff"), (4, 3, 3, "aff")])
+def test_compiled_equals_numpy_other_dimensions(n, m, l, variant):  # noqa: E741
+    A, B, C, D = random_stable_system(n, m, l, seed=n + 10 * m)
+    rng = np.random.default_rng(n)
+    u = rng.standard_normal((900, m))
+    y = simulate_lti(A, B, C, D, u) + 1e-3 * rng.standard_normal((900, l))
+    kw = dict(beta=0.99) if variant == "ff" else dict(beta=0.995, window=250)
+    fast, slow = _pair(n, m, l, 5, variant, update_every=4, **kw)
+    models = 0
+    for t in range(len(u)):
+        new = fast.update(u[t], y[t])
+        assert new == slow.update(u[t], y[t])
+        if new:
+            models += 1
+            for name in "ABCD":
+                np.testing.assert_allclose(getattr(fast.model(), name),
+                                           getattr(slow.model(), name), rtol=1e-9, atol=1e-11)
+    assert models > 100 and fast.compiled
+    np.testing.assert_allclose(np.sort_complex(fast.eigenvalues()),
+                               np.sort_complex(np.linalg.eigvals(A)), atol=2e-2)
