@@ -78,7 +78,8 @@ F_DOWNDATE_TOL = 10
 N_FST = 11
 
 # return codes of step
-NONFINITE = -1
+BAD_INPUT = -2  # wrong lengths of u or y (nothing changed)
+NONFINITE = -1  # NaN/Inf in u or y (nothing changed)
 FILLING = 0
 ADDED = 1
 EXTRACT = 2
@@ -95,6 +96,8 @@ def _step_py(u, y, buf, wts, S, M, ring, ring_logw, Q, work, ist, fst):  # pragm
     """One sample into the recursion (see module docstring). Returns a code."""
     m = u.shape[0]
     l = y.shape[0]  # noqa: E741
+    if m * ist[I_ROWS] != ist[I_MI] or m + l != buf.shape[1]:
+        return BAD_INPUT
     for j in range(m):
         if not math.isfinite(u[j]):
             return NONFINITE

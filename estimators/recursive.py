@@ -460,21 +460,19 @@ class RecursiveN4SID:
         bool
             True if a new model was extracted at this sample.
         """
-        u = np.asarray(u_t, dtype=float)
-        y = np.asarray(y_t, dtype=float)
-        if u.shape != (self.m,) or y.shape != (self.l,):
-            u = u.reshape(-1)
-            y = y.reshape(-1)
-            if u.shape[0] != self.m or y.shape[0] != self.l:
-                raise ValueError(
-                    f"u_t must have shape ({self.m},) and y_t shape ({self.l},), got "
-                    f"{np.shape(u_t)} and {np.shape(y_t)}"
-                )
         kern = self._kern
         if kern is None:
             kern = self._kern = K.get() or False
         if kern:
-            code = kern[0](u, y, *self._kargs)
+            # fast path: float64 1-D arrays of the right lengths go straight to the kernel
+            # (it checks the lengths; anything else is converted and validated first)
+            try:
+                code = kern[0](u_t, y_t, *self._kargs)
+            except TypeError:  # not float64 1-D arrays
+                code = K.BAD_INPUT
+            if code == K.BAD_INPUT:
+                u_t, y_t = self._as_sample(u_t, y_t)
+                code = kern[0](u_t, y_t, *self._kargs)
             if code == K.ADDED or code == K.FILLING:
                 return False
             if code == K.EXTRACT:
@@ -485,6 +483,7 @@ class RecursiveN4SID:
                     self._lose_excitation(self._downdate_msg(self._fst[K.F_LAST_D]))
                 return self._after_add()
             # K.NONFINITE: nothing was changed; the policy below applies
+        u, y = self._as_sample(u_t, y_t)
         # cheap finiteness test (one dot each); the exact test only if it fails (overflow)
         if not (math.isfinite(u @ u) and math.isfinite(y @ y)) and not (
             np.isfinite(u).all() and np.isfinite(y).all()
@@ -514,6 +513,22 @@ class RecursiveN4SID:
         np.multiply(self._ub[s0 : s0 + i].reshape(-1), self._tm, out=phi[: self.mi])
         np.multiply(self._yb[s0 : s0 + i].reshape(-1), self._tl, out=phi[self.mi :])
         return self.update_column(phi[: self.mi], phi[self.mi :], _weighted=True)
+
+    def _as_sample(self, u_t: object, y_t: object) -> tuple[np.ndarray, np.ndarray]:
+        """``u_t``, ``y_t`` as float arrays of shapes (m,), (l,) (ValueError otherwise)."""
+        u = np.asarray(u_t, dtype=float)
+        y = np.asarray(y_t, dtype=float)
+        if u.shape != (self.m,) or y.shape != (self.l,) or not (
+            u.flags.writeable and y.flags.writeable
+        ):
+            u = np.array(u, dtype=float).reshape(-1)
+            y = np.array(y, dtype=float).reshape(-1)
+            if u.shape[0] != self.m or y.shape[0] != self.l:
+                raise ValueError(
+                    f"u_t must have shape ({self.m},) and y_t shape ({self.l},), got "
+                    f"{np.shape(u_t)} and {np.shape(y_t)}"
+                )
+        return u, y
 
     def update_column(self, u_col: np.ndarray, y_col: np.ndarray, _weighted: bool = False) -> bool:
         """Feed one Hankel column directly: ``u_col`` (m i,), ``y_col`` (l i,).

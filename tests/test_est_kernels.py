@@ -233,3 +233,25 @@ def test_compiled_equals_numpy_other_dimensions(n, m, l, variant):  # noqa: E741
     assert models > 100 and fast.compiled
     np.testing.assert_allclose(np.sort_complex(fast.eigenvalues()),
                                np.sort_complex(np.linalg.eigvals(A)), atol=2e-2)
+
+
+@needs_numba
+def test_compiled_update_accepts_the_same_inputs_as_numpy():
+    """Lists, ints, column vectors and read-only arrays: converted, same result; bad lengths
+    raise the same error in both paths."""
+    rng = np.random.default_rng(4)
+    u = rng.integers(-5, 5, (200, 2))
+    y = rng.standard_normal((200, 2))
+    fast, slow = _pair(2, 2, 2, 4, "rn4sid", update_every=3)
+    for t in range(200):
+        ut = [u[t], u[t].tolist(), u[t].reshape(2, 1), u[t].astype(float)][t % 4]
+        yt = y[t].copy()
+        if t % 5 == 0:
+            yt.flags.writeable = False
+        assert fast.update(ut, yt) == slow.update(u[t], y[t])
+    np.testing.assert_array_equal(fast._S, fast._S.T)
+    assert _rel(fast.Xi, slow.Xi) < 1e-12
+    for rec in (fast, slow):
+        with pytest.raises(ValueError, match=r"u_t must have shape \(2,\) and y_t shape \(2,\)"):
+            rec.update(np.zeros(3), np.zeros(2))
+    assert fast.n_samples_ == slow.n_samples_ == 200
