@@ -363,7 +363,7 @@ def test_dask_local_cluster_and_process_pool_equal_inline(tiny_run, tmp_path):
     cfg = load_config(write_tiny_campaign(tmp_path))
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         dask_dir = run_campaign(cfg, reports_dir=tmp_path / "dask", scheduler=cluster.scheduler_address,
-                                progress=False)
+                                progress=True)  # progress through a distributed.Queue
     pool_dir = run_campaign(cfg, reports_dir=tmp_path / "pool", jobs=2, progress=True)  # bars too
     for other in (dask_dir, pool_dir):
         for cell in TINY_CELLS:
