@@ -6,15 +6,16 @@ call overhead, by one compiled call each:
 :func:`step`
     One sample: finiteness test, sample buffer, Hankel column with block-row weighting,
     adaptive forgetting factor (``"aff"``), the fused rank-one update/downdate of the swept
-    matrix ``S`` (in place, upper triangle computed once and mirrored, so ``S`` stays exactly
-    symmetric), the moment matrix ``M`` (variants without window) and the window ring.
+    matrix ``S`` (in place, row by row, every term a symmetric product so that ``S`` stays
+    exactly symmetric), the moment matrix ``M`` (variants without window) and the window ring.
 :func:`extract`
     Model extraction from ``S``: the leading ``n`` eigenvectors of ``Xi`` by warm-started
     orthogonal (subspace) iteration with ``n + 1`` vectors from the previous basis, a
     Rayleigh-Ritz step (cyclic Jacobi on the small ``(n+1) x (n+1)`` matrix) and a residual
     test; without a previous basis or when it does not converge, the numpy path (full
-    ``eigh``) extracts the model and provides the next warm start; then ``A``, ``C`` and the least-squares ``B``, ``D`` written with the projector
-    ``I - S_n S_n^T`` instead of an explicit complement basis (same normal equations).
+    ``eigh``) extracts the model and provides the next warm start. Then ``A``, ``C`` and the
+    least-squares ``B``, ``D``, written with the projector ``I - S_n S_n^T`` instead of an
+    explicit complement basis (the same normal equations).
 
 The arithmetic is the one of the numpy path in :mod:`estimators.recursive` and
 :mod:`estimators.subspace_core`; the two paths agree to rounding (tested).
@@ -35,6 +36,7 @@ from __future__ import annotations
 import math
 import os
 import threading
+import warnings
 
 import numpy as np
 
@@ -672,7 +674,7 @@ def get() -> tuple | None:
     The first call imports numba and compiles (or loads from the on-disk cache); later calls
     return the same objects.
     """
-    global _kernels, _tried, _compile_seconds
+    global _kernels, _tried
     if _tried:
         return _kernels
     with _lock:
@@ -681,33 +683,48 @@ def get() -> tuple | None:
         if not numba_enabled():
             _tried = True
             return None
-        import time
-
-        import numba
-        from numba import types as nt
-
-        t0 = time.perf_counter()
-        jit = dict(cache=True, nogil=True)
-        f8v = nt.float64[:]
-        f8v_c = nt.float64[::1]
-        f8m = nt.float64[:, ::1]
-        i8v = nt.int64[::1]
-        g = globals()
-        g["_jacobi_eigh"] = numba.njit(nt.Tuple((f8v_c, f8m))(f8m), **jit)(_jacobi_eigh_py)
-        g["_chol_solve"] = numba.njit(
-            nt.Tuple((nt.boolean, f8m))(f8m, f8m), **jit
-        )(_chol_solve_py)
-        step = numba.njit(
-            nt.int64(f8v, f8v, f8m, f8v_c, f8m, f8m, f8m, f8v_c, f8m, f8m, i8v, f8v_c), **jit
-        )(_step_py)
-        extract = numba.njit(
-            nt.Tuple((nt.int64, f8m, f8m, f8m, f8m, f8v_c, nt.float64, nt.int64))(
-                f8m, f8m, f8m, i8v, nt.int64, nt.int64, nt.int64, nt.int64, nt.float64,
-                nt.boolean, nt.float64, nt.boolean, nt.float64, nt.int64,
-            ),
-            **jit,
-        )(_extract_py)
-        _kernels = (step, extract)
-        _compile_seconds = time.perf_counter() - t0
+        try:
+            _kernels = _compile()
+        except Exception as exc:  # pragma: no cover - a numba/numpy combination that fails
+            warnings.warn(
+                f"estimators._kernels: compiling the numba kernels failed ({exc!r}); using the "
+                "numpy path (set FXBENCH_NO_NUMBA=1 to skip the attempt)",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+            _kernels = None
         _tried = True
         return _kernels
+
+
+def _compile() -> tuple:
+    """Import numba and compile (or load from the on-disk cache) the kernels."""
+    global _compile_seconds
+    import time
+
+    import numba
+    from numba import types as nt
+
+    t0 = time.perf_counter()
+    jit = dict(cache=True, nogil=True)
+    f8v = nt.float64[:]
+    f8v_c = nt.float64[::1]
+    f8m = nt.float64[:, ::1]
+    i8v = nt.int64[::1]
+    g = globals()
+    g["_jacobi_eigh"] = numba.njit(nt.Tuple((f8v_c, f8m))(f8m), **jit)(_jacobi_eigh_py)
+    g["_chol_solve"] = numba.njit(
+        nt.Tuple((nt.boolean, f8m))(f8m, f8m), **jit
+    )(_chol_solve_py)
+    step = numba.njit(
+        nt.int64(f8v, f8v, f8m, f8v_c, f8m, f8m, f8m, f8v_c, f8m, f8m, i8v, f8v_c), **jit
+    )(_step_py)
+    extract = numba.njit(
+        nt.Tuple((nt.int64, f8m, f8m, f8m, f8m, f8v_c, nt.float64, nt.int64))(
+            f8m, f8m, f8m, i8v, nt.int64, nt.int64, nt.int64, nt.int64, nt.float64,
+            nt.boolean, nt.float64, nt.boolean, nt.float64, nt.int64,
+        ),
+        **jit,
+    )(_extract_py)
+    _compile_seconds = time.perf_counter() - t0
+    return step, extract
