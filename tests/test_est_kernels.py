@@ -255,3 +255,34 @@ def test_compiled_update_accepts_the_same_inputs_as_numpy():
         with pytest.raises(ValueError, match=r"u_t must have shape \(2,\) and y_t shape \(2,\)"):
             rec.update(np.zeros(3), np.zeros(2))
     assert fast.n_samples_ == slow.n_samples_ == 200
+
+
+def test_pickled_identifier_continues_in_another_process():
+    """Process pools ship identifiers by pickle: no kernel objects travel, the receiving
+    process compiles/loads its own and continues exactly like the sender."""
+    import pickle
+
+    rng = np.random.default_rng(9)
+    u, y = rng.standard_normal((400, 2)), rng.standard_normal((400, 2))
+    rec = RecursiveN4SID(2, 2, 2, 6, "cffsir", beta=0.99, window=100, update_every=5)
+    for t in range(300):
+        rec.update(u[t], y[t])
+    blob = pickle.dumps((rec, u[300:], y[300:]))
+    assert b"numba" not in blob
+    for t in range(300, 400):
+        rec.update(u[t], y[t])
+    code = (
+        "import pickle, sys\n"
+        "rec, u, y = pickle.loads(sys.stdin.buffer.read())\n"
+        "for a, b in zip(u, y):\n"
+        "    rec.update(a, b)\n"
+        "sys.stdout.buffer.write(pickle.dumps((rec._S, rec.model().A, rec.compiled)))\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    res = subprocess.run([sys.executable, "-c", code], input=blob, capture_output=True,
+                         env=env, timeout=120, cwd=ROOT)
+    assert res.returncode == 0, res.stderr.decode()
+    S, A, compiled = pickle.loads(res.stdout)
+    assert compiled == rec.compiled
+    np.testing.assert_array_equal(S, rec._S)
+    np.testing.assert_array_equal(A, rec.model().A)
