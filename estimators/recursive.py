@@ -235,6 +235,10 @@ class RecursiveN4SID:
         Forgetting factor applied to the last column.
     last_error_ : str or None
         Why the last model extraction failed, if it did.
+    subspace_iterations_ : int
+        Subspace iterations the last model extraction needed (-1: full ``eigh``, i.e. the numpy
+        extraction, used on the numpy path, for the first model after a (re)start and as the
+        compiled path's fallback).
     """
 
     # scalar state shared with the compiled kernels (see estimators._kernels)
