@@ -180,24 +180,19 @@ def _step_py(u, y, buf, wts, S, M, ring, ring_logw, Q, work, ist, fst):  # pragm
     logw = fst[F_LOGW]
     # ---- moment matrix of the variants without window
     if ist[I_HAS_M] != 0:
-        if beta != 1.0:
-            for a in range(d):
-                for b in range(d):
-                    M[a, b] = M[a, b] * beta + phi[a] * phi[b]
-        else:
-            for a in range(d):
-                for b in range(d):
-                    M[a, b] = M[a, b] + phi[a] * phi[b]
+        # (beta = 1: M * 1.0 is exact, the same numbers as without the product)
+        for a in range(d):
+            for b in range(d):
+                M[a, b] = M[a, b] * beta + phi[a] * phi[b]
     window = ist[I_WINDOW]
     full = window > 0 and ist[I_RING_COUNT] == window
     dg = work[3]
-    if beta != 1.0:
-        bm = beta**-0.5
-        bp = beta**0.5
-        for a in range(mi):
-            dg[a] = bm
-        for a in range(mi, d):
-            dg[a] = bp
+    bm = 1.0 if beta == 1.0 else beta**-0.5
+    bp = 1.0 if beta == 1.0 else beta**0.5
+    for a in range(mi):
+        dg[a] = bm
+    for a in range(mi, d):
+        dg[a] = bp
     v = work[4]
     alpha = 0.0
     denom = 1.0
@@ -263,24 +258,10 @@ def _step_py(u, y, buf, wts, S, M, ring, ring_logw, Q, work, ist, fst):  # pragm
             sd = 1.0 / math.sqrt(dd)
             for a in range(d):
                 w[a] *= sd
-        # full matrix, row by row: every term is a symmetric product (v_a v_b = v_b v_a,
-        # d_a d_b = d_b d_a exactly), so S stays exactly symmetric
-        if beta != 1.0 and ok:
+        if not ok:
             for a in range(d):
-                for b in range(d):
-                    S[a, b] = (S[a, b] + v[a] * v[b]) * (dg[a] * dg[b]) - w[a] * w[b]
-        elif beta != 1.0:
-            for a in range(d):
-                for b in range(d):
-                    S[a, b] = (S[a, b] + v[a] * v[b]) * (dg[a] * dg[b])
-        elif ok:
-            for a in range(d):
-                for b in range(d):
-                    S[a, b] = (S[a, b] + v[a] * v[b]) - w[a] * w[b]
-        else:
-            for a in range(d):
-                for b in range(d):
-                    S[a, b] = S[a, b] + v[a] * v[b]
+                w[a] = 0.0
+        _sym_update(S, v, dg, w)
         if not ok:
             fst[F_LAST_D] = dd
             ist[I_LOST] = 1
@@ -289,14 +270,9 @@ def _step_py(u, y, buf, wts, S, M, ring, ring_logw, Q, work, ist, fst):  # pragm
         sa = 1.0 / math.sqrt(denom)
         for a in range(d):
             v[a] *= sa
-        if beta != 1.0:
-            for a in range(d):
-                for b in range(d):
-                    S[a, b] = (S[a, b] + v[a] * v[b]) * (dg[a] * dg[b])
-        else:
-            for a in range(d):
-                for b in range(d):
-                    S[a, b] = S[a, b] + v[a] * v[b]
+        for a in range(d):
+            w[a] = 0.0
+        _sym_update(S, v, dg, w)
     if window > 0:
         slot = ist[I_RING_POS]
         if not full:
@@ -314,6 +290,22 @@ def _step_py(u, y, buf, wts, S, M, ring, ring_logw, Q, work, ist, fst):  # pragm
     if ist[I_SINCE_EXTRACT] >= ist[I_UPDATE_EVERY]:
         return EXTRACT
     return ADDED
+
+
+def _sym_update_py(S, v, dg, w):  # pragma: no cover
+    """``S <- (S + v v^T) * (dg dg^T) - w w^T`` elementwise, in place, row by row.
+
+    Every term is a symmetric product (``v_a v_b = v_b v_a``, ``dg_a dg_b = dg_b dg_a``
+    exactly), so a symmetric ``S`` stays exactly symmetric; ``dg = 1`` and ``w = 0`` leave the
+    numbers of the shorter formulas (multiplying by 1.0 and subtracting 0.0 are exact).
+    """
+    d = S.shape[0]
+    for a in range(d):
+        va = v[a]
+        da = dg[a]
+        wa = w[a]
+        for b in range(d):
+            S[a, b] = (S[a, b] + va * v[b]) * (da * dg[b]) - wa * w[b]
 
 
 def _jacobi_eigh_py(T):  # pragma: no cover
@@ -712,6 +704,7 @@ def _compile() -> tuple:
     f8m = nt.float64[:, ::1]
     i8v = nt.int64[::1]
     g = globals()
+    g["_sym_update"] = numba.njit(nt.void(f8m, f8v_c, f8v_c, f8v_c), **jit)(_sym_update_py)
     g["_jacobi_eigh"] = numba.njit(nt.Tuple((f8v_c, f8m))(f8m), **jit)(_jacobi_eigh_py)
     g["_chol_solve"] = numba.njit(
         nt.Tuple((nt.boolean, f8m))(f8m, f8m), **jit
