@@ -107,6 +107,9 @@ def main(args: argparse.Namespace) -> int:
         print(f"resume with: fxbench run --resume {exc.run_dir}", file=sys.stderr)
         print(exc.run_dir)
         return 130
+    from ..report import CriteriaError, RunDirError, finish_run
+    from ..report.cli import exit_code, print_outcome
+
     from .rundir import read_json
 
     meta = read_json(run_dir / "metadata.json")
@@ -118,11 +121,10 @@ def main(args: argparse.Namespace) -> int:
               f"(see cells/<id>/status.json)", file=sys.stderr)
     print(f"run directory: {run_dir}")
     try:
-        from ..report import finish_run
-    except ImportError as exc:  # the report package is part of fxbench; say so if it is broken
-        print(f"fxbench run: the report could not be built ({exc})", file=sys.stderr)
+        outcome = finish_run(run_dir)
+    except (RunDirError, CriteriaError) as exc:
+        print(f"fxbench run: error: the report could not be built: {exc}", file=sys.stderr)
         print(run_dir)
         return 1
-    outcome = finish_run(run_dir)
-    print(outcome.index_html)
-    return 1 if (failed_cells or outcome.failed) else 0
+    print_outcome(outcome)  # failed criteria and cells, then index.html on the last line
+    return exit_code(outcome)
