@@ -399,8 +399,7 @@ class RecursiveN4SID:
         self._Mk = self._M if self._M is not None else np.zeros((1, 1))
         self._ringk = self._ring if self.window is not None else np.zeros((1, d))
         self._ring_logwk = self._ring_logw if self.window is not None else np.zeros(1)
-        self._kargs = (self._buf, self._wts, self._S, self._Mk, self._ringk, self._ring_logwk,
-                       self._Q, self._work, self._ist, self._fst)
+        self._bind_kernel_args()
         self._running = False
         self._tried_start = False
         self._since_refresh = 0
@@ -430,7 +429,7 @@ class RecursiveN4SID:
         # compiled kernels are per process (looked up again after unpickling / copying); the
         # views and the argument tuple are rebuilt so that they alias the copied arrays
         state = self.__dict__.copy()
-        for key in ("_kern", "_kargs", "_ub", "_yb"):
+        for key in ("_kern", "_kargs", "_xargs", "_ub", "_yb"):
             state.pop(key, None)
         return state
 
@@ -438,9 +437,16 @@ class RecursiveN4SID:
         self.__dict__.update(state)
         self._ub = self._buf[:, : self.m]
         self._yb = self._buf[:, self.m :]
+        self._bind_kernel_args()
+        self._kern = None
+
+    def _bind_kernel_args(self) -> None:
+        """The argument tuples of the kernels (the state arrays and fixed configuration)."""
         self._kargs = (self._buf, self._wts, self._S, self._Mk, self._ringk, self._ring_logwk,
                        self._Q, self._work, self._ist, self._fst)
-        self._kern = None
+        self._xargs = (self._S, self._Mk, self._Q, self._ist, self.n, self.m, self.l,
+                       self.block_rows, -1.0 if self.row_beta is None else self.row_beta,
+                       self.feedthrough, self.rcond_tol, self._M is not None)
 
     @property
     def compiled(self) -> bool:
@@ -727,7 +733,7 @@ class RecursiveN4SID:
 
     # ---------------------------------------------------------- model access
     def _extract(self) -> bool:
-        self._since_extract = 0
+        self._ist[K.I_SINCE_EXTRACT] = 0
         if self._kern:
             return self._extract_compiled()
         return self._extract_numpy()
@@ -764,9 +770,7 @@ class RecursiveN4SID:
     def _extract_compiled(self) -> bool:
         """Model extraction by the compiled kernel; the numpy path decides the hard cases."""
         status, A, B, C, D, sv, info, iters = self._kern[1](
-            self._S, self._Mk, self._Q, self._ist, self.n, self.m, self.l, self.block_rows,
-            -1.0 if self.row_beta is None else self.row_beta, self.feedthrough,
-            self.rcond_tol, self._M is not None, self.SUBSPACE_TOL, self.SUBSPACE_MAXITER,
+            *self._xargs, self.SUBSPACE_TOL, self.SUBSPACE_MAXITER
         )
         if status == K.OK:
             self.subspace_iterations_ = iters
