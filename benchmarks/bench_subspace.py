@@ -138,7 +138,7 @@ def paired(variant: str, update_every: int, u, y, warm: int, repeats: int,
 def extraction_us(u, y, repeats: int) -> float:
     rec = RecursiveN4SID(N_ORDER, M_IN, L_OUT, ROWS, "cffsir", update_every=10**9,
                          feedthrough=False, **VARIANTS["cffsir"])
-    for t in range(1500):
+    for t in range(min(1500, len(u))):
         rec.update(u[t], y[t])
     mi = M_IN * ROWS
     Xi, H = rec._S[mi:, mi:].copy(), rec._S[mi:, :mi].copy()
@@ -199,8 +199,11 @@ def per_wheel_us(method: str, u, y, repeats: int, compiled: bool) -> float:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--samples", type=int, default=2000, help="timed samples per repeat")
+    ap.add_argument("--samples", type=int, default=2000,
+                    help="timed samples per repeat (at least 500)")
     args = ap.parse_args(argv)
+    if args.samples < 500 or args.repeats < 1:
+        ap.error("--samples must be >= 500 and --repeats >= 1")
     warm = 1000
     u, y = edwm_data(warm + args.samples)
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; "
