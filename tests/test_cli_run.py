@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -17,16 +15,10 @@ from testbench.cli import main as cli_main
 from testbench.signals import WHEELS
 
 
-def _fxbench(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "testbench.cli", "run", *args], cwd=cwd,
-                          capture_output=True, text=True, timeout=600)
-
-
 @pytest.mark.slow
-def test_quick_campaign_end_to_end(tmp_path):
-    res = _fxbench("--quick", "--reports-dir", str(tmp_path / "reports"), cwd=tmp_path)
+def test_quick_campaign_end_to_end(quick_run):
+    res, lines = quick_run.proc, quick_run.lines  # `fxbench run --quick` (tests/conftest.py)
     assert res.returncode == 0, res.stderr  # every cell done, no criterion in the default config
-    lines = res.stdout.strip().splitlines()
     index = Path(lines[-1])
     assert index.name == "index.html" and index.is_file()  # last line: the report
     run_dir = index.parent

@@ -318,14 +318,9 @@ def test_csp_blocks_any_network_access(browser, fixture_report):
 # --- the report of a real quick run (fxbench run --quick) ------------------------------------
 
 @pytest.fixture(scope="module")
-def quick_report(tmp_path_factory) -> Path:
-    """``fxbench run --quick`` in a temporary reports folder; returns its index.html."""
-    reports = tmp_path_factory.mktemp("quick") / "reports"
-    proc = subprocess.run(
-        [sys.executable, "-m", "testbench.cli", "run", "--quick", "--no-progress",
-         "--reports-dir", str(reports)],
-        cwd=ROOT, capture_output=True, text=True, timeout=900)
-    lines = proc.stdout.strip().splitlines()
+def quick_report(quick_run) -> Path:
+    """The index.html of the session's ``fxbench run --quick`` (tests/conftest.py)."""
+    proc, lines, reports = quick_run.proc, quick_run.lines, quick_run.reports_dir
     assert proc.returncode in (0, 1), proc.stdout[-3000:] + proc.stderr[-3000:]
     assert lines, proc.stderr[-3000:]
     index = Path(lines[-1])
