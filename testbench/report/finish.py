@@ -6,10 +6,11 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..campaign.rundir import atomic_write_text
 from .criteria import Check, evaluate_criteria, parse_criteria
 from .html import render_report
 from .junit import criteria_json, junit_xml
-from .rundir import load_run, write_atomic
+from .rundir import load_run
 
 
 @dataclass(frozen=True)
@@ -74,10 +75,10 @@ def finish_run(run_dir: str | os.PathLike[str]) -> RunOutcome:
         if run.git_commit:
             props["git_commit"] = run.git_commit
         junit_path, json_path = run.path / "junit.xml", run.path / "criteria.json"
-        write_atomic(junit_path, junit_xml(checks, run.name, props))
-        write_atomic(json_path, criteria_json(checks))
+        atomic_write_text(junit_path, junit_xml(checks, run.name, props))
+        atomic_write_text(json_path, criteria_json(checks))
     index = run.path / "index.html"
-    write_atomic(index, render_report(run, checks))
+    atomic_write_text(index, render_report(run, checks))
     return RunOutcome(
         run_dir=run.path, index_html=index, failed=sum(not c.passed for c in checks),
         checks=checks, failed_cells=[c.cell_id for c in run.cells if c.state != "done"],

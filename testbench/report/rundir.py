@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -247,27 +246,3 @@ def load_run(run_dir: str | os.PathLike[str]) -> RunData:
     if problems:
         raise RunDirError("; ".join(problems))
     return RunData(path, config, config_text, metadata, cells, metrics, ident)
-
-
-def write_atomic(path: Path, data: str | bytes) -> None:
-    """Write a file atomically: a temporary file in the same folder, then ``os.replace``.
-
-    Parameters
-    ----------
-    path : Path
-        Destination.
-    data : str or bytes
-        Contents (str is written as UTF-8).
-    """
-    payload = data.encode("utf-8") if isinstance(data, str) else data
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(payload)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
