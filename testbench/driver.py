@@ -22,6 +22,11 @@ Dynamometer (:class:`DynoDriver`)
     excitation of amplitude ``excitation`` :math:`u_{max}` (switching every ``excitation_period``
     seconds with probability 1/2, seeded) is added for persistent excitation, as with the
     voltage excitation signals of the paper's bench (Wang et al. 2025, section 2.2).
+    An optional second, independent PRBS of amplitude ``load_excitation`` [N m] (clock
+    ``load_excitation_period``) drives the absorber torque ``T_load`` on the roller shaft. It makes
+    the tire force vary independently of the motor current: with the voltage excitation alone the
+    force follows the wheel state (closed loop through the tire) and the identification data
+    cannot separate the force column from the current (``docs/method.md``, identification).
 """
 
 from __future__ import annotations
@@ -270,20 +275,31 @@ class DynoDriverSpec:
         PRBS amplitude as a fraction of ``u_max`` [-] (0 disables it).
     excitation_period : float
         PRBS clock period [s].
+    load_excitation : float
+        Amplitude of the absorber-torque PRBS ``T_load`` on the roller shaft [N m] (0: no
+        ``T_load`` command, so dynamometer FMUs without that input still run).
+    load_excitation_period : float
+        Clock period of the absorber-torque PRBS [s].
     """
 
     u_max: float = 300.0
     throttle_rate: float = 2.0
     excitation: float = 0.0
     excitation_period: float = 0.05
+    load_excitation: float = 0.0
+    load_excitation_period: float = 0.01
 
     def __post_init__(self) -> None:
-        for name in ("u_max", "throttle_rate", "excitation_period"):
+        for name in ("u_max", "throttle_rate", "excitation_period", "load_excitation_period"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise DriverError(f"driver parameter {name!r} must be > 0, got {v!r}")
         if not 0.0 <= self.excitation <= 1.0:
             raise DriverError(f"driver 'excitation' must be in [0, 1], got {self.excitation!r}")
+        if not (math.isfinite(self.load_excitation) and self.load_excitation >= 0):
+            raise DriverError(
+                f"driver 'load_excitation' must be a torque >= 0 N m, got {self.load_excitation!r}"
+            )
 
 
 @dataclass
@@ -306,11 +322,18 @@ class DynoDriver:
     dt: float
     rng: np.random.Generator
     _prbs: np.ndarray = field(init=False, repr=False)
+    _load_prbs: np.ndarray | None = field(init=False, repr=False, default=None)
 
     def __post_init__(self) -> None:
-        n = int(math.ceil(self.segment.duration / self.spec.excitation_period)) + 2
+        self._prbs = self._make_prbs(self.spec.excitation_period)
+        if self.spec.load_excitation > 0:
+            # drawn after the voltage PRBS: the voltage sequence of a seed is unchanged
+            self._load_prbs = self._make_prbs(self.spec.load_excitation_period)
+
+    def _make_prbs(self, period: float) -> np.ndarray:
+        n = int(math.ceil(self.segment.duration / period)) + 2
         flips = self.rng.random(n) < 0.5
-        self._prbs = np.where(np.cumsum(flips) % 2 == 0, 1.0, -1.0)
+        return np.where(np.cumsum(flips) % 2 == 0, 1.0, -1.0)
 
     def reset(self) -> None:
         """Nothing to clear: the driver is open-loop."""
@@ -320,13 +343,21 @@ class DynoDriver:
         return min(self.segment.throttle, self.spec.throttle_rate * t)
 
     def command(self, t: float, y: Mapping[str, float] | None = None) -> dict[str, float]:
-        """Plant input ``U`` [V] at time ``t`` [s] of the segment."""
+        """Plant inputs at time ``t`` [s] of the segment: ``U`` [V], and ``T_load`` [N m] when
+        the absorber-torque excitation is on (while the throttle is open, like the voltage
+        excitation)."""
         s = self.spec
+        opened = self.throttle(t) > 0
         u = self.throttle(t) * s.u_max
-        if s.excitation > 0 and self.throttle(t) > 0:
+        if s.excitation > 0 and opened:
             k = min(int(t / s.excitation_period), self._prbs.size - 1)
             u += s.excitation * s.u_max * self._prbs[k]
-        return {"U": min(max(u, 0.0), s.u_max)}
+        cmd = {"U": min(max(u, 0.0), s.u_max)}
+        if self._load_prbs is not None:
+            # the tolerance puts a sample exactly on a clock edge into the new period
+            k = min(int(t / s.load_excitation_period + 1e-9), self._load_prbs.size - 1)
+            cmd["T_load"] = s.load_excitation * self._load_prbs[k] if opened else 0.0
+        return cmd
 
 
 def as_points(value: Sequence[Sequence[float]], where: str) -> PiecewiseLinear:

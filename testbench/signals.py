@@ -45,7 +45,7 @@ PLANT_SIGNALS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
         _per_wheel("U") + ("delta",),
         _per_wheel("i", "w", "Fx", "Fz", "R") + ("vx", "vy", "yaw_rate", "ax", "ay"),
     ),
-    "ChassisDynamometer": (("U",), ("i", "w", "Fx", "Fx_sensor", "w_roller", "R")),
+    "ChassisDynamometer": (("U", "T_load"), ("i", "w", "Fx", "Fx_sensor", "w_roller", "R")),
     "ElectricDriveWheel": (("U", "Fx"), ("i", "w", "R")),
 }
 
@@ -57,6 +57,7 @@ SIGNAL_UNITS: dict[str, str] = {
     **{s: "N" for s in _per_wheel("Fx", "Fz") + ("Fx", "Fx_sensor")},
     **{s: "Ohm" for s in _per_wheel("R") + ("R",)},
     "delta": "rad",
+    "T_load": "N.m",
     "vx": "m/s",
     "vy": "m/s",
     "ax": "m/s2",

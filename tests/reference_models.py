@@ -140,7 +140,7 @@ class DynoReference:
     def initial_state(self):
         return np.array([0.0, 0.0, 293.15, 0.0, 0.0, 0.0])
 
-    def evaluate(self, x, U):
+    def evaluate(self, x, U, T_load=0.0):
         d = self.d
         i, w, T, kap, wr, Ts = x
         vs = d["Rroller"] * wr
@@ -148,8 +148,8 @@ class DynoReference:
         Fx, _ = tire_forces(kap, 0.0, d["Fz"], self.t, dkap)
         de, R = edwm_rhs((i, w, T), U, Fx, self.e)
         Fload = d["roadA"] * math.tanh(vs / d["vRoad"]) + d["roadB"] * vs + d["roadC"] * vs * abs(vs)
-        dwr = d["Rroller"] * (Fx - Fload) / d["Jroller"]
-        dTs = (d["Rroller"] * Fload - Ts) / d["tauSensor"]
+        dwr = (d["Rroller"] * (Fx - Fload) - T_load) / d["Jroller"]
+        dTs = (d["Rroller"] * Fload + T_load - Ts) / d["tauSensor"]
         out = dict(i=i, w=w, Fx=Fx, Fx_sensor=(Ts + d["Jroller"] * dwr) / d["Rroller"],
                    w_roller=wr, R=R)
         return np.array([de[0], de[1], de[2], dkap, dwr, dTs]), out

@@ -91,7 +91,7 @@ def test_signal_names_are_the_testbench_names(exported_fmus):
             {f"U_{w}" for w in ref.WHEELS} | {"delta"},
             {f"{s}_{w}" for s in ("i", "w", "Fx", "Fz", "R") for w in ref.WHEELS}
             | {"vx", "vy", "yaw_rate", "ax", "ay"}),
-        "ChassisDynamometer": ({"U"}, {"i", "w", "Fx", "Fx_sensor", "w_roller", "R"}),
+        "ChassisDynamometer": ({"U", "T_load"}, {"i", "w", "Fx", "Fx_sensor", "w_roller", "R"}),
         "ElectricDriveWheel": ({"U", "Fx"}, {"i", "w", "R"}),
     }
     for name, (inputs, outputs) in expected.items():

@@ -239,3 +239,29 @@ def test_dyno_matches_independent_integration(exported_fmus):
     assert np.ptp(out["Fx"]) > 100.0
     late = slice(int(0.1 / DT), None)
     assert np.abs(y[late, 3] - y[late, 2]).max() < 0.1 * np.ptp(out["Fx"])
+
+
+def test_dyno_load_torque_matches_independent_integration(exported_fmus):
+    """The absorber torque T_load brakes the roller and is seen by the roller torque sensor."""
+    profile = [(0.5, 60.0, 0.0), (1.0, 60.0, 80.0), (1.5, 60.0, -50.0), (2.0, 60.0, 0.0)]
+    names = ["i", "w", "Fx", "Fx_sensor", "w_roller", "R"]
+    y = run(exported_fmus["ChassisDynamometer"], {},
+            [(t, {"U": U, "T_load": TL}) for t, U, TL in profile], names)
+    _, out = ref.simulate(ref.DynoReference(), [(t, (U, TL)) for t, U, TL in profile], DT,
+                          rtol=1e-10, atol=1e-10)
+    for k, name in enumerate(names):
+        r = out[name]
+        np.testing.assert_allclose(y[:, k], r, rtol=1e-5, atol=1e-5 * (np.ptp(r) + 1e-3),
+                                   err_msg=name)
+    # braking the roller slows it relative to the run without load torque
+    _, free = ref.simulate(ref.DynoReference(), [(t, (U,)) for t, U, _ in profile], DT,
+                           rtol=1e-8, atol=1e-8)
+    k1 = int(round(1.0 / DT))
+    assert out["w_roller"][k1] < free["w_roller"][k1] - 0.1
+    # the sensor-derived force still follows the true force (the sensor sees T_load too) once
+    # its lag (tauSensor = 2 ms) has passed after each torque step: 10 time constants
+    t = np.arange(y.shape[0]) * DT
+    settled = t > 0.1
+    for t_step, _, _ in profile[:-1]:
+        settled &= ~((t >= t_step) & (t < t_step + 0.02))
+    assert np.abs(y[settled, 3] - y[settled, 2]).max() < 0.02 * np.ptp(out["Fx"])

@@ -170,3 +170,29 @@ def test_dyno_driver_throttle_ramp_and_prbs_reproducible():
     np.testing.assert_allclose(np.abs(late - 60.0), 6.0, rtol=1e-12)
     with pytest.raises(DriverError, match=r"throttle must be in \[0, 1\]"):
         DynoSegment(throttle=1.5, duration=1.0)
+
+
+def test_dyno_driver_load_torque_prbs():
+    """Absorber-torque PRBS: +-amplitude on its own clock, 0 while the throttle is closed, absent
+    when disabled, and the voltage sequence of a seed unchanged by it."""
+    plain = DynoDriverSpec(u_max=300.0, throttle_rate=1.0, excitation=0.02, excitation_period=0.02)
+    spec = DynoDriverSpec(u_max=300.0, throttle_rate=1.0, excitation=0.02, excitation_period=0.02,
+                          load_excitation=80.0, load_excitation_period=0.01)
+    seg = DynoSegment(throttle=0.2, duration=2.0)
+    a = DynoDriver(spec, seg, 1e-3, np.random.default_rng(5))
+    b = DynoDriver(plain, seg, 1e-3, np.random.default_rng(5))
+    ca = [a.command(k * 1e-3) for k in range(2000)]
+    cb = [b.command(k * 1e-3) for k in range(2000)]
+    assert all("T_load" not in c for c in cb)
+    np.testing.assert_array_equal([c["U"] for c in ca], [c["U"] for c in cb])
+    tl = np.array([c["T_load"] for c in ca])
+    assert tl[0] == 0.0  # throttle closed at t = 0
+    np.testing.assert_allclose(np.abs(tl[1:]), 80.0, rtol=0, atol=0)
+    # constant within each 10 ms clock period, and both signs occur
+    per = tl[10:].reshape(-1, 10)
+    assert np.all(per == per[:, :1])
+    assert (tl > 0).any() and (tl < 0).any()
+    with pytest.raises(DriverError, match=r"'load_excitation' must be a torque >= 0 N m, got -1.0"):
+        DynoDriverSpec(load_excitation=-1.0)
+    with pytest.raises(DriverError, match=r"'load_excitation_period' must be > 0"):
+        DynoDriverSpec(load_excitation=10.0, load_excitation_period=0.0)

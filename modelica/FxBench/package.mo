@@ -243,7 +243,7 @@ package FxBench "Plant models of the fxbench testbench: electric drive wheel, ti
     R_RR = wheelRR.R;
   end Vehicle4WIDEV;
 
-  model ChassisDynamometer "One electric drive wheel on a roller: roller inertia, road-load force a + b v + c v^2, torque sensor on the roller shaft"
+  model ChassisDynamometer "One electric drive wheel on a roller: roller inertia, road-load force a + b v + c v^2, torque sensor on the roller shaft, controlled absorber torque T_load"
     parameter Real Rroller(unit = "m") = 0.6 "Roller radius (assumption: 48 inch chassis dynamometer roller)";
     parameter Real Jroller(unit = "kg.m2") = 108.0 "Roller inertia (assumption: a quarter of a 1200 kg car, (m/4) Rroller^2)";
     parameter Real Fz(unit = "N") = 3000.0 "Vertical load of the wheel on the roller (assumption: quarter of the vehicle weight)";
@@ -275,6 +275,7 @@ package FxBench "Plant models of the fxbench testbench: electric drive wheel, ti
     parameter Real tireVLow(unit = "m/s") = 0.5 "Tire low-speed slip speed scale";
     parameter Real tireDX(unit = "N.s/m") = 1500.0 "Tire longitudinal carcass damping (assumption)";
     input Real U(unit = "V") "Motor voltage";
+    input Real T_load(unit = "N.m", start = 0.0) "Controlled absorber torque on the roller shaft, braking for T_load > 0 (identification excitation; 0 = road load only)";
     output Real i(unit = "A") "Motor current";
     output Real w(unit = "rad/s") "Wheel speed";
     output Real Fx(unit = "N") "True longitudinal tire force on the roller";
@@ -296,8 +297,8 @@ package FxBench "Plant models of the fxbench testbench: electric drive wheel, ti
     tire.rr = rWheel;
     vRollerSurface = Rroller * w_roller;
     Fload = roadA * tanh(vRollerSurface / vRoad) + roadB * vRollerSurface + roadC * vRollerSurface * abs(vRollerSurface);
-    Jroller * der(w_roller) = Rroller * (tire.Fx - Fload);
-    tauSensor * der(Tsensor) = Rroller * Fload - Tsensor;
+    Jroller * der(w_roller) = Rroller * (tire.Fx - Fload) - T_load;
+    tauSensor * der(Tsensor) = Rroller * Fload + T_load - Tsensor;
     Fx_sensor = (Tsensor + Jroller * der(w_roller)) / Rroller;
     i = wheel.i;
     w = wheel.w;
