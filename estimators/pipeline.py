@@ -341,12 +341,17 @@ def zoh_integral(Ad: np.ndarray, Ts: float) -> np.ndarray:
     Raises
     ------
     ValueError
-        If ``Ad`` has an eigenvalue on the closed negative real axis (no real logarithm) or is
+        If ``Ad`` has an eigenvalue on the closed negative real axis (no real logarithm: such a
+        discrete model is not the ZOH discretisation of any real continuous-time model) or is
         not diagonalisable.
     """
     lam, V = np.linalg.eig(Ad)
-    if np.any((np.abs(lam.imag) <= 1e-12 * np.abs(lam)) & (lam.real <= 0)):
-        raise ValueError(f"Ad has eigenvalues {lam} on the non-positive real axis")
+    bad = (np.abs(lam.imag) <= 1e-12 * np.abs(lam)) & (lam.real <= 0)
+    if np.any(bad):
+        raise ValueError(
+            f"Ad has eigenvalue(s) {np.array2string(lam[bad], precision=4)} on the non-positive "
+            "real axis (no real matrix logarithm)"
+        )
     if np.linalg.cond(V) > 1e8:
         raise ValueError("Ad is (nearly) defective")
     loglam = np.log(lam.astype(complex))
@@ -415,18 +420,27 @@ class SubspaceFxEstimator:
         self.online = bool(online)
         self.identifier = copy.deepcopy(identification.identifier) if online else None
         Ad, Bu, Dd = physical_edwm(identification.model)
-        if force_column == "identified":
-            # Fx column anchor (mode 3): continuous Fx input vector of the offline model
-            self._Dc = np.linalg.solve(zoh_integral(Ad, self.Ts), Dd)
-        elif force_column == "nominal":
-            if not isinstance(params, EDWMParams):
-                raise ValueError("force_column='nominal' needs params=EDWMParams(...) (r, J)")
-            self._Dc = continuous_matrices(params).D[:, 0]
-            Dd = zoh_integral(Ad, self.Ts) @ self._Dc
-        else:
+        if force_column not in ("identified", "nominal"):
             raise ValueError(
                 f"force_column must be 'identified' or 'nominal', got {force_column!r}"
             )
+        if force_column == "nominal" and not isinstance(params, EDWMParams):
+            raise ValueError("force_column='nominal' needs params=EDWMParams(...) (r, J)")
+        try:
+            gamma = zoh_integral(Ad, self.Ts)
+        except ValueError as exc:
+            raise ModelExtractionError(
+                f"{self.method}: the identified model is rejected: it is not the zero-order-hold "
+                f"discretisation of a continuous-time EDWM ({exc}); the force column cannot be "
+                "anchored in continuous time. Typical cause: data that do not determine the model "
+                "(noise, an input collinear with the states); see docs/method.md, identification"
+            ) from exc
+        if force_column == "identified":
+            # Fx column anchor (mode 3): continuous Fx input vector of the offline model
+            self._Dc = np.linalg.solve(gamma, Dd)
+        else:
+            self._Dc = continuous_matrices(params).D[:, 0]
+            Dd = gamma @ self._Dc
         self.force_column = force_column
         self.observer = PIObserver(
             Ad, Bu, Dd, Ts, improved=True, poles=poles, kp_scale=kp_scale, nonfinite=nonfinite
