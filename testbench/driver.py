@@ -249,16 +249,24 @@ class DynoSegment:
         Throttle opening in [0, 1] [-].
     duration : float
         Length of the run [s].
+    load_excitation : float or None
+        Absorber-torque PRBS amplitude of this run [N m]; None: the driver's
+        ``load_excitation`` (e.g. 0 on the held-out identification run, so it is driven like
+        the validation runs).
     """
 
     throttle: float
     duration: float
+    load_excitation: float | None = None
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.throttle <= 1.0:
             raise DriverError(f"segment throttle must be in [0, 1], got {self.throttle!r}")
         if not (math.isfinite(self.duration) and self.duration > 0):
             raise DriverError(f"segment duration must be > 0 s, got {self.duration!r}")
+        le = self.load_excitation
+        if le is not None and not (math.isfinite(le) and le >= 0):
+            raise DriverError(f"segment 'load_excitation' must be a torque >= 0 N m, got {le!r}")
 
 
 @dataclass(frozen=True)
@@ -323,10 +331,13 @@ class DynoDriver:
     rng: np.random.Generator
     _prbs: np.ndarray = field(init=False, repr=False)
     _load_prbs: np.ndarray | None = field(init=False, repr=False, default=None)
+    _load_amp: float = field(init=False, repr=False, default=0.0)
 
     def __post_init__(self) -> None:
         self._prbs = self._make_prbs(self.spec.excitation_period)
-        if self.spec.load_excitation > 0:
+        le = self.segment.load_excitation
+        self._load_amp = self.spec.load_excitation if le is None else le
+        if self._load_amp > 0:
             # drawn after the voltage PRBS: the voltage sequence of a seed is unchanged
             self._load_prbs = self._make_prbs(self.spec.load_excitation_period)
 
@@ -356,7 +367,7 @@ class DynoDriver:
         if self._load_prbs is not None:
             # the tolerance puts a sample exactly on a clock edge into the new period
             k = min(int(t / s.load_excitation_period + 1e-9), self._load_prbs.size - 1)
-            cmd["T_load"] = s.load_excitation * self._load_prbs[k] if opened else 0.0
+            cmd["T_load"] = self._load_amp * self._load_prbs[k] if opened else 0.0
         return cmd
 
 

@@ -196,3 +196,20 @@ def test_dyno_driver_load_torque_prbs():
         DynoDriverSpec(load_excitation=-1.0)
     with pytest.raises(DriverError, match=r"'load_excitation_period' must be > 0"):
         DynoDriverSpec(load_excitation=10.0, load_excitation_period=0.0)
+
+
+def test_dyno_segment_overrides_the_load_excitation(tmp_path):
+    spec = DynoDriverSpec(throttle_rate=1.0, load_excitation=80.0, load_excitation_period=0.01)
+    quiet = DynoDriver(spec, DynoSegment(throttle=0.2, duration=1.0, load_excitation=0.0), 1e-3,
+                       np.random.default_rng(1))
+    assert all("T_load" not in quiet.command(k * 1e-3) for k in range(1000))
+    strong = DynoDriver(spec, DynoSegment(throttle=0.2, duration=1.0, load_excitation=20.0), 1e-3,
+                        np.random.default_rng(1))
+    np.testing.assert_allclose([abs(strong.command(k * 1e-3)["T_load"]) for k in range(1, 1000)], 20.0)
+    with pytest.raises(DriverError, match=r"segment 'load_excitation' must be a torque >= 0 N m"):
+        DynoSegment(throttle=0.2, duration=1.0, load_excitation=-5.0)
+    # the built-in identification scenario holds its last (held-out) run without absorber PRBS
+    sc = load_scenario("dyno_ident")
+    assert sc.driver.load_excitation > 0
+    assert sc.segments[-1].load_excitation == 0.0
+    assert all(s.load_excitation is None for s in sc.segments[:-1])

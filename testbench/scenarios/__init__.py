@@ -388,7 +388,8 @@ def parse_scenario(path: Path | str) -> Scenario:
         segs = []
         for n, seg in enumerate(raw_segs):
             sw = f"{where} [[segments]] #{n + 1}"
-            kw = _typed_keys(seg, {"throttle": float, "duration": float}, sw, problems)
+            kw = _typed_keys(seg, {"throttle": float, "duration": float, "load_excitation": float},
+                             sw, problems)
             missing = [k for k in ("throttle", "duration") if k not in kw and k not in seg]
             if missing:
                 problems.append(f"{sw}: missing key(s) {missing}")
