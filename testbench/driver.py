@@ -209,6 +209,11 @@ class VehicleDriver:
     dt: float
     _integral: float = field(default=0.0, init=False)
 
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        """Plant inputs :meth:`command` sets: ``U_FL..U_RR`` and ``delta``."""
+        return _U_KEYS + ("delta",)
+
     def reset(self) -> None:
         """Clear the PI integrator."""
         self._integral = 0.0
@@ -345,6 +350,17 @@ class DynoDriver:
         n = int(math.ceil(self.segment.duration / period)) + 2
         flips = self.rng.random(n) < 0.5
         return np.where(np.cumsum(flips) % 2 == 0, 1.0, -1.0)
+
+    @property
+    def load_amplitude(self) -> float:
+        """Amplitude of the absorber-torque PRBS of this run [N m] (0: no ``T_load`` command)."""
+        return self._load_amp
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        """Plant inputs :meth:`command` sets: ``("U",)``, plus ``"T_load"`` when
+        :attr:`load_amplitude` > 0."""
+        return ("U", "T_load") if self._load_prbs is not None else ("U",)
 
     def reset(self) -> None:
         """Nothing to clear: the driver is open-loop."""

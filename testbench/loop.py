@@ -93,6 +93,28 @@ def _segment_seed(seed: int, segment: int) -> int:
     return int(np.random.SeedSequence([int(seed), int(segment)]).generate_state(1)[0])
 
 
+def _check_plant_inputs(
+    scenario: Scenario, s_idx: int, driver: Any, plant_inputs: tuple[str, ...]
+) -> None:
+    """Raise :class:`CellError` when the plant lacks an input the driver of this run sets."""
+    missing = [name for name in driver.input_names if name not in plant_inputs]
+    if not missing:
+        return
+    where = f"scenario {scenario.name!r}" + (f" ({scenario.source})" if scenario.source else "")
+    have = ", ".join(plant_inputs) or "none"
+    if missing == ["T_load"]:
+        raise CellError(
+            f"{where}, run {s_idx + 1}: the plant has no input signal 'T_load' (absorber torque "
+            f"on the roller [N m], inputs: {have}), but the scenario's 'load_excitation' is "
+            f"{driver.load_amplitude:g} N m > 0; set load_excitation = 0 (in [driver], or in "
+            "this run's [[segments]] entry) or map 'T_load' to an FMU input in the mapping file"
+        )
+    raise CellError(
+        f"{where}, run {s_idx + 1}: the plant has no input signal(s) {', '.join(map(repr, missing))} "
+        f"that the driver sets (inputs: {have})"
+    )
+
+
 def simulate(
     scenario: Scenario,
     case: DisturbanceCase,
@@ -203,6 +225,7 @@ def _run_segment(
             {"FL": "i"}, {"FL": "w"}, {"FL": "Fx"}, {"FL": "R"}, {"FL": "U"}
         )
     ident = scenario.kind == "identification"
+    _check_plant_inputs(scenario, s_idx, driver, tuple(plant.input_names))
 
     plant.reset(0.0, inputs={names_u[w]: 0.0 for w in wheels} | ({"delta": 0.0} if vehicle else {}))
     out_names = list(plant.output_names)

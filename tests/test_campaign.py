@@ -455,3 +455,42 @@ def test_default_and_quick_configs():
     assert all(q.duration < f.duration for q, f in zip(quick.manoeuvres, full.manoeuvres))
     with pytest.raises(ConfigError, match="does not exist"):
         load_config("/nonexistent/campaign.toml")
+
+
+def test_dyno_fmu_without_t_load_input_names_the_signal_and_the_scenario_key(tmp_path):
+    """A dynamometer FMU mapped without ``T_load`` runs the scenario's runs without absorber
+    excitation and refuses, with a message naming the signal and ``load_excitation``, a run
+    that commands it."""
+    from testbench.exporter import ensure_fmu
+    from testbench.loop import CellError
+    from testbench.plant import Plant
+
+    fmu = ensure_fmu("ChassisDynamometer")
+    mapping = tmp_path / "dyno_without_t_load.toml"
+    mapping.write_text(textwrap.dedent("""
+        [fmu]
+        plant = "ChassisDynamometer"
+        [inputs]
+        U = "U"
+        [outputs]
+        i = "i"
+        w = "w"
+        Fx = "Fx"
+        Fx_sensor = "Fx_sensor"
+        w_roller = "w_roller"
+        R = "R"
+    """))
+    s = load_scenario("dyno_ident")
+    assert s.driver.load_excitation == 100.0 and s.segments[-1].load_excitation == 0.0
+    held_out = dataclasses.replace(s.segments[-1], duration=0.05)
+    excited = dataclasses.replace(s.segments[0], duration=0.05)
+
+    def factory():
+        return Plant.from_fmu(fmu, signals=mapping, parameters=s.plant_parameters)
+
+    quiet = simulate(dataclasses.replace(s, segments=(held_out,)), DisturbanceCase("clean"), 1, factory)
+    assert len(quiet) == 50 and np.all(np.isfinite(quiet.fx_true_FL))
+    with pytest.raises(CellError, match=r"scenario 'dyno_ident' \(.*dyno_ident\.toml\), run 2: the plant "
+                                        r"has no input signal 'T_load' .*inputs: U\), but the scenario's "
+                                        r"'load_excitation' is 100 N m > 0; set load_excitation = 0"):
+        simulate(dataclasses.replace(s, segments=(held_out, excited)), DisturbanceCase("clean"), 1, factory)
