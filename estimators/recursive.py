@@ -457,8 +457,12 @@ class RecursiveN4SID:
         """Forget all data (hyperparameters are kept)."""
         self._reset_state()
 
+    def _diag(self, beta: float) -> np.ndarray:
+        """Diagonal of ``D_beta = diag(beta^-1/2 I_mi, beta^1/2 I_li)``, shape (mi + li,)."""
+        return np.concatenate([np.full(self.mi, beta**-0.5), np.full(self.li, beta**0.5)])
+
     def _scaling(self, beta: float) -> np.ndarray:
-        dg = np.concatenate([np.full(self.mi, beta**-0.5), np.full(self.li, beta**0.5)])
+        dg = self._diag(beta)
         return np.outer(dg, dg)
 
     # ----------------------------------------------------------------- update
@@ -662,23 +666,7 @@ class RecursiveN4SID:
         return f"downdate denominator 1 - u1^T P u1 = {d:.3g} <= {self.downdate_tol:.3g}"
 
     def _neg_diag(self, beta: float) -> np.ndarray:
-        return -np.concatenate([np.full(self.mi, beta**-0.5), np.full(self.li, beta**0.5)])
-
-    def _downdate(self, phi1: np.ndarray) -> None:
-        mi = self.mi
-        S = self._S
-        u1 = phi1[:mi]
-        v = S[:, :mi] @ u1
-        np.negative(v, out=v)
-        v[mi:] += phi1[mi:]
-        d = 1.0 - float(u1 @ v[:mi])
-        if not d > self.downdate_tol:
-            self._lose_excitation(
-                f"downdate denominator 1 - u1^T P u1 = {d:.3g} <= {self.downdate_tol:.3g}"
-            )
-            return
-        v *= 1.0 / math.sqrt(d)
-        S -= np.multiply.outer(v, v)
+        return -self._diag(beta)
 
     def _lose_excitation(self, why: str) -> None:
         self._running = False
