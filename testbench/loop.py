@@ -17,8 +17,9 @@ At every sample :math:`t_k = k\\,T_s` of every run (segment) of a scenario:
 
 No estimator is ever given an Fx signal here: the measured force of identification runs is
 recorded (column ``fx_meas_FL``) for the identifier, which works on the recorded data
-(:mod:`testbench.campaign.identification`). A plant error stops the cell with a
-:class:`CellError`. A method that cannot be built, raises, or returns a non-finite estimate is
+(:mod:`testbench.campaign.identification`). A plant without an input the driver sets or an
+output the loop records is refused before the run with a :class:`CellError` naming the signal;
+a plant error stops the cell with a :class:`CellError`. A method that cannot be built, raises, or returns a non-finite estimate is
 stopped for that wheel (its column is NaN from then on) and the failure, naming the method,
 wheel and time, is reported in ``failures``; the other methods go on, so one diverging
 estimator does not hide the comparison of the others.
@@ -93,26 +94,35 @@ def _segment_seed(seed: int, segment: int) -> int:
     return int(np.random.SeedSequence([int(seed), int(segment)]).generate_state(1)[0])
 
 
-def _check_plant_inputs(
-    scenario: Scenario, s_idx: int, driver: Any, plant_inputs: tuple[str, ...]
+def _check_plant_signals(
+    scenario: Scenario, s_idx: int, driver: Any, plant: Any, outputs: list[str]
 ) -> None:
-    """Raise :class:`CellError` when the plant lacks an input the driver of this run sets."""
-    missing = [name for name in driver.input_names if name not in plant_inputs]
-    if not missing:
-        return
+    """Raise :class:`CellError` when the plant lacks an input the driver of this run sets, or
+    an output the loop records (``outputs``)."""
     where = f"scenario {scenario.name!r}" + (f" ({scenario.source})" if scenario.source else "")
-    have = ", ".join(plant_inputs) or "none"
+    have_in = tuple(plant.input_names)
+    missing = [name for name in driver.input_names if name not in have_in]
+    listed = ", ".join(have_in) or "none"
     if missing == ["T_load"]:
         raise CellError(
             f"{where}, run {s_idx + 1}: the plant has no input signal 'T_load' (absorber torque "
-            f"on the roller [N m], inputs: {have}), but the scenario's 'load_excitation' is "
+            f"on the roller [N m], inputs: {listed}), but the scenario's 'load_excitation' is "
             f"{driver.load_amplitude:g} N m > 0; set load_excitation = 0 (in [driver], or in "
             "this run's [[segments]] entry) or map 'T_load' to an FMU input in the mapping file"
         )
-    raise CellError(
-        f"{where}, run {s_idx + 1}: the plant has no input signal(s) {', '.join(map(repr, missing))} "
-        f"that the driver sets (inputs: {have})"
-    )
+    if missing:
+        raise CellError(
+            f"{where}, run {s_idx + 1}: the plant has no input signal(s) "
+            f"{', '.join(map(repr, missing))} that the driver sets (inputs: {listed})"
+        )
+    have_out = tuple(plant.output_names)
+    missing = [name for name in outputs if name not in have_out]
+    if missing:
+        raise CellError(
+            f"{where}, run {s_idx + 1}: the plant has no output signal(s) "
+            f"{', '.join(map(repr, missing))} that the loop records on {scenario.kind} runs of "
+            f"{scenario.plant} (outputs: {', '.join(have_out) or 'none'}); map them in the mapping file"
+        )
 
 
 def simulate(
@@ -225,7 +235,12 @@ def _run_segment(
             {"FL": "i"}, {"FL": "w"}, {"FL": "Fx"}, {"FL": "R"}, {"FL": "U"}
         )
     ident = scenario.kind == "identification"
-    _check_plant_inputs(scenario, s_idx, driver, tuple(plant.input_names))
+    needed_out = [*names_i.values(), *names_w.values(), *names_fx.values(), *names_r.values()]
+    if vehicle:
+        needed_out += ["vx", "vy", "yaw_rate"]
+    elif ident:
+        needed_out.append("Fx_sensor")
+    _check_plant_signals(scenario, s_idx, driver, plant, needed_out)
 
     plant.reset(0.0, inputs={names_u[w]: 0.0 for w in wheels} | ({"delta": 0.0} if vehicle else {}))
     out_names = list(plant.output_names)

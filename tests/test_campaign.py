@@ -494,3 +494,32 @@ def test_dyno_fmu_without_t_load_input_names_the_signal_and_the_scenario_key(tmp
                                         r"has no input signal 'T_load' .*inputs: U\), but the scenario's "
                                         r"'load_excitation' is 100 N m > 0; set load_excitation = 0"):
         simulate(dataclasses.replace(s, segments=(held_out, excited)), DisturbanceCase("clean"), 1, factory)
+
+
+def test_plant_without_a_recorded_output_names_the_signal(tmp_path):
+    """An identification run records the dynamometer's force sensor: a map without
+    ``Fx_sensor`` is refused before the run starts, naming the signal."""
+    from testbench.exporter import ensure_fmu
+    from testbench.loop import CellError
+    from testbench.plant import Plant
+
+    fmu = ensure_fmu("ChassisDynamometer")
+    mapping = tmp_path / "dyno_without_fx_sensor.toml"
+    mapping.write_text(textwrap.dedent("""
+        [inputs]
+        U = "U"
+        T_load = "T_load"
+        [outputs]
+        i = "i"
+        w = "w"
+        Fx = "Fx"
+        w_roller = "w_roller"
+        R = "R"
+    """))
+    s = load_scenario("dyno_ident")
+    s = dataclasses.replace(s, segments=(dataclasses.replace(s.segments[0], duration=0.05),))
+    with pytest.raises(CellError, match=r"run 1: the plant has no output signal\(s\) 'Fx_sensor' that the loop "
+                                        r"records on identification runs of ChassisDynamometer \(outputs: "
+                                        r"i, w, Fx, w_roller, R\)"):
+        simulate(s, DisturbanceCase("clean"), 1,
+                 lambda: Plant.from_fmu(fmu, signals=mapping, parameters=s.plant_parameters))
