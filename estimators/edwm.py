@@ -33,6 +33,8 @@ from typing import NamedTuple
 import numpy as np
 from scipy.linalg import expm
 
+from .validation import check_sample_time
+
 __all__ = [
     "EDWMParams",
     "ContinuousEDWM",
@@ -160,7 +162,7 @@ def discretize(params: EDWMParams | ContinuousEDWM, Ts: float) -> DiscreteEDWM:
     DiscreteEDWM
         ``Ad = expm(A Ts)``, ``Bd``, ``Dd`` from the block matrix exponential, ``C``, ``Ts``.
     """
-    Ts = _check_ts(Ts)
+    Ts = check_sample_time(Ts)
     cont = continuous_matrices(params) if isinstance(params, EDWMParams) else params
     A, B, D, C = (np.asarray(x, dtype=float) for x in cont)
     n = A.shape[0]
@@ -226,7 +228,7 @@ def discrete_eigenvalues(
     numpy.ndarray
         Complex array of shape ``R.shape + (2,)``.
     """
-    Ts = _check_ts(Ts)
+    Ts = check_sample_time(Ts)
     return np.exp(continuous_eigenvalues(params, R) * Ts)
 
 
@@ -234,13 +236,3 @@ def _check_params(params: object) -> EDWMParams:
     if not isinstance(params, EDWMParams):
         raise TypeError(f"params must be an EDWMParams, got {type(params).__name__}")
     return params
-
-
-def _check_ts(Ts: float) -> float:
-    try:
-        value = float(Ts)
-    except (TypeError, ValueError):
-        raise ValueError(f"Ts must be a sample time in seconds, got {Ts!r}") from None
-    if not math.isfinite(value) or value <= 0:
-        raise ValueError(f"Ts must be finite and > 0 [s], got {Ts!r}")
-    return value

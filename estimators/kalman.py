@@ -24,6 +24,7 @@ import math
 import numpy as np
 
 from .edwm import EDWMParams, discretize
+from .validation import check_nonfinite_policy, check_sample_time
 
 __all__ = ["FxKalmanFilter"]
 
@@ -73,9 +74,7 @@ class FxKalmanFilter:
         fx0_std: float = 1000.0,
         nonfinite: str = "raise",
     ) -> None:
-        self.Ts = float(Ts)
-        if not (math.isfinite(self.Ts) and self.Ts > 0):
-            raise ValueError(f"Ts must be finite and > 0 [s], got {Ts!r}")
+        self.Ts = check_sample_time(Ts)
         for name, vals in (("meas_std", meas_std), ("process_std", process_std)):
             arr = np.asarray(vals, dtype=float)
             if arr.shape != (2,) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
@@ -84,9 +83,7 @@ class FxKalmanFilter:
             raise ValueError(f"meas_std must be > 0 (R must be invertible), got {meas_std!r}")
         if not (math.isfinite(fx_rate_std) and fx_rate_std >= 0):
             raise ValueError(f"fx_rate_std must be finite and >= 0 [N/sqrt(s)], got {fx_rate_std!r}")
-        if nonfinite not in ("raise", "skip"):
-            raise ValueError(f"nonfinite must be 'raise' or 'skip', got {nonfinite!r}")
-        self.nonfinite = nonfinite
+        self.nonfinite = check_nonfinite_policy(nonfinite)
         Ad = np.asarray(Ad, dtype=float)
         self.F = np.zeros((3, 3))
         self.F[:2, :2] = Ad

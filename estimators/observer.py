@@ -67,6 +67,7 @@ import numpy as np
 
 from .edwm import EDWMParams, continuous_matrices, discretize
 from .errors import ObserverDesignError
+from .validation import check_nonfinite_policy, check_sample_time
 
 __all__ = ["PIObserver", "ObserverGains", "design_gains", "DEFAULT_POLES"]
 
@@ -250,11 +251,8 @@ class PIObserver:
         fx0: float = 0.0,
         nonfinite: str = "raise",
     ) -> None:
-        if nonfinite not in ("raise", "skip"):
-            raise ValueError(f"nonfinite must be 'raise' or 'skip', got {nonfinite!r}")
-        self.Ts = float(Ts)
-        if not (math.isfinite(self.Ts) and self.Ts > 0):
-            raise ValueError(f"Ts must be finite and > 0 [s], got {Ts!r}")
+        check_nonfinite_policy(nonfinite)
+        self.Ts = check_sample_time(Ts)
         self.improved = bool(improved)
         self.poles = tuple(poles)
         self.kp_scale = float(kp_scale)

@@ -94,7 +94,7 @@ from .subspace_core import (
     block_row_weights,
     compression_from_moments,
 )
-from .validation import check_beta, check_orders, check_positive_int
+from .validation import check_beta, check_nonfinite_policy, check_orders, check_positive_int
 
 __all__ = ["RecursiveN4SID", "VARIANTS"]
 
@@ -330,9 +330,7 @@ class RecursiveN4SID:
             raise ValueError(f"min_columns must be >= m*block_rows + n = {need}, got {mc!r}")
         if window is not None and self.min_columns > window:
             raise ValueError(f"min_columns={self.min_columns} exceeds window={window}")
-        if opts["nonfinite"] not in ("raise", "skip"):
-            raise ValueError(f"nonfinite must be 'raise' or 'skip', got {opts['nonfinite']!r}")
-        self.nonfinite = opts["nonfinite"]
+        self.nonfinite = check_nonfinite_policy(opts["nonfinite"])
         self.dt = None if opts["dt"] is None else float(opts["dt"])
         # adaptive forgetting
         if variant == "aff":

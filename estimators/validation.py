@@ -2,11 +2,19 @@
 
 from __future__ import annotations
 
+import math
 import numbers
 
 import numpy as np
 
-__all__ = ["check_io_arrays", "check_orders", "check_beta", "check_positive_int"]
+__all__ = [
+    "check_io_arrays",
+    "check_orders",
+    "check_beta",
+    "check_positive_int",
+    "check_sample_time",
+    "check_nonfinite_policy",
+]
 
 
 def check_positive_int(value: object, name: str, minimum: int = 1) -> int:
@@ -64,3 +72,21 @@ def check_beta(beta: float, name: str = "beta") -> float:
     if not (0.0 < b <= 1.0):
         raise ValueError(f"{name} must be in (0, 1], got {beta!r}")
     return b
+
+
+def check_sample_time(Ts: object, name: str = "Ts") -> float:
+    """Validate a sample time [s]: a finite number > 0."""
+    try:
+        value = float(Ts)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a sample time in seconds, got {Ts!r}") from None
+    if not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{name} must be finite and > 0 [s], got {Ts!r}")
+    return value
+
+
+def check_nonfinite_policy(policy: object) -> str:
+    """Validate the policy for NaN/Inf samples: ``"raise"`` or ``"skip"``."""
+    if policy not in ("raise", "skip"):
+        raise ValueError(f"nonfinite must be 'raise' or 'skip', got {policy!r}")
+    return policy

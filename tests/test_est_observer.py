@@ -147,3 +147,15 @@ def test_nonfinite_policy():
     assert np.isfinite(fx) and np.all(np.isfinite(skip.x_hat)) and skip.n_skipped_ == 1
     with pytest.raises(ValueError, match=r"y_t must have shape \(2,\)"):
         obs.update(1.0, [1.0, 2.0, 3.0])
+
+
+@pytest.mark.parametrize("Ts, match", [(None, "Ts must be a sample time in seconds, got None"),
+                                       (0.0, r"Ts must be finite and > 0 \[s\], got 0.0"),
+                                       (float("inf"), r"Ts must be finite and > 0 \[s\]")])
+def test_observer_and_kalman_reject_bad_sample_time(Ts, match):
+    from estimators.kalman import FxKalmanFilter
+
+    d = discretize(P, TS)
+    for cls in (PIObserver, FxKalmanFilter):
+        with pytest.raises(ValueError, match=match):
+            cls(d.Ad, d.Bd, d.Dd, Ts)
