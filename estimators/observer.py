@@ -65,7 +65,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .edwm import EDWMParams, continuous_matrices, discretize
+from .edwm import EDWMParams, discretize
 from .errors import ObserverDesignError
 from .validation import check_nonfinite_policy, check_sample_time
 
@@ -285,12 +285,6 @@ class PIObserver:
                               np.asarray(D, float).reshape(-1, 1), np.eye(A.shape[0]))
         d = discretize(cont, Ts)
         return cls(d.Ad, d.Bd, d.Dd, Ts, **kwargs)
-
-    @classmethod
-    def from_continuous_params(cls, params: EDWMParams, Ts: float, **kw: object) -> "PIObserver":
-        """Same as :meth:`from_params` (continuous matrices of ``params``, then exact ZOH)."""
-        c = continuous_matrices(params)
-        return cls.from_continuous(c.A, c.B, c.D, Ts, **kw)
 
     # -------------------------------------------------------------- model
     def set_model(
