@@ -213,3 +213,22 @@ def test_dyno_segment_overrides_the_load_excitation(tmp_path):
     assert sc.driver.load_excitation > 0
     assert sc.segments[-1].load_excitation == 0.0
     assert all(s.load_excitation is None for s in sc.segments[:-1])
+
+
+def test_segments_that_are_not_tables_are_named(tmp_path):
+    p = _write(tmp_path, "segs", """
+        segments = [0.2, 1.0]
+        [scenario]
+        name = "segs"
+        kind = "validation"
+        plant = "ChassisDynamometer"
+        dt = 0.001
+        seed = 3
+        [disturbance_reference]
+        U = 1.0
+        i = 1.0
+        w = 1.0
+    """)
+    with pytest.raises(ScenarioError, match=r"segs\.toml \[\[segments\]\] #1: expected a table "
+                                            r"\(throttle, duration\), got 0\.2"):
+        parse_scenario(p)

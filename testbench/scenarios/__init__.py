@@ -388,6 +388,9 @@ def parse_scenario(path: Path | str) -> Scenario:
         segs = []
         for n, seg in enumerate(raw_segs):
             sw = f"{where} [[segments]] #{n + 1}"
+            if not isinstance(seg, dict):
+                problems.append(f"{sw}: expected a table (throttle, duration), got {seg!r}")
+                continue
             kw = _typed_keys(seg, {"throttle": float, "duration": float, "load_excitation": float},
                              sw, problems)
             missing = [k for k in ("throttle", "duration") if k not in kw and k not in seg]
