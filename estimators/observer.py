@@ -65,7 +65,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .edwm import EDWMParams, discretize
+from .edwm import ContinuousEDWM, EDWMParams, discretize
 from .errors import ObserverDesignError
 from .validation import check_nonfinite_policy, check_sample_time
 
@@ -278,8 +278,6 @@ class PIObserver:
         cls, A: np.ndarray, B: np.ndarray, D: np.ndarray, Ts: float, **kwargs: object
     ) -> "PIObserver":
         """Observer from continuous ``A`` (2, 2), ``B`` (2,) for U, ``D`` (2,) for Fx (ZOH)."""
-        from .edwm import ContinuousEDWM
-
         A = np.asarray(A, dtype=float)
         cont = ContinuousEDWM(A, np.asarray(B, float).reshape(-1, 1),
                               np.asarray(D, float).reshape(-1, 1), np.eye(A.shape[0]))
