@@ -279,8 +279,8 @@ def identify(
         ``"zoh"``: sample t of the force input is ``Fx[t]`` (exact when Fx is held over each
         sample, the model of ``ALGORITHM.md``). ``"midpoint"``: ``(Fx[t] + Fx[t+1]) / 2``, the
         average over the interval the ZOH model integrates, for a force that varies
-        continuously (a plant FMU); on smooth dynamometer forces it removed most of the bias of
-        the identified force column (45 % -> 5 % in a test with i = 2).
+        continuously (a plant FMU); on a smooth force (5-60 Hz sines) it cut the error of the
+        identified force column from 31 % to 7 % (``tests/test_est_pipeline.py``, i = 3).
     **hyper
         As :func:`make_identifier`.
 
@@ -387,6 +387,9 @@ class SubspaceFxEstimator:
         the wheel radius and inertia are well known, the resistance is what drifts).
     params : EDWMParams, optional
         Needed by ``force_column="nominal"``.
+    nonfinite : {"raise", "skip"}
+        Policy of the observer for NaN/Inf samples (see :class:`estimators.observer.PIObserver`);
+        non-finite samples are never fed to the online identifier.
 
     Attributes
     ----------
