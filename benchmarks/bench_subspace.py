@@ -135,7 +135,8 @@ def paired(variant: str, update_every: int, u, y, warm: int, repeats: int,
     return statistics.median(times), statistics.median(ratios)
 
 
-def extraction_us(u, y, repeats: int) -> float:
+def extraction_us(u, y, repeats: int) -> tuple[float, float]:
+    """Numpy model extraction alone and the ``eigh`` of ``Xi`` inside it [us]."""
     rec = RecursiveN4SID(N_ORDER, M_IN, L_OUT, ROWS, "cffsir", update_every=10**9,
                          feedthrough=False, **VARIANTS["cffsir"])
     for t in range(min(1500, len(u))):
@@ -160,21 +161,22 @@ def extraction_us(u, y, repeats: int) -> float:
 
 def compiled_extraction_us(u, y, repeats: int) -> tuple[float, float]:
     """Cost of one compiled extraction [us] (update_every=10 minus no extraction) and the mean
-    number of subspace iterations it needed (a full eigh counts as 0 here, reported apart)."""
+    number of subspace iterations it needed (extractions that fell back to the full eigh are
+    left out of the mean and counted apart)."""
     warm = 1000
     iters = []
-    for _ in range(1):
-        rec = RecursiveN4SID(N_ORDER, M_IN, L_OUT, ROWS, "cffsir", update_every=10,
-                             feedthrough=False, **VARIANTS["cffsir"])
-        for t in range(len(u)):
-            if rec.update(u[t], y[t]) and t >= warm:
-                iters.append(rec.subspace_iterations_)
+    rec = RecursiveN4SID(N_ORDER, M_IN, L_OUT, ROWS, "cffsir", update_every=10,
+                         feedthrough=False, **VARIANTS["cffsir"])
+    for t in range(len(u)):
+        if rec.update(u[t], y[t]) and t >= warm:
+            iters.append(rec.subspace_iterations_)
     t10 = per_sample_us("cffsir", 10, u, y, warm, repeats)
     t0 = per_sample_us("cffsir", 10**9, u, y, warm, repeats)
     fallbacks = sum(1 for k in iters if k < 0)
     if fallbacks:
         print(f"  ({fallbacks} of {len(iters)} extractions fell back to the full eigh)")
-    return (t10 - t0) * 10, statistics.mean(k for k in iters if k >= 0)
+    warm_started = [k for k in iters if k >= 0]
+    return (t10 - t0) * 10, statistics.mean(warm_started) if warm_started else float("nan")
 
 
 def per_wheel_us(method: str, u, y, repeats: int, compiled: bool) -> float:
