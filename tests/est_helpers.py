@@ -44,9 +44,5 @@ def random_stable_system(n, m, l, seed, radius=0.9):  # noqa: E741
 def simulate_edwm_scalar(params, Ts, U, F, x0=(0.0, 0.0)):
     """EDWM outputs ``[i, w]`` (N, 2) for voltage U (N,) and force F (N,) (exact ZOH)."""
     d = discretize(params, Ts)
-    x = np.array(x0, float)
-    y = np.empty((len(U), 2))
-    for t in range(len(U)):
-        y[t] = x
-        x = d.Ad @ x + d.Bd[:, 0] * U[t] + d.Dd[:, 0] * F[t]
-    return y
+    return simulate_lti(d.Ad, np.hstack([d.Bd, d.Dd]), np.eye(2), np.zeros((2, 2)),
+                        np.column_stack([U, F]), x0)
