@@ -24,7 +24,7 @@ import math
 import numpy as np
 
 from .edwm import EDWMParams, discretize
-from .validation import check_nonfinite_policy, check_sample_time
+from .validation import check_nonfinite_policy, check_real, check_sample_time
 
 __all__ = ["FxKalmanFilter"]
 
@@ -81,7 +81,8 @@ class FxKalmanFilter:
                 raise ValueError(f"{name} must be 2 finite values >= 0, got {vals!r}")
         if np.any(np.asarray(meas_std, dtype=float) <= 0):
             raise ValueError(f"meas_std must be > 0 (R must be invertible), got {meas_std!r}")
-        if not (math.isfinite(fx_rate_std) and fx_rate_std >= 0):
+        fx_rate = check_real(fx_rate_std, "fx_rate_std", " [N/sqrt(s)]")
+        if not fx_rate >= 0:
             raise ValueError(f"fx_rate_std must be finite and >= 0 [N/sqrt(s)], got {fx_rate_std!r}")
         self.nonfinite = check_nonfinite_policy(nonfinite)
         Ad = np.asarray(Ad, dtype=float)
@@ -94,10 +95,11 @@ class FxKalmanFilter:
         self.Hm = np.zeros((2, 3))
         self.Hm[0, 0] = self.Hm[1, 1] = 1.0
         ps = np.asarray(process_std, dtype=float)
-        self.Q = np.diag([ps[0] ** 2, ps[1] ** 2, fx_rate_std**2 * self.Ts])
+        self.Q = np.diag([ps[0] ** 2, ps[1] ** 2, fx_rate**2 * self.Ts])
         ms = np.asarray(meas_std, dtype=float)
         self.R = np.diag(ms**2)
-        self.fx0, self.fx0_std = float(fx0), float(fx0_std)
+        self.fx0 = check_real(fx0, "fx0", " [N]")
+        self.fx0_std = check_real(fx0_std, "fx0_std", " [N]")
         self._eye3 = np.eye(3)
         self.reset()
 

@@ -164,8 +164,7 @@ def design_gains(
         )
     c = np.zeros(nx)
     c[-1] = 1.0 / dd[-1]  # c^T Dd = 1, c reads the wheel-speed channel only
-    if not (0.0 <= kp_scale <= 1.0):
-        raise ObserverDesignError(f"kp_scale must be in [0, 1], got {kp_scale!r}")
+    kp_scale = _check_kp_scale(kp_scale)
     p1, p2, p3 = _discrete_poles(poles, Ts)
     phi1 = float(np.real(p1 + p2)) - 1.0
     kappa = float(np.real((1.0 - p1) * (1.0 - p2)))
@@ -190,6 +189,17 @@ def design_gains(
         Kp = kp_scale * gamma * c
     Kg = Lx - np.outer(dd, Kp)
     return ObserverGains(Kg, Ki, Kp, Ae)
+
+
+def _check_kp_scale(kp_scale: object) -> float:
+    """``kp_scale`` as a float in [0, 1] (ObserverDesignError otherwise)."""
+    try:
+        k = float(kp_scale)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        k = math.nan
+    if isinstance(kp_scale, bool) or not (0.0 <= k <= 1.0):
+        raise ObserverDesignError(f"kp_scale must be in [0, 1], got {kp_scale!r}")
+    return k
 
 
 def _dlyap(A: np.ndarray, Q: np.ndarray) -> np.ndarray:
@@ -255,7 +265,7 @@ class PIObserver:
         self.Ts = check_sample_time(Ts)
         self.improved = bool(improved)
         self.poles = tuple(poles)
-        self.kp_scale = float(kp_scale)
+        self.kp_scale = _check_kp_scale(kp_scale)
         self.nonfinite = nonfinite
         self.set_model(Ad, Bd, Dd, C=C)
         self.x_hat = np.zeros(self.Ad.shape[0])

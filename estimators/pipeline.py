@@ -46,6 +46,7 @@ from .kalman import FxKalmanFilter
 from .observer import DEFAULT_POLES, PIObserver
 from .recursive import RecursiveN4SID
 from .statespace import StateSpaceModel
+from .validation import check_real, check_sample_time
 
 __all__ = [
     "METHODS",
@@ -145,7 +146,7 @@ class OnlineIdentifier:
         opts = {"feedthrough": False, **options}
         if variant in ("rn4sid", "ff"):
             window = None
-        self.Ts = float(Ts)
+        self.Ts = check_sample_time(Ts)
         self.rec = RecursiveN4SID(
             2, 2, 2, block_rows, variant, beta=beta, window=window,
             update_every=update_every, dt=self.Ts, **opts,
@@ -448,7 +449,7 @@ class SubspaceFxEstimator:
         self.observer = PIObserver(
             Ad, Bu, Dd, Ts, improved=True, poles=poles, kp_scale=kp_scale, nonfinite=nonfinite
         )
-        self.max_spectral_radius = float(max_spectral_radius)
+        self.max_spectral_radius = check_real(max_spectral_radius, "max_spectral_radius")
         self.nonfinite = nonfinite
         self.models_accepted_ = 0
         self.models_rejected_ = 0

@@ -94,7 +94,14 @@ from .subspace_core import (
     block_row_weights,
     compression_from_moments,
 )
-from .validation import check_beta, check_nonfinite_policy, check_orders, check_positive_int
+from .validation import (
+    check_beta,
+    check_nonfinite_policy,
+    check_orders,
+    check_positive_int,
+    check_real,
+    check_sample_time,
+)
 
 __all__ = ["RecursiveN4SID", "VARIANTS"]
 
@@ -322,8 +329,8 @@ class RecursiveN4SID:
         self.refresh_every = check_positive_int(opts["refresh_every"], "refresh_every")
         ce = opts["check_every"]
         self.check_every = i if ce is None else check_positive_int(ce, "check_every")
-        self.rcond_tol = float(opts["rcond_tol"])
-        self.downdate_tol = float(opts["downdate_tol"])
+        self.rcond_tol = check_real(opts["rcond_tol"], "rcond_tol")
+        self.downdate_tol = check_real(opts["downdate_tol"], "downdate_tol")
         mc = opts["min_columns"]
         self.min_columns = need if mc is None else check_positive_int(mc, "min_columns")
         if self.min_columns < need:
@@ -331,7 +338,7 @@ class RecursiveN4SID:
         if window is not None and self.min_columns > window:
             raise ValueError(f"min_columns={self.min_columns} exceeds window={window}")
         self.nonfinite = check_nonfinite_policy(opts["nonfinite"])
-        self.dt = None if opts["dt"] is None else float(opts["dt"])
+        self.dt = None if opts["dt"] is None else check_sample_time(opts["dt"], "dt")
         # adaptive forgetting
         if variant == "aff":
             bmin = opts["beta_min"]
@@ -342,14 +349,14 @@ class RecursiveN4SID:
                 raise ValueError(
                     f"beta_min={self.beta_min} must not exceed beta={self.beta} (the upper bound)"
                 )
-            kappa = float(opts["aff_threshold"])
+            kappa = check_real(opts["aff_threshold"], "aff_threshold")
             if not kappa > 1.0:
                 raise ValueError(f"aff_threshold must be > 1, got {opts['aff_threshold']!r}")
             self.aff_threshold = kappa
             tf = opts["aff_tau_fast"]
             ts = opts["aff_tau_slow"]
-            self.aff_tau_fast = float(i if tf is None else tf)
-            self.aff_tau_slow = float(4 * window if ts is None else ts)
+            self.aff_tau_fast = float(i) if tf is None else check_real(tf, "aff_tau_fast")
+            self.aff_tau_slow = float(4 * window) if ts is None else check_real(ts, "aff_tau_slow")
             if not (self.aff_tau_fast >= 1.0 and self.aff_tau_slow >= 1.0):
                 raise ValueError("aff_tau_fast and aff_tau_slow must be >= 1 [columns]")
         else:

@@ -14,6 +14,7 @@ __all__ = [
     "check_positive_int",
     "check_sample_time",
     "check_nonfinite_policy",
+    "check_real",
 ]
 
 
@@ -90,3 +91,14 @@ def check_nonfinite_policy(policy: object) -> str:
     if policy not in ("raise", "skip"):
         raise ValueError(f"nonfinite must be 'raise' or 'skip', got {policy!r}")
     return policy
+
+
+def check_real(value: object, name: str, unit: str = "") -> float:
+    """Validate a finite real number (``unit``, e.g. ``" [N]"``, is quoted in the message)."""
+    try:
+        v = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        v = math.nan
+    if isinstance(value, bool) or not math.isfinite(v):
+        raise ValueError(f"{name} must be a finite number{unit}, got {value!r}")
+    return v

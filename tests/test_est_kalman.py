@@ -67,6 +67,9 @@ def test_kalman_recovers_constant_force_noise_free():
     (dict(process_std=(1.0,)), "process_std must be 2 finite values"),
     (dict(fx_rate_std=-1.0), "fx_rate_std must be finite and >= 0"),
     (dict(nonfinite="ignore"), "nonfinite must be 'raise' or 'skip'"),
+    (dict(fx_rate_std="fast"), r"fx_rate_std must be a finite number \[N/sqrt\(s\)\], got 'fast'"),
+    (dict(fx0=float("nan")), r"fx0 must be a finite number \[N\], got nan"),
+    (dict(fx0_std=None), r"fx0_std must be a finite number \[N\], got None"),
 ])
 def test_kalman_bad_arguments(kw, match):
     with pytest.raises(ValueError, match=match):

@@ -134,6 +134,8 @@ def test_design_errors():
         design_gains(d.Ad, d.Dd, TS, poles=(-10 + 1j, -20 - 1j, -100.0))
     with pytest.raises(ObserverDesignError, match="kp_scale must be in"):
         design_gains(d.Ad, d.Dd, TS, kp_scale=2.0)
+    with pytest.raises(ObserverDesignError, match=r"kp_scale must be in \[0, 1\], got 'half'"):
+        PIObserver.from_params(P, TS, kp_scale="half")
 
 
 def test_nonfinite_policy():

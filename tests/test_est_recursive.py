@@ -266,6 +266,10 @@ def test_not_ready_before_data():
         (dict(variant="cffsir", window=100, beta_min=0.9), "only used by variant 'aff'"),
         (dict(variant="aff", window=100, beta=0.99, beta_min=0.995), "must not exceed beta"),
         (dict(variant="ff", update_every=0), "update_every must be an integer >= 1"),
+        (dict(variant="aff", window=100, beta=0.99, aff_threshold="x"),
+         "aff_threshold must be a finite number, got 'x'"),
+        (dict(variant="ff", rcond_tol=None), "rcond_tol must be a finite number, got None"),
+        (dict(variant="ff", dt=0.0), r"dt must be finite and > 0 \[s\], got 0.0"),
     ],
 )
 def test_constructor_errors(kwargs, match):
