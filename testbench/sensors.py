@@ -96,7 +96,7 @@ class GearPulseSpeedSensor:
     edges : int
         Edges averaged by the period method [-].
     window : float
-        Counting window of the count method [s].
+        Counting window of the count method [s]; a whole number of sample times.
     timer_tick : float
         Edge time-stamp resolution of the period method [s]; 0 = exact.
     """
@@ -135,6 +135,11 @@ class GearPulseSpeedSensor:
             )
         self._dtheta = 2.0 * math.pi / self.teeth
         self._nwin = max(1, int(round(self.window / self.dt)))
+        if self.method == "count" and not math.isclose(self._nwin * self.dt, self.window, rel_tol=1e-9):
+            raise SensorError(
+                f"sensor parameter 'window' ({self.window} s) of the count method must be a whole "
+                f"number of sample times ({self.dt} s)"
+            )
         self.reset()
 
     def reset(self, w0: float = 0.0) -> None:
@@ -170,8 +175,7 @@ class GearPulseSpeedSensor:
         if self.method == "count":
             self._count_sum += n_edges - self._counts[0]
             self._counts.append(n_edges)
-            if self._nwin * self.dt >= self.window and len(self._counts) == self._nwin:
-                self._held = self._count_sum * self._dtheta / (self._nwin * self.dt)
+            self._held = self._count_sum * self._dtheta / self.window
             return self._held
         # period method: time-stamp each edge crossed in (t0, t1]
         if n_edges != 0:
@@ -242,13 +246,13 @@ class SensorSpec:
             raise SensorError(f"{where}: unknown key(s) {unknown}; valid keys: {sorted(valid)}")
         kwargs = {}
         for key, value in data.items():
-            default = cls.__dataclass_fields__[key].default
-            try:
-                kwargs[key] = type(default)(value)
-            except (TypeError, ValueError) as exc:
-                raise SensorError(
-                    f"{where}: key {key!r} expects {type(default).__name__}, got {value!r}"
-                ) from exc
+            typ = type(cls.__dataclass_fields__[key].default)
+            # a TOML value of the key's own type; an int for a float key; nothing converted
+            # with loss (96.5 teeth) or from another kind (a string, a boolean)
+            ok = isinstance(value, typ) or (typ is float and isinstance(value, int))
+            if isinstance(value, bool) or not ok:
+                raise SensorError(f"{where}: key {key!r} expects {typ.__name__}, got {value!r}")
+            kwargs[key] = typ(value)
         spec = cls(**kwargs)
         spec.build(1e-3, ["FL"])  # validate every parameter now, at the boundary
         return spec
