@@ -46,7 +46,7 @@ from .kalman import FxKalmanFilter
 from .observer import DEFAULT_POLES, PIObserver
 from .recursive import RecursiveN4SID
 from .statespace import StateSpaceModel
-from .validation import check_real, check_sample_time
+from .validation import check_positive_int, check_real, check_sample_time
 
 __all__ = [
     "METHODS",
@@ -455,9 +455,7 @@ class SubspaceFxEstimator:
         self.models_rejected_ = 0
         self.last_rejection_: str | None = None
         self._prev: tuple[float, float, float] | None = None
-        if not (isinstance(accept_samples, int) and accept_samples >= 1):
-            raise ValueError(f"accept_samples must be an integer >= 1, got {accept_samples!r}")
-        self.accept_samples = accept_samples
+        self.accept_samples = check_positive_int(accept_samples, "accept_samples")
         # recent aligned samples for the acceptance test: [U, Fx^, i, w, i+, w+]
         self._buf = np.zeros((accept_samples, 6))
         self._buf_n = 0
@@ -488,10 +486,10 @@ class SubspaceFxEstimator:
         except (ModelExtractionError, NotReadyError, np.linalg.LinAlgError) as exc:
             self._reject(str(exc))
             return
-        rho = float(np.max(np.abs(model.eigenvalues())))
         if not (np.all(np.isfinite(model.A)) and np.all(np.isfinite(model.B))):
             self._reject("model contains NaN/Inf")
             return
+        rho = float(np.max(np.abs(model.eigenvalues())))
         if not rho < self.max_spectral_radius:
             self._reject(f"unstable model (spectral radius {rho:.6g})")
             return

@@ -174,3 +174,18 @@ def test_online_identifier_scales_validated():
         make_identifier("cffsir", TS, scales=(1.0, 0.0, 1.0, 1.0))
     ident = make_identifier("cffsir", TS)
     assert ident.eigenvalues() is None and not ident.has_model()
+
+
+def test_online_model_with_nan_is_refused_not_raised(identified, monkeypatch):
+    from estimators.statespace import StateSpaceModel
+
+    est = make_estimator("csir", TS, identification=identified["csir"])
+    nan_model = StateSpaceModel(np.full((2, 2), np.nan), np.zeros((2, 2)), np.eye(2),
+                                np.zeros((2, 2)), TS)
+    monkeypatch.setattr(est.identifier, "model_physical", lambda: nan_model)
+    Ad_before = est.observer.Ad.copy()
+    est._take_model()
+    assert est.models_rejected_ == 1 and est.last_rejection_ == "model contains NaN/Inf"
+    np.testing.assert_array_equal(est.observer.Ad, Ad_before)
+    with pytest.raises(ValueError, match="accept_samples must be an integer >= 1, got True"):
+        make_estimator("csir", TS, identification=identified["csir"], accept_samples=True)
