@@ -113,13 +113,19 @@ class InterferenceParams:
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, float], where: str = "interference") -> "InterferenceParams":
-        """Build from a TOML table, rejecting unknown keys (the error lists the valid ones)."""
+        """Build from a TOML table, rejecting unknown keys (the error lists the valid ones) and
+        values that are not numbers (the error names the key)."""
+        if not isinstance(data, Mapping):
+            raise DisturbanceError(f"{where}: expected a table of parameters, got {data!r}")
         valid = set(cls.__dataclass_fields__)
         unknown = sorted(set(data) - valid)
         if unknown:
             raise DisturbanceError(
                 f"{where}: unknown key(s) {unknown}; valid keys: {sorted(valid)}"
             )
+        for key, value in data.items():
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise DisturbanceError(f"{where}: key {key!r} expects a number, got {value!r}")
         return cls(**{k: float(v) for k, v in data.items()})
 
 

@@ -118,6 +118,11 @@ def test_bad_case_and_unknown_key():
         DisturbanceCase("noisy")
     with pytest.raises(DisturbanceError, match=r"unknown key\(s\) \['spikes'\].*spike_rate"):
         InterferenceParams.from_mapping({"spikes": 3})
+    with pytest.raises(DisturbanceError, match=r"\[x\]: key 'spike_rate' expects a number, got 'often'"):
+        InterferenceParams.from_mapping({"spike_rate": "often"}, "[x]")
+    with pytest.raises(DisturbanceError, match=r"\[x\]: expected a table of parameters, got 3"):
+        InterferenceParams.from_mapping(3, "[x]")
+    assert InterferenceParams.from_mapping({"spike_rate": 4}) == InterferenceParams(spike_rate=4.0)
     with pytest.raises(DisturbanceError, match="too high"):
         interference(10, 0.1, 1.0, InterferenceParams(spike_rate=20.0), np.random.default_rng(0))
     assert CASES == ("clean", "noise", "interference")
