@@ -56,6 +56,15 @@ step-error energy is never larger; ``kp_scale`` in [0, 1] shrinks ``K_p`` to tra
 noise (``K_p e`` passes measurement noise straight to Fx^).
 
 The poles are given in the s-plane [rad/s] and mapped with ``z = exp(s Ts)``.
+
+Example
+-------
+>>> import numpy as np
+>>> from estimators.edwm import EDWMParams
+>>> obs = PIObserver.from_params(EDWMParams(), Ts=1e-3, poles=(-60.0, -80.0, -2000.0))
+>>> want = np.exp(np.array([-60.0, -80.0, -2000.0]) * 1e-3)
+>>> np.allclose(np.sort(obs.error_eigenvalues().real), np.sort(want), rtol=1e-9)
+True
 """
 
 from __future__ import annotations

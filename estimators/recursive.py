@@ -75,6 +75,21 @@ Policy ``nonfinite="raise"`` (default): a NaN/Inf in ``u_t`` or ``y_t`` raises `
 ``nonfinite="skip"``: the sample is dropped, and because every Hankel column spans ``i``
 consecutive samples, no column containing it is formed (the sample buffer restarts). NaN never
 enters ``S``.
+
+Example
+-------
+A first-order system ``x+ = 0.8 x + u``, ``y = x``, identified by C-SIR over a window of 50
+columns:
+
+>>> import numpy as np
+>>> rng = np.random.default_rng(0)
+>>> rec = RecursiveN4SID(1, 1, 1, 4, "csir", window=50)
+>>> x = 0.0
+>>> for u in rng.standard_normal(200):
+...     _ = rec.update([u], [x])
+...     x = 0.8 * x + u
+>>> np.round(rec.eigenvalues().real, 9).tolist()
+[0.8]
 """
 
 from __future__ import annotations

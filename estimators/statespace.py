@@ -6,6 +6,13 @@
 
 An identified model is unique only up to a similarity transform ``x -> T x``; compare
 eigenvalues of ``A`` or Markov parameters ``D, CB, CAB, ...``, never raw matrices.
+
+Example
+-------
+>>> import numpy as np
+>>> model = StateSpaceModel(np.array([[0.5]]), [[1.0]], [[2.0]], [[0.0]])
+>>> model.markov_parameters(3)[:, 0, 0].tolist()  # D, CB, CAB
+[0.0, 2.0, 1.0]
 """
 
 from __future__ import annotations

@@ -12,4 +12,5 @@ MODULES = ["estimators.edwm", "estimators.subspace", "estimators.pipeline",
 @pytest.mark.parametrize("name", MODULES)
 def test_docstring_examples(name):
     result = doctest.testmod(importlib.import_module(name), optionflags=doctest.ELLIPSIS)
+    assert result.attempted > 0, f"{name} has no docstring examples"
     assert result.failed == 0
