@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from est_helpers import edwm_io, random_stable_system, simulate_lti
+from est_helpers import assert_recovers_edwm, edwm_io, random_stable_system, simulate_lti
 from estimators import _kernels
 from estimators.recursive import RecursiveN4SID
 from estimators.subspace_core import batch_compression, extract_model
@@ -125,12 +125,7 @@ def test_compiled_model_recovers_true_system_noise_free():
             break  # the model belongs to the current Xi
     assert rec.compiled and t < len(u) - 1
     model = rec.model()
-    np.testing.assert_allclose(np.sort_complex(model.eigenvalues()),
-                               np.sort_complex(np.linalg.eigvals(d.Ad)), atol=1e-8)
-    B = np.hstack([d.Bd, d.Dd])
-    true = type(model)(d.Ad, B, np.eye(2), np.zeros((2, 2))).markov_parameters(10)
-    np.testing.assert_allclose(model.markov_parameters(10), true, rtol=1e-7,
-                               atol=1e-8 * np.abs(true).max())
+    assert_recovers_edwm(model, d)
     # the batch extraction of the same compression gives the same realisation (sign convention)
     ref, _ = extract_model(rec.Xi, rec.H, 2, 2, 2, 10, row_beta=rec.row_beta,
                            feedthrough=False)

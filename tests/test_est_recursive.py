@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from est_helpers import TS, edwm_io
+from est_helpers import TS, assert_recovers_edwm, edwm_io
 from estimators.edwm import EDWMParams, discretize
 from estimators.errors import NotReadyError
 from estimators.recursive import RecursiveN4SID
@@ -132,12 +132,7 @@ def test_recursive_variants_recover_lti_edwm(variant, beta, window):
     for t in range(len(u)):
         rec.update(u[t], y[t])
     model = rec.model()
-    np.testing.assert_allclose(np.sort_complex(model.eigenvalues()),
-                               np.sort_complex(np.linalg.eigvals(d.Ad)), atol=1e-8)
-    B = np.hstack([d.Bd, d.Dd])
-    true = type(model)(d.Ad, B, np.eye(2), np.zeros((2, 2))).markov_parameters(10)
-    np.testing.assert_allclose(model.markov_parameters(10), true, rtol=1e-7,
-                               atol=1e-8 * np.abs(true).max())
+    assert_recovers_edwm(model, d)
 
 
 def _jump_data(N1, N2, seed):
