@@ -62,3 +62,19 @@ def assert_recovers_edwm(model, d, count=10):
         AkB = d.Ad @ AkB
     np.testing.assert_allclose(model.markov_parameters(count), true, rtol=1e-7,
                                atol=1e-8 * np.abs(true).max())
+
+
+def batch_weights(beta, window, ncol):
+    """Column weights ``beta^age`` of ``ncol`` columns (newest last), zero outside the last
+    ``window`` columns (``window`` None: all kept): what a recursion with constant forgetting
+    represents."""
+    age = np.arange(ncol)[::-1].astype(float)
+    w = beta**age
+    if window is not None:
+        w = np.where(age < window, w, 0.0)
+    return w
+
+
+def rel_err(a, b):
+    """Largest absolute difference relative to the largest entry of the reference ``b``."""
+    return np.abs(a - b).max() / np.abs(b).max()

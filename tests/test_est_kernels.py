@@ -8,7 +8,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from est_helpers import assert_recovers_edwm, edwm_io, random_stable_system, simulate_lti
+from est_helpers import (
+    assert_recovers_edwm,
+    batch_weights,
+    edwm_io,
+    random_stable_system,
+    rel_err,
+    simulate_lti,
+)
 from estimators import _kernels
 from estimators.recursive import RecursiveN4SID
 from estimators.subspace_core import batch_compression, extract_model
@@ -30,22 +37,10 @@ def _pair(*args, **kwargs):
     return fast, slow
 
 
-def _rel(a, b):
-    return np.abs(a - b).max() / np.abs(b).max()
-
-
 def _noisy_edwm(N, seed):
     u, y, _ = edwm_io(N, seed=seed)
     rng = np.random.default_rng(seed + 100)
     return u, y + 0.01 * y.std(axis=0) * rng.standard_normal(y.shape)
-
-
-def _batch_weights(variant, beta, window, ncol):
-    age = np.arange(ncol)[::-1].astype(float)
-    w = beta**age
-    if window is not None:
-        w = np.where(age < window, w, 0.0)
-    return w
 
 
 CASES = [
@@ -86,7 +81,7 @@ def test_compiled_equals_numpy_and_batch(variant, beta, window, refresh):
     assert fast.n_columns_ == slow.n_columns_ == len(u) - I_ROWS + 1
     for name in ("P", "G", "H", "Xi"):
         # rounding of the recursion (not refreshed here) accumulates to ~1e-12 in both paths
-        assert _rel(getattr(fast, name), getattr(slow, name)) < 1e-11, name
+        assert rel_err(getattr(fast, name), getattr(slow, name)) < 1e-11, name
     np.testing.assert_array_equal(fast._S, fast._S.T)  # exactly symmetric
     # both equal the batch formula over the data they represent
     ncol = fast.n_columns_
@@ -94,10 +89,10 @@ def test_compiled_equals_numpy_and_batch(variant, beta, window, refresh):
         w = np.zeros(ncol)
         w[-window:] = fast.column_weights()
     else:
-        w = _batch_weights(variant, beta, window, ncol)
+        w = batch_weights(beta, window, ncol)
     ref = batch_compression(u, y, I_ROWS, w, row_beta=fast.row_beta)
     for name in ("P", "G", "H", "Xi"):
-        assert _rel(getattr(fast, name), getattr(ref, name)) < 1e-9, name
+        assert rel_err(getattr(fast, name), getattr(ref, name)) < 1e-9, name
 
 
 @needs_numba
@@ -245,7 +240,7 @@ def test_compiled_update_accepts_the_same_inputs_as_numpy():
             yt.flags.writeable = False
         assert fast.update(ut, yt) == slow.update(u[t], y[t])
     np.testing.assert_array_equal(fast._S, fast._S.T)
-    assert _rel(fast.Xi, slow.Xi) < 1e-12
+    assert rel_err(fast.Xi, slow.Xi) < 1e-12
     for rec in (fast, slow):
         with pytest.raises(ValueError, match=r"u_t must have shape \(2,\) and y_t shape \(2,\)"):
             rec.update(np.zeros(3), np.zeros(2))

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from est_helpers import TS, assert_recovers_edwm, edwm_io
+from est_helpers import TS, assert_recovers_edwm, batch_weights, edwm_io, rel_err
 from estimators.edwm import EDWMParams, discretize
 from estimators.errors import NotReadyError
 from estimators.recursive import RecursiveN4SID
@@ -21,18 +21,6 @@ N_RANDOM = 3000
 def _random_data(N, seed):
     rng = np.random.default_rng(seed)
     return rng.standard_normal((N, 2)), rng.standard_normal((N, 2))
-
-
-def _batch_weights(variant, beta, window, ncol):
-    age = np.arange(ncol)[::-1].astype(float)
-    w = beta**age
-    if variant in ("csir", "cffsir", "aff"):
-        w = np.where(age < window, w, 0.0)
-    return w
-
-
-def _rel(a, b):
-    return np.abs(a - b).max() / np.abs(b).max()
 
 
 CASES = [
@@ -55,12 +43,12 @@ def test_recursion_equals_batch(variant, beta, window, refresh_every):
         rec.update(u[t], y[t])
     ncol = N_RANDOM - I_ROWS + 1
     assert rec.n_columns_ == ncol
-    w = _batch_weights(variant, beta, window, ncol)
+    w = batch_weights(beta, window, ncol)
     ref = batch_compression(u, y, I_ROWS, w, row_beta=rec.row_beta)
-    assert _rel(rec.P, ref.P) < 1e-9
-    assert _rel(rec.G, ref.G) < 1e-9
-    assert _rel(rec.Xi, ref.Xi) < 1e-9
-    assert _rel(rec.H, ref.H) < 1e-9
+    assert rel_err(rec.P, ref.P) < 1e-9
+    assert rel_err(rec.G, ref.G) < 1e-9
+    assert rel_err(rec.Xi, ref.Xi) < 1e-9
+    assert rel_err(rec.H, ref.H) < 1e-9
     np.testing.assert_array_equal(rec._S, rec._S.T)  # exactly symmetric by construction
 
 
@@ -95,8 +83,8 @@ def test_aff_recursion_equals_batch_with_its_own_weights():
     w[: ncol - 300] = 0.0
     np.testing.assert_allclose(rec.column_weights(), w[-300:], rtol=1e-10)
     ref = batch_compression(u, y, I_ROWS, w, row_beta=0.995)
-    assert _rel(rec.P, ref.P) < 1e-9
-    assert _rel(rec.Xi, ref.Xi) < 1e-9
+    assert rel_err(rec.P, ref.P) < 1e-9
+    assert rel_err(rec.Xi, ref.Xi) < 1e-9
 
 
 def test_paper_correction_term_equals_rank_one_form():
@@ -211,7 +199,7 @@ def test_nonfinite_raise_and_skip():
     Phi = np.hstack([cols_u, cols_y])
     ref = compression_from_moments(Phi.T @ Phi, 10)
     assert rec.n_columns_ == Phi.shape[0]
-    assert _rel(rec.Xi, ref.Xi) < 1e-9
+    assert rel_err(rec.Xi, ref.Xi) < 1e-9
     assert np.all(np.isfinite(rec._S))
 
 
@@ -295,5 +283,5 @@ def test_long_run_stays_finite_symmetric_and_exact():
     np.testing.assert_array_equal(S, S.T)
     tail = p + i - 1
     ref = batch_compression(u[-tail:], y[-tail:], i)
-    assert _rel(rec.P, ref.P) < 1e-9
-    assert _rel(rec.Xi, ref.Xi) < 1e-9
+    assert rel_err(rec.P, ref.P) < 1e-9
+    assert rel_err(rec.Xi, ref.Xi) < 1e-9
