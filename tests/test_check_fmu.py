@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import shutil
 import zipfile
@@ -12,17 +11,8 @@ from pathlib import Path
 import pytest
 
 from testbench import check_fmu
+from third_party_fmus import build_fmus, fmus  # noqa: F401  (fmus: session fixture)
 
-_spec = importlib.util.spec_from_file_location(
-    "build_fmus", Path(__file__).parent / "fmu_sources" / "build_fmus.py"
-)
-build_fmus = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(build_fmus)
-
-
-@pytest.fixture(scope="session")
-def fmus(tmp_path_factory) -> dict[str, Path]:
-    return build_fmus.build_all(tmp_path_factory.getbasetemp() / "third_party_fmus")
 
 
 def run(argv: list[str], capsys) -> tuple[int, str, str]:

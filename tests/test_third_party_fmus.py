@@ -3,7 +3,6 @@ and stepped in lockstep; every trajectory is checked against the closed-form sol
 
 from __future__ import annotations
 
-import importlib.util
 import math
 import textwrap
 from pathlib import Path
@@ -13,17 +12,8 @@ import pytest
 from scipy.linalg import expm
 
 from testbench.plant import ParameterError, Plant
+from third_party_fmus import fmus  # noqa: F401  (session fixture)
 
-_spec = importlib.util.spec_from_file_location(
-    "build_fmus", Path(__file__).parent / "fmu_sources" / "build_fmus.py"
-)
-build_fmus = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(build_fmus)
-
-
-@pytest.fixture(scope="session")
-def fmus(tmp_path_factory) -> dict[str, Path]:
-    return build_fmus.build_all(tmp_path_factory.getbasetemp() / "third_party_fmus")
 
 
 def _mapping(tmp_path: Path, text: str) -> Path:
