@@ -93,9 +93,7 @@ def moments(Uh: np.ndarray, Yh: np.ndarray, weights: np.ndarray | None = None) -
     return (Phi * weights[:, None]).T @ Phi
 
 
-def compression_from_moments(
-    M: np.ndarray, mi: int, rcond_tol: float = RCOND_TOL, what: str = "u"
-) -> Compression:
+def compression_from_moments(M: np.ndarray, mi: int, rcond_tol: float = RCOND_TOL) -> Compression:
     """``P, G, H, Xi`` from the moment matrix ``M = [[UU^T, UY^T], [YU^T, YY^T]]``.
 
     Raises
@@ -107,7 +105,7 @@ def compression_from_moments(
     rc = reciprocal_condition(Ruu)
     if not rc >= rcond_tol:
         raise InsufficientExcitationError(
-            f"insufficient excitation: U U^T of the input Hankel data from {what!r} is singular "
+            "insufficient excitation: U U^T of the input Hankel data is singular "
             f"(reciprocal condition {rc:.3g} < {rcond_tol:.3g}); the input must be persistently "
             "exciting of order block_rows (more varied input, more samples, or fewer block rows)"
         )
@@ -115,8 +113,7 @@ def compression_from_moments(
         cf = cho_factor(Ruu, lower=False, check_finite=False)
     except LinAlgError:
         raise InsufficientExcitationError(
-            f"insufficient excitation: U U^T of the input Hankel data from {what!r} is not "
-            "positive definite"
+            "insufficient excitation: U U^T of the input Hankel data is not positive definite"
         ) from None
     P = cho_solve(cf, np.eye(mi), check_finite=False)
     P = 0.5 * (P + P.T)
