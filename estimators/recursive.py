@@ -255,8 +255,10 @@ class RecursiveN4SID:
         How many times excitation was lost.
     beta_ : float
         Forgetting factor applied to the last column.
+    extraction_failures_ : int
+        Model extractions that failed (the previous model is kept; see ``last_error_``).
     last_error_ : str or None
-        Why the last model extraction failed, if it did.
+        Why the last model extraction failed or excitation was lost, if it did.
     subspace_iterations_ : int
         Subspace iterations the last model extraction needed (-1: full ``eigh``, i.e. the numpy
         extraction, used on the numpy path, for the first model after a (re)start and as the

@@ -92,8 +92,8 @@ class StateSpaceModel:
         return self.C.shape[0]
 
     def eigenvalues(self) -> np.ndarray:
-        """Eigenvalues of ``A`` (discrete poles), complex array of shape (n,), sorted by angle
-        (descending imaginary part), then by descending real part."""
+        """Eigenvalues of ``A`` (discrete poles), complex array of shape (n,), sorted by
+        descending imaginary part, then by descending real part."""
         ev = np.linalg.eigvals(self.A).astype(complex)
         order = np.lexsort((-ev.real, -ev.imag))
         return ev[order]
