@@ -38,17 +38,20 @@ from typing import Any, Iterable, Sequence
 
 import pandas as pd
 
-from .rundir import WHEELS, CellStatus
+from ..metrics import METRIC_UNITS
+from ..signals import WHEELS
+from .rundir import CellStatus
 
-#: metric id -> (description, unit)
-METRICS: dict[str, tuple[str, str]] = {
-    "mae": ("mean absolute error", "N"),
-    "mse": ("mean square error", "N^2"),
-    "rmse": ("root mean square error", "N"),
-    "max_abs": ("maximum absolute error", "N"),
-    "nrmse_pct": ("RMSE normalised by peak |Fx|", "%"),
-    "eig_err": ("eigenvalue tracking error", "-"),
+_DESCRIPTIONS = {
+    "mae": "mean absolute error",
+    "mse": "mean square error",
+    "rmse": "root mean square error",
+    "max_abs": "maximum absolute error",
+    "nrmse_pct": "RMSE normalised by peak |Fx|",
+    "eig_err": "eigenvalue tracking error",
 }
+#: metric id -> (description, unit); the units are those of :data:`testbench.metrics.METRIC_UNITS`
+METRICS: dict[str, tuple[str, str]] = {m: (d, METRIC_UNITS[m]) for m, d in _DESCRIPTIONS.items()}
 
 _SELECTORS = ("method", "manoeuvre", "case", "wheel")
 _KEYS = {"name", "description", "metric", *_SELECTORS, "max", "min", "better_than", "factor"}

@@ -15,7 +15,7 @@ from typing import Any, Sequence
 import numpy as np
 import pandas as pd
 
-from .rundir import WHEELS
+from ..signals import WHEELS
 from .svg import Line, Panel, colour_for, render_figure, robust_limits
 
 #: preferred display order of method ids (others follow alphabetically)

@@ -16,12 +16,10 @@ from typing import Any
 
 import pandas as pd
 
-#: Columns of metrics.csv / metrics.parquet (docs/architecture.md).
-METRIC_COLUMNS = ("manoeuvre", "case", "method", "wheel", "metric", "value", "unit")
+from ..metrics import TABLE_COLUMNS as METRIC_COLUMNS  # columns of metrics.csv / .parquet
+
 #: Columns of identification.parquet.
 IDENT_COLUMNS = ("cell_id", "t", "method", "wheel", "k", "eig_re", "eig_im", "true_re", "true_im")
-#: Wheel order used everywhere.
-WHEELS = ("FL", "FR", "RL", "RR")
 
 
 class RunDirError(ValueError):
