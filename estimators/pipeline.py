@@ -291,6 +291,8 @@ def identify(
         Arrays of different lengths or with NaN/Inf.
     NotReadyError
         If no model could be identified (too little or not exciting data); the message says why.
+    ModelExtractionError
+        If the final model's ``C`` cannot be inverted (no physical coordinates).
     """
     arrays = []
     for name, a in (("U", U), ("Fx", Fx), ("i", i), ("w", w)):
