@@ -19,6 +19,8 @@ import numpy as np
 from estimators.edwm import EDWMParams
 from estimators.pipeline import METHODS, SUBSPACE_METHODS, identify, make_estimator
 
+from .config import METHOD_IDS
+
 __all__ = [
     "IDENTIFIER_KEYS",
     "METHODS",
@@ -131,5 +133,5 @@ def build_estimator(
     return make_estimator(method, Ts, params=params, **kw)
 
 
-if tuple(METHODS) != ("cffsir", "csir", "aff", "pio_model", "pi_classic", "kalman"):  # pragma: no cover
+if tuple(METHODS) != METHOD_IDS:  # pragma: no cover
     raise ImportError(f"estimators.pipeline.METHODS changed: {METHODS}; update the campaign")

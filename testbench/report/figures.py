@@ -15,11 +15,12 @@ from typing import Any, Sequence
 import numpy as np
 import pandas as pd
 
+from ..campaign.config import METHOD_IDS
 from ..signals import WHEELS
 from .svg import Line, Panel, colour_for, render_figure, robust_limits
 
 #: preferred display order of method ids (others follow alphabetically)
-METHOD_ORDER = ("cffsir", "csir", "aff", "pio_model", "pi_classic", "kalman")
+METHOD_ORDER = METHOD_IDS
 #: display names of method ids
 METHOD_LABELS = {
     "cffsir": "CFF-SIR", "csir": "C-SIR", "aff": "adaptive forgetting",

@@ -13,6 +13,7 @@ from typing import Any, Sequence
 
 import pandas as pd
 
+from ..disturbances import CASES
 from ..signals import WHEELS
 from .criteria import METRICS, Check
 from .figures import fmt_value, method_label, order_methods
@@ -21,7 +22,7 @@ from .rundir import RunData
 from .svg import esc
 
 #: disturbance cases in display order, with their paper names
-CASE_ORDER = ("clean", "noise", "interference")
+CASE_ORDER = CASES
 CASE_LABELS = {"clean": "without noise or interference", "noise": "with noise",
                "interference": "with interference"}
 
