@@ -76,7 +76,7 @@ import numpy as np
 
 from .edwm import ContinuousEDWM, EDWMParams, discretize
 from .errors import ObserverDesignError
-from .validation import check_nonfinite_policy, check_sample_time
+from .validation import check_nonfinite_policy, check_sample_time, to_float
 
 __all__ = ["PIObserver", "ObserverGains", "design_gains", "DEFAULT_POLES"]
 
@@ -202,11 +202,8 @@ def design_gains(
 
 def _check_kp_scale(kp_scale: object) -> float:
     """``kp_scale`` as a float in [0, 1] (ObserverDesignError otherwise)."""
-    try:
-        k = float(kp_scale)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        k = math.nan
-    if isinstance(kp_scale, bool) or not (0.0 <= k <= 1.0):
+    k = to_float(kp_scale)
+    if k is None or not (0.0 <= k <= 1.0):
         raise ObserverDesignError(f"kp_scale must be in [0, 1], got {kp_scale!r}")
     return k
 

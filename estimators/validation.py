@@ -15,6 +15,7 @@ __all__ = [
     "check_sample_time",
     "check_nonfinite_policy",
     "check_real",
+    "to_float",
 ]
 
 
@@ -64,12 +65,21 @@ def check_orders(n: int, block_rows: int, l: int) -> None:  # noqa: E741
         )
 
 
+def to_float(value: object) -> float | None:
+    """``float(value)``, or None when ``value`` is not a real number (a bool counts as none)."""
+    if isinstance(value, bool):
+        return None
+    try:
+        return float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return None
+
+
 def check_beta(beta: float, name: str = "beta") -> float:
     """Validate a forgetting factor in (0, 1]."""
-    try:
-        b = float(beta)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number in (0, 1], got {beta!r}") from None
+    b = to_float(beta)
+    if b is None:
+        raise ValueError(f"{name} must be a number in (0, 1], got {beta!r}")
     if not (0.0 < b <= 1.0):
         raise ValueError(f"{name} must be in (0, 1], got {beta!r}")
     return b
@@ -77,10 +87,9 @@ def check_beta(beta: float, name: str = "beta") -> float:
 
 def check_sample_time(Ts: object, name: str = "Ts") -> float:
     """Validate a sample time [s]: a finite number > 0."""
-    try:
-        value = float(Ts)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a sample time in seconds, got {Ts!r}") from None
+    value = to_float(Ts)
+    if value is None:
+        raise ValueError(f"{name} must be a sample time in seconds, got {Ts!r}")
     if not math.isfinite(value) or value <= 0:
         raise ValueError(f"{name} must be finite and > 0 [s], got {Ts!r}")
     return value
@@ -95,10 +104,7 @@ def check_nonfinite_policy(policy: object) -> str:
 
 def check_real(value: object, name: str, unit: str = "") -> float:
     """Validate a finite real number (``unit``, e.g. ``" [N]"``, is quoted in the message)."""
-    try:
-        v = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        v = math.nan
-    if isinstance(value, bool) or not math.isfinite(v):
+    v = to_float(value)
+    if v is None or not math.isfinite(v):
         raise ValueError(f"{name} must be a finite number{unit}, got {value!r}")
     return v
