@@ -31,11 +31,9 @@ from .statespace import StateSpaceModel
 from .subspace_core import (
     RCOND_TOL,
     batch_compression,
-    block_row_weights,
     compression_from_moments,
     extract_model,
-    hankel_columns,
-    moments,
+    hankel_moments,
 )
 
 __all__ = ["n4sid", "RecursiveN4SID", "StateSpaceModel", "batch_compression"]
@@ -118,9 +116,7 @@ def n4sid(
             raise ValueError("weights must be finite and >= 0")
     if row_beta is not None:
         check_beta(row_beta, "row_beta")
-    Uh = hankel_columns(u2, block_rows) * block_row_weights(row_beta, block_rows, m)
-    Yh = hankel_columns(y2, block_rows) * block_row_weights(row_beta, block_rows, l)
-    M = moments(Uh, Yh, w)
+    M = hankel_moments(u2, y2, block_rows, w, row_beta)
     mi = m * block_rows
     comp = compression_from_moments(M, mi, rcond_tol)
     model, _ = extract_model(

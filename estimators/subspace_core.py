@@ -39,6 +39,7 @@ __all__ = [
     "moments",
     "compression_from_moments",
     "batch_compression",
+    "hankel_moments",
     "extract_model",
 ]
 
@@ -154,11 +155,24 @@ def batch_compression(
         Block-row weighting factor of CFF-SIR (applied to every column); None means none.
     """
     u = np.asarray(u, dtype=float)
+    M = hankel_moments(u, y, block_rows, weights, row_beta)
+    return compression_from_moments(M, u.shape[1] * block_rows, rcond_tol)
+
+
+def hankel_moments(
+    u: np.ndarray,
+    y: np.ndarray,
+    block_rows: int,
+    weights: np.ndarray | None = None,
+    row_beta: float | None = None,
+) -> np.ndarray:
+    """Weighted moment matrix ``M`` (:func:`moments`) of the (block-row weighted) Hankel
+    columns of ``u`` (N, m) and ``y`` (N, l), shape (m i + l i, m i + l i)."""
+    u = np.asarray(u, dtype=float)
     y = np.asarray(y, dtype=float)
     Uh = hankel_columns(u, block_rows) * block_row_weights(row_beta, block_rows, u.shape[1])
     Yh = hankel_columns(y, block_rows) * block_row_weights(row_beta, block_rows, y.shape[1])
-    M = moments(Uh, Yh, None if weights is None else np.asarray(weights, dtype=float))
-    return compression_from_moments(M, Uh.shape[1], rcond_tol)
+    return moments(Uh, Yh, None if weights is None else np.asarray(weights, dtype=float))
 
 
 def extract_model(
