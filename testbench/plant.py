@@ -10,11 +10,12 @@ and the FMU's last log messages.
 Model Exchange FMUs are integrated by one of
 
 ``"cvode"`` (default)
-    SUNDIALS CVODE (BDF, Newton with dense difference-quotient Jacobian) from fmpy's bundled
-    libraries, continued from sample to sample with the stop time set to the next sample so it
-    never integrates past an input change; state events through CVODE's root finding on the
-    event indicators, time events by stopping at them, step events through
-    ``CompletedIntegratorStep``.  Suited to the stiff tire (eigenvalues near -1e4 1/s).
+    SUNDIALS CVODE (BDF, Newton with a dense Jacobian from the FMU's directional derivatives
+    when it provides them, else from difference quotients) from fmpy's bundled libraries,
+    advanced sample by sample with the stop time at the next sample so it never integrates
+    past an input change, and re-initialised when an input changed; state events through
+    CVODE's root finding on the event indicators, time events by stopping at them, step
+    events through ``CompletedIntegratorStep``.  Suited to stiff models of any kind.
 ``"rk4"`` / ``"euler"``
     Fixed-step explicit methods with ``substeps`` substeps per sample; cheap and deterministic,
     but stable only for ``h = dt / substeps`` below about ``2.8 / |lambda_max|`` (RK4) or
