@@ -135,10 +135,8 @@ def _describe(md: Any, path: Path, out: TextIO) -> None:
 
 def _staleness(path: Path) -> tuple[str, bool]:
     """(line to print, stale?) for our FMUs; ('', False) for anyone else's."""
-    try:
-        from testbench.exporter import fmu_metadata, fmu_source_hash, is_stale
-    except ImportError:
-        return "", False
+    from testbench.exporter import fmu_metadata, fmu_source_hash, is_stale
+
     try:
         meta = fmu_metadata(path)
     except Exception:  # noqa: BLE001 - the exporter's own file errors; zip checked already

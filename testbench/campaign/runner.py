@@ -100,6 +100,8 @@ def _git() -> dict[str, Any]:
 
 
 def _resolve_fmus(cfg: CampaignConfig) -> dict[str, dict[str, Any]]:
+    from ..exporter import FmuFileError, ensure_fmu, fmu_source_hash
+
     plants = sorted({cfg.identification.plant, *(s.plant for s in cfg.manoeuvres)})
     out = {}
     for name in plants:
@@ -111,19 +113,13 @@ def _resolve_fmus(cfg: CampaignConfig) -> dict[str, dict[str, Any]]:
             signals = override.get("signals")
         else:
             try:
-                from ..exporter import ensure_fmu
-            except ImportError as exc:
-                raise CampaignError(f"cannot build the {name} FMU: exporter unavailable ({exc})") from exc
-            try:
                 path = Path(ensure_fmu(name))
             except Exception as exc:
                 raise CampaignError(f"cannot build the {name} FMU: {exc}") from exc
             signals = None
         try:
-            from ..exporter import fmu_source_hash
-
             src_hash = fmu_source_hash(path)
-        except Exception:
+        except FmuFileError:  # not a zip: the plant reports it when the cell loads it
             src_hash = None
         out[name] = {
             "path": str(path),
