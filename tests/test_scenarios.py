@@ -232,3 +232,39 @@ def test_segments_that_are_not_tables_are_named(tmp_path):
     with pytest.raises(ScenarioError, match=r"segs\.toml \[\[segments\]\] #1: expected a table "
                                             r"\(throttle, duration\), got 0\.2"):
         parse_scenario(p)
+
+
+@pytest.mark.parametrize(
+    "kind, quick, match",
+    [
+        ("validation", "segments = 0", r"\[quick\]\.segments: expected >= 1 \(runs kept by --quick\), got 0"),
+        ("identification", "segments = 1",
+         r"\[quick\]\.segments: expected >= 2 \(runs kept by --quick, the last held out for tuning\), got 1"),
+        ("validation", "segment_duration = -1.0", r"\[quick\]\.segment_duration: expected > 0 s, got -1\.0"),
+    ],
+    ids=["no-run", "ident-one-run", "negative-duration"],
+)
+def test_quick_table_is_checked(tmp_path, kind, quick, match):
+    p = _write(tmp_path, "q", f"""
+        [scenario]
+        name = "q"
+        kind = "{kind}"
+        plant = "ChassisDynamometer"
+        dt = 0.001
+        seed = 3
+        [[segments]]
+        throttle = 0.2
+        duration = 1.0
+        [[segments]]
+        throttle = 0.3
+        duration = 1.0
+        [quick]
+        {quick}
+        [disturbance_reference]
+        U = 1.0
+        i = 1.0
+        w = 1.0
+        Fx = 1.0
+    """)
+    with pytest.raises(ScenarioError, match=match):
+        parse_scenario(p)

@@ -408,6 +408,16 @@ def parse_scenario(path: Path | str) -> Scenario:
                 "for tuning the hyperparameters)"
             )
     quick = _typed_keys(_table(data, "quick", where, problems), quick_types, f"{where} [quick]", problems)
+    for key in ("duration", "segment_duration"):
+        if key in quick and not quick[key] > 0:
+            problems.append(f"{where} [quick].{key}: expected > 0 s, got {quick[key]!r}")
+    if "segments" in quick:
+        least = 2 if kind == "identification" else 1
+        if quick["segments"] < least:
+            problems.append(
+                f"{where} [quick].segments: expected >= {least} (runs kept by --quick"
+                + (", the last held out for tuning" if least == 2 else "") + f"), got {quick['segments']!r}"
+            )
     score_from = head.get("score_from", 0.5)
     if score_from < 0:
         problems.append(f"{where} [scenario].score_from: expected >= 0 s, got {score_from!r}")
