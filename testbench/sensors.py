@@ -279,17 +279,13 @@ class SensorSpec:
 
 @dataclass
 class SensorSet:
-    """The sensors of one run: stateless ADCs plus one stateful speed pickup per wheel."""
+    """The sensors of one run: stateless ADCs plus one stateful speed pickup per wheel (a new
+    run gets a new set from :meth:`SensorSpec.build`)."""
 
     voltage: QuantisedSensor
     current: QuantisedSensor
     force: QuantisedSensor
     speed: dict[str, GearPulseSpeedSensor]
-
-    def reset(self) -> None:
-        """Restart every speed pickup (a new run from standstill)."""
-        for s in self.speed.values():
-            s.reset()
 
 
 def quantisation_rms(lsb: float) -> float:
