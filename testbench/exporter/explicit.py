@@ -63,24 +63,6 @@ class ExplicitModel:
     w_sym: list[ca.MX] = field(default_factory=list)
     assignments: list[tuple[ca.MX, ca.MX]] = field(default_factory=list)
 
-    def ode_function(self) -> ca.Function:
-        """``f(t, x, u, p) -> (dx/dt, y)`` as one casadi Function (for checks and tests)."""
-        syms = [a for a, _ in self.assignments]
-        vals = [b for _, b in self.assignments]
-        # Forward substitution in assignment order gives explicit expressions.
-        explicit: list[ca.MX] = []
-        for k, val in enumerate(vals):
-            if k:
-                val = ca.substitute([val], syms[:k], explicit)[0]
-            explicit.append(val)
-        value_of = {s.name(): v for s, v in zip(syms, explicit)}
-        xdot = [value_of[d.name()] for d in self.der]
-        y = [value_of.get(s.name(), s) for s in self.y_sym]
-        return ca.Function(
-            f"{self.name}_ode", [self.t, ca.vertcat(*self.x), ca.vertcat(*self.u),
-                                 ca.vertcat(*self.p)],
-            [ca.vertcat(*xdot), ca.vertcat(*y)], ["t", "x", "u", "p"], ["xdot", "y"])
-
 
 def _num(value) -> float | None:
     if isinstance(value, (int, float)):
