@@ -436,9 +436,13 @@ def _cfg_file(tmp_path, text):
          r"FMU file '.*nope.fmu' does not exist"),
         ('[campaign]\nmanoeuvres = ["jturn"]\n', r"missing required key 'identification'"),
         ('[campain]\n', r"unknown table \[campain\]"),
+        ('plants = 3\n[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\n',
+         r"\[plants\]: must be a table of plants"),
+        ('tuning = 3\n[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\n',
+         r"\[tuning\]: must be a table"),
     ],
     ids=["scenario", "method", "key", "case", "ident-kind", "manoeuvre-kind", "budget", "missing-fmu",
-         "required", "table"],
+         "required", "table", "plants-not-table", "tuning-not-table"],
 )
 def test_config_errors_name_the_key_and_the_valid_values(tmp_path, text, match):
     with pytest.raises(ConfigError, match=match):

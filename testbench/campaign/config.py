@@ -295,6 +295,9 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
                 problems.append(str(exc))
 
     tuning = raw.get("tuning", {})
+    if not isinstance(tuning, dict):
+        problems.append(f"{where} [tuning]: must be a table")
+        tuning = {}
     for key in tuning:
         if key not in _TUNING_KEYS:
             problems.append(f"{where} [tuning]: unknown key {key!r}; valid keys: {sorted(_TUNING_KEYS)}")
@@ -339,7 +342,11 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
             problems.append(f"{where} [tuning.{m}]: {overlap} both in grid and fixed")
 
     plants: dict[str, dict[str, Any]] = {}
-    for pname, spec in raw.get("plants", {}).items():
+    raw_plants = raw.get("plants", {})
+    if not isinstance(raw_plants, dict):
+        problems.append(f"{where} [plants]: must be a table of plants ([plants.<name>] fmu = ...)")
+        raw_plants = {}
+    for pname, spec in raw_plants.items():
         pw = f"{where} [plants.{pname}]"
         if pname not in ("Vehicle4WIDEV", "ChassisDynamometer"):
             problems.append(f"{pw}: unknown plant; valid plants: ['ChassisDynamometer', 'Vehicle4WIDEV']")
