@@ -239,7 +239,8 @@ def check(args: argparse.Namespace, out: TextIO | None = None, err: TextIO | Non
     print(f"\nSignal map     {where}", file=out)
     missing = smap.missing_signals()
     if missing:
-        print(f"  not mapped (the testbench cannot use them): {', '.join(missing)}", file=out)
+        print(f"  not mapped (a run that needs one of them is refused): {', '.join(missing)}",
+              file=out)
 
     try:
         found = validate_fmu(str(path))
