@@ -3,6 +3,7 @@ configuration errors, and the model-based observer on the clean dynamometer (obs
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import textwrap
@@ -11,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+import tomli_w
 
 from testbench.campaign import CampaignInterrupted, ConfigError, load_config, run_campaign
 from testbench.campaign import cells as cells_mod
@@ -434,7 +436,7 @@ def _cfg_file(tmp_path, text):
          r"\[tuning.grid.kalman\]: 1 grid point\(s\), but the budget is 2"),
         ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\n[plants.Vehicle4WIDEV]\nfmu = "nope.fmu"\n',
          r"FMU file '.*nope.fmu' does not exist"),
-        ('[campaign]\nmanoeuvres = ["jturn"]\n', r"missing required key 'identification'"),
+        ('[campaign]\nmanoeuvres = []\n', r"\[campaign\].manoeuvres: needs at least one scenario"),
         ('[campain]\n', r"unknown table \[campain\]"),
         ('plants = 3\n[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\n',
          r"\[plants\]: must be a table of plants"),
@@ -442,11 +444,94 @@ def _cfg_file(tmp_path, text):
          r"\[tuning\]: must be a table"),
     ],
     ids=["scenario", "method", "key", "case", "ident-kind", "manoeuvre-kind", "budget", "missing-fmu",
-         "required", "table", "plants-not-table", "tuning-not-table"],
+         "no-manoeuvre", "table", "plants-not-table", "tuning-not-table"],
 )
 def test_config_errors_name_the_key_and_the_valid_values(tmp_path, text, match):
     with pytest.raises(ConfigError, match=match):
         load_config(_cfg_file(tmp_path, text))
+
+
+def _without(raw: dict, campaign_keys=()) -> dict:
+    out = copy.deepcopy(raw)
+    for k in campaign_keys:
+        out["campaign"].pop(k, None)
+    return out
+
+
+def test_minimal_config_is_the_default_except_the_keys_it_sets(tmp_path):
+    p = tmp_path / "mine.toml"
+    p.write_text('[campaign]\nmethods = ["pio_model", "kalman"]\nseed = 7\n')
+    mine, default = load_config(p), load_config(None)
+    assert mine.methods == ("pio_model", "kalman") and mine.seed == 7
+    assert mine.name == "mine" and mine.description == ""  # name and description are not inherited
+    assert mine.identification.name == default.identification.name == "dyno_ident"
+    assert [s.name for s in mine.manoeuvres] == [s.name for s in default.manoeuvres]
+    assert mine.cases == default.cases
+    assert (mine.tuning_budget, mine.tuning_metric) == (default.tuning_budget, default.tuning_metric)
+    assert mine.grids == default.grids and mine.fixed == default.fixed
+    assert mine.solver == default.solver and mine.plants == default.plants == {}
+    changed = ("methods", "seed", "name", "description")
+    assert _without(mine.raw, changed) == _without(default.raw, changed)
+    assert mine.raw["campaign"]["seed"] == 7 and mine.raw["campaign"]["name"] == "mine"
+
+
+def test_user_tables_replace_per_key_per_method_and_lists_whole(tmp_path):
+    p = tmp_path / "c.toml"
+    p.write_text(textwrap.dedent("""
+        [campaign]
+        manoeuvres = ["jturn"]
+        [disturbance.interference]
+        spike_rate = 3.0
+        [tuning.grid.cffsir]
+        window = [500, 1000]
+        beta = [0.99, 0.999]
+        online = [true, false]
+        [tuning.grid.kalman]
+        fx_rate_std = [100.0, 200.0, 400.0, 800.0, 1600.0, 3200.0, 6400.0, 12800.0]
+    """))
+    cfg, default = load_config(p), load_config(None)
+    assert [s.name for s in cfg.manoeuvres] == ["jturn"]  # a list is replaced, not merged
+    intf, dint = cfg.cases[2].interference, default.cases[2].interference
+    assert intf.spike_rate == 3.0 and intf.burst_rate == dint.burst_rate and intf.offset_max == dint.offset_max
+    # a method the user tunes: its default grid AND fixed tables are replaced (no stale 'window' fixed)
+    assert cfg.grids["cffsir"] == {"window": [500, 1000], "beta": [0.99, 0.999], "online": [True, False]}
+    assert "cffsir" not in cfg.fixed
+    assert cfg.grids["kalman"] == {"fx_rate_std": [100.0 * 2**k for k in range(8)]}  # no default meas_std
+    for m in ("csir", "aff", "pio_model", "pi_classic"):  # the others keep the default's
+        assert cfg.grids[m] == default.grids[m] and cfg.fixed.get(m) == default.fixed.get(m)
+    assert all(len(cfg.grid_points(m)) == cfg.tuning_budget == 8 for m in cfg.methods)
+
+
+def test_unknown_key_in_a_minimal_config_names_the_file_and_the_key(tmp_path):
+    p = tmp_path / "mine.toml"
+    p.write_text("[tuning]\nbudjet = 8\n")
+    with pytest.raises(ConfigError, match=r"mine\.toml \[tuning\]: unknown key 'budjet'; valid keys: \["):
+        load_config(p)
+    p.write_text("[disturbance.interference]\nspike_rat = 1.0\n")
+    with pytest.raises(ConfigError, match=r"mine\.toml \[disturbance\.interference\].*spike_rat"):
+        load_config(p)
+
+
+def test_user_budget_without_grids_is_refused_by_the_fairness_rule(tmp_path):
+    p = _cfg_file(tmp_path, "[tuning]\nbudget = 4\n")
+    with pytest.raises(ConfigError, match=r"\[tuning.grid.cffsir\]: 8 grid point\(s\), but the budget is 4"):
+        load_config(p)
+
+
+@pytest.mark.parametrize("quick", [False, True])
+def test_resolved_config_round_trips_through_load_config(tmp_path, quick):
+    p = tmp_path / "mine.toml"
+    p.write_text('[campaign]\nmethods = ["csir"]\nseed = 11\n[[criteria]]\nmetric = "mae"\n'
+                 'method = "csir"\nmax = 1000.0\n')
+    cfg = load_config(p, quick=quick)
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.toml").write_text(tomli_w.dumps(cfg.raw))
+    again = load_config(run / "config.toml")
+    assert again.raw == cfg.raw
+    assert (again.name, again.methods, again.seed, again.quick) == ("mine", ("csir",), 11, quick)
+    assert again.grids == cfg.grids and again.fixed == cfg.fixed and again.cases == cfg.cases
+    assert again.identification == cfg.identification and again.manoeuvres == cfg.manoeuvres
 
 
 def test_default_and_quick_configs():

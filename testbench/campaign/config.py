@@ -26,7 +26,10 @@ Schema (all keys; the built-in ``default.toml`` next to this file is the paper's
 
     [[criteria]]                   # acceptance criteria, evaluated by testbench.report
 
-Every problem is reported at once with the file, the key and the valid keys or values.
+A user's file is a layer over the built-in default (:func:`merge_over_default`): what it gives
+replaces the default's, what it omits is taken from the default, so a campaign file needs only
+the keys it changes. Every problem is reported at once with the file, the key and the valid keys
+or values.
 """
 
 from __future__ import annotations
@@ -47,7 +50,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["ConfigError", "CampaignConfig", "DEFAULT_CONFIG", "METHOD_IDS", "load_config"]
+__all__ = ["ConfigError", "CampaignConfig", "DEFAULT_CONFIG", "METHOD_IDS", "load_config", "merge_over_default"]
 
 #: the built-in campaign (the paper's evaluation)
 DEFAULT_CONFIG = Path(__file__).resolve().parent / "default.toml"
@@ -154,6 +157,71 @@ def _read(path: Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
 
 
+def merge_over_default(default: dict[str, Any], user: dict[str, Any]) -> dict[str, Any]:
+    """The user's configuration laid over the default one (neither argument is modified).
+
+    Rules (docs/runs.md, section 1):
+
+    * ``[campaign]``, ``[disturbance]``, ``[disturbance.interference]``, ``[tuning]`` (its
+      ``budget`` and ``metric``): key by key; a key the user gives replaces the default's value;
+      lists (``methods``, ``manoeuvres``, ...) are replaced whole, never merged;
+    * ``[campaign]`` ``name`` and ``description`` are not inherited: without them the name is the
+      file stem and the description empty (the caller fills them in);
+    * ``[tuning.grid.<method>]`` and ``[tuning.fixed.<method>]``: per method; a method named in
+      either table of the user replaces both of the default's tables of that method (its
+      grid and fixed values form one tuning specification); other methods keep the default's;
+    * ``[plants.<name>]``: per plant, replaced whole;
+    * ``[[criteria]]``: the user's array replaces the default's whole;
+    * a value that is not a table where one is expected replaces the default's as it is (the
+      validation then reports it).
+
+    Parameters
+    ----------
+    default, user : dict
+        Parsed TOML of the default and the user's configuration.
+
+    Returns
+    -------
+    dict
+        The merged configuration.
+    """
+    out = copy.deepcopy(default)
+    user = copy.deepcopy(user)
+    camp = out.get("campaign")
+    if isinstance(camp, dict):
+        camp.pop("name", None)
+        camp.pop("description", None)
+
+    def keywise(base: Any, over: Any, nested: tuple[str, ...] = ()) -> Any:
+        if not (isinstance(base, dict) and isinstance(over, dict)):
+            return over
+        merged = dict(base)
+        for key, value in over.items():
+            merged[key] = keywise(base.get(key), value) if key in nested else value
+        return merged
+
+    for key, value in user.items():
+        if key == "disturbance":
+            out[key] = keywise(out.get(key), value, ("interference",))
+        elif key == "tuning" and isinstance(value, dict) and isinstance(out.get(key), dict):
+            base = out[key]
+            merged = keywise(base, {k: v for k, v in value.items() if k not in ("grid", "fixed")})
+            given = {m for t in ("grid", "fixed") if isinstance(value.get(t), dict) for m in value[t]}
+            for table in ("grid", "fixed"):
+                if table in value and not isinstance(value[table], dict):
+                    merged[table] = value[table]
+                    continue
+                section = {m: p for m, p in dict(base.get(table) or {}).items() if m not in given}
+                section.update(value.get(table, {}))
+                merged[table] = section
+            out[key] = merged
+        elif key in ("campaign", "plants"):
+            out[key] = keywise(out.get(key), value)
+        else:  # criteria and anything else (unknown tables are reported by the validation)
+            out[key] = value
+    return out
+
+
 def _check_type(value: Any, typ: type, where: str, problems: list[str]) -> bool:
     if typ in (int, float) and isinstance(value, bool):
         ok = False
@@ -170,7 +238,8 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
     Parameters
     ----------
     path : str, Path or None
-        TOML file; None means the built-in paper campaign (``default.toml``).
+        TOML file, laid over the built-in default (:func:`merge_over_default`: keys it omits
+        are the default's); None means the built-in paper campaign (``default.toml``) alone.
     quick : bool
         Use every scenario's ``[quick]`` variant (shorter, fewer runs).
 
@@ -185,6 +254,8 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
     """
     src = DEFAULT_CONFIG if path is None else Path(path)
     raw = _read(src)
+    if src.resolve() != DEFAULT_CONFIG:
+        raw = merge_over_default(_read(DEFAULT_CONFIG), raw)
     if isinstance(raw.get("campaign"), dict) and raw["campaign"].get("quick") is True:
         quick = True
     where = str(src)
@@ -384,6 +455,15 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
     resolved = copy.deepcopy(raw)
     resolved.setdefault("campaign", {})["scenario_dirs"] = [str(d) for d in dirs]
     resolved["campaign"]["quick"] = bool(quick)
+    # the full configuration that ran: --resume and the report must not depend on today's default
+    resolved["campaign"]["name"] = camp.get("name", src.stem)
+    resolved["campaign"]["description"] = camp.get("description", "")
+    resolved["campaign"]["seed"] = int(seed)
+    resolved["campaign"]["solver"] = solver
+    resolved["campaign"]["cases"] = list(case_names)
+    resolved["campaign"]["methods"] = list(methods)
+    resolved.setdefault("tuning", {}).update(budget=budget, metric=metric)
+    resolved["criteria"] = criteria
     if plants:
         resolved["plants"] = {k: {kk: vv for kk, vv in v.items() if vv is not None} for k, v in plants.items()}
     return CampaignConfig(
