@@ -34,6 +34,49 @@ def test_builtin_scenarios_load(name):
         assert "Fx" in s.references and len(q.segments) >= 2
 
 
+def test_quick_identification_holds_out_a_run_without_absorber_excitation():
+    """The quick held-out (last) run is driven like the full campaign's: no ``load_excitation``."""
+    full = load_scenario("dyno_ident")
+    quick = full.quick_version()
+
+    def load_exc(seg):
+        return full.driver.load_excitation if seg.load_excitation is None else seg.load_excitation
+
+    assert load_exc(full.segments[-1]) == 0.0 and load_exc(quick.segments[-1]) == 0.0
+    assert quick.segments[-1].throttle == full.segments[-1].throttle
+    assert all(load_exc(s) > 0 for s in quick.segments[:-1])  # the training runs keep the absorber PRBS
+    assert all(s.duration == 1.5 for s in quick.segments) and len(quick.segments) == 2
+
+
+def test_keep_segments_selects_the_runs_by_number(tmp_path):
+    p = _write(tmp_path, "k", """
+        [scenario]
+        name = "k"
+        kind = "validation"
+        plant = "ChassisDynamometer"
+        dt = 0.001
+        seed = 3
+        [[segments]]
+        throttle = 0.1
+        duration = 2.0
+        [[segments]]
+        throttle = 0.2
+        duration = 2.0
+        [[segments]]
+        throttle = 0.3
+        duration = 2.0
+        [quick]
+        keep_segments = [1, 3]
+        segment_duration = 0.5
+        [disturbance_reference]
+        U = 1.0
+        i = 1.0
+        w = 1.0
+    """)
+    q = parse_scenario(p).quick_version()
+    assert [(s.throttle, s.duration) for s in q.segments] == [(0.1, 0.5), (0.3, 0.5)]
+
+
 def test_unknown_scenario_lists_valid_ones():
     with pytest.raises(ScenarioError, match=r"unknown scenario 'jturn2'.*'jturn'.*'sine_steer'"):
         load_scenario("jturn2")
@@ -241,8 +284,18 @@ def test_segments_that_are_not_tables_are_named(tmp_path):
         ("identification", "segments = 1",
          r"\[quick\]\.segments: expected >= 2 \(runs kept by --quick, the last held out for tuning\), got 1"),
         ("validation", "segment_duration = -1.0", r"\[quick\]\.segment_duration: expected > 0 s, got -1\.0"),
+        ("identification", "keep_segments = [2]",
+         r"\[quick\]\.keep_segments: expected >= 2 run number\(s\) \(runs kept by --quick, the last held out"),
+        ("validation", "keep_segments = [1, 3]",
+         r"\[quick\]\.keep_segments: expected increasing run numbers in 1\.\.2 .*got \[1, 3\]"),
+        ("validation", "keep_segments = [2, 1]", r"\[quick\]\.keep_segments: expected increasing run numbers"),
+        ("validation", "keep_segments = [0]", r"\[quick\]\.keep_segments: expected increasing run numbers"),
+        ("validation", 'keep_segments = ["1"]', r"\[quick\]\.keep_segments: expected run numbers \(integers"),
+        ("validation", "keep_segments = 1", r"\[quick\]\.keep_segments: expected list, got 1"),
+        ("validation", "segments = 1\n        keep_segments = [1]", r"either 'segments' \(the first runs\) or 'keep_segments'"),
     ],
-    ids=["no-run", "ident-one-run", "negative-duration"],
+    ids=["no-run", "ident-one-run", "negative-duration", "keep-ident-one", "keep-out-of-range",
+         "keep-not-increasing", "keep-zero", "keep-not-int", "keep-not-list", "keep-and-segments"],
 )
 def test_quick_table_is_checked(tmp_path, kind, quick, match):
     p = _write(tmp_path, "q", f"""

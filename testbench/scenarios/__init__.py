@@ -7,7 +7,8 @@ further folders or files of its own (``scenario_dirs``). The schema, with every 
     [scenario]            name, title, description, kind ("identification" | "validation"),
                           plant ("Vehicle4WIDEV" | "ChassisDynamometer"), dt [s], duration [s]
                           (vehicle), score_from [s], seed, eig_every [samples]
-    [quick]               duration [s] (vehicle) | segment_duration [s], segments (dynamometer)
+    [quick]               duration [s] (vehicle) | segment_duration [s], segments or
+                          keep_segments (dynamometer)
     [plant_parameters]    FMU parameter start values by FMU name (e.g. thermal parameters)
     [driver]              see testbench.driver (VehicleDriverSpec / DynoDriverSpec)
     [steering]            vehicle only, see testbench.driver.SteeringProfile
@@ -163,7 +164,10 @@ class Scenario:
         if self.plant == "Vehicle4WIDEV":
             d = float(q.get("duration", self.duration))
             return replace(self, segments=(replace(self.segments[0], duration=min(d, self.duration)),))
-        segs = self.segments[: int(q.get("segments", len(self.segments)))]
+        if "keep_segments" in q:  # run numbers from 1, as in the file (validated at parse time)
+            segs = tuple(self.segments[n - 1] for n in q["keep_segments"])
+        else:
+            segs = self.segments[: int(q.get("segments", len(self.segments)))]
         if "segment_duration" in q:
             segs = tuple(replace(s, duration=min(s.duration, float(q["segment_duration"]))) for s in segs)
         return replace(self, segments=tuple(segs))
@@ -368,7 +372,7 @@ def parse_scenario(path: Path | str) -> Scenario:
         else:
             segments = (DynoSegment(throttle=0.0, duration=duration),)
     else:
-        quick_types = {"segment_duration": float, "segments": int}
+        quick_types = {"segment_duration": float, "segments": int, "keep_segments": list}
         if "steering" in data:
             problems.append(f"{where}: [steering] is for vehicle scenarios only")
         if "duration" in head:
@@ -417,6 +421,26 @@ def parse_scenario(path: Path | str) -> Scenario:
             problems.append(
                 f"{where} [quick].segments: expected >= {least} (runs kept by --quick"
                 + (", the last held out for tuning" if least == 2 else "") + f"), got {quick['segments']!r}"
+            )
+    if "keep_segments" in quick:
+        keep = quick["keep_segments"]
+        least = 2 if kind == "identification" else 1
+        kw_ = f"{where} [quick].keep_segments"
+        if "segments" in quick:
+            problems.append(f"{kw_}: give either 'segments' (the first runs) or 'keep_segments', not both")
+        if not all(isinstance(n, int) and not isinstance(n, bool) for n in keep):
+            problems.append(f"{kw_}: expected run numbers (integers from 1), got {keep!r}")
+        elif len(keep) < least:
+            problems.append(
+                f"{kw_}: expected >= {least} run number(s) (runs kept by --quick"
+                + (", the last held out for tuning" if least == 2 else "") + f"), got {keep!r}"
+            )
+        elif any(b <= a for a, b in zip(keep, keep[1:])) or (
+            segments and not all(1 <= n <= len(segments) for n in keep)
+        ):
+            problems.append(
+                f"{kw_}: expected increasing run numbers in 1..{len(segments)} "
+                f"(the [[segments]] entries, numbered from 1), got {keep!r}"
             )
     score_from = head.get("score_from", 0.5)
     if score_from < 0:
