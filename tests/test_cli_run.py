@@ -84,6 +84,17 @@ def test_cli_malformed_config_names_key(tmp_path, capsys):
     assert "unknown key 'levl'; valid keys: ['interference', 'level']" in err
 
 
+def test_cell_error_line_is_one_line_and_bounded(tmp_path):
+    from testbench.campaign.cli import _cell_error
+
+    cell = tmp_path / "cells" / "c1"
+    cell.mkdir(parents=True)
+    (cell / "status.json").write_text(json.dumps({"state": "failed", "error": "a\n\n  b\n" + "x" * 500}))
+    line = _cell_error(tmp_path, "c1")
+    assert "\n" not in line and line.startswith("a | b | xxx") and len(line) == 300 and line.endswith("...")
+    assert _cell_error(tmp_path, "c2") == "no status.json (the cell did not finish)"
+
+
 def test_cli_failed_cell_exit_1(tmp_path, capsys, monkeypatch):
     from testbench.campaign import cells as cells_mod
 
@@ -91,7 +102,7 @@ def test_cli_failed_cell_exit_1(tmp_path, capsys, monkeypatch):
 
     def fail_one(task, progress):
         if task.cell_id == "tiny_dyno__noise":
-            raise RuntimeError("FMU error injected")
+            raise RuntimeError("FMU error injected\n  at t = 0.25 s")
         return real(task, progress)
 
     monkeypatch.setattr(cells_mod, "_validation", fail_one)
@@ -100,4 +111,10 @@ def test_cli_failed_cell_exit_1(tmp_path, capsys, monkeypatch):
     cap = capsys.readouterr()
     assert code == 1
     assert "1 cell(s) failed: tiny_dyno__noise" in cap.err
+    # each failed cell's error message, from its status.json, on one line
+    run_dir = Path(cap.out.strip().splitlines()[-1]).parent
+    error = json.loads((run_dir / "cells" / "tiny_dyno__noise" / "status.json").read_text())["error"]
+    assert "FMU error injected" in error
+    lines = [ln for ln in cap.err.splitlines() if ln.startswith("  tiny_dyno__noise: ")]
+    assert len(lines) == 1 and "FMU error injected | at t = 0.25 s" in lines[0], cap.err
     assert Path(cap.out.strip().splitlines()[-1]).name == "index.html"

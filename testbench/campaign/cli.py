@@ -78,6 +78,24 @@ def _summary(run_dir: Path) -> list[str]:
     return lines
 
 
+def _cell_error(run_dir: Path, cell_id: str, width: int = 300) -> str:
+    """The error of a failed cell from its ``status.json``, on one line (at most ``width`` characters)."""
+    import json
+
+    path = run_dir / "cells" / cell_id / "status.json"
+    try:
+        status = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        return "no status.json (the cell did not finish)"
+    except (OSError, ValueError) as exc:
+        return f"status.json unreadable ({exc})"
+    error = status.get("error") if isinstance(status, dict) else None
+    if not error:
+        return f"state {status.get('state')!r}, no error message" if isinstance(status, dict) else "no error message"
+    line = " | ".join(part.strip() for part in str(error).splitlines() if part.strip())
+    return line if len(line) <= width else line[: width - 3] + "..."
+
+
 def main(args: argparse.Namespace) -> int:
     """Run ``fxbench run`` with parsed ``args``; returns the exit status."""
     from .config import ConfigError, load_config
@@ -119,6 +137,8 @@ def main(args: argparse.Namespace) -> int:
     if failed_cells:
         print(f"{len(failed_cells)} cell(s) failed: {', '.join(failed_cells)} "
               f"(see cells/<id>/status.json)", file=sys.stderr)
+        for cid in failed_cells:
+            print(f"  {cid}: {_cell_error(run_dir, cid)}", file=sys.stderr)
     print(f"run directory: {run_dir}")
     try:
         outcome = finish_run(run_dir)
