@@ -12,7 +12,7 @@ import pytest
 
 from testbench.report.criteria import CriteriaError, evaluate_criteria, parse_criteria
 from testbench.report.junit import criteria_json, junit_xml
-from testbench.report.rundir import CellStatus
+from testbench.rundir import CellStatus
 
 UNITS = {"mae": "N", "mse": "N^2", "nrmse_pct": "%", "eig_err": "-"}
 

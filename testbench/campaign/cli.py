@@ -128,7 +128,7 @@ def main(args: argparse.Namespace) -> int:
     from ..report import CriteriaError, RunDirError, finish_run
     from ..report.cli import exit_code, print_outcome
 
-    from .rundir import read_json
+    from ..rundir import read_json
 
     meta = read_json(run_dir / "metadata.json")
     failed_cells = [c for c, s in meta.get("cells", {}).items() if s != "done"]

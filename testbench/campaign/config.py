@@ -37,18 +37,13 @@ from __future__ import annotations
 import copy
 import itertools
 import math
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from ..disturbances import CASES, DisturbanceCase, DisturbanceError, InterferenceParams
 from ..scenarios import Scenario, ScenarioError, available_scenarios, load_scenario
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from ..tomlfile import read_toml
 
 __all__ = ["ConfigError", "CampaignConfig", "DEFAULT_CONFIG", "METHOD_IDS", "load_config", "merge_over_default"]
 
@@ -146,15 +141,7 @@ class CampaignConfig:
 
 
 def _read(path: Path) -> dict[str, Any]:
-    try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError(f"configuration file {str(path)!r} does not exist") from None
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read the configuration ({exc.strerror})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    return read_toml(path, ConfigError, "configuration file")
 
 
 def merge_over_default(default: dict[str, Any], user: dict[str, Any]) -> dict[str, Any]:

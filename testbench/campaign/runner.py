@@ -31,12 +31,13 @@ from .cells import CellOutcome, CellTask, cell_id_of, execute_cell, ident_spec_o
 from .config import CampaignConfig, ConfigError, load_config
 from .executors import make_executor
 from .methods import nominal_params
-from .rundir import (
+from ..rundir import (
     atomic_write_text,
     cell_dir,
     finished_cells,
     new_run_dir,
     read_json,
+    read_parquet,
     write_csv,
     write_json,
     write_parquet,
@@ -183,7 +184,7 @@ def _spec_from_files(task: CellTask, run_dir: Path) -> dict[str, Any]:
     """``ident_spec`` of an identification cell finished earlier (resume), from its saved
     traces and tuning record."""
     d = cell_dir(run_dir, task.cell_id)
-    traces = pd.read_parquet(d / "traces.parquet")
+    traces = read_parquet(d / "traces.parquet")
     tuning = read_json(d / "tuning.json")
     missing = [m for m in task.methods if m not in tuning]
     if missing:
@@ -204,11 +205,11 @@ def _assemble(run_dir: Path, cfg: CampaignConfig, tasks: dict[str, CellTask]) ->
         if not st or st["state"] != "done":
             continue
         if task.kind == "validation":
-            traces = pd.read_parquet(d / "traces.parquet")
+            traces = read_parquet(d / "traces.parquet")
             frames.append(cell_metrics(traces, task.scenario.name, task.case.name, task.methods,
                                        task.scenario.wheels))
         else:
-            tr = pd.read_parquet(d / "eigenvalues.parquet")
+            tr = read_parquet(d / "eigenvalues.parquet")
             tracks.append(tr)
             frames.append(identification_metrics(tr, task.scenario.name, task.case.name,
                                                  task.scenario.score_from))

@@ -8,7 +8,7 @@ from typing import TextIO
 
 from .criteria import CriteriaError
 from .finish import RunOutcome, finish_run
-from .rundir import RunDirError
+from ..rundir import RunDirError
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:

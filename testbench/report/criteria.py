@@ -40,7 +40,7 @@ import pandas as pd
 
 from ..metrics import METRIC_UNITS
 from ..signals import WHEELS
-from .rundir import CellStatus
+from ..rundir import CellStatus
 
 _DESCRIPTIONS = {
     "mae": "mean absolute error",

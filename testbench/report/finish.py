@@ -6,11 +6,10 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..campaign.rundir import atomic_write_text
+from ..rundir import atomic_write_text, load_run
 from .criteria import Check, evaluate_criteria, parse_criteria
 from .html import render_report
 from .junit import criteria_json, junit_xml
-from .rundir import load_run
 
 
 @dataclass(frozen=True)

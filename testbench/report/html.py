@@ -16,7 +16,7 @@ from .criteria import Check
 from .figures import (eigen_figure, fmt_value, fx_figure, method_label, trace_layout,
                       zoom_window)
 from .reference import CITATION_FULL, published_table_for
-from .rundir import RunData
+from ..rundir import RunData
 from .svg import esc
 from .tables import (case_label, cells_table, comparisons, criteria_table, eig_error_table,
                      hyperparameter_table, non_finite, order_cases, ratio_overview,

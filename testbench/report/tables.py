@@ -18,7 +18,7 @@ from ..signals import WHEELS
 from .criteria import METRICS, Check
 from .figures import fmt_value, method_label, order_methods
 from .reference import CITATION, published_table_for
-from .rundir import RunData
+from ..rundir import RunData
 from .svg import esc
 
 #: disturbance cases in display order, with their paper names

@@ -24,7 +24,6 @@ and what arrived (:class:`ScenarioError`).
 from __future__ import annotations
 
 import math
-import sys
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -40,11 +39,7 @@ from ..driver import (
 )
 from ..sensors import SensorError, SensorSpec
 from ..signals import WHEELS
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from ..tomlfile import read_toml
 
 __all__ = [
     "BUILTIN_DIR",
@@ -212,16 +207,6 @@ def load_scenario(name_or_path: str | Path, extra: Iterable[Path | str] = ()) ->
     return parse_scenario(known[str(name_or_path)])
 
 
-def _read_toml(path: Path) -> dict[str, Any]:
-    try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
-    except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read scenario file ({exc.strerror})") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: not valid TOML: {exc}") from exc
-
-
 def _convert(value: Any, typ: type, where: str, problems: list[str]) -> Any:
     if typ is float and isinstance(value, (int, float)) and not isinstance(value, bool):
         if not math.isfinite(float(value)):
@@ -276,7 +261,7 @@ def _dataclass_types(cls: type) -> dict[str, type]:
 def parse_scenario(path: Path | str) -> Scenario:
     """Read and validate one scenario file (all problems reported together)."""
     path = Path(path)
-    data = _read_toml(path)
+    data = read_toml(path, ScenarioError, "scenario file")
     where = str(path)
     problems: list[str] = []
     for key in data:
