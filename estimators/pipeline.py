@@ -44,6 +44,7 @@ from .edwm import EDWMParams, continuous_matrices, discretize
 from .errors import ModelExtractionError, NotReadyError, ObserverDesignError
 from .kalman import FxKalmanFilter
 from .observer import DEFAULT_POLES, PIObserver
+from .recursive import _OPTION_DEFAULTS as _RECURSIVE_OPTIONS
 from .recursive import RecursiveN4SID
 from .statespace import StateSpaceModel
 from .validation import check_positive_int, check_real, check_sample_time
@@ -51,6 +52,7 @@ from .validation import check_positive_int, check_real, check_sample_time
 __all__ = [
     "METHODS",
     "SUBSPACE_METHODS",
+    "IDENTIFIER_KEYWORDS",
     "FxEstimator",
     "ModelBasedEstimator",
     "SubspaceFxEstimator",
@@ -71,6 +73,15 @@ SUBSPACE_DEFAULTS = {
     "cffsir": {"block_rows": 10, "window": 500, "beta": 0.995, "update_every": 10},
     "aff": {"block_rows": 10, "window": 500, "beta": 0.998, "update_every": 10},
 }
+
+#: hyperparameters of the identifier (keywords of :func:`identify` and :func:`make_identifier`:
+#: their own, :class:`OnlineIdentifier`'s and the :class:`RecursiveN4SID` options, except ``dt``,
+#: which is ``Ts``, and ``nonfinite``, which a hyperparameter point gives to the estimator); the
+#: other keys of a point are :func:`make_estimator`'s
+IDENTIFIER_KEYWORDS = frozenset(
+    {"scales", "fx_alignment", "block_rows", "window", "beta", "update_every"}
+    | (set(_RECURSIVE_OPTIONS) - {"dt", "nonfinite"})
+)
 
 
 class FxEstimator(Protocol):

@@ -9,12 +9,11 @@ See ``docs/runs.md`` for the scenarios, disturbance definitions, tuning procedur
 the run-directory layout.
 """
 
-from .config import DEFAULT_CONFIG, METHOD_IDS, CampaignConfig, ConfigError, load_config
+from .config import DEFAULT_CONFIG, CampaignConfig, ConfigError, load_config
 from .runner import CampaignError, CampaignInterrupted, run_campaign
 
 __all__ = [
     "DEFAULT_CONFIG",
-    "METHOD_IDS",
     "CampaignConfig",
     "CampaignError",
     "CampaignInterrupted",

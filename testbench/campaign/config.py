@@ -41,16 +41,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from estimators.pipeline import METHODS
+
 from ..disturbances import CASES, DisturbanceCase, DisturbanceError, InterferenceParams
 from ..scenarios import Scenario, ScenarioError, available_scenarios, load_scenario
 from ..tomlfile import read_toml
 
-__all__ = ["ConfigError", "CampaignConfig", "DEFAULT_CONFIG", "METHOD_IDS", "load_config", "merge_over_default"]
+__all__ = ["ConfigError", "CampaignConfig", "DEFAULT_CONFIG", "load_config", "merge_over_default"]
 
 #: the built-in campaign (the paper's evaluation)
 DEFAULT_CONFIG = Path(__file__).resolve().parent / "default.toml"
-#: method ids known to the testbench (docs/architecture.md)
-METHOD_IDS: tuple[str, ...] = ("cffsir", "csir", "aff", "pio_model", "pi_classic", "kalman")
 SOLVERS = ("cvode", "rk4", "euler")
 
 _TOP = {"campaign", "disturbance", "tuning", "criteria", "plants"}
@@ -308,10 +308,10 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
     for c in case_names:
         if c not in CASES:
             problems.append(f"{where} [campaign].cases: unknown case {c!r}; valid cases: {list(CASES)}")
-    methods = camp.get("methods", list(METHOD_IDS))
+    methods = camp.get("methods", list(METHODS))
     for m in methods:
-        if m not in METHOD_IDS:
-            problems.append(f"{where} [campaign].methods: unknown method {m!r}; valid methods: {list(METHOD_IDS)}")
+        if m not in METHODS:
+            problems.append(f"{where} [campaign].methods: unknown method {m!r}; valid methods: {list(METHODS)}")
     if not methods:
         problems.append(f"{where} [campaign].methods: needs at least one method")
     if len(set(methods)) != len(methods) or len(set(case_names)) != len(case_names):
@@ -374,9 +374,9 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
             problems.append(f"{where} [tuning.{table}]: must be a table of methods")
             continue
         for m, params in section.items():
-            if m not in METHOD_IDS:
+            if m not in METHODS:
                 problems.append(
-                    f"{where} [tuning.{table}]: unknown method {m!r}; valid methods: {list(METHOD_IDS)}"
+                    f"{where} [tuning.{table}]: unknown method {m!r}; valid methods: {list(METHODS)}"
                 )
                 continue
             if not isinstance(params, dict):

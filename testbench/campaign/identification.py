@@ -36,9 +36,10 @@ import numpy as np
 import pandas as pd
 
 from estimators.edwm import EDWMParams, discrete_eigenvalues
+from estimators.pipeline import SUBSPACE_METHODS
 
 from ..loop import CellError
-from .methods import SUBSPACE_METHODS, build_estimator, fit_identification, split_hyper
+from .methods import build_estimator, fit_identification, split_hyper
 
 __all__ = ["measured_data", "tune_and_fit", "eigen_tracks"]
 

@@ -17,14 +17,9 @@ from typing import Any
 import numpy as np
 
 from estimators.edwm import EDWMParams
-from estimators.pipeline import METHODS, SUBSPACE_METHODS, identify, make_estimator
-
-from .config import METHOD_IDS
+from estimators.pipeline import IDENTIFIER_KEYWORDS, SUBSPACE_METHODS, identify, make_estimator
 
 __all__ = [
-    "IDENTIFIER_KEYS",
-    "METHODS",
-    "SUBSPACE_METHODS",
     "EDWM_PARAMETER_NAMES",
     "split_hyper",
     "nominal_params",
@@ -32,14 +27,6 @@ __all__ = [
     "build_estimator",
 ]
 
-#: keywords that configure the recursive identifier (the rest go to make_estimator)
-IDENTIFIER_KEYS = frozenset(
-    {
-        "block_rows", "window", "beta", "update_every", "scales", "feedthrough", "row_weighting",
-        "refresh_every", "check_every", "rcond_tol", "downdate_tol", "min_columns", "beta_min",
-        "aff_threshold", "aff_tau_fast", "aff_tau_slow", "fx_alignment", "check_every",
-    }
-)
 #: EDWMParams field -> FMU parameter name (our Vehicle4WIDEV and ChassisDynamometer)
 EDWM_PARAMETER_NAMES = {
     "R": "motorR20",
@@ -63,7 +50,7 @@ def split_hyper(method: str, point: Mapping[str, Any]) -> tuple[dict[str, Any], 
     """Split a hyperparameter point into (identifier keywords, estimator keywords)."""
     ident, est = {}, {}
     for k, v in point.items():
-        if method in SUBSPACE_METHODS and k in IDENTIFIER_KEYS:
+        if method in SUBSPACE_METHODS and k in IDENTIFIER_KEYWORDS:
             ident[k] = _tuples(v) if k != "scales" else list(v)
         else:
             est[k] = _tuples(v)
@@ -132,6 +119,3 @@ def build_estimator(
         return make_estimator(method, Ts, identification=identification, **kw)
     return make_estimator(method, Ts, params=params, **kw)
 
-
-if tuple(METHODS) != METHOD_IDS:  # pragma: no cover
-    raise ImportError(f"estimators.pipeline.METHODS changed: {METHODS}; update the campaign")

@@ -15,12 +15,13 @@ from typing import Any, Sequence
 import numpy as np
 import pandas as pd
 
-from ..campaign.config import METHOD_IDS
+from estimators.pipeline import METHODS
+
 from ..signals import WHEELS
 from .svg import Line, Panel, colour_for, render_figure, robust_limits
 
 #: preferred display order of method ids (others follow alphabetically)
-METHOD_ORDER = METHOD_IDS
+METHOD_ORDER = METHODS
 #: display names of method ids
 METHOD_LABELS = {
     "cffsir": "CFF-SIR", "csir": "C-SIR", "aff": "adaptive forgetting",

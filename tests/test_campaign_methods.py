@@ -1,0 +1,63 @@
+"""The campaign's view of the methods: ids and identifier keywords from estimators.pipeline."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from estimators.pipeline import IDENTIFIER_KEYWORDS, METHODS, SUBSPACE_DEFAULTS, identify, make_estimator
+from estimators.recursive import _OPTION_DEFAULTS
+
+from testbench.campaign.methods import split_hyper
+
+
+def _data(n: int = 400, seed: int = 0) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    return {k: rng.standard_normal(n) for k in ("U", "Fx", "i", "w")}
+
+
+def _default(key: str):
+    if key in ("scales",):
+        return None
+    if key == "fx_alignment":
+        return "zoh"
+    if key in SUBSPACE_DEFAULTS["csir"]:
+        return SUBSPACE_DEFAULTS["csir"][key]
+    return _OPTION_DEFAULTS[key]
+
+
+@pytest.mark.parametrize("key", sorted(IDENTIFIER_KEYWORDS))
+def test_every_identifier_keyword_is_accepted_by_identify(key):
+    d = _data()
+    # at its default value, so the identification runs as without it
+    method = "aff" if key.startswith("aff_") or key == "beta_min" else "csir"  # options of aff only
+    identify(method, d["U"], d["Fx"], d["i"], d["w"], 1e-3, **{key: _default(key)})
+
+
+def test_a_non_identifier_keyword_is_refused_by_identify():
+    d = _data()
+    with pytest.raises((TypeError, ValueError), match="kp_scale"):
+        identify("csir", d["U"], d["Fx"], d["i"], d["w"], 1e-3, kp_scale=0.05)
+
+
+def test_split_hyper_sends_identifier_keywords_to_identify_and_the_rest_to_the_estimator():
+    point = {"window": 500, "beta": 0.999, "fx_alignment": "midpoint", "kp_scale": 0.05,
+             "online": False, "poles": [-30.0, -30.0, -200.0]}
+    ident, est = split_hyper("cffsir", point)
+    assert ident == {"window": 500, "beta": 0.999, "fx_alignment": "midpoint"}
+    assert est == {"kp_scale": 0.05, "online": False, "poles": (-30.0, -30.0, -200.0)}
+    # a model-based method has no identifier: every key is the estimator's
+    ident, est = split_hyper("pio_model", {"poles": [-60.0, -60.0, -200.0], "kp_scale": 1.0})
+    assert ident == {} and est == {"poles": (-60.0, -60.0, -200.0), "kp_scale": 1.0}
+
+
+def test_campaign_and_report_take_the_method_ids_from_the_pipeline():
+    from testbench.campaign import config
+    from testbench.report import figures
+
+    assert figures.METHOD_ORDER is METHODS
+    assert config.METHODS is METHODS
+    for m in METHODS:  # every id is a method make_estimator knows
+        with pytest.raises(ValueError) as exc:
+            make_estimator(m, 1e-3, no_such_hyperparameter=1)
+        assert "unknown hyperparameter" in str(exc.value)
