@@ -15,7 +15,7 @@ import sys
 COMMANDS: dict[str, tuple[str, str]] = {
     "export": ("testbench.exporter.cli", "build plant FMUs from the Modelica sources"),
     "check-fmu": ("testbench.check_fmu", "inspect, validate and briefly simulate any FMU"),
-    "run": ("testbench.campaign.cli", "run a MiL campaign and write its report"),
+    "run": ("testbench.run_command", "run a MiL campaign and write its report"),
     "report": ("testbench.report.cli", "(re)build the HTML report of a run directory"),
 }
 

@@ -136,9 +136,10 @@ def run_mil(config: str | os.PathLike[str] | None = None, *, reports_dir: str | 
     -------
     MilResult
     """
-    from .campaign import load_config, run_campaign   # the campaign is imported on use
+    from .campaign import run_campaign   # the campaign is imported on use
+    from .run_command import load_campaign  # the configuration and its criteria, checked
 
-    cfg = load_config(config, quick=quick)
+    cfg = load_campaign(config, quick=quick)
     run_dir = run_campaign(cfg, reports_dir=Path(reports_dir), jobs=jobs, progress=False)
     return MilResult.from_run_dir(run_dir)
 

@@ -85,7 +85,7 @@ def test_cli_malformed_config_names_key(tmp_path, capsys):
 
 
 def test_cell_error_line_is_one_line_and_bounded(tmp_path):
-    from testbench.campaign.cli import _cell_error
+    from testbench.run_command import _cell_error
 
     cell = tmp_path / "cells" / "c1"
     cell.mkdir(parents=True)

@@ -427,15 +427,10 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
         plants[pname] = {"fmu": str(fmu), "signals": str(sig_path) if sig_path else None}
 
     criteria = raw.get("criteria", [])
-    if not isinstance(criteria, list):
+    if not (isinstance(criteria, list) and all(isinstance(t, dict) for t in criteria)):
+        # their syntax is the report's (testbench.report.parse_criteria, which fxbench run calls
+        # before the first cell: testbench.run_command.load_campaign)
         problems.append(f"{where}: [[criteria]] must be an array of tables")
-    else:  # the report evaluates them after the run: check their syntax before it starts
-        from ..report.criteria import CriteriaError, parse_criteria
-
-        try:
-            parse_criteria(criteria, source=where)
-        except CriteriaError as exc:
-            problems.extend(line.strip() for line in str(exc).splitlines()[1:])
 
     if problems:
         raise ConfigError("invalid configuration:\n  " + "\n  ".join(problems))

@@ -1,4 +1,9 @@
-"""``fxbench run``: run a MiL campaign and write its report.
+"""``fxbench run``: a MiL campaign, then its report (the one place that composes the two).
+
+:func:`load_campaign` validates the configuration and its acceptance criteria before any cell
+runs; :func:`main` runs :func:`testbench.campaign.run_campaign`, then
+:func:`testbench.report.finish_run` on the run directory. The campaign and the report know
+nothing of each other: the run directory (:mod:`testbench.rundir`) is their only contract.
 
 Exit codes: 0 all cells done and every acceptance criterion passed; 1 a cell or a criterion
 failed; 2 a user error (bad configuration, missing FMU, bad run directory); 130 interrupted
@@ -12,7 +17,9 @@ import os
 import sys
 from pathlib import Path
 
-__all__ = ["configure_parser", "main"]
+from .campaign import CampaignConfig, ConfigError, load_config
+
+__all__ = ["configure_parser", "load_campaign", "main"]
 
 EPILOG = """\
 The default CONFIG is the paper's campaign (identification on the chassis dynamometer, then the
@@ -96,11 +103,32 @@ def _cell_error(run_dir: Path, cell_id: str, width: int = 300) -> str:
     return line if len(line) <= width else line[: width - 3] + "..."
 
 
+def load_campaign(path: str | os.PathLike[str] | None, quick: bool = False) -> CampaignConfig:
+    """:func:`testbench.campaign.load_config`, and the syntax of its ``[[criteria]]`` checked,
+    so that a malformed criterion stops the run before its first cell.
+
+    Raises
+    ------
+    ConfigError
+        The configuration or one of its criteria is invalid (every problem listed).
+    """
+    from .report import CriteriaError, parse_criteria
+
+    cfg = load_config(path, quick=quick)
+    try:
+        parse_criteria(cfg.raw.get("criteria"), source=str(cfg.source))
+    except CriteriaError as exc:
+        raise ConfigError(str(exc)) from None
+    return cfg
+
+
 def main(args: argparse.Namespace) -> int:
     """Run ``fxbench run`` with parsed ``args``; returns the exit status."""
-    from .config import ConfigError, load_config
-    from .executors import ExecutorError
-    from .runner import CampaignError, CampaignInterrupted, run_campaign
+    from .campaign import CampaignError, CampaignInterrupted, run_campaign
+    from .campaign.executors import ExecutorError
+    from .report import CriteriaError, finish_run
+    from .report.cli import exit_code, print_outcome
+    from .rundir import RunDirError, read_json
 
     if args.jobs is not None and args.jobs < 1:
         return _error(f"--jobs must be >= 1, got {args.jobs}")
@@ -112,25 +140,20 @@ def main(args: argparse.Namespace) -> int:
             if args.config or args.quick:
                 return _error("--resume takes the configuration of the run directory; "
                               "do not give CONFIG or --quick with it")
-            cfg = load_config(run_dir_in / "config.toml")
+            cfg = load_campaign(run_dir_in / "config.toml")
         else:
-            cfg = load_config(args.config, quick=args.quick)
+            cfg = load_campaign(args.config, quick=args.quick)
         run_dir = run_campaign(cfg, reports_dir=Path(args.reports_dir), jobs=args.jobs,
                                scheduler=args.scheduler, resume=args.resume,
                                progress=not args.no_progress)
-    except (ConfigError, CampaignError, ExecutorError) as exc:
+        meta = read_json(run_dir / "metadata.json")
+    except (ConfigError, CampaignError, ExecutorError, RunDirError) as exc:
         return _error(str(exc))
     except CampaignInterrupted as exc:
         print(f"fxbench run: interrupted; finished cells are kept in {exc.run_dir}", file=sys.stderr)
         print(f"resume with: fxbench run --resume {exc.run_dir}", file=sys.stderr)
         print(exc.run_dir)
         return 130
-    from ..report import CriteriaError, RunDirError, finish_run
-    from ..report.cli import exit_code, print_outcome
-
-    from ..rundir import read_json
-
-    meta = read_json(run_dir / "metadata.json")
     failed_cells = [c for c, s in meta.get("cells", {}).items() if s != "done"]
     for line in _summary(run_dir):
         print(line)
