@@ -30,6 +30,7 @@ from testbench.exporter import (
     ModelicaSyntaxError,
     UnknownModelError,
     UnsupportedConstructError,
+    ensure_fmi2,
     ensure_fmu,
     export_model,
     fmu_metadata,
@@ -407,20 +408,42 @@ def test_unknown_model_name(tmp_path):
 def test_fmi2_hook_wraps_the_fmi3_sources(tmp_path):
     """fmi_version="2.0" hands the FMI 3 tree to testbench.exporter.fmi2 (ME + CS, FMI 2.0)."""
     path = export_model("ElectricDriveWheel", out_dir=tmp_path, fmi_version="2.0")
+    assert path == tmp_path / "fmi2" / "ElectricDriveWheel.fmu"
     md = read_model_description(str(path))
     assert md.fmiVersion == "2.0" and md.modelExchange and md.coSimulation
     assert validate_fmu(str(path)) == []
     meta = fmu_metadata(path)
     assert meta["fmi_version"] == "2.0" and meta["modelica_sha256"] == source_hash()
+    assert not is_stale(path, fmi_version="2.0") and is_stale(path, fmi_version="3.0")
 
 
-def test_fmi2_without_wrapper_module_is_a_clear_error(tmp_path, monkeypatch):
-    import testbench.exporter as package
+def test_fmi2_export_keeps_the_fmi3_file_in_place(tmp_path):
+    """`fxbench export && fxbench export --fmi-version 2.0`: fmu/<Model>.fmu is still FMI 3.0."""
+    assert run_cli(["ElectricDriveWheel", "--out", str(tmp_path)]) == 0
+    fmi3 = tmp_path / "ElectricDriveWheel.fmu"
+    before = fmi3.read_bytes()
+    assert run_cli(["ElectricDriveWheel", "--out", str(tmp_path), "--fmi-version", "2.0"]) == 0
+    assert fmi3.read_bytes() == before, "an up-to-date FMI 3.0 file is reused, not rewritten"
+    assert read_model_description(str(fmi3)).fmiVersion == "3.0"
+    fmi2_path = tmp_path / "fmi2" / "ElectricDriveWheel.fmu"
+    assert read_model_description(str(fmi2_path)).fmiVersion == "2.0"
+    # each file is fresh for its own version, and ensure_fmu / ensure_fmi2 reuse both
+    assert ensure_fmu("ElectricDriveWheel", fmu_dir=tmp_path) == fmi3
+    assert fmi3.read_bytes() == before
+    stamp = fmi2_path.stat().st_mtime_ns
+    assert ensure_fmi2("ElectricDriveWheel", fmu_dir=tmp_path) == fmi2_path
+    assert fmi2_path.stat().st_mtime_ns == stamp
 
-    monkeypatch.setitem(sys.modules, "testbench.exporter.fmi2", None)
-    monkeypatch.delattr(package, "fmi2", raising=False)
-    with pytest.raises(BackendUnavailableError, match=r"fmi2\.py"):
-        export_model("ElectricDriveWheel", out_dir=tmp_path, fmi_version="2.0")
+
+def test_fmi2_file_in_the_fmi3_place_is_stale_for_ensure_fmu(tmp_path):
+    """An FMI 2.0 file where the FMI 3.0 one belongs (older exporters wrote it there) is
+    rebuilt by ensure_fmu, not returned."""
+    fmi2_path = export_model("ElectricDriveWheel", out_dir=tmp_path, fmi_version="2.0")
+    fmi3 = tmp_path / "ElectricDriveWheel.fmu"
+    fmi3.write_bytes(fmi2_path.read_bytes())
+    assert is_stale(fmi3, fmi_version="3.0")
+    assert ensure_fmu("ElectricDriveWheel", fmu_dir=tmp_path) == fmi3
+    assert read_model_description(str(fmi3)).fmiVersion == "3.0"
 
 
 # ---------------------------------------------------------------------------- staleness

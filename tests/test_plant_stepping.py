@@ -7,6 +7,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import shutil
 import zipfile
 from pathlib import Path
 
@@ -354,6 +355,52 @@ def test_fmi2_wrapper_input_errors(casadi_fmu, tmp_path):
     assert not (tmp_path / "out.fmu").exists()
 
 
+def test_fmi2_wrapper_log_messages_are_formatted_whole(casadi_fmi2):
+    """The wrapper's logger takes printf arguments of any number: no stray characters (an
+    earlier logger took exactly two doubles and printed "... s0")."""
+    from ctypes import byref
+
+    from fmpy import calloc, free
+    from fmpy.fmi2 import (
+        FMU2Slave,
+        fmi2CallbackAllocateMemoryTYPE,
+        fmi2CallbackFreeMemoryTYPE,
+        fmi2CallbackFunctions,
+        fmi2CallbackLoggerTYPE,
+    )
+    from fmpy.logging import addLoggerProxy
+
+    messages: list[str] = []
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(
+        lambda env, name, status, category, message: messages.append(message.decode()))
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    addLoggerProxy(byref(cb))
+    md = fmpy.read_model_description(str(casadi_fmi2))
+    unzipped = fmpy.extract(str(casadi_fmi2))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
+                    modelIdentifier=md.coSimulation.modelIdentifier)
+    try:
+        fmu.instantiate(callbacks=cb, loggingOn=True)
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        with pytest.raises(Exception):
+            fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=-1e-3)
+        with pytest.raises(Exception):
+            fmu.doStep(currentCommunicationPoint=2.5, communicationStepSize=1e-3)
+        fmu.terminate()
+        fmu.freeInstance()
+    finally:
+        fmu.freeLibrary()
+        shutil.rmtree(unzipped, ignore_errors=True)
+    assert [m for m in messages if "fmi2DoStep" in m] == [
+        "fmi2DoStep: step size must be positive, got -0.001 s",
+        "fmi2DoStep: communication point 2.5 s differs from the FMU time 0 s",
+    ]
+
+
 @pytest.fixture(scope="module")
 def edwm_fmi2(edwm_fmu, tmp_path_factory) -> Path:
     from testbench.exporter.fmi2 import fmi3_to_fmi2
@@ -474,7 +521,7 @@ def test_vehicle_fmu_symmetric_drive_has_no_yaw_and_carries_its_weight(vehicle_f
 
 def test_ensure_fmi2_builds_once_and_rebuilds_when_the_fmi3_fmu_changes(tmp_path):
     exporter = pytest.importorskip("testbench.exporter")
-    from testbench.exporter.fmi2 import ensure_fmi2
+    from testbench.exporter import ensure_fmi2
 
     src = Path(exporter.ensure_fmu("ElectricDriveWheel"))
     fmu_dir = tmp_path / "fmu"

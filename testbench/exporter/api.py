@@ -1,7 +1,11 @@
 """Public API of the exporter: build, locate and check the plant FMUs.
 
-    from testbench.exporter import ensure_fmu, export_model, is_stale, MODELS
-    path = ensure_fmu("Vehicle4WIDEV")      # fmu/Vehicle4WIDEV.fmu, (re)built when stale
+    from testbench.exporter import ensure_fmu, ensure_fmi2, export_model, is_stale, MODELS
+    path = ensure_fmu("Vehicle4WIDEV")      # fmu/Vehicle4WIDEV.fmu (FMI 3.0), rebuilt when stale
+    path2 = ensure_fmi2("Vehicle4WIDEV")    # fmu/fmi2/Vehicle4WIDEV.fmu (FMI 2.0), likewise
+
+FMI 3.0 files live in ``<out_dir>/``, FMI 2.0 files in ``<out_dir>/fmi2/``
+(:func:`fmu_path`); each file is checked for staleness on its own.
 """
 
 from __future__ import annotations
@@ -9,14 +13,14 @@ from __future__ import annotations
 import contextlib
 import datetime as _dt
 import json
-import os
 import shutil
-import tempfile
 import time
 import zipfile
 from pathlib import Path
 
-from .errors import BackendUnavailableError, ExportError, UnknownModelError
+from .fmi2 import fmi3_to_fmi2, sha256_of, wrapped_from
+from .build import zip_fmu
+from .errors import ExportError, UnknownModelError
 from .sources import DEFAULT_FMU_DIR, DEFAULT_MODELICA_DIR, PACKAGE, parse_sources, source_hash
 
 #: The plant models of package FxBench that the testbench exports.
@@ -24,9 +28,11 @@ MODELS: tuple[str, ...] = ("ElectricDriveWheel", "Vehicle4WIDEV", "ChassisDynamo
 #: Backends of :func:`export_model`.
 BACKENDS: tuple[str, ...] = ("casadi", "openmodelica")
 #: Bumped whenever the generated FMU changes for the same Modelica source (forces a rebuild).
-EXPORTER_VERSION = "3"
+EXPORTER_VERSION = "4"
 #: Archive path of the metadata recorded in every FMU.
 METADATA_PATH = "resources/fxbench.json"
+#: FMI versions the exporter writes, and the subfolder of the output folder each goes to.
+FMI_FOLDERS: dict[str, str] = {"3.0": "", "2.0": "fmi2"}
 
 
 class FmuFileError(ExportError, ValueError):
@@ -56,28 +62,24 @@ def _metadata(name: str, backend: str, fmi_version: str, modelica_dir: Path) -> 
     }
 
 
-def _zip_dir(folder: Path, target: Path) -> None:
-    """Zip ``folder`` into ``target`` atomically (temporary file + os.replace)."""
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=".fmu.tmp", dir=target.parent)
-    os.close(fd)
-    os.chmod(tmp, 0o644)
-    try:
-        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
-            for path in sorted(folder.rglob("*")):
-                if path.is_file():
-                    zf.write(path, path.relative_to(folder).as_posix())
-        os.replace(tmp, target)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
+def fmu_path(name: str, out_dir: Path | str | None = None, fmi_version: str = "3.0") -> Path:
+    """Where the FMU of model ``name`` for ``fmi_version`` lives.
+
+    ``<out_dir>/<name>.fmu`` for FMI 3.0 and ``<out_dir>/fmi2/<name>.fmu`` for FMI 2.0, so that
+    the two never replace each other; ``out_dir`` defaults to ``fmu/`` of the repository.
+    """
+    if fmi_version not in FMI_FOLDERS:
+        raise ExportError(f"fmi_version must be one of {', '.join(FMI_FOLDERS)}, got '{fmi_version}'")
+    folder = Path(out_dir) if out_dir is not None else DEFAULT_FMU_DIR
+    if FMI_FOLDERS[fmi_version]:
+        folder = folder / FMI_FOLDERS[fmi_version]
+    return folder / f"{name}.fmu"
 
 
 def export_model(name: str, out_dir: Path | str | None = None, backend: str = "casadi",
                  fmi_version: str | None = None, modelica_dir: Path | str | None = None,
                  keep_build: bool = False) -> Path:
-    """Export model ``FxBench.<name>`` to ``<out_dir>/<name>.fmu``.
+    """Export model ``FxBench.<name>`` to :func:`fmu_path` ``(name, out_dir, fmi_version)``.
 
     Parameters
     ----------
@@ -85,13 +87,14 @@ def export_model(name: str, out_dir: Path | str | None = None, backend: str = "c
         One of :data:`MODELS` (other classes of the package are accepted too, e.g. for
         third-party models placed in ``modelica_dir``).
     out_dir
-        Output folder; default ``fmu/`` of the repository.
+        Output folder; default ``fmu/`` of the repository. FMI 2.0 files go to its ``fmi2/``.
     backend
-        ``"casadi"`` (pymoca + casadi, FMI 3.0 Model Exchange; default) or ``"openmodelica"``
-        (omc through OMPython, FMI 2.0 ME + CS).
+        ``"casadi"`` (pymoca + casadi, FMI 3.0 Model Exchange and Co-Simulation; default) or
+        ``"openmodelica"`` (omc through OMPython, FMI 2.0 ME + CS).
     fmi_version
-        ``"3.0"`` (default of the casadi backend) or ``"2.0"``: the casadi model C code wrapped
-        by :mod:`testbench.exporter.fmi2` when that module is present.
+        Casadi backend: ``"3.0"`` (default) or ``"2.0"``: the FMI 3.0 FMU (exported first
+        into ``<out_dir>/<name>.fmu`` if missing or stale, else reused) wrapped by
+        :mod:`testbench.exporter.fmi2`. OpenModelica backend: ``"2.0"`` only.
     modelica_dir
         Folder with the Modelica sources; default ``modelica/`` of the repository.
     keep_build
@@ -106,15 +109,25 @@ def export_model(name: str, out_dir: Path | str | None = None, backend: str = "c
         raise ExportError(f"unknown backend '{backend}'; choose one of {', '.join(BACKENDS)}")
     modelica_dir = Path(modelica_dir) if modelica_dir is not None else DEFAULT_MODELICA_DIR
     out_dir = Path(out_dir) if out_dir is not None else DEFAULT_FMU_DIR
-    target = out_dir / f"{name}.fmu"
+    fmi_version = fmi_version or ("2.0" if backend == "openmodelica" else "3.0")
+    target = fmu_path(name, out_dir, fmi_version)
     if backend == "openmodelica":
+        if fmi_version != "2.0":
+            raise ExportError(f"the openmodelica backend writes FMI 2.0 only, not '{fmi_version}'")
         from .openmodelica import export_openmodelica
 
         return export_openmodelica(name, target, modelica_dir,
-                                   _metadata(name, backend, fmi_version or "2.0", modelica_dir))
-    fmi_version = fmi_version or "3.0"
-    if fmi_version not in ("3.0", "2.0"):
-        raise ExportError(f"fmi_version must be '3.0' or '2.0', got '{fmi_version}'")
+                                   _metadata(name, backend, fmi_version, modelica_dir))
+    fmi3_fmu = fmu_path(name, out_dir, "3.0")
+    if fmi_version == "3.0" or is_stale(fmi3_fmu, modelica_dir, fmi_version="3.0"):
+        _export_casadi(name, fmi3_fmu, modelica_dir, keep_build)
+    if fmi_version == "2.0":
+        fmi3_to_fmi2(fmi3_fmu, target)
+    return target
+
+
+def _export_casadi(name: str, target: Path, modelica_dir: Path, keep_build: bool) -> None:
+    """pymoca + casadi: the FMI 3.0 FMU of ``FxBench.<name>`` into ``target``."""
     from .explicit import make_explicit
     from .fmi3_casadi import export_fmi3
     from .frontend import flatten_model
@@ -122,23 +135,11 @@ def export_model(name: str, out_dir: Path | str | None = None, backend: str = "c
     tree = parse_sources(modelica_dir)
     flat = flatten_model(tree, PACKAGE, name)
     model = make_explicit(flat)
-    metadata = _metadata(name, backend, "3.0", modelica_dir)
-    build_dir = out_dir / ".build" / name
-    fmu_tree = export_fmi3(model, build_dir, name, metadata)
-    if fmi_version == "2.0":
-        try:
-            from . import fmi2
-        except ImportError as exc:
-            raise BackendUnavailableError(
-                "FMI 2.0 from the casadi backend needs testbench/exporter/fmi2.py (the FMI 2.0 "
-                "wrapper around the FMI 3 C sources), which is not installed"
-            ) from exc
-        fmu_tree = fmi2.wrap_fmi3_tree(fmu_tree, build_dir / "fmi2", name,
-                                       dict(metadata, fmi_version="2.0"))
-    _zip_dir(fmu_tree, target)
+    build_dir = target.parent / ".build" / name
+    fmu_tree = export_fmi3(model, build_dir, name, _metadata(name, "casadi", "3.0", modelica_dir))
+    zip_fmu(fmu_tree, target)
     if not keep_build:
         shutil.rmtree(build_dir, ignore_errors=True)
-    return target
 
 
 def fmu_metadata(path: Path | str) -> dict | None:
@@ -174,9 +175,14 @@ def fmu_source_hash(path: Path | str) -> str | None:
     return value if isinstance(value, str) else None
 
 
-def is_stale(path: Path | str, modelica_dir: Path | str | None = None) -> bool:
-    """True when ``path`` is missing, records no or another Modelica source hash, or was made
-    by another exporter version than this one."""
+def is_stale(path: Path | str, modelica_dir: Path | str | None = None,
+             fmi_version: str | None = None) -> bool:
+    """True when the FMU at ``path`` must be rebuilt.
+
+    That is when it is missing or unreadable, records no or another Modelica source hash, was
+    made by another exporter version than this one, or (with ``fmi_version`` given) records
+    another FMI version.
+    """
     path = Path(path)
     if not path.is_file():
         return True
@@ -185,6 +191,8 @@ def is_stale(path: Path | str, modelica_dir: Path | str | None = None) -> bool:
     except FmuFileError:
         return True
     if not meta:
+        return True
+    if fmi_version is not None and meta.get("fmi_version") != fmi_version:
         return True
     return (meta.get("modelica_sha256") != source_hash(modelica_dir)
             or meta.get("exporter_version") != EXPORTER_VERSION)
@@ -215,16 +223,47 @@ def _build_lock(out_dir: Path, name: str, timeout: float = 600.0):
 
 def ensure_fmu(name: str, fmu_dir: Path | str | None = None,
                modelica_dir: Path | str | None = None) -> Path:
-    """Path of ``<fmu_dir>/<name>.fmu``, exported first if missing or stale.
+    """Path of the FMI 3.0 FMU ``<fmu_dir>/<name>.fmu``, exported first if missing or stale.
 
     Safe to call from several processes at once: one builds, the others wait and reuse it.
     """
     _check_name(name)
     out_dir = Path(fmu_dir) if fmu_dir is not None else DEFAULT_FMU_DIR
-    path = out_dir / f"{name}.fmu"
-    if not is_stale(path, modelica_dir):
+    path = fmu_path(name, out_dir, "3.0")
+    if not is_stale(path, modelica_dir, fmi_version="3.0"):
         return path
     with _build_lock(out_dir, name):
-        if is_stale(path, modelica_dir):  # another process may have built it meanwhile
+        if is_stale(path, modelica_dir, fmi_version="3.0"):  # another process may have built it
             export_model(name, out_dir, modelica_dir=modelica_dir)
     return path
+
+
+def ensure_fmi2(name: str, fmu_dir: Path | str | None = None,
+                modelica_dir: Path | str | None = None) -> Path:
+    """Path of ``<fmu_dir>/fmi2/<name>.fmu``, the FMI 2.0 ME + CS twin of the FMI 3.0 FMU.
+
+    The FMI 3.0 FMU comes from :func:`ensure_fmu`; the FMI 2.0 one is rebuilt when it is
+    missing, stale (:func:`is_stale` for FMI 2.0) or was wrapped from another FMI 3.0 file
+    (SHA-256 recorded in its ``resources/fxbench.json``).  Safe to call from several processes
+    at once (file lock).
+
+    Returns
+    -------
+    Path
+        The FMI 2.0 FMU; ``Plant.from_fmu(path, interface="cs")`` steps it with its embedded
+        Dormand-Prince integrator.
+    """
+    src = ensure_fmu(name, fmu_dir, modelica_dir)
+    out = fmu_path(name, src.parent, "2.0")
+    digest = sha256_of(src)
+
+    def fresh() -> bool:
+        return (not is_stale(out, modelica_dir, fmi_version="2.0")
+                and wrapped_from(out) == digest)
+
+    if fresh():
+        return out
+    with _build_lock(src.parent, f"{name}-fmi2"):
+        if not fresh():
+            fmi3_to_fmi2(src, out)
+    return out

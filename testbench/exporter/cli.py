@@ -1,4 +1,4 @@
-"""``fxbench export [MODEL ...] [--backend casadi|openmodelica] [--out DIR]``."""
+"""``fxbench export [MODEL ...] [--backend casadi|openmodelica] [--out DIR] [--fmi-version V]``."""
 
 from __future__ import annotations
 
@@ -15,18 +15,19 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("models", nargs="*", metavar="MODEL",
                         help=f"models to export (default: all of {', '.join(MODELS)})")
     parser.add_argument("--backend", choices=BACKENDS, default="casadi",
-                        help="casadi: pymoca + casadi, FMI 3.0 Model Exchange (default); "
+                        help="casadi: pymoca + casadi, FMI 3.0 ME + CS (default); "
                              "openmodelica: omc through OMPython, FMI 2.0 ME + CS")
     parser.add_argument("--out", metavar="DIR", default=None,
                         help="output folder (default: fmu/ of the repository)")
     parser.add_argument("--modelica-dir", metavar="DIR", default=None,
                         help="folder with the Modelica sources (default: modelica/)")
     parser.add_argument("--fmi-version", choices=("3.0", "2.0"), default=None,
-                        help="FMI version (casadi backend: 3.0, or 2.0 through the FMI 2 wrapper)")
+                        help="FMI version (casadi backend: 3.0, default, into DIR; or 2.0 through the "
+                             "FMI 2 wrapper, into DIR/fmi2/, the FMI 3.0 file kept beside it)")
 
 
 def main(args: argparse.Namespace) -> int:
-    """Export the requested models; user errors give a message on stderr and exit code 1."""
+    """Export the requested models; exit 2 for an unknown model, 1 when an export failed."""
     models = args.models or list(MODELS)
     unknown = [m for m in models if m not in MODELS]
     if unknown:

@@ -1,9 +1,11 @@
-"""Default backend: explicit model -> casadi ``DaeBuilder`` -> patched FMI 3.0 Model Exchange FMU.
+"""Default backend: explicit model -> casadi ``DaeBuilder`` -> patched FMI 3.0 FMU (ME and CS).
 
-casadi 3.8 generates the model C code, an FMI 3 wrapper and ``modelDescription.xml``; this module
-fixes the defects listed in ``/work/shared/TOOLCHAIN.md`` (see :mod:`.patches` for the C side
-and :func:`fix_model_description` for the XML side), compiles a binary that links only libc and
-libm with hidden visibility, and packs the FMU with its C sources.
+casadi 3.8 generates the model C code, an FMI 3 Model Exchange wrapper and
+``modelDescription.xml``; this module fixes their defects (docs/plant.md section 5: see
+:mod:`.patches` for the C side, with the package's ``c/fxbench_fmi3_patch.c``, and
+:func:`fix_model_description` for the XML side), adds Co-Simulation (an embedded RK4 in
+``fmi3DoStep``), compiles a binary that links only libc and libm with hidden visibility, and
+lays out the FMU with its C sources.
 """
 
 from __future__ import annotations
@@ -11,21 +13,19 @@ from __future__ import annotations
 import contextlib
 import os
 import shutil
-import subprocess
 import threading
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import casadi as ca
 
-from .errors import BackendUnavailableError, CompileError, ExportError
+from .build import compile_binary, copy_c_source, write_defines
+from .errors import ExportError
 from .explicit import ExplicitModel
-from .patches import patch_wrapper
+from .patches import CONFIG_HEADER, PATCH_SOURCE, config_defines, patch_wrapper
 
 #: FMI 3 platform tuple of the binary built here
 PLATFORM_TUPLE = "x86_64-linux"
-#: Compiler flags: position independent, optimised, only the FMI API exported
-CFLAGS = ["-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-std=c99"]
 
 
 _CWD_LOCK = threading.Lock()
@@ -186,32 +186,6 @@ def write_build_description(path: Path, model_id: str, sources: list[str]) -> No
     tree.write(path, encoding="UTF-8", xml_declaration=True)
 
 
-def fmi3_include_dir() -> Path:
-    """Folder with the FMI 3 headers (shipped by fmpy)."""
-    import fmpy
-
-    folder = Path(fmpy.__file__).parent / "c-code"
-    if not (folder / "fmi3Functions.h").is_file():
-        raise BackendUnavailableError(f"FMI 3 headers not found in {folder} (reinstall fmpy)")
-    return folder
-
-
-def compile_binary(sources_dir: Path, c_files: list[str], out: Path, model_id: str) -> None:
-    """Compile the C sources into ``out`` (shared library linking only libc and libm)."""
-    cc = os.environ.get("CC", "gcc")
-    if shutil.which(cc) is None:
-        raise BackendUnavailableError(
-            f"C compiler '{cc}' not found on PATH; install gcc (Debian: apt-get install gcc) "
-            f"or set CC"
-        )
-    out.parent.mkdir(parents=True, exist_ok=True)
-    cmd = [cc, *CFLAGS, f"-I{fmi3_include_dir()}", f"-I{sources_dir}", "-o", str(out),
-           *[str(sources_dir / f) for f in c_files], "-lm"]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise CompileError(f"compiling {model_id} failed ({' '.join(cmd)}):\n{proc.stderr[-4000:]}")
-
-
 def export_fmi3(model: ExplicitModel, build_dir: Path, model_id: str, metadata: dict) -> Path:
     """Generate, patch and compile the FMU tree of ``model`` in ``build_dir``.
 
@@ -251,7 +225,10 @@ def export_fmi3(model: ExplicitModel, build_dir: Path, model_id: str, metadata: 
     nominals = [v.nominal or 1.0 for v in model.states]
     token = ET.parse(fmu / "modelDescription.xml").getroot().get("instantiationToken", "")
     wrap = src / f"{model_id}_wrap.c"
-    wrap.write_text(patch_wrapper(wrap.read_text(), model_id, nominals, init_vrs, token))
+    wrap.write_text(patch_wrapper(wrap.read_text()))
+    write_defines(src / CONFIG_HEADER, f"constants of {model_id}_wrap.c and {PATCH_SOURCE}",
+                  config_defines(model_id, nominals, init_vrs, token))
+    copy_c_source(PATCH_SOURCE, src)
     write_build_description(src / "buildDescription.xml", model_id, c_files)
     fix_model_description(fmu / "modelDescription.xml", model, calculated)
     (fmu / "resources").mkdir()

@@ -41,14 +41,18 @@ def _patch_in_function(text: str, signature: str, old: str, new: str, what: str)
     return text[:start] + body + text[end:]
 
 
-def patch_wrapper(text: str, model_id: str, nominals: list[float], init_vrs: list[int],
-                  token: str) -> str:
-    """Return the patched wrapper source.
+PATCH_SOURCE = "fxbench_fmi3_patch.c"
+"""The package's C file included into the patched wrapper (helpers, initial values, DoStep)."""
+CONFIG_HEADER = "fxbench_fmi3_config.h"
+"""Header written per model with the constants :data:`PATCH_SOURCE` needs."""
+
+
+def config_defines(model_id: str, nominals: list[float], init_vrs: list[int],
+                   token: str) -> dict[str, str | float | int]:
+    """The ``#define`` s of :data:`CONFIG_HEADER` for one model.
 
     Parameters
     ----------
-    text
-        Contents of the generated ``<model_id>_wrap.c``.
     model_id
         FMI model identifier (prefix of the generated C functions).
     nominals
@@ -61,7 +65,33 @@ def patch_wrapper(text: str, model_id: str, nominals: list[float], init_vrs: lis
     """
     if not re.fullmatch(r"[0-9A-Za-z{}\-]+", token):
         raise ExportError(f"unexpected instantiation token {token!r} in the model description")
-    # 1. Bounds-checked value references: the generated code indexes var_offset[vr] unchecked.
+    defines: dict[str, str | float | int] = {
+        "FXB_TOKEN": f'"{token}"',
+        "FXB_X_NOMINAL": ", ".join(f"{v:.17g}" for v in nominals) or "0",
+        "FXB_N_INIT": len(init_vrs),
+    }
+    if init_vrs:
+        defines["FXB_INIT_VR"] = ", ".join(str(v) for v in init_vrs)
+        defines["FXB_INIT_HEADER"] = f'"{model_id}_fxb_init.h"'
+        defines["FXB_INIT(suffix)"] = f"{model_id}_fxb_init##suffix"
+    defines["FXB_CS_MAX_STEP"] = CS_MAX_STEP
+    return defines
+
+
+def patch_wrapper(text: str) -> str:
+    """Return the patched wrapper source (``text``: the generated ``<model_id>_wrap.c``).
+
+    The patched file includes :data:`CONFIG_HEADER` and :data:`PATCH_SOURCE`; both belong in
+    the FMU's ``sources/`` beside it (:func:`testbench.exporter.fmi3_casadi.export_fmi3`).
+    """
+    for patch in (_bounds_checks, _time_variable, _memory_fields, _initialization,
+                  _instantiation, _model_exchange_fixes, _co_simulation, _exported_derivatives):
+        text = patch(text)
+    return text
+
+
+def _bounds_checks(text: str) -> str:
+    """1. Bounds-checked value references: the generated code indexes var_offset[vr] unchecked."""
     text, n = re.subn(
         r"\n(\s+)vr = (valueReferences|unknowns|knowns)\[i\];\n",
         r"\n\1vr = \2[i];\n\1if (vr >= N_VAR) return fxb_error(m, __func__, vr);\n",
@@ -69,8 +99,11 @@ def patch_wrapper(text: str, model_id: str, nominals: list[float], init_vrs: lis
     )
     if n < 6:
         raise ExportError(f"value-reference bounds patch matched {n} loops, expected >= 6")
+    return text
 
-    # 2. Time is a real variable (value reference 0): readable, never settable by SetFloat64.
+
+def _time_variable(text: str) -> str:
+    """2. Time is a real variable (value reference 0): readable, never settable by SetFloat64."""
     text = _patch_in_function(
         text, "FMI3_Export fmi3Status fmi3GetFloat64(",
         "  // Position in values vector\n",
@@ -78,73 +111,34 @@ def patch_wrapper(text: str, model_id: str, nominals: list[float], init_vrs: lis
         "  m->v[0] = m->t;\n  // Position in values vector\n",
         "time readable",
     )
-    text = _patch_in_function(
+    return _patch_in_function(
         text, "FMI3_Export fmi3Status fmi3SetFloat64(",
         "    if (vr >= N_VAR) return fxb_error(m, __func__, vr);\n",
         "    if (vr >= N_VAR || vr == 0) return fxb_error(m, __func__, vr);\n",
         "time not settable",
     )
 
-    # 3. Initial equations / parameter-dependent start values of states.
+
+def _memory_fields(text: str) -> str:
+    """Fields of the instance memory, and the fxbench helpers included before ``evaluate``."""
     text = _replace_once(
         text, "  int up_to_date;\n",
         "  int up_to_date;\n  // fxbench patch: in initialization mode (states follow parameters)\n"
         "  int fxb_init_mode;\n  // fxbench patch: logger of the host\n"
         "  fmi3LogMessageCallback fxb_log;\n  fmi3InstanceEnvironment fxb_env;\n",
-        "init flag",
+        "memory fields",
     )
-    init_code = [
-        f"#define FXB_N_INIT {len(init_vrs)}",
-        "#if FXB_N_INIT > 0",
-        f'#include "{model_id}_fxb_init.h"',
-        "static const fmi3ValueReference fxb_init_vr[FXB_N_INIT > 0 ? FXB_N_INIT : 1] = {"
-        + (", ".join(str(v) for v in init_vrs) or "0") + "};",
-        "#endif",
-    ]
-    init_code += ["#include <stdio.h>", "#include <string.h>",
-                  f'#define FXB_TOKEN "{token}"',
-                  "/* longest internal RK4 step of fmi3DoStep [s]; override with -DFXB_CS_MAX_STEP=... */",
-                  "#ifndef FXB_CS_MAX_STEP", f"#define FXB_CS_MAX_STEP {CS_MAX_STEP!r}", "#endif"]
-    text = _replace_once(text, f'#include "{model_id}.h"\n',
-                         f'#include "{model_id}.h"\n' + "\n".join(init_code) + "\n",
-                         "init include")
-    nominal_values = ", ".join(f"{v:.17g}" for v in nominals) or "0"
-    helper = f"""
-// fxbench patch: reject an unknown value reference with a logged error (no out-of-bounds read)
-static fmi3Status fxb_error(casadi_fmi_memory* m, const char* function, fmi3ValueReference vr) {{
-  char msg[160];
-  if (m && m->fxb_log) {{
-    snprintf(msg, sizeof msg, "%s: invalid value reference %u (time is 0, variables 1..%d)",
-             function, (unsigned)vr, N_VAR - 1);
-    m->fxb_log(m->fxb_env, fmi3Error, "logStatusError", msg);
-  }}
-  return fmi3Error;
-}}
-// fxbench patch: nominal values of the continuous states (casadi reports all ones)
-static const double fxb_x_nominal[N_X > 0 ? N_X : 1] = {{{nominal_values}}};
-#if FXB_N_INIT > 0
-// fxbench patch: evaluate the initial values of the calculated states from the parameters
-static int fxb_initialize(casadi_fmi_memory* m) {{
-  const double* arg[{model_id}_fxb_init_SZ_ARG > 0 ? {model_id}_fxb_init_SZ_ARG : 1];
-  double* res[{model_id}_fxb_init_SZ_RES > 0 ? {model_id}_fxb_init_SZ_RES : 1];
-  casadi_int iw[{model_id}_fxb_init_SZ_IW > 0 ? {model_id}_fxb_init_SZ_IW : 1];
-  double w[{model_id}_fxb_init_SZ_W > 0 ? {model_id}_fxb_init_SZ_W : 1];
-  double x0[FXB_N_INIT];
-  size_t i;
-  int mem, flag;
-  for (i = 0; i < N_P; ++i) m->p[i] = m->v[p_vr[i]];
-  arg[0] = m->p;
-  res[0] = x0;
-  mem = {model_id}_fxb_init_checkout();
-  flag = {model_id}_fxb_init(arg, res, iw, w, mem);
-  {model_id}_fxb_init_release(mem);
-  if (flag) return flag;
-  for (i = 0; i < FXB_N_INIT; ++i) m->v[fxb_init_vr[i]] = x0[i];
-  return 0;
-}}
-#endif
-int evaluate(casadi_fmi_memory* m) {{"""
-    text = _replace_once(text, "\nint evaluate(casadi_fmi_memory* m) {", helper, "init helper")
+    return _replace_once(
+        text, "\nint evaluate(casadi_fmi_memory* m) {",
+        f'\n// fxbench patch: helpers, initial values and DoStep ({PATCH_SOURCE})\n'
+        f'#include "{CONFIG_HEADER}"\n#include "{PATCH_SOURCE}"\n'
+        "int evaluate(casadi_fmi_memory* m) {",
+        "helpers include",
+    )
+
+
+def _initialization(text: str) -> str:
+    """3. Initial equations / parameter-dependent start values of states."""
     text = _patch_in_function(
         text, "int evaluate(casadi_fmi_memory* m) {",
         "  // Copy states, inputs and parameters to input buffers\n",
@@ -164,7 +158,7 @@ int evaluate(casadi_fmi_memory* m) {{"""
         "  m->t = startTime;\n  m->fxb_init_mode = 1;\n  m->up_to_date = 0;\n",
         "enter init",
     )
-    text = _patch_in_function(
+    return _patch_in_function(
         text, "FMI3_Export fmi3Status fmi3ExitInitializationMode(",
         "  // Unused variables\n  (void)instance;  // unused\n",
         "  casadi_fmi_memory* m = (casadi_fmi_memory*)instance;\n"
@@ -173,7 +167,9 @@ int evaluate(casadi_fmi_memory* m) {{"""
         "exit init",
     )
 
-    # 3b. Instantiation checks the token and keeps the host's logger.
+
+def _instantiation(text: str) -> str:
+    """3b. Instantiation checks the token and keeps the host's logger."""
     text = _patch_in_function(
         text, "FMI3_Export fmi3Instance fmi3InstantiateModelExchange(",
         "  // Allocate memory structure\n",
@@ -184,7 +180,7 @@ int evaluate(casadi_fmi_memory* m) {{"""
         "    return 0;\n  }\n  // Allocate memory structure\n",
         "token check",
     )
-    text = _patch_in_function(
+    return _patch_in_function(
         text, "FMI3_Export fmi3Instance fmi3InstantiateModelExchange(",
         "    m->instance_name = instanceName;\n",
         "    m->instance_name = instanceName;\n    m->fxb_log = logMessage;\n"
@@ -192,11 +188,13 @@ int evaluate(casadi_fmi_memory* m) {{"""
         "keep logger",
     )
 
+
+def _model_exchange_fixes(text: str) -> str:
+    """4.-6. Event indicators, CompletedIntegratorStep flags, state nominals."""
     # 4. No event indicators is not an error.
     text = _replace_once(text, "  // No zero crossings\n  return fmi3Fatal;\n",
                          "  // No zero crossings (fxbench patch: not an error)\n  return fmi3OK;\n",
                          "event indicators")
-
     # 5. CompletedIntegratorStep must set its output flags.
     text = _patch_in_function(
         text, "FMI3_Export fmi3Status fmi3CompletedIntegratorStep(",
@@ -206,14 +204,15 @@ int evaluate(casadi_fmi_memory* m) {{"""
         "  if (terminateSimulation) *terminateSimulation = fmi3False;\n  return fmi3OK;\n",
         "completed integrator step",
     )
-
     # 6. State nominals from the Modelica nominal attributes.
-    text = _replace_once(text, "  for (i = 0; i < nContinuousStates; ++i) nominals[i] = 1;\n",
+    return _replace_once(text, "  for (i = 0; i < nContinuousStates; ++i) nominals[i] = 1;\n",
                          "  if (nContinuousStates != N_X) return fmi3Error;\n"
                          "  for (i = 0; i < nContinuousStates; ++i) nominals[i] = fxb_x_nominal[i];\n",
                          "nominals")
 
-    # 8. Co-Simulation: the same model stepped by an embedded classical RK4 (casadi: none).
+
+def _co_simulation(text: str) -> str:
+    """8. Co-Simulation: the same model stepped by an embedded classical RK4 (casadi: none)."""
     text = _patch_in_function(
         text, "FMI3_Export fmi3Instance fmi3InstantiateCoSimulation(",
         "  // Not implemented\n  return 0;\n",
@@ -231,68 +230,21 @@ int evaluate(casadi_fmi_memory* m) {{"""
         "  (void)instance;\n  // fxbench patch: no event mode, nothing to do\n  return fmi3OK;\n",
         "enter step mode",
     )
-    text = _patch_in_function(
+    return _patch_in_function(
         text, "FMI3_Export fmi3Status fmi3DoStep(",
         "  // Not implemented\n  return fmi3Fatal;\n",
-        DO_STEP,
+        f"  // fxbench patch: classical Runge-Kutta 4 ({PATCH_SOURCE})\n"
+        "  (void)noSetFMUStatePriorToCurrentPoint;\n"
+        "  return fxb_do_step((casadi_fmi_memory*)instance, currentCommunicationPoint,\n"
+        "      communicationStepSize, eventHandlingNeeded, terminateSimulation, earlyReturn,\n"
+        "      lastSuccessfulTime);\n",
         "do step",
     )
 
-    # 7. Directional derivative entry points must stay visible under -fvisibility=hidden.
+
+def _exported_derivatives(text: str) -> str:
+    """7. Directional derivative entry points must stay visible under -fvisibility=hidden."""
     for name in ("fmi3GetDirectionalDerivative", "fmi3GetAdjointDerivative"):
         text = _replace_once(text, f"\nfmi3Status {name}(", f"\nFMI3_Export fmi3Status {name}(",
                              f"export {name}")
     return text
-
-
-#: Body of fmi3DoStep: classical RK4 with equal substeps no longer than FXB_CS_MAX_STEP [s].
-DO_STEP = r"""  // fxbench patch: classical Runge-Kutta 4 with equal substeps <= FXB_CS_MAX_STEP
-  casadi_fmi_memory* m = (casadi_fmi_memory*)instance;
-  double x0[N_X > 0 ? N_X : 1], xs[N_X > 0 ? N_X : 1], acc[N_X > 0 ? N_X : 1];
-  double t, h, tol;
-  size_t i, j, n;
-  int stage;
-  static const double stage_c[4] = {0.0, 0.5, 0.5, 1.0};
-  static const double stage_b[4] = {1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0};
-  (void)noSetFMUStatePriorToCurrentPoint;
-  if (eventHandlingNeeded) *eventHandlingNeeded = fmi3False;
-  if (terminateSimulation) *terminateSimulation = fmi3False;
-  if (earlyReturn) *earlyReturn = fmi3False;
-  tol = 1e-9 * (1.0 + (currentCommunicationPoint < 0 ? -currentCommunicationPoint
-                                                     : currentCommunicationPoint));
-  if (!(communicationStepSize > 0.0) || currentCommunicationPoint - m->t > tol
-      || m->t - currentCommunicationPoint > tol) {
-    if (m->fxb_log) m->fxb_log(m->fxb_env, fmi3Error, "logStatusError",
-        "fmi3DoStep: step size must be > 0 and the communication point the current time");
-    if (lastSuccessfulTime) *lastSuccessfulTime = m->t;
-    return fmi3Error;
-  }
-  n = (size_t)(communicationStepSize / FXB_CS_MAX_STEP);
-  if ((double)n * FXB_CS_MAX_STEP < communicationStepSize * (1.0 - 1e-12)) ++n;
-  if (n < 1) n = 1;
-  h = communicationStepSize / (double)n;
-  t = currentCommunicationPoint;
-  for (j = 0; j < n; ++j) {
-    for (i = 0; i < N_X; ++i) x0[i] = xs[i] = m->v[x_vr[i]];
-    for (i = 0; i < N_X; ++i) acc[i] = 0.0;
-    for (stage = 0; stage < 4; ++stage) {
-      m->t = t + stage_c[stage] * h;
-      for (i = 0; i < N_X; ++i) m->v[x_vr[i]] = xs[i];
-      if (evaluate(m)) {
-        m->up_to_date = 0;
-        if (lastSuccessfulTime) *lastSuccessfulTime = t;
-        return fmi3Error;
-      }
-      for (i = 0; i < N_X; ++i) {
-        acc[i] += stage_b[stage] * m->xdot[i];
-        if (stage < 3) xs[i] = x0[i] + stage_c[stage + 1] * h * m->xdot[i];
-      }
-    }
-    for (i = 0; i < N_X; ++i) m->v[x_vr[i]] = x0[i] + h * acc[i];
-    t = currentCommunicationPoint + (double)(j + 1) * h;
-  }
-  m->t = currentCommunicationPoint + communicationStepSize;
-  m->up_to_date = 0;
-  if (lastSuccessfulTime) *lastSuccessfulTime = m->t;
-  return fmi3OK;
-"""

@@ -1,6 +1,7 @@
 """Where the Modelica sources live, their content hash, and parsing them with file/line errors.
 
-Only this module and :mod:`testbench.exporter.fmu_files` touch the file system of the exporter.
+The exporter's other file-system work (C sources, compiling, packing FMUs) is in
+:mod:`testbench.exporter.build`.
 """
 
 from __future__ import annotations
