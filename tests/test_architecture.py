@@ -125,10 +125,7 @@ def test_the_cycle_finder_finds_a_planted_cycle():
 
 
 def test_no_import_cycles():
-    # testbench.exporter (api <-> fmi2) is being split by the FMU-runtime part of issue 11;
-    # widen this to every module once it is
-    found = [c for c in cycles(GRAPH) if not all(m.startswith("testbench.exporter") for m in c)]
-    assert found == []
+    assert cycles(GRAPH) == []
 
 
 @pytest.mark.parametrize("module", sorted(m for m in GRAPH if m.startswith("testbench.report")))
