@@ -219,6 +219,262 @@ def _check_type(value: Any, typ: type, where: str, problems: list[str]) -> bool:
     return ok
 
 
+@dataclass
+class _Reader:
+    """What the readers of the tables share: the file (for messages and relative paths) and the
+    list every problem is appended to."""
+
+    src: Path
+    problems: list[str] = field(default_factory=list)
+
+    @property
+    def where(self) -> str:
+        return str(self.src)
+
+    def add(self, message: str) -> None:
+        self.problems.append(message)
+
+    def raise_if_problems(self) -> None:
+        if self.problems:
+            raise ConfigError("invalid configuration:\n  " + "\n  ".join(self.problems))
+
+
+@dataclass(frozen=True)
+class _CampaignTable:
+    """``[campaign]``, read: names and values, scenarios not yet loaded."""
+
+    raw: dict[str, Any]
+    case_names: list[Any]
+    methods: list[Any]
+    seed: Any
+    solver: Any
+
+
+def _read_campaign(raw: dict[str, Any], rd: _Reader) -> _CampaignTable:
+    """``[campaign]`` (and the unknown top-level tables): raises on problems with its keys, since
+    the other tables depend on them."""
+    where = rd.where
+    for key in raw:
+        if key not in _TOP:
+            rd.add(f"{where}: unknown table [{key}]; valid tables: {sorted(_TOP)}")
+    camp = raw.get("campaign", {})
+    if not isinstance(camp, dict):
+        raise ConfigError(f"{where}: [campaign] must be a table")
+    for key, value in camp.items():
+        if key not in _CAMPAIGN_KEYS:
+            rd.add(f"{where} [campaign]: unknown key {key!r}; valid keys: {sorted(_CAMPAIGN_KEYS)}")
+        else:
+            _check_type(value, _CAMPAIGN_KEYS[key], f"{where} [campaign].{key}", rd.problems)
+    for key in ("identification", "manoeuvres"):
+        if key not in camp:
+            rd.add(f"{where} [campaign]: missing required key {key!r}")
+    rd.raise_if_problems()
+
+    case_names = camp.get("cases", list(CASES))
+    for c in case_names:
+        if c not in CASES:
+            rd.add(f"{where} [campaign].cases: unknown case {c!r}; valid cases: {list(CASES)}")
+    methods = camp.get("methods", list(METHODS))
+    for m in methods:
+        if m not in METHODS:
+            rd.add(f"{where} [campaign].methods: unknown method {m!r}; valid methods: {list(METHODS)}")
+    if not methods:
+        rd.add(f"{where} [campaign].methods: needs at least one method")
+    if len(set(methods)) != len(methods) or len(set(case_names)) != len(case_names):
+        rd.add(f"{where} [campaign]: a method or case is listed twice")
+    seed = camp.get("seed", 0)
+    if isinstance(seed, int) and seed < 0:
+        rd.add(f"{where} [campaign].seed: expected a non-negative integer, got {seed!r}")
+    solver = camp.get("solver", "cvode")
+    if solver not in SOLVERS:
+        rd.add(f"{where} [campaign].solver: expected one of {list(SOLVERS)}, got {solver!r}")
+    return _CampaignTable(camp, case_names, methods, seed, solver)
+
+
+def _read_scenarios(camp: dict[str, Any], quick: bool, rd: _Reader
+                    ) -> tuple[list[Path], Scenario | None, list[Scenario]]:
+    """``[campaign]`` ``scenario_dirs``, ``identification`` and ``manoeuvres`` -> (folders,
+    identification scenario, validation scenarios), each the ``--quick`` version if asked."""
+    where = rd.where
+    dirs = [(rd.src.parent / d).resolve() for d in camp.get("scenario_dirs", [])]
+    try:
+        known = available_scenarios(dirs)
+    except ScenarioError as exc:
+        raise ConfigError(f"{where} [campaign].scenario_dirs: {exc}") from None
+
+    def scen(name: Any, key: str) -> Scenario | None:
+        if not isinstance(name, str) or name not in known:
+            rd.add(f"{where} [campaign].{key}: unknown scenario {name!r}; valid scenarios: {sorted(known)}")
+            return None
+        try:
+            s = load_scenario(name, dirs)
+        except ScenarioError as exc:
+            rd.add(str(exc))
+            return None
+        return s.quick_version() if quick else s
+
+    ident = scen(camp["identification"], "identification")
+    if ident is not None and (ident.kind != "identification" or ident.plant != "ChassisDynamometer"):
+        rd.add(
+            f"{where} [campaign].identification: scenario {ident.name!r} must be an identification "
+            f"run on the ChassisDynamometer (kind={ident.kind!r}, plant={ident.plant!r})"
+        )
+    mans = []
+    for name in camp["manoeuvres"]:
+        s = scen(name, "manoeuvres")
+        if s is not None:
+            if s.kind != "validation":
+                rd.add(
+                    f"{where} [campaign].manoeuvres: {name!r} is an {s.kind} scenario; manoeuvres "
+                    "must be validation scenarios (no estimator sees Fx on them)"
+                )
+            mans.append(s)
+    if len({s.name for s in mans}) != len(mans):
+        rd.add(f"{where} [campaign].manoeuvres: a scenario is listed twice")
+    if not camp["manoeuvres"]:
+        rd.add(f"{where} [campaign].manoeuvres: needs at least one scenario")
+    return dirs, ident, mans
+
+
+def _read_disturbance(dist: Any, case_names: list[Any], rd: _Reader) -> list[DisturbanceCase]:
+    """``[disturbance]`` and ``[disturbance.interference]`` -> the cases of ``case_names``."""
+    where = rd.where
+    level, interf = 0.05, InterferenceParams()
+    if dist is None:
+        dist = {}
+    if not isinstance(dist, dict):
+        rd.add(f"{where} [disturbance]: must be a table")
+        dist = {}
+    for key in dist:
+        if key not in ("level", "interference"):
+            rd.add(f"{where} [disturbance]: unknown key {key!r}; valid keys: ['interference', 'level']")
+    if "level" in dist:
+        value = dist["level"]
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        if not ok or not (math.isfinite(float(value)) and 0 <= float(value) < 1):
+            rd.add(f"{where} [disturbance].level: expected a number in [0, 1), got {value!r}")
+        else:
+            level = float(value)
+    try:
+        interf = InterferenceParams.from_mapping(
+            dist.get("interference", {}), f"{where} [disturbance.interference]"
+        )
+    except (DisturbanceError, TypeError, ValueError) as exc:
+        rd.add(str(exc))
+    cases: list[DisturbanceCase] = []
+    for c in case_names:
+        if c in CASES:
+            try:
+                cases.append(DisturbanceCase(c, level, interf))
+            except DisturbanceError as exc:
+                rd.add(str(exc))
+    return cases
+
+
+@dataclass(frozen=True)
+class _TuningTable:
+    budget: int
+    metric: str
+    grids: dict[str, dict[str, list]]
+    fixed: dict[str, dict[str, Any]]
+
+
+def _read_tuning(tuning: Any, methods: list[Any], rd: _Reader) -> _TuningTable:
+    """``[tuning]``, ``[tuning.grid.<method>]``, ``[tuning.fixed.<method>]``; every method of the
+    campaign must have ``budget`` grid points (the fairness rule)."""
+    where = rd.where
+    if tuning is None:
+        tuning = {}
+    if not isinstance(tuning, dict):
+        rd.add(f"{where} [tuning]: must be a table")
+        tuning = {}
+    for key in tuning:
+        if key not in _TUNING_KEYS:
+            rd.add(f"{where} [tuning]: unknown key {key!r}; valid keys: {sorted(_TUNING_KEYS)}")
+    budget = tuning.get("budget", 4)
+    if not (isinstance(budget, int) and not isinstance(budget, bool) and budget >= 1):
+        rd.add(f"{where} [tuning].budget: expected an integer >= 1, got {budget!r}")
+        budget = 1
+    metric = tuning.get("metric", "rmse")
+    if metric not in _TUNING_METRICS:
+        rd.add(f"{where} [tuning].metric: expected one of {list(_TUNING_METRICS)}, got {metric!r}")
+    grids: dict[str, dict[str, list]] = {}
+    fixed: dict[str, dict[str, Any]] = {}
+    for table, target in (("grid", grids), ("fixed", fixed)):
+        section = tuning.get(table, {})
+        if not isinstance(section, dict):
+            rd.add(f"{where} [tuning.{table}]: must be a table of methods")
+            continue
+        for m, params in section.items():
+            if m not in METHODS:
+                rd.add(f"{where} [tuning.{table}]: unknown method {m!r}; valid methods: {list(METHODS)}")
+                continue
+            if not isinstance(params, dict):
+                rd.add(f"{where} [tuning.{table}.{m}]: must be a table")
+                continue
+            target[m] = dict(params)
+    for m in methods:
+        grid = grids.get(m, {})
+        for k, v in grid.items():
+            if not isinstance(v, list) or not v:
+                rd.add(f"{where} [tuning.grid.{m}].{k}: expected a non-empty list, got {v!r}")
+        sizes = [len(v) for v in grid.values() if isinstance(v, list)]
+        n_points = math.prod(sizes) if sizes else 1
+        if n_points != budget:
+            rd.add(
+                f"{where} [tuning.grid.{m}]: {n_points} grid point(s), but the budget is {budget} "
+                "for every method (same budget for all: the fairness rule)"
+            )
+        overlap = sorted(set(grid) & set(fixed.get(m, {})))
+        if overlap:
+            rd.add(f"{where} [tuning.{m}]: {overlap} both in grid and fixed")
+    return _TuningTable(budget, metric, grids, fixed)
+
+
+def _read_plants(raw_plants: Any, rd: _Reader) -> dict[str, dict[str, Any]]:
+    """``[plants.<name>]`` ``fmu``, ``signals`` (paths relative to the file) -> absolute paths."""
+    where = rd.where
+    plants: dict[str, dict[str, Any]] = {}
+    if raw_plants is None:
+        raw_plants = {}
+    if not isinstance(raw_plants, dict):
+        rd.add(f"{where} [plants]: must be a table of plants ([plants.<name>] fmu = ...)")
+        raw_plants = {}
+    for pname, spec in raw_plants.items():
+        pw = f"{where} [plants.{pname}]"
+        if pname not in ("Vehicle4WIDEV", "ChassisDynamometer"):
+            rd.add(f"{pw}: unknown plant; valid plants: ['ChassisDynamometer', 'Vehicle4WIDEV']")
+            continue
+        if not isinstance(spec, dict) or "fmu" not in spec:
+            rd.add(f"{pw}: expected a table with key 'fmu' (and optionally 'signals')")
+            continue
+        bad = sorted(set(spec) - {"fmu", "signals"})
+        if bad:
+            rd.add(f"{pw}: unknown key(s) {bad}; valid keys: ['fmu', 'signals']")
+        fmu = (rd.src.parent / str(spec["fmu"])).resolve()
+        if not fmu.is_file():
+            rd.add(f"{pw}.fmu: FMU file {str(fmu)!r} does not exist")
+        sig = spec.get("signals")
+        sig_path = None
+        if sig is not None:
+            sig_path = (rd.src.parent / str(sig)).resolve()
+            if not sig_path.is_file():
+                rd.add(f"{pw}.signals: mapping file {str(sig_path)!r} does not exist")
+        plants[pname] = {"fmu": str(fmu), "signals": str(sig_path) if sig_path else None}
+    return plants
+
+
+def _read_criteria(criteria: Any, rd: _Reader) -> list[Any]:
+    """``[[criteria]]``: an array of tables here; their syntax is the report's
+    (``testbench.report.parse_criteria``, which ``fxbench run`` calls before the first cell:
+    ``testbench.run_command.load_campaign``)."""
+    if criteria is None:
+        return []
+    if not (isinstance(criteria, list) and all(isinstance(t, dict) for t in criteria)):
+        rd.add(f"{rd.where}: [[criteria]] must be an array of tables")
+    return criteria
+
+
 def load_config(path: str | Path | None = None, quick: bool = False) -> CampaignConfig:
     """Load and validate a campaign configuration.
 
@@ -245,222 +501,40 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
         raw = merge_over_default(_read(DEFAULT_CONFIG), raw)
     if isinstance(raw.get("campaign"), dict) and raw["campaign"].get("quick") is True:
         quick = True
-    where = str(src)
-    problems: list[str] = []
-    for key in raw:
-        if key not in _TOP:
-            problems.append(f"{where}: unknown table [{key}]; valid tables: {sorted(_TOP)}")
-    camp = raw.get("campaign", {})
-    if not isinstance(camp, dict):
-        raise ConfigError(f"{where}: [campaign] must be a table")
-    for key, value in camp.items():
-        if key not in _CAMPAIGN_KEYS:
-            problems.append(f"{where} [campaign]: unknown key {key!r}; valid keys: {sorted(_CAMPAIGN_KEYS)}")
-        else:
-            _check_type(value, _CAMPAIGN_KEYS[key], f"{where} [campaign].{key}", problems)
-    for key in ("identification", "manoeuvres"):
-        if key not in camp:
-            problems.append(f"{where} [campaign]: missing required key {key!r}")
-    if problems:
-        raise ConfigError("invalid configuration:\n  " + "\n  ".join(problems))
+    rd = _Reader(src)
+    camp = _read_campaign(raw, rd)
+    dirs, ident, mans = _read_scenarios(camp.raw, quick, rd)
+    cases = _read_disturbance(raw.get("disturbance"), camp.case_names, rd)
+    tuning = _read_tuning(raw.get("tuning"), camp.methods, rd)
+    plants = _read_plants(raw.get("plants"), rd)
+    criteria = _read_criteria(raw.get("criteria"), rd)
+    rd.raise_if_problems()
 
-    dirs = [(src.parent / d).resolve() for d in camp.get("scenario_dirs", [])]
-    try:
-        known = available_scenarios(dirs)
-    except ScenarioError as exc:
-        raise ConfigError(f"{where} [campaign].scenario_dirs: {exc}") from None
-
-    def scen(name: Any, key: str) -> Scenario | None:
-        if not isinstance(name, str) or name not in known:
-            problems.append(
-                f"{where} [campaign].{key}: unknown scenario {name!r}; valid scenarios: {sorted(known)}"
-            )
-            return None
-        try:
-            s = load_scenario(name, dirs)
-        except ScenarioError as exc:
-            problems.append(str(exc))
-            return None
-        return s.quick_version() if quick else s
-
-    ident = scen(camp["identification"], "identification")
-    if ident is not None and (ident.kind != "identification" or ident.plant != "ChassisDynamometer"):
-        problems.append(
-            f"{where} [campaign].identification: scenario {ident.name!r} must be an identification "
-            f"run on the ChassisDynamometer (kind={ident.kind!r}, plant={ident.plant!r})"
-        )
-    mans = []
-    for name in camp["manoeuvres"]:
-        s = scen(name, "manoeuvres")
-        if s is not None:
-            if s.kind != "validation":
-                problems.append(
-                    f"{where} [campaign].manoeuvres: {name!r} is an {s.kind} scenario; manoeuvres "
-                    "must be validation scenarios (no estimator sees Fx on them)"
-                )
-            mans.append(s)
-    if len({s.name for s in mans}) != len(mans):
-        problems.append(f"{where} [campaign].manoeuvres: a scenario is listed twice")
-    if not camp["manoeuvres"]:
-        problems.append(f"{where} [campaign].manoeuvres: needs at least one scenario")
-
-    case_names = camp.get("cases", list(CASES))
-    for c in case_names:
-        if c not in CASES:
-            problems.append(f"{where} [campaign].cases: unknown case {c!r}; valid cases: {list(CASES)}")
-    methods = camp.get("methods", list(METHODS))
-    for m in methods:
-        if m not in METHODS:
-            problems.append(f"{where} [campaign].methods: unknown method {m!r}; valid methods: {list(METHODS)}")
-    if not methods:
-        problems.append(f"{where} [campaign].methods: needs at least one method")
-    if len(set(methods)) != len(methods) or len(set(case_names)) != len(case_names):
-        problems.append(f"{where} [campaign]: a method or case is listed twice")
-    seed = camp.get("seed", 0)
-    if isinstance(seed, int) and seed < 0:
-        problems.append(f"{where} [campaign].seed: expected a non-negative integer, got {seed!r}")
-    solver = camp.get("solver", "cvode")
-    if solver not in SOLVERS:
-        problems.append(f"{where} [campaign].solver: expected one of {list(SOLVERS)}, got {solver!r}")
-
-    dist = raw.get("disturbance", {})
-    level, interf = 0.05, InterferenceParams()
-    if not isinstance(dist, dict):
-        problems.append(f"{where} [disturbance]: must be a table")
-        dist = {}
-    for key in dist:
-        if key not in ("level", "interference"):
-            problems.append(f"{where} [disturbance]: unknown key {key!r}; valid keys: ['interference', 'level']")
-    if "level" in dist:
-        value = dist["level"]
-        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
-        if not ok or not (math.isfinite(float(value)) and 0 <= float(value) < 1):
-            problems.append(f"{where} [disturbance].level: expected a number in [0, 1), got {value!r}")
-        else:
-            level = float(value)
-    try:
-        interf = InterferenceParams.from_mapping(
-            dist.get("interference", {}), f"{where} [disturbance.interference]"
-        )
-    except (DisturbanceError, TypeError, ValueError) as exc:
-        problems.append(str(exc))
-    cases: list[DisturbanceCase] = []
-    for c in case_names:
-        if c in CASES:
-            try:
-                cases.append(DisturbanceCase(c, level, interf))
-            except DisturbanceError as exc:
-                problems.append(str(exc))
-
-    tuning = raw.get("tuning", {})
-    if not isinstance(tuning, dict):
-        problems.append(f"{where} [tuning]: must be a table")
-        tuning = {}
-    for key in tuning:
-        if key not in _TUNING_KEYS:
-            problems.append(f"{where} [tuning]: unknown key {key!r}; valid keys: {sorted(_TUNING_KEYS)}")
-    budget = tuning.get("budget", 4)
-    if not (isinstance(budget, int) and not isinstance(budget, bool) and budget >= 1):
-        problems.append(f"{where} [tuning].budget: expected an integer >= 1, got {budget!r}")
-        budget = 1
-    metric = tuning.get("metric", "rmse")
-    if metric not in _TUNING_METRICS:
-        problems.append(f"{where} [tuning].metric: expected one of {list(_TUNING_METRICS)}, got {metric!r}")
-    grids: dict[str, dict[str, list]] = {}
-    fixed: dict[str, dict[str, Any]] = {}
-    for table, target in (("grid", grids), ("fixed", fixed)):
-        section = tuning.get(table, {})
-        if not isinstance(section, dict):
-            problems.append(f"{where} [tuning.{table}]: must be a table of methods")
-            continue
-        for m, params in section.items():
-            if m not in METHODS:
-                problems.append(
-                    f"{where} [tuning.{table}]: unknown method {m!r}; valid methods: {list(METHODS)}"
-                )
-                continue
-            if not isinstance(params, dict):
-                problems.append(f"{where} [tuning.{table}.{m}]: must be a table")
-                continue
-            target[m] = dict(params)
-    for m in methods:
-        grid = grids.get(m, {})
-        for k, v in grid.items():
-            if not isinstance(v, list) or not v:
-                problems.append(f"{where} [tuning.grid.{m}].{k}: expected a non-empty list, got {v!r}")
-        sizes = [len(v) for v in grid.values() if isinstance(v, list)]
-        n_points = math.prod(sizes) if sizes else 1
-        if isinstance(budget, int) and n_points != budget:
-            problems.append(
-                f"{where} [tuning.grid.{m}]: {n_points} grid point(s), but the budget is {budget} "
-                "for every method (same budget for all: the fairness rule)"
-            )
-        overlap = sorted(set(grid) & set(fixed.get(m, {})))
-        if overlap:
-            problems.append(f"{where} [tuning.{m}]: {overlap} both in grid and fixed")
-
-    plants: dict[str, dict[str, Any]] = {}
-    raw_plants = raw.get("plants", {})
-    if not isinstance(raw_plants, dict):
-        problems.append(f"{where} [plants]: must be a table of plants ([plants.<name>] fmu = ...)")
-        raw_plants = {}
-    for pname, spec in raw_plants.items():
-        pw = f"{where} [plants.{pname}]"
-        if pname not in ("Vehicle4WIDEV", "ChassisDynamometer"):
-            problems.append(f"{pw}: unknown plant; valid plants: ['ChassisDynamometer', 'Vehicle4WIDEV']")
-            continue
-        if not isinstance(spec, dict) or "fmu" not in spec:
-            problems.append(f"{pw}: expected a table with key 'fmu' (and optionally 'signals')")
-            continue
-        bad = sorted(set(spec) - {"fmu", "signals"})
-        if bad:
-            problems.append(f"{pw}: unknown key(s) {bad}; valid keys: ['fmu', 'signals']")
-        fmu = (src.parent / str(spec["fmu"])).resolve()
-        if not fmu.is_file():
-            problems.append(f"{pw}.fmu: FMU file {str(fmu)!r} does not exist")
-        sig = spec.get("signals")
-        sig_path = None
-        if sig is not None:
-            sig_path = (src.parent / str(sig)).resolve()
-            if not sig_path.is_file():
-                problems.append(f"{pw}.signals: mapping file {str(sig_path)!r} does not exist")
-        plants[pname] = {"fmu": str(fmu), "signals": str(sig_path) if sig_path else None}
-
-    criteria = raw.get("criteria", [])
-    if not (isinstance(criteria, list) and all(isinstance(t, dict) for t in criteria)):
-        # their syntax is the report's (testbench.report.parse_criteria, which fxbench run calls
-        # before the first cell: testbench.run_command.load_campaign)
-        problems.append(f"{where}: [[criteria]] must be an array of tables")
-
-    if problems:
-        raise ConfigError("invalid configuration:\n  " + "\n  ".join(problems))
-    resolved = copy.deepcopy(raw)
-    resolved.setdefault("campaign", {})["scenario_dirs"] = [str(d) for d in dirs]
-    resolved["campaign"]["quick"] = bool(quick)
+    name = camp.raw.get("name", src.stem)
+    description = camp.raw.get("description", "")
     # the full configuration that ran: --resume and the report must not depend on today's default
-    resolved["campaign"]["name"] = camp.get("name", src.stem)
-    resolved["campaign"]["description"] = camp.get("description", "")
-    resolved["campaign"]["seed"] = int(seed)
-    resolved["campaign"]["solver"] = solver
-    resolved["campaign"]["cases"] = list(case_names)
-    resolved["campaign"]["methods"] = list(methods)
-    resolved.setdefault("tuning", {}).update(budget=budget, metric=metric)
+    resolved = copy.deepcopy(raw)
+    rc = resolved.setdefault("campaign", {})
+    rc.update(scenario_dirs=[str(d) for d in dirs], quick=bool(quick), name=name,
+              description=description, seed=int(camp.seed), solver=camp.solver,
+              cases=list(camp.case_names), methods=list(camp.methods))
+    resolved.setdefault("tuning", {}).update(budget=tuning.budget, metric=tuning.metric)
     resolved["criteria"] = criteria
     if plants:
         resolved["plants"] = {k: {kk: vv for kk, vv in v.items() if vv is not None} for k, v in plants.items()}
     return CampaignConfig(
-        name=camp.get("name", src.stem),
-        description=camp.get("description", ""),
+        name=name,
+        description=description,
         identification=ident,  # type: ignore[arg-type]
         manoeuvres=tuple(mans),
         cases=tuple(cases),
-        methods=tuple(methods),
-        seed=int(seed),
-        solver=solver,
-        tuning_budget=budget,
-        tuning_metric=metric,
-        grids=grids,
-        fixed=fixed,
+        methods=tuple(camp.methods),
+        seed=int(camp.seed),
+        solver=camp.solver,
+        tuning_budget=tuning.budget,
+        tuning_metric=tuning.metric,
+        grids=tuning.grids,
+        fixed=tuning.fixed,
         quick=bool(quick),
         plants=plants,
         raw=resolved,

@@ -258,12 +258,10 @@ def _dataclass_types(cls: type) -> dict[str, type]:
     return out
 
 
-def parse_scenario(path: Path | str) -> Scenario:
-    """Read and validate one scenario file (all problems reported together)."""
-    path = Path(path)
-    data = read_toml(path, ScenarioError, "scenario file")
+def _read_head(data: Mapping[str, Any], path: Path, problems: list[str]) -> dict[str, Any]:
+    """``[scenario]`` (and the unknown top-level tables). Raises when ``kind`` or ``plant`` is
+    missing or invalid: the other tables are read according to them."""
     where = str(path)
-    problems: list[str] = []
     for key in data:
         if key not in _TABLES:
             problems.append(f"{where}: unknown table [{key}]; valid tables: {sorted(_TABLES)}")
@@ -289,21 +287,37 @@ def parse_scenario(path: Path | str) -> Scenario:
         problems.append(f"{where} [scenario].seed: expected a non-negative integer, got {head['seed']!r}")
     if kind not in KINDS or plant not in PLANTS:
         raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
+    score_from = head.get("score_from", 0.5)
+    if score_from < 0:
+        problems.append(f"{where} [scenario].score_from: expected >= 0 s, got {score_from!r}")
+    eig_every = head.get("eig_every", 10)
+    if eig_every < 1:
+        problems.append(f"{where} [scenario].eig_every: expected >= 1, got {eig_every!r}")
+    return head
 
-    params_raw = _table(data, "plant_parameters", where, problems)
+
+def _read_plant_parameters(data: Mapping[str, Any], where: str, problems: list[str]) -> dict[str, float]:
+    """``[plant_parameters]``: FMU parameter name -> value."""
     params = {}
-    for k, v in params_raw.items():
+    for k, v in _table(data, "plant_parameters", where, problems).items():
         conv = _convert(v, float, f"{where} [plant_parameters].{k}", problems)
         if conv is not None:
             params[k] = conv
+    return params
 
-    sensors = SensorSpec()
+
+def _read_sensors(data: Mapping[str, Any], where: str, problems: list[str]) -> SensorSpec:
+    """``[sensors]``."""
     try:
-        sensors = SensorSpec.from_mapping(_table(data, "sensors", where, problems), f"{where} [sensors]")
+        return SensorSpec.from_mapping(_table(data, "sensors", where, problems), f"{where} [sensors]")
     except SensorError as exc:
         problems.append(str(exc))
+        return SensorSpec()
 
-    refs_raw = _typed_keys(
+
+def _read_references(data: Mapping[str, Any], kind: str, where: str, problems: list[str]) -> dict[str, float]:
+    """``[disturbance_reference]``: U, i, w (and Fx on identification runs), each >= 0."""
+    refs = _typed_keys(
         _table(data, "disturbance_reference", where, problems),
         {k: float for k in REFERENCE_CHANNELS},
         f"{where} [disturbance_reference]",
@@ -311,115 +325,134 @@ def parse_scenario(path: Path | str) -> Scenario:
     )
     needed = ("U", "i", "w") + (("Fx",) if kind == "identification" else ())
     for ch in needed:
-        if ch not in refs_raw:
+        if ch not in refs:
             problems.append(
                 f"{where} [disturbance_reference]: missing key {ch!r} ({REFERENCE_CHANNELS[ch]})"
             )
-        elif not refs_raw[ch] >= 0:
-            problems.append(f"{where} [disturbance_reference].{ch}: expected >= 0, got {refs_raw[ch]!r}")
+        elif not refs[ch] >= 0:
+            problems.append(f"{where} [disturbance_reference].{ch}: expected >= 0, got {refs[ch]!r}")
+    return {k: float(v) for k, v in refs.items()}
 
-    driver_raw = _table(data, "driver", where, problems)
-    driver: VehicleDriverSpec | DynoDriverSpec | None = None
-    steering = None
-    segments: tuple[DynoSegment, ...] = ()
+
+@dataclass(frozen=True)
+class _Drive:
+    """What the plant-specific tables give: driver, steering, runs and the keys of ``[quick]``."""
+
+    driver: VehicleDriverSpec | DynoDriverSpec | None
+    steering: SteeringProfile | None
+    segments: tuple[DynoSegment, ...]
     quick_types: dict[str, type]
-    if plant == "Vehicle4WIDEV":
-        quick_types = {"duration": float}
-        if "segments" in data:
-            problems.append(f"{where}: [[segments]] is for dynamometer scenarios only")
-        kw = _typed_keys(driver_raw, _dataclass_types(VehicleDriverSpec), f"{where} [driver]", problems)
-        if "speed_profile" not in kw:
-            problems.append(f"{where} [driver]: missing required key 'speed_profile' ([[t, v], ...])")
-        try:
-            if "speed_profile" in kw:
-                kw["speed_profile"] = as_points(kw["speed_profile"], f"{where} [driver].speed_profile")
-            if "split" in kw:
-                kw["split"] = tuple(float(x) for x in kw["split"])
-            if "speed_profile" in kw:
-                driver = VehicleDriverSpec(**kw)
-        except (DriverError, TypeError, ValueError) as exc:
-            problems.append(f"{where} [driver]: {exc}")
-        st = _typed_keys(
-            _table(data, "steering", where, problems),
-            _dataclass_types(SteeringProfile),
-            f"{where} [steering]",
-            problems,
-        )
-        try:
-            steering = SteeringProfile(**st)
-        except DriverError as exc:
-            problems.append(f"{where} [steering]: {exc}")
-        duration = head.get("duration")
-        if duration is None and any("[scenario].duration:" in p for p in problems):
-            pass
-        elif duration is None or not duration > 0:
-            problems.append(f"{where} [scenario].duration: expected > 0 s, got {duration!r}")
-        else:
-            segments = (DynoSegment(throttle=0.0, duration=duration),)
+
+
+def _read_vehicle(data: Mapping[str, Any], head: Mapping[str, Any], where: str,
+                  problems: list[str]) -> _Drive:
+    """Vehicle scenario: ``[driver]`` (VehicleDriverSpec), ``[steering]``, one run of ``duration``."""
+    if "segments" in data:
+        problems.append(f"{where}: [[segments]] is for dynamometer scenarios only")
+    driver = None
+    kw = _typed_keys(_table(data, "driver", where, problems), _dataclass_types(VehicleDriverSpec),
+                     f"{where} [driver]", problems)
+    if "speed_profile" not in kw:
+        problems.append(f"{where} [driver]: missing required key 'speed_profile' ([[t, v], ...])")
+    try:
+        if "speed_profile" in kw:
+            kw["speed_profile"] = as_points(kw["speed_profile"], f"{where} [driver].speed_profile")
+        if "split" in kw:
+            kw["split"] = tuple(float(x) for x in kw["split"])
+        if "speed_profile" in kw:
+            driver = VehicleDriverSpec(**kw)
+    except (DriverError, TypeError, ValueError) as exc:
+        problems.append(f"{where} [driver]: {exc}")
+    st = _typed_keys(
+        _table(data, "steering", where, problems),
+        _dataclass_types(SteeringProfile),
+        f"{where} [steering]",
+        problems,
+    )
+    steering = None
+    try:
+        steering = SteeringProfile(**st)
+    except DriverError as exc:
+        problems.append(f"{where} [steering]: {exc}")
+    segments: tuple[DynoSegment, ...] = ()
+    duration = head.get("duration")
+    if duration is None and any("[scenario].duration:" in p for p in problems):
+        pass
+    elif duration is None or not duration > 0:
+        problems.append(f"{where} [scenario].duration: expected > 0 s, got {duration!r}")
     else:
-        quick_types = {"segment_duration": float, "segments": int, "keep_segments": list}
-        if "steering" in data:
-            problems.append(f"{where}: [steering] is for vehicle scenarios only")
-        if "duration" in head:
-            problems.append(
-                f"{where} [scenario].duration: a dynamometer scenario's duration is the sum of "
-                "its [[segments]]; remove the key"
-            )
-        kw = _typed_keys(driver_raw, _dataclass_types(DynoDriverSpec), f"{where} [driver]", problems)
+        segments = (DynoSegment(throttle=0.0, duration=duration),)
+    return _Drive(driver, steering, segments, {"duration": float})
+
+
+def _read_dyno(data: Mapping[str, Any], head: Mapping[str, Any], where: str,
+               problems: list[str]) -> _Drive:
+    """Dynamometer scenario: ``[driver]`` (DynoDriverSpec) and the runs ``[[segments]]``."""
+    if "steering" in data:
+        problems.append(f"{where}: [steering] is for vehicle scenarios only")
+    if "duration" in head:
+        problems.append(
+            f"{where} [scenario].duration: a dynamometer scenario's duration is the sum of "
+            "its [[segments]]; remove the key"
+        )
+    driver = None
+    kw = _typed_keys(_table(data, "driver", where, problems), _dataclass_types(DynoDriverSpec),
+                     f"{where} [driver]", problems)
+    try:
+        driver = DynoDriverSpec(**kw)
+    except DriverError as exc:
+        problems.append(f"{where} [driver]: {exc}")
+    raw_segs = data.get("segments", [])
+    if not isinstance(raw_segs, list) or not raw_segs:
+        problems.append(f"{where}: needs at least one [[segments]] entry (throttle, duration)")
+        raw_segs = []
+    segs = []
+    for n, seg in enumerate(raw_segs):
+        sw = f"{where} [[segments]] #{n + 1}"
+        if not isinstance(seg, dict):
+            problems.append(f"{sw}: expected a table (throttle, duration), got {seg!r}")
+            continue
+        kw = _typed_keys(seg, {"throttle": float, "duration": float, "load_excitation": float},
+                         sw, problems)
+        missing = [k for k in ("throttle", "duration") if k not in kw and k not in seg]
+        if missing:
+            problems.append(f"{sw}: missing key(s) {missing}")
+            continue
         try:
-            driver = DynoDriverSpec(**kw)
-        except DriverError as exc:
-            problems.append(f"{where} [driver]: {exc}")
-        raw_segs = data.get("segments", [])
-        if not isinstance(raw_segs, list) or not raw_segs:
-            problems.append(f"{where}: needs at least one [[segments]] entry (throttle, duration)")
-            raw_segs = []
-        segs = []
-        for n, seg in enumerate(raw_segs):
-            sw = f"{where} [[segments]] #{n + 1}"
-            if not isinstance(seg, dict):
-                problems.append(f"{sw}: expected a table (throttle, duration), got {seg!r}")
-                continue
-            kw = _typed_keys(seg, {"throttle": float, "duration": float, "load_excitation": float},
-                             sw, problems)
-            missing = [k for k in ("throttle", "duration") if k not in kw and k not in seg]
-            if missing:
-                problems.append(f"{sw}: missing key(s) {missing}")
-                continue
-            try:
-                segs.append(DynoSegment(**kw))
-            except (DriverError, TypeError) as exc:
-                problems.append(f"{sw}: {exc}")
-        segments = tuple(segs)
-        if kind == "identification" and len(segments) < 2:
-            problems.append(
-                f"{where}: an identification scenario needs >= 2 [[segments]] (the last is held out "
-                "for tuning the hyperparameters)"
-            )
-    quick = _typed_keys(_table(data, "quick", where, problems), quick_types, f"{where} [quick]", problems)
+            segs.append(DynoSegment(**kw))
+        except (DriverError, TypeError) as exc:
+            problems.append(f"{sw}: {exc}")
+    if head["kind"] == "identification" and len(segs) < 2:
+        problems.append(
+            f"{where}: an identification scenario needs >= 2 [[segments]] (the last is held out "
+            "for tuning the hyperparameters)"
+        )
+    return _Drive(driver, None, tuple(segs),
+                  {"segment_duration": float, "segments": int, "keep_segments": list})
+
+
+def _read_quick(data: Mapping[str, Any], drive: _Drive, kind: str, where: str,
+                problems: list[str]) -> dict[str, Any]:
+    """``[quick]``: durations > 0; runs kept (``segments`` or ``keep_segments``, at least two for
+    an identification scenario, the last being the held-out run)."""
+    quick = _typed_keys(_table(data, "quick", where, problems), drive.quick_types, f"{where} [quick]", problems)
     for key in ("duration", "segment_duration"):
         if key in quick and not quick[key] > 0:
             problems.append(f"{where} [quick].{key}: expected > 0 s, got {quick[key]!r}")
-    if "segments" in quick:
-        least = 2 if kind == "identification" else 1
-        if quick["segments"] < least:
-            problems.append(
-                f"{where} [quick].segments: expected >= {least} (runs kept by --quick"
-                + (", the last held out for tuning" if least == 2 else "") + f"), got {quick['segments']!r}"
-            )
+    least = 2 if kind == "identification" else 1
+    kept = "(runs kept by --quick" + (", the last held out for tuning" if least == 2 else "") + ")"
+    if "segments" in quick and quick["segments"] < least:
+        problems.append(f"{where} [quick].segments: expected >= {least} {kept[:-1]}), got {quick['segments']!r}")
     if "keep_segments" in quick:
         keep = quick["keep_segments"]
-        least = 2 if kind == "identification" else 1
         kw_ = f"{where} [quick].keep_segments"
+        segments = drive.segments
         if "segments" in quick:
             problems.append(f"{kw_}: give either 'segments' (the first runs) or 'keep_segments', not both")
         if not all(isinstance(n, int) and not isinstance(n, bool) for n in keep):
             problems.append(f"{kw_}: expected run numbers (integers from 1), got {keep!r}")
         elif len(keep) < least:
-            problems.append(
-                f"{kw_}: expected >= {least} run number(s) (runs kept by --quick"
-                + (", the last held out for tuning" if least == 2 else "") + f"), got {keep!r}"
-            )
+            problems.append(f"{kw_}: expected >= {least} run number(s) {kept[:-1]}), got {keep!r}")
         elif any(b <= a for a, b in zip(keep, keep[1:])) or (
             segments and not all(1 <= n <= len(segments) for n in keep)
         ):
@@ -427,12 +460,23 @@ def parse_scenario(path: Path | str) -> Scenario:
                 f"{kw_}: expected increasing run numbers in 1..{len(segments)} "
                 f"(the [[segments]] entries, numbered from 1), got {keep!r}"
             )
-    score_from = head.get("score_from", 0.5)
-    if score_from < 0:
-        problems.append(f"{where} [scenario].score_from: expected >= 0 s, got {score_from!r}")
-    eig_every = head.get("eig_every", 10)
-    if eig_every < 1:
-        problems.append(f"{where} [scenario].eig_every: expected >= 1, got {eig_every!r}")
+    return quick
+
+
+def parse_scenario(path: Path | str) -> Scenario:
+    """Read and validate one scenario file (all problems reported together)."""
+    path = Path(path)
+    data = read_toml(path, ScenarioError, "scenario file")
+    where = str(path)
+    problems: list[str] = []
+    head = _read_head(data, path, problems)
+    kind, plant = head["kind"], head["plant"]
+    params = _read_plant_parameters(data, where, problems)
+    sensors = _read_sensors(data, where, problems)
+    refs = _read_references(data, kind, where, problems)
+    read_drive = _read_vehicle if plant == "Vehicle4WIDEV" else _read_dyno
+    drive = read_drive(data, head, where, problems)
+    quick = _read_quick(data, drive, kind, where, problems)
     if problems:
         raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
     return Scenario(
@@ -441,16 +485,16 @@ def parse_scenario(path: Path | str) -> Scenario:
         description=head.get("description", ""),
         kind=kind,
         plant=plant,
-        dt=dt,
+        dt=head.get("dt", 1e-3),
         seed=head["seed"],
-        score_from=score_from,
-        eig_every=eig_every,
+        score_from=head.get("score_from", 0.5),
+        eig_every=head.get("eig_every", 10),
         plant_parameters=params,
-        driver=driver,
-        steering=steering,
-        segments=segments,
+        driver=drive.driver,
+        steering=drive.steering,
+        segments=drive.segments,
         sensors=sensors,
-        references={k: float(v) for k, v in refs_raw.items()},
+        references=refs,
         source=path,
         quick=quick,
     )
