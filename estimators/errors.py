@@ -7,6 +7,7 @@ __all__ = [
     "NotReadyError",
     "ModelExtractionError",
     "ObserverDesignError",
+    "DivergenceError",
 ]
 
 
@@ -24,3 +25,7 @@ class ModelExtractionError(RuntimeError):
 
 class ObserverDesignError(ValueError):
     """Observer gains could not be designed (unobservable pair, bad poles, unstable errors)."""
+
+
+class DivergenceError(FloatingPointError):
+    """An estimator's state overflowed float64 (became Inf/NaN) although its inputs were finite."""

@@ -24,7 +24,14 @@ import math
 import numpy as np
 
 from .edwm import EDWMParams, discretize
-from .validation import check_nonfinite_policy, check_real, check_sample_time
+from .validation import (
+    as_real_scalar,
+    as_real_vector,
+    check_nonfinite_policy,
+    check_real,
+    check_sample_time,
+    divergence_error,
+)
 
 __all__ = ["FxKalmanFilter"]
 
@@ -86,12 +93,18 @@ class FxKalmanFilter:
             raise ValueError(f"fx_rate_std must be finite and >= 0 [N/sqrt(s)], got {fx_rate_std!r}")
         self.nonfinite = check_nonfinite_policy(nonfinite)
         Ad = np.asarray(Ad, dtype=float)
+        if Ad.shape != (2, 2):
+            raise ValueError(f"Ad must have shape (2, 2), got {Ad.shape}")
+        Bd = as_real_vector(Bd, "Bd", 2)
+        Dd = as_real_vector(Dd, "Dd", 2)
+        if not (np.isfinite(Ad).all() and np.isfinite(Bd).all() and np.isfinite(Dd).all()):
+            raise ValueError("Ad, Bd and Dd must be finite")
         self.F = np.zeros((3, 3))
         self.F[:2, :2] = Ad
-        self.F[:2, 2] = np.asarray(Dd, dtype=float).reshape(2)
+        self.F[:2, 2] = Dd
         self.F[2, 2] = 1.0
         self.Gu = np.zeros(3)
-        self.Gu[:2] = np.asarray(Bd, dtype=float).reshape(2)
+        self.Gu[:2] = Bd
         self.Hm = np.zeros((2, 3))
         self.Hm[0, 0] = self.Hm[1, 1] = 1.0
         ps = np.asarray(process_std, dtype=float)
@@ -100,7 +113,8 @@ class FxKalmanFilter:
         self.R = np.diag(ms**2)
         self.fx0 = check_real(fx0, "fx0", " [N]")
         self.fx0_std = check_real(fx0_std, "fx0_std", " [N]")
-        self._eye3 = np.eye(3)
+        # the update runs in scalar arithmetic on these (3x3 numpy products cost ~1 us each)
+        self._fq = tuple(float(v) for v in (*Ad.ravel(), *Bd, *Dd, *np.diag(self.Q), *ms**2))
         self.reset()
 
     @classmethod
@@ -111,14 +125,26 @@ class FxKalmanFilter:
 
     def reset(self) -> None:
         """Restart; the first measurement initialises ``i, w`` (covariance ``R``)."""
-        self.z = np.array([0.0, 0.0, self.fx0])
-        self.Pz = np.diag([1.0, 1.0, self.fx0_std**2])
+        self._z = [0.0, 0.0, self.fx0]
+        # upper triangle of the covariance: p00, p01, p02, p11, p12, p22
+        self._p = [1.0, 0.0, 0.0, 1.0, 0.0, self.fx0_std**2]
         self._started = False
         self.innovation = np.zeros(2)
         self.innovation_cov = self.R.copy()
         self.nis = float("nan")
         self.n_samples_ = 0
         self.n_skipped_ = 0
+
+    @property
+    def z(self) -> np.ndarray:
+        """State estimate ``[i, w, Fx]`` (predicted for the next sample after an update)."""
+        return np.array(self._z)
+
+    @property
+    def Pz(self) -> np.ndarray:
+        """Covariance of :attr:`z`, shape (3, 3)."""
+        p00, p01, p02, p11, p12, p22 = self._p
+        return np.array([[p00, p01, p02], [p01, p11, p12], [p02, p12, p22]])
 
     def eigenvalues(self) -> np.ndarray:
         """Discrete eigenvalues of the EDWM part ``Ad`` of the model."""
@@ -131,45 +157,111 @@ class FxKalmanFilter:
         -------
         float
             ``Fx^[t]`` [N] after the measurement update.
+
+        Raises
+        ------
+        ValueError
+            ``u_t`` is not one real number or ``y_t`` not two (the message names which), or a
+            NaN/Inf sample under ``nonfinite="raise"``.
+        DivergenceError
+            The state or the innovation statistics overflowed float64 from finite inputs (the
+            state before the sample is kept).
         """
-        u = float(u_t)
-        y = np.asarray(y_t, dtype=float).reshape(-1)
-        if y.shape != (2,):
-            raise ValueError(f"y_t must have shape (2,), got {np.shape(y_t)}")
-        self.n_samples_ += 1
-        finite = math.isfinite(u) and bool(np.isfinite(y).all())
+        u = u_t if isinstance(u_t, float) else as_real_scalar(u_t, "u_t", " [V]")
+        if type(y_t) is tuple and len(y_t) == 2:
+            y0, y1 = y_t
+            if isinstance(y0, float) and isinstance(y1, float):
+                return self._update2(u, y0, y1)
+        y = as_real_vector(y_t, "y_t", 2, " [A, rad/s]")
+        return self._update2(u, float(y[0]), float(y[1]))
+
+    def _update2(self, u: float, y0: float, y1: float) -> float:
+        """The update on floats (trusted entry: :meth:`update` and :mod:`estimators.pipeline`
+        check the arguments). Equations of the module docstring, written out for ``H = [I 0]``
+        and the symmetric covariance (Joseph form)."""
+        isfinite = math.isfinite
+        k = self.n_samples_
+        finite_u = isfinite(u)
+        finite = finite_u and isfinite(y0) and isfinite(y1)
         if not finite and self.nonfinite == "raise":
             raise ValueError(
-                f"non-finite sample {self.n_samples_ - 1}: u_t={u}, y_t={y.tolist()} "
-                "(policy nonfinite='raise')"
+                f"non-finite sample {k}: u_t={u}, y_t={[y0, y1]} (policy nonfinite='raise')"
             )
+        z0, z1, z2 = self._z
+        p00, p01, p02, p11, p12, p22 = self._p
+        a00, a01, a10, a11, b0, b1, d0, d1, q0, q1, q2, r0, r1 = self._fq
+        nis = self.nis
+        nu = S = None
+        if not finite:
+            pass
+        elif not self._started:
+            z0, z1 = y0, y1
+            p00, p01, p11 = r0, 0.0, r1
+        else:
+            # S = P[:2, :2] + R, K = P[:, :2] S^-1 (2x2 inverse in closed form)
+            s00, s01, s11 = p00 + r0, p01, p11 + r1
+            det = s00 * s11 - s01 * s01
+            i00, i01, i11 = s11 / det, -s01 / det, s00 / det
+            k00, k01 = p00 * i00 + p01 * i01, p00 * i01 + p01 * i11
+            k10, k11 = p01 * i00 + p11 * i01, p01 * i01 + p11 * i11
+            k20, k21 = p02 * i00 + p12 * i01, p02 * i01 + p12 * i11
+            n0, n1 = y0 - z0, y1 - z1
+            z0 += k00 * n0 + k01 * n1
+            z1 += k10 * n0 + k11 * n1
+            z2 += k20 * n0 + k21 * n1
+            nis = n0 * (i00 * n0 + i01 * n1) + n1 * (i01 * n0 + i11 * n1)
+            # Joseph form P = A P A^T + K R K^T with A = I - K H, M = A P (upper triangle)
+            m00 = (1.0 - k00) * p00 - k01 * p01
+            m01 = (1.0 - k00) * p01 - k01 * p11
+            m02 = (1.0 - k00) * p02 - k01 * p12
+            m10 = -k10 * p00 + (1.0 - k11) * p01
+            m11 = -k10 * p01 + (1.0 - k11) * p11
+            m12 = -k10 * p02 + (1.0 - k11) * p12
+            m20 = -k20 * p00 - k21 * p01 + p02
+            m21 = -k20 * p01 - k21 * p11 + p12
+            m22 = -k20 * p02 - k21 * p12 + p22
+            p00, p01, p02, p11, p12, p22 = (
+                m00 * (1.0 - k00) - m01 * k01 + r0 * k00 * k00 + r1 * k01 * k01,
+                -m00 * k10 + m01 * (1.0 - k11) + r0 * k00 * k10 + r1 * k01 * k11,
+                -m00 * k20 - m01 * k21 + m02 + r0 * k00 * k20 + r1 * k01 * k21,
+                -m10 * k10 + m11 * (1.0 - k11) + r0 * k10 * k10 + r1 * k11 * k11,
+                -m10 * k20 - m11 * k21 + m12 + r0 * k10 * k20 + r1 * k11 * k21,
+                -m20 * k20 - m21 * k21 + m22 + r0 * k20 * k20 + r1 * k21 * k21,
+            )
+            nu, S = (n0, n1), (s00, s01, s11)
+        fx = z2
+        if finite_u:
+            # time update z = F z + G u, P = F P F^T + Q with F = [[Ad, Dd], [0, 1]]
+            z0, z1 = a00 * z0 + a01 * z1 + d0 * z2 + b0 * u, a10 * z0 + a11 * z1 + d1 * z2 + b1 * u
+            t00 = a00 * p00 + a01 * p01 + d0 * p02
+            t01 = a00 * p01 + a01 * p11 + d0 * p12
+            t02 = a00 * p02 + a01 * p12 + d0 * p22
+            t10 = a10 * p00 + a11 * p01 + d1 * p02
+            t11 = a10 * p01 + a11 * p11 + d1 * p12
+            t12 = a10 * p02 + a11 * p12 + d1 * p22
+            p00, p01, p02, p11, p12, p22 = (
+                t00 * a00 + t01 * a01 + t02 * d0 + q0,
+                t00 * a10 + t01 * a11 + t02 * d1,
+                t02,
+                t10 * a10 + t11 * a11 + t12 * d1 + q1,
+                t12,
+                p22 + q2,
+            )
+        if finite_u and not (
+            isfinite(z0) and isfinite(z1) and isfinite(z2) and isfinite(p00) and isfinite(p11)
+            and isfinite(p22) and (nu is None or isfinite(nis))
+        ):
+            raise divergence_error("FxKalmanFilter", k, f"u_t={u}, y_t={[y0, y1]}")
+        self.n_samples_ = k + 1
         if not finite:
             self.n_skipped_ += 1
         elif not self._started:
-            self.z[:2] = y
-            self.Pz[:2, :2] = self.R
             self._started = True
-        else:
-            # H = [I 0]: S = P[:2, :2] + R, P H^T = P[:, :2]; 2x2 inverse in closed form
-            Pz = self.Pz
-            PHt = Pz[:, :2]
-            S = PHt[:2] + self.R
-            det = S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]
-            Sinv = np.array([[S[1, 1], -S[0, 1]], [-S[1, 0], S[0, 0]]]) / det
-            K = PHt @ Sinv
-            nu = y - self.z[:2]
-            self.z = self.z + K @ nu
-            IKH = self._eye3.copy()
-            IKH[:, :2] -= K
-            # Joseph form: (I-KH) P (I-KH)^T + K R K^T stays symmetric positive definite
-            P = IKH @ Pz @ IKH.T + K @ self.R @ K.T
-            self.Pz = 0.5 * (P + P.T)
-            self.innovation = nu
-            self.innovation_cov = S
-            self.nis = float(nu @ Sinv @ nu)
-        fx = float(self.z[2])
-        if math.isfinite(u):
-            self.z = self.F @ self.z + self.Gu * u
-            P = self.F @ self.Pz @ self.F.T + self.Q
-            self.Pz = 0.5 * (P + P.T)
+        self._z = [z0, z1, z2]
+        self._p = [p00, p01, p02, p11, p12, p22]
+        if nu is not None:
+            self.innovation = np.array(nu)
+            s00, s01, s11 = S
+            self.innovation_cov = np.array([[s00, s01], [s01, s11]])
+            self.nis = nis
         return fx

@@ -76,7 +76,15 @@ import numpy as np
 
 from .edwm import ContinuousEDWM, EDWMParams, discretize
 from .errors import ObserverDesignError
-from .validation import check_nonfinite_policy, check_sample_time, to_float
+from .validation import (
+    as_real_scalar,
+    as_real_vector,
+    check_nonfinite_policy,
+    check_real,
+    check_sample_time,
+    divergence_error,
+    to_float,
+)
 
 __all__ = ["PIObserver", "ObserverGains", "design_gains", "DEFAULT_POLES"]
 
@@ -275,8 +283,8 @@ class PIObserver:
         self.nonfinite = nonfinite
         self.set_model(Ad, Bd, Dd, C=C)
         self.x_hat = np.zeros(self.Ad.shape[0])
-        self.q = float(fx0)
-        self.fx_hat = float(fx0)
+        self.q = check_real(fx0, "fx0", " [N]")
+        self.fx_hat = self.q
         self.innovation = np.zeros(self.Ad.shape[0])
         self._started = False
         self.n_samples_ = 0
@@ -313,8 +321,10 @@ class PIObserver:
         """
         Ad = np.array(Ad, dtype=float)
         nx = Ad.shape[0]
-        Bd = np.array(Bd, dtype=float).reshape(nx)
-        Dd = np.array(Dd, dtype=float).reshape(nx)
+        if Ad.shape != (nx, nx):
+            raise ObserverDesignError(f"Ad must be square, got shape {Ad.shape}")
+        Bd = as_real_vector(Bd, "Bd", nx)
+        Dd = as_real_vector(Dd, "Dd", nx)
         if C is not None:
             C = np.asarray(C, dtype=float)
             if C.shape != (nx, nx):
@@ -328,6 +338,7 @@ class PIObserver:
             raise ObserverDesignError("Bd contains NaN/Inf")
         gains = design_gains(Ad, Dd, self.Ts, self.poles, self.improved, self.kp_scale)
         self.Ad, self.Bd, self.Dd, self.gains = Ad, Bd, Dd, gains
+        self._nx = nx
         if nx == 2:
             self._c = tuple(float(v) for v in (
                 *Ad.ravel(), *Bd, *Dd, *gains.Kg.ravel(), *gains.Ki, *gains.Kp))
@@ -343,14 +354,16 @@ class PIObserver:
     # ------------------------------------------------------------- update
     def reset(self, x0: np.ndarray | None = None, fx0: float = 0.0) -> None:
         """Restart; the first sample initialises ``x_hat`` to the measurement unless ``x0``."""
-        self.q = float(fx0)
-        self.fx_hat = float(fx0)
+        self.q = check_real(fx0, "fx0", " [N]")
+        self.fx_hat = self.q
         self.innovation = np.zeros(self.Ad.shape[0])
         if x0 is None:
             self._started = False
             self.x_hat = np.zeros(self.Ad.shape[0])
         else:
-            self.x_hat = np.asarray(x0, dtype=float).reshape(self.Ad.shape[0]).copy()
+            self.x_hat = as_real_vector(x0, "x0", self.Ad.shape[0])
+            if not np.isfinite(self.x_hat).all():
+                raise ValueError(f"x0 must be finite, got {self.x_hat.tolist()}")
             self._started = True
 
     def update(self, u_t: float, y_t: np.ndarray) -> float:
@@ -360,59 +373,91 @@ class PIObserver:
         -------
         float
             Force estimate ``Fx^[t]`` [N] (from measurements up to ``t``).
+
+        Raises
+        ------
+        ValueError
+            ``u_t`` is not one real number or ``y_t`` not ``n`` of them (the message names
+            which), or a NaN/Inf sample under ``nonfinite="raise"``.
+        DivergenceError
+            The state overflowed float64 from finite inputs (the state before the sample is
+            kept).
         """
-        nx = self.Ad.shape[0]
-        try:
-            u = float(u_t)
-        except TypeError:
-            u = float(np.asarray(u_t, dtype=float).reshape(-1)[0])
-        if nx == 2 and len(y_t) == 2:
-            y0, y1 = float(y_t[0]), float(y_t[1])
-            if math.isfinite(u) and math.isfinite(y0) and math.isfinite(y1):
-                return self._update2(u, y0, y1)
-            y = np.array([y0, y1])
-        else:
-            y = np.asarray(y_t, dtype=float).reshape(-1)
-            if y.shape[0] != nx:
-                raise ValueError(f"y_t must have shape ({nx},), got {np.shape(y_t)}")
-        self.n_samples_ += 1
+        u = u_t if isinstance(u_t, float) else as_real_scalar(u_t, "u_t", " [V]")
+        if self._nx == 2:
+            if type(y_t) is tuple and len(y_t) == 2:
+                y0, y1 = y_t
+                if isinstance(y0, float) and isinstance(y1, float):
+                    return self._update2(u, y0, y1)
+            y = as_real_vector(y_t, "y_t", 2, " [A, rad/s]")
+            return self._update2(u, float(y[0]), float(y[1]))
+        return self._update_array(u, as_real_vector(y_t, "y_t", self._nx))
+
+    def _update_array(self, u: float, y: np.ndarray) -> float:
+        """One checked sample as an array (any state dimension, NaN/Inf policy)."""
+        k = self.n_samples_
         g = self.gains
         if not (math.isfinite(u) and np.isfinite(y).all()):
             if self.nonfinite == "raise":
                 raise ValueError(
-                    f"non-finite sample {self.n_samples_ - 1}: u_t={u}, y_t={y.tolist()} "
-                    "(policy nonfinite='raise')"
+                    f"non-finite sample {k}: u_t={u}, y_t={y.tolist()} (policy nonfinite='raise')"
                 )
-            self.n_skipped_ += 1
             if math.isfinite(u) and self._started:
-                self.x_hat = self.Ad @ self.x_hat + self.Bd * u + self.Dd * self.fx_hat
+                with np.errstate(over="ignore", invalid="ignore"):
+                    x_new = self.Ad @ self.x_hat + self.Bd * u + self.Dd * self.fx_hat
+                if not np.isfinite(x_new).all():
+                    raise divergence_error("PIObserver", k, f"u_t={u}, y_t={y.tolist()}")
+                self.x_hat = x_new
+            self.n_samples_ = k + 1
+            self.n_skipped_ += 1
             return self.fx_hat
-        if not self._started:
-            self.x_hat = y.copy()
-            self._started = True
-        e = y - self.x_hat
-        fx = self.q + float(g.Kp @ e)
-        self.x_hat = self.Ad @ self.x_hat + self.Bd * u + self.Dd * fx + g.Kg @ e
-        self.q += float(g.Ki @ e)
+        x_hat = self.x_hat if self._started else y
+        e = y - x_hat
+        with np.errstate(over="ignore", invalid="ignore"):
+            fx = self.q + float(g.Kp @ e)
+            x_new = self.Ad @ x_hat + self.Bd * u + self.Dd * fx + g.Kg @ e
+            q_new = self.q + float(g.Ki @ e)
+        if not (math.isfinite(fx) and math.isfinite(q_new) and np.isfinite(x_new).all()):
+            raise divergence_error("PIObserver", k, f"u_t={u}, y_t={y.tolist()}")
+        self.n_samples_ = k + 1
+        self._started = True
+        self.x_hat = x_new
+        self.q = q_new
         self.innovation = e
         self.fx_hat = fx
         return fx
 
     def _update2(self, u: float, y0: float, y1: float) -> float:
-        """The same update in scalar arithmetic for two states (about 10x less overhead)."""
-        self.n_samples_ += 1
+        """The update for two states in scalar arithmetic (about 10x less overhead).
+
+        Trusted entry: ``u, y0, y1`` are floats (:meth:`update` and
+        :mod:`estimators.pipeline` check them); NaN/Inf go to :meth:`_update_array`.
+        """
+        isfinite = math.isfinite
+        if not (isfinite(u) and isfinite(y0) and isfinite(y1)):
+            return self._update_array(u, np.array([y0, y1]))
         if not self._started:
-            self.x_hat = np.array([y0, y1])
-            self._started = True
-        x = self.x_hat
-        x0, x1 = float(x[0]), float(x[1])
+            x0, x1 = y0, y1
+        else:
+            x = self.x_hat
+            x0, x1 = float(x[0]), float(x[1])
         (a00, a01, a10, a11, b0, b1, d0, d1, g00, g01, g10, g11, ki0, ki1, kp0, kp1) = self._c
         e0 = y0 - x0
         e1 = y1 - x1
         fx = self.q + kp0 * e0 + kp1 * e1
-        x[0] = a00 * x0 + a01 * x1 + b0 * u + d0 * fx + g00 * e0 + g01 * e1
-        x[1] = a10 * x0 + a11 * x1 + b1 * u + d1 * fx + g10 * e0 + g11 * e1
-        self.q += ki0 * e0 + ki1 * e1
+        n0 = a00 * x0 + a01 * x1 + b0 * u + d0 * fx + g00 * e0 + g01 * e1
+        n1 = a10 * x0 + a11 * x1 + b1 * u + d1 * fx + g10 * e0 + g11 * e1
+        q = self.q + ki0 * e0 + ki1 * e1
+        if not (isfinite(fx) and isfinite(n0) and isfinite(n1) and isfinite(q)):
+            raise divergence_error("PIObserver", self.n_samples_, f"u_t={u}, y_t={[y0, y1]}")
+        self.n_samples_ += 1
+        if not self._started:
+            self.x_hat = np.array([n0, n1])
+            self._started = True
+        else:
+            x[0] = n0
+            x[1] = n1
+        self.q = q
         inn = self.innovation
         inn[0] = e0
         inn[1] = e1

@@ -47,7 +47,13 @@ from .observer import DEFAULT_POLES, PIObserver
 from .recursive import _OPTION_DEFAULTS as _RECURSIVE_OPTIONS
 from .recursive import RecursiveN4SID
 from .statespace import StateSpaceModel
-from .validation import check_positive_int, check_real, check_sample_time
+from .validation import (
+    as_real_scalar,
+    check_memory,
+    check_positive_int,
+    check_real,
+    check_sample_time,
+)
 
 __all__ = [
     "METHODS",
@@ -94,6 +100,21 @@ class FxEstimator(Protocol):
         ...
 
 
+def check_sample(U: object, i: object, w: object) -> tuple[float, float, float]:
+    """``U`` [V], ``i`` [A], ``w`` [rad/s] of one sample as floats (NaN/Inf pass).
+
+    The slow path of the estimators' ``update``, taken when an argument is not a float.
+
+    Raises
+    ------
+    ValueError
+        An argument is not one real number (an array, a sequence, a bool, a string, None...);
+        the message names it.
+    """
+    return as_real_scalar(U, "U", " [V]"), as_real_scalar(i, "i", " [A]"), as_real_scalar(
+        w, "w", " [rad/s]")
+
+
 # --------------------------------------------------------------------------- model-based
 class ModelBasedEstimator:
     """An observer (PI, improved PIO or Kalman) on a fixed model.
@@ -109,10 +130,17 @@ class ModelBasedEstimator:
     def __init__(self, core: PIObserver | FxKalmanFilter, method: str) -> None:
         self.core = core
         self.method = method
+        self._step = core._update2
 
     def update(self, U: float, i: float, w: float) -> float:
-        """One sample: voltage ``U`` [V], current ``i`` [A], wheel speed ``w`` [rad/s] -> Fx^ [N]."""
-        return self.core.update(U, (i, w))
+        """One sample: voltage ``U`` [V], current ``i`` [A], wheel speed ``w`` [rad/s] -> Fx^ [N].
+
+        Raises ``ValueError`` when an argument is not one real number (see
+        :func:`check_sample`), ``DivergenceError`` when the filter's state overflows.
+        """
+        if not (isinstance(U, float) and isinstance(i, float) and isinstance(w, float)):
+            U, i, w = check_sample(U, i, w)
+        return self._step(U, i, w)
 
     def eigenvalues(self) -> np.ndarray:
         """Discrete eigenvalues of the model in use."""
@@ -173,6 +201,10 @@ class OnlineIdentifier:
 
     def update(self, U: float, Fx: float, i: float, w: float) -> bool:
         """Feed one sample; returns True when a new model was extracted."""
+        if not (isinstance(U, float) and isinstance(Fx, float) and isinstance(i, float)
+                and isinstance(w, float)):
+            U, i, w = check_sample(U, i, w)
+            Fx = as_real_scalar(Fx, "Fx", " [N]")
         u = np.array((U, Fx), dtype=float) * self._inv_su
         y = np.array((i, w), dtype=float) * self._inv_sy
         new = self.rec.update(u, y)
@@ -323,8 +355,10 @@ def identify(
     elif fx_alignment != "zoh":
         raise ValueError(f"fx_alignment must be 'zoh' or 'midpoint', got {fx_alignment!r}")
     if scales is None:
-        rms = np.array([math.sqrt(float(np.mean(a * a))) for a in arrays])
-        scales = np.where(rms > 0, rms, 1.0)
+        # RMS as peak * RMS(x / peak): no overflow of x * x for any finite data
+        peaks = [float(np.max(np.abs(a))) if N else 0.0 for a in arrays]
+        scales = np.array([p * math.sqrt(float(np.mean((a / p) ** 2))) if p > 0 else 1.0
+                           for a, p in zip(arrays, peaks)])
     ident = make_identifier(method, Ts, scales=scales, **hyper)
     track = np.full((N, 2), np.nan + 0j)
     Ua, Fa, ia, wa = arrays
@@ -469,6 +503,8 @@ class SubspaceFxEstimator:
         self.last_rejection_: str | None = None
         self._prev: tuple[float, float, float] | None = None
         self.accept_samples = check_positive_int(accept_samples, "accept_samples")
+        check_memory(48 * self.accept_samples, f"accept_samples={accept_samples}",
+                     "the online acceptance test's sample buffer (6 float64 per sample)")
         # recent aligned samples for the acceptance test: [U, Fx^, i, w, i+, w+]
         self._buf = np.zeros((accept_samples, 6))
         self._buf_n = 0
@@ -476,8 +512,11 @@ class SubspaceFxEstimator:
         self._inv_sy = 1.0 / identification.identifier.scales[2:]
 
     def update(self, U: float, i: float, w: float) -> float:
-        """One sample: ``U`` [V], ``i`` [A], ``w`` [rad/s] -> Fx^ [N]."""
-        fx = self.observer.update(U, (i, w))
+        """One sample: ``U`` [V], ``i`` [A], ``w`` [rad/s] -> Fx^ [N] (errors as
+        :meth:`ModelBasedEstimator.update`)."""
+        if not (isinstance(U, float) and isinstance(i, float) and isinstance(w, float)):
+            U, i, w = check_sample(U, i, w)
+        fx = self.observer._update2(U, i, w)
         if self.identifier is not None:
             # Fx^[t] is computed from y[t], which depends on Fx up to t-1: it estimates the
             # force that acted over the previous sample, so it is paired with U[t-1], y[t-1].

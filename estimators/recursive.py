@@ -110,7 +110,9 @@ from .subspace_core import (
     compression_from_moments,
 )
 from .validation import (
+    as_real_vector,
     check_beta,
+    check_memory,
     check_nonfinite_policy,
     check_orders,
     check_positive_int,
@@ -380,6 +382,12 @@ class RecursiveN4SID:
             for key in ("beta_min", "aff_threshold", "aff_tau_fast", "aff_tau_slow"):
                 if key in options:
                     raise ValueError(f"option {key!r} is only used by variant 'aff'")
+        d = self.mi + self.li
+        check_memory(
+            8 * (d * d * (1 if window is not None else 2) + (window or 0) * (d + 1) + 2 * self.li**2),
+            f"block_rows={block_rows}" + (f", window={window}" if window is not None else ""),
+            "the identifier's moment matrices and column window",
+        )
         self._tm = block_row_weights(self.row_beta, i, self.m)
         self._tl = block_row_weights(self.row_beta, i, self.l)
         self._reset_state()
@@ -551,19 +559,14 @@ class RecursiveN4SID:
         return self.update_column(phi[: self.mi], phi[self.mi :], _weighted=True)
 
     def _as_sample(self, u_t: object, y_t: object) -> tuple[np.ndarray, np.ndarray]:
-        """``u_t``, ``y_t`` as float arrays of shapes (m,), (l,) (ValueError otherwise)."""
-        u = np.asarray(u_t, dtype=float)
-        y = np.asarray(y_t, dtype=float)
-        if u.shape != (self.m,) or y.shape != (self.l,) or not (
-            u.flags.writeable and y.flags.writeable
-        ):
-            u = np.array(u, dtype=float).reshape(-1)
-            y = np.array(y, dtype=float).reshape(-1)
-            if u.shape[0] != self.m or y.shape[0] != self.l:
-                raise ValueError(
-                    f"u_t must have shape ({self.m},) and y_t shape ({self.l},), got "
-                    f"{np.shape(u_t)} and {np.shape(y_t)}"
-                )
+        """``u_t``, ``y_t`` as writeable float arrays of shapes (m,), (l,) (ValueError otherwise)."""
+        u, y = u_t, y_t
+        if not (isinstance(u, np.ndarray) and u.dtype == np.float64 and u.shape == (self.m,)
+                and u.flags.writeable):
+            u = as_real_vector(u_t, "u_t", self.m)
+        if not (isinstance(y, np.ndarray) and y.dtype == np.float64 and y.shape == (self.l,)
+                and y.flags.writeable):
+            y = as_real_vector(y_t, "y_t", self.l)
         return u, y
 
     def update_column(self, u_col: np.ndarray, y_col: np.ndarray, _weighted: bool = False) -> bool:

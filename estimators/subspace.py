@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .validation import check_beta, check_io_arrays, check_orders
+from .validation import check_beta, check_io_arrays, check_memory, check_orders
 from .statespace import StateSpaceModel
 from .subspace_core import (
     RCOND_TOL,
@@ -105,6 +105,9 @@ def n4sid(
             f"too few samples: {N} samples give {ncol} Hankel columns, need at least "
             f"m*block_rows + n = {need} (i.e. N >= {need + block_rows - 1})"
         )
+    d = (m + l) * block_rows
+    check_memory(8 * (3 * ncol * d + 4 * d * d), f"block_rows={block_rows} with N={N} samples",
+                 "the block Hankel data and its moments")
     w = None
     if weights is not None:
         w = np.asarray(weights, dtype=float)
@@ -116,14 +119,27 @@ def n4sid(
             raise ValueError("weights must be finite and >= 0")
     if row_beta is not None:
         check_beta(row_beta, "row_beta")
-    M = hankel_moments(u2, y2, block_rows, w, row_beta)
+    with np.errstate(over="ignore", invalid="ignore"):
+        M = hankel_moments(u2, y2, block_rows, w, row_beta)
     mi = m * block_rows
+    _check_moments_finite(M, u2, y2)
     comp = compression_from_moments(M, mi, rcond_tol)
+    _check_moments_finite(comp.Xi, u2, y2)
     model, _ = extract_model(
         comp.Xi, comp.H, n, m, l, block_rows, row_beta=row_beta, feedthrough=feedthrough, dt=dt,
         ref_energy=float(np.trace(M[mi:, mi:])),
     )
     return model
+
+
+def _check_moments_finite(M: np.ndarray, u: np.ndarray, y: np.ndarray) -> None:
+    """ValueError when the moments of finite ``u``, ``y`` overflowed float64."""
+    if not np.isfinite(M).all():
+        raise ValueError(
+            f"u and y are too large for float64 (largest |u| = {np.max(np.abs(u)):.3g}, "
+            f"|y| = {np.max(np.abs(y)):.3g}): their Hankel moments overflow; scale the data "
+            "(the identified eigenvalues do not depend on the scaling)"
+        )
 
 
 from .recursive import RecursiveN4SID  # noqa: E402  (re-export)

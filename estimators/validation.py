@@ -1,13 +1,28 @@
-"""Argument validation shared by the estimators (clear ``ValueError`` messages)."""
+"""Argument validation shared by the estimators (clear ``ValueError`` messages).
+
+Every message names the argument, what it got and what is valid. The per-sample entries
+(``update`` of the observers, the Kalman filter and the pipeline's estimators) test
+``isinstance(x, float)`` first, which Python floats and NumPy ``float64`` pass in tens of
+nanoseconds, and call :func:`as_real_scalar` / :func:`as_real_vector` only for other types.
+"""
 
 from __future__ import annotations
 
 import math
 import numbers
+import os
 
 import numpy as np
 
+from .errors import DivergenceError
+
 __all__ = [
+    "as_real_scalar",
+    "as_real_vector",
+    "check_memory",
+    "divergence_error",
+    "format_bytes",
+    "machine_memory",
     "check_io_arrays",
     "check_orders",
     "check_beta",
@@ -17,6 +32,122 @@ __all__ = [
     "check_real",
     "to_float",
 ]
+
+
+def _describe(value: object) -> str:
+    """A rejected value as a message shows it: shape for arrays, length for sequences."""
+    if isinstance(value, np.ndarray):
+        return f"an array of shape {value.shape} (dtype {value.dtype})"
+    if isinstance(value, (list, tuple)):
+        return f"a {type(value).__name__} of length {len(value)}"
+    text = repr(value)
+    if len(text) > 60:
+        text = text[:57] + "..."
+    return f"{text} ({type(value).__name__})"
+
+
+def as_real_scalar(value: object, name: str, unit: str = "") -> float:
+    """``value`` as a float: one real number (NaN and Inf pass: the caller's policy decides).
+
+    Python and NumPy real numbers and 0-d arrays are accepted. Arrays with dimensions (even of
+    size 1), sequences, bools, complex numbers, strings and None raise a ``ValueError`` naming
+    ``name`` (``unit``, e.g. ``" [V]"``, is quoted in the message).
+    """
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value[()]
+    if isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)):
+        return float(value)
+    if isinstance(value, (np.ndarray, list, tuple)):
+        raise ValueError(
+            f"{name} must be a single real number{unit} (one sample per call), got "
+            f"{_describe(value)}"
+        )
+    raise ValueError(f"{name} must be a real number{unit}, got {_describe(value)}")
+
+
+def as_real_vector(value: object, name: str, length: int, unit: str = "") -> np.ndarray:
+    """``value`` as a new float array of shape ``(length,)`` (NaN and Inf pass).
+
+    A sequence or array of ``length`` real numbers is accepted (a row or column of that size
+    too, and a scalar when ``length`` is 1); anything else, including bools, complex numbers
+    and strings, raises a ``ValueError`` naming ``name``.
+    """
+    try:
+        a = np.asarray(value)
+    except (TypeError, ValueError):  # ragged nesting
+        a = None
+    if a is None or a.dtype.kind not in "iuf":
+        if a is not None and a.dtype == object and a.ndim == 1:
+            for k, v in enumerate(a.tolist()):
+                as_real_scalar(v, f"{name}[{k}]", unit)
+            a = a.astype(float)
+        else:
+            raise ValueError(f"{name} must be {length} real number(s){unit}, got {_describe(value)}")
+    if a.shape != (length,):
+        if a.size != length or (a.ndim > 0 and sorted(a.shape)[:-1] != [1] * (a.ndim - 1)):
+            raise ValueError(
+                f"{name} must have shape ({length},){unit}, got {_describe(value)}"
+            )
+        a = a.reshape(length)
+    return np.array(a, dtype=float)
+
+
+def divergence_error(what: str, sample: int, inputs: str) -> DivergenceError:
+    """The :class:`DivergenceError` of an estimator whose state overflowed float64.
+
+    ``what`` names the estimator, ``sample`` the sample index, ``inputs`` the sample's values.
+    """
+    return DivergenceError(
+        f"{what} diverged at sample {sample}: its state overflowed float64 (Inf/NaN) although "
+        f"the inputs were finite ({inputs}); inputs this large, or a model this unstable, are "
+        "outside what it can represent (check units: V, A, rad/s, N). The state before this "
+        "sample is kept"
+    )
+
+
+def machine_memory() -> int | None:
+    """Physical memory of this machine [bytes], or None where the OS does not report it."""
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES"))
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+_MEMORY = machine_memory()
+
+
+def format_bytes(nbytes: float) -> str:
+    """``nbytes`` in binary units, e.g. ``"2.9 TiB"``."""
+    value = float(nbytes)
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB"):
+        if value < 1024.0 or unit == "EiB":
+            return f"{value:.0f} {unit}" if unit == "B" else f"{value:.1f} {unit}"
+        value /= 1024.0
+    raise AssertionError("unreachable")
+
+
+def check_memory(nbytes: int, args: str, what: str) -> None:
+    """Refuse an allocation of ``nbytes`` that this machine's memory cannot hold.
+
+    Parameters
+    ----------
+    nbytes : int
+        Bytes the arrays set by ``args`` would take.
+    args : str
+        The arguments that set the size, as the caller was given them (``"window=10**9"``).
+    what : str
+        What the memory is for (``"the identifier's column window"``).
+
+    Raises
+    ------
+    ValueError
+        ``nbytes`` exceeds the physical memory (not checked where the OS does not report it).
+    """
+    if _MEMORY is not None and nbytes > _MEMORY:
+        raise ValueError(
+            f"{args} would need {format_bytes(nbytes)} of memory for {what}, more than this "
+            f"machine has ({format_bytes(_MEMORY)}); choose a smaller value"
+        )
 
 
 def check_positive_int(value: object, name: str, minimum: int = 1) -> int:

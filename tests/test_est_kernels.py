@@ -242,7 +242,7 @@ def test_compiled_update_accepts_the_same_inputs_as_numpy():
     np.testing.assert_array_equal(fast._S, fast._S.T)
     assert rel_err(fast.Xi, slow.Xi) < 1e-12
     for rec in (fast, slow):
-        with pytest.raises(ValueError, match=r"u_t must have shape \(2,\) and y_t shape \(2,\)"):
+        with pytest.raises(ValueError, match=r"u_t must have shape \(2,\), got an array of shape \(3,\)"):
             rec.update(np.zeros(3), np.zeros(2))
     assert fast.n_samples_ == slow.n_samples_ == 200
 

@@ -264,7 +264,7 @@ def test_order_and_shape_errors():
     with pytest.raises(ValueError, match=r"n=21 is too large"):
         RecursiveN4SID(21, 2, 2, 10, "rn4sid")
     rec = RecursiveN4SID(2, 2, 2, 10, "rn4sid")
-    with pytest.raises(ValueError, match=r"u_t must have shape \(2,\) and y_t shape \(2,\)"):
+    with pytest.raises(ValueError, match=r"u_t must have shape \(2,\), got a list of length 3"):
         rec.update([1.0, 2.0, 3.0], [1.0, 2.0])
 
 
