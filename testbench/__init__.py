@@ -4,4 +4,11 @@ The flow is ``modelica/`` -> exporter -> ``fmu/`` -> plant -> loop <-> ``estimat
 -> metrics -> report.  ``estimators`` never imports this package.
 """
 
-__version__ = "0.1.0"
+import importlib.metadata as _metadata
+
+try:
+    #: the installed distribution's version (pyproject.toml), the one source of it: ``fxbench
+    #: --version``, every run's metadata.json (``versions.fxbench``) and the report show it
+    __version__ = _metadata.version("fxbench")
+except _metadata.PackageNotFoundError:  # a source tree that was never installed
+    __version__ = "0+unknown"

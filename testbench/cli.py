@@ -11,6 +11,8 @@ import argparse
 import importlib
 import sys
 
+from . import __version__
+
 #: subcommand -> (module implementing it, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "export": ("testbench.exporter.cli", "build plant FMUs from the Modelica sources"),
@@ -26,6 +28,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
         prog="fxbench",
         description="fxbench: model-in-the-loop testbench for longitudinal tire force estimation.",
     )
+    parser.add_argument("--version", action="version", version=f"fxbench {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (module_name, help_text) in COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import importlib.metadata
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -58,6 +60,15 @@ def test_cli_tiny_campaign_prints_run_dir_then_index(tmp_path, capsys):
     assert out[-2] == f"run directory: {run_dir}"
     assert sorted(p.name for p in (run_dir / "cells").iterdir()) == sorted(TINY_CELLS)
     assert any("csir" in line for line in out)  # no cffsir in this config: summary skips it
+    # one version, from the package metadata: --version, the run's metadata, the report
+    version = importlib.metadata.version("fxbench")
+    with pytest.raises(SystemExit) as exc:
+        cli_main(["--version"])
+    assert exc.value.code == 0 and capsys.readouterr().out == f"fxbench {version}\n"
+    meta = json.loads((run_dir / "metadata.json").read_text())
+    assert meta["versions"]["fxbench"] == version
+    assert re.search(f'<div class="sub">run [^<]* \u00b7 fxbench {re.escape(version)} \u00b7 ',
+                     Path(out[-1]).read_text(encoding="utf-8"))
 
 
 @pytest.mark.parametrize(

@@ -369,6 +369,10 @@ def render_report(run: RunData, checks: Sequence[Check] | None) -> str:
     facts = _facts_section(run)
     commit = run.git_commit
     sub = [f"run {run.name}"]
+    versions = run.metadata.get("versions")
+    ran_with = versions.get("fxbench") if isinstance(versions, dict) else None
+    if ran_with:  # the version that ran the cells (the footer names the one writing this page)
+        sub.append(f"fxbench {ran_with}")
     if commit:
         sub.append(f"commit {commit}")
     if "wall_time_s" in run.metadata and isinstance(run.metadata["wall_time_s"], (int, float)):
