@@ -40,7 +40,7 @@ from .disturbances import DisturbanceCase, make_disturbance
 from .driver import DynoDriver, VehicleDriver
 from .scenarios import Scenario
 
-__all__ = ["CellError", "Estimator", "LoopProfile", "simulate"]
+__all__ = ["CellError", "Estimator", "LoopProfile", "SignalLayout", "simulate"]
 
 
 class CellError(RuntimeError):
@@ -125,6 +125,78 @@ def _check_plant_signals(
         )
 
 
+@dataclass(frozen=True)
+class SignalLayout:
+    """Where the loop reads and writes each signal of a scenario's plant, and what it records.
+
+    Per-wheel plant signals are ``<q>_<wheel>`` on the vehicle and ``<q>`` on the dynamometer
+    (one wheel, named ``FL`` in the traces); the names of ``docs/architecture.md``.
+
+    Attributes
+    ----------
+    wheels : tuple of str
+    vehicle : bool
+        Vehicle4WIDEV (else ChassisDynamometer).
+    identification : bool
+        An identification run (the dynamometer's measured force is recorded).
+    """
+
+    wheels: tuple[str, ...]
+    vehicle: bool
+    identification: bool
+
+    #: per-wheel plant outputs the loop reads
+    WHEEL_OUTPUTS = ("i", "w", "Fx", "R")
+    #: vehicle-level outputs recorded as they are
+    VEHICLE_OUTPUTS = ("vx", "vy", "yaw_rate")
+
+    @classmethod
+    def of(cls, scenario: Scenario) -> "SignalLayout":
+        """The layout of ``scenario``'s plant."""
+        return cls(tuple(scenario.wheels), scenario.plant == "Vehicle4WIDEV",
+                   scenario.kind == "identification")
+
+    def plant_name(self, quantity: str, wheel: str) -> str:
+        """Plant-side name of a per-wheel signal (``"U"``, ``"i"``, ``"w"``, ``"Fx"``, ``"R"``)."""
+        return f"{quantity}_{wheel}" if self.vehicle else quantity
+
+    def required_outputs(self) -> list[str]:
+        """Plant outputs the loop records (a plant without one is refused before the run)."""
+        out = [self.plant_name(q, w) for q in self.WHEEL_OUTPUTS for w in self.wheels]
+        if self.vehicle:
+            return out + list(self.VEHICLE_OUTPUTS)
+        return out + (["Fx_sensor"] if self.identification else [])
+
+    def initial_inputs(self) -> dict[str, float]:
+        """Plant inputs at the reset of a run (no voltage, no steering)."""
+        out = {self.plant_name("U", w): 0.0 for w in self.wheels}
+        return out | ({"delta": 0.0} if self.vehicle else {})
+
+    def columns(self, methods: tuple[str, ...]) -> list[str]:
+        """Trace columns of a run, in table order (``segment`` and ``scored`` come last)."""
+        per_wheel = ("U_{}", "i_{}", "w_{}", "U_true_{}", "i_true_{}", "w_true_{}", "fx_true_{}", "R_{}")
+        cols = ["t"] + [f.format(w) for f in per_wheel for w in self.wheels]
+        cols += [f"fx_{m}_{w}" for w in self.wheels for m in methods]
+        if self.vehicle:
+            return cols + list(self.VEHICLE_OUTPUTS) + ["delta"]
+        return cols + ["w_roller"] + (["fx_meas_FL"] if self.identification else [])
+
+
+@dataclass
+class _Cell:
+    """What every run of a cell shares (the arguments of :func:`simulate`)."""
+
+    scenario: Scenario
+    case: DisturbanceCase
+    plant: Any
+    layout: SignalLayout
+    estimator_builder: EstimatorBuilder | None
+    methods: tuple[str, ...]
+    progress: Callable[[int], None] | None
+    profile: LoopProfile | None
+    failures: dict[str, str]
+
+
 def simulate(
     scenario: Scenario,
     case: DisturbanceCase,
@@ -171,163 +243,160 @@ def simulate(
     frames = []
     t_offset = 0.0
     plant = plant_factory()
+    cell = _Cell(scenario, case, plant, SignalLayout.of(scenario), estimator_builder, tuple(methods),
+                 progress, profile, failures if failures is not None else {})
     try:
         for s_idx, seg in enumerate(scenario.segments):
-            frames.append(
-                _run_segment(
-                    scenario, case, _segment_seed(seed, s_idx), s_idx, seg, t_offset, plant,
-                    estimator_builder, methods, progress, profile,
-                    failures if failures is not None else {},
-                )
-            )
+            frames.append(_Run(cell, s_idx, seg, t_offset, _segment_seed(seed, s_idx)).run())
             t_offset += scenario.samples(seg) * scenario.dt
     finally:
         plant.close()
     return pd.concat(frames, ignore_index=True)
 
 
-def _run_segment(
-    scenario: Scenario,
-    case: DisturbanceCase,
-    seed: int,
-    s_idx: int,
-    seg: Any,
-    t_offset: float,
-    plant: Any,
-    estimator_builder: EstimatorBuilder | None,
-    methods: tuple[str, ...],
-    progress: Callable[[int], None] | None,
-    profile: LoopProfile | None,
-    failures: dict[str, str],
-) -> pd.DataFrame:
-    dt = scenario.dt
-    n = scenario.samples(seg)
-    wheels = scenario.wheels
-    vehicle = scenario.plant == "Vehicle4WIDEV"
-    dist = make_disturbance(case, _channels(scenario), n, dt, seed)
-    sensors = scenario.sensors.build(dt, list(wheels))
-    if vehicle:
-        driver: Any = VehicleDriver(scenario.driver, scenario.steering, dt)
-    else:
-        driver = DynoDriver(
-            scenario.driver, seg, dt, np.random.Generator(np.random.PCG64(np.random.SeedSequence([seed, 7])))
-        )
-    driver.reset()
-    ests: dict[str, dict[str, Estimator]] = {}
-    if estimator_builder is not None:
-        for w in wheels:
-            built = dict(estimator_builder(w))
-            if tuple(built) != tuple(methods):
+class _Recorder:
+    """The trace arrays of one run, filled sample by sample, and the per-column views the loop
+    writes through (one dict lookup per wheel and sample, no column name built in the loop)."""
+
+    def __init__(self, layout: SignalLayout, methods: tuple[str, ...], n: int) -> None:
+        self.arrays = {name: np.empty(n) for name in layout.columns(methods)}
+        a, wheels = self.arrays, layout.wheels
+        self.t = a["t"]
+        # per wheel: measured U, i, w; true U, i, w, Fx, R (the order of _Run._record)
+        self.wheel = {w: tuple(a[f"{c}_{w}"] for c in ("U", "i", "w", "U_true", "i_true", "w_true",
+                                                        "fx_true", "R")) for w in wheels}
+        self.estimate = {(m, w): a[f"fx_{m}_{w}"] for w in wheels for m in methods}
+        self.vehicle = {k: a[k] for k in layout.VEHICLE_OUTPUTS} if layout.vehicle else {}
+        self.delta = a.get("delta")
+        self.roller = a.get("w_roller")
+        self.fx_meas = a.get("fx_meas_FL")
+
+    def frame(self, s_idx: int, scored: np.ndarray) -> pd.DataFrame:
+        """The run's traces with its ``segment`` index and ``scored`` mask."""
+        n = self.t.size
+        return pd.DataFrame(self.arrays | {"segment": np.full(n, s_idx, dtype=np.int32), "scored": scored})
+
+
+class _Run:
+    """One run (segment) of a cell: its driver, sensors, disturbance and estimators, stepped."""
+
+    REPORT_EVERY = 100  # samples between progress reports
+
+    def __init__(self, cell: _Cell, s_idx: int, seg: Any, t_offset: float, seed: int) -> None:
+        sc, lay = cell.scenario, cell.layout
+        self.cell, self.s_idx, self.t_offset = cell, s_idx, t_offset
+        self.dt, self.n, self.wheels = sc.dt, sc.samples(seg), lay.wheels
+        dist = make_disturbance(cell.case, _channels(sc), self.n, self.dt, seed)
+        self.sensors = sc.sensors.build(self.dt, list(self.wheels))
+        if lay.vehicle:
+            self.driver: Any = VehicleDriver(sc.driver, sc.steering, self.dt)
+        else:
+            rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence([seed, 7])))
+            self.driver = DynoDriver(sc.driver, seg, self.dt, rng)
+        self.driver.reset()
+        ests = self._build_estimators()
+        _check_plant_signals(sc, s_idx, self.driver, cell.plant, lay.required_outputs())
+        plant = cell.plant
+        plant.reset(0.0, inputs=lay.initial_inputs())
+        self.out_names = list(plant.output_names)
+        idx = {name: k for k, name in enumerate(self.out_names)}
+        in_names = list(plant.input_names)
+        self.in_pos = {name: k for k, name in enumerate(in_names)}
+        self.in_buf = np.zeros(len(in_names))
+        self.rec = _Recorder(lay, cell.methods, self.n)
+        # Python floats: indexing a list is several times cheaper than a numpy scalar per sample
+        self.dist = {w: tuple(dist[f"{c}_{w}"].tolist() for c in ("U", "i", "w")) for w in self.wheels}
+        self.dist_fx = dist["Fx_FL"].tolist() if "Fx_FL" in dist else None
+        # per wheel: plant input name of U; output indices of i, w, Fx, R
+        self.u_name = {w: lay.plant_name("U", w) for w in self.wheels}
+        self.ix = {w: tuple(idx[lay.plant_name(q, w)] for q in lay.WHEEL_OUTPUTS) for w in self.wheels}
+        self.ix_fxs, self.ix_roller = idx.get("Fx_sensor"), idx.get("w_roller")
+        self.ix_veh = {k: idx[k] for k in lay.VEHICLE_OUTPUTS} if lay.vehicle else {}
+        self.smeas = {w: self.sensors.speed[w].measure for w in self.wheels}
+        self.est_items = self._live_estimators(ests)
+        self.rec_items = [(w, self.rec.wheel[w], self.ix[w], self.u_name[w]) for w in self.wheels]
+
+    def _build_estimators(self) -> dict[str, dict[str, Estimator]]:
+        cell = self.cell
+        ests: dict[str, dict[str, Estimator]] = {}
+        if cell.estimator_builder is None:
+            return ests
+        for w in self.wheels:
+            built = dict(cell.estimator_builder(w))
+            if tuple(built) != tuple(cell.methods):
                 raise CellError(
-                    f"estimator builder returned methods {list(built)}, expected {list(methods)}"
+                    f"estimator builder returned methods {list(built)}, expected {list(cell.methods)}"
                 )
             ests[w] = built
+        return ests
 
-    # signal names on the plant side
-    if vehicle:
-        names_i = {w: f"i_{w}" for w in wheels}
-        names_w = {w: f"w_{w}" for w in wheels}
-        names_fx = {w: f"Fx_{w}" for w in wheels}
-        names_r = {w: f"R_{w}" for w in wheels}
-        names_u = {w: f"U_{w}" for w in wheels}
-    else:
-        names_i, names_w, names_fx, names_r, names_u = (
-            {"FL": "i"}, {"FL": "w"}, {"FL": "Fx"}, {"FL": "R"}, {"FL": "U"}
-        )
-    ident = scenario.kind == "identification"
-    needed_out = [*names_i.values(), *names_w.values(), *names_fx.values(), *names_r.values()]
-    if vehicle:
-        needed_out += ["vx", "vy", "yaw_rate"]
-    elif ident:
-        needed_out.append("Fx_sensor")
-    _check_plant_signals(scenario, s_idx, driver, plant, needed_out)
+    def _live_estimators(self, ests: dict[str, dict[str, Estimator]]) -> dict[str, list]:
+        """(method, estimator) per wheel; one that could not be built is a failure from t = 0."""
+        out: dict[str, list] = {}
+        for w in self.wheels:
+            out[w] = []
+            for m, est in ests.get(w, {}).items():
+                if isinstance(est, BaseException):
+                    self.cell.failures.setdefault(f"{m}/{w}", f"could not be built: {type(est).__name__}: {est}")
+                    self.rec.estimate[(m, w)][:] = math.nan
+                else:
+                    out[w].append((m, est))
+        return out
 
-    plant.reset(0.0, inputs={names_u[w]: 0.0 for w in wheels} | ({"delta": 0.0} if vehicle else {}))
-    out_names = list(plant.output_names)
-    idx = {name: out_names.index(name) for name in out_names}
-    in_names = list(plant.input_names)
+    def run(self) -> pd.DataFrame:
+        """Step the run's ``n`` samples; the traces of the run."""
+        cell, prof, n = self.cell, self.cell.profile, self.n
+        progress, every = cell.progress, self.REPORT_EVERY
+        clock = time.perf_counter
+        plant, vmeas, imeas = cell.plant, self.sensors.voltage.measure, self.sensors.current.measure
+        out_names, smeas, dist, ix, u_name = self.out_names, self.smeas, self.dist, self.ix, self.u_name
+        for k in range(n):
+            t = k * self.dt
+            if prof is not None:
+                t0 = clock()
+            yl = plant.output_array().tolist()
+            if prof is not None:
+                t1 = clock()
+                prof.plant += t1 - t0
+            u = self.driver.command(t, dict(zip(out_names, yl)))
+            if prof is not None:
+                t2 = clock()
+                prof.driver += t2 - t1
+            meas = {}
+            for w in self.wheels:
+                d_u, d_i, d_w = dist[w]
+                ixw = ix[w]
+                meas[w] = (vmeas(u[u_name[w]]) + d_u[k], imeas(yl[ixw[0]]) + d_i[k],
+                           smeas[w](yl[ixw[1]]) + d_w[k])
+            if prof is not None:
+                t3 = clock()
+                prof.sensors += t3 - t2
+            self._estimate(k, t, meas)
+            if prof is not None:
+                t4 = clock()
+            self._record(k, t, u, yl, meas)
+            if prof is not None:
+                t5 = clock()
+                prof.recording += t5 - t4
+            self._advance(t, u)
+            if prof is not None:
+                prof.plant += clock() - t5
+                prof.samples += 1
+            if progress is not None and (k + 1) % every == 0:
+                progress(every)
+        if progress is not None and n % every:
+            progress(n % every)
+        return self.rec.frame(self.s_idx, np.arange(n) * self.dt >= cell.scenario.score_from)
 
-    rec: dict[str, np.ndarray] = {}
-
-    def col(name: str) -> np.ndarray:
-        arr = np.empty(n)
-        rec[name] = arr
-        return arr
-
-    t_col = col("t")
-    c_u = {w: col(f"U_{w}") for w in wheels}
-    c_i = {w: col(f"i_{w}") for w in wheels}
-    c_w = {w: col(f"w_{w}") for w in wheels}
-    c_ut = {w: col(f"U_true_{w}") for w in wheels}
-    c_it = {w: col(f"i_true_{w}") for w in wheels}
-    c_wt = {w: col(f"w_true_{w}") for w in wheels}
-    c_fx = {w: col(f"fx_true_{w}") for w in wheels}
-    c_r = {w: col(f"R_{w}") for w in wheels}
-    c_est = {(m, w): col(f"fx_{m}_{w}") for w in wheels for m in methods}
-    if vehicle:
-        c_veh = {k: col(k) for k in ("vx", "vy", "yaw_rate")}
-        c_delta = col("delta")
-    else:
-        c_roller = col("w_roller")
-        c_fxm = col("fx_meas_FL") if ident else None
-    # Python floats: indexing a list is several times cheaper than a numpy scalar per sample
-    d_u = {w: dist[f"U_{w}"].tolist() for w in wheels}
-    d_i = {w: dist[f"i_{w}"].tolist() for w in wheels}
-    d_w = {w: dist[f"w_{w}"].tolist() for w in wheels}
-    d_fx = dist["Fx_FL"].tolist() if "Fx_FL" in dist else None
-    ix_i = {w: idx[names_i[w]] for w in wheels}
-    ix_w = {w: idx[names_w[w]] for w in wheels}
-    ix_fx = {w: idx[names_fx[w]] for w in wheels}
-    ix_r = {w: idx[names_r[w]] for w in wheels}
-    ix_fxs = idx.get("Fx_sensor")
-    ix_roller = idx.get("w_roller")
-    ix_veh = {k: idx[k] for k in ("vx", "vy", "yaw_rate")} if vehicle else {}
-    vmeas, imeas, fmeas = sensors.voltage.measure, sensors.current.measure, sensors.force.measure
-    smeas = {w: sensors.speed[w].measure for w in wheels}
-    prof = profile
-    clock = time.perf_counter
-    est_items: dict[str, list] = {}
-    for w in wheels:
-        est_items[w] = []
-        for m, est in ests.get(w, {}).items():
-            if isinstance(est, BaseException):
-                failures.setdefault(f"{m}/{w}", f"could not be built: {type(est).__name__}: {est}")
-                c_est[(m, w)][:] = math.nan
-            else:
-                est_items[w].append((m, est))
-    in_buf = np.zeros(len(in_names))
-    in_pos = {name: in_names.index(name) for name in in_names}
-    report_every = 100
-
-    for k in range(n):
-        t = k * dt
-        if prof is not None:
-            t0 = clock()
-        y = plant.output_array()
-        yl = y.tolist()
-        ydict = dict(zip(out_names, yl))
-        if prof is not None:
-            t1 = clock()
-            prof.plant += t1 - t0
-        u = driver.command(t, ydict)
-        if prof is not None:
-            t2 = clock()
-            prof.driver += t2 - t1
-        meas = {}
-        for w in wheels:
-            U_true = u[names_u[w]]
-            meas[w] = (
-                vmeas(U_true) + d_u[w][k],
-                imeas(yl[ix_i[w]]) + d_i[w][k],
-                smeas[w](yl[ix_w[w]]) + d_w[w][k],
-            )
-        if prof is not None:
-            t3 = clock()
-            prof.sensors += t3 - t2
-        for w in wheels:
+    def _estimate(self, k: int, t: float, meas: Mapping[str, tuple[float, float, float]]) -> None:
+        """Every live estimator of every wheel on the same measured sample; a failing one is
+        stopped for its wheel (NaN from here on) and reported."""
+        prof, est_col = self.cell.profile, self.rec.estimate
+        clock = time.perf_counter
+        for w in self.wheels:
             Um, im, wm = meas[w]
             dead = None
-            for m, est in est_items[w]:
+            for m, est in self.est_items[w]:
                 if prof is not None:
                     te = clock()
                 try:
@@ -338,53 +407,44 @@ def _run_segment(
                 if prof is not None:
                     prof.estimators[m] = prof.estimators.get(m, 0.0) + clock() - te
                 if why is not None:
-                    failures.setdefault(f"{m}/{w}", f"{why} at t = {t_offset + t:.3f} s (run {s_idx + 1})")
-                    c_est[(m, w)][k:] = math.nan
+                    self.cell.failures.setdefault(
+                        f"{m}/{w}", f"{why} at t = {self.t_offset + t:.3f} s (run {self.s_idx + 1})")
+                    est_col[(m, w)][k:] = math.nan
                     dead = (dead or []) + [m]
                     continue
-                c_est[(m, w)][k] = fx_hat
+                est_col[(m, w)][k] = fx_hat
             if dead:
-                est_items[w] = [(m, e) for m, e in est_items[w] if m not in dead]
-        if prof is not None:
-            t4 = clock()
-        t_col[k] = t_offset + t
-        for w in wheels:
-            Um, im, wm = meas[w]
-            c_u[w][k] = Um
-            c_i[w][k] = im
-            c_w[w][k] = wm
-            c_ut[w][k] = u[names_u[w]]
-            c_it[w][k] = yl[ix_i[w]]
-            c_wt[w][k] = yl[ix_w[w]]
-            c_fx[w][k] = yl[ix_fx[w]]
-            c_r[w][k] = yl[ix_r[w]]
-        if vehicle:
-            for key, arr in c_veh.items():
-                arr[k] = yl[ix_veh[key]]
-            c_delta[k] = u["delta"]
+                self.est_items[w] = [(m, e) for m, e in self.est_items[w] if m not in dead]
+
+    def _record(self, k: int, t: float, u: Mapping[str, float], yl: list[float],
+                meas: Mapping[str, tuple[float, float, float]]) -> None:
+        rec = self.rec
+        rec.t[k] = self.t_offset + t
+        for w, (c_u, c_i, c_w, c_ut, c_it, c_wt, c_fx, c_r), (i_ix, w_ix, fx_ix, r_ix), uw in self.rec_items:
+            c_u[k], c_i[k], c_w[k] = meas[w]
+            c_ut[k] = u[uw]
+            c_it[k] = yl[i_ix]
+            c_wt[k] = yl[w_ix]
+            c_fx[k] = yl[fx_ix]
+            c_r[k] = yl[r_ix]
+        if rec.vehicle:
+            for key, arr in rec.vehicle.items():
+                arr[k] = yl[self.ix_veh[key]]
+            rec.delta[k] = u["delta"]
         else:
-            c_roller[k] = yl[ix_roller] if ix_roller is not None else math.nan
-            if c_fxm is not None:
-                c_fxm[k] = fmeas(yl[ix_fxs]) + d_fx[k]
-        if prof is not None:
-            t5 = clock()
-            prof.recording += t5 - t4
+            rec.roller[k] = yl[self.ix_roller] if self.ix_roller is not None else math.nan
+            if rec.fx_meas is not None:
+                rec.fx_meas[k] = self.sensors.force.measure(yl[self.ix_fxs]) + self.dist_fx[k]
+
+    def _advance(self, t: float, u: Mapping[str, float]) -> None:
+        in_buf, in_pos = self.in_buf, self.in_pos
         for name, value in u.items():
             in_buf[in_pos[name]] = value
+        plant = self.cell.plant
         plant.set_input_array(in_buf)
         try:
-            plant.advance(dt)
+            plant.advance(self.dt)
         except Exception as exc:
             raise CellError(
-                f"plant failed at t = {t_offset + t:.3f} s (run {s_idx + 1}): {exc}"
+                f"plant failed at t = {self.t_offset + t:.3f} s (run {self.s_idx + 1}): {exc}"
             ) from exc
-        if prof is not None:
-            prof.plant += clock() - t5
-            prof.samples += 1
-        if progress is not None and (k + 1) % report_every == 0:
-            progress(report_every)
-    if progress is not None and n % report_every:
-        progress(n % report_every)
-    rec["segment"] = np.full(n, s_idx, dtype=np.int32)
-    rec["scored"] = np.arange(n) * dt >= scenario.score_from
-    return pd.DataFrame(rec)
