@@ -1,0 +1,211 @@
+"""Confidence intervals over repeats (testbench.report.intervals) against theory: closed forms,
+the defining t-test inequality solved independently, coverage of known-variance simulations
+within a binomial band, the variance reduction of pairing, and the edge cases."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy import optimize, stats
+
+from testbench.report.intervals import (BETTER, NO_VERDICT, NOT_DISTINGUISHABLE, WORSE,
+                                        RatioInterval, independent_ratio_interval,
+                                        mean_interval, paired_ratio_interval, ratio_verdict)
+
+DRAWS = 4000
+
+
+def binomial_band(p: float, draws: int, z: float = 4.0) -> tuple[float, float]:
+    """Where an observed coverage must lie: nominal p +- z binomial standard deviations."""
+    sd = math.sqrt(p * (1 - p) / draws)
+    return p - z * sd, p + z * sd
+
+
+def test_mean_interval_closed_form():
+    # [1, 2, 3]: mean 2, s = 1; with 2 degrees of freedom the t quantile has the closed form
+    # t_p = (2p - 1) / sqrt(2 p (1 - p))
+    iv = mean_interval([1.0, 2.0, 3.0])
+    p = 0.975
+    half = (2 * p - 1) / math.sqrt(2 * p * (1 - p)) / math.sqrt(3.0)
+    assert iv.n == 3 and iv.mean == 2.0 and iv.std == pytest.approx(1.0, rel=1e-15)
+    assert iv.low == pytest.approx(2.0 - half, rel=1e-12)
+    assert iv.high == pytest.approx(2.0 + half, rel=1e-12)
+    assert iv.note == "" and iv.has_interval
+
+
+@pytest.mark.parametrize("n", [2, 3, 5, 10])
+def test_mean_interval_coverage_normal(n):
+    rng = np.random.default_rng(100 + n)
+    mu, sigma = 12.5, 3.0
+    hits = 0
+    for _ in range(DRAWS):
+        iv = mean_interval(rng.normal(mu, sigma, n))
+        hits += iv.low <= mu <= iv.high
+    lo, hi = binomial_band(0.95, DRAWS)
+    assert lo <= hits / DRAWS <= hi
+
+
+def _paired_normal(rng, n, mu_a, mu_b, sd_a, sd_b, corr):
+    cov = [[sd_a ** 2, corr * sd_a * sd_b], [corr * sd_a * sd_b, sd_b ** 2]]
+    x = rng.multivariate_normal([mu_a, mu_b], cov, size=n)
+    return x[:, 0], x[:, 1]
+
+
+def test_paired_ratio_closed_form():
+    a, b = np.array([2.0, 3.0, 5.0]), np.array([4.0, 3.0, 4.0])
+    d = np.log(a / b)
+    half = stats.t.ppf(0.975, 2) * d.std(ddof=1) / math.sqrt(3)
+    r = paired_ratio_interval(a, b)
+    assert r.ratio == pytest.approx((2 * 3 * 5 / (4 * 3 * 4)) ** (1 / 3), rel=1e-14)
+    assert r.low == pytest.approx(math.exp(d.mean() - half), rel=1e-13)
+    assert r.high == pytest.approx(math.exp(d.mean() + half), rel=1e-13)
+    assert (r.mean_a, r.mean_b) == (pytest.approx(10 / 3), pytest.approx(11 / 3))
+
+
+@pytest.mark.parametrize("n, corr", [(2, 0.9), (3, 0.8), (5, 0.8), (10, 0.0), (10, -0.5)])
+def test_paired_ratio_coverage_lognormal(n, corr):
+    # log a, log b bivariate normal: the interval is for exp(mu_a - mu_b), exactly
+    rng = np.random.default_rng(7 * n + int(10 * corr))
+    mu_a, mu_b = math.log(8.0), math.log(10.0)
+    hits = 0
+    for _ in range(DRAWS):
+        la, lb = _paired_normal(rng, n, mu_a, mu_b, 0.2, 0.3, corr)
+        iv = paired_ratio_interval(np.exp(la), np.exp(lb))
+        hits += iv.low <= 0.8 <= iv.high
+    lo, hi = binomial_band(0.95, DRAWS)
+    assert lo <= hits / DRAWS <= hi
+
+
+def test_paired_ratio_coverage_of_the_ratio_of_means_for_metric_like_repeats():
+    # normal repeats with a 5 % spread (an error measure averaged over many samples): the
+    # interval covers the ratio of the arithmetic means at the stated level
+    rng = np.random.default_rng(21)
+    hits = 0
+    for _ in range(DRAWS):
+        a, b = _paired_normal(rng, 5, 8.0, 10.0, 0.4, 0.5, 0.7)
+        iv = paired_ratio_interval(a, b)
+        hits += iv.low <= 0.8 <= iv.high
+    lo, hi = binomial_band(0.95, DRAWS)
+    assert lo <= hits / DRAWS <= hi
+
+
+@pytest.mark.parametrize("na, nb", [(5, 5), (3, 8), (10, 4)])
+def test_independent_ratio_coverage_lognormal(na, nb):
+    rng = np.random.default_rng(na * 31 + nb)
+    hits = 0
+    for _ in range(DRAWS):
+        a = np.exp(rng.normal(math.log(6.0), 0.1, na))
+        b = np.exp(rng.normal(math.log(10.0), 0.25, nb))
+        iv = independent_ratio_interval(a, b)
+        hits += iv.low <= 0.6 <= iv.high
+    # Welch's degrees of freedom are an approximation: a slightly wider band (z = 5)
+    lo, hi = binomial_band(0.95, DRAWS, z=5.0)
+    assert lo <= hits / DRAWS <= hi
+
+
+def test_paired_ratio_contains_one_exactly_when_the_paired_t_test_does_not_reject():
+    rng = np.random.default_rng(11)
+    judged = 0
+    for _ in range(400):
+        la, lb = _paired_normal(rng, 5, 2.25, 2.3, 0.1, 0.1, 0.9)
+        iv = paired_ratio_interval(np.exp(la), np.exp(lb))
+        p = stats.ttest_rel(la, lb).pvalue
+        if abs(p - 0.05) < 1e-9:
+            continue
+        assert (iv.low <= 1.0 <= iv.high) == (p >= 0.05)
+        assert ratio_verdict(iv) == (NOT_DISTINGUISHABLE if p >= 0.05 else
+                                     BETTER if iv.ratio < 1 else WORSE)
+        judged += 1
+    assert judged > 390
+
+
+@pytest.mark.parametrize("corr", [0.9, 0.0])
+def test_pairing_narrows_the_interval_when_repeats_are_correlated(corr):
+    # half-width = t * sqrt(Var(d) / n); paired Var(d) = sa^2 + sb^2 - 2 corr sa sb with n - 1
+    # degrees of freedom, independent Var = sa^2 + sb^2 with Welch's ~ 2 (n - 1) here
+    n, sd = 10, 0.1
+    theory = math.sqrt((2 - 2 * corr) / 2) * stats.t.ppf(0.975, n - 1) / \
+        stats.t.ppf(0.975, 2 * (n - 1))
+    rng = np.random.default_rng(5)
+    widths = []
+    for _ in range(2000):
+        la, lb = _paired_normal(rng, n, 2.0, 2.2, sd, sd, corr)
+        p = paired_ratio_interval(np.exp(la), np.exp(lb))
+        q = independent_ratio_interval(np.exp(la), np.exp(lb))
+        widths.append(math.log(p.high / p.low) / math.log(q.high / q.low))
+    med = float(np.median(widths))
+    assert med == pytest.approx(theory, rel=0.1)
+    if corr > 0.5:
+        assert med < 0.5          # pairing more than halves the interval here (theory 0.34)
+
+
+def test_one_repeat_gives_no_interval_said_plainly():
+    iv = mean_interval([4.2])
+    assert iv.mean == 4.2 and math.isnan(iv.low) and math.isnan(iv.high)
+    assert not iv.has_interval and iv.note == "1 repeat: no interval"
+    r = paired_ratio_interval([1.0], [2.0])
+    assert r.ratio == 0.5 and not r.has_interval and r.note == "1 repeat: no interval"
+    assert ratio_verdict(r) == NO_VERDICT
+    r = independent_ratio_interval([1.0, 1.2], [2.0], what=("run", "baseline"))
+    assert not r.has_interval and "1 repeat of the baseline" in r.note
+
+
+def test_zero_variance_gives_the_point():
+    iv = mean_interval([3.0, 3.0, 3.0])
+    assert (iv.low, iv.mean, iv.high, iv.std) == (3.0, 3.0, 3.0, 0.0)
+    assert "zero spread" in iv.note
+    r = paired_ratio_interval([0.3, 0.7, 1.1], [0.3, 0.7, 1.1])
+    assert (r.low, r.ratio, r.high) == (1.0, 1.0, 1.0) and "zero spread" in r.note
+    assert ratio_verdict(r) == NOT_DISTINGUISHABLE
+    r = paired_ratio_interval([2.0, 3.0, 5.0, 7.0], [4.0, 6.0, 10.0, 14.0])
+    assert r.low == r.ratio == r.high == pytest.approx(0.5, rel=1e-15)
+    assert ratio_verdict(r) == BETTER
+    r = independent_ratio_interval([5.0] * 3, [4.0] * 3)
+    assert r.low == r.high == pytest.approx(1.25, rel=1e-15) and ratio_verdict(r) == WORSE
+
+
+def test_identical_values_of_large_magnitude_give_exactly_one():
+    x = np.array([1234.5678, 1234.9, 1301.25, 1188.0]) * 1e6
+    r = paired_ratio_interval(x, x.copy())
+    assert (r.low, r.ratio, r.high) == (1.0, 1.0, 1.0)
+
+
+def test_non_finite_values_are_reported_not_averaged_away():
+    iv = mean_interval([1.0, math.inf, 2.0])
+    assert iv.mean == math.inf and not iv.has_interval
+    assert iv.note.startswith("1 of 3 repeats not finite")
+    iv = mean_interval([1.0, math.nan])
+    assert math.isnan(iv.mean) and not iv.has_interval
+    r = paired_ratio_interval([1.0, 2.0, math.nan], [1.0, 2.0, 3.0], what=("cffsir", "csir"))
+    assert not r.has_interval and math.isnan(r.ratio)
+    assert r.note.startswith("1 of 3 repeats of the cffsir not finite") and "csir not" not in r.note
+    assert ratio_verdict(r) == NO_VERDICT
+
+
+def test_non_positive_values_have_no_log_ratio():
+    r = paired_ratio_interval([1.0, 0.0, 2.0], [1.0, 2.0, 3.0], what=("run", "baseline"))
+    assert not r.has_interval and "1 of 3 repeats of the run <= 0" in r.note
+    assert ratio_verdict(r) == NO_VERDICT
+
+
+def test_empty_and_malformed_input():
+    assert mean_interval([]).note == "no values"
+    assert paired_ratio_interval([], []).note == "no values"
+    with pytest.raises(ValueError, match="same length"):
+        paired_ratio_interval([1.0, 2.0], [1.0])
+    with pytest.raises(ValueError, match="level"):
+        mean_interval([1.0, 2.0], level=95)
+    with pytest.raises(ValueError, match="1-D"):
+        mean_interval([[1.0, 2.0]])
+
+
+def test_verdict_from_the_interval_not_the_ratio():
+    def r(ratio, low, high):
+        return RatioInterval(5, ratio, 1.0, ratio, low, high)
+    assert ratio_verdict(r(0.8, 0.7, 0.95)) == BETTER
+    assert ratio_verdict(r(0.8, 0.5, 1.1)) == NOT_DISTINGUISHABLE      # ratio < 1, no verdict
+    assert ratio_verdict(r(1.2, 1.05, 1.4)) == WORSE
+    assert ratio_verdict(r(1.2, 0.9, 1.4)) == NOT_DISTINGUISHABLE
+    assert ratio_verdict(r(0.8, math.nan, math.nan)) == NO_VERDICT
