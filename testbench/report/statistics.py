@@ -1,0 +1,206 @@
+"""Statistics over the repeats of a run: the tables written as ``statistics.csv`` and
+``paired.csv`` (layout in docs/report.md, section "Repeats and intervals").
+
+Pure table arithmetic on the tidy metrics table (pandas in, pandas out, no I/O); the numerics
+are :mod:`testbench.report.intervals`.
+
+* :func:`summarise`: per manoeuvre, case, variant, method, wheel and metric, the mean over the
+  repeats with its 95 % Student t interval (``ci_low``, ``ci_high``).
+* :func:`compare_methods`: per cell, wheel and metric, the ratio of a method's error to a
+  reference method's (CFF-SIR / C-SIR and every pair the configuration names), paired by repeat,
+  with its interval and a verdict (better, worse, not distinguishable, no verdict).
+
+A metrics table without the columns ``variant`` and ``repeat`` (a run from before those axes)
+is read as variant ``"nominal"``, repeat 0.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Iterable, Sequence
+
+import pandas as pd
+
+from .intervals import LEVEL, mean_interval, paired_ratio_interval, ratio_verdict
+
+__all__ = [
+    "NOMINAL", "DEFAULT_PAIRS", "CELL_KEYS", "STAT_COLUMNS", "PAIR_COLUMNS", "StatisticsError",
+    "with_axes", "summarise", "compare_methods", "parse_pairs",
+]
+
+#: variant of runs without a plant-variant axis
+NOMINAL = "nominal"
+#: the comparison every run makes when both methods are present (method, reference)
+DEFAULT_PAIRS: tuple[tuple[str, str], ...] = (("cffsir", "csir"),)
+#: what identifies a value apart from its repeat
+CELL_KEYS = ("manoeuvre", "case", "variant", "method", "wheel", "metric")
+#: columns of statistics.csv
+STAT_COLUMNS = ("manoeuvre", "case", "variant", "method", "wheel", "metric", "unit", "n",
+                "mean", "std", "ci_low", "ci_high", "note")
+#: columns of paired.csv
+PAIR_COLUMNS = ("manoeuvre", "case", "variant", "method", "reference", "wheel", "metric",
+                "unit", "n", "mean_method", "mean_reference", "ratio", "ci_low", "ci_high",
+                "verdict", "note")
+
+
+class StatisticsError(ValueError):
+    """A metrics table or a comparison specification cannot be summarised."""
+
+
+def with_axes(metrics: pd.DataFrame) -> pd.DataFrame:
+    """A copy of a tidy metrics table with the columns ``variant`` and ``repeat``.
+
+    Missing columns are added (``"nominal"``, 0); empty values of ``variant`` become
+    ``"nominal"``. Raises :class:`StatisticsError` when ``repeat`` holds a value that is not a
+    non-negative integer.
+    """
+    out = metrics.copy()
+    if "variant" not in out.columns:
+        out["variant"] = NOMINAL
+    out["variant"] = out["variant"].fillna("").astype(str).replace("", NOMINAL)
+    if "repeat" not in out.columns:
+        out["repeat"] = 0
+    rep = pd.to_numeric(out["repeat"], errors="coerce")
+    bad = rep.isna() | (rep < 0) | (rep != rep.round())
+    if bad.any():
+        raise StatisticsError(f"column 'repeat' must hold integers >= 0; got "
+                              f"{sorted(set(map(str, out.loc[bad, 'repeat'])))[:5]}")
+    out["repeat"] = rep.astype(int)
+    return out
+
+
+def _check_unique(m: pd.DataFrame) -> None:
+    dup = m.duplicated(list(CELL_KEYS) + ["repeat"], keep=False)
+    if dup.any():
+        first = m.loc[dup, list(CELL_KEYS) + ["repeat"]].iloc[0].to_dict()
+        raise StatisticsError(f"the metrics table holds {int(dup.sum())} rows that repeat the "
+                              f"same (manoeuvre, case, variant, method, wheel, metric, repeat), "
+                              f"e.g. {first}")
+
+
+def summarise(metrics: pd.DataFrame, level: float = LEVEL) -> pd.DataFrame:
+    """Mean over the repeats and its confidence interval, per cell, method, wheel and metric.
+
+    Parameters
+    ----------
+    metrics : pandas.DataFrame
+        Tidy metrics table (manoeuvre, case, method, wheel, metric, value, unit, and optionally
+        variant, repeat).
+    level : float
+        Confidence level (default 0.95).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns :data:`STAT_COLUMNS`, in the order in which the cells first occur: ``n`` the
+        number of repeats, ``mean`` and ``std`` (sample, ``ddof = 1``) in the metric's unit,
+        ``ci_low``/``ci_high`` the Student t interval (NaN without one), ``note`` why an
+        interval is missing or degenerate (empty otherwise).
+    """
+    m = with_axes(metrics)
+    _check_unique(m)
+    rows: list[dict[str, Any]] = []
+    for key, g in m.groupby(list(CELL_KEYS), sort=False):
+        iv = mean_interval(g.sort_values("repeat")["value"].to_numpy(dtype=float), level)
+        unit = next((u for u in g["unit"] if isinstance(u, str) and u), "")
+        rows.append(dict(zip(CELL_KEYS, key), unit=unit, n=iv.n, mean=iv.mean, std=iv.std,
+                         ci_low=iv.low, ci_high=iv.high, note=iv.note))
+    return pd.DataFrame(rows, columns=list(STAT_COLUMNS))
+
+
+def parse_pairs(raw: Any, source: str = "config.toml") -> list[tuple[str, str]]:
+    """The method pairs to compare: :data:`DEFAULT_PAIRS` and ``[campaign] compare``.
+
+    Parameters
+    ----------
+    raw : list of [str, str] or None
+        ``config["campaign"]["compare"]``: pairs ``[method, reference]``, the ratio is
+        method / reference.
+    source : str
+        File named in error messages.
+
+    Returns
+    -------
+    list of (str, str)
+        The default pair first, then the configured ones, each once.
+
+    Raises
+    ------
+    StatisticsError
+        When ``raw`` is not a list of two different method id strings per entry.
+    """
+    pairs = list(DEFAULT_PAIRS)
+    if raw is None:
+        return pairs
+    if not isinstance(raw, list):
+        raise StatisticsError(f"{source} [campaign].compare: expected a list of "
+                              f'[method, reference] pairs, e.g. [["aff", "csir"]]; got {raw!r}')
+    problems = []
+    for i, pair in enumerate(raw):
+        if (not isinstance(pair, list) or len(pair) != 2
+                or not all(isinstance(p, str) and p for p in pair)):
+            problems.append(f"compare[{i}] must be [method, reference] (two method ids); "
+                            f"got {pair!r}")
+        elif pair[0] == pair[1]:
+            problems.append(f"compare[{i}] compares {pair[0]!r} with itself")
+        elif tuple(pair) not in pairs:
+            pairs.append((pair[0], pair[1]))
+    if problems:
+        raise StatisticsError(f"{source} [campaign].compare: " + "; ".join(problems))
+    return pairs
+
+
+def _repeats_text(reps: Iterable[int]) -> str:
+    reps = sorted(reps)
+    return ("repeat " if len(reps) == 1 else "repeats ") + ", ".join(map(str, reps))
+
+
+def compare_methods(metrics: pd.DataFrame, pairs: Sequence[tuple[str, str]] = DEFAULT_PAIRS,
+                    level: float = LEVEL) -> pd.DataFrame:
+    """Ratio of a method's error to a reference method's, paired by repeat, per cell.
+
+    Parameters
+    ----------
+    metrics : pandas.DataFrame
+        Tidy metrics table (as :func:`summarise`).
+    pairs : sequence of (method, reference)
+        Pairs to compare; a pair whose methods do not both occur in a cell is left out there.
+    level : float
+        Confidence level (default 0.95).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns :data:`PAIR_COLUMNS`: ``n`` the number of repeats with both methods,
+        ``mean_method``/``mean_reference`` their arithmetic means, ``ratio`` the geometric mean
+        of the per-repeat ratios with its interval ``ci_low``/``ci_high``
+        (:func:`testbench.report.intervals.paired_ratio_interval`), ``verdict`` of the method
+        against the reference from the interval (``better``: the whole interval below 1,
+        ``worse``: above 1, ``not distinguishable``: it contains 1, ``no verdict``: no
+        interval), ``note`` why (repeats left out, one repeat, non-finite values).
+    """
+    m = with_axes(metrics)
+    _check_unique(m)
+    rows: list[dict[str, Any]] = []
+    cell_keys = [k for k in CELL_KEYS if k != "method"]
+    for key, g in m.groupby(cell_keys, sort=False):
+        by_method = {meth: gm.set_index("repeat")["value"] for meth, gm in g.groupby("method")}
+        unit = next((u for u in g["unit"] if isinstance(u, str) and u), "")
+        for meth, ref in pairs:
+            if meth not in by_method or ref not in by_method:
+                continue
+            a, b = by_method[meth], by_method[ref]
+            common = sorted(set(a.index) & set(b.index))
+            iv = paired_ratio_interval(a.loc[common].to_numpy(dtype=float),
+                                       b.loc[common].to_numpy(dtype=float), level,
+                                       what=(meth, ref))
+            notes = [iv.note] if iv.note else []
+            for side, other, name in ((a, b, ref), (b, a, meth)):
+                lost = sorted(set(side.index) - set(other.index))
+                if lost:
+                    notes.append(f"{_repeats_text(lost)} without {name}: left out")
+            row = dict(zip(cell_keys, key))
+            rows.append(dict(row, method=meth, reference=ref, unit=unit, n=iv.n,
+                             mean_method=iv.mean_a, mean_reference=iv.mean_b, ratio=iv.ratio,
+                             ci_low=iv.low, ci_high=iv.high, verdict=ratio_verdict(iv),
+                             note="; ".join(notes)))
+    return pd.DataFrame(rows, columns=list(PAIR_COLUMNS))
