@@ -19,6 +19,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "check-fmu": ("testbench.check_fmu", "inspect, validate and briefly simulate any FMU"),
     "run": ("testbench.run_command", "run a MiL campaign and write its report"),
     "report": ("testbench.report.cli", "(re)build the HTML report of a run directory"),
+    "compare": ("testbench.report.baseline_cli",
+                "compare a run with a baseline run: regressions per cell, page, JUnit"),
 }
 
 

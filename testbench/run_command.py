@@ -5,8 +5,12 @@ runs; :func:`main` runs :func:`testbench.campaign.run_campaign`, then
 :func:`testbench.report.finish_run` on the run directory. The campaign and the report know
 nothing of each other: the run directory (:mod:`testbench.rundir`) is their only contract.
 
-Exit codes: 0 all cells done and every acceptance criterion passed; 1 a cell or a criterion
-failed; 2 a user error (bad configuration, missing FMU, bad run directory); 130 interrupted
+With ``--baseline BASELINE_RUN`` the run is then compared with a baseline run
+(:mod:`testbench.report.baseline`), as ``fxbench compare`` does.
+
+Exit codes: 0 all cells done and every acceptance criterion passed (and, with ``--baseline``, no
+value worse than the baseline); 1 a cell or a criterion failed, or a value is worse; 2 a user
+error (bad configuration, missing FMU, bad run directory); 130 interrupted
 (finished cells are kept: ``fxbench run --resume RUN_DIR`` completes the run).
 """
 
@@ -27,8 +31,13 @@ dynamometer validation run, the J-turn and the variable-speed sine steering, eac
 noise and with 5 % interference, for every method). The run directory (reports/<time>-<config>/)
 is printed, and the path of its index.html on the last line.
 
-exit status: 0 all cells done and all criteria passed; 1 a cell or a criterion failed;
-2 user error; 130 interrupted (resume with --resume RUN_DIR).
+With --baseline BASELINE_RUN the run is compared with that run directory afterwards (as
+'fxbench compare BASELINE_RUN RUN'; files in RUN/compare/); a different configuration is
+refused before the first cell.
+
+exit status: 0 all cells done and all criteria passed (and nothing worse than the baseline);
+1 a cell or a criterion failed, or a value is worse than the baseline; 2 user error (also runs
+not comparable with the baseline); 130 interrupted (resume with --resume RUN_DIR).
 """
 
 
@@ -49,6 +58,12 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--reports-dir", metavar="DIR", default="reports",
                         help="where new run directories are created (default: reports/)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    parser.add_argument("--baseline", metavar="BASELINE_RUN", default=None,
+                        help="then compare the run with this baseline run directory, as "
+                             "'fxbench compare' (exit 1 when a value is worse)")
+    from .report.baseline_cli import add_comparison_options
+
+    add_comparison_options(parser)
 
 
 def _error(msg: str) -> int:
@@ -143,6 +158,8 @@ def main(args: argparse.Namespace) -> int:
             cfg = load_campaign(run_dir_in / "config.toml")
         else:
             cfg = load_campaign(args.config, quick=args.quick)
+        if args.baseline:
+            _check_baseline(args.baseline, cfg.raw, args.ignore_config)
         run_dir = run_campaign(cfg, reports_dir=Path(args.reports_dir), jobs=args.jobs,
                                scheduler=args.scheduler, resume=args.resume,
                                progress=not args.no_progress)
@@ -170,4 +187,25 @@ def main(args: argparse.Namespace) -> int:
         print(run_dir)
         return 1
     print_outcome(outcome)  # failed criteria and cells, then index.html on the last line
-    return exit_code(outcome)
+    code = exit_code(outcome)
+    if args.baseline:
+        from .report.baseline_cli import run_comparison
+
+        compared = run_comparison(args.baseline, run_dir, args, "fxbench run")
+        code = compared if compared == 2 else max(code, compared)
+    return code
+
+
+def _check_baseline(baseline: str, config: dict, ignore: list[str]) -> None:
+    """Refuse a ``--baseline`` whose configuration differs before any cell runs (the plants
+    and seeds are checked after the run, by the comparison)."""
+    from .report.baseline import config_differences
+    from .rundir import load_run
+
+    base = load_run(baseline)
+    diffs = config_differences(base.config, config, ignore)
+    if diffs:
+        raise ConfigError(f"--baseline {baseline}: not comparable: "
+                          + "; ".join(msg for _, msg in diffs)
+                          + " (to accept: " + " ".join(f"--ignore-config {k}" for k, _ in diffs)
+                          + ")")

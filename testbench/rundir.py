@@ -324,7 +324,9 @@ def _read_metrics(run_dir: Path, problems: list[str]) -> pd.DataFrame:
         problems.append(f"{src}: missing column(s) {missing}; expected {list(METRIC_COLUMNS)}, "
                         f"found {list(df.columns)}")
         return pd.DataFrame({c: pd.Series(dtype=object) for c in METRIC_COLUMNS})
-    df = df.loc[:, list(METRIC_COLUMNS)].copy()
+    # the optional axes (docs/architecture.md) are kept when present
+    df = df.loc[:, list(METRIC_COLUMNS) + [c for c in ("variant", "repeat") if c in df.columns]]
+    df = df.copy()
     for c in ("manoeuvre", "case", "method", "wheel", "metric", "unit"):
         df[c] = df[c].fillna("").astype(str)
     df["value"] = pd.to_numeric(df["value"], errors="coerce").astype(float)

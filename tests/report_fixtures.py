@@ -42,7 +42,11 @@ class FixtureSpec:
     t_step: float = 1.9                        # time of the Fx step (the "interesting" event)
     criteria_toml: str = ""                    # appended verbatim to config.toml
     model_name: str = f"Vehicle4WIDEV{MARKUP}"
-    seed: int = 7
+    seed: int = 7                              # of the synthetic noise
+    campaign_seed: int = 2025                  # recorded in config.toml and metadata.json
+    plant_hash: str = "9a" * 32                # recorded FMU source hash of every plant
+    repeats: int = 1                           # > 1: a column 'repeat', cell ids __r<k>
+    variants: Sequence[str] = ()               # given: a column 'variant'; > 1: ids __<v>
 
 
 def _true_fx(t: np.ndarray, wheel_index: int, t_step: float) -> np.ndarray:
@@ -75,7 +79,6 @@ def _metrics_rows(man: str, case: str, method: str, wheels: Sequence[str],
 def write_run(root: Path, spec: FixtureSpec | None = None) -> Path:
     """Write a synthetic run directory under ``root`` and return its path."""
     spec = spec or FixtureSpec()
-    rng = np.random.default_rng(spec.seed)
     run = Path(root) / spec.name
     (run / "cells").mkdir(parents=True)
     t = np.arange(spec.n) * spec.dt
@@ -84,54 +87,71 @@ def write_run(root: Path, spec: FixtureSpec | None = None) -> Path:
     methods = list(spec.errors)
     cells = [(m, "identification") for m in spec.identification] + \
             [(m, "validation") for m in spec.validation]
-    for man, kind in cells:
+    variants = list(spec.variants) or ["nominal"]
+    axes = [(v, r) for v in variants for r in range(spec.repeats)]
+    for index, ((man, kind), case, (variant, repeat)) in enumerate(
+            (c, k, a) for c in cells for k in spec.cases for a in axes):
+        rng = np.random.default_rng([spec.seed, index])   # a failed cell shifts no other's noise
         wheels = ("FL",) if "dyno" in man else WHEELS
-        for case in spec.cases:
-            cell_id = f"{man}__{case}"
-            d = run / "cells" / cell_id
-            d.mkdir()
-            failed = (man, case) in spec.failed
-            status = {"cell_id": cell_id, "manoeuvre": man, "case": case, "kind": kind,
-                      "state": "failed" if failed else "done",
-                      "error": f"FMU error in {spec.model_name}: step failed" if failed else None,
-                      "wall_time_s": 1.25}
-            (d / "status.json").write_text(json.dumps(status), encoding="utf-8")
-            if failed:
-                continue
-            cols: dict[str, np.ndarray] = {"t": t}
-            true, errs = {}, spec.cell_errors.get((man, case), {})
-            for j, w in enumerate(wheels):
-                true[w] = _true_fx(t, j, spec.t_step)
-                cols[f"fx_true_{w}"] = true[w]
-                cols[f"U_{w}"] = np.full_like(t, 100.0)
-                cols[f"i_{w}"] = np.full_like(t, 10.0)
-                cols[f"w_{w}"] = np.full_like(t, 40.0)
-            for meth in methods:
-                bias, sigma = errs.get(meth, spec.errors[meth])
-                est = {w: true[w] + bias + sigma * rng.standard_normal(t.size) for w in wheels}
-                for w in wheels:
-                    cols[f"fx_{meth}_{w}"] = est[w]
-                if kind == "validation":
-                    metric_rows += _metrics_rows(man, case, meth, wheels, true, est)
-            pd.DataFrame(cols).to_parquet(d / "traces.parquet", index=False)
-            if kind == "identification":
-                tt = t[::50]
-                a = 0.995 - 0.002 * tt / tt[-1]          # slowly drifting true eigenvalue
-                for meth in ("cffsir", "csir"):
-                    if meth not in methods:
-                        continue
-                    off = 0.0005 if meth == "cffsir" else 0.0015
-                    for k, base in enumerate((a, a - 0.05)):
-                        ident_rows.append(pd.DataFrame({
-                            "cell_id": cell_id, "t": tt, "method": meth, "wheel": "FL", "k": k,
-                            "eig_re": base + off, "eig_im": 0.0, "true_re": base,
-                            "true_im": 0.0}))
-                    err = off * np.sqrt(2.0)
-                    metric_rows += [dict(manoeuvre=man, case=case, method=meth, wheel=w,
-                                         metric="eig_err", value=err, unit="-")
-                                    for w in ("FL", "mean")]
-    metrics = pd.DataFrame(metric_rows, columns=["manoeuvre", "case", "method", "wheel",
-                                                 "metric", "value", "unit"])
+        cell_id = f"{man}__{case}"
+        if len(variants) > 1:
+            cell_id += f"__{variant}"
+        if spec.repeats > 1:
+            cell_id += f"__r{repeat}"
+        d = run / "cells" / cell_id
+        d.mkdir()
+        failed = (man, case) in spec.failed
+        status = {"cell_id": cell_id, "manoeuvre": man, "case": case, "kind": kind,
+                  "state": "failed" if failed else "done",
+                  "error": f"FMU error in {spec.model_name}: step failed" if failed else None,
+                  "wall_time_s": 1.25}
+        if spec.variants:
+            status["variant"] = variant
+        if spec.repeats > 1:
+            status["repeat"] = repeat
+        (d / "status.json").write_text(json.dumps(status), encoding="utf-8")
+        if failed:
+            continue
+        cols: dict[str, np.ndarray] = {"t": t}
+        true, errs = {}, spec.cell_errors.get((man, case), {})
+        for j, w in enumerate(wheels):
+            true[w] = _true_fx(t, j, spec.t_step)
+            cols[f"fx_true_{w}"] = true[w]
+            cols[f"U_{w}"] = np.full_like(t, 100.0)
+            cols[f"i_{w}"] = np.full_like(t, 10.0)
+            cols[f"w_{w}"] = np.full_like(t, 40.0)
+        for meth in methods:
+            bias, sigma = errs.get(meth, spec.errors[meth])
+            est = {w: true[w] + bias + sigma * rng.standard_normal(t.size) for w in wheels}
+            for w in wheels:
+                cols[f"fx_{meth}_{w}"] = est[w]
+            if kind == "validation":
+                metric_rows += [dict(r, variant=variant, repeat=repeat) for r in
+                                _metrics_rows(man, case, meth, wheels, true, est)]
+        pd.DataFrame(cols).to_parquet(d / "traces.parquet", index=False)
+        if kind == "identification":
+            tt = t[::50]
+            a = 0.995 - 0.002 * tt / tt[-1]          # slowly drifting true eigenvalue
+            for meth in ("cffsir", "csir"):
+                if meth not in methods:
+                    continue
+                off = 0.0005 if meth == "cffsir" else 0.0015
+                for k, base in enumerate((a, a - 0.05)):
+                    ident_rows.append(pd.DataFrame({
+                        "cell_id": cell_id, "t": tt, "method": meth, "wheel": "FL", "k": k,
+                        "eig_re": base + off, "eig_im": 0.0, "true_re": base,
+                        "true_im": 0.0}))
+                err = off * np.sqrt(2.0)
+                metric_rows += [dict(manoeuvre=man, case=case, method=meth, wheel=w,
+                                     metric="eig_err", value=err, unit="-",
+                                     variant=variant, repeat=repeat)
+                                for w in ("FL", "mean")]
+    columns = ["manoeuvre", "case", "method", "wheel", "metric", "value", "unit"]
+    if spec.variants:
+        columns.insert(2, "variant")
+    if spec.repeats > 1:
+        columns.append("repeat")
+    metrics = pd.DataFrame(metric_rows, columns=columns)
     metrics.to_csv(run / "metrics.csv", index=False)
     metrics.to_parquet(run / "metrics.parquet", index=False)
     if ident_rows:
@@ -140,9 +160,12 @@ def write_run(root: Path, spec: FixtureSpec | None = None) -> Path:
     meta = {
         "git": {"commit": "0123456789abcdef0123456789abcdef01234567", "dirty": False},
         "versions": {"fxbench": "0.1.0", "python": "3.11", "numpy": np.__version__},
-        "fmus": [{"name": spec.model_name, "path": f"fmu/{spec.model_name}.fmu",
-                  "sha256": "ab" * 32, "variables": [f"i_FL{MARKUP}"]}],
-        "seeds": {"noise": 1, "interference": 2},
+        "fmus": {plant: {"path": f"fmu/{plant}.fmu", "signals": None,
+                         "modelica_sha256": spec.plant_hash, "fmu_sha256": "ab" * 32}
+                 for plant in (spec.model_name, "ChassisDynamometer")},
+        "seeds": {"campaign": spec.campaign_seed,
+                  **{f"{man}__{case}": 1000 + i for i, (man, case) in enumerate(
+                      (m, c) for m, _ in cells for c in spec.cases)}},
         "tuning": {"procedure": "grid search on identification data only (fixture)",
                    "budget": 2, "metric": "rmse",
                    "chosen": {case: {m: {"chosen": {"window": 500, "beta": 0.995},
@@ -154,6 +177,10 @@ def write_run(root: Path, spec: FixtureSpec | None = None) -> Path:
     (run / "metadata.json").write_text(json.dumps(meta, indent=2), encoding="utf-8")
     config = ("# synthetic fixture configuration (test data)\n[campaign]\n"
               f"name = {json.dumps('fixture ' + MARKUP)}\n"
-              f"methods = {json.dumps(methods)}\n" + spec.criteria_toml)
+              f"methods = {json.dumps(methods)}\n"
+              f"seed = {spec.campaign_seed}\n"
+              + (f"repeats = {spec.repeats}\n" if spec.repeats > 1 else "")
+              + (f"variants = {json.dumps(list(spec.variants))}\n" if spec.variants else "")
+              + spec.criteria_toml)
     (run / "config.toml").write_text(config, encoding="utf-8")
     return run

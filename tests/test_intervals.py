@@ -11,7 +11,7 @@ import pytest
 from scipy import optimize, stats
 
 from testbench.report.intervals import (BETTER, NO_VERDICT, NOT_DISTINGUISHABLE, WORSE,
-                                        RatioInterval, independent_ratio_interval,
+                                        RatioInterval, holm, independent_ratio_interval,
                                         mean_interval, paired_ratio_interval, ratio_verdict)
 
 DRAWS = 4000
@@ -209,3 +209,33 @@ def test_verdict_from_the_interval_not_the_ratio():
     assert ratio_verdict(r(1.2, 1.05, 1.4)) == WORSE
     assert ratio_verdict(r(1.2, 0.9, 1.4)) == NOT_DISTINGUISHABLE
     assert ratio_verdict(r(0.8, math.nan, math.nan)) == NO_VERDICT
+
+
+def test_holm_closed_form_and_family_wise_error_rate():
+    # m = 4: sorted 0.005 <= 0.05/4, 0.01 <= 0.05/3, 0.03 > 0.05/2 stops; NaN is no test
+    assert holm([0.01, 0.04, 0.03, 0.005, math.nan]).tolist() == [True, False, False, True,
+                                                                   False]
+    assert holm([]).tolist() == []
+    # 50 true null hypotheses per family (t tests of 5 paired log ratios without a change):
+    # the chance of any rejection in a family is at most 5 %, that of single tests 1 - 0.95^50
+    rng = np.random.default_rng(17)
+    families = 2000
+    d = rng.normal(0.0, 0.1, (families, 50, 5))
+    t = d.mean(axis=2) / (d.std(axis=2, ddof=1) / math.sqrt(5))
+    p = 2 * stats.t.sf(np.abs(t), 4)
+    any_single = int((p < 0.05).any(axis=1).sum())
+    any_holm = sum(bool(holm(row).any()) for row in p)
+    assert any_holm / families <= 0.05 + 4 * math.sqrt(0.05 * 0.95 / families)
+    assert any_single / families == pytest.approx(1 - 0.95 ** 50, abs=0.05)
+
+
+def test_p_value_is_the_test_the_interval_inverts():
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        la, lb = _paired_normal(rng, 6, 1.0, 1.02, 0.05, 0.05, 0.7)
+        r = paired_ratio_interval(np.exp(la), np.exp(lb))
+        assert r.p_value == pytest.approx(stats.ttest_rel(la, lb).pvalue, rel=1e-9)
+        assert (r.p_value < 0.05) == (not r.low <= 1.0 <= r.high)
+        u = independent_ratio_interval(np.exp(la), np.exp(lb))
+        assert u.p_value == pytest.approx(stats.ttest_ind(la, lb, equal_var=False).pvalue,
+                                          rel=1e-9)

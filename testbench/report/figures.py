@@ -164,18 +164,49 @@ def fx_figure(traces: pd.DataFrame, wheel: str, methods: Sequence[str], ident: s
         The zoom interval.
     """
     t = traces["t"].to_numpy(dtype=float)
-    true = traces[f"fx_true_{wheel}"].to_numpy(dtype=float)
     est = {m: traces[f"fx_{m}_{wheel}"].to_numpy(dtype=float) for m in methods}
-    err = {m: est[m] - true for m in methods}
+    styles = {m: (method_label(m), colour_for(m, i), None) for i, m in enumerate(methods)}
+    svg = trace_svg(t, traces[f"fx_true_{wheel}"].to_numpy(dtype=float), est, styles, wheel,
+                    ident, title, window)
+    return TraceFigure(wheel, svg, int(t.size), window)
+
+
+def trace_svg(t: np.ndarray, true: np.ndarray, est: dict[str, np.ndarray],
+              styles: dict[str, tuple[str, str, str | None]], wheel: str, ident: str,
+              title: str, window: ZoomWindow) -> str:
+    """The four panels of a trace figure: Fx (whole run, zoom) and error (whole run, zoom).
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        Sample times [s].
+    true : ndarray, shape (n,)
+        True Fx [N].
+    est : dict name -> ndarray, shape (n,)
+        Estimates [N], in legend order (the first is drawn on top).
+    styles : dict name -> (label, colour, dash)
+        How each estimate is drawn (dash None: solid).
+    wheel, ident, title : str
+        Wheel name (panel titles), unique id prefix, accessible figure name.
+    window : ZoomWindow
+        The zoom interval.
+
+    Returns
+    -------
+    str
+        SVG markup.
+    """
+    names = list(est)
+    err = {m: est[m] - true for m in names}
     full = (float(t[0]), float(t[-1])) if t[-1] > t[0] else (float(t[0]), float(t[0]) + 1.0)
     zoom = (window.t0, window.t1) if window.t1 > window.t0 else full
     inz = (t >= zoom[0]) & (t <= zoom[1])
 
     def lines(values: dict[str, np.ndarray], with_true: bool) -> list[Line]:
-        # drawn last = on top: the first method in display order on top of the others, the
+        # drawn last = on top: the first estimate in legend order on top of the others, the
         # true trace on top of all
-        out = [Line(method_label(m), t, values[m], colour_for(m, i), width=1.1)
-               for i, m in reversed(list(enumerate(methods)))]
+        out = [Line(styles[m][0], t, values[m], styles[m][1], dash=styles[m][2], width=1.1)
+               for m in reversed(names)]
         if with_true:
             out.append(Line("true Fx", t, true, colour_for("true"), width=1.5))
         return out
@@ -195,10 +226,8 @@ def fx_figure(traces: pd.DataFrame, wheel: str, methods: Sequence[str], ident: s
         Panel(_L2, _TOP2, _RIGHT_W, _BOT_H, zoom, ez_lim, lines(err, False),
               title="error in the zoom", xlabel="t [s]", zero_line=True),
     ]
-    legend = [("true Fx", colour_for("true"), None)] + [
-        (method_label(m), colour_for(m, i), None) for i, m in enumerate(methods)]
-    svg = render_figure(panels, _W, _H, ident, title, legend)
-    return TraceFigure(wheel, svg, int(t.size), window)
+    legend = [("true Fx", colour_for("true"), None)] + [styles[m] for m in names]
+    return render_figure(panels, _W, _H, ident, title, legend)
 
 
 def eigen_figure(track: pd.DataFrame, ident: str, title: str) -> str:

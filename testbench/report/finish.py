@@ -1,15 +1,23 @@
-"""``finish_run``: evaluate a run's acceptance criteria and write its verdicts and report."""
+"""``finish_run``: evaluate a run's acceptance criteria and write its verdicts and report;
+``finish_comparison``: compare a run with a baseline run and write the comparison's files."""
 
 from __future__ import annotations
 
+import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Iterable, Sequence
 
-from ..rundir import atomic_write_text, load_run
+from ..rundir import atomic_write_text, load_run, write_csv
+from .baseline import DEFAULT_TOLERANCE, BaselineComparison, compare_runs
+from .baseline_html import render_comparison
 from .criteria import Check, evaluate_criteria, parse_criteria
 from .html import render_report
-from .junit import criteria_json, junit_xml
+from .junit import baseline_junit_xml, change_message, criteria_json, junit_xml
+
+#: folder of a run directory that holds its comparison with a baseline
+COMPARE_DIR = "compare"
 
 
 @dataclass(frozen=True)
@@ -82,3 +90,78 @@ def finish_run(run_dir: str | os.PathLike[str]) -> RunOutcome:
         run_dir=run.path, index_html=index, failed=sum(not c.passed for c in checks),
         checks=checks, failed_cells=[c.cell_id for c in run.cells if c.state != "done"],
         junit_xml=junit_path, criteria_json=json_path)
+
+
+@dataclass(frozen=True)
+class ComparisonOutcome:
+    """What :func:`finish_comparison` wrote and found.
+
+    Attributes
+    ----------
+    comparison : BaselineComparison
+    index_html, csv, junit_xml, summary_json : Path
+        The comparison page, the table of changes (compare.csv), the JUnit verdicts and the
+        summary (compare.json), all in one folder.
+    """
+
+    comparison: BaselineComparison
+    index_html: Path
+    csv: Path
+    junit_xml: Path
+    summary_json: Path
+
+    @property
+    def worse(self) -> int:
+        """Number of regressions."""
+        return self.comparison.count("worse")
+
+
+def finish_comparison(baseline_dir: str | os.PathLike[str], run_dir: str | os.PathLike[str],
+                      *, out_dir: str | os.PathLike[str] | None = None,
+                      tolerance: float = DEFAULT_TOLERANCE, ignore: Iterable[str] = (),
+                      metrics: Sequence[str] | None = None) -> ComparisonOutcome:
+    """Compare a run with a baseline and write ``index.html``, ``compare.csv``, ``junit.xml``
+    and ``compare.json`` (default folder: ``run_dir/compare/``), each atomically.
+
+    Parameters
+    ----------
+    baseline_dir, run_dir : path-like
+        Run directories (the baseline first).
+    out_dir : path-like or None
+        Where the files go (default ``run_dir/compare``).
+    tolerance, ignore, metrics
+        As :func:`testbench.report.baseline.compare_runs`.
+
+    Returns
+    -------
+    ComparisonOutcome
+
+    Raises
+    ------
+    RunDirError
+        A directory is missing or holds malformed files.
+    NotComparableError
+        The runs differ in configuration, plant FMUs or seeds (each difference named).
+    """
+    base, run = load_run(baseline_dir), load_run(run_dir)
+    comp = compare_runs(base, run, tolerance=tolerance, ignore=ignore, metrics=metrics)
+    out = Path(out_dir) if out_dir is not None else run.path / COMPARE_DIR
+    out.mkdir(parents=True, exist_ok=True)
+    props = {"baseline": base.name, "run": run.name, "mode": comp.mode,
+             "tolerance": f"{comp.tolerance:g}"}
+    for key, r in (("baseline_git_commit", base), ("git_commit", run)):
+        if r.git_commit:
+            props[key] = r.git_commit
+    files = ComparisonOutcome(comp, out / "index.html", out / "compare.csv", out / "junit.xml",
+                              out / "compare.json")
+    write_csv(files.csv, comp.table())
+    atomic_write_text(files.junit_xml, baseline_junit_xml(comp, run.name, props))
+    summary = {"baseline": str(base.path), "run": str(run.path), "mode": comp.mode,
+               "tolerance": comp.tolerance,
+               "counts": {v: comp.count(v) for v in ("worse", "better", "unchanged",
+                                                     "not comparable")},
+               "notes": comp.notes,
+               "worse": [change_message(c) for c in comp.worse]}
+    atomic_write_text(files.summary_json, json.dumps(summary, indent=2) + "\n")
+    atomic_write_text(files.index_html, render_comparison(comp, base, run))
+    return files

@@ -22,11 +22,14 @@ from .tables import (case_label, cells_table, comparisons, criteria_table, eig_e
                      hyperparameter_table, non_finite, order_cases, ratio_overview,
                      summary_table, value_html, wheel_table)
 
-_SEP = " \u00b7 "
-_CSP = ("default-src 'none'; style-src 'unsafe-inline'; script-src 'unsafe-inline'; "
-        "img-src data:; base-uri 'none'; form-action 'none'")
+#: separator of facts on one line
+SEP = " \u00b7 "
+#: Content-Security-Policy of every page: nothing may be fetched
+CSP = ("default-src 'none'; style-src 'unsafe-inline'; script-src 'unsafe-inline'; "
+       "img-src data:; base-uri 'none'; form-action 'none'")
 
-_CSS = """
+#: the pages' style sheet (the run report and the baseline comparison)
+CSS = """
 :root{--fg:#1b1b1b;--muted:#5f6368;--line:#d5d8dc;--bg:#fafafa;--accent:#0d47a1;
 --good:#1b5e20;--goodbg:#e8f5e9;--bad:#b71c1c;--badbg:#fdecea;--pub:#f4f1fa}
 *{box-sizing:border-box}
@@ -103,7 +106,7 @@ s.addEventListener('change',function(){set(s.value);});set(s.value);})();
 """
 
 
-def _slug(text: str) -> str:
+def slug(text: str) -> str:
     """An id-safe form of a name; names that needed changes get a short hash (unique ids)."""
     safe = re.sub(r"[^A-Za-z0-9_-]+", "-", text).strip("-") or "x"
     if safe != text:
@@ -144,7 +147,7 @@ def _verdict(checks: Sequence[Check] | None, run: RunData) -> str:
         parts.append(f"{len(failed_cells)} of {len(run.cells)} cells FAILED")
     else:
         parts.append(f"all {len(run.cells)} cells completed")
-    return f'<div class="verdict-banner {cls}" id="verdict">{esc(_SEP.join(parts))}</div>'
+    return f'<div class="verdict-banner {cls}" id="verdict">{esc(SEP.join(parts))}</div>'
 
 
 def _glance(run: RunData, checks: Sequence[Check] | None) -> str:
@@ -208,9 +211,9 @@ def _summary_section(run: RunData, checks: Sequence[Check] | None) -> str:
         pub = published_table_for(man)
         caption = f"Table {pub.number} of the paper: {pub.title}" if pub else \
             "no published counterpart"
-        out.append(f'<h3 id="sum-{esc(_slug(man))}">Manoeuvre {esc(man)} '
+        out.append(f'<h3 id="sum-{esc(slug(man))}">Manoeuvre {esc(man)} '
                    f'<span class="cite">({esc(caption)})</span></h3>')
-        out.append(summary_table(run, man, f"summary-{_slug(man)}"))
+        out.append(summary_table(run, man, f"summary-{slug(man)}"))
         out.append(f"<details><summary>all metrics of {esc(man)} per wheel</summary>"
                    f"{wheel_table(run, man)}</details>")
     if checks:
@@ -244,7 +247,7 @@ def _traces_section(run: RunData) -> tuple[str, int]:
     for cell in vcells:
         if cell.manoeuvre != current:
             current = cell.manoeuvre
-            out.append(f'<h3 id="tr-{esc(_slug(current))}">{esc(current)}</h3>')
+            out.append(f'<h3 id="tr-{esc(slug(current))}">{esc(current)}</h3>')
         out.append(f'<h4>{esc(current)} \u00b7 {esc(case_label(cell.case))}</h4>')
         traces = run.load_traces(cell.cell_id) if cell.state == "done" else None
         if traces is None:
@@ -262,7 +265,7 @@ def _traces_section(run: RunData) -> tuple[str, int]:
         methods = [m for m in methods if all(f"fx_{m}_{w}" in traces.columns for w in wheels)]
         single = len(wheels) == 1
         for w in wheels:
-            ident = f"fx-{_slug(cell.cell_id)}-{w}"
+            ident = f"fx-{slug(cell.cell_id)}-{w}"
             fig = fx_figure(traces, w, methods, ident,
                             f"Fx {cell.manoeuvre} {cell.case} wheel {w}", window)
             figures += 1
@@ -294,7 +297,7 @@ def _identification_section(run: RunData) -> tuple[str, int]:
             continue
         wheels = [w for w in ("FL", "FR", "RL", "RR") if w in set(rows["wheel"])]
         for w in wheels:
-            fid = f"eig-{_slug(cell.cell_id)}-{w}"
+            fid = f"eig-{slug(cell.cell_id)}-{w}"
             svg = eigen_figure(rows[rows["wheel"] == w], fid,
                                f"eigenvalues {cell.manoeuvre} {cell.case} wheel {w}")
             figures += 1
@@ -381,14 +384,14 @@ def render_report(run: RunData, checks: Sequence[Check] | None) -> str:
     return (
         "<!DOCTYPE html>\n"
         '<html lang="en"><head><meta charset="utf-8">'
-        f'<meta http-equiv="Content-Security-Policy" content="{_CSP}">'
+        f'<meta http-equiv="Content-Security-Policy" content="{CSP}">'
         '<meta name="viewport" content="width=device-width, initial-scale=1">'
         f'<meta name="generator" content="fxbench {esc(__version__)}">'
         f"<title>fxbench report \u00b7 {esc(run.name)}</title>"
-        f"<style>{_CSS}</style></head>\n"
+        f"<style>{CSS}</style></head>\n"
         '<body data-wheel="FL">'
         "<header><h1>Longitudinal tire force estimation: MiL report</h1>"
-        f'<div class="sub">{esc(_SEP.join(sub))}</div>'
+        f'<div class="sub">{esc(SEP.join(sub))}</div>'
         f"{_verdict(checks, run)}</header>"
         '<nav><a href="#summary">Summary</a><a href="#traces">Fx traces</a>'
         '<a href="#identification">Identification</a><a href="#facts">Run facts</a>'

@@ -52,7 +52,7 @@ from scipy import stats as _st
 
 __all__ = [
     "LEVEL", "MeanInterval", "RatioInterval", "mean_interval", "paired_ratio_interval",
-    "independent_ratio_interval", "ratio_verdict", "BETTER", "WORSE", "NOT_DISTINGUISHABLE",
+    "independent_ratio_interval", "ratio_verdict", "holm", "BETTER", "WORSE", "NOT_DISTINGUISHABLE",
     "NO_VERDICT",
 ]
 
@@ -111,6 +111,9 @@ class RatioInterval:
         Interval ends; NaN when there is no interval.
     note : str
         Empty for a regular interval, otherwise why it is missing or degenerate.
+    p_value : float
+        Two-sided p-value of the t test of "ratio = 1" (the log ratio is 0) that the interval
+        inverts (0 or 1 for zero spread); NaN without an interval.
     """
 
     n: int
@@ -120,6 +123,7 @@ class RatioInterval:
     low: float
     high: float
     note: str = ""
+    p_value: float = math.nan
 
     @property
     def has_interval(self) -> bool:
@@ -133,6 +137,41 @@ def _t(level: float, df: float) -> float:
     if not 0.0 < level < 1.0:
         raise ValueError(f"confidence level must be in (0, 1); got {level!r}")
     return float(_st.t.ppf(0.5 + level / 2.0, df))
+
+
+def _p_two_sided(t: float, df: float) -> float:
+    """Two-sided p-value of a t statistic."""
+    return float(2.0 * _st.t.sf(abs(t), df))
+
+
+def holm(p_values: Sequence[float] | np.ndarray, alpha: float = 1.0 - LEVEL) -> np.ndarray:
+    """Holm's step-down rejections of several tests at a family-wise error rate ``alpha``.
+
+    The p-values sorted ascending, :math:`p_{(k)}` (k = 1..m) is rejected when every
+    :math:`p_{(j)} \\le \\alpha / (m - j + 1)` for j <= k: the probability of any false rejection
+    among the m tests is at most ``alpha`` whatever their dependence.
+
+    Parameters
+    ----------
+    p_values : sequence of float, shape (m,)
+        NaN entries are not tests (never rejected, not counted in m).
+    alpha : float
+        Family-wise error rate (default 0.05).
+
+    Returns
+    -------
+    numpy.ndarray of bool, shape (m,)
+        True where the test is rejected.
+    """
+    p = np.asarray(p_values, dtype=float)
+    out = np.zeros(p.shape, dtype=bool)
+    idx = np.flatnonzero(~np.isnan(p))
+    m = idx.size
+    for k, i in enumerate(idx[np.argsort(p[idx], kind="stable")]):
+        if p[i] > alpha / (m - k):
+            break
+        out[i] = True
+    return out
 
 
 def _as_array(values: Sequence[float] | np.ndarray, what: str) -> np.ndarray:
@@ -261,9 +300,11 @@ def paired_ratio_interval(a: Sequence[float] | np.ndarray, b: Sequence[float] | 
     if sd == 0.0:
         return RatioInterval(n, ma, mb, ratio, ratio, ratio,
                              f"the same ratio in all {_repeats(n)}: zero spread, the interval "
-                             "is the ratio itself")
-    half = _t(level, n - 1) * sd / math.sqrt(n)
-    return RatioInterval(n, ma, mb, ratio, math.exp(dbar - half), math.exp(dbar + half))
+                             "is the ratio itself", 1.0 if dbar == 0.0 else 0.0)
+    se = sd / math.sqrt(n)
+    half = _t(level, n - 1) * se
+    return RatioInterval(n, ma, mb, ratio, math.exp(dbar - half), math.exp(dbar + half),
+                         p_value=_p_two_sided(dbar / se, n - 1))
 
 
 def independent_ratio_interval(a: Sequence[float] | np.ndarray,
@@ -307,10 +348,13 @@ def independent_ratio_interval(a: Sequence[float] | np.ndarray,
     vb = float(np.var(lb, ddof=1)) / b.size
     if va == 0.0 and vb == 0.0:
         return RatioInterval(n, ma, mb, ratio, ratio, ratio,
-                             "zero spread on both sides: the interval is the ratio itself")
+                             "zero spread on both sides: the interval is the ratio itself",
+                             1.0 if dbar == 0.0 else 0.0)
     df = (va + vb) ** 2 / (va * va / (a.size - 1) + vb * vb / (b.size - 1))
-    half = _t(level, df) * math.sqrt(va + vb)
-    return RatioInterval(n, ma, mb, ratio, math.exp(dbar - half), math.exp(dbar + half))
+    se = math.sqrt(va + vb)
+    half = _t(level, df) * se
+    return RatioInterval(n, ma, mb, ratio, math.exp(dbar - half), math.exp(dbar + half),
+                         p_value=_p_two_sided(dbar / se, df))
 
 
 def ratio_verdict(interval: RatioInterval, threshold: float = 1.0) -> str:

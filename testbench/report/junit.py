@@ -1,4 +1,5 @@
-"""JUnit XML and criteria.json for acceptance verdicts, read by CI systems.
+"""JUnit XML and criteria.json for acceptance verdicts and baseline comparisons, read by CI
+systems.
 
 One ``<testcase>`` per check (criterion x selected combination); a violated bound is a
 ``<failure>`` whose message holds the measured value, a check with nothing to judge (unknown
@@ -12,6 +13,7 @@ import re
 import xml.etree.ElementTree as ET
 from typing import Any, Sequence
 
+from .baseline import BaselineComparison, CellChange
 from .criteria import Check
 
 # characters XML 1.0 cannot carry at all
@@ -94,3 +96,69 @@ def criteria_json(checks: Sequence[Check]) -> str:
         "checks": [c.to_json() for c in checks],
     }
     return json.dumps(doc, indent=2, sort_keys=False) + "\n"
+
+
+def baseline_junit_xml(comparison: BaselineComparison, suite_name: str,
+                       properties: dict[str, str] | None = None) -> str:
+    """Render a baseline comparison as a JUnit XML document.
+
+    One ``<testcase>`` per metric, method and cell: a regression is a ``<failure>``
+    (``type="Regression"``) whose message holds the change and its interval, a value that is not
+    comparable is ``<skipped>`` with the reason, others carry a ``<system-out>``.
+
+    Parameters
+    ----------
+    comparison : BaselineComparison
+    suite_name : str
+        Name of the ``<testsuite>`` (the run's name).
+    properties : dict, optional
+        Extra ``<property>`` entries (baseline, run, mode, tolerance, ...).
+
+    Returns
+    -------
+    str
+        The XML text, UTF-8 declared.
+    """
+    changes = comparison.changes
+    failures = comparison.count("worse")
+    skipped = comparison.count("not comparable")
+    root = ET.Element("testsuites", name="fxbench MiL baseline comparison",
+                      tests=str(len(changes)), failures=str(failures), errors="0")
+    suite = ET.SubElement(root, "testsuite", name=_clean(f"fxbench.baseline.{suite_name}"),
+                          tests=str(len(changes)), failures=str(failures), errors="0",
+                          skipped=str(skipped))
+    if properties:
+        props = ET.SubElement(suite, "properties")
+        for key, value in properties.items():
+            ET.SubElement(props, "property", name=_clean(key), value=_clean(str(value)))
+    for c in changes:
+        case = ET.SubElement(suite, "testcase", name=_clean(f"no regression [{c.label}]"),
+                             classname=_clean(f"fxbench.baseline.{c.metric}"), time="0")
+        message = _clean(change_message(c))
+        if c.verdict == "worse":
+            el = ET.SubElement(case, "failure", message=message, type="Regression")
+            el.text = message
+        elif c.verdict == "not comparable":
+            ET.SubElement(case, "skipped", message=message)
+        else:
+            ET.SubElement(case, "system-out").text = message
+    ET.indent(root)
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") \
+        + "\n"
+
+
+def change_message(c: CellChange) -> str:
+    """One line: verdict, cell, values, change and interval, note."""
+    def num(x: float) -> str:
+        return f"{x:.6g}"
+
+    text = f"{c.verdict}: {c.label}"
+    if c.mode:
+        text += f": baseline {num(c.baseline)} {c.unit}, run {num(c.run)} {c.unit}"
+        if c.change == c.change:
+            text += f", change {100 * c.change:+.3g} %"
+        if c.ci_low == c.ci_low and c.ci_high == c.ci_high:
+            text += f" (95 % interval {100 * c.ci_low:+.3g} % to {100 * c.ci_high:+.3g} %)"
+    if c.note:
+        text += f" ({c.note})"
+    return text

@@ -24,7 +24,7 @@ from .intervals import LEVEL, mean_interval, paired_ratio_interval, ratio_verdic
 
 __all__ = [
     "NOMINAL", "DEFAULT_PAIRS", "CELL_KEYS", "STAT_COLUMNS", "PAIR_COLUMNS", "StatisticsError",
-    "with_axes", "summarise", "compare_methods", "parse_pairs",
+    "with_axes", "check_unique", "summarise", "compare_methods", "parse_pairs",
 ]
 
 #: variant of runs without a plant-variant axis
@@ -68,7 +68,9 @@ def with_axes(metrics: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
-def _check_unique(m: pd.DataFrame) -> None:
+def check_unique(m: pd.DataFrame) -> None:
+    """Raise :class:`StatisticsError` when two rows of a table with axes share their cell,
+    method, wheel, metric and repeat."""
     dup = m.duplicated(list(CELL_KEYS) + ["repeat"], keep=False)
     if dup.any():
         first = m.loc[dup, list(CELL_KEYS) + ["repeat"]].iloc[0].to_dict()
@@ -97,7 +99,7 @@ def summarise(metrics: pd.DataFrame, level: float = LEVEL) -> pd.DataFrame:
         interval is missing or degenerate (empty otherwise).
     """
     m = with_axes(metrics)
-    _check_unique(m)
+    check_unique(m)
     rows: list[dict[str, Any]] = []
     for key, g in m.groupby(list(CELL_KEYS), sort=False):
         iv = mean_interval(g.sort_values("repeat")["value"].to_numpy(dtype=float), level)
@@ -179,7 +181,7 @@ def compare_methods(metrics: pd.DataFrame, pairs: Sequence[tuple[str, str]] = DE
         interval), ``note`` why (repeats left out, one repeat, non-finite values).
     """
     m = with_axes(metrics)
-    _check_unique(m)
+    check_unique(m)
     rows: list[dict[str, Any]] = []
     cell_keys = [k for k in CELL_KEYS if k != "method"]
     for key, g in m.groupby(cell_keys, sort=False):

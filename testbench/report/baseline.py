@@ -1,0 +1,528 @@
+"""A run against a baseline run: what is comparable, and the change of every metric per cell.
+
+A run directory is the baseline artifact (docs/report.md, section "Baselines"). Two runs are
+comparable when they ran the same experiment on the same plants:
+
+* the resolved ``config.toml`` is the same apart from presentation keys (:data:`PRESENTATION`),
+  the per-cell selections (:data:`SELECTIONS`: methods, manoeuvres, cases, variants, repeats),
+  compared cell by cell instead, and the keys the caller chooses to ignore;
+* every plant both runs use has the same FMU source hash (``modelica_sha256`` in
+  ``metadata.json``; the FMU file's ``fmu_sha256`` when no source hash is recorded);
+* the seeds: with the same seeds (campaign seed and every common cell's seed in
+  ``metadata.json``) repeat ``r`` of both runs saw the same samples, noise and excitation and
+  the comparison is *paired* by repeat. With different seeds only runs with at least two repeats
+  on each side can be compared, *unpaired*; single-seed runs with different seeds are refused.
+
+Per manoeuvre, case, variant, method and metric (wheel mean) the change is the ratio run /
+baseline minus 1 (relative change, lower is better), with its 95 % interval when there are at
+least two repeats to compare (paired: the log ratio of repeat pairs; unpaired: Welch on the
+logs; :mod:`testbench.report.intervals`). Verdicts (``tolerance`` is a relative change):
+
+* ``worse``: the change exceeds ``tolerance`` and is beyond noise: its 95 % interval lies above
+  0 *and* its t test stays significant after Holm's correction over all the values compared
+  (the chance of any false "worse" or "better" in the whole comparison is at most 5 %, however
+  many cells there are); without an interval, the change exceeds ``tolerance``; also a value
+  that is finite in the baseline and not in the run (diverged) and a cell that failed in the
+  run;
+* ``better``: the mirror image;
+* ``unchanged``: otherwise (no change beyond noise and tolerance);
+* ``not comparable``: the cell or method is missing on one side (named in the note).
+
+Pure logic on two :class:`~testbench.rundir.RunData`; reading and writing is the caller's.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+import pandas as pd
+
+from ..rundir import RunData
+from .intervals import LEVEL, holm, independent_ratio_interval, paired_ratio_interval
+from .statistics import check_unique, with_axes
+
+__all__ = [
+    "PRESENTATION", "SELECTIONS", "VERDICTS", "CHANGE_COLUMNS", "NotComparableError",
+    "CellChange", "BaselineComparison", "config_differences", "plant_differences",
+    "compare_runs", "DEFAULT_TOLERANCE",
+]
+
+#: configuration keys that change how a run is presented, not what it computes
+PRESENTATION = ("campaign.name", "campaign.description", "campaign.compare", "criteria",
+                "campaign.scenario_dirs", "plants.*.fmu", "plants.*.signals")
+#: configuration keys that select cells; compared cell by cell (a missing cell is named)
+SELECTIONS = ("campaign.methods", "campaign.manoeuvres", "campaign.cases", "campaign.variants",
+              "campaign.repeats", "campaign.seed")
+#: verdicts in the order the comparison page shows them
+VERDICTS = ("worse", "better", "unchanged", "not comparable")
+#: default relative tolerance (1 %)
+DEFAULT_TOLERANCE = 0.01
+#: columns of compare.csv
+CHANGE_COLUMNS = ("manoeuvre", "case", "variant", "method", "metric", "unit", "mode",
+                  "n_baseline", "n_run", "baseline", "run", "change", "ci_low", "ci_high",
+                  "p_value", "tolerance", "verdict", "note")
+
+
+class NotComparableError(ValueError):
+    """Two runs cannot be compared (different configuration, plant FMUs or seeds).
+
+    Attributes
+    ----------
+    differences : list of str
+        Every difference found, each naming the key or plant and both values.
+    config_keys : list of str
+        The dotted configuration keys among them (what ``ignore`` would accept).
+    """
+
+    def __init__(self, differences: Sequence[str], config_keys: Sequence[str] = ()) -> None:
+        self.differences = list(differences)
+        self.config_keys = list(config_keys)
+        super().__init__("not comparable: " + "; ".join(self.differences))
+
+
+@dataclass(frozen=True)
+class CellChange:
+    """The change of one metric of one method in one cell (wheel mean).
+
+    Attributes
+    ----------
+    manoeuvre, case, variant, method, metric, unit : str
+    mode : str
+        ``"paired"`` (by repeat, same seeds), ``"unpaired"`` (different seeds),
+        ``"tolerance"`` (one repeat to compare: no interval) or ``""`` (not comparable).
+    n_baseline, n_run : int
+        Repeats on each side (with a value).
+    baseline, run : float
+        Means over the repeats used [unit of the metric]; NaN when missing.
+    change : float
+        Relative change run / baseline - 1 (from the log-scale ratio when repeats are
+        compared); NaN when not comparable.
+    ci_low, ci_high : float
+        Its 95 % interval; NaN without one.
+    verdict : str
+        One of :data:`VERDICTS`.
+    note : str
+        Why, in words (missing cell or method, diverged, no interval, repeats left out).
+    p_value : float
+        Two-sided p-value of "no change" (the test the interval inverts); NaN without one.
+    """
+
+    manoeuvre: str
+    case: str
+    variant: str
+    method: str
+    metric: str
+    unit: str
+    mode: str
+    n_baseline: int
+    n_run: int
+    baseline: float
+    run: float
+    change: float
+    ci_low: float
+    ci_high: float
+    verdict: str
+    note: str = ""
+    p_value: float = math.nan
+
+    @property
+    def key(self) -> tuple[str, str, str, str, str]:
+        """(manoeuvre, case, variant, method, metric)."""
+        return (self.manoeuvre, self.case, self.variant, self.method, self.metric)
+
+    @property
+    def label(self) -> str:
+        """``method manoeuvre/case[/variant] metric``, for messages and JUnit."""
+        cell = f"{self.manoeuvre}/{self.case}"
+        if self.variant != "nominal":
+            cell += f"/{self.variant}"
+        return f"{self.method} {cell} {self.metric}"
+
+
+@dataclass
+class BaselineComparison:
+    """A run compared with a baseline.
+
+    Attributes
+    ----------
+    baseline, run : Path
+        The two run directories.
+    mode : str
+        ``"paired"``, ``"unpaired"`` or ``"tolerance"`` (see :class:`CellChange`).
+    tolerance : float
+        Relative tolerance used.
+    changes : list of CellChange
+        One per (manoeuvre, case, variant, method, metric) of either run.
+    notes : list of str
+        Tolerated differences between the runs (ignored keys, different selections).
+    """
+
+    baseline: Path
+    run: Path
+    mode: str
+    tolerance: float
+    changes: list[CellChange]
+    notes: list[str] = field(default_factory=list)
+
+    def count(self, verdict: str) -> int:
+        """Number of changes with ``verdict``."""
+        return sum(c.verdict == verdict for c in self.changes)
+
+    @property
+    def worse(self) -> list[CellChange]:
+        """The regressions."""
+        return [c for c in self.changes if c.verdict == "worse"]
+
+    def table(self) -> pd.DataFrame:
+        """The changes as a table with :data:`CHANGE_COLUMNS` (compare.csv)."""
+        rows = [dict(manoeuvre=c.manoeuvre, case=c.case, variant=c.variant, method=c.method,
+                     metric=c.metric, unit=c.unit, mode=c.mode, n_baseline=c.n_baseline,
+                     n_run=c.n_run, baseline=c.baseline, run=c.run, change=c.change,
+                     ci_low=c.ci_low, ci_high=c.ci_high, p_value=c.p_value,
+                     tolerance=self.tolerance,
+                     verdict=c.verdict, note=c.note) for c in self.changes]
+        return pd.DataFrame(rows, columns=list(CHANGE_COLUMNS))
+
+
+# ----------------------------------------------------------------------------- comparability
+def _flatten(obj: Any, prefix: str = "") -> dict[str, Any]:
+    if isinstance(obj, dict):
+        out: dict[str, Any] = {}
+        for k, v in obj.items():
+            out.update(_flatten(v, f"{prefix}{k}."))
+        if not obj and prefix:
+            out[prefix[:-1]] = {}
+        return out
+    return {prefix[:-1]: obj}
+
+
+def _matches(key: str, pattern: str) -> bool:
+    """Dotted ``key`` is ``pattern`` or below it; ``*`` matches one part."""
+    kp, pp = key.split("."), pattern.split(".")
+    return len(kp) >= len(pp) and all(p in ("*", k) for k, p in zip(kp, pp))
+
+
+def _short(value: Any, width: int = 80) -> str:
+    text = repr(value)
+    return text if len(text) <= width else text[: width - 3] + "..."
+
+
+def config_differences(baseline: dict[str, Any], run: dict[str, Any],
+                       ignore: Iterable[str] = ()) -> list[tuple[str, str]]:
+    """Keys of two resolved configurations that differ, apart from :data:`PRESENTATION`,
+    :data:`SELECTIONS` and ``ignore`` (dotted keys or prefixes, ``*`` for one part).
+
+    Returns
+    -------
+    list of (str, str)
+        (dotted key, message) such as ``("tuning.grid.cffsir.beta", "config.toml
+        [tuning.grid.cffsir].beta: [0.995] in the baseline, [0.99] in the run")``, by key.
+    """
+    skip = (*PRESENTATION, *SELECTIONS, *ignore)
+    fb, fr = _flatten(baseline), _flatten(run)
+    out = []
+    for key in sorted(set(fb) | set(fr)):
+        if any(_matches(key, p) for p in skip):
+            continue
+        missing = object()
+        vb, vr = fb.get(key, missing), fr.get(key, missing)
+        if vb == vr:
+            continue
+        table, _, leaf = key.rpartition(".")
+        where = f"[{table}].{leaf}" if table else leaf
+        tb = "absent" if vb is missing else _short(vb)
+        tr = "absent" if vr is missing else _short(vr)
+        out.append((key, f"config.toml {where}: {tb} in the baseline, {tr} in the run"))
+    return out
+
+
+def plant_differences(baseline: dict[str, Any], run: dict[str, Any]) -> list[str]:
+    """Plants used by both runs whose FMUs differ (``metadata.json`` ``fmus``).
+
+    The FMU source hash (``modelica_sha256``) decides when both runs record it (an FMU rebuilt
+    from the same Modelica sources is the same plant); otherwise the FMU file hash
+    (``fmu_sha256``). A run that records neither for a plant cannot be checked, which is a
+    difference too.
+    """
+    fb = baseline.get("fmus") if isinstance(baseline.get("fmus"), dict) else None
+    fr = run.get("fmus") if isinstance(run.get("fmus"), dict) else None
+    if fb is None or fr is None:
+        side = "baseline" if fb is None else "run"
+        if fb is None and fr is None:
+            side = "baseline and the run"
+        return [f"metadata.json of the {side} records no plant FMUs (key 'fmus'): cannot tell "
+                "whether the plants match"]
+    out = []
+    for plant in sorted(set(fb) & set(fr)):
+        b, r = fb[plant] or {}, fr[plant] or {}
+        for key, what in (("modelica_sha256", "FMU source hash"), ("fmu_sha256", "FMU file hash")):
+            hb, hr = b.get(key), r.get(key)
+            if hb and hr:
+                if hb != hr:
+                    out.append(f"plant {plant}: {what} {hb[:12]}... in the baseline, "
+                               f"{hr[:12]}... in the run")
+                break
+        else:
+            out.append(f"plant {plant}: no FMU hash recorded in the "
+                       f"{'baseline' if not (b.get('modelica_sha256') or b.get('fmu_sha256')) else 'run'}"
+                       ": cannot tell whether the plants match")
+    return out
+
+
+def _seed_differences(baseline: RunData, run: RunData) -> list[str]:
+    """Seeds (campaign and common cells) that differ; empty when repeat r of both runs saw the
+    same samples."""
+    def seeds(r: RunData) -> dict[str, Any]:
+        s = r.metadata.get("seeds")
+        out = dict(s) if isinstance(s, dict) else {}
+        camp = r.config.get("campaign", {}) if isinstance(r.config.get("campaign"), dict) else {}
+        if "seed" in camp:
+            out["campaign"] = camp["seed"]
+        return out
+
+    sb, sr = seeds(baseline), seeds(run)
+    out = []
+    for key in sorted(set(sb) & set(sr)):
+        if sb[key] != sr[key]:
+            out.append(f"seed {key}: {sb[key]!r} in the baseline, {sr[key]!r} in the run")
+    if not sb or not sr:
+        out.append("no seeds recorded in the " + ("baseline" if not sb else "run"))
+    return out
+
+
+# ----------------------------------------------------------------------------- changes
+def _values(metrics: pd.DataFrame, metrics_used: Sequence[str] | None
+            ) -> dict[tuple[str, str, str, str, str], pd.Series]:
+    """(manoeuvre, case, variant, method, metric) -> wheel-mean values indexed by repeat."""
+    m = with_axes(metrics)
+    check_unique(m)
+    m = m[m["wheel"] == "mean"]
+    if metrics_used is not None:
+        m = m[m["metric"].isin(list(metrics_used))]
+    out = {}
+    for key, g in m.groupby(["manoeuvre", "case", "variant", "method", "metric"], sort=False):
+        out[key] = g.set_index("repeat")["value"].astype(float).sort_index()
+    return out
+
+
+def _units(metrics: pd.DataFrame) -> dict[str, str]:
+    return {str(k): str(u) for k, u in zip(metrics["metric"], metrics["unit"]) if u}
+
+
+def _cell_variant(cell: Any) -> str:
+    v = getattr(cell, "variant", None) or cell.extra.get("variant")
+    return str(v) if v else "nominal"
+
+
+def _failed_cells(run: RunData) -> dict[tuple[str, str, str], str]:
+    out = {}
+    for c in run.cells:
+        if c.state != "done":
+            out.setdefault((c.manoeuvre, c.case, _cell_variant(c)),
+                           f"cell {c.cell_id} {c.state}: {c.error or 'no error recorded'}")
+    return out
+
+
+def _methods(run: RunData, values: dict) -> set[str]:
+    camp = run.config.get("campaign") if isinstance(run.config.get("campaign"), dict) else {}
+    listed = camp.get("methods") if isinstance(camp.get("methods"), list) else []
+    return set(map(str, listed)) | {k[3] for k in values}
+
+
+def _verdict(change: float, low: float, high: float, tolerance: float) -> str:
+    has_iv = not (math.isnan(low) or math.isnan(high))
+    if change > tolerance and (not has_iv or low > 0.0):
+        return "worse"
+    if change < -tolerance and (not has_iv or high < 0.0):
+        return "better"
+    return "unchanged"
+
+
+def _one(key: tuple[str, str, str, str, str], unit: str, b: pd.Series, r: pd.Series,
+         mode: str, tolerance: float, level: float) -> CellChange:
+    man, case, variant, method, metric = key
+    nan = math.nan
+    notes: list[str] = []
+    if mode == "paired":
+        common = sorted(set(b.index) & set(r.index))
+        lost = sorted(set(b.index) ^ set(r.index))
+        if lost:
+            notes.append(f"repeat(s) {', '.join(map(str, lost))} on one side only: left out "
+                         "of the paired comparison")
+        b, r = b.loc[common], r.loc[common]
+    vb, vr = b.to_numpy(dtype=float), r.to_numpy(dtype=float)
+
+    def out(verdict: str, change: float = nan, low: float = nan, high: float = nan,
+            used_mode: str = mode, p_value: float = nan) -> CellChange:
+        with np.errstate(invalid="ignore", over="ignore"):
+            mb = float(np.mean(vb)) if vb.size else nan
+            mr = float(np.mean(vr)) if vr.size else nan
+        return CellChange(man, case, variant, method, metric, unit, used_mode, int(vb.size),
+                          int(vr.size), mb, mr, change, low, high, verdict, "; ".join(notes),
+                          p_value)
+
+    if vb.size == 0 or vr.size == 0:
+        notes.append("no common repeat")
+        return out("not comparable", used_mode="")
+    fin_b, fin_r = bool(np.isfinite(vb).all()), bool(np.isfinite(vr).all())
+    if not (fin_b and fin_r):
+        if fin_b:
+            notes.append("not finite in the run (diverged estimate?), finite in the baseline")
+            return out("worse")
+        if fin_r:
+            notes.append("not finite in the baseline, finite in the run")
+            return out("better")
+        notes.append("not finite in both runs")
+        return out("unchanged")
+    if (vb <= 0).any() or (vr <= 0).any():
+        # a perfect estimate (0): no ratio; compare the means directly
+        mb, mr = float(np.mean(vb)), float(np.mean(vr))
+        if mb == mr:
+            notes.append("the same value in both runs")
+            return out("unchanged", 0.0, used_mode="tolerance")
+        if mb <= 0:
+            notes.append(f"baseline value {mb:g}: no relative change")
+            return out("worse" if mr > mb else "better", math.inf if mr > mb else -math.inf,
+                       used_mode="tolerance")
+        change = mr / mb - 1.0
+        notes.append("a value <= 0: compared by the means, no interval")
+        return out(_verdict(change, nan, nan, tolerance), change, used_mode="tolerance")
+    if mode == "paired" and vb.size >= 2:
+        iv = paired_ratio_interval(vr, vb, level, what=("run", "baseline"))
+    elif mode == "unpaired" and vb.size >= 2 and vr.size >= 2:
+        iv = independent_ratio_interval(vr, vb, level, what=("run", "baseline"))
+    else:
+        change = float(np.mean(vr)) / float(np.mean(vb)) - 1.0
+        if mode != "tolerance":
+            notes.append("one repeat to compare: no interval, relative tolerance only")
+        return out(_verdict(change, nan, nan, tolerance), change, used_mode="tolerance")
+    if iv.note:
+        notes.append(iv.note)
+    change, low, high = iv.ratio - 1.0, iv.low - 1.0, iv.high - 1.0
+    return out(_verdict(change, low, high, tolerance), change, low, high, p_value=iv.p_value)
+
+
+def compare_runs(baseline: RunData, run: RunData, *, tolerance: float = DEFAULT_TOLERANCE,
+                 ignore: Iterable[str] = (), metrics: Sequence[str] | None = None,
+                 level: float = LEVEL) -> BaselineComparison:
+    """Compare a run with a baseline run, cell by cell.
+
+    Parameters
+    ----------
+    baseline, run : RunData
+        The two run directories as read by :func:`testbench.rundir.load_run`.
+    tolerance : float
+        Relative change (>= 0) that counts as a change at all (0.01: 1 %).
+    ignore : iterable of str
+        Configuration keys (dotted, e.g. ``"tuning.grid.cffsir"``) whose differences are
+        accepted; they are listed in the comparison's notes.
+    metrics : sequence of str or None
+        Metrics to compare (default: every metric of the runs).
+    level : float
+        Confidence level of the intervals (default 0.95).
+
+    Returns
+    -------
+    BaselineComparison
+
+    Raises
+    ------
+    NotComparableError
+        Different configuration, plant FMUs, or seeds of single-seed runs; naming each
+        difference.
+    ValueError
+        A negative or non-finite tolerance.
+    """
+    if not (isinstance(tolerance, (int, float)) and math.isfinite(tolerance) and tolerance >= 0):
+        raise ValueError(f"tolerance must be a finite relative change >= 0 (0.01 = 1 %); "
+                         f"got {tolerance!r}")
+    ignore = list(ignore)
+    config = config_differences(baseline.config, run.config, ignore)
+    problems = [msg for _, msg in config]
+    problems += plant_differences(baseline.metadata, run.metadata)
+    vb, vr = _values(baseline.metrics, metrics), _values(run.metrics, metrics)
+    reps_b = max((len(s) for s in vb.values()), default=0)
+    reps_r = max((len(s) for s in vr.values()), default=0)
+    seeds = _seed_differences(baseline, run)
+    if not seeds:
+        mode = "paired" if min(reps_b, reps_r) >= 2 else "tolerance"
+    elif reps_b >= 2 and reps_r >= 2:
+        mode = "unpaired"
+    else:
+        mode = ""
+        problems += seeds
+        problems.append("a run with one repeat is compared on the same samples only: give both "
+                        "runs the same seeds, or at least two repeats each ([campaign] repeats)")
+    if problems:
+        raise NotComparableError(problems, [key for key, _ in config])
+    notes = [f"configuration key {k!r} ignored on request" for k in ignore]
+    if mode == "unpaired":
+        notes.append("different seeds (" + "; ".join(seeds) + "): the repeats are compared "
+                     "as independent samples")
+    for key in ("methods", "manoeuvres", "cases", "variants", "repeats"):
+        cb = baseline.config.get("campaign", {}).get(key)
+        cr = run.config.get("campaign", {}).get(key)
+        if cb != cr:
+            notes.append(f"[campaign].{key}: {_short(cb)} in the baseline, {_short(cr)} in the "
+                         "run (compared where both have the cell)")
+    units = {**_units(baseline.metrics), **_units(run.metrics)}
+    failed_run, failed_base = _failed_cells(run), _failed_cells(baseline)
+    methods_run, methods_base = _methods(run, vr), _methods(baseline, vb)
+    changes: list[CellChange] = []
+    nan = math.nan
+    for key in list(vb) + [k for k in vr if k not in vb]:
+        man, case, variant, method, metric = key
+        unit = units.get(metric, "")
+        if key in vb and key in vr:
+            change = _one(key, unit, vb[key], vr[key], mode, tolerance, level)
+            if (man, case, variant) in failed_run and (man, case, variant) not in failed_base:
+                change = replace(change, verdict="worse", note="; ".join(
+                    filter(None, [f"failed in the run: {failed_run[(man, case, variant)]}",
+                                  change.note])))
+            changes.append(change)
+            continue
+        side = vb.get(key, vr.get(key))
+        assert side is not None
+        mean = float(np.mean(side.to_numpy(dtype=float))) if len(side) else nan
+        cell = (man, case, variant)
+        if key in vb:
+            if cell in failed_run:
+                verdict, note = "worse", f"failed in the run: {failed_run[cell]}"
+            elif method not in methods_run:
+                verdict, note = "not comparable", f"method {method} is not in the run"
+            else:
+                verdict, note = "not comparable", "no value in the run's metrics table"
+            changes.append(CellChange(man, case, variant, method, metric, unit, "", len(side),
+                                      0, mean, nan, nan, nan, nan, verdict, note))
+        else:
+            if cell in failed_base:
+                note = f"failed in the baseline: {failed_base[cell]}"
+            elif method not in methods_base:
+                note = f"method {method} is not in the baseline"
+            else:
+                note = "no value in the baseline's metrics table"
+            changes.append(CellChange(man, case, variant, method, metric, unit, "", 0,
+                                      len(side), nan, mean, nan, nan, nan, "not comparable",
+                                      note))
+    changes = _family_correction(changes, level)
+    return BaselineComparison(baseline.path, run.path, mode, float(tolerance), changes, notes)
+
+
+def _family_correction(changes: list[CellChange], level: float) -> list[CellChange]:
+    """Holm's correction over every value with an interval: a "worse" or "better" from an
+    interval whose test does not survive it becomes "unchanged", with a note."""
+    tested = [i for i, c in enumerate(changes) if not math.isnan(c.p_value)]
+    rejected = holm([changes[i].p_value for i in tested], 1.0 - level)
+    out = list(changes)
+    for i, ok in zip(tested, rejected):
+        c = out[i]
+        if c.verdict in ("worse", "better") and not ok and not c.note.startswith("failed in"):
+            note = (f"the 95 % interval excludes 0, but the change is not beyond noise once "
+                    f"corrected for the {len(tested)} values compared (Holm, family-wise "
+                    f"{1 - level:.0%}; p = {c.p_value:.2g})")
+            out[i] = replace(c, verdict="unchanged", note="; ".join(filter(None, [c.note, note])))
+    return out
