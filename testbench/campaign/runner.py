@@ -18,7 +18,6 @@ import importlib.metadata
 import os
 import platform
 import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -31,6 +30,7 @@ from .cells import CellOutcome, CellTask, cell_id_of, execute_cell, ident_spec_o
 from .config import CampaignConfig, ConfigError, load_config
 from .executors import make_executor
 from .methods import nominal_params
+from .progress import CellProgress
 from ..rundir import (
     atomic_write_text,
     cell_dir,
@@ -332,7 +332,7 @@ def run_campaign(
     todo = [cid for cid in tasks if cid not in done]
     executor = early or make_executor(min(jobs, max(1, len(todo))), None)
     exec_name = executor.name
-    bars = _Bars(tasks, done, progress)
+    bars = CellProgress({cid: t.total_samples() for cid, t in tasks.items()}, done, progress)
     channel = executor.progress_channel(bars.update)
     specs: dict[str, dict[str, Any]] = {}
     state = "interrupted"
@@ -451,47 +451,3 @@ def run_campaign(
     meta["cells"] = states
     write_json(run_dir / "metadata.json", meta)
     return run_dir
-
-
-class _Bars:
-    """One tqdm bar per cell on stderr (samples simulated)."""
-
-    def __init__(self, tasks: dict[str, CellTask], done: set[str], enabled: bool) -> None:
-        self.enabled = enabled
-        self.bars: dict[str, Any] = {}
-        if not enabled:
-            return
-        from tqdm import tqdm
-
-        width = max(len(c) for c in tasks)
-        for pos, (cid, task) in enumerate(tasks.items()):
-            total = task.total_samples()
-            bar = tqdm(total=total, desc=cid.ljust(width), position=pos, file=sys.stderr,
-                       unit="smp", unit_scale=True, leave=True, dynamic_ncols=True,
-                       bar_format="{desc} {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} {postfix}")
-            if cid in done:
-                bar.n = total
-                bar.set_postfix_str("done (earlier run)")
-            self.bars[cid] = bar
-
-    def start(self, cid: str) -> None:
-        if self.enabled:
-            self.bars[cid].reset()  # a cell re-run after a worker crash starts again
-            self.bars[cid].set_postfix_str("running")
-
-    def update(self, cid: str, n: int) -> None:
-        if self.enabled and cid in self.bars:
-            self.bars[cid].update(n)
-
-    def finish(self, cid: str, state: str) -> None:
-        if self.enabled:
-            bar = self.bars[cid]
-            if state == "done":
-                bar.n = bar.total
-            bar.set_postfix_str(state)
-            bar.refresh()
-
-    def close(self) -> None:
-        for bar in self.bars.values():
-            bar.close()
-        self.bars = {}
