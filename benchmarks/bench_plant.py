@@ -124,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
         "build_fmus", ROOT / "tests" / "fmu_sources" / "build_fmus.py")
     build_fmus = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(build_fmus)
-    from testbench.signals import identity_map
+    from testbench.plant.signal_map import identity_map
 
     with tempfile.TemporaryDirectory() as tmp:
         fmus = build_fmus.build_all(Path(tmp))

@@ -16,7 +16,7 @@ from . import __version__
 #: subcommand -> (module implementing it, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "export": ("testbench.exporter.cli", "build plant FMUs from the Modelica sources"),
-    "check-fmu": ("testbench.check_fmu", "inspect, validate and briefly simulate any FMU"),
+    "check-fmu": ("testbench.plant.check_fmu", "inspect, validate and briefly simulate any FMU"),
     "run": ("testbench.run_command", "run a MiL campaign and write its report"),
     "report": ("testbench.report.cli", "(re)build the HTML report of a run directory"),
     "compare": ("testbench.report.baseline_cli",

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from testbench import check_fmu
+from testbench.plant import check_fmu
 from third_party_fmus import build_fmus, fmus  # noqa: F401  (fmus: session fixture)
 
 

@@ -17,8 +17,7 @@ import pytest
 from scipy.linalg import expm
 
 from testbench.plant import FMUFileError, Plant, PlantStateError
-from testbench.signals import (
-    PLANT_SIGNALS,
+from testbench.plant.signal_map import (
     MappingError,
     MappingFileError,
     SignalBinding,
@@ -28,6 +27,7 @@ from testbench.signals import (
     load_mapping,
     resolve,
 )
+from testbench.signals import PLANT_SIGNALS
 
 A_TINY = np.array([[-2.0e4, 0.0], [1.0, -1.0]])  # stiff: eigenvalues -2e4 and -1 1/s
 B_TINY = np.array([1.0, 0.0])
@@ -552,7 +552,7 @@ def test_cvode_jacobian_of_the_edwm_is_the_analytic_one(edwm_fmu, directional):
     with Plant.from_fmu(edwm_fmu, parameters=p, directional_derivatives=directional) as plant:
         plant.reset(0.0)
         integ = plant._integrator
-        assert (plant._directional is not None) == directional
+        assert (plant._model.directional is not None) == directional
         integ._fresh_jacobian(0.0, integ.y_addr, None)
         names = [d.variable.derivative.name for d in plant.model_description.derivatives]
         J = integ.jac_cache.copy()

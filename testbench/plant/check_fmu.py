@@ -19,17 +19,15 @@ import sys
 from pathlib import Path
 from typing import Any, TextIO
 
-from testbench.plant import (
+from testbench.plant.errors import (
     FMUFileError,
     FMUPlatformError,
-    PlantError,
-    SOLVERS,
     ParameterError,
-    Plant,
-    binary_platforms,
-    read_fmu_description,
+    PlantError,
 )
-from testbench.signals import (
+from testbench.plant.fmu_file import binary_platforms, read_fmu_description
+from testbench.plant.lockstep import SOLVERS, Plant
+from testbench.plant.signal_map import (
     MappingError,
     SignalMap,
     default_map,
@@ -272,7 +270,7 @@ def main(args: argparse.Namespace) -> int:
     return check(args)
 
 
-if __name__ == "__main__":  # python -m testbench.check_fmu PATH ...
+if __name__ == "__main__":  # python -m testbench.plant.check_fmu PATH ...
     _parser = argparse.ArgumentParser(prog="fxbench check-fmu", description=__doc__.splitlines()[0])
     configure_parser(_parser)
     sys.exit(main(_parser.parse_args()))

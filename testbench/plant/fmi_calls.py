@@ -1,11 +1,16 @@
-"""The FMI call layer of a plant: raw FMI 2/3 functions with every status checked in one place.
+"""The FMI call layer of a plant: raw FMI functions with every status checked in one place.
 
 :class:`FmiCalls` holds one FMU instance's functions, records the FMU's last log messages and
-turns a status above Warning into :class:`~testbench.plant_errors.FMIStatusError` naming the
-function, its status and the log (:meth:`FmiCalls.check`).  For the hot path (called once per
-right-hand side of the integrator, thousands of times per simulated second) it builds closures
-over fresh ctypes function objects with our own argtypes, which pass preallocated ctypes
-buffers (:func:`real_buffer`, :func:`vr_buffer`) straight to the shared library.
+turns a status above Warning into :class:`~testbench.plant.errors.FMIStatusError` naming the
+function, its status and the log (:meth:`FmiCalls.check`).  What differs between FMI versions
+(function names and signatures, instantiation, initialisation, event mode, ``DoStep``) is
+implemented by :class:`testbench.plant.fmi2.Fmi2Calls` and
+:class:`testbench.plant.fmi3.Fmi3Calls`; everything else is written once here.
+
+For the hot path (called once per right-hand side of the integrator, thousands of times per
+simulated second) the classes build closures over fresh ctypes function objects with our own
+argtypes, which pass preallocated ctypes buffers (:func:`real_buffer`, :func:`vr_buffer`)
+straight to the shared library.
 """
 
 from __future__ import annotations
@@ -14,13 +19,16 @@ import ctypes
 import math
 from collections import deque
 from ctypes import c_double, c_int, c_uint, c_void_p
-from typing import Any, Callable, Iterable, NamedTuple, Sequence
+from typing import Any, Callable, ClassVar, Iterable, NamedTuple, Sequence
 
-from testbench.plant_errors import FMIStatusError
+import numpy as np
+
+from testbench.plant.errors import FMIStatusError
 
 __all__ = [
     "STATUS_NAMES",
     "FmiCalls",
+    "DiscreteUpdate",
     "ModelExchangeFunctions",
     "real_buffer",
     "vr_buffer",
@@ -32,6 +40,24 @@ STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 
 RealAccess = Callable[[Any, int, Any], None]
 """``f(vr, n, buf)``: get or set ``n`` real values by value reference."""
+
+
+class DiscreteUpdate(NamedTuple):
+    """Result of one ``UpdateDiscreteStates`` / ``NewDiscreteStates`` call.
+
+    Attributes
+    ----------
+    needed : bool
+        Another iteration is needed.
+    terminate : bool
+        The FMU asks to end the simulation.
+    next_time : float
+        Next time event [s], ``inf`` when none is defined.
+    """
+
+    needed: bool
+    terminate: bool
+    next_time: float
 
 
 class ModelExchangeFunctions(NamedTuple):
@@ -58,16 +84,33 @@ class ModelExchangeFunctions(NamedTuple):
 
 
 class FmiCalls:
-    """Raw FMI 2/3 functions of one instance with one status check."""
+    """Raw FMI functions of one instance with one status check (base of the per-version classes).
 
-    def __init__(self, fmu: Any, fmi3: bool, name: str):
+    Parameters
+    ----------
+    fmu : fmpy FMU object
+        fmpy's ``FMU2Model``/``FMU2Slave``/``FMU3Model``/``FMU3Slave`` (library loaded).
+    name : str
+        Label of the FMU for messages.
+    """
+
+    version: ClassVar[str]
+    """FMI version, ``"2.0"`` or ``"3.0"``."""
+    prefix: ClassVar[str]
+    """Prefix of the FMI function names, ``"fmi2"`` or ``"fmi3"``."""
+    _derivatives_name: ClassVar[str]
+    _flag_type: ClassVar[Any]  # ctypes type of an FMI boolean
+    update_name: ClassVar[str]
+    """Name of the event-iteration function (for messages)."""
+
+    def __init__(self, fmu: Any, name: str):
         self.fmu = fmu
-        self.fmi3 = fmi3
         self.name = name
         self.log: deque[str] = deque(maxlen=20)
         self.warnings = 0
         self.instance: Any = None
 
+    # ------------------------------------------------------------------ calls and status
     def raw(self, fname: str) -> Any:
         """fmpy's function object (argtypes as fmpy declared them)."""
         return getattr(self.fmu.dll, fname)
@@ -87,29 +130,65 @@ class FmiCalls:
             self.warnings += 1
             return
         label = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else "illegal status"
-        tail = ("; FMU log: " + " | ".join(self.log)) if self.log else ""
         raise FMIStatusError(
-            f"{self.name}: {fname} returned {status} ({label}){tail}", fname, status
+            f"{self.name}: {fname} returned {status} ({label}){self.log_tail()}", fname, status
         )
 
     def call(self, fname: str, *args: Any) -> None:
         """Call an FMI function on the instance and check its status."""
         self.check(fname, self.raw(fname)(self.instance, *args))
 
-    # logger callbacks -----------------------------------------------------------------
-    def log2(self, env: Any, instance: Any, status: int, category: Any, message: Any) -> None:
-        self._record(status, category, message)
+    def log_tail(self) -> str:
+        """``"; FMU log: ..."`` with the last log messages, or ``""``."""
+        return ("; FMU log: " + " | ".join(self.log)) if self.log else ""
 
-    def log3(self, env: Any, status: int, category: Any, message: Any) -> None:
-        self._record(status, category, message)
-
-    def _record(self, status: int, category: Any, message: Any) -> None:
+    def record(self, status: int, category: Any, message: Any) -> None:
+        """Keep one log message of the FMU (called by the logger callbacks)."""
         label = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status)
         text = message.decode("utf-8", "replace") if message else ""
         cat = category.decode("utf-8", "replace") if category else ""
         self.log.append(f"[{label}{'/' + cat if cat else ''}] {text}")
 
-    # hot path: closures over fresh function objects of the current instance ----------
+    # ------------------------------------------------------------------ per version
+    def instantiate(self, visible: bool = False) -> None:
+        """Create the instance (sets :attr:`instance`); raises FMIStatusError on failure."""
+        raise NotImplementedError
+
+    def initialize(self, t0: float, tolerance: float | None) -> None:
+        """Enter and leave initialization mode at ``t0`` [s] (``tolerance``: experiment rtol)."""
+        raise NotImplementedError
+
+    def enter_event_mode(self) -> None:
+        """Enter event mode (from continuous-time mode)."""
+        self.call(f"{self.prefix}EnterEventMode")
+
+    def update_discrete_states(self) -> DiscreteUpdate:
+        """One step of the event iteration."""
+        raise NotImplementedError
+
+    def enter_continuous_time_mode(self) -> None:
+        """Leave event mode."""
+        self.call(f"{self.prefix}EnterContinuousTimeMode")
+
+    def do_step(self, t: float, dt: float) -> None:
+        """Co-Simulation: advance from ``t`` by ``dt`` [s]; raise when the FMU stops early."""
+        raise NotImplementedError
+
+    def set_start(self, var: Any, value: Any) -> None:
+        """Set a start value (any type) before initialisation, naming the variable on failure."""
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            self._set_value(var, value)
+        except FMICallException as exc:
+            raise FMIStatusError(
+                f"{self.name}: setting {var.name} = {value!r} failed: {exc}{self.log_tail()}",
+                exc.function, exc.status,
+            ) from None
+
+    def _set_value(self, var: Any, value: Any) -> None:
+        raise NotImplementedError
+
     def real_accessors(self) -> tuple[RealAccess, RealAccess]:
         """``get_real(vr, n, buf)`` and ``set_real(vr, n, buf)`` of the current instance.
 
@@ -117,50 +196,47 @@ class FmiCalls:
         (:func:`vr_buffer`) into / from ``buf`` (:func:`real_buffer`).  Build them after
         instantiation: they keep the instance they were built for.
         """
-        inst = self.instance
-        check = self.check
-        vp, sz = c_void_p, ctypes.c_size_t
-        if self.fmi3:
-            gname, sname = "fmi3GetFloat64", "fmi3SetFloat64"
-            get = self.fresh(gname, [vp, vp, sz, vp, sz])
-            set_ = self.fresh(sname, [vp, vp, sz, vp, sz])
+        raise NotImplementedError
 
-            def get_real(vr: Any, n: int, buf: Any) -> None:
-                st = get(inst, vr, n, buf, n)
-                if st:
-                    check(gname, st)
+    def directional_derivative(self, derivatives: Sequence[Any]) -> Callable[[Any, Any], None]:
+        """``directional(seed, out)``: ``out = (d xdot / d x) @ seed`` of the current instance.
 
-            def set_real(vr: Any, n: int, buf: Any) -> None:
-                st = set_(inst, vr, n, buf, n)
-                if st:
-                    check(sname, st)
-        else:
-            gname, sname = "fmi2GetReal", "fmi2SetReal"
-            get = self.fresh(gname, [vp, vp, sz, vp])
-            set_ = self.fresh(sname, [vp, vp, sz, vp])
+        Parameters
+        ----------
+        derivatives : sequence of fmpy Unknown
+            The model description's ``derivatives`` (state derivatives, in state order);
+            ``seed`` and ``out`` are :func:`real_buffer` s of that length.
+        """
+        raise NotImplementedError
 
-            def get_real(vr: Any, n: int, buf: Any) -> None:
-                st = get(inst, vr, n, buf)
-                if st:
-                    check(gname, st)
+    # ------------------------------------------------------------------ common
+    def terminate_and_free(self) -> None:
+        """Terminate (a failure is ignored: the instance may have failed) and free it."""
+        fmu = self.fmu
+        try:
+            getattr(fmu, f"{self.prefix}Terminate")(fmu.component)
+        except Exception:  # noqa: BLE001 - terminating a failed instance may fail too
+            pass
+        getattr(fmu, f"{self.prefix}FreeInstance")(fmu.component)
+        self.instance = None
 
-            def set_real(vr: Any, n: int, buf: Any) -> None:
-                st = set_(inst, vr, n, buf)
-                if st:
-                    check(sname, st)
-
-        return get_real, set_real
+    def nominals(self, nx: int) -> np.ndarray:
+        """Nominal values of the ``nx`` continuous states (non-positive ones replaced by 1)."""
+        buf = real_buffer(nx)
+        self.call(f"{self.prefix}GetNominalsOfContinuousStates", buf, nx)
+        nom = np.ctypeslib.as_array(buf, (max(nx, 1),))[:nx].copy()
+        nom[~(nom > 0)] = 1.0
+        return nom
 
     def model_exchange_functions(self) -> ModelExchangeFunctions:
         """Time, states, event indicators and right-hand side of the current ME instance."""
         inst = self.instance
         check = self.check
         vp, sz = c_void_p, ctypes.c_size_t
-        p = "fmi3" if self.fmi3 else "fmi2"
+        p = self.prefix
         n_time, n_setx, n_getx, n_dx, n_z = (
             f"{p}SetTime", f"{p}SetContinuousStates", f"{p}GetContinuousStates",
-            f"{p}GetContinuousStateDerivatives" if self.fmi3 else "fmi2GetDerivatives",
-            f"{p}GetEventIndicators",
+            self._derivatives_name, f"{p}GetEventIndicators",
         )
         f_time = self.fresh(n_time, [vp, c_double])
         f_setx, f_getx, f_dx, f_z = (
@@ -208,51 +284,17 @@ class FmiCalls:
 
         return ModelExchangeFunctions(set_time_tracked, set_x, get_x, get_z, derivatives)
 
-    def directional_derivative(self, derivatives: Sequence[Any]) -> Callable[[Any, Any], None]:
-        """``directional(seed, out)``: ``out = (d xdot / d x) @ seed`` of the current instance.
-
-        Parameters
-        ----------
-        derivatives : sequence of fmpy Unknown
-            The model description's ``derivatives`` (state derivatives, in state order);
-            ``seed`` and ``out`` are :func:`real_buffer` s of that length.
-        """
-        inst = self.instance
-        check = self.check
-        vp, sz = c_void_p, ctypes.c_size_t
-        dvr = vr_buffer(d.variable.valueReference for d in derivatives)
-        xvr = vr_buffer(d.variable.derivative.valueReference for d in derivatives)
-        nx = len(derivatives)
-        n_dd = "fmi3GetDirectionalDerivative" if self.fmi3 else "fmi2GetDirectionalDerivative"
-        if self.fmi3:
-            f_dd = self.fresh(n_dd, [vp, vp, sz, vp, sz, vp, sz, vp, sz])
-
-            def directional(seed: Any, out: Any) -> None:
-                st = f_dd(inst, dvr, nx, xvr, nx, seed, nx, out, nx)
-                if st:
-                    check(n_dd, st)
-        else:
-            f_dd = self.fresh(n_dd, [vp, vp, sz, vp, sz, vp, vp])
-
-            def directional(seed: Any, out: Any) -> None:
-                st = f_dd(inst, dvr, nx, xvr, nx, seed, out)
-                if st:
-                    check(n_dd, st)
-
-        return directional
-
     def completed_step(self, time_of: Callable[[], float]) -> Callable[[], bool]:
         """``completed()``: call CompletedIntegratorStep; True when it asks for event mode.
 
         Unlike the other builders it reads :attr:`instance` at every call, so it can be built
         before instantiation.  ``time_of()`` gives the plant time [s] for the message of the
-        :class:`~testbench.plant_errors.FMIStatusError` raised when the FMU asks to terminate.
+        :class:`~testbench.plant.errors.FMIStatusError` raised when the FMU asks to terminate.
         """
-        fmi3 = self.fmi3
-        cname = "fmi3CompletedIntegratorStep" if fmi3 else "fmi2CompletedIntegratorStep"
-        f_completed = self.fresh(cname, [c_void_p, ctypes.c_bool if fmi3 else c_int,
-                                         c_void_p, c_void_p])
-        ee, te = (ctypes.c_bool(False), ctypes.c_bool(False)) if fmi3 else (c_int(0), c_int(0))
+        flag = self._flag_type
+        cname = f"{self.prefix}CompletedIntegratorStep"
+        f_completed = self.fresh(cname, [c_void_p, flag, c_void_p, c_void_p])
+        ee, te = flag(False), flag(False)
         ee_addr, te_addr = ctypes.addressof(ee), ctypes.addressof(te)
         check = self.check
 

@@ -12,7 +12,7 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
-from testbench.plant_errors import FMUFileError, FMUPlatformError
+from testbench.plant.errors import FMUFileError, FMUPlatformError
 
 __all__ = [
     "read_fmu_description",

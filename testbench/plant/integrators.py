@@ -7,30 +7,36 @@
     Fixed-step explicit methods with ``substeps`` substeps per sample; a state event is a sign
     change of an event indicator at the end of a substep.
 
-Both work on the plant's status-checked FMI closures (``_set_time``, ``_set_x``, ``_get_x``,
-``_get_z``, ``_derivatives``, ``_directional``, ``_completed_step``, built by
-:class:`testbench.fmi_calls.FmiCalls`) and its sizes ``_nx`` (states) and ``_nz`` (event
-indicators); the plant handles events and time events between their calls.
+Both see the FMU only through a :class:`testbench.plant.model.ModelExchangeModel` (sizes and
+status-checked FMI closures); the plant handles events and time events between their calls.
 """
 
 from __future__ import annotations
 
 import ctypes
 from ctypes import byref, c_double, c_int, c_void_p
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-from testbench.fmi_calls import real_buffer
-from testbench.plant_errors import FMIStatusError, IntegrationError
+from testbench.plant.errors import FMIStatusError, IntegrationError
+from testbench.plant.fmi_calls import real_buffer
+from testbench.plant.model import ModelExchangeModel
 
-if TYPE_CHECKING:
-    from testbench.plant import Plant
+__all__ = ["ME_SOLVERS", "CVodeIntegrator", "FixedStepIntegrator"]
 
-__all__ = ["SOLVERS", "CVodeIntegrator", "FixedStepIntegrator"]
-
-SOLVERS = ("cvode", "rk4", "euler")
+ME_SOLVERS = ("cvode", "rk4", "euler")
 """Integrators available for Model Exchange FMUs."""
+
+
+def _cvode_fn(name: str, argtypes: list, restype: Any = c_int) -> Any:
+    """A fresh function object of fmpy's CVODE library with our own argtypes."""
+    from fmpy.sundials.libraries import sundials_cvode
+
+    f = sundials_cvode[name]
+    f.argtypes = argtypes
+    f.restype = restype
+    return f
 
 
 class CVodeIntegrator:
@@ -54,29 +60,20 @@ class CVodeIntegrator:
 
     JAC_MAX_AGE = 10
 
-    def __init__(self, plant: "Plant", rtol: float, max_num_steps: int):
+    def __init__(self, model: ModelExchangeModel, t0: float, rtol: float, max_num_steps: int):
         from fmpy.sundials import (
-            CV_BDF,
             N_VNew_Serial,
             NV_DATA_S,
             SUN_COMM_NULL,
             SUNContext,
             SUNContext_Create,
             SUNContext_PushErrHandler,
-            SUNDenseMatrix,
-            SUNErrHandlerFn,
-            SUNLinSol_Dense,
         )
-        from fmpy.sundials.libraries import sundials_cvode, sundials_nvecserial
+        from fmpy.sundials.libraries import sundials_nvecserial
 
-        def fn(name: str, argtypes: list, restype: Any = c_int) -> Any:
-            f = sundials_cvode[name]  # a fresh function object: our own argtypes
-            f.argtypes = argtypes
-            f.restype = restype
-            return f
-
-        self.p = plant
-        nx = plant._nx
+        self.m = model
+        self.t = t0  # time of the last restart or integration [s]
+        nx = model.nx
         self.nx = max(nx, 1)
         self.dummy = nx == 0
         self.error: str | None = None
@@ -97,66 +94,17 @@ class CVodeIntegrator:
         self.yarr = np.ctypeslib.as_array(NV_DATA_S(self.y), (self.nx,))
         atol = np.ctypeslib.as_array(NV_DATA_S(self.abstol), (self.nx,))
         self.load_states()
-        atol[:] = rtol * (plant._nominals() if not self.dummy else 1.0)
-
-        create = fn("CVodeCreate", [c_int, c_void_p], c_void_p)
-        self.mem = create(CV_BDF, self.ctx)
-        if not self.mem:
-            raise IntegrationError(f"{plant._label}: CVodeCreate failed")
-        rhs_type = ctypes.CFUNCTYPE(c_int, c_double, c_void_p, c_void_p, c_void_p)
-        root_type = ctypes.CFUNCTYPE(c_int, c_double, c_void_p, c_void_p, c_void_p)
-        self.f_ = rhs_type(self._rhs)
-        self.g_ = root_type(self._roots)
-        self.eh_ = SUNErrHandlerFn(self._on_error)
-        vp = c_void_p
-        self._ok("CVodeInit", fn("CVodeInit", [vp, vp, c_double, vp])(
-            self.mem, ctypes.cast(self.f_, vp), plant._t, self.y_addr))
-        self._ok("CVodeSVtolerances", fn("CVodeSVtolerances", [vp, c_double, vp])(
-            self.mem, rtol, ctypes.cast(self.abstol, vp)))
-        if plant._nz:
-            self._ok("CVodeRootInit", fn("CVodeRootInit", [vp, c_int, vp])(
-                self.mem, plant._nz, ctypes.cast(self.g_, vp)))
-            self._ok("CVodeSetNoInactiveRootWarn", fn("CVodeSetNoInactiveRootWarn", [vp])(self.mem))
-        self.A = SUNDenseMatrix(self.nx, self.nx, self.ctx)
-        self.LS = SUNLinSol_Dense(self.y, self.A, self.ctx)
-        self._ok("CVodeSetLinearSolver", fn("CVodeSetLinearSolver", [vp, vp, vp])(
-            self.mem, ctypes.cast(self.LS, vp), ctypes.cast(self.A, vp)))
-        self._ok("CVodeSetMaxNumSteps", fn("CVodeSetMaxNumSteps", [vp, ctypes.c_long])(
-            self.mem, max_num_steps))
+        atol[:] = rtol * (model.nominals() if not self.dummy else 1.0)
+        self._create_cvode(t0, rtol, max_num_steps)
         if not self.dummy:
-            from fmpy.sundials.libraries import sundials_sunmatrixdense
-
-            data_fn = sundials_sunmatrixdense["SUNDenseMatrix_Data"]
-            data_fn.argtypes = [vp]
-            data_fn.restype = c_void_p
-            n = self.nx
-            self.jac_data = np.ctypeslib.as_array(
-                (c_double * (n * n)).from_address(data_fn(ctypes.cast(self.A, vp))))
-            self.jac_cache = np.zeros((n, n))  # row-major copy of the last fresh Jacobian
-            self.jac_age = self.JAC_MAX_AGE + 1
-            self.jac_fresh_this_sample = False
-            self.jac_evals = 0
-            self.jac_x = real_buffer(n)
-            self.jac_xa = np.ctypeslib.as_array(self.jac_x, (n,))
-            self.jac_f0 = real_buffer(n)
-            self.jac_f0a = np.ctypeslib.as_array(self.jac_f0, (n,))
-            self.jac_col = real_buffer(n)
-            self.jac_cola = np.ctypeslib.as_array(self.jac_col, (n,))
-            self.jac_seed = real_buffer(n)
-            self.jac_seeda = np.ctypeslib.as_array(self.jac_seed, (n,))
-            self.jac_nominal = np.array(atol) / rtol
-            jac_type = ctypes.CFUNCTYPE(c_int, c_double, c_void_p, c_void_p, c_void_p, c_void_p,
-                                        c_void_p, c_void_p, c_void_p)
-            self.j_ = jac_type(self._jacobian)
-            self._ok("CVodeSetJacFn", fn("CVodeSetJacFn", [vp, vp])(
-                self.mem, ctypes.cast(self.j_, vp)))
+            self._set_jacobian(np.array(atol) / rtol)
         self._ok("SUNContext_PushErrHandler", SUNContext_PushErrHandler(self.ctx, self.eh_, None))
 
-        self._set_stop = fn("CVodeSetStopTime", [vp, c_double])
-        self._reinit_fn = fn("CVodeReInit", [vp, c_double, vp])
-        self._cvode = fn("CVode", [vp, c_double, vp, vp, c_int])
+        self._set_stop = _cvode_fn("CVodeSetStopTime", [c_void_p, c_double])
+        self._reinit_fn = _cvode_fn("CVodeReInit", [c_void_p, c_double, c_void_p])
+        self._cvode = _cvode_fn("CVode", [c_void_p, c_double, c_void_p, c_void_p, c_int])
         self._get_long = {
-            k: fn(f"CVodeGetNum{k}", [vp, vp])
+            k: _cvode_fn(f"CVodeGetNum{k}", [c_void_p, c_void_p])
             for k in ("Steps", "RhsEvals", "LinSolvSetups", "ErrTestFails")
         }
         self.totals = {k: 0 for k in self._get_long}
@@ -164,10 +112,73 @@ class CVodeIntegrator:
         self.tret = c_double(0.0)
         self.tret_addr = ctypes.addressof(self.tret)
 
+    def _create_cvode(self, t0: float, rtol: float, max_num_steps: int) -> None:
+        """CVODE memory (BDF), tolerances, root functions, dense linear solver, error handler."""
+        from fmpy.sundials import (
+            CV_BDF,
+            SUNDenseMatrix,
+            SUNErrHandlerFn,
+            SUNLinSol_Dense,
+        )
+
+        fn, vp = _cvode_fn, c_void_p
+        self.mem = fn("CVodeCreate", [c_int, c_void_p], c_void_p)(CV_BDF, self.ctx)
+        if not self.mem:
+            raise IntegrationError(f"{self.m.label}: CVodeCreate failed")
+        rhs_type = ctypes.CFUNCTYPE(c_int, c_double, c_void_p, c_void_p, c_void_p)
+        root_type = ctypes.CFUNCTYPE(c_int, c_double, c_void_p, c_void_p, c_void_p)
+        self.f_ = rhs_type(self._rhs)
+        self.g_ = root_type(self._roots)
+        self.eh_ = SUNErrHandlerFn(self._on_error)
+        self._ok("CVodeInit", fn("CVodeInit", [vp, vp, c_double, vp])(
+            self.mem, ctypes.cast(self.f_, vp), t0, self.y_addr))
+        self._ok("CVodeSVtolerances", fn("CVodeSVtolerances", [vp, c_double, vp])(
+            self.mem, rtol, ctypes.cast(self.abstol, vp)))
+        if self.m.nz:
+            self._ok("CVodeRootInit", fn("CVodeRootInit", [vp, c_int, vp])(
+                self.mem, self.m.nz, ctypes.cast(self.g_, vp)))
+            self._ok("CVodeSetNoInactiveRootWarn", fn("CVodeSetNoInactiveRootWarn", [vp])(self.mem))
+        self.A = SUNDenseMatrix(self.nx, self.nx, self.ctx)
+        self.LS = SUNLinSol_Dense(self.y, self.A, self.ctx)
+        self._ok("CVodeSetLinearSolver", fn("CVodeSetLinearSolver", [vp, vp, vp])(
+            self.mem, ctypes.cast(self.LS, vp), ctypes.cast(self.A, vp)))
+        self._ok("CVodeSetMaxNumSteps", fn("CVodeSetMaxNumSteps", [vp, ctypes.c_long])(
+            self.mem, max_num_steps))
+
+    def _set_jacobian(self, nominal: np.ndarray) -> None:
+        """Our Jacobian function and its buffers (``nominal``: state scales of the quotients)."""
+        from fmpy.sundials.libraries import sundials_sunmatrixdense
+
+        vp = c_void_p
+        data_fn = sundials_sunmatrixdense["SUNDenseMatrix_Data"]
+        data_fn.argtypes = [vp]
+        data_fn.restype = c_void_p
+        n = self.nx
+        self.jac_data = np.ctypeslib.as_array(
+            (c_double * (n * n)).from_address(data_fn(ctypes.cast(self.A, vp))))
+        self.jac_cache = np.zeros((n, n))  # row-major copy of the last fresh Jacobian
+        self.jac_age = self.JAC_MAX_AGE + 1
+        self.jac_fresh_this_sample = False
+        self.jac_evals = 0
+        self.jac_x = real_buffer(n)
+        self.jac_xa = np.ctypeslib.as_array(self.jac_x, (n,))
+        self.jac_f0 = real_buffer(n)
+        self.jac_f0a = np.ctypeslib.as_array(self.jac_f0, (n,))
+        self.jac_col = real_buffer(n)
+        self.jac_cola = np.ctypeslib.as_array(self.jac_col, (n,))
+        self.jac_seed = real_buffer(n)
+        self.jac_seeda = np.ctypeslib.as_array(self.jac_seed, (n,))
+        self.jac_nominal = nominal
+        jac_type = ctypes.CFUNCTYPE(c_int, c_double, c_void_p, c_void_p, c_void_p, c_void_p,
+                                    c_void_p, c_void_p, c_void_p)
+        self.j_ = jac_type(self._jacobian)
+        self._ok("CVodeSetJacFn", _cvode_fn("CVodeSetJacFn", [vp, vp])(
+            self.mem, ctypes.cast(self.j_, vp)))
+
     def _ok(self, fname: str, flag: int) -> None:
         if flag < 0:
             detail = f": {self.error}" if self.error else ""
-            raise IntegrationError(f"{self.p._label}: {fname} failed with flag {flag}{detail}")
+            raise IntegrationError(f"{self.m.label}: {fname} failed with flag {flag}{detail}")
 
     def _on_error(self, line, func, file, msg, err_code, user_data, ctx) -> None:
         self.error = f"{func.decode()} ({err_code}): {msg.decode()}"
@@ -176,7 +187,7 @@ class CVodeIntegrator:
         if self.dummy:
             self.yarr[:] = 0.0
         else:
-            self.p._get_x(self.ydata, self.p._nx)
+            self.m.get_x(self.ydata, self.m.nx)
 
     def _vec_data(self, vec: int) -> int:
         data = self._data.get(vec)
@@ -186,12 +197,12 @@ class CVodeIntegrator:
 
     def _rhs(self, t: float, y: int, ydot: int, user_data: Any) -> int:
         try:
-            p = self.p
+            m = self.m
             if self.dummy:
-                p._set_time(t)
+                m.set_time(t)
                 ctypes.c_double.from_address(self._vec_data(ydot)).value = 0.0
             else:
-                p._derivatives(t, self._vec_data(y), self._vec_data(ydot), p._nx)
+                m.derivatives(t, self._vec_data(y), self._vec_data(ydot), m.nx)
             return 0
         except FMIStatusError as exc:
             if exc.status == 2:  # Discard: ask CVODE for a smaller step
@@ -217,27 +228,27 @@ class CVodeIntegrator:
 
     def _fresh_jacobian(self, t: float, y: int, fy: int | None) -> None:
         """Jacobian at (t, y) into ``jac_cache``; ``fy`` = f(t, y) if known (else evaluated)."""
-        p, n = self.p, self.nx
+        m, n = self.m, self.nx
         ctypes.memmove(self.jac_x, self._vec_data(y), 8 * n)
-        if p._directional is not None:
-            p._set_time(t)
-            p._set_x(self.jac_x, n)
+        if m.directional is not None:
+            m.set_time(t)
+            m.set_x(self.jac_x, n)
             for j in range(n):
                 self.jac_seeda[:] = 0.0
                 self.jac_seeda[j] = 1.0
-                p._directional(self.jac_seed, self.jac_col)
+                m.directional(self.jac_seed, self.jac_col)
                 self.jac_cache[:, j] = self.jac_cola
         else:
             if fy:
                 ctypes.memmove(self.jac_f0, self._vec_data(fy), 8 * n)
             else:
-                p._derivatives(t, self.jac_x, self.jac_f0, n)
+                m.derivatives(t, self.jac_x, self.jac_f0, n)
             x = self.jac_xa
             for j in range(n):
                 xj = x[j]
                 d = 1.5e-8 * max(abs(xj), self.jac_nominal[j])
                 x[j] = xj + d
-                p._derivatives(t, self.jac_x, self.jac_col, n)
+                m.derivatives(t, self.jac_x, self.jac_col, n)
                 self.jac_cache[:, j] = (self.jac_cola - self.jac_f0a) / d
                 x[j] = xj
         self.jac_age = 0
@@ -245,11 +256,11 @@ class CVodeIntegrator:
 
     def _roots(self, t: float, y: int, gout: int, user_data: Any) -> int:
         try:
-            p = self.p
-            p._set_time(t)
+            m = self.m
+            m.set_time(t)
             if not self.dummy:
-                p._set_x(self._vec_data(y), p._nx)
-            p._get_z(gout, p._nz)
+                m.set_x(self._vec_data(y), m.nx)
+            m.get_z(gout, m.nz)
             return 0
         except BaseException as exc:  # noqa: BLE001
             self.callback_exc = exc
@@ -272,6 +283,7 @@ class CVodeIntegrator:
         self._accumulate()
         self.load_states()
         self._ok("CVodeReInit", self._reinit_fn(self.mem, t, self.y_addr))
+        self.t = t
         self.reinits += 1
         if not self.dummy:
             self.jac_age += 1
@@ -287,14 +299,13 @@ class CVodeIntegrator:
         if flag < 0:
             detail = f": {self.error}" if self.error else ""
             raise IntegrationError(
-                f"{self.p._label}: CVODE failed (flag {flag}) integrating from "
-                f"t={self.p._t:.9g} s to {t_target:.9g} s{detail}"
+                f"{self.m.label}: CVODE failed (flag {flag}) integrating from "
+                f"t={self.t:.9g} s to {t_target:.9g} s{detail}"
             )
-        t = self.tret.value
-        p = self.p
-        p._set_time(t)
+        t = self.t = self.tret.value
+        self.m.set_time(t)
         if not self.dummy:
-            p._set_x(self.ydata, p._nx)
+            self.m.set_x(self.ydata, self.m.nx)
         return t, flag == 2  # CV_ROOT_RETURN
 
     def stats(self) -> dict[str, int]:
@@ -320,59 +331,61 @@ class CVodeIntegrator:
 class FixedStepIntegrator:
     """Explicit Euler or classical RK4 with ``substeps`` equal substeps per ``advance``."""
 
-    def __init__(self, plant: "Plant", method: str, substeps: int):
-        self.p = plant
+    def __init__(self, model: ModelExchangeModel, t0: float, method: str, substeps: int):
+        self.m = model
         self.method = method
         self.substeps = substeps
-        n = max(plant._nx, 1)
+        nx, nz = model.nx, model.nz
+        n = max(nx, 1)
         self.x = real_buffer(n)
-        self.xa = np.ctypeslib.as_array(self.x, (n,))[: plant._nx]
+        self.xa = np.ctypeslib.as_array(self.x, (n,))[:nx]
         self.tmp = real_buffer(n)
-        self.tmpa = np.ctypeslib.as_array(self.tmp, (n,))[: plant._nx]
+        self.tmpa = np.ctypeslib.as_array(self.tmp, (n,))[:nx]
         self.k = [real_buffer(n) for _ in range(4)]
-        self.ka = [np.ctypeslib.as_array(b, (n,))[: plant._nx] for b in self.k]
-        self.z_old = real_buffer(max(plant._nz, 1))
-        self.z_new = real_buffer(max(plant._nz, 1))
-        self.zo = np.ctypeslib.as_array(self.z_old, (max(plant._nz, 1),))[: plant._nz]
-        self.zn = np.ctypeslib.as_array(self.z_new, (max(plant._nz, 1),))[: plant._nz]
+        self.ka = [np.ctypeslib.as_array(b, (n,))[:nx] for b in self.k]
+        self.z_old = real_buffer(max(nz, 1))
+        self.z_new = real_buffer(max(nz, 1))
+        self.zo = np.ctypeslib.as_array(self.z_old, (max(nz, 1),))[:nz]
+        self.zn = np.ctypeslib.as_array(self.z_new, (max(nz, 1),))[:nz]
         self.n_steps = 0
         self.n_rhs = 0
-        self.reinit(plant._t)
+        self.reinit(t0)
 
     def reinit(self, t: float) -> None:
-        p = self.p
-        if p._nx:
-            p._get_x(self.x, p._nx)
-        if p._nz:
-            p._get_z(self.z_old, p._nz)
+        """Restart from the FMU's current states (and event indicators) at time t [s]."""
+        m = self.m
+        if m.nx:
+            m.get_x(self.x, m.nx)
+        if m.nz:
+            m.get_z(self.z_old, m.nz)
 
     def _f(self, t: float, xbuf: Any, out: Any) -> None:
-        self.p._derivatives(t, xbuf, out, self.p._nx)
+        self.m.derivatives(t, xbuf, out, self.m.nx)
         self.n_rhs += 1
 
     def integrate_span(self, t0: float, t1: float, dt_sample: float) -> tuple[float, bool]:
         """Substeps from t0 toward t1 (h = dt_sample / substeps); stop early at a state event."""
-        p = self.p
+        m = self.m
         h_nom = dt_sample / self.substeps
         t = t0
         while t1 - t > 1e-12 * max(1.0, abs(t1)):
             h = min(h_nom, t1 - t)
             if t1 - (t + h) < 1e-9 * h_nom:
                 h = t1 - t
-            if p._nx:
+            if m.nx:
                 self._substep(t, h)
             t = t + h if t1 - (t + h) > 1e-12 * max(1.0, abs(t1)) else t1
-            p._set_time(t)
-            if p._nx:
-                p._set_x(self.x, p._nx)
+            m.set_time(t)
+            if m.nx:
+                m.set_x(self.x, m.nx)
             self.n_steps += 1
-            if p._nz:
-                p._get_z(self.z_new, p._nz)
+            if m.nz:
+                m.get_z(self.z_new, m.nz)
                 crossed = bool(np.any((self.zo > 0) != (self.zn > 0)))
                 self.zo[:] = self.zn
                 if crossed:
                     return t, True
-            if p._completed_step():
+            if m.completed_step():
                 return t, True
         return t, False
 

@@ -3,7 +3,7 @@
 Two families: mistakes in what the user hands over (``ValueError`` subclasses: the FMU file, its
 platform binaries, parameter values) and failures while the plant runs (``PlantError``, a
 ``RuntimeError``: FMI status, integrator, call order).  All are re-exported by
-:mod:`testbench.plant`.
+:mod:`testbench.plant`; the signal-map errors are in :mod:`testbench.plant.signal_map`.
 """
 
 from __future__ import annotations

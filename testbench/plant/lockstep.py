@@ -4,8 +4,8 @@
 through fmpy.  The loop calls it once per sample (typically every 1 ms for thousands of samples),
 so the hot path uses value references resolved once, preallocated ctypes buffers and the raw FMI
 functions of the shared library; every FMI status is checked in one place
-(:meth:`testbench.fmi_calls.FmiCalls.check`) and a failure names the FMI function, its status
-and the FMU's last log messages.
+(:meth:`testbench.plant.fmi_calls.FmiCalls.check`) and a failure names the FMI function, its
+status and the FMU's last log messages.
 
 Model Exchange FMUs are integrated by one of
 
@@ -24,79 +24,68 @@ Model Exchange FMUs are integrated by one of
 
 Co-Simulation FMUs are advanced with ``DoStep``.
 
-This module holds :class:`Plant`; its parts live in :mod:`testbench.plant_errors` (the
-exceptions), :mod:`testbench.fmu_file` (reading and checking the FMU file),
-:mod:`testbench.fmi_calls` (the status-checked FMI calls and ctypes buffers) and
-:mod:`testbench.integrators` (CVODE and the fixed-step methods).  The exceptions,
-:data:`SOLVERS`, :func:`read_fmu_description` and :func:`binary_platforms` are re-exported here.
+The version-specific FMI calls are :mod:`testbench.plant.fmi2` and :mod:`testbench.plant.fmi3`;
+the integrators (:mod:`testbench.plant.integrators`) see the Model Exchange model through a
+:class:`testbench.plant.model.ModelExchangeModel`.
 """
 
 from __future__ import annotations
 
-import ctypes
 import difflib
 import math
 import shutil
-from ctypes import byref, c_double
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
 
-from testbench.fmi_calls import FmiCalls, real_buffer, vr_buffer
-from testbench.fmu_file import (
-    binary_platforms,
+from testbench.plant.errors import (
+    FMUPlatformError,
+    IntegrationError,
+    FMIStatusError,
+    PlantStateError,
+)
+from testbench.plant.fmi2 import Fmi2Calls
+from testbench.plant.fmi3 import Fmi3Calls
+from testbench.plant.fmi_calls import FmiCalls, real_buffer, vr_buffer
+from testbench.plant.fmu_file import (
     choose_interface,
     provides_directional_derivatives,
     read_fmu_description,
     require_binary,
 )
-from testbench.integrators import SOLVERS, CVodeIntegrator, FixedStepIntegrator
-from testbench.plant_errors import (
-    FMIStatusError,
-    FMUFileError,
-    FMUPlatformError,
-    IntegrationError,
-    ParameterError,
-    PlantError,
-    PlantStateError,
-)
-from testbench.signals import (
-    MappingError,
-    SignalMap,
-    default_map,
-    load_mapping,
-    resolve,
-)
+from testbench.plant.integrators import ME_SOLVERS, CVodeIntegrator, FixedStepIntegrator
+from testbench.plant.model import ModelExchangeModel
+from testbench.plant.parameters import validate_start_values
+from testbench.plant.signal_map import MappingError, SignalMap, default_map, load_mapping, resolve
 
-__all__ = [
-    "Plant",
-    "PlantError",
-    "FMUFileError",
-    "FMUPlatformError",
-    "FMIStatusError",
-    "ParameterError",
-    "IntegrationError",
-    "PlantStateError",
-    "SOLVERS",
-    "read_fmu_description",
-    "binary_platforms",
-]
+__all__ = ["Plant", "SOLVERS"]
 
+SOLVERS = ME_SOLVERS
+"""Integrators of a Model Exchange plant (``solver`` of :meth:`Plant.from_fmu`)."""
 
-_REAL = ("Real", "Float64", "Float32")
-
-
-# --------------------------------------------------------------------------------------------
-# The plant
-# --------------------------------------------------------------------------------------------
+_CALLS: dict[str, type[FmiCalls]] = {"2.0": Fmi2Calls, "3.0": Fmi3Calls}
 
 
 @dataclass(frozen=True)
-class _Param:
-    variable: Any
-    value: Any
+class _Options:
+    """Integration options of :meth:`Plant.from_fmu` (see there)."""
+
+    solver: str
+    rtol: float | None
+    substeps: int
+    max_num_steps: int
+    directional_derivatives: bool
+
+
+def _check_options(opts: _Options) -> None:
+    if opts.solver not in SOLVERS:
+        raise ValueError(f"solver must be one of {', '.join(SOLVERS)}, got {opts.solver!r}")
+    if not (isinstance(opts.substeps, int) and opts.substeps >= 1):
+        raise ValueError(f"substeps must be an integer >= 1, got {opts.substeps!r}")
+    if opts.rtol is not None and not (0.0 < opts.rtol < 1.0):
+        raise ValueError(f"rtol must be in (0, 1), got {opts.rtol!r}")
 
 
 class Plant:
@@ -174,23 +163,13 @@ class Plant:
         ------
         FMUFileError, FMUPlatformError, MappingError, ParameterError, ValueError
         """
-        import fmpy
-        from fmpy.fmi2 import FMU2Model, FMU2Slave
-        from fmpy.fmi3 import FMU3Model, FMU3Slave
-
+        opts = _Options(solver, rtol, substeps, max_num_steps, bool(directional_derivatives))
+        _check_options(opts)
         path = Path(path)
-        if solver not in SOLVERS:
-            raise ValueError(f"solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
-        if not (isinstance(substeps, int) and substeps >= 1):
-            raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
-        if rtol is not None and not (0.0 < rtol < 1.0):
-            raise ValueError(f"rtol must be in (0, 1), got {rtol!r}")
-
         md = read_fmu_description(path)
         kind = choose_interface(md, interface, path)
         iface = md.modelExchange if kind == "ModelExchange" else md.coSimulation
         require_binary(path, md, iface)
-
         if signals is None:
             smap = default_map(md)
         elif isinstance(signals, SignalMap):
@@ -198,96 +177,52 @@ class Plant:
         else:
             smap = load_mapping(signals)
         variables = resolve(smap, md)
-
         self = cls()
+        self._setup(path, md, kind, smap, opts)
+        self._params = validate_start_values(md, parameters or {}, self._label)
+        self._load(iface.modelIdentifier, instance_name or iface.modelIdentifier)
+        try:
+            self._bind(smap, variables)
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def _setup(self, path: Path, md: Any, kind: str, smap: SignalMap, opts: _Options) -> None:
         self._path = path
         self.model_description = md
         self.fmi_version = md.fmiVersion
         self.interface = kind
-        self.solver = solver if kind == "ModelExchange" else None
+        self.solver = opts.solver if kind == "ModelExchange" else None
         self.signal_map = smap
-        self._fmi3 = md.fmiVersion == "3.0"
-        self._rtol = rtol
-        self._substeps = substeps
-        self._max_num_steps = max_num_steps
+        self._opts = opts
+        self.use_directional_derivatives = opts.directional_derivatives
         self._label = f"FMU {path.name} ({md.modelName})"
-        self.use_directional_derivatives = bool(directional_derivatives)
-        self._params = self._validate_parameters(parameters or {})
-
-        self._unzipdir = Path(fmpy.extract(str(path)))
-        self._closed = False
-        try:
-            cls_ = {
-                (False, "ModelExchange"): FMU2Model,
-                (False, "CoSimulation"): FMU2Slave,
-                (True, "ModelExchange"): FMU3Model,
-                (True, "CoSimulation"): FMU3Slave,
-            }[(self._fmi3, kind)]
-            guid = md.instantiationToken if self._fmi3 else md.guid
-            try:
-                self._fmu = cls_(
-                    guid=guid,
-                    unzipDirectory=str(self._unzipdir),
-                    modelIdentifier=iface.modelIdentifier,
-                    instanceName=instance_name or iface.modelIdentifier,
-                )
-            except Exception as exc:  # fmpy: missing library or missing FMI function
-                raise FMUPlatformError(f"{self._label}: cannot load its binary: {exc}") from None
-            self._calls = FmiCalls(self._fmu, self._fmi3, self._label)
-            self._bind(smap, variables)
-        except BaseException:
-            self._remove_files()
-            raise
         self._t = 0.0
+        self._next_event = math.inf
         self._integrator: Any = None
+        self._model: ModelExchangeModel | None = None
         self._cs_dt: float | None = None
-        return self
 
-    def _validate_parameters(self, parameters: Mapping[str, Any]) -> tuple[_Param, ...]:
-        md = self.model_description
-        variables = {v.name: v for v in md.modelVariables}
-        settable = [
-            v.name
-            for v in md.modelVariables
-            if v.causality in ("parameter", "input")
-            or (v.initial in ("exact", "approx") and v.variability != "constant")
-        ]
-        problems: list[str] = []
-        out: list[_Param] = []
-        for name, value in parameters.items():
-            var = variables.get(name)
-            if var is None:
-                close = difflib.get_close_matches(name, settable, n=5, cutoff=0.6)
-                hint = f" Close matches: {', '.join(close)}." if close else ""
-                problems.append(f"unknown parameter {name!r}.{hint}")
-                continue
-            if (
-                var.variability == "constant"
-                or var.causality in ("calculatedParameter", "independent")
-                or var.initial == "calculated"
-                or (var.causality in ("output", "local") and var.initial not in ("exact", "approx"))
-            ):
-                problems.append(
-                    f"{name!r} (causality {var.causality}, variability {var.variability}, "
-                    f"initial {var.initial}) cannot be given a start value"
-                )
-                continue
-            try:
-                converted = _convert(var, value)
-            except ParameterError as exc:
-                problems.append(str(exc))
-                continue
-            out.append(_Param(var, converted))
-        if problems:
-            raise ParameterError(
-                f"{self._label if hasattr(self, '_label') else md.modelName}: bad parameters:\n  - "
-                + "\n  - ".join(problems)
-            )
-        return tuple(out)
+    def _load(self, model_identifier: str, instance_name: str) -> None:
+        """Extract the FMU and load its library (the files are removed again on failure)."""
+        import fmpy
+
+        self._unzipdir = Path(fmpy.extract(str(self._path)))
+        calls_cls = _CALLS[self.fmi_version]
+        try:
+            fmu = calls_cls.load(self.model_description, self._unzipdir, model_identifier,
+                                 self.interface, instance_name)
+        except Exception as exc:  # fmpy: missing library or missing FMI function
+            self._remove_files()
+            raise FMUPlatformError(f"{self._label}: cannot load its binary: {exc}") from None
+        self._fmu = fmu
+        self._calls = calls_cls(fmu, self._label)
+        self._closed = False
 
     def _bind(self, smap: SignalMap, variables: Mapping[str, Any]) -> None:
-        calls, md = self._calls, self.model_description
-        fmi3 = self._fmi3
+        """Value references, buffers and scalings of the mapped signals; ME sizes."""
+        md = self.model_description
         self.input_names = smap.input_signals
         self.output_names = smap.output_signals
         self._in_index = {s: k for k, s in enumerate(self.input_names)}
@@ -323,31 +258,19 @@ class Plant:
         self._in_signal = np.array(
             [s * b.scale + b.offset for s, b in zip(starts, smap.inputs)], dtype=float
         )
+        me = self.interface == "ModelExchange"
+        self._nx = len(md.derivatives) if me else 0
+        self._nz = (md.numberOfEventIndicators or 0) if me else 0
+        self._provides_directional = me and self.use_directional_derivatives and (
+            provides_directional_derivatives(self._path, self.fmi_version == "3.0", md))
+        self._completed_step = (self._calls.completed_step(lambda: self._t)
+                                if me and self._needs_completed_step() else (lambda: False))
 
-        self._nx = len(md.derivatives) if self.interface == "ModelExchange" else 0
-        self._provides_directional = (
-            self.interface == "ModelExchange" and self.use_directional_derivatives
-            and provides_directional_derivatives(self._path, self._fmi3, md)
-        )
-        self._nz = (md.numberOfEventIndicators or 0) if self.interface == "ModelExchange" else 0
-        if self.interface == "ModelExchange":
-            me = md.modelExchange
-            self._needs_completed = not (
-                getattr(me, "completedIntegratorStepNotNeeded", False)
-            ) if fmi3 else bool(getattr(me, "needsCompletedIntegratorStep", True))
-            completed = calls.completed_step(lambda: self._t)
-            self._completed_step = completed if self._needs_completed else (lambda: False)
-
-    def _nominals(self) -> np.ndarray:
-        buf = real_buffer(self._nx)
-        name = (
-            "fmi3GetNominalsOfContinuousStates" if self._fmi3
-            else "fmi2GetNominalsOfContinuousStates"
-        )
-        self._calls.call(name, buf, self._nx)
-        nom = np.ctypeslib.as_array(buf, (max(self._nx, 1),))[: self._nx].copy()
-        nom[~(nom > 0)] = 1.0
-        return nom
+    def _needs_completed_step(self) -> bool:
+        me = self.model_description.modelExchange
+        if self.fmi_version == "3.0":
+            return not getattr(me, "completedIntegratorStepNotNeeded", False)
+        return bool(getattr(me, "needsCompletedIntegratorStep", True))
 
     # ---------------------------------------------------------------- life cycle
     def reset(self, t0: float = 0.0, inputs: Mapping[str, float] | None = None) -> None:
@@ -368,63 +291,28 @@ class Plant:
             self._store_inputs(inputs)
         self._free_instance()
         self._instantiate()
-        calls = self._calls
         for p in self._params:
-            self._set_start(p.variable, p.value)
+            self._calls.set_start(p.variable, p.value)
         self._write_inputs()
         # the tolerance is handed to a co-simulation FMU's own integrator (when given)
-        tol_given = self.interface == "CoSimulation" and self._rtol is not None
-        tol = c_double(self._rtol if tol_given else 0.0)
-        if self._fmi3:
-            calls.call("fmi3EnterInitializationMode", tol_given, tol, c_double(t0),
-                       False, c_double(0.0))
-            calls.call("fmi3ExitInitializationMode")
-        else:
-            calls.call("fmi2SetupExperiment", int(tol_given), tol, c_double(t0), 0, c_double(0.0))
-            calls.call("fmi2EnterInitializationMode")
-            calls.call("fmi2ExitInitializationMode")
+        cs_tol = self._opts.rtol if self.interface == "CoSimulation" else None
+        self._calls.initialize(float(t0), cs_tol)
         self._t = float(t0)
         self._next_event = math.inf
         self._cs_dt = None
         if self.interface == "ModelExchange":
             self._event_iteration(initial=True)
             if self.solver == "cvode":
-                self._integrator = CVodeIntegrator(self, self._rtol or 1e-6, self._max_num_steps)
+                self._integrator = CVodeIntegrator(self._model, self._t, self._opts.rtol or 1e-6,
+                                                   self._opts.max_num_steps)
             else:
-                self._integrator = FixedStepIntegrator(self, self.solver, self._substeps)
+                self._integrator = FixedStepIntegrator(self._model, self._t, self.solver,
+                                                       self._opts.substeps)
         self._inputs_dirty = False
         self._inputs_changed = False
 
     def _instantiate(self) -> None:
-        from fmpy import calloc, free
-        from fmpy.logging import addLoggerProxy
-
-        calls, fmu = self._calls, self._fmu
-        try:
-            if self._fmi3:
-                fmu.instantiate(visible=False, loggingOn=False, logMessage=calls.log3)
-            else:
-                from fmpy.fmi2 import (
-                    fmi2CallbackAllocateMemoryTYPE,
-                    fmi2CallbackFreeMemoryTYPE,
-                    fmi2CallbackFunctions,
-                    fmi2CallbackLoggerTYPE,
-                )
-
-                cb = fmi2CallbackFunctions()
-                cb.logger = fmi2CallbackLoggerTYPE(calls.log2)
-                cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-                cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-                addLoggerProxy(byref(cb))
-                self._callbacks = cb
-                fmu.instantiate(visible=False, callbacks=cb, loggingOn=False)
-        except Exception as exc:
-            tail = ("; FMU log: " + " | ".join(calls.log)) if calls.log else ""
-            raise FMIStatusError(
-                f"{self._label}: instantiation failed ({exc}){tail}",
-                "fmi3Instantiate" if self._fmi3 else "fmi2Instantiate",
-            ) from None
-        calls.instance = fmu.component
+        self._calls.instantiate()
         self._instance_alive = True
         self._make_hot_path()
 
@@ -434,88 +322,36 @@ class Plant:
         self._get_real, self._set_real = calls.real_accessors()
         if self.interface != "ModelExchange":
             return
-        me = calls.model_exchange_functions()
-        self._set_time, self._set_x, self._get_x = me.set_time, me.set_x, me.get_x
-        self._get_z, self._derivatives = me.get_z, me.derivatives
-        self._directional = None
+        fns = calls.model_exchange_functions()
+        directional = None
         if self._provides_directional and self._nx:
-            self._directional = calls.directional_derivative(self.model_description.derivatives)
-
-    def _set_start(self, var: Any, value: Any) -> None:
-        from fmpy.fmi1 import FMICallException
-
-        fmu = self._fmu
-        vr = [var.valueReference]
-        t = var.type
-        try:
-            if t in _REAL:
-                (fmu.setReal if not self._fmi3 else
-                 (fmu.setFloat64 if t == "Float64" else fmu.setFloat32))(vr, [value])
-            elif t == "Boolean":
-                fmu.setBoolean(vr, [value])
-            elif t == "String":
-                fmu.setString(vr, [value])
-            elif not self._fmi3:
-                fmu.setInteger(vr, [value])
-            else:
-                setter = "setInt64" if t == "Enumeration" else f"set{t}"
-                getattr(fmu, setter)(vr, [value])
-        except FMICallException as exc:
-            tail = ("; FMU log: " + " | ".join(self._calls.log)) if self._calls.log else ""
-            raise FMIStatusError(
-                f"{self._label}: setting {var.name} = {value!r} failed: {exc}{tail}",
-                exc.function, exc.status,
-            ) from None
+            directional = calls.directional_derivative(self.model_description.derivatives)
+        nx = self._nx
+        self._model = ModelExchangeModel(
+            label=self._label, nx=nx, nz=self._nz, set_time=fns.set_time, set_x=fns.set_x,
+            get_x=fns.get_x, get_z=fns.get_z, derivatives=fns.derivatives,
+            directional=directional, completed_step=self._completed_step,
+            nominals=lambda: calls.nominals(nx),
+        )
 
     def _event_iteration(self, initial: bool = False) -> None:
         """Event mode: iterate discrete states, go back to continuous time, reinit if needed."""
         calls = self._calls
-        changed = False
-        if self._fmi3:
-            b = [ctypes.c_bool(False) for _ in range(5)]
-            nxt = c_double(0.0)
-            if not initial:
-                calls.call("fmi3EnterEventMode")
-            f = calls.raw("fmi3UpdateDiscreteStates")
-            for _ in range(1000):
-                for x in b:
-                    x.value = False
-                status = f(calls.instance, *(byref(x) for x in b), byref(nxt))
-                calls.check("fmi3UpdateDiscreteStates", status)
-                need, term, _nominals, values, defined = (x.value for x in b)
-                changed |= values
-                if term:
-                    raise FMIStatusError(
-                        f"{self._label}: fmi3UpdateDiscreteStates asked to terminate at "
-                        f"t={self._t:.9g} s", "fmi3UpdateDiscreteStates")
-                if not need:
-                    break
-            else:
-                raise IntegrationError(
-                    f"{self._label}: event iteration did not converge at t={self._t:.9g} s")
-            self._next_event = nxt.value if defined else math.inf
-            calls.call("fmi3EnterContinuousTimeMode")
+        if not initial:
+            calls.enter_event_mode()
+        for _ in range(1000):
+            update = calls.update_discrete_states()
+            if update.terminate:
+                raise FMIStatusError(
+                    f"{self._label}: {calls.update_name} asked to terminate at "
+                    f"t={self._t:.9g} s", calls.update_name)
+            if not update.needed:
+                break
         else:
-            from fmpy.fmi2 import fmi2EventInfo
-
-            info = fmi2EventInfo()
-            if not initial:
-                calls.call("fmi2EnterEventMode")
-            info.newDiscreteStatesNeeded = 1
-            for _ in range(1000):
-                if not info.newDiscreteStatesNeeded:
-                    break
-                calls.call("fmi2NewDiscreteStates", byref(info))
-                changed |= bool(info.valuesOfContinuousStatesChanged)
-                if info.terminateSimulation:
-                    raise FMIStatusError(
-                        f"{self._label}: fmi2NewDiscreteStates asked to terminate at "
-                        f"t={self._t:.9g} s", "fmi2NewDiscreteStates")
-            else:
-                raise IntegrationError(
-                    f"{self._label}: event iteration did not converge at t={self._t:.9g} s")
-            self._next_event = info.nextEventTime if info.nextEventTimeDefined else math.inf
-            calls.call("fmi2EnterContinuousTimeMode")
+            raise IntegrationError(
+                f"{self._label}: event iteration did not converge at t={self._t:.9g} s")
+        self._next_event = update.next_time
+        calls.enter_continuous_time_mode()
         # the equations may have changed at the event: restart the integrator from here
         # (CVODE's history would otherwise carry the pre-event dynamics)
         if not initial and self._integrator is not None:
@@ -618,6 +454,7 @@ class Plant:
         self._t = t_end
 
     def _do_step(self, dt: float) -> None:
+        self._require_instance()
         cs = self.model_description.coSimulation
         if self._cs_dt is None:
             self._cs_dt = dt
@@ -626,31 +463,7 @@ class Plant:
                 f"{self._label}: this co-simulation FMU cannot handle a variable step size; "
                 f"it was stepped with dt={self._cs_dt!r} s, now {dt!r} s"
             )
-        calls = self._calls
-        if self._fmi3:
-            if not hasattr(self, "_cs_flags"):
-                self._cs_flags = [ctypes.c_bool(False) for _ in range(3)]
-                self._cs_last = c_double(0.0)
-                self._f_do_step = calls.raw("fmi3DoStep")
-            fl = self._cs_flags
-            self._calls.check(
-                "fmi3DoStep",
-                self._f_do_step(calls.instance, c_double(self._t), c_double(dt), True,
-                                byref(fl[0]), byref(fl[1]), byref(fl[2]), byref(self._cs_last)),
-            )
-            if fl[1].value:
-                raise FMIStatusError(
-                    f"{self._label}: fmi3DoStep asked to terminate at t={self._t:.9g} s",
-                    "fmi3DoStep")
-            if fl[2].value:
-                raise FMIStatusError(
-                    f"{self._label}: fmi3DoStep returned early at t={self._cs_last.value:.9g} s "
-                    f"(requested {self._t + dt:.9g} s)", "fmi3DoStep")
-        else:
-            if not hasattr(self, "_f_do_step"):
-                self._f_do_step = calls.raw("fmi2DoStep")
-            status = self._f_do_step(calls.instance, c_double(self._t), c_double(dt), 1)
-            calls.check("fmi2DoStep", status)
+        self._calls.do_step(self._t, dt)
         self._t += dt
 
     def outputs(self) -> dict[str, float]:
@@ -688,16 +501,7 @@ class Plant:
             self._integrator = None
         if self._instance_alive:
             self._instance_alive = False
-            try:
-                self._fmu.fmi3Terminate(self._fmu.component) if self._fmi3 else \
-                    self._fmu.fmi2Terminate(self._fmu.component)
-            except Exception:  # noqa: BLE001 - terminating a failed instance may fail too
-                pass
-            if self._fmi3:
-                self._fmu.fmi3FreeInstance(self._fmu.component)
-            else:
-                self._fmu.fmi2FreeInstance(self._fmu.component)
-            self._calls.instance = None
+            self._calls.terminate_and_free()
 
     def _remove_files(self) -> None:
         if getattr(self, "_unzipdir", None) is not None:
@@ -737,42 +541,3 @@ class Plant:
             f"Plant({self._label}, FMI {self.fmi_version} {self.interface}, "
             f"solver={self.solver}, t={self._t:g} s)"
         )
-
-
-def _convert(var: Any, value: Any) -> Any:
-    """Convert a parameter value to the FMU variable's type, checking min/max."""
-    t = var.type
-    name = var.name
-    if t in _REAL:
-        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-            raise ParameterError(f"{name!r} expects a real number, got {value!r}")
-        value = float(value)
-        if not math.isfinite(value):
-            raise ParameterError(f"{name!r} must be finite, got {value!r}")
-    elif t == "Boolean":
-        if not isinstance(value, (bool, np.bool_)):
-            raise ParameterError(f"{name!r} expects a boolean, got {value!r}")
-        value = bool(value)
-    elif t == "String":
-        if not isinstance(value, str):
-            raise ParameterError(f"{name!r} expects a string, got {value!r}")
-        return value
-    elif t in ("Binary", "Clock"):
-        raise ParameterError(f"{name!r} is of type {t}, which cannot be set as a parameter")
-    else:
-        if isinstance(value, (bool, np.bool_)) or not (
-            isinstance(value, (int, np.integer))
-            or (isinstance(value, float) and value.is_integer())
-        ):
-            raise ParameterError(f"{name!r} expects an integer ({t}), got {value!r}")
-        value = int(value)
-    for bound, op in (("min", lambda v, b: v < b), ("max", lambda v, b: v > b)):
-        limit = getattr(var, bound, None)
-        if limit is not None and t != "Boolean":
-            try:
-                b = float(limit)
-            except (TypeError, ValueError):
-                continue
-            if op(value, b):
-                raise ParameterError(f"{name!r} = {value!r} is outside [{var.min}, {var.max}]")
-    return value

@@ -1,0 +1,126 @@
+"""FMI 3.0 calls of a plant: what differs from FMI 2.0 (see :mod:`testbench.plant.fmi_calls`)."""
+
+from __future__ import annotations
+
+import ctypes
+import math
+from ctypes import byref, c_bool, c_double, c_void_p
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+from testbench.plant.errors import FMIStatusError
+from testbench.plant.fmi_calls import DiscreteUpdate, FmiCalls, RealAccess, vr_buffer
+
+__all__ = ["Fmi3Calls"]
+
+_REAL = ("Float64", "Float32")
+
+
+class Fmi3Calls(FmiCalls):
+    """FMI 3.0 functions of one instance (Model Exchange or Co-Simulation)."""
+
+    version = "3.0"
+    prefix = "fmi3"
+    _derivatives_name = "fmi3GetContinuousStateDerivatives"
+    _flag_type = c_bool
+    update_name = "fmi3UpdateDiscreteStates"
+
+    @staticmethod
+    def load(md: Any, unzipdir: Path, model_identifier: str, kind: str,
+             instance_name: str) -> Any:
+        """fmpy's FMU object for ``kind`` ("ModelExchange" or "CoSimulation"), library loaded."""
+        from fmpy.fmi3 import FMU3Model, FMU3Slave
+
+        cls = FMU3Model if kind == "ModelExchange" else FMU3Slave
+        return cls(guid=md.instantiationToken, unzipDirectory=str(unzipdir),
+                   modelIdentifier=model_identifier, instanceName=instance_name)
+
+    def _log(self, env: Any, status: int, category: Any, message: Any) -> None:
+        self.record(status, category, message)
+
+    def instantiate(self, visible: bool = False) -> None:
+        try:
+            self.fmu.instantiate(visible=visible, loggingOn=False, logMessage=self._log)
+        except Exception as exc:
+            raise FMIStatusError(
+                f"{self.name}: instantiation failed ({exc}){self.log_tail()}", "fmi3Instantiate"
+            ) from None
+        self.instance = self.fmu.component
+
+    def initialize(self, t0: float, tolerance: float | None) -> None:
+        given = tolerance is not None
+        self.call("fmi3EnterInitializationMode", given, c_double(tolerance if given else 0.0),
+                  c_double(t0), False, c_double(0.0))
+        self.call("fmi3ExitInitializationMode")
+
+    def update_discrete_states(self) -> DiscreteUpdate:
+        if not hasattr(self, "_update_flags"):
+            self._update_flags = [c_bool(False) for _ in range(5)]
+            self._update_next = c_double(0.0)
+        flags, nxt = self._update_flags, self._update_next
+        for x in flags:
+            x.value = False
+        status = self.raw("fmi3UpdateDiscreteStates")(
+            self.instance, *(byref(x) for x in flags), byref(nxt))
+        self.check("fmi3UpdateDiscreteStates", status)
+        need, term, _nominals, _values, defined = (x.value for x in flags)
+        return DiscreteUpdate(bool(need), bool(term), nxt.value if defined else math.inf)
+
+    def do_step(self, t: float, dt: float) -> None:
+        if not hasattr(self, "_step_flags"):
+            self._step_flags = [c_bool(False) for _ in range(3)]
+            self._step_last = c_double(0.0)
+            self._f_do_step = self.raw("fmi3DoStep")
+        fl = self._step_flags
+        self.check("fmi3DoStep", self._f_do_step(
+            self.instance, c_double(t), c_double(dt), True,
+            byref(fl[0]), byref(fl[1]), byref(fl[2]), byref(self._step_last)))
+        if fl[1].value:
+            raise FMIStatusError(f"{self.name}: fmi3DoStep asked to terminate at t={t:.9g} s",
+                                 "fmi3DoStep")
+        if fl[2].value:
+            raise FMIStatusError(
+                f"{self.name}: fmi3DoStep returned early at t={self._step_last.value:.9g} s "
+                f"(requested {t + dt:.9g} s)", "fmi3DoStep")
+
+    def _set_value(self, var: Any, value: Any) -> None:
+        fmu, vr, t = self.fmu, [var.valueReference], var.type
+        if t in _REAL:
+            (fmu.setFloat64 if t == "Float64" else fmu.setFloat32)(vr, [value])
+        elif t in ("Boolean", "String"):
+            getattr(fmu, f"set{t}")(vr, [value])
+        else:
+            getattr(fmu, "setInt64" if t == "Enumeration" else f"set{t}")(vr, [value])
+
+    def real_accessors(self) -> tuple[RealAccess, RealAccess]:
+        inst, check = self.instance, self.check
+        vp, sz = c_void_p, ctypes.c_size_t
+        get = self.fresh("fmi3GetFloat64", [vp, vp, sz, vp, sz])
+        set_ = self.fresh("fmi3SetFloat64", [vp, vp, sz, vp, sz])
+
+        def get_real(vr: Any, n: int, buf: Any) -> None:
+            st = get(inst, vr, n, buf, n)
+            if st:
+                check("fmi3GetFloat64", st)
+
+        def set_real(vr: Any, n: int, buf: Any) -> None:
+            st = set_(inst, vr, n, buf, n)
+            if st:
+                check("fmi3SetFloat64", st)
+
+        return get_real, set_real
+
+    def directional_derivative(self, derivatives: Sequence[Any]) -> Callable[[Any, Any], None]:
+        inst, check = self.instance, self.check
+        vp, sz = c_void_p, ctypes.c_size_t
+        dvr = vr_buffer(d.variable.valueReference for d in derivatives)
+        xvr = vr_buffer(d.variable.derivative.valueReference for d in derivatives)
+        nx = len(derivatives)
+        f_dd = self.fresh("fmi3GetDirectionalDerivative", [vp, vp, sz, vp, sz, vp, sz, vp, sz])
+
+        def directional(seed: Any, out: Any) -> None:
+            st = f_dd(inst, dvr, nx, xvr, nx, seed, nx, out, nx)
+            if st:
+                check("fmi3GetDirectionalDerivative", st)
+
+        return directional

@@ -1,0 +1,130 @@
+"""Start values handed to a plant: checked against the model description before any binary runs.
+
+:func:`validate_start_values` checks names (unknown ones get close matches), whether the
+variable may be given a start value at all, its type and its declared ``min``/``max``, and
+reports every problem at once.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+
+from testbench.plant.errors import ParameterError
+
+__all__ = ["StartValue", "validate_start_values"]
+
+_REAL = ("Real", "Float64", "Float32")
+
+
+@dataclass(frozen=True)
+class StartValue:
+    """A checked start value: the fmpy ``ModelVariable`` and the value of its type."""
+
+    variable: Any
+    value: Any
+
+
+def _settable(md: Any) -> list[str]:
+    return [
+        v.name
+        for v in md.modelVariables
+        if v.causality in ("parameter", "input")
+        or (v.initial in ("exact", "approx") and v.variability != "constant")
+    ]
+
+
+def _fixed(var: Any) -> bool:
+    """True for a variable that cannot be given a start value."""
+    return (
+        var.variability == "constant"
+        or var.causality in ("calculatedParameter", "independent")
+        or var.initial == "calculated"
+        or (var.causality in ("output", "local") and var.initial not in ("exact", "approx"))
+    )
+
+
+def validate_start_values(md: Any, parameters: Mapping[str, Any],
+                          label: str) -> tuple[StartValue, ...]:
+    """Check start values by FMU variable name and convert them to the variables' types.
+
+    Parameters
+    ----------
+    md : fmpy ModelDescription
+    parameters : mapping of str to value
+        Parameters, or states / inputs with an exact or approximate start.
+    label : str
+        The FMU, for the message.
+
+    Raises
+    ------
+    ParameterError
+        Listing every unknown name (with close matches), fixed variable, wrong type or value
+        outside ``[min, max]``.
+    """
+    variables = {v.name: v for v in md.modelVariables}
+    problems: list[str] = []
+    out: list[StartValue] = []
+    for name, value in parameters.items():
+        var = variables.get(name)
+        if var is None:
+            close = difflib.get_close_matches(name, _settable(md), n=5, cutoff=0.6)
+            hint = f" Close matches: {', '.join(close)}." if close else ""
+            problems.append(f"unknown parameter {name!r}.{hint}")
+            continue
+        if _fixed(var):
+            problems.append(
+                f"{name!r} (causality {var.causality}, variability {var.variability}, "
+                f"initial {var.initial}) cannot be given a start value"
+            )
+            continue
+        try:
+            out.append(StartValue(var, _convert(var, value)))
+        except ParameterError as exc:
+            problems.append(str(exc))
+    if problems:
+        raise ParameterError(f"{label}: bad parameters:\n  - " + "\n  - ".join(problems))
+    return tuple(out)
+
+
+def _convert(var: Any, value: Any) -> Any:
+    """Convert a parameter value to the FMU variable's type, checking min/max."""
+    t = var.type
+    name = var.name
+    if t in _REAL:
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+            raise ParameterError(f"{name!r} expects a real number, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ParameterError(f"{name!r} must be finite, got {value!r}")
+    elif t == "Boolean":
+        if not isinstance(value, (bool, np.bool_)):
+            raise ParameterError(f"{name!r} expects a boolean, got {value!r}")
+        value = bool(value)
+    elif t == "String":
+        if not isinstance(value, str):
+            raise ParameterError(f"{name!r} expects a string, got {value!r}")
+        return value
+    elif t in ("Binary", "Clock"):
+        raise ParameterError(f"{name!r} is of type {t}, which cannot be set as a parameter")
+    else:
+        if isinstance(value, (bool, np.bool_)) or not (
+            isinstance(value, (int, np.integer))
+            or (isinstance(value, float) and value.is_integer())
+        ):
+            raise ParameterError(f"{name!r} expects an integer ({t}), got {value!r}")
+        value = int(value)
+    for bound, op in (("min", lambda v, b: v < b), ("max", lambda v, b: v > b)):
+        limit = getattr(var, bound, None)
+        if limit is not None and t != "Boolean":
+            try:
+                b = float(limit)
+            except (TypeError, ValueError):
+                continue
+            if op(value, b):
+                raise ParameterError(f"{name!r} = {value!r} is outside [{var.min}, {var.max}]")
+    return value

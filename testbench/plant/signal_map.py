@@ -1,0 +1,401 @@
+"""Testbench signals bound to FMU variables: signal maps and mapping files.
+
+The testbench speaks in the signal names of :mod:`testbench.signals` (``U_FL``, ``i_FL``,
+``w_FL``, ``Fx_FL``, ``vx``, ...).  An FMU names its variables as its authoring tool pleases.
+A :class:`SignalMap` joins the two:
+
+* for our own FMUs (``Vehicle4WIDEV``, ``ChassisDynamometer``, ``ElectricDriveWheel``) the
+  Modelica top-level variables carry exactly the signal names, so the built-in map
+  (:func:`builtin_map`) is the identity over the declared signal list of the model;
+* for a third-party FMU a small TOML file (:func:`load_mapping`, format in
+  ``docs/fmu-exchange.md``) names the FMU variable behind each signal, optionally with a
+  scale and an offset: ``signal = scale * variable + offset``.
+
+:func:`resolve` checks a map against an FMU's model description and reports every missing or
+mistyped variable at once, each with its closest matches.  This module reads TOML and no FMU
+binaries; the model description comes from the caller (``fmpy.read_model_description``).
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+from testbench.signals import PLANT_SIGNALS
+from testbench.tomlfile import TOMLDecodeError, loads
+
+_SIGNAL_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_REAL_TYPES = ("Real", "Float64", "Float32")
+
+
+class MappingError(ValueError):
+    """A signal map does not fit the FMU, or is malformed."""
+
+
+class MappingFileError(MappingError):
+    """A mapping file cannot be read: missing, not TOML, or with an invalid entry."""
+
+
+@dataclass(frozen=True)
+class SignalBinding:
+    """One testbench signal bound to one FMU variable.
+
+    The testbench value is ``scale * fmu_value + offset`` (for inputs the inverse is applied
+    before the value is written to the FMU).
+
+    Parameters
+    ----------
+    signal : str
+        Testbench signal name, e.g. ``"U_FL"``.
+    variable : str
+        FMU variable name, e.g. ``"car.motorFL.v"``.
+    scale : float
+        Factor from FMU value to signal value [-]; nonzero.
+    offset : float
+        Offset added after scaling, in the signal's unit.
+    """
+
+    signal: str
+    variable: str
+    scale: float = 1.0
+    offset: float = 0.0
+
+    @property
+    def is_identity(self) -> bool:
+        """True when the value passes unchanged (scale 1, offset 0)."""
+        return self.scale == 1.0 and self.offset == 0.0
+
+
+@dataclass(frozen=True)
+class SignalMap:
+    """Inputs and outputs of a plant as testbench signals bound to FMU variables.
+
+    Parameters
+    ----------
+    inputs, outputs : tuple of SignalBinding
+        In the order the plant reports them.
+    plant_kind : str or None
+        Which testbench plant this FMU stands for (a key of :data:`PLANT_SIGNALS`), if known.
+    source : str
+        Where the map came from (``"built-in"`` or the mapping file path), for messages.
+    """
+
+    inputs: tuple[SignalBinding, ...]
+    outputs: tuple[SignalBinding, ...]
+    plant_kind: str | None = None
+    source: str = "built-in"
+    model: str | None = field(default=None)
+
+    @property
+    def input_signals(self) -> tuple[str, ...]:
+        """Names of the input signals, in order."""
+        return tuple(b.signal for b in self.inputs)
+
+    @property
+    def output_signals(self) -> tuple[str, ...]:
+        """Names of the output signals, in order."""
+        return tuple(b.signal for b in self.outputs)
+
+    def missing_signals(self) -> tuple[str, ...]:
+        """Signals the declared plant kind has but this map does not provide."""
+        if self.plant_kind is None:
+            return ()
+        ins, outs = PLANT_SIGNALS[self.plant_kind]
+        have = set(self.input_signals) | set(self.output_signals)
+        return tuple(s for s in ins + outs if s not in have)
+
+
+def close_matches(name: str, candidates: Iterable[str], n: int = 5) -> list[str]:
+    """Candidates resembling ``name`` (difflib, then case-insensitive substring matches)."""
+    cands = list(candidates)
+    found = difflib.get_close_matches(name, cands, n=n, cutoff=0.6)
+    if len(found) < n:
+        lower = name.lower()
+        for c in cands:
+            cl = c.lower()
+            # substring, or a per-wheel name of a single-wheel signal ("w_FL" -> "w")
+            if c not in found and (lower in cl or lower.startswith(cl + "_")):
+                found.append(c)
+                if len(found) == n:
+                    break
+    return found
+
+
+def _suggest(name: str, candidates: Iterable[str]) -> str:
+    found = close_matches(name, candidates)
+    return f" Close matches: {', '.join(found)}." if found else " No close match."
+
+
+def plant_kind_of(model_name: str | None) -> str | None:
+    """Our plant kind for an FMU's ``modelName`` (``FxBench.Vehicle4WIDEV`` or bare), else None."""
+    if not model_name:
+        return None
+    last = model_name.split(".")[-1]
+    return last if last in PLANT_SIGNALS else None
+
+
+def builtin_map(plant_kind: str) -> SignalMap:
+    """The identity map over the declared signals of one of our plants.
+
+    Parameters
+    ----------
+    plant_kind : str
+        ``"Vehicle4WIDEV"``, ``"ChassisDynamometer"`` or ``"ElectricDriveWheel"``
+        (a dotted Modelica name such as ``"FxBench.Vehicle4WIDEV"`` is accepted).
+
+    Raises
+    ------
+    MappingError
+        If the model is not one of ours.
+    """
+    kind = plant_kind_of(plant_kind)
+    if kind is None:
+        raise MappingError(
+            f"no built-in signal map for model {plant_kind!r}; built-in maps exist for "
+            f"{', '.join(PLANT_SIGNALS)}.{_suggest(str(plant_kind), PLANT_SIGNALS)} "
+            "For a third-party FMU pass a mapping file (see docs/fmu-exchange.md)."
+        )
+    ins, outs = PLANT_SIGNALS[kind]
+    return SignalMap(
+        inputs=tuple(SignalBinding(s, s) for s in ins),
+        outputs=tuple(SignalBinding(s, s) for s in outs),
+        plant_kind=kind,
+        source="built-in",
+    )
+
+
+def _parse_binding(path: Path, section: str, signal: str, value: Any) -> SignalBinding:
+    where = f"{path}: [{section}] {signal}"
+    if not _SIGNAL_NAME.match(signal):
+        raise MappingFileError(f"{where}: signal name must be an identifier (letters, digits, _)")
+    if isinstance(value, str):
+        variable, scale, offset = value, 1.0, 0.0
+    elif isinstance(value, Mapping):
+        unknown = set(value) - {"variable", "scale", "offset"}
+        if unknown:
+            raise MappingFileError(
+                f"{where}: unknown key(s) {', '.join(sorted(unknown))}; "
+                "expected 'variable', 'scale', 'offset'"
+            )
+        if "variable" not in value:
+            raise MappingFileError(f"{where}: missing 'variable' (the FMU variable name)")
+        variable = value["variable"]
+        scale = value.get("scale", 1.0)
+        offset = value.get("offset", 0.0)
+    else:
+        raise MappingFileError(
+            f"{where}: expected a variable name string or a table "
+            f"{{ variable = \"...\", scale = 1.0, offset = 0.0 }}, got {type(value).__name__}"
+        )
+    if not isinstance(variable, str) or not variable:
+        raise MappingFileError(f"{where}: 'variable' must be a non-empty string, got {variable!r}")
+    for key, num in (("scale", scale), ("offset", offset)):
+        if isinstance(num, bool) or not isinstance(num, (int, float)) or not math.isfinite(num):
+            raise MappingFileError(f"{where}: '{key}' must be a finite number, got {num!r}")
+    if scale == 0:
+        raise MappingFileError(f"{where}: 'scale' must be nonzero")
+    return SignalBinding(signal, variable, float(scale), float(offset))
+
+
+def load_mapping(path: str | Path) -> SignalMap:
+    """Read a third-party FMU's signal mapping from a TOML file.
+
+    Format (see ``docs/fmu-exchange.md``)::
+
+        [fmu]
+        plant = "ElectricDriveWheel"   # optional: which testbench plant it stands for
+        model = "MyWheel"              # optional: expected modelName of the FMU
+
+        [inputs]
+        U = "drive.v"
+        Fx = { variable = "tire.F", scale = -1.0 }
+
+        [outputs]
+        i = "drive.i"
+        w = { variable = "hub.rpm", scale = 0.10471975511965977 }
+
+    Raises
+    ------
+    MappingFileError
+        Missing file, TOML syntax error (with line and column), unknown section or key,
+        bad value, a signal name not known for the declared plant kind, a duplicate signal.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise MappingFileError(f"mapping file not found: {path}") from None
+    except OSError as exc:
+        raise MappingFileError(f"cannot read mapping file {path}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise MappingFileError(f"mapping file {path} is not UTF-8 text: {exc}") from None
+    try:
+        data = loads(text)
+    except TOMLDecodeError as exc:
+        raise MappingFileError(f"TOML syntax error in mapping file {path}: {exc}") from None
+
+    unknown = set(data) - {"fmu", "inputs", "outputs"}
+    if unknown:
+        raise MappingFileError(
+            f"{path}: unknown section(s) {', '.join(sorted(unknown))}; "
+            "expected [fmu], [inputs], [outputs]"
+        )
+    meta = data.get("fmu", {})
+    if not isinstance(meta, Mapping) or set(meta) - {"plant", "model"}:
+        raise MappingFileError(f"{path}: [fmu] may hold only 'plant' and 'model' strings")
+    kind = meta.get("plant")
+    if kind is not None and kind not in PLANT_SIGNALS:
+        raise MappingFileError(
+            f"{path}: [fmu] plant = {kind!r} is not a testbench plant; expected one of "
+            f"{', '.join(PLANT_SIGNALS)}.{_suggest(str(kind), PLANT_SIGNALS)}"
+        )
+    model = meta.get("model")
+    if model is not None and not isinstance(model, str):
+        raise MappingFileError(f"{path}: [fmu] model must be a string, got {model!r}")
+
+    sections: dict[str, tuple[SignalBinding, ...]] = {}
+    seen: set[str] = set()
+    for section in ("inputs", "outputs"):
+        table = data.get(section, {})
+        if not isinstance(table, Mapping):
+            raise MappingFileError(f"{path}: [{section}] must be a table of signal = variable")
+        bindings = []
+        for signal, value in table.items():
+            binding = _parse_binding(path, section, signal, value)
+            if signal in seen:
+                raise MappingFileError(f"{path}: signal {signal!r} is mapped twice")
+            seen.add(signal)
+            if kind is not None:
+                allowed = PLANT_SIGNALS[kind][0 if section == "inputs" else 1]
+                if signal not in allowed:
+                    raise MappingFileError(
+                        f"{path}: [{section}] {signal} is not an {section[:-1]} signal of "
+                        f"{kind}.{_suggest(signal, allowed)}"
+                    )
+            bindings.append(binding)
+        sections[section] = tuple(bindings)
+    if not sections["inputs"] and not sections["outputs"]:
+        raise MappingFileError(f"{path}: maps no signal; add [inputs] and/or [outputs] entries")
+    return SignalMap(
+        inputs=sections["inputs"],
+        outputs=sections["outputs"],
+        plant_kind=kind,
+        source=str(path),
+        model=model,
+    )
+
+
+def default_map(model_description: Any) -> SignalMap:
+    """The built-in map for one of our FMUs, identified by its ``modelName``.
+
+    Raises
+    ------
+    MappingError
+        If the FMU is not one of ours (then a mapping file is needed).
+    """
+    name = getattr(model_description, "modelName", None)
+    if plant_kind_of(name) is None:
+        raise MappingError(
+            f"FMU model {name!r} is not one of the fxbench plants "
+            f"({', '.join(PLANT_SIGNALS)}); give a signal mapping file "
+            "(TOML, see docs/fmu-exchange.md)"
+        )
+    return builtin_map(name)
+
+
+def identity_map(model_description: Any) -> SignalMap:
+    """All real inputs and outputs of an FMU under their own names (for inspection).
+
+    Used by ``fxbench check-fmu`` to simulate an FMU that has neither a built-in map nor a
+    mapping file; signal names are then the FMU variable names.
+    """
+    ins, outs = [], []
+    for v in model_description.modelVariables:
+        if v.type in _REAL_TYPES and v.type != "Float32" and not v.dimensions:
+            if v.causality == "input":
+                ins.append(SignalBinding(v.name, v.name))
+            elif v.causality == "output":
+                outs.append(SignalBinding(v.name, v.name))
+    return SignalMap(tuple(ins), tuple(outs), None, "the FMU's own inputs and outputs")
+
+
+def resolve(signal_map: SignalMap, model_description: Any) -> dict[str, Any]:
+    """Look up the FMU variable of every binding; collect all problems into one error.
+
+    Inputs must be variables with causality ``input``; outputs may be any real variable
+    (output, local, state) of the FMU.  All variables must be real (FMI 2 ``Real``, FMI 3
+    ``Float64``/``Float32``).
+
+    Parameters
+    ----------
+    signal_map : SignalMap
+    model_description : fmpy.model_description.ModelDescription
+
+    Returns
+    -------
+    dict
+        FMU variable name -> fmpy ``ModelVariable`` for every mapped variable.
+
+    Raises
+    ------
+    MappingError
+        Naming every missing, mistyped or wrong-causality variable with close matches.
+    """
+    variables = {v.name: v for v in model_description.modelVariables}
+    problems: list[str] = []
+    if signal_map.model is not None and signal_map.model != model_description.modelName:
+        problems.append(
+            f"mapping is for model {signal_map.model!r} but the FMU's modelName is "
+            f"{model_description.modelName!r}"
+        )
+    found: dict[str, Any] = {}
+    for section, bindings in (("inputs", signal_map.inputs), ("outputs", signal_map.outputs)):
+        for b in bindings:
+            var = variables.get(b.variable)
+            if var is None:
+                pool = (
+                    [n for n, v in variables.items() if v.causality == "input"]
+                    if section == "inputs"
+                    else list(variables)
+                )
+                problems.append(
+                    f"{section[:-1]} signal {b.signal!r}: FMU has no variable {b.variable!r}."
+                    + _suggest(b.variable, pool or variables)
+                )
+                continue
+            if var.type not in _REAL_TYPES:
+                problems.append(
+                    f"{section[:-1]} signal {b.signal!r}: variable {b.variable!r} is of type "
+                    f"{var.type}, expected a real (Real/Float64/Float32)"
+                )
+                continue
+            if section == "inputs" and var.causality != "input":
+                inputs = [n for n, v in variables.items() if v.causality == "input"]
+                hint = close_matches(b.variable, inputs)
+                hint_text = (
+                    f" Close matches: {', '.join(hint)}." if hint
+                    else f" FMU inputs: {', '.join(inputs[:10]) or 'none'}"
+                    + (", ..." if len(inputs) > 10 else "") + "."
+                )
+                problems.append(
+                    f"input signal {b.signal!r}: variable {b.variable!r} has causality "
+                    f"{var.causality!r}, expected 'input'.{hint_text}"
+                )
+                continue
+            if var.shape not in (None, (), (1,)) or var.dimensions:
+                problems.append(
+                    f"{section[:-1]} signal {b.signal!r}: variable {b.variable!r} is an array; "
+                    "map a scalar"
+                )
+                continue
+            found[b.variable] = var
+    if problems:
+        raise MappingError(
+            f"signal map ({signal_map.source}) does not fit FMU model "
+            f"{model_description.modelName!r}:\n  - " + "\n  - ".join(problems)
+        )
+    return found
