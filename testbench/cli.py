@@ -17,6 +17,8 @@ from . import __version__
 COMMANDS: dict[str, tuple[str, str]] = {
     "export": ("testbench.exporter.cli", "build plant FMUs from the Modelica sources"),
     "check-fmu": ("testbench.plant.check_fmu", "inspect, validate and briefly simulate any FMU"),
+    "export-estimator": ("testbench.estimator_fmu.cli",
+                         "export an estimator of a run as a co-simulation FMU"),
     "run": ("testbench.run_command", "run a MiL campaign and write its report"),
     "report": ("testbench.report.cli", "(re)build the HTML report of a run directory"),
     "compare": ("testbench.report.baseline_cli",

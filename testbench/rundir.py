@@ -45,6 +45,8 @@ __all__ = [
     "read_parquet",
     "read_status",
     "finished_cells",
+    "ESTIMATORS_FILE",
+    "read_estimator_record",
 ]
 
 
@@ -182,6 +184,18 @@ def finished_cells(run_dir: Path) -> dict[str, dict[str, Any]]:
         if st is not None and st.get("state") == "done" and (d / "traces.parquet").exists():
             out[d.name] = st
     return out
+
+
+#: per validation cell: the numbers its estimators started from (testbench.estimator_fmu.record)
+ESTIMATORS_FILE = "estimators.json"
+
+
+def read_estimator_record(run_dir: Path, cell_id: str) -> Any:
+    """The cell's ``estimators.json``, or None when the cell has none (older runs)."""
+    p = cell_dir(run_dir, cell_id) / ESTIMATORS_FILE
+    if not p.exists():
+        return None
+    return read_json(p)
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,8 @@ import pandas as pd
 from estimators.edwm import EDWMParams
 
 from ..disturbances import DisturbanceCase
+from ..estimator_fmu.record import entry_of as estimator_entry
+from ..estimator_fmu.record import record_of as estimator_record
 from ..loop import CellError, simulate
 from ..scenarios import Scenario
 from .identification import eigen_tracks, measured_data, tune_and_fit
@@ -107,6 +109,9 @@ class CellOutcome:
         Tuning record (identification cells).
     ident_spec : dict or None
         Identification cells: the ``ident_spec`` of the validation cells of the same case.
+    estimators : dict or None
+        Validation cells: what each method's estimators started from, per wheel
+        (``estimators.json``, :mod:`testbench.estimator_fmu.record`).
     info : dict
         Extra keys for ``status.json`` (seed, measurement error ratios, ...).
     """
@@ -123,6 +128,7 @@ class CellOutcome:
     tracks: pd.DataFrame | None = None
     tuning: dict[str, Any] | None = None
     ident_spec: dict[str, Any] | None = None
+    estimators: dict[str, Any] | None = None
     info: dict[str, Any] = field(default_factory=dict)
 
     def status(self) -> dict[str, Any]:
@@ -212,16 +218,20 @@ def _validation(task: CellTask, progress: _Progress) -> CellOutcome:
         raise CellError(f"cell {task.cell_id}: no identification result to start from")
     fits, fits_errors = refit(task.ident_spec, task.methods, Ts)
 
+    recorded: dict[str, dict[str, Any]] = {}  # method -> wheel -> what it started from
+
     def builder(wheel: str) -> dict[str, Any]:
         out: dict[str, Any] = {}
         for m in task.methods:
             if m not in fits:
                 out[m] = RuntimeError(f"no identification/tuning result: {fits_errors.get(m, 'missing')}")
-                continue
-            try:
-                out[m] = build_estimator(m, Ts, task.params, fits[m]["identification"], fits[m]["est_kw"])
-            except Exception as exc:  # recorded by the loop as this method's failure
-                out[m] = exc
+            else:
+                try:
+                    out[m] = build_estimator(m, Ts, task.params, fits[m]["identification"], fits[m]["est_kw"])
+                except Exception as exc:  # recorded by the loop as this method's failure
+                    out[m] = exc
+            if wheel not in recorded.setdefault(m, {}):  # first run: before any sample
+                recorded[m][wheel] = estimator_entry(out[m], m, Ts)
         return out
 
     failures: dict[str, str] = {}
@@ -232,7 +242,7 @@ def _validation(task: CellTask, progress: _Progress) -> CellOutcome:
     failed_methods = _failed_methods(failures, task.methods, task.scenario.wheels)
     if len(failed_methods) == len(task.methods):
         raise CellError("every method failed: " + "; ".join(f"{k}: {v}" for k, v in failures.items()))
-    out = _outcome(task, "done", traces=traces)
+    out = _outcome(task, "done", traces=traces, estimators=estimator_record(recorded, Ts))
     out.info["method_failures"] = failures
     return out
 

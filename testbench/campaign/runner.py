@@ -32,6 +32,7 @@ from .executors import make_executor
 from .methods import nominal_params
 from .progress import CellProgress
 from ..rundir import (
+    ESTIMATORS_FILE,
     atomic_write_text,
     cell_dir,
     finished_cells,
@@ -175,6 +176,8 @@ def _write_outcome(run_dir: Path, out: CellOutcome) -> None:
         write_parquet(d / "eigenvalues.parquet", out.tracks)
     if out.tuning is not None:
         write_json(d / "tuning.json", out.tuning)
+    if out.estimators is not None:
+        write_json(d / ESTIMATORS_FILE, out.estimators)
     if out.traceback:
         atomic_write_text(d / "error.txt", out.traceback)
     write_json(d / "status.json", out.status())  # last: marks the cell finished

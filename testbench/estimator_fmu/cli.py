@@ -1,0 +1,107 @@
+"""``fxbench export-estimator RUN_DIR --method METHOD``: one estimator of a run as an FMU.
+
+Exit status: 0 written and valid; 1 the FMU could not be built or fmpy's validator found
+problems; 2 a user error (no such run, method, case, wheel; an estimator without a fixed model).
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+from pathlib import Path
+
+from ..rundir import RunDirError
+from .build import EstimatorFmuError, build_fmu
+from .model import KINDS
+from .record import SelectionError, select_model
+
+__all__ = ["configure_parser", "main", "default_path"]
+
+EPILOG = """\
+The FMU reproduces the estimator exactly as the run tuned and identified it: one co-simulation
+step of the run's sample time is one sample (inputs U [V], i [A], w [rad/s]; output Fx_hat [N]);
+its model, gains and initial state are tunable parameters. It carries its C sources and a
+Linux binary and needs no Python. Online-adapting estimators (mode 3) are refused.
+
+Default output: RUN_DIR/estimator_fmus/<method>__<case>[__<variant>]__<wheel>.fmu (FMI 3.0),
+RUN_DIR/estimator_fmus/fmi2/... (FMI 2.0). The path is printed on the last line.
+
+exit status: 0 written and valid; 1 build failure or validation problems; 2 user error.
+"""
+
+
+def configure_parser(parser: argparse.ArgumentParser) -> None:
+    """Add the arguments of ``fxbench export-estimator``."""
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    parser.epilog = EPILOG
+    parser.add_argument("run_dir", metavar="RUN_DIR", help="run directory written by 'fxbench run'")
+    parser.add_argument("--method", required=True, help="method id, e.g. pio_model, kalman, csir")
+    parser.add_argument("--case", default=None,
+                        help="disturbance case whose tuning to export (default: the run's first)")
+    parser.add_argument("--variant", default=None, help="plant variant (default: nominal)")
+    parser.add_argument("--wheel", default=None, help="wheel FL, FR, RL or RR (default: FL)")
+    parser.add_argument("--manoeuvre", default=None,
+                        help="validation manoeuvre, when the manoeuvres' estimators differ")
+    parser.add_argument("--fmi-version", choices=("3.0", "2.0"), default="3.0")
+    parser.add_argument("--out", metavar="PATH", default=None,
+                        help="the .fmu file to write, or a folder for the default name")
+
+
+def default_path(run_dir: Path, method: str, case: str, variant: str, wheel: str,
+                 fmi_version: str) -> Path:
+    """``RUN_DIR/estimator_fmus/[fmi2/]<method>__<case>[__<variant>]__<wheel>.fmu``."""
+    parts = [method, case] + ([variant] if variant != "nominal" else []) + [wheel]
+    folder = run_dir / "estimator_fmus"
+    if fmi_version == "2.0":
+        folder = folder / "fmi2"
+    return folder / ("__".join(parts) + ".fmu")
+
+
+def _error(msg: str, code: int = 2) -> int:
+    print(f"fxbench export-estimator: error: {msg}", file=sys.stderr)
+    return code
+
+
+def main(args: argparse.Namespace) -> int:
+    """Export the selected estimator; returns the exit status."""
+    from fmpy.validation import validate_fmu
+
+    try:
+        sel = select_model(args.run_dir, args.method, case=args.case, variant=args.variant,
+                           wheel=args.wheel, manoeuvre=args.manoeuvre)
+    except (RunDirError, SelectionError) as exc:
+        return _error(str(exc))
+    name = default_path(Path(args.run_dir), args.method, sel.case, sel.variant, sel.wheel,
+                        args.fmi_version)
+    out = name
+    if args.out is not None:
+        out = Path(args.out)
+        if out.is_dir() or args.out.endswith(("/", "\\")):
+            out = out / name.name
+        elif out.suffix != ".fmu":
+            return _error(f"--out {args.out!r}: expected a .fmu file name or a folder")
+    ident = re.sub(r"\W", "_", "_".join(["fxbench", args.method, sel.case]
+                                        + ([sel.variant] if sel.variant != "nominal" else [])
+                                        + [sel.wheel]))
+    model = sel.model
+    kind = KINDS[model.kind]
+    text = (f"fxbench estimator {model.method} ({kind.summary}), tuned and identified in run "
+            f"{Path(model.info['run_dir']).name}, case {sel.case}, variant {sel.variant}, "
+            f"wheel {sel.wheel}")
+    try:
+        build_fmu(model, out, args.fmi_version, model_identifier=ident, description=text)
+    except EstimatorFmuError as exc:
+        return _error(str(exc), 1)
+    problems = validate_fmu(str(out))
+    print(f"{model.method}, case {sel.case}, variant {sel.variant}, wheel {sel.wheel} "
+          f"(from {', '.join(sel.cells)})")
+    print(f"  {kind.name}: {kind.summary}")
+    print(f"  FMI {args.fmi_version} Co-Simulation, step Ts = {model.Ts:g} s; inputs U [V], "
+          f"i [A], w [rad/s]; output Fx_hat [N]; {len(model.flat_parameters())} tunable "
+          "parameters")
+    print(f"  fmpy validation: {len(problems)} problem(s)")
+    for p in problems:
+        print(f"    {p}")
+    print(out)
+    return 1 if problems else 0
