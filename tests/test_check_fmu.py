@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import shutil
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from testbench.plant import check_fmu
@@ -58,6 +60,34 @@ def test_co_simulation_fmu_through_a_mapping_file(fmus, tmp_path, capsys):
     # s(1) = v0 t + F t^2 / (2 m) = 1 + 4 / 4 = 2 m (closed form; default m = 2 kg)
     last_row = [line for line in out.splitlines() if line.strip().startswith("position")][0]
     assert last_row.split()[-1] == "2"
+
+
+@pytest.mark.parametrize("interface", ["me", "cs"])
+def test_array_variables_are_shown_with_dimensions_and_simulated_element_wise(fmus, capsys,
+                                                                              interface):
+    """FMI 3.0 arrays: states counted per element, variables listed with their dimensions,
+    every element of an array input/output a signal of the built-in inspection map."""
+    code, out, err = run([fmus["array_ss3"], "--interface", interface, "--input", "u[1]=2",
+                          "--input", "u[2]=-1", "--stop-time", "0.01"], capsys)
+    assert code == 0, err
+    assert "States         3 continuous (3 of them in 1 array variable)" in out
+    assert "Inputs (1, 2 elements)" in out and "Parameters (3, 21 elements)" in out
+    assert re.search(r"\n  A\s+Float64\[3x3\]\s+-\s+-1 2 0 -2 -1 0 \.\.\. \(9 values\)", out)
+    assert re.search(r"\n  u\s+Float64\[2\]\s+-\s+0 0\s+inputs", out)
+    assert "inputs held at u[1]=2, u[2]=-1" in out
+    rows = {line.split()[0]: line.split()[1:] for line in out.split("\nSimulation (")[1].splitlines()
+            if line.startswith("  y[")}
+    assert set(rows) == {"y[1]", "y[2]"}
+    # t = 0: y = C x0 = (1, -1); after 10 ms the closed form (expm) with u = (2, -1) held
+    from scipy.linalg import expm
+    A = np.array([[-1.0, 2.0, 0.0], [-2.0, -1.0, 0.0], [0.0, 0.0, -3.0]])
+    B = np.array([[1.0, 0.0], [0.0, 0.0], [0.0, 1.0]])
+    M = expm(np.block([[A, B], [np.zeros((2, 5))]]) * 0.01)
+    x = M[:3, :3] @ [1.0, 0.0, -1.0] + M[:3, 3:] @ [2.0, -1.0]
+    y = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 1.0]]) @ x
+    assert [float(rows["y[1]"][0]), float(rows["y[2]"][0])] == [1.0, -1.0]
+    np.testing.assert_allclose([float(rows["y[1]"][-1]), float(rows["y[2]"][-1])], y, rtol=1e-5)
+    assert out.rstrip().endswith("OK")
 
 
 def test_mistyped_mapped_variable_is_named_with_close_matches(fmus, tmp_path, capsys):

@@ -238,3 +238,84 @@ def test_two_instances_of_one_fmu_step_independently(fmus, tmp_path):
             ya, yb = ya * e + 2.0 * (1 - e), yb * e - 5.0 * (1 - e)
         assert a.outputs()["y"] == pytest.approx(ya, rel=1e-12)
         assert b.outputs()["y"] == pytest.approx(yb, rel=1e-12)
+
+
+# ---------------------------------------------------------------- FMI 3.0 array variables
+ARRAY_A = np.array([[-1.0, 2.0, 0.0], [-2.0, -1.0, 0.0], [0.0, 0.0, -3.0]])  # declared start
+ARRAY_B = np.array([[1.0, 0.0], [0.0, 0.0], [0.0, 1.0]])
+ARRAY_C = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 1.0]])
+ARRAY_X0 = np.array([1.0, 0.0, -1.0])
+
+
+def _zoh(A, B, x0, u, dt):
+    """States after each sample of dx/dt = A x + B u with u held over each sample (expm)."""
+    n, m = B.shape
+    M = expm(np.block([[A, B], [np.zeros((m, n + m))]]) * dt)
+    x, out = np.array(x0, float), []
+    for uk in u:
+        x = M[:n, :n] @ x + M[:n, n:] @ uk
+        out.append(x.copy())
+    return np.array(out)
+
+
+@pytest.mark.parametrize("options, tol", [({"interface": "me", "rtol": 1e-10}, 1e-7),
+                                          ({"interface": "me", "solver": "rk4", "substeps": 4},
+                                           1e-9),
+                                          ({"interface": "cs"}, 1e-10)],
+                         ids=["me-cvode", "me-rk4", "cs"])
+def test_fmi3_array_states_inputs_outputs_match_the_closed_form(fmus, tmp_path, options, tol):
+    """3 states, 2 inputs and 2 outputs in array variables, mapped element by element, with
+    an array parameter and a single element of another changed: the ZOH solution."""
+    mapping = _mapping(tmp_path, """
+        [inputs]
+        drive = "u[1]"
+        load = { variable = "u[2]", scale = -1.0 }
+        [outputs]
+        first = "y[1]"
+        second = "y[2]"
+        x3 = "x[3]"
+        dx1 = "der(x)[1]"
+    """)
+    A = ARRAY_A + np.diag([-0.5, 0.0, 1.0])
+    B = ARRAY_B.copy()
+    B[2, 1] = 2.0
+    dt, n = 1e-3, 400
+    u = np.random.default_rng(11).uniform(-3.0, 3.0, (n, 2))
+    x = _zoh(A, B, ARRAY_X0, u * [1.0, -1.0], dt)
+    with Plant.from_fmu(fmus["array_ss3"], signals=mapping,
+                        parameters={"A": A.tolist(), "B[3,2]": 2.0}, **options) as plant:
+        assert plant.fmi_version == "3.0"
+        assert plant.input_names == ("drive", "load")
+        plant.reset(0.0)
+        assert plant.outputs()["x3"] == -1.0  # declared start of x[3]
+        got = []
+        for uk in u:
+            plant.set_input_array(uk)
+            plant.advance(dt)
+            got.append(plant.output_array())
+    got = np.array(got)
+    want_y = x @ ARRAY_C.T
+    scale = np.abs(want_y).max()
+    np.testing.assert_allclose(got[:, :2], want_y, rtol=0, atol=tol * scale)
+    np.testing.assert_allclose(got[:, 2], x[:, 2], rtol=0, atol=tol * scale)
+    if options["interface"] == "me":  # der(x)[1] after the last sample, from the last states
+        want_dx1 = A[0] @ x[-1] + B[0] @ (u[-1] * [1.0, -1.0])
+        np.testing.assert_allclose(got[-1, 3], want_dx1, rtol=0, atol=tol * 10 * scale)
+
+
+def test_fmi3_array_mapping_and_parameter_errors(fmus, tmp_path):
+    from testbench.plant import MappingError
+
+    whole = _mapping(tmp_path, '[inputs]\nu = "u"\n[outputs]\ny = "y[1]"\n')
+    with pytest.raises(MappingError, match=r"'u' is an array of dimensions \[2\]; map one "
+                                           r"element, e.g. 'u\[1\]'"):
+        Plant.from_fmu(fmus["array_ss3"], signals=whole)
+    outside = _mapping(tmp_path, '[outputs]\ny = "y[3]"\nz = "x[1,1]"\n')
+    with pytest.raises(MappingError, match=r"(?s)'y\[3\]' is outside the array 'y' of "
+                                           r"dimensions \[2\].*'x\[1,1\]' is outside"):
+        Plant.from_fmu(fmus["array_ss3"], signals=outside)
+    ok = _mapping(tmp_path, '[outputs]\ny = "y[1]"\n')
+    with pytest.raises(ParameterError, match=r"(?s)'A' has 9 elements \(\[3x3\]\), got 4 "
+                                             r"values.*'C\[3,1\]' is outside.*'B' is an array"):
+        Plant.from_fmu(fmus["array_ss3"], signals=ok,
+                       parameters={"A": [1.0, 2.0, 3.0, 4.0], "C[3,1]": 1.0, "B": 2.0})

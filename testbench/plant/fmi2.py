@@ -96,12 +96,12 @@ class Fmi2Calls(FmiCalls):
         get = self.fresh("fmi2GetReal", [vp, vp, sz, vp])
         set_ = self.fresh("fmi2SetReal", [vp, vp, sz, vp])
 
-        def get_real(vr: Any, n: int, buf: Any) -> None:
+        def get_real(vr: Any, n: int, buf: Any, nvalues: int) -> None:  # FMI 2: nvalues == n
             st = get(inst, vr, n, buf)
             if st:
                 check("fmi2GetReal", st)
 
-        def set_real(vr: Any, n: int, buf: Any) -> None:
+        def set_real(vr: Any, n: int, buf: Any, nvalues: int) -> None:
             st = set_(inst, vr, n, buf)
             if st:
                 check("fmi2SetReal", st)

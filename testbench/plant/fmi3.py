@@ -10,6 +10,7 @@ from typing import Any, Callable, Sequence
 
 from testbench.plant.errors import FMIStatusError
 from testbench.plant.fmi_calls import DiscreteUpdate, FmiCalls, RealAccess, vr_buffer
+from testbench.plant.variables import n_elements
 
 __all__ = ["Fmi3Calls"]
 
@@ -85,12 +86,13 @@ class Fmi3Calls(FmiCalls):
 
     def _set_value(self, var: Any, value: Any) -> None:
         fmu, vr, t = self.fmu, [var.valueReference], var.type
+        values = list(value) if isinstance(value, list) else [value]  # a list: all elements
         if t in _REAL:
-            (fmu.setFloat64 if t == "Float64" else fmu.setFloat32)(vr, [value])
+            (fmu.setFloat64 if t == "Float64" else fmu.setFloat32)(vr, values)
         elif t in ("Boolean", "String"):
-            getattr(fmu, f"set{t}")(vr, [value])
+            getattr(fmu, f"set{t}")(vr, values)
         else:
-            getattr(fmu, "setInt64" if t == "Enumeration" else f"set{t}")(vr, [value])
+            getattr(fmu, "setInt64" if t == "Enumeration" else f"set{t}")(vr, values)
 
     def real_accessors(self) -> tuple[RealAccess, RealAccess]:
         inst, check = self.instance, self.check
@@ -98,13 +100,13 @@ class Fmi3Calls(FmiCalls):
         get = self.fresh("fmi3GetFloat64", [vp, vp, sz, vp, sz])
         set_ = self.fresh("fmi3SetFloat64", [vp, vp, sz, vp, sz])
 
-        def get_real(vr: Any, n: int, buf: Any) -> None:
-            st = get(inst, vr, n, buf, n)
+        def get_real(vr: Any, n: int, buf: Any, nvalues: int) -> None:
+            st = get(inst, vr, n, buf, nvalues)
             if st:
                 check("fmi3GetFloat64", st)
 
-        def set_real(vr: Any, n: int, buf: Any) -> None:
-            st = set_(inst, vr, n, buf, n)
+        def set_real(vr: Any, n: int, buf: Any, nvalues: int) -> None:
+            st = set_(inst, vr, n, buf, nvalues)
             if st:
                 check("fmi3SetFloat64", st)
 
@@ -115,11 +117,12 @@ class Fmi3Calls(FmiCalls):
         vp, sz = c_void_p, ctypes.c_size_t
         dvr = vr_buffer(d.variable.valueReference for d in derivatives)
         xvr = vr_buffer(d.variable.derivative.valueReference for d in derivatives)
-        nx = len(derivatives)
+        nv = len(derivatives)  # variables (arrays count once) ...
+        nx = sum(n_elements(d.variable) for d in derivatives)  # ... and their elements
         f_dd = self.fresh("fmi3GetDirectionalDerivative", [vp, vp, sz, vp, sz, vp, sz, vp, sz])
 
         def directional(seed: Any, out: Any) -> None:
-            st = f_dd(inst, dvr, nx, xvr, nx, seed, nx, out, nx)
+            st = f_dd(inst, dvr, nv, xvr, nv, seed, nx, out, nx)
             if st:
                 check("fmi3GetDirectionalDerivative", st)
 

@@ -38,8 +38,9 @@ STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 """FMI status names by status value (0 to 5; Pending exists in FMI 2 only)."""
 
 
-RealAccess = Callable[[Any, int, Any], None]
-"""``f(vr, n, buf)``: get or set ``n`` real values by value reference."""
+RealAccess = Callable[[Any, int, Any, int], None]
+"""``f(vr, n, buf, nvalues)``: get or set the ``nvalues`` real values of ``n`` value references
+(more values than references when some are FMI 3 arrays)."""
 
 
 class DiscreteUpdate(NamedTuple):
@@ -190,11 +191,12 @@ class FmiCalls:
         raise NotImplementedError
 
     def real_accessors(self) -> tuple[RealAccess, RealAccess]:
-        """``get_real(vr, n, buf)`` and ``set_real(vr, n, buf)`` of the current instance.
+        """``get_real(vr, n, buf, nvalues)`` and ``set_real(...)`` of the current instance.
 
-        Float64 (FMI 3) or Real (FMI 2) values of ``n`` value references ``vr``
-        (:func:`vr_buffer`) into / from ``buf`` (:func:`real_buffer`).  Build them after
-        instantiation: they keep the instance they were built for.
+        The ``nvalues`` Float64 (FMI 3) or Real (FMI 2) values of ``n`` value references ``vr``
+        (:func:`vr_buffer`; an FMI 3 array contributes all its elements, row-major) into /
+        from ``buf`` (:func:`real_buffer`).  Build them after instantiation: they keep the
+        instance they were built for.
         """
         raise NotImplementedError
 

@@ -58,7 +58,15 @@ from testbench.plant.fmu_file import (
 from testbench.plant.integrators import ME_SOLVERS, CVodeIntegrator, FixedStepIntegrator
 from testbench.plant.model import ModelExchangeModel
 from testbench.plant.parameters import validate_start_values
-from testbench.plant.signal_map import MappingError, SignalMap, default_map, load_mapping, resolve
+from testbench.plant.signal_map import (
+    MappingError,
+    SignalMap,
+    VariableElement,
+    default_map,
+    load_mapping,
+    resolve,
+)
+from testbench.plant.variables import n_elements, start_values
 
 __all__ = ["Plant", "SOLVERS"]
 
@@ -86,6 +94,42 @@ def _check_options(opts: _Options) -> None:
         raise ValueError(f"substeps must be an integer >= 1, got {opts.substeps!r}")
     if opts.rtol is not None and not (0.0 < opts.rtol < 1.0):
         raise ValueError(f"rtol must be in (0, 1), got {opts.rtol!r}")
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """Where the bound elements of one direction (inputs or outputs) sit in the FMI buffer.
+
+    The buffer holds every element of each distinct bound variable (value references
+    :attr:`vr`, in order of first use); :attr:`positions` are the bound elements' places in
+    it.  ``direct``: scalars, each bound once, in order (the buffer is the signal vector).
+    """
+
+    variables: tuple[Any, ...]
+    vr: Any
+    n_refs: int
+    n_values: int
+    positions: np.ndarray
+    starts: np.ndarray
+    direct: bool
+
+    @classmethod
+    def of(cls, refs: list[VariableElement], label: str) -> "_Layout":
+        if any(r.variable.type == "Float32" for r in refs):
+            raise MappingError(f"{label}: Float32 signals are not supported; map Float64 variables")
+        variables: list[Any] = []
+        offset: dict[int, int] = {}
+        for r in refs:
+            if r.variable.valueReference not in offset:
+                offset[r.variable.valueReference] = sum(n_elements(v) for v in variables)
+                variables.append(r.variable)
+        n_values = sum(n_elements(v) for v in variables)
+        positions = np.array([offset[r.variable.valueReference] + r.index for r in refs],
+                             dtype=np.intp)
+        starts = np.concatenate([start_values(v) for v in variables]) if variables else np.zeros(0)
+        direct = n_values == len(refs) and bool(np.all(positions == np.arange(len(refs))))
+        return cls(tuple(variables), vr_buffer(v.valueReference for v in variables),
+                   len(variables), n_values, positions, starts, direct)
 
 
 class Plant:
@@ -220,46 +264,40 @@ class Plant:
         self._calls = calls_cls(fmu, self._label)
         self._closed = False
 
-    def _bind(self, smap: SignalMap, variables: Mapping[str, Any]) -> None:
+    def _bind(self, smap: SignalMap, variables: Mapping[str, VariableElement]) -> None:
         """Value references, buffers and scalings of the mapped signals; ME sizes."""
         md = self.model_description
         self.input_names = smap.input_signals
         self.output_names = smap.output_signals
         self._in_index = {s: k for k, s in enumerate(self.input_names)}
-
-        def floats(bindings):
-            vars_ = [variables[b.variable] for b in bindings]
-            if any(v.type == "Float32" for v in vars_):
-                raise MappingError(
-                    f"{self._label}: Float32 signals are not supported; map Float64 variables"
-                )
-            return vars_
-
-        in_vars = floats(smap.inputs)
-        out_vars = floats(smap.outputs)
-        self._in_vr = vr_buffer(v.valueReference for v in in_vars)
-        self._out_vr = vr_buffer(v.valueReference for v in out_vars)
-        self._n_in, self._n_out = len(in_vars), len(out_vars)
-        self._in_buf = real_buffer(self._n_in)
-        self._out_buf = real_buffer(self._n_out)
-        self._in_arr = np.ctypeslib.as_array(self._in_buf, (max(self._n_in, 1),))[: self._n_in]
-        self._out_arr = np.ctypeslib.as_array(self._out_buf, (max(self._n_out, 1),))[: self._n_out]
+        ins = _Layout.of([variables[b.variable] for b in smap.inputs], self._label)
+        outs = _Layout.of([variables[b.variable] for b in smap.outputs], self._label)
+        self._ins, self._outs = ins, outs
+        self._in_vr, self._out_vr = ins.vr, outs.vr
+        self._n_in, self._n_out = len(smap.inputs), len(smap.outputs)
+        self._in_buf, self._out_buf = real_buffer(ins.n_values), real_buffer(outs.n_values)
+        self._in_all = np.ctypeslib.as_array(self._in_buf, (max(ins.n_values, 1),))[: ins.n_values]
+        self._out_all = np.ctypeslib.as_array(self._out_buf, (max(outs.n_values, 1),))[: outs.n_values]
+        self._in_all[:] = ins.starts  # elements no signal is bound to keep their start values
+        # direct layouts (scalars, each bound once, in order): the buffers are the signals
+        self._in_arr = self._in_all if ins.direct else np.zeros(self._n_in)
+        self._out_arr = self._out_all
         self._in_scale = np.array([b.scale for b in smap.inputs])
         self._in_offset = np.array([b.offset for b in smap.inputs])
         self._out_scale = np.array([b.scale for b in smap.outputs])
         self._out_offset = np.array([b.offset for b in smap.outputs])
         self._in_identity = all(b.is_identity for b in smap.inputs)
         self._out_identity = all(b.is_identity for b in smap.outputs)
-        self._in_discrete = any(v.variability == "discrete" for v in in_vars)
+        self._in_discrete = any(v.variability == "discrete" for v in ins.variables)
         self._in_written = np.full(self._n_in, np.nan)
         self._inputs_changed = False
         self._inputs_dirty = False
-        starts = [float(v.start) if v.start is not None else 0.0 for v in in_vars]
+        starts = ins.starts[ins.positions] if self._n_in else np.zeros(0)
         self._in_signal = np.array(
             [s * b.scale + b.offset for s, b in zip(starts, smap.inputs)], dtype=float
         )
         me = self.interface == "ModelExchange"
-        self._nx = len(md.derivatives) if me else 0
+        self._nx = sum(n_elements(d.variable) for d in md.derivatives) if me else 0
         self._nz = (md.numberOfEventIndicators or 0) if me else 0
         self._provides_directional = me and self.use_directional_derivatives and (
             provides_directional_derivatives(self._path, self.fmi_version == "3.0", md))
@@ -390,7 +428,10 @@ class Plant:
         if not np.array_equal(self._in_arr, self._in_written):
             self._inputs_changed = True
             self._in_written[:] = self._in_arr
-        self._set_real(self._in_vr, self._n_in, self._in_buf)
+        ins = self._ins
+        if not ins.direct:
+            self._in_all[ins.positions] = self._in_arr
+        self._set_real(self._in_vr, ins.n_refs, self._in_buf, ins.n_values)
 
     def set_inputs(self, values: Mapping[str, float]) -> None:
         """Set input signals (testbench names and units); unnamed inputs keep their values.
@@ -473,11 +514,13 @@ class Plant:
     def output_array(self) -> np.ndarray:
         """Current outputs as a new array ordered as :attr:`output_names`."""
         self._require_instance()
+        outs = self._outs
         if self._n_out:
-            self._get_real(self._out_vr, self._n_out, self._out_buf)
+            self._get_real(self._out_vr, outs.n_refs, self._out_buf, outs.n_values)
+        values = self._out_all if outs.direct else self._out_all[outs.positions]
         if self._out_identity:
-            return self._out_arr.copy()
-        return self._out_arr * self._out_scale + self._out_offset
+            return values.copy()
+        return values * self._out_scale + self._out_offset
 
     def stats(self) -> dict[str, Any]:
         """Integrator counters since the last reset and the number of FMU warnings."""

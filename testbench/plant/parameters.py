@@ -15,6 +15,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from testbench.plant.errors import ParameterError
+from testbench.plant.variables import dimensions, element_names, n_elements, split_element
+from testbench.plant.variables import start_values
 
 __all__ = ["StartValue", "validate_start_values"]
 
@@ -52,6 +54,10 @@ def validate_start_values(md: Any, parameters: Mapping[str, Any],
                           label: str) -> tuple[StartValue, ...]:
     """Check start values by FMU variable name and convert them to the variables' types.
 
+    An FMI 3 array variable takes a sequence with one value per element (nested sequences
+    are read row-major) under its own name, or single elements as ``name[i]`` /
+    ``name[i,j]`` (1-based; the other elements keep their declared start values).
+
     Parameters
     ----------
     md : fmpy ModelDescription
@@ -60,35 +66,80 @@ def validate_start_values(md: Any, parameters: Mapping[str, Any],
     label : str
         The FMU, for the message.
 
+    Returns
+    -------
+    tuple of StartValue
+        One per variable; the value of an array variable is a list of all its elements.
+
     Raises
     ------
     ParameterError
-        Listing every unknown name (with close matches), fixed variable, wrong type or value
-        outside ``[min, max]``.
+        Listing every unknown name (with close matches), fixed variable, wrong type, wrong
+        array size or index, or value outside ``[min, max]``.
     """
     variables = {v.name: v for v in md.modelVariables}
     problems: list[str] = []
-    out: list[StartValue] = []
+    scalars: list[StartValue] = []
+    arrays: dict[str, tuple[Any, list]] = {}
     for name, value in parameters.items():
-        var = variables.get(name)
-        if var is None:
+        hit = split_element(name, variables)
+        if hit is None:
             close = difflib.get_close_matches(name, _settable(md), n=5, cutoff=0.6)
             hint = f" Close matches: {', '.join(close)}." if close else ""
             problems.append(f"unknown parameter {name!r}.{hint}")
             continue
+        if isinstance(hit, str):
+            problems.append(hit)
+            continue
+        var, index = hit
         if _fixed(var):
             problems.append(
-                f"{name!r} (causality {var.causality}, variability {var.variability}, "
+                f"{var.name!r} (causality {var.causality}, variability {var.variability}, "
                 f"initial {var.initial}) cannot be given a start value"
             )
             continue
         try:
-            out.append(StartValue(var, _convert(var, value)))
+            if not dimensions(var):
+                scalars.append(StartValue(var, _convert(var, value)))
+            elif name == var.name:
+                arrays[var.name] = (var, _convert_array(var, value))
+            else:
+                values = arrays.get(var.name, (var, _declared(var)))[1]
+                values[index] = _convert(var, value)
+                arrays[var.name] = (var, values)
         except ParameterError as exc:
             problems.append(str(exc))
     if problems:
         raise ParameterError(f"{label}: bad parameters:\n  - " + "\n  - ".join(problems))
-    return tuple(out)
+    return tuple(scalars) + tuple(StartValue(var, values) for var, values in arrays.values())
+
+
+def _declared(var: Any) -> list:
+    """The declared start values of a numeric array variable, in its type."""
+    if var.type not in _REAL and var.type in ("Boolean", "String", "Binary", "Clock"):
+        raise ParameterError(f"{var.name!r} is an array of {var.type}: only numeric arrays "
+                             "can be given start values element by element")
+    try:
+        values = start_values(var)
+    except ValueError as exc:
+        raise ParameterError(str(exc)) from None
+    return [float(x) if var.type in _REAL else int(x) for x in values]
+
+
+def _convert_array(var: Any, value: Any) -> list:
+    """All elements of an array start value, converted and checked."""
+    shape = dimensions(var)
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
+        raise ParameterError(f"{var.name!r} is an array of dimensions "
+                             f"[{'x'.join(map(str, shape))}]: give a sequence of "
+                             f"{n_elements(var)} values or set elements as "
+                             f"{element_names(var)[0]!r}")
+    flat = np.asarray(value, dtype=object).reshape(-1).tolist()
+    if len(flat) != n_elements(var):
+        raise ParameterError(f"{var.name!r} has {n_elements(var)} elements "
+                             f"([{'x'.join(map(str, shape))}]), got {len(flat)} values")
+    _declared(var)  # refuses non-numeric arrays
+    return [_convert(var, x) for x in flat]
 
 
 def _convert(var: Any, value: Any) -> Any:

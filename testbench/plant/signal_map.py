@@ -11,6 +11,9 @@ A :class:`SignalMap` joins the two:
   ``docs/fmu-exchange.md``) names the FMU variable behind each signal, optionally with a
   scale and an offset: ``signal = scale * variable + offset``.
 
+A binding names a scalar variable or one element of an FMI 3.0 array variable (``y[2]``,
+``A[1,2]``: 1-based, row-major; :mod:`testbench.plant.variables`).
+
 :func:`resolve` checks a map against an FMU's model description and reports every missing or
 mistyped variable at once, each with its closest matches.  This module reads TOML and no FMU
 binaries; the model description comes from the caller (``fmpy.read_model_description``).
@@ -25,6 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
+from testbench.plant.variables import element_names, n_elements, split_element
 from testbench.signals import PLANT_SIGNALS
 from testbench.tomlfile import TOMLDecodeError, loads
 
@@ -307,28 +311,43 @@ def default_map(model_description: Any) -> SignalMap:
     return builtin_map(name)
 
 
+@dataclass(frozen=True)
+class VariableElement:
+    """The FMU variable behind a binding, and which element of it (0 for a scalar).
+
+    Attributes
+    ----------
+    variable : fmpy ModelVariable
+    index : int
+        Row-major, 0-based position of the element in the variable's values.
+    """
+
+    variable: Any
+    index: int = 0
+
+
 def identity_map(model_description: Any) -> SignalMap:
     """All real inputs and outputs of an FMU under their own names (for inspection).
 
     Used by ``fxbench check-fmu`` to simulate an FMU that has neither a built-in map nor a
-    mapping file; signal names are then the FMU variable names.
+    mapping file; signal names are then the FMU variable names, and every element of an array
+    variable is a signal of its own (``y[1]``, ``y[2]``, ...).
     """
     ins, outs = [], []
     for v in model_description.modelVariables:
-        if v.type in _REAL_TYPES and v.type != "Float32" and not v.dimensions:
-            if v.causality == "input":
-                ins.append(SignalBinding(v.name, v.name))
-            elif v.causality == "output":
-                outs.append(SignalBinding(v.name, v.name))
+        if v.type in _REAL_TYPES and v.type != "Float32" and v.causality in ("input", "output"):
+            group = ins if v.causality == "input" else outs
+            group.extend(SignalBinding(name, name) for name in element_names(v))
     return SignalMap(tuple(ins), tuple(outs), None, "the FMU's own inputs and outputs")
 
 
-def resolve(signal_map: SignalMap, model_description: Any) -> dict[str, Any]:
+def resolve(signal_map: SignalMap, model_description: Any) -> dict[str, VariableElement]:
     """Look up the FMU variable of every binding; collect all problems into one error.
 
     Inputs must be variables with causality ``input``; outputs may be any real variable
     (output, local, state) of the FMU.  All variables must be real (FMI 2 ``Real``, FMI 3
-    ``Float64``/``Float32``).
+    ``Float64``/``Float32``).  A binding names a scalar variable or one element of an FMI 3
+    array variable, ``name[i]`` / ``name[i,j]`` with 1-based indices (row-major).
 
     Parameters
     ----------
@@ -338,12 +357,13 @@ def resolve(signal_map: SignalMap, model_description: Any) -> dict[str, Any]:
     Returns
     -------
     dict
-        FMU variable name -> fmpy ``ModelVariable`` for every mapped variable.
+        Bound name (``variable`` of the binding) -> :class:`VariableElement`.
 
     Raises
     ------
     MappingError
-        Naming every missing, mistyped or wrong-causality variable with close matches.
+        Naming every missing, mistyped, wrong-causality or wrongly indexed variable with
+        close matches.
     """
     variables = {v.name: v for v in model_description.modelVariables}
     problems: list[str] = []
@@ -352,50 +372,52 @@ def resolve(signal_map: SignalMap, model_description: Any) -> dict[str, Any]:
             f"mapping is for model {signal_map.model!r} but the FMU's modelName is "
             f"{model_description.modelName!r}"
         )
-    found: dict[str, Any] = {}
+    found: dict[str, VariableElement] = {}
     for section, bindings in (("inputs", signal_map.inputs), ("outputs", signal_map.outputs)):
         for b in bindings:
-            var = variables.get(b.variable)
-            if var is None:
-                pool = (
-                    [n for n, v in variables.items() if v.causality == "input"]
-                    if section == "inputs"
-                    else list(variables)
-                )
-                problems.append(
-                    f"{section[:-1]} signal {b.signal!r}: FMU has no variable {b.variable!r}."
-                    + _suggest(b.variable, pool or variables)
-                )
-                continue
-            if var.type not in _REAL_TYPES:
-                problems.append(
-                    f"{section[:-1]} signal {b.signal!r}: variable {b.variable!r} is of type "
-                    f"{var.type}, expected a real (Real/Float64/Float32)"
-                )
-                continue
-            if section == "inputs" and var.causality != "input":
-                inputs = [n for n, v in variables.items() if v.causality == "input"]
-                hint = close_matches(b.variable, inputs)
-                hint_text = (
-                    f" Close matches: {', '.join(hint)}." if hint
-                    else f" FMU inputs: {', '.join(inputs[:10]) or 'none'}"
-                    + (", ..." if len(inputs) > 10 else "") + "."
-                )
-                problems.append(
-                    f"input signal {b.signal!r}: variable {b.variable!r} has causality "
-                    f"{var.causality!r}, expected 'input'.{hint_text}"
-                )
-                continue
-            if var.shape not in (None, (), (1,)) or var.dimensions:
-                problems.append(
-                    f"{section[:-1]} signal {b.signal!r}: variable {b.variable!r} is an array; "
-                    "map a scalar"
-                )
-                continue
-            found[b.variable] = var
+            ref = _resolve_binding(section, b, variables)
+            if isinstance(ref, str):
+                problems.append(ref)
+            else:
+                found[b.variable] = ref
     if problems:
         raise MappingError(
             f"signal map ({signal_map.source}) does not fit FMU model "
             f"{model_description.modelName!r}:\n  - " + "\n  - ".join(problems)
         )
     return found
+
+
+def _inputs(variables: Mapping[str, Any]) -> list[str]:
+    return [n for n, v in variables.items() if v.causality == "input"]
+
+
+def _resolve_binding(section: str, b: SignalBinding,
+                     variables: Mapping[str, Any]) -> VariableElement | str:
+    """The element bound by ``b``, or the problem with it."""
+    what = f"{section[:-1]} signal {b.signal!r}"
+    hit = split_element(b.variable, variables)
+    if hit is None:
+        pool = _inputs(variables) if section == "inputs" else list(variables)
+        return f"{what}: FMU has no variable {b.variable!r}." + _suggest(b.variable, pool or variables)
+    if isinstance(hit, str):
+        return f"{what}: {hit}"
+    var, index = hit
+    if var.type not in _REAL_TYPES:
+        return (f"{what}: variable {b.variable!r} is of type {var.type}, expected a real "
+                "(Real/Float64/Float32)")
+    if section == "inputs" and var.causality != "input":
+        inputs = _inputs(variables)
+        hint = close_matches(b.variable, inputs)
+        hint_text = (
+            f" Close matches: {', '.join(hint)}." if hint
+            else f" FMU inputs: {', '.join(inputs[:10]) or 'none'}"
+            + (", ..." if len(inputs) > 10 else "") + "."
+        )
+        return (f"input signal {b.signal!r}: variable {b.variable!r} has causality "
+                f"{var.causality!r}, expected 'input'.{hint_text}")
+    if b.variable == var.name and n_elements(var) != 1:
+        dims = "x".join(str(int(d)) for d in var.shape)
+        return (f"{what}: variable {b.variable!r} is an array of dimensions [{dims}]; map one "
+                f"element, e.g. {element_names(var)[0]!r}")
+    return VariableElement(var, index)

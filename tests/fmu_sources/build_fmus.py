@@ -18,7 +18,8 @@ HERE = Path(__file__).resolve().parent
 HEADERS = Path(fmpy.__file__).parent / "c-code"
 
 #: test FMU -> FMI version
-FMUS = {"lag_cs": "2.0", "stiff_me": "2.0", "ball_me": "2.0", "mass_cs3": "3.0"}
+FMUS = {"lag_cs": "2.0", "stiff_me": "2.0", "ball_me": "2.0", "mass_cs3": "3.0",
+        "array_ss3": "3.0"}
 
 
 def _platform(fmi_version: str) -> str:
