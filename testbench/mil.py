@@ -12,6 +12,9 @@ Use the :func:`mil_run` fixture by enabling this module as a pytest plugin in a 
         assert ours < result.value("mae", "csir", "jturn", "noise")
         result.check_criteria()     # the [[criteria]] of the configuration, as one assertion
 
+    def test_no_regression(mil_run, mil_baseline):     # mil_baseline: --mil-baseline DIR
+        mil_run("configs/my_campaign.toml").assert_no_regression(mil_baseline)
+
 Outside pytest, :func:`run_mil` does the same and returns a :class:`MilResult`;
 :meth:`MilResult.from_run_dir` reads a run that already exists.  See docs/report.md.
 """
@@ -21,13 +24,18 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import pandas as pd
 
 from .report import RunOutcome, finish_run
+from .report.finish import ComparisonOutcome
 
-__all__ = ["MilResult", "MilLookupError", "run_mil", "mil_run"]
+__all__ = ["MilResult", "MilLookupError", "run_mil", "mil_run", "mil_baseline",
+           "assert_no_regression", "BASELINE_ENV"]
+
+#: environment variable naming the baseline run directory of :func:`mil_baseline`
+BASELINE_ENV = "FXBENCH_BASELINE"
 
 
 class MilLookupError(LookupError):
@@ -43,7 +51,8 @@ class MilResult:
     run_dir : Path
         The run directory (traces, metadata, report).
     metrics : pandas.DataFrame
-        Tidy metrics: manoeuvre, case, method, wheel (FL|FR|RL|RR|mean), metric, value, unit.
+        Tidy metrics: manoeuvre, case, method, wheel (FL|FR|RL|RR|mean), metric, value, unit,
+        and ``variant``, ``repeat`` when the run has those axes (one row per repeat).
     outcome : RunOutcome
         Verdicts of the configuration's acceptance criteria and the report's path.
     """
@@ -71,9 +80,32 @@ class MilResult:
         """The run's report."""
         return self.outcome.index_html
 
+    @property
+    def statistics(self) -> pd.DataFrame:
+        """Means over the repeats with their 95 % intervals (``statistics.csv``: manoeuvre,
+        case, variant, method, wheel, metric, unit, n, mean, std, ci_low, ci_high, note)."""
+        assert self.outcome.statistics is not None
+        return self.outcome.statistics.summary
+
+    def _row(self, metric: str, method: str, manoeuvre: str, case: str, wheel: str,
+             variant: str) -> dict[str, Any]:
+        stats = self.outcome.statistics
+        assert stats is not None
+        row = stats.mean(manoeuvre, case, variant, method, metric, wheel)
+        if row is None:
+            m = self.statistics
+            present = {c: sorted(set(m[c].astype(str))) for c in
+                       ("metric", "method", "manoeuvre", "case", "variant", "wheel")}
+            raise MilLookupError(
+                f"{self.run_dir / 'metrics.parquet'}: no value for metric={metric!r}, "
+                f"method={method!r}, manoeuvre={manoeuvre!r}, case={case!r}, wheel={wheel!r}, "
+                f"variant={variant!r}; present: {present}")
+        return row
+
     def value(self, metric: str, method: str, manoeuvre: str, case: str,
-              wheel: str = "mean") -> float:
-        """One metric value.
+              wheel: str = "mean", variant: str = "nominal") -> float:
+        """One metric: its mean over the repeats (the value itself for a run without
+        repeats).
 
         Parameters
         ----------
@@ -84,29 +116,78 @@ class MilResult:
             Ids as in the configuration.
         wheel : str
             ``FL``, ``FR``, ``RL``, ``RR`` or ``mean`` (over wheels, default).
+        variant : str
+            Plant variant (``"nominal"`` for a run without the axis).
 
         Raises
         ------
         MilLookupError
-            No such row; the message lists the values present for each column.
+            No such value; the message lists the values present for each column.
         """
-        m = self.metrics
-        sel = m[(m["metric"] == metric) & (m["method"] == method) & (m["manoeuvre"] == manoeuvre)
-                & (m["case"] == case) & (m["wheel"] == wheel)]
-        if sel.empty:
-            present = {c: sorted(set(m[c].astype(str))) for c in
-                       ("metric", "method", "manoeuvre", "case", "wheel")}
-            raise MilLookupError(
-                f"{self.run_dir / 'metrics.parquet'}: no value for metric={metric!r}, "
-                f"method={method!r}, manoeuvre={manoeuvre!r}, case={case!r}, wheel={wheel!r}; "
-                f"present: {present}")
-        return float(sel["value"].iloc[0])
+        return float(self._row(metric, method, manoeuvre, case, wheel, variant)["mean"])
+
+    def interval(self, metric: str, method: str, manoeuvre: str, case: str,
+                 wheel: str = "mean", variant: str = "nominal") -> tuple[float, float]:
+        """The 95 % interval (low, high) of :meth:`value` (NaN, NaN with one repeat)."""
+        row = self._row(metric, method, manoeuvre, case, wheel, variant)
+        return float(row["ci_low"]), float(row["ci_high"])
 
     def table(self, metric: str, wheel: str = "mean") -> pd.DataFrame:
-        """A metric as a (manoeuvre, case) x method table, like the paper's Tables 1-3."""
-        m = self.metrics[(self.metrics["metric"] == metric) & (self.metrics["wheel"] == wheel)]
-        return m.pivot_table(index=["manoeuvre", "case"], columns="method", values="value",
-                             aggfunc="first")
+        """A metric as a (manoeuvre, case) x method table of means over the repeats, like the
+        paper's Tables 1-3 (index (manoeuvre, case, variant) when the run has several plant
+        variants)."""
+        m = self.statistics
+        m = m[(m["metric"] == metric) & (m["wheel"] == wheel)]
+        index = ["manoeuvre", "case"] + (["variant"] if m["variant"].nunique() > 1 else [])
+        return m.pivot_table(index=index, columns="method", values="mean", aggfunc="first")
+
+    def assert_no_regression(self, baseline: str | os.PathLike[str], *,
+                             tolerance: float | None = None, ignore: Sequence[str] = (),
+                             metrics: Sequence[str] | None = None) -> ComparisonOutcome:
+        """Assert that no value of this run is worse than in a baseline run.
+
+        Compares as ``fxbench compare BASELINE_RUN RUN`` (docs/report.md, section
+        "Baselines") and writes the comparison page, ``compare.csv`` and JUnit to
+        ``run_dir/compare/``.
+
+        Parameters
+        ----------
+        baseline : path-like
+            The accepted run directory.
+        tolerance : float or None
+            Relative change that counts (default 0.01).
+        ignore : sequence of str
+            Configuration keys whose differences are accepted.
+        metrics : sequence of str or None
+            Metrics to compare (default: all).
+
+        Returns
+        -------
+        ComparisonOutcome
+            When nothing is worse.
+
+        Raises
+        ------
+        AssertionError
+            Listing every value that is worse, with its change and interval, largest change
+            first.
+        NotComparableError
+            The runs differ in configuration, plant FMUs or seeds (each difference named).
+        """
+        from .report.baseline import DEFAULT_TOLERANCE
+        from .report.finish import finish_comparison
+        from .report.junit import change_message
+
+        out = finish_comparison(baseline, self.run_dir,
+                                tolerance=DEFAULT_TOLERANCE if tolerance is None else tolerance,
+                                ignore=ignore, metrics=metrics)
+        worse = sorted(out.comparison.worse,
+                       key=lambda c: -c.change if c.change == c.change else 0.0)
+        if worse:
+            lines = "\n".join(f"  {change_message(c)}" for c in worse)
+            raise AssertionError(f"{len(worse)} value(s) of {self.run_dir} worse than the "
+                                 f"baseline {baseline} (page: {out.index_html}):\n{lines}")
+        return out
 
     def check_criteria(self) -> None:
         """Raise AssertionError listing every failed acceptance check (for pytest)."""
@@ -160,3 +241,35 @@ if _pytest is not None:
         def run(config: Any = None, *, quick: bool = False, jobs: int | None = 1) -> MilResult:
             return run_mil(config, reports_dir=tmp_path / "reports", quick=quick, jobs=jobs)
         return run
+
+
+def assert_no_regression(run_dir: str | os.PathLike[str], baseline: str | os.PathLike[str],
+                         **options: Any) -> ComparisonOutcome:
+    """:meth:`MilResult.assert_no_regression` for a run directory that exists."""
+    return MilResult.from_run_dir(run_dir).assert_no_regression(baseline, **options)
+
+
+if _pytest is not None:
+    def pytest_addoption(parser: Any) -> None:
+        """``--mil-baseline DIR`` (when the plugin is loaded early: ``-p testbench.mil`` or in
+        the root ``conftest.py``)."""
+        parser.addoption("--mil-baseline", default=None, metavar="DIR",
+                         help="baseline run directory for the mil_baseline fixture "
+                              f"(default: ${BASELINE_ENV})")
+
+    @_pytest.fixture
+    def mil_baseline(request: Any) -> Path:
+        """pytest fixture: the baseline run directory, from ``--mil-baseline DIR`` or the
+        environment variable ``FXBENCH_BASELINE``; the test is skipped when neither is set, and
+        fails when the directory does not exist."""
+        try:
+            given = request.config.getoption("--mil-baseline")
+        except ValueError:       # the plugin was loaded too late to add the option
+            given = None
+        given = given or os.environ.get(BASELINE_ENV)
+        if not given:
+            _pytest.skip(f"no baseline run given (--mil-baseline DIR or ${BASELINE_ENV})")
+        path = Path(given)
+        if not path.is_dir():
+            _pytest.fail(f"baseline run directory {str(path)!r} does not exist", pytrace=False)
+        return path

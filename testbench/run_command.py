@@ -1,8 +1,9 @@
 """``fxbench run``: a MiL campaign, then its report (the one place that composes the two).
 
-:func:`load_campaign` validates the configuration and its acceptance criteria before any cell
-runs; :func:`main` runs :func:`testbench.campaign.run_campaign`, then
-:func:`testbench.report.finish_run` on the run directory. The campaign and the report know
+:func:`load_campaign` validates the configuration, its acceptance criteria and its paired
+comparisons (``[campaign] compare``) before any cell runs; :func:`main` runs
+:func:`testbench.campaign.run_campaign`, then :func:`testbench.report.finish_run` on the run
+directory. The campaign and the report know
 nothing of each other: the run directory (:mod:`testbench.rundir`) is their only contract.
 
 With ``--baseline BASELINE_RUN`` the run is then compared with a baseline run
@@ -71,35 +72,6 @@ def _error(msg: str) -> int:
     return 2
 
 
-def _summary(run_dir: Path) -> list[str]:
-    """CFF-SIR vs C-SIR per validation cell (mean over wheels of mae), for the console."""
-    import math
-
-    import pandas as pd
-
-    p = run_dir / "metrics.csv"
-    if not p.exists():
-        return []
-    m = pd.read_csv(p)
-    sel = m[(m.wheel == "mean") & (m.metric == "mae") & m.method.isin(["cffsir", "csir"])]
-    if sel.empty:
-        return []
-    tab = sel.pivot_table(index=["manoeuvre", "case"], columns="method", values="value",
-                          sort=False, dropna=False)
-
-    def fmt(v: object) -> str:
-        return f"{v:10.4g}" if isinstance(v, float) and math.isfinite(v) else f"{'n/a':>10}"
-
-    lines = ["mean absolute Fx error [N], mean over wheels (this run; CFF-SIR vs C-SIR):"]
-    for (man, case), row in tab.iterrows():
-        c, s = row.get("cffsir", float("nan")), row.get("csir", float("nan"))
-        verdict = ""
-        if math.isfinite(c) and math.isfinite(s):
-            verdict = "CFF-SIR better" if c < s else ("equal" if c == s else "C-SIR better")
-        lines.append(f"  {man:<12} {case:<13} cffsir {fmt(c)}  csir {fmt(s)}  {verdict}")
-    return lines
-
-
 def _cell_error(run_dir: Path, cell_id: str, width: int = 300) -> str:
     """The error of a failed cell from its ``status.json``, on one line (at most ``width`` characters)."""
     import json
@@ -128,12 +100,20 @@ def load_campaign(path: str | os.PathLike[str] | None, quick: bool = False) -> C
         The configuration or one of its criteria is invalid (every problem listed).
     """
     from .report import CriteriaError, parse_criteria
+    from .report.statistics import StatisticsError, parse_pairs
 
     cfg = load_config(path, quick=quick)
     try:
         parse_criteria(cfg.raw.get("criteria"), source=str(cfg.source))
-    except CriteriaError as exc:
+        pairs = parse_pairs(cfg.raw.get("campaign", {}).get("compare"), source=str(cfg.source))
+    except (CriteriaError, StatisticsError) as exc:
         raise ConfigError(str(exc)) from None
+    given = cfg.raw.get("campaign", {}).get("compare") or []
+    unknown = sorted({m for pair in pairs if list(pair) in given for m in pair}
+                     - set(cfg.methods))
+    if unknown:
+        raise ConfigError(f"{cfg.source} [campaign].compare: method(s) {unknown} not in this "
+                          f"campaign's methods {list(cfg.methods)}")
     return cfg
 
 
@@ -142,7 +122,7 @@ def main(args: argparse.Namespace) -> int:
     from .campaign import CampaignError, CampaignInterrupted, run_campaign
     from .campaign.executors import ExecutorError
     from .report import CriteriaError, finish_run
-    from .report.cli import exit_code, print_outcome
+    from .report.cli import exit_code, print_outcome, summary_lines
     from .rundir import RunDirError, read_json
 
     if args.jobs is not None and args.jobs < 1:
@@ -172,18 +152,23 @@ def main(args: argparse.Namespace) -> int:
         print(exc.run_dir)
         return 130
     failed_cells = [c for c, s in meta.get("cells", {}).items() if s != "done"]
-    for line in _summary(run_dir):
-        print(line)
+    try:
+        outcome = finish_run(run_dir)
+    except (RunDirError, CriteriaError) as exc:
+        outcome = None
+        report_error = exc
+    if outcome is not None and outcome.statistics is not None:
+        for line in summary_lines(outcome.statistics):
+            print(line)
     if failed_cells:
         print(f"{len(failed_cells)} cell(s) failed: {', '.join(failed_cells)} "
               f"(see cells/<id>/status.json)", file=sys.stderr)
         for cid in failed_cells:
             print(f"  {cid}: {_cell_error(run_dir, cid)}", file=sys.stderr)
     print(f"run directory: {run_dir}")
-    try:
-        outcome = finish_run(run_dir)
-    except (RunDirError, CriteriaError) as exc:
-        print(f"fxbench run: error: the report could not be built: {exc}", file=sys.stderr)
+    if outcome is None:
+        print(f"fxbench run: error: the report could not be built: {report_error}",
+              file=sys.stderr)
         print(run_dir)
         return 1
     print_outcome(outcome)  # failed criteria and cells, then index.html on the last line

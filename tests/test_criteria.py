@@ -225,6 +225,7 @@ def test_criteria_json_counts_and_values():
     assert (doc["passed"], doc["failed"], doc["errors"]) == (2, 1, 1)
     assert doc["criteria"] == [{"name": "cffsir mae better than csir", "metric": "mae",
                                 "method": "cffsir", "manoeuvre": "*", "case": "*",
-                                "wheel": "mean", "better_than": "csir", "factor": 1.0}]
+                                "wheel": "mean", "variant": "*", "better_than": "csir",
+                                "factor": 1.0, "statistic": "mean"}]
     noise = next(c for c in doc["checks"] if c["manoeuvre"] == "jturn" and c["case"] == "noise")
     assert (noise["value"], noise["other_value"], noise["unit"]) == (2.0, 3.0, "N")

@@ -102,17 +102,21 @@ def test_summary_table_cells_match_metrics_and_published(fixture_run):
     assert ratio[5] == fmt_value(0.9337 / 1.8566) == "0.5029"
 
 
-def test_where_cffsir_loses_is_stated(fixture_run):
+def test_single_seed_run_gives_no_verdict_from_one_number(fixture_run):
+    # every cell ran once: a ratio is shown, but neither the glance nor the colours call a
+    # winner from it
     run, _, html_text, s = fixture_run
     text = " ".join(" ".join(s.text).split())
-    assert "CFF-SIR does not beat C-SIR in 1 of 8 validation cells" in text
-    mae = fmt_value(metric(run, "jturn", "noise", "cffsir", "mae"))
-    assert f"jturn / with noise: mean error {mae} N" in text
-    # the losing ratio is marked
+    assert "No verdict on CFF-SIR against C-SIR" in text
+    assert "every cell ran once, with one seed, and a single ratio cannot tell" in text
+    assert "beats" not in text.replace("CFF-SIR beats C-SIR <i>everywhere</i>", "")
     noise_rows = s.tables["summary-jturn"][6:10]
     assert noise_rows[3][0] == "CFF-SIR / C-SIR"
-    assert float(noise_rows[3][1]) > 1
-    assert 'class="num ratio bad"' in html_text
+    ours = metric(run, "jturn", "noise", "cffsir", "mae") / \
+        metric(run, "jturn", "noise", "csir", "mae")
+    assert noise_rows[3][1] == fmt_value(ours) and ours > 1
+    assert 'class="num ratio single"' in html_text
+    assert 'class="num ratio bad"' not in html_text and 'ratio good' not in html_text
 
 
 def test_failed_cell_and_criteria_shown(fixture_run):
@@ -275,10 +279,8 @@ def test_non_finite_metrics_are_stated(tmp_path):
     html_text = finish_run(run).index_html.read_text(encoding="utf-8")
     s = parse(html_text)
     text = " ".join(" ".join(s.text).split())
-    assert "Non-finite metrics (NaN or inf: the estimate diverged or broke down) for CFF-SIR " \
-           "on jturn/noise." in text
-    assert "in 0 of 1 validation cell" not in text
-    assert "CFF-SIR has a lower mean error and a lower MSE than C-SIR in all 1 validation" in text
+    assert "Non-finite metrics (NaN or inf in at least one repeat: the estimate diverged or " \
+           "broke down) for CFF-SIR on jturn / with noise." in text
     noise = [r for r in s.tables["summary-jturn"] if r and r[0] == "with noise"][0]
     assert noise[1:6] == ["CFF-SIR", "NaN", "NaN", "NaN", "NaN"]
 

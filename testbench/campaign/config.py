@@ -12,6 +12,7 @@ Schema (all keys; the built-in ``default.toml`` next to this file is the paper's
     seed = 2025                    # campaign seed, combined with each scenario's seed
     scenario_dirs = []             # extra scenario folders/files, relative to the config file
     solver = "cvode"               # plant integrator (testbench.plant.SOLVERS)
+    compare = [["aff", "csir"]]    # paired comparisons the report adds to CFF-SIR / C-SIR
 
     [disturbance]
     level = 0.05                   # 5 %
@@ -65,6 +66,7 @@ _CAMPAIGN_KEYS = {
     "scenario_dirs": list,
     "solver": str,
     "quick": bool,
+    "compare": list,   # [[method, reference], ...]: extra paired comparisons of the report
 }
 _TUNING_KEYS = {"budget", "metric", "grid", "fixed"}
 _TUNING_METRICS = ("rmse", "mae", "mse", "max_abs")

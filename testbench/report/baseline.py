@@ -43,7 +43,7 @@ import pandas as pd
 
 from ..rundir import RunData
 from .intervals import LEVEL, holm, independent_ratio_interval, paired_ratio_interval
-from .statistics import check_unique, with_axes
+from .statistics import cell_variant, check_unique, with_axes
 
 __all__ = [
     "PRESENTATION", "SELECTIONS", "VERDICTS", "CHANGE_COLUMNS", "NotComparableError",
@@ -313,16 +313,11 @@ def _units(metrics: pd.DataFrame) -> dict[str, str]:
     return {str(k): str(u) for k, u in zip(metrics["metric"], metrics["unit"]) if u}
 
 
-def _cell_variant(cell: Any) -> str:
-    v = getattr(cell, "variant", None) or cell.extra.get("variant")
-    return str(v) if v else "nominal"
-
-
 def _failed_cells(run: RunData) -> dict[tuple[str, str, str], str]:
     out = {}
     for c in run.cells:
         if c.state != "done":
-            out.setdefault((c.manoeuvre, c.case, _cell_variant(c)),
+            out.setdefault((c.manoeuvre, c.case, cell_variant(c)),
                            f"cell {c.cell_id} {c.state}: {c.error or 'no error recorded'}")
     return out
 

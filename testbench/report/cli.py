@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from typing import TextIO
 
 from .criteria import CriteriaError
 from .finish import RunOutcome, finish_run
+from .intervals import NO_VERDICT
+from .statistics import RunStatistics
 from ..rundir import RunDirError
 
 
@@ -18,6 +21,63 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.epilog = ("Exit status: 0 when every acceptance criterion passed and every cell "
                      "completed, 1 when a criterion or a cell failed, 2 for a usage error "
                      "(missing run directory, malformed criteria).")
+
+
+def summary_lines(stats: RunStatistics) -> list[str]:
+    """The validation cells for the console (mean error, mean over the wheels): per compared
+    pair (CFF-SIR / C-SIR first) both means, with repeats their 95 % intervals, the paired
+    ratio and the verdict from its interval (none with one repeat: one number is not a
+    verdict); without any pair, every method's mean error per cell."""
+    def num(x: float) -> str:
+        return f"{x:.4g}" if math.isfinite(x) else "n/a"
+
+    def mean(man: str, case: str, variant: str, method: str) -> str:
+        row = stats.mean(man, case, variant, method, "mae")
+        if row is None:
+            return "n/a"
+        text = num(row["mean"])
+        if not math.isnan(row["ci_high"]):
+            text += f" [{num(row['ci_low'])}, {num(row['ci_high'])}]"
+        return text
+
+    several = len(stats.variants) > 1
+    w_man = max([12, *map(len, stats.summary["manoeuvre"])])
+    w_case = max([12, *map(len, stats.summary["case"])])
+    w_var = max([8, *map(len, stats.variants)])
+
+    def cell(man: str, case: str, variant: str) -> str:
+        return f"  {man:<{w_man}} {case:<{w_case}}" + (f" {variant:<{w_var}}" if several else "")
+
+    over = f"mean over wheels and {stats.repeats} repeats with 95 % intervals" \
+        if stats.repeats > 1 else "mean over wheels"
+    p = stats.paired
+    p = p[(p["wheel"] == "mean") & (p["metric"] == "mae")]
+    if p.empty:
+        m = stats.summary
+        m = m[(m["wheel"] == "mean") & (m["metric"] == "mae")]
+        if m.empty:
+            return []
+        lines = [f"mean absolute Fx error [N], {over}:"]
+        for (man, case, variant), g in m.groupby(["manoeuvre", "case", "variant"], sort=False):
+            lines.append(cell(man, case, variant) + "  ".join(
+                f" {meth} {mean(man, case, variant, meth)}" for meth in g["method"]))
+        return lines
+    if stats.repeats > 1:
+        head = f"mean absolute Fx error [N], {over}; ratios paired by repeat:"
+    else:
+        head = (f"mean absolute Fx error [N], {over}; one repeat per cell: no interval, so no "
+                "verdict (set [campaign] repeats for one):")
+    lines = [head]
+    for r in p.itertuples():
+        ratio = num(r.ratio)
+        if not math.isnan(r.ci_high):
+            ratio += f" [{num(r.ci_low)}, {num(r.ci_high)}]"
+        verdict = "" if r.verdict == NO_VERDICT else f"  {r.method} {r.verdict}"
+        lines.append(f"{cell(r.manoeuvre, r.case, r.variant)} {r.method} "
+                     f"{mean(r.manoeuvre, r.case, r.variant, r.method)}  {r.reference} "
+                     f"{mean(r.manoeuvre, r.case, r.variant, r.reference)}  ratio {ratio}"
+                     f"{verdict}")
+    return lines
 
 
 def print_outcome(outcome: RunOutcome, stream: TextIO | None = None) -> None:
@@ -47,5 +107,8 @@ def main(args: argparse.Namespace) -> int:
     except (RunDirError, CriteriaError) as exc:
         print(f"fxbench report: error: {exc}", file=sys.stderr)
         return 2
+    if outcome.statistics is not None:
+        for line in summary_lines(outcome.statistics):
+            print(line)
     print_outcome(outcome)
     return exit_code(outcome)

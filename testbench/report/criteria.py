@@ -9,7 +9,10 @@ Syntax (TOML, in the configuration given to ``fxbench run``)::
     manoeuvre = "jturn"           # manoeuvre id, a list of ids, or "*" (every one in the run)
     case = "noise"                # clean | noise | interference, a list, or "*"
     wheel = "mean"                # FL | FR | RL | RR | mean (default), a list, or "*" (each wheel)
+    variant = "*"                 # plant variant(s) (default "*": every variant of the run)
     max = 10.0                    # passes when value <= max
+    statistic = "mean"            # "mean" over the repeats (default) or "ci_high", the upper
+                                  # end of its 95 % interval (a bound the run is confident of)
 
     [[criteria]]
     metric = "mae"
@@ -18,9 +21,14 @@ Syntax (TOML, in the configuration given to ``fxbench run``)::
     case = "*"
     better_than = "csir"          # passes when value < factor * value of csir (same cell, wheel)
     factor = 1.0                  # optional, default 1.0
+    # statistic = "ci_high": passes when the upper end of the 95 % interval of the paired ratio
+    # cffsir / csir is below factor (better with confidence, not by the luck of one seed)
 
 At least one of ``max``, ``min``, ``better_than`` is required; when several are given all must
-hold.  Every metric is an error measure, so *lower is better*.  A criterion whose selectors
+hold.  Every metric is an error measure, so *lower is better*.  With repeats the value judged is
+the mean over them (``statistic = "mean"``) or the upper end of its 95 % interval
+(``statistic = "ci_high"``, which needs at least two repeats: with one the check is an error
+saying so).  A criterion whose selectors
 expand to several (manoeuvre, case, wheel) combinations gives one check per combination (one
 JUnit testcase each).
 
@@ -39,8 +47,9 @@ from typing import Any, Iterable, Sequence
 import pandas as pd
 
 from ..metrics import METRIC_UNITS
-from ..signals import WHEELS
 from ..rundir import CellStatus
+from ..signals import WHEELS
+from .statistics import NOMINAL, RunStatistics, compare_methods, run_statistics
 
 _DESCRIPTIONS = {
     "mae": "mean absolute error",
@@ -53,8 +62,11 @@ _DESCRIPTIONS = {
 #: metric id -> (description, unit); the units are those of :data:`testbench.metrics.METRIC_UNITS`
 METRICS: dict[str, tuple[str, str]] = {m: (d, METRIC_UNITS[m]) for m, d in _DESCRIPTIONS.items()}
 
-_SELECTORS = ("method", "manoeuvre", "case", "wheel")
-_KEYS = {"name", "description", "metric", *_SELECTORS, "max", "min", "better_than", "factor"}
+_SELECTORS = ("method", "manoeuvre", "case", "wheel", "variant")
+_KEYS = {"name", "description", "metric", *_SELECTORS, "max", "min", "better_than", "factor",
+         "statistic"}
+#: what a criterion judges: the mean over the repeats or the upper end of its interval
+STATISTICS = ("mean", "ci_high")
 
 
 class CriteriaError(ValueError):
@@ -80,9 +92,15 @@ class Criterion:
     better_than : str or None
         Method id that the selected method must beat.
     factor : float
-        Margin of ``better_than``: passes when ``value < factor * other``.
+        Margin of ``better_than``: passes when ``value < factor * other`` (``statistic =
+        "mean"``) or when the upper end of the interval of the paired ratio is below it
+        (``"ci_high"``).
     description : str
         Optional free text.
+    variant : tuple of str
+        Selected plant variants (``("*",)``: every variant of the run).
+    statistic : str
+        ``"mean"`` (over the repeats) or ``"ci_high"`` (upper end of its 95 % interval).
     """
 
     index: int
@@ -97,6 +115,8 @@ class Criterion:
     better_than: str | None = None
     factor: float = 1.0
     description: str = ""
+    variant: tuple[str, ...] = ("*",)
+    statistic: str = "mean"
 
     def spec(self) -> dict[str, Any]:
         """The criterion as a JSON-able dict (for criteria.json)."""
@@ -109,6 +129,7 @@ class Criterion:
                 out[key] = getattr(self, key)
         if self.better_than is not None:
             out["factor"] = self.factor
+        out["statistic"] = self.statistic
         if self.description:
             out["description"] = self.description
         return out
@@ -116,16 +137,17 @@ class Criterion:
 
 @dataclass(frozen=True)
 class Check:
-    """The verdict of one criterion on one (method, manoeuvre, case, wheel).
+    """The verdict of one criterion on one (method, manoeuvre, case, variant, wheel).
 
     Attributes
     ----------
     criterion : Criterion
     method, manoeuvre, case, wheel : str
     value : float or None
-        Measured value (None when it does not exist).
+        Value judged: the mean over the repeats or the upper end of its interval (None when it
+        does not exist).
     other_value : float or None
-        Value of the ``better_than`` method, when compared.
+        Value of the ``better_than`` method (its mean), when compared.
     unit : str
     status : str
         ``"passed"``, ``"failed"`` (a bound is violated) or ``"error"`` (no value to judge).
@@ -143,6 +165,7 @@ class Check:
     unit: str
     status: str
     message: str
+    variant: str = NOMINAL
 
     @property
     def passed(self) -> bool:
@@ -152,13 +175,16 @@ class Check:
     @property
     def test_name(self) -> str:
         """Unique, readable test name: criterion name plus the selected combination."""
-        return f"{self.criterion.name} [{self.method} {self.manoeuvre}/{self.case}/{self.wheel}]"
+        variant = "" if self.variant == NOMINAL else f"{self.variant}/"
+        return (f"{self.criterion.name} [{self.method} {self.manoeuvre}/{self.case}/{variant}"
+                f"{self.wheel}]")
 
     def to_json(self) -> dict[str, Any]:
         """The check as a JSON-able dict."""
         return {
             "name": self.test_name, "criterion": self.criterion.index, "method": self.method,
-            "manoeuvre": self.manoeuvre, "case": self.case, "wheel": self.wheel,
+            "manoeuvre": self.manoeuvre, "case": self.case, "variant": self.variant,
+            "wheel": self.wheel, "statistic": self.criterion.statistic,
             "metric": self.criterion.metric, "value": _json_float(self.value),
             "other_value": _json_float(self.other_value), "unit": self.unit,
             "status": self.status, "message": self.message,
@@ -232,6 +258,12 @@ def parse_criteria(raw: Any, source: str = "config.toml") -> list[Criterion]:
         manoeuvre = _names(table.get("manoeuvre", "*"), "manoeuvre", where, problems)
         case = _names(table.get("case", "*"), "case", where, problems)
         wheel = _names(table.get("wheel", "mean"), "wheel", where, problems)
+        variant = _names(table.get("variant", "*"), "variant", where, problems)
+        statistic = table.get("statistic", "mean")
+        if statistic not in STATISTICS:
+            problems.append(f"{where}: 'statistic' must be one of {list(STATISTICS)}; got "
+                            f"{statistic!r}")
+            statistic = "mean"
         bad_wheels = [w for w in wheel if w not in (*WHEELS, "mean", "*")]
         if bad_wheels:
             problems.append(f"{where}: 'wheel' must be one of {[*WHEELS, 'mean', '*']}; "
@@ -264,7 +296,8 @@ def parse_criteria(raw: Any, source: str = "config.toml") -> list[Criterion]:
             problems.append(f"{where}: 'description' must be a string; got {desc!r}")
             desc = ""
         if name is None:
-            parts = [f"{'/'.join(method)} {metric}"]
+            parts = [f"{'/'.join(method)} {metric}" + (" (upper 95 % bound)"
+                                                       if statistic == "ci_high" else "")]
             if vmax is not None:
                 parts.append(f"<= {vmax:g}")
             if vmin is not None:
@@ -273,7 +306,8 @@ def parse_criteria(raw: Any, source: str = "config.toml") -> list[Criterion]:
                 parts.append(f"better than {better}" + (f" x{factor:g}" if factor != 1.0 else ""))
             name = " ".join(parts)
         out.append(Criterion(i, name, metric, method, manoeuvre, case, wheel, vmax, vmin,
-                             better, factor if factor is not None else 1.0, desc))
+                             better, factor if factor is not None else 1.0, desc, variant,
+                             statistic))
     if problems:
         raise CriteriaError("invalid acceptance criteria:\n  " + "\n  ".join(problems))
     return out
@@ -292,32 +326,49 @@ def _fmt(x: float) -> str:
 
 
 def evaluate_criteria(criteria: Sequence[Criterion], metrics: pd.DataFrame,
-                      cells: Sequence[CellStatus] = ()) -> list[Check]:
-    """Evaluate criteria against a run's metrics table.
+                      cells: Sequence[CellStatus] = (),
+                      stats: RunStatistics | None = None) -> list[Check]:
+    """Evaluate criteria against a run's metrics.
 
     Parameters
     ----------
     criteria : sequence of Criterion
     metrics : pandas.DataFrame
-        Tidy metrics (columns manoeuvre, case, method, wheel, metric, value, unit).
+        Tidy metrics (columns manoeuvre, case, method, wheel, metric, value, unit; optionally
+        variant, repeat).
     cells : sequence of CellStatus
         The run's cells; a failed cell's error is quoted when its values are missing, and ``"*"``
         also expands to cells without metrics (so a failed cell fails the criterion).
+    stats : RunStatistics or None
+        The run's means and intervals (computed from ``metrics`` when not given).
 
     Returns
     -------
     list of Check
-        In criterion order, then manoeuvre, case, wheel, method.
+        In criterion order, then manoeuvre, case, variant, wheel, method.
     """
+    if stats is None:
+        stats = run_statistics(metrics)
+    extra = sorted({(m, c.better_than) for c in criteria if c.statistic == "ci_high"
+                    and c.better_than for m in c.method if m != "*"} - set(stats.pairs))
+    stars = any(c.statistic == "ci_high" and c.better_than and "*" in c.method for c in criteria)
+    if stars:
+        extra += [(m, c.better_than) for c in criteria if c.statistic == "ci_high"
+                  and c.better_than and "*" in c.method
+                  for m in sorted(set(stats.summary["method"])) if m != c.better_than]
+    pairs = compare_methods(metrics, list(dict.fromkeys(extra))) if extra else None
+    table = stats.summary
     checks: list[Check] = []
     for crit in criteria:
-        m = metrics[metrics["metric"] == crit.metric]
+        m = table[table["metric"] == crit.metric]
         want_kind = "identification" if crit.metric == "eig_err" else "validation"
         cell_manoeuvres = [c.manoeuvre for c in cells if c.kind == want_kind]
         manoeuvres = _expand(crit.manoeuvre, [*sorted(set(m["manoeuvre"])), *cell_manoeuvres])
-        all_mans = sorted(set(metrics["manoeuvre"]) | {c.manoeuvre for c in cells})
-        all_cases = sorted(set(metrics["case"]) | {c.case for c in cells})
-        all_methods = sorted(set(metrics["method"]))
+        all_mans = sorted(set(table["manoeuvre"]) | {c.manoeuvre for c in cells})
+        all_cases = sorted(set(table["case"]) | {c.case for c in cells})
+        all_methods = sorted(set(table["method"]))
+        all_variants = list(dict.fromkeys(table["variant"])) or [NOMINAL]
+
         def nothing(man: str, case: str, what: str) -> Check:
             return Check(crit, "/".join(crit.method), man, case, "/".join(crit.wheel), None,
                          None, METRICS[crit.metric][1], "error",
@@ -335,47 +386,69 @@ def evaluate_criteria(criteria: Sequence[Criterion], metrics: pd.DataFrame,
                 checks.append(nothing(man, "*", "case"))
             for case in cases:
                 mc = mm[mm["case"] == case]
-                wheels_here = [w for w in WHEELS if w in set(mc["wheel"])]
-                wheels = _expand(crit.wheel, wheels_here if wheels_here else ["mean"])
-                methods = _expand(crit.method, sorted(set(mc["method"])))
-                if not methods:
-                    methods = ["*"]
-                for wheel in wheels:
-                    for method in methods:
-                        checks.append(_check_one(crit, mc, method, man, case, wheel,
-                                                 cells, all_mans, all_cases, all_methods))
+                variants = _expand(crit.variant, list(dict.fromkeys(mc["variant"])) or
+                                   [NOMINAL])
+                for variant in variants:
+                    mv = mc[mc["variant"] == variant]
+                    wheels_here = [w for w in WHEELS if w in set(mv["wheel"])]
+                    wheels = _expand(crit.wheel, wheels_here if wheels_here else ["mean"])
+                    methods = _expand(crit.method, sorted(set(mv["method"]))) or ["*"]
+                    for wheel in wheels:
+                        for method in methods:
+                            checks.append(_check_one(
+                                crit, stats, pairs, method, man, case, variant, wheel, cells,
+                                (all_mans, all_cases, all_methods, all_variants)))
     return checks
 
 
-def _lookup(mc: pd.DataFrame, method: str, wheel: str) -> tuple[float | None, str]:
-    rows = mc[(mc["method"] == method) & (mc["wheel"] == wheel)]
-    if rows.empty:
-        return None, ""
-    return float(rows["value"].iloc[0]), str(rows["unit"].iloc[0])
+def _fmt_row(row: dict[str, Any], unit: str) -> str:
+    """``4.72 N`` or, with an interval, ``4.72 N (mean over 5 repeats, 95 % interval 4.6 to
+    4.8)``."""
+    text = f"{_fmt(row['mean'])} {unit}"
+    if row["n"] > 1:
+        text += f" (mean over {row['n']} repeats"
+        if not (math.isnan(row["ci_low"]) or math.isnan(row["ci_high"])):
+            text += f", 95 % interval {_fmt(row['ci_low'])} to {_fmt(row['ci_high'])}"
+        text += ")"
+    return text
 
 
-def _check_one(crit: Criterion, mc: pd.DataFrame, method: str, man: str, case: str,
-               wheel: str, cells: Sequence[CellStatus], all_mans: list[str],
-               all_cases: list[str], all_methods: list[str]) -> Check:
+def _check_one(crit: Criterion, stats: RunStatistics, pairs: pd.DataFrame | None, method: str,
+               man: str, case: str, variant: str, wheel: str, cells: Sequence[CellStatus],
+               names: tuple[list[str], list[str], list[str], list[str]]) -> Check:
+    all_mans, all_cases, all_methods, all_variants = names
     default_unit = METRICS[crit.metric][1]
-    where = f"{crit.metric} of {method} on {man}/{case} (wheel {wheel})"
+    cell = f"{man}/{case}" + ("" if variant == NOMINAL else f"/{variant}")
+    where = f"{crit.metric} of {method} on {cell} (wheel {wheel})"
 
     def error(msg: str) -> Check:
-        return Check(crit, method, man, case, wheel, None, None, default_unit, "error", msg)
+        return Check(crit, method, man, case, wheel, None, None, default_unit, "error", msg,
+                     variant)
 
-    value, unit = _lookup(mc, method, wheel)
-    unit = unit or default_unit
-    if value is None:
+    row = stats.mean(man, case, variant, method, crit.metric, wheel)
+    if row is None:
         if man not in all_mans:
             return error(f"unknown manoeuvre {man!r}; manoeuvres in this run: {all_mans}")
         if case not in all_cases:
             return error(f"unknown case {case!r}; cases in this run: {all_cases}")
-        cell = next((c for c in cells if c.manoeuvre == man and c.case == case), None)
-        if cell is not None and cell.state != "done":
-            return error(f"no value for {where}: cell {cell.cell_id} {cell.state}: {cell.error}")
+        if variant not in all_variants:
+            return error(f"unknown variant {variant!r}; variants in this run: {all_variants}")
+        failed = [c for c in cells if c.manoeuvre == man and c.case == case
+                  and c.state != "done"]
+        if failed:
+            c = failed[0]
+            return error(f"no value for {where}: cell {c.cell_id} {c.state}: {c.error}")
         if method not in all_methods:
             return error(f"unknown method {method!r}; methods in this run: {all_methods}")
         return error(f"no value for {where} in the metrics table")
+    unit = row["unit"] or default_unit
+    high = crit.statistic == "ci_high"
+    bounded = crit.max is not None or crit.min is not None
+    if high and bounded and math.isnan(row["ci_high"]) and math.isfinite(row["mean"]):
+        return error(f"{where}: {row['note'] or 'no interval'}; statistic = 'ci_high' needs "
+                     "an interval ([campaign] repeats >= 2)")
+    high_value = high and bounded and math.isfinite(row["mean"])
+    value = row["ci_high"] if high_value else row["mean"]
     failures: list[str] = []
     notes: list[str] = []
     other: float | None = None
@@ -390,22 +463,44 @@ def _check_one(crit: Criterion, mc: pd.DataFrame, method: str, man: str, case: s
     elif crit.min is not None:
         notes.append(f">= min {_fmt(crit.min)} {unit}")
     if crit.better_than is not None:
-        other, _ = _lookup(mc, crit.better_than, wheel)
-        if other is None:
+        orow = stats.mean(man, case, variant, crit.better_than, crit.metric, wheel)
+        if orow is None:
             if crit.better_than not in all_methods:
                 return error(f"unknown method {crit.better_than!r} in 'better_than'; methods "
                              f"in this run: {all_methods}")
             return error(f"no value of {crit.better_than} to compare {where} with")
-        bound = crit.factor * other
+        other = orow["mean"]
         scaled = f"{_fmt(crit.factor)} x " if crit.factor != 1.0 else ""
-        text = f"{crit.better_than} {scaled}{_fmt(other)} {unit}"
-        if not value < bound:
-            failures.append(f"not better than {text}")
+        if high:
+            pr = stats.pair(man, case, variant, method, crit.better_than, crit.metric, wheel)
+            if pr is None and pairs is not None:
+                sel = pairs[(pairs["manoeuvre"] == man) & (pairs["case"] == case)
+                            & (pairs["variant"] == variant) & (pairs["method"] == method)
+                            & (pairs["reference"] == crit.better_than)
+                            & (pairs["wheel"] == wheel) & (pairs["metric"] == crit.metric)]
+                pr = None if sel.empty else sel.iloc[0].to_dict()
+            if pr is None or math.isnan(pr["ci_high"]):
+                why = pr["note"] if pr is not None and pr["note"] else "no interval"
+                return error(f"{where}: ratio to {crit.better_than}: {why}; statistic = "
+                             "'ci_high' needs an interval ([campaign] repeats >= 2)")
+            text = (f"ratio to {crit.better_than} {_fmt(pr['ratio'])}, 95 % interval "
+                    f"{_fmt(pr['ci_low'])} to {_fmt(pr['ci_high'])} over {pr['n']} paired "
+                    "repeats")
+            if not pr["ci_high"] < crit.factor:
+                failures.append(f"not confidently better than {crit.better_than}: {text} "
+                                f"(upper end not below {_fmt(crit.factor)})")
+            else:
+                notes.append(f"better than {crit.better_than}: {text}")
         else:
-            notes.append(f"better than {text}")
-    measured = f"{where} = {_fmt(value)} {unit}"
-    if failures:
-        return Check(crit, method, man, case, wheel, value, other, unit, "failed",
-                     f"{measured}: " + "; ".join(failures))
-    return Check(crit, method, man, case, wheel, value, other, unit, "passed",
-                 f"{measured}: " + "; ".join(notes))
+            bound = crit.factor * other
+            text = f"{crit.better_than} {scaled}{_fmt_row(orow, unit)}"
+            if not value < bound:
+                failures.append(f"not better than {text}")
+            else:
+                notes.append(f"better than {text}")
+    what = f"upper end of the 95 % interval of {where}" if high_value else where
+    measured = f"{what} = {_fmt(value)} {unit}" if high_value else \
+        f"{what} = {_fmt_row(row, unit)}"
+    status = "failed" if failures else "passed"
+    return Check(crit, method, man, case, wheel, value, other, unit, status,
+                 f"{measured}: " + "; ".join(failures or notes), variant)

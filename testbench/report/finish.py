@@ -9,12 +9,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Sequence
 
-from ..rundir import atomic_write_text, load_run, write_csv
+from ..rundir import RunDirError, atomic_write_text, load_run, write_csv
 from .baseline import DEFAULT_TOLERANCE, BaselineComparison, compare_runs
 from .baseline_html import render_comparison
 from .criteria import Check, evaluate_criteria, parse_criteria
 from .html import render_report
 from .junit import baseline_junit_xml, change_message, criteria_json, junit_xml
+from .statistics import RunStatistics, StatisticsError, run_statistics
 
 #: folder of a run directory that holds its comparison with a baseline
 COMPARE_DIR = "compare"
@@ -37,6 +38,8 @@ class RunOutcome:
         Ids of cells whose state is not ``"done"``.
     junit_xml, criteria_json : Path or None
         Written only when the configuration declares criteria.
+    statistics : RunStatistics or None
+        Means, intervals and paired comparisons (``statistics.csv``, ``paired.csv``).
     """
 
     run_dir: Path
@@ -46,6 +49,7 @@ class RunOutcome:
     failed_cells: list[str] = field(default_factory=list)
     junit_xml: Path | None = None
     criteria_json: Path | None = None
+    statistics: RunStatistics | None = None
 
     @property
     def passed(self) -> int:
@@ -54,8 +58,9 @@ class RunOutcome:
 
 
 def finish_run(run_dir: str | os.PathLike[str]) -> RunOutcome:
-    """Evaluate the ``[[criteria]]`` of ``run_dir/config.toml`` and write the run's verdicts
-    (``criteria.json``, ``junit.xml``, only when criteria are declared) and ``index.html``.
+    """Write the run's statistics (``statistics.csv``, ``paired.csv``), evaluate the
+    ``[[criteria]]`` of ``run_dir/config.toml``, write the verdicts (``criteria.json``,
+    ``junit.xml``, only when criteria are declared) and ``index.html``.
 
     Parameters
     ----------
@@ -69,13 +74,20 @@ def finish_run(run_dir: str | os.PathLike[str]) -> RunOutcome:
     Raises
     ------
     RunDirError
-        The directory is missing or holds malformed files.
+        The directory is missing or holds malformed files (also a metrics table whose repeats
+        cannot be summarised, or a malformed ``[campaign] compare``).
     CriteriaError
         A ``[[criteria]]`` table is malformed (unknown key or metric, no bound, wrong type).
     """
     run = load_run(run_dir)
+    try:
+        stats = run_statistics(run.metrics, run.config, source=str(run.path / "config.toml"))
+    except StatisticsError as exc:
+        raise RunDirError(f"{run.path}: {exc}") from None
+    write_csv(run.path / "statistics.csv", stats.summary)
+    write_csv(run.path / "paired.csv", stats.paired)
     criteria = parse_criteria(run.config.get("criteria"), source=str(run.path / "config.toml"))
-    checks = evaluate_criteria(criteria, run.metrics, run.cells) if criteria else []
+    checks = evaluate_criteria(criteria, run.metrics, run.cells, stats) if criteria else []
     junit_path = json_path = None
     if criteria:
         props = {"run_dir": run.name}
@@ -85,11 +97,11 @@ def finish_run(run_dir: str | os.PathLike[str]) -> RunOutcome:
         atomic_write_text(junit_path, junit_xml(checks, run.name, props))
         atomic_write_text(json_path, criteria_json(checks))
     index = run.path / "index.html"
-    atomic_write_text(index, render_report(run, checks))
+    atomic_write_text(index, render_report(run, checks, stats))
     return RunOutcome(
         run_dir=run.path, index_html=index, failed=sum(not c.passed for c in checks),
         checks=checks, failed_cells=[c.cell_id for c in run.cells if c.state != "done"],
-        junit_xml=junit_path, criteria_json=json_path)
+        junit_xml=junit_path, criteria_json=json_path, statistics=stats)
 
 
 @dataclass(frozen=True)

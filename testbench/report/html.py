@@ -12,15 +12,17 @@ import re
 from typing import Sequence
 
 from .. import __version__
+from ..rundir import CellStatus, RunData
 from .criteria import Check
 from .figures import (eigen_figure, fmt_value, fx_figure, method_label, trace_layout,
                       zoom_window)
+from .intervals import BETTER, NO_VERDICT, NOT_DISTINGUISHABLE, WORSE
 from .reference import CITATION_FULL, published_table_for
-from ..rundir import RunData
+from .statistics import NOMINAL, RunStatistics, cell_repeat, cell_variant
 from .svg import esc
-from .tables import (case_label, cells_table, comparisons, criteria_table, eig_error_table,
-                     hyperparameter_table, non_finite, order_cases, ratio_overview,
-                     summary_table, value_html, wheel_table)
+from .tables import (case_label, cells_table, criteria_table, eig_error_table,
+                     hyperparameter_table, interval_text, non_finite, order_cases,
+                     ratio_overview, summary_table, value_html, variant_label, wheel_table)
 
 #: separator of facts on one line
 SEP = " \u00b7 "
@@ -63,6 +65,8 @@ tbody th{text-align:left}
 th.case{text-align:left;font-weight:600;background:#f7f7f7;max-width:150px}
 tr.ratio-row td{border-top:1.5px solid #9e9e9e;font-style:italic}
 td.ratio.good{color:var(--good)} td.ratio.bad{color:var(--bad);font-weight:700}
+span.ci{display:block;font-size:11px;color:var(--muted);font-style:normal}
+span.verdict-word{display:block;font-size:11px;font-weight:700;font-style:normal}
 tr.failed td,tr.failed th{background:var(--badbg)}
 tr.error td{background:#fff8e1}
 .criteria tr.passed td.verdict{color:var(--good);font-weight:700}
@@ -74,6 +78,7 @@ table.overview caption{caption-side:top;text-align:left;font-size:12.5px;color:v
 padding:2px 0 4px}
 table.overview td{min-width:150px}
 .ours-ratio{font-weight:700} .ours-ratio.good{color:var(--good)} .ours-ratio.bad{color:var(--bad)}
+.ours-ratio.nd{color:#37474f}
 .pub-ratio{color:var(--muted);font-size:12px}
 table.kv{margin:0;font-size:12.5px} table.kv th{text-align:left;background:#f7f7f7;font-weight:600}
 code,pre{font-family:ui-monospace,"DejaVu Sans Mono",monospace;font-size:12px}
@@ -150,8 +155,12 @@ def _verdict(checks: Sequence[Check] | None, run: RunData) -> str:
     return f'<div class="verdict-banner {cls}" id="verdict">{esc(SEP.join(parts))}</div>'
 
 
-def _glance(run: RunData, checks: Sequence[Check] | None) -> str:
-    comps = comparisons(run)
+def _cell_name(man: str, case: str, variant: str, stats: RunStatistics) -> str:
+    text = f"{man} / {case_label(case)}"
+    return text + (f" / {variant}" if len(stats.variants) > 1 else "")
+
+
+def _glance(run: RunData, checks: Sequence[Check] | None, stats: RunStatistics) -> str:
     items = []
     bad = [c for c in checks or () if not c.passed]
     if bad:
@@ -159,34 +168,52 @@ def _glance(run: RunData, checks: Sequence[Check] | None) -> str:
                      '(<a href="#criteria">all criteria</a>):<ul>' + "".join(
                          f"<li>{esc(c.test_name)}: {esc(c.message)}</li>" for c in bad)
                      + "</ul></li>")
-    if not comps:
+    p = stats.paired
+    p = p[(p["method"] == "cffsir") & (p["reference"] == "csir") & (p["wheel"] == "mean")
+          & (p["metric"] == "mae")]
+    if p.empty:
         items.append("<li>No validation cell has both CFF-SIR and C-SIR results, so the two "
                      "cannot be compared in this run.</li>")
+    elif (p["verdict"] == NO_VERDICT).all() and stats.repeats <= 1:
+        items.append("<li><strong>No verdict on CFF-SIR against C-SIR</strong>: every cell ran "
+                     "once, with one seed, and a single ratio cannot tell a method's advantage "
+                     "from the luck of one noise realisation, excitation sequence and "
+                     "interference pattern. With <code>[campaign] repeats = 5</code> the report "
+                     "gives 95 % intervals and a verdict per cell; the single-seed ratios are in "
+                     "the tables below.</li>")
     else:
-        worse = [c for c in comps if not c.beats]
-        if worse:
-            items.append(f"<li><strong>CFF-SIR does not beat C-SIR in {len(worse)} of "
-                         f"{_n(len(comps), 'validation cell')}</strong> (mean error or MSE not "
-                         "lower; cells where either is missing or not finite are left out):"
-                         "<ul>" + "".join(
-                             f"<li>{esc(c.manoeuvre)} / {esc(case_label(c.case))}: mean error "
-                             f"{fmt_value(c.mae[0])} N vs {fmt_value(c.mae[1])} N, MSE "
-                             f"{fmt_value(c.mse[0])} vs {fmt_value(c.mse[1])} N\u00b2</li>"
-                             for c in worse) + "</ul></li>")
-        else:
-            items.append(f"<li>CFF-SIR has a lower mean error and a lower MSE than C-SIR in "
-                         f"all {_n(len(comps), 'validation cell')} of this run where both "
-                         "have finite values.</li>")
-        better = [c for c in comps if c.beats]
-        if better and worse:
-            items.append(f"<li>CFF-SIR beats C-SIR on both measures in {_n(len(better), 'cell')}: "
-                         + esc(", ".join(f"{c.manoeuvre}/{c.case}" for c in better)) + ".</li>")
-    nan = non_finite(run)
+        rows = list(p.itertuples())
+
+        def listing(sel: list) -> str:
+            return "<ul>" + "".join(
+                f"<li>{esc(_cell_name(r.manoeuvre, r.case, r.variant, stats))}: ratio "
+                f"{fmt_value(r.ratio)} {interval_text(r.ci_low, r.ci_high)}, mean error "
+                f"{fmt_value(r.mean_method)} N vs {fmt_value(r.mean_reference)} N"
+                + (f" ({esc(r.note)})" if r.note else "") + "</li>" for r in sel) + "</ul>"
+
+        counts = {v: [r for r in rows if r.verdict == v] for v in
+                  (BETTER, WORSE, NOT_DISTINGUISHABLE, NO_VERDICT)}
+        head = (f"<li><strong>CFF-SIR against C-SIR</strong> (mean error, paired over "
+                f"{stats.repeats} repeats, 95 % interval of the ratio CFF-SIR / C-SIR): "
+                f"<strong>better in {len(counts[BETTER])}, worse in {len(counts[WORSE])}, not "
+                f"distinguishable in {len(counts[NOT_DISTINGUISHABLE])}</strong> of "
+                f"{_n(len(rows), 'validation cell')}")
+        if counts[NO_VERDICT]:
+            head += f", no verdict in {len(counts[NO_VERDICT])} (no interval)"
+        items.append(head + ".</li>")
+        for verdict, title in ((WORSE, "C-SIR better (the interval lies above 1)"),
+                               (NOT_DISTINGUISHABLE, "not distinguishable (the interval "
+                                                     "contains 1)"),
+                               (BETTER, "CFF-SIR better (the interval lies below 1)"),
+                               (NO_VERDICT, "no verdict")):
+            if counts[verdict]:
+                items.append(f"<li>{esc(title)}:{listing(counts[verdict])}</li>")
+    nan = non_finite(stats)
     if nan:
-        items.append("<li><strong>Non-finite metrics</strong> (NaN or inf: the estimate diverged "
-                     "or broke down) for " + esc(", ".join(
-                         f"{method_label(meth)} on {man}/{case}" for man, case, meth in nan))
-                     + ".</li>")
+        items.append("<li><strong>Non-finite metrics</strong> (NaN or inf in at least one "
+                     "repeat: the estimate diverged or broke down) for " + esc(", ".join(
+                         f"{method_label(meth)} on {_cell_name(man, case, var, stats)}"
+                         for man, case, var, meth in nan)) + ".</li>")
     failed = [c for c in run.cells if c.state != "done"]
     if failed:
         items.append("<li><strong>Failed cells:</strong> " + esc(", ".join(
@@ -195,27 +222,47 @@ def _glance(run: RunData, checks: Sequence[Check] | None) -> str:
         + "".join(items) + "</ul></div>"
 
 
-def _summary_section(run: RunData, checks: Sequence[Check] | None) -> str:
-    out = ['<section id="summary"><h2>Summary</h2>', _glance(run, checks),
-           ratio_overview(run, _validation_manoeuvres(run))]
+def _summary_section(run: RunData, checks: Sequence[Check] | None,
+                     stats: RunStatistics) -> str:
+    out = ['<section id="summary"><h2>Summary</h2>', _glance(run, checks, stats),
+           ratio_overview(stats, _validation_manoeuvres(run))]
+    if stats.repeats > 1:
+        spread = (f"With {stats.repeats} repeats per cell (seeds derived from the campaign "
+                  "seed; all methods of a repeat on the same samples) every figure is the mean "
+                  "over the repeats, and the bracket after it its 95 % Student t interval (the "
+                  "expected value over seeds lies in it in 95 % of campaigns). A ratio is paired "
+                  "by repeat: the geometric mean of the per-repeat ratios with the t interval of "
+                  "the mean log ratio; <em>better</em> means the whole interval lies below 1, "
+                  "<em>worse</em> above 1, <em>not distinguishable</em> that it contains 1. "
+                  "Every interval is in <code>statistics.csv</code> and "
+                  "<code>paired.csv</code>.")
+    else:
+        spread = ("Every cell ran once (one seed): the figures have no interval and a ratio is "
+                  "a single value, not a verdict (<code>[campaign] repeats</code> gives both).")
     out.append(
         '<p class="note">Our figures: <em>mean error</em> is the mean absolute error of the '
         "estimated Fx against the plant's true Fx [N], MSE its mean square [N\u00b2], NRMSE the "
         "RMSE as a percentage of the peak |Fx|, each averaged over the wheels, on validation "
-        "runs that no estimator saw during identification or tuning. The columns on a violet "
-        "background are <strong>published reference values</strong> from the paper (" +
-        esc(CITATION_FULL) + "); the paper does not state their units or how its mean error is "
-        "formed, so compare ratios, not magnitudes. A ratio CFF-SIR / C-SIR below 1 means "
-        "CFF-SIR is better; ratios of 1 or more are marked in red.</p>")
+        f"runs that no estimator saw during identification or tuning. {spread} The columns on a "
+        "violet background are <strong>published reference values</strong> from the paper (" +
+        esc(CITATION_FULL) + "), printed numbers without intervals; the paper does not state "
+        "their units or how its mean error is formed, so compare ratios, not magnitudes. A "
+        "ratio CFF-SIR / C-SIR below 1 means CFF-SIR has the lower error.</p>")
     for man in _validation_manoeuvres(run):
         pub = published_table_for(man)
         caption = f"Table {pub.number} of the paper: {pub.title}" if pub else \
             "no published counterpart"
         out.append(f'<h3 id="sum-{esc(slug(man))}">Manoeuvre {esc(man)} '
                    f'<span class="cite">({esc(caption)})</span></h3>')
-        out.append(summary_table(run, man, f"summary-{slug(man)}"))
-        out.append(f"<details><summary>all metrics of {esc(man)} per wheel</summary>"
-                   f"{wheel_table(run, man)}</details>")
+        for variant in stats.variants or [NOMINAL]:
+            tid = f"summary-{slug(man)}" if len(stats.variants) <= 1 else \
+                f"summary-{slug(man)}-{slug(variant)}"
+            if len(stats.variants) > 1:
+                out.append(f"<h4>plant variant {esc(variant)}</h4>")
+            out.append(summary_table(run, stats, man, variant, tid))
+            out.append(f"<details><summary>all metrics of {esc(man)}"
+                       f"{esc(variant_label(variant, stats))} per wheel</summary>"
+                       f"{wheel_table(stats, man, variant)}</details>")
     if checks:
         out.append('<h3 id="criteria">Acceptance criteria</h3>' + criteria_table(checks))
     out.append("</section>")
@@ -229,7 +276,31 @@ def _hint(cell) -> object:
     return None
 
 
-def _traces_section(run: RunData) -> tuple[str, int]:
+def _shown_cells(run: RunData, kind: str) -> list[CellStatus]:
+    """One cell of ``kind`` per manoeuvre, case and variant: the done cell with the lowest
+    repeat (the lowest failed one when none is done); figures of every repeat would multiply
+    the page's size without showing anything new."""
+    best: dict[tuple[str, str, str], tuple[tuple[int, int], CellStatus]] = {}
+    for c in run.cells:
+        if c.kind != kind:
+            continue
+        key = (c.manoeuvre, c.case, cell_variant(c))
+        rank = (0 if c.state == "done" else 1, cell_repeat(c))
+        if key not in best or rank < best[key][0]:
+            best[key] = (rank, c)
+    return [c for _, c in best.values()]
+
+
+def _cell_heading(cell: CellStatus, stats: RunStatistics) -> str:
+    text = f"{cell.manoeuvre} \u00b7 {case_label(cell.case)}"
+    if len(stats.variants) > 1:
+        text += f" \u00b7 plant variant {cell_variant(cell)}"
+    if stats.repeats > 1:
+        text += f" \u00b7 repeat {cell_repeat(cell)} of 0..{stats.repeats - 1}"
+    return text
+
+
+def _traces_section(run: RunData, stats: RunStatistics) -> tuple[str, int]:
     out = ['<section id="traces"><h2>Fx traces</h2>',
            '<p class="note">True Fx (black) against every estimate, for the wheel chosen in the '
            'selector at the top (dynamometer runs have one wheel). Right: zoom on the '
@@ -239,16 +310,18 @@ def _traces_section(run: RunData) -> tuple[str, int]:
            "plotting (minimum and maximum per pixel column, which keeps every peak); the metrics "
            "use every sample.</p>"]
     figures = 0
-    vcells = [c for c in run.cells if c.kind == "validation"]
+    vcells = _shown_cells(run, "validation")
     order = {m: i for i, m in enumerate(_validation_manoeuvres(run))}
     case_rank = {c: i for i, c in enumerate(order_cases(sorted({x.case for x in vcells})))}
-    vcells.sort(key=lambda c: (order.get(c.manoeuvre, 99), case_rank[c.case]))
+    var_rank = {v: i for i, v in enumerate(stats.variants)}
+    vcells.sort(key=lambda c: (order.get(c.manoeuvre, 99), var_rank.get(cell_variant(c), 99),
+                               case_rank[c.case]))
     current = None
     for cell in vcells:
         if cell.manoeuvre != current:
             current = cell.manoeuvre
             out.append(f'<h3 id="tr-{esc(slug(current))}">{esc(current)}</h3>')
-        out.append(f'<h4>{esc(current)} \u00b7 {esc(case_label(cell.case))}</h4>')
+        out.append(f"<h4>{esc(_cell_heading(cell, stats))}</h4>")
         traces = run.load_traces(cell.cell_id) if cell.state == "done" else None
         if traces is None:
             why = f"cell {cell.state}: {cell.error}" if cell.state != "done" else \
@@ -278,17 +351,17 @@ def _traces_section(run: RunData) -> tuple[str, int]:
     return "".join(out), figures
 
 
-def _identification_section(run: RunData) -> tuple[str, int]:
+def _identification_section(run: RunData, stats: RunStatistics) -> tuple[str, int]:
     out = ['<section id="identification"><h2>Identification</h2>',
            '<p class="note">Eigenvalues of the identified discrete model A over the '
            "identification runs (coloured) against the plant's true eigenvalues computed from "
            "its time-varying winding resistance (black, dashed); one row per method, real parts "
            "left, imaginary parts right. Below: the tracking error per method.</p>"]
     figures = 0
-    icells = [c for c in run.cells if c.kind == "identification"]
+    icells = _shown_cells(run, "identification")
     ident = run.identification
     for cell in icells:
-        out.append(f"<h3>{esc(cell.manoeuvre)} \u00b7 {esc(case_label(cell.case))}</h3>")
+        out.append(f"<h3>{esc(_cell_heading(cell, stats))}</h3>")
         rows = None if ident is None else ident[ident["cell_id"] == cell.cell_id]
         if rows is None or rows.empty:
             why = f"cell {cell.state}: {cell.error}" if cell.state != "done" else \
@@ -306,7 +379,7 @@ def _identification_section(run: RunData) -> tuple[str, int]:
                        f"<figcaption>{esc(cell.cell_id)}, wheel {w}.</figcaption></figure>")
     if not icells:
         out.append('<p class="note">This run has no identification cells.</p>')
-    out.append("<h3>Eigenvalue tracking error</h3>" + eig_error_table(run))
+    out.append("<h3>Eigenvalue tracking error</h3>" + eig_error_table(stats))
     out.append("</section>")
     return "".join(out), figures
 
@@ -352,7 +425,8 @@ def _facts_section(run: RunData) -> str:
     return "".join(out)
 
 
-def render_report(run: RunData, checks: Sequence[Check] | None) -> str:
+def render_report(run: RunData, checks: Sequence[Check] | None,
+                  stats: RunStatistics) -> str:
     """The complete HTML document of a run.
 
     Parameters
@@ -360,15 +434,17 @@ def render_report(run: RunData, checks: Sequence[Check] | None) -> str:
     run : RunData
     checks : sequence of Check or None
         Evaluated acceptance criteria (None or empty: none declared).
+    stats : RunStatistics
+        Means, intervals and paired comparisons of the run.
 
     Returns
     -------
     str
         HTML text; identical for identical inputs (no render time is embedded).
     """
-    summary = _summary_section(run, checks)
-    traces, _ = _traces_section(run)
-    ident, _ = _identification_section(run)
+    summary = _summary_section(run, checks, stats)
+    traces, _ = _traces_section(run, stats)
+    ident, _ = _identification_section(run, stats)
     facts = _facts_section(run)
     commit = run.git_commit
     sub = [f"run {run.name}"]

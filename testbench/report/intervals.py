@@ -291,11 +291,11 @@ def paired_ratio_interval(a: Sequence[float] | np.ndarray, b: Sequence[float] | 
     if early is not None:
         return early
     ma, mb = float(np.mean(a)), float(np.mean(b))
+    if n == 1:
+        return RatioInterval(1, ma, mb, ma / mb, math.nan, math.nan, "1 repeat: no interval")
     d = np.log(a / b)
     dbar = float(np.mean(d))
     ratio = math.exp(dbar)
-    if n == 1:
-        return RatioInterval(1, ma, mb, ratio, math.nan, math.nan, "1 repeat: no interval")
     sd = float(np.std(d, ddof=1))
     if sd == 0.0:
         return RatioInterval(n, ma, mb, ratio, ratio, ratio,

@@ -16,6 +16,7 @@ is read as variant ``"nominal"``, repeat 0.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from typing import Any, Iterable, Sequence
 
 import pandas as pd
@@ -24,7 +25,8 @@ from .intervals import LEVEL, mean_interval, paired_ratio_interval, ratio_verdic
 
 __all__ = [
     "NOMINAL", "DEFAULT_PAIRS", "CELL_KEYS", "STAT_COLUMNS", "PAIR_COLUMNS", "StatisticsError",
-    "with_axes", "check_unique", "summarise", "compare_methods", "parse_pairs",
+    "with_axes", "cell_variant", "cell_repeat", "check_unique", "summarise", "compare_methods", "parse_pairs",
+    "RunStatistics", "run_statistics",
 ]
 
 #: variant of runs without a plant-variant axis
@@ -66,6 +68,21 @@ def with_axes(metrics: pd.DataFrame) -> pd.DataFrame:
                               f"{sorted(set(map(str, out.loc[bad, 'repeat'])))[:5]}")
     out["repeat"] = rep.astype(int)
     return out
+
+
+def cell_variant(cell: Any) -> str:
+    """The plant variant of a cell's status (``"nominal"`` for runs without the axis)."""
+    extra = getattr(cell, "extra", {}) or {}
+    v = getattr(cell, "variant", None) or extra.get("variant")
+    return str(v) if v else NOMINAL
+
+
+def cell_repeat(cell: Any) -> int:
+    """The repeat of a cell's status (0 for runs without the axis)."""
+    extra = getattr(cell, "extra", {}) or {}
+    r = getattr(cell, "repeat", None)
+    r = extra.get("repeat", 0) if r is None else r
+    return int(r) if isinstance(r, int) and not isinstance(r, bool) else 0
 
 
 def check_unique(m: pd.DataFrame) -> None:
@@ -206,3 +223,76 @@ def compare_methods(metrics: pd.DataFrame, pairs: Sequence[tuple[str, str]] = DE
                              ci_low=iv.low, ci_high=iv.high, verdict=ratio_verdict(iv),
                              note="; ".join(notes)))
     return pd.DataFrame(rows, columns=list(PAIR_COLUMNS))
+
+
+@dataclass(frozen=True)
+class RunStatistics:
+    """The statistics of one run: what ``statistics.csv`` and ``paired.csv`` hold.
+
+    Attributes
+    ----------
+    summary : pandas.DataFrame
+        :func:`summarise` of the run's metrics (columns :data:`STAT_COLUMNS`).
+    paired : pandas.DataFrame
+        :func:`compare_methods` for :attr:`pairs` (columns :data:`PAIR_COLUMNS`).
+    pairs : list of (str, str)
+        The compared (method, reference) pairs.
+    repeats : int
+        The largest number of repeats of any value (1 for a run without repeats).
+    variants : list of str
+        The plant variants in the run, in order of occurrence.
+    """
+
+    summary: pd.DataFrame
+    paired: pd.DataFrame
+    pairs: list[tuple[str, str]]
+    repeats: int
+    variants: list[str]
+    _means: dict[tuple, dict[str, Any]] = field(init=False, repr=False, compare=False)
+    _pairs: dict[tuple, dict[str, Any]] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_means", {tuple(r[k] for k in CELL_KEYS): r for r in
+                                            self.summary.to_dict("records")})
+        keys = ("manoeuvre", "case", "variant", "method", "reference", "wheel", "metric")
+        object.__setattr__(self, "_pairs", {tuple(r[k] for k in keys): r for r in
+                                            self.paired.to_dict("records")})
+
+    def mean(self, manoeuvre: str, case: str, variant: str, method: str, metric: str,
+             wheel: str = "mean") -> dict[str, Any] | None:
+        """The row of :attr:`summary` of one value (None if there is none)."""
+        return self._means.get((manoeuvre, case, variant, method, wheel, metric))
+
+    def pair(self, manoeuvre: str, case: str, variant: str, method: str, reference: str,
+             metric: str, wheel: str = "mean") -> dict[str, Any] | None:
+        """The row of :attr:`paired` of one comparison (None if there is none)."""
+        return self._pairs.get((manoeuvre, case, variant, method, reference, wheel, metric))
+
+
+def run_statistics(metrics: pd.DataFrame, config: dict[str, Any] | None = None,
+                   source: str = "config.toml", level: float = LEVEL) -> RunStatistics:
+    """Means, intervals and paired comparisons of a run.
+
+    Parameters
+    ----------
+    metrics : pandas.DataFrame
+        The run's tidy metrics table.
+    config : dict or None
+        The run's configuration (``[campaign] compare`` names extra pairs).
+    source : str
+        File named in error messages.
+    level : float
+        Confidence level (default 0.95).
+
+    Raises
+    ------
+    StatisticsError
+        A malformed ``repeat`` column, duplicate rows or a malformed ``compare`` key.
+    """
+    camp = (config or {}).get("campaign")
+    pairs = parse_pairs(camp.get("compare") if isinstance(camp, dict) else None, source)
+    summary = summarise(metrics, level)
+    paired = compare_methods(metrics, pairs, level)
+    repeats = int(summary["n"].max()) if not summary.empty else 0
+    variants = list(dict.fromkeys(summary["variant"])) if not summary.empty else []
+    return RunStatistics(summary, paired, pairs, repeats, variants)

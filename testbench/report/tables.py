@@ -8,17 +8,18 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
 from typing import Any, Sequence
 
 import pandas as pd
 
 from ..disturbances import CASES
+from ..rundir import RunData
 from ..signals import WHEELS
 from .criteria import METRICS, Check
 from .figures import fmt_value, method_label, order_methods
+from .intervals import BETTER, NO_VERDICT, NOT_DISTINGUISHABLE, WORSE
 from .reference import CITATION, published_table_for
-from ..rundir import RunData
+from .statistics import NOMINAL, RunStatistics, cell_variant
 from .svg import esc
 
 #: disturbance cases in display order, with their paper names
@@ -50,89 +51,90 @@ def unit_html(unit: str) -> str:
     return esc(unit).replace("^2", "\u00b2")
 
 
-def non_finite(run: RunData) -> list[tuple[str, str, str]]:
-    """(manoeuvre, case, method) of validation metrics (wheel mean) that are NaN or inf."""
-    m = run.metrics[(run.metrics["wheel"] == "mean") & (run.metrics["metric"] != "eig_err")]
-    bad = m[~m["value"].map(lambda v: math.isfinite(v))]
-    out = sorted({(r.manoeuvre, r.case, r.method) for r in bad.itertuples()})
-    return out
+def non_finite(stats: RunStatistics) -> list[tuple[str, str, str, str]]:
+    """(manoeuvre, case, variant, method) of validation metrics (wheel mean) whose mean over
+    the repeats is NaN or inf (a repeat diverged)."""
+    m = stats.summary[(stats.summary["wheel"] == "mean") & (stats.summary["metric"] != "eig_err")]
+    bad = m[~m["mean"].map(lambda v: math.isfinite(v))]
+    return sorted({(r.manoeuvre, r.case, r.variant, r.method) for r in bad.itertuples()})
 
 
-@dataclass(frozen=True)
-class Comparison:
-    """CFF-SIR against C-SIR in one validation cell (wheel mean)."""
-
-    manoeuvre: str
-    case: str
-    mae: tuple[float, float]   # (cffsir, csir)
-    mse: tuple[float, float]
-
-    @property
-    def beats(self) -> bool:
-        """True when CFF-SIR has both the lower mean error and the lower MSE."""
-        return self.mae[0] < self.mae[1] and self.mse[0] < self.mse[1]
+def interval_text(low: float, high: float) -> str:
+    """``[low, high]`` in the table number format."""
+    return f"[{fmt_value(low)}, {fmt_value(high)}]"
 
 
-def _value(m: pd.DataFrame, **sel: str) -> float | None:
-    rows = m
-    for k, v in sel.items():
-        rows = rows[rows[k] == v]
-    return None if rows.empty else float(rows["value"].iloc[0])
+def mean_html(row: dict[str, Any] | None) -> str:
+    """The mean of a value over the repeats and, when there is one, its 95 % interval."""
+    if row is None:
+        return fmt_value(None)
+    text = fmt_value(row["mean"])
+    if not (math.isnan(row["ci_low"]) or math.isnan(row["ci_high"])):
+        text += f' <span class="ci">{interval_text(row["ci_low"], row["ci_high"])}</span>'
+    return text
 
 
-def comparisons(run: RunData) -> list[Comparison]:
-    """CFF-SIR vs C-SIR per validation cell where both have mean error and MSE."""
-    out = []
-    m = run.metrics[run.metrics["wheel"] == "mean"]
-    for cell in run.cells:
-        if cell.kind != "validation":
-            continue
-        mc = m[(m["manoeuvre"] == cell.manoeuvre) & (m["case"] == cell.case)]
-        vals = [_value(mc, method=meth, metric=met)
-                for met in ("mae", "mse") for meth in ("cffsir", "csir")]
-        if all(v is not None and math.isfinite(v) for v in vals):
-            out.append(Comparison(cell.manoeuvre, cell.case, (vals[0], vals[1]),
-                                  (vals[2], vals[3])))
-    return out
+#: CSS class and short word of each verdict of a paired comparison
+VERDICT_STYLE = {BETTER: ("good", "better"), WORSE: ("bad", "worse"),
+                 NOT_DISTINGUISHABLE: ("nd", "not distinguishable"), NO_VERDICT: ("single", "")}
 
 
-def _ratio(a: float | None, b: float | None) -> float | None:
-    """a / b; None when a value is missing, NaN when one is not finite or b is 0."""
-    if a is None or b is None:
-        return None
-    if not (math.isfinite(a) and math.isfinite(b)) or b == 0:
-        return math.nan
-    return a / b
+def ratio_html(row: dict[str, Any] | None) -> tuple[str, str]:
+    """(CSS class, content) of a paired ratio: the ratio, its interval and its verdict
+    (nothing but the ratio without an interval: one number is not a verdict)."""
+    if row is None:
+        return "single", fmt_value(None)
+    cls, word = VERDICT_STYLE.get(row["verdict"], ("single", ""))
+    text = fmt_value(row["ratio"])
+    if not (math.isnan(row["ci_low"]) or math.isnan(row["ci_high"])):
+        text += f' <span class="ci">{interval_text(row["ci_low"], row["ci_high"])}</span>'
+    if word:
+        text += f' <span class="verdict-word">{esc(word)}</span>'
+    return cls, text
 
 
-def _ratio_cell(r: float | None, published: bool = False) -> str:
-    """A ratio cell; ratios >= 1 (CFF-SIR not better) are marked "bad"."""
-    pub = " pub" if published else ""
-    if r is None or math.isnan(r):
-        return f'<td class="num{pub}">{fmt_value(r)}</td>'
-    cls = "bad" if r >= 1 else "good"
-    return f'<td class="num ratio {cls}{pub}">{fmt_value(r)}</td>'
+def _pub_ratio_cell(r: float) -> str:
+    """A cell of a published ratio (of two printed numbers: no interval, no verdict)."""
+    return f'<td class="num pub">{fmt_value(r)}</td>'
 
 
-def summary_table(run: RunData, manoeuvre: str, table_id: str) -> str:
-    """The summary table of one validation manoeuvre.
+def variant_label(variant: str, stats: RunStatistics) -> str:
+    """`` (plant variant X)`` when the run has more than one variant, else empty."""
+    return f" (plant variant {variant})" if len(stats.variants) > 1 else ""
 
-    Rows: per case, one row per method, then the CFF-SIR / C-SIR ratio row.  Columns: our mean
-    absolute error [N], MSE [N^2], RMSE [N], NRMSE [%] (wheel mean), then the published mean
-    error and mean square error of the matching paper table and their ratio.
+
+def _failed(run: RunData, manoeuvre: str, case: str, variant: str) -> list[Any]:
+    return [c for c in run.cells if (c.manoeuvre, c.case, cell_variant(c)) ==
+            (manoeuvre, case, variant) and c.state != "done"]
+
+
+_SUMMARY_METRICS = ("mae", "mse", "rmse", "nrmse_pct")
+
+
+def summary_table(run: RunData, stats: RunStatistics, manoeuvre: str, variant: str,
+                  table_id: str) -> str:
+    """The summary table of one validation manoeuvre (and plant variant).
+
+    Rows: per case, one row per method, then one row per compared pair (CFF-SIR / C-SIR first).
+    Columns: our mean absolute error [N], MSE [N^2], RMSE [N], NRMSE [%] (wheel mean; with
+    repeats the mean over them and its 95 % interval), then the published mean error and mean
+    square error of the matching paper table (nominal plant only) and their ratio. A ratio row
+    shows the paired ratio with its interval and verdict.
     """
-    m = run.metrics[(run.metrics["manoeuvre"] == manoeuvre) & (run.metrics["wheel"] == "mean")]
-    cells = [c for c in run.cells if c.manoeuvre == manoeuvre]
+    sm = stats.summary
+    m = sm[(sm["manoeuvre"] == manoeuvre) & (sm["variant"] == variant) & (sm["wheel"] == "mean")]
+    cells = [c for c in run.cells if c.manoeuvre == manoeuvre and cell_variant(c) == variant]
     cases = order_cases(sorted({c.case for c in cells} | set(m["case"])))
     methods = order_methods(sorted(set(m["method"])))
     kind = cells[0].kind if cells else "validation"
-    pub = published_table_for(manoeuvre, kind)
-    units = {k: unit_html(metric_unit(run.metrics, k)) for k in ("mae", "mse", "rmse",
-                                                                 "nrmse_pct")}
-    head = (f'<table class="summary" id="{esc(table_id)}" data-manoeuvre="{esc(manoeuvre)}">'
-            "<thead><tr>"
+    pub = published_table_for(manoeuvre, kind) if variant == NOMINAL else None
+    units = {k: unit_html(metric_unit(run.metrics, k)) for k in _SUMMARY_METRICS}
+    over = f"mean over wheels and {stats.repeats} repeats, 95 % interval" if stats.repeats > 1 \
+        else "mean over wheels"
+    head = (f'<table class="summary" id="{esc(table_id)}" data-manoeuvre="{esc(manoeuvre)}" '
+            f'data-variant="{esc(variant)}"><thead><tr>'
             '<th rowspan="2">working condition</th><th rowspan="2">method</th>'
-            f'<th colspan="4" class="ours">this run (mean over wheels)</th>')
+            f'<th colspan="4" class="ours">this run ({over})</th>')
     if pub is not None:
         head += (f'<th colspan="2" class="pub">published reference values<br>'
                  f"<span class=\"cite\">{esc(CITATION)}, Table {pub.number}</span></th>")
@@ -148,26 +150,28 @@ def summary_table(run: RunData, manoeuvre: str, table_id: str) -> str:
     body = []
     ncols = 6 + (2 if pub is not None else 0)
     for case in cases:
-        cell = next((c for c in cells if c.case == case), None)
+        failed = _failed(run, manoeuvre, case, variant)
         mc = m[m["case"] == case]
         meths = [x for x in methods if not mc[mc["method"] == x].empty]
-        if cell is not None and cell.state != "done" and not meths:
+        failures = "; ".join(f"cell {c.cell_id} {c.state}: {c.error or 'no error recorded'}"
+                             for c in failed)
+        if failed and not meths:
             body.append(f'<tbody data-case="{esc(case)}"><tr class="failed">'
                         f"<th>{esc(case_label(case))}</th>"
-                        f'<td colspan="{ncols - 1}">cell {esc(cell.cell_id)} {esc(cell.state)}: '
-                        f"<code>{esc(cell.error or 'no error recorded')}</code></td></tr></tbody>")
+                        f'<td colspan="{ncols - 1}"><code>{esc(failures)}</code></td></tr>'
+                        "</tbody>")
             continue
+        pairs = [(a, b) for a, b in stats.pairs if a in meths and b in meths]
         rows = []
         for i, meth in enumerate(meths):
-            vals = {k: _value(mc, method=meth, metric=k) for k in ("mae", "mse", "rmse",
-                                                                    "nrmse_pct")}
             tr = f'<tr data-method="{esc(meth)}">'
             if i == 0:
-                span = len(meths) + (1 if {"cffsir", "csir"} <= set(meths) else 0)
-                tr += f'<th rowspan="{span}" class="case">{esc(case_label(case))}</th>'
+                tr += (f'<th rowspan="{len(meths) + len(pairs)}" class="case">'
+                       f"{esc(case_label(case))}</th>")
             tr += f"<td>{esc(method_label(meth))}</td>"
-            tr += "".join(f'<td class="num" data-metric="{k}">{fmt_value(v)}</td>'
-                          for k, v in vals.items())
+            tr += "".join(f'<td class="num" data-metric="{k}">'
+                          f"{mean_html(stats.mean(manoeuvre, case, variant, meth, k))}</td>"
+                          for k in _SUMMARY_METRICS)
             if pub is not None:
                 pv = pub.get(case, meth)
                 # as printed in the paper (4 decimals)
@@ -175,31 +179,32 @@ def summary_table(run: RunData, manoeuvre: str, table_id: str) -> str:
                        f'<td class="num pub">{pv.mean_square_error:.4f}</td>'
                        if pv is not None else '<td class="pub"></td><td class="pub"></td>')
             rows.append(tr + "</tr>")
-        if {"cffsir", "csir"} <= set(meths):
-            ours = {k: _ratio(_value(mc, method="cffsir", metric=k),
-                              _value(mc, method="csir", metric=k))
-                    for k in ("mae", "mse", "rmse", "nrmse_pct")}
-            tr = '<tr class="ratio-row" data-method="ratio"><td>CFF-SIR / C-SIR</td>'
-            tr += "".join(_ratio_cell(r) for r in ours.values())
+        for a, b in pairs:
+            tr = (f'<tr class="ratio-row" data-method="{esc(a)}/{esc(b)}">'
+                  f"<td>{esc(method_label(a))} / {esc(method_label(b))}</td>")
+            for k in _SUMMARY_METRICS:
+                cls, text = ratio_html(stats.pair(manoeuvre, case, variant, a, b, k))
+                tr += f'<td class="num ratio {cls}" data-metric="{k}">{text}</td>'
             if pub is not None:
-                a, b = pub.get(case, "cffsir"), pub.get(case, "csir")
-                if a is not None and b is not None:
-                    tr += (_ratio_cell(a.mean_error / b.mean_error, published=True)
-                           + _ratio_cell(a.mean_square_error / b.mean_square_error,
-                                         published=True))
+                pa, pb = pub.get(case, a), pub.get(case, b)
+                if pa is not None and pb is not None:
+                    tr += (_pub_ratio_cell(pa.mean_error / pb.mean_error)
+                           + _pub_ratio_cell(pa.mean_square_error / pb.mean_square_error))
                 else:
                     tr += '<td class="pub"></td><td class="pub"></td>'
             rows.append(tr + "</tr>")
-        if cell is not None and cell.state != "done":
-            rows.append(f'<tr class="failed"><td colspan="{ncols}">cell {esc(cell.cell_id)} '
-                        f"{esc(cell.state)}: <code>{esc(cell.error or '')}</code></td></tr>")
+        if failed:
+            rows.append(f'<tr class="failed"><td colspan="{ncols}"><code>{esc(failures)}'
+                        "</code></td></tr>")
         body.append(f'<tbody data-case="{esc(case)}">' + "".join(rows) + "</tbody>")
     return head + "".join(body) + "</table>"
 
 
-def wheel_table(run: RunData, manoeuvre: str) -> str:
-    """All metrics of one manoeuvre per case, method and wheel (FL..RR and mean)."""
-    m = run.metrics[run.metrics["manoeuvre"] == manoeuvre]
+def wheel_table(stats: RunStatistics, manoeuvre: str, variant: str) -> str:
+    """All metrics of one manoeuvre per case, method and wheel (FL..RR and mean); with repeats
+    the mean over them (the intervals are in statistics.csv)."""
+    sm = stats.summary
+    m = sm[(sm["manoeuvre"] == manoeuvre) & (sm["variant"] == variant)]
     if m.empty:
         return "<p>No metrics.</p>"
     metrics = [k for k in METRICS if k in set(m["metric"])]
@@ -210,12 +215,13 @@ def wheel_table(run: RunData, manoeuvre: str) -> str:
     for case in order_cases(sorted(set(m["case"]))):
         for meth in order_methods(sorted(set(m[m["case"] == case]["method"]))):
             for k in metrics:
-                sel = m[(m["case"] == case) & (m["method"] == meth) & (m["metric"] == k)]
-                if sel.empty:
+                got = [stats.mean(manoeuvre, case, variant, meth, k, wheel=w) for w in wheels]
+                if all(g is None for g in got):
                     continue
-                unit = unit_html(metric_unit(run.metrics, k))
-                vals = "".join(
-                    f'<td class="num">{fmt_value(_value(sel, wheel=w))}</td>' for w in wheels)
+                unit = unit_html(next(g["unit"] for g in got if g is not None) or
+                                 METRICS.get(k, ("", ""))[1])
+                vals = "".join(f'<td class="num">{fmt_value(None if g is None else g["mean"])}'
+                               "</td>" for g in got)
                 rows.append(f"<tr><td>{esc(case)}</td><td>{esc(method_label(meth))}</td>"
                             f"<td>{esc(k)} [{unit}]</td>{vals}</tr>")
     return f'<table class="detail"><thead>{head}</thead><tbody>{"".join(rows)}</tbody></table>'
@@ -238,26 +244,32 @@ def criteria_table(checks: Sequence[Check]) -> str:
             f'<tbody>{"".join(rows)}</tbody></table>')
 
 
-def eig_error_table(run: RunData) -> str:
-    """Eigenvalue tracking error per identification cell and method (wheel mean)."""
-    m = run.metrics[(run.metrics["metric"] == "eig_err")]
+def eig_error_table(stats: RunStatistics) -> str:
+    """Eigenvalue tracking error per identification cell and method (per wheel and the wheel
+    mean; with repeats the mean over them)."""
+    sm = stats.summary
+    m = sm[sm["metric"] == "eig_err"]
     if m.empty:
         return "<p>No eigenvalue tracking error in the metrics table.</p>"
-    unit = unit_html(metric_unit(run.metrics, "eig_err"))
+    unit = unit_html(next((u for u in m["unit"] if u), "-"))
     wheels = [w for w in (*WHEELS, "mean") if w in set(m["wheel"])]
-    head = "<tr><th>manoeuvre</th><th>case</th><th>method</th>" + "".join(
-        f"<th>{esc(w)} [{unit}]</th>" for w in wheels) + "</tr>"
+    several = len(set(m["variant"])) > 1
+    head = "<tr><th>manoeuvre</th><th>case</th>" + ("<th>variant</th>" if several else "") + \
+        "<th>method</th>" + "".join(f"<th>{esc(w)} [{unit}]</th>" for w in wheels) + "</tr>"
     rows = []
     for man in sorted(set(m["manoeuvre"])):
         mm = m[m["manoeuvre"] == man]
         for case in order_cases(sorted(set(mm["case"]))):
             mc = mm[mm["case"] == case]
-            for meth in order_methods(sorted(set(mc["method"]))):
-                sel = mc[mc["method"] == meth]
-                vals = "".join(f'<td class="num">{fmt_value(_value(sel, wheel=w))}</td>'
-                               for w in wheels)
-                rows.append(f"<tr><td>{esc(man)}</td><td>{esc(case)}</td>"
-                            f"<td>{esc(method_label(meth))}</td>{vals}</tr>")
+            for variant in dict.fromkeys(mc["variant"]):
+                mv = mc[mc["variant"] == variant]
+                for meth in order_methods(sorted(set(mv["method"]))):
+                    vals = "".join(
+                        f'<td class="num">{mean_html(stats.mean(man, case, variant, meth, "eig_err", wheel=w))}</td>'
+                        for w in wheels)
+                    var = f"<td>{esc(variant)}</td>" if several else ""
+                    rows.append(f"<tr><td>{esc(man)}</td><td>{esc(case)}</td>{var}"
+                                f"<td>{esc(method_label(meth))}</td>{vals}</tr>")
     return (f'<table class="detail" id="eig-error-table"><thead>{head}</thead>'
             f'<tbody>{"".join(rows)}</tbody></table>')
 
@@ -345,35 +357,42 @@ def hyperparameter_table(chosen: Any) -> str | None:
             f'<tbody>{"".join(rows)}</tbody></table>')
 
 
-def ratio_overview(run: RunData, manoeuvres: Sequence[str]) -> str:
-    """Manoeuvre x case table of the CFF-SIR / C-SIR ratio of the mean error (ours, and the
-    published one beside it); empty string when no cell has both methods."""
-    m = run.metrics[(run.metrics["wheel"] == "mean") & (run.metrics["metric"] == "mae")]
-    cases = order_cases(sorted({c.case for c in run.cells if c.kind == "validation"}
-                               | set(m["case"])))
-    rows, any_value = [], False
+def ratio_overview(stats: RunStatistics, manoeuvres: Sequence[str]) -> str:
+    """Manoeuvre (x plant variant) x case table of the CFF-SIR / C-SIR ratio of the mean error:
+    the paired ratio with its 95 % interval and verdict (the ratio alone with one repeat), and
+    the ratio of the published values beside it (nominal plant); empty string when no cell has
+    both methods."""
+    p = stats.paired[(stats.paired["method"] == "cffsir") & (stats.paired["reference"] == "csir")
+                     & (stats.paired["wheel"] == "mean") & (stats.paired["metric"] == "mae")]
+    if p.empty:
+        return ""
+    vs = stats.summary[(stats.summary["wheel"] == "mean") & (stats.summary["metric"] != "eig_err")]
+    cases = order_cases(sorted(set(vs[vs["manoeuvre"].isin(list(manoeuvres))]["case"])))
+    rows = []
     for man in manoeuvres:
         pub = published_table_for(man)
-        tds = []
-        for case in cases:
-            mc = m[(m["manoeuvre"] == man) & (m["case"] == case)]
-            ours = _ratio(_value(mc, method="cffsir"), _value(mc, method="csir"))
-            any_value |= ours is not None
-            cell = (f'<span class="ours-ratio">{fmt_value(ours)}</span>'
-                    if ours is None or math.isnan(ours) else
-                    f'<span class="ours-ratio {"bad" if ours >= 1 else "good"}">'
-                    f"{fmt_value(ours)}</span>")
-            a, b = (pub.get(case, "cffsir"), pub.get(case, "csir")) if pub else (None, None)
-            if a is not None and b is not None:
-                ratio = a.mean_error / b.mean_error
-                cell += f' <span class="pub-ratio">(published {ratio:.3f})</span>'
-            tds.append(f'<td class="num" data-case="{esc(case)}">{cell}</td>')
-        rows.append(f'<tr data-manoeuvre="{esc(man)}"><th>{esc(man)}</th>{"".join(tds)}</tr>')
-    if not any_value:
-        return ""
+        for variant in stats.variants:
+            tds = []
+            for case in cases:
+                cls, text = ratio_html(stats.pair(man, case, variant, "cffsir", "csir", "mae"))
+                cell = f'<span class="ours-ratio {cls}">{text}</span>'
+                a, b = (pub.get(case, "cffsir"), pub.get(case, "csir")) if pub and \
+                    variant == NOMINAL else (None, None)
+                if a is not None and b is not None:
+                    cell += (f' <span class="pub-ratio">(published {a.mean_error / b.mean_error:.3f})'
+                             "</span>")
+                tds.append(f'<td class="num" data-case="{esc(case)}">{cell}</td>')
+            label = esc(man) + (f" <span class=\"cite\">{esc(variant)}</span>"
+                                if len(stats.variants) > 1 else "")
+            rows.append(f'<tr data-manoeuvre="{esc(man)}" data-variant="{esc(variant)}">'
+                        f'<th>{label}</th>{"".join(tds)}</tr>')
     head = "<tr><th>manoeuvre</th>" + "".join(
         f"<th>{esc(case_label(c))}</th>" for c in cases) + "</tr>"
+    what = (f"paired over {stats.repeats} repeats, with the 95 % interval and the verdict it "
+            "gives (better: the whole interval below 1; worse: above 1; not distinguishable: "
+            "it contains 1)" if stats.repeats > 1 else
+            "one repeat per cell: single ratios without an interval, so no verdict")
     return ('<table class="overview" id="ratio-overview"><caption>Mean error ratio CFF-SIR / '
-            "C-SIR per validation cell (below 1: CFF-SIR better); in brackets the ratio of the "
-            f"published reference values ({esc(CITATION)})</caption><thead>{head}</thead>"
+            f"C-SIR per validation cell ({what}); in brackets the ratio of the published "
+            f"reference values ({esc(CITATION)})</caption><thead>{head}</thead>"
             f'<tbody>{"".join(rows)}</tbody></table>')
