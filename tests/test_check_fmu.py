@@ -6,6 +6,8 @@ import argparse
 import json
 import re
 import shutil
+import subprocess
+import sys
 import zipfile
 from pathlib import Path
 
@@ -173,3 +175,40 @@ def test_fxbench_command_line_exit_codes_without_traceback(fmus, tmp_path):
         assert proc.returncode == code, proc.stderr
         assert text in proc.stdout + proc.stderr
         assert "Traceback" not in proc.stderr
+
+
+def test_a_segfaulting_fmu_binary_is_a_failure_of_that_fmu_not_of_check_fmu(fmus, capsys):
+    """crash_cs writes through a null pointer in DoStep after 20 ms: the simulation runs in a
+    child process, so check-fmu reports it in one line and exits 1 (it used to die, exit 139)."""
+    code, out, err = run([fmus["crash_cs"]], capsys)
+    assert code == 1
+    assert "Validation     0 problem(s)" in out
+    assert "Simulation (CoSimulation, 100 steps of 0.001 s" in out  # printed before the crash
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert lines == ["error: simulation failed: the simulation of crash_cs.fmu crashed in native "
+                     "code (SIGSEGV, in the child process that ran it)"]
+    # stopping before the crash time, the same FMU checks out
+    code, out, err = run([fmus["crash_cs"], "--stop-time", "0.015"], capsys)
+    assert code == 0, err
+    assert out.rstrip().endswith("OK")
+
+
+def test_a_segfaulting_fmu_through_the_command_line(fmus):
+    proc = subprocess.run([sys.executable, "-m", "testbench.cli", "check-fmu",
+                           str(fmus["crash_cs"])], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1
+    assert "crashed in native code (SIGSEGV" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_what_would_run_for_hours_is_refused_or_bounded(fmus, capsys):
+    code, out, err = run([fmus["array_ss3"], "--stop-time", "1e9"], capsys)
+    assert code == 2 and out == ""
+    assert err.strip() == ("error: --stop-time 1e+09 s at --step 0.001 s is 1e+12 steps; the test "
+                           "simulation of check-fmu takes at most 1,000,000 (lower --stop-time or "
+                           "raise --step)")
+    code, out, err = run([fmus["array_ss3"], "--stop-time", "900", "--timeout", "0.3"], capsys)
+    assert code == 1
+    assert err.strip() == ("error: simulation failed: the simulation of array_ss3.fmu did not finish "
+                           "within 0.3 s (--timeout; or shorten --stop-time)")
+    code, out, err = run([fmus["array_ss3"], "--timeout", "0"], capsys)
+    assert code == 2 and "--timeout must be a positive number of seconds" in err

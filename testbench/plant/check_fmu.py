@@ -1,23 +1,28 @@
 """``fxbench check-fmu PATH``: inspect, validate and briefly simulate any FMU.
 
 Prints the FMI version, interfaces (Model Exchange / Co-Simulation), platforms with binaries,
-the inputs, outputs and parameters (name, unit, start), the problems found by
-``fmpy.validation.validate_fmu``, for our own FMUs whether they are stale against
-``modelica/``, and a short lockstep simulation through :class:`testbench.plant.Plant` with a
-table of the outputs.
+the inputs, outputs and parameters (name, type with array dimensions, unit, start), the
+problems found by ``fmpy.validation.validate_fmu``, for our own FMUs whether they are stale
+against ``modelica/``, and a short lockstep simulation through :class:`testbench.plant.Plant`
+with a table of the outputs.  The simulation runs in a child process
+(:mod:`testbench.plant.isolation`): a crash of the FMU's native code, or a run longer than
+``--timeout``, is reported as a failure of that FMU; more than :data:`MAX_STEPS` steps are
+refused before anything runs.
 
 Exit status: 0 when everything checked out; 1 when the FMU was read but has problems
-(validation problems, stale, no binary for this platform, the simulation failed);
-2 when it cannot be checked at all (file missing, not an FMU, bad mapping file).
+(validation problems, stale, no binary for this platform, the simulation failed, crashed or
+timed out); 2 when it cannot be checked at all (file missing, not an FMU, bad mapping file,
+bad options).
 """
 
 from __future__ import annotations
 
 import argparse
+import io
 import math
 import sys
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, Callable, TextIO
 
 from testbench.plant.errors import (
     FMUFileError,
@@ -26,6 +31,7 @@ from testbench.plant.errors import (
     PlantError,
 )
 from testbench.plant.fmu_file import binary_platforms, read_fmu_description
+from testbench.plant.isolation import IsolationTimeout, run_isolated
 from testbench.plant.lockstep import SOLVERS, Plant
 from testbench.plant.variables import dimensions, n_elements
 from testbench.plant.signal_map import (
@@ -41,6 +47,8 @@ from testbench.plant.signal_map import (
 DEFAULT_STOP_TIME = 0.1  # s, unless the FMU's default experiment stops earlier
 DEFAULT_STEP = 1e-3  # s, unless the FMU's default experiment says otherwise
 TABLE_COLUMNS = 6
+MAX_STEPS = 1_000_000  # steps of the test simulation: a check, not a simulation tool
+DEFAULT_TIMEOUT = 120.0  # s of wall clock for the test simulation
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
@@ -61,6 +69,10 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--input", action="append", default=[], metavar="SIGNAL=VALUE",
                         help="hold an input signal at VALUE during the test simulation "
                              "(repeatable; default: the FMU's start values)")
+    parser.add_argument("--timeout", type=float, metavar="S", default=DEFAULT_TIMEOUT,
+                        help="wall-clock limit of the test simulation [s] (default "
+                             f"{DEFAULT_TIMEOUT:g}); it runs in a child process, so a crash or "
+                             "hang of the FMU's binary is reported, not fatal")
     parser.add_argument("--no-simulate", action="store_true", help="skip the test simulation")
 
 
@@ -178,8 +190,15 @@ def _signal_map(md: Any, mapping: Path | None) -> tuple[SignalMap, str]:
     return identity_map(md), "none (third-party FMU: simulating its own inputs and outputs)"
 
 
-def _simulate(path: Path, smap: SignalMap, args: argparse.Namespace, md: Any,
-              out: TextIO) -> None:
+def _plan(md: Any, args: argparse.Namespace) -> tuple[float, int]:
+    """(step [s], number of steps) of the test simulation.
+
+    Raises
+    ------
+    ValueError
+        A non-positive step or stop time, or more than :data:`MAX_STEPS` steps (naming the
+        options to change).
+    """
     de = md.defaultExperiment
     step = args.step or (de.stepSize if de and de.stepSize else None) or DEFAULT_STEP
     stop = args.stop_time
@@ -190,7 +209,18 @@ def _simulate(path: Path, smap: SignalMap, args: argparse.Namespace, md: Any,
     step, stop = float(step), float(stop)
     if not (step > 0 and math.isfinite(step)) or not (stop > 0 and math.isfinite(stop)):
         raise ValueError(f"--step and --stop-time must be positive seconds, got {step} and {stop}")
-    n = max(1, int(round(stop / step)))
+    n = stop / step
+    if n > MAX_STEPS:
+        raise ValueError(
+            f"--stop-time {stop:g} s at --step {step:g} s is {n:.3g} steps; the test simulation "
+            f"of check-fmu takes at most {MAX_STEPS:,} (lower --stop-time or raise --step)"
+        )
+    return step, max(1, int(round(n)))
+
+
+def _simulate(path: Path, smap: SignalMap, args: argparse.Namespace, step: float, n: int,
+              emit: Callable[[str], None]) -> None:
+    """The test simulation (run in a child process by :func:`_simulate_isolated`)."""
     inputs = _parse_inputs(args.input)
     with Plant.from_fmu(path, signals=smap, solver=args.solver, interface=args.interface) as plant:
         unknown = [k for k in inputs if k not in plant.input_names]
@@ -200,8 +230,8 @@ def _simulate(path: Path, smap: SignalMap, args: argparse.Namespace, md: Any,
         plant.reset(0.0, inputs=inputs)
         solver = f", solver {plant.solver}" if plant.solver else ""
         held = ", ".join(f"{k}={v:g}" for k, v in inputs.items()) or "their start values"
-        print(f"\nSimulation ({plant.interface}{solver}, {n} steps of {step:g} s, inputs held "
-              f"at {held})", file=out)
+        emit(f"\nSimulation ({plant.interface}{solver}, {n} steps of {step:g} s, inputs held "
+             f"at {held})\n")
         marks = sorted({round(k * n / (TABLE_COLUMNS - 1)) for k in range(TABLE_COLUMNS)})
         columns = {0: plant.output_array()} if 0 in marks else {}
         for k in range(1, n + 1):
@@ -211,11 +241,28 @@ def _simulate(path: Path, smap: SignalMap, args: argparse.Namespace, md: Any,
         rows = [["signal"] + [f"t={k * step:.4g}" for k in columns]]
         for j, name in enumerate(plant.output_names):
             rows.append([name] + [_fmt(col[j]) for col in columns.values()])
-        _table(rows, out)
+        table = io.StringIO()
+        _table(rows, table)
+        emit(table.getvalue())
         bad = [name for j, name in enumerate(plant.output_names)
                if not all(math.isfinite(col[j]) for col in columns.values())]
         if bad:
             raise PlantError(f"non-finite outputs in the simulation: {', '.join(bad)}")
+
+
+def _simulate_isolated(path: Path, smap: SignalMap, args: argparse.Namespace, step: float,
+                       n: int, out: TextIO) -> None:
+    """:func:`_simulate` in a child process: a crash of the FMU's native code or a run past
+    ``--timeout`` is raised as a PlantError here instead of ending check-fmu."""
+    def emit(text: str) -> None:
+        out.write(text)
+        out.flush()
+
+    try:
+        run_isolated(_simulate, (path, smap, args, step, n), timeout=args.timeout,
+                     what=f"the simulation of {path.name}", emit=emit)
+    except IsolationTimeout as exc:
+        raise IsolationTimeout(f"{exc} (--timeout; or shorten --stop-time)") from None
 
 
 def check(args: argparse.Namespace, out: TextIO | None = None, err: TextIO | None = None) -> int:
@@ -228,7 +275,8 @@ def check(args: argparse.Namespace, out: TextIO | None = None, err: TextIO | Non
 
     try:  # usage errors first, before any output
         _parse_inputs(args.input)
-        for flag, value in (("--step", args.step), ("--stop-time", args.stop_time)):
+        for flag, value in (("--step", args.step), ("--stop-time", args.stop_time),
+                            ("--timeout", args.timeout)):
             if value is not None and not (value > 0 and math.isfinite(value)):
                 raise ValueError(f"{flag} must be a positive number of seconds, got {value}")
     except ValueError as exc:
@@ -238,7 +286,8 @@ def check(args: argparse.Namespace, out: TextIO | None = None, err: TextIO | Non
     path: Path = args.path
     try:
         md = read_fmu_description(path)
-    except FMUFileError as exc:
+        step, n = _plan(md, args)
+    except (FMUFileError, ValueError) as exc:
         print(f"error: {exc}", file=err)
         return 2
     _describe(md, path, out)
@@ -272,7 +321,7 @@ def check(args: argparse.Namespace, out: TextIO | None = None, err: TextIO | Non
 
     if not args.no_simulate:
         try:
-            _simulate(path, smap, args, md, out)
+            _simulate_isolated(path, smap, args, step, n, out)
         except FMUPlatformError as exc:
             print(f"\nerror: {exc}", file=err)
             return 1
