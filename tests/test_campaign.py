@@ -306,9 +306,9 @@ def test_interrupted_run_keeps_finished_cells_and_resume_completes_it(tiny_run, 
             raise KeyboardInterrupt
         return real(task)
 
-    from testbench.campaign import runner as runner_mod
+    from testbench.campaign import scheduler as scheduler_mod
 
-    monkeypatch.setattr(runner_mod, "execute_cell", interrupt_third)
+    monkeypatch.setattr(scheduler_mod, "execute_cell", interrupt_third)
     cfg = load_config(write_tiny_campaign(tmp_path))
     with pytest.raises(CampaignInterrupted) as exc:
         run_campaign(cfg, reports_dir=tmp_path / "r", jobs=1, progress=False)
@@ -317,7 +317,7 @@ def test_interrupted_run_keeps_finished_cells_and_resume_completes_it(tiny_run, 
                    for c in TINY_CELLS if (run_dir / "cells" / c / "status.json").exists()}
     assert len(done_before) == 2
     assert json.loads((run_dir / "metadata.json").read_text())["state"] == "interrupted"
-    monkeypatch.setattr(runner_mod, "execute_cell", real)
+    monkeypatch.setattr(scheduler_mod, "execute_cell", real)
     assert run_campaign(None, resume=run_dir, jobs=1, progress=False) == run_dir
     for c, mtime in done_before.items():  # kept, not recomputed
         assert (run_dir / "cells" / c / "traces.parquet").stat().st_mtime_ns == mtime
@@ -342,10 +342,10 @@ def crash_in_one_cell(task):
 
 @pytest.mark.slow
 def test_a_worker_crash_fails_only_its_cell(tiny_run, tmp_path, monkeypatch):
-    from testbench.campaign import runner as runner_mod
+    from testbench.campaign import scheduler as scheduler_mod
 
     _, reference = tiny_run
-    monkeypatch.setattr(runner_mod, "execute_cell", crash_in_one_cell)
+    monkeypatch.setattr(scheduler_mod, "execute_cell", crash_in_one_cell)
     run_dir = run_campaign(load_config(write_tiny_campaign(tmp_path)), reports_dir=tmp_path / "r",
                            jobs=2, progress=False)
     st = json.loads((run_dir / "cells" / "tiny_dyno__clean" / "status.json").read_text())

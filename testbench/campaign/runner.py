@@ -26,13 +26,7 @@ import numpy as np
 import pandas as pd
 
 from ..metrics import cell_metrics, identification_metrics
-from .cells import CellOutcome, CellTask, cell_id_of, execute_cell, ident_spec_of
-from .config import CampaignConfig, ConfigError, load_config
-from .executors import make_executor
-from .methods import nominal_params
-from .progress import CellProgress
 from ..rundir import (
-    ESTIMATORS_FILE,
     atomic_write_text,
     cell_dir,
     finished_cells,
@@ -43,6 +37,12 @@ from ..rundir import (
     write_json,
     write_parquet,
 )
+from .cells import CellTask, cell_id_of, ident_spec_of
+from .config import CampaignConfig, ConfigError, load_config
+from .executors import make_executor
+from .methods import nominal_params
+from .progress import CellProgress
+from .scheduler import CellScheduler
 
 __all__ = ["CampaignError", "CampaignInterrupted", "run_campaign", "cell_seed", "TUNING_PROCEDURE"]
 
@@ -165,22 +165,6 @@ def _tasks(cfg: CampaignConfig, fmus: dict[str, dict[str, Any]]) -> tuple[dict[s
             )
             depends[vid] = [iid]
     return tasks, depends
-
-
-def _write_outcome(run_dir: Path, out: CellOutcome) -> None:
-    d = cell_dir(run_dir, out.cell_id)
-    d.mkdir(parents=True, exist_ok=True)
-    if out.traces is not None:
-        write_parquet(d / "traces.parquet", out.traces)
-    if out.tracks is not None:
-        write_parquet(d / "eigenvalues.parquet", out.tracks)
-    if out.tuning is not None:
-        write_json(d / "tuning.json", out.tuning)
-    if out.estimators is not None:
-        write_json(d / ESTIMATORS_FILE, out.estimators)
-    if out.traceback:
-        atomic_write_text(d / "error.txt", out.traceback)
-    write_json(d / "status.json", out.status())  # last: marks the cell finished
 
 
 def _spec_from_files(task: CellTask, run_dir: Path) -> dict[str, Any]:
@@ -307,24 +291,11 @@ def run_campaign(
     """
     start = time.time()
     early = make_executor(1, scheduler) if scheduler else None  # fail before creating a run dir
-    if resume is not None:
-        run_dir = Path(resume)
-        if not (run_dir / "config.toml").is_file():
-            raise CampaignError(f"{run_dir} is not a run directory (no config.toml)")
-        if cfg is None:
-            try:
-                cfg = load_config(run_dir / "config.toml")
-            except ConfigError as exc:
-                raise CampaignError(f"cannot resume {run_dir}: {exc}") from None
-    else:
-        if cfg is None:
-            raise CampaignError("run_campaign needs a configuration (or resume=RUN_DIR)")
-        run_dir = new_run_dir(Path(reports_dir), cfg.name + ("-quick" if cfg.quick else ""))
-        _write_config(run_dir, cfg)
-    jobs = int(jobs) if jobs else (os.cpu_count() or 1)
-    if jobs < 1:
-        raise CampaignError(f"jobs must be >= 1, got {jobs}")
     try:
+        cfg, run_dir = _open_run_dir(cfg, reports_dir, resume)
+        jobs = int(jobs) if jobs else (os.cpu_count() or 1)
+        if jobs < 1:
+            raise CampaignError(f"jobs must be >= 1, got {jobs}")
         fmus = _resolve_fmus(cfg)
         tasks, depends = _tasks(cfg, fmus)
     except BaseException:
@@ -334,123 +305,48 @@ def run_campaign(
     done = set(finished_cells(run_dir)) & set(tasks)
     todo = [cid for cid in tasks if cid not in done]
     executor = early or make_executor(min(jobs, max(1, len(todo))), None)
-    exec_name = executor.name
     bars = CellProgress({cid: t.total_samples() for cid, t in tasks.items()}, done, progress)
-    channel = executor.progress_channel(bars.update)
-    specs: dict[str, dict[str, Any]] = {}
-    state = "interrupted"
     try:
-        for cid in done:
-            if tasks[cid].kind == "identification":
-                specs[cid] = _spec_from_files(tasks[cid], run_dir)
-        running: dict[Any, str] = {}
-        submitted: set[str] = set()
-
-        suspects: list[str] = []  # cells that were running when a worker process died
-
-        def submit(cid: str) -> None:
-            bars.start(cid)
-            try:
-                running[executor.submit(execute_cell, tasks[cid])] = cid
-            except Exception as exc:
-                if not executor.is_broken(exc):
-                    raise
-                # the pool died since the last wait: what ran on it are suspects
-                for other in list(running.values()):
-                    if other not in suspects:
-                        suspects.append(other)
-                running.clear()
-                executor.restart()
-                running[executor.submit(execute_cell, tasks[cid])] = cid
-
-        def submit_ready() -> None:
-            if suspects:
-                # isolation: run the suspects one at a time, so a crash names its cell
-                if not running:
-                    submit(suspects[0])
-                return
-            for cid in todo:
-                if cid in submitted:
-                    continue
-                deps = depends[cid]
-                if any(d not in done for d in deps):
-                    failed = [d for d in deps if d in finished_states and finished_states[d] != "done"]
-                    if failed:
-                        out = CellOutcome(
-                            cid, tasks[cid].scenario.name, tasks[cid].case.name, tasks[cid].kind,
-                            "failed", f"not run: identification cell {failed[0]} failed", None, 0.0,
-                        )
-                        _write_outcome(run_dir, out)
-                        finished_states[cid] = "failed"
-                        submitted.add(cid)
-                        bars.finish(cid, "failed")
-                    continue
-                task = tasks[cid]
-                task.progress = channel
-                if deps:
-                    task.ident_spec = specs[deps[0]]
-                submitted.add(cid)
-                submit(cid)
-                if suspects:
-                    return
-
-        finished_states: dict[str, str] = {cid: "done" for cid in done}
-        submit_ready()
-        while running:
-            finished, _ = executor.wait(list(running), timeout=0.2)
-            for cid, n in executor.poll_progress():
-                bars.update(cid, n)
-            broken = False
-            for fut in finished:
-                cid = running.pop(fut)
-                try:
-                    out = fut.result()
-                except Exception as exc:  # the worker process died or the task could not run
-                    t = tasks[cid]
-                    if executor.is_broken(exc):
-                        broken = True
-                        if suspects and suspects[0] == cid:  # it crashed running alone
-                            suspects.pop(0)
-                            msg = ("the worker process died while running this cell alone "
-                                   f"(a crash in native code, e.g. the FMU): {exc}")
-                        else:
-                            if cid not in suspects:
-                                suspects.append(cid)
-                            continue
-                    else:
-                        msg = f"worker failed: {type(exc).__name__}: {exc}"
-                    out = CellOutcome(cid, t.scenario.name, t.case.name, t.kind, "failed", msg,
-                                      None, 0.0)
-                else:
-                    if suspects and suspects[0] == cid:
-                        suspects.pop(0)
-                _write_outcome(run_dir, out)
-                finished_states[cid] = out.state
-                bars.finish(cid, out.state)
-                if out.state == "done":
-                    done.add(cid)
-                    if out.ident_spec is not None:
-                        specs[cid] = out.ident_spec
-            if broken:
-                # every other future of the dead pool fails too: collect them as suspects
-                for fut, cid in list(running.items()):
-                    if cid not in suspects:
-                        suspects.append(cid)
-                running.clear()
-                executor.restart()
-            submit_ready()
-        state = "done"
+        specs = {cid: _spec_from_files(tasks[cid], run_dir) for cid in done
+                 if tasks[cid].kind == "identification"}
+        CellScheduler(tasks, depends, done, specs, executor, run_dir, bars).run()
     except KeyboardInterrupt:
         executor.shutdown(cancel=True)
         bars.close()
         _assemble(run_dir, cfg, tasks)
-        write_json(run_dir / "metadata.json", _metadata(cfg, fmus, tasks, run_dir, start, state, exec_name, jobs))
+        write_json(run_dir / "metadata.json",
+                   _metadata(cfg, fmus, tasks, run_dir, start, "interrupted", executor.name, jobs))
         raise CampaignInterrupted(run_dir) from None
+    except BaseException:
+        executor.shutdown(cancel=True)
+        bars.close()
+        raise
     executor.shutdown()
     bars.close()
     states = _assemble(run_dir, cfg, tasks)
     state = "done" if all(s == "done" for s in states.values()) else "failed"
-    meta = _metadata(cfg, fmus, tasks, run_dir, start, state, exec_name, jobs)
+    meta = _metadata(cfg, fmus, tasks, run_dir, start, state, executor.name, jobs)
     meta["cells"] = states
     write_json(run_dir / "metadata.json", meta)
     return run_dir
+
+
+def _open_run_dir(cfg: CampaignConfig | None, reports_dir: Path | str,
+                  resume: Path | str | None) -> tuple[CampaignConfig, Path]:
+    """The configuration and the run directory: a new one (its config.toml written), or the one
+    to resume (its configuration read back when ``cfg`` is None)."""
+    if resume is not None:
+        run_dir = Path(resume)
+        if not (run_dir / "config.toml").is_file():
+            raise CampaignError(f"{run_dir} is not a run directory (no config.toml)")
+        if cfg is None:
+            try:
+                cfg = load_config(run_dir / "config.toml")
+            except ConfigError as exc:
+                raise CampaignError(f"cannot resume {run_dir}: {exc}") from None
+        return cfg, run_dir
+    if cfg is None:
+        raise CampaignError("run_campaign needs a configuration (or resume=RUN_DIR)")
+    run_dir = new_run_dir(Path(reports_dir), cfg.name + ("-quick" if cfg.quick else ""))
+    _write_config(run_dir, cfg)
+    return cfg, run_dir
