@@ -57,7 +57,8 @@ METRIC_UNITS: dict[str, str] = {
     "nrmse_pct": "%",
     "eig_err": "-",
 }
-TABLE_COLUMNS = ("manoeuvre", "case", "method", "wheel", "metric", "value", "unit")
+#: columns of the tidy metrics table (metrics.csv; docs/architecture.md, "The variant and repeat axes")
+TABLE_COLUMNS = ("manoeuvre", "case", "variant", "repeat", "method", "wheel", "metric", "value", "unit")
 
 
 class MetricsError(ValueError):
@@ -145,10 +146,13 @@ def eigenvalue_error(estimated: np.ndarray, true: np.ndarray) -> float:
     return float(np.mean(dist))
 
 
-def _row(manoeuvre: str, case: str, method: str, wheel: str, metric: str, value: float) -> dict:
+def _row(cell: tuple[str, str, str, int], method: str, wheel: str, metric: str, value: float) -> dict:
+    manoeuvre, case, variant, repeat = cell
     return {
         "manoeuvre": manoeuvre,
         "case": case,
+        "variant": variant,
+        "repeat": int(repeat),
         "method": method,
         "wheel": wheel,
         "metric": metric,
@@ -163,6 +167,8 @@ def cell_metrics(
     case: str,
     methods: Iterable[str],
     wheels: Sequence[str],
+    variant: str = "nominal",
+    repeat: int = 0,
 ) -> pd.DataFrame:
     """Tidy Fx metrics of one validation cell from its traces.
 
@@ -175,16 +181,18 @@ def cell_metrics(
         Method ids present in the traces.
     wheels : sequence of str
         Wheels of the plant (``["FL"]`` for the dynamometer).
+    variant, repeat : str, int
+        The cell's plant variant and repeat (the columns of the same name).
 
     Returns
     -------
     pandas.DataFrame
-        Columns manoeuvre, case, method, wheel, metric, value, unit; one row per
-        (method, wheel or "mean", metric).
+        Columns :data:`TABLE_COLUMNS`; one row per (method, wheel or "mean", metric).
     """
     if "scored" not in traces:
         raise MetricsError("traces have no 'scored' column")
     mask = traces["scored"].to_numpy(dtype=bool)
+    cell = (manoeuvre, case, variant, repeat)
     rows: list[dict] = []
     for m in methods:
         per_wheel: dict[str, dict[str, float]] = {}
@@ -195,14 +203,15 @@ def cell_metrics(
             per_wheel[w] = error_metrics(
                 traces[f"fx_{m}_{w}"].to_numpy()[mask], traces[f"fx_true_{w}"].to_numpy()[mask]
             )
-            rows += [_row(manoeuvre, case, m, w, k, v) for k, v in per_wheel[w].items()]
+            rows += [_row(cell, m, w, k, v) for k, v in per_wheel[w].items()]
         for k in METRICS:
-            rows.append(_row(manoeuvre, case, m, "mean", k, np.mean([per_wheel[w][k] for w in wheels])))
+            rows.append(_row(cell, m, "mean", k, np.mean([per_wheel[w][k] for w in wheels])))
     return pd.DataFrame(rows, columns=list(TABLE_COLUMNS))
 
 
 def identification_metrics(
-    tracks: pd.DataFrame, manoeuvre: str, case: str, score_from: float
+    tracks: pd.DataFrame, manoeuvre: str, case: str, score_from: float,
+    variant: str = "nominal", repeat: int = 0,
 ) -> pd.DataFrame:
     """Tidy ``eig_err`` rows of one identification cell from its eigenvalue tracks.
 
@@ -215,7 +224,10 @@ def identification_metrics(
     manoeuvre, case : str
     score_from : float
         Without a ``scored`` column, times ``t < score_from`` are not scored [s].
+    variant, repeat : str, int
+        The cell's plant variant and repeat.
     """
+    cell = (manoeuvre, case, variant, repeat)
     rows: list[dict] = []
     if tracks.empty:
         return pd.DataFrame(rows, columns=list(TABLE_COLUMNS))
@@ -228,10 +240,10 @@ def identification_metrics(
         n = int(grp["k"].max()) + 1
         est = (grp["eig_re"].to_numpy() + 1j * grp["eig_im"].to_numpy()).reshape(-1, n)
         tru = (grp["true_re"].to_numpy() + 1j * grp["true_im"].to_numpy()).reshape(-1, n)
-        rows.append(_row(manoeuvre, case, method, wheel, "eig_err", eigenvalue_error(est, tru)))
+        rows.append(_row(cell, method, wheel, "eig_err", eigenvalue_error(est, tru)))
     df = pd.DataFrame(rows, columns=list(TABLE_COLUMNS))
     means = [
-        _row(manoeuvre, case, m, "mean", "eig_err", g["value"].mean())
+        _row(cell, m, "mean", "eig_err", g["value"].mean())
         for m, g in df.groupby("method", sort=True)
     ]
     return pd.concat([df, pd.DataFrame(means, columns=list(TABLE_COLUMNS))], ignore_index=True)

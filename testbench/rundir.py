@@ -29,6 +29,8 @@ from .metrics import TABLE_COLUMNS as METRIC_COLUMNS  # columns of metrics.csv /
 
 __all__ = [
     "METRIC_COLUMNS",
+    "AXES",
+    "with_axes",
     "IDENT_COLUMNS",
     "RunDirError",
     "CellStatus",
@@ -51,6 +53,9 @@ __all__ = [
 
 
 # ----------------------------------------------------------------------------- layout
+#: the axes of a campaign beyond manoeuvre and case, and their value in a run without them
+#: (docs/architecture.md, "The variant and repeat axes")
+AXES: dict[str, Any] = {"variant": "nominal", "repeat": 0}
 #: Columns of identification.parquet.
 IDENT_COLUMNS = ("cell_id", "t", "method", "wheel", "k", "eig_re", "eig_im", "true_re", "true_im")
 
@@ -214,6 +219,10 @@ class CellStatus:
         Wall time of the cell [s].
     extra : dict
         Any further keys (scenario metadata such as event times), kept for display.
+    variant : str
+        Plant variant (``"nominal"`` when the status has none: a run from before the axis).
+    repeat : int
+        Repeat number (0 when the status has none).
     """
 
     cell_id: str
@@ -224,6 +233,8 @@ class CellStatus:
     error: str | None
     wall_time_s: float | None
     extra: dict[str, Any] = field(default_factory=dict)
+    variant: str = "nominal"
+    repeat: int = 0
 
 
 @dataclass
@@ -241,9 +252,11 @@ class RunData:
     metadata : dict
         Parsed ``metadata.json`` (empty when absent).
     cells : list of CellStatus
-        Sorted by kind (identification first), then manoeuvre, then case.
+        Sorted by kind (identification first), then manoeuvre, case, variant (nominal first) and
+        repeat.
     metrics : pandas.DataFrame
-        Tidy metrics table with :data:`METRIC_COLUMNS` (may be empty).
+        Tidy metrics table with :data:`METRIC_COLUMNS` (may be empty); a run from before the
+        variant and repeat axes reads as variant ``"nominal"``, repeat 0 (:func:`with_axes`).
     identification : pandas.DataFrame or None
         Eigenvalue tracks, or None when the file is absent.
     """
@@ -283,10 +296,13 @@ class RunData:
             raise RunDirError(f"{path}: expected a column 't' [s]; columns are {list(df.columns)}")
         return df
 
-    def cell(self, manoeuvre: str, case: str) -> CellStatus | None:
-        """The cell of a manoeuvre and case, or None."""
+    def cell(self, manoeuvre: str, case: str, variant: str | None = None,
+             repeat: int | None = None) -> CellStatus | None:
+        """The cell of a manoeuvre and case (and variant, repeat when given: else the first
+        such cell), or None."""
         for c in self.cells:
-            if c.manoeuvre == manoeuvre and c.case == case:
+            if (c.manoeuvre == manoeuvre and c.case == case and variant in (None, c.variant)
+                    and repeat in (None, c.repeat)):
                 return c
         return None
 
@@ -307,8 +323,12 @@ def _read_status(path: Path, problems: list[str]) -> CellStatus | None:
     if missing:
         problems.append(f"{path}: missing key(s) {missing}; keys present: {sorted(raw)}")
         return None
-    known = {"cell_id", "manoeuvre", "case", "kind", "state", "error", "wall_time_s"}
+    known = {"cell_id", "manoeuvre", "case", "kind", "state", "error", "wall_time_s", *AXES}
     wall = raw.get("wall_time_s")
+    repeat = raw.get("repeat", AXES["repeat"])
+    if isinstance(repeat, bool) or not isinstance(repeat, int) or repeat < 0:
+        problems.append(f"{path}: 'repeat' must be an integer >= 0, got {repeat!r}")
+        return None
     return CellStatus(
         cell_id=str(raw["cell_id"]),
         manoeuvre=str(raw["manoeuvre"]),
@@ -318,7 +338,47 @@ def _read_status(path: Path, problems: list[str]) -> CellStatus | None:
         error=None if raw.get("error") is None else str(raw["error"]),
         wall_time_s=float(wall) if isinstance(wall, (int, float)) else None,
         extra={k: v for k, v in raw.items() if k not in known},
+        variant=str(raw.get("variant") or AXES["variant"]),
+        repeat=repeat,
     )
+
+
+def _empty_metrics() -> pd.DataFrame:
+    return pd.DataFrame({c: pd.Series(dtype=object) for c in METRIC_COLUMNS})
+
+
+def with_axes(metrics: pd.DataFrame, source: str = "metrics table") -> pd.DataFrame:
+    """A copy of a tidy metrics table with every column of :data:`METRIC_COLUMNS`, in order.
+
+    A table from before the variant and repeat axes gets them with the values of :data:`AXES`
+    (``"nominal"``, 0); an empty ``variant`` is ``"nominal"``. Other columns are dropped.
+
+    Raises
+    ------
+    RunDirError
+        A required column is missing, or ``repeat`` holds something other than integers >= 0.
+    """
+    required = [c for c in METRIC_COLUMNS if c not in AXES]
+    missing = [c for c in required if c not in metrics.columns]
+    if missing:
+        raise RunDirError(f"{source}: missing column(s) {missing}; expected {list(METRIC_COLUMNS)} "
+                          f"({' and '.join(AXES)} optional), found {list(metrics.columns)}")
+    df = metrics.copy()
+    for axis, default in AXES.items():
+        if axis not in df.columns:
+            df[axis] = default
+    df = df.loc[:, list(METRIC_COLUMNS)]
+    for c in ("manoeuvre", "case", "method", "wheel", "metric", "unit", "variant"):
+        df[c] = df[c].fillna("").astype(str)
+    df.loc[df["variant"] == "", "variant"] = AXES["variant"]
+    rep = pd.to_numeric(df["repeat"], errors="coerce")
+    bad = rep.isna() | (rep < 0) | (rep != rep.round())
+    if bad.any():
+        raise RunDirError(f"{source}: column 'repeat' must hold integers >= 0; got "
+                          f"{sorted(set(map(str, df.loc[bad, 'repeat'])))[:5]}")
+    df["repeat"] = rep.astype(int)
+    df["value"] = pd.to_numeric(df["value"], errors="coerce").astype(float)
+    return df
 
 
 def _read_metrics(run_dir: Path, problems: list[str]) -> pd.DataFrame:
@@ -329,22 +389,15 @@ def _read_metrics(run_dir: Path, problems: list[str]) -> pd.DataFrame:
         elif csv.is_file():
             df, src = pd.read_csv(csv, keep_default_na=False, na_values=[""]), csv
         else:
-            return pd.DataFrame({c: pd.Series(dtype=object) for c in METRIC_COLUMNS})
+            return with_axes(_empty_metrics())
     except Exception as exc:
         problems.append(f"{run_dir}: cannot read the metrics table: {exc}")
-        return pd.DataFrame({c: pd.Series(dtype=object) for c in METRIC_COLUMNS})
-    missing = [c for c in METRIC_COLUMNS if c not in df.columns]
-    if missing:
-        problems.append(f"{src}: missing column(s) {missing}; expected {list(METRIC_COLUMNS)}, "
-                        f"found {list(df.columns)}")
-        return pd.DataFrame({c: pd.Series(dtype=object) for c in METRIC_COLUMNS})
-    # the optional axes (docs/architecture.md) are kept when present
-    df = df.loc[:, list(METRIC_COLUMNS) + [c for c in ("variant", "repeat") if c in df.columns]]
-    df = df.copy()
-    for c in ("manoeuvre", "case", "method", "wheel", "metric", "unit"):
-        df[c] = df[c].fillna("").astype(str)
-    df["value"] = pd.to_numeric(df["value"], errors="coerce").astype(float)
-    return df
+        return with_axes(_empty_metrics())
+    try:
+        return with_axes(df, str(src))
+    except RunDirError as exc:
+        problems.append(str(exc))
+        return with_axes(_empty_metrics())
 
 
 def load_run(run_dir: str | os.PathLike[str]) -> RunData:
@@ -397,7 +450,8 @@ def load_run(run_dir: str | os.PathLike[str]) -> RunData:
                 cells.append(st)
     if not cells_dir.is_dir() and not cfg_path.is_file() and not meta_path.is_file():
         problems.append(f"{path}: not a run directory (no config.toml, metadata.json or cells/)")
-    cells.sort(key=lambda c: (_KIND_ORDER.get(c.kind, 2), c.manoeuvre, c.case, c.cell_id))
+    cells.sort(key=lambda c: (_KIND_ORDER.get(c.kind, 2), c.manoeuvre, c.case,
+                             c.variant != AXES["variant"], c.variant, c.repeat, c.cell_id))
     metrics = _read_metrics(path, problems)
     ident = None
     ident_path = path / "identification.parquet"

@@ -175,7 +175,8 @@ def test_run_directory_has_every_cell_file_and_metric(tiny_run):
     assert {"t", "vx", "vy", "yaw_rate", "delta"} <= set(tr.columns)
     assert len(tr) == 400 and np.allclose(np.diff(tr.t), 1e-3)
     m = pd.read_csv(run_dir / "metrics.csv")
-    assert list(m.columns) == ["manoeuvre", "case", "method", "wheel", "metric", "value", "unit"]
+    assert list(m.columns) == ["manoeuvre", "case", "variant", "repeat", "method", "wheel", "metric", "value", "unit"]
+    assert set(m.variant) == {"nominal"} and set(m.repeat) == {0}  # one variant, one repeat
     for man, wheels in (("tiny_dyno", ["FL"]), ("tiny_turn", list(WHEELS))):
         for case in ("clean", "noise"):
             for meth in cfg.methods:

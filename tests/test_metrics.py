@@ -62,7 +62,11 @@ def test_cell_metrics_mean_row_and_scored_mask():
     assert get("RL", "mae") == pytest.approx(3.0)
     assert get("mean", "mae") == pytest.approx(2.5)
     assert get("mean", "mse") == pytest.approx((1 + 4 + 9 + 16) / 4)
-    assert set(tab.columns) == {"manoeuvre", "case", "method", "wheel", "metric", "value", "unit"}
+    assert list(tab.columns) == ["manoeuvre", "case", "variant", "repeat", "method", "wheel", "metric", "value", "unit"]
+    assert set(tab.variant) == {"nominal"} and set(tab.repeat) == {0}
+    again = cell_metrics(df, "jturn", "clean", ["m"], ["FL", "FR", "RL", "RR"], variant="deviated", repeat=3)
+    assert set(again.variant) == {"deviated"} and set(again.repeat) == {3}
+    assert again.value.tolist() == tab.value.tolist()
     assert tab[tab.metric == "mse"].unit.unique().tolist() == ["N^2"]
     with pytest.raises(MetricsError, match="fx_x_FL"):
         cell_metrics(df, "jturn", "clean", ["x"], ["FL"])

@@ -27,7 +27,7 @@ from ..scenarios import Scenario
 from .identification import eigen_tracks, measured_data, tune_and_fit
 from .methods import build_estimator, fit_identification, split_hyper
 
-__all__ = ["CellTask", "CellOutcome", "execute_cell", "cell_id_of", "ident_spec_of", "refit"]
+__all__ = ["CellTask", "CellOutcome", "execute_cell", "failed_outcome", "cell_id_of", "ident_spec_of", "refit"]
 
 
 def cell_id_of(manoeuvre: str, case: str) -> str:
@@ -65,6 +65,10 @@ class CellTask:
         (deterministic, so the fit equals the one that won the tuning); fitted identifier
         objects never cross process boundaries.
     progress : object with ``put((cell_id, n))`` or None
+    variant : str
+        Plant variant (``docs/architecture.md``, "The variant and repeat axes").
+    repeat : int
+        Repeat number, from 0.
     """
 
     cell_id: str
@@ -80,6 +84,8 @@ class CellTask:
     tuning_metric: str = "rmse"
     ident_spec: dict[str, Any] | None = None
     progress: Any = None
+    variant: str = "nominal"
+    repeat: int = 0
 
     @property
     def kind(self) -> str:
@@ -114,6 +120,8 @@ class CellOutcome:
         (``estimators.json``, :mod:`testbench.estimator_fmu.record`).
     info : dict
         Extra keys for ``status.json`` (seed, measurement error ratios, ...).
+    variant, repeat : str, int
+        As the task's.
     """
 
     cell_id: str
@@ -130,6 +138,8 @@ class CellOutcome:
     ident_spec: dict[str, Any] | None = None
     estimators: dict[str, Any] | None = None
     info: dict[str, Any] = field(default_factory=dict)
+    variant: str = "nominal"
+    repeat: int = 0
 
     def status(self) -> dict[str, Any]:
         """The ``status.json`` record."""
@@ -137,6 +147,8 @@ class CellOutcome:
             "cell_id": self.cell_id,
             "manoeuvre": self.manoeuvre,
             "case": self.case,
+            "variant": self.variant,
+            "repeat": self.repeat,
             "kind": self.kind,
             "state": self.state,
             "error": self.error,
@@ -267,6 +279,8 @@ def _identification(task: CellTask, progress: _Progress) -> CellOutcome:
     track_errors: dict[str, str] = {}
     tracks = eigen_tracks(traces, task.methods, fits, task.params, Ts, task.scenario.eig_every,
                           task.cell_id, chosen_ident, track_errors)
+    tracks.insert(1, "variant", task.variant)
+    tracks.insert(2, "repeat", task.repeat)
     summary = {
         m: {"chosen": t["chosen"],
             "score": None if t["chosen_index"] is None else t["scores"][t["chosen_index"]]}
@@ -290,6 +304,11 @@ def ident_spec_of(traces: pd.DataFrame, tuning: Mapping[str, Any], failed: Mappi
     }
 
 
+def failed_outcome(task: CellTask, error: str, tb: str | None = None) -> CellOutcome:
+    """The outcome of a cell that failed (or could not run) with ``error``."""
+    return _outcome(task, "failed", error=error, tb=tb)
+
+
 def _outcome(task: CellTask, state: str, **kw: Any) -> CellOutcome:
     return CellOutcome(
         cell_id=task.cell_id,
@@ -300,6 +319,8 @@ def _outcome(task: CellTask, state: str, **kw: Any) -> CellOutcome:
         error=kw.pop("error", None),
         traceback=kw.pop("tb", None),
         wall_time_s=0.0,
+        variant=task.variant,
+        repeat=task.repeat,
         **kw,
     )
 
@@ -316,7 +337,7 @@ def execute_cell(task: CellTask) -> CellOutcome:
         out.info["error_ratio"] = _error_ratios(out.traces, task.scenario.wheels)
     except Exception as exc:
         msg = str(exc) if isinstance(exc, CellError) else f"{type(exc).__name__}: {exc}"
-        out = _outcome(task, "failed", error=msg, tb=traceback.format_exc())
+        out = failed_outcome(task, msg, traceback.format_exc())
     progress.flush()
     out.wall_time_s = time.perf_counter() - t0
     out.info["seed"] = task.seed

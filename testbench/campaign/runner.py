@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ..metrics import cell_metrics, identification_metrics
+from ..metrics import TABLE_COLUMNS, cell_metrics, identification_metrics
 from ..rundir import (
     atomic_write_text,
     cell_dir,
@@ -194,14 +194,13 @@ def _assemble(run_dir: Path, cfg: CampaignConfig, tasks: dict[str, CellTask]) ->
         if task.kind == "validation":
             traces = read_parquet(d / "traces.parquet")
             frames.append(cell_metrics(traces, task.scenario.name, task.case.name, task.methods,
-                                       task.scenario.wheels))
+                                       task.scenario.wheels, task.variant, task.repeat))
         else:
             tr = read_parquet(d / "eigenvalues.parquet")
             tracks.append(tr)
             frames.append(identification_metrics(tr, task.scenario.name, task.case.name,
-                                                 task.scenario.score_from))
-    cols = ["manoeuvre", "case", "method", "wheel", "metric", "value", "unit"]
-    metrics = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=cols)
+                                                 task.scenario.score_from, task.variant, task.repeat))
+    metrics = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=list(TABLE_COLUMNS))
     write_csv(run_dir / "metrics.csv", metrics)
     write_parquet(run_dir / "metrics.parquet", metrics)
     if tracks:

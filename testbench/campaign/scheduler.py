@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from ..rundir import ESTIMATORS_FILE, atomic_write_text, cell_dir, write_json, write_parquet
-from .cells import CellOutcome, CellTask, execute_cell
+from .cells import CellOutcome, CellTask, execute_cell, failed_outcome
 from .progress import CellProgress
 
 __all__ = ["CellScheduler", "write_outcome"]
@@ -123,9 +123,7 @@ class CellScheduler:
                 return
 
     def _not_run(self, cid: str, failed_dep: str) -> None:
-        t = self.tasks[cid]
-        self._record(CellOutcome(cid, t.scenario.name, t.case.name, t.kind, "failed",
-                                 f"not run: identification cell {failed_dep} failed", None, 0.0))
+        self._record(failed_outcome(self.tasks[cid], f"not run: identification cell {failed_dep} failed"))
         self.submitted.add(cid)
 
     # ------------------------------------------------------------------ outcomes
@@ -141,7 +139,6 @@ class CellScheduler:
         try:
             out = fut.result()
         except Exception as exc:  # the worker process died or the task could not run
-            t = self.tasks[cid]
             if not self.executor.is_broken(exc):
                 msg = f"worker failed: {type(exc).__name__}: {exc}"
             elif alone:  # it crashed running alone
@@ -151,8 +148,7 @@ class CellScheduler:
             else:
                 self._suspect([cid])
                 return True
-            out = CellOutcome(cid, t.scenario.name, t.case.name, t.kind, "failed", msg, None, 0.0)
-            self._record(out)
+            self._record(failed_outcome(self.tasks[cid], msg))
             return self.executor.is_broken(exc)
         if alone:
             self.suspects.pop(0)

@@ -1,0 +1,70 @@
+"""Wall time of whole campaigns with ``--jobs 1`` and ``--jobs 2``, and their ratio.
+
+Runs ``fxbench run`` (the default campaign, ``--quick``, or a campaign file) as a user does, in a
+fresh process each time, into a temporary reports folder, and prints the wall time of every run,
+the median per job count and the speed-up (median jobs 1 / median jobs 2). It also prints, from
+the run directories, the sum of the cells' own wall times (the work) and how it splits between
+identification and validation cells, so a poor speed-up can be told from a slow cell.
+
+    python benchmarks/bench_campaign.py [CONFIG] [--quick] [--runs N] [--jobs 1 2]
+
+Figures depend on the machine and its load (other processes share the cores); the FMUs and the
+numba cache should be warm (run the campaign once before).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+
+def run_once(config: str | None, quick: bool, jobs: int) -> tuple[float, dict[str, float], int]:
+    """One ``fxbench run``: (wall time [s], cell wall time summed per kind [s], exit code)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, "-m", "testbench.cli", "run", "--jobs", str(jobs), "--no-progress",
+               "--reports-dir", tmp] + (["--quick"] if quick else []) + ([config] if config else [])
+        t0 = time.perf_counter()
+        res = subprocess.run(cmd, capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        work: dict[str, float] = {"identification": 0.0, "validation": 0.0}
+        for st in Path(tmp).glob("*/cells/*/status.json"):
+            s = json.loads(st.read_text())
+            work[s.get("kind", "?")] = work.get(s.get("kind", "?"), 0.0) + float(s.get("wall_time_s") or 0.0)
+        if res.returncode not in (0, 1):
+            print(res.stderr[-2000:], file=sys.stderr)
+        return wall, work, res.returncode
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("config", nargs="?", default=None, help="campaign TOML (default: the built-in one)")
+    ap.add_argument("--quick", action="store_true", help="the --quick campaign")
+    ap.add_argument("--runs", type=int, default=1, help="runs per job count (median printed)")
+    ap.add_argument("--jobs", type=int, nargs="+", default=[1, 2], help="job counts to time")
+    a = ap.parse_args()
+    label = (a.config or "default campaign") + (" --quick" if a.quick else "")
+    medians = {}
+    for jobs in a.jobs:
+        walls = []
+        for _ in range(a.runs):
+            wall, work, code = run_once(a.config, a.quick, jobs)
+            walls.append(wall)
+            print(f"{label}, --jobs {jobs}: {wall:6.1f} s wall (exit {code}); cells' own wall time: "
+                  f"identification {work.get('identification', 0):.1f} s, validation "
+                  f"{work.get('validation', 0):.1f} s", flush=True)
+        medians[jobs] = statistics.median(walls)
+        print(f"  median over {a.runs} run(s), --jobs {jobs}: {medians[jobs]:.1f} s", flush=True)
+    if 1 in medians:
+        for jobs, m in medians.items():
+            if jobs != 1:
+                print(f"speed-up --jobs {jobs} vs --jobs 1: {medians[1] / m:.2f}x")
+
+
+if __name__ == "__main__":
+    main()

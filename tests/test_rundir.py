@@ -1,0 +1,75 @@
+"""The run-directory module: the metrics layout with its variant and repeat axes, and runs from
+before those axes read as one nominal repeat."""
+
+from __future__ import annotations
+
+import json
+
+import pandas as pd
+import pytest
+
+from testbench.metrics import TABLE_COLUMNS
+from testbench.rundir import AXES, METRIC_COLUMNS, RunDirError, load_run, with_axes, write_csv, write_json
+
+OLD = ["manoeuvre", "case", "method", "wheel", "metric", "value", "unit"]
+
+
+def _old_table() -> pd.DataFrame:
+    return pd.DataFrame([["jturn", "noise", "csir", "mean", "mae", 12.5, "N"],
+                         ["jturn", "clean", "csir", "FL", "mse", 3.0, "N^2"]], columns=OLD)
+
+
+def _status(cid: str, **extra) -> dict:
+    return {"cell_id": cid, "manoeuvre": "jturn", "case": "noise", "kind": "validation",
+            "state": "done", "error": None, "wall_time_s": 1.0, **extra}
+
+
+def test_the_layout_is_the_documented_one():
+    assert METRIC_COLUMNS == TABLE_COLUMNS == ("manoeuvre", "case", "variant", "repeat", "method",
+                                               "wheel", "metric", "value", "unit")
+    assert AXES == {"variant": "nominal", "repeat": 0}
+
+
+def test_a_table_without_axes_reads_as_one_nominal_repeat():
+    got = with_axes(_old_table())
+    assert list(got.columns) == list(METRIC_COLUMNS)
+    assert got.variant.tolist() == ["nominal", "nominal"] and got.repeat.tolist() == [0, 0]
+    assert got.value.tolist() == [12.5, 3.0] and got.repeat.dtype.kind == "i"
+
+
+def test_axes_present_are_kept_and_checked():
+    t = _old_table().assign(variant=["deviated", ""], repeat=[3, 1])
+    got = with_axes(t)
+    assert got.variant.tolist() == ["deviated", "nominal"] and got.repeat.tolist() == [3, 1]
+    with pytest.raises(RunDirError, match=r"column 'repeat' must hold integers >= 0; got \['-1'\]"):
+        with_axes(t.assign(repeat=[-1, 0]))
+    with pytest.raises(RunDirError, match=r"missing column\(s\) \['metric'\]"):
+        with_axes(t.drop(columns="metric"))
+
+
+def test_load_run_of_an_old_and_a_new_run(tmp_path):
+    old, new = tmp_path / "old", tmp_path / "new"
+    write_csv(old / "metrics.csv", _old_table())
+    write_json(old / "cells" / "jturn__noise" / "status.json", _status("jturn__noise"))
+    run = load_run(old)
+    assert set(run.metrics.variant) == {"nominal"} and set(run.metrics.repeat) == {0}
+    (cell,) = run.cells
+    assert (cell.variant, cell.repeat) == ("nominal", 0) and "variant" not in cell.extra
+
+    write_csv(new / "metrics.csv", with_axes(_old_table()).assign(variant="deviated", repeat=1))
+    for cid, var, rep in (("jturn__noise__deviated__r1", "deviated", 1), ("jturn__noise__r1", "nominal", 1),
+                          ("jturn__noise__deviated__r0", "deviated", 0)):
+        write_json(new / "cells" / cid / "status.json", _status(cid, variant=var, repeat=rep))
+    run = load_run(new)
+    assert [(c.variant, c.repeat) for c in run.cells] == [("nominal", 1), ("deviated", 0), ("deviated", 1)]
+    assert run.cell("jturn", "noise", "deviated", 1).cell_id == "jturn__noise__deviated__r1"
+    assert run.cell("jturn", "noise", "nominal").cell_id == "jturn__noise__r1"
+    assert set(run.metrics.variant) == {"deviated"}
+
+
+def test_a_malformed_repeat_in_a_status_is_named(tmp_path):
+    write_json(tmp_path / "cells" / "c" / "status.json", _status("c", repeat="two"))
+    with pytest.raises(RunDirError, match=r"status.json: 'repeat' must be an integer >= 0, got 'two'"):
+        load_run(tmp_path)
+    (tmp_path / "cells" / "c" / "status.json").write_text(json.dumps(_status("c", repeat=0)))
+    assert load_run(tmp_path).cells[0].repeat == 0
