@@ -59,7 +59,19 @@ def test_cli_tiny_campaign_prints_run_dir_then_index(tmp_path, capsys):
     run_dir = Path(out[-1]).parent
     assert out[-2] == f"run directory: {run_dir}"
     assert sorted(p.name for p in (run_dir / "cells").iterdir()) == sorted(TINY_CELLS)
-    assert any("csir" in line for line in out)  # no cffsir in this config: summary skips it
+    # the console summary: no CFF-SIR / C-SIR pair in this config, so every method's mean
+    # absolute error (mean over the wheels) of every validation cell, as in metrics.csv
+    head = out.index("mean absolute Fx error [N], mean over wheels:")
+    rows = {tuple(line.split()[:2]): line.split()[2:] for line in out[head + 1:head + 5]}
+    m = pd.read_csv(run_dir / "metrics.csv")
+    mae = m[(m.metric == "mae") & (m.wheel == "mean")]
+    assert set(rows) == {(man, case) for man in ("tiny_dyno", "tiny_turn") for case in ("clean", "noise")}
+    for (man, case), words in rows.items():
+        printed = dict(zip(words[::2], map(float, words[1::2])))
+        assert list(printed) == ["csir", "pio_model", "kalman"], words
+        for meth, value in printed.items():
+            saved = mae[(mae.manoeuvre == man) & (mae.case == case) & (mae.method == meth)].value.item()
+            assert value == pytest.approx(saved, rel=5e-4), (man, case, meth)
     # one version, from the package metadata: --version, the run's metadata, the report
     version = importlib.metadata.version("fxbench")
     with pytest.raises(SystemExit) as exc:
