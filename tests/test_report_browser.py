@@ -28,6 +28,7 @@ import pandas as pd
 
 from report_fixtures import FixtureSpec, write_run
 from testbench.report import finish_run
+from testbench.report.finish import finish_comparison
 from testbench.report.figures import fmt_value
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -383,3 +384,67 @@ def test_quick_run_report_rebuilds_identically(quick_report, tmp_path):
     assert proc.returncode in (0, 1), proc.stderr
     assert proc.stdout.strip().splitlines()[-1] == str(copy / "index.html")
     assert (copy / "index.html").read_bytes() == quick_report.read_bytes()
+
+
+# --- a run with repeats, and its comparison with a baseline -----------------------------------
+
+@pytest.fixture(scope="module")
+def repeats_pages(tmp_path_factory) -> tuple[Path, Path]:
+    """(report, comparison page) of synthetic runs with 3 repeats: the run degrades CFF-SIR on
+    the J-turn with noise and improves C-SIR on the clean J-turn (test data)."""
+    root = tmp_path_factory.mktemp("browser-repeats")
+    common = dict(repeats=3, validation=("jturn", "dyno_validation"), cases=("clean", "noise"),
+                  n=800)
+    base = write_run(root / "b", FixtureSpec(**common))
+    run = write_run(root / "r", FixtureSpec(**common, cell_errors={
+        ("jturn", "noise"): {"cffsir": (2.5, 2.0)}, ("jturn", "clean"): {"csir": (1.0, 4.0)}}))
+    report = finish_run(run).index_html
+    return report, finish_comparison(base, run).index_html
+
+
+def test_repeats_report_cells_equal_statistics_csv(browser, repeats_pages):
+    report, _ = repeats_pages
+    console, network = load(browser, report)
+    assert console == [] and network == []
+    rows = json.loads(browser.evaluate(JS_TABLE % "summary-jturn"))
+    st = pd.read_csv(report.parent / "statistics.csv")
+    row = st[(st.manoeuvre == "jturn") & (st.case == "clean") & (st.method == "cffsir")
+             & (st.wheel == "mean") & (st.metric == "mae")].iloc[0]
+    assert rows[2][:3] == ["without noise or interference", "CFF-SIR",
+                           f"{fmt_value(row['mean'])} [{fmt_value(row.ci_low)}, "
+                           f"{fmt_value(row.ci_high)}]"]
+    ARTIFACTS.mkdir(exist_ok=True)
+    browser.screenshot(ARTIFACTS / "report-repeats-top.png",
+                       {"x": 0, "y": 0, "width": 1280, "height": 1600})
+
+
+def test_comparison_page_in_chromium(browser, repeats_pages):
+    _, page = repeats_pages
+    console, network = load(browser, page)
+    assert console == [] and network == []
+    assert browser.evaluate("document.title").startswith("fxbench baseline comparison")
+    csv = pd.read_csv(page.parent / "compare.csv")
+    for verdict, table, ascending in (("worse", "regressions-table", False),
+                                      ("better", "improvements-table", True)):
+        rows = json.loads(browser.evaluate(JS_TABLE % table))[1:]
+        want = csv[csv.verdict == verdict].sort_values("change", ascending=ascending)
+        assert len(rows) == len(want) > 0
+        for r, (_, w) in zip(rows, want.iterrows()):
+            assert r[0] == verdict and (r[2], r[3], r[5]) == (w.manoeuvre, w.case, w.metric)
+            assert (r[6], r[7]) == (fmt_value(w.baseline), fmt_value(w.run))
+            assert r[9] == f"{100 * w.change:+.2f} %"
+            assert r[10] == f"[{100 * w.ci_low:+.2f} %, {100 * w.ci_high:+.2f} %]"
+    assert set(json.loads(browser.evaluate(JS_TABLE % "regressions-table"))[1][1:2]) == \
+        {"CFF-SIR"}
+    # the overlays are on demand: hidden until their <details> is opened
+    shown = "Array.from(document.querySelectorAll('svg.plot')).filter(s => s.checkVisibility()).length"
+    assert browser.evaluate("document.querySelectorAll('svg.plot').length") == 8
+    assert browser.evaluate(shown) == 0
+    browser.evaluate("document.querySelectorAll('details.traces').forEach(d => d.open = true)")
+    assert browser.evaluate(shown) == 8
+    plots = json.loads(browser.evaluate(JS_PLOTS))
+    assert all(p["visible"] and p["drawn"] == p["paths"] > 0 for p in plots)
+    ARTIFACTS.mkdir(exist_ok=True)
+    out = ARTIFACTS / "compare-fixture.png"
+    browser.screenshot(out, {"x": 0, "y": 0, "width": 1280, "height": 1800})
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 20_000
