@@ -5,7 +5,6 @@ missing cells and methods are named, the page, the CSV and the JUnit agree."""
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import xml.etree.ElementTree as ET

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from scipy import optimize, stats
+from scipy import stats
 
 from testbench.report.intervals import (BETTER, NO_VERDICT, NOT_DISTINGUISHABLE, WORSE,
                                         RatioInterval, holm, independent_ratio_interval,

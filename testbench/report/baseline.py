@@ -267,9 +267,9 @@ def plant_differences(baseline: dict[str, Any], run: dict[str, Any]) -> list[str
                                f"{hr[:12]}... in the run")
                 break
         else:
-            out.append(f"plant {plant}: no FMU hash recorded in the "
-                       f"{'baseline' if not (b.get('modelica_sha256') or b.get('fmu_sha256')) else 'run'}"
-                       ": cannot tell whether the plants match")
+            side = "run" if b.get("modelica_sha256") or b.get("fmu_sha256") else "baseline"
+            out.append(f"plant {plant}: no FMU hash recorded in the {side}: cannot tell "
+                       "whether the plants match")
     return out
 
 

@@ -127,7 +127,8 @@ def _figures(comp: BaselineComparison, base: RunData, run: RunData, c: CellChang
     figs = []
     for w in wheels:
         ident = f"cmp-{slug(cb.cell_id)}-{slug(c.method)}-{w}"
-        est = {"run": tr[col + w].to_numpy(dtype=float), "baseline": tb[col + w].to_numpy(dtype=float)}
+        est = {"run": tr[col + w].to_numpy(dtype=float),
+               "baseline": tb[col + w].to_numpy(dtype=float)}
         svg = trace_svg(t, tb[f"fx_true_{w}"].to_numpy(dtype=float), est, styles, w, ident,
                         f"Fx {c.method} {c.manoeuvre} {c.case} wheel {w}: baseline and run",
                         window)

@@ -23,12 +23,12 @@ Method (docs/report.md, section "Repeats and intervals"):
   :math:`\\overline{\\ln a} - \\overline{\\ln b}`, so the ratio is that of the geometric
   means. The interval is for :math:`\\exp(\\mathrm E[\\ln a] - \\mathrm E[\\ln b])`, the
   typical factor between the two on the same samples; it differs from the ratio of the
-  arithmetic means by a relative :math:`(c_a^2 - c_b^2)/2` to leading order, with :math:`c`
-  the coefficients of variation over repeats (a few 1e-3 for a spread of 5-10 %). Unlike Fieller's interval for the ratio of
-  arithmetic means, it is never unbounded and it uses the pairing whatever the denominator's
-  spread (Fieller's is unbounded as soon as the denominator's coefficient of variation exceeds
-  :math:`\\sqrt n / t_{n-1}`: 11 % at n = 2, 40 % at n = 3). It needs positive values, which
-  every error measure is unless the estimate is perfect.
+  arithmetic means by a relative :math:`(c_a^2 - c_b^2)/2` to leading order, with :math:`c` the
+  coefficients of variation over repeats (a few 1e-3 for a spread of 5-10 %). Unlike Fieller's
+  interval for the ratio of arithmetic means, it is never unbounded and it uses the pairing
+  whatever the denominator's spread (Fieller's is unbounded as soon as the denominator's
+  coefficient of variation exceeds :math:`\\sqrt n / t_{n-1}`: 11 % at n = 2, 40 % at n = 3). It
+  needs positive values, which every error measure is unless the estimate is perfect.
 
 The interval is a 95 % confidence interval for the *expected* value over the population of
 repeats (seeds): in 95 % of campaigns run with fresh seeds it contains the true mean (or

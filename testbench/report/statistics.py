@@ -25,7 +25,8 @@ from .intervals import LEVEL, mean_interval, paired_ratio_interval, ratio_verdic
 
 __all__ = [
     "NOMINAL", "DEFAULT_PAIRS", "CELL_KEYS", "STAT_COLUMNS", "PAIR_COLUMNS", "StatisticsError",
-    "with_axes", "cell_variant", "cell_repeat", "check_unique", "summarise", "compare_methods", "parse_pairs",
+    "with_axes", "cell_variant", "cell_repeat", "check_unique", "summarise", "compare_methods",
+    "parse_pairs",
     "RunStatistics", "run_statistics",
 ]
 

@@ -265,7 +265,8 @@ def eig_error_table(stats: RunStatistics) -> str:
                 mv = mc[mc["variant"] == variant]
                 for meth in order_methods(sorted(set(mv["method"]))):
                     vals = "".join(
-                        f'<td class="num">{mean_html(stats.mean(man, case, variant, meth, "eig_err", wheel=w))}</td>'
+                        '<td class="num">'
+                        f'{mean_html(stats.mean(man, case, variant, meth, "eig_err", w))}</td>'
                         for w in wheels)
                     var = f"<td>{esc(variant)}</td>" if several else ""
                     rows.append(f"<tr><td>{esc(man)}</td><td>{esc(case)}</td>{var}"
@@ -379,8 +380,8 @@ def ratio_overview(stats: RunStatistics, manoeuvres: Sequence[str]) -> str:
                 a, b = (pub.get(case, "cffsir"), pub.get(case, "csir")) if pub and \
                     variant == NOMINAL else (None, None)
                 if a is not None and b is not None:
-                    cell += (f' <span class="pub-ratio">(published {a.mean_error / b.mean_error:.3f})'
-                             "</span>")
+                    cell += (' <span class="pub-ratio">(published '
+                             f"{a.mean_error / b.mean_error:.3f})</span>")
                 tds.append(f'<td class="num" data-case="{esc(case)}">{cell}</td>')
             label = esc(man) + (f" <span class=\"cite\">{esc(variant)}</span>"
                                 if len(stats.variants) > 1 else "")
