@@ -12,7 +12,8 @@ import pytest
 from scipy import stats
 
 from testbench.report.statistics import (PAIR_COLUMNS, STAT_COLUMNS, StatisticsError,
-                                         compare_methods, parse_pairs, summarise, with_axes)
+                                         compare_methods, parse_pairs, summarise)
+from testbench.rundir import RunDirError
 
 
 def table(values: dict[tuple[str, str, str, str], list[float]], metric: str = "mae",
@@ -54,14 +55,12 @@ def test_old_runs_without_axes_are_one_nominal_repeat():
     assert len(s) == 1 and s.iloc[0].variant == "nominal" and s.iloc[0].n == 1
     assert s.iloc[0]["mean"] == 2.5 and math.isnan(s.iloc[0].ci_low)
     assert s.iloc[0].note == "1 repeat: no interval"
-    axes = with_axes(m)
-    assert axes["repeat"].tolist() == [0] and axes["variant"].tolist() == ["nominal"]
 
 
 def test_bad_repeat_and_duplicates_are_named():
     m = table({("jturn", "clean", "nominal", "csir"): [1.0, 2.0]})
     bad = m.assign(repeat=["0", "x"])
-    with pytest.raises(StatisticsError, match="'repeat' must hold integers >= 0; got \\['x'\\]"):
+    with pytest.raises(RunDirError, match="'repeat' must hold integers >= 0; got \\['x'\\]"):
         summarise(bad)
     dup = pd.concat([m, m.iloc[[0]]])
     with pytest.raises(StatisticsError, match="2 rows that repeat the same"):

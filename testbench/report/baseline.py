@@ -41,9 +41,9 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 import pandas as pd
 
-from ..rundir import RunData
+from ..rundir import RunData, with_axes
 from .intervals import LEVEL, holm, independent_ratio_interval, paired_ratio_interval
-from .statistics import cell_variant, check_unique, with_axes
+from .statistics import check_unique
 
 __all__ = [
     "PRESENTATION", "SELECTIONS", "VERDICTS", "CHANGE_COLUMNS", "NotComparableError",
@@ -317,7 +317,7 @@ def _failed_cells(run: RunData) -> dict[tuple[str, str, str], str]:
     out = {}
     for c in run.cells:
         if c.state != "done":
-            out.setdefault((c.manoeuvre, c.case, cell_variant(c)),
+            out.setdefault((c.manoeuvre, c.case, c.variant),
                            f"cell {c.cell_id} {c.state}: {c.error or 'no error recorded'}")
     return out
 

@@ -16,7 +16,6 @@ from .baseline import BaselineComparison, CellChange
 from .figures import fmt_value, method_label, trace_layout, trace_svg, zoom_window
 from .html import CSP, CSS, SEP, slug
 from .svg import colour_for, esc
-from .statistics import cell_repeat, cell_variant
 from .tables import case_label, unit_html
 
 #: at most this many cells get trace figures (the page stays a few MB)
@@ -88,8 +87,8 @@ def _table(changes: Sequence[CellChange], table_id: str) -> str:
 
 def _find_cell(run: RunData, man: str, case: str, variant: str) -> CellStatus | None:
     """The done cell of (manoeuvre, case, variant) with the lowest repeat."""
-    found = [(cell_repeat(c), c.cell_id, c) for c in run.cells
-             if (c.manoeuvre, c.case, cell_variant(c)) == (man, case, variant)
+    found = [(c.repeat, c.cell_id, c) for c in run.cells
+             if (c.manoeuvre, c.case, c.variant) == (man, case, variant)
              and c.state == "done"]
     return min(found)[2] if found else None
 

@@ -18,7 +18,7 @@ from .figures import (eigen_figure, fmt_value, fx_figure, method_label, trace_la
                       zoom_window)
 from .intervals import BETTER, NO_VERDICT, NOT_DISTINGUISHABLE, WORSE
 from .reference import CITATION_FULL, published_table_for
-from .statistics import NOMINAL, RunStatistics, cell_repeat, cell_variant
+from .statistics import NOMINAL, RunStatistics
 from .svg import esc
 from .tables import (case_label, cells_table, criteria_table, eig_error_table,
                      hyperparameter_table, interval_text, non_finite, order_cases,
@@ -284,8 +284,8 @@ def _shown_cells(run: RunData, kind: str) -> list[CellStatus]:
     for c in run.cells:
         if c.kind != kind:
             continue
-        key = (c.manoeuvre, c.case, cell_variant(c))
-        rank = (0 if c.state == "done" else 1, cell_repeat(c))
+        key = (c.manoeuvre, c.case, c.variant)
+        rank = (0 if c.state == "done" else 1, c.repeat)
         if key not in best or rank < best[key][0]:
             best[key] = (rank, c)
     return [c for _, c in best.values()]
@@ -294,9 +294,9 @@ def _shown_cells(run: RunData, kind: str) -> list[CellStatus]:
 def _cell_heading(cell: CellStatus, stats: RunStatistics) -> str:
     text = f"{cell.manoeuvre} \u00b7 {case_label(cell.case)}"
     if len(stats.variants) > 1:
-        text += f" \u00b7 plant variant {cell_variant(cell)}"
+        text += f" \u00b7 plant variant {cell.variant}"
     if stats.repeats > 1:
-        text += f" \u00b7 repeat {cell_repeat(cell)} of 0..{stats.repeats - 1}"
+        text += f" \u00b7 repeat {cell.repeat} of 0..{stats.repeats - 1}"
     return text
 
 
@@ -314,7 +314,7 @@ def _traces_section(run: RunData, stats: RunStatistics) -> tuple[str, int]:
     order = {m: i for i, m in enumerate(_validation_manoeuvres(run))}
     case_rank = {c: i for i, c in enumerate(order_cases(sorted({x.case for x in vcells})))}
     var_rank = {v: i for i, v in enumerate(stats.variants)}
-    vcells.sort(key=lambda c: (order.get(c.manoeuvre, 99), var_rank.get(cell_variant(c), 99),
+    vcells.sort(key=lambda c: (order.get(c.manoeuvre, 99), var_rank.get(c.variant, 99),
                                case_rank[c.case]))
     current = None
     for cell in vcells:

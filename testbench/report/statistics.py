@@ -11,7 +11,7 @@ are :mod:`testbench.report.intervals`.
   with its interval and a verdict (better, worse, not distinguishable, no verdict).
 
 A metrics table without the columns ``variant`` and ``repeat`` (a run from before those axes)
-is read as variant ``"nominal"``, repeat 0.
+is read as variant ``"nominal"``, repeat 0 (:func:`testbench.rundir.with_axes`).
 """
 
 from __future__ import annotations
@@ -21,17 +21,17 @@ from typing import Any, Iterable, Sequence
 
 import pandas as pd
 
+from ..rundir import AXES, with_axes
 from .intervals import LEVEL, mean_interval, paired_ratio_interval, ratio_verdict
 
 __all__ = [
     "NOMINAL", "DEFAULT_PAIRS", "CELL_KEYS", "STAT_COLUMNS", "PAIR_COLUMNS", "StatisticsError",
-    "with_axes", "cell_variant", "cell_repeat", "check_unique", "summarise", "compare_methods",
-    "parse_pairs",
+    "check_unique", "summarise", "compare_methods", "parse_pairs",
     "RunStatistics", "run_statistics",
 ]
 
 #: variant of runs without a plant-variant axis
-NOMINAL = "nominal"
+NOMINAL = AXES["variant"]
 #: the comparison every run makes when both methods are present (method, reference)
 DEFAULT_PAIRS: tuple[tuple[str, str], ...] = (("cffsir", "csir"),)
 #: what identifies a value apart from its repeat
@@ -47,43 +47,6 @@ PAIR_COLUMNS = ("manoeuvre", "case", "variant", "method", "reference", "wheel", 
 
 class StatisticsError(ValueError):
     """A metrics table or a comparison specification cannot be summarised."""
-
-
-def with_axes(metrics: pd.DataFrame) -> pd.DataFrame:
-    """A copy of a tidy metrics table with the columns ``variant`` and ``repeat``.
-
-    Missing columns are added (``"nominal"``, 0); empty values of ``variant`` become
-    ``"nominal"``. Raises :class:`StatisticsError` when ``repeat`` holds a value that is not a
-    non-negative integer.
-    """
-    out = metrics.copy()
-    if "variant" not in out.columns:
-        out["variant"] = NOMINAL
-    out["variant"] = out["variant"].fillna("").astype(str).replace("", NOMINAL)
-    if "repeat" not in out.columns:
-        out["repeat"] = 0
-    rep = pd.to_numeric(out["repeat"], errors="coerce")
-    bad = rep.isna() | (rep < 0) | (rep != rep.round())
-    if bad.any():
-        raise StatisticsError(f"column 'repeat' must hold integers >= 0; got "
-                              f"{sorted(set(map(str, out.loc[bad, 'repeat'])))[:5]}")
-    out["repeat"] = rep.astype(int)
-    return out
-
-
-def cell_variant(cell: Any) -> str:
-    """The plant variant of a cell's status (``"nominal"`` for runs without the axis)."""
-    extra = getattr(cell, "extra", {}) or {}
-    v = getattr(cell, "variant", None) or extra.get("variant")
-    return str(v) if v else NOMINAL
-
-
-def cell_repeat(cell: Any) -> int:
-    """The repeat of a cell's status (0 for runs without the axis)."""
-    extra = getattr(cell, "extra", {}) or {}
-    r = getattr(cell, "repeat", None)
-    r = extra.get("repeat", 0) if r is None else r
-    return int(r) if isinstance(r, int) and not isinstance(r, bool) else 0
 
 
 def check_unique(m: pd.DataFrame) -> None:

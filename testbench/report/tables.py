@@ -19,7 +19,7 @@ from .criteria import METRICS, Check
 from .figures import fmt_value, method_label, order_methods
 from .intervals import BETTER, NO_VERDICT, NOT_DISTINGUISHABLE, WORSE
 from .reference import CITATION, published_table_for
-from .statistics import NOMINAL, RunStatistics, cell_variant
+from .statistics import NOMINAL, RunStatistics
 from .svg import esc
 
 #: disturbance cases in display order, with their paper names
@@ -104,7 +104,7 @@ def variant_label(variant: str, stats: RunStatistics) -> str:
 
 
 def _failed(run: RunData, manoeuvre: str, case: str, variant: str) -> list[Any]:
-    return [c for c in run.cells if (c.manoeuvre, c.case, cell_variant(c)) ==
+    return [c for c in run.cells if (c.manoeuvre, c.case, c.variant) ==
             (manoeuvre, case, variant) and c.state != "done"]
 
 
@@ -123,7 +123,7 @@ def summary_table(run: RunData, stats: RunStatistics, manoeuvre: str, variant: s
     """
     sm = stats.summary
     m = sm[(sm["manoeuvre"] == manoeuvre) & (sm["variant"] == variant) & (sm["wheel"] == "mean")]
-    cells = [c for c in run.cells if c.manoeuvre == manoeuvre and cell_variant(c) == variant]
+    cells = [c for c in run.cells if c.manoeuvre == manoeuvre and c.variant == variant]
     cases = order_cases(sorted({c.case for c in cells} | set(m["case"])))
     methods = order_methods(sorted(set(m["method"])))
     kind = cells[0].kind if cells else "validation"
