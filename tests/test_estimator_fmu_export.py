@@ -268,3 +268,52 @@ def test_fmpy_compile_rebuilds_the_binary_from_the_sources(tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     U, i, w = _signals(800)
     assert np.array_equal(run_estimator_fmu(rebuilt, U, i, w), _python(est, U, i, w))
+
+
+@pytest.mark.parametrize("fmi_version", ["3.0", "2.0"])
+def test_fmu_state_get_set_and_serialise_restore_the_estimator(tmp_path, fmi_version):
+    from fmpy import extract
+    from fmpy.fmi2 import FMU2Slave
+    from fmpy.fmi3 import FMU3Slave
+
+    fmu_path = build_fmu(describe(ESTIMATORS["kalman"](), "kalman", 1e-3), tmp_path / "k.fmu",
+                         fmi_version)
+    md = read_model_description(str(fmu_path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    three = fmi_version == "3.0"
+    fmu = (FMU3Slave if three else FMU2Slave)(
+        guid=md.guid, unzipDirectory=extract(str(fmu_path), str(tmp_path / "x")),
+        modelIdentifier=md.coSimulation.modelIdentifier, instanceName="state")
+    fmu.instantiate()
+    if three:
+        fmu.enterInitializationMode()
+    else:
+        fmu.setupExperiment()
+        fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    setr, getr = (fmu.setFloat64, fmu.getFloat64) if three else (fmu.setReal, fmu.getReal)
+    U, i, w = _signals(300)
+    t = [0.0]
+
+    def steps(a, b):
+        out = []
+        for k in range(a, b):
+            setr([vr["U"], vr["i"], vr["w"]], [U[k], i[k], w[k]])
+            fmu.doStep(t[0], 1e-3)
+            t[0] += 1e-3
+            out.append(getr([vr["Fx_hat"]])[0])
+        return out
+
+    steps(0, 100)
+    state = fmu.getFMUState() if three else fmu.getFMUstate()
+    blob = fmu.serializeFMUState(state) if three else fmu.serializeFMUstate(state)
+    first = steps(100, 200)
+    fmu.setFMUState(state) if three else fmu.setFMUstate(state)
+    t[0] = 0.1
+    assert steps(100, 200) == first
+    restored = fmu.deserializeFMUState(blob) if three else fmu.deSerializeFMUstate(blob)
+    fmu.setFMUState(restored) if three else fmu.setFMUstate(restored)
+    t[0] = 0.1
+    assert steps(100, 200) == first
+    fmu.terminate()
+    fmu.freeInstance()

@@ -1,6 +1,7 @@
 /* fxbench estimator FMUs: the instance core shared by the FMI 3 and FMI 2 front ends. */
 #include <math.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include "fxb_core.h"
@@ -63,3 +64,51 @@ int fxb_do_step(FxbCore *c, double t, double h, char *msg, size_t n) {
     return 0;
 }
 
+
+int fxb_get_bool(const FxbCore *c, unsigned int vr, int *v) {
+    if (vr != FXB_VR_SKIP) return -1;
+    *v = c->skip;
+    return 0;
+}
+
+int fxb_set_bool(FxbCore *c, unsigned int vr, int v) {
+    if (vr != FXB_VR_SKIP) return -1;
+    c->skip = v ? 1 : 0;
+    return 0;
+}
+
+void *fxb_state_get(const FxbCore *c, void *reuse) {
+    FxbCore *copy = reuse ? (FxbCore *)reuse : (FxbCore *)malloc(sizeof *copy);
+    if (copy) *copy = *c;
+    return copy;
+}
+
+int fxb_state_set(FxbCore *c, const void *state) {
+    const FxbCore *saved = (const FxbCore *)state;
+    if (!saved || saved->magic != FXB_MAGIC) return -1;
+    *c = *saved;
+    return 0;
+}
+
+void fxb_state_free(void *state) { free(state); }
+
+size_t fxb_state_size(void) { return sizeof(FxbCore); }
+
+int fxb_state_serialize(const void *state, unsigned char *buf, size_t size) {
+    if (!state || !buf || size < sizeof(FxbCore)) return -1;
+    memcpy(buf, state, sizeof(FxbCore));
+    return 0;
+}
+
+void *fxb_state_deserialize(const unsigned char *buf, size_t size) {
+    FxbCore *copy;
+    if (!buf || size != sizeof(FxbCore)) return NULL;
+    copy = (FxbCore *)malloc(sizeof *copy);
+    if (!copy) return NULL;
+    memcpy(copy, buf, sizeof *copy);
+    if (copy->magic != FXB_MAGIC) {
+        free(copy);
+        return NULL;
+    }
+    return copy;
+}

@@ -186,15 +186,16 @@ fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           fmi2Boolean value[]) {
     size_t k;
+    int v;
     if (!c) return fmi2Error;
     for (k = 0; k < nvr; k++) {
-        if (vr[k] != FXB_VR_SKIP) {
+        if (fxb_get_bool(&W2->core, vr[k], &v) != 0) {
             fxb2_log(W2, fmi2Error, "logStatusError",
                      "fmi2GetBoolean: no Boolean variable with value reference %u",
                      (unsigned)vr[k]);
             return fmi2Error;
         }
-        value[k] = W2->core.skip ? fmi2True : fmi2False;
+        value[k] = v ? fmi2True : fmi2False;
     }
     return fmi2OK;
 }
@@ -203,15 +204,13 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
                           const fmi2Boolean value[]) {
     size_t k;
     if (!c) return fmi2Error;
-    for (k = 0; k < nvr; k++) {
-        if (vr[k] != FXB_VR_SKIP) {
+    for (k = 0; k < nvr; k++)
+        if (fxb_set_bool(&W2->core, vr[k], value[k] ? 1 : 0) != 0) {
             fxb2_log(W2, fmi2Error, "logStatusError",
                      "fmi2SetBoolean: no Boolean variable with value reference %u",
                      (unsigned)vr[k]);
             return fmi2Error;
         }
-        W2->core.skip = value[k] ? 1 : 0;
-    }
     return fmi2OK;
 }
 
@@ -230,26 +229,23 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 }
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
-    FxbCore *copy;
+    void *copy;
     if (!c || !FMUstate) return fmi2Error;
-    copy = *FMUstate ? (FxbCore *)*FMUstate : (FxbCore *)malloc(sizeof *copy);
+    copy = fxb_state_get(&W2->core, *FMUstate);
     if (!copy) return fmi2Error;
-    *copy = W2->core;
     *FMUstate = copy;
     return fmi2OK;
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
-    const FxbCore *saved = (const FxbCore *)FMUstate;
-    if (!c || !saved || saved->magic != FXB_MAGIC) return fmi2Error;
-    W2->core = *saved;
+    if (!c || fxb_state_set(&W2->core, FMUstate) != 0) return fmi2Error;
     return fmi2OK;
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     (void)c;
     if (FMUstate && *FMUstate) {
-        free(*FMUstate);
+        fxb_state_free(*FMUstate);
         *FMUstate = NULL;
     }
     return fmi2OK;
@@ -258,28 +254,26 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
     (void)FMUstate;
     if (!c || !size) return fmi2Error;
-    *size = sizeof(FxbCore);
+    *size = fxb_state_size();
     return fmi2OK;
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[],
                                  size_t size) {
-    if (!c || !FMUstate || size < sizeof(FxbCore)) return fmi2Error;
-    memcpy(serializedState, FMUstate, sizeof(FxbCore));
+    if (!c || fxb_state_serialize(FMUstate, (unsigned char *)serializedState, size) != 0)
+        return fmi2Error;
     return fmi2OK;
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
                                    fmi2FMUstate *FMUstate) {
-    FxbCore *copy;
-    if (!c || !FMUstate || size != sizeof(FxbCore)) return fmi2Error;
-    if (((const FxbCore *)(const void *)serializedState)->magic != FXB_MAGIC) {
+    void *copy;
+    if (!c || !FMUstate) return fmi2Error;
+    copy = fxb_state_deserialize((const unsigned char *)serializedState, size);
+    if (!copy) {
         fxb2_log(W2, fmi2Error, "logStatusError", "not a serialized state of this FMU");
         return fmi2Error;
     }
-    copy = (FxbCore *)malloc(sizeof *copy);
-    if (!copy) return fmi2Error;
-    memcpy(copy, serializedState, sizeof *copy);
     *FMUstate = copy;
     return fmi2OK;
 }

@@ -210,15 +210,16 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
 fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, fmi3Boolean values[], size_t nValues) {
     size_t k;
+    int v;
     if (!instance || nValues != nValueReferences) return fmi3Error;
     for (k = 0; k < nValueReferences; k++) {
-        if (valueReferences[k] != FXB_VR_SKIP) {
+        if (fxb_get_bool(&W3->core, valueReferences[k], &v) != 0) {
             fxb3_log(W3, fmi3Error, "logStatusError",
                      "fmi3GetBoolean: no Boolean variable with value reference %u",
                      (unsigned)valueReferences[k]);
             return fmi3Error;
         }
-        values[k] = W3->core.skip ? fmi3True : fmi3False;
+        values[k] = v ? fmi3True : fmi3False;
     }
     return fmi3OK;
 }
@@ -227,15 +228,13 @@ fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueR
                           size_t nValueReferences, const fmi3Boolean values[], size_t nValues) {
     size_t k;
     if (!instance || nValues != nValueReferences) return fmi3Error;
-    for (k = 0; k < nValueReferences; k++) {
-        if (valueReferences[k] != FXB_VR_SKIP) {
+    for (k = 0; k < nValueReferences; k++)
+        if (fxb_set_bool(&W3->core, valueReferences[k], values[k] ? 1 : 0) != 0) {
             fxb3_log(W3, fmi3Error, "logStatusError",
                      "fmi3SetBoolean: no Boolean variable with value reference %u",
                      (unsigned)valueReferences[k]);
             return fmi3Error;
         }
-        W3->core.skip = values[k] ? 1 : 0;
-    }
     return fmi3OK;
 }
 
@@ -318,26 +317,23 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
 }
 
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
-    FxbCore *copy;
+    void *copy;
     if (!instance || !FMUState) return fmi3Error;
-    copy = *FMUState ? (FxbCore *)*FMUState : (FxbCore *)malloc(sizeof *copy);
+    copy = fxb_state_get(&W3->core, *FMUState);
     if (!copy) return fmi3Error;
-    *copy = W3->core;
     *FMUState = copy;
     return fmi3OK;
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
-    const FxbCore *saved = (const FxbCore *)FMUState;
-    if (!instance || !saved || saved->magic != FXB_MAGIC) return fmi3Error;
-    W3->core = *saved;
+    if (!instance || fxb_state_set(&W3->core, FMUState) != 0) return fmi3Error;
     return fmi3OK;
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
     (void)instance;
     if (FMUState && *FMUState) {
-        free(*FMUState);
+        fxb_state_free(*FMUState);
         *FMUState = NULL;
     }
     return fmi3OK;
@@ -347,28 +343,25 @@ fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUSta
                                       size_t *size) {
     (void)FMUState;
     if (!instance || !size) return fmi3Error;
-    *size = sizeof(FxbCore);
+    *size = fxb_state_size();
     return fmi3OK;
 }
 
 fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState,
                                  fmi3Byte serializedState[], size_t size) {
-    if (!instance || !FMUState || size < sizeof(FxbCore)) return fmi3Error;
-    memcpy(serializedState, FMUState, sizeof(FxbCore));
+    if (!instance || fxb_state_serialize(FMUState, serializedState, size) != 0) return fmi3Error;
     return fmi3OK;
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[],
                                    size_t size, fmi3FMUState *FMUState) {
-    FxbCore *copy;
-    if (!instance || !FMUState || size != sizeof(FxbCore)) return fmi3Error;
-    if (((const FxbCore *)(const void *)serializedState)->magic != FXB_MAGIC) {
+    void *copy;
+    if (!instance || !FMUState) return fmi3Error;
+    copy = fxb_state_deserialize(serializedState, size);
+    if (!copy) {
         fxb3_log(W3, fmi3Error, "logStatusError", "not a serialized state of this FMU");
         return fmi3Error;
     }
-    copy = (FxbCore *)malloc(sizeof *copy);
-    if (!copy) return fmi3Error;
-    memcpy(copy, serializedState, sizeof *copy);
     *FMUState = copy;
     return fmi3OK;
 }

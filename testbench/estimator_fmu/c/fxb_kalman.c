@@ -11,7 +11,7 @@
  * The first finite sample sets z[0:2] = y and P[0:2, 0:2] = R.  A non-finite sample is refused
  * (skip = 0) or skipped (skip = 1: no measurement update; the time update still runs when U is
  * finite).  The sums are those of the Python code in the same order; compiled without
- * floating-point contraction (-ffp-contract=off) they give the same doubles. */
+ * floating-point contraction (gcc -std=c99, i.e. -ffp-contract=off) they give the same doubles. */
 #include <math.h>
 
 #include "fxb_estimator.h"

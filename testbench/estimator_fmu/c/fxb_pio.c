@@ -9,8 +9,8 @@
  * The first finite sample takes x_hat = y.  A non-finite sample is refused (skip = 0) or
  * skipped (skip = 1: prediction x_hat = Ad x_hat + Bd U + Dd Fx_hat when U is finite, the
  * force estimate is held).  Sums are evaluated left to right as in the Python code; compiled
- * without floating-point contraction (-ffp-contract=off) the finite-sample path gives the same
- * doubles as Python.  The skip path's prediction is a numpy matrix-vector product there,
+ * without floating-point contraction (gcc -std=c99, i.e. -ffp-contract=off) the finite-sample
+ * path gives the same doubles as Python.  The skip path's prediction is a numpy matrix-vector product there,
  * which BLAS may evaluate with fused multiply-adds (a difference of rounding only). */
 #include <math.h>
 
