@@ -139,13 +139,24 @@ ONLINE = ("cffsir",)
 
 
 def write_campaign(folder: Path, extra: str = "") -> Path:
-    """The campaign's TOML and scenarios in ``folder``; ``extra`` is appended to the TOML."""
+    """The campaign's TOML and scenarios in ``folder``; ``extra`` (TOML) is laid over it,
+    table by table (``[campaign] cases = [...]`` replaces the cases, keeps the rest)."""
+    import tomli_w
+
+    from testbench.tomlfile import loads
+
     (folder / "scenarios").mkdir(parents=True, exist_ok=True)
     for name, text in SCENARIOS.items():
         (folder / "scenarios" / f"{name}.toml").write_text(textwrap.dedent(text))
-    cfg = folder / "estfmu.toml"
-    cfg.write_text(textwrap.dedent(CONFIG) + textwrap.dedent(extra))
-    return cfg
+    cfg = loads(textwrap.dedent(CONFIG))
+    for table, values in loads(textwrap.dedent(extra)).items():
+        if isinstance(values, dict) and isinstance(cfg.get(table), dict):
+            cfg[table].update(values)
+        else:
+            cfg[table] = values
+    path = folder / "estfmu.toml"
+    path.write_text(tomli_w.dumps(cfg))
+    return path
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,7 @@ import pandas as pd
 from estimators.edwm import EDWMParams
 
 from ..disturbances import DisturbanceCase
+from ..estimator_fmu.external import run_estimator_fmus
 from ..estimator_fmu.record import entry_of as estimator_entry
 from ..estimator_fmu.record import record_of as estimator_record
 from ..loop import CellError, simulate
@@ -69,6 +70,9 @@ class CellTask:
         Plant variant (``docs/architecture.md``, "The variant and repeat axes").
     repeat : int
         Repeat number, from 0.
+    estimator_fmus : dict id -> EstimatorFmuSpec
+        Validation cells: estimator FMUs run as further methods on the cell's measurements
+        (:mod:`testbench.estimator_fmu.external`).
     """
 
     cell_id: str
@@ -86,6 +90,12 @@ class CellTask:
     progress: Any = None
     variant: str = "nominal"
     repeat: int = 0
+    estimator_fmus: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def all_methods(self) -> tuple[str, ...]:
+        """The methods scored: the built-in ones, then the estimator FMUs."""
+        return self.methods + tuple(self.estimator_fmus)
 
     @property
     def kind(self) -> str:
@@ -251,8 +261,9 @@ def _validation(task: CellTask, progress: _Progress) -> CellOutcome:
         task.scenario, task.case, task.seed, _plant_factory(task), builder, task.methods,
         progress, failures=failures,
     )
-    failed_methods = _failed_methods(failures, task.methods, task.scenario.wheels)
-    if len(failed_methods) == len(task.methods):
+    failures.update(run_estimator_fmus(task.estimator_fmus, traces, task.scenario.wheels, Ts))
+    failed_methods = _failed_methods(failures, task.all_methods, task.scenario.wheels)
+    if len(failed_methods) == len(task.all_methods):
         raise CellError("every method failed: " + "; ".join(f"{k}: {v}" for k, v in failures.items()))
     out = _outcome(task, "done", traces=traces, estimators=estimator_record(recorded, Ts))
     out.info["method_failures"] = failures

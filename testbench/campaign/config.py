@@ -27,6 +27,10 @@ Schema (all keys; the built-in ``default.toml`` next to this file is the paper's
 
     [[criteria]]                   # acceptance criteria, evaluated by testbench.report
 
+    [plants.<name>]                # fmu = "...", signals = "..." instead of a built-in plant
+    [estimator_fmus.<id>]          # fmu = "...": an estimator FMU as a further method
+                                   # (testbench.estimator_fmu.external, docs/fmu-exchange.md)
+
 A user's file is a layer over the built-in default (:func:`merge_over_default`): what it gives
 replaces the default's, what it omits is taken from the default, so a campaign file needs only
 the keys it changes. Every problem is reported at once with the file, the key and the valid keys
@@ -45,6 +49,7 @@ from typing import Any
 from estimators.pipeline import METHODS
 
 from ..disturbances import CASES, DisturbanceCase, DisturbanceError, InterferenceParams
+from ..estimator_fmu.external import read_estimator_fmus
 from ..scenarios import Scenario, ScenarioError, available_scenarios, load_scenario
 from ..tomlfile import read_toml
 
@@ -54,7 +59,7 @@ __all__ = ["ConfigError", "CampaignConfig", "DEFAULT_CONFIG", "load_config", "me
 DEFAULT_CONFIG = Path(__file__).resolve().parent / "default.toml"
 SOLVERS = ("cvode", "rk4", "euler")
 
-_TOP = {"campaign", "disturbance", "tuning", "criteria", "plants"}
+_TOP = {"campaign", "disturbance", "tuning", "criteria", "plants", "estimator_fmus"}
 _CAMPAIGN_KEYS = {
     "name": str,
     "description": str,
@@ -98,6 +103,9 @@ class CampaignConfig:
     quick : bool
     plants : dict plant -> {"fmu": str, "signals": str or None}
         FMUs replacing the built-in ones (``[plants.<name>]``: ``fmu``, ``signals``).
+    estimator_fmus : dict id -> testbench.estimator_fmu.external.EstimatorFmuSpec
+        Estimator FMUs run as further methods of the validation cells (``[estimator_fmus.<id>]``,
+        ``docs/fmu-exchange.md``).
     raw : dict
         The configuration as parsed (written to the run directory as ``config.toml``).
     source : Path or None
@@ -119,6 +127,12 @@ class CampaignConfig:
     plants: dict[str, dict[str, Any]]
     raw: dict[str, Any] = field(repr=False)
     source: Path | None = None
+    estimator_fmus: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def all_methods(self) -> tuple[str, ...]:
+        """The built-in methods, then the estimator FMUs' ids (the methods scored)."""
+        return self.methods + tuple(self.estimator_fmus)
 
     def grid_points(self, method: str) -> list[dict[str, Any]]:
         """The hyperparameter points of ``method`` (product of its grid, plus fixed values)."""
@@ -159,7 +173,7 @@ def merge_over_default(default: dict[str, Any], user: dict[str, Any]) -> dict[st
     * ``[tuning.grid.<method>]`` and ``[tuning.fixed.<method>]``: per method; a method named in
       either table of the user replaces both of the default's tables of that method (its
       grid and fixed values form one tuning specification); other methods keep the default's;
-    * ``[plants.<name>]``: per plant, replaced whole;
+    * ``[plants.<name>]``, ``[estimator_fmus.<id>]``: per plant or estimator, replaced whole;
     * ``[[criteria]]``: the user's array replaces the default's whole;
     * a value that is not a table where one is expected replaces the default's as it is (the
       validation then reports it).
@@ -204,7 +218,7 @@ def merge_over_default(default: dict[str, Any], user: dict[str, Any]) -> dict[st
                 section.update(value.get(table, {}))
                 merged[table] = section
             out[key] = merged
-        elif key in ("campaign", "plants"):
+        elif key in ("campaign", "plants", "estimator_fmus"):
             out[key] = keywise(out.get(key), value)
         else:  # criteria and anything else (unknown tables are reported by the validation)
             out[key] = value
@@ -509,6 +523,8 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
     cases = _read_disturbance(raw.get("disturbance"), camp.case_names, rd)
     tuning = _read_tuning(raw.get("tuning"), camp.methods, rd)
     plants = _read_plants(raw.get("plants"), rd)
+    estimator_fmus = read_estimator_fmus(raw.get("estimator_fmus"), rd.src.parent, rd.where,
+                                         METHODS, rd.problems)
     criteria = _read_criteria(raw.get("criteria"), rd)
     rd.raise_if_problems()
 
@@ -524,6 +540,8 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
     resolved["criteria"] = criteria
     if plants:
         resolved["plants"] = {k: {kk: vv for kk, vv in v.items() if vv is not None} for k, v in plants.items()}
+    if estimator_fmus:
+        resolved["estimator_fmus"] = {k: v.resolved() for k, v in estimator_fmus.items()}
     return CampaignConfig(
         name=name,
         description=description,
@@ -541,4 +559,5 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
         plants=plants,
         raw=resolved,
         source=src,
+        estimator_fmus=estimator_fmus,
     )

@@ -160,6 +160,7 @@ def _tasks(cfg: CampaignConfig, fmus: dict[str, dict[str, Any]]) -> tuple[dict[s
             vid = cell_id_of(scen.name, case.name)
             tasks[vid] = CellTask(
                 cell_id=vid, scenario=scen, case=case, methods=cfg.methods,
+                estimator_fmus=cfg.estimator_fmus,
                 seed=cell_seed(cfg.seed, scen.seed), fmu_path=fmus[scen.plant]["path"],
                 signals=fmus[scen.plant]["signals"], solver=cfg.solver, params=params_of(scen),
             )
@@ -193,7 +194,7 @@ def _assemble(run_dir: Path, cfg: CampaignConfig, tasks: dict[str, CellTask]) ->
             continue
         if task.kind == "validation":
             traces = read_parquet(d / "traces.parquet")
-            frames.append(cell_metrics(traces, task.scenario.name, task.case.name, task.methods,
+            frames.append(cell_metrics(traces, task.scenario.name, task.case.name, task.all_methods,
                                        task.scenario.wheels, task.variant, task.repeat))
         else:
             tr = read_parquet(d / "eigenvalues.parquet")
@@ -232,7 +233,9 @@ def _metadata(cfg: CampaignConfig, fmus: dict, tasks: dict[str, CellTask], run_d
         "git": _git(),
         "fmus": fmus,
         "seeds": {"campaign": cfg.seed, **{cid: t.seed for cid, t in tasks.items()}},
-        "methods": list(cfg.methods),
+        "methods": list(cfg.all_methods),
+        "estimator_fmus": {k: {"fmu": v.fmu, "fmu_sha256": hashlib.sha256(Path(v.fmu).read_bytes()).hexdigest()}
+                           for k, v in cfg.estimator_fmus.items()},
         "cases": [c.name for c in cfg.cases],
         "disturbance": {"level": cfg.cases[0].level if cfg.cases else None,
                         "interference": vars(cfg.cases[0].interference) if cfg.cases else None},

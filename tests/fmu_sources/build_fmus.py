@@ -19,7 +19,7 @@ HEADERS = Path(fmpy.__file__).parent / "c-code"
 
 #: test FMU -> FMI version
 FMUS = {"lag_cs": "2.0", "stiff_me": "2.0", "ball_me": "2.0", "mass_cs3": "3.0",
-        "array_ss3": "3.0", "crash_cs": "2.0"}
+        "array_ss3": "3.0", "crash_cs": "2.0", "bad_est": "2.0"}
 
 
 def _platform(fmi_version: str) -> str:
