@@ -105,6 +105,7 @@ def test_an_online_estimator_is_refused_in_one_line(est_run, capsys, tmp_path, m
     (["--method", "kalman", "--wheel", "XL"], "no wheel 'XL'"),
     (["--method", "kalman", "--variant", "deviated"], "no variant 'deviated'"),
     (["--method", "kalman", "--manoeuvre", "jturn"], "no manoeuvre 'jturn'"),
+    (["--method", "kalman", "--repeat", "1"], "no repeat '1' in the run; repeats: 0"),
     (["--method", "kalman", "--out", "model.txt"], "expected a .fmu file name or a folder"),
 ])
 def test_user_errors_exit_2_with_one_line(est_run, capsys, args, needle):

@@ -24,7 +24,7 @@ step of the run's sample time is one sample (inputs U [V], i [A], w [rad/s]; out
 its model, gains and initial state are tunable parameters. It carries its C sources and a
 Linux binary and needs no Python. Online-adapting estimators (mode 3) are refused.
 
-Default output: RUN_DIR/estimator_fmus/<method>__<case>[__<variant>]__<wheel>.fmu (FMI 3.0),
+Default output: RUN_DIR/estimator_fmus/<method>__<case>[__<variant>][__r<repeat>]__<wheel>.fmu (FMI 3.0),
 RUN_DIR/estimator_fmus/fmi2/... (FMI 2.0). The path is printed on the last line.
 
 exit status: 0 written and valid; 1 build failure or validation problems; 2 user error.
@@ -40,6 +40,8 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--case", default=None,
                         help="disturbance case whose tuning to export (default: the run's first)")
     parser.add_argument("--variant", default=None, help="plant variant (default: nominal)")
+    parser.add_argument("--repeat", type=int, default=None,
+                        help="repeat of the cell, when the run has several (default: 0)")
     parser.add_argument("--wheel", default=None, help="wheel FL, FR, RL or RR (default: FL)")
     parser.add_argument("--manoeuvre", default=None,
                         help="validation manoeuvre, when the manoeuvres' estimators differ")
@@ -48,10 +50,16 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
                         help="the .fmu file to write, or a folder for the default name")
 
 
+def _name_parts(method: str, case: str, variant: str, repeat: int, wheel: str) -> list[str]:
+    """method, case, variant (unless nominal), ``r<repeat>`` (unless 0), wheel."""
+    return ([method, case] + ([variant] if variant != "nominal" else [])
+            + ([f"r{repeat}"] if repeat else []) + [wheel])
+
+
 def default_path(run_dir: Path, method: str, case: str, variant: str, wheel: str,
-                 fmi_version: str) -> Path:
-    """``RUN_DIR/estimator_fmus/[fmi2/]<method>__<case>[__<variant>]__<wheel>.fmu``."""
-    parts = [method, case] + ([variant] if variant != "nominal" else []) + [wheel]
+                 fmi_version: str, repeat: int = 0) -> Path:
+    """``RUN_DIR/estimator_fmus/[fmi2/]<method>__<case>[__<variant>][__r<repeat>]__<wheel>.fmu``."""
+    parts = _name_parts(method, case, variant, repeat, wheel)
     folder = run_dir / "estimator_fmus"
     if fmi_version == "2.0":
         folder = folder / "fmi2"
@@ -69,11 +77,11 @@ def main(args: argparse.Namespace) -> int:
 
     try:
         sel = select_model(args.run_dir, args.method, case=args.case, variant=args.variant,
-                           wheel=args.wheel, manoeuvre=args.manoeuvre)
+                           wheel=args.wheel, manoeuvre=args.manoeuvre, repeat=args.repeat)
     except (RunDirError, SelectionError) as exc:
         return _error(str(exc))
     name = default_path(Path(args.run_dir), args.method, sel.case, sel.variant, sel.wheel,
-                        args.fmi_version)
+                        args.fmi_version, sel.repeat)
     out = name
     if args.out is not None:
         out = Path(args.out)
@@ -81,9 +89,8 @@ def main(args: argparse.Namespace) -> int:
             out = out / name.name
         elif out.suffix != ".fmu":
             return _error(f"--out {args.out!r}: expected a .fmu file name or a folder")
-    ident = re.sub(r"\W", "_", "_".join(["fxbench", args.method, sel.case]
-                                        + ([sel.variant] if sel.variant != "nominal" else [])
-                                        + [sel.wheel]))
+    ident = re.sub(r"\W", "_", "_".join(
+        ["fxbench"] + _name_parts(args.method, sel.case, sel.variant, sel.repeat, sel.wheel)))
     model = sel.model
     kind = KINDS[model.kind]
     text = (f"fxbench estimator {model.method} ({kind.summary}), tuned and identified in run "

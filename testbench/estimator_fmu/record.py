@@ -61,6 +61,7 @@ class Selected:
     cells : tuple of str
         Validation cells whose record it is (identical in all of them).
     case, variant, wheel : str
+    repeat : int
     """
 
     model: EstimatorModel
@@ -68,6 +69,7 @@ class Selected:
     case: str
     variant: str
     wheel: str
+    repeat: int = 0
 
 
 def _pick(what: str, value: str | None, available: list[str], default: str | None) -> str:
@@ -85,12 +87,13 @@ def _pick(what: str, value: str | None, available: list[str], default: str | Non
 
 def select_model(run_dir: Path | str, method: str, *, case: str | None = None,
                  variant: str | None = None, wheel: str | None = None,
-                 manoeuvre: str | None = None) -> Selected:
-    """The recorded model of ``method`` for one case, variant and wheel of a run.
+                 manoeuvre: str | None = None, repeat: int | None = None) -> Selected:
+    """The recorded model of ``method`` for one case, variant, repeat and wheel of a run.
 
     Defaults: the run's first case (in the order of its configuration), variant ``nominal``,
-    wheel ``FL``; every validation cell of that case and variant unless ``manoeuvre`` is given
-    (their records must agree, which they do unless the manoeuvres' plant parameters differ).
+    repeat 0, wheel ``FL``; every validation cell of that case, variant and repeat unless
+    ``manoeuvre`` is given (their records must agree, which they do unless the manoeuvres'
+    plants have different nominal parameters).
 
     Raises
     ------
@@ -111,6 +114,9 @@ def select_model(run_dir: Path | str, method: str, *, case: str | None = None,
     variants = sorted({str(c.extra.get("variant", "nominal")) for c in cells})
     variant = _pick("variant", variant, variants, "nominal")
     cells = [c for c in cells if str(c.extra.get("variant", "nominal")) == variant]
+    repeats = sorted({str(c.extra.get("repeat", 0)) for c in cells}, key=int)
+    rep = _pick("repeat", None if repeat is None else str(repeat), repeats, "0")
+    cells = [c for c in cells if str(c.extra.get("repeat", 0)) == rep]
     if manoeuvre is not None:
         _pick("manoeuvre", manoeuvre, sorted({c.manoeuvre for c in cells}), None)
         cells = [c for c in cells if c.manoeuvre == manoeuvre]
@@ -148,7 +154,7 @@ def select_model(run_dir: Path | str, method: str, *, case: str | None = None,
     model = next(iter(models.values()))
     chosen = run.metadata.get("tuning", {}).get("chosen", {}).get(case, {}).get(method, {})
     model.info = {"run_dir": str(run.path.resolve()), "cells": sorted(found), "case": case,
-                  "variant": variant, "wheel": wheel, "method": method,
+                  "variant": variant, "repeat": int(rep), "wheel": wheel, "method": method,
                   "hyperparameters": chosen.get("chosen") if isinstance(chosen, dict) else None,
                   "git_commit": run.git_commit}
-    return Selected(model, tuple(sorted(found)), case, variant, wheel)
+    return Selected(model, tuple(sorted(found)), case, variant, wheel, int(rep))
