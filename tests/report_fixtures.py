@@ -91,7 +91,10 @@ def write_run(root: Path, spec: FixtureSpec | None = None) -> Path:
     axes = [(v, r) for v in variants for r in range(spec.repeats)]
     for index, ((man, kind), case, (variant, repeat)) in enumerate(
             (c, k, a) for c in cells for k in spec.cases for a in axes):
-        rng = np.random.default_rng([spec.seed, index])   # a failed cell shifts no other's noise
+        # noise per (cell, variant, repeat): a failed cell shifts no other's, and repeat 0 of
+        # a run with repeats has the samples of the same run without (as the campaign's seeds)
+        rng = np.random.default_rng([spec.seed, index // len(axes), variants.index(variant),
+                                     repeat])
         wheels = ("FL",) if "dyno" in man else WHEELS
         cell_id = f"{man}__{case}"
         if len(variants) > 1:

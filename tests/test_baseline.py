@@ -281,3 +281,14 @@ def test_run_with_baseline_end_to_end(tmp_path, capsys):
     assert "not comparable: config.toml [disturbance].level: 0.05 in the baseline, 0.02 in " \
            "the run" in err and len(err.strip().splitlines()) == 1
     assert sorted(reports.iterdir()) == before          # refused before the first cell
+
+
+def test_single_repeat_run_against_a_baseline_with_repeats_compares_repeat_zero(tmp_path):
+    # the same seeds: repeat 0 of both saw the same samples, so it is compared with repeat 0
+    # (not with the baseline's mean over its repeats), with the tolerance alone
+    base, run = run_pair(tmp_path, FixtureSpec(name="base", repeats=3), FixtureSpec(name="run"))
+    comp = compare_runs(load_run(base), load_run(run))
+    assert comp.mode == "tolerance"
+    assert all(c.verdict == "unchanged" and c.change == 0 and (c.n_baseline, c.n_run) == (1, 1)
+               for c in comp.changes)
+    assert all("repeat(s) 1, 2 on one side only" in c.note for c in comp.changes)

@@ -342,7 +342,7 @@ def _one(key: tuple[str, str, str, str, str], unit: str, b: pd.Series, r: pd.Ser
     man, case, variant, method, metric = key
     nan = math.nan
     notes: list[str] = []
-    if mode == "paired":
+    if mode in ("paired", "tolerance"):      # the same seeds: repeat r against repeat r
         common = sorted(set(b.index) & set(r.index))
         lost = sorted(set(b.index) ^ set(r.index))
         if lost:
