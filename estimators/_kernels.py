@@ -9,7 +9,7 @@ call overhead, by one compiled call each:
     matrix ``S`` (in place, row by row, every term a symmetric product so that ``S`` stays
     exactly symmetric), the moment matrix ``M`` (variants without window) and the window ring.
 :func:`extract`
-    Model extraction from ``S``: the leading ``n`` eigenvectors of ``Xi`` by warm-started
+    Model extraction from ``S`` (the subspace extraction): the leading ``n`` eigenvectors of ``Xi`` by warm-started
     orthogonal (subspace) iteration with ``n + 1`` vectors from the previous basis, a
     Rayleigh-Ritz step (cyclic Jacobi on the small ``(n+1) x (n+1)`` matrix) and a residual
     test; without a previous basis or when it does not converge, the numpy path (full
@@ -19,6 +19,11 @@ call overhead, by one compiled call each:
 
 The arithmetic is the one of the numpy path in :mod:`estimators.recursive` and
 :mod:`estimators.subspace_core`; the two paths agree to rounding (tested).
+
+Two routines of the structured extraction (known ``C = I``, :mod:`estimators.structured`) are
+written once, in numpy operations numba also compiles, and run uncompiled on the numpy path:
+:func:`structured_fit` (the least-squares model from the weighted moments ``M``) and
+:func:`shift_residual` (the novelty of a column for the adaptive forgetting).
 
 Compilation is lazy: :func:`get` imports numba and compiles on its first call (``cache=True``:
 the machine code is cached next to this file, so the cost is paid once per checkout and
@@ -40,7 +45,7 @@ import warnings
 
 import numpy as np
 
-__all__ = ["get", "numba_enabled", "compile_seconds"]
+__all__ = ["get", "numba_enabled", "compile_seconds", "structured_fit", "shift_residual"]
 
 # ---- integer state / configuration (ist)
 I_POS = 0  # next write position in the sample buffer
@@ -63,7 +68,8 @@ I_UPDATE_EVERY = 16
 I_AFF = 17  # adaptive forgetting (0/1)
 I_HAS_M = 18  # moment matrix M kept (variants without window)
 I_N = 19  # model order
-N_IST = 20
+I_STRUCT = 20  # structured extraction (0/1): novelty from the model A in fst[F_A:]
+N_IST = 21
 
 # ---- float state / configuration (fst)
 F_LOGW = 0
@@ -78,6 +84,7 @@ F_TAU_FAST = 8
 F_TAU_SLOW = 9
 F_DOWNDATE_TOL = 10
 N_FST = 11
+F_A = N_FST  # structured extraction: the current A (l x l, row-major) follows the scalars
 
 # return codes of step
 BAD_INPUT = -2  # wrong lengths of u or y (nothing changed)
@@ -147,18 +154,21 @@ def _step_py(u, y, buf, wts, S, M, ring, ring_logw, Q, work, ist, fst):  # pragm
                 e[a] -= S[b, mi + a] * pb
         for a in range(li):
             ee += e[a] * e[a]
-        coef = work[2]
-        for c in range(n):
-            s = 0.0
-            for a in range(li):
-                s += Q[a, c] * e[a]
-            coef[c] = s
-        r = 0.0
-        for a in range(li):
-            s = e[a]
+        if ist[I_STRUCT] != 0:
+            r = _shift_residual(e[:li], wts[mi:], fst[F_A:F_A + l * l].reshape((l, l)), i)
+        else:
+            coef = work[2]
             for c in range(n):
-                s -= Q[a, c] * coef[c]
-            r += s * s
+                s = 0.0
+                for a in range(li):
+                    s += Q[a, c] * e[a]
+                coef[c] = s
+            r = 0.0
+            for a in range(li):
+                s = e[a]
+                for c in range(n):
+                    s -= Q[a, c] * coef[c]
+                r += s * s
         floor = 1e-300 + 1e-24 * ee
         if math.isnan(fst[F_AFF_SLOW]):
             fst[F_AFF_SLOW] = max(r, floor)
@@ -178,7 +188,7 @@ def _step_py(u, y, buf, wts, S, M, ring, ring_logw, Q, work, ist, fst):  # pragm
     if beta != 1.0:
         fst[F_LOGW] += math.log(beta)
     logw = fst[F_LOGW]
-    # ---- moment matrix of the variants without window
+    # ---- moment matrix (variants without window; windowed ones with structured extraction)
     if ist[I_HAS_M] != 0:
         # (beta = 1: M * 1.0 is exact, the same numbers as without the product)
         for a in range(d):
@@ -186,6 +196,14 @@ def _step_py(u, y, buf, wts, S, M, ring, ring_logw, Q, work, ist, fst):  # pragm
                 M[a, b] = M[a, b] * beta + phi[a] * phi[b]
     window = ist[I_WINDOW]
     full = window > 0 and ist[I_RING_COUNT] == window
+    if ist[I_HAS_M] != 0 and full:
+        # windowed variant keeping M (structured extraction): the oldest column leaves
+        slot = ist[I_RING_POS]
+        r1 = math.sqrt(math.exp(logw - ring_logw[slot]))  # scaled first: M stays symmetric
+        for a in range(d):
+            ra = ring[slot, a] * r1
+            for b in range(d):
+                M[a, b] -= ra * (ring[slot, b] * r1)
     dg = work[3]
     bm = 1.0 if beta == 1.0 else beta**-0.5
     bp = 1.0 if beta == 1.0 else beta**0.5
@@ -376,7 +394,8 @@ def _jacobi_eigh_py(T):  # pragma: no cover
 def _chol_solve_py(Nm, R):  # pragma: no cover
     """Solve ``Nm X = R`` for a small symmetric positive definite ``Nm`` (in place on copies).
 
-    Returns ``(ok, X)``; ``ok`` is False when a pivot is not positive (singular ``Nm``).
+    Returns ``(ok, X, pivot)``; ``ok`` is False when a pivot is not positive (singular ``Nm``);
+    ``pivot`` is the smallest squared Cholesky pivot (0 on failure).
     """
     p = Nm.shape[0]
     q = R.shape[1]
@@ -384,12 +403,14 @@ def _chol_solve_py(Nm, R):  # pragma: no cover
     scale = 0.0
     for a in range(p):
         scale = max(scale, abs(Nm[a, a]))
+    pmin = math.inf
     for a in range(p):
         s = Nm[a, a]
         for c in range(a):
             s -= L[a, c] * L[a, c]
         if not s > 1e-14 * scale:
-            return False, R
+            return False, R, 0.0
+        pmin = min(pmin, s)
         L[a, a] = math.sqrt(s)
         for b in range(a + 1, p):
             t = Nm[b, a]
@@ -408,7 +429,7 @@ def _chol_solve_py(Nm, R):  # pragma: no cover
             for c in range(a + 1, p):
                 t -= L[c, a] * X[c, j]
             X[a, j] = t / L[a, a]
-    return True, X
+    return True, X, pmin
 
 
 def _extract_py(S, M, Q, ist, n, m, l, i, row_beta, feedthrough, rcond_tol, check_cond,  # noqa: E741
@@ -560,7 +581,7 @@ def _extract_py(S, M, Q, ist, n, m, l, i, row_beta, feedthrough, rcond_tol, chec
                 s2 += Qw[a, c1] * Qw[a + l, c2]
             G1[c1, c2] = s1
             G2[c1, c2] = s2
-    ok, X = _chol_solve(G1, G2)
+    ok, X, _ = _chol_solve(G1, G2)
     if not ok:
         return FALLBACK, A, B, C, D, sv, 0.0, iters
     for c1 in range(n):
@@ -620,7 +641,7 @@ def _extract_py(S, M, Q, ist, n, m, l, i, row_beta, feedthrough, rcond_tol, chec
     for b1 in range(nu):
         for b2 in range(b1):
             Nm[b1, b2] = Nm[b2, b1]
-    ok, Th = _chol_solve(Nm, Rm)
+    ok, Th, _ = _chol_solve(Nm, Rm)
     if not ok:
         return FALLBACK, A, B, C, D, sv, 0.0, iters
     for b in range(n):
@@ -635,6 +656,94 @@ def _extract_py(S, M, Q, ist, n, m, l, i, row_beta, feedthrough, rcond_tol, chec
             Q[a, c] = Qw[a, c]
     ist[I_HAS_Q] = 1
     return OK, A, B, C, D, sv, 0.0, iters
+
+
+def structured_fit(M, mi, l, m, i, wts, rcond_tol):  # noqa: E741
+    """Least-squares model ``x+ = A x + B u`` with known ``C = I`` from the Hankel moments.
+
+    ``M`` (d, d) is the weighted moment matrix ``sum_k w_k phi_k phi_k^T`` of the
+    (block-row weighted) Hankel columns ``phi = [u_0; ...; u_(i-1); y_0; ...; y_(i-1)]``, ``wts``
+    (d,) the block-row weights of ``phi`` (ones without weighting). The weighting is undone,
+    ``M / (wts wts^T)``, and the normal equations of ``y_(r+1) = A y_r + B u_r`` are summed over
+    the consecutive block-row pairs ``r = 0 .. i-2``:
+
+        sum_r R_xx(r) [A B]^T = sum_r R_xy(r),   x_r = [y_r; u_r]
+
+    solved after a Jacobi scaling. Returns ``(ok, A (l, l), B (l, m), cond)``; ``ok`` is False
+    when the scaled normal matrix is singular or its condition number exceeds ``1/rcond_tol``
+    (``cond`` is that condition number).
+    """
+    q = l + m
+    Rxx = np.zeros((q, q))
+    Rxy = np.zeros((q, l))
+    for r in range(i - 1):
+        y0 = mi + r * l
+        y1 = y0 + l
+        u0 = r * m
+        for a in range(l):
+            for b in range(l):
+                Rxx[a, b] += M[y0 + a, y0 + b] / (wts[y0 + a] * wts[y0 + b])
+                Rxy[a, b] += M[y0 + a, y1 + b] / (wts[y0 + a] * wts[y1 + b])
+            for b in range(m):
+                v = M[y0 + a, u0 + b] / (wts[y0 + a] * wts[u0 + b])
+                Rxx[a, l + b] += v
+                Rxx[l + b, a] += v
+        for a in range(m):
+            for b in range(m):
+                Rxx[l + a, l + b] += M[u0 + a, u0 + b] / (wts[u0 + a] * wts[u0 + b])
+            for b in range(l):
+                Rxy[l + a, b] += M[u0 + a, y1 + b] / (wts[u0 + a] * wts[y1 + b])
+    A = np.zeros((l, l))
+    B = np.zeros((l, m))
+    sc = np.zeros(q)
+    for a in range(q):
+        if not (Rxx[a, a] > 0.0 and math.isfinite(Rxx[a, a])):
+            return False, A, B, math.inf
+        sc[a] = 1.0 / math.sqrt(Rxx[a, a])
+    Rs = np.empty((q, q))
+    Ry = np.empty((q, l))
+    for a in range(q):
+        for b in range(q):
+            Rs[a, b] = Rxx[a, b] * sc[a] * sc[b]
+        for b in range(l):
+            Ry[a, b] = Rxy[a, b] * sc[a]
+    # condition estimate of the unit-diagonal Rs: q / (smallest squared Cholesky pivot)
+    ok, X, piv = _chol_solve(Rs, Ry)  # scaled [A B]^T
+    cond = q / piv if piv > 0.0 else math.inf
+    if not (ok and cond * rcond_tol < 1.0):
+        return False, A, B, cond
+    for a in range(l):
+        for b in range(l):
+            A[b, a] = X[a, b] * sc[a]
+    for a in range(m):
+        for b in range(l):
+            B[b, a] = X[l + a, b] * sc[l + a]
+    return True, A, B, cond
+
+
+def shift_residual(e, wy, A, i):
+    """Novelty of a column's residual under the structured model: ``sum_r |e_(r+1) - A e_r|^2``.
+
+    ``e`` (l i,) is the a-priori output residual of the new (block-row weighted) column,
+    ``e = y - G P u``; without noise and with the model right, its unweighted blocks
+    ``e_r = e[r] / wy[r]`` follow the free dynamics ``e_(r+1) = A e_r`` (the inputs' share is
+    removed), so the sum is zero and grows with what the model does not explain.
+    """
+    l = A.shape[0]  # noqa: E741
+    r = 0.0
+    for k in range(i - 1):
+        for a in range(l):
+            s = e[(k + 1) * l + a] / wy[(k + 1) * l + a]
+            for b in range(l):
+                s -= A[a, b] * (e[k * l + b] / wy[k * l + b])
+            r += s * s
+    return r
+
+
+# the helpers the routines above call, bound to their Python versions until _compile replaces
+# them by compiled ones (structured_fit and shift_residual also run uncompiled, numpy path)
+_chol_solve = _chol_solve_py
+_shift_residual = shift_residual
 
 
 # ------------------------------------------------------------------ lazy compilation
@@ -661,7 +770,8 @@ def compile_seconds() -> float | None:
 
 
 def get() -> tuple | None:
-    """``(step, extract)`` compiled kernels, or None when the numpy path must be used.
+    """``(step, extract, structured_fit)`` compiled kernels, or None when the numpy path must
+    be used.
 
     The first call imports numba and compiles (or loads from the on-disk cache); later calls
     return the same objects.
@@ -707,8 +817,17 @@ def _compile() -> tuple:
     g["_sym_update"] = numba.njit(nt.void(f8m, f8v_c, f8v_c, f8v_c), **jit)(_sym_update_py)
     g["_jacobi_eigh"] = numba.njit(nt.Tuple((f8v_c, f8m))(f8m), **jit)(_jacobi_eigh_py)
     g["_chol_solve"] = numba.njit(
-        nt.Tuple((nt.boolean, f8m))(f8m, f8m), **jit
+        nt.Tuple((nt.boolean, f8m, nt.float64))(f8m, f8m), **jit
     )(_chol_solve_py)
+    g["_shift_residual"] = numba.njit(
+        nt.float64(f8v_c, f8v_c, f8m, nt.int64), **jit
+    )(shift_residual)
+    fit = numba.njit(
+        nt.Tuple((nt.boolean, f8m, f8m, nt.float64))(
+            f8m, nt.int64, nt.int64, nt.int64, nt.int64, f8v_c, nt.float64
+        ),
+        **jit,
+    )(structured_fit)
     step = numba.njit(
         nt.int64(f8v, f8v, f8m, f8v_c, f8m, f8m, f8m, f8v_c, f8m, f8m, i8v, f8v_c), **jit
     )(_step_py)
@@ -720,4 +839,4 @@ def _compile() -> tuple:
         **jit,
     )(_extract_py)
     _compile_seconds = time.perf_counter() - t0
-    return step, extract
+    return step, extract, fit

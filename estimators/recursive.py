@@ -120,9 +120,12 @@ from .validation import (
     check_sample_time,
 )
 
-__all__ = ["RecursiveN4SID", "VARIANTS"]
+__all__ = ["RecursiveN4SID", "VARIANTS", "EXTRACTIONS"]
 
 VARIANTS = ("rn4sid", "ff", "csir", "cffsir", "aff")
+#: model extractions from the compressed data: the subspace one (SVD of Xi, any n, m, l) and
+#: the structured one (known C = I, least squares from the moments, estimators.structured)
+EXTRACTIONS = ("subspace", "structured")
 _WINDOWED = ("csir", "cffsir", "aff")
 
 _OPTION_DEFAULTS = {
@@ -135,6 +138,7 @@ _OPTION_DEFAULTS = {
     "min_columns": None,  # None: m*block_rows + n
     "nonfinite": "raise",
     "dt": None,
+    "extraction": "subspace",  # or "structured" (known C = I: n == l, no feedthrough)
     # adaptive forgetting ("aff")
     "beta_min": None,  # None: max(0.5, 1 - 10 (1 - beta)), and <= beta
     "aff_threshold": 10.0,
@@ -358,6 +362,17 @@ class RecursiveN4SID:
             raise ValueError(f"min_columns={self.min_columns} exceeds window={window}")
         self.nonfinite = check_nonfinite_policy(opts["nonfinite"])
         self.dt = None if opts["dt"] is None else check_sample_time(opts["dt"], "dt")
+        self.extraction = opts["extraction"]
+        if self.extraction not in EXTRACTIONS:
+            raise ValueError(
+                f"extraction must be one of {list(EXTRACTIONS)}, got {self.extraction!r}"
+            )
+        if self.extraction == "structured" and (self.n != self.l or self.feedthrough):
+            raise ValueError(
+                "extraction='structured' identifies x+ = A x + B u with the states measured "
+                f"(y = x: n == l, feedthrough=False); got n={self.n}, l={self.l}, "
+                f"feedthrough={self.feedthrough}"
+            )
         # adaptive forgetting
         if variant == "aff":
             bmin = opts["beta_min"]
@@ -384,7 +399,8 @@ class RecursiveN4SID:
                     raise ValueError(f"option {key!r} is only used by variant 'aff'")
         d = self.mi + self.li
         check_memory(
-            8 * (d * d * (1 if window is not None else 2) + (window or 0) * (d + 1) + 2 * self.li**2),
+            8 * (d * d * (1 if window is not None and self.extraction == "subspace" else 2)
+                 + (window or 0) * (d + 1) + 2 * self.li**2),
             f"block_rows={block_rows}" + (f", window={window}" if window is not None else ""),
             "the identifier's moment matrices and column window",
         )
@@ -396,7 +412,7 @@ class RecursiveN4SID:
     def _reset_state(self) -> None:
         i, d = self.block_rows, self.mi + self.li
         self._ist = np.zeros(K.N_IST, dtype=np.int64)
-        self._fst = np.zeros(K.N_FST)
+        self._fst = np.zeros(K.N_FST + self.l * self.l)  # scalars, then the structured A
         ist, fst = self._ist, self._fst
         ist[K.I_ROWS] = i
         ist[K.I_MI] = self.mi
@@ -404,8 +420,13 @@ class RecursiveN4SID:
         ist[K.I_REFRESH_EVERY] = self.refresh_every
         ist[K.I_UPDATE_EVERY] = self.update_every
         ist[K.I_AFF] = self.variant == "aff"
-        ist[K.I_HAS_M] = self.window is None
+        structured = self.extraction == "structured"
+        # M is kept without a window (for the exact refresh) and, with a window, for the
+        # structured extraction (which reads the moments themselves)
+        keep_m = self.window is None or structured
+        ist[K.I_HAS_M] = keep_m
         ist[K.I_N] = self.n
+        ist[K.I_STRUCT] = structured
         fst[K.F_BETA] = self.beta
         fst[K.F_DOWNDATE_TOL] = self.downdate_tol
         if self.variant == "aff":
@@ -420,7 +441,7 @@ class RecursiveN4SID:
         self._work = np.zeros((7, d))
         self._phi = np.empty(d)
         self._S = np.zeros((d, d))
-        self._M = np.zeros((d, d)) if self.window is None else None
+        self._M = np.zeros((d, d)) if keep_m else None
         self._Q = np.zeros((self.li, min(self.n + 1, self.li)))  # warm start of the extraction
         if self.window is not None:
             self._ring = np.zeros((self.window, d))
@@ -486,6 +507,12 @@ class RecursiveN4SID:
     def reset(self) -> None:
         """Forget all data (hyperparameters are kept)."""
         self._reset_state()
+
+    def break_sequence(self) -> None:
+        """Mark a break in the data (e.g. a new run from standstill): the next Hankel column
+        starts with the next sample, so no column spans the break. The compressed data and the
+        model are kept."""
+        self._run = 0
 
     def _diag(self, beta: float) -> np.ndarray:
         """Diagonal of ``D_beta = diag(beta^-1/2 I_mi, beta^1/2 I_li)``, shape (mi + li,)."""
@@ -628,6 +655,11 @@ class RecursiveN4SID:
                 self._M *= beta
             self._M += np.multiply.outer(phi, phi)
         full = self.window is not None and self._ring_count == self.window
+        if full and self._M is not None:
+            # the oldest column leaves (scaled first, so that M stays exactly symmetric)
+            old = self._ring[self._ring_pos]
+            v = old * math.sqrt(math.exp(self._logw - self._ring_logw[self._ring_pos]))
+            self._M -= np.multiply.outer(v, v)
         if self._running and full:
             self._add_and_remove(phi, beta)
         elif self._running:
@@ -713,7 +745,12 @@ class RecursiveN4SID:
         return (rows * w[:, None]).T @ rows
 
     def _moments(self) -> np.ndarray:
-        return self._window_moments() if self.window is not None else self._M
+        if self.window is None:
+            return self._M
+        M = self._window_moments()
+        if self._M is not None:  # the recursively kept window moments: resynchronised
+            self._M[:] = M
+        return M
 
     def _restart(self, refresh: bool) -> None:
         """(Re)compute S exactly from the represented data (drift control / (re)start)."""
@@ -747,9 +784,37 @@ class RecursiveN4SID:
     # ---------------------------------------------------------- model access
     def _extract(self) -> bool:
         self._ist[K.I_SINCE_EXTRACT] = 0
+        if self.extraction == "structured":
+            return self._extract_structured()
         if self._kern:
             return self._extract_compiled()
         return self._extract_numpy()
+
+    def _extract_structured(self) -> bool:
+        """Structured extraction (known ``C = I``) from the moments ``M``; both paths run the
+        same routine (:func:`estimators._kernels.structured_fit`, compiled or not)."""
+        self.subspace_iterations_ = 0
+        mi = self.mi
+        cond_bound = -np.trace(self._S[:mi, :mi]) * np.trace(self._M[:mi, :mi])
+        if not cond_bound * self.rcond_tol < 1.0:
+            self._lose_excitation(f"cond(U U^T) bound {cond_bound:.3g}")
+            return False
+        fit = self._kern[2] if self._kern else K.structured_fit
+        ok, A, B, cond = fit(self._M, mi, self.l, self.m, self.block_rows, self._wts,
+                             self.rcond_tol)
+        if not ok:
+            self.extraction_failures_ += 1
+            self.last_error_ = (
+                "structured extraction: the normal equations of x+ = A x + B u are singular "
+                f"(condition {cond:.3g} of the scaled [x; u] moments): the data do not "
+                "determine the model (too little or collinear excitation)"
+            )
+            return False
+        l = self.l  # noqa: E741
+        self._model = StateSpaceModel._trusted(A, B, np.eye(l), np.zeros((l, self.m)), self.dt)
+        self._fst[K.F_A : K.F_A + l * l] = A.ravel()
+        self._ist[K.I_HAS_Q] = 1  # the novelty of the adaptive forgetting has its model
+        return True
 
     def _extract_numpy(self) -> bool:
         self.subspace_iterations_ = -1  # full eigh
@@ -862,13 +927,21 @@ class RecursiveN4SID:
 
     # ----------------------------------------------------- adaptive forgetting
     def _next_beta(self, phi: np.ndarray) -> float:
-        if not self._running or self._Sperp is None:
+        structured = self.extraction == "structured"
+        if not self._running or (
+            not self._ist[K.I_HAS_Q] if structured else self._Sperp is None
+        ):
             return self.beta
         mi = self.mi
         S = self._S
         e = phi[mi:] - S[mi:, :mi] @ phi[:mi]
-        proj = self._Sperp.T @ e
-        r = float(proj @ proj)
+        if structured:
+            l = self.l  # noqa: E741
+            A = self._fst[K.F_A : K.F_A + l * l].reshape(l, l)
+            r = K.shift_residual(e, self._tl, A, self.block_rows)
+        else:
+            proj = self._Sperp.T @ e
+            r = float(proj @ proj)
         floor = 1e-300 + 1e-24 * float(e @ e)
         if self._aff_slow is None:
             self._aff_slow = max(r, floor)
