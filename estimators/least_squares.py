@@ -1,0 +1,287 @@
+"""Recursive least squares and recursive instrumental variables for ``x[t+1] = A x[t] + B u[t]``.
+
+The identifiers a practitioner picks when every state is measured (``y = x``, as the EDWM's
+``[i, w]``): the model is the linear regression
+
+.. math::
+
+    y[t+1] = \\Theta \\varphi[t], \\qquad \\varphi[t] = [y[t]; u[t]], \\qquad \\Theta = [A\\; B]
+
+**RLS** (:class:`RecursiveLeastSquares`) with forgetting factor ``beta``: after the regression
+rows ``k = 0 .. K-1``,
+
+.. math::
+
+    \\Theta_K R_K = \\sum_k \\beta^{K-1-k} y[k+1] \\varphi[k]^T, \\qquad
+    R_K = \\beta^K \\delta^{-1} I + \\sum_k \\beta^{K-1-k} \\varphi[k] \\varphi[k]^T
+
+(prior ``Theta_0 = 0`` with weight ``delta^-1 I``, default ``delta = 1e9``: negligible for scaled signals), computed by the classic recursion with
+``P = R^-1``: ``g = P phi / (beta + phi^T P phi)``, ``Theta += (y[k+1] - Theta phi) g^T``,
+``P = (P - g phi^T P) / beta`` (kept symmetric).
+
+**RIV** (:class:`RecursiveIV`): least squares is biased when the regressors carry noise
+(errors in variables: ``y[t]`` is measured with noise, and that noise is also in the equation
+error). Instruments correlated with the regressors but not with the noise make the estimate
+consistent: ``z[t] = [y[t - d]; u[t]]`` (outputs ``d >= 1`` samples back; for white output noise
+the equation error ``v[t+1] - A v[t]`` is uncorrelated with ``v[t-d]``; inputs as their own
+instruments, i.e. taken as exogenous),
+
+.. math::
+
+    \\Theta_K Q_K = \\sum_k \\beta^{K-1-k} y[k+1] z[k]^T, \\qquad
+    Q_K = \\beta^K \\delta^{-1} I + \\sum_k \\beta^{K-1-k} \\varphi[k] z[k]^T
+
+with ``P = Q^-1`` (not symmetric): ``g = P^T z`` ... written out in :meth:`RecursiveIV._row`.
+Rows start once ``d`` past samples exist; a break (:meth:`break_sequence`, a new run from
+standstill) drops the past samples, so no row or instrument spans it.
+
+:func:`batch_ls` and :func:`batch_iv` are the batch formulas the recursions equal (tested to
+1e-9). Both identifiers have the interface the pipeline's online identifier drives
+(``update(u, y) -> bool``, ``has_model``, ``model``, ``eigenvalues``, ``break_sequence``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .errors import NotReadyError
+from .statespace import StateSpaceModel
+from .validation import check_beta, check_nonfinite_policy, check_positive_int, check_real
+
+__all__ = ["RecursiveLeastSquares", "RecursiveIV", "batch_ls", "batch_iv"]
+
+
+class _RecursiveRegression:
+    """Shared bookkeeping of RLS and RIV (samples, breaks, schedule, model)."""
+
+    def __init__(
+        self,
+        n: int,
+        m: int,
+        *,
+        beta: float = 1.0,
+        delta: float = 1e9,
+        update_every: int = 1,
+        min_rows: int | None = None,
+        dt: float | None = None,
+        nonfinite: str = "raise",
+    ) -> None:
+        self.n = check_positive_int(n, "n")
+        self.m = check_positive_int(m, "m")
+        self.beta = check_beta(beta)
+        self.delta = check_real(delta, "delta")
+        if not self.delta > 0:
+            raise ValueError(f"delta (prior variance of the parameters) must be > 0, got {delta!r}")
+        self.update_every = check_positive_int(update_every, "update_every")
+        q = self.n + self.m
+        self.min_rows = 2 * q if min_rows is None else check_positive_int(min_rows, "min_rows")
+        self.dt = dt
+        self.nonfinite = check_nonfinite_policy(nonfinite)
+        self.P = np.eye(q) * self.delta
+        self.Theta = np.zeros((self.n, q))
+        self.rows_ = 0
+        self.n_samples_ = 0
+        self.n_skipped_ = 0
+        self._since = 0
+        self._prev: np.ndarray | None = None  # phi of the previous sample
+        self._model: StateSpaceModel | None = None
+
+    def break_sequence(self) -> None:
+        """A break in the data: no regression row (or instrument) spans it."""
+        self._prev = None
+
+    def update(self, u_t: np.ndarray, y_t: np.ndarray) -> bool:
+        """Feed sample ``t`` (``u_t`` (m,), ``y_t`` (n,)); True when a new model was formed."""
+        u = np.asarray(u_t, dtype=float).reshape(-1)
+        y = np.asarray(y_t, dtype=float).reshape(-1)
+        if u.shape[0] != self.m or y.shape[0] != self.n:
+            raise ValueError(
+                f"u_t must have shape ({self.m},) and y_t shape ({self.n},), got "
+                f"{np.shape(u_t)} and {np.shape(y_t)}"
+            )
+        if not (math.isfinite(float(u @ u)) and math.isfinite(float(y @ y))):
+            if self.nonfinite == "raise":
+                raise ValueError(
+                    f"non-finite sample at sample {self.n_samples_}: u_t={u.tolist()}, "
+                    f"y_t={y.tolist()} (policy nonfinite='raise'; 'skip' drops such samples)"
+                )
+            self.n_skipped_ += 1
+            self.break_sequence()
+            return False
+        self.n_samples_ += 1
+        phi = np.concatenate([y, u])
+        prev = self._prev
+        self._prev = phi
+        if prev is None:
+            self._on_break(phi)
+            return False
+        if not self._row(prev, y):
+            return False
+        self.rows_ += 1
+        self._since += 1
+        if self.rows_ >= self.min_rows and self._since >= self.update_every:
+            self._since = 0
+            n = self.n
+            self._model = StateSpaceModel._trusted(
+                self.Theta[:, :n].copy(), self.Theta[:, n:].copy(), np.eye(n),
+                np.zeros((n, self.m)), self.dt,
+            )
+            return True
+        return False
+
+    def _on_break(self, phi: np.ndarray) -> None:  # first sample after a (re)start
+        pass
+
+    def _row(self, phi: np.ndarray, y_next: np.ndarray) -> bool:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def has_model(self) -> bool:
+        """Whether :meth:`model` would return a model."""
+        return self._model is not None
+
+    def model(self) -> StateSpaceModel:
+        """The current model ``(A, B, C = I, D = 0)``.
+
+        Raises
+        ------
+        NotReadyError
+            Before ``min_rows`` regression rows.
+        """
+        if self._model is None:
+            raise NotReadyError(
+                f"no model yet: {self.rows_} regression rows, need at least {self.min_rows}"
+            )
+        return self._model
+
+    def eigenvalues(self) -> np.ndarray:
+        """Discrete eigenvalues of the current ``A``."""
+        return self.model().eigenvalues()
+
+
+class RecursiveLeastSquares(_RecursiveRegression):
+    """Recursive least squares with forgetting for ``y[t+1] = A y[t] + B u[t]`` (states measured).
+
+    Parameters
+    ----------
+    n : int
+        States = outputs (EDWM: 2, ``[i, w]``).
+    m : int
+        Inputs (EDWM: 2, ``[U, Fx]``).
+    beta : float
+        Forgetting factor in (0, 1] (1: none; effective memory about ``1 / (1 - beta)`` rows).
+    delta : float
+        Prior ``P_0 = delta I`` (large: a weak prior toward ``Theta = 0``).
+    update_every : int
+        A new model every this many rows (after ``min_rows``, default ``2 (n + m)``).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rls = RecursiveLeastSquares(1, 1)
+    >>> x = 0.0
+    >>> for u in np.random.default_rng(0).standard_normal(50):
+    ...     _ = rls.update([u], [x]); x = 0.8 * x + 0.5 * u
+    >>> np.round(rls.model().A, 6).tolist(), np.round(rls.model().B, 6).tolist()
+    ([[0.8]], [[0.5]])
+    """
+
+    def _row(self, phi: np.ndarray, y_next: np.ndarray) -> bool:
+        P = self.P
+        Pphi = P @ phi
+        g = Pphi / (self.beta + float(phi @ Pphi))
+        self.Theta += np.outer(y_next - self.Theta @ phi, g)
+        P -= np.outer(g, Pphi)
+        if self.beta != 1.0:
+            P /= self.beta
+        self.P = 0.5 * (P + P.T)
+        return True
+
+
+class RecursiveIV(_RecursiveRegression):
+    """Recursive instrumental variables for ``y[t+1] = A y[t] + B u[t]`` (states measured).
+
+    Instruments ``z[t] = [y[t - iv_lag]; u[t]]``. Parameters as
+    :class:`RecursiveLeastSquares`, plus ``iv_lag`` (int >= 1, samples).
+    """
+
+    def __init__(self, n: int, m: int, *, iv_lag: int = 1, **kwargs: object) -> None:
+        super().__init__(n, m, **kwargs)  # type: ignore[arg-type]
+        self.iv_lag = check_positive_int(iv_lag, "iv_lag")
+        self._hist = np.zeros((self.iv_lag, self.n))  # past outputs, a ring
+        self._hpos = 0
+        self._hcount = 0
+
+    def break_sequence(self) -> None:
+        super().break_sequence()
+        self._hcount = 0
+
+    def _push(self, y: np.ndarray) -> np.ndarray | None:
+        """Store ``y[t]`` and return ``y[t - iv_lag]`` (None while the history is short)."""
+        old = self._hist[self._hpos].copy() if self._hcount >= self.iv_lag else None
+        self._hist[self._hpos] = y
+        self._hpos = (self._hpos + 1) % self.iv_lag
+        self._hcount = min(self._hcount + 1, self.iv_lag)
+        return old
+
+    def _on_break(self, phi: np.ndarray) -> None:
+        self._hcount = 0
+        self._lagged = self._push(phi[: self.n])
+
+    def _row(self, phi: np.ndarray, y_next: np.ndarray) -> bool:
+        # phi = phi[t] (its y[t] already stored); z[t] needs y[t - iv_lag]
+        lagged = self._lagged
+        self._lagged = self._push(y_next)
+        if lagged is None:
+            return False
+        z = np.concatenate([lagged, phi[self.n :]])
+        P = self.P
+        # Q <- beta Q + phi z^T, P = Q^-1 (Sherman-Morrison): P <- (P - P phi z^T P / c) / beta
+        Pphi = P @ phi
+        zP = z @ P
+        c = self.beta + float(zP @ phi)
+        self.Theta += np.outer(y_next - self.Theta @ phi, zP / c)
+        P -= np.outer(Pphi, zP / c)
+        if self.beta != 1.0:
+            P /= self.beta
+        return True
+
+
+def _rows(u: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    u = np.asarray(u, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if u.ndim == 1:
+        u = u[:, None]
+    if y.ndim == 1:
+        y = y[:, None]
+    return np.hstack([y, u]), y
+
+
+def batch_ls(u: np.ndarray, y: np.ndarray, beta: float = 1.0, delta: float = 1e9) -> np.ndarray:
+    """``Theta = [A B]`` of the forgetting-weighted least squares over whole arrays (the batch
+    formula :class:`RecursiveLeastSquares` equals), ``u`` (N, m), ``y`` (N, n)."""
+    phi, y2 = _rows(u, y)
+    X, T = phi[:-1], y2[1:]
+    K = X.shape[0]
+    w = beta ** np.arange(K - 1, -1, -1, dtype=float)
+    R = (beta**K / delta) * np.eye(X.shape[1]) + (X * w[:, None]).T @ X
+    C = (T * w[:, None]).T @ X
+    return np.linalg.solve(R.T, C.T).T
+
+
+def batch_iv(
+    u: np.ndarray, y: np.ndarray, beta: float = 1.0, iv_lag: int = 1, delta: float = 1e9
+) -> np.ndarray:
+    """``Theta = [A B]`` of the instrumental-variable estimate with ``z[t] = [y[t-d]; u[t]]``
+    over whole arrays (the batch formula :class:`RecursiveIV` equals)."""
+    phi, y2 = _rows(u, y)
+    n = y2.shape[1]
+    d = int(iv_lag)
+    X, T = phi[d:-1], y2[d + 1 :]
+    Z = np.hstack([y2[: len(y2) - 1 - d], phi[d:-1, n:]])
+    K = X.shape[0]
+    w = beta ** np.arange(K - 1, -1, -1, dtype=float)
+    Q = (beta**K / delta) * np.eye(X.shape[1]) + (X * w[:, None]).T @ Z
+    C = (T * w[:, None]).T @ Z
+    return np.linalg.solve(Q.T, C.T).T
