@@ -30,7 +30,7 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from estimators.edwm import EDWMParams, discretize  # noqa: E402
-from estimators.pipeline import METHODS, SUBSPACE_METHODS, identify, make_estimator  # noqa: E402
+from estimators.pipeline import METHODS, IDENTIFIED_METHODS, identify, make_estimator  # noqa: E402
 
 TS = 1e-3
 
@@ -51,7 +51,7 @@ def record(n: int, seed: int = 0) -> tuple[list[float], list[float], list[float]
 
 
 def build(method: str, ident: dict) -> object:
-    if method in SUBSPACE_METHODS:
+    if method in IDENTIFIED_METHODS:
         return make_estimator(method, TS, identification=ident[method])
     return make_estimator(method, TS, params=EDWMParams())
 
@@ -65,7 +65,7 @@ def main() -> None:
     a = ap.parse_args()
     U, i, w, F = record(a.samples + 3000)
     Ua, ia, wa = (np.asarray(v) for v in (U, i, w))
-    ident = {m: identify(m, Ua[:3000], F[:3000], ia[:3000], wa[:3000], TS) for m in SUBSPACE_METHODS}
+    ident = {m: identify(m, Ua[:3000], F[:3000], ia[:3000], wa[:3000], TS) for m in IDENTIFIED_METHODS}
     U, i, w = U[3000:], i[3000:], w[3000:]
     before = {}
     if a.against is not None:

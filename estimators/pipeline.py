@@ -16,10 +16,16 @@ Method ids and what they build (:func:`make_estimator`):
     identified model with ``model="identified"``).
 ``csir``, ``cffsir``, ``aff``
     Modes 2 and 3: the discrete EDWM identified from dynamometer data with measured Fx
-    (inputs ``[U, Fx]``, outputs ``[i, w]``) by the recursive identifier of that variant,
-    converted to physical coordinates (``T = C^``, so ``C = I``), running the improved PIO.
-    With ``online=True`` (mode 3, default) the identifier keeps running on the validation data
-    with ``[U, Fx^]`` as its input and the observer takes every accepted new model.
+    (inputs ``[U, Fx]``, outputs ``[i, w]``) by the recursive subspace identifier of that
+    variant (by default with the structured extraction, known ``C = I``; the paper's SVD
+    extraction with ``extraction="subspace"``), in physical coordinates (``C = I``), running
+    the improved PIO. With ``online=True`` (mode 3, default) the identifier keeps running on
+    the validation data with ``[U, Fx^]`` as its input and the observer takes every accepted
+    new model.
+``rls``, ``riv``
+    The same with recursive least squares (forgetting) or recursive instrumental variables on
+    the EDWM regression ``[i, w][t+1] = A [i, w][t] + B [U, Fx][t]``
+    (:mod:`estimators.least_squares`): the identified baselines a practitioner would pick.
 
 See ``docs/method.md`` for the equations.
 
@@ -43,7 +49,9 @@ import numpy as np
 from .edwm import EDWMParams, continuous_matrices, discretize
 from .errors import ModelExtractionError, NotReadyError, ObserverDesignError
 from .kalman import FxKalmanFilter
+from .least_squares import RecursiveIV, RecursiveLeastSquares
 from .observer import DEFAULT_POLES, PIObserver
+from .prefilter import CommonLowPass
 from .recursive import _OPTION_DEFAULTS as _RECURSIVE_OPTIONS
 from .recursive import RecursiveN4SID
 from .statespace import StateSpaceModel
@@ -58,9 +66,13 @@ from .validation import (
 __all__ = [
     "METHODS",
     "SUBSPACE_METHODS",
+    "REGRESSION_METHODS",
+    "IDENTIFIED_METHODS",
     "IDENTIFIER_KEYWORDS",
+    "REGRESSION_OPTIONS",
     "FxEstimator",
     "ModelBasedEstimator",
+    "IdentifiedFxEstimator",
     "SubspaceFxEstimator",
     "OnlineIdentifier",
     "IdentificationResult",
@@ -70,23 +82,40 @@ __all__ = [
     "physical_edwm",
 ]
 
-METHODS = ("cffsir", "csir", "aff", "pio_model", "pi_classic", "kalman")
+METHODS = ("cffsir", "csir", "aff", "rls", "riv", "pio_model", "pi_classic", "kalman")
+#: the paper's recursive subspace identifiers (recursion of the Hankel-data compression)
 SUBSPACE_METHODS = ("cffsir", "csir", "aff")
+#: recursive regressions on the EDWM structure (every state measured, C = I)
+REGRESSION_METHODS = ("rls", "riv")
+#: methods whose model is identified from dynamometer data (identify, then make_estimator)
+IDENTIFIED_METHODS = SUBSPACE_METHODS + REGRESSION_METHODS
 
-#: default hyperparameters of the subspace methods (per method)
+#: default hyperparameters of the identified methods (per method); the subspace methods use the
+#: structured extraction (known C = I, docs/method.md section 5), ``extraction="subspace"`` is
+#: the paper's SVD extraction
 SUBSPACE_DEFAULTS = {
-    "csir": {"block_rows": 10, "window": 500, "beta": 1.0, "update_every": 10},
-    "cffsir": {"block_rows": 10, "window": 500, "beta": 0.995, "update_every": 10},
-    "aff": {"block_rows": 10, "window": 500, "beta": 0.998, "update_every": 10},
+    "csir": {"block_rows": 2, "window": 1000, "beta": 1.0, "update_every": 10,
+             "extraction": "structured"},
+    "cffsir": {"block_rows": 2, "window": 1000, "beta": 0.999, "update_every": 10,
+               "extraction": "structured"},
+    "aff": {"block_rows": 2, "window": 1000, "beta": 0.999, "update_every": 10,
+            "extraction": "structured"},
+    "rls": {"beta": 1.0, "update_every": 10},
+    "riv": {"beta": 1.0, "update_every": 10, "iv_lag": 1},
 }
+#: options of the regression identifiers (RecursiveLeastSquares, RecursiveIV; iv_lag: riv only)
+#: and their defaults, besides beta and update_every
+REGRESSION_OPTIONS = {"delta": 1e9, "min_rows": None, "iv_lag": 1}
 
 #: hyperparameters of the identifier (keywords of :func:`identify` and :func:`make_identifier`:
-#: their own, :class:`OnlineIdentifier`'s and the :class:`RecursiveN4SID` options, except ``dt``,
-#: which is ``Ts``, and ``nonfinite``, which a hyperparameter point gives to the estimator); the
-#: other keys of a point are :func:`make_estimator`'s
+#: their own, :class:`OnlineIdentifier`'s, the :class:`RecursiveN4SID` options and those of the
+#: regression identifiers, except ``dt``, which is ``Ts``, and ``nonfinite``, which a
+#: hyperparameter point gives to the estimator); the other keys of a point are
+#: :func:`make_estimator`'s
 IDENTIFIER_KEYWORDS = frozenset(
-    {"scales", "fx_alignment", "block_rows", "window", "beta", "update_every"}
+    {"scales", "fx_alignment", "block_rows", "window", "beta", "update_every", "prefilter"}
     | (set(_RECURSIVE_OPTIONS) - {"dt", "nonfinite"})
+    | set(REGRESSION_OPTIONS)
 )
 
 
@@ -153,21 +182,31 @@ class OnlineIdentifier:
 
     Signals are divided by fixed ``scales = (U [V], Fx [N], i [A], w [rad/s])`` before they enter
     the identifier (better conditioning with noise; the exact noise-free result does not depend
-    on them) and the model is converted back.
+    on them) and the model is converted back. With ``prefilter`` the same low-pass
+    (:class:`estimators.prefilter.CommonLowPass`) filters all four signals first: the model is
+    unchanged by it, the fit then weighs the band below the cutoff (measurement noise and a
+    sensor's few-sample lag above it no longer bias it).
 
     Parameters
     ----------
     variant : str
-        ``"csir"``, ``"cffsir"``, ``"aff"`` (or ``"rn4sid"``, ``"ff"``).
+        ``"csir"``, ``"cffsir"``, ``"aff"`` (or ``"rn4sid"``, ``"ff"``): the recursive subspace
+        identifier (:class:`estimators.recursive.RecursiveN4SID`); ``"rls"``, ``"riv"``: the
+        recursive regressions of :mod:`estimators.least_squares`.
     Ts : float
         Sample time [s].
-    block_rows, window, beta, update_every
-        See :class:`estimators.recursive.RecursiveN4SID` (order ``n = 2`` is fixed).
+    block_rows, window
+        Subspace variants only (defaults 10 and 500 columns; no window for rn4sid and ff).
+    beta, update_every
+        Forgetting factor and model schedule (all variants).
     scales : sequence of 4 float, optional
         Signal scales; None means 1 (no scaling).
+    prefilter : float, optional
+        Cutoff [Hz] of the common low-pass; None: no prefilter.
     **options
         Further :class:`RecursiveN4SID` options (``feedthrough`` defaults to False here: the EDWM
-        has no direct feedthrough).
+        has no direct feedthrough; ``extraction``) or, for rls and riv, ``delta``, ``min_rows``
+        and (riv) ``iv_lag``.
     """
 
     def __init__(
@@ -175,27 +214,52 @@ class OnlineIdentifier:
         variant: str,
         Ts: float,
         *,
-        block_rows: int = 10,
-        window: int | None = 500,
+        block_rows: int | None = None,
+        window: int | None = None,
         beta: float = 1.0,
         update_every: int = 10,
         scales: Sequence[float] | None = None,
+        prefilter: float | None = None,
         **options: object,
     ) -> None:
-        opts = {"feedthrough": False, **options}
-        if variant in ("rn4sid", "ff"):
-            window = None
         self.Ts = check_sample_time(Ts)
-        self.rec = RecursiveN4SID(
-            2, 2, 2, block_rows, variant, beta=beta, window=window,
-            update_every=update_every, dt=self.Ts, **opts,
-        )
+        self.variant = variant
+        if variant in REGRESSION_METHODS:
+            if block_rows is not None or window is not None:
+                raise ValueError(
+                    f"block_rows and window are hyperparameters of the subspace identifiers, "
+                    f"not of {variant!r}"
+                )
+            valid = set(REGRESSION_OPTIONS) - ({"iv_lag"} if variant == "rls" else set())
+            bad = sorted(set(options) - valid)
+            if bad:
+                raise ValueError(
+                    f"unknown option(s) {bad} for {variant!r}; valid: "
+                    f"{sorted(valid | {'beta', 'update_every', 'prefilter', 'scales'})}"
+                )
+            cls = RecursiveLeastSquares if variant == "rls" else RecursiveIV
+            self.rec = cls(2, 2, beta=beta, update_every=update_every, dt=self.Ts, **options)
+        else:
+            opts = {"feedthrough": False, **options}
+            if variant in ("rn4sid", "ff"):
+                window = None
+            elif window is None:
+                window = 500
+            self.rec = RecursiveN4SID(
+                2, 2, 2, 10 if block_rows is None else block_rows, variant, beta=beta,
+                window=window, update_every=update_every, dt=self.Ts, **opts,
+            )
         sc = np.ones(4) if scales is None else np.asarray(scales, dtype=float).reshape(-1)
         if sc.shape != (4,) or not np.all(np.isfinite(sc)) or np.any(sc <= 0):
             raise ValueError(f"scales must be 4 finite values > 0 (U, Fx, i, w), got {scales!r}")
         self.scales = sc
         self._inv_su = 1.0 / sc[:2]
         self._inv_sy = 1.0 / sc[2:]
+        self.prefilter = None if prefilter is None else CommonLowPass(prefilter, self.Ts, 4)
+        # structured extraction and the regressions identify in physical coordinates (C = I)
+        self._states_measured = variant in REGRESSION_METHODS or (
+            getattr(self.rec, "extraction", "subspace") == "structured"
+        )
         self._phys: StateSpaceModel | None = None
         self._eig: np.ndarray | None = None
 
@@ -205,6 +269,8 @@ class OnlineIdentifier:
                 and isinstance(w, float)):
             U, i, w = check_sample(U, i, w)
             Fx = as_real_scalar(Fx, "Fx", " [N]")
+        if self.prefilter is not None:
+            U, Fx, i, w = self.prefilter((U, Fx, i, w))
         u = np.array((U, Fx), dtype=float) * self._inv_su
         y = np.array((i, w), dtype=float) * self._inv_sy
         new = self.rec.update(u, y)
@@ -212,6 +278,13 @@ class OnlineIdentifier:
             self._phys = None
             self._eig = None
         return new
+
+    def break_sequence(self) -> None:
+        """A break in the data (a new run from standstill): the prefilter restarts from rest
+        and no Hankel column or regression row spans the break; the model is kept."""
+        if self.prefilter is not None:
+            self.prefilter.reset()
+        self.rec.break_sequence()
 
     def has_model(self) -> bool:
         """Whether a model has been identified."""
@@ -231,11 +304,20 @@ class OnlineIdentifier:
         if self._phys is None:
             model = self.rec.model()
             su, sy = self.scales[:2], self.scales[2:]
-            unscaled = StateSpaceModel(
-                model.A, model.B / su[None, :], model.C * sy[:, None],
-                model.D * sy[:, None] / su[None, :], self.Ts, model.singular_values,
-            )
-            self._phys = unscaled.to_physical()
+            if self._states_measured:
+                # C = I in scaled coordinates: x_phys = diag(sy) x, elementwise
+                if not (np.all(np.isfinite(model.A)) and np.all(np.isfinite(model.B))):
+                    raise ModelExtractionError("the identified model contains NaN/Inf")
+                self._phys = StateSpaceModel._trusted(
+                    model.A * (sy[:, None] / sy[None, :]), model.B * (sy[:, None] / su[None, :]),
+                    np.eye(2), np.zeros((2, 2)), self.Ts,
+                )
+            else:
+                unscaled = StateSpaceModel(
+                    model.A, model.B / su[None, :], model.C * sy[:, None],
+                    model.D * sy[:, None] / su[None, :], self.Ts, model.singular_values,
+                )
+                self._phys = unscaled.to_physical()
         return self._phys
 
     def eigenvalues(self) -> np.ndarray | None:
@@ -272,23 +354,26 @@ class IdentificationResult:
 def make_identifier(
     method: str, Ts: float, *, scales: Sequence[float] | None = None, **hyper: object
 ) -> OnlineIdentifier:
-    """An :class:`OnlineIdentifier` configured for a subspace method id.
+    """An :class:`OnlineIdentifier` configured for an identified method id.
 
     Parameters
     ----------
     method : str
-        ``"csir"``, ``"cffsir"`` or ``"aff"``.
+        One of :data:`IDENTIFIED_METHODS`: ``"csir"``, ``"cffsir"``, ``"aff"``, ``"rls"``,
+        ``"riv"``.
     Ts : float
         Sample time [s].
     scales : sequence of 4 float, optional
         Signal scales (U, Fx, i, w).
     **hyper
-        ``block_rows``, ``window``, ``beta``, ``update_every`` (defaults per method in
-        :data:`SUBSPACE_DEFAULTS`) and any :class:`RecursiveN4SID` option.
+        ``block_rows``, ``window`` (subspace methods), ``beta``, ``update_every``,
+        ``prefilter`` (defaults per method in :data:`SUBSPACE_DEFAULTS`), any
+        :class:`RecursiveN4SID` option (subspace methods) or ``delta``, ``min_rows``,
+        ``iv_lag`` (rls, riv).
     """
-    if method not in SUBSPACE_METHODS:
+    if method not in IDENTIFIED_METHODS:
         raise ValueError(
-            f"unknown identification method {method!r}; valid: {list(SUBSPACE_METHODS)}"
+            f"unknown identification method {method!r}; valid: {list(IDENTIFIED_METHODS)}"
         )
     cfg = {**SUBSPACE_DEFAULTS[method], **hyper}
     return OnlineIdentifier(method, Ts, scales=scales, **cfg)
@@ -304,11 +389,13 @@ def identify(
     *,
     scales: Sequence[float] | None = None,
     fx_alignment: str = "zoh",
+    segments: np.ndarray | None = None,
     **hyper: object,
 ) -> IdentificationResult:
     """Identify the discrete EDWM offline from dynamometer data with measured Fx (mode 2).
 
-    The recursive identifier of ``method`` runs over the whole record (so the result is what
+    The recursive identifier of ``method`` (any of :data:`IDENTIFIED_METHODS`) runs over the
+    whole record (so the result is what
     that variant knows at the end of the record; the eigenvalue track is returned too).
 
     Parameters
@@ -325,6 +412,10 @@ def identify(
         average over the interval the ZOH model integrates, for a force that varies
         continuously (a plant FMU); on a smooth force (5-60 Hz sines) it cut the error of the
         identified force column from 31 % to 7 % (``tests/test_est_pipeline.py``, i = 3).
+    segments : numpy.ndarray, optional
+        Run label of every sample, shape (N,): the record is several runs (each from
+        standstill) and no Hankel column, regression row, prefilter state or midpoint average
+        spans the start of a new run (:meth:`OnlineIdentifier.break_sequence`). None: one run.
     **hyper
         As :func:`make_identifier`.
 
@@ -349,9 +440,19 @@ def identify(
             "identification arrays must have equal length, got "
             + ", ".join(f"{n}={a.shape[0]}" for n, a in zip(("U", "Fx", "i", "w"), arrays))
         )
+    if segments is None:
+        starts = np.zeros(N, dtype=bool)
+    else:
+        seg = np.asarray(segments).reshape(-1)
+        if seg.shape[0] != N:
+            raise ValueError(f"segments must have one label per sample ({N}), got {seg.shape[0]}")
+        starts = np.concatenate([[False], seg[1:] != seg[:-1]])
     if fx_alignment == "midpoint":
         F = arrays[1]
-        arrays[1] = np.concatenate([0.5 * (F[:-1] + F[1:]), F[-1:]])
+        mid = np.concatenate([0.5 * (F[:-1] + F[1:]), F[-1:]])
+        last = np.concatenate([starts[1:], [False]])  # last sample of a run: no next one
+        mid[last] = F[last]
+        arrays[1] = mid
     elif fx_alignment != "zoh":
         raise ValueError(f"fx_alignment must be 'zoh' or 'midpoint', got {fx_alignment!r}")
     if scales is None:
@@ -363,6 +464,8 @@ def identify(
     track = np.full((N, 2), np.nan + 0j)
     Ua, Fa, ia, wa = arrays
     for t in range(N):
+        if starts[t]:
+            ident.break_sequence()
         ident.update(Ua[t], Fa[t], ia[t], wa[t])
         ev = ident.eigenvalues()
         if ev is not None:
@@ -380,6 +483,27 @@ def physical_edwm(model: StateSpaceModel) -> tuple[np.ndarray, np.ndarray, np.nd
     return model.A, model.B[:, 0], model.B[:, 1]
 
 
+def _eig_log(Ad: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(lambda, V, V^-1, log lambda)`` of ``Ad`` (ValueError: no real log, nearly defective)."""
+    lam, V = np.linalg.eig(Ad)
+    bad = (np.abs(lam.imag) <= 1e-12 * np.abs(lam)) & (lam.real <= 0)
+    if np.any(bad):
+        raise ValueError(
+            f"Ad has eigenvalue(s) {np.array2string(lam[bad], precision=4)} on the non-positive "
+            "real axis (no real matrix logarithm)"
+        )
+    Vinv = np.linalg.inv(V)
+    # Frobenius condition number (>= the 2-norm one): cheap for the small matrices here
+    if not np.linalg.norm(V) * np.linalg.norm(Vinv) <= 1e8:
+        raise ValueError("Ad is (nearly) defective")
+    return lam, V, Vinv, np.log(lam.astype(complex))
+
+
+def _real(M: np.ndarray) -> np.ndarray:
+    # V diag(f(lambda)) V^-1 of a real matrix is real; its imaginary part is rounding
+    return M.real if np.iscomplexobj(M) else M
+
+
 def zoh_integral(Ad: np.ndarray, Ts: float) -> np.ndarray:
     """``Gamma = int_0^Ts expm(A t) dt = A^-1 (Ad - I)`` for ``Ad = expm(A Ts)``.
 
@@ -393,24 +517,59 @@ def zoh_integral(Ad: np.ndarray, Ts: float) -> np.ndarray:
         discrete model is not the ZOH discretisation of any real continuous-time model) or is
         not diagonalisable.
     """
-    lam, V = np.linalg.eig(Ad)
-    bad = (np.abs(lam.imag) <= 1e-12 * np.abs(lam)) & (lam.real <= 0)
-    if np.any(bad):
-        raise ValueError(
-            f"Ad has eigenvalue(s) {np.array2string(lam[bad], precision=4)} on the non-positive "
-            "real axis (no real matrix logarithm)"
-        )
-    if np.linalg.cond(V) > 1e8:
-        raise ValueError("Ad is (nearly) defective")
-    loglam = np.log(lam.astype(complex))
+    lam, V, Vinv, loglam = _eig_log(Ad)
+    return _real((V * _gamma_factor(lam, loglam, Ts)) @ Vinv)
+
+
+def _gamma_factor(lam: np.ndarray, loglam: np.ndarray, Ts: float) -> np.ndarray:
     with np.errstate(invalid="ignore", divide="ignore"):
-        f = np.where(np.abs(loglam) > 1e-12, Ts * (lam - 1.0) / loglam, Ts)
-    G = (V * f) @ np.linalg.inv(V)
-    return np.real_if_close(G, tol=1e6).real
+        return np.where(np.abs(loglam) > 1e-12, Ts * (lam - 1.0) / loglam, Ts)
 
 
-# --------------------------------------------------------------------------- subspace
-class SubspaceFxEstimator:
+def continuous_equivalent(Ad: np.ndarray, Bd: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(A, B)`` of the continuous model whose zero-order-hold discretisation is ``(Ad, Bd)``.
+
+    ``A = V diag(log(lambda) / Ts) V^-1`` from the eigenvalues ``lambda`` of ``Ad`` and
+    ``B = Gamma^-1 Bd`` (:func:`zoh_integral`).
+
+    Raises
+    ------
+    ValueError
+        As :func:`zoh_integral` (no real logarithm, nearly defective ``Ad``).
+    """
+    lam, V, Vinv, loglam = _eig_log(Ad)
+    Ac = _real((V * (loglam / Ts)) @ Vinv)
+    Bc = _real((V / _gamma_factor(lam, loglam, Ts)) @ (Vinv @ Bd))
+    return Ac, Bc
+
+
+def zoh_discretize(Ac: np.ndarray, Bc: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order-hold ``(Ad, Bd)`` of ``(Ac, Bc)`` at sample time ``Ts`` [s].
+
+    From the eigen-decomposition ``Ac = V diag(mu) V^-1``: ``Ad = V diag(exp(mu Ts)) V^-1``,
+    ``Bd = V diag((exp(mu Ts) - 1) / mu) V^-1 Bc``; the matrix exponential of the block matrix
+    when ``Ac`` is nearly defective.
+    """
+    mu, V = np.linalg.eig(Ac)
+    Vinv = np.linalg.inv(V)
+    if not np.linalg.norm(V) * np.linalg.norm(Vinv) <= 1e8:
+        n, k = Bc.shape
+        big = np.zeros((n + k, n + k))
+        big[:n, :n] = Ac
+        big[:n, n:] = Bc
+        from scipy.linalg import expm
+
+        phi = expm(big * Ts)
+        return phi[:n, :n], phi[:n, n:]
+    x = mu.astype(complex) * Ts
+    e = np.exp(x)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        g = np.where(np.abs(x) > 1e-12, Ts * (e - 1.0) / x, Ts)
+    return _real((V * e) @ Vinv), _real((V * g) @ (Vinv @ Bc))
+
+
+# ----------------------------------------------------------------------- identified methods
+class IdentifiedFxEstimator:
     """Identified EDWM + improved PIO, optionally adapting online (modes 2 and 3).
 
     Parameters
@@ -470,6 +629,8 @@ class SubspaceFxEstimator:
             )
         self.online = bool(online)
         self.identifier = copy.deepcopy(identification.identifier) if online else None
+        if self.identifier is not None:
+            self.identifier.break_sequence()  # the data estimated on are a new record
         Ad, Bu, Dd = physical_edwm(identification.model)
         if force_column not in ("identified", "nominal"):
             raise ValueError(
@@ -492,6 +653,11 @@ class SubspaceFxEstimator:
         else:
             self._Dc = continuous_matrices(params).D[:, 0]
             Dd = gamma @ self._Dc
+        # mode 3 anchor: the offline model's continuous mechanical equation (row w of A_c and
+        # the voltage's entry there), which online data with Fx^ as the force cannot determine
+        Ac_off, Bc_off = continuous_equivalent(Ad, Bu.reshape(2, 1), self.Ts)
+        self._mech_row = Ac_off[1].copy()
+        self._mech_bu = float(Bc_off[1, 0])
         self.force_column = force_column
         self.observer = PIObserver(
             Ad, Bu, Dd, Ts, improved=True, poles=poles, kp_scale=kp_scale, nonfinite=nonfinite
@@ -541,21 +707,28 @@ class SubspaceFxEstimator:
         if not (np.all(np.isfinite(model.A)) and np.all(np.isfinite(model.B))):
             self._reject("model contains NaN/Inf")
             return
-        rho = float(np.max(np.abs(model.eigenvalues())))
-        if not rho < self.max_spectral_radius:
-            self._reject(f"unstable model (spectral radius {rho:.6g})")
-            return
-        # Online the force input is the observer's own estimate, so the gain of the Fx column
-        # is not identifiable (B_Fx k with Fx^/k fits as well): keep the continuous Fx input
-        # vector of the offline identification (measured Fx) and recompute its ZOH column.
+        # Online the force input is the observer's own estimate: the force column and the
+        # mechanical equation it enters are not identifiable from these data (B_Fx k with Fx^/k
+        # fits as well, and any error of Fx^ is absorbed by the w equation). The new model
+        # contributes its continuous electrical equation (the one a drifting winding resistance
+        # changes); the mechanical equation and the continuous Fx input vector stay those of
+        # the offline identification (measured Fx), and the whole is discretised again (ZOH).
         try:
-            Dd_new = zoh_integral(model.A, self.Ts) @ self._Dc
+            Ac, Bc = continuous_equivalent(model.A, model.B[:, :1], self.Ts)
         except (ValueError, np.linalg.LinAlgError) as exc:
             self._reject(f"no continuous-time equivalent of the model ({exc})")
             return
-        model = StateSpaceModel(
-            model.A, np.column_stack([model.B[:, 0], Dd_new]), model.C, model.D, model.dt
-        )
+        Ac[1] = self._mech_row
+        Bc[1, 0] = self._mech_bu
+        A_new, BD = zoh_discretize(Ac, np.column_stack([Bc[:, 0], self._Dc]), self.Ts)
+        if not (np.all(np.isfinite(A_new)) and np.all(np.isfinite(BD))):
+            self._reject("model contains NaN/Inf")
+            return
+        rho = float(np.max(np.abs(np.linalg.eigvals(A_new))))
+        if not rho < self.max_spectral_radius:
+            self._reject(f"unstable model (spectral radius {rho:.6g})")
+            return
+        model = StateSpaceModel._trusted(A_new, BD, np.eye(2), np.zeros((2, 2)), self.Ts)
         if self._buf_n < self.accept_samples:
             self._reject("not enough recent samples for the acceptance test")
             return
@@ -612,15 +785,15 @@ def make_estimator(
     Parameters
     ----------
     method : str
-        One of :data:`METHODS`: ``cffsir``, ``csir``, ``aff``, ``pio_model``, ``pi_classic``,
-        ``kalman``.
+        One of :data:`METHODS`: ``cffsir``, ``csir``, ``aff``, ``rls``, ``riv``, ``pio_model``,
+        ``pi_classic``, ``kalman``.
     Ts : float
         Sample time [s].
     params : EDWMParams, optional
         Nominal physical parameters (required by ``pio_model``, ``pi_classic`` and by ``kalman``
         unless ``model="identified"``).
     identification : IdentificationResult, optional
-        From :func:`identify` with the same method (required by ``cffsir``, ``csir``, ``aff``;
+        From :func:`identify` with the same method (required by the identified methods;
         by ``kalman`` with ``model="identified"``).
     **hyper
         Explicit hyperparameters:
@@ -629,7 +802,7 @@ def make_estimator(
           (``pio_model`` only), ``nonfinite``.
         * ``kalman``: ``meas_std``, ``process_std``, ``fx_rate_std``, ``fx0``, ``fx0_std``,
           ``nonfinite``, ``model`` ("nominal" or "identified").
-        * ``cffsir``, ``csir``, ``aff``: ``online`` (mode 3, default True), ``poles``,
+        * ``cffsir``, ``csir``, ``aff``, ``rls``, ``riv``: ``online`` (mode 3, default True), ``poles``,
           ``kp_scale``, ``max_spectral_radius``, ``accept_samples``, ``force_column``
           ("identified" or "nominal", the latter with ``params``), ``nonfinite``. The identifier's own
           hyperparameters (``block_rows``, ``window``, ``beta``, ...) are those given to
@@ -684,4 +857,8 @@ def make_estimator(
         )
     if hyper.get("force_column") == "nominal":
         hyper = {**hyper, "params": params}
-    return SubspaceFxEstimator(identification, Ts, **hyper)
+    return IdentifiedFxEstimator(identification, Ts, **hyper)
+
+
+#: former name of :class:`IdentifiedFxEstimator` (when only the subspace methods were identified)
+SubspaceFxEstimator = IdentifiedFxEstimator

@@ -425,7 +425,7 @@ def _cfg_file(tmp_path, text):
         ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturnn"]\n',
          r"unknown scenario 'jturnn'; valid scenarios: \[.*'jturn'.*\]"),
         ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["cff"]\n',
-         r"unknown method 'cff'; valid methods: \['cffsir', 'csir', 'aff', 'pio_model', 'pi_classic', 'kalman'\]"),
+         r"unknown method 'cff'; valid methods: \['cffsir', 'csir', 'aff', 'rls', 'riv', 'pio_model', 'pi_classic', 'kalman'\]"),
         ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nseeds = 3\n',
          r"unknown key 'seeds'; valid keys: \[.*'seed'.*\]"),
         ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\ncases = ["rain"]\n',
@@ -539,7 +539,7 @@ def test_default_and_quick_configs():
     full, quick = load_config(None), load_config(None, quick=True)
     assert [s.name for s in full.manoeuvres] == ["dyno_valid", "jturn", "sine_steer"]
     assert [c.name for c in full.cases] == ["clean", "noise", "interference"]
-    assert set(full.methods) == {"cffsir", "csir", "aff", "pio_model", "pi_classic", "kalman"}
+    assert set(full.methods) == {"cffsir", "csir", "aff", "rls", "riv", "pio_model", "pi_classic", "kalman"}
     assert all(len(full.grid_points(m)) == full.tuning_budget for m in full.methods)  # same budget
     assert quick.identification.duration < full.identification.duration
     assert all(q.duration < f.duration for q, f in zip(quick.manoeuvres, full.manoeuvres))

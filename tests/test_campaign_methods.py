@@ -5,7 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from estimators.pipeline import IDENTIFIER_KEYWORDS, METHODS, SUBSPACE_DEFAULTS, identify, make_estimator
+from estimators.pipeline import (
+    IDENTIFIER_KEYWORDS, METHODS, REGRESSION_OPTIONS, SUBSPACE_DEFAULTS, identify, make_estimator,
+)
 from estimators.recursive import _OPTION_DEFAULTS
 
 from testbench.campaign.methods import split_hyper
@@ -21,8 +23,14 @@ def _default(key: str):
         return None
     if key == "fx_alignment":
         return "zoh"
+    if key == "prefilter":
+        return None
+    if key == "feedthrough":
+        return False  # the pipeline's default (the EDWM has no feedthrough)
     if key in SUBSPACE_DEFAULTS["csir"]:
         return SUBSPACE_DEFAULTS["csir"][key]
+    if key in REGRESSION_OPTIONS:
+        return REGRESSION_OPTIONS[key]
     return _OPTION_DEFAULTS[key]
 
 
@@ -31,6 +39,8 @@ def test_every_identifier_keyword_is_accepted_by_identify(key):
     d = _data()
     # at its default value, so the identification runs as without it
     method = "aff" if key.startswith("aff_") or key == "beta_min" else "csir"  # options of aff only
+    if key in REGRESSION_OPTIONS:
+        method = "riv"  # options of the regression identifiers
     identify(method, d["U"], d["Fx"], d["i"], d["w"], 1e-3, **{key: _default(key)})
 
 

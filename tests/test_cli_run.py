@@ -31,7 +31,7 @@ def test_quick_campaign_end_to_end(quick_run):
     states = {c: json.loads((run_dir / "cells" / c / "status.json").read_text())["state"] for c in cells}
     assert all(s == "done" for s in states.values()), states
     m = pd.read_parquet(run_dir / "metrics.parquet")
-    methods = ["cffsir", "csir", "aff", "pio_model", "pi_classic", "kalman"]
+    methods = ["cffsir", "csir", "aff", "rls", "riv", "pio_model", "pi_classic", "kalman"]
     for man, wheels in (("dyno_valid", ["FL"]), ("jturn", WHEELS), ("sine_steer", WHEELS)):
         for case in ("clean", "noise", "interference"):
             for meth in methods:

@@ -6,7 +6,7 @@ import pytest
 from est_helpers import TS, edwm_io, simulate_edwm_scalar
 from estimators.edwm import EDWMParams, continuous_matrices, discretize
 from estimators.errors import NotReadyError
-from estimators.pipeline import METHODS, SUBSPACE_METHODS, identify, make_estimator, zoh_integral
+from estimators.pipeline import IDENTIFIED_METHODS, METHODS, SUBSPACE_METHODS, identify, make_estimator, zoh_integral
 
 P = EDWMParams()
 
@@ -14,7 +14,7 @@ P = EDWMParams()
 @pytest.fixture(scope="module")
 def identified():
     u, y, _ = edwm_io(2000, seed=21)
-    return {m: identify(m, u[:, 0], u[:, 1], y[:, 0], y[:, 1], TS) for m in SUBSPACE_METHODS}
+    return {m: identify(m, u[:, 0], u[:, 1], y[:, 0], y[:, 1], TS) for m in IDENTIFIED_METHODS}
 
 
 def _validation(N=2500, seed=22):
@@ -25,7 +25,7 @@ def _validation(N=2500, seed=22):
     return U, F, simulate_edwm_scalar(P, TS, U, F)
 
 
-@pytest.mark.parametrize("method", SUBSPACE_METHODS)
+@pytest.mark.parametrize("method", IDENTIFIED_METHODS)
 def test_identify_gives_physical_model(identified, method):
     d = discretize(P, TS)
     res = identified[method]
@@ -72,7 +72,7 @@ def test_online_mode_follows_resistance_drift_without_diverging(identified):
         d = discretize(P.with_R(R[k]), TS)
         y[k] = x
         x = d.Ad @ x + d.Bd[:, 0] * U[k] + d.Dd[:, 0] * F[k]
-    for method in SUBSPACE_METHODS:
+    for method in IDENTIFIED_METHODS:
         est = make_estimator(method, TS, identification=identified[method])
         fx = np.array([est.update(U[k], y[k, 0], y[k, 1]) for k in range(N)])
         assert np.all(np.isfinite(fx)), method
@@ -189,3 +189,66 @@ def test_online_model_with_nan_is_refused_not_raised(identified, monkeypatch):
     np.testing.assert_array_equal(est.observer.Ad, Ad_before)
     with pytest.raises(ValueError, match="accept_samples must be an integer >= 1, got True"):
         make_estimator("csir", TS, identification=identified["csir"], accept_samples=True)
+
+
+def test_segments_break_the_record_into_runs():
+    """identify(segments=...) equals feeding the runs with a break between them: no Hankel
+    column, prefilter state or midpoint average spans the start of a run."""
+    from estimators.pipeline import make_identifier
+
+    u1, y1, _ = edwm_io(800, seed=40)
+    u2, y2, _ = edwm_io(700, seed=41)
+    u, y = np.vstack([u1, u2]), np.vstack([y1, y2])
+    seg = np.r_[np.zeros(800), np.ones(700)]
+    kw = dict(block_rows=3, window=2000, prefilter=50.0)
+    res = identify("csir", u[:, 0], u[:, 1], y[:, 0], y[:, 1], TS, segments=seg,
+                   fx_alignment="midpoint", scales=(1.0, 1.0, 1.0, 1.0), **kw)
+    ident = make_identifier("csir", TS, scales=(1.0, 1.0, 1.0, 1.0), **kw)
+    for k, (uu, yy) in enumerate(((u1, y1), (u2, y2))):
+        if k:
+            ident.break_sequence()
+        F = np.r_[0.5 * (uu[:-1, 1] + uu[1:, 1]), uu[-1, 1]]
+        for t in range(len(uu)):
+            ident.update(uu[t, 0], F[t], yy[t, 0], yy[t, 1])
+    np.testing.assert_array_equal(res.model.A, ident.model_physical().A)
+    np.testing.assert_array_equal(res.model.B, ident.model_physical().B)
+    assert res.identifier.rec.n_columns_ == 1500 - 2 * 2
+    with pytest.raises(ValueError, match="one label per sample"):
+        identify("csir", u[:, 0], u[:, 1], y[:, 0], y[:, 1], TS, segments=seg[:-1])
+
+
+def test_online_models_keep_the_offline_mechanical_equation(identified):
+    """Mode 3 takes the electrical equation of an online model and keeps the continuous
+    mechanical equation (and force vector) of the offline identification."""
+    from estimators.pipeline import continuous_equivalent
+
+    N = 3000
+    rng = np.random.default_rng(42)
+    U = 120.0 + 10.0 * np.sign(rng.standard_normal(N))
+    F = 500.0 + 200.0 * np.sin(2 * np.pi * np.arange(N) * TS)
+    R = 0.25 * 1.3  # the winding is hotter than during identification
+    y = simulate_edwm_scalar(P.with_R(R), TS, U, F)
+    est = make_estimator("csir", TS, identification=identified["csir"])
+    for k in range(N):
+        est.update(U[k], y[k, 0], y[k, 1])
+    assert est.models_accepted_ > 0
+    obs = est.observer
+    Ac, Bc = continuous_equivalent(obs.Ad, np.column_stack([obs.Bd, obs.Dd]), TS)
+    c = continuous_matrices(P)
+    np.testing.assert_allclose(Ac[1], c.A[1], rtol=1e-7)  # mechanical row: offline (exact)
+    np.testing.assert_allclose(Bc[:, 1], c.D[:, 0], rtol=1e-7, atol=1e-9)  # force vector
+    # the electrical row moved toward the hotter winding: -R/L
+    assert abs(Ac[0, 0] - (-R / P.L)) < 0.3 * abs(c.A[0, 0] - (-R / P.L))
+
+
+def test_regression_identifiers_options():
+    from estimators.pipeline import make_identifier
+
+    with pytest.raises(ValueError, match="block_rows and window are hyperparameters of the "
+                                         "subspace identifiers, not of 'rls'"):
+        make_identifier("rls", TS, block_rows=3)
+    with pytest.raises(ValueError, match=r"unknown option\(s\) \['iv_lag'\] for 'rls'"):
+        make_identifier("rls", TS, iv_lag=2)
+    with pytest.raises(ValueError, match="prefilter cutoff must be in"):
+        make_identifier("riv", TS, prefilter=600.0)
+    assert make_identifier("riv", TS, iv_lag=3).rec.iv_lag == 3

@@ -19,7 +19,7 @@ from estimators.errors import DivergenceError
 from estimators.kalman import FxKalmanFilter
 from estimators.observer import PIObserver
 from estimators.pipeline import (
-    METHODS, SUBSPACE_METHODS, OnlineIdentifier, identify, make_estimator,
+    METHODS, IDENTIFIED_METHODS, OnlineIdentifier, identify, make_estimator,
 )
 from estimators.recursive import RecursiveN4SID
 from estimators.subspace import n4sid
@@ -30,11 +30,11 @@ P = EDWMParams()
 @pytest.fixture(scope="module")
 def identified():
     u, y, _ = edwm_io(2000, seed=3)
-    return {m: identify(m, u[:, 0], u[:, 1], y[:, 0], y[:, 1], TS) for m in SUBSPACE_METHODS}
+    return {m: identify(m, u[:, 0], u[:, 1], y[:, 0], y[:, 1], TS) for m in IDENTIFIED_METHODS}
 
 
 def _estimator(method, identified):
-    if method in SUBSPACE_METHODS:
+    if method in IDENTIFIED_METHODS:
         return make_estimator(method, TS, identification=identified[method])
     return make_estimator(method, TS, params=P)
 
@@ -202,7 +202,7 @@ def test_n4sid_names_overflowing_data():
     (lambda: RecursiveN4SID(10**6, 2, 2, 10**6, "ff", beta=0.99),
      r"^block_rows=1000000 would need 291\.0 TiB"),
     (lambda: identify("cffsir", *np.ones((4, 50)), TS, window=10**12),
-     r"^block_rows=10, window=1000000000000 would need 298\.3 TiB"),
+     r"^block_rows=2, window=1000000000000 would need 65\.5 TiB"),
     (lambda: make_estimator("cffsir", TS, identification=identify(
         "cffsir", *edwm_io(1500, seed=7)[0].T, *edwm_io(1500, seed=7)[1].T, TS),
         accept_samples=10**12),

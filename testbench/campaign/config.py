@@ -8,7 +8,7 @@ Schema (all keys; the built-in ``default.toml`` next to this file is the paper's
     identification = "dyno_ident"  # scenario of kind "identification" (manoeuvre 1)
     manoeuvres = ["dyno_valid", "jturn", "sine_steer"]   # validation scenarios
     cases = ["clean", "noise", "interference"]
-    methods = ["cffsir", "csir", "aff", "pio_model", "pi_classic", "kalman"]
+    methods = ["cffsir", "csir", "aff", "rls", "riv", "pio_model", "pi_classic", "kalman"]
     seed = 2025                    # campaign seed, combined with each scenario's seed
     scenario_dirs = []             # extra scenario folders/files, relative to the config file
     solver = "cvode"               # plant integrator (testbench.plant.SOLVERS)

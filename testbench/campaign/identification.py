@@ -36,7 +36,7 @@ import numpy as np
 import pandas as pd
 
 from estimators.edwm import EDWMParams, discrete_eigenvalues
-from estimators.pipeline import SUBSPACE_METHODS
+from estimators.pipeline import IDENTIFIED_METHODS
 
 from ..loop import CellError
 from .methods import build_estimator, fit_identification, split_hyper
@@ -52,6 +52,7 @@ def measured_data(traces: pd.DataFrame, mask: np.ndarray | None = None) -> dict[
         "Fx": traces["fx_meas_FL"].to_numpy()[sel],
         "i": traces["i_FL"].to_numpy()[sel],
         "w": traces["w_FL"].to_numpy()[sel],
+        "segment": traces["segment"].to_numpy()[sel],  # runs from standstill: breaks
     }
 
 
@@ -201,7 +202,7 @@ def eigen_tracks(
         if m not in fits:
             continue
         fit = fits[m]["identification"]
-        if m in SUBSPACE_METHODS:
+        if m in IDENTIFIED_METHODS:
             try:
                 est = fit_identification(m, full, Ts, chosen_ident[m]).eigenvalue_track[idx]
             except Exception as exc:  # recorded; the other tracks go on

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from estimators.edwm import EDWMParams
-from estimators.pipeline import IDENTIFIER_KEYWORDS, SUBSPACE_METHODS, identify, make_estimator
+from estimators.pipeline import IDENTIFIED_METHODS, IDENTIFIER_KEYWORDS, identify, make_estimator
 
 __all__ = [
     "EDWM_PARAMETER_NAMES",
@@ -50,7 +50,7 @@ def split_hyper(method: str, point: Mapping[str, Any]) -> tuple[dict[str, Any], 
     """Split a hyperparameter point into (identifier keywords, estimator keywords)."""
     ident, est = {}, {}
     for k, v in point.items():
-        if method in SUBSPACE_METHODS and k in IDENTIFIER_KEYWORDS:
+        if method in IDENTIFIED_METHODS and k in IDENTIFIER_KEYWORDS:
             ident[k] = _tuples(v) if k != "scales" else list(v)
         else:
             est[k] = _tuples(v)
@@ -102,16 +102,17 @@ def fit_identification(
     estimators.pipeline.IdentificationResult or None
         None for methods without identification.
     """
-    if method not in SUBSPACE_METHODS:
+    if method not in IDENTIFIED_METHODS:
         return None
-    return identify(method, data["U"], data["Fx"], data["i"], data["w"], Ts, **dict(ident_kw))
+    return identify(method, data["U"], data["Fx"], data["i"], data["w"], Ts,
+                    segments=data.get("segment"), **dict(ident_kw))
 
 
 def build_estimator(
     method: str, Ts: float, params: EDWMParams, identification: Any, est_kw: Mapping[str, Any]
 ) -> Any:
     """One per-wheel estimator (``update(U, i, w) -> Fx_hat``)."""
-    if method in SUBSPACE_METHODS:
+    if method in IDENTIFIED_METHODS:
         # params: used by the hybrid force_column="nominal" (wheel radius and inertia)
         return make_estimator(method, Ts, params=params, identification=identification, **dict(est_kw))
     kw = dict(est_kw)
