@@ -3,9 +3,11 @@
 Prints, for n = 2, m = 2, l = 2, block_rows = 10, window = 500 (the issue's configuration):
 the median per-sample cost of ``RecursiveN4SID.update`` for every variant with model extraction
 every sample and every 10 samples [us], the cost of one batch ``n4sid`` over the same window
-[us], their ratio (median of per-repeat ratios, the batch timed next to each repeat), the
-per-wheel online estimators of ``estimators.pipeline``, and a breakdown of where the time goes
-(column update vs model extraction).
+[us], their ratio (median of per-repeat ratios, the batch timed next to each repeat); the same
+with the structured extraction in the configuration the pipeline uses (``block_rows`` = 2,
+window 1000); the per-wheel estimators of ``estimators.pipeline`` of every identified method in
+mode 3 (online, the default of ``make_estimator``) and mode 2 (what the default campaign runs);
+and a breakdown of where the time goes (column update vs model extraction).
 
 Both implementations of ``RecursiveN4SID`` are timed: the compiled kernels
 (:mod:`estimators._kernels`, numba) and the pure-numpy path (``FXBENCH_NO_NUMBA=1``). The batch
@@ -41,7 +43,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from estimators import _kernels  # noqa: E402
 from estimators.edwm import EDWMParams, discretize  # noqa: E402
-from estimators.pipeline import identify, make_estimator  # noqa: E402
+from estimators.pipeline import IDENTIFIED_METHODS, identify, make_estimator  # noqa: E402
 from estimators.recursive import RecursiveN4SID  # noqa: E402
 from estimators.subspace import n4sid  # noqa: E402
 from estimators.subspace_core import extract_model  # noqa: E402
@@ -72,12 +74,23 @@ def edwm_data(N: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     return u, y
 
 
+#: the structured extraction as the pipeline configures it (estimators.pipeline.SUBSPACE_DEFAULTS)
+STRUCTURED = dict(rows=2, window=1000)
+
+
 def per_sample_us(variant: str, update_every: int, u, y, warm: int, repeats: int,
-                  compiled: bool = True) -> float:
+                  compiled: bool = True, structured: bool = False) -> float:
     times = []
     for _ in range(repeats):
-        rec = RecursiveN4SID(N_ORDER, M_IN, L_OUT, ROWS, variant, update_every=update_every,
-                             feedthrough=False, **VARIANTS[variant])
+        cfg = dict(VARIANTS[variant])
+        rows = ROWS
+        if structured:
+            rows = STRUCTURED["rows"]
+            if cfg["window"] is not None:
+                cfg["window"] = STRUCTURED["window"]
+            cfg["extraction"] = "structured"
+        rec = RecursiveN4SID(N_ORDER, M_IN, L_OUT, rows, variant, update_every=update_every,
+                             feedthrough=False, **cfg)
         if not compiled:
             rec._kern = False  # the numpy path, as with FXBENCH_NO_NUMBA=1
         for t in range(warm):
@@ -179,21 +192,24 @@ def compiled_extraction_us(u, y, repeats: int) -> tuple[float, float]:
     return (t10 - t0) * 10, statistics.mean(warm_started) if warm_started else float("nan")
 
 
-def per_wheel_us(method: str, u, y, repeats: int, compiled: bool) -> float:
-    """CPU time per ``update(U, i, w)`` [us] of the online per-wheel estimator (mode 3:
-    identifier with its defaults + improved PIO + model acceptance test)."""
+def per_wheel_us(method: str, u, y, repeats: int, compiled: bool, online: bool = True) -> float:
+    """CPU time per ``update(U, i, w)`` [us] of the per-wheel estimator: mode 3 (online: the
+    identifier with its defaults + improved PIO + model acceptance test) or mode 2 (the
+    improved PIO on the offline model)."""
     n_id = 3000
     res = identify(method, u[:n_id, 0], u[:n_id, 1], y[:n_id, 0], y[:n_id, 1], 1e-3)
     times = []
     for _ in range(repeats):
-        est = make_estimator(method, 1e-3, identification=res, online=True)
-        if not compiled:
-            est.identifier.rec._kern = False
+        est = make_estimator(method, 1e-3, identification=res, online=online)
+        rec = est.identifier.rec if online else None
+        kernels = hasattr(rec, "compiled")  # the regressions (rls, riv) have no kernels
+        if kernels and not compiled:
+            rec._kern = False
         t0 = time.process_time()
         for t in range(n_id, len(u)):
             est.update(u[t, 0], y[t, 0], y[t, 1])
         times.append((time.process_time() - t0) / (len(u) - n_id) * 1e6)
-        if est.identifier.rec.compiled != compiled:
+        if kernels and rec.compiled != compiled:
             raise RuntimeError("unexpected implementation in use")
     return statistics.median(times)
 
@@ -233,11 +249,21 @@ def main(argv: list[str] | None = None) -> int:
             t10, r10 = paired(v, 10, u, y, warm, args.repeats, compiled)
             t0 = per_sample_us(v, 10**9, u, y, warm, args.repeats, compiled)
             print(f"{v:8s} {t1:9.1f} {t10:9.1f} {t0:9.1f} {r1:13.1f} {r10:14.1f}")
+    for label, compiled in paths:
+        print(f"RecursiveN4SID.update, structured extraction (block_rows={STRUCTURED['rows']}, "
+              f"window {STRUCTURED['window']}), {label} path [us per sample]")
+        print(f"{'variant':8s} {'every 1':>9s} {'every 10':>9s} {'no extr.':>9s}")
+        for v in VARIANTS:
+            ts = [per_sample_us(v, e, u, y, warm, args.repeats, compiled, structured=True)
+                  for e in (1, 10, 10**9)]
+            print(f"{v:8s} {ts[0]:9.1f} {ts[1]:9.1f} {ts[2]:9.1f}")
     uw, yw = edwm_data(3000 + args.samples, seed=1)
     for label, compiled in paths:
-        figs = ", ".join(f"{m} {per_wheel_us(m, uw, yw, args.repeats, compiled):.1f}"
-                         for m in ("cffsir", "csir", "aff"))
-        print(f"per-wheel online estimator update(U, i, w), {label} path [us]: {figs}")
+        for online in (True, False):
+            figs = ", ".join(f"{m} {per_wheel_us(m, uw, yw, args.repeats, compiled, online):.1f}"
+                             for m in IDENTIFIED_METHODS)
+            mode = "mode 3 (online)" if online else "mode 2"
+            print(f"per-wheel estimator update(U, i, w), {mode}, {label} path [us]: {figs}")
     te, teig = extraction_us(u, y, args.repeats)
     print(f"numpy model extraction alone: {te:.1f} us (of which eigh of the {L_OUT * ROWS}x"
           f"{L_OUT * ROWS} Xi: {teig:.1f} us)")

@@ -408,7 +408,7 @@ def identify(
         Signal scales; default: the RMS of each signal over the record.
     fx_alignment : {"zoh", "midpoint"}
         ``"zoh"``: sample t of the force input is ``Fx[t]`` (exact when Fx is held over each
-        sample, the model of ``ALGORITHM.md``). ``"midpoint"``: ``(Fx[t] + Fx[t+1]) / 2``, the
+        sample, as the discrete EDWM assumes). ``"midpoint"``: ``(Fx[t] + Fx[t+1]) / 2``, the
         average over the interval the ZOH model integrates, for a force that varies
         continuously (a plant FMU); on a smooth force (5-60 Hz sines) it cut the error of the
         identified force column from 31 % to 7 % (``tests/test_est_pipeline.py``, i = 3).

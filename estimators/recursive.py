@@ -1,20 +1,28 @@
-"""Recursive subspace identification, one sample at a time (``ALGORITHM.md`` 4-6).
+"""Recursive subspace identification, one sample at a time.
 
 Variants
 --------
+The paper's recursions (Wang, Chen, Lu 2025; the equations as implemented are in
+``docs/method.md`` section 5):
+
 ``"rn4sid"``
-    Plain recursive N4SID (section 4): every column ever seen stays, weight 1.
+    Plain recursive N4SID: every column ever seen stays, weight 1.
 ``"ff"``
-    Forgetting factor ``beta`` (section 4a): column weights ``beta^age``.
+    Forgetting factor ``beta``: column weights ``beta^age``.
 ``"csir"``
-    C-SIR (section 5): exact sliding window of the last ``window`` columns, weight 1.
+    C-SIR: exact sliding window of the last ``window`` columns, weight 1.
 ``"cffsir"``
-    CFF-SIR (section 6, the paper's method): window plus forgetting ``beta^age`` plus
-    block-row weighting ``T = diag(beta^(i-1) I, ..., I)`` inside each column.
+    CFF-SIR (the paper's method): window plus forgetting ``beta^age`` plus block-row weighting
+    ``T = diag(beta^(i-1) I, ..., I)`` inside each column.
 ``"aff"``
     Adaptive forgetting on top of CFF-SIR (the paper's outlook): ``beta_t`` in
     ``[beta_min, beta]`` from the normalised residual of each new column outside the
-    identified subspace (see :class:`RecursiveN4SID`).
+    identified model (see :class:`RecursiveN4SID`).
+
+Model extraction (option ``extraction``): ``"subspace"`` (default here), the paper's SVD
+extraction of :func:`estimators.subspace_core.extract_model`; ``"structured"``, the least-squares
+fit with known ``C = I`` of :mod:`estimators.structured` from the weighted Hankel moments ``M``,
+which the identifier then keeps as well (for the states measured, ``y = x``: the EDWM).
 
 The recursion
 -------------
@@ -25,7 +33,7 @@ The three quantities of the paper, ``P = (U W U^T)^-1``, ``G = Y W U^T`` and
 
     S = \\begin{bmatrix} -P & H^T \\\\ H & \\Xi \\end{bmatrix}
 
-Adding a column ``(u, y)`` with forgetting ``beta`` (4a) is one rank-one update and a
+Adding a column ``(u, y)`` with forgetting ``beta`` is one rank-one update and a
 diagonal scaling: with ``v = [P u; e]``, ``e = y - H u = y - G P u`` and
 ``alpha = 1 / (beta + u^T P u)``,
 
@@ -34,10 +42,10 @@ diagonal scaling: with ``v = [P u; e]``, ``e = y - H u = y - G P u`` and
     S \\leftarrow D_\\beta (S + \\alpha v v^T) D_\\beta, \\quad
     D_\\beta = \\mathrm{diag}(\\beta^{-1/2} I_{mi}, \\beta^{1/2} I_{li})
 
-which reproduces ``P <- (P - alpha Pu Pu^T)/beta``, ``Xi <- beta (Xi + alpha e e^T)`` of
-``ALGORITHM.md`` 4a exactly (and ``H <- H + alpha e (Pu)^T``). Removing the oldest column of
-the window, already scaled by the square root of its weight (``beta^(p/2)`` for constant
-``beta``, section 6), is the rank-one downdate
+which reproduces the paper's forgetting update ``P <- (P - alpha Pu Pu^T)/beta``,
+``Xi <- beta (Xi + alpha e e^T)`` exactly (and ``H <- H + alpha e (Pu)^T``). Removing the oldest
+column of the window, already scaled by the square root of its weight (``beta^(p/2)`` for
+constant ``beta``, CFF-SIR), is the rank-one downdate
 
 .. math::
 
@@ -219,7 +227,9 @@ class RecursiveN4SID:
         (columns before the first start, default ``m*block_rows + n``), ``nonfinite``
         ("raise" or "skip"), ``dt`` (sample time [s] stored on models), and for ``"aff"``:
         ``beta_min``, ``aff_threshold`` (kappa, default 10), ``aff_tau_fast`` (default
-        ``block_rows``), ``aff_tau_slow`` (default ``4 window``) [columns].
+        ``block_rows``), ``aff_tau_slow`` (default ``4 window``) [columns]; ``extraction``
+        (``"subspace"``, default, or ``"structured"``: known ``C = I``, needs ``n == l`` and
+        ``feedthrough=False``; the identifier then also keeps the moments ``M``).
 
     Notes
     -----
@@ -268,7 +278,7 @@ class RecursiveN4SID:
     subspace_iterations_ : int
         Subspace iterations the last model extraction needed (-1: full ``eigh``, i.e. the numpy
         extraction, used on the numpy path, for the first model after a (re)start and as the
-        compiled path's fallback).
+        compiled path's fallback; 0 with the structured extraction, which needs none).
     """
 
     # scalar state shared with the compiled kernels (see estimators._kernels)

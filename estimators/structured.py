@@ -29,6 +29,18 @@ itself (an add and, in a window, a remove of ``w phi phi^T`` per column, refresh
 the stored window with ``S``).
 
 :func:`structured_ls` is the batch twin: the same fit from the Hankel data of whole arrays.
+
+Example
+-------
+>>> import numpy as np
+>>> rng = np.random.default_rng(0)
+>>> A = np.array([[0.9, 0.2], [-0.1, 0.8]]); B = np.array([[1.0, 0.0], [0.5, 1.0]])
+>>> u = rng.standard_normal((300, 2)); x = np.zeros(2); y = np.empty((300, 2))
+>>> for t in range(300):
+...     y[t] = x; x = A @ x + B @ u[t]
+>>> m = structured_ls(u, y)
+>>> bool(np.allclose(m.A, A) and np.allclose(m.B, B))
+True
 """
 
 from __future__ import annotations

@@ -6,7 +6,8 @@ import importlib
 import pytest
 
 MODULES = ["estimators.edwm", "estimators.subspace", "estimators.pipeline",
-           "estimators.statespace", "estimators.observer", "estimators.recursive"]
+           "estimators.statespace", "estimators.observer", "estimators.recursive",
+           "estimators.structured", "estimators.least_squares", "estimators.prefilter"]
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -72,12 +72,21 @@ def test_online_mode_follows_resistance_drift_without_diverging(identified):
         d = discretize(P.with_R(R[k]), TS)
         y[k] = x
         x = d.Ad @ x + d.Bd[:, 0] * U[k] + d.Dd[:, 0] * F[k]
+    true_ev = np.sort(np.linalg.eigvals(discretize(P.with_R(R[-1]), TS).Ad).real)
     for method in IDENTIFIED_METHODS:
-        est = make_estimator(method, TS, identification=identified[method])
-        fx = np.array([est.update(U[k], y[k, 0], y[k, 1]) for k in range(N)])
-        assert np.all(np.isfinite(fx)), method
-        assert np.max(np.abs(np.abs(est.eigenvalues()))) < 1.0, method
-        assert np.mean(np.abs(fx[-1000:] - F[-1000:])) < 500.0, method
+        errs = {}
+        for online in (False, True):
+            est = make_estimator(method, TS, identification=identified[method], online=online)
+            fx = np.array([est.update(U[k], y[k, 0], y[k, 1]) for k in range(N)])
+            assert np.all(np.isfinite(fx)), method
+            assert np.max(np.abs(np.abs(est.eigenvalues()))) < 1.0, method
+            errs[online] = np.mean(np.abs(fx[-1000:] - F[-1000:]))
+        # mode 3 re-identifies the electrical equation (the drifting R) and keeps the offline
+        # mechanical one: the force error falls (mode 2: 34 N)
+        assert errs[True] < 0.5 * errs[False], (method, errs)
+        if method in SUBSPACE_METHODS:  # windowed: they follow the drift to the end
+            assert errs[True] < 5.0, (method, errs)
+            np.testing.assert_allclose(np.sort(est.eigenvalues().real), true_ev, atol=2e-3)
 
 
 def test_zoh_integral_matches_closed_form():
