@@ -282,6 +282,19 @@ class RunData:
         """Run name: the run directory's name."""
         return self.path.name
 
+    @property
+    def planned_cells(self) -> list[str] | None:
+        """Every cell the run planned (``metadata.json`` ``cells``, written when the cells
+        start and again at the end), or None for a run that does not record them."""
+        cells = self.metadata.get("cells")
+        return list(cells) if isinstance(cells, dict) else None
+
+    @property
+    def missing_cells(self) -> list[str]:
+        """Planned cells without a ``status.json``: the run did not finish them."""
+        have = {c.cell_id for c in self.cells}
+        return [c for c in self.planned_cells or () if c not in have]
+
     def traces_file(self, cell_id: str) -> Path:
         """Path of a cell's ``traces.parquet``."""
         return self.path / "cells" / cell_id / "traces.parquet"

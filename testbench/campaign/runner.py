@@ -27,6 +27,7 @@ import pandas as pd
 
 from ..metrics import TABLE_COLUMNS, cell_metrics, identification_metrics
 from ..rundir import (
+    RunDirError,
     atomic_write_text,
     cell_dir,
     finished_cells,
@@ -294,17 +295,20 @@ def run_campaign(
     start = time.time()
     early = make_executor(1, scheduler) if scheduler else None  # fail before creating a run dir
     try:
-        cfg, run_dir = _open_run_dir(cfg, reports_dir, resume)
+        cfg = _config_for(cfg, resume)
         jobs = int(jobs) if jobs else (os.cpu_count() or 1)
         if jobs < 1:
             raise CampaignError(f"jobs must be >= 1, got {jobs}")
+        # everything that can be checked is checked before a run directory is made
         fmus = _resolve_fmus(cfg)
         tasks, depends = _tasks(cfg, fmus)
+        run_dir = _open_run_dir(cfg, reports_dir, resume)
     except BaseException:
         if early is not None:
             early.shutdown()
         raise
     done = set(finished_cells(run_dir)) & set(tasks)
+    _write_plan(run_dir, tasks, done)
     todo = [cid for cid in tasks if cid not in done]
     executor = early or make_executor(min(jobs, max(1, len(todo))), None)
     bars = CellProgress({cid: t.total_samples() for cid, t in tasks.items()}, done, progress)
@@ -315,9 +319,10 @@ def run_campaign(
     except KeyboardInterrupt:
         executor.shutdown(cancel=True)
         bars.close()
-        _assemble(run_dir, cfg, tasks)
-        write_json(run_dir / "metadata.json",
-                   _metadata(cfg, fmus, tasks, run_dir, start, "interrupted", executor.name, jobs))
+        states = _assemble(run_dir, cfg, tasks)
+        meta = _metadata(cfg, fmus, tasks, run_dir, start, "interrupted", executor.name, jobs)
+        meta["cells"] = states
+        write_json(run_dir / "metadata.json", meta)
         raise CampaignInterrupted(run_dir) from None
     except BaseException:
         executor.shutdown(cancel=True)
@@ -333,10 +338,8 @@ def run_campaign(
     return run_dir
 
 
-def _open_run_dir(cfg: CampaignConfig | None, reports_dir: Path | str,
-                  resume: Path | str | None) -> tuple[CampaignConfig, Path]:
-    """The configuration and the run directory: a new one (its config.toml written), or the one
-    to resume (its configuration read back when ``cfg`` is None)."""
+def _config_for(cfg: CampaignConfig | None, resume: Path | str | None) -> CampaignConfig:
+    """The configuration to run: ``cfg``, or the one of the run directory to resume."""
     if resume is not None:
         run_dir = Path(resume)
         if not (run_dir / "config.toml").is_file():
@@ -346,9 +349,31 @@ def _open_run_dir(cfg: CampaignConfig | None, reports_dir: Path | str,
                 cfg = load_config(run_dir / "config.toml")
             except ConfigError as exc:
                 raise CampaignError(f"cannot resume {run_dir}: {exc}") from None
-        return cfg, run_dir
+        return cfg
     if cfg is None:
         raise CampaignError("run_campaign needs a configuration (or resume=RUN_DIR)")
+    return cfg
+
+
+def _open_run_dir(cfg: CampaignConfig, reports_dir: Path | str, resume: Path | str | None) -> Path:
+    """The run directory: the one to resume, or a new one with its config.toml written."""
+    if resume is not None:
+        return Path(resume)
     run_dir = new_run_dir(Path(reports_dir), cfg.name + ("-quick" if cfg.quick else ""))
     _write_config(run_dir, cfg)
-    return cfg, run_dir
+    return run_dir
+
+
+def _write_plan(run_dir: Path, tasks: dict[str, CellTask], done: set[str]) -> None:
+    """``metadata.json`` while the cells run: state ``"running"`` and every planned cell
+    (``"pending"`` or ``"done"``), so that a reader of an unfinished run (killed, still
+    running) knows which cells are missing. The record of earlier runs (resume) is kept."""
+    meta_path = run_dir / "metadata.json"
+    try:
+        previous = read_json(meta_path) if meta_path.exists() else {}
+    except RunDirError:
+        previous = {}
+    if not isinstance(previous, dict):
+        previous = {}
+    write_json(meta_path, {**previous, "state": "running",
+                           "cells": {cid: "done" if cid in done else "pending" for cid in tasks}})

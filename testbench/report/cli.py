@@ -19,8 +19,9 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("run_dir", metavar="RUN_DIR",
                         help="run directory written by 'fxbench run' (reports/<time>-<config>)")
     parser.epilog = ("Exit status: 0 when every acceptance criterion passed and every cell "
-                     "completed, 1 when a criterion or a cell failed, 2 for a usage error "
-                     "(missing run directory, malformed criteria).")
+                     "completed, 1 when a criterion or a cell failed or cells are missing (an "
+                     "unfinished run), 2 for a usage error (missing or damaged run directory, "
+                     "malformed criteria).")
 
 
 def summary_lines(stats: RunStatistics) -> list[str]:
@@ -92,12 +93,22 @@ def print_outcome(outcome: RunOutcome, stream: TextIO | None = None) -> None:
               f"(JUnit: {outcome.junit_xml})", file=stream)
     for cell in outcome.failed_cells:
         print(f"cell FAILED: {cell}", file=stream)
+    if outcome.missing_cells:
+        print(incomplete_line(outcome), file=stream)
     print(outcome.index_html, file=stream)
 
 
+def incomplete_line(outcome: RunOutcome) -> str:
+    """One line for a run whose planned cells did not all finish."""
+    miss = outcome.missing_cells
+    shown = ", ".join(miss[:5]) + (f", ... ({len(miss) - 5} more)" if len(miss) > 5 else "")
+    return (f"run INCOMPLETE: {len(miss)} of {outcome.planned} cells missing ({shown}); the run "
+            f"did not finish: complete it with 'fxbench run --resume {outcome.run_dir}'")
+
+
 def exit_code(outcome: RunOutcome) -> int:
-    """0 when all criteria passed and all cells completed, else 1."""
-    return 1 if outcome.failed or outcome.failed_cells else 0
+    """0 when all criteria passed and every planned cell completed, else 1."""
+    return 1 if outcome.failed or outcome.failed_cells or outcome.missing_cells else 0
 
 
 def main(args: argparse.Namespace) -> int:

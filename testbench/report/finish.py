@@ -36,6 +36,10 @@ class RunOutcome:
         Every evaluated check (empty without criteria).
     failed_cells : list of str
         Ids of cells whose state is not ``"done"``.
+    missing_cells : list of str
+        Cells the run planned that never finished (killed or still running).
+    planned : int
+        Number of cells the run planned (the cells present when it does not record them).
     junit_xml, criteria_json : Path or None
         Written only when the configuration declares criteria.
     statistics : RunStatistics or None
@@ -47,6 +51,8 @@ class RunOutcome:
     failed: int
     checks: list[Check] = field(default_factory=list)
     failed_cells: list[str] = field(default_factory=list)
+    missing_cells: list[str] = field(default_factory=list)
+    planned: int = 0
     junit_xml: Path | None = None
     criteria_json: Path | None = None
     statistics: RunStatistics | None = None
@@ -74,12 +80,19 @@ def finish_run(run_dir: str | os.PathLike[str]) -> RunOutcome:
     Raises
     ------
     RunDirError
-        The directory is missing or holds malformed files (also a metrics table whose repeats
+        The directory is missing, has no ``config.toml`` or ``metadata.json``, or holds
+        malformed files (also a metrics table whose repeats
         cannot be summarised, or a malformed ``[campaign] compare``).
     CriteriaError
         A ``[[criteria]]`` table is malformed (unknown key or metric, no bound, wrong type).
     """
     run = load_run(run_dir)
+    for name, what in (("config.toml", "resolved configuration"), ("metadata.json", "record")):
+        if not (run.path / name).is_file():
+            raise RunDirError(
+                f"{run.path}: no {name}; the report needs the run's {what}, which 'fxbench run' "
+                f"writes before the first cell (not a complete run directory; a report without "
+                "it would claim what cannot be checked)")
     try:
         stats = run_statistics(run.metrics, run.config, source=str(run.path / "config.toml"))
     except StatisticsError as exc:
@@ -101,6 +114,7 @@ def finish_run(run_dir: str | os.PathLike[str]) -> RunOutcome:
     return RunOutcome(
         run_dir=run.path, index_html=index, failed=sum(not c.passed for c in checks),
         checks=checks, failed_cells=[c.cell_id for c in run.cells if c.state != "done"],
+        missing_cells=run.missing_cells, planned=len(run.planned_cells or run.cells),
         junit_xml=junit_path, criteria_json=json_path, statistics=stats)
 
 

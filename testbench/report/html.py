@@ -147,11 +147,17 @@ def _verdict(checks: Sequence[Check] | None, run: RunData) -> str:
                      f"passed" + (f", {len(bad)} FAILED" if bad else ""))
     else:
         parts.append("No acceptance criteria declared in the configuration")
+    missing = run.missing_cells
+    planned = len(run.planned_cells or run.cells)
+    if missing:
+        cls = "fail"
+        parts.append(f"INCOMPLETE: {len(missing)} of {planned} cells missing (the run did not "
+                     "finish)")
     if failed_cells:
         cls = "fail"
-        parts.append(f"{len(failed_cells)} of {len(run.cells)} cells FAILED")
-    else:
-        parts.append(f"all {len(run.cells)} cells completed")
+        parts.append(f"{len(failed_cells)} of {planned} cells FAILED")
+    elif not missing:
+        parts.append(f"all {planned} cells completed")
     return f'<div class="verdict-banner {cls}" id="verdict">{esc(SEP.join(parts))}</div>'
 
 
