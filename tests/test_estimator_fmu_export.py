@@ -242,6 +242,9 @@ def test_the_fmu_is_self_contained(tmp_path):
             "sources/fxb_config.h", "sources/buildDescription.xml",
             "binaries/x86_64-linux/fxbench_csir_test.so"} <= names
     assert not [n for n in names if n.endswith(".py")]
+    from fmpy import supported_platforms
+
+    assert "c-code" in supported_platforms(str(fmu))
     assert meta["estimator"]["kind"] == "pi_observer"
     # the binary needs only libc and libm, and exports only the FMI API
     work = tmp_path / "x"
@@ -318,3 +321,32 @@ def test_fmu_state_get_set_and_serialise_restore_the_estimator(tmp_path, fmi_ver
     assert steps(100, 200) == first
     fmu.terminate()
     fmu.freeInstance()
+
+
+def test_variant_and_repeat_select_their_own_cells(est_run, capsys, tmp_path):
+    """A run with the variant and repeat axes (made here from est_run: each validation cell of
+    the clean case copied as variant 'deviated', repeat 1, with another model recorded)."""
+    import shutil
+
+    run = tmp_path / "axes_run"
+    shutil.copytree(est_run.run_dir, run, ignore=shutil.ignore_patterns("estimator_fmus"))
+    for cell in ("est_dyno__clean", "est_turn__clean"):
+        new = run / "cells" / f"{cell}__deviated__r1"
+        shutil.copytree(run / "cells" / cell, new)
+        st = json.loads((new / "status.json").read_text())
+        st.update(cell_id=new.name, variant="deviated", repeat=1)
+        (new / "status.json").write_text(json.dumps(st))
+        rec = json.loads((new / "estimators.json").read_text())
+        for entry in rec["methods"]["pio_model"].values():
+            entry["values"]["fx0"] = 123.0
+        (new / "estimators.json").write_text(json.dumps(rec))
+    code, lines, err = _export(capsys, run, "pio_model", "--variant", "deviated", "--repeat", "1")
+    assert code == 0, err
+    assert Path(lines[-1]).name == "pio_model__clean__deviated__r1__FL.fmu"
+    md = read_model_description(lines[-1])
+    assert {v.name: v.start for v in md.modelVariables}["fx0"] == "123.0"
+    code, lines, err = _export(capsys, run, "pio_model")  # defaults: nominal, repeat 0
+    assert code == 0 and Path(lines[-1]).name == "pio_model__clean__FL.fmu", err
+    # the deviated variant has repeat 1 only: it is taken without --repeat
+    code, lines, err = _export(capsys, run, "pio_model", "--variant", "deviated")
+    assert code == 0 and Path(lines[-1]).name == "pio_model__clean__deviated__r1__FL.fmu", err

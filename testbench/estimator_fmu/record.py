@@ -111,12 +111,12 @@ def select_model(run_dir: Path | str, method: str, *, case: str | None = None,
     cases = sorted({c.case for c in cells}, key=lambda c: (order.index(c) if c in order else len(order), c))
     case = _pick("case", case, cases, cases[0])
     cells = [c for c in cells if c.case == case]
-    variants = sorted({str(c.extra.get("variant", "nominal")) for c in cells})
+    variants = sorted({c.variant for c in cells})
     variant = _pick("variant", variant, variants, "nominal")
-    cells = [c for c in cells if str(c.extra.get("variant", "nominal")) == variant]
-    repeats = sorted({str(c.extra.get("repeat", 0)) for c in cells}, key=int)
+    cells = [c for c in cells if c.variant == variant]
+    repeats = sorted({str(c.repeat) for c in cells}, key=int)
     rep = _pick("repeat", None if repeat is None else str(repeat), repeats, "0")
-    cells = [c for c in cells if str(c.extra.get("repeat", 0)) == rep]
+    cells = [c for c in cells if str(c.repeat) == rep]
     if manoeuvre is not None:
         _pick("manoeuvre", manoeuvre, sorted({c.manoeuvre for c in cells}), None)
         cells = [c for c in cells if c.manoeuvre == manoeuvre]
