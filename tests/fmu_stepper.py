@@ -107,9 +107,11 @@ class Me3Stepper:
 
 
 class Cs3Stepper:
-    """The FMU's own FMI 3 Co-Simulation interface (embedded RK4), one ``doStep`` per sample."""
+    """The FMU's own FMI 3 Co-Simulation interface (embedded Dormand-Prince 5(4)), one
+    ``doStep`` per sample; ``tolerance`` is handed to it as the experiment tolerance."""
 
-    def __init__(self, path: Path | str, start_values: dict[str, float] | None = None):
+    def __init__(self, path: Path | str, start_values: dict[str, float] | None = None,
+                 tolerance: float | None = None):
         from fmpy.fmi3 import FMU3Slave
 
         self.md = read_model_description(str(path))
@@ -120,7 +122,7 @@ class Cs3Stepper:
                              modelIdentifier=self.md.coSimulation.modelIdentifier,
                              instanceName="test_cs")
         self.fmu.instantiate()
-        self.fmu.enterInitializationMode(startTime=0.0)
+        self.fmu.enterInitializationMode(tolerance=tolerance, startTime=0.0)
         for name, value in (start_values or {}).items():
             self.fmu.setFloat64([self.vr[name]], [float(value)])
         self.fmu.exitInitializationMode()

@@ -225,6 +225,34 @@ def test_do_step_rejects_wrong_communication_point(exported_fmus, capsys):
     s.close()
 
 
+@pytest.mark.parametrize("rtol, tol", [(None, 2e-6), (1e-9, 2e-9)], ids=["default", "tight"])
+def test_co_simulation_integrates_a_fast_mode_accurately(tmp_path, rtol, tol):
+    """fmi3DoStep (embedded Dormand-Prince 5(4)) on a lag of 0.2 ms, far faster than the 1 ms
+    communication step (as the dynamometer's torque flange in the identification runs), with
+    an input jump at every sample: the exact zero-order-hold solution to ``tol`` of its range.
+    A fixed-step RK4 of 0.5 ms (the earlier fmi3DoStep) was off by 20 % here."""
+    write_package(tmp_path / "mo", """  model FastLag "fast first-order lag"
+    parameter Real tau = 2e-4 "time constant [s]";
+    input Real u(start = 0) "input";
+    output Real y(start = 0, fixed = true) "output";
+  equation
+    tau * der(y) = u - y;
+  end FastLag;""")
+    path = export_model("FastLag", out_dir=tmp_path / "out", modelica_dir=tmp_path / "mo")
+    s = Cs3Stepper(path, tolerance=rtol)
+    dt, e = 1e-3, math.exp(-1e-3 / 2e-4)
+    u = np.random.default_rng(5).uniform(-100.0, 100.0, 300)
+    y, got, want = 0.0, [], []
+    for k, uk in enumerate(u):
+        s.set({"u": float(uk)})
+        s.advance((k + 1) * dt)
+        y = y * e + uk * (1.0 - e)
+        got.append(s.get(["y"])[0])
+        want.append(y)
+    s.close()
+    np.testing.assert_allclose(got, want, rtol=0, atol=tol * np.abs(want).max())
+
+
 def test_wrong_instantiation_token_is_refused(exported_fmus, tmp_path, capsys):
     from fmpy import extract
     from fmpy.fmi3 import FMU3Model

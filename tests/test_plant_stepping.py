@@ -175,10 +175,15 @@ def test_plant_api_errors_and_life_cycle(casadi_fmu, tiny_map):
 
 
 def test_from_fmu_argument_errors(casadi_fmu, tiny_map, tmp_path):
-    with pytest.raises(ValueError, match="solver must be one of cvode, rk4, euler, got 'ode45'"):
+    with pytest.raises(ValueError, match="solver must be one of cvode, rk4, euler, cs, got 'ode45'"):
         Plant.from_fmu(casadi_fmu, signals=tiny_map, solver="ode45")
     with pytest.raises(FMUFileError, match="has no CoSimulation interface"):
         Plant.from_fmu(casadi_fmu, signals=tiny_map, interface="cs")
+    with pytest.raises(FMUFileError, match="solver 'cs' needs a Co-Simulation interface, and this "
+                                           "FMU has Model Exchange only; use solver 'cvode'"):
+        Plant.from_fmu(casadi_fmu, signals=tiny_map, solver="cs")
+    with pytest.raises(ValueError, match="solver 'cs' integrates inside the FMU"):
+        Plant.from_fmu(casadi_fmu, signals=tiny_map, solver="cs", interface="me")
     with pytest.raises(MappingError, match="'tiny' is not one of the fxbench plants"):
         Plant.from_fmu(casadi_fmu)
     not_zip = tmp_path / "x.fmu"

@@ -11,7 +11,7 @@ Schema (all keys; the built-in ``default.toml`` next to this file is the paper's
     methods = ["cffsir", "csir", "aff", "rls", "riv", "pio_model", "pi_classic", "kalman"]
     seed = 2025                    # campaign seed, combined with each scenario's seed
     scenario_dirs = []             # extra scenario folders/files, relative to the config file
-    solver = "cvode"               # plant integrator (testbench.plant.SOLVERS)
+    solver = "cs"                  # plant integrator (testbench.plant.SOLVERS)
     compare = [["aff", "csir"]]    # paired comparisons the report adds to CFF-SIR / C-SIR
 
     [disturbance]
@@ -50,6 +50,7 @@ from estimators.pipeline import METHODS
 
 from ..disturbances import CASES, DisturbanceCase, DisturbanceError, InterferenceParams
 from ..estimator_fmu.external import read_estimator_fmus
+from ..plant.lockstep import SOLVERS
 from ..scenarios import Scenario, ScenarioError, available_scenarios, load_scenario
 from ..tomlfile import read_toml
 
@@ -57,7 +58,6 @@ __all__ = ["ConfigError", "CampaignConfig", "DEFAULT_CONFIG", "load_config", "me
 
 #: the built-in campaign (the paper's evaluation)
 DEFAULT_CONFIG = Path(__file__).resolve().parent / "default.toml"
-SOLVERS = ("cvode", "rk4", "euler")
 
 _TOP = {"campaign", "disturbance", "tuning", "criteria", "plants", "estimator_fmus"}
 _CAMPAIGN_KEYS = {

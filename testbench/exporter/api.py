@@ -28,7 +28,7 @@ MODELS: tuple[str, ...] = ("ElectricDriveWheel", "Vehicle4WIDEV", "ChassisDynamo
 #: Backends of :func:`export_model`.
 BACKENDS: tuple[str, ...] = ("casadi", "openmodelica")
 #: Bumped whenever the generated FMU changes for the same Modelica source (forces a rebuild).
-EXPORTER_VERSION = "4"
+EXPORTER_VERSION = "5"
 #: Archive path of the metadata recorded in every FMU.
 METADATA_PATH = "resources/fxbench.json"
 #: FMI versions the exporter writes, and the subfolder of the output folder each goes to.

@@ -37,6 +37,7 @@ from pathlib import Path
 
 from .build import compile_binary, copy_c_source, write_defines, zip_fmu
 from .fmi2_description import Fmi2WrapError, convert_description
+from .patches import INTEGRATOR_HEADER
 
 __all__ = ["fmi3_to_fmi2", "wrap_fmi3_tree", "wrapped_from", "sha256_of", "Fmi2WrapError",
            "WRAPPER_FILE", "CONFIG_HEADER"]
@@ -123,6 +124,7 @@ def wrap_fmi3_tree(fmu_tree: Path, out_dir: Path, model_identifier: str | None =
     if not re.fullmatch(r"[0-9A-Za-z{}\-]+", desc.token):  # written into a C string
         raise _fail(md3, f"unexpected instantiationToken {desc.token!r}")
     copy_c_source(WRAPPER_FILE, out_dir / "sources")
+    copy_c_source(INTEGRATOR_HEADER, out_dir / "sources")
     write_defines(out_dir / "sources" / CONFIG_HEADER, f"sizes of {model_id} for {WRAPPER_FILE}",
                   {"FXB_FMI3_WRAPPER": f'"{wrap_c.name}"', "FXB_NX": desc.nx,
                    "FXB_NZ": desc.nz, "FXB_GUID": f'"{desc.token}"'})

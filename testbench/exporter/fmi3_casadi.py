@@ -3,8 +3,8 @@
 casadi 3.8 generates the model C code, an FMI 3 Model Exchange wrapper and
 ``modelDescription.xml``; this module fixes their defects (docs/plant.md section 5: see
 :mod:`.patches` for the C side, with the package's ``c/fxbench_fmi3_patch.c``, and
-:func:`fix_model_description` for the XML side), adds Co-Simulation (an embedded RK4 in
-``fmi3DoStep``), compiles a binary that links only libc and libm with hidden visibility, and
+:func:`fix_model_description` for the XML side), adds Co-Simulation (an embedded Dormand-Prince 5(4)
+with adaptive steps in ``fmi3DoStep``), compiles a binary that links only libc and libm with hidden visibility, and
 lays out the FMU with its C sources.
 """
 
@@ -22,7 +22,7 @@ import casadi as ca
 from .build import compile_binary, copy_c_source, write_defines
 from .errors import ExportError
 from .explicit import ExplicitModel
-from .patches import CONFIG_HEADER, PATCH_SOURCE, config_defines, patch_wrapper
+from .patches import CONFIG_HEADER, INTEGRATOR_HEADER, PATCH_SOURCE, config_defines, patch_wrapper
 
 #: FMI 3 platform tuple of the binary built here
 PLATFORM_TUPLE = "x86_64-linux"
@@ -229,6 +229,7 @@ def export_fmi3(model: ExplicitModel, build_dir: Path, model_id: str, metadata: 
     write_defines(src / CONFIG_HEADER, f"constants of {model_id}_wrap.c and {PATCH_SOURCE}",
                   config_defines(model_id, nominals, init_vrs, token))
     copy_c_source(PATCH_SOURCE, src)
+    copy_c_source(INTEGRATOR_HEADER, src)
     write_build_description(src / "buildDescription.xml", model_id, c_files)
     fix_model_description(fmu / "modelDescription.xml", model, calculated)
     (fmu / "resources").mkdir()

@@ -12,9 +12,6 @@ import re
 from .errors import ExportError
 
 _CASADI_VERSION = "3.8.2"
-#: Longest internal step of the embedded RK4 of fmi3DoStep [s]: 2 substeps per 1 ms sample;
-#: RK4 is stable for |lambda| h < 2.78, i.e. |lambda| < 5500 1/s (the plants: about 250 1/s).
-CS_MAX_STEP = 5e-4
 
 
 def _replace_once(text: str, old: str, new: str, what: str) -> str:
@@ -43,6 +40,8 @@ def _patch_in_function(text: str, signature: str, old: str, new: str, what: str)
 
 PATCH_SOURCE = "fxbench_fmi3_patch.c"
 """The package's C file included into the patched wrapper (helpers, initial values, DoStep)."""
+INTEGRATOR_HEADER = "fxbench_dopri.h"
+"""The package's embedded Dormand-Prince integrator of fmi3DoStep (and of the FMI 2 wrapper)."""
 CONFIG_HEADER = "fxbench_fmi3_config.h"
 """Header written per model with the constants :data:`PATCH_SOURCE` needs."""
 
@@ -74,15 +73,15 @@ def config_defines(model_id: str, nominals: list[float], init_vrs: list[int],
         defines["FXB_INIT_VR"] = ", ".join(str(v) for v in init_vrs)
         defines["FXB_INIT_HEADER"] = f'"{model_id}_fxb_init.h"'
         defines["FXB_INIT(suffix)"] = f"{model_id}_fxb_init##suffix"
-    defines["FXB_CS_MAX_STEP"] = CS_MAX_STEP
     return defines
 
 
 def patch_wrapper(text: str) -> str:
     """Return the patched wrapper source (``text``: the generated ``<model_id>_wrap.c``).
 
-    The patched file includes :data:`CONFIG_HEADER` and :data:`PATCH_SOURCE`; both belong in
-    the FMU's ``sources/`` beside it (:func:`testbench.exporter.fmi3_casadi.export_fmi3`).
+    The patched file includes :data:`CONFIG_HEADER`, :data:`INTEGRATOR_HEADER` and
+    :data:`PATCH_SOURCE`; they belong in the FMU's ``sources/`` beside it
+    (:func:`testbench.exporter.fmi3_casadi.export_fmi3`).
     """
     for patch in (_bounds_checks, _time_variable, _memory_fields, _initialization,
                   _instantiation, _model_exchange_fixes, _co_simulation, _exported_derivatives):
@@ -122,10 +121,18 @@ def _time_variable(text: str) -> str:
 def _memory_fields(text: str) -> str:
     """Fields of the instance memory, and the fxbench helpers included before ``evaluate``."""
     text = _replace_once(
+        text, "\ntypedef struct {\n",
+        f"\n// fxbench patch: the integrator of fmi3DoStep\n#define FXB_DP_NX N_X\n"
+        f'#include "{INTEGRATOR_HEADER}"\ntypedef struct {{\n',
+        "integrator include",
+    )
+    text = _replace_once(
         text, "  int up_to_date;\n",
         "  int up_to_date;\n  // fxbench patch: in initialization mode (states follow parameters)\n"
         "  int fxb_init_mode;\n  // fxbench patch: logger of the host\n"
-        "  fmi3LogMessageCallback fxb_log;\n  fmi3InstanceEnvironment fxb_env;\n",
+        "  fmi3LogMessageCallback fxb_log;\n  fmi3InstanceEnvironment fxb_env;\n"
+        "  // fxbench patch: co-simulation integrator and its tolerance (0: default)\n"
+        "  FxbDopri fxb_dp;\n  double fxb_rtol;\n",
         "memory fields",
     )
     return _replace_once(
@@ -149,13 +156,15 @@ def _initialization(text: str) -> str:
     text = _patch_in_function(
         text, "FMI3_Export fmi3Status fmi3Reset(",
         "  m->up_to_date = 0;\n",
-        "  m->up_to_date = 0;\n  m->fxb_init_mode = 0;\n",
+        "  m->up_to_date = 0;\n  m->fxb_init_mode = 0;\n  m->fxb_rtol = 0.0;\n"
+        "  m->fxb_dp.h = 0.0;\n  m->fxb_dp.fsal_ok = 0;\n",
         "reset init flag",
     )
     text = _patch_in_function(
         text, "FMI3_Export fmi3Status fmi3EnterInitializationMode(",
         "  m->t = startTime;\n",
-        "  m->t = startTime;\n  m->fxb_init_mode = 1;\n  m->up_to_date = 0;\n",
+        "  m->t = startTime;\n  m->fxb_init_mode = 1;\n  m->up_to_date = 0;\n"
+        "  m->fxb_rtol = toleranceDefined && tolerance > 0 ? tolerance : 0.0;\n",
         "enter init",
     )
     return _patch_in_function(
@@ -163,7 +172,7 @@ def _initialization(text: str) -> str:
         "  // Unused variables\n  (void)instance;  // unused\n",
         "  casadi_fmi_memory* m = (casadi_fmi_memory*)instance;\n"
         "#if FXB_N_INIT > 0\n  if (m->fxb_init_mode && fxb_initialize(m)) return fmi3Error;\n#endif\n"
-        "  m->fxb_init_mode = 0;\n  m->up_to_date = 0;\n",
+        "  m->fxb_init_mode = 0;\n  m->up_to_date = 0;\n  fxb_cs_tolerances(m);\n",
         "exit init",
     )
 
@@ -212,7 +221,8 @@ def _model_exchange_fixes(text: str) -> str:
 
 
 def _co_simulation(text: str) -> str:
-    """8. Co-Simulation: the same model stepped by an embedded classical RK4 (casadi: none)."""
+    """8. Co-Simulation: the same model stepped by an embedded Dormand-Prince 5(4) (casadi:
+    none)."""
     text = _patch_in_function(
         text, "FMI3_Export fmi3Instance fmi3InstantiateCoSimulation(",
         "  // Not implemented\n  return 0;\n",
@@ -233,7 +243,7 @@ def _co_simulation(text: str) -> str:
     return _patch_in_function(
         text, "FMI3_Export fmi3Status fmi3DoStep(",
         "  // Not implemented\n  return fmi3Fatal;\n",
-        f"  // fxbench patch: classical Runge-Kutta 4 ({PATCH_SOURCE})\n"
+        f"  // fxbench patch: Dormand-Prince 5(4) with adaptive steps ({PATCH_SOURCE})\n"
         "  (void)noSetFMUStatePriorToCurrentPoint;\n"
         "  return fxb_do_step((casadi_fmi_memory*)instance, currentCommunicationPoint,\n"
         "      communicationStepSize, eventHandlingNeeded, terminateSimulation, earlyReturn,\n"

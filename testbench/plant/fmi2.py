@@ -76,10 +76,16 @@ class Fmi2Calls(FmiCalls):
         return DiscreteUpdate(bool(info.newDiscreteStatesNeeded),
                               bool(info.terminateSimulation), nxt)
 
-    def do_step(self, t: float, dt: float) -> None:
-        if not hasattr(self, "_f_do_step"):
-            self._f_do_step = self.raw("fmi2DoStep")
-        self.check("fmi2DoStep", self._f_do_step(self.instance, c_double(t), c_double(dt), 1))
+    def do_step_function(self) -> Callable[[float, float], None]:
+        inst, check = self.instance, self.check
+        f = self.fresh("fmi2DoStep", [c_void_p, c_double, c_double, c_int])
+
+        def do_step(t: float, dt: float) -> None:
+            st = f(inst, t, dt, 1)
+            if st:
+                check("fmi2DoStep", st)
+
+        return do_step
 
     def _set_value(self, var: Any, value: Any) -> None:
         fmu, vr, t = self.fmu, [var.valueReference], var.type

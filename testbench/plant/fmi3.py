@@ -67,22 +67,26 @@ class Fmi3Calls(FmiCalls):
         need, term, _nominals, _values, defined = (x.value for x in flags)
         return DiscreteUpdate(bool(need), bool(term), nxt.value if defined else math.inf)
 
-    def do_step(self, t: float, dt: float) -> None:
-        if not hasattr(self, "_step_flags"):
-            self._step_flags = [c_bool(False) for _ in range(3)]
-            self._step_last = c_double(0.0)
-            self._f_do_step = self.raw("fmi3DoStep")
-        fl = self._step_flags
-        self.check("fmi3DoStep", self._f_do_step(
-            self.instance, c_double(t), c_double(dt), True,
-            byref(fl[0]), byref(fl[1]), byref(fl[2]), byref(self._step_last)))
-        if fl[1].value:
-            raise FMIStatusError(f"{self.name}: fmi3DoStep asked to terminate at t={t:.9g} s",
-                                 "fmi3DoStep")
-        if fl[2].value:
-            raise FMIStatusError(
-                f"{self.name}: fmi3DoStep returned early at t={self._step_last.value:.9g} s "
-                f"(requested {t + dt:.9g} s)", "fmi3DoStep")
+    def do_step_function(self) -> Callable[[float, float], None]:
+        inst, check, name = self.instance, self.check, self.name
+        vp = c_void_p
+        f = self.fresh("fmi3DoStep", [vp, c_double, c_double, c_bool, vp, vp, vp, vp])
+        event, terminate, early, last = c_bool(False), c_bool(False), c_bool(False), c_double(0.0)
+        refs = [ctypes.addressof(x) for x in (event, terminate, early, last)]
+
+        def do_step(t: float, dt: float) -> None:
+            st = f(inst, t, dt, True, *refs)
+            if st:
+                check("fmi3DoStep", st)
+            if terminate.value:
+                raise FMIStatusError(f"{name}: fmi3DoStep asked to terminate at t={t:.9g} s",
+                                     "fmi3DoStep")
+            if early.value:
+                raise FMIStatusError(
+                    f"{name}: fmi3DoStep returned early at t={last.value:.9g} s "
+                    f"(requested {t + dt:.9g} s)", "fmi3DoStep")
+
+        return do_step
 
     def _set_value(self, var: Any, value: Any) -> None:
         fmu, vr, t = self.fmu, [var.valueReference], var.type

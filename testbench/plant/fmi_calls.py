@@ -171,8 +171,9 @@ class FmiCalls:
         """Leave event mode."""
         self.call(f"{self.prefix}EnterContinuousTimeMode")
 
-    def do_step(self, t: float, dt: float) -> None:
-        """Co-Simulation: advance from ``t`` by ``dt`` [s]; raise when the FMU stops early."""
+    def do_step_function(self) -> Callable[[float, float], None]:
+        """``do_step(t, dt)`` of the current Co-Simulation instance: advance from ``t`` by
+        ``dt`` [s], status checked; raises when the FMU asks to terminate or returns early."""
         raise NotImplementedError
 
     def set_start(self, var: Any, value: Any) -> None:

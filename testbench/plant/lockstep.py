@@ -22,7 +22,9 @@ Model Exchange FMUs are integrated by one of
     ``2 / |lambda_max|`` (Euler).  State events are detected by a sign change of an event
     indicator at the end of a substep (not localised inside it).
 
-Co-Simulation FMUs are advanced with ``DoStep``.
+Co-Simulation FMUs are advanced with ``DoStep``; ``solver="cs"`` picks the Co-Simulation
+interface of an FMU that has both (the default of the campaign: our FMUs integrate there with
+an adaptive Dormand-Prince 5(4) in C).
 
 The version-specific FMI calls are :mod:`testbench.plant.fmi2` and :mod:`testbench.plant.fmi3`;
 the integrators (:mod:`testbench.plant.integrators`) see the Model Exchange model through a
@@ -41,6 +43,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from testbench.plant.errors import (
+    FMUFileError,
     FMUPlatformError,
     IntegrationError,
     FMIStatusError,
@@ -70,8 +73,9 @@ from testbench.plant.variables import n_elements, start_values
 
 __all__ = ["Plant", "SOLVERS"]
 
-SOLVERS = ME_SOLVERS
-"""Integrators of a Model Exchange plant (``solver`` of :meth:`Plant.from_fmu`)."""
+SOLVERS = ME_SOLVERS + ("cs",)
+"""``solver`` of :meth:`Plant.from_fmu`: an integrator of the plant for Model Exchange, or
+``"cs"``: the FMU integrates itself (its Co-Simulation interface)."""
 
 _CALLS: dict[str, type[FmiCalls]] = {"2.0": Fmi2Calls, "3.0": Fmi3Calls}
 
@@ -132,6 +136,19 @@ class _Layout:
                    len(variables), n_values, positions, starts, direct)
 
 
+def _interface_of(solver: str, interface: str | None, md: Any, path: Path) -> str | None:
+    """The interface ``solver="cs"`` asks for (checked against ``interface`` and the FMU)."""
+    if solver != "cs":
+        return interface
+    if interface is not None and interface.lower() not in ("cs", "cosimulation"):
+        raise ValueError(f"solver 'cs' integrates inside the FMU (Co-Simulation); it contradicts "
+                         f"interface={interface!r}")
+    if md.coSimulation is None:
+        raise FMUFileError(f"{path}: solver 'cs' needs a Co-Simulation interface, and this FMU "
+                           f"has Model Exchange only; use solver 'cvode' (or 'rk4') for it")
+    return "CoSimulation"
+
+
 class Plant:
     """One FMU instance stepped in lockstep with the testbench.
 
@@ -185,8 +202,12 @@ class Plant:
         parameters : mapping of str to value, optional
             Start values by FMU variable name (parameters, or states with an exact start),
             validated against the model description; applied at every :meth:`reset`.
-        solver : {"cvode", "rk4", "euler"}
-            Integrator for Model Exchange (ignored for Co-Simulation).
+        solver : {"cvode", "rk4", "euler", "cs"}
+            Integrator for Model Exchange (ignored for Co-Simulation), or ``"cs"``: use the
+            FMU's Co-Simulation interface, its own integrator (an error for an FMU without
+            one).  Our plant FMUs integrate there with an adaptive Dormand-Prince 5(4) in C
+            (error per step below ``rtol``, default 1e-6): about 8 times faster than CVODE
+            driven from Python and far more accurate (docs/fmu-exchange.md).
         interface : {"ModelExchange", "CoSimulation", "me", "cs"} or None
             Which interface to use when the FMU has both; default Model Exchange.
         rtol : float, optional
@@ -211,7 +232,7 @@ class Plant:
         _check_options(opts)
         path = Path(path)
         md = read_fmu_description(path)
-        kind = choose_interface(md, interface, path)
+        kind = choose_interface(md, _interface_of(solver, interface, md, path), path)
         iface = md.modelExchange if kind == "ModelExchange" else md.coSimulation
         require_binary(path, md, iface)
         if signals is None:
@@ -359,6 +380,7 @@ class Plant:
         calls = self._calls
         self._get_real, self._set_real = calls.real_accessors()
         if self.interface != "ModelExchange":
+            self._do_step_fn = calls.do_step_function()
             return
         fns = calls.model_exchange_functions()
         directional = None
@@ -418,16 +440,18 @@ class Plant:
     def _write_inputs(self) -> None:
         if not self._n_in:
             return
+        arr = self._in_arr
         if self._in_identity:
-            self._in_arr[:] = self._in_signal
+            arr[:] = self._in_signal
         else:
-            self._in_arr[:] = (self._in_signal - self._in_offset) / self._in_scale
-        if not np.all(np.isfinite(self._in_arr)):
+            np.subtract(self._in_signal, self._in_offset, out=arr)
+            np.divide(arr, self._in_scale, out=arr)
+        if not np.isfinite(arr).all():
             bad = [n for n, v in zip(self.input_names, self._in_signal) if not math.isfinite(v)]
             raise ValueError(f"{self._label}: non-finite input value for {', '.join(bad)}")
-        if not np.array_equal(self._in_arr, self._in_written):
+        if (arr != self._in_written).any():  # as np.array_equal: -0.0 == 0.0
             self._inputs_changed = True
-            self._in_written[:] = self._in_arr
+            self._in_written[:] = arr
         ins = self._ins
         if not ins.direct:
             self._in_all[ins.positions] = self._in_arr
@@ -450,7 +474,8 @@ class Plant:
 
     def set_input_array(self, values: Any) -> None:
         """Set all inputs at once, ordered as :attr:`input_names` (faster than a dict)."""
-        self._require_instance()
+        if not self._instance_alive:
+            self._require_instance()
         self._in_signal[:] = values
         self._write_inputs()
         self._inputs_dirty = self._in_discrete
@@ -495,16 +520,17 @@ class Plant:
         self._t = t_end
 
     def _do_step(self, dt: float) -> None:
-        self._require_instance()
-        cs = self.model_description.coSimulation
+        if not self._instance_alive:
+            self._require_instance()
         if self._cs_dt is None:
             self._cs_dt = dt
-        elif not cs.canHandleVariableCommunicationStepSize and abs(dt - self._cs_dt) > 1e-12 * dt:
+        elif dt != self._cs_dt and abs(dt - self._cs_dt) > 1e-12 * dt and not (
+                self.model_description.coSimulation.canHandleVariableCommunicationStepSize):
             raise ValueError(
                 f"{self._label}: this co-simulation FMU cannot handle a variable step size; "
                 f"it was stepped with dt={self._cs_dt!r} s, now {dt!r} s"
             )
-        self._calls.do_step(self._t, dt)
+        self._do_step_fn(self._t, dt)
         self._t += dt
 
     def outputs(self) -> dict[str, float]:
@@ -513,7 +539,8 @@ class Plant:
 
     def output_array(self) -> np.ndarray:
         """Current outputs as a new array ordered as :attr:`output_names`."""
-        self._require_instance()
+        if not self._instance_alive:
+            self._require_instance()
         outs = self._outs
         if self._n_out:
             self._get_real(self._out_vr, outs.n_refs, self._out_buf, outs.n_values)

@@ -10,7 +10,7 @@
  *   FXB_INIT_VR      their value references (when FXB_N_INIT > 0)
  *   FXB_INIT_HEADER  header of the generated initial-value function (when FXB_N_INIT > 0)
  *   FXB_INIT(suffix) its name with suffix, e.g. FXB_INIT(_SZ_ARG)
- *   FXB_CS_MAX_STEP  longest internal RK4 step of fmi3DoStep [s]
+ * The integrator of fmi3DoStep (fxbench_dopri.h) is included with the memory structure.
  */
 #include <stdio.h>
 #include <string.h>
@@ -58,18 +58,28 @@ static int fxb_initialize(casadi_fmi_memory* m) {
 }
 #endif
 
+/* the derivatives at (t, x) for the integrator (fxbench_dopri.h) */
+static int fxb3_rhs(void *ctx, double t, const double *x, double *dx) {
+  casadi_fmi_memory* m = (casadi_fmi_memory*)ctx;
+  size_t i;
+  m->t = t;
+  for (i = 0; i < N_X; ++i) m->v[x_vr[i]] = x[i];
+  if (evaluate(m)) return 1;
+  for (i = 0; i < N_X; ++i) dx[i] = m->xdot[i];
+  return 0;
+}
+
 /* fmi3DoStep: the model advanced over the communication step with the inputs held, by the
- * classical Runge-Kutta method in equal substeps no longer than FXB_CS_MAX_STEP. */
+ * Dormand-Prince 5(4) method with adaptive steps (error per step below the experiment
+ * tolerance, default 1e-6; absolute tolerance rtol * nominal). */
 static fmi3Status fxb_do_step(casadi_fmi_memory* m, fmi3Float64 currentCommunicationPoint,
                               fmi3Float64 communicationStepSize, fmi3Boolean* eventHandlingNeeded,
                               fmi3Boolean* terminateSimulation, fmi3Boolean* earlyReturn,
                               fmi3Float64* lastSuccessfulTime) {
-  double x0[N_X > 0 ? N_X : 1], xs[N_X > 0 ? N_X : 1], acc[N_X > 0 ? N_X : 1];
-  double t, h, tol;
-  size_t i, j, n;
-  int stage;
-  static const double stage_c[4] = {0.0, 0.5, 0.5, 1.0};
-  static const double stage_b[4] = {1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0};
+  FxbDopri* d = &m->fxb_dp;
+  double tol;
+  size_t i;
+  int event = 0, failed;
   if (eventHandlingNeeded) *eventHandlingNeeded = fmi3False;
   if (terminateSimulation) *terminateSimulation = fmi3False;
   if (earlyReturn) *earlyReturn = fmi3False;
@@ -82,32 +92,30 @@ static fmi3Status fxb_do_step(casadi_fmi_memory* m, fmi3Float64 currentCommunica
     if (lastSuccessfulTime) *lastSuccessfulTime = m->t;
     return fmi3Error;
   }
-  n = (size_t)(communicationStepSize / FXB_CS_MAX_STEP);
-  if ((double)n * FXB_CS_MAX_STEP < communicationStepSize * (1.0 - 1e-12)) ++n;
-  if (n < 1) n = 1;
-  h = communicationStepSize / (double)n;
-  t = currentCommunicationPoint;
-  for (j = 0; j < n; ++j) {
-    for (i = 0; i < N_X; ++i) x0[i] = xs[i] = m->v[x_vr[i]];
-    for (i = 0; i < N_X; ++i) acc[i] = 0.0;
-    for (stage = 0; stage < 4; ++stage) {
-      m->t = t + stage_c[stage] * h;
-      for (i = 0; i < N_X; ++i) m->v[x_vr[i]] = xs[i];
-      if (evaluate(m)) {
-        m->up_to_date = 0;
-        if (lastSuccessfulTime) *lastSuccessfulTime = t;
-        return fmi3Error;
-      }
-      for (i = 0; i < N_X; ++i) {
-        acc[i] += stage_b[stage] * m->xdot[i];
-        if (stage < 3) xs[i] = x0[i] + stage_c[stage + 1] * h * m->xdot[i];
-      }
-    }
-    for (i = 0; i < N_X; ++i) m->v[x_vr[i]] = x0[i] + h * acc[i];
-    t = currentCommunicationPoint + (double)(j + 1) * h;
-  }
-  m->t = currentCommunicationPoint + communicationStepSize;
+  d->rhs = fxb3_rhs;
+  d->indicators = 0;
+  d->ctx = m;
+  d->t = currentCommunicationPoint;
+  d->fsal_ok = 0;  /* the inputs may have changed since the last step */
+  for (i = 0; i < N_X; ++i) d->x[i] = m->v[x_vr[i]];
+  failed = fxb_dp_integrate(d, currentCommunicationPoint + communicationStepSize, &event);
+  for (i = 0; i < N_X; ++i) m->v[x_vr[i]] = d->x[i];
+  m->t = failed ? d->t : currentCommunicationPoint + communicationStepSize;
   m->up_to_date = 0;
   if (lastSuccessfulTime) *lastSuccessfulTime = m->t;
+  if (failed) {
+    if (m->fxb_log) {
+      char msg[320];
+      snprintf(msg, sizeof msg, "fmi3DoStep: %s", d->error);
+      m->fxb_log(m->fxb_env, fmi3Error, "logStatusError", msg);
+    }
+    return fmi3Error;
+  }
   return fmi3OK;
+}
+
+/* Co-Simulation tolerances: rtol (the experiment tolerance when given, else 1e-6) and
+ * atol = rtol * nominal; called when leaving initialization mode */
+static void fxb_cs_tolerances(casadi_fmi_memory* m) {
+  fxb_dp_tolerances(&m->fxb_dp, m->fxb_rtol > 0 ? m->fxb_rtol : 1e-6, fxb_x_nominal);
 }
