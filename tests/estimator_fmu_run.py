@@ -99,6 +99,7 @@ CONFIG = """
     methods = ["cffsir", "csir", "aff", "pio_model", "pi_classic", "kalman"]
     seed = 5
     scenario_dirs = ["scenarios"]
+    variants = ["nominal"]
     [tuning]
     budget = 1
     metric = "rmse"

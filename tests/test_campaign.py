@@ -103,6 +103,7 @@ TINY_CONFIG = """
     cases = ["clean", "noise"]
     methods = ["csir", "pio_model", "kalman"]
     seed = {seed}
+    variants = {variants}
     scenario_dirs = ["scenarios"]
     [tuning]
     budget = 2
@@ -120,13 +121,14 @@ TINY_CONFIG = """
 TINY_CELLS = [f"{m}__{c}" for m in ("tiny_ident", "tiny_dyno", "tiny_turn") for c in ("clean", "noise")]
 
 
-def write_tiny_campaign(folder: Path, seed: int = 7, extra: str = "") -> Path:
-    """A small campaign (3 scenarios x 2 cases x 3 methods) for fast end-to-end tests."""
+def write_tiny_campaign(folder: Path, seed: int = 7, extra: str = "", variants: tuple[str, ...] = ("nominal",)) -> Path:
+    """A small campaign (3 scenarios x 2 cases x 3 methods, the nominal plant unless asked) for
+    fast end-to-end tests."""
     (folder / "scenarios").mkdir(parents=True, exist_ok=True)
     for name, text in TINY_SCENARIOS.items():
         (folder / "scenarios" / f"{name}.toml").write_text(textwrap.dedent(text))
     cfg = folder / "tiny.toml"
-    cfg.write_text(textwrap.dedent(TINY_CONFIG.format(seed=seed)) + textwrap.dedent(extra))
+    cfg.write_text(textwrap.dedent(TINY_CONFIG.format(seed=seed, variants=list(variants))) + textwrap.dedent(extra))
     return cfg
 
 

@@ -31,9 +31,11 @@ from .methods import build_estimator, fit_identification, split_hyper
 __all__ = ["CellTask", "CellOutcome", "execute_cell", "failed_outcome", "cell_id_of", "ident_spec_of", "refit"]
 
 
-def cell_id_of(manoeuvre: str, case: str) -> str:
-    """``<manoeuvre>__<case>`` (docs/architecture.md)."""
-    return f"{manoeuvre}__{case}"
+def cell_id_of(manoeuvre: str, case: str, variant: str | None = None, repeat: int | None = None) -> str:
+    """``<manoeuvre>__<case>[__<variant>][__r<repeat>]`` (docs/architecture.md): the variant and
+    the repeat are given only when the campaign has more than one of them."""
+    return f"{manoeuvre}__{case}" + (f"__{variant}" if variant is not None else "") + (
+        f"__r{int(repeat)}" if repeat is not None else "")
 
 
 @dataclass
@@ -55,7 +57,7 @@ class CellTask:
     solver : str
         Plant integrator.
     params : EDWMParams
-        Nominal EDWM parameters (model-based methods, true eigenvalues).
+        Nominal EDWM parameters: what the model-based methods are given.
     grids : dict method -> list of points
         Identification cells: the tuning grid.
     tuning_metric : str
@@ -73,6 +75,12 @@ class CellTask:
     estimator_fmus : dict id -> EstimatorFmuSpec
         Validation cells: estimator FMUs run as further methods on the cell's measurements
         (:mod:`testbench.estimator_fmu.external`).
+    plant_parameters : dict FMU parameter -> value, or None
+        What the plant FMU runs with (the scenario's ``[plant_parameters]`` and the variant's
+        changes); None: the scenario's.
+    true_params : EDWMParams or None
+        The plant's own EDWM parameters with ``plant_parameters`` (its true eigenvalues); None:
+        ``params`` (the nominal plant).
     """
 
     cell_id: str
@@ -91,6 +99,8 @@ class CellTask:
     variant: str = "nominal"
     repeat: int = 0
     estimator_fmus: dict[str, Any] = field(default_factory=dict)
+    plant_parameters: dict[str, float] | None = None
+    true_params: EDWMParams | None = None
 
     @property
     def all_methods(self) -> tuple[str, ...]:
@@ -101,6 +111,16 @@ class CellTask:
     def kind(self) -> str:
         """``"identification"`` or ``"validation"``."""
         return self.scenario.kind
+
+    @property
+    def plant_values(self) -> dict[str, float]:
+        """FMU parameters the plant runs with."""
+        return dict(self.scenario.plant_parameters if self.plant_parameters is None else self.plant_parameters)
+
+    @property
+    def truth(self) -> EDWMParams:
+        """The plant's own EDWM parameters (the nominal ones unless the variant changes them)."""
+        return self.params if self.true_params is None else self.true_params
 
     def total_samples(self) -> int:
         """Samples simulated by the cell (for progress bars)."""
@@ -194,7 +214,7 @@ def _plant_factory(task: CellTask):
         return Plant.from_fmu(
             task.fmu_path,
             signals=task.signals,
-            parameters=task.scenario.plant_parameters,
+            parameters=task.plant_values,
             solver=task.solver,
         )
 
@@ -288,8 +308,8 @@ def _identification(task: CellTask, progress: _Progress) -> CellOutcome:
         traces[f"fx_{m}_FL"] = col
     chosen_ident = {m: split_hyper(m, tuning[m]["chosen"])[0] for m in fits}
     track_errors: dict[str, str] = {}
-    tracks = eigen_tracks(traces, task.methods, fits, task.params, Ts, task.scenario.eig_every,
-                          task.cell_id, chosen_ident, track_errors)
+    tracks = eigen_tracks(traces, task.methods, fits, task.params, task.truth, Ts,
+                          task.scenario.eig_every, task.cell_id, chosen_ident, track_errors)
     tracks.insert(1, "variant", task.variant)
     tracks.insert(2, "repeat", task.repeat)
     summary = {
@@ -352,6 +372,7 @@ def execute_cell(task: CellTask) -> CellOutcome:
     progress.flush()
     out.wall_time_s = time.perf_counter() - t0
     out.info["seed"] = task.seed
+    out.info["plant_parameters"] = task.plant_values
     out.info["samples"] = task.total_samples()
     out.info["duration_s"] = task.scenario.duration
     return out

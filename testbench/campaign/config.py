@@ -13,6 +13,10 @@ Schema (all keys; the built-in ``default.toml`` next to this file is the paper's
     scenario_dirs = []             # extra scenario folders/files, relative to the config file
     solver = "cs"                  # plant integrator (testbench.plant.SOLVERS)
     compare = [["aff", "csir"]]    # paired comparisons the report adds to CFF-SIR / C-SIR
+    variants = ["nominal", "deviated"]   # plant variants (docs/runs.md, "Plant variants")
+
+    [variants.deviated]            # FMU parameter -> factor on its nominal value
+    rWheel = 0.97 ...
 
     [disturbance]
     level = 0.05                   # 5 %
@@ -54,12 +58,15 @@ from ..plant.lockstep import SOLVERS
 from ..scenarios import Scenario, ScenarioError, available_scenarios, load_scenario
 from ..tomlfile import read_toml
 
-__all__ = ["ConfigError", "CampaignConfig", "DEFAULT_CONFIG", "load_config", "merge_over_default"]
+__all__ = ["ConfigError", "CampaignConfig", "DEFAULT_CONFIG", "VARIANTS", "load_config", "merge_over_default"]
 
 #: the built-in campaign (the paper's evaluation)
 DEFAULT_CONFIG = Path(__file__).resolve().parent / "default.toml"
 
-_TOP = {"campaign", "disturbance", "tuning", "criteria", "plants", "estimator_fmus"}
+_TOP = {"campaign", "disturbance", "tuning", "criteria", "plants", "estimator_fmus", "variants"}
+#: plant variants: the nominal plant (the FMU as built, with the scenario's parameters) and one
+#: whose parameters differ from those the model-based methods are given
+VARIANTS = ("nominal", "deviated")
 _CAMPAIGN_KEYS = {
     "name": str,
     "description": str,
@@ -72,6 +79,7 @@ _CAMPAIGN_KEYS = {
     "solver": str,
     "quick": bool,
     "compare": list,   # [[method, reference], ...]: extra paired comparisons of the report
+    "variants": list,
 }
 _TUNING_KEYS = {"budget", "metric", "grid", "fixed"}
 _TUNING_METRICS = ("rmse", "mae", "mse", "max_abs")
@@ -106,6 +114,11 @@ class CampaignConfig:
     estimator_fmus : dict id -> testbench.estimator_fmu.external.EstimatorFmuSpec
         Estimator FMUs run as further methods of the validation cells (``[estimator_fmus.<id>]``,
         ``docs/fmu-exchange.md``).
+    variants : tuple of str
+        Plant variants of the campaign, from :data:`VARIANTS` (``[campaign] variants``).
+    variant_factors : dict variant -> dict FMU parameter -> factor
+        What each variant changes on the plants: the parameter's nominal value times the
+        factor (``[variants.<name>]``; empty for ``nominal``).
     raw : dict
         The configuration as parsed (written to the run directory as ``config.toml``).
     source : Path or None
@@ -126,6 +139,8 @@ class CampaignConfig:
     quick: bool
     plants: dict[str, dict[str, Any]]
     raw: dict[str, Any] = field(repr=False)
+    variants: tuple[str, ...] = ("nominal",)
+    variant_factors: dict[str, dict[str, float]] = field(default_factory=dict)
     source: Path | None = None
     estimator_fmus: dict[str, Any] = field(default_factory=dict)
 
@@ -174,6 +189,8 @@ def merge_over_default(default: dict[str, Any], user: dict[str, Any]) -> dict[st
       either table of the user replaces both of the default's tables of that method (its
       grid and fixed values form one tuning specification); other methods keep the default's;
     * ``[plants.<name>]``, ``[estimator_fmus.<id>]``: per plant or estimator, replaced whole;
+    * ``[variants.<name>]``: per variant, key by key (a factor the user gives replaces the
+      default's, the others stay);
     * ``[[criteria]]``: the user's array replaces the default's whole;
     * a value that is not a table where one is expected replaces the default's as it is (the
       validation then reports it).
@@ -220,6 +237,8 @@ def merge_over_default(default: dict[str, Any], user: dict[str, Any]) -> dict[st
             out[key] = merged
         elif key in ("campaign", "plants", "estimator_fmus"):
             out[key] = keywise(out.get(key), value)
+        elif key == "variants":
+            out[key] = keywise(out.get(key), value, tuple(value) if isinstance(value, dict) else ())
         else:  # criteria and anything else (unknown tables are reported by the validation)
             out[key] = value
     return out
@@ -264,6 +283,7 @@ class _CampaignTable:
     methods: list[Any]
     seed: Any
     solver: Any
+    variants: list[Any]
 
 
 def _read_campaign(raw: dict[str, Any], rd: _Reader) -> _CampaignTable:
@@ -304,7 +324,15 @@ def _read_campaign(raw: dict[str, Any], rd: _Reader) -> _CampaignTable:
     solver = camp.get("solver", "cvode")
     if solver not in SOLVERS:
         rd.add(f"{where} [campaign].solver: expected one of {list(SOLVERS)}, got {solver!r}")
-    return _CampaignTable(camp, case_names, methods, seed, solver)
+    variants = camp.get("variants", ["nominal"])
+    for v in variants:
+        if v not in VARIANTS:
+            rd.add(f"{where} [campaign].variants: unknown plant variant {v!r}; valid variants: {list(VARIANTS)}")
+    if not variants:
+        rd.add(f"{where} [campaign].variants: needs at least one plant variant")
+    if len(set(map(str, variants))) != len(variants):
+        rd.add(f"{where} [campaign].variants: a variant is listed twice")
+    return _CampaignTable(camp, case_names, methods, seed, solver, variants)
 
 
 def _read_scenarios(camp: dict[str, Any], quick: bool, rd: _Reader
@@ -480,6 +508,41 @@ def _read_plants(raw_plants: Any, rd: _Reader) -> dict[str, dict[str, Any]]:
     return plants
 
 
+def _read_variants(raw_variants: Any, variants: list[Any], rd: _Reader) -> dict[str, dict[str, float]]:
+    """``[variants.<name>]``: FMU parameter name -> factor (> 0) on its nominal value, for every
+    variant but ``nominal`` (the plant as given); variant -> factors."""
+    where = rd.where
+    if raw_variants is None:
+        raw_variants = {}
+    if not isinstance(raw_variants, dict):
+        rd.add(f"{where} [variants]: must be a table of variants ([variants.deviated] motorKt = 0.94, ...)")
+        raw_variants = {}
+    factors: dict[str, dict[str, float]] = {"nominal": {}}
+    for name, table in raw_variants.items():
+        vw = f"{where} [variants.{name}]"
+        if name == "nominal":
+            rd.add(f"{vw}: the nominal variant is the plant as given and has no factors")
+            continue
+        if name not in VARIANTS:
+            rd.add(f"{vw}: unknown plant variant; valid variants: {list(VARIANTS)}")
+            continue
+        if not isinstance(table, dict):
+            rd.add(f"{vw}: must be a table of FMU parameter = factor")
+            continue
+        out = {}
+        for param, f in table.items():
+            ok = isinstance(f, (int, float)) and not isinstance(f, bool) and math.isfinite(f) and f > 0
+            if not ok:
+                rd.add(f"{vw}.{param}: expected a factor > 0 on the nominal value, got {f!r}")
+            else:
+                out[str(param)] = float(f)
+        factors[name] = out
+    for v in variants:
+        if v in VARIANTS and v != "nominal" and not factors.get(v):
+            rd.add(f"{where} [campaign].variants: {v!r} needs its factors in [variants.{v}]")
+    return {v: factors[v] for v in variants if v in factors}
+
+
 def _read_criteria(criteria: Any, rd: _Reader) -> list[Any]:
     """``[[criteria]]``: an array of tables here; their syntax is the report's
     (``testbench.report.parse_criteria``, which ``fxbench run`` calls before the first cell:
@@ -525,6 +588,7 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
     plants = _read_plants(raw.get("plants"), rd)
     estimator_fmus = read_estimator_fmus(raw.get("estimator_fmus"), rd.src.parent, rd.where,
                                          METHODS, rd.problems)
+    factors = _read_variants(raw.get("variants"), camp.variants, rd)
     criteria = _read_criteria(raw.get("criteria"), rd)
     rd.raise_if_problems()
 
@@ -535,7 +599,8 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
     rc = resolved.setdefault("campaign", {})
     rc.update(scenario_dirs=[str(d) for d in dirs], quick=bool(quick), name=name,
               description=description, seed=int(camp.seed), solver=camp.solver,
-              cases=list(camp.case_names), methods=list(camp.methods))
+              cases=list(camp.case_names), methods=list(camp.methods),
+              variants=list(camp.variants))
     resolved.setdefault("tuning", {}).update(budget=tuning.budget, metric=tuning.metric)
     resolved["criteria"] = criteria
     if plants:
@@ -560,4 +625,6 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
         raw=resolved,
         source=src,
         estimator_fmus=estimator_fmus,
+        variants=tuple(camp.variants),
+        variant_factors=factors,
     )

@@ -22,7 +22,8 @@ Procedure of one identification cell (one disturbance case):
    runs (``identify`` on the whole record); its identified eigenvalues every ``eig_every``
    samples (and, for the model-based methods, their fixed model's eigenvalues) are paired with
    the plant's true discrete eigenvalues, computed from its winding resistance ``R`` at that
-   sample and the nominal EDWM parameters (:func:`estimators.edwm.discrete_eigenvalues`).
+   sample and the plant's own EDWM parameters (those of its variant: a deviated plant's true
+   eigenvalues are not the nominal model's; :func:`estimators.edwm.discrete_eigenvalues`).
 """
 
 from __future__ import annotations
@@ -178,6 +179,7 @@ def eigen_tracks(
     methods: tuple[str, ...],
     fits: Mapping[str, Any],
     params: EDWMParams,
+    true_params: EDWMParams,
     Ts: float,
     every: int,
     cell_id: str,
@@ -186,16 +188,18 @@ def eigen_tracks(
 ) -> pd.DataFrame:
     """Step 4: long table cell_id, t, method, wheel, k, eig_re, eig_im, true_re, true_im, scored.
 
-    ``chosen_ident`` gives the identifier keywords of each subspace method's chosen point;
-    methods whose whole-record identification fails are skipped and reported in
-    ``track_errors``.
+    ``params`` are the nominal parameters the model-based methods were given (their fixed
+    model's eigenvalues), ``true_params`` the plant's own (the true eigenvalues, with its winding
+    resistance at each sample); ``chosen_ident`` gives the identifier keywords of each subspace
+    method's chosen point; methods whose whole-record identification fails are skipped and
+    reported in ``track_errors``.
     """
     n = len(traces)
     idx = np.arange(every - 1, n, every)
     t = traces["t"].to_numpy()[idx]
     scored = traces["scored"].to_numpy(dtype=bool)[idx]
     R = traces["R_FL"].to_numpy()[idx]
-    true = discrete_eigenvalues(params, Ts, R=R)  # (T, 2)
+    true = discrete_eigenvalues(true_params, Ts, R=R)  # (T, 2): the plant's own, at its R(t)
     frames = []
     full = measured_data(traces)
     for m in methods:

@@ -4,12 +4,15 @@ A hyperparameter point (one entry of a tuning grid, plus the fixed values) is sp
 identifier's keywords (:func:`estimators.pipeline.identify`: ``block_rows``, ``window``, ``beta``,
 ...) and the estimator's keywords (:func:`estimators.pipeline.make_estimator`: ``poles``,
 ``kp_scale``, ``meas_std``, ...). The nominal physical parameters of the model-based methods are
-the plant FMU's own start values (with the scenario's overrides), so ``pio_model`` runs on the
-plant's exact nominal model except for the winding resistance, which drifts with temperature.
+the plant FMU's own start values (with the scenario's overrides), so on the nominal plant
+variant ``pio_model`` runs on the plant's exact model except for the winding resistance, which
+drifts with temperature; a variant (:func:`variant_parameters`) changes the plant, not what the
+methods are given.
 """
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -22,7 +25,9 @@ from estimators.pipeline import IDENTIFIED_METHODS, IDENTIFIER_KEYWORDS, identif
 __all__ = [
     "EDWM_PARAMETER_NAMES",
     "split_hyper",
+    "start_values",
     "nominal_params",
+    "variant_parameters",
     "fit_identification",
     "build_estimator",
 ]
@@ -57,6 +62,30 @@ def split_hyper(method: str, point: Mapping[str, Any]) -> tuple[dict[str, Any], 
     return ident, est
 
 
+def _start_values(fmu_path: str) -> dict[str, float]:
+    st = Path(fmu_path).stat()  # the cache key: a rebuilt FMU is read again
+    return _read_start_values(fmu_path, st.st_mtime_ns, st.st_size)
+
+
+@functools.lru_cache(maxsize=16)
+def _read_start_values(fmu_path: str, mtime_ns: int, size: int) -> dict[str, float]:
+    from fmpy import read_model_description
+
+    md = read_model_description(fmu_path)
+    out = {}
+    for v in md.modelVariables:
+        try:
+            out[v.name] = float(v.start)
+        except (TypeError, ValueError):  # no start value, or not a number
+            continue
+    return out
+
+
+def start_values(fmu_path: Path | str) -> dict[str, float]:
+    """Numeric start values of a plant FMU's variables, by FMU name (its nominal parameters)."""
+    return dict(_start_values(str(fmu_path)))
+
+
 def nominal_params(fmu_path: Path | str, overrides: Mapping[str, float]) -> EDWMParams:
     """EDWM parameters of a plant FMU: its start values, overridden by the scenario's values.
 
@@ -66,17 +95,14 @@ def nominal_params(fmu_path: Path | str, overrides: Mapping[str, float]) -> EDWM
         If the FMU lacks one of the parameters of :data:`EDWM_PARAMETER_NAMES` (a third-party
         plant must then be given them through the scenario's ``[plant_parameters]``).
     """
-    from fmpy import read_model_description
-
-    md = read_model_description(str(fmu_path))
-    starts = {v.name: v.start for v in md.modelVariables}
+    starts = _start_values(str(fmu_path))
     values = {}
     missing = []
     for field, name in EDWM_PARAMETER_NAMES.items():
         if name in overrides:
             values[field] = float(overrides[name])
-        elif starts.get(name) is not None:
-            values[field] = float(starts[name])
+        elif name in starts:
+            values[field] = starts[name]
         else:
             missing.append(name)
     if missing:
@@ -85,6 +111,22 @@ def nominal_params(fmu_path: Path | str, overrides: Mapping[str, float]) -> EDWM
             "the scenario's [plant_parameters]"
         )
     return EDWMParams(**values)
+
+
+def variant_parameters(fmu_path: Path | str, overrides: Mapping[str, float],
+                       factors: Mapping[str, float]) -> dict[str, float]:
+    """The FMU parameters of a plant variant: the scenario's ``overrides`` with every parameter of
+    ``factors`` that the FMU has set to its nominal value (the override, else the start value)
+    times the factor. Parameters the FMU does not have are left out (a campaign's variant may
+    name parameters of one of its plants only)."""
+    starts = _start_values(str(fmu_path))
+    out = {k: float(v) for k, v in overrides.items()}
+    for name, f in factors.items():
+        if name in out:
+            out[name] = out[name] * f
+        elif name in starts:
+            out[name] = starts[name] * f
+    return out
 
 
 def fit_identification(

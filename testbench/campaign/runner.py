@@ -6,13 +6,20 @@ same case (every manoeuvre) are submitted with what it fitted. A failed identifi
 fails the validation cells of its case (recorded with the reason); any other failure stays in
 its cell.
 
+Cells: every scenario x disturbance case x plant variant (``[campaign] variants``; the
+deviated plant runs with the parameters of ``[variants.deviated]``, the methods are still given
+the nominal ones).
+
 Seeds: every cell of a manoeuvre uses ``SeedSequence([campaign seed, scenario seed])``, so the
 three cases of a manoeuvre drive the same trajectory (same PRBS, same driver) and differ only in
-the disturbance added to the measurements (its streams are keyed by the case and the channel).
+the disturbance added to the measurements (its streams are keyed by the case and the channel),
+and both plant variants get the same seeds.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import difflib
 import hashlib
 import importlib.metadata
 import os
@@ -25,6 +32,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from estimators.edwm import EDWMParams
+
+from ..disturbances import DisturbanceCase
 from ..metrics import TABLE_COLUMNS, cell_metrics, identification_metrics
 from ..rundir import (
     RunDirError,
@@ -38,10 +48,11 @@ from ..rundir import (
     write_json,
     write_parquet,
 )
+from ..scenarios import Scenario
 from .cells import CellTask, cell_id_of, ident_spec_of
 from .config import CampaignConfig, ConfigError, load_config
 from .executors import make_executor
-from .methods import nominal_params
+from .methods import nominal_params, start_values, variant_parameters
 from .progress import CellProgress
 from .scheduler import CellScheduler
 
@@ -133,39 +144,70 @@ def _resolve_fmus(cfg: CampaignConfig) -> dict[str, dict[str, Any]]:
     return out
 
 
-def _tasks(cfg: CampaignConfig, fmus: dict[str, dict[str, Any]]) -> tuple[dict[str, CellTask], dict[str, list[str]]]:
-    tasks: dict[str, CellTask] = {}
-    depends: dict[str, list[str]] = {}
-    params_cache: dict[tuple, Any] = {}
+class _TaskFactory:
+    """The cells of a campaign as tasks: scenario x case x plant variant, with what each needs
+    (FMU, seeds, the nominal parameters the methods get, the parameters the plant runs with)."""
 
-    def params_of(scen):
-        key = (scen.plant, tuple(sorted(scen.plant_parameters.items())))
-        if key not in params_cache:
+    def __init__(self, cfg: CampaignConfig, fmus: dict[str, dict[str, Any]]) -> None:
+        self.cfg, self.fmus = cfg, fmus
+        self._params: dict[tuple, EDWMParams] = {}
+        self._check_variant_parameters()
+
+    def _check_variant_parameters(self) -> None:
+        """Every parameter a variant changes must be a parameter of one of the campaign's plants."""
+        known: set[str] = set()
+        for scen in (self.cfg.identification, *self.cfg.manoeuvres):
+            known |= set(start_values(self.fmus[scen.plant]["path"])) | set(scen.plant_parameters)
+        for variant, factors in self.cfg.variant_factors.items():
+            for name in factors:
+                if name not in known:
+                    close = difflib.get_close_matches(name, sorted(known), n=3)
+                    raise CampaignError(
+                        f"[variants.{variant}].{name}: no plant of this campaign has a parameter "
+                        f"{name!r}" + (f"; did you mean {close}?" if close else ""))
+
+    def cell_id(self, scen: Scenario, case: DisturbanceCase, variant: str) -> str:
+        return cell_id_of(scen.name, case.name, variant if len(self.cfg.variants) > 1 else None)
+
+    def edwm(self, scen: Scenario, parameters: dict[str, float]) -> EDWMParams:
+        """EDWM parameters of ``scen``'s plant FMU with these parameter values (cached)."""
+        key = (scen.plant, tuple(sorted(parameters.items())))
+        if key not in self._params:
             try:
-                params_cache[key] = nominal_params(fmus[scen.plant]["path"], scen.plant_parameters)
+                self._params[key] = nominal_params(self.fmus[scen.plant]["path"], parameters)
             except ValueError as exc:
                 raise CampaignError(str(exc)) from None
-        return params_cache[key]
+        return self._params[key]
 
-    ident = cfg.identification
-    for case in cfg.cases:
-        iid = cell_id_of(ident.name, case.name)
-        tasks[iid] = CellTask(
-            cell_id=iid, scenario=ident, case=case, methods=cfg.methods,
-            seed=cell_seed(cfg.seed, ident.seed), fmu_path=fmus[ident.plant]["path"],
-            signals=fmus[ident.plant]["signals"], solver=cfg.solver, params=params_of(ident),
-            grids={m: cfg.grid_points(m) for m in cfg.methods}, tuning_metric=cfg.tuning_metric,
+    def task(self, scen: Scenario, case: DisturbanceCase, variant: str) -> CellTask:
+        cfg, fmu = self.cfg, self.fmus[scen.plant]
+        plant_params = variant_parameters(fmu["path"], scen.plant_parameters,
+                                          cfg.variant_factors.get(variant, {}))
+        ident = scen.kind == "identification"
+        return CellTask(
+            cell_id=self.cell_id(scen, case, variant), scenario=scen, case=case, methods=cfg.methods,
+            seed=cell_seed(cfg.seed, scen.seed), fmu_path=fmu["path"], signals=fmu["signals"],
+            solver=cfg.solver, params=self.edwm(scen, scen.plant_parameters),
+            grids={m: cfg.grid_points(m) for m in cfg.methods} if ident else {},
+            tuning_metric=cfg.tuning_metric, variant=variant, plant_parameters=plant_params,
+            true_params=self.edwm(scen, plant_params),
+            estimator_fmus={} if ident else cfg.estimator_fmus,
         )
-        depends[iid] = []
-        for scen in cfg.manoeuvres:
-            vid = cell_id_of(scen.name, case.name)
-            tasks[vid] = CellTask(
-                cell_id=vid, scenario=scen, case=case, methods=cfg.methods,
-                estimator_fmus=cfg.estimator_fmus,
-                seed=cell_seed(cfg.seed, scen.seed), fmu_path=fmus[scen.plant]["path"],
-                signals=fmus[scen.plant]["signals"], solver=cfg.solver, params=params_of(scen),
-            )
-            depends[vid] = [iid]
+
+
+def _tasks(cfg: CampaignConfig, fmus: dict[str, dict[str, Any]]) -> tuple[dict[str, CellTask], dict[str, list[str]]]:
+    """Every cell (identification cell of a case and variant first, then the validation cells
+    that need it) and what each depends on."""
+    make = _TaskFactory(cfg, fmus)
+    tasks: dict[str, CellTask] = {}
+    depends: dict[str, list[str]] = {}
+    for variant in cfg.variants:
+        for case in cfg.cases:
+            ident = make.task(cfg.identification, case, variant)
+            tasks[ident.cell_id], depends[ident.cell_id] = ident, []
+            for scen in cfg.manoeuvres:
+                t = make.task(scen, case, variant)
+                tasks[t.cell_id], depends[t.cell_id] = t, [ident.cell_id]
     return tasks, depends
 
 
@@ -210,6 +252,18 @@ def _assemble(run_dir: Path, cfg: CampaignConfig, tasks: dict[str, CellTask]) ->
     return states
 
 
+def _variant_parameters(tasks: dict[str, CellTask]) -> dict[str, dict[str, Any]]:
+    """variant -> plant -> scenario -> the FMU parameters its plant ran with (beyond the FMU's
+    start values) and the EDWM parameters they amount to (the plant's truth)."""
+    out: dict[str, dict[str, Any]] = {}
+    for t in tasks.values():
+        per = out.setdefault(t.variant, {}).setdefault(t.scenario.plant, {})
+        if t.scenario.name not in per:
+            per[t.scenario.name] = {"fmu_parameters": t.plant_parameters,
+                                    "edwm": dataclasses.asdict(t.true_params)}
+    return out
+
+
 def _metadata(cfg: CampaignConfig, fmus: dict, tasks: dict[str, CellTask], run_dir: Path,
               start: float, state: str, executor: str, jobs: int) -> dict[str, Any]:
     hyper = {}
@@ -217,7 +271,7 @@ def _metadata(cfg: CampaignConfig, fmus: dict, tasks: dict[str, CellTask], run_d
         p = cell_dir(run_dir, cid) / "tuning.json"
         if task.kind == "identification" and p.exists():
             tun = read_json(p)
-            hyper[task.case.name] = {
+            hyper[task.cell_id[len(task.scenario.name) + 2:]] = {  # the id without its manoeuvre
                 m: {"chosen": t["chosen"],
                     "score": None if t["chosen_index"] is None else t["scores"][t["chosen_index"]],
                     "scores": t["scores"], "points": t["points"]}
@@ -238,6 +292,7 @@ def _metadata(cfg: CampaignConfig, fmus: dict, tasks: dict[str, CellTask], run_d
         "estimator_fmus": {k: {"fmu": v.fmu, "fmu_sha256": hashlib.sha256(Path(v.fmu).read_bytes()).hexdigest()}
                            for k, v in cfg.estimator_fmus.items()},
         "cases": [c.name for c in cfg.cases],
+        "variants": _variant_parameters(tasks),
         "disturbance": {"level": cfg.cases[0].level if cfg.cases else None,
                         "interference": vars(cfg.cases[0].interference) if cfg.cases else None},
         "tuning": {"procedure": TUNING_PROCEDURE, "budget": cfg.tuning_budget,
