@@ -239,3 +239,20 @@ def test_p_value_is_the_test_the_interval_inverts():
         u = independent_ratio_interval(np.exp(la), np.exp(lb))
         assert u.p_value == pytest.approx(stats.ttest_ind(la, lb, equal_var=False).pvalue,
                                           rel=1e-9)
+
+
+def test_lower_bound_clips_without_losing_coverage():
+    # an error measure with a large spread over 3 repeats: the t interval reaches below 0
+    iv = mean_interval([1.0, 9.0, 0.5], lower_bound=0.0)
+    raw = mean_interval([1.0, 9.0, 0.5])
+    assert raw.low < 0 and iv.low == 0.0 and iv.high == raw.high and iv.mean == raw.mean
+    assert iv.note.startswith(f"lower end {raw.low:.4g} raised to 0")
+    assert mean_interval([4.0, 4.2], lower_bound=0.0).note == ""
+    rng = np.random.default_rng(8)
+    mu, hits = 1.0, 0
+    for _ in range(DRAWS):
+        x = rng.normal(mu, 1.5, 3)
+        c = mean_interval(x, lower_bound=0.0)
+        hits += c.low <= mu <= c.high
+    lo, hi = binomial_band(0.95, DRAWS)
+    assert lo <= hits / DRAWS <= hi

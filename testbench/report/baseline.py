@@ -19,9 +19,9 @@ least two repeats to compare (paired: the log ratio of repeat pairs; unpaired: W
 logs; :mod:`testbench.report.intervals`). Verdicts (``tolerance`` is a relative change):
 
 * ``worse``: the change exceeds ``tolerance`` and is beyond noise: its 95 % interval lies above
-  0 *and* its t test stays significant after Holm's correction over all the values compared
-  (the chance of any false "worse" or "better" in the whole comparison is at most 5 %, however
-  many cells there are); without an interval, the change exceeds ``tolerance``; also a value
+  0 *and* its t test stays significant after Holm's correction over all the values that differ
+  between the runs (the chance of any false "worse" or "better" in the whole comparison is at
+  most 5 %, however many cells there are; a value identical in every repeat is no test); without an interval, the change exceeds ``tolerance``; also a value
   that is finite in the baseline and not in the run (diverged) and a cell that failed in the
   run;
 * ``better``: the mirror image;
@@ -508,16 +508,19 @@ def compare_runs(baseline: RunData, run: RunData, *, tolerance: float = DEFAULT_
 
 
 def _family_correction(changes: list[CellChange], level: float) -> list[CellChange]:
-    """Holm's correction over every value with an interval: a "worse" or "better" from an
-    interval whose test does not survive it becomes "unchanged", with a note."""
-    tested = [i for i, c in enumerate(changes) if not math.isnan(c.p_value)]
+    """Holm's correction over every value with an interval that differs between the runs: a
+    "worse" or "better" from an interval whose test does not survive it becomes "unchanged",
+    with a note. A value with the same ratio 1 in every repeat (the interval [0, 0]: identical
+    in both runs) is no test: nothing about it changed."""
+    tested = [i for i, c in enumerate(changes) if not math.isnan(c.p_value)
+              and not (c.ci_low == 0.0 and c.ci_high == 0.0)]
     rejected = holm([changes[i].p_value for i in tested], 1.0 - level)
     out = list(changes)
     for i, ok in zip(tested, rejected):
         c = out[i]
         if c.verdict in ("worse", "better") and not ok and not c.note.startswith("failed in"):
             note = (f"the 95 % interval excludes 0, but the change is not beyond noise once "
-                    f"corrected for the {len(tested)} values compared (Holm, family-wise "
-                    f"{1 - level:.0%}; p = {c.p_value:.2g})")
+                    f"corrected for the {len(tested)} values that differ between the runs "
+                    f"(Holm, family-wise {1 - level:.0%}; p = {c.p_value:.2g})")
             out[i] = replace(c, verdict="unchanged", note="; ".join(filter(None, [c.note, note])))
     return out

@@ -191,7 +191,8 @@ def _repeats(n: int) -> str:
     return f"{n} repeat" + ("" if n == 1 else "s")
 
 
-def mean_interval(values: Sequence[float] | np.ndarray, level: float = LEVEL) -> MeanInterval:
+def mean_interval(values: Sequence[float] | np.ndarray, level: float = LEVEL,
+                  lower_bound: float | None = None) -> MeanInterval:
     """Mean of repeated values and its Student t confidence interval.
 
     Parameters
@@ -200,6 +201,10 @@ def mean_interval(values: Sequence[float] | np.ndarray, level: float = LEVEL) ->
         One value per repeat (any unit).
     level : float
         Confidence level (default 0.95).
+    lower_bound : float or None
+        A value the true mean cannot be below (0 for an error measure): a lower end below it is
+        raised to it, which keeps the coverage (the true mean lies in the clipped interval
+        whenever it lies in the unclipped one) and is said in the note.
 
     Returns
     -------
@@ -226,7 +231,12 @@ def mean_interval(values: Sequence[float] | np.ndarray, level: float = LEVEL) ->
                             f"the same value in all {_repeats(n)}: zero spread, the interval "
                             "is the value itself")
     half = _t(level, n - 1) * std / math.sqrt(n)
-    return MeanInterval(n, mean, std, mean - half, mean + half)
+    low = mean - half
+    if lower_bound is not None and low < lower_bound:
+        return MeanInterval(n, mean, std, float(lower_bound), mean + half,
+                            f"lower end {low:.4g} raised to {lower_bound:g}, below which the "
+                            "value cannot be")
+    return MeanInterval(n, mean, std, low, mean + half)
 
 
 def _pair_checks(a: np.ndarray, b: np.ndarray, n: int, what: tuple[str, str]

@@ -76,14 +76,17 @@ def summarise(metrics: pd.DataFrame, level: float = LEVEL) -> pd.DataFrame:
     pandas.DataFrame
         Columns :data:`STAT_COLUMNS`, in the order in which the cells first occur: ``n`` the
         number of repeats, ``mean`` and ``std`` (sample, ``ddof = 1``) in the metric's unit,
-        ``ci_low``/``ci_high`` the Student t interval (NaN without one), ``note`` why an
-        interval is missing or degenerate (empty otherwise).
+        ``ci_low``/``ci_high`` the Student t interval (NaN without one; its lower end at
+        least 0, every metric being an error measure), ``note`` why an interval is missing,
+        degenerate or clipped at 0 (empty otherwise).
     """
     m = with_axes(metrics)
     check_unique(m)
     rows: list[dict[str, Any]] = []
     for key, g in m.groupby(list(CELL_KEYS), sort=False):
-        iv = mean_interval(g.sort_values("repeat")["value"].to_numpy(dtype=float), level)
+        # every metric is an error measure (>= 0): an interval reaching below 0 is clipped
+        iv = mean_interval(g.sort_values("repeat")["value"].to_numpy(dtype=float), level,
+                           lower_bound=0.0)
         unit = next((u for u in g["unit"] if isinstance(u, str) and u), "")
         rows.append(dict(zip(CELL_KEYS, key), unit=unit, n=iv.n, mean=iv.mean, std=iv.std,
                          ci_low=iv.low, ci_high=iv.high, note=iv.note))
