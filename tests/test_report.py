@@ -321,3 +321,10 @@ def test_ratio_of_a_non_finite_value_is_nan(tmp_path):
     assert ratio_row[1:5] == ["NaN"] * 4
     csir = [r for r in s.tables["summary-jturn"] if r and r[0] == "C-SIR"][0]
     assert csir[1:5] == ["inf"] * 4
+
+
+def test_every_method_id_has_a_display_name():
+    from estimators.pipeline import METHODS
+    from testbench.report.figures import METHOD_LABELS
+
+    assert set(METHODS) <= set(METHOD_LABELS), sorted(set(METHODS) - set(METHOD_LABELS))

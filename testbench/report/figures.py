@@ -25,6 +25,7 @@ METHOD_ORDER = METHODS
 #: display names of method ids
 METHOD_LABELS = {
     "cffsir": "CFF-SIR", "csir": "C-SIR", "aff": "adaptive forgetting",
+    "rls": "recursive least squares", "riv": "recursive instrumental variables",
     "pio_model": "model-based PIO", "pi_classic": "classic PI observer", "kalman": "Kalman",
 }
 _FX = re.compile(r"^fx_(?P<m>.+)_(?P<w>FL|FR|RL|RR)$")
