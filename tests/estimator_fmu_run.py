@@ -2,8 +2,8 @@
 
 Scenarios as the campaign tests' tiny ones (a dynamometer identification and validation run and
 a short vehicle J-turn: one wheel and four), cases clean and noise, every built-in method with
-one fixed hyperparameter point; the subspace methods csir and aff run in mode 2 (fixed model),
-cffsir in mode 3 (online), so the run holds both kinds.
+one fixed hyperparameter point; the identified methods csir, aff, rls and riv run in mode 2
+(fixed model), cffsir in mode 3 (online), so the run holds both kinds.
 """
 
 from __future__ import annotations
@@ -96,7 +96,7 @@ CONFIG = """
     identification = "est_ident"
     manoeuvres = ["est_dyno", "est_turn"]
     cases = ["clean", "noise"]
-    methods = ["cffsir", "csir", "aff", "pio_model", "pi_classic", "kalman"]
+    methods = ["cffsir", "csir", "aff", "rls", "riv", "pio_model", "pi_classic", "kalman"]
     seed = 5
     scenario_dirs = ["scenarios"]
     variants = ["nominal"]
@@ -122,6 +122,18 @@ CONFIG = """
     update_every = 10
     online = false
     kp_scale = 0.2
+    [tuning.grid.rls]
+    [tuning.fixed.rls]
+    beta = 0.999
+    update_every = 10
+    prefilter = 10.0
+    online = false
+    [tuning.grid.riv]
+    [tuning.fixed.riv]
+    update_every = 10
+    iv_lag = 1
+    online = false
+    kp_scale = 0.3
     [tuning.grid.pio_model]
     [tuning.fixed.pio_model]
     poles = [-120.0, -120.0, -400.0]
@@ -135,7 +147,7 @@ CONFIG = """
 """
 
 #: methods of the run with a fixed model (exportable) and the online one (refused)
-FIXED = ("csir", "aff", "pio_model", "pi_classic", "kalman")
+FIXED = ("csir", "aff", "rls", "riv", "pio_model", "pi_classic", "kalman")
 ONLINE = ("cffsir",)
 
 

@@ -157,7 +157,7 @@ def _python(est, U, i, w) -> np.ndarray:
     return np.array([est.update(U[k], i[k], w[k]) for k in range(len(U))])
 
 
-def _identified(method: str, **kw):
+def _identified(method: str, online: bool = False, **kw):
     """An identification of a planted EDWM from noise-free simulated data (mode-2 estimator)."""
     p = EDWMParams()
     d = discretize(p, 1e-3)
@@ -168,17 +168,28 @@ def _identified(method: str, **kw):
     x = np.zeros((n, 2))
     for k in range(n - 1):
         x[k + 1] = d.Ad @ x[k] + d.Bd.reshape(-1) * U[k] + d.Dd.reshape(-1) * F[k]
-    ident = identify(method, U, F, x[:, 0], x[:, 1], 1e-3, block_rows=5, window=400, **kw)
-    return make_estimator(method, 1e-3, identification=ident, online=False, kp_scale=0.3)
+    ident = identify(method, U, F, x[:, 0], x[:, 1], 1e-3, **kw)
+    return make_estimator(method, 1e-3, identification=ident, online=online, kp_scale=0.3)
 
 
 ESTIMATORS = {
     "pio_model": lambda: make_estimator("pio_model", 1e-3, params=EDWMParams(), kp_scale=0.05),
     "pi_classic": lambda: make_estimator("pi_classic", 1e-3, params=EDWMParams()),
     "kalman": lambda: make_estimator("kalman", 1e-3, params=EDWMParams(), fx_rate_std=800.0),
-    "cffsir": lambda: _identified("cffsir", beta=0.999),
-    "csir": lambda: _identified("csir"),
+    "cffsir": lambda: _identified("cffsir", beta=0.999, block_rows=5, window=400),
+    "csir": lambda: _identified("csir", block_rows=5, window=400),
+    "rls": lambda: _identified("rls", beta=0.999),
 }
+
+
+@pytest.mark.parametrize("method", ["cffsir", "rls"])
+def test_an_online_estimator_is_refused_by_describe(method):
+    from testbench.estimator_fmu import ExportRefused
+
+    kw = {"beta": 0.999} if method == "rls" else {"block_rows": 5, "window": 400}
+    est = _identified(method, online=True, **kw)
+    with pytest.raises(ExportRefused, match="online"):
+        describe(est, method, 1e-3)
 
 
 @pytest.mark.parametrize("fmi_version", ["3.0", "2.0"])
