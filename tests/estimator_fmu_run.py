@@ -100,6 +100,7 @@ CONFIG = """
     seed = 5
     scenario_dirs = ["scenarios"]
     variants = ["nominal"]
+    repeats = 1
     [tuning]
     budget = 1
     metric = "rmse"

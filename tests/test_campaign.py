@@ -104,6 +104,7 @@ TINY_CONFIG = """
     methods = ["csir", "pio_model", "kalman"]
     seed = {seed}
     variants = {variants}
+    repeats = {repeats}
     scenario_dirs = ["scenarios"]
     [tuning]
     budget = 2
@@ -121,14 +122,15 @@ TINY_CONFIG = """
 TINY_CELLS = [f"{m}__{c}" for m in ("tiny_ident", "tiny_dyno", "tiny_turn") for c in ("clean", "noise")]
 
 
-def write_tiny_campaign(folder: Path, seed: int = 7, extra: str = "", variants: tuple[str, ...] = ("nominal",)) -> Path:
-    """A small campaign (3 scenarios x 2 cases x 3 methods, the nominal plant unless asked) for
-    fast end-to-end tests."""
+def write_tiny_campaign(folder: Path, seed: int = 7, extra: str = "", variants: tuple[str, ...] = ("nominal",),
+                        repeats: int = 1) -> Path:
+    """A small campaign (3 scenarios x 2 cases x 3 methods, the nominal plant and one repeat
+    unless asked) for fast end-to-end tests."""
     (folder / "scenarios").mkdir(parents=True, exist_ok=True)
     for name, text in TINY_SCENARIOS.items():
         (folder / "scenarios" / f"{name}.toml").write_text(textwrap.dedent(text))
     cfg = folder / "tiny.toml"
-    cfg.write_text(textwrap.dedent(TINY_CONFIG.format(seed=seed, variants=list(variants))) + textwrap.dedent(extra))
+    cfg.write_text(textwrap.dedent(TINY_CONFIG.format(seed=seed, variants=list(variants), repeats=repeats)) + textwrap.dedent(extra))
     return cfg
 
 

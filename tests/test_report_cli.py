@@ -18,6 +18,8 @@ identification = "dyno_ident"
 manoeuvres = ["jturn"]
 cases = ["clean"]
 methods = ["cffsir", "csir"]
+variants = ["nominal"]
+repeats = 1
 
 [tuning]
 budget = 2

@@ -14,6 +14,10 @@ Schema (all keys; the built-in ``default.toml`` next to this file is the paper's
     solver = "cs"                  # plant integrator (testbench.plant.SOLVERS)
     compare = [["aff", "csir"]]    # paired comparisons the report adds to CFF-SIR / C-SIR
     variants = ["nominal", "deviated"]   # plant variants (docs/runs.md, "Plant variants")
+    repeats = 5                    # every cell this many times, seeds derived from the campaign's
+
+    [quick]                        # what --quick changes besides the scenarios' [quick] tables
+    repeats = 2
 
     [variants.deviated]            # FMU parameter -> factor on its nominal value
     rWheel = 0.97 ...
@@ -44,6 +48,7 @@ or values.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import itertools
 import math
 from dataclasses import dataclass, field
@@ -63,7 +68,10 @@ __all__ = ["ConfigError", "CampaignConfig", "DEFAULT_CONFIG", "VARIANTS", "load_
 #: the built-in campaign (the paper's evaluation)
 DEFAULT_CONFIG = Path(__file__).resolve().parent / "default.toml"
 
-_TOP = {"campaign", "disturbance", "tuning", "criteria", "plants", "estimator_fmus", "variants"}
+_TOP = {"campaign", "disturbance", "tuning", "criteria", "plants", "estimator_fmus", "variants", "quick"}
+#: keys of the campaign's [quick] table (what --quick changes in [campaign])
+_QUICK_KEYS = ("repeats",)
+MAX_REPEATS = 1000
 #: plant variants: the nominal plant (the FMU as built, with the scenario's parameters) and one
 #: whose parameters differ from those the model-based methods are given
 VARIANTS = ("nominal", "deviated")
@@ -80,6 +88,7 @@ _CAMPAIGN_KEYS = {
     "quick": bool,
     "compare": list,   # [[method, reference], ...]: extra paired comparisons of the report
     "variants": list,
+    "repeats": int,
 }
 _TUNING_KEYS = {"budget", "metric", "grid", "fixed"}
 _TUNING_METRICS = ("rmse", "mae", "mse", "max_abs")
@@ -119,6 +128,9 @@ class CampaignConfig:
     variant_factors : dict variant -> dict FMU parameter -> factor
         What each variant changes on the plants: the parameter's nominal value times the
         factor (``[variants.<name>]``; empty for ``nominal``).
+    repeats : int
+        Every cell runs this many times (repeat 0 .. repeats - 1), each with its own seeds
+        (``[campaign] repeats``; with ``quick``, ``[quick] repeats``).
     raw : dict
         The configuration as parsed (written to the run directory as ``config.toml``).
     source : Path or None
@@ -141,6 +153,7 @@ class CampaignConfig:
     raw: dict[str, Any] = field(repr=False)
     variants: tuple[str, ...] = ("nominal",)
     variant_factors: dict[str, dict[str, float]] = field(default_factory=dict)
+    repeats: int = 1
     source: Path | None = None
     estimator_fmus: dict[str, Any] = field(default_factory=dict)
 
@@ -190,7 +203,7 @@ def merge_over_default(default: dict[str, Any], user: dict[str, Any]) -> dict[st
       grid and fixed values form one tuning specification); other methods keep the default's;
     * ``[plants.<name>]``, ``[estimator_fmus.<id>]``: per plant or estimator, replaced whole;
     * ``[variants.<name>]``: per variant, key by key (a factor the user gives replaces the
-      default's, the others stay);
+      default's, the others stay); ``[quick]``: key by key;
     * ``[[criteria]]``: the user's array replaces the default's whole;
     * a value that is not a table where one is expected replaces the default's as it is (the
       validation then reports it).
@@ -235,7 +248,7 @@ def merge_over_default(default: dict[str, Any], user: dict[str, Any]) -> dict[st
                 section.update(value.get(table, {}))
                 merged[table] = section
             out[key] = merged
-        elif key in ("campaign", "plants", "estimator_fmus"):
+        elif key in ("campaign", "plants", "estimator_fmus", "quick"):
             out[key] = keywise(out.get(key), value)
         elif key == "variants":
             out[key] = keywise(out.get(key), value, tuple(value) if isinstance(value, dict) else ())
@@ -284,6 +297,7 @@ class _CampaignTable:
     seed: Any
     solver: Any
     variants: list[Any]
+    repeats: int
 
 
 def _read_campaign(raw: dict[str, Any], rd: _Reader) -> _CampaignTable:
@@ -332,7 +346,30 @@ def _read_campaign(raw: dict[str, Any], rd: _Reader) -> _CampaignTable:
         rd.add(f"{where} [campaign].variants: needs at least one plant variant")
     if len(set(map(str, variants))) != len(variants):
         rd.add(f"{where} [campaign].variants: a variant is listed twice")
-    return _CampaignTable(camp, case_names, methods, seed, solver, variants)
+    repeats = _read_repeats(camp.get("repeats", 1), f"{where} [campaign].repeats", rd)
+    return _CampaignTable(camp, case_names, methods, seed, solver, variants, repeats)
+
+
+def _read_repeats(value: Any, where: str, rd: _Reader) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_REPEATS:
+        rd.add(f"{where}: expected an integer in 1..{MAX_REPEATS}, got {value!r}")
+        return 1
+    return value
+
+
+def _read_quick(table: Any, camp: _CampaignTable, quick: bool, rd: _Reader) -> _CampaignTable:
+    """The campaign's ``[quick]`` table (``repeats``), applied when ``quick``."""
+    where = f"{rd.where} [quick]"
+    if table is None:
+        table = {}
+    if not isinstance(table, dict):
+        rd.add(f"{where}: must be a table (repeats = ...)")
+        return camp
+    for key in table:
+        if key not in _QUICK_KEYS:
+            rd.add(f"{where}: unknown key {key!r}; valid keys: {list(_QUICK_KEYS)}")
+    repeats = _read_repeats(table["repeats"], f"{where}.repeats", rd) if "repeats" in table else camp.repeats
+    return dataclasses.replace(camp, repeats=repeats) if quick else camp
 
 
 def _read_scenarios(camp: dict[str, Any], quick: bool, rd: _Reader
@@ -581,7 +618,7 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
     if isinstance(raw.get("campaign"), dict) and raw["campaign"].get("quick") is True:
         quick = True
     rd = _Reader(src)
-    camp = _read_campaign(raw, rd)
+    camp = _read_quick(raw.get("quick"), _read_campaign(raw, rd), quick, rd)
     dirs, ident, mans = _read_scenarios(camp.raw, quick, rd)
     cases = _read_disturbance(raw.get("disturbance"), camp.case_names, rd)
     tuning = _read_tuning(raw.get("tuning"), camp.methods, rd)
@@ -600,7 +637,7 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
     rc.update(scenario_dirs=[str(d) for d in dirs], quick=bool(quick), name=name,
               description=description, seed=int(camp.seed), solver=camp.solver,
               cases=list(camp.case_names), methods=list(camp.methods),
-              variants=list(camp.variants))
+              variants=list(camp.variants), repeats=camp.repeats)
     resolved.setdefault("tuning", {}).update(budget=tuning.budget, metric=tuning.metric)
     resolved["criteria"] = criteria
     if plants:
@@ -627,4 +664,5 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
         estimator_fmus=estimator_fmus,
         variants=tuple(camp.variants),
         variant_factors=factors,
+        repeats=camp.repeats,
     )

@@ -6,14 +6,18 @@ same case (every manoeuvre) are submitted with what it fitted. A failed identifi
 fails the validation cells of its case (recorded with the reason); any other failure stays in
 its cell.
 
-Cells: every scenario x disturbance case x plant variant (``[campaign] variants``; the
+Cells: every scenario x disturbance case x plant variant x repeat (``[campaign] variants``,
+``repeats``; the
 deviated plant runs with the parameters of ``[variants.deviated]``, the methods are still given
 the nominal ones).
 
-Seeds: every cell of a manoeuvre uses ``SeedSequence([campaign seed, scenario seed])``, so the
-three cases of a manoeuvre drive the same trajectory (same PRBS, same driver) and differ only in
-the disturbance added to the measurements (its streams are keyed by the case and the channel),
-and both plant variants get the same seeds.
+Seeds: every cell of a manoeuvre uses ``SeedSequence([campaign seed, scenario seed])`` in
+repeat 0 (the seed of a campaign without repeats) and ``SeedSequence([campaign seed, scenario
+seed, r])`` in repeat r > 0, so the three cases of a manoeuvre in one repeat drive the same
+trajectory (same PRBS, same driver) and differ only in the disturbance added to the
+measurements (its streams are keyed by the case and the channel), both plant variants get the
+same seeds, and every repeat has its own disturbance realisations, excitation sequences and
+interference, with its own identification and tuning.
 """
 
 from __future__ import annotations
@@ -80,9 +84,12 @@ class CampaignInterrupted(KeyboardInterrupt):
         self.run_dir = run_dir
 
 
-def cell_seed(campaign_seed: int, scenario_seed: int) -> int:
-    """Seed of the cells of one manoeuvre (see the module docstring)."""
-    return int(np.random.SeedSequence([int(campaign_seed), int(scenario_seed)]).generate_state(1)[0])
+def cell_seed(campaign_seed: int, scenario_seed: int, repeat: int = 0) -> int:
+    """Seed of the cells of one manoeuvre in one repeat (see the module docstring): repeat 0
+    has the seed of a campaign without repeats, repeat r > 0 ``SeedSequence([campaign seed,
+    scenario seed, r])``."""
+    entropy = [int(campaign_seed), int(scenario_seed)] + ([int(repeat)] if repeat else [])
+    return int(np.random.SeedSequence(entropy).generate_state(1)[0])
 
 
 def _versions() -> dict[str, str | None]:
@@ -166,8 +173,9 @@ class _TaskFactory:
                         f"[variants.{variant}].{name}: no plant of this campaign has a parameter "
                         f"{name!r}" + (f"; did you mean {close}?" if close else ""))
 
-    def cell_id(self, scen: Scenario, case: DisturbanceCase, variant: str) -> str:
-        return cell_id_of(scen.name, case.name, variant if len(self.cfg.variants) > 1 else None)
+    def cell_id(self, scen: Scenario, case: DisturbanceCase, variant: str, repeat: int) -> str:
+        return cell_id_of(scen.name, case.name, variant if len(self.cfg.variants) > 1 else None,
+                          repeat if self.cfg.repeats > 1 else None)
 
     def edwm(self, scen: Scenario, parameters: dict[str, float]) -> EDWMParams:
         """EDWM parameters of ``scen``'s plant FMU with these parameter values (cached)."""
@@ -179,14 +187,15 @@ class _TaskFactory:
                 raise CampaignError(str(exc)) from None
         return self._params[key]
 
-    def task(self, scen: Scenario, case: DisturbanceCase, variant: str) -> CellTask:
+    def task(self, scen: Scenario, case: DisturbanceCase, variant: str, repeat: int) -> CellTask:
         cfg, fmu = self.cfg, self.fmus[scen.plant]
         plant_params = variant_parameters(fmu["path"], scen.plant_parameters,
                                           cfg.variant_factors.get(variant, {}))
         ident = scen.kind == "identification"
         return CellTask(
-            cell_id=self.cell_id(scen, case, variant), scenario=scen, case=case, methods=cfg.methods,
-            seed=cell_seed(cfg.seed, scen.seed), fmu_path=fmu["path"], signals=fmu["signals"],
+            cell_id=self.cell_id(scen, case, variant, repeat), scenario=scen, case=case,
+            methods=cfg.methods, seed=cell_seed(cfg.seed, scen.seed, repeat), fmu_path=fmu["path"],
+            signals=fmu["signals"], repeat=repeat,
             solver=cfg.solver, params=self.edwm(scen, scen.plant_parameters),
             grids={m: cfg.grid_points(m) for m in cfg.methods} if ident else {},
             tuning_metric=cfg.tuning_metric, variant=variant, plant_parameters=plant_params,
@@ -196,18 +205,19 @@ class _TaskFactory:
 
 
 def _tasks(cfg: CampaignConfig, fmus: dict[str, dict[str, Any]]) -> tuple[dict[str, CellTask], dict[str, list[str]]]:
-    """Every cell (identification cell of a case and variant first, then the validation cells
-    that need it) and what each depends on."""
+    """Every cell (per variant, repeat and case, the identification cell first, then the
+    validation cells that need it) and what each depends on."""
     make = _TaskFactory(cfg, fmus)
     tasks: dict[str, CellTask] = {}
     depends: dict[str, list[str]] = {}
     for variant in cfg.variants:
-        for case in cfg.cases:
-            ident = make.task(cfg.identification, case, variant)
-            tasks[ident.cell_id], depends[ident.cell_id] = ident, []
-            for scen in cfg.manoeuvres:
-                t = make.task(scen, case, variant)
-                tasks[t.cell_id], depends[t.cell_id] = t, [ident.cell_id]
+        for repeat in range(cfg.repeats):
+            for case in cfg.cases:
+                ident = make.task(cfg.identification, case, variant, repeat)
+                tasks[ident.cell_id], depends[ident.cell_id] = ident, []
+                for scen in cfg.manoeuvres:
+                    t = make.task(scen, case, variant, repeat)
+                    tasks[t.cell_id], depends[t.cell_id] = t, [ident.cell_id]
     return tasks, depends
 
 
@@ -293,6 +303,7 @@ def _metadata(cfg: CampaignConfig, fmus: dict, tasks: dict[str, CellTask], run_d
                            for k, v in cfg.estimator_fmus.items()},
         "cases": [c.name for c in cfg.cases],
         "variants": _variant_parameters(tasks),
+        "repeats": cfg.repeats,
         "disturbance": {"level": cfg.cases[0].level if cfg.cases else None,
                         "interference": vars(cfg.cases[0].interference) if cfg.cases else None},
         "tuning": {"procedure": TUNING_PROCEDURE, "budget": cfg.tuning_budget,
