@@ -25,7 +25,8 @@ DYNO = dict(Rroller=0.6, Jroller=108.0, Fz=3000.0, roadA=35.0, roadB=1.0, roadC=
 
 
 def edwm_matrices(R=0.25, L=1e-3, Ka=0.8, Kt=0.8, J=1.2, b=0.05, r=0.3):
-    """A [2x2], B [2], D [2] of the linear EDWM x = [i, w], u = U, d = Fx (ALGORITHM.md 1)."""
+    """A [2x2], B [2], D [2] of the linear EDWM x = [i, w], u = U, d = Fx: L di/dt = U - R i - Ka w,
+    J dw/dt = Kt i - b w - r Fx."""
     A = np.array([[-R / L, -Ka / L], [Kt / J, -b / J]])
     B = np.array([1.0 / L, 0.0])
     D = np.array([0.0, -r / J])

@@ -284,7 +284,7 @@ def edwm_fmu() -> Path:
                          ids=["cvode", "rk4-4"])
 def test_edwm_fmu_with_constant_inputs_matches_the_linear_solution(edwm_fmu, solver, kwargs,
                                                                    rtol):
-    # ALGORITHM.md section 1 with the winding temperature frozen (thermal = 0):
+    # the EDWM with the winding temperature frozen (thermal = 0):
     #   L di/dt = U - R i - Ka w,   J dw/dt = Kt i - b w - r Fx
     p = dict(R20=0.25, L=1e-3, Ka=0.8, Kt=0.8, J=1.2, b=0.05, r=0.3)
     U, Fx, dt, n = 48.0, 150.0, 1e-3, 400
