@@ -90,9 +90,10 @@ REGRESSION_METHODS = ("rls", "riv")
 #: methods whose model is identified from dynamometer data (identify, then make_estimator)
 IDENTIFIED_METHODS = SUBSPACE_METHODS + REGRESSION_METHODS
 
-#: default hyperparameters of the identified methods (per method); the subspace methods use the
-#: structured extraction (known C = I, docs/method.md section 5), ``extraction="subspace"`` is
-#: the paper's SVD extraction
+#: default hyperparameters of the identified methods (per method). The subspace methods use the
+#: structured extraction (known C = I, docs/method.md section 4b; ``extraction="subspace"`` is
+#: the paper's SVD extraction) with 2 block rows. No prefilter by default (exact for exact
+#: data); on bench data give ``prefilter`` (the default campaign: 10 Hz, docs/findings.md)
 SUBSPACE_DEFAULTS = {
     "csir": {"block_rows": 2, "window": 1000, "beta": 1.0, "update_every": 10,
              "extraction": "structured"},
@@ -256,6 +257,7 @@ class OnlineIdentifier:
         self._inv_su = 1.0 / sc[:2]
         self._inv_sy = 1.0 / sc[2:]
         self.prefilter = None if prefilter is None else CommonLowPass(prefilter, self.Ts, 4)
+        self._prefilter_from_next = False
         # structured extraction and the regressions identify in physical coordinates (C = I)
         self._states_measured = variant in REGRESSION_METHODS or (
             getattr(self.rec, "extraction", "subspace") == "structured"
@@ -270,6 +272,9 @@ class OnlineIdentifier:
             U, i, w = check_sample(U, i, w)
             Fx = as_real_scalar(Fx, "Fx", " [N]")
         if self.prefilter is not None:
+            if self._prefilter_from_next:
+                self._prefilter_from_next = False
+                self.prefilter.reset((U, Fx, i, w))
             U, Fx, i, w = self.prefilter((U, Fx, i, w))
         u = np.array((U, Fx), dtype=float) * self._inv_su
         y = np.array((i, w), dtype=float) * self._inv_sy
@@ -279,11 +284,16 @@ class OnlineIdentifier:
             self._eig = None
         return new
 
-    def break_sequence(self) -> None:
-        """A break in the data (a new run from standstill): the prefilter restarts from rest
-        and no Hankel column or regression row spans the break; the model is kept."""
+    def break_sequence(self, at_rest: bool = True) -> None:
+        """A break in the data: no Hankel column or regression row spans it; the model is kept.
+
+        The prefilter restarts from rest (``at_rest``: a new run from standstill, all signals
+        zero before it) or, with ``at_rest=False`` (data that start in operation, e.g. an online
+        estimator's first sample at speed), from the next sample as a steady state.
+        """
         if self.prefilter is not None:
             self.prefilter.reset()
+            self._prefilter_from_next = not at_rest
         self.rec.break_sequence()
 
     def has_model(self) -> bool:
@@ -630,7 +640,8 @@ class IdentifiedFxEstimator:
         self.online = bool(online)
         self.identifier = copy.deepcopy(identification.identifier) if online else None
         if self.identifier is not None:
-            self.identifier.break_sequence()  # the data estimated on are a new record
+            # the data estimated on are a new record, which may start in operation (at speed)
+            self.identifier.break_sequence(at_rest=False)
         Ad, Bu, Dd = physical_edwm(identification.model)
         if force_column not in ("identified", "nominal"):
             raise ValueError(

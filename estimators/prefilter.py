@@ -17,7 +17,8 @@ prewarped): with ``K = tan(pi f_c T_s)`` and ``n = 1 / (1 + sqrt(2) K + K^2)``,
     b = n K^2 [1, 2, 1], \\qquad a = [1,\\; 2 (K^2 - 1) n,\\; (1 - \\sqrt 2 K + K^2) n]
 
 run in transposed direct form II per channel, state zero at the start and after
-:meth:`CommonLowPass.reset` (a new run from standstill).
+:meth:`CommonLowPass.reset` (a new run from standstill), or the steady state of given values
+(data that start in operation).
 """
 
 from __future__ import annotations
@@ -70,10 +71,19 @@ class CommonLowPass:
         self.channels = int(channels)
         self.reset()
 
-    def reset(self) -> None:
-        """Zero state (signals at rest before the next sample)."""
-        self._s1 = [0.0] * self.channels
-        self._s2 = [0.0] * self.channels
+    def reset(self, steady: Sequence[float] | None = None) -> None:
+        """Zero state (signals at rest before the next sample), or with ``steady`` the state of
+        signals constant at those values before it (unit DC gain: the output starts there)."""
+        if steady is None:
+            self._s1 = [0.0] * self.channels
+            self._s2 = [0.0] * self.channels
+            return
+        x = [float(v) for v in steady]
+        if len(x) != self.channels:
+            raise ValueError(f"steady must have {self.channels} values, got {len(x)}")
+        # constant input x, output y = x: s1 = y - b0 x, s2 = b2 x - a2 y
+        self._s1 = [v * (1.0 - self.b0) for v in x]
+        self._s2 = [v * (self.b2 - self.a2) for v in x]
 
     def __call__(self, x: Sequence[float]) -> list[float]:
         """Filter one sample of every channel; returns the filtered values."""

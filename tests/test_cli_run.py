@@ -48,6 +48,14 @@ def test_quick_campaign_end_to_end(quick_run):
     assert set(m[m.metric == "eig_err"].manoeuvre) == {"dyno_ident"}
     for f in ("config.toml", "metadata.json", "metrics.csv", "identification.parquet"):
         assert (run_dir / f).is_file()
+    # identification quality of every identified method, in tuning.json and in the report
+    tun = json.loads((run_dir / "cells" / "dyno_ident__clean" / "tuning.json").read_text())
+    for meth in ("cffsir", "csir", "aff", "rls", "riv"):
+        q = tun[meth]["quality"]
+        assert 0.5 < q["force_ratio"][1] < 2.0, (meth, q["force_ratio"])  # clean: close to 1
+        assert q["prediction_samples"] > 1000 and all(v > 0 for v in q["prediction_rmse"])
+    assert "pio_model" in tun and "quality" not in tun["pio_model"]
+    assert 'id="ident-quality"' in index.read_text()
 
 
 def test_cli_tiny_campaign_prints_run_dir_then_index(tmp_path, capsys):

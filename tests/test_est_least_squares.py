@@ -144,3 +144,13 @@ def test_prefilter_gain_one_at_dc_and_one_over_sqrt2_at_the_cutoff():
 def test_prefilter_cutoff_checked(fc):
     with pytest.raises(ValueError, match="cutoff"):
         CommonLowPass(fc, 1e-3, 2)
+
+
+def test_prefilter_steady_start():
+    f = CommonLowPass(10.0, 1e-3, 2)
+    f.reset((3.0, -7.0))
+    for _ in range(5):
+        out = f((3.0, -7.0))
+        np.testing.assert_allclose(out, [3.0, -7.0], rtol=1e-14)  # no start transient
+    with pytest.raises(ValueError, match="steady must have 2 values"):
+        f.reset((1.0,))

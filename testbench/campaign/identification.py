@@ -36,7 +36,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from estimators.edwm import EDWMParams, discrete_eigenvalues
+from estimators.edwm import EDWMParams, discrete_eigenvalues, discretize
+from estimators.quality import identification_quality
 from estimators.pipeline import IDENTIFIED_METHODS
 
 from ..loop import CellError
@@ -84,15 +85,22 @@ def tune_and_fit(
     Ts: float,
     params: EDWMParams,
     progress: Callable[[int], None] | None = None,
+    truth_params: EDWMParams | None = None,
 ) -> tuple[dict[str, Any], dict[str, Any], dict[str, np.ndarray], dict[str, str]]:
     """Steps 2 and 3 of the module docstring.
+
+    ``truth_params``: the plant's own EDWM parameters (default ``params``), the reference of
+    the identification quality (their exact ZOH model at the training runs' mean resistance).
 
     Returns
     -------
     tuning : dict
         Per method: ``chosen`` (the point), ``scores`` (one per point, None if it failed),
-        ``errors`` (message per failed point), ``points``, and for subspace methods ``model``
-        (the winning identified ``A``, ``B_U``, ``B_Fx`` and eigenvalues).
+        ``errors`` (message per failed point), ``points``, and for identified methods ``model``
+        (the winning identified ``A``, ``B_U``, ``B_Fx`` and eigenvalues) and ``quality``
+        (:func:`estimators.quality.identification_quality` of that model against the plant's,
+        with its one-step prediction error on the held-out run, and ``reference_R``, the mean
+        and range of the winding resistance [Ohm] over the training runs).
     fits : dict
         Per method: ``{"identification": IdentificationResult or None, "est_kw": dict}`` for
         the validation cells.
@@ -112,6 +120,8 @@ def tune_and_fit(
     held_mask = seg == last
     train = measured_data(traces, train_mask)
     held = measured_data(traces, held_mask)
+    R_train = traces["R_FL"].to_numpy()[train_mask]
+    reference = discretize((truth_params or params).with_R(float(np.mean(R_train))), Ts)
     scored = traces["scored"].to_numpy(dtype=bool)[held_mask]
     tuning: dict[str, Any] = {}
     fits: dict[str, Any] = {}
@@ -121,7 +131,6 @@ def tune_and_fit(
         points = grids[m]
         scores: list[float | None] = []
         errors: dict[int, str] = {}
-        estimates: list[np.ndarray | None] = []
         best_fit: Any = None
         best_fx: np.ndarray | None = None
         best: int | None = None
@@ -159,12 +168,8 @@ def tune_and_fit(
             )
             continue
         if best_fit is not None:
-            mod = best_fit.model
-            ev = np.linalg.eigvals(mod.A)
-            tuning[m]["model"] = {  # the winning identified model, physical coordinates (C = I)
-                "A": mod.A.tolist(), "B_U": mod.B[:, 0].tolist(), "B_Fx": mod.B[:, 1].tolist(),
-                "eigenvalues_re": ev.real.tolist(), "eigenvalues_im": ev.imag.tolist(),
-            }
+            align = split_hyper(m, points[best])[0].get("fx_alignment", "zoh")
+            tuning[m].update(_winner_record(best_fit.model, reference, R_train, held, align))
             best_fit = copy.copy(best_fit)  # the cached fit may be shared by other points
             best_fit.eigenvalue_track = np.empty((0, 2), dtype=complex)  # not needed downstream
         fits[m] = {"identification": best_fit, "est_kw": split_hyper(m, points[best])[1]}
@@ -172,6 +177,24 @@ def tune_and_fit(
     if len(failed) == len(methods):
         raise CellError("tuning failed for every method: " + "; ".join(f"{m}: {e}" for m, e in failed.items()))
     return tuning, fits, heldout, failed
+
+
+def _winner_record(model: Any, reference: Any, R_train: np.ndarray,
+                   held: Mapping[str, np.ndarray], fx_alignment: str) -> dict[str, Any]:
+    """``model`` (the winning identified model, physical coordinates, C = I) and ``quality``
+    (against the plant's, :func:`estimators.quality.identification_quality`) of ``tuning.json``."""
+    ev = np.linalg.eigvals(model.A)
+    F = held["Fx"]
+    if fx_alignment == "midpoint":  # the force as the identifier was given it
+        F = np.concatenate([0.5 * (F[:-1] + F[1:]), F[-1:]])
+    q = identification_quality(model.A, model.B, (reference.Ad, reference.Bd, reference.Dd),
+                               (held["U"], F, held["i"], held["w"]))
+    q["reference_R"] = {"mean": float(np.mean(R_train)), "min": float(np.min(R_train)),
+                        "max": float(np.max(R_train))}
+    return {"model": {"A": model.A.tolist(), "B_U": model.B[:, 0].tolist(),
+                      "B_Fx": model.B[:, 1].tolist(), "eigenvalues_re": ev.real.tolist(),
+                      "eigenvalues_im": ev.imag.tolist()},
+            "quality": q}
 
 
 def eigen_tracks(

@@ -284,7 +284,7 @@ def _metadata(cfg: CampaignConfig, fmus: dict, tasks: dict[str, CellTask], run_d
             hyper[task.cell_id[len(task.scenario.name) + 2:]] = {  # the id without its manoeuvre
                 m: {"chosen": t["chosen"],
                     "score": None if t["chosen_index"] is None else t["scores"][t["chosen_index"]],
-                    "scores": t["scores"], "points": t["points"]}
+                    "scores": t["scores"], "points": t["points"], "quality": t.get("quality")}
                 for m, t in tun.items()
             }
     meta_path = run_dir / "metadata.json"

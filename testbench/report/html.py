@@ -21,7 +21,7 @@ from .reference import CITATION_FULL, published_table_for
 from .statistics import NOMINAL, RunStatistics
 from .svg import esc
 from .tables import (case_label, cells_table, criteria_table, eig_error_table,
-                     hyperparameter_table, interval_text, non_finite, order_cases,
+                     hyperparameter_table, identification_quality_table, interval_text, non_finite, order_cases,
                      ratio_overview, summary_table, value_html, variant_label, wheel_table)
 
 #: separator of facts on one line
@@ -386,6 +386,18 @@ def _identification_section(run: RunData, stats: RunStatistics) -> tuple[str, in
     if not icells:
         out.append('<p class="note">This run has no identification cells.</p>')
     out.append("<h3>Eigenvalue tracking error</h3>" + eig_error_table(stats))
+    tuning = run.metadata.get("tuning") if isinstance(run.metadata, dict) else None
+    quality = identification_quality_table(tuning.get("chosen") if isinstance(tuning, dict) else None)
+    if quality:
+        out.append(
+            "<h3>Identified models against the plant</h3>"
+            '<p class="note">The model each identified method validated with (the winning point '
+            "of the tuning) against the plant's exact zero-order-hold model at the mean winding "
+            "resistance of the training runs: eigenvalues, the force column's entries over the "
+            "plant's (the observer reads Fx through the wheel-speed entry; 1 is right), and the "
+            "one-step prediction error of [i, w] on the held-out identification run with its "
+            "measured force, beside the plant model's own (what the sensors and disturbance "
+            "leave).</p>" + quality)
     out.append("</section>")
     return "".join(out), figures
 

@@ -358,6 +358,62 @@ def hyperparameter_table(chosen: Any) -> str | None:
             f'<tbody>{"".join(rows)}</tbody></table>')
 
 
+def _complex_list(re: Any, im: Any) -> str:
+    parts = []
+    for a, b in zip(re, im):
+        parts.append(f"{a:.4f}" if abs(b) < 1e-12 else f"{a:.4f}{b:+.4f}j")
+    return ", ".join(parts)
+
+
+def identification_quality_table(chosen: Any) -> str:
+    """The winning identified models against the plant's, per identification case and method.
+
+    Reads ``metadata.json`` -> ``tuning.chosen[case][method]["quality"]`` (written by the
+    campaign from :func:`estimators.quality.identification_quality`); empty string when no
+    method carries one (model-based methods, older runs).
+    """
+    if not isinstance(chosen, dict):
+        return ""
+    rows = []
+    for case in order_cases(list(chosen)):
+        per_method = chosen[case]
+        if not isinstance(per_method, dict):
+            continue
+        for method in order_methods(list(per_method)):
+            q = per_method[method].get("quality") if isinstance(per_method[method], dict) else None
+            if not isinstance(q, dict):
+                continue
+            try:
+                ev = _complex_list(q["eigenvalues_re"], q["eigenvalues_im"])
+                ref = _complex_list(q["reference_eigenvalues_re"], q["reference_eigenvalues_im"])
+                ratio = q["force_ratio"]
+                R = q.get("reference_R", {})
+                pe, pr = q.get("prediction_rmse"), q.get("reference_prediction_rmse")
+            except (KeyError, TypeError):
+                continue
+            pred = "" if pe is None or pr is None else (
+                f"<td class=\"num\">{fmt_value(pe[0])} / {fmt_value(pr[0])}</td>"
+                f"<td class=\"num\">{fmt_value(pe[1])} / {fmt_value(pr[1])}</td>")
+            if not pred:
+                pred = "<td></td><td></td>"
+            r_txt = (f"R = {R['mean']:.4f} \u03a9 ({R['min']:.3f}\u2013{R['max']:.3f})"
+                     if {"mean", "min", "max"} <= set(R) else "")
+            rows.append(
+                f"<tr><td>{esc(case)}</td><td>{esc(method_label(method))}</td>"
+                f"<td class=\"num\">{esc(ev)}</td><td class=\"num\">{esc(ref)}<br>"
+                f"<span class=\"note\">{esc(r_txt)}</span></td>"
+                f"<td class=\"num\">{ratio[1]:.3f}</td><td class=\"num\">{ratio[0]:.3g}</td>"
+                f"{pred}</tr>")
+    if not rows:
+        return ""
+    return ('<table class="detail" id="ident-quality"><thead><tr><th>case</th><th>method</th>'
+            "<th>identified eigenvalues</th><th>plant's eigenvalues (mean R of the training "
+            "runs)</th><th>force column, w entry / plant's</th><th>force column, i entry / "
+            "plant's</th><th>one-step prediction RMSE of i [A], held-out run: identified / "
+            "plant's model</th><th>same, w [rad/s]</th></tr></thead>"
+            f'<tbody>{"".join(rows)}</tbody></table>')
+
+
 def ratio_overview(stats: RunStatistics, manoeuvres: Sequence[str]) -> str:
     """Manoeuvre (x plant variant) x case table of the CFF-SIR / C-SIR ratio of the mean error:
     the paired ratio with its 95 % interval and verdict (the ratio alone with one repeat), and
