@@ -26,35 +26,52 @@ def test_quick_campaign_end_to_end(quick_run):
     run_dir = index.parent
     assert any(str(run_dir) in line for line in lines[:-1])  # the run directory is printed
     assert "Traceback" not in res.stderr
-    cells = [f"{m}__{c}" for m in ("dyno_ident", "dyno_valid", "jturn", "sine_steer")
-             for c in ("clean", "noise", "interference")]
-    states = {c: json.loads((run_dir / "cells" / c / "status.json").read_text())["state"] for c in cells}
-    assert all(s == "done" for s in states.values()), states
+    statuses = [json.loads(p.read_text()) for p in sorted((run_dir / "cells").glob("*/status.json"))]
+    cfg_cells = {(st["manoeuvre"], st["case"], st["variant"], st["repeat"]) for st in statuses}
+    variants = {v for _, _, v, _ in cfg_cells}
+    repeats = {r for _, _, _, r in cfg_cells}
+    assert {(m, c) for m, c, _, _ in cfg_cells} == {
+        (m, c) for m in ("dyno_ident", "dyno_valid", "jturn", "sine_steer")
+        for c in ("clean", "noise", "interference")}
+    assert len(cfg_cells) == 12 * len(variants) * len(repeats) == len(statuses)
+    assert all(st["state"] == "done" for st in statuses), [st["cell_id"] for st in statuses]
     m = pd.read_parquet(run_dir / "metrics.parquet")
     methods = ["cffsir", "csir", "aff", "rls", "riv", "pio_model", "pi_classic", "kalman"]
-    for man, wheels in (("dyno_valid", ["FL"]), ("jturn", WHEELS), ("sine_steer", WHEELS)):
-        for case in ("clean", "noise", "interference"):
-            for meth in methods:
-                sel = m[(m.manoeuvre == man) & (m.case == case) & (m.method == meth)]
-                assert set(sel.wheel) == set(wheels) | {"mean"}
-                assert set(sel.metric) == {"mae", "mse", "rmse", "max_abs", "nrmse_pct"}
-                # recomputed from the saved traces (independently of testbench.metrics)
-                tr = pd.read_parquet(run_dir / "cells" / f"{man}__{case}" / "traces.parquet")
-                sc = tr.scored.to_numpy()
-                mse = [np.mean((tr[f"fx_{meth}_{w}"].to_numpy()[sc] - tr[f"fx_true_{w}"].to_numpy()[sc]) ** 2)
-                       for w in wheels]
-                saved = sel[(sel.wheel == "mean") & (sel.metric == "mse")].value.item()
-                np.testing.assert_allclose(saved, np.mean(mse), rtol=1e-12, equal_nan=True)
+    for st in statuses:
+        man, case = st["manoeuvre"], st["case"]
+        if man == "dyno_ident":
+            continue
+        wheels = ["FL"] if man == "dyno_valid" else WHEELS
+        tr = pd.read_parquet(run_dir / "cells" / st["cell_id"] / "traces.parquet")
+        sc = tr.scored.to_numpy()
+        for meth in methods:
+            sel = m[(m.manoeuvre == man) & (m.case == case) & (m.method == meth)
+                    & (m.variant == st["variant"]) & (m.repeat == st["repeat"])]
+            assert set(sel.wheel) == set(wheels) | {"mean"}
+            assert set(sel.metric) == {"mae", "mse", "rmse", "max_abs", "nrmse_pct"}
+            # recomputed from the saved traces (independently of testbench.metrics)
+            mse = [np.mean((tr[f"fx_{meth}_{w}"].to_numpy()[sc] - tr[f"fx_true_{w}"].to_numpy()[sc]) ** 2)
+                   for w in wheels]
+            saved = sel[(sel.wheel == "mean") & (sel.metric == "mse")].value.item()
+            np.testing.assert_allclose(saved, np.mean(mse), rtol=1e-12, equal_nan=True)
     assert set(m[m.metric == "eig_err"].manoeuvre) == {"dyno_ident"}
     for f in ("config.toml", "metadata.json", "metrics.csv", "identification.parquet"):
         assert (run_dir / f).is_file()
-    # identification quality of every identified method, in tuning.json and in the report
-    tun = json.loads((run_dir / "cells" / "dyno_ident__clean" / "tuning.json").read_text())
-    for meth in ("cffsir", "csir", "aff", "rls", "riv"):
-        q = tun[meth]["quality"]
-        assert 0.5 < q["force_ratio"][1] < 2.0, (meth, q["force_ratio"])  # clean: close to 1
-        assert q["prediction_samples"] > 1000 and all(v > 0 for v in q["prediction_rmse"])
-    assert "pio_model" in tun and "quality" not in tun["pio_model"]
+    # identification quality of every identified method, in tuning.json and in the report; the
+    # reference is the plant's own model (a deviated plant's force column: r/J x 0.97/1.08)
+    ref_w = {}
+    for st in statuses:
+        if st["manoeuvre"] != "dyno_ident" or st["case"] != "clean":
+            continue
+        tun = json.loads((run_dir / "cells" / st["cell_id"] / "tuning.json").read_text())
+        for meth in ("cffsir", "csir", "aff", "rls", "riv"):
+            q = tun[meth]["quality"]
+            assert 0.5 < q["force_ratio"][1] < 2.0, (meth, q["force_ratio"])  # clean: close to 1
+            assert q["prediction_samples"] > 1000 and all(v > 0 for v in q["prediction_rmse"])
+            ref_w[st["variant"]] = q["reference_force_column"][1]
+        assert "pio_model" in tun and "quality" not in tun["pio_model"]
+    if {"nominal", "deviated"} <= set(ref_w):
+        assert ref_w["deviated"] / ref_w["nominal"] == pytest.approx(0.97 / 1.08, rel=0.01)
     assert 'id="ident-quality"' in index.read_text()
 
 

@@ -298,7 +298,8 @@ def _identification(task: CellTask, progress: _Progress) -> CellOutcome:
     Ts = task.scenario.dt
     traces = simulate(task.scenario, task.case, task.seed, _plant_factory(task), None, (), progress)
     tuning, fits, heldout, failed = tune_and_fit(
-        traces, task.methods, task.grids, task.tuning_metric, Ts, task.params
+        traces, task.methods, task.grids, task.tuning_metric, Ts, task.params,
+        truth_params=task.truth,  # identification quality against the plant's own model
     )
     held = traces["segment"].to_numpy() == traces["segment"].max()
     for m in task.methods:

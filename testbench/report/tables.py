@@ -368,14 +368,25 @@ def _complex_list(re: Any, im: Any) -> str:
 def identification_quality_table(chosen: Any) -> str:
     """The winning identified models against the plant's, per identification case and method.
 
-    Reads ``metadata.json`` -> ``tuning.chosen[case][method]["quality"]`` (written by the
-    campaign from :func:`estimators.quality.identification_quality`); empty string when no
-    method carries one (model-based methods, older runs).
+    Reads ``metadata.json`` -> ``tuning.chosen[cell][method]["quality"]`` (written by the
+    campaign from :func:`estimators.quality.identification_quality`; ``cell`` is the
+    identification cell id without its manoeuvre, ``case[__variant][__r<k>]``), nominal plant
+    first, then by repeat and case; empty string when no method carries one (model-based
+    methods, older runs).
     """
     if not isinstance(chosen, dict):
         return ""
+    def order(key: str) -> tuple:
+        # keys are identification cell ids without the manoeuvre: case[__variant][__r<k>]
+        parts = str(key).split("__")
+        rep = [p for p in parts[1:] if p[:1] == "r" and p[1:].isdigit()]
+        var = [p for p in parts[1:] if p not in rep]
+        case_rank = CASE_ORDER.index(parts[0]) if parts[0] in CASE_ORDER else len(CASE_ORDER)
+        return (0 if not var or var[0] == NOMINAL else 1, var, int(rep[0][1:]) if rep else 0,
+                case_rank, parts[0])
+
     rows = []
-    for case in order_cases(list(chosen)):
+    for case in sorted(chosen, key=order):
         per_method = chosen[case]
         if not isinstance(per_method, dict):
             continue
