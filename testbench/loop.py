@@ -29,8 +29,9 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 from typing import Any, Protocol
 
 import numpy as np
@@ -40,7 +41,7 @@ from .disturbances import DisturbanceCase, make_disturbance
 from .driver import DynoDriver, VehicleDriver
 from .scenarios import Scenario
 
-__all__ = ["CellError", "Estimator", "LoopProfile", "SignalLayout", "simulate"]
+__all__ = ["CellError", "Estimator", "LoopProfile", "SignalLayout", "check_scenario_signals", "simulate"]
 
 
 class CellError(RuntimeError):
@@ -123,6 +124,22 @@ def _check_plant_signals(
             f"{', '.join(map(repr, missing))} that the loop records on {scenario.kind} runs of "
             f"{scenario.plant} (outputs: {', '.join(have_out) or 'none'}); map them in the mapping file"
         )
+
+
+def check_scenario_signals(scenario: Scenario, input_names: Sequence[str],
+                           output_names: Sequence[str]) -> None:
+    """Raise :class:`CellError` when a plant with these signals cannot run ``scenario``: an
+    input the driver of one of its runs sets, or an output the loop records, is missing (the
+    check every run makes on its plant, made for all runs at once before any runs)."""
+    plant = SimpleNamespace(input_names=tuple(input_names), output_names=tuple(output_names))
+    layout = SignalLayout.of(scenario)
+    outputs = layout.required_outputs()
+    for s_idx, seg in enumerate(scenario.segments):
+        if layout.vehicle:
+            driver: Any = VehicleDriver(scenario.driver, scenario.steering, scenario.dt)
+        else:
+            driver = DynoDriver(scenario.driver, seg, scenario.dt, np.random.default_rng(0))
+        _check_plant_signals(scenario, s_idx, driver, plant, outputs)
 
 
 @dataclass(frozen=True)

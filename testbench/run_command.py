@@ -104,7 +104,7 @@ def load_campaign(path: str | os.PathLike[str] | None, quick: bool = False) -> C
 
     cfg = load_config(path, quick=quick)
     try:
-        parse_criteria(cfg.raw.get("criteria"), source=str(cfg.source))
+        criteria = parse_criteria(cfg.raw.get("criteria"), source=str(cfg.source))
         pairs = parse_pairs(cfg.raw.get("campaign", {}).get("compare"), source=str(cfg.source))
     except (CriteriaError, StatisticsError) as exc:
         raise ConfigError(str(exc)) from None
@@ -114,7 +114,29 @@ def load_campaign(path: str | os.PathLike[str] | None, quick: bool = False) -> C
     if unknown:
         raise ConfigError(f"{cfg.source} [campaign].compare: method(s) {unknown} not in this "
                           f"campaign's methods {list(cfg.methods)}")
+    problems = _criteria_names(criteria, cfg)
+    if problems:
+        raise ConfigError("invalid configuration:\n  " + "\n  ".join(problems))
     return cfg
+
+
+def _criteria_names(criteria: list, cfg: CampaignConfig) -> list[str]:
+    """Criteria that name a method, manoeuvre or case the campaign does not have (they could
+    only fail, after every cell ran)."""
+    names = {
+        "method": list(cfg.all_methods),
+        "manoeuvre": [cfg.identification.name] + [s.name for s in cfg.manoeuvres],
+        "case": [c.name for c in cfg.cases],
+    }
+    out = []
+    for c in criteria:
+        for key, valid in names.items():
+            out += [f"{cfg.source}: criteria[{c.index}] {key} {name!r} is not in this campaign; "
+                    f"its {key}s: {valid}" for name in getattr(c, key) if name != "*" and name not in valid]
+        if c.better_than is not None and c.better_than not in names["method"]:
+            out.append(f"{cfg.source}: criteria[{c.index}] better_than {c.better_than!r} is not in "
+                       f"this campaign; its methods: {names['method']}")
+    return out
 
 
 def main(args: argparse.Namespace) -> int:

@@ -67,14 +67,14 @@ def test_keep_segments_selects_the_runs_by_number(tmp_path):
         duration = 2.0
         [quick]
         keep_segments = [1, 3]
-        segment_duration = 0.5
+        segment_duration = 0.8
         [disturbance_reference]
         U = 1.0
         i = 1.0
         w = 1.0
     """)
     q = parse_scenario(p).quick_version()
-    assert [(s.throttle, s.duration) for s in q.segments] == [(0.1, 0.5), (0.3, 0.5)]
+    assert [(s.throttle, s.duration) for s in q.segments] == [(0.1, 0.8), (0.3, 0.8)]
 
 
 def test_unknown_scenario_lists_valid_ones():

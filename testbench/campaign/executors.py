@@ -19,7 +19,7 @@ import uuid
 from collections.abc import Callable, Iterable
 from typing import Any
 
-__all__ = ["ExecutorError", "InlineExecutor", "ProcessExecutor", "DaskExecutor", "make_executor"]
+__all__ = ["ExecutorError", "InlineExecutor", "ProcessExecutor", "DaskExecutor", "check_scheduler_address", "make_executor"]
 
 
 class ExecutorError(RuntimeError):
@@ -143,6 +143,35 @@ class ProcessExecutor:
             pass
 
 
+def check_scheduler_address(address: str) -> None:
+    """Refuse (:class:`ExecutorError`) what is not a scheduler address: ``[scheme://]HOST:PORT``
+    with a scheme dask.distributed knows and a port in 1..65535 (checked before connecting: a
+    malformed address otherwise ends in a timeout and a traceback from the client's clean-up)."""
+    from distributed.comm import parse_address
+    from distributed.comm.addressing import parse_host_port
+    from distributed.comm.registry import backends
+
+    def refuse(why: str) -> ExecutorError:
+        return ExecutorError(f"--scheduler {address!r} is not a scheduler address ({why}); "
+                             "expected [tcp://]HOST:PORT, e.g. tcp://127.0.0.1:8786")
+
+    try:
+        scheme, loc = parse_address(address)
+    except ValueError as exc:
+        raise refuse(str(exc)) from None
+    if scheme not in backends:
+        raise refuse(f"unknown scheme {scheme!r}; known: {sorted(backends)}")
+    if scheme in ("tcp", "tls"):
+        try:
+            host, port = parse_host_port(loc)
+        except ValueError as exc:
+            raise refuse(str(exc)) from None
+        if not host or any(c.isspace() for c in host):
+            raise refuse(f"no host name: {host!r}")
+        if not 0 < int(port) < 65536:
+            raise refuse(f"port {port} is not in 1..65535")
+
+
 class DaskExecutor:
     """Submits tasks to a dask.distributed scheduler at ``address`` (``--scheduler``)."""
 
@@ -153,9 +182,10 @@ class DaskExecutor:
             from distributed import Client, Queue
         except ImportError as exc:  # pragma: no cover - dependency of the package
             raise ExecutorError("--scheduler needs dask.distributed: pip install 'dask[distributed]'") from exc
+        check_scheduler_address(address)
         try:
             self._client = Client(address, timeout="10s", set_as_default=False)
-        except (OSError, TimeoutError) as exc:
+        except (OSError, TimeoutError, ValueError) as exc:
             raise ExecutorError(f"cannot connect to the Dask scheduler at {address!r}: {exc}") from None
         self._queue_name = f"fxbench-progress-{uuid.uuid4().hex}"
         self._queue = Queue(self._queue_name, client=self._client)

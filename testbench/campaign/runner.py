@@ -57,6 +57,7 @@ from .cells import CellTask, cell_id_of, ident_spec_of
 from .config import CampaignConfig, ConfigError, load_config
 from .executors import make_executor
 from .methods import nominal_params, start_values, variant_parameters
+from .preflight import PreflightError, check_config, check_grids, check_plants
 from .progress import CellProgress
 from .scheduler import CellScheduler
 
@@ -366,8 +367,14 @@ def run_campaign(
         if jobs < 1:
             raise CampaignError(f"jobs must be >= 1, got {jobs}")
         # everything that can be checked is checked before a run directory is made
-        fmus = _resolve_fmus(cfg)
-        tasks, depends = _tasks(cfg, fmus)
+        try:
+            check_config(cfg)
+            fmus = _resolve_fmus(cfg)
+            check_plants(cfg, fmus)
+            tasks, depends = _tasks(cfg, fmus)
+            check_grids(cfg, tasks)
+        except PreflightError as exc:
+            raise CampaignError(str(exc)) from None
         run_dir = _open_run_dir(cfg, reports_dir, resume)
     except BaseException:
         if early is not None:

@@ -80,6 +80,29 @@ SOLVERS = ME_SOLVERS + ("cs",)
 _CALLS: dict[str, type[FmiCalls]] = {"2.0": Fmi2Calls, "3.0": Fmi3Calls}
 
 
+def _inspect(path: Path, signals: SignalMap | str | Path | None,
+             parameters: Mapping[str, Any] | None, interface: str | None, solver: str) -> tuple:
+    """Model description, interface kind, signal map, resolved variables and start values of
+    an FMU, checked without loading its binary (:meth:`Plant.inspect`)."""
+    md = read_fmu_description(path)
+    kind = choose_interface(md, _interface_of(solver, interface, md, path), path)
+    iface = md.modelExchange if kind == "ModelExchange" else md.coSimulation
+    require_binary(path, md, iface)
+    if signals is None:
+        smap = default_map(md)
+    elif isinstance(signals, SignalMap):
+        smap = signals
+    else:
+        smap = load_mapping(signals)
+    variables = resolve(smap, md)
+    return md, kind, smap, variables, validate_start_values(md, parameters or {}, _label_of(path, md))
+
+
+def _label_of(path: Path, md: Any) -> str:
+    """How messages name an FMU."""
+    return f"FMU {path.name} ({md.modelName})"
+
+
 @dataclass(frozen=True)
 class _Options:
     """Integration options of :meth:`Plant.from_fmu` (see there)."""
@@ -231,20 +254,11 @@ class Plant:
         opts = _Options(solver, rtol, substeps, max_num_steps, bool(directional_derivatives))
         _check_options(opts)
         path = Path(path)
-        md = read_fmu_description(path)
-        kind = choose_interface(md, _interface_of(solver, interface, md, path), path)
+        md, kind, smap, variables, params = _inspect(path, signals, parameters, interface, solver)
         iface = md.modelExchange if kind == "ModelExchange" else md.coSimulation
-        require_binary(path, md, iface)
-        if signals is None:
-            smap = default_map(md)
-        elif isinstance(signals, SignalMap):
-            smap = signals
-        else:
-            smap = load_mapping(signals)
-        variables = resolve(smap, md)
         self = cls()
         self._setup(path, md, kind, smap, opts)
-        self._params = validate_start_values(md, parameters or {}, self._label)
+        self._params = params
         self._load(iface.modelIdentifier, instance_name or iface.modelIdentifier)
         try:
             self._bind(smap, variables)
@@ -252,6 +266,30 @@ class Plant:
             self.close()
             raise
         return self
+
+    @staticmethod
+    def inspect(
+        path: str | Path,
+        signals: SignalMap | str | Path | None = None,
+        parameters: Mapping[str, Any] | None = None,
+        interface: str | None = None,
+        solver: str = "cvode",
+    ) -> tuple[Any, SignalMap]:
+        """What :meth:`from_fmu` checks before it loads the FMU's binary, without loading it
+        (no native code runs): the file, the interface, a binary for this platform, the
+        signal map and the start values.
+
+        Returns
+        -------
+        (fmpy ModelDescription, SignalMap)
+
+        Raises
+        ------
+        FMUFileError, FMUPlatformError, MappingError, ParameterError
+            As :meth:`from_fmu`.
+        """
+        md, _, smap, _, _ = _inspect(Path(path), signals, parameters, interface, solver)
+        return md, smap
 
     def _setup(self, path: Path, md: Any, kind: str, smap: SignalMap, opts: _Options) -> None:
         self._path = path
@@ -262,7 +300,7 @@ class Plant:
         self.signal_map = smap
         self._opts = opts
         self.use_directional_derivatives = opts.directional_derivatives
-        self._label = f"FMU {path.name} ({md.modelName})"
+        self._label = _label_of(path, md)
         self._t = 0.0
         self._next_event = math.inf
         self._integrator: Any = None

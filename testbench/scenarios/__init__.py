@@ -378,8 +378,8 @@ def _read_vehicle(data: Mapping[str, Any], head: Mapping[str, Any], where: str,
     duration = head.get("duration")
     if duration is None and any("[scenario].duration:" in p for p in problems):
         pass
-    elif duration is None or not duration > 0:
-        problems.append(f"{where} [scenario].duration: expected > 0 s, got {duration!r}")
+    elif duration is None or not (duration > 0 and math.isfinite(duration)):
+        problems.append(f"{where} [scenario].duration: expected a finite number > 0 s, got {duration!r}")
     else:
         segments = (DynoSegment(throttle=0.0, duration=duration),)
     return _Drive(driver, steering, segments, {"duration": float})
@@ -479,7 +479,7 @@ def parse_scenario(path: Path | str) -> Scenario:
     quick = _read_quick(data, drive, kind, where, problems)
     if problems:
         raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
-    return Scenario(
+    scenario = Scenario(
         name=head["name"],
         title=head.get("title", head["name"]),
         description=head.get("description", ""),
@@ -498,3 +498,29 @@ def parse_scenario(path: Path | str) -> Scenario:
         source=path,
         quick=quick,
     )
+    problems = _timing_problems(scenario, where)
+    if quick and not problems:
+        problems = _timing_problems(scenario.quick_version(), where, " with --quick ([quick])")
+    if problems:
+        raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
+    return scenario
+
+
+def _timing_problems(scenario: Scenario, where: str, what: str = "") -> list[str]:
+    """Every run must have samples, and samples past ``score_from`` (the metrics and the
+    tuning score them): checked here, before any cell runs."""
+    out = []
+    runs = scenario.segments
+    for n, seg in enumerate(runs, 1):
+        run = (f"run {n} ({seg.duration:g} s)" if len(runs) > 1 else f"the run ({seg.duration:g} s)") + what
+        samples = scenario.samples(seg)
+        if samples < 2:
+            out.append(f"{where} [scenario].dt: {scenario.dt:g} s leaves {samples} sample(s) in "
+                       f"{run}; expected a sample time well below the run's duration")
+            continue
+        last = (samples - 1) * scenario.dt
+        if scenario.score_from > last:
+            out.append(f"{where} [scenario].score_from: {scenario.score_from:g} s is after the last "
+                       f"sample of {run}, at {last:g} s: no sample would be scored; expected "
+                       f"score_from <= {last:g} s")
+    return out

@@ -1,0 +1,164 @@
+"""Checks of a campaign before its first cell runs, and before its run directory is made.
+
+What a cell would otherwise find after minutes (or after every other cell ran) is found here,
+all at once, as a :class:`~testbench.campaign.runner.CampaignError` (``fxbench run`` exits 2):
+
+* every plant FMU is a readable FMU with a binary for this machine, its signal mapping loads and
+  covers every signal the loop reads and the drivers set, the scenarios' ``[plant_parameters]``
+  are parameters of the FMU with valid values, the model-based methods find their EDWM
+  parameters (:meth:`testbench.plant.Plant.inspect`: no native code runs);
+* the campaign has cells (cases, manoeuvres and methods are not empty);
+* every cell's traces fit in this machine's memory (samples times trace columns);
+* every tuning grid point builds its method (:func:`estimators.hyperparameters.check_hyperparameters`
+  on the nominal model), and the identified methods run their validation cells at the sample
+  time they were identified at.
+
+Scenario timing (``score_from`` within every run, ``dt`` below the run length) is checked when
+the scenario is read (:mod:`testbench.scenarios`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from estimators.hyperparameters import check_hyperparameters
+from estimators.pipeline import IDENTIFIED_METHODS, METHODS
+from estimators.validation import format_bytes, machine_memory
+
+from ..loop import CellError, SignalLayout, check_scenario_signals
+from ..scenarios import Scenario
+from .cells import CellTask
+from .config import CampaignConfig
+from .methods import nominal_params, split_hyper
+
+__all__ = ["PreflightError", "check_config", "check_plants", "check_grids", "trace_bytes"]
+
+#: copies of a cell's traces alive at once (the loop's arrays, the table, its Parquet buffer)
+TRACE_COPIES = 3
+
+
+class PreflightError(ValueError):
+    """The campaign cannot run as configured (every problem listed, one per line)."""
+
+    def __init__(self, problems: list[str]) -> None:
+        super().__init__("the campaign cannot run:\n  " + "\n  ".join(problems))
+        self.problems = problems
+
+
+def _source(cfg: CampaignConfig) -> str:
+    return str(cfg.source) if cfg.source is not None else "the built-in configuration"
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(part.strip() for part in str(exc).splitlines() if part.strip())
+
+
+def check_plants(cfg: CampaignConfig, fmus: Mapping[str, Mapping[str, Any]]) -> None:
+    """The plant FMUs, their signal maps and the scenarios' parameters (no binary is loaded).
+
+    Raises
+    ------
+    PreflightError
+    """
+    from ..plant import Plant
+
+    problems: list[str] = []
+    seen: set[tuple] = set()
+    for scen in (cfg.identification, *cfg.manoeuvres):
+        fmu = fmus[scen.plant]
+        key = (fmu["path"], fmu.get("signals"), tuple(sorted(scen.plant_parameters.items())),
+               scen.kind, tuple(scen.segments))
+        if key in seen:
+            continue
+        seen.add(key)
+        where = f"scenario {scen.name!r} ({scen.source}), plant {scen.plant}"
+        try:
+            _, smap = Plant.inspect(fmu["path"], fmu.get("signals"), scen.plant_parameters,
+                                    solver=cfg.solver)
+        except ValueError as exc:  # FMUFileError, MappingError, ParameterError
+            problems.append(f"{where}: {_one_line(exc)}")
+            continue
+        try:
+            check_scenario_signals(scen, smap.input_signals, smap.output_signals)
+        except CellError as exc:
+            problems.append(_one_line(exc))
+        try:
+            nominal_params(fmu["path"], scen.plant_parameters)
+        except ValueError as exc:
+            problems.append(f"{where}: {_one_line(exc)}")
+    if problems:
+        raise PreflightError(problems)
+
+
+def trace_bytes(scenario: Scenario, methods: tuple[str, ...]) -> int:
+    """Memory a cell's traces take while it runs [bytes] (all runs, every trace column)."""
+    columns = len(SignalLayout.of(scenario).columns(methods)) + 2  # segment, scored
+    samples = sum(scenario.samples(seg) for seg in scenario.segments)
+    return 8 * samples * columns * TRACE_COPIES
+
+
+def check_config(cfg: CampaignConfig) -> None:
+    """Cells to run, their sizes and the identified methods' sample time (before any FMU or
+    driver is touched: a run of 1e9 s would already fill the memory building its driver).
+
+    Raises
+    ------
+    PreflightError
+    """
+    problems: list[str] = []
+    src = _source(cfg)
+    for key, values in (("cases", cfg.cases), ("manoeuvres", cfg.manoeuvres), ("methods", cfg.methods)):
+        if not values:
+            problems.append(f"{src} [campaign].{key}: needs at least one entry (the campaign would "
+                            "run nothing)")
+    memory = machine_memory()
+    for scen in (cfg.identification, *cfg.manoeuvres):
+        need = trace_bytes(scen, cfg.methods)
+        if memory is not None and need > memory:
+            samples = sum(scen.samples(seg) for seg in scen.segments)
+            problems.append(
+                f"{scen.source} [scenario]: a cell of {scen.name!r} has {samples:,} samples "
+                f"({scen.duration:g} s at dt = {scen.dt:g} s) and its traces would need "
+                f"{format_bytes(need)}, more than this machine has ({format_bytes(memory)}); "
+                "shorten the runs or raise dt")
+    identified = [m for m in cfg.methods if m in IDENTIFIED_METHODS]
+    for scen in cfg.manoeuvres:
+        if identified and scen.dt != cfg.identification.dt:
+            problems.append(
+                f"{scen.source} [scenario].dt: {scen.dt:g} s differs from the identification "
+                f"scenario's {cfg.identification.dt:g} s ({cfg.identification.source}); the "
+                f"identified methods {identified} run at the sample time they were identified at")
+    if problems:
+        raise PreflightError(problems)
+
+
+def check_grids(cfg: CampaignConfig, tasks: Mapping[str, CellTask]) -> None:
+    """Every tuning grid point builds its method (on the nominal model of the identification
+    scenario's plant).
+
+    Raises
+    ------
+    PreflightError
+    """
+    ident = next((t for t in tasks.values() if t.kind == "identification"), None)
+    problems = _grid_problems(cfg, ident) if ident is not None else []
+    if problems:
+        raise PreflightError(problems)
+
+
+def _grid_problems(cfg: CampaignConfig, task: CellTask) -> list[str]:
+    """Every tuning point of every method, built on the nominal model."""
+    out = []
+    for method in task.methods:
+        if method not in METHODS:  # an external estimator FMU: checked when it is loaded
+            continue
+        points = task.grids.get(method, [])
+        for k, point in enumerate(points):
+            ident_kw, est_kw = split_hyper(method, point)
+            try:
+                check_hyperparameters(method, task.scenario.dt, task.params, ident_kw, est_kw)
+            except (ValueError, RuntimeError) as exc:
+                out.append(f"{_source(cfg)} [tuning] {method}, grid point {k + 1} of {len(points)} "
+                           f"{dict(point)}: {_one_line(exc)}")
+    return out
