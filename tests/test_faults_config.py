@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from test_campaign import TINY_CONFIG, TINY_SCENARIOS
+from test_campaign import write_tiny_campaign
 
 from testbench.campaign import CampaignError, ConfigError, load_config, run_campaign
 from testbench.campaign.executors import ExecutorError, check_scheduler_address
@@ -26,19 +26,15 @@ from testbench.exporter import ensure_fmu
 
 def tiny(folder: Path, config: dict | None = None, scenarios: dict | None = None, extra: str = "") -> Path:
     """The tiny campaign of test_campaign with text replacements (``{old: new}``)."""
-    (folder / "scenarios").mkdir(parents=True, exist_ok=True)
-    for name, text in TINY_SCENARIOS.items():
-        text = textwrap.dedent(text)
-        for old, new in (scenarios or {}).get(name, {}).items():
-            assert old in text, (name, old)
+    path = write_tiny_campaign(folder, extra=extra)
+    files = {path: config or {}}
+    files |= {folder / "scenarios" / f"{name}.toml": reps for name, reps in (scenarios or {}).items()}
+    for file, reps in files.items():
+        text = file.read_text()
+        for old, new in reps.items():
+            assert old in text, (file, old)
             text = text.replace(old, new)
-        (folder / "scenarios" / f"{name}.toml").write_text(text)
-    text = textwrap.dedent(TINY_CONFIG.format(seed=7))
-    for old, new in (config or {}).items():
-        assert old in text, old
-        text = text.replace(old, new)
-    path = folder / "tiny.toml"
-    path.write_text(text + textwrap.dedent(extra))
+        file.write_text(text)
     return path
 
 

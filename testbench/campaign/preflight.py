@@ -32,7 +32,7 @@ from .cells import CellTask
 from .config import CampaignConfig
 from .methods import nominal_params, split_hyper
 
-__all__ = ["PreflightError", "check_config", "check_plants", "check_grids", "trace_bytes"]
+__all__ = ["PreflightError", "check_config", "check_plants", "check_tasks", "trace_bytes"]
 
 #: copies of a cell's traces alive at once (the loop's arrays, the table, its Parquet buffer)
 TRACE_COPIES = 3
@@ -133,16 +133,32 @@ def check_config(cfg: CampaignConfig) -> None:
         raise PreflightError(problems)
 
 
-def check_grids(cfg: CampaignConfig, tasks: Mapping[str, CellTask]) -> None:
+def check_tasks(cfg: CampaignConfig, tasks: Mapping[str, CellTask]) -> None:
     """Every tuning grid point builds its method (on the nominal model of the identification
-    scenario's plant).
+    scenario's plant), and every plant variant's parameters are valid for its FMU.
 
     Raises
     ------
     PreflightError
     """
+    from ..plant import Plant
+
     ident = next((t for t in tasks.values() if t.kind == "identification"), None)
     problems = _grid_problems(cfg, ident) if ident is not None else []
+    seen: set[tuple] = set()
+    for task in tasks.values():
+        params = task.plant_parameters
+        if not params or params == task.scenario.plant_parameters:
+            continue
+        key = (task.fmu_path, task.signals, tuple(sorted(params.items())))
+        if key in seen:
+            continue
+        seen.add(key)
+        try:
+            Plant.inspect(task.fmu_path, task.signals, params, solver=cfg.solver)
+        except ValueError as exc:
+            problems.append(f"plant variant {task.variant!r} of scenario {task.scenario.name!r}: "
+                            f"{_one_line(exc)}")
     if problems:
         raise PreflightError(problems)
 

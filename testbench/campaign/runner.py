@@ -57,7 +57,7 @@ from .cells import CellTask, cell_id_of, ident_spec_of
 from .config import CampaignConfig, ConfigError, load_config
 from .executors import make_executor
 from .methods import nominal_params, start_values, variant_parameters
-from .preflight import PreflightError, check_config, check_grids, check_plants
+from .preflight import PreflightError, check_config, check_plants, check_tasks
 from .progress import CellProgress
 from .scheduler import CellScheduler
 
@@ -372,7 +372,7 @@ def run_campaign(
             fmus = _resolve_fmus(cfg)
             check_plants(cfg, fmus)
             tasks, depends = _tasks(cfg, fmus)
-            check_grids(cfg, tasks)
+            check_tasks(cfg, tasks)
         except PreflightError as exc:
             raise CampaignError(str(exc)) from None
         run_dir = _open_run_dir(cfg, reports_dir, resume)
