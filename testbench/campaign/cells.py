@@ -8,9 +8,10 @@ the cell itself; the error is returned and recorded, so the other cells go on.
 
 from __future__ import annotations
 
+import contextlib
 import time
 import traceback
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -358,22 +359,52 @@ def _outcome(task: CellTask, state: str, **kw: Any) -> CellOutcome:
 
 
 def execute_cell(task: CellTask) -> CellOutcome:
-    """Run one cell; failures are returned as a ``failed`` outcome with the error message."""
+    """Run one cell; failures are returned as a ``failed`` outcome with the error message.
+
+    The numeric libraries run single-threaded inside (:data:`NUMERIC_THREADS`), so a cell's
+    results do not depend on where it runs (see :func:`numeric_threads`).
+    """
     t0 = time.perf_counter()
     progress = _Progress(task.progress, task.cell_id)
-    try:
-        if task.kind == "identification":
-            out = _identification(task, progress)
-        else:
-            out = _validation(task, progress)
-        out.info["error_ratio"] = _error_ratios(out.traces, task.scenario.wheels)
-    except Exception as exc:
-        msg = str(exc) if isinstance(exc, CellError) else f"{type(exc).__name__}: {exc}"
-        out = failed_outcome(task, msg, traceback.format_exc())
+    with numeric_threads(NUMERIC_THREADS) as threads:
+        try:
+            if task.kind == "identification":
+                out = _identification(task, progress)
+            else:
+                out = _validation(task, progress)
+            out.info["error_ratio"] = _error_ratios(out.traces, task.scenario.wheels)
+        except Exception as exc:
+            msg = str(exc) if isinstance(exc, CellError) else f"{type(exc).__name__}: {exc}"
+            out = failed_outcome(task, msg, traceback.format_exc())
     progress.flush()
     out.wall_time_s = time.perf_counter() - t0
     out.info["seed"] = task.seed
     out.info["plant_parameters"] = task.plant_values
     out.info["samples"] = task.total_samples()
     out.info["duration_s"] = task.scenario.duration
+    out.info["numeric_threads"] = threads
     return out
+
+
+#: threads of the numeric libraries (BLAS and LAPACK behind numpy and scipy, OpenMP) while a
+#: cell runs, whatever the executor and the machine
+NUMERIC_THREADS = 1
+
+
+@contextlib.contextmanager
+def numeric_threads(n: int) -> Iterator[dict[str, int]]:
+    """Limit the thread pools of the numeric libraries loaded in this process to ``n`` threads
+    while the block runs; yields ``{library: threads}`` as they were inside.
+
+    Why: a multithreaded BLAS splits its reductions by the number of threads, so the same cell
+    gave results differing in the last bits, amplified to 4e-4 relative in the recursive
+    identifiers' metrics, between a local process (OpenBLAS with one thread per core) and a Dask
+    worker (whose nanny sets ``OPENBLAS_NUM_THREADS=1``). With the limit every executor, and
+    every machine whatever its core count, computes the same numbers.
+    """
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    with threadpool_limits(limits=n):
+        inside = {f"{p['internal_api']} {p.get('version') or ''}".strip(): int(p["num_threads"])
+                  for p in threadpool_info()}
+        yield inside
