@@ -247,7 +247,7 @@ def test_the_fmu_is_self_contained(tmp_path):
                     model_identifier="fxbench_csir_test")
     with zipfile.ZipFile(fmu) as zf:
         names = set(zf.namelist())
-        meta = json.loads(zf.read("resources/fxbench.json"))
+        meta = json.loads(zf.read("resources/fxbench_estimator.json"))
     kind = KINDS["pi_observer"]
     assert {"sources/fxb_fmi3.c", "sources/fxb_core.c", f"sources/{kind.source}",
             "sources/fxb_config.h", "sources/buildDescription.xml",
@@ -361,3 +361,13 @@ def test_variant_and_repeat_select_their_own_cells(est_run, capsys, tmp_path):
     # the deviated variant has repeat 1 only: it is taken without --repeat
     code, lines, err = _export(capsys, run, "pio_model", "--variant", "deviated")
     assert code == 0 and Path(lines[-1]).name == "pio_model__clean__deviated__r1__FL.fmu", err
+
+
+def test_check_fmu_takes_an_exported_estimator_as_a_third_party_fmu(tmp_path, capsys):
+    fmu = build_fmu(describe(ESTIMATORS["pio_model"](), "pio_model", 1e-3), tmp_path / "p.fmu")
+    code = fxbench(["check-fmu", str(fmu), "--input", "U=100", "--input", "i=40",
+                    "--input", "w=30"])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "Validation     0 problem(s)" in out and "STALE" not in out
+    assert "Fx_hat" in out.split("Simulation")[1]

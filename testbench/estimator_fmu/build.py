@@ -45,6 +45,9 @@ FRONT_ENDS = {"3.0": "fxb_fmi3.c", "2.0": "fxb_fmi2.c"}
 #: binary folder per FMI version (Linux x86_64)
 PLATFORM_FOLDERS = {"3.0": "x86_64-linux", "2.0": "linux64"}
 CONFIG_HEADER = "fxb_config.h"
+#: provenance and numbers of the estimator (not resources/fxbench.json: that names a plant FMU
+#: built from modelica/, which check-fmu checks for staleness)
+RESOURCE = "fxbench_estimator.json"
 
 _UNITS = {  # name -> SI base-unit exponents
     "s": {"s": "1"},
@@ -265,7 +268,7 @@ def build_fmu(model: EstimatorModel, out: Path | str, fmi_version: str = "3.0",
             xml = _description_fmi2(model, model_id, token, text, units)
         (tree / "modelDescription.xml").write_bytes(xml)
         (tree / "resources").mkdir()
-        (tree / "resources" / "fxbench.json").write_text(
+        (tree / "resources" / RESOURCE).write_text(
             json.dumps({"generator": "fxbench export-estimator", "estimator": model.to_dict()},
                        indent=2) + "\n")
         binary = tree / "binaries" / PLATFORM_FOLDERS[fmi_version] / f"{model_id}.so"
