@@ -1,7 +1,7 @@
 """Session fixture: a small campaign for the estimator-FMU tests (export and external methods).
 
 Scenarios as the campaign tests' tiny ones (a dynamometer identification and validation run and
-a short vehicle J-turn: one wheel and four), cases clean and noise, every built-in method with
+a short vehicle J-turn: one wheel and four), cases clean and noise, the nominal and the deviated plant, every built-in method with
 one fixed hyperparameter point; the identified methods csir, aff, rls and riv run in mode 2
 (fixed model), cffsir in mode 3 (online), so the run holds both kinds.
 """
@@ -99,7 +99,7 @@ CONFIG = """
     methods = ["cffsir", "csir", "aff", "rls", "riv", "pio_model", "pi_classic", "kalman"]
     seed = 5
     scenario_dirs = ["scenarios"]
-    variants = ["nominal"]
+    variants = ["nominal", "deviated"]
     repeats = 1
     [tuning]
     budget = 1

@@ -70,7 +70,7 @@ def test_exported_fmu_reproduces_the_runs_recorded_estimate(est_run, capsys, tmp
     assert md.modelExchange is None
     assert float(md.defaultExperiment.stepSize) == 1e-3
     # both validation cells of the case: the dynamometer (two runs) and the J-turn wheel FL
-    for cell in ("est_dyno__clean", "est_turn__clean"):
+    for cell in ("est_dyno__clean__nominal", "est_turn__clean__nominal"):
         assert _relative_error(out, est_run.run_dir, cell, method, "FL") <= TOL, cell
 
 
@@ -79,15 +79,15 @@ def test_each_wheel_and_case_exports_its_own_estimator(est_run, capsys, tmp_path
     code, lines, err = _export(capsys, est_run.run_dir, "kalman", "--case", "noise", "--wheel",
                                "RR", "--out", str(out))
     assert code == 0, err
-    assert "kalman, case noise, variant nominal, wheel RR (from est_turn__noise)" in lines[0]
-    assert _relative_error(out, est_run.run_dir, "est_turn__noise", "kalman", "RR") <= TOL
+    assert "kalman, case noise, variant nominal, wheel RR (from est_turn__noise__nominal)" in lines[0]
+    assert _relative_error(out, est_run.run_dir, "est_turn__noise__nominal", "kalman", "RR") <= TOL
 
 
 def test_default_path_is_in_the_run_directory(est_run, capsys):
     code, lines, err = _export(capsys, est_run.run_dir, "pio_model", "--fmi-version", "2.0")
     assert code == 0, err
     assert Path(lines[-1]) == est_run.run_dir / "estimator_fmus" / "fmi2" / "pio_model__clean__FL.fmu"
-    assert "from est_dyno__clean, est_turn__clean" in lines[0]  # both manoeuvres agree
+    assert "from est_dyno__clean__nominal, est_turn__clean__nominal" in lines[0]  # both agree
 
 
 @pytest.mark.parametrize("method", ONLINE)
@@ -103,7 +103,7 @@ def test_an_online_estimator_is_refused_in_one_line(est_run, capsys, tmp_path, m
     (["--method", "nope"], "method 'nope' did not run"),
     (["--method", "kalman", "--case", "rain"], "no case 'rain' in the run; cases: clean, noise"),
     (["--method", "kalman", "--wheel", "XL"], "no wheel 'XL'"),
-    (["--method", "kalman", "--variant", "deviated"], "no variant 'deviated'"),
+    (["--method", "kalman", "--variant", "worn"], "no variant 'worn' in the run; variants: deviated, nominal"),
     (["--method", "kalman", "--manoeuvre", "jturn"], "no manoeuvre 'jturn'"),
     (["--method", "kalman", "--repeat", "1"], "no repeat '1' in the run; repeats: 0"),
     (["--method", "kalman", "--out", "model.txt"], "expected a .fmu file name or a folder"),
@@ -129,7 +129,7 @@ def test_a_run_without_records_is_refused(tmp_path, est_run, capsys):
 
 
 def test_the_record_holds_what_every_validation_cell_started_from(est_run):
-    for cell in ("est_dyno__clean", "est_turn__noise"):
+    for cell in ("est_dyno__clean__nominal", "est_turn__noise__deviated"):
         rec = json.loads((est_run.run_dir / "cells" / cell / "estimators.json").read_text())
         wheels = ["FL"] if cell.startswith("est_dyno") else list(WHEELS)
         assert rec["format"] == 1 and rec["Ts"] == 1e-3
@@ -139,7 +139,7 @@ def test_the_record_holds_what_every_validation_cell_started_from(est_run):
             assert all("values" in rec["methods"][m][w] for w in wheels)
         assert "online (mode 3" in rec["methods"]["cffsir"]["FL"]["refused"]
     sel = select_model(est_run.run_dir, "csir", case="noise")
-    assert sel.cells == ("est_dyno__noise", "est_turn__noise")
+    assert sel.cells == ("est_dyno__noise__nominal", "est_turn__noise__nominal")
     assert sel.model.info["hyperparameters"]["online"] is False
 
 
@@ -334,33 +334,45 @@ def test_fmu_state_get_set_and_serialise_restore_the_estimator(tmp_path, fmi_ver
     fmu.freeInstance()
 
 
-def test_variant_and_repeat_select_their_own_cells(est_run, capsys, tmp_path):
-    """A run with the variant and repeat axes (made here from est_run: each validation cell of
-    the clean case copied as variant 'deviated', repeat 1, with another model recorded)."""
+def test_the_deviated_variant_exports_its_own_identification(est_run, capsys, tmp_path):
+    out = tmp_path / "csir_dev.fmu"
+    code, lines, err = _export(capsys, est_run.run_dir, "csir", "--variant", "deviated",
+                               "--out", str(out))
+    assert code == 0, err
+    assert "csir, case clean, variant deviated, wheel FL" in lines[0]
+    for cell in ("est_dyno__clean__deviated", "est_turn__clean__deviated"):
+        assert _relative_error(out, est_run.run_dir, cell, "csir", "FL") <= TOL, cell
+    nominal = select_model(est_run.run_dir, "csir").model
+    deviated = select_model(est_run.run_dir, "csir", variant="deviated").model
+    assert nominal.digest() != deviated.digest()  # identified on another plant
+    code, lines, _ = _export(capsys, est_run.run_dir, "pio_model", "--variant", "deviated")
+    assert code == 0 and Path(lines[-1]).name == "pio_model__clean__deviated__FL.fmu"
+
+
+def test_repeat_selects_its_own_cells(est_run, capsys, tmp_path):
+    """A run with repeats (made here from est_run: the clean nominal cells copied as repeat 1,
+    with another initial force recorded)."""
     import shutil
 
-    run = tmp_path / "axes_run"
+    run = tmp_path / "repeats_run"
     shutil.copytree(est_run.run_dir, run, ignore=shutil.ignore_patterns("estimator_fmus"))
-    for cell in ("est_dyno__clean", "est_turn__clean"):
-        new = run / "cells" / f"{cell}__deviated__r1"
+    for cell in ("est_dyno__clean__nominal", "est_turn__clean__nominal"):
+        new = run / "cells" / f"{cell}__r1"
         shutil.copytree(run / "cells" / cell, new)
         st = json.loads((new / "status.json").read_text())
-        st.update(cell_id=new.name, variant="deviated", repeat=1)
+        st.update(cell_id=new.name, repeat=1)
         (new / "status.json").write_text(json.dumps(st))
         rec = json.loads((new / "estimators.json").read_text())
         for entry in rec["methods"]["pio_model"].values():
             entry["values"]["fx0"] = 123.0
         (new / "estimators.json").write_text(json.dumps(rec))
-    code, lines, err = _export(capsys, run, "pio_model", "--variant", "deviated", "--repeat", "1")
+    code, lines, err = _export(capsys, run, "pio_model", "--repeat", "1")
     assert code == 0, err
-    assert Path(lines[-1]).name == "pio_model__clean__deviated__r1__FL.fmu"
+    assert Path(lines[-1]).name == "pio_model__clean__r1__FL.fmu"
     md = read_model_description(lines[-1])
     assert {v.name: v.start for v in md.modelVariables}["fx0"] == "123.0"
-    code, lines, err = _export(capsys, run, "pio_model")  # defaults: nominal, repeat 0
+    code, lines, err = _export(capsys, run, "pio_model")  # default: repeat 0
     assert code == 0 and Path(lines[-1]).name == "pio_model__clean__FL.fmu", err
-    # the deviated variant has repeat 1 only: it is taken without --repeat
-    code, lines, err = _export(capsys, run, "pio_model", "--variant", "deviated")
-    assert code == 0 and Path(lines[-1]).name == "pio_model__clean__deviated__r1__FL.fmu", err
 
 
 def test_check_fmu_takes_an_exported_estimator_as_a_third_party_fmu(tmp_path, capsys):

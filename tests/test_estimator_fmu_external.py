@@ -54,7 +54,7 @@ def given_back(est_run, tmp_path_factory):
     assert fxbench(["export-estimator", str(est_run.run_dir), "--method", "kalman",
                     "--fmi-version", "2.0", "--out", str(out)]) == 0
     exported["fmu2_kalman"] = ("kalman", out)
-    extra = '[campaign]\ncases = ["clean"]\n' + "".join(
+    extra = '[campaign]\ncases = ["clean"]\nvariants = ["nominal"]\n' + "".join(
         f'[estimator_fmus.{ident}]\nfmu = "{path}"\n' for ident, (_, path) in exported.items())
     cfg_path = write_campaign(folder, extra)
     cfg = load_config(cfg_path)
@@ -94,6 +94,7 @@ BAD = """
     [campaign]
     manoeuvres = ["est_turn"]
     cases = ["clean"]
+    variants = ["nominal"]
     methods = ["pio_model"]
     [estimator_fmus.linear]
     fmu = "{fmu}"
@@ -169,6 +170,7 @@ def test_a_failing_run_ends_that_run_and_the_next_run_starts_afresh(tmp_path, fm
         [campaign]
         manoeuvres = ["est_dyno"]
         cases = ["clean"]
+        variants = ["nominal"]
         methods = ["pi_classic"]
         [estimator_fmus.errors]
         fmu = "{fmus['bad_est']}"

@@ -152,7 +152,9 @@ def select_model(run_dir: Path | str, method: str, *, case: str | None = None,
             f"{method} differs between the manoeuvres of case {case} ({', '.join(sorted(digests))}: "
             "their plants have different nominal parameters); choose one with --manoeuvre")
     model = next(iter(models.values()))
-    chosen = run.metadata.get("tuning", {}).get("chosen", {}).get(case, {}).get(method, {})
+    some = next(c for c in cells if c.cell_id in found)
+    key = some.cell_id[len(some.manoeuvre) + 2:]  # "<case>[__<variant>][__r<repeat>]"
+    chosen = run.metadata.get("tuning", {}).get("chosen", {}).get(key, {}).get(method, {})
     model.info = {"run_dir": str(run.path.resolve()), "cells": sorted(found), "case": case,
                   "variant": variant, "repeat": int(rep), "wheel": wheel, "method": method,
                   "hyperparameters": chosen.get("chosen") if isinstance(chosen, dict) else None,
