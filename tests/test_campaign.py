@@ -617,3 +617,22 @@ def test_plant_without_a_recorded_output_names_the_signal(tmp_path):
                                         r"i, w, Fx, w_roller, R\)"):
         simulate(s, DisturbanceCase("clean"), 1,
                  lambda: Plant.from_fmu(fmu, signals=mapping, parameters=s.plant_parameters))
+
+
+def test_ready_cells_go_identification_first_then_longest_first(tmp_path, monkeypatch):
+    """One worker: the identification cells first (each unlocks its case's validation cells),
+    then the validation cells by decreasing work (the 4-wheel J-turn before the 1-wheel dyno)."""
+    from testbench.campaign import scheduler as scheduler_mod
+
+    order = []
+    real = scheduler_mod.execute_cell
+
+    def spy(task):
+        order.append(task.cell_id)
+        return real(task)
+
+    monkeypatch.setattr(scheduler_mod, "execute_cell", spy)
+    run_campaign(load_config(write_tiny_campaign(tmp_path)), reports_dir=tmp_path / "r", jobs=1,
+                 progress=False)
+    assert order == ["tiny_ident__clean", "tiny_ident__noise", "tiny_turn__clean", "tiny_turn__noise",
+                     "tiny_dyno__clean", "tiny_dyno__noise"]

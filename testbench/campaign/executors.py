@@ -48,6 +48,8 @@ class InlineExecutor:
     """Runs every task in the calling process, at submission (``--jobs 1``)."""
 
     name = "inline"
+    #: cells it runs at once (the scheduler submits no more)
+    slots = 1
 
     def __init__(self) -> None:
         self._progress: Callable[[str, int], None] | None = None
@@ -98,6 +100,7 @@ class ProcessExecutor:
     def __init__(self, jobs: int) -> None:
         self._ctx = multiprocessing.get_context("spawn")
         self._jobs = jobs
+        self.slots = jobs  # cells it runs at once (the scheduler submits no more)
         self._manager = self._ctx.Manager()
         self._queue = self._manager.Queue()
         self._pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=self._ctx)
@@ -176,6 +179,8 @@ class DaskExecutor:
     """Submits tasks to a dask.distributed scheduler at ``address`` (``--scheduler``)."""
 
     name = "dask"
+    #: no bound: the cluster's own scheduler queues the cells (in the order submitted)
+    slots = None
 
     def __init__(self, address: str) -> None:
         try:

@@ -3,7 +3,9 @@ ready, their outcomes written to the run directory as they arrive.
 
 A validation cell depends on the identification cell of its case (it needs what that cell
 chose and fitted, its ``ident_spec``); a cell whose dependency failed is recorded as failed
-without running. When a worker process dies (a crash in native code, e.g. an FMU), every cell
+without running. Of the cells ready, identification cells go first, then the longest; an executor
+with a fixed number of workers (``slots``) gets no more cells than it can run at once, so the
+choice of the next cell is made when a worker is free, not when the cell became ready. When a worker process dies (a crash in native code, e.g. an FMU), every cell
 that was running on the pool is a suspect: the suspects are then run one at a time, so that a
 crash names its cell, which alone is recorded as failed; the others run again.
 """
@@ -66,6 +68,7 @@ class CellScheduler:
         self.submitted: set[str] = set()
         self.suspects: list[str] = []  # cells that were running when a worker process died
         self.states: dict[str, str] = {cid: "done" for cid in done}
+        self.order = {cid: n for n, cid in enumerate(tasks)}
 
     def run(self) -> None:
         """Until every cell has an outcome (KeyboardInterrupt passes through)."""
@@ -104,6 +107,7 @@ class CellScheduler:
             if not self.running:
                 self._submit(self.suspects[0])
             return
+        ready = []
         for cid in self.todo:
             if cid in self.submitted:
                 continue
@@ -113,14 +117,29 @@ class CellScheduler:
                 if failed:
                     self._not_run(cid, failed[0])
                 continue
+            ready.append(cid)
+        ready.sort(key=self._priority)
+        slots = getattr(self.executor, "slots", None)
+        for cid in ready:
+            if slots is not None and len(self.running) >= slots:
+                return
             task = self.tasks[cid]
             task.progress = self.channel
+            deps = self.depends[cid]
             if deps:
                 task.ident_spec = self.specs[deps[0]]
             self.submitted.add(cid)
             self._submit(cid)
             if self.suspects:
                 return
+
+    def _priority(self, cid: str) -> tuple[int, int, int]:
+        """Order of the ready cells: identification cells first (each unlocks the validation
+        cells of its case), then the longest first (samples x wheels x methods), so the workers
+        end together; ties in the campaign's order."""
+        task = self.tasks[cid]
+        cost = task.total_samples() * len(task.scenario.wheels) * max(1, len(task.all_methods))
+        return (task.kind != "identification", -cost, self.order[cid])
 
     def _not_run(self, cid: str, failed_dep: str) -> None:
         self._record(failed_outcome(self.tasks[cid], f"not run: identification cell {failed_dep} failed"))
