@@ -48,7 +48,9 @@ import numpy as np
 
 from .errors import NotReadyError
 from .statespace import StateSpaceModel
-from .validation import check_beta, check_nonfinite_policy, check_positive_int, check_real
+from .validation import (
+    as_real_vector, check_beta, check_nonfinite_policy, check_positive_int, check_real,
+)
 
 __all__ = ["RecursiveLeastSquares", "RecursiveIV", "batch_ls", "batch_iv"]
 
@@ -94,13 +96,8 @@ class _RecursiveRegression:
 
     def update(self, u_t: np.ndarray, y_t: np.ndarray) -> bool:
         """Feed sample ``t`` (``u_t`` (m,), ``y_t`` (n,)); True when a new model was formed."""
-        u = np.asarray(u_t, dtype=float).reshape(-1)
-        y = np.asarray(y_t, dtype=float).reshape(-1)
-        if u.shape[0] != self.m or y.shape[0] != self.n:
-            raise ValueError(
-                f"u_t must have shape ({self.m},) and y_t shape ({self.n},), got "
-                f"{np.shape(u_t)} and {np.shape(y_t)}"
-            )
+        u = as_real_vector(u_t, "u_t", self.m)
+        y = as_real_vector(y_t, "y_t", self.n)
         if not (math.isfinite(float(u @ u)) and math.isfinite(float(y @ y))):
             if self.nonfinite == "raise":
                 raise ValueError(
