@@ -37,6 +37,7 @@ __all__ = [
     "RunData",
     "load_run",
     "atomic_write_bytes",
+    "run_dir_lock",
     "atomic_write_text",
     "write_json",
     "write_parquet",
@@ -47,6 +48,8 @@ __all__ = [
     "read_parquet",
     "read_status",
     "finished_cells",
+    "cell_file_problems",
+    "metrics_tables_problem",
     "ESTIMATORS_FILE",
     "read_estimator_record",
 ]
@@ -76,12 +79,80 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         try:
             os.unlink(tmp)
         except FileNotFoundError:
             pass
+        if isinstance(exc, OSError):
+            raise RunDirError(f"cannot write {path}: {exc.strerror or exc}") from None
         raise
+
+
+class run_dir_lock:
+    """Hold ``run_dir/.lock`` while a run writes the directory: a second ``fxbench run`` on the
+    same directory (two ``--resume`` at once) is refused instead of writing the same cells twice.
+
+    An advisory lock (``fcntl.flock``; where the platform has none, nothing is locked); the
+    operating system drops it when the holding process dies, so a killed run leaves no stale
+    lock. Use as a context manager.
+
+    Raises
+    ------
+    RunDirError
+        Another process holds the lock (the message gives its pid).
+    """
+
+    def __init__(self, run_dir: Path) -> None:
+        self.path = Path(run_dir) / ".lock"
+        self._fh: Any = None
+
+    def __enter__(self) -> "run_dir_lock":
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - not POSIX
+            return self
+        fh = open(self.path, "a+", encoding="utf-8")
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.seek(0)
+            holder = fh.read().strip() or "unknown pid"
+            fh.close()
+            raise RunDirError(f"{self.path.parent} is in use by another fxbench run ({holder}); "
+                              "wait until it ends, or stop it") from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(f"pid {os.getpid()}\n")
+        fh.flush()
+        self._fh = fh
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._fh is not None:
+            import fcntl
+
+            fcntl.flock(self._fh, fcntl.LOCK_UN)
+            self._fh.close()
+            self._fh = None
+
+    @staticmethod
+    def holder(run_dir: Path) -> str | None:
+        """``"pid N"`` of the process running in ``run_dir`` now, or None."""
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - not POSIX
+            return None
+        path = Path(run_dir) / ".lock"
+        if not path.is_file():
+            return None
+        with open(path, "r+", encoding="utf-8") as fh:
+            try:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                return fh.read().strip() or "unknown pid"
+            fcntl.flock(fh, fcntl.LOCK_UN)
+        return None
 
 
 def atomic_write_text(path: Path, text: str) -> None:
@@ -326,7 +397,7 @@ _KIND_ORDER = {"identification": 0, "validation": 1}
 def _read_status(path: Path, problems: list[str]) -> CellStatus | None:
     try:
         raw = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as exc:
+    except (OSError, ValueError) as exc:  # JSONDecodeError, UnicodeDecodeError
         problems.append(f"{path}: cannot read JSON: {exc}")
         return None
     if not isinstance(raw, dict):
@@ -400,17 +471,58 @@ def _read_metrics(run_dir: Path, problems: list[str]) -> pd.DataFrame:
         if pq.is_file():
             df, src = pd.read_parquet(pq), pq
         elif csv.is_file():
-            df, src = pd.read_csv(csv, keep_default_na=False, na_values=[""]), csv
+            df, src = _read_metrics_csv(csv), csv
         else:
             return with_axes(_empty_metrics())
     except Exception as exc:
         problems.append(f"{run_dir}: cannot read the metrics table: {exc}")
         return with_axes(_empty_metrics())
     try:
-        return with_axes(df, str(src))
+        table = with_axes(df, str(src))
     except RunDirError as exc:
         problems.append(str(exc))
         return with_axes(_empty_metrics())
+    return table
+
+
+def _read_metrics_csv(path: Path) -> pd.DataFrame:
+    return pd.read_csv(path, keep_default_na=False, na_values=[""])
+
+
+def metrics_tables_problem(run: "RunData") -> str | None:
+    """What is wrong when ``metrics.csv`` does not hold the table of ``metrics.parquet`` (both
+    are written from one table, the CSV with 17 significant digits, which round-trips float64
+    exactly), or None."""
+    pq, csv = run.path / "metrics.parquet", run.path / "metrics.csv"
+    if not (pq.is_file() and csv.is_file()):
+        return None
+    try:
+        other = with_axes(_read_metrics_csv(csv), str(csv))
+        pd.testing.assert_frame_equal(run.metrics.reset_index(drop=True), other.reset_index(drop=True),
+                                      check_dtype=False, check_exact=True)
+    except Exception:  # unreadable, other columns, other values: not the same table
+        return f"{csv} does not match {pq.name} (edited or damaged?)"
+    return None
+
+
+def cell_file_problems(cell: Path, samples: int | None) -> list[str]:
+    """What is wrong with the traces of a finished cell (folder ``cell``) as a reader of the run
+    uses them: ``traces.parquet`` missing or unreadable (its footer is read, not its data),
+    without the ``t`` column, or with another number of rows than the cell's ``samples``."""
+    import pyarrow.parquet as pq
+
+    path = cell / "traces.parquet"
+    if not path.is_file():
+        return [f"{path} does not exist"]
+    try:
+        meta = pq.read_metadata(path)
+    except Exception as exc:  # pyarrow raises several types for corrupt files
+        return [f"{path}: cannot read Parquet: {exc}"]
+    if "t" not in set(meta.schema.names):
+        return [f"{path}: no column 't'"]
+    if samples is not None and meta.num_rows != samples:
+        return [f"{path}: {meta.num_rows} rows, but status.json records {samples} samples"]
+    return []
 
 
 def load_run(run_dir: str | os.PathLike[str]) -> RunData:
@@ -439,9 +551,11 @@ def load_run(run_dir: str | os.PathLike[str]) -> RunData:
     config_text = ""
     cfg_path = path / "config.toml"
     if cfg_path.is_file():
-        config_text = cfg_path.read_text(encoding="utf-8")
         try:
+            config_text = tomlfile.decode(cfg_path.read_bytes(), cfg_path, RunDirError)
             config = tomlfile.loads(config_text)
+        except RunDirError as exc:
+            problems.append(str(exc))
         except tomlfile.TOMLDecodeError as exc:
             problems.append(f"{cfg_path}: invalid TOML: {exc}")
     metadata: dict[str, Any] = {}
@@ -449,7 +563,7 @@ def load_run(run_dir: str | os.PathLike[str]) -> RunData:
     if meta_path.is_file():
         try:
             metadata = json.loads(meta_path.read_text(encoding="utf-8"))
-        except json.JSONDecodeError as exc:
+        except ValueError as exc:  # JSONDecodeError, UnicodeDecodeError
             problems.append(f"{meta_path}: invalid JSON: {exc}")
         if not isinstance(metadata, dict):
             problems.append(f"{meta_path}: expected a JSON object, got {type(metadata).__name__}")

@@ -81,7 +81,7 @@ def test_report_of_a_killed_run_names_the_missing_cells_and_exits_1(killed, tmp_
     assert sorted(line.split("(")[1].split(")")[0].split(", ")) == missing
     assert line.endswith(f"complete it with 'fxbench run --resume {run_dir}'")
     html = (run_dir / "index.html").read_text(encoding="utf-8")
-    assert "INCOMPLETE: 3 of 6 cells missing (the run did not finish)" in html
+    assert "INCOMPLETE: 3 of 6 cells missing (the run has not finished)" in html
     assert "all 3 cells completed" not in html and "all 6 cells completed" not in html
 
 
@@ -121,3 +121,122 @@ def test_report_refuses_or_flags_what_it_cannot_check(finished, tmp_path, capsys
 def test_a_finished_run_records_every_planned_cell(finished):
     meta = json.loads((finished / "metadata.json").read_text())
     assert meta["state"] == "done" and meta["cells"] == {c: "done" for c in TINY_CELLS}
+
+
+# ---------------------------------------------------------------------- --resume verification
+DYNO, IDENT = "tiny_dyno__noise", "tiny_ident__clean"
+
+
+def _truncate(path: Path) -> None:
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+
+
+def _cut_rows(path: Path) -> None:
+    pd.read_parquet(path).head(10).to_parquet(path)
+
+
+DAMAGE = {
+    "traces-truncated": (DYNO, lambda d: _truncate(d / "traces.parquet"), r"traces\.parquet: cannot read Parquet"),
+    "traces-text": (DYNO, lambda d: (d / "traces.parquet").write_text("not parquet"), r"traces\.parquet: cannot read Parquet"),
+    "traces-deleted": (DYNO, lambda d: (d / "traces.parquet").unlink(), r"traces\.parquet does not exist"),
+    "traces-of-another-cell": (DYNO, lambda d: shutil.copy(d.parent / "tiny_turn__noise" / "traces.parquet",
+                                                           d / "traces.parquet"),
+                               r"traces\.parquet: missing column\(s\) \['w_roller'\] of a 'tiny_dyno' cell"),
+    "traces-rows-cut": (DYNO, lambda d: _cut_rows(d / "traces.parquet"),
+                        r"traces\.parquet: 10 rows, but status\.json records 500 samples"),
+    "status-not-json": (DYNO, lambda d: (d / "status.json").write_text("{nope"), r"status\.json is not valid JSON"),
+    "status-a-list": (DYNO, lambda d: (d / "status.json").write_text("[1, 2]"),
+                      r"status\.json: expected a JSON object, got list"),
+    "status-latin1": (DYNO, lambda d: (d / "status.json").write_bytes(b'{"state": "done\xe9"}'),
+                      r"status\.json is not valid JSON: 'utf-8' codec can't decode"),
+    "status-other-cell": (DYNO, lambda d: (d / "status.json").write_text(json.dumps(
+        {**json.loads((d / "status.json").read_text()), "cell_id": "tiny_turn__noise"})),
+                          r"status\.json: cell_id is 'tiny_turn__noise', not 'tiny_dyno__noise'"),
+    "ident-traces-truncated": (IDENT, lambda d: _truncate(d / "traces.parquet"), r"traces\.parquet: cannot read Parquet"),
+    "ident-tuning-not-json": (IDENT, lambda d: (d / "tuning.json").write_text("{"), r"tuning\.json is not valid JSON"),
+    "ident-tuning-no-method": (IDENT, lambda d: (d / "tuning.json").write_text(json.dumps(
+        {k: v for k, v in json.loads((d / "tuning.json").read_text()).items() if k != "kalman"})),
+                               r"tuning\.json: no tuning record for method\(s\) \['kalman'\]"),
+    "ident-tracks-truncated": (IDENT, lambda d: _truncate(d / "eigenvalues.parquet"),
+                               r"eigenvalues\.parquet: cannot read Parquet"),
+}
+
+
+@pytest.mark.parametrize("name", list(DAMAGE))
+def test_resume_runs_a_damaged_cell_again_and_ends_as_an_intact_run(finished, tmp_path, capsys, name):
+    cell, damage, match = DAMAGE[name]
+    run_dir = _copy(finished, tmp_path)
+    damage(run_dir / "cells" / cell)
+    code = cli_main(["run", "--resume", str(run_dir), "--jobs", "1", "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 0 and "Traceback" not in err, err
+    line = next(ln for ln in err.splitlines() if " is damaged (" in ln)
+    assert line.startswith(f"fxbench run: cell {cell} of {run_dir} is damaged (") and line.endswith("; it runs again")
+    assert re.search(match, line), line
+    # the cell ran again: the run equals the undamaged one (cells are deterministic)
+    pd.testing.assert_frame_equal(pd.read_parquet(finished / "cells" / cell / "traces.parquet"),
+                                  pd.read_parquet(run_dir / "cells" / cell / "traces.parquet"), check_exact=True)
+    pd.testing.assert_frame_equal(pd.read_parquet(finished / "metrics.parquet"),
+                                  pd.read_parquet(run_dir / "metrics.parquet"), check_exact=True)
+    assert _report(run_dir, capsys)[0] == 0
+
+
+def test_resume_keeps_intact_cells_untouched(finished, tmp_path, capsys):
+    run_dir = _copy(finished, tmp_path)
+    _truncate(run_dir / "cells" / DYNO / "traces.parquet")
+    before = {c: (run_dir / "cells" / c / "traces.parquet").stat().st_mtime_ns for c in TINY_CELLS if c != DYNO}
+    assert cli_main(["run", "--resume", str(run_dir), "--jobs", "1", "--no-progress"]) == 0
+    assert capsys.readouterr().err.count(" is damaged (") == 1
+    assert {c: (run_dir / "cells" / c / "traces.parquet").stat().st_mtime_ns for c in before} == before
+
+
+def test_resume_rewrites_an_unreadable_metadata_json(finished, tmp_path, capsys):
+    run_dir = _copy(finished, tmp_path)
+    (run_dir / "metadata.json").write_text("{")
+    assert cli_main(["run", "--resume", str(run_dir), "--jobs", "1", "--no-progress"]) == 0
+    assert json.loads((run_dir / "metadata.json").read_text())["state"] == "done"
+    assert _report(run_dir, capsys)[0] == 0
+
+
+def test_a_run_directory_in_use_is_refused(finished, tmp_path, capsys):
+    """Two ``--resume`` of one run at once would write the same cells twice: the second is
+    refused while the first holds the directory's lock (released when its process ends)."""
+    from testbench.rundir import run_dir_lock
+
+    run_dir = _copy(finished, tmp_path)
+    with run_dir_lock(run_dir):
+        code = cli_main(["run", "--resume", str(run_dir), "--jobs", "1", "--no-progress"])
+        err = capsys.readouterr().err
+        assert code == 2 and len(err.strip().splitlines()) == 1
+        assert f"{run_dir} is in use by another fxbench run (pid {os.getpid()})" in err
+        shutil.rmtree(run_dir / "cells" / DYNO)
+        code, out, _ = _report(run_dir, capsys)
+        assert code == 1 and f"the run is still running (pid {os.getpid()})" in out
+    assert cli_main(["run", "--resume", str(run_dir), "--jobs", "1", "--no-progress"]) == 0
+
+
+def test_an_unwritable_report_file_is_a_one_line_error(finished, tmp_path, capsys):
+    run_dir = _copy(finished, tmp_path)
+    (run_dir / "index.html").unlink()
+    (run_dir / "index.html").mkdir()
+    code, out, err = _report(run_dir, capsys)
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert re.search(r"cannot write .*index\.html: Is a directory", err)
+
+
+def test_config_edited_after_the_run_is_refused_except_its_criteria(finished, tmp_path, capsys):
+    import tomli_w
+
+    from testbench.tomlfile import loads
+
+    run_dir = _copy(finished, tmp_path)
+    cfg = run_dir / "config.toml"
+    original = cfg.read_text()
+    gate = {"metric": "mae", "method": "csir", "manoeuvre": "tiny_dyno", "case": "clean", "max": 1e12}
+    cfg.write_text(tomli_w.dumps({**loads(original), "criteria": [gate]}))
+    code, out, _ = _report(run_dir, capsys)  # criteria judge a run: editing them is how gates evolve
+    assert code == 0 and "criteria: 1 passed, 0 failed" in out
+    cfg.write_text(original.replace('"noise"', '"interference"'))
+    code, _, err = _report(run_dir, capsys)
+    assert code == 2 and "config.toml differs from the configuration the run recorded in metadata.json" in err

@@ -20,6 +20,7 @@ from testbench.report import RunDirError, finish_run
 from testbench.report import cli as report_cli
 from testbench.report.figures import fmt_value
 from testbench.report.reference import PUBLISHED, published_table_for
+from testbench.rundir import write_csv
 
 
 @pytest.fixture(scope="module")
@@ -276,6 +277,7 @@ def test_non_finite_metrics_are_stated(tmp_path):
     diverged = (m.method == "cffsir") & (m.case == "noise")
     m.loc[diverged, "value"] = np.nan
     m.to_parquet(run / "metrics.parquet", index=False)
+    write_csv(run / "metrics.csv", m)  # a run writes both tables
     html_text = finish_run(run).index_html.read_text(encoding="utf-8")
     s = parse(html_text)
     text = " ".join(" ".join(s.text).split())
@@ -315,6 +317,7 @@ def test_ratio_of_a_non_finite_value_is_nan(tmp_path):
     m = pd.read_parquet(run / "metrics.parquet")
     m.loc[m.method == "csir", "value"] = np.inf
     m.to_parquet(run / "metrics.parquet", index=False)
+    write_csv(run / "metrics.csv", m)  # a run writes both tables
     s = parse(finish_run(run).index_html.read_text(encoding="utf-8"))
     assert s.tables["ratio-overview"][1][1] == "NaN (published 0.503)"
     ratio_row = [r for r in s.tables["summary-jturn"] if r and r[0] == "CFF-SIR / C-SIR"][0]

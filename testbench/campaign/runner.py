@@ -28,7 +28,9 @@ import hashlib
 import importlib.metadata
 import os
 import platform
+import shutil
 import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -42,9 +44,9 @@ from ..disturbances import DisturbanceCase
 from ..metrics import TABLE_COLUMNS, cell_metrics, identification_metrics
 from ..rundir import (
     RunDirError,
+    run_dir_lock,
     atomic_write_text,
     cell_dir,
-    finished_cells,
     new_run_dir,
     read_json,
     read_parquet,
@@ -59,6 +61,7 @@ from .executors import make_executor
 from .methods import nominal_params, start_values, variant_parameters
 from .preflight import PreflightError, check_config, check_plants, check_tasks
 from .progress import CellProgress
+from .resume import verify_finished
 from .scheduler import CellScheduler
 
 __all__ = ["CampaignError", "CampaignInterrupted", "run_campaign", "cell_seed", "TUNING_PROCEDURE"]
@@ -376,11 +379,27 @@ def run_campaign(
         except PreflightError as exc:
             raise CampaignError(str(exc)) from None
         run_dir = _open_run_dir(cfg, reports_dir, resume)
+        lock = run_dir_lock(run_dir)
+        lock.__enter__()
     except BaseException:
         if early is not None:
             early.shutdown()
         raise
-    done = set(finished_cells(run_dir)) & set(tasks)
+    try:
+        return _run_cells(cfg, run_dir, fmus, tasks, depends, jobs, early, progress, start)
+    finally:
+        lock.__exit__(None, None, None)
+
+
+def _run_cells(cfg: CampaignConfig, run_dir: Path, fmus: dict[str, dict[str, Any]],
+               tasks: dict[str, CellTask], depends: dict[str, list[str]], jobs: int,
+               early: Any, progress: bool, start: float) -> Path:
+    """The cells not yet done (damaged finished cells again), then the tables and metadata."""
+    done, damaged = verify_finished(run_dir, tasks)
+    for cid, why in damaged.items():
+        print(f"fxbench run: cell {cid} of {run_dir} is damaged ({why}); it runs again",
+              file=sys.stderr)
+        shutil.rmtree(cell_dir(run_dir, cid))
     _write_plan(run_dir, tasks, done)
     todo = [cid for cid in tasks if cid not in done]
     executor = early or make_executor(min(jobs, max(1, len(todo))), None)

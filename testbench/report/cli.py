@@ -102,6 +102,9 @@ def incomplete_line(outcome: RunOutcome) -> str:
     """One line for a run whose planned cells did not all finish."""
     miss = outcome.missing_cells
     shown = ", ".join(miss[:5]) + (f", ... ({len(miss) - 5} more)" if len(miss) > 5 else "")
+    if outcome.running:
+        return (f"run INCOMPLETE: {len(miss)} of {outcome.planned} cells missing ({shown}); the run "
+                f"is still running ({outcome.running}): report it again when it has finished")
     return (f"run INCOMPLETE: {len(miss)} of {outcome.planned} cells missing ({shown}); the run "
             f"did not finish: complete it with 'fxbench run --resume {outcome.run_dir}'")
 

@@ -9,7 +9,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Sequence
 
-from ..rundir import RunDirError, atomic_write_text, load_run, write_csv
+from ..rundir import (
+    CellStatus,
+    RunData,
+    RunDirError,
+    atomic_write_text,
+    cell_file_problems,
+    load_run,
+    metrics_tables_problem,
+    run_dir_lock,
+    write_csv,
+)
 from .baseline import DEFAULT_TOLERANCE, BaselineComparison, compare_runs
 from .baseline_html import render_comparison
 from .criteria import Check, evaluate_criteria, parse_criteria
@@ -40,6 +50,8 @@ class RunOutcome:
         Cells the run planned that never finished (killed or still running).
     planned : int
         Number of cells the run planned (the cells present when it does not record them).
+    running : str or None
+        ``"pid N"`` of the ``fxbench run`` still writing the run directory, if one is.
     junit_xml, criteria_json : Path or None
         Written only when the configuration declares criteria.
     statistics : RunStatistics or None
@@ -53,6 +65,7 @@ class RunOutcome:
     failed_cells: list[str] = field(default_factory=list)
     missing_cells: list[str] = field(default_factory=list)
     planned: int = 0
+    running: str | None = None
     junit_xml: Path | None = None
     criteria_json: Path | None = None
     statistics: RunStatistics | None = None
@@ -87,12 +100,7 @@ def finish_run(run_dir: str | os.PathLike[str]) -> RunOutcome:
         A ``[[criteria]]`` table is malformed (unknown key or metric, no bound, wrong type).
     """
     run = load_run(run_dir)
-    for name, what in (("config.toml", "resolved configuration"), ("metadata.json", "record")):
-        if not (run.path / name).is_file():
-            raise RunDirError(
-                f"{run.path}: no {name}; the report needs the run's {what}, which 'fxbench run' "
-                f"writes before the first cell (not a complete run directory; a report without "
-                "it would claim what cannot be checked)")
+    _check_intact(run)
     try:
         stats = run_statistics(run.metrics, run.config, source=str(run.path / "config.toml"))
     except StatisticsError as exc:
@@ -115,7 +123,53 @@ def finish_run(run_dir: str | os.PathLike[str]) -> RunOutcome:
         run_dir=run.path, index_html=index, failed=sum(not c.passed for c in checks),
         checks=checks, failed_cells=[c.cell_id for c in run.cells if c.state != "done"],
         missing_cells=run.missing_cells, planned=len(run.planned_cells or run.cells),
+        running=run_dir_lock.holder(run.path),
         junit_xml=junit_path, criteria_json=json_path, statistics=stats)
+
+
+def _check_intact(run: RunData) -> None:
+    """Refuse (RunDirError) a run directory the report cannot vouch for: without its resolved
+    configuration or record, with damaged files, or with a configuration edited after the run
+    (beyond what only judges it)."""
+    for name, what in (("config.toml", "resolved configuration"), ("metadata.json", "record")):
+        if not (run.path / name).is_file():
+            raise RunDirError(
+                f"{run.path}: no {name}; the report needs the run's {what}, which 'fxbench run' "
+                f"writes before the first cell (not a complete run directory; a report without "
+                "it would claim what cannot be checked)")
+    damaged = [p for c in run.cells if c.state == "done"
+               for p in cell_file_problems(run.path / "cells" / c.cell_id, _samples(c))]
+    table_problem = metrics_tables_problem(run)
+    if table_problem:
+        damaged.append(table_problem)
+    assembled = run.metadata.get("state") in ("done", "failed", "interrupted")  # tables written
+    if assembled and run.identification is None and any(
+            c.kind == "identification" and c.state == "done" for c in run.cells):
+        damaged.append(f"{run.path / 'identification.parquet'} does not exist")
+    recorded = run.metadata.get("config")
+    if isinstance(recorded, dict) and _what_ran(recorded) != _what_ran(run.config):
+        raise RunDirError(
+            f"{run.path / 'config.toml'} differs from the configuration the run recorded in "
+            "metadata.json in more than its [[criteria]] and [campaign].compare (edited after the "
+            "run?); the report judges a run by the configuration it ran with: restore "
+            "config.toml, or run the edited configuration anew")
+    if damaged:
+        raise RunDirError(f"{run.path}: damaged files: " + "; ".join(damaged)
+                          + f" ('fxbench run --resume {run.path}' writes them again)")
+
+
+def _what_ran(config: dict) -> dict:
+    """A configuration without what only judges a run (criteria, compared pairs), which may be
+    edited after it ran and the report rebuilt."""
+    out = {k: v for k, v in config.items() if k != "criteria"}
+    if isinstance(out.get("campaign"), dict):
+        out["campaign"] = {k: v for k, v in out["campaign"].items() if k != "compare"}
+    return out
+
+
+def _samples(cell: CellStatus) -> int | None:
+    samples = cell.extra.get("samples")
+    return samples if isinstance(samples, int) and not isinstance(samples, bool) else None
 
 
 @dataclass(frozen=True)

@@ -151,8 +151,8 @@ def _verdict(checks: Sequence[Check] | None, run: RunData) -> str:
     planned = len(run.planned_cells or run.cells)
     if missing:
         cls = "fail"
-        parts.append(f"INCOMPLETE: {len(missing)} of {planned} cells missing (the run did not "
-                     "finish)")
+        parts.append(f"INCOMPLETE: {len(missing)} of {planned} cells missing (the run has not "
+                     "finished)")
     if failed_cells:
         cls = "fail"
         parts.append(f"{len(failed_cells)} of {planned} cells FAILED")

@@ -1,0 +1,104 @@
+"""Which finished cells of a run directory ``--resume`` keeps: only the intact ones.
+
+A cell counts as finished when its ``status.json`` says ``done``; before it is kept, its files
+are checked as the end of the run will use them: ``status.json`` is a JSON object naming the
+cell, ``traces.parquet`` reads, has the trace columns of its scenario and methods and as many
+rows as the status records samples, its metrics can be computed; an identification cell also
+has a readable ``tuning.json`` with an entry per method and readable eigenvalue tracks. A cell
+that fails any check is damaged: :func:`verify_finished` names what is wrong, and the campaign
+runs the cell again (cells are deterministic: same seed, same result).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+
+from ..loop import SignalLayout
+from ..metrics import cell_metrics, identification_metrics
+from ..rundir import RunDirError, cell_dir, read_json, read_parquet
+from .cells import CellTask
+
+__all__ = ["verify_finished"]
+
+_NOT_DONE = "not done"
+
+
+def verify_finished(run_dir: Path, tasks: Mapping[str, CellTask]) -> tuple[set[str], dict[str, str]]:
+    """The intact finished cells of ``run_dir`` among ``tasks``, and the damaged ones.
+
+    Returns
+    -------
+    done : set of str
+        Cells whose files are intact (kept).
+    damaged : dict cell id -> str
+        Cells with a ``status.json`` whose files are not intact, and why (one line).
+    """
+    done: set[str] = set()
+    damaged: dict[str, str] = {}
+    for cid, task in tasks.items():
+        d = cell_dir(run_dir, cid)
+        if not (d / "status.json").exists():
+            continue
+        why = _problem(d, task)
+        if why is None:
+            done.add(cid)
+        elif why != _NOT_DONE:
+            damaged[cid] = why
+    return done, damaged
+
+
+def _problem(d: Path, task: CellTask) -> str | None:
+    """Why the finished cell in ``d`` is not intact, ``_NOT_DONE`` for a cell that did not
+    finish as done (failed: run again as usual), None when it is intact."""
+    try:
+        status = read_json(d / "status.json")
+    except RunDirError as exc:
+        return str(exc)
+    if not isinstance(status, dict):
+        return f"{d / 'status.json'}: expected a JSON object, got {type(status).__name__}"
+    if status.get("state") != "done":
+        return _NOT_DONE
+    if status.get("cell_id") != task.cell_id:
+        return f"{d / 'status.json'}: cell_id is {status.get('cell_id')!r}, not {task.cell_id!r}"
+    try:
+        traces = read_parquet(d / "traces.parquet")
+    except RunDirError as exc:
+        return str(exc)
+    ident = task.kind == "identification"
+    expected = SignalLayout.of(task.scenario).columns(() if ident else task.methods) + ["segment", "scored"]
+    missing = [c for c in expected if c not in traces.columns]
+    if missing:
+        return (f"{d / 'traces.parquet'}: missing column(s) {missing[:5]}"
+                + (f" and {len(missing) - 5} more" if len(missing) > 5 else "")
+                + f" of a {task.scenario.name!r} cell")
+    samples = status.get("samples", task.total_samples())
+    if len(traces) != samples:
+        return f"{d / 'traces.parquet'}: {len(traces)} rows, but status.json records {samples} samples"
+    try:
+        if ident:
+            return _identification_problem(d, task)
+        cell_metrics(traces, task.scenario.name, task.case.name, task.all_methods,
+                     task.scenario.wheels, task.variant, task.repeat)
+    except (ValueError, KeyError) as exc:  # MetricsError is a ValueError
+        return f"{d / 'traces.parquet'}: its metrics cannot be computed: {exc}"
+    return None
+
+
+def _identification_problem(d: Path, task: CellTask) -> str | None:
+    try:
+        tuning = read_json(d / "tuning.json")
+        tracks = read_parquet(d / "eigenvalues.parquet")
+    except RunDirError as exc:
+        return str(exc)
+    if not isinstance(tuning, dict):
+        return f"{d / 'tuning.json'}: expected a JSON object, got {type(tuning).__name__}"
+    missing = [m for m in task.methods if not isinstance(tuning.get(m), dict) or "chosen" not in tuning[m]]
+    if missing:
+        return f"{d / 'tuning.json'}: no tuning record for method(s) {missing}"
+    try:
+        identification_metrics(tracks, task.scenario.name, task.case.name, task.scenario.score_from,
+                               task.variant, task.repeat)
+    except (ValueError, KeyError) as exc:
+        return f"{d / 'eigenvalues.parquet'}: its metrics cannot be computed: {exc}"
+    return None
