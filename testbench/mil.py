@@ -132,14 +132,13 @@ class MilResult:
         row = self._row(metric, method, manoeuvre, case, wheel, variant)
         return float(row["ci_low"]), float(row["ci_high"])
 
-    def table(self, metric: str, wheel: str = "mean") -> pd.DataFrame:
-        """A metric as a (manoeuvre, case) x method table of means over the repeats, like the
-        paper's Tables 1-3 (index (manoeuvre, case, variant) when the run has several plant
-        variants)."""
+    def table(self, metric: str, wheel: str = "mean", variant: str = "nominal") -> pd.DataFrame:
+        """A metric as a (manoeuvre, case) x method table of means over the repeats, on one
+        plant variant, like the paper's Tables 1-3."""
         m = self.statistics
-        m = m[(m["metric"] == metric) & (m["wheel"] == wheel)]
-        index = ["manoeuvre", "case"] + (["variant"] if m["variant"].nunique() > 1 else [])
-        return m.pivot_table(index=index, columns="method", values="mean", aggfunc="first")
+        m = m[(m["metric"] == metric) & (m["wheel"] == wheel) & (m["variant"] == variant)]
+        return m.pivot_table(index=["manoeuvre", "case"], columns="method", values="mean",
+                             aggfunc="first", sort=False)
 
     def assert_no_regression(self, baseline: str | os.PathLike[str], *,
                              tolerance: float | None = None, ignore: Sequence[str] = (),

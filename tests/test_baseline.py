@@ -292,3 +292,15 @@ def test_single_repeat_run_against_a_baseline_with_repeats_compares_repeat_zero(
     assert all(c.verdict == "unchanged" and c.change == 0 and (c.n_baseline, c.n_run) == (1, 1)
                for c in comp.changes)
     assert all("repeat(s) 1, 2 on one side only" in c.note for c in comp.changes)
+
+
+def test_machine_specific_paths_are_not_configuration():
+    base = {"campaign": {"scenario_dirs": ["/home/a/scen"], "seed": 1},
+            "plants": {"Vehicle4WIDEV": {"fmu": "/home/a/v.fmu", "signals": "/home/a/s.toml"}},
+            "estimator_fmus": {"mine": {"fmu": "/home/a/est.fmu", "step": 0.001}}}
+    run = {"campaign": {"scenario_dirs": ["/ci/scen"], "seed": 1},
+           "plants": {"Vehicle4WIDEV": {"fmu": "/ci/v.fmu", "signals": "/ci/s.toml"}},
+           "estimator_fmus": {"mine": {"fmu": "/ci/est.fmu", "step": 0.002}}}
+    assert config_differences(base, run) == [
+        ("estimator_fmus.mine.step", "config.toml [estimator_fmus.mine].step: 0.001 in the "
+                                     "baseline, 0.002 in the run")]

@@ -24,6 +24,7 @@ from typing import Any
 
 import pytest
 
+import numpy as np
 import pandas as pd
 
 from report_fixtures import FixtureSpec, write_run
@@ -336,13 +337,16 @@ def test_quick_run_report_in_chromium(browser, quick_report):
     assert console == [], console
     assert network == [], network
     run = quick_report.parent
-    m = pd.read_csv(run / "metrics.csv")
+    st = pd.read_csv(run / "statistics.csv", keep_default_na=False, na_values=[""])
     statuses = [json.loads(p.read_text()) for p in sorted(run.glob("cells/*/status.json"))]
-    validation = sorted({s["manoeuvre"] for s in statuses if s["kind"] == "validation"})
+    validation = sorted({(s["manoeuvre"], s.get("variant", "nominal")) for s in statuses
+                         if s["kind"] == "validation"})
     assert validation, "the quick run has no validation manoeuvre"
-    for man in validation:
-        rows = json.loads(browser.evaluate(JS_TABLE % f"summary-{man}"))
-        assert rows, f"no summary table for {man}"
+    several = len({v for _, v in validation}) > 1
+    for man, variant in validation:
+        table = f"summary-{man}-{variant}" if several else f"summary-{man}"
+        rows = json.loads(browser.evaluate(JS_TABLE % table))
+        assert rows, f"no summary table {table}"
         cells = {}          # (case label, method label) -> row, following the rowspan
         case = None
         for r in rows[2:]:
@@ -351,15 +355,20 @@ def test_quick_run_report_in_chromium(browser, quick_report):
                 case, r = r[0], r[1:]
             cells[(case, r[0])] = r
         for s in statuses:
-            if s["manoeuvre"] != man or s["state"] != "done":
+            if (s["manoeuvre"], s.get("variant", "nominal")) != (man, variant) or \
+                    s["state"] != "done":
                 continue
             label = {"clean": "without noise or interference", "noise": "with noise",
                      "interference": "with interference"}[s["case"]]
             for method, name in (("cffsir", "CFF-SIR"), ("csir", "C-SIR")):
-                sel = m[(m.manoeuvre == man) & (m.case == s["case"]) & (m.method == method)
-                        & (m.wheel == "mean") & (m.metric == "mae")]
+                row = st[(st.manoeuvre == man) & (st.case == s["case"]) & (st.variant == variant)
+                         & (st.method == method) & (st.wheel == "mean") & (st.metric == "mae")]
+                row = row.iloc[0]
+                want = fmt_value(float(row["mean"]))
+                if row.n > 1 and not np.isnan(row.ci_low):
+                    want += f" [{fmt_value(row.ci_low)}, {fmt_value(row.ci_high)}]"
                 assert (label, name) in cells, (man, label, name)
-                assert cells[(label, name)][1] == fmt_value(float(sel.value.iloc[0]))
+                assert cells[(label, name)][1] == want
     plots = [p for p in json.loads(browser.evaluate(JS_PLOTS)) if p["visible"]]
     assert plots and all(p["drawn"] == p["paths"] > 0 for p in plots)
     ARTIFACTS.mkdir(exist_ok=True)
