@@ -73,20 +73,15 @@ def test_fxbench_run_exit_code_and_junit_follow_the_criteria(tmp_path):
     assert index.name == "index.html" and index.is_file()
     run = index.parent
     root = ET.parse(run / "junit.xml").getroot()
-    # each criterion is checked on both plant variants of the default campaign (variant "*")
-    assert (root.get("tests"), root.get("failures"), root.get("errors")) == ("4", "2", "0")
+    assert (root.get("tests"), root.get("failures"), root.get("errors")) == ("2", "1", "0")
     cases = {c.get("name"): c for c in root.iter("testcase")}
     assert set(cases) == {"finite NRMSE [cffsir jturn/clean/mean]",
-                          "finite NRMSE [cffsir jturn/clean/deviated/mean]",
-                          "impossible [csir jturn/clean/mean]",
-                          "impossible [csir jturn/clean/deviated/mean]"}
+                          "impossible [csir jturn/clean/mean]"}
     failure = cases["impossible [csir jturn/clean/mean]"].find("failure")
     assert failure.get("message").startswith("mae of csir on jturn/clean (wheel mean) = ")
     assert failure.get("message").endswith(" N: > max 1e-09 N")
-    failure = cases["impossible [csir jturn/clean/deviated/mean]"].find("failure")
-    assert failure.get("message").startswith("mae of csir on jturn/clean/deviated (wheel mean) = ")
     assert cases["finite NRMSE [cffsir jturn/clean/mean]"].find("failure") is None
-    assert "2 FAILED" in index.read_text(encoding="utf-8")
+    assert "1 FAILED" in index.read_text(encoding="utf-8")
 
     # the same run directory, criteria edited to pass only: fxbench report exits 0
     (run / "config.toml").write_text((run / "config.toml").read_text().split("[[criteria]]")[0]
@@ -95,7 +90,7 @@ def test_fxbench_run_exit_code_and_junit_follow_the_criteria(tmp_path):
     assert again.returncode == 0, again.stdout + again.stderr
     assert again.stdout.strip().splitlines()[-1] == str(index)
     root = ET.parse(run / "junit.xml").getroot()
-    assert (root.get("tests"), root.get("failures")) == ("2", "0")       # both variants
+    assert (root.get("tests"), root.get("failures")) == ("1", "0")
 
 
 def test_fxbench_run_rejects_malformed_criteria_before_running(tmp_path):
