@@ -49,7 +49,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("config", nargs="?", metavar="CONFIG", default=None,
                         help="campaign TOML file (default: the built-in paper campaign)")
     parser.add_argument("--quick", action="store_true",
-                        help="every manoeuvre and case, shorter and fewer runs (well under a minute)")
+                        help="every manoeuvre, case and plant variant, shorter runs and 2 repeats (about a minute)")
     parser.add_argument("--jobs", "-j", type=int, default=None, metavar="N",
                         help=f"parallel worker processes (default: the machine's cores, {os.cpu_count()})")
     parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
