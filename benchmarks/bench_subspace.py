@@ -9,8 +9,8 @@ window 1000); the per-wheel estimators of ``estimators.pipeline`` of every ident
 mode 3 (online, the default of ``make_estimator``) and mode 2 (what the default campaign runs);
 and a breakdown of where the time goes (column update vs model extraction).
 
-Both implementations of ``RecursiveN4SID`` are timed: the compiled kernels
-(:mod:`estimators._kernels`, numba) and the pure-numpy path (``FXBENCH_NO_NUMBA=1``). The batch
+Both paths of ``RecursiveN4SID`` are timed: its kernels (:mod:`estimators._kernels`) compiled
+by numba and the same kernels interpreted (``FXBENCH_NO_NUMBA=1``). The batch
 baseline is the library's own ``estimators.subspace.n4sid`` (numpy: Hankel moments by one BLAS
 product, Cholesky, ``eigh`` of ``Xi``, least squares), unchanged. The first-call compile cost
 of the kernels is measured in a fresh process with an empty numba cache, then with the cache.
@@ -41,7 +41,7 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from estimators import _kernels  # noqa: E402
+from estimators import _jit  # noqa: E402
 from estimators.edwm import EDWMParams, discretize  # noqa: E402
 from estimators.pipeline import IDENTIFIED_METHODS, identify, make_estimator  # noqa: E402
 from estimators.recursive import RecursiveN4SID  # noqa: E402
@@ -92,7 +92,7 @@ def per_sample_us(variant: str, update_every: int, u, y, warm: int, repeats: int
         rec = RecursiveN4SID(N_ORDER, M_IN, L_OUT, rows, variant, update_every=update_every,
                              feedthrough=False, **cfg)
         if not compiled:
-            rec._kern = False  # the numpy path, as with FXBENCH_NO_NUMBA=1
+            rec._kern = _jit.interpreted()  # as with FXBENCH_NO_NUMBA=1
         for t in range(warm):
             rec.update(u[t], y[t])
         t0 = time.process_time()
@@ -106,7 +106,7 @@ def per_sample_us(variant: str, update_every: int, u, y, warm: int, repeats: int
 
 def compile_cost_s() -> tuple[float, float]:
     """First-call kernel compile time [s] in a fresh process: empty cache, then cached."""
-    code = ("import numpy as np; from estimators import _kernels as K; "
+    code = ("import numpy as np; from estimators import _jit as K; "
             "from estimators.recursive import RecursiveN4SID as R; "
             "r = R(2, 2, 2, 3, 'rn4sid'); r.update(np.zeros(2), np.zeros(2)); "
             "print(K.compile_seconds())")
@@ -204,7 +204,7 @@ def per_wheel_us(method: str, u, y, repeats: int, compiled: bool, online: bool =
         rec = est.identifier.rec if online else None
         kernels = hasattr(rec, "compiled")  # the regressions (rls, riv) have no kernels
         if kernels and not compiled:
-            rec._kern = False
+            rec._kern = _jit.interpreted()
         t0 = time.process_time()
         for t in range(n_id, len(u)):
             est.update(u[t, 0], y[t, 0], y[t, 1])
@@ -228,8 +228,8 @@ def main(argv: list[str] | None = None) -> int:
           f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}")
     print(f"n={N_ORDER} m={M_IN} l={L_OUT} block_rows={ROWS} window={WINDOW}; "
           f"median of {args.repeats} repeats x {args.samples} samples")
-    if not _kernels.numba_enabled():
-        print("numba not available or FXBENCH_NO_NUMBA set: only the numpy path is timed")
+    if not _jit.numba_enabled():
+        print("numba not available or FXBENCH_NO_NUMBA set: only the interpreted kernels are timed")
     else:
         first, cached = compile_cost_s()
         print(f"kernel compile on first use: {first:.2f} s (empty cache), {cached:.2f} s "
@@ -237,8 +237,8 @@ def main(argv: list[str] | None = None) -> int:
     tb = batch_us(u, y, args.repeats)
     print(f"batch estimators.subspace.n4sid (numpy) over one window ({WINDOW + ROWS - 1} "
           f"samples): {tb:9.1f} us")
-    paths = [("numpy", False)]
-    if _kernels.numba_enabled():
+    paths = [("interpreted", False)]
+    if _jit.numba_enabled():
         paths.insert(0, ("compiled", True))
     for label, compiled in paths:
         print(f"RecursiveN4SID.update, {label} path [us per sample]")
@@ -267,7 +267,7 @@ def main(argv: list[str] | None = None) -> int:
     te, teig = extraction_us(u, y, args.repeats)
     print(f"numpy model extraction alone: {te:.1f} us (of which eigh of the {L_OUT * ROWS}x"
           f"{L_OUT * ROWS} Xi: {teig:.1f} us)")
-    if _kernels.numba_enabled():
+    if _jit.numba_enabled():
         tc, iters = compiled_extraction_us(u, y, args.repeats)
         print(f"compiled model extraction alone (every 10 samples, warm start): {tc:.1f} us, "
               f"{iters:.2f} subspace iterations on average")

@@ -72,10 +72,12 @@ Numerical care
 
 Implementations
 ---------------
-The per-sample work and the model extraction run as compiled numba kernels
-(:mod:`estimators._kernels`, compiled lazily on the first ``update`` and cached on disk) or,
-when numba is absent or ``FXBENCH_NO_NUMBA=1`` is set, as the numpy code of this module. Both
-operate on the same state arrays and agree to rounding (tested).
+The per-sample work and the model extractions are the kernels of :mod:`estimators._kernels`,
+written once and run compiled by numba (lazily on the first ``update``, cached on disk) or,
+when numba is absent or ``FXBENCH_NO_NUMBA=1`` is set, interpreted (:mod:`estimators._jit`).
+The identifier's state is two arrays the kernels update in place; this class holds the
+configuration, the exact restarts (:func:`estimators.subspace_core.compression_from_moments`)
+and the full-``eigh`` extraction.
 
 Non-finite samples
 ------------------
@@ -107,6 +109,7 @@ import math
 import numpy as np
 from scipy.linalg import LinAlgError
 
+from . import _jit
 from . import _kernels as K
 from .errors import InsufficientExcitationError, ModelExtractionError, NotReadyError
 from .statespace import StateSpaceModel
@@ -233,12 +236,12 @@ class RecursiveN4SID:
 
     Notes
     -----
-    Two implementations of the same arithmetic share the state: compiled kernels
-    (:mod:`estimators._kernels`, numba, compiled on the first ``update``) and the pure-numpy
-    path, used when numba is absent or ``FXBENCH_NO_NUMBA=1``. They agree to rounding.
-    The compiled model extraction finds the leading subspace of ``Xi`` by a few warm-started
-    subspace iterations (full ``eigh`` as fallback); its models carry only the ``n + 1``
-    leading singular values of ``Xi`` in ``singular_values`` (the numpy path: all ``l i``).
+    The kernels (:mod:`estimators._kernels`) run compiled by numba, or interpreted when numba
+    is absent or ``FXBENCH_NO_NUMBA=1``; both give the same numbers (tested). The subspace
+    extraction finds the leading subspace of ``Xi`` by a few warm-started subspace iterations
+    (the full ``eigh`` for the first model after a (re)start and as the fallback); those
+    models carry only the ``n + 1`` leading singular values of ``Xi`` in ``singular_values``
+    (the full ``eigh``: all ``l i``).
 
     Adaptive forgetting (``"aff"``): for each new column the a-priori residual
     ``e = y - G P u`` lies in the identified subspace ``span(T_l Gamma)`` when the system is
@@ -276,12 +279,12 @@ class RecursiveN4SID:
     last_error_ : str or None
         Why the last model extraction failed or excitation was lost, if it did.
     subspace_iterations_ : int
-        Subspace iterations the last model extraction needed (-1: full ``eigh``, i.e. the numpy
-        extraction, used on the numpy path, for the first model after a (re)start and as the
-        compiled path's fallback; 0 with the structured extraction, which needs none).
+        Subspace iterations the last model extraction needed (-1: the full ``eigh``, for the
+        first model after a (re)start and as the fallback; 0 with the structured extraction,
+        which needs none).
     """
 
-    # scalar state shared with the compiled kernels (see estimators._kernels)
+    # scalar state of the kernels (see estimators._kernels)
     _pos = _IntState(K.I_POS)
     _run = _IntState(K.I_RUN)
     _ring_pos = _IntState(K.I_RING_POS)
@@ -297,7 +300,7 @@ class RecursiveN4SID:
     _aff_slow = _FloatState(K.F_AFF_SLOW, none_is_nan=True)
     _aff_fast = _FloatState(K.F_AFF_FAST)
 
-    #: subspace iterations of the compiled extraction before falling back to the full eigh
+    #: subspace iterations of the warm-started extraction before falling back to the full eigh
     SUBSPACE_MAXITER = 12
     #: convergence: Ritz residual norms <= this times the gap theta_n - theta_(n+1)
     SUBSPACE_TOL = 1e-12
@@ -327,7 +330,7 @@ class RecursiveN4SID:
         self.m = check_positive_int(m, "m")
         self.l = check_positive_int(l, "l")
         check_orders(self.n, block_rows, self.l)
-        self.block_rows = int(block_rows)
+        self.block_rows = i = int(block_rows)
         self.variant = variant
         self.beta = check_beta(beta)
         if variant in ("rn4sid", "csir") and self.beta != 1.0:
@@ -335,29 +338,54 @@ class RecursiveN4SID:
                 f"beta must be 1 for variant {variant!r} (no forgetting), got {beta!r}; use "
                 "'ff' or 'cffsir' for forgetting"
             )
-        i = self.block_rows
         self.mi = self.m * i
         self.li = self.l * i
-        need = self.mi + self.n
-        if variant in _WINDOWED:
-            if window is None:
-                raise ValueError(f"window is required for variant {variant!r}")
-            window = check_positive_int(window, "window")
-            if window < need:
-                raise ValueError(
-                    f"window={window} is too small for block_rows={i}: need at least "
-                    f"m*block_rows + n = {need} columns (so that U U^T is invertible and Xi has "
-                    "rank n); several times that is advisable with noise"
-                )
-        elif window is not None:
-            raise ValueError(
-                f"window is only used by variants {list(_WINDOWED)}, not {variant!r}"
-            )
-        self.window = window
+        self.window = self._checked_window(window)
         self.update_every = check_positive_int(update_every, "update_every")
+        self._set_options(opts)
+        if variant == "aff":
+            self._set_aff_options(opts)
+        else:
+            for key in ("beta_min", "aff_threshold", "aff_tau_fast", "aff_tau_slow"):
+                if key in options:
+                    raise ValueError(f"option {key!r} is only used by variant 'aff'")
+        d = self.mi + self.li
+        check_memory(
+            8 * (d * d * (1 if window is not None and self.extraction == "subspace" else 2)
+                 + (window or 0) * (d + 1) + 2 * self.li**2),
+            f"block_rows={block_rows}" + (f", window={window}" if window is not None else ""),
+            "the identifier's moment matrices and column window",
+        )
+        self._tm = block_row_weights(self.row_beta, i, self.m)
+        self._tl = block_row_weights(self.row_beta, i, self.l)
+        self._reset_state()
+
+    def _checked_window(self, window: object) -> int | None:
+        """The window [columns] of a windowed variant (required there, refused otherwise)."""
+        need = self.mi + self.n
+        if self.variant not in _WINDOWED:
+            if window is not None:
+                raise ValueError(
+                    f"window is only used by variants {list(_WINDOWED)}, not {self.variant!r}"
+                )
+            return None
+        if window is None:
+            raise ValueError(f"window is required for variant {self.variant!r}")
+        window = check_positive_int(window, "window")
+        if window < need:
+            raise ValueError(
+                f"window={window} is too small for block_rows={self.block_rows}: need at least "
+                f"m*block_rows + n = {need} columns (so that U U^T is invertible and Xi has "
+                "rank n); several times that is advisable with noise"
+            )
+        return window
+
+    def _set_options(self, opts: dict) -> None:
+        """The options every variant has (``**options`` of the constructor)."""
+        i, window, need = self.block_rows, self.window, self.mi + self.n
         self.feedthrough = bool(opts["feedthrough"])
         rw = opts["row_weighting"]
-        self.row_weighting = (variant in ("cffsir", "aff")) if rw is None else bool(rw)
+        self.row_weighting = (self.variant in ("cffsir", "aff")) if rw is None else bool(rw)
         self.row_beta = self.beta if (self.row_weighting and self.beta != 1.0) else None
         self.refresh_every = check_positive_int(opts["refresh_every"], "refresh_every")
         ce = opts["check_every"]
@@ -383,97 +411,62 @@ class RecursiveN4SID:
                 f"(y = x: n == l, feedthrough=False); got n={self.n}, l={self.l}, "
                 f"feedthrough={self.feedthrough}"
             )
-        # adaptive forgetting
-        if variant == "aff":
-            bmin = opts["beta_min"]
-            if bmin is None:
-                bmin = min(self.beta, max(0.5, 1.0 - 10.0 * (1.0 - self.beta)))
-            self.beta_min = check_beta(bmin, "beta_min")
-            if self.beta_min > self.beta:
-                raise ValueError(
-                    f"beta_min={self.beta_min} must not exceed beta={self.beta} (the upper bound)"
-                )
-            kappa = check_real(opts["aff_threshold"], "aff_threshold")
-            if not kappa > 1.0:
-                raise ValueError(f"aff_threshold must be > 1, got {opts['aff_threshold']!r}")
-            self.aff_threshold = kappa
-            tf = opts["aff_tau_fast"]
-            ts = opts["aff_tau_slow"]
-            self.aff_tau_fast = float(i) if tf is None else check_real(tf, "aff_tau_fast")
-            self.aff_tau_slow = float(4 * window) if ts is None else check_real(ts, "aff_tau_slow")
-            if not (self.aff_tau_fast >= 1.0 and self.aff_tau_slow >= 1.0):
-                raise ValueError("aff_tau_fast and aff_tau_slow must be >= 1 [columns]")
-        else:
-            for key in ("beta_min", "aff_threshold", "aff_tau_fast", "aff_tau_slow"):
-                if key in options:
-                    raise ValueError(f"option {key!r} is only used by variant 'aff'")
-        d = self.mi + self.li
-        check_memory(
-            8 * (d * d * (1 if window is not None and self.extraction == "subspace" else 2)
-                 + (window or 0) * (d + 1) + 2 * self.li**2),
-            f"block_rows={block_rows}" + (f", window={window}" if window is not None else ""),
-            "the identifier's moment matrices and column window",
-        )
-        self._tm = block_row_weights(self.row_beta, i, self.m)
-        self._tl = block_row_weights(self.row_beta, i, self.l)
-        self._reset_state()
+
+    def _set_aff_options(self, opts: dict) -> None:
+        """The adaptive forgetting's options (variant ``"aff"``)."""
+        bmin = opts["beta_min"]
+        if bmin is None:
+            bmin = min(self.beta, max(0.5, 1.0 - 10.0 * (1.0 - self.beta)))
+        self.beta_min = check_beta(bmin, "beta_min")
+        if self.beta_min > self.beta:
+            raise ValueError(
+                f"beta_min={self.beta_min} must not exceed beta={self.beta} (the upper bound)"
+            )
+        kappa = check_real(opts["aff_threshold"], "aff_threshold")
+        if not kappa > 1.0:
+            raise ValueError(f"aff_threshold must be > 1, got {opts['aff_threshold']!r}")
+        self.aff_threshold = kappa
+        tf = opts["aff_tau_fast"]
+        ts = opts["aff_tau_slow"]
+        self.aff_tau_fast = float(self.block_rows) if tf is None else check_real(tf, "aff_tau_fast")
+        self.aff_tau_slow = (float(4 * self.window) if ts is None
+                             else check_real(ts, "aff_tau_slow"))
+        if not (self.aff_tau_fast >= 1.0 and self.aff_tau_slow >= 1.0):
+            raise ValueError("aff_tau_fast and aff_tau_slow must be >= 1 [columns]")
 
     # ------------------------------------------------------------------ state
     def _reset_state(self) -> None:
-        i, d = self.block_rows, self.mi + self.li
-        self._ist = np.zeros(K.N_IST, dtype=np.int64)
-        self._fst = np.zeros(K.N_FST + self.l * self.l)  # scalars, then the structured A
-        ist, fst = self._ist, self._fst
-        ist[K.I_ROWS] = i
-        ist[K.I_MI] = self.mi
-        ist[K.I_WINDOW] = 0 if self.window is None else self.window
-        ist[K.I_REFRESH_EVERY] = self.refresh_every
-        ist[K.I_UPDATE_EVERY] = self.update_every
-        ist[K.I_AFF] = self.variant == "aff"
         structured = self.extraction == "structured"
         # M is kept without a window (for the exact refresh) and, with a window, for the
         # structured extraction (which reads the moments themselves)
         keep_m = self.window is None or structured
+        self._ia, self._fa = K.new_state(self.n, self.m, self.l, self.block_rows, self.window,
+                                         keep_m)
+        ist, fst = self._ia, self._fa
+        ist[K.I_REFRESH_EVERY] = self.refresh_every
+        ist[K.I_UPDATE_EVERY] = self.update_every
+        ist[K.I_AFF] = self.variant == "aff"
         ist[K.I_HAS_M] = keep_m
-        ist[K.I_N] = self.n
         ist[K.I_STRUCT] = structured
+        ist[K.I_FEEDTHROUGH] = self.feedthrough
         fst[K.F_BETA] = self.beta
         fst[K.F_DOWNDATE_TOL] = self.downdate_tol
+        fst[K.F_ROW_BETA] = -1.0 if self.row_beta is None else self.row_beta
+        fst[K.F_RCOND_TOL] = self.rcond_tol
         if self.variant == "aff":
             fst[K.F_BETA_MIN] = self.beta_min
             fst[K.F_KAPPA] = self.aff_threshold
             fst[K.F_TAU_FAST] = self.aff_tau_fast
             fst[K.F_TAU_SLOW] = self.aff_tau_slow
-        self._buf = np.zeros((2 * i, self.m + self.l))  # [u, y] samples, stored twice
-        self._ub = self._buf[:, : self.m]
-        self._yb = self._buf[:, self.m :]
-        self._wts = np.concatenate([self._tm, self._tl])
-        self._work = np.zeros((7, d))
-        self._phi = np.empty(d)
-        self._S = np.zeros((d, d))
-        self._M = np.zeros((d, d)) if keep_m else None
-        self._Q = np.zeros((self.li, min(self.n + 1, self.li)))  # warm start of the extraction
-        if self.window is not None:
-            self._ring = np.zeros((self.window, d))
-            self._ring_logw = np.zeros(self.window)
-        # the same arrays for the kernels (placeholders where a variant has none)
-        self._Mk = self._M if self._M is not None else np.zeros((1, 1))
-        self._ringk = self._ring if self.window is not None else np.zeros((1, d))
-        self._ring_logwk = self._ring_logw if self.window is not None else np.zeros(1)
-        self._bind_kernel_args()
+        self._bind_views()
+        self._wts[: self.mi] = self._tm
+        self._wts[self.mi :] = self._tl
         self._running = False
         self._tried_start = False
         self._since_refresh = 0
         self._since_check = 0
         self._since_extract = 0
         self._model: StateSpaceModel | None = None
-        self._Sperp: np.ndarray | None = None
-        self._scale_fixed = None
-        self._neg_dg = None
-        if self.beta != 1.0 and self.variant != "aff":
-            self._scale_fixed = self._scaling(self.beta)
-            self._neg_dg = self._neg_diag(self.beta)
-        self._U2 = np.empty((self.mi, 2))
         self._aff_slow = None
         self._aff_fast = 1.0
         self.beta_ = self.beta
@@ -483,36 +476,47 @@ class RecursiveN4SID:
         self.extraction_failures_ = 0
         self.last_error_: str | None = None
         self.subspace_iterations_ = 0
-        # compiled kernels, looked up (and compiled, once per process) on the first update
+        # the kernels, looked up (compiled, once per process) on the first update
         self._kern = None
 
+    def _bind_views(self) -> None:
+        """Names for the views of the state arrays (the kernels' :class:`~._kernels.RecState`)."""
+        st = K.views(self._fa, self._ia)
+        self._ist, self._fst = st.ist, st.fst
+        self._buf, self._wts, self._S, self._Q = st.buf, st.wts, st.S, st.Q
+        self._ub = self._buf[:, : self.m]
+        self._yb = self._buf[:, self.m :]
+        self._M = st.M if self._ist[K.I_HAS_M] else None
+        if self.window is not None:
+            self._ring, self._ring_logw = st.ring, st.ring_logw
+        self._phi = st.work[0]
+
+    _VIEWS = ("_ist", "_fst", "_buf", "_wts", "_S", "_Q", "_ub", "_yb", "_M", "_ring",
+              "_ring_logw", "_phi")
+
     def __getstate__(self) -> dict:
-        # compiled kernels are per process (looked up again after unpickling / copying); the
-        # views and the argument tuple are rebuilt so that they alias the copied arrays
+        # the kernels are per process (looked up again after unpickling / copying); the views
+        # are rebuilt so that they alias the copied state arrays
         state = self.__dict__.copy()
-        for key in ("_kern", "_kargs", "_xargs", "_ub", "_yb"):
+        for key in ("_kern",) + self._VIEWS:
             state.pop(key, None)
         return state
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
-        self._ub = self._buf[:, : self.m]
-        self._yb = self._buf[:, self.m :]
-        self._bind_kernel_args()
+        self._bind_views()
         self._kern = None
 
-    def _bind_kernel_args(self) -> None:
-        """The argument tuples of the kernels (the state arrays and fixed configuration)."""
-        self._kargs = (self._buf, self._wts, self._S, self._Mk, self._ringk, self._ring_logwk,
-                       self._Q, self._work, self._ist, self._fst)
-        self._xargs = (self._S, self._Mk, self._Q, self._ist, self.n, self.m, self.l,
-                       self.block_rows, -1.0 if self.row_beta is None else self.row_beta,
-                       self.feedthrough, self.rcond_tol, self._M is not None)
+    def _kernels(self):
+        """The kernels (:func:`estimators._jit.kernels`, looked up on first use)."""
+        if self._kern is None:
+            self._kern = _jit.kernels()
+        return self._kern
 
     @property
     def compiled(self) -> bool:
         """Whether the compiled kernels run this identifier (known after the first update)."""
-        return bool(self._kern)
+        return self._kern is not None and self._kern.compiled
 
     def reset(self) -> None:
         """Forget all data (hyperparameters are kept)."""
@@ -524,14 +528,6 @@ class RecursiveN4SID:
         model are kept."""
         self._run = 0
 
-    def _diag(self, beta: float) -> np.ndarray:
-        """Diagonal of ``D_beta = diag(beta^-1/2 I_mi, beta^1/2 I_li)``, shape (mi + li,)."""
-        return np.concatenate([np.full(self.mi, beta**-0.5), np.full(self.li, beta**0.5)])
-
-    def _scaling(self, beta: float) -> np.ndarray:
-        dg = self._diag(beta)
-        return np.outer(dg, dg)
-
     # ----------------------------------------------------------------- update
     def update(self, u_t: np.ndarray, y_t: np.ndarray) -> bool:
         """Feed one sample ``u_t`` (m,) and ``y_t`` (l,).
@@ -541,59 +537,41 @@ class RecursiveN4SID:
         bool
             True if a new model was extracted at this sample.
         """
-        kern = self._kern
-        if kern is None:
-            kern = self._kern = K.get() or False
-        if kern:
+        kern = self._kernels()
+        if kern.compiled:
             # fast path: float64 1-D arrays of the right lengths go straight to the kernel
             # (it checks the lengths; anything else is converted and validated first)
             try:
-                code = kern[0](u_t, y_t, *self._kargs)
+                code = kern.step(u_t, y_t, self._fa, self._ia)
             except TypeError:  # not float64 1-D arrays
                 code = K.BAD_INPUT
-            if code == K.BAD_INPUT:
-                u_t, y_t = self._as_sample(u_t, y_t)
-                code = kern[0](u_t, y_t, *self._kargs)
-            if code == K.ADDED or code == K.FILLING:
-                return False
-            if code == K.EXTRACT:
-                return self._extract()
-            if code == K.SLOW_PATH:
-                if self._ist[K.I_LOST]:
-                    self._ist[K.I_LOST] = 0
-                    self._lose_excitation(self._downdate_msg(self._fst[K.F_LAST_D]))
-                return self._after_add()
-            # K.NONFINITE: nothing was changed; the policy below applies
-        u, y = self._as_sample(u_t, y_t)
-        # cheap finiteness test (one dot each); the exact test only if it fails (overflow)
-        if not (math.isfinite(u @ u) and math.isfinite(y @ y)) and not (
-            np.isfinite(u).all() and np.isfinite(y).all()
-        ):
+        else:
+            code = K.BAD_INPUT
+        if code == K.BAD_INPUT:
+            u_t, y_t = self._as_sample(u_t, y_t)
+            code = kern.step(u_t, y_t, self._fa, self._ia)
+        if code == K.NONFINITE:  # nothing was changed
             if self.nonfinite == "raise":
                 raise ValueError(
-                    f"non-finite sample at sample {self.n_samples_}: u_t={u.tolist()}, "
-                    f"y_t={y.tolist()} (policy nonfinite='raise'; use nonfinite='skip' to drop "
-                    "such samples)"
+                    f"non-finite sample at sample {self.n_samples_}: u_t={np.ravel(u_t).tolist()}"
+                    f", y_t={np.ravel(y_t).tolist()} (policy nonfinite='raise'; use "
+                    "nonfinite='skip' to drop such samples)"
                 )
             self.n_skipped_ += 1
             self._run = 0
             return False
-        i = self.block_rows
-        k = self._pos
-        self._ub[k] = u
-        self._ub[k + i] = u
-        self._yb[k] = y
-        self._yb[k + i] = y
-        self._pos = (k + 1) % i
-        self.n_samples_ += 1
-        self._run += 1
-        if self._run < i:
+        return self._after_column(code)
+
+    def _after_column(self, code: int) -> bool:
+        """The caller's part of a kernel's code: extraction, excitation loss, (re)start."""
+        if code == K.ADDED or code == K.FILLING:
             return False
-        s0 = self._pos
-        phi = self._phi
-        np.multiply(self._ub[s0 : s0 + i].reshape(-1), self._tm, out=phi[: self.mi])
-        np.multiply(self._yb[s0 : s0 + i].reshape(-1), self._tl, out=phi[self.mi :])
-        return self.update_column(phi[: self.mi], phi[self.mi :], _weighted=True)
+        if code == K.EXTRACT:
+            return self._extract()
+        if self._ist[K.I_LOST]:
+            self._ist[K.I_LOST] = 0
+            self._lose_excitation(self._downdate_msg(self._fst[K.F_LAST_D]))
+        return self._slow_path()
 
     def _as_sample(self, u_t: object, y_t: object) -> tuple[np.ndarray, np.ndarray]:
         """``u_t``, ``y_t`` as writeable float arrays of shapes (m,), (l,) (ValueError otherwise)."""
@@ -606,134 +584,48 @@ class RecursiveN4SID:
             y = as_real_vector(y_t, "y_t", self.l)
         return u, y
 
-    def update_column(self, u_col: np.ndarray, y_col: np.ndarray, _weighted: bool = False) -> bool:
+    def update_column(self, u_col: np.ndarray, y_col: np.ndarray) -> bool:
         """Feed one Hankel column directly: ``u_col`` (m i,), ``y_col`` (l i,).
 
-        Used by :meth:`update`; public for tests and for data already arranged in columns.
-        The block-row weighting (if any) is applied here unless the column is pre-weighted.
+        For data already arranged in columns (and for tests); the block-row weighting (if any)
+        is applied here.
         """
-        if _weighted:
-            phi = self._phi
-        else:
-            uc = np.asarray(u_col, dtype=float).reshape(-1)
-            yc = np.asarray(y_col, dtype=float).reshape(-1)
-            if uc.shape[0] != self.mi or yc.shape[0] != self.li:
-                raise ValueError(
-                    f"u_col must have shape ({self.mi},) and y_col ({self.li},), got "
-                    f"{np.shape(u_col)} and {np.shape(y_col)}"
-                )
-            if not (np.isfinite(uc).all() and np.isfinite(yc).all()):
-                raise ValueError("u_col / y_col contain NaN or Inf")
-            phi = np.concatenate([uc * self._tm, yc * self._tl])
-        self.n_columns_ += 1
-        beta = self._next_beta(phi) if self.variant == "aff" else self.beta
-        self.beta_ = beta
-        self._add(phi, beta)
-        self._since_refresh += 1
-        return self._after_add()
+        uc = np.asarray(u_col, dtype=float).reshape(-1)
+        yc = np.asarray(y_col, dtype=float).reshape(-1)
+        if uc.shape[0] != self.mi or yc.shape[0] != self.li:
+            raise ValueError(
+                f"u_col must have shape ({self.mi},) and y_col ({self.li},), got "
+                f"{np.shape(u_col)} and {np.shape(y_col)}"
+            )
+        if not (np.isfinite(uc).all() and np.isfinite(yc).all()):
+            raise ValueError("u_col / y_col contain NaN or Inf")
+        np.multiply(uc, self._tm, out=self._phi[: self.mi])
+        np.multiply(yc, self._tl, out=self._phi[self.mi :])
+        return self._after_column(self._kernels().column(self._fa, self._ia))
 
-    def _after_add(self) -> bool:
-        """Refresh, (re)start and extraction schedule after a column was added."""
-        if self._running and self._since_refresh >= self.refresh_every:
+    def _slow_path(self) -> bool:
+        """After a column the kernel left to Python: the exact refresh when due, and the
+        (re)start attempts while the recursion is not running."""
+        if self._running:  # refresh due
             self._restart(refresh=True)
-        if not self._running:
-            self._since_check += 1
-            if self._count() >= self.min_columns and (
-                self._since_check >= self.check_every or not self._tried_start
-            ):
-                self._tried_start = True
-                self._since_check = 0
-                self._restart(refresh=False)
-                if self._running:
-                    return self._extract()
-            return False
-        self._since_extract += 1
-        if self._since_extract >= self.update_every:
-            return self._extract()
+            if self._running:
+                return self._since_extract >= self.update_every and self._extract()
+        self._since_check += 1
+        if self._count() >= self.min_columns and (
+            self._since_check >= self.check_every or not self._tried_start
+        ):
+            self._tried_start = True
+            self._since_check = 0
+            self._restart(refresh=False)
+            if self._running:
+                return self._extract()
         return False
 
     def _count(self) -> int:
         return self._ring_count if self.window is not None else self.n_columns_
 
-    def _add(self, phi: np.ndarray, beta: float) -> None:
-        mi = self.mi
-        S = self._S
-        logb = 0.0 if beta == 1.0 else math.log(beta)
-        self._logw += logb
-        if self._M is not None:
-            if beta != 1.0:
-                self._M *= beta
-            self._M += np.multiply.outer(phi, phi)
-        full = self.window is not None and self._ring_count == self.window
-        if full and self._M is not None:
-            # the oldest column leaves (scaled first, so that M stays exactly symmetric)
-            old = self._ring[self._ring_pos]
-            v = old * math.sqrt(math.exp(self._logw - self._ring_logw[self._ring_pos]))
-            self._M -= np.multiply.outer(v, v)
-        if self._running and full:
-            self._add_and_remove(phi, beta)
-        elif self._running:
-            u = phi[:mi]
-            v = S[:, :mi] @ u
-            np.negative(v, out=v)
-            v[mi:] += phi[mi:]
-            denom = beta + float(u @ v[:mi])
-            v *= 1.0 / math.sqrt(denom)  # outer(v, v) of one vector is exactly symmetric
-            S += np.multiply.outer(v, v)
-            if beta != 1.0:
-                S *= self._scale_fixed if self._scale_fixed is not None else self._scaling(beta)
-        if self.window is not None:
-            slot = self._ring_pos
-            if not full:
-                self._ring_count += 1
-            self._ring[slot] = phi
-            self._ring_logw[slot] = self._logw
-            self._ring_pos = (slot + 1) % self.window
-
-    def _add_and_remove(self, phi: np.ndarray, beta: float) -> None:
-        """Add the new column and remove the oldest window column with one matrix product.
-
-        The downdate vector ``v1 = [P' u1; y1 - H' u1]`` needs ``S'[:, :mi] u1`` of the
-        *updated* ``S' = D (S + a v v^T) D``; it equals ``D (S[:, :mi] u1~ + a v (v_u . u1~))``
-        with ``u1~ = beta^-1/2 u1``, so both products come from one ``S[:, :mi] @ [u, u1~]``.
-        """
-        mi = self.mi
-        S = self._S
-        slot = self._ring_pos
-        old = self._ring[slot]
-        s1 = math.sqrt(math.exp(self._logw - self._ring_logw[slot]))
-        U2 = self._U2
-        U2[:, 0] = phi[:mi]
-        binv = 1.0 if beta == 1.0 else beta**-0.5
-        np.multiply(old[:mi], s1 * binv, out=U2[:, 1])
-        W = S[:, :mi] @ U2
-        v = W[:, 0]
-        np.negative(v, out=v)
-        v[mi:] += phi[mi:]
-        a = 1.0 / (beta + float(phi[:mi] @ v[:mi]))
-        w = W[:, 1]
-        w += (a * float(v[:mi] @ U2[:, 1])) * v
-        if beta == 1.0:
-            np.negative(w, out=w)
-        else:
-            w *= self._neg_dg if self.variant != "aff" else self._neg_diag(beta)
-        w[mi:] += old[mi:] * s1
-        d = 1.0 - s1 * float(old[:mi] @ w[:mi])
-        v *= math.sqrt(a)
-        S += np.multiply.outer(v, v)
-        if beta != 1.0:
-            S *= self._scale_fixed if self._scale_fixed is not None else self._scaling(beta)
-        if not d > self.downdate_tol:
-            self._lose_excitation(self._downdate_msg(d))
-            return
-        w *= 1.0 / math.sqrt(d)
-        S -= np.multiply.outer(w, w)
-
     def _downdate_msg(self, d: float) -> str:
         return f"downdate denominator 1 - u1^T P u1 = {d:.3g} <= {self.downdate_tol:.3g}"
-
-    def _neg_diag(self, beta: float) -> np.ndarray:
-        return -self._diag(beta)
 
     def _lose_excitation(self, why: str) -> None:
         self._running = False
@@ -796,46 +688,49 @@ class RecursiveN4SID:
         self._ist[K.I_SINCE_EXTRACT] = 0
         if self.extraction == "structured":
             return self._extract_structured()
-        if self._kern:
-            return self._extract_compiled()
-        return self._extract_numpy()
+        return self._extract_subspace()
 
     def _extract_structured(self) -> bool:
-        """Structured extraction (known ``C = I``) from the moments ``M``; both paths run the
-        same routine (:func:`estimators._kernels.structured_fit`, compiled or not)."""
+        """Structured extraction (known ``C = I``) from the moments ``M``
+        (:func:`estimators._kernels.extract_structured`)."""
         self.subspace_iterations_ = 0
-        mi = self.mi
-        cond_bound = -np.trace(self._S[:mi, :mi]) * np.trace(self._M[:mi, :mi])
-        if not cond_bound * self.rcond_tol < 1.0:
-            self._lose_excitation(f"cond(U U^T) bound {cond_bound:.3g}")
+        status, A, B, info = self._kernels().extract_structured(self._fa, self._ia)
+        if status == K.COND_FAIL:
+            self._lose_excitation(f"cond(U U^T) bound {info:.3g}")
             return False
-        fit = self._kern[2] if self._kern else K.structured_fit
-        ok, A, B, cond = fit(self._M, mi, self.l, self.m, self.block_rows, self._wts,
-                             self.rcond_tol)
-        if not ok:
+        if status != K.OK:
             self.extraction_failures_ += 1
             self.last_error_ = (
                 "structured extraction: the normal equations of x+ = A x + B u are singular "
-                f"(condition {cond:.3g} of the scaled [x; u] moments): the data do not "
+                f"(condition {info:.3g} of the scaled [x; u] moments): the data do not "
                 "determine the model (too little or collinear excitation)"
             )
             return False
         l = self.l  # noqa: E741
         self._model = StateSpaceModel._trusted(A, B, np.eye(l), np.zeros((l, self.m)), self.dt)
-        self._fst[K.F_A : K.F_A + l * l] = A.ravel()
-        self._ist[K.I_HAS_Q] = 1  # the novelty of the adaptive forgetting has its model
         return True
 
-    def _extract_numpy(self) -> bool:
-        self.subspace_iterations_ = -1  # full eigh
+    def _extract_subspace(self) -> bool:
+        """Subspace extraction by the warm-started kernel; the full ``eigh`` decides the first
+        model after a (re)start and the hard cases."""
+        status, A, B, C, D, sv, info, iters = self._kernels().extract(
+            self._fa, self._ia, self.SUBSPACE_TOL, self.SUBSPACE_MAXITER
+        )
+        if status == K.OK:
+            self.subspace_iterations_ = iters
+            self._model = StateSpaceModel._trusted(A, B, C, D, self.dt, sv)
+            return True
+        if status == K.COND_FAIL:
+            self._lose_excitation(f"cond(U U^T) bound {info:.3g}")
+            return False
+        return self._extract_full()
+
+    def _extract_full(self) -> bool:
+        """Subspace extraction with the full ``eigh`` of ``Xi`` (it also gives the next warm
+        start: the ``n + 1`` leading eigenvectors)."""
+        self.subspace_iterations_ = -1
         mi = self.mi
         S = self._S
-        # cheap excitation check: trace(P) trace(U W U^T) >= cond(U W U^T)
-        if self._M is not None:
-            cond_bound = -np.trace(S[:mi, :mi]) * np.trace(self._M[:mi, :mi])
-            if not cond_bound * self.rcond_tol < 1.0:
-                self._lose_excitation(f"cond(U U^T) bound {cond_bound:.3g}")
-                return False
         try:
             model, Sn, Sp = _extract_model_full(
                 S[mi:, mi:], S[mi:, :mi], self.n, self.m, self.l, self.block_rows,
@@ -846,29 +741,12 @@ class RecursiveN4SID:
             self.last_error_ = str(exc)
             return False
         self._model = model
-        self._Sperp = Sp
-        # warm start of the compiled extraction: the n + 1 leading eigenvectors
         k = self._Q.shape[1]
         self._Q[:, : self.n] = Sn
         if k > self.n:
             self._Q[:, self.n] = Sp[:, -1]
         self._ist[K.I_HAS_Q] = 1
         return True
-
-    def _extract_compiled(self) -> bool:
-        """Model extraction by the compiled kernel; the numpy path decides the hard cases."""
-        status, A, B, C, D, sv, info, iters = self._kern[1](
-            *self._xargs, self.SUBSPACE_TOL, self.SUBSPACE_MAXITER
-        )
-        if status == K.OK:
-            self.subspace_iterations_ = iters
-            self._model = StateSpaceModel._trusted(A, B, C, D, self.dt, sv)
-            self._Sperp = None
-            return True
-        if status == K.COND_FAIL:
-            self._lose_excitation(f"cond(U U^T) bound {info:.3g}")
-            return False
-        return self._extract_numpy()
 
     def model(self) -> StateSpaceModel:
         """The current identified model ``(A, B, C, D)``.
@@ -934,36 +812,3 @@ class RecursiveN4SID:
         else:
             lw = np.roll(self._ring_logw, -self._ring_pos)
         return np.exp(self._logw - lw)
-
-    # ----------------------------------------------------- adaptive forgetting
-    def _next_beta(self, phi: np.ndarray) -> float:
-        structured = self.extraction == "structured"
-        if not self._running or (
-            not self._ist[K.I_HAS_Q] if structured else self._Sperp is None
-        ):
-            return self.beta
-        mi = self.mi
-        S = self._S
-        e = phi[mi:] - S[mi:, :mi] @ phi[:mi]
-        if structured:
-            l = self.l  # noqa: E741
-            A = self._fst[K.F_A : K.F_A + l * l].reshape(l, l)
-            r = K.shift_residual(e, self._tl, A, self.block_rows)
-        else:
-            proj = self._Sperp.T @ e
-            r = float(proj @ proj)
-        floor = 1e-300 + 1e-24 * float(e @ e)
-        if self._aff_slow is None:
-            self._aff_slow = max(r, floor)
-            self._aff_count = 1
-            return self.beta
-        slow = max(self._aff_slow, floor)
-        ratio = r / slow
-        kappa = self.aff_threshold
-        if ratio <= kappa or self._aff_count < self.aff_tau_fast:
-            # running mean at first, then exponential with time constant aff_tau_slow
-            self._aff_count += 1
-            self._aff_slow += (r - self._aff_slow) / min(self._aff_count, self.aff_tau_slow)
-        self._aff_fast += (ratio - self._aff_fast) / self.aff_tau_fast
-        frac = min(max((self._aff_fast - 1.0) / (kappa - 1.0), 0.0), 1.0)
-        return self.beta - (self.beta - self.beta_min) * frac

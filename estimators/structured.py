@@ -20,7 +20,7 @@ i.e. weighted least squares of ``y[t+1]`` on ``[y[t]; u[t]]`` over the samples t
 forgetting and correction of the recursion represent. It is solved after a Jacobi scaling;
 a condition number of the scaled normal matrix above ``1 / rcond_tol`` is a failure (the data do
 not determine the model). The routine itself is :func:`estimators._kernels.structured_fit`
-(one implementation, compiled by numba when available).
+(one implementation, compiled by numba when available, :mod:`estimators._jit`).
 
 Why not recover ``U W U^T`` from the swept matrix: the recursion keeps ``P = (U W U^T)^-1``, and
 inverting it multiplies the recursion's rounding by the condition number of ``U W U^T``, which a
@@ -47,7 +47,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import _kernels as K
+from . import _jit
 from .errors import ModelExtractionError
 from .statespace import StateSpaceModel
 from .subspace_core import RCOND_TOL, block_row_weights, hankel_moments
@@ -83,10 +83,10 @@ def structured_from_moments(
     i = int(block_rows)
     mi = m * i
     wts = np.concatenate([block_row_weights(row_beta, i, m), block_row_weights(row_beta, i, l)])
-    M = np.ascontiguousarray(M, dtype=float)
+    M = np.array(M, dtype=float, order="C")  # a writeable C copy: the kernel's argument type
     if M.shape != (mi + l * i, mi + l * i):
         raise ValueError(f"M must have shape {(mi + l * i,) * 2}, got {M.shape}")
-    ok, A, B, cond = K.structured_fit(M, mi, l, m, i, wts, float(rcond_tol))
+    ok, A, B, cond = _jit.kernels().structured_fit(M, mi, l, m, i, wts, float(rcond_tol))
     if not ok:
         raise ModelExtractionError(
             "structured extraction: the normal equations of x+ = A x + B u are singular "

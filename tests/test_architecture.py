@@ -150,9 +150,6 @@ def test_estimators_import_nothing_of_the_testbench(module):
 #: functions still over the limits, each in a part of issue 11 not yet done (remove an entry
 #: when its function is split: the test then insists)
 TOO_LONG_FOR_NOW = {
-    "estimators/_kernels.py::_step_py",  # the numpy/numba recursion (estimators part of issue 11)
-    "estimators/_kernels.py::_extract_py",
-    "estimators/recursive.py::__init__",
     "testbench/report/baseline.py::compare_runs",
 }
 MAX_LINES, MAX_PARAMS = 100, 10

@@ -1,4 +1,4 @@
-"""Compiled kernels (numba) of RecursiveN4SID == the numpy path == the batch formulas."""
+"""Compiled kernels (numba) of RecursiveN4SID == the same kernels interpreted == the batch formulas."""
 
 import os
 import subprocess
@@ -16,24 +16,24 @@ from est_helpers import (
     rel_err,
     simulate_lti,
 )
-from estimators import _kernels
+from estimators import _jit
 from estimators.recursive import RecursiveN4SID
 from estimators.subspace_core import batch_compression, extract_model
 
 ROOT = Path(__file__).resolve().parents[1]
 
 needs_numba = pytest.mark.skipif(
-    not _kernels.numba_enabled(), reason="numba not installed or FXBENCH_NO_NUMBA set"
+    not _jit.numba_enabled(), reason="numba not installed or FXBENCH_NO_NUMBA set"
 )
 
 I_ROWS = 6
 
 
 def _pair(*args, **kwargs):
-    """The same identifier twice: compiled kernels and the forced numpy path."""
+    """The same identifier twice: compiled kernels and the same kernels interpreted."""
     fast = RecursiveN4SID(*args, **kwargs)
     slow = RecursiveN4SID(*args, **kwargs)
-    slow._kern = False  # numpy path (what FXBENCH_NO_NUMBA=1 selects for the whole process)
+    slow._kern = _jit.interpreted()  # what FXBENCH_NO_NUMBA=1 selects for the whole process
     return fast, slow
 
 
@@ -56,7 +56,7 @@ CASES = [
 @needs_numba
 @pytest.mark.parametrize("variant,beta,window,refresh", CASES,
                          ids=[f"{c[0]}-{c[1]}-{c[3]}" for c in CASES])
-def test_compiled_equals_numpy_and_batch(variant, beta, window, refresh):
+def test_compiled_equals_interpreted_and_batch(variant, beta, window, refresh):
     u, y = _noisy_edwm(1600, seed=21)
     fast, slow = _pair(2, 2, 2, I_ROWS, variant, beta=beta, window=window, update_every=7,
                        refresh_every=refresh, feedthrough=(variant == "csir"))
@@ -77,11 +77,12 @@ def test_compiled_equals_numpy_and_batch(variant, beta, window, refresh):
             np.testing.assert_allclose(mf.singular_values[:n], sv[:n], rtol=0,
                                        atol=1e-11 * sv[0])
     assert fast.compiled and not slow.compiled
-    assert worst < 1e-10
+    # the same operations in the same order: equal up to an ulp of the transcendental
+    # functions (libm interpreted, LLVM compiled) and integer powers
+    assert worst < 1e-12
     assert fast.n_columns_ == slow.n_columns_ == len(u) - I_ROWS + 1
     for name in ("P", "G", "H", "Xi"):
-        # rounding of the recursion (not refreshed here) accumulates to ~1e-12 in both paths
-        assert rel_err(getattr(fast, name), getattr(slow, name)) < 1e-11, name
+        assert rel_err(getattr(fast, name), getattr(slow, name)) < 1e-12, name
     np.testing.assert_array_equal(fast._S, fast._S.T)  # exactly symmetric
     # both equal the batch formula over the data they represent
     ncol = fast.n_columns_
@@ -130,7 +131,7 @@ def test_compiled_model_recovers_true_system_noise_free():
 
 
 @needs_numba
-def test_compiled_excitation_loss_and_nonfinite_skip_match_numpy():
+def test_compiled_excitation_loss_and_nonfinite_skip_match_interpreted():
     """Constant input after exciting data: the downdate fails in both paths the same way."""
     rng = np.random.default_rng(3)
     N = 700
@@ -204,7 +205,7 @@ def test_copies_continue_like_the_original(how):
 
 @needs_numba
 @pytest.mark.parametrize("n,m,l,variant", [(3, 1, 2, "cffsir"), (1, 2, 1, "ff"), (4, 3, 3, "aff")])
-def test_compiled_equals_numpy_other_dimensions(n, m, l, variant):  # noqa: E741
+def test_compiled_equals_interpreted_other_dimensions(n, m, l, variant):  # noqa: E741
     A, B, C, D = random_stable_system(n, m, l, seed=n + 10 * m)
     rng = np.random.default_rng(n)
     u = rng.standard_normal((900, m))
@@ -226,7 +227,7 @@ def test_compiled_equals_numpy_other_dimensions(n, m, l, variant):  # noqa: E741
 
 
 @needs_numba
-def test_compiled_update_accepts_the_same_inputs_as_numpy():
+def test_compiled_update_accepts_the_same_inputs_as_interpreted():
     """Lists, ints, column vectors and read-only arrays: converted, same result; bad lengths
     raise the same error in both paths."""
     rng = np.random.default_rng(4)

@@ -1,11 +1,11 @@
 """Structured extraction (known C = I): recursion == batch formula, planted models recovered,
-compiled == numpy path, the kept moments, breaks in the data."""
+compiled == interpreted kernels, the kept moments, breaks in the data."""
 
 import numpy as np
 import pytest
 
 from est_helpers import TS, assert_recovers_edwm, batch_weights, edwm_io, rel_err
-from estimators import _kernels
+from estimators import _jit, _kernels
 from estimators.errors import ModelExtractionError
 from estimators.recursive import RecursiveN4SID
 from estimators.structured import structured_from_moments, structured_ls
@@ -109,14 +109,14 @@ def test_aff_structured_novelty_is_zero_on_the_model_and_grows_off_it():
     assert _kernels.shift_residual(e_bad * wy, wy, A, i) == pytest.approx(0.25, rel=1e-12)
 
 
-@pytest.mark.skipif(not _kernels.numba_enabled(), reason="numba not installed or FXBENCH_NO_NUMBA set")
+@pytest.mark.skipif(not _jit.numba_enabled(), reason="numba not installed or FXBENCH_NO_NUMBA set")
 @pytest.mark.parametrize("variant,beta,window", [("csir", 1.0, 300), ("cffsir", 0.99, 300),
                                                  ("aff", 0.99, 300), ("ff", 0.99, None)])
-def test_compiled_and_numpy_paths_agree(variant, beta, window):
+def test_compiled_and_interpreted_paths_agree(variant, beta, window):
     u, y, _ = _noisy(2000, seed=6)
     fast = _rec(variant, 3, beta, window, update_every=5)
     slow = _rec(variant, 3, beta, window, update_every=5)
-    slow._kern = False  # numpy path (what FXBENCH_NO_NUMBA=1 selects for the whole process)
+    slow._kern = _jit.interpreted()  # what FXBENCH_NO_NUMBA=1 selects for the whole process
     for t in range(len(u)):
         a = fast.update(u[t], y[t])
         b = slow.update(u[t], y[t])
