@@ -47,6 +47,8 @@ def test_default_five_repeats_quick_two_and_a_user_value(tmp_path):
     p = tmp_path / "c.toml"
     p.write_text("[campaign]\nrepeats = 3\n")
     assert load_config(p).repeats == 3 and load_config(p, quick=True).repeats == 2  # [quick] of the default
+    p.write_text("[campaign]\nrepeats = 1\n")
+    assert load_config(p, quick=True).repeats == 1  # at most 2: a campaign of fewer keeps its own
     p.write_text("[campaign]\nrepeats = 3\n[quick]\nrepeats = 1\n")
     q = load_config(p, quick=True)
     assert q.repeats == 1 and q.raw["campaign"]["repeats"] == 1

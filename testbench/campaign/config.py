@@ -17,7 +17,7 @@ Schema (all keys; the built-in ``default.toml`` next to this file is the paper's
     repeats = 5                    # every cell this many times, seeds derived from the campaign's
 
     [quick]                        # what --quick changes besides the scenarios' [quick] tables
-    repeats = 2
+    repeats = 2                    # at most this many repeats
 
     [variants.deviated]            # FMU parameter -> factor on its nominal value
     rWheel = 0.97 ...
@@ -358,7 +358,8 @@ def _read_repeats(value: Any, where: str, rd: _Reader) -> int:
 
 
 def _read_quick(table: Any, camp: _CampaignTable, quick: bool, rd: _Reader) -> _CampaignTable:
-    """The campaign's ``[quick]`` table (``repeats``), applied when ``quick``."""
+    """The campaign's ``[quick]`` table, applied when ``quick``: at most ``repeats`` repeats
+    (a campaign of fewer keeps its own)."""
     where = f"{rd.where} [quick]"
     if table is None:
         table = {}
@@ -368,7 +369,9 @@ def _read_quick(table: Any, camp: _CampaignTable, quick: bool, rd: _Reader) -> _
     for key in table:
         if key not in _QUICK_KEYS:
             rd.add(f"{where}: unknown key {key!r}; valid keys: {list(_QUICK_KEYS)}")
-    repeats = _read_repeats(table["repeats"], f"{where}.repeats", rd) if "repeats" in table else camp.repeats
+    repeats = camp.repeats
+    if "repeats" in table:
+        repeats = min(repeats, _read_repeats(table["repeats"], f"{where}.repeats", rd))
     return dataclasses.replace(camp, repeats=repeats) if quick else camp
 
 
