@@ -21,6 +21,9 @@ methods = ["cffsir", "csir"]
 variants = ["nominal"]
 repeats = 1
 
+[quick]           # --quick runs the default's [quick] repeats unless told otherwise
+repeats = 1
+
 [tuning]
 budget = 2
 metric = "rmse"

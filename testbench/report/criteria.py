@@ -403,12 +403,12 @@ def evaluate_criteria(criteria: Sequence[Criterion], metrics: pd.DataFrame,
 
 def _fmt_row(row: dict[str, Any], unit: str) -> str:
     """``4.72 N`` or, with an interval, ``4.72 N (mean over 5 repeats, 95 % interval 4.6 to
-    4.8)``."""
+    4.8 N)``."""
     text = f"{_fmt(row['mean'])} {unit}"
     if row["n"] > 1:
         text += f" (mean over {row['n']} repeats"
         if not (math.isnan(row["ci_low"]) or math.isnan(row["ci_high"])):
-            text += f", 95 % interval {_fmt(row['ci_low'])} to {_fmt(row['ci_high'])}"
+            text += f", 95 % interval {_fmt(row['ci_low'])} to {_fmt(row['ci_high'])} {unit}"
         text += ")"
     return text
 
