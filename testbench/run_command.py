@@ -11,15 +11,18 @@ With ``--baseline BASELINE_RUN`` the run is then compared with a baseline run
 
 Exit codes: 0 all cells done and every acceptance criterion passed (and, with ``--baseline``, no
 value worse than the baseline); 1 a cell or a criterion failed, or a value is worse; 2 a user
-error (bad configuration, missing FMU, bad run directory); 130 interrupted
+error (bad configuration, missing FMU, bad run directory); 130 interrupted, 143 terminated
 (finished cells are kept: ``fxbench run --resume RUN_DIR`` completes the run).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
+import signal
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 from .campaign import CampaignConfig, ConfigError, load_config
@@ -38,7 +41,8 @@ refused before the first cell.
 
 exit status: 0 all cells done and all criteria passed (and nothing worse than the baseline);
 1 a cell or a criterion failed, or a value is worse than the baseline; 2 user error (also runs
-not comparable with the baseline); 130 interrupted (resume with --resume RUN_DIR).
+not comparable with the baseline); 130 interrupted (Ctrl-C), 143 terminated (SIGTERM): finished
+cells are kept, resume with --resume RUN_DIR.
 """
 
 
@@ -139,6 +143,32 @@ def _criteria_names(criteria: list, cfg: CampaignConfig) -> list[str]:
     return out
 
 
+class _Terminated(list):
+    """Truthy once SIGTERM arrived (the handler appends to it)."""
+
+
+@contextlib.contextmanager
+def _terminate_as_interrupt() -> Iterator[_Terminated]:
+    """While the cells run, SIGTERM (a CI job cancelled or timed out, ``kill``) stops the run
+    as Ctrl-C does: workers stopped, finished cells kept, tables and metadata written, exit 143
+    with the line to resume (was: the process died with its metadata still "running")."""
+    got = _Terminated()
+
+    def handler(signum: int, frame: object) -> None:
+        got.append(signum)
+        raise KeyboardInterrupt
+
+    try:
+        previous = signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread: leave the signal alone
+        yield got
+        return
+    try:
+        yield got
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(args: argparse.Namespace) -> int:
     """Run ``fxbench run`` with parsed ``args``; returns the exit status."""
     from .campaign import CampaignError, CampaignInterrupted, run_campaign
@@ -149,6 +179,7 @@ def main(args: argparse.Namespace) -> int:
 
     if args.jobs is not None and args.jobs < 1:
         return _error(f"--jobs must be >= 1, got {args.jobs}")
+    terminated = _Terminated()
     try:
         if args.resume:
             run_dir_in = Path(args.resume)
@@ -162,17 +193,19 @@ def main(args: argparse.Namespace) -> int:
             cfg = load_campaign(args.config, quick=args.quick)
         if args.baseline:
             _check_baseline(args.baseline, cfg.raw, args.ignore_config)
-        run_dir = run_campaign(cfg, reports_dir=Path(args.reports_dir), jobs=args.jobs,
-                               scheduler=args.scheduler, resume=args.resume,
-                               progress=not args.no_progress)
+        with _terminate_as_interrupt() as terminated:
+            run_dir = run_campaign(cfg, reports_dir=Path(args.reports_dir), jobs=args.jobs,
+                                   scheduler=args.scheduler, resume=args.resume,
+                                   progress=not args.no_progress)
         meta = read_json(run_dir / "metadata.json")
     except (ConfigError, CampaignError, ExecutorError, RunDirError) as exc:
         return _error(str(exc))
     except CampaignInterrupted as exc:
-        print(f"fxbench run: interrupted; finished cells are kept in {exc.run_dir}", file=sys.stderr)
+        how = "terminated (SIGTERM)" if terminated else "interrupted"
+        print(f"fxbench run: {how}; finished cells are kept in {exc.run_dir}", file=sys.stderr)
         print(f"resume with: fxbench run --resume {exc.run_dir}", file=sys.stderr)
         print(exc.run_dir)
-        return 130
+        return 143 if terminated else 130
     failed_cells = [c for c, s in meta.get("cells", {}).items() if s != "done"]
     try:
         outcome = finish_run(run_dir)

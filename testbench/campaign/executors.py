@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import multiprocessing
+import pickle
 import queue as queue_mod
+import sys
 import time
 import uuid
 from collections.abc import Callable, Iterable
@@ -115,17 +117,20 @@ class ProcessExecutor:
         self._pool = cf.ProcessPoolExecutor(max_workers=self._jobs, mp_context=self._ctx)
 
     def progress_channel(self, sink: Callable[[str, int], None]) -> Any:
-        return self._queue
+        return _ManagerChannel(self._queue)
 
     def poll_progress(self) -> list[tuple[str, int]]:
         out = []
-        while True:
+        while self._queue is not None:
             try:
                 out.append(self._queue.get_nowait())
             except queue_mod.Empty:
                 return out
-            except (EOFError, OSError):  # manager gone (shutdown)
-                return out
+            except (EOFError, OSError) as exc:  # the manager process is gone
+                self._queue = None
+                print(f"fxbench run: the worker pool's manager process died ({exc!r}): progress "
+                      "within cells is no longer shown; the cells go on", file=sys.stderr)
+        return out
 
     def submit(self, fn: Callable[..., Any], *args: Any) -> cf.Future:
         return self._pool.submit(fn, *args)
@@ -231,6 +236,32 @@ class DaskExecutor:
 
     def shutdown(self, cancel: bool = False) -> None:
         self._client.close()
+
+
+class _ManagerChannel:
+    """Picklable progress channel of the local pool: the manager queue's proxy travels as bytes
+    and connects on the first ``put`` in the worker. Unpickling a proxy connects to the manager
+    process; done by the pool when it unpickles the task, a refused connection (the manager
+    died) killed the worker and with it the pool, and every remaining cell failed as if its FMU
+    had crashed. Now a dead manager costs the progress messages only."""
+
+    def __init__(self, proxy: Any) -> None:
+        self._blob = pickle.dumps(proxy)
+        self._q: Any = None
+        self._dead = False
+
+    def __getstate__(self) -> dict:
+        return {"_blob": self._blob, "_q": None, "_dead": False}
+
+    def put(self, item: tuple[str, int]) -> None:
+        if self._dead:
+            return
+        try:
+            if self._q is None:
+                self._q = pickle.loads(self._blob)
+            self._q.put(item)
+        except Exception:  # manager gone: progress is best-effort, never fails a cell
+            self._dead = True
 
 
 class _DaskChannel:
