@@ -36,7 +36,8 @@ from typing import NamedTuple
 import numpy as np
 
 __all__ = ["RecState", "new_state", "views", "step", "column", "extract", "extract_structured",
-           "structured_fit", "shift_residual", "cond_bound"]
+           "model_from_basis", "sign_convention", "structured_fit", "shift_residual",
+           "cond_bound"]
 
 # ---- int64 state (ia): scalar state, then configuration, then the layout of fa
 I_POS = 0  # next write position in the sample buffer
@@ -107,6 +108,8 @@ SLOW_PATH = 3  # not running (start attempts) or an exact refresh due: the calle
 OK = 0
 COND_FAIL = 1  # trace(P) trace(U W U^T) above 1 / rcond_tol
 FALLBACK = 2  # subspace: let the full eigh decide; structured: singular normal equations
+A_SINGULAR = 3  # model_from_basis: the shift equations of A are singular
+BD_SINGULAR = 4  # model_from_basis: the normal equations of B, D are singular
 
 
 class RecState(NamedTuple):
@@ -594,10 +597,9 @@ def extract(fa, ia, tol, maxiter):  # pragma: no cover - compiled
     if sv[0] <= 0.0 or sv[n - 1] <= 1e-13 * sv[0]:
         return FALLBACK, A, B, C, D, sv, 0.0, iters
     sign_convention(Qw, n)
-    row_beta = st.fst[F_ROW_BETA]
-    ok = _model_from_basis(Qw, S, mi, n, m, l, ist[I_ROWS], row_beta, ist[I_FEEDTHROUGH] != 0,
-                           (A, B, C, D))
-    if not ok:
+    status, A, B, C, D, _, _ = model_from_basis(Qw, S[mi:, :mi], n, m, l, ist[I_ROWS],
+                                                st.fst[F_ROW_BETA], ist[I_FEEDTHROUGH] != 0)
+    if status != OK:
         return FALLBACK, A, B, C, D, sv, 0.0, iters
     for a in range(li):
         for c in range(k):
@@ -717,12 +719,24 @@ def sign_convention(Qw, n):  # pragma: no cover - compiled
                 Qw[a, c] = -Qw[a, c]
 
 
-def _model_from_basis(Qw, S, mi, n, m, l, i, row_beta, feedthrough, out):  # noqa: E741  # pragma: no cover - compiled
-    """``A, C`` and ``B, D`` from the basis ``S_n = Qw[:, :n]`` into ``out = (A, B, C, D)``;
-    False when a least-squares system is singular."""
-    A, B, C, D = out
-    li = Qw.shape[0]
+def model_from_basis(Sn, H, n, m, l, i, row_beta, feedthrough):  # noqa: E741  # pragma: no cover - compiled
+    """Model from the leading basis ``S_n`` (the first ``n`` columns of ``Sn``, sign convention
+    applied) and ``H = G P`` (l i, m i) (``docs/method.md`` section 4, steps 2 and 3):
+    ``C = S_n[:l] / beta^(i-1)``, ``A = beta (up^T up)^-1 up^T down`` (``up = S_n[:-l]``,
+    ``down = S_n[l:]``) and ``B``, ``D`` by the normal equations of
+    :func:`_bd_normal_equations`, both solved by Cholesky (``beta = row_beta``, 1 when
+    ``row_beta <= 0``).
+
+    Returns ``(status, A, B, C, D, Nm, Rm)``: status OK, A_SINGULAR or BD_SINGULAR (then
+    ``Nm theta = Rm`` are the normal equations of ``theta = [D; B]``, or ``B`` without
+    feedthrough, for the caller's least-squares solve).
+    """
+    li = Sn.shape[0]
     beta = 1.0 if row_beta <= 0.0 else row_beta
+    A = np.zeros((n, n))
+    B = np.zeros((n, m))
+    C = np.zeros((l, n))
+    D = np.zeros((l, m))
     # ---- A = beta (up^T up)^-1 up^T down, C = Sn[:l] / beta^(i-1)
     G1 = np.zeros((n, n))
     G2 = np.zeros((n, n))
@@ -731,24 +745,24 @@ def _model_from_basis(Qw, S, mi, n, m, l, i, row_beta, feedthrough, out):  # noq
             s1 = 0.0
             s2 = 0.0
             for a in range(li - l):
-                s1 += Qw[a, c1] * Qw[a, c2]
-                s2 += Qw[a, c1] * Qw[a + l, c2]
+                s1 += Sn[a, c1] * Sn[a, c2]
+                s2 += Sn[a, c1] * Sn[a + l, c2]
             G1[c1, c2] = s1
             G2[c1, c2] = s2
+    Nm, Rm = _bd_normal_equations(Sn, H, n, m, l, i, beta, feedthrough)
     ok, X, _ = _chol_solve(G1, G2)
     if not ok:
-        return False
+        return A_SINGULAR, A, B, C, D, Nm, Rm
     for c1 in range(n):
         for c2 in range(n):
             A[c1, c2] = beta * X[c1, c2]
     cs = beta ** -(i - 1)
     for a in range(l):
         for c in range(n):
-            C[a, c] = Qw[a, c] * cs
-    Nm, Rm = _bd_normal_equations(Qw, S, mi, n, m, l, i, beta, feedthrough)
+            C[a, c] = Sn[a, c] * cs
     ok, Th, _ = _chol_solve(Nm, Rm)
     if not ok:
-        return False
+        return BD_SINGULAR, A, B, C, D, Nm, Rm
     off = l if feedthrough else 0
     for b in range(n):
         for j in range(m):
@@ -757,13 +771,14 @@ def _model_from_basis(Qw, S, mi, n, m, l, i, row_beta, feedthrough, out):  # noq
         for a in range(l):
             for j in range(m):
                 D[a, j] = Th[a, j]
-    return True
+    return OK, A, B, C, D, Nm, Rm
 
 
-def _bd_normal_equations(Qw, S, mi, n, m, l, i, beta, feedthrough):  # noqa: E741  # pragma: no cover - compiled
+def _bd_normal_equations(Qw, H, n, m, l, i, beta, feedthrough):  # noqa: E741  # pragma: no cover - compiled
     """Normal equations of ``B, D``: ``sum_c (Pi K_c)^T (Pi K_c) theta = sum_c (Pi K_c)^T R_c``
     with ``Pi = I - S_n S_n^T``, ``K_c = T_l [E_c, shift_(c+1)(T_l^-1 S_n)]`` and
-    ``R_c = (G P)_c T_m`` (block column ``c`` of ``H = S[mi:, :mi]``)."""
+    ``R_c = (G P)_c T_m`` (block column ``c`` of ``H``): the least squares of
+    ``Gamma_perp^T G P = Gamma_perp^T Htoep`` without an explicit complement basis."""
     li = Qw.shape[0]
     nu = l + n if feedthrough else n
     off = l if feedthrough else 0
@@ -808,7 +823,7 @@ def _bd_normal_equations(Qw, S, mi, n, m, l, i, beta, feedthrough):  # noqa: E74
                 col = c * m + j
                 s = 0.0
                 for a in range(li):
-                    s += K[a, b1] * (S[mi + a, col] * tmc)
+                    s += K[a, b1] * (H[a, col] * tmc)
                 Rm[b1, j] += s
     for b1 in range(nu):
         for b2 in range(b1):
@@ -1024,7 +1039,7 @@ KERNELS = ("views", "step", "column", "extract", "extract_structured", "cond_bou
            "_hankel_column", "_add_column", "_adaptive_beta", "_outside_basis",
            "_update_moments", "_update_swept", "_swept_products", "_downdate", "_sym_update",
            "_push_ring", "_schedule", "_leading_subspace", "_ritz", "_gram_schmidt2",
-           "_model_from_basis", "_bd_normal_equations", "_jacobi_eigh", "_jacobi_rotate",
+           "model_from_basis", "_bd_normal_equations", "_jacobi_eigh", "_jacobi_rotate",
            "_chol_solve", "_structured_moments")
 
 
@@ -1042,4 +1057,7 @@ def signatures(nt) -> dict:
         "extract_structured": nt.Tuple((nt.int64, f8m, f8m, nt.float64))(f8c, i8c),
         "structured_fit": nt.Tuple((nt.boolean, f8m, f8m, nt.float64))(
             f8m, nt.int64, nt.int64, nt.int64, nt.int64, f8c, nt.float64),
+        "model_from_basis": nt.Tuple((nt.int64, f8m, f8m, f8m, f8m, f8m, f8m))(
+            f8m, f8m, nt.int64, nt.int64, nt.int64, nt.int64, nt.float64, nt.boolean),
+        "sign_convention": nt.void(f8m, nt.int64),
     }

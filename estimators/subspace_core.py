@@ -29,6 +29,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.linalg import cho_factor, cho_solve, LinAlgError
 
+from . import _jit, _kernels
 from .errors import InsufficientExcitationError, ModelExtractionError
 from .statespace import StateSpaceModel
 
@@ -195,8 +196,8 @@ def extract_model(
        ``Xi = S Sigma S^T`` from ``numpy.linalg.eigh`` (cheaper than an SVD, same subspace).
        ``S_n`` = the eigenvectors of the ``n`` largest eigenvalues (span of ``T_l Gamma``),
        ``S_perp`` = the others.
-    2. ``C^ = S_n[:l] / beta^(i-1)``, ``A^ = beta pinv(S_n[:-l]) S_n[l:]`` (``beta`` = the
-       block-row weighting factor, 1 without weighting).
+    2. ``C^ = S_n[:l] / beta^(i-1)``, ``A^ = beta (up^T up)^-1 up^T S_n[l:]`` with
+       ``up = S_n[:-l]`` (``beta`` = the block-row weighting factor, 1 without weighting).
     3. ``B^, D^`` by linear least squares from the projection, without an initial state
        (MOESP-type): with ``Gamma = T_l^-1 S_n`` (blocks ``Gamma_k = C A^k``) and its left
        annihilator ``Gamma_perp = T_l S_perp``, ``Gamma_perp^T G P = Gamma_perp^T Htoep`` since
@@ -204,7 +205,12 @@ def extract_model(
        ``[0; ...; 0; D; CB; CAB; ...]``, so
        ``Gamma_perp_c^T D + sum_k Gamma_perp_(c+1+k)^T Gamma_k B = (Gamma_perp^T G P)_c``
        for ``c = 0..i-1``: ``i (l i - n)`` equations for the ``(l + n) m`` unknowns
-       (when ``feedthrough`` is False, ``D = 0`` and only ``B`` is solved for).
+       (when ``feedthrough`` is False, ``D = 0`` and only ``B`` is solved for). Their normal
+       equations are formed with the projector ``I - S_n S_n^T = S_perp S_perp^T`` and solved
+       by Cholesky, by ``lstsq`` (minimum norm) when they are singular.
+
+    Steps 2 and 3 are :func:`estimators._kernels.model_from_basis`, the same routine the
+    recursion's warm-started extraction uses.
 
     ``ref_energy`` (optional, e.g. ``trace(Y W Y^T)``) makes the rank test absolute: singular
     values below ``1e-12 ref_energy`` count as zero (rounding level).
@@ -242,8 +248,7 @@ def _extract_model_full(
     ref_energy: float | None = None,
 ) -> tuple[StateSpaceModel, np.ndarray, np.ndarray]:
     """:func:`extract_model` that also returns ``S_n`` (l i, n): ``(model, S_n, S_perp)``."""
-    plan = _plan(n, m, l, block_rows, row_beta, feedthrough)
-    i, li, q = block_rows, plan.li, plan.q
+    li = l * block_rows
     # one reduction each (a sum of finite values overflowing is left to the exact test)
     if not math.isfinite(float(Xi.sum()) + float(H.sum())) and not (
         np.isfinite(Xi).all() and np.isfinite(H).all()
@@ -258,79 +263,25 @@ def _extract_model_full(
             f"(sigma_1={sv[0]:.3g}, sigma_n={sv[n - 1]:.3g}): the data carry no "
             f"{n}-dimensional state information"
         )
-    Sn = evecs[:, li - n :][:, ::-1]
-    # sign convention (shared with the compiled path, estimators._kernels): the entry of
-    # largest magnitude of each basis vector is positive, so the realisation does not depend
-    # on the eigensolver's arbitrary signs
-    big = np.abs(Sn).argmax(axis=0)
-    Sn = Sn * np.where(Sn[big, np.arange(n)] < 0.0, -1.0, 1.0)
+    kern = _jit.kernels()
+    Sn = np.ascontiguousarray(evecs[:, li - n :][:, ::-1])
+    # sign convention (the warm-started extraction's, estimators._kernels): the entry of largest
+    # magnitude of each basis vector is positive, so the realisation does not depend on the
+    # eigensolver's arbitrary signs
+    kern.sign_convention(Sn, n)
     Sp = evecs[:, : li - n]
-    up = Sn[:-l]
-    A = plan.beta * np.linalg.solve(up.T @ up, up.T @ Sn[l:])
-    C = Sn[:l] * plan.c_scale
-    Gam = Sn * plan.inv_tl[:, None]  # (l i, n), blocks C A^k
-    Gp = Sp * plan.tl[:, None]  # (l i, q), left annihilator of Gam
-    Mp = Gp.T @ (H * plan.h_scale)  # Gamma_perp^T G P, (q, m i)
-    # N_c = sum_k Gp_(c+1+k)^T Gam_k = Gp^T (Gam shifted down by c+1 blocks): all c at once
-    # with the block-shifted copy T of Gam (filled by one precomputed scatter)
-    T = np.zeros(li * i * n)
-    T[plan.shift_dst] = Gam.ravel()[plan.shift_src]
-    N = (Gp.T @ T.reshape(li, i * n)).reshape(q, i, n).transpose(1, 0, 2).reshape(i * q, n)
-    if feedthrough:
-        Lbig = np.hstack([Gp.reshape(i, l, q).transpose(0, 2, 1).reshape(i * q, l), N])
-    else:
-        Lbig = N
-    Rbig = Mp.reshape(q, i, m).transpose(1, 0, 2).reshape(i * q, m)
-    # normal equations of the tall, small least-squares problem ((l+n) or n unknowns), with
-    # lstsq as the fallback when they are singular
-    try:
-        theta = np.linalg.solve(Lbig.T @ Lbig, Lbig.T @ Rbig)
-    except np.linalg.LinAlgError:
-        theta = np.linalg.lstsq(Lbig, Rbig, rcond=None)[0]
-    if feedthrough:
-        D = theta[:l]
-        B = theta[l:]
-    else:
-        D = np.zeros((l, m))
-        B = theta
+    beta = -1.0 if row_beta is None or row_beta == 1.0 else float(row_beta)
+    status, A, B, C, D, Nm, Rm = kern.model_from_basis(
+        Sn, np.array(H, dtype=float, order="C"), n, m, l, block_rows, beta, bool(feedthrough)
+    )
+    if status == _kernels.A_SINGULAR:
+        raise ModelExtractionError(
+            "the shift equations of the extended observability matrix are singular "
+            "(S_n[:-l] has rank below n): no state matrix A can be extracted"
+        )
+    if status == _kernels.BD_SINGULAR:  # the least-squares solution of minimum norm
+        theta = np.linalg.lstsq(Nm, Rm, rcond=None)[0]
+        off = l if feedthrough else 0
+        B = theta[off:]
+        D = theta[:l] if feedthrough else np.zeros((l, m))
     return StateSpaceModel._trusted(A, B, C, D, dt, sv), Sn, Sp
-
-
-class _Plan(NamedTuple):
-    li: int
-    q: int
-    beta: float
-    c_scale: float
-    tl: np.ndarray
-    inv_tl: np.ndarray
-    h_scale: np.ndarray
-    shift_dst: np.ndarray
-    shift_src: np.ndarray
-
-
-_PLANS: dict[tuple, _Plan] = {}
-
-
-def _plan(n: int, m: int, l: int, i: int, row_beta: float | None, feedthrough: bool) -> _Plan:  # noqa: E741
-    """Constant arrays of :func:`extract_model` for one configuration (cached)."""
-    key = (n, m, l, i, row_beta, feedthrough)
-    plan = _PLANS.get(key)
-    if plan is None:
-        beta = 1.0 if row_beta is None else float(row_beta)
-        tl = block_row_weights(row_beta, i, l)
-        tm = block_row_weights(row_beta, i, m)
-        # T (l i, i n): column block c holds Gam shifted down by c + 1 block rows
-        dst, src = [], []
-        for c in range(i):
-            for k in range(i - 1 - c):
-                for a in range(l):
-                    for b in range(n):
-                        row = (c + 1 + k) * l + a
-                        dst.append(row * (i * n) + c * n + b)
-                        src.append((k * l + a) * n + b)
-        plan = _Plan(l * i, l * i - n, beta, beta ** -(i - 1), tl, 1.0 / tl,
-                     (1.0 / tl)[:, None] * tm[None, :], np.array(dst, dtype=np.intp),
-                     np.array(src, dtype=np.intp))
-        if len(_PLANS) < 64:
-            _PLANS[key] = plan
-    return plan
