@@ -3,13 +3,22 @@
 Each module named in :data:`COMMANDS` provides ``configure_parser(parser)`` and
 ``main(args) -> int``; this file only dispatches, and imports the module of the chosen
 subcommand alone, so one subcommand's dependencies never break another.
+
+Exit status, every command: 0 success; 1 a check failed (a criterion, a cell, a worse value, an
+unfinished run); 2 a user error (one line naming what was wrong and what is valid); 3 an
+internal error, a bug of fxbench (one line; the traceback is written to a file, or to stderr
+with ``FXBENCH_TRACEBACK=1``); 130 interrupted (Ctrl-C); 143 terminated (``fxbench run``,
+SIGTERM). Nothing prints a traceback on the console unless asked to.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+import tempfile
+import traceback
 
 from . import __version__
 
@@ -51,7 +60,38 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
-    return int(args._module.main(args) or 0)
+    try:
+        return int(args._module.main(args) or 0)
+    except KeyboardInterrupt:
+        print(f"fxbench {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # the last guard: a bug is reported in one line, not a traceback
+        return _internal_error(args.command, exc)
+
+
+#: exit status of an error of fxbench itself (a bug), not of its input
+INTERNAL_ERROR = 3
+
+
+def _internal_error(command: str, exc: Exception) -> int:
+    """One line on stderr naming the error and where its traceback was written."""
+    text = traceback.format_exc()
+    if os.environ.get("FXBENCH_TRACEBACK"):
+        sys.stderr.write(text)
+        where = "traceback above"
+    else:
+        try:
+            fd, path = tempfile.mkstemp(prefix=f"fxbench-{command}-", suffix=".traceback.txt")
+            with os.fdopen(fd, "w", encoding="utf-8") as fh:
+                fh.write(text)
+            where = f"traceback in {path}"
+        except OSError:
+            where = "FXBENCH_TRACEBACK=1 shows the traceback"
+    msg = " ".join(str(exc).split())
+    msg = msg if len(msg) <= 300 else msg[:297] + "..."
+    print(f"fxbench {command}: internal error: {type(exc).__name__}: {msg} ({where}; please "
+          "report it)", file=sys.stderr)
+    return INTERNAL_ERROR
 
 
 if __name__ == "__main__":

@@ -114,3 +114,29 @@ def test_sigterm_stops_the_run_like_ctrl_c_and_resume_completes_it(tmp_path):
     assert resumed.returncode == 0, err
     assert json.loads((run_dir / "metadata.json").read_text())["state"] == "done"
     assert len(pd.read_parquet(run_dir / "metrics.parquet")) > 0
+
+
+def test_a_bug_is_one_line_and_exit_3_with_the_traceback_in_a_file(tmp_path, monkeypatch, capsys):
+    """The last guard of the command line: an unexpected exception (a bug) is not a user error
+    (2) nor a failed check (1); one line names it and where its traceback was written."""
+    from testbench import cli
+    from testbench.report import cli as report_cli
+
+    def broken(run_dir):
+        raise ZeroDivisionError("injected\nbug")
+
+    monkeypatch.setattr(report_cli, "finish_run", broken)
+    monkeypatch.setenv("TMPDIR", str(tmp_path))
+    monkeypatch.delenv("FXBENCH_TRACEBACK", raising=False)
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", None)
+    code = cli.main(["report", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert code == 3 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert err.startswith("fxbench report: internal error: ZeroDivisionError: injected bug (traceback in ")
+    (saved,) = tmp_path.glob("fxbench-report-*.traceback.txt")
+    assert "Traceback (most recent call last)" in saved.read_text() and str(saved) in err
+    monkeypatch.setenv("FXBENCH_TRACEBACK", "1")
+    assert cli.main(["report", str(tmp_path)]) == 3
+    assert "Traceback (most recent call last)" in capsys.readouterr().err
