@@ -60,8 +60,11 @@ def refused(cfg_path: Path, tmp_path: Path, match: str, error=CampaignError) -> 
      r"tiny_turn\.toml \[scenario\]\.duration: expected a finite number > 0 s, got inf"),
     ("tiny_turn", "w = 50.0\n", "w = 50.0\n[quick]\nduration = 0.05\n",
      r"score_from: 0\.1 s is after the last sample of the run \(0\.05 s\) with --quick \(\[quick\]\)"),
+    ("tiny_turn", "t0 = 0.1", "t0 = 100.0",
+     r"tiny_turn\.toml \[steering\]\.t0: 100 s is not before the last sample of the run \(0\.4 s\), "
+     r"at 0\.399 s: the step steering would never start"),
 ], ids=["score-from-past-end", "score-from-past-held-out-run", "dt-above-run", "duration-inf",
-        "quick-too-short"])
+        "quick-too-short", "steering-after-the-end"])
 def test_scenario_timing_is_checked_when_it_is_read(tmp_path, scen, old, new, match):
     refused(tiny(tmp_path, scenarios={scen: {old: new}}), tmp_path, match, error=ConfigError)
 

@@ -523,4 +523,9 @@ def _timing_problems(scenario: Scenario, where: str, what: str = "") -> list[str
             out.append(f"{where} [scenario].score_from: {scenario.score_from:g} s is after the last "
                        f"sample of {run}, at {last:g} s: no sample would be scored; expected "
                        f"score_from <= {last:g} s")
+        steer = scenario.steering
+        if steer is not None and steer.kind != "none" and steer.t0 >= last:
+            out.append(f"{where} [steering].t0: {steer.t0:g} s is not before the last sample of "
+                       f"{run}, at {last:g} s: the {steer.kind} steering would never start; expected "
+                       f"t0 < {last:g} s (or kind = \"none\")")
     return out
