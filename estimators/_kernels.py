@@ -719,7 +719,7 @@ def sign_convention(Qw, n):  # pragma: no cover - compiled
                 Qw[a, c] = -Qw[a, c]
 
 
-def model_from_basis(Sn, H, n, m, l, i, row_beta, feedthrough):  # noqa: E741  # pragma: no cover - compiled
+def model_from_basis(Sn, H, n, m, l, i, row_beta, feedthrough):  # noqa: E741
     """Model from the leading basis ``S_n`` (the first ``n`` columns of ``Sn``, sign convention
     applied) and ``H = G P`` (l i, m i) (``docs/method.md`` section 4, steps 2 and 3):
     ``C = S_n[:l] / beta^(i-1)``, ``A = beta (up^T up)^-1 up^T down`` (``up = S_n[:-l]``,
@@ -774,7 +774,7 @@ def model_from_basis(Sn, H, n, m, l, i, row_beta, feedthrough):  # noqa: E741  #
     return OK, A, B, C, D, Nm, Rm
 
 
-def _bd_normal_equations(Qw, H, n, m, l, i, beta, feedthrough):  # noqa: E741  # pragma: no cover - compiled
+def _bd_normal_equations(Qw, H, n, m, l, i, beta, feedthrough):  # noqa: E741
     """Normal equations of ``B, D``: ``sum_c (Pi K_c)^T (Pi K_c) theta = sum_c (Pi K_c)^T R_c``
     with ``Pi = I - S_n S_n^T``, ``K_c = T_l [E_c, shift_(c+1)(T_l^-1 S_n)]`` and
     ``R_c = (G P)_c T_m`` (block column ``c`` of ``H``): the least squares of

@@ -1,6 +1,6 @@
 """Electric drive wheel model (EDWM): one hub motor driving one wheel.
 
-Continuous model (``ALGORITHM.md`` section 1; Wang, Chen, Lu 2025, eq. (4)):
+Continuous model (``docs/method.md`` section 1; Wang, Chen, Lu 2025, eq. (4)):
 
 .. math::
 
@@ -122,7 +122,7 @@ class DiscreteEDWM(NamedTuple):
 
 
 def continuous_matrices(params: EDWMParams) -> ContinuousEDWM:
-    """Continuous EDWM matrices of ``ALGORITHM.md`` section 1.
+    """Continuous EDWM matrices ``A, B, D, C`` of the module docstring.
 
     Parameters
     ----------

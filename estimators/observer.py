@@ -1,4 +1,4 @@
-r"""Proportional-integral observers that estimate the tire force Fx (``ALGORITHM.md`` 2).
+r"""Proportional-integral observers that estimate the tire force Fx (``docs/method.md`` section 2).
 
 Both observers run in discrete time on the ZOH model of the EDWM (or on an identified model in
 physical coordinates, ``C = I``):
@@ -17,7 +17,7 @@ Observer, per sample, with output error ``e[t] = y[t] - \hat x[t]``:
 
 The classic PI observer has ``K_p = 0`` (``Fx^ = q``, integral action only). The improved PIO
 adds the proportional term on the derivative of the output error, ``dFx^/dt = Ki e + Kp de/dt``:
-integrated, it is the direct term ``K_p e`` (``ALGORITHM.md`` 2: no differentiation of noisy y).
+integrated, it is the direct term ``K_p e`` (no differentiation of a noisy ``y``).
 
 Error dynamics (``e_x = x - \hat x``, ``e_q = F_x - q``, constant Fx):
 

@@ -1,4 +1,4 @@
-"""Subspace identification: batch N4SID and the recursive variants (``ALGORITHM.md`` 3-6).
+"""Subspace identification: batch N4SID and the recursive variants (``docs/method.md`` 4, 5).
 
 Public API
 ----------

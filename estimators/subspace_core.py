@@ -1,4 +1,4 @@
-"""Shared numerics of batch and recursive subspace identification (``ALGORITHM.md`` 3-6).
+"""Shared numerics of batch and recursive subspace identification (``docs/method.md`` 4, 5).
 
 Conventions used throughout :mod:`estimators.subspace` and :mod:`estimators.recursive`:
 
@@ -7,8 +7,8 @@ Conventions used throughout :mod:`estimators.subspace` and :mod:`estimators.recu
   the rows of arrays of shape ``(n_columns, m i)`` and ``(n_columns, l i)``.
 * Column weights ``w_k >= 0`` (forgetting: ``w_k = beta^age``) enter as
   ``U W U^T``, ``Y W U^T``, ``Y W Y^T`` with ``W = diag(w)``.
-* Optional block-row weighting of CFF-SIR (``ALGORITHM.md`` 6): each column is multiplied by
-  ``T = diag(beta_r^(i-1) I, ..., beta_r I, I)`` before it enters the data.
+* Optional block-row weighting of CFF-SIR (``docs/method.md`` section 5): each column is
+  multiplied by ``T = diag(beta_r^(i-1) I, ..., beta_r I, I)`` before it enters the data.
 
 The data compression matrix and its companions:
 
@@ -188,7 +188,7 @@ def extract_model(
     dt: float | None = None,
     ref_energy: float | None = None,
 ) -> tuple[StateSpaceModel, np.ndarray]:
-    """State-space model from the compression ``Xi`` and ``H = G P`` (``ALGORITHM.md`` 3, 6).
+    """State-space model from the compression ``Xi`` and ``H = G P`` (``docs/method.md`` 4).
 
     Steps (all on small matrices: ``Xi`` is ``l i x l i``):
 

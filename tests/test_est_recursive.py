@@ -53,7 +53,7 @@ def test_recursion_equals_batch(variant, beta, window, refresh_every):
 
 
 def test_cffsir_row_weighting_is_T_l_Xi_T_l():
-    """Block-row weighting leaves U's row space alone: Xi_w = T_l Xi T_l (ALGORITHM 6)."""
+    """Block-row weighting leaves U's row space alone: Xi_w = T_l Xi T_l (docs/method.md 5)."""
     u, y = _random_data(800, seed=2)
     beta = 0.9
     plain = batch_compression(u, y, I_ROWS, None)
@@ -88,7 +88,8 @@ def test_aff_recursion_equals_batch_with_its_own_weights():
 
 
 def test_paper_correction_term_equals_rank_one_form():
-    """dXi of ALGORITHM 5 equals eps eps^T / (1 - u1^T P u1) with eps = y1 - G P u1."""
+    """The C-SIR correction dXi = y1 y1^T - G (P - P2) G^T - y1 u1^T P2 G^T - (G - y1 u1^T) P2 u1
+    y1^T equals eps eps^T / (1 - u1^T P u1) with eps = y1 - G P u1 (docs/method.md 5)."""
     rng = np.random.default_rng(7)
     Uh = rng.standard_normal((8, 60))
     Yh = rng.standard_normal((5, 60))
