@@ -51,12 +51,26 @@ def test_every_method_recovers_a_force_step_noise_free(identified, method):
                                np.sort_complex(np.linalg.eigvals(discretize(P, TS).Ad)), atol=1e-7)
 
 
-def test_online_mode_on_lti_data_keeps_the_model(identified):
+@pytest.mark.parametrize("method", IDENTIFIED_METHODS)
+def test_online_mode_on_lti_data_keeps_the_model(identified, method):
+    """Mode 3 on data of the identified (time-invariant) system: the identifier keeps
+    producing models, the observer takes some of them, and every model it runs with stays the
+    offline one (measured: <= 2.1e-6 relative, the online force input being the estimate)."""
     U, F, y = _validation(seed=23)
-    est = make_estimator("cffsir", TS, identification=identified["cffsir"], online=True)
-    fx = np.array([est.update(U[k], y[k, 0], y[k, 1]) for k in range(len(U))])
+    off = identified[method].model
+    est = make_estimator(method, TS, identification=identified[method], online=True)
+    fx = np.empty(len(U))
+    worst = 0.0
+    for k in range(len(U)):
+        fx[k] = est.update(U[k], y[k, 0], y[k, 1])
+        obs = est.observer
+        for got, want in ((obs.Ad, off.A), (obs.Bd, off.B[:, 0]), (obs.Dd, off.B[:, 1])):
+            worst = max(worst, np.abs(got - want).max() / np.abs(want).max())
+    assert worst < 1e-5
+    # a candidate every update_every = 10 samples once the acceptance buffer is full
+    assert est.models_accepted_ + est.models_rejected_ >= 200
+    assert est.models_accepted_ >= 40
     assert np.abs(fx[-300:] - F[-300:]).max() < 1e-2
-    assert est.models_accepted_ + est.models_rejected_ > 0  # the identifier did run
 
 
 def test_online_mode_follows_resistance_drift_without_diverging(identified):
