@@ -19,10 +19,10 @@ The innovation ``nu``, its covariance ``S`` and the normalised innovation square
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from . import _filter_kernels as _fk
+from . import _jit
 from .edwm import EDWMParams, discretize
 from .validation import (
     as_real_scalar,
@@ -113,8 +113,13 @@ class FxKalmanFilter:
         self.R = np.diag(ms**2)
         self.fx0 = check_real(fx0, "fx0", " [N]")
         self.fx0_std = check_real(fx0_std, "fx0_std", " [N]")
-        # the update runs in scalar arithmetic on these (3x3 numpy products cost ~1 us each)
-        self._fq = tuple(float(v) for v in (*Ad.ravel(), *Bd, *Dd, *np.diag(self.Q), *ms**2))
+        self.nonfinite_skip = self.nonfinite == "skip"
+        # state, diagnostics and coefficients in one array, the kernel's
+        # (estimators._filter_kernels.kalman_step, K_* indices)
+        self._s = np.zeros(_fk.K_SIZE)
+        self._s[_fk.K_COEF:] = (*Ad.ravel(), *Bd, *Dd, *np.diag(self.Q), *ms**2)
+        self._s[_fk.K_SKIP] = 1.0 if self.nonfinite_skip else 0.0
+        self._kstep = None  # the compiled (or interpreted) step, looked up on the first sample
         self.reset()
 
     @classmethod
@@ -125,25 +130,63 @@ class FxKalmanFilter:
 
     def reset(self) -> None:
         """Restart; the first measurement initialises ``i, w`` (covariance ``R``)."""
-        self._z = [0.0, 0.0, self.fx0]
+        s = self._s
+        s[: _fk.K_COEF] = 0.0
+        s[_fk.K_SKIP] = 1.0 if self.nonfinite_skip else 0.0
+        s[_fk.K_Z + 2] = self.fx0
         # upper triangle of the covariance: p00, p01, p02, p11, p12, p22
-        self._p = [1.0, 0.0, 0.0, 1.0, 0.0, self.fx0_std**2]
-        self._started = False
-        self.innovation = np.zeros(2)
-        self.innovation_cov = self.R.copy()
-        self.nis = float("nan")
-        self.n_samples_ = 0
-        self.n_skipped_ = 0
+        s[_fk.K_P : _fk.K_P + 6] = (1.0, 0.0, 0.0, 1.0, 0.0, self.fx0_std**2)
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_kstep"] = None  # per process
+        return state
+
+    @property
+    def n_samples_(self) -> int:
+        """Samples processed."""
+        return int(self._s[_fk.K_N])
+
+    @property
+    def n_skipped_(self) -> int:
+        """Samples whose measurement update was skipped (NaN/Inf, policy ``"skip"``)."""
+        return int(self._s[_fk.K_NSKIP])
+
+    @property
+    def _started(self) -> bool:
+        return bool(self._s[_fk.K_STARTED])
+
+    @property
+    def innovation(self) -> np.ndarray:
+        """Innovation ``nu = y - H z`` of the last measurement update [A, rad/s] (zeros
+        before the first)."""
+        s = self._s
+        return s[_fk.K_NU : _fk.K_NU + 2].copy() if s[_fk.K_HAS_NU] else np.zeros(2)
+
+    @property
+    def innovation_cov(self) -> np.ndarray:
+        """Its covariance ``S`` (2, 2) (``R`` before the first measurement update)."""
+        s = self._s
+        if not s[_fk.K_HAS_NU]:
+            return self.R.copy()
+        s00, s01, s11 = s[_fk.K_S : _fk.K_S + 3]
+        return np.array([[s00, s01], [s01, s11]])
+
+    @property
+    def nis(self) -> float:
+        """Normalised innovation squared ``nu^T S^-1 nu`` of the last update (NaN before)."""
+        s = self._s
+        return float(s[_fk.K_NIS]) if s[_fk.K_HAS_NU] else float("nan")
 
     @property
     def z(self) -> np.ndarray:
         """State estimate ``[i, w, Fx]`` (predicted for the next sample after an update)."""
-        return np.array(self._z)
+        return self._s[_fk.K_Z : _fk.K_Z + 3].copy()
 
     @property
     def Pz(self) -> np.ndarray:
         """Covariance of :attr:`z`, shape (3, 3)."""
-        p00, p01, p02, p11, p12, p22 = self._p
+        p00, p01, p02, p11, p12, p22 = self._s[_fk.K_P : _fk.K_P + 6]
         return np.array([[p00, p01, p02], [p01, p11, p12], [p02, p12, p22]])
 
     def eigenvalues(self) -> np.ndarray:
@@ -177,91 +220,18 @@ class FxKalmanFilter:
 
     def _update2(self, u: float, y0: float, y1: float) -> float:
         """The update on floats (trusted entry: :meth:`update` and :mod:`estimators.pipeline`
-        check the arguments). Equations of the module docstring, written out for ``H = [I 0]``
-        and the symmetric covariance (Joseph form)."""
-        isfinite = math.isfinite
+        check the arguments): one call of the kernel
+        :func:`estimators._filter_kernels.kalman_step` (the equations of the module docstring,
+        written out for ``H = [I 0]`` and the symmetric covariance, Joseph form)."""
+        step = self._kstep
+        if step is None:
+            step = self._kstep = _jit.kernels().kalman_step
+        fx = step(u, y0, y1, self._s)
+        if fx == fx:
+            return fx
         k = self.n_samples_
-        finite_u = isfinite(u)
-        finite = finite_u and isfinite(y0) and isfinite(y1)
-        if not finite and self.nonfinite == "raise":
+        if self._s[_fk.K_STATUS] == _fk.ST_NONFINITE:
             raise ValueError(
                 f"non-finite sample {k}: u_t={u}, y_t={[y0, y1]} (policy nonfinite='raise')"
             )
-        z0, z1, z2 = self._z
-        p00, p01, p02, p11, p12, p22 = self._p
-        a00, a01, a10, a11, b0, b1, d0, d1, q0, q1, q2, r0, r1 = self._fq
-        nis = self.nis
-        nu = S = None
-        if not finite:
-            pass
-        elif not self._started:
-            z0, z1 = y0, y1
-            p00, p01, p11 = r0, 0.0, r1
-        else:
-            # S = P[:2, :2] + R, K = P[:, :2] S^-1 (2x2 inverse in closed form)
-            s00, s01, s11 = p00 + r0, p01, p11 + r1
-            det = s00 * s11 - s01 * s01
-            i00, i01, i11 = s11 / det, -s01 / det, s00 / det
-            k00, k01 = p00 * i00 + p01 * i01, p00 * i01 + p01 * i11
-            k10, k11 = p01 * i00 + p11 * i01, p01 * i01 + p11 * i11
-            k20, k21 = p02 * i00 + p12 * i01, p02 * i01 + p12 * i11
-            n0, n1 = y0 - z0, y1 - z1
-            z0 += k00 * n0 + k01 * n1
-            z1 += k10 * n0 + k11 * n1
-            z2 += k20 * n0 + k21 * n1
-            nis = n0 * (i00 * n0 + i01 * n1) + n1 * (i01 * n0 + i11 * n1)
-            # Joseph form P = A P A^T + K R K^T with A = I - K H, M = A P (upper triangle)
-            m00 = (1.0 - k00) * p00 - k01 * p01
-            m01 = (1.0 - k00) * p01 - k01 * p11
-            m02 = (1.0 - k00) * p02 - k01 * p12
-            m10 = -k10 * p00 + (1.0 - k11) * p01
-            m11 = -k10 * p01 + (1.0 - k11) * p11
-            m12 = -k10 * p02 + (1.0 - k11) * p12
-            m20 = -k20 * p00 - k21 * p01 + p02
-            m21 = -k20 * p01 - k21 * p11 + p12
-            m22 = -k20 * p02 - k21 * p12 + p22
-            p00, p01, p02, p11, p12, p22 = (
-                m00 * (1.0 - k00) - m01 * k01 + r0 * k00 * k00 + r1 * k01 * k01,
-                -m00 * k10 + m01 * (1.0 - k11) + r0 * k00 * k10 + r1 * k01 * k11,
-                -m00 * k20 - m01 * k21 + m02 + r0 * k00 * k20 + r1 * k01 * k21,
-                -m10 * k10 + m11 * (1.0 - k11) + r0 * k10 * k10 + r1 * k11 * k11,
-                -m10 * k20 - m11 * k21 + m12 + r0 * k10 * k20 + r1 * k11 * k21,
-                -m20 * k20 - m21 * k21 + m22 + r0 * k20 * k20 + r1 * k21 * k21,
-            )
-            nu, S = (n0, n1), (s00, s01, s11)
-        fx = z2
-        if finite_u:
-            # time update z = F z + G u, P = F P F^T + Q with F = [[Ad, Dd], [0, 1]]
-            z0, z1 = a00 * z0 + a01 * z1 + d0 * z2 + b0 * u, a10 * z0 + a11 * z1 + d1 * z2 + b1 * u
-            t00 = a00 * p00 + a01 * p01 + d0 * p02
-            t01 = a00 * p01 + a01 * p11 + d0 * p12
-            t02 = a00 * p02 + a01 * p12 + d0 * p22
-            t10 = a10 * p00 + a11 * p01 + d1 * p02
-            t11 = a10 * p01 + a11 * p11 + d1 * p12
-            t12 = a10 * p02 + a11 * p12 + d1 * p22
-            p00, p01, p02, p11, p12, p22 = (
-                t00 * a00 + t01 * a01 + t02 * d0 + q0,
-                t00 * a10 + t01 * a11 + t02 * d1,
-                t02,
-                t10 * a10 + t11 * a11 + t12 * d1 + q1,
-                t12,
-                p22 + q2,
-            )
-        if finite_u and not (
-            isfinite(z0) and isfinite(z1) and isfinite(z2) and isfinite(p00) and isfinite(p11)
-            and isfinite(p22) and (nu is None or isfinite(nis))
-        ):
-            raise divergence_error("FxKalmanFilter", k, f"u_t={u}, y_t={[y0, y1]}")
-        self.n_samples_ = k + 1
-        if not finite:
-            self.n_skipped_ += 1
-        elif not self._started:
-            self._started = True
-        self._z = [z0, z1, z2]
-        self._p = [p00, p01, p02, p11, p12, p22]
-        if nu is not None:
-            self.innovation = np.array(nu)
-            s00, s01, s11 = S
-            self.innovation_cov = np.array([[s00, s01], [s01, s11]])
-            self.nis = nis
-        return fx
+        raise divergence_error("FxKalmanFilter", k, f"u_t={u}, y_t={[y0, y1]}")

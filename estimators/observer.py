@@ -74,6 +74,8 @@ from typing import Sequence
 
 import numpy as np
 
+from . import _filter_kernels as _fk
+from . import _jit
 from .edwm import ContinuousEDWM, EDWMParams, discretize
 from .errors import ObserverDesignError
 from .validation import (
@@ -281,14 +283,73 @@ class PIObserver:
         self.poles = tuple(poles)
         self.kp_scale = _check_kp_scale(kp_scale)
         self.nonfinite = nonfinite
+        self._kstep = None  # the compiled (or interpreted) step, looked up on the first sample
         self.set_model(Ad, Bd, Dd, C=C)
-        self.x_hat = np.zeros(self.Ad.shape[0])
         self.q = check_real(fx0, "fx0", " [N]")
         self.fx_hat = self.q
-        self.innovation = np.zeros(self.Ad.shape[0])
-        self._started = False
-        self.n_samples_ = 0
         self.n_skipped_ = 0
+
+    # ------------------------------------------------------------ state
+    # The state and (two states) the coefficients live in one array, the kernel's
+    # (estimators._filter_kernels.pio_step): x^ [0:n], e [n:2n], then q, Fx^, started,
+    # samples, status and the 16 coefficients; for n = 2 the kernel's P_* indices.
+    @property
+    def x_hat(self) -> np.ndarray:
+        """Current state estimate ``[i, w]`` [A, rad/s] (a view of the state)."""
+        return self._s[: self._nx]
+
+    @x_hat.setter
+    def x_hat(self, value: np.ndarray) -> None:
+        self._s[: self._nx] = value
+
+    @property
+    def innovation(self) -> np.ndarray:
+        """Last output error ``e = y - x_hat`` [A, rad/s] (a view of the state)."""
+        return self._s[self._nx : 2 * self._nx]
+
+    @innovation.setter
+    def innovation(self, value: np.ndarray) -> None:
+        self._s[self._nx : 2 * self._nx] = value
+
+    @property
+    def q(self) -> float:
+        """Integral state [N]."""
+        return float(self._s[2 * self._nx])
+
+    @q.setter
+    def q(self, value: float) -> None:
+        self._s[2 * self._nx] = value
+
+    @property
+    def fx_hat(self) -> float:
+        """Last force estimate [N]."""
+        return float(self._s[2 * self._nx + 1])
+
+    @fx_hat.setter
+    def fx_hat(self, value: float) -> None:
+        self._s[2 * self._nx + 1] = value
+
+    @property
+    def _started(self) -> bool:
+        return bool(self._s[2 * self._nx + 2])
+
+    @_started.setter
+    def _started(self, value: bool) -> None:
+        self._s[2 * self._nx + 2] = 1.0 if value else 0.0
+
+    @property
+    def n_samples_(self) -> int:
+        """Samples processed."""
+        return int(self._s[2 * self._nx + 3])
+
+    @n_samples_.setter
+    def n_samples_(self, value: int) -> None:
+        self._s[2 * self._nx + 3] = value
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_kstep"] = None  # per process
+        return state
 
     # ------------------------------------------------------------ builders
     @classmethod
@@ -336,12 +397,16 @@ class PIObserver:
             Ad, Bd, Dd = C @ Ad @ Ci, C @ Bd, C @ Dd
         if not np.all(np.isfinite(Bd)):
             raise ObserverDesignError("Bd contains NaN/Inf")
+        if hasattr(self, "_s") and nx != self._nx:
+            raise ObserverDesignError(f"the model must keep {self._nx} states, got {nx}")
         gains = design_gains(Ad, Dd, self.Ts, self.poles, self.improved, self.kp_scale)
         self.Ad, self.Bd, self.Dd, self.gains = Ad, Bd, Dd, gains
-        self._nx = nx
+        if not hasattr(self, "_s"):
+            self._nx = nx
+            self._s = np.zeros(_fk.P_SIZE if nx == 2 else 2 * nx + _fk.P_COEF - 4)
         if nx == 2:
-            self._c = tuple(float(v) for v in (
-                *Ad.ravel(), *Bd, *Dd, *gains.Kg.ravel(), *gains.Ki, *gains.Kp))
+            self._s[_fk.P_COEF:] = np.concatenate(
+                [Ad.ravel(), Bd, Dd, gains.Kg.ravel(), gains.Ki, gains.Kp])
 
     def eigenvalues(self) -> np.ndarray:
         """Discrete eigenvalues of the model ``Ad`` in use."""
@@ -428,38 +493,18 @@ class PIObserver:
         return fx
 
     def _update2(self, u: float, y0: float, y1: float) -> float:
-        """The update for two states in scalar arithmetic (about 10x less overhead).
+        """The update for two states: one call of the kernel
+        :func:`estimators._filter_kernels.pio_step` on the state array.
 
         Trusted entry: ``u, y0, y1`` are floats (:meth:`update` and
         :mod:`estimators.pipeline` check them); NaN/Inf go to :meth:`_update_array`.
         """
-        isfinite = math.isfinite
-        if not (isfinite(u) and isfinite(y0) and isfinite(y1)):
+        step = self._kstep
+        if step is None:
+            step = self._kstep = _jit.kernels().pio_step
+        fx = step(u, y0, y1, self._s)
+        if fx == fx:
+            return fx
+        if self._s[_fk.P_STATUS] == _fk.ST_NONFINITE:
             return self._update_array(u, np.array([y0, y1]))
-        if not self._started:
-            x0, x1 = y0, y1
-        else:
-            x = self.x_hat
-            x0, x1 = float(x[0]), float(x[1])
-        (a00, a01, a10, a11, b0, b1, d0, d1, g00, g01, g10, g11, ki0, ki1, kp0, kp1) = self._c
-        e0 = y0 - x0
-        e1 = y1 - x1
-        fx = self.q + kp0 * e0 + kp1 * e1
-        n0 = a00 * x0 + a01 * x1 + b0 * u + d0 * fx + g00 * e0 + g01 * e1
-        n1 = a10 * x0 + a11 * x1 + b1 * u + d1 * fx + g10 * e0 + g11 * e1
-        q = self.q + ki0 * e0 + ki1 * e1
-        if not (isfinite(fx) and isfinite(n0) and isfinite(n1) and isfinite(q)):
-            raise divergence_error("PIObserver", self.n_samples_, f"u_t={u}, y_t={[y0, y1]}")
-        self.n_samples_ += 1
-        if not self._started:
-            self.x_hat = np.array([n0, n1])
-            self._started = True
-        else:
-            x[0] = n0
-            x[1] = n1
-        self.q = q
-        inn = self.innovation
-        inn[0] = e0
-        inn[1] = e1
-        self.fx_hat = fx
-        return fx
+        raise divergence_error("PIObserver", self.n_samples_, f"u_t={u}, y_t={[y0, y1]}")
