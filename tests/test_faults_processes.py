@@ -140,3 +140,29 @@ def test_a_bug_is_one_line_and_exit_3_with_the_traceback_in_a_file(tmp_path, mon
     monkeypatch.setenv("FXBENCH_TRACEBACK", "1")
     assert cli.main(["report", str(tmp_path)]) == 3
     assert "Traceback (most recent call last)" in capsys.readouterr().err
+
+
+def segfault_in_one_cell(task):
+    """Stands in for execute_cell in spawned workers: native code reads address 0 in one cell
+    (a real SIGSEGV, as a defective plant binary would)."""
+    import ctypes
+
+    from testbench.campaign import cells
+
+    if task.cell_id == "tiny_turn__noise":
+        ctypes.string_at(0)
+    return cells.execute_cell(task)
+
+
+@pytest.mark.slow
+def test_a_segfault_in_native_code_fails_its_cell_alone_and_names_the_signal(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(scheduler_mod, "execute_cell", segfault_in_one_cell)
+    run_dir = run_campaign(load_config(write_tiny_campaign(tmp_path)), reports_dir=tmp_path / "r",
+                           jobs=2, progress=False)
+    states = {c: json.loads((run_dir / "cells" / c / "status.json").read_text()) for c in TINY_CELLS}
+    bad = states.pop("tiny_turn__noise")
+    assert bad["state"] == "failed"
+    assert bad["error"].startswith("the worker process died while running this cell alone, killed by "
+                                   "SIGSEGV (Segmentation fault) (a crash in native code, e.g. the FMU)")
+    assert all(s["state"] == "done" for s in states.values())
+    assert "Traceback" not in capsys.readouterr().err

@@ -14,6 +14,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import multiprocessing
 import pickle
+import signal
 import queue as queue_mod
 import sys
 import time
@@ -110,6 +111,26 @@ class ProcessExecutor:
     def is_broken(self, exc: BaseException) -> bool:
         """Whether ``exc`` means a worker process died (the pool is then unusable)."""
         return isinstance(exc, cf.process.BrokenProcessPool)
+
+    def crash_detail(self) -> str:
+        """How the pool's dead workers ended, e.g. ``"SIGSEGV (Segmentation fault)"`` (the
+        workers the pool itself stops after a crash, with SIGTERM, are left out)."""
+        ends = set()
+        for proc in list((getattr(self._pool, "_processes", None) or {}).values()):
+            if proc.exitcode is None:
+                proc.join(timeout=5)  # the pool saw its pipe close; the process may still be exiting
+            code = proc.exitcode
+            if code is None or code == 0 or code == -signal.SIGTERM:
+                continue
+            if code < 0:
+                try:
+                    name = signal.Signals(-code).name
+                except ValueError:
+                    name = f"signal {-code}"
+                ends.add(f"{name} ({signal.strsignal(-code) or 'unknown signal'})")
+            else:
+                ends.add(f"exit status {code}")
+        return ", ".join(sorted(ends))
 
     def restart(self) -> None:
         """Replace a broken pool by a fresh one (same number of workers)."""

@@ -162,8 +162,10 @@ class CellScheduler:
                 msg = f"worker failed: {type(exc).__name__}: {exc}"
             elif alone:  # it crashed running alone
                 self.suspects.pop(0)
-                msg = ("the worker process died while running this cell alone "
-                       f"(a crash in native code, e.g. the FMU): {exc}")
+                detail = getattr(self.executor, "crash_detail", lambda: "")()
+                msg = ("the worker process died while running this cell alone"
+                       + (f", killed by {detail}" if detail else "")
+                       + f" (a crash in native code, e.g. the FMU): {exc}")
             else:
                 self._suspect([cid])
                 return True
