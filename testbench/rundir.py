@@ -49,6 +49,7 @@ __all__ = [
     "read_status",
     "finished_cells",
     "cell_file_problems",
+    "config_as_run",
     "metrics_tables_problem",
     "ESTIMATORS_FILE",
     "read_estimator_record",
@@ -503,6 +504,15 @@ def metrics_tables_problem(run: "RunData") -> str | None:
     except Exception:  # unreadable, other columns, other values: not the same table
         return f"{csv} does not match {pq.name} (edited or damaged?)"
     return None
+
+
+def config_as_run(config: dict[str, Any]) -> dict[str, Any]:
+    """A resolved configuration without what only judges a run (``[[criteria]]`` and
+    ``[campaign].compare``), which may be edited after the run; the rest is what ran."""
+    out = {k: v for k, v in config.items() if k != "criteria"}
+    if isinstance(out.get("campaign"), dict):
+        out["campaign"] = {k: v for k, v in out["campaign"].items() if k != "compare"}
+    return out
 
 
 def cell_file_problems(cell: Path, samples: int | None) -> list[str]:

@@ -240,3 +240,22 @@ def test_config_edited_after_the_run_is_refused_except_its_criteria(finished, tm
     cfg.write_text(original.replace('"noise"', '"interference"'))
     code, _, err = _report(run_dir, capsys)
     assert code == 2 and "config.toml differs from the configuration the run recorded in metadata.json" in err
+
+
+def test_resume_refuses_a_configuration_edited_since_the_run_started(finished, killed, tmp_path, capsys):
+    run_dir = _copy(finished, tmp_path / "a")
+    cfg = run_dir / "config.toml"
+    cfg.write_text(cfg.read_text().replace('"noise"', '"interference"'))
+    code = cli_main(["run", "--resume", str(run_dir), "--jobs", "1", "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert "config.toml differs from the configuration the run started with" in err
+    assert {p.parent.name for p in run_dir.glob("cells/*/status.json")} == set(TINY_CELLS)  # untouched
+    # a run killed before it recorded its configuration: the planned cells are compared
+    run_dir = _copy(killed, tmp_path / "b")
+    cfg = run_dir / "config.toml"
+    cfg.write_text(cfg.read_text().replace('"noise"', '"interference"'))
+    code = cli_main(["run", "--resume", str(run_dir), "--jobs", "1", "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2 and "its configuration now plans other cells than the run did" in err
+    assert "3 no longer planned ['tiny_dyno__noise', 'tiny_ident__noise', 'tiny_turn__noise']" in err

@@ -16,12 +16,39 @@ from pathlib import Path
 
 from ..loop import SignalLayout
 from ..metrics import cell_metrics, identification_metrics
-from ..rundir import RunDirError, cell_dir, read_json, read_parquet
+from ..rundir import RunDirError, cell_dir, config_as_run, read_json, read_parquet
 from .cells import CellTask
 
-__all__ = ["verify_finished"]
+__all__ = ["check_same_campaign", "verify_finished"]
 
 _NOT_DONE = "not done"
+
+
+def check_same_campaign(run_dir: Path, raw: Mapping, tasks: Mapping[str, CellTask]) -> None:
+    """Refuse (ValueError) to resume a run whose configuration was edited since it started:
+    ``--resume`` completes a run as it started. Compared: the configuration the run recorded
+    (except ``[[criteria]]`` and ``[campaign].compare``, which only judge it) and the cells it
+    planned (``metadata.json``); an unreadable record is not compared."""
+    try:
+        meta = read_json(run_dir / "metadata.json") if (run_dir / "metadata.json").exists() else {}
+    except RunDirError:
+        return
+    if not isinstance(meta, dict):
+        return
+    recorded = meta.get("config")
+    if isinstance(recorded, dict) and config_as_run(recorded) != config_as_run(dict(raw)):
+        raise ValueError(
+            f"{run_dir / 'config.toml'} differs from the configuration the run started with "
+            "(recorded in metadata.json): edited since? --resume completes a run as it started; "
+            "restore config.toml, or run the edited configuration as a new run")
+    planned = meta.get("cells")
+    if isinstance(planned, dict) and set(planned) != set(tasks):
+        gone = sorted(set(planned) - set(tasks))
+        new = sorted(set(tasks) - set(planned))
+        raise ValueError(
+            f"{run_dir}: its configuration now plans other cells than the run did (config.toml "
+            f"edited?): {len(gone)} no longer planned {gone[:3]}, {len(new)} new {new[:3]}; "
+            "--resume completes a run as it started; run the edited configuration as a new run")
 
 
 def verify_finished(run_dir: Path, tasks: Mapping[str, CellTask]) -> tuple[set[str], dict[str, str]]:

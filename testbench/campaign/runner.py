@@ -61,7 +61,7 @@ from .executors import make_executor
 from .methods import nominal_params, start_values, variant_parameters
 from .preflight import PreflightError, check_config, check_plants, check_tasks
 from .progress import CellProgress
-from .resume import verify_finished
+from .resume import check_same_campaign, verify_finished
 from .scheduler import CellScheduler
 
 __all__ = ["CampaignError", "CampaignInterrupted", "run_campaign", "cell_seed", "TUNING_PROCEDURE"]
@@ -379,6 +379,11 @@ def run_campaign(
         except PreflightError as exc:
             raise CampaignError(str(exc)) from None
         run_dir = _open_run_dir(cfg, reports_dir, resume)
+        if resume is not None:
+            try:
+                check_same_campaign(run_dir, cfg.raw, tasks)
+            except ValueError as exc:
+                raise CampaignError(str(exc)) from None
         lock = run_dir_lock(run_dir)
         lock.__enter__()
     except BaseException:

@@ -15,6 +15,7 @@ from ..rundir import (
     RunDirError,
     atomic_write_text,
     cell_file_problems,
+    config_as_run,
     load_run,
     metrics_tables_problem,
     run_dir_lock,
@@ -147,7 +148,7 @@ def _check_intact(run: RunData) -> None:
             c.kind == "identification" and c.state == "done" for c in run.cells):
         damaged.append(f"{run.path / 'identification.parquet'} does not exist")
     recorded = run.metadata.get("config")
-    if isinstance(recorded, dict) and _what_ran(recorded) != _what_ran(run.config):
+    if isinstance(recorded, dict) and config_as_run(recorded) != config_as_run(run.config):
         raise RunDirError(
             f"{run.path / 'config.toml'} differs from the configuration the run recorded in "
             "metadata.json in more than its [[criteria]] and [campaign].compare (edited after the "
@@ -156,15 +157,6 @@ def _check_intact(run: RunData) -> None:
     if damaged:
         raise RunDirError(f"{run.path}: damaged files: " + "; ".join(damaged)
                           + f" ('fxbench run --resume {run.path}' writes them again)")
-
-
-def _what_ran(config: dict) -> dict:
-    """A configuration without what only judges a run (criteria, compared pairs), which may be
-    edited after it ran and the report rebuilt."""
-    out = {k: v for k, v in config.items() if k != "criteria"}
-    if isinstance(out.get("campaign"), dict):
-        out["campaign"] = {k: v for k, v in out["campaign"].items() if k != "compare"}
-    return out
 
 
 def _samples(cell: CellStatus) -> int | None:
