@@ -336,6 +336,25 @@ def test_interrupted_run_keeps_finished_cells_and_resume_completes_it(tiny_run, 
     assert meta["state"] == "done" and [r["state"] for r in meta["runs"]] == ["interrupted", "done"]
 
 
+def test_validation_cells_use_the_identification_cells_fits_without_fitting_again(tiny_run, tmp_path, monkeypatch):
+    """The identification cell hands its winning fits to the validation cells (ident_spec
+    "fits"); they fit nothing themselves, and their results equal those of a resumed run, whose
+    validation cells refit the winners from the saved training runs (the resume test above)."""
+    _, reference = tiny_run
+
+    def no_refit(*a, **k):
+        raise AssertionError("a validation cell fitted an identification again")
+
+    monkeypatch.setattr(cells_mod, "fit_identification", no_refit)
+    cfg = load_config(write_tiny_campaign(tmp_path))
+    run_dir = run_campaign(cfg, reports_dir=tmp_path / "r", jobs=1, progress=False)
+    for cell in TINY_CELLS:
+        st = json.loads((run_dir / "cells" / cell / "status.json").read_text())
+        assert st["state"] == "done" and not st["method_failures"], (cell, st)
+    pd.testing.assert_frame_equal(pd.read_parquet(reference / "metrics.parquet"),
+                                  pd.read_parquet(run_dir / "metrics.parquet"), check_exact=True)
+
+
 def crash_in_one_cell(task):
     """Stands in for execute_cell in spawned workers: the worker process dies on one cell."""
     import os

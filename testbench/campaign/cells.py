@@ -63,11 +63,14 @@ class CellTask:
         Identification cells: the tuning grid.
     tuning_metric : str
     ident_spec : dict or None
-        Validation cells: what the identification cell of the same case chose, as data:
+        Validation cells: what the identification cell of the same case chose:
         ``{"data": {"U", "Fx", "i", "w"} training arrays, "chosen": {method: point},
-        "errors": {method: message}}``. The worker refits the winning identification from it
-        (deterministic, so the fit equals the one that won the tuning); fitted identifier
-        objects never cross process boundaries.
+        "errors": {method: message}}`` and, when it comes from the identification cell just
+        run, ``"fits": {method: IdentificationResult or None}``, the identifications that won the
+        tuning (picklable, without their eigenvalue tracks), which the validation cells use as
+        they are. Without ``"fits"`` (an identification cell finished in an earlier run,
+        ``--resume``) the worker refits the winning identification from the training arrays and
+        the chosen point (deterministic: the same fit, bit for bit).
     progress : object with ``put((cell_id, n))`` or None
     variant : str
         Plant variant (``docs/architecture.md``, "The variant and repeat axes").
@@ -239,14 +242,20 @@ def _error_ratios(traces: pd.DataFrame, wheels: tuple[str, ...]) -> dict[str, fl
 
 
 def refit(spec: Mapping[str, Any], methods: tuple[str, ...], Ts: float) -> tuple[dict[str, Any], dict[str, str]]:
-    """Fits of the chosen points from an ``ident_spec`` -> (fits, errors per method)."""
+    """Fits of the chosen points from an ``ident_spec`` -> (fits, errors per method): the
+    identification cell's own fits when the spec carries them, else fitted anew from its
+    training arrays."""
     fits: dict[str, Any] = {}
     errors = {m: f"identification cell: {e}" for m, e in spec.get("errors", {}).items()}
+    given = spec.get("fits") or {}
     for m in methods:
         if m not in spec["chosen"]:
             errors.setdefault(m, "identification cell: no chosen hyperparameters")
             continue
         ident_kw, est_kw = split_hyper(m, spec["chosen"][m])
+        if m in given:
+            fits[m] = {"identification": given[m], "est_kw": est_kw}
+            continue
         try:
             fits[m] = {"identification": fit_identification(m, spec["data"], Ts, ident_kw),
                        "est_kw": est_kw}
@@ -320,21 +329,26 @@ def _identification(task: CellTask, progress: _Progress) -> CellOutcome:
         for m, t in tuning.items()
     }
     out = _outcome(task, "done", traces=traces, tracks=tracks, tuning=tuning,
-                   ident_spec=ident_spec_of(traces, tuning, failed))
+                   ident_spec=ident_spec_of(traces, tuning, failed, fits))
     out.info["hyperparameters"] = summary
     out.info["method_failures"] = {**{f"{m}/FL": f"tuning: {e}" for m, e in failed.items()},
                                    **{f"{m}/FL": f"eigenvalue track: {e}" for m, e in track_errors.items()}}
     return out
 
 
-def ident_spec_of(traces: pd.DataFrame, tuning: Mapping[str, Any], failed: Mapping[str, str]) -> dict[str, Any]:
-    """The ``ident_spec`` of an identification cell: its training runs and chosen points."""
+def ident_spec_of(traces: pd.DataFrame, tuning: Mapping[str, Any], failed: Mapping[str, str],
+                  fits: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The ``ident_spec`` of an identification cell: its training runs and chosen points, and
+    the winning identifications of ``fits`` (:func:`tune_and_fit`) when given."""
     seg = traces["segment"].to_numpy()
-    return {
+    spec = {
         "data": measured_data(traces, seg < seg.max()),
         "chosen": {m: t["chosen"] for m, t in tuning.items() if t["chosen"] is not None},
         "errors": {m: f"tuning failed: {e}" for m, e in failed.items()},
     }
+    if fits is not None:
+        spec["fits"] = {m: f["identification"] for m, f in fits.items()}  # None: not identified
+    return spec
 
 
 def failed_outcome(task: CellTask, error: str, tb: str | None = None) -> CellOutcome:

@@ -15,9 +15,9 @@ Procedure of one identification cell (one disturbance case):
    the lowest score wins (ties: the first in grid order). Validation runs are never used.
 3. The winning fit (the identification on the training runs that was scored: its model, and
    the identifier's state for online adaptation) is what the validation cells use, so the model
-   validated is exactly the model that won the tuning. The validation workers recompute it from
-   the training data and the chosen point (the identification is deterministic), so no fitted
-   identifier object has to be sent between processes.
+   validated is exactly the model that won the tuning. The identification cell hands these
+   fits to its validation cells (``ident_spec["fits"]``); after ``--resume`` they are recomputed
+   from the training data and the chosen point (the identification is deterministic).
 4. Eigenvalue tracks: every subspace method with its chosen point runs over all identification
    runs (``identify`` on the whole record); its identified eigenvalues every ``eig_every``
    samples (and, for the model-based methods, their fixed model's eigenvalues) are paired with
