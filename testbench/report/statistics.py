@@ -17,8 +17,9 @@ is read as variant ``"nominal"``, repeat 0 (:func:`testbench.rundir.with_axes`).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Sequence
+from typing import Any, Iterable, Iterator, Sequence
 
+import numpy as np
 import pandas as pd
 
 from ..rundir import AXES, with_axes
@@ -83,14 +84,33 @@ def summarise(metrics: pd.DataFrame, level: float = LEVEL) -> pd.DataFrame:
     m = with_axes(metrics)
     check_unique(m)
     rows: list[dict[str, Any]] = []
-    for key, g in m.groupby(list(CELL_KEYS), sort=False):
+    values, units = m["value"].to_numpy(dtype=float), m["unit"].to_numpy(dtype=object)
+    for key, idx in _groups(m, CELL_KEYS, m["repeat"].to_numpy()):
         # every metric is an error measure (>= 0): an interval reaching below 0 is clipped
-        iv = mean_interval(g.sort_values("repeat")["value"].to_numpy(dtype=float), level,
-                           lower_bound=0.0)
-        unit = next((u for u in g["unit"] if isinstance(u, str) and u), "")
-        rows.append(dict(zip(CELL_KEYS, key), unit=unit, n=iv.n, mean=iv.mean, std=iv.std,
-                         ci_low=iv.low, ci_high=iv.high, note=iv.note))
+        iv = mean_interval(values[idx], level, lower_bound=0.0)
+        rows.append(dict(zip(CELL_KEYS, key), unit=_unit(units[np.sort(idx)]), n=iv.n,
+                         mean=iv.mean, std=iv.std, ci_low=iv.low, ci_high=iv.high, note=iv.note))
     return pd.DataFrame(rows, columns=list(STAT_COLUMNS))
+
+
+def _groups(m: pd.DataFrame, keys: Sequence[str], within: np.ndarray
+            ) -> Iterator[tuple[tuple, np.ndarray]]:
+    """``(key values, row positions)`` of every group of rows sharing ``keys``, the groups in
+    the order of their first row, the rows of a group ordered by ``within`` (ties in table
+    order): what ``m.groupby(keys, sort=False)`` with a sort by ``within`` per group gives,
+    without a DataFrame per group."""
+    codes = m.groupby(list(keys), sort=False).ngroup().to_numpy()
+    order = np.lexsort((np.arange(codes.size), within, codes))
+    bounds = np.flatnonzero(np.diff(codes[order])) + 1
+    cols = [m[k].to_numpy(dtype=object) for k in keys]
+    for idx in np.split(order, bounds) if order.size else []:
+        first = int(idx.min())
+        yield tuple(c[first] for c in cols), idx
+
+
+def _unit(units: np.ndarray) -> str:
+    """The first non-empty unit of a group's rows (in table order), else ``""``."""
+    return next((u for u in units if isinstance(u, str) and u), "")
 
 
 def parse_pairs(raw: Any, source: str = "config.toml") -> list[tuple[str, str]]:
@@ -168,20 +188,24 @@ def compare_methods(metrics: pd.DataFrame, pairs: Sequence[tuple[str, str]] = DE
     check_unique(m)
     rows: list[dict[str, Any]] = []
     cell_keys = [k for k in CELL_KEYS if k != "method"]
-    for key, g in m.groupby(cell_keys, sort=False):
-        by_method = {meth: gm.set_index("repeat")["value"] for meth, gm in g.groupby("method")}
-        unit = next((u for u in g["unit"] if isinstance(u, str) and u), "")
+    values, units = m["value"].to_numpy(dtype=float), m["unit"].to_numpy(dtype=object)
+    methods, repeats = m["method"].to_numpy(dtype=object), m["repeat"].to_numpy()
+    for key, idx in _groups(m, cell_keys, repeats):
+        by_method: dict[str, dict[int, float]] = {}
+        for i in idx:  # rows in repeat order: each method's repeats ascending
+            by_method.setdefault(methods[i], {})[int(repeats[i])] = values[i]
+        unit = _unit(units[np.sort(idx)])
         for meth, ref in pairs:
             if meth not in by_method or ref not in by_method:
                 continue
             a, b = by_method[meth], by_method[ref]
-            common = sorted(set(a.index) & set(b.index))
-            iv = paired_ratio_interval(a.loc[common].to_numpy(dtype=float),
-                                       b.loc[common].to_numpy(dtype=float), level,
+            common = sorted(set(a) & set(b))
+            iv = paired_ratio_interval(np.array([a[r] for r in common], dtype=float),
+                                       np.array([b[r] for r in common], dtype=float), level,
                                        what=(meth, ref))
             notes = [iv.note] if iv.note else []
             for side, other, name in ((a, b, ref), (b, a, meth)):
-                lost = sorted(set(side.index) - set(other.index))
+                lost = sorted(set(side) - set(other))
                 if lost:
                     notes.append(f"{_repeats_text(lost)} without {name}: left out")
             row = dict(zip(cell_keys, key))
