@@ -142,8 +142,17 @@ def eigenvalue_error(estimated: np.ndarray, true: np.ndarray) -> float:
             f"eigenvalue tracks must be (T, n) with T > 0 and equal shapes, got {est.shape} "
             f"and {tru.shape}"
         )
-    dist = [np.abs(pair_eigenvalues(e, t) - t).mean() for e, t in zip(est, tru)]
-    return float(np.mean(dist))
+    # pair_eigenvalues row by row, for all rows at once: the first permutation of least summed
+    # distance (a NaN cost never wins, so a row with NaN keeps its order)
+    paired, best = est, np.full(est.shape[0], np.inf)
+    for perm in itertools.permutations(range(est.shape[1])):
+        cand = est[:, list(perm)]
+        cost = np.sum(np.abs(cand - tru), axis=1)
+        better = cost < best
+        if better.any():
+            paired = np.where(better[:, None], cand, paired)
+            best = np.where(better, cost, best)
+    return float(np.mean(np.abs(paired - tru).mean(axis=1)))
 
 
 def _row(cell: tuple[str, str, str, int], method: str, wheel: str, metric: str, value: float) -> dict:

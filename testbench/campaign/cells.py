@@ -25,11 +25,13 @@ from ..estimator_fmu.external import run_estimator_fmus
 from ..estimator_fmu.record import entry_of as estimator_entry
 from ..estimator_fmu.record import record_of as estimator_record
 from ..loop import CellError, simulate
+from ..metrics import cell_metrics, identification_metrics
 from ..scenarios import Scenario
 from .identification import eigen_tracks, measured_data, tune_and_fit
 from .methods import build_estimator, fit_identification, split_hyper
 
-__all__ = ["CellTask", "CellOutcome", "execute_cell", "failed_outcome", "cell_id_of", "ident_spec_of", "refit"]
+__all__ = ["CellTask", "CellOutcome", "execute_cell", "failed_outcome", "cell_id_of", "ident_spec_of", "refit",
+           "metrics_of"]
 
 
 def cell_id_of(manoeuvre: str, case: str, variant: str | None = None, repeat: int | None = None) -> str:
@@ -156,6 +158,11 @@ class CellOutcome:
         Extra keys for ``status.json`` (seed, measurement error ratios, ...).
     variant, repeat : str, int
         As the task's.
+    metrics : pandas.DataFrame or None
+        Done cells: the cell's rows of the metrics table (:func:`metrics_of`), computed where
+        the cell ran so that the table is assembled without reading the traces back; None when
+        they could not be computed there (the assembly then computes them from the files and
+        reports the problem).
     """
 
     cell_id: str
@@ -174,6 +181,7 @@ class CellOutcome:
     info: dict[str, Any] = field(default_factory=dict)
     variant: str = "nominal"
     repeat: int = 0
+    metrics: pd.DataFrame | None = None
 
     def status(self) -> dict[str, Any]:
         """The ``status.json`` record."""
@@ -372,6 +380,22 @@ def _outcome(task: CellTask, state: str, **kw: Any) -> CellOutcome:
     )
 
 
+def metrics_of(task: CellTask, traces: pd.DataFrame | None, tracks: pd.DataFrame | None) -> pd.DataFrame:
+    """The cell's rows of the metrics table: Fx error metrics from a validation cell's traces,
+    ``eig_err`` from an identification cell's eigenvalue tracks (:mod:`testbench.metrics`).
+
+    Raises
+    ------
+    testbench.metrics.MetricsError
+        A column or the scored samples are missing.
+    """
+    if task.kind == "validation":
+        return cell_metrics(traces, task.scenario.name, task.case.name, task.all_methods,
+                            task.scenario.wheels, task.variant, task.repeat)
+    return identification_metrics(tracks, task.scenario.name, task.case.name,
+                                  task.scenario.score_from, task.variant, task.repeat)
+
+
 def execute_cell(task: CellTask) -> CellOutcome:
     """Run one cell; failures are returned as a ``failed`` outcome with the error message.
 
@@ -387,6 +411,10 @@ def execute_cell(task: CellTask) -> CellOutcome:
             else:
                 out = _validation(task, progress)
             out.info["error_ratio"] = _error_ratios(out.traces, task.scenario.wheels)
+            try:
+                out.metrics = metrics_of(task, out.traces, out.tracks)
+            except (ValueError, KeyError):  # MetricsError: the assembly reports it
+                out.metrics = None
         except Exception as exc:
             msg = str(exc) if isinstance(exc, CellError) else f"{type(exc).__name__}: {exc}"
             out = failed_outcome(task, msg, traceback.format_exc())

@@ -15,9 +15,8 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from ..loop import SignalLayout
-from ..metrics import cell_metrics, identification_metrics
 from ..rundir import RunDirError, cell_dir, config_as_run, read_json, read_parquet
-from .cells import CellTask
+from .cells import CellTask, metrics_of
 
 __all__ = ["check_same_campaign", "verify_finished"]
 
@@ -105,8 +104,7 @@ def _problem(d: Path, task: CellTask) -> str | None:
     try:
         if ident:
             return _identification_problem(d, task)
-        cell_metrics(traces, task.scenario.name, task.case.name, task.all_methods,
-                     task.scenario.wheels, task.variant, task.repeat)
+        metrics_of(task, traces, None)
     except (ValueError, KeyError) as exc:  # MetricsError is a ValueError
         return f"{d / 'traces.parquet'}: its metrics cannot be computed: {exc}"
     return None
@@ -124,8 +122,7 @@ def _identification_problem(d: Path, task: CellTask) -> str | None:
     if missing:
         return f"{d / 'tuning.json'}: no tuning record for method(s) {missing}"
     try:
-        identification_metrics(tracks, task.scenario.name, task.case.name, task.scenario.score_from,
-                               task.variant, task.repeat)
+        metrics_of(task, None, tracks)
     except (ValueError, KeyError) as exc:
         return f"{d / 'eigenvalues.parquet'}: its metrics cannot be computed: {exc}"
     return None

@@ -41,7 +41,7 @@ import pandas as pd
 from estimators.edwm import EDWMParams
 
 from ..disturbances import DisturbanceCase
-from ..metrics import TABLE_COLUMNS, cell_metrics, identification_metrics
+from ..metrics import TABLE_COLUMNS
 from ..rundir import (
     RunDirError,
     run_dir_lock,
@@ -55,7 +55,7 @@ from ..rundir import (
     write_parquet,
 )
 from ..scenarios import Scenario
-from .cells import CellTask, cell_id_of, ident_spec_of
+from .cells import CellTask, cell_id_of, ident_spec_of, metrics_of
 from .config import CampaignConfig, ConfigError, load_config
 from .executors import make_executor
 from .methods import nominal_params, start_values, variant_parameters
@@ -239,8 +239,12 @@ def _spec_from_files(task: CellTask, run_dir: Path) -> dict[str, Any]:
     return ident_spec_of(traces, {m: tuning[m] for m in task.methods}, failed)
 
 
-def _assemble(run_dir: Path, cfg: CampaignConfig, tasks: dict[str, CellTask]) -> dict[str, Any]:
-    """metrics.csv/.parquet and identification.parquet from the saved files of done cells."""
+def _assemble(run_dir: Path, cfg: CampaignConfig, tasks: dict[str, CellTask],
+              known: dict[str, tuple[pd.DataFrame, Any]] | None = None) -> dict[str, Any]:
+    """metrics.csv/.parquet and identification.parquet from the done cells: the rows and tracks
+    ``known`` from the outcomes of this run (:attr:`CellScheduler.tables`), the others (cells
+    finished in an earlier run) computed from their saved files."""
+    known = known or {}
     frames, tracks = [], []
     states = {}
     for cid, task in tasks.items():
@@ -249,15 +253,16 @@ def _assemble(run_dir: Path, cfg: CampaignConfig, tasks: dict[str, CellTask]) ->
         states[cid] = st["state"] if st else "missing"
         if not st or st["state"] != "done":
             continue
-        if task.kind == "validation":
-            traces = read_parquet(d / "traces.parquet")
-            frames.append(cell_metrics(traces, task.scenario.name, task.case.name, task.all_methods,
-                                       task.scenario.wheels, task.variant, task.repeat))
+        if cid in known:
+            rows, tr = known[cid]
+        elif task.kind == "validation":
+            rows, tr = metrics_of(task, read_parquet(d / "traces.parquet"), None), None
         else:
             tr = read_parquet(d / "eigenvalues.parquet")
+            rows = metrics_of(task, None, tr)
+        frames.append(rows)
+        if task.kind == "identification":
             tracks.append(tr)
-            frames.append(identification_metrics(tr, task.scenario.name, task.case.name,
-                                                 task.scenario.score_from, task.variant, task.repeat))
     metrics = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=list(TABLE_COLUMNS))
     write_csv(run_dir / "metrics.csv", metrics)
     write_parquet(run_dir / "metrics.parquet", metrics)
@@ -409,14 +414,16 @@ def _run_cells(cfg: CampaignConfig, run_dir: Path, fmus: dict[str, dict[str, Any
     todo = [cid for cid in tasks if cid not in done]
     executor = early or make_executor(min(jobs, max(1, len(todo))), None)
     bars = CellProgress({cid: t.total_samples() for cid, t in tasks.items()}, done, progress)
+    sched = None
     try:
         specs = {cid: _spec_from_files(tasks[cid], run_dir) for cid in done
                  if tasks[cid].kind == "identification"}
-        CellScheduler(tasks, depends, done, specs, executor, run_dir, bars).run()
+        sched = CellScheduler(tasks, depends, done, specs, executor, run_dir, bars)
+        sched.run()
     except KeyboardInterrupt:
         executor.shutdown(cancel=True)
         bars.close()
-        states = _assemble(run_dir, cfg, tasks)
+        states = _assemble(run_dir, cfg, tasks, sched.tables if sched else None)
         meta = _metadata(cfg, fmus, tasks, run_dir, start, "interrupted", executor.name, jobs)
         meta["cells"] = states
         write_json(run_dir / "metadata.json", meta)
@@ -427,7 +434,7 @@ def _run_cells(cfg: CampaignConfig, run_dir: Path, fmus: dict[str, dict[str, Any
         raise
     executor.shutdown()
     bars.close()
-    states = _assemble(run_dir, cfg, tasks)
+    states = _assemble(run_dir, cfg, tasks, sched.tables)
     state = "done" if all(s == "done" for s in states.values()) else "failed"
     meta = _metadata(cfg, fmus, tasks, run_dir, start, state, executor.name, jobs)
     meta["cells"] = states

@@ -56,6 +56,13 @@ class CellScheduler:
     executor : InlineExecutor, ProcessExecutor or DaskExecutor
     run_dir : Path
     bars : CellProgress
+
+    Attributes
+    ----------
+    tables : dict cell id -> (metrics, tracks)
+        Of the cells done in this run: their rows of the metrics table and (identification
+        cells) their eigenvalue tracks, as their outcomes carried them, for the assembly of the
+        run's tables without reading the cells' files back.
     """
 
     def __init__(self, tasks: Mapping[str, CellTask], depends: Mapping[str, list[str]], done: set[str],
@@ -69,6 +76,7 @@ class CellScheduler:
         self.suspects: list[str] = []  # cells that were running when a worker process died
         self.states: dict[str, str] = {cid: "done" for cid in done}
         self.order = {cid: n for n, cid in enumerate(tasks)}
+        self.tables: dict[str, tuple[Any, Any]] = {}
 
     def run(self) -> None:
         """Until every cell has an outcome (KeyboardInterrupt passes through)."""
@@ -182,5 +190,7 @@ class CellScheduler:
         self.bars.finish(out.cell_id, out.state)
         if out.state == "done":
             self.done.add(out.cell_id)
+            if out.metrics is not None:
+                self.tables[out.cell_id] = (out.metrics, out.tracks)
             if out.ident_spec is not None:
                 self.specs[out.cell_id] = out.ident_spec
