@@ -202,7 +202,7 @@ def per_wheel_us(method: str, u, y, repeats: int, compiled: bool, online: bool =
     for _ in range(repeats):
         est = make_estimator(method, 1e-3, identification=res, online=online)
         rec = est.identifier.rec if online else None
-        kernels = hasattr(rec, "compiled")  # the regressions (rls, riv) have no kernels
+        kernels = rec is not None
         if kernels and not compiled:
             rec._kern = _jit.interpreted()
         t0 = time.process_time()

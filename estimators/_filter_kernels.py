@@ -1,5 +1,6 @@
-"""Per-sample kernels of the fixed-model filters: the two-state PI observer and the Kalman
-filter with Fx as a random-walk state (compiled by numba or interpreted, :mod:`estimators._jit`).
+"""Per-sample kernels of the filters: the two-state PI observer, the Kalman filter with Fx as a
+random-walk state and the identifiers' common low-pass (compiled by numba or interpreted,
+:mod:`estimators._jit`).
 
 Each filter keeps its whole state and its coefficients in one float64 array; the layouts are
 the ``P_*`` (observer) and ``K_*`` (Kalman) indices below. A step returns the force estimate
@@ -13,7 +14,7 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["pio_step", "kalman_step"]
+__all__ = ["pio_step", "kalman_step", "lowpass_step", "lowpass_steady"]
 
 # status after a step that returned NaN
 ST_OK = 0.0
@@ -226,11 +227,47 @@ def _kalman_predict(s, u, z, p):  # pragma: no cover - compiled
             p22 + q2)
 
 
-KERNELS = ("pio_step", "kalman_step", "_kalman_correct", "_kalman_predict")
+# ---- common low-pass (prefilter): coefficients, then the two states of every channel
+L_B0 = 0
+L_B1 = 1
+L_B2 = 2
+L_A1 = 3
+L_A2 = 4
+L_STATE = 5  # s1 (channels), then s2 (channels)
+
+
+def lowpass_step(x, out, st):  # pragma: no cover - compiled
+    """One sample of the second-order low-pass on every channel (transposed direct form II,
+    ``docs/method.md`` section 5c): ``y = b0 x + s1``, ``s1 = b1 x - a1 y + s2``,
+    ``s2 = b2 x - a2 y``. ``out`` may be ``x``."""
+    ch = x.shape[0]
+    b0, b1, b2, a1, a2 = st[L_B0], st[L_B1], st[L_B2], st[L_A1], st[L_A2]
+    for c in range(ch):
+        xc = x[c]
+        s1 = L_STATE + c
+        s2 = L_STATE + ch + c
+        yc = b0 * xc + st[s1]
+        st[s1] = b1 * xc - a1 * yc + st[s2]
+        st[s2] = b2 * xc - a2 * yc
+        out[c] = yc
+
+
+def lowpass_steady(x, st):  # pragma: no cover - compiled
+    """The state of signals constant at ``x`` (unit DC gain: the output starts there):
+    ``s1 = (1 - b0) x``, ``s2 = (b2 - a2) x``."""
+    ch = x.shape[0]
+    for c in range(ch):
+        st[L_STATE + c] = x[c] * (1.0 - st[L_B0])
+        st[L_STATE + ch + c] = x[c] * (st[L_B2] - st[L_A2])
+
+
+KERNELS = ("pio_step", "kalman_step", "_kalman_correct", "_kalman_predict", "lowpass_step",
+           "lowpass_steady")
 
 
 def signatures(nt) -> dict:
     """Signatures of the kernels called from Python (compiled eagerly)."""
     f8 = nt.float64
     f8c = nt.float64[::1]
-    return {"pio_step": f8(f8, f8, f8, f8c), "kalman_step": f8(f8, f8, f8, f8c)}
+    return {"pio_step": f8(f8, f8, f8, f8c), "kalman_step": f8(f8, f8, f8, f8c),
+            "lowpass_step": nt.void(f8c, f8c, f8c), "lowpass_steady": nt.void(f8c, f8c)}

@@ -31,7 +31,8 @@ instruments, i.e. taken as exogenous),
     \\Theta_K Q_K = \\sum_k \\beta^{K-1-k} y[k+1] z[k]^T, \\qquad
     Q_K = \\beta^K \\delta^{-1} I + \\sum_k \\beta^{K-1-k} \\varphi[k] z[k]^T
 
-with ``P = Q^-1`` (not symmetric): ``g = P^T z`` ... written out in :meth:`RecursiveIV._row`.
+with ``P = Q^-1`` (not symmetric), by Sherman-Morrison: ``c = beta + z^T P phi``,
+``Theta += (y[k+1] - Theta phi) (z^T P) / c``, ``P = (P - P phi z^T P / c) / beta``.
 Rows start once ``d`` past samples exist; a break (:meth:`break_sequence`, a new run from
 standstill) drops the past samples, so no row or instrument spans it.
 
@@ -42,10 +43,10 @@ standstill) drops the past samples, so no row or instrument spans it.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from . import _jit
+from . import _regression_kernels as RK
 from .errors import NotReadyError
 from .statespace import StateSpaceModel
 from .validation import (
@@ -56,7 +57,12 @@ __all__ = ["RecursiveLeastSquares", "RecursiveIV", "batch_ls", "batch_iv"]
 
 
 class _RecursiveRegression:
-    """Shared bookkeeping of RLS and RIV (samples, breaks, schedule, model)."""
+    """Shared bookkeeping of RLS and RIV (samples, breaks, schedule, model); the per-sample
+    arithmetic is the kernel :func:`estimators._regression_kernels.reg_step` (compiled, or
+    interpreted without numba) on the state arrays ``(ra, ri)``."""
+
+    _IV = 0
+    _LAG = 1
 
     def __init__(
         self,
@@ -81,24 +87,76 @@ class _RecursiveRegression:
         self.min_rows = 2 * q if min_rows is None else check_positive_int(min_rows, "min_rows")
         self.dt = dt
         self.nonfinite = check_nonfinite_policy(nonfinite)
-        self.P = np.eye(q) * self.delta
-        self.Theta = np.zeros((self.n, q))
-        self.rows_ = 0
-        self.n_samples_ = 0
+        self._ri, self._ra = RK.new_state(self.n, self.m, self._LAG)
+        ri = self._ri
+        ri[RK.R_IV] = self._IV
+        ri[RK.R_MIN_ROWS] = self.min_rows
+        ri[RK.R_UPDATE_EVERY] = self.update_every
+        self._ra[RK.A_BETA] = self.beta
+        self._bind_views()
+        self.P[:] = np.eye(q) * self.delta
         self.n_skipped_ = 0
-        self._since = 0
-        self._prev: np.ndarray | None = None  # phi of the previous sample
         self._model: StateSpaceModel | None = None
+        self._kern = None  # the kernels, looked up on the first sample
+
+    def _bind_views(self) -> None:
+        st = RK.views(self._ra, self._ri)
+        #: ``P`` (q, q) and ``Theta = [A B]`` (n, q): views of the state
+        self.P, self.Theta = st.P, st.Theta
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        for key in ("_kern", "P", "Theta"):  # per process; views rebuilt on the copy
+            state.pop(key, None)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._kern = None
+        self._bind_views()
+
+    @property
+    def rows_(self) -> int:
+        """Regression rows processed."""
+        return int(self._ri[RK.R_ROWS])
+
+    @property
+    def n_samples_(self) -> int:
+        """Samples accepted (finite)."""
+        return int(self._ri[RK.R_N_SAMPLES])
 
     def break_sequence(self) -> None:
         """A break in the data: no regression row (or instrument) spans it."""
-        self._prev = None
+        self._ri[RK.R_HAS_PREV] = 0
+        self._ri[RK.R_HCOUNT] = 0
 
     def update(self, u_t: np.ndarray, y_t: np.ndarray) -> bool:
         """Feed sample ``t`` (``u_t`` (m,), ``y_t`` (n,)); True when a new model was formed."""
         u = as_real_vector(u_t, "u_t", self.m)
         y = as_real_vector(y_t, "y_t", self.n)
-        if not (math.isfinite(float(u @ u)) and math.isfinite(float(y @ y))):
+        return self._after_step(self._kernels().reg_step(u, y, self._ra, self._ri), u, y)
+
+    def _kernels(self):
+        """The kernels (:func:`estimators._jit.kernels`, looked up on first use)."""
+        if self._kern is None:
+            self._kern = _jit.kernels()
+        return self._kern
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the compiled kernels run this identifier (known after the first update)."""
+        return self._kern is not None and self._kern.compiled
+
+    def _after_step(self, code: int, u: np.ndarray, y: np.ndarray) -> bool:
+        """The caller's part of a kernel code: the NaN policy, a new model object."""
+        if code == RK.MODEL:
+            n = self.n
+            self._model = StateSpaceModel._trusted(
+                self.Theta[:, :n].copy(), self.Theta[:, n:].copy(), np.eye(n),
+                np.zeros((n, self.m)), self.dt,
+            )
+            return True
+        if code == RK.NONFINITE:
             if self.nonfinite == "raise":
                 raise ValueError(
                     f"non-finite sample at sample {self.n_samples_}: u_t={u.tolist()}, "
@@ -106,33 +164,7 @@ class _RecursiveRegression:
                 )
             self.n_skipped_ += 1
             self.break_sequence()
-            return False
-        self.n_samples_ += 1
-        phi = np.concatenate([y, u])
-        prev = self._prev
-        self._prev = phi
-        if prev is None:
-            self._on_break(phi)
-            return False
-        if not self._row(prev, y):
-            return False
-        self.rows_ += 1
-        self._since += 1
-        if self.rows_ >= self.min_rows and self._since >= self.update_every:
-            self._since = 0
-            n = self.n
-            self._model = StateSpaceModel._trusted(
-                self.Theta[:, :n].copy(), self.Theta[:, n:].copy(), np.eye(n),
-                np.zeros((n, self.m)), self.dt,
-            )
-            return True
         return False
-
-    def _on_break(self, phi: np.ndarray) -> None:  # first sample after a (re)start
-        pass
-
-    def _row(self, phi: np.ndarray, y_next: np.ndarray) -> bool:  # pragma: no cover - abstract
-        raise NotImplementedError
 
     def has_model(self) -> bool:
         """Whether :meth:`model` would return a model."""
@@ -184,17 +216,6 @@ class RecursiveLeastSquares(_RecursiveRegression):
     ([[0.8]], [[0.5]])
     """
 
-    def _row(self, phi: np.ndarray, y_next: np.ndarray) -> bool:
-        P = self.P
-        Pphi = P @ phi
-        g = Pphi / (self.beta + float(phi @ Pphi))
-        self.Theta += np.outer(y_next - self.Theta @ phi, g)
-        P -= np.outer(g, Pphi)
-        if self.beta != 1.0:
-            P /= self.beta
-        self.P = 0.5 * (P + P.T)
-        return True
-
 
 class RecursiveIV(_RecursiveRegression):
     """Recursive instrumental variables for ``y[t+1] = A y[t] + B u[t]`` (states measured).
@@ -203,46 +224,12 @@ class RecursiveIV(_RecursiveRegression):
     :class:`RecursiveLeastSquares`, plus ``iv_lag`` (int >= 1, samples).
     """
 
+    _IV = 1
+
     def __init__(self, n: int, m: int, *, iv_lag: int = 1, **kwargs: object) -> None:
-        super().__init__(n, m, **kwargs)  # type: ignore[arg-type]
         self.iv_lag = check_positive_int(iv_lag, "iv_lag")
-        self._hist = np.zeros((self.iv_lag, self.n))  # past outputs, a ring
-        self._hpos = 0
-        self._hcount = 0
-
-    def break_sequence(self) -> None:
-        super().break_sequence()
-        self._hcount = 0
-
-    def _push(self, y: np.ndarray) -> np.ndarray | None:
-        """Store ``y[t]`` and return ``y[t - iv_lag]`` (None while the history is short)."""
-        old = self._hist[self._hpos].copy() if self._hcount >= self.iv_lag else None
-        self._hist[self._hpos] = y
-        self._hpos = (self._hpos + 1) % self.iv_lag
-        self._hcount = min(self._hcount + 1, self.iv_lag)
-        return old
-
-    def _on_break(self, phi: np.ndarray) -> None:
-        self._hcount = 0
-        self._lagged = self._push(phi[: self.n])
-
-    def _row(self, phi: np.ndarray, y_next: np.ndarray) -> bool:
-        # phi = phi[t] (its y[t] already stored); z[t] needs y[t - iv_lag]
-        lagged = self._lagged
-        self._lagged = self._push(y_next)
-        if lagged is None:
-            return False
-        z = np.concatenate([lagged, phi[self.n :]])
-        P = self.P
-        # Q <- beta Q + phi z^T, P = Q^-1 (Sherman-Morrison): P <- (P - P phi z^T P / c) / beta
-        Pphi = P @ phi
-        zP = z @ P
-        c = self.beta + float(zP @ phi)
-        self.Theta += np.outer(y_next - self.Theta @ phi, zP / c)
-        P -= np.outer(Pphi, zP / c)
-        if self.beta != 1.0:
-            P /= self.beta
-        return True
+        self._LAG = self.iv_lag
+        super().__init__(n, m, **kwargs)  # type: ignore[arg-type]
 
 
 def _rows(u: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -46,6 +46,7 @@ from typing import Protocol, Sequence
 
 import numpy as np
 
+from . import _online_kernels as OLK
 from .edwm import EDWMParams, continuous_matrices, discretize
 from .errors import ModelExtractionError, NotReadyError, ObserverDesignError
 from .kalman import FxKalmanFilter
@@ -254,10 +255,15 @@ class OnlineIdentifier:
         if sc.shape != (4,) or not np.all(np.isfinite(sc)) or np.any(sc <= 0):
             raise ValueError(f"scales must be 4 finite values > 0 (U, Fx, i, w), got {scales!r}")
         self.scales = sc
-        self._inv_su = 1.0 / sc[:2]
-        self._inv_sy = 1.0 / sc[2:]
         self.prefilter = None if prefilter is None else CommonLowPass(prefilter, self.Ts, 4)
-        self._prefilter_from_next = False
+        # the kernel's state (estimators._online_kernels): inverse scales, prefilter flags,
+        # scratch; the prefilter's own state array (a placeholder without prefilter)
+        self._os = np.zeros(OLK.N_OS)
+        self._os[OLK.O_INV_SU : OLK.O_INV_SU + 2] = 1.0 / sc[:2]
+        self._os[OLK.O_INV_SY : OLK.O_INV_SY + 2] = 1.0 / sc[2:]
+        self._os[OLK.O_FILTER] = self.prefilter is not None
+        self._lp = self.prefilter._st if self.prefilter is not None else np.zeros(1)
+        self._regression = variant in REGRESSION_METHODS
         # structured extraction and the regressions identify in physical coordinates (C = I)
         self._states_measured = variant in REGRESSION_METHODS or (
             getattr(self.rec, "extraction", "subspace") == "structured"
@@ -271,18 +277,34 @@ class OnlineIdentifier:
                 and isinstance(w, float)):
             U, i, w = check_sample(U, i, w)
             Fx = as_real_scalar(Fx, "Fx", " [N]")
-        if self.prefilter is not None:
-            if self._prefilter_from_next:
-                self._prefilter_from_next = False
-                self.prefilter.reset((U, Fx, i, w))
-            U, Fx, i, w = self.prefilter((U, Fx, i, w))
-        u = np.array((U, Fx), dtype=float) * self._inv_su
-        y = np.array((i, w), dtype=float) * self._inv_sy
-        new = self.rec.update(u, y)
+        rec, os = self.rec, self._os
+        kern = rec._kernels()
+        if self._regression:
+            code = kern.regression_sample(U, Fx, i, w, os, self._lp, rec._ra, rec._ri)
+        else:
+            code = kern.subspace_sample(U, Fx, i, w, os, self._lp, rec._fa, rec._ia)
+        return self._after_sample(code)
+
+    def _after_sample(self, code: int) -> bool:
+        """The identifier's part of a kernel code (NaN policy, extraction, (re)start); True
+        when a new model was extracted."""
+        if code <= 1 and code >= 0:  # filling, added / no row, row: nothing to do (most samples)
+            return False
+        os = self._os
+        new = self.rec._after_step(code, os[OLK.O_U : OLK.O_U + 2], os[OLK.O_Y : OLK.O_Y + 2])
         if new:
             self._phys = None
             self._eig = None
         return new
+
+    @property
+    def _prefilter_from_next(self) -> bool:
+        """The prefilter's next sample sets its steady state (data that start in operation)."""
+        return bool(self._os[OLK.O_FROM_NEXT])
+
+    def _last_input(self) -> np.ndarray:
+        """``[u, y]`` of the last sample as the identifier got it (filtered, scaled)."""
+        return self._os[OLK.O_U : OLK.O_Y + 2].copy()
 
     def break_sequence(self, at_rest: bool = True) -> None:
         """A break in the data: no Hankel column or regression row spans it; the model is kept.
@@ -293,7 +315,7 @@ class OnlineIdentifier:
         """
         if self.prefilter is not None:
             self.prefilter.reset()
-            self._prefilter_from_next = not at_rest
+            self._os[OLK.O_FROM_NEXT] = not at_rest
         self.rec.break_sequence()
 
     def has_model(self) -> bool:
@@ -472,12 +494,14 @@ def identify(
                            for a, p in zip(arrays, peaks)])
     ident = make_identifier(method, Ts, scales=scales, **hyper)
     track = np.full((N, 2), np.nan + 0j)
-    Ua, Fa, ia, wa = arrays
+    Ua, Fa, ia, wa = (a.tolist() for a in arrays)  # Python floats: the cheapest per sample
+    breaks = set(np.flatnonzero(starts).tolist())
+    ev = None  # the eigenvalues change only with a new model
     for t in range(N):
-        if starts[t]:
+        if t in breaks:
             ident.break_sequence()
-        ident.update(Ua[t], Fa[t], ia[t], wa[t])
-        ev = ident.eigenvalues()
+        if ident.update(Ua[t], Fa[t], ia[t], wa[t]):
+            ev = ident.eigenvalues()
         if ev is not None:
             track[t] = ev
     model = ident.model_physical()

@@ -26,6 +26,10 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
+import numpy as np
+
+from . import _filter_kernels as _fk
+from . import _jit
 from .validation import check_real, check_sample_time
 
 __all__ = ["CommonLowPass"]
@@ -63,37 +67,31 @@ class CommonLowPass:
         self.cutoff = fc
         K = math.tan(math.pi * fc * self.Ts)
         n = 1.0 / (1.0 + math.sqrt(2.0) * K + K * K)
-        self.b0 = K * K * n
-        self.b1 = 2.0 * self.b0
-        self.b2 = self.b0
+        b0 = K * K * n
+        self.b0, self.b1, self.b2 = b0, 2.0 * b0, b0
         self.a1 = 2.0 * (K * K - 1.0) * n
         self.a2 = (1.0 - math.sqrt(2.0) * K + K * K) * n
         self.channels = int(channels)
+        # coefficients and the channels' states: the kernel's array (estimators._filter_kernels)
+        self._st = np.zeros(_fk.L_STATE + 2 * self.channels)
+        self._st[: _fk.L_STATE] = (self.b0, self.b1, self.b2, self.a1, self.a2)
         self.reset()
 
     def reset(self, steady: Sequence[float] | None = None) -> None:
         """Zero state (signals at rest before the next sample), or with ``steady`` the state of
         signals constant at those values before it (unit DC gain: the output starts there)."""
         if steady is None:
-            self._s1 = [0.0] * self.channels
-            self._s2 = [0.0] * self.channels
+            self._st[_fk.L_STATE :] = 0.0
             return
-        x = [float(v) for v in steady]
+        x = np.array([float(v) for v in steady])
         if len(x) != self.channels:
             raise ValueError(f"steady must have {self.channels} values, got {len(x)}")
-        # constant input x, output y = x: s1 = y - b0 x, s2 = b2 x - a2 y
-        self._s1 = [v * (1.0 - self.b0) for v in x]
-        self._s2 = [v * (self.b2 - self.a2) for v in x]
+        _jit.kernels().lowpass_steady(x, self._st)
 
     def __call__(self, x: Sequence[float]) -> list[float]:
         """Filter one sample of every channel; returns the filtered values."""
-        s1, s2 = self._s1, self._s2
-        b0, b1, b2, a1, a2 = self.b0, self.b1, self.b2, self.a1, self.a2
-        out = []
-        for c in range(self.channels):
-            xc = x[c]
-            yc = b0 * xc + s1[c]
-            s1[c] = b1 * xc - a1 * yc + s2[c]
-            s2[c] = b2 * xc - a2 * yc
-            out.append(yc)
-        return out
+        xa = np.array(x, dtype=float)
+        if xa.shape != (self.channels,):
+            raise ValueError(f"a sample of {self.channels} channels expected, got {xa.shape}")
+        _jit.kernels().lowpass_step(xa, xa, self._st)
+        return xa.tolist()

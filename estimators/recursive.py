@@ -550,7 +550,12 @@ class RecursiveN4SID:
         if code == K.BAD_INPUT:
             u_t, y_t = self._as_sample(u_t, y_t)
             code = kern.step(u_t, y_t, self._fa, self._ia)
-        if code == K.NONFINITE:  # nothing was changed
+        return self._after_step(code, u_t, y_t)
+
+    def _after_step(self, code: int, u_t: np.ndarray, y_t: np.ndarray) -> bool:
+        """The caller's part of :func:`estimators._kernels.step`'s code for sample ``u_t``,
+        ``y_t``: the NaN policy (the kernel changed nothing), then :meth:`_after_column`."""
+        if code == K.NONFINITE:
             if self.nonfinite == "raise":
                 raise ValueError(
                     f"non-finite sample at sample {self.n_samples_}: u_t={np.ravel(u_t).tolist()}"

@@ -277,3 +277,28 @@ def test_pickled_identifier_continues_in_another_process():
     assert compiled == rec.compiled
     np.testing.assert_array_equal(S, rec._S)
     np.testing.assert_array_equal(A, rec.model().A)
+
+
+@needs_numba
+@pytest.mark.parametrize("method", ["csir", "aff", "rls", "riv"])
+def test_online_identifier_compiled_equals_interpreted(method):
+    """One kernel call per sample (prefilter, scales, identifier): the same numbers
+    interpreted, for the subspace and the regression identifiers, across a break."""
+    from estimators.pipeline import make_identifier
+
+    u, y = _noisy_edwm(1500, seed=31)
+    kw = {"window": 300} if method in ("csir", "aff") else {}
+    fast, slow = (make_identifier(method, 1e-3, prefilter=20.0, scales=(100, 600, 50, 40), **kw)
+                  for _ in range(2))
+    slow.rec._kern = _jit.interpreted()
+    for t in range(len(u)):
+        if t == 700:
+            fast.break_sequence(at_rest=False)
+            slow.break_sequence(at_rest=False)
+        a = fast.update(float(u[t, 0]), float(u[t, 1]), float(y[t, 0]), float(y[t, 1]))
+        b = slow.update(float(u[t, 0]), float(u[t, 1]), float(y[t, 0]), float(y[t, 1]))
+        assert a == b
+    assert fast.rec.compiled and not slow.rec.compiled
+    for name in "AB":
+        np.testing.assert_array_equal(getattr(fast.model_physical(), name),
+                                      getattr(slow.model_physical(), name))

@@ -277,7 +277,7 @@ def test_regression_identifiers_options():
     assert make_identifier("riv", TS, iv_lag=3).rec.iv_lag == 3
 
 
-def test_online_prefilter_starts_from_the_first_sample_in_operation(monkeypatch):
+def test_online_prefilter_starts_from_the_first_sample_in_operation():
     """After break_sequence(at_rest=False) (what an online estimator does: its data may start at
     speed) the prefilter starts in the steady state of the next sample, so constant data pass
     unchanged from the first sample; after a break at rest they rise from zero."""
@@ -286,11 +286,11 @@ def test_online_prefilter_starts_from_the_first_sample_in_operation(monkeypatch)
     seen = []
     sample = (150.0, 400.0, 60.0, 50.0)
     for at_rest in (False, True):
-        ident = make_identifier("csir", TS, prefilter=10.0)
-        monkeypatch.setattr(ident.rec, "update", lambda u, y: seen.append(np.r_[u, y]) or False)
-        ident.break_sequence(at_rest=at_rest)
+        ident = make_identifier("csir", TS, prefilter=10.0)  # no scales: the identifier gets
+        ident.break_sequence(at_rest=at_rest)  # the filtered samples themselves
         for _ in range(3):
             ident.update(*sample)
+            seen.append(ident._last_input())
     seen = np.array(seen)
     np.testing.assert_allclose(seen[:3], np.tile(sample, (3, 1)), rtol=1e-14)
     assert np.all(seen[3] < 0.01 * np.array(sample))  # from rest: the filter's step response
