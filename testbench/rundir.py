@@ -199,7 +199,11 @@ def _slug(name: str) -> str:
 def new_run_dir(reports_dir: Path, config_name: str, clock: Callable[[], float] = time.time) -> Path:
     """Create ``reports_dir/<YYYYmmdd-HHMMSS>-<config>/`` (with a suffix if it exists)."""
     reports_dir = Path(reports_dir)
-    reports_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        reports_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        what = "it is a file, not a folder" if reports_dir.is_file() else (exc.strerror or str(exc))
+        raise RunDirError(f"cannot create run directories under {reports_dir}: {what}") from None
     stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(clock()))
     base = f"{stamp}-{_slug(config_name)}"
     for n in range(1000):
@@ -210,6 +214,8 @@ def new_run_dir(reports_dir: Path, config_name: str, clock: Callable[[], float] 
             return path
         except FileExistsError:
             continue
+        except OSError as exc:
+            raise RunDirError(f"cannot create {path}: {exc.strerror or exc}") from None
     raise RunDirError(f"cannot create a new run directory under {reports_dir}")
 
 

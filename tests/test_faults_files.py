@@ -6,6 +6,7 @@ was wrong; none may end in a traceback.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -64,3 +65,20 @@ def test_decode_names_line_and_column_of_the_first_bad_byte():
     with pytest.raises(ValueError, match=r"^f.toml: not UTF-8 text: byte 0xff at line 3, column 4;"):
         decode(b"a = 1\nb = 2\nc =\xff 3\n", "f.toml", ValueError)
     assert decode("x = 'ü'".encode(), "f.toml", ValueError) == "x = 'ü'"
+
+
+@pytest.mark.parametrize("where, match", [
+    ("file", r"cannot create run directories under .*reports: it is a file, not a folder"),
+    ("proc", r"cannot create run directories under /proc/fxbench-reports"),
+])
+def test_a_reports_dir_that_cannot_hold_runs_is_a_user_error(tmp_path, capsys, where, match):
+    cfg = write_tiny_campaign(tmp_path)
+    if where == "file":
+        reports = tmp_path / "reports"
+        reports.write_text("not a folder")
+    else:
+        reports = Path("/proc/fxbench-reports")  # cannot be created, whoever runs the tests
+    code = cli_main(["run", str(cfg), "--jobs", "1", "--no-progress", "--reports-dir", str(reports)])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert re.search(match, err), err
