@@ -149,9 +149,7 @@ def test_estimators_import_nothing_of_the_testbench(module):
 
 #: functions still over the limits, each in a part of issue 11 not yet done (remove an entry
 #: when its function is split: the test then insists)
-TOO_LONG_FOR_NOW = {
-    "testbench/report/baseline.py::compare_runs",
-}
+TOO_LONG_FOR_NOW: set[str] = set()
 MAX_LINES, MAX_PARAMS = 100, 10
 
 

@@ -437,10 +437,37 @@ def compare_runs(baseline: RunData, run: RunData, *, tolerance: float = DEFAULT_
         raise ValueError(f"tolerance must be a finite relative change >= 0 (0.01 = 1 %); "
                          f"got {tolerance!r}")
     ignore = list(ignore)
+    vb, vr = _values(baseline.metrics, metrics), _values(run.metrics, metrics)
+    mode, seeds = _comparison_mode(baseline, run, vb, vr, ignore)
+    notes = _comparison_notes(baseline, run, ignore, mode, seeds)
+    units = {**_units(baseline.metrics), **_units(run.metrics)}
+    failed_run, failed_base = _failed_cells(run), _failed_cells(baseline)
+    methods_run, methods_base = _methods(run, vr), _methods(baseline, vb)
+    changes: list[CellChange] = []
+    for key in list(vb) + [k for k in vr if k not in vb]:
+        unit = units.get(key[4], "")
+        if key in vb and key in vr:
+            change = _one(key, unit, vb[key], vr[key], mode, tolerance, level)
+            cell = key[:3]
+            if cell in failed_run and cell not in failed_base:
+                change = replace(change, verdict="worse", note="; ".join(
+                    filter(None, [f"failed in the run: {failed_run[cell]}", change.note])))
+            changes.append(change)
+        elif key in vb:
+            changes.append(_only_in_baseline(key, unit, vb[key], failed_run, methods_run))
+        else:
+            changes.append(_only_in_run(key, unit, vr[key], failed_base, methods_base))
+    changes = _family_correction(changes, level)
+    return BaselineComparison(baseline.path, run.path, mode, float(tolerance), changes, notes)
+
+
+def _comparison_mode(baseline: RunData, run: RunData, vb: dict, vr: dict,
+                     ignore: list[str]) -> tuple[str, list[str]]:
+    """How the runs are compared ("paired", "tolerance" or "unpaired") and the seed
+    differences; raises NotComparableError naming every reason the runs are not comparable."""
     config = config_differences(baseline.config, run.config, ignore)
     problems = [msg for _, msg in config]
     problems += plant_differences(baseline.metadata, run.metadata)
-    vb, vr = _values(baseline.metrics, metrics), _values(run.metrics, metrics)
     reps_b = max((len(s) for s in vb.values()), default=0)
     reps_r = max((len(s) for s in vr.values()), default=0)
     seeds = _seed_differences(baseline, run)
@@ -455,6 +482,12 @@ def compare_runs(baseline: RunData, run: RunData, *, tolerance: float = DEFAULT_
                         "runs the same seeds, or at least two repeats each ([campaign] repeats)")
     if problems:
         raise NotComparableError(problems, [key for key, _ in config])
+    return mode, seeds
+
+
+def _comparison_notes(baseline: RunData, run: RunData, ignore: list[str], mode: str,
+                      seeds: list[str]) -> list[str]:
+    """The notes of a comparison: ignored keys, different seeds, different campaign axes."""
     notes = [f"configuration key {k!r} ignored on request" for k in ignore]
     if mode == "unpaired":
         notes.append("different seeds (" + "; ".join(seeds) + "): the repeats are compared "
@@ -465,47 +498,43 @@ def compare_runs(baseline: RunData, run: RunData, *, tolerance: float = DEFAULT_
         if cb != cr:
             notes.append(f"[campaign].{key}: {_short(cb)} in the baseline, {_short(cr)} in the "
                          "run (compared where both have the cell)")
-    units = {**_units(baseline.metrics), **_units(run.metrics)}
-    failed_run, failed_base = _failed_cells(run), _failed_cells(baseline)
-    methods_run, methods_base = _methods(run, vr), _methods(baseline, vb)
-    changes: list[CellChange] = []
+    return notes
+
+
+def _side_mean(side: pd.Series) -> float:
+    return float(np.mean(side.to_numpy(dtype=float))) if len(side) else math.nan
+
+
+def _only_in_baseline(key: tuple, unit: str, side: pd.Series, failed_run: dict,
+                      methods_run: set) -> CellChange:
+    """A value the baseline has and the run has not: worse if the run's cell failed."""
+    man, case, variant, method, metric = key
+    cell = (man, case, variant)
+    if cell in failed_run:
+        verdict, note = "worse", f"failed in the run: {failed_run[cell]}"
+    elif method not in methods_run:
+        verdict, note = "not comparable", f"method {method} is not in the run"
+    else:
+        verdict, note = "not comparable", "no value in the run's metrics table"
     nan = math.nan
-    for key in list(vb) + [k for k in vr if k not in vb]:
-        man, case, variant, method, metric = key
-        unit = units.get(metric, "")
-        if key in vb and key in vr:
-            change = _one(key, unit, vb[key], vr[key], mode, tolerance, level)
-            if (man, case, variant) in failed_run and (man, case, variant) not in failed_base:
-                change = replace(change, verdict="worse", note="; ".join(
-                    filter(None, [f"failed in the run: {failed_run[(man, case, variant)]}",
-                                  change.note])))
-            changes.append(change)
-            continue
-        side = vb.get(key, vr.get(key))
-        assert side is not None
-        mean = float(np.mean(side.to_numpy(dtype=float))) if len(side) else nan
-        cell = (man, case, variant)
-        if key in vb:
-            if cell in failed_run:
-                verdict, note = "worse", f"failed in the run: {failed_run[cell]}"
-            elif method not in methods_run:
-                verdict, note = "not comparable", f"method {method} is not in the run"
-            else:
-                verdict, note = "not comparable", "no value in the run's metrics table"
-            changes.append(CellChange(man, case, variant, method, metric, unit, "", len(side),
-                                      0, mean, nan, nan, nan, nan, verdict, note))
-        else:
-            if cell in failed_base:
-                note = f"failed in the baseline: {failed_base[cell]}"
-            elif method not in methods_base:
-                note = f"method {method} is not in the baseline"
-            else:
-                note = "no value in the baseline's metrics table"
-            changes.append(CellChange(man, case, variant, method, metric, unit, "", 0,
-                                      len(side), nan, mean, nan, nan, nan, "not comparable",
-                                      note))
-    changes = _family_correction(changes, level)
-    return BaselineComparison(baseline.path, run.path, mode, float(tolerance), changes, notes)
+    return CellChange(man, case, variant, method, metric, unit, "", len(side), 0,
+                      _side_mean(side), nan, nan, nan, nan, verdict, note)
+
+
+def _only_in_run(key: tuple, unit: str, side: pd.Series, failed_base: dict,
+                 methods_base: set) -> CellChange:
+    """A value the run has and the baseline has not: not comparable, and why."""
+    man, case, variant, method, metric = key
+    cell = (man, case, variant)
+    if cell in failed_base:
+        note = f"failed in the baseline: {failed_base[cell]}"
+    elif method not in methods_base:
+        note = f"method {method} is not in the baseline"
+    else:
+        note = "no value in the baseline's metrics table"
+    nan = math.nan
+    return CellChange(man, case, variant, method, metric, unit, "", 0, len(side), nan,
+                      _side_mean(side), nan, nan, nan, "not comparable", note)
 
 
 def _family_correction(changes: list[CellChange], level: float) -> list[CellChange]:
