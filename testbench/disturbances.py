@@ -1,6 +1,6 @@
 """Disturbance cases applied to what the estimators measure (the plant's truth stays clean).
 
-Three cases, as in the paper's evaluation (Wang et al. 2025, section 4; ALGORITHM.md section 7):
+Three cases, as in the paper's evaluation (Wang et al. 2025, section 4; docs/runs.md section 4):
 
 ``clean``
     Nothing is added.

@@ -200,7 +200,7 @@ def test_published_table_mapping():
     assert published_table_for("dyno_valid").number == 3
     assert published_table_for("dyno_ident", kind="identification") is None
     assert published_table_for("lane_change") is None
-    # the paper's printed figures (ALGORITHM.md, Tables 1-3), spot checks
+    # the paper's printed figures (Wang et al. 2025, Tables 1-3; docs/report.md), spot checks
     assert PUBLISHED["dynamometer"].get("noise", "csir").mean_square_error == 3.9512
     assert PUBLISHED["sine"].get("interference", "cffsir").mean_error == 1.3417
 
