@@ -39,7 +39,7 @@ from .model import KINDS, EstimatorModel
 __all__ = ["EstimatorFmuError", "build_fmu", "SOURCES", "PLATFORM_FOLDERS"]
 
 #: C sources common to both FMI versions (besides the front end and the recursion)
-SOURCES = ("fxb_estimator.h", "fxb_core.h", "fxb_core.c")
+SOURCES = ("fxb_estimator.h", "fxb_core.h", "fxb_core.c", "fxb_front.h")
 #: front end per FMI version
 FRONT_ENDS = {"3.0": "fxb_fmi3.c", "2.0": "fxb_fmi2.c"}
 #: binary folder per FMI version (Linux x86_64)

@@ -2,40 +2,29 @@
  * sample time Ts is one update(U, i, w) of the estimator (fxb_estimator.h); the force
  * estimate Fx_hat computed from the inputs of the step is held from the end of that step.
  * Needs only libc and libm. */
-#include <stdarg.h>
-#include <stdio.h>
-#include <stdlib.h>
 #include <string.h>
 
 #include "fmi2Functions.h"
-#include "fxb_core.h"
 
-typedef enum { FXB_INSTANTIATED, FXB_INIT, FXB_STEP, FXB_TERMINATED } FxbMode;
+#define FXB_FRONT_FIELDS const fmi2CallbackFunctions *cb;
+/* the message is passed as an argument: a '%' in it is not a format directive */
+#define FXB_EMIT(w, msg)                                                                      \
+    do {                                                                                      \
+        if ((w)->cb && (w)->cb->logger)                                                       \
+            (w)->cb->logger((w)->cb->componentEnvironment, (w)->name, fmi2Error,              \
+                            "logStatusError", "%s", (msg));                                   \
+    } while (0)
+#define FXB_VR fmi2ValueReference
+#define FXB_BOOL fmi2Boolean
+#define FXB_TRUE fmi2True
+#define FXB_FALSE fmi2False
+#include "fxb_front.h"
 
-typedef struct {
-    char *name;
-    const fmi2CallbackFunctions *cb;
-    int logging;
-    FxbMode mode;
-    FxbCore core;
-} Fxb2;
-
-static void fxb2_log(Fxb2 *w, fmi2Status s, const char *category, const char *fmt, ...) {
-    char msg[1024];
-    va_list ap;
-    if (!w || !w->cb || !w->cb->logger) return;
-    if (s < fmi2Warning && !w->logging) return;
-    va_start(ap, fmt);
-    vsnprintf(msg, sizeof msg, fmt, ap);
-    va_end(ap);
-    /* the message is passed as an argument: a '%' in it is not a format directive */
-    w->cb->logger(w->cb->componentEnvironment, w->name, s, category, "%s", msg);
-}
-
-#define W2 ((Fxb2 *)c)
+#define W2 ((FxbInstance *)c)
+#define ST2(rc) ((rc) == 0 ? fmi2OK : fmi2Error)
 #define UNSUPPORTED2(what)                                                                    \
     do {                                                                                      \
-        fxb2_log(W2, fmi2Error, "logStatusError", "%s is not supported by this FMU", what);   \
+        fxb_error(W2, "%s is not supported by this FMU", what);                              \
         return fmi2Error;                                                                     \
     } while (0)
 
@@ -55,7 +44,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2String fmuResourceLocation,
                               const fmi2CallbackFunctions *functions, fmi2Boolean visible,
                               fmi2Boolean loggingOn) {
-    Fxb2 *w;
+    FxbInstance *w;
     const char *name = instanceName ? instanceName : "";
     (void)fmuResourceLocation; (void)visible;
     if (!functions) return NULL;
@@ -71,59 +60,32 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               "GUID does not match this FMU's model description");
         return NULL;
     }
-    w = (Fxb2 *)calloc(1, sizeof *w);
-    if (!w) return NULL;
-    w->name = (char *)malloc(strlen(name) + 1);
-    if (!w->name) {
-        free(w);
-        return NULL;
-    }
-    strcpy(w->name, name);
-    w->cb = functions;
-    w->logging = loggingOn ? 1 : 0;
-    w->mode = FXB_INSTANTIATED;
-    fxb_core_reset(&w->core);
+    w = fxb_new(name, loggingOn);
+    if (w) w->cb = functions;
     return w;
 }
 
-void fmi2FreeInstance(fmi2Component c) {
-    if (!c) return;
-    free(W2->name);
-    free(c);
-}
+void fmi2FreeInstance(fmi2Component c) { fxb_free(W2); }
 
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                fmi2Real startTime, fmi2Boolean stopTimeDefined,
                                fmi2Real stopTime) {
     (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
-    if (!c) return fmi2Error;
-    if (W2->mode != FXB_INSTANTIATED) {
-        fxb2_log(W2, fmi2Error, "logStatusError", "fmi2SetupExperiment: wrong state");
-        return fmi2Error;
-    }
+    if (!c || fxb_in_mode(W2, FXB_INSTANTIATED, "fmi2SetupExperiment") != 0) return fmi2Error;
     W2->core.time = startTime;
     return fmi2OK;
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
-    if (!c) return fmi2Error;
-    if (W2->mode != FXB_INSTANTIATED) {
-        fxb2_log(W2, fmi2Error, "logStatusError", "fmi2EnterInitializationMode: wrong state");
+    if (!c || fxb_in_mode(W2, FXB_INSTANTIATED, "fmi2EnterInitializationMode") != 0)
         return fmi2Error;
-    }
     W2->mode = FXB_INIT;
     return fmi2OK;
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     if (!c) return fmi2Error;
-    if (W2->mode != FXB_INIT) {
-        fxb2_log(W2, fmi2Error, "logStatusError", "fmi2ExitInitializationMode: wrong state");
-        return fmi2Error;
-    }
-    fxb_kernel_reset(&W2->core.st, W2->core.p);
-    W2->mode = FXB_STEP;
-    return fmi2OK;
+    return ST2(fxb_exit_init(W2, "fmi2ExitInitializationMode"));
 }
 
 fmi2Status fmi2Terminate(fmi2Component c) {
@@ -134,39 +96,20 @@ fmi2Status fmi2Terminate(fmi2Component c) {
 
 fmi2Status fmi2Reset(fmi2Component c) {
     if (!c) return fmi2Error;
-    fxb_core_reset(&W2->core);
-    W2->mode = FXB_INSTANTIATED;
+    fxb_reset(W2);
     return fmi2OK;
 }
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        fmi2Real value[]) {
-    size_t k;
     if (!c) return fmi2Error;
-    for (k = 0; k < nvr; k++)
-        if (fxb_get_real(&W2->core, vr[k], W2->mode < FXB_STEP, &value[k]) != 0) {
-            fxb2_log(W2, fmi2Error, "logStatusError",
-                     "fmi2GetReal: no Real variable with value reference %u", (unsigned)vr[k]);
-            return fmi2Error;
-        }
-    return fmi2OK;
+    return ST2(fxb_get_reals(W2, vr, nvr, value, "fmi2GetReal", "Real"));
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        const fmi2Real value[]) {
-    size_t k;
     if (!c) return fmi2Error;
-    for (k = 0; k < nvr; k++) {
-        int rc = fxb_set_real(&W2->core, vr[k], value[k]);
-        if (rc != 0) {
-            fxb2_log(W2, fmi2Error, "logStatusError", rc == -1
-                     ? "fmi2SetReal: no Real variable with value reference %u"
-                     : "fmi2SetReal: variable with value reference %u cannot be set",
-                     (unsigned)vr[k]);
-            return fmi2Error;
-        }
-    }
-    return fmi2OK;
+    return ST2(fxb_set_reals(W2, vr, nvr, value, "fmi2SetReal", "Real"));
 }
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
@@ -185,33 +128,14 @@ fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
 
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           fmi2Boolean value[]) {
-    size_t k;
-    int v;
     if (!c) return fmi2Error;
-    for (k = 0; k < nvr; k++) {
-        if (fxb_get_bool(&W2->core, vr[k], &v) != 0) {
-            fxb2_log(W2, fmi2Error, "logStatusError",
-                     "fmi2GetBoolean: no Boolean variable with value reference %u",
-                     (unsigned)vr[k]);
-            return fmi2Error;
-        }
-        value[k] = v ? fmi2True : fmi2False;
-    }
-    return fmi2OK;
+    return ST2(fxb_get_bools(W2, vr, nvr, value, "fmi2GetBoolean"));
 }
 
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           const fmi2Boolean value[]) {
-    size_t k;
     if (!c) return fmi2Error;
-    for (k = 0; k < nvr; k++)
-        if (fxb_set_bool(&W2->core, vr[k], value[k] ? 1 : 0) != 0) {
-            fxb2_log(W2, fmi2Error, "logStatusError",
-                     "fmi2SetBoolean: no Boolean variable with value reference %u",
-                     (unsigned)vr[k]);
-            return fmi2Error;
-        }
-    return fmi2OK;
+    return ST2(fxb_set_bools(W2, vr, nvr, value, "fmi2SetBoolean"));
 }
 
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
@@ -229,12 +153,8 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 }
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
-    void *copy;
-    if (!c || !FMUstate) return fmi2Error;
-    copy = fxb_state_get(&W2->core, *FMUstate);
-    if (!copy) return fmi2Error;
-    *FMUstate = copy;
-    return fmi2OK;
+    if (!c) return fmi2Error;
+    return ST2(fxb_get_state(W2, FMUstate));
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
@@ -244,10 +164,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     (void)c;
-    if (FMUstate && *FMUstate) {
-        fxb_state_free(*FMUstate);
-        *FMUstate = NULL;
-    }
+    fxb_free_state(FMUstate);
     return fmi2OK;
 }
 
@@ -267,15 +184,8 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byt
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
                                    fmi2FMUstate *FMUstate) {
-    void *copy;
-    if (!c || !FMUstate) return fmi2Error;
-    copy = fxb_state_deserialize((const unsigned char *)serializedState, size);
-    if (!copy) {
-        fxb2_log(W2, fmi2Error, "logStatusError", "not a serialized state of this FMU");
-        return fmi2Error;
-    }
-    *FMUstate = copy;
-    return fmi2OK;
+    if (!c) return fmi2Error;
+    return ST2(fxb_deserialize(W2, (const unsigned char *)serializedState, size, FMUstate));
 }
 
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[],
@@ -302,19 +212,10 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
-    char msg[512];
     (void)noSetFMUStatePriorToCurrentPoint;
     if (!c) return fmi2Error;
-    if (W2->mode != FXB_STEP) {
-        fxb2_log(W2, fmi2Error, "logStatusError", "fmi2DoStep: not initialised");
-        return fmi2Error;
-    }
-    if (fxb_do_step(&W2->core, currentCommunicationPoint, communicationStepSize, msg,
-                    sizeof msg) != 0) {
-        fxb2_log(W2, fmi2Error, "logStatusError", "fmi2DoStep: %s", msg);
-        return fmi2Error;
-    }
-    return fmi2OK;
+    return ST2(fxb_step(W2, currentCommunicationPoint, communicationStepSize, "fmi2DoStep",
+                        "not initialised"));
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c) {

@@ -3,42 +3,38 @@
  * estimate Fx_hat computed from the inputs of the step is held from the end of that step.
  * Model Exchange, Scheduled Execution, event mode, clocks and derivatives are not provided
  * (those functions return fmi3Error).  Needs only libc and libm. */
-#include <stdarg.h>
-#include <stdio.h>
-#include <stdlib.h>
 #include <string.h>
 
 #include "fmi3Functions.h"
-#include "fxb_core.h"
 
-typedef enum { FXB_INSTANTIATED, FXB_INIT, FXB_STEP, FXB_TERMINATED } FxbMode;
-
-typedef struct {
-    char *name;
-    fmi3InstanceEnvironment env;
+#define FXB_FRONT_FIELDS                                                                      \
+    fmi3InstanceEnvironment env;                                                              \
     fmi3LogMessageCallback logger;
-    int logging;
-    FxbMode mode;
-    FxbCore core;
-} Fxb3;
+#define FXB_EMIT(w, msg)                                                                      \
+    do {                                                                                      \
+        if ((w)->logger) (w)->logger((w)->env, fmi3Error, "logStatusError", (msg));            \
+    } while (0)
+#define FXB_VR fmi3ValueReference
+#define FXB_BOOL fmi3Boolean
+#define FXB_TRUE fmi3True
+#define FXB_FALSE fmi3False
+#include "fxb_front.h"
 
-static void fxb3_log(Fxb3 *w, fmi3Status s, const char *category, const char *fmt, ...) {
-    char msg[1024];
-    va_list ap;
-    if (!w || !w->logger) return;
-    if (s < fmi3Warning && !w->logging) return;
-    va_start(ap, fmt);
-    vsnprintf(msg, sizeof msg, fmt, ap);
-    va_end(ap);
-    w->logger(w->env, s, category, msg);
-}
-
-#define W3 ((Fxb3 *)instance)
+#define W3 ((FxbInstance *)instance)
+#define ST3(rc) ((rc) == 0 ? fmi3OK : fmi3Error)
 #define UNSUPPORTED(what)                                                                     \
     do {                                                                                      \
-        fxb3_log(W3, fmi3Error, "logStatusError", "%s is not supported by this FMU", what);   \
+        fxb_error(W3, "%s is not supported by this FMU", what);                              \
         return fmi3Error;                                                                     \
     } while (0)
+
+/* -1 with a message unless there are as many values as value references */
+static int fxb3_scalars(FxbInstance *w, const char *fn, size_t nValues, size_t nRefs) {
+    if (nValues == nRefs) return 0;
+    fxb_error(w, "%s: nValues %lu != %lu (every variable is a scalar)", fn,
+              (unsigned long)nValues, (unsigned long)nRefs);
+    return -1;
+}
 
 const char *fmi3GetVersion(void) { return fmi3Version; }
 
@@ -73,8 +69,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                                          fmi3InstanceEnvironment instanceEnvironment,
                                          fmi3LogMessageCallback logMessage,
                                          fmi3IntermediateUpdateCallback intermediateUpdate) {
-    Fxb3 *w;
-    const char *name = instanceName ? instanceName : "";
+    FxbInstance *w;
     (void)resourcePath; (void)visible; (void)earlyReturnAllowed;
     (void)requiredIntermediateVariables; (void)intermediateUpdate;
     if (!instantiationToken || strcmp(instantiationToken, FXB_TOKEN) != 0) {
@@ -89,19 +84,10 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                        "event mode and intermediate variables are not supported");
         return NULL;
     }
-    w = (Fxb3 *)calloc(1, sizeof *w);
+    w = fxb_new(instanceName, loggingOn);
     if (!w) return NULL;
-    w->name = (char *)malloc(strlen(name) + 1);
-    if (!w->name) {
-        free(w);
-        return NULL;
-    }
-    strcpy(w->name, name);
     w->env = instanceEnvironment;
     w->logger = logMessage;
-    w->logging = loggingOn ? 1 : 0;
-    w->mode = FXB_INSTANTIATED;
-    fxb_core_reset(&w->core);
     return w;
 }
 
@@ -118,21 +104,14 @@ fmi3Instance fmi3InstantiateScheduledExecution(
     return NULL;
 }
 
-void fmi3FreeInstance(fmi3Instance instance) {
-    if (!instance) return;
-    free(W3->name);
-    free(instance);
-}
+void fmi3FreeInstance(fmi3Instance instance) { fxb_free(W3); }
 
 fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined,
                                        fmi3Float64 tolerance, fmi3Float64 startTime,
                                        fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
     (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
-    if (!instance) return fmi3Error;
-    if (W3->mode != FXB_INSTANTIATED) {
-        fxb3_log(W3, fmi3Error, "logStatusError", "fmi3EnterInitializationMode: wrong state");
+    if (!instance || fxb_in_mode(W3, FXB_INSTANTIATED, "fmi3EnterInitializationMode") != 0)
         return fmi3Error;
-    }
     W3->core.time = startTime;
     W3->mode = FXB_INIT;
     return fmi3OK;
@@ -140,13 +119,7 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
     if (!instance) return fmi3Error;
-    if (W3->mode != FXB_INIT) {
-        fxb3_log(W3, fmi3Error, "logStatusError", "fmi3ExitInitializationMode: wrong state");
-        return fmi3Error;
-    }
-    fxb_kernel_reset(&W3->core.st, W3->core.p);
-    W3->mode = FXB_STEP;
-    return fmi3OK;
+    return ST3(fxb_exit_init(W3, "fmi3ExitInitializationMode"));
 }
 
 fmi3Status fmi3EnterEventMode(fmi3Instance instance) { UNSUPPORTED("event mode"); }
@@ -159,83 +132,36 @@ fmi3Status fmi3Terminate(fmi3Instance instance) {
 
 fmi3Status fmi3Reset(fmi3Instance instance) {
     if (!instance) return fmi3Error;
-    fxb_core_reset(&W3->core);
-    W3->mode = FXB_INSTANTIATED;
+    fxb_reset(W3);
     return fmi3OK;
 }
 
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, fmi3Float64 values[], size_t nValues) {
-    size_t k;
-    if (!instance) return fmi3Error;
-    if (nValues != nValueReferences) {
-        fxb3_log(W3, fmi3Error, "logStatusError", "fmi3GetFloat64: nValues %lu != %lu "
-                 "(every variable is a scalar)", (unsigned long)nValues,
-                 (unsigned long)nValueReferences);
+    if (!instance || fxb3_scalars(W3, "fmi3GetFloat64", nValues, nValueReferences) != 0)
         return fmi3Error;
-    }
-    for (k = 0; k < nValueReferences; k++)
-        if (fxb_get_real(&W3->core, valueReferences[k], W3->mode < FXB_STEP, &values[k]) != 0) {
-            fxb3_log(W3, fmi3Error, "logStatusError",
-                     "fmi3GetFloat64: no Float64 variable with value reference %u",
-                     (unsigned)valueReferences[k]);
-            return fmi3Error;
-        }
-    return fmi3OK;
+    return ST3(fxb_get_reals(W3, valueReferences, nValueReferences, values, "fmi3GetFloat64",
+                             "Float64"));
 }
 
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, const fmi3Float64 values[], size_t nValues) {
-    size_t k;
-    if (!instance) return fmi3Error;
-    if (nValues != nValueReferences) {
-        fxb3_log(W3, fmi3Error, "logStatusError", "fmi3SetFloat64: nValues %lu != %lu "
-                 "(every variable is a scalar)", (unsigned long)nValues,
-                 (unsigned long)nValueReferences);
+    if (!instance || fxb3_scalars(W3, "fmi3SetFloat64", nValues, nValueReferences) != 0)
         return fmi3Error;
-    }
-    for (k = 0; k < nValueReferences; k++) {
-        int rc = fxb_set_real(&W3->core, valueReferences[k], values[k]);
-        if (rc != 0) {
-            fxb3_log(W3, fmi3Error, "logStatusError", rc == -1
-                     ? "fmi3SetFloat64: no Float64 variable with value reference %u"
-                     : "fmi3SetFloat64: variable with value reference %u cannot be set",
-                     (unsigned)valueReferences[k]);
-            return fmi3Error;
-        }
-    }
-    return fmi3OK;
+    return ST3(fxb_set_reals(W3, valueReferences, nValueReferences, values, "fmi3SetFloat64",
+                             "Float64"));
 }
 
 fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, fmi3Boolean values[], size_t nValues) {
-    size_t k;
-    int v;
     if (!instance || nValues != nValueReferences) return fmi3Error;
-    for (k = 0; k < nValueReferences; k++) {
-        if (fxb_get_bool(&W3->core, valueReferences[k], &v) != 0) {
-            fxb3_log(W3, fmi3Error, "logStatusError",
-                     "fmi3GetBoolean: no Boolean variable with value reference %u",
-                     (unsigned)valueReferences[k]);
-            return fmi3Error;
-        }
-        values[k] = v ? fmi3True : fmi3False;
-    }
-    return fmi3OK;
+    return ST3(fxb_get_bools(W3, valueReferences, nValueReferences, values, "fmi3GetBoolean"));
 }
 
 fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, const fmi3Boolean values[], size_t nValues) {
-    size_t k;
     if (!instance || nValues != nValueReferences) return fmi3Error;
-    for (k = 0; k < nValueReferences; k++)
-        if (fxb_set_bool(&W3->core, valueReferences[k], values[k] ? 1 : 0) != 0) {
-            fxb3_log(W3, fmi3Error, "logStatusError",
-                     "fmi3SetBoolean: no Boolean variable with value reference %u",
-                     (unsigned)valueReferences[k]);
-            return fmi3Error;
-        }
-    return fmi3OK;
+    return ST3(fxb_set_bools(W3, valueReferences, nValueReferences, values, "fmi3SetBoolean"));
 }
 
 /* accessors of types this FMU has no variables of: fine for zero references */
@@ -245,7 +171,7 @@ fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueR
         (void)valueReferences; (void)values; (void)nValues;                                   \
         if (!instance) return fmi3Error;                                                      \
         if (nValueReferences == 0) return fmi3OK;                                             \
-        fxb3_log(W3, fmi3Error, "logStatusError", #fn ": this FMU has no such variables");   \
+        fxb_error(W3, #fn ": this FMU has no such variables");                               \
         return fmi3Error;                                                                     \
     }
 
@@ -317,12 +243,8 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
 }
 
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
-    void *copy;
-    if (!instance || !FMUState) return fmi3Error;
-    copy = fxb_state_get(&W3->core, *FMUState);
-    if (!copy) return fmi3Error;
-    *FMUState = copy;
-    return fmi3OK;
+    if (!instance) return fmi3Error;
+    return ST3(fxb_get_state(W3, FMUState));
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
@@ -332,10 +254,7 @@ fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
 
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
     (void)instance;
-    if (FMUState && *FMUState) {
-        fxb_state_free(*FMUState);
-        *FMUState = NULL;
-    }
+    fxb_free_state(FMUState);
     return fmi3OK;
 }
 
@@ -355,15 +274,8 @@ fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState,
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[],
                                    size_t size, fmi3FMUState *FMUState) {
-    void *copy;
-    if (!instance || !FMUState) return fmi3Error;
-    copy = fxb_state_deserialize(serializedState, size);
-    if (!copy) {
-        fxb3_log(W3, fmi3Error, "logStatusError", "not a serialized state of this FMU");
-        return fmi3Error;
-    }
-    *FMUState = copy;
-    return fmi3OK;
+    if (!instance) return fmi3Error;
+    return ST3(fxb_deserialize(W3, serializedState, size, FMUState));
 }
 
 fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[],
@@ -531,24 +443,17 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
                       fmi3Boolean noSetFMUStatePriorToCurrentPoint,
                       fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation,
                       fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
-    char msg[512];
+    int rc;
     (void)noSetFMUStatePriorToCurrentPoint;
     if (!instance) return fmi3Error;
     if (eventHandlingNeeded) *eventHandlingNeeded = fmi3False;
     if (terminateSimulation) *terminateSimulation = fmi3False;
     if (earlyReturn) *earlyReturn = fmi3False;
     if (lastSuccessfulTime) *lastSuccessfulTime = W3->core.time;
-    if (W3->mode != FXB_STEP) {
-        fxb3_log(W3, fmi3Error, "logStatusError", "fmi3DoStep: not in step mode");
-        return fmi3Error;
-    }
-    if (fxb_do_step(&W3->core, currentCommunicationPoint, communicationStepSize, msg,
-                    sizeof msg) != 0) {
-        fxb3_log(W3, fmi3Error, "logStatusError", "fmi3DoStep: %s", msg);
-        return fmi3Error;
-    }
-    if (lastSuccessfulTime) *lastSuccessfulTime = W3->core.time;
-    return fmi3OK;
+    rc = fxb_step(W3, currentCommunicationPoint, communicationStepSize, "fmi3DoStep",
+                  "not in step mode");
+    if (rc == 0 && lastSuccessfulTime) *lastSuccessfulTime = W3->core.time;
+    return ST3(rc);
 }
 
 fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference clockReference,
