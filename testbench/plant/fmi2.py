@@ -5,11 +5,10 @@ from __future__ import annotations
 import ctypes
 import math
 from ctypes import byref, c_double, c_int, c_void_p
-from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from testbench.plant.errors import FMIStatusError
-from testbench.plant.fmi_calls import DiscreteUpdate, FmiCalls, RealAccess, vr_buffer
+from testbench.plant.fmi_calls import DiscreteUpdate, FmiCalls, RealAccess
 
 __all__ = ["Fmi2Calls"]
 
@@ -23,15 +22,8 @@ class Fmi2Calls(FmiCalls):
     _flag_type = c_int
     update_name = "fmi2NewDiscreteStates"
 
-    @staticmethod
-    def load(md: Any, unzipdir: Path, model_identifier: str, kind: str,
-             instance_name: str) -> Any:
-        """fmpy's FMU object for ``kind`` ("ModelExchange" or "CoSimulation"), library loaded."""
-        from fmpy.fmi2 import FMU2Model, FMU2Slave
-
-        cls = FMU2Model if kind == "ModelExchange" else FMU2Slave
-        return cls(guid=md.guid, unzipDirectory=str(unzipdir),
-                   modelIdentifier=model_identifier, instanceName=instance_name)
+    _fmpy_classes = ("fmpy.fmi2", "FMU2Model", "FMU2Slave")
+    _token_attribute = "guid"
 
     def _log(self, env: Any, instance: Any, status: int, category: Any, message: Any) -> None:
         self.record(status, category, message)
@@ -97,34 +89,22 @@ class Fmi2Calls(FmiCalls):
             fmu.setInteger(vr, [value])
 
     def real_accessors(self) -> tuple[RealAccess, RealAccess]:
+        return self._real_access("fmi2GetReal"), self._real_access("fmi2SetReal")
+
+    def _real_access(self, fname: str) -> RealAccess:
         inst, check = self.instance, self.check
-        vp, sz = c_void_p, ctypes.c_size_t
-        get = self.fresh("fmi2GetReal", [vp, vp, sz, vp])
-        set_ = self.fresh("fmi2SetReal", [vp, vp, sz, vp])
+        f = self.fresh(fname, [c_void_p, c_void_p, ctypes.c_size_t, c_void_p])
 
-        def get_real(vr: Any, n: int, buf: Any, nvalues: int) -> None:  # FMI 2: nvalues == n
-            st = get(inst, vr, n, buf)
+        def access(vr: Any, n: int, buf: Any, nvalues: int) -> None:  # FMI 2: nvalues == n
+            st = f(inst, vr, n, buf)
             if st:
-                check("fmi2GetReal", st)
+                check(fname, st)
 
-        def set_real(vr: Any, n: int, buf: Any, nvalues: int) -> None:
-            st = set_(inst, vr, n, buf)
-            if st:
-                check("fmi2SetReal", st)
+        return access
 
-        return get_real, set_real
-
-    def directional_derivative(self, derivatives: Sequence[Any]) -> Callable[[Any, Any], None]:
-        inst, check = self.instance, self.check
+    def _directional(self, dvr: Any, xvr: Any, derivatives: Sequence[Any]
+                     ) -> Callable[[Any, Any], None]:
         vp, sz = c_void_p, ctypes.c_size_t
-        dvr = vr_buffer(d.variable.valueReference for d in derivatives)
-        xvr = vr_buffer(d.variable.derivative.valueReference for d in derivatives)
         nx = len(derivatives)
-        f_dd = self.fresh("fmi2GetDirectionalDerivative", [vp, vp, sz, vp, sz, vp, vp])
-
-        def directional(seed: Any, out: Any) -> None:
-            st = f_dd(inst, dvr, nx, xvr, nx, seed, out)
-            if st:
-                check("fmi2GetDirectionalDerivative", st)
-
-        return directional
+        dd = self.checked("fmi2GetDirectionalDerivative", [vp, vp, sz, vp, sz, vp, vp])
+        return lambda seed, out: dd(dvr, nx, xvr, nx, seed, out)

@@ -5,11 +5,10 @@ from __future__ import annotations
 import ctypes
 import math
 from ctypes import byref, c_bool, c_double, c_void_p
-from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from testbench.plant.errors import FMIStatusError
-from testbench.plant.fmi_calls import DiscreteUpdate, FmiCalls, RealAccess, vr_buffer
+from testbench.plant.fmi_calls import DiscreteUpdate, FmiCalls, RealAccess
 from testbench.plant.variables import n_elements
 
 __all__ = ["Fmi3Calls"]
@@ -26,15 +25,8 @@ class Fmi3Calls(FmiCalls):
     _flag_type = c_bool
     update_name = "fmi3UpdateDiscreteStates"
 
-    @staticmethod
-    def load(md: Any, unzipdir: Path, model_identifier: str, kind: str,
-             instance_name: str) -> Any:
-        """fmpy's FMU object for ``kind`` ("ModelExchange" or "CoSimulation"), library loaded."""
-        from fmpy.fmi3 import FMU3Model, FMU3Slave
-
-        cls = FMU3Model if kind == "ModelExchange" else FMU3Slave
-        return cls(guid=md.instantiationToken, unzipDirectory=str(unzipdir),
-                   modelIdentifier=model_identifier, instanceName=instance_name)
+    _fmpy_classes = ("fmpy.fmi3", "FMU3Model", "FMU3Slave")
+    _token_attribute = "instantiationToken"
 
     def _log(self, env: Any, status: int, category: Any, message: Any) -> None:
         self.record(status, category, message)
@@ -99,35 +91,24 @@ class Fmi3Calls(FmiCalls):
             getattr(fmu, "setInt64" if t == "Enumeration" else f"set{t}")(vr, values)
 
     def real_accessors(self) -> tuple[RealAccess, RealAccess]:
+        return self._real_access("fmi3GetFloat64"), self._real_access("fmi3SetFloat64")
+
+    def _real_access(self, fname: str) -> RealAccess:
         inst, check = self.instance, self.check
         vp, sz = c_void_p, ctypes.c_size_t
-        get = self.fresh("fmi3GetFloat64", [vp, vp, sz, vp, sz])
-        set_ = self.fresh("fmi3SetFloat64", [vp, vp, sz, vp, sz])
+        f = self.fresh(fname, [vp, vp, sz, vp, sz])
 
-        def get_real(vr: Any, n: int, buf: Any, nvalues: int) -> None:
-            st = get(inst, vr, n, buf, nvalues)
+        def access(vr: Any, n: int, buf: Any, nvalues: int) -> None:
+            st = f(inst, vr, n, buf, nvalues)
             if st:
-                check("fmi3GetFloat64", st)
+                check(fname, st)
 
-        def set_real(vr: Any, n: int, buf: Any, nvalues: int) -> None:
-            st = set_(inst, vr, n, buf, nvalues)
-            if st:
-                check("fmi3SetFloat64", st)
+        return access
 
-        return get_real, set_real
-
-    def directional_derivative(self, derivatives: Sequence[Any]) -> Callable[[Any, Any], None]:
-        inst, check = self.instance, self.check
+    def _directional(self, dvr: Any, xvr: Any, derivatives: Sequence[Any]
+                     ) -> Callable[[Any, Any], None]:
         vp, sz = c_void_p, ctypes.c_size_t
-        dvr = vr_buffer(d.variable.valueReference for d in derivatives)
-        xvr = vr_buffer(d.variable.derivative.valueReference for d in derivatives)
         nv = len(derivatives)  # variables (arrays count once) ...
         nx = sum(n_elements(d.variable) for d in derivatives)  # ... and their elements
-        f_dd = self.fresh("fmi3GetDirectionalDerivative", [vp, vp, sz, vp, sz, vp, sz, vp, sz])
-
-        def directional(seed: Any, out: Any) -> None:
-            st = f_dd(inst, dvr, nv, xvr, nv, seed, nx, out, nx)
-            if st:
-                check("fmi3GetDirectionalDerivative", st)
-
-        return directional
+        dd = self.checked("fmi3GetDirectionalDerivative", [vp, vp, sz, vp, sz, vp, sz, vp, sz])
+        return lambda seed, out: dd(dvr, nv, xvr, nv, seed, nx, out, nx)

@@ -16,8 +16,10 @@ straight to the shared library.
 from __future__ import annotations
 
 import ctypes
+import importlib
 import math
 from collections import deque
+from pathlib import Path
 from ctypes import c_double, c_int, c_uint, c_void_p
 from typing import Any, Callable, ClassVar, Iterable, NamedTuple, Sequence
 
@@ -62,20 +64,9 @@ class DiscreteUpdate(NamedTuple):
 
 
 class ModelExchangeFunctions(NamedTuple):
-    """Status-checked Model Exchange functions of one instance (buffers are ctypes arrays).
-
-    Attributes
-    ----------
-    set_time : callable ``(t)``
-        Set the time [s].
-    set_x, get_x : callable ``(buf, n)``
-        Set / read the ``n`` continuous states.
-    get_z : callable ``(buf, n)``
-        Read the ``n`` event indicators.
-    derivatives : callable ``(t, x, dx, n)``
-        Right-hand side: set the time (only when it changed since the last call of this or of
-        ``set_time``) and the states ``x``, read the state derivatives into ``dx``.
-    """
+    """Status-checked Model Exchange functions of one instance (buffers are ctypes arrays):
+    the closures of the same names of :class:`testbench.plant.model.ModelExchangeModel`, which
+    says what each does."""
 
     set_time: Callable[[float], None]
     set_x: Callable[[Any, int], None]
@@ -103,6 +94,10 @@ class FmiCalls:
     _flag_type: ClassVar[Any]  # ctypes type of an FMI boolean
     update_name: ClassVar[str]
     """Name of the event-iteration function (for messages)."""
+    _fmpy_classes: ClassVar[tuple[str, str, str]]
+    """fmpy's module and its Model Exchange and Co-Simulation classes of this version."""
+    _token_attribute: ClassVar[str]
+    """The model description's attribute that fmpy's classes take as ``guid``."""
 
     def __init__(self, fmu: Any, name: str):
         self.fmu = fmu
@@ -110,6 +105,16 @@ class FmiCalls:
         self.log: deque[str] = deque(maxlen=20)
         self.warnings = 0
         self.instance: Any = None
+
+    @classmethod
+    def load(cls, md: Any, unzipdir: Path, model_identifier: str, kind: str,
+             instance_name: str) -> Any:
+        """fmpy's FMU object for ``kind`` ("ModelExchange" or "CoSimulation"), library loaded."""
+        module, model_class, slave_class = cls._fmpy_classes
+        fmu_class = getattr(importlib.import_module(module),
+                            model_class if kind == "ModelExchange" else slave_class)
+        return fmu_class(guid=getattr(md, cls._token_attribute), unzipDirectory=str(unzipdir),
+                         modelIdentifier=model_identifier, instanceName=instance_name)
 
     # ------------------------------------------------------------------ calls and status
     def raw(self, fname: str) -> Any:
@@ -138,6 +143,19 @@ class FmiCalls:
     def call(self, fname: str, *args: Any) -> None:
         """Call an FMI function on the instance and check its status."""
         self.check(fname, self.raw(fname)(self.instance, *args))
+
+    def checked(self, fname: str, argtypes: list) -> Callable[..., None]:
+        """``call(*args)``: ``fname(instance, *args)`` of the current instance (a fresh function
+        object with ``argtypes``), its status checked.  For the hot path the classes write
+        closures of fixed arity instead (a call through ``*args`` costs about twice as much)."""
+        f, inst, check = self.fresh(fname, argtypes), self.instance, self.check
+
+        def call(*args: Any) -> None:
+            st = f(inst, *args)
+            if st:
+                check(fname, st)
+
+        return call
 
     def log_tail(self) -> str:
         """``"; FMU log: ..."`` with the last log messages, or ``""``."""
@@ -210,6 +228,14 @@ class FmiCalls:
             The model description's ``derivatives`` (state derivatives, in state order);
             ``seed`` and ``out`` are :func:`real_buffer` s of that length.
         """
+        dvr = vr_buffer(d.variable.valueReference for d in derivatives)
+        xvr = vr_buffer(d.variable.derivative.valueReference for d in derivatives)
+        return self._directional(dvr, xvr, derivatives)
+
+    def _directional(self, dvr: Any, xvr: Any, derivatives: Sequence[Any]
+                     ) -> Callable[[Any, Any], None]:
+        """The version's GetDirectionalDerivative of the unknowns ``dvr`` (the derivatives)
+        with respect to the knowns ``xvr`` (the states)."""
         raise NotImplementedError
 
     # ------------------------------------------------------------------ common

@@ -33,7 +33,8 @@ class ModelExchangeModel:
     get_z : callable ``(buf, n)``
         Read the ``n`` event indicators.
     derivatives : callable ``(t, x, dx, n)``
-        Set time and states, read the state derivatives into ``dx``.
+        Right-hand side: set the time (only when it changed since the last call of this or of
+        ``set_time``) and the states ``x``, read the state derivatives into ``dx``.
     directional : callable ``(seed, out)`` or None
         ``out = (d xdot / d x) @ seed`` when the FMU provides directional derivatives (and
         the plant was asked to use them).
