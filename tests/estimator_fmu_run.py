@@ -1,9 +1,10 @@
 """Session fixture: a small campaign for the estimator-FMU tests (export and external methods).
 
-Scenarios as the campaign tests' tiny ones (a dynamometer identification and validation run and
-a short vehicle J-turn: one wheel and four), cases clean and noise, the nominal and the deviated plant, every built-in method with
-one fixed hyperparameter point; the identified methods csir, aff, rls and riv run in mode 2
-(fixed model), cffsir in mode 3 (online), so the run holds both kinds.
+The scenarios of tests/tiny_scenarios.py, as in the campaign tests (a dynamometer identification
+and validation run and a short vehicle J-turn: one wheel and four), cases clean and noise, the
+nominal and the deviated plant, every built-in method with one fixed hyperparameter point; the
+identified methods csir, aff, rls and riv run in mode 2 (fixed model), cffsir in mode 3
+(online), so the run holds both kinds.
 """
 
 from __future__ import annotations
@@ -13,81 +14,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+import tiny_scenarios
 
 SCENARIOS = {
-    "est_ident": """
-        [scenario]
-        name = "est_ident"
-        kind = "identification"
-        plant = "ChassisDynamometer"
-        dt = 0.001
-        score_from = 0.2
-        seed = 11
-        eig_every = 20
-        [driver]
-        u_max = 300.0
-        throttle_rate = 2.0
-        excitation = 0.03
-        excitation_period = 0.001
-        [[segments]]
-        throttle = 0.2
-        duration = 0.6
-        [[segments]]
-        throttle = 0.15
-        duration = 0.5
-        [plant_parameters]
-        Jroller = 10.0
-        [disturbance_reference]
-        U = 60.0
-        i = 40.0
-        w = 60.0
-        Fx = 100.0
-    """,
-    "est_dyno": """
-        [scenario]
-        name = "est_dyno"
-        kind = "validation"
-        plant = "ChassisDynamometer"
-        dt = 0.001
-        score_from = 0.2
-        seed = 22
-        [driver]
-        u_max = 300.0
-        [[segments]]
-        throttle = 0.18
-        duration = 0.4
-        [[segments]]
-        throttle = 0.12
-        duration = 0.3
-        [plant_parameters]
-        Jroller = 10.0
-        [disturbance_reference]
-        U = 60.0
-        i = 40.0
-        w = 60.0
-    """,
-    "est_turn": """
-        [scenario]
-        name = "est_turn"
-        kind = "validation"
-        plant = "Vehicle4WIDEV"
-        dt = 0.001
-        duration = 0.4
-        score_from = 0.1
-        seed = 33
-        [plant_parameters]
-        vx0 = 15.0
-        [driver]
-        speed_profile = [[0.0, 15.0], [1.0, 15.0]]
-        [steering]
-        kind = "step"
-        t0 = 0.1
-        amplitude_deg = 30.0
-        [disturbance_reference]
-        U = 50.0
-        i = 30.0
-        w = 50.0
-    """,
+    "est_ident": tiny_scenarios.identification("est_ident"),
+    "est_dyno": tiny_scenarios.dynamometer("est_dyno", ((0.18, 0.4), (0.12, 0.3))),
+    "est_turn": tiny_scenarios.jturn("est_turn"),
 }
 
 CONFIG = """
@@ -159,9 +91,7 @@ def write_campaign(folder: Path, extra: str = "") -> Path:
 
     from testbench.tomlfile import loads
 
-    (folder / "scenarios").mkdir(parents=True, exist_ok=True)
-    for name, text in SCENARIOS.items():
-        (folder / "scenarios" / f"{name}.toml").write_text(textwrap.dedent(text))
+    tiny_scenarios.write_scenarios(folder, SCENARIOS)
     cfg = loads(textwrap.dedent(CONFIG))
     for table, values in loads(textwrap.dedent(extra)).items():
         if isinstance(values, dict) and isinstance(cfg.get(table), dict):

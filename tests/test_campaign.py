@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import tomli_w
+import tiny_scenarios
 
 from testbench.campaign import CampaignInterrupted, ConfigError, load_config, run_campaign
 from testbench.campaign import cells as cells_mod
@@ -23,76 +24,9 @@ from testbench.sensors import SensorSpec
 from testbench.signals import WHEELS
 
 TINY_SCENARIOS = {
-    "tiny_ident": """
-        [scenario]
-        name = "tiny_ident"
-        kind = "identification"
-        plant = "ChassisDynamometer"
-        dt = 0.001
-        score_from = 0.2
-        seed = 11
-        eig_every = 20
-        [driver]
-        u_max = 300.0
-        throttle_rate = 2.0
-        excitation = 0.03
-        excitation_period = 0.001
-        [[segments]]
-        throttle = 0.2
-        duration = 0.6
-        [[segments]]
-        throttle = 0.15
-        duration = 0.5
-        [plant_parameters]
-        Jroller = 10.0
-        [disturbance_reference]
-        U = 60.0
-        i = 40.0
-        w = 60.0
-        Fx = 100.0
-    """,
-    "tiny_dyno": """
-        [scenario]
-        name = "tiny_dyno"
-        kind = "validation"
-        plant = "ChassisDynamometer"
-        dt = 0.001
-        score_from = 0.2
-        seed = 22
-        [driver]
-        u_max = 300.0
-        [[segments]]
-        throttle = 0.18
-        duration = 0.5
-        [plant_parameters]
-        Jroller = 10.0
-        [disturbance_reference]
-        U = 60.0
-        i = 40.0
-        w = 60.0
-    """,
-    "tiny_turn": """
-        [scenario]
-        name = "tiny_turn"
-        kind = "validation"
-        plant = "Vehicle4WIDEV"
-        dt = 0.001
-        duration = 0.4
-        score_from = 0.1
-        seed = 33
-        [plant_parameters]
-        vx0 = 15.0
-        [driver]
-        speed_profile = [[0.0, 15.0], [1.0, 15.0]]
-        [steering]
-        kind = "step"
-        t0 = 0.1
-        amplitude_deg = 30.0
-        [disturbance_reference]
-        U = 50.0
-        i = 30.0
-        w = 50.0
-    """,
+    "tiny_ident": tiny_scenarios.identification("tiny_ident"),
+    "tiny_dyno": tiny_scenarios.dynamometer("tiny_dyno", ((0.18, 0.5),)),
+    "tiny_turn": tiny_scenarios.jturn("tiny_turn"),
 }
 
 TINY_CONFIG = """
@@ -126,9 +60,7 @@ def write_tiny_campaign(folder: Path, seed: int = 7, extra: str = "", variants: 
                         repeats: int = 1) -> Path:
     """A small campaign (3 scenarios x 2 cases x 3 methods, the nominal plant and one repeat
     unless asked) for fast end-to-end tests."""
-    (folder / "scenarios").mkdir(parents=True, exist_ok=True)
-    for name, text in TINY_SCENARIOS.items():
-        (folder / "scenarios" / f"{name}.toml").write_text(textwrap.dedent(text))
+    tiny_scenarios.write_scenarios(folder, TINY_SCENARIOS)
     cfg = folder / "tiny.toml"
     cfg.write_text(textwrap.dedent(TINY_CONFIG.format(seed=seed, variants=list(variants), repeats=repeats)) + textwrap.dedent(extra))
     return cfg

@@ -1,0 +1,98 @@
+"""Small scenarios of the campaign tests and of the estimator-FMU run (tests/estimator_fmu_run.py):
+a dynamometer identification run, a dynamometer validation run and a short vehicle J-turn (one
+wheel and four), a second or two of simulated time each."""
+
+from __future__ import annotations
+
+import textwrap
+from pathlib import Path
+
+
+def identification(name: str) -> str:
+    """Dynamometer identification: two throttle levels with excitation, 1.1 s."""
+    return f"""
+        [scenario]
+        name = "{name}"
+        kind = "identification"
+        plant = "ChassisDynamometer"
+        dt = 0.001
+        score_from = 0.2
+        seed = 11
+        eig_every = 20
+        [driver]
+        u_max = 300.0
+        throttle_rate = 2.0
+        excitation = 0.03
+        excitation_period = 0.001
+        [[segments]]
+        throttle = 0.2
+        duration = 0.6
+        [[segments]]
+        throttle = 0.15
+        duration = 0.5
+        [plant_parameters]
+        Jroller = 10.0
+        [disturbance_reference]
+        U = 60.0
+        i = 40.0
+        w = 60.0
+        Fx = 100.0
+    """
+
+
+def dynamometer(name: str, segments: tuple[tuple[float, float], ...]) -> str:
+    """Dynamometer validation: the (throttle, duration [s]) segments."""
+    text = "".join(f"""
+        [[segments]]
+        throttle = {throttle}
+        duration = {duration}""" for throttle, duration in segments)
+    return f"""
+        [scenario]
+        name = "{name}"
+        kind = "validation"
+        plant = "ChassisDynamometer"
+        dt = 0.001
+        score_from = 0.2
+        seed = 22
+        [driver]
+        u_max = 300.0{text}
+        [plant_parameters]
+        Jroller = 10.0
+        [disturbance_reference]
+        U = 60.0
+        i = 40.0
+        w = 60.0
+    """
+
+
+def jturn(name: str) -> str:
+    """Vehicle J-turn at 15 m/s: a 30 degree steering step at 0.1 s, 0.4 s."""
+    return f"""
+        [scenario]
+        name = "{name}"
+        kind = "validation"
+        plant = "Vehicle4WIDEV"
+        dt = 0.001
+        duration = 0.4
+        score_from = 0.1
+        seed = 33
+        [plant_parameters]
+        vx0 = 15.0
+        [driver]
+        speed_profile = [[0.0, 15.0], [1.0, 15.0]]
+        [steering]
+        kind = "step"
+        t0 = 0.1
+        amplitude_deg = 30.0
+        [disturbance_reference]
+        U = 50.0
+        i = 30.0
+        w = 50.0
+    """
+
+
+def write_scenarios(folder: Path, scenarios: dict[str, str]) -> None:
+    """``folder/scenarios/<name>.toml`` for every scenario (name -> TOML text)."""
+    (folder / "scenarios").mkdir(parents=True, exist_ok=True)
+    for name, text in scenarios.items():
+        (folder / "scenarios" / f"{name}.toml").write_text(textwrap.dedent(text))
