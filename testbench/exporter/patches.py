@@ -38,6 +38,13 @@ def _patch_in_function(text: str, signature: str, old: str, new: str, what: str)
     return text[:start] + body + text[end:]
 
 
+def _patch_in_functions(text: str, *patches: tuple[str, str, str, str]) -> str:
+    """:func:`_patch_in_function` with each ``(signature, old, new, what)``, in order."""
+    for signature, old, new, what in patches:
+        text = _patch_in_function(text, signature, old, new, what)
+    return text
+
+
 PATCH_SOURCE = "fxbench_fmi3_patch.c"
 """The package's C file included into the patched wrapper (helpers, initial values, DoStep)."""
 INTEGRATOR_HEADER = "fxbench_dopri.h"
@@ -103,18 +110,17 @@ def _bounds_checks(text: str) -> str:
 
 def _time_variable(text: str) -> str:
     """2. Time is a real variable (value reference 0): readable, never settable by SetFloat64."""
-    text = _patch_in_function(
-        text, "FMI3_Export fmi3Status fmi3GetFloat64(",
-        "  // Position in values vector\n",
-        "  // fxbench patch: the independent variable time has value reference 0\n"
-        "  m->v[0] = m->t;\n  // Position in values vector\n",
-        "time readable",
-    )
-    return _patch_in_function(
-        text, "FMI3_Export fmi3Status fmi3SetFloat64(",
-        "    if (vr >= N_VAR) return fxb_error(m, __func__, vr);\n",
-        "    if (vr >= N_VAR || vr == 0) return fxb_error(m, __func__, vr);\n",
-        "time not settable",
+    return _patch_in_functions(
+        text,
+        ("FMI3_Export fmi3Status fmi3GetFloat64(",
+         "  // Position in values vector\n",
+         "  // fxbench patch: the independent variable time has value reference 0\n"
+         "  m->v[0] = m->t;\n  // Position in values vector\n",
+         "time readable"),
+        ("FMI3_Export fmi3Status fmi3SetFloat64(",
+         "    if (vr >= N_VAR) return fxb_error(m, __func__, vr);\n",
+         "    if (vr >= N_VAR || vr == 0) return fxb_error(m, __func__, vr);\n",
+         "time not settable"),
     )
 
 
@@ -146,55 +152,49 @@ def _memory_fields(text: str) -> str:
 
 def _initialization(text: str) -> str:
     """3. Initial equations / parameter-dependent start values of states."""
-    text = _patch_in_function(
-        text, "int evaluate(casadi_fmi_memory* m) {",
-        "  // Copy states, inputs and parameters to input buffers\n",
-        "#if FXB_N_INIT > 0\n  if (m->fxb_init_mode && fxb_initialize(m)) return 1;\n#endif\n"
-        "  // Copy states, inputs and parameters to input buffers\n",
-        "init in evaluate",
-    )
-    text = _patch_in_function(
-        text, "FMI3_Export fmi3Status fmi3Reset(",
-        "  m->up_to_date = 0;\n",
-        "  m->up_to_date = 0;\n  m->fxb_init_mode = 0;\n  m->fxb_rtol = 0.0;\n"
-        "  m->fxb_dp.h = 0.0;\n  m->fxb_dp.fsal_ok = 0;\n",
-        "reset init flag",
-    )
-    text = _patch_in_function(
-        text, "FMI3_Export fmi3Status fmi3EnterInitializationMode(",
-        "  m->t = startTime;\n",
-        "  m->t = startTime;\n  m->fxb_init_mode = 1;\n  m->up_to_date = 0;\n"
-        "  m->fxb_rtol = toleranceDefined && tolerance > 0 ? tolerance : 0.0;\n",
-        "enter init",
-    )
-    return _patch_in_function(
-        text, "FMI3_Export fmi3Status fmi3ExitInitializationMode(",
-        "  // Unused variables\n  (void)instance;  // unused\n",
-        "  casadi_fmi_memory* m = (casadi_fmi_memory*)instance;\n"
-        "#if FXB_N_INIT > 0\n  if (m->fxb_init_mode && fxb_initialize(m)) return fmi3Error;\n#endif\n"
-        "  m->fxb_init_mode = 0;\n  m->up_to_date = 0;\n  fxb_cs_tolerances(m);\n",
-        "exit init",
+    return _patch_in_functions(
+        text,
+        ("int evaluate(casadi_fmi_memory* m) {",
+         "  // Copy states, inputs and parameters to input buffers\n",
+         "#if FXB_N_INIT > 0\n  if (m->fxb_init_mode && fxb_initialize(m)) return 1;\n#endif\n"
+         "  // Copy states, inputs and parameters to input buffers\n",
+         "init in evaluate"),
+        ("FMI3_Export fmi3Status fmi3Reset(",
+         "  m->up_to_date = 0;\n",
+         "  m->up_to_date = 0;\n  m->fxb_init_mode = 0;\n  m->fxb_rtol = 0.0;\n"
+         "  m->fxb_dp.h = 0.0;\n  m->fxb_dp.fsal_ok = 0;\n",
+         "reset init flag"),
+        ("FMI3_Export fmi3Status fmi3EnterInitializationMode(",
+         "  m->t = startTime;\n",
+         "  m->t = startTime;\n  m->fxb_init_mode = 1;\n  m->up_to_date = 0;\n"
+         "  m->fxb_rtol = toleranceDefined && tolerance > 0 ? tolerance : 0.0;\n",
+         "enter init"),
+        ("FMI3_Export fmi3Status fmi3ExitInitializationMode(",
+         "  // Unused variables\n  (void)instance;  // unused\n",
+         "  casadi_fmi_memory* m = (casadi_fmi_memory*)instance;\n"
+         "#if FXB_N_INIT > 0\n  if (m->fxb_init_mode && fxb_initialize(m)) return fmi3Error;\n#endif\n"
+         "  m->fxb_init_mode = 0;\n  m->up_to_date = 0;\n  fxb_cs_tolerances(m);\n",
+         "exit init"),
     )
 
 
 def _instantiation(text: str) -> str:
     """3b. Instantiation checks the token and keeps the host's logger."""
-    text = _patch_in_function(
-        text, "FMI3_Export fmi3Instance fmi3InstantiateModelExchange(",
-        "  // Allocate memory structure\n",
-        "  // fxbench patch: refuse a model description of another build\n"
-        "  if (!instantiationToken || strcmp(instantiationToken, FXB_TOKEN) != 0) {\n"
-        "    if (logMessage) logMessage(instanceEnvironment, fmi3Error, \"logStatusError\",\n"
-        "        \"instantiationToken does not match this binary (\" FXB_TOKEN \")\");\n"
-        "    return 0;\n  }\n  // Allocate memory structure\n",
-        "token check",
-    )
-    return _patch_in_function(
-        text, "FMI3_Export fmi3Instance fmi3InstantiateModelExchange(",
-        "    m->instance_name = instanceName;\n",
-        "    m->instance_name = instanceName;\n    m->fxb_log = logMessage;\n"
-        "    m->fxb_env = instanceEnvironment;\n",
-        "keep logger",
+    return _patch_in_functions(
+        text,
+        ("FMI3_Export fmi3Instance fmi3InstantiateModelExchange(",
+         "  // Allocate memory structure\n",
+         "  // fxbench patch: refuse a model description of another build\n"
+         "  if (!instantiationToken || strcmp(instantiationToken, FXB_TOKEN) != 0) {\n"
+         "    if (logMessage) logMessage(instanceEnvironment, fmi3Error, \"logStatusError\",\n"
+         "        \"instantiationToken does not match this binary (\" FXB_TOKEN \")\");\n"
+         "    return 0;\n  }\n  // Allocate memory structure\n",
+         "token check"),
+        ("FMI3_Export fmi3Instance fmi3InstantiateModelExchange(",
+         "    m->instance_name = instanceName;\n",
+         "    m->instance_name = instanceName;\n    m->fxb_log = logMessage;\n"
+         "    m->fxb_env = instanceEnvironment;\n",
+         "keep logger"),
     )
 
 
@@ -223,32 +223,29 @@ def _model_exchange_fixes(text: str) -> str:
 def _co_simulation(text: str) -> str:
     """8. Co-Simulation: the same model stepped by an embedded Dormand-Prince 5(4) (casadi:
     none)."""
-    text = _patch_in_function(
-        text, "FMI3_Export fmi3Instance fmi3InstantiateCoSimulation(",
-        "  // Not implemented\n  return 0;\n",
-        "  // fxbench patch: same instance as Model Exchange, advanced by fmi3DoStep\n"
-        "  (void)eventModeUsed;\n  (void)earlyReturnAllowed;\n"
-        "  (void)requiredIntermediateVariables;\n  (void)nRequiredIntermediateVariables;\n"
-        "  (void)intermediateUpdate;\n"
-        "  return fmi3InstantiateModelExchange(instanceName, instantiationToken, resourcePath,\n"
-        "      visible, loggingOn, instanceEnvironment, logMessage);\n",
-        "instantiate co-simulation",
-    )
-    text = _patch_in_function(
-        text, "FMI3_Export fmi3Status fmi3EnterStepMode(",
-        "  // Not implemented\n  return fmi3Fatal;\n",
-        "  (void)instance;\n  // fxbench patch: no event mode, nothing to do\n  return fmi3OK;\n",
-        "enter step mode",
-    )
-    return _patch_in_function(
-        text, "FMI3_Export fmi3Status fmi3DoStep(",
-        "  // Not implemented\n  return fmi3Fatal;\n",
-        f"  // fxbench patch: Dormand-Prince 5(4) with adaptive steps ({PATCH_SOURCE})\n"
-        "  (void)noSetFMUStatePriorToCurrentPoint;\n"
-        "  return fxb_do_step((casadi_fmi_memory*)instance, currentCommunicationPoint,\n"
-        "      communicationStepSize, eventHandlingNeeded, terminateSimulation, earlyReturn,\n"
-        "      lastSuccessfulTime);\n",
-        "do step",
+    return _patch_in_functions(
+        text,
+        ("FMI3_Export fmi3Instance fmi3InstantiateCoSimulation(",
+         "  // Not implemented\n  return 0;\n",
+         "  // fxbench patch: same instance as Model Exchange, advanced by fmi3DoStep\n"
+         "  (void)eventModeUsed;\n  (void)earlyReturnAllowed;\n"
+         "  (void)requiredIntermediateVariables;\n  (void)nRequiredIntermediateVariables;\n"
+         "  (void)intermediateUpdate;\n"
+         "  return fmi3InstantiateModelExchange(instanceName, instantiationToken, resourcePath,\n"
+         "      visible, loggingOn, instanceEnvironment, logMessage);\n",
+         "instantiate co-simulation"),
+        ("FMI3_Export fmi3Status fmi3EnterStepMode(",
+         "  // Not implemented\n  return fmi3Fatal;\n",
+         "  (void)instance;\n  // fxbench patch: no event mode, nothing to do\n  return fmi3OK;\n",
+         "enter step mode"),
+        ("FMI3_Export fmi3Status fmi3DoStep(",
+         "  // Not implemented\n  return fmi3Fatal;\n",
+         f"  // fxbench patch: Dormand-Prince 5(4) with adaptive steps ({PATCH_SOURCE})\n"
+         "  (void)noSetFMUStatePriorToCurrentPoint;\n"
+         "  return fxb_do_step((casadi_fmi_memory*)instance, currentCommunicationPoint,\n"
+         "      communicationStepSize, eventHandlingNeeded, terminateSimulation, earlyReturn,\n"
+         "      lastSuccessfulTime);\n",
+         "do step"),
     )
 
 
