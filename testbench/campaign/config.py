@@ -53,7 +53,7 @@ import itertools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterable
 
 from estimators.pipeline import METHODS
 
@@ -282,6 +282,19 @@ class _Reader:
     def add(self, message: str) -> None:
         self.problems.append(message)
 
+    def table(self, value: Any, where: str, keys: Iterable[str], hint: str = "") -> dict:
+        """The optional table at ``where`` (``None``: empty); a value that is not a table and
+        keys not in ``keys`` are problems (a value that is not a table reads as empty)."""
+        if value is None:
+            return {}
+        if not isinstance(value, dict):
+            self.add(f"{where}: must be a table{hint}")
+            return {}
+        for key in value:
+            if key not in keys:
+                self.add(f"{where}: unknown key {key!r}; valid keys: {sorted(keys)}")
+        return value
+
     def raise_if_problems(self) -> None:
         if self.problems:
             raise ConfigError("invalid configuration:\n  " + "\n  ".join(self.problems))
@@ -361,14 +374,7 @@ def _read_quick(table: Any, camp: _CampaignTable, quick: bool, rd: _Reader) -> _
     """The campaign's ``[quick]`` table, applied when ``quick``: at most ``repeats`` repeats
     (a campaign of fewer keeps its own)."""
     where = f"{rd.where} [quick]"
-    if table is None:
-        table = {}
-    if not isinstance(table, dict):
-        rd.add(f"{where}: must be a table (repeats = ...)")
-        return camp
-    for key in table:
-        if key not in _QUICK_KEYS:
-            rd.add(f"{where}: unknown key {key!r}; valid keys: {list(_QUICK_KEYS)}")
+    table = rd.table(table, where, _QUICK_KEYS, " (repeats = ...)")
     repeats = camp.repeats
     if "repeats" in table:
         repeats = min(repeats, _read_repeats(table["repeats"], f"{where}.repeats", rd))
@@ -424,14 +430,7 @@ def _read_disturbance(dist: Any, case_names: list[Any], rd: _Reader) -> list[Dis
     """``[disturbance]`` and ``[disturbance.interference]`` -> the cases of ``case_names``."""
     where = rd.where
     level, interf = 0.05, InterferenceParams()
-    if dist is None:
-        dist = {}
-    if not isinstance(dist, dict):
-        rd.add(f"{where} [disturbance]: must be a table")
-        dist = {}
-    for key in dist:
-        if key not in ("level", "interference"):
-            rd.add(f"{where} [disturbance]: unknown key {key!r}; valid keys: ['interference', 'level']")
+    dist = rd.table(dist, f"{where} [disturbance]", ("level", "interference"))
     if "level" in dist:
         value = dist["level"]
         ok = isinstance(value, (int, float)) and not isinstance(value, bool)
@@ -467,14 +466,7 @@ def _read_tuning(tuning: Any, methods: list[Any], rd: _Reader) -> _TuningTable:
     """``[tuning]``, ``[tuning.grid.<method>]``, ``[tuning.fixed.<method>]``; every method of the
     campaign must have ``budget`` grid points (the fairness rule)."""
     where = rd.where
-    if tuning is None:
-        tuning = {}
-    if not isinstance(tuning, dict):
-        rd.add(f"{where} [tuning]: must be a table")
-        tuning = {}
-    for key in tuning:
-        if key not in _TUNING_KEYS:
-            rd.add(f"{where} [tuning]: unknown key {key!r}; valid keys: {sorted(_TUNING_KEYS)}")
+    tuning = rd.table(tuning, f"{where} [tuning]", _TUNING_KEYS)
     budget = tuning.get("budget", 4)
     if not (isinstance(budget, int) and not isinstance(budget, bool) and budget >= 1):
         rd.add(f"{where} [tuning].budget: expected an integer >= 1, got {budget!r}")
