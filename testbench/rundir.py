@@ -15,7 +15,6 @@ import io
 import json
 import os
 import re
-import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -25,6 +24,7 @@ from typing import Any
 import pandas as pd
 
 from . import tomlfile
+from .atomicfile import temporary_beside
 from .metrics import TABLE_COLUMNS as METRIC_COLUMNS  # columns of metrics.csv / .parquet
 
 __all__ = [
@@ -70,10 +70,11 @@ class RunDirError(ValueError):
 
 # ----------------------------------------------------------------------------- writers
 def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (temporary file in the same folder + os.replace)."""
+    """Write ``data`` to ``path`` atomically (temporary file in the same folder + os.replace);
+    the file gets the permissions of a plain ``open()`` (``0o666`` less the umask)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = temporary_beside(path)
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)

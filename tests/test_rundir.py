@@ -73,3 +73,34 @@ def test_a_malformed_repeat_in_a_status_is_named(tmp_path):
         load_run(tmp_path)
     (tmp_path / "cells" / "c" / "status.json").write_text(json.dumps(_status("c", repeat=0)))
     assert load_run(tmp_path).cells[0].repeat == 0
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o002, 0o077, 0o027])
+def test_atomic_writes_get_the_permissions_of_a_plain_open(tmp_path, umask):
+    """Run-directory files and FMUs are readable as the umask says (0o666 less the umask), like
+    a file written with open(): a shared report folder is readable by colleagues."""
+    import os
+    import stat
+
+    from testbench.exporter.build import zip_fmu
+    from testbench.rundir import atomic_write_text, write_parquet
+
+    fmu_tree = tmp_path / "tree"
+    (fmu_tree / "resources").mkdir(parents=True)
+    (fmu_tree / "modelDescription.xml").write_text("<fmiModelDescription/>")
+    old = os.umask(umask)
+    try:
+        with open(tmp_path / "plain.txt", "w") as fh:
+            fh.write("x")
+        write_json(tmp_path / "run" / "status.json", {"a": 1})
+        atomic_write_text(tmp_path / "run" / "index.html", "<html></html>")
+        write_parquet(tmp_path / "run" / "t.parquet", pd.DataFrame({"t": [0.0]}))
+        write_csv(tmp_path / "run" / "m.csv", pd.DataFrame({"v": [1.0]}))
+        zip_fmu(fmu_tree, tmp_path / "fmu" / "M.fmu")
+    finally:
+        os.umask(old)
+    written = sorted((tmp_path / "run").iterdir()) + [tmp_path / "fmu" / "M.fmu"]
+    modes = {p.name: stat.S_IMODE(p.stat().st_mode) for p in written}
+    assert stat.S_IMODE((tmp_path / "plain.txt").stat().st_mode) == 0o666 & ~umask
+    assert modes == {p.name: 0o666 & ~umask for p in written}
+    assert not list(tmp_path.rglob("*.tmp"))

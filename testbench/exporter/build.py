@@ -16,12 +16,12 @@ import contextlib
 import os
 import shutil
 import subprocess
-import tempfile
 import zipfile
 from importlib import resources
 from pathlib import Path
 from typing import Mapping
 
+from ..atomicfile import temporary_beside
 from .errors import BackendUnavailableError, CompileError
 
 __all__ = [
@@ -126,9 +126,8 @@ def compile_binary(sources_dir: Path, c_files: list[str], out: Path, model_id: s
 def zip_fmu(folder: Path, target: Path) -> Path:
     """Zip the unpacked FMU ``folder`` into ``target`` atomically (temporary file + rename)."""
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=".fmu.tmp", dir=target.parent)
+    fd, tmp = temporary_beside(target)  # 0o666 less the umask, as a plain open() gives
     os.close(fd)
-    os.chmod(tmp, 0o644)
     try:
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
             for path in sorted(folder.rglob("*")):
