@@ -1,8 +1,11 @@
 """Per-sample cost of ``est.update(U, i, w)`` for every method, as the lockstep loop calls it.
 
 Each method's estimator is built as the campaign builds it (nominal EDWM parameters; the
-subspace methods identified first on simulated dynamometer data) and fed the same record of
-Python floats, the type the loop passes. Prints the minimum and the median over repeats of the
+identified methods identified first on simulated dynamometer data) and fed the same record of
+Python floats, the type the loop passes. The identified methods have two rows: ``<method>/m2``
+(mode 2, the offline model: what the default campaign runs) and ``<method>/m3`` (mode 3, the
+default of ``make_estimator``: the identifier keeps running and new models are tested and
+taken online). Prints the minimum and the median over repeats of the
 wall time per call [ns] (the minimum is the figure least disturbed by other processes); with
 ``--against FILE`` (a previous run's output) also the ratio of the minima. For the model-based
 methods, ``unchecked`` is the same record fed to the filter's own float entry (``_step``,
@@ -50,9 +53,20 @@ def record(n: int, seed: int = 0) -> tuple[list[float], list[float], list[float]
     return U.tolist(), y[:, 0].tolist(), y[:, 1].tolist(), F
 
 
-def build(method: str, ident: dict) -> object:
-    if method in IDENTIFIED_METHODS:
-        return make_estimator(method, TS, identification=ident[method])
+def rows() -> list[tuple[str, str, bool | None]]:
+    """``(label, method, online)`` of every printed row (online None: a model-based method)."""
+    out: list[tuple[str, str, bool | None]] = []
+    for method in METHODS:
+        if method in IDENTIFIED_METHODS:
+            out += [(f"{method}/m2", method, False), (f"{method}/m3", method, True)]
+        else:
+            out.append((method, method, None))
+    return out
+
+
+def build(method: str, online: bool | None, ident: dict) -> object:
+    if online is not None:
+        return make_estimator(method, TS, identification=ident[method], online=online)
     return make_estimator(method, TS, params=EDWMParams())
 
 
@@ -61,26 +75,27 @@ def main() -> None:
     ap.add_argument("--samples", type=int, default=20000, help="update calls per repeat")
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--against", type=Path, default=None,
-                    help="earlier output of this script: print the ratio to its medians")
+                    help="earlier output of this script: print the ratio to its minima")
     a = ap.parse_args()
     U, i, w, F = record(a.samples + 3000)
     Ua, ia, wa = (np.asarray(v) for v in (U, i, w))
     ident = {m: identify(m, Ua[:3000], F[:3000], ia[:3000], wa[:3000], TS) for m in IDENTIFIED_METHODS}
     U, i, w = U[3000:], i[3000:], w[3000:]
     before = {}
+    labels = {row[0] for row in rows()}
     if a.against is not None:
         for line in a.against.read_text().splitlines():
             parts = line.split()
-            if len(parts) >= 2 and parts[0] in METHODS:
+            if len(parts) >= 2 and parts[0] in labels:
                 before[parts[0]] = float(parts[1])
     print(f"{'method':<12}{'min ns':>9}{'median':>9}{'unchecked':>11}"
           + (f"{'before':>9}{'ratio':>7}" if before else ""))
-    for method in METHODS:
+    for label, method, online in rows():
         times: list[float] = []
         raw: list[float] = []
         for _ in range(a.repeats):
             for checked in (True, False):
-                est = build(method, ident)
+                est = build(method, online, ident)
                 est.update(U[0], i[0], w[0])  # first call compiles / starts outside the timing
                 upd = est.update if checked else getattr(est, "_step", None)
                 if upd is None:
@@ -91,9 +106,9 @@ def main() -> None:
                 (times if checked else raw).append(
                     (time.perf_counter() - t0) / (a.samples - 1) * 1e9)
         best, med = min(times), statistics.median(times)
-        line = f"{method:<12}{best:9.0f}{med:9.0f}" + (f"{min(raw):11.0f}" if raw else f"{'':>11}")
-        if method in before:
-            line += f"{before[method]:9.0f}{best / before[method]:7.3f}"
+        line = f"{label:<12}{best:9.0f}{med:9.0f}" + (f"{min(raw):11.0f}" if raw else f"{'':>11}")
+        if label in before:
+            line += f"{before[label]:9.0f}{best / before[label]:7.3f}"
         print(line)
 
 

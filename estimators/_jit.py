@@ -42,7 +42,8 @@ __all__ = ["kernels", "interpreted", "numba_enabled", "compile_seconds", "KERNEL
 #: the modules whose ``KERNELS`` make up the kernel namespaces (callees before callers is not
 #: needed: every kernel is replaced by its dispatcher before any is compiled)
 KERNEL_MODULES = ("estimators._kernels", "estimators._filter_kernels",
-                  "estimators._regression_kernels", "estimators._online_kernels")
+                  "estimators._regression_kernels", "estimators._online_kernels",
+                  "estimators._adapt_kernels")
 
 _lock = threading.Lock()
 _compiled: types.SimpleNamespace | None = None

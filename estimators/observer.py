@@ -88,7 +88,7 @@ from .validation import (
     to_float,
 )
 
-__all__ = ["PIObserver", "ObserverGains", "design_gains", "DEFAULT_POLES"]
+__all__ = ["PIObserver", "ObserverGains", "design_gains", "pole_coefficients", "DEFAULT_POLES"]
 
 #: default continuous-time error poles [rad/s]: force pair, then the remaining state direction
 DEFAULT_POLES = (-60.0, -60.0, -2000.0)
@@ -139,6 +139,14 @@ def _discrete_poles(poles: Sequence[complex], Ts: float) -> tuple[complex, compl
     return complex(z1), complex(z2), float(np.real(z3))
 
 
+def pole_coefficients(poles: Sequence[complex], Ts: float) -> tuple[float, float, float]:
+    """``(p1 + p2 - 1, (1 - p1)(1 - p2), p3)`` of the discrete error poles ``p = exp(s Ts)``:
+    the numbers of the pole placement (:func:`design_gains`); ObserverDesignError for invalid
+    ``poles``."""
+    p1, p2, p3 = _discrete_poles(poles, Ts)
+    return float(np.real(p1 + p2)) - 1.0, float(np.real((1.0 - p1) * (1.0 - p2))), p3
+
+
 def design_gains(
     Ad: np.ndarray,
     Dd: np.ndarray,
@@ -184,9 +192,7 @@ def design_gains(
     c = np.zeros(nx)
     c[-1] = 1.0 / dd[-1]  # c^T Dd = 1, c reads the wheel-speed channel only
     kp_scale = _check_kp_scale(kp_scale)
-    p1, p2, p3 = _discrete_poles(poles, Ts)
-    phi1 = float(np.real(p1 + p2)) - 1.0
-    kappa = float(np.real((1.0 - p1) * (1.0 - p2)))
+    phi1, kappa, p3 = pole_coefficients(poles, Ts)
     Pi = np.outer(dd, c)  # oblique projector onto span(Dd) along ker(c^T)
     Phi = phi1 * Pi + p3 * (np.eye(nx) - Pi)
     Lx = Ad - Phi
@@ -408,6 +414,14 @@ class PIObserver:
             self._s[_fk.P_COEF:] = np.concatenate(
                 [Ad.ravel(), Bd, Dd, gains.Kg.ravel(), gains.Ki, gains.Kp])
 
+    def _adopt_coefficients(self, Ae: np.ndarray) -> None:
+        """Take the model and gains a kernel wrote into the coefficients of the state (two
+        states; ``Ae`` the error-system matrix of that design)."""
+        c = self._s[_fk.P_COEF:]
+        self.Ad, self.Bd, self.Dd = c[0:4].reshape(2, 2).copy(), c[4:6].copy(), c[6:8].copy()
+        self.gains = ObserverGains(c[8:12].reshape(2, 2).copy(), c[12:14].copy(),
+                                   c[14:16].copy(), Ae)
+
     def eigenvalues(self) -> np.ndarray:
         """Discrete eigenvalues of the model ``Ad`` in use."""
         return np.linalg.eigvals(self.Ad).astype(complex)
@@ -505,6 +519,10 @@ class PIObserver:
         fx = step(u, y0, y1, self._s)
         if fx == fx:
             return fx
+        return self._after_nan(u, y0, y1)
+
+    def _after_nan(self, u: float, y0: float, y1: float) -> float:
+        """After a kernel step that returned NaN: the NaN/Inf policy, or DivergenceError."""
         if self._s[_fk.P_STATUS] == _fk.ST_NONFINITE:
             return self._update_array(u, np.array([y0, y1]))
         raise divergence_error("PIObserver", self.n_samples_, f"u_t={u}, y_t={[y0, y1]}")

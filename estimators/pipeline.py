@@ -46,12 +46,13 @@ from typing import Protocol, Sequence
 
 import numpy as np
 
+from . import _adapt_kernels as AK
 from . import _online_kernels as OLK
 from .edwm import EDWMParams, continuous_matrices, discretize
 from .errors import ModelExtractionError, NotReadyError, ObserverDesignError
 from .kalman import FxKalmanFilter
 from .least_squares import RecursiveIV, RecursiveLeastSquares
-from .observer import DEFAULT_POLES, PIObserver
+from .observer import DEFAULT_POLES, PIObserver, pole_coefficients
 from .prefilter import CommonLowPass
 from .recursive import _OPTION_DEFAULTS as _RECURSIVE_OPTIONS
 from .recursive import RecursiveN4SID
@@ -290,8 +291,11 @@ class OnlineIdentifier:
         when a new model was extracted."""
         if code <= 1 and code >= 0:  # filling, added / no row, row: nothing to do (most samples)
             return False
-        os = self._os
-        new = self.rec._after_step(code, os[OLK.O_U : OLK.O_U + 2], os[OLK.O_Y : OLK.O_Y + 2])
+        if code < 0:  # the sample (for the messages of the NaN policy)
+            os = self._os
+            new = self.rec._after_step(code, os[OLK.O_U : OLK.O_U + 2], os[OLK.O_Y : OLK.O_Y + 2])
+        else:
+            new = self.rec._after_step(code, None, None)
         if new:
             self._phys = None
             self._eig = None
@@ -338,12 +342,10 @@ class OnlineIdentifier:
             su, sy = self.scales[:2], self.scales[2:]
             if self._states_measured:
                 # C = I in scaled coordinates: x_phys = diag(sy) x, elementwise
-                if not (np.all(np.isfinite(model.A)) and np.all(np.isfinite(model.B))):
+                A, B = np.empty((2, 2)), np.empty((2, 2))
+                if not self.rec._kernels().physical_states(model.A, model.B, self.scales, A, B):
                     raise ModelExtractionError("the identified model contains NaN/Inf")
-                self._phys = StateSpaceModel._trusted(
-                    model.A * (sy[:, None] / sy[None, :]), model.B * (sy[:, None] / su[None, :]),
-                    np.eye(2), np.zeros((2, 2)), self.Ts,
-                )
+                self._phys = StateSpaceModel._trusted(A, B, np.eye(2), np.zeros((2, 2)), self.Ts)
             else:
                 unscaled = StateSpaceModel(
                     model.A, model.B / su[None, :], model.C * sy[:, None],
@@ -522,15 +524,17 @@ def _eig_log(Ad: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nda
     lam, V = np.linalg.eig(Ad)
     bad = (np.abs(lam.imag) <= 1e-12 * np.abs(lam)) & (lam.real <= 0)
     if np.any(bad):
-        raise ValueError(
-            f"Ad has eigenvalue(s) {np.array2string(lam[bad], precision=4)} on the non-positive "
-            "real axis (no real matrix logarithm)"
-        )
+        raise ValueError(_no_log_message(lam[bad]))
     Vinv = np.linalg.inv(V)
     # Frobenius condition number (>= the 2-norm one): cheap for the small matrices here
     if not np.linalg.norm(V) * np.linalg.norm(Vinv) <= 1e8:
         raise ValueError("Ad is (nearly) defective")
     return lam, V, Vinv, np.log(lam.astype(complex))
+
+
+def _no_log_message(lam: np.ndarray) -> str:
+    return (f"Ad has eigenvalue(s) {np.array2string(lam, precision=4)} on the non-positive "
+            "real axis (no real matrix logarithm)")
 
 
 def _real(M: np.ndarray) -> np.ndarray:
@@ -575,31 +579,6 @@ def continuous_equivalent(Ad: np.ndarray, Bd: np.ndarray, Ts: float) -> tuple[np
     Ac = _real((V * (loglam / Ts)) @ Vinv)
     Bc = _real((V / _gamma_factor(lam, loglam, Ts)) @ (Vinv @ Bd))
     return Ac, Bc
-
-
-def zoh_discretize(Ac: np.ndarray, Bc: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact zero-order-hold ``(Ad, Bd)`` of ``(Ac, Bc)`` at sample time ``Ts`` [s].
-
-    From the eigen-decomposition ``Ac = V diag(mu) V^-1``: ``Ad = V diag(exp(mu Ts)) V^-1``,
-    ``Bd = V diag((exp(mu Ts) - 1) / mu) V^-1 Bc``; the matrix exponential of the block matrix
-    when ``Ac`` is nearly defective.
-    """
-    mu, V = np.linalg.eig(Ac)
-    Vinv = np.linalg.inv(V)
-    if not np.linalg.norm(V) * np.linalg.norm(Vinv) <= 1e8:
-        n, k = Bc.shape
-        big = np.zeros((n + k, n + k))
-        big[:n, :n] = Ac
-        big[:n, n:] = Bc
-        from scipy.linalg import expm
-
-        phi = expm(big * Ts)
-        return phi[:n, :n], phi[:n, n:]
-    x = mu.astype(complex) * Ts
-    e = np.exp(x)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        g = np.where(np.abs(x) > 1e-12, Ts * (e - 1.0) / x, Ts)
-    return _real((V * e) @ Vinv), _real((V * g) @ (Vinv @ Bc))
 
 
 # ----------------------------------------------------------------------- identified methods
@@ -701,93 +680,127 @@ class IdentifiedFxEstimator:
         self.nonfinite = nonfinite
         self.models_accepted_ = 0
         self.models_rejected_ = 0
-        self.last_rejection_: str | None = None
-        self._prev: tuple[float, float, float] | None = None
+        self.last_rejection_ = None
         self.accept_samples = check_positive_int(accept_samples, "accept_samples")
         check_memory(48 * self.accept_samples, f"accept_samples={accept_samples}",
                      "the online acceptance test's sample buffer (6 float64 per sample)")
-        # recent aligned samples for the acceptance test: [U, Fx^, i, w, i+, w+]
-        self._buf = np.zeros((accept_samples, 6))
-        self._buf_n = 0
-        self._buf_pos = 0
-        self._inv_sy = 1.0 / identification.identifier.scales[2:]
+        self._ms = self._online_state(identification.identifier.scales, poles)
+        self._kstep = None  # the per-sample kernel and its arguments, looked up on first use
+
+    def _online_state(self, scales: np.ndarray, poles: Sequence[complex]) -> np.ndarray:
+        """The mode-3 kernels' state (:mod:`estimators._adapt_kernels`): the fixed parts of the
+        model update, then the buffer of recent aligned samples ``[U, Fx^, i, w, i+, w+]``."""
+        ms = np.zeros(AK.N_MS + 6 * self.accept_samples)
+        ms[AK.M_CAP] = self.accept_samples
+        ms[AK.M_INV_SY : AK.M_INV_SY + 2] = 1.0 / scales[2:]
+        ms[AK.M_RHO_MAX] = self.max_spectral_radius
+        ms[AK.M_TS] = self.Ts
+        ms[AK.M_MECH : AK.M_MECH + 2] = self._mech_row
+        ms[AK.M_MECH_BU] = self._mech_bu
+        ms[AK.M_DC : AK.M_DC + 2] = self._Dc
+        obs = self.observer
+        ms[AK.M_PHI1], ms[AK.M_KAPPA], ms[AK.M_P3] = pole_coefficients(poles, self.Ts)
+        ms[AK.M_KP_SCALE] = obs.kp_scale if obs.improved else 0.0
+        return ms
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_kstep"] = None  # the kernels are per process
+        return state
 
     def update(self, U: float, i: float, w: float) -> float:
         """One sample: ``U`` [V], ``i`` [A], ``w`` [rad/s] -> Fx^ [N] (errors as
-        :meth:`ModelBasedEstimator.update`)."""
+        :meth:`ModelBasedEstimator.update`).
+
+        Mode 3: one kernel call (:mod:`estimators._adapt_kernels`) runs the observer and feeds
+        ``Fx^[t]``, computed from ``y[t]`` (which depends on Fx up to ``t-1``: the force that
+        acted over the previous sample), with ``U[t-1], y[t-1]`` to the identifier and the
+        acceptance buffer; a new identified model is then tested (:meth:`_take_model`).
+        """
         if not (isinstance(U, float) and isinstance(i, float) and isinstance(w, float)):
             U, i, w = check_sample(U, i, w)
-        fx = self.observer._update2(U, i, w)
-        if self.identifier is not None:
-            # Fx^[t] is computed from y[t], which depends on Fx up to t-1: it estimates the
-            # force that acted over the previous sample, so it is paired with U[t-1], y[t-1].
-            prev = self._prev
-            finite = math.isfinite(U) and math.isfinite(i) and math.isfinite(w)
-            self._prev = (U, i, w) if finite else None
-            if prev is not None and math.isfinite(fx) and finite:
-                row = self._buf[self._buf_pos]
-                row[0], row[1], row[2], row[3], row[4], row[5] = prev[0], fx, prev[1], prev[2], i, w
-                self._buf_pos = (self._buf_pos + 1) % self.accept_samples
-                self._buf_n = min(self._buf_n + 1, self.accept_samples)
-                if self.identifier.update(prev[0], fx, prev[1], prev[2]):
-                    self._take_model()
+        if self.identifier is None:
+            return self.observer._update2(U, i, w)
+        step = self._kstep
+        if step is None:
+            step = self._bind_kernel()
+        fx = step[0](U, i, w, *step[1])
+        if fx != fx:  # a NaN/Inf sample or a diverging observer: no sample for the identifier
+            self._ms[AK.M_HAS_PREV] = 0.0
+            return self.observer._after_nan(U, i, w)
+        code = self._ms[AK.M_CODE]
+        if code == 0.0 or code == 1.0:  # nothing for the identifier's caller (most samples)
+            return fx
+        if self.identifier._after_sample(int(code)):
+            self._take_model()
         return fx
 
+    def _bind_kernel(self) -> tuple:
+        """The per-sample kernel of this identifier and its state arrays."""
+        ident = self.identifier
+        rec = ident.rec
+        kern = rec._kernels()
+        if ident._regression:
+            fn, ids = kern.mode3_regression_sample, (rec._ra, rec._ri)
+        else:
+            fn, ids = kern.mode3_subspace_sample, (rec._fa, rec._ia)
+        self._kstep = (fn, (self._ms, self.observer._s, ident._os, ident._lp) + ids)
+        return self._kstep
+
     def _take_model(self) -> None:
+        """Test the identifier's new model and give it to the observer when it passes.
+
+        Online the force input is the observer's own estimate: the force column and the
+        mechanical equation it enters are not identifiable from these data (B_Fx k with Fx^/k
+        fits as well, and any error of Fx^ is absorbed by the w equation). The new model
+        contributes its continuous electrical equation (the one a drifting winding resistance
+        changes); the mechanical equation and the continuous Fx input vector stay those of the
+        offline identification (measured Fx), and the whole is discretised again (ZOH). It is
+        taken when it is finite and stable and its one-step prediction cost on the recent
+        samples is not above the current model's (:func:`estimators._adapt_kernels.take_candidate`).
+        """
+        ident, ms = self.identifier, self._ms
+        kern = ident.rec._kernels()
         try:
-            model = self.identifier.model_physical()
+            model = ident.model_physical()
         except (ModelExtractionError, NotReadyError, np.linalg.LinAlgError) as exc:
             self._reject(str(exc))
             return
-        if not (np.all(np.isfinite(model.A)) and np.all(np.isfinite(model.B))):
-            self._reject("model contains NaN/Inf")
+        A = model.A
+        status = kern.take_candidate(A, model.B, ms, self.observer._s)
+        if status == AK.ACCEPTED:
+            self.observer._adopt_coefficients(ms[AK.M_AE : AK.M_AE + 9].reshape(3, 3).copy())
+            self.models_accepted_ += 1
             return
-        # Online the force input is the observer's own estimate: the force column and the
-        # mechanical equation it enters are not identifiable from these data (B_Fx k with Fx^/k
-        # fits as well, and any error of Fx^ is absorbed by the w equation). The new model
-        # contributes its continuous electrical equation (the one a drifting winding resistance
-        # changes); the mechanical equation and the continuous Fx input vector stay those of
-        # the offline identification (measured Fx), and the whole is discretised again (ZOH).
-        try:
-            Ac, Bc = continuous_equivalent(model.A, model.B[:, :1], self.Ts)
-        except (ValueError, np.linalg.LinAlgError) as exc:
-            self._reject(f"no continuous-time equivalent of the model ({exc})")
-            return
-        Ac[1] = self._mech_row
-        Bc[1, 0] = self._mech_bu
-        A_new, BD = zoh_discretize(Ac, np.column_stack([Bc[:, 0], self._Dc]), self.Ts)
-        if not (np.all(np.isfinite(A_new)) and np.all(np.isfinite(BD))):
-            self._reject("model contains NaN/Inf")
-            return
-        rho = float(np.max(np.abs(np.linalg.eigvals(A_new))))
-        if not rho < self.max_spectral_radius:
-            self._reject(f"unstable model (spectral radius {rho:.6g})")
-            return
-        model = StateSpaceModel._trusted(A_new, BD, np.eye(2), np.zeros((2, 2)), self.Ts)
-        if self._buf_n < self.accept_samples:
-            self._reject("not enough recent samples for the acceptance test")
-            return
-        j_new = self._prediction_cost(model.A, model.B)
-        obs = self.observer
-        j_old = self._prediction_cost(obs.Ad, np.column_stack([obs.Bd, obs.Dd]))
-        if not j_new <= j_old:
-            self._reject(
-                f"one-step prediction cost {j_new:.6g} not below the current model's {j_old:.6g}"
-            )
-            return
-        try:
-            self.observer.set_model(model.A, model.B[:, 0], model.B[:, 1])
-        except ObserverDesignError as exc:
-            self._reject(str(exc))
-            return
-        self.models_accepted_ += 1
+        self.models_rejected_ += 1
+        # the message is formed when it is read (most candidates are refused by their cost)
+        if status in (AK.COST, AK.UNSTABLE):
+            self._rejection = (status, float(ms[AK.M_INFO]), float(ms[AK.M_INFO + 1]))
+        elif status == AK.DESIGN_UNSTABLE:
+            self._rejection = (status, ms[AK.M_AE : AK.M_AE + 9].reshape(3, 3).copy())
+        else:
+            self._rejection = (status, A.copy())
 
-    def _prediction_cost(self, A: np.ndarray, B: np.ndarray) -> float:
-        """Scaled mean-square one-step prediction error of ``[i, w]`` over the recent samples."""
-        buf = self._buf
-        pred = buf[:, 2:4] @ A.T + buf[:, 0:2] @ B.T
-        err = (buf[:, 4:6] - pred) * self._inv_sy
-        return float(np.mean(err * err))
+    @property
+    def last_rejection_(self) -> str | None:
+        """Why the last online model was refused (None: none was)."""
+        why = self._rejection
+        if why is None or isinstance(why, str):
+            return why
+        status, arg = why[0], why[1]
+        if status == AK.COST:
+            return (f"one-step prediction cost {arg:.6g} not below the current model's "
+                    f"{why[2]:.6g}")
+        if status == AK.UNSTABLE:
+            return f"unstable model (spectral radius {arg:.6g})"
+        if status == AK.DESIGN_UNSTABLE:
+            rho = float(np.max(np.abs(np.linalg.eigvals(arg))))
+            return f"error dynamics not stable: spectral radius {rho:.6g} >= 1"
+        return _rejection_message(status, arg)
+
+    @last_rejection_.setter
+    def last_rejection_(self, why: str | None) -> None:
+        self._rejection = why
 
     def _reject(self, why: str) -> None:
         self.models_rejected_ += 1
@@ -796,6 +809,22 @@ class IdentifiedFxEstimator:
     def eigenvalues(self) -> np.ndarray:
         """Discrete eigenvalues of the model the observer uses now."""
         return self.observer.eigenvalues()
+
+
+def _rejection_message(status: int, A: np.ndarray) -> str:
+    """Why :meth:`IdentifiedFxEstimator._take_model` refused the model ``A`` (physical
+    coordinates) with the kernel's status (:mod:`estimators._adapt_kernels`)."""
+    if status in (AK.NAN_MODEL, AK.NAN_NEW):
+        return "model contains NaN/Inf"
+    if status == AK.NO_LOG:
+        lam = np.linalg.eigvals(A).astype(complex)
+        bad = (np.abs(lam.imag) <= 1e-12 * np.abs(lam)) & (lam.real <= 0)
+        return f"no continuous-time equivalent of the model ({_no_log_message(lam[bad])})"
+    if status == AK.DEFECTIVE:
+        return "no continuous-time equivalent of the model (Ad is (nearly) defective)"
+    if status == AK.FEW_SAMPLES:
+        return "not enough recent samples for the acceptance test"
+    return "Dd has no wheel-speed component: Fx does not act on w and is unobservable"
 
 
 # ----------------------------------------------------------------------------- factory

@@ -1,0 +1,437 @@
+"""Kernels of the online estimator (mode 3, :class:`estimators.pipeline.IdentifiedFxEstimator`):
+one sample through the observer, the pairing of ``Fx^`` with the previous sample and the
+identifier, and the test and adoption of a new model (compiled by numba or interpreted,
+:mod:`estimators._jit`).
+
+State ``ms`` (float64, the ``M_*`` indices): the previous sample, the identifier's code of the
+last sample, the acceptance buffer's position and count, the fixed parts of the model update
+(inverse output scales, spectral-radius bound, ``Ts``, the offline mechanical equation and
+continuous force vector, the pole-placement coefficients), the figures of the last rejection,
+the error-system matrix ``Ae`` of the last design, then the buffer of recent aligned samples
+``[U, Fx^, i, w, i+, w+]`` (one row of 6 per sample). The observer keeps its own array
+(:func:`estimators._filter_kernels.pio_step`, coefficients from ``P_COEF``).
+
+The model update of a candidate (:func:`take_candidate`) is the equations of
+``docs/method.md`` (mode 3) for two states in closed form: the 2x2 eigenvalues and matrix
+functions (``f(A) = f(l1) I + f[l1, l2] (A - l1 I)``), the zero-order hold by the exponential of
+the augmented matrix (scaling and squaring of its Taylor series), the one-step prediction test
+and the observer's pole placement (``estimators.observer``) with its Lyapunov equation solved
+in Kronecker form.
+"""
+
+from __future__ import annotations
+
+import cmath
+import math
+
+import numpy as np
+
+from ._filter_kernels import P_COEF, pio_step
+from ._online_kernels import regression_sample, subspace_sample
+
+__all__ = ["mode3_subspace_sample", "mode3_regression_sample", "take_candidate",
+           "physical_states"]
+
+M_PREV = 0  # previous sample U, i, w
+M_HAS_PREV = 3  # the previous sample is there (finite) (1) or not (0)
+M_CODE = 4  # identifier code of the last sample (0: nothing to do)
+M_POS = 5  # next buffer row
+M_COUNT = 6  # rows filled
+M_CAP = 7  # rows of the buffer (accept_samples)
+M_INV_SY = 8  # 1/s_i, 1/s_w
+M_RHO_MAX = 10  # online models need a spectral radius below this
+M_TS = 11
+M_MECH = 12  # offline continuous mechanical row of A_c (2), then its voltage entry
+M_MECH_BU = 14
+M_DC = 15  # continuous force input vector (2)
+M_PHI1 = 17  # pole placement: p1 + p2 - 1, (1 - p1)(1 - p2), p3, Kp factor (0: classic)
+M_KAPPA = 18
+M_P3 = 19
+M_KP_SCALE = 20
+M_INFO = 21  # figures of the last rejection (2)
+M_AE = 23  # error-system matrix of the last design (3x3, row-major)
+M_BUF = 32
+N_MS = M_BUF  # plus 6 per buffer row
+
+# take_candidate's status
+ACCEPTED = 0
+NAN_MODEL = 1  # the identified model contains NaN/Inf
+NO_LOG = 2  # an eigenvalue on the non-positive real axis (no real logarithm)
+DEFECTIVE = 3  # (nearly) defective A: no continuous-time equivalent
+NAN_NEW = 4  # the re-discretised model contains NaN/Inf
+UNSTABLE = 5  # spectral radius (M_INFO) not below the bound
+FEW_SAMPLES = 6  # the acceptance buffer is not full
+COST = 7  # prediction cost M_INFO[0] above the current model's M_INFO[1]
+DESIGN_NO_FORCE = 8  # Dd has no wheel-speed component
+DESIGN_UNSTABLE = 9  # the error system (M_AE) is not stable
+
+# the near-defect limit of estimators.pipeline (Frobenius condition of the eigenvectors)
+COND_LIMIT = 1e8
+
+
+def mode3_subspace_sample(U, i, w, ms, s, os, lp, fa, ia):  # pragma: no cover - compiled
+    """One sample: observer step, then ``[U, Fx^] -> [i, w]`` of the previous sample into the
+    buffer and the subspace identifier. Returns Fx^ (NaN: the observer's caller decides);
+    ``ms[M_CODE]`` the identifier's code."""
+    fx = pio_step(U, i, w, s)
+    ms[M_CODE] = 0.0
+    if fx == fx:
+        pu, pi, pw = ms[M_PREV], ms[M_PREV + 1], ms[M_PREV + 2]
+        if _pair(U, i, w, fx, ms):
+            ms[M_CODE] = subspace_sample(pu, fx, pi, pw, os, lp, fa, ia)
+    return fx
+
+
+def mode3_regression_sample(U, i, w, ms, s, os, lp, ra, ri):  # pragma: no cover - compiled
+    """:func:`mode3_subspace_sample` with a regression identifier."""
+    fx = pio_step(U, i, w, s)
+    ms[M_CODE] = 0.0
+    if fx == fx:
+        pu, pi, pw = ms[M_PREV], ms[M_PREV + 1], ms[M_PREV + 2]
+        if _pair(U, i, w, fx, ms):
+            ms[M_CODE] = regression_sample(pu, fx, pi, pw, os, lp, ra, ri)
+    return fx
+
+
+def _pair(U, i, w, fx, ms):  # pragma: no cover - compiled
+    """Keep ``(U, i, w)`` as the previous sample; with one before, its row ``[U, Fx^, i, w]``
+    and the new ``[i, w]`` into the buffer (True). ``Fx^[t]``, computed from ``y[t]``, estimates
+    the force over the previous sample."""
+    had = ms[M_HAS_PREV] != 0.0
+    if had:
+        r = M_BUF + 6 * int(ms[M_POS])
+        ms[r] = ms[M_PREV]
+        ms[r + 1] = fx
+        ms[r + 2] = ms[M_PREV + 1]
+        ms[r + 3] = ms[M_PREV + 2]
+        ms[r + 4] = i
+        ms[r + 5] = w
+        cap = ms[M_CAP]
+        ms[M_POS] = (ms[M_POS] + 1.0) % cap
+        ms[M_COUNT] = min(ms[M_COUNT] + 1.0, cap)
+    ms[M_PREV] = U
+    ms[M_PREV + 1] = i
+    ms[M_PREV + 2] = w
+    ms[M_HAS_PREV] = 1.0
+    return had
+
+
+# ------------------------------------------------------------------ 2x2 linear algebra
+def eig2(A):  # pragma: no cover - compiled
+    """Eigenvalues ``(l1, l2)`` (complex) of a real 2x2 ``A`` and the Frobenius condition
+    number of its matrix of unit eigenvectors (``2 / |det V|``; inf when defective)."""
+    a, b, c, d = A[0, 0], A[0, 1], A[1, 0], A[1, 1]
+    m = 0.5 * (a + d)
+    h = 0.5 * (a - d)
+    disc = h * h + b * c
+    if disc >= 0.0:
+        r = math.sqrt(disc)
+        big = m + r if m >= 0.0 else m - r
+        det = a * d - b * c
+        l1 = complex(big, 0.0)
+        l2 = complex(det / big if big != 0.0 else m - (big - m), 0.0)
+    else:
+        r = math.sqrt(-disc)
+        l1 = complex(m, r)
+        l2 = complex(m, -r)
+    if b == 0.0 and c == 0.0:
+        return l1, l2, 2.0
+    if abs(b) >= abs(c):
+        n1 = b * b + abs(l1 - a) ** 2
+        n2 = b * b + abs(l2 - a) ** 2
+        dv = abs(b) * abs(l2 - l1)
+    else:
+        n1 = c * c + abs(l1 - d) ** 2
+        n2 = c * c + abs(l2 - d) ** 2
+        dv = abs(c) * abs(l1 - l2)
+    if dv == 0.0:
+        return l1, l2, math.inf
+    return l1, l2, 2.0 * math.sqrt(n1) * math.sqrt(n2) / dv
+
+
+def _matfun(A, f1, dd, l1, out):  # pragma: no cover - compiled
+    """``out = Re(f1 I + dd (A - l1 I))``: ``f(A)`` from ``f(l1)`` and the divided difference
+    ``f[l1, l2]`` (exact for 2x2)."""
+    for r in range(2):
+        for k in range(2):
+            if r == k:
+                v = dd * (A[r, k] - l1) + f1
+            else:
+                v = dd * A[r, k]
+            out[r, k] = v.real
+
+
+def _gamma_factor(lam, loglam, Ts):  # pragma: no cover - compiled
+    """``Ts (lambda - 1) / log(lambda)`` (``Ts`` for ``log(lambda) ~ 0``)."""
+    if abs(loglam) > 1e-12:
+        return Ts * (lam - 1.0) / loglam
+    return complex(Ts, 0.0)
+
+
+def continuous2(A, Bd, Ts, Ac, Bc):  # pragma: no cover - compiled
+    """``Ac = log(A) / Ts`` and ``Bc = Gamma^-1 Bd`` (``Gamma`` the ZOH integral) of a 2x2
+    discrete model (``Bd`` (2,)); status ACCEPTED, NO_LOG or DEFECTIVE."""
+    l1, l2, cond = eig2(A)
+    for lam in (l1, l2):
+        if abs(lam.imag) <= 1e-12 * abs(lam) and lam.real <= 0.0:
+            return NO_LOG
+    if not cond <= COND_LIMIT:
+        return DEFECTIVE
+    g1, g2 = cmath.log(l1), cmath.log(l2)
+    r1 = 1.0 / _gamma_factor(l1, g1, Ts)
+    r2 = 1.0 / _gamma_factor(l2, g2, Ts)
+    if l1 != l2:
+        dlog = (g1 - g2) / (l1 - l2)
+        dr = (r1 - r2) / (l1 - l2)
+    else:  # A = l1 I (a repeated eigenvalue of a non-defective 2x2): A - l1 I = 0
+        dlog = complex(0.0, 0.0)
+        dr = complex(0.0, 0.0)
+    _matfun(A, g1 / Ts, dlog / Ts, l1, Ac)
+    R = np.empty((2, 2))
+    _matfun(A, r1, dr, l1, R)
+    for r in range(2):
+        Bc[r] = R[r, 0] * Bd[0] + R[r, 1] * Bd[1]
+    return ACCEPTED
+
+
+def zoh2(Ac, Bc, Ts, Ad, Bd):  # pragma: no cover - compiled
+    """Exact zero-order hold of ``(Ac (2, 2), Bc (2, k))``: the top blocks of
+    ``expm([[Ac, Bc], [0, 0]] Ts)`` by scaling and squaring of its Taylor series (to order 19
+    after scaling the 1-norm to <= 1/2)."""
+    k = Bc.shape[1]
+    norm = 0.0
+    for c in range(2 + k):
+        col = 0.0
+        for r in range(2):
+            col += abs(Ac[r, c] if c < 2 else Bc[r, c - 2])
+        norm = max(norm, col * Ts)
+    sq = 0
+    scale = Ts
+    while norm > 0.5 and sq < 1000:
+        norm *= 0.5
+        scale *= 0.5
+        sq += 1
+    x00, x01, x10, x11 = Ac[0, 0] * scale, Ac[0, 1] * scale, Ac[1, 0] * scale, Ac[1, 1] * scale
+    t00, t01, t10, t11 = 1.0, 0.0, 0.0, 1.0  # X^j / j!
+    e00, e01, e10, e11 = 1.0, 0.0, 0.0, 1.0  # sum of X^j / j!
+    p00, p01, p10, p11 = 1.0, 0.0, 0.0, 1.0  # sum of X^j / (j + 1)!
+    for j in range(1, 20):
+        t00, t01, t10, t11 = ((t00 * x00 + t01 * x10) / j, (t00 * x01 + t01 * x11) / j,
+                              (t10 * x00 + t11 * x10) / j, (t10 * x01 + t11 * x11) / j)
+        e00, e01, e10, e11 = e00 + t00, e01 + t01, e10 + t10, e11 + t11
+        f = 1.0 / (j + 1)
+        p00, p01, p10, p11 = p00 + t00 * f, p01 + t01 * f, p10 + t10 * f, p11 + t11 * f
+    for c in range(k):
+        b0 = Bc[0, c] * scale
+        b1 = Bc[1, c] * scale
+        Bd[0, c] = p00 * b0 + p01 * b1
+        Bd[1, c] = p10 * b0 + p11 * b1
+    for _ in range(sq):  # [[E, F], [0, I]]^2 = [[E E, E F + F], [0, I]]
+        for c in range(k):
+            f0, f1 = Bd[0, c], Bd[1, c]
+            Bd[0, c] = e00 * f0 + e01 * f1 + f0
+            Bd[1, c] = e10 * f0 + e11 * f1 + f1
+        e00, e01, e10, e11 = (e00 * e00 + e01 * e10, e00 * e01 + e01 * e11,
+                              e10 * e00 + e11 * e10, e10 * e01 + e11 * e11)
+    Ad[0, 0] = e00
+    Ad[0, 1] = e01
+    Ad[1, 0] = e10
+    Ad[1, 1] = e11
+
+
+# ------------------------------------------------------------------ the candidate model
+def physical_states(A, B, scales, Ap, Bp):  # pragma: no cover - compiled
+    """A model identified on scaled signals with every state measured (``C = I``) in physical
+    units: ``Ap = A (s_y,r / s_y,k)``, ``Bp = B (s_y,r / s_u,k)`` elementwise, ``scales = (s_u,
+    s_y)``; False (nothing written) when ``A`` or ``B`` is not finite."""
+    n, m = B.shape
+    for r in range(n):
+        for k in range(n):
+            if not math.isfinite(A[r, k]):
+                return False
+        for k in range(m):
+            if not math.isfinite(B[r, k]):
+                return False
+    for r in range(n):
+        sr = scales[m + r]
+        for k in range(n):
+            Ap[r, k] = A[r, k] * (sr / scales[m + k])
+        for k in range(m):
+            Bp[r, k] = B[r, k] * (sr / scales[k])
+    return True
+
+
+def take_candidate(A, B, ms, s):  # pragma: no cover - compiled
+    """A new online model ``A`` (2, 2), ``B = [B_U, B_Fx]`` (2, 2) in physical coordinates:
+    its continuous electrical equation with the offline mechanical equation and force vector,
+    discretised again, tested (finite, stable, one-step prediction cost not above the current
+    model's on the buffer) and, passed, taken by the observer (new gains into ``s``). Returns
+    the status (module constants); figures of a rejection in ``ms[M_INFO:]``."""
+    for r in range(2):
+        for c in range(2):
+            if not (math.isfinite(A[r, c]) and math.isfinite(B[r, c])):
+                return NAN_MODEL
+    Ts = ms[M_TS]
+    Ac = np.empty((2, 2))
+    bc = np.empty(2)
+    status = continuous2(A, B[:, 0].copy(), Ts, Ac, bc)
+    if status != ACCEPTED:
+        return status
+    Ac[1, 0] = ms[M_MECH]
+    Ac[1, 1] = ms[M_MECH + 1]
+    Bc = np.empty((2, 2))
+    Bc[0, 0] = bc[0]
+    Bc[1, 0] = ms[M_MECH_BU]
+    Bc[0, 1] = ms[M_DC]
+    Bc[1, 1] = ms[M_DC + 1]
+    An = np.empty((2, 2))
+    BD = np.empty((2, 2))
+    zoh2(Ac, Bc, Ts, An, BD)
+    for r in range(2):
+        for c in range(2):
+            if not (math.isfinite(An[r, c]) and math.isfinite(BD[r, c])):
+                return NAN_NEW
+    l1, l2, _ = eig2(An)
+    rho = max(abs(l1), abs(l2))
+    if not rho < ms[M_RHO_MAX]:
+        ms[M_INFO] = rho
+        return UNSTABLE
+    if ms[M_COUNT] < ms[M_CAP]:
+        return FEW_SAMPLES
+    j_new = _prediction_cost(ms, An[0, 0], An[0, 1], An[1, 0], An[1, 1],
+                             BD[0, 0], BD[0, 1], BD[1, 0], BD[1, 1])
+    c = P_COEF
+    j_old = _prediction_cost(ms, s[c], s[c + 1], s[c + 2], s[c + 3],
+                             s[c + 4], s[c + 6], s[c + 5], s[c + 7])
+    if not j_new <= j_old:
+        ms[M_INFO] = j_new
+        ms[M_INFO + 1] = j_old
+        return COST
+    return _design(An, BD, ms, s)
+
+
+def _prediction_cost(ms, a00, a01, a10, a11, b00, b01, b10, b11):  # pragma: no cover - compiled
+    """Mean of the squared scaled one-step prediction errors ``((y+ - A y - B u) / s_y)^2`` of
+    ``[i, w]`` over the buffer."""
+    n = int(ms[M_CAP])
+    s0 = ms[M_INV_SY]
+    s1 = ms[M_INV_SY + 1]
+    acc = 0.0
+    for k in range(n):
+        r = M_BUF + 6 * k
+        u0, u1, x0, x1 = ms[r], ms[r + 1], ms[r + 2], ms[r + 3]
+        e0 = (ms[r + 4] - ((x0 * a00 + x1 * a01) + (u0 * b00 + u1 * b01))) * s0
+        e1 = (ms[r + 5] - ((x0 * a10 + x1 * a11) + (u0 * b10 + u1 * b11))) * s1
+        acc += e0 * e0 + e1 * e1
+    return acc / (2 * n)
+
+
+def _design(An, BD, ms, s):  # pragma: no cover - compiled
+    """The observer's closed-form pole placement (``estimators.observer.design_gains``) on
+    ``Ad = An``, ``Dd = BD[:, 1]``; on success the model and gains into ``s``."""
+    d0, d1 = BD[0, 1], BD[1, 1]
+    if not abs(d1) > 1e-300:
+        return DESIGN_NO_FORCE
+    c1 = 1.0 / d1  # c = [0, c1]: c^T Dd = 1
+    phi1, kappa, p3 = ms[M_PHI1], ms[M_KAPPA], ms[M_P3]
+    Pi = np.empty((2, 2))
+    Pi[0, 0] = d0 * 0.0
+    Pi[0, 1] = d0 * c1
+    Pi[1, 0] = d1 * 0.0
+    Pi[1, 1] = d1 * c1
+    Ae = ms[M_AE:M_AE + 9].reshape((3, 3))
+    for r in range(2):
+        for k in range(2):
+            Ae[r, k] = phi1 * Pi[r, k] + p3 * ((1.0 if r == k else 0.0) - Pi[r, k])
+    Ae[0, 2] = d0
+    Ae[1, 2] = d1
+    Ae[2, 0] = -(kappa * 0.0)
+    Ae[2, 1] = -(kappa * c1)
+    Ae[2, 2] = 1.0
+    if not _schur_stable3(Ae):
+        return DESIGN_UNSTABLE
+    g = 0.0
+    kps = ms[M_KP_SCALE]
+    if kps > 0.0:
+        W = _dlyap3(Ae, d0, d1)
+        g = (c1 * W[1, 2]) / ((c1 * W[1, 1]) * c1)
+    kp1 = kps * g * c1
+    kp0 = kps * g * 0.0
+    c = P_COEF
+    for r in range(2):
+        for k in range(2):
+            s[c + 2 * r + k] = An[r, k]
+            s[c + 8 + 2 * r + k] = (An[r, k] - Ae[r, k]) - BD[r, 1] * (kp0 if k == 0 else kp1)
+        s[c + 4 + r] = BD[r, 0]
+        s[c + 6 + r] = BD[r, 1]
+    s[c + 12] = kappa * 0.0
+    s[c + 13] = kappa * c1
+    s[c + 14] = kp0
+    s[c + 15] = kp1
+    return ACCEPTED
+
+
+def _schur_stable3(A):  # pragma: no cover - compiled
+    """Whether every eigenvalue of the 3x3 ``A`` lies inside the unit circle (Jury's test on
+    its characteristic polynomial ``z^3 + a2 z^2 + a1 z + a0``)."""
+    a2 = -(A[0, 0] + A[1, 1] + A[2, 2])
+    a1 = (A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0] + A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0]
+          + A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1])
+    a0 = -(A[0, 0] * (A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1])
+           - A[0, 1] * (A[1, 0] * A[2, 2] - A[1, 2] * A[2, 0])
+           + A[0, 2] * (A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]))
+    return (1.0 + a2 + a1 + a0 > 0.0 and 1.0 - a2 + a1 - a0 > 0.0 and abs(a0) < 1.0
+            and abs(a0 * a0 - 1.0) > abs(a0 * a2 - a1))
+
+
+def _dlyap3(Ae, d0, d1):  # pragma: no cover - compiled
+    """``W = Ae W Ae^T + z z^T`` with ``z = [d0, d1, 1]``, by Gaussian elimination (partial
+    pivoting) of its Kronecker form ``(I - Ae (x) Ae) vec W = vec(z z^T)``; symmetrised."""
+    z = np.array([d0, d1, 1.0])
+    K = np.empty((9, 10))
+    for p in range(3):
+        for q in range(3):
+            row = 3 * p + q
+            for j in range(3):
+                for k in range(3):
+                    K[row, 3 * j + k] = (1.0 if row == 3 * j + k else 0.0) - Ae[p, j] * Ae[q, k]
+            K[row, 9] = z[p] * z[q]
+    for col in range(9):
+        piv = col
+        for r in range(col + 1, 9):
+            if abs(K[r, col]) > abs(K[piv, col]):
+                piv = r
+        if piv != col:
+            for k in range(10):
+                K[col, k], K[piv, k] = K[piv, k], K[col, k]
+        for r in range(col + 1, 9):
+            f = K[r, col] / K[col, col]
+            for k in range(col, 10):
+                K[r, k] -= f * K[col, k]
+    x = np.empty(9)
+    for r in range(8, -1, -1):
+        acc = K[r, 9]
+        for k in range(r + 1, 9):
+            acc -= K[r, k] * x[k]
+        x[r] = acc / K[r, r]
+    W = np.empty((3, 3))
+    for p in range(3):
+        for q in range(3):
+            W[p, q] = 0.5 * (x[3 * p + q] + x[3 * q + p])
+    return W
+
+
+KERNELS = ("mode3_subspace_sample", "mode3_regression_sample", "_pair", "eig2", "_matfun",
+           "_gamma_factor", "continuous2", "zoh2", "physical_states", "take_candidate", "_prediction_cost",
+           "_design", "_schur_stable3", "_dlyap3")
+
+
+def signatures(nt) -> dict:
+    """Signatures of the kernels called from Python (compiled eagerly)."""
+    f8, f8c, i8c, f8m = nt.float64, nt.float64[::1], nt.int64[::1], nt.float64[:, :]
+    return {
+        "mode3_subspace_sample": f8(f8, f8, f8, f8c, f8c, f8c, f8c, f8c, i8c),
+        "mode3_regression_sample": f8(f8, f8, f8, f8c, f8c, f8c, f8c, f8c, i8c),
+        "take_candidate": nt.int64(f8m, f8m, f8c, f8c),
+        "physical_states": nt.boolean(f8m, f8m, f8c, f8m, f8m),
+    }

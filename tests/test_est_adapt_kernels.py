@@ -1,0 +1,155 @@
+"""Kernels of the online estimator (mode 3): the closed-form 2x2 model update against the
+matrix functions of scipy, the pole placement against its design equations, and the compiled
+kernels against the same kernels interpreted."""
+
+import numpy as np
+import pytest
+from scipy.linalg import expm, logm
+
+from est_helpers import TS, edwm_io, simulate_edwm_scalar
+from estimators import _adapt_kernels as AK
+from estimators import _jit
+from estimators.edwm import EDWMParams
+from estimators.observer import DEFAULT_POLES, design_gains, pole_coefficients
+from estimators.pipeline import identify, make_estimator
+
+KERNELS = [_jit.interpreted()] + ([_jit.kernels()] if _jit.numba_enabled() else [])
+
+
+def _random_discrete(rng, complex_pair):
+    """A 2x2 ``Ad = expm(Ac Ts)`` with real or complex continuous eigenvalues."""
+    V = rng.standard_normal((2, 2))
+    if complex_pair:
+        sig, om = -rng.uniform(5, 300), rng.uniform(10, 900)
+        core = np.array([[sig, om], [-om, sig]])
+    else:
+        core = np.diag(-rng.uniform(0.1, 800, 2))
+    Ac = V @ core @ np.linalg.inv(V)
+    return Ac, expm(Ac * TS)
+
+
+@pytest.mark.parametrize("kern", KERNELS, ids=lambda k: "compiled" if k.compiled else "interp")
+@pytest.mark.parametrize("complex_pair", [False, True])
+def test_continuous_and_zoh_match_the_matrix_functions(kern, complex_pair):
+    rng = np.random.default_rng(5 + complex_pair)
+    for _ in range(20):
+        Ac, Ad = _random_discrete(rng, complex_pair)
+        bd = rng.standard_normal(2)
+        A_got, b_got = np.empty((2, 2)), np.empty(2)
+        assert kern.continuous2(Ad, bd, TS, A_got, b_got) == AK.ACCEPTED
+        L = np.real(logm(Ad)) / TS  # the principal logarithm
+        np.testing.assert_allclose(A_got, L, rtol=1e-9, atol=1e-9 * np.abs(L).max())
+        # B = Gamma^-1 Bd with Gamma = int_0^Ts expm(A t) dt from the block exponential
+        big = np.zeros((4, 4))
+        big[:2, :2] = L * TS
+        big[:2, 2:] = np.eye(2) * TS
+        gamma = expm(big)[:2, 2:]
+        np.testing.assert_allclose(gamma @ b_got, bd, rtol=1e-9, atol=1e-12 * np.abs(bd).max())
+        Bc = rng.standard_normal((2, 2))
+        Ad2, Bd2 = np.empty((2, 2)), np.empty((2, 2))
+        kern.zoh2(Ac, Bc, TS, Ad2, Bd2)
+        big[:2, :2] = Ac * TS
+        big[:2, 2:] = Bc * TS
+        ref = expm(big)
+        np.testing.assert_allclose(Ad2, ref[:2, :2], rtol=1e-13, atol=1e-14)
+        np.testing.assert_allclose(Bd2, ref[:2, 2:], rtol=1e-12, atol=1e-13 * np.abs(ref[:2, 2:]).max())
+
+
+@pytest.mark.parametrize("kern", KERNELS, ids=lambda k: "compiled" if k.compiled else "interp")
+def test_eig2_and_no_logarithm(kern):
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        A = rng.standard_normal((2, 2))
+        l1, l2, cond = kern.eig2(A)
+        want = np.sort_complex(np.linalg.eigvals(A).astype(complex))
+        np.testing.assert_allclose(np.sort_complex(np.array([l1, l2])), want, rtol=1e-12,
+                                   atol=1e-14)
+        lam, V = np.linalg.eig(A)
+        cond_ref = np.linalg.norm(V) * np.linalg.norm(np.linalg.inv(V))
+        np.testing.assert_allclose(cond, cond_ref, rtol=1e-9)
+    out, b = np.empty((2, 2)), np.empty(2)
+    assert kern.continuous2(np.diag([0.9, -0.5]), np.ones(2), TS, out, b) == AK.NO_LOG
+    assert kern.continuous2(np.array([[0.9, 1.0], [0.0, 0.9]]), np.ones(2), TS, out, b) == \
+        AK.DEFECTIVE
+
+
+@pytest.mark.parametrize("kern", KERNELS, ids=lambda k: "compiled" if k.compiled else "interp")
+def test_candidate_design_equals_the_observer_design(kern):
+    """An accepted candidate writes the model and the gains of design_gains for it."""
+    p = EDWMParams()
+    from estimators.edwm import continuous_matrices, discretize
+
+    c = continuous_matrices(p)
+    d = discretize(p, TS)
+    ms = np.zeros(AK.N_MS + 6 * 4)
+    ms[AK.M_CAP] = 4
+    ms[AK.M_COUNT] = 4
+    ms[AK.M_INV_SY : AK.M_INV_SY + 2] = 1.0
+    ms[AK.M_RHO_MAX] = 1.0
+    ms[AK.M_TS] = TS
+    ms[AK.M_MECH : AK.M_MECH + 2] = c.A[1]
+    ms[AK.M_MECH_BU] = c.B[1, 0]
+    ms[AK.M_DC : AK.M_DC + 2] = c.D[:, 0]
+    ms[AK.M_PHI1], ms[AK.M_KAPPA], ms[AK.M_P3] = pole_coefficients(DEFAULT_POLES, TS)
+    ms[AK.M_KP_SCALE] = 1.0
+    s = np.zeros(25)
+    s[9:13] = 10.0  # a current model that predicts badly: the candidate's cost is lower
+    # buffer rows of the exact model: [U, Fx, i, w, i+, w+]
+    rng = np.random.default_rng(1)
+    for k in range(4):
+        x, u = rng.standard_normal(2) * 10, np.array([100.0, 500.0]) * rng.uniform(0.5, 1.5)
+        xn = d.Ad @ x + d.Bd[:, 0] * u[0] + d.Dd[:, 0] * u[1]
+        ms[AK.M_BUF + 6 * k : AK.M_BUF + 6 * k + 6] = [u[0], u[1], x[0], x[1], xn[0], xn[1]]
+    B = np.column_stack([d.Bd[:, 0], d.Dd[:, 0]])
+    assert kern.take_candidate(d.Ad.copy(), B, ms, s) == AK.ACCEPTED
+    np.testing.assert_allclose(s[9:13].reshape(2, 2), d.Ad, rtol=1e-12)
+    np.testing.assert_allclose(s[13:15], d.Bd[:, 0], rtol=1e-11)
+    np.testing.assert_allclose(s[15:17], d.Dd[:, 0], rtol=1e-11)
+    g = design_gains(s[9:13].reshape(2, 2), s[15:17], TS, DEFAULT_POLES)
+    scale = np.abs(np.concatenate([g.Kg.ravel(), g.Ki, g.Kp]))
+    got = s[17:25]
+    want = np.concatenate([g.Kg.ravel(), g.Ki, g.Kp])
+    np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-12 * scale.max())
+    np.testing.assert_allclose(ms[AK.M_AE : AK.M_AE + 9].reshape(3, 3), g.Ae, rtol=1e-12,
+                               atol=1e-15)
+    # the prediction test: the current (exact) model is not beaten by a worse one
+    s2 = s.copy()
+    assert kern.take_candidate(d.Ad * 1.001, B, ms, s2) == AK.COST
+    assert ms[AK.M_INFO] > ms[AK.M_INFO + 1]
+    np.testing.assert_array_equal(s2, s)
+
+
+@pytest.mark.parametrize("kern", KERNELS, ids=lambda k: "compiled" if k.compiled else "interp")
+def test_schur_stability_test_equals_the_spectral_radius(kern):
+    rng = np.random.default_rng(11)
+    for _ in range(400):
+        A = rng.standard_normal((3, 3)) * rng.uniform(0.2, 0.8)
+        rho = np.max(np.abs(np.linalg.eigvals(A)))
+        if abs(rho - 1.0) > 1e-9:
+            assert kern._schur_stable3(A) == (rho < 1.0)
+
+
+@pytest.mark.skipif(not _jit.numba_enabled(), reason="numba not installed or FXBENCH_NO_NUMBA set")
+@pytest.mark.parametrize("method", ["csir", "rls"])
+def test_online_estimator_compiled_equals_interpreted(method):
+    """Mode 3 (observer, pairing, identifier, candidate models) compiled and interpreted: the
+    same force estimates and model decisions (to the last bits of the logarithms)."""
+    p = EDWMParams()
+    u, y, _ = edwm_io(1500, seed=4)
+    ident = identify(method, u[:, 0], u[:, 1], y[:, 0], y[:, 1], TS)
+    N = 1200
+    rng = np.random.default_rng(8)
+    U = 120.0 + 10.0 * np.sign(rng.standard_normal(N))
+    F = 500.0 + 200.0 * np.sin(2 * np.pi * np.arange(N) * TS)
+    yv = simulate_edwm_scalar(p.with_R(0.3), TS, U, F)
+    fast, slow = (make_estimator(method, TS, identification=ident, accept_samples=100)
+                  for _ in range(2))
+    slow.identifier.rec._kern = _jit.interpreted()
+    a = [fast.update(float(U[k]), float(yv[k, 0]), float(yv[k, 1])) for k in range(N)]
+    b = [slow.update(float(U[k]), float(yv[k, 0]), float(yv[k, 1])) for k in range(N)]
+    assert slow._kstep[0] is _jit.interpreted().mode3_subspace_sample or method == "rls"
+    assert fast.models_accepted_ > 0
+    assert (fast.models_accepted_, fast.models_rejected_) == (slow.models_accepted_,
+                                                              slow.models_rejected_)
+    np.testing.assert_allclose(a, b, rtol=1e-12)
+    np.testing.assert_allclose(fast.observer.Ad, slow.observer.Ad, rtol=1e-12)
