@@ -175,6 +175,7 @@ def main(args: argparse.Namespace) -> int:
     from .campaign.executors import ExecutorError
     from .report import CriteriaError, finish_run
     from .report.cli import exit_code, print_outcome, summary_lines
+    from .report.failures import failed_keys
     from .rundir import RunDirError, read_json
 
     if args.jobs is not None and args.jobs < 1:
@@ -213,7 +214,7 @@ def main(args: argparse.Namespace) -> int:
         outcome = None
         report_error = exc
     if outcome is not None and outcome.statistics is not None:
-        for line in summary_lines(outcome.statistics):
+        for line in summary_lines(outcome.statistics, failed_keys(outcome.method_failures)):
             print(line)
     if failed_cells:
         print(f"{len(failed_cells)} cell(s) failed: {', '.join(failed_cells)} "

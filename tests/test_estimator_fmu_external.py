@@ -163,6 +163,25 @@ def test_a_crashing_or_hanging_estimator_fmu_fails_that_method_on_that_wheel_onl
     assert np.isnan(mae[("segfault", "FR")]) and np.isfinite(mae[("segfault", "RL")])
 
 
+
+def test_the_report_names_each_failed_estimator_fmu_with_its_cell_wheel_and_reason(bad_run, capsys):
+    from testbench.report import finish_run
+    from testbench.report.cli import print_outcome
+
+    outcome = finish_run(bad_run)
+    got = {(f.cell_id, f.method, f.wheels): f.reason for f in outcome.method_failures}
+    assert set(got) == {("est_turn__clean", ident, (wheel,)) for ident, (wheel, _, _) in FAULTS.items()}
+    html_text = outcome.index_html.read_text(encoding="utf-8")
+    print_outcome(outcome)
+    out = capsys.readouterr().out
+    for ident, (wheel, _, words) in FAULTS.items():
+        reason = got[("est_turn__clean", ident, (wheel,))]
+        assert words in reason and "\n" not in reason
+        assert f"method FAILED: {ident} in cell est_turn__clean, wheel {wheel}: {reason}\n" in out
+        assert (f'<tr class="failed" data-method="{ident}"><td>est_turn__clean</td><td>{ident}</td>'
+                f"<td>{wheel}</td>") in html_text
+    assert out.index("method FAILED") < out.index(str(outcome.index_html))  # path stays last
+
 def test_a_failing_run_ends_that_run_and_the_next_run_starts_afresh(tmp_path, fmus):
     """Two runs of the dynamometer: the FMU fails 0.05 s into each, fresh instance each time."""
     (tmp_path / "map.toml").write_text(textwrap.dedent(MAPPING))

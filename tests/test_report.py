@@ -331,3 +331,64 @@ def test_every_method_id_has_a_display_name():
     from testbench.report.figures import METHOD_LABELS
 
     assert set(METHODS) <= set(METHOD_LABELS), sorted(set(METHODS) - set(METHOD_LABELS))
+
+
+def _record_failures(run: Path, cell: str, failures: dict) -> None:
+    path = run / "cells" / cell / "status.json"
+    status = json.loads(path.read_text(encoding="utf-8"))
+    path.write_text(json.dumps({**status, "method_failures": failures}), encoding="utf-8")
+
+
+def test_method_failures_are_listed_marked_and_printed(tmp_path, capsys):
+    """A method that failed inside a finished cell (status.json method_failures) is named with
+    its cell, wheels and one-line reason (table, at a glance, console), marked "failed" where
+    its values would be, and never left out: not in the summary when it has no metrics, not in
+    the eigenvalue table when it failed in identification."""
+    run = write_run(tmp_path, FixtureSpec(validation=("jturn",), cases=("clean", "noise"),
+                                          n=300))
+    m = pd.read_parquet(run / "metrics.parquet")
+    crashed = (m.method == "csir") & (m.case == "noise") & m.wheel.isin(["FR", "RR", "mean"])
+    m.loc[crashed, "value"] = np.nan  # what a run records from the crash on
+    m = m[~((m.method == "pio_model") & (m.case == "clean"))]  # a failed method without rows
+    m.to_parquet(run / "metrics.parquet", index=False)
+    write_csv(run / "metrics.csv", m)
+    crash = "the estimator FMU crashed the process running it\n  (SIGSEGV) at t = 0.100 s"
+    _record_failures(run, "jturn__noise", {"csir/RR": crash, "csir/FR": crash})
+    _record_failures(run, "jturn__clean", {f"pio_model/{w}": "no identification/tuning result"
+                                           for w in ("FL", "FR", "RL", "RR")})
+    _record_failures(run, "dyno_ident__clean", {"pio_model/FL": "tuning: every point failed"})
+    outcome = finish_run(run)
+    s = parse(outcome.index_html.read_text(encoding="utf-8"))
+    one_line = "the estimator FMU crashed the process running it (SIGSEGV) at t = 0.100 s"
+    assert s.tables["method-failures-table"] == [
+        ["cell", "method", "wheels", "reason"],
+        ["dyno_ident__clean", "model-based PIO", "FL", "tuning: every point failed"],
+        ["jturn__clean", "model-based PIO", "FL, FR, RL, RR", "no identification/tuning result"],
+        ["jturn__noise", "C-SIR", "FR, RR", one_line]]
+    text = " ".join(" ".join(s.text).split())
+    assert "3 method failures (a method that stopped inside a finished cell" in text
+    assert "C-SIR in cell jturn__noise, wheels FR, RR" in text
+    assert "Non-finite metrics" not in text  # the NaN is explained as a failure, not a divergence
+    ours = {}  # (case, method cell) -> our four values
+    case = None
+    for r in s.tables["summary-jturn"][2:]:
+        if r[0] in ("without noise or interference", "with noise"):
+            case, r = r[0], r[1:]
+        ours[(case, r[0])] = r[1:5]
+    assert ours[("with noise", "C-SIR failed")] == ["NaN"] * 4
+    assert ours[("without noise or interference", "model-based PIO failed")] == ["\u2013"] * 4
+    assert ours[("with noise", "model-based PIO")] != ["\u2013"] * 4  # failed in clean only
+    assert ["dyno_ident", "clean", "model-based PIO failed",
+            "cell dyno_ident__clean, wheel FL: tuning: every point failed"] in s.tables["eig-error-table"]
+    assert [(f.cell_id, f.method, f.wheels) for f in outcome.method_failures] == [
+        ("dyno_ident__clean", "pio_model", ("FL",)),
+        ("jturn__clean", "pio_model", ("FL", "FR", "RL", "RR")),
+        ("jturn__noise", "csir", ("FR", "RR"))]
+    capsys.readouterr()
+    assert run_cli(run) == 0  # a failed method is a result of the run, not a failed cell
+    out = capsys.readouterr().out
+    assert f"method FAILED: csir in cell jturn__noise, wheels FR, RR: {one_line}\n" in out
+    assert "method FAILED: pio_model in cell dyno_ident__clean, wheel FL: tuning: every point " \
+           "failed\n" in out
+    noise = [line.split() for line in out.splitlines() if line.split()[:2] == ["jturn", "noise"]]
+    assert noise and noise[0][4:6] == ["csir", "failed"], out  # its mean error: not "n/a"

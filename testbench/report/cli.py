@@ -5,9 +5,10 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from typing import TextIO
+from typing import Collection, TextIO
 
 from .criteria import CriteriaError
+from .failures import failed_keys, failure_lines
 from .finish import RunOutcome, finish_run
 from .intervals import NO_VERDICT
 from .statistics import RunStatistics
@@ -24,16 +25,22 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
                      "malformed criteria).")
 
 
-def summary_lines(stats: RunStatistics) -> list[str]:
+def summary_lines(stats: RunStatistics,
+                  failed: Collection[tuple[str, str, str, str]] = ()) -> list[str]:
     """The validation cells for the console (mean error, mean over the wheels): per compared
     pair (CFF-SIR / C-SIR first) both means, with repeats their 95 % intervals, the paired
     ratio and the verdict from its interval (none with one repeat: one number is not a
-    verdict); without any pair, every method's mean error per cell."""
+    verdict); without any pair, every method's mean error per cell. A method of ``failed``
+    ((manoeuvre, case, variant, method): it failed in a cell of that key) without a finite
+    mean reads "failed", not "n/a"."""
     def num(x: float) -> str:
         return f"{x:.4g}" if math.isfinite(x) else "n/a"
 
     def mean(man: str, case: str, variant: str, method: str) -> str:
         row = stats.mean(man, case, variant, method, "mae")
+        finite = row is not None and math.isfinite(row["mean"])
+        if not finite and (man, case, variant, method) in failed:
+            return "failed"
         if row is None:
             return "n/a"
         text = num(row["mean"])
@@ -93,6 +100,8 @@ def print_outcome(outcome: RunOutcome, stream: TextIO | None = None) -> None:
               f"(JUnit: {outcome.junit_xml})", file=stream)
     for cell in outcome.failed_cells:
         print(f"cell FAILED: {cell}", file=stream)
+    for line in failure_lines(outcome.method_failures):
+        print(line, file=stream)
     if outcome.missing_cells:
         print(incomplete_line(outcome), file=stream)
     print(outcome.index_html, file=stream)
@@ -122,7 +131,7 @@ def main(args: argparse.Namespace) -> int:
         print(f"fxbench report: error: {exc}", file=sys.stderr)
         return 2
     if outcome.statistics is not None:
-        for line in summary_lines(outcome.statistics):
+        for line in summary_lines(outcome.statistics, failed_keys(outcome.method_failures)):
             print(line)
     print_outcome(outcome)
     return exit_code(outcome)

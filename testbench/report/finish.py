@@ -24,6 +24,7 @@ from ..rundir import (
 from .baseline import DEFAULT_TOLERANCE, BaselineComparison, compare_runs
 from .baseline_html import render_comparison
 from .criteria import Check, evaluate_criteria, parse_criteria
+from .failures import MethodFailure, method_failures
 from .html import render_report
 from .junit import baseline_junit_xml, change_message, criteria_json, junit_xml
 from .statistics import RunStatistics, StatisticsError, run_statistics
@@ -57,6 +58,8 @@ class RunOutcome:
         Written only when the configuration declares criteria.
     statistics : RunStatistics or None
         Means, intervals and paired comparisons (``statistics.csv``, ``paired.csv``).
+    method_failures : list of MethodFailure
+        Methods that failed inside finished cells (``method_failures`` of their status).
     """
 
     run_dir: Path
@@ -70,6 +73,7 @@ class RunOutcome:
     junit_xml: Path | None = None
     criteria_json: Path | None = None
     statistics: RunStatistics | None = None
+    method_failures: list[MethodFailure] = field(default_factory=list)
 
     @property
     def passed(self) -> int:
@@ -125,7 +129,8 @@ def finish_run(run_dir: str | os.PathLike[str]) -> RunOutcome:
         checks=checks, failed_cells=[c.cell_id for c in run.cells if c.state != "done"],
         missing_cells=run.missing_cells, planned=len(run.planned_cells or run.cells),
         running=run_dir_lock.holder(run.path),
-        junit_xml=junit_path, criteria_json=json_path, statistics=stats)
+        junit_xml=junit_path, criteria_json=json_path, statistics=stats,
+        method_failures=method_failures(run))
 
 
 def _check_intact(run: RunData) -> None:

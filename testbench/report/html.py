@@ -14,6 +14,7 @@ from typing import Sequence
 from .. import __version__
 from ..rundir import CellStatus, RunData
 from .criteria import Check
+from .failures import failed_keys, failures_table, method_failures
 from .figures import (eigen_figure, fmt_value, fx_figure, method_label, trace_layout,
                       zoom_window)
 from .intervals import BETTER, NO_VERDICT, NOT_DISTINGUISHABLE, WORSE
@@ -68,6 +69,7 @@ td.ratio.good{color:var(--good)} td.ratio.bad{color:var(--bad);font-weight:700}
 span.ci{display:block;font-size:11px;color:var(--muted);font-style:normal}
 span.verdict-word{display:block;font-size:11px;font-weight:700;font-style:normal}
 tr.failed td,tr.failed th{background:var(--badbg)}
+a.failed-word{color:var(--bad);font-weight:700;font-size:11px}
 tr.error td{background:#fff8e1}
 .criteria tr.passed td.verdict{color:var(--good);font-weight:700}
 .criteria tr.failed td.verdict{color:var(--bad);font-weight:700}
@@ -214,7 +216,15 @@ def _glance(run: RunData, checks: Sequence[Check] | None, stats: RunStatistics) 
                                (NO_VERDICT, "no verdict")):
             if counts[verdict]:
                 items.append(f"<li>{esc(title)}:{listing(counts[verdict])}</li>")
-    nan = non_finite(stats)
+    fails = method_failures(run)
+    if fails:
+        items.append(f"<li><strong>{_n(len(fails), 'method failure')}</strong> (a method that "
+                     "stopped inside a finished cell: its metrics from then on are NaN, not a "
+                     "result): " + esc("; ".join(f"{method_label(f.method)} in {f.where}"
+                                                 for f in fails))
+                     + ' (reasons under <a href="#method-failures">method failures</a>).</li>')
+    explained = failed_keys(fails)
+    nan = [k for k in non_finite(stats) if k not in explained]
     if nan:
         items.append("<li><strong>Non-finite metrics</strong> (NaN or inf in at least one "
                      "repeat: the estimate diverged or broke down) for " + esc(", ".join(
@@ -385,7 +395,8 @@ def _identification_section(run: RunData, stats: RunStatistics) -> tuple[str, in
                        f"<figcaption>{esc(cell.cell_id)}, wheel {w}.</figcaption></figure>")
     if not icells:
         out.append('<p class="note">This run has no identification cells.</p>')
-    out.append("<h3>Eigenvalue tracking error</h3>" + eig_error_table(stats))
+    out.append("<h3>Eigenvalue tracking error</h3>"
+               + eig_error_table(stats, method_failures(run)))
     tuning = run.metadata.get("tuning") if isinstance(run.metadata, dict) else None
     quality = identification_quality_table(tuning.get("chosen") if isinstance(tuning, dict) else None)
     if quality:
@@ -437,6 +448,12 @@ def _facts_section(run: RunData) -> str:
             rows.append(f"<tr><th>{esc(key)}</th><td>{value_html(value)}</td></tr>")
     out.append(f'<table class="kv" id="facts-table">{"".join(rows)}</table>')
     out.append("<h3>Cells</h3>" + cells_table(run))
+    fails = method_failures(run)
+    if fails:
+        out.append('<h3 id="method-failures">Method failures</h3><p class="note">Methods that '
+                   "stopped inside a finished cell (the other methods and wheels ran to the "
+                   "end); the whole message is in the cell's status.json.</p>"
+                   + failures_table(fails))
     out.append("<h3>Configuration as run (config.toml)</h3>")
     out.append(f'<pre id="config-text">{esc(run.config_text) or "(no config.toml)"}</pre>')
     out.append("</section>")

@@ -16,6 +16,7 @@ from ..disturbances import CASES
 from ..rundir import RunData
 from ..signals import WHEELS
 from .criteria import METRICS, Check
+from .failures import MethodFailure, failed_keys, method_failures
 from .figures import fmt_value, method_label, order_methods
 from .intervals import BETTER, NO_VERDICT, NOT_DISTINGUISHABLE, WORSE
 from .reference import CITATION, published_table_for
@@ -109,6 +110,8 @@ def _failed(run: RunData, manoeuvre: str, case: str, variant: str) -> list[Any]:
 
 
 _SUMMARY_METRICS = ("mae", "mse", "rmse", "nrmse_pct")
+#: beside a method that failed in a cell of the row (the reason: the method failures table)
+FAILED_MARK = ' <a class="failed-word" href="#method-failures">failed</a>'
 
 
 def summary_table(run: RunData, stats: RunStatistics, manoeuvre: str, variant: str,
@@ -125,7 +128,9 @@ def summary_table(run: RunData, stats: RunStatistics, manoeuvre: str, variant: s
     m = sm[(sm["manoeuvre"] == manoeuvre) & (sm["variant"] == variant) & (sm["wheel"] == "mean")]
     cells = [c for c in run.cells if c.manoeuvre == manoeuvre and c.variant == variant]
     cases = order_cases(sorted({c.case for c in cells} | set(m["case"])))
-    methods = order_methods(sorted(set(m["method"])))
+    failed_methods = {k for k in failed_keys(method_failures(run))
+                      if (k[0], k[2]) == (manoeuvre, variant)}
+    methods = order_methods(sorted(set(m["method"]) | {k[3] for k in failed_methods}))
     kind = cells[0].kind if cells else "validation"
     pub = published_table_for(manoeuvre, kind) if variant == NOMINAL else None
     units = {k: unit_html(metric_unit(run.metrics, k)) for k in _SUMMARY_METRICS}
@@ -152,7 +157,8 @@ def summary_table(run: RunData, stats: RunStatistics, manoeuvre: str, variant: s
     for case in cases:
         failed = _failed(run, manoeuvre, case, variant)
         mc = m[m["case"] == case]
-        meths = [x for x in methods if not mc[mc["method"] == x].empty]
+        meths = [x for x in methods if not mc[mc["method"] == x].empty
+                 or (manoeuvre, case, variant, x) in failed_methods]  # failed: never absent
         failures = "; ".join(f"cell {c.cell_id} {c.state}: {c.error or 'no error recorded'}"
                              for c in failed)
         if failed and not meths:
@@ -168,7 +174,8 @@ def summary_table(run: RunData, stats: RunStatistics, manoeuvre: str, variant: s
             if i == 0:
                 tr += (f'<th rowspan="{len(meths) + len(pairs)}" class="case">'
                        f"{esc(case_label(case))}</th>")
-            tr += f"<td>{esc(method_label(meth))}</td>"
+            mark = FAILED_MARK if (manoeuvre, case, variant, meth) in failed_methods else ""
+            tr += f"<td>{esc(method_label(meth))}{mark}</td>"
             tr += "".join(f'<td class="num" data-metric="{k}">'
                           f"{mean_html(stats.mean(manoeuvre, case, variant, meth, k))}</td>"
                           for k in _SUMMARY_METRICS)
@@ -244,12 +251,14 @@ def criteria_table(checks: Sequence[Check]) -> str:
             f'<tbody>{"".join(rows)}</tbody></table>')
 
 
-def eig_error_table(stats: RunStatistics) -> str:
+def eig_error_table(stats: RunStatistics, failures: Sequence[MethodFailure] = ()) -> str:
     """Eigenvalue tracking error per identification cell and method (per wheel and the wheel
-    mean; with repeats the mean over them)."""
+    mean; with repeats the mean over them); a method that failed in an identification cell
+    (no track, so no value) gets a row with the reason."""
     sm = stats.summary
     m = sm[sm["metric"] == "eig_err"]
-    if m.empty:
+    ident_failures = [f for f in failures if f.kind == "identification"]
+    if m.empty and not ident_failures:
         return "<p>No eigenvalue tracking error in the metrics table.</p>"
     unit = unit_html(next((u for u in m["unit"] if u), "-"))
     wheels = [w for w in (*WHEELS, "mean") if w in set(m["wheel"])]
@@ -271,6 +280,14 @@ def eig_error_table(stats: RunStatistics) -> str:
                     var = f"<td>{esc(variant)}</td>" if several else ""
                     rows.append(f"<tr><td>{esc(man)}</td><td>{esc(case)}</td>{var}"
                                 f"<td>{esc(method_label(meth))}</td>{vals}</tr>")
+    have = set(zip(m["manoeuvre"], m["case"], m["variant"], m["method"]))
+    for f in ident_failures:
+        if f.key not in have:
+            var = f"<td>{esc(f.variant)}</td>" if several else ""
+            rows.append(f'<tr class="failed"><td>{esc(f.manoeuvre)}</td><td>{esc(f.case)}</td>'
+                        f"{var}<td>{esc(method_label(f.method))}{FAILED_MARK}</td>"
+                        f'<td colspan="{max(len(wheels), 1)}"><code>{esc(f.where)}: '
+                        f"{esc(f.reason)}</code></td></tr>")
     return (f'<table class="detail" id="eig-error-table"><thead>{head}</thead>'
             f'<tbody>{"".join(rows)}</tbody></table>')
 
