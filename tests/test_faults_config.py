@@ -187,6 +187,18 @@ def test_an_unknown_plant_parameter_is_refused_before_the_run(tmp_path):
                            r"Close matches: Jroller")
 
 
+@pytest.mark.parametrize("text, name, value", [
+    ("Jroller = -10.0", "Jroller", r"-10\.0"),
+    ("Jroller = 0.0\nmotorL = -1e-3", "motorL", r"-0\.001"),
+])
+def test_a_physical_parameter_below_its_declared_bound_is_refused_before_the_run(tmp_path, text, name, value):
+    # the Modelica sources declare min = 0 on masses, inertias, resistances, ...; the FMU carries
+    # the bound, and the run refuses a value below it instead of simulating a negative inertia
+    cfg = tiny(tmp_path, scenarios={"tiny_dyno": {"Jroller = 10.0": text}})
+    refused(cfg, tmp_path, rf"scenario 'tiny_dyno' .*'{name}' = {value} is outside \[0, inf\] "
+                           r"\(the FMU's declared min/max\)")
+
+
 # --------------------------------------------------------------------------- scheduler address
 @pytest.mark.parametrize("address, match", [
     ("not an address", r"missing port number"),

@@ -177,5 +177,16 @@ def _convert(var: Any, value: Any) -> Any:
             except (TypeError, ValueError):
                 continue
             if op(value, b):
-                raise ParameterError(f"{name!r} = {value!r} is outside [{var.min}, {var.max}]")
+                raise ParameterError(f"{name!r} = {value!r} is outside {_range(var)} (the FMU's "
+                                     f"declared min/max)")
     return value
+
+
+def _range(var: Any) -> str:
+    """``[min, max]`` of a variable as written for a reader (``-inf``/``inf`` where none)."""
+    def fmt(limit: Any, default: str) -> str:
+        try:
+            return f"{float(limit):g}"
+        except (TypeError, ValueError):
+            return default
+    return f"[{fmt(var.min, '-inf')}, {fmt(var.max, 'inf')}]"
