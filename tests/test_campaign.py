@@ -407,6 +407,13 @@ def test_config_errors_name_the_key_and_the_valid_values(tmp_path, text, match):
         load_config(_cfg_file(tmp_path, text))
 
 
+def test_an_unknown_method_is_named_once_not_also_as_a_grid_budget_problem(tmp_path):
+    with pytest.raises(ConfigError) as err:
+        load_config(_cfg_file(tmp_path, '[campaign]\nmethods = ["nosuch", "pio_model"]\n'))
+    lines = str(err.value).splitlines()[1:]
+    assert len(lines) == 1 and "unknown method 'nosuch'" in lines[0], lines
+
+
 def _without(raw: dict, campaign_keys=()) -> dict:
     out = copy.deepcopy(raw)
     for k in campaign_keys:

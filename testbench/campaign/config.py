@@ -490,6 +490,8 @@ def _read_tuning(tuning: Any, methods: list[Any], rd: _Reader) -> _TuningTable:
                 continue
             target[m] = dict(params)
     for m in methods:
+        if m not in METHODS:  # named once by [campaign].methods; no budget to check
+            continue
         grid = grids.get(m, {})
         for k, v in grid.items():
             if not isinstance(v, list) or not v:
