@@ -553,7 +553,7 @@ def test_cli_exports_and_reports(tmp_path, capsys):
 
 @pytest.mark.parametrize("setup,argv,code,match", [
     (None, ["Nope"], 2, r"unknown model\(s\) Nope; known models: ElectricDriveWheel"),
-    (None, ["ElectricDriveWheel", "--modelica-dir", "{tmp}/missing"], 1, r"does not exist"),
+    (None, ["ElectricDriveWheel", "--modelica-dir", "{tmp}/missing"], 2, r"does not exist"),
     ("syntax", ["ElectricDriveWheel", "--modelica-dir", "{tmp}/mo"], 1,
      r"syntax error in .*package\.mo:4"),
     ("when", ["ElectricDriveWheel", "--modelica-dir", "{tmp}/mo"], 1, r"when-equation"),
@@ -579,6 +579,30 @@ def test_cli_user_errors_exit_nonzero_without_traceback(tmp_path, capsys, monkey
     assert rc == code
     assert "Traceback" not in err
     assert __import__("re").search(match, err), err
+
+
+def test_without_the_source_tree_each_command_says_what_is_missing(tmp_path, capsys, monkeypatch,
+                                                                    exported_fmus):
+    """A non-editable install ('pip install .') has no modelica/ beside its packages: export and
+    run give one line naming the missing folder and the supported install, exit 2; check-fmu
+    still checks an FMU, leaving out only its staleness."""
+    from testbench.cli import main as fxbench
+    from testbench.exporter import api, sources
+
+    site = tmp_path / "site-packages"  # where REPO_ROOT points in such an install
+    monkeypatch.setattr(sources, "DEFAULT_MODELICA_DIR", site / "modelica")
+    monkeypatch.setattr(api, "DEFAULT_MODELICA_DIR", site / "modelica")
+    monkeypatch.setattr(api, "DEFAULT_FMU_DIR", site / "fmu")
+    monkeypatch.chdir(tmp_path)
+    want = (f"the Modelica sources of the plant FMUs are missing: {site / 'modelica'} does not "
+            "exist; fxbench is installed without its source tree")
+    for argv in (["export", "ElectricDriveWheel"], ["run", "--quick"]):
+        assert fxbench(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert len(err.strip().splitlines()) == 1 and want in err and "pip install -e ." in err, err
+    assert fxbench(["check-fmu", str(exported_fmus["ElectricDriveWheel"])]) == 0
+    out = capsys.readouterr().out
+    assert "not checked: the Modelica sources of the plant FMUs are missing" in out
 
 
 def test_console_script_user_error_has_no_traceback(tmp_path):

@@ -7,7 +7,7 @@ import sys
 import time
 
 from .api import BACKENDS, MODELS, export_model
-from .errors import ExportError
+from .errors import ExportError, ModelicaSourceError
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
@@ -27,7 +27,8 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    """Export the requested models; exit 2 for an unknown model, 1 when an export failed."""
+    """Export the requested models; exit 2 for an unknown model or missing Modelica sources,
+    1 when an export failed."""
     models = args.models or list(MODELS)
     unknown = [m for m in models if m not in MODELS]
     if unknown:
@@ -41,6 +42,6 @@ def main(args: argparse.Namespace) -> int:
                                 fmi_version=args.fmi_version, modelica_dir=args.modelica_dir)
         except ExportError as exc:
             print(f"fxbench export: error: {name}: {exc}", file=sys.stderr)
-            return 1
+            return 2 if isinstance(exc, ModelicaSourceError) else 1
         print(f"{path}  ({time.perf_counter() - t0:.1f} s)")
     return 0

@@ -19,6 +19,10 @@ DEFAULT_MODELICA_DIR = REPO_ROOT / "modelica"
 DEFAULT_FMU_DIR = REPO_ROOT / "fmu"
 #: Name of the Modelica package holding the plant models.
 PACKAGE = "FxBench"
+#: Why the default folders can be missing, and the remedy (README, Install).
+NO_SOURCE_TREE = ("fxbench is installed without its source tree ('pip install .' copies the "
+                  "Python packages only, not modelica/): clone the repository and install it "
+                  "with 'pip install -e .' in the clone (README, Install)")
 
 
 def modelica_files(modelica_dir: Path | str | None = None) -> list[Path]:
@@ -30,6 +34,9 @@ def modelica_files(modelica_dir: Path | str | None = None) -> list[Path]:
         If the folder does not exist or holds no ``.mo`` file.
     """
     folder = Path(modelica_dir) if modelica_dir is not None else DEFAULT_MODELICA_DIR
+    if not folder.is_dir() and folder == DEFAULT_MODELICA_DIR:
+        raise ModelicaSourceError(f"the Modelica sources of the plant FMUs are missing: {folder} "
+                                  f"does not exist; {NO_SOURCE_TREE}")
     if not folder.is_dir():
         raise ModelicaSourceError(
             f"Modelica source folder {folder} does not exist (expected the package "

@@ -166,7 +166,7 @@ def _describe(md: Any, path: Path, out: TextIO) -> None:
 
 def _staleness(path: Path) -> tuple[str, bool]:
     """(line to print, stale?) for our FMUs; ('', False) for anyone else's."""
-    from testbench.exporter import fmu_metadata, fmu_source_hash, is_stale
+    from testbench.exporter import ModelicaSourceError, fmu_metadata, fmu_source_hash, is_stale
 
     try:
         meta = fmu_metadata(path)
@@ -174,8 +174,11 @@ def _staleness(path: Path) -> tuple[str, bool]:
         return "", False
     if not meta:
         return "", False
-    stale = is_stale(path)
     digest = fmu_source_hash(path) or "none recorded"
+    try:
+        stale = is_stale(path)
+    except ModelicaSourceError as exc:  # no modelica/ to compare with: not checked, not stale
+        return f"Modelica hash  {digest[:16]}... not checked: {exc}", False
     verdict = ("STALE: built from other Modelica sources or another exporter version; "
                "rebuild with `fxbench export`") if stale else "up to date with modelica/"
     return f"Modelica hash  {digest[:16]}... {verdict}", stale
