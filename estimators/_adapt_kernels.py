@@ -27,7 +27,11 @@ import math
 import numpy as np
 
 from ._filter_kernels import P_COEF, pio_step
+from ._kernels import EXTRACT, I_SINCE_EXTRACT, I_STRUCT, extract_structured
+from ._kernels import OK as EXTRACTED
 from ._online_kernels import regression_sample, subspace_sample
+from ._regression_kernels import MODEL
+from ._regression_kernels import views as regression_views
 
 __all__ = ["mode3_subspace_sample", "mode3_regression_sample", "take_candidate",
            "physical_states"]
@@ -50,8 +54,17 @@ M_P3 = 19
 M_KP_SCALE = 20
 M_INFO = 21  # figures of the last rejection (2)
 M_AE = 23  # error-system matrix of the last design (3x3, row-major)
-M_BUF = 32
+M_SCALES = 32  # the identifier's signal scales s_U, s_Fx, s_i, s_w
+M_MODEL = 36  # the last model the identifier formed in the kernel (scaled): A, then B (2x2 each)
+M_EXTRACT = 44  # status of a failed structured extraction in the kernel, then its figure
+M_EXINFO = 45
+M_CAND = 46  # take_candidate's status for the model at M_MODEL
+M_BUF = 48
 N_MS = M_BUF  # plus 6 per buffer row
+
+# codes in ms[M_CODE] besides the identifier's own (0, 1: nothing to do)
+TAKEN = 10  # the identifier formed a model in the kernel (M_MODEL), tested (M_CAND)
+NOT_EXTRACTED = 11  # the structured extraction in the kernel failed (M_EXTRACT, M_EXINFO)
 
 # take_candidate's status
 ACCEPTED = 0
@@ -64,6 +77,7 @@ FEW_SAMPLES = 6  # the acceptance buffer is not full
 COST = 7  # prediction cost M_INFO[0] above the current model's M_INFO[1]
 DESIGN_NO_FORCE = 8  # Dd has no wheel-speed component
 DESIGN_UNSTABLE = 9  # the error system (M_AE) is not stable
+NAN_IDENTIFIED = 10  # the identifier's (scaled) model contains NaN/Inf
 
 # the near-defect limit of estimators.pipeline (Frobenius condition of the eigenvectors)
 COND_LIMIT = 1e8
@@ -78,7 +92,10 @@ def mode3_subspace_sample(U, i, w, ms, s, os, lp, fa, ia):  # pragma: no cover -
     if fx == fx:
         pu, pi, pw = ms[M_PREV], ms[M_PREV + 1], ms[M_PREV + 2]
         if _pair(U, i, w, fx, ms):
-            ms[M_CODE] = subspace_sample(pu, fx, pi, pw, os, lp, fa, ia)
+            code = subspace_sample(pu, fx, pi, pw, os, lp, fa, ia)
+            if code == EXTRACT and ia[I_STRUCT] != 0:
+                code = _extract_and_test(ms, s, fa, ia)
+            ms[M_CODE] = code
     return fx
 
 
@@ -89,8 +106,42 @@ def mode3_regression_sample(U, i, w, ms, s, os, lp, ra, ri):  # pragma: no cover
     if fx == fx:
         pu, pi, pw = ms[M_PREV], ms[M_PREV + 1], ms[M_PREV + 2]
         if _pair(U, i, w, fx, ms):
-            ms[M_CODE] = regression_sample(pu, fx, pi, pw, os, lp, ra, ri)
+            code = regression_sample(pu, fx, pi, pw, os, lp, ra, ri)
+            if code == MODEL:
+                theta = regression_views(ra, ri).Theta
+                code = _test_scaled(theta[:, :2], theta[:, 2:], ms, s)
+            ms[M_CODE] = code
     return fx
+
+
+def _extract_and_test(ms, s, fa, ia):  # pragma: no cover - compiled
+    """The structured extraction the identifier's schedule asked for (what
+    :meth:`estimators.recursive.RecursiveN4SID._extract` runs) and, extracted, the test of the
+    model (:func:`_test_scaled`); returns the code TAKEN or NOT_EXTRACTED."""
+    ia[I_SINCE_EXTRACT] = 0
+    status, A, B, info = extract_structured(fa, ia)
+    if status != EXTRACTED:
+        ms[M_EXTRACT] = status
+        ms[M_EXINFO] = info
+        return NOT_EXTRACTED
+    return _test_scaled(A, B, ms, s)
+
+
+def _test_scaled(A, B, ms, s):  # pragma: no cover - compiled
+    """The identifier's new model on scaled signals (``A``, ``B`` 2x2, every state measured)
+    into ``ms[M_MODEL:]``, in physical units (:func:`physical_states`) through
+    :func:`take_candidate` (status to ``ms[M_CAND]``); returns TAKEN."""
+    for r in range(2):
+        for k in range(2):
+            ms[M_MODEL + 2 * r + k] = A[r, k]
+            ms[M_MODEL + 4 + 2 * r + k] = B[r, k]
+    Ap = np.empty((2, 2))
+    Bp = np.empty((2, 2))
+    if physical_states(A, B, ms[M_SCALES:M_SCALES + 4], Ap, Bp):
+        ms[M_CAND] = take_candidate(Ap, Bp, ms, s)
+    else:
+        ms[M_CAND] = NAN_IDENTIFIED
+    return TAKEN
 
 
 def _pair(U, i, w, fx, ms):  # pragma: no cover - compiled
@@ -421,7 +472,8 @@ def _dlyap3(Ae, d0, d1):  # pragma: no cover - compiled
     return W
 
 
-KERNELS = ("mode3_subspace_sample", "mode3_regression_sample", "_pair", "eig2", "_matfun",
+KERNELS = ("mode3_subspace_sample", "mode3_regression_sample", "_extract_and_test",
+           "_test_scaled", "_pair", "eig2", "_matfun",
            "_gamma_factor", "continuous2", "zoh2", "physical_states", "take_candidate", "_prediction_cost",
            "_design", "_schur_stable3", "_dlyap3")
 

@@ -48,7 +48,7 @@ import numpy as np
 from . import _jit
 from . import _regression_kernels as RK
 from .errors import NotReadyError
-from .statespace import StateSpaceModel
+from .statespace import LazyModel, StateSpaceModel
 from .validation import (
     as_real_vector, check_beta, check_nonfinite_policy, check_positive_int, check_real,
 )
@@ -63,6 +63,8 @@ class _RecursiveRegression:
 
     _IV = 0
     _LAG = 1
+    #: the current model (built on first access when a kernel formed it)
+    _model = LazyModel()
 
     def __init__(
         self,
@@ -165,6 +167,10 @@ class _RecursiveRegression:
             self.n_skipped_ += 1
             self.break_sequence()
         return False
+
+    def _kernel_model(self, src: np.ndarray, off: int) -> None:
+        """A model a kernel formed (``[A B]`` of ``Theta`` copied to ``src[off:]``)."""
+        LazyModel.pending(self, src, off, self.n, self.m, self.dt)
 
     def has_model(self) -> bool:
         """Whether :meth:`model` would return a model."""

@@ -701,6 +701,7 @@ class IdentifiedFxEstimator:
         obs = self.observer
         ms[AK.M_PHI1], ms[AK.M_KAPPA], ms[AK.M_P3] = pole_coefficients(poles, self.Ts)
         ms[AK.M_KP_SCALE] = obs.kp_scale if obs.improved else 0.0
+        ms[AK.M_SCALES : AK.M_SCALES + 4] = scales
         return ms
 
     def __getstate__(self) -> dict:
@@ -731,9 +732,24 @@ class IdentifiedFxEstimator:
         code = self._ms[AK.M_CODE]
         if code == 0.0 or code == 1.0:  # nothing for the identifier's caller (most samples)
             return fx
-        if self.identifier._after_sample(int(code)):
+        if code == AK.TAKEN:  # a model formed and tested in the kernel
+            self._taken()
+        elif code == AK.NOT_EXTRACTED:
+            ms = self._ms
+            self.identifier.rec._structured_outcome(int(ms[AK.M_EXTRACT]), None, None,
+                                                    float(ms[AK.M_EXINFO]))
+        elif self.identifier._after_sample(int(code)):
             self._take_model()
         return fx
+
+    def _taken(self) -> None:
+        """The Python part of a model the kernel formed and tested: the identifier's model
+        (built when asked for), then the outcome of the test."""
+        ident = self.identifier
+        ident.rec._kernel_model(self._ms, AK.M_MODEL)
+        ident._phys = None
+        ident._eig = None
+        self._outcome(int(self._ms[AK.M_CAND]), None)
 
     def _bind_kernel(self) -> tuple:
         """The per-sample kernel of this identifier and its state arrays."""
@@ -766,8 +782,12 @@ class IdentifiedFxEstimator:
         except (ModelExtractionError, NotReadyError, np.linalg.LinAlgError) as exc:
             self._reject(str(exc))
             return
-        A = model.A
-        status = kern.take_candidate(A, model.B, ms, self.observer._s)
+        self._outcome(kern.take_candidate(model.A, model.B, ms, self.observer._s), model.A)
+
+    def _outcome(self, status: int, A: np.ndarray | None) -> None:
+        """Count the candidate model ``A`` (physical coordinates; None: the scaled one of the
+        kernel) taken or refused (the message formed when it is read)."""
+        ms = self._ms
         if status == AK.ACCEPTED:
             self.observer._adopt_coefficients(ms[AK.M_AE : AK.M_AE + 9].reshape(3, 3).copy())
             self.models_accepted_ += 1
@@ -778,7 +798,8 @@ class IdentifiedFxEstimator:
             self._rejection = (status, float(ms[AK.M_INFO]), float(ms[AK.M_INFO + 1]))
         elif status == AK.DESIGN_UNSTABLE:
             self._rejection = (status, ms[AK.M_AE : AK.M_AE + 9].reshape(3, 3).copy())
-        else:
+        else:  # eigenvalues for the message: the scaled model's are the physical model's
+            A = ms[AK.M_MODEL : AK.M_MODEL + 4].reshape(2, 2) if A is None else A
             self._rejection = (status, A.copy())
 
     @property
@@ -814,6 +835,8 @@ class IdentifiedFxEstimator:
 def _rejection_message(status: int, A: np.ndarray) -> str:
     """Why :meth:`IdentifiedFxEstimator._take_model` refused the model ``A`` (physical
     coordinates) with the kernel's status (:mod:`estimators._adapt_kernels`)."""
+    if status == AK.NAN_IDENTIFIED:
+        return "the identified model contains NaN/Inf"
     if status in (AK.NAN_MODEL, AK.NAN_NEW):
         return "model contains NaN/Inf"
     if status == AK.NO_LOG:

@@ -112,7 +112,7 @@ from scipy.linalg import LinAlgError
 from . import _jit
 from . import _kernels as K
 from .errors import InsufficientExcitationError, ModelExtractionError, NotReadyError
-from .statespace import StateSpaceModel
+from .statespace import LazyModel, StateSpaceModel
 from .subspace_core import (
     RCOND_TOL,
     Compression,
@@ -299,6 +299,9 @@ class RecursiveN4SID:
     beta_ = _FloatState(K.F_BETA_LAST)
     _aff_slow = _FloatState(K.F_AFF_SLOW, none_is_nan=True)
     _aff_fast = _FloatState(K.F_AFF_FAST)
+
+    #: the current model (built on first access when a kernel extracted it)
+    _model = LazyModel()
 
     #: subspace iterations of the warm-started extraction before falling back to the full eigh
     SUBSPACE_MAXITER = 12
@@ -698,8 +701,13 @@ class RecursiveN4SID:
     def _extract_structured(self) -> bool:
         """Structured extraction (known ``C = I``) from the moments ``M``
         (:func:`estimators._kernels.extract_structured`)."""
-        self.subspace_iterations_ = 0
         status, A, B, info = self._kernels().extract_structured(self._fa, self._ia)
+        return self._structured_outcome(status, A, B, info)
+
+    def _structured_outcome(self, status: int, A: np.ndarray | None, B: np.ndarray | None,
+                            info: float) -> bool:
+        """The Python part of :func:`estimators._kernels.extract_structured`'s outcome."""
+        self.subspace_iterations_ = 0
         if status == K.COND_FAIL:
             self._lose_excitation(f"cond(U U^T) bound {info:.3g}")
             return False
@@ -714,6 +722,11 @@ class RecursiveN4SID:
         l = self.l  # noqa: E741
         self._model = StateSpaceModel._trusted(A, B, np.eye(l), np.zeros((l, self.m)), self.dt)
         return True
+
+    def _kernel_model(self, src: np.ndarray, off: int) -> None:
+        """A structured model a kernel extracted (and left at ``src[off:]``: A, then B)."""
+        self.subspace_iterations_ = 0
+        LazyModel.pending(self, src, off, self.l, self.m, self.dt)
 
     def _extract_subspace(self) -> bool:
         """Subspace extraction by the warm-started kernel; the full ``eigh`` decides the first

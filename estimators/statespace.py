@@ -154,3 +154,33 @@ class StateSpaceModel:
             y[t] = self.C @ x + self.D @ u[t]
             x = self.A @ x + self.B @ u[t]
         return y
+
+
+class LazyModel:
+    """Descriptor of an identifier's current model (``obj._model``): a :class:`StateSpaceModel`
+    or None, or built on first access from the arrays a kernel left (:meth:`pending`), so that a
+    model a kernel extracts costs no Python object until it is asked for."""
+
+    def __get__(self, obj, objtype=None):
+        if obj is None:
+            return self
+        d = obj.__dict__
+        pend = d.get("_pending_model")
+        if pend is not None:
+            src, off, n, m, dt = pend
+            A = src[off : off + n * n].reshape(n, n).copy()
+            B = src[off + n * n : off + n * n + n * m].reshape(n, m).copy()
+            d["_model_obj"] = StateSpaceModel._trusted(A, B, np.eye(n), np.zeros((n, m)), dt)
+            d["_pending_model"] = None
+        return d.get("_model_obj")
+
+    def __set__(self, obj, value) -> None:
+        obj.__dict__["_pending_model"] = None
+        obj.__dict__["_model_obj"] = value
+
+    @staticmethod
+    def pending(obj, src: np.ndarray, off: int, n: int, m: int, dt: float | None) -> None:
+        """The model is ``A = src[off:][:n*n]`` (n, n), ``B`` the next ``n*m`` values (n, m),
+        row-major, ``C = I``, ``D = 0``, read (copied) on first access."""
+        obj.__dict__["_pending_model"] = (src, off, n, m, dt)
+

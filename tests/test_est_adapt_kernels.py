@@ -153,3 +153,32 @@ def test_online_estimator_compiled_equals_interpreted(method):
                                                               slow.models_rejected_)
     np.testing.assert_allclose(a, b, rtol=1e-12)
     np.testing.assert_allclose(fast.observer.Ad, slow.observer.Ad, rtol=1e-12)
+
+
+@pytest.mark.parametrize("method", ["cffsir", "riv"])
+def test_models_formed_in_the_kernel_equal_the_identifiers_own(method):
+    """Mode 3 forms and tests the identifier's models inside its per-sample kernel: the
+    identifier then holds the model it holds when fed the same aligned samples
+    ``(U[t-1], Fx^[t], i[t-1], w[t-1])`` one update at a time."""
+    import copy
+
+    p = EDWMParams()
+    u, y, _ = edwm_io(1500, seed=6)
+    ident = identify(method, u[:, 0], u[:, 1], y[:, 0], y[:, 1], TS)
+    N = 800
+    rng = np.random.default_rng(2)
+    U = 120.0 + 10.0 * np.sign(rng.standard_normal(N))
+    yv = simulate_edwm_scalar(p.with_R(0.3), TS, U, np.full(N, 450.0))
+    est = make_estimator(method, TS, identification=ident)
+    ref = copy.deepcopy(ident.identifier)
+    ref.break_sequence(at_rest=False)
+    models = 0
+    for k in range(N):
+        fx = est.update(float(U[k]), float(yv[k, 0]), float(yv[k, 1]))
+        if k:
+            models += ref.update(float(U[k - 1]), fx, float(yv[k - 1, 0]), float(yv[k - 1, 1]))
+    assert models == est.models_accepted_ + est.models_rejected_ > 50
+    got, want = est.identifier.model_physical(), ref.model_physical()
+    np.testing.assert_array_equal(got.A, want.A)
+    np.testing.assert_array_equal(got.B, want.B)
+    np.testing.assert_array_equal(est.identifier.rec.model().A, ref.rec.model().A)
