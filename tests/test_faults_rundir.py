@@ -16,6 +16,7 @@ import signal
 import subprocess
 import sys
 import time
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pandas as pd
@@ -83,6 +84,21 @@ def test_report_of_a_killed_run_names_the_missing_cells_and_exits_1(killed, tmp_
     html = (run_dir / "index.html").read_text(encoding="utf-8")
     assert "INCOMPLETE: 3 of 6 cells missing (the run has not finished)" in html
     assert "all 3 cells completed" not in html and "all 6 cells completed" not in html
+
+
+def test_junit_of_a_killed_run_lists_each_missing_cell_as_an_error(killed, tmp_path, capsys):
+    run_dir = _copy(killed, tmp_path)
+    config = (run_dir / "config.toml").read_text(encoding="utf-8").replace("criteria = []\n", "")
+    (run_dir / "config.toml").write_text(config + '\n[[criteria]]\nmetric = "mae"\n'
+                                         'method = "pio_model"\nmax = 1e12\n', encoding="utf-8")
+    code, out, _ = _report(run_dir, capsys)
+    assert code == 1
+    missing = sorted(set(TINY_CELLS) - {p.parent.name for p in run_dir.glob("cells/*/status.json")})
+    root = ET.parse(run_dir / "junit.xml").getroot()
+    (cells,) = [s for s in root.iter("testsuite") if s.get("name").endswith(".cells")]
+    assert sorted(c.get("name") for c in cells.iter("testcase")) == missing
+    assert all(c.find("error").get("message").startswith("cell missing") for c in cells.iter("testcase"))
+    assert int(root.get("errors")) >= len(missing)
 
 
 def test_resume_of_the_killed_run_completes_it(killed, finished, tmp_path, capsys):

@@ -120,7 +120,7 @@ def finish_run(run_dir: str | os.PathLike[str]) -> RunOutcome:
         if run.git_commit:
             props["git_commit"] = run.git_commit
         junit_path, json_path = run.path / "junit.xml", run.path / "criteria.json"
-        atomic_write_text(junit_path, junit_xml(checks, run.name, props))
+        atomic_write_text(junit_path, junit_xml(checks, run.name, props, _cells_not_done(run)))
         atomic_write_text(json_path, criteria_json(checks))
     index = run.path / "index.html"
     atomic_write_text(index, render_report(run, checks, stats))
@@ -131,6 +131,15 @@ def finish_run(run_dir: str | os.PathLike[str]) -> RunOutcome:
         running=run_dir_lock.holder(run.path),
         junit_xml=junit_path, criteria_json=json_path, statistics=stats,
         method_failures=method_failures(run))
+
+
+def _cells_not_done(run: RunData) -> list[tuple[str, str]]:
+    """(cell id, one-line reason) of every planned cell that failed or has no record."""
+    out = [(c.cell_id, f"cell {c.state}: " + (c.error or "no error recorded").splitlines()[0])
+           for c in run.cells if c.state != "done"]
+    out += [(cid, "cell missing: it never ran or left no record (the run did not finish)")
+            for cid in run.missing_cells]
+    return out
 
 
 def _check_intact(run: RunData) -> None:

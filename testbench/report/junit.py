@@ -25,7 +25,8 @@ def _clean(text: str) -> str:
 
 
 def junit_xml(checks: Sequence[Check], suite_name: str,
-              properties: dict[str, str] | None = None) -> str:
+              properties: dict[str, str] | None = None,
+              cells_not_done: Sequence[tuple[str, str]] = ()) -> str:
     """Render checks as a JUnit XML document.
 
     Parameters
@@ -35,6 +36,10 @@ def junit_xml(checks: Sequence[Check], suite_name: str,
         Name of the ``<testsuite>`` (the run's name).
     properties : dict, optional
         Extra ``<property>`` entries (run directory, git commit, ...).
+    cells_not_done : sequence of (cell id, reason)
+        Cells of the run that failed or never ran: one ``<error>`` each in a second suite,
+        ``fxbench.<run>.cells``, so that a CI job sees an incomplete run whatever the criteria
+        select.
 
     Returns
     -------
@@ -43,8 +48,9 @@ def junit_xml(checks: Sequence[Check], suite_name: str,
     """
     failures = sum(c.status == "failed" for c in checks)
     errors = sum(c.status == "error" for c in checks)
+    total, all_errors = len(checks) + len(cells_not_done), errors + len(cells_not_done)
     root = ET.Element("testsuites", name="fxbench MiL acceptance criteria",
-                      tests=str(len(checks)), failures=str(failures), errors=str(errors))
+                      tests=str(total), failures=str(failures), errors=str(all_errors))
     suite = ET.SubElement(root, "testsuite", name=_clean(f"fxbench.{suite_name}"),
                           tests=str(len(checks)), failures=str(failures), errors=str(errors),
                           skipped="0")
@@ -67,9 +73,23 @@ def junit_xml(checks: Sequence[Check], suite_name: str,
         else:
             out = ET.SubElement(case, "system-out")
             out.text = _clean(check.message)
+    if cells_not_done:
+        _cells_suite(root, suite_name, cells_not_done)
     ET.indent(root)
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") \
         + "\n"
+
+
+def _cells_suite(root: ET.Element, suite_name: str, cells: Sequence[tuple[str, str]]) -> None:
+    """One ``<testcase>`` with an ``<error>`` per cell that failed or never ran."""
+    suite = ET.SubElement(root, "testsuite", name=_clean(f"fxbench.{suite_name}.cells"),
+                          tests=str(len(cells)), failures="0", errors=str(len(cells)),
+                          skipped="0")
+    for cell_id, reason in cells:
+        case = ET.SubElement(suite, "testcase", name=_clean(cell_id), classname="fxbench.cells",
+                             time="0")
+        el = ET.SubElement(case, "error", message=_clean(reason), type="CellNotDone")
+        el.text = _clean(reason)
 
 
 def _details(check: Check) -> str:
