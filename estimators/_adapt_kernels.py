@@ -33,7 +33,7 @@ from ._online_kernels import regression_sample, subspace_sample
 from ._regression_kernels import MODEL
 from ._regression_kernels import views as regression_views
 
-__all__ = ["mode3_subspace_sample", "mode3_regression_sample", "take_candidate",
+__all__ = ["mode3_sample", "take_candidate",
            "physical_states"]
 
 M_PREV = 0  # previous sample U, i, w
@@ -59,6 +59,7 @@ M_MODEL = 36  # the last model the identifier formed in the kernel (scaled): A, 
 M_EXTRACT = 44  # status of a failed structured extraction in the kernel, then its figure
 M_EXINFO = 45
 M_CAND = 46  # take_candidate's status for the model at M_MODEL
+M_REGRESSION = 47  # the identifier is a regression (1) or a subspace identifier (0)
 M_BUF = 48
 N_MS = M_BUF  # plus 6 per buffer row
 
@@ -83,33 +84,26 @@ NAN_IDENTIFIED = 10  # the identifier's (scaled) model contains NaN/Inf
 COND_LIMIT = 1e8
 
 
-def mode3_subspace_sample(U, i, w, ms, s, os, lp, fa, ia):  # pragma: no cover - compiled
+def mode3_sample(U, i, w, ms, s, os, lp, ida, idi):  # pragma: no cover - compiled
     """One sample: observer step, then ``[U, Fx^] -> [i, w]`` of the previous sample into the
-    buffer and the subspace identifier. Returns Fx^ (NaN: the observer's caller decides);
-    ``ms[M_CODE]`` the identifier's code."""
+    buffer and the identifier (state ``ida``, ``idi``: a subspace identifier's ``fa, ia``, or,
+    with ``ms[M_REGRESSION]`` set, a regression's ``ra, ri``), a model the identifier forms
+    there (structured extraction, regression) tested at once. Returns Fx^ (NaN: the
+    observer's caller decides); ``ms[M_CODE]`` the code for the caller."""
     fx = pio_step(U, i, w, s)
     ms[M_CODE] = 0.0
     if fx == fx:
         pu, pi, pw = ms[M_PREV], ms[M_PREV + 1], ms[M_PREV + 2]
         if _pair(U, i, w, fx, ms):
-            code = subspace_sample(pu, fx, pi, pw, os, lp, fa, ia)
-            if code == EXTRACT and ia[I_STRUCT] != 0:
-                code = _extract_and_test(ms, s, fa, ia)
-            ms[M_CODE] = code
-    return fx
-
-
-def mode3_regression_sample(U, i, w, ms, s, os, lp, ra, ri):  # pragma: no cover - compiled
-    """:func:`mode3_subspace_sample` with a regression identifier."""
-    fx = pio_step(U, i, w, s)
-    ms[M_CODE] = 0.0
-    if fx == fx:
-        pu, pi, pw = ms[M_PREV], ms[M_PREV + 1], ms[M_PREV + 2]
-        if _pair(U, i, w, fx, ms):
-            code = regression_sample(pu, fx, pi, pw, os, lp, ra, ri)
-            if code == MODEL:
-                theta = regression_views(ra, ri).Theta
-                code = _test_scaled(theta[:, :2], theta[:, 2:], ms, s)
+            if ms[M_REGRESSION] != 0.0:
+                code = regression_sample(pu, fx, pi, pw, os, lp, ida, idi)
+                if code == MODEL:
+                    theta = regression_views(ida, idi).Theta
+                    code = _test_scaled(theta[:, :2], theta[:, 2:], ms, s)
+            else:
+                code = subspace_sample(pu, fx, pi, pw, os, lp, ida, idi)
+                if code == EXTRACT and idi[I_STRUCT] != 0:
+                    code = _extract_and_test(ms, s, ida, idi)
             ms[M_CODE] = code
     return fx
 
@@ -472,7 +466,7 @@ def _dlyap3(Ae, d0, d1):  # pragma: no cover - compiled
     return W
 
 
-KERNELS = ("mode3_subspace_sample", "mode3_regression_sample", "_extract_and_test",
+KERNELS = ("mode3_sample", "_extract_and_test",
            "_test_scaled", "_pair", "eig2", "_matfun",
            "_gamma_factor", "continuous2", "zoh2", "physical_states", "take_candidate", "_prediction_cost",
            "_design", "_schur_stable3", "_dlyap3")
@@ -482,8 +476,7 @@ def signatures(nt) -> dict:
     """Signatures of the kernels called from Python (compiled eagerly)."""
     f8, f8c, i8c, f8m = nt.float64, nt.float64[::1], nt.int64[::1], nt.float64[:, :]
     return {
-        "mode3_subspace_sample": f8(f8, f8, f8, f8c, f8c, f8c, f8c, f8c, i8c),
-        "mode3_regression_sample": f8(f8, f8, f8, f8c, f8c, f8c, f8c, f8c, i8c),
+        "mode3_sample": f8(f8, f8, f8, f8c, f8c, f8c, f8c, f8c, i8c),
         "take_candidate": nt.int64(f8m, f8m, f8c, f8c),
         "physical_states": nt.boolean(f8m, f8m, f8c, f8m, f8m),
     }

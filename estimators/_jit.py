@@ -37,7 +37,8 @@ import types
 import warnings
 from pathlib import Path
 
-__all__ = ["kernels", "interpreted", "numba_enabled", "compile_seconds", "KERNEL_MODULES"]
+__all__ = ["kernels", "interpreted", "numba_enabled", "compile_seconds", "KERNEL_MODULES",
+           "KernelUser"]
 
 #: the modules whose ``KERNELS`` make up the kernel namespaces (callees before callers is not
 #: needed: every kernel is replaced by its dispatcher before any is compiled)
@@ -50,6 +51,24 @@ _compiled: types.SimpleNamespace | None = None
 _interpreted: types.SimpleNamespace | None = None
 _tried = False
 _compile_seconds: float | None = None
+
+
+class KernelUser:
+    """Base of the classes whose state arrays the kernels update: the kernels looked up on
+    first use (attribute ``_kern``, None until then and after copying or unpickling)."""
+
+    _kern: types.SimpleNamespace | None = None
+
+    def _kernels(self) -> types.SimpleNamespace:
+        """The kernels (:func:`kernels`, looked up on first use)."""
+        if self._kern is None:
+            self._kern = kernels()
+        return self._kern
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the compiled kernels run this identifier (known after the first update)."""
+        return self._kern is not None and self._kern.compiled
 
 
 def numba_enabled() -> bool:

@@ -143,6 +143,16 @@ def _residual(st, x, y_next):  # pragma: no cover - compiled
         st.err[i] = y_next[i] - s
 
 
+def _matvec(P, x, out):  # pragma: no cover - compiled
+    """``out = P x`` (square ``P``), each entry summed in the order of ``x``."""
+    q = x.shape[0]
+    for a in range(q):
+        s = 0.0
+        for b in range(q):
+            s += P[a, b] * x[b]
+        out[a] = s
+
+
 def _ls_row(st, x, y_next):  # pragma: no cover - compiled
     """Least squares with forgetting: ``g = P x / (beta + x^T P x)``, ``Theta += err g^T``,
     ``P = (P - g x^T P) / beta``, symmetrised."""
@@ -151,11 +161,7 @@ def _ls_row(st, x, y_next):  # pragma: no cover - compiled
     beta = st.ra[A_BETA]
     Pphi = st.work[2]
     g = st.work[3]
-    for a in range(q):
-        s = 0.0
-        for b in range(q):
-            s += P[a, b] * x[b]
-        Pphi[a] = s
+    _matvec(P, x, Pphi)
     s = 0.0
     for a in range(q):
         s += x[a] * Pphi[a]
@@ -201,11 +207,7 @@ def _iv_row(st, x, y_next):  # pragma: no cover - compiled
     beta = st.ra[A_BETA]
     Pphi = st.work[2]
     zP = st.work[3]
-    for a in range(q):
-        s = 0.0
-        for b in range(q):
-            s += P[a, b] * x[b]
-        Pphi[a] = s
+    _matvec(P, x, Pphi)
     for b in range(q):
         s = 0.0
         for a in range(q):
@@ -248,7 +250,7 @@ def _push_output(st, y):  # pragma: no cover - compiled
     ri[R_HCOUNT] = min(ri[R_HCOUNT] + 1, lag)
 
 
-KERNELS = ("views", "reg_step", "_residual", "_ls_row", "_iv_row", "_push_output")
+KERNELS = ("views", "reg_step", "_residual", "_matvec", "_ls_row", "_iv_row", "_push_output")
 
 
 def signatures(nt) -> dict:

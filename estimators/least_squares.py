@@ -56,7 +56,7 @@ from .validation import (
 __all__ = ["RecursiveLeastSquares", "RecursiveIV", "batch_ls", "batch_iv"]
 
 
-class _RecursiveRegression:
+class _RecursiveRegression(_jit.KernelUser):
     """Shared bookkeeping of RLS and RIV (samples, breaks, schedule, model); the per-sample
     arithmetic is the kernel :func:`estimators._regression_kernels.reg_step` (compiled, or
     interpreted without numba) on the state arrays ``(ra, ri)``."""
@@ -137,17 +137,6 @@ class _RecursiveRegression:
         u = as_real_vector(u_t, "u_t", self.m)
         y = as_real_vector(y_t, "y_t", self.n)
         return self._after_step(self._kernels().reg_step(u, y, self._ra, self._ri), u, y)
-
-    def _kernels(self):
-        """The kernels (:func:`estimators._jit.kernels`, looked up on first use)."""
-        if self._kern is None:
-            self._kern = _jit.kernels()
-        return self._kern
-
-    @property
-    def compiled(self) -> bool:
-        """Whether the compiled kernels run this identifier (known after the first update)."""
-        return self._kern is not None and self._kern.compiled
 
     def _after_step(self, code: int, u: np.ndarray, y: np.ndarray) -> bool:
         """The caller's part of a kernel code: the NaN policy, a new model object."""

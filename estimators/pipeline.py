@@ -755,12 +755,10 @@ class IdentifiedFxEstimator:
         """The per-sample kernel of this identifier and its state arrays."""
         ident = self.identifier
         rec = ident.rec
-        kern = rec._kernels()
-        if ident._regression:
-            fn, ids = kern.mode3_regression_sample, (rec._ra, rec._ri)
-        else:
-            fn, ids = kern.mode3_subspace_sample, (rec._fa, rec._ia)
-        self._kstep = (fn, (self._ms, self.observer._s, ident._os, ident._lp) + ids)
+        ids = (rec._ra, rec._ri) if ident._regression else (rec._fa, rec._ia)
+        self._ms[AK.M_REGRESSION] = ident._regression
+        self._kstep = (rec._kernels().mode3_sample,
+                       (self._ms, self.observer._s, ident._os, ident._lp) + ids)
         return self._kstep
 
     def _take_model(self) -> None:

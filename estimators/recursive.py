@@ -198,7 +198,7 @@ class _FloatState:
         obj._fst[self.idx] = math.nan if value is None else float(value)
 
 
-class RecursiveN4SID:
+class RecursiveN4SID(_jit.KernelUser):
     """Recursive subspace identifier fed one sample at a time.
 
     Parameters
@@ -509,17 +509,6 @@ class RecursiveN4SID:
         self.__dict__.update(state)
         self._bind_views()
         self._kern = None
-
-    def _kernels(self):
-        """The kernels (:func:`estimators._jit.kernels`, looked up on first use)."""
-        if self._kern is None:
-            self._kern = _jit.kernels()
-        return self._kern
-
-    @property
-    def compiled(self) -> bool:
-        """Whether the compiled kernels run this identifier (known after the first update)."""
-        return self._kern is not None and self._kern.compiled
 
     def reset(self) -> None:
         """Forget all data (hyperparameters are kept)."""

@@ -147,7 +147,7 @@ def test_online_estimator_compiled_equals_interpreted(method):
     slow.identifier.rec._kern = _jit.interpreted()
     a = [fast.update(float(U[k]), float(yv[k, 0]), float(yv[k, 1])) for k in range(N)]
     b = [slow.update(float(U[k]), float(yv[k, 0]), float(yv[k, 1])) for k in range(N)]
-    assert slow._kstep[0] is _jit.interpreted().mode3_subspace_sample or method == "rls"
+    assert slow._kstep[0] is _jit.interpreted().mode3_sample
     assert fast.models_accepted_ > 0
     assert (fast.models_accepted_, fast.models_rejected_) == (slow.models_accepted_,
                                                               slow.models_rejected_)
