@@ -129,19 +129,24 @@ def test_schur_stability_test_equals_the_spectral_radius(kern):
             assert kern._schur_stable3(A) == (rho < 1.0)
 
 
+def _hotter_winding(method, seed, F):
+    """``method`` identified on 1500 exciting samples, and a record with the force ``F`` and a
+    random binary voltage of a winding 20 % hotter (R 0.3 Ohm): ``(identification, U, y)``."""
+    u, y, _ = edwm_io(1500, seed=seed)
+    ident = identify(method, u[:, 0], u[:, 1], y[:, 0], y[:, 1], TS)
+    rng = np.random.default_rng(seed + 1)
+    U = 120.0 + 10.0 * np.sign(rng.standard_normal(len(F)))
+    return ident, U, simulate_edwm_scalar(EDWMParams().with_R(0.3), TS, U, F)
+
+
 @pytest.mark.skipif(not _jit.numba_enabled(), reason="numba not installed or FXBENCH_NO_NUMBA set")
 @pytest.mark.parametrize("method", ["csir", "rls"])
 def test_online_estimator_compiled_equals_interpreted(method):
     """Mode 3 (observer, pairing, identifier, candidate models) compiled and interpreted: the
     same force estimates and model decisions (to the last bits of the logarithms)."""
-    p = EDWMParams()
-    u, y, _ = edwm_io(1500, seed=4)
-    ident = identify(method, u[:, 0], u[:, 1], y[:, 0], y[:, 1], TS)
     N = 1200
-    rng = np.random.default_rng(8)
-    U = 120.0 + 10.0 * np.sign(rng.standard_normal(N))
     F = 500.0 + 200.0 * np.sin(2 * np.pi * np.arange(N) * TS)
-    yv = simulate_edwm_scalar(p.with_R(0.3), TS, U, F)
+    ident, U, yv = _hotter_winding(method, 4, F)
     fast, slow = (make_estimator(method, TS, identification=ident, accept_samples=100)
                   for _ in range(2))
     slow.identifier.rec._kern = _jit.interpreted()
@@ -162,13 +167,8 @@ def test_models_formed_in_the_kernel_equal_the_identifiers_own(method):
     ``(U[t-1], Fx^[t], i[t-1], w[t-1])`` one update at a time."""
     import copy
 
-    p = EDWMParams()
-    u, y, _ = edwm_io(1500, seed=6)
-    ident = identify(method, u[:, 0], u[:, 1], y[:, 0], y[:, 1], TS)
     N = 800
-    rng = np.random.default_rng(2)
-    U = 120.0 + 10.0 * np.sign(rng.standard_normal(N))
-    yv = simulate_edwm_scalar(p.with_R(0.3), TS, U, np.full(N, 450.0))
+    ident, U, yv = _hotter_winding(method, 6, np.full(N, 450.0))
     est = make_estimator(method, TS, identification=ident)
     ref = copy.deepcopy(ident.identifier)
     ref.break_sequence(at_rest=False)
