@@ -26,12 +26,13 @@ from ..estimator_fmu.record import entry_of as estimator_entry
 from ..estimator_fmu.record import record_of as estimator_record
 from ..loop import CellError, simulate
 from ..metrics import cell_metrics, identification_metrics
+from ..rundir import ESTIMATORS_FILE, json_bytes, parquet_bytes
 from ..scenarios import Scenario
 from .identification import eigen_tracks, measured_data, tune_and_fit
 from .methods import build_estimator, fit_identification, split_hyper
 
 __all__ = ["CellTask", "CellOutcome", "execute_cell", "failed_outcome", "cell_id_of", "ident_spec_of", "refit",
-           "metrics_of"]
+           "metrics_of", "encode_files"]
 
 
 def cell_id_of(manoeuvre: str, case: str, variant: str | None = None, repeat: int | None = None) -> str:
@@ -145,6 +146,12 @@ class CellOutcome:
     traceback : str or None
     wall_time_s : float
     traces : pandas.DataFrame or None
+        The cell's traces while it runs; :func:`execute_cell` returns them encoded, in ``files``
+        (as ``tuning`` and ``estimators``).
+    files : dict file name -> bytes
+        Files of the cell's folder encoded where the cell ran (:func:`encode_files`), which the
+        campaign's process only writes: ``traces.parquet``, ``eigenvalues.parquet``,
+        ``tuning.json``, ``estimators.json`` as the cell has them.
     tracks : pandas.DataFrame or None
         Eigenvalue tracks (identification cells).
     tuning : dict or None
@@ -182,6 +189,7 @@ class CellOutcome:
     variant: str = "nominal"
     repeat: int = 0
     metrics: pd.DataFrame | None = None
+    files: dict[str, bytes] = field(default_factory=dict)
 
     def status(self) -> dict[str, Any]:
         """The ``status.json`` record."""
@@ -396,6 +404,22 @@ def metrics_of(task: CellTask, traces: pd.DataFrame | None, tracks: pd.DataFrame
                                   task.scenario.score_from, task.variant, task.repeat)
 
 
+def encode_files(out: CellOutcome) -> None:
+    """Move the outcome's traces, tuning record and estimator record into ``out.files``,
+    encoded as the run directory holds them (the traces' float columns without dictionary,
+    :func:`testbench.rundir.parquet_bytes`); the eigenvalue tracks are encoded and kept (the
+    campaign assembles ``identification.parquet`` from them). Done where the cell runs, so that
+    a worker sends the campaign's process compact bytes it only has to write."""
+    if out.traces is not None:
+        out.files["traces.parquet"], out.traces = parquet_bytes(out.traces, float_dictionary=False), None
+    if out.tracks is not None:
+        out.files["eigenvalues.parquet"] = parquet_bytes(out.tracks)
+    if out.tuning is not None:
+        out.files["tuning.json"], out.tuning = json_bytes(out.tuning), None
+    if out.estimators is not None:
+        out.files[ESTIMATORS_FILE], out.estimators = json_bytes(out.estimators), None
+
+
 def execute_cell(task: CellTask) -> CellOutcome:
     """Run one cell; failures are returned as a ``failed`` outcome with the error message.
 
@@ -415,6 +439,7 @@ def execute_cell(task: CellTask) -> CellOutcome:
                 out.metrics = metrics_of(task, out.traces, out.tracks)
             except (ValueError, KeyError):  # MetricsError: the assembly reports it
                 out.metrics = None
+            encode_files(out)
         except Exception as exc:
             msg = str(exc) if isinstance(exc, CellError) else f"{type(exc).__name__}: {exc}"
             out = failed_outcome(task, msg, traceback.format_exc())

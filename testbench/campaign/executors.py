@@ -53,6 +53,8 @@ class InlineExecutor:
     name = "inline"
     #: cells it runs at once (the scheduler submits no more)
     slots = 1
+    #: cells submitted beyond ``slots``, waiting in the executor (none: it runs at submission)
+    ahead = 0
 
     def __init__(self) -> None:
         self._progress: Callable[[str, int], None] | None = None
@@ -95,18 +97,53 @@ class _DirectChannel:
         self._sink(*item)
 
 
+def _warm_worker() -> None:
+    """Initializer of a pool's worker process: import what a cell runs on and load the
+    estimators' compiled kernels (numba's cache, about 2.5 s) before the first cell arrives, so
+    that a worker started early (:meth:`ProcessExecutor.start`) does this while the campaign
+    still prepares instead of in its first cell. Never fails: a problem shows in the cell that
+    meets it."""
+    try:
+        from estimators._jit import kernels
+
+        from . import cells  # noqa: F401
+
+        kernels()
+    except Exception:  # pragma: no cover - the first cell reports it
+        pass
+
+
+def _nothing() -> None:
+    """A task that makes the pool start a worker process (it starts them on submission)."""
+
+
 class ProcessExecutor:
-    """A pool of ``jobs`` local worker processes (spawned: no state shared with the parent)."""
+    """A pool of ``jobs`` local worker processes (spawned: no state shared with the parent);
+    each worker imports the cell code and loads the compiled kernels when it starts."""
 
     name = "processes"
 
     def __init__(self, jobs: int) -> None:
         self._ctx = multiprocessing.get_context("spawn")
         self._jobs = jobs
-        self.slots = jobs  # cells it runs at once (the scheduler submits no more)
+        self.slots = jobs  # cells it runs at once
+        # one cell more per worker waits in the pool's queue: a worker that finishes starts its
+        # next cell at once instead of waiting until the campaign has received and written the
+        # last outcome and submitted the next cell (0.1-0.25 s per cell)
+        self.ahead = jobs
         self._manager = self._ctx.Manager()
         self._queue = self._manager.Queue()
-        self._pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=self._ctx)
+        self._pool = self._new_pool()
+
+    def _new_pool(self) -> cf.ProcessPoolExecutor:
+        return cf.ProcessPoolExecutor(max_workers=self._jobs, mp_context=self._ctx,
+                                      initializer=_warm_worker)
+
+    def start(self) -> None:
+        """Start every worker now (they warm up, :func:`_warm_worker`) instead of at the first
+        cells' submission."""
+        for _ in range(self._jobs):
+            self._pool.submit(_nothing)
 
     def is_broken(self, exc: BaseException) -> bool:
         """Whether ``exc`` means a worker process died (the pool is then unusable)."""
@@ -135,7 +172,7 @@ class ProcessExecutor:
     def restart(self) -> None:
         """Replace a broken pool by a fresh one (same number of workers)."""
         self._pool.shutdown(wait=False, cancel_futures=True)
-        self._pool = cf.ProcessPoolExecutor(max_workers=self._jobs, mp_context=self._ctx)
+        self._pool = self._new_pool()
 
     def progress_channel(self, sink: Callable[[str, int], None]) -> Any:
         return _ManagerChannel(self._queue)

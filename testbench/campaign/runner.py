@@ -55,7 +55,7 @@ from ..rundir import (
     write_parquet,
 )
 from ..scenarios import Scenario
-from .cells import CellTask, cell_id_of, ident_spec_of, metrics_of
+from .cells import NUMERIC_THREADS, CellTask, cell_id_of, ident_spec_of, metrics_of, numeric_threads
 from .config import CampaignConfig, ConfigError, load_config
 from .executors import make_executor
 from .methods import nominal_params, start_values, variant_parameters
@@ -366,7 +366,19 @@ def run_campaign(
         The campaign cannot start.
     CampaignInterrupted
         On Ctrl-C (finished cells are kept; resume with ``resume=run_dir``).
+
+    The numeric libraries of this process run single-threaded throughout, as in a cell
+    (:data:`testbench.campaign.cells.NUMERIC_THREADS`): the campaign's own numerics are tiny
+    (the checks build every method's model once per tuning point), and idle BLAS threads
+    spinning beside the workers cost them CPU (the checks took 0.36 s, 0.10 s single-threaded).
     """
+    with numeric_threads(NUMERIC_THREADS):
+        return _run_campaign(cfg, reports_dir, jobs, scheduler, resume, progress)
+
+
+def _run_campaign(cfg: CampaignConfig | None, reports_dir: Path | str, jobs: int | None,
+                  scheduler: str | None, resume: Path | str | None, progress: bool) -> Path:
+    """:func:`run_campaign`."""
     start = time.time()
     early = make_executor(1, scheduler) if scheduler else None  # fail before creating a run dir
     try:
@@ -380,6 +392,11 @@ def run_campaign(
             fmus = _resolve_fmus(cfg)
             check_plants(cfg, fmus)
             tasks, depends = _tasks(cfg, fmus)
+            if early is None and resume is None:
+                # a new run runs every cell: its workers start (and warm up) now, while the
+                # campaign checks the tasks and makes its run directory
+                early = make_executor(min(jobs, len(tasks)), None)
+                getattr(early, "start", lambda: None)()
             check_tasks(cfg, tasks)
         except PreflightError as exc:
             raise CampaignError(str(exc)) from None
@@ -393,7 +410,7 @@ def run_campaign(
         lock.__enter__()
     except BaseException:
         if early is not None:
-            early.shutdown()
+            early.shutdown(cancel=True)
         raise
     try:
         return _run_cells(cfg, run_dir, fmus, tasks, depends, jobs, early, progress, start)

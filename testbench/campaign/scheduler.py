@@ -4,10 +4,13 @@ ready, their outcomes written to the run directory as they arrive.
 A validation cell depends on the identification cell of its case (it needs what that cell
 chose and fitted, its ``ident_spec``); a cell whose dependency failed is recorded as failed
 without running. Of the cells ready, identification cells go first, then the longest; an executor
-with a fixed number of workers (``slots``) gets no more cells than it can run at once, so the
-choice of the next cell is made when a worker is free, not when the cell became ready. When a worker process dies (a crash in native code, e.g. an FMU), every cell
-that was running on the pool is a suspect: the suspects are then run one at a time, so that a
-crash names its cell, which alone is recorded as failed; the others run again.
+with a fixed number of workers (``slots``) gets no more cells than it can run at once plus the
+few it keeps waiting (``ahead``, one per worker of a local pool, so that a worker never idles
+while the campaign receives and writes an outcome), so the choice of the next cell is made when
+a worker is about to be free, not when the cell became ready. When a worker process dies (a
+crash in native code, e.g. an FMU), every cell that was on the pool (running or waiting) is a
+suspect: the suspects are then run one at a time, so that a crash names its cell, which alone is
+recorded as failed; the others run again.
 """
 
 from __future__ import annotations
@@ -16,7 +19,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from ..rundir import ESTIMATORS_FILE, atomic_write_text, cell_dir, write_json, write_parquet
+from ..rundir import (ESTIMATORS_FILE, atomic_write_bytes, atomic_write_text, cell_dir, write_json,
+                      write_parquet)
 from .cells import CellOutcome, CellTask, execute_cell, failed_outcome
 from .progress import CellProgress
 
@@ -27,9 +31,11 @@ def write_outcome(run_dir: Path, out: CellOutcome) -> None:
     """The files of one finished cell; ``status.json`` last (it marks the cell finished)."""
     d = cell_dir(run_dir, out.cell_id)
     d.mkdir(parents=True, exist_ok=True)
+    for name, data in out.files.items():  # encoded where the cell ran (cells.encode_files)
+        atomic_write_bytes(d / name, data)
     if out.traces is not None:
-        write_parquet(d / "traces.parquet", out.traces)
-    if out.tracks is not None:
+        write_parquet(d / "traces.parquet", out.traces, float_dictionary=False)
+    if out.tracks is not None and "eigenvalues.parquet" not in out.files:
         write_parquet(d / "eigenvalues.parquet", out.tracks)
     if out.tuning is not None:
         write_json(d / "tuning.json", out.tuning)
@@ -128,6 +134,8 @@ class CellScheduler:
             ready.append(cid)
         ready.sort(key=self._priority)
         slots = getattr(self.executor, "slots", None)
+        if slots is not None:
+            slots += getattr(self.executor, "ahead", 0)
         for cid in ready:
             if slots is not None and len(self.running) >= slots:
                 return
