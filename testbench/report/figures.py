@@ -250,7 +250,7 @@ def eigen_figure(track: pd.DataFrame, ident: str, title: str) -> str:
         SVG markup: one row per method, real parts left and imaginary parts right (the real
         parts span the row when the method's and the plant's eigenvalues are all real).
     """
-    methods = order_methods(sorted(set(track["method"])))
+    methods = order_methods(sorted(set(track["method"].unique())))
     row_h, gap = 130, 56
     height = 40 + len(methods) * (row_h + gap)
     panels = []

@@ -384,7 +384,7 @@ def _identification_section(run: RunData, stats: RunStatistics) -> tuple[str, in
                 "no eigenvalue tracks in identification.parquet"
             out.append(f'<p class="note">No eigenvalue trajectories ({esc(why)}).</p>')
             continue
-        wheels = [w for w in ("FL", "FR", "RL", "RR") if w in set(rows["wheel"])]
+        wheels = [w for w in ("FL", "FR", "RL", "RR") if w in set(rows["wheel"].unique())]
         for w in wheels:
             fid = f"eig-{slug(cell.cell_id)}-{w}"
             svg = eigen_figure(rows[rows["wheel"] == w], fid,

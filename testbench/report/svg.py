@@ -131,12 +131,29 @@ def decimate_minmax(t: np.ndarray, y: np.ndarray, buckets: int,
     t0, t1 = (t[0], t[-1]) if t_range is None else t_range
     width = (t1 - t0) or 1.0
     b = np.clip(((t - t0) / width * buckets).astype(np.int64), 0, buckets - 1)
-    order = np.lexsort((y, b))            # grouped by bucket, ascending y within a bucket
-    bs = b[order]
-    starts = np.flatnonzero(np.r_[True, bs[1:] != bs[:-1]])
-    ends = np.r_[starts[1:], bs.size] - 1
-    idx = np.unique(np.concatenate([order[starts], order[ends]]))
+    if b.size and np.all(b[1:] >= b[:-1]):
+        idx = _extremes_sorted(b, y)
+    else:  # t out of order: group the buckets first
+        order = np.lexsort((y, b))            # grouped by bucket, ascending y within a bucket
+        bs = b[order]
+        starts = np.flatnonzero(np.r_[True, bs[1:] != bs[:-1]])
+        ends = np.r_[starts[1:], bs.size] - 1
+        idx = np.unique(np.concatenate([order[starts], order[ends]]))
     return t[idx], y[idx]
+
+
+def _extremes_sorted(b: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Sorted indices of each bucket's first smallest and last largest ``y``, for buckets ``b``
+    that do not decrease (each bucket one contiguous stretch): the samples a sort by bucket and
+    ``y`` (ties in time order) would put at each bucket's ends, in linear time."""
+    starts = np.flatnonzero(np.r_[True, b[1:] != b[:-1]])
+    lengths = np.diff(np.r_[starts, b.size])
+    pos = np.arange(b.size)
+    lo = np.repeat(np.minimum.reduceat(y, starts), lengths)
+    hi = np.repeat(np.maximum.reduceat(y, starts), lengths)
+    first_min = np.minimum.reduceat(np.where(y == lo, pos, b.size), starts)
+    last_max = np.maximum.reduceat(np.where(y == hi, pos, -1), starts)
+    return np.unique(np.concatenate([first_min, last_max]))
 
 
 @dataclass
@@ -226,7 +243,7 @@ def _path(line: Line, panel: Panel, buckets: int) -> str:
     dx, dy = np.diff(ix).tolist(), np.diff(iy).tolist()
     d = f"M{ix[0]},{iy[0]}"
     if dx:
-        d += "l" + " ".join(f"{a},{b}" for a, b in zip(dx, dy))
+        d += "l" + " ".join(map("%d,%d".__mod__, zip(dx, dy)))
     else:
         d += "h0.01"    # a single point still shows as a dot with round caps
     dash = f' stroke-dasharray="{esc(line.dash)}"' if line.dash else ""
