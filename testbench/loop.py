@@ -78,6 +78,21 @@ class LoopProfile:
         return self.plant + self.driver + self.sensors + sum(self.estimators.values()) + self.recording
 
 
+def _timed(update: Callable[[float, float, float], float], method: str,
+           prof: LoopProfile) -> Callable[[float, float, float], float]:
+    """``update`` that adds its wall time to ``prof.estimators[method]``."""
+    clock = time.perf_counter
+
+    def call(U: float, i: float, w: float) -> float:
+        t0 = clock()
+        try:
+            return update(U, i, w)
+        finally:
+            prof.estimators[method] = prof.estimators.get(method, 0.0) + clock() - t0
+
+    return call
+
+
 def _channels(scenario: Scenario) -> dict[str, float]:
     refs = scenario.references
     out = {}
@@ -348,8 +363,11 @@ class _Run:
         return ests
 
     def _live_estimators(self, ests: dict[str, dict[str, Estimator]]) -> dict[str, list]:
-        """(method, estimator) per wheel; one that could not be built is a failure from t = 0."""
+        """(method, its ``update``, its trace column) per wheel (``update`` timed into the
+        profile when there is one); an estimator that could not be built is a failure from
+        t = 0."""
         out: dict[str, list] = {}
+        prof = self.cell.profile
         for w in self.wheels:
             out[w] = []
             for m, est in ests.get(w, {}).items():
@@ -357,7 +375,8 @@ class _Run:
                     self.cell.failures.setdefault(f"{m}/{w}", f"could not be built: {type(est).__name__}: {est}")
                     self.rec.estimate[(m, w)][:] = math.nan
                 else:
-                    out[w].append((m, est))
+                    update = est.update if prof is None else _timed(est.update, m, prof)
+                    out[w].append((m, update, self.rec.estimate[(m, w)]))
         return out
 
     def run(self) -> pd.DataFrame:
@@ -408,30 +427,29 @@ class _Run:
     def _estimate(self, k: int, t: float, meas: Mapping[str, tuple[float, float, float]]) -> None:
         """Every live estimator of every wheel on the same measured sample; a failing one is
         stopped for its wheel (NaN from here on) and reported."""
-        prof, est_col = self.cell.profile, self.rec.estimate
-        clock = time.perf_counter
-        for w in self.wheels:
+        isfinite = math.isfinite
+        for w, items in self.est_items.items():
             Um, im, wm = meas[w]
             dead = None
-            for m, est in self.est_items[w]:
-                if prof is not None:
-                    te = clock()
+            for m, update, col in items:
                 try:
-                    fx_hat = float(est.update(Um, im, wm))
-                    why = None if math.isfinite(fx_hat) else f"non-finite Fx estimate ({fx_hat!r})"
+                    fx_hat = float(update(Um, im, wm))
                 except Exception as exc:  # one method failing must not stop the others
-                    why = f"{type(exc).__name__}: {exc}"
-                if prof is not None:
-                    prof.estimators[m] = prof.estimators.get(m, 0.0) + clock() - te
-                if why is not None:
-                    self.cell.failures.setdefault(
-                        f"{m}/{w}", f"{why} at t = {self.t_offset + t:.3f} s (run {self.s_idx + 1})")
-                    est_col[(m, w)][k:] = math.nan
-                    dead = (dead or []) + [m]
+                    dead = self._stop(m, w, k, t, f"{type(exc).__name__}: {exc}", dead)
                     continue
-                est_col[(m, w)][k] = fx_hat
+                if isfinite(fx_hat):
+                    col[k] = fx_hat
+                else:
+                    dead = self._stop(m, w, k, t, f"non-finite Fx estimate ({fx_hat!r})", dead)
             if dead:
-                self.est_items[w] = [(m, e) for m, e in self.est_items[w] if m not in dead]
+                self.est_items[w] = [item for item in items if item[0] not in dead]
+
+    def _stop(self, m: str, w: str, k: int, t: float, why: str, dead: list[str] | None) -> list[str]:
+        """Record method ``m`` of wheel ``w`` as failed at sample ``k`` (NaN from there on);
+        ``dead`` with ``m`` added."""
+        self.cell.failures.setdefault(f"{m}/{w}", f"{why} at t = {self.t_offset + t:.3f} s (run {self.s_idx + 1})")
+        self.rec.estimate[(m, w)][k:] = math.nan
+        return (dead or []) + [m]
 
     def _record(self, k: int, t: float, u: Mapping[str, float], yl: list[float],
                 meas: Mapping[str, tuple[float, float, float]]) -> None:
