@@ -4,7 +4,9 @@ Runs ``fxbench run`` (the default campaign, ``--quick``, or a campaign file) as 
 fresh process each time, into a temporary reports folder, and prints the wall time of every run,
 the median per job count and the speed-up (median jobs 1 / median jobs 2). It also prints, from
 the run directories, the sum of the cells' own wall times (the work) and how it splits between
-identification and validation cells, so a poor speed-up can be told from a slow cell.
+identification and validation cells, so a poor speed-up can be told from a slow cell, the CPU
+time of the run's processes (user + system, workers included) and the load average before and
+after (other processes on the machine stretch the wall time; the CPU time less so).
 
     python benchmarks/bench_campaign.py [CONFIG] [--quick] [--runs N] [--jobs 1 2]
 
@@ -16,6 +18,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -24,15 +28,22 @@ import time
 from pathlib import Path
 
 
+def _children_cpu() -> float:
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
 def run_once(config: str | None, quick: bool, jobs: int) -> tuple[float, dict[str, float], int]:
-    """One ``fxbench run``: (wall time [s], cell wall time summed per kind [s], exit code)."""
+    """One ``fxbench run``: (wall time [s], cell wall time summed per kind [s] and the run's CPU
+    time [s] as ``"cpu"``, exit code)."""
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [sys.executable, "-m", "testbench.cli", "run", "--jobs", str(jobs), "--no-progress",
                "--reports-dir", tmp] + (["--quick"] if quick else []) + ([config] if config else [])
+        cpu0 = _children_cpu()
         t0 = time.perf_counter()
         res = subprocess.run(cmd, capture_output=True, text=True)
         wall = time.perf_counter() - t0
-        work: dict[str, float] = {"identification": 0.0, "validation": 0.0}
+        work: dict[str, float] = {"identification": 0.0, "validation": 0.0, "cpu": _children_cpu() - cpu0}
         for st in Path(tmp).glob("*/cells/*/status.json"):
             s = json.loads(st.read_text())
             work[s.get("kind", "?")] = work.get(s.get("kind", "?"), 0.0) + float(s.get("wall_time_s") or 0.0)
@@ -53,11 +64,13 @@ def main() -> None:
     for jobs in a.jobs:
         walls = []
         for _ in range(a.runs):
+            load0 = os.getloadavg()[0]
             wall, work, code = run_once(a.config, a.quick, jobs)
             walls.append(wall)
             print(f"{label}, --jobs {jobs}: {wall:6.1f} s wall (exit {code}); cells' own wall time: "
                   f"identification {work.get('identification', 0):.1f} s, validation "
-                  f"{work.get('validation', 0):.1f} s", flush=True)
+                  f"{work.get('validation', 0):.1f} s; CPU {work['cpu']:.1f} s; load average "
+                  f"{load0:.2f} before, {os.getloadavg()[0]:.2f} after", flush=True)
         medians[jobs] = statistics.median(walls)
         print(f"  median over {a.runs} run(s), --jobs {jobs}: {medians[jobs]:.1f} s", flush=True)
     if 1 in medians:

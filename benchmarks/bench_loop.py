@@ -45,7 +45,8 @@ def bench_cells(duration: float) -> None:
     params = nominal_params(fmus[ident.plant]["path"], ident.plant_parameters)
     t0 = time.perf_counter()
     traces = simulate(ident, case, cell_seed(cfg.seed, ident.seed),
-                      lambda: Plant.from_fmu(fmus[ident.plant]["path"], parameters=ident.plant_parameters))
+                      lambda: Plant.from_fmu(fmus[ident.plant]["path"], parameters=ident.plant_parameters,
+                                         solver=cfg.solver))
     t_sim = time.perf_counter() - t0
     t0 = time.perf_counter()
     _, fits, _, failed = tune_and_fit(traces, cfg.methods, {m: cfg.grid_points(m) for m in cfg.methods},
@@ -70,7 +71,8 @@ def bench_cells(duration: float) -> None:
         prof = LoopProfile()
         t0 = time.perf_counter()
         simulate(scen, case, cell_seed(cfg.seed, scen.seed),
-                 lambda scen=scen: Plant.from_fmu(fmus[scen.plant]["path"], parameters=scen.plant_parameters),
+                 lambda scen=scen: Plant.from_fmu(fmus[scen.plant]["path"], parameters=scen.plant_parameters,
+                                                  solver=cfg.solver),
                  builder, methods, profile=prof)
         wall = time.perf_counter() - t0
         sim = scen.duration
