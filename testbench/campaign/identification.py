@@ -70,11 +70,10 @@ def _score(fx: np.ndarray, ref: np.ndarray, metric: str) -> float:
 
 
 def _run_estimator(est: Any, data: Mapping[str, np.ndarray]) -> np.ndarray:
-    U, i, w = data["U"], data["i"], data["w"]
-    out = np.empty(U.size)
-    for k in range(U.size):
-        out[k] = est.update(U[k], i[k], w[k])
-    return out
+    """``est.update`` over the samples of ``data``, given Python floats as in the loop."""
+    update = est.update
+    return np.array([update(U, i, w) for U, i, w in zip(data["U"].tolist(), data["i"].tolist(),
+                                                          data["w"].tolist())], dtype=float)
 
 
 def tune_and_fit(
