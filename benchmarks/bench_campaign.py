@@ -8,7 +8,7 @@ identification and validation cells, so a poor speed-up can be told from a slow 
 time of the run's processes (user + system, workers included) and the load average before and
 after (other processes on the machine stretch the wall time; the CPU time less so).
 
-    python benchmarks/bench_campaign.py [CONFIG] [--quick] [--runs N] [--jobs 1 2]
+    python benchmarks/bench_campaign.py [CONFIG] [--quick] [--runs N] [--jobs 1 2] [--keep DIR]
 
 Figures depend on the machine and its load (other processes share the cores); the FMUs and the
 numba cache should be warm (run the campaign once before).
@@ -17,6 +17,8 @@ numba cache should be warm (run the campaign once before).
 from __future__ import annotations
 
 import argparse
+import contextlib
+import hashlib
 import json
 import os
 import resource
@@ -26,6 +28,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 
 def _children_cpu() -> float:
@@ -33,22 +36,30 @@ def _children_cpu() -> float:
     return ru.ru_utime + ru.ru_stime
 
 
-def run_once(config: str | None, quick: bool, jobs: int) -> tuple[float, dict[str, float], int]:
-    """One ``fxbench run``: (wall time [s], cell wall time summed per kind [s] and the run's CPU
-    time [s] as ``"cpu"``, exit code)."""
-    with tempfile.TemporaryDirectory() as tmp:
+def run_once(config: str | None, quick: bool, jobs: int,
+             keep: str | None = None) -> tuple[float, dict[str, Any], int]:
+    """One ``fxbench run``: (wall time [s], cell wall time summed per kind [s], the run's CPU
+    time [s] as ``"cpu"`` and the SHA-256 of its metrics.csv as ``"metrics"``, exit code);
+    ``keep``: a folder the run directory is made in and left (default: a temporary one)."""
+    if keep:
+        os.makedirs(keep, exist_ok=True)
+    where = (contextlib.nullcontext(tempfile.mkdtemp(dir=keep, prefix=f"jobs{jobs}-")) if keep
+             else tempfile.TemporaryDirectory())
+    with where as tmp:
         cmd = [sys.executable, "-m", "testbench.cli", "run", "--jobs", str(jobs), "--no-progress",
                "--reports-dir", tmp] + (["--quick"] if quick else []) + ([config] if config else [])
         cpu0 = _children_cpu()
         t0 = time.perf_counter()
         res = subprocess.run(cmd, capture_output=True, text=True)
         wall = time.perf_counter() - t0
-        work: dict[str, float] = {"identification": 0.0, "validation": 0.0, "cpu": _children_cpu() - cpu0}
+        work: dict[str, Any] = {"identification": 0.0, "validation": 0.0, "cpu": _children_cpu() - cpu0}
         for st in Path(tmp).glob("*/cells/*/status.json"):
             s = json.loads(st.read_text())
             work[s.get("kind", "?")] = work.get(s.get("kind", "?"), 0.0) + float(s.get("wall_time_s") or 0.0)
         if res.returncode not in (0, 1):
             print(res.stderr[-2000:], file=sys.stderr)
+        csv = sorted(Path(tmp).glob("*/metrics.csv"))
+        work["metrics"] = hashlib.sha256(csv[0].read_bytes()).hexdigest()[:16] if csv else "none"
         return wall, work, res.returncode
 
 
@@ -58,6 +69,8 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="the --quick campaign")
     ap.add_argument("--runs", type=int, default=1, help="runs per job count (median printed)")
     ap.add_argument("--jobs", type=int, nargs="+", default=[1, 2], help="job counts to time")
+    ap.add_argument("--keep", metavar="DIR", default=None,
+                    help="make the run directories in DIR and keep them (default: deleted)")
     a = ap.parse_args()
     label = (a.config or "default campaign") + (" --quick" if a.quick else "")
     medians = {}
@@ -65,12 +78,13 @@ def main() -> None:
         walls = []
         for _ in range(a.runs):
             load0 = os.getloadavg()[0]
-            wall, work, code = run_once(a.config, a.quick, jobs)
+            wall, work, code = run_once(a.config, a.quick, jobs, a.keep)
             walls.append(wall)
             print(f"{label}, --jobs {jobs}: {wall:6.1f} s wall (exit {code}); cells' own wall time: "
                   f"identification {work.get('identification', 0):.1f} s, validation "
                   f"{work.get('validation', 0):.1f} s; CPU {work['cpu']:.1f} s; load average "
-                  f"{load0:.2f} before, {os.getloadavg()[0]:.2f} after", flush=True)
+                  f"{load0:.2f} before, {os.getloadavg()[0]:.2f} after; metrics.csv sha256 "
+                  f"{work['metrics']}", flush=True)
         medians[jobs] = statistics.median(walls)
         print(f"  median over {a.runs} run(s), --jobs {jobs}: {medians[jobs]:.1f} s", flush=True)
     if 1 in medians:
