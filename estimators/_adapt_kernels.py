@@ -79,9 +79,12 @@ COST = 7  # prediction cost M_INFO[0] above the current model's M_INFO[1]
 DESIGN_NO_FORCE = 8  # Dd has no wheel-speed component
 DESIGN_UNSTABLE = 9  # the error system (M_AE) is not stable
 NAN_IDENTIFIED = 10  # the identifier's (scaled) model contains NaN/Inf
+C_SINGULAR = 11  # its C is singular or worse conditioned than C_COND_LIMIT (M_INFO: cond)
 
 # the near-defect limit of estimators.pipeline (Frobenius condition of the eigenvectors)
 COND_LIMIT = 1e8
+# the limit of StateSpaceModel.to_physical (2-norm condition of C)
+C_COND_LIMIT = 1e8
 
 
 def mode3_sample(U, i, w, ms, s, os, lp, ida, idi):  # pragma: no cover - compiled
@@ -306,6 +309,47 @@ def physical_states(A, B, scales, Ap, Bp):  # pragma: no cover - compiled
     return True
 
 
+def take_subspace_candidate(A, B, C, ms, s):  # pragma: no cover - compiled
+    """:func:`take_candidate` of a model identified on scaled signals in other coordinates
+    (the subspace extraction): in physical units and coordinates first, as
+    :meth:`estimators.pipeline.OnlineIdentifier.model_physical` (``C_u = diag(s_y) C``,
+    ``B_u = B diag(s_u)^-1``, then ``A_p = C_u A C_u^-1``, ``B_p = C_u B_u``); C_SINGULAR when
+    ``C_u`` is singular or its 2-norm condition number exceeds C_COND_LIMIT."""
+    sc = ms[M_SCALES:M_SCALES + 4]
+    Bu = np.empty((2, 2))
+    Cu = np.empty((2, 2))
+    for r in range(2):
+        for k in range(2):
+            Bu[r, k] = B[r, k] / sc[k]
+            Cu[r, k] = C[r, k] * sc[2 + r]
+    a, b, c, d = Cu[0, 0], Cu[0, 1], Cu[1, 0], Cu[1, 1]
+    det = a * d - b * c
+    fro = a * a + b * b + c * c + d * d
+    ad = abs(det)
+    # singular values: s1^2 + s2^2 = |C|_F^2, s1 s2 = |det C|; cond = s1 / s2 = s1^2 / |det|
+    s1sq = 0.5 * (fro + math.sqrt(max(fro - 2.0 * ad, 0.0)) * math.sqrt(fro + 2.0 * ad))
+    cond = s1sq / ad if ad > 0.0 else math.inf
+    if not (math.isfinite(cond) and cond <= C_COND_LIMIT):
+        ms[M_INFO] = cond
+        return C_SINGULAR
+    Ti = np.empty((2, 2))
+    Ti[0, 0] = d / det
+    Ti[0, 1] = -b / det
+    Ti[1, 0] = -c / det
+    Ti[1, 1] = a / det
+    CA = np.empty((2, 2))
+    Ap = np.empty((2, 2))
+    Bp = np.empty((2, 2))
+    for r in range(2):
+        for k in range(2):
+            CA[r, k] = Cu[r, 0] * A[0, k] + Cu[r, 1] * A[1, k]
+            Bp[r, k] = Cu[r, 0] * Bu[0, k] + Cu[r, 1] * Bu[1, k]
+    for r in range(2):
+        for k in range(2):
+            Ap[r, k] = CA[r, 0] * Ti[0, k] + CA[r, 1] * Ti[1, k]
+    return take_candidate(Ap, Bp, ms, s)
+
+
 def take_candidate(A, B, ms, s):  # pragma: no cover - compiled
     """A new online model ``A`` (2, 2), ``B = [B_U, B_Fx]`` (2, 2) in physical coordinates:
     its continuous electrical equation with the offline mechanical equation and force vector,
@@ -468,7 +512,7 @@ def _dlyap3(Ae, d0, d1):  # pragma: no cover - compiled
 
 KERNELS = ("mode3_sample", "_extract_and_test",
            "_test_scaled", "_pair", "eig2", "_matfun",
-           "_gamma_factor", "continuous2", "zoh2", "physical_states", "take_candidate", "_prediction_cost",
+           "_gamma_factor", "continuous2", "zoh2", "physical_states", "take_subspace_candidate", "take_candidate", "_prediction_cost",
            "_design", "_schur_stable3", "_dlyap3")
 
 
@@ -478,5 +522,6 @@ def signatures(nt) -> dict:
     return {
         "mode3_sample": f8(f8, f8, f8, f8c, f8c, f8c, f8c, f8c, i8c),
         "take_candidate": nt.int64(f8m, f8m, f8c, f8c),
+        "take_subspace_candidate": nt.int64(f8m, f8m, f8m, f8c, f8c),
         "physical_states": nt.boolean(f8m, f8m, f8c, f8m, f8m),
     }

@@ -776,11 +776,17 @@ class IdentifiedFxEstimator:
         ident, ms = self.identifier, self._ms
         kern = ident.rec._kernels()
         try:
-            model = ident.model_physical()
+            if ident._states_measured:
+                model = ident.model_physical()
+                status = kern.take_candidate(model.A, model.B, ms, self.observer._s)
+            else:  # physical coordinates in the kernel (model_physical's transformation)
+                model = ident.rec.model()
+                status = kern.take_subspace_candidate(model.A, model.B, model.C, ms,
+                                                      self.observer._s)
         except (ModelExtractionError, NotReadyError, np.linalg.LinAlgError) as exc:
             self._reject(str(exc))
             return
-        self._outcome(kern.take_candidate(model.A, model.B, ms, self.observer._s), model.A)
+        self._outcome(status, model.A)
 
     def _outcome(self, status: int, A: np.ndarray | None) -> None:
         """Count the candidate model ``A`` (physical coordinates; None: the scaled one of the
@@ -792,7 +798,7 @@ class IdentifiedFxEstimator:
             return
         self.models_rejected_ += 1
         # the message is formed when it is read (most candidates are refused by their cost)
-        if status in (AK.COST, AK.UNSTABLE):
+        if status in (AK.COST, AK.UNSTABLE, AK.C_SINGULAR):
             self._rejection = (status, float(ms[AK.M_INFO]), float(ms[AK.M_INFO + 1]))
         elif status == AK.DESIGN_UNSTABLE:
             self._rejection = (status, ms[AK.M_AE : AK.M_AE + 9].reshape(3, 3).copy())
@@ -812,6 +818,9 @@ class IdentifiedFxEstimator:
                     f"{why[2]:.6g}")
         if status == AK.UNSTABLE:
             return f"unstable model (spectral radius {arg:.6g})"
+        if status == AK.C_SINGULAR:
+            return (f"C is singular or ill-conditioned (cond={arg:.3g} > "
+                    f"{AK.C_COND_LIMIT:.3g}); cannot convert to physical coordinates")
         if status == AK.DESIGN_UNSTABLE:
             rho = float(np.max(np.abs(np.linalg.eigvals(arg))))
             return f"error dynamics not stable: spectral radius {rho:.6g} >= 1"

@@ -182,3 +182,39 @@ def test_models_formed_in_the_kernel_equal_the_identifiers_own(method):
     np.testing.assert_array_equal(got.A, want.A)
     np.testing.assert_array_equal(got.B, want.B)
     np.testing.assert_array_equal(est.identifier.rec.model().A, ref.rec.model().A)
+
+
+def test_subspace_candidate_converts_like_model_physical():
+    """A model of the subspace extraction (other coordinates, C != I) tested by the kernel that
+    converts it itself gives the decision and the observer coefficients of the model converted
+    by OnlineIdentifier.model_physical (numpy)."""
+    u, y, _ = edwm_io(1500, seed=12)
+    ident = identify("cffsir", u[:, 0], u[:, 1], y[:, 0], y[:, 1], TS, extraction="subspace",
+                     scales=(110.0, 650.0, 40.0, 30.0))
+    rec_model = ident.identifier.rec.model()
+    assert np.abs(rec_model.C - np.eye(2)).max() > 0.1  # really other coordinates
+    est = make_estimator("cffsir", TS, identification=ident, accept_samples=4)
+    ms, s = est._ms, est.observer._s
+    ms[AK.M_COUNT] = 4
+    phys = ident.identifier.model_physical()
+    rng = np.random.default_rng(3)
+    for k in range(4):  # samples of the identified model: the candidate predicts them best
+        x, uk = rng.uniform(5, 50, 2), rng.uniform(100, 600, 2)
+        row = np.concatenate([uk, x, phys.A @ x + phys.B @ uk])
+        ms[AK.M_BUF + 6 * k : AK.M_BUF + 6 * k + 6] = row
+    s[9:13] *= 1.01  # the current model predicts worse than the identified one
+    kern = _jit.kernels()
+    out = []
+    for convert in (True, False):
+        ms2, s2 = ms.copy(), s.copy()
+        if convert:
+            st = kern.take_subspace_candidate(rec_model.A, rec_model.B, rec_model.C, ms2, s2)
+        else:
+            phys = ident.identifier.model_physical()
+            st = kern.take_candidate(phys.A, phys.B, ms2, s2)
+        out.append((st, s2))
+    assert out[0][0] == out[1][0] == AK.ACCEPTED
+    np.testing.assert_allclose(out[0][1], out[1][1], rtol=1e-11, atol=1e-13)
+    bad = rec_model.C * np.array([[1.0], [0.0]])  # singular C
+    assert kern.take_subspace_candidate(rec_model.A, rec_model.B, bad, ms.copy(), s.copy()) \
+        == AK.C_SINGULAR
