@@ -641,7 +641,12 @@ class RecursiveN4SID(_jit.KernelUser):
             rows = self._ring
             lw = self._ring_logw
         w = np.exp(self._logw - lw)
-        return (rows * w[:, None]).T @ rows
+        M = (rows * w[:, None]).T @ rows
+        # the product of two different operands is not symmetric to the last bit on every
+        # BLAS kernel; the moments are, as the recursion keeps them: the upper triangle mirrored
+        low = np.tril_indices_from(M, -1)
+        M[low] = M.T[low]
+        return M
 
     def _moments(self) -> np.ndarray:
         if self.window is None:
