@@ -17,10 +17,12 @@ Example
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ._jit import kernels
 from .errors import ModelExtractionError
 
 __all__ = ["StateSpaceModel"]
@@ -94,7 +96,16 @@ class StateSpaceModel:
     def eigenvalues(self) -> np.ndarray:
         """Eigenvalues of ``A`` (discrete poles), complex array of shape (n,), sorted by
         descending imaginary part, then by descending real part."""
-        ev = np.linalg.eigvals(self.A).astype(complex)
+        A = self.A
+        # the EDWM's order: the closed form the mode-3 kernels use (a fraction of eigvals' cost,
+        # which identification pays at every new model); a sum that is not finite (NaN, inf or
+        # an overflow) leaves it to LAPACK and its errors
+        if A.shape == (2, 2) and math.isfinite(sum(A.ravel().tolist())):
+            l1, l2, _ = kernels().eig2(A)
+            if (l2.imag, l2.real) > (l1.imag, l1.real):
+                l1, l2 = l2, l1
+            return np.array([l1, l2])
+        ev = np.linalg.eigvals(A).astype(complex)
         order = np.lexsort((-ev.real, -ev.imag))
         return ev[order]
 
