@@ -265,3 +265,62 @@ def test_dyno_load_torque_matches_independent_integration(exported_fmus):
     for t_step, _, _ in profile[:-1]:
         settled &= ~((t >= t_step) & (t < t_step + 0.02))
     assert np.abs(y[settled, 3] - y[settled, 2]).max() < 0.02 * np.ptp(out["Fx"])
+
+
+# ------------------------------------------- time-varying mechanical parameters (tracking runs)
+def _edwm_varying_reference(U, Fx, start, t_end, R=0.25):
+    """scipy integration of L di/dt = U - R i - Ka w, J(t) dw/dt = Kt i - b(t) w - r Fx with
+    b(t) = b (bStep if t >= tStep) (1 + bSineAmp sin(2 pi t / sinePeriod)) and J(t) alike
+    (docs/plant.md section 1), sampled every DT."""
+    from scipy.integrate import solve_ivp
+
+    p = {**ref.EDWM, "tStep": 1e9, "bStep": 1.0, "JStep": 1.0, "bSineAmp": 0.0, "JSineAmp": 0.0,
+         "sinePeriod": 10.0, **start}
+
+    def mech(t):
+        s = np.sin(2 * np.pi * t / p["sinePeriod"])
+        on = t >= p["tStep"]
+        return (p["b"] * (p["bStep"] if on else 1.0) * (1 + p["bSineAmp"] * s),
+                p["J"] * (p["JStep"] if on else 1.0) * (1 + p["JSineAmp"] * s))
+
+    def rhs(t, x):
+        b, J = mech(t)
+        return [(U - R * x[0] - p["Ka"] * x[1]) / p["L"], (p["Kt"] * x[0] - b * x[1] - p["r"] * Fx) / J]
+
+    n = int(round(t_end / DT))
+    pieces, x0, t0 = [], [0.0, 0.0], 0.0
+    for t1 in sorted({min(p["tStep"], t_end), t_end}):  # the step is a breakpoint of the integration
+        k0, k1 = int(round(t0 / DT)), int(round(t1 / DT))
+        sol = solve_ivp(rhs, (t0, t1), x0, method="Radau", rtol=1e-11, atol=1e-11,
+                        t_eval=DT * np.arange(k0, k1 + 1))
+        pieces.append(sol.y.T if not pieces else sol.y.T[1:])
+        x0, t0 = sol.y[:, -1], t1
+    return np.vstack(pieces)[: n + 1]
+
+
+@pytest.mark.parametrize("start", [
+    {"tStep": 0.4, "bStep": 5.0, "JStep": 2.0},
+    {"bSineAmp": 0.5, "JSineAmp": 0.3, "sinePeriod": 0.3},
+], ids=["step", "periodic"])
+def test_edwm_time_varying_drag_and_inertia_match_independent_integration(exported_fmus, start):
+    """The tracking runs' step and periodic variation of b and J (thermal off: R = R20)."""
+    y = run(exported_fmus["ElectricDriveWheel"], {"thermal": 0.0, **start},
+            [(0.8, {"U": 100.0, "Fx": 150.0})], ["i", "w"], rtol=1e-10)
+    r = _edwm_varying_reference(100.0, 150.0, start, 0.8)
+    np.testing.assert_allclose(y, r, rtol=1e-5, atol=1e-6 * np.abs(r).max())
+    # the variation matters: the constant-parameter model differs clearly
+    const = _edwm_varying_reference(100.0, 150.0, {}, 0.8)
+    assert np.abs(const[:, 1] - r[:, 1]).max() > 100 * np.abs(y[:, 1] - r[:, 1]).max()
+
+
+def test_dyno_passes_the_mechanical_variation_to_its_wheel(exported_fmus):
+    """ChassisDynamometer's stepTime / wheelBStep / wheelJStep reach the wheel: a larger inertia
+    from 0.3 s on slows the wheel's spin-up against the run without the step."""
+    names = ["w"]
+    seg = [(0.6, {"U": 80.0})]
+    base = run(exported_fmus["ChassisDynamometer"], {}, seg, names)
+    step = run(exported_fmus["ChassisDynamometer"], {"stepTime": 0.3, "wheelJStep": 3.0,
+                                                     "wheelBStep": 5.0}, seg, names)
+    k = int(round(0.3 / DT))
+    np.testing.assert_allclose(step[:k], base[:k], rtol=1e-7, atol=1e-7)  # same until the step
+    assert step[-1, 0] < base[-1, 0] - 0.1

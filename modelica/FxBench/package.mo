@@ -13,16 +13,26 @@ package FxBench "Plant models of the fxbench testbench: electric drive wheel, ti
     parameter Real Rth(unit = "K/W", min = 0.0) = 0.1 "Thermal resistance winding to ambient (assumption: 1 kW loss gives 100 K rise)";
     parameter Real Tamb(unit = "K", min = 0.0) = 293.15 "Ambient temperature (20 degC)";
     parameter Real thermal(unit = "1", min = 0.0, max = 1.0) = 1.0 "Winding temperature model switch: 1 = on, 0 = off (T then stays at its start)";
+    parameter Real tStep(unit = "s") = 1.0e9 "Time of the step of the mechanical parameters (tracking runs; default: never)";
+    parameter Real bStep(unit = "1", min = 0.0) = 1.0 "Factor on b from tStep on (a brake drag step)";
+    parameter Real JStep(unit = "1", min = 0.0) = 1.0 "Factor on J from tStep on (a load inertia change)";
+    parameter Real bSineAmp(unit = "1", min = 0.0, max = 0.9) = 0.0 "Relative amplitude of a slow periodic variation of b";
+    parameter Real JSineAmp(unit = "1", min = 0.0, max = 0.9) = 0.0 "Relative amplitude of a slow periodic variation of J";
+    parameter Real sinePeriod(unit = "s", min = 1.0e-3) = 10.0 "Period of the periodic variations of b and J";
     input Real U(unit = "V") "Armature voltage";
     input Real Fx(unit = "N") "Longitudinal tire force acting on the wheel at radius r";
     output Real i(unit = "A", start = 0.0, fixed = true, nominal = 100.0) "Armature current";
     output Real w(unit = "rad/s", start = 0.0, fixed = true, nominal = 50.0) "Wheel angular speed";
     output Real R(unit = "Ohm") "Winding resistance at temperature T";
     Real T(unit = "K", start = 293.15, fixed = true, nominal = 300.0) "Winding temperature";
+    Real bt(unit = "N.m.s/rad") "Viscous friction at time t (b unless a step or a periodic variation is set)";
+    Real Jt(unit = "kg.m2") "Inertia at time t (J unless a step or a periodic variation is set)";
   equation
     R = R20 * (1.0 + alphaCu * (T - 293.15));
+    bt = b * (if time >= tStep then bStep else 1.0) * (1.0 + bSineAmp * sin(6.283185307179586 * time / sinePeriod));
+    Jt = J * (if time >= tStep then JStep else 1.0) * (1.0 + JSineAmp * sin(6.283185307179586 * time / sinePeriod));
     L * der(i) = U - R * i - Ka * w;
-    J * der(w) = Kt * i - b * w - r * Fx;
+    Jt * der(w) = Kt * i - bt * w - r * Fx;
     Cth * der(T) = thermal * (i ^ 2 * R - (T - Tamb) / Rth);
   end ElectricDriveWheel;
 
@@ -264,6 +274,12 @@ package FxBench "Plant models of the fxbench testbench: electric drive wheel, ti
     parameter Real motorRth(unit = "K/W", min = 0.0) = 0.1 "Winding thermal resistance to ambient (assumption)";
     parameter Real ambientT(unit = "K", min = 0.0) = 293.15 "Ambient temperature";
     parameter Real thermalModel(unit = "1", min = 0.0, max = 1.0) = 1.0 "Winding temperature model switch: 1 = on, 0 = off";
+    parameter Real stepTime(unit = "s") = 1.0e9 "Time of the step of the wheel's mechanical parameters (tracking runs; default: never)";
+    parameter Real wheelBStep(unit = "1", min = 0.0) = 1.0 "Factor on wheelB from stepTime on (a brake drag step)";
+    parameter Real wheelJStep(unit = "1", min = 0.0) = 1.0 "Factor on wheelJ from stepTime on (a load inertia change)";
+    parameter Real wheelBSineAmp(unit = "1", min = 0.0, max = 0.9) = 0.0 "Relative amplitude of a slow periodic variation of wheelB";
+    parameter Real wheelJSineAmp(unit = "1", min = 0.0, max = 0.9) = 0.0 "Relative amplitude of a slow periodic variation of wheelJ";
+    parameter Real wheelSinePeriod(unit = "s", min = 1.0e-3) = 10.0 "Period of the periodic variations of wheelB and wheelJ";
     parameter Real tireFzMin(unit = "N", min = 0.0) = 50.0 "Lower bound of the tire load used in the force law";
     parameter Real tireFz0(unit = "N", min = 0.0) = 3000.0 "Tire nominal load";
     parameter Real tireMu0(unit = "1", min = 0.0) = 1.0 "Tire peak friction coefficient on the roller surface (assumption)";
@@ -282,7 +298,7 @@ package FxBench "Plant models of the fxbench testbench: electric drive wheel, ti
     output Real Fx_sensor(unit = "N") "Tire force derived from the roller torque sensor, (T_sensor + Jroller dw_roller/dt) / Rroller";
     output Real w_roller(unit = "rad/s", start = 0.0, fixed = true, nominal = 30.0) "Roller speed";
     output Real R(unit = "Ohm") "Winding resistance";
-    ElectricDriveWheel wheel(R20 = motorR20, L = motorL, Ka = motorKa, Kt = motorKt, J = wheelJ, b = wheelB, r = rWheel, alphaCu = motorAlphaCu, Cth = motorCth, Rth = motorRth, Tamb = ambientT, thermal = thermalModel) "Electric drive wheel on the roller";
+    ElectricDriveWheel wheel(R20 = motorR20, L = motorL, Ka = motorKa, Kt = motorKt, J = wheelJ, b = wheelB, r = rWheel, alphaCu = motorAlphaCu, Cth = motorCth, Rth = motorRth, Tamb = ambientT, thermal = thermalModel, tStep = stepTime, bStep = wheelBStep, JStep = wheelJStep, bSineAmp = wheelBSineAmp, JSineAmp = wheelJSineAmp, sinePeriod = wheelSinePeriod) "Electric drive wheel on the roller";
     Tire tire(FzMin = tireFzMin, Fz0 = tireFz0, mu0 = tireMu0, dmu = tireDmu, CKx = tireCKx, Cx = tireCx, Ex = tireEx, sigmaX = tireSigmaX, vLow = tireVLow, dX = tireDX) "Tire on the roller";
     Real vRollerSurface(unit = "m/s") "Roller surface speed";
     Real Fload(unit = "N") "Road-load force at the roller surface";
