@@ -100,7 +100,7 @@ def _channels(scenario: Scenario) -> dict[str, float]:
         out[f"U_{w}"] = refs["U"]
         out[f"i_{w}"] = refs["i"]
         out[f"w_{w}"] = refs["w"]
-    if scenario.kind == "identification":
+    if scenario.kind in ("identification", "tracking"):  # the measured force is recorded
         out["Fx_FL"] = refs["Fx"]
     return out
 
@@ -186,7 +186,7 @@ class SignalLayout:
     def of(cls, scenario: Scenario) -> "SignalLayout":
         """The layout of ``scenario``'s plant."""
         return cls(tuple(scenario.wheels), scenario.plant == "Vehicle4WIDEV",
-                   scenario.kind == "identification")
+                   scenario.kind in ("identification", "tracking"))
 
     def plant_name(self, quantity: str, wheel: str) -> str:
         """Plant-side name of a per-wheel signal (``"U"``, ``"i"``, ``"w"``, ``"Fx"``, ``"R"``)."""

@@ -56,6 +56,8 @@ METRIC_UNITS: dict[str, str] = {
     "max_abs": "N",
     "nrmse_pct": "%",
     "eig_err": "-",
+    "track_delay": "s",    # tracking runs (testbench.tracking_metrics)
+    "track_spread": "-",
 }
 #: columns of the tidy metrics table (metrics.csv; docs/architecture.md, "The variant and repeat axes")
 TABLE_COLUMNS = ("manoeuvre", "case", "variant", "repeat", "method", "wheel", "metric", "value", "unit")

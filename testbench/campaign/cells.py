@@ -26,9 +26,11 @@ from ..estimator_fmu.record import entry_of as estimator_entry
 from ..estimator_fmu.record import record_of as estimator_record
 from ..loop import CellError, simulate
 from ..metrics import cell_metrics, identification_metrics
+from ..tracking_metrics import tracking_metrics
 from ..rundir import ESTIMATORS_FILE, json_bytes, parquet_bytes
 from ..scenarios import Scenario
 from .identification import eigen_tracks, measured_data, tune_and_fit
+from .tracking import tracking_tracks
 from .methods import build_estimator, fit_identification, split_hyper
 
 __all__ = ["CellTask", "CellOutcome", "execute_cell", "failed_outcome", "cell_id_of", "ident_spec_of", "refit",
@@ -352,6 +354,26 @@ def _identification(task: CellTask, progress: _Progress) -> CellOutcome:
     return out
 
 
+def _tracking(task: CellTask, progress: _Progress) -> CellOutcome:
+    """A tracking cell (:mod:`testbench.campaign.tracking`)."""
+    Ts = task.scenario.dt
+    if task.ident_spec is None:
+        raise CellError(f"cell {task.cell_id}: no identification result to start from")
+    traces = simulate(task.scenario, task.case, task.seed, _plant_factory(task), None, (), progress)
+    errors: dict[str, str] = {}
+    tracks = tracking_tracks(traces, task.methods, task.ident_spec, task.params, task.truth,
+                             task.plant_values, Ts, task.scenario.eig_every, task.cell_id, errors)
+    if tracks.empty:
+        raise CellError("no eigenvalue track: " + "; ".join(f"{m}: {e}" for m, e in errors.items()))
+    tracks.insert(1, "variant", task.variant)
+    tracks.insert(2, "repeat", task.repeat)
+    out = _outcome(task, "done", traces=traces, tracks=tracks)
+    out.info["hyperparameters"] = {m: {"chosen": p} for m, p in task.ident_spec.get("chosen", {}).items()
+                                   if m in task.methods}
+    out.info["method_failures"] = {f"{m}/FL": f"eigenvalue track: {e}" for m, e in errors.items()}
+    return out
+
+
 def ident_spec_of(traces: pd.DataFrame, tuning: Mapping[str, Any], failed: Mapping[str, str],
                   fits: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """The ``ident_spec`` of an identification cell: its training runs and chosen points, and
@@ -390,7 +412,9 @@ def _outcome(task: CellTask, state: str, **kw: Any) -> CellOutcome:
 
 def metrics_of(task: CellTask, traces: pd.DataFrame | None, tracks: pd.DataFrame | None) -> pd.DataFrame:
     """The cell's rows of the metrics table: Fx error metrics from a validation cell's traces,
-    ``eig_err`` from an identification cell's eigenvalue tracks (:mod:`testbench.metrics`).
+    ``eig_err`` from an identification cell's eigenvalue tracks (:mod:`testbench.metrics`), and
+    from a tracking cell's ``eig_err``, ``track_delay`` and ``track_spread``
+    (:mod:`testbench.tracking_metrics`).
 
     Raises
     ------
@@ -400,8 +424,13 @@ def metrics_of(task: CellTask, traces: pd.DataFrame | None, tracks: pd.DataFrame
     if task.kind == "validation":
         return cell_metrics(traces, task.scenario.name, task.case.name, task.all_methods,
                             task.scenario.wheels, task.variant, task.repeat)
-    return identification_metrics(tracks, task.scenario.name, task.case.name,
+    rows = identification_metrics(tracks, task.scenario.name, task.case.name,
                                   task.scenario.score_from, task.variant, task.repeat)
+    if task.kind == "tracking":  # eig_err, then track_delay and track_spread
+        rows = pd.concat([rows, tracking_metrics(tracks, task.scenario.name, task.case.name,
+                                                 task.scenario.tracking, task.variant,
+                                                 task.repeat)], ignore_index=True)
+    return rows
 
 
 def encode_files(out: CellOutcome) -> None:
@@ -432,6 +461,8 @@ def execute_cell(task: CellTask) -> CellOutcome:
         try:
             if task.kind == "identification":
                 out = _identification(task, progress)
+            elif task.kind == "tracking":
+                out = _tracking(task, progress)
             else:
                 out = _validation(task, progress)
             out.info["error_ratio"] = _error_ratios(out.traces, task.scenario.wheels)

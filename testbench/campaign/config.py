@@ -89,6 +89,7 @@ _CAMPAIGN_KEYS = {
     "compare": list,   # [[method, reference], ...]: extra paired comparisons of the report
     "variants": list,
     "repeats": int,
+    "tracking": list,  # tracking scenarios (docs/runs.md, "Tracking runs")
 }
 _TUNING_KEYS = {"budget", "metric", "grid", "fixed"}
 _TUNING_METRICS = ("rmse", "mae", "mse", "max_abs")
@@ -156,6 +157,9 @@ class CampaignConfig:
     repeats: int = 1
     source: Path | None = None
     estimator_fmus: dict[str, Any] = field(default_factory=dict)
+    #: tracking scenarios (``[campaign] tracking``), run on the nominal plant after the
+    #: identification cell of their case and repeat
+    tracking: tuple[Scenario, ...] = ()
 
     @property
     def all_methods(self) -> tuple[str, ...]:
@@ -177,8 +181,8 @@ class CampaignConfig:
         raise ConfigError(f"case {name!r} is not in this campaign; cases: {[c.name for c in self.cases]}")
 
     def scenario(self, name: str) -> Scenario:
-        """The scenario (identification or validation) called ``name``."""
-        for s in (self.identification, *self.manoeuvres):
+        """The scenario (identification, validation or tracking) called ``name``."""
+        for s in (self.identification, *self.manoeuvres, *self.tracking):
             if s.name == name:
                 return s
         raise ConfigError(f"scenario {name!r} is not in this campaign")
@@ -197,7 +201,9 @@ def merge_over_default(default: dict[str, Any], user: dict[str, Any]) -> dict[st
       ``budget`` and ``metric``): key by key; a key the user gives replaces the default's value;
       lists (``methods``, ``manoeuvres``, ...) are replaced whole, never merged;
     * ``[campaign]`` ``name`` and ``description`` are not inherited: without them the name is the
-      file stem and the description empty (the caller fills them in);
+      file stem and the description empty (the caller fills them in); nor are ``tracking`` and
+      ``compare`` (a campaign has tracking runs and extra paired comparisons only when it names
+      them: its methods may not be the default's);
     * ``[tuning.grid.<method>]`` and ``[tuning.fixed.<method>]``: per method; a method named in
       either table of the user replaces both of the default's tables of that method (its
       grid and fixed values form one tuning specification); other methods keep the default's;
@@ -224,6 +230,8 @@ def merge_over_default(default: dict[str, Any], user: dict[str, Any]) -> dict[st
     if isinstance(camp, dict):
         camp.pop("name", None)
         camp.pop("description", None)
+        camp.pop("tracking", None)  # tracking runs and extra pairs only where the user's
+        camp.pop("compare", None)   # campaign names them (its methods may be others)
 
     def keywise(base: Any, over: Any, nested: tuple[str, ...] = ()) -> Any:
         if not (isinstance(base, dict) and isinstance(over, dict)):
@@ -426,6 +434,31 @@ def _read_scenarios(camp: dict[str, Any], quick: bool, rd: _Reader
     return dirs, ident, mans
 
 
+def _read_tracking(names: list[Any], dirs: list[Path], quick: bool, rd: _Reader) -> list[Scenario]:
+    """``[campaign] tracking``: tracking scenarios (kind ``"tracking"``), each the ``--quick``
+    version if asked."""
+    where = f"{rd.where} [campaign].tracking"
+    known = available_scenarios(dirs)
+    out = []
+    for name in names:
+        if not isinstance(name, str) or name not in known:
+            rd.add(f"{where}: unknown scenario {name!r}; valid scenarios: {sorted(known)}")
+            continue
+        try:
+            s = load_scenario(name, dirs)
+        except ScenarioError as exc:
+            rd.add(str(exc))
+            continue
+        if s.kind != "tracking":
+            rd.add(f"{where}: {name!r} is an {s.kind} scenario; expected a tracking scenario "
+                   "(kind = \"tracking\")")
+            continue
+        out.append(s.quick_version() if quick else s)
+    if len({s.name for s in out}) != len(out):
+        rd.add(f"{where}: a scenario is listed twice")
+    return out
+
+
 def _read_disturbance(dist: Any, case_names: list[Any], rd: _Reader) -> list[DisturbanceCase]:
     """``[disturbance]`` and ``[disturbance.interference]`` -> the cases of ``case_names``."""
     where = rd.where
@@ -617,6 +650,7 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
     rd = _Reader(src)
     camp = _read_quick(raw.get("quick"), _read_campaign(raw, rd), quick, rd)
     dirs, ident, mans = _read_scenarios(camp.raw, quick, rd)
+    tracking = _read_tracking(camp.raw.get("tracking", []), dirs, quick, rd)
     cases = _read_disturbance(raw.get("disturbance"), camp.case_names, rd)
     tuning = _read_tuning(raw.get("tuning"), camp.methods, rd)
     plants = _read_plants(raw.get("plants"), rd)
@@ -662,4 +696,5 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
         variants=tuple(camp.variants),
         variant_factors=factors,
         repeats=camp.repeats,
+        tracking=tuple(tracking),
     )

@@ -91,7 +91,7 @@ def _problem(d: Path, task: CellTask) -> str | None:
         traces = read_parquet(d / "traces.parquet")
     except RunDirError as exc:
         return str(exc)
-    ident = task.kind == "identification"
+    ident = task.kind in ("identification", "tracking")  # no estimate columns
     expected = SignalLayout.of(task.scenario).columns(() if ident else task.methods) + ["segment", "scored"]
     missing = [c for c in expected if c not in traces.columns]
     if missing:
@@ -102,11 +102,24 @@ def _problem(d: Path, task: CellTask) -> str | None:
     if len(traces) != samples:
         return f"{d / 'traces.parquet'}: {len(traces)} rows, but status.json records {samples} samples"
     try:
+        if task.kind == "tracking":
+            return _tracking_problem(d, task)
         if ident:
             return _identification_problem(d, task)
         metrics_of(task, traces, None)
     except (ValueError, KeyError) as exc:  # MetricsError is a ValueError
         return f"{d / 'traces.parquet'}: its metrics cannot be computed: {exc}"
+    return None
+
+
+def _tracking_problem(d: Path, task: CellTask) -> str | None:
+    try:
+        tracks = read_parquet(d / "eigenvalues.parquet")
+        metrics_of(task, None, tracks)
+    except RunDirError as exc:
+        return str(exc)
+    except (ValueError, KeyError) as exc:
+        return f"{d / 'eigenvalues.parquet'}: its metrics cannot be computed: {exc}"
     return None
 
 

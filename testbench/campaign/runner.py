@@ -222,6 +222,9 @@ def _tasks(cfg: CampaignConfig, fmus: dict[str, dict[str, Any]]) -> tuple[dict[s
                 for scen in cfg.manoeuvres:
                     t = make.task(scen, case, variant, repeat)
                     tasks[t.cell_id], depends[t.cell_id] = t, [ident.cell_id]
+                for scen in cfg.tracking if variant == cfg.variants[0] else ():  # first variant only
+                    t = make.task(scen, case, variant, repeat)
+                    tasks[t.cell_id], depends[t.cell_id] = t, [ident.cell_id]
     return tasks, depends
 
 
@@ -261,7 +264,7 @@ def _assemble(run_dir: Path, cfg: CampaignConfig, tasks: dict[str, CellTask],
             tr = read_parquet(d / "eigenvalues.parquet")
             rows = metrics_of(task, None, tr)
         frames.append(rows)
-        if task.kind == "identification":
+        if task.kind in ("identification", "tracking"):
             tracks.append(tr)
     metrics = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=list(TABLE_COLUMNS))
     write_csv(run_dir / "metrics.csv", metrics)

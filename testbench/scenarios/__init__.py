@@ -4,7 +4,7 @@ The built-in scenarios live next to this file (``*.toml``); a campaign configura
 further folders or files of its own (``scenario_dirs``). The schema, with every key, is in
 ``docs/runs.md``; in short::
 
-    [scenario]            name, title, description, kind ("identification" | "validation"),
+    [scenario]            name, title, description, kind ("identification" | "validation" | "tracking"),
                           plant ("Vehicle4WIDEV" | "ChassisDynamometer"), dt [s], duration [s]
                           (vehicle), score_from [s], seed, eig_every [samples]
     [quick]               duration [s] (vehicle) | segment_duration [s], segments or
@@ -16,6 +16,8 @@ further folders or files of its own (``scenario_dirs``). The schema, with every 
     [sensors]             see testbench.sensors.SensorSpec
     [disturbance_reference]  U [V], i [A], w [rad/s], Fx [N]: reference levels r_c of the
                           disturbance cases (testbench.disturbances)
+    [tracking]            tracking scenarios only: eigenvalue, step_time [s], stationary
+                          [t0, t1] [s] (testbench.scenarios.tracking)
 
 Every problem found in a file is reported at once, naming the file, the key, what was expected
 and what arrived (:class:`ScenarioError`).
@@ -40,6 +42,7 @@ from ..driver import (
 from ..sensors import SensorError, SensorSpec
 from ..signals import WHEELS
 from ..tomlfile import read_toml
+from .tracking import read_tracking
 
 __all__ = [
     "BUILTIN_DIR",
@@ -54,7 +57,7 @@ __all__ = [
 
 #: folder of the built-in scenarios
 BUILTIN_DIR = Path(__file__).resolve().parent
-KINDS = ("identification", "validation")
+KINDS = ("identification", "validation", "tracking")
 PLANTS = ("Vehicle4WIDEV", "ChassisDynamometer")
 #: channels that carry a disturbance reference level, and their units
 REFERENCE_CHANNELS = {"U": "V", "i": "A", "w": "rad/s", "Fx": "N"}
@@ -68,6 +71,7 @@ _TABLES = {
     "segments",
     "sensors",
     "disturbance_reference",
+    "tracking",
 }
 _SCENARIO_KEYS = {
     "name": str,
@@ -95,8 +99,9 @@ class Scenario:
     Attributes
     ----------
     name, title, description : str
-    kind : {"identification", "validation"}
-        Identification runs give the identifier the measured Fx (dynamometer torque sensor).
+    kind : {"identification", "validation", "tracking"}
+        Identification runs give the identifier the measured Fx (dynamometer torque sensor);
+        tracking runs too, on a plant whose parameters change in a known way (docs/runs.md).
     plant : {"Vehicle4WIDEV", "ChassisDynamometer"}
     dt : float
         Sample time [s].
@@ -138,6 +143,8 @@ class Scenario:
     references: dict[str, float]
     source: Path | None = None
     quick: dict[str, Any] = field(default_factory=dict)
+    #: tracking scenarios: the ``[tracking]`` table (:mod:`testbench.scenarios.tracking`)
+    tracking: dict[str, Any] = field(default_factory=dict)
 
     @property
     def wheels(self) -> tuple[str, ...]:
@@ -323,7 +330,7 @@ def _read_references(data: Mapping[str, Any], kind: str, where: str, problems: l
         f"{where} [disturbance_reference]",
         problems,
     )
-    needed = ("U", "i", "w") + (("Fx",) if kind == "identification" else ())
+    needed = ("U", "i", "w") + (("Fx",) if kind in ("identification", "tracking") else ())
     for ch in needed:
         if ch not in refs:
             problems.append(
@@ -477,6 +484,10 @@ def parse_scenario(path: Path | str) -> Scenario:
     read_drive = _read_vehicle if plant == "Vehicle4WIDEV" else _read_dyno
     drive = read_drive(data, head, where, problems)
     quick = _read_quick(data, drive, kind, where, problems)
+    tracking = read_tracking(data, kind, where, problems)
+    if kind == "tracking" and plant != "ChassisDynamometer":
+        problems.append(f"{where} [scenario].plant: a tracking scenario runs on the "
+                        f"ChassisDynamometer (its force is measured), got {plant!r}")
     if problems:
         raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
     scenario = Scenario(
@@ -497,6 +508,7 @@ def parse_scenario(path: Path | str) -> Scenario:
         references=refs,
         source=path,
         quick=quick,
+        tracking=tracking,
     )
     problems = _timing_problems(scenario, where)
     if quick and not problems:

@@ -1,0 +1,95 @@
+"""Tracking cells: dynamometer runs on which the plant's parameters change in a known way, and
+how closely each identifier follows them (docs/runs.md, "Tracking runs").
+
+Procedure of one tracking cell (one tracking scenario x disturbance case x repeat):
+
+1. Collect the data in lockstep as on the identification runs (sensors, the case's
+   disturbance, the measured force of the roller torque sensor, the identification runs'
+   voltage and absorber excitation): one run during which the winding heats strongly, or the
+   wheel's drag and inertia step or vary periodically (the scenario's ``[plant_parameters]``,
+   ``docs/plant.md`` section 1).
+2. Every identified method runs its recursive identifier over the whole run, from scratch, with
+   the hyperparameters its identification cell of the same case, variant and repeat chose (the
+   tuning on the held-out identification run: nothing here is chosen by looking at a tracking
+   run); its eigenvalues every ``eig_every`` samples are the track. The model-based methods'
+   fixed models give constant tracks (the frozen datasheet model a tracker must beat).
+3. The true eigenvalues at every sample: the EDWM of the plant's own parameters with its winding
+   resistance ``R(t)`` (a plant output) and its drag ``b(t)`` and inertia ``J(t)`` from the
+   same FMU parameters the plant runs with (:func:`true_eigenvalues`).
+4. Metrics: ``eig_err`` (as on the identification runs) and, per the scenario's ``[tracking]``
+   table, ``track_delay`` and ``track_spread`` (:mod:`testbench.tracking_metrics`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from estimators.edwm import EDWMParams
+
+from .identification import eigen_tracks
+from .methods import split_hyper
+
+__all__ = ["MECHANICAL_PARAMETERS", "mechanical_parameters", "true_eigenvalues", "tracking_tracks"]
+
+#: FMU parameters of the dynamometer's time-varying drag and inertia, with the values of a plant
+#: without them (docs/plant.md, section 1)
+MECHANICAL_PARAMETERS: dict[str, float] = {
+    "stepTime": 1.0e9, "wheelBStep": 1.0, "wheelJStep": 1.0,
+    "wheelBSineAmp": 0.0, "wheelJSineAmp": 0.0, "wheelSinePeriod": 10.0,
+}
+
+
+def mechanical_parameters(t: np.ndarray, b: float, J: float, values: Mapping[str, float]
+                          ) -> tuple[np.ndarray, np.ndarray]:
+    """The wheel's drag b(t) [N m s/rad] and inertia J(t) [kg m^2] at the times ``t`` [s] of a
+    dynamometer run whose FMU parameters are ``values`` (those of
+    :data:`MECHANICAL_PARAMETERS` absent from it take their defaults)."""
+    p = {**MECHANICAL_PARAMETERS, **{k: float(v) for k, v in values.items() if k in MECHANICAL_PARAMETERS}}
+    t = np.asarray(t, dtype=float)
+    on = t >= p["stepTime"]
+    s = np.sin(2.0 * np.pi * t / p["wheelSinePeriod"])
+    bt = b * np.where(on, p["wheelBStep"], 1.0) * (1.0 + p["wheelBSineAmp"] * s)
+    Jt = J * np.where(on, p["wheelJStep"], 1.0) * (1.0 + p["wheelJSineAmp"] * s)
+    return bt, Jt
+
+
+def true_eigenvalues(params: EDWMParams, Ts: float, t: np.ndarray, R: np.ndarray,
+                     values: Mapping[str, float]) -> np.ndarray:
+    """The plant's discrete eigenvalues ``exp(s Ts)`` at every sample, shape (T, 2): the roots
+    of ``s^2 + (R/L + b/J) s + (R b + Ka Kt)/(L J)`` with ``R(t)`` [Ohm] and ``b(t)``, ``J(t)``
+    (:func:`mechanical_parameters`), the pair ordered as :func:`estimators.edwm.continuous_eigenvalues`."""
+    b, J = mechanical_parameters(t, params.b, params.J, values)
+    R = np.asarray(R, dtype=float)
+    trace = -(R / params.L + b / J)
+    det = (R * b + params.Ka * params.Kt) / (params.L * J)
+    disc = np.sqrt((trace * trace / 4.0 - det).astype(complex))
+    return np.exp(np.stack([trace / 2.0 + disc, trace / 2.0 - disc], axis=-1) * Ts)
+
+
+def tracking_tracks(traces: pd.DataFrame, methods: tuple[str, ...], spec: Mapping[str, Any],
+                    params: EDWMParams, true_params: EDWMParams, plant_values: Mapping[str, float],
+                    Ts: float, every: int, cell_id: str, errors: dict[str, str]) -> pd.DataFrame:
+    """Steps 2 and 3 of the module docstring: the eigenvalue tracks of a tracking cell.
+
+    ``spec`` is the ``ident_spec`` of the identification cell of the same case (its ``chosen``
+    points); methods without a chosen point, or whose identification fails on the run, are
+    left out and reported in ``errors``.
+    """
+    chosen = spec.get("chosen", {})
+    fits: dict[str, Any] = {}
+    chosen_ident: dict[str, Any] = {}
+    for m in methods:
+        if m not in chosen:
+            errors[m] = spec.get("errors", {}).get(m, "identification cell: no chosen hyperparameters")
+            continue
+        ident_kw, est_kw = split_hyper(m, chosen[m])
+        fits[m] = {"identification": None, "est_kw": est_kw}
+        chosen_ident[m] = ident_kw
+    true = true_eigenvalues(true_params, Ts, traces["t"].to_numpy(), traces["R_FL"].to_numpy(),
+                            plant_values)
+    return eigen_tracks(traces, methods, fits, params, true_params, Ts, every, cell_id,
+                        chosen_ident, errors, true=true)
