@@ -1,0 +1,210 @@
+"""Tracking cells in a campaign: scenario files, metrics.csv rows computed independently from
+identification.parquet, paired verdicts, resume and the report (docs/runs.md, "Tracking runs")."""
+
+from __future__ import annotations
+
+import json
+import math
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import tiny_scenarios
+
+from testbench.campaign import ConfigError, load_config, run_campaign
+from testbench.scenarios import ScenarioError, load_scenario, parse_scenario
+from testbench.tracking_metrics import BAND
+
+TRACK = """
+    [scenario]
+    name = "{name}"
+    kind = "tracking"
+    plant = "ChassisDynamometer"
+    dt = 0.001
+    score_from = 0.4
+    seed = 44
+    eig_every = 10
+    [tracking]
+    eigenvalue = "mechanical"
+    step_time = 1.0
+    stationary = [0.6, 1.0]
+    [driver]
+    u_max = 300.0
+    throttle_rate = 2.0
+    excitation = 0.03
+    excitation_period = 0.001
+    load_excitation = 100.0
+    [[segments]]
+    throttle = 0.2
+    duration = 1.6
+    [plant_parameters]
+    Jroller = 10.0
+    stepTime = 1.0
+    wheelBStep = 5.0
+    wheelJStep = 2.0
+    [disturbance_reference]
+    U = 60.0
+    i = 40.0
+    w = 60.0
+    Fx = 100.0
+"""
+
+CONFIG = """
+    [campaign]
+    name = "tinytrack"
+    identification = "tiny_ident"
+    manoeuvres = ["tiny_dyno"]
+    tracking = ["tiny_track"]
+    cases = ["clean"]
+    methods = ["csir", "rls", "pio_model"]
+    seed = 5
+    repeats = 2
+    variants = ["nominal"]
+    compare = [["csir", "rls"]]
+    scenario_dirs = ["scenarios"]
+    [tuning]
+    budget = 2
+    [tuning.grid.csir]
+    window = [200, 400]
+    [tuning.fixed.csir]
+    block_rows = 2
+    update_every = 10
+    [tuning.grid.rls]
+    beta = [0.995, 0.999]
+    [tuning.fixed.rls]
+    update_every = 10
+    [tuning.grid.pio_model]
+    poles = [[-60.0, -60.0, -200.0], [-120.0, -120.0, -400.0]]
+"""
+
+
+def _write(folder: Path) -> Path:
+    tiny_scenarios.write_scenarios(folder, {
+        "tiny_ident": tiny_scenarios.identification("tiny_ident"),
+        "tiny_dyno": tiny_scenarios.dynamometer("tiny_dyno", ((0.18, 0.5),)),
+        "tiny_track": TRACK.format(name="tiny_track"),
+    })
+    cfg = folder / "tinytrack.toml"
+    cfg.write_text(textwrap.dedent(CONFIG))
+    return cfg
+
+
+@pytest.fixture(scope="module")
+def track_run(tmp_path_factory):
+    base = tmp_path_factory.mktemp("track")
+    cfg = load_config(_write(base))
+    return cfg, run_campaign(cfg, reports_dir=base / "reports", jobs=1, progress=False)
+
+
+def test_tracking_cells_write_metrics_equal_to_an_independent_computation(track_run):
+    cfg, run_dir = track_run
+    m = pd.read_csv(run_dir / "metrics.csv")
+    tracks = pd.read_parquet(run_dir / "identification.parquet")
+    for r in range(2):
+        cell = f"tiny_track__clean__r{r}"
+        st = json.loads((run_dir / "cells" / cell / "status.json").read_text())
+        assert st["state"] == "done" and st["kind"] == "tracking", st
+        assert st["hyperparameters"]["csir"]["chosen"]["window"] in (200, 400)
+        tr = tracks[tracks["cell_id"] == cell]
+        assert set(tr["method"]) == {"csir", "rls", "pio_model"}
+        for meth in ("csir", "rls", "pio_model"):
+            g = tr[tr["method"] == meth].sort_values(["t", "k"])
+            t = g["t"].to_numpy()[::2]
+            est = (g["eig_re"] + 1j * g["eig_im"]).to_numpy().reshape(-1, 2)
+            true = (g["true_re"] + 1j * g["true_im"]).to_numpy().reshape(-1, 2)
+            scored = g["scored"].to_numpy().reshape(-1, 2).all(axis=1)
+            # eig_err: mean paired distance over the scored times
+            want_err = float(np.mean(np.abs(est[scored] - true[scored])))
+            # the mechanical eigenvalue: the one whose truth is the larger
+            col = np.where(true[:, 0].real >= true[:, 1].real, 0, 1)
+            e, tv = est[np.arange(len(t)), col], true[np.arange(len(t)), col]
+            after = t >= 1.0
+            step = abs(tv[after][0] - tv[~after][-1])
+            inside = np.abs(e[after] - tv[after]) <= BAND * step
+            if not inside[-1]:
+                want_delay = math.nan
+            else:
+                k = len(inside)
+                while k > 0 and inside[k - 1]:
+                    k -= 1
+                want_delay = t[after][k] - 1.0
+            sel = (t >= 0.6) & (t <= 1.0)
+            d = e[sel] - tv[sel]
+            want_spread = float(np.sqrt(np.mean(np.abs(d - d.mean()) ** 2)))
+            got = m[(m.manoeuvre == "tiny_track") & (m.repeat == r) & (m.method == meth)
+                    & (m.wheel == "FL")].set_index("metric")["value"]
+            assert got["eig_err"] == pytest.approx(want_err, rel=1e-9)
+            assert got["track_spread"] == pytest.approx(want_spread, rel=1e-9, abs=1e-15)
+            if math.isnan(want_delay):
+                assert math.isnan(got["track_delay"])
+            else:
+                assert got["track_delay"] == pytest.approx(want_delay, abs=1e-9)
+        # the truth moved at the step: the inertia doubled, the mechanical eigenvalue rose
+        pio = tr[(tr["method"] == "pio_model")]
+        before = pio[(pio["t"] < 1.0)]["true_re"].max()
+        assert pio[(pio["t"] > 1.0)]["true_re"].max() > before + 5e-4
+    # the frozen model does not move: it never settles on the new eigenvalue
+    frozen = m[(m.manoeuvre == "tiny_track") & (m.method == "pio_model") & (m.metric == "track_delay")]
+    assert frozen["value"].isna().all()
+    units = m[m.metric.isin(["track_delay", "track_spread"])].groupby("metric")["unit"].first()
+    assert units.to_dict() == {"track_delay": "s", "track_spread": "-"}
+
+
+def test_tracking_run_resumes_and_reports(track_run):
+    from testbench.report import finish_run
+
+    cfg, run_dir = track_run
+    before = pd.read_csv(run_dir / "metrics.csv")
+    again = run_campaign(load_config(run_dir / "config.toml"), reports_dir=run_dir.parent,
+                         jobs=1, resume=run_dir, progress=False)
+    assert again == run_dir
+    pd.testing.assert_frame_equal(pd.read_csv(run_dir / "metrics.csv"), before)
+    out = finish_run(run_dir)
+    assert out.index_html.is_file()
+    paired = pd.read_csv(run_dir / "paired.csv")
+    rows = paired[(paired.manoeuvre == "tiny_track") & (paired.method == "csir")
+                  & (paired.reference == "rls")]
+    assert {"eig_err", "track_spread"} <= set(rows["metric"])
+
+
+def test_tracking_table_errors_name_the_key(tmp_path):
+    p = tmp_path / "bad.toml"
+    text = textwrap.dedent(TRACK.format(name="bad"))
+    for old, new, match in [
+        ('eigenvalue = "mechanical"', 'eigenvalue = "slow"', r"\[tracking\]\.eigenvalue: expected one of"),
+        ("step_time = 1.0", "step_time = -1.0", r"\[tracking\]\.step_time: expected a time > 0 s"),
+        ("stationary = [0.6, 1.0]", "stationary = [1.0, 0.6]", r"\[tracking\]\.stationary: expected \[t0, t1\]"),
+        ("step_time = 1.0", "step = 1.0", r"\[tracking\]: unknown key 'step'"),
+        ('kind = "tracking"', 'kind = "validation"', r"\[tracking\] is for tracking scenarios only"),
+        ("[tracking]", "[tracking_]", r"unknown table \[tracking_\]"),
+    ]:
+        assert old in text
+        p.write_text(text.replace(old, new))
+        with pytest.raises(ScenarioError, match=match):
+            parse_scenario(p)
+
+
+def test_builtin_tracking_scenarios_and_default_campaign():
+    for name, eig in (("track_heat", "electrical"), ("track_step", "mechanical"),
+                      ("track_periodic", "mechanical")):
+        s = load_scenario(name)
+        assert s.kind == "tracking" and s.tracking["eigenvalue"] == eig
+        assert s.driver.excitation > 0 and s.driver.load_excitation > 0  # identification excitation
+    cfg = load_config(None)
+    assert [s.name for s in cfg.tracking] == ["track_heat", "track_step", "track_periodic"]
+    # a user campaign laid over the default does not inherit them (nor the extra pairs)
+    assert load_config(None, quick=True).tracking  # --quick keeps them, shortened
+
+
+def test_campaign_tracking_key_is_checked(tmp_path):
+    cfg = _write(tmp_path)
+    cfg.write_text(cfg.read_text().replace('tracking = ["tiny_track"]', 'tracking = ["tiny_dyno"]'))
+    with pytest.raises(ConfigError, match=r"\[campaign\]\.tracking: 'tiny_dyno' is an validation "
+                                          r"scenario; expected a tracking scenario"):
+        load_config(cfg)
+    cfg.write_text(cfg.read_text().replace('tracking = ["tiny_dyno"]', "tracking = []"))
+    assert load_config(cfg).tracking == ()
+    cfg.write_text(cfg.read_text().replace("tracking = []\n", ""))
+    assert load_config(cfg).tracking == ()  # not inherited from the default campaign
