@@ -207,7 +207,6 @@ def eigen_tracks(
     cell_id: str,
     chosen_ident: Mapping[str, Mapping[str, Any]],
     track_errors: dict[str, str],
-    true: np.ndarray | None = None,
 ) -> pd.DataFrame:
     """Step 4: long table cell_id, t, method, wheel, k, eig_re, eig_im, true_re, true_im, scored.
 
@@ -215,19 +214,14 @@ def eigen_tracks(
     model's eigenvalues), ``true_params`` the plant's own (the true eigenvalues, with its winding
     resistance at each sample); ``chosen_ident`` gives the identifier keywords of each subspace
     method's chosen point; methods whose whole-record identification fails are skipped and
-    reported in ``track_errors``. ``true``: the plant's true discrete eigenvalues at every
-    sample, shape (len(traces), 2), when they depend on more than its resistance (tracking
-    runs, :mod:`testbench.campaign.tracking`); None: from ``true_params`` and ``R``.
+    reported in ``track_errors``.
     """
     n = len(traces)
     idx = np.arange(every - 1, n, every)
     t = traces["t"].to_numpy()[idx]
     scored = traces["scored"].to_numpy(dtype=bool)[idx]
     R = traces["R_FL"].to_numpy()[idx]
-    if true is None:
-        true = discrete_eigenvalues(true_params, Ts, R=R)  # (T, 2): the plant's own, at its R(t)
-    else:
-        true = np.asarray(true, dtype=complex)[idx]
+    true = discrete_eigenvalues(true_params, Ts, R=R)  # (T, 2): the plant's own, at its R(t)
     frames = []
     full = measured_data(traces)
     for m in methods:

@@ -89,7 +89,31 @@ def tracking_tracks(traces: pd.DataFrame, methods: tuple[str, ...], spec: Mappin
         ident_kw, est_kw = split_hyper(m, chosen[m])
         fits[m] = {"identification": None, "est_kw": est_kw}
         chosen_ident[m] = ident_kw
-    true = true_eigenvalues(true_params, Ts, traces["t"].to_numpy(), traces["R_FL"].to_numpy(),
-                            plant_values)
-    return eigen_tracks(traces, methods, fits, params, true_params, Ts, every, cell_id,
-                        chosen_ident, errors, true=true)
+    tracks = eigen_tracks(traces, methods, fits, params, true_params, Ts, every, cell_id,
+                          chosen_ident, errors)
+    return _with_truth(tracks, traces, true_params, Ts, every, plant_values)
+
+
+def _with_truth(tracks: pd.DataFrame, traces: pd.DataFrame, true_params: EDWMParams, Ts: float,
+                every: int, plant_values: Mapping[str, float]) -> pd.DataFrame:
+    """``tracks`` (:func:`eigen_tracks`: the truth from R alone) with the true eigenvalues of
+    :func:`true_eigenvalues` (R, b and J at each recorded time), each identified pair paired
+    with them again by the closest permutation."""
+    if tracks.empty:
+        return tracks
+    idx = np.arange(every - 1, len(traces), every)
+    true = true_eigenvalues(true_params, Ts, traces["t"].to_numpy()[idx],
+                            traces["R_FL"].to_numpy()[idx], plant_values)
+    out = tracks.copy()
+    for m in pd.unique(out["method"]):
+        rows = np.flatnonzero((out["method"] == m).to_numpy())  # sorted by t, then k
+        est = (out["eig_re"].to_numpy()[rows] + 1j * out["eig_im"].to_numpy()[rows]).reshape(-1, 2)
+        if est.shape[0] != idx.size:
+            raise ValueError(f"eigenvalue track of {m}: {est.shape[0]} times, expected {idx.size}")
+        direct = np.abs(est[:, 0] - true[:, 0]) + np.abs(est[:, 1] - true[:, 1])
+        swapped = np.abs(est[:, 1] - true[:, 0]) + np.abs(est[:, 0] - true[:, 1])
+        est = np.where((swapped < direct)[:, None], est[:, ::-1], est)
+        for col, values in (("eig_re", est.real), ("eig_im", est.imag),
+                            ("true_re", true.real), ("true_im", true.imag)):
+            out.loc[out.index[rows], col] = values.reshape(-1)
+    return out
