@@ -433,7 +433,9 @@ def test_minimal_config_is_the_default_except_the_keys_it_sets(tmp_path):
     assert (mine.tuning_budget, mine.tuning_metric) == (default.tuning_budget, default.tuning_metric)
     assert mine.grids == default.grids and mine.fixed == default.fixed
     assert mine.solver == default.solver and mine.plants == default.plants == {}
-    changed = ("methods", "seed", "name", "description")
+    # nor are the tracking runs and the extra pairs (docs/runs.md, "Tracking runs")
+    assert mine.tracking == () and default.tracking and "compare" not in mine.raw["campaign"]
+    changed = ("methods", "seed", "name", "description", "tracking", "compare")
     assert _without(mine.raw, changed) == _without(default.raw, changed)
     assert mine.raw["campaign"]["seed"] == 7 and mine.raw["campaign"]["name"] == "mine"
 

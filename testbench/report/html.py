@@ -21,6 +21,7 @@ from .intervals import BETTER, NO_VERDICT, NOT_DISTINGUISHABLE, WORSE
 from .reference import CITATION_FULL, published_table_for
 from .statistics import NOMINAL, RunStatistics
 from .svg import esc
+from .tracking import tracking_section
 from .tables import (case_label, cells_table, criteria_table, eig_error_table,
                      hyperparameter_table, identification_quality_table, interval_text, non_finite, order_cases,
                      ratio_overview, summary_table, value_html, variant_label, wheel_table)
@@ -480,6 +481,7 @@ def render_report(run: RunData, checks: Sequence[Check] | None,
     summary = _summary_section(run, checks, stats)
     traces, _ = _traces_section(run, stats)
     ident, _ = _identification_section(run, stats)
+    ident += tracking_section(run, stats)  # empty without tracking cells
     facts = _facts_section(run)
     commit = run.git_commit
     sub = [f"run {run.name}"]

@@ -1,0 +1,153 @@
+"""The report's tracking block: what the tracking runs measured (docs/runs.md, "Tracking runs").
+
+Per tracking manoeuvre: a table of ``eig_err``, ``track_delay`` [s] and ``track_spread`` [-]
+per case and method (wheel mean; the mean over the repeats with its 95 % interval), the paired
+ratios CFF-SIR / C-SIR and each recursive identifier / RLS with their verdicts, and the
+eigenvalue trajectories of one repeat (true against identified, per method, the mechanical and
+the electrical eigenvalue on their own axes); then the verdict on the paper's claim that
+CFF-SIR tracks time-varying parameters better than C-SIR, counted over the tracking cells.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from ..rundir import RunData
+from .figures import method_label, order_methods
+from .statistics import RunStatistics
+from .svg import Line, Panel, colour_for, esc, render_figure, robust_limits
+from .tables import case_label, mean_html, order_cases, ratio_html
+
+__all__ = ["TRACKING_METRICS", "tracking_section"]
+
+#: the columns of the tracking table: metric, heading
+TRACKING_METRICS = (("eig_err", "eig_err [-]"), ("track_delay", "track_delay [s]"),
+                    ("track_spread", "track_spread [-]"))
+#: the paired comparisons shown (method, reference)
+_PAIRS = (("cffsir", "csir"), ("csir", "rls"), ("cffsir", "rls"), ("aff", "rls"), ("riv", "rls"))
+
+
+def _table(stats: RunStatistics, man: str, variant: str) -> str:
+    sm = stats.summary
+    m = sm[(sm["manoeuvre"] == man) & (sm["variant"] == variant) & (sm["wheel"] == "mean")]
+    metrics = [(k, h) for k, h in TRACKING_METRICS if k in set(m["metric"])]
+    head = "<tr><th>case</th><th>method</th>" + "".join(f"<th>{esc(h)}</th>" for _, h in metrics) + "</tr>"
+    rows = []
+    for case in order_cases(sorted(set(m["case"]))):
+        mc = m[m["case"] == case]
+        for meth in order_methods(sorted(set(mc["method"]))):
+            vals = "".join(f'<td class="num">{mean_html(stats.mean(man, case, variant, meth, k))}</td>'
+                           for k, _ in metrics)
+            rows.append(f"<tr><td>{esc(case_label(case))}</td><td>{esc(method_label(meth))}</td>{vals}</tr>")
+        for meth, ref in _PAIRS:
+            pairs = [stats.pair(man, case, variant, meth, ref, k) for k, _ in metrics]
+            if all(p is None for p in pairs):
+                continue
+            cells = []
+            for p in pairs:
+                cls, text = ratio_html(p)
+                cells.append(f'<td class="num {cls}">{text}</td>')
+            rows.append(f'<tr class="ratio"><td>{esc(case_label(case))}</td><td>'
+                        f"{esc(method_label(meth))} / {esc(method_label(ref))}</td>{''.join(cells)}</tr>")
+    return f'<table class="tracking"><thead>{head}</thead><tbody>{"".join(rows)}</tbody></table>'
+
+
+def _figure(rows: pd.DataFrame, fid: str, title: str) -> str:
+    """The mechanical (left) and electrical (right) eigenvalue's real part per method."""
+    methods = order_methods(sorted(set(rows["method"])))
+    row_h, gap = 110, 50
+    panels = []
+    for r, m in enumerate(methods):
+        g = rows[rows["method"] == m].sort_values(["t", "k"])
+        n = int(g["k"].max()) + 1
+        if n != 2:
+            continue
+        t = g["t"].to_numpy(dtype=float)[::2]
+        est = g["eig_re"].to_numpy(dtype=float).reshape(-1, 2)
+        tru = g["true_re"].to_numpy(dtype=float).reshape(-1, 2)
+        slow = np.where(tru[:, 0] >= tru[:, 1], 0, 1)
+        at = np.arange(t.size)
+        tl = (float(t.min()), float(t.max())) if t.size > 1 else (0.0, 1.0)
+        for j, (name, col) in enumerate((("mechanical", slow), ("electrical", 1 - slow))):
+            e, tv = est[at, col], tru[at, col]
+            lines = [Line(f"{method_label(m)} {name}", t, e, colour_for(m, r), width=1.4),
+                     Line(f"true {name}", t, tv, colour_for("true"), dash="5 3", width=1.2)]
+            panels.append(Panel(62 + j * 492, 44 + r * (row_h + gap), 430, row_h, tl,
+                                robust_limits([e], anchor=[tv]), lines,
+                                title=f"{method_label(m)}: {name} eigenvalue, Re(\u03bb)",
+                                xlabel="t [s]" if r == len(methods) - 1 else "", ylabel="Re(\u03bb) [-]"))
+    legend = [("true (plant, from R(t), b(t), J(t))", colour_for("true"), "5 3")] + [
+        (method_label(m), colour_for(m, i), None) for i, m in enumerate(methods)]
+    return render_figure(panels, 1000, 40 + len(methods) * (row_h + gap), fid, title, legend)
+
+
+def _claim(stats: RunStatistics, mans: list[str], variant: str) -> str:
+    """The verdict on the paper's claim, counted over the tracking cells and metrics."""
+    p = stats.paired
+    sel = p[(p["method"] == "cffsir") & (p["reference"] == "csir") & (p["wheel"] == "mean")
+            & p["manoeuvre"].isin(mans) & (p["variant"] == variant)
+            & p["metric"].isin([k for k, _ in TRACKING_METRICS])]
+    if sel.empty:
+        return '<p class="note">No CFF-SIR / C-SIR comparison on the tracking runs.</p>'
+    items = []
+    for metric, _ in TRACKING_METRICS:
+        s = sel[sel["metric"] == metric]
+        if s.empty:
+            continue
+        counts = s["verdict"].value_counts()
+        words = ", ".join(f"{esc(v)} in {int(c)}" for v, c in counts.items())
+        items.append(f"<li><b>{esc(metric)}</b> (CFF-SIR against C-SIR, {len(s)} cells): {words}</li>")
+    better = int(((sel["verdict"] == "better")).sum())
+    worse = int(((sel["verdict"] == "worse")).sum())
+    if better and not worse:
+        text = "The claim holds on these runs: where the comparison has a verdict, CFF-SIR is better."
+    elif worse and not better:
+        text = ("The claim does not hold on these runs: where the comparison has a verdict, CFF-SIR "
+                "is worse than C-SIR.")
+    elif better and worse:
+        text = "The claim holds in some cells and fails in others (listed above)."
+    else:
+        text = ("The claim is not shown on these runs: no comparison distinguishes CFF-SIR from "
+                "C-SIR at 95 %.")
+    return ("<h3>The paper's claim: CFF-SIR tracks time-varying parameters better than C-SIR</h3>"
+            f"<ul>{''.join(items)}</ul><p>{esc(text)}</p>")
+
+
+def tracking_section(run: RunData, stats: RunStatistics) -> str:
+    """The tracking block (``<section id="tracking">``), empty when the run has no tracking cells."""
+    cells = [c for c in run.cells if c.kind == "tracking"]
+    if not cells:
+        return ""
+    variant = cells[0].variant
+    mans = list(dict.fromkeys(c.manoeuvre for c in cells))
+    out = ['<section id="tracking"><h2>Tracking</h2>',
+           '<p class="note">Dynamometer runs on which the plant\'s parameters change in a known '
+           "way (winding heating, a step or a periodic variation of the wheel's drag and "
+           "inertia), with the identification runs' excitation and the measured force. Every "
+           "identifier runs over each run from scratch with the hyperparameters its "
+           "identification cell chose; the model-based methods keep their fixed (datasheet) "
+           "model. eig_err: mean distance of the identified discrete eigenvalues to the true "
+           "ones; track_delay: after the step, the time until the tracked eigenvalue stays "
+           "within 10 % of the step of its true value (NaN: never settled); track_spread: the "
+           "standard deviation of its error over a stationary stretch. Means over the repeats "
+           "with 95 % intervals; ratios paired by repeat (lower is better).</p>"]
+    ident = run.identification
+    for man in mans:
+        out.append(f"<h3>{esc(man)}</h3>" + _table(stats, man, variant))
+        done = [c for c in cells if c.manoeuvre == man and c.state == "done"]
+        if not done or ident is None:
+            continue
+        first = order_cases(sorted({c.case for c in done}))[0]  # clean when there is one
+        cell = min((c for c in done if c.case == first), key=lambda c: c.repeat)
+        rows = ident[(ident["cell_id"] == cell.cell_id) & (ident["wheel"] == "FL")]
+        if rows.empty:
+            continue
+        fid = f"track-{cell.cell_id}".replace("_", "-")
+        out.append(f'<figure class="wfig single" id="{esc(fid)}">'
+                   f"{_figure(rows, fid, f'eigenvalue trajectories {cell.cell_id}')}"
+                   f"<figcaption>{esc(cell.cell_id)}: true (dashed) against identified eigenvalues."
+                   "</figcaption></figure>")
+    out.append(_claim(stats, mans, variant))
+    out.append("</section>")
+    return "".join(out)
