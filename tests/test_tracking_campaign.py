@@ -208,3 +208,37 @@ def test_campaign_tracking_key_is_checked(tmp_path):
     assert load_config(cfg).tracking == ()
     cfg.write_text(cfg.read_text().replace("tracking = []\n", ""))
     assert load_config(cfg).tracking == ()  # not inherited from the default campaign
+
+
+def test_memory_sweep_points_equal_a_fit_of_their_own(track_run):
+    """A point of the memory-knob sweep (status.json memory_sweep) equals the identifier run
+    anew on the cell's traces with that knob value, its metrics from the definitions."""
+    from estimators.edwm import EDWMParams
+    from estimators.pipeline import identify
+    from testbench.campaign.tracking import MEMORY_SWEEP, true_eigenvalues
+    from testbench.tracking_metrics import track_delay, track_spread, tracked_eigenvalue
+
+    cfg, run_dir = track_run
+    cell = "tiny_track__clean__r1"
+    st = json.loads((run_dir / "cells" / cell / "status.json").read_text())
+    sweep = st["memory_sweep"]
+    assert {(r["method"], r["value"]) for r in sweep} == {
+        (m, v) for m in ("csir", "rls") for v in MEMORY_SWEEP[m][1]}
+    rec = next(r for r in sweep if r["method"] == "rls" and r["value"] == 0.995)
+    tr = pd.read_parquet(run_dir / "cells" / cell / "traces.parquet")
+    F = tr["fx_meas_FL"].to_numpy()
+    ident = identify("rls", tr["U_FL"].to_numpy(), F, tr["i_FL"].to_numpy(), tr["w_FL"].to_numpy(),
+                     1e-3, beta=0.995, update_every=10)
+    idx = np.arange(9, len(tr), 10)
+    t = tr["t"].to_numpy()[idx]
+    scen = cfg.tracking[0]
+    # the plant's own EDWM parameters: the FMU's start values (the tiny scenario changes none)
+    true = true_eigenvalues(EDWMParams(), 1e-3, t, tr["R_FL"].to_numpy()[idx], scen.plant_parameters)
+    est = ident.eigenvalue_track[idx]
+    sw = (np.abs(est[:, 1] - true[:, 0]) + np.abs(est[:, 0] - true[:, 1])
+          < np.abs(est[:, 0] - true[:, 0]) + np.abs(est[:, 1] - true[:, 1]))
+    est = np.where(sw[:, None], est[:, ::-1], est)
+    e, tv = tracked_eigenvalue(est, true, "mechanical")
+    assert rec["track_spread"] == pytest.approx(track_spread(t, e, tv, 0.6, 1.0), rel=1e-9)
+    d = track_delay(t, e, tv, 1.0)
+    assert (rec["track_delay"] is None and math.isnan(d)) or rec["track_delay"] == pytest.approx(d, abs=1e-9)

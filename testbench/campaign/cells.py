@@ -30,7 +30,7 @@ from ..tracking_metrics import tracking_metrics
 from ..rundir import ESTIMATORS_FILE, json_bytes, parquet_bytes
 from ..scenarios import Scenario
 from .identification import eigen_tracks, measured_data, tune_and_fit
-from .tracking import tracking_tracks
+from .tracking import memory_sweep, tracking_tracks
 from .methods import build_estimator, fit_identification, split_hyper
 
 __all__ = ["CellTask", "CellOutcome", "execute_cell", "failed_outcome", "cell_id_of", "ident_spec_of", "refit",
@@ -371,6 +371,10 @@ def _tracking(task: CellTask, progress: _Progress) -> CellOutcome:
     out.info["hyperparameters"] = {m: {"chosen": p} for m, p in task.ident_spec.get("chosen", {}).items()
                                    if m in task.methods}
     out.info["method_failures"] = {f"{m}/FL": f"eigenvalue track: {e}" for m, e in errors.items()}
+    sweep = memory_sweep(traces, task.methods, task.ident_spec, task.truth, task.plant_values, Ts,
+                         task.scenario.eig_every, task.scenario.tracking)
+    if sweep:  # the delay/spread trade-off of the report (testbench/report/tracking.py)
+        out.info["memory_sweep"] = sweep
     return out
 
 

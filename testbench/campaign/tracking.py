@@ -117,3 +117,62 @@ def _with_truth(tracks: pd.DataFrame, traces: pd.DataFrame, true_params: EDWMPar
                             ("true_re", true.real), ("true_im", true.imag)):
             out.loc[out.index[rows], col] = values.reshape(-1)
     return out
+
+
+#: the memory knob of each recursive method and the values of the trade-off sweep (a run with
+#: a step and a stationary stretch): the sliding window p [columns] of C-SIR, the forgetting
+#: factor beta of the others (CFF-SIR's correction term, the adaptive factor's upper bound, RLS
+#: and RIV); every other keyword as the identification cell chose
+MEMORY_SWEEP: dict[str, tuple[str, tuple[float, ...]]] = {
+    "csir": ("window", (500, 1000, 2000, 5000, 10000)),
+    "cffsir": ("beta", (0.99, 0.995, 0.998, 0.999, 0.9995)),
+    "aff": ("beta", (0.99, 0.995, 0.998, 0.999, 0.9995)),
+    "rls": ("beta", (0.99, 0.995, 0.998, 0.999, 0.9995)),
+    "riv": ("beta", (0.99, 0.995, 0.998, 0.999, 0.9995)),
+}
+
+
+def memory_sweep(traces: pd.DataFrame, methods: tuple[str, ...], spec: Mapping[str, Any],
+                 true_params: EDWMParams, plant_values: Mapping[str, float], Ts: float,
+                 every: int, tracking: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """The memory-knob sweep of one tracking cell: per method of :data:`MEMORY_SWEEP` with a
+    chosen point in ``spec`` and per knob value, the identifier over the whole run and its
+    ``track_delay``, ``track_spread`` and ``eig_err`` (records ``method``, ``knob``, ``value``,
+    the three metrics, ``error``: the message of a failed fit, None). Empty unless the
+    scenario's ``[tracking]`` has both a step and a stationary stretch."""
+    from ..metrics import eigenvalue_error
+    from ..tracking_metrics import track_delay, track_spread, tracked_eigenvalue
+    from .identification import measured_data
+    from .methods import fit_identification
+
+    if tracking.get("step_time") is None or tracking.get("stationary") is None:
+        return []
+    idx = np.arange(every - 1, len(traces), every)
+    t = traces["t"].to_numpy()[idx]
+    scored = traces["scored"].to_numpy(dtype=bool)[idx]
+    true = true_eigenvalues(true_params, Ts, t, traces["R_FL"].to_numpy()[idx], plant_values)
+    data = measured_data(traces)
+    out: list[dict[str, Any]] = []
+    for m in methods:
+        if m not in MEMORY_SWEEP or m not in spec.get("chosen", {}):
+            continue
+        knob, values = MEMORY_SWEEP[m]
+        base = split_hyper(m, spec["chosen"][m])[0]
+        for v in values:
+            rec: dict[str, Any] = {"method": m, "knob": knob, "value": v, "track_delay": None,
+                                   "track_spread": None, "eig_err": None, "error": None}
+            try:
+                est = fit_identification(m, data, Ts, {**base, knob: v}).eigenvalue_track[idx]
+                direct = np.abs(est[:, 0] - true[:, 0]) + np.abs(est[:, 1] - true[:, 1])
+                swapped = np.abs(est[:, 1] - true[:, 0]) + np.abs(est[:, 0] - true[:, 1])
+                est = np.where((swapped < direct)[:, None], est[:, ::-1], est)
+                e, tv = tracked_eigenvalue(est, true, tracking["eigenvalue"])
+                ok = scored & np.all(np.isfinite(est), axis=1)
+                rec.update(track_delay=track_delay(t, e, tv, tracking["step_time"]),
+                           track_spread=track_spread(t, e, tv, *tracking["stationary"]),
+                           eig_err=eigenvalue_error(est[ok], true[ok]) if ok.any() else float("nan"))
+            except Exception as exc:  # recorded; the other points go on
+                rec["error"] = f"{type(exc).__name__}: {exc}"
+            out.append({k: (None if isinstance(x, float) and not np.isfinite(x) else x)
+                        for k, x in rec.items()})
+    return out

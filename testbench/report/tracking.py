@@ -2,7 +2,9 @@
 
 Per tracking manoeuvre: a table of ``eig_err``, ``track_delay`` [s] and ``track_spread`` [-]
 per case and method (wheel mean; the mean over the repeats with its 95 % interval), the paired
-ratios CFF-SIR / C-SIR and each recursive identifier / RLS with their verdicts, and the
+ratios CFF-SIR / C-SIR and each recursive identifier / RLS with their verdicts, on a run with
+a step the memory-knob sweep (``track_delay`` against ``track_spread`` per knob value, table
+and figure, 95 % intervals over the repeats; status.json ``memory_sweep``), and the
 eigenvalue trajectories of one repeat (true against identified, per method, the mechanical and
 the electrical eigenvalue on their own axes); then the verdict on the paper's claim that
 CFF-SIR tracks time-varying parameters better than C-SIR, counted over the tracking cells.
@@ -10,14 +12,17 @@ CFF-SIR tracks time-varying parameters better than C-SIR, counted over the track
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pandas as pd
 
 from ..rundir import RunData
-from .figures import method_label, order_methods
+from .figures import fmt_value, method_label, order_methods
+from .intervals import mean_interval
 from .statistics import RunStatistics
 from .svg import Line, Panel, colour_for, esc, render_figure, robust_limits
-from .tables import case_label, mean_html, order_cases, ratio_html
+from .tables import case_label, interval_text, mean_html, order_cases, ratio_html
 
 __all__ = ["TRACKING_METRICS", "tracking_section"]
 
@@ -114,6 +119,91 @@ def _claim(stats: RunStatistics, mans: list[str], variant: str) -> str:
             f"<ul>{''.join(items)}</ul><p>{esc(text)}</p>")
 
 
+def _sweep_frame(cells: list) -> pd.DataFrame:
+    """The memory-sweep records of the done tracking cells (status.json ``memory_sweep``)."""
+    rows = []
+    for c in cells:
+        for rec in c.extra.get("memory_sweep") or []:
+            if isinstance(rec, dict):
+                rows.append({**rec, "manoeuvre": c.manoeuvre, "case": c.case, "repeat": c.repeat})
+    if not rows:
+        return pd.DataFrame()
+    df = pd.DataFrame(rows)
+    for k in ("track_delay", "track_spread", "eig_err", "value"):
+        df[k] = pd.to_numeric(df[k], errors="coerce")
+    return df
+
+
+def _interval(values: np.ndarray) -> tuple[float, float, float, int]:
+    """Mean and 95 % interval of the finite values (NaN ends for fewer than two), their count."""
+    v = values[np.isfinite(values)]
+    if v.size == 0:
+        return math.nan, math.nan, math.nan, 0
+    mi = mean_interval(v, lower_bound=0.0)
+    return float(mi.mean), float(mi.low), float(mi.high), int(v.size)
+
+
+def _sweep_block(df: pd.DataFrame, man: str) -> str:
+    """Trade-off table and figure (track_delay against track_spread per knob value)."""
+    out = []
+    for case in order_cases(sorted(set(df["case"]))):
+        d = df[(df["manoeuvre"] == man) & (df["case"] == case)]
+        if d.empty:
+            continue
+        rows, panels_lines = [], []
+        all_x, all_y = [], []
+        for r, m in enumerate(order_methods(sorted(set(d["method"])))):
+            dm = d[d["method"] == m]
+            xs, ys = [], []
+            for v in sorted(set(dm["value"])):
+                dv = dm[dm["value"] == v]
+                n = len(dv)
+                dl = _interval(dv["track_delay"].to_numpy(dtype=float))
+                sp = _interval(dv["track_spread"].to_numpy(dtype=float))
+                ee = _interval(dv["eig_err"].to_numpy(dtype=float))
+                cells = "".join(f'<td class="num">{fmt_value(x[0])} <span class="ci">'
+                                f"{interval_text(x[1], x[2])}</span></td>" for x in (dl, sp, ee))
+                shown = str(int(v)) if float(v).is_integer() else f"{v:g}"
+                rows.append(f"<tr><td>{esc(method_label(m))}</td><td>{esc(dv['knob'].iloc[0])} = "
+                            f"{esc(shown)}</td><td class=\"num\">{dl[3]} of {n}</td>{cells}</tr>")
+                if dl[3] and sp[3] and sp[0] > 0:
+                    x, y = math.log10(sp[0]), dl[0]
+                    xs.append(x), ys.append(y)
+                    col = colour_for(m, r)
+                    if math.isfinite(dl[1]):
+                        panels_lines.append(Line(f"{m} {v} delay interval", np.array([x, x]),
+                                                 np.array([dl[1], dl[2]]), col, width=1.0))
+                    if math.isfinite(sp[1]) and sp[1] > 0:
+                        panels_lines.append(Line(f"{m} {v} spread interval",
+                                                 np.log10([sp[1], sp[2]]), np.array([y, y]), col, width=1.0))
+                        all_x += [math.log10(sp[1]), math.log10(sp[2])]
+                    if math.isfinite(dl[1]):
+                        all_y += [dl[1], dl[2]]
+            if xs:
+                panels_lines.append(Line(method_label(m), np.array(xs), np.array(ys), colour_for(m, r), width=1.8))
+                all_x += xs
+                all_y += ys
+        head = ("<tr><th>method</th><th>memory knob</th><th>settled</th><th>track_delay [s]</th>"
+                "<th>track_spread [-]</th><th>eig_err [-]</th></tr>")
+        out.append(f"<h4>Memory-knob sweep, {esc(case_label(case))}</h4>"
+                   f'<table class="tracking-sweep"><thead>{head}</thead><tbody>{"".join(rows)}</tbody></table>')
+        if all_x and all_y:
+            xl = (min(all_x) - 0.1, max(all_x) + 0.1)
+            yl = robust_limits([], anchor=[np.array(all_y)])
+            panel = Panel(70, 44, 860, 300, xl, yl, panels_lines,
+                          title="track_delay against track_spread, one point per knob value "
+                                "(mean over the repeats, 95 % interval whiskers)",
+                          xlabel="log10 track_spread [-]", ylabel="track_delay [s]")
+            legend = [(method_label(m), colour_for(m, i), None)
+                      for i, m in enumerate(order_methods(sorted(set(d["method"]))))]
+            fid = f"sweep-{man}-{case}".replace("_", "-")
+            out.append(f'<figure class="wfig single" id="{esc(fid)}">'
+                       + render_figure([panel], 1000, 390, fid, f"trade-off {man} {case}", legend)
+                       + "<figcaption>Lower left dominates: faster and steadier. Points whose "
+                       "delay is NaN in every repeat (never settled) are left out.</figcaption></figure>")
+    return "".join(out)
+
+
 def tracking_section(run: RunData, stats: RunStatistics) -> str:
     """The tracking block (``<section id="tracking">``), empty when the run has no tracking cells."""
     cells = [c for c in run.cells if c.kind == "tracking"]
@@ -135,6 +225,9 @@ def tracking_section(run: RunData, stats: RunStatistics) -> str:
     ident = run.identification
     for man in mans:
         out.append(f"<h3>{esc(man)}</h3>" + _table(stats, man, variant))
+        sweep = _sweep_frame([c for c in cells if c.state == "done"])
+        if not sweep.empty and man in set(sweep["manoeuvre"]):
+            out.append(_sweep_block(sweep, man))
         done = [c for c in cells if c.manoeuvre == man and c.state == "done"]
         if not done or ident is None:
             continue
