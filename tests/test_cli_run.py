@@ -27,6 +27,14 @@ def test_quick_campaign_end_to_end(quick_run):
     assert any(str(run_dir) in line for line in lines[:-1])  # the run directory is printed
     assert "Traceback" not in res.stderr
     statuses = [json.loads(p.read_text()) for p in sorted((run_dir / "cells").glob("*/status.json"))]
+    # the tracking cells (docs/runs.md, "Tracking runs"): every tracking scenario x case x
+    # repeat on the first variant, done, with their tracking metrics
+    tracking = [st for st in statuses if st["kind"] == "tracking"]
+    statuses = [st for st in statuses if st["kind"] != "tracking"]
+    assert {(st["manoeuvre"], st["case"]) for st in tracking} == {
+        (m, c) for m in ("track_heat", "track_step", "track_periodic")
+        for c in ("clean", "noise", "interference")}
+    assert all(st["state"] == "done" and st["variant"] == "nominal" for st in tracking)
     cfg_cells = {(st["manoeuvre"], st["case"], st["variant"], st["repeat"]) for st in statuses}
     variants = {v for _, _, v, _ in cfg_cells}
     repeats = {r for _, _, _, r in cfg_cells}
@@ -54,7 +62,10 @@ def test_quick_campaign_end_to_end(quick_run):
                    for w in wheels]
             saved = sel[(sel.wheel == "mean") & (sel.metric == "mse")].value.item()
             np.testing.assert_allclose(saved, np.mean(mse), rtol=1e-12, equal_nan=True)
-    assert set(m[m.metric == "eig_err"].manoeuvre) == {"dyno_ident"}
+    assert set(m[m.metric == "eig_err"].manoeuvre) == {"dyno_ident", "track_heat", "track_step",
+                                                        "track_periodic"}
+    assert set(m[m.metric == "track_delay"].manoeuvre) == {"track_step"}
+    assert 'id="tracking"' in index.read_text()
     for f in ("config.toml", "metadata.json", "metrics.csv", "identification.parquet"):
         assert (run_dir / f).is_file()
     # identification quality of every identified method, in tuning.json and in the report; the

@@ -75,6 +75,7 @@ CONFIG = """
     beta = [0.995, 0.999]
     [tuning.fixed.rls]
     update_every = 10
+    prefilter = 10.0
     [tuning.grid.pio_model]
     poles = [[-60.0, -60.0, -200.0], [-120.0, -120.0, -400.0]]
 """
@@ -213,22 +214,34 @@ def test_campaign_tracking_key_is_checked(tmp_path):
 def test_memory_sweep_points_equal_a_fit_of_their_own(track_run):
     """A point of the memory-knob sweep (status.json memory_sweep) equals the identifier run
     anew on the cell's traces with that knob value, its metrics from the definitions."""
-    from estimators.edwm import EDWMParams
-    from estimators.pipeline import identify
-    from testbench.campaign.tracking import MEMORY_SWEEP, true_eigenvalues
-    from testbench.tracking_metrics import track_delay, track_spread, tracked_eigenvalue
+    from testbench.campaign.tracking import MEMORY_SWEEP
 
     cfg, run_dir = track_run
     cell = "tiny_track__clean__r1"
     st = json.loads((run_dir / "cells" / cell / "status.json").read_text())
     sweep = st["memory_sweep"]
-    assert {(r["method"], r["value"]) for r in sweep} == {
-        (m, v) for m in ("csir", "rls") for v in MEMORY_SWEEP[m][1]}
-    rec = next(r for r in sweep if r["method"] == "rls" and r["value"] == 0.995)
+    # the memory sweep, and the prefilter lever of rls (its points low-pass the data)
+    assert {(r["method"], r["knob"], r["value"]) for r in sweep} == {
+        (m, MEMORY_SWEEP[m][0], v) for m in ("csir", "rls") for v in MEMORY_SWEEP[m][1]} | {
+        ("rls", "prefilter", None)}
+    assert all(r["error"] is None and r["eig_err"] > 0 for r in sweep)
+    chosen_beta = st["hyperparameters"]["rls"]["chosen"]["beta"]
     tr = pd.read_parquet(run_dir / "cells" / cell / "traces.parquet")
+    for rec, kw in ((next(r for r in sweep if r["method"] == "rls" and r["value"] == 0.995),
+                     {"beta": 0.995, "prefilter": 10.0}),
+                    (next(r for r in sweep if r["knob"] == "prefilter"), {"beta": chosen_beta})):
+        _check_point(rec, kw, tr, cfg)
+
+
+def _check_point(rec, kw, tr, cfg):
+    from estimators.edwm import EDWMParams
+    from estimators.pipeline import identify
+    from testbench.campaign.tracking import true_eigenvalues
+    from testbench.tracking_metrics import track_delay, track_spread, tracked_eigenvalue
+
     F = tr["fx_meas_FL"].to_numpy()
     ident = identify("rls", tr["U_FL"].to_numpy(), F, tr["i_FL"].to_numpy(), tr["w_FL"].to_numpy(),
-                     1e-3, beta=0.995, update_every=10)
+                     1e-3, update_every=10, **kw)
     idx = np.arange(9, len(tr), 10)
     t = tr["t"].to_numpy()[idx]
     scen = cfg.tracking[0]

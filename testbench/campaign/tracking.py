@@ -135,18 +135,20 @@ MEMORY_SWEEP: dict[str, tuple[str, tuple[float, ...]]] = {
 def memory_sweep(traces: pd.DataFrame, methods: tuple[str, ...], spec: Mapping[str, Any],
                  true_params: EDWMParams, plant_values: Mapping[str, float], Ts: float,
                  every: int, tracking: Mapping[str, Any]) -> list[dict[str, Any]]:
-    """The memory-knob sweep of one tracking cell: per method of :data:`MEMORY_SWEEP` with a
-    chosen point in ``spec`` and per knob value, the identifier over the whole run and its
-    ``track_delay``, ``track_spread`` and ``eig_err`` (records ``method``, ``knob``, ``value``,
-    the three metrics, ``error``: the message of a failed fit, None). Empty unless the
-    scenario's ``[tracking]`` has both a step and a stationary stretch."""
+    """The memory-knob sweep and the prefilter lever of one tracking cell: per method of
+    :data:`MEMORY_SWEEP` with a chosen point in ``spec``, the identifier over the whole run with
+    each knob value (when the scenario's ``[tracking]`` has both a step and a stationary
+    stretch) and, when its chosen point low-passes the data, once without the prefilter at the
+    chosen memory (knob ``"prefilter"``, value None: the lever on the electrical eigenvalue,
+    docs/findings.md); records ``method``, ``knob``, ``value``, ``track_delay``,
+    ``track_spread``, ``eig_err`` (None: not defined or not finite) and ``error`` (the message
+    of a failed fit, else None)."""
     from ..metrics import eigenvalue_error
     from ..tracking_metrics import track_delay, track_spread, tracked_eigenvalue
     from .identification import measured_data
     from .methods import fit_identification
 
-    if tracking.get("step_time") is None or tracking.get("stationary") is None:
-        return []
+    sweep = tracking.get("step_time") is not None and tracking.get("stationary") is not None
     idx = np.arange(every - 1, len(traces), every)
     t = traces["t"].to_numpy()[idx]
     scored = traces["scored"].to_numpy(dtype=bool)[idx]
@@ -158,19 +160,24 @@ def memory_sweep(traces: pd.DataFrame, methods: tuple[str, ...], spec: Mapping[s
             continue
         knob, values = MEMORY_SWEEP[m]
         base = split_hyper(m, spec["chosen"][m])[0]
-        for v in values:
-            rec: dict[str, Any] = {"method": m, "knob": knob, "value": v, "track_delay": None,
+        points = [(knob, v, {**base, knob: v}) for v in (values if sweep else ())]
+        if base.get("prefilter") is not None:
+            points.append(("prefilter", None, {k: x for k, x in base.items() if k != "prefilter"}))
+        for knob_, v, kw in points:
+            rec: dict[str, Any] = {"method": m, "knob": knob_, "value": v, "track_delay": None,
                                    "track_spread": None, "eig_err": None, "error": None}
             try:
-                est = fit_identification(m, data, Ts, {**base, knob: v}).eigenvalue_track[idx]
+                est = fit_identification(m, data, Ts, kw).eigenvalue_track[idx]
                 direct = np.abs(est[:, 0] - true[:, 0]) + np.abs(est[:, 1] - true[:, 1])
                 swapped = np.abs(est[:, 1] - true[:, 0]) + np.abs(est[:, 0] - true[:, 1])
                 est = np.where((swapped < direct)[:, None], est[:, ::-1], est)
                 e, tv = tracked_eigenvalue(est, true, tracking["eigenvalue"])
                 ok = scored & np.all(np.isfinite(est), axis=1)
-                rec.update(track_delay=track_delay(t, e, tv, tracking["step_time"]),
-                           track_spread=track_spread(t, e, tv, *tracking["stationary"]),
-                           eig_err=eigenvalue_error(est[ok], true[ok]) if ok.any() else float("nan"))
+                if tracking.get("step_time") is not None:
+                    rec["track_delay"] = track_delay(t, e, tv, tracking["step_time"])
+                if tracking.get("stationary") is not None:
+                    rec["track_spread"] = track_spread(t, e, tv, *tracking["stationary"])
+                rec["eig_err"] = eigenvalue_error(est[ok], true[ok]) if ok.any() else float("nan")
             except Exception as exc:  # recorded; the other points go on
                 rec["error"] = f"{type(exc).__name__}: {exc}"
             out.append({k: (None if isinstance(x, float) and not np.isfinite(x) else x)

@@ -155,18 +155,19 @@ def _sweep_block(df: pd.DataFrame, man: str) -> str:
         for r, m in enumerate(order_methods(sorted(set(d["method"])))):
             dm = d[d["method"] == m]
             xs, ys = [], []
-            for v in sorted(set(dm["value"])):
-                dv = dm[dm["value"] == v]
+            points = list(dict.fromkeys(zip(dm["knob"], dm["value"].fillna(-1.0))))
+            for knob, v in points:
+                dv = dm[(dm["knob"] == knob) & (dm["value"].fillna(-1.0) == v)]
                 n = len(dv)
                 dl = _interval(dv["track_delay"].to_numpy(dtype=float))
                 sp = _interval(dv["track_spread"].to_numpy(dtype=float))
                 ee = _interval(dv["eig_err"].to_numpy(dtype=float))
                 cells = "".join(f'<td class="num">{fmt_value(x[0])} <span class="ci">'
                                 f"{interval_text(x[1], x[2])}</span></td>" for x in (dl, sp, ee))
-                shown = str(int(v)) if float(v).is_integer() else f"{v:g}"
+                shown = "none" if v < 0 else str(int(v)) if float(v).is_integer() else f"{v:g}"
                 rows.append(f"<tr><td>{esc(method_label(m))}</td><td>{esc(dv['knob'].iloc[0])} = "
                             f"{esc(shown)}</td><td class=\"num\">{dl[3]} of {n}</td>{cells}</tr>")
-                if dl[3] and sp[3] and sp[0] > 0:
+                if knob != "prefilter" and dl[3] and sp[3] and sp[0] > 0:  # the memory points
                     x, y = math.log10(sp[0]), dl[0]
                     xs.append(x), ys.append(y)
                     col = colour_for(m, r)
@@ -183,9 +184,9 @@ def _sweep_block(df: pd.DataFrame, man: str) -> str:
                 panels_lines.append(Line(method_label(m), np.array(xs), np.array(ys), colour_for(m, r), width=1.8))
                 all_x += xs
                 all_y += ys
-        head = ("<tr><th>method</th><th>memory knob</th><th>settled</th><th>track_delay [s]</th>"
+        head = ("<tr><th>method</th><th>knob (others as chosen)</th><th>settled</th><th>track_delay [s]</th>"
                 "<th>track_spread [-]</th><th>eig_err [-]</th></tr>")
-        out.append(f"<h4>Memory-knob sweep, {esc(case_label(case))}</h4>"
+        out.append(f"<h4>Memory-knob sweep and the prefilter lever, {esc(case_label(case))}</h4>"
                    f'<table class="tracking-sweep"><thead>{head}</thead><tbody>{"".join(rows)}</tbody></table>')
         if all_x and all_y:
             xl = (min(all_x) - 0.1, max(all_x) + 0.1)
