@@ -120,16 +120,16 @@ def _with_truth(tracks: pd.DataFrame, traces: pd.DataFrame, true_params: EDWMPar
 
 
 #: the memory knob of each recursive method and the values of the trade-off sweep (a run with
-#: a step and a stationary stretch; memory times of 0.2 to 10 s): the sliding window p
+#: a step and a stationary stretch; memory times of 0.2 to 5 s): the sliding window p
 #: [columns] of C-SIR, the forgetting
 #: factor beta of the others (CFF-SIR's correction term, the adaptive factor's upper bound, RLS
 #: and RIV); every other keyword as the identification cell chose
 MEMORY_SWEEP: dict[str, tuple[str, tuple[float, ...]]] = {
-    "csir": ("window", (1000, 2000, 5000, 10000)),
-    "cffsir": ("beta", (0.995, 0.998, 0.999, 0.9995)),
-    "aff": ("beta", (0.995, 0.998, 0.999, 0.9995)),
-    "rls": ("beta", (0.995, 0.998, 0.999, 0.9995)),
-    "riv": ("beta", (0.995, 0.998, 0.999, 0.9995)),
+    "csir": ("window", (1000, 2000, 5000)),
+    "cffsir": ("beta", (0.995, 0.998, 0.999)),
+    "aff": ("beta", (0.995, 0.998, 0.999)),
+    "rls": ("beta", (0.995, 0.998, 0.999)),
+    "riv": ("beta", (0.995, 0.998, 0.999)),
 }
 
 
