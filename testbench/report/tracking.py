@@ -171,9 +171,12 @@ def _sweep_block(df: pd.DataFrame, man: str) -> str:
                     x, y = math.log10(sp[0]), dl[0]
                     xs.append(x), ys.append(y)
                     col = colour_for(m, r)
-                    if math.isfinite(dl[1]):
-                        panels_lines.append(Line(f"{m} {v} delay interval", np.array([x, x]),
-                                                 np.array([dl[1], dl[2]]), col, width=1.0))
+                    if math.isfinite(dl[1]):  # an error bar with caps (never of zero width)
+                        c = 0.01
+                        panels_lines.append(Line(f"{m} {v} delay interval",
+                                                 np.array([x - c, x + c, x, x, x - c, x + c]),
+                                                 np.array([dl[1], dl[1], dl[1], dl[2], dl[2], dl[2]]),
+                                                 col, width=1.0))
                     if math.isfinite(sp[1]) and sp[1] > 0:
                         panels_lines.append(Line(f"{m} {v} spread interval",
                                                  np.log10([sp[1], sp[2]]), np.array([y, y]), col, width=1.0))
