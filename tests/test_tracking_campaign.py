@@ -255,3 +255,30 @@ def _check_point(rec, kw, tr, cfg):
     assert rec["track_spread"] == pytest.approx(track_spread(t, e, tv, 0.6, 1.0), rel=1e-9)
     d = track_delay(t, e, tv, 1.0)
     assert (rec["track_delay"] is None and math.isnan(d)) or rec["track_delay"] == pytest.approx(d, abs=1e-9)
+
+
+def test_report_tracking_block_shows_the_statistics_and_the_claim(track_run):
+    """The tracking block: the table's values are statistics.csv's, the CFF-SIR / C-SIR
+    verdict sentence follows the paired table, the trade-off table and figure are there."""
+    import re
+
+    from testbench.report import finish_run
+    from testbench.report.figures import fmt_value
+
+    cfg, run_dir = track_run
+    html = finish_run(run_dir).index_html.read_text(encoding="utf-8")
+    sec = html[html.index('<section id="tracking">'):]
+    sec = sec[:sec.index("</section>")]
+    st = pd.read_csv(run_dir / "statistics.csv")
+    row = st[(st.manoeuvre == "tiny_track") & (st.case == "clean") & (st.method == "rls")
+             & (st.wheel == "mean") & (st.metric == "eig_err")].iloc[0]
+    assert fmt_value(float(row["mean"])) in sec
+    assert "<h4>Memory-knob sweep and the prefilter lever, without noise or interference</h4>" in sec
+    # the trade-off figure has a point only where a delay is finite in some repeat
+    sweep = [r for c in (0, 1) for r in json.loads(
+        (run_dir / "cells" / f"tiny_track__clean__r{c}" / "status.json").read_text())["memory_sweep"]]
+    settled = any(r["track_delay"] is not None and r["track_spread"] for r in sweep)
+    assert ('id="sweep-tiny-track-clean"' in sec) == settled
+    assert re.search(r'<figure class="wfig single" id="track-tiny-track--clean--r0">', sec)
+    # no CFF-SIR in this campaign: the claim has no comparison to count
+    assert "No CFF-SIR / C-SIR comparison on the tracking runs." in sec
