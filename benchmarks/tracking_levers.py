@@ -6,8 +6,8 @@ tracking traces (docs/findings.md, "Tracking time-varying parameters").
 For every identification cell (nominal plant) and tracking cell of the run, every recursive
 method is identified again over the cell's whole record with its chosen hyperparameters (from
 the identification cell of the same case and repeat), then with one lever changed at a time,
-and ``eig_err`` against the plant's true eigenvalues is printed: the mean over the repeats per
-manoeuvre, case, method and lever. Levers: the common prefilter (10 Hz chosen; 40 Hz; none),
+and ``eig_err`` against the plant's true eigenvalues is printed: the mean over the repeats and
+its 95 % interval per manoeuvre, case, method and lever. Levers: the common prefilter (10 Hz chosen; 40 Hz; none),
 the force alignment, the update interval, and the memory (ten times shorter / longer). Nothing
 here feeds back into a campaign: it measures what a lever would do.
 """
@@ -97,9 +97,23 @@ def main(argv: list[str] | None = None) -> None:
                              "method": m, "lever": lever, "eig_err": err})
         print(f"done {cell.name}", file=sys.stderr)
     df = pd.DataFrame(rows)
-    table = df.groupby(["manoeuvre", "case", "method", "lever"], sort=False)["eig_err"].mean().unstack("lever")
-    with pd.option_context("display.width", 220, "display.max_columns", 20, "display.float_format", "{:.4g}".format):
-        print(table)
+    table = df.groupby(["manoeuvre", "case", "method", "lever"], sort=False)["eig_err"].agg(_mean_ci).unstack("lever")
+    with pd.option_context("display.width", 250, "display.max_columns", 20, "display.max_colwidth", 40):
+        print(table.to_string())
+
+
+def _mean_ci(values: pd.Series) -> str:
+    """Mean and 95 % Student t interval over the repeats, as text."""
+    from scipy import stats
+
+    v = values.to_numpy(dtype=float)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return "NaN"
+    if v.size == 1:
+        return f"{v[0]:.3g}"
+    h = stats.t.ppf(0.975, v.size - 1) * v.std(ddof=1) / np.sqrt(v.size)
+    return f"{v.mean():.3g} [{max(0.0, v.mean() - h):.3g}, {v.mean() + h:.3g}]"
 
 
 if __name__ == "__main__":
