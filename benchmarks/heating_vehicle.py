@@ -1,0 +1,100 @@
+"""The frozen model against online adaptation on a vehicle manoeuvre that heats the windings
+strongly (issue 18, item 5; docs/findings.md section 7).
+
+    python benchmarks/heating_vehicle.py RUN_DIR [--repeats N] [--cases clean,noise]
+
+For every repeat of the run's identification cells (nominal plant) the methods are built from
+what that cell chose, exactly as a validation cell builds them, and run on the vehicle scenario
+``heat_launches`` (three launches to 12 m/s within 24 s; the winding resistance rises from
+0.25 to about 0.66 Ohm): ``pio_model`` (the datasheet model, frozen), ``cffsir`` and ``rls`` in
+mode 2 (the identified model, frozen) and in mode 3 (``online = true``: the identifier keeps
+running on the driving data and a new model is taken when it is better). Prints the Fx RMSE
+(mean over the four wheels, scored samples) per method with its 95 % interval over the repeats,
+and the paired ratio of every method to ``pio_model`` with its interval (below 1: better than
+the frozen datasheet model). Seeds as the campaign's (campaign seed 2025).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from testbench.campaign.cells import ident_spec_of, refit  # noqa: E402
+from testbench.campaign.methods import build_estimator, nominal_params  # noqa: E402
+from testbench.campaign.runner import cell_seed  # noqa: E402
+from testbench.disturbances import DisturbanceCase  # noqa: E402
+from testbench.loop import simulate  # noqa: E402
+from testbench.metrics import cell_metrics  # noqa: E402
+from testbench.plant import Plant  # noqa: E402
+from testbench.report.intervals import mean_interval, paired_ratio_interval  # noqa: E402
+from testbench.scenarios import load_scenario  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+#: (column name, method, mode 3)
+VARIANTS = (("pio_model", "pio_model", False), ("cffsir", "cffsir", False), ("cffsir_m3", "cffsir", True),
+            ("rls", "rls", False), ("rls_m3", "rls", True))
+
+
+def run_one(run_dir: Path, case: str, repeat: int, scen, fmu: Path) -> dict[str, float]:
+    d = run_dir / "cells" / f"dyno_ident__{case}__nominal__r{repeat}"
+    traces = pd.read_parquet(d / "traces.parquet")
+    tuning = json.loads((d / "tuning.json").read_text())
+    methods = tuple(dict.fromkeys(m for _, m, _ in VARIANTS))
+    spec = ident_spec_of(traces, {m: tuning[m] for m in methods}, {})
+    fits, errors = refit(spec, methods, scen.dt)
+    if errors:
+        raise RuntimeError(f"{d}: {errors}")
+    params = nominal_params(fmu, scen.plant_parameters)
+
+    def builder(wheel: str) -> dict:
+        out = {}
+        for name, m, online in VARIANTS:
+            kw = dict(fits[m]["est_kw"])
+            if m != "pio_model":
+                kw["online"] = online
+            out[name] = build_estimator(m, scen.dt, params, fits[m]["identification"], kw)
+        return out
+
+    names = tuple(n for n, _, _ in VARIANTS)
+    dist = DisturbanceCase(case, 0.05)
+    tr = simulate(scen, dist, cell_seed(2025, scen.seed, repeat),
+                  lambda: Plant.from_fmu(fmu, parameters=scen.plant_parameters, solver="cs"),
+                  builder, names)
+    m = cell_metrics(tr, scen.name, case, names, scen.wheels)
+    sel = m[(m.wheel == "mean") & (m.metric == "rmse")]
+    out = dict(zip(sel.method, sel.value))
+    out["R_max"] = float(tr[[f"R_{w}" for w in scen.wheels]].to_numpy().max())
+    return out
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("run_dir", type=Path)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--cases", default="clean,noise")
+    a = ap.parse_args(argv)
+    scen = load_scenario("heat_launches")
+    fmu = ROOT / "fmu" / "Vehicle4WIDEV.fmu"
+    for case in a.cases.split(","):
+        res = [run_one(a.run_dir, case, r, scen, fmu) for r in range(a.repeats)]
+        print(f"{case}: Fx RMSE [N], mean over the wheels, {a.repeats} repeats; R up to "
+              f"{max(r['R_max'] for r in res):.3f} Ohm")
+        for name, _, _ in VARIANTS:
+            v = np.array([r[name] for r in res])
+            mi = mean_interval(v, lower_bound=0.0)
+            line = f"  {name:10s} {mi.mean:9.3f} [{mi.low:.3f}, {mi.high:.3f}]"
+            if name != "pio_model":
+                ri = paired_ratio_interval(v, np.array([r["pio_model"] for r in res]))
+                line += f"   / pio_model {ri.ratio:.3f} [{ri.low:.3f}, {ri.high:.3f}]"
+            print(line)
+
+
+if __name__ == "__main__":
+    main()
