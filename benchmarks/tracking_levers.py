@@ -8,7 +8,8 @@ method is identified again over the cell's whole record with its chosen hyperpar
 the identification cell of the same case and repeat), then with one lever changed at a time,
 and ``eig_err`` against the plant's true eigenvalues is printed: the mean over the repeats and
 its 95 % interval per manoeuvre, case, method and lever. Levers: the common prefilter (10 Hz chosen; 40 Hz; none),
-the force alignment, the update interval, and the memory (ten times shorter / longer). Nothing
+the force alignment, the update interval, the memory (ten times shorter / longer) and AFF's
+threshold. Nothing
 here feeds back into a campaign: it measures what a lever would do.
 """
 
@@ -47,6 +48,9 @@ def levers(method: str, base: dict) -> dict[str, dict]:
         tau = 1.0 / (1.0 - base["beta"])
         out["memory x0.1"] = {**base, "beta": 1.0 - 10.0 / tau}
         out["memory x10"] = {**base, "beta": 1.0 - 0.1 / tau}
+    if method == "aff":  # the adaptive factor's threshold kappa (default 10)
+        out["aff threshold 3"] = {**base, "aff_threshold": 3.0}
+        out["aff threshold 30"] = {**base, "aff_threshold": 30.0}
     if method == "csir":
         out["memory x0.1"] = {**base, "window": max(50, base["window"] // 10)}
         out["memory x10"] = {**base, "window": base["window"] * 10}
