@@ -39,9 +39,9 @@ from testbench.exporter import (
     source_hash,
 )
 from testbench.exporter import cli, openmodelica
-from testbench.exporter.sources import DEFAULT_MODELICA_DIR
+from testbench.exporter.sources import default_modelica_dir
 
-REAL_PACKAGE = DEFAULT_MODELICA_DIR / "FxBench" / "package.mo"
+REAL_PACKAGE = default_modelica_dir() / "FxBench" / "package.mo"
 
 
 def write_package(folder: Path, body: str) -> Path:
@@ -581,21 +581,21 @@ def test_cli_user_errors_exit_nonzero_without_traceback(tmp_path, capsys, monkey
     assert __import__("re").search(match, err), err
 
 
-def test_without_the_source_tree_each_command_says_what_is_missing(tmp_path, capsys, monkeypatch,
-                                                                    exported_fmus):
-    """A non-editable install ('pip install .') has no modelica/ beside its packages: export and
-    run give one line naming the missing folder and the supported install, exit 2; check-fmu
+def test_without_the_modelica_sources_each_command_says_what_is_missing(tmp_path, capsys,
+                                                                        monkeypatch, exported_fmus):
+    """An install with neither a clone's modelica/ nor the wheel's copy (package data removed):
+    export and run give one line naming the missing folder and the remedy, exit 2; check-fmu
     still checks an FMU, leaving out only its staleness."""
     from testbench.cli import main as fxbench
-    from testbench.exporter import api, sources
+    from testbench.exporter import sources
 
-    site = tmp_path / "site-packages"  # where REPO_ROOT points in such an install
-    monkeypatch.setattr(sources, "DEFAULT_MODELICA_DIR", site / "modelica")
-    monkeypatch.setattr(api, "DEFAULT_MODELICA_DIR", site / "modelica")
-    monkeypatch.setattr(api, "DEFAULT_FMU_DIR", site / "fmu")
+    site = tmp_path / "site-packages"  # where REPO_ROOT points in an installed package
+    monkeypatch.setattr(sources, "REPO_ROOT", site)
+    monkeypatch.setattr(sources, "PACKAGED_MODELICA_DIR", site / "testbench/exporter/modelica")
+    monkeypatch.setattr(sources, "PACKAGED_FMU_DIR", site / "testbench/exporter/fmu")
     monkeypatch.chdir(tmp_path)
     want = (f"the Modelica sources of the plant FMUs are missing: {site / 'modelica'} does not "
-            "exist; fxbench is installed without its source tree")
+            "exist; fxbench is installed without its Modelica sources")
     for argv in (["export", "ElectricDriveWheel"], ["run", "--quick"]):
         assert fxbench(argv) == 2, argv
         err = capsys.readouterr().err

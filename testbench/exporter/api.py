@@ -5,7 +5,9 @@
     path2 = ensure_fmi2("Vehicle4WIDEV")    # fmu/fmi2/Vehicle4WIDEV.fmu (FMI 2.0), likewise
 
 FMI 3.0 files live in ``<out_dir>/``, FMI 2.0 files in ``<out_dir>/fmi2/``
-(:func:`fmu_path`); each file is checked for staleness on its own.
+(:func:`fmu_path`); each file is checked for staleness on its own. The default ``out_dir``
+is ``fmu/`` of a clone, and for an installed wheel the package folder or the user's cache
+(:func:`~testbench.exporter.sources.default_fmu_dir`).
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from pathlib import Path
 from .fmi2 import fmi3_to_fmi2, sha256_of, wrapped_from
 from .build import zip_fmu
 from .errors import ExportError, UnknownModelError
-from .sources import DEFAULT_FMU_DIR, DEFAULT_MODELICA_DIR, PACKAGE, parse_sources, source_hash
+from .sources import PACKAGE, default_fmu_dir, default_modelica_dir, parse_sources, source_hash
 
 #: The plant models of package FxBench that the testbench exports.
 MODELS: tuple[str, ...] = ("ElectricDriveWheel", "Vehicle4WIDEV", "ChassisDynamometer")
@@ -66,11 +68,12 @@ def fmu_path(name: str, out_dir: Path | str | None = None, fmi_version: str = "3
     """Where the FMU of model ``name`` for ``fmi_version`` lives.
 
     ``<out_dir>/<name>.fmu`` for FMI 3.0 and ``<out_dir>/fmi2/<name>.fmu`` for FMI 2.0, so that
-    the two never replace each other; ``out_dir`` defaults to ``fmu/`` of the repository.
+    the two never replace each other; ``out_dir`` defaults to
+    :func:`~testbench.exporter.sources.default_fmu_dir` (``fmu/`` of a clone).
     """
     if fmi_version not in FMI_FOLDERS:
         raise ExportError(f"fmi_version must be one of {', '.join(FMI_FOLDERS)}, got '{fmi_version}'")
-    folder = Path(out_dir) if out_dir is not None else DEFAULT_FMU_DIR
+    folder = Path(out_dir) if out_dir is not None else default_fmu_dir()
     if FMI_FOLDERS[fmi_version]:
         folder = folder / FMI_FOLDERS[fmi_version]
     return folder / f"{name}.fmu"
@@ -87,7 +90,8 @@ def export_model(name: str, out_dir: Path | str | None = None, backend: str = "c
         One of :data:`MODELS` (other classes of the package are accepted too, e.g. for
         third-party models placed in ``modelica_dir``).
     out_dir
-        Output folder; default ``fmu/`` of the repository. FMI 2.0 files go to its ``fmi2/``.
+        Output folder; default :func:`~testbench.exporter.sources.default_fmu_dir` (``fmu/``
+        of a clone). FMI 2.0 files go to its ``fmi2/``.
     backend
         ``"casadi"`` (pymoca + casadi, FMI 3.0 Model Exchange and Co-Simulation; default) or
         ``"openmodelica"`` (omc through OMPython, FMI 2.0 ME + CS).
@@ -96,7 +100,8 @@ def export_model(name: str, out_dir: Path | str | None = None, backend: str = "c
         into ``<out_dir>/<name>.fmu`` if missing or stale, else reused) wrapped by
         :mod:`testbench.exporter.fmi2`. OpenModelica backend: ``"2.0"`` only.
     modelica_dir
-        Folder with the Modelica sources; default ``modelica/`` of the repository.
+        Folder with the Modelica sources; default
+        :func:`~testbench.exporter.sources.default_modelica_dir` (``modelica/`` of a clone).
     keep_build
         Keep the build folder ``<out_dir>/.build/<name>`` (C sources, unzipped FMU).
 
@@ -107,8 +112,8 @@ def export_model(name: str, out_dir: Path | str | None = None, backend: str = "c
     """
     if backend not in BACKENDS:
         raise ExportError(f"unknown backend '{backend}'; choose one of {', '.join(BACKENDS)}")
-    modelica_dir = Path(modelica_dir) if modelica_dir is not None else DEFAULT_MODELICA_DIR
-    out_dir = Path(out_dir) if out_dir is not None else DEFAULT_FMU_DIR
+    modelica_dir = Path(modelica_dir) if modelica_dir is not None else default_modelica_dir()
+    out_dir = Path(out_dir) if out_dir is not None else default_fmu_dir()
     fmi_version = fmi_version or ("2.0" if backend == "openmodelica" else "3.0")
     target = fmu_path(name, out_dir, fmi_version)
     if backend == "openmodelica":
@@ -228,7 +233,7 @@ def ensure_fmu(name: str, fmu_dir: Path | str | None = None,
     Safe to call from several processes at once: one builds, the others wait and reuse it.
     """
     _check_name(name)
-    out_dir = Path(fmu_dir) if fmu_dir is not None else DEFAULT_FMU_DIR
+    out_dir = Path(fmu_dir) if fmu_dir is not None else default_fmu_dir()
     path = fmu_path(name, out_dir, "3.0")
     if not is_stale(path, modelica_dir, fmi_version="3.0"):
         return path

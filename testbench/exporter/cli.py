@@ -18,9 +18,11 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
                         help="casadi: pymoca + casadi, FMI 3.0 ME + CS (default); "
                              "openmodelica: omc through OMPython, FMI 2.0 ME + CS")
     parser.add_argument("--out", metavar="DIR", default=None,
-                        help="output folder (default: fmu/ of the repository)")
+                        help="output folder (default: fmu/ of a clone; an installed wheel: the "
+                             "package folder, or ~/.cache/fxbench/fmu when it is not writable)")
     parser.add_argument("--modelica-dir", metavar="DIR", default=None,
-                        help="folder with the Modelica sources (default: modelica/)")
+                        help="folder with the Modelica sources (default: modelica/ of a clone, "
+                             "or the copy a wheel ships)")
     parser.add_argument("--fmi-version", choices=("3.0", "2.0"), default=None,
                         help="FMI version (casadi backend: 3.0, default, into DIR; or 2.0 through the "
                              "FMI 2 wrapper, into DIR/fmi2/, the FMI 3.0 file kept beside it)")
