@@ -34,14 +34,38 @@ def _default(key: str):
     return _OPTION_DEFAULTS[key]
 
 
-@pytest.mark.parametrize("key", sorted(IDENTIFIER_KEYWORDS))
-def test_every_identifier_keyword_is_accepted_by_identify(key):
-    d = _data()
-    # at its default value, so the identification runs as without it
-    method = "aff" if key.startswith("aff_") or key == "beta_min" else "csir"  # options of aff only
+#: A value of the wrong kind for each identifier keyword ("bogus" where none is listed).
+_INVALID = {"scales": (1.0, -1.0, 1.0, 1.0)}
+#: Keywords that still take a value of any kind (a gap in their checks): strict xfail, so the
+#: test tells when the check exists.
+_UNCHECKED = {"row_weighting": "estimators.recursive takes bool(row_weighting) of any value"}
+
+
+def _method_of(key: str) -> str:
     if key in REGRESSION_OPTIONS:
-        method = "riv"  # options of the regression identifiers
-    identify(method, d["U"], d["Fx"], d["i"], d["w"], 1e-3, **{key: _default(key)})
+        return "riv"  # options of the regression identifiers
+    return "aff" if key.startswith("aff_") or key == "beta_min" else "csir"  # options of aff only
+
+
+def _same_identification(a, b) -> bool:
+    return (np.array_equal(a.model.A, b.model.A) and np.array_equal(a.model.B, b.model.B)
+            and np.array_equal(a.eigenvalue_track, b.eigenvalue_track, equal_nan=True))
+
+
+@pytest.mark.parametrize("key", [
+    pytest.param(k, marks=pytest.mark.xfail(strict=True, raises=pytest.fail.Exception,
+                                            reason=_UNCHECKED[k])) if k in _UNCHECKED else k
+    for k in sorted(IDENTIFIER_KEYWORDS)])
+def test_every_identifier_keyword_is_accepted_by_identify(key):
+    """identify takes the keyword and uses it: at its default value the identification is
+    the one without it, bit for bit; a value of the wrong kind is refused naming the keyword
+    (a keyword that identify swallowed would pass neither unnoticed)."""
+    d = _data()
+    args = (_method_of(key), d["U"], d["Fx"], d["i"], d["w"], 1e-3)
+    assert _same_identification(identify(*args, **{key: _default(key)}), identify(*args))
+    with pytest.raises((TypeError, ValueError)) as exc:
+        identify(*args, **{key: _INVALID.get(key, "bogus")})
+    assert key in str(exc.value)
 
 
 def test_a_non_identifier_keyword_is_refused_by_identify():

@@ -72,12 +72,26 @@ def test_edwm_cosimulation_rk4_matches_matrix_exponential(exported_fmus):
     np.testing.assert_allclose(y, exact, rtol=1e-5, atol=1e-5 * np.abs(exact).max())
 
 
-def test_edwm_eigenvalues_sensible_for_1ms():
-    A, _, _ = ref.edwm_matrices()
-    lam = np.linalg.eigvals(A)
-    assert np.all(lam.real < 0)
+def test_edwm_eigenvalues_sensible_for_1ms(exported_fmus):
+    """The EDWM the model-based methods get from the vehicle FMU (its start values, read as the
+    campaign reads them) has the eigenvalues of docs/plant.md, section 1 (about -2.2 and
+    -247.8 1/s), both resolved at 1 ms; estimators.edwm gives them in continuous and discrete
+    time as numpy's eigvals and exp(s Ts) of the test's own matrices do."""
+    from estimators.edwm import continuous_eigenvalues, discrete_eigenvalues
+    from testbench.campaign.methods import nominal_params
+
+    p = nominal_params(exported_fmus["Vehicle4WIDEV"], {})
+    A, _, _ = ref.edwm_matrices(R=p.R, L=p.L, Ka=p.Ka, Kt=p.Kt, J=p.J, b=p.b, r=p.r)
+    expected = np.sort(np.linalg.eigvals(A).real)
+    np.testing.assert_allclose(expected, [-247.8, -2.2], atol=0.05)
+    lam = continuous_eigenvalues(p)
+    assert np.all(lam.imag == 0) and np.all(lam.real < 0)
+    np.testing.assert_allclose(np.sort(lam.real), expected, rtol=1e-12)
     assert 100 < np.max(np.abs(lam)) < 1000  # electrical pole of a few hundred 1/s
     assert np.max(np.abs(lam)) * DT < 1.0
+    z = discrete_eigenvalues(p, DT)
+    np.testing.assert_allclose(np.sort(z.real), np.exp(expected * DT), rtol=1e-12)
+    assert np.all(np.abs(z) < 1)
 
 
 def test_heating_raises_R_monotonically(exported_fmus):

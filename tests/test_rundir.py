@@ -4,11 +4,13 @@ before those axes read as one nominal repeat."""
 from __future__ import annotations
 
 import json
+import re
+from pathlib import Path
 
 import pandas as pd
 import pytest
 
-from testbench.metrics import TABLE_COLUMNS
+from testbench.metrics import cell_metrics
 from testbench.rundir import AXES, METRIC_COLUMNS, RunDirError, load_run, with_axes, write_csv, write_json
 
 OLD = ["manoeuvre", "case", "method", "wheel", "metric", "value", "unit"]
@@ -24,9 +26,36 @@ def _status(cid: str, **extra) -> dict:
             "state": "done", "error": None, "wall_time_s": 1.0, **extra}
 
 
-def test_the_layout_is_the_documented_one():
-    assert METRIC_COLUMNS == TABLE_COLUMNS == ("manoeuvre", "case", "variant", "repeat", "method",
-                                               "wheel", "metric", "value", "unit")
+def _documented_metrics_layout() -> tuple[list[str], set[str]]:
+    """(columns, metric names) of metrics.csv as docs/architecture.md, "Run directory", lists
+    them."""
+    text = (Path(__file__).resolve().parents[1] / "docs" / "architecture.md").read_text()
+    found = re.search(r"metrics\.csv, metrics\.parquet +tidy table, columns in this order:\n"
+                      r" +(.+)\n +metric in \{(.+)\}", text)
+    assert found, "docs/architecture.md no longer lists the columns of metrics.csv"
+    columns = [re.sub(r"\(.*\)", "", c).strip() for c in found.group(1).split(",")]
+    return columns, {m.strip() for m in found.group(2).split(",")}
+
+
+def test_the_layout_is_the_documented_one(tmp_path):
+    """A validation cell's metrics, as the campaign computes them (testbench.metrics), written
+    with write_csv and read back by load_run, have the documented columns in the documented
+    order and only documented metric names; a missing axis reads as nominal, repeat 0."""
+    columns, metrics = _documented_metrics_layout()
+    traces = pd.DataFrame({"scored": [False, True, True, True],
+                           "fx_true_FL": [0.0, 100.0, 200.0, 300.0],
+                           "fx_csir_FL": [9.0, 110.0, 190.0, 330.0]})
+    rows = cell_metrics(traces, "jturn", "noise", ["csir"], ["FL"], variant="deviated", repeat=2)
+    assert list(rows.columns) == columns
+    assert set(rows.metric) <= metrics and "eig_err" not in set(rows.metric)
+    write_csv(tmp_path / "metrics.csv", rows)
+    header = (tmp_path / "metrics.csv").read_text().splitlines()[0]
+    assert header.split(",") == columns
+    write_json(tmp_path / "cells" / "jturn__noise__deviated__r2" / "status.json",
+               _status("jturn__noise__deviated__r2", variant="deviated", repeat=2))
+    back = load_run(tmp_path).metrics
+    assert list(back.columns) == columns
+    assert set(back.variant) == {"deviated"} and set(back.repeat) == {2}
     assert AXES == {"variant": "nominal", "repeat": 0}
 
 
