@@ -249,7 +249,7 @@ def test_run_with_baseline_end_to_end(tmp_path, capsys):
     # the same commit and seed twice: unchanged everywhere (exit 0); degraded metrics of one
     # method in one cell of the second run: worse in exactly that cell (exit 1); a different
     # configuration: refused before any cell runs (exit 2)
-    from test_campaign import write_tiny_campaign
+    from tiny_campaign import write_tiny_campaign
 
     cfg = write_tiny_campaign(tmp_path)
     reports = tmp_path / "reports"

@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import tomli_w
-import tiny_scenarios
+from tiny_campaign import TINY_CELLS, write_tiny_campaign
 
 from testbench.campaign import CampaignInterrupted, ConfigError, load_config, run_campaign
 from testbench.campaign import cells as cells_mod
@@ -22,48 +22,6 @@ from testbench.loop import simulate
 from testbench.scenarios import load_scenario
 from testbench.sensors import SensorSpec
 from testbench.signals import WHEELS
-
-TINY_SCENARIOS = {
-    "tiny_ident": tiny_scenarios.identification("tiny_ident"),
-    "tiny_dyno": tiny_scenarios.dynamometer("tiny_dyno", ((0.18, 0.5),)),
-    "tiny_turn": tiny_scenarios.jturn("tiny_turn"),
-}
-
-TINY_CONFIG = """
-    [campaign]
-    name = "tiny"
-    identification = "tiny_ident"
-    manoeuvres = ["tiny_dyno", "tiny_turn"]
-    cases = ["clean", "noise"]
-    methods = ["csir", "pio_model", "kalman"]
-    seed = {seed}
-    variants = {variants}
-    repeats = {repeats}
-    scenario_dirs = ["scenarios"]
-    [tuning]
-    budget = 2
-    metric = "rmse"
-    [tuning.grid.csir]
-    window = [100, 200]
-    [tuning.fixed.csir]
-    block_rows = 5
-    update_every = 10
-    [tuning.grid.pio_model]
-    poles = [[-60.0, -60.0, -200.0], [-120.0, -120.0, -400.0]]
-    [tuning.grid.kalman]
-    fx_rate_std = [1000.0, 8000.0]
-"""
-TINY_CELLS = [f"{m}__{c}" for m in ("tiny_ident", "tiny_dyno", "tiny_turn") for c in ("clean", "noise")]
-
-
-def write_tiny_campaign(folder: Path, seed: int = 7, extra: str = "", variants: tuple[str, ...] = ("nominal",),
-                        repeats: int = 1) -> Path:
-    """A small campaign (3 scenarios x 2 cases x 3 methods, the nominal plant and one repeat
-    unless asked) for fast end-to-end tests."""
-    tiny_scenarios.write_scenarios(folder, TINY_SCENARIOS)
-    cfg = folder / "tiny.toml"
-    cfg.write_text(textwrap.dedent(TINY_CONFIG.format(seed=seed, variants=list(variants), repeats=repeats)) + textwrap.dedent(extra))
-    return cfg
 
 
 @pytest.fixture(scope="module")

@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from test_campaign import TINY_CELLS, write_tiny_campaign
+from tiny_campaign import TINY_CELLS, write_tiny_campaign
 
 from testbench.cli import main as cli_main
 from testbench.signals import WHEELS

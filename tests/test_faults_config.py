@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from test_campaign import write_tiny_campaign
+from tiny_campaign import write_tiny_campaign
 
 from testbench.campaign import CampaignError, ConfigError, load_config, run_campaign
 from testbench.campaign.executors import ExecutorError, check_scheduler_address

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from test_campaign import write_tiny_campaign
+from tiny_campaign import write_tiny_campaign
 
 from testbench.campaign import ConfigError, load_config
 from testbench.cli import main as cli_main

@@ -22,7 +22,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from test_campaign import TINY_CELLS, write_tiny_campaign
+from tiny_campaign import TINY_CELLS, write_tiny_campaign
 
 from testbench.campaign import load_config, run_campaign
 from testbench.cli import main as cli_main

@@ -6,7 +6,7 @@ import io
 import re
 from pathlib import Path
 
-from test_campaign import TINY_CELLS, write_tiny_campaign
+from tiny_campaign import TINY_CELLS, write_tiny_campaign
 
 from testbench.campaign.progress import CellProgress
 from testbench.cli import main as cli_main

@@ -14,7 +14,7 @@ import pytest
 
 from estimators.edwm import EDWMParams, discrete_eigenvalues
 
-from test_campaign import write_tiny_campaign
+from tiny_campaign import write_tiny_campaign
 from testbench.campaign import CampaignError, ConfigError, load_config, run_campaign
 from testbench.campaign import scheduler as scheduler_mod
 
