@@ -103,7 +103,8 @@ def test_unpacked_wheel_builds_its_fmu_beside_the_packaged_sources(built):
     clone, modelica, fmu, digest, recorded, stale = proc.stdout.split("\n")[:6]
     assert clone == "False"
     assert Path(modelica) == site / "testbench/exporter/modelica"
-    assert Path(fmu) == site / "testbench/exporter/fmu/ElectricDriveWheel.fmu" and Path(fmu).is_file()
+    assert Path(fmu) == site / "testbench/exporter/fmu/ElectricDriveWheel.fmu"
+    assert Path(fmu).is_file()
     assert digest == recorded == sources.source_hash(REPO / "modelica") and stale == "False"
 
 
