@@ -30,6 +30,7 @@ from ..rundir import ESTIMATORS_FILE, json_bytes, parquet_bytes
 from ..scenarios import Scenario
 from .identification import eigen_tracks, measured_data, tune_and_fit
 from .methods import build_estimator, fit_identification, split_hyper
+from .plugins import plugin_context
 
 __all__ = ["CellTask", "CellOutcome", "execute_cell", "failed_outcome", "cell_id_of", "ident_spec_of", "refit",
            "metrics_of", "encode_files"]
@@ -88,6 +89,8 @@ class CellTask:
     true_params : EDWMParams or None
         The plant's own EDWM parameters with ``plant_parameters`` (its true eigenvalues); None:
         ``params`` (the nominal plant).
+    plugins : dict id -> PluginSpec
+        The Python plug-ins among ``methods`` (:mod:`testbench.campaign.plugins`).
     """
 
     cell_id: str
@@ -108,6 +111,7 @@ class CellTask:
     estimator_fmus: dict[str, Any] = field(default_factory=dict)
     plant_parameters: dict[str, float] | None = None
     true_params: EDWMParams | None = None
+    plugins: dict[str, Any] = field(default_factory=dict)
 
     @property
     def all_methods(self) -> tuple[str, ...]:
@@ -303,10 +307,11 @@ def _validation(task: CellTask, progress: _Progress) -> CellOutcome:
         return out
 
     failures: dict[str, str] = {}
-    traces = simulate(
-        task.scenario, task.case, task.seed, _plant_factory(task), builder, task.methods,
-        progress, failures=failures,
-    )
+    with plugin_context(task.plugins, task.ident_spec["data"]):
+        traces = simulate(
+            task.scenario, task.case, task.seed, _plant_factory(task), builder, task.methods,
+            progress, failures=failures,
+        )
     failures.update(run_estimator_fmus(task.estimator_fmus, traces, task.scenario.wheels, Ts))
     failed_methods = _failed_methods(failures, task.all_methods, task.scenario.wheels)
     if len(failed_methods) == len(task.all_methods):
@@ -323,10 +328,11 @@ def _failed_methods(failures: Mapping[str, str], methods: tuple[str, ...], wheel
 def _identification(task: CellTask, progress: _Progress) -> CellOutcome:
     Ts = task.scenario.dt
     traces = simulate(task.scenario, task.case, task.seed, _plant_factory(task), None, (), progress)
-    tuning, fits, heldout, failed = tune_and_fit(
-        traces, task.methods, task.grids, task.tuning_metric, Ts, task.params,
-        truth_params=task.truth,  # identification quality against the plant's own model
-    )
+    with plugin_context(task.plugins, training_data(traces)):
+        tuning, fits, heldout, failed = tune_and_fit(
+            traces, task.methods, task.grids, task.tuning_metric, Ts, task.params,
+            truth_params=task.truth,  # identification quality against the plant's own model
+        )
     held = traces["segment"].to_numpy() == traces["segment"].max()
     for m in task.methods:
         col = np.full(len(traces), np.nan)
@@ -335,8 +341,9 @@ def _identification(task: CellTask, progress: _Progress) -> CellOutcome:
         traces[f"fx_{m}_FL"] = col
     chosen_ident = {m: split_hyper(m, tuning[m]["chosen"])[0] for m in fits}
     track_errors: dict[str, str] = {}
-    tracks = eigen_tracks(traces, task.methods, fits, task.params, task.truth, Ts,
-                          task.scenario.eig_every, task.cell_id, chosen_ident, track_errors)
+    with plugin_context(task.plugins, training_data(traces)):
+        tracks = eigen_tracks(traces, task.methods, fits, task.params, task.truth, Ts,
+                              task.scenario.eig_every, task.cell_id, chosen_ident, track_errors)
     tracks.insert(1, "variant", task.variant)
     tracks.insert(2, "repeat", task.repeat)
     summary = {
@@ -352,13 +359,19 @@ def _identification(task: CellTask, progress: _Progress) -> CellOutcome:
     return out
 
 
+def training_data(traces: pd.DataFrame) -> dict[str, np.ndarray]:
+    """The identification cell's training runs (all but the held-out last run): what the
+    identifiers and a plug-in's ``fit`` are given."""
+    seg = traces["segment"].to_numpy()
+    return measured_data(traces, seg < seg.max())
+
+
 def ident_spec_of(traces: pd.DataFrame, tuning: Mapping[str, Any], failed: Mapping[str, str],
                   fits: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """The ``ident_spec`` of an identification cell: its training runs and chosen points, and
     the winning identifications of ``fits`` (:func:`tune_and_fit`) when given."""
-    seg = traces["segment"].to_numpy()
     spec = {
-        "data": measured_data(traces, seg < seg.max()),
+        "data": training_data(traces),
         "chosen": {m: t["chosen"] for m, t in tuning.items() if t["chosen"] is not None},
         "errors": {m: f"tuning failed: {e}" for m, e in failed.items()},
     }

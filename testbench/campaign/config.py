@@ -38,6 +38,8 @@ Schema (all keys; the built-in ``default.toml`` next to this file is the paper's
     [plants.<name>]                # fmu = "...", signals = "..." instead of a built-in plant
     [estimator_fmus.<id>]          # fmu = "...": an estimator FMU as a further method
                                    # (testbench.estimator_fmu.external, docs/fmu-exchange.md)
+    [estimators.<id>]              # class = "module:attribute": a Python plug-in as a further
+                                   # method (testbench.campaign.plugins, docs/runs.md)
 
 A user's file is a layer over the built-in default (:func:`merge_over_default`): what it gives
 replaces the default's, what it omits is taken from the default, so a campaign file needs only
@@ -62,13 +64,15 @@ from ..estimator_fmu.external import read_estimator_fmus
 from ..plant.lockstep import SOLVERS
 from ..scenarios import Scenario, ScenarioError, available_scenarios, load_scenario
 from ..tomlfile import read_toml
+from .plugins import read_plugins
 
 __all__ = ["ConfigError", "CampaignConfig", "DEFAULT_CONFIG", "VARIANTS", "load_config", "merge_over_default"]
 
 #: the built-in campaign (the paper's evaluation)
 DEFAULT_CONFIG = Path(__file__).resolve().parent / "default.toml"
 
-_TOP = {"campaign", "disturbance", "tuning", "criteria", "plants", "estimator_fmus", "variants", "quick"}
+_TOP = {"campaign", "disturbance", "tuning", "criteria", "plants", "estimator_fmus", "variants", "quick",
+        "estimators"}
 #: keys of the campaign's [quick] table (what --quick changes in [campaign])
 _QUICK_KEYS = ("repeats",)
 MAX_REPEATS = 1000
@@ -111,6 +115,7 @@ class CampaignConfig:
         The validation scenarios.
     cases : tuple of DisturbanceCase
     methods : tuple of str
+        The built-in methods, then the plug-ins' ids (``[estimators.<id>]``).
     seed : int
     solver : str
     tuning_budget : int
@@ -123,6 +128,9 @@ class CampaignConfig:
     estimator_fmus : dict id -> testbench.estimator_fmu.external.EstimatorFmuSpec
         Estimator FMUs run as further methods of the validation cells (``[estimator_fmus.<id>]``,
         ``docs/fmu-exchange.md``).
+    plugins : dict id -> testbench.campaign.plugins.PluginSpec
+        Python estimator plug-ins (``[estimators.<id>]``), methods of every cell like the
+        built-in ones; their ``options`` are their one tuning point (``fixed``).
     variants : tuple of str
         Plant variants of the campaign, from :data:`VARIANTS` (``[campaign] variants``).
     variant_factors : dict variant -> dict FMU parameter -> factor
@@ -156,6 +164,7 @@ class CampaignConfig:
     repeats: int = 1
     source: Path | None = None
     estimator_fmus: dict[str, Any] = field(default_factory=dict)
+    plugins: dict[str, Any] = field(default_factory=dict)
 
     @property
     def all_methods(self) -> tuple[str, ...]:
@@ -201,7 +210,8 @@ def merge_over_default(default: dict[str, Any], user: dict[str, Any]) -> dict[st
     * ``[tuning.grid.<method>]`` and ``[tuning.fixed.<method>]``: per method; a method named in
       either table of the user replaces both of the default's tables of that method (its
       grid and fixed values form one tuning specification); other methods keep the default's;
-    * ``[plants.<name>]``, ``[estimator_fmus.<id>]``: per plant or estimator, replaced whole;
+    * ``[plants.<name>]``, ``[estimator_fmus.<id>]``, ``[estimators.<id>]``: per plant or
+      estimator, replaced whole;
     * ``[variants.<name>]``: per variant, key by key (a factor the user gives replaces the
       default's, the others stay); ``[quick]``: key by key;
     * ``[[criteria]]``: the user's array replaces the default's whole;
@@ -248,7 +258,7 @@ def merge_over_default(default: dict[str, Any], user: dict[str, Any]) -> dict[st
                 section.update(value.get(table, {}))
                 merged[table] = section
             out[key] = merged
-        elif key in ("campaign", "plants", "estimator_fmus", "quick"):
+        elif key in ("campaign", "plants", "estimator_fmus", "quick", "estimators"):
             out[key] = keywise(out.get(key), value)
         elif key == "variants":
             out[key] = keywise(out.get(key), value, tuple(value) if isinstance(value, dict) else ())
@@ -622,6 +632,8 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
     plants = _read_plants(raw.get("plants"), rd)
     estimator_fmus = read_estimator_fmus(raw.get("estimator_fmus"), rd.src.parent, rd.where,
                                          METHODS, rd.problems)
+    plugins = read_plugins(raw.get("estimators"), rd.src.parent, rd.where,
+                           list(METHODS) + list(estimator_fmus), rd.problems)
     factors = _read_variants(raw.get("variants"), camp.variants, rd)
     criteria = _read_criteria(raw.get("criteria"), rd)
     rd.raise_if_problems()
@@ -641,24 +653,30 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
         resolved["plants"] = {k: {kk: vv for kk, vv in v.items() if vv is not None} for k, v in plants.items()}
     if estimator_fmus:
         resolved["estimator_fmus"] = {k: v.resolved() for k, v in estimator_fmus.items()}
+    if plugins:
+        resolved["estimators"] = {k: v.resolved() for k, v in plugins.items()}
+    # a plug-in is a method of every cell; its options are its one tuning point until the
+    # tuner reads its search space (testbench.campaign.plugins.plugin_search_space)
+    fixed = dict(tuning.fixed, **{k: dict(v.options) for k, v in plugins.items()})
     return CampaignConfig(
         name=name,
         description=description,
         identification=ident,  # type: ignore[arg-type]
         manoeuvres=tuple(mans),
         cases=tuple(cases),
-        methods=tuple(camp.methods),
+        methods=tuple(camp.methods) + tuple(plugins),
         seed=int(camp.seed),
         solver=camp.solver,
         tuning_budget=tuning.budget,
         tuning_metric=tuning.metric,
         grids=tuning.grids,
-        fixed=tuning.fixed,
+        fixed=fixed,
         quick=bool(quick),
         plants=plants,
         raw=resolved,
         source=src,
         estimator_fmus=estimator_fmus,
+        plugins=plugins,
         variants=tuple(camp.variants),
         variant_factors=factors,
         repeats=camp.repeats,

@@ -22,6 +22,8 @@ import numpy as np
 from estimators.edwm import EDWMParams
 from estimators.pipeline import IDENTIFIED_METHODS, IDENTIFIER_KEYWORDS, identify, make_estimator
 
+from .plugins import build_plugin, is_plugin
+
 __all__ = [
     "EDWM_PARAMETER_NAMES",
     "split_hyper",
@@ -142,7 +144,8 @@ def fit_identification(
     Returns
     -------
     estimators.pipeline.IdentificationResult or None
-        None for methods without identification.
+        None for methods without identification (a plug-in's ``fit`` gets the cell's
+        identification data when it is built: :func:`build_estimator`).
     """
     if method not in IDENTIFIED_METHODS:
         return None
@@ -153,7 +156,10 @@ def fit_identification(
 def build_estimator(
     method: str, Ts: float, params: EDWMParams, identification: Any, est_kw: Mapping[str, Any]
 ) -> Any:
-    """One per-wheel estimator (``update(U, i, w) -> Fx_hat``)."""
+    """One per-wheel estimator (``update(U, i, w) -> Fx_hat``); a plug-in of the cell
+    (:mod:`testbench.campaign.plugins`) is built with ``est_kw`` as its options."""
+    if is_plugin(method):
+        return build_plugin(method, Ts, params, est_kw)
     if method in IDENTIFIED_METHODS:
         # params: used by the hybrid force_column="nominal" (wheel radius and inertia)
         return make_estimator(method, Ts, params=params, identification=identification, **dict(est_kw))

@@ -205,6 +205,7 @@ class _TaskFactory:
             tuning_metric=cfg.tuning_metric, variant=variant, plant_parameters=plant_params,
             true_params=self.edwm(scen, plant_params),
             estimator_fmus={} if ident else cfg.estimator_fmus,
+            plugins=cfg.plugins,
         )
 
 

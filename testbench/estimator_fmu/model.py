@@ -243,6 +243,13 @@ def describe(est: Any, method: str, Ts: float) -> EstimatorModel:
         Online-adapting estimators, kinds without a C recursion, an estimator that has already
         processed samples (the message says why, without the method id).
     """
+    plugin = getattr(est, "plugin_class", None)
+    if isinstance(plugin, str):  # testbench.campaign.plugins.PluginEstimator
+        raise ExportRefused(
+            f"it is a Python plug-in ({plugin}): fxbench has no C recursion of it to put in an "
+            "FMU; export the plug-in with a tool of your own (exportable are fxbench's PI "
+            f"observers and Kalman filter: {', '.join(KINDS)})"
+        )
     core = _core_of(est, method)
     if isinstance(core, PIObserver):
         if core.Ad.shape != (2, 2):

@@ -1,0 +1,430 @@
+"""Python estimator plug-ins: a user's own estimator class run as a method of a campaign.
+
+Campaign table (``[estimators.<id>]``; paths relative to the campaign file)::
+
+    [estimators.my_obs]
+    class = "my_package.observer:MyObserver"   # module:attribute (or entry_point = "name")
+    path = "plugins"                           # optional folder put on the import path
+    options = { gain = 2.0 }                   # optional constructor keywords
+    timeout_s = 30.0                           # optional: seconds one call may take
+
+``entry_point = "name"`` instead of ``class`` takes the class from the entry point ``name`` of
+the group ``fxbench.estimators`` of an installed package.
+
+The protocol (what the testbench calls; units SI):
+
+* ``cls(Ts=..., params=..., **options)``: once per wheel and run of a cell (a validation
+  cell's wheels, the identification cell's held-out run), with the sample time ``Ts`` [s] and
+  the nominal EDWM parameters ``params`` (:class:`estimators.edwm.EDWMParams`: ``R`` [Ohm],
+  ``L`` [H], ``Ka`` [V s/rad], ``Kt`` [N m/A], ``J`` [kg m^2], ``b`` [N m s/rad], ``r`` [m]),
+  the values the model-based methods get; a class may accept ``**kwargs``;
+* optional ``fit(U=..., Fx=..., i=..., w=..., segment=...)`` before the first ``update``: the
+  identification data the identified methods get (the training runs of the identification
+  cell: measured voltage [V], measured dynamometer force [N], current [A], wheel speed [rad/s],
+  run index), as float arrays;
+* ``update(U, i, w) -> float`` per sample: measured voltage [V], current [A], wheel speed
+  [rad/s] -> the force estimate [N];
+* optional ``eigenvalues()`` -> the discrete eigenvalues of its model, or None;
+* optional class attribute ``search_space``: knob -> ``{"low": float, "high": float, "scale":
+  "log" | "linear", "integer": bool}`` (:func:`plugin_search_space`). Until the tuner reads
+  it, a plug-in runs with its ``options`` as its only tuning point.
+
+A construction, ``fit`` or ``update`` that raises, returns a non-finite or non-numeric
+estimate, or takes longer than ``timeout_s`` fails the method on that wheel (NaN from there,
+the message in the cell's ``method_failures``), not the cell. The timeout is a ``SIGALRM``
+timer around every call, so it needs the cell to run in a process's main thread (``--jobs``
+in this process or in local worker processes); on a Dask worker's threads it is not enforced.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import contextvars
+import importlib
+import inspect
+import math
+import re
+import signal
+import sys
+import threading
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from estimators.edwm import EDWMParams
+
+__all__ = ["ENTRY_POINT_GROUP", "PluginError", "PluginSpec", "PluginTimeout", "PluginEstimator",
+           "read_plugins", "load_class", "plugin_context", "is_plugin", "build_plugin",
+           "plugin_search_space", "check_search_space"]
+
+ENTRY_POINT_GROUP = "fxbench.estimators"
+KEYS = ("class", "entry_point", "path", "options", "timeout_s")
+#: keywords the testbench passes to every plug-in's constructor
+PROTOCOL_KEYWORDS = ("Ts", "params")
+SPACE_KEYS = ("low", "high", "scale", "integer")
+_ID = re.compile(r"^[a-z][a-z0-9_]*$")
+_RESERVED = ("true", "meas", "ref")
+_TARGET = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_][\w.]*$")
+
+
+class PluginError(ValueError):
+    """A plug-in cannot be loaded or does not follow the protocol (a user error)."""
+
+
+class PluginTimeout(TimeoutError):
+    """A plug-in call took longer than its ``timeout_s``."""
+
+
+@dataclass(frozen=True)
+class PluginSpec:
+    """One ``[estimators.<id>]`` entry, validated (picklable).
+
+    Attributes
+    ----------
+    id : str
+        Method id in the run (trace columns ``fx_<id>_<w>``, metrics).
+    target : str
+        ``module:attribute`` of the class.
+    path : str or None
+        Folder put first on ``sys.path`` before the import (absolute).
+    options : dict
+        Constructor keywords.
+    timeout_s : float
+        Seconds one call (construction, ``fit``, ``update``) may take.
+    search_space : dict
+        The class's ``search_space``, validated (empty: none).
+    entry_point : str or None
+        The entry point it came from, if any.
+    """
+
+    id: str
+    target: str
+    path: str | None = None
+    options: dict[str, Any] = field(default_factory=dict)
+    timeout_s: float = 30.0
+    search_space: dict[str, dict[str, Any]] = field(default_factory=dict)
+    entry_point: str | None = None
+
+    def resolved(self) -> dict[str, Any]:
+        """The entry as written to the run's ``config.toml`` (absolute path, the class found)."""
+        out: dict[str, Any] = {"class": self.target, "timeout_s": self.timeout_s}
+        if self.path:
+            out["path"] = self.path
+        if self.options:
+            out["options"] = dict(self.options)
+        if self.entry_point:
+            out["entry_point"] = self.entry_point
+        return out
+
+
+# --------------------------------------------------------------------------- loading
+def load_class(target: str, path: str | None, what: str) -> Any:
+    """The attribute ``target`` (``module:attribute``), ``path`` first on the import path.
+
+    Raises
+    ------
+    PluginError
+        Naming ``what`` (the plug-in and its file) and why.
+    """
+    if not _TARGET.match(target):
+        raise PluginError(f"{what}: class must be 'module:attribute' (e.g. "
+                          f"'my_package.observer:MyObserver'), got {target!r}")
+    if path is not None and path not in sys.path:
+        sys.path.insert(0, path)
+    module_name, attr = target.split(":")
+    try:
+        obj: Any = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        where = f" (searched {path!r} first)" if path else ""
+        raise PluginError(f"{what}: cannot import module {module_name!r}{where}: {exc}") from None
+    except Exception as exc:  # the user's module failed while it was imported
+        raise PluginError(f"{what}: importing {module_name!r} raised {type(exc).__name__}: {exc}") from None
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            names = sorted(n for n in dir(obj) if not n.startswith("_"))
+            raise PluginError(f"{what}: module {module_name!r} has no attribute {attr!r}; "
+                              f"it has {names}")
+        obj = getattr(obj, part)
+    return obj
+
+
+def _entry_point(name: str, what: str) -> tuple[str, str | None]:
+    """``module:attribute`` and the folder of the entry point ``name`` of :data:`ENTRY_POINT_GROUP`."""
+    from importlib.metadata import entry_points
+
+    found = [ep for ep in entry_points(group=ENTRY_POINT_GROUP) if ep.name == name]
+    if not found:
+        known = sorted({ep.name for ep in entry_points(group=ENTRY_POINT_GROUP)})
+        raise PluginError(f"{what}.entry_point: no entry point {name!r} in group "
+                          f"{ENTRY_POINT_GROUP!r}; installed: {known}")
+    ep = found[0]
+    folder = None
+    dist = getattr(ep, "dist", None)
+    if dist is not None:
+        try:
+            folder = str(Path(dist.locate_file("")).resolve())
+        except Exception:  # a distribution without files on disk: importable as it is
+            folder = None
+    return ep.value.replace(" ", ""), folder
+
+
+def check_search_space(space: Any, what: str) -> dict[str, dict[str, Any]]:
+    """A ``search_space`` validated: knob -> ``{"low", "high", "scale", "integer"}``.
+
+    Raises
+    ------
+    PluginError
+        Naming ``what`` and the knob.
+    """
+    if not isinstance(space, Mapping):
+        raise PluginError(f"{what}.search_space: expected a mapping knob -> {{low, high, scale, "
+                          f"integer}}, got {type(space).__name__}")
+    out = {}
+    for knob, spec in space.items():
+        kw = f"{what}.search_space[{knob!r}]"
+        if not isinstance(knob, str) or not knob.isidentifier():
+            raise PluginError(f"{kw}: a knob must be a keyword name")
+        if not isinstance(spec, Mapping):
+            raise PluginError(f"{kw}: expected a mapping with keys {list(SPACE_KEYS)}")
+        unknown = sorted(set(spec) - set(SPACE_KEYS))
+        if unknown:
+            raise PluginError(f"{kw}: unknown key(s) {unknown}; valid keys: {list(SPACE_KEYS)}")
+        lo, hi = spec.get("low"), spec.get("high")
+        for name, v in (("low", lo), ("high", hi)):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise PluginError(f"{kw}.{name}: expected a finite number, got {v!r}")
+        if not lo < hi:
+            raise PluginError(f"{kw}: expected low < high, got low = {lo!r}, high = {hi!r}")
+        scale = spec.get("scale", "linear")
+        if scale not in ("log", "linear"):
+            raise PluginError(f"{kw}.scale: expected 'log' or 'linear', got {scale!r}")
+        if scale == "log" and not lo > 0:
+            raise PluginError(f"{kw}: a log scale needs low > 0, got {lo!r}")
+        integer = spec.get("integer", False)
+        if not isinstance(integer, bool):
+            raise PluginError(f"{kw}.integer: expected true or false, got {integer!r}")
+        if integer and math.ceil(lo) > math.floor(hi):
+            raise PluginError(f"{kw}: no integer between low = {lo!r} and high = {hi!r}")
+        out[knob] = {"low": float(lo), "high": float(hi), "scale": scale, "integer": integer}
+    return out
+
+
+def _check_class(cls: Any, options: Mapping[str, Any], what: str) -> dict[str, dict[str, Any]]:
+    """The class against the protocol; its validated search space."""
+    if not callable(cls):
+        raise PluginError(f"{what}: {cls!r} is not a class (not callable)")
+    if not callable(getattr(cls, "update", None)):
+        raise PluginError(f"{what}: {getattr(cls, '__name__', cls)!r} has no method "
+                          "update(U, i, w) -> float")
+    fit = getattr(cls, "fit", None)
+    if fit is not None and not callable(fit):
+        raise PluginError(f"{what}: its 'fit' is not a method")
+    try:
+        sig = inspect.signature(cls)
+    except (TypeError, ValueError):  # a builtin or C class: checked when it is built
+        sig = None
+    if sig is not None:
+        try:
+            sig.bind(Ts=1e-3, params=EDWMParams(), **dict(options))
+        except TypeError as exc:
+            raise PluginError(f"{what}: the constructor must accept the keywords "
+                              f"{', '.join(PROTOCOL_KEYWORDS)} and the options "
+                              f"{sorted(options)} (or **kwargs): {exc}") from None
+    space = check_search_space(getattr(cls, "search_space", None) or {}, what)
+    if sig is not None and not any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values()):
+        bad = [k for k in space if k not in sig.parameters]
+        if bad:
+            raise PluginError(f"{what}.search_space: knob(s) {bad} are not keywords of the "
+                              f"constructor ({', '.join(sig.parameters)})")
+    return space
+
+
+def read_plugins(table: Any, base: Path, where: str, taken: Sequence[str],
+                 problems: list[str]) -> dict[str, PluginSpec]:
+    """Validate ``[estimators]`` (importing every class); each problem is appended to
+    ``problems`` (one line, naming the plug-in and the key).
+
+    Parameters
+    ----------
+    table : object
+        The parsed ``estimators`` table (None: none).
+    base : Path
+        Folder ``path`` is relative to (the campaign file's).
+    where : str
+        The campaign file, for messages.
+    taken : sequence of str
+        Method ids a plug-in's id must not take (the built-in methods, the estimator FMUs).
+    """
+    if table is None:
+        return {}
+    if not isinstance(table, dict):
+        problems.append(f"{where} [estimators]: must be a table of plug-ins "
+                        "([estimators.<id>] class = \"module:attribute\")")
+        return {}
+    out = {}
+    for ident, entry in table.items():
+        key = f"{where} [estimators.{ident}]"
+        try:
+            out[str(ident)] = _read_entry(str(ident), entry, base, key, taken)
+        except PluginError as exc:
+            problems.append(str(exc))
+    return out
+
+
+def _read_entry(ident: str, entry: Any, base: Path, key: str, taken: Sequence[str]) -> PluginSpec:
+    if not _ID.match(ident) or ident in _RESERVED:
+        raise PluginError(f"{key}: the id must be lower case letters, digits and _ (starting "
+                          f"with a letter), not {', '.join(map(repr, _RESERVED))}")
+    if ident in taken:
+        raise PluginError(f"{key}: the id {ident!r} is already a method of this campaign "
+                          "(built-in or estimator FMU); choose another name")
+    if not isinstance(entry, dict):
+        raise PluginError(f"{key}: expected a table with key 'class' or 'entry_point'")
+    unknown = sorted(set(entry) - set(KEYS))
+    if unknown:
+        raise PluginError(f"{key}: unknown key(s) {unknown}; valid keys: {list(KEYS)}")
+    if ("class" in entry) == ("entry_point" in entry):
+        raise PluginError(f"{key}: give exactly one of 'class' (\"module:attribute\") and "
+                          f"'entry_point' (a name of group {ENTRY_POINT_GROUP!r})")
+    options = entry.get("options", {})
+    if not isinstance(options, dict):
+        raise PluginError(f"{key}.options: expected a table of constructor keywords, got {options!r}")
+    clash = sorted(set(options) & set(PROTOCOL_KEYWORDS))
+    if clash:
+        raise PluginError(f"{key}.options: {clash} are given by the testbench, not by options")
+    timeout = entry.get("timeout_s", 30.0)
+    if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or not timeout > 0 \
+            or not math.isfinite(timeout):
+        raise PluginError(f"{key}.timeout_s: expected a number of seconds > 0, got {timeout!r}")
+    path = None
+    if "path" in entry:
+        if not isinstance(entry["path"], str):
+            raise PluginError(f"{key}.path: expected a folder name, got {entry['path']!r}")
+        folder = (base / entry["path"]).resolve()
+        if not folder.is_dir():
+            raise PluginError(f"{key}.path: folder {str(folder)!r} does not exist")
+        path = str(folder)
+    ep_name = None
+    if "entry_point" in entry:
+        ep_name = str(entry["entry_point"])
+        target, ep_path = _entry_point(ep_name, key)
+        path = path or ep_path
+    else:
+        target = entry["class"]
+        if not isinstance(target, str):
+            raise PluginError(f"{key}.class: expected \"module:attribute\", got {target!r}")
+    cls = load_class(target, path, key)
+    space = _check_class(cls, options, key)
+    return PluginSpec(ident, target, path, dict(options), float(timeout), space, ep_name)
+
+
+# --------------------------------------------------------------------------- running
+@contextlib.contextmanager
+def _deadline(seconds: float, what: str) -> Iterator[None]:
+    """Raise :class:`PluginTimeout` in the block after ``seconds`` (main thread only)."""
+    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "setitimer"):
+        yield
+        return
+
+    def expired(signum: int, frame: Any) -> None:
+        raise PluginTimeout(f"{what} took longer than timeout_s = {seconds:g} s (stopped)")
+
+    previous = signal.signal(signal.SIGALRM, expired)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+class PluginEstimator:
+    """A plug-in instance as the loop and the tuning use an estimator: ``update`` and
+    ``eigenvalues``, every call under the plug-in's timeout."""
+
+    def __init__(self, spec: PluginSpec, Ts: float, params: EDWMParams, options: Mapping[str, Any],
+                 data: Mapping[str, np.ndarray] | None) -> None:
+        self.spec, self.plugin_class = spec, spec.target
+        cls = load_class(spec.target, spec.path, f"plug-in {spec.id!r}")
+        with _deadline(spec.timeout_s, f"plug-in {spec.id!r}: its constructor"):
+            self.obj = cls(Ts=float(Ts), params=params, **dict(options))
+        fit = getattr(self.obj, "fit", None)
+        if callable(fit) and data is not None:
+            with _deadline(spec.timeout_s, f"plug-in {spec.id!r}: fit"):
+                fit(**{k: np.asarray(data[k], dtype=float) for k in ("U", "Fx", "i", "w")},
+                    segment=np.asarray(data.get("segment", np.zeros(len(data["U"]))), dtype=np.int64))
+        self._update = self.obj.update
+        self._what = f"plug-in {spec.id!r}: update"
+
+    def update(self, U: float, i: float, w: float) -> float:
+        """The plug-in's estimate [N] of measured ``U`` [V], ``i`` [A], ``w`` [rad/s]."""
+        with _deadline(self.spec.timeout_s, self._what):
+            value = self._update(U, i, w)
+        try:
+            return float(value)
+        except (TypeError, ValueError):
+            raise TypeError(f"plug-in {self.spec.id!r}: update returned {value!r}, not a number [N]") from None
+
+    def eigenvalues(self) -> Any:
+        """The plug-in's model eigenvalues, or None (also when it has none or fails)."""
+        ev = getattr(self.obj, "eigenvalues", None)
+        if not callable(ev):
+            return None
+        try:
+            with _deadline(self.spec.timeout_s, f"plug-in {self.spec.id!r}: eigenvalues"):
+                out = ev()
+            return None if out is None else np.asarray(out, dtype=complex)
+        except Exception:
+            return None
+
+
+@dataclass(frozen=True)
+class _Context:
+    specs: Mapping[str, PluginSpec]
+    data: Mapping[str, np.ndarray] | None
+
+
+_ACTIVE: contextvars.ContextVar[_Context | None] = contextvars.ContextVar("fxbench_plugins", default=None)
+
+
+@contextlib.contextmanager
+def plugin_context(specs: Mapping[str, PluginSpec],
+                   data: Mapping[str, np.ndarray] | None) -> Iterator[None]:
+    """The plug-ins of the cell running in the block, and the identification data their
+    ``fit`` receives (what :func:`build_plugin` and :func:`is_plugin` see)."""
+    token = _ACTIVE.set(_Context(dict(specs), data))
+    try:
+        yield
+    finally:
+        _ACTIVE.reset(token)
+
+
+def _specs() -> Mapping[str, PluginSpec]:
+    ctx = _ACTIVE.get()
+    return {} if ctx is None else ctx.specs
+
+
+def is_plugin(method: str) -> bool:
+    """Whether ``method`` is a plug-in of the cell running (:func:`plugin_context`)."""
+    return method in _specs()
+
+
+def build_plugin(method: str, Ts: float, params: EDWMParams, options: Mapping[str, Any]) -> PluginEstimator:
+    """One instance of plug-in ``method`` (fitted on the context's identification data)."""
+    ctx = _ACTIVE.get()
+    if ctx is None or method not in ctx.specs:
+        raise PluginError(f"{method!r} is not a plug-in of this cell")
+    return PluginEstimator(ctx.specs[method], Ts, params, options, ctx.data)
+
+
+def plugin_search_space(method: str, specs: Mapping[str, PluginSpec] | None = None) -> dict[str, dict[str, Any]]:
+    """The search space plug-in ``method`` declares (knob -> ``{"low", "high", "scale",
+    "integer"}``; empty: none), from ``specs`` or the cell's context."""
+    specs = _specs() if specs is None else specs
+    if method not in specs:
+        raise PluginError(f"{method!r} is not a plug-in; plug-ins: {sorted(specs)}")
+    return {k: dict(v) for k, v in specs[method].search_space.items()}
+

@@ -1,0 +1,304 @@
+"""Python estimator plug-ins ([estimators.<id>], testbench.campaign.plugins): a package written
+outside the repository, run as methods of a small campaign; scored, reported, compared and
+refused for export like the built-in methods; faults fail the method, not the cell; the table is
+checked before the first cell."""
+
+from __future__ import annotations
+
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import tiny_scenarios
+
+from estimators.edwm import EDWMParams
+from testbench.campaign import load_config, run_campaign
+from testbench.campaign.config import ConfigError
+from testbench.campaign.plugins import (PluginError, build_plugin, check_search_space, plugin_context,
+                                        plugin_search_space)
+from testbench.signals import WHEELS
+
+PACKAGE = '''
+import time
+
+class Zero:
+    """Estimates no force at all."""
+    def __init__(self, Ts, params, **kw):
+        self.Ts = Ts
+    def update(self, U, i, w):
+        return 0.0
+
+class MeanForce:
+    """The mean measured force of the identification data it is fitted on."""
+    def __init__(self, Ts, params):
+        self.level = None
+    def fit(self, U, Fx, i, w, segment):
+        self.level = float(Fx.mean())
+        self.runs = sorted(set(segment.tolist()))
+    def update(self, U, i, w):
+        return self.level
+
+class NoUpdate:
+    def __init__(self, Ts, params):
+        pass
+
+class Faulty:
+    """Fails once the wheel turns faster than w_above [rad/s]: raises, NaN or hangs."""
+    search_space = {"gain": {"low": 0.1, "high": 10.0, "scale": "log", "integer": False}}
+    def __init__(self, Ts, params, mode="raise", w_above=1e9, gain=1.0):
+        self.mode, self.w_above = mode, w_above
+    def update(self, U, i, w):
+        if abs(w) > self.w_above:
+            if self.mode == "raise":
+                raise RuntimeError("boom")
+            if self.mode == "nan":
+                return float("nan")
+            time.sleep(30.0)
+        return 1.0
+'''
+
+SCENARIOS = {
+    "pl_ident": tiny_scenarios.identification("pl_ident"),
+    "pl_dyno": tiny_scenarios.dynamometer("pl_dyno", ((0.18, 0.4), (0.12, 0.3))),
+    "pl_turn": tiny_scenarios.jturn("pl_turn"),
+}
+
+CONFIG = """
+    [campaign]
+    name = "plugins"
+    identification = "pl_ident"
+    manoeuvres = ["pl_dyno", "pl_turn"]
+    cases = ["clean", "noise"]
+    methods = ["pio_model"]
+    seed = 3
+    scenario_dirs = ["scenarios"]
+    variants = ["nominal"]
+    repeats = 1
+    [tuning]
+    budget = 1
+    [tuning.grid.pio_model]
+    [tuning.fixed.pio_model]
+    poles = [-120.0, -120.0, -400.0]
+    [estimators.zero]
+    class = "userobs:Zero"
+    path = "../plugins"
+    [estimators.meanforce]
+    class = "userobs:MeanForce"
+    path = "../plugins"
+    # the dynamometer runs stay below 25 rad/s, the J-turn is at about 50 rad/s
+    [estimators.raiser]
+    class = "userobs:Faulty"
+    path = "../plugins"
+    options = { mode = "raise", w_above = 40.0 }
+    [estimators.nonfinite]
+    class = "userobs:Faulty"
+    path = "../plugins"
+    options = { mode = "nan", w_above = 40.0 }
+    [estimators.sleeper]
+    class = "userobs:Faulty"
+    path = "../plugins"
+    options = { mode = "sleep", w_above = 40.0 }
+    timeout_s = 0.3
+"""
+
+FAULTS = {"raiser": "RuntimeError: boom", "nonfinite": "non-finite Fx estimate",
+          "sleeper": "took longer than timeout_s = 0.3 s"}
+
+
+def _package(root: Path) -> Path:
+    """``root/plugins/userobs.py``: a plug-in module outside the repository."""
+    (root / "plugins").mkdir(parents=True, exist_ok=True)
+    (root / "plugins" / "userobs.py").write_text(textwrap.dedent(PACKAGE))
+    return root / "plugins"
+
+
+def _campaign(root: Path, text: str) -> Path:
+    folder = root / "campaign"
+    tiny_scenarios.write_scenarios(folder, SCENARIOS)
+    path = folder / "plugins.toml"
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    root = tmp_path_factory.mktemp("plugin_run")
+    assert not str(root).startswith(str(Path(__file__).resolve().parents[1]))
+    _package(root)
+    cfg = load_config(_campaign(root, CONFIG))
+    return run_campaign(cfg, reports_dir=root / "reports", jobs=1, progress=False)
+
+
+def _metrics(run_dir: Path) -> pd.DataFrame:
+    return pd.read_csv(run_dir / "metrics.csv")
+
+
+def test_a_constant_zero_plugin_scores_the_mean_absolute_force_of_the_scored_samples(run):
+    m = _metrics(run)
+    for cell, wheels in (("pl_dyno__clean", ("FL",)), ("pl_turn__noise", WHEELS)):
+        tr = pd.read_parquet(run / "cells" / cell / "traces.parquet")
+        scored = tr["scored"].to_numpy(dtype=bool)
+        manoeuvre, case = cell.split("__")
+        for w in wheels:
+            want = float(np.mean(np.abs(tr[f"fx_true_{w}"].to_numpy()[scored])))
+            row = m[(m.manoeuvre == manoeuvre) & (m.case == case) & (m.method == "zero")
+                    & (m.wheel == w) & (m.metric == "mae")]
+            assert row.value.item() == want  # exactly: |0 - F| is |F|
+            assert np.all(tr[f"fx_zero_{w}"].to_numpy() == 0.0)
+
+
+def test_fit_receives_the_training_runs_the_identified_methods_get(run):
+    ident = pd.read_parquet(run / "cells" / "pl_ident__clean" / "traces.parquet")
+    train = ident["segment"].to_numpy() < ident["segment"].max()
+    level = float(ident["fx_meas_FL"].to_numpy()[train].mean())
+    tr = pd.read_parquet(run / "cells" / "pl_turn__clean" / "traces.parquet")
+    for w in WHEELS:
+        np.testing.assert_allclose(tr[f"fx_meanforce_{w}"].to_numpy(), level, rtol=1e-12)
+    held = ~train
+    np.testing.assert_allclose(ident["fx_meanforce_FL"].to_numpy()[held], level, rtol=1e-12)
+
+
+def test_a_plugin_that_raises_returns_nan_or_hangs_fails_that_method_not_the_cell(run):
+    import json
+
+    for case in ("clean", "noise"):
+        st = json.loads((run / "cells" / f"pl_turn__{case}" / "status.json").read_text())
+        assert st["state"] == "done", st
+        failures = st["method_failures"]
+        for ident, words in FAULTS.items():
+            for w in WHEELS:
+                assert words in failures[f"{ident}/{w}"], failures
+                assert "at t = " in failures[f"{ident}/{w}"]
+        assert not any(k.startswith(("zero/", "pio_model/", "meanforce/")) for k in failures)
+    m = _metrics(run)
+    mae = m[m.metric == "mae"].set_index(["manoeuvre", "case", "method", "wheel"]).value
+    for ident in FAULTS:
+        assert np.isnan(mae[("pl_turn", "clean", ident, "mean")])
+        assert np.isfinite(mae[("pl_dyno", "clean", ident, "mean")])  # below w_above: fine
+    assert np.isfinite(mae[("pl_turn", "clean", "pio_model", "mean")])
+
+
+def test_plugin_rows_in_the_metrics_the_report_and_compare(run):
+    from testbench.report import finish_run
+    from testbench.report.finish import finish_comparison
+
+    m = _metrics(run)
+    assert {"zero", "meanforce", "raiser", "nonfinite", "sleeper", "pio_model"} <= set(m.method)
+    html = finish_run(run).index_html.read_text(encoding="utf-8")
+    for ident in ("zero", "meanforce", "sleeper"):
+        assert f'data-method="{ident}"' in html or f">{ident}<" in html, ident
+    comparison = finish_comparison(run, run)
+    cmp = pd.read_csv(run / "compare" / "compare.csv")
+    assert {"zero", "meanforce"} <= set(cmp.method)
+    assert comparison is not None
+
+
+def test_export_estimator_refuses_a_plugin_with_a_clear_message(run):
+    from testbench.estimator_fmu.record import SelectionError, select_model
+
+    with pytest.raises(SelectionError, match="Python plug-in \\(userobs:Zero\\)"):
+        select_model(run, "zero", case="clean", wheel="FL")
+
+
+def test_the_run_records_each_plugin_and_its_options_as_its_tuning_point(run):
+    import json
+
+    from testbench.tomlfile import read_toml
+
+    cfg = read_toml(run / "config.toml", ValueError, "config")
+    assert cfg["estimators"]["raiser"]["class"] == "userobs:Faulty"
+    assert cfg["estimators"]["raiser"]["options"] == {"mode": "raise", "w_above": 40.0}
+    tuning = json.loads((run / "cells" / "pl_ident__clean" / "tuning.json").read_text())
+    assert tuning["raiser"]["points"] == [{"mode": "raise", "w_above": 40.0}]
+    assert tuning["zero"]["chosen"] == {}
+
+
+# ------------------------------------------------------------------------ the table
+def _problems(tmp_path: Path, table: str) -> str:
+    _package(tmp_path)
+    path = _campaign(tmp_path, CONFIG.split("[estimators.zero]")[0] + textwrap.dedent(table))
+    with pytest.raises(ConfigError) as err:
+        load_config(path)
+    return str(err.value)
+
+
+@pytest.mark.parametrize("table, words", [
+    ('[estimators.a]\nclass = "nosuchmodule:X"\npath = "../plugins"\n', "cannot import module 'nosuchmodule'"),
+    ('[estimators.a]\nclass = "userobs:Zer"\npath = "../plugins"\n', "has no attribute 'Zer'"),
+    ('[estimators.a]\nclass = "userobs"\npath = "../plugins"\n', "must be 'module:attribute'"),
+    ('[estimators.a]\nclass = "userobs:PACKAGE_NOT"\npath = "../nowhere"\n', "does not exist"),
+    ('[estimators.a]\nclass = "userobs:MeanForce"\npath = "../plugins"\noptions = { gain = 1.0 }\n',
+     "must accept the keywords Ts, params and the options ['gain']"),
+    ('[estimators.a]\nclass = "userobs:Zero"\npath = "../plugins"\noptions = { Ts = 1.0 }\n',
+     "are given by the testbench"),
+    ('[estimators.a]\nclass = "userobs:time"\npath = "../plugins"\n', "is not a class"),
+    ('[estimators.a]\nclass = "userobs:NoUpdate"\npath = "../plugins"\n', "has no method update"),
+    ('[estimators.pio_model]\nclass = "userobs:Zero"\npath = "../plugins"\n', "already a method"),
+    ('[estimators.a]\nklass = "userobs:Zero"\n', "unknown key(s) ['klass']"),
+    ('[estimators.a]\nclass = "userobs:Zero"\npath = "../plugins"\ntimeout_s = 0\n', "timeout_s"),
+    ('[estimators.a]\nentry_point = "no-such-entry"\n', "no entry point 'no-such-entry'"),
+])
+def test_the_table_is_checked_before_any_cell_naming_the_plugin(tmp_path, table, words):
+    msg = _problems(tmp_path, table)
+    assert "[estimators." in msg and words in msg, msg
+
+
+def test_a_bad_search_space_is_named_with_its_plugin_and_knob(tmp_path):
+    (tmp_path / "plugins").mkdir()
+    (tmp_path / "plugins" / "spaced.py").write_text(textwrap.dedent('''
+        class Obs:
+            search_space = {"gain": {"low": 0.0, "high": 1.0, "scale": "log"}}
+            def __init__(self, Ts, params, gain=1.0): pass
+            def update(self, U, i, w): return 0.0
+    '''))
+    path = _campaign(tmp_path, CONFIG.split("[estimators.zero]")[0]
+                     + '[estimators.spaced]\nclass = "spaced:Obs"\npath = "../plugins"\n')
+    with pytest.raises(ConfigError, match=r"\[estimators.spaced\].search_space\['gain'\]: a log "
+                                          r"scale needs low > 0"):
+        load_config(path)
+
+
+@pytest.mark.parametrize("space, words", [
+    ({"k": {"low": 1.0, "high": 1.0}}, "low < high"),
+    ({"k": {"low": 1.0, "high": 2.0, "scale": "cubic"}}, "'log' or 'linear'"),
+    ({"k": {"low": 1.0, "high": 2.0, "step": 1}}, "unknown key(s) ['step']"),
+    ({"k": {"low": 1.2, "high": 1.8, "integer": True}}, "no integer between"),
+    ({"k": {"low": "a", "high": 2.0}}, "expected a finite number"),
+    ([1, 2], "expected a mapping"),
+])
+def test_search_space_checks(space, words):
+    with pytest.raises(PluginError) as err:
+        check_search_space(space, "plug-in 'p'")
+    assert words in str(err.value) and "plug-in 'p'" in str(err.value)
+
+
+def test_the_search_space_is_exposed_for_the_tuner(tmp_path):
+    _package(tmp_path)
+    cfg = load_config(_campaign(tmp_path, CONFIG))
+    assert plugin_search_space("raiser", cfg.plugins) == {
+        "gain": {"low": 0.1, "high": 10.0, "scale": "log", "integer": False}}
+    assert plugin_search_space("zero", cfg.plugins) == {}
+    with pytest.raises(PluginError, match="not a plug-in"):
+        plugin_search_space("pio_model", cfg.plugins)
+    assert cfg.methods == ("pio_model", "zero", "meanforce", "raiser", "nonfinite", "sleeper")
+    assert cfg.grid_points("sleeper") == [{"mode": "sleep", "w_above": 40.0}]
+
+
+def test_an_installed_package_is_found_by_its_entry_point(tmp_path, monkeypatch):
+    site = tmp_path / "site"
+    (site / "userobs_pkg").mkdir(parents=True)
+    (site / "userobs_pkg" / "__init__.py").write_text(textwrap.dedent(PACKAGE))
+    info = site / "userobs_pkg-1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: userobs-pkg\nVersion: 1.0\n")
+    (info / "entry_points.txt").write_text("[fxbench.estimators]\nzero_ep = userobs_pkg:Zero\n")
+    monkeypatch.syspath_prepend(str(site))
+    path = _campaign(tmp_path, CONFIG.split("[estimators.zero]")[0] + '[estimators.ep]\nentry_point = "zero_ep"\n')
+    cfg = load_config(path)
+    spec = cfg.plugins["ep"]
+    assert spec.target == "userobs_pkg:Zero" and spec.entry_point == "zero_ep"
+    with plugin_context(cfg.plugins, None):
+        est = build_plugin("ep", 1e-3, EDWMParams(), {})
+        assert est.update(10.0, 1.0, 2.0) == 0.0 and est.eigenvalues() is None
