@@ -146,6 +146,8 @@ def check_scenario_signals(scenario: Scenario, input_names: Sequence[str],
     """Raise :class:`CellError` when a plant with these signals cannot run ``scenario``: an
     input the driver of one of its runs sets, or an output the loop records, is missing (the
     check every run makes on its plant, made for all runs at once before any runs)."""
+    if scenario.recorded is not None:  # a replayed log runs no plant (testbench.replay)
+        return
     plant = SimpleNamespace(input_names=tuple(input_names), output_names=tuple(output_names))
     layout = SignalLayout.of(scenario)
     outputs = layout.required_outputs()

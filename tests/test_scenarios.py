@@ -132,7 +132,7 @@ def test_malformed_scenario_reports_every_problem(tmp_path):
 @pytest.mark.parametrize(
     "edit, match",
     [
-        (lambda t: t.replace('kind = "validation"', 'kind = "training"'), r"kind: expected one of \['identification', 'validation'\]"),
+        (lambda t: t.replace('kind = "validation"', 'kind = "training"'), r"kind: expected one of \['identification', 'validation', 'recorded'\]"),
         (lambda t: t.replace('plant = "Vehicle4WIDEV"', 'plant = "Bus"'), r"plant: expected one of"),
         (lambda t: t.replace("seed = 1\n", ""), r"missing required key 'seed'"),
         (lambda t: t.replace('name = "x"', 'name = "y"'), r"must equal the file name stem 'x'"),

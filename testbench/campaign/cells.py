@@ -25,7 +25,8 @@ from ..estimator_fmu.external import run_estimator_fmus
 from ..estimator_fmu.record import entry_of as estimator_entry
 from ..estimator_fmu.record import record_of as estimator_record
 from ..loop import CellError, simulate
-from ..metrics import cell_metrics, identification_metrics
+from ..replay import replay
+from ..metrics import TABLE_COLUMNS, cell_metrics, identification_metrics
 from ..rundir import ESTIMATORS_FILE, json_bytes, parquet_bytes
 from ..scenarios import Scenario
 from .identification import eigen_tracks, measured_data, tune_and_fit
@@ -308,10 +309,14 @@ def _validation(task: CellTask, progress: _Progress) -> CellOutcome:
 
     failures: dict[str, str] = {}
     with plugin_context(task.plugins, task.ident_spec["data"]):
-        traces = simulate(
-            task.scenario, task.case, task.seed, _plant_factory(task), builder, task.methods,
-            progress, failures=failures,
-        )
+        if task.scenario.recorded is not None:  # a log replayed: no plant
+            traces = replay(task.scenario, task.case, task.seed, builder, task.methods, progress,
+                            failures=failures)
+        else:
+            traces = simulate(
+                task.scenario, task.case, task.seed, _plant_factory(task), builder, task.methods,
+                progress, failures=failures,
+            )
     failures.update(run_estimator_fmus(task.estimator_fmus, traces, task.scenario.wheels, Ts))
     failed_methods = _failed_methods(failures, task.all_methods, task.scenario.wheels)
     if len(failed_methods) == len(task.all_methods):
@@ -411,8 +416,12 @@ def metrics_of(task: CellTask, traces: pd.DataFrame | None, tracks: pd.DataFrame
         A column or the scored samples are missing.
     """
     if task.kind == "validation":
+        log = task.scenario.recorded
+        wheels = task.scenario.wheels if log is None else log.scored_wheels  # with a reference
+        if not wheels:  # a log without reference force: estimates, no error metrics
+            return pd.DataFrame(columns=list(TABLE_COLUMNS))
         return cell_metrics(traces, task.scenario.name, task.case.name, task.all_methods,
-                            task.scenario.wheels, task.variant, task.repeat)
+                            wheels, task.variant, task.repeat)
     return identification_metrics(tracks, task.scenario.name, task.case.name,
                                   task.scenario.score_from, task.variant, task.repeat)
 

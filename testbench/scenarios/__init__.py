@@ -17,6 +17,9 @@ further folders or files of its own (``scenario_dirs``). The schema, with every 
     [disturbance_reference]  U [V], i [A], w [rad/s], Fx [N]: reference levels r_c of the
                           disturbance cases (testbench.disturbances)
 
+A file of ``kind = "recorded"`` replays a measurement log instead (``[recorded]``: file, time,
+channels; :mod:`testbench.scenarios.recorded`): a validation manoeuvre with ``recorded`` set.
+
 Every problem found in a file is reported at once, naming the file, the key, what was expected
 and what arrived (:class:`ScenarioError`).
 """
@@ -119,6 +122,8 @@ class Scenario:
         File the scenario came from.
     quick : dict
         The ``[quick]`` table.
+    recorded : testbench.scenarios.recorded.RecordedLog or None
+        A replayed log (``kind = "recorded"`` in the file): no plant, driver or sensors run.
     """
 
     name: str
@@ -138,10 +143,13 @@ class Scenario:
     references: dict[str, float]
     source: Path | None = None
     quick: dict[str, Any] = field(default_factory=dict)
+    recorded: Any = None
 
     @property
     def wheels(self) -> tuple[str, ...]:
-        """Wheel names of the plant (``("FL",)`` for the dynamometer)."""
+        """Wheel names of the plant (``("FL",)`` for the dynamometer; a log's wheels)."""
+        if self.recorded is not None:
+            return self.recorded.wheels
         return WHEELS if self.plant == "Vehicle4WIDEV" else ("FL",)
 
     @property
@@ -273,7 +281,7 @@ def _read_head(data: Mapping[str, Any], path: Path, problems: list[str]) -> dict
         raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
     kind, plant = head.get("kind"), head.get("plant")
     if kind not in KINDS:
-        problems.append(f"{where} [scenario].kind: expected one of {list(KINDS)}, got {kind!r}")
+        problems.append(f"{where} [scenario].kind: expected one of {list(KINDS) + ['recorded']}, got {kind!r}")
     if plant not in PLANTS:
         problems.append(f"{where} [scenario].plant: expected one of {list(PLANTS)}, got {plant!r}")
     if "name" in head and head["name"] != path.stem:
@@ -467,6 +475,11 @@ def parse_scenario(path: Path | str) -> Scenario:
     """Read and validate one scenario file (all problems reported together)."""
     path = Path(path)
     data = read_toml(path, ScenarioError, "scenario file")
+    head_table = data.get("scenario")
+    if isinstance(head_table, dict) and head_table.get("kind") == "recorded":
+        from .recorded import parse_recorded
+
+        return parse_recorded(path, data)
     where = str(path)
     problems: list[str] = []
     head = _read_head(data, path, problems)
