@@ -302,3 +302,41 @@ def test_an_installed_package_is_found_by_its_entry_point(tmp_path, monkeypatch)
     with plugin_context(cfg.plugins, None):
         est = build_plugin("ep", 1e-3, EDWMParams(), {})
         assert est.update(10.0, 1.0, 2.0) == 0.0 and est.eigenvalues() is None
+
+
+def _docs_example() -> tuple[str, str]:
+    """The Python module and the TOML table of docs/runs.md's worked example."""
+    text = (Path(__file__).resolve().parents[1] / "docs" / "runs.md").read_text(encoding="utf-8")
+    section = text.split("### Worked example: the wheel's torque balance")[1].split("\n## ")[0]
+    code = section.split("```python\n")[1].split("```")[0]
+    table = section.split("```toml\n")[1].split("```")[0]
+    return code, table
+
+
+def test_the_worked_example_of_docs_runs_md_runs(tmp_path):
+    from scipy.signal import lfilter
+
+    from testbench.campaign.methods import nominal_params
+    from testbench.campaign.runner import _resolve_fmus
+
+    code, table = _docs_example()
+    path = _campaign(tmp_path, CONFIG.split("[estimators.zero]")[0])
+    (path.parent / "plugins").mkdir()
+    (path.parent / "plugins" / "wheel_inverse.py").write_text(code)
+    path.write_text(path.read_text() + table)
+    cfg = load_config(path)
+    assert cfg.grid_points("wheel_inverse") == [{"cutoff_hz": 20.0}]
+    run_dir = run_campaign(cfg, reports_dir=tmp_path / "reports", jobs=1, progress=False)
+    tr = pd.read_parquet(run_dir / "cells" / "pl_turn__clean" / "traces.parquet")
+    scen = cfg.scenario("pl_turn")
+    p = nominal_params(_resolve_fmus(cfg)[scen.plant]["path"], scen.plant_parameters)
+    Ts = scen.dt
+    alpha = 1.0 - np.exp(-2.0 * np.pi * 20.0 * Ts)
+    for w in WHEELS:  # the same estimator, vectorised: difference quotient, then the low-pass
+        i, om = tr[f"i_{w}"].to_numpy(), tr[f"w_{w}"].to_numpy()
+        dw = np.r_[0.0, np.diff(om)] / Ts
+        raw = (p.Kt * i - p.b * om - p.J * dw) / p.r
+        want = lfilter([alpha], [1.0, alpha - 1.0], raw)
+        np.testing.assert_allclose(tr[f"fx_wheel_inverse_{w}"].to_numpy(), want, rtol=1e-9, atol=1e-6)
+    m = _metrics(run_dir)
+    assert np.isfinite(m[(m.method == "wheel_inverse")].value).all()
