@@ -317,3 +317,116 @@ def test_a_bad_log_stops_the_campaign_before_the_first_cell(tmp_path, good):
     (tmp_path / "c.toml").write_text(textwrap.dedent(CONFIG))
     with pytest.raises(ConfigError, match=r"turn.csv: no channel 'U_FL'"):
         load_config(tmp_path / "c.toml")
+
+
+# ------------------------------------------------------- runs, and a log as identification run
+DYNO_CONFIG = CONFIG.replace('manoeuvres = ["rc_turn"]', 'manoeuvres = ["rc_dyno"]')
+DYNO = tiny_scenarios.dynamometer("rc_dyno", ((0.18, 0.4), (0.12, 0.3)))
+
+
+def _dyno_log_scenario(name: str, file: str, seed: int, role: str, refs: str) -> str:
+    return textwrap.dedent(f"""
+        [scenario]
+        name = "{name}"
+        kind = "recorded"
+        plant = "ChassisDynamometer"
+        score_from = 0.2
+        seed = {seed}
+        eig_every = 20
+        [plant_parameters]
+        Jroller = 10.0
+        [recorded]
+        file = "{file}"
+        time = "time"
+        role = "{role}"
+        [recorded.channels]
+        U_FL = "U"
+        i_FL = "i"
+        w_FL = "w"
+        fx_ref_FL = "Fx"
+        R_FL = "R"
+        run = "run"
+        [disturbance_reference]
+    """) + textwrap.dedent(refs)
+
+
+def _dyno_log(traces: pd.DataFrame, force: str) -> tuple[pd.DataFrame, dict[str, str]]:
+    frame = pd.DataFrame({"t": traces["t"], "U": traces["U_FL"], "i": traces["i_FL"],
+                          "w": traces["w_FL"], "Fx": traces[force], "R": traces["R_FL"],
+                          "run": traces["segment"].astype(float)})
+    return frame, {"U": "V", "i": "A", "w": "rad/s", "Fx": "N", "R": "Ohm"}
+
+
+@pytest.fixture(scope="module")
+def dyno_sim(tmp_path_factory):
+    root = tmp_path_factory.mktemp("recorded_dyno")
+    tiny_scenarios.write_scenarios(root, {"rc_ident": tiny_scenarios.identification("rc_ident"),
+                                          "rc_dyno": DYNO})
+    (root / "c.toml").write_text(textwrap.dedent(DYNO_CONFIG))
+    return run_campaign(load_config(root / "c.toml"), reports_dir=root / "reports", jobs=1, progress=False)
+
+
+def _all_metrics(run: Path) -> pd.Series:
+    m = pd.read_csv(run / "metrics.csv")
+    return m.set_index(["manoeuvre", "case", "method", "wheel", "metric"]).value.sort_index()
+
+
+def _run_with(root: Path, scenarios: dict[str, str]) -> Path:
+    tiny_scenarios.write_scenarios(root, scenarios)
+    (root / "c.toml").write_text(textwrap.dedent(DYNO_CONFIG))
+    return run_campaign(load_config(root / "c.toml"), reports_dir=root / "reports", jobs=1, progress=False)
+
+
+def test_a_log_of_several_runs_replays_run_by_run(dyno_sim, tmp_path):
+    traces = pd.read_parquet(dyno_sim / "cells" / "rc_dyno__clean" / "traces.parquet")
+    frame, units = _dyno_log(traces, "fx_true_FL")
+    write_log(tmp_path / "scenarios" / "logs" / "dyno.mf4", frame, units)
+    replayed = _run_with(tmp_path, {
+        "rc_ident": tiny_scenarios.identification("rc_ident"),
+        "rc_dyno": _dyno_log_scenario("rc_dyno", "logs/dyno.mf4", 22, "validation",
+                                      "U = 60.0\ni = 40.0\nw = 60.0\n")})
+    want, got = _all_metrics(dyno_sim), _all_metrics(replayed)
+    assert list(got.index) == list(want.index)
+    assert float(((got - want).abs() / want.abs()).max()) <= 1e-9
+    tr = pd.read_parquet(replayed / "cells" / "rc_dyno__noise" / "traces.parquet")
+    assert tr["segment"].tolist() == traces["segment"].tolist()
+
+
+def test_a_dynamometer_log_serves_as_the_identification_run(dyno_sim, tmp_path):
+    import json
+
+    traces = pd.read_parquet(dyno_sim / "cells" / "rc_ident__clean" / "traces.parquet")
+    frame, units = _dyno_log(traces, "fx_meas_FL")  # the force the identifiers were given
+    write_log(tmp_path / "scenarios" / "logs" / "ident.mf4", frame, units)
+    replayed = _run_with(tmp_path, {
+        "rc_ident": _dyno_log_scenario("rc_ident", "logs/ident.mf4", 11, "identification",
+                                       "U = 60.0\ni = 40.0\nw = 60.0\nFx = 100.0\n"),
+        "rc_dyno": DYNO})
+    want, got = _all_metrics(dyno_sim), _all_metrics(replayed)
+    assert list(got.index) == list(want.index)  # eig_err of the identification cells included
+    assert "eig_err" in set(got.index.get_level_values("metric"))
+    assert float(((got - want).abs() / want.abs()).max()) <= 1e-9
+    for case in ("clean", "noise", "interference"):
+        a = json.loads((dyno_sim / "cells" / f"rc_ident__{case}" / "tuning.json").read_text())
+        b = json.loads((replayed / "cells" / f"rc_ident__{case}" / "tuning.json").read_text())
+        assert {m: t["scores"] for m, t in a.items()} == {m: t["scores"] for m, t in b.items()}
+
+
+@pytest.mark.parametrize("edit, words", [
+    (lambda t: t.replace('run = "run"\n', ""), "an identification log needs >= 2 runs"),
+    (lambda t: t.replace('fx_ref_FL = "Fx"\n', ""), "needs the measured force fx_ref_FL"),
+    (lambda t: t.replace("Fx = 100.0\n", ""), "[disturbance_reference]: missing key 'Fx'"),
+    (lambda t: t.replace('plant = "ChassisDynamometer"', 'plant = "Vehicle4WIDEV"'),
+     "an identification log is a dynamometer run"),
+    (lambda t: t.replace('role = "identification"', 'role = "training"'), "[recorded].role: expected one of"),
+])
+def test_an_identification_log_is_checked(dyno_sim, tmp_path, edit, words):
+    traces = pd.read_parquet(dyno_sim / "cells" / "rc_ident__clean" / "traces.parquet")
+    frame, units = _dyno_log(traces, "fx_meas_FL")
+    write_log(tmp_path / "logs" / "ident.mf4", frame, units)
+    path = tmp_path / "ident.toml"
+    path.write_text(edit(_dyno_log_scenario("ident", "logs/ident.mf4", 11, "identification",
+                                            "U = 60.0\ni = 40.0\nw = 60.0\nFx = 100.0\n")))
+    with pytest.raises(ScenarioError) as err:
+        parse_scenario(path)
+    assert words in str(err.value), str(err.value)

@@ -332,7 +332,10 @@ def _failed_methods(failures: Mapping[str, str], methods: tuple[str, ...], wheel
 
 def _identification(task: CellTask, progress: _Progress) -> CellOutcome:
     Ts = task.scenario.dt
-    traces = simulate(task.scenario, task.case, task.seed, _plant_factory(task), None, (), progress)
+    if task.scenario.recorded is not None:  # a dynamometer log replayed: no plant
+        traces = replay(task.scenario, task.case, task.seed, None, (), progress, default_R=task.params.R)
+    else:
+        traces = simulate(task.scenario, task.case, task.seed, _plant_factory(task), None, (), progress)
     with plugin_context(task.plugins, training_data(traces)):
         tuning, fits, heldout, failed = tune_and_fit(
             traces, task.methods, task.grids, task.tuning_metric, Ts, task.params,
@@ -422,6 +425,9 @@ def metrics_of(task: CellTask, traces: pd.DataFrame | None, tracks: pd.DataFrame
             return pd.DataFrame(columns=list(TABLE_COLUMNS))
         return cell_metrics(traces, task.scenario.name, task.case.name, task.all_methods,
                             wheels, task.variant, task.repeat)
+    log = task.scenario.recorded
+    if log is not None and not log.has("R_FL"):  # no resistance logged: no true eigenvalues
+        return pd.DataFrame(columns=list(TABLE_COLUMNS))
     return identification_metrics(tracks, task.scenario.name, task.case.name,
                                   task.scenario.score_from, task.variant, task.repeat)
 

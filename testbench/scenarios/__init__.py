@@ -162,7 +162,10 @@ class Scenario:
         return int(round(segment.duration / self.dt))
 
     def quick_version(self) -> "Scenario":
-        """The shorter scenario of ``--quick`` (``[quick]`` table; unchanged when absent)."""
+        """The shorter scenario of ``--quick`` (``[quick]`` table; unchanged when absent, and for
+        a recorded log)."""
+        if self.recorded is not None:
+            return self
         q = self.quick
         if self.plant == "Vehicle4WIDEV":
             d = float(q.get("duration", self.duration))

@@ -12,9 +12,12 @@ Scenario file (paths relative to it)::
     [recorded]
     file = "logs/run12.mf4"    # .csv, .parquet or .mf4 (.mdf)
     time = "t"                 # time channel [s]
+    role = "validation"        # or "identification": a dynamometer log as the identification run
     [recorded.channels]        # testbench signal = channel, or { channel = ..., scale = ..., unit = ... }
     U_FL = "U_FL"              # U_<w> [V], i_<w> [A], w_<w> [rad/s] for every wheel used
     fx_ref_FL = "Fx_FL"        # optional reference force [N]: the wheel is scored
+    R_FL = "R_FL"              # optional winding resistance [Ohm]
+    run = "run"                # optional: a new run wherever its value changes
     [disturbance_reference]    # U, i, w: levels of the disturbance cases (as every scenario)
     [plant_parameters]         # optional: overrides of the plant's nominal parameters
 
@@ -51,11 +54,16 @@ __all__ = ["JITTER", "SIGNAL_UNITS", "FORMATS", "LogError", "RecordedLog", "read
 
 #: the largest deviation of a sample interval from the log's median interval, relative
 JITTER = 1e-3
-#: per-wheel testbench signals of a log and their units; fx_ref is optional
-WHEEL_SIGNALS = {"U": "V", "i": "A", "w": "rad/s", "fx_ref": "N"}
+#: per-wheel testbench signals of a log and their units; fx_ref and R are optional
+WHEEL_SIGNALS = {"U": "V", "i": "A", "w": "rad/s", "fx_ref": "N", "R": "Ohm"}
 #: vehicle-level signals copied to the traces when the log has them
 VEHICLE_SIGNALS = {"vx": "m/s", "vy": "m/s", "yaw_rate": "rad/s", "delta": "rad"}
-SIGNAL_UNITS = {f"{q}_{w}": u for q, u in WHEEL_SIGNALS.items() for w in WHEELS} | VEHICLE_SIGNALS
+#: the run index: a new run (the estimators start afresh) wherever its value changes
+RUN_SIGNAL = "run"
+SIGNAL_UNITS = {f"{q}_{w}": u for q, u in WHEEL_SIGNALS.items() for w in WHEELS} | VEHICLE_SIGNALS | {
+    RUN_SIGNAL: "-"}
+#: what a log is used as
+ROLES = ("validation", "identification")
 #: file suffix -> format
 FORMATS = {".csv": "csv", ".parquet": "parquet", ".pq": "parquet", ".mf4": "mdf", ".mdf": "mdf"}
 #: spellings of a unit taken as the same unit
@@ -67,8 +75,9 @@ _UNIT_ALIASES = {
     "s": {"s", "sec", "second", "seconds"},
     "m/s": {"m/s", "m s-1", "m*s^-1", "m s^-1"},
     "rad": {"rad", "radian", "radians"},
+    "Ohm": {"ohm", "ohms", "\u03c9", "\u2126"},
 }
-_RECORDED_KEYS = ("file", "time", "channels")
+_RECORDED_KEYS = ("file", "time", "channels", "role")
 _CHANNEL_KEYS = ("channel", "scale", "unit")
 
 
@@ -112,6 +121,9 @@ class RecordedLog:
         Samples of the replay at ``dt``.
     log_dt : float
         The log's sample time [s].
+    runs : tuple of int
+        Samples of every run, in order (one run without a ``run`` channel).
+    role : {"validation", "identification"}
     """
 
     file: str
@@ -122,7 +134,13 @@ class RecordedLog:
     step: int
     samples: int
     log_dt: float
+    runs: tuple[int, ...] = ()
+    role: str = "validation"
     signature: tuple = field(default=(), repr=False)
+
+    def has(self, signal: str) -> bool:
+        """Whether the log has the testbench signal ``signal`` (e.g. ``"R_FL"``)."""
+        return any(c.signal == signal for c in self.channels)
 
     def arrays(self) -> dict[str, np.ndarray]:
         """``t`` [s] and every signal of :attr:`channels`, scaled, at the replay's sample time."""
@@ -255,8 +273,8 @@ def _channels(table: Any, where: str, problems: list[str]) -> list[Channel]:
         if sig not in SIGNAL_UNITS:
             close = difflib.get_close_matches(sig, list(SIGNAL_UNITS), n=3)
             problems.append(f"{kw}: unknown testbench signal" + (f"; did you mean {close}?" if close else "")
-                            + "; valid: U_<w>, i_<w>, w_<w>, fx_ref_<w> (w in FL, FR, RL, RR), "
-                            + ", ".join(VEHICLE_SIGNALS))
+                            + "; valid: U_<w>, i_<w>, w_<w>, fx_ref_<w>, R_<w> (w in FL, FR, RL, "
+                            + "RR), " + ", ".join(VEHICLE_SIGNALS) + ", " + RUN_SIGNAL)
             continue
         if isinstance(spec, str):
             out.append(Channel(sig, spec))
@@ -347,6 +365,8 @@ def _check_units(units: Mapping[str, str], time: str, channels: list[Channel], p
     for c in channels:
         found = units.get(c.channel, "")
         expected = SIGNAL_UNITS[c.signal]
+        if c.signal == RUN_SIGNAL:
+            continue
         if c.unit is not None:
             if found and found.strip() != c.unit.strip():
                 problems.append(f"{path}: channel {c.channel!r} ({c.signal}) has unit {found!r} in the "
@@ -398,9 +418,19 @@ def check_log(table: Any, base: Path, dt: float | None, where: str, problems: li
                             f"integer >= 1 (the replay takes every m-th sample)")
             step = 1
     samples = (t.size - 1) // step + 1
+    runs: tuple[int, ...] = (samples,)
+    run = next((c for c in channels if c.signal == RUN_SIGNAL), None)
+    if run is not None and not problems:
+        index = raw[run.channel][::step][:samples]
+        starts = np.flatnonzero(np.r_[True, index[1:] != index[:-1]])
+        runs = tuple(int(n) for n in np.diff(np.r_[starts, samples]))
+    role = table.get("role", "validation")
+    if role not in ROLES:
+        problems.append(f"{where} [recorded].role: expected one of {list(ROLES)}, got {role!r}")
+        role = "validation"
     st = path.stat()
     log = RecordedLog(str(path), time, tuple(channels), wheels, scored, step, samples, log_dt,
-                      (st.st_mtime_ns, st.st_size))
+                      runs, role, (st.st_mtime_ns, st.st_size))
     return log, float(dt)
 
 
@@ -413,25 +443,27 @@ def parse_recorded(path: Path, data: Mapping[str, Any]) -> Any:
     testbench.scenarios.ScenarioError
         Every problem of the file and of the log.
     """
-    from . import PLANTS, Scenario, ScenarioError, _read_plant_parameters, _read_references, _typed_keys
+    from . import (PLANTS, Scenario, ScenarioError, _read_plant_parameters, _read_references,
+                   _timing_problems, _typed_keys)
     from ..driver import DynoSegment
     from ..sensors import SensorSpec
 
     where = str(path)
     problems: list[str] = []
-    allowed = {"scenario", "recorded", "plant_parameters", "disturbance_reference", "quick"}
+    allowed = {"scenario", "recorded", "plant_parameters", "disturbance_reference"}
     for key in data:
         if key not in allowed:
             problems.append(f"{where}: unknown table [{key}] for a recorded scenario (no driver, sensors "
                             f"or plant run: the log is what was measured); valid tables: {sorted(allowed)}")
     types = {"name": str, "title": str, "description": str, "kind": str, "plant": str, "dt": float,
-             "score_from": float, "seed": int}
+             "score_from": float, "seed": int, "eig_every": int}
     head = _typed_keys(data.get("scenario", {}), types, f"{where} [scenario]", problems)
     if "name" not in head:
         problems.append(f"{where} [scenario]: missing required key 'name'")
     elif head["name"] != path.stem:
         problems.append(f"{where} [scenario].name: must equal the file name stem {path.stem!r}, got {head['name']!r}")
-    plant = head.get("plant", "Vehicle4WIDEV")
+    ident = isinstance(data.get("recorded"), dict) and data["recorded"].get("role") == "identification"
+    plant = head.get("plant", "ChassisDynamometer" if ident else "Vehicle4WIDEV")
     if plant not in PLANTS:
         problems.append(f"{where} [scenario].plant: expected one of {list(PLANTS)}, got {plant!r}")
     dt = head.get("dt")
@@ -441,33 +473,43 @@ def parse_recorded(path: Path, data: Mapping[str, Any]) -> Any:
     seed = head.get("seed", 0)
     if seed < 0:
         problems.append(f"{where} [scenario].seed: expected a non-negative integer, got {seed!r}")
+    if head.get("eig_every", 10) < 1:
+        problems.append(f"{where} [scenario].eig_every: expected >= 1, got {head['eig_every']!r}")
     score_from = head.get("score_from", 0.5)
     if score_from < 0:
         problems.append(f"{where} [scenario].score_from: expected >= 0 s, got {score_from!r}")
-    quick = _typed_keys(data.get("quick", {}), {"duration": float}, f"{where} [quick]", problems)
     params = _read_plant_parameters(data, where, problems)
-    refs = _read_references(data, "validation", where, problems)
+    refs = _read_references(data, "identification" if ident else "validation", where, problems)
     if problems:
         raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
     log, dt = check_log(data.get("recorded"), path.parent, dt, where, problems)
     if problems or log is None:
         raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
-    last = (log.samples - 1) * dt
-    if score_from > last:
-        problems.append(f"{where} [scenario].score_from: {score_from:g} s is after the log's last "
-                        f"sample, at {last:g} s: no sample would be scored")
-    if "duration" in quick and not quick["duration"] > 0:
-        problems.append(f"{where} [quick].duration: expected > 0 s, got {quick['duration']!r}")
+    if plant != "Vehicle4WIDEV" and log.wheels != ("FL",):
+        problems.append(f"{where} [recorded.channels]: a {plant} log has the wheel FL only, got "
+                        f"{list(log.wheels)}")
+    if ident:
+        if plant != "ChassisDynamometer":
+            problems.append(f"{where} [scenario].plant: an identification log is a dynamometer run "
+                            f"(ChassisDynamometer, wheel FL), got {plant!r}")
+        if log.scored_wheels != ("FL",):
+            problems.append(f"{where} [recorded.channels]: an identification log needs the measured "
+                            "force fx_ref_FL (what the identifiers are given)")
+        if len(log.runs) < 2:
+            problems.append(f"{where} [recorded.channels]: an identification log needs >= 2 runs (a "
+                            f"'{RUN_SIGNAL}' channel; the last run is held out for tuning), got "
+                            f"{len(log.runs)}")
     if problems:
         raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
     scenario = Scenario(
         name=head["name"], title=head.get("title", head["name"]), description=head.get("description", ""),
-        kind="validation", plant=plant, dt=float(dt), seed=seed, score_from=score_from, eig_every=10,
+        kind=log.role, plant=plant, dt=float(dt), seed=seed, score_from=score_from,
+        eig_every=head.get("eig_every", 10),
         plant_parameters=params, driver=None, steering=None,  # type: ignore[arg-type]
-        segments=(DynoSegment(throttle=0.0, duration=log.samples * dt),), sensors=SensorSpec(),
-        references=refs, source=path, quick=quick, recorded=log,
+        segments=tuple(DynoSegment(throttle=0.0, duration=n * dt) for n in log.runs),
+        sensors=SensorSpec(), references=refs, source=path, recorded=log,
     )
-    if plant != "Vehicle4WIDEV" and log.wheels != ("FL",):
-        raise ScenarioError(f"invalid scenario:\n  {where} [recorded.channels]: a {plant} log has the "
-                            f"wheel FL only, got {list(log.wheels)}")
+    problems = _timing_problems(scenario, where)
+    if problems:
+        raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
     return scenario
