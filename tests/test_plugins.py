@@ -180,6 +180,28 @@ def test_a_plugin_that_raises_returns_nan_or_hangs_fails_that_method_not_the_cel
     assert np.isfinite(mae[("pl_turn", "clean", "pio_model", "mean")])
 
 
+def test_a_hanging_plugin_is_stopped_in_a_worker_process_too(tmp_path):
+    import json
+
+    _package(tmp_path)
+    text = CONFIG.split("[estimators.zero]")[0].replace('manoeuvres = ["pl_dyno", "pl_turn"]',
+                                                        'manoeuvres = ["pl_turn"]')
+    text = text.replace('cases = ["clean", "noise"]', 'cases = ["clean"]')
+    text += textwrap.dedent("""
+        [estimators.sleeper]
+        class = "userobs:Faulty"
+        path = "../plugins"
+        options = { mode = "sleep", w_above = 40.0 }
+        timeout_s = 0.3
+    """)
+    run_dir = run_campaign(load_config(_campaign(tmp_path, text)), reports_dir=tmp_path / "reports",
+                           jobs=2, progress=False)
+    st = json.loads((run_dir / "cells" / "pl_turn__clean" / "status.json").read_text())
+    assert st["state"] == "done"
+    for w in WHEELS:
+        assert "took longer than timeout_s = 0.3 s" in st["method_failures"][f"sleeper/{w}"]
+
+
 def test_plugin_rows_in_the_metrics_the_report_and_compare(run):
     from testbench.report import finish_run
     from testbench.report.finish import finish_comparison

@@ -31,9 +31,11 @@ The protocol (what the testbench calls; units SI):
 
 A construction, ``fit`` or ``update`` that raises, returns a non-finite or non-numeric
 estimate, or takes longer than ``timeout_s`` fails the method on that wheel (NaN from there,
-the message in the cell's ``method_failures``), not the cell. The timeout is a ``SIGALRM``
-timer around every call, so it needs the cell to run in a process's main thread (``--jobs``
-in this process or in local worker processes); on a Dask worker's threads it is not enforced.
+the message in the cell's ``method_failures``), not the cell. The timeout is an interval timer
+(``SIGALRM``, whose handler is installed once in the cell's process when no other is) around
+every call, about 1.5 us per ``update``; it needs the cell to run in a process's main thread
+(``--jobs`` in this process or in local worker processes): on a Dask worker's threads, or
+where another handler owns ``SIGALRM``, it is not enforced.
 """
 
 from __future__ import annotations
@@ -67,6 +69,9 @@ PROTOCOL_KEYWORDS = ("Ts", "params")
 SPACE_KEYS = ("low", "high", "scale", "integer")
 _ID = re.compile(r"^[a-z][a-z0-9_]*$")
 _RESERVED = ("true", "meas", "ref")
+#: the interval timer of the per-sample path (absent where the OS has none)
+_setitimer = getattr(signal, "setitimer", None)
+_ITIMER_REAL = getattr(signal, "ITIMER_REAL", 0)
 _TARGET = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_][\w.]*$")
 
 
@@ -322,23 +327,42 @@ def _read_entry(ident: str, entry: Any, base: Path, key: str, taken: Sequence[st
 
 
 # --------------------------------------------------------------------------- running
+class _Alarm:
+    """The process's ``SIGALRM`` handler while plug-ins run: raises :class:`PluginTimeout` with
+    the message of the call it times (installed once, at the first call in the main thread)."""
+
+    what = ""
+    seconds = 0.0
+    installed = False
+
+    @classmethod
+    def expired(cls, signum: int, frame: Any) -> None:
+        raise PluginTimeout(f"{cls.what} took longer than timeout_s = {cls.seconds:g} s (stopped)")
+
+    @classmethod
+    def usable(cls) -> bool:
+        if threading.current_thread() is not threading.main_thread() or _setitimer is None:
+            return False
+        if not cls.installed:
+            if signal.getsignal(signal.SIGALRM) not in (signal.SIG_DFL, None):
+                return False  # someone else's timer: leave it alone, no deadline
+            signal.signal(signal.SIGALRM, cls.expired)
+            cls.installed = True
+        return True
+
+
 @contextlib.contextmanager
 def _deadline(seconds: float, what: str) -> Iterator[None]:
     """Raise :class:`PluginTimeout` in the block after ``seconds`` (main thread only)."""
-    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "setitimer"):
+    if not _Alarm.usable():
         yield
         return
-
-    def expired(signum: int, frame: Any) -> None:
-        raise PluginTimeout(f"{what} took longer than timeout_s = {seconds:g} s (stopped)")
-
-    previous = signal.signal(signal.SIGALRM, expired)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
+    _Alarm.what, _Alarm.seconds = what, seconds
+    _setitimer(_ITIMER_REAL, seconds)
     try:
         yield
     finally:
-        signal.setitimer(signal.ITIMER_REAL, 0.0)
-        signal.signal(signal.SIGALRM, previous)
+        _setitimer(_ITIMER_REAL, 0.0)
 
 
 class PluginEstimator:
@@ -361,7 +385,14 @@ class PluginEstimator:
 
     def update(self, U: float, i: float, w: float) -> float:
         """The plug-in's estimate [N] of measured ``U`` [V], ``i`` [A], ``w`` [rad/s]."""
-        with _deadline(self.spec.timeout_s, self._what):
+        if _Alarm.usable():
+            _Alarm.what, _Alarm.seconds = self._what, self.spec.timeout_s
+            _setitimer(_ITIMER_REAL, self.spec.timeout_s)
+            try:
+                value = self._update(U, i, w)
+            finally:
+                _setitimer(_ITIMER_REAL, 0.0)
+        else:
             value = self._update(U, i, w)
         try:
             return float(value)
