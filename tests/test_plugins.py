@@ -232,6 +232,9 @@ def test_the_run_records_each_plugin_and_its_options_as_its_tuning_point(run):
     cfg = read_toml(run / "config.toml", ValueError, "config")
     assert cfg["estimators"]["raiser"]["class"] == "userobs:Faulty"
     assert cfg["estimators"]["raiser"]["options"] == {"mode": "raise", "w_above": 40.0}
+    again = load_config(run / "config.toml")  # what --resume reads
+    assert again.plugins["raiser"] == load_config(run.parents[1] / "campaign" / "plugins.toml").plugins["raiser"]
+    assert again.methods == ("pio_model", "zero", "meanforce", "raiser", "nonfinite", "sleeper")
     tuning = json.loads((run / "cells" / "pl_ident__clean" / "tuning.json").read_text())
     assert tuning["raiser"]["points"] == [{"mode": "raise", "w_above": 40.0}]
     assert tuning["zero"]["chosen"] == {}
@@ -321,6 +324,7 @@ def test_an_installed_package_is_found_by_its_entry_point(tmp_path, monkeypatch)
     cfg = load_config(path)
     spec = cfg.plugins["ep"]
     assert spec.target == "userobs_pkg:Zero" and spec.entry_point == "zero_ep"
+    assert "class" not in spec.resolved() and spec.resolved()["entry_point"] == "zero_ep"
     with plugin_context(cfg.plugins, None):
         est = build_plugin("ep", 1e-3, EDWMParams(), {})
         assert est.update(10.0, 1.0, 2.0) == 0.0 and est.eigenvalues() is None

@@ -114,14 +114,15 @@ class PluginSpec:
     entry_point: str | None = None
 
     def resolved(self) -> dict[str, Any]:
-        """The entry as written to the run's ``config.toml`` (absolute path, the class found)."""
-        out: dict[str, Any] = {"class": self.target, "timeout_s": self.timeout_s}
+        """The entry as written to the run's ``config.toml`` (absolute path; read back by
+        ``--resume`` to the same spec)."""
+        out: dict[str, Any] = ({"entry_point": self.entry_point} if self.entry_point
+                               else {"class": self.target})
+        out["timeout_s"] = self.timeout_s
         if self.path:
             out["path"] = self.path
         if self.options:
             out["options"] = dict(self.options)
-        if self.entry_point:
-            out["entry_point"] = self.entry_point
         return out
 
 

@@ -18,7 +18,8 @@ further folders or files of its own (``scenario_dirs``). The schema, with every 
                           disturbance cases (testbench.disturbances)
 
 A file of ``kind = "recorded"`` replays a measurement log instead (``[recorded]``: file, time,
-channels; :mod:`testbench.scenarios.recorded`): a validation manoeuvre with ``recorded`` set.
+channels; :mod:`testbench.scenarios.recorded`): a validation run (or, with ``role =
+"identification"``, an identification run) with ``recorded`` set.
 
 Every problem found in a file is reported at once, naming the file, the key, what was expected
 and what arrived (:class:`ScenarioError`).
