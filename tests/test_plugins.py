@@ -366,3 +366,15 @@ def test_the_worked_example_of_docs_runs_md_runs(tmp_path):
         np.testing.assert_allclose(tr[f"fx_wheel_inverse_{w}"].to_numpy(), want, rtol=1e-9, atol=1e-6)
     m = _metrics(run_dir)
     assert np.isfinite(m[(m.method == "wheel_inverse")].value).all()
+
+
+def test_fxbench_run_refuses_a_bad_plugin_table_before_the_first_cell(tmp_path, capsys):
+    from testbench.cli import main as fxbench
+
+    _package(tmp_path)
+    path = _campaign(tmp_path, CONFIG.split("[estimators.zero]")[0]
+                     + '[estimators.a]\nclass = "userobs:Zer"\npath = "../plugins"\n')
+    code = fxbench(["run", str(path), "--reports-dir", str(tmp_path / "reports"), "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2 and "[estimators.a]" in err and "has no attribute 'Zer'" in err
+    assert not (tmp_path / "reports").exists() or not any((tmp_path / "reports").iterdir())

@@ -430,3 +430,21 @@ def test_an_identification_log_is_checked(dyno_sim, tmp_path, edit, words):
     with pytest.raises(ScenarioError) as err:
         parse_scenario(path)
     assert words in str(err.value), str(err.value)
+
+
+def test_fxbench_run_refuses_a_bad_log_before_the_first_cell(tmp_path, good, capsys):
+    from testbench.cli import main as fxbench
+
+    frame, units = good
+    t = frame["t"].to_numpy().copy()
+    t[300:] += 0.0004
+    tiny_scenarios.write_scenarios(tmp_path, {"rc_ident": tiny_scenarios.identification("rc_ident")})
+    write_log(tmp_path / "scenarios" / "logs" / "turn.mf4", frame.assign(t=t), units)
+    (tmp_path / "scenarios" / "rc_turn.toml").write_text(
+        scenario_text("rc_turn", "logs/turn.mf4", "time", channel_lines()))
+    (tmp_path / "c.toml").write_text(textwrap.dedent(CONFIG))
+    code = fxbench(["run", str(tmp_path / "c.toml"), "--reports-dir", str(tmp_path / "reports"),
+                    "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2 and "turn.mf4" in err and "is irregular" in err, err
+    assert not (tmp_path / "reports").exists() or not any((tmp_path / "reports").iterdir())
