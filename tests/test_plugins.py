@@ -232,6 +232,13 @@ def test_the_run_records_each_plugin_and_its_options_as_its_tuning_point(run):
     cfg = read_toml(run / "config.toml", ValueError, "config")
     assert cfg["estimators"]["raiser"]["class"] == "userobs:Faulty"
     assert cfg["estimators"]["raiser"]["options"] == {"mode": "raise", "w_above": 40.0}
+    import hashlib
+
+    meta = json.loads((run / "metadata.json").read_text())
+    module = run.parents[1] / "plugins" / "userobs.py"
+    assert meta["estimators"]["zero"]["module_sha256"] == hashlib.sha256(module.read_bytes()).hexdigest()
+    assert meta["estimators"]["raiser"]["options"] == {"mode": "raise", "w_above": 40.0}
+    assert "zero" in meta["methods"]
     again = load_config(run / "config.toml")  # what --resume reads
     assert again.plugins["raiser"] == load_config(run.parents[1] / "campaign" / "plugins.toml").plugins["raiser"]
     assert again.methods == ("pio_model", "zero", "meanforce", "raiser", "nonfinite", "sleeper")

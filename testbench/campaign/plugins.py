@@ -60,7 +60,7 @@ from estimators.edwm import EDWMParams
 
 __all__ = ["ENTRY_POINT_GROUP", "PluginError", "PluginSpec", "PluginTimeout", "PluginEstimator",
            "read_plugins", "load_class", "plugin_context", "is_plugin", "build_plugin",
-           "plugin_search_space", "check_search_space"]
+           "plugin_search_space", "check_search_space", "provenance"]
 
 ENTRY_POINT_GROUP = "fxbench.estimators"
 KEYS = ("class", "entry_point", "path", "options", "timeout_s")
@@ -460,3 +460,24 @@ def plugin_search_space(method: str, specs: Mapping[str, PluginSpec] | None = No
         raise PluginError(f"{method!r} is not a plug-in; plug-ins: {sorted(specs)}")
     return {k: dict(v) for k, v in specs[method].search_space.items()}
 
+
+
+def provenance(spec: PluginSpec) -> dict[str, Any]:
+    """What ``metadata.json`` records of a plug-in: its class, the file of its module and that
+    file's SHA-256 (None when the module has no file)."""
+    import hashlib
+    import importlib.util
+
+    if spec.path is not None and spec.path not in sys.path:
+        sys.path.insert(0, spec.path)
+    module = spec.target.split(":")[0]
+    try:
+        found = importlib.util.find_spec(module)
+        origin = found.origin if found is not None else None
+    except (ImportError, ValueError):
+        origin = None
+    digest = None
+    if origin and Path(origin).is_file():
+        digest = hashlib.sha256(Path(origin).read_bytes()).hexdigest()
+    return {"class": spec.target, "entry_point": spec.entry_point, "module_file": origin,
+            "module_sha256": digest, "options": dict(spec.options)}

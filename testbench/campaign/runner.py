@@ -59,6 +59,7 @@ from .cells import NUMERIC_THREADS, CellTask, cell_id_of, ident_spec_of, metrics
 from .config import CampaignConfig, ConfigError, load_config
 from .executors import make_executor
 from .methods import nominal_params, start_values, variant_parameters
+from .plugins import provenance as plugin_provenance
 from .preflight import PreflightError, check_config, check_plants, check_tasks
 from .progress import CellProgress
 from .resume import check_same_campaign, verify_finished
@@ -311,6 +312,7 @@ def _metadata(cfg: CampaignConfig, fmus: dict, tasks: dict[str, CellTask], run_d
         "methods": list(cfg.all_methods),
         "estimator_fmus": {k: {"fmu": v.fmu, "fmu_sha256": hashlib.sha256(Path(v.fmu).read_bytes()).hexdigest()}
                            for k, v in cfg.estimator_fmus.items()},
+        "estimators": {k: plugin_provenance(v) for k, v in cfg.plugins.items()},
         "cases": [c.name for c in cfg.cases],
         "variants": _variant_parameters(tasks),
         "repeats": cfg.repeats,
