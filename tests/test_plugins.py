@@ -385,3 +385,37 @@ def test_fxbench_run_refuses_a_bad_plugin_table_before_the_first_cell(tmp_path, 
     err = capsys.readouterr().err
     assert code == 2 and "[estimators.a]" in err and "has no attribute 'Zer'" in err
     assert not (tmp_path / "reports").exists() or not any((tmp_path / "reports").iterdir())
+
+
+def test_a_plugins_eigenvalues_are_taken_when_it_gives_two(tmp_path):
+    (tmp_path / "plugins").mkdir()
+    (tmp_path / "plugins" / "eig.py").write_text(textwrap.dedent('''
+        class Two:
+            def __init__(self, Ts, params, n=2): self.n = n
+            def update(self, U, i, w): return 0.0
+            def eigenvalues(self): return [0.9, 0.5][: self.n]
+        class Broken(Two):
+            def eigenvalues(self): raise RuntimeError("no model")
+    '''))
+    path = _campaign(tmp_path, CONFIG.split("[estimators.zero]")[0] + textwrap.dedent('''
+        [estimators.two]
+        class = "eig:Two"
+        path = "../plugins"
+        [estimators.one]
+        class = "eig:Two"
+        path = "../plugins"
+        options = { n = 1 }
+        [estimators.broken]
+        class = "eig:Broken"
+        path = "../plugins"
+    '''))
+    cfg = load_config(path)
+    with plugin_context(cfg.plugins, None):
+        np.testing.assert_array_equal(build_plugin("two", 1e-3, EDWMParams(), {}).eigenvalues(), [0.9, 0.5])
+        assert build_plugin("one", 1e-3, EDWMParams(), {"n": 1}).eigenvalues() is None
+        assert build_plugin("broken", 1e-3, EDWMParams(), {}).eigenvalues() is None
+    run_dir = run_campaign(cfg, reports_dir=tmp_path / "reports", jobs=1, progress=False)
+    tracks = pd.read_parquet(run_dir / "identification.parquet")
+    two = tracks[tracks.method == "two"]
+    assert len(two) and np.allclose(np.sort(two.eig_re.unique()), [0.5, 0.9])
+    assert not {"one", "broken"} & set(tracks.method)

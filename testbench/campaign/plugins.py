@@ -24,7 +24,8 @@ The protocol (what the testbench calls; units SI):
   run index), as float arrays;
 * ``update(U, i, w) -> float`` per sample: measured voltage [V], current [A], wheel speed
   [rad/s] -> the force estimate [N];
-* optional ``eigenvalues()`` -> the discrete eigenvalues of its model, or None;
+* optional ``eigenvalues()`` -> the discrete eigenvalues of its model (two, the EDWM's
+  order), or None;
 * optional class attribute ``search_space``: knob -> ``{"low": float, "high": float, "scale":
   "log" | "linear", "integer": bool}`` (:func:`plugin_search_space`). Until the tuner reads
   it, a plug-in runs with its ``options`` as its only tuning point.
@@ -401,16 +402,18 @@ class PluginEstimator:
             raise TypeError(f"plug-in {self.spec.id!r}: update returned {value!r}, not a number [N]") from None
 
     def eigenvalues(self) -> Any:
-        """The plug-in's model eigenvalues, or None (also when it has none or fails)."""
+        """The plug-in's discrete model eigenvalues (at least two: the EDWM's order), or None
+        (also when it has none, gives fewer, or fails)."""
         ev = getattr(self.obj, "eigenvalues", None)
         if not callable(ev):
             return None
         try:
             with _deadline(self.spec.timeout_s, f"plug-in {self.spec.id!r}: eigenvalues"):
                 out = ev()
-            return None if out is None else np.asarray(out, dtype=complex)
+            arr = None if out is None else np.asarray(out, dtype=complex).ravel()
         except Exception:
             return None
+        return arr if arr is not None and arr.size >= 2 else None
 
 
 @dataclass(frozen=True)

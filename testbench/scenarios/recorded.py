@@ -147,7 +147,7 @@ class RecordedLog:
         return dict(_load(self))
 
 
-@functools.lru_cache(maxsize=4)
+@functools.lru_cache(maxsize=2)  # the cells of one log tend to follow each other in a worker
 def _load(log: RecordedLog) -> dict[str, np.ndarray]:
     raw, _ = read_log(Path(log.file), [log.time] + [c.channel for c in log.channels])
     sel = slice(0, log.step * log.samples, log.step)
