@@ -11,6 +11,7 @@ was expected (:func:`load_run` collects them all before raising).
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import os
@@ -43,6 +44,17 @@ __all__ = [
     "json_bytes",
     "write_parquet",
     "parquet_bytes",
+    "PARQUET_COMPRESSION",
+    "content_hash",
+    "file_hash",
+    "TRACES",
+    "TRACES_DEFAULT",
+    "keeps_traces",
+    "TRACES_FILE",
+    "CELL_METRICS_FILE",
+    "TRACE_PRECISIONS",
+    "estimate_columns",
+    "traces_kept",
     "write_csv",
     "new_run_dir",
     "cell_dir",
@@ -64,6 +76,38 @@ __all__ = [
 AXES: dict[str, Any] = {"variant": "nominal", "repeat": 0}
 #: Columns of identification.parquet.
 IDENT_COLUMNS = ("cell_id", "t", "method", "wheel", "k", "eig_re", "eig_im", "true_re", "true_im")
+
+
+#: ``[campaign] traces``: which cells keep their ``traces.parquet`` (every cell keeps its
+#: ``status.json`` and its rows of the metrics table, ``metrics.parquet``, whatever the value)
+TRACES = ("all", "first", "none")
+#: the default: the traces of repeat 0, the ones the report draws
+TRACES_DEFAULT = "first"
+#: a cell's traces and its rows of the metrics table (cells/<cell_id>/)
+TRACES_FILE = "traces.parquet"
+CELL_METRICS_FILE = "metrics.parquet"
+
+
+#: ``[campaign] trace_precision``: ``"float64"`` stores every trace column as computed
+#: (lossless, the default); ``"float32"`` stores the estimates ``fx_<method>_<wheel>`` rounded to
+#: float32 (relative error at most 2**-24 = 6e-8 of the value: 0.2 mN at 3 kN), every other
+#: column in full; the metrics are computed from the float64 values either way
+TRACE_PRECISIONS = ("float64", "float32")
+_ESTIMATE_COLUMN = re.compile(r"^fx_(?!true_|meas_).+_(FL|FR|RL|RR)$")
+
+
+def estimate_columns(columns: Any) -> list[str]:
+    """The estimate columns ``fx_<method>_<wheel>`` among trace column names (not ``fx_true_``
+    or ``fx_meas_``): what ``trace_precision = "float32"`` rounds."""
+    return [str(c) for c in columns if _ESTIMATE_COLUMN.match(str(c))]
+
+
+def keeps_traces(setting: str, repeat: int) -> bool:
+    """Whether a cell of ``repeat`` keeps its traces under ``[campaign] traces = setting``
+    (:data:`TRACES`): ``"all"`` every cell, ``"first"`` the cells of repeat 0, ``"none"`` none."""
+    if setting not in TRACES:
+        raise ValueError(f"traces must be one of {list(TRACES)}, got {setting!r}")
+    return setting == "all" or (setting == "first" and repeat == 0)
 
 
 class RunDirError(ValueError):
@@ -98,8 +142,10 @@ class run_dir_lock:
     same directory (two ``--resume`` at once) is refused instead of writing the same cells twice.
 
     An advisory lock (``fcntl.flock``; where the platform has none, nothing is locked); the
-    operating system drops it when the holding process dies, so a killed run leaves no stale
-    lock. Use as a context manager.
+    operating system drops it when the holding process dies. The file is removed when the run
+    ends (``__exit__``, while still locked); a ``.lock`` left by a killed run is stale: nobody
+    holds its lock, :meth:`holder` reports None and :meth:`stale` its recorded pid, and the next
+    run takes it over. Use as a context manager.
 
     Raises
     ------
@@ -116,15 +162,25 @@ class run_dir_lock:
             import fcntl
         except ImportError:  # pragma: no cover - not POSIX
             return self
-        fh = open(self.path, "a+", encoding="utf-8")
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            fh.seek(0)
-            holder = fh.read().strip() or "unknown pid"
+        for _ in range(100):
+            fh = open(self.path, "a+", encoding="utf-8")
+            try:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                fh.seek(0)
+                holder = fh.read().strip() or "unknown pid"
+                fh.close()
+                raise RunDirError(f"{self.path.parent} is in use by another fxbench run ({holder}); "
+                                  "wait until it ends, or stop it") from None
+            try:  # the holder before us may have removed the file between our open and flock
+                same = os.fstat(fh.fileno()).st_ino == os.stat(self.path).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
             fh.close()
-            raise RunDirError(f"{self.path.parent} is in use by another fxbench run ({holder}); "
-                              "wait until it ends, or stop it") from None
+        else:  # pragma: no cover - a hundred runs ending in between
+            raise RunDirError(f"{self.path}: cannot take the lock (the file keeps being replaced)")
         fh.seek(0)
         fh.truncate()
         fh.write(f"pid {os.getpid()}\n")
@@ -136,6 +192,10 @@ class run_dir_lock:
         if self._fh is not None:
             import fcntl
 
+            try:
+                os.unlink(self.path)
+            except OSError:
+                pass
             fcntl.flock(self._fh, fcntl.LOCK_UN)
             self._fh.close()
             self._fh = None
@@ -150,13 +210,30 @@ class run_dir_lock:
         path = Path(run_dir) / ".lock"
         if not path.is_file():
             return None
-        with open(path, "r+", encoding="utf-8") as fh:
+        try:
+            fh = open(path, "r+", encoding="utf-8")
+        except FileNotFoundError:  # removed by its run ending just now
+            return None
+        with fh:
             try:
                 fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError:
                 return fh.read().strip() or "unknown pid"
             fcntl.flock(fh, fcntl.LOCK_UN)
         return None
+
+    @staticmethod
+    def stale(run_dir: Path) -> str | None:
+        """What a stale ``.lock`` records (``"pid N"``): the file of a run that was killed (its
+        lock released by the operating system, the file left behind), or None when there is no
+        such file or a running process holds it."""
+        path = Path(run_dir) / ".lock"
+        if not path.is_file() or run_dir_lock.holder(run_dir) is not None:
+            return None
+        try:
+            return path.read_text(encoding="utf-8").strip() or "unknown pid"
+        except OSError:
+            return None
 
 
 def atomic_write_text(path: Path, text: str) -> None:
@@ -188,20 +265,48 @@ def _json_safe(obj: Any) -> Any:
     return obj
 
 
-def parquet_bytes(df: pd.DataFrame, float_dictionary: bool = True) -> bytes:
-    """``df`` encoded as Parquet (pyarrow), the bytes :func:`write_parquet` writes.
+#: Parquet compression of every table a run directory holds (lossless)
+PARQUET_COMPRESSION = "zstd"
 
-    ``float_dictionary=False``: float columns without dictionary encoding (the other columns
-    keep it). For sampled signals, whose values seldom repeat, the dictionary costs time and
-    space: a J-turn cell's traces (8000 x 71) encode in 48 instead of 73 ms, 4.4 instead of 5.2 MB.
-    The values read back are the same either way.
+
+def parquet_bytes(df: pd.DataFrame, float_dictionary: bool = True) -> bytes:
+    """``df`` encoded as Parquet (pyarrow, zstd), the bytes :func:`write_parquet` writes.
+
+    ``float_dictionary=False``: float columns without dictionary encoding but with the
+    byte-stream-split encoding (the other columns keep the dictionary). For sampled signals,
+    whose values seldom repeat, the dictionary costs time and space, while byte-stream-split
+    (the k-th bytes of all values stored together) lets zstd find what neighbouring samples
+    share (sign, exponent, leading mantissa bytes). Both are lossless: the values read back are
+    the float64 values written, bit for bit.
     """
-    kw: dict[str, Any] = {}
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    table = pa.Table.from_pandas(df, preserve_index=False)
+    kw: dict[str, Any] = {"compression": PARQUET_COMPRESSION}
+    floats = [i for i, c in enumerate(df.columns) if df[c].dtype.kind == "f"]
+    for i in floats:  # NaN stays NaN (not null), with its bits: no pandas missing-value mapping
+        table = table.set_column(i, table.field(i), pa.array(df.iloc[:, i].to_numpy(), from_pandas=False))
     if not float_dictionary:
-        kw["use_dictionary"] = [str(c) for c in df.columns if df[c].dtype.kind != "f"]
+        kw["use_dictionary"] = [str(c) for i, c in enumerate(df.columns) if i not in floats]
+        if floats:
+            kw["use_byte_stream_split"] = [str(df.columns[i]) for i in floats]
     buf = io.BytesIO()
-    df.to_parquet(buf, engine="pyarrow", index=False, **kw)
+    pq.write_table(table, buf, **kw)
     return buf.getvalue()
+
+
+def content_hash(data: bytes) -> str:
+    """SHA-256 of a file's bytes as ``"sha256:<hex>"`` (what ``status.json`` ``files`` records)."""
+    return "sha256:" + hashlib.sha256(data).hexdigest()
+
+
+def file_hash(path: Path) -> str | None:
+    """:func:`content_hash` of the file at ``path``, or None when it cannot be read."""
+    try:
+        return content_hash(Path(path).read_bytes())
+    except OSError:
+        return None
 
 
 def write_parquet(path: Path, df: pd.DataFrame, float_dictionary: bool = True) -> None:
@@ -546,10 +651,16 @@ def config_as_run(config: dict[str, Any]) -> dict[str, Any]:
 def cell_file_problems(cell: Path, samples: int | None) -> list[str]:
     """What is wrong with the traces of a finished cell (folder ``cell``) as a reader of the run
     uses them: ``traces.parquet`` missing or unreadable (its footer is read, not its data),
-    without the ``t`` column, or with another number of rows than the cell's ``samples``."""
+    without the ``t`` column, or with another number of rows than the cell's ``samples``. A
+    cell that did not keep its traces (``[campaign] traces``: its ``status.json`` records its
+    files without ``traces.parquet``) needs only the files it records."""
     import pyarrow.parquet as pq
 
-    path = cell / "traces.parquet"
+    path = cell / TRACES_FILE
+    files = _recorded_files(cell)
+    if files is not None and TRACES_FILE not in files:
+        return [f"{cell / name} does not exist (status.json records it)" for name in files
+                if not (cell / name).is_file()]
     if not path.is_file():
         return [f"{path} does not exist"]
     try:
@@ -561,6 +672,21 @@ def cell_file_problems(cell: Path, samples: int | None) -> list[str]:
     if samples is not None and meta.num_rows != samples:
         return [f"{path}: {meta.num_rows} rows, but status.json records {samples} samples"]
     return []
+
+
+def _recorded_files(cell: Path) -> dict[str, str] | None:
+    """The files a cell's ``status.json`` records (name -> content hash), or None (a run from
+    before the record, or an unreadable status)."""
+    try:
+        files = json.loads((cell / "status.json").read_text(encoding="utf-8")).get("files")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return {str(k): str(v) for k, v in files.items()} if isinstance(files, dict) else None
+
+
+def traces_kept(cell: CellStatus) -> bool:
+    """Whether a done cell kept its traces (False: dropped by ``[campaign] traces``)."""
+    return bool(cell.extra.get("traces_kept", True))
 
 
 def load_run(run_dir: str | os.PathLike[str]) -> RunData:

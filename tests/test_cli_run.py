@@ -42,7 +42,15 @@ def test_quick_campaign_end_to_end(quick_run):
         if man == "dyno_ident":
             continue
         wheels = ["FL"] if man == "dyno_valid" else WHEELS
-        tr = pd.read_parquet(run_dir / "cells" / st["cell_id"] / "traces.parquet")
+        d = run_dir / "cells" / st["cell_id"]
+        # the default [campaign] traces = "first": the traces of repeat 0, every cell's metrics
+        assert st["traces_kept"] == (st["repeat"] == 0) == (d / "traces.parquet").is_file()
+        stored = pd.read_parquet(d / "metrics.parquet")
+        sel = m[(m.manoeuvre == man) & (m.case == case) & (m.variant == st["variant"]) & (m.repeat == st["repeat"])]
+        pd.testing.assert_frame_equal(stored.reset_index(drop=True), sel.reset_index(drop=True), check_exact=True)
+        if not st["traces_kept"]:
+            continue
+        tr = pd.read_parquet(d / "traces.parquet")
         sc = tr.scored.to_numpy()
         for meth in methods:
             sel = m[(m.manoeuvre == man) & (m.case == case) & (m.method == meth)

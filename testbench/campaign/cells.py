@@ -27,7 +27,8 @@ from ..estimator_fmu.record import record_of as estimator_record
 from ..loop import CellError, simulate
 from ..replay import replay
 from ..metrics import TABLE_COLUMNS, cell_metrics, identification_metrics
-from ..rundir import ESTIMATORS_FILE, json_bytes, parquet_bytes
+from ..rundir import (CELL_METRICS_FILE, ESTIMATORS_FILE, TRACES_FILE, estimate_columns, json_bytes,
+                      parquet_bytes)
 from ..scenarios import Scenario
 from .identification import eigen_tracks, measured_data, tune_and_fit
 from .methods import build_estimator, fit_identification, split_hyper
@@ -92,6 +93,12 @@ class CellTask:
         ``params`` (the nominal plant).
     plugins : dict id -> PluginSpec
         The Python plug-ins among ``methods`` (:mod:`testbench.campaign.plugins`).
+    keep_traces : bool
+        Whether the cell's folder keeps its ``traces.parquet`` (``[campaign] traces``,
+        :func:`testbench.rundir.keeps_traces`); its rows of the metrics table are kept always.
+    trace_precision : str
+        ``"float64"`` (lossless) or ``"float32"``: the estimate columns stored rounded
+        (``[campaign] trace_precision``, :data:`testbench.rundir.TRACE_PRECISIONS`).
     """
 
     cell_id: str
@@ -113,6 +120,8 @@ class CellTask:
     plant_parameters: dict[str, float] | None = None
     true_params: EDWMParams | None = None
     plugins: dict[str, Any] = field(default_factory=dict)
+    keep_traces: bool = True
+    trace_precision: str = "float64"
 
     @property
     def all_methods(self) -> tuple[str, ...]:
@@ -432,16 +441,43 @@ def metrics_of(task: CellTask, traces: pd.DataFrame | None, tracks: pd.DataFrame
                                   task.scenario.score_from, task.variant, task.repeat)
 
 
-def encode_files(out: CellOutcome) -> None:
+#: an identification cell without its traces keeps these trace columns (training.parquet): what
+#: :func:`ident_spec_of` reads
+TRAINING_FILE = "training.parquet"
+TRAINING_COLUMNS = ("U_FL", "fx_meas_FL", "i_FL", "w_FL", "segment")
+
+
+def encode_files(out: CellOutcome, keep_traces: bool = True, precision: str = "float64") -> None:
     """Move the outcome's traces, tuning record and estimator record into ``out.files``,
     encoded as the run directory holds them (the traces' float columns without dictionary,
     :func:`testbench.rundir.parquet_bytes`); the eigenvalue tracks are encoded and kept (the
     campaign assembles ``identification.parquet`` from them). Done where the cell runs, so that
-    a worker sends the campaign's process compact bytes it only has to write."""
+    a worker sends the campaign's process compact bytes it only has to write.
+
+    The cell's rows of the metrics table (``out.metrics``) are encoded as ``metrics.parquet``.
+    With ``keep_traces=False`` the traces are dropped instead of encoded, unless the metrics
+    could not be computed (then the traces are kept: the assembly computes the rows from them
+    and reports the problem; they are then stored in float64 whatever ``precision``: with
+    ``"float32"`` the estimate columns are stored rounded to float32, the metrics having been
+    computed from the float64 values); an identification cell without traces keeps its training data
+    (:data:`TRAINING_COLUMNS` of its traces, ``training.parquet``), from which ``--resume``
+    fits its validation cells. ``out.info["traces_kept"]`` records which."""
+    if out.metrics is not None:
+        out.files[CELL_METRICS_FILE] = parquet_bytes(out.metrics)
     if out.traces is not None:
-        out.files["traces.parquet"], out.traces = parquet_bytes(out.traces, float_dictionary=False), None
+        if keep_traces or out.metrics is None:
+            traces = out.traces
+            if precision == "float32" and out.metrics is not None:  # metrics: from float64
+                traces = traces.astype({c: np.float32 for c in estimate_columns(traces.columns)})
+                out.info["trace_precision"] = precision
+            out.files[TRACES_FILE] = parquet_bytes(traces, float_dictionary=False)
+        elif out.kind == "identification":  # what its validation cells are fitted from (resume)
+            out.files[TRAINING_FILE] = parquet_bytes(out.traces.loc[:, list(TRAINING_COLUMNS)],
+                                                     float_dictionary=False)
+        out.traces = None
+    out.info["traces_kept"] = TRACES_FILE in out.files
     if out.tracks is not None:
-        out.files["eigenvalues.parquet"] = parquet_bytes(out.tracks)
+        out.files["eigenvalues.parquet"] = parquet_bytes(out.tracks, float_dictionary=False)
     if out.tuning is not None:
         out.files["tuning.json"], out.tuning = json_bytes(out.tuning), None
     if out.estimators is not None:
@@ -467,7 +503,7 @@ def execute_cell(task: CellTask) -> CellOutcome:
                 out.metrics = metrics_of(task, out.traces, out.tracks)
             except (ValueError, KeyError):  # MetricsError: the assembly reports it
                 out.metrics = None
-            encode_files(out)
+            encode_files(out, task.keep_traces, task.trace_precision)
         except Exception as exc:
             msg = str(exc) if isinstance(exc, CellError) else f"{type(exc).__name__}: {exc}"
             out = failed_outcome(task, msg, traceback.format_exc())

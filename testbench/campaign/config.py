@@ -15,6 +15,8 @@ Schema (all keys; the built-in ``default.toml`` next to this file is the paper's
     compare = [["aff", "csir"]]    # paired comparisons the report adds to CFF-SIR / C-SIR
     variants = ["nominal", "deviated"]   # plant variants (docs/runs.md, "Plant variants")
     repeats = 5                    # every cell this many times, seeds derived from the campaign's
+    traces = "first"               # traces.parquet kept for: "all" cells, repeat 0 ("first"), "none"
+    trace_precision = "float64"    # lossless; "float32": the estimates stored rounded
 
     [quick]                        # what --quick changes besides the scenarios' [quick] tables
     repeats = 2                    # at most this many repeats
@@ -62,6 +64,7 @@ from estimators.pipeline import METHODS
 from ..disturbances import CASES, DisturbanceCase, DisturbanceError, InterferenceParams
 from ..estimator_fmu.external import read_estimator_fmus
 from ..plant.lockstep import SOLVERS
+from ..rundir import TRACE_PRECISIONS, TRACES, TRACES_DEFAULT
 from ..scenarios import Scenario, ScenarioError, available_scenarios, load_scenario
 from ..tomlfile import read_toml
 from .plugins import read_plugins
@@ -93,6 +96,8 @@ _CAMPAIGN_KEYS = {
     "compare": list,   # [[method, reference], ...]: extra paired comparisons of the report
     "variants": list,
     "repeats": int,
+    "traces": str,     # which cells keep their traces (testbench.rundir.TRACES)
+    "trace_precision": str,   # testbench.rundir.TRACE_PRECISIONS
 }
 _TUNING_KEYS = {"budget", "metric", "grid", "fixed"}
 _TUNING_METRICS = ("rmse", "mae", "mse", "max_abs")
@@ -139,6 +144,12 @@ class CampaignConfig:
     repeats : int
         Every cell runs this many times (repeat 0 .. repeats - 1), each with its own seeds
         (``[campaign] repeats``; with ``quick``, ``[quick] repeats``).
+    traces : str
+        Which cells keep their ``traces.parquet``: ``"all"``, ``"first"`` (repeat 0, the
+        default) or ``"none"`` (``[campaign] traces``, :data:`testbench.rundir.TRACES`).
+    trace_precision : str
+        ``"float64"`` (lossless, the default) or ``"float32"`` (the estimate columns stored
+        rounded; ``[campaign] trace_precision``, :data:`testbench.rundir.TRACE_PRECISIONS`).
     raw : dict
         The configuration as parsed (written to the run directory as ``config.toml``).
     source : Path or None
@@ -165,6 +176,8 @@ class CampaignConfig:
     source: Path | None = None
     estimator_fmus: dict[str, Any] = field(default_factory=dict)
     plugins: dict[str, Any] = field(default_factory=dict)
+    traces: str = TRACES_DEFAULT
+    trace_precision: str = "float64"
 
     @property
     def all_methods(self) -> tuple[str, ...]:
@@ -370,6 +383,14 @@ def _read_campaign(raw: dict[str, Any], rd: _Reader) -> _CampaignTable:
     if len(set(map(str, variants))) != len(variants):
         rd.add(f"{where} [campaign].variants: a variant is listed twice")
     repeats = _read_repeats(camp.get("repeats", 1), f"{where} [campaign].repeats", rd)
+    traces = camp.get("traces", TRACES_DEFAULT)
+    if isinstance(traces, str) and traces not in TRACES:
+        rd.add(f"{where} [campaign].traces: expected one of {list(TRACES)} (which cells keep "
+               f"their traces.parquet), got {traces!r}")
+    precision = camp.get("trace_precision", TRACE_PRECISIONS[0])
+    if isinstance(precision, str) and precision not in TRACE_PRECISIONS:
+        rd.add(f"{where} [campaign].trace_precision: expected one of {list(TRACE_PRECISIONS)} "
+               f"(float32: the estimates stored rounded), got {precision!r}")
     return _CampaignTable(camp, case_names, methods, seed, solver, variants, repeats)
 
 
@@ -680,4 +701,6 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
         variants=tuple(camp.variants),
         variant_factors=factors,
         repeats=camp.repeats,
+        traces=str(camp.raw.get("traces", TRACES_DEFAULT)),
+        trace_precision=str(camp.raw.get("trace_precision", TRACE_PRECISIONS[0])),
     )

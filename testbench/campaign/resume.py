@@ -2,11 +2,17 @@
 
 A cell counts as finished when its ``status.json`` says ``done``; before it is kept, its files
 are checked as the end of the run will use them: ``status.json`` is a JSON object naming the
-cell, ``traces.parquet`` reads, has the trace columns of its scenario and methods and as many
-rows as the status records samples, its metrics can be computed; an identification cell also
-has a readable ``tuning.json`` with an entry per method and readable eigenvalue tracks. A cell
-that fails any check is damaged: :func:`verify_finished` names what is wrong, and the campaign
-runs the cell again (cells are deterministic: same seed, same result).
+cell; every file it records (``files``: name -> SHA-256) exists with that content hash; its
+stored rows of the metrics table (``metrics.parquet``) read and hold exactly the cell's keys;
+a kept ``traces.parquet`` reads, has the trace columns of its scenario and methods and as many
+rows as the status records samples, and its metrics can be computed (a cell of a run from
+before the stored rows: only from its traces); an identification cell also has a readable
+``tuning.json`` with an entry per method and readable eigenvalue tracks. A cell that fails any
+check is damaged: :func:`verify_finished` names what is wrong, and the campaign runs the cell
+again (cells are deterministic: same seed, same result). An intact identification cell without
+traces (``[campaign] traces``) keeps its training data (``training.parquet``), from which its
+validation cells are fitted; one with neither is kept only when none of its validation cells
+has to run (it runs again with them).
 """
 
 from __future__ import annotations
@@ -15,8 +21,10 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from ..loop import SignalLayout
-from ..rundir import RunDirError, cell_dir, config_as_run, read_json, read_parquet
-from .cells import CellTask, metrics_of
+from ..metrics import TABLE_COLUMNS
+from ..rundir import (CELL_METRICS_FILE, TRACES_FILE, RunDirError, cell_dir, config_as_run, file_hash,
+                      read_json, read_parquet)
+from .cells import TRAINING_COLUMNS, TRAINING_FILE, CellTask, metrics_of
 
 __all__ = ["check_same_campaign", "verify_finished"]
 
@@ -50,8 +58,13 @@ def check_same_campaign(run_dir: Path, raw: Mapping, tasks: Mapping[str, CellTas
             "--resume completes a run as it started; run the edited configuration as a new run")
 
 
-def verify_finished(run_dir: Path, tasks: Mapping[str, CellTask]) -> tuple[set[str], dict[str, str]]:
+def verify_finished(run_dir: Path, tasks: Mapping[str, CellTask],
+                    depends: Mapping[str, list[str]] | None = None) -> tuple[set[str], dict[str, str]]:
     """The intact finished cells of ``run_dir`` among ``tasks``, and the damaged ones.
+
+    ``depends`` (cell id -> the cells it needs): an identification cell kept without its
+    traces is left out of ``done`` (it runs again, not damaged) when a cell depending on it is
+    not done.
 
     Returns
     -------
@@ -71,6 +84,13 @@ def verify_finished(run_dir: Path, tasks: Mapping[str, CellTask]) -> tuple[set[s
             done.add(cid)
         elif why != _NOT_DONE:
             damaged[cid] = why
+    for cid, deps in (depends or {}).items():
+        if cid in done:
+            continue
+        for dep in deps:
+            kept = cell_dir(run_dir, dep)
+            if dep in done and not any((kept / f).is_file() for f in (TRACES_FILE, TRAINING_FILE)):
+                done.discard(dep)
     return done, damaged
 
 
@@ -87,11 +107,26 @@ def _problem(d: Path, task: CellTask) -> str | None:
         return _NOT_DONE
     if status.get("cell_id") != task.cell_id:
         return f"{d / 'status.json'}: cell_id is {status.get('cell_id')!r}, not {task.cell_id!r}"
+    files = status.get("files")
+    why = _content_problem(d, task, status, files)
+    if why is None and files is not None:  # a change the reading checks cannot see
+        why = _hash_problem(d, files)
+    return why
+
+
+def _content_problem(d: Path, task: CellTask, status: dict, files: object) -> str | None:
+    """Why the cell's files do not read as the end of the run uses them (None: they do)."""
+    ident = task.kind == "identification"
+    if isinstance(files, dict) and CELL_METRICS_FILE in files:
+        why = _stored_metrics_problem(d, task)
+        if why is not None:
+            return why
+        if TRACES_FILE not in files:  # not kept ([campaign] traces)
+            return _training_problem(d, task, status) if ident else None
     try:
         traces = read_parquet(d / "traces.parquet")
     except RunDirError as exc:
         return str(exc)
-    ident = task.kind == "identification"
     expected = SignalLayout.of(task.scenario).columns(() if ident else task.methods) + ["segment", "scored"]
     missing = [c for c in expected if c not in traces.columns]
     if missing:
@@ -107,6 +142,59 @@ def _problem(d: Path, task: CellTask) -> str | None:
         metrics_of(task, traces, None)
     except (ValueError, KeyError) as exc:  # MetricsError is a ValueError
         return f"{d / 'traces.parquet'}: its metrics cannot be computed: {exc}"
+    return None
+
+
+def _training_problem(d: Path, task: CellTask, status: dict) -> str | None:
+    """Why an identification cell kept without traces cannot be kept: its training data (what
+    its validation cells are fitted from) or its tuning record and tracks do not read."""
+    path = d / TRAINING_FILE
+    try:
+        data = read_parquet(path)
+    except RunDirError as exc:
+        return str(exc)
+    missing = [c for c in TRAINING_COLUMNS if c not in data.columns]
+    if missing:
+        return f"{path}: missing column(s) {missing}"
+    samples = status.get("samples", task.total_samples())
+    if len(data) != samples:
+        return f"{path}: {len(data)} rows, but status.json records {samples} samples"
+    return _identification_problem(d, task)
+
+
+def _hash_problem(d: Path, files: object) -> str | None:
+    """Why the files ``status.json`` records (name -> content hash) are not as written."""
+    if not isinstance(files, dict) or not all(isinstance(v, str) for v in files.values()):
+        return f"{d / 'status.json'}: 'files' must map file names to content hashes"
+    for name, recorded in files.items():
+        path = d / str(name)
+        if not path.is_file():
+            return f"{path} does not exist (status.json records it)"
+        if file_hash(path) != recorded:
+            return f"{path}: its content hash differs from the one status.json records (changed?)"
+    return None
+
+
+def _stored_metrics_problem(d: Path, task: CellTask) -> str | None:
+    """Why the cell's stored rows of the metrics table are not the cell's."""
+    path = d / CELL_METRICS_FILE
+    try:
+        rows = read_parquet(path)
+    except RunDirError as exc:
+        return str(exc)
+    missing = [c for c in TABLE_COLUMNS if c not in rows.columns]
+    if missing:
+        return f"{path}: missing column(s) {missing}"
+    key = {"manoeuvre": task.scenario.name, "case": task.case.name, "variant": task.variant,
+           "repeat": task.repeat}
+    for col, want in key.items():
+        if rows.empty or not (rows[col] == want).all():
+            return f"{path}: expected the rows of {col} = {want!r} only"
+    if task.kind == "validation":
+        have = set(rows["method"])
+        lost = [m for m in task.all_methods if m not in have]
+        if lost:
+            return f"{path}: no rows for method(s) {lost}"
     return None
 
 

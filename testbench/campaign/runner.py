@@ -46,7 +46,9 @@ from ..rundir import (
     RunDirError,
     run_dir_lock,
     atomic_write_text,
+    CELL_METRICS_FILE,
     cell_dir,
+    keeps_traces,
     new_run_dir,
     read_json,
     read_parquet,
@@ -55,7 +57,8 @@ from ..rundir import (
     write_parquet,
 )
 from ..scenarios import Scenario
-from .cells import NUMERIC_THREADS, CellTask, cell_id_of, ident_spec_of, metrics_of, numeric_threads
+from .cells import (NUMERIC_THREADS, TRAINING_FILE, CellTask, cell_id_of, ident_spec_of, metrics_of,
+                    numeric_threads)
 from .config import CampaignConfig, ConfigError, load_config
 from .executors import make_executor
 from .methods import nominal_params, start_values, variant_parameters
@@ -207,6 +210,7 @@ class _TaskFactory:
             true_params=self.edwm(scen, plant_params),
             estimator_fmus={} if ident else cfg.estimator_fmus,
             plugins=cfg.plugins,
+            keep_traces=keeps_traces(cfg.traces, repeat), trace_precision=cfg.trace_precision,
         )
 
 
@@ -229,9 +233,10 @@ def _tasks(cfg: CampaignConfig, fmus: dict[str, dict[str, Any]]) -> tuple[dict[s
 
 def _spec_from_files(task: CellTask, run_dir: Path) -> dict[str, Any]:
     """``ident_spec`` of an identification cell finished earlier (resume), from its saved
-    traces and tuning record."""
+    traces (or, when it kept none, its training data) and tuning record."""
     d = cell_dir(run_dir, task.cell_id)
-    traces = read_parquet(d / "traces.parquet")
+    kept = d / "traces.parquet"
+    traces = read_parquet(kept if kept.is_file() else d / TRAINING_FILE)
     tuning = read_json(d / "tuning.json")
     missing = [m for m in task.methods if m not in tuning]
     if missing:
@@ -257,6 +262,9 @@ def _assemble(run_dir: Path, cfg: CampaignConfig, tasks: dict[str, CellTask],
             continue
         if cid in known:
             rows, tr = known[cid]
+        elif (d / CELL_METRICS_FILE).is_file():  # stored by the cell (verified on resume)
+            rows = read_parquet(d / CELL_METRICS_FILE)
+            tr = read_parquet(d / "eigenvalues.parquet") if task.kind == "identification" else None
         elif task.kind == "validation":
             rows, tr = metrics_of(task, read_parquet(d / "traces.parquet"), None), None
         else:
@@ -269,7 +277,8 @@ def _assemble(run_dir: Path, cfg: CampaignConfig, tasks: dict[str, CellTask],
     write_csv(run_dir / "metrics.csv", metrics)
     write_parquet(run_dir / "metrics.parquet", metrics)
     if tracks:
-        write_parquet(run_dir / "identification.parquet", pd.concat(tracks, ignore_index=True))
+        write_parquet(run_dir / "identification.parquet", pd.concat(tracks, ignore_index=True),
+                      float_dictionary=False)
     return states
 
 
@@ -409,6 +418,10 @@ def _run_campaign(cfg: CampaignConfig | None, reports_dir: Path | str, jobs: int
                 check_same_campaign(run_dir, cfg.raw, tasks)
             except ValueError as exc:
                 raise CampaignError(str(exc)) from None
+        stale = run_dir_lock.stale(run_dir)
+        if stale is not None:
+            print(f"fxbench run: {run_dir / '.lock'} is stale (left by {stale}, a run that did not "
+                  "end; nobody holds it): taken over", file=sys.stderr)
         lock = run_dir_lock(run_dir)
         lock.__enter__()
     except BaseException:
@@ -425,7 +438,7 @@ def _run_cells(cfg: CampaignConfig, run_dir: Path, fmus: dict[str, dict[str, Any
                tasks: dict[str, CellTask], depends: dict[str, list[str]], jobs: int,
                early: Any, progress: bool, start: float) -> Path:
     """The cells not yet done (damaged finished cells again), then the tables and metadata."""
-    done, damaged = verify_finished(run_dir, tasks)
+    done, damaged = verify_finished(run_dir, tasks, depends)
     for cid, why in damaged.items():
         print(f"fxbench run: cell {cid} of {run_dir} is damaged ({why}); it runs again",
               file=sys.stderr)
@@ -436,8 +449,9 @@ def _run_cells(cfg: CampaignConfig, run_dir: Path, fmus: dict[str, dict[str, Any
     bars = CellProgress({cid: t.total_samples() for cid, t in tasks.items()}, done, progress)
     sched = None
     try:
-        specs = {cid: _spec_from_files(tasks[cid], run_dir) for cid in done
-                 if tasks[cid].kind == "identification"}
+        todo_deps = {dep for cid in todo for dep in depends[cid]}  # cells kept without traces
+        specs = {cid: _spec_from_files(tasks[cid], run_dir) for cid in done  # have none to run
+                 if tasks[cid].kind == "identification" and cid in todo_deps}
         sched = CellScheduler(tasks, depends, done, specs, executor, run_dir, bars)
         sched.run()
     except KeyboardInterrupt:

@@ -19,8 +19,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from ..rundir import (ESTIMATORS_FILE, atomic_write_bytes, atomic_write_text, cell_dir, write_json,
-                      write_parquet)
+from ..rundir import (ESTIMATORS_FILE, atomic_write_bytes, atomic_write_text, cell_dir, content_hash,
+                      write_json, write_parquet)
 from .cells import CellOutcome, CellTask, execute_cell, failed_outcome
 from .progress import CellProgress
 
@@ -43,7 +43,10 @@ def write_outcome(run_dir: Path, out: CellOutcome) -> None:
         write_json(d / ESTIMATORS_FILE, out.estimators)
     if out.traceback:
         atomic_write_text(d / "error.txt", out.traceback)
-    write_json(d / "status.json", out.status())
+    status = out.status()
+    if out.files:  # what --resume verifies the kept files by (testbench.campaign.resume)
+        status["files"] = {name: content_hash(data) for name, data in sorted(out.files.items())}
+    write_json(d / "status.json", status)
 
 
 class CellScheduler:
