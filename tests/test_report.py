@@ -4,6 +4,8 @@ metrics and the published values, escaping of user data, determinism, the CLI's 
 
 from __future__ import annotations
 
+import re
+
 import argparse
 import json
 import shutil
@@ -52,7 +54,9 @@ def test_html_is_well_formed_and_self_contained(fixture_run):
     assert len(s.ids) == len(set(s.ids)), "duplicate element ids"
     # nothing that could fetch: no external scripts, stylesheets, images, frames or urls
     for tag, key, value in s.attrs:
-        assert not (key in ("src", "href") and not value.startswith("#")), (tag, key, value)
+        # links within the page, or to the per-cell pages beside it (relative, in pages/)
+        local = value.startswith("#") or re.fullmatch(r"pages/[A-Za-z0-9_.-]+\.html", value)
+        assert not (key in ("src", "href") and not local), (tag, key, value)
         assert not key.startswith("on"), f"inline event handler {key} on <{tag}>"
     assert "http://" not in html_text.replace('xmlns="http://www.w3.org/2000/svg"', "")
     assert "url(http" not in html_text and "@import" not in html_text
@@ -67,6 +71,9 @@ def test_every_svg_is_well_formed_xml_with_paths(fixture_run):
     for chunk in chunks:
         svg = "<svg " + chunk.split("</svg>")[0] + "</svg>"
         root = ET.fromstring(svg)
+        if "forest" in root.get("class", ""):  # the summary chart: a dot per method and cell
+            assert len(root.findall(".//{http://www.w3.org/2000/svg}circle")) > 0
+            continue
         paths = root.findall(".//{http://www.w3.org/2000/svg}path")
         assert paths, "a figure without any plotted line"
         assert all(len(p.get("d")) > 10 for p in paths)

@@ -271,34 +271,140 @@ def test_fixture_report_tables_and_plots(browser, fixture_report):
                            fmt_value(float(row.value.iloc[0]))]
     assert rows[2][-2:] == ["0.9337", "0.4377"]
     plots = json.loads(browser.evaluate(JS_PLOTS))
-    visible = [p for p in plots if p["visible"]]
-    # wheel FL of the 6 four-wheel validation cells, 3 dynamometer validation cells and
-    # 3 identification cells (single wheel: always shown)
-    assert len(visible) == 12
-    assert len(plots) == 6 * 4 + 3 + 3
-    assert all(p["drawn"] == p["paths"] > 0 for p in visible)
-    assert all(p["width"] > 600 for p in visible)
+    # index.html draws wheel FL of the 6 four-wheel validation cells and the single wheel of
+    # the 3 dynamometer validation cells and the 3 identification cells: every one shown
+    assert len(plots) == 6 + 3 + 3
+    assert all(p["visible"] for p in plots)
+    assert all(p["drawn"] == p["paths"] > 0 for p in plots)
+    assert all(p["width"] > 600 for p in plots)
 
 
-def test_wheel_selector_switches_figures(browser, fixture_report):
+JS_LINKS = """JSON.stringify(Array.from(document.querySelectorAll('p.wheels a')).map(
+  a => ({href: a.getAttribute('href'), url: a.href, cell: a.dataset.cell})))"""
+
+
+def test_cell_pages_draw_every_wheel(browser, fixture_report):
     load(browser, fixture_report)
-    shown = """JSON.stringify(Array.from(document.querySelectorAll('figure.wfig:not(.single)'))
-      .filter(f => f.offsetParent !== null).map(f => f.dataset.wheel))"""
-    before = json.loads(browser.evaluate(shown))
-    browser.evaluate("""(() => {const s = document.getElementById('wheel-select');
-      s.value = 'RR'; s.dispatchEvent(new Event('change')); return 1;})()""")
-    after = json.loads(browser.evaluate(shown))
-    assert before and set(before) == {"FL"}
-    assert len(after) == len(before) and set(after) == {"RR"}
+    links = json.loads(browser.evaluate(JS_LINKS))
+    # a page per shown cell: 9 validation and 3 identification cells, relative links
+    assert len(links) == 9 + 3
+    assert all(not ln["href"].startswith(("/", "file:", "http")) for ln in links)
+    four = [ln for ln in links if ln["cell"].startswith(("jturn", "sine_steering"))]
+    assert len(four) == 6
+    for link in four[:2]:
+        console, network = problems_in(browser.navigate(link["url"]), link["url"])
+        assert console == [] and network == []
+        plots = json.loads(browser.evaluate(JS_PLOTS))
+        assert len(plots) == 4 and all(p["visible"] and p["drawn"] == p["paths"] > 0 for p in plots)
+        wheels = json.loads(browser.evaluate(
+            "JSON.stringify(Array.from(document.querySelectorAll('figure')).map(f => f.dataset.wheel))"))
+        assert wheels == ["FL", "FR", "RL", "RR"]
+        back = browser.evaluate("document.querySelector('main a').href")
+        assert back.split("#")[0] == fixture_report.resolve().as_uri()
+
+
+JS_PIXELS = """(async () => {
+  const img = new Image(); img.src = 'data:image/png;base64,%s'; await img.decode();
+  const c = document.createElement('canvas'); c.width = img.width; c.height = img.height;
+  const ctx = c.getContext('2d'); ctx.drawImage(img, 0, 0);
+  const d = ctx.getImageData(0, 0, c.width, c.height).data;
+  const colours = %s, tol = 40, counts = colours.map(() => 0);
+  let dark = 0, sum = 0, sum2 = 0;
+  for (let i = 0; i < d.length; i += 4) {
+    const v = (d[i] + d[i + 1] + d[i + 2]) / 3; sum += v; sum2 += v * v;
+    if (Math.max(d[i], d[i + 1], d[i + 2]) < 90) dark++;
+    colours.forEach((rgb, k) => { if (Math.abs(d[i] - rgb[0]) <= tol && Math.abs(d[i + 1] - rgb[1]) <= tol
+      && Math.abs(d[i + 2] - rgb[2]) <= tol) counts[k]++; });
+  }
+  const n = d.length / 4;
+  return JSON.stringify({width: c.width, height: c.height, counts: counts, dark: dark,
+                         std: Math.sqrt(Math.max(sum2 / n - (sum / n) ** 2, 0))});
+})()"""
+
+
+def screenshot_pixels(browser: Chromium, png: bytes, colours: list[str]) -> dict:
+    """What a screenshot shows, decoded by the browser itself (an image drawn on a canvas):
+    its size, the number of pixels near each of ``colours`` (#rrggbb, within 40 per channel),
+    of dark pixels (text, axes) and the standard deviation of the brightness."""
+    rgb = [[int(c[i:i + 2], 16) for i in (1, 3, 5)] for c in colours]
+    res = browser.send("Runtime.evaluate", {
+        "expression": JS_PIXELS % (base64.b64encode(png).decode(), json.dumps(rgb)),
+        "awaitPromise": True, "returnByValue": True}, timeout=60)
+    if "exceptionDetails" in res:
+        raise CDPError(f"decoding the screenshot: {res['exceptionDetails']}")
+    return json.loads(res["result"]["value"])
 
 
 def test_fixture_report_screenshot(browser, fixture_report):
+    """The summary chart as the screen shows it: its pixels hold the methods' colours (a blank
+    or unstyled page, or a chart without markers, fails)."""
     load(browser, fixture_report)
     ARTIFACTS.mkdir(exist_ok=True)
     out = ARTIFACTS / "report-fixture-top.png"
     browser.screenshot(out, {"x": 0, "y": 0, "width": 1280, "height": 1600})
-    assert out.stat().st_size > 20_000
-    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    top = screenshot_pixels(browser, out.read_bytes(), [])
+    assert (top["width"], top["height"]) == (1280, 1600)
+    assert top["std"] > 10 and top["dark"] > 5000  # not one flat colour: text and tables
+    rect = json.loads(browser.evaluate(
+        "JSON.stringify(document.getElementById('forest').getBoundingClientRect())"))
+    assert rect["width"] > 600 and rect["height"] > 300, rect
+    chart = ARTIFACTS / "report-fixture-forest.png"
+    browser.screenshot(chart, {"x": rect["x"], "y": rect["y"] + browser.evaluate("window.scrollY"),
+                               "width": rect["width"], "height": rect["height"]})
+    px = screenshot_pixels(browser, chart.read_bytes(), ["#c62828", "#1565c0"])
+    # the markers and interval bars of CFF-SIR (red) and C-SIR (blue) in every one of the 9
+    # cells: several pixels each; and the text and ticks
+    assert px["counts"][0] > 9 * 20 and px["counts"][1] > 9 * 20, px
+    assert px["dark"] > 2000, px
+
+
+JS_FOREST = """JSON.stringify(Array.from(document.querySelectorAll('#forest circle.forest-mean')).map(c => {
+  const r = c.getBoundingClientRect(), g = c.closest('g.forest-cell');
+  return {manoeuvre: g.dataset.manoeuvre, case: g.dataset.case, variant: g.dataset.variant,
+          method: c.dataset.method, mean: c.dataset.mean, low: c.dataset.low, high: c.dataset.high,
+          ratio: c.dataset.ratio, x: r.x + r.width / 2, w: r.width, h: r.height};
+}))"""
+
+
+def test_summary_chart_is_drawn_with_the_numbers_of_statistics_csv(browser, repeats_pages):
+    report, _ = repeats_pages
+    console, network = load(browser, report)
+    assert console == [] and network == []
+    marks = json.loads(browser.evaluate(JS_FOREST))
+    st = pd.read_csv(report.parent / "statistics.csv", keep_default_na=False, na_values=[""])
+    st = st[(st.wheel == "mean") & (st.metric == "mae")]
+    assert len(marks) == len(st) > 0
+    assert all(m["w"] > 4 and m["h"] > 4 for m in marks)  # laid out, visible
+    index = {(r.manoeuvre, r.case, r.variant, r.method): r for r in st.itertuples()}
+    for m in marks:
+        r = index[(m["manoeuvre"], m["case"], m["variant"], m["method"])]
+        assert (float(m["mean"]), float(m["low"]), float(m["high"])) == (r.mean, r.ci_low, r.ci_high)
+    # log axis: within a cell, the distance between two dots is proportional to the log of
+    # their means' ratio (one scale per case)
+    by_case: dict[str, list] = {}
+    for m in marks:
+        by_case.setdefault(m["case"], []).append(m)
+    for case, ms in by_case.items():
+        scales = []
+        for a in ms:
+            for b in ms:
+                same = (a["manoeuvre"], a["variant"]) == (b["manoeuvre"], b["variant"])
+                ratio = float(b["mean"]) / float(a["mean"])
+                if same and abs(np.log10(ratio)) > 0.05:
+                    scales.append((b["x"] - a["x"]) / np.log10(ratio))
+        assert scales and max(scales) == pytest.approx(min(scales), rel=0.05), case
+    # the ratio table: each method's mean over the cell's lowest mean
+    cells = json.loads(browser.evaluate("""JSON.stringify(Array.from(
+      document.querySelectorAll('#ratio-to-best td[data-ratio]')).map(td => td.dataset))"""))
+    assert len(cells) == len(st)
+    for c in cells:
+        g = st[(st.manoeuvre == c["manoeuvre"]) & (st.case == c["case"]) & (st.variant == c["variant"])]
+        best = g["mean"].min()
+        assert float(c["ratio"]) == pytest.approx(index[(c["manoeuvre"], c["case"], c["variant"],
+                                                         c["method"])].mean / best, rel=1e-12)
+    boards = json.loads(browser.evaluate("""JSON.stringify(Array.from(
+      document.querySelectorAll('#leaderboard table')).map(t => t.dataset.case))"""))
+    assert boards == ["clean", "noise"]
 
 
 def test_csp_blocks_any_network_access(browser, fixture_report):

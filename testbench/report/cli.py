@@ -5,12 +5,13 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from typing import Collection, TextIO
+from typing import Collection, Mapping, TextIO
 
 from .criteria import CriteriaError
 from .failures import failed_keys, failure_lines
 from .finish import RunOutcome, finish_run
 from .intervals import NO_VERDICT
+from .leaderboard import ERROR_METRIC, leaderboard, ratio_to_best
 from .statistics import RunStatistics
 from ..rundir import RunDirError
 
@@ -26,13 +27,78 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
 
 
 def summary_lines(stats: RunStatistics,
-                  failed: Collection[tuple[str, str, str, str]] = ()) -> list[str]:
+                  failed: Collection[tuple[str, str, str, str]] = (),
+                  pick: Mapping[str, str] | None = None) -> list[str]:
     """The validation cells for the console (mean error, mean over the wheels): per compared
     pair (CFF-SIR / C-SIR first) both means, with repeats their 95 % intervals, the paired
     ratio and the verdict from its interval (none with one repeat: one number is not a
     verdict); without any pair, every method's mean error per cell. A method of ``failed``
     ((manoeuvre, case, variant, method): it failed in a cell of that key) without a finite
-    mean reads "failed", not "n/a"."""
+    mean reads "failed", not "n/a". Then the leaderboard of every case
+    (:func:`leaderboard_lines`; ``pick``: case -> method marked there)."""
+    return _pair_lines(stats, failed) + leaderboard_lines(stats, failed, pick)
+
+
+def leaderboard_lines(stats: RunStatistics,
+                      failed: Collection[tuple[str, str, str, str]] = (),
+                      pick: Mapping[str, str] | None = None) -> list[str]:
+    """The leaderboard of every case for the console: every method, ranked by the geometric
+    mean over the case's validation cells of its mean absolute error over the cell's lowest
+    (:mod:`testbench.report.leaderboard`), the cells it is best in, and per cell its mean error
+    with the 95 % interval and its ratio to the best; ``pick`` (case -> method) is marked
+    with ``*``. Empty without validation cells."""
+    ratios = ratio_to_best(stats, ERROR_METRIC)
+    if ratios.empty:
+        return []
+    board = leaderboard(ratios, pick)
+    several = len(stats.variants) > 1
+    over = f"mean over wheels and {stats.repeats} repeats with 95 % intervals" \
+        if stats.repeats > 1 else "mean over wheels, one repeat: no intervals"
+
+    def num(x: float, digits: int = 4) -> str:
+        return f"{x:.{digits}g}" if math.isfinite(x) else "n/a"
+
+    lines = [f"leaderboard per case: mean absolute Fx error [N], {over}; x: over the cell's "
+             "lowest; ranked by the geometric mean of x over the case's cells"
+             + ("; * the pick" if pick else "") + ":"]
+    index = {(r.manoeuvre, r.case, r.variant, r.method): r for r in ratios.itertuples()}
+    w_m = max(len(m) for m in board["method"]) + 1
+    for case, g in board.groupby("case", sort=False):
+        cells = list(dict.fromkeys((r.manoeuvre, r.variant) for r in ratios.itertuples()
+                                   if r.case == case))
+        texts: dict[str, list[str]] = {}
+        for r in g.itertuples():
+            row = []
+            for man, var in cells:
+                x = index.get((man, case, var, r.method))
+                if x is None:
+                    row.append("")
+                elif not math.isfinite(x.mean) and (man, case, var, r.method) in failed:
+                    row.append("failed")
+                else:
+                    t = num(x.mean)
+                    if math.isfinite(x.ci_high):
+                        t += f" [{num(x.ci_low, 3)}, {num(x.ci_high, 3)}]"
+                    row.append(t + (f" x{x.ratio:.2f}" if math.isfinite(x.ratio) else " x n/a"))
+            texts[r.method] = row
+        widths = [max([len(f"{m}/{v}" if several else m)]
+                      + [len(t[k]) for t in texts.values()]) for k, (m, v) in enumerate(cells)]
+        names = [f"{m}/{v}" if several else m for m, v in cells]
+        lines.append(f"  case {case} ({len(cells)} cells)")
+        lines.append(f"  {'':>3} {'method':<{w_m}} {'x geo.mean':>10} {'best in':>8}  "
+                     + "  ".join(f"{n:<{w}}" for n, w in zip(names, widths)))
+        for r in g.itertuples():
+            name = r.method + ("*" if r.pick else "")
+            gm = (f"{r.gmean_ratio:.3f}" if math.isfinite(r.gmean_ratio) else "n/a") + \
+                ("" if r.cells == r.cells_total else f" ({r.cells})")
+            lines.append(f"  {r.rank:>3} {name:<{w_m}} {gm:>10} {f'{r.best_in}/{r.cells_total}':>8}  "
+                         + "  ".join(f"{t:<{w}}" for t, w in zip(texts[r.method], widths)).rstrip())
+    return lines
+
+
+def _pair_lines(stats: RunStatistics,
+                failed: Collection[tuple[str, str, str, str]] = ()) -> list[str]:
+    """:func:`summary_lines` without the leaderboard."""
     def num(x: float) -> str:
         return f"{x:.4g}" if math.isfinite(x) else "n/a"
 

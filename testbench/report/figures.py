@@ -146,7 +146,7 @@ _TOP2, _BOT_H = 52 + 190 + 60, 125
 
 
 def fx_figure(traces: pd.DataFrame, wheel: str, methods: Sequence[str], ident: str,
-              title: str, window: ZoomWindow) -> TraceFigure:
+              title: str, window: ZoomWindow, per_px: float = 1.0) -> TraceFigure:
     """Fx of one wheel: true vs estimates (full run and zoom) with the error below.
 
     Parameters
@@ -163,18 +163,20 @@ def fx_figure(traces: pd.DataFrame, wheel: str, methods: Sequence[str], ident: s
         Accessible figure name.
     window : ZoomWindow
         The zoom interval.
+    per_px : float
+        Decimation intervals per pixel (:func:`testbench.report.svg.render_figure`).
     """
     t = traces["t"].to_numpy(dtype=float)
     est = {m: traces[f"fx_{m}_{wheel}"].to_numpy(dtype=float) for m in methods}
     styles = {m: (method_label(m), colour_for(m, i), None) for i, m in enumerate(methods)}
     svg = trace_svg(t, traces[f"fx_true_{wheel}"].to_numpy(dtype=float), est, styles, wheel,
-                    ident, title, window)
+                    ident, title, window, per_px)
     return TraceFigure(wheel, svg, int(t.size), window)
 
 
 def trace_svg(t: np.ndarray, true: np.ndarray, est: dict[str, np.ndarray],
               styles: dict[str, tuple[str, str, str | None]], wheel: str, ident: str,
-              title: str, window: ZoomWindow) -> str:
+              title: str, window: ZoomWindow, per_px: float = 1.0) -> str:
     """The four panels of a trace figure: Fx (whole run, zoom) and error (whole run, zoom).
 
     Parameters
@@ -191,6 +193,8 @@ def trace_svg(t: np.ndarray, true: np.ndarray, est: dict[str, np.ndarray],
         Wheel name (panel titles), unique id prefix, accessible figure name.
     window : ZoomWindow
         The zoom interval.
+    per_px : float
+        Decimation intervals per pixel (:func:`testbench.report.svg.render_figure`).
 
     Returns
     -------
@@ -228,10 +232,10 @@ def trace_svg(t: np.ndarray, true: np.ndarray, est: dict[str, np.ndarray],
               title="error in the zoom", xlabel="t [s]", zero_line=True),
     ]
     legend = [("true Fx", colour_for("true"), None)] + [styles[m] for m in names]
-    return render_figure(panels, _W, _H, ident, title, legend)
+    return render_figure(panels, _W, _H, ident, title, legend, per_px)
 
 
-def eigen_figure(track: pd.DataFrame, ident: str, title: str) -> str:
+def eigen_figure(track: pd.DataFrame, ident: str, title: str, per_px: float = 1.0) -> str:
     """Eigenvalue trajectories of identified models against the plant's true eigenvalues.
 
     Parameters
@@ -243,6 +247,8 @@ def eigen_figure(track: pd.DataFrame, ident: str, title: str) -> str:
         Unique id prefix.
     title : str
         Accessible figure name.
+    per_px : float
+        Decimation intervals per pixel (:func:`testbench.report.svg.render_figure`).
 
     Returns
     -------
@@ -283,7 +289,7 @@ def eigen_figure(track: pd.DataFrame, ident: str, title: str) -> str:
                                 ylabel=f"{name}(\u03bb) [-]"))
     legend = [("true (plant, from R(t))", colour_for("true"), "5 3")] + [
         (method_label(m), colour_for(m, i), None) for i, m in enumerate(methods)]
-    return render_figure(panels, 1000, height, ident, title, legend)
+    return render_figure(panels, 1000, height, ident, title, legend, per_px)
 
 
 def fmt_value(v: float | None) -> str:

@@ -25,7 +25,7 @@ from .baseline import DEFAULT_TOLERANCE, BaselineComparison, compare_runs
 from .baseline_html import render_comparison
 from .criteria import Check, evaluate_criteria, parse_criteria
 from .failures import MethodFailure, method_failures
-from .html import render_report
+from .html import render_pages
 from .junit import baseline_junit_xml, change_message, criteria_json, junit_xml
 from .statistics import RunStatistics, StatisticsError, run_statistics
 
@@ -123,7 +123,8 @@ def finish_run(run_dir: str | os.PathLike[str]) -> RunOutcome:
         atomic_write_text(junit_path, junit_xml(checks, run.name, props, _cells_not_done(run)))
         atomic_write_text(json_path, criteria_json(checks))
     index = run.path / "index.html"
-    atomic_write_text(index, render_report(run, checks, stats))
+    for rel, text in render_pages(run, checks, stats).items():  # index.html and pages/
+        atomic_write_text(run.path / rel, text)
     return RunOutcome(
         run_dir=run.path, index_html=index, failed=sum(not c.passed for c in checks),
         checks=checks, failed_cells=[c.cell_id for c in run.cells if c.state != "done"],

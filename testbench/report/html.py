@@ -1,5 +1,6 @@
-"""Assembling ``index.html``: one self-contained file (inline CSS, inline SVG, a few lines of
-inline JavaScript for the wheel selector), deterministic for a given run directory.
+"""Assembling ``index.html``: one self-contained file (inline CSS, inline SVG), deterministic
+for a given run directory, and beside it ``pages/<cell>.html``, one page per four-wheel cell
+with the traces of every wheel (index.html draws the first wheel and links to the page).
 
 The page carries a Content-Security-Policy that forbids every network fetch, so a report can
 never load anything from outside, even if a string slipped through escaping.
@@ -9,10 +10,10 @@ from __future__ import annotations
 
 import hashlib
 import re
-from typing import Sequence
+from typing import Mapping, Sequence
 
 from .. import __version__
-from ..rundir import CellStatus, RunData
+from ..rundir import CellStatus, RunData, traces_kept
 from .criteria import Check
 from .failures import failed_keys, failures_table, method_failures
 from .figures import (eigen_figure, fmt_value, fx_figure, method_label, trace_layout,
@@ -20,6 +21,7 @@ from .figures import (eigen_figure, fmt_value, fx_figure, method_label, trace_la
 from .intervals import BETTER, NO_VERDICT, NOT_DISTINGUISHABLE, WORSE
 from .reference import CITATION_FULL, published_table_for
 from .statistics import NOMINAL, RunStatistics
+from .summary_chart import summary_picture
 from .svg import esc
 from .tables import (case_label, cells_table, criteria_table, eig_error_table,
                      hyperparameter_table, identification_quality_table, interval_text, non_finite, order_cases,
@@ -96,6 +98,15 @@ body[data-wheel="FL"] .wfig[data-wheel="FL"],body[data-wheel="FR"] .wfig[data-wh
 body[data-wheel="RL"] .wfig[data-wheel="RL"],body[data-wheel="RR"] .wfig[data-wheel="RR"],
 .wfig.single{display:block}
 details{margin:4px 0 10px} summary{cursor:pointer;color:var(--accent)}
+.leaderboards{display:flex;gap:14px;flex-wrap:wrap;align-items:flex-start}
+table.leaderboard caption{caption-side:top;text-align:left;font-weight:600;padding:2px 0}
+table.leaderboard tbody tr:first-child{background:var(--goodbg)}
+svg.chart{display:block;max-width:100%;height:auto}
+svg.chart text{font-family:system-ui,"DejaVu Sans",sans-serif;fill:#333}
+svg.chart .tick{font-size:10px} svg.chart .ptitle{font-size:12px;font-weight:600}
+svg.chart .legend{font-size:11.5px}
+table.ratio-best td.best{font-weight:700}
+p.wheels a{font-weight:600}
 footer{color:var(--muted);font-size:12px;padding:14px 28px;border-top:1px solid var(--line)}
 @media print{
  body{background:#fff;font-size:11px} nav{display:none} main{max-width:none;padding:0 8px}
@@ -239,8 +250,9 @@ def _glance(run: RunData, checks: Sequence[Check] | None, stats: RunStatistics) 
 
 
 def _summary_section(run: RunData, checks: Sequence[Check] | None,
-                     stats: RunStatistics) -> str:
+                     stats: RunStatistics, pick: Mapping[str, str] | None = None) -> str:
     out = ['<section id="summary"><h2>Summary</h2>', _glance(run, checks, stats),
+           summary_picture(stats, _validation_manoeuvres(run), pick),
            ratio_overview(stats, _validation_manoeuvres(run))]
     if stats.repeats > 1:
         spread = (f"With {stats.repeats} repeats per cell (seeds derived from the campaign "
@@ -316,10 +328,23 @@ def _cell_heading(cell: CellStatus, stats: RunStatistics) -> str:
     return text
 
 
-def _traces_section(run: RunData, stats: RunStatistics) -> tuple[str, int]:
+def cell_page_path(cell_id: str) -> str:
+    """Where the page of a cell's traces of every wheel lies, relative to index.html."""
+    return f"{PAGES_DIR}/{slug(cell_id)}.html"
+
+
+#: folder of the per-cell pages, beside index.html
+PAGES_DIR = "pages"
+
+
+def _traces_section(run: RunData, stats: RunStatistics,
+                    pages: dict[str, str] | None = None) -> tuple[str, int]:
+    """The traces section (the first wheel of every cell inline); with ``pages``, the page of
+    every wheel of each four-wheel cell is added to it (path relative to index.html -> HTML)."""
     out = ['<section id="traces"><h2>Fx traces</h2>',
-           '<p class="note">True Fx (black) against every estimate, for the wheel chosen in the '
-           'selector at the top (dynamometer runs have one wheel). Right: zoom on the '
+           '<p class="note">True Fx (black) against every estimate, for wheel FL here (the '
+           "dynamometer runs have one wheel); every wheel of a cell is on its own page, linked "
+           "under its figure. Right: zoom on the "
            "interesting window (shaded yellow on the left), taken from the scenario metadata "
            "when it names one, otherwise the window of the largest |dFx/dt| after the first 5 % "
            "of the run. Below: the error estimate \u2212 true. Traces are decimated for "
@@ -327,6 +352,10 @@ def _traces_section(run: RunData, stats: RunStatistics) -> tuple[str, int]:
            "use every sample.</p>"]
     figures = 0
     vcells = _shown_cells(run, "validation")
+    first_variant = (stats.variants or [NOMINAL])[0]  # drawn inline; every variant on its page
+    if len(stats.variants) > 1:
+        out.append(f'<p class="note">Drawn here: the plant variant {esc(first_variant)}; the '
+                   "cells of the other variants are on their pages, linked below.</p>")
     order = {m: i for i, m in enumerate(_validation_manoeuvres(run))}
     case_rank = {c: i for i, c in enumerate(order_cases(sorted({x.case for x in vcells})))}
     var_rank = {v: i for i, v in enumerate(stats.variants)}
@@ -341,7 +370,8 @@ def _traces_section(run: RunData, stats: RunStatistics) -> tuple[str, int]:
         traces = run.load_traces(cell.cell_id) if cell.state == "done" else None
         if traces is None:
             why = f"cell {cell.state}: {cell.error}" if cell.state != "done" else \
-                "no traces.parquet"
+                "no traces.parquet" if traces_kept(cell) else \
+                "not kept: [campaign] traces of the run"
             out.append(f'<p class="note">No traces ({esc(why)}).</p>')
             continue
         wheels, methods = trace_layout(list(traces.columns))
@@ -352,22 +382,79 @@ def _traces_section(run: RunData, stats: RunStatistics) -> tuple[str, int]:
         true = traces[[f"fx_true_{w}" for w in wheels]].to_numpy(dtype=float)
         window = zoom_window(t, true, _hint(cell))
         methods = [m for m in methods if all(f"fx_{m}_{w}" in traces.columns for w in wheels)]
-        single = len(wheels) == 1
-        for w in wheels:
+        inline = cell.variant == first_variant
+        page_figures = []
+        for w in wheels if pages is not None else ():
             ident = f"fx-{slug(cell.cell_id)}-{w}"
             fig = fx_figure(traces, w, methods, ident,
                             f"Fx {cell.manoeuvre} {cell.case} wheel {w}", window)
+            page_figures.append(_trace_figure(cell, fig, ident))
+        if inline:
+            ident = f"fx-{slug(cell.cell_id)}-{wheels[0]}"
+            fig = fx_figure(traces, wheels[0], methods, ident, f"Fx {cell.manoeuvre} {cell.case} "
+                            f"wheel {wheels[0]}", window, INLINE_PER_PX)
+            out.append(_trace_figure(cell, fig, ident))
             figures += 1
-            cls = "wfig single" if single else "wfig"
-            out.append(f'<figure class="{cls}" data-wheel="{w}" id="{esc(ident)}">{fig.svg}'
-                       f"<figcaption>{esc(cell.cell_id)}, wheel {w}: {fig.samples} samples; zoom "
-                       f"{window.t0:.3g}\u2013{window.t1:.3g} s ({esc(window.source)})."
-                       "</figcaption></figure>")
+        if pages is not None:
+            page = cell_page_path(cell.cell_id)
+            pages[page] = _cell_page(run, cell, stats, page_figures)
+            what = f"every wheel ({', '.join(wheels)})" if len(wheels) > 1 else "wheel " + wheels[0]
+            out.append(f'<p class="wheels note"><a href="{esc(page)}" data-cell="'
+                       f'{esc(cell.cell_id)}">{esc(cell.cell_id)}: {esc(what)}, full resolution'
+                       "</a></p>")
     out.append("</section>")
     return "".join(out), figures
 
 
-def _identification_section(run: RunData, stats: RunStatistics) -> tuple[str, int]:
+#: decimation of the figures drawn in index.html (intervals per pixel: 0.5, the minimum and
+#: maximum of every two pixel columns); the per-cell pages draw every pixel column
+INLINE_PER_PX = 0.5
+
+
+def _trace_figure(cell: CellStatus, fig, ident: str) -> str:
+    window = fig.window
+    return (f'<figure class="wfig single" data-wheel="{fig.wheel}" id="{esc(ident)}">{fig.svg}'
+            f"<figcaption>{esc(cell.cell_id)}, wheel {fig.wheel}: {fig.samples} samples; zoom "
+            f"{window.t0:.3g}\u2013{window.t1:.3g} s ({esc(window.source)}).</figcaption>"
+            "</figure>")
+
+
+def _cell_page(run: RunData, cell: CellStatus, stats: RunStatistics, figures: list[str],
+               what: str = "Fx traces", back: str = "") -> str:
+    """The page of one cell's figures, every wheel at full resolution (in pages/, beside
+    index.html; links relative)."""
+    back = back or f"../index.html#tr-{slug(cell.manoeuvre)}"
+    links = [f'<a href="{esc(back)}">back to the report</a>']
+    if (run.path / "cells" / cell.cell_id / "traces.parquet").is_file():
+        links.append(f'the traces: <a href="../cells/{esc(cell.cell_id)}/traces.parquet">'
+                     f"cells/{esc(cell.cell_id)}/traces.parquet</a>")
+    body = f'<p class="note">{SEP.join(links)}</p>' + "".join(figures)
+    return _page(f"fxbench \u00b7 {run.name} \u00b7 {cell.cell_id}",
+                 f"{what}: {_cell_heading(cell, stats)}", f"run {run.name}", "", body)
+
+
+def _page(title: str, heading: str, sub: str, nav: str, main: str, script: str = "") -> str:
+    """A complete page with the report's style sheet and Content-Security-Policy."""
+    return (
+        "<!DOCTYPE html>\n"
+        '<html lang="en"><head><meta charset="utf-8">'
+        f'<meta http-equiv="Content-Security-Policy" content="{CSP}">'
+        '<meta name="viewport" content="width=device-width, initial-scale=1">'
+        f'<meta name="generator" content="fxbench {esc(__version__)}">'
+        f"<title>{esc(title)}</title>"
+        f"<style>{CSS}</style></head>\n"
+        '<body data-wheel="FL">'
+        f"<header><h1>{esc(heading)}</h1>"
+        f'<div class="sub">{esc(sub)}</div></header>{nav}\n'
+        f"<main>{main}</main>\n"
+        f"<footer>Generated by fxbench {esc(__version__)}.</footer>"
+        + (f"<script>{script}</script>" if script else "") + "</body></html>\n")
+
+
+def _identification_section(run: RunData, stats: RunStatistics,
+                            pages: dict[str, str] | None = None) -> tuple[str, int]:
+    """The identification section; with ``pages``, the page of each identification cell's
+    eigenvalue figures is added to it (the first plant variant's are drawn inline)."""
     out = ['<section id="identification"><h2>Identification</h2>',
            '<p class="note">Eigenvalues of the identified discrete model A over the '
            "identification runs (coloured) against the plant's true eigenvalues computed from "
@@ -376,6 +463,7 @@ def _identification_section(run: RunData, stats: RunStatistics) -> tuple[str, in
     figures = 0
     icells = _shown_cells(run, "identification")
     ident = run.identification
+    first_variant = (stats.variants or [NOMINAL])[0]
     for cell in icells:
         out.append(f"<h3>{esc(_cell_heading(cell, stats))}</h3>")
         rows = None if ident is None else ident[ident["cell_id"] == cell.cell_id]
@@ -385,14 +473,27 @@ def _identification_section(run: RunData, stats: RunStatistics) -> tuple[str, in
             out.append(f'<p class="note">No eigenvalue trajectories ({esc(why)}).</p>')
             continue
         wheels = [w for w in ("FL", "FR", "RL", "RR") if w in set(rows["wheel"].unique())]
+        page_figures = []
         for w in wheels:
             fid = f"eig-{slug(cell.cell_id)}-{w}"
-            svg = eigen_figure(rows[rows["wheel"] == w], fid,
-                               f"eigenvalues {cell.manoeuvre} {cell.case} wheel {w}")
-            figures += 1
+            name = f"eigenvalues {cell.manoeuvre} {cell.case} wheel {w}"
             cls = "wfig single" if len(wheels) == 1 else "wfig"
-            out.append(f'<figure class="{cls}" data-wheel="{w}" id="{esc(fid)}">{svg}'
-                       f"<figcaption>{esc(cell.cell_id)}, wheel {w}.</figcaption></figure>")
+            caption = f"<figcaption>{esc(cell.cell_id)}, wheel {w}.</figcaption></figure>"
+            if pages is not None:
+                page_figures.append(f'<figure class="wfig single" data-wheel="{w}" '
+                                    f'id="{esc(fid)}">{eigen_figure(rows[rows["wheel"] == w], fid, name)}'
+                                    + caption)
+            if cell.variant == first_variant:
+                svg = eigen_figure(rows[rows["wheel"] == w], fid, name, INLINE_PER_PX)
+                figures += 1
+                out.append(f'<figure class="{cls}" data-wheel="{w}" id="{esc(fid)}">{svg}' + caption)
+        if pages is not None:
+            page = cell_page_path(cell.cell_id)
+            pages[page] = _cell_page(run, cell, stats, page_figures, "Eigenvalues",
+                                     "../index.html#identification")
+            out.append(f'<p class="wheels note"><a href="{esc(page)}" data-cell="'
+                       f'{esc(cell.cell_id)}">{esc(cell.cell_id)}: eigenvalues at full '
+                       "resolution</a></p>")
     if not icells:
         out.append('<p class="note">This run has no identification cells.</p>')
     out.append("<h3>Eigenvalue tracking error</h3>"
@@ -461,7 +562,23 @@ def _facts_section(run: RunData) -> str:
 
 
 def render_report(run: RunData, checks: Sequence[Check] | None,
-                  stats: RunStatistics) -> str:
+                  stats: RunStatistics, pick: Mapping[str, str] | None = None) -> str:
+    """``index.html`` of a run (:func:`render_pages` without the per-cell pages)."""
+    return _render(run, checks, stats, None, pick)
+
+
+def render_pages(run: RunData, checks: Sequence[Check] | None, stats: RunStatistics,
+                 pick: Mapping[str, str] | None = None) -> dict[str, str]:
+    """Every page of a run's report: ``"index.html"`` and the per-cell pages
+    (``pages/<cell>.html``: the traces of every wheel), path relative to the run directory ->
+    HTML text; the same arguments as :func:`render_report`."""
+    pages: dict[str, str] = {}
+    index = _render(run, checks, stats, pages, pick)
+    return {"index.html": index, **pages}
+
+
+def _render(run: RunData, checks: Sequence[Check] | None, stats: RunStatistics,
+            pages: dict[str, str] | None, pick: Mapping[str, str] | None) -> str:
     """The complete HTML document of a run.
 
     Parameters
@@ -471,15 +588,19 @@ def render_report(run: RunData, checks: Sequence[Check] | None,
         Evaluated acceptance criteria (None or empty: none declared).
     stats : RunStatistics
         Means, intervals and paired comparisons of the run.
+    pages : dict or None
+        Filled with the per-cell pages (None: none made, no links to them).
+    pick : mapping case -> method, optional
+        The method to mark per case in the leaderboard and ratio table (given, not chosen here).
 
     Returns
     -------
     str
         HTML text; identical for identical inputs (no render time is embedded).
     """
-    summary = _summary_section(run, checks, stats)
-    traces, _ = _traces_section(run, stats)
-    ident, _ = _identification_section(run, stats)
+    summary = _summary_section(run, checks, stats, pick)
+    traces, _ = _traces_section(run, stats, pages)
+    ident, _ = _identification_section(run, stats, pages)
     facts = _facts_section(run)
     commit = run.git_commit
     sub = [f"run {run.name}"]
@@ -491,7 +612,6 @@ def render_report(run: RunData, checks: Sequence[Check] | None,
         sub.append(f"commit {commit}")
     if "wall_time_s" in run.metadata and isinstance(run.metadata["wall_time_s"], (int, float)):
         sub.append(f"wall time {run.metadata['wall_time_s']:.1f} s")
-    wheel_opts = "".join(f'<option value="{w}">{w}</option>' for w in ("FL", "FR", "RL", "RR"))
     return (
         "<!DOCTYPE html>\n"
         '<html lang="en"><head><meta charset="utf-8">'
@@ -506,8 +626,7 @@ def render_report(run: RunData, checks: Sequence[Check] | None,
         f"{_verdict(checks, run)}</header>"
         '<nav><a href="#summary">Summary</a><a href="#traces">Fx traces</a>'
         '<a href="#identification">Identification</a><a href="#facts">Run facts</a>'
-        '<label>wheel <select id="wheel-select" aria-label="wheel shown in the figures">'
-        f"{wheel_opts}</select></label></nav>\n"
+        "</nav>\n"
         f"<main>{summary}\n{traces}\n{ident}\n{facts}</main>\n"
         f"<footer>Generated by fxbench {esc(__version__)} from the run directory "
         f"{esc(run.name)}. Published reference values: {esc(CITATION_FULL)}.</footer>"

@@ -253,7 +253,7 @@ def _path(line: Line, panel: Panel, buckets: int) -> str:
             f"<title>{esc(line.label)}</title></path>")
 
 
-def _panel(panel: Panel, clip_id: str) -> str:
+def _panel(panel: Panel, clip_id: str, per_px: float = 1.0) -> str:
     (x0, x1), (y0, y1) = panel.xlim, panel.ylim
     L, T, W, H = panel.left, panel.top, panel.width, panel.height
     out = [f'<g class="panel">',
@@ -289,7 +289,7 @@ def _panel(panel: Panel, clip_id: str) -> str:
         out.append(f'<line x1="{_num(L)}" y1="{_num(py)}" x2="{_num(L + W)}" y2="{_num(py)}" '
                    f'stroke="#757575" stroke-width="0.8"/>')
     out.append(f'<g clip-path="url(#{esc(clip_id)})">')
-    buckets = max(1, int(W))
+    buckets = max(1, int(W * per_px))
     for line in panel.lines:
         out.append(_path(line, panel, buckets))
     out.append("</g>")
@@ -309,7 +309,8 @@ def _panel(panel: Panel, clip_id: str) -> str:
 
 
 def render_figure(panels: Sequence[Panel], width: int, height: int, ident: str,
-                  label: str, legend: Sequence[tuple[str, str, str | None]] = ()) -> str:
+                  label: str, legend: Sequence[tuple[str, str, str | None]] = (),
+                  per_px: float = 1.0) -> str:
     """Render panels as one inline ``<svg>`` element.
 
     Parameters
@@ -322,25 +323,44 @@ def render_figure(panels: Sequence[Panel], width: int, height: int, ident: str,
     label : str
         Accessible name of the figure (``aria-label`` and ``<title>``).
     legend : sequence of (label, colour, dash)
-        Legend entries, drawn in a row at the top.
+        Legend entries, drawn in rows at the top (as many as they need: every entry whole).
+    per_px : float
+        Decimation intervals per pixel of a panel's width (1: the minimum and maximum of every
+        pixel column; 0.5: of every two, half the size).
 
     Returns
     -------
     str
         SVG markup.
     """
+    items, x, row = [], 60.0, 0
+    for text, colour, dash in legend:  # wrapped into rows: every entry complete
+        step = 38 + LEGEND_CHAR_PX * len(text)
+        if x > 60.0 and x + step - 10 > width:
+            x, row = 60.0, row + 1
+        d = f' stroke-dasharray="{esc(dash)}"' if dash else ""
+        y = 12 + LEGEND_ROW_PX * row
+        items.append(f'<line x1="{_num(x)}" y1="{y}" x2="{_num(x + 22)}" y2="{y}" '
+                     f'stroke="{esc(colour)}" stroke-width="2.2"{d}/>'
+                     f'<text x="{_num(x + 27)}" y="{y + 4}" class="legend">{esc(text)}</text>')
+        x += step
+    extra = LEGEND_ROW_PX * row  # the panels move down by the legend's further rows
+    height += extra
     out = [f'<svg xmlns="http://www.w3.org/2000/svg" class="plot" viewBox="0 0 {width} {height}" '
            f'width="{width}" height="{height}" role="img" aria-label="{esc(label)}" '
            f'preserveAspectRatio="xMinYMin meet">',
-           f"<title>{esc(label)}</title>"]
-    x = 60.0
-    for text, colour, dash in legend:
-        d = f' stroke-dasharray="{esc(dash)}"' if dash else ""
-        out.append(f'<line x1="{_num(x)}" y1="12" x2="{_num(x + 22)}" y2="12" '
-                   f'stroke="{esc(colour)}" stroke-width="2.2"{d}/>'
-                   f'<text x="{_num(x + 27)}" y="16" class="legend">{esc(text)}</text>')
-        x += 38 + 6.6 * len(text)
+           f"<title>{esc(label)}</title>", *items]
+    if extra:
+        out.append(f'<g transform="translate(0 {extra})">')
     for i, panel in enumerate(panels):
-        out.append(_panel(panel, f"{ident}-c{i}"))
+        out.append(_panel(panel, f"{ident}-c{i}", per_px))
+    if extra:
+        out.append("</g>")
     out.append("</svg>")
     return "".join(out)
+
+
+#: the legend's layout: width of a character of its 11.5 px font [px] (a generous mean, so an
+#: entry never runs into the next) and the height of a legend row [px]
+LEGEND_CHAR_PX = 7.0
+LEGEND_ROW_PX = 17

@@ -369,10 +369,16 @@ def hyperparameter_table(chosen: Any) -> str | None:
                 esc(_scalar(score))
             rows.append(f"<tr><td>{esc(case)}</td><td>{esc(method_label(method))}</td>"
                         f"<td>{params}</td><td class=\"num\">{score_txt}</td>"
-                        f"<td class=\"num\">{esc(_scalar(rec.get('points')))}</td></tr>")
+                        f"<td class=\"num\">{esc(_scalar(_count(rec.get('points'))))}</td></tr>")
     return ('<table class="detail" id="hyper-table"><thead><tr><th>case</th><th>method</th>'
             "<th>chosen hyperparameters</th><th>score</th><th>grid points</th></tr></thead>"
             f'<tbody>{"".join(rows)}</tbody></table>')
+
+
+def _count(points: Any) -> Any:
+    """The number of grid points: ``points`` itself, or the length of the list of points the
+    campaign records (the points are in ``tuning.json`` of the identification cell)."""
+    return len(points) if isinstance(points, (list, tuple)) else points
 
 
 def _complex_list(re: Any, im: Any) -> str:
