@@ -29,7 +29,9 @@ def runs(tmp_path_factory):
         given[task.cell_id] = task
         return real(task)
 
-    cfg = load_config(write_tiny_campaign(base / "two", repeats=2))
+    path = write_tiny_campaign(base / "two", repeats=2)  # every repeat's traces, to compare them
+    path.write_text(path.read_text().replace("repeats = 2", 'repeats = 2\ntraces = "all"'))
+    cfg = load_config(path)
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(scheduler_mod, "execute_cell", spy)
         two = run_campaign(cfg, reports_dir=base / "r2", jobs=1, progress=False)

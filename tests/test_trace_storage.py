@@ -106,8 +106,9 @@ def test_cells_keep_traces_as_configured(finished):
         status = json.loads((d / "status.json").read_text())
         kept = keeps_traces(setting, status["repeat"])
         assert (d / "traces.parquet").is_file() == kept, d.name
-        # an identification cell without traces keeps its training data (what --resume fits from)
-        assert (d / "training.parquet").is_file() == (status["kind"] == "identification" and not kept)
+        # an identification cell without traces records the hash of its training data (what
+        # --resume simulates again to fit from)
+        assert ("training_hash" in status) == (status["kind"] == "identification" and not kept)
         assert status["traces_kept"] == kept
         # every kept file is recorded with its content hash, the cell's metrics always
         assert set(status["files"]) == {p.name for p in d.iterdir() if p.name not in ("status.json", "error.txt")}
@@ -179,7 +180,7 @@ def test_resume_runs_exactly_the_corrupt_cell_again(finished, tmp_path, capsys, 
     assert (d / "traces.parquet").is_file() == kept
 
 
-def test_resume_runs_a_missing_cell_from_the_kept_training_data(finished, tmp_path, capsys):
+def test_resume_runs_a_missing_cell_from_the_training_data(finished, tmp_path, capsys):
     setting, run_dir = finished
     copy = tmp_path / run_dir.name
     shutil.copytree(run_dir, copy)
@@ -190,8 +191,32 @@ def test_resume_runs_a_missing_cell_from_the_kept_training_data(finished, tmp_pa
     assert code == 0, capsys.readouterr().err
     after = _statuses(copy)
     rerun = sorted(c for c in before if after.get(c) != before[c])
-    # fitted from its identification cell's kept traces or training data: nothing else runs
+    # fitted from its identification cell's kept traces, or from its training data simulated
+    # again and checked against the recorded hash: nothing else runs
     assert rerun == ["tiny_dyno__clean__r1"]
+    assert (copy / "metrics.csv").read_bytes() == csv
+
+
+def test_resume_runs_an_identification_cell_whose_training_data_differ(finished, tmp_path, capsys):
+    setting, run_dir = finished
+    if keeps_traces(setting, 1):
+        pytest.skip(f"traces = {setting!r} keeps the identification traces of repeat 1")
+    copy = tmp_path / run_dir.name
+    shutil.copytree(run_dir, copy)
+    csv = (copy / "metrics.csv").read_bytes()
+    ident = copy / "cells" / "tiny_ident__clean__r1" / "status.json"
+    status = json.loads(ident.read_text())
+    status["training_hash"] = "sha256:" + "0" * 64  # as if the plant now gave other samples
+    ident.write_text(json.dumps(status))
+    before = _statuses(copy)
+    shutil.rmtree(copy / "cells" / "tiny_dyno__clean__r1")
+    code = cli_main(["run", "--resume", str(copy), "--jobs", "1", "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 0, err
+    assert "cell tiny_ident__clean__r1 of" in err and "training data simulated again differ" in err
+    after = _statuses(copy)
+    assert sorted(c for c in before if after.get(c) != before[c]) == ["tiny_dyno__clean__r1",
+                                                                      "tiny_ident__clean__r1"]
     assert (copy / "metrics.csv").read_bytes() == csv
 
 
@@ -247,3 +272,14 @@ def test_float32_estimates_keep_the_metrics_and_round_only_the_estimates(tmp_pat
             assert rounded[c].to_numpy().tobytes() == full[c].to_numpy().tobytes(), c
     assert (b / "cells" / cell / "traces.parquet").stat().st_size < (a / "cells" / cell / "traces.parquet").stat().st_size
     assert cli_main(["report", str(b)]) == 0
+
+
+def test_compare_works_on_runs_without_every_trace(finished, tmp_path):
+    setting, run_dir = finished
+    copy = tmp_path / run_dir.name
+    shutil.copytree(run_dir, copy)
+    assert cli_main(["compare", str(run_dir), str(copy)]) == 0  # the same run: nothing worse
+    csv = pd.read_csv(copy / "compare" / "compare.csv")
+    assert len(csv) > 0 and set(csv.verdict) == {"unchanged"}
+    # the overlays come from the lowest repeat's traces, which "first" keeps
+    assert (copy / "compare" / "index.html").is_file()

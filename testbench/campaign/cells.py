@@ -9,6 +9,7 @@ the cell itself; the error is returned and recorded, so the other cells go on.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import time
 import traceback
 from collections.abc import Iterator, Mapping
@@ -441,10 +442,30 @@ def metrics_of(task: CellTask, traces: pd.DataFrame | None, tracks: pd.DataFrame
                                   task.scenario.score_from, task.variant, task.repeat)
 
 
-#: an identification cell without its traces keeps these trace columns (training.parquet): what
-#: :func:`ident_spec_of` reads
-TRAINING_FILE = "training.parquet"
+#: the trace columns of an identification cell that :func:`ident_spec_of` reads (its training
+#: data, as measured)
 TRAINING_COLUMNS = ("U_FL", "fx_meas_FL", "i_FL", "w_FL", "segment")
+
+
+def training_hash(traces: pd.DataFrame) -> str:
+    """Content hash (``"sha256:<hex>"``) of the training data of an identification cell's
+    traces: the values of :data:`TRAINING_COLUMNS`, with their names and dtypes."""
+    h = hashlib.sha256()
+    for c in TRAINING_COLUMNS:
+        a = np.ascontiguousarray(traces[c].to_numpy())
+        h.update(f"{c}:{a.dtype.str}:{a.size};".encode())
+        h.update(a.tobytes())
+    return "sha256:" + h.hexdigest()
+
+
+def replay_training(task: CellTask) -> pd.DataFrame:
+    """The training data of an identification cell that kept no traces: its plant, sensors and
+    disturbance run again (the same seed: the same samples, which :func:`training_hash`
+    checks against the record), the identification and tuning not; columns
+    :data:`TRAINING_COLUMNS`."""
+    with numeric_threads(NUMERIC_THREADS):
+        traces = simulate(task.scenario, task.case, task.seed, _plant_factory(task), None, ())
+    return traces.loc[:, list(TRAINING_COLUMNS)]
 
 
 def encode_files(out: CellOutcome, keep_traces: bool = True, precision: str = "float64") -> None:
@@ -459,9 +480,10 @@ def encode_files(out: CellOutcome, keep_traces: bool = True, precision: str = "f
     could not be computed (then the traces are kept: the assembly computes the rows from them
     and reports the problem; they are then stored in float64 whatever ``precision``: with
     ``"float32"`` the estimate columns are stored rounded to float32, the metrics having been
-    computed from the float64 values); an identification cell without traces keeps its training data
-    (:data:`TRAINING_COLUMNS` of its traces, ``training.parquet``), from which ``--resume``
-    fits its validation cells. ``out.info["traces_kept"]`` records which."""
+    computed from the float64 values). An identification cell without traces records the
+    content hash of its training data (``training_hash``: :func:`training_hash`), which
+    ``--resume`` simulates again to fit its validation cells (:func:`replay_training`).
+    ``out.info["traces_kept"]`` records whether the traces were kept."""
     if out.metrics is not None:
         out.files[CELL_METRICS_FILE] = parquet_bytes(out.metrics)
     if out.traces is not None:
@@ -472,8 +494,7 @@ def encode_files(out: CellOutcome, keep_traces: bool = True, precision: str = "f
                 out.info["trace_precision"] = precision
             out.files[TRACES_FILE] = parquet_bytes(traces, float_dictionary=False)
         elif out.kind == "identification":  # what its validation cells are fitted from (resume)
-            out.files[TRAINING_FILE] = parquet_bytes(out.traces.loc[:, list(TRAINING_COLUMNS)],
-                                                     float_dictionary=False)
+            out.info["training_hash"] = training_hash(out.traces)
         out.traces = None
     out.info["traces_kept"] = TRACES_FILE in out.files
     if out.tracks is not None:

@@ -10,9 +10,9 @@ before the stored rows: only from its traces); an identification cell also has a
 ``tuning.json`` with an entry per method and readable eigenvalue tracks. A cell that fails any
 check is damaged: :func:`verify_finished` names what is wrong, and the campaign runs the cell
 again (cells are deterministic: same seed, same result). An intact identification cell without
-traces (``[campaign] traces``) keeps its training data (``training.parquet``), from which its
-validation cells are fitted; one with neither is kept only when none of its validation cells
-has to run (it runs again with them).
+traces (``[campaign] traces``) records the content hash of its training data instead: when
+one of its validation cells has to run, the campaign simulates the training data again and
+checks them against it (the cell runs again only when they differ).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from ..loop import SignalLayout
 from ..metrics import TABLE_COLUMNS
 from ..rundir import (CELL_METRICS_FILE, TRACES_FILE, RunDirError, cell_dir, config_as_run, file_hash,
                       read_json, read_parquet)
-from .cells import TRAINING_COLUMNS, TRAINING_FILE, CellTask, metrics_of
+from .cells import CellTask, metrics_of
 
 __all__ = ["check_same_campaign", "verify_finished"]
 
@@ -58,13 +58,8 @@ def check_same_campaign(run_dir: Path, raw: Mapping, tasks: Mapping[str, CellTas
             "--resume completes a run as it started; run the edited configuration as a new run")
 
 
-def verify_finished(run_dir: Path, tasks: Mapping[str, CellTask],
-                    depends: Mapping[str, list[str]] | None = None) -> tuple[set[str], dict[str, str]]:
+def verify_finished(run_dir: Path, tasks: Mapping[str, CellTask]) -> tuple[set[str], dict[str, str]]:
     """The intact finished cells of ``run_dir`` among ``tasks``, and the damaged ones.
-
-    ``depends`` (cell id -> the cells it needs): an identification cell kept without its
-    traces is left out of ``done`` (it runs again, not damaged) when a cell depending on it is
-    not done.
 
     Returns
     -------
@@ -84,13 +79,6 @@ def verify_finished(run_dir: Path, tasks: Mapping[str, CellTask],
             done.add(cid)
         elif why != _NOT_DONE:
             damaged[cid] = why
-    for cid, deps in (depends or {}).items():
-        if cid in done:
-            continue
-        for dep in deps:
-            kept = cell_dir(run_dir, dep)
-            if dep in done and not any((kept / f).is_file() for f in (TRACES_FILE, TRAINING_FILE)):
-                done.discard(dep)
     return done, damaged
 
 
@@ -122,7 +110,9 @@ def _content_problem(d: Path, task: CellTask, status: dict, files: object) -> st
         if why is not None:
             return why
         if TRACES_FILE not in files:  # not kept ([campaign] traces)
-            return _training_problem(d, task, status) if ident else None
+            if ident and not isinstance(status.get("training_hash"), str):
+                return f"{d / 'status.json'}: no training_hash (an identification cell without traces)"
+            return _identification_problem(d, task) if ident else None
     try:
         traces = read_parquet(d / "traces.parquet")
     except RunDirError as exc:
@@ -143,23 +133,6 @@ def _content_problem(d: Path, task: CellTask, status: dict, files: object) -> st
     except (ValueError, KeyError) as exc:  # MetricsError is a ValueError
         return f"{d / 'traces.parquet'}: its metrics cannot be computed: {exc}"
     return None
-
-
-def _training_problem(d: Path, task: CellTask, status: dict) -> str | None:
-    """Why an identification cell kept without traces cannot be kept: its training data (what
-    its validation cells are fitted from) or its tuning record and tracks do not read."""
-    path = d / TRAINING_FILE
-    try:
-        data = read_parquet(path)
-    except RunDirError as exc:
-        return str(exc)
-    missing = [c for c in TRAINING_COLUMNS if c not in data.columns]
-    if missing:
-        return f"{path}: missing column(s) {missing}"
-    samples = status.get("samples", task.total_samples())
-    if len(data) != samples:
-        return f"{path}: {len(data)} rows, but status.json records {samples} samples"
-    return _identification_problem(d, task)
 
 
 def _hash_problem(d: Path, files: object) -> str | None:

@@ -57,8 +57,8 @@ from ..rundir import (
     write_parquet,
 )
 from ..scenarios import Scenario
-from .cells import (NUMERIC_THREADS, TRAINING_FILE, CellTask, cell_id_of, ident_spec_of, metrics_of,
-                    numeric_threads)
+from .cells import (NUMERIC_THREADS, CellTask, cell_id_of, ident_spec_of, metrics_of, numeric_threads,
+                    replay_training, training_hash)
 from .config import CampaignConfig, ConfigError, load_config
 from .executors import make_executor
 from .methods import nominal_params, start_values, variant_parameters
@@ -233,10 +233,23 @@ def _tasks(cfg: CampaignConfig, fmus: dict[str, dict[str, Any]]) -> tuple[dict[s
 
 def _spec_from_files(task: CellTask, run_dir: Path) -> dict[str, Any]:
     """``ident_spec`` of an identification cell finished earlier (resume), from its saved
-    traces (or, when it kept none, its training data) and tuning record."""
+    traces (or, when it kept none, its training data simulated again) and tuning record.
+
+    Raises
+    ------
+    CampaignError
+        The training data simulated again differ from the ones the cell recorded.
+    """
     d = cell_dir(run_dir, task.cell_id)
     kept = d / "traces.parquet"
-    traces = read_parquet(kept if kept.is_file() else d / TRAINING_FILE)
+    if kept.is_file():
+        traces = read_parquet(kept)
+    else:  # [campaign] traces: simulated again, checked against the recorded content hash
+        traces = replay_training(task)
+        recorded = read_json(d / "status.json").get("training_hash")
+        if training_hash(traces) != recorded:
+            raise CampaignError("its training data simulated again differ from the ones it "
+                                "recorded (training_hash in status.json)")
     tuning = read_json(d / "tuning.json")
     missing = [m for m in task.methods if m not in tuning]
     if missing:
@@ -244,6 +257,22 @@ def _spec_from_files(task: CellTask, run_dir: Path) -> dict[str, Any]:
     failed = {m: "every grid point failed (see tuning.json)" for m in task.methods
               if tuning[m]["chosen"] is None}
     return ident_spec_of(traces, {m: tuning[m] for m in task.methods}, failed)
+
+
+def _kept_specs(run_dir: Path, tasks: dict[str, CellTask], depends: dict[str, list[str]],
+                done: set[str]) -> dict[str, dict[str, Any]]:
+    """``ident_spec`` of every kept identification cell a cell still to run depends on; one
+    whose training data cannot be had again (:func:`_spec_from_files`) leaves ``done`` and runs
+    again, with a line on stderr."""
+    needed = {dep for cid in tasks if cid not in done for dep in depends[cid]}
+    specs = {}
+    for cid in [c for c in tasks if c in done and c in needed]:
+        try:
+            specs[cid] = _spec_from_files(tasks[cid], run_dir)
+        except CampaignError as exc:
+            print(f"fxbench run: cell {cid} of {run_dir}: {exc}; it runs again", file=sys.stderr)
+            done.discard(cid)
+    return specs
 
 
 def _assemble(run_dir: Path, cfg: CampaignConfig, tasks: dict[str, CellTask],
@@ -438,20 +467,23 @@ def _run_cells(cfg: CampaignConfig, run_dir: Path, fmus: dict[str, dict[str, Any
                tasks: dict[str, CellTask], depends: dict[str, list[str]], jobs: int,
                early: Any, progress: bool, start: float) -> Path:
     """The cells not yet done (damaged finished cells again), then the tables and metadata."""
-    done, damaged = verify_finished(run_dir, tasks, depends)
+    done, damaged = verify_finished(run_dir, tasks)
     for cid, why in damaged.items():
         print(f"fxbench run: cell {cid} of {run_dir} is damaged ({why}); it runs again",
               file=sys.stderr)
         shutil.rmtree(cell_dir(run_dir, cid))
+    try:
+        specs = _kept_specs(run_dir, tasks, depends, done)
+    except BaseException:
+        if early is not None:
+            early.shutdown(cancel=True)
+        raise
     _write_plan(run_dir, tasks, done)
     todo = [cid for cid in tasks if cid not in done]
     executor = early or make_executor(min(jobs, max(1, len(todo))), None)
     bars = CellProgress({cid: t.total_samples() for cid, t in tasks.items()}, done, progress)
     sched = None
     try:
-        todo_deps = {dep for cid in todo for dep in depends[cid]}  # cells kept without traces
-        specs = {cid: _spec_from_files(tasks[cid], run_dir) for cid in done  # have none to run
-                 if tasks[cid].kind == "identification" and cid in todo_deps}
         sched = CellScheduler(tasks, depends, done, specs, executor, run_dir, bars)
         sched.run()
     except KeyboardInterrupt:
