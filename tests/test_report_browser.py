@@ -286,12 +286,11 @@ JS_LINKS = """JSON.stringify(Array.from(document.querySelectorAll('p.wheels a'))
 def test_cell_pages_draw_every_wheel(browser, fixture_report):
     load(browser, fixture_report)
     links = json.loads(browser.evaluate(JS_LINKS))
-    # a page per shown cell: 9 validation and 3 identification cells, relative links
-    assert len(links) == 9 + 3
+    # a page per four-wheel cell (one plant variant: the others are drawn whole), relative links
+    assert len(links) == 6
     assert all(not ln["href"].startswith(("/", "file:", "http")) for ln in links)
-    four = [ln for ln in links if ln["cell"].startswith(("jturn", "sine_steering"))]
-    assert len(four) == 6
-    for link in four[:2]:
+    assert all(ln["cell"].startswith(("jturn", "sine_steering")) for ln in links)
+    for link in links[:2]:
         console, network = problems_in(browser.navigate(link["url"]), link["url"])
         assert console == [] and network == []
         plots = json.loads(browser.evaluate(JS_PLOTS))

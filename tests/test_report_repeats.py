@@ -128,11 +128,13 @@ def test_figures_of_one_repeat_per_cell(repeats_run):
     _, _, text, s = repeats_run
     # 2 manoeuvres x 2 cases x 2 variants validation cells, one repeat each, and dyno_ident in
     # 2 cases x 2 variants: index.html draws the first variant's, one wheel each (jturn FL, the
-    # dynamometer's one), and links the page of every cell (all wheels)
+    # dynamometer's one), and links a page for every cell not drawn whole (every wheel): the
+    # nominal jturn cells (2) and every deviated cell (2 jturn, 2 dynamometer, 2 identification)
     assert text.count('class="wfig') == 2 * 2 + 2
-    assert len(re.findall(r'<p class="wheels note"><a href="pages/[^"]+\.html"', text)) == 2 * 2 * 2 + 2 * 2
+    assert len(re.findall(r'<p class="wheels note"><a href="pages/[^"]+\.html"', text)) == 2 + 6
     pages = sorted(p.name for p in (repeats_run[0] / "pages").iterdir())
-    assert len(pages) == 12 and all(p.endswith("__r0.html") for p in pages)
+    assert len(pages) == 8 and all(p.endswith("__r0.html") for p in pages)
+    assert sum("deviated" in p for p in pages) == 6
     page = (repeats_run[0] / "pages" / "jturn__noise__deviated__r0.html").read_text(encoding="utf-8")
     assert page.count('<figure class="wfig single"') == 4 and 'href="../index.html#tr-jturn"' in page
     assert "jturn \u00b7 with noise \u00b7 plant variant deviated \u00b7 repeat 0 of 0..3" in text

@@ -343,8 +343,8 @@ def _traces_section(run: RunData, stats: RunStatistics,
     every wheel of each four-wheel cell is added to it (path relative to index.html -> HTML)."""
     out = ['<section id="traces"><h2>Fx traces</h2>',
            '<p class="note">True Fx (black) against every estimate, for wheel FL here (the '
-           "dynamometer runs have one wheel); every wheel of a cell is on its own page, linked "
-           "under its figure. Right: zoom on the "
+           "dynamometer runs have one wheel); every wheel of a four-wheel cell is on the cell's "
+           "own page, linked under its figure. Right: zoom on the "
            "interesting window (shaded yellow on the left), taken from the scenario metadata "
            "when it names one, otherwise the window of the largest |dFx/dt| after the first 5 % "
            "of the run. Below: the error estimate \u2212 true. Traces are decimated for "
@@ -383,32 +383,29 @@ def _traces_section(run: RunData, stats: RunStatistics,
         window = zoom_window(t, true, _hint(cell))
         methods = [m for m in methods if all(f"fx_{m}_{w}" in traces.columns for w in wheels)]
         inline = cell.variant == first_variant
-        page_figures = []
-        for w in wheels if pages is not None else ():
+        paged = pages is not None and (len(wheels) > 1 or not inline)  # else: all inline
+        shown = []
+        for w in wheels if paged else wheels[:1] if inline else ():
             ident = f"fx-{slug(cell.cell_id)}-{w}"
             fig = fx_figure(traces, w, methods, ident,
-                            f"Fx {cell.manoeuvre} {cell.case} wheel {w}", window)
-            page_figures.append(_trace_figure(cell, fig, ident))
+                            f"Fx {cell.manoeuvre} {cell.case} wheel {w}", window, FIGURE_PER_PX)
+            shown.append(_trace_figure(cell, fig, ident))
         if inline:
-            ident = f"fx-{slug(cell.cell_id)}-{wheels[0]}"
-            fig = fx_figure(traces, wheels[0], methods, ident, f"Fx {cell.manoeuvre} {cell.case} "
-                            f"wheel {wheels[0]}", window, INLINE_PER_PX)
-            out.append(_trace_figure(cell, fig, ident))
+            out.append(shown[0])
             figures += 1
-        if pages is not None:
+        if paged:
             page = cell_page_path(cell.cell_id)
-            pages[page] = _cell_page(run, cell, stats, page_figures)
+            pages[page] = _cell_page(run, cell, stats, shown)
             what = f"every wheel ({', '.join(wheels)})" if len(wheels) > 1 else "wheel " + wheels[0]
             out.append(f'<p class="wheels note"><a href="{esc(page)}" data-cell="'
-                       f'{esc(cell.cell_id)}">{esc(cell.cell_id)}: {esc(what)}, full resolution'
-                       "</a></p>")
+                       f'{esc(cell.cell_id)}">{esc(cell.cell_id)}: {esc(what)}</a></p>')
     out.append("</section>")
     return "".join(out), figures
 
 
-#: decimation of the figures drawn in index.html (intervals per pixel: 0.5, the minimum and
-#: maximum of every two pixel columns); the per-cell pages draw every pixel column
-INLINE_PER_PX = 0.5
+#: decimation of the report's figures (intervals per pixel: 0.5, the minimum and maximum of
+#: every two pixel columns, which halves the page's size and keeps every peak)
+FIGURE_PER_PX = 0.5
 
 
 def _trace_figure(cell: CellStatus, fig, ident: str) -> str:
@@ -473,27 +470,29 @@ def _identification_section(run: RunData, stats: RunStatistics,
             out.append(f'<p class="note">No eigenvalue trajectories ({esc(why)}).</p>')
             continue
         wheels = [w for w in ("FL", "FR", "RL", "RR") if w in set(rows["wheel"].unique())]
+        inline = cell.variant == first_variant
+        paged = pages is not None and (len(wheels) > 1 or not inline)  # else: all inline
         page_figures = []
         for w in wheels:
             fid = f"eig-{slug(cell.cell_id)}-{w}"
             name = f"eigenvalues {cell.manoeuvre} {cell.case} wheel {w}"
-            cls = "wfig single" if len(wheels) == 1 else "wfig"
+            if not (inline or paged):
+                continue
+            svg = eigen_figure(rows[rows["wheel"] == w], fid, name, FIGURE_PER_PX)
             caption = f"<figcaption>{esc(cell.cell_id)}, wheel {w}.</figcaption></figure>"
-            if pages is not None:
+            if paged:
                 page_figures.append(f'<figure class="wfig single" data-wheel="{w}" '
-                                    f'id="{esc(fid)}">{eigen_figure(rows[rows["wheel"] == w], fid, name)}'
-                                    + caption)
-            if cell.variant == first_variant:
-                svg = eigen_figure(rows[rows["wheel"] == w], fid, name, INLINE_PER_PX)
+                                    f'id="{esc(fid)}">{svg}' + caption)
+            if inline:
+                cls = "wfig single" if len(wheels) == 1 else "wfig"
                 figures += 1
                 out.append(f'<figure class="{cls}" data-wheel="{w}" id="{esc(fid)}">{svg}' + caption)
-        if pages is not None:
+        if paged:
             page = cell_page_path(cell.cell_id)
             pages[page] = _cell_page(run, cell, stats, page_figures, "Eigenvalues",
                                      "../index.html#identification")
             out.append(f'<p class="wheels note"><a href="{esc(page)}" data-cell="'
-                       f'{esc(cell.cell_id)}">{esc(cell.cell_id)}: eigenvalues at full '
-                       "resolution</a></p>")
+                       f'{esc(cell.cell_id)}">{esc(cell.cell_id)}: eigenvalues</a></p>')
     if not icells:
         out.append('<p class="note">This run has no identification cells.</p>')
     out.append("<h3>Eigenvalue tracking error</h3>"
