@@ -60,7 +60,7 @@ def test_html_is_well_formed_and_self_contained(fixture_run):
         assert not key.startswith("on"), f"inline event handler {key} on <{tag}>"
     assert "http://" not in html_text.replace('xmlns="http://www.w3.org/2000/svg"', "")
     assert "url(http" not in html_text and "@import" not in html_text
-    assert s.count.get("script") == 1 and s.count.get("style") == 1
+    assert s.count.get("script", 0) == 0 and s.count.get("style") == 1  # no script at all
     assert "Content-Security-Policy" in html_text and "default-src 'none'" in html_text
 
 
@@ -176,7 +176,7 @@ def test_markup_in_user_data_is_escaped(tmp_path):
     assert "&lt;script&gt;alert(&quot;x&quot;)&lt;/script&gt;&lt;b&gt;bold&lt;/b&gt;&amp;amp;" \
         in text  # model name in metadata and config
     assert "evil&lt;svg onload=&quot;alert(1)&quot;&gt;" in text   # method id in SVG legend
-    assert s.count.get("script") == 1 and s.count.get("b", 0) == 0
+    assert s.count.get("script", 0) == 0 and s.count.get("b", 0) == 0
     assert not [a for a in s.attrs if a[1].startswith("on")]
     assert s.errors == []
     for chunk in text.split("<svg ")[1:]:
