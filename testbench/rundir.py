@@ -64,6 +64,7 @@ __all__ = [
     "finished_cells",
     "cell_file_problems",
     "config_as_run",
+    "STORAGE_KEYS",
     "metrics_tables_problem",
     "ESTIMATORS_FILE",
     "read_estimator_record",
@@ -639,12 +640,19 @@ def metrics_tables_problem(run: "RunData") -> str | None:
     return None
 
 
+#: ``[campaign]`` keys that say only what a run keeps, not what it computes: a run from before
+#: them (or resumed with another value) ran the same cells with the same results
+STORAGE_KEYS = ("traces", "trace_precision")
+
+
 def config_as_run(config: dict[str, Any]) -> dict[str, Any]:
     """A resolved configuration without what only judges a run (``[[criteria]]`` and
-    ``[campaign].compare``), which may be edited after the run; the rest is what ran."""
+    ``[campaign].compare``), which may be edited after the run, and without what only says
+    what it keeps (:data:`STORAGE_KEYS`); the rest is what ran."""
     out = {k: v for k, v in config.items() if k != "criteria"}
     if isinstance(out.get("campaign"), dict):
-        out["campaign"] = {k: v for k, v in out["campaign"].items() if k != "compare"}
+        out["campaign"] = {k: v for k, v in out["campaign"].items()
+                           if k != "compare" and k not in STORAGE_KEYS}
     return out
 
 

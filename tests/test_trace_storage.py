@@ -283,3 +283,39 @@ def test_compare_works_on_runs_without_every_trace(finished, tmp_path):
     assert len(csv) > 0 and set(csv.verdict) == {"unchanged"}
     # the overlays come from the lowest repeat's traces, which "first" keeps
     assert (copy / "compare" / "index.html").is_file()
+
+
+def test_a_run_from_before_the_storage_keys_resumes_and_compares(finished, tmp_path, capsys):
+    """A run directory written before [campaign] traces existed (its recorded configuration
+    without the key, which the default now adds) is resumed and compared as before."""
+    setting, run_dir = finished
+    old = tmp_path / run_dir.name
+    shutil.copytree(run_dir, old)
+    cfg = (old / "config.toml").read_text()
+    (old / "config.toml").write_text("\n".join(ln for ln in cfg.splitlines()
+                                               if not ln.startswith(("traces =", "trace_precision ="))) + "\n")
+    meta = json.loads((old / "metadata.json").read_text())
+    for key in ("traces", "trace_precision"):
+        meta["config"]["campaign"].pop(key, None)
+    (old / "metadata.json").write_text(json.dumps(meta))
+    csv = (old / "metrics.csv").read_bytes()
+    shutil.rmtree(old / "cells" / "tiny_turn__clean__r0")
+    code = cli_main(["run", "--resume", str(old), "--jobs", "1", "--no-progress"])
+    assert code == 0, capsys.readouterr().err
+    assert (old / "metrics.csv").read_bytes() == csv
+    assert cli_main(["compare", str(old), str(run_dir)]) == 0, capsys.readouterr().err
+
+
+def test_a_cell_run_again_leaves_no_file_of_its_earlier_try(finished, tmp_path, capsys):
+    setting, run_dir = finished
+    copy = tmp_path / run_dir.name
+    shutil.copytree(run_dir, copy)
+    d = copy / "cells" / "tiny_turn__clean__r1"
+    (d / "status.json").unlink()  # interrupted before its status: it runs again
+    (d / "traces.parquet").write_bytes(b"left by an earlier try")
+    (d / "stale.txt").write_text("x")
+    assert cli_main(["run", "--resume", str(copy), "--jobs", "1", "--no-progress"]) == 0, \
+        capsys.readouterr().err
+    status = json.loads((d / "status.json").read_text())
+    assert {p.name for p in d.iterdir()} == set(status["files"]) | {"status.json"}
+    assert (d / "traces.parquet").is_file() == keeps_traces(setting, 1)

@@ -31,6 +31,9 @@ def write_outcome(run_dir: Path, out: CellOutcome) -> None:
     """The files of one finished cell; ``status.json`` last (it marks the cell finished)."""
     d = cell_dir(run_dir, out.cell_id)
     d.mkdir(parents=True, exist_ok=True)
+    for old in d.iterdir():  # left by an earlier try of the cell (--resume): not this outcome's
+        if old.is_file() and old.name not in out.files and old.name != "status.json":
+            old.unlink()
     for name, data in out.files.items():  # encoded where the cell ran (cells.encode_files)
         atomic_write_bytes(d / name, data)
     if out.traces is not None:

@@ -54,7 +54,8 @@ __all__ = [
 #: configuration keys that change how a run is presented, not what it computes
 PRESENTATION = ("campaign.name", "campaign.description", "campaign.compare", "criteria",
                 "campaign.scenario_dirs", "plants.*.fmu", "plants.*.signals",
-                "estimator_fmus.*.fmu", "estimators.*.path")
+                "estimator_fmus.*.fmu", "estimators.*.path",
+                "campaign.traces", "campaign.trace_precision")  # what a run keeps, not computes
 #: configuration keys that select cells; compared cell by cell (a missing cell is named)
 SELECTIONS = ("campaign.methods", "campaign.manoeuvres", "campaign.cases", "campaign.variants",
               "campaign.repeats", "campaign.seed")
