@@ -319,3 +319,25 @@ def test_a_cell_run_again_leaves_no_file_of_its_earlier_try(finished, tmp_path, 
     status = json.loads((d / "status.json").read_text())
     assert {p.name for p in d.iterdir()} == set(status["files"]) | {"status.json"}
     assert (d / "traces.parquet").is_file() == keeps_traces(setting, 1)
+
+
+def test_resume_runs_an_identification_cell_whose_plant_fails_to_replay(finished, tmp_path, capsys,
+                                                                         monkeypatch):
+    setting, run_dir = finished
+    if keeps_traces(setting, 1):
+        pytest.skip(f"traces = {setting!r} keeps the identification traces of repeat 1")
+    from testbench.campaign import runner
+
+    def broken(task):
+        raise RuntimeError("the FMU could not be loaded")
+
+    monkeypatch.setattr(runner, "replay_training", broken)
+    copy = tmp_path / run_dir.name
+    shutil.copytree(run_dir, copy)
+    csv = (copy / "metrics.csv").read_bytes()
+    shutil.rmtree(copy / "cells" / "tiny_dyno__noise__r1")
+    assert cli_main(["run", "--resume", str(copy), "--jobs", "1", "--no-progress"]) == 0
+    err = capsys.readouterr().err
+    assert ("cell tiny_ident__noise__r1 of" in err and "cannot simulate its training data again "
+            "(RuntimeError: the FMU could not be loaded); it runs again" in err), err
+    assert (copy / "metrics.csv").read_bytes() == csv

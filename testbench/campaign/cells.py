@@ -477,13 +477,13 @@ def encode_files(out: CellOutcome, keep_traces: bool = True, precision: str = "f
 
     The cell's rows of the metrics table (``out.metrics``) are encoded as ``metrics.parquet``.
     With ``keep_traces=False`` the traces are dropped instead of encoded, unless the metrics
-    could not be computed (then the traces are kept: the assembly computes the rows from them
-    and reports the problem; they are then stored in float64 whatever ``precision``: with
-    ``"float32"`` the estimate columns are stored rounded to float32, the metrics having been
-    computed from the float64 values). An identification cell without traces records the
-    content hash of its training data (``training_hash``: :func:`training_hash`), which
-    ``--resume`` simulates again to fit its validation cells (:func:`replay_training`).
-    ``out.info["traces_kept"]`` records whether the traces were kept."""
+    could not be computed (then the traces are kept, in full precision: the assembly computes
+    the rows from them and reports the problem). With ``precision="float32"`` the estimate
+    columns are stored rounded to float32 (the metrics were computed from the float64 values
+    before). An identification cell without traces records the content hash of its training
+    data (``training_hash``: :func:`training_hash`), which ``--resume`` simulates again to fit
+    its validation cells (:func:`replay_training`). ``out.info["traces_kept"]`` records whether
+    the traces were kept."""
     if out.metrics is not None:
         out.files[CELL_METRICS_FILE] = parquet_bytes(out.metrics)
     if out.traces is not None:

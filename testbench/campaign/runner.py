@@ -238,14 +238,18 @@ def _spec_from_files(task: CellTask, run_dir: Path) -> dict[str, Any]:
     Raises
     ------
     CampaignError
-        The training data simulated again differ from the ones the cell recorded.
+        The training data cannot be simulated again, or differ from the ones the cell recorded.
     """
     d = cell_dir(run_dir, task.cell_id)
     kept = d / "traces.parquet"
     if kept.is_file():
         traces = read_parquet(kept)
     else:  # [campaign] traces: simulated again, checked against the recorded content hash
-        traces = replay_training(task)
+        try:
+            traces = replay_training(task)
+        except Exception as exc:  # the plant or an FMU failed: the cell runs again, and says why
+            raise CampaignError(f"cannot simulate its training data again ({type(exc).__name__}: "
+                                f"{exc})") from exc
         recorded = read_json(d / "status.json").get("training_hash")
         if training_hash(traces) != recorded:
             raise CampaignError("its training data simulated again differ from the ones it "
