@@ -49,8 +49,9 @@ def bench_cells(duration: float) -> None:
                                          solver=cfg.solver))
     t_sim = time.perf_counter() - t0
     t0 = time.perf_counter()
-    _, fits, _, failed = tune_and_fit(traces, cfg.methods, {m: cfg.grid_points(m) for m in cfg.methods},
-                                      cfg.tuning_metric, ident.dt, params)
+    _, fits, _, failed = tune_and_fit(traces, cfg.methods, {m: cfg.tuning_spec(m) for m in cfg.methods},
+                                      cfg.tuning_metric, ident.dt, params, budget=cfg.tuning_budget,
+                                      seed=cell_seed(cfg.seed, ident.seed))
     t_tune = time.perf_counter() - t0
     print(f"identification cell {cell_id_of(ident.name, 'clean')}: {ident.duration:.1f} s simulated "
           f"in {t_sim:.2f} s; tuning ({cfg.tuning_budget} points x {len(cfg.methods)} methods) "

@@ -36,45 +36,45 @@ CONFIG = """
     [tuning]
     budget = 1
     metric = "rmse"
-    [tuning.grid.cffsir]
+    [tuning.space.cffsir]
     [tuning.fixed.cffsir]
     block_rows = 5
     window = 200
     update_every = 10
     online = true
-    [tuning.grid.csir]
+    [tuning.space.csir]
     [tuning.fixed.csir]
     block_rows = 5
     window = 200
     update_every = 10
     online = false
-    [tuning.grid.aff]
+    [tuning.space.aff]
     [tuning.fixed.aff]
     block_rows = 5
     window = 200
     update_every = 10
     online = false
     kp_scale = 0.2
-    [tuning.grid.rls]
+    [tuning.space.rls]
     [tuning.fixed.rls]
     beta = 0.999
     update_every = 10
     prefilter = 10.0
     online = false
-    [tuning.grid.riv]
+    [tuning.space.riv]
     [tuning.fixed.riv]
     update_every = 10
     iv_lag = 1
     online = false
     kp_scale = 0.3
-    [tuning.grid.pio_model]
+    [tuning.space.pio_model]
     [tuning.fixed.pio_model]
     poles = [-120.0, -120.0, -400.0]
     kp_scale = 0.5
-    [tuning.grid.pi_classic]
+    [tuning.space.pi_classic]
     [tuning.fixed.pi_classic]
     poles = [-60.0, -60.0, -200.0]
-    [tuning.grid.kalman]
+    [tuning.space.kalman]
     [tuning.fixed.kalman]
     fx_rate_std = 2000.0
 """

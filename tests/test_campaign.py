@@ -346,8 +346,21 @@ def _cfg_file(tmp_path, text):
         ('[campaign]\nidentification = "jturn"\nmanoeuvres = ["jturn"]\n', r"must be an identification run"),
         ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["dyno_ident"]\n', r"manoeuvres must be validation"),
         ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["csir", "kalman"]\n'
-         '[tuning]\nbudget = 2\n[tuning.grid.csir]\nwindow = [100, 200]\n[tuning.grid.kalman]\nfx_rate_std = [1.0]\n',
-         r"\[tuning.grid.kalman\]: 1 grid point\(s\), but the budget is 2"),
+         '[tuning]\nbudget = 2\n[tuning.grid.csir]\nwindow = [100, 200]\n',
+         r"\[tuning.grid.<method>\]: grids are no longer read; give each tuned hyperparameter's range "
+         r"instead, \[tuning.space.<method>\] knob = \{ low = "),
+        ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["kalman"]\n'
+         '[tuning.space.kalman]\nfx_rate_std = { low = 10.0, high = 1.0 }\n',
+         r"\[tuning.space.kalman\]: method 'kalman', knob 'fx_rate_std': low = 10.0 must be below high = 1.0"),
+        ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["kalman"]\n'
+         '[tuning.space.kalman]\nfx_rate_std = { low = 0.0, high = 1.0, scale = "log" }\n',
+         r"knob 'fx_rate_std': a log scale needs low > 0"),
+        ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["kalman"]\n'
+         '[tuning.space.kalman]\nmy_knob = { high = 1.0 }\n',
+         r"knob 'my_knob': missing 'low' \(only the shared knobs"),
+        ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["pio_model"]\n'
+         '[tuning.space.pio_model]\npole_bandwidth = {}\n[tuning.fixed.pio_model]\npoles = [-1.0, -1.0, -4.0]\n',
+         r"\[tuning.pio_model\]: \['poles'\] both searched"),
         ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\n[plants.Vehicle4WIDEV]\nfmu = "nope.fmu"\n',
          r"FMU file '.*nope.fmu' does not exist"),
         ('[campaign]\nmanoeuvres = []\n', r"\[campaign\].manoeuvres: needs at least one scenario"),
@@ -357,7 +370,8 @@ def _cfg_file(tmp_path, text):
         ('tuning = 3\n[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\n',
          r"\[tuning\]: must be a table"),
     ],
-    ids=["scenario", "method", "key", "case", "ident-kind", "manoeuvre-kind", "budget", "missing-fmu",
+    ids=["scenario", "method", "key", "case", "ident-kind", "manoeuvre-kind", "grid-refused", "space-order",
+         "space-log", "space-missing", "searched-and-fixed", "missing-fmu",
          "no-manoeuvre", "table", "plants-not-table", "tuning-not-table"],
 )
 def test_config_errors_name_the_key_and_the_valid_values(tmp_path, text, match):
@@ -389,7 +403,7 @@ def test_minimal_config_is_the_default_except_the_keys_it_sets(tmp_path):
     assert [s.name for s in mine.manoeuvres] == [s.name for s in default.manoeuvres]
     assert mine.cases == default.cases
     assert (mine.tuning_budget, mine.tuning_metric) == (default.tuning_budget, default.tuning_metric)
-    assert mine.grids == default.grids and mine.fixed == default.fixed
+    assert mine.spaces == default.spaces and mine.fixed == default.fixed
     assert mine.solver == default.solver and mine.plants == default.plants == {}
     changed = ("methods", "seed", "name", "description")
     assert _without(mine.raw, changed) == _without(default.raw, changed)
@@ -403,24 +417,27 @@ def test_user_tables_replace_per_key_per_method_and_lists_whole(tmp_path):
         manoeuvres = ["jturn"]
         [disturbance.interference]
         spike_rate = 3.0
-        [tuning.grid.cffsir]
-        window = [500, 1000]
-        beta = [0.99, 0.999]
-        online = [true, false]
-        [tuning.grid.kalman]
-        fx_rate_std = [100.0, 200.0, 400.0, 800.0, 1600.0, 3200.0, 6400.0, 12800.0]
+        [tuning.space.cffsir]
+        window = { low = 500, high = 1000, integer = true }
+        memory_time = {}
+        [tuning.space.kalman]
+        fx_rate_std = { low = 100.0, high = 12800.0, scale = "log" }
     """))
     cfg, default = load_config(p), load_config(None)
     assert [s.name for s in cfg.manoeuvres] == ["jturn"]  # a list is replaced, not merged
     intf, dint = cfg.cases[2].interference, default.cases[2].interference
     assert intf.spike_rate == 3.0 and intf.burst_rate == dint.burst_rate and intf.offset_max == dint.offset_max
-    # a method the user tunes: its default grid AND fixed tables are replaced (no stale 'window' fixed)
-    assert cfg.grids["cffsir"] == {"window": [500, 1000], "beta": [0.99, 0.999], "online": [True, False]}
+    # a method the user tunes: its default space AND fixed tables are replaced (no stale 'window' fixed)
+    assert cfg.spaces["cffsir"] == {
+        "window": {"low": 500.0, "high": 1000.0, "scale": "log", "integer": True},  # shared scale
+        "memory_time": {"low": 0.05, "high": 100.0, "scale": "log", "integer": False}}  # shared range
     assert "cffsir" not in cfg.fixed
-    assert cfg.grids["kalman"] == {"fx_rate_std": [100.0 * 2**k for k in range(8)]}  # no default meas_std
+    assert cfg.spaces["kalman"] == {"fx_rate_std": {"low": 100.0, "high": 12800.0, "scale": "log",
+                                                    "integer": False}}
+    assert "kalman" not in cfg.fixed  # no default meas_std
     for m in ("csir", "aff", "pio_model", "pi_classic"):  # the others keep the default's
-        assert cfg.grids[m] == default.grids[m] and cfg.fixed.get(m) == default.fixed.get(m)
-    assert all(len(cfg.grid_points(m)) == cfg.tuning_budget == 8 for m in cfg.methods)
+        assert cfg.spaces[m] == default.spaces[m] and cfg.fixed.get(m) == default.fixed.get(m)
+    assert cfg.tuning_budget == default.tuning_budget == 48
 
 
 def test_unknown_key_in_a_minimal_config_names_the_file_and_the_key(tmp_path):
@@ -433,10 +450,11 @@ def test_unknown_key_in_a_minimal_config_names_the_file_and_the_key(tmp_path):
         load_config(p)
 
 
-def test_user_budget_without_grids_is_refused_by_the_fairness_rule(tmp_path):
-    p = _cfg_file(tmp_path, "[tuning]\nbudget = 4\n")
-    with pytest.raises(ConfigError, match=r"\[tuning.grid.cffsir\]: 8 grid point\(s\), but the budget is 4"):
-        load_config(p)
+def test_a_user_budget_applies_to_every_method_alike(tmp_path):
+    cfg = load_config(_cfg_file(tmp_path, "[tuning]\nbudget = 4\n"))
+    assert cfg.tuning_budget == 4 and cfg.spaces == load_config(None).spaces
+    with pytest.raises(ConfigError, match=r"\[tuning\].budget: expected an integer >= 1"):
+        load_config(_cfg_file(tmp_path, "[tuning]\nbudget = 0\n"))
 
 
 @pytest.mark.parametrize("quick", [False, True])
@@ -451,7 +469,7 @@ def test_resolved_config_round_trips_through_load_config(tmp_path, quick):
     again = load_config(run / "config.toml")
     assert again.raw == cfg.raw
     assert (again.name, again.methods, again.seed, again.quick) == ("mine", ("csir",), 11, quick)
-    assert again.grids == cfg.grids and again.fixed == cfg.fixed and again.cases == cfg.cases
+    assert again.spaces == cfg.spaces and again.fixed == cfg.fixed and again.cases == cfg.cases
     assert again.identification == cfg.identification and again.manoeuvres == cfg.manoeuvres
 
 
@@ -460,7 +478,13 @@ def test_default_and_quick_configs():
     assert [s.name for s in full.manoeuvres] == ["dyno_valid", "jturn", "sine_steer"]
     assert [c.name for c in full.cases] == ["clean", "noise", "interference"]
     assert set(full.methods) == {"cffsir", "csir", "aff", "rls", "riv", "pio_model", "pi_classic", "kalman"}
-    assert all(len(full.grid_points(m)) == full.tuning_budget for m in full.methods)  # same budget
+    # one budget for all; every observer-based method searches the same pole bandwidth and kp_scale
+    assert full.tuning_budget == 48
+    observers = [m for m in full.methods if m not in ("kalman",)]
+    assert all(full.spaces[m]["pole_bandwidth"] == {"low": 2.0, "high": 2000.0, "scale": "log",
+                                                   "integer": False} for m in observers)
+    assert all(full.spaces[m]["kp_scale"]["low"] == 0.0 and full.spaces[m]["kp_scale"]["high"] == 1.0
+               for m in observers if m != "pi_classic")
     assert quick.identification.duration < full.identification.duration
     assert all(q.duration < f.duration for q, f in zip(quick.manoeuvres, full.manoeuvres))
     with pytest.raises(ConfigError, match="does not exist"):

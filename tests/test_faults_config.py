@@ -99,21 +99,27 @@ def test_identified_methods_need_the_identification_sample_time(tmp_path):
 
 
 # ------------------------------------------------------------------------------ tuning points
+# both ends of every search space are built before the first cell (testbench.campaign.preflight)
+W = "window = { low = 100, high = 200, integer = true }"
+
+
 @pytest.mark.parametrize("old, new, match", [
-    ("window = [100, 200]", "window = [1, 200]",
-     r"\[tuning\] csir, grid point 1 of 2 \{.*'window': 1\}: window=1 is too small for block_rows=5"),
-    ("block_rows = 5", "block_rows = 1000000", r"\[tuning\] csir, grid point 1 of 2 .*window=100 is too small"),
-    ("window = [100, 200]", "window = [10000000000, 200]",
-     r"\[tuning\] csir, grid point 1 of 2 .* window=10000000000 would need .* TiB of memory"),
-    ("fx_rate_std = [1000.0, 8000.0]", "fx_rate_std = [-1.0, 8000.0]",
-     r"\[tuning\] kalman, grid point 1 of 2 \{'fx_rate_std': -1\.0\}: fx_rate_std must be finite and >= 0"),
-    ("poles = [[-60.0, -60.0, -200.0], [-120.0, -120.0, -400.0]]",
-     "poles = [[60.0, 60.0, 200.0], [-120.0, -120.0, -400.0]]",
-     r"\[tuning\] pio_model, grid point 1 of 2 .*poles must have negative real parts"),
+    (W, "window = { low = 1, high = 200, integer = true }",
+     r"\[tuning\] csir, every knob at its low end \{'window': 1\}: window=1 is too small for block_rows=5"),
+    ("block_rows = 5", "block_rows = 1000000",
+     r"\[tuning\] csir, every knob at its low end .*window=100 is too small"),
+    (W, "window = { low = 100, high = 10000000000, integer = true }",
+     r"\[tuning\] csir, every knob at its high end .* window=10000000000 would need .* TiB of memory"),
+    ('fx_rate_std = { low = 1000.0, high = 8000.0, scale = "log" }',
+     'fx_rate_std = { low = -1.0, high = 8000.0, scale = "linear" }',
+     r"\[tuning\] kalman, every knob at its low end \{'fx_rate_std': -1\.0\}: fx_rate_std must be finite and >= 0"),
+    ('pole_bandwidth = { low = 60.0, high = 120.0, scale = "log" }',
+     'pole_bandwidth = { low = -60.0, high = 120.0, scale = "linear" }',
+     r"\[tuning\] pio_model, every knob at its low end .*poles must have negative real parts"),
     ("update_every = 10", 'update_every = 10\nfx_alignment = "centre"',
-     r"\[tuning\] csir, grid point 1 of 2 .*fx_alignment must be one of \['zoh', 'midpoint'\], got 'centre'"),
+     r"\[tuning\] csir, every knob at its low end .*fx_alignment must be one of \['zoh', 'midpoint'\], got 'centre'"),
     ("update_every = 10", "update_every = 10\nkp_scale = 3.0",
-     r"\[tuning\] csir, grid point 1 of 2 .*kp_scale must be in \[0, 1\], got 3\.0"),
+     r"\[tuning\] csir, every knob at its low end .*kp_scale must be in \[0, 1\], got 3\.0"),
 ], ids=["window-1", "block-rows-huge", "window-terabytes", "kalman-negative-std", "poles-unstable",
         "fx-alignment", "kp-scale"])
 def test_every_tuning_point_is_built_before_the_first_cell(tmp_path, old, new, match):

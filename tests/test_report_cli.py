@@ -27,14 +27,14 @@ repeats = 1
 [tuning]
 budget = 2
 metric = "rmse"
-[tuning.grid.cffsir]
-beta = [0.995, 0.999]
+[tuning.space.cffsir]
+memory_time = { low = 0.2, high = 1.0, scale = "log" }
 [tuning.fixed.cffsir]
 window = 1000
 block_rows = 10
 update_every = 10
-[tuning.grid.csir]
-window = [500, 1000]
+[tuning.space.csir]
+window = { low = 500, high = 1000, integer = true }
 [tuning.fixed.csir]
 block_rows = 10
 update_every = 10

@@ -29,15 +29,15 @@ TINY_CONFIG = """
     [tuning]
     budget = 2
     metric = "rmse"
-    [tuning.grid.csir]
-    window = [100, 200]
+    [tuning.space.csir]
+    window = {{ low = 100, high = 200, integer = true }}
     [tuning.fixed.csir]
     block_rows = 5
     update_every = 10
-    [tuning.grid.pio_model]
-    poles = [[-60.0, -60.0, -200.0], [-120.0, -120.0, -400.0]]
-    [tuning.grid.kalman]
-    fx_rate_std = [1000.0, 8000.0]
+    [tuning.space.pio_model]
+    pole_bandwidth = {{ low = 60.0, high = 120.0, scale = "log" }}
+    [tuning.space.kalman]
+    fx_rate_std = {{ low = 1000.0, high = 8000.0, scale = "log" }}
 """
 TINY_CELLS = [f"{m}__{c}" for m in ("tiny_ident", "tiny_dyno", "tiny_turn") for c in ("clean", "noise")]
 

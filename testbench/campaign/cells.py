@@ -66,9 +66,12 @@ class CellTask:
         Plant integrator.
     params : EDWMParams
         Nominal EDWM parameters: what the model-based methods are given.
-    grids : dict method -> list of points
-        Identification cells: the tuning grid.
+    spaces : dict method -> {"space": knob -> range, "fixed": keyword -> value}
+        Identification cells: what the tuner searches per method
+        (:meth:`testbench.campaign.config.CampaignConfig.tuning_spec`).
     tuning_metric : str
+    tuning_budget : int
+        Identification cells: the tuner's evaluations per method.
     ident_spec : dict or None
         Validation cells: what the identification cell of the same case chose:
         ``{"data": {"U", "Fx", "i", "w"} training arrays, "chosen": {method: point},
@@ -111,8 +114,9 @@ class CellTask:
     signals: str | None
     solver: str
     params: EDWMParams
-    grids: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
+    spaces: dict[str, dict[str, Any]] = field(default_factory=dict)
     tuning_metric: str = "rmse"
+    tuning_budget: int = 1
     ident_spec: dict[str, Any] | None = None
     progress: Any = None
     variant: str = "nominal"
@@ -348,8 +352,9 @@ def _identification(task: CellTask, progress: _Progress) -> CellOutcome:
         traces = simulate(task.scenario, task.case, task.seed, _plant_factory(task), None, (), progress)
     with plugin_context(task.plugins, training_data(traces)):
         tuning, fits, heldout, failed = tune_and_fit(
-            traces, task.methods, task.grids, task.tuning_metric, Ts, task.params,
+            traces, task.methods, task.spaces, task.tuning_metric, Ts, task.params,
             truth_params=task.truth,  # identification quality against the plant's own model
+            budget=task.tuning_budget, seed=task.seed,
         )
     held = traces["segment"].to_numpy() == traces["segment"].max()
     for m in task.methods:

@@ -30,9 +30,11 @@ Schema (all keys; the built-in ``default.toml`` next to this file is the paper's
     spike_rate = 10.0 ...
 
     [tuning]                       # the fair-evaluation procedure (docs/runs.md)
-    budget = 4                     # grid points evaluated per method (the same for all)
+    budget = 48                    # evaluations of the tuner per method (the same for all)
     metric = "rmse"                # score on the held-out identification run
-    [tuning.grid.<method>]         # hyperparameter -> list of values; product = budget points
+    [tuning.space.<method>]        # knob = { low = ..., high = ..., scale = "log" }: the ranges
+                                   # searched (testbench.campaign.search_space; without the
+                                   # table, the method's default space)
     [tuning.fixed.<method>]        # hyperparameters held fixed (not tuned)
 
     [[criteria]]                   # acceptance criteria, evaluated by testbench.report
@@ -53,7 +55,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import itertools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -68,6 +69,7 @@ from ..rundir import TRACE_PRECISIONS, TRACES, TRACES_DEFAULT
 from ..scenarios import Scenario, ScenarioError, available_scenarios, load_scenario
 from ..tomlfile import read_toml
 from .plugins import read_plugins
+from .search_space import SpaceError, check_space, default_space, hyperparameters
 
 __all__ = ["ConfigError", "CampaignConfig", "DEFAULT_CONFIG", "VARIANTS", "load_config", "merge_over_default"]
 
@@ -99,7 +101,7 @@ _CAMPAIGN_KEYS = {
     "traces": str,     # which cells keep their traces (testbench.rundir.TRACES)
     "trace_precision": str,   # testbench.rundir.TRACE_PRECISIONS
 }
-_TUNING_KEYS = {"budget", "metric", "grid", "fixed"}
+_TUNING_KEYS = {"budget", "metric", "space", "fixed"}
 _TUNING_METRICS = ("rmse", "mae", "mse", "max_abs")
 
 
@@ -124,8 +126,10 @@ class CampaignConfig:
     seed : int
     solver : str
     tuning_budget : int
+        Evaluations of the tuner per method.
     tuning_metric : str
-    grids : dict method -> dict hyperparameter -> list
+    spaces : dict method -> dict knob -> {"low", "high", "scale", "integer"}
+        The search space of every method (``[tuning.space.<method>]`` or its default).
     fixed : dict method -> dict hyperparameter -> value
     quick : bool
     plants : dict plant -> {"fmu": str, "signals": str or None}
@@ -165,7 +169,7 @@ class CampaignConfig:
     solver: str
     tuning_budget: int
     tuning_metric: str
-    grids: dict[str, dict[str, list]]
+    spaces: dict[str, dict[str, dict[str, Any]]]
     fixed: dict[str, dict[str, Any]]
     quick: bool
     plants: dict[str, dict[str, Any]]
@@ -184,12 +188,11 @@ class CampaignConfig:
         """The built-in methods, then the estimator FMUs' ids (the methods scored)."""
         return self.methods + tuple(self.estimator_fmus)
 
-    def grid_points(self, method: str) -> list[dict[str, Any]]:
-        """The hyperparameter points of ``method`` (product of its grid, plus fixed values)."""
-        grid = self.grids.get(method, {})
-        keys = sorted(grid)
-        fixed = self.fixed.get(method, {})
-        return [dict(fixed, **dict(zip(keys, vals))) for vals in itertools.product(*(grid[k] for k in keys))]
+    def tuning_spec(self, method: str) -> dict[str, Any]:
+        """``{"space": knob -> range, "fixed": keyword -> value}`` of ``method``: what the tuner
+        searches (:func:`testbench.campaign.identification.tune_and_fit`)."""
+        return {"space": copy.deepcopy(self.spaces.get(method, {})),
+                "fixed": copy.deepcopy(self.fixed.get(method, {}))}
 
     def case(self, name: str) -> DisturbanceCase:
         """The disturbance case called ``name``."""
@@ -220,9 +223,9 @@ def merge_over_default(default: dict[str, Any], user: dict[str, Any]) -> dict[st
       lists (``methods``, ``manoeuvres``, ...) are replaced whole, never merged;
     * ``[campaign]`` ``name`` and ``description`` are not inherited: without them the name is the
       file stem and the description empty (the caller fills them in);
-    * ``[tuning.grid.<method>]`` and ``[tuning.fixed.<method>]``: per method; a method named in
+    * ``[tuning.space.<method>]`` and ``[tuning.fixed.<method>]``: per method; a method named in
       either table of the user replaces both of the default's tables of that method (its
-      grid and fixed values form one tuning specification); other methods keep the default's;
+      space and fixed values form one tuning specification); other methods keep the default's;
     * ``[plants.<name>]``, ``[estimator_fmus.<id>]``, ``[estimators.<id>]``: per plant or
       estimator, replaced whole;
     * ``[variants.<name>]``: per variant, key by key (a factor the user gives replaces the
@@ -261,9 +264,9 @@ def merge_over_default(default: dict[str, Any], user: dict[str, Any]) -> dict[st
             out[key] = keywise(out.get(key), value, ("interference",))
         elif key == "tuning" and isinstance(value, dict) and isinstance(out.get(key), dict):
             base = out[key]
-            merged = keywise(base, {k: v for k, v in value.items() if k not in ("grid", "fixed")})
-            given = {m for t in ("grid", "fixed") if isinstance(value.get(t), dict) for m in value[t]}
-            for table in ("grid", "fixed"):
+            merged = keywise(base, {k: v for k, v in value.items() if k not in ("space", "fixed")})
+            given = {m for t in ("space", "fixed") if isinstance(value.get(t), dict) for m in value[t]}
+            for table in ("space", "fixed"):
                 if table in value and not isinstance(value[table], dict):
                     merged[table] = value[table]
                     continue
@@ -489,25 +492,33 @@ def _read_disturbance(dist: Any, case_names: list[Any], rd: _Reader) -> list[Dis
 class _TuningTable:
     budget: int
     metric: str
-    grids: dict[str, dict[str, list]]
+    spaces: dict[str, dict[str, dict[str, Any]]]
     fixed: dict[str, dict[str, Any]]
 
 
-def _read_tuning(tuning: Any, methods: list[Any], rd: _Reader) -> _TuningTable:
-    """``[tuning]``, ``[tuning.grid.<method>]``, ``[tuning.fixed.<method>]``; every method of the
-    campaign must have ``budget`` grid points (the fairness rule)."""
+def _read_tuning(tuning: Any, rd: _Reader) -> _TuningTable:
+    """``[tuning]``, ``[tuning.space.<method>]``, ``[tuning.fixed.<method>]``: every method of
+    the campaign gets the same ``budget`` of tuner evaluations (the fairness rule); a method
+    without a space table searches its default space
+    (:func:`testbench.campaign.search_space.default_space`)."""
     where = rd.where
+    if isinstance(tuning, dict) and "grid" in tuning:
+        rd.add(f"{where} [tuning.grid.<method>]: grids are no longer read; give each tuned "
+               "hyperparameter's range instead, [tuning.space.<method>] knob = { low = ..., "
+               "high = ..., scale = \"log\" } (docs/runs.md, section 4), or one value in "
+               "[tuning.fixed.<method>]")
+        tuning = {k: v for k, v in tuning.items() if k != "grid"}
     tuning = rd.table(tuning, f"{where} [tuning]", _TUNING_KEYS)
-    budget = tuning.get("budget", 4)
+    budget = tuning.get("budget", 48)
     if not (isinstance(budget, int) and not isinstance(budget, bool) and budget >= 1):
-        rd.add(f"{where} [tuning].budget: expected an integer >= 1, got {budget!r}")
+        rd.add(f"{where} [tuning].budget: expected an integer >= 1 (evaluations per method), got {budget!r}")
         budget = 1
     metric = tuning.get("metric", "rmse")
     if metric not in _TUNING_METRICS:
         rd.add(f"{where} [tuning].metric: expected one of {list(_TUNING_METRICS)}, got {metric!r}")
-    grids: dict[str, dict[str, list]] = {}
+    given: dict[str, dict[str, Any]] = {}
     fixed: dict[str, dict[str, Any]] = {}
-    for table, target in (("grid", grids), ("fixed", fixed)):
+    for table, target in (("space", given), ("fixed", fixed)):
         section = tuning.get(table, {})
         if not isinstance(section, dict):
             rd.add(f"{where} [tuning.{table}]: must be a table of methods")
@@ -520,24 +531,20 @@ def _read_tuning(tuning: Any, methods: list[Any], rd: _Reader) -> _TuningTable:
                 rd.add(f"{where} [tuning.{table}.{m}]: must be a table")
                 continue
             target[m] = dict(params)
-    for m in methods:
-        if m not in METHODS:  # named once by [campaign].methods; no budget to check
+    spaces: dict[str, dict[str, dict[str, Any]]] = {}
+    for m in METHODS:  # every built-in method, so that the resolved spaces do not depend on [campaign]
+        raw = given.get(m, default_space(m))
+        try:
+            knobs = check_space(m, raw, f"{where} [tuning.space.{m}]:")
+        except SpaceError as exc:
+            rd.add(str(exc))
             continue
-        grid = grids.get(m, {})
-        for k, v in grid.items():
-            if not isinstance(v, list) or not v:
-                rd.add(f"{where} [tuning.grid.{m}].{k}: expected a non-empty list, got {v!r}")
-        sizes = [len(v) for v in grid.values() if isinstance(v, list)]
-        n_points = math.prod(sizes) if sizes else 1
-        if n_points != budget:
-            rd.add(
-                f"{where} [tuning.grid.{m}]: {n_points} grid point(s), but the budget is {budget} "
-                "for every method (same budget for all: the fairness rule)"
-            )
-        overlap = sorted(set(grid) & set(fixed.get(m, {})))
+        spaces[m] = {k: kn.as_dict() for k, kn in knobs.items()}
+        targets = set(hyperparameters(m, {k: kn.low for k, kn in knobs.items()}, {}, 1.0))
+        overlap = sorted((set(knobs) | targets) & set(fixed.get(m, {})))
         if overlap:
-            rd.add(f"{where} [tuning.{m}]: {overlap} both in grid and fixed")
-    return _TuningTable(budget, metric, grids, fixed)
+            rd.add(f"{where} [tuning.{m}]: {overlap} both searched ([tuning.space.{m}]) and fixed")
+    return _TuningTable(budget, metric, spaces, fixed)
 
 
 def _read_plants(raw_plants: Any, rd: _Reader) -> dict[str, dict[str, Any]]:
@@ -649,7 +656,7 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
     camp = _read_quick(raw.get("quick"), _read_campaign(raw, rd), quick, rd)
     dirs, ident, mans = _read_scenarios(camp.raw, quick, rd)
     cases = _read_disturbance(raw.get("disturbance"), camp.case_names, rd)
-    tuning = _read_tuning(raw.get("tuning"), camp.methods, rd)
+    tuning = _read_tuning(raw.get("tuning"), rd)
     plants = _read_plants(raw.get("plants"), rd)
     estimator_fmus = read_estimator_fmus(raw.get("estimator_fmus"), rd.src.parent, rd.where,
                                          METHODS, rd.problems)
@@ -668,7 +675,8 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
               description=description, seed=int(camp.seed), solver=camp.solver,
               cases=list(camp.case_names), methods=list(camp.methods),
               variants=list(camp.variants), repeats=camp.repeats)
-    resolved.setdefault("tuning", {}).update(budget=tuning.budget, metric=tuning.metric)
+    resolved.setdefault("tuning", {}).update(budget=tuning.budget, metric=tuning.metric,
+                                             space=copy.deepcopy(tuning.spaces))
     resolved["criteria"] = criteria
     if plants:
         resolved["plants"] = {k: {kk: vv for kk, vv in v.items() if vv is not None} for k, v in plants.items()}
@@ -690,7 +698,7 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
         solver=camp.solver,
         tuning_budget=tuning.budget,
         tuning_metric=tuning.metric,
-        grids=tuning.grids,
+        spaces=tuning.spaces,
         fixed=fixed,
         quick=bool(quick),
         plants=plants,

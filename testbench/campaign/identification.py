@@ -7,12 +7,15 @@ Procedure of one identification cell (one disturbance case):
    identification scenario from standstill, with sensors and the case's disturbance on the
    voltage, current, wheel speed and on the dynamometer's measured force.
 2. Choose the hyperparameters of every method by the same procedure and the same budget
-   (``[tuning]`` of the campaign; ``docs/runs.md``): the last run is held out; for every grid
-   point the method is fitted on the other runs (the identifier runs over them with the measured
-   force, ``estimators.pipeline.identify``), then run as in validation on the held-out run
+   (``[tuning]`` of the campaign; ``docs/runs.md``): the last run is held out; the tuner
+   (:mod:`testbench.campaign.tuner`) searches the method's knobs over their ranges
+   (:mod:`testbench.campaign.search_space`); for every point it tries, the method is fitted on
+   the other runs (the identifier runs over them with the measured force,
+   ``estimators.pipeline.identify``; one fit per identifier setting, shared by the points that
+   differ in the observer's knobs only), then run as in validation on the held-out run
    (``update(U, i, w)``, no force given) and scored by the ``[tuning].metric`` of its estimate
    against the *measured* force of that run (the only force a real bench has). The point with
-   the lowest score wins (ties: the first in grid order). Validation runs are never used.
+   the lowest score wins (ties: the first tried). Validation runs are never used.
 3. The winning fit (the identification on the training runs that was scored: its model, and
    the identifier's state for online adaptation) is what the validation cells use, so the model
    validated is exactly the model that won the tuning. The identification cell hands these
@@ -31,19 +34,23 @@ from __future__ import annotations
 import copy
 import math
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from estimators.edwm import EDWMParams, discrete_eigenvalues, discretize
+from estimators.noise import residual_noise_std
 from estimators.quality import identification_quality
 from estimators.pipeline import IDENTIFIED_METHODS
 
 from ..loop import CellError
 from .methods import build_estimator, fit_identification, split_hyper
+from .search_space import check_space, hyperparameters, is_identifier_knob, space_record
+from .tuner import tune, tuner_seed
 
-__all__ = ["measured_data", "tune_and_fit", "eigen_tracks"]
+__all__ = ["measured_data", "tune_and_fit", "tuning_record", "eigen_tracks"]
 
 
 def measured_data(traces: pd.DataFrame, mask: np.ndarray | None = None) -> dict[str, np.ndarray]:
@@ -79,34 +86,47 @@ def _run_estimator(est: Any, data: Mapping[str, np.ndarray]) -> np.ndarray:
 def tune_and_fit(
     traces: pd.DataFrame,
     methods: tuple[str, ...],
-    grids: Mapping[str, list[dict[str, Any]]],
+    spaces: Mapping[str, Mapping[str, Any]],
     metric: str,
     Ts: float,
     params: EDWMParams,
     progress: Callable[[int], None] | None = None,
     truth_params: EDWMParams | None = None,
+    budget: int = 1,
+    seed: int = 0,
 ) -> tuple[dict[str, Any], dict[str, Any], dict[str, np.ndarray], dict[str, str]]:
     """Steps 2 and 3 of the module docstring.
 
-    ``truth_params``: the plant's own EDWM parameters (default ``params``), the reference of
-    the identification quality (their exact ZOH model at the training runs' mean resistance).
+    ``spaces``: per method ``{"space": {knob: {"low", "high", "scale", "integer"}}, "fixed":
+    {keyword: value}}`` (:mod:`testbench.campaign.search_space`); every method is searched by
+    :func:`testbench.campaign.tuner.tune` with at most ``budget`` evaluations, its Sobol start
+    seeded from ``seed`` (the cell's) and the method (:func:`~testbench.campaign.tuner.tuner_seed`).
+    A fixed ``meas_std = "from_data"`` (Kalman filter) is replaced by the measurement noise
+    estimated from the training runs (:func:`estimators.noise.residual_noise_std` on the nominal
+    model). ``truth_params``: the plant's own EDWM parameters (default ``params``), the reference
+    of the identification quality (their exact ZOH model at the training runs' mean resistance).
 
     Returns
     -------
     tuning : dict
-        Per method: ``chosen`` (the point), ``scores`` (one per point, None if it failed),
-        ``errors`` (message per failed point), ``points``, and for identified methods ``model``
-        (the winning identified ``A``, ``B_U``, ``B_Fx`` and eigenvalues) and ``quality``
-        (:func:`estimators.quality.identification_quality` of that model against the plant's,
-        with its one-step prediction error on the held-out run, and ``reference_R``, the mean
-        and range of the winding resistance [Ohm] over the training runs).
+        Per method, the tuning record: ``space`` (the ranges searched and why they end there),
+        ``fixed``, ``budget``, ``seed``, ``evaluations``, ``trials`` (every point tried: its
+        knob values, score, stage and error), ``points`` and ``scores`` (the hyperparameter
+        point and score of every trial, None if it failed), ``errors`` (message per failed
+        trial), ``chosen`` (the point), ``chosen_index``, ``chosen_knobs``, ``at_edge`` (per
+        knob ``"low"``, ``"high"`` or False), ``meas_std`` (when estimated from data), and for
+        identified methods ``model`` (the winning identified ``A``, ``B_U``, ``B_Fx`` and
+        eigenvalues) and ``quality`` (:func:`estimators.quality.identification_quality` of that
+        model against the plant's, with its one-step prediction error on the held-out run, and
+        ``reference_R``, the mean and range of the winding resistance [Ohm] over the training
+        runs).
     fits : dict
         Per method: ``{"identification": IdentificationResult or None, "est_kw": dict}`` for
         the validation cells.
     heldout : dict
         Per method: the chosen point's Fx estimate on the held-out run [N].
     failed : dict
-        Methods of which every grid point failed -> message (they are absent from ``fits``).
+        Methods of which every trial failed -> message (they are absent from ``fits``).
 
     Raises
     ------
@@ -117,65 +137,136 @@ def tune_and_fit(
     last = int(seg.max())
     train_mask = seg < last
     held_mask = seg == last
-    train = measured_data(traces, train_mask)
-    held = measured_data(traces, held_mask)
     R_train = traces["R_FL"].to_numpy()[train_mask]
+    data = _TuningData(train=measured_data(traces, train_mask), held=measured_data(traces, held_mask),
+                       scored=traces["scored"].to_numpy(dtype=bool)[held_mask], metric=metric,
+                       Ts=Ts, params=params, progress=progress)
     reference = discretize((truth_params or params).with_R(float(np.mean(R_train))), Ts)
-    scored = traces["scored"].to_numpy(dtype=bool)[held_mask]
     tuning: dict[str, Any] = {}
     fits: dict[str, Any] = {}
     heldout: dict[str, np.ndarray] = {}
     failed: dict[str, str] = {}
     for m in methods:
-        points = grids[m]
-        scores: list[float | None] = []
-        errors: dict[int, str] = {}
-        best_fit: Any = None
-        best_fx: np.ndarray | None = None
-        best: int | None = None
-        cache: dict[str, Any] = {}  # points differing only in observer keywords share a fit
-        for n, point in enumerate(points):
-            ident_kw, est_kw = split_hyper(m, point)
-            key = repr(sorted(ident_kw.items()))
-            try:
-                if key not in cache:
-                    try:
-                        cache[key] = fit_identification(m, train, Ts, ident_kw)
-                    except Exception as exc:
-                        cache[key] = exc
-                fit = cache[key]
-                if isinstance(fit, Exception):
-                    raise fit
-                est = build_estimator(m, Ts, params, fit, est_kw)
-                fx = _run_estimator(est, held)
-                s = _score(fx[scored], held["Fx"][scored], metric)
-                if not math.isfinite(s):
-                    raise FloatingPointError("non-finite estimate on the held-out run")
-                scores.append(s)
-                if best is None or s < scores[best]:
-                    best, best_fit, best_fx = n, fit, fx
-            except Exception as exc:  # a failing point is recorded, the others compete
-                scores.append(None)
-                errors[n] = f"{type(exc).__name__}: {exc}"
-            if progress is not None:
-                progress(0)
-        tuning[m] = {"points": points, "scores": scores, "errors": errors,
-                     "chosen": None if best is None else points[best], "chosen_index": best}
-        if best is None:
-            failed[m] = "every grid point failed: " + "; ".join(
-                f"point {n}: {e}" for n, e in errors.items()
+        try:
+            record, best = _tune_method(m, spaces.get(m, {}), data, budget, seed)
+        except ValueError as exc:  # the measurement noise could not be estimated
+            failed[m] = str(exc)
+            tuning[m] = {"points": [], "scores": [], "errors": {}, "chosen": None, "chosen_index": None}
+            continue
+        tuning[m] = record
+        n_best = record["chosen_index"]
+        if n_best is None:
+            failed[m] = "every tuning point failed: " + "; ".join(
+                f"point {n}: {e}" for n, e in record["errors"].items()
             )
             continue
+        best_fit = best["fit"]
         if best_fit is not None:
-            align = split_hyper(m, points[best])[0].get("fx_alignment", "zoh")
-            tuning[m].update(_winner_record(best_fit.model, reference, R_train, held, align))
+            align = split_hyper(m, record["chosen"])[0].get("fx_alignment", "zoh")
+            tuning[m].update(_winner_record(best_fit.model, reference, R_train, data.held, align))
             best_fit = copy.copy(best_fit)  # the cached fit may be shared by other points
             best_fit.eigenvalue_track = np.empty((0, 2), dtype=complex)  # not needed downstream
-        fits[m] = {"identification": best_fit, "est_kw": split_hyper(m, points[best])[1]}
-        heldout[m] = best_fx
+        fits[m] = {"identification": best_fit, "est_kw": split_hyper(m, record["chosen"])[1]}
+        heldout[m] = best["fx"]
     if len(failed) == len(methods):
         raise CellError("tuning failed for every method: " + "; ".join(f"{m}: {e}" for m, e in failed.items()))
     return tuning, fits, heldout, failed
+
+
+@dataclass(frozen=True)
+class _TuningData:
+    """What every method's tuning shares: the training and held-out runs and how to score."""
+
+    train: Mapping[str, np.ndarray]
+    held: Mapping[str, np.ndarray]
+    scored: np.ndarray
+    metric: str
+    Ts: float
+    params: EDWMParams
+    progress: Callable[[int], None] | None
+
+
+def _tune_method(m: str, spec: Mapping[str, Any], data: _TuningData, budget: int,
+                 seed: int) -> tuple[dict[str, Any], dict[str, Any]]:
+    """One method's search: (its tuning record, ``{"score", "fit", "fx", "point"}`` of the best
+    point, empty if every point failed).
+
+    Raises
+    ------
+    ValueError
+        ``meas_std = "from_data"`` and the training runs do not give a noise estimate.
+    """
+    knobs = check_space(m, spec.get("space", {}))
+    fixed = dict(spec.get("fixed", {}))
+    record: dict[str, Any] = {}
+    if fixed.get("meas_std") == "from_data":
+        try:
+            fixed["meas_std"] = _measurement_noise(data.train, data.params, data.Ts)
+        except ValueError as exc:
+            raise ValueError(f"measurement noise from the training runs: {exc}") from None
+        record["meas_std"] = list(fixed["meas_std"])
+    cache: dict[str, Any] = {}  # points with the same identifier keywords share a fit
+    points: list[dict[str, Any]] = []
+    best: dict[str, Any] = {}
+
+    def objective(values: dict[str, Any]) -> float:
+        point = hyperparameters(m, values, fixed, data.Ts)
+        points.append(point)
+        if data.progress is not None:
+            data.progress(0)
+        ident_kw, est_kw = split_hyper(m, point)
+        key = repr(sorted(ident_kw.items()))
+        if key not in cache:
+            try:
+                cache[key] = fit_identification(m, data.train, data.Ts, ident_kw)
+            except Exception as exc:
+                cache[key] = exc
+        fit = cache[key]
+        if isinstance(fit, Exception):
+            raise fit
+        est = build_estimator(m, data.Ts, data.params, fit, est_kw)
+        fx = _run_estimator(est, data.held)
+        s = _score(fx[data.scored], data.held["Fx"][data.scored], data.metric)
+        if not math.isfinite(s):
+            raise FloatingPointError("non-finite estimate on the held-out run")
+        if not best or s < best["score"]:  # the tuner's rule: strictly lower wins
+            best.update(score=s, fit=fit, fx=fx, point=point)
+        return s
+
+    result = tune(knobs, objective, budget, tuner_seed(seed, m),
+                  [k for k in knobs if is_identifier_knob(m, k)])
+    n_best = result.best
+    record.update({
+        "space": space_record(knobs), "fixed": fixed, "budget": budget, "seed": result.seed,
+        "evaluations": len(result.trials),
+        "trials": [{"knobs": t.values, "score": t.score, "stage": t.stage, "error": t.error}
+                   for t in result.trials],
+        "points": points, "scores": [t.score for t in result.trials],
+        "errors": {n: t.error for n, t in enumerate(result.trials) if t.error is not None},
+        "chosen": None if n_best is None else points[n_best], "chosen_index": n_best,
+        "chosen_knobs": result.best_values, "at_edge": result.at_edge,
+    })
+    return record, best
+
+
+#: keys of a method's tuning record that metadata.json repeats (the record of the search)
+RECORD_KEYS = ("space", "budget", "seed", "evaluations", "trials", "chosen_knobs", "at_edge", "meas_std")
+
+
+def tuning_record(record: Mapping[str, Any]) -> dict[str, Any]:
+    """The part of a method's tuning record (``tuning.json``) that ``metadata.json`` holds:
+    the ranges searched, the budget and seed, every trial with its score, the chosen knob
+    values and their edge hits (absent keys: a record from before the tuner)."""
+    return {k: record[k] for k in RECORD_KEYS if k in record}
+
+
+def _measurement_noise(train: Mapping[str, np.ndarray], params: EDWMParams, Ts: float) -> tuple[float, float]:
+    """Measurement noise std ``(i [A], w [rad/s])`` of the training runs, from the one-step
+    residuals of the nominal model (:func:`estimators.noise.residual_noise_std`)."""
+    d = discretize(params, Ts)
+    std = residual_noise_std(d.Ad, d.Bd, d.Dd, np.column_stack([train["i"], train["w"]]),
+                             train["U"], train["Fx"], train["segment"])
+    return float(std[0]), float(std[1])
 
 
 def _winner_record(model: Any, reference: Any, R_train: np.ndarray,

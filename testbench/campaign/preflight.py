@@ -9,7 +9,7 @@ all at once, as a :class:`~testbench.campaign.runner.CampaignError` (``fxbench r
   parameters (:meth:`testbench.plant.Plant.inspect`: no native code runs);
 * the campaign has cells (cases, manoeuvres and methods are not empty);
 * every cell's traces fit in this machine's memory (samples times trace columns);
-* every tuning grid point builds its method (:func:`estimators.hyperparameters.check_hyperparameters`
+* both ends of every method's search space build its method (:func:`estimators.hyperparameters.check_hyperparameters`
   on the nominal model), and the identified methods run their validation cells at the sample
   time they were identified at.
 
@@ -31,6 +31,7 @@ from ..scenarios import Scenario
 from .cells import CellTask
 from .config import CampaignConfig
 from .methods import nominal_params, split_hyper
+from .search_space import SpaceError, check_space, hyperparameters
 
 __all__ = ["PreflightError", "check_config", "check_plants", "check_tasks", "trace_bytes"]
 
@@ -164,17 +165,31 @@ def check_tasks(cfg: CampaignConfig, tasks: Mapping[str, CellTask]) -> None:
 
 
 def _grid_problems(cfg: CampaignConfig, task: CellTask) -> list[str]:
-    """Every tuning point of every method, built on the nominal model."""
+    """The ends of every method's search space (every knob at its low end, then at its high
+    end), built on the nominal model; a measurement noise ``"from_data"`` is estimated when
+    the cell runs and checked here with a stand-in."""
     out = []
     for method in task.methods:
         if method not in METHODS:  # an external estimator FMU: checked when it is loaded
             continue
-        points = task.grids.get(method, [])
-        for k, point in enumerate(points):
+        spec = task.spaces.get(method, {"space": {}, "fixed": {}})
+        try:
+            knobs = check_space(method, spec["space"])
+        except SpaceError as exc:
+            out.append(f"{_source(cfg)} [tuning.space.{method}]: {_one_line(exc)}")
+            continue
+        fixed = dict(spec["fixed"])
+        if fixed.get("meas_std") == "from_data":
+            fixed["meas_std"] = (1.0, 1.0)
+        for end in ("low", "high"):
+            values = {k: kn.value(0.0 if end == "low" else 1.0) for k, kn in knobs.items()}
+            point = hyperparameters(method, values, fixed, task.scenario.dt)
             ident_kw, est_kw = split_hyper(method, point)
             try:
                 check_hyperparameters(method, task.scenario.dt, task.params, ident_kw, est_kw)
             except (ValueError, RuntimeError) as exc:
-                out.append(f"{_source(cfg)} [tuning] {method}, grid point {k + 1} of {len(points)} "
-                           f"{dict(point)}: {_one_line(exc)}")
+                out.append(f"{_source(cfg)} [tuning] {method}, every knob at its {end} end "
+                           f"{values}: {_one_line(exc)}")
+            if not knobs:
+                break
     return out

@@ -61,6 +61,7 @@ from .cells import (NUMERIC_THREADS, CellTask, cell_id_of, ident_spec_of, metric
                     replay_training, training_hash)
 from .config import CampaignConfig, ConfigError, load_config
 from .executors import make_executor
+from .identification import tuning_record
 from .methods import nominal_params, start_values, variant_parameters
 from .plugins import provenance as plugin_provenance
 from .preflight import PreflightError, check_config, check_plants, check_tasks
@@ -71,12 +72,13 @@ from .scheduler import CellScheduler
 __all__ = ["CampaignError", "CampaignInterrupted", "run_campaign", "cell_seed", "TUNING_PROCEDURE"]
 
 TUNING_PROCEDURE = (
-    "hold-out grid search on identification data only: for every method the same number of "
-    "grid points ([tuning].budget) is evaluated; each point is fitted on all identification runs "
-    "but the last (the identifier sees the measured force), then run as in validation on the last "
-    "run (no force given) and scored by [tuning].metric against that run's measured force; the "
-    "lowest score wins (ties: first in grid order); the winner is refitted on all identification "
-    "runs. Validation runs are never used."
+    "hold-out tuning on identification data only: every method's knobs are searched over their "
+    "ranges ([tuning.space.<method>], shared knobs alike for every method) by the same seeded "
+    "tuner (Sobol start, compass refinement) with the same budget of evaluations "
+    "([tuning].budget); each point is fitted on all identification runs but the last (the "
+    "identifier sees the measured force), then run as in validation on the last run (no force "
+    "given) and scored by [tuning].metric against that run's measured force; the lowest score "
+    "wins (ties: the first tried), and its fit is the one validated. Validation runs are never used."
 )
 
 
@@ -205,8 +207,8 @@ class _TaskFactory:
             methods=cfg.methods, seed=cell_seed(cfg.seed, scen.seed, repeat), fmu_path=fmu["path"],
             signals=fmu["signals"], repeat=repeat,
             solver=cfg.solver, params=self.edwm(scen, scen.plant_parameters),
-            grids={m: cfg.grid_points(m) for m in cfg.methods} if ident else {},
-            tuning_metric=cfg.tuning_metric, variant=variant, plant_parameters=plant_params,
+            spaces={m: cfg.tuning_spec(m) for m in cfg.methods} if ident else {},
+            tuning_budget=cfg.tuning_budget, tuning_metric=cfg.tuning_metric, variant=variant, plant_parameters=plant_params,
             true_params=self.edwm(scen, plant_params),
             estimator_fmus={} if ident else cfg.estimator_fmus,
             plugins=cfg.plugins,
@@ -337,7 +339,8 @@ def _metadata(cfg: CampaignConfig, fmus: dict, tasks: dict[str, CellTask], run_d
             hyper[task.cell_id[len(task.scenario.name) + 2:]] = {  # the id without its manoeuvre
                 m: {"chosen": t["chosen"],
                     "score": None if t["chosen_index"] is None else t["scores"][t["chosen_index"]],
-                    "scores": t["scores"], "points": t["points"], "quality": t.get("quality")}
+                    "scores": t["scores"], "points": len(t["points"]), "quality": t.get("quality"),
+                    **tuning_record(t)}
                 for m, t in tun.items()
             }
     meta_path = run_dir / "metadata.json"
@@ -360,7 +363,7 @@ def _metadata(cfg: CampaignConfig, fmus: dict, tasks: dict[str, CellTask], run_d
         "repeats": cfg.repeats,
         "disturbance": {"level": cfg.cases[0].level if cfg.cases else None,
                         "interference": vars(cfg.cases[0].interference) if cfg.cases else None},
-        "tuning": {"procedure": TUNING_PROCEDURE, "budget": cfg.tuning_budget,
+        "tuning": {"procedure": TUNING_PROCEDURE, "budget": cfg.tuning_budget, "space": cfg.spaces,
                    "metric": cfg.tuning_metric, "reference": "measured force of the held-out run",
                    "chosen": hyper},
         "config": cfg.raw,

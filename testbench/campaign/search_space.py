@@ -1,0 +1,222 @@
+"""Search spaces of the tuning: per knob a range, the same for every method that has the knob.
+
+A method's search space is a mapping ``knob -> {"low", "high", "scale", "integer"}`` (the form of
+``[tuning.space.<method>]`` in a campaign TOML, and of a plug-in estimator's space);
+:func:`check_space` validates one and fills in the shared ranges of :data:`KNOBS` for what it
+omits. A tuner works in unit coordinates ``u`` in [0, 1] per knob (:meth:`Knob.value`,
+:meth:`Knob.unit`); :func:`hyperparameters` turns the knob values of one point into the
+keywords of :func:`estimators.pipeline.identify` and ``make_estimator``.
+
+Knobs with a meaning of their own (the rest are passed on as hyperparameters of that name):
+
+* ``pole_bandwidth`` [rad/s]: the observer's error poles ``(-w, -w, -pole_ratio w)``: the force
+  pair at ``-w``, the remaining state direction ``pole_ratio`` (fixed keyword, default
+  :data:`POLE_RATIO`) times faster. Shared by ``pio_model``, ``pi_classic`` and the observer of
+  every identified method.
+* ``memory_time`` [s]: the forgetting factor as its memory ``Ts / (1 - beta)``, so
+  ``beta = 1 - Ts / memory_time``.
+* ``kp_scale``, ``window``, ``fx_rate_std``: passed on as they are.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from estimators.pipeline import IDENTIFIED_METHODS, IDENTIFIER_KEYWORDS
+
+__all__ = ["Knob", "KNOBS", "DEFAULT_SPACES", "POLE_RATIO", "SpaceError", "check_space",
+           "default_space", "hyperparameters", "space_record", "is_identifier_knob"]
+
+#: third error pole / force-pair bandwidth (fixed keyword ``pole_ratio`` overrides it)
+POLE_RATIO = 4.0
+
+
+class SpaceError(ValueError):
+    """A search space or one of its knobs is malformed (the message names method and knob)."""
+
+
+@dataclass(frozen=True)
+class Knob:
+    """One searched hyperparameter.
+
+    Attributes
+    ----------
+    name : str
+    low, high : float
+        The range searched (``low < high``; both > 0 on a log scale).
+    scale : {"linear", "log"}
+    integer : bool
+        Values rounded to integers.
+    why : str
+        Why the range ends where it does (shown in the report next to an edge hit).
+    """
+
+    name: str
+    low: float
+    high: float
+    scale: str = "linear"
+    integer: bool = False
+    why: str = ""
+
+    def value(self, u: float) -> float | int:
+        """The knob's value at unit coordinate ``u`` in [0, 1]."""
+        u = min(max(float(u), 0.0), 1.0)
+        if self.scale == "log":
+            v = math.exp(math.log(self.low) + u * (math.log(self.high) - math.log(self.low)))
+        else:
+            v = self.low + u * (self.high - self.low)
+        v = min(max(v, self.low), self.high)
+        return int(round(v)) if self.integer else float(v)
+
+    def unit(self, value: float) -> float:
+        """The unit coordinate of ``value`` (inverse of :meth:`value`)."""
+        if self.scale == "log":
+            u = (math.log(value) - math.log(self.low)) / (math.log(self.high) - math.log(self.low))
+        else:
+            u = (value - self.low) / (self.high - self.low)
+        return min(max(u, 0.0), 1.0)
+
+    def as_dict(self) -> dict[str, Any]:
+        """The knob as the search-space mapping holds it."""
+        return {"low": self.low, "high": self.high, "scale": self.scale, "integer": self.integer}
+
+
+#: the shared ranges: every method with a knob searches this range unless its space says otherwise
+KNOBS: dict[str, Knob] = {k.name: k for k in (
+    Knob("pole_bandwidth", 2.0, 2000.0, "log",
+         why="2 rad/s: a force estimate lagging by 0.5 s, slower than any manoeuvre's force "
+             "change; 2000 rad/s: with the third pole 4x faster, beyond the 3142 rad/s Nyquist "
+             "rate of the 1 ms sample time"),
+    Knob("kp_scale", 0.0, 1.0,
+         why="the definition: 0 is the classic PI observer (no direct term), 1 the optimal Kp"),
+    Knob("memory_time", 0.05, 100.0, "log",
+         why="0.05 s: 50 samples, 5 updates of the recursion (the model follows the noise: "
+             "the held-out score rises steeply below 0.1 s); 100 s: 8x the 12 s training "
+             "record, the same as no forgetting"),
+    Knob("window", 200, 12000, "log", integer=True,
+         why="200 columns: a few force changes; 12000: the whole training record"),
+    Knob("fx_rate_std", 1.0, 1.0e6, "log",
+         why="1 N/sqrt(s): a constant force; 1e6 N/sqrt(s): 3e4 N per sample, no smoothing"),
+)}
+
+_OBSERVER = ("pole_bandwidth", "kp_scale")
+#: the knobs each built-in method searches when its campaign gives it no [tuning.space.<method>]
+DEFAULT_SPACES: dict[str, tuple[str, ...]] = {
+    "cffsir": ("memory_time",) + _OBSERVER,
+    "csir": ("window",) + _OBSERVER,
+    "aff": ("memory_time",) + _OBSERVER,
+    "rls": ("memory_time",) + _OBSERVER,
+    "riv": ("memory_time",) + _OBSERVER,
+    "pio_model": _OBSERVER,
+    "pi_classic": ("pole_bandwidth",),
+    "kalman": ("fx_rate_std",),
+}
+
+_KNOB_KEYS = ("low", "high", "scale", "integer")
+
+
+def default_space(method: str) -> dict[str, dict[str, Any]]:
+    """The search space a built-in method has without ``[tuning.space.<method>]``."""
+    return {k: KNOBS[k].as_dict() for k in DEFAULT_SPACES.get(method, ())}
+
+
+def _number(value: Any, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise SpaceError(f"{where}: expected a finite number, got {value!r}")
+    return float(value)
+
+
+def check_space(method: str, space: Any, where: str = "") -> dict[str, Knob]:
+    """Validate a method's search space; knobs of :data:`KNOBS` may omit what they share.
+
+    Parameters
+    ----------
+    method : str
+        Named in messages.
+    space : mapping knob -> mapping
+        ``{"low": ..., "high": ..., "scale": "linear" | "log", "integer": bool}`` per knob;
+        ``low`` and ``high`` may be left out for a knob of :data:`KNOBS` (its shared range),
+        ``scale`` defaults to the shared knob's, else ``"linear"``.
+    where : str
+        Prefix of messages (file and table).
+
+    Returns
+    -------
+    dict knob -> Knob
+        In the order given.
+
+    Raises
+    ------
+    SpaceError
+        Naming the method and knob: a knob that is not a table, an unknown key, a missing or
+        non-numeric bound, ``low >= high``, a log scale reaching 0, an unknown scale.
+    """
+    pre = f"{where} " if where else ""
+    if not isinstance(space, Mapping):
+        raise SpaceError(f"{pre}search space of method {method!r}: expected a table of knobs, got {space!r}")
+    out: dict[str, Knob] = {}
+    for name, spec in space.items():
+        w = f"{pre}method {method!r}, knob {name!r}"
+        if not isinstance(spec, Mapping):
+            raise SpaceError(f"{w}: expected an inline table {{ low = ..., high = ..., scale = "
+                             f"\"log\" }}, got {spec!r}")
+        bad = sorted(set(spec) - set(_KNOB_KEYS))
+        if bad:
+            raise SpaceError(f"{w}: unknown key(s) {bad}; valid keys: {list(_KNOB_KEYS)}")
+        shared = KNOBS.get(str(name))
+        for key in ("low", "high"):
+            if key not in spec and shared is None:
+                raise SpaceError(f"{w}: missing {key!r} (only the shared knobs {sorted(KNOBS)} "
+                                 "have a default range)")
+        low = _number(spec["low"], f"{w}.low") if "low" in spec else shared.low
+        high = _number(spec["high"], f"{w}.high") if "high" in spec else shared.high
+        scale = spec.get("scale", shared.scale if shared else "linear")
+        if scale not in ("linear", "log"):
+            raise SpaceError(f"{w}.scale: expected \"linear\" or \"log\", got {scale!r}")
+        integer = spec.get("integer", shared.integer if shared else False)
+        if not isinstance(integer, bool):
+            raise SpaceError(f"{w}.integer: expected true or false, got {integer!r}")
+        if not low < high:
+            raise SpaceError(f"{w}: low = {low} must be below high = {high}")
+        if scale == "log" and not low > 0:
+            raise SpaceError(f"{w}: a log scale needs low > 0, got low = {low}")
+        if integer and math.ceil(low) > math.floor(high):
+            raise SpaceError(f"{w}: no integer between low = {low} and high = {high}")
+        same = shared is not None and (low, high, scale, integer) == (
+            shared.low, shared.high, shared.scale, shared.integer)
+        out[str(name)] = Knob(str(name), low, high, scale, integer, shared.why if same else "")
+    return out
+
+
+def hyperparameters(method: str, values: Mapping[str, Any], fixed: Mapping[str, Any],
+                    Ts: float) -> dict[str, Any]:
+    """The hyperparameter point (keywords of identify and make_estimator) of knob ``values``.
+
+    ``fixed`` holds the method's fixed keywords; ``pole_ratio`` among them sets the third pole
+    (default :data:`POLE_RATIO`) and is not passed on.
+    """
+    point = {k: v for k, v in fixed.items() if k != "pole_ratio"}
+    ratio = float(fixed.get("pole_ratio", POLE_RATIO))
+    for name, v in values.items():
+        if name == "pole_bandwidth":
+            w = float(v)
+            point["poles"] = (-w, -w, -ratio * w)
+        elif name == "memory_time":
+            point["beta"] = 1.0 - Ts / float(v)
+        else:
+            point[name] = v
+    return point
+
+
+def space_record(knobs: Mapping[str, Knob]) -> dict[str, dict[str, Any]]:
+    """The space as the tuning record holds it (JSON): per knob its range and why it ends there."""
+    return {k: dict(kn.as_dict(), why=kn.why) for k, kn in knobs.items()}
+
+
+def is_identifier_knob(method: str, name: str) -> bool:
+    """Whether a knob changes the identification (an expensive fit) rather than the observer."""
+    keyword = {"memory_time": "beta", "pole_bandwidth": "poles"}.get(name, name)
+    return method in IDENTIFIED_METHODS and keyword in IDENTIFIER_KEYWORDS
