@@ -218,6 +218,7 @@ def main(args: argparse.Namespace) -> int:
     if outcome is not None and outcome.statistics is not None:
         for line in summary_lines(outcome.statistics, failed_keys(outcome.method_failures)):
             print(line)
+    _print_picks(meta)
     if failed_cells:
         print(f"{len(failed_cells)} cell(s) failed: {', '.join(failed_cells)} "
               f"(see cells/<id>/status.json)", file=sys.stderr)
@@ -237,6 +238,14 @@ def main(args: argparse.Namespace) -> int:
         compared = run_comparison(args.baseline, run_dir, args, "fxbench run")
         code = compared if compared == 2 else max(code, compared)
     return code
+
+
+def _print_picks(meta: dict) -> None:
+    """The testbench's pick per case (testbench.report.tuning.pick_lines)."""
+    from .report.tuning import pick_lines
+
+    for line in pick_lines(meta):
+        print(line)
 
 
 def _check_baseline(baseline: str, config: dict, ignore: list[str]) -> None:

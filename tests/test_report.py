@@ -156,7 +156,7 @@ def test_identification_and_facts(fixture_run):
     assert "ab" * 32 in facts["FMUs (names and hashes)"]
     assert "grid search on identification data only" in facts["How hyperparameters were chosen"]
     hyper = s.tables["hyper-table"]
-    assert hyper[0] == ["case", "method", "chosen hyperparameters", "score", "grid points"]
+    assert hyper[0] == ["case", "method", "chosen hyperparameters", "score", "points tried"]
     assert hyper[1] == ["clean", "CFF-SIR", "window = 500; beta = 0.995", "1.500", "2"]
     assert len(hyper) == 1 + 3 * 3
     cells = s.tables["cells-table"]

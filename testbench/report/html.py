@@ -23,6 +23,7 @@ from .reference import CITATION_FULL, published_table_for
 from .statistics import NOMINAL, RunStatistics
 from .summary_chart import summary_picture
 from .svg import esc
+from .tuning import tuning_section
 from .tables import (case_label, cells_table, criteria_table, eig_error_table,
                      hyperparameter_table, identification_quality_table, interval_text, non_finite, order_cases,
                      ratio_overview, summary_table, value_html, variant_label, wheel_table)
@@ -593,6 +594,7 @@ def _render(run: RunData, checks: Sequence[Check] | None, stats: RunStatistics,
     summary = _summary_section(run, checks, stats, pick)
     traces, _ = _traces_section(run, stats, pages)
     ident, _ = _identification_section(run, stats, pages)
+    ident += tuning_section(run.metadata if isinstance(run.metadata, dict) else {}, stats)
     facts = _facts_section(run)
     commit = run.git_commit
     sub = [f"run {run.name}"]

@@ -27,7 +27,7 @@ from .intervals import LEVEL, mean_interval, paired_ratio_interval, ratio_verdic
 
 __all__ = [
     "NOMINAL", "DEFAULT_PAIRS", "CELL_KEYS", "STAT_COLUMNS", "PAIR_COLUMNS", "StatisticsError",
-    "check_unique", "summarise", "compare_methods", "parse_pairs",
+    "check_unique", "summarise", "with_reference", "compare_methods", "parse_pairs",
     "RunStatistics", "run_statistics",
 ]
 
@@ -39,7 +39,7 @@ DEFAULT_PAIRS: tuple[tuple[str, str], ...] = (("cffsir", "csir"),)
 CELL_KEYS = ("manoeuvre", "case", "variant", "method", "wheel", "metric")
 #: columns of statistics.csv
 STAT_COLUMNS = ("manoeuvre", "case", "variant", "method", "wheel", "metric", "unit", "n",
-                "mean", "std", "ci_low", "ci_high", "note")
+                "mean", "std", "ci_low", "ci_high", "note", "best_method", "ratio_to_best")
 #: columns of paired.csv
 PAIR_COLUMNS = ("manoeuvre", "case", "variant", "method", "reference", "wheel", "metric",
                 "unit", "n", "mean_method", "mean_reference", "ratio", "ci_low", "ci_high",
@@ -79,7 +79,9 @@ def summarise(metrics: pd.DataFrame, level: float = LEVEL) -> pd.DataFrame:
         number of repeats, ``mean`` and ``std`` (sample, ``ddof = 1``) in the metric's unit,
         ``ci_low``/``ci_high`` the Student t interval (NaN without one; its lower end at
         least 0, every metric being an error measure), ``note`` why an interval is missing,
-        degenerate or clipped at 0 (empty otherwise).
+        degenerate or clipped at 0 (empty otherwise); ``best_method`` the method with the lowest
+        mean of the cell, wheel and metric (the reference of the cell, chosen on these very
+        values: an oracle, not a recommendation) and ``ratio_to_best`` this row's mean over its.
     """
     m = with_axes(metrics)
     check_unique(m)
@@ -90,7 +92,33 @@ def summarise(metrics: pd.DataFrame, level: float = LEVEL) -> pd.DataFrame:
         iv = mean_interval(values[idx], level, lower_bound=0.0)
         rows.append(dict(zip(CELL_KEYS, key), unit=_unit(units[np.sort(idx)]), n=iv.n,
                          mean=iv.mean, std=iv.std, ci_low=iv.low, ci_high=iv.high, note=iv.note))
-    return pd.DataFrame(rows, columns=list(STAT_COLUMNS))
+    return with_reference(pd.DataFrame(rows, columns=list(STAT_COLUMNS)))
+
+
+def with_reference(summary: pd.DataFrame) -> pd.DataFrame:
+    """``best_method`` and ``ratio_to_best`` of every row of a summary (:func:`summarise`): per
+    manoeuvre, case, variant, wheel and metric the method with the lowest finite mean (ties: the
+    first in table order) and each method's mean over it (NaN without a finite mean or when the
+    best mean is 0)."""
+    out = summary.copy()
+    out["best_method"], out["ratio_to_best"] = "", np.nan
+    if out.empty:
+        return out
+    keys = [k for k in CELL_KEYS if k != "method"]
+    means = out["mean"].to_numpy(dtype=float)
+    best_method = np.full(len(out), "", dtype=object)
+    ratio = np.full(len(out), np.nan)
+    for _, idx in _groups(out, keys, np.zeros(len(out))):
+        idx = np.sort(idx)
+        finite = idx[np.isfinite(means[idx])]
+        if finite.size == 0:
+            continue
+        b = finite[np.argmin(means[finite])]
+        best_method[idx] = out["method"].iat[b]
+        if means[b] > 0:
+            ratio[idx] = means[idx] / means[b]
+    out["best_method"], out["ratio_to_best"] = best_method, ratio
+    return out
 
 
 def _groups(m: pd.DataFrame, keys: Sequence[str], within: np.ndarray

@@ -371,7 +371,7 @@ def hyperparameter_table(chosen: Any) -> str | None:
                         f"<td>{params}</td><td class=\"num\">{score_txt}</td>"
                         f"<td class=\"num\">{esc(_scalar(_count(rec.get('points'))))}</td></tr>")
     return ('<table class="detail" id="hyper-table"><thead><tr><th>case</th><th>method</th>'
-            "<th>chosen hyperparameters</th><th>score</th><th>grid points</th></tr></thead>"
+            "<th>chosen hyperparameters</th><th>score</th><th>points tried</th></tr></thead>"
             f'<tbody>{"".join(rows)}</tbody></table>')
 
 
