@@ -430,7 +430,7 @@ def test_user_tables_replace_per_key_per_method_and_lists_whole(tmp_path):
     # a method the user tunes: its default space AND fixed tables are replaced (no stale 'window' fixed)
     assert cfg.spaces["cffsir"] == {
         "window": {"low": 500.0, "high": 1000.0, "scale": "log", "integer": True},  # shared scale
-        "memory_time": {"low": 0.05, "high": 100.0, "scale": "log", "integer": False}}  # shared range
+        "memory_time": {"low": 0.1, "high": 100.0, "scale": "log", "integer": False}}  # shared range
     assert "cffsir" not in cfg.fixed
     assert cfg.spaces["kalman"] == {"fx_rate_std": {"low": 100.0, "high": 12800.0, "scale": "log",
                                                     "integer": False}}

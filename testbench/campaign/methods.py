@@ -1,6 +1,6 @@
 """The estimation methods as the campaign builds them, on top of :mod:`estimators.pipeline`.
 
-A hyperparameter point (one entry of a tuning grid, plus the fixed values) is split into the
+A hyperparameter point (one point the tuner tries, plus the fixed values) is split into the
 identifier's keywords (:func:`estimators.pipeline.identify`: ``block_rows``, ``window``, ``beta``,
 ...) and the estimator's keywords (:func:`estimators.pipeline.make_estimator`: ``poles``,
 ``kp_scale``, ``meas_std``, ...). The nominal physical parameters of the model-based methods are

@@ -135,7 +135,7 @@ def check_config(cfg: CampaignConfig) -> None:
 
 
 def check_tasks(cfg: CampaignConfig, tasks: Mapping[str, CellTask]) -> None:
-    """Every tuning grid point builds its method (on the nominal model of the identification
+    """Both ends of every search space build their method (on the nominal model of the identification
     scenario's plant), and every plant variant's parameters are valid for its FMU.
 
     Raises

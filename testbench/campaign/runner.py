@@ -260,7 +260,7 @@ def _spec_from_files(task: CellTask, run_dir: Path) -> dict[str, Any]:
     missing = [m for m in task.methods if m not in tuning]
     if missing:
         raise CampaignError(f"{d / 'tuning.json'}: no entry for method(s) {missing}")
-    failed = {m: "every grid point failed (see tuning.json)" for m in task.methods
+    failed = {m: "every tuning point failed (see tuning.json)" for m in task.methods
               if tuning[m]["chosen"] is None}
     return ident_spec_of(traces, {m: tuning[m] for m in task.methods}, failed)
 

@@ -92,10 +92,10 @@ KNOBS: dict[str, Knob] = {k.name: k for k in (
              "rate of the 1 ms sample time"),
     Knob("kp_scale", 0.0, 1.0,
          why="the definition: 0 is the classic PI observer (no direct term), 1 the optimal Kp"),
-    Knob("memory_time", 0.05, 100.0, "log",
-         why="0.05 s: 50 samples, 5 updates of the recursion (the model follows the noise: "
-             "the held-out score rises steeply below 0.1 s); 100 s: 8x the 12 s training "
-             "record, the same as no forgetting"),
+    Knob("memory_time", 0.1, 100.0, "log",
+         why="0.1 s: 100 samples, 10 updates of the recursion (shorter, the model follows the "
+             "noise: on clean data the held-out score doubles from 0.1 to 0.05 s); 100 s: 8x "
+             "the 12 s training record, the same as no forgetting"),
     Knob("window", 200, 12000, "log", integer=True,
          why="200 columns: a few force changes; 12000: the whole training record"),
     Knob("fx_rate_std", 1.0, 1.0e6, "log",

@@ -221,8 +221,8 @@ def config_differences(baseline: dict[str, Any], run: dict[str, Any],
     Returns
     -------
     list of (str, str)
-        (dotted key, message) such as ``("tuning.grid.cffsir.beta", "config.toml
-        [tuning.grid.cffsir].beta: [0.995] in the baseline, [0.99] in the run")``, by key.
+        (dotted key, message) such as ``("tuning.space.cffsir.window", "config.toml
+        [tuning.space.cffsir].window: {...} in the baseline, {...} in the run")``, by key.
     """
     skip = (*PRESENTATION, *SELECTIONS, *ignore)
     fb, fr = _flatten(baseline), _flatten(run)
@@ -415,7 +415,7 @@ def compare_runs(baseline: RunData, run: RunData, *, tolerance: float = DEFAULT_
     tolerance : float
         Relative change (>= 0) that counts as a change at all (0.01: 1 %).
     ignore : iterable of str
-        Configuration keys (dotted, e.g. ``"tuning.grid.cffsir"``) whose differences are
+        Configuration keys (dotted, e.g. ``"tuning.space.cffsir"``) whose differences are
         accepted; they are listed in the comparison's notes.
     metrics : sequence of str or None
         Metrics to compare (default: every metric of the runs).

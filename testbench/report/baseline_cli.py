@@ -60,7 +60,7 @@ def add_comparison_options(parser: argparse.ArgumentParser) -> None:
                              f"(default {DEFAULT_TOLERANCE:g} = {100 * DEFAULT_TOLERANCE:g} %%)")
     parser.add_argument("--ignore-config", action="append", default=[], metavar="KEY",
                         help="accept a difference of this configuration key (dotted, e.g. "
-                             "tuning.grid.cffsir); repeatable; listed on the page")
+                             "tuning.space.cffsir); repeatable; listed on the page")
     parser.add_argument("--metrics", type=_metrics, default=None, metavar="M1,M2",
                         help=f"metrics to compare (default: all of {', '.join(METRICS)})")
 
