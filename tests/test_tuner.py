@@ -41,12 +41,12 @@ def test_the_seed_derives_from_the_cell_seed_and_the_method():
 
 
 # tolerance per knob (unit coordinates) in the default budget of 48: 1 knob 0.002, 2 knobs
-# 0.04, 3 knobs 0.07 (one of them an identification knob on a lattice of 1/8, so 1/16 is its
-# resolution); measured worst over these 40 optima: 0.001, 0.029, 0.062
+# 0.04, 3 knobs 0.07 and 0.13 for the identification knob (on a lattice of 1/4, so 1/8 is its
+# resolution); measured worst over these 40 optima: 0.001; 0.029; 0.062 and 0.123
 @pytest.mark.parametrize("names, tol", [
-    (("pole_bandwidth",), 0.002),
-    (("pole_bandwidth", "kp_scale"), 0.04),
-    (("memory_time", "pole_bandwidth", "kp_scale"), 0.07),
+    (("pole_bandwidth",), [0.002]),
+    (("pole_bandwidth", "kp_scale"), [0.04, 0.04]),
+    (("memory_time", "pole_bandwidth", "kp_scale"), [0.13, 0.07, 0.07]),
 ], ids=["1-knob", "2-knobs", "3-knobs"])
 def test_a_known_interior_optimum_is_found_within_the_budget(names, tol):
     knobs = {k: KNOBS[k] for k in names}
@@ -57,8 +57,10 @@ def test_a_known_interior_optimum_is_found_within_the_budget(names, tol):
                  expensive=("memory_time",))
         assert len(r.trials) <= 48
         u = np.array(r.trials[r.best].unit)
-        assert np.max(np.abs(u - opt)) <= tol, (seed, opt, u)
-        assert not any(r.at_edge.values())
+        assert np.all(np.abs(u - opt) <= tol), (seed, opt, u)
+        # an identification knob whose optimum is within 1/8 of an end sits on the lattice's end
+        lattice_end = {k: abs(opt[j] - round(opt[j])) < 0.125 for j, k in enumerate(names)}
+        assert not any(e for k, e in r.at_edge.items() if not (k == "memory_time" and lattice_end[k]))
 
 
 def test_a_log_knob_finds_an_optimum_spread_over_decades():

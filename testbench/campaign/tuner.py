@@ -19,8 +19,9 @@ Design (the same for every method, so every method gets the same reach and budge
 Knob values are evaluated once (a point repeating an earlier one, after integer rounding, is
 skipped and costs nothing). A failed evaluation (an exception or a non-finite score) is recorded
 and loses. Ties: the first point evaluated wins. *Expensive* knobs (those that change an
-identification, refitted for every new value) move on a lattice of 1/4 in the start and of
-1/8 in the refinement, so a method's fits stay few (each fitted value is cached by the caller).
+identification, refitted for every new value) move on a lattice of 1/4 (five values over the
+range), so a method needs at most five fits per such knob (each fitted value is cached by the
+caller): the fits and the held-out runs are the tuning's cost.
 
 The result for a seed is bit-identical on every run and executor: the sample depends on the seed
 only, the refinement on the scores only.
@@ -53,7 +54,7 @@ __all__ = ["Trial", "TuningResult", "tune", "tuner_seed", "EDGE_TOLERANCE"]
 #: a chosen knob whose unit coordinate is within this of 0 or 1 is at the edge of its range
 EDGE_TOLERANCE = 0.01
 _H0, _H_MIN = 0.25, 1.0 / 512
-_START_LATTICE, _REFINE_LATTICE = 4, 8
+_START_LATTICE, _REFINE_LATTICE = 4, 4
 
 
 @dataclass(frozen=True)
