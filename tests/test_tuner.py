@@ -146,3 +146,12 @@ def test_pio_model_with_kp_scale_zero_is_pi_classic_sample_for_sample():
     b = np.array([pic.update(float(u), float(c), float(s)) for u, c, s in zip(U, i, w)])
     assert np.array_equal(a, b)
     assert np.ptp(a) > 0  # the estimates move: the comparison is not of two constants
+
+
+def test_the_module_example_runs():
+    import doctest
+
+    import testbench.campaign.tuner as tuner
+
+    result = doctest.testmod(tuner)
+    assert result.attempted > 0 and result.failed == 0

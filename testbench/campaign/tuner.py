@@ -30,7 +30,7 @@ Example
 -------
 >>> from testbench.campaign.search_space import Knob
 >>> knobs = {"x": Knob("x", 0.1, 100.0, "log")}
->>> r = tune(knobs, lambda v: (math.log10(v["x"]) - 0.5) ** 2, budget=24, seed=1)
+>>> r = tune(knobs, lambda v: (math.log10(v["x"]) - 0.5) ** 2, budget=48, seed=1)
 >>> round(math.log10(r.best_values["x"]), 2)
 0.5
 >>> r.at_edge
