@@ -17,6 +17,7 @@ from tiny_campaign import TINY_CELLS, write_tiny_campaign
 
 from testbench.campaign import CampaignInterrupted, ConfigError, load_config, run_campaign
 from testbench.campaign import cells as cells_mod
+from testbench.campaign.search_space import check_space
 from testbench.disturbances import DisturbanceCase
 from testbench.loop import simulate
 from testbench.scenarios import load_scenario
@@ -90,6 +91,32 @@ def test_run_directory_has_every_cell_file_and_metric(tiny_run):
     chosen = meta["tuning"]["chosen"]["clean"]
     assert set(chosen) == set(cfg.methods) and all(len(v["scores"]) == 2 for v in chosen.values())
     assert "held-out" in meta["tuning"]["procedure"] or "hold-out" in meta["tuning"]["procedure"]
+
+
+def test_the_tuning_record_holds_the_space_every_trial_the_choice_and_its_edges(tiny_run):
+    cfg, run_dir = tiny_run
+    meta = json.loads((run_dir / "metadata.json").read_text())
+    assert meta["tuning"]["budget"] == 2 and meta["tuning"]["space"]["csir"] == cfg.spaces["csir"]
+    for key in ("clean", "noise"):
+        tun = json.loads((run_dir / "cells" / f"tiny_ident__{key}" / "tuning.json").read_text())
+        for m in cfg.methods:
+            rec, summary = tun[m], meta["tuning"]["chosen"][key][m]
+            assert set(rec["space"]) == set(cfg.spaces[m]) == set(rec["at_edge"]) == set(rec["chosen_knobs"])
+            assert rec["evaluations"] == len(rec["trials"]) == len(rec["points"]) == 2  # the budget
+            scores = [t["score"] for t in rec["trials"]]
+            assert scores == rec["scores"] and summary["score"] == min(scores)
+            best = rec["trials"][rec["chosen_index"]]
+            assert best["knobs"] == rec["chosen_knobs"] and best["score"] == min(scores)
+            knobs = check_space(m, {k: {kk: v[kk] for kk in ("low", "high", "scale", "integer")}
+                                    for k, v in rec["space"].items()})
+            for knob, edge in rec["at_edge"].items():  # within 1 % of the range of an end
+                u = knobs[knob].unit(rec["chosen_knobs"][knob])
+                assert edge == ("low" if u <= 0.01 else "high" if u >= 0.99 else False), (m, knob)
+            for k in ("space", "trials", "at_edge", "chosen_knobs", "seed", "evaluations"):
+                assert summary[k] == rec[k], k
+        # the knobs became the estimators' hyperparameters
+        assert tun["pio_model"]["chosen"]["poles"][0] == -tun["pio_model"]["chosen_knobs"]["pole_bandwidth"]
+        assert tun["csir"]["chosen"]["window"] == tun["csir"]["chosen_knobs"]["window"]
 
 
 def test_saved_metrics_equal_metrics_recomputed_from_traces(tiny_run):
