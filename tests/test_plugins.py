@@ -78,7 +78,7 @@ CONFIG = """
     repeats = 1
     [tuning]
     budget = 1
-    [tuning.grid.pio_model]
+    [tuning.space.pio_model]
     [tuning.fixed.pio_model]
     poles = [-120.0, -120.0, -400.0]
     [estimators.zero]
@@ -243,7 +243,10 @@ def test_the_run_records_each_plugin_and_its_options_as_its_tuning_point(run):
     assert again.plugins["raiser"] == load_config(run.parents[1] / "campaign" / "plugins.toml").plugins["raiser"]
     assert again.methods == ("pio_model", "zero", "meanforce", "raiser", "nonfinite", "sleeper")
     tuning = json.loads((run / "cells" / "pl_ident__clean" / "tuning.json").read_text())
-    assert tuning["raiser"]["points"] == [{"mode": "raise", "w_above": 40.0}]
+    (point,) = tuning["raiser"]["points"]  # budget 1: one point, its options and the knob
+    assert {k: point[k] for k in ("mode", "w_above")} == {"mode": "raise", "w_above": 40.0}
+    assert set(point) == {"mode", "w_above", "gain"} and 0.1 <= point["gain"] <= 10.0
+    assert "gain" in tuning["raiser"]["space"]
     assert tuning["zero"]["chosen"] == {}
 
 
@@ -315,7 +318,51 @@ def test_the_search_space_is_exposed_for_the_tuner(tmp_path):
     with pytest.raises(PluginError, match="not a plug-in"):
         plugin_search_space("pio_model", cfg.plugins)
     assert cfg.methods == ("pio_model", "zero", "meanforce", "raiser", "nonfinite", "sleeper")
-    assert cfg.grid_points("sleeper") == [{"mode": "sleep", "w_above": 40.0}]
+    assert cfg.tuning_spec("sleeper") == {
+        "space": {"gain": {"low": 0.1, "high": 10.0, "scale": "log", "integer": False}},
+        "fixed": {"mode": "sleep", "w_above": 40.0}}
+    assert cfg.tuning_spec("zero") == {"space": {}, "fixed": {}}
+    fixed_gain = load_config(_campaign(tmp_path, CONFIG.replace(
+        'options = { mode = "sleep", w_above = 40.0 }', 'options = { mode = "sleep", w_above = 40.0, gain = 2.0 }')))
+    assert fixed_gain.tuning_spec("sleeper") == {  # an option fixes a knob: not searched
+        "space": {}, "fixed": {"mode": "sleep", "w_above": 40.0, "gain": 2.0}}
+
+
+LEVEL = '''
+class Level:
+    """A constant force estimate: the knob ``level`` [N] itself."""
+    search_space = {"level": {"low": -2000.0, "high": 2000.0, "scale": "linear", "integer": False}}
+    def __init__(self, Ts, params, level=0.0):
+        self.level = level
+    def update(self, U, i, w):
+        return self.level
+'''
+
+
+def test_the_tuner_searches_a_plugins_space_with_the_campaigns_budget(tmp_path):
+    """A constant estimate scored by RMSE on the held-out run is best at the mean measured
+    force of its scored samples: the tuner must find it inside the declared range, with the
+    same number of evaluations as the campaign gives every method."""
+    import json
+
+    (tmp_path / "plugins").mkdir()
+    (tmp_path / "plugins" / "level.py").write_text(textwrap.dedent(LEVEL))
+    text = (CONFIG.split("[estimators.zero]")[0].replace("budget = 1", "budget = 24")
+            .replace('manoeuvres = ["pl_dyno", "pl_turn"]', 'manoeuvres = ["pl_dyno"]')
+            .replace('cases = ["clean", "noise"]', 'cases = ["clean"]')
+            + '[estimators.level]\nclass = "level:Level"\npath = "../plugins"\n')
+    cfg = load_config(_campaign(tmp_path, text))
+    run_dir = run_campaign(cfg, reports_dir=tmp_path / "reports", jobs=1, progress=False)
+    tuning = json.loads((run_dir / "cells" / "pl_ident__clean" / "tuning.json").read_text())
+    rec = tuning["level"]
+    assert rec["evaluations"] == 24 and len(rec["trials"]) == 24
+    tr = pd.read_parquet(run_dir / "cells" / "pl_ident__clean" / "traces.parquet")
+    held = tr["segment"].to_numpy() == tr["segment"].max()
+    scored = tr["scored"].to_numpy(dtype=bool) & held
+    optimum = float(tr["fx_meas_FL"].to_numpy()[scored].mean())
+    assert -2000.0 < optimum < 2000.0
+    assert abs(rec["chosen"]["level"] - optimum) < 0.03 * 4000.0, (rec["chosen"], optimum)
+    assert rec["at_edge"] == {"level": False}
 
 
 def test_an_installed_package_is_found_by_its_entry_point(tmp_path, monkeypatch):
@@ -358,7 +405,7 @@ def test_the_worked_example_of_docs_runs_md_runs(tmp_path):
     (path.parent / "plugins" / "wheel_inverse.py").write_text(code)
     path.write_text(path.read_text() + table)
     cfg = load_config(path)
-    assert cfg.grid_points("wheel_inverse") == [{"cutoff_hz": 20.0}]
+    assert cfg.tuning_spec("wheel_inverse") == {"space": {}, "fixed": {"cutoff_hz": 20.0}}
     run_dir = run_campaign(cfg, reports_dir=tmp_path / "reports", jobs=1, progress=False)
     tr = pd.read_parquet(run_dir / "cells" / "pl_turn__clean" / "traces.parquet")
     scen = cfg.scenario("pl_turn")

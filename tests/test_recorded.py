@@ -34,13 +34,13 @@ CONFIG = """
     repeats = 1
     [tuning]
     budget = 1
-    [tuning.grid.pio_model]
+    [tuning.space.pio_model]
     [tuning.fixed.pio_model]
     poles = [-120.0, -120.0, -400.0]
-    [tuning.grid.kalman]
+    [tuning.space.kalman]
     [tuning.fixed.kalman]
     fx_rate_std = 2000.0
-    [tuning.grid.csir]
+    [tuning.space.csir]
     [tuning.fixed.csir]
     block_rows = 5
     window = 200

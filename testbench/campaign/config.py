@@ -58,7 +58,7 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Iterable, Mapping
 
 from estimators.pipeline import METHODS
 
@@ -68,7 +68,7 @@ from ..plant.lockstep import SOLVERS
 from ..rundir import TRACE_PRECISIONS, TRACES, TRACES_DEFAULT
 from ..scenarios import Scenario, ScenarioError, available_scenarios, load_scenario
 from ..tomlfile import read_toml
-from .plugins import read_plugins
+from .plugins import plugin_search_space, read_plugins
 from .search_space import SpaceError, check_space, default_space, hyperparameters
 
 __all__ = ["ConfigError", "CampaignConfig", "DEFAULT_CONFIG", "VARIANTS", "load_config", "merge_over_default"]
@@ -547,6 +547,22 @@ def _read_tuning(tuning: Any, rd: _Reader) -> _TuningTable:
     return _TuningTable(budget, metric, spaces, fixed)
 
 
+def _plugin_spaces(plugins: Mapping[str, Any], rd: _Reader) -> dict[str, dict[str, dict[str, Any]]]:
+    """The search space of every plug-in (its class's ``search_space``) in the tuner's form,
+    less the knobs its ``options`` give a value (the campaign fixes those)."""
+    out: dict[str, dict[str, dict[str, Any]]] = {}
+    for pid, spec in plugins.items():
+        try:
+            knobs = check_space(pid, plugin_search_space(pid, plugins),
+                                f"{rd.where} [estimators.{pid}] search_space:")
+        except SpaceError as exc:
+            rd.add(str(exc))
+            continue
+        out[pid] = {k: kn.as_dict() for k, kn in knobs.items() if k not in spec.options}
+    rd.raise_if_problems()
+    return out
+
+
 def _read_plants(raw_plants: Any, rd: _Reader) -> dict[str, dict[str, Any]]:
     """``[plants.<name>]`` ``fmu``, ``signals`` (paths relative to the file) -> absolute paths."""
     where = rd.where
@@ -684,9 +700,12 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
         resolved["estimator_fmus"] = {k: v.resolved() for k, v in estimator_fmus.items()}
     if plugins:
         resolved["estimators"] = {k: v.resolved() for k, v in plugins.items()}
-    # a plug-in is a method of every cell; its options are its one tuning point until the
-    # tuner reads its search space (testbench.campaign.plugins.plugin_search_space)
+    # a plug-in is a method of every cell: its options are its fixed keywords, its declared
+    # search space (testbench.campaign.plugins.plugin_search_space) is searched by the tuner
+    # with the same budget as every method
     fixed = dict(tuning.fixed, **{k: dict(v.options) for k, v in plugins.items()})
+    # (config.toml keeps the built-in spaces only: a plug-in's comes from its class)
+    spaces = dict(tuning.spaces, **_plugin_spaces(plugins, rd))
     return CampaignConfig(
         name=name,
         description=description,
@@ -698,7 +717,7 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
         solver=camp.solver,
         tuning_budget=tuning.budget,
         tuning_metric=tuning.metric,
-        spaces=tuning.spaces,
+        spaces=spaces,
         fixed=fixed,
         quick=bool(quick),
         plants=plants,

@@ -27,8 +27,11 @@ The protocol (what the testbench calls; units SI):
 * optional ``eigenvalues()`` -> the discrete eigenvalues of its model (two, the EDWM's
   order), or None;
 * optional class attribute ``search_space``: knob -> ``{"low": float, "high": float, "scale":
-  "log" | "linear", "integer": bool}`` (:func:`plugin_search_space`). Until the tuner reads
-  it, a plug-in runs with its ``options`` as its only tuning point.
+  "log" | "linear", "integer": bool}`` (:func:`plugin_search_space`): the tuner searches it
+  on the identification cell's held-out run with the campaign's budget, like every method's
+  space (a knob arrives as the constructor keyword of its name; a knob that ``options`` gives
+  a value is fixed there and not searched; without a space the plug-in runs with its
+  ``options``, one evaluation).
 
 A construction, ``fit`` or ``update`` that raises, returns a non-finite or non-numeric
 estimate, or takes longer than ``timeout_s`` fails the method on that wheel (NaN from there,
