@@ -216,7 +216,7 @@ def main(args: argparse.Namespace) -> int:
         outcome = None
         report_error = exc
     if outcome is not None and outcome.statistics is not None:
-        for line in summary_lines(outcome.statistics, failed_keys(outcome.method_failures)):
+        for line in summary_lines(outcome.statistics, failed_keys(outcome.method_failures), outcome.pick):
             print(line)
     _print_picks(meta)
     if failed_cells:

@@ -11,7 +11,7 @@ from .criteria import CriteriaError
 from .failures import failed_keys, failure_lines
 from .finish import RunOutcome, finish_run
 from .intervals import NO_VERDICT
-from .leaderboard import ERROR_METRIC, leaderboard, ratio_to_best
+from .leaderboard import ERROR_METRIC, Pick, leaderboard, ratio_to_best
 from .statistics import RunStatistics
 from ..rundir import RunDirError
 
@@ -28,7 +28,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
 
 def summary_lines(stats: RunStatistics,
                   failed: Collection[tuple[str, str, str, str]] = (),
-                  pick: Mapping[str, str] | None = None) -> list[str]:
+                  pick: Pick | None = None) -> list[str]:
     """The validation cells for the console (mean error, mean over the wheels): per compared
     pair (CFF-SIR / C-SIR first) both means, with repeats their 95 % intervals, the paired
     ratio and the verdict from its interval (none with one repeat: one number is not a
@@ -41,7 +41,7 @@ def summary_lines(stats: RunStatistics,
 
 def leaderboard_lines(stats: RunStatistics,
                       failed: Collection[tuple[str, str, str, str]] = (),
-                      pick: Mapping[str, str] | None = None) -> list[str]:
+                      pick: Pick | None = None) -> list[str]:
     """The leaderboard of every case for the console: every method, ranked by the geometric
     mean over the case's validation cells of its mean absolute error over the cell's lowest
     (:mod:`testbench.report.leaderboard`), the cells it is best in, and per cell its mean error
@@ -60,7 +60,7 @@ def leaderboard_lines(stats: RunStatistics,
 
     lines = [f"leaderboard per case: mean absolute Fx error [N], {over}; x: over the cell's "
              "lowest; ranked by the geometric mean of x over the case's cells"
-             + ("; * the pick" if pick else "") + ":"]
+             + ("; * the pick (best held-out tuning score; of one variant at least)" if pick else "") + ":"]
     index = {(r.manoeuvre, r.case, r.variant, r.method): r for r in ratios.itertuples()}
     w_m = max(len(m) for m in board["method"]) + 1
     for case, g in board.groupby("case", sort=False):
@@ -197,7 +197,7 @@ def main(args: argparse.Namespace) -> int:
         print(f"fxbench report: error: {exc}", file=sys.stderr)
         return 2
     if outcome.statistics is not None:
-        for line in summary_lines(outcome.statistics, failed_keys(outcome.method_failures)):
+        for line in summary_lines(outcome.statistics, failed_keys(outcome.method_failures), outcome.pick):
             print(line)
     print_outcome(outcome)
     return exit_code(outcome)

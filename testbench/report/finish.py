@@ -28,6 +28,7 @@ from .failures import MethodFailure, method_failures
 from .html import render_pages
 from .junit import baseline_junit_xml, change_message, criteria_json, junit_xml
 from .statistics import RunStatistics, StatisticsError, run_statistics
+from .tuning import case_picks
 
 #: folder of a run directory that holds its comparison with a baseline
 COMPARE_DIR = "compare"
@@ -60,6 +61,9 @@ class RunOutcome:
         Means, intervals and paired comparisons (``statistics.csv``, ``paired.csv``).
     method_failures : list of MethodFailure
         Methods that failed inside finished cells (``method_failures`` of their status).
+    pick : dict case -> {variant: method}
+        The testbench's pick (:func:`testbench.report.tuning.case_picks`: the identified
+        method with the best mean held-out tuning score; validation data unseen).
     """
 
     run_dir: Path
@@ -74,6 +78,7 @@ class RunOutcome:
     criteria_json: Path | None = None
     statistics: RunStatistics | None = None
     method_failures: list[MethodFailure] = field(default_factory=list)
+    pick: dict[str, dict[str, str]] = field(default_factory=dict)
 
     @property
     def passed(self) -> int:
@@ -123,7 +128,8 @@ def finish_run(run_dir: str | os.PathLike[str]) -> RunOutcome:
         atomic_write_text(junit_path, junit_xml(checks, run.name, props, _cells_not_done(run)))
         atomic_write_text(json_path, criteria_json(checks))
     index = run.path / "index.html"
-    for rel, text in render_pages(run, checks, stats).items():  # index.html and pages/
+    pick = case_picks(run.metadata if isinstance(run.metadata, dict) else {})
+    for rel, text in render_pages(run, checks, stats, pick).items():  # index.html and pages/
         atomic_write_text(run.path / rel, text)
     return RunOutcome(
         run_dir=run.path, index_html=index, failed=sum(not c.passed for c in checks),
@@ -131,7 +137,7 @@ def finish_run(run_dir: str | os.PathLike[str]) -> RunOutcome:
         missing_cells=run.missing_cells, planned=len(run.planned_cells or run.cells),
         running=run_dir_lock.holder(run.path),
         junit_xml=junit_path, criteria_json=json_path, statistics=stats,
-        method_failures=method_failures(run))
+        method_failures=method_failures(run), pick=pick)
 
 
 def _cells_not_done(run: RunData) -> list[tuple[str, str]]:

@@ -21,6 +21,7 @@ from .figures import (eigen_figure, fmt_value, fx_figure, method_label, trace_la
 from .intervals import BETTER, NO_VERDICT, NOT_DISTINGUISHABLE, WORSE
 from .reference import CITATION_FULL, published_table_for
 from .statistics import NOMINAL, RunStatistics
+from .leaderboard import Pick
 from .summary_chart import summary_picture
 from .svg import esc
 from .tuning import tuning_section
@@ -245,7 +246,7 @@ def _glance(run: RunData, checks: Sequence[Check] | None, stats: RunStatistics) 
 
 
 def _summary_section(run: RunData, checks: Sequence[Check] | None,
-                     stats: RunStatistics, pick: Mapping[str, str] | None = None) -> str:
+                     stats: RunStatistics, pick: Pick | None = None) -> str:
     out = ['<section id="summary"><h2>Summary</h2>', _glance(run, checks, stats),
            summary_picture(stats, _validation_manoeuvres(run), pick),
            ratio_overview(stats, _validation_manoeuvres(run))]
@@ -555,13 +556,13 @@ def _facts_section(run: RunData) -> str:
 
 
 def render_report(run: RunData, checks: Sequence[Check] | None,
-                  stats: RunStatistics, pick: Mapping[str, str] | None = None) -> str:
+                  stats: RunStatistics, pick: Pick | None = None) -> str:
     """``index.html`` of a run (:func:`render_pages` without the per-cell pages)."""
     return _render(run, checks, stats, None, pick)
 
 
 def render_pages(run: RunData, checks: Sequence[Check] | None, stats: RunStatistics,
-                 pick: Mapping[str, str] | None = None) -> dict[str, str]:
+                 pick: Pick | None = None) -> dict[str, str]:
     """Every page of a run's report: ``"index.html"`` and the per-cell pages
     (``pages/<cell>.html``: the traces of every wheel), path relative to the run directory ->
     HTML text; the same arguments as :func:`render_report`."""
@@ -571,7 +572,7 @@ def render_pages(run: RunData, checks: Sequence[Check] | None, stats: RunStatist
 
 
 def _render(run: RunData, checks: Sequence[Check] | None, stats: RunStatistics,
-            pages: dict[str, str] | None, pick: Mapping[str, str] | None) -> str:
+            pages: dict[str, str] | None, pick: Pick | None) -> str:
     """The complete HTML document of a run.
 
     Parameters

@@ -11,8 +11,9 @@ wheels), so further metric rows in the table change nothing here.
 * :func:`ratio_to_best`: the same rows with the cell's best method (lowest finite mean) and
   each method's mean over the best one's (1 for the best).
 * :func:`leaderboard`: per case, each method's geometric mean of its ratios over the cells of
-  the case, the number of cells it is best in, ranked; a pick (``case -> method``, e.g. the
-  method a tuning procedure selects) can be passed in and is marked, never computed here.
+  the case, the number of cells it is best in, ranked; a pick (``case -> method``, or
+  ``case -> {variant: method}``, e.g. the method a tuning procedure selects) can be passed in
+  and is marked (:func:`picked`), never computed here.
 """
 
 from __future__ import annotations
@@ -26,8 +27,10 @@ import pandas as pd
 from .statistics import RunStatistics
 
 __all__ = ["ERROR_METRIC", "CELL_COLUMNS", "RATIO_COLUMNS", "BOARD_COLUMNS", "cell_errors",
-           "ratio_to_best", "leaderboard"]
+           "ratio_to_best", "leaderboard", "picked", "Pick"]
 
+#: a pick to mark: case -> method, or case -> {variant: method} (:func:`picked`)
+Pick = Mapping[str, "str | Mapping[str, str]"]
 #: the error every method is ranked by: mean absolute Fx error [N], mean over the wheels
 ERROR_METRIC = "mae"
 #: a validation cell
@@ -59,35 +62,36 @@ def ratio_to_best(stats: RunStatistics, metric: str = ERROR_METRIC) -> pd.DataFr
 
     The best method of a cell is the one with the lowest finite mean over the repeats; a
     method without a finite mean (it failed or diverged) has ratio NaN. A cell where no method
-    has a finite mean has no best (``best`` empty, every ratio NaN).
+    has a finite mean has no best (``best`` empty, every ratio NaN). Read from the
+    ``best_method`` and ``ratio_to_best`` columns of ``statistics.csv``
+    (:func:`testbench.report.statistics.with_reference`, the one place they are computed).
 
     Returns
     -------
     pandas.DataFrame
         Columns :data:`RATIO_COLUMNS`; ``ratio`` >= 1, exactly 1 for the best.
     """
-    e = cell_errors(stats, metric)
-    best, ratio = [], []
-    for _, g in e.groupby(list(CELL_COLUMNS), sort=False):
-        means = g["mean"].to_numpy(dtype=float)
-        ok = np.isfinite(means) & (means >= 0)
-        if ok.any():
-            i = int(np.flatnonzero(ok)[np.argmin(means[ok])])
-            b, name = means[i], str(g["method"].iloc[i])
-            with np.errstate(divide="ignore", invalid="ignore"):  # b == 0: 1 for 0, else inf
-                r = means / b if b > 0 else np.where(means == 0, 1.0, np.inf)
-            r = np.where(ok, r, np.nan)
-        else:
-            name, r = "", np.full(means.size, np.nan)
-        best.append(pd.Series(name, index=g.index))
-        ratio.append(pd.Series(r, index=g.index))
-    out = e.copy()
-    out["best"] = pd.concat(best) if best else pd.Series(dtype=object)
-    out["ratio"] = pd.concat(ratio) if ratio else pd.Series(dtype=float)
+    s = stats.summary
+    s = s[(s["wheel"] == "mean") & (s["metric"] == metric)]
+    out = s.loc[:, [*CELL_COLUMNS, "method", "n", "mean", "ci_low", "ci_high"]].reset_index(drop=True)
+    out["best"] = s["best_method"].fillna("").astype(str).to_numpy()
+    out["ratio"] = s["ratio_to_best"].to_numpy(dtype=float)
     return out.loc[:, list(RATIO_COLUMNS)]
 
 
-def leaderboard(ratios: pd.DataFrame, pick: Mapping[str, str] | None = None,
+def picked(pick: Pick | None, case: str, method: str,
+           variant: str | None = None) -> bool:
+    """Whether ``method`` is the pick of ``case``: ``pick`` maps a case to a method, or to
+    ``{variant: method}`` (then: of ``variant``, or of any variant when none is given)."""
+    p = (pick or {}).get(case)
+    if p is None:
+        return False
+    if isinstance(p, str):
+        return p == method
+    return p.get(variant) == method if variant is not None else method in p.values()
+
+
+def leaderboard(ratios: pd.DataFrame, pick: Pick | None = None,
                 cases: Sequence[str] | None = None) -> pd.DataFrame:
     """Per case, every method ranked by its geometric-mean ratio to the cell's best.
 
@@ -95,9 +99,9 @@ def leaderboard(ratios: pd.DataFrame, pick: Mapping[str, str] | None = None,
     ----------
     ratios : pandas.DataFrame
         :func:`ratio_to_best`.
-    pick : mapping case -> method, optional
-        A method to mark per case (``pick`` column True), e.g. the method a selection
-        procedure chose; given, not computed here.
+    pick : mapping case -> method (or -> {variant: method}), optional
+        A method to mark per case (``pick`` column True; with variants: the pick of any
+        variant), e.g. the method a selection procedure chose; given, not computed here.
     cases : sequence of str, optional
         Case order (default: as they occur).
 
@@ -126,7 +130,7 @@ def leaderboard(ratios: pd.DataFrame, pick: Mapping[str, str] | None = None,
             gm = float(np.exp(np.mean(np.log(fin)))) if fin.size else math.nan
             entries.append(dict(case=case, method=str(method), gmean_ratio=gm, cells=int(fin.size),
                                 cells_total=total, best_in=int(best_in.get(method, 0)),
-                                pick=pick.get(case) == method))
+                                pick=picked(pick, case, str(method))))
         entries.sort(key=lambda x: (x["cells"] < x["cells_total"], -x["cells"],
                                     x["gmean_ratio"] if math.isfinite(x["gmean_ratio"]) else math.inf,
                                     x["method"]))

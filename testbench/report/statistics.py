@@ -98,8 +98,9 @@ def summarise(metrics: pd.DataFrame, level: float = LEVEL) -> pd.DataFrame:
 def with_reference(summary: pd.DataFrame) -> pd.DataFrame:
     """``best_method`` and ``ratio_to_best`` of every row of a summary (:func:`summarise`): per
     manoeuvre, case, variant, wheel and metric the method with the lowest finite mean (ties: the
-    first in table order) and each method's mean over it (NaN without a finite mean or when the
-    best mean is 0)."""
+    first in table order) and each method's mean over it (NaN without a finite mean; when the
+    best mean is 0: 1 for a mean of 0, inf for the others). The one place the reference of a
+    cell is computed: the report's leaderboard reads these columns."""
     out = summary.copy()
     out["best_method"], out["ratio_to_best"] = "", np.nan
     if out.empty:
@@ -115,8 +116,9 @@ def with_reference(summary: pd.DataFrame) -> pd.DataFrame:
             continue
         b = finite[np.argmin(means[finite])]
         best_method[idx] = out["method"].iat[b]
-        if means[b] > 0:
-            ratio[idx] = means[idx] / means[b]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = means[idx] / means[b] if means[b] > 0 else np.where(means[idx] == 0, 1.0, np.inf)
+        ratio[idx] = np.where(np.isfinite(means[idx]), r, np.nan)
     out["best_method"], out["ratio_to_best"] = best_method, ratio
     return out
 

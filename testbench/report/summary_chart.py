@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from .figures import fmt_value, method_label, order_methods
-from .leaderboard import CELL_COLUMNS, ERROR_METRIC, leaderboard, ratio_to_best
+from .leaderboard import CELL_COLUMNS, ERROR_METRIC, Pick, leaderboard, picked, ratio_to_best
 from .statistics import RunStatistics
 from .svg import colour_for, esc
 from .tables import case_label, order_cases
@@ -208,7 +208,7 @@ def _ratio_style(ratio: float) -> str:
 
 
 def ratio_table(ratios: pd.DataFrame, manoeuvres: Sequence[str], variants: Sequence[str],
-                pick: Mapping[str, str] | None = None, ident: str = "ratio-to-best") -> str:
+                pick: Pick | None = None, ident: str = "ratio-to-best") -> str:
     """Method x validation cell table of each method's mean error over the cell's best (1 for
     the best, bold); a case's ``pick`` is marked with a dagger."""
     if ratios.empty:
@@ -235,14 +235,14 @@ def ratio_table(ratios: pd.DataFrame, manoeuvres: Sequence[str], variants: Seque
             ratio = float(r.ratio)
             text = "best" if str(r.best) == meth else (f"{ratio:.2f}" if math.isfinite(ratio)
                                                        else "n/a")
-            mark = " \u2020" if pick.get(c) == meth else ""
+            mark = " \u2020" if picked(pick, c, meth, var) else ""
             tds.append(f'<td class="num{" best" if str(r.best) == meth else ""}" '
                        f'style="{_ratio_style(ratio)}" data-manoeuvre="{esc(man)}" '
                        f'data-case="{esc(c)}" data-variant="{esc(var)}" data-method="{esc(meth)}" '
                        f'data-ratio="{ratio!r}" title="{esc(fmt_value(float(r.mean)))} N">'
                        f"{text}{mark}</td>")
         body.append(f'<tr><th>{esc(method_label(meth))}</th>{"".join(tds)}</tr>')
-    note = " \u2020: the pick of the case." if pick else ""
+    note = " \u2020: the pick of the case (and variant)." if pick else ""
     return (f'<table class="overview ratio-best" id="{esc(ident)}"><caption>Mean error over the '
             "cell's lowest mean error (1 = the best; darker: further from it). Means over the "
             f"repeats; the intervals are in the forest plot above.{note}</caption>"
@@ -277,7 +277,7 @@ def leaderboard_tables(board: pd.DataFrame, ident: str = "leaderboard") -> str:
 
 
 def summary_picture(stats: RunStatistics, manoeuvres: Sequence[str],
-                    pick: Mapping[str, str] | None = None) -> str:
+                    pick: Pick | None = None) -> str:
     """The block at the top of the summary: leaderboards per case, the forest plot and the
     ratio-to-best table ("" when the run has no validation cell with a mean error)."""
     ratios = ratio_to_best(stats, ERROR_METRIC)

@@ -92,6 +92,16 @@ def picks(metadata: Mapping[str, Any], candidates: Sequence[str] = IDENTIFIED_ME
     return out
 
 
+def case_picks(metadata: Mapping[str, Any]) -> dict[str, dict[str, str]]:
+    """The pick as the leaderboard and the ratio table mark it: case -> {variant: method}
+    (cases and variants without a pick left out)."""
+    out: dict[str, dict[str, str]] = {}
+    for (case, variant), c in picks(metadata).items():
+        if c["method"] is not None:
+            out.setdefault(case, {})[variant] = c["method"]
+    return out
+
+
 def edge_hits(metadata: Mapping[str, Any]) -> list[dict[str, Any]]:
     """Every chosen knob at an end of its range: key, case, variant, repeat, method, knob,
     ``edge`` (``"low"``/``"high"``), the value, and ``why`` the range ends there."""
