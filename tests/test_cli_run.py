@@ -85,6 +85,19 @@ def test_quick_campaign_end_to_end(quick_run):
     if {"nominal", "deviated"} <= set(ref_w):
         assert ref_w["deviated"] / ref_w["nominal"] == pytest.approx(0.97 / 1.08, rel=0.01)
     assert 'id="ident-quality"' in index.read_text()
+    # the testbench's pick (best mean held-out tuning score of the identified methods, per case
+    # and variant, from metadata.json) is printed and marked in the console leaderboard
+    from testbench.report.tuning import case_picks
+    meta = json.loads((run_dir / "metadata.json").read_text())
+    chosen = case_picks(meta)
+    assert set(chosen) == {"clean", "noise", "interference"}
+    assert any(line.startswith("the pick") for line in lines)
+    board = lines[next(k for k, line in enumerate(lines) if line.startswith("leaderboard per case")):]
+    for case, per_variant in chosen.items():
+        head = next(k for k, line in enumerate(board) if line.strip().startswith(f"case {case} "))
+        marked = {line.split()[1].rstrip("*") for line in board[head + 2:head + 2 + 8]
+                  if line.split() and line.split()[1].endswith("*")}
+        assert marked == set(per_variant.values()), (case, marked, per_variant)
 
 
 def test_cli_tiny_campaign_prints_run_dir_then_index(tmp_path, capsys):

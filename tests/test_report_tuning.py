@@ -9,8 +9,9 @@ import pandas as pd
 import pytest
 
 from testbench.report.statistics import run_statistics, summarise
-from testbench.report.tuning import (edge_hits, parse_case_key, pick_lines, picks, tuning_records,
-                                     tuning_section)
+from testbench.report.leaderboard import picked
+from testbench.report.tuning import (case_picks, edge_hits, parse_case_key, pick_lines, picks,
+                                     tuning_records, tuning_section)
 
 SPACE = {"pole_bandwidth": {"low": 2.0, "high": 2000.0, "scale": "log", "integer": False,
                             "why": "a reason"},
@@ -52,6 +53,14 @@ def test_the_pick_is_the_best_mean_held_out_score_of_the_identified_methods():
     assert "cffsir" not in p[("clean", "deviated")]["scores"]
     lines = pick_lines(_meta())
     assert lines[0].startswith("the pick") and "cffsir  (cffsir 9, csir 10.5)" in lines[1]
+
+
+def test_the_pick_as_the_leaderboard_marks_it_per_case_and_variant():
+    chosen = case_picks(_meta())
+    assert chosen == {"noise": {"nominal": "cffsir"}, "clean": {"deviated": "csir"}}
+    assert picked(chosen, "clean", "csir", "deviated") and not picked(chosen, "clean", "csir", "nominal")
+    assert picked(chosen, "clean", "csir") and not picked(chosen, "clean", "cffsir")
+    assert picked({"noise": "rls"}, "noise", "rls") and not picked({"noise": "rls"}, "clean", "rls")
 
 
 def test_edge_hits_name_the_knob_the_end_and_why():
