@@ -56,8 +56,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
                         help="every manoeuvre, case and plant variant, shorter runs and 2 repeats (about a minute)")
     parser.add_argument("--jobs", "-j", type=int, default=None, metavar="N",
                         help=f"parallel worker processes (default: the machine's cores, {os.cpu_count()}); "
-                             "1 runs the cells in this process: no worker contains a crash of an FMU's "
-                             "native code")
+                             "each contains a crash of an FMU's native code to its cell")
     parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
                         help="submit the cells to a dask.distributed scheduler, e.g. tcp://host:8786")
     parser.add_argument("--resume", metavar="RUN_DIR", default=None,

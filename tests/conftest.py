@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -10,6 +11,11 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+
+# ``--jobs 1`` runs its cells in a worker process (a crash is contained); the suite runs them in
+# the test process, where its monkeypatches reach them. The tests of the worker itself
+# (tests/test_faults_orphans.py) remove this variable.
+os.environ.setdefault("FXBENCH_CELLS_IN_PROCESS", "1")
 
 
 @dataclass(frozen=True)

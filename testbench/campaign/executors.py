@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import multiprocessing
+import os
 import pickle
 import signal
 import queue as queue_mod
@@ -20,7 +21,10 @@ import sys
 import time
 import uuid
 from collections.abc import Callable, Iterable
+from multiprocessing.managers import SyncManager
 from typing import Any
+
+from ..lifeline import die_with_parent, started_here
 
 __all__ = ["ExecutorError", "InlineExecutor", "ProcessExecutor", "DaskExecutor", "check_scheduler_address", "make_executor"]
 
@@ -48,7 +52,8 @@ class _Done:
 
 
 class InlineExecutor:
-    """Runs every task in the calling process, at submission (``--jobs 1``)."""
+    """Runs every task in the calling process, at submission (``--jobs 1`` with
+    ``FXBENCH_CELLS_IN_PROCESS=1``: no process contains a crash)."""
 
     name = "inline"
     #: cells it runs at once (the scheduler submits no more)
@@ -97,12 +102,15 @@ class _DirectChannel:
         self._sink(*item)
 
 
-def _warm_worker() -> None:
-    """Initializer of a pool's worker process: import what a cell runs on and load the
+def _warm_worker(parent_pid: int, main_thread: bool) -> None:
+    """Initializer of a pool's worker process: follow the parent's death
+    (:func:`testbench.lifeline.die_with_parent`: a ``kill -9`` of ``fxbench run`` takes its
+    workers with it), then import what a cell runs on and load the
     estimators' compiled kernels (numba's cache, about 2.5 s) before the first cell arrives, so
     that a worker started early (:meth:`ProcessExecutor.start`) does this while the campaign
     still prepares instead of in its first cell. Never fails: a problem shows in the cell that
     meets it."""
+    die_with_parent(parent_pid, main_thread)
     try:
         from estimators._jit import kernels
 
@@ -131,13 +139,15 @@ class ProcessExecutor:
         # next cell at once instead of waiting until the campaign has received and written the
         # last outcome and submitted the next cell (0.1-0.25 s per cell)
         self.ahead = jobs
-        self._manager = self._ctx.Manager()
+        # the manager process follows the parent's death as the workers do (_warm_worker)
+        self._manager = SyncManager(ctx=self._ctx)
+        self._manager.start(die_with_parent, started_here())
         self._queue = self._manager.Queue()
         self._pool = self._new_pool()
 
     def _new_pool(self) -> cf.ProcessPoolExecutor:
         return cf.ProcessPoolExecutor(max_workers=self._jobs, mp_context=self._ctx,
-                                      initializer=_warm_worker)
+                                      initializer=_warm_worker, initargs=started_here())
 
     def start(self) -> None:
         """Start every worker now (they warm up, :func:`_warm_worker`) instead of at the first
@@ -340,10 +350,17 @@ class _DaskChannel:
         self._q.put(list(item))
 
 
+#: environment variable: ``1`` runs the cells of ``--jobs 1`` in the calling process (for a
+#: debugger or a profiler; a crash of an FMU's native code then ends the run)
+IN_PROCESS_ENV = "FXBENCH_CELLS_IN_PROCESS"
+
+
 def make_executor(jobs: int, scheduler: str | None) -> InlineExecutor | ProcessExecutor | DaskExecutor:
-    """The executor for ``--jobs`` / ``--scheduler``."""
+    """The executor for ``--jobs`` / ``--scheduler``. ``--jobs 1`` is one worker process too,
+    so that a crash in native code fails its cell instead of ending the run, unless
+    :data:`IN_PROCESS_ENV` is ``1``."""
     if scheduler:
         return DaskExecutor(scheduler)
-    if jobs <= 1:
+    if jobs <= 1 and os.environ.get(IN_PROCESS_ENV) == "1":
         return InlineExecutor()
-    return ProcessExecutor(jobs)
+    return ProcessExecutor(max(1, jobs))

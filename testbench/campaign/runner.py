@@ -400,7 +400,8 @@ def run_campaign(
     reports_dir : Path
         Parent of new run directories.
     jobs : int, optional
-        Local worker processes (default: the machine's cores; 1 runs in this process).
+        Local worker processes (default: the machine's cores; 1 is one worker process too,
+        unless ``FXBENCH_CELLS_IN_PROCESS=1``: then in this process).
     scheduler : str, optional
         Address of a dask.distributed scheduler; cells are submitted there instead.
     resume : Path, optional

@@ -1,0 +1,138 @@
+"""Fault injection, the run killed with SIGKILL, and a crash with ``--jobs 1``.
+
+``kill -9`` of ``fxbench run`` (the OOM killer, a CI runner ending a job) runs no clean-up. The
+local pool's manager and workers used to live on for good with parent pid 1, holding the run's
+stdout and stderr, so a reader of its output (``| tee``, CI, ``communicate()``) never finished.
+Checked here with a process listing (``/proc``) after the kill. ``--jobs 1`` used to run the
+cells in the ``fxbench run`` process itself, so a segfaulting FMU ended the run (exit 139, no
+report); now one worker process contains it as ``--jobs N`` does.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import json
+
+import pytest
+
+from test_campaign import TINY_CELLS, write_tiny_campaign
+
+from testbench.campaign import executors as executors_mod
+from testbench.campaign import load_config, run_campaign
+from testbench.campaign import scheduler as scheduler_mod
+
+ROOT = Path(__file__).resolve().parents[1]
+
+pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
+
+
+def _processes() -> dict[int, tuple[int, str]]:
+    """pid -> (parent pid, state) of every live process (zombies left out)."""
+    out = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            stat = Path(f"/proc/{entry}/stat").read_text()
+        except OSError:
+            continue
+        fields = stat.rsplit(")", 1)[1].split()
+        if fields[0] != "Z":
+            out[int(entry)] = (int(fields[1]), fields[0])
+    return out
+
+
+def descendants(pid: int) -> set[int]:
+    """Live descendants of ``pid``."""
+    procs = _processes()
+    found, frontier = set(), {pid}
+    while frontier:
+        frontier = {p for p, (ppid, _) in procs.items() if ppid in frontier} - found
+        found |= frontier
+    return found
+
+
+def _kill_mid_run(tmp_path: Path, jobs: str, helpers: int) -> tuple[set[int], subprocess.Popen]:
+    cfg = write_tiny_campaign(tmp_path)
+    env = {k: v for k, v in os.environ.items() if k != executors_mod.IN_PROCESS_ENV}
+    proc = subprocess.Popen([sys.executable, "-m", "testbench.cli", "run", str(cfg), "--jobs", jobs,
+                             "--no-progress", "--reports-dir", str(tmp_path / "r")],
+                            env={**env, "PYTHONPATH": str(ROOT)}, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 300
+    kids: set[int] = set()
+    while time.monotonic() < deadline and proc.poll() is None:
+        kids = descendants(proc.pid)
+        if len(kids) >= helpers:
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None and len(kids) >= helpers, (kids, proc.poll())
+    time.sleep(0.5)  # the workers are in their warm-up or a first cell
+    kids = descendants(proc.pid)
+    proc.send_signal(signal.SIGKILL)
+    return kids, proc
+
+
+@pytest.mark.parametrize("jobs, helpers", [("2", 3), ("1", 2)])
+def test_kill_9_of_a_run_takes_its_pool_with_it(tmp_path, jobs, helpers):
+    """Manager, workers (and the resource tracker) are gone within seconds, and the output
+    pipes reach their end."""
+    kids, proc = _kill_mid_run(tmp_path, jobs, helpers)
+    proc.communicate(timeout=30)  # was: never returned, the orphans held the pipes open
+    deadline = time.monotonic() + 20
+    alive = kids
+    while alive and time.monotonic() < deadline:
+        time.sleep(0.1)
+        alive = kids & set(_processes())
+    what = {}
+    for pid in alive:  # orphans of a failed check: described, then ended (they are ours)
+        with contextlib.suppress(OSError):
+            what[pid] = Path(f"/proc/{pid}/cmdline").read_bytes()[:200]
+            os.kill(pid, signal.SIGKILL)
+    assert not alive, what
+
+
+def segfault_in_one_cell(task):
+    """Stands in for execute_cell in the worker: native code reads address 0 in one cell."""
+    import ctypes
+
+    from testbench.campaign import cells
+
+    if task.cell_id == "tiny_turn__noise":
+        ctypes.string_at(0)
+    return cells.execute_cell(task)
+
+
+def test_jobs_1_contains_a_segfault_in_its_cell(tmp_path, monkeypatch, capsys):
+    """Was: the run died with the cell (exit 139, no report)."""
+    monkeypatch.delenv(executors_mod.IN_PROCESS_ENV, raising=False)
+    monkeypatch.setattr(scheduler_mod, "execute_cell", segfault_in_one_cell)
+    run_dir = run_campaign(load_config(write_tiny_campaign(tmp_path)), reports_dir=tmp_path / "r",
+                           jobs=1, progress=False)
+    states = {c: json.loads((run_dir / "cells" / c / "status.json").read_text()) for c in TINY_CELLS}
+    bad = states.pop("tiny_turn__noise")
+    assert bad["state"] == "failed"
+    assert bad["error"].startswith("the worker process died while running this cell alone, killed by "
+                                   "SIGSEGV (Segmentation fault)")
+    assert all(s["state"] == "done" for s in states.values())
+    meta = json.loads((run_dir / "metadata.json").read_text())
+    assert meta["state"] == "failed" and meta["executor"] == {"kind": "processes", "jobs": 1}
+    assert "Traceback" not in capsys.readouterr().err
+
+
+def test_the_in_process_switch_runs_jobs_1_in_this_process(monkeypatch):
+    monkeypatch.setenv(executors_mod.IN_PROCESS_ENV, "1")
+    assert isinstance(executors_mod.make_executor(1, None), executors_mod.InlineExecutor)
+    monkeypatch.delenv(executors_mod.IN_PROCESS_ENV)
+    ex = executors_mod.make_executor(1, None)
+    try:
+        assert isinstance(ex, executors_mod.ProcessExecutor) and ex.slots == 1
+    finally:
+        ex.shutdown()
