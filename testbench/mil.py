@@ -134,9 +134,21 @@ class MilResult:
 
     def table(self, metric: str, wheel: str = "mean", variant: str = "nominal") -> pd.DataFrame:
         """A metric as a (manoeuvre, case) x method table of means over the repeats, on one
-        plant variant, like the paper's Tables 1-3."""
-        m = self.statistics
-        m = m[(m["metric"] == metric) & (m["wheel"] == wheel) & (m["variant"] == variant)]
+        plant variant, like the paper's Tables 1-3.
+
+        Raises
+        ------
+        MilLookupError
+            No value of that metric, wheel and variant (was: an empty table, over which an
+            assertion checks nothing); the message lists the values present.
+        """
+        full = self.statistics
+        m = full[(full["metric"] == metric) & (full["wheel"] == wheel) & (full["variant"] == variant)]
+        if m.empty:
+            present = {c: sorted(set(full[c].astype(str))) for c in ("metric", "wheel", "variant")}
+            raise MilLookupError(
+                f"{self.run_dir / 'statistics.csv'}: no value for metric={metric!r}, "
+                f"wheel={wheel!r}, variant={variant!r}; present: {present}")
         return m.pivot_table(index=["manoeuvre", "case"], columns="method", values="mean",
                              aggfunc="first", sort=False)
 

@@ -10,7 +10,8 @@ With ``--baseline BASELINE_RUN`` the run is then compared with a baseline run
 (:mod:`testbench.report.baseline`), as ``fxbench compare`` does.
 
 Exit codes: 0 all cells done and every acceptance criterion passed (and, with ``--baseline``, no
-value worse than the baseline); 1 a cell or a criterion failed, or a value is worse; 2 a user
+value worse than the baseline); 1 a cell, a criterion or a method that is not optional
+(``[campaign] optional``) failed, or a value is worse; 2 a user
 error (bad configuration, missing FMU, bad run directory); 130 interrupted, 143 terminated
 (finished cells are kept: ``fxbench run --resume RUN_DIR`` completes the run).
 """
@@ -40,7 +41,8 @@ With --baseline BASELINE_RUN the run is compared with that run directory afterwa
 refused before the first cell.
 
 exit status: 0 all cells done and all criteria passed (and nothing worse than the baseline);
-1 a cell or a criterion failed, or a value is worse than the baseline; 2 user error (also runs
+1 a cell, a criterion or a method in a cell failed (a method in [campaign] optional does not
+count), or a value is worse than the baseline; 2 user error (also runs
 not comparable with the baseline); 130 interrupted (Ctrl-C), 143 terminated (SIGTERM): finished
 cells are kept, resume with --resume RUN_DIR.
 """

@@ -392,7 +392,7 @@ def test_method_failures_are_listed_marked_and_printed(tmp_path, capsys):
         ("jturn__clean", "pio_model", ("FL", "FR", "RL", "RR")),
         ("jturn__noise", "csir", ("FR", "RR"))]
     capsys.readouterr()
-    assert run_cli(run) == 0  # a failed method is a result of the run, not a failed cell
+    assert run_cli(run) == 1  # a failed method fails the run (unless [campaign].optional)
     out = capsys.readouterr().out
     assert f"method FAILED: csir in cell jturn__noise, wheels FR, RR: {one_line}\n" in out
     assert "method FAILED: pio_model in cell dyno_ident__clean, wheel FL: tuning: every point " \

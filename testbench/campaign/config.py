@@ -11,6 +11,7 @@ Schema (all keys; the built-in ``default.toml`` next to this file is the paper's
     methods = ["cffsir", "csir", "aff", "rls", "riv", "pio_model", "pi_classic", "kalman"]
     seed = 2025                    # campaign seed, combined with each scenario's seed
     scenario_dirs = []             # extra scenario folders/files, relative to the config file
+    optional = []                  # methods whose failure in a cell does not fail the run
     solver = "cs"                  # plant integrator (testbench.plant.SOLVERS)
     compare = [["aff", "csir"]]    # paired comparisons the report adds to CFF-SIR / C-SIR
     variants = ["nominal", "deviated"]   # plant variants (docs/runs.md, "Plant variants")
@@ -100,6 +101,7 @@ _CAMPAIGN_KEYS = {
     "repeats": int,
     "traces": str,     # which cells keep their traces (testbench.rundir.TRACES)
     "trace_precision": str,   # testbench.rundir.TRACE_PRECISIONS
+    "optional": list,  # methods whose failure in a cell does not fail the run (exit status 1)
 }
 _TUNING_KEYS = {"budget", "metric", "space", "fixed"}
 _TUNING_METRICS = ("rmse", "mae", "mse", "max_abs")
@@ -404,6 +406,19 @@ def _read_repeats(value: Any, where: str, rd: _Reader) -> int:
     return value
 
 
+def _check_optional(optional: Any, methods: list[str], estimator_fmus: dict[str, Any],
+                    rd: _Reader) -> None:
+    """``[campaign].optional``: methods of this campaign (built-in, plug-in or estimator FMU ids) whose
+    failure inside a cell is reported but does not make the run fail."""
+    if not isinstance(optional, list):
+        return  # the type check named it
+    valid = list(methods) + list(estimator_fmus)
+    for m in optional:
+        if m not in valid:
+            rd.add(f"{rd.where} [campaign].optional: {m!r} is not a method of this campaign; "
+                   f"its methods: {valid}")
+
+
 def _read_quick(table: Any, camp: _CampaignTable, quick: bool, rd: _Reader) -> _CampaignTable:
     """The campaign's ``[quick]`` table, applied when ``quick``: at most ``repeats`` repeats
     (a campaign of fewer keeps its own)."""
@@ -420,7 +435,13 @@ def _read_scenarios(camp: dict[str, Any], quick: bool, rd: _Reader
     """``[campaign]`` ``scenario_dirs``, ``identification`` and ``manoeuvres`` -> (folders,
     identification scenario, validation scenarios), each the ``--quick`` version if asked."""
     where = rd.where
-    dirs = [(rd.src.parent / d).resolve() for d in camp.get("scenario_dirs", [])]
+    dirs = []
+    for d in camp.get("scenario_dirs", []):
+        try:
+            dirs.append((rd.src.parent / d).resolve())
+        except (RuntimeError, OSError) as exc:  # a symlink loop (RuntimeError before 3.13)
+            raise ConfigError(f"{where} [campaign].scenario_dirs: {d!r} cannot be resolved: "
+                              f"{exc}") from None
     try:
         known = available_scenarios(dirs)
     except ScenarioError as exc:
@@ -678,6 +699,7 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
                                          METHODS, rd.problems)
     plugins = read_plugins(raw.get("estimators"), rd.src.parent, rd.where,
                            list(METHODS) + list(estimator_fmus), rd.problems)
+    _check_optional(camp.raw.get("optional", []), list(camp.methods) + list(plugins), estimator_fmus, rd)
     factors = _read_variants(raw.get("variants"), camp.variants, rd)
     criteria = _read_criteria(raw.get("criteria"), rd)
     rd.raise_if_problems()

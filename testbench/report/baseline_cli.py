@@ -11,7 +11,7 @@ from typing import TextIO
 from ..rundir import RunDirError
 from .baseline import DEFAULT_TOLERANCE, NotComparableError
 from .criteria import METRICS
-from .finish import COMPARE_DIR, ComparisonOutcome, finish_comparison
+from .finish import COMPARE_DIR, ComparisonOutcome, UnfinishedRunError, finish_comparison
 from .junit import change_message
 from .statistics import StatisticsError
 
@@ -25,7 +25,8 @@ at least two repeats, the same seeds; otherwise the comparison is refused, namin
 difference. Writes index.html, compare.csv, junit.xml and compare.json to RUN/{COMPARE_DIR}/
 (or --output) and prints the path of index.html on the last line.
 
-exit status: 0 no cell worse; 1 a cell worse than the baseline; 2 user error (missing or
+exit status: 0 no cell worse; 1 a cell worse than the baseline, or a run unfinished (still
+running, or planned cells missing); 2 user error (missing or
 malformed run directory, runs not comparable, bad option).
 """
 
@@ -103,6 +104,9 @@ def run_comparison(baseline: str | Path, run: str | Path, args: argparse.Namespa
                     + " ".join(f"--ignore-config {k}" for k in exc.config_keys) + ")")
         print(f"{prog}: error: {Path(run).name} is {exc}{hint}", file=sys.stderr)
         return 2
+    except UnfinishedRunError as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return 1
     except (RunDirError, StatisticsError, OSError) as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
@@ -112,4 +116,12 @@ def run_comparison(baseline: str | Path, run: str | Path, args: argparse.Namespa
 
 def main(args: argparse.Namespace) -> int:
     """Run ``fxbench compare``; returns the exit status."""
+    if args.output is not None:
+        out = Path(args.output)
+        blocking = next((p for p in (out, *out.parents) if p.exists() and not p.is_dir()), None)
+        if blocking is not None:
+            print(f"fxbench compare: error: --output {args.output}: {blocking} is a file, not a "
+                  "folder (the comparison writes index.html, compare.csv, junit.xml and "
+                  "compare.json into a folder)", file=sys.stderr)
+            return 2
     return run_comparison(args.baseline, args.run, args, "fxbench compare", args.output)

@@ -21,7 +21,8 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("run_dir", metavar="RUN_DIR",
                         help="run directory written by 'fxbench run' (reports/<time>-<config>)")
     parser.epilog = ("Exit status: 0 when every acceptance criterion passed and every cell "
-                     "completed, 1 when a criterion or a cell failed or cells are missing (an "
+                     "completed, 1 when a criterion, a cell or a method in a cell failed (unless "
+                     "the method is in [campaign].optional) or cells are missing (an "
                      "unfinished run), 2 for a usage error (missing or damaged run directory, "
                      "malformed criteria).")
 
@@ -168,6 +169,18 @@ def print_outcome(outcome: RunOutcome, stream: TextIO | None = None) -> None:
         print(f"cell FAILED: {cell}", file=stream)
     for line in failure_lines(outcome.method_failures):
         print(line, file=stream)
+    required = outcome.required_failures
+    if required:
+        methods = sorted({f.method for f in required})
+        print(f"method(s) failed: {', '.join(methods)} in {len({f.cell_id for f in required})} "
+              "cell(s): the run fails (declare a method in [campaign].optional to accept its "
+              "failures)", file=stream)
+    nan = outcome.required_nan
+    if nan:
+        shown = ", ".join(f"{k[4]} in {k[0]}/{k[1]}/{k[2]}/repeat {k[3]}" for k in nan[:3])
+        print(f"metrics NaN: {len(nan)} method(s) of finished cells with NaN errors and no "
+              f"recorded failure ({shown}{', ...' if len(nan) > 3 else ''}): the run fails",
+              file=stream)
     if outcome.missing_cells:
         print(incomplete_line(outcome), file=stream)
     print(outcome.index_html, file=stream)
@@ -185,8 +198,10 @@ def incomplete_line(outcome: RunOutcome) -> str:
 
 
 def exit_code(outcome: RunOutcome) -> int:
-    """0 when all criteria passed and every planned cell completed, else 1."""
-    return 1 if outcome.failed or outcome.failed_cells or outcome.missing_cells else 0
+    """0 when all criteria passed, every planned cell completed and no method that is not
+    optional (``[campaign].optional``) failed in a cell or has NaN metrics, else 1."""
+    return 1 if (outcome.failed or outcome.failed_cells or outcome.missing_cells
+                 or outcome.required_failures or outcome.required_nan) else 0
 
 
 def main(args: argparse.Namespace) -> int:

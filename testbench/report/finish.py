@@ -64,6 +64,12 @@ class RunOutcome:
     pick : dict case -> {variant: method}
         The testbench's pick (:func:`testbench.report.tuning.case_picks`: the identified
         method with the best mean held-out tuning score; validation data unseen).
+    optional : tuple of str
+        Methods the campaign declares optional (``[campaign].optional``): their failures do
+        not fail the run.
+    nan_metrics : list of (manoeuvre, case, variant, repeat, method)
+        Methods of finished cells with NaN metrics that no recorded failure explains
+        (:func:`unexplained_nan`); they fail the run as a failure does.
     """
 
     run_dir: Path
@@ -79,11 +85,23 @@ class RunOutcome:
     statistics: RunStatistics | None = None
     method_failures: list[MethodFailure] = field(default_factory=list)
     pick: dict[str, dict[str, str]] = field(default_factory=dict)
+    optional: tuple[str, ...] = ()
+    nan_metrics: list[tuple[str, str, str, int, str]] = field(default_factory=list)
 
     @property
     def passed(self) -> int:
         """Number of passed checks."""
         return sum(c.passed for c in self.checks)
+
+    @property
+    def required_failures(self) -> list[MethodFailure]:
+        """The method failures that fail the run (of methods not declared optional)."""
+        return [f for f in self.method_failures if f.method not in self.optional]
+
+    @property
+    def required_nan(self) -> list[tuple[str, str, str, int, str]]:
+        """The unexplained NaN metrics of methods not declared optional."""
+        return [k for k in self.nan_metrics if k[4] not in self.optional]
 
 
 def finish_run(run_dir: str | os.PathLike[str]) -> RunOutcome:
@@ -137,7 +155,15 @@ def finish_run(run_dir: str | os.PathLike[str]) -> RunOutcome:
         missing_cells=run.missing_cells, planned=len(run.planned_cells or run.cells),
         running=run_dir_lock.holder(run.path),
         junit_xml=junit_path, criteria_json=json_path, statistics=stats,
-        method_failures=method_failures(run), pick=pick)
+        method_failures=method_failures(run), pick=pick, optional=_optional(run),
+        nan_metrics=unexplained_nan(run))
+
+
+def _optional(run: RunData) -> tuple[str, ...]:
+    """``[campaign].optional`` of the run's configuration (checked when the run was loaded)."""
+    camp = run.config.get("campaign")
+    value = camp.get("optional") if isinstance(camp, dict) else None
+    return tuple(str(m) for m in value) if isinstance(value, list) else ()
 
 
 def _cells_not_done(run: RunData) -> list[tuple[str, str]]:
@@ -165,6 +191,12 @@ def _check_intact(run: RunData) -> None:
     if table_problem:
         damaged.append(table_problem)
     assembled = run.metadata.get("state") in ("done", "failed", "interrupted")  # tables written
+    if assembled or (run.metadata.get("state") is None and run.metadata):
+        damaged += metrics_problems(run)
+    elif (not run.missing_cells and not run_dir_lock.holder(run.path)
+          and any(c.state == "done" for c in run.cells)):
+        damaged.append(f"{run.path / 'metrics.csv'}: the run ended before it wrote its tables "
+                       "(metadata.json still says 'running' and no run holds the directory)")
     if assembled and run.identification is None and any(
             c.kind == "identification" and c.state == "done" for c in run.cells):
         damaged.append(f"{run.path / 'identification.parquet'} does not exist")
@@ -180,9 +212,82 @@ def _check_intact(run: RunData) -> None:
                           + f" ('fxbench run --resume {run.path}' writes them again)")
 
 
+#: metrics that are finite for every method that did not fail (``nrmse_pct`` is NaN where the
+#: true force has no range)
+FINITE_METRICS = ("mae", "mse", "rmse", "max_abs")
+
+
+def metrics_problems(run: RunData, shown: int = 3) -> list[str]:
+    """What the metrics table lacks for the finished cells: a cell without any row (a table cut
+    short or deleted; an identification cell may lack rows only when a method of it failed). At
+    most ``shown`` cells named."""
+    m = run.metrics
+    have = set(zip(m["manoeuvre"], m["case"], m["variant"], m["repeat"].astype(int)))
+    failed: dict[tuple, set[str]] = {}
+    missing = []
+    for c in run.cells:
+        if c.state != "done":
+            continue
+        key = (c.manoeuvre, c.case, c.variant, int(c.repeat))
+        raw = c.extra.get("method_failures")
+        failed[key] = {str(k).partition("/")[0] for k in raw} if isinstance(raw, dict) else set()
+        if key not in have and (c.kind != "identification" or not failed[key]):
+            missing.append(c.cell_id)
+    out = []
+    table = run.path / ("metrics.parquet" if (run.path / "metrics.parquet").is_file() else "metrics.csv")
+    if missing:
+        names = ", ".join(missing[:shown]) + (f", ... ({len(missing) - shown} more)"
+                                              if len(missing) > shown else "")
+        lacks = "has no rows of" if table.is_file() else "does not exist: no metrics of"
+        out.append(f"{table} {lacks} {len(missing)} finished cell(s): {names}")
+    return out
+
+
+def unexplained_nan(run: RunData) -> list[tuple[str, str, str, int, str]]:
+    """(manoeuvre, case, variant, repeat, method) of every finished cell's method with NaN
+    values of :data:`FINITE_METRICS` that its cell does not record as a failure (a method whose
+    estimate broke down, in a run from before failures were recorded, or an edited table): a
+    result no verdict may pass over."""
+    failed: dict[tuple, set[str]] = {}
+    for c in run.cells:
+        raw = c.extra.get("method_failures")
+        failed[(c.manoeuvre, c.case, c.variant, int(c.repeat))] = (
+            {str(k).partition("/")[0] for k in raw} if isinstance(raw, dict) else set())
+    m = run.metrics
+    bad = m[m["metric"].isin(FINITE_METRICS) & m["value"].isna()]
+    return sorted({(r.manoeuvre, r.case, r.variant, int(r.repeat), r.method)
+                   for r in bad.itertuples()
+                   if r.method not in failed.get((r.manoeuvre, r.case, r.variant, int(r.repeat)), ())})
+
+
 def _samples(cell: CellStatus) -> int | None:
     samples = cell.extra.get("samples")
     return samples if isinstance(samples, int) and not isinstance(samples, bool) else None
+
+
+class UnfinishedRunError(RunDirError):
+    """A run to compare is still running or did not finish all its planned cells (a failed
+    check, exit status 1: the comparison would judge cells that are not there)."""
+
+
+def _check_finished(run: RunData, side: str) -> None:
+    """Refuse to compare a run that is still running, lacks planned cells or whose metrics
+    table lacks finished cells (was: "unchanged" over what was there)."""
+    holder = run_dir_lock.holder(run.path)
+    if holder:
+        raise UnfinishedRunError(
+            f"{side} {run.path} is still running ({holder}): compare it when it has finished")
+    miss = run.missing_cells
+    if miss:
+        shown = ", ".join(miss[:5]) + (f", ... ({len(miss) - 5} more)" if len(miss) > 5 else "")
+        raise UnfinishedRunError(
+            f"{side} {run.path} is INCOMPLETE: {len(miss)} of {len(run.planned_cells or ())} "
+            f"cells missing ({shown}); complete it with 'fxbench run --resume {run.path}', "
+            "then compare")
+    problems = metrics_problems(run)
+    if problems:
+        raise RunDirError(f"{side} {run.path}: damaged files: " + "; ".join(problems)
+                          + f" ('fxbench run --resume {run.path}' writes them again)")
 
 
 @dataclass(frozen=True)
@@ -231,12 +336,17 @@ def finish_comparison(baseline_dir: str | os.PathLike[str], run_dir: str | os.Pa
 
     Raises
     ------
+    UnfinishedRunError
+        A run is still running or lacks planned cells (a comparison would call it unchanged).
     RunDirError
-        A directory is missing or holds malformed files.
+        A directory is missing or holds malformed files (also a metrics table that lacks
+        finished cells or holds NaN values no failure explains).
     NotComparableError
         The runs differ in configuration, plant FMUs or seeds (each difference named).
     """
     base, run = load_run(baseline_dir), load_run(run_dir)
+    for side, r in (("baseline", base), ("run", run)):
+        _check_finished(r, side)
     comp = compare_runs(base, run, tolerance=tolerance, ignore=ignore, metrics=metrics)
     out = Path(out_dir) if out_dir is not None else run.path / COMPARE_DIR
     out.mkdir(parents=True, exist_ok=True)
