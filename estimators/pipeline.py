@@ -413,6 +413,22 @@ def make_identifier(
     return OnlineIdentifier(method, Ts, scales=scales, **cfg)
 
 
+def _identification_signal(name: str, a: np.ndarray) -> np.ndarray:
+    """One signal of :func:`identify` as a float array of shape (N,); ValueError naming it when
+    it is not 1-D (was: flattened, so ``(N/2, 2)`` became N samples), complex or not finite."""
+    raw = np.asarray(a)
+    if raw.ndim != 1:
+        raise ValueError(f"identification data {name!r} must have shape (N,), got shape "
+                         f"{raw.shape}")
+    if np.iscomplexobj(raw):
+        raise ValueError(f"identification data {name!r} is complex ({raw.dtype}); expected "
+                         "real samples")
+    arr = raw.astype(float)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"identification data {name!r} contains NaN/Inf")
+    return arr
+
+
 def identify(
     method: str,
     U: np.ndarray,
@@ -456,18 +472,14 @@ def identify(
     Raises
     ------
     ValueError
-        Arrays of different lengths or with NaN/Inf.
+        Arrays that are not 1-D, complex, of different lengths or with NaN/Inf.
     NotReadyError
         If no model could be identified (too little or not exciting data); the message says why.
     ModelExtractionError
         If the final model's ``C`` cannot be inverted (no physical coordinates).
     """
-    arrays = []
-    for name, a in (("U", U), ("Fx", Fx), ("i", i), ("w", w)):
-        arr = np.asarray(a, dtype=float).reshape(-1)
-        if not np.all(np.isfinite(arr)):
-            raise ValueError(f"identification data {name!r} contains NaN/Inf")
-        arrays.append(arr)
+    arrays = [_identification_signal(name, a)
+              for name, a in (("U", U), ("Fx", Fx), ("i", i), ("w", w))]
     N = arrays[0].shape[0]
     if any(a.shape[0] != N for a in arrays):
         raise ValueError(

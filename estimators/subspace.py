@@ -94,6 +94,13 @@ def n4sid(
     ModelExtractionError
         If ``Xi`` has fewer than ``n`` significant singular values.
     """
+    for name, value in (("n", n), ("block_rows", block_rows)):
+        if isinstance(value, (bool, np.bool_)):  # True is an int to Python: was taken as 1
+            raise ValueError(f"{name} must be an integer, got {value!r}")
+    for name, x in (("u", u), ("y", y)):
+        if np.iscomplexobj(x):  # was: cast to its real part, with a warning only
+            raise ValueError(f"{name} is complex ({np.asarray(x).dtype}); n4sid identifies a "
+                             "real system from real samples")
     u2, y2 = check_io_arrays(u, y)
     N, m = u2.shape
     l = y2.shape[1]  # noqa: E741

@@ -14,6 +14,7 @@ SIGTERM). Nothing prints a traceback on the console unless asked to.
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import os
 import sys
@@ -65,8 +66,27 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"fxbench {args.command}: interrupted", file=sys.stderr)
         return 130
+    except OSError as exc:
+        if exc.errno in ENVIRONMENT_ERRNOS:
+            return _environment_error(args.command, exc)
+        return _internal_error(args.command, exc)
     except Exception as exc:  # the last guard: a bug is reported in one line, not a traceback
         return _internal_error(args.command, exc)
+
+
+#: errors of the machine, not of fxbench: a full disk or quota, a file too large, a read-only
+#: or forbidden place (a user error, exit 2, naming the file where the error does)
+ENVIRONMENT_ERRNOS = frozenset(getattr(errno, name) for name in
+                               ("ENOSPC", "EFBIG", "EDQUOT", "EROFS", "EACCES", "EPERM")
+                               if hasattr(errno, name))
+
+
+def _environment_error(command: str, exc: OSError) -> int:
+    """One line: what the system refused, and the file when the error names one."""
+    where = f": {exc.filename}" if exc.filename else " (the file is not named by the system)"
+    print(f"fxbench {command}: error: {exc.strerror or exc}{where}; free space or choose a "
+          "writable place", file=sys.stderr)
+    return 2
 
 
 #: exit status of an error of fxbench itself (a bug), not of its input

@@ -109,7 +109,7 @@ def test_bad_options_are_usage_errors(fmus, capsys):
     code, out, err = run([fmus["stiff_me"], "--input", "drive.u:1"], capsys)
     assert code == 2 and "--input expects SIGNAL=VALUE with a number, got 'drive.u:1'" in err
     code, out, err = run([fmus["stiff_me"], "--input", "U=1"], capsys)
-    assert code == 1
+    assert code == 2  # a usage error, as a malformed --input is
     assert "--input: U not an input signal; inputs are drive.u" in err
 
 

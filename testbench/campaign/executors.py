@@ -17,7 +17,9 @@ import os
 import pickle
 import signal
 import queue as queue_mod
+import shutil
 import sys
+import tempfile
 import time
 import uuid
 from collections.abc import Callable, Iterable
@@ -26,7 +28,8 @@ from typing import Any
 
 from ..lifeline import die_with_parent, started_here
 
-__all__ = ["ExecutorError", "InlineExecutor", "ProcessExecutor", "DaskExecutor", "check_scheduler_address", "make_executor"]
+__all__ = ["ExecutorError", "InlineExecutor", "ProcessExecutor", "DaskExecutor", "check_scheduler_address",
+           "probe_scheduler", "make_executor"]
 
 
 class ExecutorError(RuntimeError):
@@ -102,15 +105,18 @@ class _DirectChannel:
         self._sink(*item)
 
 
-def _warm_worker(parent_pid: int, main_thread: bool) -> None:
+def _warm_worker(parent_pid: int, main_thread: bool, tmpdir: str | None = None) -> None:
     """Initializer of a pool's worker process: follow the parent's death
     (:func:`testbench.lifeline.die_with_parent`: a ``kill -9`` of ``fxbench run`` takes its
     workers with it), then import what a cell runs on and load the
     estimators' compiled kernels (numba's cache, about 2.5 s) before the first cell arrives, so
     that a worker started early (:meth:`ProcessExecutor.start`) does this while the campaign
     still prepares instead of in its first cell. Never fails: a problem shows in the cell that
-    meets it."""
+    meets it. Temporary files (a plant FMU's extracted folder) go to ``tmpdir``, which the
+    parent removes when the pool ends: a worker that dies in native code cannot clean up."""
     die_with_parent(parent_pid, main_thread)
+    if tmpdir is not None:
+        tempfile.tempdir = tmpdir
     try:
         from estimators._jit import kernels
 
@@ -143,11 +149,14 @@ class ProcessExecutor:
         self._manager = SyncManager(ctx=self._ctx)
         self._manager.start(die_with_parent, started_here())
         self._queue = self._manager.Queue()
+        # the workers' temporary files: removed at shutdown, whatever became of the workers
+        self._tmpdir = tempfile.mkdtemp(prefix="fxbench-workers-")
         self._pool = self._new_pool()
 
     def _new_pool(self) -> cf.ProcessPoolExecutor:
         return cf.ProcessPoolExecutor(max_workers=self._jobs, mp_context=self._ctx,
-                                      initializer=_warm_worker, initargs=started_here())
+                                      initializer=_warm_worker,
+                                      initargs=(*started_here(), self._tmpdir))
 
     def start(self) -> None:
         """Start every worker now (they warm up, :func:`_warm_worker`) instead of at the first
@@ -208,15 +217,20 @@ class ProcessExecutor:
         return list(done), list(pending)
 
     def shutdown(self, cancel: bool = False) -> None:
+        workers = list((getattr(self._pool, "_processes", None) or {}).values())
         if cancel:
             # terminate running workers too (Ctrl-C): finished cells are already written
-            for p in list(getattr(self._pool, "_processes", {}).values()):
+            for p in workers:
                 p.terminate()
         self._pool.shutdown(wait=not cancel, cancel_futures=cancel)
         try:
             self._manager.shutdown()
         except Exception:  # pragma: no cover - manager already gone
             pass
+        if cancel:  # the terminated workers may still be exiting
+            for p in workers:
+                p.join(timeout=5)
+        shutil.rmtree(self._tmpdir, ignore_errors=True)
 
 
 def check_scheduler_address(address: str) -> None:
@@ -248,6 +262,64 @@ def check_scheduler_address(address: str) -> None:
             raise refuse(f"port {port} is not in 1..65535")
 
 
+#: how long a scheduler may take to greet a new connection [s]
+GREETING_TIMEOUT_S = 10.0
+
+
+def probe_scheduler(address: str, timeout: float | None = None) -> None:
+    """Refuse (:class:`ExecutorError`) a ``tcp://`` peer that does not speak Dask's protocol,
+    before the client connects: a Dask scheduler greets a new connection at once with a
+    handshake message (8 bytes: its length, then 8 bytes: its number of frames). A peer that
+    sends nothing (an HTTP server waiting for a request) made the client wait silently for over
+    a minute; one that sends something else (a banner) made it allocate what its first 8 bytes
+    said (``MemoryError: Unable to allocate 3.07 EiB``). Other schemes are left to the client."""
+    import socket
+    import struct
+
+    from distributed.comm import parse_address
+    from distributed.comm.addressing import parse_host_port
+
+    timeout = GREETING_TIMEOUT_S if timeout is None else timeout
+    scheme, loc = parse_address(address)
+    if scheme != "tcp":
+        return
+    host, port = parse_host_port(loc)
+    try:
+        sock = socket.create_connection((host, port), timeout=timeout)
+    except OSError as exc:
+        raise ExecutorError(f"cannot connect to the Dask scheduler at {address!r}: {exc}") from None
+    got, closed = b"", False
+    try:
+        deadline = time.monotonic() + timeout
+        while len(got) < 16 and time.monotonic() < deadline:
+            sock.settimeout(max(0.01, deadline - time.monotonic()))
+            try:
+                chunk = sock.recv(16 - len(got))
+            except socket.timeout:
+                break
+            except OSError as exc:
+                raise ExecutorError(f"--scheduler {address!r}: the connection failed ({exc}); "
+                                    "is it a Dask scheduler?") from None
+            if not chunk:
+                closed = True
+                break
+            got += chunk
+    finally:
+        sock.close()
+    if len(got) < 16:
+        said = (f"it sent {got!r} and closed the connection" if closed
+                else f"it sent {got!r} within {timeout:g} s" if got
+                else f"it sent nothing within {timeout:g} s")
+        raise ExecutorError(f"--scheduler {address!r} is not a Dask scheduler ({said}; a Dask "
+                            "scheduler greets at once); expected the address of 'dask scheduler', "
+                            "e.g. tcp://127.0.0.1:8786")
+    length, frames = struct.unpack("<QQ", got)
+    if not (16 <= length <= 2**24 and 1 <= frames <= 2**10):
+        raise ExecutorError(f"--scheduler {address!r} is not a Dask scheduler (it answered "
+                            f"{got!r}, not Dask's protocol); expected the address of 'dask "
+                            "scheduler', e.g. tcp://127.0.0.1:8786")
+
+
 class DaskExecutor:
     """Submits tasks to a dask.distributed scheduler at ``address`` (``--scheduler``)."""
 
@@ -261,6 +333,7 @@ class DaskExecutor:
         except ImportError as exc:  # pragma: no cover - dependency of the package
             raise ExecutorError("--scheduler needs dask.distributed: pip install 'dask[distributed]'") from exc
         check_scheduler_address(address)
+        probe_scheduler(address)
         try:
             self._client = Client(address, timeout="10s", set_as_default=False)
         except (OSError, TimeoutError, ValueError) as exc:

@@ -19,6 +19,8 @@ the scenario is read (:mod:`testbench.scenarios`).
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -123,6 +125,15 @@ def check_config(cfg: CampaignConfig) -> None:
                 f"({scen.duration:g} s at dt = {scen.dt:g} s) and its traces would need "
                 f"{format_bytes(need)}, more than this machine has ({format_bytes(memory)}); "
                 "shorten the runs or raise dt")
+    for scen in (cfg.identification, *cfg.manoeuvres):
+        for table, obj in (("driver", scen.driver), ("steering", scen.steering),
+                           ("sensors", scen.sensors), ("scenario", scen.dt),
+                           ("plant_parameters", scen.plant_parameters)):
+            bad = _non_finite(obj, "")
+            if bad:
+                problems.append(
+                    f"{scen.source} [{table}]: non-finite value(s) (NaN or inf) in {', '.join(bad)}; "
+                    "every time, speed, angle and parameter must be a finite number")
     identified = [m for m in cfg.methods if m in IDENTIFIED_METHODS]
     for scen in cfg.manoeuvres:
         if identified and scen.dt != cfg.identification.dt:
@@ -132,6 +143,28 @@ def check_config(cfg: CampaignConfig) -> None:
                 f"identified methods {identified} run at the sample time they were identified at")
     if problems:
         raise PreflightError(problems)
+
+
+def _non_finite(obj: Any, key: str, depth: int = 0) -> list[str]:
+    """The keys (dotted, ``[i]`` for list entries) of the non-finite floats in a scenario's
+    table (a dataclass, a mapping, a sequence or a number); a NaN in a ``speed_profile`` passed
+    the scenario's reader and failed every cell ("cannot convert float NaN to integer")."""
+    if depth > 6 or obj is None or isinstance(obj, (bool, str)):
+        return []
+    if isinstance(obj, float):
+        return [] if math.isfinite(obj) else [key or "value"]
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        out: list[str] = []
+        for f in dataclasses.fields(obj):
+            if not f.name.startswith("_"):
+                out += _non_finite(getattr(obj, f.name), f"{key}.{f.name}" if key else f.name, depth + 1)
+        return out
+    if isinstance(obj, Mapping):
+        return [k for name, v in obj.items()
+                for k in _non_finite(v, f"{key}.{name}" if key else str(name), depth + 1)]
+    if isinstance(obj, (list, tuple)):
+        return [k for i, v in enumerate(obj) for k in _non_finite(v, f"{key}[{i}]", depth + 1)]
+    return []
 
 
 def check_tasks(cfg: CampaignConfig, tasks: Mapping[str, CellTask]) -> None:

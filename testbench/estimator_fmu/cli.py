@@ -89,6 +89,12 @@ def main(args: argparse.Namespace) -> int:
             out = out / name.name
         elif out.suffix != ".fmu":
             return _error(f"--out {args.out!r}: expected a .fmu file name or a folder")
+    blocking = next((p for p in out.parents if p.exists() and not p.is_dir()), None)
+    if blocking is not None:
+        return _error(f"{blocking} is a file, not a folder: cannot write {out} there (move the "
+                      "file away or give --out)")
+    if out.is_dir():
+        return _error(f"{out} is a folder: cannot write the FMU there (give --out)")
     ident = re.sub(r"\W", "_", "_".join(
         ["fxbench"] + _name_parts(args.method, sel.case, sel.variant, sel.repeat, sel.wheel)))
     model = sel.model

@@ -221,6 +221,10 @@ def _plan(md: Any, args: argparse.Namespace) -> tuple[float, int]:
     return step, max(1, int(round(n)))
 
 
+class UnknownInputError(ValueError):
+    """``--input`` names a signal the FMU does not have as an input (a usage error, exit 2)."""
+
+
 def _simulate(path: Path, smap: SignalMap, args: argparse.Namespace, step: float, n: int,
               emit: Callable[[str], None]) -> None:
     """The test simulation (run in a child process by :func:`_simulate_isolated`)."""
@@ -228,8 +232,8 @@ def _simulate(path: Path, smap: SignalMap, args: argparse.Namespace, step: float
     with Plant.from_fmu(path, signals=smap, solver=args.solver, interface=args.interface) as plant:
         unknown = [k for k in inputs if k not in plant.input_names]
         if unknown:
-            raise ValueError(f"--input: {', '.join(unknown)} not an input signal; inputs are "
-                             f"{', '.join(plant.input_names) or 'none'}")
+            raise UnknownInputError(f"--input: {', '.join(unknown)} not an input signal; inputs "
+                                    f"are {', '.join(plant.input_names) or 'none'}")
         plant.reset(0.0, inputs=inputs)
         solver = f", solver {plant.solver}" if plant.solver else ""
         held = ", ".join(f"{k}={v:g}" for k, v in inputs.items()) or "their start values"
@@ -325,6 +329,9 @@ def check(args: argparse.Namespace, out: TextIO | None = None, err: TextIO | Non
     if not args.no_simulate:
         try:
             _simulate_isolated(path, smap, args, step, n, out)
+        except UnknownInputError as exc:
+            print(f"\nerror: {exc}", file=err)
+            return 2
         except FMUPlatformError as exc:
             print(f"\nerror: {exc}", file=err)
             return 1

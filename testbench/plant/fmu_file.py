@@ -46,7 +46,7 @@ def read_fmu_description(path: str | Path) -> Any:
 
     path = Path(path)
     if not path.is_file():
-        raise FMUFileError(f"FMU not found: {path}")
+        raise FMUFileError(not_a_file(path))
     if not zipfile.is_zipfile(path):
         raise FMUFileError(f"{path} is not an FMU: not a zip archive (corrupt or wrong file?)")
     try:
@@ -57,8 +57,20 @@ def read_fmu_description(path: str | Path) -> Any:
         raise FMUFileError(f"{path} is a corrupt zip archive: {exc}") from None
     if bad is not None:
         raise FMUFileError(f"{path} is a corrupt zip archive: member {bad!r} fails its CRC check")
+    unsafe = [n for n in names if _unsafe_member(n)]
+    if unsafe:
+        raise FMUFileError(f"{path}: unsafe zip entr{'ies' if len(unsafe) > 1 else 'y'} "
+                           f"{unsafe[:3]} (an absolute path or '..' would be extracted outside "
+                           "the FMU's folder); not a valid FMU")
     if "modelDescription.xml" not in names:
         raise FMUFileError(f"{path} is not an FMU: it has no modelDescription.xml at its root")
+    root, attrib = _xml_root(path)
+    if root != "fmiModelDescription":
+        raise FMUFileError(f"{path}: modelDescription.xml is not an FMI model description (its "
+                           f"root element is <{root}>, expected <fmiModelDescription>)")
+    if attrib is not None and not attrib.get("fmiVersion"):
+        raise FMUFileError(f"{path}: modelDescription.xml has no fmiVersion attribute on "
+                           "<fmiModelDescription>; expected fmiVersion=\"2.0\" or \"3.0\"")
     try:
         md = fmpy.read_model_description(str(path), validate=False)
     except Exception as exc:  # fmpy raises bare Exception for XML problems
@@ -68,6 +80,41 @@ def read_fmu_description(path: str | Path) -> Any:
             f"{path}: FMI version {md.fmiVersion!r} is not supported; expected 2.0 or 3.0"
         )
     return md
+
+
+def not_a_file(path: Path) -> str:
+    """Why ``path`` (not a regular file) is no FMU: missing, a folder (an unzipped FMU?), or
+    another kind of file."""
+    if path.is_dir():
+        if (path / "modelDescription.xml").is_file():
+            return (f"{path} is a folder holding an unzipped FMU; an FMU is the zip archive: "
+                    f"zip its contents into a .fmu file (cd {path} && zip -r ../model.fmu .)")
+        return f"{path} is a folder, not an FMU file (.fmu, a zip archive)"
+    if path.exists():
+        return f"{path} is not a regular file (a FIFO, a device or a socket), not an FMU"
+    if path.is_symlink():
+        return f"FMU not found: {path} (a dangling symbolic link)"
+    return f"FMU not found: {path}"
+
+
+def _unsafe_member(name: str) -> bool:
+    """Whether a zip entry would be extracted outside its folder (absolute, a drive, ``..``)."""
+    parts = name.replace("\\", "/").split("/")
+    return name.startswith(("/", "\\")) or ".." in parts or (len(name) > 1 and name[1] == ":")
+
+
+def _xml_root(path: Path) -> tuple[str, dict[str, str] | None]:
+    """The root element's name and attributes of the FMU's ``modelDescription.xml``
+    (``("fmiModelDescription", None)`` when unparsable: fmpy's parser then says why)."""
+    import xml.etree.ElementTree as ET
+
+    try:
+        with zipfile.ZipFile(path) as zf, zf.open("modelDescription.xml") as fh:
+            for _, elem in ET.iterparse(fh, events=("start",)):
+                return elem.tag.rpartition("}")[2], dict(elem.attrib)
+    except Exception:  # noqa: BLE001 - fmpy's parser reports it below
+        pass
+    return "fmiModelDescription", None
 
 
 def binary_platforms(path: str | Path) -> list[str]:

@@ -7,17 +7,22 @@ platform allows, so nothing is re-imported).  ``emit(text)`` streams text to the
 is produced, so what was printed before a crash is not lost.  The child's return value comes
 back; an exception raised in the child is raised again in the parent; a child that dies
 raises :class:`NativeCrash`, one that outlives ``timeout`` is killed and raises
-:class:`IsolationTimeout`.
+:class:`IsolationTimeout`. The child's temporary files (an FMU's extracted folder) go to a
+folder the parent removes after the child ended, however it ended, and the child dies with
+its parent (:mod:`testbench.lifeline`).
 """
 
 from __future__ import annotations
 
 import multiprocessing
 import pickle
+import shutil
 import signal
+import tempfile
 import time
 from typing import Any, Callable
 
+from testbench.lifeline import die_with_parent, started_here
 from testbench.plant.errors import PlantError
 
 __all__ = ["NativeCrash", "IsolationTimeout", "run_isolated"]
@@ -54,10 +59,13 @@ def _signal_name(exitcode: int) -> str:
     return f"exit status {exitcode}"
 
 
-def _child(conn: Any, target: Callable[..., Any], args: tuple) -> None:
+def _child(conn: Any, target: Callable[..., Any], args: tuple, lifeline: tuple[int, bool],
+           tmpdir: str) -> None:
     def emit(text: str) -> None:
         conn.send(("out", text))
 
+    die_with_parent(*lifeline)
+    tempfile.tempdir = tmpdir  # the FMU's extracted folder: the parent removes it after any end
     try:
         result = target(*args, emit)
         conn.send(("ok", result))
@@ -105,8 +113,14 @@ def run_isolated(target: Callable[..., Any], args: tuple, *, timeout: float | No
     """
     ctx = _context()
     receiver, sender = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_child, args=(sender, target, args), daemon=True)
-    proc.start()
+    tmpdir = tempfile.mkdtemp(prefix="fxbench-isolated-")
+    proc = ctx.Process(target=_child, args=(sender, target, args, started_here(), tmpdir),
+                       daemon=True)
+    try:
+        proc.start()
+    except BaseException:
+        shutil.rmtree(tmpdir, ignore_errors=True)
+        raise
     sender.close()
     output: list[str] = []
     deadline = None if timeout is None else time.monotonic() + timeout
@@ -138,3 +152,4 @@ def run_isolated(target: Callable[..., Any], args: tuple, *, timeout: float | No
         if proc.is_alive():
             proc.kill()
             proc.join()
+        shutil.rmtree(tmpdir, ignore_errors=True)
