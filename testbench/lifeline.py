@@ -19,13 +19,18 @@ import sys
 import threading
 import time
 
-__all__ = ["die_with_parent", "parent_death_signal", "started_here"]
+__all__ = ["LIFELINE_ENV", "die_with_parent", "die_with_parent_from_env", "lifeline_env",
+           "parent_death_signal", "started_here"]
 
 #: prctl option of Linux: the signal the calling process gets when its parent thread dies
 PR_SET_PDEATHSIG = 1
 
 #: how often the polling thread looks at the parent's pid [s]
 POLL_S = 0.5
+
+#: environment variable of a child started as a command (not by multiprocessing):
+#: ``<parent pid>:<1 if started by the parent's main thread, else 0>``
+LIFELINE_ENV = "FXBENCH_LIFELINE"
 
 
 def parent_death_signal(sig: int = signal.SIGKILL) -> bool:
@@ -73,3 +78,18 @@ def started_here() -> tuple[int, bool]:
     """``(pid, main_thread)`` of the calling process, the arguments a child it starts passes to
     :func:`die_with_parent`."""
     return os.getpid(), threading.current_thread() is threading.main_thread()
+
+
+def lifeline_env() -> dict[str, str]:
+    """The environment entry that a command started by this process reads with
+    :func:`die_with_parent_from_env`."""
+    pid, main_thread = started_here()
+    return {LIFELINE_ENV: f"{pid}:{int(main_thread)}"}
+
+
+def die_with_parent_from_env() -> None:
+    """:func:`die_with_parent` with the parent named by :data:`LIFELINE_ENV` (nothing when the
+    variable is absent: a command started by hand)."""
+    pid, _, main_thread = os.environ.get(LIFELINE_ENV, "").partition(":")
+    if pid.isdigit():
+        die_with_parent(int(pid), main_thread == "1")

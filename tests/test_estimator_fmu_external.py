@@ -276,8 +276,11 @@ def test_the_table_is_checked_before_any_cell_with_one_line_per_problem(tmp_path
 
 
 def test_an_unfed_fmu_input_is_named(tmp_path, fmus):
+    from test_faults_estimator_fmu_shapes import without_start
+
     (tmp_path / "two.toml").write_text('[inputs]\nU = "volt"\ni = "amp"\n[outputs]\nFx_hat = "force"\n')
-    msg = _problems(tmp_path, '[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "two.toml"', fmus)
+    bare = without_start(fmus["bad_est"], tmp_path / "bare.fmu", "speed")  # with a start: kept
+    msg = _problems(tmp_path, f'[estimator_fmus.x1]\nfmu = "{bare}"\nsignals = "two.toml"', fmus)
     assert "FMU input(s) speed are fed by nothing" in msg
 
 

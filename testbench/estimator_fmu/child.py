@@ -58,13 +58,36 @@ def _open(spec, wheel: str):
 
     from .external import signal_map
 
-    smap = signal_map(spec.signals, read_fmu_description(spec.fmu))
+    md = read_fmu_description(spec.fmu)
+    smap = signal_map(spec.signals, md)
     return Plant.from_fmu(spec.fmu, signals=smap, parameters=spec.parameters, solver=spec.solver,
-                          interface=spec.interface, instance_name=f"{spec.id}_{wheel}")
+                          interface=spec.interface, instance_name=f"{spec.id}_{wheel}",
+                          rtol=tolerance(spec, md))
+
+
+def tolerance(spec, md) -> float | None:
+    """The relative tolerance the FMU runs at: the table's ``rtol``; else, in Co-Simulation,
+    the tolerance of the FMU's default experiment (as fmpy passes it: three OpenModelica FMUs
+    were 2e-4 to 8e-4 off fmpy's results without it); else None (CVODE's 1e-6 in Model
+    Exchange, the FMU's own choice in Co-Simulation)."""
+    if spec.rtol is not None:
+        return float(spec.rtol)
+    de = getattr(md, "defaultExperiment", None)
+    tol = getattr(de, "tolerance", None) if de is not None else None
+    if spec.interface == "CoSimulation" and tol not in (None, ""):
+        try:
+            value = float(tol)
+        except ValueError:
+            return None
+        return value if 0.0 < value < 1.0 else None
+    return None
 
 
 def main(work: Path) -> int:
+    from ..lifeline import die_with_parent_from_env
     from .external import EstimatorFmuSpec
+
+    die_with_parent_from_env()
 
     job = json.loads((work / "job.json").read_text())
     specs = [EstimatorFmuSpec(**s) for s in job["specs"]]

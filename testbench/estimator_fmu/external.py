@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
 import signal
 import subprocess
@@ -41,12 +42,14 @@ from typing import Any
 
 import numpy as np
 
+from ..lifeline import lifeline_env
+
 __all__ = ["EstimatorFmuSpec", "INPUTS", "OUTPUT", "read_estimator_fmus", "run_estimator_fmus"]
 
 #: testbench signals an estimator FMU may take, and the one it must give
 INPUTS = ("U", "i", "w")
 OUTPUT = "Fx_hat"
-KEYS = ("fmu", "signals", "parameters", "interface", "solver", "timeout_s")
+KEYS = ("fmu", "signals", "parameters", "interface", "solver", "timeout_s", "rtol")
 _ID = re.compile(r"^[a-z][a-z0-9_]*$")
 #: ids that would be read as something else in the trace columns fx_<id>_<wheel>
 _RESERVED = ("true", "meas")
@@ -72,6 +75,10 @@ class EstimatorFmuSpec:
         Integrator of a Model Exchange FMU.
     timeout_s : float
         Seconds without a finished sample after which the FMU's process is stopped.
+    rtol : float or None
+        Relative tolerance [-]: of CVODE for a Model Exchange FMU (None: 1e-6), handed to a
+        Co-Simulation FMU's own integrator (None: the tolerance its default experiment
+        declares, as fmpy passes it; none when it declares none).
     """
 
     id: str
@@ -81,6 +88,7 @@ class EstimatorFmuSpec:
     interface: str = "CoSimulation"
     solver: str = "cvode"
     timeout_s: float = 30.0
+    rtol: float | None = None
 
     def resolved(self) -> dict[str, Any]:
         """The entry as written to the run's ``config.toml`` (absolute paths)."""
@@ -162,9 +170,15 @@ def _read_entry(ident: str, entry: Any, base: Path, key: str, builtin: Sequence[
     if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or not timeout > 0:
         problems.append(f"{key}.timeout_s: expected a number of seconds > 0, got {timeout!r}")
         timeout = 30.0
+    rtol = entry.get("rtol")
+    if rtol is not None and (isinstance(rtol, bool) or not isinstance(rtol, (int, float))
+                             or not 0.0 < rtol < 1.0):
+        problems.append(f"{key}.rtol: expected a relative tolerance in (0, 1), e.g. 1e-8, got "
+                        f"{rtol!r}")
+        rtol = None
     return EstimatorFmuSpec(ident, str(fmu), None if sig is None else str(sig), dict(params),
                             "ModelExchange" if interface == "me" else interface or "",
-                            solver, float(timeout))
+                            solver, float(timeout), None if rtol is None else float(rtol))
 
 
 def _check_fmu(spec: EstimatorFmuSpec, key: str, problems: list[str]) -> str | None:
@@ -219,14 +233,20 @@ def signal_map(signals: str | None, md: Any) -> Any:
 
 
 def _check_inputs(md: Any, smap: Any, parameters: Mapping[str, Any]) -> None:
+    """Every input of the FMU without a start value is fed: mapped (a whole variable, or
+    elements ``u[1]`` of an FMI 3 array) or given a value in ``parameters``. An input with a
+    start value keeps it when nothing feeds it (was: every input had to be fed, so an FMU with
+    a Binary input could not be used at all, and an array mapped element by element was
+    "fed by nothing")."""
     from ..plant.signal_map import MappingError
 
-    fed = {b.variable for b in smap.inputs} | set(parameters)
-    loose = [v.name for v in md.modelVariables if v.causality == "input" and v.name not in fed]
+    fed = {b.variable.partition("[")[0] for b in smap.inputs} | set(parameters)
+    loose = [v.name for v in md.modelVariables
+             if v.causality == "input" and v.name not in fed and v.start is None]
     if loose:
-        raise MappingError(f"FMU input(s) {', '.join(loose)} are fed by nothing: map them to "
-                           f"{', '.join(INPUTS)} in the signals file, or give them a value in "
-                           "parameters")
+        raise MappingError(f"FMU input(s) {', '.join(loose)} are fed by nothing and have no "
+                           f"start value: map them to {', '.join(INPUTS)} in the signals file, "
+                           "or give them a value in parameters")
 
 
 # ------------------------------------------------------------------------------ running
@@ -299,8 +319,11 @@ def _run_child(work: Path, jobs: list[tuple[int, int]], timeouts: list[float],
     """Run the child on ``work`` until it exits; None when it finished normally, else why not
     (it is stopped when the job it is on finishes no sample for that FMU's ``timeout_s``)."""
     cmd = [sys.executable, "-m", "testbench.estimator_fmu.child", str(work)]
+    tmp = work / "tmp"  # the FMU's extracted folder goes here: removed with work, after any end
+    tmp.mkdir(exist_ok=True)
+    env = {**os.environ, "TMPDIR": str(tmp), **lifeline_env()}
     with open(work / "child.log", "wb") as log:
-        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
         last, since = done.copy(), time.monotonic()
         while True:
             try:

@@ -1,0 +1,97 @@
+"""Fault injection, temporary FMU folders after a native crash: none may stay in ``$TMPDIR``.
+
+An FMU is extracted to a temporary folder by the process that loads it; one that dies in
+native code (SIGSEGV, abort, ``_exit``) cannot remove it. The folder used to stay for good (a
+check-fmu simulation, a plant in a pool worker, an estimator FMU's child); now each such child
+writes its temporary files into a folder its parent removes after the child ended.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from estimator_fmu_run import write_campaign as write_est_campaign
+from test_campaign import write_tiny_campaign
+from test_estimator_fmu_external import MAPPING
+from third_party_fmus import build_fmus, fmus  # noqa: F401  (fmus: session fixture)
+
+from testbench.campaign import executors as executors_mod
+from testbench.campaign import load_config, run_campaign
+from testbench.campaign import scheduler as scheduler_mod
+from testbench.plant import check_fmu
+
+
+@pytest.fixture
+def tmpdir_(tmp_path, monkeypatch) -> Path:
+    """A fresh, empty ``$TMPDIR`` for this process and the processes it starts."""
+    d = tmp_path / "TMPDIR"
+    d.mkdir()
+    monkeypatch.setenv("TMPDIR", str(d))
+    monkeypatch.setattr(tempfile, "tempdir", None)
+    return d
+
+
+def _left(d: Path) -> list[str]:
+    return sorted(str(p.relative_to(d)) for p in d.rglob("*"))
+
+
+def test_check_fmu_leaves_nothing_after_a_segfault(fmus, tmpdir_, capsys):
+    parser = argparse.ArgumentParser()
+    check_fmu.configure_parser(parser)
+    assert check_fmu.main(parser.parse_args([str(fmus["crash_cs"])])) == 1
+    assert "crashed in native code (SIGSEGV" in capsys.readouterr().err
+    assert _left(tmpdir_) == []  # was: the extracted crash_cs folder
+
+
+def extract_then_segfault(task):
+    """Stands in for execute_cell in the worker: the cell's plant FMU is extracted (as loading
+    it does), then native code reads address 0."""
+    import ctypes
+
+    import fmpy
+
+    from testbench.campaign import cells
+
+    if task.cell_id == "tiny_turn__noise":
+        fmpy.extract(str(task.fmu_path))
+        ctypes.string_at(0)
+    return cells.execute_cell(task)
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_a_worker_that_dies_leaves_nothing(tmp_path, tmpdir_, monkeypatch, jobs):
+    monkeypatch.delenv(executors_mod.IN_PROCESS_ENV, raising=False)
+    monkeypatch.setattr(scheduler_mod, "execute_cell", extract_then_segfault)
+    run_dir = run_campaign(load_config(write_tiny_campaign(tmp_path)), reports_dir=tmp_path / "r",
+                           jobs=jobs, progress=False)
+    assert "SIGSEGV" in (run_dir / "cells" / "tiny_turn__noise" / "status.json").read_text()
+    assert _left(tmpdir_) == []
+
+
+def test_an_estimator_fmu_child_that_dies_leaves_nothing(fmus, tmp_path, tmpdir_):
+    (tmp_path / "map.toml").write_text(textwrap.dedent(MAPPING))
+    extra = f"""
+        [campaign]
+        manoeuvres = ["est_turn"]
+        cases = ["clean"]
+        variants = ["nominal"]
+        methods = ["pio_model"]
+        [estimator_fmus.segfault]
+        fmu = "{fmus["bad_est"]}"
+        signals = "map.toml"
+        parameters = {{ fault_mode = 1, fault_after = 0.1, fault_wheel = 2 }}
+        [estimator_fmus.exits]
+        fmu = "{fmus["bad_est"]}"
+        signals = "map.toml"
+        parameters = {{ fault_mode = 5, fault_after = 0.15, fault_wheel = 1 }}
+    """
+    cfg = load_config(write_est_campaign(tmp_path, extra))
+    run_dir = run_campaign(cfg, reports_dir=tmp_path / "r", jobs=1, progress=False)
+    status = (run_dir / "cells" / "est_turn__clean" / "status.json").read_text()
+    assert "SIGSEGV" in status and "exited with status 7" in status
+    assert _left(tmpdir_) == []  # was: the FMU folders the dead children extracted
