@@ -118,10 +118,18 @@ def _xml_root(path: Path) -> tuple[str, dict[str, str] | None]:
 
 
 def binary_platforms(path: str | Path) -> list[str]:
-    """Platforms the FMU has binaries for (``binaries/<platform>/``), plus ``"c-code"``."""
-    import fmpy
-
-    return list(fmpy.supported_platforms(str(path)))
+    """Platforms the FMU has binaries for, as its own folders name them (``binaries/<platform>/``
+    holding a shared library: ``linux64`` in FMI 2, ``x86_64-linux`` in FMI 3; fmpy's names
+    called both ``linux64``), plus ``"c-code"`` when it carries C sources."""
+    with zipfile.ZipFile(path) as zf:
+        names = zf.namelist()
+    out = ["c-code"] if any(n.startswith("sources/") and n.endswith(".c") for n in names) else []
+    for n in names:
+        parts = n.split("/")
+        if (len(parts) == 3 and parts[0] == "binaries" and parts[2].endswith((".so", ".dll", ".dylib"))
+                and parts[1] not in out):
+            out.append(parts[1])
+    return out
 
 
 def this_platform(fmi_version: str) -> str:
