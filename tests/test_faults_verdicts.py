@@ -181,6 +181,25 @@ def test_a_method_that_failed_fails_the_run_unless_optional(tmp_path, monkeypatc
     assert cli.main(["report", str(run)]) == code  # the report judges alike
 
 
+def test_junit_lists_a_failed_method_unless_optional(tmp_path, monkeypatch, capsys):
+    import xml.etree.ElementTree as ET
+
+    _kalman_fails_everywhere(monkeypatch)
+    cfg = write_tiny_campaign(tmp_path, extra='[[criteria]]\nmetric = "mae"\nmethod = "pio_model"\n'
+                                              "max = 1e12\n")
+    assert cli.main(["run", str(cfg), "--jobs", "1", "--no-progress", "--reports-dir",
+                     str(tmp_path / "r")]) == 1
+    (run,) = (tmp_path / "r").iterdir()
+    root = ET.parse(run / "junit.xml").getroot()
+    (cells,) = [s for s in root.iter("testsuite") if s.get("name").endswith(".cells")]
+    names = sorted(c.get("name") for c in cells.iter("testcase"))
+    assert names == [f"tiny_{m}__{c} kalman" for m in ("dyno", "turn") for c in ("clean", "noise")]
+    msg = next(cells.iter("error")).get("message")
+    assert msg.startswith("method kalman failed in cell tiny_dyno__clean (wheel FL): ")
+    assert "injected estimator failure" in msg
+    capsys.readouterr()
+
+
 def test_optional_names_a_method_of_the_campaign(tmp_path, capsys):
     cfg = write_tiny_campaign(tmp_path)
     cfg.write_text(cfg.read_text().replace("repeats = 1\n", "repeats = 1\n    optional = ['nope']\n", 1))

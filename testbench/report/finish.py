@@ -143,7 +143,8 @@ def finish_run(run_dir: str | os.PathLike[str]) -> RunOutcome:
         if run.git_commit:
             props["git_commit"] = run.git_commit
         junit_path, json_path = run.path / "junit.xml", run.path / "criteria.json"
-        atomic_write_text(junit_path, junit_xml(checks, run.name, props, _cells_not_done(run)))
+        atomic_write_text(junit_path, junit_xml(checks, run.name, props,
+                                                _cells_not_done(run) + _methods_failed(run)))
         atomic_write_text(json_path, criteria_json(checks))
     index = run.path / "index.html"
     pick = case_picks(run.metadata if isinstance(run.metadata, dict) else {})
@@ -173,6 +174,15 @@ def _cells_not_done(run: RunData) -> list[tuple[str, str]]:
     out += [(cid, "cell missing: it never ran or left no record (the run did not finish)")
             for cid in run.missing_cells]
     return out
+
+
+def _methods_failed(run: RunData) -> list[tuple[str, str]]:
+    """(``<cell id> <method>``, one-line reason) of every method failure that fails the run
+    (the method is not in ``[campaign].optional``): JUnit shows it as the exit status does."""
+    optional = _optional(run)
+    return [(f"{f.cell_id} {f.method}", f"method {f.method} failed in cell {f.cell_id} "
+             f"({f.where.partition(', ')[2]}): {f.reason}")
+            for f in method_failures(run) if f.method not in optional]
 
 
 def _check_intact(run: RunData) -> None:

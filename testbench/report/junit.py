@@ -37,9 +37,10 @@ def junit_xml(checks: Sequence[Check], suite_name: str,
     properties : dict, optional
         Extra ``<property>`` entries (run directory, git commit, ...).
     cells_not_done : sequence of (cell id, reason)
-        Cells of the run that failed or never ran: one ``<error>`` each in a second suite,
-        ``fxbench.<run>.cells``, so that a CI job sees an incomplete run whatever the criteria
-        select.
+        Cells of the run that failed or never ran, and methods that failed in a cell (not
+        declared optional; named ``<cell id> <method>``): one ``<error>`` each in a second
+        suite, ``fxbench.<run>.cells``, so that a CI job sees an incomplete run whatever the
+        criteria select.
 
     Returns
     -------
