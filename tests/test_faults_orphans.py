@@ -136,3 +136,58 @@ def test_the_in_process_switch_runs_jobs_1_in_this_process(monkeypatch):
         assert isinstance(ex, executors_mod.ProcessExecutor) and ex.slots == 1
     finally:
         ex.shutdown()
+
+
+def test_kill_9_takes_an_estimator_fmus_child_with_it(tmp_path):
+    """The child that steps estimator FMUs (a grandchild of the run, started by the worker)
+    follows the worker, which follows the run: a hanging FMU's child does not stay behind."""
+    import textwrap
+
+    from estimator_fmu_run import write_campaign as write_est_campaign
+    from test_estimator_fmu_external import MAPPING
+    from third_party_fmus import build_fmus
+
+    fmus = build_fmus.build_all(tmp_path / "fmus")
+    (tmp_path / "map.toml").write_text(textwrap.dedent(MAPPING))
+    cfg = write_est_campaign(tmp_path, f"""
+        [campaign]
+        manoeuvres = ["est_turn"]
+        cases = ["clean"]
+        variants = ["nominal"]
+        methods = ["pio_model"]
+        [estimator_fmus.hangs]
+        fmu = "{fmus["bad_est"]}"
+        signals = "map.toml"
+        parameters = {{ fault_mode = 4, fault_after = 0.0, fault_wheel = 1 }}
+        timeout_s = 600.0
+    """)
+    env = {k: v for k, v in os.environ.items() if k != executors_mod.IN_PROCESS_ENV}
+    proc = subprocess.Popen([sys.executable, "-m", "testbench.cli", "run", str(cfg), "--jobs", "1",
+                             "--no-progress", "--reports-dir", str(tmp_path / "r")],
+                            env={**env, "PYTHONPATH": str(ROOT)}, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+    def child_of_fmus() -> set[int]:
+        out = set()
+        for pid in descendants(proc.pid):
+            with contextlib.suppress(OSError):
+                if b"testbench.estimator_fmu.child" in Path(f"/proc/{pid}/cmdline").read_bytes():
+                    out.add(pid)
+        return out
+
+    deadline = time.monotonic() + 300
+    while not child_of_fmus() and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.1)
+    kids = descendants(proc.pid)
+    assert child_of_fmus() and proc.poll() is None, proc.poll()
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate(timeout=30)
+    deadline = time.monotonic() + 20
+    alive = kids
+    while alive and time.monotonic() < deadline:
+        time.sleep(0.1)
+        alive = kids & set(_processes())
+    for pid in alive:
+        with contextlib.suppress(OSError):
+            os.kill(pid, signal.SIGKILL)
+    assert not alive
