@@ -74,6 +74,20 @@ def test_report_refuses_a_deleted_metrics_table_and_resume_writes_it_again(tiny,
     pd.testing.assert_frame_equal(pd.read_csv(run / "metrics.csv"), pd.read_csv(tiny / "metrics.csv"))
 
 
+def test_report_refuses_a_run_that_ended_before_its_tables(tiny, tmp_path, capsys):
+    """Every cell finished, metadata.json still 'running', nobody holds the directory, no
+    tables: the run was killed while assembling them."""
+    run = _copy(tiny, tmp_path)
+    for name in ("metrics.csv", "metrics.parquet"):
+        (run / name).unlink()
+    meta = json.loads((run / "metadata.json").read_text())
+    (run / "metadata.json").write_text(json.dumps({**meta, "state": "running"}))
+    code, text = _report(run, capsys)
+    assert code == 2, text
+    assert (f"{run / 'metrics.csv'}: the run ended before it wrote its tables (metadata.json "
+            "still says 'running' and no run holds the directory)") in text
+
+
 def test_report_refuses_nan_metrics_that_no_failure_explains(tiny, tmp_path, capsys):
     run = _copy(tiny, tmp_path)
     m = _metrics_csv_only(run)
