@@ -227,30 +227,32 @@ def _check_intact(run: RunData) -> None:
 FINITE_METRICS = ("mae", "mse", "rmse", "max_abs")
 
 
+def _failed_methods(cell: CellStatus) -> set[str]:
+    """The methods a cell records as failed (``method_failures`` keys ``<method>/<wheel>``)."""
+    raw = cell.extra.get("method_failures")
+    return {str(k).partition("/")[0] for k in raw} if isinstance(raw, dict) else set()
+
+
+def _cell_key(cell: CellStatus) -> tuple[str, str, str, int]:
+    return cell.manoeuvre, cell.case, cell.variant, int(cell.repeat)
+
+
 def metrics_problems(run: RunData, shown: int = 3) -> list[str]:
     """What the metrics table lacks for the finished cells: a cell without any row (a table cut
     short or deleted; an identification cell may lack rows only when a method of it failed). At
     most ``shown`` cells named."""
     m = run.metrics
     have = set(zip(m["manoeuvre"], m["case"], m["variant"], m["repeat"].astype(int)))
-    failed: dict[tuple, set[str]] = {}
-    missing = []
-    for c in run.cells:
-        if c.state != "done":
-            continue
-        key = (c.manoeuvre, c.case, c.variant, int(c.repeat))
-        raw = c.extra.get("method_failures")
-        failed[key] = {str(k).partition("/")[0] for k in raw} if isinstance(raw, dict) else set()
-        if key not in have and (c.kind != "identification" or not failed[key]):
-            missing.append(c.cell_id)
-    out = []
-    table = run.path / ("metrics.parquet" if (run.path / "metrics.parquet").is_file() else "metrics.csv")
-    if missing:
-        names = ", ".join(missing[:shown]) + (f", ... ({len(missing) - shown} more)"
-                                              if len(missing) > shown else "")
-        lacks = "has no rows of" if table.is_file() else "does not exist: no metrics of"
-        out.append(f"{table} {lacks} {len(missing)} finished cell(s): {names}")
-    return out
+    missing = [c.cell_id for c in run.cells if c.state == "done" and _cell_key(c) not in have
+               and (c.kind != "identification" or not _failed_methods(c))]
+    if not missing:
+        return []
+    pq = run.path / "metrics.parquet"
+    table = pq if pq.is_file() else run.path / "metrics.csv"
+    names = ", ".join(missing[:shown]) + (f", ... ({len(missing) - shown} more)"
+                                          if len(missing) > shown else "")
+    lacks = "has no rows of" if table.is_file() else "does not exist: no metrics of"
+    return [f"{table} {lacks} {len(missing)} finished cell(s): {names}"]
 
 
 def unexplained_nan(run: RunData) -> list[tuple[str, str, str, int, str]]:
@@ -258,16 +260,13 @@ def unexplained_nan(run: RunData) -> list[tuple[str, str, str, int, str]]:
     values of :data:`FINITE_METRICS` that its cell does not record as a failure (a method whose
     estimate broke down, in a run from before failures were recorded, or an edited table): a
     result no verdict may pass over."""
-    failed: dict[tuple, set[str]] = {}
-    for c in run.cells:
-        raw = c.extra.get("method_failures")
-        failed[(c.manoeuvre, c.case, c.variant, int(c.repeat))] = (
-            {str(k).partition("/")[0] for k in raw} if isinstance(raw, dict) else set())
+    failed = {_cell_key(c): _failed_methods(c) for c in run.cells}
     m = run.metrics
     bad = m[m["metric"].isin(FINITE_METRICS) & m["value"].isna()]
     return sorted({(r.manoeuvre, r.case, r.variant, int(r.repeat), r.method)
                    for r in bad.itertuples()
-                   if r.method not in failed.get((r.manoeuvre, r.case, r.variant, int(r.repeat)), ())})
+                   if r.method not in failed.get((r.manoeuvre, r.case, r.variant, int(r.repeat)),
+                                                 ())})
 
 
 def _samples(cell: CellStatus) -> int | None:
