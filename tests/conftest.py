@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # ``--jobs 1`` runs its cells in a worker process (a crash is contained); the suite runs them in
 # the test process, where its monkeypatches reach them. The tests of the worker itself
-# (tests/test_faults_orphans.py) remove this variable.
+# (tests/test_faults_orphans.py, test_faults_debris.py) remove this variable.
 os.environ.setdefault("FXBENCH_CELLS_IN_PROCESS", "1")
 
 
