@@ -9,6 +9,7 @@ writes its temporary files into a folder its parent removes after the child ende
 from __future__ import annotations
 
 import argparse
+import json
 import tempfile
 import textwrap
 from pathlib import Path
@@ -69,7 +70,8 @@ def test_a_worker_that_dies_leaves_nothing(tmp_path, tmpdir_, monkeypatch, jobs)
     monkeypatch.setattr(scheduler_mod, "execute_cell", extract_then_segfault)
     run_dir = run_campaign(load_config(write_tiny_campaign(tmp_path)), reports_dir=tmp_path / "r",
                            jobs=jobs, progress=False)
-    assert "SIGSEGV" in (run_dir / "cells" / "tiny_turn__noise" / "status.json").read_text()
+    status = json.loads((run_dir / "cells" / "tiny_turn__noise" / "status.json").read_text())
+    assert status["state"] == "failed" and "worker process died" in status["error"], status
     assert _left(tmpdir_) == []
 
 
