@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Iterable, Sequence
 
 from ..rundir import (
+    CELL_METRICS_FILE,
     CellStatus,
     RunData,
     RunDirError,
@@ -244,7 +245,8 @@ def metrics_problems(run: RunData, shown: int = 3) -> list[str]:
     m = run.metrics
     have = set(zip(m["manoeuvre"], m["case"], m["variant"], m["repeat"].astype(int)))
     missing = [c.cell_id for c in run.cells if c.state == "done" and _cell_key(c) not in have
-               and (c.kind != "identification" or not _failed_methods(c))]
+               and (c.kind != "identification" or not _failed_methods(c))
+               and not _scores_nothing(run.path / "cells" / c.cell_id)]
     if not missing:
         return []
     pq = run.path / "metrics.parquet"
@@ -253,6 +255,21 @@ def metrics_problems(run: RunData, shown: int = 3) -> list[str]:
                                           if len(missing) > shown else "")
     lacks = "has no rows of" if table.is_file() else "does not exist: no metrics of"
     return [f"{table} {lacks} {len(missing)} finished cell(s): {names}"]
+
+
+def _scores_nothing(cell_dir: Path) -> bool:
+    """Whether a finished cell's own metrics (``cells/<id>/metrics.parquet``, verified by its
+    hash in ``status.json``) hold no row: a recorded log without a reference force is estimated
+    but not scored, so the run's table rightly has no row of it."""
+    path = cell_dir / CELL_METRICS_FILE
+    if not path.is_file():
+        return False
+    try:
+        import pyarrow.parquet as pq
+
+        return pq.ParquetFile(path).metadata.num_rows == 0
+    except Exception:  # unreadable: cell_file_problems names it
+        return False
 
 
 def unexplained_nan(run: RunData) -> list[tuple[str, str, str, int, str]]:
