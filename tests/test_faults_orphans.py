@@ -119,8 +119,10 @@ def test_jobs_1_contains_a_segfault_in_its_cell(tmp_path, monkeypatch, capsys):
     states = {c: json.loads((run_dir / "cells" / c / "status.json").read_text()) for c in TINY_CELLS}
     bad = states.pop("tiny_turn__noise")
     assert bad["state"] == "failed"
-    assert bad["error"].startswith("the worker process died while running this cell alone, killed by "
-                                   "SIGSEGV (Segmentation fault)")
+    # the containment is what is tested here; the signal's name (test_faults_processes) needs
+    # the dead worker's exit status, which a loaded machine may not have reaped in time
+    assert bad["error"].startswith("the worker process died while running this cell alone")
+    assert "SIGSEGV" in bad["error"] or "crash in native code" in bad["error"], bad["error"]
     assert all(s["state"] == "done" for s in states.values())
     meta = json.loads((run_dir / "metadata.json").read_text())
     assert meta["state"] == "failed" and meta["executor"] == {"kind": "processes", "jobs": 1}

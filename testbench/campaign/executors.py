@@ -151,6 +151,9 @@ class ProcessExecutor:
         self._queue = self._manager.Queue()
         # the workers' temporary files: removed at shutdown, whatever became of the workers
         self._tmpdir = tempfile.mkdtemp(prefix="fxbench-workers-")
+        # the pool's worker processes as seen at each submission: a broken pool may drop them
+        # from its own table before crash_detail asks how they ended
+        self._seen: dict[int, Any] = {}
         self._pool = self._new_pool()
 
     def _new_pool(self) -> cf.ProcessPoolExecutor:
@@ -163,6 +166,10 @@ class ProcessExecutor:
         cells' submission."""
         for _ in range(self._jobs):
             self._pool.submit(_nothing)
+        self._note_workers()
+
+    def _note_workers(self) -> None:
+        self._seen.update(getattr(self._pool, "_processes", None) or {})
 
     def is_broken(self, exc: BaseException) -> bool:
         """Whether ``exc`` means a worker process died (the pool is then unusable)."""
@@ -172,7 +179,8 @@ class ProcessExecutor:
         """How the pool's dead workers ended, e.g. ``"SIGSEGV (Segmentation fault)"`` (the
         workers the pool itself stops after a crash, with SIGTERM, are left out)."""
         ends = set()
-        for proc in list((getattr(self._pool, "_processes", None) or {}).values()):
+        self._note_workers()
+        for proc in list(self._seen.values()):
             if proc.exitcode is None:
                 proc.join(timeout=5)  # the pool saw its pipe close; the process may still be exiting
             code = proc.exitcode
@@ -191,6 +199,7 @@ class ProcessExecutor:
     def restart(self) -> None:
         """Replace a broken pool by a fresh one (same number of workers)."""
         self._pool.shutdown(wait=False, cancel_futures=True)
+        self._seen = {}
         self._pool = self._new_pool()
 
     def progress_channel(self, sink: Callable[[str, int], None]) -> Any:
@@ -210,7 +219,9 @@ class ProcessExecutor:
         return out
 
     def submit(self, fn: Callable[..., Any], *args: Any) -> cf.Future:
-        return self._pool.submit(fn, *args)
+        fut = self._pool.submit(fn, *args)
+        self._note_workers()
+        return fut
 
     def wait(self, futures: Iterable[Any], timeout: float) -> tuple[list[Any], list[Any]]:
         done, pending = cf.wait(list(futures), timeout=timeout, return_when=cf.FIRST_COMPLETED)
