@@ -10,7 +10,8 @@ With ``--baseline BASELINE_RUN`` the run is then compared with a baseline run
 (:mod:`testbench.report.baseline`), as ``fxbench compare`` does.
 
 Exit codes: 0 all cells done and every acceptance criterion passed (and, with ``--baseline``, no
-value worse than the baseline); 1 a cell or a criterion failed, or a value is worse; 2 a user
+value worse than the baseline); 1 a cell, a criterion or a method that is not optional
+(``[campaign] optional``) failed, or a value is worse; 2 a user
 error (bad configuration, missing FMU, bad run directory); 130 interrupted, 143 terminated
 (finished cells are kept: ``fxbench run --resume RUN_DIR`` completes the run).
 """
@@ -40,7 +41,8 @@ With --baseline BASELINE_RUN the run is compared with that run directory afterwa
 refused before the first cell.
 
 exit status: 0 all cells done and all criteria passed (and nothing worse than the baseline);
-1 a cell or a criterion failed, or a value is worse than the baseline; 2 user error (also runs
+1 a cell, a criterion or a method in a cell failed (a method in [campaign] optional does not
+count), or a value is worse than the baseline; 2 user error (also runs
 not comparable with the baseline); 130 interrupted (Ctrl-C), 143 terminated (SIGTERM): finished
 cells are kept, resume with --resume RUN_DIR.
 """
@@ -56,8 +58,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
                         help="every manoeuvre, case and plant variant, shorter runs and 2 repeats (about a minute)")
     parser.add_argument("--jobs", "-j", type=int, default=None, metavar="N",
                         help=f"parallel worker processes (default: the machine's cores, {os.cpu_count()}); "
-                             "1 runs the cells in this process: no worker contains a crash of an FMU's "
-                             "native code")
+                             "each contains a crash of an FMU's native code to its cell")
     parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
                         help="submit the cells to a dask.distributed scheduler, e.g. tcp://host:8786")
     parser.add_argument("--resume", metavar="RUN_DIR", default=None,
@@ -216,8 +217,9 @@ def main(args: argparse.Namespace) -> int:
         outcome = None
         report_error = exc
     if outcome is not None and outcome.statistics is not None:
-        for line in summary_lines(outcome.statistics, failed_keys(outcome.method_failures)):
+        for line in summary_lines(outcome.statistics, failed_keys(outcome.method_failures), outcome.pick):
             print(line)
+    _print_picks(meta)
     if failed_cells:
         print(f"{len(failed_cells)} cell(s) failed: {', '.join(failed_cells)} "
               f"(see cells/<id>/status.json)", file=sys.stderr)
@@ -237,6 +239,14 @@ def main(args: argparse.Namespace) -> int:
         compared = run_comparison(args.baseline, run_dir, args, "fxbench run")
         code = compared if compared == 2 else max(code, compared)
     return code
+
+
+def _print_picks(meta: dict) -> None:
+    """The testbench's pick per case (testbench.report.tuning.pick_lines)."""
+    from .report.tuning import pick_lines
+
+    for line in pick_lines(meta):
+        print(line)
 
 
 def _check_baseline(baseline: str, config: dict, ignore: list[str]) -> None:

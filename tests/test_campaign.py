@@ -13,57 +13,16 @@ import numpy as np
 import pandas as pd
 import pytest
 import tomli_w
-import tiny_scenarios
+from tiny_campaign import TINY_CELLS, write_tiny_campaign
 
 from testbench.campaign import CampaignInterrupted, ConfigError, load_config, run_campaign
 from testbench.campaign import cells as cells_mod
+from testbench.campaign.search_space import check_space
 from testbench.disturbances import DisturbanceCase
 from testbench.loop import simulate
 from testbench.scenarios import load_scenario
 from testbench.sensors import SensorSpec
 from testbench.signals import WHEELS
-
-TINY_SCENARIOS = {
-    "tiny_ident": tiny_scenarios.identification("tiny_ident"),
-    "tiny_dyno": tiny_scenarios.dynamometer("tiny_dyno", ((0.18, 0.5),)),
-    "tiny_turn": tiny_scenarios.jturn("tiny_turn"),
-}
-
-TINY_CONFIG = """
-    [campaign]
-    name = "tiny"
-    identification = "tiny_ident"
-    manoeuvres = ["tiny_dyno", "tiny_turn"]
-    cases = ["clean", "noise"]
-    methods = ["csir", "pio_model", "kalman"]
-    seed = {seed}
-    variants = {variants}
-    repeats = {repeats}
-    scenario_dirs = ["scenarios"]
-    [tuning]
-    budget = 2
-    metric = "rmse"
-    [tuning.grid.csir]
-    window = [100, 200]
-    [tuning.fixed.csir]
-    block_rows = 5
-    update_every = 10
-    [tuning.grid.pio_model]
-    poles = [[-60.0, -60.0, -200.0], [-120.0, -120.0, -400.0]]
-    [tuning.grid.kalman]
-    fx_rate_std = [1000.0, 8000.0]
-"""
-TINY_CELLS = [f"{m}__{c}" for m in ("tiny_ident", "tiny_dyno", "tiny_turn") for c in ("clean", "noise")]
-
-
-def write_tiny_campaign(folder: Path, seed: int = 7, extra: str = "", variants: tuple[str, ...] = ("nominal",),
-                        repeats: int = 1) -> Path:
-    """A small campaign (3 scenarios x 2 cases x 3 methods, the nominal plant and one repeat
-    unless asked) for fast end-to-end tests."""
-    tiny_scenarios.write_scenarios(folder, TINY_SCENARIOS)
-    cfg = folder / "tiny.toml"
-    cfg.write_text(textwrap.dedent(TINY_CONFIG.format(seed=seed, variants=list(variants), repeats=repeats)) + textwrap.dedent(extra))
-    return cfg
 
 
 @pytest.fixture(scope="module")
@@ -132,6 +91,32 @@ def test_run_directory_has_every_cell_file_and_metric(tiny_run):
     chosen = meta["tuning"]["chosen"]["clean"]
     assert set(chosen) == set(cfg.methods) and all(len(v["scores"]) == 2 for v in chosen.values())
     assert "held-out" in meta["tuning"]["procedure"] or "hold-out" in meta["tuning"]["procedure"]
+
+
+def test_the_tuning_record_holds_the_space_every_trial_the_choice_and_its_edges(tiny_run):
+    cfg, run_dir = tiny_run
+    meta = json.loads((run_dir / "metadata.json").read_text())
+    assert meta["tuning"]["budget"] == 2 and meta["tuning"]["space"]["csir"] == cfg.spaces["csir"]
+    for key in ("clean", "noise"):
+        tun = json.loads((run_dir / "cells" / f"tiny_ident__{key}" / "tuning.json").read_text())
+        for m in cfg.methods:
+            rec, summary = tun[m], meta["tuning"]["chosen"][key][m]
+            assert set(rec["space"]) == set(cfg.spaces[m]) == set(rec["at_edge"]) == set(rec["chosen_knobs"])
+            assert rec["evaluations"] == len(rec["trials"]) == len(rec["points"]) == 2  # the budget
+            scores = [t["score"] for t in rec["trials"]]
+            assert scores == rec["scores"] and summary["score"] == min(scores)
+            best = rec["trials"][rec["chosen_index"]]
+            assert best["knobs"] == rec["chosen_knobs"] and best["score"] == min(scores)
+            knobs = check_space(m, {k: {kk: v[kk] for kk in ("low", "high", "scale", "integer")}
+                                    for k, v in rec["space"].items()})
+            for knob, edge in rec["at_edge"].items():  # within 1 % of the range of an end
+                u = knobs[knob].unit(rec["chosen_knobs"][knob])
+                assert edge == ("low" if u <= 0.01 else "high" if u >= 0.99 else False), (m, knob)
+            for k in ("space", "trials", "at_edge", "chosen_knobs", "seed", "evaluations"):
+                assert summary[k] == rec[k], k
+        # the knobs became the estimators' hyperparameters
+        assert tun["pio_model"]["chosen"]["poles"][0] == -tun["pio_model"]["chosen_knobs"]["pole_bandwidth"]
+        assert tun["csir"]["chosen"]["window"] == tun["csir"]["chosen_knobs"]["window"]
 
 
 def test_saved_metrics_equal_metrics_recomputed_from_traces(tiny_run):
@@ -388,8 +373,21 @@ def _cfg_file(tmp_path, text):
         ('[campaign]\nidentification = "jturn"\nmanoeuvres = ["jturn"]\n', r"must be an identification run"),
         ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["dyno_ident"]\n', r"manoeuvres must be validation"),
         ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["csir", "kalman"]\n'
-         '[tuning]\nbudget = 2\n[tuning.grid.csir]\nwindow = [100, 200]\n[tuning.grid.kalman]\nfx_rate_std = [1.0]\n',
-         r"\[tuning.grid.kalman\]: 1 grid point\(s\), but the budget is 2"),
+         '[tuning]\nbudget = 2\n[tuning.grid.csir]\nwindow = [100, 200]\n',
+         r"\[tuning.grid.<method>\]: grids are no longer read; give each tuned hyperparameter's range "
+         r"instead, \[tuning.space.<method>\] knob = \{ low = "),
+        ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["kalman"]\n'
+         '[tuning.space.kalman]\nfx_rate_std = { low = 10.0, high = 1.0 }\n',
+         r"\[tuning.space.kalman\]: method 'kalman', knob 'fx_rate_std': low = 10.0 must be below high = 1.0"),
+        ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["kalman"]\n'
+         '[tuning.space.kalman]\nfx_rate_std = { low = 0.0, high = 1.0, scale = "log" }\n',
+         r"knob 'fx_rate_std': a log scale needs low > 0"),
+        ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["kalman"]\n'
+         '[tuning.space.kalman]\nmy_knob = { high = 1.0 }\n',
+         r"knob 'my_knob': missing 'low' \(only the shared knobs"),
+        ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["pio_model"]\n'
+         '[tuning.space.pio_model]\npole_bandwidth = {}\n[tuning.fixed.pio_model]\npoles = [-1.0, -1.0, -4.0]\n',
+         r"\[tuning.pio_model\]: \['poles'\] both searched"),
         ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\n[plants.Vehicle4WIDEV]\nfmu = "nope.fmu"\n',
          r"FMU file '.*nope.fmu' does not exist"),
         ('[campaign]\nmanoeuvres = []\n', r"\[campaign\].manoeuvres: needs at least one scenario"),
@@ -399,7 +397,8 @@ def _cfg_file(tmp_path, text):
         ('tuning = 3\n[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\n',
          r"\[tuning\]: must be a table"),
     ],
-    ids=["scenario", "method", "key", "case", "ident-kind", "manoeuvre-kind", "budget", "missing-fmu",
+    ids=["scenario", "method", "key", "case", "ident-kind", "manoeuvre-kind", "grid-refused", "space-order",
+         "space-log", "space-missing", "searched-and-fixed", "missing-fmu",
          "no-manoeuvre", "table", "plants-not-table", "tuning-not-table"],
 )
 def test_config_errors_name_the_key_and_the_valid_values(tmp_path, text, match):
@@ -431,7 +430,7 @@ def test_minimal_config_is_the_default_except_the_keys_it_sets(tmp_path):
     assert [s.name for s in mine.manoeuvres] == [s.name for s in default.manoeuvres]
     assert mine.cases == default.cases
     assert (mine.tuning_budget, mine.tuning_metric) == (default.tuning_budget, default.tuning_metric)
-    assert mine.grids == default.grids and mine.fixed == default.fixed
+    assert mine.spaces == default.spaces and mine.fixed == default.fixed
     assert mine.solver == default.solver and mine.plants == default.plants == {}
     # nor are the tracking runs and the extra pairs (docs/runs.md, "Tracking runs")
     assert mine.tracking == () and default.tracking and "compare" not in mine.raw["campaign"]
@@ -447,24 +446,27 @@ def test_user_tables_replace_per_key_per_method_and_lists_whole(tmp_path):
         manoeuvres = ["jturn"]
         [disturbance.interference]
         spike_rate = 3.0
-        [tuning.grid.cffsir]
-        window = [500, 1000]
-        beta = [0.99, 0.999]
-        online = [true, false]
-        [tuning.grid.kalman]
-        fx_rate_std = [100.0, 200.0, 400.0, 800.0, 1600.0, 3200.0, 6400.0, 12800.0]
+        [tuning.space.cffsir]
+        window = { low = 500, high = 1000, integer = true }
+        memory_time = {}
+        [tuning.space.kalman]
+        fx_rate_std = { low = 100.0, high = 12800.0, scale = "log" }
     """))
     cfg, default = load_config(p), load_config(None)
     assert [s.name for s in cfg.manoeuvres] == ["jturn"]  # a list is replaced, not merged
     intf, dint = cfg.cases[2].interference, default.cases[2].interference
     assert intf.spike_rate == 3.0 and intf.burst_rate == dint.burst_rate and intf.offset_max == dint.offset_max
-    # a method the user tunes: its default grid AND fixed tables are replaced (no stale 'window' fixed)
-    assert cfg.grids["cffsir"] == {"window": [500, 1000], "beta": [0.99, 0.999], "online": [True, False]}
+    # a method the user tunes: its default space AND fixed tables are replaced (no stale 'window' fixed)
+    assert cfg.spaces["cffsir"] == {
+        "window": {"low": 500.0, "high": 1000.0, "scale": "log", "integer": True},  # shared scale
+        "memory_time": {"low": 0.1, "high": 100.0, "scale": "log", "integer": False}}  # shared range
     assert "cffsir" not in cfg.fixed
-    assert cfg.grids["kalman"] == {"fx_rate_std": [100.0 * 2**k for k in range(8)]}  # no default meas_std
+    assert cfg.spaces["kalman"] == {"fx_rate_std": {"low": 100.0, "high": 12800.0, "scale": "log",
+                                                    "integer": False}}
+    assert "kalman" not in cfg.fixed  # no default meas_std
     for m in ("csir", "aff", "pio_model", "pi_classic"):  # the others keep the default's
-        assert cfg.grids[m] == default.grids[m] and cfg.fixed.get(m) == default.fixed.get(m)
-    assert all(len(cfg.grid_points(m)) == cfg.tuning_budget == 8 for m in cfg.methods)
+        assert cfg.spaces[m] == default.spaces[m] and cfg.fixed.get(m) == default.fixed.get(m)
+    assert cfg.tuning_budget == default.tuning_budget == 48
 
 
 def test_unknown_key_in_a_minimal_config_names_the_file_and_the_key(tmp_path):
@@ -477,10 +479,11 @@ def test_unknown_key_in_a_minimal_config_names_the_file_and_the_key(tmp_path):
         load_config(p)
 
 
-def test_user_budget_without_grids_is_refused_by_the_fairness_rule(tmp_path):
-    p = _cfg_file(tmp_path, "[tuning]\nbudget = 4\n")
-    with pytest.raises(ConfigError, match=r"\[tuning.grid.cffsir\]: 8 grid point\(s\), but the budget is 4"):
-        load_config(p)
+def test_a_user_budget_applies_to_every_method_alike(tmp_path):
+    cfg = load_config(_cfg_file(tmp_path, "[tuning]\nbudget = 4\n"))
+    assert cfg.tuning_budget == 4 and cfg.spaces == load_config(None).spaces
+    with pytest.raises(ConfigError, match=r"\[tuning\].budget: expected an integer >= 1"):
+        load_config(_cfg_file(tmp_path, "[tuning]\nbudget = 0\n"))
 
 
 @pytest.mark.parametrize("quick", [False, True])
@@ -495,7 +498,7 @@ def test_resolved_config_round_trips_through_load_config(tmp_path, quick):
     again = load_config(run / "config.toml")
     assert again.raw == cfg.raw
     assert (again.name, again.methods, again.seed, again.quick) == ("mine", ("csir",), 11, quick)
-    assert again.grids == cfg.grids and again.fixed == cfg.fixed and again.cases == cfg.cases
+    assert again.spaces == cfg.spaces and again.fixed == cfg.fixed and again.cases == cfg.cases
     assert again.identification == cfg.identification and again.manoeuvres == cfg.manoeuvres
 
 
@@ -504,7 +507,13 @@ def test_default_and_quick_configs():
     assert [s.name for s in full.manoeuvres] == ["dyno_valid", "jturn", "sine_steer"]
     assert [c.name for c in full.cases] == ["clean", "noise", "interference"]
     assert set(full.methods) == {"cffsir", "csir", "aff", "rls", "riv", "pio_model", "pi_classic", "kalman"}
-    assert all(len(full.grid_points(m)) == full.tuning_budget for m in full.methods)  # same budget
+    # one budget for all; every observer-based method searches the same pole bandwidth and kp_scale
+    assert full.tuning_budget == 48
+    observers = [m for m in full.methods if m not in ("kalman",)]
+    assert all(full.spaces[m]["pole_bandwidth"] == {"low": 2.0, "high": 2000.0, "scale": "log",
+                                                   "integer": False} for m in observers)
+    assert all(full.spaces[m]["kp_scale"]["low"] == 0.0 and full.spaces[m]["kp_scale"]["high"] == 1.0
+               for m in observers if m != "pi_classic")
     assert quick.identification.duration < full.identification.duration
     assert all(q.duration < f.duration for q, f in zip(quick.manoeuvres, full.manoeuvres))
     with pytest.raises(ConfigError, match="does not exist"):

@@ -4,6 +4,8 @@ metrics and the published values, escaping of user data, determinism, the CLI's 
 
 from __future__ import annotations
 
+import re
+
 import argparse
 import json
 import shutil
@@ -52,11 +54,13 @@ def test_html_is_well_formed_and_self_contained(fixture_run):
     assert len(s.ids) == len(set(s.ids)), "duplicate element ids"
     # nothing that could fetch: no external scripts, stylesheets, images, frames or urls
     for tag, key, value in s.attrs:
-        assert not (key in ("src", "href") and not value.startswith("#")), (tag, key, value)
+        # links within the page, or to the per-cell pages beside it (relative, in pages/)
+        local = value.startswith("#") or re.fullmatch(r"pages/[A-Za-z0-9_.-]+\.html", value)
+        assert not (key in ("src", "href") and not local), (tag, key, value)
         assert not key.startswith("on"), f"inline event handler {key} on <{tag}>"
     assert "http://" not in html_text.replace('xmlns="http://www.w3.org/2000/svg"', "")
     assert "url(http" not in html_text and "@import" not in html_text
-    assert s.count.get("script") == 1 and s.count.get("style") == 1
+    assert s.count.get("script", 0) == 0 and s.count.get("style") == 1  # no script at all
     assert "Content-Security-Policy" in html_text and "default-src 'none'" in html_text
 
 
@@ -67,6 +71,9 @@ def test_every_svg_is_well_formed_xml_with_paths(fixture_run):
     for chunk in chunks:
         svg = "<svg " + chunk.split("</svg>")[0] + "</svg>"
         root = ET.fromstring(svg)
+        if "forest" in root.get("class", ""):  # the summary chart: a dot per method and cell
+            assert len(root.findall(".//{http://www.w3.org/2000/svg}circle")) > 0
+            continue
         paths = root.findall(".//{http://www.w3.org/2000/svg}path")
         assert paths, "a figure without any plotted line"
         assert all(len(p.get("d")) > 10 for p in paths)
@@ -149,7 +156,7 @@ def test_identification_and_facts(fixture_run):
     assert "ab" * 32 in facts["FMUs (names and hashes)"]
     assert "grid search on identification data only" in facts["How hyperparameters were chosen"]
     hyper = s.tables["hyper-table"]
-    assert hyper[0] == ["case", "method", "chosen hyperparameters", "score", "grid points"]
+    assert hyper[0] == ["case", "method", "chosen hyperparameters", "score", "points tried"]
     assert hyper[1] == ["clean", "CFF-SIR", "window = 500; beta = 0.995", "1.500", "2"]
     assert len(hyper) == 1 + 3 * 3
     cells = s.tables["cells-table"]
@@ -169,7 +176,7 @@ def test_markup_in_user_data_is_escaped(tmp_path):
     assert "&lt;script&gt;alert(&quot;x&quot;)&lt;/script&gt;&lt;b&gt;bold&lt;/b&gt;&amp;amp;" \
         in text  # model name in metadata and config
     assert "evil&lt;svg onload=&quot;alert(1)&quot;&gt;" in text   # method id in SVG legend
-    assert s.count.get("script") == 1 and s.count.get("b", 0) == 0
+    assert s.count.get("script", 0) == 0 and s.count.get("b", 0) == 0
     assert not [a for a in s.attrs if a[1].startswith("on")]
     assert s.errors == []
     for chunk in text.split("<svg ")[1:]:
@@ -385,7 +392,7 @@ def test_method_failures_are_listed_marked_and_printed(tmp_path, capsys):
         ("jturn__clean", "pio_model", ("FL", "FR", "RL", "RR")),
         ("jturn__noise", "csir", ("FR", "RR"))]
     capsys.readouterr()
-    assert run_cli(run) == 0  # a failed method is a result of the run, not a failed cell
+    assert run_cli(run) == 1  # a failed method fails the run (unless [campaign].optional)
     out = capsys.readouterr().out
     assert f"method FAILED: csir in cell jturn__noise, wheels FR, RR: {one_line}\n" in out
     assert "method FAILED: pio_model in cell dyno_ident__clean, wheel FL: tuning: every point " \

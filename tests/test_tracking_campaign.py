@@ -63,21 +63,22 @@ CONFIG = """
     repeats = 2
     variants = ["nominal"]
     compare = [["csir", "rls"]]
+    traces = "all"   # the tests read every repeat's traces
     scenario_dirs = ["scenarios"]
     [tuning]
     budget = 2
-    [tuning.grid.csir]
-    window = [200, 400]
+    [tuning.space.csir]
+    window = { low = 200, high = 400, integer = true }
     [tuning.fixed.csir]
     block_rows = 2
     update_every = 10
-    [tuning.grid.rls]
-    beta = [0.995, 0.999]
+    [tuning.space.rls]
+    memory_time = { low = 0.2, high = 1.0, scale = "log" }
     [tuning.fixed.rls]
     update_every = 10
     prefilter = 10.0
-    [tuning.grid.pio_model]
-    poles = [[-60.0, -60.0, -200.0], [-120.0, -120.0, -400.0]]
+    [tuning.space.pio_model]
+    pole_bandwidth = { low = 60.0, high = 120.0, scale = "log" }
 """
 
 
@@ -107,7 +108,7 @@ def test_tracking_cells_write_metrics_equal_to_an_independent_computation(track_
         cell = f"tiny_track__clean__r{r}"
         st = json.loads((run_dir / "cells" / cell / "status.json").read_text())
         assert st["state"] == "done" and st["kind"] == "tracking", st
-        assert st["hyperparameters"]["csir"]["chosen"]["window"] in (200, 400)
+        assert 200 <= st["hyperparameters"]["csir"]["chosen"]["window"] <= 400  # in its space
         tr = tracks[tracks["cell_id"] == cell]
         assert set(tr["method"]) == {"csir", "rls", "pio_model"}
         for meth in ("csir", "rls", "pio_model"):

@@ -9,6 +9,7 @@ the cell itself; the error is returned and recorded, so the other cells go on.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import time
 import traceback
 from collections.abc import Iterator, Mapping
@@ -25,13 +26,16 @@ from ..estimator_fmu.external import run_estimator_fmus
 from ..estimator_fmu.record import entry_of as estimator_entry
 from ..estimator_fmu.record import record_of as estimator_record
 from ..loop import CellError, simulate
-from ..metrics import cell_metrics, identification_metrics
+from ..replay import replay
+from ..metrics import TABLE_COLUMNS, cell_metrics, identification_metrics
 from ..tracking_metrics import tracking_metrics
-from ..rundir import ESTIMATORS_FILE, json_bytes, parquet_bytes
+from ..rundir import (CELL_METRICS_FILE, ESTIMATORS_FILE, TRACES_FILE, estimate_columns, json_bytes,
+                      parquet_bytes)
 from ..scenarios import Scenario
 from .identification import eigen_tracks, measured_data, tune_and_fit
 from .tracking import memory_sweep, tracking_tracks
 from .methods import build_estimator, fit_identification, split_hyper
+from .plugins import plugin_context
 
 __all__ = ["CellTask", "CellOutcome", "execute_cell", "failed_outcome", "cell_id_of", "ident_spec_of", "refit",
            "metrics_of", "encode_files"]
@@ -64,9 +68,12 @@ class CellTask:
         Plant integrator.
     params : EDWMParams
         Nominal EDWM parameters: what the model-based methods are given.
-    grids : dict method -> list of points
-        Identification cells: the tuning grid.
+    spaces : dict method -> {"space": knob -> range, "fixed": keyword -> value}
+        Identification cells: what the tuner searches per method
+        (:meth:`testbench.campaign.config.CampaignConfig.tuning_spec`).
     tuning_metric : str
+    tuning_budget : int
+        Identification cells: the tuner's evaluations per method.
     ident_spec : dict or None
         Validation cells: what the identification cell of the same case chose:
         ``{"data": {"U", "Fx", "i", "w"} training arrays, "chosen": {method: point},
@@ -90,6 +97,14 @@ class CellTask:
     true_params : EDWMParams or None
         The plant's own EDWM parameters with ``plant_parameters`` (its true eigenvalues); None:
         ``params`` (the nominal plant).
+    plugins : dict id -> PluginSpec
+        The Python plug-ins among ``methods`` (:mod:`testbench.campaign.plugins`).
+    keep_traces : bool
+        Whether the cell's folder keeps its ``traces.parquet`` (``[campaign] traces``,
+        :func:`testbench.rundir.keeps_traces`); its rows of the metrics table are kept always.
+    trace_precision : str
+        ``"float64"`` (lossless) or ``"float32"``: the estimate columns stored rounded
+        (``[campaign] trace_precision``, :data:`testbench.rundir.TRACE_PRECISIONS`).
     """
 
     cell_id: str
@@ -101,8 +116,9 @@ class CellTask:
     signals: str | None
     solver: str
     params: EDWMParams
-    grids: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
+    spaces: dict[str, dict[str, Any]] = field(default_factory=dict)
     tuning_metric: str = "rmse"
+    tuning_budget: int = 1
     ident_spec: dict[str, Any] | None = None
     progress: Any = None
     variant: str = "nominal"
@@ -110,6 +126,9 @@ class CellTask:
     estimator_fmus: dict[str, Any] = field(default_factory=dict)
     plant_parameters: dict[str, float] | None = None
     true_params: EDWMParams | None = None
+    plugins: dict[str, Any] = field(default_factory=dict)
+    keep_traces: bool = True
+    trace_precision: str = "float64"
 
     @property
     def all_methods(self) -> tuple[str, ...]:
@@ -305,10 +324,15 @@ def _validation(task: CellTask, progress: _Progress) -> CellOutcome:
         return out
 
     failures: dict[str, str] = {}
-    traces = simulate(
-        task.scenario, task.case, task.seed, _plant_factory(task), builder, task.methods,
-        progress, failures=failures,
-    )
+    with plugin_context(task.plugins, task.ident_spec["data"]):
+        if task.scenario.recorded is not None:  # a log replayed: no plant
+            traces = replay(task.scenario, task.case, task.seed, builder, task.methods, progress,
+                            failures=failures)
+        else:
+            traces = simulate(
+                task.scenario, task.case, task.seed, _plant_factory(task), builder, task.methods,
+                progress, failures=failures,
+            )
     failures.update(run_estimator_fmus(task.estimator_fmus, traces, task.scenario.wheels, Ts))
     failed_methods = _failed_methods(failures, task.all_methods, task.scenario.wheels)
     if len(failed_methods) == len(task.all_methods):
@@ -324,11 +348,16 @@ def _failed_methods(failures: Mapping[str, str], methods: tuple[str, ...], wheel
 
 def _identification(task: CellTask, progress: _Progress) -> CellOutcome:
     Ts = task.scenario.dt
-    traces = simulate(task.scenario, task.case, task.seed, _plant_factory(task), None, (), progress)
-    tuning, fits, heldout, failed = tune_and_fit(
-        traces, task.methods, task.grids, task.tuning_metric, Ts, task.params,
-        truth_params=task.truth,  # identification quality against the plant's own model
-    )
+    if task.scenario.recorded is not None:  # a dynamometer log replayed: no plant
+        traces = replay(task.scenario, task.case, task.seed, None, (), progress, default_R=task.params.R)
+    else:
+        traces = simulate(task.scenario, task.case, task.seed, _plant_factory(task), None, (), progress)
+    with plugin_context(task.plugins, training_data(traces)):
+        tuning, fits, heldout, failed = tune_and_fit(
+            traces, task.methods, task.spaces, task.tuning_metric, Ts, task.params,
+            truth_params=task.truth,  # identification quality against the plant's own model
+            budget=task.tuning_budget, seed=task.seed,
+        )
     held = traces["segment"].to_numpy() == traces["segment"].max()
     for m in task.methods:
         col = np.full(len(traces), np.nan)
@@ -337,8 +366,9 @@ def _identification(task: CellTask, progress: _Progress) -> CellOutcome:
         traces[f"fx_{m}_FL"] = col
     chosen_ident = {m: split_hyper(m, tuning[m]["chosen"])[0] for m in fits}
     track_errors: dict[str, str] = {}
-    tracks = eigen_tracks(traces, task.methods, fits, task.params, task.truth, Ts,
-                          task.scenario.eig_every, task.cell_id, chosen_ident, track_errors)
+    with plugin_context(task.plugins, training_data(traces)):
+        tracks = eigen_tracks(traces, task.methods, fits, task.params, task.truth, Ts,
+                              task.scenario.eig_every, task.cell_id, chosen_ident, track_errors)
     tracks.insert(1, "variant", task.variant)
     tracks.insert(2, "repeat", task.repeat)
     summary = {
@@ -378,13 +408,19 @@ def _tracking(task: CellTask, progress: _Progress) -> CellOutcome:
     return out
 
 
+def training_data(traces: pd.DataFrame) -> dict[str, np.ndarray]:
+    """The identification cell's training runs (all but the held-out last run): what the
+    identifiers and a plug-in's ``fit`` are given."""
+    seg = traces["segment"].to_numpy()
+    return measured_data(traces, seg < seg.max())
+
+
 def ident_spec_of(traces: pd.DataFrame, tuning: Mapping[str, Any], failed: Mapping[str, str],
                   fits: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """The ``ident_spec`` of an identification cell: its training runs and chosen points, and
     the winning identifications of ``fits`` (:func:`tune_and_fit`) when given."""
-    seg = traces["segment"].to_numpy()
     spec = {
-        "data": measured_data(traces, seg < seg.max()),
+        "data": training_data(traces),
         "chosen": {m: t["chosen"] for m, t in tuning.items() if t["chosen"] is not None},
         "errors": {m: f"tuning failed: {e}" for m, e in failed.items()},
     }
@@ -426,8 +462,15 @@ def metrics_of(task: CellTask, traces: pd.DataFrame | None, tracks: pd.DataFrame
         A column or the scored samples are missing.
     """
     if task.kind == "validation":
+        log = task.scenario.recorded
+        wheels = task.scenario.wheels if log is None else log.scored_wheels  # with a reference
+        if not wheels:  # a log without reference force: estimates, no error metrics
+            return pd.DataFrame(columns=list(TABLE_COLUMNS))
         return cell_metrics(traces, task.scenario.name, task.case.name, task.all_methods,
-                            task.scenario.wheels, task.variant, task.repeat)
+                            wheels, task.variant, task.repeat)
+    log = task.scenario.recorded
+    if log is not None and not log.has("R_FL"):  # no resistance logged: no true eigenvalues
+        return pd.DataFrame(columns=list(TABLE_COLUMNS))
     rows = identification_metrics(tracks, task.scenario.name, task.case.name,
                                   task.scenario.score_from, task.variant, task.repeat)
     if task.kind == "tracking":  # eig_err, then track_delay and track_spread
@@ -437,16 +480,63 @@ def metrics_of(task: CellTask, traces: pd.DataFrame | None, tracks: pd.DataFrame
     return rows
 
 
-def encode_files(out: CellOutcome) -> None:
+#: the trace columns of an identification cell that :func:`ident_spec_of` reads (its training
+#: data, as measured)
+TRAINING_COLUMNS = ("U_FL", "fx_meas_FL", "i_FL", "w_FL", "segment")
+
+
+def training_hash(traces: pd.DataFrame) -> str:
+    """Content hash (``"sha256:<hex>"``) of the training data of an identification cell's
+    traces: the values of :data:`TRAINING_COLUMNS`, with their names and dtypes."""
+    h = hashlib.sha256()
+    for c in TRAINING_COLUMNS:
+        a = np.ascontiguousarray(traces[c].to_numpy())
+        h.update(f"{c}:{a.dtype.str}:{a.size};".encode())
+        h.update(a.tobytes())
+    return "sha256:" + h.hexdigest()
+
+
+def replay_training(task: CellTask) -> pd.DataFrame:
+    """The training data of an identification cell that kept no traces: its plant, sensors and
+    disturbance run again (the same seed: the same samples, which :func:`training_hash`
+    checks against the record), the identification and tuning not; columns
+    :data:`TRAINING_COLUMNS`."""
+    with numeric_threads(NUMERIC_THREADS):
+        traces = simulate(task.scenario, task.case, task.seed, _plant_factory(task), None, ())
+    return traces.loc[:, list(TRAINING_COLUMNS)]
+
+
+def encode_files(out: CellOutcome, keep_traces: bool = True, precision: str = "float64") -> None:
     """Move the outcome's traces, tuning record and estimator record into ``out.files``,
     encoded as the run directory holds them (the traces' float columns without dictionary,
     :func:`testbench.rundir.parquet_bytes`); the eigenvalue tracks are encoded and kept (the
     campaign assembles ``identification.parquet`` from them). Done where the cell runs, so that
-    a worker sends the campaign's process compact bytes it only has to write."""
+    a worker sends the campaign's process compact bytes it only has to write.
+
+    The cell's rows of the metrics table (``out.metrics``) are encoded as ``metrics.parquet``.
+    With ``keep_traces=False`` the traces are dropped instead of encoded, unless the metrics
+    could not be computed (then the traces are kept, in full precision: the assembly computes
+    the rows from them and reports the problem). With ``precision="float32"`` the estimate
+    columns are stored rounded to float32 (the metrics were computed from the float64 values
+    before). An identification cell without traces records the content hash of its training
+    data (``training_hash``: :func:`training_hash`), which ``--resume`` simulates again to fit
+    its validation cells (:func:`replay_training`). ``out.info["traces_kept"]`` records whether
+    the traces were kept."""
+    if out.metrics is not None:
+        out.files[CELL_METRICS_FILE] = parquet_bytes(out.metrics)
     if out.traces is not None:
-        out.files["traces.parquet"], out.traces = parquet_bytes(out.traces, float_dictionary=False), None
+        if keep_traces or out.metrics is None:
+            traces = out.traces
+            if precision == "float32" and out.metrics is not None:  # metrics: from float64
+                traces = traces.astype({c: np.float32 for c in estimate_columns(traces.columns)})
+                out.info["trace_precision"] = precision
+            out.files[TRACES_FILE] = parquet_bytes(traces, float_dictionary=False)
+        elif out.kind == "identification":  # what its validation cells are fitted from (resume)
+            out.info["training_hash"] = training_hash(out.traces)
+        out.traces = None
+    out.info["traces_kept"] = TRACES_FILE in out.files
     if out.tracks is not None:
-        out.files["eigenvalues.parquet"] = parquet_bytes(out.tracks)
+        out.files["eigenvalues.parquet"] = parquet_bytes(out.tracks, float_dictionary=False)
     if out.tuning is not None:
         out.files["tuning.json"], out.tuning = json_bytes(out.tuning), None
     if out.estimators is not None:
@@ -474,7 +564,7 @@ def execute_cell(task: CellTask) -> CellOutcome:
                 out.metrics = metrics_of(task, out.traces, out.tracks)
             except (ValueError, KeyError):  # MetricsError: the assembly reports it
                 out.metrics = None
-            encode_files(out)
+            encode_files(out, task.keep_traces, task.trace_precision)
         except Exception as exc:
             msg = str(exc) if isinstance(exc, CellError) else f"{type(exc).__name__}: {exc}"
             out = failed_outcome(task, msg, traceback.format_exc())

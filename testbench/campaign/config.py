@@ -11,10 +11,13 @@ Schema (all keys; the built-in ``default.toml`` next to this file is the paper's
     methods = ["cffsir", "csir", "aff", "rls", "riv", "pio_model", "pi_classic", "kalman"]
     seed = 2025                    # campaign seed, combined with each scenario's seed
     scenario_dirs = []             # extra scenario folders/files, relative to the config file
+    optional = []                  # methods whose failure in a cell does not fail the run
     solver = "cs"                  # plant integrator (testbench.plant.SOLVERS)
     compare = [["aff", "csir"]]    # paired comparisons the report adds to CFF-SIR / C-SIR
     variants = ["nominal", "deviated"]   # plant variants (docs/runs.md, "Plant variants")
     repeats = 5                    # every cell this many times, seeds derived from the campaign's
+    traces = "first"               # traces.parquet kept for: "all" cells, repeat 0 ("first"), "none"
+    trace_precision = "float64"    # lossless; "float32": the estimates stored rounded
 
     [quick]                        # what --quick changes besides the scenarios' [quick] tables
     repeats = 2                    # at most this many repeats
@@ -28,9 +31,11 @@ Schema (all keys; the built-in ``default.toml`` next to this file is the paper's
     spike_rate = 10.0 ...
 
     [tuning]                       # the fair-evaluation procedure (docs/runs.md)
-    budget = 4                     # grid points evaluated per method (the same for all)
+    budget = 48                    # evaluations of the tuner per method (the same for all)
     metric = "rmse"                # score on the held-out identification run
-    [tuning.grid.<method>]         # hyperparameter -> list of values; product = budget points
+    [tuning.space.<method>]        # knob = { low = ..., high = ..., scale = "log" }: the ranges
+                                   # searched (testbench.campaign.search_space; without the
+                                   # table, the method's default space)
     [tuning.fixed.<method>]        # hyperparameters held fixed (not tuned)
 
     [[criteria]]                   # acceptance criteria, evaluated by testbench.report
@@ -38,6 +43,8 @@ Schema (all keys; the built-in ``default.toml`` next to this file is the paper's
     [plants.<name>]                # fmu = "...", signals = "..." instead of a built-in plant
     [estimator_fmus.<id>]          # fmu = "...": an estimator FMU as a further method
                                    # (testbench.estimator_fmu.external, docs/fmu-exchange.md)
+    [estimators.<id>]              # class = "module:attribute": a Python plug-in as a further
+                                   # method (testbench.campaign.plugins, docs/runs.md)
 
 A user's file is a layer over the built-in default (:func:`merge_over_default`): what it gives
 replaces the default's, what it omits is taken from the default, so a campaign file needs only
@@ -49,26 +56,29 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import itertools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Iterable, Mapping
 
 from estimators.pipeline import METHODS
 
 from ..disturbances import CASES, DisturbanceCase, DisturbanceError, InterferenceParams
 from ..estimator_fmu.external import read_estimator_fmus
 from ..plant.lockstep import SOLVERS
+from ..rundir import TRACE_PRECISIONS, TRACES, TRACES_DEFAULT
 from ..scenarios import Scenario, ScenarioError, available_scenarios, load_scenario
 from ..tomlfile import read_toml
+from .plugins import plugin_search_space, read_plugins
+from .search_space import SpaceError, check_space, default_space, hyperparameters
 
 __all__ = ["ConfigError", "CampaignConfig", "DEFAULT_CONFIG", "VARIANTS", "load_config", "merge_over_default"]
 
 #: the built-in campaign (the paper's evaluation)
 DEFAULT_CONFIG = Path(__file__).resolve().parent / "default.toml"
 
-_TOP = {"campaign", "disturbance", "tuning", "criteria", "plants", "estimator_fmus", "variants", "quick"}
+_TOP = {"campaign", "disturbance", "tuning", "criteria", "plants", "estimator_fmus", "variants", "quick",
+        "estimators"}
 #: keys of the campaign's [quick] table (what --quick changes in [campaign])
 _QUICK_KEYS = ("repeats",)
 MAX_REPEATS = 1000
@@ -90,8 +100,11 @@ _CAMPAIGN_KEYS = {
     "variants": list,
     "repeats": int,
     "tracking": list,  # tracking scenarios (docs/runs.md, "Tracking runs")
+    "traces": str,     # which cells keep their traces (testbench.rundir.TRACES)
+    "trace_precision": str,   # testbench.rundir.TRACE_PRECISIONS
+    "optional": list,  # methods whose failure in a cell does not fail the run (exit status 1)
 }
-_TUNING_KEYS = {"budget", "metric", "grid", "fixed"}
+_TUNING_KEYS = {"budget", "metric", "space", "fixed"}
 _TUNING_METRICS = ("rmse", "mae", "mse", "max_abs")
 
 
@@ -112,11 +125,14 @@ class CampaignConfig:
         The validation scenarios.
     cases : tuple of DisturbanceCase
     methods : tuple of str
+        The built-in methods, then the plug-ins' ids (``[estimators.<id>]``).
     seed : int
     solver : str
     tuning_budget : int
+        Evaluations of the tuner per method.
     tuning_metric : str
-    grids : dict method -> dict hyperparameter -> list
+    spaces : dict method -> dict knob -> {"low", "high", "scale", "integer"}
+        The search space of every method (``[tuning.space.<method>]`` or its default).
     fixed : dict method -> dict hyperparameter -> value
     quick : bool
     plants : dict plant -> {"fmu": str, "signals": str or None}
@@ -124,6 +140,9 @@ class CampaignConfig:
     estimator_fmus : dict id -> testbench.estimator_fmu.external.EstimatorFmuSpec
         Estimator FMUs run as further methods of the validation cells (``[estimator_fmus.<id>]``,
         ``docs/fmu-exchange.md``).
+    plugins : dict id -> testbench.campaign.plugins.PluginSpec
+        Python estimator plug-ins (``[estimators.<id>]``), methods of every cell like the
+        built-in ones; their ``options`` are their one tuning point (``fixed``).
     variants : tuple of str
         Plant variants of the campaign, from :data:`VARIANTS` (``[campaign] variants``).
     variant_factors : dict variant -> dict FMU parameter -> factor
@@ -132,6 +151,12 @@ class CampaignConfig:
     repeats : int
         Every cell runs this many times (repeat 0 .. repeats - 1), each with its own seeds
         (``[campaign] repeats``; with ``quick``, ``[quick] repeats``).
+    traces : str
+        Which cells keep their ``traces.parquet``: ``"all"``, ``"first"`` (repeat 0, the
+        default) or ``"none"`` (``[campaign] traces``, :data:`testbench.rundir.TRACES`).
+    trace_precision : str
+        ``"float64"`` (lossless, the default) or ``"float32"`` (the estimate columns stored
+        rounded; ``[campaign] trace_precision``, :data:`testbench.rundir.TRACE_PRECISIONS`).
     raw : dict
         The configuration as parsed (written to the run directory as ``config.toml``).
     source : Path or None
@@ -147,7 +172,7 @@ class CampaignConfig:
     solver: str
     tuning_budget: int
     tuning_metric: str
-    grids: dict[str, dict[str, list]]
+    spaces: dict[str, dict[str, dict[str, Any]]]
     fixed: dict[str, dict[str, Any]]
     quick: bool
     plants: dict[str, dict[str, Any]]
@@ -160,18 +185,20 @@ class CampaignConfig:
     #: tracking scenarios (``[campaign] tracking``), run on the nominal plant after the
     #: identification cell of their case and repeat
     tracking: tuple[Scenario, ...] = ()
+    plugins: dict[str, Any] = field(default_factory=dict)
+    traces: str = TRACES_DEFAULT
+    trace_precision: str = "float64"
 
     @property
     def all_methods(self) -> tuple[str, ...]:
         """The built-in methods, then the estimator FMUs' ids (the methods scored)."""
         return self.methods + tuple(self.estimator_fmus)
 
-    def grid_points(self, method: str) -> list[dict[str, Any]]:
-        """The hyperparameter points of ``method`` (product of its grid, plus fixed values)."""
-        grid = self.grids.get(method, {})
-        keys = sorted(grid)
-        fixed = self.fixed.get(method, {})
-        return [dict(fixed, **dict(zip(keys, vals))) for vals in itertools.product(*(grid[k] for k in keys))]
+    def tuning_spec(self, method: str) -> dict[str, Any]:
+        """``{"space": knob -> range, "fixed": keyword -> value}`` of ``method``: what the tuner
+        searches (:func:`testbench.campaign.identification.tune_and_fit`)."""
+        return {"space": copy.deepcopy(self.spaces.get(method, {})),
+                "fixed": copy.deepcopy(self.fixed.get(method, {}))}
 
     def case(self, name: str) -> DisturbanceCase:
         """The disturbance case called ``name``."""
@@ -204,10 +231,11 @@ def merge_over_default(default: dict[str, Any], user: dict[str, Any]) -> dict[st
       file stem and the description empty (the caller fills them in); nor are ``tracking`` and
       ``compare`` (a campaign has tracking runs and extra paired comparisons only when it names
       them: its methods may not be the default's);
-    * ``[tuning.grid.<method>]`` and ``[tuning.fixed.<method>]``: per method; a method named in
+    * ``[tuning.space.<method>]`` and ``[tuning.fixed.<method>]``: per method; a method named in
       either table of the user replaces both of the default's tables of that method (its
-      grid and fixed values form one tuning specification); other methods keep the default's;
-    * ``[plants.<name>]``, ``[estimator_fmus.<id>]``: per plant or estimator, replaced whole;
+      space and fixed values form one tuning specification); other methods keep the default's;
+    * ``[plants.<name>]``, ``[estimator_fmus.<id>]``, ``[estimators.<id>]``: per plant or
+      estimator, replaced whole;
     * ``[variants.<name>]``: per variant, key by key (a factor the user gives replaces the
       default's, the others stay); ``[quick]``: key by key;
     * ``[[criteria]]``: the user's array replaces the default's whole;
@@ -246,9 +274,9 @@ def merge_over_default(default: dict[str, Any], user: dict[str, Any]) -> dict[st
             out[key] = keywise(out.get(key), value, ("interference",))
         elif key == "tuning" and isinstance(value, dict) and isinstance(out.get(key), dict):
             base = out[key]
-            merged = keywise(base, {k: v for k, v in value.items() if k not in ("grid", "fixed")})
-            given = {m for t in ("grid", "fixed") if isinstance(value.get(t), dict) for m in value[t]}
-            for table in ("grid", "fixed"):
+            merged = keywise(base, {k: v for k, v in value.items() if k not in ("space", "fixed")})
+            given = {m for t in ("space", "fixed") if isinstance(value.get(t), dict) for m in value[t]}
+            for table in ("space", "fixed"):
                 if table in value and not isinstance(value[table], dict):
                     merged[table] = value[table]
                     continue
@@ -256,7 +284,7 @@ def merge_over_default(default: dict[str, Any], user: dict[str, Any]) -> dict[st
                 section.update(value.get(table, {}))
                 merged[table] = section
             out[key] = merged
-        elif key in ("campaign", "plants", "estimator_fmus", "quick"):
+        elif key in ("campaign", "plants", "estimator_fmus", "quick", "estimators"):
             out[key] = keywise(out.get(key), value)
         elif key == "variants":
             out[key] = keywise(out.get(key), value, tuple(value) if isinstance(value, dict) else ())
@@ -368,6 +396,14 @@ def _read_campaign(raw: dict[str, Any], rd: _Reader) -> _CampaignTable:
     if len(set(map(str, variants))) != len(variants):
         rd.add(f"{where} [campaign].variants: a variant is listed twice")
     repeats = _read_repeats(camp.get("repeats", 1), f"{where} [campaign].repeats", rd)
+    traces = camp.get("traces", TRACES_DEFAULT)
+    if isinstance(traces, str) and traces not in TRACES:
+        rd.add(f"{where} [campaign].traces: expected one of {list(TRACES)} (which cells keep "
+               f"their traces.parquet), got {traces!r}")
+    precision = camp.get("trace_precision", TRACE_PRECISIONS[0])
+    if isinstance(precision, str) and precision not in TRACE_PRECISIONS:
+        rd.add(f"{where} [campaign].trace_precision: expected one of {list(TRACE_PRECISIONS)} "
+               f"(float32: the estimates stored rounded), got {precision!r}")
     return _CampaignTable(camp, case_names, methods, seed, solver, variants, repeats)
 
 
@@ -376,6 +412,19 @@ def _read_repeats(value: Any, where: str, rd: _Reader) -> int:
         rd.add(f"{where}: expected an integer in 1..{MAX_REPEATS}, got {value!r}")
         return 1
     return value
+
+
+def _check_optional(optional: Any, methods: list[str], estimator_fmus: dict[str, Any],
+                    rd: _Reader) -> None:
+    """``[campaign].optional``: methods of this campaign (built-in, plug-in or estimator FMU ids) whose
+    failure inside a cell is reported but does not make the run fail."""
+    if not isinstance(optional, list):
+        return  # the type check named it
+    valid = list(methods) + list(estimator_fmus)
+    for m in optional:
+        if m not in valid:
+            rd.add(f"{rd.where} [campaign].optional: {m!r} is not a method of this campaign; "
+                   f"its methods: {valid}")
 
 
 def _read_quick(table: Any, camp: _CampaignTable, quick: bool, rd: _Reader) -> _CampaignTable:
@@ -394,7 +443,13 @@ def _read_scenarios(camp: dict[str, Any], quick: bool, rd: _Reader
     """``[campaign]`` ``scenario_dirs``, ``identification`` and ``manoeuvres`` -> (folders,
     identification scenario, validation scenarios), each the ``--quick`` version if asked."""
     where = rd.where
-    dirs = [(rd.src.parent / d).resolve() for d in camp.get("scenario_dirs", [])]
+    dirs = []
+    for d in camp.get("scenario_dirs", []):
+        try:
+            dirs.append((rd.src.parent / d).resolve())
+        except (RuntimeError, OSError) as exc:  # a symlink loop (RuntimeError before 3.13)
+            raise ConfigError(f"{where} [campaign].scenario_dirs: {d!r} cannot be resolved: "
+                              f"{exc}") from None
     try:
         known = available_scenarios(dirs)
     except ScenarioError as exc:
@@ -491,25 +546,33 @@ def _read_disturbance(dist: Any, case_names: list[Any], rd: _Reader) -> list[Dis
 class _TuningTable:
     budget: int
     metric: str
-    grids: dict[str, dict[str, list]]
+    spaces: dict[str, dict[str, dict[str, Any]]]
     fixed: dict[str, dict[str, Any]]
 
 
-def _read_tuning(tuning: Any, methods: list[Any], rd: _Reader) -> _TuningTable:
-    """``[tuning]``, ``[tuning.grid.<method>]``, ``[tuning.fixed.<method>]``; every method of the
-    campaign must have ``budget`` grid points (the fairness rule)."""
+def _read_tuning(tuning: Any, rd: _Reader) -> _TuningTable:
+    """``[tuning]``, ``[tuning.space.<method>]``, ``[tuning.fixed.<method>]``: every method of
+    the campaign gets the same ``budget`` of tuner evaluations (the fairness rule); a method
+    without a space table searches its default space
+    (:func:`testbench.campaign.search_space.default_space`)."""
     where = rd.where
+    if isinstance(tuning, dict) and "grid" in tuning:
+        rd.add(f"{where} [tuning.grid.<method>]: grids are no longer read; give each tuned "
+               "hyperparameter's range instead, [tuning.space.<method>] knob = { low = ..., "
+               "high = ..., scale = \"log\" } (docs/runs.md, section 4), or one value in "
+               "[tuning.fixed.<method>]")
+        tuning = {k: v for k, v in tuning.items() if k != "grid"}
     tuning = rd.table(tuning, f"{where} [tuning]", _TUNING_KEYS)
-    budget = tuning.get("budget", 4)
+    budget = tuning.get("budget", 48)
     if not (isinstance(budget, int) and not isinstance(budget, bool) and budget >= 1):
-        rd.add(f"{where} [tuning].budget: expected an integer >= 1, got {budget!r}")
+        rd.add(f"{where} [tuning].budget: expected an integer >= 1 (evaluations per method), got {budget!r}")
         budget = 1
     metric = tuning.get("metric", "rmse")
     if metric not in _TUNING_METRICS:
         rd.add(f"{where} [tuning].metric: expected one of {list(_TUNING_METRICS)}, got {metric!r}")
-    grids: dict[str, dict[str, list]] = {}
+    given: dict[str, dict[str, Any]] = {}
     fixed: dict[str, dict[str, Any]] = {}
-    for table, target in (("grid", grids), ("fixed", fixed)):
+    for table, target in (("space", given), ("fixed", fixed)):
         section = tuning.get(table, {})
         if not isinstance(section, dict):
             rd.add(f"{where} [tuning.{table}]: must be a table of methods")
@@ -522,24 +585,36 @@ def _read_tuning(tuning: Any, methods: list[Any], rd: _Reader) -> _TuningTable:
                 rd.add(f"{where} [tuning.{table}.{m}]: must be a table")
                 continue
             target[m] = dict(params)
-    for m in methods:
-        if m not in METHODS:  # named once by [campaign].methods; no budget to check
+    spaces: dict[str, dict[str, dict[str, Any]]] = {}
+    for m in METHODS:  # every built-in method, so that the resolved spaces do not depend on [campaign]
+        raw = given.get(m, default_space(m))
+        try:
+            knobs = check_space(m, raw, f"{where} [tuning.space.{m}]:")
+        except SpaceError as exc:
+            rd.add(str(exc))
             continue
-        grid = grids.get(m, {})
-        for k, v in grid.items():
-            if not isinstance(v, list) or not v:
-                rd.add(f"{where} [tuning.grid.{m}].{k}: expected a non-empty list, got {v!r}")
-        sizes = [len(v) for v in grid.values() if isinstance(v, list)]
-        n_points = math.prod(sizes) if sizes else 1
-        if n_points != budget:
-            rd.add(
-                f"{where} [tuning.grid.{m}]: {n_points} grid point(s), but the budget is {budget} "
-                "for every method (same budget for all: the fairness rule)"
-            )
-        overlap = sorted(set(grid) & set(fixed.get(m, {})))
+        spaces[m] = {k: kn.as_dict() for k, kn in knobs.items()}
+        targets = set(hyperparameters(m, {k: kn.low for k, kn in knobs.items()}, {}, 1.0))
+        overlap = sorted((set(knobs) | targets) & set(fixed.get(m, {})))
         if overlap:
-            rd.add(f"{where} [tuning.{m}]: {overlap} both in grid and fixed")
-    return _TuningTable(budget, metric, grids, fixed)
+            rd.add(f"{where} [tuning.{m}]: {overlap} both searched ([tuning.space.{m}]) and fixed")
+    return _TuningTable(budget, metric, spaces, fixed)
+
+
+def _plugin_spaces(plugins: Mapping[str, Any], rd: _Reader) -> dict[str, dict[str, dict[str, Any]]]:
+    """The search space of every plug-in (its class's ``search_space``) in the tuner's form,
+    less the knobs its ``options`` give a value (the campaign fixes those)."""
+    out: dict[str, dict[str, dict[str, Any]]] = {}
+    for pid, spec in plugins.items():
+        try:
+            knobs = check_space(pid, plugin_search_space(pid, plugins),
+                                f"{rd.where} [estimators.{pid}] search_space:")
+        except SpaceError as exc:
+            rd.add(str(exc))
+            continue
+        out[pid] = {k: kn.as_dict() for k, kn in knobs.items() if k not in spec.options}
+    rd.raise_if_problems()
+    return out
 
 
 def _read_plants(raw_plants: Any, rd: _Reader) -> dict[str, dict[str, Any]]:
@@ -652,10 +727,13 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
     dirs, ident, mans = _read_scenarios(camp.raw, quick, rd)
     tracking = _read_tracking(camp.raw.get("tracking", []), dirs, quick, rd)
     cases = _read_disturbance(raw.get("disturbance"), camp.case_names, rd)
-    tuning = _read_tuning(raw.get("tuning"), camp.methods, rd)
+    tuning = _read_tuning(raw.get("tuning"), rd)
     plants = _read_plants(raw.get("plants"), rd)
     estimator_fmus = read_estimator_fmus(raw.get("estimator_fmus"), rd.src.parent, rd.where,
                                          METHODS, rd.problems)
+    plugins = read_plugins(raw.get("estimators"), rd.src.parent, rd.where,
+                           list(METHODS) + list(estimator_fmus), rd.problems)
+    _check_optional(camp.raw.get("optional", []), list(camp.methods) + list(plugins), estimator_fmus, rd)
     factors = _read_variants(raw.get("variants"), camp.variants, rd)
     criteria = _read_criteria(raw.get("criteria"), rd)
     rd.raise_if_problems()
@@ -669,32 +747,44 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
               description=description, seed=int(camp.seed), solver=camp.solver,
               cases=list(camp.case_names), methods=list(camp.methods),
               variants=list(camp.variants), repeats=camp.repeats)
-    resolved.setdefault("tuning", {}).update(budget=tuning.budget, metric=tuning.metric)
+    resolved.setdefault("tuning", {}).update(budget=tuning.budget, metric=tuning.metric,
+                                             space=copy.deepcopy(tuning.spaces))
     resolved["criteria"] = criteria
     if plants:
         resolved["plants"] = {k: {kk: vv for kk, vv in v.items() if vv is not None} for k, v in plants.items()}
     if estimator_fmus:
         resolved["estimator_fmus"] = {k: v.resolved() for k, v in estimator_fmus.items()}
+    if plugins:
+        resolved["estimators"] = {k: v.resolved() for k, v in plugins.items()}
+    # a plug-in is a method of every cell: its options are its fixed keywords, its declared
+    # search space (testbench.campaign.plugins.plugin_search_space) is searched by the tuner
+    # with the same budget as every method
+    fixed = dict(tuning.fixed, **{k: dict(v.options) for k, v in plugins.items()})
+    # (config.toml keeps the built-in spaces only: a plug-in's comes from its class)
+    spaces = dict(tuning.spaces, **_plugin_spaces(plugins, rd))
     return CampaignConfig(
         name=name,
         description=description,
         identification=ident,  # type: ignore[arg-type]
         manoeuvres=tuple(mans),
         cases=tuple(cases),
-        methods=tuple(camp.methods),
+        methods=tuple(camp.methods) + tuple(plugins),
         seed=int(camp.seed),
         solver=camp.solver,
         tuning_budget=tuning.budget,
         tuning_metric=tuning.metric,
-        grids=tuning.grids,
-        fixed=tuning.fixed,
+        spaces=spaces,
+        fixed=fixed,
         quick=bool(quick),
         plants=plants,
         raw=resolved,
         source=src,
         estimator_fmus=estimator_fmus,
+        plugins=plugins,
         variants=tuple(camp.variants),
         variant_factors=factors,
         repeats=camp.repeats,
         tracking=tuple(tracking),
+        traces=str(camp.raw.get("traces", TRACES_DEFAULT)),
+        trace_precision=str(camp.raw.get("trace_precision", TRACE_PRECISIONS[0])),
     )

@@ -9,7 +9,7 @@ all at once, as a :class:`~testbench.campaign.runner.CampaignError` (``fxbench r
   parameters (:meth:`testbench.plant.Plant.inspect`: no native code runs);
 * the campaign has cells (cases, manoeuvres and methods are not empty);
 * every cell's traces fit in this machine's memory (samples times trace columns);
-* every tuning grid point builds its method (:func:`estimators.hyperparameters.check_hyperparameters`
+* both ends of every method's search space build its method (:func:`estimators.hyperparameters.check_hyperparameters`
   on the nominal model), and the identified methods run their validation cells at the sample
   time they were identified at.
 
@@ -19,6 +19,8 @@ the scenario is read (:mod:`testbench.scenarios`).
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -31,6 +33,7 @@ from ..scenarios import Scenario
 from .cells import CellTask
 from .config import CampaignConfig
 from .methods import nominal_params, split_hyper
+from .search_space import SpaceError, check_space, hyperparameters
 
 __all__ = ["PreflightError", "check_config", "check_plants", "check_tasks", "trace_bytes"]
 
@@ -122,6 +125,15 @@ def check_config(cfg: CampaignConfig) -> None:
                 f"({scen.duration:g} s at dt = {scen.dt:g} s) and its traces would need "
                 f"{format_bytes(need)}, more than this machine has ({format_bytes(memory)}); "
                 "shorten the runs or raise dt")
+    for scen in (cfg.identification, *cfg.manoeuvres):
+        for table, obj in (("driver", scen.driver), ("steering", scen.steering),
+                           ("sensors", scen.sensors), ("scenario", scen.dt),
+                           ("plant_parameters", scen.plant_parameters)):
+            bad = _non_finite(obj, "")
+            if bad:
+                problems.append(
+                    f"{scen.source} [{table}]: non-finite value(s) (NaN or inf) in {', '.join(bad)}; "
+                    "every time, speed, angle and parameter must be a finite number")
     identified = [m for m in cfg.methods if m in IDENTIFIED_METHODS]
     for scen in cfg.manoeuvres:
         if identified and scen.dt != cfg.identification.dt:
@@ -133,8 +145,30 @@ def check_config(cfg: CampaignConfig) -> None:
         raise PreflightError(problems)
 
 
+def _non_finite(obj: Any, key: str, depth: int = 0) -> list[str]:
+    """The keys (dotted, ``[i]`` for list entries) of the non-finite floats in a scenario's
+    table (a dataclass, a mapping, a sequence or a number); a NaN in a ``speed_profile`` passed
+    the scenario's reader and failed every cell ("cannot convert float NaN to integer")."""
+    if depth > 6 or obj is None or isinstance(obj, (bool, str)):
+        return []
+    if isinstance(obj, float):
+        return [] if math.isfinite(obj) else [key or "value"]
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        out: list[str] = []
+        for f in dataclasses.fields(obj):
+            if not f.name.startswith("_"):
+                out += _non_finite(getattr(obj, f.name), f"{key}.{f.name}" if key else f.name, depth + 1)
+        return out
+    if isinstance(obj, Mapping):
+        return [k for name, v in obj.items()
+                for k in _non_finite(v, f"{key}.{name}" if key else str(name), depth + 1)]
+    if isinstance(obj, (list, tuple)):
+        return [k for i, v in enumerate(obj) for k in _non_finite(v, f"{key}[{i}]", depth + 1)]
+    return []
+
+
 def check_tasks(cfg: CampaignConfig, tasks: Mapping[str, CellTask]) -> None:
-    """Every tuning grid point builds its method (on the nominal model of the identification
+    """Both ends of every search space build their method (on the nominal model of the identification
     scenario's plant), and every plant variant's parameters are valid for its FMU.
 
     Raises
@@ -164,17 +198,31 @@ def check_tasks(cfg: CampaignConfig, tasks: Mapping[str, CellTask]) -> None:
 
 
 def _grid_problems(cfg: CampaignConfig, task: CellTask) -> list[str]:
-    """Every tuning point of every method, built on the nominal model."""
+    """The ends of every method's search space (every knob at its low end, then at its high
+    end), built on the nominal model; a measurement noise ``"from_data"`` is estimated when
+    the cell runs and checked here with a stand-in."""
     out = []
     for method in task.methods:
         if method not in METHODS:  # an external estimator FMU: checked when it is loaded
             continue
-        points = task.grids.get(method, [])
-        for k, point in enumerate(points):
+        spec = task.spaces.get(method, {"space": {}, "fixed": {}})
+        try:
+            knobs = check_space(method, spec["space"])
+        except SpaceError as exc:
+            out.append(f"{_source(cfg)} [tuning.space.{method}]: {_one_line(exc)}")
+            continue
+        fixed = dict(spec["fixed"])
+        if fixed.get("meas_std") == "from_data":
+            fixed["meas_std"] = (1.0, 1.0)
+        for end in ("low", "high"):
+            values = {k: kn.value(0.0 if end == "low" else 1.0) for k, kn in knobs.items()}
+            point = hyperparameters(method, values, fixed, task.scenario.dt)
             ident_kw, est_kw = split_hyper(method, point)
             try:
                 check_hyperparameters(method, task.scenario.dt, task.params, ident_kw, est_kw)
             except (ValueError, RuntimeError) as exc:
-                out.append(f"{_source(cfg)} [tuning] {method}, grid point {k + 1} of {len(points)} "
-                           f"{dict(point)}: {_one_line(exc)}")
+                out.append(f"{_source(cfg)} [tuning] {method}, every knob at its {end} end "
+                           f"{values}: {_one_line(exc)}")
+            if not knobs:
+                break
     return out

@@ -46,7 +46,9 @@ from ..rundir import (
     RunDirError,
     run_dir_lock,
     atomic_write_text,
+    CELL_METRICS_FILE,
     cell_dir,
+    keeps_traces,
     new_run_dir,
     read_json,
     read_parquet,
@@ -55,10 +57,13 @@ from ..rundir import (
     write_parquet,
 )
 from ..scenarios import Scenario
-from .cells import NUMERIC_THREADS, CellTask, cell_id_of, ident_spec_of, metrics_of, numeric_threads
+from .cells import (NUMERIC_THREADS, CellTask, cell_id_of, ident_spec_of, metrics_of, numeric_threads,
+                    replay_training, training_hash)
 from .config import CampaignConfig, ConfigError, load_config
 from .executors import make_executor
+from .identification import tuning_record
 from .methods import nominal_params, start_values, variant_parameters
+from .plugins import provenance as plugin_provenance
 from .preflight import PreflightError, check_config, check_plants, check_tasks
 from .progress import CellProgress
 from .resume import check_same_campaign, verify_finished
@@ -67,12 +72,13 @@ from .scheduler import CellScheduler
 __all__ = ["CampaignError", "CampaignInterrupted", "run_campaign", "cell_seed", "TUNING_PROCEDURE"]
 
 TUNING_PROCEDURE = (
-    "hold-out grid search on identification data only: for every method the same number of "
-    "grid points ([tuning].budget) is evaluated; each point is fitted on all identification runs "
-    "but the last (the identifier sees the measured force), then run as in validation on the last "
-    "run (no force given) and scored by [tuning].metric against that run's measured force; the "
-    "lowest score wins (ties: first in grid order); the winner is refitted on all identification "
-    "runs. Validation runs are never used."
+    "hold-out tuning on identification data only: every method's knobs are searched over their "
+    "ranges ([tuning.space.<method>], shared knobs alike for every method) by the same seeded "
+    "tuner (Sobol start, compass refinement) with the same budget of evaluations "
+    "([tuning].budget); each point is fitted on all identification runs but the last (the "
+    "identifier sees the measured force), then run as in validation on the last run (no force "
+    "given) and scored by [tuning].metric against that run's measured force; the lowest score "
+    "wins (ties: the first tried), and its fit is the one validated. Validation runs are never used."
 )
 
 
@@ -201,10 +207,12 @@ class _TaskFactory:
             methods=cfg.methods, seed=cell_seed(cfg.seed, scen.seed, repeat), fmu_path=fmu["path"],
             signals=fmu["signals"], repeat=repeat,
             solver=cfg.solver, params=self.edwm(scen, scen.plant_parameters),
-            grids={m: cfg.grid_points(m) for m in cfg.methods} if ident else {},
-            tuning_metric=cfg.tuning_metric, variant=variant, plant_parameters=plant_params,
+            spaces={m: cfg.tuning_spec(m) for m in cfg.methods} if ident else {},
+            tuning_budget=cfg.tuning_budget, tuning_metric=cfg.tuning_metric, variant=variant, plant_parameters=plant_params,
             true_params=self.edwm(scen, plant_params),
             estimator_fmus={} if ident else cfg.estimator_fmus,
+            plugins=cfg.plugins,
+            keep_traces=keeps_traces(cfg.traces, repeat), trace_precision=cfg.trace_precision,
         )
 
 
@@ -230,16 +238,50 @@ def _tasks(cfg: CampaignConfig, fmus: dict[str, dict[str, Any]]) -> tuple[dict[s
 
 def _spec_from_files(task: CellTask, run_dir: Path) -> dict[str, Any]:
     """``ident_spec`` of an identification cell finished earlier (resume), from its saved
-    traces and tuning record."""
+    traces (or, when it kept none, its training data simulated again) and tuning record.
+
+    Raises
+    ------
+    CampaignError
+        The training data cannot be simulated again, or differ from the ones the cell recorded.
+    """
     d = cell_dir(run_dir, task.cell_id)
-    traces = read_parquet(d / "traces.parquet")
+    kept = d / "traces.parquet"
+    if kept.is_file():
+        traces = read_parquet(kept)
+    else:  # [campaign] traces: simulated again, checked against the recorded content hash
+        try:
+            traces = replay_training(task)
+        except Exception as exc:  # the plant or an FMU failed: the cell runs again, and says why
+            raise CampaignError(f"cannot simulate its training data again ({type(exc).__name__}: "
+                                f"{exc})") from exc
+        recorded = read_json(d / "status.json").get("training_hash")
+        if training_hash(traces) != recorded:
+            raise CampaignError("its training data simulated again differ from the ones it "
+                                "recorded (training_hash in status.json)")
     tuning = read_json(d / "tuning.json")
     missing = [m for m in task.methods if m not in tuning]
     if missing:
         raise CampaignError(f"{d / 'tuning.json'}: no entry for method(s) {missing}")
-    failed = {m: "every grid point failed (see tuning.json)" for m in task.methods
+    failed = {m: "every tuning point failed (see tuning.json)" for m in task.methods
               if tuning[m]["chosen"] is None}
     return ident_spec_of(traces, {m: tuning[m] for m in task.methods}, failed)
+
+
+def _kept_specs(run_dir: Path, tasks: dict[str, CellTask], depends: dict[str, list[str]],
+                done: set[str]) -> dict[str, dict[str, Any]]:
+    """``ident_spec`` of every kept identification cell a cell still to run depends on; one
+    whose training data cannot be had again (:func:`_spec_from_files`) leaves ``done`` and runs
+    again, with a line on stderr."""
+    needed = {dep for cid in tasks if cid not in done for dep in depends[cid]}
+    specs = {}
+    for cid in [c for c in tasks if c in done and c in needed]:
+        try:
+            specs[cid] = _spec_from_files(tasks[cid], run_dir)
+        except CampaignError as exc:
+            print(f"fxbench run: cell {cid} of {run_dir}: {exc}; it runs again", file=sys.stderr)
+            done.discard(cid)
+    return specs
 
 
 def _assemble(run_dir: Path, cfg: CampaignConfig, tasks: dict[str, CellTask],
@@ -258,6 +300,10 @@ def _assemble(run_dir: Path, cfg: CampaignConfig, tasks: dict[str, CellTask],
             continue
         if cid in known:
             rows, tr = known[cid]
+        elif (d / CELL_METRICS_FILE).is_file():  # stored by the cell (verified on resume)
+            rows = read_parquet(d / CELL_METRICS_FILE)
+            tr = (read_parquet(d / "eigenvalues.parquet")
+                  if task.kind in ("identification", "tracking") else None)
         elif task.kind == "validation":
             rows, tr = metrics_of(task, read_parquet(d / "traces.parquet"), None), None
         else:
@@ -270,7 +316,8 @@ def _assemble(run_dir: Path, cfg: CampaignConfig, tasks: dict[str, CellTask],
     write_csv(run_dir / "metrics.csv", metrics)
     write_parquet(run_dir / "metrics.parquet", metrics)
     if tracks:
-        write_parquet(run_dir / "identification.parquet", pd.concat(tracks, ignore_index=True))
+        write_parquet(run_dir / "identification.parquet", pd.concat(tracks, ignore_index=True),
+                      float_dictionary=False)
     return states
 
 
@@ -296,7 +343,8 @@ def _metadata(cfg: CampaignConfig, fmus: dict, tasks: dict[str, CellTask], run_d
             hyper[task.cell_id[len(task.scenario.name) + 2:]] = {  # the id without its manoeuvre
                 m: {"chosen": t["chosen"],
                     "score": None if t["chosen_index"] is None else t["scores"][t["chosen_index"]],
-                    "scores": t["scores"], "points": t["points"], "quality": t.get("quality")}
+                    "scores": t["scores"], "points": len(t["points"]), "quality": t.get("quality"),
+                    **tuning_record(t)}
                 for m, t in tun.items()
             }
     meta_path = run_dir / "metadata.json"
@@ -313,12 +361,13 @@ def _metadata(cfg: CampaignConfig, fmus: dict, tasks: dict[str, CellTask], run_d
         "methods": list(cfg.all_methods),
         "estimator_fmus": {k: {"fmu": v.fmu, "fmu_sha256": hashlib.sha256(Path(v.fmu).read_bytes()).hexdigest()}
                            for k, v in cfg.estimator_fmus.items()},
+        "estimators": {k: plugin_provenance(v) for k, v in cfg.plugins.items()},
         "cases": [c.name for c in cfg.cases],
         "variants": _variant_parameters(tasks),
         "repeats": cfg.repeats,
         "disturbance": {"level": cfg.cases[0].level if cfg.cases else None,
                         "interference": vars(cfg.cases[0].interference) if cfg.cases else None},
-        "tuning": {"procedure": TUNING_PROCEDURE, "budget": cfg.tuning_budget,
+        "tuning": {"procedure": TUNING_PROCEDURE, "budget": cfg.tuning_budget, "space": cfg.spaces,
                    "metric": cfg.tuning_metric, "reference": "measured force of the held-out run",
                    "chosen": hyper},
         "config": cfg.raw,
@@ -355,7 +404,8 @@ def run_campaign(
     reports_dir : Path
         Parent of new run directories.
     jobs : int, optional
-        Local worker processes (default: the machine's cores; 1 runs in this process).
+        Local worker processes (default: the machine's cores; 1 is one worker process too,
+        unless ``FXBENCH_CELLS_IN_PROCESS=1``: then in this process).
     scheduler : str, optional
         Address of a dask.distributed scheduler; cells are submitted there instead.
     resume : Path, optional
@@ -409,6 +459,10 @@ def _run_campaign(cfg: CampaignConfig | None, reports_dir: Path | str, jobs: int
                 check_same_campaign(run_dir, cfg.raw, tasks)
             except ValueError as exc:
                 raise CampaignError(str(exc)) from None
+        stale = run_dir_lock.stale(run_dir)
+        if stale is not None:
+            print(f"fxbench run: {run_dir / '.lock'} is stale (left by {stale}, a run that did not "
+                  "end; nobody holds it): taken over", file=sys.stderr)
         lock = run_dir_lock(run_dir)
         lock.__enter__()
     except BaseException:
@@ -430,14 +484,18 @@ def _run_cells(cfg: CampaignConfig, run_dir: Path, fmus: dict[str, dict[str, Any
         print(f"fxbench run: cell {cid} of {run_dir} is damaged ({why}); it runs again",
               file=sys.stderr)
         shutil.rmtree(cell_dir(run_dir, cid))
+    try:
+        specs = _kept_specs(run_dir, tasks, depends, done)
+    except BaseException:
+        if early is not None:
+            early.shutdown(cancel=True)
+        raise
     _write_plan(run_dir, tasks, done)
     todo = [cid for cid in tasks if cid not in done]
     executor = early or make_executor(min(jobs, max(1, len(todo))), None)
     bars = CellProgress({cid: t.total_samples() for cid, t in tasks.items()}, done, progress)
     sched = None
     try:
-        specs = {cid: _spec_from_files(tasks[cid], run_dir) for cid in done
-                 if tasks[cid].kind == "identification"}
         sched = CellScheduler(tasks, depends, done, specs, executor, run_dir, bars)
         sched.run()
     except KeyboardInterrupt:

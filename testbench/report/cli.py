@@ -5,12 +5,13 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from typing import Collection, TextIO
+from typing import Collection, Mapping, TextIO
 
 from .criteria import CriteriaError
 from .failures import failed_keys, failure_lines
 from .finish import RunOutcome, finish_run
 from .intervals import NO_VERDICT
+from .leaderboard import ERROR_METRIC, Pick, leaderboard, ratio_to_best
 from .statistics import RunStatistics
 from ..rundir import RunDirError
 
@@ -20,19 +21,85 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("run_dir", metavar="RUN_DIR",
                         help="run directory written by 'fxbench run' (reports/<time>-<config>)")
     parser.epilog = ("Exit status: 0 when every acceptance criterion passed and every cell "
-                     "completed, 1 when a criterion or a cell failed or cells are missing (an "
+                     "completed, 1 when a criterion, a cell or a method in a cell failed (unless "
+                     "the method is in [campaign].optional) or cells are missing (an "
                      "unfinished run), 2 for a usage error (missing or damaged run directory, "
                      "malformed criteria).")
 
 
 def summary_lines(stats: RunStatistics,
-                  failed: Collection[tuple[str, str, str, str]] = ()) -> list[str]:
+                  failed: Collection[tuple[str, str, str, str]] = (),
+                  pick: Pick | None = None) -> list[str]:
     """The validation cells for the console (mean error, mean over the wheels): per compared
     pair (CFF-SIR / C-SIR first) both means, with repeats their 95 % intervals, the paired
     ratio and the verdict from its interval (none with one repeat: one number is not a
     verdict); without any pair, every method's mean error per cell. A method of ``failed``
     ((manoeuvre, case, variant, method): it failed in a cell of that key) without a finite
-    mean reads "failed", not "n/a"."""
+    mean reads "failed", not "n/a". Then the leaderboard of every case
+    (:func:`leaderboard_lines`; ``pick``: case -> method marked there)."""
+    return _pair_lines(stats, failed) + leaderboard_lines(stats, failed, pick)
+
+
+def leaderboard_lines(stats: RunStatistics,
+                      failed: Collection[tuple[str, str, str, str]] = (),
+                      pick: Pick | None = None) -> list[str]:
+    """The leaderboard of every case for the console: every method, ranked by the geometric
+    mean over the case's validation cells of its mean absolute error over the cell's lowest
+    (:mod:`testbench.report.leaderboard`), the cells it is best in, and per cell its mean error
+    with the 95 % interval and its ratio to the best; ``pick`` (case -> method) is marked
+    with ``*``. Empty without validation cells."""
+    ratios = ratio_to_best(stats, ERROR_METRIC)
+    if ratios.empty:
+        return []
+    board = leaderboard(ratios, pick)
+    several = len(stats.variants) > 1
+    over = f"mean over wheels and {stats.repeats} repeats with 95 % intervals" \
+        if stats.repeats > 1 else "mean over wheels, one repeat: no intervals"
+
+    def num(x: float, digits: int = 4) -> str:
+        return f"{x:.{digits}g}" if math.isfinite(x) else "n/a"
+
+    lines = [f"leaderboard per case: mean absolute Fx error [N], {over}; x: over the cell's "
+             "lowest; ranked by the geometric mean of x over the case's cells"
+             + ("; * the pick (best held-out tuning score; of one variant at least)" if pick else "") + ":"]
+    index = {(r.manoeuvre, r.case, r.variant, r.method): r for r in ratios.itertuples()}
+    w_m = max(len(m) for m in board["method"]) + 1
+    for case, g in board.groupby("case", sort=False):
+        cells = list(dict.fromkeys((r.manoeuvre, r.variant) for r in ratios.itertuples()
+                                   if r.case == case))
+        texts: dict[str, list[str]] = {}
+        for r in g.itertuples():
+            row = []
+            for man, var in cells:
+                x = index.get((man, case, var, r.method))
+                if x is None:
+                    row.append("")
+                elif not math.isfinite(x.mean) and (man, case, var, r.method) in failed:
+                    row.append("failed")
+                else:
+                    t = num(x.mean)
+                    if math.isfinite(x.ci_high):
+                        t += f" [{num(x.ci_low, 3)}, {num(x.ci_high, 3)}]"
+                    row.append(t + (f" x{x.ratio:.2f}" if math.isfinite(x.ratio) else " x n/a"))
+            texts[r.method] = row
+        widths = [max([len(f"{m}/{v}" if several else m)]
+                      + [len(t[k]) for t in texts.values()]) for k, (m, v) in enumerate(cells)]
+        names = [f"{m}/{v}" if several else m for m, v in cells]
+        lines.append(f"  case {case} ({len(cells)} cells)")
+        lines.append(f"  {'':>3} {'method':<{w_m}} {'x geo.mean':>10} {'best in':>8}  "
+                     + "  ".join(f"{n:<{w}}" for n, w in zip(names, widths)))
+        for r in g.itertuples():
+            name = r.method + ("*" if r.pick else "")
+            gm = (f"{r.gmean_ratio:.3f}" if math.isfinite(r.gmean_ratio) else "n/a") + \
+                ("" if r.cells == r.cells_total else f" ({r.cells})")
+            lines.append(f"  {r.rank:>3} {name:<{w_m}} {gm:>10} {f'{r.best_in}/{r.cells_total}':>8}  "
+                         + "  ".join(f"{t:<{w}}" for t, w in zip(texts[r.method], widths)).rstrip())
+    return lines
+
+
+def _pair_lines(stats: RunStatistics,
+                failed: Collection[tuple[str, str, str, str]] = ()) -> list[str]:
+    """:func:`summary_lines` without the leaderboard."""
     def num(x: float) -> str:
         return f"{x:.4g}" if math.isfinite(x) else "n/a"
 
@@ -102,6 +169,18 @@ def print_outcome(outcome: RunOutcome, stream: TextIO | None = None) -> None:
         print(f"cell FAILED: {cell}", file=stream)
     for line in failure_lines(outcome.method_failures):
         print(line, file=stream)
+    required = outcome.required_failures
+    if required:
+        methods = sorted({f.method for f in required})
+        print(f"method(s) failed: {', '.join(methods)} in {len({f.cell_id for f in required})} "
+              "cell(s): the run fails (declare a method in [campaign].optional to accept its "
+              "failures)", file=stream)
+    nan = outcome.required_nan
+    if nan:
+        shown = ", ".join(f"{k[4]} in {k[0]}/{k[1]}/{k[2]}/repeat {k[3]}" for k in nan[:3])
+        print(f"metrics NaN: {len(nan)} method(s) of finished cells with NaN errors and no "
+              f"recorded failure ({shown}{', ...' if len(nan) > 3 else ''}): the run fails",
+              file=stream)
     if outcome.missing_cells:
         print(incomplete_line(outcome), file=stream)
     print(outcome.index_html, file=stream)
@@ -119,8 +198,10 @@ def incomplete_line(outcome: RunOutcome) -> str:
 
 
 def exit_code(outcome: RunOutcome) -> int:
-    """0 when all criteria passed and every planned cell completed, else 1."""
-    return 1 if outcome.failed or outcome.failed_cells or outcome.missing_cells else 0
+    """0 when all criteria passed, every planned cell completed and no method that is not
+    optional (``[campaign].optional``) failed in a cell or has NaN metrics, else 1."""
+    return 1 if (outcome.failed or outcome.failed_cells or outcome.missing_cells
+                 or outcome.required_failures or outcome.required_nan) else 0
 
 
 def main(args: argparse.Namespace) -> int:
@@ -131,7 +212,7 @@ def main(args: argparse.Namespace) -> int:
         print(f"fxbench report: error: {exc}", file=sys.stderr)
         return 2
     if outcome.statistics is not None:
-        for line in summary_lines(outcome.statistics, failed_keys(outcome.method_failures)):
+        for line in summary_lines(outcome.statistics, failed_keys(outcome.method_failures), outcome.pick):
             print(line)
     print_outcome(outcome)
     return exit_code(outcome)

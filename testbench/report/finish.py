@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Iterable, Sequence
 
 from ..rundir import (
+    CELL_METRICS_FILE,
     CellStatus,
     RunData,
     RunDirError,
@@ -25,9 +26,10 @@ from .baseline import DEFAULT_TOLERANCE, BaselineComparison, compare_runs
 from .baseline_html import render_comparison
 from .criteria import Check, evaluate_criteria, parse_criteria
 from .failures import MethodFailure, method_failures
-from .html import render_report
+from .html import render_pages
 from .junit import baseline_junit_xml, change_message, criteria_json, junit_xml
 from .statistics import RunStatistics, StatisticsError, run_statistics
+from .tuning import case_picks
 
 #: folder of a run directory that holds its comparison with a baseline
 COMPARE_DIR = "compare"
@@ -60,6 +62,15 @@ class RunOutcome:
         Means, intervals and paired comparisons (``statistics.csv``, ``paired.csv``).
     method_failures : list of MethodFailure
         Methods that failed inside finished cells (``method_failures`` of their status).
+    pick : dict case -> {variant: method}
+        The testbench's pick (:func:`testbench.report.tuning.case_picks`: the identified
+        method with the best mean held-out tuning score; validation data unseen).
+    optional : tuple of str
+        Methods the campaign declares optional (``[campaign].optional``): their failures do
+        not fail the run.
+    nan_metrics : list of (manoeuvre, case, variant, repeat, method)
+        Methods of finished cells with NaN metrics that no recorded failure explains
+        (:func:`unexplained_nan`); they fail the run as a failure does.
     """
 
     run_dir: Path
@@ -74,11 +85,24 @@ class RunOutcome:
     criteria_json: Path | None = None
     statistics: RunStatistics | None = None
     method_failures: list[MethodFailure] = field(default_factory=list)
+    pick: dict[str, dict[str, str]] = field(default_factory=dict)
+    optional: tuple[str, ...] = ()
+    nan_metrics: list[tuple[str, str, str, int, str]] = field(default_factory=list)
 
     @property
     def passed(self) -> int:
         """Number of passed checks."""
         return sum(c.passed for c in self.checks)
+
+    @property
+    def required_failures(self) -> list[MethodFailure]:
+        """The method failures that fail the run (of methods not declared optional)."""
+        return [f for f in self.method_failures if f.method not in self.optional]
+
+    @property
+    def required_nan(self) -> list[tuple[str, str, str, int, str]]:
+        """The unexplained NaN metrics of methods not declared optional."""
+        return [k for k in self.nan_metrics if k[4] not in self.optional]
 
 
 def finish_run(run_dir: str | os.PathLike[str]) -> RunOutcome:
@@ -120,17 +144,28 @@ def finish_run(run_dir: str | os.PathLike[str]) -> RunOutcome:
         if run.git_commit:
             props["git_commit"] = run.git_commit
         junit_path, json_path = run.path / "junit.xml", run.path / "criteria.json"
-        atomic_write_text(junit_path, junit_xml(checks, run.name, props, _cells_not_done(run)))
+        atomic_write_text(junit_path, junit_xml(checks, run.name, props,
+                                                _cells_not_done(run) + _methods_failed(run)))
         atomic_write_text(json_path, criteria_json(checks))
     index = run.path / "index.html"
-    atomic_write_text(index, render_report(run, checks, stats))
+    pick = case_picks(run.metadata if isinstance(run.metadata, dict) else {})
+    for rel, text in render_pages(run, checks, stats, pick).items():  # index.html and pages/
+        atomic_write_text(run.path / rel, text)
     return RunOutcome(
         run_dir=run.path, index_html=index, failed=sum(not c.passed for c in checks),
         checks=checks, failed_cells=[c.cell_id for c in run.cells if c.state != "done"],
         missing_cells=run.missing_cells, planned=len(run.planned_cells or run.cells),
         running=run_dir_lock.holder(run.path),
         junit_xml=junit_path, criteria_json=json_path, statistics=stats,
-        method_failures=method_failures(run))
+        method_failures=method_failures(run), pick=pick, optional=_optional(run),
+        nan_metrics=unexplained_nan(run))
+
+
+def _optional(run: RunData) -> tuple[str, ...]:
+    """``[campaign].optional`` of the run's configuration (checked when the run was loaded)."""
+    camp = run.config.get("campaign")
+    value = camp.get("optional") if isinstance(camp, dict) else None
+    return tuple(str(m) for m in value) if isinstance(value, list) else ()
 
 
 def _cells_not_done(run: RunData) -> list[tuple[str, str]]:
@@ -140,6 +175,15 @@ def _cells_not_done(run: RunData) -> list[tuple[str, str]]:
     out += [(cid, "cell missing: it never ran or left no record (the run did not finish)")
             for cid in run.missing_cells]
     return out
+
+
+def _methods_failed(run: RunData) -> list[tuple[str, str]]:
+    """(``<cell id> <method>``, one-line reason) of every method failure that fails the run
+    (the method is not in ``[campaign].optional``): JUnit shows it as the exit status does."""
+    optional = _optional(run)
+    return [(f"{f.cell_id} {f.method}", f"method {f.method} failed in cell {f.cell_id} "
+             f"({f.where.partition(', ')[2]}): {f.reason}")
+            for f in method_failures(run) if f.method not in optional]
 
 
 def _check_intact(run: RunData) -> None:
@@ -158,6 +202,12 @@ def _check_intact(run: RunData) -> None:
     if table_problem:
         damaged.append(table_problem)
     assembled = run.metadata.get("state") in ("done", "failed", "interrupted")  # tables written
+    if assembled or (run.metadata.get("state") is None and run.metadata):
+        damaged += metrics_problems(run)
+    elif (not run.missing_cells and not run_dir_lock.holder(run.path)
+          and any(c.state == "done" for c in run.cells)):
+        damaged.append(f"{run.path / 'metrics.csv'}: the run ended before it wrote its tables "
+                       "(metadata.json still says 'running' and no run holds the directory)")
     if assembled and run.identification is None and any(
             c.kind == "identification" and c.state == "done" for c in run.cells):
         damaged.append(f"{run.path / 'identification.parquet'} does not exist")
@@ -173,9 +223,97 @@ def _check_intact(run: RunData) -> None:
                           + f" ('fxbench run --resume {run.path}' writes them again)")
 
 
+#: metrics that are finite for every method that did not fail (``nrmse_pct`` is NaN where the
+#: true force has no range)
+FINITE_METRICS = ("mae", "mse", "rmse", "max_abs")
+
+
+def _failed_methods(cell: CellStatus) -> set[str]:
+    """The methods a cell records as failed (``method_failures`` keys ``<method>/<wheel>``)."""
+    raw = cell.extra.get("method_failures")
+    return {str(k).partition("/")[0] for k in raw} if isinstance(raw, dict) else set()
+
+
+def _cell_key(cell: CellStatus) -> tuple[str, str, str, int]:
+    return cell.manoeuvre, cell.case, cell.variant, int(cell.repeat)
+
+
+def metrics_problems(run: RunData, shown: int = 3) -> list[str]:
+    """What the metrics table lacks for the finished cells: a cell without any row (a table cut
+    short or deleted; an identification cell may lack rows only when a method of it failed). At
+    most ``shown`` cells named."""
+    m = run.metrics
+    have = set(zip(m["manoeuvre"], m["case"], m["variant"], m["repeat"].astype(int)))
+    missing = [c.cell_id for c in run.cells if c.state == "done" and _cell_key(c) not in have
+               and (c.kind != "identification" or not _failed_methods(c))
+               and not _scores_nothing(run.path / "cells" / c.cell_id)]
+    if not missing:
+        return []
+    pq = run.path / "metrics.parquet"
+    table = pq if pq.is_file() else run.path / "metrics.csv"
+    names = ", ".join(missing[:shown]) + (f", ... ({len(missing) - shown} more)"
+                                          if len(missing) > shown else "")
+    lacks = "has no rows of" if table.is_file() else "does not exist: no metrics of"
+    return [f"{table} {lacks} {len(missing)} finished cell(s): {names}"]
+
+
+def _scores_nothing(cell_dir: Path) -> bool:
+    """Whether a finished cell's own metrics (``cells/<id>/metrics.parquet``, verified by its
+    hash in ``status.json``) hold no row: a recorded log without a reference force is estimated
+    but not scored, so the run's table rightly has no row of it."""
+    path = cell_dir / CELL_METRICS_FILE
+    if not path.is_file():
+        return False
+    try:
+        import pyarrow.parquet as pq
+
+        return pq.ParquetFile(path).metadata.num_rows == 0
+    except Exception:  # unreadable: cell_file_problems names it
+        return False
+
+
+def unexplained_nan(run: RunData) -> list[tuple[str, str, str, int, str]]:
+    """(manoeuvre, case, variant, repeat, method) of every finished cell's method with NaN
+    values of :data:`FINITE_METRICS` that its cell does not record as a failure (a method whose
+    estimate broke down, in a run from before failures were recorded, or an edited table): a
+    result no verdict may pass over."""
+    failed = {_cell_key(c): _failed_methods(c) for c in run.cells}
+    m = run.metrics
+    bad = m[m["metric"].isin(FINITE_METRICS) & m["value"].isna()]
+    return sorted({(r.manoeuvre, r.case, r.variant, int(r.repeat), r.method)
+                   for r in bad.itertuples()
+                   if r.method not in failed.get((r.manoeuvre, r.case, r.variant, int(r.repeat)),
+                                                 ())})
+
+
 def _samples(cell: CellStatus) -> int | None:
     samples = cell.extra.get("samples")
     return samples if isinstance(samples, int) and not isinstance(samples, bool) else None
+
+
+class UnfinishedRunError(RunDirError):
+    """A run to compare is still running or did not finish all its planned cells (a failed
+    check, exit status 1: the comparison would judge cells that are not there)."""
+
+
+def _check_finished(run: RunData, side: str) -> None:
+    """Refuse to compare a run that is still running, lacks planned cells or whose metrics
+    table lacks finished cells (was: "unchanged" over what was there)."""
+    holder = run_dir_lock.holder(run.path)
+    if holder:
+        raise UnfinishedRunError(
+            f"{side} {run.path} is still running ({holder}): compare it when it has finished")
+    miss = run.missing_cells
+    if miss:
+        shown = ", ".join(miss[:5]) + (f", ... ({len(miss) - 5} more)" if len(miss) > 5 else "")
+        raise UnfinishedRunError(
+            f"{side} {run.path} is INCOMPLETE: {len(miss)} of {len(run.planned_cells or ())} "
+            f"cells missing ({shown}); complete it with 'fxbench run --resume {run.path}', "
+            "then compare")
+    problems = metrics_problems(run)
+    if problems:
+        raise RunDirError(f"{side} {run.path}: damaged files: " + "; ".join(problems)
+                          + f" ('fxbench run --resume {run.path}' writes them again)")
 
 
 @dataclass(frozen=True)
@@ -224,12 +362,17 @@ def finish_comparison(baseline_dir: str | os.PathLike[str], run_dir: str | os.Pa
 
     Raises
     ------
+    UnfinishedRunError
+        A run is still running or lacks planned cells (a comparison would call it unchanged).
     RunDirError
-        A directory is missing or holds malformed files.
+        A directory is missing or holds malformed files (also a metrics table that lacks
+        finished cells or holds NaN values no failure explains).
     NotComparableError
         The runs differ in configuration, plant FMUs or seeds (each difference named).
     """
     base, run = load_run(baseline_dir), load_run(run_dir)
+    for side, r in (("baseline", base), ("run", run)):
+        _check_finished(r, side)
     comp = compare_runs(base, run, tolerance=tolerance, ignore=ignore, metrics=metrics)
     out = Path(out_dir) if out_dir is not None else run.path / COMPARE_DIR
     out.mkdir(parents=True, exist_ok=True)
