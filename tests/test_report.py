@@ -399,3 +399,23 @@ def test_method_failures_are_listed_marked_and_printed(tmp_path, capsys):
            "failed\n" in out
     noise = [line.split() for line in out.splitlines() if line.split()[:2] == ["jturn", "noise"]]
     assert noise and noise[0][4:6] == ["csir", "failed"], out  # its mean error: not "n/a"
+
+
+def test_methods_with_identical_eigenvalue_tracks_are_drawn_once_and_named_together():
+    from testbench.report.figures import eigen_figure, identical_tracks, method_label
+
+    t = np.repeat(np.arange(4) * 0.1, 2)
+    k = np.tile([0, 1], 4)
+    frozen = {"eig_re": np.tile([0.99, 0.8], 4), "eig_im": np.zeros(8)}
+    rows = []
+    for m, vals in (("pio_model", frozen), ("kalman", frozen),
+                    ("csir", {"eig_re": np.tile([0.98, 0.7], 4), "eig_im": np.zeros(8)})):
+        rows.append(pd.DataFrame({"t": t, "method": m, "k": k, "true_re": np.tile([0.99, 0.75], 4),
+                                  "true_im": 0.0, **vals}))
+    track = pd.concat(rows, ignore_index=True)
+    firsts, label = identical_tracks(track)
+    assert len(firsts) == 2 and "csir" in firsts
+    frozen_first = next(m for m in firsts if m != "csir")
+    assert set(label[frozen_first].split(" = ")) == {method_label(m) for m in ("pio_model", "kalman")}
+    svg = eigen_figure(track, "e", "eig")
+    assert svg.count(label[frozen_first]) >= 1 and label["csir"] in svg

@@ -235,6 +235,21 @@ def trace_svg(t: np.ndarray, true: np.ndarray, est: dict[str, np.ndarray],
     return render_figure(panels, _W, _H, ident, title, legend, per_px)
 
 
+def identical_tracks(track: pd.DataFrame) -> tuple[list[str], dict[str, str]]:
+    """The methods of an eigenvalue track (rows of identification.parquet) with methods whose
+    tracks are equal value for value drawn once: (the first of each group, in report order;
+    its label naming every method of the group). The model-based methods share the datasheet
+    model, so their identical rows would repeat one figure row each."""
+    groups: dict[bytes, list[str]] = {}
+    for m in order_methods(sorted(set(track["method"].unique()))):
+        g = track[track["method"] == m].sort_values(["t", "k"])
+        key = (g["eig_re"].to_numpy(dtype=float).tobytes()
+               + g["eig_im"].to_numpy(dtype=float).tobytes())
+        groups.setdefault(key, []).append(m)
+    firsts = [grp[0] for grp in groups.values()]
+    return firsts, {grp[0]: " = ".join(method_label(x) for x in grp) for grp in groups.values()}
+
+
 def eigen_figure(track: pd.DataFrame, ident: str, title: str, per_px: float = 1.0) -> str:
     """Eigenvalue trajectories of identified models against the plant's true eigenvalues.
 
@@ -256,7 +271,7 @@ def eigen_figure(track: pd.DataFrame, ident: str, title: str, per_px: float = 1.
         SVG markup: one row per method, real parts left and imaginary parts right (the real
         parts span the row when the method's and the plant's eigenvalues are all real).
     """
-    methods = order_methods(sorted(set(track["method"].unique())))
+    methods, label = identical_tracks(track)
     row_h, gap = 130, 56
     height = 40 + len(methods) * (row_h + gap)
     panels = []
@@ -276,7 +291,7 @@ def eigen_figure(track: pd.DataFrame, ident: str, title: str, per_px: float = 1.
                 tk = grp["t"].to_numpy(dtype=float)
                 est_vals.append(grp[part].to_numpy(dtype=float))
                 true_vals.append(grp[tpart].to_numpy(dtype=float))
-                lines.append(Line(f"{method_label(m)} eigenvalue {k}", tk, est_vals[-1],
+                lines.append(Line(f"{label[m]} eigenvalue {k}", tk, est_vals[-1],
                                   colour_for(m, r), width=1.4))
                 lines.append(Line(f"true eigenvalue {k}", tk, true_vals[-1], colour_for("true"),
                                   dash="5 3", width=1.2))
@@ -284,11 +299,11 @@ def eigen_figure(track: pd.DataFrame, ident: str, title: str, per_px: float = 1.
             name = "Re" if j == 0 else "Im"
             note = " (all eigenvalues real)" if real_only else ""
             panels.append(Panel(_L1 + j * (430 + 62), top, width, row_h, tl, lim, lines,
-                                title=f"{method_label(m)}: {name}(\u03bb) of A{note}",
+                                title=f"{label[m]}: {name}(\u03bb) of A{note}",
                                 xlabel="t [s]" if r == len(methods) - 1 else "",
                                 ylabel=f"{name}(\u03bb) [-]"))
     legend = [("true (plant, from R(t))", colour_for("true"), "5 3")] + [
-        (method_label(m), colour_for(m, i), None) for i, m in enumerate(methods)]
+        (label[m], colour_for(m, i), None) for i, m in enumerate(methods)]
     return render_figure(panels, 1000, height, ident, title, legend, per_px)
 
 

@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from ..rundir import RunData
-from .figures import fmt_value, method_label, order_methods
+from .figures import fmt_value, identical_tracks, method_label, order_methods
 from .intervals import mean_interval
 from .statistics import RunStatistics
 from .svg import Line, Panel, colour_for, esc, render_figure, robust_limits
@@ -60,9 +60,9 @@ def _table(stats: RunStatistics, man: str, variant: str) -> str:
 
 def _figure(rows: pd.DataFrame, fid: str, title: str) -> str:
     """The mechanical (left) and electrical (right) eigenvalue's real part per method."""
-    methods = order_methods(sorted(set(rows["method"])))
     row_h, gap = 110, 50
     panels = []
+    methods, label = identical_tracks(rows)  # the frozen models drawn once
     for r, m in enumerate(methods):
         g = rows[rows["method"] == m].sort_values(["t", "k"])
         n = int(g["k"].max()) + 1
@@ -76,14 +76,14 @@ def _figure(rows: pd.DataFrame, fid: str, title: str) -> str:
         tl = (float(t.min()), float(t.max())) if t.size > 1 else (0.0, 1.0)
         for j, (name, col) in enumerate((("mechanical", slow), ("electrical", 1 - slow))):
             e, tv = est[at, col], tru[at, col]
-            lines = [Line(f"{method_label(m)} {name}", t, e, colour_for(m, r), width=1.4),
+            lines = [Line(f"{label[m]} {name}", t, e, colour_for(m, r), width=1.4),
                      Line(f"true {name}", t, tv, colour_for("true"), dash="5 3", width=1.2)]
             panels.append(Panel(62 + j * 492, 44 + r * (row_h + gap), 430, row_h, tl,
                                 robust_limits([e], anchor=[tv]), lines,
-                                title=f"{method_label(m)}: {name} eigenvalue, Re(\u03bb)",
+                                title=f"{label[m]}: {name} eigenvalue, Re(\u03bb)",
                                 xlabel="t [s]" if r == len(methods) - 1 else "", ylabel="Re(\u03bb) [-]"))
     legend = [("true (plant, from R(t), b(t), J(t))", colour_for("true"), "5 3")] + [
-        (method_label(m), colour_for(m, i), None) for i, m in enumerate(methods)]
+        (label[m], colour_for(m, i), None) for i, m in enumerate(methods)]
     return render_figure(panels, 1000, 40 + len(methods) * (row_h + gap), fid, title, legend)
 
 
