@@ -188,3 +188,17 @@ def test_legend_wraps_and_keeps_every_entry_whole():
     height = int(re.search(r'height="(\d+)"', svg).group(1))
     assert height == 200 + 17 * (len(rows) - 1)  # the panels moved down by the extra rows
     assert f'<g transform="translate(0 {17 * (len(rows) - 1)})">' in svg
+
+
+def test_a_delay_that_never_settles_is_not_a_non_finite_error_but_a_nan_error_is():
+    """track_delay is NaN when the estimate never enters its band (a measured outcome); the
+    report's "non-finite metrics" (a diverged estimate) counts the error metrics only."""
+    from testbench.report.tables import non_finite
+
+    table = _table()
+    table.loc[table.metric == "track_delay", "value"] = np.nan
+    assert non_finite(run_statistics(table)) == []
+    sel = (table.metric == "mae") & (table.method == "csir") & (table.case == "noise")
+    table.loc[sel & (table.repeat == 1), "value"] = np.nan
+    assert non_finite(run_statistics(table)) == [("jturn", "noise", "nominal", "csir"),
+                                                 ("sine", "noise", "nominal", "csir")]

@@ -27,6 +27,7 @@ from .baseline_html import render_comparison
 from .criteria import Check, evaluate_criteria, parse_criteria
 from .failures import MethodFailure, method_failures
 from .html import render_pages
+from .tables import FINITE_METRICS
 from .junit import baseline_junit_xml, change_message, criteria_json, junit_xml
 from .statistics import RunStatistics, StatisticsError, run_statistics
 from .tuning import case_picks
@@ -223,9 +224,6 @@ def _check_intact(run: RunData) -> None:
                           + f" ('fxbench run --resume {run.path}' writes them again)")
 
 
-#: metrics that are finite for every method that did not fail (``nrmse_pct`` is NaN where the
-#: true force has no range)
-FINITE_METRICS = ("mae", "mse", "rmse", "max_abs")
 
 
 def _failed_methods(cell: CellStatus) -> set[str]:

@@ -52,10 +52,16 @@ def unit_html(unit: str) -> str:
     return esc(unit).replace("^2", "\u00b2")
 
 
+#: metrics that are finite for every method that did not fail (``nrmse_pct`` is NaN where the
+#: true force has no range, ``track_delay`` where the estimate never settles)
+FINITE_METRICS = ("mae", "mse", "rmse", "max_abs")
+
+
 def non_finite(stats: RunStatistics) -> list[tuple[str, str, str, str]]:
-    """(manoeuvre, case, variant, method) of validation metrics (wheel mean) whose mean over
-    the repeats is NaN or inf (a repeat diverged)."""
-    m = stats.summary[(stats.summary["wheel"] == "mean") & (stats.summary["metric"] != "eig_err")]
+    """(manoeuvre, case, variant, method) of error metrics (:data:`FINITE_METRICS`, wheel mean)
+    whose mean over the repeats is NaN or inf (a repeat diverged)."""
+    m = stats.summary[(stats.summary["wheel"] == "mean")
+                      & stats.summary["metric"].isin(FINITE_METRICS)]
     bad = m[~m["mean"].map(lambda v: math.isfinite(v))]
     return sorted({(r.manoeuvre, r.case, r.variant, r.method) for r in bad.itertuples()})
 
