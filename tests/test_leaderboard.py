@@ -202,3 +202,16 @@ def test_a_delay_that_never_settles_is_not_a_non_finite_error_but_a_nan_error_is
     table.loc[sel & (table.repeat == 1), "value"] = np.nan
     assert non_finite(run_statistics(table)) == [("jturn", "noise", "nominal", "csir"),
                                                  ("sine", "noise", "nominal", "csir")]
+
+
+def test_a_pick_per_variant_is_shown_with_its_variants():
+    from testbench.report.summary_chart import leaderboard_tables
+
+    pick = {"noise": {"nominal": "csir", "deviated": "csir"}, "clean": {"deviated": "rls"}}
+    board = leaderboard(ratio_to_best(run_statistics(_table())), pick)
+    page = leaderboard_tables(board, pick=pick)
+    noise = page[page.index('data-case="noise"'):]
+    assert re.search(r'data-method="csir"[^\n]*?<td>pick: nominal, deviated</td>', noise)
+    clean = page[page.index('data-case="clean"'):page.index('data-case="noise"')]
+    assert re.search(r'data-method="rls"[^\n]*?<td>pick: deviated</td>', clean)
+    assert clean.count("pick: ") == 1

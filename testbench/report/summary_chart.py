@@ -249,9 +249,21 @@ def ratio_table(ratios: pd.DataFrame, manoeuvres: Sequence[str], variants: Seque
             f"<thead>{head1}{head2}</thead><tbody>{''.join(body)}</tbody></table>")
 
 
-def leaderboard_tables(board: pd.DataFrame, ident: str = "leaderboard") -> str:
+def _pick_text(pick: Pick | None, case: str, method: str) -> str:
+    """"pick", or with per-variant picks "pick: nominal, deviated" (the variants it is the
+    pick of)."""
+    p = (pick or {}).get(case)
+    if isinstance(p, Mapping):
+        variants = [v for v, m in p.items() if m == method]
+        return "pick: " + ", ".join(variants) if variants else ""
+    return "pick"
+
+
+def leaderboard_tables(board: pd.DataFrame, ident: str = "leaderboard",
+                       pick: Pick | None = None) -> str:
     """One table per case: every method ranked by its geometric-mean ratio to the best, the
-    cells it is best in, and the pick when one is given."""
+    cells it is best in, and the pick when one is given (with the variants it is the pick of,
+    when ``pick`` gives them)."""
     if board.empty:
         return ""
     with_pick = bool(board["pick"].any())
@@ -262,11 +274,12 @@ def leaderboard_tables(board: pd.DataFrame, ident: str = "leaderboard") -> str:
             gm = f"{r.gmean_ratio:.3f}" if math.isfinite(r.gmean_ratio) else "n/a"
             partial = "" if r.cells == r.cells_total else \
                 f' <span class="ci">over {r.cells} of {r.cells_total} cells</span>'
-            pick = f"<td>{'pick' if r.pick else ''}</td>" if with_pick else ""
+            mark = f"<td>{esc(_pick_text(pick, str(case), r.method)) if r.pick else ''}</td>"
+            pick_td = mark if with_pick else ""
             rows.append(f'<tr data-method="{esc(r.method)}" data-gmean="{r.gmean_ratio!r}" '
                         f'data-rank="{r.rank}"><td class="num">{r.rank}</td>'
                         f"<th>{esc(method_label(r.method))}</th><td class=\"num\">{gm}{partial}</td>"
-                        f'<td class="num">{r.best_in} of {r.cells_total}</td>{pick}</tr>')
+                        f'<td class="num">{r.best_in} of {r.cells_total}</td>{pick_td}</tr>')
         head = ("<tr><th>#</th><th>method</th><th>ratio to the best<span class=\"ci\">geometric "
                 "mean</span></th><th>best in</th>" + ("<th>pick</th>" if with_pick else "") + "</tr>")
         out.append(f'<table class="leaderboard" data-case="{esc(case)}"><caption>'
@@ -293,7 +306,7 @@ def summary_picture(stats: RunStatistics, manoeuvres: Sequence[str],
             f"lowest one of the cell ({n_cells} cells; 1 = the best in every cell). The ratios "
             "are of means over the repeats; whether two methods differ beyond the spread of the "
             "repeats is what the intervals below and the paired ratios tell.</p>"
-            + leaderboard_tables(board)
+            + leaderboard_tables(board, pick=pick)
             + f"<figure class=\"chart\">{forest_svg(ratios, manoeuvres, stats.variants, stats.repeats)}"
             "<figcaption>Forest plot: per validation cell, every method's mean error with its "
             "95 % interval over the repeats (Student t; an interval reaching 0 runs off the log "
