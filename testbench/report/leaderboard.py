@@ -6,10 +6,9 @@ Pure table arithmetic on :class:`~testbench.report.statistics.RunStatistics` (no
 error is chosen explicitly (:data:`ERROR_METRIC`, the mean absolute Fx error averaged over the
 wheels), so further metric rows in the table change nothing here.
 
-* :func:`cell_errors`: per validation cell (manoeuvre, case, variant) and method, the mean over
-  the repeats with its 95 % interval (the rows of ``statistics.csv``).
-* :func:`ratio_to_best`: the same rows with the cell's best method (lowest finite mean) and
-  each method's mean over the best one's (1 for the best).
+* :func:`ratio_to_best`: per validation cell (manoeuvre, case, variant) and method, the mean
+  over the repeats with its 95 % interval (the rows of ``statistics.csv``), the cell's best
+  method (lowest finite mean) and each method's mean over the best one's (1 for the best).
 * :func:`leaderboard`: per case, each method's geometric mean of its ratios over the cells of
   the case, the number of cells it is best in, ranked; a pick (``case -> method``, or
   ``case -> {variant: method}``, e.g. the method a tuning procedure selects) can be passed in
@@ -26,7 +25,7 @@ import pandas as pd
 
 from .statistics import RunStatistics
 
-__all__ = ["ERROR_METRIC", "CELL_COLUMNS", "RATIO_COLUMNS", "BOARD_COLUMNS", "cell_errors",
+__all__ = ["ERROR_METRIC", "CELL_COLUMNS", "RATIO_COLUMNS", "BOARD_COLUMNS",
            "ratio_to_best", "leaderboard", "picked", "Pick"]
 
 #: a pick to mark: case -> method, or case -> {variant: method} (:func:`picked`)
@@ -40,21 +39,6 @@ RATIO_COLUMNS = (*CELL_COLUMNS, "method", "n", "mean", "ci_low", "ci_high", "bes
 #: columns of :func:`leaderboard`
 BOARD_COLUMNS = ("case", "rank", "method", "gmean_ratio", "cells", "cells_total", "best_in",
                  "pick")
-
-
-def cell_errors(stats: RunStatistics, metric: str = ERROR_METRIC) -> pd.DataFrame:
-    """Rows of ``statistics.csv`` of ``metric``, mean over the wheels, of the validation cells.
-
-    Returns
-    -------
-    pandas.DataFrame
-        Columns manoeuvre, case, variant, method, n, mean, ci_low, ci_high [N for ``mae``], in
-        the order of ``statistics.csv``.
-    """
-    s = stats.summary
-    s = s[(s["wheel"] == "mean") & (s["metric"] == metric)]
-    cols = [*CELL_COLUMNS, "method", "n", "mean", "ci_low", "ci_high"]
-    return s.loc[:, cols].reset_index(drop=True)
 
 
 def ratio_to_best(stats: RunStatistics, metric: str = ERROR_METRIC) -> pd.DataFrame:
