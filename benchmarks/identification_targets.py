@@ -35,8 +35,9 @@ IDENTIFIED = ("cffsir", "csir", "aff", "rls", "riv")
 REFERENCE = "pio_model"
 
 
-def cell_errors(run_dir: Path) -> pd.DataFrame:
-    """Mean over repeats of the wheel-mean MAE [N]: rows (manoeuvre, case, variant), one column per method."""
+def cell_errors(run_dir: Path, sort: bool = True) -> pd.DataFrame:
+    """Mean over repeats of the wheel-mean MAE [N]: rows (manoeuvre, case, variant), one column
+    per method; ``sort=False`` keeps the rows in the order of metrics.csv."""
     path = run_dir / "metrics.csv"
     if not path.is_file():
         raise SystemExit(f"{path}: no such file (a finished run directory of fxbench run is needed)")
@@ -44,7 +45,7 @@ def cell_errors(run_dir: Path) -> pd.DataFrame:
     if "variant" not in m.columns:
         m["variant"] = "nominal"
     m = m[(m.metric == "mae") & (m.wheel == "mean") & (m.manoeuvre.isin(_validation(m)))]
-    return m.groupby(["manoeuvre", "case", "variant", "method"]).value.mean().unstack("method")
+    return m.groupby(["manoeuvre", "case", "variant", "method"], sort=sort).value.mean().unstack("method")
 
 
 def _validation(m: pd.DataFrame) -> list[str]:

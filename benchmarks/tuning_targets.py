@@ -30,22 +30,9 @@ from typing import Any
 
 import pandas as pd
 
+from identification_targets import REFERENCE, cell_errors
+
 from testbench.report.tuning import edge_hits, picks, tuning_records
-
-REFERENCE = "pio_model"
-
-
-def cell_errors(run_dir: Path) -> pd.DataFrame:
-    """Mean over repeats of the wheel-mean MAE [N]: rows (manoeuvre, case, variant), a column per method."""
-    path = run_dir / "metrics.csv"
-    if not path.is_file():
-        raise SystemExit(f"{path}: no such file (a finished run directory of fxbench run is needed)")
-    m = pd.read_csv(path)
-    if "variant" not in m.columns:
-        m["variant"] = "nominal"
-    valid = sorted(m[m.method == REFERENCE].manoeuvre.unique())
-    m = m[(m.metric == "mae") & (m.wheel == "mean") & (m.manoeuvre.isin(valid))]
-    return m.groupby(["manoeuvre", "case", "variant", "method"], sort=False).value.mean().unstack("method")
 
 
 def metadata(run_dir: Path) -> dict[str, Any]:
@@ -86,8 +73,8 @@ def main() -> int:
     ap.add_argument("run_dir", type=Path)
     ap.add_argument("--before", type=Path, default=None, help="a run to show beside it")
     a = ap.parse_args()
-    err, meta = cell_errors(a.run_dir), metadata(a.run_dir)
-    before = cell_errors(a.before) if a.before else None
+    err, meta = cell_errors(a.run_dir, sort=False), metadata(a.run_dir)
+    before = cell_errors(a.before, sort=False) if a.before else None
     methods = list(err.columns)
     print("mean absolute error [N], wheel mean, mean over repeats" + (" (before -> after)" if before is not None else ""))
     print(f"{'manoeuvre':<12}{'case':<14}{'variant':<10}" + "".join(f"{m:>16}" for m in methods))
