@@ -26,7 +26,7 @@ from testbench.campaign.cells import cell_id_of
 from testbench.campaign.identification import tune_and_fit
 from testbench.campaign.methods import build_estimator, nominal_params
 from testbench.campaign.runner import _resolve_fmus, cell_seed
-from testbench.loop import LoopProfile, simulate
+from testbench.sim.loop import LoopProfile, simulate
 from testbench.plant import Plant
 
 

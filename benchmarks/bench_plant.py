@@ -4,7 +4,7 @@ Part 1, the solver of the default campaign (``[campaign] solver`` of
 ``testbench/campaign/default.toml``): the vehicle's lockstep steps per second (median of
 ``--repeats`` runs over the profile below), and the accuracy of that solver on the default
 campaign's manoeuvres themselves: every manoeuvre (identification and validation, clean case,
-the campaign seed) run in closed loop with its driver through ``testbench.loop.simulate``,
+the campaign seed) run in closed loop with its driver through ``testbench.sim.loop.simulate``,
 once with the solver and once with the tight reference (CVODE, rtol 1e-10); the largest
 deviation of the true Fx, w and i of any wheel, relative to that signal's largest magnitude
 over the manoeuvre.  CVODE at rtol 1e-6 (the default before) is measured alike for
@@ -102,7 +102,7 @@ REFERENCE = {"solver": "cvode", "rtol": 1e-10}
 
 def _manoeuvre_outputs(scenario, case, seed: int, path: Path, options: dict):
     """All plant outputs at every sample of a closed-loop run of ``scenario`` (names, array)."""
-    from testbench.loop import simulate
+    from testbench.sim.loop import simulate
 
     rows: list[np.ndarray] = []
     names: list[str] = []

@@ -29,7 +29,7 @@ from estimators.edwm import EDWMParams  # noqa: E402
 from testbench.campaign.identification import measured_data  # noqa: E402
 from testbench.campaign.methods import fit_identification, split_hyper  # noqa: E402
 from testbench.campaign.tracking import true_eigenvalues  # noqa: E402
-from testbench.metrics import eigenvalue_error  # noqa: E402
+from testbench.sim.metrics import eigenvalue_error  # noqa: E402
 
 METHODS = ("cffsir", "csir", "aff", "rls", "riv")
 

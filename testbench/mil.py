@@ -229,7 +229,7 @@ def run_mil(config: str | os.PathLike[str] | None = None, *, reports_dir: str | 
     MilResult
     """
     from .campaign import run_campaign   # the campaign is imported on use
-    from .run_command import load_campaign  # the configuration and its criteria, checked
+    from .cli.run import load_campaign  # the configuration and its criteria, checked
 
     cfg = load_campaign(config, quick=quick)
     run_dir = run_campaign(cfg, reports_dir=Path(reports_dir), jobs=jobs, progress=False)

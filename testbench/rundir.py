@@ -26,7 +26,7 @@ import pandas as pd
 
 from . import tomlfile
 from .atomicfile import temporary_beside
-from .metrics import TABLE_COLUMNS as METRIC_COLUMNS  # columns of metrics.csv / .parquet
+from .sim.metrics import TABLE_COLUMNS as METRIC_COLUMNS  # columns of metrics.csv / .parquet
 
 __all__ = [
     "METRIC_COLUMNS",

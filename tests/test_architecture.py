@@ -130,14 +130,14 @@ def test_no_import_cycles():
 
 @pytest.mark.parametrize("module", sorted(m for m in GRAPH if m.startswith("testbench.report")))
 def test_the_report_depends_on_neither_campaign_nor_runner(module):
-    bad = {d for d in _reach(module) if d.startswith(("testbench.campaign", "testbench.run_command",
-                                                       "testbench.loop"))}
+    bad = {d for d in _reach(module) if d.startswith(("testbench.campaign", "testbench.cli.run",
+                                                       "testbench.sim.loop"))}
     assert not bad, f"{module} imports {sorted(bad)}"
 
 
 @pytest.mark.parametrize("module", sorted(m for m in GRAPH if m.startswith("testbench.campaign")))
 def test_the_campaign_does_not_import_the_report(module):
-    bad = {d for d in _reach(module) if d.startswith(("testbench.report", "testbench.run_command"))}
+    bad = {d for d in _reach(module) if d.startswith(("testbench.report", "testbench.cli.run"))}
     assert not bad, f"{module} imports {sorted(bad)}"
 
 

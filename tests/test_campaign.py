@@ -18,10 +18,10 @@ from tiny_campaign import TINY_CELLS, write_tiny_campaign
 from testbench.campaign import CampaignInterrupted, ConfigError, load_config, run_campaign
 from testbench.campaign import cells as cells_mod
 from testbench.campaign.search_space import check_space
-from testbench.disturbances import DisturbanceCase
-from testbench.loop import simulate
+from testbench.sim.disturbances import DisturbanceCase
+from testbench.sim.loop import simulate
 from testbench.scenarios import load_scenario
-from testbench.sensors import SensorSpec
+from testbench.sim.sensors import SensorSpec
 from testbench.signals import WHEELS
 
 
@@ -525,7 +525,7 @@ def test_dyno_fmu_without_t_load_input_names_the_signal_and_the_scenario_key(tmp
     excitation and refuses, with a message naming the signal and ``load_excitation``, a run
     that commands it."""
     from testbench.exporter import ensure_fmu
-    from testbench.loop import CellError
+    from testbench.sim.loop import CellError
     from testbench.plant import Plant
 
     fmu = ensure_fmu("ChassisDynamometer")
@@ -563,7 +563,7 @@ def test_plant_without_a_recorded_output_names_the_signal(tmp_path):
     """An identification run records the dynamometer's force sensor: a map without
     ``Fx_sensor`` is refused before the run starts, naming the signal."""
     from testbench.exporter import ensure_fmu
-    from testbench.loop import CellError
+    from testbench.sim.loop import CellError
     from testbench.plant import Plant
 
     fmu = ensure_fmu("ChassisDynamometer")

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from testbench.plant import check_fmu
+from testbench.cli import check_fmu
 from third_party_fmus import build_fmus, fmus  # noqa: F401  (fmus: session fixture)
 
 

@@ -65,7 +65,7 @@ def test_quick_campaign_end_to_end(quick_run):
                     & (m.variant == st["variant"]) & (m.repeat == st["repeat"])]
             assert set(sel.wheel) == set(wheels) | {"mean"}
             assert set(sel.metric) == {"mae", "mse", "rmse", "max_abs", "nrmse_pct"}
-            # recomputed from the saved traces (independently of testbench.metrics)
+            # recomputed from the saved traces (independently of testbench.sim.metrics)
             mse = [np.mean((tr[f"fx_{meth}_{w}"].to_numpy()[sc] - tr[f"fx_true_{w}"].to_numpy()[sc]) ** 2)
                    for w in wheels]
             saved = sel[(sel.wheel == "mean") & (sel.metric == "mse")].value.item()
@@ -169,7 +169,7 @@ def test_cli_malformed_config_names_key(tmp_path, capsys):
 
 
 def test_cell_error_line_is_one_line_and_bounded(tmp_path):
-    from testbench.run_command import _cell_error
+    from testbench.cli.run import _cell_error
 
     cell = tmp_path / "cells" / "c1"
     cell.mkdir(parents=True)

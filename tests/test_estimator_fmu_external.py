@@ -166,7 +166,7 @@ def test_a_crashing_or_hanging_estimator_fmu_fails_that_method_on_that_wheel_onl
 
 def test_the_report_names_each_failed_estimator_fmu_with_its_cell_wheel_and_reason(bad_run, capsys):
     from testbench.report import finish_run
-    from testbench.report.cli import print_outcome
+    from testbench.cli.report import print_outcome
 
     outcome = finish_run(bad_run)
     got = {(f.cell_id, f.method, f.wheels): f.reason for f in outcome.method_failures}

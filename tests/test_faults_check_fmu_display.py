@@ -10,7 +10,7 @@ from pathlib import Path
 
 from third_party_fmus import build_fmus, fmus  # noqa: F401  (fmus: session fixture)
 
-from testbench.plant import check_fmu
+from testbench.cli import check_fmu
 from testbench.plant.fmu_file import binary_platforms
 
 

@@ -24,7 +24,7 @@ from third_party_fmus import build_fmus, fmus  # noqa: F401  (fmus: session fixt
 from testbench.campaign import executors as executors_mod
 from testbench.campaign import load_config, run_campaign
 from testbench.campaign import scheduler as scheduler_mod
-from testbench.plant import check_fmu
+from testbench.cli import check_fmu
 
 
 @pytest.fixture

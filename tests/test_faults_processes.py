@@ -120,7 +120,7 @@ def test_a_bug_is_one_line_and_exit_3_with_the_traceback_in_a_file(tmp_path, mon
     """The last guard of the command line: an unexpected exception (a bug) is not a user error
     (2) nor a failed check (1); one line names it and where its traceback was written."""
     from testbench import cli
-    from testbench.report import cli as report_cli
+    from testbench.cli import report as report_cli
 
     def broken(run_dir):
         raise ZeroDivisionError("injected\nbug")

@@ -20,7 +20,7 @@ from test_campaign import write_tiny_campaign
 from third_party_fmus import build_fmus, fmus  # noqa: F401  (fmus: session fixture)
 
 from testbench import cli
-from testbench.plant import check_fmu
+from testbench.cli import check_fmu
 
 
 def _check(argv: list, capsys) -> tuple[int, str, str]:
@@ -156,7 +156,7 @@ def test_report_into_a_directory_it_cannot_write(tiny, tmp_path, monkeypatch, ca
 
 def test_a_full_disk_names_the_file(tmp_path, monkeypatch, capsys):
     """Was: "[Errno 27] File too large" without the file, as an internal error."""
-    from testbench.report import cli as report_cli
+    from testbench.cli import report as report_cli
 
     def full(run_dir):
         raise OSError(errno.EFBIG, "File too large", str(tmp_path / "index.html"))

@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from testbench.report.cli import leaderboard_lines, summary_lines
+from testbench.cli.report import leaderboard_lines, summary_lines
 from testbench.report.leaderboard import ERROR_METRIC, leaderboard, ratio_to_best
 from testbench.report.statistics import run_statistics
 from testbench.report.summary_chart import forest_svg, log_ticks, ratio_table, summary_picture

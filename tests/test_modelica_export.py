@@ -38,7 +38,8 @@ from testbench.exporter import (
     is_stale,
     source_hash,
 )
-from testbench.exporter import cli, openmodelica
+from testbench.cli import export as cli
+from testbench.exporter import openmodelica
 from testbench.exporter.sources import default_modelica_dir
 
 REAL_PACKAGE = default_modelica_dir() / "FxBench" / "package.mo"

@@ -1,4 +1,4 @@
-"""Recorded logs as manoeuvres (kind = "recorded", testbench.scenarios.recorded, testbench.replay):
+"""Recorded logs as manoeuvres (kind = "recorded", testbench.scenarios.recorded, testbench.sim.replay):
 a log written from a simulated cell and replayed reproduces the cell's metrics under every
 disturbance case (CSV, Parquet, MDF4); any subset of wheels, with or without a reference force;
 decimation to the campaign's sample time; every bad-log case stops before the first cell with a

@@ -19,7 +19,7 @@ import pytest
 from html_structure import parse
 from report_fixtures import MARKUP, FixtureSpec, write_run
 from testbench.report import RunDirError, finish_run
-from testbench.report import cli as report_cli
+from testbench.cli import report as report_cli
 from testbench.report.figures import fmt_value
 from testbench.report.reference import PUBLISHED, published_table_for
 from testbench.rundir import write_csv

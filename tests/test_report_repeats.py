@@ -206,7 +206,7 @@ def test_malformed_statistic_is_named():
 ])
 def test_compare_key_is_checked_before_the_run(tmp_path, value, message):
     from testbench.campaign import ConfigError
-    from testbench.run_command import load_campaign
+    from testbench.cli.run import load_campaign
 
     cfg = tmp_path / "c.toml"
     cfg.write_text(f"[campaign]\ncompare = {value}\n")

@@ -10,7 +10,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from testbench.metrics import cell_metrics
+from testbench.sim.metrics import cell_metrics
 from testbench.rundir import AXES, METRIC_COLUMNS, RunDirError, load_run, with_axes, write_csv, write_json
 
 OLD = ["manoeuvre", "case", "method", "wheel", "metric", "value", "unit"]
@@ -38,7 +38,7 @@ def _documented_metrics_layout() -> tuple[list[str], set[str]]:
 
 
 def test_the_layout_is_the_documented_one(tmp_path):
-    """A validation cell's metrics, as the campaign computes them (testbench.metrics), written
+    """A validation cell's metrics, as the campaign computes them (testbench.sim.metrics), written
     with write_csv and read back by load_run, have the documented columns in the documented
     order and only documented metric names; a missing axis reads as nominal, repeat 0."""
     columns, metrics = _documented_metrics_layout()

@@ -8,16 +8,7 @@ import textwrap
 import numpy as np
 import pytest
 
-from testbench.driver import (
-    DriverError,
-    DynoDriver,
-    DynoDriverSpec,
-    DynoSegment,
-    PiecewiseLinear,
-    SteeringProfile,
-    VehicleDriver,
-    VehicleDriverSpec,
-)
+from testbench.sim.driver import DriverError, DynoDriver, DynoDriverSpec, DynoSegment, PiecewiseLinear, SteeringProfile, VehicleDriver, VehicleDriverSpec
 from testbench.scenarios import ScenarioError, available_scenarios, load_scenario, parse_scenario
 
 BUILTIN = ("dyno_ident", "dyno_valid", "jturn", "sine_steer")

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from testbench.sensors import GearPulseSpeedSensor, QuantisedSensor, SensorError, SensorSpec, quantisation_rms
+from testbench.sim.sensors import GearPulseSpeedSensor, QuantisedSensor, SensorError, SensorSpec, quantisation_rms
 
 DT = 1e-3
 

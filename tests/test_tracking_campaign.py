@@ -15,7 +15,7 @@ import tiny_scenarios
 
 from testbench.campaign import ConfigError, load_config, run_campaign
 from testbench.scenarios import ScenarioError, load_scenario, parse_scenario
-from testbench.tracking_metrics import BAND
+from testbench.sim.tracking_metrics import BAND
 
 TRACK = """
     [scenario]
@@ -238,7 +238,7 @@ def _check_point(rec, kw, tr, cfg):
     from estimators.edwm import EDWMParams
     from estimators.pipeline import identify
     from testbench.campaign.tracking import true_eigenvalues
-    from testbench.tracking_metrics import track_delay, track_spread, tracked_eigenvalue
+    from testbench.sim.tracking_metrics import track_delay, track_spread, tracked_eigenvalue
 
     F = tr["fx_meas_FL"].to_numpy()
     ident = identify("rls", tr["U_FL"].to_numpy(), F, tr["i_FL"].to_numpy(), tr["w_FL"].to_numpy(),

@@ -1,5 +1,5 @@
 """Tracking metrics against theory and against an independent computation from the traces
-(testbench/tracking_metrics.py, testbench/campaign/tracking.py)."""
+(testbench/sim/tracking_metrics.py, testbench/campaign/tracking.py)."""
 
 from __future__ import annotations
 
@@ -13,9 +13,8 @@ import scipy.linalg
 from estimators.edwm import EDWMParams
 from estimators.pipeline import identify
 from testbench.campaign.tracking import mechanical_parameters, true_eigenvalues
-from testbench.metrics import MetricsError
-from testbench.tracking_metrics import (BAND, track_delay, track_spread, tracked_eigenvalue,
-                                        tracking_metrics)
+from testbench.sim.metrics import MetricsError
+from testbench.sim.tracking_metrics import BAND, track_delay, track_spread, tracked_eigenvalue, tracking_metrics
 
 TS = 1e-3
 

@@ -21,14 +21,14 @@ import pandas as pd
 
 from estimators.edwm import EDWMParams
 
-from ..disturbances import DisturbanceCase
+from ..sim.disturbances import DisturbanceCase
 from ..estimator_fmu.external import run_estimator_fmus
 from ..estimator_fmu.record import entry_of as estimator_entry
 from ..estimator_fmu.record import record_of as estimator_record
-from ..loop import CellError, simulate
-from ..replay import replay
-from ..metrics import TABLE_COLUMNS, cell_metrics, identification_metrics
-from ..tracking_metrics import tracking_metrics
+from ..sim.loop import CellError, simulate
+from ..sim.replay import replay
+from ..sim.metrics import TABLE_COLUMNS, cell_metrics, identification_metrics
+from ..sim.tracking_metrics import tracking_metrics
 from ..rundir import (CELL_METRICS_FILE, ESTIMATORS_FILE, TRACES_FILE, estimate_columns, json_bytes,
                       parquet_bytes)
 from ..scenarios import Scenario
@@ -452,13 +452,13 @@ def _outcome(task: CellTask, state: str, **kw: Any) -> CellOutcome:
 
 def metrics_of(task: CellTask, traces: pd.DataFrame | None, tracks: pd.DataFrame | None) -> pd.DataFrame:
     """The cell's rows of the metrics table: Fx error metrics from a validation cell's traces,
-    ``eig_err`` from an identification cell's eigenvalue tracks (:mod:`testbench.metrics`), and
+    ``eig_err`` from an identification cell's eigenvalue tracks (:mod:`testbench.sim.metrics`), and
     from a tracking cell's ``eig_err``, ``track_delay`` and ``track_spread``
-    (:mod:`testbench.tracking_metrics`).
+    (:mod:`testbench.sim.tracking_metrics`).
 
     Raises
     ------
-    testbench.metrics.MetricsError
+    testbench.sim.metrics.MetricsError
         A column or the scored samples are missing.
     """
     if task.kind == "validation":

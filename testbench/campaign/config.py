@@ -27,7 +27,7 @@ Schema (all keys; the built-in ``default.toml`` next to this file is the paper's
 
     [disturbance]
     level = 0.05                   # 5 %
-    [disturbance.interference]     # testbench.disturbances.InterferenceParams
+    [disturbance.interference]     # testbench.sim.disturbances.InterferenceParams
     spike_rate = 10.0 ...
 
     [tuning]                       # the fair-evaluation procedure (docs/runs.md)
@@ -63,7 +63,7 @@ from typing import Any, Iterable, Mapping
 
 from estimators.pipeline import METHODS
 
-from ..disturbances import CASES, DisturbanceCase, DisturbanceError, InterferenceParams
+from ..sim.disturbances import CASES, DisturbanceCase, DisturbanceError, InterferenceParams
 from ..estimator_fmu.external import read_estimator_fmus
 from ..plant.lockstep import SOLVERS
 from ..rundir import TRACE_PRECISIONS, TRACES, TRACES_DEFAULT
@@ -688,7 +688,7 @@ def _read_variants(raw_variants: Any, variants: list[Any], rd: _Reader) -> dict[
 def _read_criteria(criteria: Any, rd: _Reader) -> list[Any]:
     """``[[criteria]]``: an array of tables here; their syntax is the report's
     (``testbench.report.parse_criteria``, which ``fxbench run`` calls before the first cell:
-    ``testbench.run_command.load_campaign``)."""
+    ``testbench.cli.run.load_campaign``)."""
     if criteria is None:
         return []
     if not (isinstance(criteria, list) and all(isinstance(t, dict) for t in criteria)):

@@ -3,7 +3,7 @@ eigenvalue tracks.
 
 Procedure of one identification cell (one disturbance case):
 
-1. Collect the data in lockstep (:func:`testbench.loop.simulate`): every run (segment) of the
+1. Collect the data in lockstep (:func:`testbench.sim.loop.simulate`): every run (segment) of the
    identification scenario from standstill, with sensors and the case's disturbance on the
    voltage, current, wheel speed and on the dynamometer's measured force.
 2. Choose the hyperparameters of every method by the same procedure and the same budget
@@ -45,7 +45,7 @@ from estimators.noise import residual_noise_std
 from estimators.quality import identification_quality
 from estimators.pipeline import IDENTIFIED_METHODS
 
-from ..loop import CellError
+from ..sim.loop import CellError
 from .methods import build_estimator, fit_identification, split_hyper
 from .search_space import check_space, hyperparameters, is_identifier_knob, space_record
 from .tuner import tune, tuner_seed

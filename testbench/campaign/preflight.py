@@ -28,7 +28,7 @@ from estimators.hyperparameters import check_hyperparameters
 from estimators.pipeline import IDENTIFIED_METHODS, METHODS
 from estimators.validation import format_bytes, machine_memory
 
-from ..loop import CellError, SignalLayout, check_scenario_signals
+from ..sim.loop import CellError, SignalLayout, check_scenario_signals
 from ..scenarios import Scenario
 from .cells import CellTask
 from .config import CampaignConfig

@@ -20,8 +20,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from pathlib import Path
 
-from ..loop import SignalLayout
-from ..metrics import TABLE_COLUMNS
+from ..sim.loop import SignalLayout
+from ..sim.metrics import TABLE_COLUMNS
 from ..rundir import (CELL_METRICS_FILE, TRACES_FILE, RunDirError, cell_dir, config_as_run, file_hash,
                       read_json, read_parquet)
 from .cells import CellTask, metrics_of

@@ -40,8 +40,8 @@ import pandas as pd
 
 from estimators.edwm import EDWMParams
 
-from ..disturbances import DisturbanceCase
-from ..metrics import TABLE_COLUMNS
+from ..sim.disturbances import DisturbanceCase
+from ..sim.metrics import TABLE_COLUMNS
 from ..rundir import (
     RunDirError,
     run_dir_lock,

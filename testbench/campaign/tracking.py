@@ -17,7 +17,7 @@ Procedure of one tracking cell (one tracking scenario x disturbance case x repea
    resistance ``R(t)`` (a plant output) and its drag ``b(t)`` and inertia ``J(t)`` from the
    same FMU parameters the plant runs with (:func:`true_eigenvalues`).
 4. Metrics: ``eig_err`` (as on the identification runs) and, per the scenario's ``[tracking]``
-   table, ``track_delay`` and ``track_spread`` (:mod:`testbench.tracking_metrics`).
+   table, ``track_delay`` and ``track_spread`` (:mod:`testbench.sim.tracking_metrics`).
 """
 
 from __future__ import annotations
@@ -144,8 +144,8 @@ def memory_sweep(traces: pd.DataFrame, methods: tuple[str, ...], spec: Mapping[s
     docs/findings.md); records ``method``, ``knob``, ``value``, ``track_delay``,
     ``track_spread``, ``eig_err`` (None: not defined or not finite) and ``error`` (the message
     of a failed fit, else None)."""
-    from ..metrics import eigenvalue_error
-    from ..tracking_metrics import track_delay, track_spread, tracked_eigenvalue
+    from ..sim.metrics import eigenvalue_error
+    from ..sim.tracking_metrics import track_delay, track_spread, tracked_eigenvalue
     from .identification import measured_data
     from .methods import fit_identification
 

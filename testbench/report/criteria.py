@@ -46,7 +46,7 @@ from typing import Any, Iterable, Sequence
 
 import pandas as pd
 
-from ..metrics import METRIC_UNITS
+from ..sim.metrics import METRIC_UNITS
 from ..rundir import CellStatus
 from ..signals import WHEELS
 from .statistics import NOMINAL, RunStatistics, compare_methods, run_statistics
@@ -59,7 +59,7 @@ _DESCRIPTIONS = {
     "nrmse_pct": "RMSE normalised by peak |Fx|",
     "eig_err": "eigenvalue tracking error",
 }
-#: metric id -> (description, unit); the units are those of :data:`testbench.metrics.METRIC_UNITS`
+#: metric id -> (description, unit); the units are those of :data:`testbench.sim.metrics.METRIC_UNITS`
 METRICS: dict[str, tuple[str, str]] = {m: (d, METRIC_UNITS[m]) for m, d in _DESCRIPTIONS.items()}
 
 _SELECTORS = ("method", "manoeuvre", "case", "wheel", "variant")

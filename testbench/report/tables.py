@@ -12,7 +12,7 @@ from typing import Any, Sequence
 
 import pandas as pd
 
-from ..disturbances import CASES
+from ..sim.disturbances import CASES
 from ..rundir import RunData
 from ..signals import WHEELS
 from .criteria import METRICS, Check

@@ -10,12 +10,12 @@ further folders or files of its own (``scenario_dirs``). The schema, with every 
     [quick]               duration [s] (vehicle) | segment_duration [s], segments or
                           keep_segments (dynamometer)
     [plant_parameters]    FMU parameter start values by FMU name (e.g. thermal parameters)
-    [driver]              see testbench.driver (VehicleDriverSpec / DynoDriverSpec)
-    [steering]            vehicle only, see testbench.driver.SteeringProfile
+    [driver]              see testbench.sim.driver (VehicleDriverSpec / DynoDriverSpec)
+    [steering]            vehicle only, see testbench.sim.driver.SteeringProfile
     [[segments]]          dynamometer only: throttle [-], duration [s]; each a run from standstill
-    [sensors]             see testbench.sensors.SensorSpec
+    [sensors]             see testbench.sim.sensors.SensorSpec
     [disturbance_reference]  U [V], i [A], w [rad/s], Fx [N]: reference levels r_c of the
-                          disturbance cases (testbench.disturbances)
+                          disturbance cases (testbench.sim.disturbances)
     [tracking]            tracking scenarios only: eigenvalue, step_time [s], stationary
                           [t0, t1] [s] (testbench.scenarios.tracking)
 
@@ -35,15 +35,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from ..driver import (
-    DriverError,
-    DynoDriverSpec,
-    DynoSegment,
-    SteeringProfile,
-    VehicleDriverSpec,
-    as_points,
-)
-from ..sensors import SensorError, SensorSpec
+from ..sim.driver import DriverError, DynoDriverSpec, DynoSegment, SteeringProfile, VehicleDriverSpec, as_points
+from ..sim.sensors import SensorError, SensorSpec
 from ..signals import WHEELS
 from ..tomlfile import read_toml
 from .tracking import read_tracking

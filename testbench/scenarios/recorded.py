@@ -445,8 +445,8 @@ def parse_recorded(path: Path, data: Mapping[str, Any]) -> Any:
     """
     from . import (PLANTS, Scenario, ScenarioError, _read_plant_parameters, _read_references,
                    _timing_problems, _typed_keys)
-    from ..driver import DynoSegment
-    from ..sensors import SensorSpec
+    from ..sim.driver import DynoSegment
+    from ..sim.sensors import SensorSpec
 
     where = str(path)
     problems: list[str] = []

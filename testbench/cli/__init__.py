@@ -21,17 +21,17 @@ import sys
 import tempfile
 import traceback
 
-from . import __version__
+from .. import __version__
 
 #: subcommand -> (module implementing it, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "export": ("testbench.exporter.cli", "build plant FMUs from the Modelica sources"),
-    "check-fmu": ("testbench.plant.check_fmu", "inspect, validate and briefly simulate any FMU"),
-    "export-estimator": ("testbench.estimator_fmu.cli",
+    "export": ("testbench.cli.export", "build plant FMUs from the Modelica sources"),
+    "check-fmu": ("testbench.cli.check_fmu", "inspect, validate and briefly simulate any FMU"),
+    "export-estimator": ("testbench.cli.export_estimator",
                          "export an estimator of a run as a co-simulation FMU"),
-    "run": ("testbench.run_command", "run a MiL campaign and write its report"),
-    "report": ("testbench.report.cli", "(re)build the HTML report of a run directory"),
-    "compare": ("testbench.report.baseline_cli",
+    "run": ("testbench.cli.run", "run a MiL campaign and write its report"),
+    "report": ("testbench.cli.report", "(re)build the HTML report of a run directory"),
+    "compare": ("testbench.cli.compare",
                 "compare a run with a baseline run: regressions per cell, page, JUnit"),
 }
 
@@ -113,6 +113,3 @@ def _internal_error(command: str, exc: Exception) -> int:
           "report it)", file=sys.stderr)
     return INTERNAL_ERROR
 
-
-if __name__ == "__main__":
-    sys.exit(main())

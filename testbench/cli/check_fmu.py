@@ -357,7 +357,7 @@ def main(args: argparse.Namespace) -> int:
     return check(args)
 
 
-if __name__ == "__main__":  # python -m testbench.plant.check_fmu PATH ...
+if __name__ == "__main__":  # python -m testbench.cli.check_fmu PATH ...
     _parser = argparse.ArgumentParser(prog="fxbench check-fmu", description=__doc__.splitlines()[0])
     configure_parser(_parser)
     sys.exit(main(_parser.parse_args()))

@@ -4,14 +4,14 @@ estimators, with the cell's disturbance case laid over it.
 Run by run (the log's ``run`` channel; one run without it), at every sample :math:`t_k` of the
 log (at the scenario's sample time) every estimator of every wheel is updated with the logged
 :math:`(U_k, i_k, \\omega_k)` plus the case's disturbance of that sample: the arrays of
-:func:`testbench.disturbances.make_disturbance`, drawn per run from the cell's seed exactly as a
+:func:`testbench.sim.disturbances.make_disturbance`, drawn per run from the cell's seed exactly as a
 simulated cell of the same seeds draws them. Every run starts fresh estimators. The log is what
 was measured: no plant, driver or sensor model runs. A method that raises or returns a
 non-finite estimate is stopped for that wheel for the rest of the run, as in
-:mod:`testbench.loop`.
+:mod:`testbench.sim.loop`.
 
 The traces have the columns of a simulated cell of the same plant and kind
-(:class:`testbench.loop.SignalLayout`): ``U_<w>``, ``i_<w>``, ``w_<w>`` as the estimators got
+(:class:`testbench.sim.loop.SignalLayout`): ``U_<w>``, ``i_<w>``, ``w_<w>`` as the estimators got
 them, ``U_true_<w>``, ``i_true_<w>``, ``w_true_<w>`` the log's values, ``fx_true_<w>`` the log's
 reference force (NaN where it has none), ``R_<w>`` the log's winding resistance (else NaN; on an
 identification log the nominal one, ``default_R``), vehicle channels from the log or NaN,
@@ -31,7 +31,7 @@ import pandas as pd
 
 from .disturbances import DisturbanceCase, make_disturbance
 from .loop import CellError, EstimatorBuilder, SignalLayout, _channels, _segment_seed
-from .scenarios import Scenario
+from ..scenarios import Scenario
 
 __all__ = ["replay"]
 
@@ -48,7 +48,7 @@ def replay(
 ) -> pd.DataFrame:
     """Replay the log of ``scenario`` (``scenario.recorded``); the traces (module docstring).
 
-    Parameters are those of :func:`testbench.loop.simulate` without a plant; ``default_R``
+    Parameters are those of :func:`testbench.sim.loop.simulate` without a plant; ``default_R``
     [Ohm] fills ``R_<w>`` of an identification log without a resistance channel.
     """
     log = scenario.recorded

@@ -26,7 +26,7 @@ import sys
 from collections.abc import Iterator
 from pathlib import Path
 
-from .campaign import CampaignConfig, ConfigError, load_config
+from ..campaign import CampaignConfig, ConfigError, load_config
 
 __all__ = ["configure_parser", "load_campaign", "main"]
 
@@ -69,7 +69,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--baseline", metavar="BASELINE_RUN", default=None,
                         help="then compare the run with this baseline run directory, as "
                              "'fxbench compare' (exit 1 when a value is worse)")
-    from .report.baseline_cli import add_comparison_options
+    from .compare import add_comparison_options
 
     add_comparison_options(parser)
 
@@ -106,8 +106,8 @@ def load_campaign(path: str | os.PathLike[str] | None, quick: bool = False) -> C
     ConfigError
         The configuration or one of its criteria is invalid (every problem listed).
     """
-    from .report import CriteriaError, parse_criteria
-    from .report.statistics import StatisticsError, parse_pairs
+    from ..report import CriteriaError, parse_criteria
+    from ..report.statistics import StatisticsError, parse_pairs
 
     cfg = load_config(path, quick=quick)
     try:
@@ -174,12 +174,12 @@ def _terminate_as_interrupt() -> Iterator[_Terminated]:
 
 def main(args: argparse.Namespace) -> int:
     """Run ``fxbench run`` with parsed ``args``; returns the exit status."""
-    from .campaign import CampaignError, CampaignInterrupted, run_campaign
-    from .campaign.executors import ExecutorError
-    from .report import CriteriaError, finish_run
-    from .report.cli import exit_code, print_outcome, summary_lines
-    from .report.failures import failed_keys
-    from .rundir import RunDirError, read_json
+    from ..campaign import CampaignError, CampaignInterrupted, run_campaign
+    from ..campaign.executors import ExecutorError
+    from ..report import CriteriaError, finish_run
+    from .report import exit_code, print_outcome, summary_lines
+    from ..report.failures import failed_keys
+    from ..rundir import RunDirError, read_json
 
     if args.jobs is not None and args.jobs < 1:
         return _error(f"--jobs must be >= 1, got {args.jobs}")
@@ -234,7 +234,7 @@ def main(args: argparse.Namespace) -> int:
     print_outcome(outcome)  # failed criteria and cells, then index.html on the last line
     code = exit_code(outcome)
     if args.baseline:
-        from .report.baseline_cli import run_comparison
+        from .compare import run_comparison
 
         compared = run_comparison(args.baseline, run_dir, args, "fxbench run")
         code = compared if compared == 2 else max(code, compared)
@@ -243,7 +243,7 @@ def main(args: argparse.Namespace) -> int:
 
 def _print_picks(meta: dict) -> None:
     """The testbench's pick per case (testbench.report.tuning.pick_lines)."""
-    from .report.tuning import pick_lines
+    from ..report.tuning import pick_lines
 
     for line in pick_lines(meta):
         print(line)
@@ -252,8 +252,8 @@ def _print_picks(meta: dict) -> None:
 def _check_baseline(baseline: str, config: dict, ignore: list[str]) -> None:
     """Refuse a ``--baseline`` whose configuration differs before any cell runs (the plants
     and seeds are checked after the run, by the comparison)."""
-    from .report.baseline import config_differences
-    from .rundir import load_run
+    from ..report.baseline import config_differences
+    from ..rundir import load_run
 
     base = load_run(baseline)
     diffs = config_differences(base.config, config, ignore)

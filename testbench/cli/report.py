@@ -7,12 +7,12 @@ import math
 import sys
 from typing import Collection, Mapping, TextIO
 
-from .criteria import CriteriaError
-from .failures import failed_keys, failure_lines
-from .finish import RunOutcome, finish_run
-from .intervals import NO_VERDICT
-from .leaderboard import ERROR_METRIC, Pick, leaderboard, ratio_to_best
-from .statistics import RunStatistics
+from ..report.criteria import CriteriaError
+from ..report.failures import failed_keys, failure_lines
+from ..report.finish import RunOutcome, finish_run
+from ..report.intervals import NO_VERDICT
+from ..report.leaderboard import ERROR_METRIC, Pick, leaderboard, ratio_to_best
+from ..report.statistics import RunStatistics
 from ..rundir import RunDirError
 
 

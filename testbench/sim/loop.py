@@ -5,10 +5,10 @@ At every sample :math:`t_k = k\\,T_s` of every run (segment) of a scenario:
 
 1. read the plant's outputs :math:`y_k` (clean truth);
 2. the driver computes the plant inputs :math:`u_k` from :math:`y_k` (it sees the truth only,
-   :mod:`testbench.driver`), to be held over :math:`[t_k, t_{k+1})`;
+   :mod:`testbench.sim.driver`), to be held over :math:`[t_k, t_{k+1})`;
 3. the sensor models measure the applied voltage :math:`U_k`, the current :math:`i_k` and the
    wheel speed :math:`\\omega_k` (and, on identification runs, the dynamometer's force), and the
-   cell's disturbance arrays (computed in advance, :mod:`testbench.disturbances`) are added;
+   cell's disturbance arrays (computed in advance, :mod:`testbench.sim.disturbances`) are added;
 4. every estimator of every wheel is updated with the same measured :math:`(U_k, i_k, \\omega_k)`
    (``est.update(U, i, w) -> Fx_hat``), so all methods of a cell are compared on identical data;
    the measured voltage is the one held over the coming sample, which is the convention of the
@@ -39,7 +39,7 @@ import pandas as pd
 
 from .disturbances import DisturbanceCase, make_disturbance
 from .driver import DynoDriver, VehicleDriver
-from .scenarios import Scenario
+from ..scenarios import Scenario
 
 __all__ = ["CellError", "Estimator", "LoopProfile", "SignalLayout", "check_scenario_signals", "simulate"]
 
@@ -146,7 +146,7 @@ def check_scenario_signals(scenario: Scenario, input_names: Sequence[str],
     """Raise :class:`CellError` when a plant with these signals cannot run ``scenario``: an
     input the driver of one of its runs sets, or an output the loop records, is missing (the
     check every run makes on its plant, made for all runs at once before any runs)."""
-    if scenario.recorded is not None:  # a replayed log runs no plant (testbench.replay)
+    if scenario.recorded is not None:  # a replayed log runs no plant (testbench.sim.replay)
         return
     plant = SimpleNamespace(input_names=tuple(input_names), output_names=tuple(output_names))
     layout = SignalLayout.of(scenario)

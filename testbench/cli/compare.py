@@ -9,11 +9,11 @@ from pathlib import Path
 from typing import TextIO
 
 from ..rundir import RunDirError
-from .baseline import DEFAULT_TOLERANCE, NotComparableError
-from .criteria import METRICS
-from .finish import COMPARE_DIR, ComparisonOutcome, UnfinishedRunError, finish_comparison
-from .junit import change_message
-from .statistics import StatisticsError
+from ..report.baseline import DEFAULT_TOLERANCE, NotComparableError
+from ..report.criteria import METRICS
+from ..report.finish import COMPARE_DIR, ComparisonOutcome, UnfinishedRunError, finish_comparison
+from ..report.junit import change_message
+from ..report.statistics import StatisticsError
 
 EPILOG = f"""\
 Per manoeuvre, case, variant, method and metric (mean over the wheels): the relative change

@@ -6,8 +6,8 @@ import argparse
 import sys
 import time
 
-from .api import BACKENDS, MODELS, export_model
-from .errors import ExportError, ModelicaSourceError
+from ..exporter.api import BACKENDS, MODELS, export_model
+from ..exporter.errors import ExportError, ModelicaSourceError
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:

@@ -12,9 +12,9 @@ import sys
 from pathlib import Path
 
 from ..rundir import RunDirError
-from .build import EstimatorFmuError, build_fmu
-from .model import KINDS
-from .record import SelectionError, select_model
+from ..estimator_fmu.build import EstimatorFmuError, build_fmu
+from ..estimator_fmu.model import KINDS
+from ..estimator_fmu.record import SelectionError, select_model
 
 __all__ = ["configure_parser", "main", "default_path"]
 

@@ -56,7 +56,7 @@ METRIC_UNITS: dict[str, str] = {
     "max_abs": "N",
     "nrmse_pct": "%",
     "eig_err": "-",
-    "track_delay": "s",    # tracking runs (testbench.tracking_metrics)
+    "track_delay": "s",    # tracking runs (testbench.sim.tracking_metrics)
     "track_spread": "-",
 }
 #: columns of the tidy metrics table (metrics.csv; docs/architecture.md, "The variant and repeat axes")

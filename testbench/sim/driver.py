@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .signals import WHEELS
+from ..signals import WHEELS
 
 __all__ = [
     "DriverError",

@@ -18,7 +18,7 @@ dynamometer's torque analysis. Models here:
   :math:`\\Delta\\theta / \\text{window}` (quantisation step :math:`\\Delta\\theta/\\text{window}`).
   Direction is known (quadrature pickup), so edges are counted with sign.
 
-Sensors are deterministic; random disturbances are added afterwards (:mod:`testbench.disturbances`).
+Sensors are deterministic; random disturbances are added afterwards (:mod:`testbench.sim.disturbances`).
 """
 
 from __future__ import annotations
