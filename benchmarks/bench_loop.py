@@ -19,15 +19,14 @@ import subprocess
 import sys
 import tempfile
 import time
-from pathlib import Path
 
 from testbench.campaign import load_config
 from testbench.campaign.cells import cell_id_of
 from testbench.campaign.identification import tune_and_fit
 from testbench.campaign.methods import build_estimator, nominal_params
 from testbench.campaign.runner import _resolve_fmus, cell_seed
-from testbench.sim.loop import LoopProfile, simulate
 from testbench.plant import Plant
+from testbench.sim.loop import LoopProfile, simulate
 
 
 def _shorten(scen, duration):

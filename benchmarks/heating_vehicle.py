@@ -29,12 +29,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from testbench.campaign.cells import ident_spec_of, refit  # noqa: E402
 from testbench.campaign.methods import build_estimator, nominal_params  # noqa: E402
 from testbench.campaign.runner import cell_seed  # noqa: E402
-from testbench.sim.disturbances import DisturbanceCase  # noqa: E402
-from testbench.sim.loop import simulate  # noqa: E402
-from testbench.sim.metrics import cell_metrics  # noqa: E402
 from testbench.plant import Plant  # noqa: E402
 from testbench.report.intervals import mean_interval, paired_ratio_interval  # noqa: E402
 from testbench.scenarios import load_scenario  # noqa: E402
+from testbench.sim.disturbances import DisturbanceCase  # noqa: E402
+from testbench.sim.loop import simulate  # noqa: E402
+from testbench.sim.metrics import cell_metrics  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 #: (column name, method, mode 3)

@@ -22,10 +22,9 @@ Figures only (nothing is asserted): they depend on the run's configuration and s
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
-
-import json
 
 import pandas as pd
 

@@ -29,7 +29,6 @@ from pathlib import Path
 from typing import Any
 
 import pandas as pd
-
 from identification_targets import REFERENCE, cell_errors
 
 from testbench.report.tuning import edge_hits, picks, tuning_records

@@ -97,7 +97,7 @@ class EDWMParams:
         if problems:
             raise ValueError("invalid EDWMParams: " + "; ".join(problems))
 
-    def with_R(self, R: float) -> "EDWMParams":
+    def with_R(self, R: float) -> EDWMParams:
         """Return a copy with another winding resistance ``R`` [Ohm]."""
         return replace(self, R=R)
 

@@ -123,7 +123,7 @@ class FxKalmanFilter:
         self.reset()
 
     @classmethod
-    def from_params(cls, params: EDWMParams, Ts: float, **kwargs: object) -> "FxKalmanFilter":
+    def from_params(cls, params: EDWMParams, Ts: float, **kwargs: object) -> FxKalmanFilter:
         """Filter on the exact ZOH discretisation of the EDWM with physical ``params``."""
         d = discretize(params, Ts)
         return cls(d.Ad, d.Bd, d.Dd, Ts, **kwargs)

@@ -50,7 +50,11 @@ from . import _regression_kernels as RK
 from .errors import NotReadyError
 from .statespace import LazyModel, StateSpaceModel
 from .validation import (
-    as_real_vector, check_beta, check_nonfinite_policy, check_positive_int, check_real,
+    as_real_vector,
+    check_beta,
+    check_nonfinite_policy,
+    check_positive_int,
+    check_real,
 )
 
 __all__ = ["RecursiveLeastSquares", "RecursiveIV", "batch_ls", "batch_iv"]

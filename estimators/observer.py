@@ -70,7 +70,7 @@ True
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -359,7 +359,7 @@ class PIObserver:
 
     # ------------------------------------------------------------ builders
     @classmethod
-    def from_params(cls, params: EDWMParams, Ts: float, **kwargs: object) -> "PIObserver":
+    def from_params(cls, params: EDWMParams, Ts: float, **kwargs: object) -> PIObserver:
         """Observer on the exact ZOH discretisation of the EDWM with physical ``params``."""
         d = discretize(params, Ts)
         return cls(d.Ad, d.Bd, d.Dd, Ts, **kwargs)
@@ -367,7 +367,7 @@ class PIObserver:
     @classmethod
     def from_continuous(
         cls, A: np.ndarray, B: np.ndarray, D: np.ndarray, Ts: float, **kwargs: object
-    ) -> "PIObserver":
+    ) -> PIObserver:
         """Observer from continuous ``A`` (2, 2), ``B`` (2,) for U, ``D`` (2,) for Fx (ZOH)."""
         A = np.asarray(A, dtype=float)
         cont = ContinuousEDWM(A, np.asarray(B, float).reshape(-1, 1),

@@ -41,15 +41,16 @@ from __future__ import annotations
 
 import copy
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol, Sequence
+from typing import Protocol
 
 import numpy as np
 
 from . import _adapt_kernels as AK
 from . import _online_kernels as OLK
 from .edwm import EDWMParams, continuous_matrices, discretize
-from .errors import ModelExtractionError, NotReadyError, ObserverDesignError
+from .errors import ModelExtractionError, NotReadyError
 from .kalman import FxKalmanFilter
 from .least_squares import RecursiveIV, RecursiveLeastSquares
 from .observer import DEFAULT_POLES, PIObserver, pole_coefficients

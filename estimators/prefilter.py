@@ -24,7 +24,7 @@ run in transposed direct form II per channel, state zero at the start and after
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 

@@ -70,7 +70,7 @@ class StateSpaceModel:
         object.__setattr__(self, "D", D)
 
     @classmethod
-    def _trusted(cls, A, B, C, D, dt=None, singular_values=None) -> "StateSpaceModel":
+    def _trusted(cls, A, B, C, D, dt=None, singular_values=None) -> StateSpaceModel:
         """Build without conversions from float arrays of consistent shapes (internal, hot path)."""
         obj = object.__new__(cls)
         for name, value in (("A", A), ("B", B), ("C", C), ("D", D), ("dt", dt),
@@ -127,7 +127,7 @@ class StateSpaceModel:
             AkB = self.A @ AkB
         return out
 
-    def to_physical(self, max_condition: float = 1e8) -> "StateSpaceModel":
+    def to_physical(self, max_condition: float = 1e8) -> StateSpaceModel:
         """Change coordinates with ``T = C`` so that the new ``C`` is the identity.
 
         With as many outputs as states (``n == l``; the EDWM measures both states ``i`` and

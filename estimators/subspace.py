@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from .validation import check_beta, check_io_arrays, check_memory, check_orders
 from .statespace import StateSpaceModel
 from .subspace_core import (
     RCOND_TOL,
@@ -35,6 +34,7 @@ from .subspace_core import (
     extract_model,
     hankel_moments,
 )
+from .validation import check_beta, check_io_arrays, check_memory, check_orders
 
 __all__ = ["n4sid", "RecursiveN4SID", "StateSpaceModel", "batch_compression"]
 

@@ -22,9 +22,10 @@ Outside pytest, :func:`run_mil` does the same and returns a :class:`MilResult`;
 from __future__ import annotations
 
 import os
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import pandas as pd
 
@@ -62,7 +63,7 @@ class MilResult:
     outcome: RunOutcome
 
     @classmethod
-    def from_run_dir(cls, run_dir: str | os.PathLike[str]) -> "MilResult":
+    def from_run_dir(cls, run_dir: str | os.PathLike[str]) -> MilResult:
         """Read an existing run directory (rebuilding its report and verdicts)."""
         outcome = finish_run(run_dir)
         path = Path(run_dir)
@@ -228,7 +229,7 @@ def run_mil(config: str | os.PathLike[str] | None = None, *, reports_dir: str | 
     -------
     MilResult
     """
-    from .campaign import run_campaign   # the campaign is imported on use
+    from .campaign import run_campaign  # the campaign is imported on use
     from .cli.run import load_campaign  # the configuration and its criteria, checked
 
     cfg = load_campaign(config, quick=quick)

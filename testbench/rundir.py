@@ -161,7 +161,7 @@ class run_dir_lock:
         self.path = Path(run_dir) / ".lock"
         self._fh: Any = None
 
-    def __enter__(self) -> "run_dir_lock":
+    def __enter__(self) -> run_dir_lock:
         try:
             import fcntl
         except ImportError:  # pragma: no cover - not POSIX
@@ -627,7 +627,7 @@ def _read_metrics_csv(path: Path) -> pd.DataFrame:
     return pd.read_csv(path, keep_default_na=False, na_values=[""])
 
 
-def metrics_tables_problem(run: "RunData") -> str | None:
+def metrics_tables_problem(run: RunData) -> str | None:
     """What is wrong when ``metrics.csv`` does not hold the table of ``metrics.parquet`` (both
     are written from one table, the CSV with 17 significant digits, which round-trips float64
     exactly), or None."""

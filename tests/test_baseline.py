@@ -13,12 +13,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-
 from html_structure import parse
 from report_fixtures import MARKUP, FixtureSpec, write_run
+
 from testbench.cli import main as fxbench
-from testbench.report.baseline import (CHANGE_COLUMNS, NotComparableError, compare_runs,
-                                       config_differences)
+from testbench.report.baseline import CHANGE_COLUMNS, NotComparableError, compare_runs, config_differences
 from testbench.report.finish import finish_comparison
 from testbench.rundir import load_run
 

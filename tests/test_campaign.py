@@ -18,11 +18,11 @@ from tiny_campaign import TINY_CELLS, write_tiny_campaign
 from testbench.campaign import CampaignInterrupted, ConfigError, load_config, run_campaign
 from testbench.campaign import cells as cells_mod
 from testbench.campaign.search_space import check_space
+from testbench.scenarios import load_scenario
+from testbench.signals import WHEELS
 from testbench.sim.disturbances import DisturbanceCase
 from testbench.sim.loop import simulate
-from testbench.scenarios import load_scenario
 from testbench.sim.sensors import SensorSpec
-from testbench.signals import WHEELS
 
 
 @pytest.fixture(scope="module")
@@ -324,7 +324,6 @@ def test_model_based_observer_on_clean_dyno_follows_observer_theory():
     the ramp lag of a type-1 loop: e = -(1/|p1| + 1/|p2|) dFx/dt for the classic observer
     (poles p1, p2 of the force pair); the improved PIO removes most of that lag."""
     from estimators.observer import DEFAULT_POLES
-
     from testbench.campaign.methods import build_estimator, nominal_params
     from testbench.exporter import ensure_fmu
     from testbench.plant import Plant
@@ -525,8 +524,8 @@ def test_dyno_fmu_without_t_load_input_names_the_signal_and_the_scenario_key(tmp
     excitation and refuses, with a message naming the signal and ``load_excitation``, a run
     that commands it."""
     from testbench.exporter import ensure_fmu
-    from testbench.sim.loop import CellError
     from testbench.plant import Plant
+    from testbench.sim.loop import CellError
 
     fmu = ensure_fmu("ChassisDynamometer")
     mapping = tmp_path / "dyno_without_t_load.toml"
@@ -563,8 +562,8 @@ def test_plant_without_a_recorded_output_names_the_signal(tmp_path):
     """An identification run records the dynamometer's force sensor: a map without
     ``Fx_sensor`` is refused before the run starts, naming the signal."""
     from testbench.exporter import ensure_fmu
-    from testbench.sim.loop import CellError
     from testbench.plant import Plant
+    from testbench.sim.loop import CellError
 
     fmu = ensure_fmu("ChassisDynamometer")
     mapping = tmp_path / "dyno_without_fx_sensor.toml"

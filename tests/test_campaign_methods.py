@@ -6,10 +6,14 @@ import numpy as np
 import pytest
 
 from estimators.pipeline import (
-    IDENTIFIER_KEYWORDS, METHODS, REGRESSION_OPTIONS, SUBSPACE_DEFAULTS, identify, make_estimator,
+    IDENTIFIER_KEYWORDS,
+    METHODS,
+    REGRESSION_OPTIONS,
+    SUBSPACE_DEFAULTS,
+    identify,
+    make_estimator,
 )
 from estimators.recursive import _OPTION_DEFAULTS
-
 from testbench.campaign.methods import split_hyper
 
 

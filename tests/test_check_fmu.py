@@ -13,10 +13,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from testbench.cli import check_fmu
 from third_party_fmus import build_fmus, fmus  # noqa: F401  (fmus: session fixture)
 
+from testbench.cli import check_fmu
 
 
 def run(argv: list[str], capsys) -> tuple[int, str, str]:

@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-
 from tiny_campaign import TINY_CELLS, write_tiny_campaign
 
 from testbench.cli import main as cli_main

@@ -20,8 +20,8 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-
 from tiny_campaign import TINY_CELLS, write_tiny_campaign
+
 from testbench.campaign import load_config, run_campaign
 from testbench.campaign.cells import numeric_threads
 

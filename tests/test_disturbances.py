@@ -7,7 +7,15 @@ import math
 import numpy as np
 import pytest
 
-from testbench.sim.disturbances import CASES, DisturbanceCase, DisturbanceError, InterferenceParams, channel_rng, interference, make_disturbance
+from testbench.sim.disturbances import (
+    CASES,
+    DisturbanceCase,
+    DisturbanceError,
+    InterferenceParams,
+    channel_rng,
+    interference,
+    make_disturbance,
+)
 
 DT = 1e-3
 

@@ -4,9 +4,9 @@ kernels against the same kernels interpreted."""
 
 import numpy as np
 import pytest
+from est_helpers import TS, edwm_io, simulate_edwm_scalar
 from scipy.linalg import expm, logm
 
-from est_helpers import TS, edwm_io, simulate_edwm_scalar
 from estimators import _adapt_kernels as AK
 from estimators import _jit
 from estimators.edwm import EDWMParams

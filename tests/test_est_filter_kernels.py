@@ -3,8 +3,8 @@ for bit, and both equal the filters' matrix equations written independently with
 
 import numpy as np
 import pytest
-
 from est_helpers import TS
+
 from estimators import _jit
 from estimators.edwm import EDWMParams, discretize
 from estimators.kalman import FxKalmanFilter

@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
+from est_helpers import TS
 from scipy.stats import chi2
 
-from est_helpers import TS
 from estimators.edwm import EDWMParams, discretize
 from estimators.kalman import FxKalmanFilter
 

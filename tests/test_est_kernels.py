@@ -7,7 +7,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from est_helpers import (
     assert_recovers_edwm,
     batch_weights,
@@ -16,6 +15,7 @@ from est_helpers import (
     rel_err,
     simulate_lti,
 )
+
 from estimators import _jit
 from estimators.recursive import RecursiveN4SID
 from estimators.subspace_core import batch_compression, extract_model

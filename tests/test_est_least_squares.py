@@ -3,9 +3,9 @@ the common prefilter: planted parameters, batch formulas, consistency under outp
 
 import numpy as np
 import pytest
+from est_helpers import edwm_io, rel_err, simulate_lti
 from scipy.signal import butter, lfilter
 
-from est_helpers import edwm_io, rel_err, simulate_lti
 from estimators.errors import NotReadyError
 from estimators.least_squares import RecursiveIV, RecursiveLeastSquares, batch_iv, batch_ls
 from estimators.prefilter import CommonLowPass

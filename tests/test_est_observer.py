@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-
 from est_helpers import TS, simulate_edwm_scalar
+
 from estimators.edwm import EDWMParams, continuous_matrices, discretize
 from estimators.errors import ObserverDesignError
 from estimators.observer import DEFAULT_POLES, PIObserver, design_gains

@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-
 from est_helpers import TS, edwm_io, simulate_edwm_scalar
+
 from estimators.edwm import EDWMParams, continuous_matrices, discretize
 from estimators.errors import NotReadyError
 from estimators.pipeline import IDENTIFIED_METHODS, METHODS, SUBSPACE_METHODS, identify, make_estimator, zoh_integral

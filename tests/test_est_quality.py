@@ -2,11 +2,10 @@
 
 import numpy as np
 import pytest
-
 from est_helpers import simulate_edwm_scalar
+
 from estimators.edwm import EDWMParams, discretize
 from estimators.quality import identification_quality
-
 from testbench.report.figures import method_label
 from testbench.report.tables import identification_quality_table
 

@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-
 from est_helpers import TS, assert_recovers_edwm, batch_weights, edwm_io, rel_err
+
 from estimators.edwm import EDWMParams, discretize
 from estimators.errors import NotReadyError
 from estimators.recursive import RecursiveN4SID

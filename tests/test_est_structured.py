@@ -3,8 +3,8 @@ compiled == interpreted kernels, the kept moments, breaks in the data."""
 
 import numpy as np
 import pytest
-
 from est_helpers import TS, assert_recovers_edwm, batch_weights, edwm_io, rel_err
+
 from estimators import _jit, _kernels
 from estimators.errors import ModelExtractionError
 from estimators.recursive import RecursiveN4SID

@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-
 from est_helpers import edwm_io, random_stable_system, simulate_lti
+
 from estimators.errors import InsufficientExcitationError, ModelExtractionError
 from estimators.statespace import StateSpaceModel
 from estimators.subspace import n4sid

@@ -14,11 +14,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from estimator_fmu_host import FmuStepError, run_estimator_fmu
+from estimator_fmu_run import FIXED, ONLINE, est_run  # noqa: F401  (session fixture)
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
-from estimator_fmu_host import FmuStepError, run_estimator_fmu
-from estimator_fmu_run import FIXED, ONLINE, est_run  # noqa: F401  (session fixture)
 from estimators.edwm import EDWMParams, discretize
 from estimators.pipeline import identify, make_estimator
 from testbench.cli import main as fxbench

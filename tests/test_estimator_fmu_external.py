@@ -12,12 +12,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-
 from estimator_fmu_run import FIXED, est_run, write_campaign  # noqa: F401  (session fixture)
+from third_party_fmus import fmus  # noqa: F401  (session fixture)
+
 from testbench.campaign import ConfigError, load_config, run_campaign
 from testbench.cli import main as fxbench
 from testbench.signals import WHEELS
-from third_party_fmus import fmus  # noqa: F401  (session fixture)
 
 RPM = 0.10471975511965977  # rad/s per rpm
 MAPPING = f"""
@@ -165,8 +165,8 @@ def test_a_crashing_or_hanging_estimator_fmu_fails_that_method_on_that_wheel_onl
 
 
 def test_the_report_names_each_failed_estimator_fmu_with_its_cell_wheel_and_reason(bad_run, capsys):
-    from testbench.report import finish_run
     from testbench.cli.report import print_outcome
+    from testbench.report import finish_run
 
     outcome = finish_run(bad_run)
     got = {(f.cell_id, f.method, f.wheels): f.reason for f in outcome.method_failures}

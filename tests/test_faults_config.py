@@ -15,7 +15,6 @@ import zipfile
 from pathlib import Path
 
 import pytest
-
 from tiny_campaign import write_tiny_campaign
 
 from testbench.campaign import CampaignError, ConfigError, load_config, run_campaign

@@ -15,7 +15,6 @@ import textwrap
 from pathlib import Path
 
 import pytest
-
 from estimator_fmu_run import write_campaign as write_est_campaign
 from test_campaign import write_tiny_campaign
 from test_estimator_fmu_external import MAPPING

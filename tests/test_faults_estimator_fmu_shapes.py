@@ -16,7 +16,6 @@ from types import SimpleNamespace
 import numpy as np
 import pandas as pd
 import pytest
-
 from estimator_fmu_run import write_campaign
 from test_estimator_fmu_external import MAPPING
 from third_party_fmus import build_fmus, fmus  # noqa: F401  (fmus: session fixture)
@@ -78,7 +77,7 @@ def test_an_array_input_mapped_element_by_element_is_fed():
 @pytest.mark.parametrize("rtol", ["0", "1.5", "true", '"tight"'])
 def test_rtol_must_be_a_relative_tolerance(fmus, tmp_path, rtol):
     with pytest.raises(ConfigError, match=r"\[estimator_fmus.x1\].rtol: expected a relative "
-                                          rf"tolerance in \(0, 1\), e.g. 1e-8, got"):
+                                          r"tolerance in \(0, 1\), e.g. 1e-8, got"):
         _load(tmp_path, f'[estimator_fmus.x1]\nfmu = "{fmus["bad_est"]}"\nsignals = "map.toml"\n'
                         f"rtol = {rtol}\n")
 

@@ -11,15 +11,19 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-
 from est_helpers import TS, edwm_io
+
 from estimators import validation
 from estimators.edwm import EDWMParams, discretize
 from estimators.errors import DivergenceError
 from estimators.kalman import FxKalmanFilter
 from estimators.observer import PIObserver
 from estimators.pipeline import (
-    METHODS, IDENTIFIED_METHODS, OnlineIdentifier, identify, make_estimator,
+    IDENTIFIED_METHODS,
+    METHODS,
+    OnlineIdentifier,
+    identify,
+    make_estimator,
 )
 from estimators.recursive import RecursiveN4SID
 from estimators.subspace import n4sid

@@ -10,7 +10,6 @@ import re
 from pathlib import Path
 
 import pytest
-
 from tiny_campaign import write_tiny_campaign
 
 from testbench.campaign import ConfigError, load_config

@@ -6,10 +6,9 @@ from __future__ import annotations
 
 import warnings
 
-import numpy as np
 import pytest
-
 from est_helpers import TS, edwm_io
+
 from estimators.pipeline import identify
 from estimators.subspace import n4sid
 

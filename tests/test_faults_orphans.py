@@ -11,6 +11,7 @@ report); now one worker process contains it as ``--jobs N`` does.
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import signal
 import subprocess
@@ -18,10 +19,7 @@ import sys
 import time
 from pathlib import Path
 
-import json
-
 import pytest
-
 from test_campaign import TINY_CELLS, write_tiny_campaign
 
 from testbench.campaign import executors as executors_mod

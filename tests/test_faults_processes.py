@@ -20,7 +20,6 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-
 from tiny_campaign import TINY_CELLS, write_tiny_campaign
 
 from testbench.campaign import executors as executors_mod

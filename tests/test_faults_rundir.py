@@ -9,8 +9,8 @@ the ones whose files are damaged.
 from __future__ import annotations
 
 import json
-import re
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -21,7 +21,6 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-
 from tiny_campaign import TINY_CELLS, write_tiny_campaign
 
 from testbench.campaign import load_config, run_campaign

@@ -10,9 +10,18 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from testbench.report.intervals import (BETTER, NO_VERDICT, NOT_DISTINGUISHABLE, WORSE,
-                                        RatioInterval, holm, independent_ratio_interval,
-                                        mean_interval, paired_ratio_interval, ratio_verdict)
+from testbench.report.intervals import (
+    BETTER,
+    NO_VERDICT,
+    NOT_DISTINGUISHABLE,
+    WORSE,
+    RatioInterval,
+    holm,
+    independent_ratio_interval,
+    mean_interval,
+    paired_ratio_interval,
+    ratio_verdict,
+)
 
 DRAWS = 4000
 

@@ -6,7 +6,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from testbench.sim.metrics import MetricsError, cell_metrics, eigenvalue_error, error_metrics, identification_metrics, pair_eigenvalues
+from testbench.sim.metrics import (
+    MetricsError,
+    cell_metrics,
+    eigenvalue_error,
+    error_metrics,
+    identification_metrics,
+    pair_eigenvalues,
+)
 
 
 def test_error_metrics_closed_forms():

@@ -15,12 +15,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy import read_model_description
-from fmpy.validation import validate_fmu
-
 import reference_models as ref
 from exported_fmus import exported_fmus  # noqa: F401  (session fixture)
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
 from fmu_stepper import Cs3Stepper, Me3Stepper
+
+from testbench.cli import export as cli
 from testbench.exporter import (
     MODELS,
     AlgebraicLoopError,
@@ -36,10 +37,9 @@ from testbench.exporter import (
     fmu_metadata,
     fmu_source_hash,
     is_stale,
+    openmodelica,
     source_hash,
 )
-from testbench.cli import export as cli
-from testbench.exporter import openmodelica
 from testbench.exporter.sources import default_modelica_dir
 
 REAL_PACKAGE = default_modelica_dir() / "FxBench" / "package.mo"

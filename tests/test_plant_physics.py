@@ -5,12 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import scipy.linalg
-from scipy.optimize import brentq
-
 import reference_models as ref
+import scipy.linalg
 from exported_fmus import exported_fmus  # noqa: F401  (session fixture)
 from fmu_stepper import Cs3Stepper, Me3Stepper
+from scipy.optimize import brentq
 
 DT = 1e-3
 

@@ -4,10 +4,10 @@ our EDWM FMU against the exact linear solution, the Plant API contract and its e
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import textwrap
-import shutil
 import zipfile
 from pathlib import Path
 

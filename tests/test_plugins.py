@@ -16,8 +16,13 @@ import tiny_scenarios
 from estimators.edwm import EDWMParams
 from testbench.campaign import load_config, run_campaign
 from testbench.campaign.config import ConfigError
-from testbench.campaign.plugins import (PluginError, build_plugin, check_search_space, plugin_context,
-                                        plugin_search_space)
+from testbench.campaign.plugins import (
+    PluginError,
+    build_plugin,
+    check_search_space,
+    plugin_context,
+    plugin_search_space,
+)
 from testbench.signals import WHEELS
 
 PACKAGE = '''

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import io
 import re
-from pathlib import Path
 
 from tiny_campaign import TINY_CELLS, write_tiny_campaign
 

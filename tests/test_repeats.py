@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-
 from tiny_campaign import TINY_CELLS, write_tiny_campaign
+
 from testbench.campaign import ConfigError, load_config, run_campaign
 from testbench.campaign import scheduler as scheduler_mod
 from testbench.campaign.runner import cell_seed

@@ -4,10 +4,9 @@ metrics and the published values, escaping of user data, determinism, the CLI's 
 
 from __future__ import annotations
 
-import re
-
 import argparse
 import json
+import re
 import shutil
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -15,11 +14,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-
 from html_structure import parse
 from report_fixtures import MARKUP, FixtureSpec, write_run
-from testbench.report import RunDirError, finish_run
+
 from testbench.cli import report as report_cli
+from testbench.report import RunDirError, finish_run
 from testbench.report.figures import fmt_value
 from testbench.report.reference import PUBLISHED, published_table_for
 from testbench.rundir import write_csv

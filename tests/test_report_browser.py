@@ -22,15 +22,14 @@ import time
 from pathlib import Path
 from typing import Any
 
-import pytest
-
 import numpy as np
 import pandas as pd
-
+import pytest
 from report_fixtures import FixtureSpec, write_run
+
 from testbench.report import finish_run
-from testbench.report.finish import finish_comparison
 from testbench.report.figures import fmt_value
+from testbench.report.finish import finish_comparison
 
 ROOT = Path(__file__).resolve().parents[1]
 ARTIFACTS = ROOT / "test-artifacts"

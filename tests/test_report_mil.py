@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-
 from report_fixtures import FixtureSpec, write_run
+
 from testbench.mil import MilLookupError, MilResult
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -5,17 +5,16 @@ upper end."""
 
 from __future__ import annotations
 
-import re
-
 import math
+import re
 
 import numpy as np
 import pandas as pd
 import pytest
-from scipy import stats
-
 from html_structure import parse
 from report_fixtures import FixtureSpec, write_run
+from scipy import stats
+
 from testbench.report import finish_run
 from testbench.report.criteria import evaluate_criteria, parse_criteria
 from testbench.report.figures import fmt_value

@@ -8,10 +8,17 @@ import math
 import pandas as pd
 import pytest
 
-from testbench.report.statistics import run_statistics, summarise
 from testbench.report.leaderboard import picked
-from testbench.report.tuning import (case_picks, edge_hits, parse_case_key, pick_lines, picks,
-                                     tuning_records, tuning_section)
+from testbench.report.statistics import run_statistics, summarise
+from testbench.report.tuning import (
+    case_picks,
+    edge_hits,
+    parse_case_key,
+    pick_lines,
+    picks,
+    tuning_records,
+    tuning_section,
+)
 
 SPACE = {"pole_bandwidth": {"low": 2.0, "high": 2000.0, "scale": "log", "integer": False,
                             "why": "a reason"},

@@ -10,8 +10,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from testbench.sim.metrics import cell_metrics
 from testbench.rundir import AXES, METRIC_COLUMNS, RunDirError, load_run, with_axes, write_csv, write_json
+from testbench.sim.metrics import cell_metrics
 
 OLD = ["manoeuvre", "case", "method", "wheel", "metric", "value", "unit"]
 

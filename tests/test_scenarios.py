@@ -8,8 +8,17 @@ import textwrap
 import numpy as np
 import pytest
 
-from testbench.sim.driver import DriverError, DynoDriver, DynoDriverSpec, DynoSegment, PiecewiseLinear, SteeringProfile, VehicleDriver, VehicleDriverSpec
 from testbench.scenarios import ScenarioError, available_scenarios, load_scenario, parse_scenario
+from testbench.sim.driver import (
+    DriverError,
+    DynoDriver,
+    DynoDriverSpec,
+    DynoSegment,
+    PiecewiseLinear,
+    SteeringProfile,
+    VehicleDriver,
+    VehicleDriverSpec,
+)
 
 BUILTIN = ("dyno_ident", "dyno_valid", "jturn", "sine_steer")
 

@@ -11,8 +11,14 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from testbench.report.statistics import (PAIR_COLUMNS, STAT_COLUMNS, StatisticsError,
-                                         compare_methods, parse_pairs, summarise)
+from testbench.report.statistics import (
+    PAIR_COLUMNS,
+    STAT_COLUMNS,
+    StatisticsError,
+    compare_methods,
+    parse_pairs,
+    summarise,
+)
 from testbench.rundir import RunDirError
 
 

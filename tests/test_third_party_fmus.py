@@ -10,10 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from scipy.linalg import expm
-
-from testbench.plant import ParameterError, Plant
 from third_party_fmus import fmus  # noqa: F401  (session fixture)
 
+from testbench.plant import ParameterError, Plant
 
 
 def _mapping(tmp_path: Path, text: str) -> Path:

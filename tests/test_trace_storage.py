@@ -14,12 +14,11 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
-
 from test_campaign import write_tiny_campaign
+
 from testbench.campaign import ConfigError, load_config, run_campaign
 from testbench.cli import main as cli_main
-from testbench.rundir import (TRACES, content_hash, keeps_traces, load_run, parquet_bytes,
-                              run_dir_lock)
+from testbench.rundir import TRACES, content_hash, keeps_traces, load_run, parquet_bytes, run_dir_lock
 
 
 # ----------------------------------------------------------------------------- encoding

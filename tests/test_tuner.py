@@ -11,8 +11,7 @@ import pytest
 
 from estimators.edwm import EDWMParams
 from estimators.pipeline import make_estimator
-from testbench.campaign.search_space import (KNOBS, Knob, SpaceError, check_space, default_space,
-                                             hyperparameters)
+from testbench.campaign.search_space import KNOBS, Knob, SpaceError, check_space, default_space, hyperparameters
 from testbench.campaign.tuner import tune, tuner_seed
 
 SHARED = {k: KNOBS[k] for k in ("memory_time", "pole_bandwidth", "kp_scale")}

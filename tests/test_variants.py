@@ -11,10 +11,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from tiny_campaign import write_tiny_campaign
 
 from estimators.edwm import EDWMParams, discrete_eigenvalues
-
-from tiny_campaign import write_tiny_campaign
 from testbench.campaign import CampaignError, ConfigError, load_config, run_campaign
 from testbench.campaign import scheduler as scheduler_mod
 

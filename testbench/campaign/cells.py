@@ -21,21 +21,20 @@ import pandas as pd
 
 from estimators.edwm import EDWMParams
 
-from ..sim.disturbances import DisturbanceCase
 from ..estimator_fmu.external import run_estimator_fmus
 from ..estimator_fmu.record import entry_of as estimator_entry
 from ..estimator_fmu.record import record_of as estimator_record
-from ..sim.loop import CellError, simulate
-from ..sim.replay import replay
-from ..sim.metrics import TABLE_COLUMNS, cell_metrics, identification_metrics
-from ..sim.tracking_metrics import tracking_metrics
-from ..rundir import (CELL_METRICS_FILE, ESTIMATORS_FILE, TRACES_FILE, estimate_columns, json_bytes,
-                      parquet_bytes)
+from ..rundir import CELL_METRICS_FILE, ESTIMATORS_FILE, TRACES_FILE, estimate_columns, json_bytes, parquet_bytes
 from ..scenarios import Scenario
+from ..sim.disturbances import DisturbanceCase
+from ..sim.loop import CellError, simulate
+from ..sim.metrics import TABLE_COLUMNS, cell_metrics, identification_metrics
+from ..sim.replay import replay
+from ..sim.tracking_metrics import tracking_metrics
 from .identification import eigen_tracks, measured_data, tune_and_fit
-from .tracking import memory_sweep, tracking_tracks
 from .methods import build_estimator, fit_identification, split_hyper
 from .plugins import plugin_context
+from .tracking import memory_sweep, tracking_tracks
 
 __all__ = ["CellTask", "CellOutcome", "execute_cell", "failed_outcome", "cell_id_of", "ident_spec_of", "refit",
            "metrics_of", "encode_files"]

@@ -57,17 +57,18 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any
 
 from estimators.pipeline import METHODS
 
-from ..sim.disturbances import CASES, DisturbanceCase, DisturbanceError, InterferenceParams
 from ..estimator_fmu.external import read_estimator_fmus
 from ..plant.lockstep import SOLVERS
 from ..rundir import TRACE_PRECISIONS, TRACES, TRACES_DEFAULT
 from ..scenarios import Scenario, ScenarioError, available_scenarios, load_scenario
+from ..sim.disturbances import CASES, DisturbanceCase, DisturbanceError, InterferenceParams
 from ..tomlfile import read_toml
 from .plugins import plugin_search_space, read_plugins
 from .search_space import SpaceError, check_space, default_space, hyperparameters

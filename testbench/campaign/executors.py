@@ -15,9 +15,9 @@ import concurrent.futures as cf
 import multiprocessing
 import os
 import pickle
-import signal
 import queue as queue_mod
 import shutil
+import signal
 import sys
 import tempfile
 import time
@@ -306,7 +306,7 @@ def probe_scheduler(address: str, timeout: float | None = None) -> None:
             sock.settimeout(max(0.01, deadline - time.monotonic()))
             try:
                 chunk = sock.recv(16 - len(got))
-            except socket.timeout:
+            except TimeoutError:
                 break
             except OSError as exc:
                 raise ExecutorError(f"--scheduler {address!r}: the connection failed ({exc}); "

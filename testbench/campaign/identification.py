@@ -42,8 +42,8 @@ import pandas as pd
 
 from estimators.edwm import EDWMParams, discrete_eigenvalues, discretize
 from estimators.noise import residual_noise_std
-from estimators.quality import identification_quality
 from estimators.pipeline import IDENTIFIED_METHODS
+from estimators.quality import identification_quality
 
 from ..sim.loop import CellError
 from .methods import build_estimator, fit_identification, split_hyper

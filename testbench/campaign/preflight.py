@@ -28,8 +28,8 @@ from estimators.hyperparameters import check_hyperparameters
 from estimators.pipeline import IDENTIFIED_METHODS, METHODS
 from estimators.validation import format_bytes, machine_memory
 
-from ..sim.loop import CellError, SignalLayout, check_scenario_signals
 from ..scenarios import Scenario
+from ..sim.loop import CellError, SignalLayout, check_scenario_signals
 from .cells import CellTask
 from .config import CampaignConfig
 from .methods import nominal_params, split_hyper

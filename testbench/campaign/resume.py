@@ -20,10 +20,18 @@ from __future__ import annotations
 from collections.abc import Mapping
 from pathlib import Path
 
+from ..rundir import (
+    CELL_METRICS_FILE,
+    TRACES_FILE,
+    RunDirError,
+    cell_dir,
+    config_as_run,
+    file_hash,
+    read_json,
+    read_parquet,
+)
 from ..sim.loop import SignalLayout
 from ..sim.metrics import TABLE_COLUMNS
-from ..rundir import (CELL_METRICS_FILE, TRACES_FILE, RunDirError, cell_dir, config_as_run, file_hash,
-                      read_json, read_parquet)
 from .cells import CellTask, metrics_of
 
 __all__ = ["check_same_campaign", "verify_finished"]

@@ -40,25 +40,33 @@ import pandas as pd
 
 from estimators.edwm import EDWMParams
 
-from ..sim.disturbances import DisturbanceCase
-from ..sim.metrics import TABLE_COLUMNS
 from ..rundir import (
-    RunDirError,
-    run_dir_lock,
-    atomic_write_text,
     CELL_METRICS_FILE,
+    RunDirError,
+    atomic_write_text,
     cell_dir,
     keeps_traces,
     new_run_dir,
     read_json,
     read_parquet,
+    run_dir_lock,
     write_csv,
     write_json,
     write_parquet,
 )
 from ..scenarios import Scenario
-from .cells import (NUMERIC_THREADS, CellTask, cell_id_of, ident_spec_of, metrics_of, numeric_threads,
-                    replay_training, training_hash)
+from ..sim.disturbances import DisturbanceCase
+from ..sim.metrics import TABLE_COLUMNS
+from .cells import (
+    NUMERIC_THREADS,
+    CellTask,
+    cell_id_of,
+    ident_spec_of,
+    metrics_of,
+    numeric_threads,
+    replay_training,
+    training_hash,
+)
 from .config import CampaignConfig, ConfigError, load_config
 from .executors import make_executor
 from .identification import tuning_record

@@ -19,8 +19,15 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from ..rundir import (ESTIMATORS_FILE, atomic_write_bytes, atomic_write_text, cell_dir, content_hash,
-                      write_json, write_parquet)
+from ..rundir import (
+    ESTIMATORS_FILE,
+    atomic_write_bytes,
+    atomic_write_text,
+    cell_dir,
+    content_hash,
+    write_json,
+    write_parquet,
+)
 from .cells import CellOutcome, CellTask, execute_cell, failed_outcome
 from .progress import CellProgress
 

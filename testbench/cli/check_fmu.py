@@ -21,8 +21,9 @@ import argparse
 import io
 import math
 import sys
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable, TextIO
+from typing import Any, TextIO
 
 from testbench.plant.errors import (
     FMUFileError,
@@ -33,7 +34,6 @@ from testbench.plant.errors import (
 from testbench.plant.fmu_file import binary_platforms, read_fmu_description
 from testbench.plant.isolation import IsolationTimeout, run_isolated
 from testbench.plant.lockstep import SOLVERS, Plant
-from testbench.plant.variables import dimensions, n_elements
 from testbench.plant.signal_map import (
     MappingError,
     SignalMap,
@@ -43,6 +43,7 @@ from testbench.plant.signal_map import (
     plant_kind_of,
     resolve,
 )
+from testbench.plant.variables import dimensions, n_elements
 
 DEFAULT_STOP_TIME = 0.1  # s, unless the FMU's default experiment stops earlier
 DEFAULT_STEP = 1e-3  # s, unless the FMU's default experiment says otherwise

@@ -8,12 +8,12 @@ import sys
 from pathlib import Path
 from typing import TextIO
 
-from ..rundir import RunDirError
 from ..report.baseline import DEFAULT_TOLERANCE, NotComparableError
 from ..report.criteria import METRICS
 from ..report.finish import COMPARE_DIR, ComparisonOutcome, UnfinishedRunError, finish_comparison
 from ..report.junit import change_message
 from ..report.statistics import StatisticsError
+from ..rundir import RunDirError
 
 EPILOG = f"""\
 Per manoeuvre, case, variant, method and metric (mean over the wheels): the relative change

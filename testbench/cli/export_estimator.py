@@ -11,10 +11,10 @@ import re
 import sys
 from pathlib import Path
 
-from ..rundir import RunDirError
 from ..estimator_fmu.build import EstimatorFmuError, build_fmu
 from ..estimator_fmu.model import KINDS
 from ..estimator_fmu.record import SelectionError, select_model
+from ..rundir import RunDirError
 
 __all__ = ["configure_parser", "main", "default_path"]
 

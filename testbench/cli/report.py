@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from typing import Collection, Mapping, TextIO
+from collections.abc import Collection
+from typing import TextIO
 
 from ..report.criteria import CriteriaError
 from ..report.failures import failed_keys, failure_lines

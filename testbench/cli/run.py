@@ -177,9 +177,9 @@ def main(args: argparse.Namespace) -> int:
     from ..campaign import CampaignError, CampaignInterrupted, run_campaign
     from ..campaign.executors import ExecutorError
     from ..report import CriteriaError, finish_run
-    from .report import exit_code, print_outcome, summary_lines
     from ..report.failures import failed_keys
     from ..rundir import RunDirError, read_json
+    from .report import exit_code, print_outcome, summary_lines
 
     if args.jobs is not None and args.jobs < 1:
         return _error(f"--jobs must be >= 1, got {args.jobs}")

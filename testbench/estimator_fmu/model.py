@@ -194,7 +194,7 @@ class EstimatorModel:
         }
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "EstimatorModel":
+    def from_dict(cls, data: dict[str, Any]) -> EstimatorModel:
         """Inverse of :meth:`to_dict` (ValueError on a malformed record)."""
         try:
             return cls(data["method"], data["kind"], data["Ts"], dict(data["values"]),

@@ -20,9 +20,9 @@ import time
 import zipfile
 from pathlib import Path
 
-from .fmi2 import fmi3_to_fmi2, sha256_of, wrapped_from
 from .build import zip_fmu
 from .errors import ExportError, UnknownModelError
+from .fmi2 import fmi3_to_fmi2, sha256_of, wrapped_from
 from .sources import PACKAGE, default_fmu_dir, default_modelica_dir, parse_sources, source_hash
 
 #: The plant models of package FxBench that the testbench exports.

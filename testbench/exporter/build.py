@@ -17,9 +17,9 @@ import os
 import shutil
 import subprocess
 import zipfile
+from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
-from typing import Mapping
 
 from ..atomicfile import temporary_beside
 from .errors import BackendUnavailableError, CompileError

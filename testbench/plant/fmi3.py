@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import ctypes
 import math
+from collections.abc import Callable, Sequence
 from ctypes import byref, c_bool, c_double, c_void_p
-from typing import Any, Callable, Sequence
+from typing import Any
 
 from testbench.plant.errors import FMIStatusError
 from testbench.plant.fmi_calls import DiscreteUpdate, FmiCalls, RealAccess

@@ -19,9 +19,10 @@ import ctypes
 import importlib
 import math
 from collections import deque
-from pathlib import Path
+from collections.abc import Callable, Iterable, Sequence
 from ctypes import c_double, c_int, c_uint, c_void_p
-from typing import Any, Callable, ClassVar, Iterable, NamedTuple, Sequence
+from pathlib import Path
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 

@@ -62,9 +62,9 @@ class CVodeIntegrator:
 
     def __init__(self, model: ModelExchangeModel, t0: float, rtol: float, max_num_steps: int):
         from fmpy.sundials import (
-            N_VNew_Serial,
             NV_DATA_S,
             SUN_COMM_NULL,
+            N_VNew_Serial,
             SUNContext,
             SUNContext_Create,
             SUNContext_PushErrHandler,

@@ -20,7 +20,8 @@ import shutil
 import signal
 import tempfile
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from testbench.lifeline import die_with_parent, started_here
 from testbench.plant.errors import PlantError

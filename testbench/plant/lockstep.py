@@ -36,17 +36,18 @@ from __future__ import annotations
 import difflib
 import math
 import shutil
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
 from testbench.plant.errors import (
+    FMIStatusError,
     FMUFileError,
     FMUPlatformError,
     IntegrationError,
-    FMIStatusError,
     PlantStateError,
 )
 from testbench.plant.fmi2 import Fmi2Calls
@@ -141,7 +142,7 @@ class _Layout:
     direct: bool
 
     @classmethod
-    def of(cls, refs: list[VariableElement], label: str) -> "_Layout":
+    def of(cls, refs: list[VariableElement], label: str) -> _Layout:
         if any(r.variable.type == "Float32" for r in refs):
             raise MappingError(f"{label}: Float32 signals are not supported; map Float64 variables")
         variables: list[Any] = []
@@ -212,7 +213,7 @@ class Plant:
         max_num_steps: int = 5000,
         instance_name: str | None = None,
         directional_derivatives: bool = True,
-    ) -> "Plant":
+    ) -> Plant:
         """Load an FMU and prepare it for lockstep stepping (call :meth:`reset` next).
 
         Parameters
@@ -630,7 +631,7 @@ class Plant:
         finally:
             self._remove_files()
 
-    def __enter__(self) -> "Plant":
+    def __enter__(self) -> Plant:
         return self
 
     def __exit__(self, *exc: Any) -> None:

@@ -8,8 +8,9 @@ arrays (:func:`testbench.plant.fmi_calls.real_buffer`).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 

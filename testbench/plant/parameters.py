@@ -9,14 +9,14 @@ from __future__ import annotations
 
 import difflib
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
 from testbench.plant.errors import ParameterError
-from testbench.plant.variables import dimensions, element_names, n_elements, split_element
-from testbench.plant.variables import start_values
+from testbench.plant.variables import dimensions, element_names, n_elements, split_element, start_values
 
 __all__ = ["StartValue", "validate_start_values"]
 

@@ -24,9 +24,10 @@ from __future__ import annotations
 import difflib
 import math
 import re
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any
 
 from testbench.plant.variables import element_names, n_elements, split_element
 from testbench.signals import PLANT_SIGNALS

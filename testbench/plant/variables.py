@@ -9,7 +9,8 @@ scalars only (shape ``()``: one element).
 from __future__ import annotations
 
 import re
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 

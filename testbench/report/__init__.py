@@ -4,9 +4,9 @@
 (contract in docs/architecture.md; user documentation in docs/report.md).
 """
 
+from ..rundir import RunData, RunDirError, load_run
 from .criteria import METRICS, Check, CriteriaError, Criterion, evaluate_criteria, parse_criteria
 from .finish import RunOutcome, finish_run
-from ..rundir import RunData, RunDirError, load_run
 
 __all__ = [
     "finish_run", "RunOutcome", "load_run", "RunData", "RunDirError", "parse_criteria",

@@ -34,9 +34,10 @@ Pure logic on two :class:`~testbench.rundir.RunData`; reading and writing is the
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any
 
 import numpy as np
 import pandas as pd

@@ -6,7 +6,7 @@ and of the run overlaid on demand; deterministic for given run directories.
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 

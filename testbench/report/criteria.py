@@ -41,14 +41,15 @@ the names that do occur, so that the report is still written and CI still gates.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any, Iterable, Sequence
+from typing import Any
 
 import pandas as pd
 
-from ..sim.metrics import METRIC_UNITS
 from ..rundir import CellStatus
 from ..signals import WHEELS
+from ..sim.metrics import METRIC_UNITS
 from .statistics import NOMINAL, RunStatistics, compare_methods, run_statistics
 
 _DESCRIPTIONS = {

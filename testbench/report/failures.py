@@ -11,8 +11,8 @@ a failed method is never shown as merely absent or as a number that diverged.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Iterable, Sequence
 
 from ..rundir import RunData
 from ..signals import WHEELS

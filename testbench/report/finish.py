@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Sequence
 
 from ..rundir import (
     CELL_METRICS_FILE,
@@ -27,9 +27,9 @@ from .baseline_html import render_comparison
 from .criteria import Check, evaluate_criteria, parse_criteria
 from .failures import MethodFailure, method_failures
 from .html import render_pages
-from .tables import FINITE_METRICS
 from .junit import baseline_junit_xml, change_message, criteria_json, junit_xml
 from .statistics import RunStatistics, StatisticsError, run_statistics
+from .tables import FINITE_METRICS
 from .tuning import case_picks
 
 #: folder of a run directory that holds its comparison with a baseline

@@ -10,25 +10,37 @@ from __future__ import annotations
 
 import hashlib
 import re
-from typing import Mapping, Sequence
+from collections.abc import Sequence
 
 from .. import __version__
 from ..rundir import CellStatus, RunData, traces_kept
 from .criteria import Check
 from .failures import failed_keys, failures_table, method_failures
-from .figures import (eigen_figure, fmt_value, fx_figure, method_label, trace_layout,
-                      zoom_window)
+from .figures import eigen_figure, fmt_value, fx_figure, method_label, trace_layout, zoom_window
 from .intervals import BETTER, NO_VERDICT, NOT_DISTINGUISHABLE, WORSE
+from .leaderboard import Pick
 from .reference import CITATION_FULL, published_table_for
 from .statistics import NOMINAL, RunStatistics
-from .leaderboard import Pick
 from .summary_chart import summary_picture
 from .svg import esc
+from .tables import (
+    case_label,
+    cells_table,
+    criteria_table,
+    eig_error_table,
+    hyperparameter_table,
+    identification_quality_table,
+    interval_text,
+    non_finite,
+    order_cases,
+    ratio_overview,
+    summary_table,
+    value_html,
+    variant_label,
+    wheel_table,
+)
 from .tracking import tracking_section
 from .tuning import tuning_section
-from .tables import (case_label, cells_table, criteria_table, eig_error_table,
-                     hyperparameter_table, identification_quality_table, interval_text, non_finite, order_cases,
-                     ratio_overview, summary_table, value_html, variant_label, wheel_table)
 
 #: separator of facts on one line
 SEP = " \u00b7 "

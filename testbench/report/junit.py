@@ -11,7 +11,8 @@ from __future__ import annotations
 import json
 import re
 import xml.etree.ElementTree as ET
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 from .baseline import BaselineComparison, CellChange
 from .criteria import Check

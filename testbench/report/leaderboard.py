@@ -18,7 +18,7 @@ wheels), so further metric rows in the table change nothing here.
 from __future__ import annotations
 
 import math
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 import pandas as pd

@@ -16,8 +16,9 @@ is read as variant ``"nominal"``, repeat 0 (:func:`testbench.rundir.with_axes`).
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Iterator, Sequence
+from typing import Any
 
 import numpy as np
 import pandas as pd

@@ -12,7 +12,7 @@ Inline SVG and HTML only: drawn by the browser as the page is parsed, no script,
 from __future__ import annotations
 
 import math
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 import pandas as pd

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import html
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 
@@ -256,7 +256,7 @@ def _path(line: Line, panel: Panel, buckets: int) -> str:
 def _panel(panel: Panel, clip_id: str, per_px: float = 1.0) -> str:
     (x0, x1), (y0, y1) = panel.xlim, panel.ylim
     L, T, W, H = panel.left, panel.top, panel.width, panel.height
-    out = [f'<g class="panel">',
+    out = ['<g class="panel">',
            f'<clipPath id="{esc(clip_id)}"><rect x="{_num(L)}" y="{_num(T)}" '
            f'width="{_num(W)}" height="{_num(H)}"/></clipPath>',
            f'<rect x="{_num(L)}" y="{_num(T)}" width="{_num(W)}" height="{_num(H)}" '

@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import json
 import math
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import pandas as pd
 
-from ..sim.disturbances import CASES
 from ..rundir import RunData
 from ..signals import WHEELS
+from ..sim.disturbances import CASES
 from .criteria import METRICS, Check
 from .failures import MethodFailure, failed_keys, method_failures
 from .figures import fmt_value, method_label, order_methods

@@ -35,9 +35,9 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from ..signals import WHEELS
 from ..sim.driver import DriverError, DynoDriverSpec, DynoSegment, SteeringProfile, VehicleDriverSpec, as_points
 from ..sim.sensors import SensorError, SensorSpec
-from ..signals import WHEELS
 from ..tomlfile import read_toml
 from .tracking import read_tracking
 
@@ -162,7 +162,7 @@ class Scenario:
         """Number of samples of one run."""
         return int(round(segment.duration / self.dt))
 
-    def quick_version(self) -> "Scenario":
+    def quick_version(self) -> Scenario:
         """The shorter scenario of ``--quick`` (``[quick]`` table; unchanged when absent, and for
         a recorded log)."""
         if self.recorded is not None:

@@ -443,10 +443,17 @@ def parse_recorded(path: Path, data: Mapping[str, Any]) -> Any:
     testbench.scenarios.ScenarioError
         Every problem of the file and of the log.
     """
-    from . import (PLANTS, Scenario, ScenarioError, _read_plant_parameters, _read_references,
-                   _timing_problems, _typed_keys)
     from ..sim.driver import DynoSegment
     from ..sim.sensors import SensorSpec
+    from . import (
+        PLANTS,
+        Scenario,
+        ScenarioError,
+        _read_plant_parameters,
+        _read_references,
+        _timing_problems,
+        _typed_keys,
+    )
 
     where = str(path)
     problems: list[str] = []

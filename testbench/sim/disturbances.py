@@ -112,7 +112,7 @@ class InterferenceParams:
             )
 
     @classmethod
-    def from_mapping(cls, data: Mapping[str, float], where: str = "interference") -> "InterferenceParams":
+    def from_mapping(cls, data: Mapping[str, float], where: str = "interference") -> InterferenceParams:
         """Build from a TOML table, rejecting unknown keys (the error lists the valid ones) and
         values that are not numbers (the error names the key)."""
         if not isinstance(data, Mapping):

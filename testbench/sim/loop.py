@@ -37,9 +37,9 @@ from typing import Any, Protocol
 import numpy as np
 import pandas as pd
 
+from ..scenarios import Scenario
 from .disturbances import DisturbanceCase, make_disturbance
 from .driver import DynoDriver, VehicleDriver
-from ..scenarios import Scenario
 
 __all__ = ["CellError", "Estimator", "LoopProfile", "SignalLayout", "check_scenario_signals", "simulate"]
 
@@ -185,7 +185,7 @@ class SignalLayout:
     VEHICLE_OUTPUTS = ("vx", "vy", "yaw_rate")
 
     @classmethod
-    def of(cls, scenario: Scenario) -> "SignalLayout":
+    def of(cls, scenario: Scenario) -> SignalLayout:
         """The layout of ``scenario``'s plant."""
         return cls(tuple(scenario.wheels), scenario.plant == "Vehicle4WIDEV",
                    scenario.kind in ("identification", "tracking"))

@@ -29,9 +29,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ..scenarios import Scenario
 from .disturbances import DisturbanceCase, make_disturbance
 from .loop import CellError, EstimatorBuilder, SignalLayout, _channels, _segment_seed
-from ..scenarios import Scenario
 
 __all__ = ["replay"]
 

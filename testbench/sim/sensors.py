@@ -238,7 +238,7 @@ class SensorSpec:
     speed_timer_tick: float = 1e-6
 
     @classmethod
-    def from_mapping(cls, data: Mapping[str, object], where: str = "[sensors]") -> "SensorSpec":
+    def from_mapping(cls, data: Mapping[str, object], where: str = "[sensors]") -> SensorSpec:
         """Build from a TOML table; an unknown key is an error listing the valid keys."""
         valid = set(cls.__dataclass_fields__)
         unknown = sorted(set(data) - valid)
@@ -257,7 +257,7 @@ class SensorSpec:
         spec.build(1e-3, ["FL"])  # validate every parameter now, at the boundary
         return spec
 
-    def build(self, dt: float, wheels: list[str]) -> "SensorSet":
+    def build(self, dt: float, wheels: list[str]) -> SensorSet:
         """Fresh sensor instances for one run at sample time ``dt`` [s]."""
         return SensorSet(
             voltage=QuantisedSensor(self.voltage_lsb, self.voltage_full_scale),
