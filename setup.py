@@ -25,8 +25,9 @@ class BuildPyWithModelica(build_py):
             return
         files = sorted(MODELICA_DIR.rglob("*.mo"))
         if not files:
-            raise SystemExit(f"fxbench build: no .mo file below {MODELICA_DIR}: the wheel would "
-                             f"not build the plant FMUs")
+            raise SystemExit(
+                f"fxbench build: no .mo file below {MODELICA_DIR}: the wheel would not build the plant FMUs"
+            )
         dest = Path(self.build_lib, *PACKAGED)
         for path in files:
             target = dest / path.relative_to(MODELICA_DIR)

@@ -36,18 +36,23 @@ def _children_cpu() -> float:
     return ru.ru_utime + ru.ru_stime
 
 
-def run_once(config: str | None, quick: bool, jobs: int,
-             keep: str | None = None) -> tuple[float, dict[str, Any], int]:
+def run_once(config: str | None, quick: bool, jobs: int, keep: str | None = None) -> tuple[float, dict[str, Any], int]:
     """One ``fxbench run``: (wall time [s], cell wall time summed per kind [s], the run's CPU
     time [s] as ``"cpu"`` and the SHA-256 of its metrics.csv as ``"metrics"``, exit code);
     ``keep``: a folder the run directory is made in and left (default: a temporary one)."""
     if keep:
         os.makedirs(keep, exist_ok=True)
-    where = (contextlib.nullcontext(tempfile.mkdtemp(dir=keep, prefix=f"jobs{jobs}-")) if keep
-             else tempfile.TemporaryDirectory())
+    where = (
+        contextlib.nullcontext(tempfile.mkdtemp(dir=keep, prefix=f"jobs{jobs}-"))
+        if keep
+        else tempfile.TemporaryDirectory()
+    )
     with where as tmp:
-        cmd = [sys.executable, "-m", "testbench.cli", "run", "--jobs", str(jobs), "--no-progress",
-               "--reports-dir", tmp] + (["--quick"] if quick else []) + ([config] if config else [])
+        cmd = (
+            [sys.executable, "-m", "testbench.cli", "run", "--jobs", str(jobs), "--no-progress", "--reports-dir", tmp]
+            + (["--quick"] if quick else [])
+            + ([config] if config else [])
+        )
         cpu0 = _children_cpu()
         t0 = time.perf_counter()
         res = subprocess.run(cmd, capture_output=True, text=True)
@@ -69,8 +74,9 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="the --quick campaign")
     ap.add_argument("--runs", type=int, default=1, help="runs per job count (median printed)")
     ap.add_argument("--jobs", type=int, nargs="+", default=[1, 2], help="job counts to time")
-    ap.add_argument("--keep", metavar="DIR", default=None,
-                    help="make the run directories in DIR and keep them (default: deleted)")
+    ap.add_argument(
+        "--keep", metavar="DIR", default=None, help="make the run directories in DIR and keep them (default: deleted)"
+    )
     a = ap.parse_args()
     label = (a.config or "default campaign") + (" --quick" if a.quick else "")
     medians = {}
@@ -80,11 +86,14 @@ def main() -> None:
             load0 = os.getloadavg()[0]
             wall, work, code = run_once(a.config, a.quick, jobs, a.keep)
             walls.append(wall)
-            print(f"{label}, --jobs {jobs}: {wall:6.1f} s wall (exit {code}); cells' own wall time: "
-                  f"identification {work.get('identification', 0):.1f} s, validation "
-                  f"{work.get('validation', 0):.1f} s; CPU {work['cpu']:.1f} s; load average "
-                  f"{load0:.2f} before, {os.getloadavg()[0]:.2f} after; metrics.csv sha256 "
-                  f"{work['metrics']}", flush=True)
+            print(
+                f"{label}, --jobs {jobs}: {wall:6.1f} s wall (exit {code}); cells' own wall time: "
+                f"identification {work.get('identification', 0):.1f} s, validation "
+                f"{work.get('validation', 0):.1f} s; CPU {work['cpu']:.1f} s; load average "
+                f"{load0:.2f} before, {os.getloadavg()[0]:.2f} after; metrics.csv sha256 "
+                f"{work['metrics']}",
+                flush=True,
+            )
         medians[jobs] = statistics.median(walls)
         print(f"  median over {a.runs} run(s), --jobs {jobs}: {medians[jobs]:.1f} s", flush=True)
     if 1 in medians:

@@ -40,8 +40,7 @@ def data(noise: float, seed: int = 0):
     rng = np.random.default_rng(seed)
     d1 = discretize(EDWMParams(), TS)
     d2 = discretize(EDWMParams(R=0.5, b=0.2), TS)
-    u = np.column_stack([100 + 20 * np.sign(rng.standard_normal(N)),
-                         600 + 200 * rng.standard_normal(N)])
+    u = np.column_stack([100 + 20 * np.sign(rng.standard_normal(N)), 600 + 200 * rng.standard_normal(N)])
     x = np.zeros(2)
     y = np.empty((N, 2))
     for t in range(N):
@@ -66,15 +65,14 @@ def run(name: str, cfg: dict, u, y, ev1, ev2, tol: float):
     bad = np.nonzero(~(after < tol))[0]
     delay = (bad[-1] + 1) if bad.size else 0
     delay_txt = f"{delay:6d}" if delay < len(after) else "   >" + str(len(after))
-    return delay_txt, np.nanmean(err[K0 + (N - K0) // 2:])
+    return delay_txt, np.nanmean(err[K0 + (N - K0) // 2 :])
 
 
 def main() -> int:
     print(f"jump at sample {K0} of {N}; block_rows={ROWS}, window={WINDOW}, model every 10 samples")
     for noise, tol in ((0.0, 1e-6), (0.01, 5e-3)):
         u, y, ev1, ev2 = data(noise)
-        print(f"\noutput noise {noise * 100:.0f} % of std; delay = samples until |eig error| "
-              f"< {tol:g} for good")
+        print(f"\noutput noise {noise * 100:.0f} % of std; delay = samples until |eig error| < {tol:g} for good")
         print(f"{'variant':14s} {'delay':>8s} {'mean |eig err| (2nd half)':>27s}")
         for name, cfg in CONFIGS.items():
             delay, mean_err = run(name, cfg, u, y, ev1, ev2, tol)

@@ -74,8 +74,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=20000, help="update calls per repeat")
     ap.add_argument("--repeats", type=int, default=7)
-    ap.add_argument("--against", type=Path, default=None,
-                    help="earlier output of this script: print the ratio to its minima")
+    ap.add_argument(
+        "--against", type=Path, default=None, help="earlier output of this script: print the ratio to its minima"
+    )
     a = ap.parse_args()
     U, i, w, F = record(a.samples + 3000)
     Ua, ia, wa = (np.asarray(v) for v in (U, i, w))
@@ -88,8 +89,9 @@ def main() -> None:
             parts = line.split()
             if len(parts) >= 2 and parts[0] in labels:
                 before[parts[0]] = float(parts[1])
-    print(f"{'method':<12}{'min ns':>9}{'median':>9}{'unchecked':>11}"
-          + (f"{'before':>9}{'ratio':>7}" if before else ""))
+    print(
+        f"{'method':<12}{'min ns':>9}{'median':>9}{'unchecked':>11}" + (f"{'before':>9}{'ratio':>7}" if before else "")
+    )
     for label, method, online in rows():
         times: list[float] = []
         raw: list[float] = []
@@ -103,8 +105,7 @@ def main() -> None:
                 t0 = time.perf_counter()
                 for k in range(1, a.samples):
                     upd(U[k], i[k], w[k])
-                (times if checked else raw).append(
-                    (time.perf_counter() - t0) / (a.samples - 1) * 1e9)
+                (times if checked else raw).append((time.perf_counter() - t0) / (a.samples - 1) * 1e9)
         best, med = min(times), statistics.median(times)
         line = f"{label:<12}{best:9.0f}{med:9.0f}" + (f"{min(raw):11.0f}" if raw else f"{'':>11}")
         if label in before:

@@ -37,22 +37,30 @@ def bench_export(out: Path) -> dict[str, Path]:
 def vehicle_inputs(t: float) -> dict[str, float]:
     """A driving profile whose inputs change every sample (sinusoidal steer, ramped voltage)."""
     u = 40.0 + 40.0 * min(t / 2.0, 1.0) + 5.0 * math.sin(2.0 * math.pi * 1.5 * t)
-    return {"U_FL": u, "U_FR": u + 3.0, "U_RL": u, "U_RR": u + 3.0,
-            "delta": 0.04 * math.sin(2.0 * math.pi * 0.5 * t)}
+    return {"U_FL": u, "U_FR": u + 3.0, "U_RL": u, "U_RR": u + 3.0, "delta": 0.04 * math.sin(2.0 * math.pi * 0.5 * t)}
 
 
 def edwm_inputs(t: float) -> dict[str, float]:
-    return {"U": 60.0 + 20.0 * math.sin(2.0 * math.pi * 2.0 * t),
-            "Fx": 200.0 + 50.0 * math.sin(2.0 * math.pi * 3.0 * t)}
+    return {
+        "U": 60.0 + 20.0 * math.sin(2.0 * math.pi * 2.0 * t),
+        "Fx": 200.0 + 50.0 * math.sin(2.0 * math.pi * 3.0 * t),
+    }
 
 
-def bench_plant(path: Path, start: dict, inputs, seconds: float, solver: str = "cvode",
-                hold: bool = False, interface: str = "me", **options):
+def bench_plant(
+    path: Path,
+    start: dict,
+    inputs,
+    seconds: float,
+    solver: str = "cvode",
+    hold: bool = False,
+    interface: str = "me",
+    **options,
+):
     """Lockstep through testbench.plant; ``hold``: inputs set once and then held constant."""
     from testbench.plant import Plant
 
-    plant = Plant.from_fmu(path, parameters=start, solver=solver, interface=interface,
-                           **options)
+    plant = Plant.from_fmu(path, parameters=start, solver=solver, interface=interface, **options)
     plant.reset(t0=0.0)
     n = int(round(seconds / 1e-3))
     t0, c0 = time.perf_counter(), time.process_time()
@@ -90,30 +98,32 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     out = args.out or Path(tempfile.mkdtemp(prefix="fxb_bench_"))
     paths = bench_export(out)
-    cases = [("Vehicle4WIDEV", {"vx0": 10.0}, vehicle_inputs),
-             ("ElectricDriveWheel", {}, edwm_inputs)]
+    cases = [("Vehicle4WIDEV", {"vx0": 10.0}, vehicle_inputs), ("ElectricDriveWheel", {}, edwm_inputs)]
     for name, start, inputs in cases:
         try:
             for hold in (False, True):
-                rate, cpu_rate, stats = bench_plant(paths[name], start, inputs, args.seconds,
-                                                    hold=hold)
+                rate, cpu_rate, stats = bench_plant(paths[name], start, inputs, args.seconds, hold=hold)
                 label = "Plant/cvode held" if hold else "Plant/cvode     "
-                print(f"lockstep {name:20s} {label}{rate:8.0f} steps/s wall, "
-                      f"{cpu_rate:8.0f} per CPU s (1 ms steps, {args.seconds:g} s simulated; "
-                      f"{stats})")
-            variants = [("Plant/rk4 x1     ", dict(solver="rk4", substeps=1)),
-                        ("Plant/CS (RK4)   ", dict(interface="cs"))]
+                print(
+                    f"lockstep {name:20s} {label}{rate:8.0f} steps/s wall, "
+                    f"{cpu_rate:8.0f} per CPU s (1 ms steps, {args.seconds:g} s simulated; "
+                    f"{stats})"
+                )
+            variants = [
+                ("Plant/rk4 x1     ", dict(solver="rk4", substeps=1)),
+                ("Plant/CS (RK4)   ", dict(interface="cs")),
+            ]
             for label, options in variants:
                 rate, cpu_rate, _ = bench_plant(paths[name], start, inputs, args.seconds, **options)
-                print(f"lockstep {name:20s} {label}{rate:8.0f} steps/s wall, "
-                      f"{cpu_rate:8.0f} per CPU s")
+                print(f"lockstep {name:20s} {label}{rate:8.0f} steps/s wall, {cpu_rate:8.0f} per CPU s")
         except ImportError as exc:
             print(f"lockstep {name:20s} Plant/cvode     unavailable ({exc})")
         for restart in (True, False):
             rate, cpu_rate = bench_raw(paths[name], start, inputs, args.seconds, restart)
             how = "re-initialised every sample" if restart else "stop time per sample, no restart"
-            print(f"lockstep {name:20s} raw fmpy/cvode  {rate:8.0f} steps/s wall, "
-                  f"{cpu_rate:8.0f} per CPU s (CVode {how})")
+            print(
+                f"lockstep {name:20s} raw fmpy/cvode  {rate:8.0f} steps/s wall, {cpu_rate:8.0f} per CPU s (CVode {how})"
+            )
     return 0
 
 

@@ -43,18 +43,30 @@ def bench_cells(duration: float) -> None:
     ident = cfg.identification
     params = nominal_params(fmus[ident.plant]["path"], ident.plant_parameters)
     t0 = time.perf_counter()
-    traces = simulate(ident, case, cell_seed(cfg.seed, ident.seed),
-                      lambda: Plant.from_fmu(fmus[ident.plant]["path"], parameters=ident.plant_parameters,
-                                         solver=cfg.solver))
+    traces = simulate(
+        ident,
+        case,
+        cell_seed(cfg.seed, ident.seed),
+        lambda: Plant.from_fmu(fmus[ident.plant]["path"], parameters=ident.plant_parameters, solver=cfg.solver),
+    )
     t_sim = time.perf_counter() - t0
     t0 = time.perf_counter()
-    _, fits, _, failed = tune_and_fit(traces, cfg.methods, {m: cfg.tuning_spec(m) for m in cfg.methods},
-                                      cfg.tuning_metric, ident.dt, params, budget=cfg.tuning_budget,
-                                      seed=cell_seed(cfg.seed, ident.seed))
+    _, fits, _, failed = tune_and_fit(
+        traces,
+        cfg.methods,
+        {m: cfg.tuning_spec(m) for m in cfg.methods},
+        cfg.tuning_metric,
+        ident.dt,
+        params,
+        budget=cfg.tuning_budget,
+        seed=cell_seed(cfg.seed, ident.seed),
+    )
     t_tune = time.perf_counter() - t0
-    print(f"identification cell {cell_id_of(ident.name, 'clean')}: {ident.duration:.1f} s simulated "
-          f"in {t_sim:.2f} s; tuning ({cfg.tuning_budget} points x {len(cfg.methods)} methods) "
-          f"{t_tune:.2f} s" + (f"; failed: {failed}" if failed else ""))
+    print(
+        f"identification cell {cell_id_of(ident.name, 'clean')}: {ident.duration:.1f} s simulated "
+        f"in {t_sim:.2f} s; tuning ({cfg.tuning_budget} points x {len(cfg.methods)} methods) "
+        f"{t_tune:.2f} s" + (f"; failed: {failed}" if failed else "")
+    )
     print()
     header = f"{'cell':<22}{'sim s':>7}{'wall s':>8}{'RTF':>7}  per simulated second [s]: part"
     print(header)
@@ -64,22 +76,39 @@ def bench_cells(duration: float) -> None:
         p = nominal_params(fmus[scen.plant]["path"], scen.plant_parameters)
 
         def builder(w, p=p, scen=scen):
-            return {m: build_estimator(m, scen.dt, p, fits[m]["identification"], fits[m]["est_kw"])
-                    for m in cfg.methods if m in fits}
+            return {
+                m: build_estimator(m, scen.dt, p, fits[m]["identification"], fits[m]["est_kw"])
+                for m in cfg.methods
+                if m in fits
+            }
 
         methods = tuple(m for m in cfg.methods if m in fits)
         prof = LoopProfile()
         t0 = time.perf_counter()
-        simulate(scen, case, cell_seed(cfg.seed, scen.seed),
-                 lambda scen=scen: Plant.from_fmu(fmus[scen.plant]["path"], parameters=scen.plant_parameters,
-                                                  solver=cfg.solver),
-                 builder, methods, profile=prof)
+        simulate(
+            scen,
+            case,
+            cell_seed(cfg.seed, scen.seed),
+            lambda scen=scen: Plant.from_fmu(
+                fmus[scen.plant]["path"], parameters=scen.plant_parameters, solver=cfg.solver
+            ),
+            builder,
+            methods,
+            profile=prof,
+        )
         wall = time.perf_counter() - t0
         sim = scen.duration
-        parts = {"plant": prof.plant, "driver": prof.driver, "sensors": prof.sensors,
-                 **{f"est:{m}": v for m, v in prof.estimators.items()}, "recording": prof.recording}
-        print(f"{cell_id_of(scen.name, 'clean'):<22}{sim:7.1f}{wall:8.2f}{sim / wall:7.2f}  "
-              f"({len(scen.wheels)} wheel(s) x {len(methods)} methods)")
+        parts = {
+            "plant": prof.plant,
+            "driver": prof.driver,
+            "sensors": prof.sensors,
+            **{f"est:{m}": v for m, v in prof.estimators.items()},
+            "recording": prof.recording,
+        }
+        print(
+            f"{cell_id_of(scen.name, 'clean'):<22}{sim:7.1f}{wall:8.2f}{sim / wall:7.2f}  "
+            f"({len(scen.wheels)} wheel(s) x {len(methods)} methods)"
+        )
         for k, v in parts.items():
             print(f"{'':<44}{v / sim:8.4f}  {k}")
         print(f"{'':<44}{(wall - prof.total()) / sim:8.4f}  loop overhead (untimed)")
@@ -88,13 +117,21 @@ def bench_cells(duration: float) -> None:
 def bench_campaign(quick: bool) -> None:
     for jobs in (1, 2):
         with tempfile.TemporaryDirectory() as tmp:
-            cmd = [sys.executable, "-m", "testbench.cli", "run", "--jobs", str(jobs), "--no-progress",
-                   "--reports-dir", tmp] + (["--quick"] if quick else [])
+            cmd = [
+                sys.executable,
+                "-m",
+                "testbench.cli",
+                "run",
+                "--jobs",
+                str(jobs),
+                "--no-progress",
+                "--reports-dir",
+                tmp,
+            ] + (["--quick"] if quick else [])
             t0 = time.perf_counter()
             res = subprocess.run(cmd, capture_output=True, text=True)
             wall = time.perf_counter() - t0
-            print(f"fxbench run {'--quick ' if quick else ''}--jobs {jobs}: {wall:.1f} s wall "
-                  f"(exit {res.returncode})")
+            print(f"fxbench run {'--quick ' if quick else ''}--jobs {jobs}: {wall:.1f} s wall (exit {res.returncode})")
 
 
 def main() -> None:

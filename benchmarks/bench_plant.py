@@ -93,8 +93,7 @@ def bench_fmu(label: str, path: Path, n: int, configs, signals=None) -> None:
             print(f"{label:<28} {solver:<6} {str(opts):<18} failed: {exc}")
             continue
         err = rel_error(out, ref)
-        print(f"{label:<28} {solver:<6} {str(opts):<18} {sps:>10,.0f} {err:>10.1e}   "
-              f"{stats.get('steps', 0) / n:>6.1f}")
+        print(f"{label:<28} {solver:<6} {str(opts):<18} {sps:>10,.0f} {err:>10.1e}   {stats.get('steps', 0) / n:>6.1f}")
 
 
 REFERENCE = {"solver": "cvode", "rtol": 1e-10}
@@ -145,11 +144,15 @@ def campaign_solver(n: int, repeats: int) -> None:
         candidates.append(("cvode rtol 1e-6", {"solver": "cvode"}))
     for label, options in candidates:
         rates = [run(vehicle, n, **options)[1] for _ in range(repeats)]
-        print(f"  Vehicle4WIDEV lockstep, {label:<16} median {np.median(rates):>9,.0f} steps/s "
-              f"(runs: {', '.join(f'{r:,.0f}' for r in rates)}; {n} samples of 1 ms)")
+        print(
+            f"  Vehicle4WIDEV lockstep, {label:<16} median {np.median(rates):>9,.0f} steps/s "
+            f"(runs: {', '.join(f'{r:,.0f}' for r in rates)}; {n} samples of 1 ms)"
+        )
     clean = next(c for c in cfg.cases if c.name == "clean")
-    print(f"  accuracy on the default manoeuvres (clean, seed {cfg.seed}, closed loop) against "
-          f"CVODE rtol 1e-10: max |error| / max |signal| (Fx, w, i: worst wheel)")
+    print(
+        f"  accuracy on the default manoeuvres (clean, seed {cfg.seed}, closed loop) against "
+        f"CVODE rtol 1e-10: max |error| / max |signal| (Fx, w, i: worst wheel)"
+    )
     print(f"  {'manoeuvre':<12} {'solver':<16} {'Fx':>9} {'w':>9} {'i':>9}   worst output")
     for scenario in (cfg.identification, *cfg.manoeuvres):
         path = Path(ensure_fmu(scenario.plant))
@@ -160,11 +163,15 @@ def campaign_solver(n: int, repeats: int) -> None:
                 print(f"  {scenario.name:<12} {label:<16} run of another length: failed")
                 continue
             err = _errors(names, got, ref)
-            per = [max(e for k, e in err.items() if k == q or k in {f"{q}_{w}" for w in WHEELS})
-                   for q in ("Fx", "w", "i")]
+            per = [
+                max(e for k, e in err.items() if k == q or k in {f"{q}_{w}" for w in WHEELS}) for q in ("Fx", "w", "i")
+            ]
             worst = max(err, key=err.get)
-            print(f"  {scenario.name:<12} {label:<16} " + " ".join(f"{e:>9.1e}" for e in per)
-                  + f"   {worst} {err[worst]:.1e}")
+            print(
+                f"  {scenario.name:<12} {label:<16} "
+                + " ".join(f"{e:>9.1e}" for e in per)
+                + f"   {worst} {err[worst]:.1e}"
+            )
     print()
 
 
@@ -172,17 +179,16 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=5000)
     parser.add_argument("--models", default="Vehicle4WIDEV,ElectricDriveWheel,ChassisDynamometer")
-    parser.add_argument("--fmi2", action="store_true",
-                        help="also measure the FMI 2.0 co-simulation wrappers of our FMUs")
+    parser.add_argument(
+        "--fmi2", action="store_true", help="also measure the FMI 2.0 co-simulation wrappers of our FMUs"
+    )
     parser.add_argument("--repeats", type=int, default=3, help="timed runs of part 1")
-    parser.add_argument("--skip-campaign", action="store_true",
-                        help="skip part 1 (the default campaign's solver)")
+    parser.add_argument("--skip-campaign", action="store_true", help="skip part 1 (the default campaign's solver)")
     args = parser.parse_args(argv)
     n = args.samples
     if not args.skip_campaign:
         campaign_solver(n, args.repeats)
-    print(f"{'FMU':<28} {'solver':<6} {'options':<18} {'steps/s':>10} {'max err':>10}   "
-          f"{'int. steps/sample':>6}")
+    print(f"{'FMU':<28} {'solver':<6} {'options':<18} {'steps/s':>10} {'max err':>10}   {'int. steps/sample':>6}")
     try:
         from testbench.exporter import ensure_fmu
     except ImportError:
@@ -207,8 +213,7 @@ def main(argv: list[str] | None = None) -> int:
                     bench_fmu(f"{model} (FMI2 ME)", cs, n, ME_CONFIGS[:1] + ME_CONFIGS[2:3])
 
     # third-party test FMUs of the test suite (always available)
-    spec = importlib.util.spec_from_file_location(
-        "build_fmus", ROOT / "tests" / "fmu_sources" / "build_fmus.py")
+    spec = importlib.util.spec_from_file_location("build_fmus", ROOT / "tests" / "fmu_sources" / "build_fmus.py")
     build_fmus = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(build_fmus)
     from testbench.plant.signal_map import identity_map
@@ -221,7 +226,8 @@ def main(argv: list[str] | None = None) -> int:
             smap = identity_map(read_fmu_description(path))
             md = read_fmu_description(path)
             configs = (ME_CONFIGS if md.modelExchange is not None else []) + (
-                [("cs", {})] if md.coSimulation is not None else [])
+                [("cs", {})] if md.coSimulation is not None else []
+            )
             # the ball comes to rest (infinitely many bounces) near t = 4 s: stop before
             samples = min(n, 1500) if name == "ball_me" else n
             bench_fmu(f"test FMU {name}", path, samples, configs, signals=smap)

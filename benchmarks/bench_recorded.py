@@ -90,7 +90,8 @@ def main() -> None:
             _write(frame, path)
             time_name = "time" if suffix == ".mf4" else "t"
             scen = Path(tmp) / "bench_log.toml"
-            scen.write_text(textwrap.dedent(f"""
+            scen.write_text(
+                textwrap.dedent(f"""
                 [scenario]
                 name = "bench_log"
                 kind = "recorded"
@@ -98,14 +99,18 @@ def main() -> None:
                 file = "{path.name}"
                 time = "{time_name}"
                 [recorded.channels]
-            """) + channels + "\n[disturbance_reference]\nU = 100.0\ni = 40.0\nw = 50.0\n")
+            """)
+                + channels
+                + "\n[disturbance_reference]\nU = 100.0\ni = 40.0\nw = 50.0\n"
+            )
             want = [time_name] + names[1:]
             size = path.stat().st_size / 1e6
-            for what, fn in (("read", lambda: read_log(path, want)),
-                             ("load", lambda: parse_scenario(scen))):
+            for what, fn in (("read", lambda: read_log(path, want)), ("load", lambda: parse_scenario(scen))):
                 med, lo, hi = _timed(fn, args.repeat)
-                print(f"{suffix:<9} {size:8.0f} MB  {what}: median {med:6.2f} s  "
-                      f"(range {lo:.2f} .. {hi:.2f} s, {args.repeat} runs)")
+                print(
+                    f"{suffix:<9} {size:8.0f} MB  {what}: median {med:6.2f} s  "
+                    f"(range {lo:.2f} .. {hi:.2f} s, {args.repeat} runs)"
+                )
 
 
 if __name__ == "__main__":

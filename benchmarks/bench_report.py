@@ -30,11 +30,18 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 #: file name -> kind, for the size table (anything else is "other")
-KINDS = {"traces.parquet": "cell traces", "training.parquet": "cell training data",
-         "eigenvalues.parquet": "cell eigenvalue tracks", "metrics.parquet": "cell metrics",
-         "estimators.json": "cell estimator records", "tuning.json": "cell tuning records",
-         "status.json": "cell status", "index.html": "index.html",
-         "identification.parquet": "identification.parquet", "metadata.json": "metadata.json"}
+KINDS = {
+    "traces.parquet": "cell traces",
+    "training.parquet": "cell training data",
+    "eigenvalues.parquet": "cell eigenvalue tracks",
+    "metrics.parquet": "cell metrics",
+    "estimators.json": "cell estimator records",
+    "tuning.json": "cell tuning records",
+    "status.json": "cell status",
+    "index.html": "index.html",
+    "identification.parquet": "identification.parquet",
+    "metadata.json": "metadata.json",
+}
 
 
 def sizes(run_dir: Path) -> dict[str, int]:
@@ -60,8 +67,12 @@ def time_report(run_dir: Path, runs: int) -> list[float]:
     for _ in range(runs):
         t0 = time.perf_counter()
         # run where no testbench/ folder is: the one on PYTHONPATH (or installed) reports
-        proc = subprocess.run([sys.executable, "-m", "testbench.cli", "report", str(run_dir)],
-                              capture_output=True, text=True, cwd=run_dir.parent)
+        proc = subprocess.run(
+            [sys.executable, "-m", "testbench.cli", "report", str(run_dir)],
+            capture_output=True,
+            text=True,
+            cwd=run_dir.parent,
+        )
         times.append(time.perf_counter() - t0)
         if proc.returncode not in (0, 1):
             sys.exit(f"fxbench report failed ({proc.returncode}): {proc.stderr[-2000:]}")
@@ -127,19 +138,25 @@ def main() -> None:
         copy = Path(tmp) / args.run_dir.name
         shutil.copytree(args.run_dir, copy, ignore=shutil.ignore_patterns(".lock"))
         times = time_report(copy, args.runs)
-        print(f"fxbench report: median {statistics.median(times):.2f} s over {len(times)} runs "
-              f"({', '.join(f'{t:.2f}' for t in times)} s)")
+        print(
+            f"fxbench report: median {statistics.median(times):.2f} s over {len(times)} runs "
+            f"({', '.join(f'{t:.2f}' for t in times)} s)"
+        )
         index = copy / "index.html"
         print(f"index.html: {index.stat().st_size / 1e6:.2f} MB")
         if not args.no_browser:
             loads = time_browser(index, args.runs)
-            for key, what in (("dcl", "DOMContentLoaded"), ("load", "load event"),
-                              ("fcp", "first contentful paint"),
-                              ("chart", "summary chart laid out")):
+            for key, what in (
+                ("dcl", "DOMContentLoaded"),
+                ("load", "load event"),
+                ("fcp", "first contentful paint"),
+                ("chart", "summary chart laid out"),
+            ):
                 vals = [x[key] for x in loads if x[key] is not None]
                 if vals:
-                    print(f"  {what:<24} median {statistics.median(vals):7.1f} ms "
-                          f"({', '.join(f'{v:.0f}' for v in vals)})")
+                    print(
+                        f"  {what:<24} median {statistics.median(vals):7.1f} ms ({', '.join(f'{v:.0f}' for v in vals)})"
+                    )
                 else:
                     print(f"  {what:<24} n/a")
             print(f"  chart markers: {loads[-1]['drawn']} of {loads[-1]['dots']} laid out")

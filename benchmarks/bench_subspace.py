@@ -62,8 +62,7 @@ def edwm_data(N: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Exciting EDWM data with 1 % output noise (so every variant has real work to do)."""
     rng = np.random.default_rng(seed)
     d = discretize(EDWMParams(), 1e-3)
-    u = np.column_stack([100 + 20 * np.sign(rng.standard_normal(N)),
-                         600 + 200 * rng.standard_normal(N)])
+    u = np.column_stack([100 + 20 * np.sign(rng.standard_normal(N)), 600 + 200 * rng.standard_normal(N)])
     B = np.hstack([d.Bd, d.Dd])
     x = np.zeros(2)
     y = np.empty((N, 2))
@@ -78,8 +77,9 @@ def edwm_data(N: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
 STRUCTURED = dict(rows=2, window=1000)
 
 
-def per_sample_us(variant: str, update_every: int, u, y, warm: int, repeats: int,
-                  compiled: bool = True, structured: bool = False) -> float:
+def per_sample_us(
+    variant: str, update_every: int, u, y, warm: int, repeats: int, compiled: bool = True, structured: bool = False
+) -> float:
     times = []
     for _ in range(repeats):
         cfg = dict(VARIANTS[variant])
@@ -89,8 +89,7 @@ def per_sample_us(variant: str, update_every: int, u, y, warm: int, repeats: int
             if cfg["window"] is not None:
                 cfg["window"] = STRUCTURED["window"]
             cfg["extraction"] = "structured"
-        rec = RecursiveN4SID(N_ORDER, M_IN, L_OUT, rows, variant, update_every=update_every,
-                             feedthrough=False, **cfg)
+        rec = RecursiveN4SID(N_ORDER, M_IN, L_OUT, rows, variant, update_every=update_every, feedthrough=False, **cfg)
         if not compiled:
             rec._kern = _jit.interpreted()  # as with FXBENCH_NO_NUMBA=1
         for t in range(warm):
@@ -106,18 +105,21 @@ def per_sample_us(variant: str, update_every: int, u, y, warm: int, repeats: int
 
 def compile_cost_s() -> tuple[float, float]:
     """First-call kernel compile time [s] in a fresh process: empty cache, then cached."""
-    code = ("import numpy as np; from estimators import _jit as K; "
-            "from estimators.recursive import RecursiveN4SID as R; "
-            "r = R(2, 2, 2, 3, 'rn4sid'); r.update(np.zeros(2), np.zeros(2)); "
-            "print(K.compile_seconds())")
+    code = (
+        "import numpy as np; from estimators import _jit as K; "
+        "from estimators.recursive import RecursiveN4SID as R; "
+        "r = R(2, 2, 2, 3, 'rn4sid'); r.update(np.zeros(2), np.zeros(2)); "
+        "print(K.compile_seconds())"
+    )
     root = str(Path(__file__).resolve().parents[1])
     out = []
     with tempfile.TemporaryDirectory() as cache:
         env = {**os.environ, "NUMBA_CACHE_DIR": cache, "PYTHONPATH": root}
         env.pop("FXBENCH_NO_NUMBA", None)
         for _ in range(2):
-            res = subprocess.run([sys.executable, "-c", code], env=env, cwd=root,
-                                 capture_output=True, text=True, check=True)
+            res = subprocess.run(
+                [sys.executable, "-c", code], env=env, cwd=root, capture_output=True, text=True, check=True
+            )
             out.append(float(res.stdout.strip().splitlines()[-1]))
     return out[0], out[1]
 
@@ -129,14 +131,12 @@ def batch_us(u, y, repeats: int) -> float:
         s = 1000 + r
         t0 = time.process_time()
         for k in range(20):
-            n4sid(u[s + k: s + k + span], y[s + k: s + k + span], N_ORDER, ROWS,
-                  feedthrough=False)
+            n4sid(u[s + k : s + k + span], y[s + k : s + k + span], N_ORDER, ROWS, feedthrough=False)
         times.append((time.process_time() - t0) / 20 * 1e6)
     return statistics.median(times)
 
 
-def paired(variant: str, update_every: int, u, y, warm: int, repeats: int,
-           compiled: bool) -> tuple[float, float]:
+def paired(variant: str, update_every: int, u, y, warm: int, repeats: int, compiled: bool) -> tuple[float, float]:
     """Median per-sample cost [us] and median ratio batch / recursive, the batch re-run timed
     right before each recursive repeat (so that both see the same machine load)."""
     times, ratios = [], []
@@ -150,8 +150,9 @@ def paired(variant: str, update_every: int, u, y, warm: int, repeats: int,
 
 def extraction_us(u, y, repeats: int) -> tuple[float, float]:
     """Numpy model extraction alone and the ``eigh`` of ``Xi`` inside it [us]."""
-    rec = RecursiveN4SID(N_ORDER, M_IN, L_OUT, ROWS, "cffsir", update_every=10**9,
-                         feedthrough=False, **VARIANTS["cffsir"])
+    rec = RecursiveN4SID(
+        N_ORDER, M_IN, L_OUT, ROWS, "cffsir", update_every=10**9, feedthrough=False, **VARIANTS["cffsir"]
+    )
     for t in range(min(1500, len(u))):
         rec.update(u[t], y[t])
     mi = M_IN * ROWS
@@ -160,8 +161,7 @@ def extraction_us(u, y, repeats: int) -> tuple[float, float]:
     for _ in range(repeats):
         t0 = time.process_time()
         for _ in range(200):
-            extract_model(Xi, H, N_ORDER, M_IN, L_OUT, ROWS, row_beta=rec.row_beta,
-                          feedthrough=False)
+            extract_model(Xi, H, N_ORDER, M_IN, L_OUT, ROWS, row_beta=rec.row_beta, feedthrough=False)
         times.append((time.process_time() - t0) / 200 * 1e6)
     eig = []
     for _ in range(repeats):
@@ -178,8 +178,7 @@ def compiled_extraction_us(u, y, repeats: int) -> tuple[float, float]:
     left out of the mean and counted apart)."""
     warm = 1000
     iters = []
-    rec = RecursiveN4SID(N_ORDER, M_IN, L_OUT, ROWS, "cffsir", update_every=10,
-                         feedthrough=False, **VARIANTS["cffsir"])
+    rec = RecursiveN4SID(N_ORDER, M_IN, L_OUT, ROWS, "cffsir", update_every=10, feedthrough=False, **VARIANTS["cffsir"])
     for t in range(len(u)):
         if rec.update(u[t], y[t]) and t >= warm:
             iters.append(rec.subspace_iterations_)
@@ -217,60 +216,71 @@ def per_wheel_us(method: str, u, y, repeats: int, compiled: bool, online: bool =
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--samples", type=int, default=2000,
-                    help="timed samples per repeat (at least 500)")
+    ap.add_argument("--samples", type=int, default=2000, help="timed samples per repeat (at least 500)")
     args = ap.parse_args(argv)
     if args.samples < 500 or args.repeats < 1:
         ap.error("--samples must be >= 500 and --repeats >= 1")
     warm = 1000
     u, y = edwm_data(warm + args.samples)
-    print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; "
-          f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}")
-    print(f"n={N_ORDER} m={M_IN} l={L_OUT} block_rows={ROWS} window={WINDOW}; "
-          f"median of {args.repeats} repeats x {args.samples} samples")
+    print(
+        f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; "
+        f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}"
+    )
+    print(
+        f"n={N_ORDER} m={M_IN} l={L_OUT} block_rows={ROWS} window={WINDOW}; "
+        f"median of {args.repeats} repeats x {args.samples} samples"
+    )
     if not _jit.numba_enabled():
         print("numba not available or FXBENCH_NO_NUMBA set: only the interpreted kernels are timed")
     else:
         first, cached = compile_cost_s()
-        print(f"kernel compile on first use: {first:.2f} s (empty cache), {cached:.2f} s "
-              "(numba cache of this checkout)")
+        print(
+            f"kernel compile on first use: {first:.2f} s (empty cache), {cached:.2f} s (numba cache of this checkout)"
+        )
     tb = batch_us(u, y, args.repeats)
-    print(f"batch estimators.subspace.n4sid (numpy) over one window ({WINDOW + ROWS - 1} "
-          f"samples): {tb:9.1f} us")
+    print(f"batch estimators.subspace.n4sid (numpy) over one window ({WINDOW + ROWS - 1} samples): {tb:9.1f} us")
     paths = [("interpreted", False)]
     if _jit.numba_enabled():
         paths.insert(0, ("compiled", True))
     for label, compiled in paths:
         print(f"RecursiveN4SID.update, {label} path [us per sample]")
-        print(f"{'variant':8s} {'every 1':>9s} {'every 10':>9s} {'no extr.':>9s} "
-              f"{'batch/rec(1)':>13s} {'batch/rec(10)':>14s}")
+        print(
+            f"{'variant':8s} {'every 1':>9s} {'every 10':>9s} {'no extr.':>9s} "
+            f"{'batch/rec(1)':>13s} {'batch/rec(10)':>14s}"
+        )
         for v in VARIANTS:
             t1, r1 = paired(v, 1, u, y, warm, args.repeats, compiled)
             t10, r10 = paired(v, 10, u, y, warm, args.repeats, compiled)
             t0 = per_sample_us(v, 10**9, u, y, warm, args.repeats, compiled)
             print(f"{v:8s} {t1:9.1f} {t10:9.1f} {t0:9.1f} {r1:13.1f} {r10:14.1f}")
     for label, compiled in paths:
-        print(f"RecursiveN4SID.update, structured extraction (block_rows={STRUCTURED['rows']}, "
-              f"window {STRUCTURED['window']}), {label} path [us per sample]")
+        print(
+            f"RecursiveN4SID.update, structured extraction (block_rows={STRUCTURED['rows']}, "
+            f"window {STRUCTURED['window']}), {label} path [us per sample]"
+        )
         print(f"{'variant':8s} {'every 1':>9s} {'every 10':>9s} {'no extr.':>9s}")
         for v in VARIANTS:
-            ts = [per_sample_us(v, e, u, y, warm, args.repeats, compiled, structured=True)
-                  for e in (1, 10, 10**9)]
+            ts = [per_sample_us(v, e, u, y, warm, args.repeats, compiled, structured=True) for e in (1, 10, 10**9)]
             print(f"{v:8s} {ts[0]:9.1f} {ts[1]:9.1f} {ts[2]:9.1f}")
     uw, yw = edwm_data(3000 + args.samples, seed=1)
     for label, compiled in paths:
         for online in (True, False):
-            figs = ", ".join(f"{m} {per_wheel_us(m, uw, yw, args.repeats, compiled, online):.1f}"
-                             for m in IDENTIFIED_METHODS)
+            figs = ", ".join(
+                f"{m} {per_wheel_us(m, uw, yw, args.repeats, compiled, online):.1f}" for m in IDENTIFIED_METHODS
+            )
             mode = "mode 3 (online)" if online else "mode 2"
             print(f"per-wheel estimator update(U, i, w), {mode}, {label} path [us]: {figs}")
     te, teig = extraction_us(u, y, args.repeats)
-    print(f"numpy model extraction alone: {te:.1f} us (of which eigh of the {L_OUT * ROWS}x"
-          f"{L_OUT * ROWS} Xi: {teig:.1f} us)")
+    print(
+        f"numpy model extraction alone: {te:.1f} us (of which eigh of the {L_OUT * ROWS}x"
+        f"{L_OUT * ROWS} Xi: {teig:.1f} us)"
+    )
     if _jit.numba_enabled():
         tc, iters = compiled_extraction_us(u, y, args.repeats)
-        print(f"compiled model extraction alone (every 10 samples, warm start): {tc:.1f} us, "
-              f"{iters:.2f} subspace iterations on average")
+        print(
+            f"compiled model extraction alone (every 10 samples, warm start): {tc:.1f} us, "
+            f"{iters:.2f} subspace iterations on average"
+        )
     return 0
 
 

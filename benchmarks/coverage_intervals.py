@@ -34,8 +34,7 @@ def t_mean_coverage(x: np.ndarray, mu: float) -> float:
     return float(np.mean((m - h <= mu) & (mu <= m + h)))
 
 
-def bootstrap_mean_coverage(x: np.ndarray, mu: float, rng: np.random.Generator,
-                            resamples: int = 1000) -> float:
+def bootstrap_mean_coverage(x: np.ndarray, mu: float, rng: np.random.Generator, resamples: int = 1000) -> float:
     """Coverage of the percentile bootstrap interval of the mean."""
     n = x.shape[1]
     hits = 0
@@ -59,8 +58,7 @@ def fieller_paired(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     return (B - root) / A, (B + root) / A
 
 
-def ratio_coverage(n: int, spread: float, draws: int, rng: np.random.Generator
-                   ) -> tuple[float, float, float]:
+def ratio_coverage(n: int, spread: float, draws: int, rng: np.random.Generator) -> tuple[float, float, float]:
     """(log-ratio coverage, Fieller coverage, Fieller unbounded fraction) of mu_a / mu_b."""
     mu_a, mu_b, corr = 8.0, 10.0, 0.8
     sa, sb = spread * mu_a, spread * mu_b
@@ -83,23 +81,23 @@ def main() -> None:
     args = parser.parse_args()
     rng = np.random.default_rng(2026)
     d = args.draws
-    print(f"coverage of nominal 95 % intervals, {d} simulated campaigns per figure "
-          f"(bootstrap: {min(d, 2000)})")
+    print(f"coverage of nominal 95 % intervals, {d} simulated campaigns per figure (bootstrap: {min(d, 2000)})")
     print("mean over n repeats: Student t | percentile bootstrap")
-    for name, gen, mu in (("normal", lambda s: rng.normal(10.0, 1.0, s), 10.0),
-                          ("log-normal sigma=0.5", lambda s: rng.lognormal(0.0, 0.5, s),
-                           math.exp(0.125))):
+    for name, gen, mu in (
+        ("normal", lambda s: rng.normal(10.0, 1.0, s), 10.0),
+        ("log-normal sigma=0.5", lambda s: rng.lognormal(0.0, 0.5, s), math.exp(0.125)),
+    ):
         for n in range(2, 11):
             x = gen((d, n))
-            print(f"  {name:22s} n={n:2d}  t {t_mean_coverage(x, mu):.3f}  bootstrap "
-                  f"{bootstrap_mean_coverage(x[:2000], mu, rng):.3f}")
-    print("paired ratio mu_a/mu_b (normal repeats, correlation 0.8): log ratio | Fieller "
-          "| Fieller unbounded")
+            print(
+                f"  {name:22s} n={n:2d}  t {t_mean_coverage(x, mu):.3f}  bootstrap "
+                f"{bootstrap_mean_coverage(x[:2000], mu, rng):.3f}"
+            )
+    print("paired ratio mu_a/mu_b (normal repeats, correlation 0.8): log ratio | Fieller | Fieller unbounded")
     for spread in (0.05, 0.20):
         for n in (2, 3, 5, 10):
             log_c, f_c, unb = ratio_coverage(n, spread, min(d, 5000), rng)
-            print(f"  spread {spread:4.0%} n={n:2d}  log ratio {log_c:.3f}  Fieller {f_c:.3f}  "
-                  f"unbounded {unb:.3f}")
+            print(f"  spread {spread:4.0%} n={n:2d}  log ratio {log_c:.3f}  Fieller {f_c:.3f}  unbounded {unb:.3f}")
 
 
 if __name__ == "__main__":

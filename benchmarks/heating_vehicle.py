@@ -38,8 +38,13 @@ from testbench.sim.metrics import cell_metrics  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 #: (column name, method, mode 3)
-VARIANTS = (("pio_model", "pio_model", False), ("cffsir", "cffsir", False), ("cffsir_m3", "cffsir", True),
-            ("rls", "rls", False), ("rls_m3", "rls", True))
+VARIANTS = (
+    ("pio_model", "pio_model", False),
+    ("cffsir", "cffsir", False),
+    ("cffsir_m3", "cffsir", True),
+    ("rls", "rls", False),
+    ("rls_m3", "rls", True),
+)
 
 
 def run_one(run_dir: Path, case: str, repeat: int, scen, fmu: Path) -> dict[str, float]:
@@ -64,9 +69,14 @@ def run_one(run_dir: Path, case: str, repeat: int, scen, fmu: Path) -> dict[str,
 
     names = tuple(n for n, _, _ in VARIANTS)
     dist = DisturbanceCase(case, 0.05)
-    tr = simulate(scen, dist, cell_seed(2025, scen.seed, repeat),
-                  lambda: Plant.from_fmu(fmu, parameters=scen.plant_parameters, solver="cs"),
-                  builder, names)
+    tr = simulate(
+        scen,
+        dist,
+        cell_seed(2025, scen.seed, repeat),
+        lambda: Plant.from_fmu(fmu, parameters=scen.plant_parameters, solver="cs"),
+        builder,
+        names,
+    )
     m = cell_metrics(tr, scen.name, case, names, scen.wheels)
     sel = m[(m.wheel == "mean") & (m.metric == "rmse")]
     out = dict(zip(sel.method, sel.value))
@@ -84,8 +94,10 @@ def main(argv: list[str] | None = None) -> None:
     fmu = ROOT / "fmu" / "Vehicle4WIDEV.fmu"
     for case in a.cases.split(","):
         res = [run_one(a.run_dir, case, r, scen, fmu) for r in range(a.repeats)]
-        print(f"{case}: Fx RMSE [N], mean over the wheels, {a.repeats} repeats; R up to "
-              f"{max(r['R_max'] for r in res):.3f} Ohm")
+        print(
+            f"{case}: Fx RMSE [N], mean over the wheels, {a.repeats} repeats; R up to "
+            f"{max(r['R_max'] for r in res):.3f} Ohm"
+        )
         for name, _, _ in VARIANTS:
             v = np.array([r[name] for r in res])
             mi = mean_interval(v, lower_bound=0.0)

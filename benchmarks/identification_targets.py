@@ -67,15 +67,18 @@ def main() -> int:
     meta_path = a.run_dir / "metadata.json"
     chosen = picks(json.loads(meta_path.read_text())) if meta_path.is_file() else {}
     who = pd.Series([chosen.get((k[1], k[2]), {}).get("method") for k in err.index], index=err.index)
-    best = pd.Series([err.at[k, who[k]] if who[k] in err.columns else float("nan") for k in err.index],
-                     index=err.index)
+    best = pd.Series([err.at[k, who[k]] if who[k] in err.columns else float("nan") for k in err.index], index=err.index)
     oracle = err[ident].min(axis=1)
     ref = err[REFERENCE]
-    print(f"{'manoeuvre':<12}{'case':<14}{'variant':<10}{REFERENCE + ' [N]':>14}{'pick':>8}"
-          f"{'[N]':>8}{'ratio':>7}{'oracle x':>10}" + "".join(f"{m + ' x':>10}" for m in ("cffsir", "csir") if m in err))
+    print(
+        f"{'manoeuvre':<12}{'case':<14}{'variant':<10}{REFERENCE + ' [N]':>14}{'pick':>8}"
+        f"{'[N]':>8}{'ratio':>7}{'oracle x':>10}" + "".join(f"{m + ' x':>10}" for m in ("cffsir", "csir") if m in err)
+    )
     for key in err.index:
-        line = (f"{key[0]:<12}{key[1]:<14}{key[2]:<10}{ref[key]:14.2f}{str(who[key]):>8}{best[key]:8.2f}"
-                f"{best[key] / ref[key]:7.2f}{oracle[key] / ref[key]:10.2f}")
+        line = (
+            f"{key[0]:<12}{key[1]:<14}{key[2]:<10}{ref[key]:14.2f}{str(who[key]):>8}{best[key]:8.2f}"
+            f"{best[key] / ref[key]:7.2f}{oracle[key] / ref[key]:10.2f}"
+        )
         line += "".join(f"{err.at[key, m] / ref[key]:10.2f}" for m in ("cffsir", "csir") if m in err)
         print(line)
     ratio = best / ref
@@ -90,8 +93,10 @@ def main() -> int:
             _bar(f"nominal: {m} <= 3 x", (err[m] / ref)[nominal] <= 3.0)
     deviated = ratio[variant == "deviated"]
     if len(deviated):
-        print(f"deviated: the pick below {REFERENCE} in {int((deviated < 1).sum())} of "
-              f"{len(deviated)} cells (bar: 7 of 9)")
+        print(
+            f"deviated: the pick below {REFERENCE} in {int((deviated < 1).sum())} of "
+            f"{len(deviated)} cells (bar: 7 of 9)"
+        )
     return 0
 
 

@@ -80,13 +80,23 @@ def main(argv: list[str] | None = None) -> None:
             continue
         if st["kind"] not in ("identification", "tracking") or st["case"] not in a.cases.split(","):
             continue
-        key = next(k for k in chosen if k.startswith(st["case"]) and
-                   (f"r{st['repeat']}" in k.split("__") or "__r" not in k) and "deviated" not in k)
+        key = next(
+            k
+            for k in chosen
+            if k.startswith(st["case"])
+            and (f"r{st['repeat']}" in k.split("__") or "__r" not in k)
+            and "deviated" not in k
+        )
         traces = pd.read_parquet(cell / "traces.parquet")
         every = 10
         idx = np.arange(every - 1, len(traces), every)
-        truth = true_eigenvalues(EDWMParams(), 1e-3, traces["t"].to_numpy()[idx],
-                                 traces["R_FL"].to_numpy()[idx], st.get("plant_parameters", {}))
+        truth = true_eigenvalues(
+            EDWMParams(),
+            1e-3,
+            traces["t"].to_numpy()[idx],
+            traces["R_FL"].to_numpy()[idx],
+            st.get("plant_parameters", {}),
+        )
         for m in METHODS:
             if m not in chosen[key] or chosen[key][m].get("chosen") is None:
                 continue
@@ -97,8 +107,16 @@ def main(argv: list[str] | None = None) -> None:
                 except Exception as exc:  # a lever that breaks the fit is reported as NaN
                     print(f"{cell.name} {m} {lever}: {type(exc).__name__}: {exc}", file=sys.stderr)
                     err = float("nan")
-                rows.append({"manoeuvre": st["manoeuvre"], "case": st["case"], "repeat": st["repeat"],
-                             "method": m, "lever": lever, "eig_err": err})
+                rows.append(
+                    {
+                        "manoeuvre": st["manoeuvre"],
+                        "case": st["case"],
+                        "repeat": st["repeat"],
+                        "method": m,
+                        "lever": lever,
+                        "eig_err": err,
+                    }
+                )
         print(f"done {cell.name}", file=sys.stderr)
     df = pd.DataFrame(rows)
     table = df.groupby(["manoeuvre", "case", "method", "lever"], sort=False)["eig_err"].agg(_mean_ci).unstack("lever")

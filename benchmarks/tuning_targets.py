@@ -75,7 +75,9 @@ def main() -> int:
     err, meta = cell_errors(a.run_dir, sort=False), metadata(a.run_dir)
     before = cell_errors(a.before, sort=False) if a.before else None
     methods = list(err.columns)
-    print("mean absolute error [N], wheel mean, mean over repeats" + (" (before -> after)" if before is not None else ""))
+    print(
+        "mean absolute error [N], wheel mean, mean over repeats" + (" (before -> after)" if before is not None else "")
+    )
     print(f"{'manoeuvre':<12}{'case':<14}{'variant':<10}" + "".join(f"{m:>16}" for m in methods))
     for key in err.index:
         cells = []
@@ -89,11 +91,16 @@ def main() -> int:
     chosen = picks(meta)
     print("\nthe pick (best mean held-out tuning score among the identified methods):")
     for (case, variant), c in chosen.items():
-        print(f"  {case:<14}{variant:<10}{c['method']}  (" + ", ".join(
-            f"{m} {s:.2f}" for m, s in sorted(c["scores"].items(), key=lambda kv: kv[1])) + ")")
+        print(
+            f"  {case:<14}{variant:<10}{c['method']}  ("
+            + ", ".join(f"{m} {s:.2f}" for m, s in sorted(c["scores"].items(), key=lambda kv: kv[1]))
+            + ")"
+        )
     hits, total = edge_count(meta)
-    print(f"\nedge hits: {hits} of {total} tuned knob values" + (
-        f" (before: {'%d of %d' % edge_count(metadata(a.before))})" if a.before else ""))
+    print(
+        f"\nedge hits: {hits} of {total} tuned knob values"
+        + (f" (before: {'%d of %d' % edge_count(metadata(a.before))})" if a.before else "")
+    )
     for h in sorted({(h["method"], h["knob"], h["edge"]) for h in edge_hits(meta)}):
         n = sum(1 for e in edge_hits(meta) if (e["method"], e["knob"], e["edge"]) == h)
         print(f"  {h[0]:<11}{h[1]:<16}{h[2]:<5}{n:4d}")
@@ -103,19 +110,31 @@ def main() -> int:
     print("\ntargets:")
     if "kalman" in err:
         r = (err["kalman"] / err.min(axis=1))[nominal & (case == "noise")]
-        print(f"  kalman within 1.1x of the cell's best, nominal noise cells: {int((r <= 1.1).sum())} "
-              f"of {len(r)} (ratios {', '.join(f'{x:.2f}' for x in r)})")
+        print(
+            f"  kalman within 1.1x of the cell's best, nominal noise cells: {int((r <= 1.1).sum())} "
+            f"of {len(r)} (ratios {', '.join(f'{x:.2f}' for x in r)})"
+        )
     if {"pio_model", "pi_classic"} <= set(err):
         r = (err["pio_model"] / err["pi_classic"])[case != "clean"]
-        print(f"  pio_model within 1.1x of pi_classic, disturbed cells: {int((r <= 1.1).sum())} of "
-              f"{len(r)} (worst {r.max():.2f})")
-    pick_err = pd.Series([err.at[k, chosen[(k[1], k[2])]["method"]] if (k[1], k[2]) in chosen
-                          and chosen[(k[1], k[2])]["method"] in err else float("nan") for k in err.index],
-                         index=err.index)
+        print(
+            f"  pio_model within 1.1x of pi_classic, disturbed cells: {int((r <= 1.1).sum())} of "
+            f"{len(r)} (worst {r.max():.2f})"
+        )
+    pick_err = pd.Series(
+        [
+            err.at[k, chosen[(k[1], k[2])]["method"]]
+            if (k[1], k[2]) in chosen and chosen[(k[1], k[2])]["method"] in err
+            else float("nan")
+            for k in err.index
+        ],
+        index=err.index,
+    )
     r = pick_err / err[REFERENCE]
-    print(f"  the pick within 1.5x of pio_model, nominal cells: {int((r[nominal] <= 1.5).sum())} of "
-          f"{int(nominal.sum())} (worst {r[nominal].max():.2f}: clean {r[nominal & (case == 'clean')].max():.2f}, "
-          f"disturbed {r[nominal & (case != 'clean')].max():.2f})")
+    print(
+        f"  the pick within 1.5x of pio_model, nominal cells: {int((r[nominal] <= 1.5).sum())} of "
+        f"{int(nominal.sum())} (worst {r[nominal].max():.2f}: clean {r[nominal & (case == 'clean')].max():.2f}, "
+        f"disturbed {r[nominal & (case != 'clean')].max():.2f})"
+    )
     dev = r[variant == "deviated"]
     if len(dev):
         print(f"  deviated: the pick below pio_model in {int((dev < 1).sum())} of {len(dev)} cells (bar: 7 of 9)")

@@ -33,8 +33,7 @@ from ._online_kernels import regression_sample, subspace_sample
 from ._regression_kernels import MODEL
 from ._regression_kernels import views as regression_views
 
-__all__ = ["mode3_sample", "take_candidate",
-           "physical_states"]
+__all__ = ["mode3_sample", "take_candidate", "physical_states"]
 
 M_PREV = 0  # previous sample U, i, w
 M_HAS_PREV = 3  # the previous sample is there (finite) (1) or not (0)
@@ -134,7 +133,7 @@ def _test_scaled(A, B, ms, s):  # pragma: no cover - compiled
             ms[M_MODEL + 4 + 2 * r + k] = B[r, k]
     Ap = np.empty((2, 2))
     Bp = np.empty((2, 2))
-    if physical_states(A, B, ms[M_SCALES:M_SCALES + 4], Ap, Bp):
+    if physical_states(A, B, ms[M_SCALES : M_SCALES + 4], Ap, Bp):
         ms[M_CAND] = take_candidate(Ap, Bp, ms, s)
     else:
         ms[M_CAND] = NAN_IDENTIFIED
@@ -264,8 +263,12 @@ def zoh2(Ac, Bc, Ts, Ad, Bd):  # pragma: no cover - compiled
     e00, e01, e10, e11 = 1.0, 0.0, 0.0, 1.0  # sum of X^j / j!
     p00, p01, p10, p11 = 1.0, 0.0, 0.0, 1.0  # sum of X^j / (j + 1)!
     for j in range(1, 20):
-        t00, t01, t10, t11 = ((t00 * x00 + t01 * x10) / j, (t00 * x01 + t01 * x11) / j,
-                              (t10 * x00 + t11 * x10) / j, (t10 * x01 + t11 * x11) / j)
+        t00, t01, t10, t11 = (
+            (t00 * x00 + t01 * x10) / j,
+            (t00 * x01 + t01 * x11) / j,
+            (t10 * x00 + t11 * x10) / j,
+            (t10 * x01 + t11 * x11) / j,
+        )
         e00, e01, e10, e11 = e00 + t00, e01 + t01, e10 + t10, e11 + t11
         f = 1.0 / (j + 1)
         p00, p01, p10, p11 = p00 + t00 * f, p01 + t01 * f, p10 + t10 * f, p11 + t11 * f
@@ -279,8 +282,12 @@ def zoh2(Ac, Bc, Ts, Ad, Bd):  # pragma: no cover - compiled
             f0, f1 = Bd[0, c], Bd[1, c]
             Bd[0, c] = e00 * f0 + e01 * f1 + f0
             Bd[1, c] = e10 * f0 + e11 * f1 + f1
-        e00, e01, e10, e11 = (e00 * e00 + e01 * e10, e00 * e01 + e01 * e11,
-                              e10 * e00 + e11 * e10, e10 * e01 + e11 * e11)
+        e00, e01, e10, e11 = (
+            e00 * e00 + e01 * e10,
+            e00 * e01 + e01 * e11,
+            e10 * e00 + e11 * e10,
+            e10 * e01 + e11 * e11,
+        )
     Ad[0, 0] = e00
     Ad[0, 1] = e01
     Ad[1, 0] = e10
@@ -315,7 +322,7 @@ def take_subspace_candidate(A, B, C, ms, s):  # pragma: no cover - compiled
     :meth:`estimators.pipeline.OnlineIdentifier.model_physical` (``C_u = diag(s_y) C``,
     ``B_u = B diag(s_u)^-1``, then ``A_p = C_u A C_u^-1``, ``B_p = C_u B_u``); C_SINGULAR when
     ``C_u`` is singular or its 2-norm condition number exceeds C_COND_LIMIT."""
-    sc = ms[M_SCALES:M_SCALES + 4]
+    sc = ms[M_SCALES : M_SCALES + 4]
     Bu = np.empty((2, 2))
     Cu = np.empty((2, 2))
     for r in range(2):
@@ -387,11 +394,9 @@ def take_candidate(A, B, ms, s):  # pragma: no cover - compiled
         return UNSTABLE
     if ms[M_COUNT] < ms[M_CAP]:
         return FEW_SAMPLES
-    j_new = _prediction_cost(ms, An[0, 0], An[0, 1], An[1, 0], An[1, 1],
-                             BD[0, 0], BD[0, 1], BD[1, 0], BD[1, 1])
+    j_new = _prediction_cost(ms, An[0, 0], An[0, 1], An[1, 0], An[1, 1], BD[0, 0], BD[0, 1], BD[1, 0], BD[1, 1])
     c = P_COEF
-    j_old = _prediction_cost(ms, s[c], s[c + 1], s[c + 2], s[c + 3],
-                             s[c + 4], s[c + 6], s[c + 5], s[c + 7])
+    j_old = _prediction_cost(ms, s[c], s[c + 1], s[c + 2], s[c + 3], s[c + 4], s[c + 6], s[c + 5], s[c + 7])
     if not j_new <= j_old:
         ms[M_INFO] = j_new
         ms[M_INFO + 1] = j_old
@@ -428,7 +433,7 @@ def _design(An, BD, ms, s):  # pragma: no cover - compiled
     Pi[0, 1] = d0 * c1
     Pi[1, 0] = d1 * 0.0
     Pi[1, 1] = d1 * c1
-    Ae = ms[M_AE:M_AE + 9].reshape((3, 3))
+    Ae = ms[M_AE : M_AE + 9].reshape((3, 3))
     for r in range(2):
         for k in range(2):
             Ae[r, k] = phi1 * Pi[r, k] + p3 * ((1.0 if r == k else 0.0) - Pi[r, k])
@@ -464,13 +469,25 @@ def _schur_stable3(A):  # pragma: no cover - compiled
     """Whether every eigenvalue of the 3x3 ``A`` lies inside the unit circle (Jury's test on
     its characteristic polynomial ``z^3 + a2 z^2 + a1 z + a0``)."""
     a2 = -(A[0, 0] + A[1, 1] + A[2, 2])
-    a1 = (A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0] + A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0]
-          + A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1])
-    a0 = -(A[0, 0] * (A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1])
-           - A[0, 1] * (A[1, 0] * A[2, 2] - A[1, 2] * A[2, 0])
-           + A[0, 2] * (A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]))
-    return (1.0 + a2 + a1 + a0 > 0.0 and 1.0 - a2 + a1 - a0 > 0.0 and abs(a0) < 1.0
-            and abs(a0 * a0 - 1.0) > abs(a0 * a2 - a1))
+    a1 = (
+        A[0, 0] * A[1, 1]
+        - A[0, 1] * A[1, 0]
+        + A[0, 0] * A[2, 2]
+        - A[0, 2] * A[2, 0]
+        + A[1, 1] * A[2, 2]
+        - A[1, 2] * A[2, 1]
+    )
+    a0 = -(
+        A[0, 0] * (A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1])
+        - A[0, 1] * (A[1, 0] * A[2, 2] - A[1, 2] * A[2, 0])
+        + A[0, 2] * (A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0])
+    )
+    return (
+        1.0 + a2 + a1 + a0 > 0.0
+        and 1.0 - a2 + a1 - a0 > 0.0
+        and abs(a0) < 1.0
+        and abs(a0 * a0 - 1.0) > abs(a0 * a2 - a1)
+    )
 
 
 def _dlyap3(Ae, d0, d1):  # pragma: no cover - compiled
@@ -510,10 +527,24 @@ def _dlyap3(Ae, d0, d1):  # pragma: no cover - compiled
     return W
 
 
-KERNELS = ("mode3_sample", "_extract_and_test",
-           "_test_scaled", "_pair", "eig2", "_matfun",
-           "_gamma_factor", "continuous2", "zoh2", "physical_states", "take_subspace_candidate", "take_candidate", "_prediction_cost",
-           "_design", "_schur_stable3", "_dlyap3")
+KERNELS = (
+    "mode3_sample",
+    "_extract_and_test",
+    "_test_scaled",
+    "_pair",
+    "eig2",
+    "_matfun",
+    "_gamma_factor",
+    "continuous2",
+    "zoh2",
+    "physical_states",
+    "take_subspace_candidate",
+    "take_candidate",
+    "_prediction_cost",
+    "_design",
+    "_schur_stable3",
+    "_dlyap3",
+)
 
 
 def signatures(nt) -> dict:

@@ -73,8 +73,7 @@ def pio_step(u, y0, y1, s):  # pragma: no cover - compiled
     q = s[P_Q]
     fx = q + s[c + 14] * e0 + s[c + 15] * e1
     n0 = s[c] * x0 + s[c + 1] * x1 + s[c + 4] * u + s[c + 6] * fx + s[c + 8] * e0 + s[c + 9] * e1
-    n1 = (s[c + 2] * x0 + s[c + 3] * x1 + s[c + 5] * u + s[c + 7] * fx + s[c + 10] * e0
-          + s[c + 11] * e1)
+    n1 = s[c + 2] * x0 + s[c + 3] * x1 + s[c + 5] * u + s[c + 7] * fx + s[c + 10] * e0 + s[c + 11] * e1
     qn = q + s[c + 12] * e0 + s[c + 13] * e1
     if not (math.isfinite(fx) and math.isfinite(n0) and math.isfinite(n1) and math.isfinite(qn)):
         s[P_STATUS] = ST_DIVERGED
@@ -128,14 +127,20 @@ def kalman_step(u, y0, y1, s):  # pragma: no cover - compiled
         n0 = y0 - z0
         n1 = y1 - z1
         z0, z1, z2, p00, p01, p02, p11, p12, p22, s00, s01, s11, nis = _kalman_correct(
-            s, (z0, z1, z2), (p00, p01, p02, p11, p12, p22), n0, n1)
+            s, (z0, z1, z2), (p00, p01, p02, p11, p12, p22), n0, n1
+        )
     fx = z2
     if finite_u:
-        z0, z1, p00, p01, p02, p11, p12, p22 = _kalman_predict(
-            s, u, (z0, z1, z2), (p00, p01, p02, p11, p12, p22))
-        if not (math.isfinite(z0) and math.isfinite(z1) and math.isfinite(z2)
-                and math.isfinite(p00) and math.isfinite(p11) and math.isfinite(p22)
-                and (not has_nu or math.isfinite(nis))):
+        z0, z1, p00, p01, p02, p11, p12, p22 = _kalman_predict(s, u, (z0, z1, z2), (p00, p01, p02, p11, p12, p22))
+        if not (
+            math.isfinite(z0)
+            and math.isfinite(z1)
+            and math.isfinite(z2)
+            and math.isfinite(p00)
+            and math.isfinite(p11)
+            and math.isfinite(p22)
+            and (not has_nu or math.isfinite(nis))
+        ):
             s[K_STATUS] = ST_DIVERGED
             return math.nan
     s[K_N] += 1.0
@@ -218,13 +223,16 @@ def _kalman_predict(s, u, z, p):  # pragma: no cover - compiled
     t10 = a10 * p00 + a11 * p01 + d1 * p02
     t11 = a10 * p01 + a11 * p11 + d1 * p12
     t12 = a10 * p02 + a11 * p12 + d1 * p22
-    return (z0, z1,
-            t00 * a00 + t01 * a01 + t02 * d0 + q0,
-            t00 * a10 + t01 * a11 + t02 * d1,
-            t02,
-            t10 * a10 + t11 * a11 + t12 * d1 + q1,
-            t12,
-            p22 + q2)
+    return (
+        z0,
+        z1,
+        t00 * a00 + t01 * a01 + t02 * d0 + q0,
+        t00 * a10 + t01 * a11 + t02 * d1,
+        t02,
+        t10 * a10 + t11 * a11 + t12 * d1 + q1,
+        t12,
+        p22 + q2,
+    )
 
 
 # ---- common low-pass (prefilter): coefficients, then the two states of every channel
@@ -261,13 +269,16 @@ def lowpass_steady(x, st):  # pragma: no cover - compiled
         st[L_STATE + ch + c] = x[c] * (st[L_B2] - st[L_A2])
 
 
-KERNELS = ("pio_step", "kalman_step", "_kalman_correct", "_kalman_predict", "lowpass_step",
-           "lowpass_steady")
+KERNELS = ("pio_step", "kalman_step", "_kalman_correct", "_kalman_predict", "lowpass_step", "lowpass_steady")
 
 
 def signatures(nt) -> dict:
     """Signatures of the kernels called from Python (compiled eagerly)."""
     f8 = nt.float64
     f8c = nt.float64[::1]
-    return {"pio_step": f8(f8, f8, f8, f8c), "kalman_step": f8(f8, f8, f8, f8c),
-            "lowpass_step": nt.void(f8c, f8c, f8c), "lowpass_steady": nt.void(f8c, f8c)}
+    return {
+        "pio_step": f8(f8, f8, f8, f8c),
+        "kalman_step": f8(f8, f8, f8, f8c),
+        "lowpass_step": nt.void(f8c, f8c, f8c),
+        "lowpass_steady": nt.void(f8c, f8c),
+    }

@@ -37,14 +37,17 @@ import types
 import warnings
 from pathlib import Path
 
-__all__ = ["kernels", "interpreted", "numba_enabled", "compile_seconds", "KERNEL_MODULES",
-           "KernelUser"]
+__all__ = ["kernels", "interpreted", "numba_enabled", "compile_seconds", "KERNEL_MODULES", "KernelUser"]
 
 #: the modules whose ``KERNELS`` make up the kernel namespaces (callees before callers is not
 #: needed: every kernel is replaced by its dispatcher before any is compiled)
-KERNEL_MODULES = ("estimators._kernels", "estimators._filter_kernels",
-                  "estimators._regression_kernels", "estimators._online_kernels",
-                  "estimators._adapt_kernels")
+KERNEL_MODULES = (
+    "estimators._kernels",
+    "estimators._filter_kernels",
+    "estimators._regression_kernels",
+    "estimators._online_kernels",
+    "estimators._adapt_kernels",
+)
 
 _lock = threading.Lock()
 _compiled: types.SimpleNamespace | None = None
@@ -167,8 +170,7 @@ def _compile() -> types.SimpleNamespace:
             spaces.append(space)
             for name in mod.KERNELS:
                 fn = getattr(mod, name)
-                copy = types.FunctionType(fn.__code__, space, fn.__name__, fn.__defaults__,
-                                          fn.__closure__)
+                copy = types.FunctionType(fn.__code__, space, fn.__name__, fn.__defaults__, fn.__closure__)
                 copy.__module__, copy.__qualname__ = fn.__module__, fn.__qualname__
                 table[fn] = numba.njit(cache=True, nogil=True)(copy)
         for space in spaces:  # calls between kernels go to the compiled ones

@@ -35,9 +35,20 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["RecState", "new_state", "views", "step", "column", "extract", "extract_structured",
-           "model_from_basis", "sign_convention", "structured_fit", "shift_residual",
-           "cond_bound"]
+__all__ = [
+    "RecState",
+    "new_state",
+    "views",
+    "step",
+    "column",
+    "extract",
+    "extract_structured",
+    "model_from_basis",
+    "sign_convention",
+    "structured_fit",
+    "shift_residual",
+    "cond_bound",
+]
 
 # ---- int64 state (ia): scalar state, then configuration, then the layout of fa
 I_POS = 0  # next write position in the sample buffer
@@ -127,8 +138,14 @@ class RecState(NamedTuple):
     fst: np.ndarray  # the float64 scalars and the structured A
 
 
-def new_state(n: int, m: int, l: int, i: int, window: int | None,  # noqa: E741
-              keep_m: bool) -> tuple[np.ndarray, np.ndarray]:
+def new_state(
+    n: int,
+    m: int,
+    l: int,
+    i: int,
+    window: int | None,  # noqa: E741
+    keep_m: bool,
+) -> tuple[np.ndarray, np.ndarray]:
     """Zeroed ``(ia, fa)`` of an identifier with these dimensions, layout filled in."""
     d = (m + l) * i
     k = min(n + 1, l * i)
@@ -138,9 +155,16 @@ def new_state(n: int, m: int, l: int, i: int, window: int | None,  # noqa: E741
     ia[R_M] = d if keep_m else 1
     ia[R_RING] = 1 if window is None else window
     ia[C_Q] = k
-    sizes = ((O_BUF, 2 * i * (m + l)), (O_WTS, d), (O_S, d * d), (O_M, ia[R_M] * ia[R_M]),
-             (O_RING, ia[R_RING] * d), (O_RING_LOGW, ia[R_RING]), (O_Q, l * i * k),
-             (O_WORK, N_WORK * d))
+    sizes = (
+        (O_BUF, 2 * i * (m + l)),
+        (O_WTS, d),
+        (O_S, d * d),
+        (O_M, ia[R_M] * ia[R_M]),
+        (O_RING, ia[R_RING] * d),
+        (O_RING_LOGW, ia[R_RING]),
+        (O_Q, l * i * k),
+        (O_WORK, N_WORK * d),
+    )
     off = N_FST + l * l
     for slot, size in sizes:
         ia[slot] = off
@@ -158,16 +182,16 @@ def views(fa, ia):
     rr = ia[R_RING]
     k = ia[C_Q]
     return RecState(
-        fa[ia[O_BUF]:ia[O_BUF] + 2 * i * (m + l)].reshape((2 * i, m + l)),
-        fa[ia[O_WTS]:ia[O_WTS] + d],
-        fa[ia[O_S]:ia[O_S] + d * d].reshape((d, d)),
-        fa[ia[O_M]:ia[O_M] + rm * rm].reshape((rm, rm)),
-        fa[ia[O_RING]:ia[O_RING] + rr * d].reshape((rr, d)),
-        fa[ia[O_RING_LOGW]:ia[O_RING_LOGW] + rr],
-        fa[ia[O_Q]:ia[O_Q] + l * i * k].reshape((l * i, k)),
-        fa[ia[O_WORK]:ia[O_WORK] + N_WORK * d].reshape((N_WORK, d)),
+        fa[ia[O_BUF] : ia[O_BUF] + 2 * i * (m + l)].reshape((2 * i, m + l)),
+        fa[ia[O_WTS] : ia[O_WTS] + d],
+        fa[ia[O_S] : ia[O_S] + d * d].reshape((d, d)),
+        fa[ia[O_M] : ia[O_M] + rm * rm].reshape((rm, rm)),
+        fa[ia[O_RING] : ia[O_RING] + rr * d].reshape((rr, d)),
+        fa[ia[O_RING_LOGW] : ia[O_RING_LOGW] + rr],
+        fa[ia[O_Q] : ia[O_Q] + l * i * k].reshape((l * i, k)),
+        fa[ia[O_WORK] : ia[O_WORK] + N_WORK * d].reshape((N_WORK, d)),
         ia,
-        fa[:N_FST + l * l],
+        fa[: N_FST + l * l],
     )
 
 
@@ -287,8 +311,7 @@ def _adaptive_beta(st, phi):  # pragma: no cover - compiled
         ee += e[a] * e[a]
     if ist[I_STRUCT] != 0:
         l = ist[I_L]  # noqa: E741
-        r = shift_residual(e[:li], st.wts[mi:], fst[F_A:F_A + l * l].reshape((l, l)),
-                           ist[I_ROWS])
+        r = shift_residual(e[:li], st.wts[mi:], fst[F_A : F_A + l * l].reshape((l, l)), ist[I_ROWS])
     else:
         r = _outside_basis(e, st.Q, li, ist[I_N], st.work[2])
     beta = fst[F_BETA]
@@ -597,8 +620,9 @@ def extract(fa, ia, tol, maxiter):  # pragma: no cover - compiled
     if sv[0] <= 0.0 or sv[n - 1] <= 1e-13 * sv[0]:
         return FALLBACK, A, B, C, D, sv, 0.0, iters
     sign_convention(Qw, n)
-    status, A, B, C, D, _, _ = model_from_basis(Qw, S[mi:, :mi], n, m, l, ist[I_ROWS],
-                                                st.fst[F_ROW_BETA], ist[I_FEEDTHROUGH] != 0)
+    status, A, B, C, D, _, _ = model_from_basis(
+        Qw, S[mi:, :mi], n, m, l, ist[I_ROWS], st.fst[F_ROW_BETA], ist[I_FEEDTHROUGH] != 0
+    )
     if status != OK:
         return FALLBACK, A, B, C, D, sv, 0.0, iters
     for a in range(li):
@@ -1034,13 +1058,38 @@ def shift_residual(e, wy, A, i):
     return r
 
 
-KERNELS = ("views", "step", "column", "extract", "extract_structured", "cond_bound",
-           "structured_fit", "shift_residual", "sign_convention", "_push_sample",
-           "_hankel_column", "_add_column", "_adaptive_beta", "_outside_basis",
-           "_update_moments", "_update_swept", "_swept_products", "_downdate", "_sym_update",
-           "_push_ring", "_schedule", "_leading_subspace", "_ritz", "_gram_schmidt2",
-           "model_from_basis", "_bd_normal_equations", "_jacobi_eigh", "_jacobi_rotate",
-           "_chol_solve", "_structured_moments")
+KERNELS = (
+    "views",
+    "step",
+    "column",
+    "extract",
+    "extract_structured",
+    "cond_bound",
+    "structured_fit",
+    "shift_residual",
+    "sign_convention",
+    "_push_sample",
+    "_hankel_column",
+    "_add_column",
+    "_adaptive_beta",
+    "_outside_basis",
+    "_update_moments",
+    "_update_swept",
+    "_swept_products",
+    "_downdate",
+    "_sym_update",
+    "_push_ring",
+    "_schedule",
+    "_leading_subspace",
+    "_ritz",
+    "_gram_schmidt2",
+    "model_from_basis",
+    "_bd_normal_equations",
+    "_jacobi_eigh",
+    "_jacobi_rotate",
+    "_chol_solve",
+    "_structured_moments",
+)
 
 
 def signatures(nt) -> dict:
@@ -1052,12 +1101,13 @@ def signatures(nt) -> dict:
     return {
         "step": nt.int64(f8v, f8v, f8c, i8c),
         "column": nt.int64(f8c, i8c),
-        "extract": nt.Tuple((nt.int64, f8m, f8m, f8m, f8m, f8c, nt.float64, nt.int64))(
-            f8c, i8c, nt.float64, nt.int64),
+        "extract": nt.Tuple((nt.int64, f8m, f8m, f8m, f8m, f8c, nt.float64, nt.int64))(f8c, i8c, nt.float64, nt.int64),
         "extract_structured": nt.Tuple((nt.int64, f8m, f8m, nt.float64))(f8c, i8c),
         "structured_fit": nt.Tuple((nt.boolean, f8m, f8m, nt.float64))(
-            f8m, nt.int64, nt.int64, nt.int64, nt.int64, f8c, nt.float64),
+            f8m, nt.int64, nt.int64, nt.int64, nt.int64, f8c, nt.float64
+        ),
         "model_from_basis": nt.Tuple((nt.int64, f8m, f8m, f8m, f8m, f8m, f8m))(
-            f8m, f8m, nt.int64, nt.int64, nt.int64, nt.int64, nt.float64, nt.boolean),
+            f8m, f8m, nt.int64, nt.int64, nt.int64, nt.int64, nt.float64, nt.boolean
+        ),
         "sign_convention": nt.void(f8m, nt.int64),
     }

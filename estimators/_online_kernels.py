@@ -29,7 +29,7 @@ N_OS = 14
 
 def _identifier_input(U, Fx, i, w, os, lp):  # pragma: no cover - compiled
     """``u = [U, Fx] / s_u``, ``y = [i, w] / s_y`` after the low-pass (views into ``os``)."""
-    x = os[O_X:O_X + 4]
+    x = os[O_X : O_X + 4]
     x[0] = U
     x[1] = Fx
     x[2] = i
@@ -39,8 +39,8 @@ def _identifier_input(U, Fx, i, w, os, lp):  # pragma: no cover - compiled
             os[O_FROM_NEXT] = 0.0
             lowpass_steady(x, lp)
         lowpass_step(x, x, lp)
-    u = os[O_U:O_U + 2]
-    y = os[O_Y:O_Y + 2]
+    u = os[O_U : O_U + 2]
+    y = os[O_Y : O_Y + 2]
     u[0] = x[0] * os[O_INV_SU]
     u[1] = x[1] * os[O_INV_SU + 1]
     y[0] = x[2] * os[O_INV_SY]

@@ -73,19 +73,19 @@ def views(ra, ri):
     q = n + ri[R_M]
     lag = ri[R_LAG]
     o = N_RA_SCALARS
-    P = ra[o:o + q * q].reshape((q, q))
+    P = ra[o : o + q * q].reshape((q, q))
     o += q * q
-    Theta = ra[o:o + n * q].reshape((n, q))
+    Theta = ra[o : o + n * q].reshape((n, q))
     o += n * q
-    prev = ra[o:o + q]
+    prev = ra[o : o + q]
     o += q
-    hist = ra[o:o + lag * n].reshape((lag, n))
+    hist = ra[o : o + lag * n].reshape((lag, n))
     o += lag * n
-    lagged = ra[o:o + n]
+    lagged = ra[o : o + n]
     o += n
-    work = ra[o:o + N_SCRATCH * q].reshape((N_SCRATCH, q))
+    work = ra[o : o + N_SCRATCH * q].reshape((N_SCRATCH, q))
     o += N_SCRATCH * q
-    return RegState(P, Theta, prev, hist, lagged, work, ra[o:o + n], ri, ra)
+    return RegState(P, Theta, prev, hist, lagged, work, ra[o : o + n], ri, ra)
 
 
 def reg_step(u, y, ra, ri):  # pragma: no cover - compiled

@@ -209,9 +209,7 @@ def continuous_eigenvalues(params: EDWMParams, R: float | np.ndarray | None = No
     return np.stack([s1, s2], axis=-1)
 
 
-def discrete_eigenvalues(
-    params: EDWMParams, Ts: float, R: float | np.ndarray | None = None
-) -> np.ndarray:
+def discrete_eigenvalues(params: EDWMParams, Ts: float, R: float | np.ndarray | None = None) -> np.ndarray:
     """Eigenvalues of the ZOH-discretised ``Ad = expm(A Ts)``, i.e. ``exp(s Ts)``.
 
     Parameters

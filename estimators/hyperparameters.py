@@ -39,8 +39,9 @@ __all__ = ["check_hyperparameters"]
 _IDENTIFY_ONLY = {"fx_alignment": ("zoh", "midpoint")}
 
 
-def check_hyperparameters(method: str, Ts: float, params: EDWMParams,
-                          ident_kw: Mapping[str, Any], est_kw: Mapping[str, Any]) -> None:
+def check_hyperparameters(
+    method: str, Ts: float, params: EDWMParams, ident_kw: Mapping[str, Any], est_kw: Mapping[str, Any]
+) -> None:
     """Build ``method``'s identifier and estimator from one hyperparameter point.
 
     Parameters

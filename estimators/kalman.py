@@ -117,7 +117,7 @@ class FxKalmanFilter:
         # state, diagnostics and coefficients in one array, the kernel's
         # (estimators._filter_kernels.kalman_step, K_* indices)
         self._s = np.zeros(_fk.K_SIZE)
-        self._s[_fk.K_COEF:] = (*Ad.ravel(), *Bd, *Dd, *np.diag(self.Q), *ms**2)
+        self._s[_fk.K_COEF :] = (*Ad.ravel(), *Bd, *Dd, *np.diag(self.Q), *ms**2)
         self._s[_fk.K_SKIP] = 1.0 if self.nonfinite_skip else 0.0
         self._kstep = None  # the compiled (or interpreted) step, looked up on the first sample
         self.reset()
@@ -231,7 +231,5 @@ class FxKalmanFilter:
             return fx
         k = self.n_samples_
         if self._s[_fk.K_STATUS] == _fk.ST_NONFINITE:
-            raise ValueError(
-                f"non-finite sample {k}: u_t={u}, y_t={[y0, y1]} (policy nonfinite='raise')"
-            )
+            raise ValueError(f"non-finite sample {k}: u_t={u}, y_t={[y0, y1]} (policy nonfinite='raise')")
         raise divergence_error("FxKalmanFilter", k, f"u_t={u}, y_t={[y0, y1]}")

@@ -147,8 +147,11 @@ class _RecursiveRegression(_jit.KernelUser):
         if code == RK.MODEL:
             n = self.n
             self._model = StateSpaceModel._trusted(
-                self.Theta[:, :n].copy(), self.Theta[:, n:].copy(), np.eye(n),
-                np.zeros((n, self.m)), self.dt,
+                self.Theta[:, :n].copy(),
+                self.Theta[:, n:].copy(),
+                np.eye(n),
+                np.zeros((n, self.m)),
+                self.dt,
             )
             return True
         if code == RK.NONFINITE:
@@ -178,9 +181,7 @@ class _RecursiveRegression(_jit.KernelUser):
             Before ``min_rows`` regression rows.
         """
         if self._model is None:
-            raise NotReadyError(
-                f"no model yet: {self.rows_} regression rows, need at least {self.min_rows}"
-            )
+            raise NotReadyError(f"no model yet: {self.rows_} regression rows, need at least {self.min_rows}")
         return self._model
 
     def eigenvalues(self) -> np.ndarray:
@@ -253,9 +254,7 @@ def batch_ls(u: np.ndarray, y: np.ndarray, beta: float = 1.0, delta: float = 1e9
     return np.linalg.solve(R.T, C.T).T
 
 
-def batch_iv(
-    u: np.ndarray, y: np.ndarray, beta: float = 1.0, iv_lag: int = 1, delta: float = 1e9
-) -> np.ndarray:
+def batch_iv(u: np.ndarray, y: np.ndarray, beta: float = 1.0, iv_lag: int = 1, delta: float = 1e9) -> np.ndarray:
     """``Theta = [A B]`` of the instrumental-variable estimate with ``z[t] = [y[t-d]; u[t]]``
     over whole arrays (the batch formula :class:`RecursiveIV` equals)."""
     phi, y2 = _rows(u, y)

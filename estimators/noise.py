@@ -30,9 +30,16 @@ import numpy as np
 __all__ = ["residual_noise_std"]
 
 
-def residual_noise_std(A: np.ndarray, B: np.ndarray, D: np.ndarray, y: np.ndarray, U: np.ndarray,
-                       F: np.ndarray, segments: np.ndarray | None = None,
-                       floor: float = 1e-3) -> np.ndarray:
+def residual_noise_std(
+    A: np.ndarray,
+    B: np.ndarray,
+    D: np.ndarray,
+    y: np.ndarray,
+    U: np.ndarray,
+    F: np.ndarray,
+    segments: np.ndarray | None = None,
+    floor: float = 1e-3,
+) -> np.ndarray:
     """Per-channel measurement-noise standard deviations (module docstring).
 
     Parameters

@@ -127,14 +127,10 @@ def _discrete_poles(poles: Sequence[complex], Ts: float) -> tuple[complex, compl
         raise ObserverDesignError(f"poles must have negative real parts [rad/s], got {list(poles)}")
     s1, s2, s3 = s
     if abs(s3.imag) > 0:
-        raise ObserverDesignError(
-            f"the third pole (remaining state direction) must be real, got {s3}"
-        )
+        raise ObserverDesignError(f"the third pole (remaining state direction) must be real, got {s3}")
     if abs(s1.imag) > 0 or abs(s2.imag) > 0:
         if abs(s1 - s2.conjugate()) > 1e-9 * abs(s1):
-            raise ObserverDesignError(
-                f"complex force poles must be a conjugate pair, got {s1} and {s2}"
-            )
+            raise ObserverDesignError(f"complex force poles must be a conjugate pair, got {s1} and {s2}")
     z1, z2, z3 = (np.exp(p * Ts) for p in (s1, s2, s3))
     return complex(z1), complex(z2), float(np.real(z3))
 
@@ -186,9 +182,7 @@ def design_gains(
     if not (np.all(np.isfinite(Ad)) and np.all(np.isfinite(dd))):
         raise ObserverDesignError("Ad or Dd contains NaN/Inf")
     if not abs(dd[-1]) > 1e-300:
-        raise ObserverDesignError(
-            "Dd has no wheel-speed component: Fx does not act on w and is unobservable"
-        )
+        raise ObserverDesignError("Dd has no wheel-speed component: Fx does not act on w and is unobservable")
     c = np.zeros(nx)
     c[-1] = 1.0 / dd[-1]  # c^T Dd = 1, c reads the wheel-speed channel only
     kp_scale = _check_kp_scale(kp_scale)
@@ -365,20 +359,17 @@ class PIObserver:
         return cls(d.Ad, d.Bd, d.Dd, Ts, **kwargs)
 
     @classmethod
-    def from_continuous(
-        cls, A: np.ndarray, B: np.ndarray, D: np.ndarray, Ts: float, **kwargs: object
-    ) -> PIObserver:
+    def from_continuous(cls, A: np.ndarray, B: np.ndarray, D: np.ndarray, Ts: float, **kwargs: object) -> PIObserver:
         """Observer from continuous ``A`` (2, 2), ``B`` (2,) for U, ``D`` (2,) for Fx (ZOH)."""
         A = np.asarray(A, dtype=float)
-        cont = ContinuousEDWM(A, np.asarray(B, float).reshape(-1, 1),
-                              np.asarray(D, float).reshape(-1, 1), np.eye(A.shape[0]))
+        cont = ContinuousEDWM(
+            A, np.asarray(B, float).reshape(-1, 1), np.asarray(D, float).reshape(-1, 1), np.eye(A.shape[0])
+        )
         d = discretize(cont, Ts)
         return cls(d.Ad, d.Bd, d.Dd, Ts, **kwargs)
 
     # -------------------------------------------------------------- model
-    def set_model(
-        self, Ad: np.ndarray, Bd: np.ndarray, Dd: np.ndarray, C: np.ndarray | None = None
-    ) -> None:
+    def set_model(self, Ad: np.ndarray, Bd: np.ndarray, Dd: np.ndarray, C: np.ndarray | None = None) -> None:
         """Replace the model (and redesign the gains), keeping the current estimates.
 
         Raises
@@ -411,16 +402,14 @@ class PIObserver:
             self._nx = nx
             self._s = np.zeros(_fk.P_SIZE if nx == 2 else 2 * nx + _fk.P_COEF - 4)
         if nx == 2:
-            self._s[_fk.P_COEF:] = np.concatenate(
-                [Ad.ravel(), Bd, Dd, gains.Kg.ravel(), gains.Ki, gains.Kp])
+            self._s[_fk.P_COEF :] = np.concatenate([Ad.ravel(), Bd, Dd, gains.Kg.ravel(), gains.Ki, gains.Kp])
 
     def _adopt_coefficients(self, Ae: np.ndarray) -> None:
         """Take the model and gains a kernel wrote into the coefficients of the state (two
         states; ``Ae`` the error-system matrix of that design)."""
-        c = self._s[_fk.P_COEF:]
+        c = self._s[_fk.P_COEF :]
         self.Ad, self.Bd, self.Dd = c[0:4].reshape(2, 2).copy(), c[4:6].copy(), c[6:8].copy()
-        self.gains = ObserverGains(c[8:12].reshape(2, 2).copy(), c[12:14].copy(),
-                                   c[14:16].copy(), Ae)
+        self.gains = ObserverGains(c[8:12].reshape(2, 2).copy(), c[12:14].copy(), c[14:16].copy(), Ae)
 
     def eigenvalues(self) -> np.ndarray:
         """Discrete eigenvalues of the model ``Ad`` in use."""
@@ -478,9 +467,7 @@ class PIObserver:
         g = self.gains
         if not (math.isfinite(u) and np.isfinite(y).all()):
             if self.nonfinite == "raise":
-                raise ValueError(
-                    f"non-finite sample {k}: u_t={u}, y_t={y.tolist()} (policy nonfinite='raise')"
-                )
+                raise ValueError(f"non-finite sample {k}: u_t={u}, y_t={y.tolist()} (policy nonfinite='raise')")
             if math.isfinite(u) and self._started:
                 with np.errstate(over="ignore", invalid="ignore"):
                     x_new = self.Ad @ self.x_hat + self.Bd * u + self.Dd * self.fx_hat

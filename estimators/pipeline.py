@@ -98,12 +98,9 @@ IDENTIFIED_METHODS = SUBSPACE_METHODS + REGRESSION_METHODS
 #: the paper's SVD extraction) with 2 block rows. No prefilter by default (exact for exact
 #: data); on bench data give ``prefilter`` (the default campaign: 10 Hz, docs/findings.md)
 SUBSPACE_DEFAULTS = {
-    "csir": {"block_rows": 2, "window": 1000, "beta": 1.0, "update_every": 10,
-             "extraction": "structured"},
-    "cffsir": {"block_rows": 2, "window": 1000, "beta": 0.999, "update_every": 10,
-               "extraction": "structured"},
-    "aff": {"block_rows": 2, "window": 1000, "beta": 0.999, "update_every": 10,
-            "extraction": "structured"},
+    "csir": {"block_rows": 2, "window": 1000, "beta": 1.0, "update_every": 10, "extraction": "structured"},
+    "cffsir": {"block_rows": 2, "window": 1000, "beta": 0.999, "update_every": 10, "extraction": "structured"},
+    "aff": {"block_rows": 2, "window": 1000, "beta": 0.999, "update_every": 10, "extraction": "structured"},
     "rls": {"beta": 1.0, "update_every": 10},
     "riv": {"beta": 1.0, "update_every": 10, "iv_lag": 1},
 }
@@ -144,8 +141,7 @@ def check_sample(U: object, i: object, w: object) -> tuple[float, float, float]:
         An argument is not one real number (an array, a sequence, a bool, a string, None...);
         the message names it.
     """
-    return as_real_scalar(U, "U", " [V]"), as_real_scalar(i, "i", " [A]"), as_real_scalar(
-        w, "w", " [rad/s]")
+    return as_real_scalar(U, "U", " [V]"), as_real_scalar(i, "i", " [A]"), as_real_scalar(w, "w", " [rad/s]")
 
 
 # --------------------------------------------------------------------------- model-based
@@ -231,8 +227,7 @@ class OnlineIdentifier:
         if variant in REGRESSION_METHODS:
             if block_rows is not None or window is not None:
                 raise ValueError(
-                    f"block_rows and window are hyperparameters of the subspace identifiers, "
-                    f"not of {variant!r}"
+                    f"block_rows and window are hyperparameters of the subspace identifiers, not of {variant!r}"
                 )
             valid = set(REGRESSION_OPTIONS) - ({"iv_lag"} if variant == "rls" else set())
             bad = sorted(set(options) - valid)
@@ -250,8 +245,16 @@ class OnlineIdentifier:
             elif window is None:
                 window = 500
             self.rec = RecursiveN4SID(
-                2, 2, 2, 10 if block_rows is None else block_rows, variant, beta=beta,
-                window=window, update_every=update_every, dt=self.Ts, **opts,
+                2,
+                2,
+                2,
+                10 if block_rows is None else block_rows,
+                variant,
+                beta=beta,
+                window=window,
+                update_every=update_every,
+                dt=self.Ts,
+                **opts,
             )
         sc = np.ones(4) if scales is None else np.asarray(scales, dtype=float).reshape(-1)
         if sc.shape != (4,) or not np.all(np.isfinite(sc)) or np.any(sc <= 0):
@@ -275,8 +278,7 @@ class OnlineIdentifier:
 
     def update(self, U: float, Fx: float, i: float, w: float) -> bool:
         """Feed one sample; returns True when a new model was extracted."""
-        if not (isinstance(U, float) and isinstance(Fx, float) and isinstance(i, float)
-                and isinstance(w, float)):
+        if not (isinstance(U, float) and isinstance(Fx, float) and isinstance(i, float) and isinstance(w, float)):
             U, i, w = check_sample(U, i, w)
             Fx = as_real_scalar(Fx, "Fx", " [N]")
         rec, os = self.rec, self._os
@@ -349,8 +351,12 @@ class OnlineIdentifier:
                 self._phys = StateSpaceModel._trusted(A, B, np.eye(2), np.zeros((2, 2)), self.Ts)
             else:
                 unscaled = StateSpaceModel(
-                    model.A, model.B / su[None, :], model.C * sy[:, None],
-                    model.D * sy[:, None] / su[None, :], self.Ts, model.singular_values,
+                    model.A,
+                    model.B / su[None, :],
+                    model.C * sy[:, None],
+                    model.D * sy[:, None] / su[None, :],
+                    self.Ts,
+                    model.singular_values,
                 )
                 self._phys = unscaled.to_physical()
         return self._phys
@@ -407,9 +413,7 @@ def make_identifier(
         ``iv_lag`` (rls, riv).
     """
     if method not in IDENTIFIED_METHODS:
-        raise ValueError(
-            f"unknown identification method {method!r}; valid: {list(IDENTIFIED_METHODS)}"
-        )
+        raise ValueError(f"unknown identification method {method!r}; valid: {list(IDENTIFIED_METHODS)}")
     cfg = {**SUBSPACE_DEFAULTS[method], **hyper}
     return OnlineIdentifier(method, Ts, scales=scales, **cfg)
 
@@ -419,11 +423,9 @@ def _identification_signal(name: str, a: np.ndarray) -> np.ndarray:
     it is not 1-D (was: flattened, so ``(N/2, 2)`` became N samples), complex or not finite."""
     raw = np.asarray(a)
     if raw.ndim != 1:
-        raise ValueError(f"identification data {name!r} must have shape (N,), got shape "
-                         f"{raw.shape}")
+        raise ValueError(f"identification data {name!r} must have shape (N,), got shape {raw.shape}")
     if np.iscomplexobj(raw):
-        raise ValueError(f"identification data {name!r} is complex ({raw.dtype}); expected "
-                         "real samples")
+        raise ValueError(f"identification data {name!r} is complex ({raw.dtype}); expected real samples")
     arr = raw.astype(float)
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"identification data {name!r} contains NaN/Inf")
@@ -479,8 +481,7 @@ def identify(
     ModelExtractionError
         If the final model's ``C`` cannot be inverted (no physical coordinates).
     """
-    arrays = [_identification_signal(name, a)
-              for name, a in (("U", U), ("Fx", Fx), ("i", i), ("w", w))]
+    arrays = [_identification_signal(name, a) for name, a in (("U", U), ("Fx", Fx), ("i", i), ("w", w))]
     N = arrays[0].shape[0]
     if any(a.shape[0] != N for a in arrays):
         raise ValueError(
@@ -505,8 +506,9 @@ def identify(
     if scales is None:
         # RMS as peak * RMS(x / peak): no overflow of x * x for any finite data
         peaks = [float(np.max(np.abs(a))) if N else 0.0 for a in arrays]
-        scales = np.array([p * math.sqrt(float(np.mean((a / p) ** 2))) if p > 0 else 1.0
-                           for a, p in zip(arrays, peaks)])
+        scales = np.array(
+            [p * math.sqrt(float(np.mean((a / p) ** 2))) if p > 0 else 1.0 for a, p in zip(arrays, peaks)]
+        )
     ident = make_identifier(method, Ts, scales=scales, **hyper)
     track = np.full((N, 2), np.nan + 0j)
     Ua, Fa, ia, wa = (a.tolist() for a in arrays)  # Python floats: the cheapest per sample
@@ -526,9 +528,7 @@ def identify(
 def physical_edwm(model: StateSpaceModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(Ad, Bd_U, Dd_Fx)`` of a physical-coordinate model (``C = I``, inputs ``[U, Fx]``)."""
     if model.n != 2 or model.m != 2 or not np.allclose(model.C, np.eye(2)):
-        raise ModelExtractionError(
-            "expected a physical-coordinate EDWM model (n = 2, inputs [U, Fx], C = I)"
-        )
+        raise ModelExtractionError("expected a physical-coordinate EDWM model (n = 2, inputs [U, Fx], C = I)")
     return model.A, model.B[:, 0], model.B[:, 1]
 
 
@@ -546,8 +546,10 @@ def _eig_log(Ad: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nda
 
 
 def _no_log_message(lam: np.ndarray) -> str:
-    return (f"Ad has eigenvalue(s) {np.array2string(lam, precision=4)} on the non-positive "
-            "real axis (no real matrix logarithm)")
+    return (
+        f"Ad has eigenvalue(s) {np.array2string(lam, precision=4)} on the non-positive "
+        "real axis (no real matrix logarithm)"
+    )
 
 
 def _real(M: np.ndarray) -> np.ndarray:
@@ -649,10 +651,7 @@ class IdentifiedFxEstimator:
         self.method = identification.method
         self.Ts = float(Ts)
         if identification.identifier.Ts != self.Ts:
-            raise ValueError(
-                f"Ts={Ts} differs from the identification sample time "
-                f"{identification.identifier.Ts}"
-            )
+            raise ValueError(f"Ts={Ts} differs from the identification sample time {identification.identifier.Ts}")
         self.online = bool(online)
         self.identifier = copy.deepcopy(identification.identifier) if online else None
         if self.identifier is not None:
@@ -660,9 +659,7 @@ class IdentifiedFxEstimator:
             self.identifier.break_sequence(at_rest=False)
         Ad, Bu, Dd = physical_edwm(identification.model)
         if force_column not in ("identified", "nominal"):
-            raise ValueError(
-                f"force_column must be 'identified' or 'nominal', got {force_column!r}"
-            )
+            raise ValueError(f"force_column must be 'identified' or 'nominal', got {force_column!r}")
         if force_column == "nominal" and not isinstance(params, EDWMParams):
             raise ValueError("force_column='nominal' needs params=EDWMParams(...) (r, J)")
         try:
@@ -686,17 +683,18 @@ class IdentifiedFxEstimator:
         self._mech_row = Ac_off[1].copy()
         self._mech_bu = float(Bc_off[1, 0])
         self.force_column = force_column
-        self.observer = PIObserver(
-            Ad, Bu, Dd, Ts, improved=True, poles=poles, kp_scale=kp_scale, nonfinite=nonfinite
-        )
+        self.observer = PIObserver(Ad, Bu, Dd, Ts, improved=True, poles=poles, kp_scale=kp_scale, nonfinite=nonfinite)
         self.max_spectral_radius = check_real(max_spectral_radius, "max_spectral_radius")
         self.nonfinite = nonfinite
         self.models_accepted_ = 0
         self.models_rejected_ = 0
         self.last_rejection_ = None
         self.accept_samples = check_positive_int(accept_samples, "accept_samples")
-        check_memory(48 * self.accept_samples, f"accept_samples={accept_samples}",
-                     "the online acceptance test's sample buffer (6 float64 per sample)")
+        check_memory(
+            48 * self.accept_samples,
+            f"accept_samples={accept_samples}",
+            "the online acceptance test's sample buffer (6 float64 per sample)",
+        )
         self._ms = self._online_state(identification.identifier.scales, poles)
         self._kstep = None  # the per-sample kernel and its arguments, looked up on first use
 
@@ -749,8 +747,7 @@ class IdentifiedFxEstimator:
             self._taken()
         elif code == AK.NOT_EXTRACTED:
             ms = self._ms
-            self.identifier.rec._structured_outcome(int(ms[AK.M_EXTRACT]), None, None,
-                                                    float(ms[AK.M_EXINFO]))
+            self.identifier.rec._structured_outcome(int(ms[AK.M_EXTRACT]), None, None, float(ms[AK.M_EXINFO]))
         elif self.identifier._after_sample(int(code)):
             self._take_model()
         return fx
@@ -770,8 +767,7 @@ class IdentifiedFxEstimator:
         rec = ident.rec
         ids = (rec._ra, rec._ri) if ident._regression else (rec._fa, rec._ia)
         self._ms[AK.M_REGRESSION] = ident._regression
-        self._kstep = (rec._kernels().mode3_sample,
-                       (self._ms, self.observer._s, ident._os, ident._lp) + ids)
+        self._kstep = (rec._kernels().mode3_sample, (self._ms, self.observer._s, ident._os, ident._lp) + ids)
         return self._kstep
 
     def _take_model(self) -> None:
@@ -794,8 +790,7 @@ class IdentifiedFxEstimator:
                 status = kern.take_candidate(model.A, model.B, ms, self.observer._s)
             else:  # physical coordinates in the kernel (model_physical's transformation)
                 model = ident.rec.model()
-                status = kern.take_subspace_candidate(model.A, model.B, model.C, ms,
-                                                      self.observer._s)
+                status = kern.take_subspace_candidate(model.A, model.B, model.C, ms, self.observer._s)
         except (ModelExtractionError, NotReadyError, np.linalg.LinAlgError) as exc:
             self._reject(str(exc))
             return
@@ -827,13 +822,14 @@ class IdentifiedFxEstimator:
             return why
         status, arg = why[0], why[1]
         if status == AK.COST:
-            return (f"one-step prediction cost {arg:.6g} not below the current model's "
-                    f"{why[2]:.6g}")
+            return f"one-step prediction cost {arg:.6g} not below the current model's {why[2]:.6g}"
         if status == AK.UNSTABLE:
             return f"unstable model (spectral radius {arg:.6g})"
         if status == AK.C_SINGULAR:
-            return (f"C is singular or ill-conditioned (cond={arg:.3g} > "
-                    f"{AK.C_COND_LIMIT:.3g}); cannot convert to physical coordinates")
+            return (
+                f"C is singular or ill-conditioned (cond={arg:.3g} > "
+                f"{AK.C_COND_LIMIT:.3g}); cannot convert to physical coordinates"
+            )
         if status == AK.DESIGN_UNSTABLE:
             rho = float(np.max(np.abs(np.linalg.eigvals(arg))))
             return f"error dynamics not stable: spectral radius {rho:.6g} >= 1"
@@ -874,7 +870,12 @@ def _rejection_message(status: int, A: np.ndarray) -> str:
 _OBSERVER_KEYS = {"poles", "kp_scale", "nonfinite"}
 _KALMAN_KEYS = {"meas_std", "process_std", "fx_rate_std", "fx0", "fx0_std", "nonfinite", "model"}
 _SUBSPACE_KEYS = {
-    "online", "poles", "kp_scale", "max_spectral_radius", "accept_samples", "force_column",
+    "online",
+    "poles",
+    "kp_scale",
+    "max_spectral_radius",
+    "accept_samples",
+    "force_column",
     "nonfinite",
 }
 
@@ -930,9 +931,7 @@ def make_estimator(
     }.get(method, _SUBSPACE_KEYS)
     unknown = sorted(set(hyper) - allowed)
     if unknown:
-        raise ValueError(
-            f"unknown hyperparameter(s) {unknown} for method {method!r}; valid: {sorted(allowed)}"
-        )
+        raise ValueError(f"unknown hyperparameter(s) {unknown} for method {method!r}; valid: {sorted(allowed)}")
     if method in ("pio_model", "pi_classic"):
         if not isinstance(params, EDWMParams):
             raise ValueError(f"method {method!r} needs params=EDWMParams(...) (nominal model)")
@@ -959,9 +958,7 @@ def make_estimator(
             "from dynamometer data with measured Fx"
         )
     if identification.method != method:
-        raise ValueError(
-            f"identification was made with method {identification.method!r}, not {method!r}"
-        )
+        raise ValueError(f"identification was made with method {identification.method!r}, not {method!r}")
     if hyper.get("force_column") == "nominal":
         hyper = {**hyper, "params": params}
     return IdentifiedFxEstimator(identification, Ts, **hyper)

@@ -90,11 +90,13 @@ def identification_quality(
     ref_ev = _sorted_eig(Ad)
     est_ev, dist = _paired(_sorted_eig(A), ref_ev)
     out: dict[str, Any] = {
-        "eigenvalues_re": est_ev.real.tolist(), "eigenvalues_im": est_ev.imag.tolist(),
+        "eigenvalues_re": est_ev.real.tolist(),
+        "eigenvalues_im": est_ev.imag.tolist(),
         "reference_eigenvalues_re": ref_ev.real.tolist(),
         "reference_eigenvalues_im": ref_ev.imag.tolist(),
         "eigenvalue_distance": dist,
-        "force_column": B[:, 1].tolist(), "reference_force_column": Dd.tolist(),
+        "force_column": B[:, 1].tolist(),
+        "reference_force_column": Dd.tolist(),
         "force_ratio": [float(B[k, 1] / Dd[k]) if Dd[k] != 0 else math.nan for k in range(2)],
     }
     if data is not None:
@@ -105,8 +107,10 @@ def identification_quality(
             seg = np.asarray(segments).reshape(-1)
             ok = seg[1:] == seg[:-1]
         yk, yn = y[:-1][ok], y[1:][ok]
-        for key, (AA, bu, bf) in (("prediction_rmse", (A, B[:, 0], B[:, 1])),
-                                  ("reference_prediction_rmse", (Ad, Bd, Dd))):
+        for key, (AA, bu, bf) in (
+            ("prediction_rmse", (A, B[:, 0], B[:, 1])),
+            ("reference_prediction_rmse", (Ad, Bd, Dd)),
+        ):
             pred = yk @ AA.T + np.outer(U[:-1][ok], bu) + np.outer(F[:-1][ok], bf)
             out[key] = np.sqrt(np.mean((yn - pred) ** 2, axis=0)).tolist()
         out["prediction_samples"] = int(ok.sum())

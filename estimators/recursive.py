@@ -323,8 +323,7 @@ class RecursiveN4SID(_jit.KernelUser):
         unknown = sorted(set(options) - set(_OPTION_DEFAULTS))
         if unknown:
             raise ValueError(
-                f"unknown option(s) {unknown} for RecursiveN4SID; valid options: "
-                f"{sorted(_OPTION_DEFAULTS)}"
+                f"unknown option(s) {unknown} for RecursiveN4SID; valid options: {sorted(_OPTION_DEFAULTS)}"
             )
         opts = {**_OPTION_DEFAULTS, **options}
         if variant not in VARIANTS:
@@ -354,8 +353,12 @@ class RecursiveN4SID(_jit.KernelUser):
                     raise ValueError(f"option {key!r} is only used by variant 'aff'")
         d = self.mi + self.li
         check_memory(
-            8 * (d * d * (1 if window is not None and self.extraction == "subspace" else 2)
-                 + (window or 0) * (d + 1) + 2 * self.li**2),
+            8
+            * (
+                d * d * (1 if window is not None and self.extraction == "subspace" else 2)
+                + (window or 0) * (d + 1)
+                + 2 * self.li**2
+            ),
             f"block_rows={block_rows}" + (f", window={window}" if window is not None else ""),
             "the identifier's moment matrices and column window",
         )
@@ -368,9 +371,7 @@ class RecursiveN4SID(_jit.KernelUser):
         need = self.mi + self.n
         if self.variant not in _WINDOWED:
             if window is not None:
-                raise ValueError(
-                    f"window is only used by variants {list(_WINDOWED)}, not {self.variant!r}"
-                )
+                raise ValueError(f"window is only used by variants {list(_WINDOWED)}, not {self.variant!r}")
             return None
         if window is None:
             raise ValueError(f"window is required for variant {self.variant!r}")
@@ -405,9 +406,7 @@ class RecursiveN4SID(_jit.KernelUser):
         self.dt = None if opts["dt"] is None else check_sample_time(opts["dt"], "dt")
         self.extraction = opts["extraction"]
         if self.extraction not in EXTRACTIONS:
-            raise ValueError(
-                f"extraction must be one of {list(EXTRACTIONS)}, got {self.extraction!r}"
-            )
+            raise ValueError(f"extraction must be one of {list(EXTRACTIONS)}, got {self.extraction!r}")
         if self.extraction == "structured" and (self.n != self.l or self.feedthrough):
             raise ValueError(
                 "extraction='structured' identifies x+ = A x + B u with the states measured "
@@ -422,9 +421,7 @@ class RecursiveN4SID(_jit.KernelUser):
             bmin = min(self.beta, max(0.5, 1.0 - 10.0 * (1.0 - self.beta)))
         self.beta_min = check_beta(bmin, "beta_min")
         if self.beta_min > self.beta:
-            raise ValueError(
-                f"beta_min={self.beta_min} must not exceed beta={self.beta} (the upper bound)"
-            )
+            raise ValueError(f"beta_min={self.beta_min} must not exceed beta={self.beta} (the upper bound)")
         kappa = check_real(opts["aff_threshold"], "aff_threshold")
         if not kappa > 1.0:
             raise ValueError(f"aff_threshold must be > 1, got {opts['aff_threshold']!r}")
@@ -432,8 +429,7 @@ class RecursiveN4SID(_jit.KernelUser):
         tf = opts["aff_tau_fast"]
         ts = opts["aff_tau_slow"]
         self.aff_tau_fast = float(self.block_rows) if tf is None else check_real(tf, "aff_tau_fast")
-        self.aff_tau_slow = (float(4 * self.window) if ts is None
-                             else check_real(ts, "aff_tau_slow"))
+        self.aff_tau_slow = float(4 * self.window) if ts is None else check_real(ts, "aff_tau_slow")
         if not (self.aff_tau_fast >= 1.0 and self.aff_tau_slow >= 1.0):
             raise ValueError("aff_tau_fast and aff_tau_slow must be >= 1 [columns]")
 
@@ -443,8 +439,7 @@ class RecursiveN4SID(_jit.KernelUser):
         # M is kept without a window (for the exact refresh) and, with a window, for the
         # structured extraction (which reads the moments themselves)
         keep_m = self.window is None or structured
-        self._ia, self._fa = K.new_state(self.n, self.m, self.l, self.block_rows, self.window,
-                                         keep_m)
+        self._ia, self._fa = K.new_state(self.n, self.m, self.l, self.block_rows, self.window, keep_m)
         ist, fst = self._ia, self._fa
         ist[K.I_REFRESH_EVERY] = self.refresh_every
         ist[K.I_UPDATE_EVERY] = self.update_every
@@ -494,8 +489,7 @@ class RecursiveN4SID(_jit.KernelUser):
             self._ring, self._ring_logw = st.ring, st.ring_logw
         self._phi = st.work[0]
 
-    _VIEWS = ("_ist", "_fst", "_buf", "_wts", "_S", "_Q", "_ub", "_yb", "_M", "_ring",
-              "_ring_logw", "_phi")
+    _VIEWS = ("_ist", "_fst", "_buf", "_wts", "_S", "_Q", "_ub", "_yb", "_M", "_ring", "_ring_logw", "_phi")
 
     def __getstate__(self) -> dict:
         # the kernels are per process (looked up again after unpickling / copying); the views
@@ -573,11 +567,9 @@ class RecursiveN4SID(_jit.KernelUser):
     def _as_sample(self, u_t: object, y_t: object) -> tuple[np.ndarray, np.ndarray]:
         """``u_t``, ``y_t`` as writeable float arrays of shapes (m,), (l,) (ValueError otherwise)."""
         u, y = u_t, y_t
-        if not (isinstance(u, np.ndarray) and u.dtype == np.float64 and u.shape == (self.m,)
-                and u.flags.writeable):
+        if not (isinstance(u, np.ndarray) and u.dtype == np.float64 and u.shape == (self.m,) and u.flags.writeable):
             u = as_real_vector(u_t, "u_t", self.m)
-        if not (isinstance(y, np.ndarray) and y.dtype == np.float64 and y.shape == (self.l,)
-                and y.flags.writeable):
+        if not (isinstance(y, np.ndarray) and y.dtype == np.float64 and y.shape == (self.l,) and y.flags.writeable):
             y = as_real_vector(y_t, "y_t", self.l)
         return u, y
 
@@ -608,9 +600,7 @@ class RecursiveN4SID(_jit.KernelUser):
             if self._running:
                 return self._since_extract >= self.update_every and self._extract()
         self._since_check += 1
-        if self._count() >= self.min_columns and (
-            self._since_check >= self.check_every or not self._tried_start
-        ):
+        if self._count() >= self.min_columns and (self._since_check >= self.check_every or not self._tried_start):
             self._tried_start = True
             self._since_check = 0
             self._restart(refresh=False)
@@ -698,8 +688,7 @@ class RecursiveN4SID(_jit.KernelUser):
         status, A, B, info = self._kernels().extract_structured(self._fa, self._ia)
         return self._structured_outcome(status, A, B, info)
 
-    def _structured_outcome(self, status: int, A: np.ndarray | None, B: np.ndarray | None,
-                            info: float) -> bool:
+    def _structured_outcome(self, status: int, A: np.ndarray | None, B: np.ndarray | None, info: float) -> bool:
         """The Python part of :func:`estimators._kernels.extract_structured`'s outcome."""
         self.subspace_iterations_ = 0
         if status == K.COND_FAIL:
@@ -745,8 +734,15 @@ class RecursiveN4SID(_jit.KernelUser):
         S = self._S
         try:
             model, Sn, Sp = _extract_model_full(
-                S[mi:, mi:], S[mi:, :mi], self.n, self.m, self.l, self.block_rows,
-                row_beta=self.row_beta, feedthrough=self.feedthrough, dt=self.dt,
+                S[mi:, mi:],
+                S[mi:, :mi],
+                self.n,
+                self.m,
+                self.l,
+                self.block_rows,
+                row_beta=self.row_beta,
+                feedthrough=self.feedthrough,
+                dt=self.dt,
             )
         except (ModelExtractionError, np.linalg.LinAlgError) as exc:
             self.extraction_failures_ += 1
@@ -786,10 +782,7 @@ class RecursiveN4SID(_jit.KernelUser):
 
     def _require_running(self) -> None:
         if not self._running:
-            raise NotReadyError(
-                "the recursion is not running (not enough exciting data yet, or excitation "
-                "was lost)"
-            )
+            raise NotReadyError("the recursion is not running (not enough exciting data yet, or excitation was lost)")
 
     @property
     def P(self) -> np.ndarray:

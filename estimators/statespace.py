@@ -73,8 +73,7 @@ class StateSpaceModel:
     def _trusted(cls, A, B, C, D, dt=None, singular_values=None) -> StateSpaceModel:
         """Build without conversions from float arrays of consistent shapes (internal, hot path)."""
         obj = object.__new__(cls)
-        for name, value in (("A", A), ("B", B), ("C", C), ("D", D), ("dt", dt),
-                            ("singular_values", singular_values)):
+        for name, value in (("A", A), ("B", B), ("C", C), ("D", D), ("dt", dt), ("singular_values", singular_values)):
             object.__setattr__(obj, name, value)
         return obj
 
@@ -140,9 +139,7 @@ class StateSpaceModel:
             If ``n != l`` or ``C`` is singular or worse conditioned than ``max_condition``.
         """
         if self.n != self.l:
-            raise ModelExtractionError(
-                f"physical coordinates need n == l, got n={self.n}, l={self.l}"
-            )
+            raise ModelExtractionError(f"physical coordinates need n == l, got n={self.n}, l={self.l}")
         cond = np.linalg.cond(self.C)
         if not np.isfinite(cond) or cond > max_condition:
             raise ModelExtractionError(
@@ -152,7 +149,11 @@ class StateSpaceModel:
         T = self.C
         Tinv = np.linalg.inv(T)
         return StateSpaceModel(
-            T @ self.A @ Tinv, T @ self.B, np.eye(self.n), self.D.copy(), self.dt,
+            T @ self.A @ Tinv,
+            T @ self.B,
+            np.eye(self.n),
+            self.D.copy(),
+            self.dt,
             self.singular_values,
         )
 
@@ -194,4 +195,3 @@ class LazyModel:
         """The model is ``A = src[off:][:n*n]`` (n, n), ``B`` the next ``n*m`` values (n, m),
         row-major, ``C = I``, ``D = 0``, read (copied) on first access."""
         obj.__dict__["_pending_model"] = (src, off, n, m, dt)
-

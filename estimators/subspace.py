@@ -99,8 +99,9 @@ def n4sid(
             raise ValueError(f"{name} must be an integer, got {value!r}")
     for name, x in (("u", u), ("y", y)):
         if np.iscomplexobj(x):  # was: cast to its real part, with a warning only
-            raise ValueError(f"{name} is complex ({np.asarray(x).dtype}); n4sid identifies a "
-                             "real system from real samples")
+            raise ValueError(
+                f"{name} is complex ({np.asarray(x).dtype}); n4sid identifies a real system from real samples"
+            )
     u2, y2 = check_io_arrays(u, y)
     N, m = u2.shape
     l = y2.shape[1]  # noqa: E741
@@ -113,15 +114,16 @@ def n4sid(
             f"m*block_rows + n = {need} (i.e. N >= {need + block_rows - 1})"
         )
     d = (m + l) * block_rows
-    check_memory(8 * (3 * ncol * d + 4 * d * d), f"block_rows={block_rows} with N={N} samples",
-                 "the block Hankel data and its moments")
+    check_memory(
+        8 * (3 * ncol * d + 4 * d * d),
+        f"block_rows={block_rows} with N={N} samples",
+        "the block Hankel data and its moments",
+    )
     w = None
     if weights is not None:
         w = np.asarray(weights, dtype=float)
         if w.shape != (ncol,):
-            raise ValueError(
-                f"weights must have shape ({ncol},) (one per Hankel column), got {w.shape}"
-            )
+            raise ValueError(f"weights must have shape ({ncol},) (one per Hankel column), got {w.shape}")
         if not np.all(np.isfinite(w)) or np.any(w < 0):
             raise ValueError("weights must be finite and >= 0")
     if row_beta is not None:
@@ -133,7 +135,15 @@ def n4sid(
     comp = compression_from_moments(M, mi, rcond_tol)
     _check_moments_finite(comp.Xi, u2, y2)
     model, _ = extract_model(
-        comp.Xi, comp.H, n, m, l, block_rows, row_beta=row_beta, feedthrough=feedthrough, dt=dt,
+        comp.Xi,
+        comp.H,
+        n,
+        m,
+        l,
+        block_rows,
+        row_beta=row_beta,
+        feedthrough=feedthrough,
+        dt=dt,
         ref_energy=float(np.trace(M[mi:, mi:])),
     )
     return model

@@ -230,8 +230,7 @@ def extract_model(
     ModelExtractionError
         If ``Xi`` carries no n-dimensional signal subspace (rank < n) or is not finite.
     """
-    model, _, Sp = _extract_model_full(Xi, H, n, m, l, block_rows, row_beta, feedthrough, dt,
-                                       ref_energy)
+    model, _, Sp = _extract_model_full(Xi, H, n, m, l, block_rows, row_beta, feedthrough, dt, ref_energy)
     return model, Sp
 
 
@@ -250,9 +249,7 @@ def _extract_model_full(
     """:func:`extract_model` that also returns ``S_n`` (l i, n): ``(model, S_n, S_perp)``."""
     li = l * block_rows
     # one reduction each (a sum of finite values overflowing is left to the exact test)
-    if not math.isfinite(float(Xi.sum()) + float(H.sum())) and not (
-        np.isfinite(Xi).all() and np.isfinite(H).all()
-    ):
+    if not math.isfinite(float(Xi.sum()) + float(H.sum())) and not (np.isfinite(Xi).all() and np.isfinite(H).all()):
         raise ModelExtractionError("Xi or G P contains NaN/Inf; cannot extract a model")
     evals, evecs = np.linalg.eigh(Xi)
     sv = np.clip(evals[::-1], 0.0, None)

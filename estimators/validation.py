@@ -58,10 +58,7 @@ def as_real_scalar(value: object, name: str, unit: str = "") -> float:
     if isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)):
         return float(value)
     if isinstance(value, (np.ndarray, list, tuple)):
-        raise ValueError(
-            f"{name} must be a single real number{unit} (one sample per call), got "
-            f"{_describe(value)}"
-        )
+        raise ValueError(f"{name} must be a single real number{unit} (one sample per call), got {_describe(value)}")
     raise ValueError(f"{name} must be a real number{unit}, got {_describe(value)}")
 
 
@@ -85,9 +82,7 @@ def as_real_vector(value: object, name: str, length: int, unit: str = "") -> np.
             raise ValueError(f"{name} must be {length} real number(s){unit}, got {_describe(value)}")
     if a.shape != (length,):
         if a.size != length or (a.ndim > 0 and sorted(a.shape)[:-1] != [1] * (a.ndim - 1)):
-            raise ValueError(
-                f"{name} must have shape ({length},){unit}, got {_describe(value)}"
-            )
+            raise ValueError(f"{name} must have shape ({length},){unit}, got {_describe(value)}")
         a = a.reshape(length)
     return np.array(a, dtype=float)
 
@@ -176,8 +171,7 @@ def check_io_arrays(u: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarra
         arrays.append(a)
     if arrays[0].shape[0] != arrays[1].shape[0]:
         raise ValueError(
-            f"u and y must have the same number of samples, got {arrays[0].shape[0]} and "
-            f"{arrays[1].shape[0]}"
+            f"u and y must have the same number of samples, got {arrays[0].shape[0]} and {arrays[1].shape[0]}"
         )
     return arrays[0], arrays[1]
 

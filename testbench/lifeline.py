@@ -19,8 +19,14 @@ import sys
 import threading
 import time
 
-__all__ = ["LIFELINE_ENV", "die_with_parent", "die_with_parent_from_env", "lifeline_env",
-           "parent_death_signal", "started_here"]
+__all__ = [
+    "LIFELINE_ENV",
+    "die_with_parent",
+    "die_with_parent_from_env",
+    "lifeline_env",
+    "parent_death_signal",
+    "started_here",
+]
 
 #: prctl option of Linux: the signal the calling process gets when its parent thread dies
 PR_SET_PDEATHSIG = 1

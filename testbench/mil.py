@@ -32,8 +32,7 @@ import pandas as pd
 from .report import RunOutcome, finish_run
 from .report.finish import ComparisonOutcome
 
-__all__ = ["MilResult", "MilLookupError", "run_mil", "mil_run", "mil_baseline",
-           "assert_no_regression", "BASELINE_ENV"]
+__all__ = ["MilResult", "MilLookupError", "run_mil", "mil_run", "mil_baseline", "assert_no_regression", "BASELINE_ENV"]
 
 #: environment variable naming the baseline run directory of :func:`mil_baseline`
 BASELINE_ENV = "FXBENCH_BASELINE"
@@ -88,23 +87,25 @@ class MilResult:
         assert self.outcome.statistics is not None
         return self.outcome.statistics.summary
 
-    def _row(self, metric: str, method: str, manoeuvre: str, case: str, wheel: str,
-             variant: str) -> dict[str, Any]:
+    def _row(self, metric: str, method: str, manoeuvre: str, case: str, wheel: str, variant: str) -> dict[str, Any]:
         stats = self.outcome.statistics
         assert stats is not None
         row = stats.mean(manoeuvre, case, variant, method, metric, wheel)
         if row is None:
             m = self.statistics
-            present = {c: sorted(set(m[c].astype(str))) for c in
-                       ("metric", "method", "manoeuvre", "case", "variant", "wheel")}
+            present = {
+                c: sorted(set(m[c].astype(str))) for c in ("metric", "method", "manoeuvre", "case", "variant", "wheel")
+            }
             raise MilLookupError(
                 f"{self.run_dir / 'metrics.parquet'}: no value for metric={metric!r}, "
                 f"method={method!r}, manoeuvre={manoeuvre!r}, case={case!r}, wheel={wheel!r}, "
-                f"variant={variant!r}; present: {present}")
+                f"variant={variant!r}; present: {present}"
+            )
         return row
 
-    def value(self, metric: str, method: str, manoeuvre: str, case: str,
-              wheel: str = "mean", variant: str = "nominal") -> float:
+    def value(
+        self, metric: str, method: str, manoeuvre: str, case: str, wheel: str = "mean", variant: str = "nominal"
+    ) -> float:
         """One metric: its mean over the repeats (the value itself for a run without
         repeats).
 
@@ -127,8 +128,9 @@ class MilResult:
         """
         return float(self._row(metric, method, manoeuvre, case, wheel, variant)["mean"])
 
-    def interval(self, metric: str, method: str, manoeuvre: str, case: str,
-                 wheel: str = "mean", variant: str = "nominal") -> tuple[float, float]:
+    def interval(
+        self, metric: str, method: str, manoeuvre: str, case: str, wheel: str = "mean", variant: str = "nominal"
+    ) -> tuple[float, float]:
         """The 95 % interval (low, high) of :meth:`value` (NaN, NaN with one repeat)."""
         row = self._row(metric, method, manoeuvre, case, wheel, variant)
         return float(row["ci_low"]), float(row["ci_high"])
@@ -149,13 +151,18 @@ class MilResult:
             present = {c: sorted(set(full[c].astype(str))) for c in ("metric", "wheel", "variant")}
             raise MilLookupError(
                 f"{self.run_dir / 'statistics.csv'}: no value for metric={metric!r}, "
-                f"wheel={wheel!r}, variant={variant!r}; present: {present}")
-        return m.pivot_table(index=["manoeuvre", "case"], columns="method", values="mean",
-                             aggfunc="first", sort=False)
+                f"wheel={wheel!r}, variant={variant!r}; present: {present}"
+            )
+        return m.pivot_table(index=["manoeuvre", "case"], columns="method", values="mean", aggfunc="first", sort=False)
 
-    def assert_no_regression(self, baseline: str | os.PathLike[str], *,
-                             tolerance: float | None = None, ignore: Sequence[str] = (),
-                             metrics: Sequence[str] | None = None) -> ComparisonOutcome:
+    def assert_no_regression(
+        self,
+        baseline: str | os.PathLike[str],
+        *,
+        tolerance: float | None = None,
+        ignore: Sequence[str] = (),
+        metrics: Sequence[str] | None = None,
+    ) -> ComparisonOutcome:
         """Assert that no value of this run is worse than in a baseline run.
 
         Compares as ``fxbench compare BASELINE_RUN RUN`` (docs/report.md, section
@@ -190,15 +197,20 @@ class MilResult:
         from .report.finish import finish_comparison
         from .report.junit import change_message
 
-        out = finish_comparison(baseline, self.run_dir,
-                                tolerance=DEFAULT_TOLERANCE if tolerance is None else tolerance,
-                                ignore=ignore, metrics=metrics)
-        worse = sorted(out.comparison.worse,
-                       key=lambda c: -c.change if c.change == c.change else 0.0)
+        out = finish_comparison(
+            baseline,
+            self.run_dir,
+            tolerance=DEFAULT_TOLERANCE if tolerance is None else tolerance,
+            ignore=ignore,
+            metrics=metrics,
+        )
+        worse = sorted(out.comparison.worse, key=lambda c: -c.change if c.change == c.change else 0.0)
         if worse:
             lines = "\n".join(f"  {change_message(c)}" for c in worse)
-            raise AssertionError(f"{len(worse)} value(s) of {self.run_dir} worse than the "
-                                 f"baseline {baseline} (page: {out.index_html}):\n{lines}")
+            raise AssertionError(
+                f"{len(worse)} value(s) of {self.run_dir} worse than the "
+                f"baseline {baseline} (page: {out.index_html}):\n{lines}"
+            )
         return out
 
     def check_criteria(self) -> None:
@@ -206,12 +218,16 @@ class MilResult:
         bad = [c for c in self.outcome.checks if not c.passed]
         if bad:
             lines = "\n".join(f"  {c.status}: {c.test_name}: {c.message}" for c in bad)
-            raise AssertionError(f"{len(bad)} MiL acceptance check(s) failed in "
-                                 f"{self.run_dir}:\n{lines}")
+            raise AssertionError(f"{len(bad)} MiL acceptance check(s) failed in {self.run_dir}:\n{lines}")
 
 
-def run_mil(config: str | os.PathLike[str] | None = None, *, reports_dir: str | os.PathLike[str],
-            quick: bool = False, jobs: int | None = 1) -> MilResult:
+def run_mil(
+    config: str | os.PathLike[str] | None = None,
+    *,
+    reports_dir: str | os.PathLike[str],
+    quick: bool = False,
+    jobs: int | None = 1,
+) -> MilResult:
     """Run a campaign configuration, write its report, and return its metrics.
 
     Parameters
@@ -243,6 +259,7 @@ except ImportError:  # pragma: no cover
     _pytest = None
 
 if _pytest is not None:
+
     @_pytest.fixture
     def mil_run(tmp_path: Path) -> Callable[..., MilResult]:
         """pytest fixture: ``mil_run(config=None, quick=False, jobs=1) -> MilResult``.
@@ -250,24 +267,31 @@ if _pytest is not None:
         Runs go to a fresh ``tmp_path/reports``; the run directory is kept by pytest's
         temporary-directory retention for inspection after a failure.
         """
+
         def run(config: Any = None, *, quick: bool = False, jobs: int | None = 1) -> MilResult:
             return run_mil(config, reports_dir=tmp_path / "reports", quick=quick, jobs=jobs)
+
         return run
 
 
-def assert_no_regression(run_dir: str | os.PathLike[str], baseline: str | os.PathLike[str],
-                         **options: Any) -> ComparisonOutcome:
+def assert_no_regression(
+    run_dir: str | os.PathLike[str], baseline: str | os.PathLike[str], **options: Any
+) -> ComparisonOutcome:
     """:meth:`MilResult.assert_no_regression` for a run directory that exists."""
     return MilResult.from_run_dir(run_dir).assert_no_regression(baseline, **options)
 
 
 if _pytest is not None:
+
     def pytest_addoption(parser: Any) -> None:
         """``--mil-baseline DIR`` (when the plugin is loaded early: ``-p testbench.mil`` or in
         the root ``conftest.py``)."""
-        parser.addoption("--mil-baseline", default=None, metavar="DIR",
-                         help="baseline run directory for the mil_baseline fixture "
-                              f"(default: ${BASELINE_ENV})")
+        parser.addoption(
+            "--mil-baseline",
+            default=None,
+            metavar="DIR",
+            help=f"baseline run directory for the mil_baseline fixture (default: ${BASELINE_ENV})",
+        )
 
     @_pytest.fixture
     def mil_baseline(request: Any) -> Path:
@@ -276,7 +300,7 @@ if _pytest is not None:
         fails when the directory does not exist."""
         try:
             given = request.config.getoption("--mil-baseline")
-        except ValueError:       # the plugin was loaded too late to add the option
+        except ValueError:  # the plugin was loaded too late to add the option
             given = None
         given = given or os.environ.get(BASELINE_ENV)
         if not given:

@@ -174,8 +174,9 @@ class run_dir_lock:
                 fh.seek(0)
                 holder = fh.read().strip() or "unknown pid"
                 fh.close()
-                raise RunDirError(f"{self.path.parent} is in use by another fxbench run ({holder}); "
-                                  "wait until it ends, or stop it") from None
+                raise RunDirError(
+                    f"{self.path.parent} is in use by another fxbench run ({holder}); wait until it ends, or stop it"
+                ) from None
             try:  # the holder before us may have removed the file between our open and flock
                 same = os.fstat(fh.fileno()).st_ino == os.stat(self.path).st_ino
             except FileNotFoundError:
@@ -518,13 +519,18 @@ class RunData:
             raise RunDirError(f"{path}: expected a column 't' [s]; columns are {list(df.columns)}")
         return df
 
-    def cell(self, manoeuvre: str, case: str, variant: str | None = None,
-             repeat: int | None = None) -> CellStatus | None:
+    def cell(
+        self, manoeuvre: str, case: str, variant: str | None = None, repeat: int | None = None
+    ) -> CellStatus | None:
         """The cell of a manoeuvre and case (and variant, repeat when given: else the first
         such cell), or None."""
         for c in self.cells:
-            if (c.manoeuvre == manoeuvre and c.case == case and variant in (None, c.variant)
-                    and repeat in (None, c.repeat)):
+            if (
+                c.manoeuvre == manoeuvre
+                and c.case == case
+                and variant in (None, c.variant)
+                and repeat in (None, c.repeat)
+            ):
                 return c
         return None
 
@@ -583,8 +589,10 @@ def with_axes(metrics: pd.DataFrame, source: str = "metrics table") -> pd.DataFr
     required = [c for c in METRIC_COLUMNS if c not in AXES]
     missing = [c for c in required if c not in metrics.columns]
     if missing:
-        raise RunDirError(f"{source}: missing column(s) {missing}; expected {list(METRIC_COLUMNS)} "
-                          f"({' and '.join(AXES)} optional), found {list(metrics.columns)}")
+        raise RunDirError(
+            f"{source}: missing column(s) {missing}; expected {list(METRIC_COLUMNS)} "
+            f"({' and '.join(AXES)} optional), found {list(metrics.columns)}"
+        )
     df = metrics.copy()
     for axis, default in AXES.items():
         if axis not in df.columns:
@@ -596,8 +604,9 @@ def with_axes(metrics: pd.DataFrame, source: str = "metrics table") -> pd.DataFr
     rep = pd.to_numeric(df["repeat"], errors="coerce")
     bad = rep.isna() | (rep < 0) | (rep != rep.round())
     if bad.any():
-        raise RunDirError(f"{source}: column 'repeat' must hold integers >= 0; got "
-                          f"{sorted(set(map(str, df.loc[bad, 'repeat'])))[:5]}")
+        raise RunDirError(
+            f"{source}: column 'repeat' must hold integers >= 0; got {sorted(set(map(str, df.loc[bad, 'repeat'])))[:5]}"
+        )
     df["repeat"] = rep.astype(int)
     df["value"] = pd.to_numeric(df["value"], errors="coerce").astype(float)
     return df
@@ -636,8 +645,9 @@ def metrics_tables_problem(run: RunData) -> str | None:
         return None
     try:
         other = with_axes(_read_metrics_csv(csv), str(csv))
-        pd.testing.assert_frame_equal(run.metrics.reset_index(drop=True), other.reset_index(drop=True),
-                                      check_dtype=False, check_exact=True)
+        pd.testing.assert_frame_equal(
+            run.metrics.reset_index(drop=True), other.reset_index(drop=True), check_dtype=False, check_exact=True
+        )
     except Exception:  # unreadable, other columns, other values: not the same table
         return f"{csv} does not match {pq.name} (edited or damaged?)"
     return None
@@ -654,8 +664,7 @@ def config_as_run(config: dict[str, Any]) -> dict[str, Any]:
     what it keeps (:data:`STORAGE_KEYS`); the rest is what ran."""
     out = {k: v for k, v in config.items() if k != "criteria"}
     if isinstance(out.get("campaign"), dict):
-        out["campaign"] = {k: v for k, v in out["campaign"].items()
-                           if k != "compare" and k not in STORAGE_KEYS}
+        out["campaign"] = {k: v for k, v in out["campaign"].items() if k != "compare" and k not in STORAGE_KEYS}
     return out
 
 
@@ -670,8 +679,9 @@ def cell_file_problems(cell: Path, samples: int | None) -> list[str]:
     path = cell / TRACES_FILE
     files = _recorded_files(cell)
     if files is not None and TRACES_FILE not in files:
-        return [f"{cell / name} does not exist (status.json records it)" for name in files
-                if not (cell / name).is_file()]
+        return [
+            f"{cell / name} does not exist (status.json records it)" for name in files if not (cell / name).is_file()
+        ]
     if not path.is_file():
         return [f"{path} does not exist"]
     try:
@@ -752,8 +762,17 @@ def load_run(run_dir: str | os.PathLike[str]) -> RunData:
                 cells.append(st)
     if not cells_dir.is_dir() and not cfg_path.is_file() and not meta_path.is_file():
         problems.append(f"{path}: not a run directory (no config.toml, metadata.json or cells/)")
-    cells.sort(key=lambda c: (_KIND_ORDER.get(c.kind, 2), c.manoeuvre, c.case,
-                             c.variant != AXES["variant"], c.variant, c.repeat, c.cell_id))
+    cells.sort(
+        key=lambda c: (
+            _KIND_ORDER.get(c.kind, 2),
+            c.manoeuvre,
+            c.case,
+            c.variant != AXES["variant"],
+            c.variant,
+            c.repeat,
+            c.cell_id,
+        )
+    )
     metrics = _read_metrics(path, problems)
     ident = None
     ident_path = path / "identification.parquet"
@@ -765,8 +784,7 @@ def load_run(run_dir: str | os.PathLike[str]) -> RunData:
         else:
             missing = [c for c in IDENT_COLUMNS if c not in ident.columns]
             if missing:
-                problems.append(f"{ident_path}: missing column(s) {missing}; expected "
-                                f"{list(IDENT_COLUMNS)}")
+                problems.append(f"{ident_path}: missing column(s) {missing}; expected {list(IDENT_COLUMNS)}")
                 ident = None
     if problems:
         raise RunDirError("; ".join(problems))

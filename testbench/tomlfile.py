@@ -50,8 +50,7 @@ def read_toml(path: Path | str, error: type[Exception], what: str = "file") -> d
         raise error(f"{path}: not valid TOML: {exc}") from None
 
 
-_BOMS = {b"\xff\xfe": "UTF-16", b"\xfe\xff": "UTF-16", b"\x00\x00\xfe\xff": "UTF-32",
-         b"\xff\xfe\x00\x00": "UTF-32"}
+_BOMS = {b"\xff\xfe": "UTF-16", b"\xfe\xff": "UTF-16", b"\x00\x00\xfe\xff": "UTF-32", b"\xff\xfe\x00\x00": "UTF-32"}
 
 
 def decode(data: bytes, path: Path | str, error: type[Exception]) -> str:
@@ -70,9 +69,10 @@ def decode(data: bytes, path: Path | str, error: type[Exception]) -> str:
     except UnicodeDecodeError as exc:
         for bom, name in sorted(_BOMS.items(), key=lambda kv: -len(kv[0])):
             if data.startswith(bom):
-                raise error(f"{path}: saved as {name}; TOML files must be UTF-8 (re-save it as "
-                            "UTF-8)") from None
+                raise error(f"{path}: saved as {name}; TOML files must be UTF-8 (re-save it as UTF-8)") from None
         line = data.count(b"\n", 0, exc.start) + 1
         col = exc.start - (data.rfind(b"\n", 0, exc.start) + 1) + 1
-        raise error(f"{path}: not UTF-8 text: byte 0x{data[exc.start]:02x} at line {line}, "
-                    f"column {col}; TOML files must be UTF-8 (re-save it as UTF-8)") from None
+        raise error(
+            f"{path}: not UTF-8 text: byte 0x{data[exc.start]:02x} at line {line}, "
+            f"column {col}; TOML files must be UTF-8 (re-save it as UTF-8)"
+        ) from None

@@ -40,7 +40,10 @@ def quick_run(tmp_path_factory) -> QuickRun:
     work = tmp_path_factory.mktemp("quick")
     reports = work / "reports"
     proc = subprocess.run(
-        [sys.executable, "-m", "testbench.cli", "run", "--quick", "--no-progress",
-         "--reports-dir", str(reports)],
-        cwd=work, capture_output=True, text=True, timeout=900)
+        [sys.executable, "-m", "testbench.cli", "run", "--quick", "--no-progress", "--reports-dir", str(reports)],
+        cwd=work,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     return QuickRun(proc=proc, reports_dir=reports)

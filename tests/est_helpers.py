@@ -44,24 +44,23 @@ def random_stable_system(n, m, l, seed, radius=0.9):  # noqa: E741
 def simulate_edwm_scalar(params, Ts, U, F, x0=(0.0, 0.0)):
     """EDWM outputs ``[i, w]`` (N, 2) for voltage U (N,) and force F (N,) (exact ZOH)."""
     d = discretize(params, Ts)
-    return simulate_lti(d.Ad, np.hstack([d.Bd, d.Dd]), np.eye(2), np.zeros((2, 2)),
-                        np.column_stack([U, F]), x0)
+    return simulate_lti(d.Ad, np.hstack([d.Bd, d.Dd]), np.eye(2), np.zeros((2, 2)), np.column_stack([U, F]), x0)
 
 
 def assert_recovers_edwm(model, d, count=10):
     """``model`` has the eigenvalues (atol 1e-8) and the first ``count`` Markov parameters
     (rtol 1e-7) of the discrete EDWM ``d`` with inputs ``[U, Fx]``, outputs ``[i, w]``: the
     reference ``0, B, A B, A^2 B, ...`` (``C = I``, ``D = 0``) is computed here independently."""
-    np.testing.assert_allclose(np.sort_complex(model.eigenvalues()),
-                               np.sort_complex(np.linalg.eigvals(d.Ad)), atol=1e-8)
+    np.testing.assert_allclose(
+        np.sort_complex(model.eigenvalues()), np.sort_complex(np.linalg.eigvals(d.Ad)), atol=1e-8
+    )
     B = np.hstack([d.Bd, d.Dd])
     true = np.zeros((count, 2, 2))
     AkB = B
     for k in range(1, count):
         true[k] = AkB
         AkB = d.Ad @ AkB
-    np.testing.assert_allclose(model.markov_parameters(count), true, rtol=1e-7,
-                               atol=1e-8 * np.abs(true).max())
+    np.testing.assert_allclose(model.markov_parameters(count), true, rtol=1e-7, atol=1e-8 * np.abs(true).max())
 
 
 def batch_weights(beta, window, ncol):

@@ -25,8 +25,9 @@ class FmuStepError(RuntimeError):
     """An FMI call failed; the message holds the FMU's log."""
 
 
-def run_estimator_fmu(path: Path | str, U, i, w, start: dict[str, float] | None = None,
-                      step: float | None = None) -> np.ndarray:
+def run_estimator_fmu(
+    path: Path | str, U, i, w, start: dict[str, float] | None = None, step: float | None = None
+) -> np.ndarray:
     """Fx_hat after each step of ``Ts`` (or ``step``) with inputs ``U[k], i[k], w[k]``, from a
     fresh instance initialised with ``start`` (variable name -> value)."""
     md = read_model_description(str(path))
@@ -39,16 +40,16 @@ def run_estimator_fmu(path: Path | str, U, i, w, start: dict[str, float] | None 
         unzipped = extract(str(path), tmp)
         fmi3 = md.fmiVersion.startswith("3")
         cls = FMU3Slave if fmi3 else FMU2Slave
-        fmu = cls(guid=md.guid, unzipDirectory=unzipped,
-                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName="check")
+        fmu = cls(
+            guid=md.guid, unzipDirectory=unzipped, modelIdentifier=md.coSimulation.modelIdentifier, instanceName="check"
+        )
         if fmi3:
             fmu.instantiate(logMessage=lambda env, status, cat, msg: log.append(msg.decode()))
             fmu.enterInitializationMode(startTime=0.0)
             setr, getr = fmu.setFloat64, fmu.getFloat64
         else:
             callbacks = fmi2CallbackFunctions()
-            callbacks.logger = fmi2CallbackLoggerTYPE(
-                lambda c, name, status, cat, msg: log.append(msg.decode()))
+            callbacks.logger = fmi2CallbackLoggerTYPE(lambda c, name, status, cat, msg: log.append(msg.decode()))
             callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
             callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
             addLoggerProxy(byref(callbacks))

@@ -34,15 +34,24 @@ class Me3Stepper:
         CVode keeps its history and only stops at each sample time (``CVodeSetStopTime``).
     """
 
-    def __init__(self, path: Path | str, start_values: dict[str, float] | None = None,
-                 rtol: float = 1e-8, max_step: float = 1e-3, restart: bool = True):
+    def __init__(
+        self,
+        path: Path | str,
+        start_values: dict[str, float] | None = None,
+        rtol: float = 1e-8,
+        max_step: float = 1e-3,
+        restart: bool = True,
+    ):
         self.md = read_model_description(str(path))
         self._dir = tempfile.mkdtemp(prefix="fxb_step_")
         extract(str(path), self._dir)
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.fmu = FMU3Model(guid=self.md.instantiationToken, unzipDirectory=self._dir,
-                             modelIdentifier=self.md.modelExchange.modelIdentifier,
-                             instanceName="test")
+        self.fmu = FMU3Model(
+            guid=self.md.instantiationToken,
+            unzipDirectory=self._dir,
+            modelIdentifier=self.md.modelExchange.modelIdentifier,
+            instanceName="test",
+        )
         self.fmu.instantiate()
         self.fmu.enterInitializationMode(startTime=0.0)
         for name, value in (start_values or {}).items():
@@ -72,12 +81,20 @@ class Me3Stepper:
                 return None
 
         self._solver = CVodeSolver(
-            nx=self.nx, nz=0,
-            get_x=self.fmu.getContinuousStates, set_x=self.fmu.setContinuousStates,
-            get_dx=self.fmu.getContinuousStateDerivatives, get_z=self.fmu.getEventIndicators,
-            get_nominals=self.fmu.getNominalsOfContinuousStates, set_time=self.fmu.setTime,
-            input=_NoInput(), startTime=self.t, maxStep=self._max_step,
-            relativeTolerance=self._rtol, maxNumSteps=100000)
+            nx=self.nx,
+            nz=0,
+            get_x=self.fmu.getContinuousStates,
+            set_x=self.fmu.setContinuousStates,
+            get_dx=self.fmu.getContinuousStateDerivatives,
+            get_z=self.fmu.getEventIndicators,
+            get_nominals=self.fmu.getNominalsOfContinuousStates,
+            set_time=self.fmu.setTime,
+            input=_NoInput(),
+            startTime=self.t,
+            maxStep=self._max_step,
+            relativeTolerance=self._rtol,
+            maxNumSteps=100000,
+        )
 
     def set(self, values: dict[str, float]) -> None:
         """Set inputs; the solver restarts at the current time."""
@@ -110,17 +127,19 @@ class Cs3Stepper:
     """The FMU's own FMI 3 Co-Simulation interface (embedded Dormand-Prince 5(4)), one
     ``doStep`` per sample; ``tolerance`` is handed to it as the experiment tolerance."""
 
-    def __init__(self, path: Path | str, start_values: dict[str, float] | None = None,
-                 tolerance: float | None = None):
+    def __init__(self, path: Path | str, start_values: dict[str, float] | None = None, tolerance: float | None = None):
         from fmpy.fmi3 import FMU3Slave
 
         self.md = read_model_description(str(path))
         self._dir = tempfile.mkdtemp(prefix="fxb_cs_")
         extract(str(path), self._dir)
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.fmu = FMU3Slave(guid=self.md.instantiationToken, unzipDirectory=self._dir,
-                             modelIdentifier=self.md.coSimulation.modelIdentifier,
-                             instanceName="test_cs")
+        self.fmu = FMU3Slave(
+            guid=self.md.instantiationToken,
+            unzipDirectory=self._dir,
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName="test_cs",
+        )
         self.fmu.instantiate()
         self.fmu.enterInitializationMode(tolerance=tolerance, startTime=0.0)
         for name, value in (start_values or {}).items():

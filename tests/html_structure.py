@@ -5,8 +5,7 @@ from __future__ import annotations
 
 from html.parser import HTMLParser
 
-VOID = {"area", "base", "br", "col", "embed", "hr", "img", "input", "link", "meta", "source",
-        "track", "wbr"}
+VOID = {"area", "base", "br", "col", "embed", "hr", "img", "input", "link", "meta", "source", "track", "wbr"}
 SVG_VOID = {"path", "line", "rect", "circle", "polyline", "polygon", "stop", "use"}
 
 
@@ -22,7 +21,7 @@ class Structure(HTMLParser):
         self.attrs: list[tuple[str, str, str]] = []
         self.tables: dict[str, list[list[str]]] = {}
         self._table: list[str] = []
-        self._cells: list[list[str]] = []     # open td/th (nested tables nest cells)
+        self._cells: list[list[str]] = []  # open td/th (nested tables nest cells)
         self.text: list[str] = []
 
     def handle_starttag(self, tag, attrs):

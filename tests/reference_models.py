@@ -14,14 +14,52 @@ from scipy.integrate import solve_ivp
 
 WHEELS = ("FL", "FR", "RL", "RR")
 
-EDWM = dict(R20=0.25, L=1e-3, Ka=0.8, Kt=0.8, J=1.2, b=0.05, r=0.3, alphaCu=3.93e-3,
-            Cth=2000.0, Rth=0.1, Tamb=293.15, thermal=1.0)
-TIRE = dict(Fz0=3000.0, FzMin=50.0, mu0=1.0, dmu=-0.1, CKx=20.0, Cx=1.65, Ex=0.1, CKy=15.0,
-            Cy=1.3, Ey=0.1, sigmaX=0.3, sigmaY=0.5, vLow=0.5, dX=1500.0)
-VEHICLE = dict(m=1200.0, Iz=1500.0, lf=1.1, lr=1.3, tw=1.45, h=0.5, g=9.81, rho=1.2, CdA=0.64,
-               fr=0.012, vRoll=0.1, tauLT=0.05, vx0=0.0)
-DYNO = dict(Rroller=0.6, Jroller=108.0, Fz=3000.0, roadA=35.0, roadB=1.0, roadC=0.1, vRoad=0.1,
-            tauSensor=0.002)
+EDWM = dict(
+    R20=0.25,
+    L=1e-3,
+    Ka=0.8,
+    Kt=0.8,
+    J=1.2,
+    b=0.05,
+    r=0.3,
+    alphaCu=3.93e-3,
+    Cth=2000.0,
+    Rth=0.1,
+    Tamb=293.15,
+    thermal=1.0,
+)
+TIRE = dict(
+    Fz0=3000.0,
+    FzMin=50.0,
+    mu0=1.0,
+    dmu=-0.1,
+    CKx=20.0,
+    Cx=1.65,
+    Ex=0.1,
+    CKy=15.0,
+    Cy=1.3,
+    Ey=0.1,
+    sigmaX=0.3,
+    sigmaY=0.5,
+    vLow=0.5,
+    dX=1500.0,
+)
+VEHICLE = dict(
+    m=1200.0,
+    Iz=1500.0,
+    lf=1.1,
+    lr=1.3,
+    tw=1.45,
+    h=0.5,
+    g=9.81,
+    rho=1.2,
+    CdA=0.64,
+    fr=0.012,
+    vRoll=0.1,
+    tauLT=0.05,
+    vx0=0.0,
+)
+DYNO = dict(Rroller=0.6, Jroller=108.0, Fz=3000.0, roadA=35.0, roadB=1.0, roadC=0.1, vRoad=0.1, tauSensor=0.002)
 
 
 def edwm_matrices(R=0.25, L=1e-3, Ka=0.8, Kt=0.8, J=1.2, b=0.05, r=0.3):
@@ -96,13 +134,12 @@ class VehicleReference:
             "RL": m / (2 * L) * (g * v["lf"] + axLT * h) - m * ayLT * h * v["lf"] / (L * tw),
             "RR": m / (2 * L) * (g * v["lf"] + axLT * h) + m * ayLT * h * v["lf"] / (L * tw),
         }
-        pos = {"FL": (v["lf"], tw / 2), "FR": (v["lf"], -tw / 2),
-               "RL": (-v["lr"], tw / 2), "RR": (-v["lr"], -tw / 2)}
+        pos = {"FL": (v["lf"], tw / 2), "FR": (v["lf"], -tw / 2), "RL": (-v["lr"], tw / 2), "RR": (-v["lr"], -tw / 2)}
         dx = np.zeros(25)
         out = {}
         Fxb, Fyb = {}, {}
         for k, wn in enumerate(WHEELS):
-            i, w, T, kap, alp = x[5 + 5 * k: 10 + 5 * k]
+            i, w, T, kap, alp = x[5 + 5 * k : 10 + 5 * k]
             xj, yj = pos[wn]
             vxj, vyj = vx - yr * yj, vy + yr * xj
             d = delta if wn in ("FL", "FR") else 0.0
@@ -111,19 +148,21 @@ class VehicleReference:
             dkap, dalp = slip_rates(kap, alp, vxw, vyw, w, e["r"], self.t)
             Fx, Fy = tire_forces(kap, alp, Fz[wn], self.t, dkap)
             de, R = edwm_rhs((i, w, T), U[k], Fx, e)
-            dx[5 + 5 * k: 10 + 5 * k] = [de[0], de[1], de[2], dkap, dalp]
+            dx[5 + 5 * k : 10 + 5 * k] = [de[0], de[1], de[2], dkap, dalp]
             Fxb[wn] = Fx * math.cos(d) - Fy * math.sin(d)
             Fyb[wn] = Fx * math.sin(d) + Fy * math.cos(d)
-            out.update({f"i_{wn}": i, f"w_{wn}": w, f"Fx_{wn}": Fx, f"Fz_{wn}": Fz[wn],
-                        f"R_{wn}": R})
+            out.update({f"i_{wn}": i, f"w_{wn}": w, f"Fx_{wn}": Fx, f"Fz_{wn}": Fz[wn], f"R_{wn}": R})
         Fdrag = 0.5 * v["rho"] * v["CdA"] * vx * abs(vx)
         Froll = v["fr"] * m * g * math.tanh(vx / v["vRoll"])
         ax = (sum(Fxb.values()) - Fdrag - Froll) / m
         ay = sum(Fyb.values()) / m
         dx[0] = ax + vy * yr
         dx[1] = ay - vx * yr
-        dx[2] = (v["lf"] * (Fyb["FL"] + Fyb["FR"]) - v["lr"] * (Fyb["RL"] + Fyb["RR"])
-                 + tw / 2 * (Fxb["FR"] + Fxb["RR"] - Fxb["FL"] - Fxb["RL"])) / v["Iz"]
+        dx[2] = (
+            v["lf"] * (Fyb["FL"] + Fyb["FR"])
+            - v["lr"] * (Fyb["RL"] + Fyb["RR"])
+            + tw / 2 * (Fxb["FR"] + Fxb["RR"] - Fxb["FL"] - Fxb["RL"])
+        ) / v["Iz"]
         dx[3] = (ax - axLT) / v["tauLT"]
         dx[4] = (ay - ayLT) / v["tauLT"]
         out.update(vx=vx, vy=vy, yaw_rate=yr, ax=ax, ay=ay, Fdrag=Fdrag, Froll=Froll)
@@ -151,8 +190,7 @@ class DynoReference:
         Fload = d["roadA"] * math.tanh(vs / d["vRoad"]) + d["roadB"] * vs + d["roadC"] * vs * abs(vs)
         dwr = (d["Rroller"] * (Fx - Fload) - T_load) / d["Jroller"]
         dTs = (d["Rroller"] * Fload + T_load - Ts) / d["tauSensor"]
-        out = dict(i=i, w=w, Fx=Fx, Fx_sensor=(Ts + d["Jroller"] * dwr) / d["Rroller"],
-                   w_roller=wr, R=R)
+        out = dict(i=i, w=w, Fx=Fx, Fx_sensor=(Ts + d["Jroller"] * dwr) / d["Rroller"], w_roller=wr, R=R)
         return np.array([de[0], de[1], de[2], dkap, dwr, dTs]), out
 
 
@@ -183,8 +221,15 @@ def simulate(model, segments, dt, x0=None, rtol=1e-9, atol=1e-9):
         k1 = int(round(t_end / dt))
         t_end = k1 * dt
         t_eval = np.minimum(dt * np.arange(k0 + 1, k1 + 1), t_end)
-        sol = solve_ivp(lambda t, y: model.evaluate(y, *args)[0], (t0, t_end), x,
-                        method="Radau", t_eval=t_eval, rtol=rtol, atol=atol)
+        sol = solve_ivp(
+            lambda t, y: model.evaluate(y, *args)[0],
+            (t0, t_end),
+            x,
+            method="Radau",
+            t_eval=t_eval,
+            rtol=rtol,
+            atol=atol,
+        )
         if not sol.success:
             raise RuntimeError(f"reference integration failed: {sol.message}")
         for k in range(sol.y.shape[1]):

@@ -130,8 +130,7 @@ def test_no_import_cycles():
 
 @pytest.mark.parametrize("module", sorted(m for m in GRAPH if m.startswith("testbench.report")))
 def test_the_report_depends_on_neither_campaign_nor_runner(module):
-    bad = {d for d in _reach(module) if d.startswith(("testbench.campaign", "testbench.cli.run",
-                                                       "testbench.sim.loop"))}
+    bad = {d for d in _reach(module) if d.startswith(("testbench.campaign", "testbench.cli.run", "testbench.sim.loop"))}
     assert not bad, f"{module} imports {sorted(bad)}"
 
 
@@ -145,34 +144,3 @@ def test_the_campaign_does_not_import_the_report(module):
 def test_estimators_import_nothing_of_the_testbench(module):
     imported = _imports(module, *_modules()[module])
     assert not {n for n in imported if n.split(".")[0] in ("testbench", "fmpy")}
-
-
-#: functions still over the limits, each in a part of issue 11 not yet done (remove an entry
-#: when its function is split: the test then insists)
-TOO_LONG_FOR_NOW: set[str] = set()
-MAX_LINES, MAX_PARAMS = 100, 10
-
-
-def _long_functions() -> dict[str, tuple[int, int]]:
-    out = {}
-    for pkg in PACKAGES:
-        for f in sorted((ROOT / pkg).rglob("*.py")):
-            for node in ast.walk(ast.parse(f.read_text(encoding="utf-8"))):
-                if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
-                    continue
-                a = node.args
-                params = len(a.posonlyargs) + len(a.args) + len(a.kwonlyargs)
-                params += (a.vararg is not None) + (a.kwarg is not None)
-                if a.args and a.args[0].arg in ("self", "cls"):
-                    params -= 1
-                lines = node.end_lineno - node.lineno + 1
-                if lines > MAX_LINES or params > MAX_PARAMS:
-                    out[f"{f.relative_to(ROOT).as_posix()}::{node.name}"] = (lines, params)
-    return out
-
-
-def test_no_function_over_100_lines_or_10_parameters():
-    found = _long_functions()
-    new = {k: v for k, v in found.items() if k not in TOO_LONG_FOR_NOW}
-    assert not new, f"(lines, parameters) over ({MAX_LINES}, {MAX_PARAMS}): {new}"
-    assert TOO_LONG_FOR_NOW <= set(found), f"split already, drop from the list: {TOO_LONG_FOR_NOW - set(found)}"

@@ -47,13 +47,13 @@ def test_identical_runs_are_unchanged_everywhere(tmp_path, capsys):
     suite = ET.parse(run / "compare" / "junit.xml").getroot().find("testsuite")
     assert suite.get("tests") == str(len(table)) and suite.get("failures") == "0"
     summary = json.loads((run / "compare" / "compare.json").read_text())
-    assert summary["counts"] == {"worse": 0, "better": 0, "unchanged": len(table),
-                                 "not comparable": 0}
+    assert summary["counts"] == {"worse": 0, "better": 0, "unchanged": len(table), "not comparable": 0}
 
 
 def test_degraded_method_is_worse_in_exactly_its_cell_single_seed(tmp_path, capsys):
-    base, run = run_pair(tmp_path, FixtureSpec(name="base"),
-                         FixtureSpec(name="run", cell_errors={DEGRADED: {"cffsir": (3.0, 2.0)}}))
+    base, run = run_pair(
+        tmp_path, FixtureSpec(name="base"), FixtureSpec(name="run", cell_errors={DEGRADED: {"cffsir": (3.0, 2.0)}})
+    )
     assert fxbench(["compare", str(base), str(run)]) == 1
     out = capsys.readouterr().out
     t = pd.read_csv(run / "compare" / "compare.csv")
@@ -61,10 +61,11 @@ def test_degraded_method_is_worse_in_exactly_its_cell_single_seed(tmp_path, caps
     assert set(zip(worse.manoeuvre, worse.case, worse.method)) == {("jturn", "noise", "cffsir")}
     assert set(worse.metric) == {"mae", "mse", "rmse", "max_abs", "nrmse_pct"}
     assert set(t.verdict) == {"worse", "unchanged"}
+
     # the change is the planted one: mae of N(bias, 2) errors, bias 1 -> 3 (E|X| of a normal)
     def e_abs(mu, s):
-        return s * math.sqrt(2 / math.pi) * math.exp(-mu ** 2 / (2 * s ** 2)) + \
-            mu * math.erf(mu / (s * math.sqrt(2)))
+        return s * math.sqrt(2 / math.pi) * math.exp(-(mu**2) / (2 * s**2)) + mu * math.erf(mu / (s * math.sqrt(2)))
+
     mae = worse[worse.metric == "mae"].iloc[0]
     assert mae.change == pytest.approx(e_abs(3, 2) / e_abs(1, 2) - 1, rel=0.03)
     assert math.isnan(mae.ci_low) and mae["mode"] == "tolerance"
@@ -75,9 +76,11 @@ def test_degraded_method_is_worse_in_exactly_its_cell_single_seed(tmp_path, caps
 
 
 def test_degraded_method_with_repeats_carries_its_interval(tmp_path):
-    base, run = run_pair(tmp_path, FixtureSpec(name="base", repeats=4),
-                         FixtureSpec(name="run", repeats=4,
-                                     cell_errors={DEGRADED: {"cffsir": (1.3, 2.0)}}))
+    base, run = run_pair(
+        tmp_path,
+        FixtureSpec(name="base", repeats=4),
+        FixtureSpec(name="run", repeats=4, cell_errors={DEGRADED: {"cffsir": (1.3, 2.0)}}),
+    )
     comp = compare_runs(load_run(base), load_run(run))
     assert comp.mode == "paired"
     worse = comp.worse
@@ -85,15 +88,19 @@ def test_degraded_method_with_repeats_carries_its_interval(tmp_path):
     mae = next(c for c in worse if c.metric == "mae")
     assert (mae.n_baseline, mae.n_run) == (4, 4)
     assert 0 < mae.ci_low < mae.change < mae.ci_high
-    assert all(c.verdict == "unchanged" and c.change == 0 for c in comp.changes
-               if c.method != "cffsir" or (c.manoeuvre, c.case) != DEGRADED)
+    assert all(
+        c.verdict == "unchanged" and c.change == 0
+        for c in comp.changes
+        if c.method != "cffsir" or (c.manoeuvre, c.case) != DEGRADED
+    )
 
 
 def test_unpaired_runs_without_a_change_raise_no_false_alarm(tmp_path):
     # different seeds, 5 repeats each, nothing changed: the family-wise correction keeps the
     # whole comparison free of false verdicts (single 95 % intervals would flag ~2.5 % of them)
-    base, run = run_pair(tmp_path, FixtureSpec(name="base", repeats=5),
-                         FixtureSpec(name="run", repeats=5, seed=99, campaign_seed=3))
+    base, run = run_pair(
+        tmp_path, FixtureSpec(name="base", repeats=5), FixtureSpec(name="run", repeats=5, seed=99, campaign_seed=3)
+    )
     comp = compare_runs(load_run(base), load_run(run))
     assert comp.mode == "unpaired" and any("different seeds" in n for n in comp.notes)
     assert comp.count("worse") == comp.count("better") == 0
@@ -106,7 +113,7 @@ def test_different_configuration_is_refused_naming_the_key(tmp_path, capsys):
     assert fxbench(["compare", str(base), str(run)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1
-    assert ("config.toml [disturbance].level: absent in the baseline, 0.1 in the run" in err)
+    assert "config.toml [disturbance].level: absent in the baseline, 0.1 in the run" in err
     assert "--ignore-config disturbance.level" in err
     assert not (run / "compare").exists()
     assert fxbench(["compare", str(base), str(run), "--ignore-config", "disturbance"]) == 0
@@ -114,11 +121,15 @@ def test_different_configuration_is_refused_naming_the_key(tmp_path, capsys):
 
 
 def test_presentation_and_selection_keys_do_not_refuse(tmp_path):
-    base, run = run_pair(tmp_path, FixtureSpec(name="base"),
-                         FixtureSpec(name="run", errors={"cffsir": (1.0, 2.0),
-                                                         "csir": (2.0, 4.0)},
-                                     criteria_toml='[[criteria]]\nmetric = "mae"\n'
-                                                   'method = "csir"\nmax = 1e9\n'))
+    base, run = run_pair(
+        tmp_path,
+        FixtureSpec(name="base"),
+        FixtureSpec(
+            name="run",
+            errors={"cffsir": (1.0, 2.0), "csir": (2.0, 4.0)},
+            criteria_toml='[[criteria]]\nmetric = "mae"\nmethod = "csir"\nmax = 1e9\n',
+        ),
+    )
     edit_config(run, "[campaign]\n", '[campaign]\ndescription = "another text"\n')
     assert config_differences(load_run(base).config, load_run(run).config) == []
     comp = compare_runs(load_run(base), load_run(run))
@@ -129,12 +140,12 @@ def test_presentation_and_selection_keys_do_not_refuse(tmp_path):
 
 
 def test_different_plant_fmu_is_refused(tmp_path, capsys):
-    base, run = run_pair(tmp_path, FixtureSpec(name="base"),
-                         FixtureSpec(name="run", plant_hash="77" * 32))
+    base, run = run_pair(tmp_path, FixtureSpec(name="base"), FixtureSpec(name="run", plant_hash="77" * 32))
     assert fxbench(["compare", str(base), str(run)]) == 2
     err = capsys.readouterr().err
-    assert "plant ChassisDynamometer: FMU source hash 9a9a9a9a9a9a... in the baseline, " \
-           "777777777777... in the run" in err
+    assert (
+        "plant ChassisDynamometer: FMU source hash 9a9a9a9a9a9a... in the baseline, 777777777777... in the run" in err
+    )
 
 
 def test_fmu_file_hash_decides_without_a_source_hash(tmp_path):
@@ -145,14 +156,14 @@ def test_fmu_file_hash_decides_without_a_source_hash(tmp_path):
             rec["modelica_sha256"] = None
             rec["fmu_sha256"] = fmu_hash * 32
         (r / "metadata.json").write_text(json.dumps(meta))
-    with pytest.raises(NotComparableError, match="FMU file hash abababababab... in the "
-                                                 "baseline, cdcdcdcdcdcd... in the run"):
+    with pytest.raises(
+        NotComparableError, match="FMU file hash abababababab... in the baseline, cdcdcdcdcdcd... in the run"
+    ):
         compare_runs(load_run(base), load_run(run))
 
 
 def test_single_seed_runs_with_different_seeds_are_refused(tmp_path):
-    base, run = run_pair(tmp_path, FixtureSpec(name="base"),
-                         FixtureSpec(name="run", campaign_seed=7))
+    base, run = run_pair(tmp_path, FixtureSpec(name="base"), FixtureSpec(name="run", campaign_seed=7))
     with pytest.raises(NotComparableError) as exc:
         compare_runs(load_run(base), load_run(run))
     assert "seed campaign: 2025 in the baseline, 7 in the run" in exc.value.differences
@@ -160,16 +171,18 @@ def test_single_seed_runs_with_different_seeds_are_refused(tmp_path):
 
 
 def test_failed_cell_and_diverged_value_in_the_run_are_worse(tmp_path):
-    base, run = run_pair(tmp_path, FixtureSpec(name="base"),
-                         FixtureSpec(name="run", failed=[("sine_steering", "noise")]))
+    base, run = run_pair(
+        tmp_path, FixtureSpec(name="base"), FixtureSpec(name="run", failed=[("sine_steering", "noise")])
+    )
     m = pd.read_parquet(run / "metrics.parquet")
     hit = (m.manoeuvre == "jturn") & (m.case == "clean") & (m.method == "csir")
     m.loc[hit, "value"] = np.nan
     m.to_parquet(run / "metrics.parquet", index=False)
     comp = compare_runs(load_run(base), load_run(run))
     worse = {(c.manoeuvre, c.case, c.method) for c in comp.worse}
-    assert worse == {("jturn", "clean", "csir")} | {("sine_steering", "noise", meth)
-                                                    for meth in ("cffsir", "csir", "pio_model")}
+    assert worse == {("jturn", "clean", "csir")} | {
+        ("sine_steering", "noise", meth) for meth in ("cffsir", "csir", "pio_model")
+    }
     failed = next(c for c in comp.worse if c.manoeuvre == "sine_steering")
     assert failed.note.startswith("failed in the run: cell sine_steering__noise failed: FMU error")
     diverged = next(c for c in comp.worse if c.manoeuvre == "jturn")
@@ -177,8 +190,9 @@ def test_failed_cell_and_diverged_value_in_the_run_are_worse(tmp_path):
 
 
 def test_cell_only_in_one_run_is_not_comparable(tmp_path):
-    base, run = run_pair(tmp_path, FixtureSpec(name="base"),
-                         FixtureSpec(name="run", validation=("jturn", "sine_steering")))
+    base, run = run_pair(
+        tmp_path, FixtureSpec(name="base"), FixtureSpec(name="run", validation=("jturn", "sine_steering"))
+    )
     comp = compare_runs(load_run(base), load_run(run))
     nc = [c for c in comp.changes if c.verdict == "not comparable"]
     assert {c.manoeuvre for c in nc} == {"dyno_validation"}
@@ -193,30 +207,32 @@ def test_bad_tolerance_and_missing_run_are_user_errors(tmp_path, capsys):
     assert exc.value.code == 2
     assert fxbench(["compare", str(base), str(tmp_path / "nope")]) == 2
     assert "does not exist" in capsys.readouterr().err
-    assert fxbench(["compare", str(base), str(base), "--tolerance", "5%",
-                    "--metrics", "mae,rmse"]) == 0
+    assert fxbench(["compare", str(base), str(base), "--tolerance", "5%", "--metrics", "mae,rmse"]) == 0
     t = pd.read_csv(base / "compare" / "compare.csv")
     assert set(t.metric) == {"mae", "rmse"} and set(t.tolerance) == {0.05}
 
 
 def test_tolerance_decides_single_seed_changes(tmp_path):
-    base, run = run_pair(tmp_path, FixtureSpec(name="base"),
-                         FixtureSpec(name="run", cell_errors={DEGRADED: {"cffsir": (1.1, 2.0)}}))
+    base, run = run_pair(
+        tmp_path, FixtureSpec(name="base"), FixtureSpec(name="run", cell_errors={DEGRADED: {"cffsir": (1.1, 2.0)}})
+    )
     comp = compare_runs(load_run(base), load_run(run), tolerance=0.0, metrics=["mae"])
-    mae = next(c for c in comp.changes if (c.manoeuvre, c.case, c.method) ==
-               ("jturn", "noise", "cffsir"))
+    mae = next(c for c in comp.changes if (c.manoeuvre, c.case, c.method) == ("jturn", "noise", "cffsir"))
     assert mae.verdict == "worse" and 0 < mae.change < 0.05
     loose = compare_runs(load_run(base), load_run(run), tolerance=0.05, metrics=["mae"])
     assert loose.count("worse") == 0
 
 
 def test_comparison_page(tmp_path):
-    base, run = run_pair(tmp_path, FixtureSpec(name="base"),
-                         FixtureSpec(name="run",
-                                     cell_errors={DEGRADED: {"cffsir": (3.0, 2.0)},
-                                                  ("jturn", "clean"): {"csir": (0.5, 1.0)}},
-                                     errors={"cffsir": (1.0, 2.0), "csir": (2.0, 4.0),
-                                             "pio_model": (0.5, 6.0), MARKUP: (1.0, 1.0)}))
+    base, run = run_pair(
+        tmp_path,
+        FixtureSpec(name="base"),
+        FixtureSpec(
+            name="run",
+            cell_errors={DEGRADED: {"cffsir": (3.0, 2.0)}, ("jturn", "clean"): {"csir": (0.5, 1.0)}},
+            errors={"cffsir": (1.0, 2.0), "csir": (2.0, 4.0), "pio_model": (0.5, 6.0), MARKUP: (1.0, 1.0)},
+        ),
+    )
     out = finish_comparison(base, run)
     text = out.index_html.read_text(encoding="utf-8")
     s = parse(text)
@@ -225,8 +241,7 @@ def test_comparison_page(tmp_path):
     for tag, key, value in s.attrs:
         assert not (key in ("src", "href") and not value.startswith("#")), (tag, key, value)
     # regressions first, then improvements; each table row equals compare.csv
-    assert text.index('id="regressions"') < text.index('id="improvements"') \
-        < text.index('id="not-comparable"')
+    assert text.index('id="regressions"') < text.index('id="improvements"') < text.index('id="not-comparable"')
     csv = pd.read_csv(out.csv)
     reg = s.tables["regressions-table"][1:]
     assert [r[1] for r in reg] == ["CFF-SIR"] * 5
@@ -277,9 +292,11 @@ def test_run_with_baseline_end_to_end(tmp_path, capsys):
     capsys.readouterr()
     assert fxbench([*run, "--baseline", str(baseline)]) == 2
     err = capsys.readouterr().err
-    assert "not comparable: config.toml [disturbance].level: 0.05 in the baseline, 0.02 in " \
-           "the run" in err and len(err.strip().splitlines()) == 1
-    assert sorted(reports.iterdir()) == before          # refused before the first cell
+    assert (
+        "not comparable: config.toml [disturbance].level: 0.05 in the baseline, 0.02 in the run" in err
+        and len(err.strip().splitlines()) == 1
+    )
+    assert sorted(reports.iterdir()) == before  # refused before the first cell
 
 
 def test_single_repeat_run_against_a_baseline_with_repeats_compares_repeat_zero(tmp_path):
@@ -288,18 +305,21 @@ def test_single_repeat_run_against_a_baseline_with_repeats_compares_repeat_zero(
     base, run = run_pair(tmp_path, FixtureSpec(name="base", repeats=3), FixtureSpec(name="run"))
     comp = compare_runs(load_run(base), load_run(run))
     assert comp.mode == "tolerance"
-    assert all(c.verdict == "unchanged" and c.change == 0 and (c.n_baseline, c.n_run) == (1, 1)
-               for c in comp.changes)
+    assert all(c.verdict == "unchanged" and c.change == 0 and (c.n_baseline, c.n_run) == (1, 1) for c in comp.changes)
     assert all("repeat(s) 1, 2 on one side only" in c.note for c in comp.changes)
 
 
 def test_machine_specific_paths_are_not_configuration():
-    base = {"campaign": {"scenario_dirs": ["/home/a/scen"], "seed": 1},
-            "plants": {"Vehicle4WIDEV": {"fmu": "/home/a/v.fmu", "signals": "/home/a/s.toml"}},
-            "estimator_fmus": {"mine": {"fmu": "/home/a/est.fmu", "step": 0.001}}}
-    run = {"campaign": {"scenario_dirs": ["/ci/scen"], "seed": 1},
-           "plants": {"Vehicle4WIDEV": {"fmu": "/ci/v.fmu", "signals": "/ci/s.toml"}},
-           "estimator_fmus": {"mine": {"fmu": "/ci/est.fmu", "step": 0.002}}}
+    base = {
+        "campaign": {"scenario_dirs": ["/home/a/scen"], "seed": 1},
+        "plants": {"Vehicle4WIDEV": {"fmu": "/home/a/v.fmu", "signals": "/home/a/s.toml"}},
+        "estimator_fmus": {"mine": {"fmu": "/home/a/est.fmu", "step": 0.001}},
+    }
+    run = {
+        "campaign": {"scenario_dirs": ["/ci/scen"], "seed": 1},
+        "plants": {"Vehicle4WIDEV": {"fmu": "/ci/v.fmu", "signals": "/ci/s.toml"}},
+        "estimator_fmus": {"mine": {"fmu": "/ci/est.fmu", "step": 0.002}},
+    }
     assert config_differences(base, run) == [
-        ("estimator_fmus.mine.step", "config.toml [estimator_fmus.mine].step: 0.001 in the "
-                                     "baseline, 0.002 in the run")]
+        ("estimator_fmus.mine.step", "config.toml [estimator_fmus.mine].step: 0.001 in the baseline, 0.002 in the run")
+    ]

@@ -107,8 +107,9 @@ def test_the_tuning_record_holds_the_space_every_trial_the_choice_and_its_edges(
             assert scores == rec["scores"] and summary["score"] == min(scores)
             best = rec["trials"][rec["chosen_index"]]
             assert best["knobs"] == rec["chosen_knobs"] and best["score"] == min(scores)
-            knobs = check_space(m, {k: {kk: v[kk] for kk in ("low", "high", "scale", "integer")}
-                                    for k, v in rec["space"].items()})
+            knobs = check_space(
+                m, {k: {kk: v[kk] for kk in ("low", "high", "scale", "integer")} for k, v in rec["space"].items()}
+            )
             for knob, edge in rec["at_edge"].items():  # within 1 % of the range of an end
                 u = knobs[knob].unit(rec["chosen_knobs"][knob])
                 assert edge == ("low" if u <= 0.01 else "high" if u >= 0.99 else False), (m, knob)
@@ -122,8 +123,10 @@ def test_the_tuning_record_holds_the_space_every_trial_the_choice_and_its_edges(
 def test_saved_metrics_equal_metrics_recomputed_from_traces(tiny_run):
     cfg, run_dir = tiny_run
     m = pd.read_parquet(run_dir / "metrics.parquet")
-    for cell, man, case, wheels in (("tiny_turn__noise", "tiny_turn", "noise", WHEELS),
-                                    ("tiny_dyno__clean", "tiny_dyno", "clean", ["FL"])):
+    for cell, man, case, wheels in (
+        ("tiny_turn__noise", "tiny_turn", "noise", WHEELS),
+        ("tiny_dyno__clean", "tiny_dyno", "clean", ["FL"]),
+    ):
         ref = _independent_metrics(run_dir, cell, cfg.methods, wheels)
         for (meth, w, k), v in ref.items():
             got = m[(m.manoeuvre == man) & (m.case == case) & (m.method == meth) & (m.wheel == w) & (m.metric == k)]
@@ -148,10 +151,12 @@ def test_no_estimator_sees_fx_on_validation_and_truth_is_clean(tiny_run):
 
 def test_same_seed_identical_traces_other_seed_other_noise(tiny_run, tmp_path):
     cfg, run_dir = tiny_run
-    again = run_campaign(load_config(write_tiny_campaign(tmp_path / "a")), reports_dir=tmp_path / "r1",
-                         jobs=1, progress=False)
-    other = run_campaign(load_config(write_tiny_campaign(tmp_path / "b", seed=8)), reports_dir=tmp_path / "r2",
-                         jobs=1, progress=False)
+    again = run_campaign(
+        load_config(write_tiny_campaign(tmp_path / "a")), reports_dir=tmp_path / "r1", jobs=1, progress=False
+    )
+    other = run_campaign(
+        load_config(write_tiny_campaign(tmp_path / "b", seed=8)), reports_dir=tmp_path / "r2", jobs=1, progress=False
+    )
     for cell in TINY_CELLS:
         a = pd.read_parquet(run_dir / "cells" / cell / "traces.parquet")
         b = pd.read_parquet(again / "cells" / cell / "traces.parquet")
@@ -171,8 +176,9 @@ def test_failing_cell_is_recorded_and_the_others_finish(tmp_path, monkeypatch):
         return real(task, progress)
 
     monkeypatch.setattr(cells_mod, "_validation", flaky)
-    run_dir = run_campaign(load_config(write_tiny_campaign(tmp_path)), reports_dir=tmp_path / "r",
-                           jobs=1, progress=False)
+    run_dir = run_campaign(
+        load_config(write_tiny_campaign(tmp_path)), reports_dir=tmp_path / "r", jobs=1, progress=False
+    )
     st = json.loads((run_dir / "cells" / "tiny_turn__clean" / "status.json").read_text())
     assert st["state"] == "failed" and "injected plant failure" in st["error"]
     assert "RuntimeError" in (run_dir / "cells" / "tiny_turn__clean" / "error.txt").read_text()
@@ -206,8 +212,9 @@ def test_a_diverging_method_is_recorded_without_stopping_the_others(tmp_path, mo
         return Diverging(est) if method == "kalman" else est
 
     monkeypatch.setattr(cells_mod, "build_estimator", build)
-    run_dir = run_campaign(load_config(write_tiny_campaign(tmp_path)), reports_dir=tmp_path / "r",
-                           jobs=1, progress=False)
+    run_dir = run_campaign(
+        load_config(write_tiny_campaign(tmp_path)), reports_dir=tmp_path / "r", jobs=1, progress=False
+    )
     st = json.loads((run_dir / "cells" / "tiny_dyno__clean" / "status.json").read_text())
     assert st["state"] == "done"
     assert "non-finite Fx estimate" in st["method_failures"]["kalman/FL"]
@@ -235,8 +242,11 @@ def test_interrupted_run_keeps_finished_cells_and_resume_completes_it(tiny_run, 
     with pytest.raises(CampaignInterrupted) as exc:
         run_campaign(cfg, reports_dir=tmp_path / "r", jobs=1, progress=False)
     run_dir = exc.value.run_dir
-    done_before = {c: (run_dir / "cells" / c / "traces.parquet").stat().st_mtime_ns
-                   for c in TINY_CELLS if (run_dir / "cells" / c / "status.json").exists()}
+    done_before = {
+        c: (run_dir / "cells" / c / "traces.parquet").stat().st_mtime_ns
+        for c in TINY_CELLS
+        if (run_dir / "cells" / c / "status.json").exists()
+    }
     assert len(done_before) == 2
     assert json.loads((run_dir / "metadata.json").read_text())["state"] == "interrupted"
     monkeypatch.setattr(scheduler_mod, "execute_cell", real)
@@ -247,8 +257,9 @@ def test_interrupted_run_keeps_finished_cells_and_resume_completes_it(tiny_run, 
         a = pd.read_parquet(reference / "cells" / cell / "traces.parquet")
         b = pd.read_parquet(run_dir / "cells" / cell / "traces.parquet")
         pd.testing.assert_frame_equal(a, b, check_exact=True)
-    pd.testing.assert_frame_equal(pd.read_parquet(reference / "metrics.parquet"),
-                                  pd.read_parquet(run_dir / "metrics.parquet"), check_exact=True)
+    pd.testing.assert_frame_equal(
+        pd.read_parquet(reference / "metrics.parquet"), pd.read_parquet(run_dir / "metrics.parquet"), check_exact=True
+    )
     meta = json.loads((run_dir / "metadata.json").read_text())
     assert meta["state"] == "done" and [r["state"] for r in meta["runs"]] == ["interrupted", "done"]
 
@@ -268,8 +279,9 @@ def test_validation_cells_use_the_identification_cells_fits_without_fitting_agai
     for cell in TINY_CELLS:
         st = json.loads((run_dir / "cells" / cell / "status.json").read_text())
         assert st["state"] == "done" and not st["method_failures"], (cell, st)
-    pd.testing.assert_frame_equal(pd.read_parquet(reference / "metrics.parquet"),
-                                  pd.read_parquet(run_dir / "metrics.parquet"), check_exact=True)
+    pd.testing.assert_frame_equal(
+        pd.read_parquet(reference / "metrics.parquet"), pd.read_parquet(run_dir / "metrics.parquet"), check_exact=True
+    )
 
 
 def crash_in_one_cell(task):
@@ -287,15 +299,18 @@ def test_a_worker_crash_fails_only_its_cell(tiny_run, tmp_path, monkeypatch):
 
     _, reference = tiny_run
     monkeypatch.setattr(scheduler_mod, "execute_cell", crash_in_one_cell)
-    run_dir = run_campaign(load_config(write_tiny_campaign(tmp_path)), reports_dir=tmp_path / "r",
-                           jobs=2, progress=False)
+    run_dir = run_campaign(
+        load_config(write_tiny_campaign(tmp_path)), reports_dir=tmp_path / "r", jobs=2, progress=False
+    )
     st = json.loads((run_dir / "cells" / "tiny_dyno__clean" / "status.json").read_text())
     assert st["state"] == "failed" and "worker process died while running this cell alone" in st["error"]
     for cell in set(TINY_CELLS) - {"tiny_dyno__clean"}:
         assert json.loads((run_dir / "cells" / cell / "status.json").read_text())["state"] == "done"
-        pd.testing.assert_frame_equal(pd.read_parquet(reference / "cells" / cell / "traces.parquet"),
-                                      pd.read_parquet(run_dir / "cells" / cell / "traces.parquet"),
-                                      check_exact=True)
+        pd.testing.assert_frame_equal(
+            pd.read_parquet(reference / "cells" / cell / "traces.parquet"),
+            pd.read_parquet(run_dir / "cells" / cell / "traces.parquet"),
+            check_exact=True,
+        )
 
 
 @pytest.mark.slow
@@ -305,16 +320,20 @@ def test_dask_local_cluster_and_process_pool_equal_inline(tiny_run, tmp_path):
     _, reference = tiny_run
     cfg = load_config(write_tiny_campaign(tmp_path))
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
-        dask_dir = run_campaign(cfg, reports_dir=tmp_path / "dask", scheduler=cluster.scheduler_address,
-                                progress=True)  # progress through a distributed.Queue
+        dask_dir = run_campaign(
+            cfg, reports_dir=tmp_path / "dask", scheduler=cluster.scheduler_address, progress=True
+        )  # progress through a distributed.Queue
     pool_dir = run_campaign(cfg, reports_dir=tmp_path / "pool", jobs=2, progress=True)  # bars too
     for other in (dask_dir, pool_dir):
         for cell in TINY_CELLS:
-            pd.testing.assert_frame_equal(pd.read_parquet(reference / "cells" / cell / "traces.parquet"),
-                                          pd.read_parquet(other / "cells" / cell / "traces.parquet"),
-                                          check_exact=True)
-        pd.testing.assert_frame_equal(pd.read_parquet(reference / "metrics.parquet"),
-                                      pd.read_parquet(other / "metrics.parquet"), check_exact=True)
+            pd.testing.assert_frame_equal(
+                pd.read_parquet(reference / "cells" / cell / "traces.parquet"),
+                pd.read_parquet(other / "cells" / cell / "traces.parquet"),
+                check_exact=True,
+            )
+        pd.testing.assert_frame_equal(
+            pd.read_parquet(reference / "metrics.parquet"), pd.read_parquet(other / "metrics.parquet"), check_exact=True
+        )
     assert json.loads((dask_dir / "metadata.json").read_text())["executor"]["kind"] == "dask"
 
 
@@ -331,15 +350,23 @@ def test_model_based_observer_on_clean_dyno_follows_observer_theory():
     s = load_scenario("dyno_valid")
     pp = dict(s.plant_parameters, thermalModel=0.0)
     s = dataclasses.replace(
-        s, plant_parameters=pp, segments=s.segments[:1],
-        sensors=SensorSpec(voltage_lsb=0.0, current_lsb=0.0, force_lsb=0.0, speed_teeth=100000,
-                           speed_timer_tick=0.0, speed_edges=1),
+        s,
+        plant_parameters=pp,
+        segments=s.segments[:1],
+        sensors=SensorSpec(
+            voltage_lsb=0.0, current_lsb=0.0, force_lsb=0.0, speed_teeth=100000, speed_timer_tick=0.0, speed_edges=1
+        ),
     )
     fmu = ensure_fmu("ChassisDynamometer")
     p = nominal_params(fmu, pp)
-    tr = simulate(s, DisturbanceCase("clean"), 1, lambda: Plant.from_fmu(fmu, parameters=pp),
-                  lambda w: {m: build_estimator(m, s.dt, p, None, {}) for m in ("pi_classic", "pio_model")},
-                  ("pi_classic", "pio_model"))
+    tr = simulate(
+        s,
+        DisturbanceCase("clean"),
+        1,
+        lambda: Plant.from_fmu(fmu, parameters=pp),
+        lambda w: {m: build_estimator(m, s.dt, p, None, {}) for m in ("pi_classic", "pio_model")},
+        ("pi_classic", "pio_model"),
+    )
     late = tr.t.to_numpy() >= 1.0  # past the observers' start-up transient
     dfx = np.gradient(tr.fx_true_FL.to_numpy(), s.dt)[late]
     tau = 1 / abs(DEFAULT_POLES[0]) + 1 / abs(DEFAULT_POLES[1])
@@ -361,44 +388,83 @@ def _cfg_file(tmp_path, text):
 @pytest.mark.parametrize(
     "text, match",
     [
-        ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturnn"]\n',
-         r"unknown scenario 'jturnn'; valid scenarios: \[.*'jturn'.*\]"),
-        ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["cff"]\n',
-         r"unknown method 'cff'; valid methods: \['cffsir', 'csir', 'aff', 'rls', 'riv', 'pio_model', 'pi_classic', 'kalman'\]"),
-        ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nseeds = 3\n',
-         r"unknown key 'seeds'; valid keys: \[.*'seed'.*\]"),
-        ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\ncases = ["rain"]\n',
-         r"unknown case 'rain'; valid cases: \['clean', 'noise', 'interference'\]"),
+        (
+            '[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturnn"]\n',
+            r"unknown scenario 'jturnn'; valid scenarios: \[.*'jturn'.*\]",
+        ),
+        (
+            '[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["cff"]\n',
+            r"unknown method 'cff'; valid methods: \['cffsir', 'csir', 'aff', 'rls', 'riv', 'pio_model', 'pi_classic', 'kalman'\]",
+        ),
+        (
+            '[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nseeds = 3\n',
+            r"unknown key 'seeds'; valid keys: \[.*'seed'.*\]",
+        ),
+        (
+            '[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\ncases = ["rain"]\n',
+            r"unknown case 'rain'; valid cases: \['clean', 'noise', 'interference'\]",
+        ),
         ('[campaign]\nidentification = "jturn"\nmanoeuvres = ["jturn"]\n', r"must be an identification run"),
         ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["dyno_ident"]\n', r"manoeuvres must be validation"),
-        ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["csir", "kalman"]\n'
-         '[tuning]\nbudget = 2\n[tuning.grid.csir]\nwindow = [100, 200]\n',
-         r"\[tuning.grid.<method>\]: grids are no longer read; give each tuned hyperparameter's range "
-         r"instead, \[tuning.space.<method>\] knob = \{ low = "),
-        ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["kalman"]\n'
-         '[tuning.space.kalman]\nfx_rate_std = { low = 10.0, high = 1.0 }\n',
-         r"\[tuning.space.kalman\]: method 'kalman', knob 'fx_rate_std': low = 10.0 must be below high = 1.0"),
-        ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["kalman"]\n'
-         '[tuning.space.kalman]\nfx_rate_std = { low = 0.0, high = 1.0, scale = "log" }\n',
-         r"knob 'fx_rate_std': a log scale needs low > 0"),
-        ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["kalman"]\n'
-         '[tuning.space.kalman]\nmy_knob = { high = 1.0 }\n',
-         r"knob 'my_knob': missing 'low' \(only the shared knobs"),
-        ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["pio_model"]\n'
-         '[tuning.space.pio_model]\npole_bandwidth = {}\n[tuning.fixed.pio_model]\npoles = [-1.0, -1.0, -4.0]\n',
-         r"\[tuning.pio_model\]: \['poles'\] both searched"),
-        ('[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\n[plants.Vehicle4WIDEV]\nfmu = "nope.fmu"\n',
-         r"FMU file '.*nope.fmu' does not exist"),
-        ('[campaign]\nmanoeuvres = []\n', r"\[campaign\].manoeuvres: needs at least one scenario"),
-        ('[campain]\n', r"unknown table \[campain\]"),
-        ('plants = 3\n[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\n',
-         r"\[plants\]: must be a table of plants"),
-        ('tuning = 3\n[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\n',
-         r"\[tuning\]: must be a table"),
+        (
+            '[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["csir", "kalman"]\n'
+            "[tuning]\nbudget = 2\n[tuning.grid.csir]\nwindow = [100, 200]\n",
+            r"\[tuning.grid.<method>\]: grids are no longer read; give each tuned hyperparameter's range "
+            r"instead, \[tuning.space.<method>\] knob = \{ low = ",
+        ),
+        (
+            '[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["kalman"]\n'
+            "[tuning.space.kalman]\nfx_rate_std = { low = 10.0, high = 1.0 }\n",
+            r"\[tuning.space.kalman\]: method 'kalman', knob 'fx_rate_std': low = 10.0 must be below high = 1.0",
+        ),
+        (
+            '[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["kalman"]\n'
+            '[tuning.space.kalman]\nfx_rate_std = { low = 0.0, high = 1.0, scale = "log" }\n',
+            r"knob 'fx_rate_std': a log scale needs low > 0",
+        ),
+        (
+            '[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["kalman"]\n'
+            "[tuning.space.kalman]\nmy_knob = { high = 1.0 }\n",
+            r"knob 'my_knob': missing 'low' \(only the shared knobs",
+        ),
+        (
+            '[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["pio_model"]\n'
+            "[tuning.space.pio_model]\npole_bandwidth = {}\n[tuning.fixed.pio_model]\npoles = [-1.0, -1.0, -4.0]\n",
+            r"\[tuning.pio_model\]: \['poles'\] both searched",
+        ),
+        (
+            '[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\n[plants.Vehicle4WIDEV]\nfmu = "nope.fmu"\n',
+            r"FMU file '.*nope.fmu' does not exist",
+        ),
+        ("[campaign]\nmanoeuvres = []\n", r"\[campaign\].manoeuvres: needs at least one scenario"),
+        ("[campain]\n", r"unknown table \[campain\]"),
+        (
+            'plants = 3\n[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\n',
+            r"\[plants\]: must be a table of plants",
+        ),
+        (
+            'tuning = 3\n[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\n',
+            r"\[tuning\]: must be a table",
+        ),
     ],
-    ids=["scenario", "method", "key", "case", "ident-kind", "manoeuvre-kind", "grid-refused", "space-order",
-         "space-log", "space-missing", "searched-and-fixed", "missing-fmu",
-         "no-manoeuvre", "table", "plants-not-table", "tuning-not-table"],
+    ids=[
+        "scenario",
+        "method",
+        "key",
+        "case",
+        "ident-kind",
+        "manoeuvre-kind",
+        "grid-refused",
+        "space-order",
+        "space-log",
+        "space-missing",
+        "searched-and-fixed",
+        "missing-fmu",
+        "no-manoeuvre",
+        "table",
+        "plants-not-table",
+        "tuning-not-table",
+    ],
 )
 def test_config_errors_name_the_key_and_the_valid_values(tmp_path, text, match):
     with pytest.raises(ConfigError, match=match):
@@ -440,7 +506,8 @@ def test_minimal_config_is_the_default_except_the_keys_it_sets(tmp_path):
 
 def test_user_tables_replace_per_key_per_method_and_lists_whole(tmp_path):
     p = tmp_path / "c.toml"
-    p.write_text(textwrap.dedent("""
+    p.write_text(
+        textwrap.dedent("""
         [campaign]
         manoeuvres = ["jturn"]
         [disturbance.interference]
@@ -450,7 +517,8 @@ def test_user_tables_replace_per_key_per_method_and_lists_whole(tmp_path):
         memory_time = {}
         [tuning.space.kalman]
         fx_rate_std = { low = 100.0, high = 12800.0, scale = "log" }
-    """))
+    """)
+    )
     cfg, default = load_config(p), load_config(None)
     assert [s.name for s in cfg.manoeuvres] == ["jturn"]  # a list is replaced, not merged
     intf, dint = cfg.cases[2].interference, default.cases[2].interference
@@ -458,10 +526,10 @@ def test_user_tables_replace_per_key_per_method_and_lists_whole(tmp_path):
     # a method the user tunes: its default space AND fixed tables are replaced (no stale 'window' fixed)
     assert cfg.spaces["cffsir"] == {
         "window": {"low": 500.0, "high": 1000.0, "scale": "log", "integer": True},  # shared scale
-        "memory_time": {"low": 0.1, "high": 100.0, "scale": "log", "integer": False}}  # shared range
+        "memory_time": {"low": 0.1, "high": 100.0, "scale": "log", "integer": False},
+    }  # shared range
     assert "cffsir" not in cfg.fixed
-    assert cfg.spaces["kalman"] == {"fx_rate_std": {"low": 100.0, "high": 12800.0, "scale": "log",
-                                                    "integer": False}}
+    assert cfg.spaces["kalman"] == {"fx_rate_std": {"low": 100.0, "high": 12800.0, "scale": "log", "integer": False}}
     assert "kalman" not in cfg.fixed  # no default meas_std
     for m in ("csir", "aff", "pio_model", "pi_classic"):  # the others keep the default's
         assert cfg.spaces[m] == default.spaces[m] and cfg.fixed.get(m) == default.fixed.get(m)
@@ -488,8 +556,9 @@ def test_a_user_budget_applies_to_every_method_alike(tmp_path):
 @pytest.mark.parametrize("quick", [False, True])
 def test_resolved_config_round_trips_through_load_config(tmp_path, quick):
     p = tmp_path / "mine.toml"
-    p.write_text('[campaign]\nmethods = ["csir"]\nseed = 11\n[[criteria]]\nmetric = "mae"\n'
-                 'method = "csir"\nmax = 1000.0\n')
+    p.write_text(
+        '[campaign]\nmethods = ["csir"]\nseed = 11\n[[criteria]]\nmetric = "mae"\nmethod = "csir"\nmax = 1000.0\n'
+    )
     cfg = load_config(p, quick=quick)
     run = tmp_path / "run"
     run.mkdir()
@@ -509,10 +578,15 @@ def test_default_and_quick_configs():
     # one budget for all; every observer-based method searches the same pole bandwidth and kp_scale
     assert full.tuning_budget == 48
     observers = [m for m in full.methods if m not in ("kalman",)]
-    assert all(full.spaces[m]["pole_bandwidth"] == {"low": 2.0, "high": 2000.0, "scale": "log",
-                                                   "integer": False} for m in observers)
-    assert all(full.spaces[m]["kp_scale"]["low"] == 0.0 and full.spaces[m]["kp_scale"]["high"] == 1.0
-               for m in observers if m != "pi_classic")
+    assert all(
+        full.spaces[m]["pole_bandwidth"] == {"low": 2.0, "high": 2000.0, "scale": "log", "integer": False}
+        for m in observers
+    )
+    assert all(
+        full.spaces[m]["kp_scale"]["low"] == 0.0 and full.spaces[m]["kp_scale"]["high"] == 1.0
+        for m in observers
+        if m != "pi_classic"
+    )
     assert quick.identification.duration < full.identification.duration
     assert all(q.duration < f.duration for q, f in zip(quick.manoeuvres, full.manoeuvres))
     with pytest.raises(ConfigError, match="does not exist"):
@@ -529,7 +603,8 @@ def test_dyno_fmu_without_t_load_input_names_the_signal_and_the_scenario_key(tmp
 
     fmu = ensure_fmu("ChassisDynamometer")
     mapping = tmp_path / "dyno_without_t_load.toml"
-    mapping.write_text(textwrap.dedent("""
+    mapping.write_text(
+        textwrap.dedent("""
         [fmu]
         plant = "ChassisDynamometer"
         [inputs]
@@ -541,7 +616,8 @@ def test_dyno_fmu_without_t_load_input_names_the_signal_and_the_scenario_key(tmp
         Fx_sensor = "Fx_sensor"
         w_roller = "w_roller"
         R = "R"
-    """))
+    """)
+    )
     s = load_scenario("dyno_ident")
     assert s.driver.load_excitation == 100.0 and s.segments[-1].load_excitation == 0.0
     held_out = dataclasses.replace(s.segments[-1], duration=0.05)
@@ -552,9 +628,12 @@ def test_dyno_fmu_without_t_load_input_names_the_signal_and_the_scenario_key(tmp
 
     quiet = simulate(dataclasses.replace(s, segments=(held_out,)), DisturbanceCase("clean"), 1, factory)
     assert len(quiet) == 50 and np.all(np.isfinite(quiet.fx_true_FL))
-    with pytest.raises(CellError, match=r"scenario 'dyno_ident' \(.*dyno_ident\.toml\), run 2: the plant "
-                                        r"has no input signal 'T_load' .*inputs: U\), but the scenario's "
-                                        r"'load_excitation' is 100 N m > 0; set load_excitation = 0"):
+    with pytest.raises(
+        CellError,
+        match=r"scenario 'dyno_ident' \(.*dyno_ident\.toml\), run 2: the plant "
+        r"has no input signal 'T_load' .*inputs: U\), but the scenario's "
+        r"'load_excitation' is 100 N m > 0; set load_excitation = 0",
+    ):
         simulate(dataclasses.replace(s, segments=(held_out, excited)), DisturbanceCase("clean"), 1, factory)
 
 
@@ -567,7 +646,8 @@ def test_plant_without_a_recorded_output_names_the_signal(tmp_path):
 
     fmu = ensure_fmu("ChassisDynamometer")
     mapping = tmp_path / "dyno_without_fx_sensor.toml"
-    mapping.write_text(textwrap.dedent("""
+    mapping.write_text(
+        textwrap.dedent("""
         [inputs]
         U = "U"
         T_load = "T_load"
@@ -577,14 +657,19 @@ def test_plant_without_a_recorded_output_names_the_signal(tmp_path):
         Fx = "Fx"
         w_roller = "w_roller"
         R = "R"
-    """))
+    """)
+    )
     s = load_scenario("dyno_ident")
     s = dataclasses.replace(s, segments=(dataclasses.replace(s.segments[0], duration=0.05),))
-    with pytest.raises(CellError, match=r"run 1: the plant has no output signal\(s\) 'Fx_sensor' that the loop "
-                                        r"records on identification runs of ChassisDynamometer \(outputs: "
-                                        r"i, w, Fx, w_roller, R\)"):
-        simulate(s, DisturbanceCase("clean"), 1,
-                 lambda: Plant.from_fmu(fmu, signals=mapping, parameters=s.plant_parameters))
+    with pytest.raises(
+        CellError,
+        match=r"run 1: the plant has no output signal\(s\) 'Fx_sensor' that the loop "
+        r"records on identification runs of ChassisDynamometer \(outputs: "
+        r"i, w, Fx, w_roller, R\)",
+    ):
+        simulate(
+            s, DisturbanceCase("clean"), 1, lambda: Plant.from_fmu(fmu, signals=mapping, parameters=s.plant_parameters)
+        )
 
 
 def test_ready_cells_go_identification_first_then_longest_first(tmp_path, monkeypatch):
@@ -600,7 +685,12 @@ def test_ready_cells_go_identification_first_then_longest_first(tmp_path, monkey
         return real(task)
 
     monkeypatch.setattr(scheduler_mod, "execute_cell", spy)
-    run_campaign(load_config(write_tiny_campaign(tmp_path)), reports_dir=tmp_path / "r", jobs=1,
-                 progress=False)
-    assert order == ["tiny_ident__clean", "tiny_ident__noise", "tiny_turn__clean", "tiny_turn__noise",
-                     "tiny_dyno__clean", "tiny_dyno__noise"]
+    run_campaign(load_config(write_tiny_campaign(tmp_path)), reports_dir=tmp_path / "r", jobs=1, progress=False)
+    assert order == [
+        "tiny_ident__clean",
+        "tiny_ident__noise",
+        "tiny_turn__clean",
+        "tiny_turn__noise",
+        "tiny_dyno__clean",
+        "tiny_dyno__noise",
+    ]

@@ -52,14 +52,22 @@ def _method_of(key: str) -> str:
 
 
 def _same_identification(a, b) -> bool:
-    return (np.array_equal(a.model.A, b.model.A) and np.array_equal(a.model.B, b.model.B)
-            and np.array_equal(a.eigenvalue_track, b.eigenvalue_track, equal_nan=True))
+    return (
+        np.array_equal(a.model.A, b.model.A)
+        and np.array_equal(a.model.B, b.model.B)
+        and np.array_equal(a.eigenvalue_track, b.eigenvalue_track, equal_nan=True)
+    )
 
 
-@pytest.mark.parametrize("key", [
-    pytest.param(k, marks=pytest.mark.xfail(strict=True, raises=pytest.fail.Exception,
-                                            reason=_UNCHECKED[k])) if k in _UNCHECKED else k
-    for k in sorted(IDENTIFIER_KEYWORDS)])
+@pytest.mark.parametrize(
+    "key",
+    [
+        pytest.param(k, marks=pytest.mark.xfail(strict=True, raises=pytest.fail.Exception, reason=_UNCHECKED[k]))
+        if k in _UNCHECKED
+        else k
+        for k in sorted(IDENTIFIER_KEYWORDS)
+    ],
+)
 def test_every_identifier_keyword_is_accepted_by_identify(key):
     """identify takes the keyword and uses it: at its default value the identification is
     the one without it, bit for bit; a value of the wrong kind is refused naming the keyword
@@ -79,8 +87,14 @@ def test_a_non_identifier_keyword_is_refused_by_identify():
 
 
 def test_split_hyper_sends_identifier_keywords_to_identify_and_the_rest_to_the_estimator():
-    point = {"window": 500, "beta": 0.999, "fx_alignment": "midpoint", "kp_scale": 0.05,
-             "online": False, "poles": [-30.0, -30.0, -200.0]}
+    point = {
+        "window": 500,
+        "beta": 0.999,
+        "fx_alignment": "midpoint",
+        "kp_scale": 0.05,
+        "online": False,
+        "poles": [-30.0, -30.0, -200.0],
+    }
     ident, est = split_hyper("cffsir", point)
     assert ident == {"window": 500, "beta": 0.999, "fx_alignment": "midpoint"}
     assert est == {"kp_scale": 0.05, "online": False, "poles": (-30.0, -30.0, -200.0)}

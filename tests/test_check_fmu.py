@@ -37,8 +37,7 @@ def _rewrite(src: Path, dst: Path, member: str, transform) -> Path:
 
 
 def test_third_party_fmu_without_mapping_is_described_validated_and_simulated(fmus, capsys):
-    code, out, err = run([fmus["stiff_me"], "--input", "drive.u=0.5", "--stop-time", "0.03"],
-                         capsys)
+    code, out, err = run([fmus["stiff_me"], "--input", "drive.u=0.5", "--stop-time", "0.03"], capsys)
     assert code == 0, err
     assert "FMI version    2.0" in out
     assert "Interfaces     Model Exchange" in out
@@ -53,8 +52,9 @@ def test_third_party_fmu_without_mapping_is_described_validated_and_simulated(fm
 def test_co_simulation_fmu_through_a_mapping_file(fmus, tmp_path, capsys):
     mapping = tmp_path / "mass.toml"
     mapping.write_text('[inputs]\nforce = "push.F"\n[outputs]\nposition = "body.s"\n')
-    code, out, err = run([fmus["mass_cs3"], "--mapping", mapping, "--input", "force=4",
-                          "--stop-time", "1", "--step", "0.01"], capsys)
+    code, out, err = run(
+        [fmus["mass_cs3"], "--mapping", mapping, "--input", "force=4", "--stop-time", "1", "--step", "0.01"], capsys
+    )
     assert code == 0, err
     assert "FMI version    3.0" in out and "Co-Simulation" in out
     assert f"Signal map     mapping file {mapping}" in out
@@ -64,23 +64,28 @@ def test_co_simulation_fmu_through_a_mapping_file(fmus, tmp_path, capsys):
 
 
 @pytest.mark.parametrize("interface", ["me", "cs"])
-def test_array_variables_are_shown_with_dimensions_and_simulated_element_wise(fmus, capsys,
-                                                                              interface):
+def test_array_variables_are_shown_with_dimensions_and_simulated_element_wise(fmus, capsys, interface):
     """FMI 3.0 arrays: states counted per element, variables listed with their dimensions,
     every element of an array input/output a signal of the built-in inspection map."""
-    code, out, err = run([fmus["array_ss3"], "--interface", interface, "--input", "u[1]=2",
-                          "--input", "u[2]=-1", "--stop-time", "0.01"], capsys)
+    code, out, err = run(
+        [fmus["array_ss3"], "--interface", interface, "--input", "u[1]=2", "--input", "u[2]=-1", "--stop-time", "0.01"],
+        capsys,
+    )
     assert code == 0, err
     assert "States         3 continuous (3 of them in 1 array variable)" in out
     assert "Inputs (1, 2 elements)" in out and "Parameters (3, 21 elements)" in out
     assert re.search(r"\n  A\s+Float64\[3x3\]\s+-\s+-1 2 0 -2 -1 0 \.\.\. \(9 values\)", out)
     assert re.search(r"\n  u\s+Float64\[2\]\s+-\s+0 0\s+inputs", out)
     assert "inputs held at u[1]=2, u[2]=-1" in out
-    rows = {line.split()[0]: line.split()[1:] for line in out.split("\nSimulation (")[1].splitlines()
-            if line.startswith("  y[")}
+    rows = {
+        line.split()[0]: line.split()[1:]
+        for line in out.split("\nSimulation (")[1].splitlines()
+        if line.startswith("  y[")
+    }
     assert set(rows) == {"y[1]", "y[2]"}
     # t = 0: y = C x0 = (1, -1); after 10 ms the closed form (expm) with u = (2, -1) held
     from scipy.linalg import expm
+
     A = np.array([[-1.0, 2.0, 0.0], [-2.0, -1.0, 0.0], [0.0, 0.0, -3.0]])
     B = np.array([[1.0, 0.0], [0.0, 0.0], [0.0, 1.0]])
     M = expm(np.block([[A, B], [np.zeros((2, 5))]]) * 0.01)
@@ -131,8 +136,12 @@ def test_fmu_without_binary_for_this_platform_suggests_compiling(tmp_path, capsy
 
 
 def test_validation_problems_are_listed_and_fail(fmus, tmp_path, capsys):
-    broken = _rewrite(fmus["lag_cs"], tmp_path / "lag_bad_unit.fmu", "modelDescription.xml",
-                      lambda xml: xml.replace(b'unit="s" min', b'unit="ms" min'))
+    broken = _rewrite(
+        fmus["lag_cs"],
+        tmp_path / "lag_bad_unit.fmu",
+        "modelDescription.xml",
+        lambda xml: xml.replace(b'unit="s" min', b'unit="ms" min'),
+    )
     code, out, _ = run([broken, "--no-simulate"], capsys)
     assert code == 1
     assert "Validation     1 problem(s)" in out
@@ -149,8 +158,7 @@ def test_stale_fxbench_fmu_is_reported(tmp_path, capsys):
         meta["modelica_sha256"] = "0" * 64
         return json.dumps(meta).encode()
 
-    stale = _rewrite(fmu, tmp_path / "ElectricDriveWheel.fmu", "resources/fxbench.json",
-                     other_hash)
+    stale = _rewrite(fmu, tmp_path / "ElectricDriveWheel.fmu", "resources/fxbench.json", other_hash)
     code, out, _ = run([stale, "--no-simulate"], capsys)
     assert code == 1
     assert "STALE" in out and "fxbench export" in out
@@ -169,8 +177,11 @@ def test_fxbench_command_line_exit_codes_without_traceback(fmus, tmp_path):
     bad = tmp_path / "bad.fmu"
     bad.write_text("not an FMU")
     for path, code, text in ((bad, 2, "not a zip archive"), (fmus["lag_cs"], 0, "OK")):
-        proc = subprocess.run([sys.executable, "-m", "testbench.cli", "check-fmu", str(path),
-                               "--stop-time", "0.01"], capture_output=True, text=True)
+        proc = subprocess.run(
+            [sys.executable, "-m", "testbench.cli", "check-fmu", str(path), "--stop-time", "0.01"],
+            capture_output=True,
+            text=True,
+        )
         assert proc.returncode == code, proc.stderr
         assert text in proc.stdout + proc.stderr
         assert "Traceback" not in proc.stderr
@@ -184,8 +195,10 @@ def test_a_segfaulting_fmu_binary_is_a_failure_of_that_fmu_not_of_check_fmu(fmus
     assert "Validation     0 problem(s)" in out
     assert "Simulation (CoSimulation, 100 steps of 0.001 s" in out  # printed before the crash
     lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert lines == ["error: simulation failed: the simulation of crash_cs.fmu crashed in native "
-                     "code (SIGSEGV, in the child process that ran it)"]
+    assert lines == [
+        "error: simulation failed: the simulation of crash_cs.fmu crashed in native "
+        "code (SIGSEGV, in the child process that ran it)"
+    ]
     # stopping before the crash time, the same FMU checks out
     code, out, err = run([fmus["crash_cs"], "--stop-time", "0.015"], capsys)
     assert code == 0, err
@@ -193,8 +206,12 @@ def test_a_segfaulting_fmu_binary_is_a_failure_of_that_fmu_not_of_check_fmu(fmus
 
 
 def test_a_segfaulting_fmu_through_the_command_line(fmus):
-    proc = subprocess.run([sys.executable, "-m", "testbench.cli", "check-fmu",
-                           str(fmus["crash_cs"])], capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "testbench.cli", "check-fmu", str(fmus["crash_cs"])],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 1
     assert "crashed in native code (SIGSEGV" in proc.stderr and "Traceback" not in proc.stderr
 
@@ -202,12 +219,16 @@ def test_a_segfaulting_fmu_through_the_command_line(fmus):
 def test_what_would_run_for_hours_is_refused_or_bounded(fmus, capsys):
     code, out, err = run([fmus["array_ss3"], "--stop-time", "1e9"], capsys)
     assert code == 2 and out == ""
-    assert err.strip() == ("error: --stop-time 1e+09 s at --step 0.001 s is 1e+12 steps; the test "
-                           "simulation of check-fmu takes at most 1,000,000 (lower --stop-time or "
-                           "raise --step)")
+    assert err.strip() == (
+        "error: --stop-time 1e+09 s at --step 0.001 s is 1e+12 steps; the test "
+        "simulation of check-fmu takes at most 1,000,000 (lower --stop-time or "
+        "raise --step)"
+    )
     code, out, err = run([fmus["array_ss3"], "--stop-time", "900", "--timeout", "0.3"], capsys)
     assert code == 1
-    assert err.strip() == ("error: simulation failed: the simulation of array_ss3.fmu did not finish "
-                           "within 0.3 s (--timeout; or shorten --stop-time)")
+    assert err.strip() == (
+        "error: simulation failed: the simulation of array_ss3.fmu did not finish "
+        "within 0.3 s (--timeout; or shorten --stop-time)"
+    )
     code, out, err = run([fmus["array_ss3"], "--timeout", "0"], capsys)
     assert code == 2 and "--timeout must be a positive number of seconds" in err

@@ -31,15 +31,15 @@ def test_quick_campaign_end_to_end(quick_run):
     tracking = [st for st in statuses if st["kind"] == "tracking"]
     statuses = [st for st in statuses if st["kind"] != "tracking"]
     assert {(st["manoeuvre"], st["case"]) for st in tracking} == {
-        (m, c) for m in ("track_heat", "track_step", "track_periodic")
-        for c in ("clean", "noise", "interference")}
+        (m, c) for m in ("track_heat", "track_step", "track_periodic") for c in ("clean", "noise", "interference")
+    }
     assert all(st["state"] == "done" and st["variant"] == "nominal" for st in tracking)
     cfg_cells = {(st["manoeuvre"], st["case"], st["variant"], st["repeat"]) for st in statuses}
     variants = {v for _, _, v, _ in cfg_cells}
     repeats = {r for _, _, _, r in cfg_cells}
     assert {(m, c) for m, c, _, _ in cfg_cells} == {
-        (m, c) for m in ("dyno_ident", "dyno_valid", "jturn", "sine_steer")
-        for c in ("clean", "noise", "interference")}
+        (m, c) for m in ("dyno_ident", "dyno_valid", "jturn", "sine_steer") for c in ("clean", "noise", "interference")
+    }
     assert len(cfg_cells) == 12 * len(variants) * len(repeats) == len(statuses)
     assert all(st["state"] == "done" for st in statuses), [st["cell_id"] for st in statuses]
     m = pd.read_parquet(run_dir / "metrics.parquet")
@@ -60,17 +60,22 @@ def test_quick_campaign_end_to_end(quick_run):
         tr = pd.read_parquet(d / "traces.parquet")
         sc = tr.scored.to_numpy()
         for meth in methods:
-            sel = m[(m.manoeuvre == man) & (m.case == case) & (m.method == meth)
-                    & (m.variant == st["variant"]) & (m.repeat == st["repeat"])]
+            sel = m[
+                (m.manoeuvre == man)
+                & (m.case == case)
+                & (m.method == meth)
+                & (m.variant == st["variant"])
+                & (m.repeat == st["repeat"])
+            ]
             assert set(sel.wheel) == set(wheels) | {"mean"}
             assert set(sel.metric) == {"mae", "mse", "rmse", "max_abs", "nrmse_pct"}
             # recomputed from the saved traces (independently of testbench.sim.metrics)
-            mse = [np.mean((tr[f"fx_{meth}_{w}"].to_numpy()[sc] - tr[f"fx_true_{w}"].to_numpy()[sc]) ** 2)
-                   for w in wheels]
+            mse = [
+                np.mean((tr[f"fx_{meth}_{w}"].to_numpy()[sc] - tr[f"fx_true_{w}"].to_numpy()[sc]) ** 2) for w in wheels
+            ]
             saved = sel[(sel.wheel == "mean") & (sel.metric == "mse")].value.item()
             np.testing.assert_allclose(saved, np.mean(mse), rtol=1e-12, equal_nan=True)
-    assert set(m[m.metric == "eig_err"].manoeuvre) == {"dyno_ident", "track_heat", "track_step",
-                                                        "track_periodic"}
+    assert set(m[m.metric == "eig_err"].manoeuvre) == {"dyno_ident", "track_heat", "track_step", "track_periodic"}
     assert set(m[m.metric == "track_delay"].manoeuvre) == {"track_step"}
     assert 'id="tracking"' in index.read_text()
     for f in ("config.toml", "metadata.json", "metrics.csv", "identification.parquet"):
@@ -98,15 +103,19 @@ def test_quick_campaign_end_to_end(quick_run):
     # the testbench's pick (best mean held-out tuning score of the identified methods, per case
     # and variant, from metadata.json) is printed and marked in the console leaderboard
     from testbench.report.tuning import case_picks
+
     meta = json.loads((run_dir / "metadata.json").read_text())
     chosen = case_picks(meta)
     assert set(chosen) == {"clean", "noise", "interference"}
     assert any(line.startswith("the pick") for line in lines)
-    board = lines[next(k for k, line in enumerate(lines) if line.startswith("leaderboard per case")):]
+    board = lines[next(k for k, line in enumerate(lines) if line.startswith("leaderboard per case")) :]
     for case, per_variant in chosen.items():
         head = next(k for k, line in enumerate(board) if line.strip().startswith(f"case {case} "))
-        marked = {line.split()[1].rstrip("*") for line in board[head + 2:head + 2 + 8]
-                  if line.split() and line.split()[1].endswith("*")}
+        marked = {
+            line.split()[1].rstrip("*")
+            for line in board[head + 2 : head + 2 + 8]
+            if line.split() and line.split()[1].endswith("*")
+        }
         assert marked == set(per_variant.values()), (case, marked, per_variant)
 
 
@@ -122,7 +131,7 @@ def test_cli_tiny_campaign_prints_run_dir_then_index(tmp_path, capsys):
     # the console summary: no CFF-SIR / C-SIR pair in this config, so every method's mean
     # absolute error (mean over the wheels) of every validation cell, as in metrics.csv
     head = out.index("mean absolute Fx error [N], mean over wheels:")
-    rows = {tuple(line.split()[:2]): line.split()[2:] for line in out[head + 1:head + 5]}
+    rows = {tuple(line.split()[:2]): line.split()[2:] for line in out[head + 1 : head + 5]}
     m = pd.read_csv(run_dir / "metrics.csv")
     mae = m[(m.metric == "mae") & (m.wheel == "mean")]
     assert set(rows) == {(man, case) for man in ("tiny_dyno", "tiny_turn") for case in ("clean", "noise")}
@@ -139,8 +148,10 @@ def test_cli_tiny_campaign_prints_run_dir_then_index(tmp_path, capsys):
     assert exc.value.code == 0 and capsys.readouterr().out == f"fxbench {version}\n"
     meta = json.loads((run_dir / "metadata.json").read_text())
     assert meta["versions"]["fxbench"] == version
-    assert re.search(f'<div class="sub">run [^<]* \u00b7 fxbench {re.escape(version)} \u00b7 ',
-                     Path(out[-1]).read_text(encoding="utf-8"))
+    assert re.search(
+        f'<div class="sub">run [^<]* \u00b7 fxbench {re.escape(version)} \u00b7 ',
+        Path(out[-1]).read_text(encoding="utf-8"),
+    )
 
 
 @pytest.mark.parametrize(
@@ -189,8 +200,17 @@ def test_cli_failed_cell_exit_1(tmp_path, capsys, monkeypatch):
         return real(task, progress)
 
     monkeypatch.setattr(cells_mod, "_validation", fail_one)
-    code = cli_main(["run", str(write_tiny_campaign(tmp_path)), "--jobs", "1", "--no-progress",
-                     "--reports-dir", str(tmp_path / "r")])
+    code = cli_main(
+        [
+            "run",
+            str(write_tiny_campaign(tmp_path)),
+            "--jobs",
+            "1",
+            "--no-progress",
+            "--reports-dir",
+            str(tmp_path / "r"),
+        ]
+    )
     cap = capsys.readouterr()
     assert code == 1
     assert "1 cell(s) failed: tiny_dyno__noise" in cap.err

@@ -51,15 +51,27 @@ def dask_cli_cluster(tmp_path):
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
-    procs = [subprocess.Popen([sys.executable, "-m", "dask", "scheduler", "--host", "127.0.0.1",
-                               "--port", str(port), "--no-dashboard"], env=env, cwd=tmp_path,
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-m", "dask", "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+            env=env,
+            cwd=tmp_path,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+    ]
     try:
         time.sleep(2)
         for _ in range(2):
-            procs.append(subprocess.Popen([sys.executable, "-m", "dask", "worker", address,
-                                           "--no-dashboard"], env=env, cwd=tmp_path,
-                                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+            procs.append(
+                subprocess.Popen(
+                    [sys.executable, "-m", "dask", "worker", address, "--no-dashboard"],
+                    env=env,
+                    cwd=tmp_path,
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.DEVNULL,
+                )
+            )
         from distributed import Client
 
         with Client(address, timeout="30s") as client:
@@ -86,9 +98,12 @@ def test_a_dask_cluster_in_separate_processes_equals_this_process(tmp_path, dask
         for run in (inline, dask):
             st = json.loads((run / "cells" / cell / "status.json").read_text())
             assert st["state"] == "done" and set(st["numeric_threads"].values()) == {1}, (run, cell)
-        pd.testing.assert_frame_equal(pd.read_parquet(inline / "cells" / cell / "traces.parquet"),
-                                      pd.read_parquet(dask / "cells" / cell / "traces.parquet"),
-                                      check_exact=True)
-    pd.testing.assert_frame_equal(pd.read_parquet(inline / "metrics.parquet"),
-                                  pd.read_parquet(dask / "metrics.parquet"), check_exact=True)
+        pd.testing.assert_frame_equal(
+            pd.read_parquet(inline / "cells" / cell / "traces.parquet"),
+            pd.read_parquet(dask / "cells" / cell / "traces.parquet"),
+            check_exact=True,
+        )
+    pd.testing.assert_frame_equal(
+        pd.read_parquet(inline / "metrics.parquet"), pd.read_parquet(dask / "metrics.parquet"), check_exact=True
+    )
     assert (inline / "metrics.csv").read_bytes() == (dask / "metrics.csv").read_bytes()

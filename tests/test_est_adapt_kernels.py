@@ -62,15 +62,13 @@ def test_eig2_and_no_logarithm(kern):
         A = rng.standard_normal((2, 2))
         l1, l2, cond = kern.eig2(A)
         want = np.sort_complex(np.linalg.eigvals(A).astype(complex))
-        np.testing.assert_allclose(np.sort_complex(np.array([l1, l2])), want, rtol=1e-12,
-                                   atol=1e-14)
+        np.testing.assert_allclose(np.sort_complex(np.array([l1, l2])), want, rtol=1e-12, atol=1e-14)
         lam, V = np.linalg.eig(A)
         cond_ref = np.linalg.norm(V) * np.linalg.norm(np.linalg.inv(V))
         np.testing.assert_allclose(cond, cond_ref, rtol=1e-9)
     out, b = np.empty((2, 2)), np.empty(2)
     assert kern.continuous2(np.diag([0.9, -0.5]), np.ones(2), TS, out, b) == AK.NO_LOG
-    assert kern.continuous2(np.array([[0.9, 1.0], [0.0, 0.9]]), np.ones(2), TS, out, b) == \
-        AK.DEFECTIVE
+    assert kern.continuous2(np.array([[0.9, 1.0], [0.0, 0.9]]), np.ones(2), TS, out, b) == AK.DEFECTIVE
 
 
 @pytest.mark.parametrize("kern", KERNELS, ids=lambda k: "compiled" if k.compiled else "interp")
@@ -110,8 +108,7 @@ def test_candidate_design_equals_the_observer_design(kern):
     got = s[17:25]
     want = np.concatenate([g.Kg.ravel(), g.Ki, g.Kp])
     np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-12 * scale.max())
-    np.testing.assert_allclose(ms[AK.M_AE : AK.M_AE + 9].reshape(3, 3), g.Ae, rtol=1e-12,
-                               atol=1e-15)
+    np.testing.assert_allclose(ms[AK.M_AE : AK.M_AE + 9].reshape(3, 3), g.Ae, rtol=1e-12, atol=1e-15)
     # the prediction test: the current (exact) model is not beaten by a worse one
     s2 = s.copy()
     assert kern.take_candidate(d.Ad * 1.001, B, ms, s2) == AK.COST
@@ -147,15 +144,13 @@ def test_online_estimator_compiled_equals_interpreted(method):
     N = 1200
     F = 500.0 + 200.0 * np.sin(2 * np.pi * np.arange(N) * TS)
     ident, U, yv = _hotter_winding(method, 4, F)
-    fast, slow = (make_estimator(method, TS, identification=ident, accept_samples=100)
-                  for _ in range(2))
+    fast, slow = (make_estimator(method, TS, identification=ident, accept_samples=100) for _ in range(2))
     slow.identifier.rec._kern = _jit.interpreted()
     a = [fast.update(float(U[k]), float(yv[k, 0]), float(yv[k, 1])) for k in range(N)]
     b = [slow.update(float(U[k]), float(yv[k, 0]), float(yv[k, 1])) for k in range(N)]
     assert slow._kstep[0] is _jit.interpreted().mode3_sample
     assert fast.models_accepted_ > 0
-    assert (fast.models_accepted_, fast.models_rejected_) == (slow.models_accepted_,
-                                                              slow.models_rejected_)
+    assert (fast.models_accepted_, fast.models_rejected_) == (slow.models_accepted_, slow.models_rejected_)
     np.testing.assert_allclose(a, b, rtol=1e-12)
     np.testing.assert_allclose(fast.observer.Ad, slow.observer.Ad, rtol=1e-12)
 
@@ -189,8 +184,9 @@ def test_subspace_candidate_converts_like_model_physical():
     converts it itself gives the decision and the observer coefficients of the model converted
     by OnlineIdentifier.model_physical (numpy)."""
     u, y, _ = edwm_io(1500, seed=12)
-    ident = identify("cffsir", u[:, 0], u[:, 1], y[:, 0], y[:, 1], TS, extraction="subspace",
-                     scales=(110.0, 650.0, 40.0, 30.0))
+    ident = identify(
+        "cffsir", u[:, 0], u[:, 1], y[:, 0], y[:, 1], TS, extraction="subspace", scales=(110.0, 650.0, 40.0, 30.0)
+    )
     rec_model = ident.identifier.rec.model()
     assert np.abs(rec_model.C - np.eye(2)).max() > 0.1  # really other coordinates
     est = make_estimator("cffsir", TS, identification=ident, accept_samples=4)
@@ -216,5 +212,4 @@ def test_subspace_candidate_converts_like_model_physical():
     assert out[0][0] == out[1][0] == AK.ACCEPTED
     np.testing.assert_allclose(out[0][1], out[1][1], rtol=1e-11, atol=1e-13)
     bad = rec_model.C * np.array([[1.0], [0.0]])  # singular C
-    assert kern.take_subspace_candidate(rec_model.A, rec_model.B, bad, ms.copy(), s.copy()) \
-        == AK.C_SINGULAR
+    assert kern.take_subspace_candidate(rec_model.A, rec_model.B, bad, ms.copy(), s.copy()) == AK.C_SINGULAR

@@ -5,10 +5,18 @@ import importlib
 
 import pytest
 
-MODULES = ["estimators.edwm", "estimators.subspace", "estimators.pipeline",
-           "estimators.statespace", "estimators.observer", "estimators.recursive",
-           "estimators.structured", "estimators.least_squares", "estimators.prefilter",
-           "estimators.quality"]
+MODULES = [
+    "estimators.edwm",
+    "estimators.subspace",
+    "estimators.pipeline",
+    "estimators.statespace",
+    "estimators.observer",
+    "estimators.recursive",
+    "estimators.structured",
+    "estimators.least_squares",
+    "estimators.prefilter",
+    "estimators.quality",
+]
 
 
 @pytest.mark.parametrize("name", MODULES)

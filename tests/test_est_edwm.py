@@ -63,8 +63,11 @@ def test_scalar_eigenvalues_default_R():
 
 @pytest.mark.parametrize(
     "kwargs, match",
-    [({"R": -1.0}, "R=-1.0 must be finite and > 0"), ({"J": float("nan")}, "J=nan"),
-     ({"L": "x"}, "L='x' is not a number")],
+    [
+        ({"R": -1.0}, "R=-1.0 must be finite and > 0"),
+        ({"J": float("nan")}, "J=nan"),
+        ({"L": "x"}, "L='x' is not a number"),
+    ],
 )
 def test_bad_params(kwargs, match):
     with pytest.raises(ValueError, match=match):

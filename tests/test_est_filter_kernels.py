@@ -30,8 +30,7 @@ def _data(N=1500, seed=3, nan_at=(400, 401, 1100)):
 
 def _pair(make):
     fast, slow = make(), make()
-    slow._kstep = getattr(_jit.interpreted(), "kalman_step" if isinstance(slow, FxKalmanFilter)
-                          else "pio_step")
+    slow._kstep = getattr(_jit.interpreted(), "kalman_step" if isinstance(slow, FxKalmanFilter) else "pio_step")
     return fast, slow
 
 

@@ -66,8 +66,7 @@ def test_voltage_excitation_alone_leaves_the_force_rows_rank_deficient():
 def test_independent_load_torque_makes_the_force_column_identifiable():
     u, y, d = _dyno_data(load_amp=100.0)
     m = _scaled_n4sid(u, y, block_rows=10)
-    np.testing.assert_allclose(np.sort(np.linalg.eigvals(m.A).real),
-                               np.sort(np.linalg.eigvals(d.Ad).real), rtol=1e-6)
+    np.testing.assert_allclose(np.sort(np.linalg.eigvals(m.A).real), np.sort(np.linalg.eigvals(d.Ad).real), rtol=1e-6)
     np.testing.assert_allclose(m.A, d.Ad, rtol=1e-5, atol=1e-8)
     np.testing.assert_allclose(m.B[:, 0], d.Bd.ravel(), rtol=1e-5, atol=1e-9)
     np.testing.assert_allclose(m.B[:, 1], d.Dd.ravel(), rtol=1e-4, atol=1e-9)
@@ -75,16 +74,17 @@ def test_independent_load_torque_makes_the_force_column_identifiable():
 
 def _fake_identification(A: np.ndarray) -> IdentificationResult:
     ident = make_identifier("csir", TS)
-    model = StateSpaceModel(A, np.array([[0.86, 1e-4], [3e-4, -2.5e-4]]), np.eye(2),
-                            np.zeros((2, 2)), TS)
+    model = StateSpaceModel(A, np.array([[0.86, 1e-4], [3e-4, -2.5e-4]]), np.eye(2), np.zeros((2, 2)), TS)
     return IdentificationResult("csir", model, ident, np.empty((0, 2), dtype=complex))
 
 
 def test_model_with_negative_real_eigenvalue_is_rejected_with_the_reason():
     bad = _fake_identification(np.array([[-0.7, -0.6], [5e-4, 0.998]]))
-    with pytest.raises(ModelExtractionError,
-                       match=r"csir: the identified model is rejected: it is not the "
-                             r"zero-order-hold discretisation .*non-positive real axis"):
+    with pytest.raises(
+        ModelExtractionError,
+        match=r"csir: the identified model is rejected: it is not the "
+        r"zero-order-hold discretisation .*non-positive real axis",
+    ):
         make_estimator("csir", TS, identification=bad)
     # the same for the hybrid force column (it needs the logarithm as well)
     with pytest.raises(ModelExtractionError, match="not the zero-order-hold discretisation"):
@@ -94,8 +94,7 @@ def test_model_with_negative_real_eigenvalue_is_rejected_with_the_reason():
 def test_true_model_is_accepted_and_keeps_its_force_column():
     d = discretize(P, TS)
     res = _fake_identification(d.Ad)
-    res.model = StateSpaceModel(d.Ad, np.column_stack([d.Bd.ravel(), d.Dd.ravel()]), np.eye(2),
-                                np.zeros((2, 2)), TS)
+    res.model = StateSpaceModel(d.Ad, np.column_stack([d.Bd.ravel(), d.Dd.ravel()]), np.eye(2), np.zeros((2, 2)), TS)
     est = make_estimator("csir", TS, identification=res, online=False)
     np.testing.assert_allclose(est.observer.Dd.ravel(), d.Dd.ravel(), rtol=1e-12)
     # the continuous force input vector recovered through the ZOH integral is [0, -r/J]

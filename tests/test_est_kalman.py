@@ -9,8 +9,7 @@ from estimators.edwm import EDWMParams, discretize
 from estimators.kalman import FxKalmanFilter
 
 P = EDWMParams()
-KW = dict(meas_std=(2.0, 0.05), process_std=(0.5, 0.01), fx_rate_std=3000.0, fx0=500.0,
-          fx0_std=200.0)
+KW = dict(meas_std=(2.0, 0.05), process_std=(0.5, 0.01), fx_rate_std=3000.0, fx0=500.0, fx0_std=200.0)
 
 
 def _monte_carlo(M=40, T=250, seed=0):
@@ -62,15 +61,18 @@ def test_kalman_recovers_constant_force_noise_free():
     assert np.all(np.linalg.eigvalsh(Pz) > 0)
 
 
-@pytest.mark.parametrize("kw, match", [
-    (dict(meas_std=(0.0, 1.0)), "meas_std must be > 0"),
-    (dict(process_std=(1.0,)), "process_std must be 2 finite values"),
-    (dict(fx_rate_std=-1.0), "fx_rate_std must be finite and >= 0"),
-    (dict(nonfinite="ignore"), "nonfinite must be 'raise' or 'skip'"),
-    (dict(fx_rate_std="fast"), r"fx_rate_std must be a finite number \[N/sqrt\(s\)\], got 'fast'"),
-    (dict(fx0=float("nan")), r"fx0 must be a finite number \[N\], got nan"),
-    (dict(fx0_std=None), r"fx0_std must be a finite number \[N\], got None"),
-])
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        (dict(meas_std=(0.0, 1.0)), "meas_std must be > 0"),
+        (dict(process_std=(1.0,)), "process_std must be 2 finite values"),
+        (dict(fx_rate_std=-1.0), "fx_rate_std must be finite and >= 0"),
+        (dict(nonfinite="ignore"), "nonfinite must be 'raise' or 'skip'"),
+        (dict(fx_rate_std="fast"), r"fx_rate_std must be a finite number \[N/sqrt\(s\)\], got 'fast'"),
+        (dict(fx0=float("nan")), r"fx0 must be a finite number \[N\], got nan"),
+        (dict(fx0_std=None), r"fx0_std must be a finite number \[N\], got None"),
+    ],
+)
 def test_kalman_bad_arguments(kw, match):
     with pytest.raises(ValueError, match=match):
         FxKalmanFilter.from_params(P, TS, **kw)

@@ -22,9 +22,7 @@ from estimators.subspace_core import batch_compression, extract_model
 
 ROOT = Path(__file__).resolve().parents[1]
 
-needs_numba = pytest.mark.skipif(
-    not _jit.numba_enabled(), reason="numba not installed or FXBENCH_NO_NUMBA set"
-)
+needs_numba = pytest.mark.skipif(not _jit.numba_enabled(), reason="numba not installed or FXBENCH_NO_NUMBA set")
 
 I_ROWS = 6
 
@@ -54,12 +52,21 @@ CASES = [
 
 
 @needs_numba
-@pytest.mark.parametrize("variant,beta,window,refresh", CASES,
-                         ids=[f"{c[0]}-{c[1]}-{c[3]}" for c in CASES])
+@pytest.mark.parametrize("variant,beta,window,refresh", CASES, ids=[f"{c[0]}-{c[1]}-{c[3]}" for c in CASES])
 def test_compiled_equals_interpreted_and_batch(variant, beta, window, refresh):
     u, y = _noisy_edwm(1600, seed=21)
-    fast, slow = _pair(2, 2, 2, I_ROWS, variant, beta=beta, window=window, update_every=7,
-                       refresh_every=refresh, feedthrough=(variant == "csir"))
+    fast, slow = _pair(
+        2,
+        2,
+        2,
+        I_ROWS,
+        variant,
+        beta=beta,
+        window=window,
+        update_every=7,
+        refresh_every=refresh,
+        feedthrough=(variant == "csir"),
+    )
     worst = 0.0
     for t in range(len(u)):
         new_f = fast.update(u[t], y[t])
@@ -74,8 +81,7 @@ def test_compiled_equals_interpreted_and_batch(variant, beta, window, refresh):
                 worst = max(worst, np.abs(a - b).max() / scale)
             n = mf.n
             sv = ms.singular_values
-            np.testing.assert_allclose(mf.singular_values[:n], sv[:n], rtol=0,
-                                       atol=1e-11 * sv[0])
+            np.testing.assert_allclose(mf.singular_values[:n], sv[:n], rtol=0, atol=1e-11 * sv[0])
     assert fast.compiled and not slow.compiled
     # the same operations in the same order: equal up to an ulp of the transcendental
     # functions (libm interpreted, LLVM compiled) and integer powers
@@ -107,15 +113,13 @@ def test_compiled_extraction_fallback_to_full_eigh():
         slow.update(u[t], y[t])
     assert fast.compiled and fast.subspace_iterations_ == -1  # -1: full eigh was used
     for name in "ABCD":
-        np.testing.assert_allclose(getattr(fast.model(), name), getattr(slow.model(), name),
-                                   rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(getattr(fast.model(), name), getattr(slow.model(), name), rtol=1e-10, atol=1e-12)
 
 
 @needs_numba
 def test_compiled_model_recovers_true_system_noise_free():
     u, y, d = edwm_io(1500, seed=5)
-    rec = RecursiveN4SID(2, 2, 2, 10, "cffsir", beta=0.995, window=200, update_every=3,
-                         feedthrough=False)
+    rec = RecursiveN4SID(2, 2, 2, 10, "cffsir", beta=0.995, window=200, update_every=3, feedthrough=False)
     for t in range(len(u)):
         if rec.update(u[t], y[t]) and t > 1400:
             break  # the model belongs to the current Xi
@@ -123,11 +127,9 @@ def test_compiled_model_recovers_true_system_noise_free():
     model = rec.model()
     assert_recovers_edwm(model, d)
     # the batch extraction of the same compression gives the same realisation (sign convention)
-    ref, _ = extract_model(rec.Xi, rec.H, 2, 2, 2, 10, row_beta=rec.row_beta,
-                           feedthrough=False)
+    ref, _ = extract_model(rec.Xi, rec.H, 2, 2, 2, 10, row_beta=rec.row_beta, feedthrough=False)
     for name in "ABC":
-        np.testing.assert_allclose(getattr(model, name), getattr(ref, name), rtol=1e-9,
-                                   atol=1e-12)
+        np.testing.assert_allclose(getattr(model, name), getattr(ref, name), rtol=1e-9, atol=1e-12)
 
 
 @needs_numba
@@ -165,8 +167,7 @@ def test_compiled_nonfinite_raise_leaves_state_untouched():
 
 def _run_python(code: str, env_extra: dict) -> str:
     env = {**os.environ, **env_extra, "PYTHONPATH": str(ROOT)}
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         env=env, timeout=120, cwd=ROOT)
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120, cwd=ROOT)
     assert res.returncode == 0, res.stderr
     return res.stdout.strip()
 
@@ -219,11 +220,11 @@ def test_compiled_equals_interpreted_other_dimensions(n, m, l, variant):  # noqa
         if new:
             models += 1
             for name in "ABCD":
-                np.testing.assert_allclose(getattr(fast.model(), name),
-                                           getattr(slow.model(), name), rtol=1e-9, atol=1e-11)
+                np.testing.assert_allclose(
+                    getattr(fast.model(), name), getattr(slow.model(), name), rtol=1e-9, atol=1e-11
+                )
     assert models > 100 and fast.compiled
-    np.testing.assert_allclose(np.sort_complex(fast.eigenvalues()),
-                               np.sort_complex(np.linalg.eigvals(A)), atol=2e-2)
+    np.testing.assert_allclose(np.sort_complex(fast.eigenvalues()), np.sort_complex(np.linalg.eigvals(A)), atol=2e-2)
 
 
 @needs_numba
@@ -270,8 +271,7 @@ def test_pickled_identifier_continues_in_another_process():
         "sys.stdout.buffer.write(pickle.dumps((rec._S, rec.model().A, rec.compiled)))\n"
     )
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    res = subprocess.run([sys.executable, "-c", code], input=blob, capture_output=True,
-                         env=env, timeout=120, cwd=ROOT)
+    res = subprocess.run([sys.executable, "-c", code], input=blob, capture_output=True, env=env, timeout=120, cwd=ROOT)
     assert res.returncode == 0, res.stderr.decode()
     S, A, compiled = pickle.loads(res.stdout)
     assert compiled == rec.compiled
@@ -288,8 +288,7 @@ def test_online_identifier_compiled_equals_interpreted(method):
 
     u, y = _noisy_edwm(1500, seed=31)
     kw = {"window": 300} if method in ("csir", "aff") else {}
-    fast, slow = (make_identifier(method, 1e-3, prefilter=20.0, scales=(100, 600, 50, 40), **kw)
-                  for _ in range(2))
+    fast, slow = (make_identifier(method, 1e-3, prefilter=20.0, scales=(100, 600, 50, 40), **kw) for _ in range(2))
     slow.rec._kern = _jit.interpreted()
     for t in range(len(u)):
         if t == 700:
@@ -300,5 +299,4 @@ def test_online_identifier_compiled_equals_interpreted(method):
         assert a == b
     assert fast.rec.compiled and not slow.rec.compiled
     for name in "AB":
-        np.testing.assert_array_equal(getattr(fast.model_physical(), name),
-                                      getattr(slow.model_physical(), name))
+        np.testing.assert_array_equal(getattr(fast.model_physical(), name), getattr(slow.model_physical(), name))

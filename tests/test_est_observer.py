@@ -22,14 +22,16 @@ def _voltage(N, seed=0):
 
 
 @pytest.mark.parametrize("improved", [False, True], ids=["classic", "improved"])
-@pytest.mark.parametrize("poles", [DEFAULT_POLES, (-40 + 30j, -40 - 30j, -500.0),
-                                   (-20.0, -90.0, -300.0)], ids=["default", "complex", "real"])
+@pytest.mark.parametrize(
+    "poles", [DEFAULT_POLES, (-40 + 30j, -40 - 30j, -500.0), (-20.0, -90.0, -300.0)], ids=["default", "complex", "real"]
+)
 def test_error_eigenvalues_are_the_requested_poles(improved, poles):
     d = discretize(P, TS)
     g = design_gains(d.Ad, d.Dd, TS, poles, improved=improved)
     want = np.exp(np.array(poles, dtype=complex) * TS)
-    np.testing.assert_allclose(np.sort_complex(g.error_eigenvalues()), np.sort_complex(want),
-                               atol=1e-6)  # repeated poles: eigenvalues are sqrt(eps)-sensitive
+    np.testing.assert_allclose(
+        np.sort_complex(g.error_eigenvalues()), np.sort_complex(want), atol=1e-6
+    )  # repeated poles: eigenvalues are sqrt(eps)-sensitive
     # the closed-loop error matrix is the one the gains produce
     Ae = np.zeros((3, 3))
     Ae[:2, :2] = d.Ad - g.Kg - np.outer(d.Dd[:, 0], g.Kp)
@@ -151,9 +153,14 @@ def test_nonfinite_policy():
         obs.update(1.0, [1.0, 2.0, 3.0])
 
 
-@pytest.mark.parametrize("Ts, match", [(None, "Ts must be a sample time in seconds, got None"),
-                                       (0.0, r"Ts must be finite and > 0 \[s\], got 0.0"),
-                                       (float("inf"), r"Ts must be finite and > 0 \[s\]")])
+@pytest.mark.parametrize(
+    "Ts, match",
+    [
+        (None, "Ts must be a sample time in seconds, got None"),
+        (0.0, r"Ts must be finite and > 0 \[s\], got 0.0"),
+        (float("inf"), r"Ts must be finite and > 0 \[s\]"),
+    ],
+)
 def test_observer_and_kalman_reject_bad_sample_time(Ts, match):
     from estimators.kalman import FxKalmanFilter
 

@@ -47,8 +47,7 @@ def test_every_method_recovers_a_force_step_noise_free(identified, method):
     tol = 1.0 if method == "kalman" else 1e-3
     assert np.abs(fx[-300:] - F[-300:]).max() < tol
     ev = est.eigenvalues()
-    np.testing.assert_allclose(np.sort_complex(ev),
-                               np.sort_complex(np.linalg.eigvals(discretize(P, TS).Ad)), atol=1e-7)
+    np.testing.assert_allclose(np.sort_complex(ev), np.sort_complex(np.linalg.eigvals(discretize(P, TS).Ad)), atol=1e-7)
 
 
 @pytest.mark.parametrize("method", IDENTIFIED_METHODS)
@@ -113,8 +112,11 @@ def test_zoh_integral_matches_closed_form():
 def test_factory_errors(identified):
     with pytest.raises(ValueError, match=r"unknown method 'foo'; valid methods: \['cffsir'"):
         make_estimator("foo", TS, params=P)
-    with pytest.raises(ValueError, match=r"unknown hyperparameter\(s\) \['window'\] for method "
-                                         r"'pio_model'; valid: \['kp_scale', 'nonfinite', 'poles'\]"):
+    with pytest.raises(
+        ValueError,
+        match=r"unknown hyperparameter\(s\) \['window'\] for method "
+        r"'pio_model'; valid: \['kp_scale', 'nonfinite', 'poles'\]",
+    ):
         make_estimator("pio_model", TS, params=P, window=3)
     with pytest.raises(ValueError, match="'pi_classic' needs params=EDWMParams"):
         make_estimator("pi_classic", TS)
@@ -155,6 +157,7 @@ def _smooth_force_data(N=3000, seed=30):
         return 600.0 + 80.0 * np.sum(np.sin(2 * np.pi * freqs * t + phases))
 
     from scipy.linalg import expm
+
     Ah = expm(c.A * h)
     Gh = np.linalg.solve(c.A, Ah - np.eye(2))
     x = np.zeros(2)
@@ -173,8 +176,7 @@ def test_midpoint_alignment_reduces_force_column_bias():
     Dd = discretize(P, TS).Dd[:, 0]
     errs = {}
     for al in ("zoh", "midpoint"):
-        res = identify("csir", U, F, y[:, 0], y[:, 1], TS, block_rows=3, window=1000,
-                       fx_alignment=al)
+        res = identify("csir", U, F, y[:, 0], y[:, 1], TS, block_rows=3, window=1000, fx_alignment=al)
         errs[al] = np.abs(res.model.B[:, 1] - Dd).max() / np.abs(Dd).max()
     # a force varying within the sample breaks the ZOH assumption; the interval average
     # is its second-order correct replacement
@@ -184,8 +186,7 @@ def test_midpoint_alignment_reduces_force_column_bias():
 
 
 def test_nominal_force_column(identified):
-    est = make_estimator("csir", TS, params=P, identification=identified["csir"],
-                         force_column="nominal", online=False)
+    est = make_estimator("csir", TS, params=P, identification=identified["csir"], force_column="nominal", online=False)
     np.testing.assert_allclose(est.observer.Dd, discretize(P, TS).Dd[:, 0], rtol=1e-7)
     with pytest.raises(ValueError, match="force_column='nominal' needs params"):
         make_estimator("csir", TS, identification=identified["csir"], force_column="nominal")
@@ -193,6 +194,7 @@ def test_nominal_force_column(identified):
 
 def test_online_identifier_scales_validated():
     from estimators.pipeline import make_identifier
+
     with pytest.raises(ValueError, match=r"scales must be 4 finite values > 0 \(U, Fx, i, w\)"):
         make_identifier("cffsir", TS, scales=(1.0, 0.0, 1.0, 1.0))
     ident = make_identifier("cffsir", TS)
@@ -203,8 +205,7 @@ def test_online_model_with_nan_is_refused_not_raised(identified, monkeypatch):
     from estimators.statespace import StateSpaceModel
 
     est = make_estimator("csir", TS, identification=identified["csir"])
-    nan_model = StateSpaceModel(np.full((2, 2), np.nan), np.zeros((2, 2)), np.eye(2),
-                                np.zeros((2, 2)), TS)
+    nan_model = StateSpaceModel(np.full((2, 2), np.nan), np.zeros((2, 2)), np.eye(2), np.zeros((2, 2)), TS)
     monkeypatch.setattr(est.identifier, "model_physical", lambda: nan_model)
     Ad_before = est.observer.Ad.copy()
     est._take_model()
@@ -224,8 +225,18 @@ def test_segments_break_the_record_into_runs():
     u, y = np.vstack([u1, u2]), np.vstack([y1, y2])
     seg = np.r_[np.zeros(800), np.ones(700)]
     kw = dict(block_rows=3, window=2000, prefilter=50.0)
-    res = identify("csir", u[:, 0], u[:, 1], y[:, 0], y[:, 1], TS, segments=seg,
-                   fx_alignment="midpoint", scales=(1.0, 1.0, 1.0, 1.0), **kw)
+    res = identify(
+        "csir",
+        u[:, 0],
+        u[:, 1],
+        y[:, 0],
+        y[:, 1],
+        TS,
+        segments=seg,
+        fx_alignment="midpoint",
+        scales=(1.0, 1.0, 1.0, 1.0),
+        **kw,
+    )
     ident = make_identifier("csir", TS, scales=(1.0, 1.0, 1.0, 1.0), **kw)
     for k, (uu, yy) in enumerate(((u1, y1), (u2, y2))):
         if k:
@@ -267,8 +278,9 @@ def test_online_models_keep_the_offline_mechanical_equation(identified):
 def test_regression_identifiers_options():
     from estimators.pipeline import make_identifier
 
-    with pytest.raises(ValueError, match="block_rows and window are hyperparameters of the "
-                                         "subspace identifiers, not of 'rls'"):
+    with pytest.raises(
+        ValueError, match="block_rows and window are hyperparameters of the subspace identifiers, not of 'rls'"
+    ):
         make_identifier("rls", TS, block_rows=3)
     with pytest.raises(ValueError, match=r"unknown option\(s\) \['iv_lag'\] for 'rls'"):
         make_identifier("rls", TS, iv_lag=2)
@@ -294,6 +306,9 @@ def test_online_prefilter_starts_from_the_first_sample_in_operation():
     seen = np.array(seen)
     np.testing.assert_allclose(seen[:3], np.tile(sample, (3, 1)), rtol=1e-14)
     assert np.all(seen[3] < 0.01 * np.array(sample))  # from rest: the filter's step response
-    est = make_estimator("csir", TS, identification=identify(
-        "csir", *edwm_io(1500, seed=45)[0].T, *edwm_io(1500, seed=45)[1].T, TS, prefilter=10.0))
+    est = make_estimator(
+        "csir",
+        TS,
+        identification=identify("csir", *edwm_io(1500, seed=45)[0].T, *edwm_io(1500, seed=45)[1].T, TS, prefilter=10.0),
+    )
     assert est.identifier._prefilter_from_next  # the online identifier starts in operation

@@ -55,8 +55,7 @@ def test_no_prediction_across_a_run_start():
     i2, w2 = i.copy(), w.copy()
     i2[500:] += 50.0  # a jump between two runs
     seg = np.r_[np.zeros(500), np.ones(500)]
-    q = identification_quality(d.Ad, np.hstack([d.Bd, d.Dd]), (d.Ad, d.Bd, d.Dd),
-                               (U, F, i2, w2), segments=seg)
+    q = identification_quality(d.Ad, np.hstack([d.Bd, d.Dd]), (d.Ad, d.Bd, d.Dd), (U, F, i2, w2), segments=seg)
     assert q["prediction_samples"] == 998  # 499 pairs in each run, none across the start
     # the second run's current carries a constant offset of 50 A, which the model predicts as
     # (I - Ad) [50, 0]: RMS over the 998 predictions
@@ -68,8 +67,12 @@ def test_report_table_of_the_quality_record():
     d = discretize(P, TS)
     q = identification_quality(d.Ad, np.hstack([d.Bd, d.Dd]), (d.Ad, d.Bd, d.Dd), _data())
     q["reference_R"] = {"mean": 0.27, "min": 0.25, "max": 0.3}
-    chosen = {"clean": {"csir": {"chosen": {"window": 1000}, "score": 1.0, "quality": q},
-                        "pio_model": {"chosen": {"kp_scale": 0.05}, "score": 2.0}}}
+    chosen = {
+        "clean": {
+            "csir": {"chosen": {"window": 1000}, "score": 1.0, "quality": q},
+            "pio_model": {"chosen": {"kp_scale": 0.05}, "score": 2.0},
+        }
+    }
     html = identification_quality_table(chosen)
     assert 'id="ident-quality"' in html and method_label("csir") in html
     assert html.count("<tr>") == 2  # header and the one identified method

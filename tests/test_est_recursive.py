@@ -37,8 +37,9 @@ CASES = [
 @pytest.mark.parametrize("variant,beta,window", CASES, ids=[f"{c[0]}-{c[1]}" for c in CASES])
 def test_recursion_equals_batch(variant, beta, window, refresh_every):
     u, y = _random_data(N_RANDOM, seed=11)
-    rec = RecursiveN4SID(2, 2, 2, I_ROWS, variant, beta=beta, window=window,
-                         refresh_every=refresh_every, update_every=10**9)
+    rec = RecursiveN4SID(
+        2, 2, 2, I_ROWS, variant, beta=beta, window=window, refresh_every=refresh_every, update_every=10**9
+    )
     for t in range(N_RANDOM):
         rec.update(u[t], y[t])
     ncol = N_RANDOM - I_ROWS + 1
@@ -59,21 +60,23 @@ def test_cffsir_row_weighting_is_T_l_Xi_T_l():
     plain = batch_compression(u, y, I_ROWS, None)
     weighted = batch_compression(u, y, I_ROWS, None, row_beta=beta)
     tl = block_row_weights(beta, I_ROWS, 2)
-    np.testing.assert_allclose(weighted.Xi, tl[:, None] * plain.Xi * tl[None, :], rtol=1e-9,
-                               atol=1e-9 * np.abs(weighted.Xi).max())
+    np.testing.assert_allclose(
+        weighted.Xi, tl[:, None] * plain.Xi * tl[None, :], rtol=1e-9, atol=1e-9 * np.abs(weighted.Xi).max()
+    )
 
 
 def test_aff_recursion_equals_batch_with_its_own_weights():
     u, y, _ = edwm_io(2500, seed=3)
     rng = np.random.default_rng(4)
     y = y + rng.standard_normal(y.shape) * np.array([1.0, 0.2])  # residual -> varying beta
-    rec = RecursiveN4SID(2, 2, 2, I_ROWS, "aff", beta=0.995, window=300, update_every=5,
-                         refresh_every=10**9, feedthrough=False)
+    rec = RecursiveN4SID(
+        2, 2, 2, I_ROWS, "aff", beta=0.995, window=300, update_every=5, refresh_every=10**9, feedthrough=False
+    )
     betas = []
     for t in range(len(u)):
         rec.update(u[t], y[t])
         betas.append(rec.beta_)
-    betas = np.array(betas[I_ROWS - 1:])
+    betas = np.array(betas[I_ROWS - 1 :])
     assert np.all((betas >= rec.beta_min) & (betas <= 0.995))
     assert betas.min() < 0.995  # it did adapt
     # batch weights: products of the betas applied after each column, last `window` columns
@@ -98,8 +101,12 @@ def test_paper_correction_term_equals_rank_one_form():
     Xi = Yh @ Yh.T - G @ P @ G.T
     u1, y1 = Uh[:, 0], Yh[:, 0]
     P2 = P + np.outer(P @ u1, P @ u1) / (1 - u1 @ P @ u1)
-    dXi = (np.outer(y1, y1) - G @ (P - P2) @ G.T - np.outer(y1, u1) @ P2 @ G.T
-           - (G - np.outer(y1, u1)) @ P2 @ np.outer(u1, y1))
+    dXi = (
+        np.outer(y1, y1)
+        - G @ (P - P2) @ G.T
+        - np.outer(y1, u1) @ P2 @ G.T
+        - (G - np.outer(y1, u1)) @ P2 @ np.outer(u1, y1)
+    )
     eps = y1 - G @ P @ u1
     d = 1 - u1 @ P @ u1
     np.testing.assert_allclose(dXi, np.outer(eps, eps) / d, rtol=1e-10, atol=1e-10)
@@ -109,15 +116,21 @@ def test_paper_correction_term_equals_rank_one_form():
     np.testing.assert_allclose(Xi - dXi, Y2 @ Y2.T - Y2 @ U2.T @ P2 @ U2 @ Y2.T, atol=1e-9)
 
 
-LTI = [("rn4sid", 1.0, None), ("ff", 0.999, None), ("ff", 0.95, None), ("csir", 1.0, 200),
-       ("cffsir", 0.995, 200), ("cffsir", 0.95, 200), ("aff", 0.995, 200)]
+LTI = [
+    ("rn4sid", 1.0, None),
+    ("ff", 0.999, None),
+    ("ff", 0.95, None),
+    ("csir", 1.0, 200),
+    ("cffsir", 0.995, 200),
+    ("cffsir", 0.95, 200),
+    ("aff", 0.995, 200),
+]
 
 
 @pytest.mark.parametrize("variant,beta,window", LTI, ids=[f"{c[0]}-{c[1]}" for c in LTI])
 def test_recursive_variants_recover_lti_edwm(variant, beta, window):
     u, y, d = edwm_io(1500, seed=5)
-    rec = RecursiveN4SID(2, 2, 2, 10, variant, beta=beta, window=window, update_every=50,
-                         feedthrough=False)
+    rec = RecursiveN4SID(2, 2, 2, 10, variant, beta=beta, window=window, update_every=50, feedthrough=False)
     for t in range(len(u)):
         rec.update(u[t], y[t])
     model = rec.model()
@@ -148,14 +161,12 @@ def test_tracking_after_parameter_jump_orderings():
     u, y, ev2 = _jump_data(N1, 1200, seed=6)
     ev2 = np.sort_complex(ev2)
     ids = {"rn4sid": (1.0, None), "csir": (1.0, p), "cffsir": (0.99, p)}
-    recs = {k: RecursiveN4SID(2, 2, 2, i, k, beta=b, window=w, feedthrough=False)
-            for k, (b, w) in ids.items()}
+    recs = {k: RecursiveN4SID(2, 2, 2, i, k, beta=b, window=w, feedthrough=False) for k, (b, w) in ids.items()}
     err = {k: [] for k in recs}
     for t in range(len(u)):
         for k, r in recs.items():
             r.update(u[t], y[t])
-            err[k].append(np.abs(np.sort_complex(r.eigenvalues()) - ev2).max()
-                          if r.has_model() else np.inf)
+            err[k].append(np.abs(np.sort_complex(r.eigenvalues()) - ev2).max() if r.has_model() else np.inf)
     # the first column entirely after the jump starts at N1; it is complete at N1 + i - 1, and
     # the window is all-new once p such columns are in
     t_clean = N1 + i - 1 + p - 1
@@ -168,8 +179,7 @@ def test_tracking_after_parameter_jump_orderings():
 
 def test_aff_lowers_beta_after_jump_and_stays_in_bounds():
     u, y, _ = _jump_data(1500, 1500, seed=8)
-    rec = RecursiveN4SID(2, 2, 2, 10, "aff", beta=0.998, window=400, beta_min=0.95,
-                         update_every=5, feedthrough=False)
+    rec = RecursiveN4SID(2, 2, 2, 10, "aff", beta=0.998, window=400, beta_min=0.95, update_every=5, feedthrough=False)
     betas = []
     for t in range(len(u)):
         rec.update(u[t], y[t])
@@ -195,8 +205,8 @@ def test_nonfinite_raise_and_skip():
     for t in range(400):
         rec.update(ub[t], y[t])
     assert rec.n_skipped_ == 1
-    cols_u = np.vstack([hankel_columns(u[:k], 5), hankel_columns(u[k + 1:], 5)])
-    cols_y = np.vstack([hankel_columns(y[:k], 5), hankel_columns(y[k + 1:], 5)])
+    cols_u = np.vstack([hankel_columns(u[:k], 5), hankel_columns(u[k + 1 :], 5)])
+    cols_y = np.vstack([hankel_columns(y[:k], 5), hankel_columns(y[k + 1 :], 5)])
     Phi = np.hstack([cols_u, cols_y])
     ref = compression_from_moments(Phi.T @ Phi, 10)
     assert rec.n_columns_ == Phi.shape[0]
@@ -223,8 +233,7 @@ def test_excitation_loss_detected_then_recovered():
     assert rec.excitation_losses_ >= 1
     assert not all(ok[800:1800])
     assert ok[-1]
-    np.testing.assert_allclose(np.sort_complex(rec.eigenvalues()),
-                               np.sort_complex(np.linalg.eigvals(d.Ad)), atol=1e-8)
+    np.testing.assert_allclose(np.sort_complex(rec.eigenvalues()), np.sort_complex(np.linalg.eigvals(d.Ad)), atol=1e-8)
 
 
 def test_not_ready_before_data():
@@ -241,8 +250,11 @@ def test_not_ready_before_data():
         (dict(variant="ff", beta=0.0), r"beta must be in \(0, 1\], got 0.0"),
         (dict(variant="ff", beta=1.2), r"beta must be in \(0, 1\], got 1.2"),
         (dict(variant="rn4sid", beta=0.9), "beta must be 1 for variant 'rn4sid'"),
-        (dict(variant="csir", window=20), r"window=20 is too small for block_rows=10: need at "
-                                          r"least m\*block_rows \+ n = 22"),
+        (
+            dict(variant="csir", window=20),
+            r"window=20 is too small for block_rows=10: need at "
+            r"least m\*block_rows \+ n = 22",
+        ),
         (dict(variant="cffsir"), "window is required for variant 'cffsir'"),
         (dict(variant="ff", window=100), "window is only used by variants"),
         (dict(variant="nope"), "variant must be one of"),
@@ -250,8 +262,10 @@ def test_not_ready_before_data():
         (dict(variant="cffsir", window=100, beta_min=0.9), "only used by variant 'aff'"),
         (dict(variant="aff", window=100, beta=0.99, beta_min=0.995), "must not exceed beta"),
         (dict(variant="ff", update_every=0), "update_every must be an integer >= 1"),
-        (dict(variant="aff", window=100, beta=0.99, aff_threshold="x"),
-         "aff_threshold must be a finite number, got 'x'"),
+        (
+            dict(variant="aff", window=100, beta=0.99, aff_threshold="x"),
+            "aff_threshold must be a finite number, got 'x'",
+        ),
         (dict(variant="ff", rcond_tol=None), "rcond_tol must be a finite number, got None"),
         (dict(variant="ff", dt=0.0), r"dt must be finite and > 0 \[s\], got 0.0"),
     ],

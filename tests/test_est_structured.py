@@ -22,8 +22,9 @@ def _noisy(N, seed):
 
 
 def _rec(variant, i, beta=1.0, window=None, **kw):
-    return RecursiveN4SID(2, 2, 2, i, variant, beta=beta, window=window, feedthrough=False,
-                          extraction="structured", **kw)
+    return RecursiveN4SID(
+        2, 2, 2, i, variant, beta=beta, window=window, feedthrough=False, extraction="structured", **kw
+    )
 
 
 def test_batch_structured_is_least_squares_of_the_next_sample():
@@ -43,8 +44,8 @@ def test_more_block_rows_sum_the_shifted_copies_of_the_regression():
     u, y, _ = _noisy(900, seed=2)
     i = 4
     ncol = len(u) - i + 1
-    X = np.vstack([np.hstack([y[r:r + ncol], u[r:r + ncol]]) for r in range(i - 1)])
-    T = np.vstack([y[r + 1:r + 1 + ncol] for r in range(i - 1)])
+    X = np.vstack([np.hstack([y[r : r + ncol], u[r : r + ncol]]) for r in range(i - 1)])
+    T = np.vstack([y[r + 1 : r + 1 + ncol] for r in range(i - 1)])
     theta = np.linalg.lstsq(X, T, rcond=None)[0].T
     m = structured_ls(u, y, i)
     np.testing.assert_allclose(np.hstack([m.A, m.B]), theta, rtol=1e-9, atol=1e-12)
@@ -56,8 +57,7 @@ def test_planted_edwm_recovered_from_noise_free_data(i):
     assert_recovers_edwm(structured_ls(u, y, i), d)
 
 
-CASES = [("rn4sid", 1.0, None), ("ff", 0.99, None), ("csir", 1.0, 300), ("cffsir", 0.99, 300),
-         ("cffsir", 0.9, 100)]
+CASES = [("rn4sid", 1.0, None), ("ff", 0.99, None), ("csir", 1.0, 300), ("cffsir", 0.99, 300), ("cffsir", 0.9, 100)]
 
 
 @pytest.mark.parametrize("refresh_every", [10**9, 500], ids=["pure-recursion", "refreshed"])
@@ -110,8 +110,9 @@ def test_aff_structured_novelty_is_zero_on_the_model_and_grows_off_it():
 
 
 @pytest.mark.skipif(not _jit.numba_enabled(), reason="numba not installed or FXBENCH_NO_NUMBA set")
-@pytest.mark.parametrize("variant,beta,window", [("csir", 1.0, 300), ("cffsir", 0.99, 300),
-                                                 ("aff", 0.99, 300), ("ff", 0.99, None)])
+@pytest.mark.parametrize(
+    "variant,beta,window", [("csir", 1.0, 300), ("cffsir", 0.99, 300), ("aff", 0.99, 300), ("ff", 0.99, None)]
+)
 def test_compiled_and_interpreted_paths_agree(variant, beta, window):
     u, y, _ = _noisy(2000, seed=6)
     fast = _rec(variant, 3, beta, window, update_every=5)

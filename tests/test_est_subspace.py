@@ -18,9 +18,7 @@ def test_n4sid_recovers_edwm_eigenvalues_markov_and_physical_matrices():
     u, y, d = edwm_io(1500, seed=1)
     model = n4sid(u, y, n=2, block_rows=10, feedthrough=False)
     true_ev = np.linalg.eigvals(d.Ad)
-    np.testing.assert_allclose(
-        np.sort_complex(model.eigenvalues()), np.sort_complex(true_ev), rtol=0, atol=1e-8
-    )
+    np.testing.assert_allclose(np.sort_complex(model.eigenvalues()), np.sort_complex(true_ev), rtol=0, atol=1e-8)
     B = np.hstack([d.Bd, d.Dd])
     mk = model.markov_parameters(12)
     mk_true = _markov_true(d.Ad, B, np.eye(2), np.zeros((2, 2)), 12)
@@ -39,9 +37,7 @@ def test_n4sid_random_mimo_with_feedthrough(seed):
     u = rng.standard_normal((800, 2))
     y = simulate_lti(A, B, C, D, u)
     model = n4sid(u, y, n=3, block_rows=6)
-    np.testing.assert_allclose(
-        np.sort_complex(model.eigenvalues()), np.sort_complex(np.linalg.eigvals(A)), atol=1e-9
-    )
+    np.testing.assert_allclose(np.sort_complex(model.eigenvalues()), np.sort_complex(np.linalg.eigvals(A)), atol=1e-9)
     np.testing.assert_allclose(model.markov_parameters(8), _markov_true(A, B, C, D, 8), atol=1e-9)
     # the singular values show the order: a gap after the third
     sv = model.singular_values

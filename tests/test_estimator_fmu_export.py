@@ -41,9 +41,12 @@ def _replay(fmu: Path, traces: pd.DataFrame, wheel: str) -> np.ndarray:
     seg = traces["segment"].to_numpy()
     for s in np.unique(seg):
         rows = np.flatnonzero(seg == s)
-        out[rows] = run_estimator_fmu(fmu, traces[f"U_{wheel}"].to_numpy()[rows],
-                                      traces[f"i_{wheel}"].to_numpy()[rows],
-                                      traces[f"w_{wheel}"].to_numpy()[rows])
+        out[rows] = run_estimator_fmu(
+            fmu,
+            traces[f"U_{wheel}"].to_numpy()[rows],
+            traces[f"i_{wheel}"].to_numpy()[rows],
+            traces[f"w_{wheel}"].to_numpy()[rows],
+        )
     return out
 
 
@@ -57,11 +60,9 @@ def _relative_error(fmu: Path, run_dir: Path, cell: str, method: str, wheel: str
 
 @pytest.mark.parametrize("fmi_version", ["3.0", "2.0"])
 @pytest.mark.parametrize("method", FIXED)
-def test_exported_fmu_reproduces_the_runs_recorded_estimate(est_run, capsys, tmp_path, method,
-                                                            fmi_version):
+def test_exported_fmu_reproduces_the_runs_recorded_estimate(est_run, capsys, tmp_path, method, fmi_version):
     out = tmp_path / f"{method}.fmu"
-    code, lines, err = _export(capsys, est_run.run_dir, method, "--fmi-version", fmi_version,
-                               "--out", str(out))
+    code, lines, err = _export(capsys, est_run.run_dir, method, "--fmi-version", fmi_version, "--out", str(out))
     assert code == 0, err
     assert lines[-1] == str(out) and "  fmpy validation: 0 problem(s)" in lines
     assert validate_fmu(str(out)) == []
@@ -76,8 +77,7 @@ def test_exported_fmu_reproduces_the_runs_recorded_estimate(est_run, capsys, tmp
 
 def test_each_wheel_and_case_exports_its_own_estimator(est_run, capsys, tmp_path):
     out = tmp_path / "kalman_rr.fmu"
-    code, lines, err = _export(capsys, est_run.run_dir, "kalman", "--case", "noise", "--wheel",
-                               "RR", "--out", str(out))
+    code, lines, err = _export(capsys, est_run.run_dir, "kalman", "--case", "noise", "--wheel", "RR", "--out", str(out))
     assert code == 0, err
     assert "kalman, case noise, variant nominal, wheel RR (from est_turn__noise__nominal)" in lines[0]
     assert _relative_error(out, est_run.run_dir, "est_turn__noise__nominal", "kalman", "RR") <= TOL
@@ -99,15 +99,18 @@ def test_an_online_estimator_is_refused_in_one_line(est_run, capsys, tmp_path, m
     assert not (tmp_path / "x.fmu").exists()
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["--method", "nope"], "method 'nope' did not run"),
-    (["--method", "kalman", "--case", "rain"], "no case 'rain' in the run; cases: clean, noise"),
-    (["--method", "kalman", "--wheel", "XL"], "no wheel 'XL'"),
-    (["--method", "kalman", "--variant", "worn"], "no variant 'worn' in the run; variants: deviated, nominal"),
-    (["--method", "kalman", "--manoeuvre", "jturn"], "no manoeuvre 'jturn'"),
-    (["--method", "kalman", "--repeat", "1"], "no repeat '1' in the run; repeats: 0"),
-    (["--method", "kalman", "--out", "model.txt"], "expected a .fmu file name or a folder"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--method", "nope"], "method 'nope' did not run"),
+        (["--method", "kalman", "--case", "rain"], "no case 'rain' in the run; cases: clean, noise"),
+        (["--method", "kalman", "--wheel", "XL"], "no wheel 'XL'"),
+        (["--method", "kalman", "--variant", "worn"], "no variant 'worn' in the run; variants: deviated, nominal"),
+        (["--method", "kalman", "--manoeuvre", "jturn"], "no manoeuvre 'jturn'"),
+        (["--method", "kalman", "--repeat", "1"], "no repeat '1' in the run; repeats: 0"),
+        (["--method", "kalman", "--out", "model.txt"], "expected a .fmu file name or a folder"),
+    ],
+)
 def test_user_errors_exit_2_with_one_line(est_run, capsys, args, needle):
     code = fxbench(["export-estimator", str(est_run.run_dir), *args])
     err = capsys.readouterr().err
@@ -243,15 +246,21 @@ def test_a_wrong_communication_step_is_an_error(tmp_path):
 
 
 def test_the_fmu_is_self_contained(tmp_path):
-    fmu = build_fmu(describe(ESTIMATORS["csir"](), "csir", 1e-3), tmp_path / "c.fmu",
-                    model_identifier="fxbench_csir_test")
+    fmu = build_fmu(
+        describe(ESTIMATORS["csir"](), "csir", 1e-3), tmp_path / "c.fmu", model_identifier="fxbench_csir_test"
+    )
     with zipfile.ZipFile(fmu) as zf:
         names = set(zf.namelist())
         meta = json.loads(zf.read("resources/fxbench_estimator.json"))
     kind = KINDS["pi_observer"]
-    assert {"sources/fxb_fmi3.c", "sources/fxb_core.c", f"sources/{kind.source}",
-            "sources/fxb_config.h", "sources/buildDescription.xml",
-            "binaries/x86_64-linux/fxbench_csir_test.so"} <= names
+    assert {
+        "sources/fxb_fmi3.c",
+        "sources/fxb_core.c",
+        f"sources/{kind.source}",
+        "sources/fxb_config.h",
+        "sources/buildDescription.xml",
+        "binaries/x86_64-linux/fxbench_csir_test.so",
+    } <= names
     assert not [n for n in names if n.endswith(".py")]
     from fmpy import supported_platforms
 
@@ -278,8 +287,7 @@ def test_fmpy_compile_rebuilds_the_binary_from_the_sources(tmp_path):
         for item in zin.infolist():
             if not item.filename.startswith("binaries/"):
                 zout.writestr(item, zin.read(item.filename))
-    proc = subprocess.run([sys.executable, "-m", "fmpy", "compile", str(rebuilt)],
-                          capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, "-m", "fmpy", "compile", str(rebuilt)], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr[-2000:]
     U, i, w = _signals(800)
     assert np.array_equal(run_estimator_fmu(rebuilt, U, i, w), _python(est, U, i, w))
@@ -291,14 +299,16 @@ def test_fmu_state_get_set_and_serialise_restore_the_estimator(tmp_path, fmi_ver
     from fmpy.fmi2 import FMU2Slave
     from fmpy.fmi3 import FMU3Slave
 
-    fmu_path = build_fmu(describe(ESTIMATORS["kalman"](), "kalman", 1e-3), tmp_path / "k.fmu",
-                         fmi_version)
+    fmu_path = build_fmu(describe(ESTIMATORS["kalman"](), "kalman", 1e-3), tmp_path / "k.fmu", fmi_version)
     md = read_model_description(str(fmu_path))
     vr = {v.name: v.valueReference for v in md.modelVariables}
     three = fmi_version == "3.0"
     fmu = (FMU3Slave if three else FMU2Slave)(
-        guid=md.guid, unzipDirectory=extract(str(fmu_path), str(tmp_path / "x")),
-        modelIdentifier=md.coSimulation.modelIdentifier, instanceName="state")
+        guid=md.guid,
+        unzipDirectory=extract(str(fmu_path), str(tmp_path / "x")),
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName="state",
+    )
     fmu.instantiate()
     if three:
         fmu.enterInitializationMode()
@@ -336,8 +346,7 @@ def test_fmu_state_get_set_and_serialise_restore_the_estimator(tmp_path, fmi_ver
 
 def test_the_deviated_variant_exports_its_own_identification(est_run, capsys, tmp_path):
     out = tmp_path / "csir_dev.fmu"
-    code, lines, err = _export(capsys, est_run.run_dir, "csir", "--variant", "deviated",
-                               "--out", str(out))
+    code, lines, err = _export(capsys, est_run.run_dir, "csir", "--variant", "deviated", "--out", str(out))
     assert code == 0, err
     assert "csir, case clean, variant deviated, wheel FL" in lines[0]
     for cell in ("est_dyno__clean__deviated", "est_turn__clean__deviated"):
@@ -377,8 +386,7 @@ def test_repeat_selects_its_own_cells(est_run, capsys, tmp_path):
 
 def test_check_fmu_takes_an_exported_estimator_as_a_third_party_fmu(tmp_path, capsys):
     fmu = build_fmu(describe(ESTIMATORS["pio_model"](), "pio_model", 1e-3), tmp_path / "p.fmu")
-    code = fxbench(["check-fmu", str(fmu), "--input", "U=100", "--input", "i=40",
-                    "--input", "w=30"])
+    code = fxbench(["check-fmu", str(fmu), "--input", "U=100", "--input", "i=40", "--input", "w=30"])
     out = capsys.readouterr().out
     assert code == 0, out
     assert "Validation     0 problem(s)" in out and "STALE" not in out

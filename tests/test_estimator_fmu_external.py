@@ -36,8 +36,7 @@ def _status(run_dir: Path, cell: str) -> dict:
 
 def _linear(traces: pd.DataFrame, w: str) -> np.ndarray:
     """What the test FMU bad_est computes: U + 2 i - 3 rpm (its default coefficients)."""
-    return (traces[f"U_{w}"].to_numpy() + 2.0 * traces[f"i_{w}"].to_numpy()
-            - 3.0 * (traces[f"w_{w}"].to_numpy() / RPM))
+    return traces[f"U_{w}"].to_numpy() + 2.0 * traces[f"i_{w}"].to_numpy() - 3.0 * (traces[f"w_{w}"].to_numpy() / RPM)
 
 
 @pytest.fixture(scope="module")
@@ -51,11 +50,16 @@ def given_back(est_run, tmp_path_factory):
         assert fxbench(["export-estimator", str(est_run.run_dir), "--method", m, "--out", str(out)]) == 0
         exported[f"fmu_{m}"] = (m, out)
     out = folder / "kalman2.fmu"
-    assert fxbench(["export-estimator", str(est_run.run_dir), "--method", "kalman",
-                    "--fmi-version", "2.0", "--out", str(out)]) == 0
+    assert (
+        fxbench(
+            ["export-estimator", str(est_run.run_dir), "--method", "kalman", "--fmi-version", "2.0", "--out", str(out)]
+        )
+        == 0
+    )
     exported["fmu2_kalman"] = ("kalman", out)
     extra = '[campaign]\ncases = ["clean"]\nvariants = ["nominal"]\n' + "".join(
-        f'[estimator_fmus.{ident}]\nfmu = "{path}"\n' for ident, (_, path) in exported.items())
+        f'[estimator_fmus.{ident}]\nfmu = "{path}"\n' for ident, (_, path) in exported.items()
+    )
     cfg_path = write_campaign(folder, extra)
     cfg = load_config(cfg_path)
     run_dir = run_campaign(cfg, reports_dir=folder / "reports", jobs=1, progress=False)
@@ -73,14 +77,13 @@ def test_an_exported_estimator_given_back_scores_the_same_metrics(given_back):
         theirs = metrics[metrics.method == ident].set_index(key).value.sort_index()
         assert len(ours) == len(theirs) > 0 and ours.index.equals(theirs.index)
         assert np.all(np.isfinite(theirs.to_numpy())), ident
-        np.testing.assert_allclose(theirs.to_numpy(), ours.to_numpy(), rtol=1e-12, atol=0,
-                                   err_msg=ident)
+        np.testing.assert_allclose(theirs.to_numpy(), ours.to_numpy(), rtol=1e-12, atol=0, err_msg=ident)
     for cell in ("est_dyno__clean", "est_turn__clean"):
         st = _status(run_dir, cell)
         assert st["state"] == "done" and not st["method_failures"], st
         tr = pd.read_parquet(run_dir / "cells" / cell / "traces.parquet")
         for ident, (method, _) in exported.items():
-            for w in (["FL"] if cell.startswith("est_dyno") else WHEELS):
+            for w in ["FL"] if cell.startswith("est_dyno") else WHEELS:
                 assert np.array_equal(tr[f"fx_{ident}_{w}"], tr[f"fx_{method}_{w}"]), (cell, ident, w)
     meta = json.loads((run_dir / "metadata.json").read_text())
     assert set(exported) <= set(meta["methods"])
@@ -163,7 +166,6 @@ def test_a_crashing_or_hanging_estimator_fmu_fails_that_method_on_that_wheel_onl
     assert np.isnan(mae[("segfault", "FR")]) and np.isfinite(mae[("segfault", "RL")])
 
 
-
 def test_the_report_names_each_failed_estimator_fmu_with_its_cell_wheel_and_reason(bad_run, capsys):
     from testbench.cli.report import print_outcome
     from testbench.report import finish_run
@@ -178,9 +180,11 @@ def test_the_report_names_each_failed_estimator_fmu_with_its_cell_wheel_and_reas
         reason = got[("est_turn__clean", ident, (wheel,))]
         assert words in reason and "\n" not in reason
         assert f"method FAILED: {ident} in cell est_turn__clean, wheel {wheel}: {reason}\n" in out
-        assert (f'<tr class="failed" data-method="{ident}"><td>est_turn__clean</td><td>{ident}</td>'
-                f"<td>{wheel}</td>") in html_text
+        assert (
+            f'<tr class="failed" data-method="{ident}"><td>est_turn__clean</td><td>{ident}</td><td>{wheel}</td>'
+        ) in html_text
     assert out.index("method FAILED") < out.index(str(outcome.index_html))  # path stays last
+
 
 def test_a_failing_run_ends_that_run_and_the_next_run_starts_afresh(tmp_path, fmus):
     """Two runs of the dynamometer: the FMU fails 0.05 s into each, fresh instance each time."""
@@ -192,12 +196,13 @@ def test_a_failing_run_ends_that_run_and_the_next_run_starts_afresh(tmp_path, fm
         variants = ["nominal"]
         methods = ["pi_classic"]
         [estimator_fmus.errors]
-        fmu = "{fmus['bad_est']}"
+        fmu = "{fmus["bad_est"]}"
         signals = "map.toml"
         parameters = {{ fault_mode = 2, fault_after = 0.05 }}
     """
-    run_dir = run_campaign(load_config(write_campaign(tmp_path, extra)),
-                           reports_dir=tmp_path / "reports", jobs=1, progress=False)
+    run_dir = run_campaign(
+        load_config(write_campaign(tmp_path, extra)), reports_dir=tmp_path / "reports", jobs=1, progress=False
+    )
     tr = pd.read_parquet(run_dir / "cells" / "est_dyno__clean" / "traces.parquet")
     got, ref = tr["fx_errors_FL"].to_numpy(), _linear(tr, "FL")
     seg, t = tr["segment"].to_numpy(), tr["t"].to_numpy()
@@ -219,19 +224,27 @@ def test_a_model_exchange_estimator_fmu_is_integrated_like_a_plant(tmp_path, fmu
     from testbench.plant.fmu_file import read_fmu_description
 
     (tmp_path / "me.toml").write_text('[inputs]\nU = "drive.u"\n[outputs]\nFx_hat = "sensor.y"\n')
-    spec = EstimatorFmuSpec("stiff", str(fmus["stiff_me"]), str(tmp_path / "me.toml"),
-                            interface="ModelExchange", solver="cvode")
+    spec = EstimatorFmuSpec(
+        "stiff", str(fmus["stiff_me"]), str(tmp_path / "me.toml"), interface="ModelExchange", solver="cvode"
+    )
     n = 60
     k = np.arange(2 * n)
-    traces = pd.DataFrame({"t": np.r_[k[:n], k[:n]] * 1e-3, "segment": np.repeat([0, 1], n),
-                           "U_FL": np.sin(0.2 * k) + 1.0, "i_FL": 0.0, "w_FL": 0.0})
+    traces = pd.DataFrame(
+        {
+            "t": np.r_[k[:n], k[:n]] * 1e-3,
+            "segment": np.repeat([0, 1], n),
+            "U_FL": np.sin(0.2 * k) + 1.0,
+            "i_FL": 0.0,
+            "w_FL": 0.0,
+        }
+    )
     assert run_estimator_fmus({"stiff": spec}, traces, ("FL",), 1e-3) == {}
     smap = signal_map(spec.signals, read_fmu_description(spec.fmu))
     ref = []
     with Plant.from_fmu(spec.fmu, signals=smap, interface="me") as plant:
         for s in (0, 1):
             plant.reset(0.0)
-            for u in traces["U_FL"].to_numpy()[s * n:(s + 1) * n]:
+            for u in traces["U_FL"].to_numpy()[s * n : (s + 1) * n]:
                 plant.set_inputs({"U": u})
                 plant.advance(1e-3)
                 ref.append(plant.outputs()["Fx_hat"])
@@ -250,25 +263,30 @@ def _problems(tmp_path: Path, table: str, fmus) -> str:
     return str(info.value)
 
 
-@pytest.mark.parametrize("table, needle", [
-    ('[estimator_fmus.x1]\nfmu = "missing.fmu"', "[estimator_fmus.x1].fmu: FMU file"),
-    ('[estimator_fmus.x1]\nfmu = "not_an.fmu"', "not an FMU: not a zip archive"),
-    ('[estimator_fmus.x1]\nfmu = "{bad}"', "no variable 'Fx_hat'; give signals"),
-    ('[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "plant_map.toml"', "an estimator's map has no plant"),
-    ('[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "fz_map.toml"', "not Fz"),
-    ('[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "nomap.toml"', "[estimator_fmus.x1].signals: mapping file"),
-    ('[estimator_fmus.kalman]\nfmu = "{bad}"\nsignals = "map.toml"', "'kalman' is a built-in method"),
-    ('[estimator_fmus.true]\nfmu = "{bad}"\nsignals = "map.toml"', "[estimator_fmus.true]: the id must be"),
-    ('[estimator_fmus.Bad-Id]\nfmu = "{bad}"\nsignals = "map.toml"', "the id must be lower case"),
-    ('[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "map.toml"\ncolour = 1', "unknown key(s) ['colour']"),
-    ('[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "map.toml"\ninterface = "me"', "has no ModelExchange interface"),
-    ('[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "map.toml"\ntimeout_s = 0', "timeout_s: expected a number"),
-    ('[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "map.toml"\nparameters = {{ gain = 2 }}', "gain"),
-    ('[estimator_fmus.x1]\nfmu = "{lag}"\n', "no variable 'Fx_hat'"),
-    ('[estimator_fmus]\nx1 = 3', "[estimator_fmus.x1]: expected a table with key 'fmu'"),
-])
-def test_the_table_is_checked_before_any_cell_with_one_line_per_problem(tmp_path, fmus, table,
-                                                                         needle):
+@pytest.mark.parametrize(
+    "table, needle",
+    [
+        ('[estimator_fmus.x1]\nfmu = "missing.fmu"', "[estimator_fmus.x1].fmu: FMU file"),
+        ('[estimator_fmus.x1]\nfmu = "not_an.fmu"', "not an FMU: not a zip archive"),
+        ('[estimator_fmus.x1]\nfmu = "{bad}"', "no variable 'Fx_hat'; give signals"),
+        ('[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "plant_map.toml"', "an estimator's map has no plant"),
+        ('[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "fz_map.toml"', "not Fz"),
+        ('[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "nomap.toml"', "[estimator_fmus.x1].signals: mapping file"),
+        ('[estimator_fmus.kalman]\nfmu = "{bad}"\nsignals = "map.toml"', "'kalman' is a built-in method"),
+        ('[estimator_fmus.true]\nfmu = "{bad}"\nsignals = "map.toml"', "[estimator_fmus.true]: the id must be"),
+        ('[estimator_fmus.Bad-Id]\nfmu = "{bad}"\nsignals = "map.toml"', "the id must be lower case"),
+        ('[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "map.toml"\ncolour = 1', "unknown key(s) ['colour']"),
+        (
+            '[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "map.toml"\ninterface = "me"',
+            "has no ModelExchange interface",
+        ),
+        ('[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "map.toml"\ntimeout_s = 0', "timeout_s: expected a number"),
+        ('[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "map.toml"\nparameters = {{ gain = 2 }}', "gain"),
+        ('[estimator_fmus.x1]\nfmu = "{lag}"\n', "no variable 'Fx_hat'"),
+        ("[estimator_fmus]\nx1 = 3", "[estimator_fmus.x1]: expected a table with key 'fmu'"),
+    ],
+)
+def test_the_table_is_checked_before_any_cell_with_one_line_per_problem(tmp_path, fmus, table, needle):
     msg = _problems(tmp_path, table, fmus)
     lines = msg.splitlines()[1:]
     assert len(lines) == 1 and needle in lines[0], msg

@@ -67,8 +67,9 @@ def extract_then_segfault(task):
 def test_a_worker_that_dies_leaves_nothing(tmp_path, tmpdir_, monkeypatch, jobs):
     monkeypatch.delenv(executors_mod.IN_PROCESS_ENV, raising=False)
     monkeypatch.setattr(scheduler_mod, "execute_cell", extract_then_segfault)
-    run_dir = run_campaign(load_config(write_tiny_campaign(tmp_path)), reports_dir=tmp_path / "r",
-                           jobs=jobs, progress=False)
+    run_dir = run_campaign(
+        load_config(write_tiny_campaign(tmp_path)), reports_dir=tmp_path / "r", jobs=jobs, progress=False
+    )
     status = json.loads((run_dir / "cells" / "tiny_turn__noise" / "status.json").read_text())
     assert status["state"] == "failed" and "worker process died" in status["error"], status
     assert _left(tmpdir_) == []

@@ -54,8 +54,11 @@ def test_an_unfed_input_with_a_start_value_keeps_it(fmus, tmp_path):
 
 def test_an_unfed_input_without_a_start_value_is_named(fmus, tmp_path):
     bare = without_start(fmus["bad_est"], tmp_path / "bare.fmu", "speed")
-    with pytest.raises(ConfigError, match=r"FMU input\(s\) speed are fed by nothing and have no "
-                                          r"start value: map them to U, i, w"):
+    with pytest.raises(
+        ConfigError,
+        match=r"FMU input\(s\) speed are fed by nothing and have no "
+        r"start value: map them to U, i, w",
+    ):
         _load(tmp_path, f'[estimator_fmus.x1]\nfmu = "{bare}"\nsignals = "two.toml"\n')
     cfg = _load(tmp_path, f'[estimator_fmus.x1]\nfmu = "{bare}"\nsignals = "map.toml"\n')
     assert "x1" in cfg.estimator_fmus  # mapped: fed
@@ -67,8 +70,12 @@ def _var(name: str, start=None):
 
 def test_an_array_input_mapped_element_by_element_is_fed():
     md = SimpleNamespace(modelVariables=[_var("u"), _var("flag", start="00")])
-    smap = SignalMap(tuple(SignalBinding(s, f"u[{k}]") for k, s in enumerate(("U", "i", "w"), 1)),
-                     (SignalBinding("Fx_hat", "y"),), None, "test")
+    smap = SignalMap(
+        tuple(SignalBinding(s, f"u[{k}]") for k, s in enumerate(("U", "i", "w"), 1)),
+        (SignalBinding("Fx_hat", "y"),),
+        None,
+        "test",
+    )
     _check_inputs(md, smap, {})  # was: "u are fed by nothing"; flag (Binary) keeps its start
     with pytest.raises(MappingError, match="u are fed by nothing"):
         _check_inputs(md, SignalMap((), (SignalBinding("Fx_hat", "y"),), None, "test"), {})
@@ -76,22 +83,22 @@ def test_an_array_input_mapped_element_by_element_is_fed():
 
 @pytest.mark.parametrize("rtol", ["0", "1.5", "true", '"tight"'])
 def test_rtol_must_be_a_relative_tolerance(fmus, tmp_path, rtol):
-    with pytest.raises(ConfigError, match=r"\[estimator_fmus.x1\].rtol: expected a relative "
-                                          r"tolerance in \(0, 1\), e.g. 1e-8, got"):
-        _load(tmp_path, f'[estimator_fmus.x1]\nfmu = "{fmus["bad_est"]}"\nsignals = "map.toml"\n'
-                        f"rtol = {rtol}\n")
+    with pytest.raises(
+        ConfigError,
+        match=r"\[estimator_fmus.x1\].rtol: expected a relative "
+        r"tolerance in \(0, 1\), e.g. 1e-8, got",
+    ):
+        _load(tmp_path, f'[estimator_fmus.x1]\nfmu = "{fmus["bad_est"]}"\nsignals = "map.toml"\nrtol = {rtol}\n')
 
 
 def test_rtol_is_recorded_in_the_resolved_configuration(fmus, tmp_path):
-    cfg = _load(tmp_path, f'[estimator_fmus.x1]\nfmu = "{fmus["bad_est"]}"\nsignals = "map.toml"\n'
-                          "rtol = 1e-9\n")
+    cfg = _load(tmp_path, f'[estimator_fmus.x1]\nfmu = "{fmus["bad_est"]}"\nsignals = "map.toml"\nrtol = 1e-9\n')
     assert cfg.estimator_fmus["x1"].rtol == 1e-9
     assert cfg.raw["estimator_fmus"]["x1"]["rtol"] == 1e-9
 
 
 def _md(tolerance):
-    return SimpleNamespace(defaultExperiment=None if tolerance is None
-                           else SimpleNamespace(tolerance=tolerance))
+    return SimpleNamespace(defaultExperiment=None if tolerance is None else SimpleNamespace(tolerance=tolerance))
 
 
 def test_the_tolerance_an_estimator_fmu_runs_at():
@@ -116,10 +123,15 @@ def test_rtol_reaches_cvode_of_a_model_exchange_estimator(fmus, tmp_path):
     k = np.arange(n)
     out = {}
     for rtol in (None, 1e-10):
-        spec = EstimatorFmuSpec("stiff", str(fmus["stiff_me"]), str(tmp_path / "me.toml"),
-                                interface="ModelExchange", solver="cvode", rtol=rtol)
-        traces = pd.DataFrame({"t": k * 1e-3, "segment": 0, "U_FL": np.sin(0.2 * k) + 1.0,
-                               "i_FL": 0.0, "w_FL": 0.0})
+        spec = EstimatorFmuSpec(
+            "stiff",
+            str(fmus["stiff_me"]),
+            str(tmp_path / "me.toml"),
+            interface="ModelExchange",
+            solver="cvode",
+            rtol=rtol,
+        )
+        traces = pd.DataFrame({"t": k * 1e-3, "segment": 0, "U_FL": np.sin(0.2 * k) + 1.0, "i_FL": 0.0, "w_FL": 0.0})
         assert run_estimator_fmus({"stiff": spec}, traces, ("FL",), 1e-3) == {}
         out[rtol] = traces["fx_stiff_FL"].to_numpy()
     smap = signal_map(str(tmp_path / "me.toml"), read_fmu_description(fmus["stiff_me"]))

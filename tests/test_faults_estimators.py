@@ -44,10 +44,16 @@ def _estimator(method, identified):
 
 
 NOT_A_SAMPLE = [
-    (np.array([100.0, 5.0, 7.0]), r"a single real number {unit} \(one sample per call\), got an "
-                                  r"array of shape \(3,\)"),
-    (np.array([100.0]), r"a single real number {unit} \(one sample per call\), got an array of "
-                        r"shape \(1,\)"),
+    (
+        np.array([100.0, 5.0, 7.0]),
+        r"a single real number {unit} \(one sample per call\), got an "
+        r"array of shape \(3,\)",
+    ),
+    (
+        np.array([100.0]),
+        r"a single real number {unit} \(one sample per call\), got an array of "
+        r"shape \(1,\)",
+    ),
     (np.ones((1, 1)), r"a single real number {unit} .*, got an array of shape \(1, 1\)"),
     ([100.0], r"a single real number {unit} \(one sample per call\), got a list of length 1"),
     ((1.0, 2.0), r"a single real number {unit} .*, got a tuple of length 2"),
@@ -90,17 +96,20 @@ def test_update_accepts_every_real_number_type_alike(identified, method):
 
 
 @pytest.mark.parametrize("cls", [PIObserver, FxKalmanFilter])
-@pytest.mark.parametrize("u, y, match", [
-    (np.array([100.0, 5.0]), [1.0, 2.0], r"u_t must be a single real number \[V\]"),
-    ("x", [1.0, 2.0], r"u_t must be a real number \[V\], got 'x'"),
-    (100.0, [1.0, 2.0, 3.0], r"y_t must have shape \(2,\) \[A, rad/s\], got a list of length 3"),
-    (100.0, 1.0, r"y_t must have shape \(2,\) \[A, rad/s\], got 1.0"),
-    (100.0, ["a", 1.0], r"y_t must be 2 real number\(s\) \[A, rad/s\], got a list of length 2"),
-    (100.0, [1 + 1j, 1.0], r"y_t must be 2 real number\(s\)"),
-    (100.0, [None, 1.0], r"y_t\[0\] must be a real number \[A, rad/s\], got None"),
-    (100.0, np.array([True, False]), r"y_t must be 2 real number\(s\)"),
-    (100.0, [[1.0, 2.0], [3.0, 4.0]], r"y_t must have shape \(2,\) \[A, rad/s\], got a list of length 2"),
-])
+@pytest.mark.parametrize(
+    "u, y, match",
+    [
+        (np.array([100.0, 5.0]), [1.0, 2.0], r"u_t must be a single real number \[V\]"),
+        ("x", [1.0, 2.0], r"u_t must be a real number \[V\], got 'x'"),
+        (100.0, [1.0, 2.0, 3.0], r"y_t must have shape \(2,\) \[A, rad/s\], got a list of length 3"),
+        (100.0, 1.0, r"y_t must have shape \(2,\) \[A, rad/s\], got 1.0"),
+        (100.0, ["a", 1.0], r"y_t must be 2 real number\(s\) \[A, rad/s\], got a list of length 2"),
+        (100.0, [1 + 1j, 1.0], r"y_t must be 2 real number\(s\)"),
+        (100.0, [None, 1.0], r"y_t\[0\] must be a real number \[A, rad/s\], got None"),
+        (100.0, np.array([True, False]), r"y_t must be 2 real number\(s\)"),
+        (100.0, [[1.0, 2.0], [3.0, 4.0]], r"y_t must have shape \(2,\) \[A, rad/s\], got a list of length 2"),
+    ],
+)
 def test_filters_name_the_bad_argument(cls, u, y, match):
     f = cls.from_params(P, TS)
     with pytest.raises(ValueError, match=match):
@@ -117,7 +126,9 @@ def test_filters_accept_rows_and_columns_of_two():
 
 def test_identifiers_name_the_bad_argument():
     rec = RecursiveN4SID(2, 2, 2, 4, "rn4sid")
-    with pytest.raises(ValueError, match=r"u_t must be 2 real number\(s\), got an array of shape \(2,\) \(dtype complex128\)"):
+    with pytest.raises(
+        ValueError, match=r"u_t must be 2 real number\(s\), got an array of shape \(2,\) \(dtype complex128\)"
+    ):
         rec.update(np.array([1 + 1j, 2.0]), [1.0, 2.0])  # was: imaginary part silently dropped
     with pytest.raises(ValueError, match=r"y_t must have shape \(2,\), got a list of length 3"):
         rec.update([1.0, 2.0], [1.0, 2.0, 3.0])
@@ -137,8 +148,11 @@ def test_overflowing_inputs_raise_divergence_and_keep_the_state(identified, meth
     est = _estimator(method, identified)
     est.update(100.0, 10.0, 5.0)
     before = est.update(100.0, 10.0, 5.0)
-    with pytest.raises(DivergenceError, match=r"diverged at sample 2: its state overflowed "
-                       r"float64 \(Inf/NaN\) although the inputs were finite \(u_t=1e\+308"):
+    with pytest.raises(
+        DivergenceError,
+        match=r"diverged at sample 2: its state overflowed "
+        r"float64 \(Inf/NaN\) although the inputs were finite \(u_t=1e\+308",
+    ):
         est.update(1e308, 1e308, -1e308)
     # the state before the bad sample is kept: the filter continues as if it was never given
     ref = _estimator(method, identified)
@@ -186,8 +200,11 @@ def test_identify_is_scale_free_up_to_float_range():
 
 def test_n4sid_names_overflowing_data():
     u, y, _ = edwm_io(600, seed=6)
-    with pytest.raises(ValueError, match=r"u and y are too large for float64 \(largest \|u\| = "
-                       r"1\.\d+e\+153, .*Hankel moments overflow; scale the data"):
+    with pytest.raises(
+        ValueError,
+        match=r"u and y are too large for float64 \(largest \|u\| = "
+        r"1\.\d+e\+153, .*Hankel moments overflow; scale the data",
+    ):
         n4sid(u * 1e150, y * 1e150, 2, 10, feedthrough=False)
     with pytest.raises(ValueError, match=r"u contains NaN/Inf \(1 values, first at sample 7\)"):
         bad = u.copy()
@@ -196,26 +213,38 @@ def test_n4sid_names_overflowing_data():
 
 
 # ------------------------------------------------------------------ sizes vs the machine
-@pytest.mark.parametrize("make, match", [
-    (lambda: RecursiveN4SID(2, 2, 2, 10, "csir", window=10**10),
-     r"^block_rows=10, window=10000000000 would need 3\.0 TiB of memory for the identifier's "
-     r"moment matrices and column window, more than this machine has \(.* GiB\); choose a "
-     r"smaller value$"),
-    (lambda: RecursiveN4SID(2, 2, 2, 10**5, "rn4sid"),
-     r"^block_rows=100000 would need 2\.9 TiB of memory"),
-    (lambda: RecursiveN4SID(10**6, 2, 2, 10**6, "ff", beta=0.99),
-     r"^block_rows=1000000 would need 291\.0 TiB"),
-    (lambda: identify("cffsir", *np.ones((4, 50)), TS, window=10**12),
-     r"^block_rows=2, window=1000000000000 would need 65\.5 TiB"),
-    (lambda: make_estimator("cffsir", TS, identification=identify(
-        "cffsir", *edwm_io(1500, seed=7)[0].T, *edwm_io(1500, seed=7)[1].T, TS),
-        accept_samples=10**12),
-     r"^accept_samples=1000000000000 would need 43\.7 TiB of memory for the online acceptance "
-     r"test's sample buffer"),
-    (lambda: n4sid(np.zeros((2_000_000, 2)), np.zeros((2_000_000, 2)), 2, 20_000),
-     r"^block_rows=20000 with N=2000000 samples would need .* TiB of memory for the block "
-     r"Hankel data and its moments"),
-])
+@pytest.mark.parametrize(
+    "make, match",
+    [
+        (
+            lambda: RecursiveN4SID(2, 2, 2, 10, "csir", window=10**10),
+            r"^block_rows=10, window=10000000000 would need 3\.0 TiB of memory for the identifier's "
+            r"moment matrices and column window, more than this machine has \(.* GiB\); choose a "
+            r"smaller value$",
+        ),
+        (lambda: RecursiveN4SID(2, 2, 2, 10**5, "rn4sid"), r"^block_rows=100000 would need 2\.9 TiB of memory"),
+        (lambda: RecursiveN4SID(10**6, 2, 2, 10**6, "ff", beta=0.99), r"^block_rows=1000000 would need 291\.0 TiB"),
+        (
+            lambda: identify("cffsir", *np.ones((4, 50)), TS, window=10**12),
+            r"^block_rows=2, window=1000000000000 would need 65\.5 TiB",
+        ),
+        (
+            lambda: make_estimator(
+                "cffsir",
+                TS,
+                identification=identify("cffsir", *edwm_io(1500, seed=7)[0].T, *edwm_io(1500, seed=7)[1].T, TS),
+                accept_samples=10**12,
+            ),
+            r"^accept_samples=1000000000000 would need 43\.7 TiB of memory for the online acceptance "
+            r"test's sample buffer",
+        ),
+        (
+            lambda: n4sid(np.zeros((2_000_000, 2)), np.zeros((2_000_000, 2)), 2, 20_000),
+            r"^block_rows=20000 with N=2000000 samples would need .* TiB of memory for the block "
+            r"Hankel data and its moments",
+        ),
+    ],
+)
 def test_sizes_beyond_the_machine_are_refused_before_allocating(make, match):
     with pytest.raises(ValueError, match=match):
         make()
@@ -224,8 +253,11 @@ def test_sizes_beyond_the_machine_are_refused_before_allocating(make, match):
 def test_the_memory_limit_is_this_machines(monkeypatch):
     """The limit is the physical memory (1 MB here); where the OS does not say, no check."""
     monkeypatch.setattr(validation, "_MEMORY", 1_000_000)
-    with pytest.raises(ValueError, match=r"window=5000 would need 1\.6 MiB .* more than this "
-                       r"machine has \(976\.6 KiB\)"):
+    with pytest.raises(
+        ValueError,
+        match=r"window=5000 would need 1\.6 MiB .* more than this "
+        r"machine has \(976\.6 KiB\)",
+    ):
         RecursiveN4SID(2, 2, 2, 10, "csir", window=5000)
     monkeypatch.setattr(validation, "_MEMORY", None)
     RecursiveN4SID(2, 2, 2, 10, "csir", window=5000)

@@ -18,22 +18,26 @@ from testbench.tomlfile import decode
 
 
 def _run(cfg: Path, tmp_path: Path, capsys, *extra: str) -> tuple[int, str]:
-    code = cli_main(["run", str(cfg), "--jobs", "1", "--no-progress",
-                     "--reports-dir", str(tmp_path / "r"), *extra])
+    code = cli_main(["run", str(cfg), "--jobs", "1", "--no-progress", "--reports-dir", str(tmp_path / "r"), *extra])
     err = capsys.readouterr().err
     assert "Traceback" not in err
     return code, err
 
 
 # ---------------------------------------------------------------------------- encodings
-@pytest.mark.parametrize("encode, match", [
-    (lambda t: t.encode("utf-16"), r"saved as UTF-16; TOML files must be UTF-8 \(re-save it as UTF-8\)"),
-    (lambda t: t.encode("utf-32"), r"saved as UTF-32; TOML files must be UTF-8"),
-    (lambda t: t.replace('name = "tiny"', 'name = "Prüfstand"').encode("latin-1"),
-     r"not UTF-8 text: byte 0xfc at line 3, column 11; TOML files must be UTF-8"),
-    (lambda t: b"\x89PNG\r\n\x1a\n" + bytes(range(256)),
-     r"not UTF-8 text: byte 0x89 at line 1, column 1"),
-], ids=["utf16", "utf32", "latin1", "binary"])
+@pytest.mark.parametrize(
+    "encode, match",
+    [
+        (lambda t: t.encode("utf-16"), r"saved as UTF-16; TOML files must be UTF-8 \(re-save it as UTF-8\)"),
+        (lambda t: t.encode("utf-32"), r"saved as UTF-32; TOML files must be UTF-8"),
+        (
+            lambda t: t.replace('name = "tiny"', 'name = "Prüfstand"').encode("latin-1"),
+            r"not UTF-8 text: byte 0xfc at line 3, column 11; TOML files must be UTF-8",
+        ),
+        (lambda t: b"\x89PNG\r\n\x1a\n" + bytes(range(256)), r"not UTF-8 text: byte 0x89 at line 1, column 1"),
+    ],
+    ids=["utf16", "utf32", "latin1", "binary"],
+)
 def test_config_in_another_encoding_is_a_user_error(tmp_path, capsys, encode, match):
     cfg = write_tiny_campaign(tmp_path)
     cfg.write_bytes(encode(cfg.read_text(encoding="utf-8")))
@@ -66,10 +70,13 @@ def test_decode_names_line_and_column_of_the_first_bad_byte():
     assert decode("x = 'ü'".encode(), "f.toml", ValueError) == "x = 'ü'"
 
 
-@pytest.mark.parametrize("where, match", [
-    ("file", r"cannot create run directories under .*reports: it is a file, not a folder"),
-    ("proc", r"cannot create run directories under /proc/fxbench-reports"),
-])
+@pytest.mark.parametrize(
+    "where, match",
+    [
+        ("file", r"cannot create run directories under .*reports: it is a file, not a folder"),
+        ("proc", r"cannot create run directories under /proc/fxbench-reports"),
+    ],
+)
 def test_a_reports_dir_that_cannot_hold_runs_is_a_user_error(tmp_path, capsys, where, match):
     cfg = write_tiny_campaign(tmp_path)
     if where == "file":

@@ -41,8 +41,11 @@ def test_n4sid_refuses_a_bool_order(data, key):
 def test_identify_refuses_2d_arrays_and_complex_data(data):
     u, y, _ = data
     U, Fx, i, w = u[:, 0], u[:, 1], y[:, 0], y[:, 1]
-    with pytest.raises(ValueError, match=r"identification data 'U' must have shape \(N,\), got "
-                                         r"shape \(1500, 2\)"):
+    with pytest.raises(
+        ValueError,
+        match=r"identification data 'U' must have shape \(N,\), got "
+        r"shape \(1500, 2\)",
+    ):
         identify("rls", U.reshape(-1, 2), Fx, i, w, TS)
     with pytest.raises(ValueError, match=r"'w' must have shape \(N,\), got shape \(3000, 1\)"):
         identify("rls", U, Fx, i, w[:, None], TS)

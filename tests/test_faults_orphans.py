@@ -60,10 +60,24 @@ def descendants(pid: int) -> set[int]:
 def _kill_mid_run(tmp_path: Path, jobs: str, helpers: int) -> tuple[set[int], subprocess.Popen]:
     cfg = write_tiny_campaign(tmp_path)
     env = {k: v for k, v in os.environ.items() if k != executors_mod.IN_PROCESS_ENV}
-    proc = subprocess.Popen([sys.executable, "-m", "testbench.cli", "run", str(cfg), "--jobs", jobs,
-                             "--no-progress", "--reports-dir", str(tmp_path / "r")],
-                            env={**env, "PYTHONPATH": str(ROOT)}, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "testbench.cli",
+            "run",
+            str(cfg),
+            "--jobs",
+            jobs,
+            "--no-progress",
+            "--reports-dir",
+            str(tmp_path / "r"),
+        ],
+        env={**env, "PYTHONPATH": str(ROOT)},
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     deadline = time.monotonic() + 300
     kids: set[int] = set()
     while time.monotonic() < deadline and proc.poll() is None:
@@ -112,8 +126,9 @@ def test_jobs_1_contains_a_segfault_in_its_cell(tmp_path, monkeypatch, capsys):
     """Was: the run died with the cell (exit 139, no report)."""
     monkeypatch.delenv(executors_mod.IN_PROCESS_ENV, raising=False)
     monkeypatch.setattr(scheduler_mod, "execute_cell", segfault_in_one_cell)
-    run_dir = run_campaign(load_config(write_tiny_campaign(tmp_path)), reports_dir=tmp_path / "r",
-                           jobs=1, progress=False)
+    run_dir = run_campaign(
+        load_config(write_tiny_campaign(tmp_path)), reports_dir=tmp_path / "r", jobs=1, progress=False
+    )
     states = {c: json.loads((run_dir / "cells" / c / "status.json").read_text()) for c in TINY_CELLS}
     bad = states.pop("tiny_turn__noise")
     assert bad["state"] == "failed"
@@ -149,7 +164,9 @@ def test_kill_9_takes_an_estimator_fmus_child_with_it(tmp_path):
 
     fmus = build_fmus.build_all(tmp_path / "fmus")
     (tmp_path / "map.toml").write_text(textwrap.dedent(MAPPING))
-    cfg = write_est_campaign(tmp_path, f"""
+    cfg = write_est_campaign(
+        tmp_path,
+        f"""
         [campaign]
         manoeuvres = ["est_turn"]
         cases = ["clean"]
@@ -160,12 +177,27 @@ def test_kill_9_takes_an_estimator_fmus_child_with_it(tmp_path):
         signals = "map.toml"
         parameters = {{ fault_mode = 4, fault_after = 0.0, fault_wheel = 1 }}
         timeout_s = 600.0
-    """)
+    """,
+    )
     env = {k: v for k, v in os.environ.items() if k != executors_mod.IN_PROCESS_ENV}
-    proc = subprocess.Popen([sys.executable, "-m", "testbench.cli", "run", str(cfg), "--jobs", "1",
-                             "--no-progress", "--reports-dir", str(tmp_path / "r")],
-                            env={**env, "PYTHONPATH": str(ROOT)}, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "testbench.cli",
+            "run",
+            str(cfg),
+            "--jobs",
+            "1",
+            "--no-progress",
+            "--reports-dir",
+            str(tmp_path / "r"),
+        ],
+        env={**env, "PYTHONPATH": str(ROOT)},
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
     def child_of_fmus() -> set[int]:
         out = set()

@@ -78,8 +78,9 @@ def test_killing_the_manager_mid_run_leaves_every_cell_done(tmp_path, monkeypatc
 
     monkeypatch.setattr(runner_mod, "make_executor", capture)
     monkeypatch.setattr(scheduler_mod.CellScheduler, "_record", record_then_kill)
-    run_dir = run_campaign(load_config(write_tiny_campaign(tmp_path)), reports_dir=tmp_path / "r",
-                           jobs=2, progress=False)
+    run_dir = run_campaign(
+        load_config(write_tiny_campaign(tmp_path)), reports_dir=tmp_path / "r", jobs=2, progress=False
+    )
     assert isinstance(pools[-1], executors_mod.ProcessExecutor)
     states = {c: json.loads((run_dir / "cells" / c / "status.json").read_text())["state"] for c in TINY_CELLS}
     assert states == {c: "done" for c in TINY_CELLS}
@@ -89,9 +90,14 @@ def test_killing_the_manager_mid_run_leaves_every_cell_done(tmp_path, monkeypatc
 
 
 def _cli(*args: str, **kw) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "testbench.cli", *args],
-                            env={**os.environ, "PYTHONPATH": str(ROOT)}, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, **kw)
+    return subprocess.Popen(
+        [sys.executable, "-m", "testbench.cli", *args],
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **kw,
+    )
 
 
 def test_sigterm_stops_the_run_like_ctrl_c_and_resume_completes_it(tmp_path):
@@ -156,12 +162,15 @@ def segfault_in_one_cell(task):
 @pytest.mark.slow
 def test_a_segfault_in_native_code_fails_its_cell_alone_and_names_the_signal(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(scheduler_mod, "execute_cell", segfault_in_one_cell)
-    run_dir = run_campaign(load_config(write_tiny_campaign(tmp_path)), reports_dir=tmp_path / "r",
-                           jobs=2, progress=False)
+    run_dir = run_campaign(
+        load_config(write_tiny_campaign(tmp_path)), reports_dir=tmp_path / "r", jobs=2, progress=False
+    )
     states = {c: json.loads((run_dir / "cells" / c / "status.json").read_text()) for c in TINY_CELLS}
     bad = states.pop("tiny_turn__noise")
     assert bad["state"] == "failed"
-    assert bad["error"].startswith("the worker process died while running this cell alone, killed by "
-                                   "SIGSEGV (Segmentation fault) (a crash in native code, e.g. the FMU)")
+    assert bad["error"].startswith(
+        "the worker process died while running this cell alone, killed by "
+        "SIGSEGV (Segmentation fault) (a crash in native code, e.g. the FMU)"
+    )
     assert all(s["state"] == "done" for s in states.values())
     assert "Traceback" not in capsys.readouterr().err

@@ -33,8 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.fixture(scope="module")
 def finished(tmp_path_factory) -> Path:
     base = tmp_path_factory.mktemp("finished")
-    run_dir = run_campaign(load_config(write_tiny_campaign(base)), reports_dir=base / "r", jobs=1,
-                           progress=False)
+    run_dir = run_campaign(load_config(write_tiny_campaign(base)), reports_dir=base / "r", jobs=1, progress=False)
     finish_run(run_dir)
     return run_dir
 
@@ -45,9 +44,23 @@ def killed(tmp_path_factory) -> Path:
     base = tmp_path_factory.mktemp("killed")
     cfg = write_tiny_campaign(base)
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen([sys.executable, "-m", "testbench.cli", "run", str(cfg), "--jobs", "1",
-                             "--no-progress", "--reports-dir", str(base / "r")], env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "testbench.cli",
+            "run",
+            str(cfg),
+            "--jobs",
+            "1",
+            "--no-progress",
+            "--reports-dir",
+            str(base / "r"),
+        ],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     deadline = time.monotonic() + 300
     while len(list(base.glob("r/*/cells/*/status.json"))) < 3 and time.monotonic() < deadline:
         time.sleep(0.02)
@@ -88,8 +101,9 @@ def test_report_of_a_killed_run_names_the_missing_cells_and_exits_1(killed, tmp_
 def test_junit_of_a_killed_run_lists_each_missing_cell_as_an_error(killed, tmp_path, capsys):
     run_dir = _copy(killed, tmp_path)
     config = (run_dir / "config.toml").read_text(encoding="utf-8").replace("criteria = []\n", "")
-    (run_dir / "config.toml").write_text(config + '\n[[criteria]]\nmetric = "mae"\n'
-                                         'method = "pio_model"\nmax = 1e12\n', encoding="utf-8")
+    (run_dir / "config.toml").write_text(
+        config + '\n[[criteria]]\nmetric = "mae"\nmethod = "pio_model"\nmax = 1e12\n', encoding="utf-8"
+    )
     code, out, _ = _report(run_dir, capsys)
     assert code == 1
     missing = sorted(set(TINY_CELLS) - {p.parent.name for p in run_dir.glob("cells/*/status.json")})
@@ -105,20 +119,34 @@ def test_resume_of_the_killed_run_completes_it(killed, finished, tmp_path, capsy
     code = cli_main(["run", "--resume", str(run_dir), "--jobs", "1", "--no-progress"])
     assert code == 0, capsys.readouterr().err
     assert _report(run_dir, capsys)[0] == 0
-    pd.testing.assert_frame_equal(pd.read_parquet(finished / "metrics.parquet"),
-                                  pd.read_parquet(run_dir / "metrics.parquet"), check_exact=True)
+    pd.testing.assert_frame_equal(
+        pd.read_parquet(finished / "metrics.parquet"), pd.read_parquet(run_dir / "metrics.parquet"), check_exact=True
+    )
 
 
-@pytest.mark.parametrize("damage, code, match", [
-    (lambda d: (d / "config.toml").unlink(), 2,
-     r"no config\.toml; the report needs the run's resolved configuration"),
-    (lambda d: (d / "metadata.json").unlink(), 2, r"no metadata\.json; the report needs the run's record"),
-    (lambda d: shutil.rmtree(d / "cells"), 1, r"run INCOMPLETE: 6 of 6 cells missing"),
-    (lambda d: (d / "cells" / "tiny_dyno__noise" / "status.json").unlink(), 1,
-     r"run INCOMPLETE: 1 of 6 cells missing \(tiny_dyno__noise\)"),
-    (lambda d: shutil.rmtree(d / "cells" / "tiny_ident__clean"), 1,
-     r"run INCOMPLETE: 1 of 6 cells missing \(tiny_ident__clean\)"),
-], ids=["no-config", "no-metadata", "no-cells", "no-status", "no-ident-cell"])
+@pytest.mark.parametrize(
+    "damage, code, match",
+    [
+        (
+            lambda d: (d / "config.toml").unlink(),
+            2,
+            r"no config\.toml; the report needs the run's resolved configuration",
+        ),
+        (lambda d: (d / "metadata.json").unlink(), 2, r"no metadata\.json; the report needs the run's record"),
+        (lambda d: shutil.rmtree(d / "cells"), 1, r"run INCOMPLETE: 6 of 6 cells missing"),
+        (
+            lambda d: (d / "cells" / "tiny_dyno__noise" / "status.json").unlink(),
+            1,
+            r"run INCOMPLETE: 1 of 6 cells missing \(tiny_dyno__noise\)",
+        ),
+        (
+            lambda d: shutil.rmtree(d / "cells" / "tiny_ident__clean"),
+            1,
+            r"run INCOMPLETE: 1 of 6 cells missing \(tiny_ident__clean\)",
+        ),
+    ],
+    ids=["no-config", "no-metadata", "no-cells", "no-status", "no-ident-cell"],
+)
 def test_report_refuses_or_flags_what_it_cannot_check(finished, tmp_path, capsys, damage, code, match):
     run_dir = _copy(finished, tmp_path)
     before = (run_dir / "index.html").read_bytes()
@@ -153,28 +181,58 @@ def _cut_rows(path: Path) -> None:
 
 DAMAGE = {
     "traces-truncated": (DYNO, lambda d: _truncate(d / "traces.parquet"), r"traces\.parquet: cannot read Parquet"),
-    "traces-text": (DYNO, lambda d: (d / "traces.parquet").write_text("not parquet"), r"traces\.parquet: cannot read Parquet"),
+    "traces-text": (
+        DYNO,
+        lambda d: (d / "traces.parquet").write_text("not parquet"),
+        r"traces\.parquet: cannot read Parquet",
+    ),
     "traces-deleted": (DYNO, lambda d: (d / "traces.parquet").unlink(), r"traces\.parquet does not exist"),
-    "traces-of-another-cell": (DYNO, lambda d: shutil.copy(d.parent / "tiny_turn__noise" / "traces.parquet",
-                                                           d / "traces.parquet"),
-                               r"traces\.parquet: missing column\(s\) \['w_roller'\] of a 'tiny_dyno' cell"),
-    "traces-rows-cut": (DYNO, lambda d: _cut_rows(d / "traces.parquet"),
-                        r"traces\.parquet: 10 rows, but status\.json records 500 samples"),
+    "traces-of-another-cell": (
+        DYNO,
+        lambda d: shutil.copy(d.parent / "tiny_turn__noise" / "traces.parquet", d / "traces.parquet"),
+        r"traces\.parquet: missing column\(s\) \['w_roller'\] of a 'tiny_dyno' cell",
+    ),
+    "traces-rows-cut": (
+        DYNO,
+        lambda d: _cut_rows(d / "traces.parquet"),
+        r"traces\.parquet: 10 rows, but status\.json records 500 samples",
+    ),
     "status-not-json": (DYNO, lambda d: (d / "status.json").write_text("{nope"), r"status\.json is not valid JSON"),
-    "status-a-list": (DYNO, lambda d: (d / "status.json").write_text("[1, 2]"),
-                      r"status\.json: expected a JSON object, got list"),
-    "status-latin1": (DYNO, lambda d: (d / "status.json").write_bytes(b'{"state": "done\xe9"}'),
-                      r"status\.json is not valid JSON: 'utf-8' codec can't decode"),
-    "status-other-cell": (DYNO, lambda d: (d / "status.json").write_text(json.dumps(
-        {**json.loads((d / "status.json").read_text()), "cell_id": "tiny_turn__noise"})),
-                          r"status\.json: cell_id is 'tiny_turn__noise', not 'tiny_dyno__noise'"),
-    "ident-traces-truncated": (IDENT, lambda d: _truncate(d / "traces.parquet"), r"traces\.parquet: cannot read Parquet"),
+    "status-a-list": (
+        DYNO,
+        lambda d: (d / "status.json").write_text("[1, 2]"),
+        r"status\.json: expected a JSON object, got list",
+    ),
+    "status-latin1": (
+        DYNO,
+        lambda d: (d / "status.json").write_bytes(b'{"state": "done\xe9"}'),
+        r"status\.json is not valid JSON: 'utf-8' codec can't decode",
+    ),
+    "status-other-cell": (
+        DYNO,
+        lambda d: (d / "status.json").write_text(
+            json.dumps({**json.loads((d / "status.json").read_text()), "cell_id": "tiny_turn__noise"})
+        ),
+        r"status\.json: cell_id is 'tiny_turn__noise', not 'tiny_dyno__noise'",
+    ),
+    "ident-traces-truncated": (
+        IDENT,
+        lambda d: _truncate(d / "traces.parquet"),
+        r"traces\.parquet: cannot read Parquet",
+    ),
     "ident-tuning-not-json": (IDENT, lambda d: (d / "tuning.json").write_text("{"), r"tuning\.json is not valid JSON"),
-    "ident-tuning-no-method": (IDENT, lambda d: (d / "tuning.json").write_text(json.dumps(
-        {k: v for k, v in json.loads((d / "tuning.json").read_text()).items() if k != "kalman"})),
-                               r"tuning\.json: no tuning record for method\(s\) \['kalman'\]"),
-    "ident-tracks-truncated": (IDENT, lambda d: _truncate(d / "eigenvalues.parquet"),
-                               r"eigenvalues\.parquet: cannot read Parquet"),
+    "ident-tuning-no-method": (
+        IDENT,
+        lambda d: (d / "tuning.json").write_text(
+            json.dumps({k: v for k, v in json.loads((d / "tuning.json").read_text()).items() if k != "kalman"})
+        ),
+        r"tuning\.json: no tuning record for method\(s\) \['kalman'\]",
+    ),
+    "ident-tracks-truncated": (
+        IDENT,
+        lambda d: _truncate(d / "eigenvalues.parquet"),
+        r"eigenvalues\.parquet: cannot read Parquet",
+    ),
 }
 
 
@@ -190,10 +248,14 @@ def test_resume_runs_a_damaged_cell_again_and_ends_as_an_intact_run(finished, tm
     assert line.startswith(f"fxbench run: cell {cell} of {run_dir} is damaged (") and line.endswith("; it runs again")
     assert re.search(match, line), line
     # the cell ran again: the run equals the undamaged one (cells are deterministic)
-    pd.testing.assert_frame_equal(pd.read_parquet(finished / "cells" / cell / "traces.parquet"),
-                                  pd.read_parquet(run_dir / "cells" / cell / "traces.parquet"), check_exact=True)
-    pd.testing.assert_frame_equal(pd.read_parquet(finished / "metrics.parquet"),
-                                  pd.read_parquet(run_dir / "metrics.parquet"), check_exact=True)
+    pd.testing.assert_frame_equal(
+        pd.read_parquet(finished / "cells" / cell / "traces.parquet"),
+        pd.read_parquet(run_dir / "cells" / cell / "traces.parquet"),
+        check_exact=True,
+    )
+    pd.testing.assert_frame_equal(
+        pd.read_parquet(finished / "metrics.parquet"), pd.read_parquet(run_dir / "metrics.parquet"), check_exact=True
+    )
     assert _report(run_dir, capsys)[0] == 0
 
 

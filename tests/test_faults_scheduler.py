@@ -62,10 +62,12 @@ def test_an_http_server_is_not_a_scheduler(http_server, monkeypatch, capsys):
     monkeypatch.setattr(executors_mod, "GREETING_TIMEOUT_S", 1.0)
     code, err, took = _run(http_server, capsys)
     assert code == 2 and took < 15, (code, err, took)  # was: silent for over 60 s
-    assert err.strip() == (f"fxbench run: error: --scheduler {http_server!r} is not a Dask "
-                           "scheduler (it sent nothing within 1 s; a Dask scheduler greets at "
-                           "once); expected the address of 'dask scheduler', e.g. "
-                           "tcp://127.0.0.1:8786")
+    assert err.strip() == (
+        f"fxbench run: error: --scheduler {http_server!r} is not a Dask "
+        "scheduler (it sent nothing within 1 s; a Dask scheduler greets at "
+        "once); expected the address of 'dask scheduler', e.g. "
+        "tcp://127.0.0.1:8786"
+    )
 
 
 @pytest.mark.parametrize("greeting", [b"SSH-2.0-OpenSSH_9.2p1\r\n", b"HTTP/1.0 400 Bad request\r\n\r\n"])
@@ -77,8 +79,10 @@ def test_a_peer_that_greets_otherwise_is_not_a_scheduler(greeting, capsys):
         sock.close()
     assert code == 2, err  # was: exit 3, MemoryError: Unable to allocate 3.07 EiB
     assert "Traceback" not in err and "MemoryError" not in err and len(err.strip().splitlines()) == 1
-    assert err.startswith(f"fxbench run: error: --scheduler {address!r} is not a Dask scheduler "
-                          f"(it answered {greeting[:16]!r}, not Dask's protocol)")
+    assert err.startswith(
+        f"fxbench run: error: --scheduler {address!r} is not a Dask scheduler "
+        f"(it answered {greeting[:16]!r}, not Dask's protocol)"
+    )
 
 
 def test_a_peer_that_closes_at_once_is_not_a_scheduler(capsys):
@@ -92,6 +96,7 @@ def test_a_peer_that_closes_at_once_is_not_a_scheduler(capsys):
 
 def test_a_real_scheduler_passes_the_probe():
     distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(n_workers=0, processes=False, dashboard_address=None,
-                                  protocol="tcp", host="127.0.0.1") as cluster:
+    with distributed.LocalCluster(
+        n_workers=0, processes=False, dashboard_address=None, protocol="tcp", host="127.0.0.1"
+    ) as cluster:
         executors_mod.probe_scheduler(cluster.scheduler_address, timeout=5.0)

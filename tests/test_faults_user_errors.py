@@ -45,8 +45,9 @@ def test_a_symlink_loop_in_scenario_dirs(tmp_path, capsys):
     cfg.write_text(cfg.read_text().replace('scenario_dirs = ["scenarios"]', 'scenario_dirs = ["a"]'))
     assert cli.main(["run", str(cfg), "--no-progress", "--reports-dir", str(tmp_path / "r")]) == 2
     line = _one_line(capsys.readouterr().err)
-    assert line.startswith(f"fxbench run: error: {cfg} [campaign].scenario_dirs: 'a' cannot be "
-                           "resolved: Symlink loop from")
+    assert line.startswith(
+        f"fxbench run: error: {cfg} [campaign].scenario_dirs: 'a' cannot be resolved: Symlink loop from"
+    )
 
 
 def test_nan_in_a_speed_profile_is_refused_before_any_cell(tmp_path, capsys):
@@ -58,8 +59,9 @@ def test_nan_in_a_speed_profile_is_refused_before_any_cell(tmp_path, capsys):
     scen.write_text(text.replace("[1.0, 15.0]]", "[1.0, nan]]"))
     assert cli.main(["run", str(cfg), "--no-progress", "--reports-dir", str(tmp_path / "r")]) == 2
     err = capsys.readouterr().err
-    assert (f"{scen} [driver]: non-finite value(s) (NaN or inf) in speed_profile.points[1][1]"
-            in err) and "Traceback" not in err
+    assert (
+        f"{scen} [driver]: non-finite value(s) (NaN or inf) in speed_profile.points[1][1]" in err
+    ) and "Traceback" not in err
     assert not (tmp_path / "r").exists()  # refused before a run directory was made
 
 
@@ -76,8 +78,10 @@ def test_check_fmu_refuses_zip_entries_outside_the_folder(fmus, tmp_path, capsys
     bad = _with_member(fmus["stiff_me"], tmp_path / "slip.fmu", member)
     code, out, err = _check([bad], capsys)
     assert code == 2 and out == ""
-    assert _one_line(err) == (f"error: {bad}: unsafe zip entry [{member!r}] (an absolute path or "
-                              "'..' would be extracted outside the FMU's folder); not a valid FMU")
+    assert _one_line(err) == (
+        f"error: {bad}: unsafe zip entry [{member!r}] (an absolute path or "
+        "'..' would be extracted outside the FMU's folder); not a valid FMU"
+    )
 
 
 def test_check_fmu_on_a_non_fmi_model_description(tmp_path, capsys):
@@ -88,7 +92,8 @@ def test_check_fmu_on_a_non_fmi_model_description(tmp_path, capsys):
     code, _, err = _check([html], capsys)
     assert code == 2 and _one_line(err) == (
         f"error: {html}: modelDescription.xml is not an FMI model description (its root element "
-        "is <html>, expected <fmiModelDescription>)")
+        "is <html>, expected <fmiModelDescription>)"
+    )
     nover = tmp_path / "nover.fmu"
     with zipfile.ZipFile(nover, "w") as zf:
         zf.writestr("modelDescription.xml", '<fmiModelDescription modelName="m"/>')
@@ -108,12 +113,14 @@ def test_check_fmu_on_a_folder_a_fifo_and_an_unzipped_fmu(fmus, tmp_path, capsys
         zf.extractall(unzipped)
     code, _, err = _check([unzipped], capsys)
     assert code == 2 and _one_line(err).startswith(
-        f"error: {unzipped} is a folder holding an unzipped FMU; an FMU is the zip archive")
+        f"error: {unzipped} is a folder holding an unzipped FMU; an FMU is the zip archive"
+    )
     fifo = tmp_path / "fifo.fmu"
     os.mkfifo(fifo)
     code, _, err = _check([fifo], capsys)
-    assert code == 2 and _one_line(err) == (f"error: {fifo} is not a regular file (a FIFO, a "
-                                            "device or a socket), not an FMU")
+    assert code == 2 and _one_line(err) == (
+        f"error: {fifo} is not a regular file (a FIFO, a device or a socket), not an FMU"
+    )
 
 
 def test_check_fmu_unknown_input_is_a_usage_error(fmus, capsys):
@@ -129,8 +136,7 @@ def tiny(tmp_path_factory) -> Path:
     from testbench.campaign import load_config, run_campaign
 
     base = tmp_path_factory.mktemp("tiny")
-    return run_campaign(load_config(write_tiny_campaign(base)), reports_dir=base / "r", jobs=1,
-                        progress=False)
+    return run_campaign(load_config(write_tiny_campaign(base)), reports_dir=base / "r", jobs=1, progress=False)
 
 
 def test_report_into_a_directory_it_cannot_write(tiny, tmp_path, monkeypatch, capsys):
@@ -163,8 +169,8 @@ def test_a_full_disk_names_the_file(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(report_cli, "finish_run", full)
     assert cli.main(["report", str(tmp_path)]) == 2
     assert _one_line(capsys.readouterr().err) == (
-        f"fxbench report: error: File too large: {tmp_path / 'index.html'}; free space or "
-        "choose a writable place")
+        f"fxbench report: error: File too large: {tmp_path / 'index.html'}; free space or choose a writable place"
+    )
 
 
 def test_compare_output_onto_a_file(tiny, tmp_path, capsys):
@@ -174,7 +180,8 @@ def test_compare_output_onto_a_file(tiny, tmp_path, capsys):
     assert cli.main(["compare", str(tiny), str(tiny), "--output", str(target)]) == 2
     assert _one_line(capsys.readouterr().err) == (
         f"fxbench compare: error: --output {target}: {target} is a file, not a folder (the "
-        "comparison writes index.html, compare.csv, junit.xml and compare.json into a folder)")
+        "comparison writes index.html, compare.csv, junit.xml and compare.json into a folder)"
+    )
 
 
 def test_export_estimator_where_its_folder_is_a_file(tiny, tmp_path, capsys):
@@ -184,5 +191,6 @@ def test_export_estimator_where_its_folder_is_a_file(tiny, tmp_path, capsys):
     (run / "estimator_fmus").write_text("a file where the folder goes")
     assert cli.main(["export-estimator", str(run), "--method", "pio_model"]) == 2
     line = _one_line(capsys.readouterr().err)
-    assert line.startswith(f"fxbench export-estimator: error: {run / 'estimator_fmus'} is a file, "
-                           "not a folder: cannot write ")
+    assert line.startswith(
+        f"fxbench export-estimator: error: {run / 'estimator_fmus'} is a file, not a folder: cannot write "
+    )

@@ -29,8 +29,7 @@ from testbench.rundir import run_dir_lock, write_csv
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory) -> Path:
     base = tmp_path_factory.mktemp("tiny")
-    return run_campaign(load_config(write_tiny_campaign(base)), reports_dir=base / "r", jobs=1,
-                        progress=False)
+    return run_campaign(load_config(write_tiny_campaign(base)), reports_dir=base / "r", jobs=1, progress=False)
 
 
 def _copy(run: Path, tmp_path: Path) -> Path:
@@ -83,8 +82,10 @@ def test_report_refuses_a_run_that_ended_before_its_tables(tiny, tmp_path, capsy
     (run / "metadata.json").write_text(json.dumps({**meta, "state": "running"}))
     code, text = _report(run, capsys)
     assert code == 2, text
-    assert (f"{run / 'metrics.csv'}: the run ended before it wrote its tables (metadata.json "
-            "still says 'running' and no run holds the directory)") in text
+    assert (
+        f"{run / 'metrics.csv'}: the run ended before it wrote its tables (metadata.json "
+        "still says 'running' and no run holds the directory)"
+    ) in text
 
 
 def test_report_refuses_nan_metrics_that_no_failure_explains(tiny, tmp_path, capsys):
@@ -94,8 +95,10 @@ def test_report_refuses_nan_metrics_that_no_failure_explains(tiny, tmp_path, cap
     write_csv(run / "metrics.csv", m)
     code, text = _report(run, capsys)
     assert code == 1, text  # a result the page states ("Non-finite metrics"): a failed check
-    assert ("metrics NaN: 1 method(s) of finished cells with NaN errors and no recorded failure "
-            "(kalman in tiny_turn/noise/nominal/repeat 0): the run fails") in text
+    assert (
+        "metrics NaN: 1 method(s) of finished cells with NaN errors and no recorded failure "
+        "(kalman in tiny_turn/noise/nominal/repeat 0): the run fails"
+    ) in text
     m["value"] = np.nan  # the whole table
     write_csv(run / "metrics.csv", m)
     code, text = _report(run, capsys)
@@ -118,9 +121,11 @@ def test_compare_does_not_call_a_run_that_lacks_a_cell_unchanged(tiny, tmp_path,
     code = cli.main(["compare", str(tiny), str(run)])
     err = capsys.readouterr().err
     assert code == 1, err  # was: 0, "66 unchanged"
-    assert err.strip() == (f"fxbench compare: run {run} is INCOMPLETE: 1 of 6 cells missing "
-                           f"(tiny_turn__noise); complete it with 'fxbench run --resume {run}', "
-                           "then compare")
+    assert err.strip() == (
+        f"fxbench compare: run {run} is INCOMPLETE: 1 of 6 cells missing "
+        f"(tiny_turn__noise); complete it with 'fxbench run --resume {run}', "
+        "then compare"
+    )
     assert cli.main(["compare", str(run), str(tiny)]) == 1  # as a baseline too
     assert f"baseline {run} is INCOMPLETE" in capsys.readouterr().err
 
@@ -146,8 +151,11 @@ def test_compare_refuses_a_damaged_metrics_table(tiny, tmp_path, capsys):
 def test_mil_table_of_an_unknown_metric_raises(tiny):
     result = MilResult.from_run_dir(tiny)
     assert not result.table("mae").empty
-    with pytest.raises(MilLookupError, match=r"no value for metric='nope', wheel='mean', "
-                                             r"variant='nominal'; present: \{'metric': \["):
+    with pytest.raises(
+        MilLookupError,
+        match=r"no value for metric='nope', wheel='mean', "
+        r"variant='nominal'; present: \{'metric': \[",
+    ):
         result.table("nope")
     with pytest.raises(MilLookupError, match="variant='deviated'"):
         result.table("mae", variant="deviated")
@@ -174,16 +182,14 @@ def _kalman_fails_everywhere(monkeypatch) -> None:
 
 
 @pytest.mark.parametrize("optional, code", [(None, 1), ('["kalman"]', 0)])
-def test_a_method_that_failed_fails_the_run_unless_optional(tmp_path, monkeypatch, capsys,
-                                                           optional, code):
+def test_a_method_that_failed_fails_the_run_unless_optional(tmp_path, monkeypatch, capsys, optional, code):
     """Was: exit 0 with "method FAILED" lines (only a cell whose every method failed counted)."""
     _kalman_fails_everywhere(monkeypatch)
     cfg = write_tiny_campaign(tmp_path)
     if optional:
         text = cfg.read_text()
         cfg.write_text(text.replace("repeats = 1\n", f"repeats = 1\n    optional = {optional}\n", 1))
-    got = cli.main(["run", str(cfg), "--jobs", "1", "--no-progress", "--reports-dir",
-                    str(tmp_path / "r")])
+    got = cli.main(["run", str(cfg), "--jobs", "1", "--no-progress", "--reports-dir", str(tmp_path / "r")])
     out = capsys.readouterr()
     assert got == code, out.err
     assert "method FAILED: kalman in cell tiny_dyno__clean" in out.out
@@ -198,10 +204,8 @@ def test_junit_lists_a_failed_method_unless_optional(tmp_path, monkeypatch, caps
     import xml.etree.ElementTree as ET
 
     _kalman_fails_everywhere(monkeypatch)
-    cfg = write_tiny_campaign(tmp_path, extra='[[criteria]]\nmetric = "mae"\nmethod = "pio_model"\n'
-                                              "max = 1e12\n")
-    assert cli.main(["run", str(cfg), "--jobs", "1", "--no-progress", "--reports-dir",
-                     str(tmp_path / "r")]) == 1
+    cfg = write_tiny_campaign(tmp_path, extra='[[criteria]]\nmetric = "mae"\nmethod = "pio_model"\nmax = 1e12\n')
+    assert cli.main(["run", str(cfg), "--jobs", "1", "--no-progress", "--reports-dir", str(tmp_path / "r")]) == 1
     (run,) = (tmp_path / "r").iterdir()
     root = ET.parse(run / "junit.xml").getroot()
     (cells,) = [s for s in root.iter("testsuite") if s.get("name").endswith(".cells")]
@@ -218,5 +222,7 @@ def test_optional_names_a_method_of_the_campaign(tmp_path, capsys):
     cfg.write_text(cfg.read_text().replace("repeats = 1\n", "repeats = 1\n    optional = ['nope']\n", 1))
     assert cli.main(["run", str(cfg), "--jobs", "1", "--no-progress"]) == 2
     err = capsys.readouterr().err
-    assert "[campaign].optional: 'nope' is not a method of this campaign; its methods: " \
-           "['csir', 'pio_model', 'kalman']" in err
+    assert (
+        "[campaign].optional: 'nope' is not a method of this campaign; its methods: "
+        "['csir', 'pio_model', 'kalman']" in err
+    )

@@ -57,7 +57,7 @@ def test_mean_interval_coverage_normal(n):
 
 
 def _paired_normal(rng, n, mu_a, mu_b, sd_a, sd_b, corr):
-    cov = [[sd_a ** 2, corr * sd_a * sd_b], [corr * sd_a * sd_b, sd_b ** 2]]
+    cov = [[sd_a**2, corr * sd_a * sd_b], [corr * sd_a * sd_b, sd_b**2]]
     x = rng.multivariate_normal([mu_a, mu_b], cov, size=n)
     return x[:, 0], x[:, 1]
 
@@ -124,8 +124,7 @@ def test_paired_ratio_contains_one_exactly_when_the_paired_t_test_does_not_rejec
         if abs(p - 0.05) < 1e-9:
             continue
         assert (iv.low <= 1.0 <= iv.high) == (p >= 0.05)
-        assert ratio_verdict(iv) == (NOT_DISTINGUISHABLE if p >= 0.05 else
-                                     BETTER if iv.ratio < 1 else WORSE)
+        assert ratio_verdict(iv) == (NOT_DISTINGUISHABLE if p >= 0.05 else BETTER if iv.ratio < 1 else WORSE)
         judged += 1
     assert judged > 390
 
@@ -135,8 +134,7 @@ def test_pairing_narrows_the_interval_when_repeats_are_correlated(corr):
     # half-width = t * sqrt(Var(d) / n); paired Var(d) = sa^2 + sb^2 - 2 corr sa sb with n - 1
     # degrees of freedom, independent Var = sa^2 + sb^2 with Welch's ~ 2 (n - 1) here
     n, sd = 10, 0.1
-    theory = math.sqrt((2 - 2 * corr) / 2) * stats.t.ppf(0.975, n - 1) / \
-        stats.t.ppf(0.975, 2 * (n - 1))
+    theory = math.sqrt((2 - 2 * corr) / 2) * stats.t.ppf(0.975, n - 1) / stats.t.ppf(0.975, 2 * (n - 1))
     rng = np.random.default_rng(5)
     widths = []
     for _ in range(2000):
@@ -147,7 +145,7 @@ def test_pairing_narrows_the_interval_when_repeats_are_correlated(corr):
     med = float(np.median(widths))
     assert med == pytest.approx(theory, rel=0.1)
     if corr > 0.5:
-        assert med < 0.5          # pairing more than halves the interval here (theory 0.34)
+        assert med < 0.5  # pairing more than halves the interval here (theory 0.34)
 
 
 def test_one_repeat_gives_no_interval_said_plainly():
@@ -213,8 +211,9 @@ def test_empty_and_malformed_input():
 def test_verdict_from_the_interval_not_the_ratio():
     def r(ratio, low, high):
         return RatioInterval(5, ratio, 1.0, ratio, low, high)
+
     assert ratio_verdict(r(0.8, 0.7, 0.95)) == BETTER
-    assert ratio_verdict(r(0.8, 0.5, 1.1)) == NOT_DISTINGUISHABLE      # ratio < 1, no verdict
+    assert ratio_verdict(r(0.8, 0.5, 1.1)) == NOT_DISTINGUISHABLE  # ratio < 1, no verdict
     assert ratio_verdict(r(1.2, 1.05, 1.4)) == WORSE
     assert ratio_verdict(r(1.2, 0.9, 1.4)) == NOT_DISTINGUISHABLE
     assert ratio_verdict(r(0.8, math.nan, math.nan)) == NO_VERDICT
@@ -222,8 +221,7 @@ def test_verdict_from_the_interval_not_the_ratio():
 
 def test_holm_closed_form_and_family_wise_error_rate():
     # m = 4: sorted 0.005 <= 0.05/4, 0.01 <= 0.05/3, 0.03 > 0.05/2 stops; NaN is no test
-    assert holm([0.01, 0.04, 0.03, 0.005, math.nan]).tolist() == [True, False, False, True,
-                                                                   False]
+    assert holm([0.01, 0.04, 0.03, 0.005, math.nan]).tolist() == [True, False, False, True, False]
     assert holm([]).tolist() == []
     # 50 true null hypotheses per family (t tests of 5 paired log ratios without a change):
     # the chance of any rejection in a family is at most 5 %, that of single tests 1 - 0.95^50
@@ -235,7 +233,7 @@ def test_holm_closed_form_and_family_wise_error_rate():
     any_single = int((p < 0.05).any(axis=1).sum())
     any_holm = sum(bool(holm(row).any()) for row in p)
     assert any_holm / families <= 0.05 + 4 * math.sqrt(0.05 * 0.95 / families)
-    assert any_single / families == pytest.approx(1 - 0.95 ** 50, abs=0.05)
+    assert any_single / families == pytest.approx(1 - 0.95**50, abs=0.05)
 
 
 def test_p_value_is_the_test_the_interval_inverts():
@@ -246,8 +244,7 @@ def test_p_value_is_the_test_the_interval_inverts():
         assert r.p_value == pytest.approx(stats.ttest_rel(la, lb).pvalue, rel=1e-9)
         assert (r.p_value < 0.05) == (not r.low <= 1.0 <= r.high)
         u = independent_ratio_interval(np.exp(la), np.exp(lb))
-        assert u.p_value == pytest.approx(stats.ttest_ind(la, lb, equal_var=False).pvalue,
-                                          rel=1e-9)
+        assert u.p_value == pytest.approx(stats.ttest_ind(la, lb, equal_var=False).pvalue, rel=1e-9)
 
 
 def test_lower_bound_clips_without_losing_coverage():

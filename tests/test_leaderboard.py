@@ -33,10 +33,32 @@ def _table(repeats: int = 4, seed: int = 5) -> pd.DataFrame:
             for k, m in enumerate(METHODS):
                 v = level[m] * (1.5 if case == "noise" and m == "rls" else 1.0) * (1 + 0.05 * rng.standard_normal())
                 for w in ("FL", "mean"):
-                    rows.append(dict(manoeuvre=man, case=case, variant="nominal", repeat=r, method=m,
-                                     wheel=w, metric="mae", value=v, unit="N"))
-                    rows.append(dict(manoeuvre=man, case=case, variant="nominal", repeat=r, method=m,
-                                     wheel=w, metric="track_delay", value=0.01 * (k + 1), unit="s"))
+                    rows.append(
+                        dict(
+                            manoeuvre=man,
+                            case=case,
+                            variant="nominal",
+                            repeat=r,
+                            method=m,
+                            wheel=w,
+                            metric="mae",
+                            value=v,
+                            unit="N",
+                        )
+                    )
+                    rows.append(
+                        dict(
+                            manoeuvre=man,
+                            case=case,
+                            variant="nominal",
+                            repeat=r,
+                            method=m,
+                            wheel=w,
+                            metric="track_delay",
+                            value=0.01 * (k + 1),
+                            unit="s",
+                        )
+                    )
     return pd.DataFrame(rows)
 
 
@@ -118,8 +140,11 @@ def test_forest_plot_markers_carry_statistics_csv_numbers():
     stats = run_statistics(table)
     ratios = ratio_to_best(stats)
     svg = forest_svg(ratios, ["jturn", "sine"], ["nominal"], stats.repeats)
-    marks = re.findall(r'<circle class="forest-mean[^"]*"[^>]*data-method="([^"]+)" data-mean="([^"]+)" '
-                       r'data-low="([^"]+)" data-high="([^"]+)"', svg)
+    marks = re.findall(
+        r'<circle class="forest-mean[^"]*"[^>]*data-method="([^"]+)" data-mean="([^"]+)" '
+        r'data-low="([^"]+)" data-high="([^"]+)"',
+        svg,
+    )
     assert len(marks) == len(CELLS) * len(METHODS)
     s = stats.summary
     s = s[(s.wheel == "mean") & (s.metric == "mae")]
@@ -128,8 +153,7 @@ def test_forest_plot_markers_carry_statistics_csv_numbers():
     assert got == want  # exactly the floats of statistics.csv
     # the dots sit where the log axis puts them: within a panel, x grows with log(mean)
     for cell in re.findall(r'<g class="forest-cell"(.*?)</g>', svg, flags=re.S):
-        pts = [(float(x), float(mean)) for x, mean in
-               re.findall(r'cx="([^"]+)"[^>]*data-mean="([^"]+)"', cell)]
+        pts = [(float(x), float(mean)) for x, mean in re.findall(r'cx="([^"]+)"[^>]*data-mean="([^"]+)"', cell)]
         pts.sort(key=lambda p: p[1])
         xs = [p[0] for p in pts]
         assert xs == sorted(xs) and xs[0] < xs[-1]
@@ -159,7 +183,7 @@ def test_console_leaderboard_lists_every_method_per_case():
     means = _means(table)
     for case in ("clean", "noise"):
         i = lines.index(f"  case {case} (2 cells)")
-        rows = lines[i + 2:i + 2 + len(METHODS)]
+        rows = lines[i + 2 : i + 2 + len(METHODS)]
         board = leaderboard(ratio_to_best(stats))
         g = board[board.case == case]
         for line, r in zip(rows, g.itertuples()):
@@ -169,15 +193,25 @@ def test_console_leaderboard_lists_every_method_per_case():
             assert float(words[2]) == pytest.approx(r.gmean_ratio, abs=5e-4)
             for man in ("jturn", "sine"):  # every cell's mean error, to 4 digits
                 assert f"{means[(man, case, r.method)]:.4g} [" in line
-    assert summary_lines(stats)[-len(lines):] == leaderboard_lines(stats)
+    assert summary_lines(stats)[-len(lines) :] == leaderboard_lines(stats)
 
 
 def test_legend_wraps_and_keeps_every_entry_whole():
-    names = ["true Fx", "CFF-SIR", "C-SIR", "adaptive forgetting", "recursive least squares",
-             "recursive instrumental variables", "model-based PIO", "classic PI observer", "Kalman"]
+    names = [
+        "true Fx",
+        "CFF-SIR",
+        "C-SIR",
+        "adaptive forgetting",
+        "recursive least squares",
+        "recursive instrumental variables",
+        "model-based PIO",
+        "classic PI observer",
+        "Kalman",
+    ]
     legend = [(n, "#123456", None) for n in names]
-    panel = Panel(60, 40, 500, 100, (0.0, 1.0), (0.0, 1.0),
-                  [Line("a", np.linspace(0, 1, 50), np.linspace(0, 1, 50), "#000")])
+    panel = Panel(
+        60, 40, 500, 100, (0.0, 1.0), (0.0, 1.0), [Line("a", np.linspace(0, 1, 50), np.linspace(0, 1, 50), "#000")]
+    )
     svg = render_figure([panel], 1000, 200, "lg", "legend test", legend)
     texts = re.findall(r'<text x="([^"]+)" y="([^"]+)" class="legend">([^<]+)</text>', svg)
     assert [html.unescape(t) for _, _, t in texts] == names
@@ -200,8 +234,10 @@ def test_a_delay_that_never_settles_is_not_a_non_finite_error_but_a_nan_error_is
     assert non_finite(run_statistics(table)) == []
     sel = (table.metric == "mae") & (table.method == "csir") & (table.case == "noise")
     table.loc[sel & (table.repeat == 1), "value"] = np.nan
-    assert non_finite(run_statistics(table)) == [("jturn", "noise", "nominal", "csir"),
-                                                 ("sine", "noise", "nominal", "csir")]
+    assert non_finite(run_statistics(table)) == [
+        ("jturn", "noise", "nominal", "csir"),
+        ("sine", "noise", "nominal", "csir"),
+    ]
 
 
 def test_a_pick_per_variant_is_shown_with_its_variants():
@@ -210,8 +246,8 @@ def test_a_pick_per_variant_is_shown_with_its_variants():
     pick = {"noise": {"nominal": "csir", "deviated": "csir"}, "clean": {"deviated": "rls"}}
     board = leaderboard(ratio_to_best(run_statistics(_table())), pick)
     page = leaderboard_tables(board, pick=pick)
-    noise = page[page.index('data-case="noise"'):]
+    noise = page[page.index('data-case="noise"') :]
     assert re.search(r'data-method="csir"[^\n]*?<td>pick: nominal, deviated</td>', noise)
-    clean = page[page.index('data-case="clean"'):page.index('data-case="noise"')]
+    clean = page[page.index('data-case="clean"') : page.index('data-case="noise"')]
     assert re.search(r'data-method="rls"[^\n]*?<td>pick: deviated</td>', clean)
     assert clean.count("pick: ") == 1

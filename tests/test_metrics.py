@@ -77,8 +77,19 @@ def test_identification_metrics_uses_scored_rows():
     for t in (0.0, 1.0):
         for k, (e, tr) in enumerate([(0.5, 0.4), (0.2, 0.2)]):
             off = 10.0 if t == 0.0 else 0.0
-            rows.append(dict(t=t, method="csir", wheel="FL", k=k, eig_re=e + off, eig_im=0.0,
-                             true_re=tr, true_im=0.0, scored=t > 0.5))
+            rows.append(
+                dict(
+                    t=t,
+                    method="csir",
+                    wheel="FL",
+                    k=k,
+                    eig_re=e + off,
+                    eig_im=0.0,
+                    true_re=tr,
+                    true_im=0.0,
+                    scored=t > 0.5,
+                )
+            )
     tab = identification_metrics(pd.DataFrame(rows), "dyno_ident", "clean", score_from=0.5)
     fl = tab[(tab.wheel == "FL")].value.item()
     assert fl == pytest.approx(0.05, rel=1e-12)

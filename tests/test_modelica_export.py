@@ -50,7 +50,7 @@ def write_package(folder: Path, body: str) -> Path:
     pkg = folder / "FxBench"
     pkg.mkdir(parents=True, exist_ok=True)
     path = pkg / "package.mo"
-    path.write_text(f"package FxBench \"test package\"\n{body}\nend FxBench;\n")
+    path.write_text(f'package FxBench "test package"\n{body}\nend FxBench;\n')
     return path
 
 
@@ -81,8 +81,9 @@ def test_model_description_contract(exported_fmus, name):
     assert params and all(v.variability == "tunable" and v.start is not None for v in params)
     assert all(v.description for v in params), "every parameter carries its description"
     assert all(v.unit for v in params), "every parameter carries its unit"
-    exact_states = {v.valueReference for v in md.modelVariables
-                    if v.initial == "exact" and v.causality in ("local", "output")}
+    exact_states = {
+        v.valueReference for v in md.modelVariables if v.initial == "exact" and v.causality in ("local", "output")
+    }
     assert not exact_states & {u.variable.valueReference for u in md.initialUnknowns}
 
 
@@ -92,7 +93,8 @@ def test_signal_names_are_the_testbench_names(exported_fmus):
         "Vehicle4WIDEV": (
             {f"U_{w}" for w in ref.WHEELS} | {"delta"},
             {f"{s}_{w}" for s in ("i", "w", "Fx", "Fz", "R") for w in ref.WHEELS}
-            | {"vx", "vy", "yaw_rate", "ax", "ay"}),
+            | {"vx", "vy", "yaw_rate", "ax", "ay"},
+        ),
         "ChassisDynamometer": ({"U", "T_load"}, {"i", "w", "Fx", "Fx_sensor", "w_roller", "R"}),
         "ElectricDriveWheel": ({"U", "Fx"}, {"i", "w", "R"}),
     }
@@ -110,8 +112,7 @@ def test_binary_needs_only_libc_and_libm_and_exports_only_fmi3(exported_fmus, na
     dyn = subprocess.run(["readelf", "-d", str(so)], capture_output=True, text=True, check=True)
     needed = {line.split("[")[1].rstrip("]") for line in dyn.stdout.splitlines() if "NEEDED" in line}
     assert needed and needed <= {"libc.so.6", "libm.so.6"}
-    syms = subprocess.run(["nm", "-D", "--defined-only", str(so)], capture_output=True,
-                          text=True, check=True)
+    syms = subprocess.run(["nm", "-D", "--defined-only", str(so)], capture_output=True, text=True, check=True)
     exported = [line.split()[-1] for line in syms.stdout.splitlines() if line.strip()]
     assert exported and all(s.startswith("fmi3") for s in exported), exported
 
@@ -119,8 +120,12 @@ def test_binary_needs_only_libc_and_libm_and_exports_only_fmi3(exported_fmus, na
 def test_vehicle_binary_links_libm_for_its_math(exported_fmus, tmp_path):
     with zipfile.ZipFile(exported_fmus["Vehicle4WIDEV"]) as zf:
         zf.extractall(tmp_path)
-    dyn = subprocess.run(["readelf", "-d", str(tmp_path / "binaries/x86_64-linux/Vehicle4WIDEV.so")],
-                         capture_output=True, text=True, check=True).stdout
+    dyn = subprocess.run(
+        ["readelf", "-d", str(tmp_path / "binaries/x86_64-linux/Vehicle4WIDEV.so")],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     assert "libm.so.6" in dyn
 
 
@@ -147,8 +152,7 @@ def _fmpy_compile_and_compare(src: Path, tmp_path: Path, start, inputs, names, t
     _strip_binaries(src, rebuilt)
     with zipfile.ZipFile(rebuilt) as zf:
         assert not [n for n in zf.namelist() if n.startswith("binaries/")]
-    proc = subprocess.run([sys.executable, "-m", "fmpy", "compile", str(rebuilt)],
-                          capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, "-m", "fmpy", "compile", str(rebuilt)], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr[-2000:]
     results = []
     for path in (src, rebuilt):
@@ -162,15 +166,17 @@ def _fmpy_compile_and_compare(src: Path, tmp_path: Path, start, inputs, names, t
 
 
 def test_fmpy_compile_rebuilds_binary_from_carried_sources(exported_fmus, tmp_path):
-    _fmpy_compile_and_compare(exported_fmus["ElectricDriveWheel"], tmp_path, {},
-                              {"U": 80.0, "Fx": 100.0}, ["i", "w", "R"], 0.2)
+    _fmpy_compile_and_compare(
+        exported_fmus["ElectricDriveWheel"], tmp_path, {}, {"U": 80.0, "Fx": 100.0}, ["i", "w", "R"], 0.2
+    )
 
 
 @pytest.mark.slow
 def test_fmpy_compile_rebuilds_vehicle(exported_fmus, tmp_path):
     u = {"U_FL": 50.0, "U_FR": 60.0, "U_RL": 50.0, "U_RR": 60.0, "delta": 0.02}
-    _fmpy_compile_and_compare(exported_fmus["Vehicle4WIDEV"], tmp_path, {"vx0": 8.0}, u,
-                              ["vx", "yaw_rate", "Fx_FL", "w_RR", "Fz_FR"], 0.3)
+    _fmpy_compile_and_compare(
+        exported_fmus["Vehicle4WIDEV"], tmp_path, {"vx0": 8.0}, u, ["vx", "yaw_rate", "Fx_FL", "w_RR", "Fz_FR"], 0.3
+    )
 
 
 # ------------------------------------------------------------------- runtime behaviour
@@ -232,13 +238,16 @@ def test_co_simulation_integrates_a_fast_mode_accurately(tmp_path, rtol, tol):
     communication step (as the dynamometer's torque flange in the identification runs), with
     an input jump at every sample: the exact zero-order-hold solution to ``tol`` of its range.
     A fixed-step RK4 of 0.5 ms (the earlier fmi3DoStep) was off by 20 % here."""
-    write_package(tmp_path / "mo", """  model FastLag "fast first-order lag"
+    write_package(
+        tmp_path / "mo",
+        """  model FastLag "fast first-order lag"
     parameter Real tau = 2e-4 "time constant [s]";
     input Real u(start = 0) "input";
     output Real y(start = 0, fixed = true) "output";
   equation
     tau * der(y) = u - y;
-  end FastLag;""")
+  end FastLag;""",
+    )
     path = export_model("FastLag", out_dir=tmp_path / "out", modelica_dir=tmp_path / "mo")
     s = Cs3Stepper(path, tolerance=rtol)
     dt, e = 1e-3, math.exp(-1e-3 / 2e-4)
@@ -259,8 +268,12 @@ def test_wrong_instantiation_token_is_refused(exported_fmus, tmp_path, capsys):
     from fmpy.fmi3 import FMU3Model
 
     extract(str(exported_fmus["ElectricDriveWheel"]), str(tmp_path))
-    fmu = FMU3Model(guid="{not-this-model}", unzipDirectory=str(tmp_path),
-                    modelIdentifier="ElectricDriveWheel", instanceName="wrong")
+    fmu = FMU3Model(
+        guid="{not-this-model}",
+        unzipDirectory=str(tmp_path),
+        modelIdentifier="ElectricDriveWheel",
+        instanceName="wrong",
+    )
     with pytest.raises(Exception, match="Failed to instantiate"):
         fmu.instantiate()
     assert "instantiationToken does not match this binary" in capsys.readouterr().out
@@ -277,18 +290,15 @@ def test_directional_derivatives_are_the_edwm_matrices(exported_fmus):
     for col, known in enumerate(["i", "w"]):
         got = s.fmu.getDirectionalDerivative(unknowns, [vr[known]], [1.0])
         np.testing.assert_allclose(got, A[:, col], rtol=1e-12)
-    np.testing.assert_allclose(s.fmu.getDirectionalDerivative(unknowns, [vr["U"]], [1.0]), B,
-                               rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(s.fmu.getDirectionalDerivative(unknowns, [vr["Fx"]], [1.0]), D,
-                               rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(s.fmu.getDirectionalDerivative(unknowns, [vr["U"]], [1.0]), B, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(s.fmu.getDirectionalDerivative(unknowns, [vr["Fx"]], [1.0]), D, rtol=1e-12, atol=1e-12)
     s.close()
 
 
 @pytest.mark.parametrize("name", MODELS)
 def test_state_nominals_from_modelica(exported_fmus, name):
     md = read_model_description(str(exported_fmus[name]))
-    expected = [float(d.variable.derivative.nominal or 1.0)
-                for d in md.derivatives]
+    expected = [float(d.variable.derivative.nominal or 1.0) for d in md.derivatives]
     s = Me3Stepper(exported_fmus[name])
     buf = (ctypes.c_double * len(expected))()
     s.fmu.getNominalsOfContinuousStates(buf, len(expected))
@@ -310,7 +320,9 @@ def test_event_indicators_and_completed_step_are_not_errors(exported_fmus):
 def test_division_atan_noevent_smooth_and_initial_equation(tmp_path):
     """x(0) from an initial equation, der(x) = -a x + noEvent(atan(1))/c + smooth(1, 0):
     closed form x(t) = (x0 - q/a) e^{-a t} + q/a with q = pi/(4 c)."""
-    write_package(tmp_path / "mo", """
+    write_package(
+        tmp_path / "mo",
+        """
   model Closed "closed-form test"
     constant Real two(unit = "1") = 2.0 "a constant: substituted, not tunable";
     parameter Real a(unit = "1/s") = two "rate";
@@ -321,7 +333,8 @@ def test_division_atan_noevent_smooth_and_initial_equation(tmp_path):
     x = two * xInit;
   equation
     der(x) = -a * x + noEvent(atan(1.0)) / c + smooth(1, 0.0);
-  end Closed;""")
+  end Closed;""",
+    )
     fmu = export_model("Closed", out_dir=tmp_path / "out", modelica_dir=tmp_path / "mo")
     assert validate_fmu(str(fmu)) == []
     md = read_model_description(str(fmu))
@@ -339,23 +352,32 @@ def test_division_atan_noevent_smooth_and_initial_equation(tmp_path):
         np.testing.assert_allclose(x, exact, rtol=1e-7, atol=1e-9)
 
 
-@pytest.mark.parametrize("body,match", [
-    ("""  model M "m"
+@pytest.mark.parametrize(
+    "body,match",
+    [
+        (
+            """  model M "m"
     Real x(start = 0, fixed = true) "x";
   equation
     der(x) = 1;
     when x > 1 then
       reinit(x, 0);
     end when;
-  end M;""", "when-equation"),
-    ("""  model M "m"
+  end M;""",
+            "when-equation",
+        ),
+        (
+            """  model M "m"
     Real x(start = 0, fixed = true) "x";
     discrete Real y(start = 0) "y";
   equation
     der(x) = pre(y);
     y = 1;
-  end M;""", r"pre\(\)"),
-    ("""  function f "f"
+  end M;""",
+            r"pre\(\)",
+        ),
+        (
+            """  function f "f"
     input Real u;
     output Real y;
   algorithm
@@ -365,8 +387,12 @@ def test_division_atan_noevent_smooth_and_initial_equation(tmp_path):
     Real x(start = 0, fixed = true) "x";
   equation
     der(x) = f(x);
-  end M;""", r"function 'FxBench.f\(\)'"),
-], ids=["when", "pre", "user-function"])
+  end M;""",
+            r"function 'FxBench.f\(\)'",
+        ),
+    ],
+    ids=["when", "pre", "user-function"],
+)
 def test_unsupported_construct_is_named(tmp_path, body, match):
     write_package(tmp_path, body)
     with pytest.raises(UnsupportedConstructError, match=match):
@@ -374,7 +400,9 @@ def test_unsupported_construct_is_named(tmp_path, body, match):
 
 
 def test_nonlinear_algebraic_loop_is_named(tmp_path):
-    write_package(tmp_path, """  model M "m"
+    write_package(
+        tmp_path,
+        """  model M "m"
     input Real u "u";
     Real a "a";
     Real b "b";
@@ -383,13 +411,16 @@ def test_nonlinear_algebraic_loop_is_named(tmp_path):
     a = b ^ 3 + u;
     b = sin(a);
     der(x) = a;
-  end M;""")
+  end M;""",
+    )
     with pytest.raises(AlgebraicLoopError, match=r"nonlinear algebraic loop in (a, b|b, a)"):
         export_model("M", out_dir=tmp_path / "out", modelica_dir=tmp_path)
 
 
 def test_self_referential_modifier_is_reported(tmp_path):
-    write_package(tmp_path, """  model S "s"
+    write_package(
+        tmp_path,
+        """  model S "s"
     parameter Real k = 1 "k";
     Real x(start = 0, fixed = true) "x";
   equation
@@ -398,7 +429,8 @@ def test_self_referential_modifier_is_reported(tmp_path):
   model M "m"
     parameter Real k = 2 "k";
     S s(k = k) "sub";
-  end M;""")
+  end M;""",
+    )
     with pytest.raises(UnsupportedConstructError, match=r"s\.k"):
         export_model("M", out_dir=tmp_path / "out", modelica_dir=tmp_path)
 
@@ -413,11 +445,14 @@ def test_missing_modelica_folder(tmp_path):
 
 
 def test_syntax_error_names_file_and_line(tmp_path):
-    path = write_package(tmp_path, """  model M "m"
+    path = write_package(
+        tmp_path,
+        """  model M "m"
     Real x(start = 0, fixed = true) "x";
   equation
     der(x) = -x
-  end M;""")
+  end M;""",
+    )
     with pytest.raises(ModelicaSyntaxError, match=rf"{path}:6"):
         export_model("M", out_dir=tmp_path / "out", modelica_dir=tmp_path)
 
@@ -429,7 +464,7 @@ def test_unknown_model_name(tmp_path):
         ensure_fmu("Nope", fmu_dir=tmp_path)
     other = tmp_path / "other" / "Other"
     other.mkdir(parents=True)
-    (other / "package.mo").write_text("package Other \"o\"\nend Other;\n")
+    (other / "package.mo").write_text('package Other "o"\nend Other;\n')
     with pytest.raises(UnknownModelError, match=r"package 'FxBench' not found.*Other"):
         export_model("M", out_dir=tmp_path, modelica_dir=tmp_path / "other")
 
@@ -528,8 +563,7 @@ def test_parallel_ensure_fmu_builds_once(tmp_path):
 
 def test_fmu_without_metadata_or_corrupt_is_stale(exported_fmus, tmp_path):
     foreign = tmp_path / "foreign.fmu"
-    with zipfile.ZipFile(exported_fmus["ElectricDriveWheel"]) as zin, \
-            zipfile.ZipFile(foreign, "w") as zout:
+    with zipfile.ZipFile(exported_fmus["ElectricDriveWheel"]) as zin, zipfile.ZipFile(foreign, "w") as zout:
         for item in zin.infolist():
             if item.filename != "resources/fxbench.json":
                 zout.writestr(item, zin.read(item.filename))
@@ -552,29 +586,33 @@ def test_cli_exports_and_reports(tmp_path, capsys):
     assert str(tmp_path / "ElectricDriveWheel.fmu") in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("setup,argv,code,match", [
-    (None, ["Nope"], 2, r"unknown model\(s\) Nope; known models: ElectricDriveWheel"),
-    (None, ["ElectricDriveWheel", "--modelica-dir", "{tmp}/missing"], 2, r"does not exist"),
-    ("syntax", ["ElectricDriveWheel", "--modelica-dir", "{tmp}/mo"], 1,
-     r"syntax error in .*package\.mo:4"),
-    ("when", ["ElectricDriveWheel", "--modelica-dir", "{tmp}/mo"], 1, r"when-equation"),
-    (None, ["ElectricDriveWheel", "--backend", "openmodelica", "--out", "{tmp}"], 1, r"omc"),
-], ids=["unknown-model", "missing-mo", "syntax-error", "unsupported", "no-omc"])
-def test_cli_user_errors_exit_nonzero_without_traceback(tmp_path, capsys, monkeypatch, setup,
-                                                        argv, code, match):
+@pytest.mark.parametrize(
+    "setup,argv,code,match",
+    [
+        (None, ["Nope"], 2, r"unknown model\(s\) Nope; known models: ElectricDriveWheel"),
+        (None, ["ElectricDriveWheel", "--modelica-dir", "{tmp}/missing"], 2, r"does not exist"),
+        ("syntax", ["ElectricDriveWheel", "--modelica-dir", "{tmp}/mo"], 1, r"syntax error in .*package\.mo:4"),
+        ("when", ["ElectricDriveWheel", "--modelica-dir", "{tmp}/mo"], 1, r"when-equation"),
+        (None, ["ElectricDriveWheel", "--backend", "openmodelica", "--out", "{tmp}"], 1, r"omc"),
+    ],
+    ids=["unknown-model", "missing-mo", "syntax-error", "unsupported", "no-omc"],
+)
+def test_cli_user_errors_exit_nonzero_without_traceback(tmp_path, capsys, monkeypatch, setup, argv, code, match):
     monkeypatch.setattr(openmodelica.shutil, "which", lambda name: None)
     if setup == "syntax":
-        write_package(tmp_path / "mo",
-                      "  model ElectricDriveWheel \"e\"\n  Real x\n  end ElectricDriveWheel;")
+        write_package(tmp_path / "mo", '  model ElectricDriveWheel "e"\n  Real x\n  end ElectricDriveWheel;')
     elif setup == "when":
-        write_package(tmp_path / "mo", """  model ElectricDriveWheel "e"
+        write_package(
+            tmp_path / "mo",
+            """  model ElectricDriveWheel "e"
     Real x(start = 0, fixed = true) "x";
   equation
     der(x) = 1;
     when x > 1 then
       reinit(x, 0);
     end when;
-  end ElectricDriveWheel;""")
+  end ElectricDriveWheel;""",
+        )
     rc = run_cli([a.replace("{tmp}", str(tmp_path)) for a in argv])
     err = capsys.readouterr().err
     assert rc == code
@@ -582,8 +620,7 @@ def test_cli_user_errors_exit_nonzero_without_traceback(tmp_path, capsys, monkey
     assert __import__("re").search(match, err), err
 
 
-def test_without_the_modelica_sources_each_command_says_what_is_missing(tmp_path, capsys,
-                                                                        monkeypatch, exported_fmus):
+def test_without_the_modelica_sources_each_command_says_what_is_missing(tmp_path, capsys, monkeypatch, exported_fmus):
     """An install with neither a clone's modelica/ nor the wheel's copy (package data removed):
     export and run give one line naming the missing folder and the remedy, exit 2; check-fmu
     still checks an FMU, leaving out only its staleness."""
@@ -595,8 +632,10 @@ def test_without_the_modelica_sources_each_command_says_what_is_missing(tmp_path
     monkeypatch.setattr(sources, "PACKAGED_MODELICA_DIR", site / "testbench/exporter/modelica")
     monkeypatch.setattr(sources, "PACKAGED_FMU_DIR", site / "testbench/exporter/fmu")
     monkeypatch.chdir(tmp_path)
-    want = (f"the Modelica sources of the plant FMUs are missing: {site / 'modelica'} does not "
-            "exist; fxbench is installed without its Modelica sources")
+    want = (
+        f"the Modelica sources of the plant FMUs are missing: {site / 'modelica'} does not "
+        "exist; fxbench is installed without its Modelica sources"
+    )
     for argv in (["export", "ElectricDriveWheel"], ["run", "--quick"]):
         assert fxbench(argv) == 2, argv
         err = capsys.readouterr().err
@@ -607,8 +646,7 @@ def test_without_the_modelica_sources_each_command_says_what_is_missing(tmp_path
 
 
 def test_console_script_user_error_has_no_traceback(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "testbench.cli", "export", "Nope"],
-                          capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, "-m", "testbench.cli", "export", "Nope"], capture_output=True, text=True)
     assert proc.returncode == 2
     assert "unknown model(s) Nope" in proc.stderr and "Traceback" not in proc.stderr
 

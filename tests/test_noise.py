@@ -27,9 +27,11 @@ def _simulate(meas_std, process_std, n=60000, seed=0, runs=3):
     return d, y, U, F, seg
 
 
-@pytest.mark.parametrize("meas_std, process_std", [((0.5, 0.2), (0.0, 0.0)), ((2.0, 3.0), (0.3, 0.05)),
-                                                   ((0.05, 0.01), (0.0, 0.0))],
-                         ids=["noise", "with-process-noise", "small"])
+@pytest.mark.parametrize(
+    "meas_std, process_std",
+    [((0.5, 0.2), (0.0, 0.0)), ((2.0, 3.0), (0.3, 0.05)), ((0.05, 0.01), (0.0, 0.0))],
+    ids=["noise", "with-process-noise", "small"],
+)
 def test_a_planted_measurement_noise_is_recovered(meas_std, process_std):
     d, y, U, F, seg = _simulate(meas_std, np.asarray(process_std))
     est = residual_noise_std(d.Ad, d.Bd, d.Dd, y, U, F, seg)

@@ -17,11 +17,14 @@ from testbench.exporter import sources
 
 REPO = Path(__file__).resolve().parents[1]
 #: What a build reads from the repository (everything else stays out of the copy).
-BUILD_INPUTS = ("pyproject.toml", "setup.py", "MANIFEST.in", "README.md", "testbench",
-                "estimators", "modelica")
+BUILD_INPUTS = ("pyproject.toml", "setup.py", "MANIFEST.in", "README.md", "testbench", "estimators", "modelica")
 #: Package data that the testbench reads at run time, folder -> file patterns.
-PACKAGE_DATA = {"testbench/exporter/c": ("*.c", "*.h"), "testbench/estimator_fmu/c": ("*.c", "*.h"),
-                "testbench/scenarios": ("*.toml",), "testbench/campaign": ("*.toml",)}
+PACKAGE_DATA = {
+    "testbench/exporter/c": ("*.c", "*.h"),
+    "testbench/estimator_fmu/c": ("*.c", "*.h"),
+    "testbench/scenarios": ("*.toml",),
+    "testbench/campaign": ("*.toml",),
+}
 
 
 def _copy_build_inputs(dest: Path) -> Path:
@@ -44,9 +47,12 @@ def built(tmp_path_factory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("build")
     src = _copy_build_inputs(root / "src")
     out = root / "dist"
-    proc = subprocess.run([sys.executable, "-m", "build", "--no-isolation",
-                           "--skip-dependency-check", "--outdir", str(out), str(src)],
-                          capture_output=True, text=True, cwd=root)
+    proc = subprocess.run(
+        [sys.executable, "-m", "build", "--no-isolation", "--skip-dependency-check", "--outdir", str(out), str(src)],
+        capture_output=True,
+        text=True,
+        cwd=root,
+    )
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     (wheel,) = out.glob("fxbench-*.whl")
     (sdist,) = out.glob("fxbench-*.tar.gz")
@@ -92,13 +98,14 @@ def test_unpacked_wheel_builds_its_fmu_beside_the_packaged_sources(built):
         zf.extractall(site)
     cwd = built["root"] / "elsewhere"
     cwd.mkdir()
-    script = ("import testbench.exporter as ex, testbench.exporter.sources as s;"
-              "p = ex.ensure_fmu('ElectricDriveWheel');"
-              "print(s.in_clone(), s.default_modelica_dir(), p, ex.source_hash(), "
-              "ex.fmu_source_hash(p), ex.is_stale(p), sep='\\n')")
+    script = (
+        "import testbench.exporter as ex, testbench.exporter.sources as s;"
+        "p = ex.ensure_fmu('ElectricDriveWheel');"
+        "print(s.in_clone(), s.default_modelica_dir(), p, ex.source_hash(), "
+        "ex.fmu_source_hash(p), ex.is_stale(p), sep='\\n')"
+    )
     env = {**os.environ, "PYTHONPATH": str(site), "XDG_CACHE_HOME": str(built["root"] / "cache")}
-    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                          cwd=cwd, env=env)
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=cwd, env=env)
     assert proc.returncode == 0, proc.stderr[-3000:]
     clone, modelica, fmu, digest, recorded, stale = proc.stdout.split("\n")[:6]
     assert clone == "False"
@@ -141,8 +148,7 @@ def read_only(tmp_path):
         folder.chmod(0o755)
 
 
-def test_fmu_dir_is_the_user_cache_when_the_package_folder_is_read_only(tmp_path, monkeypatch,
-                                                                        read_only):
+def test_fmu_dir_is_the_user_cache_when_the_package_folder_is_read_only(tmp_path, monkeypatch, read_only):
     package = _installed_layout(tmp_path, monkeypatch)
     read_only(package)
     with pytest.raises(OSError):  # the folder is read-only indeed

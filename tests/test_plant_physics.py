@@ -34,12 +34,18 @@ def run(path, start, segments, names, rtol=1e-9, cs=False):
 
 
 # ---------------------------------------------------------------- EDWM against exact solution
-@pytest.mark.parametrize("U,Fx,R20", [(100.0, 200.0, 0.25), (-50.0, -300.0, 0.4),
-                                      (250.0, 0.0, 0.12)], ids=["drive", "brake", "lowR"])
+@pytest.mark.parametrize(
+    "U,Fx,R20", [(100.0, 200.0, 0.25), (-50.0, -300.0, 0.4), (250.0, 0.0, 0.12)], ids=["drive", "brake", "lowR"]
+)
 def test_edwm_matches_matrix_exponential(exported_fmus, U, Fx, R20):
     """Linear EDWM (thermal off): x(t) = e^{At} x0 + A^{-1}(e^{At} - I)(B U + D Fx)."""
-    y = run(exported_fmus["ElectricDriveWheel"], {"thermal": 0.0, "R20": R20},
-            [(1.0, {"U": U, "Fx": Fx})], ["i", "w", "R"], rtol=1e-10)
+    y = run(
+        exported_fmus["ElectricDriveWheel"],
+        {"thermal": 0.0, "R20": R20},
+        [(1.0, {"U": U, "Fx": Fx})],
+        ["i", "w", "R"],
+        rtol=1e-10,
+    )
     A, B, D = ref.edwm_matrices(R=R20)
     # exact discretisation: x[k+1] = Ad x[k] + Bd (B U + D Fx), same at every sample
     Ad = scipy.linalg.expm(A * DT)
@@ -58,8 +64,7 @@ def test_edwm_matches_matrix_exponential(exported_fmus, U, Fx, R20):
 def test_edwm_cosimulation_rk4_matches_matrix_exponential(exported_fmus):
     """The embedded RK4 (2 substeps per 1 ms) is accurate to about (h lambda)^4 / 120."""
     U, Fx = 120.0, -150.0
-    y = run(exported_fmus["ElectricDriveWheel"], {"thermal": 0.0},
-            [(1.0, {"U": U, "Fx": Fx})], ["i", "w"], cs=True)
+    y = run(exported_fmus["ElectricDriveWheel"], {"thermal": 0.0}, [(1.0, {"U": U, "Fx": Fx})], ["i", "w"], cs=True)
     A, B, D = ref.edwm_matrices()
     Ad = scipy.linalg.expm(A * DT)
     gd = np.linalg.solve(A, (Ad - np.eye(2)) @ (B * U + D * Fx))
@@ -96,8 +101,7 @@ def test_edwm_eigenvalues_sensible_for_1ms(exported_fmus):
 def test_heating_raises_R_monotonically(exported_fmus):
     """Constant current-producing voltage with the wheel held by a large Fx: R rises every sample,
     and follows R20 (1 + alphaCu (T - 293.15)) of the independently integrated temperature."""
-    y = run(exported_fmus["ElectricDriveWheel"], {}, [(2.0, {"U": 40.0, "Fx": 300.0})],
-            ["R", "i", "w"])
+    y = run(exported_fmus["ElectricDriveWheel"], {}, [(2.0, {"U": 40.0, "Fx": 300.0})], ["R", "i", "w"])
     R = y[:, 0]
     assert np.all(np.diff(R[1:]) > 0), "R must increase strictly while the winding heats"
     assert R[-1] > R[0] * 1.001
@@ -118,7 +122,8 @@ class _EdwmThermal:
 
 # ------------------------------------------------------ vehicle against independent integration
 VEHICLE_OUT = ["vx", "vy", "yaw_rate", "ax", "ay"] + [
-    f"{s}_{w}" for s in ("i", "w", "Fx", "Fz", "R") for w in ref.WHEELS]
+    f"{s}_{w}" for s in ("i", "w", "Fx", "Fz", "R") for w in ref.WHEELS
+]
 
 
 def _u(fl, fr, rl, rr, delta):
@@ -126,9 +131,13 @@ def _u(fl, fr, rl, rr, delta):
 
 
 #: steering + acceleration profile: cruise, accelerate, steer left, torque-vectored right turn
-PROFILE = [(0.5, (40.0, 40.0, 40.0, 40.0, 0.0)), (1.2, (80.0, 80.0, 80.0, 80.0, 0.0)),
-           (2.0, (80.0, 80.0, 80.0, 80.0, 0.06)), (2.5, (20.0, 20.0, 20.0, 20.0, 0.0)),
-           (3.0, (60.0, 90.0, 60.0, 90.0, -0.04))]
+PROFILE = [
+    (0.5, (40.0, 40.0, 40.0, 40.0, 0.0)),
+    (1.2, (80.0, 80.0, 80.0, 80.0, 0.0)),
+    (2.0, (80.0, 80.0, 80.0, 80.0, 0.06)),
+    (2.5, (20.0, 20.0, 20.0, 20.0, 0.0)),
+    (3.0, (60.0, 90.0, 60.0, 90.0, -0.04)),
+]
 
 
 @pytest.fixture(scope="module")
@@ -136,8 +145,7 @@ def vehicle_profile(exported_fmus):
     segments = [(t, _u(*a)) for t, a in PROFILE]
     y = run(exported_fmus["Vehicle4WIDEV"], {"vx0": 10.0}, segments, VEHICLE_OUT)
     model = ref.VehicleReference(vehicle={"vx0": 10.0})
-    _, out = ref.simulate(model, [(t, (np.array(a[:4]), a[4])) for t, a in PROFILE], DT,
-                          rtol=1e-10, atol=1e-10)
+    _, out = ref.simulate(model, [(t, (np.array(a[:4]), a[4])) for t, a in PROFILE], DT, rtol=1e-10, atol=1e-10)
     return y, out
 
 
@@ -147,8 +155,7 @@ def test_vehicle_matches_independent_integration(vehicle_profile):
     y, out = vehicle_profile
     for k, name in enumerate(VEHICLE_OUT):
         r = out[name]
-        np.testing.assert_allclose(y[:, k], r, rtol=1e-5, atol=1e-5 * (np.ptp(r) + 1e-3),
-                                   err_msg=name)
+        np.testing.assert_allclose(y[:, k], r, rtol=1e-5, atol=1e-5 * (np.ptp(r) + 1e-3), err_msg=name)
 
 
 def test_launch_from_standstill_is_well_posed(exported_fmus):
@@ -156,14 +163,13 @@ def test_launch_from_standstill_is_well_posed(exported_fmus):
     integration, the wheels never turn backwards, and the car moves off."""
     segments = [(0.6, (70.0, 70.0, 70.0, 70.0, 0.0))]
     names = ["vx", "w_FL", "w_RR", "Fx_FL", "Fx_RR", "i_FL"]
-    y = run(exported_fmus["Vehicle4WIDEV"], {"vx0": 0.0},
-            [(t, _u(*a)) for t, a in segments], names)
-    _, out = ref.simulate(ref.VehicleReference(), [(t, (np.array(a[:4]), a[4])) for t, a in segments],
-                          DT, rtol=1e-10, atol=1e-10)
+    y = run(exported_fmus["Vehicle4WIDEV"], {"vx0": 0.0}, [(t, _u(*a)) for t, a in segments], names)
+    _, out = ref.simulate(
+        ref.VehicleReference(), [(t, (np.array(a[:4]), a[4])) for t, a in segments], DT, rtol=1e-10, atol=1e-10
+    )
     for k, name in enumerate(names):
         r = out[name]
-        np.testing.assert_allclose(y[:, k], r, rtol=1e-5, atol=1e-5 * (np.ptp(r) + 1e-3),
-                                   err_msg=name)
+        np.testing.assert_allclose(y[:, k], r, rtol=1e-5, atol=1e-5 * (np.ptp(r) + 1e-3), err_msg=name)
     assert y[:, 1:3].min() >= 0.0
     assert y[-1, 0] > 0.5
 
@@ -176,8 +182,7 @@ def test_vehicle_cosimulation_matches_independent_integration(exported_fmus, veh
     y = run(exported_fmus["Vehicle4WIDEV"], {"vx0": 10.0}, segments, VEHICLE_OUT, cs=True)
     for k, name in enumerate(VEHICLE_OUT):
         r = out[name]
-        np.testing.assert_allclose(y[:, k], r, rtol=0, atol=1e-5 * (np.ptp(r) + 1e-3),
-                                   err_msg=name)
+        np.testing.assert_allclose(y[:, k], r, rtol=0, atol=1e-5 * (np.ptp(r) + 1e-3), err_msg=name)
 
 
 def test_vehicle_profile_is_not_trivial(vehicle_profile):
@@ -196,9 +201,12 @@ def test_four_loads_sum_to_weight(vehicle_profile):
 
 
 def test_symmetric_inputs_give_zero_yaw(exported_fmus):
-    y = run(exported_fmus["Vehicle4WIDEV"], {"vx0": 5.0},
-            [(0.5, _u(60.0, 60.0, 60.0, 60.0, 0.0)), (1.0, _u(-20.0, -20.0, -20.0, -20.0, 0.0))],
-            ["yaw_rate", "vy", "ay", "vx"])
+    y = run(
+        exported_fmus["Vehicle4WIDEV"],
+        {"vx0": 5.0},
+        [(0.5, _u(60.0, 60.0, 60.0, 60.0, 0.0)), (1.0, _u(-20.0, -20.0, -20.0, -20.0, 0.0))],
+        ["yaw_rate", "vy", "ay", "vx"],
+    )
     assert np.abs(y[:, :3]).max() < 1e-12
     assert np.ptp(y[:, 3]) > 0.1
 
@@ -220,11 +228,11 @@ def test_steady_speed_where_traction_equals_resistance(exported_fmus):
             w = (v + vref * kap) / e["r"]
             i = (U - e["Ka"] * w) / e["R20"]
             return e["Kt"] * i - e["b"] * w - e["r"] * ref.tire_forces(kap, 0.0, fz[axle])[0]
+
         kap = brentq(g, -0.05, 0.05, xtol=1e-15)
         return ref.tire_forces(kap, 0.0, fz[axle])[0]
 
-    U = brentq(lambda U: 2 * wheel_state(U, "F") + 2 * wheel_state(U, "R") - resist, 40.0, 90.0,
-               xtol=1e-12)
+    U = brentq(lambda U: 2 * wheel_state(U, "F") + 2 * wheel_state(U, "R") - resist, 40.0, 90.0, xtol=1e-12)
     s = Me3Stepper(exported_fmus["Vehicle4WIDEV"], {"vx0": v, "thermalModel": 0.0}, rtol=1e-9)
     try:
         s.set(_u(U, U, U, U, 0.0))
@@ -242,12 +250,10 @@ def test_dyno_matches_independent_integration(exported_fmus):
     profile = [(0.3, 20.0), (1.0, 60.0), (1.5, 120.0), (2.0, 10.0)]
     names = ["i", "w", "Fx", "Fx_sensor", "w_roller", "R"]
     y = run(exported_fmus["ChassisDynamometer"], {}, [(t, {"U": U}) for t, U in profile], names)
-    _, out = ref.simulate(ref.DynoReference(), [(t, (U,)) for t, U in profile], DT,
-                          rtol=1e-10, atol=1e-10)
+    _, out = ref.simulate(ref.DynoReference(), [(t, (U,)) for t, U in profile], DT, rtol=1e-10, atol=1e-10)
     for k, name in enumerate(names):
         r = out[name]
-        np.testing.assert_allclose(y[:, k], r, rtol=1e-5, atol=1e-5 * (np.ptp(r) + 1e-3),
-                                   err_msg=name)
+        np.testing.assert_allclose(y[:, k], r, rtol=1e-5, atol=1e-5 * (np.ptp(r) + 1e-3), err_msg=name)
     # the sensor-derived force follows the true force once the sensor lag has passed
     assert np.ptp(out["Fx"]) > 100.0
     late = slice(int(0.1 / DT), None)
@@ -258,17 +264,13 @@ def test_dyno_load_torque_matches_independent_integration(exported_fmus):
     """The absorber torque T_load brakes the roller and is seen by the roller torque sensor."""
     profile = [(0.5, 60.0, 0.0), (1.0, 60.0, 80.0), (1.5, 60.0, -50.0), (2.0, 60.0, 0.0)]
     names = ["i", "w", "Fx", "Fx_sensor", "w_roller", "R"]
-    y = run(exported_fmus["ChassisDynamometer"], {},
-            [(t, {"U": U, "T_load": TL}) for t, U, TL in profile], names)
-    _, out = ref.simulate(ref.DynoReference(), [(t, (U, TL)) for t, U, TL in profile], DT,
-                          rtol=1e-10, atol=1e-10)
+    y = run(exported_fmus["ChassisDynamometer"], {}, [(t, {"U": U, "T_load": TL}) for t, U, TL in profile], names)
+    _, out = ref.simulate(ref.DynoReference(), [(t, (U, TL)) for t, U, TL in profile], DT, rtol=1e-10, atol=1e-10)
     for k, name in enumerate(names):
         r = out[name]
-        np.testing.assert_allclose(y[:, k], r, rtol=1e-5, atol=1e-5 * (np.ptp(r) + 1e-3),
-                                   err_msg=name)
+        np.testing.assert_allclose(y[:, k], r, rtol=1e-5, atol=1e-5 * (np.ptp(r) + 1e-3), err_msg=name)
     # braking the roller slows it relative to the run without load torque
-    _, free = ref.simulate(ref.DynoReference(), [(t, (U,)) for t, U, _ in profile], DT,
-                           rtol=1e-8, atol=1e-8)
+    _, free = ref.simulate(ref.DynoReference(), [(t, (U,)) for t, U, _ in profile], DT, rtol=1e-8, atol=1e-8)
     k1 = int(round(1.0 / DT))
     assert out["w_roller"][k1] < free["w_roller"][k1] - 0.1
     # the sensor-derived force still follows the true force (the sensor sees T_load too) once
@@ -287,14 +289,24 @@ def _edwm_varying_reference(U, Fx, start, t_end, R=0.25):
     (docs/plant.md section 1), sampled every DT."""
     from scipy.integrate import solve_ivp
 
-    p = {**ref.EDWM, "tStep": 1e9, "bStep": 1.0, "JStep": 1.0, "bSineAmp": 0.0, "JSineAmp": 0.0,
-         "sinePeriod": 10.0, **start}
+    p = {
+        **ref.EDWM,
+        "tStep": 1e9,
+        "bStep": 1.0,
+        "JStep": 1.0,
+        "bSineAmp": 0.0,
+        "JSineAmp": 0.0,
+        "sinePeriod": 10.0,
+        **start,
+    }
 
     def mech(t):
         s = np.sin(2 * np.pi * t / p["sinePeriod"])
         on = t >= p["tStep"]
-        return (p["b"] * (p["bStep"] if on else 1.0) * (1 + p["bSineAmp"] * s),
-                p["J"] * (p["JStep"] if on else 1.0) * (1 + p["JSineAmp"] * s))
+        return (
+            p["b"] * (p["bStep"] if on else 1.0) * (1 + p["bSineAmp"] * s),
+            p["J"] * (p["JStep"] if on else 1.0) * (1 + p["JSineAmp"] * s),
+        )
 
     def rhs(t, x):
         b, J = mech(t)
@@ -304,21 +316,29 @@ def _edwm_varying_reference(U, Fx, start, t_end, R=0.25):
     pieces, x0, t0 = [], [0.0, 0.0], 0.0
     for t1 in sorted({min(p["tStep"], t_end), t_end}):  # the step is a breakpoint of the integration
         k0, k1 = int(round(t0 / DT)), int(round(t1 / DT))
-        sol = solve_ivp(rhs, (t0, t1), x0, method="Radau", rtol=1e-11, atol=1e-11,
-                        t_eval=DT * np.arange(k0, k1 + 1))
+        sol = solve_ivp(rhs, (t0, t1), x0, method="Radau", rtol=1e-11, atol=1e-11, t_eval=DT * np.arange(k0, k1 + 1))
         pieces.append(sol.y.T if not pieces else sol.y.T[1:])
         x0, t0 = sol.y[:, -1], t1
     return np.vstack(pieces)[: n + 1]
 
 
-@pytest.mark.parametrize("start", [
-    {"tStep": 0.4, "bStep": 5.0, "JStep": 2.0},
-    {"bSineAmp": 0.5, "JSineAmp": 0.3, "sinePeriod": 0.3},
-], ids=["step", "periodic"])
+@pytest.mark.parametrize(
+    "start",
+    [
+        {"tStep": 0.4, "bStep": 5.0, "JStep": 2.0},
+        {"bSineAmp": 0.5, "JSineAmp": 0.3, "sinePeriod": 0.3},
+    ],
+    ids=["step", "periodic"],
+)
 def test_edwm_time_varying_drag_and_inertia_match_independent_integration(exported_fmus, start):
     """The tracking runs' step and periodic variation of b and J (thermal off: R = R20)."""
-    y = run(exported_fmus["ElectricDriveWheel"], {"thermal": 0.0, **start},
-            [(0.8, {"U": 100.0, "Fx": 150.0})], ["i", "w"], rtol=1e-10)
+    y = run(
+        exported_fmus["ElectricDriveWheel"],
+        {"thermal": 0.0, **start},
+        [(0.8, {"U": 100.0, "Fx": 150.0})],
+        ["i", "w"],
+        rtol=1e-10,
+    )
     r = _edwm_varying_reference(100.0, 150.0, start, 0.8)
     np.testing.assert_allclose(y, r, rtol=1e-5, atol=1e-6 * np.abs(r).max())
     # the variation matters: the constant-parameter model differs clearly
@@ -332,8 +352,7 @@ def test_dyno_passes_the_mechanical_variation_to_its_wheel(exported_fmus):
     names = ["w"]
     seg = [(0.6, {"U": 80.0})]
     base = run(exported_fmus["ChassisDynamometer"], {}, seg, names)
-    step = run(exported_fmus["ChassisDynamometer"], {"stepTime": 0.3, "wheelJStep": 3.0,
-                                                     "wheelBStep": 5.0}, seg, names)
+    step = run(exported_fmus["ChassisDynamometer"], {"stepTime": 0.3, "wheelJStep": 3.0, "wheelBStep": 5.0}, seg, names)
     k = int(round(0.3 / DT))
     np.testing.assert_allclose(step[:k], base[:k], rtol=1e-7, atol=1e-7)  # same until the step
     assert step[-1, 0] < base[-1, 0] - 0.1

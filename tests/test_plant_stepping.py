@@ -45,10 +45,20 @@ def _pack_casadi(dae, name: str, work: Path) -> Path:
     binary.parent.mkdir(parents=True)
     c_files = [work / Path(f).name for f in files if f.endswith(".c")]
     subprocess.run(
-        ["gcc", "-O2", "-shared", "-fPIC", "-fvisibility=hidden",
-         f"-I{Path(fmpy.__file__).parent / 'c-code'}", *map(str, c_files),
-         "-o", str(binary), "-lm"],
-        check=True, capture_output=True,
+        [
+            "gcc",
+            "-O2",
+            "-shared",
+            "-fPIC",
+            "-fvisibility=hidden",
+            f"-I{Path(fmpy.__file__).parent / 'c-code'}",
+            *map(str, c_files),
+            "-o",
+            str(binary),
+            "-lm",
+        ],
+        check=True,
+        capture_output=True,
     )
     fmu = work / f"{name}.fmu"
     with zipfile.ZipFile(fmu, "w") as zf:
@@ -113,14 +123,12 @@ def _zoh_reference(A, B, C, x0, u, dt):
     [("cvode", {"rtol": 1e-9}, 1e-6), ("rk4", {"substeps": 200}, 1e-7)],
     ids=["cvode", "rk4-200"],
 )
-def test_fmi3_me_stiff_linear_matches_matrix_exponential(casadi_fmu, tiny_map, solver, kwargs,
-                                                         atol):
+def test_fmi3_me_stiff_linear_matches_matrix_exponential(casadi_fmu, tiny_map, solver, kwargs, atol):
     dt = 1e-3
     u = np.random.default_rng(5).uniform(-100, 100, 200)  # a jump at every sample
     C = np.array([[1.0, 2.0], [1.0, 0.0]])
     ref = _zoh_reference(A_TINY, B_TINY, C, [1.0, 0.0], u, dt)
-    with Plant.from_fmu(casadi_fmu, signals=tiny_map, parameters={"a": A_TINY[0, 0]},
-                        solver=solver, **kwargs) as plant:
+    with Plant.from_fmu(casadi_fmu, signals=tiny_map, parameters={"a": A_TINY[0, 0]}, solver=solver, **kwargs) as plant:
         assert plant.fmi_version == "3.0" and plant.interface == "ModelExchange"
         plant.reset(0.0)
         got = []
@@ -137,8 +145,7 @@ def test_reset_restarts_from_the_start_values_and_parameters(casadi_fmu, tiny_ma
     u = np.linspace(-5, 5, 30)
     C = np.array([[1.0, 2.0], [1.0, 0.0]])
     ref = _zoh_reference(np.array([[-50.0, 0.0], [1.0, -1.0]]), B_TINY, C, [1.0, 0.0], u, 1e-3)
-    with Plant.from_fmu(casadi_fmu, signals=tiny_map, parameters={"a": -50.0},
-                        rtol=1e-10) as plant:
+    with Plant.from_fmu(casadi_fmu, signals=tiny_map, parameters={"a": -50.0}, rtol=1e-10) as plant:
         for t0 in (0.0, 2.5):
             plant.reset(t0)
             assert plant.time == t0
@@ -179,8 +186,10 @@ def test_from_fmu_argument_errors(casadi_fmu, tiny_map, tmp_path):
         Plant.from_fmu(casadi_fmu, signals=tiny_map, solver="ode45")
     with pytest.raises(FMUFileError, match="has no CoSimulation interface"):
         Plant.from_fmu(casadi_fmu, signals=tiny_map, interface="cs")
-    with pytest.raises(FMUFileError, match="solver 'cs' needs a Co-Simulation interface, and this "
-                                           "FMU has Model Exchange only; use solver 'cvode'"):
+    with pytest.raises(
+        FMUFileError,
+        match="solver 'cs' needs a Co-Simulation interface, and this FMU has Model Exchange only; use solver 'cvode'",
+    ):
         Plant.from_fmu(casadi_fmu, signals=tiny_map, solver="cs")
     with pytest.raises(ValueError, match="solver 'cs' integrates inside the FMU"):
         Plant.from_fmu(casadi_fmu, signals=tiny_map, solver="cs", interface="me")
@@ -212,16 +221,14 @@ def test_builtin_maps_are_the_identity_over_the_declared_signals():
         assert smap.input_signals == ins and smap.output_signals == outs
         assert all(b.signal == b.variable and b.is_identity for b in smap.inputs + smap.outputs)
     assert len(PLANT_SIGNALS["Vehicle4WIDEV"][1]) == 25
-    with pytest.raises(MappingError, match="no built-in signal map for model 'Vehicle'.*"
-                                           "Close matches: Vehicle4WIDEV"):
+    with pytest.raises(MappingError, match="no built-in signal map for model 'Vehicle'.*Close matches: Vehicle4WIDEV"):
         builtin_map("Vehicle")
 
 
 def test_mapping_file_errors_name_file_line_and_key(tmp_path):
     with pytest.raises(MappingFileError, match="mapping file not found: .*nope.toml"):
         load_mapping(tmp_path / "nope.toml")
-    with pytest.raises(MappingFileError,
-                       match=r"TOML syntax error in mapping file .*map.toml.*line 3"):
+    with pytest.raises(MappingFileError, match=r"TOML syntax error in mapping file .*map.toml.*line 3"):
         load_mapping(_write(tmp_path, '[inputs]\nU = "a"\nI = \n'))
     with pytest.raises(MappingFileError, match=r"unknown section\(s\) output; expected"):
         load_mapping(_write(tmp_path, '[output]\ni = "a"\n'))
@@ -231,23 +238,30 @@ def test_mapping_file_errors_name_file_line_and_key(tmp_path):
         load_mapping(_write(tmp_path, '[outputs]\nw = { variable = "hub.w", sign = -1 }\n'))
     with pytest.raises(MappingFileError, match="plant = 'EDWM' is not a testbench plant"):
         load_mapping(_write(tmp_path, '[fmu]\nplant = "EDWM"\n[outputs]\ni = "a"\n'))
-    with pytest.raises(MappingFileError, match=r"\[outputs\] w_FL is not an output signal of "
-                                               r"ElectricDriveWheel.*Close matches: w"):
-        load_mapping(_write(tmp_path, '[fmu]\nplant = "ElectricDriveWheel"\n'
-                                      '[outputs]\nw_FL = "hub.w"\n'))
+    with pytest.raises(
+        MappingFileError,
+        match=r"\[outputs\] w_FL is not an output signal of "
+        r"ElectricDriveWheel.*Close matches: w",
+    ):
+        load_mapping(_write(tmp_path, '[fmu]\nplant = "ElectricDriveWheel"\n[outputs]\nw_FL = "hub.w"\n'))
     with pytest.raises(MappingFileError, match="signal 'U' is mapped twice"):
         load_mapping(_write(tmp_path, '[inputs]\nU = "a"\n[outputs]\nU = "b"\n'))
 
 
 def test_mapping_file_scale_offset_and_missing_signals(tmp_path):
-    smap = load_mapping(_write(tmp_path, """
+    smap = load_mapping(
+        _write(
+            tmp_path,
+            """
         [fmu]
         plant = "ElectricDriveWheel"
         [inputs]
         U = "drive.v"
         [outputs]
         w = { variable = "hub.rpm", scale = 0.10471975511965977, offset = 0.0 }
-    """))
+    """,
+        )
+    )
     assert smap.plant_kind == "ElectricDriveWheel"
     assert smap.outputs[0].scale == pytest.approx(np.pi / 30)
     assert smap.missing_signals() == ("Fx", "i", "R")
@@ -279,11 +293,10 @@ def edwm_fmu() -> Path:
     return Path(exporter.ensure_fmu("ElectricDriveWheel"))
 
 
-@pytest.mark.parametrize("solver, kwargs, rtol", [("cvode", {"rtol": 1e-9}, 1e-6),
-                                                   ("rk4", {"substeps": 4}, 1e-6)],
-                         ids=["cvode", "rk4-4"])
-def test_edwm_fmu_with_constant_inputs_matches_the_linear_solution(edwm_fmu, solver, kwargs,
-                                                                   rtol):
+@pytest.mark.parametrize(
+    "solver, kwargs, rtol", [("cvode", {"rtol": 1e-9}, 1e-6), ("rk4", {"substeps": 4}, 1e-6)], ids=["cvode", "rk4-4"]
+)
+def test_edwm_fmu_with_constant_inputs_matches_the_linear_solution(edwm_fmu, solver, kwargs, rtol):
     # the EDWM with the winding temperature frozen (thermal = 0):
     #   L di/dt = U - R i - Ka w,   J dw/dt = Kt i - b w - r Fx
     p = dict(R20=0.25, L=1e-3, Ka=0.8, Kt=0.8, J=1.2, b=0.05, r=0.3)
@@ -295,8 +308,7 @@ def test_edwm_fmu_with_constant_inputs_matches_the_linear_solution(edwm_fmu, sol
     for _ in range(n):
         x = M[:2, :2] @ x + M[:2, 2:] @ np.array([U, Fx])
         ref.append(x.copy())
-    with Plant.from_fmu(edwm_fmu, parameters={**p, "thermal": 0.0}, solver=solver,
-                        **kwargs) as plant:
+    with Plant.from_fmu(edwm_fmu, parameters={**p, "thermal": 0.0}, solver=solver, **kwargs) as plant:
         assert plant.input_names == ("U", "Fx") and plant.output_names == ("i", "w", "R")
         plant.reset(0.0, inputs={"U": U, "Fx": Fx})
         got = []
@@ -325,14 +337,12 @@ def casadi_fmi2(casadi_fmu, tmp_path_factory) -> Path:
     [({"interface": "cs", "rtol": 1e-9}, 1e-6), ({"interface": "me", "rtol": 1e-9}, 1e-6)],
     ids=["co-simulation", "model-exchange"],
 )
-def test_fmi2_wrapper_of_a_casadi_fmu_matches_matrix_exponential(casadi_fmi2, tiny_map, options,
-                                                                 atol):
+def test_fmi2_wrapper_of_a_casadi_fmu_matches_matrix_exponential(casadi_fmi2, tiny_map, options, atol):
     dt = 1e-3
     u = np.random.default_rng(9).uniform(-100, 100, 200)
     C = np.array([[1.0, 2.0], [1.0, 0.0]])
     ref = _zoh_reference(A_TINY, B_TINY, C, [1.0, 0.0], u, dt)
-    with Plant.from_fmu(casadi_fmi2, signals=tiny_map, parameters={"a": A_TINY[0, 0]},
-                        **options) as plant:
+    with Plant.from_fmu(casadi_fmi2, signals=tiny_map, parameters={"a": A_TINY[0, 0]}, **options) as plant:
         assert plant.fmi_version == "2.0"
         plant.reset(0.0)
         got = []
@@ -377,15 +387,13 @@ def test_fmi2_wrapper_log_messages_are_formatted_whole(casadi_fmi2):
 
     messages: list[str] = []
     cb = fmi2CallbackFunctions()
-    cb.logger = fmi2CallbackLoggerTYPE(
-        lambda env, name, status, category, message: messages.append(message.decode()))
+    cb.logger = fmi2CallbackLoggerTYPE(lambda env, name, status, category, message: messages.append(message.decode()))
     cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
     cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
     addLoggerProxy(byref(cb))
     md = fmpy.read_model_description(str(casadi_fmi2))
     unzipped = fmpy.extract(str(casadi_fmi2))
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
-                    modelIdentifier=md.coSimulation.modelIdentifier)
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=md.coSimulation.modelIdentifier)
     try:
         fmu.instantiate(callbacks=cb, loggingOn=True)
         fmu.setupExperiment(startTime=0.0)
@@ -424,10 +432,8 @@ def test_fmi2_edwm_validates_and_links_only_libc_and_libm(edwm_fmi2, tmp_path):
         zf.extract("binaries/linux64/ElectricDriveWheel.so", tmp_path)
         assert "resources/fxbench.json" in zf.namelist()
     binary = tmp_path / "binaries/linux64/ElectricDriveWheel.so"
-    readelf = subprocess.run(["readelf", "-d", str(binary)], capture_output=True, text=True,
-                             check=True).stdout
-    needed = sorted(line.split("[")[1].rstrip("]")
-                    for line in readelf.splitlines() if "NEEDED" in line)
+    readelf = subprocess.run(["readelf", "-d", str(binary)], capture_output=True, text=True, check=True).stdout
+    needed = sorted(line.split("[")[1].rstrip("]") for line in readelf.splitlines() if "NEEDED" in line)
     assert needed == ["libc.so.6", "libm.so.6"]
 
 
@@ -443,8 +449,7 @@ def _edwm_reference(p, U, Fx, dt, n):
 
 
 @pytest.mark.slow
-def test_fmi2_edwm_co_simulation_matches_linear_solution_and_rebuilds_from_sources(edwm_fmi2,
-                                                                                  tmp_path):
+def test_fmi2_edwm_co_simulation_matches_linear_solution_and_rebuilds_from_sources(edwm_fmi2, tmp_path):
     p = dict(R20=0.25, L=1e-3, Ka=0.8, Kt=0.8, J=1.2, b=0.05, r=0.3)
     n, dt, Fx = 300, 1e-3, 120.0
     U = 40 + 10 * np.sign(np.sin(np.arange(n) * 0.1))  # square wave: a jump every 31 ms
@@ -454,13 +459,11 @@ def test_fmi2_edwm_co_simulation_matches_linear_solution_and_rebuilds_from_sourc
         for item in zin.infolist():
             if not item.filename.startswith("binaries/"):
                 zout.writestr(item, zin.read(item.filename))
-    subprocess.run([sys.executable, "-m", "fmpy", "compile", str(rebuilt)], check=True,
-                   capture_output=True)
+    subprocess.run([sys.executable, "-m", "fmpy", "compile", str(rebuilt)], check=True, capture_output=True)
     with zipfile.ZipFile(rebuilt) as zf:
         assert "binaries/linux64/ElectricDriveWheel.so" in zf.namelist()
     for fmu in (edwm_fmi2, rebuilt):
-        with Plant.from_fmu(fmu, parameters={**p, "thermal": 0.0}, interface="cs",
-                            rtol=1e-8) as plant:
+        with Plant.from_fmu(fmu, parameters={**p, "thermal": 0.0}, interface="cs", rtol=1e-8) as plant:
             plant.reset(0.0, inputs={"Fx": Fx})
             got = []
             for k in range(n):
@@ -548,8 +551,7 @@ def test_ensure_fmi2_builds_once_and_rebuilds_when_the_fmi3_fmu_changes(tmp_path
         assert plant.outputs()["i"] > 0.0
 
 
-@pytest.mark.parametrize("directional", [True, False],
-                         ids=["directional-derivatives", "difference-quotients"])
+@pytest.mark.parametrize("directional", [True, False], ids=["directional-derivatives", "difference-quotients"])
 def test_cvode_jacobian_of_the_edwm_is_the_analytic_one(edwm_fmu, directional):
     # at i = 0 the winding-temperature coupling vanishes: the Jacobian of (i, w, T) is
     #   [[-R/L, -Ka/L, 0], [Kt/J, -b/J, 0], [0, 0, -1/(Cth Rth)]]  (thermal model on)
@@ -562,9 +564,13 @@ def test_cvode_jacobian_of_the_edwm_is_the_analytic_one(edwm_fmu, directional):
         names = [d.variable.derivative.name for d in plant.model_description.derivatives]
         J = integ.jac_cache.copy()
     order = [names.index(n) for n in ("i", "w", "T")]
-    want = np.array([[-p["R20"] / p["L"], -p["Ka"] / p["L"], 0.0],
-                     [p["Kt"] / p["J"], -p["b"] / p["J"], 0.0],
-                     [0.0, 0.0, -1.0 / (p["Cth"] * p["Rth"])]])
+    want = np.array(
+        [
+            [-p["R20"] / p["L"], -p["Ka"] / p["L"], 0.0],
+            [p["Kt"] / p["J"], -p["b"] / p["J"], 0.0],
+            [0.0, 0.0, -1.0 / (p["Cth"] * p["Rth"])],
+        ]
+    )
     np.testing.assert_allclose(J[np.ix_(order, order)], want, rtol=1e-6, atol=1e-6)
 
 
@@ -578,8 +584,11 @@ def _ball_height(t: float, h0: float = 1.0, g: float = 9.81, e: float = 0.8) -> 
     return v * (t - t0) - 0.5 * g * (t - t0) ** 2
 
 
-@pytest.mark.parametrize("fmi2, interface", [(False, None), (True, "cs"), (True, "me")],
-                         ids=["fmi3-me-cvode", "fmi2-cs-wrapper", "fmi2-me-cvode"])
+@pytest.mark.parametrize(
+    "fmi2, interface",
+    [(False, None), (True, "cs"), (True, "me")],
+    ids=["fmi3-me-cvode", "fmi2-cs-wrapper", "fmi2-me-cvode"],
+)
 def test_state_events_of_a_casadi_fmu_in_every_path(casadi_ball, tmp_path, fmi2, interface):
     from testbench.exporter.fmi2 import fmi3_to_fmi2
 

@@ -108,8 +108,11 @@ CONFIG = """
     timeout_s = 0.3
 """
 
-FAULTS = {"raiser": "RuntimeError: boom", "nonfinite": "non-finite Fx estimate",
-          "sleeper": "took longer than timeout_s = 0.3 s"}
+FAULTS = {
+    "raiser": "RuntimeError: boom",
+    "nonfinite": "non-finite Fx estimate",
+    "sleeper": "took longer than timeout_s = 0.3 s",
+}
 
 
 def _package(root: Path) -> Path:
@@ -148,8 +151,13 @@ def test_a_constant_zero_plugin_scores_the_mean_absolute_force_of_the_scored_sam
         manoeuvre, case = cell.split("__")
         for w in wheels:
             want = float(np.mean(np.abs(tr[f"fx_true_{w}"].to_numpy()[scored])))
-            row = m[(m.manoeuvre == manoeuvre) & (m.case == case) & (m.method == "zero")
-                    & (m.wheel == w) & (m.metric == "mae")]
+            row = m[
+                (m.manoeuvre == manoeuvre)
+                & (m.case == case)
+                & (m.method == "zero")
+                & (m.wheel == w)
+                & (m.metric == "mae")
+            ]
             assert row.value.item() == want  # exactly: |0 - F| is |F|
             assert np.all(tr[f"fx_zero_{w}"].to_numpy() == 0.0)
 
@@ -189,8 +197,9 @@ def test_a_hanging_plugin_is_stopped_in_a_worker_process_too(tmp_path):
     import json
 
     _package(tmp_path)
-    text = CONFIG.split("[estimators.zero]")[0].replace('manoeuvres = ["pl_dyno", "pl_turn"]',
-                                                        'manoeuvres = ["pl_turn"]')
+    text = CONFIG.split("[estimators.zero]")[0].replace(
+        'manoeuvres = ["pl_dyno", "pl_turn"]', 'manoeuvres = ["pl_turn"]'
+    )
     text = text.replace('cases = ["clean", "noise"]', 'cases = ["clean"]')
     text += textwrap.dedent("""
         [estimators.sleeper]
@@ -199,8 +208,9 @@ def test_a_hanging_plugin_is_stopped_in_a_worker_process_too(tmp_path):
         options = { mode = "sleep", w_above = 40.0 }
         timeout_s = 0.3
     """)
-    run_dir = run_campaign(load_config(_campaign(tmp_path, text)), reports_dir=tmp_path / "reports",
-                           jobs=2, progress=False)
+    run_dir = run_campaign(
+        load_config(_campaign(tmp_path, text)), reports_dir=tmp_path / "reports", jobs=2, progress=False
+    )
     st = json.loads((run_dir / "cells" / "pl_turn__clean" / "status.json").read_text())
     assert st["state"] == "done"
     for w in WHEELS:
@@ -264,22 +274,29 @@ def _problems(tmp_path: Path, table: str) -> str:
     return str(err.value)
 
 
-@pytest.mark.parametrize("table, words", [
-    ('[estimators.a]\nclass = "nosuchmodule:X"\npath = "../plugins"\n', "cannot import module 'nosuchmodule'"),
-    ('[estimators.a]\nclass = "userobs:Zer"\npath = "../plugins"\n', "has no attribute 'Zer'"),
-    ('[estimators.a]\nclass = "userobs"\npath = "../plugins"\n', "must be 'module:attribute'"),
-    ('[estimators.a]\nclass = "userobs:PACKAGE_NOT"\npath = "../nowhere"\n', "does not exist"),
-    ('[estimators.a]\nclass = "userobs:MeanForce"\npath = "../plugins"\noptions = { gain = 1.0 }\n',
-     "must accept the keywords Ts, params and the options ['gain']"),
-    ('[estimators.a]\nclass = "userobs:Zero"\npath = "../plugins"\noptions = { Ts = 1.0 }\n',
-     "are given by the testbench"),
-    ('[estimators.a]\nclass = "userobs:time"\npath = "../plugins"\n', "is not a class"),
-    ('[estimators.a]\nclass = "userobs:NoUpdate"\npath = "../plugins"\n', "has no method update"),
-    ('[estimators.pio_model]\nclass = "userobs:Zero"\npath = "../plugins"\n', "already a method"),
-    ('[estimators.a]\nklass = "userobs:Zero"\n', "unknown key(s) ['klass']"),
-    ('[estimators.a]\nclass = "userobs:Zero"\npath = "../plugins"\ntimeout_s = 0\n', "timeout_s"),
-    ('[estimators.a]\nentry_point = "no-such-entry"\n', "no entry point 'no-such-entry'"),
-])
+@pytest.mark.parametrize(
+    "table, words",
+    [
+        ('[estimators.a]\nclass = "nosuchmodule:X"\npath = "../plugins"\n', "cannot import module 'nosuchmodule'"),
+        ('[estimators.a]\nclass = "userobs:Zer"\npath = "../plugins"\n', "has no attribute 'Zer'"),
+        ('[estimators.a]\nclass = "userobs"\npath = "../plugins"\n', "must be 'module:attribute'"),
+        ('[estimators.a]\nclass = "userobs:PACKAGE_NOT"\npath = "../nowhere"\n', "does not exist"),
+        (
+            '[estimators.a]\nclass = "userobs:MeanForce"\npath = "../plugins"\noptions = { gain = 1.0 }\n',
+            "must accept the keywords Ts, params and the options ['gain']",
+        ),
+        (
+            '[estimators.a]\nclass = "userobs:Zero"\npath = "../plugins"\noptions = { Ts = 1.0 }\n',
+            "are given by the testbench",
+        ),
+        ('[estimators.a]\nclass = "userobs:time"\npath = "../plugins"\n', "is not a class"),
+        ('[estimators.a]\nclass = "userobs:NoUpdate"\npath = "../plugins"\n', "has no method update"),
+        ('[estimators.pio_model]\nclass = "userobs:Zero"\npath = "../plugins"\n', "already a method"),
+        ('[estimators.a]\nklass = "userobs:Zero"\n', "unknown key(s) ['klass']"),
+        ('[estimators.a]\nclass = "userobs:Zero"\npath = "../plugins"\ntimeout_s = 0\n', "timeout_s"),
+        ('[estimators.a]\nentry_point = "no-such-entry"\n', "no entry point 'no-such-entry'"),
+    ],
+)
 def test_the_table_is_checked_before_any_cell_naming_the_plugin(tmp_path, table, words):
     msg = _problems(tmp_path, table)
     assert "[estimators." in msg and words in msg, msg
@@ -287,27 +304,37 @@ def test_the_table_is_checked_before_any_cell_naming_the_plugin(tmp_path, table,
 
 def test_a_bad_search_space_is_named_with_its_plugin_and_knob(tmp_path):
     (tmp_path / "plugins").mkdir()
-    (tmp_path / "plugins" / "spaced.py").write_text(textwrap.dedent('''
+    (tmp_path / "plugins" / "spaced.py").write_text(
+        textwrap.dedent("""
         class Obs:
             search_space = {"gain": {"low": 0.0, "high": 1.0, "scale": "log"}}
             def __init__(self, Ts, params, gain=1.0): pass
             def update(self, U, i, w): return 0.0
-    '''))
-    path = _campaign(tmp_path, CONFIG.split("[estimators.zero]")[0]
-                     + '[estimators.spaced]\nclass = "spaced:Obs"\npath = "../plugins"\n')
-    with pytest.raises(ConfigError, match=r"\[estimators.spaced\].search_space\['gain'\]: a log "
-                                          r"scale needs low > 0"):
+    """)
+    )
+    path = _campaign(
+        tmp_path,
+        CONFIG.split("[estimators.zero]")[0] + '[estimators.spaced]\nclass = "spaced:Obs"\npath = "../plugins"\n',
+    )
+    with pytest.raises(
+        ConfigError,
+        match=r"\[estimators.spaced\].search_space\['gain'\]: a log "
+        r"scale needs low > 0",
+    ):
         load_config(path)
 
 
-@pytest.mark.parametrize("space, words", [
-    ({"k": {"low": 1.0, "high": 1.0}}, "low < high"),
-    ({"k": {"low": 1.0, "high": 2.0, "scale": "cubic"}}, "'log' or 'linear'"),
-    ({"k": {"low": 1.0, "high": 2.0, "step": 1}}, "unknown key(s) ['step']"),
-    ({"k": {"low": 1.2, "high": 1.8, "integer": True}}, "no integer between"),
-    ({"k": {"low": "a", "high": 2.0}}, "expected a finite number"),
-    ([1, 2], "expected a mapping"),
-])
+@pytest.mark.parametrize(
+    "space, words",
+    [
+        ({"k": {"low": 1.0, "high": 1.0}}, "low < high"),
+        ({"k": {"low": 1.0, "high": 2.0, "scale": "cubic"}}, "'log' or 'linear'"),
+        ({"k": {"low": 1.0, "high": 2.0, "step": 1}}, "unknown key(s) ['step']"),
+        ({"k": {"low": 1.2, "high": 1.8, "integer": True}}, "no integer between"),
+        ({"k": {"low": "a", "high": 2.0}}, "expected a finite number"),
+        ([1, 2], "expected a mapping"),
+    ],
+)
 def test_search_space_checks(space, words):
     with pytest.raises(PluginError) as err:
         check_search_space(space, "plug-in 'p'")
@@ -318,19 +345,30 @@ def test_the_search_space_is_exposed_for_the_tuner(tmp_path):
     _package(tmp_path)
     cfg = load_config(_campaign(tmp_path, CONFIG))
     assert plugin_search_space("raiser", cfg.plugins) == {
-        "gain": {"low": 0.1, "high": 10.0, "scale": "log", "integer": False}}
+        "gain": {"low": 0.1, "high": 10.0, "scale": "log", "integer": False}
+    }
     assert plugin_search_space("zero", cfg.plugins) == {}
     with pytest.raises(PluginError, match="not a plug-in"):
         plugin_search_space("pio_model", cfg.plugins)
     assert cfg.methods == ("pio_model", "zero", "meanforce", "raiser", "nonfinite", "sleeper")
     assert cfg.tuning_spec("sleeper") == {
         "space": {"gain": {"low": 0.1, "high": 10.0, "scale": "log", "integer": False}},
-        "fixed": {"mode": "sleep", "w_above": 40.0}}
+        "fixed": {"mode": "sleep", "w_above": 40.0},
+    }
     assert cfg.tuning_spec("zero") == {"space": {}, "fixed": {}}
-    fixed_gain = load_config(_campaign(tmp_path, CONFIG.replace(
-        'options = { mode = "sleep", w_above = 40.0 }', 'options = { mode = "sleep", w_above = 40.0, gain = 2.0 }')))
+    fixed_gain = load_config(
+        _campaign(
+            tmp_path,
+            CONFIG.replace(
+                'options = { mode = "sleep", w_above = 40.0 }',
+                'options = { mode = "sleep", w_above = 40.0, gain = 2.0 }',
+            ),
+        )
+    )
     assert fixed_gain.tuning_spec("sleeper") == {  # an option fixes a knob: not searched
-        "space": {}, "fixed": {"mode": "sleep", "w_above": 40.0, "gain": 2.0}}
+        "space": {},
+        "fixed": {"mode": "sleep", "w_above": 40.0, "gain": 2.0},
+    }
 
 
 LEVEL = '''
@@ -352,10 +390,13 @@ def test_the_tuner_searches_a_plugins_space_with_the_campaigns_budget(tmp_path):
 
     (tmp_path / "plugins").mkdir()
     (tmp_path / "plugins" / "level.py").write_text(textwrap.dedent(LEVEL))
-    text = (CONFIG.split("[estimators.zero]")[0].replace("budget = 1", "budget = 24")
-            .replace('manoeuvres = ["pl_dyno", "pl_turn"]', 'manoeuvres = ["pl_dyno"]')
-            .replace('cases = ["clean", "noise"]', 'cases = ["clean"]')
-            + '[estimators.level]\nclass = "level:Level"\npath = "../plugins"\n')
+    text = (
+        CONFIG.split("[estimators.zero]")[0]
+        .replace("budget = 1", "budget = 24")
+        .replace('manoeuvres = ["pl_dyno", "pl_turn"]', 'manoeuvres = ["pl_dyno"]')
+        .replace('cases = ["clean", "noise"]', 'cases = ["clean"]')
+        + '[estimators.level]\nclass = "level:Level"\npath = "../plugins"\n'
+    )
     cfg = load_config(_campaign(tmp_path, text))
     run_dir = run_campaign(cfg, reports_dir=tmp_path / "reports", jobs=1, progress=False)
     tuning = json.loads((run_dir / "cells" / "pl_ident__clean" / "tuning.json").read_text())
@@ -431,8 +472,9 @@ def test_fxbench_run_refuses_a_bad_plugin_table_before_the_first_cell(tmp_path, 
     from testbench.cli import main as fxbench
 
     _package(tmp_path)
-    path = _campaign(tmp_path, CONFIG.split("[estimators.zero]")[0]
-                     + '[estimators.a]\nclass = "userobs:Zer"\npath = "../plugins"\n')
+    path = _campaign(
+        tmp_path, CONFIG.split("[estimators.zero]")[0] + '[estimators.a]\nclass = "userobs:Zer"\npath = "../plugins"\n'
+    )
     code = fxbench(["run", str(path), "--reports-dir", str(tmp_path / "reports"), "--no-progress"])
     err = capsys.readouterr().err
     assert code == 2 and "[estimators.a]" in err and "has no attribute 'Zer'" in err
@@ -441,15 +483,20 @@ def test_fxbench_run_refuses_a_bad_plugin_table_before_the_first_cell(tmp_path, 
 
 def test_a_plugins_eigenvalues_are_taken_when_it_gives_two(tmp_path):
     (tmp_path / "plugins").mkdir()
-    (tmp_path / "plugins" / "eig.py").write_text(textwrap.dedent('''
+    (tmp_path / "plugins" / "eig.py").write_text(
+        textwrap.dedent("""
         class Two:
             def __init__(self, Ts, params, n=2): self.n = n
             def update(self, U, i, w): return 0.0
             def eigenvalues(self): return [0.9, 0.5][: self.n]
         class Broken(Two):
             def eigenvalues(self): raise RuntimeError("no model")
-    '''))
-    path = _campaign(tmp_path, CONFIG.split("[estimators.zero]")[0] + textwrap.dedent('''
+    """)
+    )
+    path = _campaign(
+        tmp_path,
+        CONFIG.split("[estimators.zero]")[0]
+        + textwrap.dedent("""
         [estimators.two]
         class = "eig:Two"
         path = "../plugins"
@@ -460,7 +507,8 @@ def test_a_plugins_eigenvalues_are_taken_when_it_gives_two(tmp_path):
         [estimators.broken]
         class = "eig:Broken"
         path = "../plugins"
-    '''))
+    """),
+    )
     cfg = load_config(path)
     with plugin_context(cfg.plugins, None):
         np.testing.assert_array_equal(build_plugin("two", 1e-3, EDWMParams(), {}).eigenvalues(), [0.9, 0.5])

@@ -60,16 +60,14 @@ def write_log(path: Path, frame: pd.DataFrame, units: dict[str, str] | None = No
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        fields = [pa.field(c, pa.float64(), metadata={"unit": units[c]} if c in units else None)
-                  for c in frame.columns]
+        fields = [pa.field(c, pa.float64(), metadata={"unit": units[c]} if c in units else None) for c in frame.columns]
         pq.write_table(pa.Table.from_pandas(frame, schema=pa.schema(fields), preserve_index=False), path)
     else:
         from asammdf import MDF, Signal
 
         t = frame["t"].to_numpy()
         mdf = MDF(version="4.10")
-        mdf.append([Signal(frame[c].to_numpy(), t, name=c, unit=units.get(c, ""))
-                    for c in frame.columns if c != "t"])
+        mdf.append([Signal(frame[c].to_numpy(), t, name=c, unit=units.get(c, "")) for c in frame.columns if c != "t"])
         mdf.save(path, overwrite=True)
     return path
 
@@ -89,7 +87,8 @@ def cell_log(traces: pd.DataFrame, wheels=WHEELS, reference=WHEELS) -> tuple[pd.
 
 
 def scenario_text(name: str, file: str, time: str, channels: str, extra: str = "") -> str:
-    return textwrap.dedent(f"""
+    return (
+        textwrap.dedent(f"""
         [scenario]
         name = "{name}"
         kind = "recorded"
@@ -102,12 +101,15 @@ def scenario_text(name: str, file: str, time: str, channels: str, extra: str = "
         file = "{file}"
         time = "{time}"
         [recorded.channels]
-    """) + textwrap.dedent(channels) + textwrap.dedent("""
+    """)
+        + textwrap.dedent(channels)
+        + textwrap.dedent("""
         [disturbance_reference]
         U = 50.0
         i = 30.0
         w = 50.0
     """)
+    )
 
 
 def channel_lines(wheels=WHEELS, reference=WHEELS) -> str:
@@ -118,8 +120,9 @@ def channel_lines(wheels=WHEELS, reference=WHEELS) -> str:
 @pytest.fixture(scope="module")
 def simulated(tmp_path_factory):
     root = tmp_path_factory.mktemp("recorded_sim")
-    tiny_scenarios.write_scenarios(root, {"rc_ident": tiny_scenarios.identification("rc_ident"),
-                                          "rc_turn": tiny_scenarios.jturn("rc_turn")})
+    tiny_scenarios.write_scenarios(
+        root, {"rc_ident": tiny_scenarios.identification("rc_ident"), "rc_turn": tiny_scenarios.jturn("rc_turn")}
+    )
     (root / "c.toml").write_text(textwrap.dedent(CONFIG))
     run = run_campaign(load_config(root / "c.toml"), reports_dir=root / "reports", jobs=1, progress=False)
     return run, pd.read_parquet(run / "cells" / "rc_turn__clean" / "traces.parquet")
@@ -159,8 +162,7 @@ def test_a_faster_log_is_decimated_to_the_campaign_sample_time(simulated, tmp_pa
         fine[c] = np.interp(fine["t"], frame["t"], x)
         fine.loc[::2, c] = x  # the replayed samples are the cell's, bit for bit
     write_log(tmp_path / "scenarios" / "logs" / "fine.mf4", fine, units)
-    replayed = _replayed(tmp_path, scenario_text("rc_turn", "logs/fine.mf4", "time", channel_lines(),
-                                                 "dt = 0.001"))
+    replayed = _replayed(tmp_path, scenario_text("rc_turn", "logs/fine.mf4", "time", channel_lines(), "dt = 0.001"))
     want, got = _turn_metrics(run), _turn_metrics(replayed)
     assert float(((got - want).abs() / want.abs()).max()) <= 1e-9
 
@@ -171,8 +173,7 @@ def test_a_subset_of_wheels_is_scored_where_the_log_has_a_reference(simulated, t
     run, traces = simulated
     frame, units = cell_log(traces, wheels=("FL", "RR"), reference=("FL",))
     write_log(tmp_path / "scenarios" / "logs" / "two.csv", frame, units)
-    replayed = _replayed(tmp_path, scenario_text("rc_turn", "logs/two.csv", "t",
-                                                 channel_lines(("FL", "RR"), ("FL",))))
+    replayed = _replayed(tmp_path, scenario_text("rc_turn", "logs/two.csv", "t", channel_lines(("FL", "RR"), ("FL",))))
     got = _turn_metrics(replayed)
     assert set(got.index.get_level_values("wheel")) == {"FL", "mean"}
     want = _turn_metrics(run)
@@ -190,8 +191,7 @@ def test_a_log_without_reference_gives_estimates_without_metrics(simulated, tmp_
     run, traces = simulated
     frame, units = cell_log(traces, reference=())
     write_log(tmp_path / "scenarios" / "logs" / "noref.parquet", frame, units)
-    replayed = _replayed(tmp_path, scenario_text("rc_turn", "logs/noref.parquet", "t",
-                                                 channel_lines(reference=())))
+    replayed = _replayed(tmp_path, scenario_text("rc_turn", "logs/noref.parquet", "t", channel_lines(reference=())))
     assert _turn_metrics(replayed).empty
     tr = pd.read_parquet(replayed / "cells" / "rc_turn__clean" / "traces.parquet")
     ref = pd.read_parquet(run / "cells" / "rc_turn__clean" / "traces.parquet")
@@ -207,8 +207,15 @@ def good(simulated):
     return cell_log(simulated[1])
 
 
-def _error(tmp_path: Path, frame: pd.DataFrame, units: dict, suffix: str = ".csv",
-           channels: str | None = None, extra: str = "", time: str = "t") -> str:
+def _error(
+    tmp_path: Path,
+    frame: pd.DataFrame,
+    units: dict,
+    suffix: str = ".csv",
+    channels: str | None = None,
+    extra: str = "",
+    time: str = "t",
+) -> str:
     log = write_log(tmp_path / "logs" / f"log{suffix}", frame, units) if frame is not None else None
     name = f"log{suffix}" if log is not None else f"log{suffix}"
     path = tmp_path / "bad.toml"
@@ -272,7 +279,9 @@ def test_a_unit_that_does_not_match_is_refused(tmp_path, good, suffix, time):
 def test_a_declared_unit_converts_with_its_scale_and_is_checked(tmp_path, good):
     frame, units = good
     rpm = frame.assign(w_FL=frame["w_FL"] * 60 / (2 * np.pi))
-    lines = channel_lines().replace('w_FL = "w_FL"', 'w_FL = { channel = "w_FL", scale = 0.10471975511965977, unit = "rpm" }')
+    lines = channel_lines().replace(
+        'w_FL = "w_FL"', 'w_FL = { channel = "w_FL", scale = 0.10471975511965977, unit = "rpm" }'
+    )
     write_log(tmp_path / "logs" / "log.mf4", rpm, dict(units, w_FL="rpm"))
     path = tmp_path / "ok.toml"
     path.write_text(scenario_text("ok", "logs/log.mf4", "time", lines))
@@ -282,8 +291,10 @@ def test_a_declared_unit_converts_with_its_scale_and_is_checked(tmp_path, good):
     assert "has unit '1/min' in the file, not the 'rpm' its entry declares" in msg
 
 
-@pytest.mark.parametrize("suffix, content", [(".mf4", b"not an MDF file at all" * 10),
-                                             (".parquet", b"PAR1 broken"), (".csv", b"\x00\x01\x02")])
+@pytest.mark.parametrize(
+    "suffix, content",
+    [(".mf4", b"not an MDF file at all" * 10), (".parquet", b"PAR1 broken"), (".csv", b"\x00\x01\x02")],
+)
 def test_an_unreadable_file_is_named(tmp_path, suffix, content):
     (tmp_path / "logs").mkdir()
     (tmp_path / "logs" / f"log{suffix}").write_bytes(content)
@@ -298,11 +309,14 @@ def test_a_missing_file_or_unknown_format_is_named(tmp_path, good):
     assert "unknown log format '.txt'" in msg
 
 
-@pytest.mark.parametrize("channels, words", [
-    ('U_FX = "U_FL"\n', "[recorded.channels].U_FX: unknown testbench signal; did you mean"),
-    ('U_FL = "U_FL"\nw_FL = "w_FL"\n', "wheel FL needs U_FL, i_FL and w_FL; missing ['i_FL']"),
-    ('U_FL = { chan = "U_FL" }\n', "expected a channel name or"),
-])
+@pytest.mark.parametrize(
+    "channels, words",
+    [
+        ('U_FX = "U_FL"\n', "[recorded.channels].U_FX: unknown testbench signal; did you mean"),
+        ('U_FL = "U_FL"\nw_FL = "w_FL"\n', "wheel FL needs U_FL, i_FL and w_FL; missing ['i_FL']"),
+        ('U_FL = { chan = "U_FL" }\n', "expected a channel name or"),
+    ],
+)
 def test_the_channel_table_is_checked(tmp_path, good, channels, words):
     frame, units = good
     assert words in _error(tmp_path, frame, units, channels=channels)
@@ -313,7 +327,8 @@ def test_a_bad_log_stops_the_campaign_before_the_first_cell(tmp_path, good):
     tiny_scenarios.write_scenarios(tmp_path, {"rc_ident": tiny_scenarios.identification("rc_ident")})
     write_log(tmp_path / "scenarios" / "logs" / "turn.csv", frame.rename(columns={"U_FL": "Ufl"}), units)
     (tmp_path / "scenarios" / "rc_turn.toml").write_text(
-        scenario_text("rc_turn", "logs/turn.csv", "t", channel_lines()))
+        scenario_text("rc_turn", "logs/turn.csv", "t", channel_lines())
+    )
     (tmp_path / "c.toml").write_text(textwrap.dedent(CONFIG))
     with pytest.raises(ConfigError, match=r"turn.csv: no channel 'U_FL'"):
         load_config(tmp_path / "c.toml")
@@ -351,17 +366,24 @@ def _dyno_log_scenario(name: str, file: str, seed: int, role: str, refs: str) ->
 
 
 def _dyno_log(traces: pd.DataFrame, force: str) -> tuple[pd.DataFrame, dict[str, str]]:
-    frame = pd.DataFrame({"t": traces["t"], "U": traces["U_FL"], "i": traces["i_FL"],
-                          "w": traces["w_FL"], "Fx": traces[force], "R": traces["R_FL"],
-                          "run": traces["segment"].astype(float)})
+    frame = pd.DataFrame(
+        {
+            "t": traces["t"],
+            "U": traces["U_FL"],
+            "i": traces["i_FL"],
+            "w": traces["w_FL"],
+            "Fx": traces[force],
+            "R": traces["R_FL"],
+            "run": traces["segment"].astype(float),
+        }
+    )
     return frame, {"U": "V", "i": "A", "w": "rad/s", "Fx": "N", "R": "Ohm"}
 
 
 @pytest.fixture(scope="module")
 def dyno_sim(tmp_path_factory):
     root = tmp_path_factory.mktemp("recorded_dyno")
-    tiny_scenarios.write_scenarios(root, {"rc_ident": tiny_scenarios.identification("rc_ident"),
-                                          "rc_dyno": DYNO})
+    tiny_scenarios.write_scenarios(root, {"rc_ident": tiny_scenarios.identification("rc_ident"), "rc_dyno": DYNO})
     (root / "c.toml").write_text(textwrap.dedent(DYNO_CONFIG))
     return run_campaign(load_config(root / "c.toml"), reports_dir=root / "reports", jobs=1, progress=False)
 
@@ -381,10 +403,15 @@ def test_a_log_of_several_runs_replays_run_by_run(dyno_sim, tmp_path):
     traces = pd.read_parquet(dyno_sim / "cells" / "rc_dyno__clean" / "traces.parquet")
     frame, units = _dyno_log(traces, "fx_true_FL")
     write_log(tmp_path / "scenarios" / "logs" / "dyno.mf4", frame, units)
-    replayed = _run_with(tmp_path, {
-        "rc_ident": tiny_scenarios.identification("rc_ident"),
-        "rc_dyno": _dyno_log_scenario("rc_dyno", "logs/dyno.mf4", 22, "validation",
-                                      "U = 60.0\ni = 40.0\nw = 60.0\n")})
+    replayed = _run_with(
+        tmp_path,
+        {
+            "rc_ident": tiny_scenarios.identification("rc_ident"),
+            "rc_dyno": _dyno_log_scenario(
+                "rc_dyno", "logs/dyno.mf4", 22, "validation", "U = 60.0\ni = 40.0\nw = 60.0\n"
+            ),
+        },
+    )
     want, got = _all_metrics(dyno_sim), _all_metrics(replayed)
     assert list(got.index) == list(want.index)
     assert float(((got - want).abs() / want.abs()).max()) <= 1e-9
@@ -398,10 +425,15 @@ def test_a_dynamometer_log_serves_as_the_identification_run(dyno_sim, tmp_path):
     traces = pd.read_parquet(dyno_sim / "cells" / "rc_ident__clean" / "traces.parquet")
     frame, units = _dyno_log(traces, "fx_meas_FL")  # the force the identifiers were given
     write_log(tmp_path / "scenarios" / "logs" / "ident.mf4", frame, units)
-    replayed = _run_with(tmp_path, {
-        "rc_ident": _dyno_log_scenario("rc_ident", "logs/ident.mf4", 11, "identification",
-                                       "U = 60.0\ni = 40.0\nw = 60.0\nFx = 100.0\n"),
-        "rc_dyno": DYNO})
+    replayed = _run_with(
+        tmp_path,
+        {
+            "rc_ident": _dyno_log_scenario(
+                "rc_ident", "logs/ident.mf4", 11, "identification", "U = 60.0\ni = 40.0\nw = 60.0\nFx = 100.0\n"
+            ),
+            "rc_dyno": DYNO,
+        },
+    )
     want, got = _all_metrics(dyno_sim), _all_metrics(replayed)
     assert list(got.index) == list(want.index)  # eig_err of the identification cells included
     assert "eig_err" in set(got.index.get_level_values("metric"))
@@ -412,21 +444,31 @@ def test_a_dynamometer_log_serves_as_the_identification_run(dyno_sim, tmp_path):
         assert {m: t["scores"] for m, t in a.items()} == {m: t["scores"] for m, t in b.items()}
 
 
-@pytest.mark.parametrize("edit, words", [
-    (lambda t: t.replace('run = "run"\n', ""), "an identification log needs >= 2 runs"),
-    (lambda t: t.replace('fx_ref_FL = "Fx"\n', ""), "needs the measured force fx_ref_FL"),
-    (lambda t: t.replace("Fx = 100.0\n", ""), "[disturbance_reference]: missing key 'Fx'"),
-    (lambda t: t.replace('plant = "ChassisDynamometer"', 'plant = "Vehicle4WIDEV"'),
-     "an identification log is a dynamometer run"),
-    (lambda t: t.replace('role = "identification"', 'role = "training"'), "[recorded].role: expected one of"),
-])
+@pytest.mark.parametrize(
+    "edit, words",
+    [
+        (lambda t: t.replace('run = "run"\n', ""), "an identification log needs >= 2 runs"),
+        (lambda t: t.replace('fx_ref_FL = "Fx"\n', ""), "needs the measured force fx_ref_FL"),
+        (lambda t: t.replace("Fx = 100.0\n", ""), "[disturbance_reference]: missing key 'Fx'"),
+        (
+            lambda t: t.replace('plant = "ChassisDynamometer"', 'plant = "Vehicle4WIDEV"'),
+            "an identification log is a dynamometer run",
+        ),
+        (lambda t: t.replace('role = "identification"', 'role = "training"'), "[recorded].role: expected one of"),
+    ],
+)
 def test_an_identification_log_is_checked(dyno_sim, tmp_path, edit, words):
     traces = pd.read_parquet(dyno_sim / "cells" / "rc_ident__clean" / "traces.parquet")
     frame, units = _dyno_log(traces, "fx_meas_FL")
     write_log(tmp_path / "logs" / "ident.mf4", frame, units)
     path = tmp_path / "ident.toml"
-    path.write_text(edit(_dyno_log_scenario("ident", "logs/ident.mf4", 11, "identification",
-                                            "U = 60.0\ni = 40.0\nw = 60.0\nFx = 100.0\n")))
+    path.write_text(
+        edit(
+            _dyno_log_scenario(
+                "ident", "logs/ident.mf4", 11, "identification", "U = 60.0\ni = 40.0\nw = 60.0\nFx = 100.0\n"
+            )
+        )
+    )
     with pytest.raises(ScenarioError) as err:
         parse_scenario(path)
     assert words in str(err.value), str(err.value)
@@ -441,10 +483,10 @@ def test_fxbench_run_refuses_a_bad_log_before_the_first_cell(tmp_path, good, cap
     tiny_scenarios.write_scenarios(tmp_path, {"rc_ident": tiny_scenarios.identification("rc_ident")})
     write_log(tmp_path / "scenarios" / "logs" / "turn.mf4", frame.assign(t=t), units)
     (tmp_path / "scenarios" / "rc_turn.toml").write_text(
-        scenario_text("rc_turn", "logs/turn.mf4", "time", channel_lines()))
+        scenario_text("rc_turn", "logs/turn.mf4", "time", channel_lines())
+    )
     (tmp_path / "c.toml").write_text(textwrap.dedent(CONFIG))
-    code = fxbench(["run", str(tmp_path / "c.toml"), "--reports-dir", str(tmp_path / "reports"),
-                    "--no-progress"])
+    code = fxbench(["run", str(tmp_path / "c.toml"), "--reports-dir", str(tmp_path / "reports"), "--no-progress"])
     err = capsys.readouterr().err
     assert code == 2 and "turn.mf4" in err and "is irregular" in err, err
     assert not (tmp_path / "reports").exists() or not any((tmp_path / "reports").iterdir())

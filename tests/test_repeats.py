@@ -35,8 +35,7 @@ def runs(tmp_path_factory):
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(scheduler_mod, "execute_cell", spy)
         two = run_campaign(cfg, reports_dir=base / "r2", jobs=1, progress=False)
-    one = run_campaign(load_config(write_tiny_campaign(base / "one")), reports_dir=base / "r1", jobs=1,
-                       progress=False)
+    one = run_campaign(load_config(write_tiny_campaign(base / "one")), reports_dir=base / "r1", jobs=1, progress=False)
     return two, one, given
 
 
@@ -62,12 +61,15 @@ def test_default_five_repeats_quick_two_and_a_user_value(tmp_path):
     assert load_config(run / "config.toml").repeats == 1
 
 
-@pytest.mark.parametrize("text, match", [
-    ("[campaign]\nrepeats = 0\n", r"\[campaign\].repeats: expected an integer in 1..1000, got 0"),
-    ("[campaign]\nrepeats = 2.5\n", r"\[campaign\].repeats: expected int, got 2.5"),
-    ("[quick]\nrepeats = -1\n", r"\[quick\].repeats: expected an integer in 1..1000, got -1"),
-    ("[quick]\nrepeat = 1\n", r"\[quick\]: unknown key 'repeat'; valid keys: \['repeats'\]"),
-])
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ("[campaign]\nrepeats = 0\n", r"\[campaign\].repeats: expected an integer in 1..1000, got 0"),
+        ("[campaign]\nrepeats = 2.5\n", r"\[campaign\].repeats: expected int, got 2.5"),
+        ("[quick]\nrepeats = -1\n", r"\[quick\].repeats: expected an integer in 1..1000, got -1"),
+        ("[quick]\nrepeat = 1\n", r"\[quick\]: unknown key 'repeat'; valid keys: \['repeats'\]"),
+    ],
+)
 def test_repeat_errors_name_the_key(tmp_path, text, match):
     p = tmp_path / "c.toml"
     p.write_text(textwrap.dedent(text))
@@ -135,10 +137,20 @@ def test_the_report_gives_means_over_the_repeats(runs):
     two, _, _ = runs
     finish_run(two)
     st = pd.read_csv(two / "statistics.csv")
-    sel = st[(st.manoeuvre == "tiny_turn") & (st.case == "noise") & (st.method == "csir") &
-             (st.wheel == "mean") & (st.metric == "mae")]
+    sel = st[
+        (st.manoeuvre == "tiny_turn")
+        & (st.case == "noise")
+        & (st.method == "csir")
+        & (st.wheel == "mean")
+        & (st.metric == "mae")
+    ]
     m = pd.read_csv(two / "metrics.csv")
-    vals = m[(m.manoeuvre == "tiny_turn") & (m.case == "noise") & (m.method == "csir") &
-             (m.wheel == "mean") & (m.metric == "mae")].value
+    vals = m[
+        (m.manoeuvre == "tiny_turn")
+        & (m.case == "noise")
+        & (m.method == "csir")
+        & (m.wheel == "mean")
+        & (m.metric == "mae")
+    ].value
     assert sel.n.item() == 2 and sel["mean"].item() == pytest.approx(vals.mean(), rel=1e-12)
     assert sel.ci_low.item() < sel["mean"].item() < sel.ci_high.item()

@@ -31,7 +31,8 @@ def fixture_run(tmp_path_factory):
         cell_errors={("jturn", "noise"): {"cffsir": (3.0, 5.0)}},
         failed=[("sine_steering", "interference")],
         criteria_toml='[[criteria]]\nname = "CFF-SIR beats C-SIR <i>everywhere</i>"\n'
-                      'metric = "mae"\nmethod = "cffsir"\nbetter_than = "csir"\n')
+        'metric = "mae"\nmethod = "cffsir"\nbetter_than = "csir"\n',
+    )
     run = write_run(tmp_path_factory.mktemp("report"), spec)
     outcome = finish_run(run)
     html_text = outcome.index_html.read_text(encoding="utf-8")
@@ -40,8 +41,7 @@ def fixture_run(tmp_path_factory):
 
 def metric(run: Path, man: str, case: str, method: str, name: str, wheel: str = "mean"):
     m = pd.read_csv(run / "metrics.csv")
-    row = m[(m.manoeuvre == man) & (m.case == case) & (m.method == method) & (m.wheel == wheel)
-            & (m.metric == name)]
+    row = m[(m.manoeuvre == man) & (m.case == case) & (m.method == method) & (m.wheel == wheel) & (m.metric == name)]
     assert len(row) == 1
     return float(row.value.iloc[0])
 
@@ -80,8 +80,7 @@ def test_every_svg_is_well_formed_xml_with_paths(fixture_run):
 
 def test_sections_in_reading_order(fixture_run):
     _, _, html_text, _ = fixture_run
-    pos = [html_text.index(f'<section id="{sid}">')
-           for sid in ("summary", "traces", "identification", "facts")]
+    pos = [html_text.index(f'<section id="{sid}">') for sid in ("summary", "traces", "identification", "facts")]
     assert pos == sorted(pos)
     assert html_text.index('id="at-a-glance"') < html_text.index('id="summary-jturn"')
 
@@ -90,21 +89,26 @@ def test_summary_table_cells_match_metrics_and_published(fixture_run):
     run, _, _, s = fixture_run
     rows = s.tables["summary-jturn"]
     assert rows[0][:3] == ["working condition", "method", "this run (mean over wheels)"]
-    assert "published reference values Wang et al. 2025, Algorithms 18(7):409, Table 1" \
-        in rows[0][3]
-    assert rows[1] == ["mean error [N]", "MSE [N²]", "RMSE [N]", "NRMSE [%]",
-                       "mean error [unit not stated]", "MSE [unit not stated]"]
+    assert "published reference values Wang et al. 2025, Algorithms 18(7):409, Table 1" in rows[0][3]
+    assert rows[1] == [
+        "mean error [N]",
+        "MSE [N²]",
+        "RMSE [N]",
+        "NRMSE [%]",
+        "mean error [unit not stated]",
+        "MSE [unit not stated]",
+    ]
     clean = rows[2:6]
     assert clean[0][:2] == ["without noise or interference", "CFF-SIR"]
-    assert clean[0][2:6] == [fmt_value(metric(run, "jturn", "clean", "cffsir", k))
-                             for k in ("mae", "mse", "rmse", "nrmse_pct")]
+    assert clean[0][2:6] == [
+        fmt_value(metric(run, "jturn", "clean", "cffsir", k)) for k in ("mae", "mse", "rmse", "nrmse_pct")
+    ]
     assert clean[0][6:] == ["0.9337", "0.4377"]
     assert clean[1][0] == "C-SIR" and clean[1][5:] == ["1.8566", "0.9604"]
     assert clean[2][0] == "model-based PIO" and clean[2][5:] == ["", ""]
     ratio = clean[3]
     assert ratio[0] == "CFF-SIR / C-SIR"
-    ours = metric(run, "jturn", "clean", "cffsir", "mae") / \
-        metric(run, "jturn", "clean", "csir", "mae")
+    ours = metric(run, "jturn", "clean", "cffsir", "mae") / metric(run, "jturn", "clean", "csir", "mae")
     assert ratio[1] == fmt_value(ours)
     assert ratio[5] == fmt_value(0.9337 / 1.8566) == "0.5029"
 
@@ -119,11 +123,10 @@ def test_single_seed_run_gives_no_verdict_from_one_number(fixture_run):
     assert "beats" not in text.replace("CFF-SIR beats C-SIR <i>everywhere</i>", "")
     noise_rows = s.tables["summary-jturn"][6:10]
     assert noise_rows[3][0] == "CFF-SIR / C-SIR"
-    ours = metric(run, "jturn", "noise", "cffsir", "mae") / \
-        metric(run, "jturn", "noise", "csir", "mae")
+    ours = metric(run, "jturn", "noise", "cffsir", "mae") / metric(run, "jturn", "noise", "csir", "mae")
     assert noise_rows[3][1] == fmt_value(ours) and ours > 1
     assert 'class="num ratio single"' in html_text
-    assert 'class="num ratio bad"' not in html_text and 'ratio good' not in html_text
+    assert 'class="num ratio bad"' not in html_text and "ratio good" not in html_text
 
 
 def test_failed_cell_and_criteria_shown(fixture_run):
@@ -132,8 +135,7 @@ def test_failed_cell_and_criteria_shown(fixture_run):
     assert "1 of 12 cells FAILED" in html_text
     rows = s.tables["summary-sine_steering"]
     failed = [r for r in rows if r and r[0] == "with interference"]
-    assert failed and failed[0][1].startswith("cell sine_steering__interference failed: "
-                                              "FMU error in Vehicle4WIDEV")
+    assert failed and failed[0][1].startswith("cell sine_steering__interference failed: FMU error in Vehicle4WIDEV")
     crit = s.tables["criteria-table"]
     verdicts = {(r[3], r[4]): r[0] for r in crit[1:]}
     assert verdicts[("jturn", "noise")] == "FAIL"
@@ -146,8 +148,7 @@ def test_identification_and_facts(fixture_run):
     _, _, html_text, s = fixture_run
     eig = s.tables["eig-error-table"]
     assert eig[0] == ["manoeuvre", "case", "method", "FL [-]", "mean [-]"]
-    assert ["dyno_ident", "clean", "CFF-SIR", fmt_value(0.0005 * np.sqrt(2)),
-            fmt_value(0.0005 * np.sqrt(2))] in eig
+    assert ["dyno_ident", "clean", "CFF-SIR", fmt_value(0.0005 * np.sqrt(2)), fmt_value(0.0005 * np.sqrt(2))] in eig
     assert 'id="eig-dyno_ident__clean-FL"' in html_text
     facts = {r[0]: r[1] for r in s.tables["facts-table"] if len(r) == 2}
     assert facts["Git"] == "commit = 0123456789abcdef0123456789abcdef01234567; dirty = false"
@@ -164,17 +165,23 @@ def test_identification_and_facts(fixture_run):
 
 def test_markup_in_user_data_is_escaped(tmp_path):
     evil = 'evil<svg onload="alert(1)">'
-    spec = FixtureSpec(validation=("jturn",), identification=(), cases=("clean",),
-                       errors={"cffsir": (1.0, 1.0), evil: (0.0, 1.0)}, n=400,
-                       criteria_toml=f'[[criteria]]\nname = "{MARKUP.replace(chr(34), "")}"\n'
-                                     'metric = "mae"\nmethod = "cffsir"\nmax = 100.0\n')
+    spec = FixtureSpec(
+        validation=("jturn",),
+        identification=(),
+        cases=("clean",),
+        errors={"cffsir": (1.0, 1.0), evil: (0.0, 1.0)},
+        n=400,
+        criteria_toml=f'[[criteria]]\nname = "{MARKUP.replace(chr(34), "")}"\n'
+        'metric = "mae"\nmethod = "cffsir"\nmax = 100.0\n',
+    )
     outcome = finish_run(write_run(tmp_path, spec))
     text = outcome.index_html.read_text(encoding="utf-8")
     s = parse(text)
     assert MARKUP not in text and evil not in text
-    assert "&lt;script&gt;alert(&quot;x&quot;)&lt;/script&gt;&lt;b&gt;bold&lt;/b&gt;&amp;amp;" \
-        in text  # model name in metadata and config
-    assert "evil&lt;svg onload=&quot;alert(1)&quot;&gt;" in text   # method id in SVG legend
+    assert (
+        "&lt;script&gt;alert(&quot;x&quot;)&lt;/script&gt;&lt;b&gt;bold&lt;/b&gt;&amp;amp;" in text
+    )  # model name in metadata and config
+    assert "evil&lt;svg onload=&quot;alert(1)&quot;&gt;" in text  # method id in SVG legend
     assert s.count.get("script", 0) == 0 and s.count.get("b", 0) == 0
     assert not [a for a in s.attrs if a[1].startswith("on")]
     assert s.errors == []
@@ -213,6 +220,7 @@ def test_published_table_mapping():
 
 # --- CLI ---------------------------------------------------------------------------------
 
+
 def run_cli(run_dir) -> int:
     parser = argparse.ArgumentParser()
     report_cli.configure_parser(parser)
@@ -221,9 +229,14 @@ def run_cli(run_dir) -> int:
 
 @pytest.mark.parametrize("bound, code", [(1e6, 0), (1e-6, 1)], ids=["pass", "fail"])
 def test_cli_exit_code_follows_criteria(tmp_path, capsys, bound, code):
-    spec = FixtureSpec(validation=("jturn",), identification=(), cases=("clean",), n=300,
-                       criteria_toml=f'[[criteria]]\nmetric = "rmse"\nmethod = "cffsir"\n'
-                                     f'manoeuvre = "jturn"\ncase = "clean"\nmax = {bound}\n')
+    spec = FixtureSpec(
+        validation=("jturn",),
+        identification=(),
+        cases=("clean",),
+        n=300,
+        criteria_toml=f'[[criteria]]\nmetric = "rmse"\nmethod = "cffsir"\n'
+        f'manoeuvre = "jturn"\ncase = "clean"\nmax = {bound}\n',
+    )
     run = write_run(tmp_path, spec)
     assert run_cli(run) == code
     out = capsys.readouterr().out.strip().splitlines()
@@ -233,8 +246,9 @@ def test_cli_exit_code_follows_criteria(tmp_path, capsys, bound, code):
     case = root.find("testsuite/testcase")
     rmse = metric(run, "jturn", "clean", "cffsir", "rmse")
     if code:
-        assert f"rmse of cffsir on jturn/clean (wheel mean) = {rmse:.6g} N: > max 1e-06 N" \
-            == case.find("failure").get("message")
+        assert f"rmse of cffsir on jturn/clean (wheel mean) = {rmse:.6g} N: > max 1e-06 N" == case.find("failure").get(
+            "message"
+        )
         assert any(line.startswith("criterion FAILED: ") for line in out)
     else:
         assert case.find("failure") is None
@@ -243,8 +257,9 @@ def test_cli_exit_code_follows_criteria(tmp_path, capsys, bound, code):
 
 
 def test_cli_failed_cell_exit_1(tmp_path, capsys):
-    spec = FixtureSpec(validation=("jturn",), identification=(), cases=("clean", "noise"),
-                       n=300, failed=[("jturn", "noise")])
+    spec = FixtureSpec(
+        validation=("jturn",), identification=(), cases=("clean", "noise"), n=300, failed=[("jturn", "noise")]
+    )
     assert run_cli(write_run(tmp_path, spec)) == 1
     assert "cell FAILED: jturn__noise" in capsys.readouterr().out
 
@@ -254,18 +269,23 @@ def test_cli_usage_errors_exit_2_without_traceback(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "fxbench report: error: run directory" in err and "does not exist" in err
     assert "Traceback" not in err
-    run = write_run(tmp_path, FixtureSpec(validation=("jturn",), identification=(),
-                                          cases=("clean",), n=300,
-                                          criteria_toml='[[criteria]]\nmetric = "nrmse"\n'
-                                                        'method = "cffsir"\nmax = 1\n'))
+    run = write_run(
+        tmp_path,
+        FixtureSpec(
+            validation=("jturn",),
+            identification=(),
+            cases=("clean",),
+            n=300,
+            criteria_toml='[[criteria]]\nmetric = "nrmse"\nmethod = "cffsir"\nmax = 1\n',
+        ),
+    )
     assert run_cli(run) == 2
     err = capsys.readouterr().err
     assert "config.toml: criteria[0]: 'metric' must be one of" in err
 
 
 def test_malformed_run_files_named(tmp_path):
-    run = write_run(tmp_path, FixtureSpec(validation=("jturn",), identification=(),
-                                          cases=("clean",), n=300))
+    run = write_run(tmp_path, FixtureSpec(validation=("jturn",), identification=(), cases=("clean",), n=300))
     (run / "cells" / "jturn__clean" / "status.json").write_text('{"cell_id": "x"}')
     pd.DataFrame({"a": [1]}).to_csv(run / "metrics.csv", index=False)
     (run / "metrics.parquet").unlink()
@@ -277,8 +297,7 @@ def test_malformed_run_files_named(tmp_path):
 
 
 def test_non_finite_metrics_are_stated(tmp_path):
-    run = write_run(tmp_path, FixtureSpec(validation=("jturn",), identification=(),
-                                          cases=("clean", "noise"), n=300))
+    run = write_run(tmp_path, FixtureSpec(validation=("jturn",), identification=(), cases=("clean", "noise"), n=300))
     m = pd.read_parquet(run / "metrics.parquet")
     diverged = (m.method == "cffsir") & (m.case == "noise")
     m.loc[diverged, "value"] = np.nan
@@ -287,15 +306,16 @@ def test_non_finite_metrics_are_stated(tmp_path):
     html_text = finish_run(run).index_html.read_text(encoding="utf-8")
     s = parse(html_text)
     text = " ".join(" ".join(s.text).split())
-    assert "Non-finite metrics (NaN or inf in at least one repeat: the estimate diverged or " \
-           "broke down) for CFF-SIR on jturn / with noise." in text
+    assert (
+        "Non-finite metrics (NaN or inf in at least one repeat: the estimate diverged or "
+        "broke down) for CFF-SIR on jturn / with noise." in text
+    )
     noise = [r for r in s.tables["summary-jturn"] if r and r[0] == "with noise"][0]
     assert noise[1:6] == ["CFF-SIR", "NaN", "NaN", "NaN", "NaN"]
 
 
 def test_ids_stay_unique_for_names_that_sanitise_alike(tmp_path):
-    spec = FixtureSpec(validation=("j turn", "j-turn", "j<turn>"), identification=(),
-                       cases=("clean",), n=300)
+    spec = FixtureSpec(validation=("j turn", "j-turn", "j<turn>"), identification=(), cases=("clean",), n=300)
     text = finish_run(write_run(tmp_path, spec)).index_html.read_text(encoding="utf-8")
     s = parse(text)
     assert s.errors == []
@@ -307,19 +327,16 @@ def test_ids_stay_unique_for_names_that_sanitise_alike(tmp_path):
 def test_ratio_overview(fixture_run):
     run, _, _, s = fixture_run
     rows = s.tables["ratio-overview"]
-    assert rows[0] == ["manoeuvre", "without noise or interference", "with noise",
-                       "with interference"]
+    assert rows[0] == ["manoeuvre", "without noise or interference", "with noise", "with interference"]
     by_man = {r[0]: r[1:] for r in rows[1:]}
-    assert list(by_man) == ["jturn", "sine_steering", "dyno_validation"]   # paper table order
-    ours = metric(run, "jturn", "noise", "cffsir", "mae") / \
-        metric(run, "jturn", "noise", "csir", "mae")
+    assert list(by_man) == ["jturn", "sine_steering", "dyno_validation"]  # paper table order
+    ours = metric(run, "jturn", "noise", "cffsir", "mae") / metric(run, "jturn", "noise", "csir", "mae")
     assert by_man["jturn"][1] == f"{fmt_value(ours)} (published {0.9886 / 2.2607:.3f})"
-    assert by_man["sine_steering"][2] == "\u2013 (published 0.449)"     # the failed cell
+    assert by_man["sine_steering"][2] == "\u2013 (published 0.449)"  # the failed cell
 
 
 def test_ratio_of_a_non_finite_value_is_nan(tmp_path):
-    run = write_run(tmp_path, FixtureSpec(validation=("jturn",), identification=(),
-                                          cases=("clean",), n=300))
+    run = write_run(tmp_path, FixtureSpec(validation=("jturn",), identification=(), cases=("clean",), n=300))
     m = pd.read_parquet(run / "metrics.parquet")
     m.loc[m.method == "csir", "value"] = np.inf
     m.to_parquet(run / "metrics.parquet", index=False)
@@ -350,8 +367,7 @@ def test_method_failures_are_listed_marked_and_printed(tmp_path, capsys):
     its cell, wheels and one-line reason (table, at a glance, console), marked "failed" where
     its values would be, and never left out: not in the summary when it has no metrics, not in
     the eigenvalue table when it failed in identification."""
-    run = write_run(tmp_path, FixtureSpec(validation=("jturn",), cases=("clean", "noise"),
-                                          n=300))
+    run = write_run(tmp_path, FixtureSpec(validation=("jturn",), cases=("clean", "noise"), n=300))
     m = pd.read_parquet(run / "metrics.parquet")
     crashed = (m.method == "csir") & (m.case == "noise") & m.wheel.isin(["FR", "RR", "mean"])
     m.loc[crashed, "value"] = np.nan  # what a run records from the crash on
@@ -360,8 +376,9 @@ def test_method_failures_are_listed_marked_and_printed(tmp_path, capsys):
     write_csv(run / "metrics.csv", m)
     crash = "the estimator FMU crashed the process running it\n  (SIGSEGV) at t = 0.100 s"
     _record_failures(run, "jturn__noise", {"csir/RR": crash, "csir/FR": crash})
-    _record_failures(run, "jturn__clean", {f"pio_model/{w}": "no identification/tuning result"
-                                           for w in ("FL", "FR", "RL", "RR")})
+    _record_failures(
+        run, "jturn__clean", {f"pio_model/{w}": "no identification/tuning result" for w in ("FL", "FR", "RL", "RR")}
+    )
     _record_failures(run, "dyno_ident__clean", {"pio_model/FL": "tuning: every point failed"})
     outcome = finish_run(run)
     s = parse(outcome.index_html.read_text(encoding="utf-8"))
@@ -370,7 +387,8 @@ def test_method_failures_are_listed_marked_and_printed(tmp_path, capsys):
         ["cell", "method", "wheels", "reason"],
         ["dyno_ident__clean", "model-based PIO", "FL", "tuning: every point failed"],
         ["jturn__clean", "model-based PIO", "FL, FR, RL, RR", "no identification/tuning result"],
-        ["jturn__noise", "C-SIR", "FR, RR", one_line]]
+        ["jturn__noise", "C-SIR", "FR, RR", one_line],
+    ]
     text = " ".join(" ".join(s.text).split())
     assert "3 method failures (a method that stopped inside a finished cell" in text
     assert "C-SIR in cell jturn__noise, wheels FR, RR" in text
@@ -384,18 +402,22 @@ def test_method_failures_are_listed_marked_and_printed(tmp_path, capsys):
     assert ours[("with noise", "C-SIR failed")] == ["NaN"] * 4
     assert ours[("without noise or interference", "model-based PIO failed")] == ["\u2013"] * 4
     assert ours[("with noise", "model-based PIO")] != ["\u2013"] * 4  # failed in clean only
-    assert ["dyno_ident", "clean", "model-based PIO failed",
-            "cell dyno_ident__clean, wheel FL: tuning: every point failed"] in s.tables["eig-error-table"]
+    assert [
+        "dyno_ident",
+        "clean",
+        "model-based PIO failed",
+        "cell dyno_ident__clean, wheel FL: tuning: every point failed",
+    ] in s.tables["eig-error-table"]
     assert [(f.cell_id, f.method, f.wheels) for f in outcome.method_failures] == [
         ("dyno_ident__clean", "pio_model", ("FL",)),
         ("jturn__clean", "pio_model", ("FL", "FR", "RL", "RR")),
-        ("jturn__noise", "csir", ("FR", "RR"))]
+        ("jturn__noise", "csir", ("FR", "RR")),
+    ]
     capsys.readouterr()
     assert run_cli(run) == 1  # a failed method fails the run (unless [campaign].optional)
     out = capsys.readouterr().out
     assert f"method FAILED: csir in cell jturn__noise, wheels FR, RR: {one_line}\n" in out
-    assert "method FAILED: pio_model in cell dyno_ident__clean, wheel FL: tuning: every point " \
-           "failed\n" in out
+    assert "method FAILED: pio_model in cell dyno_ident__clean, wheel FL: tuning: every point failed\n" in out
     noise = [line.split() for line in out.splitlines() if line.split()[:2] == ["jturn", "noise"]]
     assert noise and noise[0][4:6] == ["csir", "failed"], out  # its mean error: not "n/a"
 
@@ -407,10 +429,14 @@ def test_methods_with_identical_eigenvalue_tracks_are_drawn_once_and_named_toget
     k = np.tile([0, 1], 4)
     frozen = {"eig_re": np.tile([0.99, 0.8], 4), "eig_im": np.zeros(8)}
     rows = []
-    for m, vals in (("pio_model", frozen), ("kalman", frozen),
-                    ("csir", {"eig_re": np.tile([0.98, 0.7], 4), "eig_im": np.zeros(8)})):
-        rows.append(pd.DataFrame({"t": t, "method": m, "k": k, "true_re": np.tile([0.99, 0.75], 4),
-                                  "true_im": 0.0, **vals}))
+    for m, vals in (
+        ("pio_model", frozen),
+        ("kalman", frozen),
+        ("csir", {"eig_re": np.tile([0.98, 0.7], 4), "eig_im": np.zeros(8)}),
+    ):
+        rows.append(
+            pd.DataFrame({"t": t, "method": m, "k": k, "true_re": np.tile([0.99, 0.75], 4), "true_im": 0.0, **vals})
+        )
     track = pd.concat(rows, ignore_index=True)
     firsts, label = identical_tracks(track)
     assert len(firsts) == 2 and "csir" in firsts

@@ -33,12 +33,22 @@ from testbench.report.finish import finish_comparison
 
 ROOT = Path(__file__).resolve().parents[1]
 ARTIFACTS = ROOT / "test-artifacts"
-CHROMIUM = shutil.which("chromium") or ("/usr/bin/chromium" if Path("/usr/bin/chromium").exists()
-                                        else None)
-FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync",
-         "--disable-extensions", "--disable-default-apps", "--hide-scrollbars",
-         "--mute-audio", "--remote-debugging-pipe"]
+CHROMIUM = shutil.which("chromium") or ("/usr/bin/chromium" if Path("/usr/bin/chromium").exists() else None)
+FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--disable-extensions",
+    "--disable-default-apps",
+    "--hide-scrollbars",
+    "--mute-audio",
+    "--remote-debugging-pipe",
+]
 
 pytestmark = pytest.mark.browser
 
@@ -70,8 +80,12 @@ class Chromium:
         # os.pipe fds are non-inheritable (PEP 446); only the dup2 copies reach chromium
         self.proc = subprocess.Popen(
             [binary, *FLAGS, f"--user-data-dir={self.profile}", "about:blank"],
-            preexec_fn=wire, close_fds=False, stdin=subprocess.DEVNULL,
-            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+            preexec_fn=wire,
+            close_fds=False,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+        )
         os.close(to_child_r)
         os.close(from_child_w)
         self._next_id = 0
@@ -102,8 +116,7 @@ class Chromium:
                 else:
                     self.events.put(msg)
 
-    def send(self, method: str, params: dict | None = None, session: bool = True,
-             timeout: float = 30.0) -> dict:
+    def send(self, method: str, params: dict | None = None, session: bool = True, timeout: float = 30.0) -> dict:
         """Send one command and wait for its result."""
         self._next_id += 1
         msg: dict[str, Any] = {"id": self._next_id, "method": method, "params": params or {}}
@@ -125,13 +138,14 @@ class Chromium:
     def open_page(self, width: int = 1280, height: int = 900) -> None:
         """Create a page target, attach to it and enable the domains the tests watch."""
         target = self.send("Target.createTarget", {"url": "about:blank"}, session=False)
-        att = self.send("Target.attachToTarget", {"targetId": target["targetId"],
-                                                  "flatten": True}, session=False)
+        att = self.send("Target.attachToTarget", {"targetId": target["targetId"], "flatten": True}, session=False)
         self.session = att["sessionId"]
         for domain in ("Page", "Runtime", "Log", "Network"):
             self.send(f"{domain}.enable")
-        self.send("Emulation.setDeviceMetricsOverride", {
-            "width": width, "height": height, "deviceScaleFactor": 1, "mobile": False})
+        self.send(
+            "Emulation.setDeviceMetricsOverride",
+            {"width": width, "height": height, "deviceScaleFactor": 1, "mobile": False},
+        )
 
     def navigate(self, url: str, timeout: float = 60.0) -> list[dict]:
         """Load a URL, wait for its load event; returns every event seen meanwhile."""
@@ -145,7 +159,7 @@ class Chromium:
                 continue
             seen.append(ev)
             if ev.get("method") == "Page.loadEventFired":
-                time.sleep(0.3)          # let late console messages arrive
+                time.sleep(0.3)  # let late console messages arrive
                 return seen + self.drain()
         raise CDPError(f"{url}: no load event within {timeout} s")
 
@@ -197,8 +211,7 @@ def problems_in(events: list[dict], page_url: str) -> tuple[list[str], list[str]
     console, network = [], []
     for ev in events:
         method, p = ev.get("method"), ev.get("params", {})
-        if method == "Runtime.consoleAPICalled" and p.get("type") in ("error", "warning",
-                                                                       "assert"):
+        if method == "Runtime.consoleAPICalled" and p.get("type") in ("error", "warning", "assert"):
             console.append(json.dumps(p.get("args")))
         elif method == "Runtime.exceptionThrown":
             console.append(json.dumps(p.get("exceptionDetails")))
@@ -229,9 +242,10 @@ def browser():
 @pytest.fixture(scope="module")
 def fixture_report(tmp_path_factory) -> Path:
     """index.html of a synthetic run directory (test data)."""
-    spec = FixtureSpec(cell_errors={("jturn", "noise"): {"cffsir": (3.0, 5.0)}},
-                       criteria_toml='[[criteria]]\nmetric = "mae"\nmethod = "cffsir"\n'
-                                     'better_than = "csir"\n')
+    spec = FixtureSpec(
+        cell_errors={("jturn", "noise"): {"cffsir": (3.0, 5.0)}},
+        criteria_toml='[[criteria]]\nmetric = "mae"\nmethod = "cffsir"\nbetter_than = "csir"\n',
+    )
     return finish_run(write_run(tmp_path_factory.mktemp("browser"), spec)).index_html
 
 
@@ -264,10 +278,14 @@ def test_fixture_report_tables_and_plots(browser, fixture_report):
     load(browser, fixture_report)
     rows = json.loads(browser.evaluate(JS_TABLE % "summary-jturn"))
     m = pd.read_csv(fixture_report.parent / "metrics.csv")
-    row = m[(m.manoeuvre == "jturn") & (m.case == "clean") & (m.method == "cffsir")
-            & (m.wheel == "mean") & (m.metric == "mae")]
-    assert rows[2][:3] == ["without noise or interference", "CFF-SIR",
-                           fmt_value(float(row.value.iloc[0]))]
+    row = m[
+        (m.manoeuvre == "jturn")
+        & (m.case == "clean")
+        & (m.method == "cffsir")
+        & (m.wheel == "mean")
+        & (m.metric == "mae")
+    ]
+    assert rows[2][:3] == ["without noise or interference", "CFF-SIR", fmt_value(float(row.value.iloc[0]))]
     assert rows[2][-2:] == ["0.9337", "0.4377"]
     plots = json.loads(browser.evaluate(JS_PLOTS))
     # index.html draws wheel FL of the 6 four-wheel validation cells and the single wheel of
@@ -294,8 +312,11 @@ def test_cell_pages_draw_every_wheel(browser, fixture_report):
         assert console == [] and network == []
         plots = json.loads(browser.evaluate(JS_PLOTS))
         assert len(plots) == 4 and all(p["visible"] and p["drawn"] == p["paths"] > 0 for p in plots)
-        wheels = json.loads(browser.evaluate(
-            "JSON.stringify(Array.from(document.querySelectorAll('figure')).map(f => f.dataset.wheel))"))
+        wheels = json.loads(
+            browser.evaluate(
+                "JSON.stringify(Array.from(document.querySelectorAll('figure')).map(f => f.dataset.wheel))"
+            )
+        )
         assert wheels == ["FL", "FR", "RL", "RR"]
         back = browser.evaluate("document.querySelector('main a').href")
         assert back.split("#")[0] == fixture_report.resolve().as_uri()
@@ -324,10 +345,16 @@ def screenshot_pixels(browser: Chromium, png: bytes, colours: list[str]) -> dict
     """What a screenshot shows, decoded by the browser itself (an image drawn on a canvas):
     its size, the number of pixels near each of ``colours`` (#rrggbb, within 40 per channel),
     of dark pixels (text, axes) and the standard deviation of the brightness."""
-    rgb = [[int(c[i:i + 2], 16) for i in (1, 3, 5)] for c in colours]
-    res = browser.send("Runtime.evaluate", {
-        "expression": JS_PIXELS % (base64.b64encode(png).decode(), json.dumps(rgb)),
-        "awaitPromise": True, "returnByValue": True}, timeout=60)
+    rgb = [[int(c[i : i + 2], 16) for i in (1, 3, 5)] for c in colours]
+    res = browser.send(
+        "Runtime.evaluate",
+        {
+            "expression": JS_PIXELS % (base64.b64encode(png).decode(), json.dumps(rgb)),
+            "awaitPromise": True,
+            "returnByValue": True,
+        },
+        timeout=60,
+    )
     if "exceptionDetails" in res:
         raise CDPError(f"decoding the screenshot: {res['exceptionDetails']}")
     return json.loads(res["result"]["value"])
@@ -343,12 +370,18 @@ def test_fixture_report_screenshot(browser, fixture_report):
     top = screenshot_pixels(browser, out.read_bytes(), [])
     assert (top["width"], top["height"]) == (1280, 1600)
     assert top["std"] > 10 and top["dark"] > 5000  # not one flat colour: text and tables
-    rect = json.loads(browser.evaluate(
-        "JSON.stringify(document.getElementById('forest').getBoundingClientRect())"))
+    rect = json.loads(browser.evaluate("JSON.stringify(document.getElementById('forest').getBoundingClientRect())"))
     assert rect["width"] > 600 and rect["height"] > 300, rect
     chart = ARTIFACTS / "report-fixture-forest.png"
-    browser.screenshot(chart, {"x": rect["x"], "y": rect["y"] + browser.evaluate("window.scrollY"),
-                               "width": rect["width"], "height": rect["height"]})
+    browser.screenshot(
+        chart,
+        {
+            "x": rect["x"],
+            "y": rect["y"] + browser.evaluate("window.scrollY"),
+            "width": rect["width"],
+            "height": rect["height"],
+        },
+    )
     px = screenshot_pixels(browser, chart.read_bytes(), ["#c62828", "#1565c0"])
     # the markers and interval bars of CFF-SIR (red) and C-SIR (blue) in every one of the 9
     # cells: several pixels each; and the text and ticks
@@ -392,36 +425,54 @@ def test_summary_chart_is_drawn_with_the_numbers_of_statistics_csv(browser, repe
                     scales.append((b["x"] - a["x"]) / np.log10(ratio))
         assert scales and max(scales) == pytest.approx(min(scales), rel=0.05), case
     # the ratio table: each method's mean over the cell's lowest mean
-    cells = json.loads(browser.evaluate("""JSON.stringify(Array.from(
-      document.querySelectorAll('#ratio-to-best td[data-ratio]')).map(td => td.dataset))"""))
+    cells = json.loads(
+        browser.evaluate("""JSON.stringify(Array.from(
+      document.querySelectorAll('#ratio-to-best td[data-ratio]')).map(td => td.dataset))""")
+    )
     assert len(cells) == len(st)
     for c in cells:
         g = st[(st.manoeuvre == c["manoeuvre"]) & (st.case == c["case"]) & (st.variant == c["variant"])]
         best = g["mean"].min()
-        assert float(c["ratio"]) == pytest.approx(index[(c["manoeuvre"], c["case"], c["variant"],
-                                                         c["method"])].mean / best, rel=1e-12)
-    boards = json.loads(browser.evaluate("""JSON.stringify(Array.from(
-      document.querySelectorAll('#leaderboard table')).map(t => t.dataset.case))"""))
+        assert float(c["ratio"]) == pytest.approx(
+            index[(c["manoeuvre"], c["case"], c["variant"], c["method"])].mean / best, rel=1e-12
+        )
+    boards = json.loads(
+        browser.evaluate("""JSON.stringify(Array.from(
+      document.querySelectorAll('#leaderboard table')).map(t => t.dataset.case))""")
+    )
     assert boards == ["clean", "noise"]
 
 
 def test_csp_blocks_any_network_access(browser, fixture_report):
     load(browser, fixture_report)
-    res = browser.send("Runtime.evaluate", {
-        "expression": "fetch('http://127.0.0.1:9/probe').then(() => 'fetched', () => 'blocked')",
-        "awaitPromise": True, "returnByValue": True})
+    res = browser.send(
+        "Runtime.evaluate",
+        {
+            "expression": "fetch('http://127.0.0.1:9/probe').then(() => 'fetched', () => 'blocked')",
+            "awaitPromise": True,
+            "returnByValue": True,
+        },
+    )
     assert res["result"]["value"] == "blocked"
     time.sleep(0.3)
     events = browser.drain()
-    sent = [e for e in events if e.get("method") == "Network.requestWillBeSent"
-            and "127.0.0.1:9" in e["params"]["request"]["url"]]
-    csp = [e for e in events if e.get("method") in ("Log.entryAdded", "Runtime.consoleAPICalled")
-           and "Content Security Policy" in json.dumps(e)]
+    sent = [
+        e
+        for e in events
+        if e.get("method") == "Network.requestWillBeSent" and "127.0.0.1:9" in e["params"]["request"]["url"]
+    ]
+    csp = [
+        e
+        for e in events
+        if e.get("method") in ("Log.entryAdded", "Runtime.consoleAPICalled")
+        and "Content Security Policy" in json.dumps(e)
+    ]
     assert sent == [], "the page's CSP let a request out"
     assert csp, "no Content-Security-Policy violation reported"
 
 
 # --- the report of a real quick run (fxbench run --quick) ------------------------------------
+
 
 @pytest.fixture(scope="module")
 def quick_report(quick_run) -> Path:
@@ -443,30 +494,36 @@ def test_quick_run_report_in_chromium(browser, quick_report):
     run = quick_report.parent
     st = pd.read_csv(run / "statistics.csv", keep_default_na=False, na_values=[""])
     statuses = [json.loads(p.read_text()) for p in sorted(run.glob("cells/*/status.json"))]
-    validation = sorted({(s["manoeuvre"], s.get("variant", "nominal")) for s in statuses
-                         if s["kind"] == "validation"})
+    validation = sorted({(s["manoeuvre"], s.get("variant", "nominal")) for s in statuses if s["kind"] == "validation"})
     assert validation, "the quick run has no validation manoeuvre"
     several = len({v for _, v in validation}) > 1
     for man, variant in validation:
         table = f"summary-{man}-{variant}" if several else f"summary-{man}"
         rows = json.loads(browser.evaluate(JS_TABLE % table))
         assert rows, f"no summary table {table}"
-        cells = {}          # (case label, method label) -> row, following the rowspan
+        cells = {}  # (case label, method label) -> row, following the rowspan
         case = None
         for r in rows[2:]:
-            if r and r[0] in ("without noise or interference", "with noise",
-                              "with interference"):
+            if r and r[0] in ("without noise or interference", "with noise", "with interference"):
                 case, r = r[0], r[1:]
             cells[(case, r[0])] = r
         for s in statuses:
-            if (s["manoeuvre"], s.get("variant", "nominal")) != (man, variant) or \
-                    s["state"] != "done":
+            if (s["manoeuvre"], s.get("variant", "nominal")) != (man, variant) or s["state"] != "done":
                 continue
-            label = {"clean": "without noise or interference", "noise": "with noise",
-                     "interference": "with interference"}[s["case"]]
+            label = {
+                "clean": "without noise or interference",
+                "noise": "with noise",
+                "interference": "with interference",
+            }[s["case"]]
             for method, name in (("cffsir", "CFF-SIR"), ("csir", "C-SIR")):
-                row = st[(st.manoeuvre == man) & (st.case == s["case"]) & (st.variant == variant)
-                         & (st.method == method) & (st.wheel == "mean") & (st.metric == "mae")]
+                row = st[
+                    (st.manoeuvre == man)
+                    & (st.case == s["case"])
+                    & (st.variant == variant)
+                    & (st.method == method)
+                    & (st.wheel == "mean")
+                    & (st.metric == "mae")
+                ]
                 row = row.iloc[0]
                 want = fmt_value(float(row["mean"]))
                 if row.n > 1 and not np.isnan(row.ci_low):
@@ -478,11 +535,11 @@ def test_quick_run_report_in_chromium(browser, quick_report):
     ARTIFACTS.mkdir(exist_ok=True)
     top = ARTIFACTS / "report-quick-top.png"
     browser.screenshot(top, {"x": 0, "y": 0, "width": 1280, "height": 1500})
-    rect = json.loads(browser.evaluate(
-        "JSON.stringify(document.getElementById('traces').getBoundingClientRect())"))
+    rect = json.loads(browser.evaluate("JSON.stringify(document.getElementById('traces').getBoundingClientRect())"))
     traces = ARTIFACTS / "report-quick-traces.png"
-    browser.screenshot(traces, {"x": 0, "y": rect["y"] + browser.evaluate("window.scrollY"),
-                                "width": 1280, "height": 1300})
+    browser.screenshot(
+        traces, {"x": 0, "y": rect["y"] + browser.evaluate("window.scrollY"), "width": 1280, "height": 1300}
+    )
     for png in (top, traces):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
 
@@ -492,8 +549,13 @@ def test_quick_run_report_rebuilds_identically(quick_report, tmp_path):
     run = quick_report.parent
     copy = tmp_path / run.name
     shutil.copytree(run, copy)
-    proc = subprocess.run([sys.executable, "-m", "testbench.cli", "report", str(copy)],
-                          cwd=ROOT, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, "-m", "testbench.cli", "report", str(copy)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode in (0, 1), proc.stderr
     assert proc.stdout.strip().splitlines()[-1] == str(copy / "index.html")
     assert (copy / "index.html").read_bytes() == quick_report.read_bytes()
@@ -501,16 +563,20 @@ def test_quick_run_report_rebuilds_identically(quick_report, tmp_path):
 
 # --- a run with repeats, and its comparison with a baseline -----------------------------------
 
+
 @pytest.fixture(scope="module")
 def repeats_pages(tmp_path_factory) -> tuple[Path, Path]:
     """(report, comparison page) of synthetic runs with 3 repeats: the run degrades CFF-SIR on
     the J-turn with noise and improves C-SIR on the clean J-turn (test data)."""
     root = tmp_path_factory.mktemp("browser-repeats")
-    common = dict(repeats=3, validation=("jturn", "dyno_validation"), cases=("clean", "noise"),
-                  n=800)
+    common = dict(repeats=3, validation=("jturn", "dyno_validation"), cases=("clean", "noise"), n=800)
     base = write_run(root / "b", FixtureSpec(**common))
-    run = write_run(root / "r", FixtureSpec(**common, cell_errors={
-        ("jturn", "noise"): {"cffsir": (2.5, 2.0)}, ("jturn", "clean"): {"csir": (1.0, 4.0)}}))
+    run = write_run(
+        root / "r",
+        FixtureSpec(
+            **common, cell_errors={("jturn", "noise"): {"cffsir": (2.5, 2.0)}, ("jturn", "clean"): {"csir": (1.0, 4.0)}}
+        ),
+    )
     report = finish_run(run).index_html
     return report, finish_comparison(base, run).index_html
 
@@ -521,14 +587,20 @@ def test_repeats_report_cells_equal_statistics_csv(browser, repeats_pages):
     assert console == [] and network == []
     rows = json.loads(browser.evaluate(JS_TABLE % "summary-jturn"))
     st = pd.read_csv(report.parent / "statistics.csv")
-    row = st[(st.manoeuvre == "jturn") & (st.case == "clean") & (st.method == "cffsir")
-             & (st.wheel == "mean") & (st.metric == "mae")].iloc[0]
-    assert rows[2][:3] == ["without noise or interference", "CFF-SIR",
-                           f"{fmt_value(row['mean'])} [{fmt_value(row.ci_low)}, "
-                           f"{fmt_value(row.ci_high)}]"]
+    row = st[
+        (st.manoeuvre == "jturn")
+        & (st.case == "clean")
+        & (st.method == "cffsir")
+        & (st.wheel == "mean")
+        & (st.metric == "mae")
+    ].iloc[0]
+    assert rows[2][:3] == [
+        "without noise or interference",
+        "CFF-SIR",
+        f"{fmt_value(row['mean'])} [{fmt_value(row.ci_low)}, {fmt_value(row.ci_high)}]",
+    ]
     ARTIFACTS.mkdir(exist_ok=True)
-    browser.screenshot(ARTIFACTS / "report-repeats-top.png",
-                       {"x": 0, "y": 0, "width": 1280, "height": 1600})
+    browser.screenshot(ARTIFACTS / "report-repeats-top.png", {"x": 0, "y": 0, "width": 1280, "height": 1600})
 
 
 def test_comparison_page_in_chromium(browser, repeats_pages):
@@ -537,8 +609,7 @@ def test_comparison_page_in_chromium(browser, repeats_pages):
     assert console == [] and network == []
     assert browser.evaluate("document.title").startswith("fxbench baseline comparison")
     csv = pd.read_csv(page.parent / "compare.csv")
-    for verdict, table, ascending in (("worse", "regressions-table", False),
-                                      ("better", "improvements-table", True)):
+    for verdict, table, ascending in (("worse", "regressions-table", False), ("better", "improvements-table", True)):
         rows = json.loads(browser.evaluate(JS_TABLE % table))[1:]
         want = csv[csv.verdict == verdict].sort_values("change", ascending=ascending)
         assert len(rows) == len(want) > 0
@@ -547,8 +618,7 @@ def test_comparison_page_in_chromium(browser, repeats_pages):
             assert (r[6], r[7]) == (fmt_value(w.baseline), fmt_value(w.run))
             assert r[9] == f"{100 * w.change:+.2f} %"
             assert r[10] == f"[{100 * w.ci_low:+.2f} %, {100 * w.ci_high:+.2f} %]"
-    assert set(json.loads(browser.evaluate(JS_TABLE % "regressions-table"))[1][1:2]) == \
-        {"CFF-SIR"}
+    assert set(json.loads(browser.evaluate(JS_TABLE % "regressions-table"))[1][1:2]) == {"CFF-SIR"}
     # the overlays are on demand: hidden until their <details> is opened
     shown = "Array.from(document.querySelectorAll('svg.plot')).filter(s => s.checkVisibility()).length"
     assert browser.evaluate("document.querySelectorAll('svg.plot').length") == 8

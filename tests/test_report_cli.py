@@ -61,16 +61,26 @@ max = 1e-9
 
 
 def fxbench(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "testbench.cli", *args], cwd=cwd,
-                          capture_output=True, text=True, timeout=900)
+    return subprocess.run(
+        [sys.executable, "-m", "testbench.cli", *args], cwd=cwd, capture_output=True, text=True, timeout=900
+    )
 
 
 @pytest.mark.slow
 def test_fxbench_run_exit_code_and_junit_follow_the_criteria(tmp_path):
     config = tmp_path / "gate.toml"
     config.write_text(SMALL + PASSING + FAILING, encoding="utf-8")
-    proc = fxbench("run", str(config), "--quick", "--no-progress", "--jobs", "2",
-                   "--reports-dir", str(tmp_path / "reports"), cwd=tmp_path)
+    proc = fxbench(
+        "run",
+        str(config),
+        "--quick",
+        "--no-progress",
+        "--jobs",
+        "2",
+        "--reports-dir",
+        str(tmp_path / "reports"),
+        cwd=tmp_path,
+    )
     assert proc.returncode == 1, proc.stdout[-2000:] + proc.stderr[-2000:]
     index = Path(proc.stdout.strip().splitlines()[-1])
     assert index.name == "index.html" and index.is_file()
@@ -78,8 +88,7 @@ def test_fxbench_run_exit_code_and_junit_follow_the_criteria(tmp_path):
     root = ET.parse(run / "junit.xml").getroot()
     assert (root.get("tests"), root.get("failures"), root.get("errors")) == ("2", "1", "0")
     cases = {c.get("name"): c for c in root.iter("testcase")}
-    assert set(cases) == {"finite NRMSE [cffsir jturn/clean/mean]",
-                          "impossible [csir jturn/clean/mean]"}
+    assert set(cases) == {"finite NRMSE [cffsir jturn/clean/mean]", "impossible [csir jturn/clean/mean]"}
     failure = cases["impossible [csir jturn/clean/mean]"].find("failure")
     assert failure.get("message").startswith("mae of csir on jturn/clean (wheel mean) = ")
     assert failure.get("message").endswith(" N: > max 1e-09 N")
@@ -87,8 +96,9 @@ def test_fxbench_run_exit_code_and_junit_follow_the_criteria(tmp_path):
     assert "1 FAILED" in index.read_text(encoding="utf-8")
 
     # the same run directory, criteria edited to pass only: fxbench report exits 0
-    (run / "config.toml").write_text((run / "config.toml").read_text().split("[[criteria]]")[0]
-                                     + PASSING, encoding="utf-8")
+    (run / "config.toml").write_text(
+        (run / "config.toml").read_text().split("[[criteria]]")[0] + PASSING, encoding="utf-8"
+    )
     again = fxbench("report", str(run), cwd=tmp_path)
     assert again.returncode == 0, again.stdout + again.stderr
     assert again.stdout.strip().splitlines()[-1] == str(index)
@@ -98,10 +108,10 @@ def test_fxbench_run_exit_code_and_junit_follow_the_criteria(tmp_path):
 
 def test_fxbench_run_rejects_malformed_criteria_before_running(tmp_path):
     config = tmp_path / "bad.toml"
-    config.write_text(SMALL + '[[criteria]]\nmetric = "nrmse"\nmethod = "cffsir"\nmaxx = 1\n',
-                      encoding="utf-8")
-    proc = fxbench("run", str(config), "--quick", "--no-progress",
-                   "--reports-dir", str(tmp_path / "reports"), cwd=tmp_path)
+    config.write_text(SMALL + '[[criteria]]\nmetric = "nrmse"\nmethod = "cffsir"\nmaxx = 1\n', encoding="utf-8")
+    proc = fxbench(
+        "run", str(config), "--quick", "--no-progress", "--reports-dir", str(tmp_path / "reports"), cwd=tmp_path
+    )
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
     assert f"{config}: criteria[0]: unknown key(s) ['maxx']; valid keys:" in proc.stderr

@@ -22,15 +22,19 @@ from testbench.report.statistics import PAIR_COLUMNS, STAT_COLUMNS
 from testbench.rundir import load_run
 
 REPEATS = 4
-WORSE_CELL = ("jturn", "noise")          # cffsir planted worse than csir there
+WORSE_CELL = ("jturn", "noise")  # cffsir planted worse than csir there
 
 
 @pytest.fixture(scope="module")
 def repeats_run(tmp_path_factory):
-    spec = FixtureSpec(repeats=REPEATS, variants=("nominal", "deviated"), n=600,
-                       validation=("jturn", "dyno_validation"), cases=("clean", "noise"),
-                       cell_errors={WORSE_CELL: {"cffsir": (5.0, 2.0)},
-                                    ("jturn", "clean"): {"cffsir": (2.0, 4.0)}})
+    spec = FixtureSpec(
+        repeats=REPEATS,
+        variants=("nominal", "deviated"),
+        n=600,
+        validation=("jturn", "dyno_validation"),
+        cases=("clean", "noise"),
+        cell_errors={WORSE_CELL: {"cffsir": (5.0, 2.0)}, ("jturn", "clean"): {"cffsir": (2.0, 4.0)}},
+    )
     run = write_run(tmp_path_factory.mktemp("repeats"), spec)
     outcome = finish_run(run)
     text = outcome.index_html.read_text(encoding="utf-8")
@@ -62,19 +66,18 @@ def test_paired_csv_and_verdicts(repeats_run):
     p = pd.read_csv(run / "paired.csv", keep_default_na=False, na_values=[""])
     assert list(p.columns) == list(PAIR_COLUMNS)
     assert set(zip(p.method, p.reference)) == {("cffsir", "csir")}
-    mean = p[(p.wheel == "mean") & (p.metric == "mae")].set_index(["manoeuvre", "case",
-                                                                   "variant"])
+    mean = p[(p.wheel == "mean") & (p.metric == "mae")].set_index(["manoeuvre", "case", "variant"])
     for (man, case, variant), row in mean.iterrows():
-        sel = m[(m.manoeuvre == man) & (m.case == case) & (m.variant == variant)
-                & (m.wheel == "mean") & (m.metric == "mae")]
+        sel = m[
+            (m.manoeuvre == man) & (m.case == case) & (m.variant == variant) & (m.wheel == "mean") & (m.metric == "mae")
+        ]
         a = sel[sel.method == "cffsir"].sort_values("repeat").value.to_numpy()
         b = sel[sel.method == "csir"].sort_values("repeat").value.to_numpy()
         d = np.log(a / b)
         half = stats.t.ppf(0.975, REPEATS - 1) * d.std(ddof=1) / math.sqrt(REPEATS)
         assert row.ratio == pytest.approx(math.exp(d.mean()), rel=1e-12)
         assert row.ci_high == pytest.approx(math.exp(d.mean() + half), rel=1e-12)
-        expected = "worse" if d.mean() - half > 0 else "better" if d.mean() + half < 0 else \
-            "not distinguishable"
+        expected = "worse" if d.mean() - half > 0 else "better" if d.mean() + half < 0 else "not distinguishable"
         assert row.verdict == expected
     assert mean.loc[(*WORSE_CELL, "nominal"), "verdict"] == "worse"
     assert mean.loc[("jturn", "clean", "nominal"), "verdict"] == "not distinguishable"
@@ -83,10 +86,10 @@ def test_paired_csv_and_verdicts(repeats_run):
 
 def test_tables_show_means_with_intervals_and_verdicts(repeats_run):
     run, _, text, s = repeats_run
-    st = pd.read_csv(run / "statistics.csv").set_index(
-        ["manoeuvre", "case", "variant", "method", "wheel", "metric"])
+    st = pd.read_csv(run / "statistics.csv").set_index(["manoeuvre", "case", "variant", "method", "wheel", "metric"])
     p = pd.read_csv(run / "paired.csv").set_index(
-        ["manoeuvre", "case", "variant", "method", "reference", "wheel", "metric"])
+        ["manoeuvre", "case", "variant", "method", "reference", "wheel", "metric"]
+    )
     assert "summary-jturn" not in s.tables
     for variant in ("nominal", "deviated"):
         rows = s.tables[f"summary-jturn-{variant}"]
@@ -95,18 +98,17 @@ def test_tables_show_means_with_intervals_and_verdicts(repeats_run):
         noise = [r for r in rows if r and r[0] == "with noise"][0]
         assert noise[1] == "CFF-SIR"
         row = st.loc[("jturn", "noise", variant, "cffsir", "mean", "mae")]
-        assert noise[2] == f"{fmt_value(row['mean'])} [{fmt_value(row.ci_low)}, " \
-                           f"{fmt_value(row.ci_high)}]"
-        ratio = next(r for r in rows[rows.index(noise):] if r[0] == "CFF-SIR / C-SIR")
+        assert noise[2] == f"{fmt_value(row['mean'])} [{fmt_value(row.ci_low)}, {fmt_value(row.ci_high)}]"
+        ratio = next(r for r in rows[rows.index(noise) :] if r[0] == "CFF-SIR / C-SIR")
         pr = p.loc[("jturn", "noise", variant, "cffsir", "csir", "mean", "mae")]
-        assert ratio[1] == f"{fmt_value(pr.ratio)} [{fmt_value(pr.ci_low)}, " \
-                           f"{fmt_value(pr.ci_high)}] {pr.verdict}"
+        assert ratio[1] == f"{fmt_value(pr.ratio)} [{fmt_value(pr.ci_low)}, {fmt_value(pr.ci_high)}] {pr.verdict}"
     assert 'class="num ratio bad"' in text and 'class="num ratio good"' in text
     grid = s.tables["ratio-overview"]
     jturn_nominal = next(r for r in grid if r[0] == "jturn nominal")
     pr = p.loc[("jturn", "noise", "nominal", "cffsir", "csir", "mean", "mae")]
-    assert jturn_nominal[2].startswith(f"{fmt_value(pr.ratio)} [{fmt_value(pr.ci_low)}, "
-                                       f"{fmt_value(pr.ci_high)}] worse (published")
+    assert jturn_nominal[2].startswith(
+        f"{fmt_value(pr.ratio)} [{fmt_value(pr.ci_low)}, {fmt_value(pr.ci_high)}] worse (published"
+    )
     jturn_dev = next(r for r in grid if r[0] == "jturn deviated")
     assert "published" not in jturn_dev[2]
 
@@ -117,8 +119,10 @@ def test_glance_counts_verdicts_from_the_intervals(repeats_run):
     p = pd.read_csv(run / "paired.csv")
     p = p[(p.wheel == "mean") & (p.metric == "mae")]
     n = {v: int((p.verdict == v).sum()) for v in ("better", "worse", "not distinguishable")}
-    assert (f"better in {n['better']}, worse in {n['worse']}, not distinguishable in "
-            f"{n['not distinguishable']} of {len(p)} validation cells") in text
+    assert (
+        f"better in {n['better']}, worse in {n['worse']}, not distinguishable in "
+        f"{n['not distinguishable']} of {len(p)} validation cells"
+    ) in text
     assert "jturn / with noise / nominal: ratio" in text
     assert "No verdict" not in text
 
@@ -142,20 +146,47 @@ def test_figures_of_one_repeat_per_cell(repeats_run):
 def test_criteria_can_bound_the_upper_end_of_the_interval(repeats_run):
     run = repeats_run[0]
     data = load_run(run)
-    st = pd.read_csv(run / "statistics.csv").set_index(
-        ["manoeuvre", "case", "variant", "method", "wheel", "metric"])
+    st = pd.read_csv(run / "statistics.csv").set_index(["manoeuvre", "case", "variant", "method", "wheel", "metric"])
     row = st.loc[("jturn", "noise", "nominal", "cffsir", "mean", "mae")]
-    between = (row["mean"] + row.ci_high) / 2           # the mean passes, the upper end not
-    crit = parse_criteria([
-        {"metric": "mae", "method": "cffsir", "manoeuvre": "jturn", "case": "noise",
-         "variant": "nominal", "max": between},
-        {"metric": "mae", "method": "cffsir", "manoeuvre": "jturn", "case": "noise",
-         "variant": "nominal", "max": between, "statistic": "ci_high"},
-        {"metric": "mae", "method": "cffsir", "manoeuvre": "dyno_validation", "case": "clean",
-         "better_than": "csir", "statistic": "ci_high"},
-        {"metric": "mae", "method": "cffsir", "manoeuvre": "jturn", "case": "clean",
-         "variant": "nominal", "better_than": "csir", "statistic": "ci_high"},
-    ])
+    between = (row["mean"] + row.ci_high) / 2  # the mean passes, the upper end not
+    crit = parse_criteria(
+        [
+            {
+                "metric": "mae",
+                "method": "cffsir",
+                "manoeuvre": "jturn",
+                "case": "noise",
+                "variant": "nominal",
+                "max": between,
+            },
+            {
+                "metric": "mae",
+                "method": "cffsir",
+                "manoeuvre": "jturn",
+                "case": "noise",
+                "variant": "nominal",
+                "max": between,
+                "statistic": "ci_high",
+            },
+            {
+                "metric": "mae",
+                "method": "cffsir",
+                "manoeuvre": "dyno_validation",
+                "case": "clean",
+                "better_than": "csir",
+                "statistic": "ci_high",
+            },
+            {
+                "metric": "mae",
+                "method": "cffsir",
+                "manoeuvre": "jturn",
+                "case": "clean",
+                "variant": "nominal",
+                "better_than": "csir",
+                "statistic": "ci_high",
+            },
+        ]
+    )
     checks = evaluate_criteria(crit, data.metrics, data.cells)
     by = {(c.criterion.index, c.variant): c for c in checks}
     assert by[(0, "nominal")].status == "passed"
@@ -163,8 +194,7 @@ def test_criteria_can_bound_the_upper_end_of_the_interval(repeats_run):
     assert f"(mean over {REPEATS} repeats, 95 % interval" in by[(0, "nominal")].message
     high = by[(1, "nominal")]
     assert high.status == "failed" and high.value == pytest.approx(row.ci_high, rel=1e-12)
-    assert high.message.startswith("upper end of the 95 % interval of mae of cffsir on "
-                                   "jturn/noise (wheel mean)")
+    assert high.message.startswith("upper end of the 95 % interval of mae of cffsir on jturn/noise (wheel mean)")
     assert by[(2, "nominal")].status == "passed" and by[(2, "deviated")].status == "passed"
     assert "better than csir: ratio to csir" in by[(2, "nominal")].message
     assert by[(2, "deviated")].test_name.endswith("[cffsir dyno_validation/clean/deviated/mean]")
@@ -173,36 +203,46 @@ def test_criteria_can_bound_the_upper_end_of_the_interval(repeats_run):
 
 
 def test_ci_high_without_repeats_is_an_error_said_plainly(tmp_path):
-    run = write_run(tmp_path, FixtureSpec(validation=("jturn",), identification=(),
-                                          cases=("clean",), n=300))
+    run = write_run(tmp_path, FixtureSpec(validation=("jturn",), identification=(), cases=("clean",), n=300))
     data = load_run(run)
-    crit = parse_criteria([{"metric": "mae", "method": "cffsir", "max": 100.0,
-                            "statistic": "ci_high"},
-                           {"metric": "mae", "method": "cffsir", "better_than": "csir",
-                            "statistic": "ci_high"}])
+    crit = parse_criteria(
+        [
+            {"metric": "mae", "method": "cffsir", "max": 100.0, "statistic": "ci_high"},
+            {"metric": "mae", "method": "cffsir", "better_than": "csir", "statistic": "ci_high"},
+        ]
+    )
     checks = evaluate_criteria(crit, data.metrics, data.cells)
     assert [c.status for c in checks] == ["error", "error"]
-    assert "1 repeat: no interval; statistic = 'ci_high' needs an interval ([campaign] " \
-           "repeats >= 2)" in checks[0].message
+    assert (
+        "1 repeat: no interval; statistic = 'ci_high' needs an interval ([campaign] repeats >= 2)" in checks[0].message
+    )
     assert "ratio to csir: 1 repeat: no interval" in checks[1].message
 
 
 def test_malformed_statistic_is_named():
     from testbench.report.criteria import CriteriaError
 
-    with pytest.raises(CriteriaError, match=r"'statistic' must be one of \['mean', 'ci_high'\]; "
-                                            r"got 'median'"):
-        parse_criteria([{"metric": "mae", "method": "cffsir", "max": 1.0,
-                         "statistic": "median"}])
+    with pytest.raises(
+        CriteriaError,
+        match=r"'statistic' must be one of \['mean', 'ci_high'\]; "
+        r"got 'median'",
+    ):
+        parse_criteria([{"metric": "mae", "method": "cffsir", "max": 1.0, "statistic": "median"}])
 
 
-@pytest.mark.parametrize("value, message", [
-    ('[["aff", "csir"]]', None),
-    ('[["aff", "nope"]]', r"\[campaign\].compare: method\(s\) \['nope'\] not in this "
-                          r"campaign's methods"),
-    ('[["aff"]]', r"compare\[0\] must be \[method, reference\]"),
-    ('"aff"', r"\[campaign\].compare: expected list"),
-])
+@pytest.mark.parametrize(
+    "value, message",
+    [
+        ('[["aff", "csir"]]', None),
+        (
+            '[["aff", "nope"]]',
+            r"\[campaign\].compare: method\(s\) \['nope'\] not in this "
+            r"campaign's methods",
+        ),
+        ('[["aff"]]', r"compare\[0\] must be \[method, reference\]"),
+        ('"aff"', r"\[campaign\].compare: expected list"),
+    ],
+)
 def test_compare_key_is_checked_before_the_run(tmp_path, value, message):
     from testbench.campaign import ConfigError
     from testbench.cli.run import load_campaign
@@ -217,12 +257,10 @@ def test_compare_key_is_checked_before_the_run(tmp_path, value, message):
 
 
 def test_configured_pair_in_report_and_paired_csv(tmp_path):
-    spec = FixtureSpec(repeats=2, validation=("jturn",), identification=(), cases=("clean",),
-                       n=300, criteria_toml="")
+    spec = FixtureSpec(repeats=2, validation=("jturn",), identification=(), cases=("clean",), n=300, criteria_toml="")
     run = write_run(tmp_path, spec)
     cfg = run / "config.toml"
-    cfg.write_text(cfg.read_text().replace("[campaign]\n",
-                                           '[campaign]\ncompare = [["pio_model", "csir"]]\n'))
+    cfg.write_text(cfg.read_text().replace("[campaign]\n", '[campaign]\ncompare = [["pio_model", "csir"]]\n'))
     s = parse(finish_run(run).index_html.read_text(encoding="utf-8"))
     p = pd.read_csv(run / "paired.csv")
     assert set(zip(p.method, p.reference)) == {("cffsir", "csir"), ("pio_model", "csir")}

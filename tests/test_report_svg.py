@@ -47,8 +47,11 @@ def test_decimation_short_input_unchanged_and_nonfinite_dropped():
 
 
 def test_decimation_bad_input():
-    with pytest.raises(ValueError, match=r"t and y must be 1-D of equal length; got shapes "
-                                         r"\(3,\) and \(2,\)"):
+    with pytest.raises(
+        ValueError,
+        match=r"t and y must be 1-D of equal length; got shapes "
+        r"\(3,\) and \(2,\)",
+    ):
         decimate_minmax(np.zeros(3), np.zeros(2), 10)
     with pytest.raises(ValueError, match=r"buckets must be >= 1; got 0"):
         decimate_minmax(np.zeros(3), np.zeros(3), 0)
@@ -56,9 +59,8 @@ def test_decimation_bad_input():
 
 def test_zoom_window_centres_on_the_fastest_change():
     t = np.arange(0, 10, 1e-3)
-    fx = np.column_stack([100 + 500 / (1 + np.exp(-(t - 6.4) / 0.02)),
-                          80 + 400 / (1 + np.exp(-(t - 6.4) / 0.02))])
-    fx[:50] += np.linspace(300, 0, 50)[:, None]      # a start-up transient, ignored
+    fx = np.column_stack([100 + 500 / (1 + np.exp(-(t - 6.4) / 0.02)), 80 + 400 / (1 + np.exp(-(t - 6.4) / 0.02))])
+    fx[:50] += np.linspace(300, 0, 50)[:, None]  # a start-up transient, ignored
     w = zoom_window(t, fx)
     assert w.t0 < 6.4 < w.t1
     assert w.t1 - w.t0 == pytest.approx(0.12 * (t[-1] - t[0]), rel=1e-9)
@@ -70,14 +72,13 @@ def test_zoom_window_from_metadata_and_clipping():
     t = np.arange(0, 5, 1e-3)
     fx = np.zeros_like(t)
     assert (zoom_window(t, fx, [1.0, 2.0]).t0, zoom_window(t, fx, [1.0, 2.0]).t1) == (1.0, 2.0)
-    w = zoom_window(t, fx, [4.95])                     # event near the end: window clipped
+    w = zoom_window(t, fx, [4.95])  # event near the end: window clipped
     assert w.t1 == pytest.approx(t[-1]) and w.t1 - w.t0 == pytest.approx(0.12 * t[-1], rel=1e-9)
     assert w.source == "scenario event at t = 4.95 s"
     assert zoom_window(t, fx).source == "middle of the run (Fx constant)"
 
 
-@pytest.mark.parametrize("lo, hi", [(0, 1), (-16, 16), (0.9412, 0.9971), (-3e4, 2.5e5),
-                                    (1.78, 2.14)])
+@pytest.mark.parametrize("lo, hi", [(0, 1), (-16, 16), (0.9412, 0.9971), (-3e4, 2.5e5), (1.78, 2.14)])
 def test_nice_ticks(lo, hi):
     ticks = nice_ticks(lo, hi, 3)
     assert len(ticks) >= 3
@@ -90,17 +91,20 @@ def test_nice_ticks(lo, hi):
 
 def test_svg_text_and_attributes_are_escaped():
     t = np.linspace(0, 1, 50)
-    panel = Panel(60, 40, 300, 100, (0.0, 1.0), (-1.0, 1.0),
-                  [Line('a"<b>&', t, np.sin(t), '#123" onload="x')], title="<i>t</i>")
-    svg = render_figure([panel], 400, 200, 'id"x', 'label <script>', [("<b>", "#000", None)])
-    root = ET.fromstring(svg)            # well-formed despite the markup
+    panel = Panel(
+        60, 40, 300, 100, (0.0, 1.0), (-1.0, 1.0), [Line('a"<b>&', t, np.sin(t), '#123" onload="x')], title="<i>t</i>"
+    )
+    svg = render_figure([panel], 400, 200, 'id"x', "label <script>", [("<b>", "#000", None)])
+    root = ET.fromstring(svg)  # well-formed despite the markup
     assert root.get("aria-label") == "label <script>"
     assert "<script>" not in svg and "<i>" not in svg and 'onload="x' not in svg
     path = root.find(".//{http://www.w3.org/2000/svg}path")
-    assert path.get("stroke") == '#123" onload="x'   # stays inside the attribute value
+    assert path.get("stroke") == '#123" onload="x'  # stays inside the attribute value
 
 
-@pytest.mark.parametrize("v, text", [(1.23456, "1.235"), (12345.6, "12346"), (0.012345,
-                                     "0.01235"), (0.0, "0"), (2.5e7, "2.500e+07"), (None, "–")])
+@pytest.mark.parametrize(
+    "v, text",
+    [(1.23456, "1.235"), (12345.6, "12346"), (0.012345, "0.01235"), (0.0, "0"), (2.5e7, "2.500e+07"), (None, "–")],
+)
 def test_fmt_value(v, text):
     assert fmt_value(v) == text

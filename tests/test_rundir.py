@@ -17,21 +17,34 @@ OLD = ["manoeuvre", "case", "method", "wheel", "metric", "value", "unit"]
 
 
 def _old_table() -> pd.DataFrame:
-    return pd.DataFrame([["jturn", "noise", "csir", "mean", "mae", 12.5, "N"],
-                         ["jturn", "clean", "csir", "FL", "mse", 3.0, "N^2"]], columns=OLD)
+    return pd.DataFrame(
+        [["jturn", "noise", "csir", "mean", "mae", 12.5, "N"], ["jturn", "clean", "csir", "FL", "mse", 3.0, "N^2"]],
+        columns=OLD,
+    )
 
 
 def _status(cid: str, **extra) -> dict:
-    return {"cell_id": cid, "manoeuvre": "jturn", "case": "noise", "kind": "validation",
-            "state": "done", "error": None, "wall_time_s": 1.0, **extra}
+    return {
+        "cell_id": cid,
+        "manoeuvre": "jturn",
+        "case": "noise",
+        "kind": "validation",
+        "state": "done",
+        "error": None,
+        "wall_time_s": 1.0,
+        **extra,
+    }
 
 
 def _documented_metrics_layout() -> tuple[list[str], set[str]]:
     """(columns, metric names) of metrics.csv as docs/architecture.md, "Run directory", lists
     them."""
     text = (Path(__file__).resolve().parents[1] / "docs" / "architecture.md").read_text()
-    found = re.search(r"metrics\.csv, metrics\.parquet +tidy table, columns in this order:\n"
-                      r" +(.+)\n +metric in \{(.+)\}", text)
+    found = re.search(
+        r"metrics\.csv, metrics\.parquet +tidy table, columns in this order:\n"
+        r" +(.+)\n +metric in \{(.+)\}",
+        text,
+    )
     assert found, "docs/architecture.md no longer lists the columns of metrics.csv"
     columns = [re.sub(r"\(.*\)", "", c).strip() for c in found.group(1).split(",")]
     return columns, {m.strip() for m in found.group(2).split(",")}
@@ -42,17 +55,23 @@ def test_the_layout_is_the_documented_one(tmp_path):
     with write_csv and read back by load_run, have the documented columns in the documented
     order and only documented metric names; a missing axis reads as nominal, repeat 0."""
     columns, metrics = _documented_metrics_layout()
-    traces = pd.DataFrame({"scored": [False, True, True, True],
-                           "fx_true_FL": [0.0, 100.0, 200.0, 300.0],
-                           "fx_csir_FL": [9.0, 110.0, 190.0, 330.0]})
+    traces = pd.DataFrame(
+        {
+            "scored": [False, True, True, True],
+            "fx_true_FL": [0.0, 100.0, 200.0, 300.0],
+            "fx_csir_FL": [9.0, 110.0, 190.0, 330.0],
+        }
+    )
     rows = cell_metrics(traces, "jturn", "noise", ["csir"], ["FL"], variant="deviated", repeat=2)
     assert list(rows.columns) == columns
     assert set(rows.metric) <= metrics and "eig_err" not in set(rows.metric)
     write_csv(tmp_path / "metrics.csv", rows)
     header = (tmp_path / "metrics.csv").read_text().splitlines()[0]
     assert header.split(",") == columns
-    write_json(tmp_path / "cells" / "jturn__noise__deviated__r2" / "status.json",
-               _status("jturn__noise__deviated__r2", variant="deviated", repeat=2))
+    write_json(
+        tmp_path / "cells" / "jturn__noise__deviated__r2" / "status.json",
+        _status("jturn__noise__deviated__r2", variant="deviated", repeat=2),
+    )
     back = load_run(tmp_path).metrics
     assert list(back.columns) == columns
     assert set(back.variant) == {"deviated"} and set(back.repeat) == {2}
@@ -86,8 +105,11 @@ def test_load_run_of_an_old_and_a_new_run(tmp_path):
     assert (cell.variant, cell.repeat) == ("nominal", 0) and "variant" not in cell.extra
 
     write_csv(new / "metrics.csv", with_axes(_old_table()).assign(variant="deviated", repeat=1))
-    for cid, var, rep in (("jturn__noise__deviated__r1", "deviated", 1), ("jturn__noise__r1", "nominal", 1),
-                          ("jturn__noise__deviated__r0", "deviated", 0)):
+    for cid, var, rep in (
+        ("jturn__noise__deviated__r1", "deviated", 1),
+        ("jturn__noise__r1", "nominal", 1),
+        ("jturn__noise__deviated__r0", "deviated", 0),
+    ):
         write_json(new / "cells" / cid / "status.json", _status(cid, variant=var, repeat=rep))
     run = load_run(new)
     assert [(c.variant, c.repeat) for c in run.cells] == [("nominal", 1), ("deviated", 0), ("deviated", 1)]

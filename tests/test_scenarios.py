@@ -49,7 +49,10 @@ def test_quick_identification_holds_out_a_run_without_absorber_excitation():
 
 
 def test_keep_segments_selects_the_runs_by_number(tmp_path):
-    p = _write(tmp_path, "k", """
+    p = _write(
+        tmp_path,
+        "k",
+        """
         [scenario]
         name = "k"
         kind = "validation"
@@ -72,7 +75,8 @@ def test_keep_segments_selects_the_runs_by_number(tmp_path):
         U = 1.0
         i = 1.0
         w = 1.0
-    """)
+    """,
+    )
     q = parse_scenario(p).quick_version()
     assert [(s.throttle, s.duration) for s in q.segments] == [(0.1, 0.8), (0.3, 0.8)]
 
@@ -116,9 +120,13 @@ def test_user_scenario_in_extra_folder(tmp_path):
 
 
 def test_malformed_scenario_reports_every_problem(tmp_path):
-    text = VEHICLE.format(name="bad").replace("dt = 0.001", "dt = 0.001\nsamplerate = 1000") \
-        .replace("kp_gain", "").replace("[steering]", "[steering]\nshape = 'step'") \
+    text = (
+        VEHICLE.format(name="bad")
+        .replace("dt = 0.001", "dt = 0.001\nsamplerate = 1000")
+        .replace("kp_gain", "")
+        .replace("[steering]", "[steering]\nshape = 'step'")
         .replace("w = 30.0", "w = 'fast'")
+    )
     p = _write(tmp_path, "bad", text)
     with pytest.raises(ScenarioError) as err:
         parse_scenario(p)
@@ -132,7 +140,10 @@ def test_malformed_scenario_reports_every_problem(tmp_path):
 @pytest.mark.parametrize(
     "edit, match",
     [
-        (lambda t: t.replace('kind = "validation"', 'kind = "training"'), r"kind: expected one of \['identification', 'validation', 'tracking', 'recorded'\]"),
+        (
+            lambda t: t.replace('kind = "validation"', 'kind = "training"'),
+            r"kind: expected one of \['identification', 'validation', 'tracking', 'recorded'\]",
+        ),
         (lambda t: t.replace('plant = "Vehicle4WIDEV"', 'plant = "Bus"'), r"plant: expected one of"),
         (lambda t: t.replace("seed = 1\n", ""), r"missing required key 'seed'"),
         (lambda t: t.replace('name = "x"', 'name = "y"'), r"must equal the file name stem 'x'"),
@@ -151,7 +162,10 @@ def test_scenario_errors(tmp_path, edit, match):
 
 
 def test_identification_needs_two_segments(tmp_path):
-    p = _write(tmp_path, "idn", """
+    p = _write(
+        tmp_path,
+        "idn",
+        """
         [scenario]
         name = "idn"
         kind = "identification"
@@ -166,7 +180,8 @@ def test_identification_needs_two_segments(tmp_path):
         i = 1.0
         w = 1.0
         Fx = 1.0
-    """)
+    """,
+    )
     with pytest.raises(ScenarioError, match=r"needs >= 2 \[\[segments\]\]"):
         parse_scenario(p)
 
@@ -219,8 +234,14 @@ def test_dyno_driver_load_torque_prbs():
     """Absorber-torque PRBS: +-amplitude on its own clock, 0 while the throttle is closed, absent
     when disabled, and the voltage sequence of a seed unchanged by it."""
     plain = DynoDriverSpec(u_max=300.0, throttle_rate=1.0, excitation=0.02, excitation_period=0.02)
-    spec = DynoDriverSpec(u_max=300.0, throttle_rate=1.0, excitation=0.02, excitation_period=0.02,
-                          load_excitation=80.0, load_excitation_period=0.01)
+    spec = DynoDriverSpec(
+        u_max=300.0,
+        throttle_rate=1.0,
+        excitation=0.02,
+        excitation_period=0.02,
+        load_excitation=80.0,
+        load_excitation_period=0.01,
+    )
     seg = DynoSegment(throttle=0.2, duration=2.0)
     a = DynoDriver(spec, seg, 1e-3, np.random.default_rng(5))
     b = DynoDriver(plain, seg, 1e-3, np.random.default_rng(5))
@@ -243,11 +264,13 @@ def test_dyno_driver_load_torque_prbs():
 
 def test_dyno_segment_overrides_the_load_excitation(tmp_path):
     spec = DynoDriverSpec(throttle_rate=1.0, load_excitation=80.0, load_excitation_period=0.01)
-    quiet = DynoDriver(spec, DynoSegment(throttle=0.2, duration=1.0, load_excitation=0.0), 1e-3,
-                       np.random.default_rng(1))
+    quiet = DynoDriver(
+        spec, DynoSegment(throttle=0.2, duration=1.0, load_excitation=0.0), 1e-3, np.random.default_rng(1)
+    )
     assert all("T_load" not in quiet.command(k * 1e-3) for k in range(1000))
-    strong = DynoDriver(spec, DynoSegment(throttle=0.2, duration=1.0, load_excitation=20.0), 1e-3,
-                        np.random.default_rng(1))
+    strong = DynoDriver(
+        spec, DynoSegment(throttle=0.2, duration=1.0, load_excitation=20.0), 1e-3, np.random.default_rng(1)
+    )
     np.testing.assert_allclose([abs(strong.command(k * 1e-3)["T_load"]) for k in range(1, 1000)], 20.0)
     with pytest.raises(DriverError, match=r"segment 'load_excitation' must be a torque >= 0 N m"):
         DynoSegment(throttle=0.2, duration=1.0, load_excitation=-5.0)
@@ -259,7 +282,10 @@ def test_dyno_segment_overrides_the_load_excitation(tmp_path):
 
 
 def test_segments_that_are_not_tables_are_named(tmp_path):
-    p = _write(tmp_path, "segs", """
+    p = _write(
+        tmp_path,
+        "segs",
+        """
         segments = [0.2, 1.0]
         [scenario]
         name = "segs"
@@ -271,9 +297,13 @@ def test_segments_that_are_not_tables_are_named(tmp_path):
         U = 1.0
         i = 1.0
         w = 1.0
-    """)
-    with pytest.raises(ScenarioError, match=r"segs\.toml \[\[segments\]\] #1: expected a table "
-                                            r"\(throttle, duration\), got 0\.2"):
+    """,
+    )
+    with pytest.raises(
+        ScenarioError,
+        match=r"segs\.toml \[\[segments\]\] #1: expected a table "
+        r"\(throttle, duration\), got 0\.2",
+    ):
         parse_scenario(p)
 
 
@@ -281,24 +311,50 @@ def test_segments_that_are_not_tables_are_named(tmp_path):
     "kind, quick, match",
     [
         ("validation", "segments = 0", r"\[quick\]\.segments: expected >= 1 \(runs kept by --quick\), got 0"),
-        ("identification", "segments = 1",
-         r"\[quick\]\.segments: expected >= 2 \(runs kept by --quick, the last held out for tuning\), got 1"),
+        (
+            "identification",
+            "segments = 1",
+            r"\[quick\]\.segments: expected >= 2 \(runs kept by --quick, the last held out for tuning\), got 1",
+        ),
         ("validation", "segment_duration = -1.0", r"\[quick\]\.segment_duration: expected > 0 s, got -1\.0"),
-        ("identification", "keep_segments = [2]",
-         r"\[quick\]\.keep_segments: expected >= 2 run number\(s\) \(runs kept by --quick, the last held out"),
-        ("validation", "keep_segments = [1, 3]",
-         r"\[quick\]\.keep_segments: expected increasing run numbers in 1\.\.2 .*got \[1, 3\]"),
+        (
+            "identification",
+            "keep_segments = [2]",
+            r"\[quick\]\.keep_segments: expected >= 2 run number\(s\) \(runs kept by --quick, the last held out",
+        ),
+        (
+            "validation",
+            "keep_segments = [1, 3]",
+            r"\[quick\]\.keep_segments: expected increasing run numbers in 1\.\.2 .*got \[1, 3\]",
+        ),
         ("validation", "keep_segments = [2, 1]", r"\[quick\]\.keep_segments: expected increasing run numbers"),
         ("validation", "keep_segments = [0]", r"\[quick\]\.keep_segments: expected increasing run numbers"),
         ("validation", 'keep_segments = ["1"]', r"\[quick\]\.keep_segments: expected run numbers \(integers"),
         ("validation", "keep_segments = 1", r"\[quick\]\.keep_segments: expected list, got 1"),
-        ("validation", "segments = 1\n        keep_segments = [1]", r"either 'segments' \(the first runs\) or 'keep_segments'"),
+        (
+            "validation",
+            "segments = 1\n        keep_segments = [1]",
+            r"either 'segments' \(the first runs\) or 'keep_segments'",
+        ),
     ],
-    ids=["no-run", "ident-one-run", "negative-duration", "keep-ident-one", "keep-out-of-range",
-         "keep-not-increasing", "keep-zero", "keep-not-int", "keep-not-list", "keep-and-segments"],
+    ids=[
+        "no-run",
+        "ident-one-run",
+        "negative-duration",
+        "keep-ident-one",
+        "keep-out-of-range",
+        "keep-not-increasing",
+        "keep-zero",
+        "keep-not-int",
+        "keep-not-list",
+        "keep-and-segments",
+    ],
 )
 def test_quick_table_is_checked(tmp_path, kind, quick, match):
-    p = _write(tmp_path, "q", f"""
+    p = _write(
+        tmp_path,
+        "q",
+        f"""
         [scenario]
         name = "q"
         kind = "{kind}"
@@ -318,6 +374,7 @@ def test_quick_table_is_checked(tmp_path, kind, quick, match):
         i = 1.0
         w = 1.0
         Fx = 1.0
-    """)
+    """,
+    )
     with pytest.raises(ScenarioError, match=match):
         parse_scenario(p)

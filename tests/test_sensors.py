@@ -73,8 +73,11 @@ def test_count_method_quantisation_step():
 
 def test_count_window_must_be_whole_samples():
     # 20.4 samples: refused (it used to leave the reading at its initial value for ever)
-    with pytest.raises(SensorError, match=r"'window' \(0.0204 s\) of the count method must be a "
-                                          r"whole number of sample times \(0.001 s\)"):
+    with pytest.raises(
+        SensorError,
+        match=r"'window' \(0.0204 s\) of the count method must be a "
+        r"whole number of sample times \(0.001 s\)",
+    ):
         GearPulseSpeedSensor(1e-3, method="count", window=0.0204)
     # the period method does not use the window
     GearPulseSpeedSensor(1e-3, method="period", window=0.0204)
@@ -85,12 +88,15 @@ def test_sensor_spec_validation():
         SensorSpec.from_mapping({"teeth": 3})
     with pytest.raises(SensorError, match="'method' must be 'period' or 'count'"):
         SensorSpec.from_mapping({"speed_method": "hall"})
-    for key, value, typ in (("speed_teeth", 96.5, "int"), ("speed_teeth", "48", "int"),
-                            ("voltage_lsb", True, "float"), ("speed_method", 2, "str")):
+    for key, value, typ in (
+        ("speed_teeth", 96.5, "int"),
+        ("speed_teeth", "48", "int"),
+        ("voltage_lsb", True, "float"),
+        ("speed_method", 2, "str"),
+    ):
         with pytest.raises(SensorError, match=rf"\[sensors\]: key '{key}' expects {typ}, got {value!r}"):
             SensorSpec.from_mapping({key: value})
-    assert SensorSpec.from_mapping({"voltage_lsb": 1, "speed_teeth": 48}) == \
-        SensorSpec(voltage_lsb=1.0, speed_teeth=48)
+    assert SensorSpec.from_mapping({"voltage_lsb": 1, "speed_teeth": 48}) == SensorSpec(voltage_lsb=1.0, speed_teeth=48)
     with pytest.raises(SensorError, match="'teeth' must be a positive integer"):
         GearPulseSpeedSensor(DT, teeth=0)
     with pytest.raises(SensorError, match="'lsb' must be finite and >= 0"):

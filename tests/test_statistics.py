@@ -22,32 +22,53 @@ from testbench.report.statistics import (
 from testbench.rundir import RunDirError
 
 
-def table(values: dict[tuple[str, str, str, str], list[float]], metric: str = "mae",
-          wheel: str = "mean", unit: str = "N") -> pd.DataFrame:
+def table(
+    values: dict[tuple[str, str, str, str], list[float]], metric: str = "mae", wheel: str = "mean", unit: str = "N"
+) -> pd.DataFrame:
     """(manoeuvre, case, variant, method) -> one value per repeat, as a tidy table."""
     rows = []
     for (man, case, variant, method), vals in values.items():
         for r, v in enumerate(vals):
-            rows.append(dict(manoeuvre=man, case=case, variant=variant, method=method,
-                             wheel=wheel, metric=metric, value=v, unit=unit, repeat=r))
+            rows.append(
+                dict(
+                    manoeuvre=man,
+                    case=case,
+                    variant=variant,
+                    method=method,
+                    wheel=wheel,
+                    metric=metric,
+                    value=v,
+                    unit=unit,
+                    repeat=r,
+                )
+            )
     return pd.DataFrame(rows)
 
 
 def test_summarise_means_and_t_intervals():
     vals = [4.0, 4.5, 3.9, 4.2, 4.4]
-    m = table({("jturn", "noise", "nominal", "cffsir"): vals,
-               ("jturn", "noise", "deviated", "cffsir"): [5.0, 5.0]})
+    m = table({("jturn", "noise", "nominal", "cffsir"): vals, ("jturn", "noise", "deviated", "cffsir"): [5.0, 5.0]})
     s = summarise(m)
     assert list(s.columns) == list(STAT_COLUMNS)
     row = s.iloc[0]
     x = np.array(vals)
     half = stats.t.ppf(0.975, 4) * x.std(ddof=1) / math.sqrt(5)
-    assert (row.manoeuvre, row.case, row.variant, row.method, row.wheel, row.metric, row.unit,
-            row.n) == ("jturn", "noise", "nominal", "cffsir", "mean", "mae", "N", 5)
+    assert (row.manoeuvre, row.case, row.variant, row.method, row.wheel, row.metric, row.unit, row.n) == (
+        "jturn",
+        "noise",
+        "nominal",
+        "cffsir",
+        "mean",
+        "mae",
+        "N",
+        5,
+    )
     assert row["mean"] == pytest.approx(x.mean(), rel=1e-15)
     assert row["std"] == pytest.approx(x.std(ddof=1), rel=1e-14)
-    assert (row.ci_low, row.ci_high) == (pytest.approx(x.mean() - half, rel=1e-13),
-                                         pytest.approx(x.mean() + half, rel=1e-13))
+    assert (row.ci_low, row.ci_high) == (
+        pytest.approx(x.mean() - half, rel=1e-13),
+        pytest.approx(x.mean() + half, rel=1e-13),
+    )
     assert row.note == ""
     dev = s.iloc[1]
     assert dev.variant == "deviated" and (dev.ci_low, dev.ci_high) == (5.0, 5.0)
@@ -55,8 +76,9 @@ def test_summarise_means_and_t_intervals():
 
 
 def test_old_runs_without_axes_are_one_nominal_repeat():
-    m = pd.DataFrame([dict(manoeuvre="jturn", case="clean", method="csir", wheel="FL",
-                           metric="mse", value=2.5, unit="N^2")])
+    m = pd.DataFrame(
+        [dict(manoeuvre="jturn", case="clean", method="csir", wheel="FL", metric="mse", value=2.5, unit="N^2")]
+    )
     s = summarise(m)
     assert len(s) == 1 and s.iloc[0].variant == "nominal" and s.iloc[0].n == 1
     assert s.iloc[0]["mean"] == 2.5 and math.isnan(s.iloc[0].ci_low)
@@ -92,20 +114,21 @@ def test_compare_methods_pairs_by_repeat_not_row_order():
 
 
 def test_compare_methods_verdicts_and_notes():
-    m = table({
-        ("jturn", "clean", "nominal", "cffsir"): [1.0, 1.1, 0.95],
-        ("jturn", "clean", "nominal", "csir"): [2.0, 2.1, 2.05],       # cffsir better
-        ("jturn", "noise", "nominal", "cffsir"): [3.0, 3.3, 3.1],
-        ("jturn", "noise", "nominal", "csir"): [2.0, 2.1, 2.05],       # cffsir worse
-        ("dyno", "clean", "nominal", "cffsir"): [1.0],
-        ("dyno", "clean", "nominal", "csir"): [2.0],                   # one repeat
-        ("dyno", "noise", "nominal", "cffsir"): [1.0, math.nan, 1.0],
-        ("dyno", "noise", "nominal", "csir"): [2.0, 2.0, 2.0],         # diverged once
-        ("sine", "clean", "nominal", "cffsir"): [1.0, 1.2, 1.1],
-        ("sine", "clean", "nominal", "aff"): [1.0, 1.0, 1.0],          # csir absent: no row
-    })
-    m = m[~((m.manoeuvre == "jturn") & (m.case == "noise") & (m.method == "csir")
-            & (m.repeat == 2))]                                         # repeat 2 lost
+    m = table(
+        {
+            ("jturn", "clean", "nominal", "cffsir"): [1.0, 1.1, 0.95],
+            ("jturn", "clean", "nominal", "csir"): [2.0, 2.1, 2.05],  # cffsir better
+            ("jturn", "noise", "nominal", "cffsir"): [3.0, 3.3, 3.1],
+            ("jturn", "noise", "nominal", "csir"): [2.0, 2.1, 2.05],  # cffsir worse
+            ("dyno", "clean", "nominal", "cffsir"): [1.0],
+            ("dyno", "clean", "nominal", "csir"): [2.0],  # one repeat
+            ("dyno", "noise", "nominal", "cffsir"): [1.0, math.nan, 1.0],
+            ("dyno", "noise", "nominal", "csir"): [2.0, 2.0, 2.0],  # diverged once
+            ("sine", "clean", "nominal", "cffsir"): [1.0, 1.2, 1.1],
+            ("sine", "clean", "nominal", "aff"): [1.0, 1.0, 1.0],  # csir absent: no row
+        }
+    )
+    m = m[~((m.manoeuvre == "jturn") & (m.case == "noise") & (m.method == "csir") & (m.repeat == 2))]  # repeat 2 lost
     p = compare_methods(m).set_index(["manoeuvre", "case"])
     assert p.loc[("jturn", "clean"), "verdict"] == "better"
     assert p.loc[("jturn", "noise"), "verdict"] == "worse"
@@ -121,22 +144,27 @@ def test_compare_methods_verdicts_and_notes():
 
 def test_configured_pairs():
     assert parse_pairs(None) == [("cffsir", "csir")]
-    assert parse_pairs([["aff", "csir"], ["cffsir", "csir"]]) == [("cffsir", "csir"),
-                                                                 ("aff", "csir")]
-    m = table({("jturn", "clean", "nominal", "aff"): [1.0, 1.1],
-               ("jturn", "clean", "nominal", "csir"): [2.0, 2.1],
-               ("jturn", "clean", "nominal", "cffsir"): [1.5, 1.4]})
+    assert parse_pairs([["aff", "csir"], ["cffsir", "csir"]]) == [("cffsir", "csir"), ("aff", "csir")]
+    m = table(
+        {
+            ("jturn", "clean", "nominal", "aff"): [1.0, 1.1],
+            ("jturn", "clean", "nominal", "csir"): [2.0, 2.1],
+            ("jturn", "clean", "nominal", "cffsir"): [1.5, 1.4],
+        }
+    )
     p = compare_methods(m, parse_pairs([["aff", "csir"], ["aff", "cffsir"]]))
-    assert list(zip(p.method, p.reference)) == [("cffsir", "csir"), ("aff", "csir"),
-                                               ("aff", "cffsir")]
+    assert list(zip(p.method, p.reference)) == [("cffsir", "csir"), ("aff", "csir"), ("aff", "cffsir")]
 
 
-@pytest.mark.parametrize("raw, message", [
-    ("aff", "expected a list of \\[method, reference\\] pairs"),
-    ([["aff"]], "compare\\[0\\] must be \\[method, reference\\]"),
-    ([["aff", "aff"]], "compare\\[0\\] compares 'aff' with itself"),
-    ([["aff", 3]], "two method ids"),
-])
+@pytest.mark.parametrize(
+    "raw, message",
+    [
+        ("aff", "expected a list of \\[method, reference\\] pairs"),
+        ([["aff"]], "compare\\[0\\] must be \\[method, reference\\]"),
+        ([["aff", "aff"]], "compare\\[0\\] compares 'aff' with itself"),
+        ([["aff", 3]], "two method ids"),
+    ],
+)
 def test_malformed_pairs(raw, message):
     with pytest.raises(StatisticsError, match=message):
         parse_pairs(raw, source="my.toml")

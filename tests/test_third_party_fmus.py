@@ -23,16 +23,18 @@ def _mapping(tmp_path: Path, text: str) -> Path:
 
 def test_fmi2_cs_lag_through_mapping_matches_exact_discretisation(fmus, tmp_path):
     # signal U [V] drives the FMU input at half scale: FMU value = U / 0.5; output in mV
-    mapping = _mapping(tmp_path, """
+    mapping = _mapping(
+        tmp_path,
+        """
         [inputs]
         U = { variable = "ctrl.u_in", scale = 0.5 }
         [outputs]
         y_mV = { variable = "lag.y", scale = 1000.0 }
-    """)
+    """,
+    )
     tau, K, dt = 0.02, 3.0, 1e-3
     rng = np.random.default_rng(7)
-    with Plant.from_fmu(fmus["lag_cs"], signals=mapping,
-                        parameters={"lag.tau": tau, "lag.K": K}) as plant:
+    with Plant.from_fmu(fmus["lag_cs"], signals=mapping, parameters={"lag.tau": tau, "lag.K": K}) as plant:
         assert plant.fmi_version == "2.0" and plant.interface == "CoSimulation"
         plant.reset(0.0)
         y = 0.5
@@ -56,13 +58,16 @@ def test_fmi2_cs_fixed_step_fmu_refuses_a_changed_step(fmus, tmp_path):
 
 
 def test_fmi3_cs_point_mass_matches_closed_form_with_varying_steps(fmus, tmp_path):
-    mapping = _mapping(tmp_path, """
+    mapping = _mapping(
+        tmp_path,
+        """
         [inputs]
         force = "push.F"
         [outputs]
         position = "body.s"
         speed = "body.v"
-    """)
+    """,
+    )
     m = 3.0
     rng = np.random.default_rng(3)
     with Plant.from_fmu(fmus["mass_cs3"], signals=mapping, parameters={"body.m": m}) as plant:
@@ -75,8 +80,7 @@ def test_fmi3_cs_point_mass_matches_closed_form_with_varying_steps(fmus, tmp_pat
             plant.advance(h)
             s, v = s + v * h + F * h * h / (2 * m), v + F * h / m
             out = plant.outputs()
-            np.testing.assert_allclose([out["position"], out["speed"]], [s, v],
-                                       rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose([out["position"], out["speed"]], [s, v], rtol=1e-12, atol=1e-12)
 
 
 def _stiff_reference(u: np.ndarray, dt: float, t_switch: float) -> np.ndarray:
@@ -107,13 +111,16 @@ def _stiff_reference(u: np.ndarray, dt: float, t_switch: float) -> np.ndarray:
     ids=["cvode", "rk4-50"],
 )
 def test_fmi2_me_stiff_linear_matches_matrix_exponential(fmus, tmp_path, solver, kwargs, tol):
-    mapping = _mapping(tmp_path, """
+    mapping = _mapping(
+        tmp_path,
+        """
         [inputs]
         u = "drive.u"
         [outputs]
         x1 = "plant.x1"
         x2 = "sensor.y2"
-    """)
+    """,
+    )
     dt, n, t_switch = 1e-3, 60, 0.0205  # time event between two samples
     u = np.random.default_rng(11).uniform(-1, 1, n)
     ref = _stiff_reference(u, dt, t_switch)
@@ -197,25 +204,34 @@ def test_failing_fmi_calls_name_the_function_and_carry_the_fmu_log(fmus, tmp_pat
     from testbench.plant import FMIStatusError
 
     fmu2 = _with_extra_variable(
-        fmus["stiff_me"], tmp_path / "stiff_extra.fmu",
+        fmus["stiff_me"],
+        tmp_path / "stiff_extra.fmu",
         b'    <ScalarVariable name="ghost.u" valueReference="99" causality="input" '
-        b'variability="continuous"><Real start="0"/></ScalarVariable>')
+        b'variability="continuous"><Real start="0"/></ScalarVariable>',
+    )
     mapping = _mapping(tmp_path, '[inputs]\nu = "ghost.u"\n[outputs]\ny = "sensor.y"\n')
     with Plant.from_fmu(fmu2, signals=mapping) as plant:
-        with pytest.raises(FMIStatusError, match=r"fmi2SetReal returned 3 \(Error\); FMU log: "
-                                                 r".*unknown value reference 99"):
+        with pytest.raises(
+            FMIStatusError,
+            match=r"fmi2SetReal returned 3 \(Error\); FMU log: "
+            r".*unknown value reference 99",
+        ):
             plant.reset(0.0)
 
     fmu3 = _with_extra_variable(
-        fmus["mass_cs3"], tmp_path / "mass_extra.fmu",
-        b'    <Float64 name="ghost.y" valueReference="77" causality="output" '
-        b'variability="continuous"/>')
+        fmus["mass_cs3"],
+        tmp_path / "mass_extra.fmu",
+        b'    <Float64 name="ghost.y" valueReference="77" causality="output" variability="continuous"/>',
+    )
     mapping = _mapping(tmp_path, '[outputs]\ny = "ghost.y"\n')
     with Plant.from_fmu(fmu3, signals=mapping) as plant:
         plant.reset(0.0)
         plant.advance(1e-3)
-        with pytest.raises(FMIStatusError, match=r"fmi3GetFloat64 returned 3 \(Error\); FMU log: "
-                                                 r".*unknown value reference 77") as info:
+        with pytest.raises(
+            FMIStatusError,
+            match=r"fmi3GetFloat64 returned 3 \(Error\); FMU log: "
+            r".*unknown value reference 77",
+        ) as info:
             plant.outputs()
         assert info.value.function == "fmi3GetFloat64" and info.value.status == 3
 
@@ -257,15 +273,21 @@ def _zoh(A, B, x0, u, dt):
     return np.array(out)
 
 
-@pytest.mark.parametrize("options, tol", [({"interface": "me", "rtol": 1e-10}, 1e-7),
-                                          ({"interface": "me", "solver": "rk4", "substeps": 4},
-                                           1e-9),
-                                          ({"interface": "cs"}, 1e-10)],
-                         ids=["me-cvode", "me-rk4", "cs"])
+@pytest.mark.parametrize(
+    "options, tol",
+    [
+        ({"interface": "me", "rtol": 1e-10}, 1e-7),
+        ({"interface": "me", "solver": "rk4", "substeps": 4}, 1e-9),
+        ({"interface": "cs"}, 1e-10),
+    ],
+    ids=["me-cvode", "me-rk4", "cs"],
+)
 def test_fmi3_array_states_inputs_outputs_match_the_closed_form(fmus, tmp_path, options, tol):
     """3 states, 2 inputs and 2 outputs in array variables, mapped element by element, with
     an array parameter and a single element of another changed: the ZOH solution."""
-    mapping = _mapping(tmp_path, """
+    mapping = _mapping(
+        tmp_path,
+        """
         [inputs]
         drive = "u[1]"
         load = { variable = "u[2]", scale = -1.0 }
@@ -274,15 +296,17 @@ def test_fmi3_array_states_inputs_outputs_match_the_closed_form(fmus, tmp_path, 
         second = "y[2]"
         x3 = "x[3]"
         dx1 = "der(x)[1]"
-    """)
+    """,
+    )
     A = ARRAY_A + np.diag([-0.5, 0.0, 1.0])
     B = ARRAY_B.copy()
     B[2, 1] = 2.0
     dt, n = 1e-3, 400
     u = np.random.default_rng(11).uniform(-3.0, 3.0, (n, 2))
     x = _zoh(A, B, ARRAY_X0, u * [1.0, -1.0], dt)
-    with Plant.from_fmu(fmus["array_ss3"], signals=mapping,
-                        parameters={"A": A.tolist(), "B[3,2]": 2.0}, **options) as plant:
+    with Plant.from_fmu(
+        fmus["array_ss3"], signals=mapping, parameters={"A": A.tolist(), "B[3,2]": 2.0}, **options
+    ) as plant:
         assert plant.fmi_version == "3.0"
         assert plant.input_names == ("drive", "load")
         plant.reset(0.0)
@@ -306,15 +330,23 @@ def test_fmi3_array_mapping_and_parameter_errors(fmus, tmp_path):
     from testbench.plant import MappingError
 
     whole = _mapping(tmp_path, '[inputs]\nu = "u"\n[outputs]\ny = "y[1]"\n')
-    with pytest.raises(MappingError, match=r"'u' is an array of dimensions \[2\]; map one "
-                                           r"element, e.g. 'u\[1\]'"):
+    with pytest.raises(
+        MappingError,
+        match=r"'u' is an array of dimensions \[2\]; map one "
+        r"element, e.g. 'u\[1\]'",
+    ):
         Plant.from_fmu(fmus["array_ss3"], signals=whole)
     outside = _mapping(tmp_path, '[outputs]\ny = "y[3]"\nz = "x[1,1]"\n')
-    with pytest.raises(MappingError, match=r"(?s)'y\[3\]' is outside the array 'y' of "
-                                           r"dimensions \[2\].*'x\[1,1\]' is outside"):
+    with pytest.raises(
+        MappingError,
+        match=r"(?s)'y\[3\]' is outside the array 'y' of "
+        r"dimensions \[2\].*'x\[1,1\]' is outside",
+    ):
         Plant.from_fmu(fmus["array_ss3"], signals=outside)
     ok = _mapping(tmp_path, '[outputs]\ny = "y[1]"\n')
-    with pytest.raises(ParameterError, match=r"(?s)'A' has 9 elements \(\[3x3\]\), got 4 "
-                                             r"values.*'C\[3,1\]' is outside.*'B' is an array"):
-        Plant.from_fmu(fmus["array_ss3"], signals=ok,
-                       parameters={"A": [1.0, 2.0, 3.0, 4.0], "C[3,1]": 1.0, "B": 2.0})
+    with pytest.raises(
+        ParameterError,
+        match=r"(?s)'A' has 9 elements \(\[3x3\]\), got 4 "
+        r"values.*'C\[3,1\]' is outside.*'B' is an array",
+    ):
+        Plant.from_fmu(fmus["array_ss3"], signals=ok, parameters={"A": [1.0, 2.0, 3.0, 4.0], "C[3,1]": 1.0, "B": 2.0})

@@ -29,9 +29,15 @@ def _awkward_frame(n: int = 3000) -> pd.DataFrame:
     x[50] = -0.0
     x[51] = 5e-324  # the smallest subnormal
     x[52] = struct.unpack("<d", struct.pack("<Q", 0x7FF8000000000123))[0]  # a NaN with payload
-    return pd.DataFrame({"t": np.arange(n) * 1e-3, "fx_cffsir_FL": x,
-                         "i_FL": rng.standard_normal(n), "segment": np.arange(n) // 1000,
-                         "scored": np.arange(n) % 3 > 0})
+    return pd.DataFrame(
+        {
+            "t": np.arange(n) * 1e-3,
+            "fx_cffsir_FL": x,
+            "i_FL": rng.standard_normal(n),
+            "segment": np.arange(n) // 1000,
+            "scored": np.arange(n) % 3 > 0,
+        }
+    )
 
 
 def test_traces_read_back_bit_for_bit():
@@ -214,8 +220,7 @@ def test_resume_runs_an_identification_cell_whose_training_data_differ(finished,
     assert code == 0, err
     assert "cell tiny_ident__clean__r1 of" in err and "training data simulated again differ" in err
     after = _statuses(copy)
-    assert sorted(c for c in before if after.get(c) != before[c]) == ["tiny_dyno__clean__r1",
-                                                                      "tiny_ident__clean__r1"]
+    assert sorted(c for c in before if after.get(c) != before[c]) == ["tiny_dyno__clean__r1", "tiny_ident__clean__r1"]
     assert (copy / "metrics.csv").read_bytes() == csv
 
 
@@ -269,7 +274,9 @@ def test_float32_estimates_keep_the_metrics_and_round_only_the_estimates(tmp_pat
             assert np.all(np.abs(y[fin] - x[fin]) <= 2.0**-24 * np.abs(x[fin])), c
         else:
             assert rounded[c].to_numpy().tobytes() == full[c].to_numpy().tobytes(), c
-    assert (b / "cells" / cell / "traces.parquet").stat().st_size < (a / "cells" / cell / "traces.parquet").stat().st_size
+    assert (b / "cells" / cell / "traces.parquet").stat().st_size < (
+        a / "cells" / cell / "traces.parquet"
+    ).stat().st_size
     assert cli_main(["report", str(b)]) == 0
 
 
@@ -291,8 +298,9 @@ def test_a_run_from_before_the_storage_keys_resumes_and_compares(finished, tmp_p
     old = tmp_path / run_dir.name
     shutil.copytree(run_dir, old)
     cfg = (old / "config.toml").read_text()
-    (old / "config.toml").write_text("\n".join(ln for ln in cfg.splitlines()
-                                               if not ln.startswith(("traces =", "trace_precision ="))) + "\n")
+    (old / "config.toml").write_text(
+        "\n".join(ln for ln in cfg.splitlines() if not ln.startswith(("traces =", "trace_precision ="))) + "\n"
+    )
     meta = json.loads((old / "metadata.json").read_text())
     for key in ("traces", "trace_precision"):
         meta["config"]["campaign"].pop(key, None)
@@ -313,15 +321,13 @@ def test_a_cell_run_again_leaves_no_file_of_its_earlier_try(finished, tmp_path, 
     (d / "status.json").unlink()  # interrupted before its status: it runs again
     (d / "traces.parquet").write_bytes(b"left by an earlier try")
     (d / "stale.txt").write_text("x")
-    assert cli_main(["run", "--resume", str(copy), "--jobs", "1", "--no-progress"]) == 0, \
-        capsys.readouterr().err
+    assert cli_main(["run", "--resume", str(copy), "--jobs", "1", "--no-progress"]) == 0, capsys.readouterr().err
     status = json.loads((d / "status.json").read_text())
     assert {p.name for p in d.iterdir()} == set(status["files"]) | {"status.json"}
     assert (d / "traces.parquet").is_file() == keeps_traces(setting, 1)
 
 
-def test_resume_runs_an_identification_cell_whose_plant_fails_to_replay(finished, tmp_path, capsys,
-                                                                         monkeypatch):
+def test_resume_runs_an_identification_cell_whose_plant_fails_to_replay(finished, tmp_path, capsys, monkeypatch):
     setting, run_dir = finished
     if keeps_traces(setting, 1):
         pytest.skip(f"traces = {setting!r} keeps the identification traces of repeat 1")
@@ -337,6 +343,8 @@ def test_resume_runs_an_identification_cell_whose_plant_fails_to_replay(finished
     shutil.rmtree(copy / "cells" / "tiny_dyno__noise__r1")
     assert cli_main(["run", "--resume", str(copy), "--jobs", "1", "--no-progress"]) == 0
     err = capsys.readouterr().err
-    assert ("cell tiny_ident__noise__r1 of" in err and "cannot simulate its training data again "
-            "(RuntimeError: the FMU could not be loaded); it runs again" in err), err
+    assert (
+        "cell tiny_ident__noise__r1 of" in err
+        and "cannot simulate its training data again (RuntimeError: the FMU could not be loaded); it runs again" in err
+    ), err
     assert (copy / "metrics.csv").read_bytes() == csv

@@ -83,11 +83,14 @@ CONFIG = """
 
 
 def _write(folder: Path) -> Path:
-    tiny_scenarios.write_scenarios(folder, {
-        "tiny_ident": tiny_scenarios.identification("tiny_ident"),
-        "tiny_dyno": tiny_scenarios.dynamometer("tiny_dyno", ((0.18, 0.5),)),
-        "tiny_track": TRACK.format(name="tiny_track"),
-    })
+    tiny_scenarios.write_scenarios(
+        folder,
+        {
+            "tiny_ident": tiny_scenarios.identification("tiny_ident"),
+            "tiny_dyno": tiny_scenarios.dynamometer("tiny_dyno", ((0.18, 0.5),)),
+            "tiny_track": TRACK.format(name="tiny_track"),
+        },
+    )
     cfg = folder / "tinytrack.toml"
     cfg.write_text(textwrap.dedent(CONFIG))
     return cfg
@@ -135,8 +138,9 @@ def test_tracking_cells_write_metrics_equal_to_an_independent_computation(track_
             sel = (t >= 0.6) & (t <= 1.0)
             d = e[sel] - tv[sel]
             want_spread = float(np.sqrt(np.mean(np.abs(d - d.mean()) ** 2)))
-            got = m[(m.manoeuvre == "tiny_track") & (m.repeat == r) & (m.method == meth)
-                    & (m.wheel == "FL")].set_index("metric")["value"]
+            got = m[(m.manoeuvre == "tiny_track") & (m.repeat == r) & (m.method == meth) & (m.wheel == "FL")].set_index(
+                "metric"
+            )["value"]
             assert got["eig_err"] == pytest.approx(want_err, rel=1e-9)
             assert got["track_spread"] == pytest.approx(want_spread, rel=1e-9, abs=1e-15)
             if math.isnan(want_delay):
@@ -159,15 +163,15 @@ def test_tracking_run_resumes_and_reports(track_run):
 
     cfg, run_dir = track_run
     before = pd.read_csv(run_dir / "metrics.csv")
-    again = run_campaign(load_config(run_dir / "config.toml"), reports_dir=run_dir.parent,
-                         jobs=1, resume=run_dir, progress=False)
+    again = run_campaign(
+        load_config(run_dir / "config.toml"), reports_dir=run_dir.parent, jobs=1, resume=run_dir, progress=False
+    )
     assert again == run_dir
     pd.testing.assert_frame_equal(pd.read_csv(run_dir / "metrics.csv"), before)
     out = finish_run(run_dir)
     assert out.index_html.is_file()
     paired = pd.read_csv(run_dir / "paired.csv")
-    rows = paired[(paired.manoeuvre == "tiny_track") & (paired.method == "csir")
-                  & (paired.reference == "rls")]
+    rows = paired[(paired.manoeuvre == "tiny_track") & (paired.method == "csir") & (paired.reference == "rls")]
     assert {"eig_err", "track_spread"} <= set(rows["metric"])
 
 
@@ -189,8 +193,7 @@ def test_tracking_table_errors_name_the_key(tmp_path):
 
 
 def test_builtin_tracking_scenarios_and_default_campaign():
-    for name, eig in (("track_heat", "electrical"), ("track_step", "mechanical"),
-                      ("track_periodic", "mechanical")):
+    for name, eig in (("track_heat", "electrical"), ("track_step", "mechanical"), ("track_periodic", "mechanical")):
         s = load_scenario(name)
         assert s.kind == "tracking" and s.tracking["eigenvalue"] == eig
         assert s.driver.excitation > 0 and s.driver.load_excitation > 0  # identification excitation
@@ -203,8 +206,11 @@ def test_builtin_tracking_scenarios_and_default_campaign():
 def test_campaign_tracking_key_is_checked(tmp_path):
     cfg = _write(tmp_path)
     cfg.write_text(cfg.read_text().replace('tracking = ["tiny_track"]', 'tracking = ["tiny_dyno"]'))
-    with pytest.raises(ConfigError, match=r"\[campaign\]\.tracking: 'tiny_dyno' is an validation "
-                                          r"scenario; expected a tracking scenario"):
+    with pytest.raises(
+        ConfigError,
+        match=r"\[campaign\]\.tracking: 'tiny_dyno' is an validation "
+        r"scenario; expected a tracking scenario",
+    ):
         load_config(cfg)
     cfg.write_text(cfg.read_text().replace('tracking = ["tiny_dyno"]', "tracking = []"))
     assert load_config(cfg).tracking == ()
@@ -223,14 +229,15 @@ def test_memory_sweep_points_equal_a_fit_of_their_own(track_run):
     sweep = st["memory_sweep"]
     # the memory sweep, and the prefilter lever of rls (its points low-pass the data)
     assert {(r["method"], r["knob"], r["value"]) for r in sweep} == {
-        (m, MEMORY_SWEEP[m][0], v) for m in ("csir", "rls") for v in MEMORY_SWEEP[m][1]} | {
-        ("rls", "prefilter", None)}
+        (m, MEMORY_SWEEP[m][0], v) for m in ("csir", "rls") for v in MEMORY_SWEEP[m][1]
+    } | {("rls", "prefilter", None)}
     assert all(r["error"] is None and r["eig_err"] > 0 for r in sweep)
     chosen_beta = st["hyperparameters"]["rls"]["chosen"]["beta"]
     tr = pd.read_parquet(run_dir / "cells" / cell / "traces.parquet")
-    for rec, kw in ((next(r for r in sweep if r["method"] == "rls" and r["value"] == 0.995),
-                     {"beta": 0.995, "prefilter": 10.0}),
-                    (next(r for r in sweep if r["knob"] == "prefilter"), {"beta": chosen_beta})):
+    for rec, kw in (
+        (next(r for r in sweep if r["method"] == "rls" and r["value"] == 0.995), {"beta": 0.995, "prefilter": 10.0}),
+        (next(r for r in sweep if r["knob"] == "prefilter"), {"beta": chosen_beta}),
+    ):
         _check_point(rec, kw, tr, cfg)
 
 
@@ -241,16 +248,18 @@ def _check_point(rec, kw, tr, cfg):
     from testbench.sim.tracking_metrics import track_delay, track_spread, tracked_eigenvalue
 
     F = tr["fx_meas_FL"].to_numpy()
-    ident = identify("rls", tr["U_FL"].to_numpy(), F, tr["i_FL"].to_numpy(), tr["w_FL"].to_numpy(),
-                     1e-3, update_every=10, **kw)
+    ident = identify(
+        "rls", tr["U_FL"].to_numpy(), F, tr["i_FL"].to_numpy(), tr["w_FL"].to_numpy(), 1e-3, update_every=10, **kw
+    )
     idx = np.arange(9, len(tr), 10)
     t = tr["t"].to_numpy()[idx]
     scen = cfg.tracking[0]
     # the plant's own EDWM parameters: the FMU's start values (the tiny scenario changes none)
     true = true_eigenvalues(EDWMParams(), 1e-3, t, tr["R_FL"].to_numpy()[idx], scen.plant_parameters)
     est = ident.eigenvalue_track[idx]
-    sw = (np.abs(est[:, 1] - true[:, 0]) + np.abs(est[:, 0] - true[:, 1])
-          < np.abs(est[:, 0] - true[:, 0]) + np.abs(est[:, 1] - true[:, 1]))
+    sw = np.abs(est[:, 1] - true[:, 0]) + np.abs(est[:, 0] - true[:, 1]) < np.abs(est[:, 0] - true[:, 0]) + np.abs(
+        est[:, 1] - true[:, 1]
+    )
     est = np.where(sw[:, None], est[:, ::-1], est)
     e, tv = tracked_eigenvalue(est, true, "mechanical")
     assert rec["track_spread"] == pytest.approx(track_spread(t, e, tv, 0.6, 1.0), rel=1e-9)
@@ -268,16 +277,26 @@ def test_report_tracking_block_shows_the_statistics_and_the_claim(track_run):
 
     cfg, run_dir = track_run
     html = finish_run(run_dir).index_html.read_text(encoding="utf-8")
-    sec = html[html.index('<section id="tracking">'):]
-    sec = sec[:sec.index("</section>")]
+    sec = html[html.index('<section id="tracking">') :]
+    sec = sec[: sec.index("</section>")]
     st = pd.read_csv(run_dir / "statistics.csv")
-    row = st[(st.manoeuvre == "tiny_track") & (st.case == "clean") & (st.method == "rls")
-             & (st.wheel == "mean") & (st.metric == "eig_err")].iloc[0]
+    row = st[
+        (st.manoeuvre == "tiny_track")
+        & (st.case == "clean")
+        & (st.method == "rls")
+        & (st.wheel == "mean")
+        & (st.metric == "eig_err")
+    ].iloc[0]
     assert fmt_value(float(row["mean"])) in sec
     assert "<h4>Memory-knob sweep and the prefilter lever, without noise or interference</h4>" in sec
     # the trade-off figure has a point only where a delay is finite in some repeat
-    sweep = [r for c in (0, 1) for r in json.loads(
-        (run_dir / "cells" / f"tiny_track__clean__r{c}" / "status.json").read_text())["memory_sweep"]]
+    sweep = [
+        r
+        for c in (0, 1)
+        for r in json.loads((run_dir / "cells" / f"tiny_track__clean__r{c}" / "status.json").read_text())[
+            "memory_sweep"
+        ]
+    ]
     settled = any(r["track_delay"] is not None and r["track_spread"] for r in sweep)
     assert ('id="sweep-tiny-track-clean"' in sec) == settled
     assert re.search(r'<figure class="wfig single" id="track-tiny-track--clean--r0">', sec)

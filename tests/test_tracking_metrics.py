@@ -130,10 +130,21 @@ def test_metrics_from_tracks_equal_an_independent_computation():
     tr_pair = np.stack([elec, mech], axis=1)
     rows = []
     for k in range(2):
-        rows.append(pd.DataFrame({"t": t, "method": "rls", "wheel": "FL", "k": k,
-                                  "eig_re": est[:, k].real, "eig_im": est[:, k].imag,
-                                  "true_re": tr_pair[:, k].real, "true_im": tr_pair[:, k].imag,
-                                  "scored": True}))
+        rows.append(
+            pd.DataFrame(
+                {
+                    "t": t,
+                    "method": "rls",
+                    "wheel": "FL",
+                    "k": k,
+                    "eig_re": est[:, k].real,
+                    "eig_im": est[:, k].imag,
+                    "true_re": tr_pair[:, k].real,
+                    "true_im": tr_pair[:, k].imag,
+                    "scored": True,
+                }
+            )
+        )
     tracks = pd.concat(rows, ignore_index=True)
     spec = {"eigenvalue": "mechanical", "step_time": 3.0, "stationary": (1.0, 3.0)}
     m = tracking_metrics(tracks, "track_step", "clean", spec).set_index(["wheel", "metric"])["value"]
@@ -162,8 +173,14 @@ def test_delay_is_nan_when_the_estimate_never_settles_and_zero_step():
 def test_true_eigenvalues_with_time_varying_drag_and_inertia_equal_expm():
     """The truth of the tracking runs against the eigenvalues of expm(A(t) Ts) (scipy)."""
     p = EDWMParams()
-    values = {"stepTime": 0.5, "wheelBStep": 5.0, "wheelJStep": 2.0, "wheelJSineAmp": 0.3,
-              "wheelBSineAmp": 0.5, "wheelSinePeriod": 0.7}
+    values = {
+        "stepTime": 0.5,
+        "wheelBStep": 5.0,
+        "wheelJStep": 2.0,
+        "wheelJSineAmp": 0.3,
+        "wheelBSineAmp": 0.5,
+        "wheelSinePeriod": 0.7,
+    }
     t = np.linspace(0.0, 1.0, 23)
     R = 0.25 + 0.1 * t
     got = true_eigenvalues(p, TS, t, R, values)

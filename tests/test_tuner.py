@@ -42,18 +42,21 @@ def test_the_seed_derives_from_the_cell_seed_and_the_method():
 # tolerance per knob (unit coordinates) in the default budget of 48: 1 knob 0.002, 2 knobs
 # 0.04, 3 knobs 0.07 and 0.13 for the identification knob (on a lattice of 1/4, so 1/8 is its
 # resolution); measured worst over these 40 optima: 0.001; 0.029; 0.062 and 0.123
-@pytest.mark.parametrize("names, tol", [
-    (("pole_bandwidth",), [0.002]),
-    (("pole_bandwidth", "kp_scale"), [0.04, 0.04]),
-    (("memory_time", "pole_bandwidth", "kp_scale"), [0.13, 0.07, 0.07]),
-], ids=["1-knob", "2-knobs", "3-knobs"])
+@pytest.mark.parametrize(
+    "names, tol",
+    [
+        (("pole_bandwidth",), [0.002]),
+        (("pole_bandwidth", "kp_scale"), [0.04, 0.04]),
+        (("memory_time", "pole_bandwidth", "kp_scale"), [0.13, 0.07, 0.07]),
+    ],
+    ids=["1-knob", "2-knobs", "3-knobs"],
+)
 def test_a_known_interior_optimum_is_found_within_the_budget(names, tol):
     knobs = {k: KNOBS[k] for k in names}
     rng = np.random.default_rng(5)
     for seed in range(40):
         opt = rng.uniform(0.1, 0.9, len(names))
-        r = tune(knobs, _bowl(knobs, opt, [1.0, 2.0, 3.0][:len(names)]), 48, seed,
-                 expensive=("memory_time",))
+        r = tune(knobs, _bowl(knobs, opt, [1.0, 2.0, 3.0][: len(names)]), 48, seed, expensive=("memory_time",))
         assert len(r.trials) <= 48
         u = np.array(r.trials[r.best].unit)
         assert np.all(np.abs(u - opt) <= tol), (seed, opt, u)
@@ -118,12 +121,18 @@ def test_a_space_is_checked_naming_the_method_and_the_knob():
 
 
 def test_knobs_become_the_estimators_hyperparameters():
-    p = hyperparameters("cffsir", {"memory_time": 2.0, "pole_bandwidth": 50.0, "kp_scale": 0.5},
-                        {"window": 12000}, Ts=1e-3)
-    assert p == {"window": 12000, "beta": pytest.approx(1 - 1e-3 / 2.0), "poles": (-50.0, -50.0, -200.0),
-                 "kp_scale": 0.5}
+    p = hyperparameters(
+        "cffsir", {"memory_time": 2.0, "pole_bandwidth": 50.0, "kp_scale": 0.5}, {"window": 12000}, Ts=1e-3
+    )
+    assert p == {
+        "window": 12000,
+        "beta": pytest.approx(1 - 1e-3 / 2.0),
+        "poles": (-50.0, -50.0, -200.0),
+        "kp_scale": 0.5,
+    }
     assert hyperparameters("pio_model", {"pole_bandwidth": 10.0}, {"pole_ratio": 2.0}, 1e-3) == {
-        "poles": (-10.0, -10.0, -20.0)}
+        "poles": (-10.0, -10.0, -20.0)
+    }
     # the observer-based methods share the knobs and their ranges
     for m in ("cffsir", "csir", "aff", "rls", "riv", "pio_model"):
         assert default_space(m)["pole_bandwidth"] == default_space("pi_classic")["pole_bandwidth"]
@@ -137,10 +146,15 @@ def test_pio_model_with_kp_scale_zero_is_pi_classic_sample_for_sample():
     U = 40.0 + 10.0 * np.sign(rng.standard_normal(n))
     i = 20.0 + rng.standard_normal(n)
     w = np.cumsum(0.01 + 0.01 * rng.standard_normal(n))
-    pio = make_estimator("pio_model", Ts, params=params,
-                         **hyperparameters("pio_model", {"pole_bandwidth": 37.0, "kp_scale": 0.0}, {}, Ts))
-    pic = make_estimator("pi_classic", Ts, params=params,
-                         **hyperparameters("pi_classic", {"pole_bandwidth": 37.0}, {}, Ts))
+    pio = make_estimator(
+        "pio_model",
+        Ts,
+        params=params,
+        **hyperparameters("pio_model", {"pole_bandwidth": 37.0, "kp_scale": 0.0}, {}, Ts),
+    )
+    pic = make_estimator(
+        "pi_classic", Ts, params=params, **hyperparameters("pi_classic", {"pole_bandwidth": 37.0}, {}, Ts)
+    )
     a = np.array([pio.update(float(u), float(c), float(s)) for u, c, s in zip(U, i, w)])
     b = np.array([pic.update(float(u), float(c), float(s)) for u, c, s in zip(U, i, w)])
     assert np.array_equal(a, b)

@@ -18,12 +18,25 @@ from testbench.campaign import CampaignError, ConfigError, load_config, run_camp
 from testbench.campaign import scheduler as scheduler_mod
 
 #: the default deviation (issue 12.3) and the plants' nominal values (modelica/FxBench)
-FACTORS = {"rWheel": 0.97, "motorKt": 0.94, "motorKa": 0.94, "wheelJ": 1.08, "wheelB": 3.0,
-           "motorL": 1.15, "motorR20": 1.10}
-NOMINAL = {"rWheel": 0.3, "motorKt": 0.8, "motorKa": 0.8, "wheelJ": 1.2, "wheelB": 0.05,
-           "motorL": 1e-3, "motorR20": 0.25}
-EDWM = {"r": "rWheel", "Kt": "motorKt", "Ka": "motorKa", "J": "wheelJ", "b": "wheelB", "L": "motorL",
-        "R": "motorR20"}
+FACTORS = {
+    "rWheel": 0.97,
+    "motorKt": 0.94,
+    "motorKa": 0.94,
+    "wheelJ": 1.08,
+    "wheelB": 3.0,
+    "motorL": 1.15,
+    "motorR20": 1.10,
+}
+NOMINAL = {
+    "rWheel": 0.3,
+    "motorKt": 0.8,
+    "motorKa": 0.8,
+    "wheelJ": 1.2,
+    "wheelB": 0.05,
+    "motorL": 1e-3,
+    "motorR20": 0.25,
+}
+EDWM = {"r": "rWheel", "Kt": "motorKt", "Ka": "motorKa", "J": "wheelJ", "b": "wheelB", "L": "motorL", "R": "motorR20"}
 
 
 def _edwm(values: dict[str, float]) -> EDWMParams:
@@ -65,16 +78,20 @@ def _fit_wheel(tr: pd.DataFrame, w: str) -> dict[str, float]:
     def mid(x):
         return 0.5 * (x[1:] + x[:-1])
 
-    L, Ka = np.linalg.lstsq(np.c_[np.diff(i) / dt, mid(om)][same], (U[:-1] - mid(R) * mid(i))[same],
-                            rcond=None)[0]
+    L, Ka = np.linalg.lstsq(np.c_[np.diff(i) / dt, mid(om)][same], (U[:-1] - mid(R) * mid(i))[same], rcond=None)[0]
     J, b, r = np.linalg.lstsq(np.c_[np.diff(om) / dt, mid(om), mid(F)][same], mid(i)[same], rcond=None)[0]
     return {"L": L, "Ka": Ka, "J/Kt": J, "b/Kt": b, "r/Kt": r}
 
 
 def _expected(values: dict[str, float]) -> dict[str, float]:
     kt = values["motorKt"]
-    return {"L": values["motorL"], "Ka": values["motorKa"], "J/Kt": values["wheelJ"] / kt,
-            "b/Kt": values["wheelB"] / kt, "r/Kt": values["rWheel"] / kt}
+    return {
+        "L": values["motorL"],
+        "Ka": values["motorKa"],
+        "J/Kt": values["wheelJ"] / kt,
+        "b/Kt": values["wheelB"] / kt,
+        "r/Kt": values["rWheel"] / kt,
+    }
 
 
 TOL = {"L": 0.02, "Ka": 0.005, "J/Kt": 0.015, "b/Kt": 0.05, "r/Kt": 0.01}
@@ -86,8 +103,9 @@ def test_the_default_campaign_runs_both_variants_with_the_documented_deviation()
     assert cfg.variant_factors == {"nominal": {}, "deviated": FACTORS}
 
 
-@pytest.mark.parametrize("cell, wheels", [("tiny_dyno__clean", ["FL"]), ("tiny_ident__noise", ["FL"]),
-                                          ("tiny_turn__clean", ["FL", "RR"])])
+@pytest.mark.parametrize(
+    "cell, wheels", [("tiny_dyno__clean", ["FL"]), ("tiny_ident__noise", ["FL"]), ("tiny_turn__clean", ["FL", "RR"])]
+)
 def test_a_deviated_cell_runs_the_fmu_with_the_deviated_parameters(two_variants, cell, wheels):
     _, run_dir, _ = two_variants
     deviated = {k: NOMINAL[k] * f for k, f in FACTORS.items()}
@@ -119,8 +137,10 @@ def test_the_model_based_methods_are_given_the_nominal_parameters(two_variants):
     for cid, task in given.items():
         assert task.params == nominal, cid  # what the methods are built from, in every variant
     for cell in ("tiny_dyno__clean", "tiny_turn__noise"):
-        rec = {v: json.loads((run_dir / "cells" / f"{cell}__{v}" / "estimators.json").read_text())["methods"]
-               for v in ("nominal", "deviated")}
+        rec = {
+            v: json.loads((run_dir / "cells" / f"{cell}__{v}" / "estimators.json").read_text())["methods"]
+            for v in ("nominal", "deviated")
+        }
         for m in ("pio_model", "kalman"):  # the same model and gains on both plants
             assert rec["nominal"][m]["FL"]["values"] == rec["deviated"][m]["FL"]["values"], (cell, m)
 
@@ -138,8 +158,10 @@ def test_the_identification_data_come_from_the_deviated_dynamometer(two_variants
                 spec = given[f"{man}__{case}__{v}"].ident_spec
                 np.testing.assert_array_equal(spec["data"]["i"], train[v])
     # and the identified models differ with the plant (csir: tuning.json, the winning model)
-    models = {v: json.loads((run_dir / "cells" / f"tiny_ident__clean__{v}" / "tuning.json").read_text())
-              ["csir"]["model"]["A"] for v in ("nominal", "deviated")}
+    models = {
+        v: json.loads((run_dir / "cells" / f"tiny_ident__clean__{v}" / "tuning.json").read_text())["csir"]["model"]["A"]
+        for v in ("nominal", "deviated")
+    }
     assert not np.allclose(models["nominal"], models["deviated"])
 
 
@@ -187,23 +209,30 @@ def test_a_user_changes_one_factor_and_keeps_the_others(tmp_path):
     assert again.variants == ("deviated",)
 
 
-@pytest.mark.parametrize("text, match", [
-    ('[campaign]\nvariants = ["hot"]\n', r"unknown plant variant 'hot'; valid variants: \['nominal', 'deviated'\]"),
-    ('[campaign]\nvariants = []\n', r"needs at least one plant variant"),
-    ("[variants.deviated]\nmotorKt = 0.0\n", r"\[variants.deviated\].motorKt: expected a factor > 0"),
-    ("[variants.deviated]\nmotorKt = true\n", r"\[variants.deviated\].motorKt: expected a factor > 0"),
-    ("[variants.nominal]\nmotorKt = 0.9\n", r"the nominal variant is the plant as given"),
-    ("[variants.cold]\nmotorKt = 0.9\n", r"\[variants.cold\]: unknown plant variant"),
-])
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ('[campaign]\nvariants = ["hot"]\n', r"unknown plant variant 'hot'; valid variants: \['nominal', 'deviated'\]"),
+        ("[campaign]\nvariants = []\n", r"needs at least one plant variant"),
+        ("[variants.deviated]\nmotorKt = 0.0\n", r"\[variants.deviated\].motorKt: expected a factor > 0"),
+        ("[variants.deviated]\nmotorKt = true\n", r"\[variants.deviated\].motorKt: expected a factor > 0"),
+        ("[variants.nominal]\nmotorKt = 0.9\n", r"the nominal variant is the plant as given"),
+        ("[variants.cold]\nmotorKt = 0.9\n", r"\[variants.cold\]: unknown plant variant"),
+    ],
+)
 def test_variant_errors_name_the_key(tmp_path, text, match):
     with pytest.raises(ConfigError, match=match):
         load_config(_cfg(tmp_path, text))
 
 
 def test_a_parameter_no_plant_has_is_refused_before_any_cell(tmp_path):
-    cfg = load_config(write_tiny_campaign(tmp_path, variants=("nominal", "deviated"),
-                                          extra="[variants.deviated]\nmotorKT = 0.9\n"))
-    with pytest.raises(CampaignError, match=r"\[variants.deviated\].motorKT: no plant of this campaign "
-                                            r"has a parameter 'motorKT'; did you mean \['motorKt'"):
+    cfg = load_config(
+        write_tiny_campaign(tmp_path, variants=("nominal", "deviated"), extra="[variants.deviated]\nmotorKT = 0.9\n")
+    )
+    with pytest.raises(
+        CampaignError,
+        match=r"\[variants.deviated\].motorKT: no plant of this campaign "
+        r"has a parameter 'motorKT'; did you mean \['motorKt'",
+    ):
         run_campaign(cfg, reports_dir=tmp_path / "r", jobs=1, progress=False)
     assert not list((tmp_path / "r").glob("*/cells/*/status.json"))

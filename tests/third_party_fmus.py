@@ -12,9 +12,7 @@ from pathlib import Path
 
 import pytest
 
-_spec = importlib.util.spec_from_file_location(
-    "build_fmus", Path(__file__).parent / "fmu_sources" / "build_fmus.py"
-)
+_spec = importlib.util.spec_from_file_location("build_fmus", Path(__file__).parent / "fmu_sources" / "build_fmus.py")
 build_fmus = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(build_fmus)
 

@@ -42,11 +42,15 @@ TINY_CONFIG = """
 TINY_CELLS = [f"{m}__{c}" for m in ("tiny_ident", "tiny_dyno", "tiny_turn") for c in ("clean", "noise")]
 
 
-def write_tiny_campaign(folder: Path, seed: int = 7, extra: str = "", variants: tuple[str, ...] = ("nominal",),
-                        repeats: int = 1) -> Path:
+def write_tiny_campaign(
+    folder: Path, seed: int = 7, extra: str = "", variants: tuple[str, ...] = ("nominal",), repeats: int = 1
+) -> Path:
     """A small campaign (3 scenarios x 2 cases x 3 methods, the nominal plant and one repeat
     unless asked) for fast end-to-end tests."""
     tiny_scenarios.write_scenarios(folder, TINY_SCENARIOS)
     cfg = folder / "tiny.toml"
-    cfg.write_text(textwrap.dedent(TINY_CONFIG.format(seed=seed, variants=list(variants), repeats=repeats)) + textwrap.dedent(extra))
+    cfg.write_text(
+        textwrap.dedent(TINY_CONFIG.format(seed=seed, variants=list(variants), repeats=repeats))
+        + textwrap.dedent(extra)
+    )
     return cfg

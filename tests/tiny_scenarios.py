@@ -42,10 +42,13 @@ def identification(name: str) -> str:
 
 def dynamometer(name: str, segments: tuple[tuple[float, float], ...]) -> str:
     """Dynamometer validation: the (throttle, duration [s]) segments."""
-    text = "".join(f"""
+    text = "".join(
+        f"""
         [[segments]]
         throttle = {throttle}
-        duration = {duration}""" for throttle, duration in segments)
+        duration = {duration}"""
+        for throttle, duration in segments
+    )
     return f"""
         [scenario]
         name = "{name}"

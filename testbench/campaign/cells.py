@@ -36,15 +36,27 @@ from .methods import build_estimator, fit_identification, split_hyper
 from .plugins import plugin_context
 from .tracking import memory_sweep, tracking_tracks
 
-__all__ = ["CellTask", "CellOutcome", "execute_cell", "failed_outcome", "cell_id_of", "ident_spec_of", "refit",
-           "metrics_of", "encode_files"]
+__all__ = [
+    "CellTask",
+    "CellOutcome",
+    "execute_cell",
+    "failed_outcome",
+    "cell_id_of",
+    "ident_spec_of",
+    "refit",
+    "metrics_of",
+    "encode_files",
+]
 
 
 def cell_id_of(manoeuvre: str, case: str, variant: str | None = None, repeat: int | None = None) -> str:
     """``<manoeuvre>__<case>[__<variant>][__r<repeat>]`` (docs/architecture.md): the variant and
     the repeat are given only when the campaign has more than one of them."""
-    return f"{manoeuvre}__{case}" + (f"__{variant}" if variant is not None else "") + (
-        f"__r{int(repeat)}" if repeat is not None else "")
+    return (
+        f"{manoeuvre}__{case}"
+        + (f"__{variant}" if variant is not None else "")
+        + (f"__r{int(repeat)}" if repeat is not None else "")
+    )
 
 
 @dataclass
@@ -293,8 +305,7 @@ def refit(spec: Mapping[str, Any], methods: tuple[str, ...], Ts: float) -> tuple
             fits[m] = {"identification": given[m], "est_kw": est_kw}
             continue
         try:
-            fits[m] = {"identification": fit_identification(m, spec["data"], Ts, ident_kw),
-                       "est_kw": est_kw}
+            fits[m] = {"identification": fit_identification(m, spec["data"], Ts, ident_kw), "est_kw": est_kw}
         except Exception as exc:
             errors[m] = f"identification failed: {type(exc).__name__}: {exc}"
     return fits, errors
@@ -325,12 +336,17 @@ def _validation(task: CellTask, progress: _Progress) -> CellOutcome:
     failures: dict[str, str] = {}
     with plugin_context(task.plugins, task.ident_spec["data"]):
         if task.scenario.recorded is not None:  # a log replayed: no plant
-            traces = replay(task.scenario, task.case, task.seed, builder, task.methods, progress,
-                            failures=failures)
+            traces = replay(task.scenario, task.case, task.seed, builder, task.methods, progress, failures=failures)
         else:
             traces = simulate(
-                task.scenario, task.case, task.seed, _plant_factory(task), builder, task.methods,
-                progress, failures=failures,
+                task.scenario,
+                task.case,
+                task.seed,
+                _plant_factory(task),
+                builder,
+                task.methods,
+                progress,
+                failures=failures,
             )
     failures.update(run_estimator_fmus(task.estimator_fmus, traces, task.scenario.wheels, Ts))
     failed_methods = _failed_methods(failures, task.all_methods, task.scenario.wheels)
@@ -353,9 +369,15 @@ def _identification(task: CellTask, progress: _Progress) -> CellOutcome:
         traces = simulate(task.scenario, task.case, task.seed, _plant_factory(task), None, (), progress)
     with plugin_context(task.plugins, training_data(traces)):
         tuning, fits, heldout, failed = tune_and_fit(
-            traces, task.methods, task.spaces, task.tuning_metric, Ts, task.params,
+            traces,
+            task.methods,
+            task.spaces,
+            task.tuning_metric,
+            Ts,
+            task.params,
             truth_params=task.truth,  # identification quality against the plant's own model
-            budget=task.tuning_budget, seed=task.seed,
+            budget=task.tuning_budget,
+            seed=task.seed,
         )
     held = traces["segment"].to_numpy() == traces["segment"].max()
     for m in task.methods:
@@ -366,20 +388,37 @@ def _identification(task: CellTask, progress: _Progress) -> CellOutcome:
     chosen_ident = {m: split_hyper(m, tuning[m]["chosen"])[0] for m in fits}
     track_errors: dict[str, str] = {}
     with plugin_context(task.plugins, training_data(traces)):
-        tracks = eigen_tracks(traces, task.methods, fits, task.params, task.truth, Ts,
-                              task.scenario.eig_every, task.cell_id, chosen_ident, track_errors)
+        tracks = eigen_tracks(
+            traces,
+            task.methods,
+            fits,
+            task.params,
+            task.truth,
+            Ts,
+            task.scenario.eig_every,
+            task.cell_id,
+            chosen_ident,
+            track_errors,
+        )
     tracks.insert(1, "variant", task.variant)
     tracks.insert(2, "repeat", task.repeat)
     summary = {
-        m: {"chosen": t["chosen"],
-            "score": None if t["chosen_index"] is None else t["scores"][t["chosen_index"]]}
+        m: {"chosen": t["chosen"], "score": None if t["chosen_index"] is None else t["scores"][t["chosen_index"]]}
         for m, t in tuning.items()
     }
-    out = _outcome(task, "done", traces=traces, tracks=tracks, tuning=tuning,
-                   ident_spec=ident_spec_of(traces, tuning, failed, fits))
+    out = _outcome(
+        task,
+        "done",
+        traces=traces,
+        tracks=tracks,
+        tuning=tuning,
+        ident_spec=ident_spec_of(traces, tuning, failed, fits),
+    )
     out.info["hyperparameters"] = summary
-    out.info["method_failures"] = {**{f"{m}/FL": f"tuning: {e}" for m, e in failed.items()},
-                                   **{f"{m}/FL": f"eigenvalue track: {e}" for m, e in track_errors.items()}}
+    out.info["method_failures"] = {
+        **{f"{m}/FL": f"tuning: {e}" for m, e in failed.items()},
+        **{f"{m}/FL": f"eigenvalue track: {e}" for m, e in track_errors.items()},
+    }
     return out
 
 
@@ -390,18 +429,37 @@ def _tracking(task: CellTask, progress: _Progress) -> CellOutcome:
         raise CellError(f"cell {task.cell_id}: no identification result to start from")
     traces = simulate(task.scenario, task.case, task.seed, _plant_factory(task), None, (), progress)
     errors: dict[str, str] = {}
-    tracks = tracking_tracks(traces, task.methods, task.ident_spec, task.params, task.truth,
-                             task.plant_values, Ts, task.scenario.eig_every, task.cell_id, errors)
+    tracks = tracking_tracks(
+        traces,
+        task.methods,
+        task.ident_spec,
+        task.params,
+        task.truth,
+        task.plant_values,
+        Ts,
+        task.scenario.eig_every,
+        task.cell_id,
+        errors,
+    )
     if tracks.empty:
         raise CellError("no eigenvalue track: " + "; ".join(f"{m}: {e}" for m, e in errors.items()))
     tracks.insert(1, "variant", task.variant)
     tracks.insert(2, "repeat", task.repeat)
     out = _outcome(task, "done", traces=traces, tracks=tracks)
-    out.info["hyperparameters"] = {m: {"chosen": p} for m, p in task.ident_spec.get("chosen", {}).items()
-                                   if m in task.methods}
+    out.info["hyperparameters"] = {
+        m: {"chosen": p} for m, p in task.ident_spec.get("chosen", {}).items() if m in task.methods
+    }
     out.info["method_failures"] = {f"{m}/FL": f"eigenvalue track: {e}" for m, e in errors.items()}
-    sweep = memory_sweep(traces, task.methods, task.ident_spec, task.truth, task.plant_values, Ts,
-                         task.scenario.eig_every, task.scenario.tracking)
+    sweep = memory_sweep(
+        traces,
+        task.methods,
+        task.ident_spec,
+        task.truth,
+        task.plant_values,
+        Ts,
+        task.scenario.eig_every,
+        task.scenario.tracking,
+    )
     if sweep:  # the delay/spread trade-off of the report (testbench/report/tracking.py)
         out.info["memory_sweep"] = sweep
     return out
@@ -414,8 +472,9 @@ def training_data(traces: pd.DataFrame) -> dict[str, np.ndarray]:
     return measured_data(traces, seg < seg.max())
 
 
-def ident_spec_of(traces: pd.DataFrame, tuning: Mapping[str, Any], failed: Mapping[str, str],
-                  fits: Mapping[str, Any] | None = None) -> dict[str, Any]:
+def ident_spec_of(
+    traces: pd.DataFrame, tuning: Mapping[str, Any], failed: Mapping[str, str], fits: Mapping[str, Any] | None = None
+) -> dict[str, Any]:
     """The ``ident_spec`` of an identification cell: its training runs and chosen points, and
     the winning identifications of ``fits`` (:func:`tune_and_fit`) when given."""
     spec = {
@@ -465,17 +524,25 @@ def metrics_of(task: CellTask, traces: pd.DataFrame | None, tracks: pd.DataFrame
         wheels = task.scenario.wheels if log is None else log.scored_wheels  # with a reference
         if not wheels:  # a log without reference force: estimates, no error metrics
             return pd.DataFrame(columns=list(TABLE_COLUMNS))
-        return cell_metrics(traces, task.scenario.name, task.case.name, task.all_methods,
-                            wheels, task.variant, task.repeat)
+        return cell_metrics(
+            traces, task.scenario.name, task.case.name, task.all_methods, wheels, task.variant, task.repeat
+        )
     log = task.scenario.recorded
     if log is not None and not log.has("R_FL"):  # no resistance logged: no true eigenvalues
         return pd.DataFrame(columns=list(TABLE_COLUMNS))
-    rows = identification_metrics(tracks, task.scenario.name, task.case.name,
-                                  task.scenario.score_from, task.variant, task.repeat)
+    rows = identification_metrics(
+        tracks, task.scenario.name, task.case.name, task.scenario.score_from, task.variant, task.repeat
+    )
     if task.kind == "tracking":  # eig_err, then track_delay and track_spread
-        rows = pd.concat([rows, tracking_metrics(tracks, task.scenario.name, task.case.name,
-                                                 task.scenario.tracking, task.variant,
-                                                 task.repeat)], ignore_index=True)
+        rows = pd.concat(
+            [
+                rows,
+                tracking_metrics(
+                    tracks, task.scenario.name, task.case.name, task.scenario.tracking, task.variant, task.repeat
+                ),
+            ],
+            ignore_index=True,
+        )
     return rows
 
 
@@ -596,6 +663,7 @@ def numeric_threads(n: int) -> Iterator[dict[str, int]]:
     from threadpoolctl import threadpool_info, threadpool_limits
 
     with threadpool_limits(limits=n):
-        inside = {f"{p['internal_api']} {p.get('version') or ''}".strip(): int(p["num_threads"])
-                  for p in threadpool_info()}
+        inside = {
+            f"{p['internal_api']} {p.get('version') or ''}".strip(): int(p["num_threads"]) for p in threadpool_info()
+        }
         yield inside

@@ -78,8 +78,7 @@ __all__ = ["ConfigError", "CampaignConfig", "DEFAULT_CONFIG", "VARIANTS", "load_
 #: the built-in campaign (the paper's evaluation)
 DEFAULT_CONFIG = Path(__file__).resolve().parent / "default.toml"
 
-_TOP = {"campaign", "disturbance", "tuning", "criteria", "plants", "estimator_fmus", "variants", "quick",
-        "estimators"}
+_TOP = {"campaign", "disturbance", "tuning", "criteria", "plants", "estimator_fmus", "variants", "quick", "estimators"}
 #: keys of the campaign's [quick] table (what --quick changes in [campaign])
 _QUICK_KEYS = ("repeats",)
 MAX_REPEATS = 1000
@@ -97,12 +96,12 @@ _CAMPAIGN_KEYS = {
     "scenario_dirs": list,
     "solver": str,
     "quick": bool,
-    "compare": list,   # [[method, reference], ...]: extra paired comparisons of the report
+    "compare": list,  # [[method, reference], ...]: extra paired comparisons of the report
     "variants": list,
     "repeats": int,
     "tracking": list,  # tracking scenarios (docs/runs.md, "Tracking runs")
-    "traces": str,     # which cells keep their traces (testbench.rundir.TRACES)
-    "trace_precision": str,   # testbench.rundir.TRACE_PRECISIONS
+    "traces": str,  # which cells keep their traces (testbench.rundir.TRACES)
+    "trace_precision": str,  # testbench.rundir.TRACE_PRECISIONS
     "optional": list,  # methods whose failure in a cell does not fail the run (exit status 1)
 }
 _TUNING_KEYS = {"budget", "metric", "space", "fixed"}
@@ -198,8 +197,7 @@ class CampaignConfig:
     def tuning_spec(self, method: str) -> dict[str, Any]:
         """``{"space": knob -> range, "fixed": keyword -> value}`` of ``method``: what the tuner
         searches (:func:`testbench.campaign.identification.tune_and_fit`)."""
-        return {"space": copy.deepcopy(self.spaces.get(method, {})),
-                "fixed": copy.deepcopy(self.fixed.get(method, {}))}
+        return {"space": copy.deepcopy(self.spaces.get(method, {})), "fixed": copy.deepcopy(self.fixed.get(method, {}))}
 
     def case(self, name: str) -> DisturbanceCase:
         """The disturbance case called ``name``."""
@@ -260,7 +258,7 @@ def merge_over_default(default: dict[str, Any], user: dict[str, Any]) -> dict[st
         camp.pop("name", None)
         camp.pop("description", None)
         camp.pop("tracking", None)  # tracking runs and extra pairs only where the user's
-        camp.pop("compare", None)   # campaign names them (its methods may be others)
+        camp.pop("compare", None)  # campaign names them (its methods may be others)
 
     def keywise(base: Any, over: Any, nested: tuple[str, ...] = ()) -> Any:
         if not (isinstance(base, dict) and isinstance(over, dict)):
@@ -399,12 +397,16 @@ def _read_campaign(raw: dict[str, Any], rd: _Reader) -> _CampaignTable:
     repeats = _read_repeats(camp.get("repeats", 1), f"{where} [campaign].repeats", rd)
     traces = camp.get("traces", TRACES_DEFAULT)
     if isinstance(traces, str) and traces not in TRACES:
-        rd.add(f"{where} [campaign].traces: expected one of {list(TRACES)} (which cells keep "
-               f"their traces.parquet), got {traces!r}")
+        rd.add(
+            f"{where} [campaign].traces: expected one of {list(TRACES)} (which cells keep "
+            f"their traces.parquet), got {traces!r}"
+        )
     precision = camp.get("trace_precision", TRACE_PRECISIONS[0])
     if isinstance(precision, str) and precision not in TRACE_PRECISIONS:
-        rd.add(f"{where} [campaign].trace_precision: expected one of {list(TRACE_PRECISIONS)} "
-               f"(float32: the estimates stored rounded), got {precision!r}")
+        rd.add(
+            f"{where} [campaign].trace_precision: expected one of {list(TRACE_PRECISIONS)} "
+            f"(float32: the estimates stored rounded), got {precision!r}"
+        )
     return _CampaignTable(camp, case_names, methods, seed, solver, variants, repeats)
 
 
@@ -415,8 +417,7 @@ def _read_repeats(value: Any, where: str, rd: _Reader) -> int:
     return value
 
 
-def _check_optional(optional: Any, methods: list[str], estimator_fmus: dict[str, Any],
-                    rd: _Reader) -> None:
+def _check_optional(optional: Any, methods: list[str], estimator_fmus: dict[str, Any], rd: _Reader) -> None:
     """``[campaign].optional``: methods of this campaign (built-in, plug-in or estimator FMU ids) whose
     failure inside a cell is reported but does not make the run fail."""
     if not isinstance(optional, list):
@@ -424,8 +425,7 @@ def _check_optional(optional: Any, methods: list[str], estimator_fmus: dict[str,
     valid = list(methods) + list(estimator_fmus)
     for m in optional:
         if m not in valid:
-            rd.add(f"{rd.where} [campaign].optional: {m!r} is not a method of this campaign; "
-                   f"its methods: {valid}")
+            rd.add(f"{rd.where} [campaign].optional: {m!r} is not a method of this campaign; its methods: {valid}")
 
 
 def _read_quick(table: Any, camp: _CampaignTable, quick: bool, rd: _Reader) -> _CampaignTable:
@@ -439,8 +439,9 @@ def _read_quick(table: Any, camp: _CampaignTable, quick: bool, rd: _Reader) -> _
     return dataclasses.replace(camp, repeats=repeats) if quick else camp
 
 
-def _read_scenarios(camp: dict[str, Any], quick: bool, rd: _Reader
-                    ) -> tuple[list[Path], Scenario | None, list[Scenario]]:
+def _read_scenarios(
+    camp: dict[str, Any], quick: bool, rd: _Reader
+) -> tuple[list[Path], Scenario | None, list[Scenario]]:
     """``[campaign]`` ``scenario_dirs``, ``identification`` and ``manoeuvres`` -> (folders,
     identification scenario, validation scenarios), each the ``--quick`` version if asked."""
     where = rd.where
@@ -449,8 +450,7 @@ def _read_scenarios(camp: dict[str, Any], quick: bool, rd: _Reader
         try:
             dirs.append((rd.src.parent / d).resolve())
         except (RuntimeError, OSError) as exc:  # a symlink loop (RuntimeError before 3.13)
-            raise ConfigError(f"{where} [campaign].scenario_dirs: {d!r} cannot be resolved: "
-                              f"{exc}") from None
+            raise ConfigError(f"{where} [campaign].scenario_dirs: {d!r} cannot be resolved: {exc}") from None
     try:
         known = available_scenarios(dirs)
     except ScenarioError as exc:
@@ -506,8 +506,7 @@ def _read_tracking(names: list[Any], dirs: list[Path], quick: bool, rd: _Reader)
             rd.add(str(exc))
             continue
         if s.kind != "tracking":
-            rd.add(f"{where}: {name!r} is an {s.kind} scenario; expected a tracking scenario "
-                   "(kind = \"tracking\")")
+            rd.add(f'{where}: {name!r} is an {s.kind} scenario; expected a tracking scenario (kind = "tracking")')
             continue
         out.append(s.quick_version() if quick else s)
     if len({s.name for s in out}) != len(out):
@@ -528,9 +527,7 @@ def _read_disturbance(dist: Any, case_names: list[Any], rd: _Reader) -> list[Dis
         else:
             level = float(value)
     try:
-        interf = InterferenceParams.from_mapping(
-            dist.get("interference", {}), f"{where} [disturbance.interference]"
-        )
+        interf = InterferenceParams.from_mapping(dist.get("interference", {}), f"{where} [disturbance.interference]")
     except (DisturbanceError, TypeError, ValueError) as exc:
         rd.add(str(exc))
     cases: list[DisturbanceCase] = []
@@ -558,10 +555,12 @@ def _read_tuning(tuning: Any, rd: _Reader) -> _TuningTable:
     (:func:`testbench.campaign.search_space.default_space`)."""
     where = rd.where
     if isinstance(tuning, dict) and "grid" in tuning:
-        rd.add(f"{where} [tuning.grid.<method>]: grids are no longer read; give each tuned "
-               "hyperparameter's range instead, [tuning.space.<method>] knob = { low = ..., "
-               "high = ..., scale = \"log\" } (docs/runs.md, section 4), or one value in "
-               "[tuning.fixed.<method>]")
+        rd.add(
+            f"{where} [tuning.grid.<method>]: grids are no longer read; give each tuned "
+            "hyperparameter's range instead, [tuning.space.<method>] knob = { low = ..., "
+            'high = ..., scale = "log" } (docs/runs.md, section 4), or one value in '
+            "[tuning.fixed.<method>]"
+        )
         tuning = {k: v for k, v in tuning.items() if k != "grid"}
     tuning = rd.table(tuning, f"{where} [tuning]", _TUNING_KEYS)
     budget = tuning.get("budget", 48)
@@ -608,8 +607,7 @@ def _plugin_spaces(plugins: Mapping[str, Any], rd: _Reader) -> dict[str, dict[st
     out: dict[str, dict[str, dict[str, Any]]] = {}
     for pid, spec in plugins.items():
         try:
-            knobs = check_space(pid, plugin_search_space(pid, plugins),
-                                f"{rd.where} [estimators.{pid}] search_space:")
+            knobs = check_space(pid, plugin_search_space(pid, plugins), f"{rd.where} [estimators.{pid}] search_space:")
         except SpaceError as exc:
             rd.add(str(exc))
             continue
@@ -730,10 +728,10 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
     cases = _read_disturbance(raw.get("disturbance"), camp.case_names, rd)
     tuning = _read_tuning(raw.get("tuning"), rd)
     plants = _read_plants(raw.get("plants"), rd)
-    estimator_fmus = read_estimator_fmus(raw.get("estimator_fmus"), rd.src.parent, rd.where,
-                                         METHODS, rd.problems)
-    plugins = read_plugins(raw.get("estimators"), rd.src.parent, rd.where,
-                           list(METHODS) + list(estimator_fmus), rd.problems)
+    estimator_fmus = read_estimator_fmus(raw.get("estimator_fmus"), rd.src.parent, rd.where, METHODS, rd.problems)
+    plugins = read_plugins(
+        raw.get("estimators"), rd.src.parent, rd.where, list(METHODS) + list(estimator_fmus), rd.problems
+    )
     _check_optional(camp.raw.get("optional", []), list(camp.methods) + list(plugins), estimator_fmus, rd)
     factors = _read_variants(raw.get("variants"), camp.variants, rd)
     criteria = _read_criteria(raw.get("criteria"), rd)
@@ -744,12 +742,21 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
     # the full configuration that ran: --resume and the report must not depend on today's default
     resolved = copy.deepcopy(raw)
     rc = resolved.setdefault("campaign", {})
-    rc.update(scenario_dirs=[str(d) for d in dirs], quick=bool(quick), name=name,
-              description=description, seed=int(camp.seed), solver=camp.solver,
-              cases=list(camp.case_names), methods=list(camp.methods),
-              variants=list(camp.variants), repeats=camp.repeats)
-    resolved.setdefault("tuning", {}).update(budget=tuning.budget, metric=tuning.metric,
-                                             space=copy.deepcopy(tuning.spaces))
+    rc.update(
+        scenario_dirs=[str(d) for d in dirs],
+        quick=bool(quick),
+        name=name,
+        description=description,
+        seed=int(camp.seed),
+        solver=camp.solver,
+        cases=list(camp.case_names),
+        methods=list(camp.methods),
+        variants=list(camp.variants),
+        repeats=camp.repeats,
+    )
+    resolved.setdefault("tuning", {}).update(
+        budget=tuning.budget, metric=tuning.metric, space=copy.deepcopy(tuning.spaces)
+    )
     resolved["criteria"] = criteria
     if plants:
         resolved["plants"] = {k: {kk: vv for kk, vv in v.items() if vv is not None} for k, v in plants.items()}

@@ -28,8 +28,15 @@ from typing import Any
 
 from ..lifeline import die_with_parent, started_here
 
-__all__ = ["ExecutorError", "InlineExecutor", "ProcessExecutor", "DaskExecutor", "check_scheduler_address",
-           "probe_scheduler", "make_executor"]
+__all__ = [
+    "ExecutorError",
+    "InlineExecutor",
+    "ProcessExecutor",
+    "DaskExecutor",
+    "check_scheduler_address",
+    "probe_scheduler",
+    "make_executor",
+]
 
 
 class ExecutorError(RuntimeError):
@@ -157,9 +164,12 @@ class ProcessExecutor:
         self._pool = self._new_pool()
 
     def _new_pool(self) -> cf.ProcessPoolExecutor:
-        return cf.ProcessPoolExecutor(max_workers=self._jobs, mp_context=self._ctx,
-                                      initializer=_warm_worker,
-                                      initargs=(*started_here(), self._tmpdir))
+        return cf.ProcessPoolExecutor(
+            max_workers=self._jobs,
+            mp_context=self._ctx,
+            initializer=_warm_worker,
+            initargs=(*started_here(), self._tmpdir),
+        )
 
     def start(self) -> None:
         """Start every worker now (they warm up, :func:`_warm_worker`) instead of at the first
@@ -214,8 +224,11 @@ class ProcessExecutor:
                 return out
             except (EOFError, OSError) as exc:  # the manager process is gone
                 self._queue = None
-                print(f"fxbench run: the worker pool's manager process died ({exc!r}): progress "
-                      "within cells is no longer shown; the cells go on", file=sys.stderr)
+                print(
+                    f"fxbench run: the worker pool's manager process died ({exc!r}): progress "
+                    "within cells is no longer shown; the cells go on",
+                    file=sys.stderr,
+                )
         return out
 
     def submit(self, fn: Callable[..., Any], *args: Any) -> cf.Future:
@@ -253,8 +266,10 @@ def check_scheduler_address(address: str) -> None:
     from distributed.comm.registry import backends
 
     def refuse(why: str) -> ExecutorError:
-        return ExecutorError(f"--scheduler {address!r} is not a scheduler address ({why}); "
-                             "expected [tcp://]HOST:PORT, e.g. tcp://127.0.0.1:8786")
+        return ExecutorError(
+            f"--scheduler {address!r} is not a scheduler address ({why}); "
+            "expected [tcp://]HOST:PORT, e.g. tcp://127.0.0.1:8786"
+        )
 
     try:
         scheme, loc = parse_address(address)
@@ -309,8 +324,9 @@ def probe_scheduler(address: str, timeout: float | None = None) -> None:
             except TimeoutError:
                 break
             except OSError as exc:
-                raise ExecutorError(f"--scheduler {address!r}: the connection failed ({exc}); "
-                                    "is it a Dask scheduler?") from None
+                raise ExecutorError(
+                    f"--scheduler {address!r}: the connection failed ({exc}); is it a Dask scheduler?"
+                ) from None
             if not chunk:
                 closed = True
                 break
@@ -318,17 +334,25 @@ def probe_scheduler(address: str, timeout: float | None = None) -> None:
     finally:
         sock.close()
     if len(got) < 16:
-        said = (f"it sent {got!r} and closed the connection" if closed
-                else f"it sent {got!r} within {timeout:g} s" if got
-                else f"it sent nothing within {timeout:g} s")
-        raise ExecutorError(f"--scheduler {address!r} is not a Dask scheduler ({said}; a Dask "
-                            "scheduler greets at once); expected the address of 'dask scheduler', "
-                            "e.g. tcp://127.0.0.1:8786")
+        said = (
+            f"it sent {got!r} and closed the connection"
+            if closed
+            else f"it sent {got!r} within {timeout:g} s"
+            if got
+            else f"it sent nothing within {timeout:g} s"
+        )
+        raise ExecutorError(
+            f"--scheduler {address!r} is not a Dask scheduler ({said}; a Dask "
+            "scheduler greets at once); expected the address of 'dask scheduler', "
+            "e.g. tcp://127.0.0.1:8786"
+        )
     length, frames = struct.unpack("<QQ", got)
     if not (16 <= length <= 2**24 and 1 <= frames <= 2**10):
-        raise ExecutorError(f"--scheduler {address!r} is not a Dask scheduler (it answered "
-                            f"{got!r}, not Dask's protocol); expected the address of 'dask "
-                            "scheduler', e.g. tcp://127.0.0.1:8786")
+        raise ExecutorError(
+            f"--scheduler {address!r} is not a Dask scheduler (it answered "
+            f"{got!r}, not Dask's protocol); expected the address of 'dask "
+            "scheduler', e.g. tcp://127.0.0.1:8786"
+        )
 
 
 class DaskExecutor:

@@ -79,8 +79,9 @@ def _score(fx: np.ndarray, ref: np.ndarray, metric: str) -> float:
 def _run_estimator(est: Any, data: Mapping[str, np.ndarray]) -> np.ndarray:
     """``est.update`` over the samples of ``data``, given Python floats as in the loop."""
     update = est.update
-    return np.array([update(U, i, w) for U, i, w in zip(data["U"].tolist(), data["i"].tolist(),
-                                                          data["w"].tolist())], dtype=float)
+    return np.array(
+        [update(U, i, w) for U, i, w in zip(data["U"].tolist(), data["i"].tolist(), data["w"].tolist())], dtype=float
+    )
 
 
 def tune_and_fit(
@@ -138,9 +139,15 @@ def tune_and_fit(
     train_mask = seg < last
     held_mask = seg == last
     R_train = traces["R_FL"].to_numpy()[train_mask]
-    data = _TuningData(train=measured_data(traces, train_mask), held=measured_data(traces, held_mask),
-                       scored=traces["scored"].to_numpy(dtype=bool)[held_mask], metric=metric,
-                       Ts=Ts, params=params, progress=progress)
+    data = _TuningData(
+        train=measured_data(traces, train_mask),
+        held=measured_data(traces, held_mask),
+        scored=traces["scored"].to_numpy(dtype=bool)[held_mask],
+        metric=metric,
+        Ts=Ts,
+        params=params,
+        progress=progress,
+    )
     reference = discretize((truth_params or params).with_R(float(np.mean(R_train))), Ts)
     tuning: dict[str, Any] = {}
     fits: dict[str, Any] = {}
@@ -186,8 +193,9 @@ class _TuningData:
     progress: Callable[[int], None] | None
 
 
-def _tune_method(m: str, spec: Mapping[str, Any], data: _TuningData, budget: int,
-                 seed: int) -> tuple[dict[str, Any], dict[str, Any]]:
+def _tune_method(
+    m: str, spec: Mapping[str, Any], data: _TuningData, budget: int, seed: int
+) -> tuple[dict[str, Any], dict[str, Any]]:
     """One method's search: (its tuning record, ``{"score", "fit", "fx", "point"}`` of the best
     point, empty if every point failed).
 
@@ -233,19 +241,27 @@ def _tune_method(m: str, spec: Mapping[str, Any], data: _TuningData, budget: int
             best.update(score=s, fit=fit, fx=fx, point=point)
         return s
 
-    result = tune(knobs, objective, budget, tuner_seed(seed, m),
-                  [k for k in knobs if is_identifier_knob(m, k)])
+    result = tune(knobs, objective, budget, tuner_seed(seed, m), [k for k in knobs if is_identifier_knob(m, k)])
     n_best = result.best
-    record.update({
-        "space": space_record(knobs), "fixed": fixed, "budget": budget, "seed": result.seed,
-        "evaluations": len(result.trials),
-        "trials": [{"knobs": t.values, "score": t.score, "stage": t.stage, "error": t.error}
-                   for t in result.trials],
-        "points": points, "scores": [t.score for t in result.trials],
-        "errors": {n: t.error for n, t in enumerate(result.trials) if t.error is not None},
-        "chosen": None if n_best is None else points[n_best], "chosen_index": n_best,
-        "chosen_knobs": result.best_values, "at_edge": result.at_edge,
-    })
+    record.update(
+        {
+            "space": space_record(knobs),
+            "fixed": fixed,
+            "budget": budget,
+            "seed": result.seed,
+            "evaluations": len(result.trials),
+            "trials": [
+                {"knobs": t.values, "score": t.score, "stage": t.stage, "error": t.error} for t in result.trials
+            ],
+            "points": points,
+            "scores": [t.score for t in result.trials],
+            "errors": {n: t.error for n, t in enumerate(result.trials) if t.error is not None},
+            "chosen": None if n_best is None else points[n_best],
+            "chosen_index": n_best,
+            "chosen_knobs": result.best_values,
+            "at_edge": result.at_edge,
+        }
+    )
     return record, best
 
 
@@ -264,27 +280,35 @@ def _measurement_noise(train: Mapping[str, np.ndarray], params: EDWMParams, Ts: 
     """Measurement noise std ``(i [A], w [rad/s])`` of the training runs, from the one-step
     residuals of the nominal model (:func:`estimators.noise.residual_noise_std`)."""
     d = discretize(params, Ts)
-    std = residual_noise_std(d.Ad, d.Bd, d.Dd, np.column_stack([train["i"], train["w"]]),
-                             train["U"], train["Fx"], train["segment"])
+    std = residual_noise_std(
+        d.Ad, d.Bd, d.Dd, np.column_stack([train["i"], train["w"]]), train["U"], train["Fx"], train["segment"]
+    )
     return float(std[0]), float(std[1])
 
 
-def _winner_record(model: Any, reference: Any, R_train: np.ndarray,
-                   held: Mapping[str, np.ndarray], fx_alignment: str) -> dict[str, Any]:
+def _winner_record(
+    model: Any, reference: Any, R_train: np.ndarray, held: Mapping[str, np.ndarray], fx_alignment: str
+) -> dict[str, Any]:
     """``model`` (the winning identified model, physical coordinates, C = I) and ``quality``
     (against the plant's, :func:`estimators.quality.identification_quality`) of ``tuning.json``."""
     ev = np.linalg.eigvals(model.A)
     F = held["Fx"]
     if fx_alignment == "midpoint":  # the force as the identifier was given it
         F = np.concatenate([0.5 * (F[:-1] + F[1:]), F[-1:]])
-    q = identification_quality(model.A, model.B, (reference.Ad, reference.Bd, reference.Dd),
-                               (held["U"], F, held["i"], held["w"]))
-    q["reference_R"] = {"mean": float(np.mean(R_train)), "min": float(np.min(R_train)),
-                        "max": float(np.max(R_train))}
-    return {"model": {"A": model.A.tolist(), "B_U": model.B[:, 0].tolist(),
-                      "B_Fx": model.B[:, 1].tolist(), "eigenvalues_re": ev.real.tolist(),
-                      "eigenvalues_im": ev.imag.tolist()},
-            "quality": q}
+    q = identification_quality(
+        model.A, model.B, (reference.Ad, reference.Bd, reference.Dd), (held["U"], F, held["i"], held["w"])
+    )
+    q["reference_R"] = {"mean": float(np.mean(R_train)), "min": float(np.min(R_train)), "max": float(np.max(R_train))}
+    return {
+        "model": {
+            "A": model.A.tolist(),
+            "B_U": model.B[:, 0].tolist(),
+            "B_Fx": model.B[:, 1].tolist(),
+            "eigenvalues_re": ev.real.tolist(),
+            "eigenvalues_im": ev.imag.tolist(),
+        },
+        "quality": q,
+    }
 
 
 def eigen_tracks(
@@ -355,6 +379,7 @@ def eigen_tracks(
                 )
             )
     if not frames:
-        return pd.DataFrame(columns=["cell_id", "t", "method", "wheel", "k", "eig_re", "eig_im",
-                                     "true_re", "true_im", "scored"])
+        return pd.DataFrame(
+            columns=["cell_id", "t", "method", "wheel", "k", "eig_re", "eig_im", "true_re", "true_im", "scored"]
+        )
     return pd.concat(frames, ignore_index=True).sort_values(["method", "t", "k"], kind="stable").reset_index(drop=True)

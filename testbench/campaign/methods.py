@@ -115,8 +115,9 @@ def nominal_params(fmu_path: Path | str, overrides: Mapping[str, float]) -> EDWM
     return EDWMParams(**values)
 
 
-def variant_parameters(fmu_path: Path | str, overrides: Mapping[str, float],
-                       factors: Mapping[str, float]) -> dict[str, float]:
+def variant_parameters(
+    fmu_path: Path | str, overrides: Mapping[str, float], factors: Mapping[str, float]
+) -> dict[str, float]:
     """The FMU parameters of a plant variant: the scenario's ``overrides`` with every parameter of
     ``factors`` that the FMU has set to its nominal value (the override, else the start value)
     times the factor. Parameters the FMU does not have are left out (a campaign's variant may
@@ -131,9 +132,7 @@ def variant_parameters(fmu_path: Path | str, overrides: Mapping[str, float],
     return out
 
 
-def fit_identification(
-    method: str, data: Mapping[str, np.ndarray], Ts: float, ident_kw: Mapping[str, Any]
-) -> Any:
+def fit_identification(method: str, data: Mapping[str, np.ndarray], Ts: float, ident_kw: Mapping[str, Any]) -> Any:
     """Identify the EDWM with the recursive identifier of ``method`` from identification data.
 
     Parameters
@@ -149,13 +148,12 @@ def fit_identification(
     """
     if method not in IDENTIFIED_METHODS:
         return None
-    return identify(method, data["U"], data["Fx"], data["i"], data["w"], Ts,
-                    segments=data.get("segment"), **dict(ident_kw))
+    return identify(
+        method, data["U"], data["Fx"], data["i"], data["w"], Ts, segments=data.get("segment"), **dict(ident_kw)
+    )
 
 
-def build_estimator(
-    method: str, Ts: float, params: EDWMParams, identification: Any, est_kw: Mapping[str, Any]
-) -> Any:
+def build_estimator(method: str, Ts: float, params: EDWMParams, identification: Any, est_kw: Mapping[str, Any]) -> Any:
     """One per-wheel estimator (``update(U, i, w) -> Fx_hat``); a plug-in of the cell
     (:mod:`testbench.campaign.plugins`) is built with ``est_kw`` as its options."""
     if is_plugin(method):
@@ -167,4 +165,3 @@ def build_estimator(
     if method == "kalman" and kw.get("model") == "identified":
         return make_estimator(method, Ts, identification=identification, **kw)
     return make_estimator(method, Ts, params=params, **kw)
-

@@ -62,9 +62,21 @@ import numpy as np
 
 from estimators.edwm import EDWMParams
 
-__all__ = ["ENTRY_POINT_GROUP", "PluginError", "PluginSpec", "PluginTimeout", "PluginEstimator",
-           "read_plugins", "load_class", "plugin_context", "is_plugin", "build_plugin",
-           "plugin_search_space", "check_search_space", "provenance"]
+__all__ = [
+    "ENTRY_POINT_GROUP",
+    "PluginError",
+    "PluginSpec",
+    "PluginTimeout",
+    "PluginEstimator",
+    "read_plugins",
+    "load_class",
+    "plugin_context",
+    "is_plugin",
+    "build_plugin",
+    "plugin_search_space",
+    "check_search_space",
+    "provenance",
+]
 
 ENTRY_POINT_GROUP = "fxbench.estimators"
 KEYS = ("class", "entry_point", "path", "options", "timeout_s")
@@ -120,8 +132,7 @@ class PluginSpec:
     def resolved(self) -> dict[str, Any]:
         """The entry as written to the run's ``config.toml`` (absolute path; read back by
         ``--resume`` to the same spec)."""
-        out: dict[str, Any] = ({"entry_point": self.entry_point} if self.entry_point
-                               else {"class": self.target})
+        out: dict[str, Any] = {"entry_point": self.entry_point} if self.entry_point else {"class": self.target}
         out["timeout_s"] = self.timeout_s
         if self.path:
             out["path"] = self.path
@@ -140,8 +151,9 @@ def load_class(target: str, path: str | None, what: str) -> Any:
         Naming ``what`` (the plug-in and its file) and why.
     """
     if not _TARGET.match(target):
-        raise PluginError(f"{what}: class must be 'module:attribute' (e.g. "
-                          f"'my_package.observer:MyObserver'), got {target!r}")
+        raise PluginError(
+            f"{what}: class must be 'module:attribute' (e.g. 'my_package.observer:MyObserver'), got {target!r}"
+        )
     if path is not None and path not in sys.path:
         sys.path.insert(0, path)
     module_name, attr = target.split(":")
@@ -155,8 +167,7 @@ def load_class(target: str, path: str | None, what: str) -> Any:
     for part in attr.split("."):
         if not hasattr(obj, part):
             names = sorted(n for n in dir(obj) if not n.startswith("_"))
-            raise PluginError(f"{what}: module {module_name!r} has no attribute {attr!r}; "
-                              f"it has {names}")
+            raise PluginError(f"{what}: module {module_name!r} has no attribute {attr!r}; it has {names}")
         obj = getattr(obj, part)
     return obj
 
@@ -168,8 +179,9 @@ def _entry_point(name: str, what: str) -> tuple[str, str | None]:
     found = [ep for ep in entry_points(group=ENTRY_POINT_GROUP) if ep.name == name]
     if not found:
         known = sorted({ep.name for ep in entry_points(group=ENTRY_POINT_GROUP)})
-        raise PluginError(f"{what}.entry_point: no entry point {name!r} in group "
-                          f"{ENTRY_POINT_GROUP!r}; installed: {known}")
+        raise PluginError(
+            f"{what}.entry_point: no entry point {name!r} in group {ENTRY_POINT_GROUP!r}; installed: {known}"
+        )
     ep = found[0]
     folder = None
     dist = getattr(ep, "dist", None)
@@ -190,8 +202,9 @@ def check_search_space(space: Any, what: str) -> dict[str, dict[str, Any]]:
         Naming ``what`` and the knob.
     """
     if not isinstance(space, Mapping):
-        raise PluginError(f"{what}.search_space: expected a mapping knob -> {{low, high, scale, "
-                          f"integer}}, got {type(space).__name__}")
+        raise PluginError(
+            f"{what}.search_space: expected a mapping knob -> {{low, high, scale, integer}}, got {type(space).__name__}"
+        )
     out = {}
     for knob, spec in space.items():
         kw = f"{what}.search_space[{knob!r}]"
@@ -227,8 +240,7 @@ def _check_class(cls: Any, options: Mapping[str, Any], what: str) -> dict[str, d
     if not callable(cls):
         raise PluginError(f"{what}: {cls!r} is not a class (not callable)")
     if not callable(getattr(cls, "update", None)):
-        raise PluginError(f"{what}: {getattr(cls, '__name__', cls)!r} has no method "
-                          "update(U, i, w) -> float")
+        raise PluginError(f"{what}: {getattr(cls, '__name__', cls)!r} has no method update(U, i, w) -> float")
     fit = getattr(cls, "fit", None)
     if fit is not None and not callable(fit):
         raise PluginError(f"{what}: its 'fit' is not a method")
@@ -240,20 +252,24 @@ def _check_class(cls: Any, options: Mapping[str, Any], what: str) -> dict[str, d
         try:
             sig.bind(Ts=1e-3, params=EDWMParams(), **dict(options))
         except TypeError as exc:
-            raise PluginError(f"{what}: the constructor must accept the keywords "
-                              f"{', '.join(PROTOCOL_KEYWORDS)} and the options "
-                              f"{sorted(options)} (or **kwargs): {exc}") from None
+            raise PluginError(
+                f"{what}: the constructor must accept the keywords "
+                f"{', '.join(PROTOCOL_KEYWORDS)} and the options "
+                f"{sorted(options)} (or **kwargs): {exc}"
+            ) from None
     space = check_search_space(getattr(cls, "search_space", None) or {}, what)
     if sig is not None and not any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values()):
         bad = [k for k in space if k not in sig.parameters]
         if bad:
-            raise PluginError(f"{what}.search_space: knob(s) {bad} are not keywords of the "
-                              f"constructor ({', '.join(sig.parameters)})")
+            raise PluginError(
+                f"{what}.search_space: knob(s) {bad} are not keywords of the constructor ({', '.join(sig.parameters)})"
+            )
     return space
 
 
-def read_plugins(table: Any, base: Path, where: str, taken: Sequence[str],
-                 problems: list[str]) -> dict[str, PluginSpec]:
+def read_plugins(
+    table: Any, base: Path, where: str, taken: Sequence[str], problems: list[str]
+) -> dict[str, PluginSpec]:
     """Validate ``[estimators]`` (importing every class); each problem is appended to
     ``problems`` (one line, naming the plug-in and the key).
 
@@ -271,8 +287,9 @@ def read_plugins(table: Any, base: Path, where: str, taken: Sequence[str],
     if table is None:
         return {}
     if not isinstance(table, dict):
-        problems.append(f"{where} [estimators]: must be a table of plug-ins "
-                        "([estimators.<id>] class = \"module:attribute\")")
+        problems.append(
+            f'{where} [estimators]: must be a table of plug-ins ([estimators.<id>] class = "module:attribute")'
+        )
         return {}
     out = {}
     for ident, entry in table.items():
@@ -286,19 +303,25 @@ def read_plugins(table: Any, base: Path, where: str, taken: Sequence[str],
 
 def _read_entry(ident: str, entry: Any, base: Path, key: str, taken: Sequence[str]) -> PluginSpec:
     if not _ID.match(ident) or ident in _RESERVED:
-        raise PluginError(f"{key}: the id must be lower case letters, digits and _ (starting "
-                          f"with a letter), not {', '.join(map(repr, _RESERVED))}")
+        raise PluginError(
+            f"{key}: the id must be lower case letters, digits and _ (starting "
+            f"with a letter), not {', '.join(map(repr, _RESERVED))}"
+        )
     if ident in taken:
-        raise PluginError(f"{key}: the id {ident!r} is already a method of this campaign "
-                          "(built-in or estimator FMU); choose another name")
+        raise PluginError(
+            f"{key}: the id {ident!r} is already a method of this campaign "
+            "(built-in or estimator FMU); choose another name"
+        )
     if not isinstance(entry, dict):
         raise PluginError(f"{key}: expected a table with key 'class' or 'entry_point'")
     unknown = sorted(set(entry) - set(KEYS))
     if unknown:
         raise PluginError(f"{key}: unknown key(s) {unknown}; valid keys: {list(KEYS)}")
     if ("class" in entry) == ("entry_point" in entry):
-        raise PluginError(f"{key}: give exactly one of 'class' (\"module:attribute\") and "
-                          f"'entry_point' (a name of group {ENTRY_POINT_GROUP!r})")
+        raise PluginError(
+            f"{key}: give exactly one of 'class' (\"module:attribute\") and "
+            f"'entry_point' (a name of group {ENTRY_POINT_GROUP!r})"
+        )
     options = entry.get("options", {})
     if not isinstance(options, dict):
         raise PluginError(f"{key}.options: expected a table of constructor keywords, got {options!r}")
@@ -306,8 +329,12 @@ def _read_entry(ident: str, entry: Any, base: Path, key: str, taken: Sequence[st
     if clash:
         raise PluginError(f"{key}.options: {clash} are given by the testbench, not by options")
     timeout = entry.get("timeout_s", 30.0)
-    if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or not timeout > 0 \
-            or not math.isfinite(timeout):
+    if (
+        isinstance(timeout, bool)
+        or not isinstance(timeout, (int, float))
+        or not timeout > 0
+        or not math.isfinite(timeout)
+    ):
         raise PluginError(f"{key}.timeout_s: expected a number of seconds > 0, got {timeout!r}")
     path = None
     if "path" in entry:
@@ -325,7 +352,7 @@ def _read_entry(ident: str, entry: Any, base: Path, key: str, taken: Sequence[st
     else:
         target = entry["class"]
         if not isinstance(target, str):
-            raise PluginError(f"{key}.class: expected \"module:attribute\", got {target!r}")
+            raise PluginError(f'{key}.class: expected "module:attribute", got {target!r}')
     cls = load_class(target, path, key)
     space = _check_class(cls, options, key)
     return PluginSpec(ident, target, path, dict(options), float(timeout), space, ep_name)
@@ -374,8 +401,14 @@ class PluginEstimator:
     """A plug-in instance as the loop and the tuning use an estimator: ``update`` and
     ``eigenvalues``, every call under the plug-in's timeout."""
 
-    def __init__(self, spec: PluginSpec, Ts: float, params: EDWMParams, options: Mapping[str, Any],
-                 data: Mapping[str, np.ndarray] | None) -> None:
+    def __init__(
+        self,
+        spec: PluginSpec,
+        Ts: float,
+        params: EDWMParams,
+        options: Mapping[str, Any],
+        data: Mapping[str, np.ndarray] | None,
+    ) -> None:
         self.spec, self.plugin_class = spec, spec.target
         cls = load_class(spec.target, spec.path, f"plug-in {spec.id!r}")
         with _deadline(spec.timeout_s, f"plug-in {spec.id!r}: its constructor"):
@@ -383,8 +416,10 @@ class PluginEstimator:
         fit = getattr(self.obj, "fit", None)
         if callable(fit) and data is not None:
             with _deadline(spec.timeout_s, f"plug-in {spec.id!r}: fit"):
-                fit(**{k: np.asarray(data[k], dtype=float) for k in ("U", "Fx", "i", "w")},
-                    segment=np.asarray(data.get("segment", np.zeros(len(data["U"]))), dtype=np.int64))
+                fit(
+                    **{k: np.asarray(data[k], dtype=float) for k in ("U", "Fx", "i", "w")},
+                    segment=np.asarray(data.get("segment", np.zeros(len(data["U"]))), dtype=np.int64),
+                )
         self._update = self.obj.update
         self._what = f"plug-in {spec.id!r}: update"
 
@@ -429,8 +464,7 @@ _ACTIVE: contextvars.ContextVar[_Context | None] = contextvars.ContextVar("fxben
 
 
 @contextlib.contextmanager
-def plugin_context(specs: Mapping[str, PluginSpec],
-                   data: Mapping[str, np.ndarray] | None) -> Iterator[None]:
+def plugin_context(specs: Mapping[str, PluginSpec], data: Mapping[str, np.ndarray] | None) -> Iterator[None]:
     """The plug-ins of the cell running in the block, and the identification data their
     ``fit`` receives (what :func:`build_plugin` and :func:`is_plugin` see)."""
     token = _ACTIVE.set(_Context(dict(specs), data))
@@ -467,7 +501,6 @@ def plugin_search_space(method: str, specs: Mapping[str, PluginSpec] | None = No
     return {k: dict(v) for k, v in specs[method].search_space.items()}
 
 
-
 def provenance(spec: PluginSpec) -> dict[str, Any]:
     """What ``metadata.json`` records of a plug-in: its class, the file of its module and that
     file's SHA-256 (None when the module has no file)."""
@@ -485,5 +518,10 @@ def provenance(spec: PluginSpec) -> dict[str, Any]:
     digest = None
     if origin and Path(origin).is_file():
         digest = hashlib.sha256(Path(origin).read_bytes()).hexdigest()
-    return {"class": spec.target, "entry_point": spec.entry_point, "module_file": origin,
-            "module_sha256": digest, "options": dict(spec.options)}
+    return {
+        "class": spec.target,
+        "entry_point": spec.entry_point,
+        "module_file": origin,
+        "module_sha256": digest,
+        "options": dict(spec.options),
+    }

@@ -70,15 +70,19 @@ def check_plants(cfg: CampaignConfig, fmus: Mapping[str, Mapping[str, Any]]) -> 
     seen: set[tuple] = set()
     for scen in (cfg.identification, *cfg.manoeuvres):
         fmu = fmus[scen.plant]
-        key = (fmu["path"], fmu.get("signals"), tuple(sorted(scen.plant_parameters.items())),
-               scen.kind, tuple(scen.segments))
+        key = (
+            fmu["path"],
+            fmu.get("signals"),
+            tuple(sorted(scen.plant_parameters.items())),
+            scen.kind,
+            tuple(scen.segments),
+        )
         if key in seen:
             continue
         seen.add(key)
         where = f"scenario {scen.name!r} ({scen.source}), plant {scen.plant}"
         try:
-            _, smap = Plant.inspect(fmu["path"], fmu.get("signals"), scen.plant_parameters,
-                                    solver=cfg.solver)
+            _, smap = Plant.inspect(fmu["path"], fmu.get("signals"), scen.plant_parameters, solver=cfg.solver)
         except ValueError as exc:  # FMUFileError, MappingError, ParameterError
             problems.append(f"{where}: {_one_line(exc)}")
             continue
@@ -113,8 +117,7 @@ def check_config(cfg: CampaignConfig) -> None:
     src = _source(cfg)
     for key, values in (("cases", cfg.cases), ("manoeuvres", cfg.manoeuvres), ("methods", cfg.methods)):
         if not values:
-            problems.append(f"{src} [campaign].{key}: needs at least one entry (the campaign would "
-                            "run nothing)")
+            problems.append(f"{src} [campaign].{key}: needs at least one entry (the campaign would run nothing)")
     memory = machine_memory()
     for scen in (cfg.identification, *cfg.manoeuvres):
         need = trace_bytes(scen, cfg.methods)
@@ -124,23 +127,30 @@ def check_config(cfg: CampaignConfig) -> None:
                 f"{scen.source} [scenario]: a cell of {scen.name!r} has {samples:,} samples "
                 f"({scen.duration:g} s at dt = {scen.dt:g} s) and its traces would need "
                 f"{format_bytes(need)}, more than this machine has ({format_bytes(memory)}); "
-                "shorten the runs or raise dt")
+                "shorten the runs or raise dt"
+            )
     for scen in (cfg.identification, *cfg.manoeuvres):
-        for table, obj in (("driver", scen.driver), ("steering", scen.steering),
-                           ("sensors", scen.sensors), ("scenario", scen.dt),
-                           ("plant_parameters", scen.plant_parameters)):
+        for table, obj in (
+            ("driver", scen.driver),
+            ("steering", scen.steering),
+            ("sensors", scen.sensors),
+            ("scenario", scen.dt),
+            ("plant_parameters", scen.plant_parameters),
+        ):
             bad = _non_finite(obj, "")
             if bad:
                 problems.append(
                     f"{scen.source} [{table}]: non-finite value(s) (NaN or inf) in {', '.join(bad)}; "
-                    "every time, speed, angle and parameter must be a finite number")
+                    "every time, speed, angle and parameter must be a finite number"
+                )
     identified = [m for m in cfg.methods if m in IDENTIFIED_METHODS]
     for scen in cfg.manoeuvres:
         if identified and scen.dt != cfg.identification.dt:
             problems.append(
                 f"{scen.source} [scenario].dt: {scen.dt:g} s differs from the identification "
                 f"scenario's {cfg.identification.dt:g} s ({cfg.identification.source}); the "
-                f"identified methods {identified} run at the sample time they were identified at")
+                f"identified methods {identified} run at the sample time they were identified at"
+            )
     if problems:
         raise PreflightError(problems)
 
@@ -160,8 +170,7 @@ def _non_finite(obj: Any, key: str, depth: int = 0) -> list[str]:
                 out += _non_finite(getattr(obj, f.name), f"{key}.{f.name}" if key else f.name, depth + 1)
         return out
     if isinstance(obj, Mapping):
-        return [k for name, v in obj.items()
-                for k in _non_finite(v, f"{key}.{name}" if key else str(name), depth + 1)]
+        return [k for name, v in obj.items() for k in _non_finite(v, f"{key}.{name}" if key else str(name), depth + 1)]
     if isinstance(obj, (list, tuple)):
         return [k for i, v in enumerate(obj) for k in _non_finite(v, f"{key}[{i}]", depth + 1)]
     return []
@@ -191,8 +200,7 @@ def check_tasks(cfg: CampaignConfig, tasks: Mapping[str, CellTask]) -> None:
         try:
             Plant.inspect(task.fmu_path, task.signals, params, solver=cfg.solver)
         except ValueError as exc:
-            problems.append(f"plant variant {task.variant!r} of scenario {task.scenario.name!r}: "
-                            f"{_one_line(exc)}")
+            problems.append(f"plant variant {task.variant!r} of scenario {task.scenario.name!r}: {_one_line(exc)}")
     if problems:
         raise PreflightError(problems)
 
@@ -221,8 +229,7 @@ def _grid_problems(cfg: CampaignConfig, task: CellTask) -> list[str]:
             try:
                 check_hyperparameters(method, task.scenario.dt, task.params, ident_kw, est_kw)
             except (ValueError, RuntimeError) as exc:
-                out.append(f"{_source(cfg)} [tuning] {method}, every knob at its {end} end "
-                           f"{values}: {_one_line(exc)}")
+                out.append(f"{_source(cfg)} [tuning] {method}, every knob at its {end} end {values}: {_one_line(exc)}")
             if not knobs:
                 break
     return out

@@ -29,8 +29,7 @@ class CellProgress:
         Where to write (default ``sys.stderr``); bars only if it is a terminal.
     """
 
-    def __init__(self, totals: dict[str, int], done: set[str], enabled: bool,
-                 stream: TextIO | None = None) -> None:
+    def __init__(self, totals: dict[str, int], done: set[str], enabled: bool, stream: TextIO | None = None) -> None:
         self.enabled = enabled
         self.stream = stream if stream is not None else sys.stderr
         self.bars: dict[str, Any] = {}
@@ -45,9 +44,17 @@ class CellProgress:
 
         width = max((len(c) for c in totals), default=0)
         for pos, (cid, total) in enumerate(totals.items()):
-            bar = tqdm(total=total, desc=cid.ljust(width), position=pos, file=self.stream,
-                       unit="smp", unit_scale=True, leave=True, dynamic_ncols=True,
-                       bar_format="{desc} {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} {postfix}")
+            bar = tqdm(
+                total=total,
+                desc=cid.ljust(width),
+                position=pos,
+                file=self.stream,
+                unit="smp",
+                unit_scale=True,
+                leave=True,
+                dynamic_ncols=True,
+                bar_format="{desc} {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} {postfix}",
+            )
             if cid in done:
                 bar.n = total
                 bar.set_postfix_str("done (earlier run)")

@@ -55,7 +55,8 @@ def check_same_campaign(run_dir: Path, raw: Mapping, tasks: Mapping[str, CellTas
         raise ValueError(
             f"{run_dir / 'config.toml'} differs from the configuration the run started with "
             "(recorded in metadata.json): edited since? --resume completes a run as it started; "
-            "restore config.toml, or run the edited configuration as a new run")
+            "restore config.toml, or run the edited configuration as a new run"
+        )
     planned = meta.get("cells")
     if isinstance(planned, dict) and set(planned) != set(tasks):
         gone = sorted(set(planned) - set(tasks))
@@ -63,7 +64,8 @@ def check_same_campaign(run_dir: Path, raw: Mapping, tasks: Mapping[str, CellTas
         raise ValueError(
             f"{run_dir}: its configuration now plans other cells than the run did (config.toml "
             f"edited?): {len(gone)} no longer planned {gone[:3]}, {len(new)} new {new[:3]}; "
-            "--resume completes a run as it started; run the edited configuration as a new run")
+            "--resume completes a run as it started; run the edited configuration as a new run"
+        )
 
 
 def verify_finished(run_dir: Path, tasks: Mapping[str, CellTask]) -> tuple[set[str], dict[str, str]]:
@@ -129,9 +131,11 @@ def _content_problem(d: Path, task: CellTask, status: dict, files: object) -> st
     expected = SignalLayout.of(task.scenario).columns(() if no_estimates else task.methods) + ["segment", "scored"]
     missing = [c for c in expected if c not in traces.columns]
     if missing:
-        return (f"{d / 'traces.parquet'}: missing column(s) {missing[:5]}"
-                + (f" and {len(missing) - 5} more" if len(missing) > 5 else "")
-                + f" of a {task.scenario.name!r} cell")
+        return (
+            f"{d / 'traces.parquet'}: missing column(s) {missing[:5]}"
+            + (f" and {len(missing) - 5} more" if len(missing) > 5 else "")
+            + f" of a {task.scenario.name!r} cell"
+        )
     samples = status.get("samples", task.total_samples())
     if len(traces) != samples:
         return f"{d / 'traces.parquet'}: {len(traces)} rows, but status.json records {samples} samples"
@@ -180,8 +184,7 @@ def _stored_metrics_problem(d: Path, task: CellTask) -> str | None:
     missing = [c for c in TABLE_COLUMNS if c not in rows.columns]
     if missing:
         return f"{path}: missing column(s) {missing}"
-    key = {"manoeuvre": task.scenario.name, "case": task.case.name, "variant": task.variant,
-           "repeat": task.repeat}
+    key = {"manoeuvre": task.scenario.name, "case": task.case.name, "variant": task.variant, "repeat": task.repeat}
     log = task.scenario.recorded
     scores = log is None or bool(log.scored_wheels)  # a log without reference: no rows
     if rows.empty and scores:

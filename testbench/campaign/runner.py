@@ -112,8 +112,19 @@ def cell_seed(campaign_seed: int, scenario_seed: int, repeat: int = 0) -> int:
 
 def _versions() -> dict[str, str | None]:
     out: dict[str, str | None] = {"python": platform.python_version(), "platform": platform.platform()}
-    for dist in ("fxbench", "numpy", "scipy", "pandas", "pyarrow", "fmpy", "casadi", "pymoca",
-                 "dask", "distributed", "tqdm"):
+    for dist in (
+        "fxbench",
+        "numpy",
+        "scipy",
+        "pandas",
+        "pyarrow",
+        "fmpy",
+        "casadi",
+        "pymoca",
+        "dask",
+        "distributed",
+        "tqdm",
+    ):
         try:
             out[dist] = importlib.metadata.version(dist)
         except importlib.metadata.PackageNotFoundError:
@@ -131,7 +142,9 @@ def _git() -> dict[str, Any]:
             return {"commit": None, "dirty": None}
         dirty = subprocess.run(
             ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-            capture_output=True, text=True, timeout=10,
+            capture_output=True,
+            text=True,
+            timeout=10,
         )
         return {"commit": commit.stdout.strip(), "dirty": bool(dirty.stdout.strip())}
     except (OSError, subprocess.SubprocessError):
@@ -189,11 +202,16 @@ class _TaskFactory:
                     close = difflib.get_close_matches(name, sorted(known), n=3)
                     raise CampaignError(
                         f"[variants.{variant}].{name}: no plant of this campaign has a parameter "
-                        f"{name!r}" + (f"; did you mean {close}?" if close else ""))
+                        f"{name!r}" + (f"; did you mean {close}?" if close else "")
+                    )
 
     def cell_id(self, scen: Scenario, case: DisturbanceCase, variant: str, repeat: int) -> str:
-        return cell_id_of(scen.name, case.name, variant if len(self.cfg.variants) > 1 else None,
-                          repeat if self.cfg.repeats > 1 else None)
+        return cell_id_of(
+            scen.name,
+            case.name,
+            variant if len(self.cfg.variants) > 1 else None,
+            repeat if self.cfg.repeats > 1 else None,
+        )
 
     def edwm(self, scen: Scenario, parameters: dict[str, float]) -> EDWMParams:
         """EDWM parameters of ``scen``'s plant FMU with these parameter values (cached)."""
@@ -207,20 +225,29 @@ class _TaskFactory:
 
     def task(self, scen: Scenario, case: DisturbanceCase, variant: str, repeat: int) -> CellTask:
         cfg, fmu = self.cfg, self.fmus[scen.plant]
-        plant_params = variant_parameters(fmu["path"], scen.plant_parameters,
-                                          cfg.variant_factors.get(variant, {}))
+        plant_params = variant_parameters(fmu["path"], scen.plant_parameters, cfg.variant_factors.get(variant, {}))
         ident = scen.kind == "identification"
         return CellTask(
-            cell_id=self.cell_id(scen, case, variant, repeat), scenario=scen, case=case,
-            methods=cfg.methods, seed=cell_seed(cfg.seed, scen.seed, repeat), fmu_path=fmu["path"],
-            signals=fmu["signals"], repeat=repeat,
-            solver=cfg.solver, params=self.edwm(scen, scen.plant_parameters),
+            cell_id=self.cell_id(scen, case, variant, repeat),
+            scenario=scen,
+            case=case,
+            methods=cfg.methods,
+            seed=cell_seed(cfg.seed, scen.seed, repeat),
+            fmu_path=fmu["path"],
+            signals=fmu["signals"],
+            repeat=repeat,
+            solver=cfg.solver,
+            params=self.edwm(scen, scen.plant_parameters),
             spaces={m: cfg.tuning_spec(m) for m in cfg.methods} if ident else {},
-            tuning_budget=cfg.tuning_budget, tuning_metric=cfg.tuning_metric, variant=variant, plant_parameters=plant_params,
+            tuning_budget=cfg.tuning_budget,
+            tuning_metric=cfg.tuning_metric,
+            variant=variant,
+            plant_parameters=plant_params,
             true_params=self.edwm(scen, plant_params),
             estimator_fmus={} if ident else cfg.estimator_fmus,
             plugins=cfg.plugins,
-            keep_traces=keeps_traces(cfg.traces, repeat), trace_precision=cfg.trace_precision,
+            keep_traces=keeps_traces(cfg.traces, repeat),
+            trace_precision=cfg.trace_precision,
         )
 
 
@@ -261,23 +288,23 @@ def _spec_from_files(task: CellTask, run_dir: Path) -> dict[str, Any]:
         try:
             traces = replay_training(task)
         except Exception as exc:  # the plant or an FMU failed: the cell runs again, and says why
-            raise CampaignError(f"cannot simulate its training data again ({type(exc).__name__}: "
-                                f"{exc})") from exc
+            raise CampaignError(f"cannot simulate its training data again ({type(exc).__name__}: {exc})") from exc
         recorded = read_json(d / "status.json").get("training_hash")
         if training_hash(traces) != recorded:
-            raise CampaignError("its training data simulated again differ from the ones it "
-                                "recorded (training_hash in status.json)")
+            raise CampaignError(
+                "its training data simulated again differ from the ones it recorded (training_hash in status.json)"
+            )
     tuning = read_json(d / "tuning.json")
     missing = [m for m in task.methods if m not in tuning]
     if missing:
         raise CampaignError(f"{d / 'tuning.json'}: no entry for method(s) {missing}")
-    failed = {m: "every tuning point failed (see tuning.json)" for m in task.methods
-              if tuning[m]["chosen"] is None}
+    failed = {m: "every tuning point failed (see tuning.json)" for m in task.methods if tuning[m]["chosen"] is None}
     return ident_spec_of(traces, {m: tuning[m] for m in task.methods}, failed)
 
 
-def _kept_specs(run_dir: Path, tasks: dict[str, CellTask], depends: dict[str, list[str]],
-                done: set[str]) -> dict[str, dict[str, Any]]:
+def _kept_specs(
+    run_dir: Path, tasks: dict[str, CellTask], depends: dict[str, list[str]], done: set[str]
+) -> dict[str, dict[str, Any]]:
     """``ident_spec`` of every kept identification cell a cell still to run depends on; one
     whose training data cannot be had again (:func:`_spec_from_files`) leaves ``done`` and runs
     again, with a line on stderr."""
@@ -292,8 +319,12 @@ def _kept_specs(run_dir: Path, tasks: dict[str, CellTask], depends: dict[str, li
     return specs
 
 
-def _assemble(run_dir: Path, cfg: CampaignConfig, tasks: dict[str, CellTask],
-              known: dict[str, tuple[pd.DataFrame, Any]] | None = None) -> dict[str, Any]:
+def _assemble(
+    run_dir: Path,
+    cfg: CampaignConfig,
+    tasks: dict[str, CellTask],
+    known: dict[str, tuple[pd.DataFrame, Any]] | None = None,
+) -> dict[str, Any]:
     """metrics.csv/.parquet and identification.parquet from the done cells: the rows and tracks
     ``known`` from the outcomes of this run (:attr:`CellScheduler.tables`), the others (cells
     finished in an earlier run) computed from their saved files."""
@@ -310,8 +341,7 @@ def _assemble(run_dir: Path, cfg: CampaignConfig, tasks: dict[str, CellTask],
             rows, tr = known[cid]
         elif (d / CELL_METRICS_FILE).is_file():  # stored by the cell (verified on resume)
             rows = read_parquet(d / CELL_METRICS_FILE)
-            tr = (read_parquet(d / "eigenvalues.parquet")
-                  if task.kind in ("identification", "tracking") else None)
+            tr = read_parquet(d / "eigenvalues.parquet") if task.kind in ("identification", "tracking") else None
         elif task.kind == "validation":
             rows, tr = metrics_of(task, read_parquet(d / "traces.parquet"), None), None
         else:
@@ -324,8 +354,7 @@ def _assemble(run_dir: Path, cfg: CampaignConfig, tasks: dict[str, CellTask],
     write_csv(run_dir / "metrics.csv", metrics)
     write_parquet(run_dir / "metrics.parquet", metrics)
     if tracks:
-        write_parquet(run_dir / "identification.parquet", pd.concat(tracks, ignore_index=True),
-                      float_dictionary=False)
+        write_parquet(run_dir / "identification.parquet", pd.concat(tracks, ignore_index=True), float_dictionary=False)
     return states
 
 
@@ -336,23 +365,34 @@ def _variant_parameters(tasks: dict[str, CellTask]) -> dict[str, dict[str, Any]]
     for t in tasks.values():
         per = out.setdefault(t.variant, {}).setdefault(t.scenario.plant, {})
         if t.scenario.name not in per:
-            per[t.scenario.name] = {"fmu_parameters": t.plant_parameters,
-                                    "edwm": dataclasses.asdict(t.true_params)}
+            per[t.scenario.name] = {"fmu_parameters": t.plant_parameters, "edwm": dataclasses.asdict(t.true_params)}
     return out
 
 
-def _metadata(cfg: CampaignConfig, fmus: dict, tasks: dict[str, CellTask], run_dir: Path,
-              start: float, state: str, executor: str, jobs: int) -> dict[str, Any]:
+def _metadata(
+    cfg: CampaignConfig,
+    fmus: dict,
+    tasks: dict[str, CellTask],
+    run_dir: Path,
+    start: float,
+    state: str,
+    executor: str,
+    jobs: int,
+) -> dict[str, Any]:
     hyper = {}
     for cid, task in tasks.items():
         p = cell_dir(run_dir, cid) / "tuning.json"
         if task.kind == "identification" and p.exists():
             tun = read_json(p)
-            hyper[task.cell_id[len(task.scenario.name) + 2:]] = {  # the id without its manoeuvre
-                m: {"chosen": t["chosen"],
+            hyper[task.cell_id[len(task.scenario.name) + 2 :]] = {  # the id without its manoeuvre
+                m: {
+                    "chosen": t["chosen"],
                     "score": None if t["chosen_index"] is None else t["scores"][t["chosen_index"]],
-                    "scores": t["scores"], "points": len(t["points"]), "quality": t.get("quality"),
-                    **tuning_record(t)}
+                    "scores": t["scores"],
+                    "points": len(t["points"]),
+                    "quality": t.get("quality"),
+                    **tuning_record(t),
+                }
                 for m, t in tun.items()
             }
     meta_path = run_dir / "metadata.json"
@@ -367,22 +407,37 @@ def _metadata(cfg: CampaignConfig, fmus: dict, tasks: dict[str, CellTask], run_d
         "fmus": fmus,
         "seeds": {"campaign": cfg.seed, **{cid: t.seed for cid, t in tasks.items()}},
         "methods": list(cfg.all_methods),
-        "estimator_fmus": {k: {"fmu": v.fmu, "fmu_sha256": hashlib.sha256(Path(v.fmu).read_bytes()).hexdigest()}
-                           for k, v in cfg.estimator_fmus.items()},
+        "estimator_fmus": {
+            k: {"fmu": v.fmu, "fmu_sha256": hashlib.sha256(Path(v.fmu).read_bytes()).hexdigest()}
+            for k, v in cfg.estimator_fmus.items()
+        },
         "estimators": {k: plugin_provenance(v) for k, v in cfg.plugins.items()},
         "cases": [c.name for c in cfg.cases],
         "variants": _variant_parameters(tasks),
         "repeats": cfg.repeats,
-        "disturbance": {"level": cfg.cases[0].level if cfg.cases else None,
-                        "interference": vars(cfg.cases[0].interference) if cfg.cases else None},
-        "tuning": {"procedure": TUNING_PROCEDURE, "budget": cfg.tuning_budget, "space": cfg.spaces,
-                   "metric": cfg.tuning_metric, "reference": "measured force of the held-out run",
-                   "chosen": hyper},
+        "disturbance": {
+            "level": cfg.cases[0].level if cfg.cases else None,
+            "interference": vars(cfg.cases[0].interference) if cfg.cases else None,
+        },
+        "tuning": {
+            "procedure": TUNING_PROCEDURE,
+            "budget": cfg.tuning_budget,
+            "space": cfg.spaces,
+            "metric": cfg.tuning_metric,
+            "reference": "measured force of the held-out run",
+            "chosen": hyper,
+        },
         "config": cfg.raw,
         "executor": {"kind": executor, "jobs": jobs},
-        "runs": previous.get("runs", []) + [{"start": time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(start)),
-                                             "end": time.strftime("%Y-%m-%dT%H:%M:%S"),
-                                             "wall_time_s": time.time() - start, "state": state}],
+        "runs": previous.get("runs", [])
+        + [
+            {
+                "start": time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(start)),
+                "end": time.strftime("%Y-%m-%dT%H:%M:%S"),
+                "wall_time_s": time.time() - start,
+                "state": state,
+            }
+        ],
         "start_time": previous.get("start_time", time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(start))),
         "end_time": time.strftime("%Y-%m-%dT%H:%M:%S"),
         "wall_time_s": sum(r["wall_time_s"] for r in previous.get("runs", [])) + time.time() - start,
@@ -437,8 +492,14 @@ def run_campaign(
         return _run_campaign(cfg, reports_dir, jobs, scheduler, resume, progress)
 
 
-def _run_campaign(cfg: CampaignConfig | None, reports_dir: Path | str, jobs: int | None,
-                  scheduler: str | None, resume: Path | str | None, progress: bool) -> Path:
+def _run_campaign(
+    cfg: CampaignConfig | None,
+    reports_dir: Path | str,
+    jobs: int | None,
+    scheduler: str | None,
+    resume: Path | str | None,
+    progress: bool,
+) -> Path:
     """:func:`run_campaign`."""
     start = time.time()
     early = make_executor(1, scheduler) if scheduler else None  # fail before creating a run dir
@@ -469,8 +530,11 @@ def _run_campaign(cfg: CampaignConfig | None, reports_dir: Path | str, jobs: int
                 raise CampaignError(str(exc)) from None
         stale = run_dir_lock.stale(run_dir)
         if stale is not None:
-            print(f"fxbench run: {run_dir / '.lock'} is stale (left by {stale}, a run that did not "
-                  "end; nobody holds it): taken over", file=sys.stderr)
+            print(
+                f"fxbench run: {run_dir / '.lock'} is stale (left by {stale}, a run that did not "
+                "end; nobody holds it): taken over",
+                file=sys.stderr,
+            )
         lock = run_dir_lock(run_dir)
         lock.__enter__()
     except BaseException:
@@ -483,14 +547,21 @@ def _run_campaign(cfg: CampaignConfig | None, reports_dir: Path | str, jobs: int
         lock.__exit__(None, None, None)
 
 
-def _run_cells(cfg: CampaignConfig, run_dir: Path, fmus: dict[str, dict[str, Any]],
-               tasks: dict[str, CellTask], depends: dict[str, list[str]], jobs: int,
-               early: Any, progress: bool, start: float) -> Path:
+def _run_cells(
+    cfg: CampaignConfig,
+    run_dir: Path,
+    fmus: dict[str, dict[str, Any]],
+    tasks: dict[str, CellTask],
+    depends: dict[str, list[str]],
+    jobs: int,
+    early: Any,
+    progress: bool,
+    start: float,
+) -> Path:
     """The cells not yet done (damaged finished cells again), then the tables and metadata."""
     done, damaged = verify_finished(run_dir, tasks)
     for cid, why in damaged.items():
-        print(f"fxbench run: cell {cid} of {run_dir} is damaged ({why}); it runs again",
-              file=sys.stderr)
+        print(f"fxbench run: cell {cid} of {run_dir} is damaged ({why}); it runs again", file=sys.stderr)
         shutil.rmtree(cell_dir(run_dir, cid))
     try:
         specs = _kept_specs(run_dir, tasks, depends, done)
@@ -565,5 +636,7 @@ def _write_plan(run_dir: Path, tasks: dict[str, CellTask], done: set[str]) -> No
         previous = {}
     if not isinstance(previous, dict):
         previous = {}
-    write_json(meta_path, {**previous, "state": "running",
-                           "cells": {cid: "done" if cid in done else "pending" for cid in tasks}})
+    write_json(
+        meta_path,
+        {**previous, "state": "running", "cells": {cid: "done" if cid in done else "pending" for cid in tasks}},
+    )

@@ -84,8 +84,16 @@ class CellScheduler:
         run's tables without reading the cells' files back.
     """
 
-    def __init__(self, tasks: Mapping[str, CellTask], depends: Mapping[str, list[str]], done: set[str],
-                 specs: dict[str, dict[str, Any]], executor: Any, run_dir: Path, bars: CellProgress) -> None:
+    def __init__(
+        self,
+        tasks: Mapping[str, CellTask],
+        depends: Mapping[str, list[str]],
+        done: set[str],
+        specs: dict[str, dict[str, Any]],
+        executor: Any,
+        run_dir: Path,
+        bars: CellProgress,
+    ) -> None:
         self.tasks, self.depends, self.done, self.specs = tasks, depends, done, specs
         self.executor, self.run_dir, self.bars = executor, run_dir, bars
         self.todo = [cid for cid in tasks if cid not in done]
@@ -192,9 +200,11 @@ class CellScheduler:
             elif alone:  # it crashed running alone
                 self.suspects.pop(0)
                 detail = getattr(self.executor, "crash_detail", lambda: "")()
-                msg = ("the worker process died while running this cell alone"
-                       + (f", killed by {detail}" if detail else "")
-                       + f" (a crash in native code, e.g. the FMU): {exc}")
+                msg = (
+                    "the worker process died while running this cell alone"
+                    + (f", killed by {detail}" if detail else "")
+                    + f" (a crash in native code, e.g. the FMU): {exc}"
+                )
             else:
                 self._suspect([cid])
                 return True

@@ -27,8 +27,18 @@ from typing import Any
 
 from estimators.pipeline import IDENTIFIED_METHODS, IDENTIFIER_KEYWORDS
 
-__all__ = ["Knob", "KNOBS", "DEFAULT_SPACES", "POLE_RATIO", "SpaceError", "check_space",
-           "default_space", "hyperparameters", "space_record", "is_identifier_knob"]
+__all__ = [
+    "Knob",
+    "KNOBS",
+    "DEFAULT_SPACES",
+    "POLE_RATIO",
+    "SpaceError",
+    "check_space",
+    "default_space",
+    "hyperparameters",
+    "space_record",
+    "is_identifier_knob",
+]
 
 #: third error pole / force-pair bandwidth (fixed keyword ``pole_ratio`` overrides it)
 POLE_RATIO = 4.0
@@ -85,22 +95,47 @@ class Knob:
 
 
 #: the shared ranges: every method with a knob searches this range unless its space says otherwise
-KNOBS: dict[str, Knob] = {k.name: k for k in (
-    Knob("pole_bandwidth", 2.0, 2000.0, "log",
-         why="2 rad/s: a force estimate lagging by 0.5 s, slower than any manoeuvre's force "
-             "change; 2000 rad/s: with the third pole 4x faster, beyond the 3142 rad/s Nyquist "
-             "rate of the 1 ms sample time"),
-    Knob("kp_scale", 0.0, 1.0,
-         why="the definition: 0 is the classic PI observer (no direct term), 1 the optimal Kp"),
-    Knob("memory_time", 0.1, 100.0, "log",
-         why="0.1 s: 100 samples, 10 updates of the recursion (shorter, the model follows the "
-             "noise: on clean data the held-out score doubles from 0.1 to 0.05 s); 100 s: 8x "
-             "the 12 s training record, the same as no forgetting"),
-    Knob("window", 200, 12000, "log", integer=True,
-         why="200 columns: a few force changes; 12000: the whole training record"),
-    Knob("fx_rate_std", 1.0, 1.0e6, "log",
-         why="1 N/sqrt(s): a constant force; 1e6 N/sqrt(s): 3e4 N per sample, no smoothing"),
-)}
+KNOBS: dict[str, Knob] = {
+    k.name: k
+    for k in (
+        Knob(
+            "pole_bandwidth",
+            2.0,
+            2000.0,
+            "log",
+            why="2 rad/s: a force estimate lagging by 0.5 s, slower than any manoeuvre's force "
+            "change; 2000 rad/s: with the third pole 4x faster, beyond the 3142 rad/s Nyquist "
+            "rate of the 1 ms sample time",
+        ),
+        Knob(
+            "kp_scale", 0.0, 1.0, why="the definition: 0 is the classic PI observer (no direct term), 1 the optimal Kp"
+        ),
+        Knob(
+            "memory_time",
+            0.1,
+            100.0,
+            "log",
+            why="0.1 s: 100 samples, 10 updates of the recursion (shorter, the model follows the "
+            "noise: on clean data the held-out score doubles from 0.1 to 0.05 s); 100 s: 8x "
+            "the 12 s training record, the same as no forgetting",
+        ),
+        Knob(
+            "window",
+            200,
+            12000,
+            "log",
+            integer=True,
+            why="200 columns: a few force changes; 12000: the whole training record",
+        ),
+        Knob(
+            "fx_rate_std",
+            1.0,
+            1.0e6,
+            "log",
+            why="1 N/sqrt(s): a constant force; 1e6 N/sqrt(s): 3e4 N per sample, no smoothing",
+        ),
+    )
+}
 
 _OBSERVER = ("pole_bandwidth", "kp_scale")
 #: the knobs each built-in method searches when its campaign gives it no [tuning.space.<method>]
@@ -161,21 +196,19 @@ def check_space(method: str, space: Any, where: str = "") -> dict[str, Knob]:
     for name, spec in space.items():
         w = f"{pre}method {method!r}, knob {name!r}"
         if not isinstance(spec, Mapping):
-            raise SpaceError(f"{w}: expected an inline table {{ low = ..., high = ..., scale = "
-                             f"\"log\" }}, got {spec!r}")
+            raise SpaceError(f'{w}: expected an inline table {{ low = ..., high = ..., scale = "log" }}, got {spec!r}')
         bad = sorted(set(spec) - set(_KNOB_KEYS))
         if bad:
             raise SpaceError(f"{w}: unknown key(s) {bad}; valid keys: {list(_KNOB_KEYS)}")
         shared = KNOBS.get(str(name))
         for key in ("low", "high"):
             if key not in spec and shared is None:
-                raise SpaceError(f"{w}: missing {key!r} (only the shared knobs {sorted(KNOBS)} "
-                                 "have a default range)")
+                raise SpaceError(f"{w}: missing {key!r} (only the shared knobs {sorted(KNOBS)} have a default range)")
         low = _number(spec["low"], f"{w}.low") if "low" in spec else shared.low
         high = _number(spec["high"], f"{w}.high") if "high" in spec else shared.high
         scale = spec.get("scale", shared.scale if shared else "linear")
         if scale not in ("linear", "log"):
-            raise SpaceError(f"{w}.scale: expected \"linear\" or \"log\", got {scale!r}")
+            raise SpaceError(f'{w}.scale: expected "linear" or "log", got {scale!r}')
         integer = spec.get("integer", shared.integer if shared else False)
         if not isinstance(integer, bool):
             raise SpaceError(f"{w}.integer: expected true or false, got {integer!r}")
@@ -186,13 +219,16 @@ def check_space(method: str, space: Any, where: str = "") -> dict[str, Knob]:
         if integer and math.ceil(low) > math.floor(high):
             raise SpaceError(f"{w}: no integer between low = {low} and high = {high}")
         same = shared is not None and (low, high, scale, integer) == (
-            shared.low, shared.high, shared.scale, shared.integer)
+            shared.low,
+            shared.high,
+            shared.scale,
+            shared.integer,
+        )
         out[str(name)] = Knob(str(name), low, high, scale, integer, shared.why if same else "")
     return out
 
 
-def hyperparameters(method: str, values: Mapping[str, Any], fixed: Mapping[str, Any],
-                    Ts: float) -> dict[str, Any]:
+def hyperparameters(method: str, values: Mapping[str, Any], fixed: Mapping[str, Any], Ts: float) -> dict[str, Any]:
     """The hyperparameter point (keywords of identify and make_estimator) of knob ``values``.
 
     ``fixed`` holds the method's fixed keywords; ``pole_ratio`` among them sets the third pole

@@ -38,13 +38,18 @@ __all__ = ["MECHANICAL_PARAMETERS", "mechanical_parameters", "true_eigenvalues",
 #: FMU parameters of the dynamometer's time-varying drag and inertia, with the values of a plant
 #: without them (docs/plant.md, section 1)
 MECHANICAL_PARAMETERS: dict[str, float] = {
-    "stepTime": 1.0e9, "wheelBStep": 1.0, "wheelJStep": 1.0,
-    "wheelBSineAmp": 0.0, "wheelJSineAmp": 0.0, "wheelSinePeriod": 10.0,
+    "stepTime": 1.0e9,
+    "wheelBStep": 1.0,
+    "wheelJStep": 1.0,
+    "wheelBSineAmp": 0.0,
+    "wheelJSineAmp": 0.0,
+    "wheelSinePeriod": 10.0,
 }
 
 
-def mechanical_parameters(t: np.ndarray, b: float, J: float, values: Mapping[str, float]
-                          ) -> tuple[np.ndarray, np.ndarray]:
+def mechanical_parameters(
+    t: np.ndarray, b: float, J: float, values: Mapping[str, float]
+) -> tuple[np.ndarray, np.ndarray]:
     """The wheel's drag b(t) [N m s/rad] and inertia J(t) [kg m^2] at the times ``t`` [s] of a
     dynamometer run whose FMU parameters are ``values`` (those of
     :data:`MECHANICAL_PARAMETERS` absent from it take their defaults)."""
@@ -57,8 +62,9 @@ def mechanical_parameters(t: np.ndarray, b: float, J: float, values: Mapping[str
     return bt, Jt
 
 
-def true_eigenvalues(params: EDWMParams, Ts: float, t: np.ndarray, R: np.ndarray,
-                     values: Mapping[str, float]) -> np.ndarray:
+def true_eigenvalues(
+    params: EDWMParams, Ts: float, t: np.ndarray, R: np.ndarray, values: Mapping[str, float]
+) -> np.ndarray:
     """The plant's discrete eigenvalues ``exp(s Ts)`` at every sample, shape (T, 2): the roots
     of ``s^2 + (R/L + b/J) s + (R b + Ka Kt)/(L J)`` with ``R(t)`` [Ohm] and ``b(t)``, ``J(t)``
     (:func:`mechanical_parameters`), the pair ordered as :func:`estimators.edwm.continuous_eigenvalues`."""
@@ -70,9 +76,18 @@ def true_eigenvalues(params: EDWMParams, Ts: float, t: np.ndarray, R: np.ndarray
     return np.exp(np.stack([trace / 2.0 + disc, trace / 2.0 - disc], axis=-1) * Ts)
 
 
-def tracking_tracks(traces: pd.DataFrame, methods: tuple[str, ...], spec: Mapping[str, Any],
-                    params: EDWMParams, true_params: EDWMParams, plant_values: Mapping[str, float],
-                    Ts: float, every: int, cell_id: str, errors: dict[str, str]) -> pd.DataFrame:
+def tracking_tracks(
+    traces: pd.DataFrame,
+    methods: tuple[str, ...],
+    spec: Mapping[str, Any],
+    params: EDWMParams,
+    true_params: EDWMParams,
+    plant_values: Mapping[str, float],
+    Ts: float,
+    every: int,
+    cell_id: str,
+    errors: dict[str, str],
+) -> pd.DataFrame:
     """Steps 2 and 3 of the module docstring: the eigenvalue tracks of a tracking cell.
 
     ``spec`` is the ``ident_spec`` of the identification cell of the same case (its ``chosen``
@@ -89,21 +104,25 @@ def tracking_tracks(traces: pd.DataFrame, methods: tuple[str, ...], spec: Mappin
         ident_kw, est_kw = split_hyper(m, chosen[m])
         fits[m] = {"identification": None, "est_kw": est_kw}
         chosen_ident[m] = ident_kw
-    tracks = eigen_tracks(traces, methods, fits, params, true_params, Ts, every, cell_id,
-                          chosen_ident, errors)
+    tracks = eigen_tracks(traces, methods, fits, params, true_params, Ts, every, cell_id, chosen_ident, errors)
     return _with_truth(tracks, traces, true_params, Ts, every, plant_values)
 
 
-def _with_truth(tracks: pd.DataFrame, traces: pd.DataFrame, true_params: EDWMParams, Ts: float,
-                every: int, plant_values: Mapping[str, float]) -> pd.DataFrame:
+def _with_truth(
+    tracks: pd.DataFrame,
+    traces: pd.DataFrame,
+    true_params: EDWMParams,
+    Ts: float,
+    every: int,
+    plant_values: Mapping[str, float],
+) -> pd.DataFrame:
     """``tracks`` (:func:`eigen_tracks`: the truth from R alone) with the true eigenvalues of
     :func:`true_eigenvalues` (R, b and J at each recorded time), each identified pair paired
     with them again by the closest permutation."""
     if tracks.empty:
         return tracks
     idx = np.arange(every - 1, len(traces), every)
-    true = true_eigenvalues(true_params, Ts, traces["t"].to_numpy()[idx],
-                            traces["R_FL"].to_numpy()[idx], plant_values)
+    true = true_eigenvalues(true_params, Ts, traces["t"].to_numpy()[idx], traces["R_FL"].to_numpy()[idx], plant_values)
     out = tracks.copy()
     for m in pd.unique(out["method"]):
         rows = np.flatnonzero((out["method"] == m).to_numpy())  # sorted by t, then k
@@ -113,8 +132,7 @@ def _with_truth(tracks: pd.DataFrame, traces: pd.DataFrame, true_params: EDWMPar
         direct = np.abs(est[:, 0] - true[:, 0]) + np.abs(est[:, 1] - true[:, 1])
         swapped = np.abs(est[:, 1] - true[:, 0]) + np.abs(est[:, 0] - true[:, 1])
         est = np.where((swapped < direct)[:, None], est[:, ::-1], est)
-        for col, values in (("eig_re", est.real), ("eig_im", est.imag),
-                            ("true_re", true.real), ("true_im", true.imag)):
+        for col, values in (("eig_re", est.real), ("eig_im", est.imag), ("true_re", true.real), ("true_im", true.imag)):
             out.loc[out.index[rows], col] = values.reshape(-1)
     return out
 
@@ -133,9 +151,16 @@ MEMORY_SWEEP: dict[str, tuple[str, tuple[float, ...]]] = {
 }
 
 
-def memory_sweep(traces: pd.DataFrame, methods: tuple[str, ...], spec: Mapping[str, Any],
-                 true_params: EDWMParams, plant_values: Mapping[str, float], Ts: float,
-                 every: int, tracking: Mapping[str, Any]) -> list[dict[str, Any]]:
+def memory_sweep(
+    traces: pd.DataFrame,
+    methods: tuple[str, ...],
+    spec: Mapping[str, Any],
+    true_params: EDWMParams,
+    plant_values: Mapping[str, float],
+    Ts: float,
+    every: int,
+    tracking: Mapping[str, Any],
+) -> list[dict[str, Any]]:
     """The memory-knob sweep and the prefilter lever of one tracking cell: per method of
     :data:`MEMORY_SWEEP` with a chosen point in ``spec``, the identifier over the whole run with
     each knob value (when the scenario's ``[tracking]`` has both a step and a stationary
@@ -165,8 +190,15 @@ def memory_sweep(traces: pd.DataFrame, methods: tuple[str, ...], spec: Mapping[s
         if base.get("prefilter") is not None:
             points.append(("prefilter", None, {k: x for k, x in base.items() if k != "prefilter"}))
         for knob_, v, kw in points:
-            rec: dict[str, Any] = {"method": m, "knob": knob_, "value": v, "track_delay": None,
-                                   "track_spread": None, "eig_err": None, "error": None}
+            rec: dict[str, Any] = {
+                "method": m,
+                "knob": knob_,
+                "value": v,
+                "track_delay": None,
+                "track_spread": None,
+                "eig_err": None,
+                "error": None,
+            }
             try:
                 est = fit_identification(m, data, Ts, kw).eigenvalue_track[idx]
                 direct = np.abs(est[:, 0] - true[:, 0]) + np.abs(est[:, 1] - true[:, 1])
@@ -181,6 +213,5 @@ def memory_sweep(traces: pd.DataFrame, methods: tuple[str, ...], spec: Mapping[s
                 rec["eig_err"] = eigenvalue_error(est[ok], true[ok]) if ok.any() else float("nan")
             except Exception as exc:  # recorded; the other points go on
                 rec["error"] = f"{type(exc).__name__}: {exc}"
-            out.append({k: (None if isinstance(x, float) and not np.isfinite(x) else x)
-                        for k, x in rec.items()})
+            out.append({k: (None if isinstance(x, float) and not np.isfinite(x) else x) for k, x in rec.items()})
     return out

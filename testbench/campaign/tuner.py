@@ -89,8 +89,10 @@ class TuningResult:
         if self.best is None:
             return {k: False for k in self.knobs}
         u = self.trials[self.best].unit
-        return {k: ("low" if u[j] <= EDGE_TOLERANCE else "high" if u[j] >= 1 - EDGE_TOLERANCE else False)
-                for j, k in enumerate(self.knobs)}
+        return {
+            k: ("low" if u[j] <= EDGE_TOLERANCE else "high" if u[j] >= 1 - EDGE_TOLERANCE else False)
+            for j, k in enumerate(self.knobs)
+        }
 
 
 def tuner_seed(cell_seed: int, method: str) -> int:
@@ -107,8 +109,14 @@ def _snap(u: float, lattice: int) -> float:
 class _Search:
     """The state of one search: the knobs, the trials so far, the budget."""
 
-    def __init__(self, knobs: dict[str, Knob], objective: Callable[[dict[str, Any]], float],
-                 budget: int, seed: int, expensive: Collection[str]) -> None:
+    def __init__(
+        self,
+        knobs: dict[str, Knob],
+        objective: Callable[[dict[str, Any]], float],
+        budget: int,
+        seed: int,
+        expensive: Collection[str],
+    ) -> None:
         self.knobs, self.objective, self.budget = knobs, objective, budget
         self.names = list(knobs)
         self.costly = [n in expensive for n in self.names]
@@ -185,13 +193,21 @@ class _Search:
         res, first = self.res, self.res.best
         dims = [j for j, c in enumerate(self.costly) if not c] or list(range(len(self.names)))
         ref = res.trials[first].unit
-        far = [n for n, t in enumerate(res.trials) if t.score is not None and n != first
-               and max(abs(t.unit[j] - ref[j]) for j in dims) >= _H0]
+        far = [
+            n
+            for n, t in enumerate(res.trials)
+            if t.score is not None and n != first and max(abs(t.unit[j] - ref[j]) for j in dims) >= _H0
+        ]
         return min(far, key=lambda n: (res.trials[n].score, n)) if far else None
 
 
-def tune(knobs: Mapping[str, Knob], objective: Callable[[dict[str, Any]], float], budget: int,
-         seed: int, expensive: Collection[str] = ()) -> TuningResult:
+def tune(
+    knobs: Mapping[str, Knob],
+    objective: Callable[[dict[str, Any]], float],
+    budget: int,
+    seed: int,
+    expensive: Collection[str] = (),
+) -> TuningResult:
     """Minimise ``objective(values)`` over the knobs' ranges with at most ``budget`` evaluations.
 
     Parameters

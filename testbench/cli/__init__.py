@@ -27,12 +27,10 @@ from .. import __version__
 COMMANDS: dict[str, tuple[str, str]] = {
     "export": ("testbench.cli.export", "build plant FMUs from the Modelica sources"),
     "check-fmu": ("testbench.cli.check_fmu", "inspect, validate and briefly simulate any FMU"),
-    "export-estimator": ("testbench.cli.export_estimator",
-                         "export an estimator of a run as a co-simulation FMU"),
+    "export-estimator": ("testbench.cli.export_estimator", "export an estimator of a run as a co-simulation FMU"),
     "run": ("testbench.cli.run", "run a MiL campaign and write its report"),
     "report": ("testbench.cli.report", "(re)build the HTML report of a run directory"),
-    "compare": ("testbench.cli.compare",
-                "compare a run with a baseline run: regressions per cell, page, JUnit"),
+    "compare": ("testbench.cli.compare", "compare a run with a baseline run: regressions per cell, page, JUnit"),
 }
 
 
@@ -76,16 +74,18 @@ def main(argv: list[str] | None = None) -> int:
 
 #: errors of the machine, not of fxbench: a full disk or quota, a file too large, a read-only
 #: or forbidden place (a user error, exit 2, naming the file where the error does)
-ENVIRONMENT_ERRNOS = frozenset(getattr(errno, name) for name in
-                               ("ENOSPC", "EFBIG", "EDQUOT", "EROFS", "EACCES", "EPERM")
-                               if hasattr(errno, name))
+ENVIRONMENT_ERRNOS = frozenset(
+    getattr(errno, name) for name in ("ENOSPC", "EFBIG", "EDQUOT", "EROFS", "EACCES", "EPERM") if hasattr(errno, name)
+)
 
 
 def _environment_error(command: str, exc: OSError) -> int:
     """One line: what the system refused, and the file when the error names one."""
     where = f": {exc.filename}" if exc.filename else " (the file is not named by the system)"
-    print(f"fxbench {command}: error: {exc.strerror or exc}{where}; free space or choose a "
-          "writable place", file=sys.stderr)
+    print(
+        f"fxbench {command}: error: {exc.strerror or exc}{where}; free space or choose a writable place",
+        file=sys.stderr,
+    )
     return 2
 
 
@@ -109,7 +109,7 @@ def _internal_error(command: str, exc: Exception) -> int:
             where = "FXBENCH_TRACEBACK=1 shows the traceback"
     msg = " ".join(str(exc).split())
     msg = msg if len(msg) <= 300 else msg[:297] + "..."
-    print(f"fxbench {command}: internal error: {type(exc).__name__}: {msg} ({where}; please "
-          "report it)", file=sys.stderr)
+    print(
+        f"fxbench {command}: internal error: {type(exc).__name__}: {msg} ({where}; please report it)", file=sys.stderr
+    )
     return INTERNAL_ERROR
-

@@ -55,25 +55,49 @@ DEFAULT_TIMEOUT = 120.0  # s of wall clock for the test simulation
 def configure_parser(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``fxbench check-fmu``."""
     parser.add_argument("path", type=Path, metavar="PATH", help="the .fmu file")
-    parser.add_argument("--mapping", type=Path, metavar="TOML",
-                        help="signal mapping file for a third-party FMU (docs/fmu-exchange.md)")
-    parser.add_argument("--stop-time", type=float, metavar="S", default=None,
-                        help=f"length of the test simulation [s] (default {DEFAULT_STOP_TIME}, "
-                             "or the FMU's default stop time if shorter)")
-    parser.add_argument("--step", type=float, metavar="S", default=None,
-                        help="lockstep sample time [s] (default: the FMU's default step size, "
-                             f"else {DEFAULT_STEP})")
-    parser.add_argument("--solver", choices=SOLVERS, default="cvode",
-                        help="integrator for Model Exchange (default cvode)")
-    parser.add_argument("--interface", choices=("me", "cs"), default=None,
-                        help="interface to simulate when the FMU has both (default me)")
-    parser.add_argument("--input", action="append", default=[], metavar="SIGNAL=VALUE",
-                        help="hold an input signal at VALUE during the test simulation "
-                             "(repeatable; default: the FMU's start values)")
-    parser.add_argument("--timeout", type=float, metavar="S", default=DEFAULT_TIMEOUT,
-                        help="wall-clock limit of the test simulation [s] (default "
-                             f"{DEFAULT_TIMEOUT:g}); it runs in a child process, so a crash or "
-                             "hang of the FMU's binary is reported, not fatal")
+    parser.add_argument(
+        "--mapping", type=Path, metavar="TOML", help="signal mapping file for a third-party FMU (docs/fmu-exchange.md)"
+    )
+    parser.add_argument(
+        "--stop-time",
+        type=float,
+        metavar="S",
+        default=None,
+        help=f"length of the test simulation [s] (default {DEFAULT_STOP_TIME}, "
+        "or the FMU's default stop time if shorter)",
+    )
+    parser.add_argument(
+        "--step",
+        type=float,
+        metavar="S",
+        default=None,
+        help=f"lockstep sample time [s] (default: the FMU's default step size, else {DEFAULT_STEP})",
+    )
+    parser.add_argument(
+        "--solver", choices=SOLVERS, default="cvode", help="integrator for Model Exchange (default cvode)"
+    )
+    parser.add_argument(
+        "--interface",
+        choices=("me", "cs"),
+        default=None,
+        help="interface to simulate when the FMU has both (default me)",
+    )
+    parser.add_argument(
+        "--input",
+        action="append",
+        default=[],
+        metavar="SIGNAL=VALUE",
+        help="hold an input signal at VALUE during the test simulation (repeatable; default: the FMU's start values)",
+    )
+    parser.add_argument(
+        "--timeout",
+        type=float,
+        metavar="S",
+        default=DEFAULT_TIMEOUT,
+        help="wall-clock limit of the test simulation [s] (default "
+        f"{DEFAULT_TIMEOUT:g}); it runs in a child process, so a crash or "
+        "hang of the FMU's binary is reported, not fatal",
+    )
     parser.add_argument("--no-simulate", action="store_true", help="skip the test simulation")
 
 
@@ -136,35 +160,47 @@ def _unit(v: Any) -> str:
 
 
 def _describe(md: Any, path: Path, out: TextIO) -> None:
-    interfaces = [n for n, a in (("Model Exchange", md.modelExchange),
-                                 ("Co-Simulation", md.coSimulation)) if a is not None]
+    interfaces = [
+        n for n, a in (("Model Exchange", md.modelExchange), ("Co-Simulation", md.coSimulation)) if a is not None
+    ]
     if getattr(md, "scheduledExecution", None) is not None:
-        interfaces.append("Scheduled Execution" + ("" if interfaces else
-                          " only (fxbench steps Model Exchange and Co-Simulation FMUs: this one "
-                          "cannot run as a plant or an estimator)"))
+        interfaces.append(
+            "Scheduled Execution"
+            + (
+                ""
+                if interfaces
+                else " only (fxbench steps Model Exchange and Co-Simulation FMUs: this one "
+                "cannot run as a plant or an estimator)"
+            )
+        )
     print(f"FMU            {path}", file=out)
-    print(f"Model          {md.modelName}" + (f"  ({md.description})" if md.description else ""),
-          file=out)
+    print(f"Model          {md.modelName}" + (f"  ({md.description})" if md.description else ""), file=out)
     print(f"FMI version    {md.fmiVersion}", file=out)
     print(f"Interfaces     {', '.join(interfaces) or 'none'}", file=out)
     print(f"Platforms      {', '.join(binary_platforms(path)) or 'none'}", file=out)
-    print(f"Generated by   {md.generationTool or '-'}"
-          + (f", {md.generationDateAndTime}" if md.generationDateAndTime else ""), file=out)
+    print(
+        f"Generated by   {md.generationTool or '-'}"
+        + (f", {md.generationDateAndTime}" if md.generationDateAndTime else ""),
+        file=out,
+    )
     nx = sum(n_elements(d.variable) for d in md.derivatives)
     arrays = sum(1 for d in md.derivatives if dimensions(d.variable))
-    in_arrays = (f" ({sum(n_elements(d.variable) for d in md.derivatives if dimensions(d.variable))} "
-                 f"of them in {arrays} array variable{'s' if arrays > 1 else ''})") if arrays else ""
-    print(f"States         {nx} continuous{in_arrays}, {md.numberOfEventIndicators or 0} "
-          "event indicators", file=out)
-    for title, causality in (("Inputs", "input"), ("Outputs", "output"),
-                             ("Parameters", "parameter")):
+    in_arrays = (
+        (
+            f" ({sum(n_elements(d.variable) for d in md.derivatives if dimensions(d.variable))} "
+            f"of them in {arrays} array variable{'s' if arrays > 1 else ''})"
+        )
+        if arrays
+        else ""
+    )
+    print(f"States         {nx} continuous{in_arrays}, {md.numberOfEventIndicators or 0} event indicators", file=out)
+    for title, causality in (("Inputs", "input"), ("Outputs", "output"), ("Parameters", "parameter")):
         vs = _variables(md, causality)
         n = sum(n_elements(v) for v in vs)
         count = f"{len(vs)}, {n} elements" if n != len(vs) else f"{len(vs)}"
         print(f"\n{title} ({count})", file=out)
         rows = [["name", "type", "unit", "start", "description"]]
-        rows += [[v.name, _type(v), _unit(v) or "-", _fmt_start(v), v.description or ""]
-                 for v in vs]
+        rows += [[v.name, _type(v), _unit(v) or "-", _fmt_start(v), v.description or ""] for v in vs]
         if vs:
             _table(rows, out)
 
@@ -184,8 +220,11 @@ def _staleness(path: Path) -> tuple[str, bool]:
         stale = is_stale(path)
     except ModelicaSourceError as exc:  # no modelica/ to compare with: not checked, not stale
         return f"Modelica hash  {digest[:16]}... not checked: {exc}", False
-    verdict = ("STALE: built from other Modelica sources or another exporter version; "
-               "rebuild with `fxbench export`") if stale else "up to date with modelica/"
+    verdict = (
+        ("STALE: built from other Modelica sources or another exporter version; rebuild with `fxbench export`")
+        if stale
+        else "up to date with modelica/"
+    )
     return f"Modelica hash  {digest[:16]}... {verdict}", stale
 
 
@@ -196,8 +235,9 @@ def _signal_map(md: Any, mapping: Path | None) -> tuple[SignalMap, str]:
     if plant_kind_of(md.modelName):
         return default_map(md), f"built-in map of {plant_kind_of(md.modelName)}"
     if str(md.generationTool or "").startswith("fxbench"):  # e.g. an exported estimator
-        return identity_map(md), ("none (an FMU generated by fxbench, not a plant: simulating "
-                                  "its own inputs and outputs)")
+        return identity_map(md), (
+            "none (an FMU generated by fxbench, not a plant: simulating its own inputs and outputs)"
+        )
     return identity_map(md), "none (third-party FMU: simulating its own inputs and outputs)"
 
 
@@ -233,20 +273,22 @@ class UnknownInputError(ValueError):
     """``--input`` names a signal the FMU does not have as an input (a usage error, exit 2)."""
 
 
-def _simulate(path: Path, smap: SignalMap, args: argparse.Namespace, step: float, n: int,
-              emit: Callable[[str], None]) -> None:
+def _simulate(
+    path: Path, smap: SignalMap, args: argparse.Namespace, step: float, n: int, emit: Callable[[str], None]
+) -> None:
     """The test simulation (run in a child process by :func:`_simulate_isolated`)."""
     inputs = _parse_inputs(args.input)
     with Plant.from_fmu(path, signals=smap, solver=args.solver, interface=args.interface) as plant:
         unknown = [k for k in inputs if k not in plant.input_names]
         if unknown:
-            raise UnknownInputError(f"--input: {', '.join(unknown)} not an input signal; inputs "
-                                    f"are {', '.join(plant.input_names) or 'none'}")
+            raise UnknownInputError(
+                f"--input: {', '.join(unknown)} not an input signal; inputs "
+                f"are {', '.join(plant.input_names) or 'none'}"
+            )
         plant.reset(0.0, inputs=inputs)
         solver = f", solver {plant.solver}" if plant.solver else ""
         held = ", ".join(f"{k}={v:g}" for k, v in inputs.items()) or "their start values"
-        emit(f"\nSimulation ({plant.interface}{solver}, {n} steps of {step:g} s, inputs held "
-             f"at {held})\n")
+        emit(f"\nSimulation ({plant.interface}{solver}, {n} steps of {step:g} s, inputs held at {held})\n")
         marks = sorted({round(k * n / (TABLE_COLUMNS - 1)) for k in range(TABLE_COLUMNS)})
         columns = {0: plant.output_array()} if 0 in marks else {}
         for k in range(1, n + 1):
@@ -259,23 +301,31 @@ def _simulate(path: Path, smap: SignalMap, args: argparse.Namespace, step: float
         table = io.StringIO()
         _table(rows, table)
         emit(table.getvalue())
-        bad = [name for j, name in enumerate(plant.output_names)
-               if not all(math.isfinite(col[j]) for col in columns.values())]
+        bad = [
+            name
+            for j, name in enumerate(plant.output_names)
+            if not all(math.isfinite(col[j]) for col in columns.values())
+        ]
         if bad:
             raise PlantError(f"non-finite outputs in the simulation: {', '.join(bad)}")
 
 
-def _simulate_isolated(path: Path, smap: SignalMap, args: argparse.Namespace, step: float,
-                       n: int, out: TextIO) -> None:
+def _simulate_isolated(path: Path, smap: SignalMap, args: argparse.Namespace, step: float, n: int, out: TextIO) -> None:
     """:func:`_simulate` in a child process: a crash of the FMU's native code or a run past
     ``--timeout`` is raised as a PlantError here instead of ending check-fmu."""
+
     def emit(text: str) -> None:
         out.write(text)
         out.flush()
 
     try:
-        run_isolated(_simulate, (path, smap, args, step, n), timeout=args.timeout,
-                     what=f"the simulation of {path.name}", emit=emit)
+        run_isolated(
+            _simulate,
+            (path, smap, args, step, n),
+            timeout=args.timeout,
+            what=f"the simulation of {path.name}",
+            emit=emit,
+        )
     except IsolationTimeout as exc:
         raise IsolationTimeout(f"{exc} (--timeout; or shorten --stop-time)") from None
 
@@ -290,8 +340,7 @@ def check(args: argparse.Namespace, out: TextIO | None = None, err: TextIO | Non
 
     try:  # usage errors first, before any output
         _parse_inputs(args.input)
-        for flag, value in (("--step", args.step), ("--stop-time", args.stop_time),
-                            ("--timeout", args.timeout)):
+        for flag, value in (("--step", args.step), ("--stop-time", args.stop_time), ("--timeout", args.timeout)):
             if value is not None and not (value > 0 and math.isfinite(value)):
                 raise ValueError(f"{flag} must be a positive number of seconds, got {value}")
     except ValueError as exc:
@@ -322,8 +371,7 @@ def check(args: argparse.Namespace, out: TextIO | None = None, err: TextIO | Non
     print(f"\nSignal map     {where}", file=out)
     missing = smap.missing_signals()
     if missing:
-        print(f"  not mapped (a run that needs one of them is refused): {', '.join(missing)}",
-              file=out)
+        print(f"  not mapped (a run that needs one of them is refused): {', '.join(missing)}", file=out)
 
     try:
         found = validate_fmu(str(path))

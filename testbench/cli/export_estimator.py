@@ -37,27 +37,31 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.epilog = EPILOG
     parser.add_argument("run_dir", metavar="RUN_DIR", help="run directory written by 'fxbench run'")
     parser.add_argument("--method", required=True, help="method id, e.g. pio_model, kalman, csir")
-    parser.add_argument("--case", default=None,
-                        help="disturbance case whose tuning to export (default: the run's first)")
+    parser.add_argument(
+        "--case", default=None, help="disturbance case whose tuning to export (default: the run's first)"
+    )
     parser.add_argument("--variant", default=None, help="plant variant (default: nominal)")
-    parser.add_argument("--repeat", type=int, default=None,
-                        help="repeat of the cell, when the run has several (default: 0)")
+    parser.add_argument(
+        "--repeat", type=int, default=None, help="repeat of the cell, when the run has several (default: 0)"
+    )
     parser.add_argument("--wheel", default=None, help="wheel FL, FR, RL or RR (default: FL)")
-    parser.add_argument("--manoeuvre", default=None,
-                        help="validation manoeuvre, when the manoeuvres' estimators differ")
+    parser.add_argument(
+        "--manoeuvre", default=None, help="validation manoeuvre, when the manoeuvres' estimators differ"
+    )
     parser.add_argument("--fmi-version", choices=("3.0", "2.0"), default="3.0")
-    parser.add_argument("--out", metavar="PATH", default=None,
-                        help="the .fmu file to write, or a folder for the default name")
+    parser.add_argument(
+        "--out", metavar="PATH", default=None, help="the .fmu file to write, or a folder for the default name"
+    )
 
 
 def _name_parts(method: str, case: str, variant: str, repeat: int, wheel: str) -> list[str]:
     """method, case, variant (unless nominal), ``r<repeat>`` (unless 0), wheel."""
-    return ([method, case] + ([variant] if variant != "nominal" else [])
-            + ([f"r{repeat}"] if repeat else []) + [wheel])
+    return [method, case] + ([variant] if variant != "nominal" else []) + ([f"r{repeat}"] if repeat else []) + [wheel]
 
 
-def default_path(run_dir: Path, method: str, case: str, variant: str, wheel: str,
-                 fmi_version: str, repeat: int = 0) -> Path:
+def default_path(
+    run_dir: Path, method: str, case: str, variant: str, wheel: str, fmi_version: str, repeat: int = 0
+) -> Path:
     """``RUN_DIR/estimator_fmus/[fmi2/]<method>__<case>[__<variant>][__r<repeat>]__<wheel>.fmu``."""
     parts = _name_parts(method, case, variant, repeat, wheel)
     folder = run_dir / "estimator_fmus"
@@ -76,12 +80,18 @@ def main(args: argparse.Namespace) -> int:
     from fmpy.validation import validate_fmu
 
     try:
-        sel = select_model(args.run_dir, args.method, case=args.case, variant=args.variant,
-                           wheel=args.wheel, manoeuvre=args.manoeuvre, repeat=args.repeat)
+        sel = select_model(
+            args.run_dir,
+            args.method,
+            case=args.case,
+            variant=args.variant,
+            wheel=args.wheel,
+            manoeuvre=args.manoeuvre,
+            repeat=args.repeat,
+        )
     except (RunDirError, SelectionError) as exc:
         return _error(str(exc))
-    name = default_path(Path(args.run_dir), args.method, sel.case, sel.variant, sel.wheel,
-                        args.fmi_version, sel.repeat)
+    name = default_path(Path(args.run_dir), args.method, sel.case, sel.variant, sel.wheel, args.fmi_version, sel.repeat)
     out = name
     if args.out is not None:
         out = Path(args.out)
@@ -91,28 +101,33 @@ def main(args: argparse.Namespace) -> int:
             return _error(f"--out {args.out!r}: expected a .fmu file name or a folder")
     blocking = next((p for p in out.parents if p.exists() and not p.is_dir()), None)
     if blocking is not None:
-        return _error(f"{blocking} is a file, not a folder: cannot write {out} there (move the "
-                      "file away or give --out)")
+        return _error(
+            f"{blocking} is a file, not a folder: cannot write {out} there (move the file away or give --out)"
+        )
     if out.is_dir():
         return _error(f"{out} is a folder: cannot write the FMU there (give --out)")
-    ident = re.sub(r"\W", "_", "_".join(
-        ["fxbench"] + _name_parts(args.method, sel.case, sel.variant, sel.repeat, sel.wheel)))
+    ident = re.sub(
+        r"\W", "_", "_".join(["fxbench"] + _name_parts(args.method, sel.case, sel.variant, sel.repeat, sel.wheel))
+    )
     model = sel.model
     kind = KINDS[model.kind]
-    text = (f"fxbench estimator {model.method} ({kind.summary}), tuned and identified in run "
-            f"{Path(model.info['run_dir']).name}, case {sel.case}, variant {sel.variant}, "
-            f"wheel {sel.wheel}")
+    text = (
+        f"fxbench estimator {model.method} ({kind.summary}), tuned and identified in run "
+        f"{Path(model.info['run_dir']).name}, case {sel.case}, variant {sel.variant}, "
+        f"wheel {sel.wheel}"
+    )
     try:
         build_fmu(model, out, args.fmi_version, model_identifier=ident, description=text)
     except EstimatorFmuError as exc:
         return _error(str(exc), 1)
     problems = validate_fmu(str(out))
-    print(f"{model.method}, case {sel.case}, variant {sel.variant}, wheel {sel.wheel} "
-          f"(from {', '.join(sel.cells)})")
+    print(f"{model.method}, case {sel.case}, variant {sel.variant}, wheel {sel.wheel} (from {', '.join(sel.cells)})")
     print(f"  {kind.name}: {kind.summary}")
-    print(f"  FMI {args.fmi_version} Co-Simulation, step Ts = {model.Ts:g} s; inputs U [V], "
-          f"i [A], w [rad/s]; output Fx_hat [N]; {len(model.flat_parameters())} tunable "
-          "parameters")
+    print(
+        f"  FMI {args.fmi_version} Co-Simulation, step Ts = {model.Ts:g} s; inputs U [V], "
+        f"i [A], w [rad/s]; output Fx_hat [N]; {len(model.flat_parameters())} tunable "
+        "parameters"
+    )
     print(f"  fmpy validation: {len(problems)} problem(s)")
     for p in problems:
         print(f"    {p}")

@@ -52,23 +52,50 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     """Add the options of ``fxbench run`` to ``parser``."""
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.epilog = EPILOG
-    parser.add_argument("config", nargs="?", metavar="CONFIG", default=None,
-                        help="campaign TOML file (default: the built-in paper campaign)")
-    parser.add_argument("--quick", action="store_true",
-                        help="every manoeuvre, case and plant variant, shorter runs and 2 repeats (about a minute)")
-    parser.add_argument("--jobs", "-j", type=int, default=None, metavar="N",
-                        help=f"parallel worker processes (default: the machine's cores, {os.cpu_count()}); "
-                             "each contains a crash of an FMU's native code to its cell")
-    parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
-                        help="submit the cells to a dask.distributed scheduler, e.g. tcp://host:8786")
-    parser.add_argument("--resume", metavar="RUN_DIR", default=None,
-                        help="complete an interrupted run (keeps its finished cells)")
-    parser.add_argument("--reports-dir", metavar="DIR", default="reports",
-                        help="where new run directories are created (default: reports/)")
+    parser.add_argument(
+        "config",
+        nargs="?",
+        metavar="CONFIG",
+        default=None,
+        help="campaign TOML file (default: the built-in paper campaign)",
+    )
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="every manoeuvre, case and plant variant, shorter runs and 2 repeats (about a minute)",
+    )
+    parser.add_argument(
+        "--jobs",
+        "-j",
+        type=int,
+        default=None,
+        metavar="N",
+        help=f"parallel worker processes (default: the machine's cores, {os.cpu_count()}); "
+        "each contains a crash of an FMU's native code to its cell",
+    )
+    parser.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="submit the cells to a dask.distributed scheduler, e.g. tcp://host:8786",
+    )
+    parser.add_argument(
+        "--resume", metavar="RUN_DIR", default=None, help="complete an interrupted run (keeps its finished cells)"
+    )
+    parser.add_argument(
+        "--reports-dir",
+        metavar="DIR",
+        default="reports",
+        help="where new run directories are created (default: reports/)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
-    parser.add_argument("--baseline", metavar="BASELINE_RUN", default=None,
-                        help="then compare the run with this baseline run directory, as "
-                             "'fxbench compare' (exit 1 when a value is worse)")
+    parser.add_argument(
+        "--baseline",
+        metavar="BASELINE_RUN",
+        default=None,
+        help="then compare the run with this baseline run directory, as "
+        "'fxbench compare' (exit 1 when a value is worse)",
+    )
     from .compare import add_comparison_options
 
     add_comparison_options(parser)
@@ -116,11 +143,11 @@ def load_campaign(path: str | os.PathLike[str] | None, quick: bool = False) -> C
     except (CriteriaError, StatisticsError) as exc:
         raise ConfigError(str(exc)) from None
     given = cfg.raw.get("campaign", {}).get("compare") or []
-    unknown = sorted({m for pair in pairs if list(pair) in given for m in pair}
-                     - set(cfg.methods))
+    unknown = sorted({m for pair in pairs if list(pair) in given for m in pair} - set(cfg.methods))
     if unknown:
-        raise ConfigError(f"{cfg.source} [campaign].compare: method(s) {unknown} not in this "
-                          f"campaign's methods {list(cfg.methods)}")
+        raise ConfigError(
+            f"{cfg.source} [campaign].compare: method(s) {unknown} not in this campaign's methods {list(cfg.methods)}"
+        )
     problems = _criteria_names(criteria, cfg)
     if problems:
         raise ConfigError("invalid configuration:\n  " + "\n  ".join(problems))
@@ -138,11 +165,16 @@ def _criteria_names(criteria: list, cfg: CampaignConfig) -> list[str]:
     out = []
     for c in criteria:
         for key, valid in names.items():
-            out += [f"{cfg.source}: criteria[{c.index}] {key} {name!r} is not in this campaign; "
-                    f"its {key}s: {valid}" for name in getattr(c, key) if name != "*" and name not in valid]
+            out += [
+                f"{cfg.source}: criteria[{c.index}] {key} {name!r} is not in this campaign; its {key}s: {valid}"
+                for name in getattr(c, key)
+                if name != "*" and name not in valid
+            ]
         if c.better_than is not None and c.better_than not in names["method"]:
-            out.append(f"{cfg.source}: criteria[{c.index}] better_than {c.better_than!r} is not in "
-                       f"this campaign; its methods: {names['method']}")
+            out.append(
+                f"{cfg.source}: criteria[{c.index}] better_than {c.better_than!r} is not in "
+                f"this campaign; its methods: {names['method']}"
+            )
     return out
 
 
@@ -190,17 +222,23 @@ def main(args: argparse.Namespace) -> int:
             if not (run_dir_in / "config.toml").is_file():
                 return _error(f"--resume {args.resume}: not a run directory (no config.toml)")
             if args.config or args.quick:
-                return _error("--resume takes the configuration of the run directory; "
-                              "do not give CONFIG or --quick with it")
+                return _error(
+                    "--resume takes the configuration of the run directory; do not give CONFIG or --quick with it"
+                )
             cfg = load_campaign(run_dir_in / "config.toml")
         else:
             cfg = load_campaign(args.config, quick=args.quick)
         if args.baseline:
             _check_baseline(args.baseline, cfg.raw, args.ignore_config)
         with _terminate_as_interrupt() as terminated:
-            run_dir = run_campaign(cfg, reports_dir=Path(args.reports_dir), jobs=args.jobs,
-                                   scheduler=args.scheduler, resume=args.resume,
-                                   progress=not args.no_progress)
+            run_dir = run_campaign(
+                cfg,
+                reports_dir=Path(args.reports_dir),
+                jobs=args.jobs,
+                scheduler=args.scheduler,
+                resume=args.resume,
+                progress=not args.no_progress,
+            )
         meta = read_json(run_dir / "metadata.json")
     except (ConfigError, CampaignError, ExecutorError, RunDirError) as exc:
         return _error(str(exc))
@@ -221,14 +259,15 @@ def main(args: argparse.Namespace) -> int:
             print(line)
     _print_picks(meta)
     if failed_cells:
-        print(f"{len(failed_cells)} cell(s) failed: {', '.join(failed_cells)} "
-              f"(see cells/<id>/status.json)", file=sys.stderr)
+        print(
+            f"{len(failed_cells)} cell(s) failed: {', '.join(failed_cells)} (see cells/<id>/status.json)",
+            file=sys.stderr,
+        )
         for cid in failed_cells:
             print(f"  {cid}: {_cell_error(run_dir, cid)}", file=sys.stderr)
     print(f"run directory: {run_dir}")
     if outcome is None:
-        print(f"fxbench run: error: the report could not be built: {report_error}",
-              file=sys.stderr)
+        print(f"fxbench run: error: the report could not be built: {report_error}", file=sys.stderr)
         print(run_dir)
         return 1
     print_outcome(outcome)  # failed criteria and cells, then index.html on the last line
@@ -258,7 +297,10 @@ def _check_baseline(baseline: str, config: dict, ignore: list[str]) -> None:
     base = load_run(baseline)
     diffs = config_differences(base.config, config, ignore)
     if diffs:
-        raise ConfigError(f"--baseline {baseline}: not comparable: "
-                          + "; ".join(msg for _, msg in diffs)
-                          + " (to accept: " + " ".join(f"--ignore-config {k}" for k, _ in diffs)
-                          + ")")
+        raise ConfigError(
+            f"--baseline {baseline}: not comparable: "
+            + "; ".join(msg for _, msg in diffs)
+            + " (to accept: "
+            + " ".join(f"--ignore-config {k}" for k, _ in diffs)
+            + ")"
+        )

@@ -17,9 +17,14 @@ import importlib
 from typing import Any
 
 _EXPORTS = {
-    "EstimatorFmuError": "build", "build_fmu": "build",
-    "KINDS": "model", "EstimatorModel": "model", "ExportRefused": "model", "describe": "model",
-    "EstimatorFmuSpec": "external", "read_estimator_fmus": "external",
+    "EstimatorFmuError": "build",
+    "build_fmu": "build",
+    "KINDS": "model",
+    "EstimatorModel": "model",
+    "ExportRefused": "model",
+    "describe": "model",
+    "EstimatorFmuSpec": "external",
+    "read_estimator_fmus": "external",
     "run_estimator_fmus": "external",
 }
 __all__ = sorted(_EXPORTS)

@@ -56,8 +56,11 @@ _UNITS = {  # name -> SI base-unit exponents
     "rad/s": {"s": "-1", "rad": "1"},
     "N": {"kg": "1", "m": "1", "s": "-2"},
 }
-_INPUTS = (("U", "V", "measured voltage [V]"), ("i", "A", "measured current [A]"),
-           ("w", "rad/s", "measured wheel speed [rad/s]"))
+_INPUTS = (
+    ("U", "V", "measured voltage [V]"),
+    ("i", "A", "measured current [A]"),
+    ("w", "rad/s", "measured wheel speed [rad/s]"),
+)
 
 
 class EstimatorFmuError(RuntimeError):
@@ -77,8 +80,7 @@ def _config_defines(model: EstimatorModel, token: str) -> dict[str, str]:
     """``fxb_config.h``: kind, sample time, token, offsets and sizes of the parameter and state
     blocks in the arrays of ``fxb_estimator.h``, start values."""
     kind = KINDS[model.kind]
-    out = {f"FXB_KIND_{kind.name.upper()}": "1", "FXB_TS": _num(model.Ts),
-           "FXB_TOKEN": f'"{token}"'}
+    out = {f"FXB_KIND_{kind.name.upper()}": "1", "FXB_TS": _num(model.Ts), "FXB_TOKEN": f'"{token}"'}
     for prefix, blocks in (("P", kind.parameters), ("S", kind.states)):
         off = 0
         for b in blocks:
@@ -93,45 +95,100 @@ def _config_defines(model: EstimatorModel, token: str) -> dict[str, str]:
 
 def _variables(model: EstimatorModel) -> list[dict[str, str]]:
     """Every variable in value-reference order: name, vr, type, causality, ... (XML attributes)."""
-    out = [{"name": "time", "type": "Real", "causality": "independent",
-            "variability": "continuous", "unit": "s", "description": "time [s]"}]
+    out = [
+        {
+            "name": "time",
+            "type": "Real",
+            "causality": "independent",
+            "variability": "continuous",
+            "unit": "s",
+            "description": "time [s]",
+        }
+    ]
     for name, unit, desc in _INPUTS:
-        out.append({"name": name, "type": "Real", "causality": "input",
-                    "variability": "continuous", "start": "0.0", "unit": unit,
-                    "description": desc})
-    out.append({"name": "Fx_hat", "type": "Real", "causality": "output",
-                "variability": "discrete", "initial": "calculated", "unit": "N",
-                "description": "force estimate [N] from the inputs of the last step (fx0 "
-                               "before the first step)"})
-    out.append({"name": "Ts", "type": "Real", "causality": "local", "variability": "constant",
-                "start": _num(model.Ts), "unit": "s",
-                "description": "sample time [s]: the model is discrete for it; every step "
-                               "must have this size"})
-    out.append({"name": "skip_nonfinite", "type": "Boolean", "causality": "parameter",
-                "variability": "tunable", "start": "true" if model.skip_nonfinite else "false",
-                "description": "true: a sample with NaN/Inf is skipped (the estimate is held); "
-                               "false: it fails the step"})
+        out.append(
+            {
+                "name": name,
+                "type": "Real",
+                "causality": "input",
+                "variability": "continuous",
+                "start": "0.0",
+                "unit": unit,
+                "description": desc,
+            }
+        )
+    out.append(
+        {
+            "name": "Fx_hat",
+            "type": "Real",
+            "causality": "output",
+            "variability": "discrete",
+            "initial": "calculated",
+            "unit": "N",
+            "description": "force estimate [N] from the inputs of the last step (fx0 before the first step)",
+        }
+    )
+    out.append(
+        {
+            "name": "Ts",
+            "type": "Real",
+            "causality": "local",
+            "variability": "constant",
+            "start": _num(model.Ts),
+            "unit": "s",
+            "description": "sample time [s]: the model is discrete for it; every step must have this size",
+        }
+    )
+    out.append(
+        {
+            "name": "skip_nonfinite",
+            "type": "Boolean",
+            "causality": "parameter",
+            "variability": "tunable",
+            "start": "true" if model.skip_nonfinite else "false",
+            "description": "true: a sample with NaN/Inf is skipped (the estimate is held); false: it fails the step",
+        }
+    )
     for name, value, desc in model.flat_parameters():
-        out.append({"name": name, "type": "Real", "causality": "parameter",
-                    "variability": "tunable", "start": _num(value), "description": desc})
+        out.append(
+            {
+                "name": name,
+                "type": "Real",
+                "causality": "parameter",
+                "variability": "tunable",
+                "start": _num(value),
+                "description": desc,
+            }
+        )
     for b in KINDS[model.kind].states:
         for name in b.element_names():
-            out.append({"name": name, "type": "Real", "causality": "local",
-                        "variability": "discrete", "initial": "calculated",
-                        "description": b.description})
+            out.append(
+                {
+                    "name": name,
+                    "type": "Real",
+                    "causality": "local",
+                    "variability": "discrete",
+                    "initial": "calculated",
+                    "description": b.description,
+                }
+            )
     for vr, v in enumerate(out):
         v["valueReference"] = str(vr)
     return out
 
 
-def _root(model: EstimatorModel, fmi_version: str, model_id: str, token: str,
-          description: str) -> ET.Element:
+def _root(model: EstimatorModel, fmi_version: str, model_id: str, token: str, description: str) -> ET.Element:
     now = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
     from .. import __version__
 
-    attrs = {"fmiVersion": fmi_version, "modelName": f"fxbench.{model.method}",
-             "description": description, "generationTool": f"fxbench {__version__}",
-             "generationDateAndTime": now, "variableNamingConvention": "structured"}
+    attrs = {
+        "fmiVersion": fmi_version,
+        "modelName": f"fxbench.{model.method}",
+        "description": description,
+        "generationTool": f"fxbench {__version__}",
+        "generationDateAndTime": now,
+        "variableNamingConvention": "structured",
+    }
     if fmi_version == "3.0":
         attrs["instantiationToken"] = token
     else:
@@ -151,19 +208,30 @@ def _common_tail(root: ET.Element, model: EstimatorModel) -> None:
 
 def _description_fmi3(model: EstimatorModel, model_id: str, token: str, text: str) -> bytes:
     root = _root(model, "3.0", model_id, token, text)
-    ET.SubElement(root, "CoSimulation", {
-        "modelIdentifier": model_id, "canHandleVariableCommunicationStepSize": "false",
-        "fixedInternalStepSize": _num(model.Ts), "canGetAndSetFMUState": "true",
-        "canSerializeFMUState": "true", "hasEventMode": "false",
-        "providesIntermediateUpdate": "false", "canReturnEarlyAfterIntermediateUpdate": "false",
-    })
+    ET.SubElement(
+        root,
+        "CoSimulation",
+        {
+            "modelIdentifier": model_id,
+            "canHandleVariableCommunicationStepSize": "false",
+            "fixedInternalStepSize": _num(model.Ts),
+            "canGetAndSetFMUState": "true",
+            "canSerializeFMUState": "true",
+            "hasEventMode": "false",
+            "providesIntermediateUpdate": "false",
+            "canReturnEarlyAfterIntermediateUpdate": "false",
+        },
+    )
     _common_tail(root, model)
     mv = ET.SubElement(root, "ModelVariables")
     variables = _variables(model)
     for v in variables:
         tag = "Float64" if v["type"] == "Real" else "Boolean"
-        attrs = {k: v[k] for k in ("name", "valueReference", "description", "causality",
-                                   "variability", "initial", "start", "unit") if k in v}
+        attrs = {
+            k: v[k]
+            for k in ("name", "valueReference", "description", "causality", "variability", "initial", "start", "unit")
+            if k in v
+        }
         ET.SubElement(mv, tag, attrs)
     ms = ET.SubElement(root, "ModelStructure")
     fx0 = next(v["valueReference"] for v in variables if v["name"] == "fx0")
@@ -172,14 +240,20 @@ def _description_fmi3(model: EstimatorModel, model_id: str, token: str, text: st
     return _xml(root)
 
 
-def _description_fmi2(model: EstimatorModel, model_id: str, token: str, text: str,
-                      sources: list[str]) -> bytes:
+def _description_fmi2(model: EstimatorModel, model_id: str, token: str, text: str, sources: list[str]) -> bytes:
     root = _root(model, "2.0", model_id, token, text)
-    cs = ET.SubElement(root, "CoSimulation", {
-        "modelIdentifier": model_id, "canHandleVariableCommunicationStepSize": "false",
-        "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true",
-        "canInterpolateInputs": "false", "maxOutputDerivativeOrder": "0",
-    })
+    cs = ET.SubElement(
+        root,
+        "CoSimulation",
+        {
+            "modelIdentifier": model_id,
+            "canHandleVariableCommunicationStepSize": "false",
+            "canGetAndSetFMUstate": "true",
+            "canSerializeFMUstate": "true",
+            "canInterpolateInputs": "false",
+            "maxOutputDerivativeOrder": "0",
+        },
+    )
     files = ET.SubElement(cs, "SourceFiles")
     for s in sources:
         ET.SubElement(files, "File", {"name": s})
@@ -187,17 +261,18 @@ def _description_fmi2(model: EstimatorModel, model_id: str, token: str, text: st
     mv = ET.SubElement(root, "ModelVariables")
     variables = _variables(model)
     for v in variables:
-        attrs = {k: v[k] for k in ("name", "valueReference", "description", "causality",
-                                   "variability", "initial") if k in v}
+        attrs = {
+            k: v[k] for k in ("name", "valueReference", "description", "causality", "variability", "initial") if k in v
+        }
         sv = ET.SubElement(mv, "ScalarVariable", attrs)
         typed = {k: v[k] for k in ("start", "unit") if k in v}
         ET.SubElement(sv, v["type"], typed)
     index = {v["name"]: str(k + 1) for k, v in enumerate(variables)}
     ms = ET.SubElement(root, "ModelStructure")
-    ET.SubElement(ET.SubElement(ms, "Outputs"), "Unknown",
-                  {"index": index["Fx_hat"], "dependencies": ""})
-    ET.SubElement(ET.SubElement(ms, "InitialUnknowns"), "Unknown",
-                  {"index": index["Fx_hat"], "dependencies": index["fx0"]})
+    ET.SubElement(ET.SubElement(ms, "Outputs"), "Unknown", {"index": index["Fx_hat"], "dependencies": ""})
+    ET.SubElement(
+        ET.SubElement(ms, "InitialUnknowns"), "Unknown", {"index": index["Fx_hat"], "dependencies": index["fx0"]}
+    )
     return _xml(root)
 
 
@@ -216,8 +291,13 @@ def _xml(root: ET.Element) -> bytes:
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8") + b"\n"
 
 
-def build_fmu(model: EstimatorModel, out: Path | str, fmi_version: str = "3.0",
-              model_identifier: str | None = None, description: str | None = None) -> Path:
+def build_fmu(
+    model: EstimatorModel,
+    out: Path | str,
+    fmi_version: str = "3.0",
+    model_identifier: str | None = None,
+    description: str | None = None,
+) -> Path:
     """Write the Co-Simulation FMU of ``model`` to ``out`` (atomically).
 
     Parameters
@@ -259,8 +339,11 @@ def build_fmu(model: EstimatorModel, out: Path | str, fmi_version: str = "3.0",
         src.mkdir(parents=True)
         for name in (*SOURCES, FRONT_ENDS[fmi_version], kind.source):
             shutil.copyfile(_c_sources() / name, src / name)
-        write_defines(src / CONFIG_HEADER, f"estimator {model.method} ({kind.name}): sizes, "
-                      "offsets, start values", _config_defines(model, token))
+        write_defines(
+            src / CONFIG_HEADER,
+            f"estimator {model.method} ({kind.name}): sizes, offsets, start values",
+            _config_defines(model, token),
+        )
         if fmi_version == "3.0":
             xml = _description_fmi3(model, model_id, token, text)
             (src / "buildDescription.xml").write_bytes(_build_description(model_id, units))
@@ -269,8 +352,8 @@ def build_fmu(model: EstimatorModel, out: Path | str, fmi_version: str = "3.0",
         (tree / "modelDescription.xml").write_bytes(xml)
         (tree / "resources").mkdir()
         (tree / "resources" / RESOURCE).write_text(
-            json.dumps({"generator": "fxbench export-estimator", "estimator": model.to_dict()},
-                       indent=2) + "\n")
+            json.dumps({"generator": "fxbench export-estimator", "estimator": model.to_dict()}, indent=2) + "\n"
+        )
         binary = tree / "binaries" / PLATFORM_FOLDERS[fmi_version] / f"{model_id}.so"
         try:
             compile_binary(src, units, binary, model_id)

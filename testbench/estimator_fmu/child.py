@@ -60,9 +60,15 @@ def _open(spec, wheel: str):
 
     md = read_fmu_description(spec.fmu)
     smap = signal_map(spec.signals, md)
-    return Plant.from_fmu(spec.fmu, signals=smap, parameters=spec.parameters, solver=spec.solver,
-                          interface=spec.interface, instance_name=f"{spec.id}_{wheel}",
-                          rtol=tolerance(spec, md))
+    return Plant.from_fmu(
+        spec.fmu,
+        signals=smap,
+        parameters=spec.parameters,
+        solver=spec.solver,
+        interface=spec.interface,
+        instance_name=f"{spec.id}_{wheel}",
+        rtol=tolerance(spec, md),
+    )
 
 
 def tolerance(spec, md) -> float | None:
@@ -100,8 +106,9 @@ def main(work: Path) -> int:
     with open(work / "failures.jsonl", "a", encoding="utf-8") as log:
         for f, k in job["jobs"]:
             done[f, k] = 0
-            first = _run_job(specs[f], job["wheels"][k], inputs[k], out[f, k], done, (f, k),
-                             bounds, float(job["dt"]), t)
+            first = _run_job(
+                specs[f], job["wheels"][k], inputs[k], out[f, k], done, (f, k), bounds, float(job["dt"]), t
+            )
             done[f, k] = t.size
             if first is not None:  # written at once: it survives a crash of a later job
                 log.write(json.dumps([f, k, first]) + "\n")
@@ -112,8 +119,17 @@ def main(work: Path) -> int:
     return 0
 
 
-def _run_job(spec, wheel: str, u: np.ndarray, est: np.ndarray, done: np.ndarray, at: tuple,
-             bounds: list[int], dt: float, t: np.ndarray) -> str | None:
+def _run_job(
+    spec,
+    wheel: str,
+    u: np.ndarray,
+    est: np.ndarray,
+    done: np.ndarray,
+    at: tuple,
+    bounds: list[int],
+    dt: float,
+    t: np.ndarray,
+) -> str | None:
     """Every run of one FMU on one wheel; the first failure, or None."""
     try:
         fmu = _open(spec, wheel)

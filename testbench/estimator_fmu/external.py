@@ -98,8 +98,9 @@ class EstimatorFmuSpec:
 
 
 # --------------------------------------------------------------------------- validation
-def read_estimator_fmus(table: Any, base: Path, where: str, builtin: Sequence[str],
-                        problems: list[str]) -> dict[str, EstimatorFmuSpec]:
+def read_estimator_fmus(
+    table: Any, base: Path, where: str, builtin: Sequence[str], problems: list[str]
+) -> dict[str, EstimatorFmuSpec]:
     """Validate ``[estimator_fmus]``; every problem is appended to ``problems`` (one line each,
     naming the key).
 
@@ -119,8 +120,7 @@ def read_estimator_fmus(table: Any, base: Path, where: str, builtin: Sequence[st
     if table is None:
         return {}
     if not isinstance(table, dict):
-        problems.append(f"{where} [estimator_fmus]: must be a table of estimators "
-                        "([estimator_fmus.<id>] fmu = ...)")
+        problems.append(f"{where} [estimator_fmus]: must be a table of estimators ([estimator_fmus.<id>] fmu = ...)")
         return {}
     out = {}
     for ident, entry in table.items():
@@ -134,11 +134,14 @@ def read_estimator_fmus(table: Any, base: Path, where: str, builtin: Sequence[st
     return out
 
 
-def _read_entry(ident: str, entry: Any, base: Path, key: str, builtin: Sequence[str],
-                problems: list[str]) -> EstimatorFmuSpec | None:
+def _read_entry(
+    ident: str, entry: Any, base: Path, key: str, builtin: Sequence[str], problems: list[str]
+) -> EstimatorFmuSpec | None:
     if not _ID.match(ident) or ident in _RESERVED:
-        problems.append(f"{key}: the id must be lower case letters, digits and _ (starting "
-                        f"with a letter), not {', '.join(map(repr, _RESERVED))}")
+        problems.append(
+            f"{key}: the id must be lower case letters, digits and _ (starting "
+            f"with a letter), not {', '.join(map(repr, _RESERVED))}"
+        )
     elif ident in builtin:
         problems.append(f"{key}: the id {ident!r} is a built-in method; choose another name")
     if not isinstance(entry, dict) or "fmu" not in entry:
@@ -171,14 +174,19 @@ def _read_entry(ident: str, entry: Any, base: Path, key: str, builtin: Sequence[
         problems.append(f"{key}.timeout_s: expected a number of seconds > 0, got {timeout!r}")
         timeout = 30.0
     rtol = entry.get("rtol")
-    if rtol is not None and (isinstance(rtol, bool) or not isinstance(rtol, (int, float))
-                             or not 0.0 < rtol < 1.0):
-        problems.append(f"{key}.rtol: expected a relative tolerance in (0, 1), e.g. 1e-8, got "
-                        f"{rtol!r}")
+    if rtol is not None and (isinstance(rtol, bool) or not isinstance(rtol, (int, float)) or not 0.0 < rtol < 1.0):
+        problems.append(f"{key}.rtol: expected a relative tolerance in (0, 1), e.g. 1e-8, got {rtol!r}")
         rtol = None
-    return EstimatorFmuSpec(ident, str(fmu), None if sig is None else str(sig), dict(params),
-                            "ModelExchange" if interface == "me" else interface or "",
-                            solver, float(timeout), None if rtol is None else float(rtol))
+    return EstimatorFmuSpec(
+        ident,
+        str(fmu),
+        None if sig is None else str(sig),
+        dict(params),
+        "ModelExchange" if interface == "me" else interface or "",
+        solver,
+        float(timeout),
+        None if rtol is None else float(rtol),
+    )
 
 
 def _check_fmu(spec: EstimatorFmuSpec, key: str, problems: list[str]) -> str | None:
@@ -210,22 +218,26 @@ def signal_map(signals: str | None, md: Any) -> Any:
 
     if signals is None:
         names = {v.name: v for v in md.modelVariables}
-        ins = tuple(SignalBinding(s, s) for s in INPUTS
-                    if s in names and names[s].causality == "input")
+        ins = tuple(SignalBinding(s, s) for s in INPUTS if s in names and names[s].causality == "input")
         if OUTPUT not in names:
-            raise MappingError(f"the FMU has no variable {OUTPUT!r}; give signals = a mapping "
-                               f"file with [outputs] {OUTPUT} = \"<its force output>\"")
+            raise MappingError(
+                f"the FMU has no variable {OUTPUT!r}; give signals = a mapping "
+                f'file with [outputs] {OUTPUT} = "<its force output>"'
+            )
         smap = SignalMap(ins, (SignalBinding(OUTPUT, OUTPUT),), None, "U, i, w, Fx_hat by name")
     else:
         smap = load_mapping(signals)
         if smap.plant_kind is not None:
-            raise MappingError(f"{signals}: [fmu] plant = {smap.plant_kind!r} is for plant FMUs; "
-                               "an estimator's map has no plant")
+            raise MappingError(
+                f"{signals}: [fmu] plant = {smap.plant_kind!r} is for plant FMUs; an estimator's map has no plant"
+            )
         bad = [s for s in smap.input_signals if s not in INPUTS]
         bad += [s for s in smap.output_signals if s != OUTPUT]
         if bad or OUTPUT not in smap.output_signals:
-            raise MappingError(f"{signals}: an estimator maps inputs {', '.join(INPUTS)} and the "
-                               f"output {OUTPUT}" + (f"; not {', '.join(bad)}" if bad else ""))
+            raise MappingError(
+                f"{signals}: an estimator maps inputs {', '.join(INPUTS)} and the "
+                f"output {OUTPUT}" + (f"; not {', '.join(bad)}" if bad else "")
+            )
     if not smap.inputs:
         raise MappingError(f"no input of the FMU is mapped to {', '.join(INPUTS)}")
     resolve(smap, md)
@@ -241,17 +253,19 @@ def _check_inputs(md: Any, smap: Any, parameters: Mapping[str, Any]) -> None:
     from ..plant.signal_map import MappingError
 
     fed = {b.variable.partition("[")[0] for b in smap.inputs} | set(parameters)
-    loose = [v.name for v in md.modelVariables
-             if v.causality == "input" and v.name not in fed and v.start is None]
+    loose = [v.name for v in md.modelVariables if v.causality == "input" and v.name not in fed and v.start is None]
     if loose:
-        raise MappingError(f"FMU input(s) {', '.join(loose)} are fed by nothing and have no "
-                           f"start value: map them to {', '.join(INPUTS)} in the signals file, "
-                           "or give them a value in parameters")
+        raise MappingError(
+            f"FMU input(s) {', '.join(loose)} are fed by nothing and have no "
+            f"start value: map them to {', '.join(INPUTS)} in the signals file, "
+            "or give them a value in parameters"
+        )
 
 
 # ------------------------------------------------------------------------------ running
-def run_estimator_fmus(specs: Mapping[str, EstimatorFmuSpec], traces: Any,
-                       wheels: Sequence[str], dt: float) -> dict[str, str]:
+def run_estimator_fmus(
+    specs: Mapping[str, EstimatorFmuSpec], traces: Any, wheels: Sequence[str], dt: float
+) -> dict[str, str]:
     """Run every estimator FMU of a validation cell on its recorded measurements.
 
     Adds the columns ``fx_<id>_<w>`` to ``traces`` (NaN where the FMU failed) and returns the
@@ -264,16 +278,14 @@ def run_estimator_fmus(specs: Mapping[str, EstimatorFmuSpec], traces: Any,
     ids = list(specs)
     seg = traces["segment"].to_numpy()
     starts = np.flatnonzero(np.r_[True, seg[1:] != seg[:-1]])
-    inputs = np.stack([traces[[f"{s}_{w}" for s in INPUTS]].to_numpy(dtype=float).T
-                       for w in wheels])                                  # (wheels, 3, N)
+    inputs = np.stack([traces[[f"{s}_{w}" for s in INPUTS]].to_numpy(dtype=float).T for w in wheels])  # (wheels, 3, N)
     t = traces["t"].to_numpy(dtype=float)
     jobs = [(f, w) for f in range(len(ids)) for w in range(len(wheels))]
     with tempfile.TemporaryDirectory(prefix="fxbench-estfmu-") as tmp:
         work = Path(tmp)
         for name, arr in (("inputs", inputs), ("starts", starts), ("t", t)):
             np.save(work / f"{name}.npy", arr)
-        out = np.lib.format.open_memmap(work / "out.npy", "w+", np.float64,
-                                        (len(ids), len(wheels), t.size))
+        out = np.lib.format.open_memmap(work / "out.npy", "w+", np.float64, (len(ids), len(wheels), t.size))
         out[:] = math.nan
         done = np.lib.format.open_memmap(work / "done.npy", "w+", np.int64, (len(ids), len(wheels)))
         done[:] = -1  # -1 not started; k >= 0 samples finished
@@ -285,8 +297,14 @@ def run_estimator_fmus(specs: Mapping[str, EstimatorFmuSpec], traces: Any,
     return {f"{ids[f]}/{wheels[k]}": msg for (f, k), msg in failures.items()}
 
 
-def _supervise_jobs(work: Path, specs: list[EstimatorFmuSpec], jobs: list[tuple[int, int]],
-                    dt: float, wheels: list[str], done: np.ndarray) -> dict[tuple[int, int], str]:
+def _supervise_jobs(
+    work: Path,
+    specs: list[EstimatorFmuSpec],
+    jobs: list[tuple[int, int]],
+    dt: float,
+    wheels: list[str],
+    done: np.ndarray,
+) -> dict[tuple[int, int], str]:
     """Run the jobs (FMU index, wheel index) in child processes until all are done."""
     n = int(np.load(work / "t.npy", mmap_mode="r").shape[0])
     t = np.load(work / "t.npy")
@@ -301,10 +319,13 @@ def _supervise_jobs(work: Path, specs: list[EstimatorFmuSpec], jobs: list[tuple[
             break
         current = _current(jobs, done)
         k = max(int(done[current]), 0)
-        where = (f"at t = {t[k]:.3f} s (run {int(np.searchsorted(starts, k, 'right'))})"
-                 if k < n else "after its last sample")
+        where = (
+            f"at t = {t[k]:.3f} s (run {int(np.searchsorted(starts, k, 'right'))})"
+            if k < n
+            else "after its last sample"
+        )
         failures.setdefault(current, f"{why} {where}")
-        jobs = jobs[jobs.index(current) + 1:]
+        jobs = jobs[jobs.index(current) + 1 :]
     return failures
 
 
@@ -314,8 +335,7 @@ def _current(jobs: list[tuple[int, int]], done: np.ndarray) -> tuple[int, int]:
     return started[-1] if started else jobs[0]
 
 
-def _run_child(work: Path, jobs: list[tuple[int, int]], timeouts: list[float],
-               done: np.ndarray) -> str | None:
+def _run_child(work: Path, jobs: list[tuple[int, int]], timeouts: list[float], done: np.ndarray) -> str | None:
     """Run the child on ``work`` until it exits; None when it finished normally, else why not
     (it is stopped when the job it is on finishes no sample for that FMU's ``timeout_s``)."""
     cmd = [sys.executable, "-m", "testbench.estimator_fmu.child", str(work)]
@@ -348,7 +368,8 @@ def _run_child(work: Path, jobs: list[tuple[int, int]], timeouts: list[float],
         return f"the estimator FMU crashed the process running it ({name})"
     tail = (work / "child.log").read_text(errors="replace").strip().splitlines()[-1:]
     return f"the process running the estimator FMU exited with status {code}" + (
-        f" ({tail[0].strip()})" if tail else "")
+        f" ({tail[0].strip()})" if tail else ""
+    )
 
 
 def _read_failures(work: Path) -> dict[tuple[int, int], str]:

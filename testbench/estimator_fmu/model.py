@@ -123,8 +123,12 @@ KINDS: dict[str, Kind] = {
         ),
         (
             Block("z", (3,), "state estimate [i [A], w [rad/s], Fx [N]]"),
-            Block("P", (6,), "covariance of z, upper triangle",
-                  ("P[1,1]", "P[1,2]", "P[1,3]", "P[2,2]", "P[2,3]", "P[3,3]")),
+            Block(
+                "P",
+                (6,),
+                "covariance of z, upper triangle",
+                ("P[1,1]", "P[1,2]", "P[1,3]", "P[2,2]", "P[2,3]", "P[3,3]"),
+            ),
         ),
     ),
 }
@@ -188,17 +192,26 @@ class EstimatorModel:
     def to_dict(self) -> dict[str, Any]:
         """JSON-serialisable form (floats round-trip exactly through ``json``)."""
         return {
-            "method": self.method, "kind": self.kind, "Ts": self.Ts,
+            "method": self.method,
+            "kind": self.kind,
+            "Ts": self.Ts,
             "values": {k: v.tolist() for k, v in self.values.items()},
-            "skip_nonfinite": self.skip_nonfinite, "info": self.info,
+            "skip_nonfinite": self.skip_nonfinite,
+            "info": self.info,
         }
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> EstimatorModel:
         """Inverse of :meth:`to_dict` (ValueError on a malformed record)."""
         try:
-            return cls(data["method"], data["kind"], data["Ts"], dict(data["values"]),
-                       bool(data.get("skip_nonfinite", False)), dict(data.get("info", {})))
+            return cls(
+                data["method"],
+                data["kind"],
+                data["Ts"],
+                dict(data["values"]),
+                bool(data.get("skip_nonfinite", False)),
+                dict(data.get("info", {})),
+            )
         except (KeyError, TypeError) as exc:
             raise ValueError(f"malformed estimator record: {exc}") from None
 
@@ -253,13 +266,11 @@ def describe(est: Any, method: str, Ts: float) -> EstimatorModel:
     core = _core_of(est, method)
     if isinstance(core, PIObserver):
         if core.Ad.shape != (2, 2):
-            raise ExportRefused(f"only two-state observers export (its model has "
-                                f"{core.Ad.shape[0]} states)")
+            raise ExportRefused(f"only two-state observers export (its model has {core.Ad.shape[0]} states)")
         if core.n_samples_:
             raise ExportRefused("the observer has already processed samples (export a fresh one)")
         g = core.gains
-        values = {"Ad": core.Ad, "Bd": core.Bd, "Dd": core.Dd, "Kg": g.Kg, "Ki": g.Ki,
-                  "Kp": g.Kp, "fx0": core.q}
+        values = {"Ad": core.Ad, "Bd": core.Bd, "Dd": core.Dd, "Kg": g.Kg, "Ki": g.Ki, "Kp": g.Kp, "fx0": core.q}
         return EstimatorModel(method, "pi_observer", Ts, values, core.nonfinite == "skip")
     if isinstance(core, FxKalmanFilter):
         if core.n_samples_:
@@ -267,8 +278,15 @@ def describe(est: Any, method: str, Ts: float) -> EstimatorModel:
         Q, R = np.asarray(core.Q), np.asarray(core.R)
         if np.any(Q != np.diag(np.diag(Q))) or np.any(R != np.diag(np.diag(R))):
             raise ExportRefused("only diagonal noise covariances export")
-        values = {"Ad": core.F[:2, :2], "Bd": core.Gu[:2], "Dd": core.F[:2, 2],
-                  "Qd": np.diag(Q), "Rd": np.diag(R), "fx0": core.fx0, "fx0_std": core.fx0_std}
+        values = {
+            "Ad": core.F[:2, :2],
+            "Bd": core.Gu[:2],
+            "Dd": core.F[:2, 2],
+            "Qd": np.diag(Q),
+            "Rd": np.diag(R),
+            "fx0": core.fx0,
+            "fx0_std": core.fx0_std,
+        }
         return EstimatorModel(method, "kalman", Ts, values, core.nonfinite == "skip")
     raise ExportRefused(
         f"{type(core).__name__} has no C recursion in fxbench; exportable are the PI observers "

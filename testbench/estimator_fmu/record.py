@@ -42,8 +42,7 @@ def entry_of(est: Any, method: str, Ts: float) -> dict[str, Any]:
 
 def record_of(entries: Mapping[str, Mapping[str, dict[str, Any]]], Ts: float) -> dict[str, Any]:
     """The ``estimators.json`` object from ``{method: {wheel: entry}}``."""
-    return {"format": FORMAT, "Ts": float(Ts),
-            "methods": {m: dict(per_wheel) for m, per_wheel in entries.items()}}
+    return {"format": FORMAT, "Ts": float(Ts), "methods": {m: dict(per_wheel) for m, per_wheel in entries.items()}}
 
 
 class SelectionError(ValueError):
@@ -78,16 +77,22 @@ def _pick(what: str, value: str | None, available: list[str], default: str | Non
             return default
         if len(available) == 1 or (default is None and available):
             return available[0]
-        raise SelectionError(f"the run has several {what}s ({', '.join(available)}); choose one "
-                             f"with --{what}")
+        raise SelectionError(f"the run has several {what}s ({', '.join(available)}); choose one with --{what}")
     if value not in available:
         raise SelectionError(f"no {what} {value!r} in the run; {what}s: {', '.join(available) or 'none'}")
     return value
 
 
-def select_model(run_dir: Path | str, method: str, *, case: str | None = None,
-                 variant: str | None = None, wheel: str | None = None,
-                 manoeuvre: str | None = None, repeat: int | None = None) -> Selected:
+def select_model(
+    run_dir: Path | str,
+    method: str,
+    *,
+    case: str | None = None,
+    variant: str | None = None,
+    wheel: str | None = None,
+    manoeuvre: str | None = None,
+    repeat: int | None = None,
+) -> Selected:
     """The recorded model of ``method`` for one case, variant, repeat and wheel of a run.
 
     Defaults: the run's first case (in the order of its configuration), variant ``nominal``,
@@ -126,22 +131,27 @@ def select_model(run_dir: Path | str, method: str, *, case: str | None = None,
         if rec is None:
             raise SelectionError(
                 f"{run.path / 'cells' / c.cell_id}: no {ESTIMATORS_FILE} (the run predates "
-                "recorded estimator models); run the campaign again with this fxbench")
+                "recorded estimator models); run the campaign again with this fxbench"
+            )
         methods = rec.get("methods", {}) if isinstance(rec, dict) else {}
         if method not in methods:
-            raise SelectionError(f"method {method!r} did not run in cell {c.cell_id}; methods: "
-                                 f"{', '.join(methods) or 'none'}")
+            raise SelectionError(
+                f"method {method!r} did not run in cell {c.cell_id}; methods: {', '.join(methods) or 'none'}"
+            )
         records[c.cell_id] = methods[method]
-    wheels = sorted({w for per_wheel in records.values() for w in per_wheel},
-                    key=lambda w: (WHEELS.index(w) if w in WHEELS else len(WHEELS), w))
+    wheels = sorted(
+        {w for per_wheel in records.values() for w in per_wheel},
+        key=lambda w: (WHEELS.index(w) if w in WHEELS else len(WHEELS), w),
+    )
     wheel = _pick("wheel", wheel, wheels, "FL")
     found = {cid: per_wheel[wheel] for cid, per_wheel in records.items() if wheel in per_wheel}
     first = next(iter(found.values()))
     if "refused" in first:
         raise SelectionError(f"cannot export {method} (case {case}, wheel {wheel}): {first['refused']}")
     if "error" in first:
-        raise SelectionError(f"cannot export {method} (case {case}, wheel {wheel}): it could not "
-                             f"be built in the run: {first['error']}")
+        raise SelectionError(
+            f"cannot export {method} (case {case}, wheel {wheel}): it could not be built in the run: {first['error']}"
+        )
     try:
         models = {cid: EstimatorModel.from_dict(e) for cid, e in found.items()}
     except ValueError as exc:
@@ -150,13 +160,21 @@ def select_model(run_dir: Path | str, method: str, *, case: str | None = None,
     if len(set(digests.values())) > 1:
         raise SelectionError(
             f"{method} differs between the manoeuvres of case {case} ({', '.join(sorted(digests))}: "
-            "their plants have different nominal parameters); choose one with --manoeuvre")
+            "their plants have different nominal parameters); choose one with --manoeuvre"
+        )
     model = next(iter(models.values()))
     some = next(c for c in cells if c.cell_id in found)
-    key = some.cell_id[len(some.manoeuvre) + 2:]  # "<case>[__<variant>][__r<repeat>]"
+    key = some.cell_id[len(some.manoeuvre) + 2 :]  # "<case>[__<variant>][__r<repeat>]"
     chosen = run.metadata.get("tuning", {}).get("chosen", {}).get(key, {}).get(method, {})
-    model.info = {"run_dir": str(run.path.resolve()), "cells": sorted(found), "case": case,
-                  "variant": variant, "repeat": int(rep), "wheel": wheel, "method": method,
-                  "hyperparameters": chosen.get("chosen") if isinstance(chosen, dict) else None,
-                  "git_commit": run.git_commit}
+    model.info = {
+        "run_dir": str(run.path.resolve()),
+        "cells": sorted(found),
+        "case": case,
+        "variant": variant,
+        "repeat": int(rep),
+        "wheel": wheel,
+        "method": method,
+        "hyperparameters": chosen.get("chosen") if isinstance(chosen, dict) else None,
+        "git_commit": run.git_commit,
+    }
     return Selected(model, tuple(sorted(found)), case, variant, wheel, int(rep))

@@ -32,8 +32,24 @@ from .errors import (
 from .sources import source_hash
 
 __all__ = [
-    "BACKENDS", "EXPORTER_VERSION", "MODELS", "FmuFileError", "ensure_fmi2", "ensure_fmu",
-    "export_model", "fmu_metadata", "fmu_path", "fmu_source_hash", "is_stale", "source_hash",
-    "AlgebraicLoopError", "BackendUnavailableError", "CompileError", "ExportError", "ModelicaSourceError",
-    "ModelicaSyntaxError", "UnknownModelError", "UnsupportedConstructError",
+    "BACKENDS",
+    "EXPORTER_VERSION",
+    "MODELS",
+    "FmuFileError",
+    "ensure_fmi2",
+    "ensure_fmu",
+    "export_model",
+    "fmu_metadata",
+    "fmu_path",
+    "fmu_source_hash",
+    "is_stale",
+    "source_hash",
+    "AlgebraicLoopError",
+    "BackendUnavailableError",
+    "CompileError",
+    "ExportError",
+    "ModelicaSourceError",
+    "ModelicaSyntaxError",
+    "UnknownModelError",
+    "UnsupportedConstructError",
 ]

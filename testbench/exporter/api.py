@@ -43,9 +43,7 @@ class FmuFileError(ExportError, ValueError):
 
 def _check_name(name: str) -> None:
     if name not in MODELS:
-        raise UnknownModelError(
-            f"unknown model '{name}'; known models: {', '.join(MODELS)}"
-        )
+        raise UnknownModelError(f"unknown model '{name}'; known models: {', '.join(MODELS)}")
 
 
 def _metadata(name: str, backend: str, fmi_version: str, modelica_dir: Path) -> dict:
@@ -79,9 +77,14 @@ def fmu_path(name: str, out_dir: Path | str | None = None, fmi_version: str = "3
     return folder / f"{name}.fmu"
 
 
-def export_model(name: str, out_dir: Path | str | None = None, backend: str = "casadi",
-                 fmi_version: str | None = None, modelica_dir: Path | str | None = None,
-                 keep_build: bool = False) -> Path:
+def export_model(
+    name: str,
+    out_dir: Path | str | None = None,
+    backend: str = "casadi",
+    fmi_version: str | None = None,
+    modelica_dir: Path | str | None = None,
+    keep_build: bool = False,
+) -> Path:
     """Export model ``FxBench.<name>`` to :func:`fmu_path` ``(name, out_dir, fmi_version)``.
 
     Parameters
@@ -121,8 +124,7 @@ def export_model(name: str, out_dir: Path | str | None = None, backend: str = "c
             raise ExportError(f"the openmodelica backend writes FMI 2.0 only, not '{fmi_version}'")
         from .openmodelica import export_openmodelica
 
-        return export_openmodelica(name, target, modelica_dir,
-                                   _metadata(name, backend, fmi_version, modelica_dir))
+        return export_openmodelica(name, target, modelica_dir, _metadata(name, backend, fmi_version, modelica_dir))
     fmi3_fmu = fmu_path(name, out_dir, "3.0")
     if fmi_version == "3.0" or is_stale(fmi3_fmu, modelica_dir, fmi_version="3.0"):
         _export_casadi(name, fmi3_fmu, modelica_dir, keep_build)
@@ -180,8 +182,7 @@ def fmu_source_hash(path: Path | str) -> str | None:
     return value if isinstance(value, str) else None
 
 
-def is_stale(path: Path | str, modelica_dir: Path | str | None = None,
-             fmi_version: str | None = None) -> bool:
+def is_stale(path: Path | str, modelica_dir: Path | str | None = None, fmi_version: str | None = None) -> bool:
     """True when the FMU at ``path`` must be rebuilt.
 
     That is when it is missing or unreadable, records no or another Modelica source hash, was
@@ -199,8 +200,7 @@ def is_stale(path: Path | str, modelica_dir: Path | str | None = None,
         return True
     if fmi_version is not None and meta.get("fmi_version") != fmi_version:
         return True
-    return (meta.get("modelica_sha256") != source_hash(modelica_dir)
-            or meta.get("exporter_version") != EXPORTER_VERSION)
+    return meta.get("modelica_sha256") != source_hash(modelica_dir) or meta.get("exporter_version") != EXPORTER_VERSION
 
 
 @contextlib.contextmanager
@@ -226,8 +226,7 @@ def _build_lock(out_dir: Path, name: str, timeout: float = 600.0):
             fcntl.flock(handle, fcntl.LOCK_UN)
 
 
-def ensure_fmu(name: str, fmu_dir: Path | str | None = None,
-               modelica_dir: Path | str | None = None) -> Path:
+def ensure_fmu(name: str, fmu_dir: Path | str | None = None, modelica_dir: Path | str | None = None) -> Path:
     """Path of the FMI 3.0 FMU ``<fmu_dir>/<name>.fmu``, exported first if missing or stale.
 
     Safe to call from several processes at once: one builds, the others wait and reuse it.
@@ -243,8 +242,7 @@ def ensure_fmu(name: str, fmu_dir: Path | str | None = None,
     return path
 
 
-def ensure_fmi2(name: str, fmu_dir: Path | str | None = None,
-                modelica_dir: Path | str | None = None) -> Path:
+def ensure_fmi2(name: str, fmu_dir: Path | str | None = None, modelica_dir: Path | str | None = None) -> Path:
     """Path of ``<fmu_dir>/fmi2/<name>.fmu``, the FMI 2.0 ME + CS twin of the FMI 3.0 FMU.
 
     The FMI 3.0 FMU comes from :func:`ensure_fmu`; the FMI 2.0 one is rebuilt when it is
@@ -263,8 +261,7 @@ def ensure_fmi2(name: str, fmu_dir: Path | str | None = None,
     digest = sha256_of(src)
 
     def fresh() -> bool:
-        return (not is_stale(out, modelica_dir, fmi_version="2.0")
-                and wrapped_from(out) == digest)
+        return not is_stale(out, modelica_dir, fmi_version="2.0") and wrapped_from(out) == digest
 
     if fresh():
         return out

@@ -107,7 +107,7 @@ def resolve_parameters(flat: FlatModel):
             if number != number:
                 raise UnsupportedConstructError(
                     f"parameter '{_name(v.symbol)}' of {flat.name} has no value (give it a "
-                    f"binding, e.g. parameter Real {_name(v.symbol)} = 1.0 \"description\")"
+                    f'binding, e.g. parameter Real {_name(v.symbol)} = 1.0 "description")'
                 )
             independent.append((v, number))
         else:
@@ -121,8 +121,9 @@ def resolve_parameters(flat: FlatModel):
             break
         dep_vals = ca.substitute(dep_vals, dep_syms, dep_vals)
     else:
-        cyclic = sorted({_name(s) for val, s in zip(dep_vals, dep_syms)
-                         if any(_name(q) in dep_set for q in ca.symvar(val))})
+        cyclic = sorted(
+            {_name(s) for val, s in zip(dep_vals, dep_syms) if any(_name(q) in dep_set for q in ca.symvar(val))}
+        )
         raise UnsupportedConstructError(
             f"parameter bindings of {flat.name} are cyclic or self-referential: "
             f"{', '.join(cyclic)} (in a modifier 'x = x' the right-hand x is the component's "
@@ -137,9 +138,7 @@ def _blocks(residuals: list[ca.MX], unknowns: list[ca.MX]):
     v = ca.vertcat(*unknowns)
     sp = ca.jacobian(r, v).sparsity()
     if sp.size1() != sp.size2():
-        raise UnsupportedConstructError(
-            f"model is not square: {sp.size1()} equations for {sp.size2()} unknowns"
-        )
+        raise UnsupportedConstructError(f"model is not square: {sp.size1()} equations for {sp.size2()} unknowns")
     nb, rowperm, colperm, rowblock, colblock, _, _ = sp.btf()
     blocks = []
     for b in range(nb):
@@ -161,8 +160,7 @@ def _blocks(residuals: list[ca.MX], unknowns: list[ca.MX]):
     for bi, (_, vars_) in enumerate(blocks):
         for c in vars_:
             var_block[c] = bi
-    needs = [set(var_block[c] for e in eqs for c in rows_cols.get(e, ())) - {bi}
-             for bi, (eqs, _) in enumerate(blocks)]
+    needs = [set(var_block[c] for e in eqs for c in rows_cols.get(e, ())) - {bi} for bi, (eqs, _) in enumerate(blocks)]
     order, done = [], set()
     pending = list(range(len(blocks)))
     while pending:
@@ -215,8 +213,7 @@ def _initial_values(flat: FlatModel, states, params, dep_syms, dep_vals) -> list
         others = [k for k in range(x.numel()) if k not in used]
         r0 = ca.substitute(r, xs, ca.DM.zeros(xs.numel()))
         if others:
-            r0 = ca.substitute(r0, ca.vertcat(*[x[k] for k in others]),
-                               ca.vertcat(*[ca.MX(init[k]) for k in others]))
+            r0 = ca.substitute(r0, ca.vertcat(*[x[k] for k in others]), ca.vertcat(*[ca.MX(init[k]) for k in others]))
         sol = ca.solve(ca.jacobian(r, xs), -r0)
         for j, k in enumerate(used):
             value = sol[j]
@@ -295,10 +292,17 @@ def make_explicit(flat: FlatModel) -> ExplicitModel:
         name=flat.name,
         description=flat.description,
         t=model.time,
-        parameters=[Var(name=_name(v.symbol), description=flat.comments.get(_name(v.symbol), ""),
-                        unit=flat.units.get(_name(v.symbol), ""), start=val,
-                        min=_attr(v, "min"), max=_attr(v, "max"))
-                    for v, val in independent],
+        parameters=[
+            Var(
+                name=_name(v.symbol),
+                description=flat.comments.get(_name(v.symbol), ""),
+                unit=flat.units.get(_name(v.symbol), ""),
+                start=val,
+                min=_attr(v, "min"),
+                max=_attr(v, "max"),
+            )
+            for v, val in independent
+        ],
         p=[v.symbol for v, _ in independent],
         inputs=[var(v, start=_num(v.start) or 0.0) for v in inputs],
         u=[v.symbol for v in inputs],

@@ -39,8 +39,15 @@ from .build import compile_binary, copy_c_source, write_defines, zip_fmu
 from .fmi2_description import Fmi2WrapError, convert_description
 from .patches import INTEGRATOR_HEADER
 
-__all__ = ["fmi3_to_fmi2", "wrap_fmi3_tree", "wrapped_from", "sha256_of", "Fmi2WrapError",
-           "WRAPPER_FILE", "CONFIG_HEADER"]
+__all__ = [
+    "fmi3_to_fmi2",
+    "wrap_fmi3_tree",
+    "wrapped_from",
+    "sha256_of",
+    "Fmi2WrapError",
+    "WRAPPER_FILE",
+    "CONFIG_HEADER",
+]
 
 WRAPPER_FILE = "fxbench_fmi2.c"
 """Name of the FMI 2 wrapper source (package data, copied into the FMU's ``sources/``)."""
@@ -72,8 +79,9 @@ def _build_sources(fmu_tree: Path, model_c: Path) -> list[str]:
     return sorted(f.name for f in (fmu_tree / "sources").glob("*.c") if f.name not in _INCLUDED_ONLY)
 
 
-def wrap_fmi3_tree(fmu_tree: Path, out_dir: Path, model_identifier: str | None = None,
-                   metadata: dict | None = None) -> Path:
+def wrap_fmi3_tree(
+    fmu_tree: Path, out_dir: Path, model_identifier: str | None = None, metadata: dict | None = None
+) -> Path:
     """Build the unzipped FMI 2.0 ME+CS FMU tree ``out_dir`` from an unzipped FMI 3.0 tree.
 
     Parameters
@@ -125,9 +133,11 @@ def wrap_fmi3_tree(fmu_tree: Path, out_dir: Path, model_identifier: str | None =
         raise _fail(md3, f"unexpected instantiationToken {desc.token!r}")
     copy_c_source(WRAPPER_FILE, out_dir / "sources")
     copy_c_source(INTEGRATOR_HEADER, out_dir / "sources")
-    write_defines(out_dir / "sources" / CONFIG_HEADER, f"sizes of {model_id} for {WRAPPER_FILE}",
-                  {"FXB_FMI3_WRAPPER": f'"{wrap_c.name}"', "FXB_NX": desc.nx,
-                   "FXB_NZ": desc.nz, "FXB_GUID": f'"{desc.token}"'})
+    write_defines(
+        out_dir / "sources" / CONFIG_HEADER,
+        f"sizes of {model_id} for {WRAPPER_FILE}",
+        {"FXB_FMI3_WRAPPER": f'"{wrap_c.name}"', "FXB_NX": desc.nx, "FXB_NZ": desc.nz, "FXB_GUID": f'"{desc.token}"'},
+    )
     (out_dir / "modelDescription.xml").write_bytes(desc.xml)
 
     if (fmu_tree / "resources").is_dir():
@@ -142,8 +152,9 @@ def wrap_fmi3_tree(fmu_tree: Path, out_dir: Path, model_identifier: str | None =
         meta_path.parent.mkdir(exist_ok=True)
         meta_path.write_text(json.dumps(metadata, indent=2, sort_keys=True))
 
-    compile_binary(out_dir / "sources", sources,
-                   out_dir / "binaries" / PLATFORM / f"{model_id}.so", f"{model_id} (FMI 2.0)")
+    compile_binary(
+        out_dir / "sources", sources, out_dir / "binaries" / PLATFORM / f"{model_id}.so", f"{model_id} (FMI 2.0)"
+    )
     return out_dir
 
 

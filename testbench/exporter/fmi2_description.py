@@ -18,16 +18,45 @@ from .errors import ExportError
 __all__ = ["Fmi2WrapError", "Fmi2Description", "convert_description"]
 
 _FMI3_VAR_TAGS = {
-    "Float64": "Real", "Float32": "Real", "Int32": "Integer", "Int64": "Integer",
-    "Int16": "Integer", "Int8": "Integer", "UInt32": "Integer", "UInt16": "Integer",
-    "UInt8": "Integer", "UInt64": "Integer", "Boolean": "Boolean", "String": "String",
+    "Float64": "Real",
+    "Float32": "Real",
+    "Int32": "Integer",
+    "Int64": "Integer",
+    "Int16": "Integer",
+    "Int8": "Integer",
+    "UInt32": "Integer",
+    "UInt16": "Integer",
+    "UInt8": "Integer",
+    "UInt64": "Integer",
+    "Boolean": "Boolean",
+    "String": "String",
     "Enumeration": "Enumeration",
 }
-_REAL_ATTRS = ("declaredType", "quantity", "unit", "displayUnit", "relativeQuantity", "min",
-               "max", "nominal", "unbounded", "start", "reinit")
+_REAL_ATTRS = (
+    "declaredType",
+    "quantity",
+    "unit",
+    "displayUnit",
+    "relativeQuantity",
+    "min",
+    "max",
+    "nominal",
+    "unbounded",
+    "start",
+    "reinit",
+)
 _INT_ATTRS = ("declaredType", "quantity", "min", "max", "start")
-_ROOT_ATTRS = ("modelName", "description", "author", "version", "copyright", "license",
-               "generationTool", "generationDateAndTime", "variableNamingConvention")
+_ROOT_ATTRS = (
+    "modelName",
+    "description",
+    "author",
+    "version",
+    "copyright",
+    "license",
+    "generationTool",
+    "generationDateAndTime",
+    "variableNamingConvention",
+)
 
 
 class Fmi2WrapError(ExportError):
@@ -87,10 +116,8 @@ def convert_description(md3: Path, model_id: str, sources: list[str]) -> Fmi2Des
 
     out = _root_element(root, token, n_z)
     directional = root.find("ModelExchange").get("providesDirectionalDerivatives") == "true"
-    _interface(out, "ModelExchange", model_id, sources, directional,
-               completedIntegratorStepNotNeeded="true")
-    _interface(out, "CoSimulation", model_id, sources, directional,
-               canHandleVariableCommunicationStepSize="true")
+    _interface(out, "ModelExchange", model_id, sources, directional, completedIntegratorStepNotNeeded="true")
+    _interface(out, "CoSimulation", model_id, sources, directional, canHandleVariableCommunicationStepSize="true")
     for tag in ("UnitDefinitions",):
         if root.find(tag) is not None:
             out.append(root.find(tag))
@@ -118,8 +145,7 @@ def _root_element(root: ET.Element, token: str, n_z: int) -> ET.Element:
     return out
 
 
-def _interface(out: ET.Element, tag: str, model_id: str, sources: list[str],
-               directional: bool, **flags: str) -> None:
+def _interface(out: ET.Element, tag: str, model_id: str, sources: list[str], directional: bool, **flags: str) -> None:
     el = ET.SubElement(out, tag, modelIdentifier=model_id, **flags)
     if directional:
         el.set("providesDirectionalDerivative", "true")
@@ -159,13 +185,12 @@ def _variables(root: ET.Element, out: ET.Element, md3: Path) -> tuple[dict[str, 
             raise _fail(md3, f"variable {v.get('name')!r} of type {v.tag} has no FMI 2.0 equivalent")
         if v.find("Dimension") is not None:
             raise _fail(md3, f"array variable {v.get('name')!r} is not supported in FMI 2.0")
-        sv = ET.SubElement(mv, "ScalarVariable", name=v.get("name"),
-                           valueReference=v.get("valueReference"))
+        sv = ET.SubElement(mv, "ScalarVariable", name=v.get("name"), valueReference=v.get("valueReference"))
         for key in ("description", "causality", "variability", "initial"):
             if v.get(key) is not None:
                 sv.set(key, v.get(key))
         child = ET.SubElement(sv, base)
-        for key in (_REAL_ATTRS if base == "Real" else _INT_ATTRS if base == "Integer" else ("start",)):
+        for key in _REAL_ATTRS if base == "Real" else _INT_ATTRS if base == "Integer" else ("start",):
             if v.get(key) is not None:
                 value = v.get(key)
                 if base == "Boolean" and key == "start":
@@ -181,23 +206,23 @@ def _variables(root: ET.Element, out: ET.Element, md3: Path) -> tuple[dict[str, 
         if real is not None and real.get("derivative") is not None:
             state_vr = real.get("derivative")
             if ("Real", state_vr) not in index_of_vr:
-                raise _fail(md3, f"derivative {sv.get('name')!r} refers to unknown value "
-                                 f"reference {state_vr}")
+                raise _fail(md3, f"derivative {sv.get('name')!r} refers to unknown value reference {state_vr}")
             real.set("derivative", str(index_of_vr[("Real", state_vr)]))
     return plain_index, n_x
 
 
-def _model_structure(structure: ET.Element | None, out: ET.Element, index: dict[str, int],
-                     md3: Path) -> None:
+def _model_structure(structure: ET.Element | None, out: ET.Element, index: dict[str, int], md3: Path) -> None:
     ms = ET.SubElement(out, "ModelStructure")
-    for tag3, tag2 in (("Output", "Outputs"), ("ContinuousStateDerivative", "Derivatives"),
-                       ("InitialUnknown", "InitialUnknowns")):
+    for tag3, tag2 in (
+        ("Output", "Outputs"),
+        ("ContinuousStateDerivative", "Derivatives"),
+        ("InitialUnknown", "InitialUnknowns"),
+    ):
         rows = []
-        for el in (structure.findall(tag3) if structure is not None else []):
+        for el in structure.findall(tag3) if structure is not None else []:
             idx = index.get(el.get("valueReference"))
             if idx is None:
-                raise _fail(md3, f"<{tag3}> refers to unknown value reference "
-                                 f"{el.get('valueReference')}")
+                raise _fail(md3, f"<{tag3}> refers to unknown value reference {el.get('valueReference')}")
             unk = ET.Element("Unknown", index=str(idx))
             deps = el.get("dependencies")
             if deps is not None:

@@ -102,8 +102,11 @@ def init_function(model: ExplicitModel, model_id: str, calculated: list[str]) ->
     """``x0_calc = f(p)`` for the states whose initial value depends on parameters."""
     p = ca.vertcat(*model.p) if model.p else ca.MX.sym("p", 0)
     exprs = [init for var, init in zip(model.states, model.init) if var.name in calculated]
-    bad = [var.name for var, init in zip(model.states, model.init)
-           if var.name in calculated and ca.depends_on(init, ca.vertcat(*model.x, *model.u))]
+    bad = [
+        var.name
+        for var, init in zip(model.states, model.init)
+        if var.name in calculated and ca.depends_on(init, ca.vertcat(*model.x, *model.u))
+    ]
     if bad:
         raise ExportError(
             f"initial values of {', '.join(bad)} in {model.name} depend on states or inputs; "
@@ -130,9 +133,12 @@ def fix_model_description(path: Path, model: ExplicitModel, calculated: list[str
     variables = root.find("ModelVariables")
     structure = root.find("ModelStructure")
     me = root.find("ModelExchange")
-    cs = ET.Element("CoSimulation", modelIdentifier=me.get("modelIdentifier"),
-                    canHandleVariableCommunicationStepSize="true",
-                    canBeInstantiatedOnlyOncePerProcess="false")
+    cs = ET.Element(
+        "CoSimulation",
+        modelIdentifier=me.get("modelIdentifier"),
+        canHandleVariableCommunicationStepSize="true",
+        canBeInstantiatedOnlyOncePerProcess="false",
+    )
     root.insert(list(root).index(me) + 1, cs)
     removed = set()
     for var in list(variables):
@@ -226,8 +232,11 @@ def export_fmi3(model: ExplicitModel, build_dir: Path, model_id: str, metadata: 
     token = ET.parse(fmu / "modelDescription.xml").getroot().get("instantiationToken", "")
     wrap = src / f"{model_id}_wrap.c"
     wrap.write_text(patch_wrapper(wrap.read_text()))
-    write_defines(src / CONFIG_HEADER, f"constants of {model_id}_wrap.c and {PATCH_SOURCE}",
-                  config_defines(model_id, nominals, init_vrs, token))
+    write_defines(
+        src / CONFIG_HEADER,
+        f"constants of {model_id}_wrap.c and {PATCH_SOURCE}",
+        config_defines(model_id, nominals, init_vrs, token),
+    )
     copy_c_source(PATCH_SOURCE, src)
     copy_c_source(INTEGRATOR_HEADER, src)
     write_build_description(src / "buildDescription.xml", model_id, c_files)

@@ -33,14 +33,56 @@ RENAMED_FUNCTIONS = {
 TRANSPARENT_FUNCTIONS = {"noEvent", "smooth"}
 #: Built-in operators handled by pymoca's generator itself
 GENERATOR_OPERATORS = {
-    "der", "+", "-", "*", ".*", "^", ".^", ">", "<", ">=", "<=", "==", "!=", "<>", "and", "or",
-    "not", "min", "max", "abs", "sum", "transpose", "fill", "zeros", "ones", "identity", "cat",
-    "linspace", "diagonal",
+    "der",
+    "+",
+    "-",
+    "*",
+    ".*",
+    "^",
+    ".^",
+    ">",
+    "<",
+    ">=",
+    "<=",
+    "==",
+    "!=",
+    "<>",
+    "and",
+    "or",
+    "not",
+    "min",
+    "max",
+    "abs",
+    "sum",
+    "transpose",
+    "fill",
+    "zeros",
+    "ones",
+    "identity",
+    "cat",
+    "linspace",
+    "diagonal",
 }
 #: Elementary functions accepted (looked up as MX methods after renaming)
 ELEMENTARY_FUNCTIONS = {
-    "sin", "cos", "tan", "arcsin", "arccos", "arctan", "arctan2", "sinh", "cosh", "tanh", "exp",
-    "log", "log10", "sqrt", "sign", "floor", "ceil", "__truediv__",
+    "sin",
+    "cos",
+    "tan",
+    "arcsin",
+    "arccos",
+    "arctan",
+    "arctan2",
+    "sinh",
+    "cosh",
+    "tanh",
+    "exp",
+    "log",
+    "log10",
+    "sqrt",
+    "sign",
+    "floor",
+    "ceil",
+    "__truediv__",
 }
 #: Constructs known not to be supported, with the reason given to the user
 UNSUPPORTED_FUNCTIONS = {
@@ -153,15 +195,11 @@ def _class_of(tree, package: str, name: str):
     if pkg is None:
         builtin = ("Real", "Integer", "Boolean", "String", "StateSelect", "Clock")
         found = ", ".join(k for k in tree.classes if k not in builtin) or "none"
-        raise UnknownModelError(
-            f"Modelica package '{package}' not found in the sources (top-level classes: {found})"
-        )
+        raise UnknownModelError(f"Modelica package '{package}' not found in the sources (top-level classes: {found})")
     cls = pkg.classes.get(name)
     if cls is None or cls.type not in ("model", "block", "class"):
         models = sorted(k for k, c in pkg.classes.items() if c.type in ("model", "block"))
-        raise UnknownModelError(
-            f"unknown model '{name}' in package {package}; available: {', '.join(models)}"
-        )
+        raise UnknownModelError(f"unknown model '{name}' in package {package}; available: {', '.join(models)}")
     return cls
 
 
@@ -202,7 +240,9 @@ def flatten_model(tree, package: str, name: str) -> FlatModel:
             + " (use --backend openmodelica for full Modelica)"
         )
     options = {
-        "expand_vectors": True, "expand_mx": True, "library_folders": [],
+        "expand_vectors": True,
+        "expand_mx": True,
+        "library_folders": [],
     }
     from pymoca.backends.casadi._options import _merge_default_options
 
@@ -227,6 +267,4 @@ def flatten_model(tree, package: str, name: str) -> FlatModel:
         value = getattr(unit, "value", unit)
         if isinstance(value, str) and value:
             units[k] = value
-    return FlatModel(name=name, description=cls.comment or "", model=model,
-                     comments=comments, units=units)
-
+    return FlatModel(name=name, description=cls.comment or "", model=model, comments=comments, units=units)

@@ -43,8 +43,7 @@ def default_session():
     """An OMPython session to omc; raises :class:`BackendUnavailableError` if impossible."""
     if shutil.which("omc") is None:
         raise BackendUnavailableError(
-            f"the OpenModelica backend needs the compiler 'omc', which is not on PATH: "
-            f"{INSTALL_HINT}"
+            f"the OpenModelica backend needs the compiler 'omc', which is not on PATH: {INSTALL_HINT}"
         )
     try:
         from OMPython import OMCSessionZMQ
@@ -55,8 +54,9 @@ def default_session():
     return OMCSessionZMQ()
 
 
-def export_openmodelica(name: str, target: Path, modelica_dir: Path, metadata: dict,
-                        session_factory: Callable[[], object] | None = None) -> Path:
+def export_openmodelica(
+    name: str, target: Path, modelica_dir: Path, metadata: dict, session_factory: Callable[[], object] | None = None
+) -> Path:
     """Build ``target`` (FMI 2.0 ME + CS) with omc and record ``metadata`` in it.
 
     Parameters
@@ -80,8 +80,7 @@ def export_openmodelica(name: str, target: Path, modelica_dir: Path, metadata: d
     result = session.sendExpression(build)
     if not result:
         raise ExportError(
-            f"omc buildModelFMU failed for {PACKAGE}.{name}: "
-            f"{session.sendExpression('getErrorString()')}"
+            f"omc buildModelFMU failed for {PACKAGE}.{name}: {session.sendExpression('getErrorString()')}"
         )
     built = Path(str(result))
     if not built.is_absolute():

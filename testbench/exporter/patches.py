@@ -53,8 +53,9 @@ CONFIG_HEADER = "fxbench_fmi3_config.h"
 """Header written per model with the constants :data:`PATCH_SOURCE` needs."""
 
 
-def config_defines(model_id: str, nominals: list[float], init_vrs: list[int],
-                   token: str) -> dict[str, str | float | int]:
+def config_defines(
+    model_id: str, nominals: list[float], init_vrs: list[int], token: str
+) -> dict[str, str | float | int]:
     """The ``#define`` s of :data:`CONFIG_HEADER` for one model.
 
     Parameters
@@ -90,8 +91,16 @@ def patch_wrapper(text: str) -> str:
     :data:`PATCH_SOURCE`; they belong in the FMU's ``sources/`` beside it
     (:func:`testbench.exporter.fmi3_casadi.export_fmi3`).
     """
-    for patch in (_bounds_checks, _time_variable, _memory_fields, _initialization,
-                  _instantiation, _model_exchange_fixes, _co_simulation, _exported_derivatives):
+    for patch in (
+        _bounds_checks,
+        _time_variable,
+        _memory_fields,
+        _initialization,
+        _instantiation,
+        _model_exchange_fixes,
+        _co_simulation,
+        _exported_derivatives,
+    ):
         text = patch(text)
     return text
 
@@ -112,28 +121,34 @@ def _time_variable(text: str) -> str:
     """2. Time is a real variable (value reference 0): readable, never settable by SetFloat64."""
     return _patch_in_functions(
         text,
-        ("FMI3_Export fmi3Status fmi3GetFloat64(",
-         "  // Position in values vector\n",
-         "  // fxbench patch: the independent variable time has value reference 0\n"
-         "  m->v[0] = m->t;\n  // Position in values vector\n",
-         "time readable"),
-        ("FMI3_Export fmi3Status fmi3SetFloat64(",
-         "    if (vr >= N_VAR) return fxb_error(m, __func__, vr);\n",
-         "    if (vr >= N_VAR || vr == 0) return fxb_error(m, __func__, vr);\n",
-         "time not settable"),
+        (
+            "FMI3_Export fmi3Status fmi3GetFloat64(",
+            "  // Position in values vector\n",
+            "  // fxbench patch: the independent variable time has value reference 0\n"
+            "  m->v[0] = m->t;\n  // Position in values vector\n",
+            "time readable",
+        ),
+        (
+            "FMI3_Export fmi3Status fmi3SetFloat64(",
+            "    if (vr >= N_VAR) return fxb_error(m, __func__, vr);\n",
+            "    if (vr >= N_VAR || vr == 0) return fxb_error(m, __func__, vr);\n",
+            "time not settable",
+        ),
     )
 
 
 def _memory_fields(text: str) -> str:
     """Fields of the instance memory, and the fxbench helpers included before ``evaluate``."""
     text = _replace_once(
-        text, "\ntypedef struct {\n",
+        text,
+        "\ntypedef struct {\n",
         f"\n// fxbench patch: the integrator of fmi3DoStep\n#define FXB_DP_NX N_X\n"
         f'#include "{INTEGRATOR_HEADER}"\ntypedef struct {{\n',
         "integrator include",
     )
     text = _replace_once(
-        text, "  int up_to_date;\n",
+        text,
+        "  int up_to_date;\n",
         "  int up_to_date;\n  // fxbench patch: in initialization mode (states follow parameters)\n"
         "  int fxb_init_mode;\n  // fxbench patch: logger of the host\n"
         "  fmi3LogMessageCallback fxb_log;\n  fmi3InstanceEnvironment fxb_env;\n"
@@ -142,8 +157,9 @@ def _memory_fields(text: str) -> str:
         "memory fields",
     )
     return _replace_once(
-        text, "\nint evaluate(casadi_fmi_memory* m) {",
-        f'\n// fxbench patch: helpers, initial values and DoStep ({PATCH_SOURCE})\n'
+        text,
+        "\nint evaluate(casadi_fmi_memory* m) {",
+        f"\n// fxbench patch: helpers, initial values and DoStep ({PATCH_SOURCE})\n"
         f'#include "{CONFIG_HEADER}"\n#include "{PATCH_SOURCE}"\n'
         "int evaluate(casadi_fmi_memory* m) {",
         "helpers include",
@@ -154,27 +170,35 @@ def _initialization(text: str) -> str:
     """3. Initial equations / parameter-dependent start values of states."""
     return _patch_in_functions(
         text,
-        ("int evaluate(casadi_fmi_memory* m) {",
-         "  // Copy states, inputs and parameters to input buffers\n",
-         "#if FXB_N_INIT > 0\n  if (m->fxb_init_mode && fxb_initialize(m)) return 1;\n#endif\n"
-         "  // Copy states, inputs and parameters to input buffers\n",
-         "init in evaluate"),
-        ("FMI3_Export fmi3Status fmi3Reset(",
-         "  m->up_to_date = 0;\n",
-         "  m->up_to_date = 0;\n  m->fxb_init_mode = 0;\n  m->fxb_rtol = 0.0;\n"
-         "  m->fxb_dp.h = 0.0;\n  m->fxb_dp.fsal_ok = 0;\n",
-         "reset init flag"),
-        ("FMI3_Export fmi3Status fmi3EnterInitializationMode(",
-         "  m->t = startTime;\n",
-         "  m->t = startTime;\n  m->fxb_init_mode = 1;\n  m->up_to_date = 0;\n"
-         "  m->fxb_rtol = toleranceDefined && tolerance > 0 ? tolerance : 0.0;\n",
-         "enter init"),
-        ("FMI3_Export fmi3Status fmi3ExitInitializationMode(",
-         "  // Unused variables\n  (void)instance;  // unused\n",
-         "  casadi_fmi_memory* m = (casadi_fmi_memory*)instance;\n"
-         "#if FXB_N_INIT > 0\n  if (m->fxb_init_mode && fxb_initialize(m)) return fmi3Error;\n#endif\n"
-         "  m->fxb_init_mode = 0;\n  m->up_to_date = 0;\n  fxb_cs_tolerances(m);\n",
-         "exit init"),
+        (
+            "int evaluate(casadi_fmi_memory* m) {",
+            "  // Copy states, inputs and parameters to input buffers\n",
+            "#if FXB_N_INIT > 0\n  if (m->fxb_init_mode && fxb_initialize(m)) return 1;\n#endif\n"
+            "  // Copy states, inputs and parameters to input buffers\n",
+            "init in evaluate",
+        ),
+        (
+            "FMI3_Export fmi3Status fmi3Reset(",
+            "  m->up_to_date = 0;\n",
+            "  m->up_to_date = 0;\n  m->fxb_init_mode = 0;\n  m->fxb_rtol = 0.0;\n"
+            "  m->fxb_dp.h = 0.0;\n  m->fxb_dp.fsal_ok = 0;\n",
+            "reset init flag",
+        ),
+        (
+            "FMI3_Export fmi3Status fmi3EnterInitializationMode(",
+            "  m->t = startTime;\n",
+            "  m->t = startTime;\n  m->fxb_init_mode = 1;\n  m->up_to_date = 0;\n"
+            "  m->fxb_rtol = toleranceDefined && tolerance > 0 ? tolerance : 0.0;\n",
+            "enter init",
+        ),
+        (
+            "FMI3_Export fmi3Status fmi3ExitInitializationMode(",
+            "  // Unused variables\n  (void)instance;  // unused\n",
+            "  casadi_fmi_memory* m = (casadi_fmi_memory*)instance;\n"
+            "#if FXB_N_INIT > 0\n  if (m->fxb_init_mode && fxb_initialize(m)) return fmi3Error;\n#endif\n"
+            "  m->fxb_init_mode = 0;\n  m->up_to_date = 0;\n  fxb_cs_tolerances(m);\n",
+            "exit init",
+        ),
     )
 
 
@@ -182,31 +206,39 @@ def _instantiation(text: str) -> str:
     """3b. Instantiation checks the token and keeps the host's logger."""
     return _patch_in_functions(
         text,
-        ("FMI3_Export fmi3Instance fmi3InstantiateModelExchange(",
-         "  // Allocate memory structure\n",
-         "  // fxbench patch: refuse a model description of another build\n"
-         "  if (!instantiationToken || strcmp(instantiationToken, FXB_TOKEN) != 0) {\n"
-         "    if (logMessage) logMessage(instanceEnvironment, fmi3Error, \"logStatusError\",\n"
-         "        \"instantiationToken does not match this binary (\" FXB_TOKEN \")\");\n"
-         "    return 0;\n  }\n  // Allocate memory structure\n",
-         "token check"),
-        ("FMI3_Export fmi3Instance fmi3InstantiateModelExchange(",
-         "    m->instance_name = instanceName;\n",
-         "    m->instance_name = instanceName;\n    m->fxb_log = logMessage;\n"
-         "    m->fxb_env = instanceEnvironment;\n",
-         "keep logger"),
+        (
+            "FMI3_Export fmi3Instance fmi3InstantiateModelExchange(",
+            "  // Allocate memory structure\n",
+            "  // fxbench patch: refuse a model description of another build\n"
+            "  if (!instantiationToken || strcmp(instantiationToken, FXB_TOKEN) != 0) {\n"
+            '    if (logMessage) logMessage(instanceEnvironment, fmi3Error, "logStatusError",\n'
+            '        "instantiationToken does not match this binary (" FXB_TOKEN ")");\n'
+            "    return 0;\n  }\n  // Allocate memory structure\n",
+            "token check",
+        ),
+        (
+            "FMI3_Export fmi3Instance fmi3InstantiateModelExchange(",
+            "    m->instance_name = instanceName;\n",
+            "    m->instance_name = instanceName;\n    m->fxb_log = logMessage;\n"
+            "    m->fxb_env = instanceEnvironment;\n",
+            "keep logger",
+        ),
     )
 
 
 def _model_exchange_fixes(text: str) -> str:
     """4.-6. Event indicators, CompletedIntegratorStep flags, state nominals."""
     # 4. No event indicators is not an error.
-    text = _replace_once(text, "  // No zero crossings\n  return fmi3Fatal;\n",
-                         "  // No zero crossings (fxbench patch: not an error)\n  return fmi3OK;\n",
-                         "event indicators")
+    text = _replace_once(
+        text,
+        "  // No zero crossings\n  return fmi3Fatal;\n",
+        "  // No zero crossings (fxbench patch: not an error)\n  return fmi3OK;\n",
+        "event indicators",
+    )
     # 5. CompletedIntegratorStep must set its output flags.
     text = _patch_in_function(
-        text, "FMI3_Export fmi3Status fmi3CompletedIntegratorStep(",
+        text,
+        "FMI3_Export fmi3Status fmi3CompletedIntegratorStep(",
         "  return fmi3OK;\n",
         "  (void)instance;\n  (void)noSetFMUStatePriorToCurrentPoint;\n"
         "  if (enterEventMode) *enterEventMode = fmi3False;\n"
@@ -214,10 +246,13 @@ def _model_exchange_fixes(text: str) -> str:
         "completed integrator step",
     )
     # 6. State nominals from the Modelica nominal attributes.
-    return _replace_once(text, "  for (i = 0; i < nContinuousStates; ++i) nominals[i] = 1;\n",
-                         "  if (nContinuousStates != N_X) return fmi3Error;\n"
-                         "  for (i = 0; i < nContinuousStates; ++i) nominals[i] = fxb_x_nominal[i];\n",
-                         "nominals")
+    return _replace_once(
+        text,
+        "  for (i = 0; i < nContinuousStates; ++i) nominals[i] = 1;\n",
+        "  if (nContinuousStates != N_X) return fmi3Error;\n"
+        "  for (i = 0; i < nContinuousStates; ++i) nominals[i] = fxb_x_nominal[i];\n",
+        "nominals",
+    )
 
 
 def _co_simulation(text: str) -> str:
@@ -225,33 +260,38 @@ def _co_simulation(text: str) -> str:
     none)."""
     return _patch_in_functions(
         text,
-        ("FMI3_Export fmi3Instance fmi3InstantiateCoSimulation(",
-         "  // Not implemented\n  return 0;\n",
-         "  // fxbench patch: same instance as Model Exchange, advanced by fmi3DoStep\n"
-         "  (void)eventModeUsed;\n  (void)earlyReturnAllowed;\n"
-         "  (void)requiredIntermediateVariables;\n  (void)nRequiredIntermediateVariables;\n"
-         "  (void)intermediateUpdate;\n"
-         "  return fmi3InstantiateModelExchange(instanceName, instantiationToken, resourcePath,\n"
-         "      visible, loggingOn, instanceEnvironment, logMessage);\n",
-         "instantiate co-simulation"),
-        ("FMI3_Export fmi3Status fmi3EnterStepMode(",
-         "  // Not implemented\n  return fmi3Fatal;\n",
-         "  (void)instance;\n  // fxbench patch: no event mode, nothing to do\n  return fmi3OK;\n",
-         "enter step mode"),
-        ("FMI3_Export fmi3Status fmi3DoStep(",
-         "  // Not implemented\n  return fmi3Fatal;\n",
-         f"  // fxbench patch: Dormand-Prince 5(4) with adaptive steps ({PATCH_SOURCE})\n"
-         "  (void)noSetFMUStatePriorToCurrentPoint;\n"
-         "  return fxb_do_step((casadi_fmi_memory*)instance, currentCommunicationPoint,\n"
-         "      communicationStepSize, eventHandlingNeeded, terminateSimulation, earlyReturn,\n"
-         "      lastSuccessfulTime);\n",
-         "do step"),
+        (
+            "FMI3_Export fmi3Instance fmi3InstantiateCoSimulation(",
+            "  // Not implemented\n  return 0;\n",
+            "  // fxbench patch: same instance as Model Exchange, advanced by fmi3DoStep\n"
+            "  (void)eventModeUsed;\n  (void)earlyReturnAllowed;\n"
+            "  (void)requiredIntermediateVariables;\n  (void)nRequiredIntermediateVariables;\n"
+            "  (void)intermediateUpdate;\n"
+            "  return fmi3InstantiateModelExchange(instanceName, instantiationToken, resourcePath,\n"
+            "      visible, loggingOn, instanceEnvironment, logMessage);\n",
+            "instantiate co-simulation",
+        ),
+        (
+            "FMI3_Export fmi3Status fmi3EnterStepMode(",
+            "  // Not implemented\n  return fmi3Fatal;\n",
+            "  (void)instance;\n  // fxbench patch: no event mode, nothing to do\n  return fmi3OK;\n",
+            "enter step mode",
+        ),
+        (
+            "FMI3_Export fmi3Status fmi3DoStep(",
+            "  // Not implemented\n  return fmi3Fatal;\n",
+            f"  // fxbench patch: Dormand-Prince 5(4) with adaptive steps ({PATCH_SOURCE})\n"
+            "  (void)noSetFMUStatePriorToCurrentPoint;\n"
+            "  return fxb_do_step((casadi_fmi_memory*)instance, currentCommunicationPoint,\n"
+            "      communicationStepSize, eventHandlingNeeded, terminateSimulation, earlyReturn,\n"
+            "      lastSuccessfulTime);\n",
+            "do step",
+        ),
     )
 
 
 def _exported_derivatives(text: str) -> str:
     """7. Directional derivative entry points must stay visible under -fvisibility=hidden."""
     for name in ("fmi3GetDirectionalDerivative", "fmi3GetAdjointDerivative"):
-        text = _replace_once(text, f"\nfmi3Status {name}(", f"\nFMI3_Export fmi3Status {name}(",
-                             f"export {name}")
+        text = _replace_once(text, f"\nfmi3Status {name}(", f"\nFMI3_Export fmi3Status {name}(", f"export {name}")
     return text

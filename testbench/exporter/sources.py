@@ -27,10 +27,12 @@ PACKAGED_FMU_DIR = Path(__file__).resolve().parent / "fmu"
 #: Name of the Modelica package holding the plant models.
 PACKAGE = "FxBench"
 #: Why no Modelica sources are found, and the remedy (README, Install).
-NO_SOURCE_TREE = ("fxbench is installed without its Modelica sources (neither a clone's modelica/ "
-                  "nor the package data testbench/exporter/modelica/ of a wheel): reinstall "
-                  "fxbench from a wheel or sdist, or clone the repository and install it with "
-                  "'pip install -e .' in the clone (README, Install)")
+NO_SOURCE_TREE = (
+    "fxbench is installed without its Modelica sources (neither a clone's modelica/ "
+    "nor the package data testbench/exporter/modelica/ of a wheel): reinstall "
+    "fxbench from a wheel or sdist, or clone the repository and install it with "
+    "'pip install -e .' in the clone (README, Install)"
+)
 
 
 def in_clone() -> bool:
@@ -98,18 +100,16 @@ def modelica_files(modelica_dir: Path | str | None = None) -> list[Path]:
     default = default_modelica_dir()
     folder = Path(modelica_dir) if modelica_dir is not None else default
     if not folder.is_dir() and folder == default:
-        raise ModelicaSourceError(f"the Modelica sources of the plant FMUs are missing: {folder} "
-                                  f"does not exist; {NO_SOURCE_TREE}")
+        raise ModelicaSourceError(
+            f"the Modelica sources of the plant FMUs are missing: {folder} does not exist; {NO_SOURCE_TREE}"
+        )
     if not folder.is_dir():
         raise ModelicaSourceError(
-            f"Modelica source folder {folder} does not exist (expected the package "
-            f"{PACKAGE}/package.mo inside it)"
+            f"Modelica source folder {folder} does not exist (expected the package {PACKAGE}/package.mo inside it)"
         )
     files = sorted(folder.rglob("*.mo"), key=lambda p: p.relative_to(folder).as_posix())
     if not files:
-        raise ModelicaSourceError(
-            f"no .mo file found in {folder} (expected {folder / PACKAGE / 'package.mo'})"
-        )
+        raise ModelicaSourceError(f"no .mo file found in {folder} (expected {folder / PACKAGE / 'package.mo'})")
     return files
 
 
@@ -159,8 +159,7 @@ def parse_sources(modelica_dir: Path | str | None = None):
             msg = exc.msg if getattr(exc, "msg", None) else str(exc)
             raise ModelicaSyntaxError(msg, str(path), exc.lineno, exc.offset) from None
         except NotImplementedError as exc:
-            raise ModelicaSyntaxError(f"construct not supported by the parser: {exc}",
-                                      str(path), None) from None
+            raise ModelicaSyntaxError(f"construct not supported by the parser: {exc}", str(path), None) from None
         if parsed is None:
             raise ModelicaSyntaxError("file could not be parsed", str(path), None)
         if tree is None:

@@ -50,4 +50,3 @@ class IntegrationError(PlantError):
 
 class PlantStateError(PlantError):
     """A plant method was called in the wrong state (e.g. ``advance`` before ``reset``)."""
-

@@ -55,8 +55,9 @@ class Fmi2Calls(FmiCalls):
 
     def initialize(self, t0: float, tolerance: float | None) -> None:
         given = tolerance is not None
-        self.call("fmi2SetupExperiment", int(given), c_double(tolerance if given else 0.0),
-                  c_double(t0), 0, c_double(0.0))
+        self.call(
+            "fmi2SetupExperiment", int(given), c_double(tolerance if given else 0.0), c_double(t0), 0, c_double(0.0)
+        )
         self.call("fmi2EnterInitializationMode")
         self.call("fmi2ExitInitializationMode")
 
@@ -66,8 +67,7 @@ class Fmi2Calls(FmiCalls):
         info = fmi2EventInfo()
         self.call("fmi2NewDiscreteStates", byref(info))
         nxt = info.nextEventTime if info.nextEventTimeDefined else math.inf
-        return DiscreteUpdate(bool(info.newDiscreteStatesNeeded),
-                              bool(info.terminateSimulation), nxt)
+        return DiscreteUpdate(bool(info.newDiscreteStatesNeeded), bool(info.terminateSimulation), nxt)
 
     def do_step_function(self) -> Callable[[float, float], None]:
         inst, check = self.instance, self.check
@@ -103,8 +103,7 @@ class Fmi2Calls(FmiCalls):
 
         return access
 
-    def _directional(self, dvr: Any, xvr: Any, derivatives: Sequence[Any]
-                     ) -> Callable[[Any, Any], None]:
+    def _directional(self, dvr: Any, xvr: Any, derivatives: Sequence[Any]) -> Callable[[Any, Any], None]:
         vp, sz = c_void_p, ctypes.c_size_t
         nx = len(derivatives)
         dd = self.checked("fmi2GetDirectionalDerivative", [vp, vp, sz, vp, sz, vp, vp])

@@ -43,8 +43,14 @@ class Fmi3Calls(FmiCalls):
 
     def initialize(self, t0: float, tolerance: float | None) -> None:
         given = tolerance is not None
-        self.call("fmi3EnterInitializationMode", given, c_double(tolerance if given else 0.0),
-                  c_double(t0), False, c_double(0.0))
+        self.call(
+            "fmi3EnterInitializationMode",
+            given,
+            c_double(tolerance if given else 0.0),
+            c_double(t0),
+            False,
+            c_double(0.0),
+        )
         self.call("fmi3ExitInitializationMode")
 
     def update_discrete_states(self) -> DiscreteUpdate:
@@ -54,8 +60,7 @@ class Fmi3Calls(FmiCalls):
         flags, nxt = self._update_flags, self._update_next
         for x in flags:
             x.value = False
-        status = self.raw("fmi3UpdateDiscreteStates")(
-            self.instance, *(byref(x) for x in flags), byref(nxt))
+        status = self.raw("fmi3UpdateDiscreteStates")(self.instance, *(byref(x) for x in flags), byref(nxt))
         self.check("fmi3UpdateDiscreteStates", status)
         need, term, _nominals, _values, defined = (x.value for x in flags)
         return DiscreteUpdate(bool(need), bool(term), nxt.value if defined else math.inf)
@@ -72,12 +77,12 @@ class Fmi3Calls(FmiCalls):
             if st:
                 check("fmi3DoStep", st)
             if terminate.value:
-                raise FMIStatusError(f"{name}: fmi3DoStep asked to terminate at t={t:.9g} s",
-                                     "fmi3DoStep")
+                raise FMIStatusError(f"{name}: fmi3DoStep asked to terminate at t={t:.9g} s", "fmi3DoStep")
             if early.value:
                 raise FMIStatusError(
-                    f"{name}: fmi3DoStep returned early at t={last.value:.9g} s "
-                    f"(requested {t + dt:.9g} s)", "fmi3DoStep")
+                    f"{name}: fmi3DoStep returned early at t={last.value:.9g} s (requested {t + dt:.9g} s)",
+                    "fmi3DoStep",
+                )
 
         return do_step
 
@@ -106,8 +111,7 @@ class Fmi3Calls(FmiCalls):
 
         return access
 
-    def _directional(self, dvr: Any, xvr: Any, derivatives: Sequence[Any]
-                     ) -> Callable[[Any, Any], None]:
+    def _directional(self, dvr: Any, xvr: Any, derivatives: Sequence[Any]) -> Callable[[Any, Any], None]:
         vp, sz = c_void_p, ctypes.c_size_t
         nv = len(derivatives)  # variables (arrays count once) ...
         nx = sum(n_elements(d.variable) for d in derivatives)  # ... and their elements

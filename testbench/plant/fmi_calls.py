@@ -108,14 +108,16 @@ class FmiCalls:
         self.instance: Any = None
 
     @classmethod
-    def load(cls, md: Any, unzipdir: Path, model_identifier: str, kind: str,
-             instance_name: str) -> Any:
+    def load(cls, md: Any, unzipdir: Path, model_identifier: str, kind: str, instance_name: str) -> Any:
         """fmpy's FMU object for ``kind`` ("ModelExchange" or "CoSimulation"), library loaded."""
         module, model_class, slave_class = cls._fmpy_classes
-        fmu_class = getattr(importlib.import_module(module),
-                            model_class if kind == "ModelExchange" else slave_class)
-        return fmu_class(guid=getattr(md, cls._token_attribute), unzipDirectory=str(unzipdir),
-                         modelIdentifier=model_identifier, instanceName=instance_name)
+        fmu_class = getattr(importlib.import_module(module), model_class if kind == "ModelExchange" else slave_class)
+        return fmu_class(
+            guid=getattr(md, cls._token_attribute),
+            unzipDirectory=str(unzipdir),
+            modelIdentifier=model_identifier,
+            instanceName=instance_name,
+        )
 
     # ------------------------------------------------------------------ calls and status
     def raw(self, fname: str) -> Any:
@@ -137,9 +139,7 @@ class FmiCalls:
             self.warnings += 1
             return
         label = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else "illegal status"
-        raise FMIStatusError(
-            f"{self.name}: {fname} returned {status} ({label}){self.log_tail()}", fname, status
-        )
+        raise FMIStatusError(f"{self.name}: {fname} returned {status} ({label}){self.log_tail()}", fname, status)
 
     def call(self, fname: str, *args: Any) -> None:
         """Call an FMI function on the instance and check its status."""
@@ -204,7 +204,8 @@ class FmiCalls:
         except FMICallException as exc:
             raise FMIStatusError(
                 f"{self.name}: setting {var.name} = {value!r} failed: {exc}{self.log_tail()}",
-                exc.function, exc.status,
+                exc.function,
+                exc.status,
             ) from None
 
     def _set_value(self, var: Any, value: Any) -> None:
@@ -233,8 +234,7 @@ class FmiCalls:
         xvr = vr_buffer(d.variable.derivative.valueReference for d in derivatives)
         return self._directional(dvr, xvr, derivatives)
 
-    def _directional(self, dvr: Any, xvr: Any, derivatives: Sequence[Any]
-                     ) -> Callable[[Any, Any], None]:
+    def _directional(self, dvr: Any, xvr: Any, derivatives: Sequence[Any]) -> Callable[[Any, Any], None]:
         """The version's GetDirectionalDerivative of the unknowns ``dvr`` (the derivatives)
         with respect to the knowns ``xvr`` (the states)."""
         raise NotImplementedError
@@ -265,13 +265,14 @@ class FmiCalls:
         vp, sz = c_void_p, ctypes.c_size_t
         p = self.prefix
         n_time, n_setx, n_getx, n_dx, n_z = (
-            f"{p}SetTime", f"{p}SetContinuousStates", f"{p}GetContinuousStates",
-            self._derivatives_name, f"{p}GetEventIndicators",
+            f"{p}SetTime",
+            f"{p}SetContinuousStates",
+            f"{p}GetContinuousStates",
+            self._derivatives_name,
+            f"{p}GetEventIndicators",
         )
         f_time = self.fresh(n_time, [vp, c_double])
-        f_setx, f_getx, f_dx, f_z = (
-            self.fresh(n, [vp, vp, sz]) for n in (n_setx, n_getx, n_dx, n_z)
-        )
+        f_setx, f_getx, f_dx, f_z = (self.fresh(n, [vp, vp, sz]) for n in (n_setx, n_getx, n_dx, n_z))
 
         def set_time(t: float) -> None:
             st = f_time(inst, t)
@@ -288,9 +289,7 @@ class FmiCalls:
 
             return call
 
-        set_x, get_x, get_z = (
-            array_call(f, n) for f, n in ((f_setx, n_setx), (f_getx, n_getx), (f_z, n_z))
-        )
+        set_x, get_x, get_z = (array_call(f, n) for f, n in ((f_setx, n_setx), (f_getx, n_getx), (f_z, n_z)))
 
         last_t = [math.nan]
 

@@ -59,26 +59,30 @@ def read_fmu_description(path: str | Path) -> Any:
         raise FMUFileError(f"{path} is a corrupt zip archive: member {bad!r} fails its CRC check")
     unsafe = [n for n in names if _unsafe_member(n)]
     if unsafe:
-        raise FMUFileError(f"{path}: unsafe zip entr{'ies' if len(unsafe) > 1 else 'y'} "
-                           f"{unsafe[:3]} (an absolute path or '..' would be extracted outside "
-                           "the FMU's folder); not a valid FMU")
+        raise FMUFileError(
+            f"{path}: unsafe zip entr{'ies' if len(unsafe) > 1 else 'y'} "
+            f"{unsafe[:3]} (an absolute path or '..' would be extracted outside "
+            "the FMU's folder); not a valid FMU"
+        )
     if "modelDescription.xml" not in names:
         raise FMUFileError(f"{path} is not an FMU: it has no modelDescription.xml at its root")
     root, attrib = _xml_root(path)
     if root != "fmiModelDescription":
-        raise FMUFileError(f"{path}: modelDescription.xml is not an FMI model description (its "
-                           f"root element is <{root}>, expected <fmiModelDescription>)")
+        raise FMUFileError(
+            f"{path}: modelDescription.xml is not an FMI model description (its "
+            f"root element is <{root}>, expected <fmiModelDescription>)"
+        )
     if attrib is not None and not attrib.get("fmiVersion"):
-        raise FMUFileError(f"{path}: modelDescription.xml has no fmiVersion attribute on "
-                           "<fmiModelDescription>; expected fmiVersion=\"2.0\" or \"3.0\"")
+        raise FMUFileError(
+            f"{path}: modelDescription.xml has no fmiVersion attribute on "
+            '<fmiModelDescription>; expected fmiVersion="2.0" or "3.0"'
+        )
     try:
         md = fmpy.read_model_description(str(path), validate=False)
     except Exception as exc:  # fmpy raises bare Exception for XML problems
         raise FMUFileError(f"{path}: cannot parse modelDescription.xml: {exc}") from None
     if md.fmiVersion not in ("2.0", "3.0"):
-        raise FMUFileError(
-            f"{path}: FMI version {md.fmiVersion!r} is not supported; expected 2.0 or 3.0"
-        )
+        raise FMUFileError(f"{path}: FMI version {md.fmiVersion!r} is not supported; expected 2.0 or 3.0")
     return md
 
 
@@ -87,8 +91,10 @@ def not_a_file(path: Path) -> str:
     another kind of file."""
     if path.is_dir():
         if (path / "modelDescription.xml").is_file():
-            return (f"{path} is a folder holding an unzipped FMU; an FMU is the zip archive: "
-                    f"zip its contents into a .fmu file (cd {path} && zip -r ../model.fmu .)")
+            return (
+                f"{path} is a folder holding an unzipped FMU; an FMU is the zip archive: "
+                f"zip its contents into a .fmu file (cd {path} && zip -r ../model.fmu .)"
+            )
         return f"{path} is a folder, not an FMU file (.fmu, a zip archive)"
     if path.exists():
         return f"{path} is not a regular file (a FIFO, a device or a socket), not an FMU"
@@ -126,8 +132,12 @@ def binary_platforms(path: str | Path) -> list[str]:
     out = ["c-code"] if any(n.startswith("sources/") and n.endswith(".c") for n in names) else []
     for n in names:
         parts = n.split("/")
-        if (len(parts) == 3 and parts[0] == "binaries" and parts[2].endswith((".so", ".dll", ".dylib"))
-                and parts[1] not in out):
+        if (
+            len(parts) == 3
+            and parts[0] == "binaries"
+            and parts[2].endswith((".so", ".dll", ".dylib"))
+            and parts[1] not in out
+        ):
             out.append(parts[1])
     return out
 
@@ -170,9 +180,7 @@ def choose_interface(md: Any, interface: str | None, path: Path) -> str:
     aliases = {"me": "ModelExchange", "cs": "CoSimulation"}
     wanted = aliases.get(interface.lower(), interface)
     if wanted not in ("ModelExchange", "CoSimulation"):
-        raise ValueError(
-            f"interface must be 'ModelExchange' ('me') or 'CoSimulation' ('cs'), got {interface!r}"
-        )
+        raise ValueError(f"interface must be 'ModelExchange' ('me') or 'CoSimulation' ('cs'), got {interface!r}")
     if wanted not in available:
         raise FMUFileError(f"{path}: has no {wanted} interface (it offers {', '.join(available)})")
     return wanted
@@ -205,11 +213,7 @@ def require_binary(path: Path, md: Any, iface: Any) -> None:
     if lib not in names:
         have = [p for p in binary_platforms(path) if p != "c-code"]
         has_src = any(n.startswith("sources/") and n.endswith(".c") for n in names)
-        hint = (
-            f" It carries C sources: build a binary with `python -m fmpy compile {path}`."
-            if has_src
-            else ""
-        )
+        hint = f" It carries C sources: build a binary with `python -m fmpy compile {path}`." if has_src else ""
         raise FMUPlatformError(
             f"{path}: no binary for this platform ({platform}; expected {lib}); "
             f"it has binaries for: {', '.join(have) or 'none'}.{hint}"

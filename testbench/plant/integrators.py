@@ -130,20 +130,25 @@ class CVodeIntegrator:
         self.f_ = rhs_type(self._rhs)
         self.g_ = root_type(self._roots)
         self.eh_ = SUNErrHandlerFn(self._on_error)
-        self._ok("CVodeInit", fn("CVodeInit", [vp, vp, c_double, vp])(
-            self.mem, ctypes.cast(self.f_, vp), t0, self.y_addr))
-        self._ok("CVodeSVtolerances", fn("CVodeSVtolerances", [vp, c_double, vp])(
-            self.mem, rtol, ctypes.cast(self.abstol, vp)))
+        self._ok(
+            "CVodeInit", fn("CVodeInit", [vp, vp, c_double, vp])(self.mem, ctypes.cast(self.f_, vp), t0, self.y_addr)
+        )
+        self._ok(
+            "CVodeSVtolerances",
+            fn("CVodeSVtolerances", [vp, c_double, vp])(self.mem, rtol, ctypes.cast(self.abstol, vp)),
+        )
         if self.m.nz:
-            self._ok("CVodeRootInit", fn("CVodeRootInit", [vp, c_int, vp])(
-                self.mem, self.m.nz, ctypes.cast(self.g_, vp)))
+            self._ok(
+                "CVodeRootInit", fn("CVodeRootInit", [vp, c_int, vp])(self.mem, self.m.nz, ctypes.cast(self.g_, vp))
+            )
             self._ok("CVodeSetNoInactiveRootWarn", fn("CVodeSetNoInactiveRootWarn", [vp])(self.mem))
         self.A = SUNDenseMatrix(self.nx, self.nx, self.ctx)
         self.LS = SUNLinSol_Dense(self.y, self.A, self.ctx)
-        self._ok("CVodeSetLinearSolver", fn("CVodeSetLinearSolver", [vp, vp, vp])(
-            self.mem, ctypes.cast(self.LS, vp), ctypes.cast(self.A, vp)))
-        self._ok("CVodeSetMaxNumSteps", fn("CVodeSetMaxNumSteps", [vp, ctypes.c_long])(
-            self.mem, max_num_steps))
+        self._ok(
+            "CVodeSetLinearSolver",
+            fn("CVodeSetLinearSolver", [vp, vp, vp])(self.mem, ctypes.cast(self.LS, vp), ctypes.cast(self.A, vp)),
+        )
+        self._ok("CVodeSetMaxNumSteps", fn("CVodeSetMaxNumSteps", [vp, ctypes.c_long])(self.mem, max_num_steps))
 
     def _set_jacobian(self, nominal: np.ndarray) -> None:
         """Our Jacobian function and its buffers (``nominal``: state scales of the quotients)."""
@@ -154,8 +159,7 @@ class CVodeIntegrator:
         data_fn.argtypes = [vp]
         data_fn.restype = c_void_p
         n = self.nx
-        self.jac_data = np.ctypeslib.as_array(
-            (c_double * (n * n)).from_address(data_fn(ctypes.cast(self.A, vp))))
+        self.jac_data = np.ctypeslib.as_array((c_double * (n * n)).from_address(data_fn(ctypes.cast(self.A, vp))))
         self.jac_cache = np.zeros((n, n))  # row-major copy of the last fresh Jacobian
         self.jac_age = self.JAC_MAX_AGE + 1
         self.jac_fresh_this_sample = False
@@ -169,11 +173,11 @@ class CVodeIntegrator:
         self.jac_seed = real_buffer(n)
         self.jac_seeda = np.ctypeslib.as_array(self.jac_seed, (n,))
         self.jac_nominal = nominal
-        jac_type = ctypes.CFUNCTYPE(c_int, c_double, c_void_p, c_void_p, c_void_p, c_void_p,
-                                    c_void_p, c_void_p, c_void_p)
+        jac_type = ctypes.CFUNCTYPE(
+            c_int, c_double, c_void_p, c_void_p, c_void_p, c_void_p, c_void_p, c_void_p, c_void_p
+        )
         self.j_ = jac_type(self._jacobian)
-        self._ok("CVodeSetJacFn", _cvode_fn("CVodeSetJacFn", [vp, vp])(
-            self.mem, ctypes.cast(self.j_, vp)))
+        self._ok("CVodeSetJacFn", _cvode_fn("CVodeSetJacFn", [vp, vp])(self.mem, ctypes.cast(self.j_, vp)))
 
     def _ok(self, fname: str, flag: int) -> None:
         if flag < 0:
@@ -213,8 +217,7 @@ class CVodeIntegrator:
             self.callback_exc = exc
             return -1
 
-    def _jacobian(self, t: float, y: int, fy: int, J: Any, user_data: Any,
-                  t1: Any, t2: Any, t3: Any) -> int:
+    def _jacobian(self, t: float, y: int, fy: int, J: Any, user_data: Any, t1: Any, t2: Any, t3: Any) -> int:
         try:
             if self.jac_fresh_this_sample or self.jac_age >= self.JAC_MAX_AGE:
                 self._fresh_jacobian(t, y, fy)
@@ -409,4 +412,3 @@ class FixedStepIntegrator:
 
     def free(self) -> None:
         pass
-

@@ -60,8 +60,7 @@ def _signal_name(exitcode: int) -> str:
     return f"exit status {exitcode}"
 
 
-def _child(conn: Any, target: Callable[..., Any], args: tuple, lifeline: tuple[int, bool],
-           tmpdir: str) -> None:
+def _child(conn: Any, target: Callable[..., Any], args: tuple, lifeline: tuple[int, bool], tmpdir: str) -> None:
     def emit(text: str) -> None:
         conn.send(("out", text))
 
@@ -85,8 +84,14 @@ def _context() -> Any:
     return multiprocessing.get_context("fork" if "fork" in methods else "spawn")
 
 
-def run_isolated(target: Callable[..., Any], args: tuple, *, timeout: float | None,
-                 what: str, emit: Callable[[str], None] | None = None) -> Any:
+def run_isolated(
+    target: Callable[..., Any],
+    args: tuple,
+    *,
+    timeout: float | None,
+    what: str,
+    emit: Callable[[str], None] | None = None,
+) -> Any:
     """``target(*args, emit)`` in a child process; its return value.
 
     Parameters
@@ -115,8 +120,7 @@ def run_isolated(target: Callable[..., Any], args: tuple, *, timeout: float | No
     ctx = _context()
     receiver, sender = ctx.Pipe(duplex=False)
     tmpdir = tempfile.mkdtemp(prefix="fxbench-isolated-")
-    proc = ctx.Process(target=_child, args=(sender, target, args, started_here(), tmpdir),
-                       daemon=True)
+    proc = ctx.Process(target=_child, args=(sender, target, args, started_here(), tmpdir), daemon=True)
     try:
         proc.start()
     except BaseException:
@@ -130,15 +134,15 @@ def run_isolated(target: Callable[..., Any], args: tuple, *, timeout: float | No
             remaining = None if deadline is None else max(0.0, deadline - time.monotonic())
             if not receiver.poll(remaining):
                 proc.kill()
-                raise IsolationTimeout(f"{what} did not finish within {timeout:g} s",
-                                       "".join(output))
+                raise IsolationTimeout(f"{what} did not finish within {timeout:g} s", "".join(output))
             try:
                 kind, payload = receiver.recv()
             except EOFError:
                 proc.join()
                 raise NativeCrash(
-                    f"{what} crashed in native code ({_signal_name(proc.exitcode)}, in the "
-                    "child process that ran it)", "".join(output)) from None
+                    f"{what} crashed in native code ({_signal_name(proc.exitcode)}, in the child process that ran it)",
+                    "".join(output),
+                ) from None
             if kind == "out":
                 output.append(payload)
                 if emit is not None:

@@ -81,8 +81,13 @@ SOLVERS = ME_SOLVERS + ("cs",)
 _CALLS: dict[str, type[FmiCalls]] = {"2.0": Fmi2Calls, "3.0": Fmi3Calls}
 
 
-def _inspect(path: Path, signals: SignalMap | str | Path | None,
-             parameters: Mapping[str, Any] | None, interface: str | None, solver: str) -> tuple:
+def _inspect(
+    path: Path,
+    signals: SignalMap | str | Path | None,
+    parameters: Mapping[str, Any] | None,
+    interface: str | None,
+    solver: str,
+) -> tuple:
     """Model description, interface kind, signal map, resolved variables and start values of
     an FMU, checked without loading its binary (:meth:`Plant.inspect`)."""
     md = read_fmu_description(path)
@@ -152,12 +157,18 @@ class _Layout:
                 offset[r.variable.valueReference] = sum(n_elements(v) for v in variables)
                 variables.append(r.variable)
         n_values = sum(n_elements(v) for v in variables)
-        positions = np.array([offset[r.variable.valueReference] + r.index for r in refs],
-                             dtype=np.intp)
+        positions = np.array([offset[r.variable.valueReference] + r.index for r in refs], dtype=np.intp)
         starts = np.concatenate([start_values(v) for v in variables]) if variables else np.zeros(0)
         direct = n_values == len(refs) and bool(np.all(positions == np.arange(len(refs))))
-        return cls(tuple(variables), vr_buffer(v.valueReference for v in variables),
-                   len(variables), n_values, positions, starts, direct)
+        return cls(
+            tuple(variables),
+            vr_buffer(v.valueReference for v in variables),
+            len(variables),
+            n_values,
+            positions,
+            starts,
+            direct,
+        )
 
 
 def _interface_of(solver: str, interface: str | None, md: Any, path: Path) -> str | None:
@@ -165,11 +176,14 @@ def _interface_of(solver: str, interface: str | None, md: Any, path: Path) -> st
     if solver != "cs":
         return interface
     if interface is not None and interface.lower() not in ("cs", "cosimulation"):
-        raise ValueError(f"solver 'cs' integrates inside the FMU (Co-Simulation); it contradicts "
-                         f"interface={interface!r}")
+        raise ValueError(
+            f"solver 'cs' integrates inside the FMU (Co-Simulation); it contradicts interface={interface!r}"
+        )
     if md.coSimulation is None:
-        raise FMUFileError(f"{path}: solver 'cs' needs a Co-Simulation interface, and this FMU "
-                           f"has Model Exchange only; use solver 'cvode' (or 'rk4') for it")
+        raise FMUFileError(
+            f"{path}: solver 'cs' needs a Co-Simulation interface, and this FMU "
+            f"has Model Exchange only; use solver 'cvode' (or 'rk4') for it"
+        )
     return "CoSimulation"
 
 
@@ -315,8 +329,9 @@ class Plant:
         self._unzipdir = Path(fmpy.extract(str(self._path)))
         calls_cls = _CALLS[self.fmi_version]
         try:
-            fmu = calls_cls.load(self.model_description, self._unzipdir, model_identifier,
-                                 self.interface, instance_name)
+            fmu = calls_cls.load(
+                self.model_description, self._unzipdir, model_identifier, self.interface, instance_name
+            )
         except Exception as exc:  # fmpy: missing library or missing FMI function
             self._remove_files()
             raise FMUPlatformError(f"{self._label}: cannot load its binary: {exc}") from None
@@ -353,16 +368,18 @@ class Plant:
         self._inputs_changed = False
         self._inputs_dirty = False
         starts = ins.starts[ins.positions] if self._n_in else np.zeros(0)
-        self._in_signal = np.array(
-            [s * b.scale + b.offset for s, b in zip(starts, smap.inputs)], dtype=float
-        )
+        self._in_signal = np.array([s * b.scale + b.offset for s, b in zip(starts, smap.inputs)], dtype=float)
         me = self.interface == "ModelExchange"
         self._nx = sum(n_elements(d.variable) for d in md.derivatives) if me else 0
         self._nz = (md.numberOfEventIndicators or 0) if me else 0
-        self._provides_directional = me and self.use_directional_derivatives and (
-            provides_directional_derivatives(self._path, self.fmi_version == "3.0", md))
-        self._completed_step = (self._calls.completed_step(lambda: self._t)
-                                if me and self._needs_completed_step() else (lambda: False))
+        self._provides_directional = (
+            me
+            and self.use_directional_derivatives
+            and (provides_directional_derivatives(self._path, self.fmi_version == "3.0", md))
+        )
+        self._completed_step = (
+            self._calls.completed_step(lambda: self._t) if me and self._needs_completed_step() else (lambda: False)
+        )
 
     def _needs_completed_step(self) -> bool:
         me = self.model_description.modelExchange
@@ -401,11 +418,11 @@ class Plant:
         if self.interface == "ModelExchange":
             self._event_iteration(initial=True)
             if self.solver == "cvode":
-                self._integrator = CVodeIntegrator(self._model, self._t, self._opts.rtol or 1e-6,
-                                                   self._opts.max_num_steps)
+                self._integrator = CVodeIntegrator(
+                    self._model, self._t, self._opts.rtol or 1e-6, self._opts.max_num_steps
+                )
             else:
-                self._integrator = FixedStepIntegrator(self._model, self._t, self.solver,
-                                                       self._opts.substeps)
+                self._integrator = FixedStepIntegrator(self._model, self._t, self.solver, self._opts.substeps)
         self._inputs_dirty = False
         self._inputs_changed = False
 
@@ -427,9 +444,16 @@ class Plant:
             directional = calls.directional_derivative(self.model_description.derivatives)
         nx = self._nx
         self._model = ModelExchangeModel(
-            label=self._label, nx=nx, nz=self._nz, set_time=fns.set_time, set_x=fns.set_x,
-            get_x=fns.get_x, get_z=fns.get_z, derivatives=fns.derivatives,
-            directional=directional, completed_step=self._completed_step,
+            label=self._label,
+            nx=nx,
+            nz=self._nz,
+            set_time=fns.set_time,
+            set_x=fns.set_x,
+            get_x=fns.get_x,
+            get_z=fns.get_z,
+            derivatives=fns.derivatives,
+            directional=directional,
+            completed_step=self._completed_step,
             nominals=lambda: calls.nominals(nx),
         )
 
@@ -442,13 +466,12 @@ class Plant:
             update = calls.update_discrete_states()
             if update.terminate:
                 raise FMIStatusError(
-                    f"{self._label}: {calls.update_name} asked to terminate at "
-                    f"t={self._t:.9g} s", calls.update_name)
+                    f"{self._label}: {calls.update_name} asked to terminate at t={self._t:.9g} s", calls.update_name
+                )
             if not update.needed:
                 break
         else:
-            raise IntegrationError(
-                f"{self._label}: event iteration did not converge at t={self._t:.9g} s")
+            raise IntegrationError(f"{self._label}: event iteration did not converge at t={self._t:.9g} s")
         self._next_event = update.next_time
         calls.enter_continuous_time_mode()
         # the equations may have changed at the event: restart the integrator from here
@@ -563,8 +586,11 @@ class Plant:
             self._require_instance()
         if self._cs_dt is None:
             self._cs_dt = dt
-        elif dt != self._cs_dt and abs(dt - self._cs_dt) > 1e-12 * dt and not (
-                self.model_description.coSimulation.canHandleVariableCommunicationStepSize):
+        elif (
+            dt != self._cs_dt
+            and abs(dt - self._cs_dt) > 1e-12 * dt
+            and not (self.model_description.coSimulation.canHandleVariableCommunicationStepSize)
+        ):
             raise ValueError(
                 f"{self._label}: this co-simulation FMU cannot handle a variable step size; "
                 f"it was stepped with dt={self._cs_dt!r} s, now {dt!r} s"
@@ -646,7 +672,4 @@ class Plant:
     def __repr__(self) -> str:
         if not hasattr(self, "_label"):
             return "Plant(<unloaded>)"
-        return (
-            f"Plant({self._label}, FMI {self.fmi_version} {self.interface}, "
-            f"solver={self.solver}, t={self._t:g} s)"
-        )
+        return f"Plant({self._label}, FMI {self.fmi_version} {self.interface}, solver={self.solver}, t={self._t:g} s)"

@@ -35,8 +35,7 @@ def _settable(md: Any) -> list[str]:
     return [
         v.name
         for v in md.modelVariables
-        if v.causality in ("parameter", "input")
-        or (v.initial in ("exact", "approx") and v.variability != "constant")
+        if v.causality in ("parameter", "input") or (v.initial in ("exact", "approx") and v.variability != "constant")
     ]
 
 
@@ -50,8 +49,7 @@ def _fixed(var: Any) -> bool:
     )
 
 
-def validate_start_values(md: Any, parameters: Mapping[str, Any],
-                          label: str) -> tuple[StartValue, ...]:
+def validate_start_values(md: Any, parameters: Mapping[str, Any], label: str) -> tuple[StartValue, ...]:
     """Check start values by FMU variable name and convert them to the variables' types.
 
     An FMI 3 array variable takes a sequence with one value per element (nested sequences
@@ -117,8 +115,9 @@ def validate_start_values(md: Any, parameters: Mapping[str, Any],
 def _declared(var: Any) -> list:
     """The declared start values of a numeric array variable, in its type."""
     if var.type not in _REAL and var.type in ("Boolean", "String", "Binary", "Clock"):
-        raise ParameterError(f"{var.name!r} is an array of {var.type}: only numeric arrays "
-                             "can be given start values element by element")
+        raise ParameterError(
+            f"{var.name!r} is an array of {var.type}: only numeric arrays can be given start values element by element"
+        )
     try:
         values = start_values(var)
     except ValueError as exc:
@@ -130,14 +129,17 @@ def _convert_array(var: Any, value: Any) -> list:
     """All elements of an array start value, converted and checked."""
     shape = dimensions(var)
     if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
-        raise ParameterError(f"{var.name!r} is an array of dimensions "
-                             f"[{'x'.join(map(str, shape))}]: give a sequence of "
-                             f"{n_elements(var)} values or set elements as "
-                             f"{element_names(var)[0]!r}")
+        raise ParameterError(
+            f"{var.name!r} is an array of dimensions "
+            f"[{'x'.join(map(str, shape))}]: give a sequence of "
+            f"{n_elements(var)} values or set elements as "
+            f"{element_names(var)[0]!r}"
+        )
     flat = np.asarray(value, dtype=object).reshape(-1).tolist()
     if len(flat) != n_elements(var):
-        raise ParameterError(f"{var.name!r} has {n_elements(var)} elements "
-                             f"([{'x'.join(map(str, shape))}]), got {len(flat)} values")
+        raise ParameterError(
+            f"{var.name!r} has {n_elements(var)} elements ([{'x'.join(map(str, shape))}]), got {len(flat)} values"
+        )
     _declared(var)  # refuses non-numeric arrays
     return [_convert(var, x) for x in flat]
 
@@ -164,8 +166,7 @@ def _convert(var: Any, value: Any) -> Any:
         raise ParameterError(f"{name!r} is of type {t}, which cannot be set as a parameter")
     else:
         if isinstance(value, (bool, np.bool_)) or not (
-            isinstance(value, (int, np.integer))
-            or (isinstance(value, float) and value.is_integer())
+            isinstance(value, (int, np.integer)) or (isinstance(value, float) and value.is_integer())
         ):
             raise ParameterError(f"{name!r} expects an integer ({t}), got {value!r}")
         value = int(value)
@@ -177,16 +178,17 @@ def _convert(var: Any, value: Any) -> Any:
             except (TypeError, ValueError):
                 continue
             if op(value, b):
-                raise ParameterError(f"{name!r} = {value!r} is outside {_range(var)} (the FMU's "
-                                     f"declared min/max)")
+                raise ParameterError(f"{name!r} = {value!r} is outside {_range(var)} (the FMU's declared min/max)")
     return value
 
 
 def _range(var: Any) -> str:
     """``[min, max]`` of a variable as written for a reader (``-inf``/``inf`` where none)."""
+
     def fmt(limit: Any, default: str) -> str:
         try:
             return f"{float(limit):g}"
         except (TypeError, ValueError):
             return default
+
     return f"[{fmt(var.min, '-inf')}, {fmt(var.max, 'inf')}]"

@@ -183,8 +183,7 @@ def _parse_binding(path: Path, section: str, signal: str, value: Any) -> SignalB
         unknown = set(value) - {"variable", "scale", "offset"}
         if unknown:
             raise MappingFileError(
-                f"{where}: unknown key(s) {', '.join(sorted(unknown))}; "
-                "expected 'variable', 'scale', 'offset'"
+                f"{where}: unknown key(s) {', '.join(sorted(unknown))}; expected 'variable', 'scale', 'offset'"
             )
         if "variable" not in value:
             raise MappingFileError(f"{where}: missing 'variable' (the FMU variable name)")
@@ -194,7 +193,7 @@ def _parse_binding(path: Path, section: str, signal: str, value: Any) -> SignalB
     else:
         raise MappingFileError(
             f"{where}: expected a variable name string or a table "
-            f"{{ variable = \"...\", scale = 1.0, offset = 0.0 }}, got {type(value).__name__}"
+            f'{{ variable = "...", scale = 1.0, offset = 0.0 }}, got {type(value).__name__}'
         )
     if not isinstance(variable, str) or not variable:
         raise MappingFileError(f"{where}: 'variable' must be a non-empty string, got {variable!r}")
@@ -246,8 +245,7 @@ def load_mapping(path: str | Path) -> SignalMap:
     unknown = set(data) - {"fmu", "inputs", "outputs"}
     if unknown:
         raise MappingFileError(
-            f"{path}: unknown section(s) {', '.join(sorted(unknown))}; "
-            "expected [fmu], [inputs], [outputs]"
+            f"{path}: unknown section(s) {', '.join(sorted(unknown))}; expected [fmu], [inputs], [outputs]"
         )
     meta = data.get("fmu", {})
     if not isinstance(meta, Mapping) or set(meta) - {"plant", "model"}:
@@ -370,8 +368,7 @@ def resolve(signal_map: SignalMap, model_description: Any) -> dict[str, Variable
     problems: list[str] = []
     if signal_map.model is not None and signal_map.model != model_description.modelName:
         problems.append(
-            f"mapping is for model {signal_map.model!r} but the FMU's modelName is "
-            f"{model_description.modelName!r}"
+            f"mapping is for model {signal_map.model!r} but the FMU's modelName is {model_description.modelName!r}"
         )
     found: dict[str, VariableElement] = {}
     for section, bindings in (("inputs", signal_map.inputs), ("outputs", signal_map.outputs)):
@@ -393,8 +390,7 @@ def _inputs(variables: Mapping[str, Any]) -> list[str]:
     return [n for n, v in variables.items() if v.causality == "input"]
 
 
-def _resolve_binding(section: str, b: SignalBinding,
-                     variables: Mapping[str, Any]) -> VariableElement | str:
+def _resolve_binding(section: str, b: SignalBinding, variables: Mapping[str, Any]) -> VariableElement | str:
     """The element bound by ``b``, or the problem with it."""
     what = f"{section[:-1]} signal {b.signal!r}"
     hit = split_element(b.variable, variables)
@@ -405,20 +401,23 @@ def _resolve_binding(section: str, b: SignalBinding,
         return f"{what}: {hit}"
     var, index = hit
     if var.type not in _REAL_TYPES:
-        return (f"{what}: variable {b.variable!r} is of type {var.type}, expected a real "
-                "(Real/Float64/Float32)")
+        return f"{what}: variable {b.variable!r} is of type {var.type}, expected a real (Real/Float64/Float32)"
     if section == "inputs" and var.causality != "input":
         inputs = _inputs(variables)
         hint = close_matches(b.variable, inputs)
         hint_text = (
-            f" Close matches: {', '.join(hint)}." if hint
-            else f" FMU inputs: {', '.join(inputs[:10]) or 'none'}"
-            + (", ..." if len(inputs) > 10 else "") + "."
+            f" Close matches: {', '.join(hint)}."
+            if hint
+            else f" FMU inputs: {', '.join(inputs[:10]) or 'none'}" + (", ..." if len(inputs) > 10 else "") + "."
         )
-        return (f"input signal {b.signal!r}: variable {b.variable!r} has causality "
-                f"{var.causality!r}, expected 'input'.{hint_text}")
+        return (
+            f"input signal {b.signal!r}: variable {b.variable!r} has causality "
+            f"{var.causality!r}, expected 'input'.{hint_text}"
+        )
     if b.variable == var.name and n_elements(var) != 1:
         dims = "x".join(str(int(d)) for d in var.shape)
-        return (f"{what}: variable {b.variable!r} is an array of dimensions [{dims}]; map one "
-                f"element, e.g. {element_names(var)[0]!r}")
+        return (
+            f"{what}: variable {b.variable!r} is an array of dimensions [{dims}]; map one "
+            f"element, e.g. {element_names(var)[0]!r}"
+        )
     return VariableElement(var, index)

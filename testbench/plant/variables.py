@@ -65,14 +65,14 @@ def split_element(name: str, variables: Mapping[str, Any]) -> tuple[Any, int] | 
         return f"{m['base']!r} is a scalar; it has no element {name!r}"
     if len(index) != len(shape) or any(not 1 <= k <= d for k, d in zip(index, shape)):
         dims = "x".join(map(str, shape))
-        return (f"{name!r} is outside the array {m['base']!r} of dimensions [{dims}] "
-                f"(indices from 1, e.g. {element_names(var)[0]!r})")
+        return (
+            f"{name!r} is outside the array {m['base']!r} of dimensions [{dims}] "
+            f"(indices from 1, e.g. {element_names(var)[0]!r})"
+        )
     flat = 0
     for k, d in zip(index, shape):
         flat = flat * d + (k - 1)
     return var, flat
-
-
 
 
 def start_values(var: Any) -> np.ndarray:
@@ -91,6 +91,5 @@ def start_values(var: Any) -> np.ndarray:
     if values.size == 1 and n > 1:
         return np.full(n, values[0])
     if values.size != n:
-        raise ValueError(f"variable {var.name!r} declares {values.size} start values for "
-                         f"{n} elements")
+        raise ValueError(f"variable {var.name!r} declares {values.size} start values for {n} elements")
     return values

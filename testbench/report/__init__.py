@@ -9,6 +9,15 @@ from .criteria import METRICS, Check, CriteriaError, Criterion, evaluate_criteri
 from .finish import RunOutcome, finish_run
 
 __all__ = [
-    "finish_run", "RunOutcome", "load_run", "RunData", "RunDirError", "parse_criteria",
-    "evaluate_criteria", "Criterion", "Check", "CriteriaError", "METRICS",
+    "finish_run",
+    "RunOutcome",
+    "load_run",
+    "RunData",
+    "RunDirError",
+    "parse_criteria",
+    "evaluate_criteria",
+    "Criterion",
+    "Check",
+    "CriteriaError",
+    "METRICS",
 ]

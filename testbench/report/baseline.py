@@ -47,27 +47,67 @@ from .intervals import LEVEL, holm, independent_ratio_interval, paired_ratio_int
 from .statistics import check_unique
 
 __all__ = [
-    "PRESENTATION", "SELECTIONS", "VERDICTS", "CHANGE_COLUMNS", "NotComparableError",
-    "CellChange", "BaselineComparison", "config_differences", "plant_differences",
-    "compare_runs", "DEFAULT_TOLERANCE",
+    "PRESENTATION",
+    "SELECTIONS",
+    "VERDICTS",
+    "CHANGE_COLUMNS",
+    "NotComparableError",
+    "CellChange",
+    "BaselineComparison",
+    "config_differences",
+    "plant_differences",
+    "compare_runs",
+    "DEFAULT_TOLERANCE",
 ]
 
 #: configuration keys that change how a run is presented, not what it computes
-PRESENTATION = ("campaign.name", "campaign.description", "campaign.compare", "criteria",
-                "campaign.scenario_dirs", "plants.*.fmu", "plants.*.signals",
-                "estimator_fmus.*.fmu", "estimators.*.path",
-                "campaign.traces", "campaign.trace_precision")  # what a run keeps, not computes
+PRESENTATION = (
+    "campaign.name",
+    "campaign.description",
+    "campaign.compare",
+    "criteria",
+    "campaign.scenario_dirs",
+    "plants.*.fmu",
+    "plants.*.signals",
+    "estimator_fmus.*.fmu",
+    "estimators.*.path",
+    "campaign.traces",
+    "campaign.trace_precision",
+)  # what a run keeps, not computes
 #: configuration keys that select cells; compared cell by cell (a missing cell is named)
-SELECTIONS = ("campaign.methods", "campaign.manoeuvres", "campaign.cases", "campaign.variants",
-              "campaign.repeats", "campaign.seed")
+SELECTIONS = (
+    "campaign.methods",
+    "campaign.manoeuvres",
+    "campaign.cases",
+    "campaign.variants",
+    "campaign.repeats",
+    "campaign.seed",
+)
 #: verdicts in the order the comparison page shows them
 VERDICTS = ("worse", "better", "unchanged", "not comparable")
 #: default relative tolerance (1 %)
 DEFAULT_TOLERANCE = 0.01
 #: columns of compare.csv
-CHANGE_COLUMNS = ("manoeuvre", "case", "variant", "method", "metric", "unit", "mode",
-                  "n_baseline", "n_run", "baseline", "run", "change", "ci_low", "ci_high",
-                  "p_value", "tolerance", "verdict", "note")
+CHANGE_COLUMNS = (
+    "manoeuvre",
+    "case",
+    "variant",
+    "method",
+    "metric",
+    "unit",
+    "mode",
+    "n_baseline",
+    "n_run",
+    "baseline",
+    "run",
+    "change",
+    "ci_low",
+    "ci_high",
+    "p_value",
+    "tolerance",
+    "verdict",
+    "note",
+)
 
 
 class NotComparableError(ValueError):
@@ -182,12 +222,29 @@ class BaselineComparison:
 
     def table(self) -> pd.DataFrame:
         """The changes as a table with :data:`CHANGE_COLUMNS` (compare.csv)."""
-        rows = [dict(manoeuvre=c.manoeuvre, case=c.case, variant=c.variant, method=c.method,
-                     metric=c.metric, unit=c.unit, mode=c.mode, n_baseline=c.n_baseline,
-                     n_run=c.n_run, baseline=c.baseline, run=c.run, change=c.change,
-                     ci_low=c.ci_low, ci_high=c.ci_high, p_value=c.p_value,
-                     tolerance=self.tolerance,
-                     verdict=c.verdict, note=c.note) for c in self.changes]
+        rows = [
+            dict(
+                manoeuvre=c.manoeuvre,
+                case=c.case,
+                variant=c.variant,
+                method=c.method,
+                metric=c.metric,
+                unit=c.unit,
+                mode=c.mode,
+                n_baseline=c.n_baseline,
+                n_run=c.n_run,
+                baseline=c.baseline,
+                run=c.run,
+                change=c.change,
+                ci_low=c.ci_low,
+                ci_high=c.ci_high,
+                p_value=c.p_value,
+                tolerance=self.tolerance,
+                verdict=c.verdict,
+                note=c.note,
+            )
+            for c in self.changes
+        ]
         return pd.DataFrame(rows, columns=list(CHANGE_COLUMNS))
 
 
@@ -214,8 +271,9 @@ def _short(value: Any, width: int = 80) -> str:
     return text if len(text) <= width else text[: width - 3] + "..."
 
 
-def config_differences(baseline: dict[str, Any], run: dict[str, Any],
-                       ignore: Iterable[str] = ()) -> list[tuple[str, str]]:
+def config_differences(
+    baseline: dict[str, Any], run: dict[str, Any], ignore: Iterable[str] = ()
+) -> list[tuple[str, str]]:
     """Keys of two resolved configurations that differ, apart from :data:`PRESENTATION`,
     :data:`SELECTIONS` and ``ignore`` (dotted keys or prefixes, ``*`` for one part).
 
@@ -257,8 +315,7 @@ def plant_differences(baseline: dict[str, Any], run: dict[str, Any]) -> list[str
         side = "baseline" if fb is None else "run"
         if fb is None and fr is None:
             side = "baseline and the run"
-        return [f"metadata.json of the {side} records no plant FMUs (key 'fmus'): cannot tell "
-                "whether the plants match"]
+        return [f"metadata.json of the {side} records no plant FMUs (key 'fmus'): cannot tell whether the plants match"]
     out = []
     for plant in sorted(set(fb) & set(fr)):
         b, r = fb[plant] or {}, fr[plant] or {}
@@ -266,19 +323,18 @@ def plant_differences(baseline: dict[str, Any], run: dict[str, Any]) -> list[str
             hb, hr = b.get(key), r.get(key)
             if hb and hr:
                 if hb != hr:
-                    out.append(f"plant {plant}: {what} {hb[:12]}... in the baseline, "
-                               f"{hr[:12]}... in the run")
+                    out.append(f"plant {plant}: {what} {hb[:12]}... in the baseline, {hr[:12]}... in the run")
                 break
         else:
             side = "run" if b.get("modelica_sha256") or b.get("fmu_sha256") else "baseline"
-            out.append(f"plant {plant}: no FMU hash recorded in the {side}: cannot tell "
-                       "whether the plants match")
+            out.append(f"plant {plant}: no FMU hash recorded in the {side}: cannot tell whether the plants match")
     return out
 
 
 def _seed_differences(baseline: RunData, run: RunData) -> list[str]:
     """Seeds (campaign and common cells) that differ; empty when repeat r of both runs saw the
     same samples."""
+
     def seeds(r: RunData) -> dict[str, Any]:
         s = r.metadata.get("seeds")
         out = dict(s) if isinstance(s, dict) else {}
@@ -298,8 +354,9 @@ def _seed_differences(baseline: RunData, run: RunData) -> list[str]:
 
 
 # ----------------------------------------------------------------------------- changes
-def _values(metrics: pd.DataFrame, metrics_used: Sequence[str] | None
-            ) -> dict[tuple[str, str, str, str, str], pd.Series]:
+def _values(
+    metrics: pd.DataFrame, metrics_used: Sequence[str] | None
+) -> dict[tuple[str, str, str, str, str], pd.Series]:
     """(manoeuvre, case, variant, method, metric) -> wheel-mean values indexed by repeat."""
     m = with_axes(metrics)
     check_unique(m)
@@ -320,8 +377,9 @@ def _failed_cells(run: RunData) -> dict[tuple[str, str, str], str]:
     out = {}
     for c in run.cells:
         if c.state != "done":
-            out.setdefault((c.manoeuvre, c.case, c.variant),
-                           f"cell {c.cell_id} {c.state}: {c.error or 'no error recorded'}")
+            out.setdefault(
+                (c.manoeuvre, c.case, c.variant), f"cell {c.cell_id} {c.state}: {c.error or 'no error recorded'}"
+            )
     return out
 
 
@@ -340,28 +398,56 @@ def _verdict(change: float, low: float, high: float, tolerance: float) -> str:
     return "unchanged"
 
 
-def _one(key: tuple[str, str, str, str, str], unit: str, b: pd.Series, r: pd.Series,
-         mode: str, tolerance: float, level: float) -> CellChange:
+def _one(
+    key: tuple[str, str, str, str, str],
+    unit: str,
+    b: pd.Series,
+    r: pd.Series,
+    mode: str,
+    tolerance: float,
+    level: float,
+) -> CellChange:
     man, case, variant, method, metric = key
     nan = math.nan
     notes: list[str] = []
-    if mode in ("paired", "tolerance"):      # the same seeds: repeat r against repeat r
+    if mode in ("paired", "tolerance"):  # the same seeds: repeat r against repeat r
         common = sorted(set(b.index) & set(r.index))
         lost = sorted(set(b.index) ^ set(r.index))
         if lost:
-            notes.append(f"repeat(s) {', '.join(map(str, lost))} on one side only: left out "
-                         "of the paired comparison")
+            notes.append(f"repeat(s) {', '.join(map(str, lost))} on one side only: left out of the paired comparison")
         b, r = b.loc[common], r.loc[common]
     vb, vr = b.to_numpy(dtype=float), r.to_numpy(dtype=float)
 
-    def out(verdict: str, change: float = nan, low: float = nan, high: float = nan,
-            used_mode: str = mode, p_value: float = nan) -> CellChange:
+    def out(
+        verdict: str,
+        change: float = nan,
+        low: float = nan,
+        high: float = nan,
+        used_mode: str = mode,
+        p_value: float = nan,
+    ) -> CellChange:
         with np.errstate(invalid="ignore", over="ignore"):
             mb = float(np.mean(vb)) if vb.size else nan
             mr = float(np.mean(vr)) if vr.size else nan
-        return CellChange(man, case, variant, method, metric, unit, used_mode, int(vb.size),
-                          int(vr.size), mb, mr, change, low, high, verdict, "; ".join(notes),
-                          p_value)
+        return CellChange(
+            man,
+            case,
+            variant,
+            method,
+            metric,
+            unit,
+            used_mode,
+            int(vb.size),
+            int(vr.size),
+            mb,
+            mr,
+            change,
+            low,
+            high,
+            verdict,
+            "; ".join(notes),
+            p_value,
+        )
 
     if vb.size == 0 or vr.size == 0:
         notes.append("no common repeat")
@@ -384,8 +470,7 @@ def _one(key: tuple[str, str, str, str, str], unit: str, b: pd.Series, r: pd.Ser
             return out("unchanged", 0.0, used_mode="tolerance")
         if mb <= 0:
             notes.append(f"baseline value {mb:g}: no relative change")
-            return out("worse" if mr > mb else "better", math.inf if mr > mb else -math.inf,
-                       used_mode="tolerance")
+            return out("worse" if mr > mb else "better", math.inf if mr > mb else -math.inf, used_mode="tolerance")
         change = mr / mb - 1.0
         notes.append("a value <= 0: compared by the means, no interval")
         return out(_verdict(change, nan, nan, tolerance), change, used_mode="tolerance")
@@ -404,9 +489,15 @@ def _one(key: tuple[str, str, str, str, str], unit: str, b: pd.Series, r: pd.Ser
     return out(_verdict(change, low, high, tolerance), change, low, high, p_value=iv.p_value)
 
 
-def compare_runs(baseline: RunData, run: RunData, *, tolerance: float = DEFAULT_TOLERANCE,
-                 ignore: Iterable[str] = (), metrics: Sequence[str] | None = None,
-                 level: float = LEVEL) -> BaselineComparison:
+def compare_runs(
+    baseline: RunData,
+    run: RunData,
+    *,
+    tolerance: float = DEFAULT_TOLERANCE,
+    ignore: Iterable[str] = (),
+    metrics: Sequence[str] | None = None,
+    level: float = LEVEL,
+) -> BaselineComparison:
     """Compare a run with a baseline run, cell by cell.
 
     Parameters
@@ -436,8 +527,7 @@ def compare_runs(baseline: RunData, run: RunData, *, tolerance: float = DEFAULT_
         A negative or non-finite tolerance.
     """
     if not (isinstance(tolerance, (int, float)) and math.isfinite(tolerance) and tolerance >= 0):
-        raise ValueError(f"tolerance must be a finite relative change >= 0 (0.01 = 1 %); "
-                         f"got {tolerance!r}")
+        raise ValueError(f"tolerance must be a finite relative change >= 0 (0.01 = 1 %); got {tolerance!r}")
     ignore = list(ignore)
     vb, vr = _values(baseline.metrics, metrics), _values(run.metrics, metrics)
     mode, seeds = _comparison_mode(baseline, run, vb, vr, ignore)
@@ -452,8 +542,11 @@ def compare_runs(baseline: RunData, run: RunData, *, tolerance: float = DEFAULT_
             change = _one(key, unit, vb[key], vr[key], mode, tolerance, level)
             cell = key[:3]
             if cell in failed_run and cell not in failed_base:
-                change = replace(change, verdict="worse", note="; ".join(
-                    filter(None, [f"failed in the run: {failed_run[cell]}", change.note])))
+                change = replace(
+                    change,
+                    verdict="worse",
+                    note="; ".join(filter(None, [f"failed in the run: {failed_run[cell]}", change.note])),
+                )
             changes.append(change)
         elif key in vb:
             changes.append(_only_in_baseline(key, unit, vb[key], failed_run, methods_run))
@@ -463,8 +556,7 @@ def compare_runs(baseline: RunData, run: RunData, *, tolerance: float = DEFAULT_
     return BaselineComparison(baseline.path, run.path, mode, float(tolerance), changes, notes)
 
 
-def _comparison_mode(baseline: RunData, run: RunData, vb: dict, vr: dict,
-                     ignore: list[str]) -> tuple[str, list[str]]:
+def _comparison_mode(baseline: RunData, run: RunData, vb: dict, vr: dict, ignore: list[str]) -> tuple[str, list[str]]:
     """How the runs are compared ("paired", "tolerance" or "unpaired") and the seed
     differences; raises NotComparableError naming every reason the runs are not comparable."""
     config = config_differences(baseline.config, run.config, ignore)
@@ -480,26 +572,28 @@ def _comparison_mode(baseline: RunData, run: RunData, vb: dict, vr: dict,
     else:
         mode = ""
         problems += seeds
-        problems.append("a run with one repeat is compared on the same samples only: give both "
-                        "runs the same seeds, or at least two repeats each ([campaign] repeats)")
+        problems.append(
+            "a run with one repeat is compared on the same samples only: give both "
+            "runs the same seeds, or at least two repeats each ([campaign] repeats)"
+        )
     if problems:
         raise NotComparableError(problems, [key for key, _ in config])
     return mode, seeds
 
 
-def _comparison_notes(baseline: RunData, run: RunData, ignore: list[str], mode: str,
-                      seeds: list[str]) -> list[str]:
+def _comparison_notes(baseline: RunData, run: RunData, ignore: list[str], mode: str, seeds: list[str]) -> list[str]:
     """The notes of a comparison: ignored keys, different seeds, different campaign axes."""
     notes = [f"configuration key {k!r} ignored on request" for k in ignore]
     if mode == "unpaired":
-        notes.append("different seeds (" + "; ".join(seeds) + "): the repeats are compared "
-                     "as independent samples")
+        notes.append("different seeds (" + "; ".join(seeds) + "): the repeats are compared as independent samples")
     for key in ("methods", "manoeuvres", "cases", "variants", "repeats"):
         cb = baseline.config.get("campaign", {}).get(key)
         cr = run.config.get("campaign", {}).get(key)
         if cb != cr:
-            notes.append(f"[campaign].{key}: {_short(cb)} in the baseline, {_short(cr)} in the "
-                         "run (compared where both have the cell)")
+            notes.append(
+                f"[campaign].{key}: {_short(cb)} in the baseline, {_short(cr)} in the "
+                "run (compared where both have the cell)"
+            )
     return notes
 
 
@@ -507,8 +601,7 @@ def _side_mean(side: pd.Series) -> float:
     return float(np.mean(side.to_numpy(dtype=float))) if len(side) else math.nan
 
 
-def _only_in_baseline(key: tuple, unit: str, side: pd.Series, failed_run: dict,
-                      methods_run: set) -> CellChange:
+def _only_in_baseline(key: tuple, unit: str, side: pd.Series, failed_run: dict, methods_run: set) -> CellChange:
     """A value the baseline has and the run has not: worse if the run's cell failed."""
     man, case, variant, method, metric = key
     cell = (man, case, variant)
@@ -519,12 +612,12 @@ def _only_in_baseline(key: tuple, unit: str, side: pd.Series, failed_run: dict,
     else:
         verdict, note = "not comparable", "no value in the run's metrics table"
     nan = math.nan
-    return CellChange(man, case, variant, method, metric, unit, "", len(side), 0,
-                      _side_mean(side), nan, nan, nan, nan, verdict, note)
+    return CellChange(
+        man, case, variant, method, metric, unit, "", len(side), 0, _side_mean(side), nan, nan, nan, nan, verdict, note
+    )
 
 
-def _only_in_run(key: tuple, unit: str, side: pd.Series, failed_base: dict,
-                 methods_base: set) -> CellChange:
+def _only_in_run(key: tuple, unit: str, side: pd.Series, failed_base: dict, methods_base: set) -> CellChange:
     """A value the run has and the baseline has not: not comparable, and why."""
     man, case, variant, method, metric = key
     cell = (man, case, variant)
@@ -535,8 +628,24 @@ def _only_in_run(key: tuple, unit: str, side: pd.Series, failed_base: dict,
     else:
         note = "no value in the baseline's metrics table"
     nan = math.nan
-    return CellChange(man, case, variant, method, metric, unit, "", 0, len(side), nan,
-                      _side_mean(side), nan, nan, nan, "not comparable", note)
+    return CellChange(
+        man,
+        case,
+        variant,
+        method,
+        metric,
+        unit,
+        "",
+        0,
+        len(side),
+        nan,
+        _side_mean(side),
+        nan,
+        nan,
+        nan,
+        "not comparable",
+        note,
+    )
 
 
 def _family_correction(changes: list[CellChange], level: float) -> list[CellChange]:
@@ -544,15 +653,18 @@ def _family_correction(changes: list[CellChange], level: float) -> list[CellChan
     "worse" or "better" from an interval whose test does not survive it becomes "unchanged",
     with a note. A value with the same ratio 1 in every repeat (the interval [0, 0]: identical
     in both runs) is no test: nothing about it changed."""
-    tested = [i for i, c in enumerate(changes) if not math.isnan(c.p_value)
-              and not (c.ci_low == 0.0 and c.ci_high == 0.0)]
+    tested = [
+        i for i, c in enumerate(changes) if not math.isnan(c.p_value) and not (c.ci_low == 0.0 and c.ci_high == 0.0)
+    ]
     rejected = holm([changes[i].p_value for i in tested], 1.0 - level)
     out = list(changes)
     for i, ok in zip(tested, rejected):
         c = out[i]
         if c.verdict in ("worse", "better") and not ok and not c.note.startswith("failed in"):
-            note = (f"the 95 % interval excludes 0, but the change is not beyond noise once "
-                    f"corrected for the {len(tested)} values that differ between the runs "
-                    f"(Holm, family-wise {1 - level:.0%}; p = {c.p_value:.2g})")
+            note = (
+                f"the 95 % interval excludes 0, but the change is not beyond noise once "
+                f"corrected for the {len(tested)} values that differ between the runs "
+                f"(Holm, family-wise {1 - level:.0%}; p = {c.p_value:.2g})"
+            )
             out[i] = replace(c, verdict="unchanged", note="; ".join(filter(None, [c.note, note])))
     return out

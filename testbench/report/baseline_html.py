@@ -33,12 +33,12 @@ ul.notes{margin:4px 0 10px;padding-left:20px}
 
 _MODES = {
     "paired": "paired by repeat (the same seeds: repeat r of both runs saw the same samples, "
-              "noise and excitation); change = geometric mean of the per-repeat ratios "
-              "run / baseline, minus 1, with its 95 % Student t interval on the log scale",
+    "noise and excitation); change = geometric mean of the per-repeat ratios "
+    "run / baseline, minus 1, with its 95 % Student t interval on the log scale",
     "unpaired": "unpaired (different seeds): change = ratio of the geometric means over the "
-                "repeats, minus 1, with Welch's 95 % interval on the log scale",
+    "repeats, minus 1, with Welch's 95 % interval on the log scale",
     "tolerance": "one repeat on the same samples (the same seeds): the relative change "
-                 "run / baseline - 1 against the tolerance, without an interval",
+    "run / baseline - 1 against the tolerance, without an interval",
 }
 
 
@@ -62,10 +62,12 @@ def _cell_text(c: CellChange) -> str:
 
 
 def _table(changes: Sequence[CellChange], table_id: str) -> str:
-    head = ("<tr><th>verdict</th><th>method</th><th>manoeuvre</th><th>case</th><th>variant</th>"
-            "<th>metric</th><th>baseline</th><th>run</th><th>unit</th><th>change</th>"
-            "<th>95 % interval</th><th>mode</th><th>repeats (baseline/run)</th><th>note</th>"
-            "</tr>")
+    head = (
+        "<tr><th>verdict</th><th>method</th><th>manoeuvre</th><th>case</th><th>variant</th>"
+        "<th>metric</th><th>baseline</th><th>run</th><th>unit</th><th>change</th>"
+        "<th>95 % interval</th><th>mode</th><th>repeats (baseline/run)</th><th>note</th>"
+        "</tr>"
+    )
     rows = []
     for c in changes:
         cls = c.verdict.replace(" ", "")
@@ -80,65 +82,85 @@ def _table(changes: Sequence[CellChange], table_id: str) -> str:
             f"<td>{unit_html(c.unit)}</td>"
             f'<td class="num change {cls}">{_pct(c.change)}</td>'
             f'<td class="num">{_interval(c)}</td><td>{esc(c.mode or chr(0x2013))}</td>'
-            f'<td class="num">{c.n_baseline}/{c.n_run}</td><td>{esc(c.note)}</td></tr>')
-    return (f'<table class="changes detail" id="{esc(table_id)}"><thead>{head}</thead>'
-            f'<tbody>{"".join(rows)}</tbody></table>')
+            f'<td class="num">{c.n_baseline}/{c.n_run}</td><td>{esc(c.note)}</td></tr>'
+        )
+    return (
+        f'<table class="changes detail" id="{esc(table_id)}"><thead>{head}</thead>'
+        f"<tbody>{''.join(rows)}</tbody></table>"
+    )
 
 
 def _find_cell(run: RunData, man: str, case: str, variant: str) -> CellStatus | None:
     """The done cell of (manoeuvre, case, variant) with the lowest repeat."""
-    found = [(c.repeat, c.cell_id, c) for c in run.cells
-             if (c.manoeuvre, c.case, c.variant) == (man, case, variant)
-             and c.state == "done"]
+    found = [
+        (c.repeat, c.cell_id, c)
+        for c in run.cells
+        if (c.manoeuvre, c.case, c.variant) == (man, case, variant) and c.state == "done"
+    ]
     return min(found)[2] if found else None
 
 
 def _figures(comp: BaselineComparison, base: RunData, run: RunData, c: CellChange) -> str:
     """Trace overlay of one method in one cell: true Fx, the baseline's and the run's
     estimate, per wheel, inside a collapsed <details>."""
-    summary = (f"traces: {esc(method_label(c.method))} on {esc(_cell_text(c))}, baseline and "
-               "this run overlaid")
-    cb, cr = _find_cell(base, c.manoeuvre, c.case, c.variant), \
-        _find_cell(run, c.manoeuvre, c.case, c.variant)
+    summary = f"traces: {esc(method_label(c.method))} on {esc(_cell_text(c))}, baseline and this run overlaid"
+    cb, cr = _find_cell(base, c.manoeuvre, c.case, c.variant), _find_cell(run, c.manoeuvre, c.case, c.variant)
     if cb is None or cr is None:
         why = "the baseline" if cb is None else "the run"
-        return (f'<details class="traces"><summary>{summary}</summary><p class="note">No '
-                f"finished cell in {why}: no traces.</p></details>")
+        return (
+            f'<details class="traces"><summary>{summary}</summary><p class="note">No '
+            f"finished cell in {why}: no traces.</p></details>"
+        )
     tb, tr = base.load_traces(cb.cell_id), run.load_traces(cr.cell_id)
     if tb is None or tr is None:
-        return (f'<details class="traces"><summary>{summary}</summary><p class="note">'
-                "No traces.parquet.</p></details>")
+        return f'<details class="traces"><summary>{summary}</summary><p class="note">No traces.parquet.</p></details>'
     wheels, _ = trace_layout(list(tb.columns))
     col = f"fx_{c.method}_"
     wheels = [w for w in wheels if col + w in tb.columns and col + w in tr.columns]
     t = tb["t"].to_numpy(dtype=float)
     t_run = tr["t"].to_numpy(dtype=float)
     if not wheels or t.shape != t_run.shape or not np.allclose(t, t_run, rtol=0, atol=1e-9):
-        why = ("the traces of the two runs have different sample times" if wheels else
-               f"no column {col}<wheel> in both runs' traces")
-        return (f'<details class="traces"><summary>{summary}</summary><p class="note">Not '
-                f"overlaid: {esc(why)}.</p></details>")
+        why = (
+            "the traces of the two runs have different sample times"
+            if wheels
+            else f"no column {col}<wheel> in both runs' traces"
+        )
+        return (
+            f'<details class="traces"><summary>{summary}</summary><p class="note">Not '
+            f"overlaid: {esc(why)}.</p></details>"
+        )
     true = tb[[f"fx_true_{w}" for w in wheels]].to_numpy(dtype=float)
     window = zoom_window(t, true, cb.extra.get("zoom_window") or cb.extra.get("events"))
     label = method_label(c.method)
-    styles = {"run": (f"{label} (this run)", colour_for(c.method, 0), None),
-              "baseline": (f"{label} (baseline)", "#757575", "5 3")}
+    styles = {
+        "run": (f"{label} (this run)", colour_for(c.method, 0), None),
+        "baseline": (f"{label} (baseline)", "#757575", "5 3"),
+    }
     figs = []
     for w in wheels:
         ident = f"cmp-{slug(cb.cell_id)}-{slug(c.method)}-{w}"
-        est = {"run": tr[col + w].to_numpy(dtype=float),
-               "baseline": tb[col + w].to_numpy(dtype=float)}
-        svg = trace_svg(t, tb[f"fx_true_{w}"].to_numpy(dtype=float), est, styles, w, ident,
-                        f"Fx {c.method} {c.manoeuvre} {c.case} wheel {w}: baseline and run",
-                        window)
-        figs.append(f'<figure id="{esc(ident)}">{svg}<figcaption>{esc(cb.cell_id)} (baseline) '
-                    f"and {esc(cr.cell_id)} (run), wheel {w}; zoom {window.t0:.3g}\u2013"
-                    f"{window.t1:.3g} s ({esc(window.source)}).</figcaption></figure>")
+        est = {"run": tr[col + w].to_numpy(dtype=float), "baseline": tb[col + w].to_numpy(dtype=float)}
+        svg = trace_svg(
+            t,
+            tb[f"fx_true_{w}"].to_numpy(dtype=float),
+            est,
+            styles,
+            w,
+            ident,
+            f"Fx {c.method} {c.manoeuvre} {c.case} wheel {w}: baseline and run",
+            window,
+        )
+        figs.append(
+            f'<figure id="{esc(ident)}">{svg}<figcaption>{esc(cb.cell_id)} (baseline) '
+            f"and {esc(cr.cell_id)} (run), wheel {w}; zoom {window.t0:.3g}\u2013"
+            f"{window.t1:.3g} s ({esc(window.source)}).</figcaption></figure>"
+        )
     return f'<details class="traces"><summary>{summary}</summary>{"".join(figs)}</details>'
 
 
-def _section(comp: BaselineComparison, base: RunData, run: RunData, verdict: str,
-             title: str, section_id: str, budget: list[int]) -> str:
+def _section(
+    comp: BaselineComparison, base: RunData, run: RunData, verdict: str, title: str, section_id: str, budget: list[int]
+) -> str:
     changes = [c for c in comp.changes if c.verdict == verdict]
     if verdict == "worse":
         changes.sort(key=lambda c: -c.change if not math.isnan(c.change) else -math.inf)
@@ -151,12 +173,13 @@ def _section(comp: BaselineComparison, base: RunData, run: RunData, verdict: str
     out.append(_table(changes, f"{section_id}-table"))
     cells = list(dict.fromkeys((c.manoeuvre, c.case, c.variant, c.method) for c in changes))
     for man, case, variant, method in cells:
-        first = next(c for c in changes if (c.manoeuvre, c.case, c.variant, c.method)
-                     == (man, case, variant, method))
+        first = next(c for c in changes if (c.manoeuvre, c.case, c.variant, c.method) == (man, case, variant, method))
         if budget[0] <= 0:
-            out.append(f'<p class="note">Traces of {esc(method_label(method))} on '
-                       f"{esc(_cell_text(first))} left out (at most {MAX_FIGURE_CELLS} cells "
-                       "get figures).</p>")
+            out.append(
+                f'<p class="note">Traces of {esc(method_label(method))} on '
+                f"{esc(_cell_text(first))} left out (at most {MAX_FIGURE_CELLS} cells "
+                "get figures).</p>"
+            )
             continue
         budget[0] -= 1
         out.append(_figures(comp, base, run, first))
@@ -184,6 +207,7 @@ def render_comparison(comp: BaselineComparison, base: RunData, run: RunData) -> 
     str
         HTML text; identical for identical inputs.
     """
+
     def who(r: RunData) -> str:
         return r.name + (f" (commit {r.git_commit[:12]})" if r.git_commit else "")
 
@@ -193,15 +217,17 @@ def render_comparison(comp: BaselineComparison, base: RunData, run: RunData) -> 
     nc = [c for c in comp.changes if c.verdict == "not comparable"]
     same = [c for c in comp.changes if c.verdict == "unchanged"]
     notes = "".join(f"<li>{esc(n)}</li>" for n in comp.notes)
-    how = (f"<p>Compared: every metric of every method in every cell (mean over the wheels), "
-           f"{esc(_MODES.get(comp.mode, comp.mode))}. Tolerance: a relative change of "
-           f"{100 * comp.tolerance:g} %. <strong>worse</strong>: the change exceeds the "
-           "tolerance and, where there is an interval, the whole interval lies above 0 (beyond "
-           "the noise of the repeats); a value that diverged or a cell that failed in the run "
-           "is worse too. <strong>better</strong>: the mirror image. <strong>unchanged</strong>: "
-           "no change beyond noise and tolerance. <strong>not comparable</strong>: the cell or "
-           "method is missing on one side (named in the note). Lower is better for every metric"
-           " (they are error measures).</p>")
+    how = (
+        f"<p>Compared: every metric of every method in every cell (mean over the wheels), "
+        f"{esc(_MODES.get(comp.mode, comp.mode))}. Tolerance: a relative change of "
+        f"{100 * comp.tolerance:g} %. <strong>worse</strong>: the change exceeds the "
+        "tolerance and, where there is an interval, the whole interval lies above 0 (beyond "
+        "the noise of the repeats); a value that diverged or a cell that failed in the run "
+        "is worse too. <strong>better</strong>: the mirror image. <strong>unchanged</strong>: "
+        "no change beyond noise and tolerance. <strong>not comparable</strong>: the cell or "
+        "method is missing on one side (named in the note). Lower is better for every metric"
+        " (they are error measures).</p>"
+    )
     return (
         "<!DOCTYPE html>\n"
         '<html lang="en"><head><meta charset="utf-8">'
@@ -221,12 +247,15 @@ def render_comparison(comp: BaselineComparison, base: RunData, run: RunData) -> 
         + (_table(nc, "not-comparable-table") if nc else '<p class="note">None.</p>')
         + "</section>"
         f'<section id="unchanged"><h2>Unchanged ({len(same)})</h2>'
-        + (f"<details><summary>all {len(same)} unchanged values</summary>"
-           f'{_table(same, "unchanged-table")}</details>' if same else
-           '<p class="note">None.</p>')
+        + (
+            f"<details><summary>all {len(same)} unchanged values</summary>{_table(same, 'unchanged-table')}</details>"
+            if same
+            else '<p class="note">None.</p>'
+        )
         + "</section>"
         f'<section id="method"><h2>How the runs were compared</h2>{how}'
         + (f'<ul class="notes" id="notes">{notes}</ul>' if notes else "")
         + f"<p>Baseline: <code>{esc(str(comp.baseline))}</code><br>Run: "
         f"<code>{esc(str(comp.run))}</code></p></section></main>\n"
-        f"<footer>Generated by fxbench {esc(__version__)}.</footer></body></html>\n")
+        f"<footer>Generated by fxbench {esc(__version__)}.</footer></body></html>\n"
+    )

@@ -64,8 +64,7 @@ _DESCRIPTIONS = {
 METRICS: dict[str, tuple[str, str]] = {m: (d, METRIC_UNITS[m]) for m, d in _DESCRIPTIONS.items()}
 
 _SELECTORS = ("method", "manoeuvre", "case", "wheel", "variant")
-_KEYS = {"name", "description", "metric", *_SELECTORS, "max", "min", "better_than", "factor",
-         "statistic"}
+_KEYS = {"name", "description", "metric", *_SELECTORS, "max", "min", "better_than", "factor", "statistic"}
 #: what a criterion judges: the mean over the repeats or the upper end of its interval
 STATISTICS = ("mean", "ci_high")
 
@@ -177,18 +176,25 @@ class Check:
     def test_name(self) -> str:
         """Unique, readable test name: criterion name plus the selected combination."""
         variant = "" if self.variant == NOMINAL else f"{self.variant}/"
-        return (f"{self.criterion.name} [{self.method} {self.manoeuvre}/{self.case}/{variant}"
-                f"{self.wheel}]")
+        return f"{self.criterion.name} [{self.method} {self.manoeuvre}/{self.case}/{variant}{self.wheel}]"
 
     def to_json(self) -> dict[str, Any]:
         """The check as a JSON-able dict."""
         return {
-            "name": self.test_name, "criterion": self.criterion.index, "method": self.method,
-            "manoeuvre": self.manoeuvre, "case": self.case, "variant": self.variant,
-            "wheel": self.wheel, "statistic": self.criterion.statistic,
-            "metric": self.criterion.metric, "value": _json_float(self.value),
-            "other_value": _json_float(self.other_value), "unit": self.unit,
-            "status": self.status, "message": self.message,
+            "name": self.test_name,
+            "criterion": self.criterion.index,
+            "method": self.method,
+            "manoeuvre": self.manoeuvre,
+            "case": self.case,
+            "variant": self.variant,
+            "wheel": self.wheel,
+            "statistic": self.criterion.statistic,
+            "metric": self.criterion.metric,
+            "value": _json_float(self.value),
+            "other_value": _json_float(self.other_value),
+            "unit": self.unit,
+            "status": self.status,
+            "message": self.message,
         }
 
 
@@ -203,8 +209,7 @@ def _names(raw: Any, key: str, where: str, problems: list[str]) -> tuple[str, ..
         return (raw,)
     if isinstance(raw, list) and raw and all(isinstance(v, str) and v for v in raw):
         return tuple(raw)
-    problems.append(f"{where}: '{key}' must be a non-empty string, a list of strings or \"*\"; "
-                    f"got {raw!r}")
+    problems.append(f"{where}: '{key}' must be a non-empty string, a list of strings or \"*\"; got {raw!r}")
     return ("*",)
 
 
@@ -240,8 +245,7 @@ def parse_criteria(raw: Any, source: str = "config.toml") -> list[Criterion]:
     if raw is None:
         return []
     if not isinstance(raw, list) or not all(isinstance(t, dict) for t in raw):
-        raise CriteriaError(f"{source}: 'criteria' must be an array of tables ([[criteria]]); "
-                            f"got {type(raw).__name__}")
+        raise CriteriaError(f"{source}: 'criteria' must be an array of tables ([[criteria]]); got {type(raw).__name__}")
     problems: list[str] = []
     out: list[Criterion] = []
     for i, table in enumerate(raw):
@@ -262,18 +266,15 @@ def parse_criteria(raw: Any, source: str = "config.toml") -> list[Criterion]:
         variant = _names(table.get("variant", "*"), "variant", where, problems)
         statistic = table.get("statistic", "mean")
         if statistic not in STATISTICS:
-            problems.append(f"{where}: 'statistic' must be one of {list(STATISTICS)}; got "
-                            f"{statistic!r}")
+            problems.append(f"{where}: 'statistic' must be one of {list(STATISTICS)}; got {statistic!r}")
             statistic = "mean"
         bad_wheels = [w for w in wheel if w not in (*WHEELS, "mean", "*")]
         if bad_wheels:
-            problems.append(f"{where}: 'wheel' must be one of {[*WHEELS, 'mean', '*']}; "
-                            f"got {bad_wheels}")
+            problems.append(f"{where}: 'wheel' must be one of {[*WHEELS, 'mean', '*']}; got {bad_wheels}")
         vmax = _number(table.get("max"), "max", where, problems)
         vmin = _number(table.get("min"), "min", where, problems)
         if vmax is not None and vmin is not None and vmin > vmax:
-            problems.append(f"{where}: 'min' ({vmin:g}) is larger than 'max' ({vmax:g}); "
-                            "no value can pass")
+            problems.append(f"{where}: 'min' ({vmin:g}) is larger than 'max' ({vmax:g}); no value can pass")
         better = table.get("better_than")
         if better is not None and (not isinstance(better, str) or not better):
             problems.append(f"{where}: 'better_than' must be a method id string; got {better!r}")
@@ -285,8 +286,12 @@ def parse_criteria(raw: Any, source: str = "config.toml") -> list[Criterion]:
             problems.append(f"{where}: 'factor' must be > 0; got {factor!r}")
         if "factor" in table and "better_than" not in table:
             problems.append(f"{where}: 'factor' is only meaningful with 'better_than'")
-        if vmax is None and vmin is None and better is None and not any(
-                k in table for k in ("max", "min", "better_than")):
+        if (
+            vmax is None
+            and vmin is None
+            and better is None
+            and not any(k in table for k in ("max", "min", "better_than"))
+        ):
             problems.append(f"{where}: give at least one of 'max', 'min', 'better_than'")
         name = table.get("name")
         if name is not None and (not isinstance(name, str) or not name.strip()):
@@ -297,8 +302,7 @@ def parse_criteria(raw: Any, source: str = "config.toml") -> list[Criterion]:
             problems.append(f"{where}: 'description' must be a string; got {desc!r}")
             desc = ""
         if name is None:
-            parts = [f"{'/'.join(method)} {metric}" + (" (upper 95 % bound)"
-                                                       if statistic == "ci_high" else "")]
+            parts = [f"{'/'.join(method)} {metric}" + (" (upper 95 % bound)" if statistic == "ci_high" else "")]
             if vmax is not None:
                 parts.append(f"<= {vmax:g}")
             if vmin is not None:
@@ -306,9 +310,24 @@ def parse_criteria(raw: Any, source: str = "config.toml") -> list[Criterion]:
             if better is not None:
                 parts.append(f"better than {better}" + (f" x{factor:g}" if factor != 1.0 else ""))
             name = " ".join(parts)
-        out.append(Criterion(i, name, metric, method, manoeuvre, case, wheel, vmax, vmin,
-                             better, factor if factor is not None else 1.0, desc, variant,
-                             statistic))
+        out.append(
+            Criterion(
+                i,
+                name,
+                metric,
+                method,
+                manoeuvre,
+                case,
+                wheel,
+                vmax,
+                vmin,
+                better,
+                factor if factor is not None else 1.0,
+                desc,
+                variant,
+                statistic,
+            )
+        )
     if problems:
         raise CriteriaError("invalid acceptance criteria:\n  " + "\n  ".join(problems))
     return out
@@ -326,9 +345,12 @@ def _fmt(x: float) -> str:
     return f"{x:.6g}"
 
 
-def evaluate_criteria(criteria: Sequence[Criterion], metrics: pd.DataFrame,
-                      cells: Sequence[CellStatus] = (),
-                      stats: RunStatistics | None = None) -> list[Check]:
+def evaluate_criteria(
+    criteria: Sequence[Criterion],
+    metrics: pd.DataFrame,
+    cells: Sequence[CellStatus] = (),
+    stats: RunStatistics | None = None,
+) -> list[Check]:
     """Evaluate criteria against a run's metrics.
 
     Parameters
@@ -350,13 +372,25 @@ def evaluate_criteria(criteria: Sequence[Criterion], metrics: pd.DataFrame,
     """
     if stats is None:
         stats = run_statistics(metrics)
-    extra = sorted({(m, c.better_than) for c in criteria if c.statistic == "ci_high"
-                    and c.better_than for m in c.method if m != "*"} - set(stats.pairs))
+    extra = sorted(
+        {
+            (m, c.better_than)
+            for c in criteria
+            if c.statistic == "ci_high" and c.better_than
+            for m in c.method
+            if m != "*"
+        }
+        - set(stats.pairs)
+    )
     stars = any(c.statistic == "ci_high" and c.better_than and "*" in c.method for c in criteria)
     if stars:
-        extra += [(m, c.better_than) for c in criteria if c.statistic == "ci_high"
-                  and c.better_than and "*" in c.method
-                  for m in sorted(set(stats.summary["method"])) if m != c.better_than]
+        extra += [
+            (m, c.better_than)
+            for c in criteria
+            if c.statistic == "ci_high" and c.better_than and "*" in c.method
+            for m in sorted(set(stats.summary["method"]))
+            if m != c.better_than
+        ]
     pairs = compare_methods(metrics, list(dict.fromkeys(extra))) if extra else None
     table = stats.summary
     checks: list[Check] = []
@@ -371,24 +405,31 @@ def evaluate_criteria(criteria: Sequence[Criterion], metrics: pd.DataFrame,
         all_variants = list(dict.fromkeys(table["variant"])) or [NOMINAL]
 
         def nothing(man: str, case: str, what: str) -> Check:
-            return Check(crit, "/".join(crit.method), man, case, "/".join(crit.wheel), None,
-                         None, METRICS[crit.metric][1], "error",
-                         f"the selection matches no {what} with metric {crit.metric!r}; "
-                         f"manoeuvres in this run: {all_mans}, cases: {all_cases}, "
-                         f"methods: {all_methods}")
+            return Check(
+                crit,
+                "/".join(crit.method),
+                man,
+                case,
+                "/".join(crit.wheel),
+                None,
+                None,
+                METRICS[crit.metric][1],
+                "error",
+                f"the selection matches no {what} with metric {crit.metric!r}; "
+                f"manoeuvres in this run: {all_mans}, cases: {all_cases}, "
+                f"methods: {all_methods}",
+            )
 
         if not manoeuvres:
             checks.append(nothing("*", "/".join(crit.case), "manoeuvre"))
         for man in manoeuvres:
             mm = m[m["manoeuvre"] == man]
-            cases = _expand(crit.case, [*sorted(set(mm["case"])),
-                                        *[c.case for c in cells if c.manoeuvre == man]])
+            cases = _expand(crit.case, [*sorted(set(mm["case"])), *[c.case for c in cells if c.manoeuvre == man]])
             if not cases:
                 checks.append(nothing(man, "*", "case"))
             for case in cases:
                 mc = mm[mm["case"] == case]
-                variants = _expand(crit.variant, list(dict.fromkeys(mc["variant"])) or
-                                   [NOMINAL])
+                variants = _expand(crit.variant, list(dict.fromkeys(mc["variant"])) or [NOMINAL])
                 for variant in variants:
                     mv = mc[mc["variant"] == variant]
                     wheels_here = [w for w in WHEELS if w in set(mv["wheel"])]
@@ -396,9 +437,20 @@ def evaluate_criteria(criteria: Sequence[Criterion], metrics: pd.DataFrame,
                     methods = _expand(crit.method, sorted(set(mv["method"]))) or ["*"]
                     for wheel in wheels:
                         for method in methods:
-                            checks.append(_check_one(
-                                crit, stats, pairs, method, man, case, variant, wheel, cells,
-                                (all_mans, all_cases, all_methods, all_variants)))
+                            checks.append(
+                                _check_one(
+                                    crit,
+                                    stats,
+                                    pairs,
+                                    method,
+                                    man,
+                                    case,
+                                    variant,
+                                    wheel,
+                                    cells,
+                                    (all_mans, all_cases, all_methods, all_variants),
+                                )
+                            )
     return checks
 
 
@@ -414,17 +466,25 @@ def _fmt_row(row: dict[str, Any], unit: str) -> str:
     return text
 
 
-def _check_one(crit: Criterion, stats: RunStatistics, pairs: pd.DataFrame | None, method: str,
-               man: str, case: str, variant: str, wheel: str, cells: Sequence[CellStatus],
-               names: tuple[list[str], list[str], list[str], list[str]]) -> Check:
+def _check_one(
+    crit: Criterion,
+    stats: RunStatistics,
+    pairs: pd.DataFrame | None,
+    method: str,
+    man: str,
+    case: str,
+    variant: str,
+    wheel: str,
+    cells: Sequence[CellStatus],
+    names: tuple[list[str], list[str], list[str], list[str]],
+) -> Check:
     all_mans, all_cases, all_methods, all_variants = names
     default_unit = METRICS[crit.metric][1]
     cell = f"{man}/{case}" + ("" if variant == NOMINAL else f"/{variant}")
     where = f"{crit.metric} of {method} on {cell} (wheel {wheel})"
 
     def error(msg: str) -> Check:
-        return Check(crit, method, man, case, wheel, None, None, default_unit, "error", msg,
-                     variant)
+        return Check(crit, method, man, case, wheel, None, None, default_unit, "error", msg, variant)
 
     row = stats.mean(man, case, variant, method, crit.metric, wheel)
     if row is None:
@@ -434,8 +494,7 @@ def _check_one(crit: Criterion, stats: RunStatistics, pairs: pd.DataFrame | None
             return error(f"unknown case {case!r}; cases in this run: {all_cases}")
         if variant not in all_variants:
             return error(f"unknown variant {variant!r}; variants in this run: {all_variants}")
-        failed = [c for c in cells if c.manoeuvre == man and c.case == case
-                  and c.state != "done"]
+        failed = [c for c in cells if c.manoeuvre == man and c.case == case and c.state != "done"]
         if failed:
             c = failed[0]
             return error(f"no value for {where}: cell {c.cell_id} {c.state}: {c.error}")
@@ -446,8 +505,10 @@ def _check_one(crit: Criterion, stats: RunStatistics, pairs: pd.DataFrame | None
     high = crit.statistic == "ci_high"
     bounded = crit.max is not None or crit.min is not None
     if high and bounded and math.isnan(row["ci_high"]) and math.isfinite(row["mean"]):
-        return error(f"{where}: {row['note'] or 'no interval'}; statistic = 'ci_high' needs "
-                     "an interval ([campaign] repeats >= 2)")
+        return error(
+            f"{where}: {row['note'] or 'no interval'}; statistic = 'ci_high' needs "
+            "an interval ([campaign] repeats >= 2)"
+        )
     high_value = high and bounded and math.isfinite(row["mean"])
     value = row["ci_high"] if high_value else row["mean"]
     failures: list[str] = []
@@ -467,29 +528,40 @@ def _check_one(crit: Criterion, stats: RunStatistics, pairs: pd.DataFrame | None
         orow = stats.mean(man, case, variant, crit.better_than, crit.metric, wheel)
         if orow is None:
             if crit.better_than not in all_methods:
-                return error(f"unknown method {crit.better_than!r} in 'better_than'; methods "
-                             f"in this run: {all_methods}")
+                return error(
+                    f"unknown method {crit.better_than!r} in 'better_than'; methods in this run: {all_methods}"
+                )
             return error(f"no value of {crit.better_than} to compare {where} with")
         other = orow["mean"]
         scaled = f"{_fmt(crit.factor)} x " if crit.factor != 1.0 else ""
         if high:
             pr = stats.pair(man, case, variant, method, crit.better_than, crit.metric, wheel)
             if pr is None and pairs is not None:
-                sel = pairs[(pairs["manoeuvre"] == man) & (pairs["case"] == case)
-                            & (pairs["variant"] == variant) & (pairs["method"] == method)
-                            & (pairs["reference"] == crit.better_than)
-                            & (pairs["wheel"] == wheel) & (pairs["metric"] == crit.metric)]
+                sel = pairs[
+                    (pairs["manoeuvre"] == man)
+                    & (pairs["case"] == case)
+                    & (pairs["variant"] == variant)
+                    & (pairs["method"] == method)
+                    & (pairs["reference"] == crit.better_than)
+                    & (pairs["wheel"] == wheel)
+                    & (pairs["metric"] == crit.metric)
+                ]
                 pr = None if sel.empty else sel.iloc[0].to_dict()
             if pr is None or math.isnan(pr["ci_high"]):
                 why = pr["note"] if pr is not None and pr["note"] else "no interval"
-                return error(f"{where}: ratio to {crit.better_than}: {why}; statistic = "
-                             "'ci_high' needs an interval ([campaign] repeats >= 2)")
-            text = (f"ratio to {crit.better_than} {_fmt(pr['ratio'])}, 95 % interval "
-                    f"{_fmt(pr['ci_low'])} to {_fmt(pr['ci_high'])} over {pr['n']} paired "
-                    "repeats")
+                return error(
+                    f"{where}: ratio to {crit.better_than}: {why}; statistic = "
+                    "'ci_high' needs an interval ([campaign] repeats >= 2)"
+                )
+            text = (
+                f"ratio to {crit.better_than} {_fmt(pr['ratio'])}, 95 % interval "
+                f"{_fmt(pr['ci_low'])} to {_fmt(pr['ci_high'])} over {pr['n']} paired "
+                "repeats"
+            )
             if not pr["ci_high"] < crit.factor:
-                failures.append(f"not confidently better than {crit.better_than}: {text} "
-                                f"(upper end not below {_fmt(crit.factor)})")
+                failures.append(
+                    f"not confidently better than {crit.better_than}: {text} (upper end not below {_fmt(crit.factor)})"
+                )
             else:
                 notes.append(f"better than {crit.better_than}: {text}")
         else:
@@ -500,8 +572,18 @@ def _check_one(crit: Criterion, stats: RunStatistics, pairs: pd.DataFrame | None
             else:
                 notes.append(f"better than {text}")
     what = f"upper end of the 95 % interval of {where}" if high_value else where
-    measured = f"{what} = {_fmt(value)} {unit}" if high_value else \
-        f"{what} = {_fmt_row(row, unit)}"
+    measured = f"{what} = {_fmt(value)} {unit}" if high_value else f"{what} = {_fmt_row(row, unit)}"
     status = "failed" if failures else "passed"
-    return Check(crit, method, man, case, wheel, value, other, unit, status,
-                 f"{measured}: " + "; ".join(failures or notes), variant)
+    return Check(
+        crit,
+        method,
+        man,
+        case,
+        wheel,
+        value,
+        other,
+        unit,
+        status,
+        f"{measured}: " + "; ".join(failures or notes),
+        variant,
+    )

@@ -72,8 +72,11 @@ def method_failures(run: RunData) -> list[MethodFailure]:
             grouped.setdefault((method, one_line(reason)), []).append(wheel or "?")
         for (method, reason), wheels in grouped.items():
             wheels.sort(key=lambda w: rank.get(w, len(rank)))
-            out.append(MethodFailure(c.cell_id, c.kind, c.manoeuvre, c.case, c.variant,
-                                     c.repeat, method, tuple(wheels), reason))
+            out.append(
+                MethodFailure(
+                    c.cell_id, c.kind, c.manoeuvre, c.case, c.variant, c.repeat, method, tuple(wheels), reason
+                )
+            )
     return out
 
 
@@ -87,16 +90,19 @@ def failures_table(failures: Sequence[MethodFailure]) -> str:
     rows = "".join(
         f'<tr class="failed" data-method="{esc(f.method)}"><td>{esc(f.cell_id)}</td>'
         f"<td>{esc(method_label(f.method))}</td><td>{esc(', '.join(f.wheels))}</td>"
-        f"<td><code>{esc(f.reason)}</code></td></tr>" for f in failures)
-    return ('<table class="detail" id="method-failures-table"><thead><tr><th>cell</th>'
-            "<th>method</th><th>wheels</th><th>reason</th></tr></thead>"
-            f"<tbody>{rows}</tbody></table>")
+        f"<td><code>{esc(f.reason)}</code></td></tr>"
+        for f in failures
+    )
+    return (
+        '<table class="detail" id="method-failures-table"><thead><tr><th>cell</th>'
+        "<th>method</th><th>wheels</th><th>reason</th></tr></thead>"
+        f"<tbody>{rows}</tbody></table>"
+    )
 
 
 def failure_lines(failures: Sequence[MethodFailure], limit: int = 20) -> list[str]:
     """One console line per failure (at most ``limit``, then how many more)."""
     lines = [f"method FAILED: {f.method} in {f.where}: {f.reason}" for f in failures[:limit]]
     if len(failures) > limit:
-        lines.append(f"... and {len(failures) - limit} more method failures (index.html, "
-                     "'Method failures')")
+        lines.append(f"... and {len(failures) - limit} more method failures (index.html, 'Method failures')")
     return lines

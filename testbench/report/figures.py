@@ -25,9 +25,14 @@ from .svg import Line, Panel, colour_for, render_figure, robust_limits
 METHOD_ORDER = METHODS
 #: display names of method ids
 METHOD_LABELS = {
-    "cffsir": "CFF-SIR", "csir": "C-SIR", "aff": "adaptive forgetting",
-    "rls": "recursive least squares", "riv": "recursive instrumental variables",
-    "pio_model": "model-based PIO", "pi_classic": "classic PI observer", "kalman": "Kalman",
+    "cffsir": "CFF-SIR",
+    "csir": "C-SIR",
+    "aff": "adaptive forgetting",
+    "rls": "recursive least squares",
+    "riv": "recursive instrumental variables",
+    "pio_model": "model-based PIO",
+    "pi_classic": "classic PI observer",
+    "kalman": "Kalman",
 }
 _FX = re.compile(r"^fx_(?P<m>.+)_(?P<w>FL|FR|RL|RR)$")
 
@@ -68,11 +73,12 @@ class ZoomWindow:
 
     t0: float
     t1: float
-    source: str   # human-readable origin, e.g. "largest |dFx/dt| at t = 2.31 s"
+    source: str  # human-readable origin, e.g. "largest |dFx/dt| at t = 2.31 s"
 
 
-def zoom_window(t: np.ndarray, fx_true: np.ndarray, hint: Any = None,
-                fraction: float = 0.12, skip_start: float = 0.05) -> ZoomWindow:
+def zoom_window(
+    t: np.ndarray, fx_true: np.ndarray, hint: Any = None, fraction: float = 0.12, skip_start: float = 0.05
+) -> ZoomWindow:
     """Choose the interesting window of a trace.
 
     Parameters
@@ -105,8 +111,12 @@ def zoom_window(t: np.ndarray, fx_true: np.ndarray, hint: Any = None,
         lo = min(max(lo, ta), tb - width)
         return ZoomWindow(max(lo, ta), min(lo + width, tb), source)
 
-    if isinstance(hint, (list, tuple)) and len(hint) == 2 and all(
-            isinstance(v, (int, float)) for v in hint) and hint[1] > hint[0]:
+    if (
+        isinstance(hint, (list, tuple))
+        and len(hint) == 2
+        and all(isinstance(v, (int, float)) for v in hint)
+        and hint[1] > hint[0]
+    ):
         return ZoomWindow(float(max(hint[0], ta)), float(min(hint[1], tb)), "scenario metadata")
     if isinstance(hint, (list, tuple)) and hint and all(isinstance(v, (int, float)) for v in hint):
         events = [float(v) for v in hint if ta < v < tb]
@@ -146,8 +156,15 @@ _TOP1, _TOP_H = 52, 190
 _TOP2, _BOT_H = 52 + 190 + 60, 125
 
 
-def fx_figure(traces: pd.DataFrame, wheel: str, methods: Sequence[str], ident: str,
-              title: str, window: ZoomWindow, per_px: float = 1.0) -> TraceFigure:
+def fx_figure(
+    traces: pd.DataFrame,
+    wheel: str,
+    methods: Sequence[str],
+    ident: str,
+    title: str,
+    window: ZoomWindow,
+    per_px: float = 1.0,
+) -> TraceFigure:
     """Fx of one wheel: true vs estimates (full run and zoom) with the error below.
 
     Parameters
@@ -170,14 +187,23 @@ def fx_figure(traces: pd.DataFrame, wheel: str, methods: Sequence[str], ident: s
     t = traces["t"].to_numpy(dtype=float)
     est = {m: traces[f"fx_{m}_{wheel}"].to_numpy(dtype=float) for m in methods}
     styles = {m: (method_label(m), colour_for(m, i), None) for i, m in enumerate(methods)}
-    svg = trace_svg(t, traces[f"fx_true_{wheel}"].to_numpy(dtype=float), est, styles, wheel,
-                    ident, title, window, per_px)
+    svg = trace_svg(
+        t, traces[f"fx_true_{wheel}"].to_numpy(dtype=float), est, styles, wheel, ident, title, window, per_px
+    )
     return TraceFigure(wheel, svg, int(t.size), window)
 
 
-def trace_svg(t: np.ndarray, true: np.ndarray, est: dict[str, np.ndarray],
-              styles: dict[str, tuple[str, str, str | None]], wheel: str, ident: str,
-              title: str, window: ZoomWindow, per_px: float = 1.0) -> str:
+def trace_svg(
+    t: np.ndarray,
+    true: np.ndarray,
+    est: dict[str, np.ndarray],
+    styles: dict[str, tuple[str, str, str | None]],
+    wheel: str,
+    ident: str,
+    title: str,
+    window: ZoomWindow,
+    per_px: float = 1.0,
+) -> str:
     """The four panels of a trace figure: Fx (whole run, zoom) and error (whole run, zoom).
 
     Parameters
@@ -211,8 +237,7 @@ def trace_svg(t: np.ndarray, true: np.ndarray, est: dict[str, np.ndarray],
     def lines(values: dict[str, np.ndarray], with_true: bool) -> list[Line]:
         # drawn last = on top: the first estimate in legend order on top of the others, the
         # true trace on top of all
-        out = [Line(styles[m][0], t, values[m], styles[m][1], dash=styles[m][2], width=1.1)
-               for m in reversed(names)]
+        out = [Line(styles[m][0], t, values[m], styles[m][1], dash=styles[m][2], width=1.1) for m in reversed(names)]
         if with_true:
             out.append(Line("true Fx", t, true, colour_for("true"), width=1.5))
         return out
@@ -222,15 +247,47 @@ def trace_svg(t: np.ndarray, true: np.ndarray, est: dict[str, np.ndarray],
     e_lim = robust_limits(list(err.values()))
     ez_lim = robust_limits([v[inz] for v in err.values()])
     panels = [
-        Panel(_L1, _TOP1, _LEFT_W, _TOP_H, full, fx_lim, lines(est, True),
-              title=f"Fx, wheel {wheel}: whole run", ylabel="Fx [N]", shade=zoom),
-        Panel(_L2, _TOP1, _RIGHT_W, _TOP_H, zoom, fxz_lim, lines(est, True),
-              title=f"zoom {zoom[0]:.3g}-{zoom[1]:.3g} s"),
-        Panel(_L1, _TOP2, _LEFT_W, _BOT_H, full, e_lim, lines(err, False),
-              title="error: estimate - true", xlabel="t [s]", ylabel="error [N]",
-              shade=zoom, zero_line=True),
-        Panel(_L2, _TOP2, _RIGHT_W, _BOT_H, zoom, ez_lim, lines(err, False),
-              title="error in the zoom", xlabel="t [s]", zero_line=True),
+        Panel(
+            _L1,
+            _TOP1,
+            _LEFT_W,
+            _TOP_H,
+            full,
+            fx_lim,
+            lines(est, True),
+            title=f"Fx, wheel {wheel}: whole run",
+            ylabel="Fx [N]",
+            shade=zoom,
+        ),
+        Panel(
+            _L2, _TOP1, _RIGHT_W, _TOP_H, zoom, fxz_lim, lines(est, True), title=f"zoom {zoom[0]:.3g}-{zoom[1]:.3g} s"
+        ),
+        Panel(
+            _L1,
+            _TOP2,
+            _LEFT_W,
+            _BOT_H,
+            full,
+            e_lim,
+            lines(err, False),
+            title="error: estimate - true",
+            xlabel="t [s]",
+            ylabel="error [N]",
+            shade=zoom,
+            zero_line=True,
+        ),
+        Panel(
+            _L2,
+            _TOP2,
+            _RIGHT_W,
+            _BOT_H,
+            zoom,
+            ez_lim,
+            lines(err, False),
+            title="error in the zoom",
+            xlabel="t [s]",
+            zero_line=True,
+        ),
     ]
     legend = [("true Fx", colour_for("true"), None)] + [styles[m] for m in names]
     return render_figure(panels, _W, _H, ident, title, legend, per_px)
@@ -244,8 +301,7 @@ def identical_tracks(track: pd.DataFrame) -> tuple[list[str], dict[str, str]]:
     groups: dict[bytes, list[str]] = {}
     for m in order_methods(sorted(set(track["method"].unique()))):
         g = track[track["method"] == m].sort_values(["t", "k"])
-        key = (g["eig_re"].to_numpy(dtype=float).tobytes()
-               + g["eig_im"].to_numpy(dtype=float).tobytes())
+        key = g["eig_re"].to_numpy(dtype=float).tobytes() + g["eig_im"].to_numpy(dtype=float).tobytes()
         groups.setdefault(key, []).append(m)
     firsts = [grp[0] for grp in groups.values()]
     return firsts, {grp[0]: " = ".join(method_label(x) for x in grp) for grp in groups.values()}
@@ -283,8 +339,7 @@ def eigen_figure(track: pd.DataFrame, ident: str, title: str, per_px: float = 1.
         tl = (float(t.min()), float(t.max())) if t.size and t.max() > t.min() else (0.0, 1.0)
         im = rows[["eig_im", "true_im"]].to_numpy(dtype=float)
         real_only = bool(np.all(np.abs(im[np.isfinite(im)]) < 1e-12))
-        parts = (("eig_re", "true_re"),) if real_only else (("eig_re", "true_re"),
-                                                           ("eig_im", "true_im"))
+        parts = (("eig_re", "true_re"),) if real_only else (("eig_re", "true_re"), ("eig_im", "true_im"))
         width = 922 if real_only else 430
         for j, (part, tpart) in enumerate(parts):
             lines, est_vals, true_vals = [], [], []
@@ -292,19 +347,28 @@ def eigen_figure(track: pd.DataFrame, ident: str, title: str, per_px: float = 1.
                 tk = grp["t"].to_numpy(dtype=float)
                 est_vals.append(grp[part].to_numpy(dtype=float))
                 true_vals.append(grp[tpart].to_numpy(dtype=float))
-                lines.append(Line(f"{label[m]} eigenvalue {k}", tk, est_vals[-1],
-                                  colour_for(m, r), width=1.4))
-                lines.append(Line(f"true eigenvalue {k}", tk, true_vals[-1], colour_for("true"),
-                                  dash="5 3", width=1.2))
+                lines.append(Line(f"{label[m]} eigenvalue {k}", tk, est_vals[-1], colour_for(m, r), width=1.4))
+                lines.append(Line(f"true eigenvalue {k}", tk, true_vals[-1], colour_for("true"), dash="5 3", width=1.2))
             lim = robust_limits(est_vals, anchor=true_vals)
             name = "Re" if j == 0 else "Im"
             note = " (all eigenvalues real)" if real_only else ""
-            panels.append(Panel(_L1 + j * (430 + 62), top, width, row_h, tl, lim, lines,
-                                title=f"{label[m]}: {name}(\u03bb) of A{note}",
-                                xlabel="t [s]" if r == len(methods) - 1 else "",
-                                ylabel=f"{name}(\u03bb) [-]"))
+            panels.append(
+                Panel(
+                    _L1 + j * (430 + 62),
+                    top,
+                    width,
+                    row_h,
+                    tl,
+                    lim,
+                    lines,
+                    title=f"{label[m]}: {name}(\u03bb) of A{note}",
+                    xlabel="t [s]" if r == len(methods) - 1 else "",
+                    ylabel=f"{name}(\u03bb) [-]",
+                )
+            )
     legend = [("true (plant, from R(t))", colour_for("true"), "5 3")] + [
-        (label[m], colour_for(m, i), None) for i, m in enumerate(methods)]
+        (label[m], colour_for(m, i), None) for i, m in enumerate(methods)
+    ]
     return render_figure(panels, 1000, height, ident, title, legend, per_px)
 
 

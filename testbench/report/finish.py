@@ -145,21 +145,29 @@ def finish_run(run_dir: str | os.PathLike[str]) -> RunOutcome:
         if run.git_commit:
             props["git_commit"] = run.git_commit
         junit_path, json_path = run.path / "junit.xml", run.path / "criteria.json"
-        atomic_write_text(junit_path, junit_xml(checks, run.name, props,
-                                                _cells_not_done(run) + _methods_failed(run)))
+        atomic_write_text(junit_path, junit_xml(checks, run.name, props, _cells_not_done(run) + _methods_failed(run)))
         atomic_write_text(json_path, criteria_json(checks))
     index = run.path / "index.html"
     pick = case_picks(run.metadata if isinstance(run.metadata, dict) else {})
     for rel, text in render_pages(run, checks, stats, pick).items():  # index.html and pages/
         atomic_write_text(run.path / rel, text)
     return RunOutcome(
-        run_dir=run.path, index_html=index, failed=sum(not c.passed for c in checks),
-        checks=checks, failed_cells=[c.cell_id for c in run.cells if c.state != "done"],
-        missing_cells=run.missing_cells, planned=len(run.planned_cells or run.cells),
+        run_dir=run.path,
+        index_html=index,
+        failed=sum(not c.passed for c in checks),
+        checks=checks,
+        failed_cells=[c.cell_id for c in run.cells if c.state != "done"],
+        missing_cells=run.missing_cells,
+        planned=len(run.planned_cells or run.cells),
         running=run_dir_lock.holder(run.path),
-        junit_xml=junit_path, criteria_json=json_path, statistics=stats,
-        method_failures=method_failures(run), pick=pick, optional=_optional(run),
-        nan_metrics=unexplained_nan(run))
+        junit_xml=junit_path,
+        criteria_json=json_path,
+        statistics=stats,
+        method_failures=method_failures(run),
+        pick=pick,
+        optional=_optional(run),
+        nan_metrics=unexplained_nan(run),
+    )
 
 
 def _optional(run: RunData) -> tuple[str, ...]:
@@ -171,10 +179,12 @@ def _optional(run: RunData) -> tuple[str, ...]:
 
 def _cells_not_done(run: RunData) -> list[tuple[str, str]]:
     """(cell id, one-line reason) of every planned cell that failed or has no record."""
-    out = [(c.cell_id, f"cell {c.state}: " + (c.error or "no error recorded").splitlines()[0])
-           for c in run.cells if c.state != "done"]
-    out += [(cid, "cell missing: it never ran or left no record (the run did not finish)")
-            for cid in run.missing_cells]
+    out = [
+        (c.cell_id, f"cell {c.state}: " + (c.error or "no error recorded").splitlines()[0])
+        for c in run.cells
+        if c.state != "done"
+    ]
+    out += [(cid, "cell missing: it never ran or left no record (the run did not finish)") for cid in run.missing_cells]
     return out
 
 
@@ -182,9 +192,14 @@ def _methods_failed(run: RunData) -> list[tuple[str, str]]:
     """(``<cell id> <method>``, one-line reason) of every method failure that fails the run
     (the method is not in ``[campaign].optional``): JUnit shows it as the exit status does."""
     optional = _optional(run)
-    return [(f"{f.cell_id} {f.method}", f"method {f.method} failed in cell {f.cell_id} "
-             f"({f.where.partition(', ')[2]}): {f.reason}")
-            for f in method_failures(run) if f.method not in optional]
+    return [
+        (
+            f"{f.cell_id} {f.method}",
+            f"method {f.method} failed in cell {f.cell_id} ({f.where.partition(', ')[2]}): {f.reason}",
+        )
+        for f in method_failures(run)
+        if f.method not in optional
+    ]
 
 
 def _check_intact(run: RunData) -> None:
@@ -196,21 +211,30 @@ def _check_intact(run: RunData) -> None:
             raise RunDirError(
                 f"{run.path}: no {name}; the report needs the run's {what}, which 'fxbench run' "
                 f"writes before the first cell (not a complete run directory; a report without "
-                "it would claim what cannot be checked)")
-    damaged = [p for c in run.cells if c.state == "done"
-               for p in cell_file_problems(run.path / "cells" / c.cell_id, _samples(c))]
+                "it would claim what cannot be checked)"
+            )
+    damaged = [
+        p
+        for c in run.cells
+        if c.state == "done"
+        for p in cell_file_problems(run.path / "cells" / c.cell_id, _samples(c))
+    ]
     table_problem = metrics_tables_problem(run)
     if table_problem:
         damaged.append(table_problem)
     assembled = run.metadata.get("state") in ("done", "failed", "interrupted")  # tables written
     if assembled or (run.metadata.get("state") is None and run.metadata):
         damaged += metrics_problems(run)
-    elif (not run.missing_cells and not run_dir_lock.holder(run.path)
-          and any(c.state == "done" for c in run.cells)):
-        damaged.append(f"{run.path / 'metrics.csv'}: the run ended before it wrote its tables "
-                       "(metadata.json still says 'running' and no run holds the directory)")
-    if assembled and run.identification is None and any(
-            c.kind == "identification" and c.state == "done" for c in run.cells):
+    elif not run.missing_cells and not run_dir_lock.holder(run.path) and any(c.state == "done" for c in run.cells):
+        damaged.append(
+            f"{run.path / 'metrics.csv'}: the run ended before it wrote its tables "
+            "(metadata.json still says 'running' and no run holds the directory)"
+        )
+    if (
+        assembled
+        and run.identification is None
+        and any(c.kind == "identification" and c.state == "done" for c in run.cells)
+    ):
         damaged.append(f"{run.path / 'identification.parquet'} does not exist")
     recorded = run.metadata.get("config")
     if isinstance(recorded, dict) and config_as_run(recorded) != config_as_run(run.config):
@@ -218,12 +242,14 @@ def _check_intact(run: RunData) -> None:
             f"{run.path / 'config.toml'} differs from the configuration the run recorded in "
             "metadata.json in more than its [[criteria]] and [campaign].compare (edited after the "
             "run?); the report judges a run by the configuration it ran with: restore "
-            "config.toml, or run the edited configuration anew")
+            "config.toml, or run the edited configuration anew"
+        )
     if damaged:
-        raise RunDirError(f"{run.path}: damaged files: " + "; ".join(damaged)
-                          + f" ('fxbench run --resume {run.path}' writes them again)")
-
-
+        raise RunDirError(
+            f"{run.path}: damaged files: "
+            + "; ".join(damaged)
+            + f" ('fxbench run --resume {run.path}' writes them again)"
+        )
 
 
 def _failed_methods(cell: CellStatus) -> set[str]:
@@ -242,15 +268,19 @@ def metrics_problems(run: RunData, shown: int = 3) -> list[str]:
     most ``shown`` cells named."""
     m = run.metrics
     have = set(zip(m["manoeuvre"], m["case"], m["variant"], m["repeat"].astype(int)))
-    missing = [c.cell_id for c in run.cells if c.state == "done" and _cell_key(c) not in have
-               and (c.kind != "identification" or not _failed_methods(c))
-               and not _scores_nothing(run.path / "cells" / c.cell_id)]
+    missing = [
+        c.cell_id
+        for c in run.cells
+        if c.state == "done"
+        and _cell_key(c) not in have
+        and (c.kind != "identification" or not _failed_methods(c))
+        and not _scores_nothing(run.path / "cells" / c.cell_id)
+    ]
     if not missing:
         return []
     pq = run.path / "metrics.parquet"
     table = pq if pq.is_file() else run.path / "metrics.csv"
-    names = ", ".join(missing[:shown]) + (f", ... ({len(missing) - shown} more)"
-                                          if len(missing) > shown else "")
+    names = ", ".join(missing[:shown]) + (f", ... ({len(missing) - shown} more)" if len(missing) > shown else "")
     lacks = "has no rows of" if table.is_file() else "does not exist: no metrics of"
     return [f"{table} {lacks} {len(missing)} finished cell(s): {names}"]
 
@@ -278,10 +308,13 @@ def unexplained_nan(run: RunData) -> list[tuple[str, str, str, int, str]]:
     failed = {_cell_key(c): _failed_methods(c) for c in run.cells}
     m = run.metrics
     bad = m[m["metric"].isin(FINITE_METRICS) & m["value"].isna()]
-    return sorted({(r.manoeuvre, r.case, r.variant, int(r.repeat), r.method)
-                   for r in bad.itertuples()
-                   if r.method not in failed.get((r.manoeuvre, r.case, r.variant, int(r.repeat)),
-                                                 ())})
+    return sorted(
+        {
+            (r.manoeuvre, r.case, r.variant, int(r.repeat), r.method)
+            for r in bad.itertuples()
+            if r.method not in failed.get((r.manoeuvre, r.case, r.variant, int(r.repeat)), ())
+        }
+    )
 
 
 def _samples(cell: CellStatus) -> int | None:
@@ -299,19 +332,22 @@ def _check_finished(run: RunData, side: str) -> None:
     table lacks finished cells (was: "unchanged" over what was there)."""
     holder = run_dir_lock.holder(run.path)
     if holder:
-        raise UnfinishedRunError(
-            f"{side} {run.path} is still running ({holder}): compare it when it has finished")
+        raise UnfinishedRunError(f"{side} {run.path} is still running ({holder}): compare it when it has finished")
     miss = run.missing_cells
     if miss:
         shown = ", ".join(miss[:5]) + (f", ... ({len(miss) - 5} more)" if len(miss) > 5 else "")
         raise UnfinishedRunError(
             f"{side} {run.path} is INCOMPLETE: {len(miss)} of {len(run.planned_cells or ())} "
             f"cells missing ({shown}); complete it with 'fxbench run --resume {run.path}', "
-            "then compare")
+            "then compare"
+        )
     problems = metrics_problems(run)
     if problems:
-        raise RunDirError(f"{side} {run.path}: damaged files: " + "; ".join(problems)
-                          + f" ('fxbench run --resume {run.path}' writes them again)")
+        raise RunDirError(
+            f"{side} {run.path}: damaged files: "
+            + "; ".join(problems)
+            + f" ('fxbench run --resume {run.path}' writes them again)"
+        )
 
 
 @dataclass(frozen=True)
@@ -338,10 +374,15 @@ class ComparisonOutcome:
         return self.comparison.count("worse")
 
 
-def finish_comparison(baseline_dir: str | os.PathLike[str], run_dir: str | os.PathLike[str],
-                      *, out_dir: str | os.PathLike[str] | None = None,
-                      tolerance: float = DEFAULT_TOLERANCE, ignore: Iterable[str] = (),
-                      metrics: Sequence[str] | None = None) -> ComparisonOutcome:
+def finish_comparison(
+    baseline_dir: str | os.PathLike[str],
+    run_dir: str | os.PathLike[str],
+    *,
+    out_dir: str | os.PathLike[str] | None = None,
+    tolerance: float = DEFAULT_TOLERANCE,
+    ignore: Iterable[str] = (),
+    metrics: Sequence[str] | None = None,
+) -> ComparisonOutcome:
     """Compare a run with a baseline and write ``index.html``, ``compare.csv``, ``junit.xml``
     and ``compare.json`` (default folder: ``run_dir/compare/``), each atomically.
 
@@ -374,21 +415,22 @@ def finish_comparison(baseline_dir: str | os.PathLike[str], run_dir: str | os.Pa
     comp = compare_runs(base, run, tolerance=tolerance, ignore=ignore, metrics=metrics)
     out = Path(out_dir) if out_dir is not None else run.path / COMPARE_DIR
     out.mkdir(parents=True, exist_ok=True)
-    props = {"baseline": base.name, "run": run.name, "mode": comp.mode,
-             "tolerance": f"{comp.tolerance:g}"}
+    props = {"baseline": base.name, "run": run.name, "mode": comp.mode, "tolerance": f"{comp.tolerance:g}"}
     for key, r in (("baseline_git_commit", base), ("git_commit", run)):
         if r.git_commit:
             props[key] = r.git_commit
-    files = ComparisonOutcome(comp, out / "index.html", out / "compare.csv", out / "junit.xml",
-                              out / "compare.json")
+    files = ComparisonOutcome(comp, out / "index.html", out / "compare.csv", out / "junit.xml", out / "compare.json")
     write_csv(files.csv, comp.table())
     atomic_write_text(files.junit_xml, baseline_junit_xml(comp, run.name, props))
-    summary = {"baseline": str(base.path), "run": str(run.path), "mode": comp.mode,
-               "tolerance": comp.tolerance,
-               "counts": {v: comp.count(v) for v in ("worse", "better", "unchanged",
-                                                     "not comparable")},
-               "notes": comp.notes,
-               "worse": [change_message(c) for c in comp.worse]}
+    summary = {
+        "baseline": str(base.path),
+        "run": str(run.path),
+        "mode": comp.mode,
+        "tolerance": comp.tolerance,
+        "counts": {v: comp.count(v) for v in ("worse", "better", "unchanged", "not comparable")},
+        "notes": comp.notes,
+        "worse": [change_message(c) for c in comp.worse],
+    }
     atomic_write_text(files.summary_json, json.dumps(summary, indent=2) + "\n")
     atomic_write_text(files.index_html, render_comparison(comp, base, run))
     return files

@@ -45,8 +45,10 @@ from .tuning import tuning_section
 #: separator of facts on one line
 SEP = " \u00b7 "
 #: Content-Security-Policy of every page: nothing may be fetched
-CSP = ("default-src 'none'; style-src 'unsafe-inline'; script-src 'unsafe-inline'; "
-       "img-src data:; base-uri 'none'; form-action 'none'")
+CSP = (
+    "default-src 'none'; style-src 'unsafe-inline'; script-src 'unsafe-inline'; "
+    "img-src data:; base-uri 'none'; form-action 'none'"
+)
 
 #: the pages' style sheet (the run report and the baseline comparison)
 CSS = """
@@ -155,6 +157,7 @@ def _validation_manoeuvres(run: RunData) -> list[str]:
     def key(man: str) -> tuple[int, str]:
         pub = published_table_for(man)
         return (pub.number if pub else 99, man)
+
     return sorted(mans, key=key)
 
 
@@ -165,16 +168,17 @@ def _verdict(checks: Sequence[Check] | None, run: RunData) -> str:
     if checks:
         bad = [c for c in checks if not c.passed]
         cls = "fail" if bad else "pass"
-        parts.append(f"Acceptance criteria: {len(checks) - len(bad)} of {len(checks)} checks "
-                     f"passed" + (f", {len(bad)} FAILED" if bad else ""))
+        parts.append(
+            f"Acceptance criteria: {len(checks) - len(bad)} of {len(checks)} checks "
+            f"passed" + (f", {len(bad)} FAILED" if bad else "")
+        )
     else:
         parts.append("No acceptance criteria declared in the configuration")
     missing = run.missing_cells
     planned = len(run.planned_cells or run.cells)
     if missing:
         cls = "fail"
-        parts.append(f"INCOMPLETE: {len(missing)} of {planned} cells missing (the run has not "
-                     "finished)")
+        parts.append(f"INCOMPLETE: {len(missing)} of {planned} cells missing (the run has not finished)")
     if failed_cells:
         cls = "fail"
         parts.append(f"{len(failed_cells)} of {planned} cells FAILED")
@@ -192,114 +196,148 @@ def _glance(run: RunData, checks: Sequence[Check] | None, stats: RunStatistics) 
     items = []
     bad = [c for c in checks or () if not c.passed]
     if bad:
-        items.append(f'<li><strong>{_n(len(bad), "acceptance check")} failed</strong> '
-                     '(<a href="#criteria">all criteria</a>):<ul>' + "".join(
-                         f"<li>{esc(c.test_name)}: {esc(c.message)}</li>" for c in bad)
-                     + "</ul></li>")
+        items.append(
+            f"<li><strong>{_n(len(bad), 'acceptance check')} failed</strong> "
+            '(<a href="#criteria">all criteria</a>):<ul>'
+            + "".join(f"<li>{esc(c.test_name)}: {esc(c.message)}</li>" for c in bad)
+            + "</ul></li>"
+        )
     p = stats.paired
-    p = p[(p["method"] == "cffsir") & (p["reference"] == "csir") & (p["wheel"] == "mean")
-          & (p["metric"] == "mae")]
+    p = p[(p["method"] == "cffsir") & (p["reference"] == "csir") & (p["wheel"] == "mean") & (p["metric"] == "mae")]
     if p.empty:
-        items.append("<li>No validation cell has both CFF-SIR and C-SIR results, so the two "
-                     "cannot be compared in this run.</li>")
+        items.append(
+            "<li>No validation cell has both CFF-SIR and C-SIR results, so the two cannot be compared in this run.</li>"
+        )
     elif (p["verdict"] == NO_VERDICT).all() and stats.repeats <= 1:
-        items.append("<li><strong>No verdict on CFF-SIR against C-SIR</strong>: every cell ran "
-                     "once, with one seed, and a single ratio cannot tell a method's advantage "
-                     "from the luck of one noise realisation, excitation sequence and "
-                     "interference pattern. With <code>[campaign] repeats = 5</code> the report "
-                     "gives 95 % intervals and a verdict per cell; the single-seed ratios are in "
-                     "the tables below.</li>")
+        items.append(
+            "<li><strong>No verdict on CFF-SIR against C-SIR</strong>: every cell ran "
+            "once, with one seed, and a single ratio cannot tell a method's advantage "
+            "from the luck of one noise realisation, excitation sequence and "
+            "interference pattern. With <code>[campaign] repeats = 5</code> the report "
+            "gives 95 % intervals and a verdict per cell; the single-seed ratios are in "
+            "the tables below.</li>"
+        )
     else:
         rows = list(p.itertuples())
 
         def listing(sel: list) -> str:
-            return "<ul>" + "".join(
-                f"<li>{esc(_cell_name(r.manoeuvre, r.case, r.variant, stats))}: ratio "
-                f"{fmt_value(r.ratio)} {interval_text(r.ci_low, r.ci_high)}, mean error "
-                f"{fmt_value(r.mean_method)} N vs {fmt_value(r.mean_reference)} N"
-                + (f" ({esc(r.note)})" if r.note else "") + "</li>" for r in sel) + "</ul>"
+            return (
+                "<ul>"
+                + "".join(
+                    f"<li>{esc(_cell_name(r.manoeuvre, r.case, r.variant, stats))}: ratio "
+                    f"{fmt_value(r.ratio)} {interval_text(r.ci_low, r.ci_high)}, mean error "
+                    f"{fmt_value(r.mean_method)} N vs {fmt_value(r.mean_reference)} N"
+                    + (f" ({esc(r.note)})" if r.note else "")
+                    + "</li>"
+                    for r in sel
+                )
+                + "</ul>"
+            )
 
-        counts = {v: [r for r in rows if r.verdict == v] for v in
-                  (BETTER, WORSE, NOT_DISTINGUISHABLE, NO_VERDICT)}
-        head = (f"<li><strong>CFF-SIR against C-SIR</strong> (mean error, paired over "
-                f"{stats.repeats} repeats, 95 % interval of the ratio CFF-SIR / C-SIR): "
-                f"<strong>better in {len(counts[BETTER])}, worse in {len(counts[WORSE])}, not "
-                f"distinguishable in {len(counts[NOT_DISTINGUISHABLE])}</strong> of "
-                f"{_n(len(rows), 'validation cell')}")
+        counts = {v: [r for r in rows if r.verdict == v] for v in (BETTER, WORSE, NOT_DISTINGUISHABLE, NO_VERDICT)}
+        head = (
+            f"<li><strong>CFF-SIR against C-SIR</strong> (mean error, paired over "
+            f"{stats.repeats} repeats, 95 % interval of the ratio CFF-SIR / C-SIR): "
+            f"<strong>better in {len(counts[BETTER])}, worse in {len(counts[WORSE])}, not "
+            f"distinguishable in {len(counts[NOT_DISTINGUISHABLE])}</strong> of "
+            f"{_n(len(rows), 'validation cell')}"
+        )
         if counts[NO_VERDICT]:
             head += f", no verdict in {len(counts[NO_VERDICT])} (no interval)"
         items.append(head + ".</li>")
-        for verdict, title in ((WORSE, "C-SIR better (the interval lies above 1)"),
-                               (NOT_DISTINGUISHABLE, "not distinguishable (the interval "
-                                                     "contains 1)"),
-                               (BETTER, "CFF-SIR better (the interval lies below 1)"),
-                               (NO_VERDICT, "no verdict")):
+        for verdict, title in (
+            (WORSE, "C-SIR better (the interval lies above 1)"),
+            (NOT_DISTINGUISHABLE, "not distinguishable (the interval contains 1)"),
+            (BETTER, "CFF-SIR better (the interval lies below 1)"),
+            (NO_VERDICT, "no verdict"),
+        ):
             if counts[verdict]:
                 items.append(f"<li>{esc(title)}:{listing(counts[verdict])}</li>")
     fails = method_failures(run)
     if fails:
-        items.append(f"<li><strong>{_n(len(fails), 'method failure')}</strong> (a method that "
-                     "stopped inside a finished cell: its metrics from then on are NaN, not a "
-                     "result): " + esc("; ".join(f"{method_label(f.method)} in {f.where}"
-                                                 for f in fails))
-                     + ' (reasons under <a href="#method-failures">method failures</a>).</li>')
+        items.append(
+            f"<li><strong>{_n(len(fails), 'method failure')}</strong> (a method that "
+            "stopped inside a finished cell: its metrics from then on are NaN, not a "
+            "result): "
+            + esc("; ".join(f"{method_label(f.method)} in {f.where}" for f in fails))
+            + ' (reasons under <a href="#method-failures">method failures</a>).</li>'
+        )
     explained = failed_keys(fails)
     nan = [k for k in non_finite(stats) if k not in explained]
     if nan:
-        items.append("<li><strong>Non-finite metrics</strong> (NaN or inf in at least one "
-                     "repeat: the estimate diverged or broke down) for " + esc(", ".join(
-                         f"{method_label(meth)} on {_cell_name(man, case, var, stats)}"
-                         for man, case, var, meth in nan)) + ".</li>")
+        items.append(
+            "<li><strong>Non-finite metrics</strong> (NaN or inf in at least one "
+            "repeat: the estimate diverged or broke down) for "
+            + esc(
+                ", ".join(
+                    f"{method_label(meth)} on {_cell_name(man, case, var, stats)}" for man, case, var, meth in nan
+                )
+            )
+            + ".</li>"
+        )
     failed = [c for c in run.cells if c.state != "done"]
     if failed:
-        items.append("<li><strong>Failed cells:</strong> " + esc(", ".join(
-            c.cell_id for c in failed)) + " (errors in the run facts).</li>")
-    return '<div class="glance" id="at-a-glance"><strong>At a glance</strong><ul>' \
-        + "".join(items) + "</ul></div>"
+        items.append(
+            "<li><strong>Failed cells:</strong> "
+            + esc(", ".join(c.cell_id for c in failed))
+            + " (errors in the run facts).</li>"
+        )
+    return '<div class="glance" id="at-a-glance"><strong>At a glance</strong><ul>' + "".join(items) + "</ul></div>"
 
 
-def _summary_section(run: RunData, checks: Sequence[Check] | None,
-                     stats: RunStatistics, pick: Pick | None = None) -> str:
-    out = ['<section id="summary"><h2>Summary</h2>', _glance(run, checks, stats),
-           summary_picture(stats, _validation_manoeuvres(run), pick),
-           ratio_overview(stats, _validation_manoeuvres(run))]
+def _summary_section(
+    run: RunData, checks: Sequence[Check] | None, stats: RunStatistics, pick: Pick | None = None
+) -> str:
+    out = [
+        '<section id="summary"><h2>Summary</h2>',
+        _glance(run, checks, stats),
+        summary_picture(stats, _validation_manoeuvres(run), pick),
+        ratio_overview(stats, _validation_manoeuvres(run)),
+    ]
     if stats.repeats > 1:
-        spread = (f"With {stats.repeats} repeats per cell (seeds derived from the campaign "
-                  "seed; all methods of a repeat on the same samples) every figure is the mean "
-                  "over the repeats, and the bracket after it its 95 % Student t interval (the "
-                  "expected value over seeds lies in it in 95 % of campaigns). A ratio is paired "
-                  "by repeat: the geometric mean of the per-repeat ratios with the t interval of "
-                  "the mean log ratio; <em>better</em> means the whole interval lies below 1, "
-                  "<em>worse</em> above 1, <em>not distinguishable</em> that it contains 1. "
-                  "Every interval is in <code>statistics.csv</code> and "
-                  "<code>paired.csv</code>.")
+        spread = (
+            f"With {stats.repeats} repeats per cell (seeds derived from the campaign "
+            "seed; all methods of a repeat on the same samples) every figure is the mean "
+            "over the repeats, and the bracket after it its 95 % Student t interval (the "
+            "expected value over seeds lies in it in 95 % of campaigns). A ratio is paired "
+            "by repeat: the geometric mean of the per-repeat ratios with the t interval of "
+            "the mean log ratio; <em>better</em> means the whole interval lies below 1, "
+            "<em>worse</em> above 1, <em>not distinguishable</em> that it contains 1. "
+            "Every interval is in <code>statistics.csv</code> and "
+            "<code>paired.csv</code>."
+        )
     else:
-        spread = ("Every cell ran once (one seed): the figures have no interval and a ratio is "
-                  "a single value, not a verdict (<code>[campaign] repeats</code> gives both).")
+        spread = (
+            "Every cell ran once (one seed): the figures have no interval and a ratio is "
+            "a single value, not a verdict (<code>[campaign] repeats</code> gives both)."
+        )
     out.append(
         '<p class="note">Our figures: <em>mean error</em> is the mean absolute error of the '
         "estimated Fx against the plant's true Fx [N], MSE its mean square [N\u00b2], NRMSE the "
         "RMSE as a percentage of the peak |Fx|, each averaged over the wheels, on validation "
         f"runs that no estimator saw during identification or tuning. {spread} The columns on a "
-        "violet background are <strong>published reference values</strong> from the paper (" +
-        esc(CITATION_FULL) + "), printed numbers without intervals; the paper does not state "
+        "violet background are <strong>published reference values</strong> from the paper ("
+        + esc(CITATION_FULL)
+        + "), printed numbers without intervals; the paper does not state "
         "their units or how its mean error is formed, so compare ratios, not magnitudes. A "
-        "ratio CFF-SIR / C-SIR below 1 means CFF-SIR has the lower error.</p>")
+        "ratio CFF-SIR / C-SIR below 1 means CFF-SIR has the lower error.</p>"
+    )
     for man in _validation_manoeuvres(run):
         pub = published_table_for(man)
-        caption = f"Table {pub.number} of the paper: {pub.title}" if pub else \
-            "no published counterpart"
-        out.append(f'<h3 id="sum-{esc(slug(man))}">Manoeuvre {esc(man)} '
-                   f'<span class="cite">({esc(caption)})</span></h3>')
+        caption = f"Table {pub.number} of the paper: {pub.title}" if pub else "no published counterpart"
+        out.append(
+            f'<h3 id="sum-{esc(slug(man))}">Manoeuvre {esc(man)} <span class="cite">({esc(caption)})</span></h3>'
+        )
         for variant in stats.variants or [NOMINAL]:
-            tid = f"summary-{slug(man)}" if len(stats.variants) <= 1 else \
-                f"summary-{slug(man)}-{slug(variant)}"
+            tid = f"summary-{slug(man)}" if len(stats.variants) <= 1 else f"summary-{slug(man)}-{slug(variant)}"
             if len(stats.variants) > 1:
                 out.append(f"<h4>plant variant {esc(variant)}</h4>")
             out.append(summary_table(run, stats, man, variant, tid))
-            out.append(f"<details><summary>all metrics of {esc(man)}"
-                       f"{esc(variant_label(variant, stats))} per wheel</summary>"
-                       f"{wheel_table(stats, man, variant)}</details>")
+            out.append(
+                f"<details><summary>all metrics of {esc(man)}"
+                f"{esc(variant_label(variant, stats))} per wheel</summary>"
+                f"{wheel_table(stats, man, variant)}</details>"
+            )
     if checks:
         out.append('<h3 id="criteria">Acceptance criteria</h3>' + criteria_table(checks))
     out.append("</section>")
@@ -346,30 +384,32 @@ def cell_page_path(cell_id: str) -> str:
 PAGES_DIR = "pages"
 
 
-def _traces_section(run: RunData, stats: RunStatistics,
-                    pages: dict[str, str] | None = None) -> tuple[str, int]:
+def _traces_section(run: RunData, stats: RunStatistics, pages: dict[str, str] | None = None) -> tuple[str, int]:
     """The traces section (the first wheel of every cell inline); with ``pages``, the page of
     every wheel of each four-wheel cell is added to it (path relative to index.html -> HTML)."""
-    out = ['<section id="traces"><h2>Fx traces</h2>',
-           '<p class="note">True Fx (black) against every estimate, for wheel FL here (the '
-           "dynamometer runs have one wheel); every wheel of a four-wheel cell is on the cell's "
-           "own page, linked under its figure. Right: zoom on the "
-           "interesting window (shaded yellow on the left), taken from the scenario metadata "
-           "when it names one, otherwise the window of the largest |dFx/dt| after the first 5 % "
-           "of the run. Below: the error estimate \u2212 true. Traces are decimated for "
-           "plotting (minimum and maximum per pixel column, which keeps every peak); the metrics "
-           "use every sample.</p>"]
+    out = [
+        '<section id="traces"><h2>Fx traces</h2>',
+        '<p class="note">True Fx (black) against every estimate, for wheel FL here (the '
+        "dynamometer runs have one wheel); every wheel of a four-wheel cell is on the cell's "
+        "own page, linked under its figure. Right: zoom on the "
+        "interesting window (shaded yellow on the left), taken from the scenario metadata "
+        "when it names one, otherwise the window of the largest |dFx/dt| after the first 5 % "
+        "of the run. Below: the error estimate \u2212 true. Traces are decimated for "
+        "plotting (minimum and maximum per pixel column, which keeps every peak); the metrics "
+        "use every sample.</p>",
+    ]
     figures = 0
     vcells = _shown_cells(run, "validation")
     first_variant = (stats.variants or [NOMINAL])[0]  # drawn inline; every variant on its page
     if len(stats.variants) > 1:
-        out.append(f'<p class="note">Drawn here: the plant variant {esc(first_variant)}; the '
-                   "cells of the other variants are on their pages, linked below.</p>")
+        out.append(
+            f'<p class="note">Drawn here: the plant variant {esc(first_variant)}; the '
+            "cells of the other variants are on their pages, linked below.</p>"
+        )
     order = {m: i for i, m in enumerate(_validation_manoeuvres(run))}
     case_rank = {c: i for i, c in enumerate(order_cases(sorted({x.case for x in vcells})))}
     var_rank = {v: i for i, v in enumerate(stats.variants)}
-    vcells.sort(key=lambda c: (order.get(c.manoeuvre, 99), var_rank.get(c.variant, 99),
-                               case_rank[c.case]))
+    vcells.sort(key=lambda c: (order.get(c.manoeuvre, 99), var_rank.get(c.variant, 99), case_rank[c.case]))
     current = None
     for cell in vcells:
         if cell.manoeuvre != current:
@@ -378,9 +418,13 @@ def _traces_section(run: RunData, stats: RunStatistics,
         out.append(f"<h4>{esc(_cell_heading(cell, stats))}</h4>")
         traces = run.load_traces(cell.cell_id) if cell.state == "done" else None
         if traces is None:
-            why = f"cell {cell.state}: {cell.error}" if cell.state != "done" else \
-                "no traces.parquet" if traces_kept(cell) else \
-                "not kept: [campaign] traces of the run"
+            why = (
+                f"cell {cell.state}: {cell.error}"
+                if cell.state != "done"
+                else "no traces.parquet"
+                if traces_kept(cell)
+                else "not kept: [campaign] traces of the run"
+            )
             out.append(f'<p class="note">No traces ({esc(why)}).</p>')
             continue
         wheels, methods = trace_layout(list(traces.columns))
@@ -396,8 +440,9 @@ def _traces_section(run: RunData, stats: RunStatistics,
         shown = []
         for w in wheels if paged else wheels[:1] if inline else ():
             ident = f"fx-{slug(cell.cell_id)}-{w}"
-            fig = fx_figure(traces, w, methods, ident,
-                            f"Fx {cell.manoeuvre} {cell.case} wheel {w}", window, FIGURE_PER_PX)
+            fig = fx_figure(
+                traces, w, methods, ident, f"Fx {cell.manoeuvre} {cell.case} wheel {w}", window, FIGURE_PER_PX
+            )
             shown.append(_trace_figure(cell, fig, ident))
         if inline:
             out.append(shown[0])
@@ -406,8 +451,10 @@ def _traces_section(run: RunData, stats: RunStatistics,
             page = cell_page_path(cell.cell_id)
             pages[page] = _cell_page(run, cell, stats, shown)
             what = f"every wheel ({', '.join(wheels)})" if len(wheels) > 1 else "wheel " + wheels[0]
-            out.append(f'<p class="wheels note"><a href="{esc(page)}" data-cell="'
-                       f'{esc(cell.cell_id)}">{esc(cell.cell_id)}: {esc(what)}</a></p>')
+            out.append(
+                f'<p class="wheels note"><a href="{esc(page)}" data-cell="'
+                f'{esc(cell.cell_id)}">{esc(cell.cell_id)}: {esc(what)}</a></p>'
+            )
     out.append("</section>")
     return "".join(out), figures
 
@@ -419,28 +466,37 @@ FIGURE_PER_PX = 0.5
 
 def _trace_figure(cell: CellStatus, fig, ident: str) -> str:
     window = fig.window
-    return (f'<figure class="wfig single" data-wheel="{fig.wheel}" id="{esc(ident)}">{fig.svg}'
-            f"<figcaption>{esc(cell.cell_id)}, wheel {fig.wheel}: {fig.samples} samples; zoom "
-            f"{window.t0:.3g}\u2013{window.t1:.3g} s ({esc(window.source)}).</figcaption>"
-            "</figure>")
+    return (
+        f'<figure class="wfig single" data-wheel="{fig.wheel}" id="{esc(ident)}">{fig.svg}'
+        f"<figcaption>{esc(cell.cell_id)}, wheel {fig.wheel}: {fig.samples} samples; zoom "
+        f"{window.t0:.3g}\u2013{window.t1:.3g} s ({esc(window.source)}).</figcaption>"
+        "</figure>"
+    )
 
 
-def _cell_page(run: RunData, cell: CellStatus, stats: RunStatistics, figures: list[str],
-               what: str = "Fx traces", back: str = "") -> str:
+def _cell_page(
+    run: RunData, cell: CellStatus, stats: RunStatistics, figures: list[str], what: str = "Fx traces", back: str = ""
+) -> str:
     """The page of one cell's figures, every wheel at full resolution (in pages/, beside
     index.html; links relative)."""
     back = back or f"../index.html#tr-{slug(cell.manoeuvre)}"
     links = [f'<a href="{esc(back)}">back to the report</a>']
     if (run.path / "cells" / cell.cell_id / "traces.parquet").is_file():
-        links.append(f'the traces: <a href="../cells/{esc(cell.cell_id)}/traces.parquet">'
-                     f"cells/{esc(cell.cell_id)}/traces.parquet</a>")
+        links.append(
+            f'the traces: <a href="../cells/{esc(cell.cell_id)}/traces.parquet">'
+            f"cells/{esc(cell.cell_id)}/traces.parquet</a>"
+        )
     body = f'<p class="note">{SEP.join(links)}</p>' + "".join(figures)
-    return _page(f"fxbench \u00b7 {run.name} \u00b7 {cell.cell_id}",
-                 f"{what}: {_cell_heading(cell, stats)}", f"run {run.name}", "", body)
+    return _page(
+        f"fxbench \u00b7 {run.name} \u00b7 {cell.cell_id}",
+        f"{what}: {_cell_heading(cell, stats)}",
+        f"run {run.name}",
+        "",
+        body,
+    )
 
 
-def _page(title: str, heading: str, sub: str, nav: str, main: str, verdict: str = "",
-          footer: str | None = None) -> str:
+def _page(title: str, heading: str, sub: str, nav: str, main: str, verdict: str = "", footer: str | None = None) -> str:
     """A complete page with the report's style sheet and Content-Security-Policy; ``verdict``
     (HTML) closes the header, ``footer`` (text) replaces the default footer line."""
     footer = f"Generated by fxbench {__version__}." if footer is None else footer
@@ -456,18 +512,20 @@ def _page(title: str, heading: str, sub: str, nav: str, main: str, verdict: str 
         f"<header><h1>{esc(heading)}</h1>"
         f'<div class="sub">{esc(sub)}</div>{verdict}</header>{nav}\n'
         f"<main>{main}</main>\n"
-        f"<footer>{esc(footer)}</footer></body></html>\n")
+        f"<footer>{esc(footer)}</footer></body></html>\n"
+    )
 
 
-def _identification_section(run: RunData, stats: RunStatistics,
-                            pages: dict[str, str] | None = None) -> tuple[str, int]:
+def _identification_section(run: RunData, stats: RunStatistics, pages: dict[str, str] | None = None) -> tuple[str, int]:
     """The identification section; with ``pages``, the page of each identification cell's
     eigenvalue figures is added to it (the first plant variant's are drawn inline)."""
-    out = ['<section id="identification"><h2>Identification</h2>',
-           '<p class="note">Eigenvalues of the identified discrete model A over the '
-           "identification runs (coloured) against the plant's true eigenvalues computed from "
-           "its time-varying winding resistance (black, dashed); one row per method, real parts "
-           "left, imaginary parts right. Below: the tracking error per method.</p>"]
+    out = [
+        '<section id="identification"><h2>Identification</h2>',
+        '<p class="note">Eigenvalues of the identified discrete model A over the '
+        "identification runs (coloured) against the plant's true eigenvalues computed from "
+        "its time-varying winding resistance (black, dashed); one row per method, real parts "
+        "left, imaginary parts right. Below: the tracking error per method.</p>",
+    ]
     figures = 0
     icells = _shown_cells(run, "identification")
     ident = run.identification
@@ -476,8 +534,11 @@ def _identification_section(run: RunData, stats: RunStatistics,
         out.append(f"<h3>{esc(_cell_heading(cell, stats))}</h3>")
         rows = None if ident is None else ident[ident["cell_id"] == cell.cell_id]
         if rows is None or rows.empty:
-            why = f"cell {cell.state}: {cell.error}" if cell.state != "done" else \
-                "no eigenvalue tracks in identification.parquet"
+            why = (
+                f"cell {cell.state}: {cell.error}"
+                if cell.state != "done"
+                else "no eigenvalue tracks in identification.parquet"
+            )
             out.append(f'<p class="note">No eigenvalue trajectories ({esc(why)}).</p>')
             continue
         wheels = [w for w in ("FL", "FR", "RL", "RR") if w in set(rows["wheel"].unique())]
@@ -492,22 +553,21 @@ def _identification_section(run: RunData, stats: RunStatistics,
             svg = eigen_figure(rows[rows["wheel"] == w], fid, name, FIGURE_PER_PX)
             caption = f"<figcaption>{esc(cell.cell_id)}, wheel {w}.</figcaption></figure>"
             if paged:
-                page_figures.append(f'<figure class="wfig single" data-wheel="{w}" '
-                                    f'id="{esc(fid)}">{svg}' + caption)
+                page_figures.append(f'<figure class="wfig single" data-wheel="{w}" id="{esc(fid)}">{svg}' + caption)
             if inline:
                 cls = "wfig single" if len(wheels) == 1 else "wfig"
                 figures += 1
                 out.append(f'<figure class="{cls}" data-wheel="{w}" id="{esc(fid)}">{svg}' + caption)
         if paged:
             page = cell_page_path(cell.cell_id)
-            pages[page] = _cell_page(run, cell, stats, page_figures, "Eigenvalues",
-                                     "../index.html#identification")
-            out.append(f'<p class="wheels note"><a href="{esc(page)}" data-cell="'
-                       f'{esc(cell.cell_id)}">{esc(cell.cell_id)}: eigenvalues</a></p>')
+            pages[page] = _cell_page(run, cell, stats, page_figures, "Eigenvalues", "../index.html#identification")
+            out.append(
+                f'<p class="wheels note"><a href="{esc(page)}" data-cell="'
+                f'{esc(cell.cell_id)}">{esc(cell.cell_id)}: eigenvalues</a></p>'
+            )
     if not icells:
         out.append('<p class="note">This run has no identification cells.</p>')
-    out.append("<h3>Eigenvalue tracking error</h3>"
-               + eig_error_table(stats, method_failures(run)))
+    out.append("<h3>Eigenvalue tracking error</h3>" + eig_error_table(stats, method_failures(run)))
     tuning = run.metadata.get("tuning") if isinstance(run.metadata, dict) else None
     quality = identification_quality_table(tuning.get("chosen") if isinstance(tuning, dict) else None)
     if quality:
@@ -519,17 +579,24 @@ def _identification_section(run: RunData, stats: RunStatistics,
             "plant's (the observer reads Fx through the wheel-speed entry; 1 is right), and the "
             "one-step prediction error of [i, w] on the held-out identification run with its "
             "measured force, beside the plant model's own (what the sensors and disturbance "
-            "leave).</p>" + quality)
+            "leave).</p>" + quality
+        )
     out.append("</section>")
     return "".join(out), figures
 
 
 _FACT_KEYS = (
-    ("git", "Git"), ("git_commit", "Git commit"), ("versions", "Versions"),
-    ("fmus", "FMUs (names and hashes)"), ("seeds", "Seeds"),
-    ("hyperparameters", "Hyperparameters"), ("tuning", "How hyperparameters were chosen"),
+    ("git", "Git"),
+    ("git_commit", "Git commit"),
+    ("versions", "Versions"),
+    ("fmus", "FMUs (names and hashes)"),
+    ("seeds", "Seeds"),
+    ("hyperparameters", "Hyperparameters"),
+    ("tuning", "How hyperparameters were chosen"),
     ("hyperparameter_selection", "How hyperparameters were chosen"),
-    ("start_time", "Start time"), ("end_time", "End time"), ("wall_time_s", "Wall time [s]"),
+    ("start_time", "Start time"),
+    ("end_time", "End time"),
+    ("wall_time_s", "Wall time [s]"),
 )
 
 
@@ -547,38 +614,40 @@ def _facts_section(run: RunData) -> str:
             table = hyperparameter_table(value["chosen"])
             if table is not None:
                 rest = {k: v for k, v in value.items() if k != "chosen"}
-                rows.append(f"<tr><th>{esc(label)}</th><td>{value_html(rest)}"
-                            f"<h4>chosen per identification case</h4>{table}</td></tr>")
+                rows.append(
+                    f"<tr><th>{esc(label)}</th><td>{value_html(rest)}"
+                    f"<h4>chosen per identification case</h4>{table}</td></tr>"
+                )
                 continue
         rows.append(f"<tr><th>{esc(label)}</th><td>{value_html(value)}</td></tr>")
     for key, value in meta.items():
-        if key == "config":          # the same as config.toml, shown verbatim below
-            rows.append("<tr><th>config</th><td>see <a href=\"#config-text\">the configuration "
-                        "as run</a></td></tr>")
+        if key == "config":  # the same as config.toml, shown verbatim below
+            rows.append('<tr><th>config</th><td>see <a href="#config-text">the configuration as run</a></td></tr>')
         elif key not in shown:
             rows.append(f"<tr><th>{esc(key)}</th><td>{value_html(value)}</td></tr>")
     out.append(f'<table class="kv" id="facts-table">{"".join(rows)}</table>')
     out.append("<h3>Cells</h3>" + cells_table(run))
     fails = method_failures(run)
     if fails:
-        out.append('<h3 id="method-failures">Method failures</h3><p class="note">Methods that '
-                   "stopped inside a finished cell (the other methods and wheels ran to the "
-                   "end); the whole message is in the cell's status.json.</p>"
-                   + failures_table(fails))
+        out.append(
+            '<h3 id="method-failures">Method failures</h3><p class="note">Methods that '
+            "stopped inside a finished cell (the other methods and wheels ran to the "
+            "end); the whole message is in the cell's status.json.</p>" + failures_table(fails)
+        )
     out.append("<h3>Configuration as run (config.toml)</h3>")
     out.append(f'<pre id="config-text">{esc(run.config_text) or "(no config.toml)"}</pre>')
     out.append("</section>")
     return "".join(out)
 
 
-def render_report(run: RunData, checks: Sequence[Check] | None,
-                  stats: RunStatistics, pick: Pick | None = None) -> str:
+def render_report(run: RunData, checks: Sequence[Check] | None, stats: RunStatistics, pick: Pick | None = None) -> str:
     """``index.html`` of a run (:func:`render_pages` without the per-cell pages)."""
     return _render(run, checks, stats, None, pick)
 
 
-def render_pages(run: RunData, checks: Sequence[Check] | None, stats: RunStatistics,
-                 pick: Pick | None = None) -> dict[str, str]:
+def render_pages(
+    run: RunData, checks: Sequence[Check] | None, stats: RunStatistics, pick: Pick | None = None
+) -> dict[str, str]:
     """Every page of a run's report: ``"index.html"`` and the per-cell pages
     (``pages/<cell>.html``: the traces of every wheel), path relative to the run directory ->
     HTML text; the same arguments as :func:`render_report`."""
@@ -587,8 +656,9 @@ def render_pages(run: RunData, checks: Sequence[Check] | None, stats: RunStatist
     return {"index.html": index, **pages}
 
 
-def _render(run: RunData, checks: Sequence[Check] | None, stats: RunStatistics,
-            pages: dict[str, str] | None, pick: Pick | None) -> str:
+def _render(
+    run: RunData, checks: Sequence[Check] | None, stats: RunStatistics, pages: dict[str, str] | None, pick: Pick | None
+) -> str:
     """The complete HTML document of a run.
 
     Parameters
@@ -624,11 +694,17 @@ def _render(run: RunData, checks: Sequence[Check] | None, stats: RunStatistics,
         sub.append(f"commit {commit}")
     if "wall_time_s" in run.metadata and isinstance(run.metadata["wall_time_s"], (int, float)):
         sub.append(f"wall time {run.metadata['wall_time_s']:.1f} s")
-    nav = ('<nav><a href="#summary">Summary</a><a href="#traces">Fx traces</a>'
-           '<a href="#identification">Identification</a><a href="#facts">Run facts</a></nav>')
-    return _page(f"fxbench report \u00b7 {run.name}",
-                 "Longitudinal tire force estimation: MiL report", SEP.join(sub), nav,
-                 f"{summary}\n{traces}\n{ident}\n{facts}", _verdict(checks, run),
-                 f"Generated by fxbench {__version__} from the run directory {run.name}. "
-                 f"Published reference values: {CITATION_FULL}.")
-
+    nav = (
+        '<nav><a href="#summary">Summary</a><a href="#traces">Fx traces</a>'
+        '<a href="#identification">Identification</a><a href="#facts">Run facts</a></nav>'
+    )
+    return _page(
+        f"fxbench report \u00b7 {run.name}",
+        "Longitudinal tire force estimation: MiL report",
+        SEP.join(sub),
+        nav,
+        f"{summary}\n{traces}\n{ident}\n{facts}",
+        _verdict(checks, run),
+        f"Generated by fxbench {__version__} from the run directory {run.name}. "
+        f"Published reference values: {CITATION_FULL}.",
+    )

@@ -51,8 +51,17 @@ import numpy as np
 from scipy import stats as _st
 
 __all__ = [
-    "LEVEL", "MeanInterval", "RatioInterval", "mean_interval", "paired_ratio_interval",
-    "independent_ratio_interval", "ratio_verdict", "holm", "BETTER", "WORSE", "NOT_DISTINGUISHABLE",
+    "LEVEL",
+    "MeanInterval",
+    "RatioInterval",
+    "mean_interval",
+    "paired_ratio_interval",
+    "independent_ratio_interval",
+    "ratio_verdict",
+    "holm",
+    "BETTER",
+    "WORSE",
+    "NOT_DISTINGUISHABLE",
     "NO_VERDICT",
 ]
 
@@ -60,8 +69,7 @@ __all__ = [
 LEVEL = 0.95
 
 #: verdicts of a ratio against 1 (lower is better: every metric is an error measure)
-BETTER, WORSE, NOT_DISTINGUISHABLE, NO_VERDICT = (
-    "better", "worse", "not distinguishable", "no verdict")
+BETTER, WORSE, NOT_DISTINGUISHABLE, NO_VERDICT = ("better", "worse", "not distinguishable", "no verdict")
 
 
 @dataclass(frozen=True)
@@ -191,8 +199,9 @@ def _repeats(n: int) -> str:
     return f"{n} repeat" + ("" if n == 1 else "s")
 
 
-def mean_interval(values: Sequence[float] | np.ndarray, level: float = LEVEL,
-                  lower_bound: float | None = None) -> MeanInterval:
+def mean_interval(
+    values: Sequence[float] | np.ndarray, level: float = LEVEL, lower_bound: float | None = None
+) -> MeanInterval:
     """Mean of repeated values and its Student t confidence interval.
 
     Parameters
@@ -219,28 +228,42 @@ def mean_interval(values: Sequence[float] | np.ndarray, level: float = LEVEL,
         return MeanInterval(0, nan, nan, nan, nan, "no values")
     bad = int(np.count_nonzero(~np.isfinite(x)))
     if bad:
-        return MeanInterval(n, _non_finite_mean(x), nan, nan, nan,
-                            f"{bad} of {_repeats(n)} not finite (diverged estimate?): "
-                            "the mean is not finite, no interval")
+        return MeanInterval(
+            n,
+            _non_finite_mean(x),
+            nan,
+            nan,
+            nan,
+            f"{bad} of {_repeats(n)} not finite (diverged estimate?): the mean is not finite, no interval",
+        )
     mean = float(np.mean(x))
     if n == 1:
         return MeanInterval(1, mean, nan, nan, nan, "1 repeat: no interval")
     std = float(np.std(x, ddof=1))
     if std == 0.0:
-        return MeanInterval(n, mean, 0.0, mean, mean,
-                            f"the same value in all {_repeats(n)}: zero spread, the interval "
-                            "is the value itself")
+        return MeanInterval(
+            n,
+            mean,
+            0.0,
+            mean,
+            mean,
+            f"the same value in all {_repeats(n)}: zero spread, the interval is the value itself",
+        )
     half = _t(level, n - 1) * std / math.sqrt(n)
     low = mean - half
     if lower_bound is not None and low < lower_bound:
-        return MeanInterval(n, mean, std, float(lower_bound), mean + half,
-                            f"lower end {low:.4g} raised to {lower_bound:g}, below which the "
-                            "value cannot be")
+        return MeanInterval(
+            n,
+            mean,
+            std,
+            float(lower_bound),
+            mean + half,
+            f"lower end {low:.4g} raised to {lower_bound:g}, below which the value cannot be",
+        )
     return MeanInterval(n, mean, std, low, mean + half)
 
 
-def _pair_checks(a: np.ndarray, b: np.ndarray, n: int, what: tuple[str, str]
-                 ) -> RatioInterval | None:
+def _pair_checks(a: np.ndarray, b: np.ndarray, n: int, what: tuple[str, str]) -> RatioInterval | None:
     """The result for inputs without a regular interval (no values, non-finite or
     non-positive values), else None."""
     nan = math.nan
@@ -253,22 +276,26 @@ def _pair_checks(a: np.ndarray, b: np.ndarray, n: int, what: tuple[str, str]
             parts.append(f"{bad} of {_repeats(x.size)} of the {name} not finite")
     ma, mb = _non_finite_mean(a), _non_finite_mean(b)
     if parts:
-        return RatioInterval(n, ma, mb, nan, nan, nan,
-                             " and ".join(parts) + " (diverged estimate?): no ratio, no interval")
+        return RatioInterval(
+            n, ma, mb, nan, nan, nan, " and ".join(parts) + " (diverged estimate?): no ratio, no interval"
+        )
     for x, name in ((a, what[0]), (b, what[1])):
         bad = int(np.count_nonzero(x <= 0.0))
         if bad:
             parts.append(f"{bad} of {_repeats(x.size)} of the {name} <= 0")
     if parts:
-        return RatioInterval(n, ma, mb, nan, nan, nan,
-                             " and ".join(parts) + ": the log ratio is undefined, no interval")
+        return RatioInterval(
+            n, ma, mb, nan, nan, nan, " and ".join(parts) + ": the log ratio is undefined, no interval"
+        )
     return None
 
 
-def paired_ratio_interval(a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarray,
-                          level: float = LEVEL,
-                          what: tuple[str, str] = ("numerator", "denominator")
-                          ) -> RatioInterval:
+def paired_ratio_interval(
+    a: Sequence[float] | np.ndarray,
+    b: Sequence[float] | np.ndarray,
+    level: float = LEVEL,
+    what: tuple[str, str] = ("numerator", "denominator"),
+) -> RatioInterval:
     """Ratio of paired repeats of two positive error measures, with its interval.
 
     Parameters
@@ -308,19 +335,29 @@ def paired_ratio_interval(a: Sequence[float] | np.ndarray, b: Sequence[float] | 
     ratio = math.exp(dbar)
     sd = float(np.std(d, ddof=1))
     if sd == 0.0:
-        return RatioInterval(n, ma, mb, ratio, ratio, ratio,
-                             f"the same ratio in all {_repeats(n)}: zero spread, the interval "
-                             "is the ratio itself", 1.0 if dbar == 0.0 else 0.0)
+        return RatioInterval(
+            n,
+            ma,
+            mb,
+            ratio,
+            ratio,
+            ratio,
+            f"the same ratio in all {_repeats(n)}: zero spread, the interval is the ratio itself",
+            1.0 if dbar == 0.0 else 0.0,
+        )
     se = sd / math.sqrt(n)
     half = _t(level, n - 1) * se
-    return RatioInterval(n, ma, mb, ratio, math.exp(dbar - half), math.exp(dbar + half),
-                         p_value=_p_two_sided(dbar / se, n - 1))
+    return RatioInterval(
+        n, ma, mb, ratio, math.exp(dbar - half), math.exp(dbar + half), p_value=_p_two_sided(dbar / se, n - 1)
+    )
 
 
-def independent_ratio_interval(a: Sequence[float] | np.ndarray,
-                               b: Sequence[float] | np.ndarray, level: float = LEVEL,
-                               what: tuple[str, str] = ("numerator", "denominator")
-                               ) -> RatioInterval:
+def independent_ratio_interval(
+    a: Sequence[float] | np.ndarray,
+    b: Sequence[float] | np.ndarray,
+    level: float = LEVEL,
+    what: tuple[str, str] = ("numerator", "denominator"),
+) -> RatioInterval:
     """Ratio of two independent samples of positive error measures, with its interval.
 
     Used when the two sides do not share their repeats (different seeds): Welch's interval of
@@ -352,19 +389,26 @@ def independent_ratio_interval(a: Sequence[float] | np.ndarray,
     ratio = math.exp(dbar)
     if n < 2:
         side = what[0] if a.size < 2 else what[1]
-        return RatioInterval(n, ma, mb, ratio, math.nan, math.nan,
-                             f"1 repeat of the {side}: no interval")
+        return RatioInterval(n, ma, mb, ratio, math.nan, math.nan, f"1 repeat of the {side}: no interval")
     va = float(np.var(la, ddof=1)) / a.size
     vb = float(np.var(lb, ddof=1)) / b.size
     if va == 0.0 and vb == 0.0:
-        return RatioInterval(n, ma, mb, ratio, ratio, ratio,
-                             "zero spread on both sides: the interval is the ratio itself",
-                             1.0 if dbar == 0.0 else 0.0)
+        return RatioInterval(
+            n,
+            ma,
+            mb,
+            ratio,
+            ratio,
+            ratio,
+            "zero spread on both sides: the interval is the ratio itself",
+            1.0 if dbar == 0.0 else 0.0,
+        )
     df = (va + vb) ** 2 / (va * va / (a.size - 1) + vb * vb / (b.size - 1))
     se = math.sqrt(va + vb)
     half = _t(level, df) * se
-    return RatioInterval(n, ma, mb, ratio, math.exp(dbar - half), math.exp(dbar + half),
-                         p_value=_p_two_sided(dbar / se, df))
+    return RatioInterval(
+        n, ma, mb, ratio, math.exp(dbar - half), math.exp(dbar + half), p_value=_p_two_sided(dbar / se, df)
+    )
 
 
 def ratio_verdict(interval: RatioInterval, threshold: float = 1.0) -> str:

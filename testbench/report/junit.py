@@ -25,9 +25,12 @@ def _clean(text: str) -> str:
     return _XML_ILLEGAL.sub("\N{REPLACEMENT CHARACTER}", text)
 
 
-def junit_xml(checks: Sequence[Check], suite_name: str,
-              properties: dict[str, str] | None = None,
-              cells_not_done: Sequence[tuple[str, str]] = ()) -> str:
+def junit_xml(
+    checks: Sequence[Check],
+    suite_name: str,
+    properties: dict[str, str] | None = None,
+    cells_not_done: Sequence[tuple[str, str]] = (),
+) -> str:
     """Render checks as a JUnit XML document.
 
     Parameters
@@ -51,26 +54,39 @@ def junit_xml(checks: Sequence[Check], suite_name: str,
     failures = sum(c.status == "failed" for c in checks)
     errors = sum(c.status == "error" for c in checks)
     total, all_errors = len(checks) + len(cells_not_done), errors + len(cells_not_done)
-    root = ET.Element("testsuites", name="fxbench MiL acceptance criteria",
-                      tests=str(total), failures=str(failures), errors=str(all_errors))
-    suite = ET.SubElement(root, "testsuite", name=_clean(f"fxbench.{suite_name}"),
-                          tests=str(len(checks)), failures=str(failures), errors=str(errors),
-                          skipped="0")
+    root = ET.Element(
+        "testsuites",
+        name="fxbench MiL acceptance criteria",
+        tests=str(total),
+        failures=str(failures),
+        errors=str(all_errors),
+    )
+    suite = ET.SubElement(
+        root,
+        "testsuite",
+        name=_clean(f"fxbench.{suite_name}"),
+        tests=str(len(checks)),
+        failures=str(failures),
+        errors=str(errors),
+        skipped="0",
+    )
     if properties:
         props = ET.SubElement(suite, "properties")
         for key, value in properties.items():
             ET.SubElement(props, "property", name=_clean(key), value=_clean(str(value)))
     for check in checks:
-        case = ET.SubElement(suite, "testcase", name=_clean(check.test_name),
-                             classname=_clean(f"fxbench.criteria.{check.criterion.metric}"),
-                             time="0")
+        case = ET.SubElement(
+            suite,
+            "testcase",
+            name=_clean(check.test_name),
+            classname=_clean(f"fxbench.criteria.{check.criterion.metric}"),
+            time="0",
+        )
         if check.status == "failed":
-            el = ET.SubElement(case, "failure", message=_clean(check.message),
-                               type="CriterionFailed")
+            el = ET.SubElement(case, "failure", message=_clean(check.message), type="CriterionFailed")
             el.text = _clean(_details(check))
         elif check.status == "error":
-            el = ET.SubElement(case, "error", message=_clean(check.message),
-                               type="CriterionNotEvaluable")
+            el = ET.SubElement(case, "error", message=_clean(check.message), type="CriterionNotEvaluable")
             el.text = _clean(_details(check))
         else:
             out = ET.SubElement(case, "system-out")
@@ -78,18 +94,22 @@ def junit_xml(checks: Sequence[Check], suite_name: str,
     if cells_not_done:
         _cells_suite(root, suite_name, cells_not_done)
     ET.indent(root)
-    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") \
-        + "\n"
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
 
 def _cells_suite(root: ET.Element, suite_name: str, cells: Sequence[tuple[str, str]]) -> None:
     """One ``<testcase>`` with an ``<error>`` per cell that failed or never ran."""
-    suite = ET.SubElement(root, "testsuite", name=_clean(f"fxbench.{suite_name}.cells"),
-                          tests=str(len(cells)), failures="0", errors=str(len(cells)),
-                          skipped="0")
+    suite = ET.SubElement(
+        root,
+        "testsuite",
+        name=_clean(f"fxbench.{suite_name}.cells"),
+        tests=str(len(cells)),
+        failures="0",
+        errors=str(len(cells)),
+        skipped="0",
+    )
     for cell_id, reason in cells:
-        case = ET.SubElement(suite, "testcase", name=_clean(cell_id), classname="fxbench.cells",
-                             time="0")
+        case = ET.SubElement(suite, "testcase", name=_clean(cell_id), classname="fxbench.cells", time="0")
         el = ET.SubElement(case, "error", message=_clean(reason), type="CellNotDone")
         el.text = _clean(reason)
 
@@ -120,8 +140,9 @@ def criteria_json(checks: Sequence[Check]) -> str:
     return json.dumps(doc, indent=2, sort_keys=False) + "\n"
 
 
-def baseline_junit_xml(comparison: BaselineComparison, suite_name: str,
-                       properties: dict[str, str] | None = None) -> str:
+def baseline_junit_xml(
+    comparison: BaselineComparison, suite_name: str, properties: dict[str, str] | None = None
+) -> str:
     """Render a baseline comparison as a JUnit XML document.
 
     One ``<testcase>`` per metric, method and cell: a regression is a ``<failure>``
@@ -144,18 +165,34 @@ def baseline_junit_xml(comparison: BaselineComparison, suite_name: str,
     changes = comparison.changes
     failures = comparison.count("worse")
     skipped = comparison.count("not comparable")
-    root = ET.Element("testsuites", name="fxbench MiL baseline comparison",
-                      tests=str(len(changes)), failures=str(failures), errors="0")
-    suite = ET.SubElement(root, "testsuite", name=_clean(f"fxbench.baseline.{suite_name}"),
-                          tests=str(len(changes)), failures=str(failures), errors="0",
-                          skipped=str(skipped))
+    root = ET.Element(
+        "testsuites",
+        name="fxbench MiL baseline comparison",
+        tests=str(len(changes)),
+        failures=str(failures),
+        errors="0",
+    )
+    suite = ET.SubElement(
+        root,
+        "testsuite",
+        name=_clean(f"fxbench.baseline.{suite_name}"),
+        tests=str(len(changes)),
+        failures=str(failures),
+        errors="0",
+        skipped=str(skipped),
+    )
     if properties:
         props = ET.SubElement(suite, "properties")
         for key, value in properties.items():
             ET.SubElement(props, "property", name=_clean(key), value=_clean(str(value)))
     for c in changes:
-        case = ET.SubElement(suite, "testcase", name=_clean(f"no regression [{c.label}]"),
-                             classname=_clean(f"fxbench.baseline.{c.metric}"), time="0")
+        case = ET.SubElement(
+            suite,
+            "testcase",
+            name=_clean(f"no regression [{c.label}]"),
+            classname=_clean(f"fxbench.baseline.{c.metric}"),
+            time="0",
+        )
         message = _clean(change_message(c))
         if c.verdict == "worse":
             el = ET.SubElement(case, "failure", message=message, type="Regression")
@@ -165,12 +202,12 @@ def baseline_junit_xml(comparison: BaselineComparison, suite_name: str,
         else:
             ET.SubElement(case, "system-out").text = message
     ET.indent(root)
-    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") \
-        + "\n"
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
 
 def change_message(c: CellChange) -> str:
     """One line: verdict, cell, values, change and interval, note."""
+
     def num(x: float) -> str:
         return f"{x:.6g}"
 

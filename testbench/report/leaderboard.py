@@ -25,8 +25,16 @@ import pandas as pd
 
 from .statistics import RunStatistics
 
-__all__ = ["ERROR_METRIC", "CELL_COLUMNS", "RATIO_COLUMNS", "BOARD_COLUMNS",
-           "ratio_to_best", "leaderboard", "picked", "Pick"]
+__all__ = [
+    "ERROR_METRIC",
+    "CELL_COLUMNS",
+    "RATIO_COLUMNS",
+    "BOARD_COLUMNS",
+    "ratio_to_best",
+    "leaderboard",
+    "picked",
+    "Pick",
+]
 
 #: a pick to mark: case -> method, or case -> {variant: method} (:func:`picked`)
 Pick = Mapping[str, "str | Mapping[str, str]"]
@@ -37,8 +45,7 @@ CELL_COLUMNS = ("manoeuvre", "case", "variant")
 #: columns of :func:`ratio_to_best`
 RATIO_COLUMNS = (*CELL_COLUMNS, "method", "n", "mean", "ci_low", "ci_high", "best", "ratio")
 #: columns of :func:`leaderboard`
-BOARD_COLUMNS = ("case", "rank", "method", "gmean_ratio", "cells", "cells_total", "best_in",
-                 "pick")
+BOARD_COLUMNS = ("case", "rank", "method", "gmean_ratio", "cells", "cells_total", "best_in", "pick")
 
 
 def ratio_to_best(stats: RunStatistics, metric: str = ERROR_METRIC) -> pd.DataFrame:
@@ -63,8 +70,7 @@ def ratio_to_best(stats: RunStatistics, metric: str = ERROR_METRIC) -> pd.DataFr
     return out.loc[:, list(RATIO_COLUMNS)]
 
 
-def picked(pick: Pick | None, case: str, method: str,
-           variant: str | None = None) -> bool:
+def picked(pick: Pick | None, case: str, method: str, variant: str | None = None) -> bool:
     """Whether ``method`` is the pick of ``case``: ``pick`` maps a case to a method, or to
     ``{variant: method}`` (then: of ``variant``, or of any variant when none is given)."""
     p = (pick or {}).get(case)
@@ -75,8 +81,7 @@ def picked(pick: Pick | None, case: str, method: str,
     return p.get(variant) == method if variant is not None else method in p.values()
 
 
-def leaderboard(ratios: pd.DataFrame, pick: Pick | None = None,
-                cases: Sequence[str] | None = None) -> pd.DataFrame:
+def leaderboard(ratios: pd.DataFrame, pick: Pick | None = None, cases: Sequence[str] | None = None) -> pd.DataFrame:
     """Per case, every method ranked by its geometric-mean ratio to the cell's best.
 
     Parameters
@@ -112,12 +117,25 @@ def leaderboard(ratios: pd.DataFrame, pick: Pick | None = None,
             r = h["ratio"].to_numpy(dtype=float)
             fin = r[np.isfinite(r)]
             gm = float(np.exp(np.mean(np.log(fin)))) if fin.size else math.nan
-            entries.append(dict(case=case, method=str(method), gmean_ratio=gm, cells=int(fin.size),
-                                cells_total=total, best_in=int(best_in.get(method, 0)),
-                                pick=picked(pick, case, str(method))))
-        entries.sort(key=lambda x: (x["cells"] < x["cells_total"], -x["cells"],
-                                    x["gmean_ratio"] if math.isfinite(x["gmean_ratio"]) else math.inf,
-                                    x["method"]))
+            entries.append(
+                dict(
+                    case=case,
+                    method=str(method),
+                    gmean_ratio=gm,
+                    cells=int(fin.size),
+                    cells_total=total,
+                    best_in=int(best_in.get(method, 0)),
+                    pick=picked(pick, case, str(method)),
+                )
+            )
+        entries.sort(
+            key=lambda x: (
+                x["cells"] < x["cells_total"],
+                -x["cells"],
+                x["gmean_ratio"] if math.isfinite(x["gmean_ratio"]) else math.inf,
+                x["method"],
+            )
+        )
         for rank, x in enumerate(entries, start=1):
             rows.append({**x, "rank": rank})
     return pd.DataFrame(rows, columns=list(BOARD_COLUMNS))

@@ -69,21 +69,33 @@ def _table(number: int, title: str, rows: dict[str, tuple[float, float, float, f
 
 #: The paper's Tables 1-3, keyed by manoeuvre family.
 PUBLISHED: dict[str, PublishedTable] = {
-    "jturn": _table(1, "J-turn manoeuvre", {
-        "clean": (0.9337, 0.4377, 1.8566, 0.9604),
-        "noise": (0.9886, 0.6987, 2.2607, 1.8662),
-        "interference": (0.9218, 0.6331, 2.4039, 1.4306),
-    }),
-    "sine": _table(2, "sine-steering manoeuvre", {
-        "clean": (1.1684, 0.5311, 2.3588, 1.2069),
-        "noise": (1.2639, 0.8682, 2.8692, 1.7646),
-        "interference": (1.3417, 0.5934, 2.9902, 1.5006),
-    }),
-    "dynamometer": _table(3, "chassis dynamometer test", {
-        "clean": (2.3745, 1.5968, 3.9118, 2.3467),
-        "noise": (2.6787, 1.8487, 4.6788, 3.9512),
-        "interference": (2.6854, 1.6738, 4.7903, 2.9106),
-    }),
+    "jturn": _table(
+        1,
+        "J-turn manoeuvre",
+        {
+            "clean": (0.9337, 0.4377, 1.8566, 0.9604),
+            "noise": (0.9886, 0.6987, 2.2607, 1.8662),
+            "interference": (0.9218, 0.6331, 2.4039, 1.4306),
+        },
+    ),
+    "sine": _table(
+        2,
+        "sine-steering manoeuvre",
+        {
+            "clean": (1.1684, 0.5311, 2.3588, 1.2069),
+            "noise": (1.2639, 0.8682, 2.8692, 1.7646),
+            "interference": (1.3417, 0.5934, 2.9902, 1.5006),
+        },
+    ),
+    "dynamometer": _table(
+        3,
+        "chassis dynamometer test",
+        {
+            "clean": (2.3745, 1.5968, 3.9118, 2.3467),
+            "noise": (2.6787, 1.8487, 4.6788, 3.9512),
+            "interference": (2.6854, 1.6738, 4.7903, 2.9106),
+        },
+    ),
 }
 
 #: Substrings of a manoeuvre id that identify the paper's manoeuvre family (checked in order).

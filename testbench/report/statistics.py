@@ -27,9 +27,19 @@ from ..rundir import AXES, with_axes
 from .intervals import LEVEL, mean_interval, paired_ratio_interval, ratio_verdict
 
 __all__ = [
-    "NOMINAL", "DEFAULT_PAIRS", "CELL_KEYS", "STAT_COLUMNS", "PAIR_COLUMNS", "StatisticsError",
-    "check_unique", "summarise", "with_reference", "compare_methods", "parse_pairs",
-    "RunStatistics", "run_statistics",
+    "NOMINAL",
+    "DEFAULT_PAIRS",
+    "CELL_KEYS",
+    "STAT_COLUMNS",
+    "PAIR_COLUMNS",
+    "StatisticsError",
+    "check_unique",
+    "summarise",
+    "with_reference",
+    "compare_methods",
+    "parse_pairs",
+    "RunStatistics",
+    "run_statistics",
 ]
 
 #: variant of runs without a plant-variant axis
@@ -39,12 +49,42 @@ DEFAULT_PAIRS: tuple[tuple[str, str], ...] = (("cffsir", "csir"),)
 #: what identifies a value apart from its repeat
 CELL_KEYS = ("manoeuvre", "case", "variant", "method", "wheel", "metric")
 #: columns of statistics.csv
-STAT_COLUMNS = ("manoeuvre", "case", "variant", "method", "wheel", "metric", "unit", "n",
-                "mean", "std", "ci_low", "ci_high", "note", "best_method", "ratio_to_best")
+STAT_COLUMNS = (
+    "manoeuvre",
+    "case",
+    "variant",
+    "method",
+    "wheel",
+    "metric",
+    "unit",
+    "n",
+    "mean",
+    "std",
+    "ci_low",
+    "ci_high",
+    "note",
+    "best_method",
+    "ratio_to_best",
+)
 #: columns of paired.csv
-PAIR_COLUMNS = ("manoeuvre", "case", "variant", "method", "reference", "wheel", "metric",
-                "unit", "n", "mean_method", "mean_reference", "ratio", "ci_low", "ci_high",
-                "verdict", "note")
+PAIR_COLUMNS = (
+    "manoeuvre",
+    "case",
+    "variant",
+    "method",
+    "reference",
+    "wheel",
+    "metric",
+    "unit",
+    "n",
+    "mean_method",
+    "mean_reference",
+    "ratio",
+    "ci_low",
+    "ci_high",
+    "verdict",
+    "note",
+)
 
 
 class StatisticsError(ValueError):
@@ -57,9 +97,11 @@ def check_unique(m: pd.DataFrame) -> None:
     dup = m.duplicated(list(CELL_KEYS) + ["repeat"], keep=False)
     if dup.any():
         first = m.loc[dup, list(CELL_KEYS) + ["repeat"]].iloc[0].to_dict()
-        raise StatisticsError(f"the metrics table holds {int(dup.sum())} rows that repeat the "
-                              f"same (manoeuvre, case, variant, method, wheel, metric, repeat), "
-                              f"e.g. {first}")
+        raise StatisticsError(
+            f"the metrics table holds {int(dup.sum())} rows that repeat the "
+            f"same (manoeuvre, case, variant, method, wheel, metric, repeat), "
+            f"e.g. {first}"
+        )
 
 
 def summarise(metrics: pd.DataFrame, level: float = LEVEL) -> pd.DataFrame:
@@ -91,8 +133,18 @@ def summarise(metrics: pd.DataFrame, level: float = LEVEL) -> pd.DataFrame:
     for key, idx in _groups(m, CELL_KEYS, m["repeat"].to_numpy()):
         # every metric is an error measure (>= 0): an interval reaching below 0 is clipped
         iv = mean_interval(values[idx], level, lower_bound=0.0)
-        rows.append(dict(zip(CELL_KEYS, key), unit=_unit(units[np.sort(idx)]), n=iv.n,
-                         mean=iv.mean, std=iv.std, ci_low=iv.low, ci_high=iv.high, note=iv.note))
+        rows.append(
+            dict(
+                zip(CELL_KEYS, key),
+                unit=_unit(units[np.sort(idx)]),
+                n=iv.n,
+                mean=iv.mean,
+                std=iv.std,
+                ci_low=iv.low,
+                ci_high=iv.high,
+                note=iv.note,
+            )
+        )
     return with_reference(pd.DataFrame(rows, columns=list(STAT_COLUMNS)))
 
 
@@ -124,8 +176,7 @@ def with_reference(summary: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
-def _groups(m: pd.DataFrame, keys: Sequence[str], within: np.ndarray
-            ) -> Iterator[tuple[tuple, np.ndarray]]:
+def _groups(m: pd.DataFrame, keys: Sequence[str], within: np.ndarray) -> Iterator[tuple[tuple, np.ndarray]]:
     """``(key values, row positions)`` of every group of rows sharing ``keys``, the groups in
     the order of their first row, the rows of a group ordered by ``within`` (ties in table
     order): what ``m.groupby(keys, sort=False)`` with a sort by ``within`` per group gives,
@@ -169,14 +220,14 @@ def parse_pairs(raw: Any, source: str = "config.toml") -> list[tuple[str, str]]:
     if raw is None:
         return pairs
     if not isinstance(raw, list):
-        raise StatisticsError(f"{source} [campaign].compare: expected a list of "
-                              f'[method, reference] pairs, e.g. [["aff", "csir"]]; got {raw!r}')
+        raise StatisticsError(
+            f"{source} [campaign].compare: expected a list of "
+            f'[method, reference] pairs, e.g. [["aff", "csir"]]; got {raw!r}'
+        )
     problems = []
     for i, pair in enumerate(raw):
-        if (not isinstance(pair, list) or len(pair) != 2
-                or not all(isinstance(p, str) and p for p in pair)):
-            problems.append(f"compare[{i}] must be [method, reference] (two method ids); "
-                            f"got {pair!r}")
+        if not isinstance(pair, list) or len(pair) != 2 or not all(isinstance(p, str) and p for p in pair):
+            problems.append(f"compare[{i}] must be [method, reference] (two method ids); got {pair!r}")
         elif pair[0] == pair[1]:
             problems.append(f"compare[{i}] compares {pair[0]!r} with itself")
         elif tuple(pair) not in pairs:
@@ -191,8 +242,9 @@ def _repeats_text(reps: Iterable[int]) -> str:
     return ("repeat " if len(reps) == 1 else "repeats ") + ", ".join(map(str, reps))
 
 
-def compare_methods(metrics: pd.DataFrame, pairs: Sequence[tuple[str, str]] = DEFAULT_PAIRS,
-                    level: float = LEVEL) -> pd.DataFrame:
+def compare_methods(
+    metrics: pd.DataFrame, pairs: Sequence[tuple[str, str]] = DEFAULT_PAIRS, level: float = LEVEL
+) -> pd.DataFrame:
     """Ratio of a method's error to a reference method's, paired by repeat, per cell.
 
     Parameters
@@ -231,19 +283,34 @@ def compare_methods(metrics: pd.DataFrame, pairs: Sequence[tuple[str, str]] = DE
                 continue
             a, b = by_method[meth], by_method[ref]
             common = sorted(set(a) & set(b))
-            iv = paired_ratio_interval(np.array([a[r] for r in common], dtype=float),
-                                       np.array([b[r] for r in common], dtype=float), level,
-                                       what=(meth, ref))
+            iv = paired_ratio_interval(
+                np.array([a[r] for r in common], dtype=float),
+                np.array([b[r] for r in common], dtype=float),
+                level,
+                what=(meth, ref),
+            )
             notes = [iv.note] if iv.note else []
             for side, other, name in ((a, b, ref), (b, a, meth)):
                 lost = sorted(set(side) - set(other))
                 if lost:
                     notes.append(f"{_repeats_text(lost)} without {name}: left out")
             row = dict(zip(cell_keys, key))
-            rows.append(dict(row, method=meth, reference=ref, unit=unit, n=iv.n,
-                             mean_method=iv.mean_a, mean_reference=iv.mean_b, ratio=iv.ratio,
-                             ci_low=iv.low, ci_high=iv.high, verdict=ratio_verdict(iv),
-                             note="; ".join(notes)))
+            rows.append(
+                dict(
+                    row,
+                    method=meth,
+                    reference=ref,
+                    unit=unit,
+                    n=iv.n,
+                    mean_method=iv.mean_a,
+                    mean_reference=iv.mean_b,
+                    ratio=iv.ratio,
+                    ci_low=iv.low,
+                    ci_high=iv.high,
+                    verdict=ratio_verdict(iv),
+                    note="; ".join(notes),
+                )
+            )
     return pd.DataFrame(rows, columns=list(PAIR_COLUMNS))
 
 
@@ -274,25 +341,26 @@ class RunStatistics:
     _pairs: dict[tuple, dict[str, Any]] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "_means", {tuple(r[k] for k in CELL_KEYS): r for r in
-                                            self.summary.to_dict("records")})
+        object.__setattr__(self, "_means", {tuple(r[k] for k in CELL_KEYS): r for r in self.summary.to_dict("records")})
         keys = ("manoeuvre", "case", "variant", "method", "reference", "wheel", "metric")
-        object.__setattr__(self, "_pairs", {tuple(r[k] for k in keys): r for r in
-                                            self.paired.to_dict("records")})
+        object.__setattr__(self, "_pairs", {tuple(r[k] for k in keys): r for r in self.paired.to_dict("records")})
 
-    def mean(self, manoeuvre: str, case: str, variant: str, method: str, metric: str,
-             wheel: str = "mean") -> dict[str, Any] | None:
+    def mean(
+        self, manoeuvre: str, case: str, variant: str, method: str, metric: str, wheel: str = "mean"
+    ) -> dict[str, Any] | None:
         """The row of :attr:`summary` of one value (None if there is none)."""
         return self._means.get((manoeuvre, case, variant, method, wheel, metric))
 
-    def pair(self, manoeuvre: str, case: str, variant: str, method: str, reference: str,
-             metric: str, wheel: str = "mean") -> dict[str, Any] | None:
+    def pair(
+        self, manoeuvre: str, case: str, variant: str, method: str, reference: str, metric: str, wheel: str = "mean"
+    ) -> dict[str, Any] | None:
         """The row of :attr:`paired` of one comparison (None if there is none)."""
         return self._pairs.get((manoeuvre, case, variant, method, reference, wheel, metric))
 
 
-def run_statistics(metrics: pd.DataFrame, config: dict[str, Any] | None = None,
-                   source: str = "config.toml", level: float = LEVEL) -> RunStatistics:
+def run_statistics(
+    metrics: pd.DataFrame, config: dict[str, Any] | None = None, source: str = "config.toml", level: float = LEVEL
+) -> RunStatistics:
     """Means, intervals and paired comparisons of a run.
 
     Parameters

@@ -57,7 +57,7 @@ def nice_ticks(lo: float, hi: float, target: int = 5) -> list[float]:
     if not (math.isfinite(span) and span > 0):
         return [lo]
     for attempt in range(4):
-        ticks = _ticks(lo, hi, target * 2 ** attempt)
+        ticks = _ticks(lo, hi, target * 2**attempt)
         if len(ticks) >= 3:
             break
     return ticks
@@ -91,8 +91,9 @@ def fmt_tick(v: float, step: float | None = None) -> str:
     return f"{v:.4g}"
 
 
-def decimate_minmax(t: np.ndarray, y: np.ndarray, buckets: int,
-                    t_range: tuple[float, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+def decimate_minmax(
+    t: np.ndarray, y: np.ndarray, buckets: int, t_range: tuple[float, float] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Reduce a trace to its minimum and maximum per pixel column.
 
     The range is cut into ``buckets`` equal intervals of t; from each interval the samples with
@@ -118,8 +119,7 @@ def decimate_minmax(t: np.ndarray, y: np.ndarray, buckets: int,
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float)
     if t.shape != y.shape or t.ndim != 1:
-        raise ValueError(f"decimate_minmax: t and y must be 1-D of equal length; got shapes "
-                         f"{t.shape} and {y.shape}")
+        raise ValueError(f"decimate_minmax: t and y must be 1-D of equal length; got shapes {t.shape} and {y.shape}")
     if buckets < 1:
         raise ValueError(f"decimate_minmax: buckets must be >= 1; got {buckets}")
     keep = np.isfinite(t) & np.isfinite(y)
@@ -134,7 +134,7 @@ def decimate_minmax(t: np.ndarray, y: np.ndarray, buckets: int,
     if b.size and np.all(b[1:] >= b[:-1]):
         idx = _extremes_sorted(b, y)
     else:  # t out of order: group the buckets first
-        order = np.lexsort((y, b))            # grouped by bucket, ascending y within a bucket
+        order = np.lexsort((y, b))  # grouped by bucket, ascending y within a bucket
         bs = b[order]
         starts = np.flatnonzero(np.r_[True, bs[1:] != bs[:-1]])
         ends = np.r_[starts[1:], bs.size] - 1
@@ -182,12 +182,13 @@ class Panel:
     title: str = ""
     xlabel: str = ""
     ylabel: str = ""
-    shade: tuple[float, float] | None = None   # highlighted x interval (e.g. the zoom window)
+    shade: tuple[float, float] | None = None  # highlighted x interval (e.g. the zoom window)
     zero_line: bool = False
 
 
-def robust_limits(arrays: Sequence[np.ndarray], anchor: Sequence[np.ndarray] = (),
-                  pad: float = 0.06) -> tuple[float, float]:
+def robust_limits(
+    arrays: Sequence[np.ndarray], anchor: Sequence[np.ndarray] = (), pad: float = 0.06
+) -> tuple[float, float]:
     """y-limits covering the anchor arrays fully and the others between their 1/99 % points.
 
     A diverging estimate thus cannot flatten the true trace; its excursions are clipped.
@@ -238,79 +239,103 @@ def _path(line: Line, panel: Panel, buckets: int) -> str:
     py = np.clip(panel.top + (y1 - y) * sy, panel.top - panel.height, panel.top + 2 * panel.height)
     ix = np.rint(px * _SUB).astype(np.int64)
     iy = np.rint(py * _SUB).astype(np.int64)
-    keep = np.r_[True, (np.diff(ix) != 0) | (np.diff(iy) != 0)]   # drop repeated points
+    keep = np.r_[True, (np.diff(ix) != 0) | (np.diff(iy) != 0)]  # drop repeated points
     ix, iy = ix[keep], iy[keep]
     dx, dy = np.diff(ix).tolist(), np.diff(iy).tolist()
     d = f"M{ix[0]},{iy[0]}"
     if dx:
         d += "l" + " ".join(map("%d,%d".__mod__, zip(dx, dy)))
     else:
-        d += "h0.01"    # a single point still shows as a dot with round caps
+        d += "h0.01"  # a single point still shows as a dot with round caps
     dash = f' stroke-dasharray="{esc(line.dash)}"' if line.dash else ""
-    return (f'<path transform="scale({1 / _SUB:g})" vector-effect="non-scaling-stroke" '
-            f'd="{d}" fill="none" stroke="{esc(line.colour)}" stroke-width="{line.width:g}"'
-            f'{dash} stroke-linejoin="round" stroke-linecap="round">'
-            f"<title>{esc(line.label)}</title></path>")
+    return (
+        f'<path transform="scale({1 / _SUB:g})" vector-effect="non-scaling-stroke" '
+        f'd="{d}" fill="none" stroke="{esc(line.colour)}" stroke-width="{line.width:g}"'
+        f'{dash} stroke-linejoin="round" stroke-linecap="round">'
+        f"<title>{esc(line.label)}</title></path>"
+    )
 
 
 def _panel(panel: Panel, clip_id: str, per_px: float = 1.0) -> str:
     (x0, x1), (y0, y1) = panel.xlim, panel.ylim
     L, T, W, H = panel.left, panel.top, panel.width, panel.height
-    out = ['<g class="panel">',
-           f'<clipPath id="{esc(clip_id)}"><rect x="{_num(L)}" y="{_num(T)}" '
-           f'width="{_num(W)}" height="{_num(H)}"/></clipPath>',
-           f'<rect x="{_num(L)}" y="{_num(T)}" width="{_num(W)}" height="{_num(H)}" '
-           f'fill="#fff" stroke="#9e9e9e" stroke-width="0.8"/>']
+    out = [
+        '<g class="panel">',
+        f'<clipPath id="{esc(clip_id)}"><rect x="{_num(L)}" y="{_num(T)}" '
+        f'width="{_num(W)}" height="{_num(H)}"/></clipPath>',
+        f'<rect x="{_num(L)}" y="{_num(T)}" width="{_num(W)}" height="{_num(H)}" '
+        f'fill="#fff" stroke="#9e9e9e" stroke-width="0.8"/>',
+    ]
     if panel.shade is not None:
         a, b = max(panel.shade[0], x0), min(panel.shade[1], x1)
         if b > a:
             xa = L + (a - x0) / (x1 - x0) * W
             xb = L + (b - x0) / (x1 - x0) * W
-            out.append(f'<rect class="zoom-window" x="{_num(xa)}" y="{_num(T)}" '
-                       f'width="{_num(xb - xa)}" height="{_num(H)}" fill="#fff3c4"/>')
+            out.append(
+                f'<rect class="zoom-window" x="{_num(xa)}" y="{_num(T)}" '
+                f'width="{_num(xb - xa)}" height="{_num(H)}" fill="#fff3c4"/>'
+            )
     xt = nice_ticks(x0, x1, max(3, int(W // 90)))
     yt = nice_ticks(y0, y1, max(3, int(H // 45)))
     xs = xt[1] - xt[0] if len(xt) > 1 else None
     ys = yt[1] - yt[0] if len(yt) > 1 else None
     for v in xt:
         px = L + (v - x0) / (x1 - x0) * W
-        out.append(f'<line x1="{_num(px)}" y1="{_num(T)}" x2="{_num(px)}" y2="{_num(T + H)}" '
-                   f'stroke="#e6e6e6" stroke-width="0.7"/>')
-        out.append(f'<text x="{_num(px)}" y="{_num(T + H + 13)}" text-anchor="middle" '
-                   f'class="tick">{esc(fmt_tick(v, xs))}</text>')
+        out.append(
+            f'<line x1="{_num(px)}" y1="{_num(T)}" x2="{_num(px)}" y2="{_num(T + H)}" '
+            f'stroke="#e6e6e6" stroke-width="0.7"/>'
+        )
+        out.append(
+            f'<text x="{_num(px)}" y="{_num(T + H + 13)}" text-anchor="middle" '
+            f'class="tick">{esc(fmt_tick(v, xs))}</text>'
+        )
     for v in yt:
         py = T + (y1 - v) / (y1 - y0) * H
-        out.append(f'<line x1="{_num(L)}" y1="{_num(py)}" x2="{_num(L + W)}" y2="{_num(py)}" '
-                   f'stroke="#e6e6e6" stroke-width="0.7"/>')
-        out.append(f'<text x="{_num(L - 5)}" y="{_num(py + 3.5)}" text-anchor="end" '
-                   f'class="tick">{esc(fmt_tick(v, ys))}</text>')
+        out.append(
+            f'<line x1="{_num(L)}" y1="{_num(py)}" x2="{_num(L + W)}" y2="{_num(py)}" '
+            f'stroke="#e6e6e6" stroke-width="0.7"/>'
+        )
+        out.append(
+            f'<text x="{_num(L - 5)}" y="{_num(py + 3.5)}" text-anchor="end" class="tick">{esc(fmt_tick(v, ys))}</text>'
+        )
     if panel.zero_line and y0 < 0 < y1:
         py = T + y1 / (y1 - y0) * H
-        out.append(f'<line x1="{_num(L)}" y1="{_num(py)}" x2="{_num(L + W)}" y2="{_num(py)}" '
-                   f'stroke="#757575" stroke-width="0.8"/>')
+        out.append(
+            f'<line x1="{_num(L)}" y1="{_num(py)}" x2="{_num(L + W)}" y2="{_num(py)}" '
+            f'stroke="#757575" stroke-width="0.8"/>'
+        )
     out.append(f'<g clip-path="url(#{esc(clip_id)})">')
     buckets = max(1, int(W * per_px))
     for line in panel.lines:
         out.append(_path(line, panel, buckets))
     out.append("</g>")
     if panel.title:
-        out.append(f'<text x="{_num(L)}" y="{_num(T - 6)}" class="ptitle">'
-                   f"{esc(panel.title)}</text>")
+        out.append(f'<text x="{_num(L)}" y="{_num(T - 6)}" class="ptitle">{esc(panel.title)}</text>')
     if panel.xlabel:
-        out.append(f'<text x="{_num(L + W / 2)}" y="{_num(T + H + 27)}" text-anchor="middle" '
-                   f'class="alabel">{esc(panel.xlabel)}</text>')
+        out.append(
+            f'<text x="{_num(L + W / 2)}" y="{_num(T + H + 27)}" text-anchor="middle" '
+            f'class="alabel">{esc(panel.xlabel)}</text>'
+        )
     if panel.ylabel:
         cy = T + H / 2
-        out.append(f'<text x="{_num(L - 44)}" y="{_num(cy)}" text-anchor="middle" '
-                   f'transform="rotate(-90 {_num(L - 44)} {_num(cy)})" class="alabel">'
-                   f"{esc(panel.ylabel)}</text>")
+        out.append(
+            f'<text x="{_num(L - 44)}" y="{_num(cy)}" text-anchor="middle" '
+            f'transform="rotate(-90 {_num(L - 44)} {_num(cy)})" class="alabel">'
+            f"{esc(panel.ylabel)}</text>"
+        )
     out.append("</g>")
     return "".join(out)
 
 
-def render_figure(panels: Sequence[Panel], width: int, height: int, ident: str,
-                  label: str, legend: Sequence[tuple[str, str, str | None]] = (),
-                  per_px: float = 1.0) -> str:
+def render_figure(
+    panels: Sequence[Panel],
+    width: int,
+    height: int,
+    ident: str,
+    label: str,
+    legend: Sequence[tuple[str, str, str | None]] = (),
+    per_px: float = 1.0,
+) -> str:
     """Render panels as one inline ``<svg>`` element.
 
     Parameters
@@ -340,16 +365,21 @@ def render_figure(panels: Sequence[Panel], width: int, height: int, ident: str,
             x, row = 60.0, row + 1
         d = f' stroke-dasharray="{esc(dash)}"' if dash else ""
         y = 12 + LEGEND_ROW_PX * row
-        items.append(f'<line x1="{_num(x)}" y1="{y}" x2="{_num(x + 22)}" y2="{y}" '
-                     f'stroke="{esc(colour)}" stroke-width="2.2"{d}/>'
-                     f'<text x="{_num(x + 27)}" y="{y + 4}" class="legend">{esc(text)}</text>')
+        items.append(
+            f'<line x1="{_num(x)}" y1="{y}" x2="{_num(x + 22)}" y2="{y}" '
+            f'stroke="{esc(colour)}" stroke-width="2.2"{d}/>'
+            f'<text x="{_num(x + 27)}" y="{y + 4}" class="legend">{esc(text)}</text>'
+        )
         x += step
     extra = LEGEND_ROW_PX * row  # the panels move down by the legend's further rows
     height += extra
-    out = [f'<svg xmlns="http://www.w3.org/2000/svg" class="plot" viewBox="0 0 {width} {height}" '
-           f'width="{width}" height="{height}" role="img" aria-label="{esc(label)}" '
-           f'preserveAspectRatio="xMinYMin meet">',
-           f"<title>{esc(label)}</title>", *items]
+    out = [
+        f'<svg xmlns="http://www.w3.org/2000/svg" class="plot" viewBox="0 0 {width} {height}" '
+        f'width="{width}" height="{height}" role="img" aria-label="{esc(label)}" '
+        f'preserveAspectRatio="xMinYMin meet">',
+        f"<title>{esc(label)}</title>",
+        *items,
+    ]
     if extra:
         out.append(f'<g transform="translate(0 {extra})">')
     for i, panel in enumerate(panels):

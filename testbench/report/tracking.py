@@ -27,8 +27,11 @@ from .tables import case_label, interval_text, mean_html, order_cases, ratio_htm
 __all__ = ["TRACKING_METRICS", "tracking_section"]
 
 #: the columns of the tracking table: metric, heading
-TRACKING_METRICS = (("eig_err", "eig_err [-]"), ("track_delay", "track_delay [s]"),
-                    ("track_spread", "track_spread [-]"))
+TRACKING_METRICS = (
+    ("eig_err", "eig_err [-]"),
+    ("track_delay", "track_delay [s]"),
+    ("track_spread", "track_spread [-]"),
+)
 #: the paired comparisons shown (method, reference)
 _PAIRS = (("cffsir", "csir"), ("csir", "rls"), ("cffsir", "rls"), ("aff", "rls"), ("riv", "rls"))
 
@@ -42,8 +45,9 @@ def _table(stats: RunStatistics, man: str, variant: str) -> str:
     for case in order_cases(sorted(set(m["case"]))):
         mc = m[m["case"] == case]
         for meth in order_methods(sorted(set(mc["method"]))):
-            vals = "".join(f'<td class="num">{mean_html(stats.mean(man, case, variant, meth, k))}</td>'
-                           for k, _ in metrics)
+            vals = "".join(
+                f'<td class="num">{mean_html(stats.mean(man, case, variant, meth, k))}</td>' for k, _ in metrics
+            )
             rows.append(f"<tr><td>{esc(case_label(case))}</td><td>{esc(method_label(meth))}</td>{vals}</tr>")
         for meth, ref in _PAIRS:
             pairs = [stats.pair(man, case, variant, meth, ref, k) for k, _ in metrics]
@@ -53,8 +57,10 @@ def _table(stats: RunStatistics, man: str, variant: str) -> str:
             for p in pairs:
                 cls, text = ratio_html(p)
                 cells.append(f'<td class="num {cls}">{text}</td>')
-            rows.append(f'<tr class="ratio"><td>{esc(case_label(case))}</td><td>'
-                        f"{esc(method_label(meth))} / {esc(method_label(ref))}</td>{''.join(cells)}</tr>")
+            rows.append(
+                f'<tr class="ratio"><td>{esc(case_label(case))}</td><td>'
+                f"{esc(method_label(meth))} / {esc(method_label(ref))}</td>{''.join(cells)}</tr>"
+            )
     return f'<table class="tracking"><thead>{head}</thead><tbody>{"".join(rows)}</tbody></table>'
 
 
@@ -76,23 +82,41 @@ def _figure(rows: pd.DataFrame, fid: str, title: str) -> str:
         tl = (float(t.min()), float(t.max())) if t.size > 1 else (0.0, 1.0)
         for j, (name, col) in enumerate((("mechanical", slow), ("electrical", 1 - slow))):
             e, tv = est[at, col], tru[at, col]
-            lines = [Line(f"{label[m]} {name}", t, e, colour_for(m, r), width=1.4),
-                     Line(f"true {name}", t, tv, colour_for("true"), dash="5 3", width=1.2)]
-            panels.append(Panel(62 + j * 492, 44 + r * (row_h + gap), 430, row_h, tl,
-                                robust_limits([e], anchor=[tv]), lines,
-                                title=f"{label[m]}: {name} eigenvalue, Re(\u03bb)",
-                                xlabel="t [s]" if r == len(methods) - 1 else "", ylabel="Re(\u03bb) [-]"))
+            lines = [
+                Line(f"{label[m]} {name}", t, e, colour_for(m, r), width=1.4),
+                Line(f"true {name}", t, tv, colour_for("true"), dash="5 3", width=1.2),
+            ]
+            panels.append(
+                Panel(
+                    62 + j * 492,
+                    44 + r * (row_h + gap),
+                    430,
+                    row_h,
+                    tl,
+                    robust_limits([e], anchor=[tv]),
+                    lines,
+                    title=f"{label[m]}: {name} eigenvalue, Re(\u03bb)",
+                    xlabel="t [s]" if r == len(methods) - 1 else "",
+                    ylabel="Re(\u03bb) [-]",
+                )
+            )
     legend = [("true (plant, from R(t), b(t), J(t))", colour_for("true"), "5 3")] + [
-        (label[m], colour_for(m, i), None) for i, m in enumerate(methods)]
+        (label[m], colour_for(m, i), None) for i, m in enumerate(methods)
+    ]
     return render_figure(panels, 1000, 40 + len(methods) * (row_h + gap), fid, title, legend)
 
 
 def _claim(stats: RunStatistics, mans: list[str], variant: str) -> str:
     """The verdict on the paper's claim, counted over the tracking cells and metrics."""
     p = stats.paired
-    sel = p[(p["method"] == "cffsir") & (p["reference"] == "csir") & (p["wheel"] == "mean")
-            & p["manoeuvre"].isin(mans) & (p["variant"] == variant)
-            & p["metric"].isin([k for k, _ in TRACKING_METRICS])]
+    sel = p[
+        (p["method"] == "cffsir")
+        & (p["reference"] == "csir")
+        & (p["wheel"] == "mean")
+        & p["manoeuvre"].isin(mans)
+        & (p["variant"] == variant)
+        & p["metric"].isin([k for k, _ in TRACKING_METRICS])
+    ]
     if sel.empty:
         return '<p class="note">No CFF-SIR / C-SIR comparison on the tracking runs.</p>'
     items = []
@@ -103,20 +127,20 @@ def _claim(stats: RunStatistics, mans: list[str], variant: str) -> str:
         counts = s["verdict"].value_counts()
         words = ", ".join(f"{esc(v)} in {int(c)}" for v, c in counts.items())
         items.append(f"<li><b>{esc(metric)}</b> (CFF-SIR against C-SIR, {len(s)} cells): {words}</li>")
-    better = int(((sel["verdict"] == "better")).sum())
-    worse = int(((sel["verdict"] == "worse")).sum())
+    better = int((sel["verdict"] == "better").sum())
+    worse = int((sel["verdict"] == "worse").sum())
     if better and not worse:
         text = "The claim holds on these runs: where the comparison has a verdict, CFF-SIR is better."
     elif worse and not better:
-        text = ("The claim does not hold on these runs: where the comparison has a verdict, CFF-SIR "
-                "is worse than C-SIR.")
+        text = "The claim does not hold on these runs: where the comparison has a verdict, CFF-SIR is worse than C-SIR."
     elif better and worse:
         text = "The claim holds in some cells and fails in others (listed above)."
     else:
-        text = ("The claim is not shown on these runs: no comparison distinguishes CFF-SIR from "
-                "C-SIR at 95 %.")
-    return ("<h3>The paper's claim: CFF-SIR tracks time-varying parameters better than C-SIR</h3>"
-            f"<ul>{''.join(items)}</ul><p>{esc(text)}</p>")
+        text = "The claim is not shown on these runs: no comparison distinguishes CFF-SIR from C-SIR at 95 %."
+    return (
+        "<h3>The paper's claim: CFF-SIR tracks time-varying parameters better than C-SIR</h3>"
+        f"<ul>{''.join(items)}</ul><p>{esc(text)}</p>"
+    )
 
 
 def _sweep_frame(cells: list) -> pd.DataFrame:
@@ -162,24 +186,34 @@ def _sweep_block(df: pd.DataFrame, man: str) -> str:
                 dl = _interval(dv["track_delay"].to_numpy(dtype=float))
                 sp = _interval(dv["track_spread"].to_numpy(dtype=float))
                 ee = _interval(dv["eig_err"].to_numpy(dtype=float))
-                cells = "".join(f'<td class="num">{fmt_value(x[0])} <span class="ci">'
-                                f"{interval_text(x[1], x[2])}</span></td>" for x in (dl, sp, ee))
+                cells = "".join(
+                    f'<td class="num">{fmt_value(x[0])} <span class="ci">{interval_text(x[1], x[2])}</span></td>'
+                    for x in (dl, sp, ee)
+                )
                 shown = "none" if v < 0 else str(int(v)) if float(v).is_integer() else f"{v:g}"
-                rows.append(f"<tr><td>{esc(method_label(m))}</td><td>{esc(dv['knob'].iloc[0])} = "
-                            f"{esc(shown)}</td><td class=\"num\">{dl[3]} of {n}</td>{cells}</tr>")
+                rows.append(
+                    f"<tr><td>{esc(method_label(m))}</td><td>{esc(dv['knob'].iloc[0])} = "
+                    f'{esc(shown)}</td><td class="num">{dl[3]} of {n}</td>{cells}</tr>'
+                )
                 if knob != "prefilter" and dl[3] and sp[3] and sp[0] > 0:  # the memory points
                     x, y = math.log10(sp[0]), dl[0]
                     xs.append(x), ys.append(y)
                     col = colour_for(m, r)
                     if math.isfinite(dl[1]):  # an error bar with caps (never of zero width)
                         c = 0.01
-                        panels_lines.append(Line(f"{m} {v} delay interval",
-                                                 np.array([x - c, x + c, x, x, x - c, x + c]),
-                                                 np.array([dl[1], dl[1], dl[1], dl[2], dl[2], dl[2]]),
-                                                 col, width=1.0))
+                        panels_lines.append(
+                            Line(
+                                f"{m} {v} delay interval",
+                                np.array([x - c, x + c, x, x, x - c, x + c]),
+                                np.array([dl[1], dl[1], dl[1], dl[2], dl[2], dl[2]]),
+                                col,
+                                width=1.0,
+                            )
+                        )
                     if math.isfinite(sp[1]) and sp[1] > 0:
-                        panels_lines.append(Line(f"{m} {v} spread interval",
-                                                 np.log10([sp[1], sp[2]]), np.array([y, y]), col, width=1.0))
+                        panels_lines.append(
+                            Line(f"{m} {v} spread interval", np.log10([sp[1], sp[2]]), np.array([y, y]), col, width=1.0)
+                        )
                         all_x += [math.log10(sp[1]), math.log10(sp[2])]
                     if math.isfinite(dl[1]):
                         all_y += [dl[1], dl[2]]
@@ -187,24 +221,40 @@ def _sweep_block(df: pd.DataFrame, man: str) -> str:
                 panels_lines.append(Line(method_label(m), np.array(xs), np.array(ys), colour_for(m, r), width=1.8))
                 all_x += xs
                 all_y += ys
-        head = ("<tr><th>method</th><th>knob (others as chosen)</th><th>settled</th><th>track_delay [s]</th>"
-                "<th>track_spread [-]</th><th>eig_err [-]</th></tr>")
-        out.append(f"<h4>Memory-knob sweep and the prefilter lever, {esc(case_label(case))}</h4>"
-                   f'<table class="tracking-sweep"><thead>{head}</thead><tbody>{"".join(rows)}</tbody></table>')
+        head = (
+            "<tr><th>method</th><th>knob (others as chosen)</th><th>settled</th><th>track_delay [s]</th>"
+            "<th>track_spread [-]</th><th>eig_err [-]</th></tr>"
+        )
+        out.append(
+            f"<h4>Memory-knob sweep and the prefilter lever, {esc(case_label(case))}</h4>"
+            f'<table class="tracking-sweep"><thead>{head}</thead><tbody>{"".join(rows)}</tbody></table>'
+        )
         if all_x and all_y:
             xl = (min(all_x) - 0.1, max(all_x) + 0.1)
             yl = robust_limits([], anchor=[np.array(all_y)])
-            panel = Panel(70, 44, 860, 300, xl, yl, panels_lines,
-                          title="track_delay against track_spread, one point per knob value "
-                                "(mean over the repeats, 95 % interval whiskers)",
-                          xlabel="log10 track_spread [-]", ylabel="track_delay [s]")
-            legend = [(method_label(m), colour_for(m, i), None)
-                      for i, m in enumerate(order_methods(sorted(set(d["method"]))))]
+            panel = Panel(
+                70,
+                44,
+                860,
+                300,
+                xl,
+                yl,
+                panels_lines,
+                title="track_delay against track_spread, one point per knob value "
+                "(mean over the repeats, 95 % interval whiskers)",
+                xlabel="log10 track_spread [-]",
+                ylabel="track_delay [s]",
+            )
+            legend = [
+                (method_label(m), colour_for(m, i), None) for i, m in enumerate(order_methods(sorted(set(d["method"]))))
+            ]
             fid = f"sweep-{man}-{case}".replace("_", "-")
-            out.append(f'<figure class="wfig single" id="{esc(fid)}">'
-                       + render_figure([panel], 1000, 390, fid, f"trade-off {man} {case}", legend)
-                       + "<figcaption>Lower left dominates: faster and steadier. Points whose "
-                       "delay is NaN in every repeat (never settled) are left out.</figcaption></figure>")
+            out.append(
+                f'<figure class="wfig single" id="{esc(fid)}">'
+                + render_figure([panel], 1000, 390, fid, f"trade-off {man} {case}", legend)
+                + "<figcaption>Lower left dominates: faster and steadier. Points whose "
+                "delay is NaN in every repeat (never settled) are left out.</figcaption></figure>"
+            )
     return "".join(out)
 
 
@@ -215,17 +265,19 @@ def tracking_section(run: RunData, stats: RunStatistics) -> str:
         return ""
     variant = cells[0].variant
     mans = list(dict.fromkeys(c.manoeuvre for c in cells))
-    out = ['<section id="tracking"><h2>Tracking</h2>',
-           '<p class="note">Dynamometer runs on which the plant\'s parameters change in a known '
-           "way (winding heating, a step or a periodic variation of the wheel's drag and "
-           "inertia), with the identification runs' excitation and the measured force. Every "
-           "identifier runs over each run from scratch with the hyperparameters its "
-           "identification cell chose; the model-based methods keep their fixed (datasheet) "
-           "model. eig_err: mean distance of the identified discrete eigenvalues to the true "
-           "ones; track_delay: after the step, the time until the tracked eigenvalue stays "
-           "within 10 % of the step of its true value (NaN: never settled); track_spread: the "
-           "standard deviation of its error over a stationary stretch. Means over the repeats "
-           "with 95 % intervals; ratios paired by repeat (lower is better).</p>"]
+    out = [
+        '<section id="tracking"><h2>Tracking</h2>',
+        '<p class="note">Dynamometer runs on which the plant\'s parameters change in a known '
+        "way (winding heating, a step or a periodic variation of the wheel's drag and "
+        "inertia), with the identification runs' excitation and the measured force. Every "
+        "identifier runs over each run from scratch with the hyperparameters its "
+        "identification cell chose; the model-based methods keep their fixed (datasheet) "
+        "model. eig_err: mean distance of the identified discrete eigenvalues to the true "
+        "ones; track_delay: after the step, the time until the tracked eigenvalue stays "
+        "within 10 % of the step of its true value (NaN: never settled); track_spread: the "
+        "standard deviation of its error over a stationary stretch. Means over the repeats "
+        "with 95 % intervals; ratios paired by repeat (lower is better).</p>",
+    ]
     ident = run.identification
     for man in mans:
         out.append(f"<h3>{esc(man)}</h3>" + _table(stats, man, variant))
@@ -241,10 +293,12 @@ def tracking_section(run: RunData, stats: RunStatistics) -> str:
         if rows.empty:
             continue
         fid = f"track-{cell.cell_id}".replace("_", "-")
-        out.append(f'<figure class="wfig single" id="{esc(fid)}">'
-                   f"{_figure(rows, fid, f'eigenvalue trajectories {cell.cell_id}')}"
-                   f"<figcaption>{esc(cell.cell_id)}: true (dashed) against identified eigenvalues."
-                   "</figcaption></figure>")
+        out.append(
+            f'<figure class="wfig single" id="{esc(fid)}">'
+            f"{_figure(rows, fid, f'eigenvalue trajectories {cell.cell_id}')}"
+            f"<figcaption>{esc(cell.cell_id)}: true (dashed) against identified eigenvalues."
+            "</figcaption></figure>"
+        )
     out.append(_claim(stats, mans, variant))
     out.append("</section>")
     return "".join(out)

@@ -62,17 +62,27 @@ def tuning_records(metadata: Mapping[str, Any]) -> list[dict[str, Any]]:
             if not isinstance(rec, Mapping):
                 continue
             score = rec.get("score")
-            rows.append({"key": key, "case": case, "variant": variant, "repeat": repeat,
-                         "method": method,
-                         "score": float(score) if isinstance(score, (int, float)) else None,
-                         "knobs": rec.get("chosen_knobs") or {}, "at_edge": rec.get("at_edge") or {},
-                         "evaluations": rec.get("evaluations"), "space": rec.get("space") or {},
-                         "meas_std": rec.get("meas_std")})
+            rows.append(
+                {
+                    "key": key,
+                    "case": case,
+                    "variant": variant,
+                    "repeat": repeat,
+                    "method": method,
+                    "score": float(score) if isinstance(score, (int, float)) else None,
+                    "knobs": rec.get("chosen_knobs") or {},
+                    "at_edge": rec.get("at_edge") or {},
+                    "evaluations": rec.get("evaluations"),
+                    "space": rec.get("space") or {},
+                    "meas_std": rec.get("meas_std"),
+                }
+            )
     return rows
 
 
-def picks(metadata: Mapping[str, Any], candidates: Sequence[str] = IDENTIFIED_METHODS
-          ) -> dict[tuple[str, str], dict[str, Any]]:
+def picks(
+    metadata: Mapping[str, Any], candidates: Sequence[str] = IDENTIFIED_METHODS
+) -> dict[tuple[str, str], dict[str, Any]]:
     """Per (case, variant): ``{"method": the pick or None, "scores": {method: mean held-out
     score}, "repeats": n}`` over the identified ``candidates`` tuned in every repeat (module
     docstring)."""
@@ -83,9 +93,11 @@ def picks(metadata: Mapping[str, Any], candidates: Sequence[str] = IDENTIFIED_ME
         groups.setdefault((r["case"], r["variant"]), {}).setdefault(r["method"], {})[r["repeat"]] = r["score"]
     for key, per_method in groups.items():
         repeats = sorted({rep for scores in per_method.values() for rep in scores})
-        scores = {m: float(np.mean([s[rep] for rep in repeats]))
-                  for m, s in per_method.items()
-                  if all(s.get(rep) is not None for rep in repeats)}
+        scores = {
+            m: float(np.mean([s[rep] for rep in repeats]))
+            for m, s in per_method.items()
+            if all(s.get(rep) is not None for rep in repeats)
+        }
         ordered = [m for m in candidates if m in scores]
         best = min(ordered, key=lambda m: scores[m]) if ordered else None
         out[key] = {"method": best, "scores": scores, "repeats": len(repeats)}
@@ -110,9 +122,19 @@ def edge_hits(metadata: Mapping[str, Any]) -> list[dict[str, Any]]:
         for knob, edge in r["at_edge"].items():
             if edge:
                 spec = r["space"].get(knob, {})
-                out.append({"key": r["key"], "case": r["case"], "variant": r["variant"],
-                            "repeat": r["repeat"], "method": r["method"], "knob": knob,
-                            "edge": edge, "value": r["knobs"].get(knob), "why": spec.get("why", "")})
+                out.append(
+                    {
+                        "key": r["key"],
+                        "case": r["case"],
+                        "variant": r["variant"],
+                        "repeat": r["repeat"],
+                        "method": r["method"],
+                        "knob": knob,
+                        "edge": edge,
+                        "value": r["knobs"].get(knob),
+                        "why": spec.get("why", ""),
+                    }
+                )
     return out
 
 
@@ -125,17 +147,23 @@ def _space_table(metadata: Mapping[str, Any]) -> str:
     rows = []
     for method in order_methods(list(spaces)):
         for knob, spec in spaces[method].items():
-            rows.append(f"<tr><td>{esc(method_label(method))}</td><td>{esc(knob)}</td>"
-                        f"<td class=\"num\">{esc(fmt_value(spec.get('low')))}</td>"
-                        f"<td class=\"num\">{esc(fmt_value(spec.get('high')))}</td>"
-                        f"<td>{esc(spec.get('scale', ''))}{' (integer)' if spec.get('integer') else ''}</td>"
-                        f"<td>{esc(spec.get('why', ''))}</td></tr>")
+            rows.append(
+                f"<tr><td>{esc(method_label(method))}</td><td>{esc(knob)}</td>"
+                f'<td class="num">{esc(fmt_value(spec.get("low")))}</td>'
+                f'<td class="num">{esc(fmt_value(spec.get("high")))}</td>'
+                f"<td>{esc(spec.get('scale', ''))}{' (integer)' if spec.get('integer') else ''}</td>"
+                f"<td>{esc(spec.get('why', ''))}</td></tr>"
+            )
         if not spaces[method]:
-            rows.append(f"<tr><td>{esc(method_label(method))}</td><td colspan=\"5\">nothing "
-                        "searched (fixed hyperparameters only)</td></tr>")
-    return ('<table class="detail" id="tuning-spaces"><thead><tr><th>method</th><th>knob</th>'
-            "<th>low</th><th>high</th><th>scale</th><th>why the range ends there</th></tr></thead>"
-            f"<tbody>{''.join(rows)}</tbody></table>")
+            rows.append(
+                f'<tr><td>{esc(method_label(method))}</td><td colspan="5">nothing '
+                "searched (fixed hyperparameters only)</td></tr>"
+            )
+    return (
+        '<table class="detail" id="tuning-spaces"><thead><tr><th>method</th><th>knob</th>'
+        "<th>low</th><th>high</th><th>scale</th><th>why the range ends there</th></tr></thead>"
+        f"<tbody>{''.join(rows)}</tbody></table>"
+    )
 
 
 def _pick_table(metadata: Mapping[str, Any], stats: Any, metric: str = "mae") -> str:
@@ -158,25 +186,30 @@ def _pick_table(metadata: Mapping[str, Any], stats: Any, metric: str = "mae") ->
         for m in methods:
             r = by.get(m)
             if r is None or not np.isfinite(r["mean"]):
-                tds.append("<td class=\"num\">&ndash;</td>")
+                tds.append('<td class="num">&ndash;</td>')
                 continue
             cls = " pick" if m == pick else ""
-            tds.append(f"<td class=\"num{cls}\">{esc(fmt_value(r['mean']))} "
-                       f"<small>({r['ratio_to_best']:.2f}x)</small></td>")
-        rows.append(f"<tr><td>{esc(man)}</td><td>{esc(case)}</td><td>{esc(variant)}</td>"
-                    f"<td>{esc(method_label(pick) if pick else 'none')}</td>"
-                    f"<td>{esc(method_label(best) if best else '')}</td>{''.join(tds)}</tr>")
+            tds.append(
+                f'<td class="num{cls}">{esc(fmt_value(r["mean"]))} <small>({r["ratio_to_best"]:.2f}x)</small></td>'
+            )
+        rows.append(
+            f"<tr><td>{esc(man)}</td><td>{esc(case)}</td><td>{esc(variant)}</td>"
+            f"<td>{esc(method_label(pick) if pick else 'none')}</td>"
+            f"<td>{esc(method_label(best) if best else '')}</td>{''.join(tds)}</tr>"
+        )
     if not rows:
         return ""
     unit = next((u for u in s["unit"] if isinstance(u, str) and u), "")
-    return ('<table class="detail" id="tuning-picks"><thead><tr><th>manoeuvre</th><th>case</th>'
-            "<th>variant</th><th>the pick</th><th>best in the cell (oracle)</th>"
-            f"{head}</tr></thead><tbody>{''.join(rows)}</tbody></table>"
-            f'<p class="note">Mean {esc(metric)} [{esc(unit)}] of the wheel mean over the repeats; '
-            "in brackets the ratio to the cell's best method. The pick is chosen by the held-out "
-            "tuning score on the identification data only; the best in the cell is chosen on the "
-            "validation values themselves (an oracle no user has): a reference, not a "
-            "recommendation.</p>")
+    return (
+        '<table class="detail" id="tuning-picks"><thead><tr><th>manoeuvre</th><th>case</th>'
+        "<th>variant</th><th>the pick</th><th>best in the cell (oracle)</th>"
+        f"{head}</tr></thead><tbody>{''.join(rows)}</tbody></table>"
+        f'<p class="note">Mean {esc(metric)} [{esc(unit)}] of the wheel mean over the repeats; '
+        "in brackets the ratio to the cell's best method. The pick is chosen by the held-out "
+        "tuning score on the identification data only; the best in the cell is chosen on the "
+        "validation values themselves (an oracle no user has): a reference, not a "
+        "recommendation.</p>"
+    )
 
 
 def _score_table(metadata: Mapping[str, Any]) -> str:
@@ -188,12 +221,18 @@ def _score_table(metadata: Mapping[str, Any]) -> str:
     rows = []
     for (case, variant), c in chosen.items():
         tds = "".join(
-            f"<td class=\"num{' pick' if m == c['method'] else ''}\">"
-            f"{esc(fmt_value(c['scores'][m])) if m in c['scores'] else '&ndash;'}</td>" for m in methods)
-        rows.append(f"<tr><td>{esc(case)}</td><td>{esc(variant)}</td>"
-                    f"<td>{esc(method_label(c['method']) if c['method'] else 'none')}</td>{tds}</tr>")
-    return ('<table class="detail" id="tuning-scores"><thead><tr><th>case</th><th>variant</th>'
-            f"<th>the pick</th>{head}</tr></thead><tbody>{''.join(rows)}</tbody></table>")
+            f'<td class="num{" pick" if m == c["method"] else ""}">'
+            f"{esc(fmt_value(c['scores'][m])) if m in c['scores'] else '&ndash;'}</td>"
+            for m in methods
+        )
+        rows.append(
+            f"<tr><td>{esc(case)}</td><td>{esc(variant)}</td>"
+            f"<td>{esc(method_label(c['method']) if c['method'] else 'none')}</td>{tds}</tr>"
+        )
+    return (
+        '<table class="detail" id="tuning-scores"><thead><tr><th>case</th><th>variant</th>'
+        f"<th>the pick</th>{head}</tr></thead><tbody>{''.join(rows)}</tbody></table>"
+    )
 
 
 def _edge_table(metadata: Mapping[str, Any]) -> str:
@@ -204,19 +243,25 @@ def _edge_table(metadata: Mapping[str, Any]) -> str:
     counts: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
     for h in hits:
         counts.setdefault((h["method"], h["knob"], h["edge"]), []).append(h)
-    text = (f'<p id="tuning-edges">{len(hits)} of {total} chosen knob values (every method, case '
-            "and repeat) sit at an end of their range.</p>")
+    text = (
+        f'<p id="tuning-edges">{len(hits)} of {total} chosen knob values (every method, case '
+        "and repeat) sit at an end of their range.</p>"
+    )
     if not hits:
         return text
     rows = []
     for (method, knob, edge), hs in sorted(counts.items(), key=lambda kv: (-len(kv[1]), kv[0])):
         cases = ", ".join(sorted({h["key"] for h in hs}))
-        rows.append(f"<tr><td>{esc(method_label(method))}</td><td>{esc(knob)}</td><td>{esc(edge)}</td>"
-                    f"<td class=\"num\">{len(hs)}</td><td>{esc(hs[0]['why'])}</td>"
-                    f"<td><small>{esc(cases)}</small></td></tr>")
-    return (text + '<table class="detail" id="tuning-edge-table"><thead><tr><th>method</th>'
-            "<th>knob</th><th>end</th><th>hits</th><th>why the range ends there</th>"
-            f"<th>cases</th></tr></thead><tbody>{''.join(rows)}</tbody></table>")
+        rows.append(
+            f"<tr><td>{esc(method_label(method))}</td><td>{esc(knob)}</td><td>{esc(edge)}</td>"
+            f'<td class="num">{len(hs)}</td><td>{esc(hs[0]["why"])}</td>'
+            f"<td><small>{esc(cases)}</small></td></tr>"
+        )
+    return (
+        text + '<table class="detail" id="tuning-edge-table"><thead><tr><th>method</th>'
+        "<th>knob</th><th>end</th><th>hits</th><th>why the range ends there</th>"
+        f"<th>cases</th></tr></thead><tbody>{''.join(rows)}</tbody></table>"
+    )
 
 
 def tuning_section(metadata: Mapping[str, Any], stats: Any) -> str:
@@ -225,14 +270,21 @@ def tuning_section(metadata: Mapping[str, Any], stats: Any) -> str:
         return ""
     tuning = metadata.get("tuning", {})
     budget = tuning.get("budget")
-    out = ['<section id="tuning"><h2>Tuning and the pick</h2>',
-           f'<p class="note">Every method was searched over the ranges below by the same tuner '
-           f"with at most {esc(budget)} evaluations each, scored on the held-out identification "
-           "run only (metadata.json, tuning).</p>",
-           "<h3>The pick per case</h3>", _pick_table(metadata, stats),
-           "<h3>Held-out tuning scores</h3>", _score_table(metadata),
-           "<h3>Search spaces</h3>", _space_table(metadata),
-           "<h3>Edge hits</h3>", _edge_table(metadata), "</section>"]
+    out = [
+        '<section id="tuning"><h2>Tuning and the pick</h2>',
+        f'<p class="note">Every method was searched over the ranges below by the same tuner '
+        f"with at most {esc(budget)} evaluations each, scored on the held-out identification "
+        "run only (metadata.json, tuning).</p>",
+        "<h3>The pick per case</h3>",
+        _pick_table(metadata, stats),
+        "<h3>Held-out tuning scores</h3>",
+        _score_table(metadata),
+        "<h3>Search spaces</h3>",
+        _space_table(metadata),
+        "<h3>Edge hits</h3>",
+        _edge_table(metadata),
+        "</section>",
+    ]
     return "".join(out)
 
 

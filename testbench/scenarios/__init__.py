@@ -213,9 +213,7 @@ def load_scenario(name_or_path: str | Path, extra: Iterable[Path | str] = ()) ->
         return parse_scenario(p)
     known = available_scenarios(extra)
     if str(name_or_path) not in known:
-        raise ScenarioError(
-            f"unknown scenario {str(name_or_path)!r}; valid scenarios: {sorted(known)}"
-        )
+        raise ScenarioError(f"unknown scenario {str(name_or_path)!r}; valid scenarios: {sorted(known)}")
     return parse_scenario(known[str(name_or_path)])
 
 
@@ -244,9 +242,7 @@ def _table(data: Mapping[str, Any], key: str, where: str, problems: list[str]) -
     return value
 
 
-def _typed_keys(
-    table: Mapping[str, Any], types: Mapping[str, type], where: str, problems: list[str]
-) -> dict[str, Any]:
+def _typed_keys(table: Mapping[str, Any], types: Mapping[str, type], where: str, problems: list[str]) -> dict[str, Any]:
     out = {}
     for key, value in table.items():
         if key not in types:
@@ -289,9 +285,7 @@ def _read_head(data: Mapping[str, Any], path: Path, problems: list[str]) -> dict
     if plant not in PLANTS:
         problems.append(f"{where} [scenario].plant: expected one of {list(PLANTS)}, got {plant!r}")
     if "name" in head and head["name"] != path.stem:
-        problems.append(
-            f"{where} [scenario].name: must equal the file name stem {path.stem!r}, got {head['name']!r}"
-        )
+        problems.append(f"{where} [scenario].name: must equal the file name stem {path.stem!r}, got {head['name']!r}")
     dt = head.get("dt", 1e-3)
     if not dt > 0:
         problems.append(f"{where} [scenario].dt: expected > 0 s, got {dt!r}")
@@ -338,9 +332,7 @@ def _read_references(data: Mapping[str, Any], kind: str, where: str, problems: l
     needed = ("U", "i", "w") + (("Fx",) if kind in ("identification", "tracking") else ())
     for ch in needed:
         if ch not in refs:
-            problems.append(
-                f"{where} [disturbance_reference]: missing key {ch!r} ({REFERENCE_CHANNELS[ch]})"
-            )
+            problems.append(f"{where} [disturbance_reference]: missing key {ch!r} ({REFERENCE_CHANNELS[ch]})")
         elif not refs[ch] >= 0:
             problems.append(f"{where} [disturbance_reference].{ch}: expected >= 0, got {refs[ch]!r}")
     return {k: float(v) for k, v in refs.items()}
@@ -356,14 +348,14 @@ class _Drive:
     quick_types: dict[str, type]
 
 
-def _read_vehicle(data: Mapping[str, Any], head: Mapping[str, Any], where: str,
-                  problems: list[str]) -> _Drive:
+def _read_vehicle(data: Mapping[str, Any], head: Mapping[str, Any], where: str, problems: list[str]) -> _Drive:
     """Vehicle scenario: ``[driver]`` (VehicleDriverSpec), ``[steering]``, one run of ``duration``."""
     if "segments" in data:
         problems.append(f"{where}: [[segments]] is for dynamometer scenarios only")
     driver = None
-    kw = _typed_keys(_table(data, "driver", where, problems), _dataclass_types(VehicleDriverSpec),
-                     f"{where} [driver]", problems)
+    kw = _typed_keys(
+        _table(data, "driver", where, problems), _dataclass_types(VehicleDriverSpec), f"{where} [driver]", problems
+    )
     if "speed_profile" not in kw:
         problems.append(f"{where} [driver]: missing required key 'speed_profile' ([[t, v], ...])")
     try:
@@ -397,8 +389,7 @@ def _read_vehicle(data: Mapping[str, Any], head: Mapping[str, Any], where: str,
     return _Drive(driver, steering, segments, {"duration": float})
 
 
-def _read_dyno(data: Mapping[str, Any], head: Mapping[str, Any], where: str,
-               problems: list[str]) -> _Drive:
+def _read_dyno(data: Mapping[str, Any], head: Mapping[str, Any], where: str, problems: list[str]) -> _Drive:
     """Dynamometer scenario: ``[driver]`` (DynoDriverSpec) and the runs ``[[segments]]``."""
     if "steering" in data:
         problems.append(f"{where}: [steering] is for vehicle scenarios only")
@@ -408,8 +399,9 @@ def _read_dyno(data: Mapping[str, Any], head: Mapping[str, Any], where: str,
             "its [[segments]]; remove the key"
         )
     driver = None
-    kw = _typed_keys(_table(data, "driver", where, problems), _dataclass_types(DynoDriverSpec),
-                     f"{where} [driver]", problems)
+    kw = _typed_keys(
+        _table(data, "driver", where, problems), _dataclass_types(DynoDriverSpec), f"{where} [driver]", problems
+    )
     try:
         driver = DynoDriverSpec(**kw)
     except DriverError as exc:
@@ -424,8 +416,7 @@ def _read_dyno(data: Mapping[str, Any], head: Mapping[str, Any], where: str,
         if not isinstance(seg, dict):
             problems.append(f"{sw}: expected a table (throttle, duration), got {seg!r}")
             continue
-        kw = _typed_keys(seg, {"throttle": float, "duration": float, "load_excitation": float},
-                         sw, problems)
+        kw = _typed_keys(seg, {"throttle": float, "duration": float, "load_excitation": float}, sw, problems)
         missing = [k for k in ("throttle", "duration") if k not in kw and k not in seg]
         if missing:
             problems.append(f"{sw}: missing key(s) {missing}")
@@ -439,12 +430,10 @@ def _read_dyno(data: Mapping[str, Any], head: Mapping[str, Any], where: str,
             f"{where}: an identification scenario needs >= 2 [[segments]] (the last is held out "
             "for tuning the hyperparameters)"
         )
-    return _Drive(driver, None, tuple(segs),
-                  {"segment_duration": float, "segments": int, "keep_segments": list})
+    return _Drive(driver, None, tuple(segs), {"segment_duration": float, "segments": int, "keep_segments": list})
 
 
-def _read_quick(data: Mapping[str, Any], drive: _Drive, kind: str, where: str,
-                problems: list[str]) -> dict[str, Any]:
+def _read_quick(data: Mapping[str, Any], drive: _Drive, kind: str, where: str, problems: list[str]) -> dict[str, Any]:
     """``[quick]``: durations > 0; runs kept (``segments`` or ``keep_segments``, at least two for
     an identification scenario, the last being the held-out run)."""
     quick = _typed_keys(_table(data, "quick", where, problems), drive.quick_types, f"{where} [quick]", problems)
@@ -496,8 +485,10 @@ def parse_scenario(path: Path | str) -> Scenario:
     quick = _read_quick(data, drive, kind, where, problems)
     tracking = read_tracking(data, kind, where, problems)
     if kind == "tracking" and plant != "ChassisDynamometer":
-        problems.append(f"{where} [scenario].plant: a tracking scenario runs on the "
-                        f"ChassisDynamometer (its force is measured), got {plant!r}")
+        problems.append(
+            f"{where} [scenario].plant: a tracking scenario runs on the "
+            f"ChassisDynamometer (its force is measured), got {plant!r}"
+        )
     if problems:
         raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
     scenario = Scenario(
@@ -537,17 +528,23 @@ def _timing_problems(scenario: Scenario, where: str, what: str = "") -> list[str
         run = (f"run {n} ({seg.duration:g} s)" if len(runs) > 1 else f"the run ({seg.duration:g} s)") + what
         samples = scenario.samples(seg)
         if samples < 2:
-            out.append(f"{where} [scenario].dt: {scenario.dt:g} s leaves {samples} sample(s) in "
-                       f"{run}; expected a sample time well below the run's duration")
+            out.append(
+                f"{where} [scenario].dt: {scenario.dt:g} s leaves {samples} sample(s) in "
+                f"{run}; expected a sample time well below the run's duration"
+            )
             continue
         last = (samples - 1) * scenario.dt
         if scenario.score_from > last:
-            out.append(f"{where} [scenario].score_from: {scenario.score_from:g} s is after the last "
-                       f"sample of {run}, at {last:g} s: no sample would be scored; expected "
-                       f"score_from <= {last:g} s")
+            out.append(
+                f"{where} [scenario].score_from: {scenario.score_from:g} s is after the last "
+                f"sample of {run}, at {last:g} s: no sample would be scored; expected "
+                f"score_from <= {last:g} s"
+            )
         steer = scenario.steering
         if steer is not None and steer.kind != "none" and steer.t0 >= last:
-            out.append(f"{where} [steering].t0: {steer.t0:g} s is not before the last sample of "
-                       f"{run}, at {last:g} s: the {steer.kind} steering would never start; expected "
-                       f"t0 < {last:g} s (or kind = \"none\")")
+            out.append(
+                f"{where} [steering].t0: {steer.t0:g} s is not before the last sample of "
+                f"{run}, at {last:g} s: the {steer.kind} steering would never start; expected "
+                f't0 < {last:g} s (or kind = "none")'
+            )
     return out

@@ -60,8 +60,7 @@ WHEEL_SIGNALS = {"U": "V", "i": "A", "w": "rad/s", "fx_ref": "N", "R": "Ohm"}
 VEHICLE_SIGNALS = {"vx": "m/s", "vy": "m/s", "yaw_rate": "rad/s", "delta": "rad"}
 #: the run index: a new run (the estimators start afresh) wherever its value changes
 RUN_SIGNAL = "run"
-SIGNAL_UNITS = {f"{q}_{w}": u for q, u in WHEEL_SIGNALS.items() for w in WHEELS} | VEHICLE_SIGNALS | {
-    RUN_SIGNAL: "-"}
+SIGNAL_UNITS = {f"{q}_{w}": u for q, u in WHEEL_SIGNALS.items() for w in WHEELS} | VEHICLE_SIGNALS | {RUN_SIGNAL: "-"}
 #: what a log is used as
 ROLES = ("validation", "identification")
 #: file suffix -> format
@@ -179,8 +178,9 @@ def read_log(path: Path, names: list[str]) -> tuple[dict[str, np.ndarray], dict[
     except LogError:
         raise
     except Exception as exc:  # the readers' own errors: a file they cannot read
-        raise LogError(f"{path}: cannot read the {fmt.upper()} log: {type(exc).__name__}: "
-                       f"{' '.join(str(exc).split())}") from None
+        raise LogError(
+            f"{path}: cannot read the {fmt.upper()} log: {type(exc).__name__}: {' '.join(str(exc).split())}"
+        ) from None
 
 
 def _missing(path: Path, names: list[str], have: list[str]) -> None:
@@ -190,8 +190,9 @@ def _missing(path: Path, names: list[str], have: list[str]) -> None:
         for n in missing:
             close = difflib.get_close_matches(n, have, n=3, cutoff=0.6)
             parts.append(f"{n!r}" + (f" (did you mean {', '.join(map(repr, close))}?)" if close else ""))
-        raise LogError(f"{path}: no channel {', '.join(parts)} in the log; it has "
-                       f"{len(have)} channel(s): {sorted(have)[:40]}")
+        raise LogError(
+            f"{path}: no channel {', '.join(parts)} in the log; it has {len(have)} channel(s): {sorted(have)[:40]}"
+        )
 
 
 def _read_csv(path: Path, names: list[str]) -> tuple[dict[str, np.ndarray], dict[str, str]]:
@@ -212,8 +213,7 @@ def _read_csv(path: Path, names: list[str]) -> tuple[dict[str, np.ndarray], dict
         col = frame[base[n]]
         if col.dtype.kind not in "fiu":
             bad = col[pd.to_numeric(col, errors="coerce").isna() & col.notna()]
-            raise LogError(f"{path}: channel {n!r} is not numeric (row {int(bad.index[0]) + 2}: "
-                           f"{bad.iloc[0]!r})")
+            raise LogError(f"{path}: channel {n!r} is not numeric (row {int(bad.index[0]) + 2}: {bad.iloc[0]!r})")
         out[n] = col.to_numpy(dtype=float)
     return out, {n: units[n] for n in used}
 
@@ -256,39 +256,49 @@ def _read_mdf(path: Path, names: list[str]) -> tuple[dict[str, np.ndarray], dict
             if first_t is None:
                 first_t = t
             elif t.shape != first_t.shape or not np.array_equal(t, first_t):
-                raise LogError(f"{path}: channel {n!r} is recorded at other times than {used[0]!r} "
-                               "(another raster or group); resample the log onto one raster first")
+                raise LogError(
+                    f"{path}: channel {n!r} is recorded at other times than {used[0]!r} "
+                    "(another raster or group); resample the log onto one raster first"
+                )
     return out, units
 
 
 # ------------------------------------------------------------------------------ checking
 def _channels(table: Any, where: str, problems: list[str]) -> list[Channel]:
     if not isinstance(table, dict) or not table:
-        problems.append(f"{where} [recorded.channels]: expected a table of testbench signal = channel "
-                        "(U_FL = \"...\", i_FL = ..., w_FL = ...)")
+        problems.append(
+            f"{where} [recorded.channels]: expected a table of testbench signal = channel "
+            '(U_FL = "...", i_FL = ..., w_FL = ...)'
+        )
         return []
     out = []
     for sig, spec in table.items():
         kw = f"{where} [recorded.channels].{sig}"
         if sig not in SIGNAL_UNITS:
             close = difflib.get_close_matches(sig, list(SIGNAL_UNITS), n=3)
-            problems.append(f"{kw}: unknown testbench signal" + (f"; did you mean {close}?" if close else "")
-                            + "; valid: U_<w>, i_<w>, w_<w>, fx_ref_<w>, R_<w> (w in FL, FR, RL, "
-                            + "RR), " + ", ".join(VEHICLE_SIGNALS) + ", " + RUN_SIGNAL)
+            problems.append(
+                f"{kw}: unknown testbench signal"
+                + (f"; did you mean {close}?" if close else "")
+                + "; valid: U_<w>, i_<w>, w_<w>, fx_ref_<w>, R_<w> (w in FL, FR, RL, "
+                + "RR), "
+                + ", ".join(VEHICLE_SIGNALS)
+                + ", "
+                + RUN_SIGNAL
+            )
             continue
         if isinstance(spec, str):
             out.append(Channel(sig, spec))
             continue
         if not isinstance(spec, dict) or not isinstance(spec.get("channel"), str):
-            problems.append(f"{kw}: expected a channel name or {{ channel = \"...\", scale = ..., "
-                            f"unit = \"...\" }}, got {spec!r}")
+            problems.append(
+                f'{kw}: expected a channel name or {{ channel = "...", scale = ..., unit = "..." }}, got {spec!r}'
+            )
             continue
         unknown = sorted(set(spec) - set(_CHANNEL_KEYS))
         if unknown:
             problems.append(f"{kw}: unknown key(s) {unknown}; valid keys: {list(_CHANNEL_KEYS)}")
         scale = spec.get("scale", 1.0)
-        if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not math.isfinite(scale) \
-                or scale == 0:
+        if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not math.isfinite(scale) or scale == 0:
             problems.append(f"{kw}.scale: expected a finite non-zero number, got {scale!r}")
             scale = 1.0
         unit = spec.get("unit")
@@ -306,8 +316,7 @@ def _wheels(channels: list[Channel], where: str, problems: list[str]) -> tuple[t
         have = [q for q in ("U", "i", "w") if f"{q}_{w}" in given]
         if have and len(have) < 3:
             missing = [f"{q}_{w}" for q in ("U", "i", "w") if f"{q}_{w}" not in given]
-            problems.append(f"{where} [recorded.channels]: wheel {w} needs U_{w}, i_{w} and w_{w}; "
-                            f"missing {missing}")
+            problems.append(f"{where} [recorded.channels]: wheel {w} needs U_{w}, i_{w} and w_{w}; missing {missing}")
         if len(have) == 3:
             wheels.append(w)
             if f"fx_ref_{w}" in given:
@@ -315,8 +324,9 @@ def _wheels(channels: list[Channel], where: str, problems: list[str]) -> tuple[t
         elif f"fx_ref_{w}" in given:
             problems.append(f"{where} [recorded.channels].fx_ref_{w}: wheel {w} has no U_{w}, i_{w}, w_{w}")
     if not wheels and not problems:
-        problems.append(f"{where} [recorded.channels]: needs U_<w>, i_<w> and w_<w> of at least one "
-                        "wheel (FL, FR, RL, RR)")
+        problems.append(
+            f"{where} [recorded.channels]: needs U_<w>, i_<w> and w_<w> of at least one wheel (FL, FR, RL, RR)"
+        )
     return tuple(wheels), tuple(scored)
 
 
@@ -326,39 +336,46 @@ def _check_time(t: np.ndarray, name: str, path: Path) -> float:
         raise LogError(f"{path}: the log has {t.size} sample(s); expected a run of samples")
     bad = np.flatnonzero(~np.isfinite(t))
     if bad.size:
-        raise LogError(f"{path}: time channel {name!r} has {bad.size} non-finite value(s), the first "
-                       f"at sample {int(bad[0])}")
+        raise LogError(
+            f"{path}: time channel {name!r} has {bad.size} non-finite value(s), the first at sample {int(bad[0])}"
+        )
     d = np.diff(t)
     back = np.flatnonzero(d <= 0)
     if back.size:
         k = int(back[0])
-        raise LogError(f"{path}: time channel {name!r} is not increasing: sample {k + 1} at "
-                       f"t = {t[k + 1]!r} s follows t = {t[k]!r} s ({back.size} such step(s))")
+        raise LogError(
+            f"{path}: time channel {name!r} is not increasing: sample {k + 1} at "
+            f"t = {t[k + 1]!r} s follows t = {t[k]!r} s ({back.size} such step(s))"
+        )
     period = float(np.median(d))
     dev = np.abs(d - period)
     worst = int(np.argmax(dev))
     if dev[worst] > JITTER * period:
-        raise LogError(f"{path}: time channel {name!r} is irregular: the sample time is {period:g} s "
-                       f"but the step after t = {t[worst]:.6g} s is {d[worst]:g} s (more than "
-                       f"{JITTER:g} relative off); fxbench replays logs with a constant sample time")
+        raise LogError(
+            f"{path}: time channel {name!r} is irregular: the sample time is {period:g} s "
+            f"but the step after t = {t[worst]:.6g} s is {d[worst]:g} s (more than "
+            f"{JITTER:g} relative off); fxbench replays logs with a constant sample time"
+        )
     return float((t[-1] - t[0]) / (t.size - 1))
 
 
-def _check_values(raw: Mapping[str, np.ndarray], t: np.ndarray, channels: list[Channel],
-                  path: Path, problems: list[str]) -> None:
+def _check_values(
+    raw: Mapping[str, np.ndarray], t: np.ndarray, channels: list[Channel], path: Path, problems: list[str]
+) -> None:
     for c in channels:
         x = raw[c.channel]
         bad = ~np.isfinite(x)
         if bad.any():
             idx = np.flatnonzero(bad)
             gaps = int(np.count_nonzero(np.diff(idx) > 1)) + 1
-            problems.append(f"{path}: channel {c.channel!r} ({c.signal}) has {idx.size} NaN or "
-                            f"infinite sample(s) in {gaps} gap(s), the first at t = {t[idx[0]]:.6g} s; "
-                            "fxbench replays complete logs (cut the log or fill the gap first)")
+            problems.append(
+                f"{path}: channel {c.channel!r} ({c.signal}) has {idx.size} NaN or "
+                f"infinite sample(s) in {gaps} gap(s), the first at t = {t[idx[0]]:.6g} s; "
+                "fxbench replays complete logs (cut the log or fill the gap first)"
+            )
 
 
-def _check_units(units: Mapping[str, str], time: str, channels: list[Channel], path: Path,
-                 problems: list[str]) -> None:
+def _check_units(units: Mapping[str, str], time: str, channels: list[Channel], path: Path, problems: list[str]) -> None:
     tu = units.get(time, "")
     if tu and not _same_unit(tu, "s"):
         problems.append(f"{path}: time channel {time!r} has unit {tu!r}; expected s")
@@ -369,15 +386,21 @@ def _check_units(units: Mapping[str, str], time: str, channels: list[Channel], p
             continue
         if c.unit is not None:
             if found and found.strip() != c.unit.strip():
-                problems.append(f"{path}: channel {c.channel!r} ({c.signal}) has unit {found!r} in the "
-                                f"file, not the {c.unit!r} its entry declares")
+                problems.append(
+                    f"{path}: channel {c.channel!r} ({c.signal}) has unit {found!r} in the "
+                    f"file, not the {c.unit!r} its entry declares"
+                )
         elif found and c.scale == 1.0 and not _same_unit(found, expected):
-            problems.append(f"{path}: channel {c.channel!r} ({c.signal}) has unit {found!r}; expected "
-                            f"{expected} (or give {{ channel = {c.channel!r}, scale = ..., unit = "
-                            f"{found!r} }} to convert it)")
+            problems.append(
+                f"{path}: channel {c.channel!r} ({c.signal}) has unit {found!r}; expected "
+                f"{expected} (or give {{ channel = {c.channel!r}, scale = ..., unit = "
+                f"{found!r} }} to convert it)"
+            )
 
 
-def check_log(table: Any, base: Path, dt: float | None, where: str, problems: list[str]) -> tuple[RecordedLog | None, float]:
+def check_log(
+    table: Any, base: Path, dt: float | None, where: str, problems: list[str]
+) -> tuple[RecordedLog | None, float]:
     """``[recorded]`` of a scenario file, and the log it names, checked; (log or None, dt).
 
     ``dt``: the scenario's sample time (None: the log's). Problems are appended to ``problems``.
@@ -413,9 +436,11 @@ def check_log(table: Any, base: Path, dt: float | None, where: str, problems: li
         ratio = dt / log_dt
         step = int(round(ratio))
         if step < 1 or abs(ratio - step) > 1e-6 * ratio:
-            problems.append(f"{where} [scenario].dt: {dt:g} s does not fit the log's sample time "
-                            f"{log_dt:g} s ({path.name}); dt must be the log's sample time times an "
-                            f"integer >= 1 (the replay takes every m-th sample)")
+            problems.append(
+                f"{where} [scenario].dt: {dt:g} s does not fit the log's sample time "
+                f"{log_dt:g} s ({path.name}); dt must be the log's sample time times an "
+                f"integer >= 1 (the replay takes every m-th sample)"
+            )
             step = 1
     samples = (t.size - 1) // step + 1
     runs: tuple[int, ...] = (samples,)
@@ -429,8 +454,19 @@ def check_log(table: Any, base: Path, dt: float | None, where: str, problems: li
         problems.append(f"{where} [recorded].role: expected one of {list(ROLES)}, got {role!r}")
         role = "validation"
     st = path.stat()
-    log = RecordedLog(str(path), time, tuple(channels), wheels, scored, step, samples, log_dt,
-                      runs, role, (st.st_mtime_ns, st.st_size))
+    log = RecordedLog(
+        str(path),
+        time,
+        tuple(channels),
+        wheels,
+        scored,
+        step,
+        samples,
+        log_dt,
+        runs,
+        role,
+        (st.st_mtime_ns, st.st_size),
+    )
     return log, float(dt)
 
 
@@ -460,10 +496,21 @@ def parse_recorded(path: Path, data: Mapping[str, Any]) -> Any:
     allowed = {"scenario", "recorded", "plant_parameters", "disturbance_reference"}
     for key in data:
         if key not in allowed:
-            problems.append(f"{where}: unknown table [{key}] for a recorded scenario (no driver, sensors "
-                            f"or plant run: the log is what was measured); valid tables: {sorted(allowed)}")
-    types = {"name": str, "title": str, "description": str, "kind": str, "plant": str, "dt": float,
-             "score_from": float, "seed": int, "eig_every": int}
+            problems.append(
+                f"{where}: unknown table [{key}] for a recorded scenario (no driver, sensors "
+                f"or plant run: the log is what was measured); valid tables: {sorted(allowed)}"
+            )
+    types = {
+        "name": str,
+        "title": str,
+        "description": str,
+        "kind": str,
+        "plant": str,
+        "dt": float,
+        "score_from": float,
+        "seed": int,
+        "eig_every": int,
+    }
     head = _typed_keys(data.get("scenario", {}), types, f"{where} [scenario]", problems)
     if "name" not in head:
         problems.append(f"{where} [scenario]: missing required key 'name'")
@@ -493,28 +540,44 @@ def parse_recorded(path: Path, data: Mapping[str, Any]) -> Any:
     if problems or log is None:
         raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
     if plant != "Vehicle4WIDEV" and log.wheels != ("FL",):
-        problems.append(f"{where} [recorded.channels]: a {plant} log has the wheel FL only, got "
-                        f"{list(log.wheels)}")
+        problems.append(f"{where} [recorded.channels]: a {plant} log has the wheel FL only, got {list(log.wheels)}")
     if ident:
         if plant != "ChassisDynamometer":
-            problems.append(f"{where} [scenario].plant: an identification log is a dynamometer run "
-                            f"(ChassisDynamometer, wheel FL), got {plant!r}")
+            problems.append(
+                f"{where} [scenario].plant: an identification log is a dynamometer run "
+                f"(ChassisDynamometer, wheel FL), got {plant!r}"
+            )
         if log.scored_wheels != ("FL",):
-            problems.append(f"{where} [recorded.channels]: an identification log needs the measured "
-                            "force fx_ref_FL (what the identifiers are given)")
+            problems.append(
+                f"{where} [recorded.channels]: an identification log needs the measured "
+                "force fx_ref_FL (what the identifiers are given)"
+            )
         if len(log.runs) < 2:
-            problems.append(f"{where} [recorded.channels]: an identification log needs >= 2 runs (a "
-                            f"'{RUN_SIGNAL}' channel; the last run is held out for tuning), got "
-                            f"{len(log.runs)}")
+            problems.append(
+                f"{where} [recorded.channels]: an identification log needs >= 2 runs (a "
+                f"'{RUN_SIGNAL}' channel; the last run is held out for tuning), got "
+                f"{len(log.runs)}"
+            )
     if problems:
         raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
     scenario = Scenario(
-        name=head["name"], title=head.get("title", head["name"]), description=head.get("description", ""),
-        kind=log.role, plant=plant, dt=float(dt), seed=seed, score_from=score_from,
+        name=head["name"],
+        title=head.get("title", head["name"]),
+        description=head.get("description", ""),
+        kind=log.role,
+        plant=plant,
+        dt=float(dt),
+        seed=seed,
+        score_from=score_from,
         eig_every=head.get("eig_every", 10),
-        plant_parameters=params, driver=None, steering=None,  # type: ignore[arg-type]
+        plant_parameters=params,
+        driver=None,
+        steering=None,  # type: ignore[arg-type]
         segments=tuple(DynoSegment(throttle=0.0, duration=n * dt) for n in log.runs),
-        sensors=SensorSpec(), references=refs, source=path, recorded=log,
+        sensors=SensorSpec(),
+        references=refs,
+        source=path,
+        recorded=log,
     )
     problems = _timing_problems(scenario, where)
     if problems:

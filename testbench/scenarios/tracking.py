@@ -35,11 +35,10 @@ def read_tracking(data: Mapping[str, Any], kind: str, where: str, problems: list
     raw = data.get("tracking")
     if kind != "tracking":
         if raw is not None:
-            problems.append(f"{where}: [tracking] is for tracking scenarios only (kind = \"tracking\")")
+            problems.append(f'{where}: [tracking] is for tracking scenarios only (kind = "tracking")')
         return {}
     if not isinstance(raw, dict):
-        problems.append(f"{where}: a tracking scenario needs a [tracking] table (eigenvalue, "
-                        "step_time, stationary)")
+        problems.append(f"{where}: a tracking scenario needs a [tracking] table (eigenvalue, step_time, stationary)")
         return {}
     w = f"{where} [tracking]"
     for key in raw:
@@ -58,8 +57,7 @@ def read_tracking(data: Mapping[str, Any], kind: str, where: str, problems: list
             out["step_time"] = float(raw["step_time"])
     if "stationary" in raw:
         st = raw["stationary"]
-        if (not isinstance(st, list) or len(st) != 2 or not all(map(_number, st))
-                or not 0 <= st[0] < st[1]):
+        if not isinstance(st, list) or len(st) != 2 or not all(map(_number, st)) or not 0 <= st[0] < st[1]:
             problems.append(f"{w}.stationary: expected [t0, t1] with 0 <= t0 < t1 [s], got {st!r}")
         else:
             out["stationary"] = (float(st[0]), float(st[1]))

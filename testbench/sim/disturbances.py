@@ -97,9 +97,7 @@ class InterferenceParams:
         for name in ("spike_rate", "burst_rate", "offset_rate", "burst_sigma", "offset_max"):
             value = getattr(self, name)
             if not np.isfinite(value) or value < 0:
-                raise DisturbanceError(
-                    f"interference parameter {name!r} must be finite and >= 0, got {value!r}"
-                )
+                raise DisturbanceError(f"interference parameter {name!r} must be finite and >= 0, got {value!r}")
         if not 0 <= self.spike_min <= self.spike_max:
             raise DisturbanceError(
                 "interference parameters need 0 <= spike_min <= spike_max, "
@@ -120,9 +118,7 @@ class InterferenceParams:
         valid = set(cls.__dataclass_fields__)
         unknown = sorted(set(data) - valid)
         if unknown:
-            raise DisturbanceError(
-                f"{where}: unknown key(s) {unknown}; valid keys: {sorted(valid)}"
-            )
+            raise DisturbanceError(f"{where}: unknown key(s) {unknown}; valid keys: {sorted(valid)}")
         for key, value in data.items():
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise DisturbanceError(f"{where}: key {key!r} expects a number, got {value!r}")
@@ -149,9 +145,7 @@ class DisturbanceCase:
 
     def __post_init__(self) -> None:
         if self.name not in CASES:
-            raise DisturbanceError(
-                f"unknown disturbance case {self.name!r}; valid cases: {list(CASES)}"
-            )
+            raise DisturbanceError(f"unknown disturbance case {self.name!r}; valid cases: {list(CASES)}")
         if not np.isfinite(self.level) or self.level < 0:
             raise DisturbanceError(f"disturbance level must be finite and >= 0, got {self.level!r}")
 
@@ -215,9 +209,7 @@ def white_noise(n: int, sigma: float, rng: np.random.Generator) -> np.ndarray:
 def _bernoulli_events(n: int, rate: float, dt: float, rng: np.random.Generator) -> np.ndarray:
     p = rate * dt
     if p > 1:
-        raise DisturbanceError(
-            f"event rate {rate} 1/s is too high for dt = {dt} s (rate * dt = {p} > 1)"
-        )
+        raise DisturbanceError(f"event rate {rate} 1/s is too high for dt = {dt} s (rate * dt = {p} > 1)")
     return rng.random(n) < p
 
 
@@ -238,9 +230,7 @@ def interference(
     out[spikes] += heights[spikes] * amplitude
     # bursts
     starts = np.flatnonzero(_bernoulli_events(n, params.burst_rate, dt, rng))
-    lengths = np.maximum(
-        1, np.round(rng.uniform(params.burst_min_s, params.burst_max_s, starts.size) / dt)
-    ).astype(int)
+    lengths = np.maximum(1, np.round(rng.uniform(params.burst_min_s, params.burst_max_s, starts.size) / dt)).astype(int)
     burst_noise = rng.standard_normal(n) * params.burst_sigma * amplitude
     in_burst = np.zeros(n + 1, dtype=int)
     np.add.at(in_burst, starts, 1)
@@ -281,7 +271,4 @@ def make_disturbance(
     -------
     dict str -> numpy.ndarray of shape (n,)
     """
-    return {
-        ch: case.generate(n, dt, float(ref), channel_rng(seed, case.name, ch))
-        for ch, ref in references.items()
-    }
+    return {ch: case.generate(n, dt, float(ref), channel_rng(seed, case.name, ch)) for ch, ref in references.items()}

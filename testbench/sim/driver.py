@@ -310,9 +310,7 @@ class DynoDriverSpec:
         if not 0.0 <= self.excitation <= 1.0:
             raise DriverError(f"driver 'excitation' must be in [0, 1], got {self.excitation!r}")
         if not (math.isfinite(self.load_excitation) and self.load_excitation >= 0):
-            raise DriverError(
-                f"driver 'load_excitation' must be a torque >= 0 N m, got {self.load_excitation!r}"
-            )
+            raise DriverError(f"driver 'load_excitation' must be a torque >= 0 N m, got {self.load_excitation!r}")
 
 
 @dataclass
@@ -397,5 +395,3 @@ def as_points(value: Sequence[Sequence[float]], where: str) -> PiecewiseLinear:
         return PiecewiseLinear(pts)
     except DriverError as exc:
         raise DriverError(f"{where}: {exc}") from exc
-
-

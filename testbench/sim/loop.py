@@ -78,8 +78,9 @@ class LoopProfile:
         return self.plant + self.driver + self.sensors + sum(self.estimators.values()) + self.recording
 
 
-def _timed(update: Callable[[float, float, float], float], method: str,
-           prof: LoopProfile) -> Callable[[float, float, float], float]:
+def _timed(
+    update: Callable[[float, float, float], float], method: str, prof: LoopProfile
+) -> Callable[[float, float, float], float]:
     """``update`` that adds its wall time to ``prof.estimators[method]``."""
     clock = time.perf_counter
 
@@ -110,9 +111,7 @@ def _segment_seed(seed: int, segment: int) -> int:
     return int(np.random.SeedSequence([int(seed), int(segment)]).generate_state(1)[0])
 
 
-def _check_plant_signals(
-    scenario: Scenario, s_idx: int, driver: Any, plant: Any, outputs: list[str]
-) -> None:
+def _check_plant_signals(scenario: Scenario, s_idx: int, driver: Any, plant: Any, outputs: list[str]) -> None:
     """Raise :class:`CellError` when the plant lacks an input the driver of this run sets, or
     an output the loop records (``outputs``)."""
     where = f"scenario {scenario.name!r}" + (f" ({scenario.source})" if scenario.source else "")
@@ -141,8 +140,7 @@ def _check_plant_signals(
         )
 
 
-def check_scenario_signals(scenario: Scenario, input_names: Sequence[str],
-                           output_names: Sequence[str]) -> None:
+def check_scenario_signals(scenario: Scenario, input_names: Sequence[str], output_names: Sequence[str]) -> None:
     """Raise :class:`CellError` when a plant with these signals cannot run ``scenario``: an
     input the driver of one of its runs sets, or an output the loop records, is missing (the
     check every run makes on its plant, made for all runs at once before any runs)."""
@@ -187,8 +185,9 @@ class SignalLayout:
     @classmethod
     def of(cls, scenario: Scenario) -> SignalLayout:
         """The layout of ``scenario``'s plant."""
-        return cls(tuple(scenario.wheels), scenario.plant == "Vehicle4WIDEV",
-                   scenario.kind in ("identification", "tracking"))
+        return cls(
+            tuple(scenario.wheels), scenario.plant == "Vehicle4WIDEV", scenario.kind in ("identification", "tracking")
+        )
 
     def plant_name(self, quantity: str, wheel: str) -> str:
         """Plant-side name of a per-wheel signal (``"U"``, ``"i"``, ``"w"``, ``"Fx"``, ``"R"``)."""
@@ -277,8 +276,17 @@ def simulate(
     frames = []
     t_offset = 0.0
     plant = plant_factory()
-    cell = _Cell(scenario, case, plant, SignalLayout.of(scenario), estimator_builder, tuple(methods),
-                 progress, profile, failures if failures is not None else {})
+    cell = _Cell(
+        scenario,
+        case,
+        plant,
+        SignalLayout.of(scenario),
+        estimator_builder,
+        tuple(methods),
+        progress,
+        profile,
+        failures if failures is not None else {},
+    )
     try:
         for s_idx, seg in enumerate(scenario.segments):
             frames.append(_Run(cell, s_idx, seg, t_offset, _segment_seed(seed, s_idx)).run())
@@ -297,8 +305,10 @@ class _Recorder:
         a, wheels = self.arrays, layout.wheels
         self.t = a["t"]
         # per wheel: measured U, i, w; true U, i, w, Fx, R (the order of _Run._record)
-        self.wheel = {w: tuple(a[f"{c}_{w}"] for c in ("U", "i", "w", "U_true", "i_true", "w_true",
-                                                        "fx_true", "R")) for w in wheels}
+        self.wheel = {
+            w: tuple(a[f"{c}_{w}"] for c in ("U", "i", "w", "U_true", "i_true", "w_true", "fx_true", "R"))
+            for w in wheels
+        }
         self.estimate = {(m, w): a[f"fx_{m}_{w}"] for w in wheels for m in methods}
         self.vehicle = {k: a[k] for k in layout.VEHICLE_OUTPUTS} if layout.vehicle else {}
         self.delta = a.get("delta")
@@ -358,9 +368,7 @@ class _Run:
         for w in self.wheels:
             built = dict(cell.estimator_builder(w))
             if tuple(built) != tuple(cell.methods):
-                raise CellError(
-                    f"estimator builder returned methods {list(built)}, expected {list(cell.methods)}"
-                )
+                raise CellError(f"estimator builder returned methods {list(built)}, expected {list(cell.methods)}")
             ests[w] = built
         return ests
 
@@ -404,8 +412,7 @@ class _Run:
             for w in self.wheels:
                 d_u, d_i, d_w = dist[w]
                 ixw = ix[w]
-                meas[w] = (vmeas(u[u_name[w]]) + d_u[k], imeas(yl[ixw[0]]) + d_i[k],
-                           smeas[w](yl[ixw[1]]) + d_w[k])
+                meas[w] = (vmeas(u[u_name[w]]) + d_u[k], imeas(yl[ixw[0]]) + d_i[k], smeas[w](yl[ixw[1]]) + d_w[k])
             if prof is not None:
                 t3 = clock()
                 prof.sensors += t3 - t2
@@ -453,8 +460,9 @@ class _Run:
         self.rec.estimate[(m, w)][k:] = math.nan
         return (dead or []) + [m]
 
-    def _record(self, k: int, t: float, u: Mapping[str, float], yl: list[float],
-                meas: Mapping[str, tuple[float, float, float]]) -> None:
+    def _record(
+        self, k: int, t: float, u: Mapping[str, float], yl: list[float], meas: Mapping[str, tuple[float, float, float]]
+    ) -> None:
         rec = self.rec
         rec.t[k] = self.t_offset + t
         for w, (c_u, c_i, c_w, c_ut, c_it, c_wt, c_fx, c_r), (i_ix, w_ix, fx_ix, r_ix), uw in self.rec_items:
@@ -482,6 +490,4 @@ class _Run:
         try:
             plant.advance(self.dt)
         except Exception as exc:
-            raise CellError(
-                f"plant failed at t = {self.t_offset + t:.3f} s (run {self.s_idx + 1}): {exc}"
-            ) from exc
+            raise CellError(f"plant failed at t = {self.t_offset + t:.3f} s (run {self.s_idx + 1}): {exc}") from exc

@@ -56,7 +56,7 @@ METRIC_UNITS: dict[str, str] = {
     "max_abs": "N",
     "nrmse_pct": "%",
     "eig_err": "-",
-    "track_delay": "s",    # tracking runs (testbench.sim.tracking_metrics)
+    "track_delay": "s",  # tracking runs (testbench.sim.tracking_metrics)
     "track_spread": "-",
 }
 #: columns of the tidy metrics table (metrics.csv; docs/architecture.md, "The variant and repeat axes")
@@ -84,9 +84,7 @@ def error_metrics(estimate: np.ndarray, truth: np.ndarray) -> dict[str, float]:
     est = np.asarray(estimate, dtype=float)
     tru = np.asarray(truth, dtype=float)
     if est.shape != tru.shape or est.ndim != 1:
-        raise MetricsError(
-            f"estimate and truth must be 1-D of the same length, got {est.shape} and {tru.shape}"
-        )
+        raise MetricsError(f"estimate and truth must be 1-D of the same length, got {est.shape} and {tru.shape}")
     if est.size == 0:
         raise MetricsError("no scored samples: cannot compute metrics of an empty trace")
     e = est - tru
@@ -117,9 +115,7 @@ def pair_eigenvalues(estimated: Sequence[complex], true: Sequence[complex]) -> n
     est = np.asarray(estimated, dtype=complex)
     tru = np.asarray(true, dtype=complex)
     if est.shape != tru.shape:
-        raise MetricsError(
-            f"estimated and true eigenvalues differ in number: {est.size} and {tru.size}"
-        )
+        raise MetricsError(f"estimated and true eigenvalues differ in number: {est.size} and {tru.size}")
     best, best_cost = est, np.inf
     for perm in itertools.permutations(range(est.size)):
         cand = est[list(perm)]
@@ -141,8 +137,7 @@ def eigenvalue_error(estimated: np.ndarray, true: np.ndarray) -> float:
     tru = np.asarray(true, dtype=complex)
     if est.shape != tru.shape or est.ndim != 2 or est.shape[0] == 0:
         raise MetricsError(
-            f"eigenvalue tracks must be (T, n) with T > 0 and equal shapes, got {est.shape} "
-            f"and {tru.shape}"
+            f"eigenvalue tracks must be (T, n) with T > 0 and equal shapes, got {est.shape} and {tru.shape}"
         )
     # pair_eigenvalues row by row, for all rows at once: the first permutation of least summed
     # distance (a NaN cost never wins, so a row with NaN keeps its order)
@@ -221,8 +216,12 @@ def cell_metrics(
 
 
 def identification_metrics(
-    tracks: pd.DataFrame, manoeuvre: str, case: str, score_from: float,
-    variant: str = "nominal", repeat: int = 0,
+    tracks: pd.DataFrame,
+    manoeuvre: str,
+    case: str,
+    score_from: float,
+    variant: str = "nominal",
+    repeat: int = 0,
 ) -> pd.DataFrame:
     """Tidy ``eig_err`` rows of one identification cell from its eigenvalue tracks.
 
@@ -253,8 +252,5 @@ def identification_metrics(
         tru = (grp["true_re"].to_numpy() + 1j * grp["true_im"].to_numpy()).reshape(-1, n)
         rows.append(_row(cell, method, wheel, "eig_err", eigenvalue_error(est, tru)))
     df = pd.DataFrame(rows, columns=list(TABLE_COLUMNS))
-    means = [
-        _row(cell, m, "mean", "eig_err", g["value"].mean())
-        for m, g in df.groupby("method", sort=True)
-    ]
+    means = [_row(cell, m, "mean", "eig_err", g["value"].mean()) for m, g in df.groupby("method", sort=True)]
     return pd.concat([df, pd.DataFrame(means, columns=list(TABLE_COLUMNS))], ignore_index=True)

@@ -60,17 +60,36 @@ def replay(
     for r, seg in enumerate(scenario.segments):
         n = scenario.samples(seg)
         rows = slice(start, start + n)
-        frames.append(_run(scenario, case, _segment_seed(seed, r), r, {k: v[rows] for k, v in data.items()},
-                           estimator_builder, tuple(methods), failures, default_R))
+        frames.append(
+            _run(
+                scenario,
+                case,
+                _segment_seed(seed, r),
+                r,
+                {k: v[rows] for k, v in data.items()},
+                estimator_builder,
+                tuple(methods),
+                failures,
+                default_R,
+            )
+        )
         start += n
         if progress is not None:
             progress(n)
     return pd.concat(frames, ignore_index=True)
 
 
-def _run(scenario: Scenario, case: DisturbanceCase, seed: int, r: int, data: Mapping[str, np.ndarray],
-         estimator_builder: EstimatorBuilder | None, methods: tuple[str, ...],
-         failures: dict[str, str], default_R: float) -> pd.DataFrame:
+def _run(
+    scenario: Scenario,
+    case: DisturbanceCase,
+    seed: int,
+    r: int,
+    data: Mapping[str, np.ndarray],
+    estimator_builder: EstimatorBuilder | None,
+    methods: tuple[str, ...],
+    failures: dict[str, str],
+    default_R: float,
+) -> pd.DataFrame:
     """One run of the log: its traces."""
     layout = SignalLayout.of(scenario)
     n, wheels = data["t"].size, scenario.wheels
@@ -107,10 +126,16 @@ def _run(scenario: Scenario, case: DisturbanceCase, seed: int, r: int, data: Map
     return pd.DataFrame(out)
 
 
-def _run_wheel(w: str, built: Mapping[str, Any], methods: tuple[str, ...],
-               meas: tuple[list[float], list[float], list[float]],
-               estimates: dict[tuple[str, str], np.ndarray], t: np.ndarray,
-               failures: dict[str, str], r: int) -> None:
+def _run_wheel(
+    w: str,
+    built: Mapping[str, Any],
+    methods: tuple[str, ...],
+    meas: tuple[list[float], list[float], list[float]],
+    estimates: dict[tuple[str, str], np.ndarray],
+    t: np.ndarray,
+    failures: dict[str, str],
+    r: int,
+) -> None:
     """Every method of wheel ``w`` over the samples; failures as in the lockstep loop."""
     if tuple(built) != tuple(methods):
         raise CellError(f"estimator builder returned methods {list(built)}, expected {list(methods)}")

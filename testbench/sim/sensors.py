@@ -122,17 +122,13 @@ class GearPulseSpeedSensor:
         if int(self.teeth) != self.teeth or self.teeth < 1:
             raise SensorError(f"sensor parameter 'teeth' must be a positive integer, got {self.teeth!r}")
         if self.method not in ("period", "count"):
-            raise SensorError(
-                f"wheel speed sensor 'method' must be 'period' or 'count', got {self.method!r}"
-            )
+            raise SensorError(f"wheel speed sensor 'method' must be 'period' or 'count', got {self.method!r}")
         if int(self.edges) != self.edges or self.edges < 1:
             raise SensorError(f"sensor parameter 'edges' must be a positive integer, got {self.edges!r}")
         _positive("window", self.window)
         _positive("timer_tick", self.timer_tick, allow_zero=True)
         if self.method == "count" and self.window < self.dt:
-            raise SensorError(
-                f"count window {self.window} s is shorter than the sample time {self.dt} s"
-            )
+            raise SensorError(f"count window {self.window} s is shorter than the sample time {self.dt} s")
         self._dtheta = 2.0 * math.pi / self.teeth
         self._nwin = max(1, int(round(self.window / self.dt)))
         if self.method == "count" and not math.isclose(self._nwin * self.dt, self.window, rel_tol=1e-9):
@@ -291,4 +287,3 @@ class SensorSet:
 def quantisation_rms(lsb: float) -> float:
     """RMS of uniform rounding error of step ``lsb``: :math:`\\text{lsb}/\\sqrt{12}`."""
     return float(lsb) / math.sqrt(12.0)
-

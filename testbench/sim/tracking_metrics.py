@@ -35,8 +35,7 @@ import pandas as pd
 
 from .metrics import TABLE_COLUMNS, MetricsError, _row
 
-__all__ = ["TRACKING_METRICS", "BAND", "tracked_eigenvalue", "track_delay", "track_spread",
-           "tracking_metrics"]
+__all__ = ["TRACKING_METRICS", "BAND", "tracked_eigenvalue", "track_delay", "track_spread", "tracking_metrics"]
 
 #: the tracking metrics, in table order
 TRACKING_METRICS: tuple[str, ...] = ("track_delay", "track_spread")
@@ -69,8 +68,7 @@ def tracked_eigenvalue(est: np.ndarray, true: np.ndarray, which: str) -> tuple[n
     return est[rows, col], true[rows, col]
 
 
-def track_delay(t: np.ndarray, est: np.ndarray, true: np.ndarray, step_time: float,
-                band: float = BAND) -> float:
+def track_delay(t: np.ndarray, est: np.ndarray, true: np.ndarray, step_time: float, band: float = BAND) -> float:
     """``track_delay`` [s] of one eigenvalue (module docstring).
 
     Parameters
@@ -112,8 +110,9 @@ def track_spread(t: np.ndarray, est: np.ndarray, true: np.ndarray, t0: float, t1
     return float(np.sqrt(np.mean(np.abs(d - d.mean()) ** 2)))
 
 
-def tracking_metrics(tracks: pd.DataFrame, manoeuvre: str, case: str, spec: Mapping[str, Any],
-                     variant: str = "nominal", repeat: int = 0) -> pd.DataFrame:
+def tracking_metrics(
+    tracks: pd.DataFrame, manoeuvre: str, case: str, spec: Mapping[str, Any], variant: str = "nominal", repeat: int = 0
+) -> pd.DataFrame:
     """Tidy ``track_delay`` and ``track_spread`` rows of one tracking cell from its eigenvalue
     tracks; ``spec`` is the scenario's ``[tracking]`` table (a metric without its step or
     stationary stretch there is not computed). Every method gets a row per metric for its wheel

@@ -18,8 +18,15 @@ HERE = Path(__file__).resolve().parent
 HEADERS = Path(fmpy.__file__).parent / "c-code"
 
 #: test FMU -> FMI version
-FMUS = {"lag_cs": "2.0", "stiff_me": "2.0", "ball_me": "2.0", "mass_cs3": "3.0",
-        "array_ss3": "3.0", "crash_cs": "2.0", "bad_est": "2.0"}
+FMUS = {
+    "lag_cs": "2.0",
+    "stiff_me": "2.0",
+    "ball_me": "2.0",
+    "mass_cs3": "3.0",
+    "array_ss3": "3.0",
+    "crash_cs": "2.0",
+    "bad_est": "2.0",
+}
 
 
 def _platform(fmi_version: str) -> str:
@@ -41,9 +48,18 @@ def build_fmu(name: str, out_dir: Path, *, binary: bool = True, sources: bool = 
         bindir = work / "binaries" / _platform(version)
         bindir.mkdir(parents=True)
         cmd = [
-            "gcc", "-std=c99", "-O2", "-shared", "-fPIC", "-fvisibility=hidden",
-            f"-I{HEADERS}", f"-I{HERE}", str(HERE / f"{name}.c"),
-            "-o", str(bindir / f"{name}{fmpy.sharedLibraryExtension}"), "-lm",
+            "gcc",
+            "-std=c99",
+            "-O2",
+            "-shared",
+            "-fPIC",
+            "-fvisibility=hidden",
+            f"-I{HEADERS}",
+            f"-I{HERE}",
+            str(HERE / f"{name}.c"),
+            "-o",
+            str(bindir / f"{name}{fmpy.sharedLibraryExtension}"),
+            "-lm",
         ]
         subprocess.run(cmd, check=True, capture_output=True, text=True)
     if sources:
