@@ -29,8 +29,8 @@ from typing import Any
 
 import pandas as pd
 
+from .compare import ComparisonOutcome
 from .report import RunOutcome, finish_run
-from .report.finish import ComparisonOutcome
 
 __all__ = ["MilResult", "MilLookupError", "run_mil", "mil_run", "mil_baseline", "assert_no_regression", "BASELINE_ENV"]
 
@@ -193,9 +193,7 @@ class MilResult:
         NotComparableError
             The runs differ in configuration, plant FMUs or seeds (each difference named).
         """
-        from .report.baseline import DEFAULT_TOLERANCE
-        from .report.finish import finish_comparison
-        from .report.junit import change_message
+        from .compare import DEFAULT_TOLERANCE, change_message, finish_comparison
 
         out = finish_comparison(
             baseline,

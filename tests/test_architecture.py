@@ -144,3 +144,35 @@ def test_the_campaign_does_not_import_the_report(module):
 def test_estimators_import_nothing_of_the_testbench(module):
     imported = _imports(module, *_modules()[module])
     assert not {n for n in imported if n.split(".")[0] in ("testbench", "fmpy")}
+
+
+def test_the_comparison_builds_on_the_report():
+    """testbench.compare uses the report's statistics, figures, page and JUnit builders: the
+    direction the layering test below forbids the other way round is really taken."""
+    assert "testbench.report.html" in GRAPH["testbench.compare.page"]
+    assert "testbench.report.junit" in GRAPH["testbench.compare.junit"]
+    assert "testbench.report.intervals" in GRAPH["testbench.compare.comparison"]
+
+
+@pytest.mark.parametrize(
+    "module",
+    sorted(
+        m
+        for m in GRAPH
+        if m.startswith(("testbench.report", "testbench.campaign", "testbench.sim", "testbench.rundir"))
+    ),
+)
+def test_nothing_below_the_comparison_imports_it(module):
+    """A run's report, the campaign, the simulation and the run directory know nothing of
+    baseline comparisons; only the commands (``testbench.cli``) and ``testbench.mil`` do."""
+    bad = {d for d in _reach(module) if d.startswith("testbench.compare")}
+    assert not bad, f"{module} imports {sorted(bad)}"
+
+
+@pytest.mark.parametrize("module", sorted(m for m in GRAPH if m.startswith("testbench.compare")))
+def test_the_comparison_depends_on_neither_campaign_nor_runner(module):
+    """Like the report, the comparison reads run directories only: no campaign, no loop, no
+    command (the commands import it)."""
+    forbidden = ("testbench.campaign", "testbench.cli", "testbench.sim.loop", "testbench.mil")
+    bad = {d for d in _reach(module) if d.startswith(forbidden)}
+    assert not bad, f"{module} imports {sorted(bad)}"

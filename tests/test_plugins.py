@@ -218,8 +218,8 @@ def test_a_hanging_plugin_is_stopped_in_a_worker_process_too(tmp_path):
 
 
 def test_plugin_rows_in_the_metrics_the_report_and_compare(run):
+    from testbench.compare import finish_comparison
     from testbench.report import finish_run
-    from testbench.report.finish import finish_comparison
 
     m = _metrics(run)
     assert {"zero", "meanforce", "raiser", "nonfinite", "sleeper", "pio_model"} <= set(m.method)

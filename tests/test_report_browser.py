@@ -27,9 +27,9 @@ import pandas as pd
 import pytest
 from report_fixtures import FixtureSpec, write_run
 
+from testbench.compare import finish_comparison
 from testbench.report import finish_run
 from testbench.report.figures import fmt_value
-from testbench.report.finish import finish_comparison
 
 ROOT = Path(__file__).resolve().parents[1]
 ARTIFACTS = ROOT / "test-artifacts"

@@ -120,8 +120,8 @@ def test_value_and_interval_over_repeats(tmp_path):
 
 
 def test_assert_no_regression(tmp_path):
+    from testbench.compare import NotComparableError
     from testbench.mil import assert_no_regression
-    from testbench.report.baseline import NotComparableError
 
     spec = dict(validation=("jturn",), identification=(), cases=("clean", "noise"), n=400)
     base = write_run(tmp_path / "b", FixtureSpec(**spec))

@@ -8,10 +8,16 @@ import sys
 from pathlib import Path
 from typing import TextIO
 
-from ..report.baseline import DEFAULT_TOLERANCE, NotComparableError
+from ..compare import (
+    COMPARE_DIR,
+    DEFAULT_TOLERANCE,
+    ComparisonOutcome,
+    NotComparableError,
+    UnfinishedRunError,
+    change_message,
+    finish_comparison,
+)
 from ..report.criteria import METRICS
-from ..report.finish import COMPARE_DIR, ComparisonOutcome, UnfinishedRunError, finish_comparison
-from ..report.junit import change_message
 from ..report.statistics import StatisticsError
 from ..rundir import RunDirError
 

@@ -7,7 +7,7 @@ directory. The campaign and the report know
 nothing of each other: the run directory (:mod:`testbench.rundir`) is their only contract.
 
 With ``--baseline BASELINE_RUN`` the run is then compared with a baseline run
-(:mod:`testbench.report.baseline`), as ``fxbench compare`` does.
+(:mod:`testbench.compare`), as ``fxbench compare`` does.
 
 Exit codes: 0 all cells done and every acceptance criterion passed (and, with ``--baseline``, no
 value worse than the baseline); 1 a cell, a criterion or a method that is not optional
@@ -291,7 +291,7 @@ def _print_picks(meta: dict) -> None:
 def _check_baseline(baseline: str, config: dict, ignore: list[str]) -> None:
     """Refuse a ``--baseline`` whose configuration differs before any cell runs (the plants
     and seeds are checked after the run, by the comparison)."""
-    from ..report.baseline import config_differences
+    from ..compare import config_differences
     from ..rundir import load_run
 
     base = load_run(baseline)

@@ -1,5 +1,6 @@
-"""JUnit XML and criteria.json for acceptance verdicts and baseline comparisons, read by CI
-systems.
+"""JUnit XML and criteria.json for acceptance verdicts, read by CI systems; the JUnit document
+builders (:func:`testsuites`, :func:`testsuite`, :func:`testcase`, :func:`junit_text`) that the
+baseline comparison's JUnit (:mod:`testbench.compare.junit`) shares.
 
 One ``<testcase>`` per check (criterion x selected combination); a violated bound is a
 ``<failure>`` whose message holds the measured value, a check with nothing to judge (unknown
@@ -14,15 +15,57 @@ import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from typing import Any
 
-from .baseline import BaselineComparison, CellChange
 from .criteria import Check
 
 # characters XML 1.0 cannot carry at all
 _XML_ILLEGAL = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ufffe\uffff]")
 
 
-def _clean(text: str) -> str:
+def xml_clean(text: str) -> str:
+    """``text`` with the characters XML 1.0 cannot carry replaced by U+FFFD."""
     return _XML_ILLEGAL.sub("\N{REPLACEMENT CHARACTER}", text)
+
+
+def testsuites(name: str, tests: int, failures: int, errors: int) -> ET.Element:
+    """The root ``<testsuites>`` element with its totals."""
+    return ET.Element("testsuites", name=name, tests=str(tests), failures=str(failures), errors=str(errors))
+
+
+def testsuite(
+    root: ET.Element,
+    name: str,
+    tests: int,
+    failures: int,
+    errors: int,
+    skipped: int,
+    properties: dict[str, str] | None = None,
+) -> ET.Element:
+    """A ``<testsuite>`` under ``root`` with its counts and, when given, its ``<properties>``."""
+    suite = ET.SubElement(
+        root,
+        "testsuite",
+        name=xml_clean(name),
+        tests=str(tests),
+        failures=str(failures),
+        errors=str(errors),
+        skipped=str(skipped),
+    )
+    if properties:
+        props = ET.SubElement(suite, "properties")
+        for key, value in properties.items():
+            ET.SubElement(props, "property", name=xml_clean(key), value=xml_clean(str(value)))
+    return suite
+
+
+def testcase(suite: ET.Element, name: str, classname: str) -> ET.Element:
+    """A ``<testcase>`` of ``suite`` (``time="0"``: the document carries no timings)."""
+    return ET.SubElement(suite, "testcase", name=xml_clean(name), classname=xml_clean(classname), time="0")
+
+
+def junit_text(root: ET.Element) -> str:
+    """The indented XML text of a JUnit document, UTF-8 declared, ending in a newline."""
+    ET.indent(root)
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
 
 def junit_xml(
@@ -54,64 +97,31 @@ def junit_xml(
     failures = sum(c.status == "failed" for c in checks)
     errors = sum(c.status == "error" for c in checks)
     total, all_errors = len(checks) + len(cells_not_done), errors + len(cells_not_done)
-    root = ET.Element(
-        "testsuites",
-        name="fxbench MiL acceptance criteria",
-        tests=str(total),
-        failures=str(failures),
-        errors=str(all_errors),
-    )
-    suite = ET.SubElement(
-        root,
-        "testsuite",
-        name=_clean(f"fxbench.{suite_name}"),
-        tests=str(len(checks)),
-        failures=str(failures),
-        errors=str(errors),
-        skipped="0",
-    )
-    if properties:
-        props = ET.SubElement(suite, "properties")
-        for key, value in properties.items():
-            ET.SubElement(props, "property", name=_clean(key), value=_clean(str(value)))
+    root = testsuites("fxbench MiL acceptance criteria", total, failures, all_errors)
+    suite = testsuite(root, f"fxbench.{suite_name}", len(checks), failures, errors, 0, properties)
     for check in checks:
-        case = ET.SubElement(
-            suite,
-            "testcase",
-            name=_clean(check.test_name),
-            classname=_clean(f"fxbench.criteria.{check.criterion.metric}"),
-            time="0",
-        )
+        case = testcase(suite, check.test_name, f"fxbench.criteria.{check.criterion.metric}")
         if check.status == "failed":
-            el = ET.SubElement(case, "failure", message=_clean(check.message), type="CriterionFailed")
-            el.text = _clean(_details(check))
+            el = ET.SubElement(case, "failure", message=xml_clean(check.message), type="CriterionFailed")
+            el.text = xml_clean(_details(check))
         elif check.status == "error":
-            el = ET.SubElement(case, "error", message=_clean(check.message), type="CriterionNotEvaluable")
-            el.text = _clean(_details(check))
+            el = ET.SubElement(case, "error", message=xml_clean(check.message), type="CriterionNotEvaluable")
+            el.text = xml_clean(_details(check))
         else:
             out = ET.SubElement(case, "system-out")
-            out.text = _clean(check.message)
+            out.text = xml_clean(check.message)
     if cells_not_done:
         _cells_suite(root, suite_name, cells_not_done)
-    ET.indent(root)
-    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
+    return junit_text(root)
 
 
 def _cells_suite(root: ET.Element, suite_name: str, cells: Sequence[tuple[str, str]]) -> None:
     """One ``<testcase>`` with an ``<error>`` per cell that failed or never ran."""
-    suite = ET.SubElement(
-        root,
-        "testsuite",
-        name=_clean(f"fxbench.{suite_name}.cells"),
-        tests=str(len(cells)),
-        failures="0",
-        errors=str(len(cells)),
-        skipped="0",
-    )
+    suite = testsuite(root, f"fxbench.{suite_name}.cells", len(cells), 0, len(cells), 0)
     for cell_id, reason in cells:
-        case = ET.SubElement(suite, "testcase", name=_clean(cell_id), classname="fxbench.cells", time="0")
-        el = ET.SubElement(case, "error", message=_clean(reason), type="CellNotDone")
-        el.text = _clean(reason)
+        case = testcase(suite, cell_id, "fxbench.cells")
+        el = ET.SubElement(case, "error", message=xml_clean(reason), type="CellNotDone")
+        el.text = xml_clean(reason)
 
 
 def _details(check: Check) -> str:
@@ -138,86 +148,3 @@ def criteria_json(checks: Sequence[Check]) -> str:
         "checks": [c.to_json() for c in checks],
     }
     return json.dumps(doc, indent=2, sort_keys=False) + "\n"
-
-
-def baseline_junit_xml(
-    comparison: BaselineComparison, suite_name: str, properties: dict[str, str] | None = None
-) -> str:
-    """Render a baseline comparison as a JUnit XML document.
-
-    One ``<testcase>`` per metric, method and cell: a regression is a ``<failure>``
-    (``type="Regression"``) whose message holds the change and its interval, a value that is not
-    comparable is ``<skipped>`` with the reason, others carry a ``<system-out>``.
-
-    Parameters
-    ----------
-    comparison : BaselineComparison
-    suite_name : str
-        Name of the ``<testsuite>`` (the run's name).
-    properties : dict, optional
-        Extra ``<property>`` entries (baseline, run, mode, tolerance, ...).
-
-    Returns
-    -------
-    str
-        The XML text, UTF-8 declared.
-    """
-    changes = comparison.changes
-    failures = comparison.count("worse")
-    skipped = comparison.count("not comparable")
-    root = ET.Element(
-        "testsuites",
-        name="fxbench MiL baseline comparison",
-        tests=str(len(changes)),
-        failures=str(failures),
-        errors="0",
-    )
-    suite = ET.SubElement(
-        root,
-        "testsuite",
-        name=_clean(f"fxbench.baseline.{suite_name}"),
-        tests=str(len(changes)),
-        failures=str(failures),
-        errors="0",
-        skipped=str(skipped),
-    )
-    if properties:
-        props = ET.SubElement(suite, "properties")
-        for key, value in properties.items():
-            ET.SubElement(props, "property", name=_clean(key), value=_clean(str(value)))
-    for c in changes:
-        case = ET.SubElement(
-            suite,
-            "testcase",
-            name=_clean(f"no regression [{c.label}]"),
-            classname=_clean(f"fxbench.baseline.{c.metric}"),
-            time="0",
-        )
-        message = _clean(change_message(c))
-        if c.verdict == "worse":
-            el = ET.SubElement(case, "failure", message=message, type="Regression")
-            el.text = message
-        elif c.verdict == "not comparable":
-            ET.SubElement(case, "skipped", message=message)
-        else:
-            ET.SubElement(case, "system-out").text = message
-    ET.indent(root)
-    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
-
-
-def change_message(c: CellChange) -> str:
-    """One line: verdict, cell, values, change and interval, note."""
-
-    def num(x: float) -> str:
-        return f"{x:.6g}"
-
-    text = f"{c.verdict}: {c.label}"
-    if c.mode:
-        text += f": baseline {num(c.baseline)} {c.unit}, run {num(c.run)} {c.unit}"
-        if c.change == c.change:
-            text += f", change {100 * c.change:+.3g} %"
-        if c.ci_low == c.ci_low and c.ci_high == c.ci_high:
-            text += f" (95 % interval {100 * c.ci_low:+.3g} % to {100 * c.ci_high:+.3g} %)"
-    if c.note:
-        text += f" ({c.note})"
-    return text

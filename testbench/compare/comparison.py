@@ -42,9 +42,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ..report.intervals import LEVEL, holm, independent_ratio_interval, paired_ratio_interval
+from ..report.statistics import check_unique
 from ..rundir import RunData, with_axes
-from .intervals import LEVEL, holm, independent_ratio_interval, paired_ratio_interval
-from .statistics import check_unique
 
 __all__ = [
     "PRESENTATION",
