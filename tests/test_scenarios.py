@@ -378,3 +378,18 @@ def test_quick_table_is_checked(tmp_path, kind, quick, match):
     )
     with pytest.raises(ScenarioError, match=match):
         parse_scenario(p)
+
+
+@pytest.mark.parametrize(
+    "build, message",
+    [
+        (lambda: SteeringProfile(kind="step", ratio=0.0), "steering parameter 'ratio' must be > 0, got 0.0"),
+        (lambda: SteeringProfile(frequency_hz=math.inf), "steering parameter 'frequency_hz' must be > 0, got inf"),
+        (lambda: DynoDriverSpec(u_max=math.nan), "driver parameter 'u_max' must be > 0, got nan"),
+        (lambda: DynoDriverSpec(throttle_rate=-2.0), "driver parameter 'throttle_rate' must be > 0, got -2.0"),
+    ],
+)
+def test_driver_parameters_must_be_finite_and_positive(build, message):
+    with pytest.raises(DriverError) as exc:
+        build()
+    assert str(exc.value) == message

@@ -549,9 +549,9 @@ def compare_runs(
                 )
             changes.append(change)
         elif key in vb:
-            changes.append(_only_in_baseline(key, unit, vb[key], failed_run, methods_run))
+            changes.append(_one_sided(key, unit, vb[key], "run", failed_run, methods_run))
         else:
-            changes.append(_only_in_run(key, unit, vr[key], failed_base, methods_base))
+            changes.append(_one_sided(key, unit, vr[key], "baseline", failed_base, methods_base))
     changes = _family_correction(changes, level)
     return BaselineComparison(baseline.path, run.path, mode, float(tolerance), changes, notes)
 
@@ -601,51 +601,23 @@ def _side_mean(side: pd.Series) -> float:
     return float(np.mean(side.to_numpy(dtype=float))) if len(side) else math.nan
 
 
-def _only_in_baseline(key: tuple, unit: str, side: pd.Series, failed_run: dict, methods_run: set) -> CellChange:
-    """A value the baseline has and the run has not: worse if the run's cell failed."""
+def _one_sided(key: tuple, unit: str, side: pd.Series, missing_in: str, failed: dict, methods: set) -> CellChange:
+    """A value only one side has; ``missing_in`` (``"run"`` or ``"baseline"``) is the side
+    without it, ``failed`` and ``methods`` are that side's failed cells and methods. Worse when
+    the run's cell failed, otherwise not comparable; the note says why."""
     man, case, variant, method, metric = key
     cell = (man, case, variant)
-    if cell in failed_run:
-        verdict, note = "worse", f"failed in the run: {failed_run[cell]}"
-    elif method not in methods_run:
-        verdict, note = "not comparable", f"method {method} is not in the run"
+    verdict = "not comparable"
+    if cell in failed:
+        verdict = "worse" if missing_in == "run" else verdict
+        note = f"failed in the {missing_in}: {failed[cell]}"
+    elif method not in methods:
+        note = f"method {method} is not in the {missing_in}"
     else:
-        verdict, note = "not comparable", "no value in the run's metrics table"
-    nan = math.nan
-    return CellChange(
-        man, case, variant, method, metric, unit, "", len(side), 0, _side_mean(side), nan, nan, nan, nan, verdict, note
-    )
-
-
-def _only_in_run(key: tuple, unit: str, side: pd.Series, failed_base: dict, methods_base: set) -> CellChange:
-    """A value the run has and the baseline has not: not comparable, and why."""
-    man, case, variant, method, metric = key
-    cell = (man, case, variant)
-    if cell in failed_base:
-        note = f"failed in the baseline: {failed_base[cell]}"
-    elif method not in methods_base:
-        note = f"method {method} is not in the baseline"
-    else:
-        note = "no value in the baseline's metrics table"
-    nan = math.nan
-    return CellChange(
-        man,
-        case,
-        variant,
-        method,
-        metric,
-        unit,
-        "",
-        0,
-        len(side),
-        nan,
-        _side_mean(side),
-        nan,
-        nan,
-        nan,
-        "not comparable",
-        note,
-    )
+        note = f"no value in the {missing_in}'s metrics table"
+    n, mean, nan = len(side), _side_mean(side), math.nan
+    sides = (n, 0, mean, nan) if missing_in == "run" else (0, n, nan, mean)
+    return CellChange(*key, unit, "", *sides, nan, nan, nan, verdict, note)
 
 
 def _family_correction(changes: list[CellChange], level: float) -> list[CellChange]:

@@ -314,7 +314,7 @@ def build_fmu(
     Returns
     -------
     Path
-        ``out``.
+        ``out``, the FMU written.
 
     Raises
     ------

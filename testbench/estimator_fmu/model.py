@@ -88,6 +88,13 @@ class Kind:
     states: tuple[Block, ...]
 
 
+#: the discrete EDWM both recursions start from: x+ = Ad x + Bd U + Dd Fx
+_DISCRETE_MODEL = (
+    Block("Ad", (2, 2), "discrete state matrix, x = [i [A], w [rad/s]]"),
+    Block("Bd", (2,), "voltage input column [A/V, rad/s/V]"),
+    Block("Dd", (2,), "force input column [A/N, rad/s/N]"),
+)
+
 #: the exportable recursions
 KINDS: dict[str, Kind] = {
     "pi_observer": Kind(
@@ -95,9 +102,7 @@ KINDS: dict[str, Kind] = {
         "fxb_pio.c",
         "proportional-integral force observer on the discrete model x = [i, w]",
         (
-            Block("Ad", (2, 2), "discrete state matrix, x = [i [A], w [rad/s]]"),
-            Block("Bd", (2,), "voltage input column [A/V, rad/s/V]"),
-            Block("Dd", (2,), "force input column [A/N, rad/s/N]"),
+            *_DISCRETE_MODEL,
             Block("Kg", (2, 2), "state correction gain on the output error e = y - x_hat"),
             Block("Ki", (2,), "integral force gain [N/A, N s/rad] per sample"),
             Block("Kp", (2,), "proportional force gain [N/A, N s/rad] (0: classic PI observer)"),
@@ -113,9 +118,7 @@ KINDS: dict[str, Kind] = {
         "fxb_kalman.c",
         "Kalman filter with the force as a random-walk state, z = [i, w, Fx]",
         (
-            Block("Ad", (2, 2), "discrete state matrix, x = [i [A], w [rad/s]]"),
-            Block("Bd", (2,), "voltage input column [A/V, rad/s/V]"),
-            Block("Dd", (2,), "force input column [A/N, rad/s/N]"),
+            *_DISCRETE_MODEL,
             Block("Qd", (3,), "process noise variances per sample of [i, w, Fx] [A^2, (rad/s)^2, N^2]"),
             Block("Rd", (2,), "measurement noise variances of [i, w] [A^2, (rad/s)^2]"),
             Block("fx0", (), "initial force estimate [N]"),

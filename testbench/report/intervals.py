@@ -335,21 +335,21 @@ def paired_ratio_interval(
     ratio = math.exp(dbar)
     sd = float(np.std(d, ddof=1))
     if sd == 0.0:
-        return RatioInterval(
-            n,
-            ma,
-            mb,
-            ratio,
-            ratio,
-            ratio,
-            f"the same ratio in all {_repeats(n)}: zero spread, the interval is the ratio itself",
-            1.0 if dbar == 0.0 else 0.0,
+        return _zero_spread(
+            n, ma, mb, dbar, f"the same ratio in all {_repeats(n)}: zero spread, the interval is the ratio itself"
         )
     se = sd / math.sqrt(n)
     half = _t(level, n - 1) * se
     return RatioInterval(
         n, ma, mb, ratio, math.exp(dbar - half), math.exp(dbar + half), p_value=_p_two_sided(dbar / se, n - 1)
     )
+
+
+def _zero_spread(n: int, ma: float, mb: float, dbar: float, note: str) -> RatioInterval:
+    """The degenerate interval of log ratios without spread (mean log ratio ``dbar``): the
+    ratio itself, p-value 1 when it is 1 and 0 otherwise."""
+    ratio = math.exp(dbar)
+    return RatioInterval(n, ma, mb, ratio, ratio, ratio, note, 1.0 if dbar == 0.0 else 0.0)
 
 
 def independent_ratio_interval(
@@ -393,16 +393,7 @@ def independent_ratio_interval(
     va = float(np.var(la, ddof=1)) / a.size
     vb = float(np.var(lb, ddof=1)) / b.size
     if va == 0.0 and vb == 0.0:
-        return RatioInterval(
-            n,
-            ma,
-            mb,
-            ratio,
-            ratio,
-            ratio,
-            "zero spread on both sides: the interval is the ratio itself",
-            1.0 if dbar == 0.0 else 0.0,
-        )
+        return _zero_spread(n, ma, mb, dbar, "zero spread on both sides: the interval is the ratio itself")
     df = (va + vb) ** 2 / (va * va / (a.size - 1) + vb * vb / (b.size - 1))
     se = math.sqrt(va + vb)
     half = _t(level, df) * se

@@ -256,6 +256,13 @@ def _path(line: Line, panel: Panel, buckets: int) -> str:
     )
 
 
+def _grid_line(xa: float, ya: float, xb: float, yb: float) -> str:
+    """A light grid line from (xa, ya) to (xb, yb) [px]."""
+    return (
+        f'<line x1="{_num(xa)}" y1="{_num(ya)}" x2="{_num(xb)}" y2="{_num(yb)}" stroke="#e6e6e6" stroke-width="0.7"/>'
+    )
+
+
 def _panel(panel: Panel, clip_id: str, per_px: float = 1.0) -> str:
     (x0, x1), (y0, y1) = panel.xlim, panel.ylim
     L, T, W, H = panel.left, panel.top, panel.width, panel.height
@@ -281,20 +288,14 @@ def _panel(panel: Panel, clip_id: str, per_px: float = 1.0) -> str:
     ys = yt[1] - yt[0] if len(yt) > 1 else None
     for v in xt:
         px = L + (v - x0) / (x1 - x0) * W
-        out.append(
-            f'<line x1="{_num(px)}" y1="{_num(T)}" x2="{_num(px)}" y2="{_num(T + H)}" '
-            f'stroke="#e6e6e6" stroke-width="0.7"/>'
-        )
+        out.append(_grid_line(px, T, px, T + H))
         out.append(
             f'<text x="{_num(px)}" y="{_num(T + H + 13)}" text-anchor="middle" '
             f'class="tick">{esc(fmt_tick(v, xs))}</text>'
         )
     for v in yt:
         py = T + (y1 - v) / (y1 - y0) * H
-        out.append(
-            f'<line x1="{_num(L)}" y1="{_num(py)}" x2="{_num(L + W)}" y2="{_num(py)}" '
-            f'stroke="#e6e6e6" stroke-width="0.7"/>'
-        )
+        out.append(_grid_line(L, py, L + W, py))
         out.append(
             f'<text x="{_num(L - 5)}" y="{_num(py + 3.5)}" text-anchor="end" class="tick">{esc(fmt_tick(v, ys))}</text>'
         )

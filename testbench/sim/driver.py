@@ -61,6 +61,14 @@ class DriverError(ValueError):
     """A driver, speed-profile or steering definition is invalid."""
 
 
+def _require_positive(params: object, names: Sequence[str], what: str) -> None:
+    """Raise DriverError unless every attribute ``names`` of ``params`` is finite and > 0."""
+    for name in names:
+        v = getattr(params, name)
+        if not (math.isfinite(v) and v > 0):
+            raise DriverError(f"{what} {name!r} must be > 0, got {v!r}")
+
+
 @dataclass(frozen=True)
 class PiecewiseLinear:
     """Piecewise-linear function of time from breakpoints ``(t, value)``, held at both ends.
@@ -134,10 +142,7 @@ class SteeringProfile:
     def __post_init__(self) -> None:
         if self.kind not in ("none", "step", "sine"):
             raise DriverError(f"steering kind must be 'none', 'step' or 'sine', got {self.kind!r}")
-        for name in ("rate_deg_s", "frequency_hz", "ratio"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise DriverError(f"steering parameter {name!r} must be > 0, got {v!r}")
+        _require_positive(self, ("rate_deg_s", "frequency_hz", "ratio"), "steering parameter")
 
     def steering_wheel_deg(self, t: float) -> float:
         """Steering-wheel angle at ``t`` [deg]."""
@@ -303,10 +308,9 @@ class DynoDriverSpec:
     load_excitation_period: float = 0.01
 
     def __post_init__(self) -> None:
-        for name in ("u_max", "throttle_rate", "excitation_period", "load_excitation_period"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise DriverError(f"driver parameter {name!r} must be > 0, got {v!r}")
+        _require_positive(
+            self, ("u_max", "throttle_rate", "excitation_period", "load_excitation_period"), "driver parameter"
+        )
         if not 0.0 <= self.excitation <= 1.0:
             raise DriverError(f"driver 'excitation' must be in [0, 1], got {self.excitation!r}")
         if not (math.isfinite(self.load_excitation) and self.load_excitation >= 0):
