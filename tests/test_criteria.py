@@ -67,8 +67,7 @@ def evaluate(*tables: dict):
 def test_unknown_key_lists_valid_keys():
     with pytest.raises(
         CriteriaError,
-        match=r"criteria\[0\]: unknown key\(s\) \['maxx'\]; "
-        r"valid keys: .*'max'",
+        match=r"criteria\[0\]: unknown key 'maxx'; valid keys: \[.*'max'.*\] \(did you mean 'max'\?\)",
     ):
         parse_criteria([{"metric": "mae", "method": "cffsir", "maxx": 1.0}])
 
@@ -76,9 +75,8 @@ def test_unknown_key_lists_valid_keys():
 def test_unknown_metric_lists_metrics():
     with pytest.raises(
         CriteriaError,
-        match=r"'metric' must be one of \['eig_err', 'mae', "
-        r"'max_abs', 'mse', 'nrmse_pct', 'rmse'\]; "
-        r"got 'nrmse'",
+        match=r"criteria\[0\]\.metric: unknown metric 'nrmse'; valid metrics: \['eig_err', 'mae', "
+        r"'max_abs', 'mse', 'nrmse_pct', 'rmse'\] \(did you mean .*'nrmse_pct'",
     ):
         parse_criteria([{"metric": "nrmse", "method": "cffsir", "max": 1.0}])
 
@@ -97,10 +95,12 @@ def test_all_problems_reported_together():
             source="my.toml",
         )
     text = str(info.value)
-    assert "my.toml: criteria[0]: 'method' is required" in text
-    assert "my.toml: criteria[0]: 'max' must be a finite number; got 'ten'" in text
+    assert "my.toml: criteria[0]: missing required key 'method' (a method id such as 'cffsir')" in text
+    assert "my.toml: criteria[0].max: expected float (upper bound in the metric's unit), got 'ten'" in text
     assert "my.toml: criteria[1]: give at least one of 'max', 'min', 'better_than'" in text
-    assert "my.toml: criteria[2]: 'wheel' must be one of" in text and "['XX']" in text
+    assert (
+        "my.toml: criteria[2].wheel: expected one of ['FL', 'FR', 'RL', 'RR', 'mean', '*']" in text and "['XX']" in text
+    )
     assert "my.toml: criteria[3]: 'factor' is only meaningful with 'better_than'" in text
     assert "my.toml: criteria[4]: 'min' (2) is larger than 'max' (1); no value can pass" in text
     assert "my.toml: criteria[5]: 'better_than' = 'csir' is also the method judged" in text

@@ -281,7 +281,7 @@ def test_cli_usage_errors_exit_2_without_traceback(tmp_path, capsys):
     )
     assert run_cli(run) == 2
     err = capsys.readouterr().err
-    assert "config.toml: criteria[0]: 'metric' must be one of" in err
+    assert "config.toml: criteria[0].metric: unknown metric" in err
 
 
 def test_malformed_run_files_named(tmp_path):

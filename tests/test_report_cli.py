@@ -114,6 +114,7 @@ def test_fxbench_run_rejects_malformed_criteria_before_running(tmp_path):
     )
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
-    assert f"{config}: criteria[0]: unknown key(s) ['maxx']; valid keys:" in proc.stderr
-    assert f"{config}: criteria[0]: 'metric' must be one of" in proc.stderr
+    assert f"{config}: criteria[0]: unknown key 'maxx'; valid keys:" in proc.stderr
+    assert "(did you mean 'max'?)" in proc.stderr
+    assert f"{config}: criteria[0].metric: unknown metric" in proc.stderr
     assert not (tmp_path / "reports").exists() or not any((tmp_path / "reports").iterdir())

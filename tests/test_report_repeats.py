@@ -224,8 +224,7 @@ def test_malformed_statistic_is_named():
 
     with pytest.raises(
         CriteriaError,
-        match=r"'statistic' must be one of \['mean', 'ci_high'\]; "
-        r"got 'median'",
+        match=r"criteria\[0\]\.statistic: expected one of \['mean', 'ci_high'\], got 'median'",
     ):
         parse_criteria([{"metric": "mae", "method": "cffsir", "max": 1.0, "statistic": "median"}])
 

@@ -43,11 +43,13 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Annotated, Any, Literal
 
 import pandas as pd
+from pydantic import AfterValidator, BeforeValidator, Field, StringConstraints, model_validator
 
 from ..rundir import CellStatus
+from ..schema import Table, check, choice, did_you_mean, quantity
 from ..signals import WHEELS
 from ..sim.metrics import METRIC_UNITS
 from .statistics import NOMINAL, RunStatistics, compare_methods, run_statistics
@@ -64,7 +66,6 @@ _DESCRIPTIONS = {
 METRICS: dict[str, tuple[str, str]] = {m: (d, METRIC_UNITS[m]) for m, d in _DESCRIPTIONS.items()}
 
 _SELECTORS = ("method", "manoeuvre", "case", "wheel", "variant")
-_KEYS = {"name", "description", "metric", *_SELECTORS, "max", "min", "better_than", "factor", "statistic"}
 #: what a criterion judges: the mean over the repeats or the upper end of its interval
 STATISTICS = ("mean", "ci_high")
 
@@ -204,22 +205,73 @@ def _json_float(x: float | None) -> float | str | None:
     return x if math.isfinite(x) else repr(x)
 
 
-def _names(raw: Any, key: str, where: str, problems: list[str]) -> tuple[str, ...]:
-    if isinstance(raw, str) and raw:
-        return (raw,)
-    if isinstance(raw, list) and raw and all(isinstance(v, str) and v for v in raw):
+def _names(what: str, valid: Sequence[str] = ()) -> Any:
+    """A selector: a non-empty string, a list of them or ``"*"``, as a tuple (each in ``valid``
+    when given)."""
+
+    def names(raw: Any) -> tuple[str, ...]:
+        if isinstance(raw, str) and raw:
+            raw = [raw]
+        if not (isinstance(raw, list) and raw and all(isinstance(v, str) and v for v in raw)):
+            raise ValueError(f'expected a non-empty string, a list of strings or "*" ({what}), got {raw!r}')
+        bad = [v for v in raw if valid and v not in valid]
+        if bad:
+            raise ValueError(f"expected one of {list(valid)} ({what}), got {bad}{did_you_mean(bad[0], valid)}")
         return tuple(raw)
-    problems.append(f"{where}: '{key}' must be a non-empty string, a list of strings or \"*\"; got {raw!r}")
-    return ("*",)
+
+    return Annotated[tuple[str, ...], BeforeValidator(names)]
 
 
-def _number(raw: Any, key: str, where: str, problems: list[str]) -> float | None:
-    if raw is None:
-        return None
-    if isinstance(raw, bool) or not isinstance(raw, (int, float)) or not math.isfinite(raw):
-        problems.append(f"{where}: '{key}' must be a finite number; got {raw!r}")
-        return None
-    return float(raw)
+def _nonblank(text: str) -> str:
+    if not text.strip():
+        raise ValueError(f"expected a non-empty string, got {text!r}")
+    return text
+
+
+class _CriterionTable(Table):
+    """One ``[[criteria]]`` table as written (module docstring)."""
+
+    name: Annotated[str, AfterValidator(_nonblank)] | None = Field(None, description="shown in report and JUnit")
+    description: str = ""
+    metric: Annotated[str, choice(sorted(METRICS), "metric")] = Field(..., description="the metric judged")
+    method: _names("method ids") = Field(..., description="a method id such as 'cffsir'")  # type: ignore[valid-type]
+    manoeuvre: _names("manoeuvre ids") = ("*",)  # type: ignore[valid-type]
+    case: _names("disturbance cases") = ("*",)  # type: ignore[valid-type]
+    wheel: _names("wheels", (*WHEELS, "mean", "*")) = ("mean",)  # type: ignore[valid-type]
+    variant: _names("plant variants") = ("*",)  # type: ignore[valid-type]
+    max: float | None = quantity(None, help="upper bound in the metric's unit")
+    min: float | None = quantity(None, help="lower bound in the metric's unit")
+    better_than: Annotated[str, StringConstraints(min_length=1)] | None = Field(None, description="a method id")
+    factor: float = quantity(1.0, gt=0, help="margin of better_than")
+    statistic: Literal["mean", "ci_high"] = "mean"
+
+    @model_validator(mode="after")
+    def _consistent(self) -> _CriterionTable:
+        problems = []
+        if self.max is not None and self.min is not None and self.min > self.max:
+            problems.append(f"'min' ({self.min:g}) is larger than 'max' ({self.max:g}); no value can pass")
+        if self.better_than is not None and self.better_than in self.method:
+            problems.append(f"'better_than' = {self.better_than!r} is also the method judged")
+        if "factor" in self.model_fields_set and self.better_than is None:
+            problems.append("'factor' is only meaningful with 'better_than'")
+        if self.max is None and self.min is None and self.better_than is None:
+            problems.append("give at least one of 'max', 'min', 'better_than'")
+        if problems:
+            raise ValueError("; ".join(problems))
+        return self
+
+    def default_name(self) -> str:
+        """``cffsir mae <= 10 better than csir x0.9``: the criterion in words."""
+        parts = [
+            f"{'/'.join(self.method)} {self.metric}" + (" (upper 95 % bound)" if self.statistic == "ci_high" else "")
+        ]
+        if self.max is not None:
+            parts.append(f"<= {self.max:g}")
+        if self.min is not None:
+            parts.append(f">= {self.min:g}")
+        if self.better_than is not None:
+            parts.append(f"better than {self.better_than}" + (f" x{self.factor:g}" if self.factor != 1.0 else ""))
+        return " ".join(parts)
 
 
 def parse_criteria(raw: Any, source: str = "config.toml") -> list[Criterion]:
@@ -239,8 +291,8 @@ def parse_criteria(raw: Any, source: str = "config.toml") -> list[Criterion]:
     Raises
     ------
     CriteriaError
-        Listing every problem found (unknown keys with the valid ones, unknown metric with the
-        valid ones, missing bound, wrong types).
+        Listing every problem found (``<source>: criteria[i].key: ...``: unknown keys with the
+        valid ones and the close matches, unknown metric, missing bound, wrong types).
     """
     if raw is None:
         return []
@@ -249,85 +301,12 @@ def parse_criteria(raw: Any, source: str = "config.toml") -> list[Criterion]:
     problems: list[str] = []
     out: list[Criterion] = []
     for i, table in enumerate(raw):
-        where = f"{source}: criteria[{i}]"
-        unknown = sorted(set(table) - _KEYS)
-        if unknown:
-            problems.append(f"{where}: unknown key(s) {unknown}; valid keys: {sorted(_KEYS)}")
-        metric = table.get("metric")
-        if metric not in METRICS:
-            problems.append(f"{where}: 'metric' must be one of {sorted(METRICS)}; got {metric!r}")
-            metric = "mae"
-        if "method" not in table:
-            problems.append(f"{where}: 'method' is required (a method id such as 'cffsir')")
-        method = _names(table.get("method", "?"), "method", where, problems)
-        manoeuvre = _names(table.get("manoeuvre", "*"), "manoeuvre", where, problems)
-        case = _names(table.get("case", "*"), "case", where, problems)
-        wheel = _names(table.get("wheel", "mean"), "wheel", where, problems)
-        variant = _names(table.get("variant", "*"), "variant", where, problems)
-        statistic = table.get("statistic", "mean")
-        if statistic not in STATISTICS:
-            problems.append(f"{where}: 'statistic' must be one of {list(STATISTICS)}; got {statistic!r}")
-            statistic = "mean"
-        bad_wheels = [w for w in wheel if w not in (*WHEELS, "mean", "*")]
-        if bad_wheels:
-            problems.append(f"{where}: 'wheel' must be one of {[*WHEELS, 'mean', '*']}; got {bad_wheels}")
-        vmax = _number(table.get("max"), "max", where, problems)
-        vmin = _number(table.get("min"), "min", where, problems)
-        if vmax is not None and vmin is not None and vmin > vmax:
-            problems.append(f"{where}: 'min' ({vmin:g}) is larger than 'max' ({vmax:g}); no value can pass")
-        better = table.get("better_than")
-        if better is not None and (not isinstance(better, str) or not better):
-            problems.append(f"{where}: 'better_than' must be a method id string; got {better!r}")
-            better = None
-        if better is not None and better in method:
-            problems.append(f"{where}: 'better_than' = {better!r} is also the method judged")
-        factor = _number(table.get("factor", 1.0), "factor", where, problems)
-        if factor is not None and factor <= 0:
-            problems.append(f"{where}: 'factor' must be > 0; got {factor!r}")
-        if "factor" in table and "better_than" not in table:
-            problems.append(f"{where}: 'factor' is only meaningful with 'better_than'")
-        if (
-            vmax is None
-            and vmin is None
-            and better is None
-            and not any(k in table for k in ("max", "min", "better_than"))
-        ):
-            problems.append(f"{where}: give at least one of 'max', 'min', 'better_than'")
-        name = table.get("name")
-        if name is not None and (not isinstance(name, str) or not name.strip()):
-            problems.append(f"{where}: 'name' must be a non-empty string; got {name!r}")
-            name = None
-        desc = table.get("description", "")
-        if not isinstance(desc, str):
-            problems.append(f"{where}: 'description' must be a string; got {desc!r}")
-            desc = ""
-        if name is None:
-            parts = [f"{'/'.join(method)} {metric}" + (" (upper 95 % bound)" if statistic == "ci_high" else "")]
-            if vmax is not None:
-                parts.append(f"<= {vmax:g}")
-            if vmin is not None:
-                parts.append(f">= {vmin:g}")
-            if better is not None:
-                parts.append(f"better than {better}" + (f" x{factor:g}" if factor != 1.0 else ""))
-            name = " ".join(parts)
-        out.append(
-            Criterion(
-                i,
-                name,
-                metric,
-                method,
-                manoeuvre,
-                case,
-                wheel,
-                vmax,
-                vmin,
-                better,
-                factor if factor is not None else 1.0,
-                desc,
-                variant,
-                statistic,
-            )
-        )
+        t = check(_CriterionTable, table, f"{source}:", problems, root=f"criteria[{i}]", tables=False)
+        if t is None:
+            continue
+        kw = {k: getattr(t, k) for k in ("max", "min", "better_than", "factor", "description", "variant", "statistic")}
+        sel = (t.method, t.manoeuvre, t.case, t.wheel)
+        out.append(Criterion(i, t.name or t.default_name(), t.metric, *sel, **kw))
     if problems:
         raise CriteriaError("invalid acceptance criteria:\n  " + "\n  ".join(problems))
     return out

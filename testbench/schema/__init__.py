@@ -1,0 +1,331 @@
+"""Declarative checking of the input files: a TOML table declared as a pydantic model.
+
+A reader declares each table as a :class:`Table` (a pydantic model that refuses unknown keys and
+converts nothing: a string is no number, ``true`` is no integer, ``nan`` and ``inf`` are no
+finite numbers), its numbers with :func:`quantity` (unit, range and help in one place), its
+names from a fixed list with :func:`choice`. :func:`check` validates a parsed table and turns
+every problem pydantic finds (all of them, not the first) into one line of the form::
+
+    <file> [table.sub].key: expected a number > 0 s (the sample time), got -1.0
+    <file> [campaign]: unknown key 'seeds'; valid keys: ['cases', ...] (did you mean 'seed'?)
+    <file> criteria[0]: missing required key 'method' (a method id such as 'cffsir')
+
+The file and the dotted key are named, a misspelled key or name gets its close matches, a
+number its unit and allowed range. What depends on other files (a scenario that must exist, a
+method of this campaign) stays with the reader.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import types
+import typing
+from collections.abc import Iterable, Sequence
+from typing import Annotated, Any, TypeVar
+
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
+from pydantic.fields import FieldInfo
+
+__all__ = ["Table", "check", "choice", "close_matches", "did_you_mean", "quantity", "table_of"]
+
+M = TypeVar("M", bound=BaseModel)
+
+
+class Table(BaseModel):
+    """A TOML table: unknown keys are refused and nothing is converted (pydantic strict mode;
+    an integer is still taken for a float), non-finite numbers are refused."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True, allow_inf_nan=False, populate_by_name=True)
+
+
+def close_matches(name: str, candidates: Iterable[str], n: int = 3) -> list[str]:
+    """The candidates closest to ``name`` (case-insensitive; best first, at most ``n``)."""
+    cands = [str(c) for c in candidates]
+    lower = {c.lower(): c for c in cands}
+    return [lower[m] for m in difflib.get_close_matches(str(name).lower(), list(lower), n=n, cutoff=0.6)]
+
+
+def did_you_mean(name: str, candidates: Iterable[str]) -> str:
+    """``" (did you mean 'seed'?)"`` or ``""`` when nothing is close."""
+    found = close_matches(name, candidates)
+    if not found:
+        return ""
+    return f" (did you mean {' or '.join(map(repr, found))}?)"
+
+
+def quantity(
+    default: Any = ...,
+    *,
+    unit: str = "",
+    help: str = "",
+    gt: float | None = None,
+    ge: float | None = None,
+    lt: float | None = None,
+    le: float | None = None,
+    alias: str | None = None,
+) -> Any:
+    """A number field: its default (``...``: required), unit (``"s"``, ``"N"``, ``""`` for none),
+    allowed range and help, which the messages quote."""
+    return Field(
+        default,
+        gt=gt,
+        ge=ge,
+        lt=lt,
+        le=le,
+        alias=alias,
+        description=help or None,
+        json_schema_extra={"unit": unit} if unit else None,
+    )
+
+
+def choice(values: Sequence[str], noun: str) -> Any:
+    """A string type that must be one of ``values``; a wrong one is ``unknown <noun> 'x';
+    valid <noun>s: [...]`` with the close matches (use as ``Annotated[str, choice(...)]``)."""
+    valid = list(values)
+
+    def one_of(value: str) -> str:
+        if value not in valid:
+            raise ValueError(f"unknown {noun} {value!r}; valid {noun}s: {valid}{did_you_mean(value, valid)}")
+        return value
+
+    return AfterValidator(one_of)
+
+
+def check(
+    model: type[M],
+    data: Any,
+    where: str,
+    problems: list[str],
+    root: str = "",
+    tables: bool = True,
+) -> M | None:
+    """``data`` validated as ``model``; every problem is appended to ``problems`` (None then).
+
+    Parameters
+    ----------
+    model : Table subclass
+    data : object
+        The parsed TOML (a table, or an array of tables for a ``list[...]`` root).
+    where : str
+        The file, first in every message.
+    root : str
+        The name of ``data`` in its file (``"criteria"`` for ``[[criteria]]``; ``""``: the file).
+    tables : bool
+        Write the keys that lead to a table as ``[a.b]`` (a campaign file) rather than ``a.b``.
+    """
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        problems.extend(messages(exc, model, data, where, root, tables))
+        return None
+
+
+def messages(
+    exc: ValidationError, model: type[BaseModel], data: Any, where: str, root: str = "", tables: bool = True
+) -> list[str]:
+    """One line per error of ``exc`` (see :func:`check`)."""
+    out = []
+    for err in exc.errors(include_url=False):
+        loc = tuple(err["loc"])
+        kind = err["type"]
+        if kind in ("extra_forbidden", "missing"):
+            parent, key = loc[:-1], str(loc[-1])
+            if kind == "extra_forbidden":
+                text = _unknown(model, parent, key, root, tables)
+            else:
+                text = _missing(model, parent, key)
+            out.append((f"{where} " + _path(root, parent, data, tables, whole=True)).rstrip() + f": {text}")
+            continue
+        whole = kind in ("model_type", "dict_type", "model_attributes_type")  # the key names a table
+        path = _path(root, loc, data, tables, whole=whole)
+        out.append((f"{where} " + path).rstrip() + f": {_text(err, _field(model, loc))}")
+    return out
+
+
+def _path(root: str, loc: tuple[Any, ...], data: Any, tables: bool, whole: bool = False) -> str:
+    """``[a.b].c`` (``whole``: ``[a.b.c]``, the table itself) or, inside an array, ``a[0].b``."""
+    parts: list[str] = [root] if root else []
+    n_table = len(parts)
+    value = data
+    for i, k in enumerate(loc):
+        if isinstance(k, int):
+            if parts:
+                parts[-1] += f"[{k}]"
+            else:
+                parts.append(f"[{k}]")
+        else:
+            parts.append(str(k))
+        value = value[k] if isinstance(value, (dict, list)) and _has(value, k) else None
+        if isinstance(value, dict) or (whole and i == len(loc) - 1):
+            n_table = len(parts)
+    if not parts:
+        return ""
+    indexed = any("[" in p for p in parts[:n_table])
+    if not tables or indexed or n_table == 0:
+        return ".".join(parts)
+    head = "[" + ".".join(parts[:n_table]) + "]"
+    return head + "".join("." + p for p in parts[n_table:])
+
+
+def _has(value: Any, k: Any) -> bool:
+    if isinstance(value, dict):
+        return k in value
+    return isinstance(k, int) and 0 <= k < len(value)
+
+
+def _models_in(annotation: Any) -> list[Any]:
+    """The annotation unwrapped: Optional/Union members, Annotated's type, containers' items."""
+    origin = typing.get_origin(annotation)
+    if origin is Annotated:
+        return _models_in(typing.get_args(annotation)[0])
+    if origin in (typing.Union, types.UnionType):
+        return [m for a in typing.get_args(annotation) for m in _models_in(a)]
+    return [annotation]
+
+
+def _step(annotation: Any, key: Any) -> Any:
+    """The annotation of ``key`` inside a value of type ``annotation`` (None: unknown)."""
+    for a in _models_in(annotation):
+        if isinstance(a, type) and issubclass(a, BaseModel):
+            f = _field_named(a, key)
+            if f is not None:
+                return f.annotation, f
+        origin = typing.get_origin(a)
+        if origin in (dict, list, tuple) or (
+            isinstance(origin, type) and issubclass(origin, (typing.Mapping, typing.Sequence))
+        ):
+            args = typing.get_args(a)
+            if args:
+                return args[-1] if origin is not tuple else args[0], None
+    return None, None
+
+
+def _field_named(model: type[BaseModel], key: Any) -> FieldInfo | None:
+    for name, f in model.model_fields.items():
+        if key in (name, f.alias):
+            return f
+    return None
+
+
+def _at(model: type[BaseModel], loc: tuple[Any, ...]) -> tuple[Any, FieldInfo | None]:
+    annotation: Any = model
+    field: FieldInfo | None = None
+    for k in loc:
+        annotation, f = _step(annotation, k)
+        if annotation is None:
+            return None, None
+        if f is not None:
+            field = f
+        elif not isinstance(k, int):
+            field = None
+    return annotation, field
+
+
+def _field(model: type[BaseModel], loc: tuple[Any, ...]) -> FieldInfo | None:
+    # pydantic adds the member of a union or the validator to the location ("function-after[...]")
+    clean = tuple(k for k in loc if isinstance(k, int) or not str(k).startswith(("function-", "list[", "dict[")))
+    return _at(model, clean)[1]
+
+
+def _keys(model: type[BaseModel], parent: tuple[Any, ...]) -> list[str]:
+    annotation, _ = _at(model, parent) if parent else (model, None)
+    for a in _models_in(annotation):
+        if isinstance(a, type) and issubclass(a, BaseModel):
+            return sorted(f.alias or n for n, f in a.model_fields.items())
+    return []
+
+
+def _unknown(model: type[BaseModel], parent: tuple[Any, ...], key: str, root: str, tables: bool) -> str:
+    valid = _keys(model, parent)
+    if tables and not parent and not root:  # a top-level table of the file
+        return f"unknown table [{key}]; valid tables: {valid}{did_you_mean(key, valid)}"
+    return f"unknown key {key!r}; valid keys: {valid}{did_you_mean(key, valid)}"
+
+
+def _missing(model: type[BaseModel], parent: tuple[Any, ...], key: str) -> str:
+    f = _field(model, (*parent, key))
+    return f"missing required key {key!r}" + (f" ({f.description})" if f is not None and f.description else "")
+
+
+_TYPES = {
+    "int_type": "int",
+    "float_type": "float",
+    "string_type": "str",
+    "bool_type": "bool",
+    "list_type": "list",
+    "tuple_type": "list",
+    "int_from_float": "int",
+}
+
+
+def _text(err: Any, field: FieldInfo | None) -> str:
+    """The message of one error: what was expected (unit, range, help) and what arrived."""
+    kind, value, ctx = err["type"], err.get("input"), err.get("ctx") or {}
+    got = f", got {value!r}"
+    help_ = f" ({field.description})" if field is not None and field.description else ""
+    if kind in ("model_type", "dict_type", "model_attributes_type"):
+        return f"must be a table{help_}" + got
+    if kind in _TYPES:
+        return f"expected {_TYPES[kind]}{help_}" + got
+    if kind == "finite_number":
+        return f"expected a finite number{_range(field)}{help_}" + got
+    if kind in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
+        noun = "an integer" if field is not None and _is_int(field) else "a number"
+        return f"expected {noun}{_range(field)}{help_}" + got
+    if kind == "literal_error":
+        return f"expected one of {_literals(field) or ctx.get('expected')}{help_}" + got
+    if kind == "too_short":
+        least = ctx.get("min_length", 1)
+        return f"needs at least {least} {'entry' if least == 1 else 'entries'}{help_}"
+    if kind == "too_long":
+        return f"expected at most {ctx.get('max_length')} entries{help_}" + got
+    if kind in ("value_error", "assertion_error"):
+        return str(ctx.get("error", err["msg"]))
+    return f"{err['msg'][0].lower()}{err['msg'][1:]}{help_}" + got
+
+
+def _literals(field: FieldInfo | None) -> list[Any] | None:
+    if field is None:
+        return None
+    for a in _models_in(field.annotation):
+        if typing.get_origin(a) is typing.Literal:
+            return list(typing.get_args(a))
+    return None
+
+
+def _range(field: FieldInfo | None) -> str:
+    """`` > 0 s``, `` in [0, 1)`` or `` in 1..1000``: the field's bounds and unit."""
+    if field is None:
+        return ""
+    bounds: dict[str, float] = {}
+    for m in field.metadata:
+        for k in ("gt", "ge", "lt", "le"):
+            if getattr(m, k, None) is not None:
+                bounds[k] = getattr(m, k)
+    extra = field.json_schema_extra if isinstance(field.json_schema_extra, dict) else {}
+    unit = f" {extra['unit']}" if extra.get("unit") else ""
+    low = ("gt", bounds["gt"]) if "gt" in bounds else ("ge", bounds["ge"]) if "ge" in bounds else None
+    high = ("lt", bounds["lt"]) if "lt" in bounds else ("le", bounds["le"]) if "le" in bounds else None
+    if low and high:
+        if low[0] == "ge" and high[0] == "le" and _whole(low[1]) and _whole(high[1]) and _is_int(field):
+            return f" in {low[1]:g}..{high[1]:g}{unit}"
+        return f" in {'(' if low[0] == 'gt' else '['}{low[1]:g}, {high[1]:g}{')' if high[0] == 'lt' else ']'}{unit}"
+    ops = {"gt": ">", "ge": ">=", "lt": "<", "le": "<="}
+    one = low or high
+    return f" {ops[one[0]]} {one[1]:g}{unit}" if one else unit
+
+
+def _whole(x: float) -> bool:
+    return math.isfinite(x) and float(x).is_integer()
+
+
+def _is_int(field: FieldInfo) -> bool:
+    return any(a is int for a in _models_in(field.annotation))
+
+
+def table_of(model: type[M], data: Any, where: str, problems: list[str], **kw: Any) -> M:
+    """:func:`check`, with the model's defaults where the table is wrong (the reader goes on and
+    reports the other tables' problems too)."""
+    got = check(model, data if data is not None else {}, where, problems, **kw)
+    return got if got is not None else model.model_construct()

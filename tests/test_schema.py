@@ -1,0 +1,83 @@
+"""The declarative schema layer (testbench.schema): every problem at once, the file and the
+dotted key named, close matches for misspellings, unit and range in the message."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from testbench.schema import Table, check, choice, close_matches, quantity
+
+
+class _Inner(Table):
+    spike_rate: float = quantity(10.0, unit="1/s", ge=0, help="spikes per second")
+
+
+class _Head(Table):
+    name: str = quantity(..., help="the scenario's name")
+    dt: float = quantity(1e-3, unit="s", gt=0, help="sample time")
+    repeats: int = quantity(1, ge=1, le=1000)
+    level: float = quantity(0.05, ge=0, lt=1)
+    solver: Literal["cs", "cvode"] = "cs"
+    cases: list[Annotated[str, choice(["clean", "noise"], "case")]] = ["clean"]
+
+
+class _File(Table):
+    head: _Head
+    inner: _Inner = _Inner()
+
+
+def _problems(data):
+    problems: list[str] = []
+    assert check(_File, data, "f.toml", problems) is None
+    return problems
+
+
+def test_every_problem_of_a_file_is_reported_at_once_with_its_dotted_key():
+    data = {
+        "head": {"dt": -1.0, "repeats": 0, "level": 1.0, "solver": "rk", "cases": ["rain", 3], "nmae": "x"},
+        "inner": {"spike_rat": 1.0},
+        "haed": {},
+    }
+    assert sorted(_problems(data)) == sorted(
+        [
+            "f.toml [head]: missing required key 'name' (the scenario's name)",
+            "f.toml [head].dt: expected a number > 0 s (sample time), got -1.0",
+            "f.toml [head].repeats: expected an integer in 1..1000, got 0",
+            "f.toml [head].level: expected a number in [0, 1), got 1.0",
+            "f.toml [head].solver: expected one of ['cs', 'cvode'], got 'rk'",
+            "f.toml [head].cases[0]: unknown case 'rain'; valid cases: ['clean', 'noise']",
+            "f.toml [head].cases[1]: expected str, got 3",
+            "f.toml [head]: unknown key 'nmae'; valid keys: ['cases', 'dt', 'level', 'name', 'repeats', "
+            "'solver'] (did you mean 'name'?)",
+            "f.toml [inner]: unknown key 'spike_rat'; valid keys: ['spike_rate'] (did you mean 'spike_rate'?)",
+            "f.toml: unknown table [haed]; valid tables: ['head', 'inner'] (did you mean 'head'?)",
+        ]
+    )
+
+
+def test_nothing_is_converted_and_non_finite_numbers_are_refused():
+    head = {"name": "a"}
+    assert _problems({"head": dict(head, repeats=True)}) == ["f.toml [head].repeats: expected int, got True"]
+    assert _problems({"head": dict(head, repeats=2.5)}) == ["f.toml [head].repeats: expected int, got 2.5"]
+    assert _problems({"head": dict(head, dt="1")}) == ["f.toml [head].dt: expected float (sample time), got '1'"]
+    assert _problems({"head": dict(head, dt=float("inf"))}) == [
+        "f.toml [head].dt: expected a finite number > 0 s (sample time), got inf"
+    ]
+    assert _problems({"head": 3}) == ["f.toml [head]: must be a table, got 3"]
+
+
+def test_a_valid_table_gives_its_values_and_the_defaults():
+    got = check(_File, {"head": {"name": "a", "repeats": 3, "dt": 1}}, "f.toml", [])
+    assert got is not None and (got.head.repeats, got.head.dt, got.inner.spike_rate) == (3, 1.0, 10.0)
+    assert isinstance(got.head.dt, float)
+
+
+def test_an_array_of_tables_is_named_by_index_without_brackets():
+    problems: list[str] = []
+    check(_Inner, {"spike_rate": -1}, "c.toml:", problems, root="criteria[2]", tables=False)
+    assert problems == ["c.toml: criteria[2].spike_rate: expected a number >= 0 1/s (spikes per second), got -1"]
+
+
+def test_close_matches_ignore_case_and_give_nothing_for_a_stranger():
+    assert close_matches("Seeds", ["seed", "solver", "budget"]) == ["seed"]
+    assert close_matches("zzz", ["seed", "solver"]) == []
