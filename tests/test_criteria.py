@@ -96,7 +96,7 @@ def test_all_problems_reported_together():
         )
     text = str(info.value)
     assert "my.toml: criteria[0]: missing required key 'method' (a method id such as 'cffsir')" in text
-    assert "my.toml: criteria[0].max: expected float (upper bound in the metric's unit), got 'ten'" in text
+    assert "my.toml: criteria[0].max: expected float, got 'ten' (upper bound in the metric's unit)" in text
     assert "my.toml: criteria[1]: give at least one of 'max', 'min', 'better_than'" in text
     assert (
         "my.toml: criteria[2].wheel: expected one of ['FL', 'FR', 'RL', 'RR', 'mean', '*']" in text and "['XX']" in text

@@ -41,7 +41,7 @@ def test_every_problem_of_a_file_is_reported_at_once_with_its_dotted_key():
     assert sorted(_problems(data)) == sorted(
         [
             "f.toml [head]: missing required key 'name' (the scenario's name)",
-            "f.toml [head].dt: expected a number > 0 s (sample time), got -1.0",
+            "f.toml [head].dt: expected a number > 0 s, got -1.0 (sample time)",
             "f.toml [head].repeats: expected an integer in 1..1000, got 0",
             "f.toml [head].level: expected a number in [0, 1), got 1.0",
             "f.toml [head].solver: expected one of ['cs', 'cvode'], got 'rk'",
@@ -59,9 +59,9 @@ def test_nothing_is_converted_and_non_finite_numbers_are_refused():
     head = {"name": "a"}
     assert _problems({"head": dict(head, repeats=True)}) == ["f.toml [head].repeats: expected int, got True"]
     assert _problems({"head": dict(head, repeats=2.5)}) == ["f.toml [head].repeats: expected int, got 2.5"]
-    assert _problems({"head": dict(head, dt="1")}) == ["f.toml [head].dt: expected float (sample time), got '1'"]
+    assert _problems({"head": dict(head, dt="1")}) == ["f.toml [head].dt: expected float, got '1' (sample time)"]
     assert _problems({"head": dict(head, dt=float("inf"))}) == [
-        "f.toml [head].dt: expected a finite number > 0 s (sample time), got inf"
+        "f.toml [head].dt: expected a finite number > 0 s, got inf (sample time)"
     ]
     assert _problems({"head": 3}) == ["f.toml [head]: must be a table, got 3"]
 
@@ -75,7 +75,7 @@ def test_a_valid_table_gives_its_values_and_the_defaults():
 def test_an_array_of_tables_is_named_by_index_without_brackets():
     problems: list[str] = []
     check(_Inner, {"spike_rate": -1}, "c.toml:", problems, root="criteria[2]", tables=False)
-    assert problems == ["c.toml: criteria[2].spike_rate: expected a number >= 0 1/s (spikes per second), got -1"]
+    assert problems == ["c.toml: criteria[2].spike_rate: expected a number >= 0 1/s, got -1 (spikes per second)"]
 
 
 def test_close_matches_ignore_case_and_give_nothing_for_a_stranger():

@@ -55,9 +55,7 @@ or values.
 from __future__ import annotations
 
 import copy
-import dataclasses
-import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -65,11 +63,12 @@ from typing import Any
 from estimators.pipeline import METHODS
 
 from ..estimator_fmu.external import read_estimator_fmus
-from ..plant.lockstep import SOLVERS
-from ..rundir import TRACE_PRECISIONS, TRACES, TRACES_DEFAULT
+from ..rundir import TRACES_DEFAULT
 from ..scenarios import Scenario, ScenarioError, available_scenarios, load_scenario
-from ..sim.disturbances import CASES, DisturbanceCase, DisturbanceError, InterferenceParams
+from ..schema import check, did_you_mean
+from ..sim.disturbances import DisturbanceCase, DisturbanceError, InterferenceParams
 from ..tomlfile import read_toml
+from .config_tables import VARIANTS, CampaignTable, ConfigFile, DisturbanceTable, PlantTable, TuningTable
 from .plugins import plugin_search_space, read_plugins
 from .search_space import SpaceError, check_space, default_space, hyperparameters
 
@@ -77,35 +76,6 @@ __all__ = ["ConfigError", "CampaignConfig", "DEFAULT_CONFIG", "VARIANTS", "load_
 
 #: the built-in campaign (the paper's evaluation)
 DEFAULT_CONFIG = Path(__file__).resolve().parent / "default.toml"
-
-_TOP = {"campaign", "disturbance", "tuning", "criteria", "plants", "estimator_fmus", "variants", "quick", "estimators"}
-#: keys of the campaign's [quick] table (what --quick changes in [campaign])
-_QUICK_KEYS = ("repeats",)
-MAX_REPEATS = 1000
-#: plant variants: the nominal plant (the FMU as built, with the scenario's parameters) and one
-#: whose parameters differ from those the model-based methods are given
-VARIANTS = ("nominal", "deviated")
-_CAMPAIGN_KEYS = {
-    "name": str,
-    "description": str,
-    "identification": str,
-    "manoeuvres": list,
-    "cases": list,
-    "methods": list,
-    "seed": int,
-    "scenario_dirs": list,
-    "solver": str,
-    "quick": bool,
-    "compare": list,  # [[method, reference], ...]: extra paired comparisons of the report
-    "variants": list,
-    "repeats": int,
-    "tracking": list,  # tracking scenarios (docs/runs.md, "Tracking runs")
-    "traces": str,  # which cells keep their traces (testbench.rundir.TRACES)
-    "trace_precision": str,  # testbench.rundir.TRACE_PRECISIONS
-    "optional": list,  # methods whose failure in a cell does not fail the run (exit status 1)
-}
-_TUNING_KEYS = {"budget", "metric", "space", "fixed"}
-_TUNING_METRICS = ("rmse", "mae", "mse", "max_abs")
 
 
 class ConfigError(ValueError):
@@ -292,20 +262,10 @@ def merge_over_default(default: dict[str, Any], user: dict[str, Any]) -> dict[st
     return out
 
 
-def _check_type(value: Any, typ: type, where: str, problems: list[str]) -> bool:
-    if typ in (int, float) and isinstance(value, bool):
-        ok = False
-    else:
-        ok = isinstance(value, typ)
-    if not ok:
-        problems.append(f"{where}: expected {typ.__name__}, got {value!r}")
-    return ok
-
-
 @dataclass
 class _Reader:
-    """What the readers of the tables share: the file (for messages and relative paths) and the
-    list every problem is appended to."""
+    """What the checks share: the file (for messages and relative paths) and the list every
+    problem is appended to."""
 
     src: Path
     problems: list[str] = field(default_factory=list)
@@ -317,136 +277,46 @@ class _Reader:
     def add(self, message: str) -> None:
         self.problems.append(message)
 
-    def table(self, value: Any, where: str, keys: Iterable[str], hint: str = "") -> dict:
-        """The optional table at ``where`` (``None``: empty); a value that is not a table and
-        keys not in ``keys`` are problems (a value that is not a table reads as empty)."""
-        if value is None:
-            return {}
-        if not isinstance(value, dict):
-            self.add(f"{where}: must be a table{hint}")
-            return {}
-        for key in value:
-            if key not in keys:
-                self.add(f"{where}: unknown key {key!r}; valid keys: {sorted(keys)}")
-        return value
-
     def raise_if_problems(self) -> None:
         if self.problems:
             raise ConfigError("invalid configuration:\n  " + "\n  ".join(self.problems))
 
 
-@dataclass(frozen=True)
-class _CampaignTable:
-    """``[campaign]``, read: names and values, scenarios not yet loaded."""
-
-    raw: dict[str, Any]
-    case_names: list[Any]
-    methods: list[Any]
-    seed: Any
-    solver: Any
-    variants: list[Any]
-    repeats: int
-
-
-def _read_campaign(raw: dict[str, Any], rd: _Reader) -> _CampaignTable:
-    """``[campaign]`` (and the unknown top-level tables): raises on problems with its keys, since
-    the other tables depend on them."""
-    where = rd.where
-    for key in raw:
-        if key not in _TOP:
-            rd.add(f"{where}: unknown table [{key}]; valid tables: {sorted(_TOP)}")
-    camp = raw.get("campaign", {})
-    if not isinstance(camp, dict):
-        raise ConfigError(f"{where}: [campaign] must be a table")
-    for key, value in camp.items():
-        if key not in _CAMPAIGN_KEYS:
-            rd.add(f"{where} [campaign]: unknown key {key!r}; valid keys: {sorted(_CAMPAIGN_KEYS)}")
-        else:
-            _check_type(value, _CAMPAIGN_KEYS[key], f"{where} [campaign].{key}", rd.problems)
-    for key in ("identification", "manoeuvres"):
-        if key not in camp:
-            rd.add(f"{where} [campaign]: missing required key {key!r}")
+def _check_tables(raw: dict[str, Any], rd: _Reader) -> ConfigFile:
+    """The file against its declared tables (:mod:`testbench.campaign.config_tables`): raises
+    with every problem, since the checks that follow read the tables' values."""
+    tuning = raw.get("tuning")
+    if isinstance(tuning, dict) and "grid" in tuning:
+        rd.add(
+            f"{rd.where} [tuning.grid.<method>]: grids are no longer read; give each tuned "
+            "hyperparameter's range instead, [tuning.space.<method>] knob = { low = ..., "
+            'high = ..., scale = "log" } (docs/runs.md, section 4), or one value in '
+            "[tuning.fixed.<method>]"
+        )
+        raw = dict(raw, tuning={k: v for k, v in tuning.items() if k != "grid"})
+    tables = check(ConfigFile, raw, rd.where, rd.problems)
     rd.raise_if_problems()
-
-    case_names = camp.get("cases", list(CASES))
-    for c in case_names:
-        if c not in CASES:
-            rd.add(f"{where} [campaign].cases: unknown case {c!r}; valid cases: {list(CASES)}")
-    methods = camp.get("methods", list(METHODS))
-    for m in methods:
-        if m not in METHODS:
-            rd.add(f"{where} [campaign].methods: unknown method {m!r}; valid methods: {list(METHODS)}")
-    if not methods:
-        rd.add(f"{where} [campaign].methods: needs at least one method")
-    if len(set(methods)) != len(methods) or len(set(case_names)) != len(case_names):
-        rd.add(f"{where} [campaign]: a method or case is listed twice")
-    seed = camp.get("seed", 0)
-    if isinstance(seed, int) and seed < 0:
-        rd.add(f"{where} [campaign].seed: expected a non-negative integer, got {seed!r}")
-    solver = camp.get("solver", "cvode")
-    if solver not in SOLVERS:
-        rd.add(f"{where} [campaign].solver: expected one of {list(SOLVERS)}, got {solver!r}")
-    variants = camp.get("variants", ["nominal"])
-    for v in variants:
-        if v not in VARIANTS:
-            rd.add(f"{where} [campaign].variants: unknown plant variant {v!r}; valid variants: {list(VARIANTS)}")
-    if not variants:
-        rd.add(f"{where} [campaign].variants: needs at least one plant variant")
-    if len(set(map(str, variants))) != len(variants):
-        rd.add(f"{where} [campaign].variants: a variant is listed twice")
-    repeats = _read_repeats(camp.get("repeats", 1), f"{where} [campaign].repeats", rd)
-    traces = camp.get("traces", TRACES_DEFAULT)
-    if isinstance(traces, str) and traces not in TRACES:
-        rd.add(
-            f"{where} [campaign].traces: expected one of {list(TRACES)} (which cells keep "
-            f"their traces.parquet), got {traces!r}"
-        )
-    precision = camp.get("trace_precision", TRACE_PRECISIONS[0])
-    if isinstance(precision, str) and precision not in TRACE_PRECISIONS:
-        rd.add(
-            f"{where} [campaign].trace_precision: expected one of {list(TRACE_PRECISIONS)} "
-            f"(float32: the estimates stored rounded), got {precision!r}"
-        )
-    return _CampaignTable(camp, case_names, methods, seed, solver, variants, repeats)
+    assert tables is not None
+    return tables
 
 
-def _read_repeats(value: Any, where: str, rd: _Reader) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_REPEATS:
-        rd.add(f"{where}: expected an integer in 1..{MAX_REPEATS}, got {value!r}")
-        return 1
-    return value
-
-
-def _check_optional(optional: Any, methods: list[str], estimator_fmus: dict[str, Any], rd: _Reader) -> None:
+def _check_optional(optional: list[str], methods: list[str], estimator_fmus: dict[str, Any], rd: _Reader) -> None:
     """``[campaign].optional``: methods of this campaign (built-in, plug-in or estimator FMU ids) whose
     failure inside a cell is reported but does not make the run fail."""
-    if not isinstance(optional, list):
-        return  # the type check named it
     valid = list(methods) + list(estimator_fmus)
     for m in optional:
         if m not in valid:
             rd.add(f"{rd.where} [campaign].optional: {m!r} is not a method of this campaign; its methods: {valid}")
 
 
-def _read_quick(table: Any, camp: _CampaignTable, quick: bool, rd: _Reader) -> _CampaignTable:
-    """The campaign's ``[quick]`` table, applied when ``quick``: at most ``repeats`` repeats
-    (a campaign of fewer keeps its own)."""
-    where = f"{rd.where} [quick]"
-    table = rd.table(table, where, _QUICK_KEYS, " (repeats = ...)")
-    repeats = camp.repeats
-    if "repeats" in table:
-        repeats = min(repeats, _read_repeats(table["repeats"], f"{where}.repeats", rd))
-    return dataclasses.replace(camp, repeats=repeats) if quick else camp
-
-
 def _read_scenarios(
-    camp: dict[str, Any], quick: bool, rd: _Reader
+    camp: CampaignTable, quick: bool, rd: _Reader
 ) -> tuple[list[Path], Scenario | None, list[Scenario]]:
     """``[campaign]`` ``scenario_dirs``, ``identification`` and ``manoeuvres`` -> (folders,
     identification scenario, validation scenarios), each the ``--quick`` version if asked."""
     where = rd.where
     dirs = []
-    for d in camp.get("scenario_dirs", []):
+    for d in camp.scenario_dirs:
         try:
             dirs.append((rd.src.parent / d).resolve())
         except (RuntimeError, OSError) as exc:  # a symlink loop (RuntimeError before 3.13)
@@ -456,9 +326,12 @@ def _read_scenarios(
     except ScenarioError as exc:
         raise ConfigError(f"{where} [campaign].scenario_dirs: {exc}") from None
 
-    def scen(name: Any, key: str) -> Scenario | None:
-        if not isinstance(name, str) or name not in known:
-            rd.add(f"{where} [campaign].{key}: unknown scenario {name!r}; valid scenarios: {sorted(known)}")
+    def scen(name: str, key: str) -> Scenario | None:
+        if name not in known:
+            rd.add(
+                f"{where} [campaign].{key}: unknown scenario {name!r}; valid scenarios: {sorted(known)}"
+                + did_you_mean(name, known)
+            )
             return None
         try:
             s = load_scenario(name, dirs)
@@ -467,14 +340,14 @@ def _read_scenarios(
             return None
         return s.quick_version() if quick else s
 
-    ident = scen(camp["identification"], "identification")
+    ident = scen(camp.identification, "identification")
     if ident is not None and (ident.kind != "identification" or ident.plant != "ChassisDynamometer"):
         rd.add(
             f"{where} [campaign].identification: scenario {ident.name!r} must be an identification "
             f"run on the ChassisDynamometer (kind={ident.kind!r}, plant={ident.plant!r})"
         )
     mans = []
-    for name in camp["manoeuvres"]:
+    for name in camp.manoeuvres:
         s = scen(name, "manoeuvres")
         if s is not None:
             if s.kind != "validation":
@@ -485,20 +358,18 @@ def _read_scenarios(
             mans.append(s)
     if len({s.name for s in mans}) != len(mans):
         rd.add(f"{where} [campaign].manoeuvres: a scenario is listed twice")
-    if not camp["manoeuvres"]:
-        rd.add(f"{where} [campaign].manoeuvres: needs at least one scenario")
     return dirs, ident, mans
 
 
-def _read_tracking(names: list[Any], dirs: list[Path], quick: bool, rd: _Reader) -> list[Scenario]:
+def _read_tracking(names: list[str], dirs: list[Path], quick: bool, rd: _Reader) -> list[Scenario]:
     """``[campaign] tracking``: tracking scenarios (kind ``"tracking"``), each the ``--quick``
     version if asked."""
     where = f"{rd.where} [campaign].tracking"
     known = available_scenarios(dirs)
     out = []
     for name in names:
-        if not isinstance(name, str) or name not in known:
-            rd.add(f"{where}: unknown scenario {name!r}; valid scenarios: {sorted(known)}")
+        if name not in known:
+            rd.add(f"{where}: unknown scenario {name!r}; valid scenarios: {sorted(known)}{did_you_mean(name, known)}")
             continue
         try:
             s = load_scenario(name, dirs)
@@ -514,80 +385,29 @@ def _read_tracking(names: list[Any], dirs: list[Path], quick: bool, rd: _Reader)
     return out
 
 
-def _read_disturbance(dist: Any, case_names: list[Any], rd: _Reader) -> list[DisturbanceCase]:
+def _read_disturbance(dist: DisturbanceTable, case_names: list[str], rd: _Reader) -> list[DisturbanceCase]:
     """``[disturbance]`` and ``[disturbance.interference]`` -> the cases of ``case_names``."""
-    where = rd.where
-    level, interf = 0.05, InterferenceParams()
-    dist = rd.table(dist, f"{where} [disturbance]", ("level", "interference"))
-    if "level" in dist:
-        value = dist["level"]
-        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
-        if not ok or not (math.isfinite(float(value)) and 0 <= float(value) < 1):
-            rd.add(f"{where} [disturbance].level: expected a number in [0, 1), got {value!r}")
-        else:
-            level = float(value)
+    interf = InterferenceParams()
     try:
-        interf = InterferenceParams.from_mapping(dist.get("interference", {}), f"{where} [disturbance.interference]")
+        interf = InterferenceParams.from_mapping(dist.interference, f"{rd.where} [disturbance.interference]")
     except (DisturbanceError, TypeError, ValueError) as exc:
         rd.add(str(exc))
     cases: list[DisturbanceCase] = []
     for c in case_names:
-        if c in CASES:
-            try:
-                cases.append(DisturbanceCase(c, level, interf))
-            except DisturbanceError as exc:
-                rd.add(str(exc))
+        try:
+            cases.append(DisturbanceCase(c, dist.level, interf))
+        except DisturbanceError as exc:
+            rd.add(str(exc))
     return cases
 
 
-@dataclass(frozen=True)
-class _TuningTable:
-    budget: int
-    metric: str
-    spaces: dict[str, dict[str, dict[str, Any]]]
-    fixed: dict[str, dict[str, Any]]
-
-
-def _read_tuning(tuning: Any, rd: _Reader) -> _TuningTable:
-    """``[tuning]``, ``[tuning.space.<method>]``, ``[tuning.fixed.<method>]``: every method of
-    the campaign gets the same ``budget`` of tuner evaluations (the fairness rule); a method
-    without a space table searches its default space
-    (:func:`testbench.campaign.search_space.default_space`)."""
+def _read_tuning(tuning: TuningTable, rd: _Reader) -> dict[str, dict[str, dict[str, Any]]]:
+    """The search space of every built-in method: ``[tuning.space.<method>]`` or, without the
+    table, the method's default space (:func:`testbench.campaign.search_space.default_space`)."""
     where = rd.where
-    if isinstance(tuning, dict) and "grid" in tuning:
-        rd.add(
-            f"{where} [tuning.grid.<method>]: grids are no longer read; give each tuned "
-            "hyperparameter's range instead, [tuning.space.<method>] knob = { low = ..., "
-            'high = ..., scale = "log" } (docs/runs.md, section 4), or one value in '
-            "[tuning.fixed.<method>]"
-        )
-        tuning = {k: v for k, v in tuning.items() if k != "grid"}
-    tuning = rd.table(tuning, f"{where} [tuning]", _TUNING_KEYS)
-    budget = tuning.get("budget", 48)
-    if not (isinstance(budget, int) and not isinstance(budget, bool) and budget >= 1):
-        rd.add(f"{where} [tuning].budget: expected an integer >= 1 (evaluations per method), got {budget!r}")
-        budget = 1
-    metric = tuning.get("metric", "rmse")
-    if metric not in _TUNING_METRICS:
-        rd.add(f"{where} [tuning].metric: expected one of {list(_TUNING_METRICS)}, got {metric!r}")
-    given: dict[str, dict[str, Any]] = {}
-    fixed: dict[str, dict[str, Any]] = {}
-    for table, target in (("space", given), ("fixed", fixed)):
-        section = tuning.get(table, {})
-        if not isinstance(section, dict):
-            rd.add(f"{where} [tuning.{table}]: must be a table of methods")
-            continue
-        for m, params in section.items():
-            if m not in METHODS:
-                rd.add(f"{where} [tuning.{table}]: unknown method {m!r}; valid methods: {list(METHODS)}")
-                continue
-            if not isinstance(params, dict):
-                rd.add(f"{where} [tuning.{table}.{m}]: must be a table")
-                continue
-            target[m] = dict(params)
     spaces: dict[str, dict[str, dict[str, Any]]] = {}
     for m in METHODS:  # every built-in method, so that the resolved spaces do not depend on [campaign]
-        raw = given.get(m, default_space(m))
+        raw = tuning.space.get(m, default_space(m))
         try:
             knobs = check_space(m, raw, f"{where} [tuning.space.{m}]:")
         except SpaceError as exc:
@@ -595,10 +415,10 @@ def _read_tuning(tuning: Any, rd: _Reader) -> _TuningTable:
             continue
         spaces[m] = {k: kn.as_dict() for k, kn in knobs.items()}
         targets = set(hyperparameters(m, {k: kn.low for k, kn in knobs.items()}, {}, 1.0))
-        overlap = sorted((set(knobs) | targets) & set(fixed.get(m, {})))
+        overlap = sorted((set(knobs) | targets) & set(tuning.fixed.get(m, {})))
         if overlap:
             rd.add(f"{where} [tuning.{m}]: {overlap} both searched ([tuning.space.{m}]) and fixed")
-    return _TuningTable(budget, metric, spaces, fixed)
+    return spaces
 
 
 def _plugin_spaces(plugins: Mapping[str, Any], rd: _Reader) -> dict[str, dict[str, dict[str, Any]]]:
@@ -616,83 +436,31 @@ def _plugin_spaces(plugins: Mapping[str, Any], rd: _Reader) -> dict[str, dict[st
     return out
 
 
-def _read_plants(raw_plants: Any, rd: _Reader) -> dict[str, dict[str, Any]]:
+def _read_plants(plants: Mapping[str, PlantTable], rd: _Reader) -> dict[str, dict[str, Any]]:
     """``[plants.<name>]`` ``fmu``, ``signals`` (paths relative to the file) -> absolute paths."""
-    where = rd.where
-    plants: dict[str, dict[str, Any]] = {}
-    if raw_plants is None:
-        raw_plants = {}
-    if not isinstance(raw_plants, dict):
-        rd.add(f"{where} [plants]: must be a table of plants ([plants.<name>] fmu = ...)")
-        raw_plants = {}
-    for pname, spec in raw_plants.items():
-        pw = f"{where} [plants.{pname}]"
-        if pname not in ("Vehicle4WIDEV", "ChassisDynamometer"):
-            rd.add(f"{pw}: unknown plant; valid plants: ['ChassisDynamometer', 'Vehicle4WIDEV']")
-            continue
-        if not isinstance(spec, dict) or "fmu" not in spec:
-            rd.add(f"{pw}: expected a table with key 'fmu' (and optionally 'signals')")
-            continue
-        bad = sorted(set(spec) - {"fmu", "signals"})
-        if bad:
-            rd.add(f"{pw}: unknown key(s) {bad}; valid keys: ['fmu', 'signals']")
-        fmu = (rd.src.parent / str(spec["fmu"])).resolve()
+    out: dict[str, dict[str, Any]] = {}
+    for name, spec in plants.items():
+        pw = f"{rd.where} [plants.{name}]"
+        fmu = (rd.src.parent / spec.fmu).resolve()
         if not fmu.is_file():
             rd.add(f"{pw}.fmu: FMU file {str(fmu)!r} does not exist")
-        sig = spec.get("signals")
-        sig_path = None
-        if sig is not None:
-            sig_path = (rd.src.parent / str(sig)).resolve()
-            if not sig_path.is_file():
-                rd.add(f"{pw}.signals: mapping file {str(sig_path)!r} does not exist")
-        plants[pname] = {"fmu": str(fmu), "signals": str(sig_path) if sig_path else None}
-    return plants
+        sig = None if spec.signals is None else (rd.src.parent / spec.signals).resolve()
+        if sig is not None and not sig.is_file():
+            rd.add(f"{pw}.signals: mapping file {str(sig)!r} does not exist")
+        out[name] = {"fmu": str(fmu), "signals": str(sig) if sig else None}
+    return out
 
 
-def _read_variants(raw_variants: Any, variants: list[Any], rd: _Reader) -> dict[str, dict[str, float]]:
-    """``[variants.<name>]``: FMU parameter name -> factor (> 0) on its nominal value, for every
-    variant but ``nominal`` (the plant as given); variant -> factors."""
-    where = rd.where
-    if raw_variants is None:
-        raw_variants = {}
-    if not isinstance(raw_variants, dict):
-        rd.add(f"{where} [variants]: must be a table of variants ([variants.deviated] motorKt = 0.94, ...)")
-        raw_variants = {}
-    factors: dict[str, dict[str, float]] = {"nominal": {}}
-    for name, table in raw_variants.items():
-        vw = f"{where} [variants.{name}]"
-        if name == "nominal":
-            rd.add(f"{vw}: the nominal variant is the plant as given and has no factors")
-            continue
-        if name not in VARIANTS:
-            rd.add(f"{vw}: unknown plant variant; valid variants: {list(VARIANTS)}")
-            continue
-        if not isinstance(table, dict):
-            rd.add(f"{vw}: must be a table of FMU parameter = factor")
-            continue
-        out = {}
-        for param, f in table.items():
-            ok = isinstance(f, (int, float)) and not isinstance(f, bool) and math.isfinite(f) and f > 0
-            if not ok:
-                rd.add(f"{vw}.{param}: expected a factor > 0 on the nominal value, got {f!r}")
-            else:
-                out[str(param)] = float(f)
-        factors[name] = out
+def _read_variants(
+    factors: Mapping[str, dict[str, float]], variants: list[str], rd: _Reader
+) -> dict[str, dict[str, float]]:
+    """The factors of the campaign's variants (``nominal``: none); a variant without its
+    ``[variants.<name>]`` table is a problem."""
+    out: dict[str, dict[str, float]] = {"nominal": {}, **{k: dict(v) for k, v in factors.items()}}
     for v in variants:
-        if v in VARIANTS and v != "nominal" and not factors.get(v):
-            rd.add(f"{where} [campaign].variants: {v!r} needs its factors in [variants.{v}]")
-    return {v: factors[v] for v in variants if v in factors}
-
-
-def _read_criteria(criteria: Any, rd: _Reader) -> list[Any]:
-    """``[[criteria]]``: an array of tables here; their syntax is the report's
-    (``testbench.report.parse_criteria``, which ``fxbench run`` calls before the first cell:
-    ``testbench.cli.run.load_campaign``)."""
-    if criteria is None:
-        return []
-    if not (isinstance(criteria, list) and all(isinstance(t, dict) for t in criteria)):
-        rd.add(f"{rd.where}: [[criteria]] must be an array of tables")
-    return criteria
+        if v != "nominal" and not out.get(v):
+            rd.add(f"{rd.where} [campaign].variants: {v!r} needs its factors in [variants.{v}]")
+    return {v: out[v] for v in variants if v in out}
 
 
 def load_config(path: str | Path | None = None, quick: bool = False) -> CampaignConfig:
@@ -719,26 +487,29 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
     raw = _read(src)
     if src.resolve() != DEFAULT_CONFIG:
         raw = merge_over_default(_read(DEFAULT_CONFIG), raw)
-    if isinstance(raw.get("campaign"), dict) and raw["campaign"].get("quick") is True:
-        quick = True
     rd = _Reader(src)
-    camp = _read_quick(raw.get("quick"), _read_campaign(raw, rd), quick, rd)
-    dirs, ident, mans = _read_scenarios(camp.raw, quick, rd)
-    tracking = _read_tracking(camp.raw.get("tracking", []), dirs, quick, rd)
-    cases = _read_disturbance(raw.get("disturbance"), camp.case_names, rd)
-    tuning = _read_tuning(raw.get("tuning"), rd)
-    plants = _read_plants(raw.get("plants"), rd)
+    tables = _check_tables(raw, rd)
+    camp = tables.campaign
+    quick = quick or camp.quick
+    repeats = camp.repeats
+    if quick and tables.quick.repeats is not None:
+        repeats = min(repeats, tables.quick.repeats)
+    dirs, ident, mans = _read_scenarios(camp, quick, rd)
+    tracking = _read_tracking(camp.tracking, dirs, quick, rd)
+    cases = _read_disturbance(tables.disturbance, camp.cases, rd)
+    tuning = tables.tuning
+    spaces = _read_tuning(tuning, rd)
+    plants = _read_plants(tables.plants, rd)
     estimator_fmus = read_estimator_fmus(raw.get("estimator_fmus"), rd.src.parent, rd.where, METHODS, rd.problems)
     plugins = read_plugins(
         raw.get("estimators"), rd.src.parent, rd.where, list(METHODS) + list(estimator_fmus), rd.problems
     )
-    _check_optional(camp.raw.get("optional", []), list(camp.methods) + list(plugins), estimator_fmus, rd)
-    factors = _read_variants(raw.get("variants"), camp.variants, rd)
-    criteria = _read_criteria(raw.get("criteria"), rd)
+    _check_optional(camp.optional, list(camp.methods) + list(plugins), estimator_fmus, rd)
+    factors = _read_variants(tables.variants, camp.variants, rd)
     rd.raise_if_problems()
 
-    name = camp.raw.get("name", src.stem)
-    description = camp.raw.get("description", "")
+    name = src.stem if camp.name is None else camp.name
+    description = camp.description
     # the full configuration that ran: --resume and the report must not depend on today's default
     resolved = copy.deepcopy(raw)
     rc = resolved.setdefault("campaign", {})
@@ -747,17 +518,15 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
         quick=bool(quick),
         name=name,
         description=description,
-        seed=int(camp.seed),
+        seed=camp.seed,
         solver=camp.solver,
-        cases=list(camp.case_names),
+        cases=list(camp.cases),
         methods=list(camp.methods),
         variants=list(camp.variants),
-        repeats=camp.repeats,
+        repeats=repeats,
     )
-    resolved.setdefault("tuning", {}).update(
-        budget=tuning.budget, metric=tuning.metric, space=copy.deepcopy(tuning.spaces)
-    )
-    resolved["criteria"] = criteria
+    resolved.setdefault("tuning", {}).update(budget=tuning.budget, metric=tuning.metric, space=copy.deepcopy(spaces))
+    resolved["criteria"] = [dict(t) for t in tables.criteria]
     if plants:
         resolved["plants"] = {k: {kk: vv for kk, vv in v.items() if vv is not None} for k, v in plants.items()}
     if estimator_fmus:
@@ -767,9 +536,9 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
     # a plug-in is a method of every cell: its options are its fixed keywords, its declared
     # search space (testbench.campaign.plugins.plugin_search_space) is searched by the tuner
     # with the same budget as every method
-    fixed = dict(tuning.fixed, **{k: dict(v.options) for k, v in plugins.items()})
+    fixed = dict({m: dict(p) for m, p in tuning.fixed.items()}, **{k: dict(v.options) for k, v in plugins.items()})
     # (config.toml keeps the built-in spaces only: a plug-in's comes from its class)
-    spaces = dict(tuning.spaces, **_plugin_spaces(plugins, rd))
+    spaces = dict(spaces, **_plugin_spaces(plugins, rd))
     return CampaignConfig(
         name=name,
         description=description,
@@ -777,7 +546,7 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
         manoeuvres=tuple(mans),
         cases=tuple(cases),
         methods=tuple(camp.methods) + tuple(plugins),
-        seed=int(camp.seed),
+        seed=camp.seed,
         solver=camp.solver,
         tuning_budget=tuning.budget,
         tuning_metric=tuning.metric,
@@ -791,8 +560,8 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
         plugins=plugins,
         variants=tuple(camp.variants),
         variant_factors=factors,
-        repeats=camp.repeats,
+        repeats=repeats,
         tracking=tuple(tracking),
-        traces=str(camp.raw.get("traces", TRACES_DEFAULT)),
-        trace_precision=str(camp.raw.get("trace_precision", TRACE_PRECISIONS[0])),
+        traces=camp.traces,
+        trace_precision=camp.trace_precision,
     )

@@ -6,7 +6,7 @@ finite numbers), its numbers with :func:`quantity` (unit, range and help in one 
 names from a fixed list with :func:`choice`. :func:`check` validates a parsed table and turns
 every problem pydantic finds (all of them, not the first) into one line of the form::
 
-    <file> [table.sub].key: expected a number > 0 s (the sample time), got -1.0
+    <file> [table.sub].key: expected a number > 0 s, got -1.0 (the sample time)
     <file> [campaign]: unknown key 'seeds'; valid keys: ['cases', ...] (did you mean 'seed'?)
     <file> criteria[0]: missing required key 'method' (a method id such as 'cffsir')
 
@@ -27,7 +27,7 @@ from typing import Annotated, Any, TypeVar
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
 from pydantic.fields import FieldInfo
 
-__all__ = ["Table", "check", "choice", "close_matches", "did_you_mean", "quantity", "table_of"]
+__all__ = ["Table", "check", "choice", "close_matches", "did_you_mean", "entries", "quantity", "table_of"]
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -79,14 +79,20 @@ def quantity(
     )
 
 
-def choice(values: Sequence[str], noun: str) -> Any:
+def entries(default: Any = ..., *, item: str, help: str = "") -> Any:
+    """A list field that needs at least one entry: ``needs at least one <item>`` when empty."""
+    return Field(default, min_length=1, description=help or None, json_schema_extra={"item": item})
+
+
+def choice(values: Sequence[str], noun: str, plural: str = "") -> Any:
     """A string type that must be one of ``values``; a wrong one is ``unknown <noun> 'x';
-    valid <noun>s: [...]`` with the close matches (use as ``Annotated[str, choice(...)]``)."""
+    valid <plural or noun + s>: [...]`` with the close matches (``Annotated[str, choice(...)]``)."""
     valid = list(values)
+    many = plural or f"{noun}s"
 
     def one_of(value: str) -> str:
         if value not in valid:
-            raise ValueError(f"unknown {noun} {value!r}; valid {noun}s: {valid}{did_you_mean(value, valid)}")
+            raise ValueError(f"unknown {noun} {value!r}; valid {many}: {valid}{did_you_mean(value, valid)}")
         return value
 
     return AfterValidator(one_of)
@@ -127,7 +133,7 @@ def messages(
     """One line per error of ``exc`` (see :func:`check`)."""
     out = []
     for err in exc.errors(include_url=False):
-        loc = tuple(err["loc"])
+        loc = tuple(k for k in err["loc"] if k != "[key]")  # a bad key of a dict: the key's table
         kind = err["type"]
         if kind in ("extra_forbidden", "missing"):
             parent, key = loc[:-1], str(loc[-1])
@@ -224,7 +230,9 @@ def _at(model: type[BaseModel], loc: tuple[Any, ...]) -> tuple[Any, FieldInfo | 
 
 def _field(model: type[BaseModel], loc: tuple[Any, ...]) -> FieldInfo | None:
     # pydantic adds the member of a union or the validator to the location ("function-after[...]")
-    clean = tuple(k for k in loc if isinstance(k, int) or not str(k).startswith(("function-", "list[", "dict[")))
+    clean = tuple(
+        k for k in loc if isinstance(k, int) or not str(k).startswith(("function-", "list[", "dict[", "[key]"))
+    )
     return _at(model, clean)[1]
 
 
@@ -264,25 +272,28 @@ def _text(err: Any, field: FieldInfo | None) -> str:
     kind, value, ctx = err["type"], err.get("input"), err.get("ctx") or {}
     got = f", got {value!r}"
     help_ = f" ({field.description})" if field is not None and field.description else ""
-    if kind in ("model_type", "dict_type", "model_attributes_type"):
-        return f"must be a table{help_}" + got
+    if kind in ("model_type", "dict_type", "model_attributes_type"):  # help reads "of plants (...)"
+        return "must be a table" + (f" {field.description}" if help_ else "") + got
     if kind in _TYPES:
-        return f"expected {_TYPES[kind]}{help_}" + got
+        return f"expected {_TYPES[kind]}{got}{help_}"
     if kind == "finite_number":
-        return f"expected a finite number{_range(field)}{help_}" + got
+        return f"expected a finite number{_range(field)}{got}{help_}"
     if kind in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
         noun = "an integer" if field is not None and _is_int(field) else "a number"
-        return f"expected {noun}{_range(field)}{help_}" + got
+        return f"expected {noun}{_range(field)}{got}{help_}"
     if kind == "literal_error":
-        return f"expected one of {_literals(field) or ctx.get('expected')}{help_}" + got
+        return f"expected one of {_literals(field) or ctx.get('expected')}{got}{help_}"
     if kind == "too_short":
         least = ctx.get("min_length", 1)
+        item = _extra(field).get("item")
+        if least == 1 and item:
+            return f"needs at least one {item}"
         return f"needs at least {least} {'entry' if least == 1 else 'entries'}{help_}"
     if kind == "too_long":
-        return f"expected at most {ctx.get('max_length')} entries{help_}" + got
+        return f"expected at most {ctx.get('max_length')} entries{got}{help_}"
     if kind in ("value_error", "assertion_error"):
         return str(ctx.get("error", err["msg"]))
-    return f"{err['msg'][0].lower()}{err['msg'][1:]}{help_}" + got
+    return f"{err['msg'][0].lower()}{err['msg'][1:]}{got}{help_}"
 
 
 def _literals(field: FieldInfo | None) -> list[Any] | None:
@@ -303,7 +314,7 @@ def _range(field: FieldInfo | None) -> str:
         for k in ("gt", "ge", "lt", "le"):
             if getattr(m, k, None) is not None:
                 bounds[k] = getattr(m, k)
-    extra = field.json_schema_extra if isinstance(field.json_schema_extra, dict) else {}
+    extra = _extra(field)
     unit = f" {extra['unit']}" if extra.get("unit") else ""
     low = ("gt", bounds["gt"]) if "gt" in bounds else ("ge", bounds["ge"]) if "ge" in bounds else None
     high = ("lt", bounds["lt"]) if "lt" in bounds else ("le", bounds["le"]) if "le" in bounds else None
@@ -314,6 +325,11 @@ def _range(field: FieldInfo | None) -> str:
     ops = {"gt": ">", "ge": ">=", "lt": "<", "le": "<="}
     one = low or high
     return f" {ops[one[0]]} {one[1]:g}{unit}" if one else unit
+
+
+def _extra(field: FieldInfo | None) -> dict[str, Any]:
+    extra = field.json_schema_extra if field is not None else None
+    return extra if isinstance(extra, dict) else {}
 
 
 def _whole(x: float) -> bool:

@@ -1,0 +1,140 @@
+"""The tables of a campaign file, declared (:mod:`testbench.schema`): keys, types, ranges, units.
+
+What one table cannot know (a scenario that must exist and be of the right kind, a method's
+search space, an FMU file on disk, a method of this campaign) is checked by
+:mod:`testbench.campaign.config` once the file has passed these declarations.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Any, Literal
+
+from pydantic import AfterValidator, BeforeValidator, Field, model_validator
+
+from estimators.pipeline import METHODS
+
+from ..plant.lockstep import SOLVERS
+from ..rundir import TRACE_PRECISIONS, TRACES, TRACES_DEFAULT
+from ..schema import Table, choice, entries, quantity
+from ..sim.disturbances import CASES
+
+__all__ = ["MAX_REPEATS", "PLANTS", "TUNING_METRICS", "VARIANTS", "ConfigFile"]
+
+MAX_REPEATS = 1000
+#: plant variants: the nominal plant (the FMU as built, with the scenario's parameters) and one
+#: whose parameters differ from those the model-based methods are given
+VARIANTS = ("nominal", "deviated")
+#: plants a campaign may replace by an FMU of its own ([plants.<name>])
+PLANTS = ("ChassisDynamometer", "Vehicle4WIDEV")
+TUNING_METRICS = ("rmse", "mae", "mse", "max_abs")
+
+_Method = Annotated[str, choice(METHODS, "method")]
+
+
+def _twice(values: list[Any]) -> bool:
+    return len(set(map(str, values))) != len(values)
+
+
+class CampaignTable(Table):
+    """``[campaign]``."""
+
+    name: str | None = Field(None, description="part of the run directory's name")
+    description: str = ""
+    identification: str = Field(..., description="the identification scenario, on the ChassisDynamometer")
+    manoeuvres: list[str] = entries(..., item="scenario", help="validation scenarios")
+    cases: list[Annotated[str, choice(CASES, "case")]] = list(CASES)
+    methods: list[_Method] = entries(list(METHODS), item="method")
+    seed: int = quantity(0, ge=0, help="the campaign seed")
+    scenario_dirs: list[str] = Field([], description="scenario folders or files, relative to the file")
+    solver: Literal[tuple(SOLVERS)] = Field("cvode", description="the plant integrator")  # type: ignore[valid-type]
+    quick: bool = False
+    compare: list[Any] = Field([], description="[[method, reference], ...]: extra paired comparisons")
+    variants: list[Annotated[str, choice(VARIANTS, "plant variant", "variants")]] = entries(
+        ["nominal"], item="plant variant"
+    )
+    repeats: int = quantity(1, ge=1, le=MAX_REPEATS, help="runs of every cell")
+    tracking: list[str] = Field([], description="tracking scenarios")
+    traces: Literal[tuple(TRACES)] = Field(  # type: ignore[valid-type]
+        TRACES_DEFAULT, description="which cells keep their traces.parquet"
+    )
+    trace_precision: Literal[tuple(TRACE_PRECISIONS)] = Field(  # type: ignore[valid-type]
+        TRACE_PRECISIONS[0], description="float32: the estimates stored rounded"
+    )
+    optional: list[str] = Field([], description="methods whose failure in a cell does not fail the run")
+
+    @model_validator(mode="after")
+    def _once(self) -> CampaignTable:
+        if _twice(self.methods) or _twice(self.cases):
+            raise ValueError("a method or case is listed twice")
+        if _twice(self.variants):
+            raise ValueError("a variant is listed twice")
+        return self
+
+
+class QuickTable(Table):
+    """``[quick]``: what ``--quick`` changes besides the scenarios' ``[quick]`` tables."""
+
+    repeats: int | None = quantity(None, ge=1, le=MAX_REPEATS, help="at most this many repeats")
+
+
+class DisturbanceTable(Table):
+    """``[disturbance]``; ``[disturbance.interference]`` is read by
+    :meth:`testbench.sim.disturbances.InterferenceParams.from_mapping`."""
+
+    level: float = quantity(0.05, ge=0, lt=1, help="noise level, a fraction of the reference levels")
+    interference: dict[str, Any] = {}
+
+
+class TuningTable(Table):
+    """``[tuning]``: one budget for every method (the fairness rule); the knobs of
+    ``[tuning.space.<method>]`` are checked by :mod:`testbench.campaign.search_space`."""
+
+    budget: int = quantity(48, ge=1, help="evaluations per method")
+    metric: Literal[TUNING_METRICS] = "rmse"
+    space: dict[_Method, dict[str, Any]] = Field({}, description="of methods ([tuning.space.<method>] knob = ...)")
+    fixed: dict[_Method, dict[str, Any]] = Field({}, description="of methods ([tuning.fixed.<method>] key = ...)")
+
+
+class PlantTable(Table):
+    """``[plants.<name>]``: an FMU instead of the built-in plant (paths relative to the file)."""
+
+    fmu: str = Field(..., description="the FMU file")
+    signals: str | None = Field(None, description="the signal mapping file")
+
+
+def _variant_name(name: str) -> str:
+    if name == "nominal":
+        raise ValueError("the nominal variant is the plant as given and has no factors")
+    if name not in VARIANTS:
+        raise ValueError(f"unknown plant variant {name!r}; valid variants: {list(VARIANTS)}")
+    return name
+
+
+def _factor(value: Any) -> float:
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0
+    if not ok:
+        raise ValueError(f"expected a factor > 0 on the nominal value, got {value!r}")
+    return float(value)
+
+
+_Factor = Annotated[float, BeforeValidator(_factor)]
+
+
+class ConfigFile(Table):
+    """A campaign file (laid over the default one): its tables."""
+
+    campaign: CampaignTable
+    quick: QuickTable = QuickTable()
+    disturbance: DisturbanceTable = DisturbanceTable()
+    tuning: TuningTable = TuningTable()
+    criteria: list[dict[str, Any]] = Field([], description="an array of tables [[criteria]]")
+    plants: dict[Annotated[str, choice(PLANTS, "plant")], PlantTable] = Field(
+        {}, description="of plants ([plants.<name>] fmu = ...)"
+    )
+    variants: dict[Annotated[str, AfterValidator(_variant_name)], dict[str, _Factor]] = Field(
+        {}, description="of variants ([variants.deviated] motorKt = 0.94, ...)"
+    )
+    # read by testbench.estimator_fmu.external and testbench.campaign.plugins
+    estimator_fmus: Any = None
+    estimators: Any = None
