@@ -389,6 +389,8 @@ class RecursiveN4SID(_jit.KernelUser):
         i, window, need = self.block_rows, self.window, self.mi + self.n
         self.feedthrough = bool(opts["feedthrough"])
         rw = opts["row_weighting"]
+        if rw is not None and not isinstance(rw, (bool, np.bool_)):
+            raise ValueError(f"row_weighting must be True, False or None (the variant's default), got {rw!r}")
         self.row_weighting = (self.variant in ("cffsir", "aff")) if rw is None else bool(rw)
         self.row_beta = self.beta if (self.row_weighting and self.beta != 1.0) else None
         self.refresh_every = check_positive_int(opts["refresh_every"], "refresh_every")

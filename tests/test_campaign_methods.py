@@ -42,7 +42,7 @@ def _default(key: str):
 _INVALID = {"scales": (1.0, -1.0, 1.0, 1.0)}
 #: Keywords that still take a value of any kind (a gap in their checks): strict xfail, so the
 #: test tells when the check exists.
-_UNCHECKED = {"row_weighting": "estimators.recursive takes bool(row_weighting) of any value"}
+_UNCHECKED: dict[str, str] = {}
 
 
 def _method_of(key: str) -> str:
