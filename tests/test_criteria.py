@@ -76,7 +76,7 @@ def test_unknown_metric_lists_metrics():
     with pytest.raises(
         CriteriaError,
         match=r"criteria\[0\]\.metric: unknown metric 'nrmse'; valid metrics: \['eig_err', 'mae', "
-        r"'max_abs', 'mse', 'nrmse_pct', 'rmse'\] \(did you mean .*'nrmse_pct'",
+        r"'max_abs', 'mse', 'nrmse_pct', 'rmse', 'track_delay', 'track_spread'\] \(did you mean .*'nrmse_pct'",
     ):
         parse_criteria([{"metric": "nrmse", "method": "cffsir", "max": 1.0}])
 

@@ -302,3 +302,43 @@ def test_report_tracking_block_shows_the_statistics_and_the_claim(track_run):
     assert re.search(r'<figure class="wfig single" id="track-tiny-track--clean--r0">', sec)
     # no CFF-SIR in this campaign: the claim has no comparison to count
     assert "No CFF-SIR / C-SIR comparison on the tracking runs." in sec
+
+
+def test_a_failing_tracking_criterion_fails_the_run(track_run, tmp_path):
+    """[[criteria]] judge the tracking metrics of the tracking cells: the configuration with
+    them loads, a bound below the measured track_spread fails (exit 1) and one above passes, each
+    judging the mean over the repeats of metrics.csv."""
+    import shutil
+
+    import tomli_w
+
+    from testbench.cli import main as cli_main
+    from testbench.cli.run import load_campaign
+    from testbench.tomlfile import read_toml
+
+    _, run_dir = track_run
+    m = pd.read_csv(run_dir / "metrics.csv")
+    rows = m[(m.manoeuvre == "tiny_track") & (m.method == "csir") & (m.wheel == "mean")]
+    spread = float(rows[rows.metric == "track_spread"]["value"].mean())
+    delay = rows[rows.metric == "track_delay"]["value"]
+    assert len(rows[rows.metric == "track_spread"]) == 2 and spread > 0
+    criteria = [
+        {"metric": "track_spread", "method": "csir", "manoeuvre": "tiny_track", "max": 2.0 * spread},
+        {"metric": "track_spread", "method": "csir", "manoeuvre": "tiny_track", "max": 0.5 * spread},
+    ]
+    if len(delay) and delay.notna().all():  # a delay is measured only when the estimate settled
+        criteria.append({"metric": "track_delay", "method": "csir", "manoeuvre": "tiny_track", "max": 1e9})
+    run = tmp_path / "run"
+    shutil.copytree(run_dir, run)
+    config = read_toml(run / "config.toml", ValueError)
+    config["criteria"] = criteria
+    (run / "config.toml").write_text(tomli_w.dumps(config))
+    assert load_campaign(run / "config.toml").tracking  # names of tracking scenarios pass the preflight
+
+    assert cli_main(["report", str(run)]) == 1
+    doc = json.loads((run / "criteria.json").read_text())
+    got = [(c["criterion"], c["manoeuvre"], c["metric"], c["status"]) for c in doc["checks"]]
+    want = [(0, "tiny_track", "track_spread", "passed"), (1, "tiny_track", "track_spread", "failed")]
+    want += [(2, "tiny_track", "track_delay", "passed")] if len(criteria) == 3 else []
+    assert got == want
+    assert math.isclose(doc["checks"][1]["value"], spread, rel_tol=1e-12)

@@ -159,7 +159,7 @@ def _criteria_names(criteria: list, cfg: CampaignConfig) -> list[str]:
     only fail, after every cell ran)."""
     names = {
         "method": list(cfg.all_methods),
-        "manoeuvre": [cfg.identification.name] + [s.name for s in cfg.manoeuvres],
+        "manoeuvre": [cfg.identification.name] + [s.name for s in (*cfg.manoeuvres, *cfg.tracking)],
         "case": [c.name for c in cfg.cases],
     }
     out = []

@@ -4,7 +4,8 @@ Syntax (TOML, in the configuration given to ``fxbench run``)::
 
     [[criteria]]
     name = "CFF-SIR NRMSE on the J-turn with noise"   # optional, shown in report and JUnit
-    metric = "nrmse_pct"          # mae | mse | rmse | max_abs | nrmse_pct | eig_err
+    metric = "nrmse_pct"          # mae | mse | rmse | max_abs | nrmse_pct | eig_err |
+                                  # track_delay | track_spread (tracking runs)
     method = "cffsir"             # method id
     manoeuvre = "jturn"           # manoeuvre id, a list of ids, or "*" (every one in the run)
     case = "noise"                # clean | noise | interference, a list, or "*"
@@ -61,7 +62,11 @@ _DESCRIPTIONS = {
     "max_abs": "maximum absolute error",
     "nrmse_pct": "RMSE normalised by peak |Fx|",
     "eig_err": "eigenvalue tracking error",
+    "track_delay": "time to follow a parameter step (tracking runs)",
+    "track_spread": "spread of the tracked eigenvalue at rest (tracking runs)",
 }
+#: the kinds of cell whose metrics a criterion on the metric judges (the others: validation)
+_KINDS = {"eig_err": ("identification", "tracking"), "track_delay": ("tracking",), "track_spread": ("tracking",)}
 #: metric id -> (description, unit); the units are those of :data:`testbench.sim.metrics.METRIC_UNITS`
 METRICS: dict[str, tuple[str, str]] = {m: (d, METRIC_UNITS[m]) for m, d in _DESCRIPTIONS.items()}
 
@@ -375,8 +380,8 @@ def evaluate_criteria(
     checks: list[Check] = []
     for crit in criteria:
         m = table[table["metric"] == crit.metric]
-        want_kind = "identification" if crit.metric == "eig_err" else "validation"
-        cell_manoeuvres = [c.manoeuvre for c in cells if c.kind == want_kind]
+        kinds = _KINDS.get(crit.metric, ("validation",))
+        cell_manoeuvres = [c.manoeuvre for c in cells if c.kind in kinds]
         manoeuvres = _expand(crit.manoeuvre, [*sorted(set(m["manoeuvre"])), *cell_manoeuvres])
         all_mans = sorted(set(table["manoeuvre"]) | {c.manoeuvre for c in cells})
         all_cases = sorted(set(table["case"]) | {c.case for c in cells})
