@@ -275,7 +275,7 @@ def _problems(tmp_path: Path, table: str, fmus) -> str:
         ('[estimator_fmus.kalman]\nfmu = "{bad}"\nsignals = "map.toml"', "'kalman' is a built-in method"),
         ('[estimator_fmus.true]\nfmu = "{bad}"\nsignals = "map.toml"', "[estimator_fmus.true]: the id must be"),
         ('[estimator_fmus.Bad-Id]\nfmu = "{bad}"\nsignals = "map.toml"', "the id must be lower case"),
-        ('[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "map.toml"\ncolour = 1', "unknown key(s) ['colour']"),
+        ('[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "map.toml"\ncolour = 1', "unknown key 'colour'; valid keys: ["),
         (
             '[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "map.toml"\ninterface = "me"',
             "has no ModelExchange interface",
@@ -283,7 +283,7 @@ def _problems(tmp_path: Path, table: str, fmus) -> str:
         ('[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "map.toml"\ntimeout_s = 0', "timeout_s: expected a number"),
         ('[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "map.toml"\nparameters = {{ gain = 2 }}', "gain"),
         ('[estimator_fmus.x1]\nfmu = "{lag}"\n', "no variable 'Fx_hat'"),
-        ("[estimator_fmus]\nx1 = 3", "[estimator_fmus.x1]: expected a table with key 'fmu'"),
+        ("[estimator_fmus]\nx1 = 3", "[estimator_fmus.x1]: must be a table, got 3"),
     ],
 )
 def test_the_table_is_checked_before_any_cell_with_one_line_per_problem(tmp_path, fmus, table, needle):

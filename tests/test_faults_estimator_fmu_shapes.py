@@ -85,8 +85,8 @@ def test_an_array_input_mapped_element_by_element_is_fed():
 def test_rtol_must_be_a_relative_tolerance(fmus, tmp_path, rtol):
     with pytest.raises(
         ConfigError,
-        match=r"\[estimator_fmus.x1\].rtol: expected a relative "
-        r"tolerance in \(0, 1\), e.g. 1e-8, got",
+        match=r"\[estimator_fmus.x1\].rtol: expected (a number in \(0, 1\)|float), got .* "
+        r"\(a relative tolerance, e\.g\. 1e-8\)",
     ):
         _load(tmp_path, f'[estimator_fmus.x1]\nfmu = "{fmus["bad_est"]}"\nsignals = "map.toml"\nrtol = {rtol}\n')
 

@@ -230,18 +230,24 @@ def test_mapping_file_errors_name_file_line_and_key(tmp_path):
         load_mapping(tmp_path / "nope.toml")
     with pytest.raises(MappingFileError, match=r"TOML syntax error in mapping file .*map.toml.*line 3"):
         load_mapping(_write(tmp_path, '[inputs]\nU = "a"\nI = \n'))
-    with pytest.raises(MappingFileError, match=r"unknown section\(s\) output; expected"):
+    with pytest.raises(
+        MappingFileError,
+        match=r"map\.toml: unknown table \[output\]; valid tables: \['fmu', 'inputs', 'outputs'\] \(did you mean 'outputs'\?\)",
+    ):
         load_mapping(_write(tmp_path, '[output]\ni = "a"\n'))
-    with pytest.raises(MappingFileError, match=r"\[outputs\] w: 'scale' must be nonzero"):
+    with pytest.raises(MappingFileError, match=r"\[outputs\.w\]\.scale: 'scale' must be nonzero"):
         load_mapping(_write(tmp_path, '[outputs]\nw = { variable = "hub.w", scale = 0 }\n'))
-    with pytest.raises(MappingFileError, match=r"\[outputs\] w: unknown key\(s\) sign"):
+    with pytest.raises(
+        MappingFileError, match=r"\[outputs\.w\]: unknown key 'sign'; valid keys: \['offset', 'scale', 'variable'\]"
+    ):
         load_mapping(_write(tmp_path, '[outputs]\nw = { variable = "hub.w", sign = -1 }\n'))
-    with pytest.raises(MappingFileError, match="plant = 'EDWM' is not a testbench plant"):
+    with pytest.raises(
+        MappingFileError, match=r"\[fmu\]\.plant: unknown plant 'EDWM'; valid plants: \['Vehicle4WIDEV'"
+    ):
         load_mapping(_write(tmp_path, '[fmu]\nplant = "EDWM"\n[outputs]\ni = "a"\n'))
     with pytest.raises(
         MappingFileError,
-        match=r"\[outputs\] w_FL is not an output signal of "
-        r"ElectricDriveWheel.*Close matches: w",
+        match=r"\[outputs\]\.w_FL: not an output signal of ElectricDriveWheel.*Close matches: w",
     ):
         load_mapping(_write(tmp_path, '[fmu]\nplant = "ElectricDriveWheel"\n[outputs]\nw_FL = "hub.w"\n'))
     with pytest.raises(MappingFileError, match="signal 'U' is mapped twice"):

@@ -301,8 +301,7 @@ def test_segments_that_are_not_tables_are_named(tmp_path):
     )
     with pytest.raises(
         ScenarioError,
-        match=r"segs\.toml \[\[segments\]\] #1: expected a table "
-        r"\(throttle, duration\), got 0\.2",
+        match=r"segs\.toml \[\[segments\]\] #1: must be a table, got 0\.2",
     ):
         parse_scenario(p)
 
@@ -316,7 +315,7 @@ def test_segments_that_are_not_tables_are_named(tmp_path):
             "segments = 1",
             r"\[quick\]\.segments: expected >= 2 \(runs kept by --quick, the last held out for tuning\), got 1",
         ),
-        ("validation", "segment_duration = -1.0", r"\[quick\]\.segment_duration: expected > 0 s, got -1\.0"),
+        ("validation", "segment_duration = -1.0", r"\[quick\]\.segment_duration: expected a number > 0 s, got -1\.0"),
         (
             "identification",
             "keep_segments = [2]",

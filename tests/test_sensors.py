@@ -84,7 +84,10 @@ def test_count_window_must_be_whole_samples():
 
 
 def test_sensor_spec_validation():
-    with pytest.raises(SensorError, match=r"unknown key\(s\) \['teeth'\].*speed_teeth"):
+    with pytest.raises(
+        SensorError,
+        match=r"\[sensors\]: unknown key 'teeth'; valid keys: \[.*'speed_teeth'.*\(did you mean 'speed_teeth'\?\)",
+    ):
         SensorSpec.from_mapping({"teeth": 3})
     with pytest.raises(SensorError, match="'method' must be 'period' or 'count'"):
         SensorSpec.from_mapping({"speed_method": "hall"})
@@ -94,7 +97,7 @@ def test_sensor_spec_validation():
         ("voltage_lsb", True, "float"),
         ("speed_method", 2, "str"),
     ):
-        with pytest.raises(SensorError, match=rf"\[sensors\]: key '{key}' expects {typ}, got {value!r}"):
+        with pytest.raises(SensorError, match=rf"\[sensors\]\.{key}: expected {typ}, got {value!r}"):
             SensorSpec.from_mapping({key: value})
     assert SensorSpec.from_mapping({"voltage_lsb": 1, "speed_teeth": 48}) == SensorSpec(voltage_lsb=1.0, speed_teeth=48)
     with pytest.raises(SensorError, match="'teeth' must be a positive integer"):

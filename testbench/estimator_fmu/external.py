@@ -38,18 +38,19 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
+from pydantic import Field
 
 from ..lifeline import lifeline_env
+from ..schema import Table, check, quantity
 
 __all__ = ["EstimatorFmuSpec", "INPUTS", "OUTPUT", "read_estimator_fmus", "run_estimator_fmus"]
 
 #: testbench signals an estimator FMU may take, and the one it must give
 INPUTS = ("U", "i", "w")
 OUTPUT = "Fx_hat"
-KEYS = ("fmu", "signals", "parameters", "interface", "solver", "timeout_s", "rtol")
 _ID = re.compile(r"^[a-z][a-z0-9_]*$")
 #: ids that would be read as something else in the trace columns fx_<id>_<wheel>
 _RESERVED = ("true", "meas")
@@ -134,6 +135,18 @@ def read_estimator_fmus(
     return out
 
 
+class _EntryTable(Table):
+    """One ``[estimator_fmus.<id>]`` table as written (paths relative to the campaign file)."""
+
+    fmu: str = Field(..., description="the FMU file")
+    signals: str | None = Field(None, description="the signal mapping file")
+    parameters: dict[str, Any] = Field({}, description="of FMU variable = value")
+    interface: Literal["cs", "me"] | None = None
+    solver: str = "cvode"
+    timeout_s: float = quantity(30.0, unit="s", gt=0, help="without a finished sample, the FMU is stopped")
+    rtol: float | None = quantity(None, gt=0, lt=1, help="a relative tolerance, e.g. 1e-8")
+
+
 def _read_entry(
     ident: str, entry: Any, base: Path, key: str, builtin: Sequence[str], problems: list[str]
 ) -> EstimatorFmuSpec | None:
@@ -144,48 +157,29 @@ def _read_entry(
         )
     elif ident in builtin:
         problems.append(f"{key}: the id {ident!r} is a built-in method; choose another name")
-    if not isinstance(entry, dict) or "fmu" not in entry:
-        problems.append(f"{key}: expected a table with key 'fmu' (the FMU file)")
+    where, _, table = key.rpartition(" [")
+    t = check(_EntryTable, entry, where, problems, root=table.rstrip("]"))
+    if t is None:
         return None
-    unknown = sorted(set(entry) - set(KEYS))
-    if unknown:
-        problems.append(f"{key}: unknown key(s) {unknown}; valid keys: {list(KEYS)}")
-    fmu = (base / str(entry["fmu"])).resolve()
+    fmu = (base / t.fmu).resolve()
     if not fmu.is_file():
         problems.append(f"{key}.fmu: FMU file {str(fmu)!r} does not exist")
-    signals = entry.get("signals")
-    sig = None if signals is None else (base / str(signals)).resolve()
+    sig = None if t.signals is None else (base / t.signals).resolve()
     if sig is not None and not sig.is_file():
         problems.append(f"{key}.signals: mapping file {str(sig)!r} does not exist")
-    params = entry.get("parameters", {})
-    if not isinstance(params, dict):
-        problems.append(f"{key}.parameters: expected a table of FMU variable = value")
-        params = {}
-    interface = entry.get("interface")
-    if interface is not None and interface not in ("cs", "me"):
-        problems.append(f"{key}.interface: expected 'cs' or 'me', got {interface!r}")
-    solver = entry.get("solver", "cvode")
     from ..plant import SOLVERS
 
-    if solver not in SOLVERS:
-        problems.append(f"{key}.solver: expected one of {list(SOLVERS)}, got {solver!r}")
-    timeout = entry.get("timeout_s", 30.0)
-    if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or not timeout > 0:
-        problems.append(f"{key}.timeout_s: expected a number of seconds > 0, got {timeout!r}")
-        timeout = 30.0
-    rtol = entry.get("rtol")
-    if rtol is not None and (isinstance(rtol, bool) or not isinstance(rtol, (int, float)) or not 0.0 < rtol < 1.0):
-        problems.append(f"{key}.rtol: expected a relative tolerance in (0, 1), e.g. 1e-8, got {rtol!r}")
-        rtol = None
+    if t.solver not in SOLVERS:
+        problems.append(f"{key}.solver: expected one of {list(SOLVERS)}, got {t.solver!r}")
     return EstimatorFmuSpec(
         ident,
         str(fmu),
         None if sig is None else str(sig),
-        dict(params),
-        "ModelExchange" if interface == "me" else interface or "",
-        solver,
-        float(timeout),
-        None if rtol is None else float(rtol),
+        dict(t.parameters),
+        "ModelExchange" if t.interface == "me" else t.interface or "",
+        t.solver,
+        t.timeout_s,
+        t.rtol,
     )
 
 

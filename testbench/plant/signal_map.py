@@ -22,14 +22,16 @@ binaries; the model description comes from the caller (``fmpy.read_model_descrip
 from __future__ import annotations
 
 import difflib
-import math
 import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
+
+from pydantic import AfterValidator, BeforeValidator, Field
 
 from testbench.plant.variables import element_names, n_elements, split_element
+from testbench.schema import Table, check, choice
 from testbench.signals import PLANT_SIGNALS
 from testbench.tomlfile import TOMLDecodeError, loads
 
@@ -173,36 +175,54 @@ def builtin_map(plant_kind: str) -> SignalMap:
     )
 
 
-def _parse_binding(path: Path, section: str, signal: str, value: Any) -> SignalBinding:
-    where = f"{path}: [{section}] {signal}"
-    if not _SIGNAL_NAME.match(signal):
-        raise MappingFileError(f"{where}: signal name must be an identifier (letters, digits, _)")
+def _binding(value: Any) -> Any:
+    """``signal = "variable"`` is ``{ variable = "variable" }``."""
     if isinstance(value, str):
-        variable, scale, offset = value, 1.0, 0.0
-    elif isinstance(value, Mapping):
-        unknown = set(value) - {"variable", "scale", "offset"}
-        if unknown:
-            raise MappingFileError(
-                f"{where}: unknown key(s) {', '.join(sorted(unknown))}; expected 'variable', 'scale', 'offset'"
-            )
-        if "variable" not in value:
-            raise MappingFileError(f"{where}: missing 'variable' (the FMU variable name)")
-        variable = value["variable"]
-        scale = value.get("scale", 1.0)
-        offset = value.get("offset", 0.0)
-    else:
-        raise MappingFileError(
-            f"{where}: expected a variable name string or a table "
-            f'{{ variable = "...", scale = 1.0, offset = 0.0 }}, got {type(value).__name__}'
+        return {"variable": value}
+    if not isinstance(value, Mapping):
+        raise ValueError(
+            'expected a variable name string or a table { variable = "...", scale = 1.0, offset = 0.0 }, '
+            f"got {value!r}"
         )
-    if not isinstance(variable, str) or not variable:
-        raise MappingFileError(f"{where}: 'variable' must be a non-empty string, got {variable!r}")
-    for key, num in (("scale", scale), ("offset", offset)):
-        if isinstance(num, bool) or not isinstance(num, (int, float)) or not math.isfinite(num):
-            raise MappingFileError(f"{where}: '{key}' must be a finite number, got {num!r}")
+    return value
+
+
+def _identifier(signal: str) -> str:
+    if not _SIGNAL_NAME.match(signal):
+        raise ValueError(f"signal name {signal!r} must be an identifier (letters, digits, _)")
+    return signal
+
+
+def _nonzero(scale: float) -> float:
     if scale == 0:
-        raise MappingFileError(f"{where}: 'scale' must be nonzero")
-    return SignalBinding(signal, variable, float(scale), float(offset))
+        raise ValueError("'scale' must be nonzero")
+    return scale
+
+
+class _Binding(Table):
+    """One signal's FMU variable: ``signal = scale * variable + offset``."""
+
+    variable: str = Field(..., min_length=1, description="the FMU variable name")
+    scale: Annotated[float, AfterValidator(_nonzero)] = 1.0
+    offset: float = 0.0
+
+
+_Bindings = dict[Annotated[str, AfterValidator(_identifier)], Annotated[_Binding, BeforeValidator(_binding)]]
+
+
+class _Meta(Table):
+    """``[fmu]``: which testbench plant the FMU stands for, its expected ``modelName``."""
+
+    plant: Annotated[str, choice(list(PLANT_SIGNALS), "plant")] | None = None
+    model: str | None = None
+
+
+class MappingTables(Table):
+    """A signal mapping file (docs/fmu-exchange.md)."""
+
+    fmu: _Meta = _Meta()
+    inputs: _Bindings = Field({}, description="of signal = variable")
+    outputs: _Bindings = Field({}, description="of signal = variable")
 
 
 def load_mapping(path: str | Path) -> SignalMap:
@@ -242,53 +262,32 @@ def load_mapping(path: str | Path) -> SignalMap:
     except TOMLDecodeError as exc:
         raise MappingFileError(f"TOML syntax error in mapping file {path}: {exc}") from None
 
-    unknown = set(data) - {"fmu", "inputs", "outputs"}
-    if unknown:
-        raise MappingFileError(
-            f"{path}: unknown section(s) {', '.join(sorted(unknown))}; expected [fmu], [inputs], [outputs]"
-        )
-    meta = data.get("fmu", {})
-    if not isinstance(meta, Mapping) or set(meta) - {"plant", "model"}:
-        raise MappingFileError(f"{path}: [fmu] may hold only 'plant' and 'model' strings")
-    kind = meta.get("plant")
-    if kind is not None and kind not in PLANT_SIGNALS:
-        raise MappingFileError(
-            f"{path}: [fmu] plant = {kind!r} is not a testbench plant; expected one of "
-            f"{', '.join(PLANT_SIGNALS)}.{_suggest(str(kind), PLANT_SIGNALS)}"
-        )
-    model = meta.get("model")
-    if model is not None and not isinstance(model, str):
-        raise MappingFileError(f"{path}: [fmu] model must be a string, got {model!r}")
-
+    problems: list[str] = []
+    tables = check(MappingTables, data, str(path), problems)
+    if tables is None:
+        raise MappingFileError("invalid signal mapping:\n  " + "\n  ".join(problems))
+    kind = tables.fmu.plant
     sections: dict[str, tuple[SignalBinding, ...]] = {}
-    seen: set[str] = set()
     for section in ("inputs", "outputs"):
-        table = data.get(section, {})
-        if not isinstance(table, Mapping):
-            raise MappingFileError(f"{path}: [{section}] must be a table of signal = variable")
-        bindings = []
-        for signal, value in table.items():
-            binding = _parse_binding(path, section, signal, value)
-            if signal in seen:
-                raise MappingFileError(f"{path}: signal {signal!r} is mapped twice")
-            seen.add(signal)
-            if kind is not None:
-                allowed = PLANT_SIGNALS[kind][0 if section == "inputs" else 1]
-                if signal not in allowed:
-                    raise MappingFileError(
-                        f"{path}: [{section}] {signal} is not an {section[:-1]} signal of "
-                        f"{kind}.{_suggest(signal, allowed)}"
-                    )
-            bindings.append(binding)
-        sections[section] = tuple(bindings)
+        table: dict[str, _Binding] = getattr(tables, section)
+        allowed = PLANT_SIGNALS[kind][0 if section == "inputs" else 1] if kind is not None else table
+        problems += [
+            f"{path} [{section}].{signal}: not an {section[:-1]} signal of {kind}.{_suggest(signal, allowed)}"
+            for signal in table
+            if signal not in allowed
+        ]
+        sections[section] = tuple(SignalBinding(k, b.variable, b.scale, b.offset) for k, b in table.items())
+    problems += [f"{path}: signal {s!r} is mapped twice" for s in sorted(set(tables.inputs) & set(tables.outputs))]
     if not sections["inputs"] and not sections["outputs"]:
-        raise MappingFileError(f"{path}: maps no signal; add [inputs] and/or [outputs] entries")
+        problems.append(f"{path}: maps no signal; add [inputs] and/or [outputs] entries")
+    if problems:
+        raise MappingFileError("invalid signal mapping:\n  " + "\n  ".join(problems))
     return SignalMap(
         inputs=sections["inputs"],
         outputs=sections["outputs"],
         plant_kind=kind,
         source=str(path),
-        model=model,
+        model=tables.fmu.model,
     )
 
 

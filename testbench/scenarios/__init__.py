@@ -29,16 +29,27 @@ and what arrived (:class:`ScenarioError`).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from ..schema import check
 from ..signals import WHEELS
 from ..sim.driver import DriverError, DynoDriverSpec, DynoSegment, SteeringProfile, VehicleDriverSpec, as_points
-from ..sim.sensors import SensorError, SensorSpec
+from ..sim.sensors import SENSOR_TABLE, SensorError, SensorSpec
 from ..tomlfile import read_toml
+from .tables import (
+    DynoDriverTable,
+    DynoQuick,
+    Head,
+    References,
+    ScenarioFile,
+    SegmentTable,
+    SteeringTable,
+    VehicleDriverTable,
+    VehicleQuick,
+)
 from .tracking import read_tracking
 
 __all__ = [
@@ -58,31 +69,6 @@ KINDS = ("identification", "validation", "tracking")
 PLANTS = ("Vehicle4WIDEV", "ChassisDynamometer")
 #: channels that carry a disturbance reference level, and their units
 REFERENCE_CHANNELS = {"U": "V", "i": "A", "w": "rad/s", "Fx": "N"}
-
-_TABLES = {
-    "scenario",
-    "quick",
-    "plant_parameters",
-    "driver",
-    "steering",
-    "segments",
-    "sensors",
-    "disturbance_reference",
-    "tracking",
-}
-_SCENARIO_KEYS = {
-    "name": str,
-    "title": str,
-    "description": str,
-    "kind": str,
-    "plant": str,
-    "dt": float,
-    "duration": float,
-    "score_from": float,
-    "seed": int,
-    "eig_every": int,
-}
-_REQUIRED = ("name", "kind", "plant", "dt", "seed")
 
 
 class ScenarioError(ValueError):
@@ -217,229 +203,126 @@ def load_scenario(name_or_path: str | Path, extra: Iterable[Path | str] = ()) ->
     return parse_scenario(known[str(name_or_path)])
 
 
-def _convert(value: Any, typ: type, where: str, problems: list[str]) -> Any:
-    if typ is float and isinstance(value, (int, float)) and not isinstance(value, bool):
-        if not math.isfinite(float(value)):
-            problems.append(f"{where}: expected a finite number, got {value!r}")
-        return float(value)
-    if typ is int and isinstance(value, int) and not isinstance(value, bool):
-        return value
-    if typ is str and isinstance(value, str):
-        return value
-    if typ is tuple and isinstance(value, list):
-        return tuple(value)
-    if typ is list and isinstance(value, list):
-        return value
-    problems.append(f"{where}: expected {typ.__name__}, got {value!r}")
-    return None
-
-
-def _table(data: Mapping[str, Any], key: str, where: str, problems: list[str]) -> dict[str, Any]:
-    value = data.get(key, {})
-    if not isinstance(value, dict):
-        problems.append(f"{where}[{key}]: expected a table, got {value!r}")
-        return {}
-    return value
-
-
-def _typed_keys(table: Mapping[str, Any], types: Mapping[str, type], where: str, problems: list[str]) -> dict[str, Any]:
-    out = {}
-    for key, value in table.items():
-        if key not in types:
-            problems.append(f"{where}: unknown key {key!r}; valid keys: {sorted(types)}")
-            continue
-        conv = _convert(value, types[key], f"{where}.{key}", problems)
-        if conv is not None:
-            out[key] = conv
-    return out
-
-
-def _dataclass_types(cls: type) -> dict[str, type]:
-    mapping = {"float": float, "int": int, "str": str, "tuple": tuple, "PiecewiseLinear": list}
-    out = {}
-    for name, f in cls.__dataclass_fields__.items():
-        if name.startswith("_"):
-            continue
-        ann = f.type if isinstance(f.type, str) else f.type.__name__
-        base = ann.split("[")[0]
-        out[name] = mapping.get(base, float)
-    return out
-
-
-def _read_head(data: Mapping[str, Any], path: Path, problems: list[str]) -> dict[str, Any]:
-    """``[scenario]`` (and the unknown top-level tables). Raises when ``kind`` or ``plant`` is
-    missing or invalid: the other tables are read according to them."""
+def _read_head(data: Mapping[str, Any], path: Path, problems: list[str]) -> tuple[Head, bool]:
+    """``[scenario]`` and whether it passed. Raises when ``kind`` or ``plant`` is missing or
+    invalid: the other tables are read according to them."""
     where = str(path)
-    for key in data:
-        if key not in _TABLES:
-            problems.append(f"{where}: unknown table [{key}]; valid tables: {sorted(_TABLES)}")
-    head = _typed_keys(_table(data, "scenario", where, problems), _SCENARIO_KEYS, f"{where} [scenario]", problems)
-    for key in _REQUIRED:
-        if key not in head and not any(f"[scenario].{key}:" in p for p in problems):
-            problems.append(f"{where} [scenario]: missing required key {key!r}")
-    if problems and not all(k in head for k in ("kind", "plant")):
-        raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
-    kind, plant = head.get("kind"), head.get("plant")
-    if kind not in KINDS:
-        problems.append(f"{where} [scenario].kind: expected one of {list(KINDS) + ['recorded']}, got {kind!r}")
-    if plant not in PLANTS:
-        problems.append(f"{where} [scenario].plant: expected one of {list(PLANTS)}, got {plant!r}")
-    if "name" in head and head["name"] != path.stem:
-        problems.append(f"{where} [scenario].name: must equal the file name stem {path.stem!r}, got {head['name']!r}")
-    dt = head.get("dt", 1e-3)
-    if not dt > 0:
-        problems.append(f"{where} [scenario].dt: expected > 0 s, got {dt!r}")
-    if head.get("seed", 0) < 0:
-        problems.append(f"{where} [scenario].seed: expected a non-negative integer, got {head['seed']!r}")
-    if kind not in KINDS or plant not in PLANTS:
-        raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
-    score_from = head.get("score_from", 0.5)
-    if score_from < 0:
-        problems.append(f"{where} [scenario].score_from: expected >= 0 s, got {score_from!r}")
-    eig_every = head.get("eig_every", 10)
-    if eig_every < 1:
-        problems.append(f"{where} [scenario].eig_every: expected >= 1, got {eig_every!r}")
-    return head
-
-
-def _read_plant_parameters(data: Mapping[str, Any], where: str, problems: list[str]) -> dict[str, float]:
-    """``[plant_parameters]``: FMU parameter name -> value."""
-    params = {}
-    for k, v in _table(data, "plant_parameters", where, problems).items():
-        conv = _convert(v, float, f"{where} [plant_parameters].{k}", problems)
-        if conv is not None:
-            params[k] = conv
-    return params
+    raw = data.get("scenario", {})
+    head = check(Head, raw, where, problems, root="scenario")
+    ok = head is not None
+    if head is None:
+        raw = raw if isinstance(raw, dict) else {}
+        if raw.get("kind") not in KINDS or raw.get("plant") not in PLANTS:
+            raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
+        head = Head.model_construct(**{k: v for k, v in raw.items() if k in Head.model_fields})
+    if head.name != path.stem and "name" in raw:
+        problems.append(f"{where} [scenario].name: must equal the file name stem {path.stem!r}, got {head.name!r}")
+    return head, ok
 
 
 def _read_sensors(data: Mapping[str, Any], where: str, problems: list[str]) -> SensorSpec:
     """``[sensors]``."""
+    table = check(SENSOR_TABLE, data.get("sensors", {}), where, problems, root="sensors")
     try:
-        return SensorSpec.from_mapping(_table(data, "sensors", where, problems), f"{where} [sensors]")
+        return SensorSpec.from_table(table) if table is not None else SensorSpec()
     except SensorError as exc:
-        problems.append(str(exc))
+        problems.append(f"{where} [sensors]: {exc}")
         return SensorSpec()
 
 
-def _read_references(data: Mapping[str, Any], kind: str, where: str, problems: list[str]) -> dict[str, float]:
-    """``[disturbance_reference]``: U, i, w (and Fx on identification runs), each >= 0."""
-    refs = _typed_keys(
-        _table(data, "disturbance_reference", where, problems),
-        {k: float for k in REFERENCE_CHANNELS},
-        f"{where} [disturbance_reference]",
-        problems,
-    )
+def _references(
+    data: Mapping[str, Any], refs: References | None, kind: str, where: str, problems: list[str]
+) -> dict[str, float]:
+    """``[disturbance_reference]`` (checked as ``refs``): U, i, w (and Fx on identification and
+    tracking runs) must be given."""
+    given = data.get("disturbance_reference", {})
     needed = ("U", "i", "w") + (("Fx",) if kind in ("identification", "tracking") else ())
     for ch in needed:
-        if ch not in refs:
+        if not isinstance(given, dict) or ch not in given:
             problems.append(f"{where} [disturbance_reference]: missing key {ch!r} ({REFERENCE_CHANNELS[ch]})")
-        elif not refs[ch] >= 0:
-            problems.append(f"{where} [disturbance_reference].{ch}: expected >= 0, got {refs[ch]!r}")
-    return {k: float(v) for k, v in refs.items()}
+    return {} if refs is None else refs.model_dump(exclude_none=True)
 
 
 @dataclass(frozen=True)
 class _Drive:
-    """What the plant-specific tables give: driver, steering, runs and the keys of ``[quick]``."""
+    """What the plant-specific tables give: driver, steering, runs and ``[quick]``'s table."""
 
     driver: VehicleDriverSpec | DynoDriverSpec | None
     steering: SteeringProfile | None
     segments: tuple[DynoSegment, ...]
-    quick_types: dict[str, type]
+    quick: type[VehicleQuick] | type[DynoQuick]
 
 
-def _read_vehicle(data: Mapping[str, Any], head: Mapping[str, Any], where: str, problems: list[str]) -> _Drive:
+def _build(cls: type, table: Any, where: str, problems: list[str], **given: Any) -> Any:
+    """``cls(**table's keys, **given)``, or None after the problem its checks found."""
+    if table is None:
+        return None
+    try:
+        return cls(**dict(table.model_dump(exclude_unset=True), **given))
+    except (DriverError, TypeError, ValueError) as exc:
+        problems.append(f"{where}: {exc}")
+        return None
+
+
+def _read_vehicle(data: Mapping[str, Any], head: Head, ok: bool, where: str, problems: list[str]) -> _Drive:
     """Vehicle scenario: ``[driver]`` (VehicleDriverSpec), ``[steering]``, one run of ``duration``."""
     if "segments" in data:
         problems.append(f"{where}: [[segments]] is for dynamometer scenarios only")
-    driver = None
-    kw = _typed_keys(
-        _table(data, "driver", where, problems), _dataclass_types(VehicleDriverSpec), f"{where} [driver]", problems
-    )
-    if "speed_profile" not in kw:
-        problems.append(f"{where} [driver]: missing required key 'speed_profile' ([[t, v], ...])")
-    try:
-        if "speed_profile" in kw:
-            kw["speed_profile"] = as_points(kw["speed_profile"], f"{where} [driver].speed_profile")
-        if "split" in kw:
-            kw["split"] = tuple(float(x) for x in kw["split"])
-        if "speed_profile" in kw:
-            driver = VehicleDriverSpec(**kw)
-    except (DriverError, TypeError, ValueError) as exc:
-        problems.append(f"{where} [driver]: {exc}")
-    st = _typed_keys(
-        _table(data, "steering", where, problems),
-        _dataclass_types(SteeringProfile),
-        f"{where} [steering]",
-        problems,
-    )
-    steering = None
-    try:
-        steering = SteeringProfile(**st)
-    except DriverError as exc:
-        problems.append(f"{where} [steering]: {exc}")
+    kw = check(VehicleDriverTable, data.get("driver", {}), where, problems, root="driver")
+    given = {}
+    if kw is not None:
+        try:
+            given["speed_profile"] = as_points(kw.speed_profile, f"{where} [driver].speed_profile")
+        except DriverError as exc:
+            problems.append(f"{where} [driver]: {exc}")
+            kw = None
+        if kw is not None and kw.split is not None:
+            given["split"] = tuple(kw.split)
+    driver = _build(VehicleDriverSpec, kw, f"{where} [driver]", problems, **given)
+    st = check(SteeringTable, data.get("steering", {}), where, problems, root="steering")
+    steering = _build(SteeringProfile, st, f"{where} [steering]", problems)
     segments: tuple[DynoSegment, ...] = ()
-    duration = head.get("duration")
-    if duration is None and any("[scenario].duration:" in p for p in problems):
-        pass
-    elif duration is None or not (duration > 0 and math.isfinite(duration)):
-        problems.append(f"{where} [scenario].duration: expected a finite number > 0 s, got {duration!r}")
-    else:
-        segments = (DynoSegment(throttle=0.0, duration=duration),)
-    return _Drive(driver, steering, segments, {"duration": float})
+    if head.duration is None:  # absent (a wrong value is the head's problem)
+        problems.append(f"{where} [scenario].duration: expected a finite number > 0 s, got None")
+    elif ok:
+        segments = (DynoSegment(throttle=0.0, duration=head.duration),)
+    return _Drive(driver, steering, segments, VehicleQuick)
 
 
-def _read_dyno(data: Mapping[str, Any], head: Mapping[str, Any], where: str, problems: list[str]) -> _Drive:
+def _read_dyno(data: Mapping[str, Any], head: Head, where: str, problems: list[str]) -> _Drive:
     """Dynamometer scenario: ``[driver]`` (DynoDriverSpec) and the runs ``[[segments]]``."""
     if "steering" in data:
         problems.append(f"{where}: [steering] is for vehicle scenarios only")
-    if "duration" in head:
+    if isinstance(data.get("scenario"), dict) and "duration" in data["scenario"]:
         problems.append(
             f"{where} [scenario].duration: a dynamometer scenario's duration is the sum of "
             "its [[segments]]; remove the key"
         )
-    driver = None
-    kw = _typed_keys(
-        _table(data, "driver", where, problems), _dataclass_types(DynoDriverSpec), f"{where} [driver]", problems
-    )
-    try:
-        driver = DynoDriverSpec(**kw)
-    except DriverError as exc:
-        problems.append(f"{where} [driver]: {exc}")
+    kw = check(DynoDriverTable, data.get("driver", {}), where, problems, root="driver")
+    driver = _build(DynoDriverSpec, kw, f"{where} [driver]", problems)
     raw_segs = data.get("segments", [])
     if not isinstance(raw_segs, list) or not raw_segs:
         problems.append(f"{where}: needs at least one [[segments]] entry (throttle, duration)")
         raw_segs = []
     segs = []
     for n, seg in enumerate(raw_segs):
-        sw = f"{where} [[segments]] #{n + 1}"
-        if not isinstance(seg, dict):
-            problems.append(f"{sw}: expected a table (throttle, duration), got {seg!r}")
-            continue
-        kw = _typed_keys(seg, {"throttle": float, "duration": float, "load_excitation": float}, sw, problems)
-        missing = [k for k in ("throttle", "duration") if k not in kw and k not in seg]
-        if missing:
-            problems.append(f"{sw}: missing key(s) {missing}")
-            continue
-        try:
-            segs.append(DynoSegment(**kw))
-        except (DriverError, TypeError) as exc:
-            problems.append(f"{sw}: {exc}")
-    if head["kind"] == "identification" and len(segs) < 2:
+        table = check(SegmentTable, seg, where, problems, root=f"[[segments]] #{n + 1}", tables=False)
+        built = _build(DynoSegment, table, f"{where} [[segments]] #{n + 1}", problems)
+        if built is not None:
+            segs.append(built)
+    if head.kind == "identification" and len(segs) < 2:
         problems.append(
             f"{where}: an identification scenario needs >= 2 [[segments]] (the last is held out "
             "for tuning the hyperparameters)"
         )
-    return _Drive(driver, None, tuple(segs), {"segment_duration": float, "segments": int, "keep_segments": list})
+    return _Drive(driver, None, tuple(segs), DynoQuick)
 
 
 def _read_quick(data: Mapping[str, Any], drive: _Drive, kind: str, where: str, problems: list[str]) -> dict[str, Any]:
-    """``[quick]``: durations > 0; runs kept (``segments`` or ``keep_segments``, at least two for
-    an identification scenario, the last being the held-out run)."""
-    quick = _typed_keys(_table(data, "quick", where, problems), drive.quick_types, f"{where} [quick]", problems)
-    for key in ("duration", "segment_duration"):
-        if key in quick and not quick[key] > 0:
-            problems.append(f"{where} [quick].{key}: expected > 0 s, got {quick[key]!r}")
+    """``[quick]``: durations > 0 s; runs kept (``segments`` or ``keep_segments``, at least two
+    for an identification scenario, the last being the held-out run)."""
+    table = check(drive.quick, data.get("quick", {}), where, problems, root="quick")
+    quick = {} if table is None else table.model_dump(exclude_none=True)
     least = 2 if kind == "identification" else 1
     kept = "(runs kept by --quick" + (", the last held out for tuning" if least == 2 else "") + ")"
     if "segments" in quick and quick["segments"] < least:
@@ -475,13 +358,16 @@ def parse_scenario(path: Path | str) -> Scenario:
         return parse_recorded(path, data)
     where = str(path)
     problems: list[str] = []
-    head = _read_head(data, path, problems)
-    kind, plant = head["kind"], head["plant"]
-    params = _read_plant_parameters(data, where, problems)
+    tables = check(ScenarioFile, data, where, problems)
+    head, ok = _read_head(data, path, problems)
+    kind, plant = head.kind, head.plant
     sensors = _read_sensors(data, where, problems)
-    refs = _read_references(data, kind, where, problems)
-    read_drive = _read_vehicle if plant == "Vehicle4WIDEV" else _read_dyno
-    drive = read_drive(data, head, where, problems)
+    refs = _references(data, tables.disturbance_reference if tables else None, kind, where, problems)
+    drive = (
+        _read_vehicle(data, head, ok, where, problems)
+        if plant == "Vehicle4WIDEV"
+        else _read_dyno(data, head, where, problems)
+    )
     quick = _read_quick(data, drive, kind, where, problems)
     tracking = read_tracking(data, kind, where, problems)
     if kind == "tracking" and plant != "ChassisDynamometer":
@@ -489,20 +375,20 @@ def parse_scenario(path: Path | str) -> Scenario:
             f"{where} [scenario].plant: a tracking scenario runs on the "
             f"ChassisDynamometer (its force is measured), got {plant!r}"
         )
-    if problems:
+    if problems or tables is None:
         raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
     scenario = Scenario(
-        name=head["name"],
-        title=head.get("title", head["name"]),
-        description=head.get("description", ""),
+        name=head.name,
+        title=head.name if head.title is None else head.title,
+        description=head.description,
         kind=kind,
         plant=plant,
-        dt=head.get("dt", 1e-3),
-        seed=head["seed"],
-        score_from=head.get("score_from", 0.5),
-        eig_every=head.get("eig_every", 10),
-        plant_parameters=params,
-        driver=drive.driver,
+        dt=head.dt,
+        seed=head.seed,
+        score_from=head.score_from,
+        eig_every=head.eig_every,
+        plant_parameters=dict(tables.plant_parameters),
+        driver=drive.driver,  # type: ignore[arg-type]
         steering=drive.steering,
         segments=drive.segments,
         sensors=sensors,

@@ -48,6 +48,7 @@ from typing import Any
 
 import numpy as np
 
+from ..schema import check
 from ..signals import WHEELS
 
 __all__ = ["JITTER", "SIGNAL_UNITS", "FORMATS", "LogError", "RecordedLog", "read_log", "parse_recorded"]
@@ -481,61 +482,26 @@ def parse_recorded(path: Path, data: Mapping[str, Any]) -> Any:
     """
     from ..sim.driver import DynoSegment
     from ..sim.sensors import SensorSpec
-    from . import (
-        PLANTS,
-        Scenario,
-        ScenarioError,
-        _read_plant_parameters,
-        _read_references,
-        _timing_problems,
-        _typed_keys,
-    )
+    from . import Scenario, ScenarioError, _references, _timing_problems
+    from .tables import RecordedFile
 
     where = str(path)
     problems: list[str] = []
-    allowed = {"scenario", "recorded", "plant_parameters", "disturbance_reference"}
-    for key in data:
-        if key not in allowed:
-            problems.append(
-                f"{where}: unknown table [{key}] for a recorded scenario (no driver, sensors "
-                f"or plant run: the log is what was measured); valid tables: {sorted(allowed)}"
-            )
-    types = {
-        "name": str,
-        "title": str,
-        "description": str,
-        "kind": str,
-        "plant": str,
-        "dt": float,
-        "score_from": float,
-        "seed": int,
-        "eig_every": int,
-    }
-    head = _typed_keys(data.get("scenario", {}), types, f"{where} [scenario]", problems)
-    if "name" not in head:
-        problems.append(f"{where} [scenario]: missing required key 'name'")
-    elif head["name"] != path.stem:
-        problems.append(f"{where} [scenario].name: must equal the file name stem {path.stem!r}, got {head['name']!r}")
     ident = isinstance(data.get("recorded"), dict) and data["recorded"].get("role") == "identification"
-    plant = head.get("plant", "ChassisDynamometer" if ident else "Vehicle4WIDEV")
-    if plant not in PLANTS:
-        problems.append(f"{where} [scenario].plant: expected one of {list(PLANTS)}, got {plant!r}")
-    dt = head.get("dt")
-    if dt is not None and not dt > 0:
-        problems.append(f"{where} [scenario].dt: expected > 0 s, got {dt!r}")
-        dt = None
-    seed = head.get("seed", 0)
-    if seed < 0:
-        problems.append(f"{where} [scenario].seed: expected a non-negative integer, got {seed!r}")
-    if head.get("eig_every", 10) < 1:
-        problems.append(f"{where} [scenario].eig_every: expected >= 1, got {head['eig_every']!r}")
-    score_from = head.get("score_from", 0.5)
-    if score_from < 0:
-        problems.append(f"{where} [scenario].score_from: expected >= 0 s, got {score_from!r}")
-    params = _read_plant_parameters(data, where, problems)
-    refs = _read_references(data, "identification" if ident else "validation", where, problems)
-    if problems:
+    hint = " (a recorded scenario has no driver, sensors or plant run: the log is what was measured)"
+    rec = check(RecordedFile, data, where, problems, hint=hint)
+    refs = _references(
+        data, rec and rec.disturbance_reference, "identification" if ident else "validation", where, problems
+    )
+    if rec is not None and rec.scenario.name != path.stem:
+        problems.append(
+            f"{where} [scenario].name: must equal the file name stem {path.stem!r}, got {rec.scenario.name!r}"
+        )
+    if problems or rec is None:
         raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
+    head = rec.scenario
+    plant = head.plant or ("ChassisDynamometer" if ident else "Vehicle4WIDEV")
+    dt = head.dt
     log, dt = check_log(data.get("recorded"), path.parent, dt, where, problems)
     if problems or log is None:
         raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
@@ -561,16 +527,16 @@ def parse_recorded(path: Path, data: Mapping[str, Any]) -> Any:
     if problems:
         raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
     scenario = Scenario(
-        name=head["name"],
-        title=head.get("title", head["name"]),
-        description=head.get("description", ""),
+        name=head.name,
+        title=head.name if head.title is None else head.title,
+        description=head.description,
         kind=log.role,
         plant=plant,
         dt=float(dt),
-        seed=seed,
-        score_from=score_from,
-        eig_every=head.get("eig_every", 10),
-        plant_parameters=params,
+        seed=head.seed,
+        score_from=head.score_from,
+        eig_every=head.eig_every,
+        plant_parameters=dict(rec.plant_parameters),
         driver=None,
         steering=None,  # type: ignore[arg-type]
         segments=tuple(DynoSegment(throttle=0.0, duration=n * dt) for n in log.runs),

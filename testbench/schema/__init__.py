@@ -17,6 +17,7 @@ method of this campaign) stays with the reader.
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import math
 import types
@@ -24,10 +25,20 @@ import typing
 from collections.abc import Iterable, Sequence
 from typing import Annotated, Any, TypeVar
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, create_model
 from pydantic.fields import FieldInfo
 
-__all__ = ["Table", "check", "choice", "close_matches", "did_you_mean", "entries", "quantity", "table_of"]
+__all__ = [
+    "Table",
+    "check",
+    "choice",
+    "dataclass_table",
+    "close_matches",
+    "did_you_mean",
+    "entries",
+    "quantity",
+    "table_of",
+]
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -105,6 +116,7 @@ def check(
     problems: list[str],
     root: str = "",
     tables: bool = True,
+    hint: str = "",
 ) -> M | None:
     """``data`` validated as ``model``; every problem is appended to ``problems`` (None then).
 
@@ -119,16 +131,24 @@ def check(
         The name of ``data`` in its file (``"criteria"`` for ``[[criteria]]``; ``""``: the file).
     tables : bool
         Write the keys that lead to a table as ``[a.b]`` (a campaign file) rather than ``a.b``.
+    hint : str
+        Added to the message of an unknown key (why it has no place here).
     """
     try:
         return model.model_validate(data)
     except ValidationError as exc:
-        problems.extend(messages(exc, model, data, where, root, tables))
+        problems.extend(messages(exc, model, data, where, root, tables, hint))
         return None
 
 
 def messages(
-    exc: ValidationError, model: type[BaseModel], data: Any, where: str, root: str = "", tables: bool = True
+    exc: ValidationError,
+    model: type[BaseModel],
+    data: Any,
+    where: str,
+    root: str = "",
+    tables: bool = True,
+    hint: str = "",
 ) -> list[str]:
     """One line per error of ``exc`` (see :func:`check`)."""
     out = []
@@ -138,19 +158,26 @@ def messages(
         if kind in ("extra_forbidden", "missing"):
             parent, key = loc[:-1], str(loc[-1])
             if kind == "extra_forbidden":
-                text = _unknown(model, parent, key, root, tables)
+                text = _unknown(model, parent, key, root, tables) + hint
             else:
                 text = _missing(model, parent, key)
-            out.append((f"{where} " + _path(root, parent, data, tables, whole=True)).rstrip() + f": {text}")
+            out.append(_join(where, _path(root, parent, data, tables, whole=True)) + f": {text}")
             continue
         whole = kind in ("model_type", "dict_type", "model_attributes_type")  # the key names a table
         path = _path(root, loc, data, tables, whole=whole)
-        out.append((f"{where} " + path).rstrip() + f": {_text(err, _field(model, loc))}")
+        out.append(_join(where, path) + f": {_text(err, _field(model, loc))}")
     return out
+
+
+def _join(where: str, path: str) -> str:
+    return " ".join(p for p in (where, path) if p)
 
 
 def _path(root: str, loc: tuple[Any, ...], data: Any, tables: bool, whole: bool = False) -> str:
     """``[a.b].c`` (``whole``: ``[a.b.c]``, the table itself) or, inside an array, ``a[0].b``."""
+    if tables and not root and len(loc) >= 2 and isinstance(loc[0], str) and isinstance(loc[1], int):
+        head = f"[[{loc[0]}]] #{loc[1] + 1}"  # an array of tables, numbered from 1 as in the file
+        return head + "".join(f".{k}" if not isinstance(k, int) else f"[{k}]" for k in loc[2:])
     parts: list[str] = [root] if root else []
     n_table = len(parts)
     value = data
@@ -276,6 +303,8 @@ def _text(err: Any, field: FieldInfo | None) -> str:
         return "must be a table" + (f" {field.description}" if help_ else "") + got
     if kind in _TYPES:
         return f"expected {_TYPES[kind]}{got}{help_}"
+    if kind == "string_too_short":
+        return f"expected a non-empty string{got}{help_}"
     if kind == "finite_number":
         return f"expected a finite number{_range(field)}{got}{help_}"
     if kind in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
@@ -338,6 +367,24 @@ def _whole(x: float) -> bool:
 
 def _is_int(field: FieldInfo) -> bool:
     return any(a is int for a in _models_in(field.annotation))
+
+
+def dataclass_table(cls: type, **types: Any) -> type[Table]:
+    """The :class:`Table` of a dataclass's init fields (one definition: the dataclass's): each
+    key optional but for the fields without a default, of the field's type (a tuple is a TOML
+    array: ``list[float]``; ``types`` overrides a field's). Build the object from
+    ``table.model_dump(exclude_unset=True)``, so that the dataclass's defaults and checks apply."""
+    hints = typing.get_type_hints(cls)
+    fields: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        if not f.init or f.name.startswith("_"):
+            continue
+        typ = types.get(f.name, hints[f.name])
+        if typing.get_origin(typ) is tuple:
+            typ = list[typing.get_args(typ)[0]]
+        required = f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+        fields[f.name] = (typ, ...) if required else (typ | None, None)
+    return create_model(f"{cls.__name__}Table", __base__=Table, __doc__=f"The table of {cls.__name__}.", **fields)
 
 
 def table_of(model: type[M], data: Any, where: str, problems: list[str], **kw: Any) -> M:

@@ -27,6 +27,9 @@ import math
 from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
+
+from ..schema import check, dataclass_table
 
 __all__ = [
     "SensorError",
@@ -34,6 +37,7 @@ __all__ = [
     "GearPulseSpeedSensor",
     "SensorSpec",
     "SensorSet",
+    "SENSOR_TABLE",
     "quantisation_rms",
 ]
 
@@ -235,22 +239,20 @@ class SensorSpec:
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, object], where: str = "[sensors]") -> SensorSpec:
-        """Build from a TOML table; an unknown key is an error listing the valid keys."""
-        valid = set(cls.__dataclass_fields__)
-        unknown = sorted(set(data) - valid)
-        if unknown:
-            raise SensorError(f"{where}: unknown key(s) {unknown}; valid keys: {sorted(valid)}")
-        kwargs = {}
-        for key, value in data.items():
-            typ = type(cls.__dataclass_fields__[key].default)
-            # a TOML value of the key's own type; an int for a float key; nothing converted
-            # with loss (96.5 teeth) or from another kind (a string, a boolean)
-            ok = isinstance(value, typ) or (typ is float and isinstance(value, int))
-            if isinstance(value, bool) or not ok:
-                raise SensorError(f"{where}: key {key!r} expects {typ.__name__}, got {value!r}")
-            kwargs[key] = typ(value)
-        spec = cls(**kwargs)
-        spec.build(1e-3, ["FL"])  # validate every parameter now, at the boundary
+        """Build from a TOML table (:data:`SENSOR_TABLE`: no unknown key, nothing converted with
+        loss or from another kind); every problem is in the :class:`SensorError`."""
+        problems: list[str] = []
+        table = check(SENSOR_TABLE, dict(data), "", problems, root=where, tables=False)
+        if table is None:
+            raise SensorError("; ".join(problems))
+        return cls.from_table(table)
+
+    @classmethod
+    def from_table(cls, table: Any) -> SensorSpec:
+        """Build from a checked :data:`SENSOR_TABLE`; every parameter is validated now, at the
+        boundary (:class:`SensorError`)."""
+        spec = cls(**table.model_dump(exclude_unset=True))
+        spec.build(1e-3, ["FL"])
         return spec
 
     def build(self, dt: float, wheels: list[str]) -> SensorSet:
@@ -271,6 +273,10 @@ class SensorSpec:
                 for w in wheels
             },
         )
+
+
+#: the ``[sensors]`` table: the keys and types of :class:`SensorSpec`
+SENSOR_TABLE = dataclass_table(SensorSpec)
 
 
 @dataclass
