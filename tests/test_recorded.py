@@ -314,7 +314,11 @@ def test_a_missing_file_or_unknown_format_is_named(tmp_path, good):
     [
         ('U_FX = "U_FL"\n', "[recorded.channels].U_FX: unknown testbench signal; did you mean"),
         ('U_FL = "U_FL"\nw_FL = "w_FL"\n', "wheel FL needs U_FL, i_FL and w_FL; missing ['i_FL']"),
-        ('U_FL = { chan = "U_FL" }\n', "expected a channel name or"),
+        (
+            'U_FL = { chan = "U_FL" }\n',
+            "[recorded.channels.U_FL]: unknown key 'chan'; valid keys: ['channel', 'scale', 'unit']",
+        ),
+        ("U_FL = 3\n", "[recorded.channels].U_FL: expected a channel name or"),
     ],
 )
 def test_the_channel_table_is_checked(tmp_path, good, channels, words):

@@ -40,15 +40,15 @@ from __future__ import annotations
 
 import difflib
 import functools
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal
 
 import numpy as np
+from pydantic import AfterValidator, BeforeValidator, Field
 
-from ..schema import check
+from ..schema import Table, check
 from ..signals import WHEELS
 
 __all__ = ["JITTER", "SIGNAL_UNITS", "FORMATS", "LogError", "RecordedLog", "read_log", "parse_recorded"]
@@ -77,8 +77,6 @@ _UNIT_ALIASES = {
     "rad": {"rad", "radian", "radians"},
     "Ohm": {"ohm", "ohms", "\u03c9", "\u2126"},
 }
-_RECORDED_KEYS = ("file", "time", "channels", "role")
-_CHANNEL_KEYS = ("channel", "scale", "unit")
 
 
 class LogError(ValueError):
@@ -265,49 +263,52 @@ def _read_mdf(path: Path, names: list[str]) -> tuple[dict[str, np.ndarray], dict
 
 
 # ------------------------------------------------------------------------------ checking
-def _channels(table: Any, where: str, problems: list[str]) -> list[Channel]:
-    if not isinstance(table, dict) or not table:
-        problems.append(
-            f"{where} [recorded.channels]: expected a table of testbench signal = channel "
-            '(U_FL = "...", i_FL = ..., w_FL = ...)'
+def _signal(sig: str) -> str:
+    if sig not in SIGNAL_UNITS:
+        close = difflib.get_close_matches(sig, list(SIGNAL_UNITS), n=3)
+        raise ValueError(
+            "unknown testbench signal"
+            + (f"; did you mean {close}?" if close else "")
+            + "; valid: U_<w>, i_<w>, w_<w>, fx_ref_<w>, R_<w> (w in FL, FR, RL, RR), "
+            + ", ".join(VEHICLE_SIGNALS)
+            + ", "
+            + RUN_SIGNAL
         )
-        return []
-    out = []
-    for sig, spec in table.items():
-        kw = f"{where} [recorded.channels].{sig}"
-        if sig not in SIGNAL_UNITS:
-            close = difflib.get_close_matches(sig, list(SIGNAL_UNITS), n=3)
-            problems.append(
-                f"{kw}: unknown testbench signal"
-                + (f"; did you mean {close}?" if close else "")
-                + "; valid: U_<w>, i_<w>, w_<w>, fx_ref_<w>, R_<w> (w in FL, FR, RL, "
-                + "RR), "
-                + ", ".join(VEHICLE_SIGNALS)
-                + ", "
-                + RUN_SIGNAL
-            )
-            continue
-        if isinstance(spec, str):
-            out.append(Channel(sig, spec))
-            continue
-        if not isinstance(spec, dict) or not isinstance(spec.get("channel"), str):
-            problems.append(
-                f'{kw}: expected a channel name or {{ channel = "...", scale = ..., unit = "..." }}, got {spec!r}'
-            )
-            continue
-        unknown = sorted(set(spec) - set(_CHANNEL_KEYS))
-        if unknown:
-            problems.append(f"{kw}: unknown key(s) {unknown}; valid keys: {list(_CHANNEL_KEYS)}")
-        scale = spec.get("scale", 1.0)
-        if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not math.isfinite(scale) or scale == 0:
-            problems.append(f"{kw}.scale: expected a finite non-zero number, got {scale!r}")
-            scale = 1.0
-        unit = spec.get("unit")
-        if unit is not None and not isinstance(unit, str):
-            problems.append(f"{kw}.unit: expected the unit the file gives the channel, got {unit!r}")
-            unit = None
-        out.append(Channel(sig, spec["channel"], float(scale), unit))
-    return out
+    return sig
+
+
+def _channel(spec: Any) -> Any:
+    """``signal = "channel"`` is ``{ channel = "channel" }``."""
+    if isinstance(spec, str):
+        return {"channel": spec}
+    if not isinstance(spec, dict):
+        raise ValueError(f'expected a channel name or {{ channel = "...", scale = ..., unit = "..." }}, got {spec!r}')
+    return spec
+
+
+def _nonzero(scale: float) -> float:
+    if scale == 0:
+        raise ValueError("expected a finite non-zero number, got 0")
+    return scale
+
+
+class _ChannelTable(Table):
+    """One testbench signal's channel in the log: ``signal = scale * channel``."""
+
+    channel: str = Field(..., description="the channel's name in the log")
+    scale: Annotated[float, AfterValidator(_nonzero)] = 1.0
+    unit: str | None = Field(None, description="the unit the file gives the channel")
+
+
+class _RecordedTable(Table):
+    """``[recorded]`` of a recorded scenario."""
+
+    file: str = Field(..., description="the log file, relative to the scenario file")
+    time: str = Field(..., description="the time channel")
+    channels: dict[Annotated[str, AfterValidator(_signal)], Annotated[_ChannelTable, BeforeValidator(_channel)]] = (
+        Field(..., min_length=1, description='of testbench signal = channel (U_FL = "...", i_FL = ..., w_FL = ...)')
+    )
+    role: Literal[ROLES] = "validation"  # type: ignore[valid-type]
 
 
 def _wheels(channels: list[Channel], where: str, problems: list[str]) -> tuple[tuple[str, ...], tuple[str, ...]]:
@@ -409,18 +410,15 @@ def check_log(
     if not isinstance(table, dict):
         problems.append(f"{where}: a recorded scenario needs a [recorded] table (file, time, channels)")
         return None, dt or 0.0
-    unknown = sorted(set(table) - set(_RECORDED_KEYS))
-    if unknown:
-        problems.append(f"{where} [recorded]: unknown key(s) {unknown}; valid keys: {list(_RECORDED_KEYS)}")
-    for key in ("file", "time"):
-        if not isinstance(table.get(key), str):
-            problems.append(f"{where} [recorded].{key}: expected a string, got {table.get(key)!r}")
-    channels = _channels(table.get("channels"), where, problems)
+    rec = check(_RecordedTable, table, where, problems, root="recorded")
+    if rec is None:
+        return None, dt or 0.0
+    channels = [Channel(sig, c.channel, c.scale, c.unit) for sig, c in rec.channels.items()]
     wheels, scored = _wheels(channels, where, problems)
     if problems:
         return None, dt or 0.0
-    path = (base / table["file"]).resolve()
-    time = table["time"]
+    path = (base / rec.file).resolve()
+    time = rec.time
     try:
         raw, units = read_log(path, [time] + [c.channel for c in channels])
         t = raw[time]
@@ -450,10 +448,7 @@ def check_log(
         index = raw[run.channel][::step][:samples]
         starts = np.flatnonzero(np.r_[True, index[1:] != index[:-1]])
         runs = tuple(int(n) for n in np.diff(np.r_[starts, samples]))
-    role = table.get("role", "validation")
-    if role not in ROLES:
-        problems.append(f"{where} [recorded].role: expected one of {list(ROLES)}, got {role!r}")
-        role = "validation"
+    role = rec.role
     st = path.stat()
     log = RecordedLog(
         str(path),
