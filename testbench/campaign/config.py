@@ -311,9 +311,10 @@ def _check_optional(optional: list[str], methods: list[str], estimator_fmus: dic
 
 def _read_scenarios(
     camp: CampaignTable, quick: bool, rd: _Reader
-) -> tuple[list[Path], Scenario | None, list[Scenario]]:
-    """``[campaign]`` ``scenario_dirs``, ``identification`` and ``manoeuvres`` -> (folders,
-    identification scenario, validation scenarios), each the ``--quick`` version if asked."""
+) -> tuple[list[Path], Scenario | None, list[Scenario], list[Scenario]]:
+    """``[campaign]`` ``scenario_dirs``, ``identification``, ``manoeuvres`` and ``tracking`` ->
+    (folders, identification, validation and tracking scenarios), each the ``--quick`` version
+    if asked."""
     where = rd.where
     dirs = []
     for d in camp.scenario_dirs:
@@ -326,63 +327,37 @@ def _read_scenarios(
     except ScenarioError as exc:
         raise ConfigError(f"{where} [campaign].scenario_dirs: {exc}") from None
 
-    def scen(name: str, key: str) -> Scenario | None:
-        if name not in known:
-            rd.add(
-                f"{where} [campaign].{key}: unknown scenario {name!r}; valid scenarios: {sorted(known)}"
-                + did_you_mean(name, known)
-            )
-            return None
-        try:
-            s = load_scenario(name, dirs)
-        except ScenarioError as exc:
-            rd.add(str(exc))
-            return None
-        return s.quick_version() if quick else s
+    def listed(key: str, names: list[str], kind: str = "", why: str = "") -> list[Scenario]:
+        out = []
+        for name in names:
+            if name not in known:
+                valid = sorted(known)
+                close = did_you_mean(name, valid)
+                rd.add(f"{where} [campaign].{key}: unknown scenario {name!r}; valid scenarios: {valid}{close}")
+                continue
+            try:
+                s = load_scenario(name, dirs)
+            except ScenarioError as exc:
+                rd.add(str(exc))
+                continue
+            if kind and s.kind != kind:
+                rd.add(f"{where} [campaign].{key}: {name!r} is an {s.kind} scenario; {why}")
+                continue
+            out.append(s.quick_version() if quick else s)
+        if len({s.name for s in out}) != len(out):
+            rd.add(f"{where} [campaign].{key}: a scenario is listed twice")
+        return out
 
-    ident = scen(camp.identification, "identification")
+    ident = next(iter(listed("identification", [camp.identification])), None)
     if ident is not None and (ident.kind != "identification" or ident.plant != "ChassisDynamometer"):
         rd.add(
             f"{where} [campaign].identification: scenario {ident.name!r} must be an identification "
             f"run on the ChassisDynamometer (kind={ident.kind!r}, plant={ident.plant!r})"
         )
-    mans = []
-    for name in camp.manoeuvres:
-        s = scen(name, "manoeuvres")
-        if s is not None:
-            if s.kind != "validation":
-                rd.add(
-                    f"{where} [campaign].manoeuvres: {name!r} is an {s.kind} scenario; manoeuvres "
-                    "must be validation scenarios (no estimator sees Fx on them)"
-                )
-            mans.append(s)
-    if len({s.name for s in mans}) != len(mans):
-        rd.add(f"{where} [campaign].manoeuvres: a scenario is listed twice")
-    return dirs, ident, mans
-
-
-def _read_tracking(names: list[str], dirs: list[Path], quick: bool, rd: _Reader) -> list[Scenario]:
-    """``[campaign] tracking``: tracking scenarios (kind ``"tracking"``), each the ``--quick``
-    version if asked."""
-    where = f"{rd.where} [campaign].tracking"
-    known = available_scenarios(dirs)
-    out = []
-    for name in names:
-        if name not in known:
-            rd.add(f"{where}: unknown scenario {name!r}; valid scenarios: {sorted(known)}{did_you_mean(name, known)}")
-            continue
-        try:
-            s = load_scenario(name, dirs)
-        except ScenarioError as exc:
-            rd.add(str(exc))
-            continue
-        if s.kind != "tracking":
-            rd.add(f'{where}: {name!r} is an {s.kind} scenario; expected a tracking scenario (kind = "tracking")')
-            continue
-        out.append(s.quick_version() if quick else s)
-    if len({s.name for s in out}) != len(out):
-        rd.add(f"{where}: a scenario is listed twice")
-    return out
+    why = "manoeuvres must be validation scenarios (no estimator sees Fx on them)"
+    mans = listed("manoeuvres", camp.manoeuvres, "validation", why)
+    tracking = listed("tracking", camp.tracking, "tracking", 'expected a tracking scenario (kind = "tracking")')
+    return dirs, ident, mans, tracking
 
 
 def _read_disturbance(dist: DisturbanceTable, case_names: list[str], rd: _Reader) -> list[DisturbanceCase]:
@@ -494,8 +469,7 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
     repeats = camp.repeats
     if quick and tables.quick.repeats is not None:
         repeats = min(repeats, tables.quick.repeats)
-    dirs, ident, mans = _read_scenarios(camp, quick, rd)
-    tracking = _read_tracking(camp.tracking, dirs, quick, rd)
+    dirs, ident, mans, tracking = _read_scenarios(camp, quick, rd)
     cases = _read_disturbance(tables.disturbance, camp.cases, rd)
     tuning = tables.tuning
     spaces = _read_tuning(tuning, rd)
