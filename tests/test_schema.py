@@ -81,3 +81,45 @@ def test_an_array_of_tables_is_named_by_index_without_brackets():
 def test_close_matches_ignore_case_and_give_nothing_for_a_stranger():
     assert close_matches("Seeds", ["seed", "solver", "budget"]) == ["seed"]
     assert close_matches("zzz", ["seed", "solver"]) == []
+
+
+def test_a_dataclass_table_takes_the_fields_and_leaves_the_defaults_to_the_dataclass():
+    import dataclasses
+
+    from testbench.schema import dataclass_table
+
+    @dataclasses.dataclass(frozen=True)
+    class Spec:
+        teeth: int
+        gain: float = 2.0
+        split: tuple[float, float] = (0.5, 0.5)
+
+    table = dataclass_table(Spec)
+    problems: list[str] = []
+    got = check(table, {"teeth": 3, "split": [0.25, 0.75]}, "s.toml", problems, root="spec")
+    assert problems == [] and got is not None
+    assert Spec(**got.model_dump(exclude_unset=True)) == Spec(teeth=3, split=[0.25, 0.75])
+    check(table, {"gain": "high", "tooth": 3}, "s.toml", problems, root="spec", hint=" (no such key here)")
+    assert sorted(problems) == sorted(
+        [
+            "s.toml [spec]: missing required key 'teeth'",
+            "s.toml [spec]: unknown key 'tooth'; valid keys: ['gain', 'split', 'teeth'] (did you mean 'teeth'?)"
+            " (no such key here)",
+            "s.toml [spec].gain: expected float, got 'high'",
+        ]
+    )
+
+
+def test_an_array_of_tables_of_a_file_is_numbered_from_one():
+    class _Run(Table):
+        duration: float = quantity(..., unit="s", gt=0)
+
+    class _Runs(Table):
+        segments: list[_Run] = []
+
+    problems: list[str] = []
+    check(_Runs, {"segments": [{"duration": 1.0}, {"duration": -1.0}, 3]}, "d.toml", problems)
+    assert problems == [
+        "d.toml [[segments]] #2.duration: expected a number > 0 s, got -1.0",
+        "d.toml [[segments]] #3: must be a table, got 3",
+    ]
