@@ -37,7 +37,6 @@ __all__ = [
     "did_you_mean",
     "entries",
     "quantity",
-    "table_of",
 ]
 
 M = TypeVar("M", bound=BaseModel)
@@ -385,10 +384,3 @@ def dataclass_table(cls: type, **types: Any) -> type[Table]:
         required = f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
         fields[f.name] = (typ, ...) if required else (typ | None, None)
     return create_model(f"{cls.__name__}Table", __base__=Table, __doc__=f"The table of {cls.__name__}.", **fields)
-
-
-def table_of(model: type[M], data: Any, where: str, problems: list[str], **kw: Any) -> M:
-    """:func:`check`, with the model's defaults where the table is wrong (the reader goes on and
-    reports the other tables' problems too)."""
-    got = check(model, data if data is not None else {}, where, problems, **kw)
-    return got if got is not None else model.model_construct()
