@@ -142,18 +142,18 @@ def tiny(tmp_path_factory) -> Path:
 def test_report_into_a_directory_it_cannot_write(tiny, tmp_path, monkeypatch, capsys):
     """A read-only run directory (was: internal error, PermissionError); simulated, since the
     tests may run as root, whom file modes do not stop."""
-    from testbench import atomicfile, rundir
+    from testbench.rundir import atomic
 
     run = tmp_path / tiny.name
     shutil.copytree(tiny, run)
-    real = atomicfile.temporary_beside
+    real = atomic.temporary_beside
 
     def refuse(path):
         if Path(path).parent == run:
             raise PermissionError(errno.EACCES, "Permission denied", str(path.parent))
         return real(path)
 
-    monkeypatch.setattr(rundir, "temporary_beside", refuse)
+    monkeypatch.setattr(atomic, "temporary_beside", refuse)
     assert cli.main(["report", str(run)]) == 2
     line = _one_line(capsys.readouterr().err)
     assert line == f"fxbench report: error: cannot write {run / 'statistics.csv'}: Permission denied"

@@ -21,7 +21,7 @@ from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
 
-from ..atomicfile import temporary_beside
+from ..rundir.atomic import temporary_beside
 from .errors import BackendUnavailableError, CompileError
 
 __all__ = [
