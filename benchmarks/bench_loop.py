@@ -51,7 +51,7 @@ def bench_cells(duration: float) -> None:
     )
     t_sim = time.perf_counter() - t0
     t0 = time.perf_counter()
-    _, fits, _, failed = tune_and_fit(
+    tuned = tune_and_fit(
         traces,
         cfg.methods,
         {m: cfg.tuning_spec(m) for m in cfg.methods},
@@ -62,6 +62,7 @@ def bench_cells(duration: float) -> None:
         seed=cell_seed(cfg.seed, ident.seed),
     )
     t_tune = time.perf_counter() - t0
+    fits, failed = tuned.fits, tuned.failed
     print(
         f"identification cell {cell_id_of(ident.name, 'clean')}: {ident.duration:.1f} s simulated "
         f"in {t_sim:.2f} s; tuning ({cfg.tuning_budget} points x {len(cfg.methods)} methods) "

@@ -135,7 +135,7 @@ def test_the_record_holds_what_every_validation_cell_started_from(est_run):
     for cell in ("est_dyno__clean__nominal", "est_turn__noise__deviated"):
         rec = json.loads((est_run.run_dir / "cells" / cell / "estimators.json").read_text())
         wheels = ["FL"] if cell.startswith("est_dyno") else list(WHEELS)
-        assert rec["format"] == 1 and rec["Ts"] == 1e-3
+        assert rec["format_version"] == 1 and rec["Ts"] == 1e-3
         assert sorted(rec["methods"]) == sorted(FIXED + ONLINE)
         for m in FIXED:
             assert list(rec["methods"][m]) == wheels

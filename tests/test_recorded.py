@@ -420,7 +420,7 @@ def test_a_log_of_several_runs_replays_run_by_run(dyno_sim, tmp_path):
 
 
 def test_a_dynamometer_log_serves_as_the_identification_run(dyno_sim, tmp_path):
-    import json
+    from testbench.rundir import read_tuning
 
     traces = pd.read_parquet(dyno_sim / "cells" / "rc_ident__clean" / "traces.parquet")
     frame, units = _dyno_log(traces, "fx_meas_FL")  # the force the identifiers were given
@@ -439,9 +439,9 @@ def test_a_dynamometer_log_serves_as_the_identification_run(dyno_sim, tmp_path):
     assert "eig_err" in set(got.index.get_level_values("metric"))
     assert float(((got - want).abs() / want.abs()).max()) <= 1e-9
     for case in ("clean", "noise", "interference"):
-        a = json.loads((dyno_sim / "cells" / f"rc_ident__{case}" / "tuning.json").read_text())
-        b = json.loads((replayed / "cells" / f"rc_ident__{case}" / "tuning.json").read_text())
-        assert {m: t["scores"] for m, t in a.items()} == {m: t["scores"] for m, t in b.items()}
+        a = read_tuning(dyno_sim, f"rc_ident__{case}").methods
+        b = read_tuning(replayed, f"rc_ident__{case}").methods
+        assert a and {m: t.scores for m, t in a.items()} == {m: t.scores for m, t in b.items()}
 
 
 @pytest.mark.parametrize(

@@ -24,7 +24,16 @@ from estimators.edwm import EDWMParams
 from ..estimator_fmu.external import run_estimator_fmus
 from ..estimator_fmu.record import entry_of as estimator_entry
 from ..estimator_fmu.record import record_of as estimator_record
-from ..rundir import CELL_METRICS_FILE, ESTIMATORS_FILE, TRACES_FILE, estimate_columns, json_bytes, parquet_bytes
+from ..rundir import (
+    CELL_METRICS_FILE,
+    ESTIMATORS_FILE,
+    TRACES_FILE,
+    TUNING_FILE,
+    estimate_columns,
+    json_bytes,
+    parquet_bytes,
+)
+from ..rundir.records import CellStatus, EstimatorsRecord, MethodTuning, TuningRecord
 from ..scenarios import Scenario
 from ..sim.disturbances import DisturbanceCase
 from ..sim.loop import CellError, simulate
@@ -186,11 +195,11 @@ class CellOutcome:
         ``tuning.json``, ``estimators.json`` as the cell has them.
     tracks : pandas.DataFrame or None
         Eigenvalue tracks (identification cells).
-    tuning : dict or None
+    tuning : dict method -> MethodTuning, or None
         Tuning record (identification cells).
     ident_spec : dict or None
         Identification cells: the ``ident_spec`` of the validation cells of the same case.
-    estimators : dict or None
+    estimators : EstimatorsRecord or None
         Validation cells: what each method's estimators started from, per wheel
         (``estimators.json``, :mod:`testbench.estimator_fmu.record`).
     info : dict
@@ -214,29 +223,30 @@ class CellOutcome:
     wall_time_s: float
     traces: pd.DataFrame | None = None
     tracks: pd.DataFrame | None = None
-    tuning: dict[str, Any] | None = None
+    tuning: dict[str, MethodTuning] | None = None
     ident_spec: dict[str, Any] | None = None
-    estimators: dict[str, Any] | None = None
+    estimators: EstimatorsRecord | None = None
     info: dict[str, Any] = field(default_factory=dict)
     variant: str = "nominal"
     repeat: int = 0
     metrics: pd.DataFrame | None = None
     files: dict[str, bytes] = field(default_factory=dict)
 
-    def status(self) -> dict[str, Any]:
-        """The ``status.json`` record."""
-        return {
-            "cell_id": self.cell_id,
-            "manoeuvre": self.manoeuvre,
-            "case": self.case,
-            "variant": self.variant,
-            "repeat": self.repeat,
-            "kind": self.kind,
-            "state": self.state,
-            "error": self.error,
-            "wall_time_s": self.wall_time_s,
+    def status(self) -> CellStatus:
+        """The ``status.json`` record (``info`` holds its further fields: a key the record does
+        not declare is a TypeError here, at the writer)."""
+        return CellStatus(
+            cell_id=self.cell_id,
+            manoeuvre=self.manoeuvre,
+            case=self.case,
+            variant=self.variant,
+            repeat=self.repeat,
+            kind=self.kind,
+            state=self.state,
+            error=self.error,
+            wall_time_s=self.wall_time_s,
             **self.info,
-        }
+        )
 
 
 class _Progress:
@@ -368,7 +378,7 @@ def _identification(task: CellTask, progress: _Progress) -> CellOutcome:
     else:
         traces = simulate(task.scenario, task.case, task.seed, _plant_factory(task), None, (), progress)
     with plugin_context(task.plugins, training_data(traces)):
-        tuning, fits, heldout, failed = tune_and_fit(
+        tuned = tune_and_fit(
             traces,
             task.methods,
             task.spaces,
@@ -379,13 +389,14 @@ def _identification(task: CellTask, progress: _Progress) -> CellOutcome:
             budget=task.tuning_budget,
             seed=task.seed,
         )
+    tuning, fits, heldout, failed = tuned.tuning, tuned.fits, tuned.heldout, tuned.failed
     held = traces["segment"].to_numpy() == traces["segment"].max()
     for m in task.methods:
         col = np.full(len(traces), np.nan)
         if m in heldout:
             col[held] = heldout[m]
         traces[f"fx_{m}_FL"] = col
-    chosen_ident = {m: split_hyper(m, tuning[m]["chosen"])[0] for m in fits}
+    chosen_ident = {m: split_hyper(m, tuning[m].chosen)[0] for m in fits}
     track_errors: dict[str, str] = {}
     with plugin_context(task.plugins, training_data(traces)):
         tracks = eigen_tracks(
@@ -402,10 +413,7 @@ def _identification(task: CellTask, progress: _Progress) -> CellOutcome:
         )
     tracks.insert(1, "variant", task.variant)
     tracks.insert(2, "repeat", task.repeat)
-    summary = {
-        m: {"chosen": t["chosen"], "score": None if t["chosen_index"] is None else t["scores"][t["chosen_index"]]}
-        for m, t in tuning.items()
-    }
+    summary = {m: {"chosen": t.chosen, "score": t.chosen_score} for m, t in tuning.items()}
     out = _outcome(
         task,
         "done",
@@ -473,13 +481,18 @@ def training_data(traces: pd.DataFrame) -> dict[str, np.ndarray]:
 
 
 def ident_spec_of(
-    traces: pd.DataFrame, tuning: Mapping[str, Any], failed: Mapping[str, str], fits: Mapping[str, Any] | None = None
+    traces: pd.DataFrame,
+    tuning: Mapping[str, MethodTuning | Mapping[str, Any]],
+    failed: Mapping[str, str],
+    fits: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The ``ident_spec`` of an identification cell: its training runs and chosen points, and
-    the winning identifications of ``fits`` (:func:`tune_and_fit`) when given."""
+    the winning identifications of ``fits`` (:func:`tune_and_fit`) when given. ``tuning``: per
+    method its record, or the record's JSON object (as ``tuning.json`` holds it)."""
+    tuning = {m: MethodTuning.from_json(t, f"tuning record of {m}") for m, t in tuning.items()}
     spec = {
         "data": training_data(traces),
-        "chosen": {m: t["chosen"] for m, t in tuning.items() if t["chosen"] is not None},
+        "chosen": {m: t.chosen for m, t in tuning.items() if t.chosen is not None},
         "errors": {m: f"tuning failed: {e}" for m, e in failed.items()},
     }
     if fits is not None:
@@ -604,9 +617,9 @@ def encode_files(out: CellOutcome, keep_traces: bool = True, precision: str = "f
     if out.tracks is not None:
         out.files["eigenvalues.parquet"] = parquet_bytes(out.tracks, float_dictionary=False)
     if out.tuning is not None:
-        out.files["tuning.json"], out.tuning = json_bytes(out.tuning), None
+        out.files[TUNING_FILE], out.tuning = json_bytes(TuningRecord(out.tuning).to_json()), None
     if out.estimators is not None:
-        out.files[ESTIMATORS_FILE], out.estimators = json_bytes(out.estimators), None
+        out.files[ESTIMATORS_FILE], out.estimators = json_bytes(out.estimators.to_json()), None
 
 
 def execute_cell(task: CellTask) -> CellOutcome:

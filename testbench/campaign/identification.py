@@ -45,12 +45,13 @@ from estimators.noise import residual_noise_std
 from estimators.pipeline import IDENTIFIED_METHODS
 from estimators.quality import identification_quality
 
+from ..rundir.records import MethodTuning
 from ..sim.loop import CellError
 from .methods import build_estimator, fit_identification, split_hyper
 from .search_space import check_space, hyperparameters, is_identifier_knob, space_record
 from .tuner import tune, tuner_seed
 
-__all__ = ["measured_data", "tune_and_fit", "tuning_record", "eigen_tracks"]
+__all__ = ["measured_data", "tune_and_fit", "TuneResult", "tuning_record", "eigen_tracks"]
 
 
 def measured_data(traces: pd.DataFrame, mask: np.ndarray | None = None) -> dict[str, np.ndarray]:
@@ -95,7 +96,7 @@ def tune_and_fit(
     truth_params: EDWMParams | None = None,
     budget: int = 1,
     seed: int = 0,
-) -> tuple[dict[str, Any], dict[str, Any], dict[str, np.ndarray], dict[str, str]]:
+) -> TuneResult:
     """Steps 2 and 3 of the module docstring.
 
     ``spaces``: per method ``{"space": {knob: {"low", "high", "scale", "integer"}}, "fixed":
@@ -109,7 +110,9 @@ def tune_and_fit(
 
     Returns
     -------
-    tuning : dict
+    TuneResult
+        With these attributes:
+    tuning : dict method -> testbench.rundir.MethodTuning
         Per method, the tuning record: ``space`` (the ranges searched and why they end there),
         ``fixed``, ``budget``, ``seed``, ``evaluations``, ``trials`` (every point tried: its
         knob values, score, stage and error), ``points`` and ``scores`` (the hyperparameter
@@ -177,7 +180,20 @@ def tune_and_fit(
         heldout[m] = best["fx"]
     if len(failed) == len(methods):
         raise CellError("tuning failed for every method: " + "; ".join(f"{m}: {e}" for m, e in failed.items()))
-    return tuning, fits, heldout, failed
+    records = {m: MethodTuning.from_json(r, f"tuning record of {m}") for m, r in tuning.items()}
+    return TuneResult(records, fits, heldout, failed)
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    """What :func:`tune_and_fit` returns: per method its tuning record (``tuning.json``), the
+    winning fit for the validation cells, the chosen point's Fx estimate on the held-out run [N],
+    and the methods of which every trial failed (-> why)."""
+
+    tuning: dict[str, MethodTuning]
+    fits: dict[str, Any]
+    heldout: dict[str, np.ndarray]
+    failed: dict[str, str]
 
 
 @dataclass(frozen=True)

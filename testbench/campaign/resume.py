@@ -22,13 +22,19 @@ from pathlib import Path
 
 from ..rundir import (
     CELL_METRICS_FILE,
+    STATUS_FILE,
     TRACES_FILE,
+    TUNING_FILE,
+    CellStatus,
+    RecordVersionError,
     RunDirError,
+    TuningRecord,
     cell_dir,
     config_as_run,
     file_hash,
-    read_json,
+    read_metadata,
     read_parquet,
+    read_record,
 )
 from ..sim.loop import SignalLayout
 from ..sim.metrics import TABLE_COLUMNS
@@ -43,21 +49,24 @@ def check_same_campaign(run_dir: Path, raw: Mapping, tasks: Mapping[str, CellTas
     """Refuse (ValueError) to resume a run whose configuration was edited since it started:
     ``--resume`` completes a run as it started. Compared: the configuration the run recorded
     (except ``[[criteria]]`` and ``[campaign].compare``, which only judge it) and the cells it
-    planned (``metadata.json``); an unreadable record is not compared."""
+    planned (``metadata.json``); an unreadable record is not compared, one of another format
+    version refused (:class:`~testbench.rundir.RecordVersionError`)."""
     try:
-        meta = read_json(run_dir / "metadata.json") if (run_dir / "metadata.json").exists() else {}
+        meta = read_metadata(run_dir)
+    except RecordVersionError:
+        raise
     except RunDirError:
         return
-    if not isinstance(meta, dict):
+    if meta is None:
         return
-    recorded = meta.get("config")
+    recorded = meta.config
     if isinstance(recorded, dict) and config_as_run(recorded) != config_as_run(dict(raw)):
         raise ValueError(
             f"{run_dir / 'config.toml'} differs from the configuration the run started with "
             "(recorded in metadata.json): edited since? --resume completes a run as it started; "
             "restore config.toml, or run the edited configuration as a new run"
         )
-    planned = meta.get("cells")
+    planned = meta.cells
     if isinstance(planned, dict) and set(planned) != set(tasks):
         gone = sorted(set(planned) - set(tasks))
         new = sorted(set(tasks) - set(planned))
@@ -96,23 +105,21 @@ def _problem(d: Path, task: CellTask) -> str | None:
     """Why the finished cell in ``d`` is not intact, ``_NOT_DONE`` for a cell that did not
     finish as done (failed: run again as usual), None when it is intact."""
     try:
-        status = read_json(d / "status.json")
+        status = read_record(d / STATUS_FILE, CellStatus)
     except RunDirError as exc:
         return str(exc)
-    if not isinstance(status, dict):
-        return f"{d / 'status.json'}: expected a JSON object, got {type(status).__name__}"
-    if status.get("state") != "done":
+    if status.state != "done":
         return _NOT_DONE
-    if status.get("cell_id") != task.cell_id:
-        return f"{d / 'status.json'}: cell_id is {status.get('cell_id')!r}, not {task.cell_id!r}"
-    files = status.get("files")
+    if status.cell_id != task.cell_id:
+        return f"{d / STATUS_FILE}: cell_id is {status.cell_id!r}, not {task.cell_id!r}"
+    files = status.files
     why = _content_problem(d, task, status, files)
     if why is None and files is not None:  # a change the reading checks cannot see
         why = _hash_problem(d, files)
     return why
 
 
-def _content_problem(d: Path, task: CellTask, status: dict, files: object) -> str | None:
+def _content_problem(d: Path, task: CellTask, status: CellStatus, files: object) -> str | None:
     """Why the cell's files do not read as the end of the run uses them (None: they do)."""
     ident = task.kind == "identification"
     if isinstance(files, dict) and CELL_METRICS_FILE in files:
@@ -120,7 +127,7 @@ def _content_problem(d: Path, task: CellTask, status: dict, files: object) -> st
         if why is not None:
             return why
         if TRACES_FILE not in files:  # not kept ([campaign] traces)
-            if ident and not isinstance(status.get("training_hash"), str):
+            if ident and status.training_hash is None:
                 return f"{d / 'status.json'}: no training_hash (an identification cell without traces)"
             return _identification_problem(d, task) if ident else None
     try:
@@ -136,7 +143,7 @@ def _content_problem(d: Path, task: CellTask, status: dict, files: object) -> st
             + (f" and {len(missing) - 5} more" if len(missing) > 5 else "")
             + f" of a {task.scenario.name!r} cell"
         )
-    samples = status.get("samples", task.total_samples())
+    samples = task.total_samples() if status.samples is None else status.samples
     if len(traces) != samples:
         return f"{d / 'traces.parquet'}: {len(traces)} rows, but status.json records {samples} samples"
     try:
@@ -202,15 +209,13 @@ def _stored_metrics_problem(d: Path, task: CellTask) -> str | None:
 
 def _identification_problem(d: Path, task: CellTask) -> str | None:
     try:
-        tuning = read_json(d / "tuning.json")
+        tuning = read_record(d / TUNING_FILE, TuningRecord).methods
         tracks = read_parquet(d / "eigenvalues.parquet")
     except RunDirError as exc:
         return str(exc)
-    if not isinstance(tuning, dict):
-        return f"{d / 'tuning.json'}: expected a JSON object, got {type(tuning).__name__}"
-    missing = [m for m in task.methods if not isinstance(tuning.get(m), dict) or "chosen" not in tuning[m]]
+    missing = [m for m in task.methods if m not in tuning]
     if missing:
-        return f"{d / 'tuning.json'}: no tuning record for method(s) {missing}"
+        return f"{d / TUNING_FILE}: no tuning record for method(s) {missing}"
     try:
         metrics_of(task, None, tracks)
     except (ValueError, KeyError) as exc:

@@ -42,13 +42,19 @@ from estimators.edwm import EDWMParams
 
 from ..rundir import (
     CELL_METRICS_FILE,
+    METADATA_FILE,
+    TUNING_FILE,
     RunDirError,
+    RunMetadata,
     atomic_write_text,
     cell_dir,
     keeps_traces,
     new_run_dir,
     read_json,
+    read_metadata,
     read_parquet,
+    read_status,
+    read_tuning,
     run_dir_lock,
     write_csv,
     write_json,
@@ -289,16 +295,17 @@ def _spec_from_files(task: CellTask, run_dir: Path) -> dict[str, Any]:
             traces = replay_training(task)
         except Exception as exc:  # the plant or an FMU failed: the cell runs again, and says why
             raise CampaignError(f"cannot simulate its training data again ({type(exc).__name__}: {exc})") from exc
-        recorded = read_json(d / "status.json").get("training_hash")
+        status = read_status(run_dir, task.cell_id)
+        recorded = None if status is None else status.training_hash
         if training_hash(traces) != recorded:
             raise CampaignError(
                 "its training data simulated again differ from the ones it recorded (training_hash in status.json)"
             )
-    tuning = read_json(d / "tuning.json")
+    tuning = read_tuning(run_dir, task.cell_id).methods
     missing = [m for m in task.methods if m not in tuning]
     if missing:
-        raise CampaignError(f"{d / 'tuning.json'}: no entry for method(s) {missing}")
-    failed = {m: "every tuning point failed (see tuning.json)" for m in task.methods if tuning[m]["chosen"] is None}
+        raise CampaignError(f"{d / TUNING_FILE}: no entry for method(s) {missing}")
+    failed = {m: "every tuning point failed (see tuning.json)" for m in task.methods if tuning[m].chosen is None}
     return ident_spec_of(traces, {m: tuning[m] for m in task.methods}, failed)
 
 
@@ -333,9 +340,9 @@ def _assemble(
     states = {}
     for cid, task in tasks.items():
         d = cell_dir(run_dir, cid)
-        st = read_json(d / "status.json") if (d / "status.json").exists() else None
-        states[cid] = st["state"] if st else "missing"
-        if not st or st["state"] != "done":
+        st = read_status(run_dir, cid)
+        states[cid] = st.state if st else "missing"
+        if not st or st.state != "done":
             continue
         if cid in known:
             rows, tr = known[cid]
@@ -378,70 +385,73 @@ def _metadata(
     state: str,
     executor: str,
     jobs: int,
-) -> dict[str, Any]:
+) -> RunMetadata:
+    """The run's ``metadata.json`` record (``cells`` not filled: the caller's)."""
     hyper = {}
     for cid, task in tasks.items():
-        p = cell_dir(run_dir, cid) / "tuning.json"
+        p = cell_dir(run_dir, cid) / TUNING_FILE
         if task.kind == "identification" and p.exists():
-            tun = read_json(p)
+            tun = read_tuning(run_dir, cid).methods
             hyper[task.cell_id[len(task.scenario.name) + 2 :]] = {  # the id without its manoeuvre
                 m: {
-                    "chosen": t["chosen"],
-                    "score": None if t["chosen_index"] is None else t["scores"][t["chosen_index"]],
-                    "scores": t["scores"],
-                    "points": len(t["points"]),
-                    "quality": t.get("quality"),
-                    **tuning_record(t),
+                    "chosen": t.chosen,
+                    "score": t.chosen_score,
+                    "scores": t.scores,
+                    "points": len(t.points),
+                    "quality": None if t.quality is None else t.quality.to_json(),
+                    **tuning_record(t.to_json()),
                 }
                 for m, t in tun.items()
             }
-    meta_path = run_dir / "metadata.json"
+    meta_path = run_dir / METADATA_FILE
     previous = read_json(meta_path) if meta_path.exists() else {}
-    return {
-        "fxbench": "fxbench run",
-        "config_name": cfg.name,
-        "quick": cfg.quick,
-        "state": state,
-        "versions": _versions(),
-        "git": _git(),
-        "fmus": fmus,
-        "seeds": {"campaign": cfg.seed, **{cid: t.seed for cid, t in tasks.items()}},
-        "methods": list(cfg.all_methods),
-        "estimator_fmus": {
-            k: {"fmu": v.fmu, "fmu_sha256": hashlib.sha256(Path(v.fmu).read_bytes()).hexdigest()}
-            for k, v in cfg.estimator_fmus.items()
-        },
-        "estimators": {k: plugin_provenance(v) for k, v in cfg.plugins.items()},
-        "cases": [c.name for c in cfg.cases],
-        "variants": _variant_parameters(tasks),
-        "repeats": cfg.repeats,
-        "disturbance": {
-            "level": cfg.cases[0].level if cfg.cases else None,
-            "interference": vars(cfg.cases[0].interference) if cfg.cases else None,
-        },
-        "tuning": {
-            "procedure": TUNING_PROCEDURE,
-            "budget": cfg.tuning_budget,
-            "space": cfg.spaces,
-            "metric": cfg.tuning_metric,
-            "reference": "measured force of the held-out run",
-            "chosen": hyper,
-        },
-        "config": cfg.raw,
-        "executor": {"kind": executor, "jobs": jobs},
-        "runs": previous.get("runs", [])
-        + [
-            {
-                "start": time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(start)),
-                "end": time.strftime("%Y-%m-%dT%H:%M:%S"),
-                "wall_time_s": time.time() - start,
-                "state": state,
-            }
-        ],
-        "start_time": previous.get("start_time", time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(start))),
-        "end_time": time.strftime("%Y-%m-%dT%H:%M:%S"),
-        "wall_time_s": sum(r["wall_time_s"] for r in previous.get("runs", [])) + time.time() - start,
-    }
+    return RunMetadata(
+        **{
+            "fxbench": "fxbench run",
+            "config_name": cfg.name,
+            "quick": cfg.quick,
+            "state": state,
+            "versions": _versions(),
+            "git": _git(),
+            "fmus": fmus,
+            "seeds": {"campaign": cfg.seed, **{cid: t.seed for cid, t in tasks.items()}},
+            "methods": list(cfg.all_methods),
+            "estimator_fmus": {
+                k: {"fmu": v.fmu, "fmu_sha256": hashlib.sha256(Path(v.fmu).read_bytes()).hexdigest()}
+                for k, v in cfg.estimator_fmus.items()
+            },
+            "estimators": {k: plugin_provenance(v) for k, v in cfg.plugins.items()},
+            "cases": [c.name for c in cfg.cases],
+            "variants": _variant_parameters(tasks),
+            "repeats": cfg.repeats,
+            "disturbance": {
+                "level": cfg.cases[0].level if cfg.cases else None,
+                "interference": vars(cfg.cases[0].interference) if cfg.cases else None,
+            },
+            "tuning": {
+                "procedure": TUNING_PROCEDURE,
+                "budget": cfg.tuning_budget,
+                "space": cfg.spaces,
+                "metric": cfg.tuning_metric,
+                "reference": "measured force of the held-out run",
+                "chosen": hyper,
+            },
+            "config": cfg.raw,
+            "executor": {"kind": executor, "jobs": jobs},
+            "runs": previous.get("runs", [])
+            + [
+                {
+                    "start": time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(start)),
+                    "end": time.strftime("%Y-%m-%dT%H:%M:%S"),
+                    "wall_time_s": time.time() - start,
+                    "state": state,
+                }
+            ],
+            "start_time": previous.get("start_time", time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(start))),
+            "end_time": time.strftime("%Y-%m-%dT%H:%M:%S"),
+            "wall_time_s": sum(r["wall_time_s"] for r in previous.get("runs", [])) + time.time() - start,
+        }
+    )
 
 
 def _write_config(run_dir: Path, cfg: CampaignConfig) -> None:
@@ -582,8 +592,7 @@ def _run_cells(
         bars.close()
         states = _assemble(run_dir, cfg, tasks, sched.tables if sched else None)
         meta = _metadata(cfg, fmus, tasks, run_dir, start, "interrupted", executor.name, jobs)
-        meta["cells"] = states
-        write_json(run_dir / "metadata.json", meta)
+        write_json(run_dir / METADATA_FILE, dataclasses.replace(meta, cells=states).to_json())
         raise CampaignInterrupted(run_dir) from None
     except BaseException:
         executor.shutdown(cancel=True)
@@ -594,8 +603,7 @@ def _run_cells(
     states = _assemble(run_dir, cfg, tasks, sched.tables)
     state = "done" if all(s == "done" for s in states.values()) else "failed"
     meta = _metadata(cfg, fmus, tasks, run_dir, start, state, executor.name, jobs)
-    meta["cells"] = states
-    write_json(run_dir / "metadata.json", meta)
+    write_json(run_dir / METADATA_FILE, dataclasses.replace(meta, cells=states).to_json())
     return run_dir
 
 
@@ -629,14 +637,9 @@ def _write_plan(run_dir: Path, tasks: dict[str, CellTask], done: set[str]) -> No
     """``metadata.json`` while the cells run: state ``"running"`` and every planned cell
     (``"pending"`` or ``"done"``), so that a reader of an unfinished run (killed, still
     running) knows which cells are missing. The record of earlier runs (resume) is kept."""
-    meta_path = run_dir / "metadata.json"
     try:
-        previous = read_json(meta_path) if meta_path.exists() else {}
+        previous = read_metadata(run_dir) or RunMetadata()
     except RunDirError:
-        previous = {}
-    if not isinstance(previous, dict):
-        previous = {}
-    write_json(
-        meta_path,
-        {**previous, "state": "running", "cells": {cid: "done" if cid in done else "pending" for cid in tasks}},
-    )
+        previous = RunMetadata()
+    plan = {cid: "done" if cid in done else "pending" for cid in tasks}
+    write_json(run_dir / METADATA_FILE, dataclasses.replace(previous, state="running", cells=plan).to_json())

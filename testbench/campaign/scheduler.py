@@ -15,12 +15,15 @@ recorded as failed; the others run again.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from ..rundir import (
     ESTIMATORS_FILE,
+    STATUS_FILE,
+    TUNING_FILE,
     atomic_write_bytes,
     atomic_write_text,
     cell_dir,
@@ -28,6 +31,7 @@ from ..rundir import (
     write_json,
     write_parquet,
 )
+from ..rundir.records import TuningRecord
 from .cells import CellOutcome, CellTask, execute_cell, failed_outcome
 from .progress import CellProgress
 
@@ -48,15 +52,17 @@ def write_outcome(run_dir: Path, out: CellOutcome) -> None:
     if out.tracks is not None and "eigenvalues.parquet" not in out.files:
         write_parquet(d / "eigenvalues.parquet", out.tracks)
     if out.tuning is not None:
-        write_json(d / "tuning.json", out.tuning)
+        write_json(d / TUNING_FILE, TuningRecord(out.tuning).to_json())
     if out.estimators is not None:
-        write_json(d / ESTIMATORS_FILE, out.estimators)
+        write_json(d / ESTIMATORS_FILE, out.estimators.to_json())
     if out.traceback:
         atomic_write_text(d / "error.txt", out.traceback)
     status = out.status()
     if out.files:  # what --resume verifies the kept files by (testbench.campaign.resume)
-        status["files"] = {name: content_hash(data) for name, data in sorted(out.files.items())}
-    write_json(d / "status.json", status)
+        status = dataclasses.replace(
+            status, files={name: content_hash(data) for name, data in sorted(out.files.items())}
+        )
+    write_json(d / STATUS_FILE, status.to_json())
 
 
 class CellScheduler:

@@ -2,10 +2,13 @@
 
 When a validation cell builds its estimators it writes ``cells/<cell_id>/estimators.json``::
 
-    {"format": 1, "Ts": 0.001,
+    {"Ts": 0.001,
      "methods": {"<method>": {"<wheel>": <EstimatorModel record>
                                           | {"refused": "<why it has no fixed model>"}
-                                          | {"error": "<why it could not be built>"}}}}
+                                          | {"error": "<why it could not be built>"}}},
+     "format_version": 1}
+
+(:class:`testbench.rundir.EstimatorsRecord`; runs before ``format_version`` have ``"format": 1``.)
 
 The record holds the numbers the cell's estimators started from (model, gains, initial state,
 NaN policy), so ``fxbench export-estimator`` rebuilds exactly what the run scored without
@@ -20,14 +23,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..rundir import ESTIMATORS_FILE, RunDirError, load_run, read_estimator_record
+from ..rundir import ESTIMATORS_FILE, FORMAT_VERSION, EstimatorsRecord, RunDirError, load_run, read_estimator_record
 from ..signals import WHEELS
 from .model import EstimatorModel, ExportRefused, describe
 
 __all__ = ["FORMAT", "entry_of", "record_of", "SelectionError", "Selected", "select_model"]
 
-#: version of the estimators.json layout
-FORMAT = 1
+#: version of the estimators.json layout (the run directory's records: testbench.rundir.records)
+FORMAT = FORMAT_VERSION
 
 
 def entry_of(est: Any, method: str, Ts: float) -> dict[str, Any]:
@@ -40,9 +43,9 @@ def entry_of(est: Any, method: str, Ts: float) -> dict[str, Any]:
         return {"refused": str(exc)}
 
 
-def record_of(entries: Mapping[str, Mapping[str, dict[str, Any]]], Ts: float) -> dict[str, Any]:
-    """The ``estimators.json`` object from ``{method: {wheel: entry}}``."""
-    return {"format": FORMAT, "Ts": float(Ts), "methods": {m: dict(per_wheel) for m, per_wheel in entries.items()}}
+def record_of(entries: Mapping[str, Mapping[str, dict[str, Any]]], Ts: float) -> EstimatorsRecord:
+    """The ``estimators.json`` record from ``{method: {wheel: entry}}``."""
+    return EstimatorsRecord(Ts=float(Ts), methods={m: dict(per_wheel) for m, per_wheel in entries.items()})
 
 
 class SelectionError(ValueError):
@@ -133,7 +136,7 @@ def select_model(
                 f"{run.path / 'cells' / c.cell_id}: no {ESTIMATORS_FILE} (the run predates "
                 "recorded estimator models); run the campaign again with this fxbench"
             )
-        methods = rec.get("methods", {}) if isinstance(rec, dict) else {}
+        methods = rec.methods
         if method not in methods:
             raise SelectionError(
                 f"method {method!r} did not run in cell {c.cell_id}; methods: {', '.join(methods) or 'none'}"

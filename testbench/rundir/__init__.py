@@ -48,11 +48,24 @@ from .reading import (
     load_run,
     read_estimator_record,
     read_json,
+    read_metadata,
     read_parquet,
     read_status,
+    read_tuning,
     traces_kept,
 )
-from .records import CellStatus
+from .records import (
+    FORMAT_VERSION,
+    CellStatus,
+    EstimatorsRecord,
+    IdentificationQuality,
+    IdentifiedModel,
+    MethodTuning,
+    RecordVersionError,
+    RunMetadata,
+    TuningRecord,
+    read_record,
+)
 from .writing import (
     PARQUET_COMPRESSION,
     content_hash,
@@ -108,4 +121,15 @@ __all__ = [
     "metrics_tables_problem",
     "ESTIMATORS_FILE",
     "read_estimator_record",
+    "read_tuning",
+    "read_metadata",
+    "read_record",
+    "FORMAT_VERSION",
+    "RecordVersionError",
+    "EstimatorsRecord",
+    "IdentificationQuality",
+    "IdentifiedModel",
+    "MethodTuning",
+    "TuningRecord",
+    "RunMetadata",
 ]

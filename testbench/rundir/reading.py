@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -14,9 +14,9 @@ import pandas as pd
 
 from .. import tomlfile
 from .errors import RunDirError
-from .layout import AXES, ESTIMATORS_FILE, IDENT_COLUMNS, TRACES_FILE, cell_dir
+from .layout import AXES, ESTIMATORS_FILE, IDENT_COLUMNS, METADATA_FILE, STATUS_FILE, TRACES_FILE, TUNING_FILE, cell_dir
 from .metrics_table import read_metrics
-from .records import CellStatus
+from .records import CellStatus, EstimatorsRecord, RecordVersionError, RunMetadata, TuningRecord, read_record
 
 __all__ = [
     "RunData",
@@ -26,6 +26,8 @@ __all__ = [
     "read_status",
     "finished_cells",
     "read_estimator_record",
+    "read_tuning",
+    "read_metadata",
     "cell_file_problems",
     "traces_kept",
 ]
@@ -54,33 +56,64 @@ def read_parquet(path: Path) -> pd.DataFrame:
         raise RunDirError(f"{path}: cannot read Parquet: {exc}") from exc
 
 
-def read_status(run_dir: Path, cell_id: str) -> dict[str, Any] | None:
-    """The cell's ``status.json``, or None when the cell has not finished."""
-    p = cell_dir(run_dir, cell_id) / "status.json"
+def read_status(run_dir: Path, cell_id: str) -> CellStatus | None:
+    """The cell's ``status.json``, or None when the cell has not finished.
+
+    Raises
+    ------
+    RunDirError
+        The file is not JSON or not a status record (:class:`CellStatus`).
+    """
+    p = cell_dir(run_dir, cell_id) / STATUS_FILE
     if not p.exists():
         return None
-    return read_json(p)
+    return read_record(p, CellStatus)
 
 
-def finished_cells(run_dir: Path) -> dict[str, dict[str, Any]]:
+def finished_cells(run_dir: Path) -> dict[str, CellStatus]:
     """cell_id -> status of every cell with a ``status.json`` whose state is ``done``."""
-    out = {}
+    out: dict[str, CellStatus] = {}
     cells = Path(run_dir) / "cells"
     if not cells.is_dir():
         return out
     for d in sorted(cells.iterdir()):
         st = read_status(run_dir, d.name)
-        if st is not None and st.get("state") == "done" and (d / "traces.parquet").exists():
+        if st is not None and st.state == "done" and (d / TRACES_FILE).exists():
             out[d.name] = st
     return out
 
 
-def read_estimator_record(run_dir: Path, cell_id: str) -> Any:
+def read_tuning(run_dir: Path, cell_id: str) -> TuningRecord:
+    """The identification cell's ``tuning.json``.
+
+    Raises
+    ------
+    RunDirError
+        The file is missing, not JSON or not a tuning record (:class:`TuningRecord`).
+    """
+    return read_record(cell_dir(run_dir, cell_id) / TUNING_FILE, TuningRecord)
+
+
+def read_estimator_record(run_dir: Path, cell_id: str) -> EstimatorsRecord | None:
     """The cell's ``estimators.json``, or None when the cell has none (older runs)."""
     p = cell_dir(run_dir, cell_id) / ESTIMATORS_FILE
     if not p.exists():
         return None
-    return read_json(p)
+    return read_record(p, EstimatorsRecord)
+
+
+def read_metadata(run_dir: Path) -> RunMetadata | None:
+    """The run's ``metadata.json``, or None when it has none.
+
+    Raises
+    ------
+    RunDirError
+        The file is not JSON or not a metadata record (:class:`RunMetadata`).
+    """
+    p = Path(run_dir) / METADATA_FILE
+    if not p.exists():
+        return None
+    return read_record(p, RunMetadata)
 
 
 @dataclass
@@ -105,6 +138,8 @@ class RunData:
         variant and repeat axes reads as variant ``"nominal"``, repeat 0 (:func:`with_axes`).
     identification : pandas.DataFrame or None
         Eigenvalue tracks, or None when the file is absent.
+    record : RunMetadata
+        ``metadata.json`` as its typed record (every field None when absent).
     """
 
     path: Path
@@ -114,6 +149,7 @@ class RunData:
     cells: list[CellStatus]
     metrics: pd.DataFrame
     identification: pd.DataFrame | None
+    record: RunMetadata = field(default_factory=RunMetadata)
 
     @property
     def git_commit(self) -> str | None:
@@ -176,35 +212,12 @@ _KIND_ORDER = {"identification": 0, "validation": 1}
 
 def _read_status(path: Path, problems: list[str]) -> CellStatus | None:
     try:
-        raw = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:  # JSONDecodeError, UnicodeDecodeError
-        problems.append(f"{path}: cannot read JSON: {exc}")
+        return read_record(path, CellStatus)
+    except RecordVersionError:
+        raise
+    except RunDirError as exc:
+        problems.append(str(exc))
         return None
-    if not isinstance(raw, dict):
-        problems.append(f"{path}: expected a JSON object, got {type(raw).__name__}")
-        return None
-    missing = [k for k in ("cell_id", "manoeuvre", "case", "kind", "state") if k not in raw]
-    if missing:
-        problems.append(f"{path}: missing key(s) {missing}; keys present: {sorted(raw)}")
-        return None
-    known = {"cell_id", "manoeuvre", "case", "kind", "state", "error", "wall_time_s", *AXES}
-    wall = raw.get("wall_time_s")
-    repeat = raw.get("repeat", AXES["repeat"])
-    if isinstance(repeat, bool) or not isinstance(repeat, int) or repeat < 0:
-        problems.append(f"{path}: 'repeat' must be an integer >= 0, got {repeat!r}")
-        return None
-    return CellStatus(
-        cell_id=str(raw["cell_id"]),
-        manoeuvre=str(raw["manoeuvre"]),
-        case=str(raw["case"]),
-        kind=str(raw["kind"]),
-        state=str(raw["state"]),
-        error=None if raw.get("error") is None else str(raw["error"]),
-        wall_time_s=float(wall) if isinstance(wall, (int, float)) else None,
-        extra={k: v for k, v in raw.items() if k not in known},
-        variant=str(raw.get("variant") or AXES["variant"]),
-        repeat=repeat,
-    )
 
 
 def cell_file_problems(cell: Path, samples: int | None) -> list[str]:
@@ -283,14 +296,20 @@ def load_run(run_dir: str | os.PathLike[str]) -> RunData:
         except tomlfile.TOMLDecodeError as exc:
             problems.append(f"{cfg_path}: invalid TOML: {exc}")
     metadata: dict[str, Any] = {}
-    meta_path = path / "metadata.json"
+    record = RunMetadata()
+    meta_path = path / METADATA_FILE
     if meta_path.is_file():
         try:
             metadata = json.loads(meta_path.read_text(encoding="utf-8"))
         except ValueError as exc:  # JSONDecodeError, UnicodeDecodeError
             problems.append(f"{meta_path}: invalid JSON: {exc}")
+        try:
+            record = RunMetadata.from_json(metadata, str(meta_path))
+        except RecordVersionError:
+            raise
+        except RunDirError as exc:
+            problems.append(str(exc))
         if not isinstance(metadata, dict):
-            problems.append(f"{meta_path}: expected a JSON object, got {type(metadata).__name__}")
             metadata = {}
     cells: list[CellStatus] = []
     cells_dir = path / "cells"
@@ -327,4 +346,4 @@ def load_run(run_dir: str | os.PathLike[str]) -> RunData:
                 ident = None
     if problems:
         raise RunDirError("; ".join(problems))
-    return RunData(path, config, config_text, metadata, cells, metrics, ident)
+    return RunData(path, config, config_text, metadata, cells, metrics, ident, record)
