@@ -16,6 +16,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from testbench.campaign.methods import method_display
+
 WHEELS = ("FL", "FR", "RL", "RR")
 MARKUP = '<script>alert("x")</script><b>bold</b>&amp;'
 
@@ -221,6 +223,8 @@ def write_run(root: Path, spec: FixtureSpec | None = None) -> Path:
         "start_time": "2026-12-14T12:00:00Z",
         "end_time": "2026-12-14T12:00:30Z",
         "wall_time_s": 30.0,
+        "methods": methods,
+        **method_display(methods),  # what the campaign records for the report
     }
     (run / "metadata.json").write_text(json.dumps(meta, indent=2), encoding="utf-8")
     config = (

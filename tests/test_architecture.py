@@ -144,3 +144,12 @@ def test_the_campaign_does_not_import_the_report(module):
 def test_estimators_import_nothing_of_the_testbench(module):
     imported = _imports(module, *_modules()[module])
     assert not {n for n in imported if n.split(".")[0] in ("testbench", "fmpy")}
+
+
+@pytest.mark.parametrize("module", sorted(m for m in GRAPH if m.startswith("testbench.report")))
+def test_the_report_does_not_import_the_estimators(module):
+    """The report shows a run's methods as the run records them (metadata.json
+    ``method_order``, ``method_labels``, ``identified_methods``), not as the estimators
+    package defines them."""
+    bad = {d for d in _reach(module) if d == "estimators" or d.startswith("estimators.")}
+    assert not bad, f"{module} imports {sorted(bad)}"

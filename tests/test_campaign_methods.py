@@ -105,9 +105,13 @@ def test_split_hyper_sends_identifier_keywords_to_identify_and_the_rest_to_the_e
 
 def test_campaign_and_report_take_the_method_ids_from_the_pipeline():
     from testbench.campaign import config
-    from testbench.report import figures
+    from testbench.campaign.methods import method_display
 
-    assert figures.METHOD_ORDER is METHODS
+    shown = method_display(("kalman", "my_plugin", "rls", "cffsir", "a_fmu"))  # what metadata.json records
+    assert shown["method_order"] == ["cffsir", "rls", "kalman", "a_fmu", "my_plugin"]  # METHODS order, then sorted
+    assert [m for m in METHODS if m in shown["method_order"]] == shown["method_order"][:3]
+    assert shown["method_labels"]["cffsir"] == "CFF-SIR" and shown["method_labels"]["my_plugin"] == "my_plugin"
+    assert shown["identified_methods"] == ["cffsir", "rls"]
     assert config.METHODS is METHODS
     for m in METHODS:  # every id is a method make_estimator knows
         with pytest.raises(ValueError) as exc:

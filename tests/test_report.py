@@ -351,7 +351,7 @@ def test_ratio_of_a_non_finite_value_is_nan(tmp_path):
 
 def test_every_method_id_has_a_display_name():
     from estimators.pipeline import METHODS
-    from testbench.report.figures import METHOD_LABELS
+    from testbench.campaign.methods import METHOD_LABELS
 
     assert set(METHODS) <= set(METHOD_LABELS), sorted(set(METHODS) - set(METHOD_LABELS))
 
@@ -444,3 +444,26 @@ def test_methods_with_identical_eigenvalue_tracks_are_drawn_once_and_named_toget
     assert set(label[frozen_first].split(" = ")) == {method_label(m) for m in ("pio_model", "kalman")}
     svg = eigen_figure(track, "e", "eig")
     assert svg.count(label[frozen_first]) >= 1 and label["csir"] in svg
+
+
+def test_the_report_shows_the_methods_as_the_run_records_them(tmp_path):
+    """Labels and order come from metadata.json (method_labels, method_order), not from the
+    estimators package; a run from before those keys shows its ids in the order of methods."""
+    run = write_run(tmp_path / "a", FixtureSpec())
+    meta = json.loads((run / "metadata.json").read_text())
+    assert meta["method_labels"]["cffsir"] == "CFF-SIR"  # as the campaign records them
+    meta["method_labels"] = {**meta["method_labels"], "csir": "the C-SIR of this run"}
+    meta["method_order"] = ["csir", "cffsir"] + [m for m in meta["method_order"] if m not in ("csir", "cffsir")]
+    (run / "metadata.json").write_text(json.dumps(meta))
+    s = parse(finish_run(run).index_html.read_text(encoding="utf-8"))
+    names = [r[0] for r in s.tables["ratio-to-best"][2:]]  # one row per method, in display order
+    assert names[:2] == ["the C-SIR of this run", "CFF-SIR"] and "model-based PIO" in names
+    old = write_run(tmp_path / "b", FixtureSpec())
+    meta = json.loads((old / "metadata.json").read_text())
+    for key in ("method_order", "method_labels", "identified_methods"):
+        del meta[key]
+    meta["methods"] = meta["methods"][::-1]  # not the estimators' order: the run's is shown
+    (old / "metadata.json").write_text(json.dumps(meta))
+    s = parse(finish_run(old).index_html.read_text(encoding="utf-8"))
+    shown = [r[0] for r in s.tables["ratio-to-best"][2:]]
+    assert shown == meta["methods"] and set(shown) == {"cffsir", "csir", "pio_model"}

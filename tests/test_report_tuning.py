@@ -13,6 +13,7 @@ from testbench.report.statistics import run_statistics, summarise
 from testbench.report.tuning import (
     case_picks,
     edge_hits,
+    identified_methods,
     parse_case_key,
     pick_lines,
     picks,
@@ -40,6 +41,7 @@ def _rec(score, edge=False):
 def _meta():
     # two repeats of the noise case: csir wins repeat 0, cffsir repeat 1; cffsir's mean is lower
     return {
+        "identified_methods": ["cffsir", "csir"],  # as the campaign records them
         "tuning": {
             "budget": 48,
             "chosen": {
@@ -48,7 +50,7 @@ def _meta():
                 "clean__deviated__r0": {"cffsir": _rec(None), "csir": _rec(3.0), "pio_model": _rec(1.0)},
                 "clean__deviated__r1": {"cffsir": _rec(2.0), "csir": _rec(4.0), "pio_model": _rec(1.0)},
             },
-        }
+        },
     }
 
 
@@ -74,6 +76,17 @@ def test_the_pick_is_the_best_mean_held_out_score_of_the_identified_methods():
     assert "cffsir" not in p[("clean", "deviated")]["scores"]
     lines = pick_lines(_meta())
     assert lines[0].startswith("the pick") and "cffsir  (cffsir 9, csir 10.5)" in lines[1]
+
+
+def test_a_run_from_before_the_record_of_identified_methods_picks_among_those_with_a_quality():
+    meta = _meta()
+    del meta["identified_methods"]
+    assert picks(meta) == {}  # no record, no quality: no candidate
+    for per_method in meta["tuning"]["chosen"].values():
+        for m in ("cffsir", "csir"):  # identified methods record their model's quality
+            per_method[m]["quality"] = {"eigenvalue_distance": 0.01}
+    assert identified_methods(meta) == ["cffsir", "csir"]
+    assert picks(meta) == picks(_meta())
 
 
 def test_the_pick_as_the_leaderboard_marks_it_per_case_and_variant():

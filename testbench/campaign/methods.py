@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from estimators.edwm import EDWMParams
-from estimators.pipeline import IDENTIFIED_METHODS, IDENTIFIER_KEYWORDS, identify, make_estimator
+from estimators.pipeline import IDENTIFIED_METHODS, IDENTIFIER_KEYWORDS, METHODS, identify, make_estimator
 
 from .plugins import build_plugin, is_plugin
 
@@ -32,7 +32,37 @@ __all__ = [
     "variant_parameters",
     "fit_identification",
     "build_estimator",
+    "METHOD_LABELS",
+    "method_display",
 ]
+
+#: what the report shows for each method id of :data:`estimators.pipeline.METHODS` (a plug-in
+#: or an estimator FMU shows its id); recorded per run in metadata.json (:func:`method_display`)
+METHOD_LABELS = {
+    "cffsir": "CFF-SIR",
+    "csir": "C-SIR",
+    "aff": "adaptive forgetting",
+    "rls": "recursive least squares",
+    "riv": "recursive instrumental variables",
+    "pio_model": "model-based PIO",
+    "pi_classic": "classic PI observer",
+    "kalman": "Kalman",
+}
+
+
+def method_display(methods: tuple[str, ...] | list[str]) -> dict[str, Any]:
+    """What a run records of its methods for the report (``metadata.json``): ``method_order``
+    (the built-in ids in :data:`estimators.pipeline.METHODS` order, then the others sorted),
+    ``method_labels`` (id -> the label shown) and ``identified_methods`` (those identified from
+    the dynamometer data: the candidates of the report's pick)."""
+    known = [m for m in METHODS if m in methods]
+    order = known + sorted(set(methods) - set(known))
+    return {
+        "method_order": order,
+        "method_labels": {m: METHOD_LABELS.get(m, m) for m in order},
+        "identified_methods": [m for m in order if m in IDENTIFIED_METHODS],
+    }
+
 
 #: EDWMParams field -> FMU parameter name (our Vehicle4WIDEV and ChassisDynamometer)
 EDWM_PARAMETER_NAMES = {

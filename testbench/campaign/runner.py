@@ -76,7 +76,7 @@ from .cells import (
 from .config import CampaignConfig, ConfigError, load_config
 from .executors import make_executor
 from .identification import tuning_record
-from .methods import nominal_params, start_values, variant_parameters
+from .methods import method_display, nominal_params, start_values, variant_parameters
 from .plugins import provenance as plugin_provenance
 from .preflight import PreflightError, check_config, check_plants, check_tasks
 from .progress import CellProgress
@@ -416,6 +416,7 @@ def _metadata(
             "fmus": fmus,
             "seeds": {"campaign": cfg.seed, **{cid: t.seed for cid, t in tasks.items()}},
             "methods": list(cfg.all_methods),
+            **method_display(cfg.all_methods),
             "estimator_fmus": {
                 k: {"fmu": v.fmu, "fmu_sha256": hashlib.sha256(Path(v.fmu).read_bytes()).hexdigest()}
                 for k, v in cfg.estimator_fmus.items()

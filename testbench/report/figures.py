@@ -7,44 +7,71 @@ wheel discovery, the zoom window); metrics are never recomputed.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import math
 import re
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from estimators.pipeline import METHODS
-
 from ..signals import WHEELS
 from .svg import Line, Panel, colour_for, render_figure, robust_limits
 
-#: preferred display order of method ids (others follow alphabetically)
-METHOD_ORDER = METHODS
-#: display names of method ids
-METHOD_LABELS = {
-    "cffsir": "CFF-SIR",
-    "csir": "C-SIR",
-    "aff": "adaptive forgetting",
-    "rls": "recursive least squares",
-    "riv": "recursive instrumental variables",
-    "pio_model": "model-based PIO",
-    "pi_classic": "classic PI observer",
-    "kalman": "Kalman",
-}
 _FX = re.compile(r"^fx_(?P<m>.+)_(?P<w>FL|FR|RL|RR)$")
 
 
+@dataclass(frozen=True)
+class MethodDisplay:
+    """How the report shows a run's methods: ``order`` (preferred display order; others follow
+    alphabetically) and ``labels`` (id -> display name; the id itself when absent), as the run
+    records them (``metadata.json`` ``method_order``, ``method_labels``: the campaign knows the
+    estimators, the report does not)."""
+
+    order: tuple[str, ...] = ()
+    labels: Mapping[str, str] = field(default_factory=dict)
+
+    @classmethod
+    def of(cls, metadata: Mapping[str, Any]) -> MethodDisplay:
+        """The display a run's metadata records; a run from before the record: its methods
+        (``methods``) in their order, labelled by their ids."""
+        order = metadata.get("method_order") or metadata.get("methods") or ()
+        labels = metadata.get("method_labels") or {}
+        return cls(tuple(str(m) for m in order), {str(k): str(v) for k, v in dict(labels).items()})
+
+    def also(self, other: MethodDisplay) -> MethodDisplay:
+        """This display, then the methods and labels only ``other`` has (a comparison: the run,
+        then its baseline)."""
+        order = self.order + tuple(m for m in other.order if m not in self.order)
+        return MethodDisplay(order, {**other.labels, **self.labels})
+
+
+_DISPLAY: contextvars.ContextVar[MethodDisplay | None] = contextvars.ContextVar("method_display", default=None)
+_NO_DISPLAY = MethodDisplay()
+
+
+@contextlib.contextmanager
+def showing_methods(display: MethodDisplay) -> Iterator[MethodDisplay]:
+    """Within the block, :func:`method_label` and :func:`order_methods` follow ``display``
+    (the report of one run, or of a comparison, sets the display of its run)."""
+    token = _DISPLAY.set(display)
+    try:
+        yield display
+    finally:
+        _DISPLAY.reset(token)
+
+
 def method_label(method: str) -> str:
-    """Display name of a method id (the id itself when unknown)."""
-    return METHOD_LABELS.get(method, method)
+    """Display name of a method id (the id itself when the run records none)."""
+    return (_DISPLAY.get() or _NO_DISPLAY).labels.get(method, method)
 
 
 def order_methods(methods: Sequence[str]) -> list[str]:
-    """Methods in display order: the known ids first, then the rest sorted."""
-    known = [m for m in METHOD_ORDER if m in methods]
+    """Methods in display order: the run's order first, then the rest sorted."""
+    known = [m for m in (_DISPLAY.get() or _NO_DISPLAY).order if m in methods]
     return known + sorted(set(methods) - set(known))
 
 

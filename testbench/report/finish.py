@@ -26,6 +26,7 @@ from .baseline import DEFAULT_TOLERANCE, BaselineComparison, compare_runs
 from .baseline_html import render_comparison
 from .criteria import Check, evaluate_criteria, parse_criteria
 from .failures import MethodFailure, method_failures
+from .figures import MethodDisplay, showing_methods
 from .html import render_pages
 from .junit import baseline_junit_xml, change_message, criteria_json, junit_xml
 from .statistics import RunStatistics, StatisticsError, run_statistics
@@ -149,7 +150,9 @@ def finish_run(run_dir: str | os.PathLike[str]) -> RunOutcome:
         atomic_write_text(json_path, criteria_json(checks))
     index = run.path / "index.html"
     pick = case_picks(run.metadata if isinstance(run.metadata, dict) else {})
-    for rel, text in render_pages(run, checks, stats, pick).items():  # index.html and pages/
+    with showing_methods(MethodDisplay.of(run.metadata)):  # the run's order and labels
+        pages = render_pages(run, checks, stats, pick)
+    for rel, text in pages.items():  # index.html and pages/
         atomic_write_text(run.path / rel, text)
     return RunOutcome(
         run_dir=run.path,
@@ -432,5 +435,7 @@ def finish_comparison(
         "worse": [change_message(c) for c in comp.worse],
     }
     atomic_write_text(files.summary_json, json.dumps(summary, indent=2) + "\n")
-    atomic_write_text(files.index_html, render_comparison(comp, base, run))
+    with showing_methods(MethodDisplay.of(run.metadata).also(MethodDisplay.of(base.metadata))):
+        page = render_comparison(comp, base, run)
+    atomic_write_text(files.index_html, page)
     return files

@@ -23,12 +23,18 @@ from typing import Any
 
 import numpy as np
 
-from estimators.pipeline import IDENTIFIED_METHODS
-
 from .figures import fmt_value, method_label, order_methods
 from .svg import esc
 
-__all__ = ["parse_case_key", "tuning_records", "picks", "edge_hits", "tuning_section", "pick_lines"]
+__all__ = [
+    "parse_case_key",
+    "tuning_records",
+    "identified_methods",
+    "picks",
+    "edge_hits",
+    "tuning_section",
+    "pick_lines",
+]
 
 _REPEAT = re.compile(r"^r(\d+)$")
 
@@ -80,12 +86,32 @@ def tuning_records(metadata: Mapping[str, Any]) -> list[dict[str, Any]]:
     return rows
 
 
+def identified_methods(metadata: Mapping[str, Any]) -> list[str]:
+    """The run's methods identified from the dynamometer data (``metadata.json``
+    ``identified_methods``, written by the campaign); a run from before that record: the
+    methods whose tuning record holds the quality of an identified model."""
+    recorded = metadata.get("identified_methods") if isinstance(metadata, Mapping) else None
+    if isinstance(recorded, list):
+        return [str(m) for m in recorded]
+    chosen = (metadata.get("tuning") or {}).get("chosen") if isinstance(metadata, Mapping) else None
+    found = {
+        m
+        for per_method in (chosen.values() if isinstance(chosen, Mapping) else ())
+        if isinstance(per_method, Mapping)
+        for m, rec in per_method.items()
+        if isinstance(rec, Mapping) and rec.get("quality") is not None
+    }
+    return sorted(found)
+
+
 def picks(
-    metadata: Mapping[str, Any], candidates: Sequence[str] = IDENTIFIED_METHODS
+    metadata: Mapping[str, Any], candidates: Sequence[str] | None = None
 ) -> dict[tuple[str, str], dict[str, Any]]:
     """Per (case, variant): ``{"method": the pick or None, "scores": {method: mean held-out
-    score}, "repeats": n}`` over the identified ``candidates`` tuned in every repeat (module
-    docstring)."""
+    score}, "repeats": n}`` over the identified ``candidates`` (default: the run's,
+    :func:`identified_methods`) tuned in every repeat (module docstring)."""
+    if candidates is None:
+        candidates = identified_methods(metadata)
     rows = [r for r in tuning_records(metadata) if r["method"] in candidates]
     out: dict[tuple[str, str], dict[str, Any]] = {}
     groups: dict[tuple[str, str], dict[str, dict[int, float | None]]] = {}
