@@ -166,7 +166,8 @@ class Record:
         _version_of(raw, source, getattr(cls, "_legacy_version_key", None))
         hints = typing.get_type_hints(cls)
         fields = {f.name: f for f in dataclasses.fields(cls)}
-        problems, kw = [], {}
+        problems: list[str] = []
+        kw: dict[str, Any] = {}
         missing = [
             n
             for n, f in fields.items()
