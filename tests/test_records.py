@@ -278,3 +278,21 @@ def test_the_tuning_result_is_typed_and_is_the_file(tiny):
                     s for s in t.scores if s is not None and math.isfinite(s)
                 )
                 assert c.hyperparameters[m] == {"chosen": t.chosen, "score": t.chosen_score}
+
+
+@pytest.mark.parametrize("command", ["report", "run --resume"])
+def test_a_run_of_another_version_is_refused_by_report_and_resume(tiny, tmp_path, capsys, command):
+    import shutil
+
+    from testbench import cli
+
+    run = tmp_path / tiny.name
+    shutil.copytree(tiny, run)
+    meta = _read(run / "metadata.json")
+    (run / "metadata.json").write_text(json.dumps({**meta, "format_version": 2}))
+    assert cli.main([*command.split(), str(run)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1] == (
+        f"fxbench {command.split()[0]}: error: {run / 'metadata.json'}: written in run-directory format version 2; "
+        f"this fxbench ({testbench.__version__}) reads version 1: use the fxbench that wrote the run"
+    )
