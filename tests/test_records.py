@@ -220,8 +220,12 @@ def test_every_problem_of_a_record_is_named_in_one_message():
     msg = str(err.value)
     assert msg.startswith("s.json: missing key(s) ['case', 'state']")
     assert "'cell_id' must be a string, got 3" in msg and "'samples' must be an integer or null" in msg
-    with pytest.raises(RunDirError, match=r"t.json: methods.csir: missing key\(s\) \['chosen'\]"):
-        TuningRecord.from_json({"csir": {"points": []}}, "t.json")
+    with pytest.raises(RunDirError) as err:  # every method's problems, the file named once
+        TuningRecord.from_json({"csir": {"points": []}, "rls": {"chosen": None, "budget": "all"}}, "t.json")
+    assert str(err.value) == (
+        "t.json: methods.csir: missing key(s) ['chosen']; keys present: ['points']; "
+        "methods.rls: 'budget' must be an integer or null, got 'all'"
+    )
     with pytest.raises(RunDirError, match=r"unknown key\(s\) \['extra'\]"):
         EstimatorsRecord.from_json({"Ts": 1e-3, "methods": {}, "extra": 1}, "e.json")
     with pytest.raises(RunDirError, match="'Ts' must be a number, got 'fast'"):

@@ -185,7 +185,7 @@ class Record:
             if not _matches(value, tp):
                 problems.append(f"{name!r} must be {_type_name(tp)}, got {value!r:.60}")
                 continue
-            kw[name] = _decode(value, tp, f"{source}: {name}", problems)
+            kw[name] = _decode(value, tp, name, problems)
         if "other" in kw and "other" not in fields:
             problems.append(f"unknown key(s) {sorted(kw.pop('other'))}; expected {cls.json_keys()}")
         if problems:
@@ -201,23 +201,28 @@ def _encode(value: Any) -> Any:
     return value
 
 
-def _decode(value: Any, tp: Any, source: str, problems: list[str]) -> Any:
-    """Nested records of ``value`` (``Record``, ``Record | None``, ``dict[str, Record]``)."""
+def _decode(value: Any, tp: Any, where: str, problems: list[str]) -> Any:
+    """Nested records of ``value`` (``Record``, ``Record | None``, ``dict[str, Record]``);
+    ``where`` names the value inside its file (``methods.csir``) in the problems found."""
     args = [a for a in typing.get_args(tp) if a is not type(None)]
     inner = args[0] if typing.get_origin(tp) in (Union, types.UnionType) and len(args) == 1 else tp
+    if isinstance(inner, type) and issubclass(inner, Record) and value is not None:
+        return _nested(inner, value, where, problems)
+    if typing.get_origin(inner) is dict:
+        sub = typing.get_args(inner)[1] if typing.get_args(inner) else Any
+        if isinstance(sub, type) and issubclass(sub, Record):
+            return {k: _nested(sub, v, f"{where}.{k}", problems) for k, v in value.items()}
+    return value
+
+
+def _nested(kind: type[R], value: Any, where: str, problems: list[str]) -> R | None:
     try:
-        if isinstance(inner, type) and issubclass(inner, Record) and value is not None:
-            return inner.from_json(value, source)
-        if typing.get_origin(inner) is dict:
-            sub = typing.get_args(inner)[1] if typing.get_args(inner) else Any
-            if isinstance(sub, type) and issubclass(sub, Record):
-                return {k: sub.from_json(v, f"{source}.{k}") for k, v in value.items()}
+        return kind.from_json(value, where)
     except RecordVersionError:
         raise
     except RunDirError as exc:
-        problems.append(str(exc).removeprefix(f"{source}: "))
+        problems.append(str(exc))
         return None
-    return value
 
 
 def read_record(path: Path, kind: type[R]) -> R:
