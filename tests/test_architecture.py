@@ -176,3 +176,12 @@ def test_the_comparison_depends_on_neither_campaign_nor_runner(module):
     forbidden = ("testbench.campaign", "testbench.cli", "testbench.sim.loop", "testbench.mil")
     bad = {d for d in _reach(module) if d.startswith(forbidden)}
     assert not bad, f"{module} imports {sorted(bad)}"
+
+
+@pytest.mark.parametrize("module", sorted(m for m in GRAPH if m.startswith("testbench.report")))
+def test_the_report_does_not_import_the_estimators(module):
+    """The report shows a run's methods as the run records them (metadata.json
+    ``method_order``, ``method_labels``, ``identified_methods``), not as the estimators
+    package defines them."""
+    bad = {d for d in _reach(module) if d == "estimators" or d.startswith("estimators.")}
+    assert not bad, f"{module} imports {sorted(bad)}"

@@ -9,6 +9,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..report.figures import MethodDisplay, showing_methods
 from ..report.finish import metrics_problems
 from ..rundir import RunData, RunDirError, atomic_write_text, load_run, run_dir_lock, write_csv
 from .comparison import DEFAULT_TOLERANCE, BaselineComparison, compare_runs
@@ -129,5 +130,7 @@ def finish_comparison(
         "worse": [change_message(c) for c in comp.worse],
     }
     atomic_write_text(files.summary_json, json.dumps(summary, indent=2) + "\n")
-    atomic_write_text(files.index_html, render_comparison(comp, base, run))
+    with showing_methods(MethodDisplay.of(run.metadata).also(MethodDisplay.of(base.metadata))):
+        page = render_comparison(comp, base, run)
+    atomic_write_text(files.index_html, page)
     return files

@@ -24,6 +24,7 @@ from ..rundir import (
 )
 from .criteria import Check, evaluate_criteria, parse_criteria
 from .failures import MethodFailure, method_failures
+from .figures import MethodDisplay, showing_methods
 from .html import render_pages
 from .junit import criteria_json, junit_xml
 from .statistics import RunStatistics, StatisticsError, run_statistics
@@ -144,7 +145,9 @@ def finish_run(run_dir: str | os.PathLike[str]) -> RunOutcome:
         atomic_write_text(json_path, criteria_json(checks))
     index = run.path / "index.html"
     pick = case_picks(run.metadata if isinstance(run.metadata, dict) else {})
-    for rel, text in render_pages(run, checks, stats, pick).items():  # index.html and pages/
+    with showing_methods(MethodDisplay.of(run.metadata)):  # the run's order and labels
+        pages = render_pages(run, checks, stats, pick)
+    for rel, text in pages.items():  # index.html and pages/
         atomic_write_text(run.path / rel, text)
     return RunOutcome(
         run_dir=run.path,
