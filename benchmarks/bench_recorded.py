@@ -24,6 +24,7 @@ import statistics
 import tempfile
 import textwrap
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -105,7 +106,7 @@ def main() -> None:
             )
             want = [time_name] + names[1:]
             size = path.stat().st_size / 1e6
-            for what, fn in (("read", lambda: read_log(path, want)), ("load", lambda: parse_scenario(scen))):
+            for what, fn in (("read", partial(read_log, path, want)), ("load", partial(parse_scenario, scen))):
                 med, lo, hi = _timed(fn, args.repeat)
                 print(
                     f"{suffix:<9} {size:8.0f} MB  {what}: median {med:6.2f} s  "

@@ -99,7 +99,7 @@ def main() -> int:
     hits, total = edge_count(meta)
     print(
         f"\nedge hits: {hits} of {total} tuned knob values"
-        + (f" (before: {'%d of %d' % edge_count(metadata(a.before))})" if a.before else "")
+        + (" (before: {} of {})".format(*edge_count(metadata(a.before))) if a.before else "")
     )
     for h in sorted({(h["method"], h["knob"], h["edge"]) for h in edge_hits(meta)}):
         n = sum(1 for e in edge_hits(meta) if (e["method"], e["knob"], e["edge"]) == h)

@@ -12,6 +12,10 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
+# The session fixtures of the support modules, registered once for the whole suite (a test
+# module names the fixture as an argument; it does not import it).
+pytest_plugins = ["third_party_fmus", "exported_fmus", "estimator_fmu_run"]
+
 # ``--jobs 1`` runs its cells in a worker process (a crash is contained); the suite runs them in
 # the test process, where its monkeypatches reach them. The tests of the worker itself
 # (tests/test_faults_orphans.py, test_faults_debris.py) remove this variable.

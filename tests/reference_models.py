@@ -222,9 +222,10 @@ def simulate(model, segments, dt, x0=None, rtol=1e-9, atol=1e-9):
         t_end = k1 * dt
         t_eval = np.minimum(dt * np.arange(k0 + 1, k1 + 1), t_end)
         sol = solve_ivp(
-            lambda t, y: model.evaluate(y, *args)[0],
+            lambda t, y, *seg_args: model.evaluate(y, *seg_args)[0],
             (t0, t_end),
             x,
+            args=tuple(args),
             method="Radau",
             t_eval=t_eval,
             rtol=rtol,

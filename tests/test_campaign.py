@@ -394,7 +394,8 @@ def _cfg_file(tmp_path, text):
         ),
         (
             '[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["cff"]\n',
-            r"unknown method 'cff'; valid methods: \['cffsir', 'csir', 'aff', 'rls', 'riv', 'pio_model', 'pi_classic', 'kalman'\]",
+            r"unknown method 'cff'; valid methods: "
+            r"\['cffsir', 'csir', 'aff', 'rls', 'riv', 'pio_model', 'pi_classic', 'kalman'\]",
         ),
         (
             '[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nseeds = 3\n',
@@ -433,7 +434,8 @@ def _cfg_file(tmp_path, text):
             r"\[tuning.pio_model\]: \['poles'\] both searched",
         ),
         (
-            '[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\n[plants.Vehicle4WIDEV]\nfmu = "nope.fmu"\n',
+            '[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\n'
+            '[plants.Vehicle4WIDEV]\nfmu = "nope.fmu"\n',
             r"FMU file '.*nope.fmu' does not exist",
         ),
         ("[campaign]\nmanoeuvres = []\n", r"\[campaign\].manoeuvres: needs at least one scenario"),

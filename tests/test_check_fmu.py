@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from third_party_fmus import build_fmus, fmus  # noqa: F401  (fmus: session fixture)
+from third_party_fmus import build_fmus
 
 from testbench.cli import check_fmu
 

@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from estimator_fmu_host import FmuStepError, run_estimator_fmu
-from estimator_fmu_run import FIXED, ONLINE, est_run  # noqa: F401  (session fixture)
+from estimator_fmu_run import FIXED, ONLINE
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 

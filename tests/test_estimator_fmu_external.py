@@ -12,8 +12,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from estimator_fmu_run import FIXED, est_run, write_campaign  # noqa: F401  (session fixture)
-from third_party_fmus import fmus  # noqa: F401  (session fixture)
+from estimator_fmu_run import FIXED, write_campaign
 
 from testbench.campaign import ConfigError, load_config, run_campaign
 from testbench.cli import main as fxbench

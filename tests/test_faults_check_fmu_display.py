@@ -8,8 +8,6 @@ import argparse
 import zipfile
 from pathlib import Path
 
-from third_party_fmus import build_fmus, fmus  # noqa: F401  (fmus: session fixture)
-
 from testbench.cli import check_fmu
 from testbench.plant.fmu_file import binary_platforms
 

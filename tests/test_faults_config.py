@@ -174,7 +174,8 @@ W = "window = { low = 100, high = 200, integer = true }"
         (
             'fx_rate_std = { low = 1000.0, high = 8000.0, scale = "log" }',
             'fx_rate_std = { low = -1.0, high = 8000.0, scale = "linear" }',
-            r"\[tuning\] kalman, every knob at its low end \{'fx_rate_std': -1\.0\}: fx_rate_std must be finite and >= 0",
+            r"\[tuning\] kalman, every knob at its low end \{'fx_rate_std': -1\.0\}: "
+            r"fx_rate_std must be finite and >= 0",
         ),
         (
             'pole_bandwidth = { low = 60.0, high = 120.0, scale = "log" }',
@@ -184,7 +185,8 @@ W = "window = { low = 100, high = 200, integer = true }"
         (
             "update_every = 10",
             'update_every = 10\nfx_alignment = "centre"',
-            r"\[tuning\] csir, every knob at its low end .*fx_alignment must be one of \['zoh', 'midpoint'\], got 'centre'",
+            r"\[tuning\] csir, every knob at its low end "
+            r".*fx_alignment must be one of \['zoh', 'midpoint'\], got 'centre'",
         ),
         (
             "update_every = 10",

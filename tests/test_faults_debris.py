@@ -18,7 +18,6 @@ import pytest
 from estimator_fmu_run import write_campaign as write_est_campaign
 from test_campaign import write_tiny_campaign
 from test_estimator_fmu_external import MAPPING
-from third_party_fmus import build_fmus, fmus  # noqa: F401  (fmus: session fixture)
 
 from testbench.campaign import executors as executors_mod
 from testbench.campaign import load_config, run_campaign

@@ -18,7 +18,6 @@ import pandas as pd
 import pytest
 from estimator_fmu_run import write_campaign
 from test_estimator_fmu_external import MAPPING
-from third_party_fmus import build_fmus, fmus  # noqa: F401  (fmus: session fixture)
 
 from testbench.campaign import ConfigError, load_config
 from testbench.estimator_fmu import child

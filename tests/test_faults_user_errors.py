@@ -16,7 +16,6 @@ from pathlib import Path
 
 import pytest
 from test_campaign import write_tiny_campaign
-from third_party_fmus import build_fmus, fmus  # noqa: F401  (fmus: session fixture)
 
 from testbench import cli
 from testbench.cli import check_fmu

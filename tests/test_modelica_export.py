@@ -16,7 +16,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import reference_models as ref
-from exported_fmus import exported_fmus  # noqa: F401  (session fixture)
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 from fmu_stepper import Cs3Stepper, Me3Stepper

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 import reference_models as ref
 import scipy.linalg
-from exported_fmus import exported_fmus  # noqa: F401  (session fixture)
 from fmu_stepper import Cs3Stepper, Me3Stepper
 from scipy.optimize import brentq
 

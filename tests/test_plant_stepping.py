@@ -376,12 +376,14 @@ def test_fmi2_wrapper_log_messages_are_formatted_whole(casadi_fmi2):
     from ctypes import byref
 
     from fmpy import calloc, free
+    from fmpy.fmi1 import FMICallException
     from fmpy.fmi2 import (
         FMU2Slave,
         fmi2CallbackAllocateMemoryTYPE,
         fmi2CallbackFreeMemoryTYPE,
         fmi2CallbackFunctions,
         fmi2CallbackLoggerTYPE,
+        fmi2Error,
     )
     from fmpy.logging import addLoggerProxy
 
@@ -399,10 +401,12 @@ def test_fmi2_wrapper_log_messages_are_formatted_whole(casadi_fmi2):
         fmu.setupExperiment(startTime=0.0)
         fmu.enterInitializationMode()
         fmu.exitInitializationMode()
-        with pytest.raises(Exception):
+        with pytest.raises(FMICallException, match="fmi2DoStep") as negative_step:
             fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=-1e-3)
-        with pytest.raises(Exception):
+        assert negative_step.value.status == fmi2Error
+        with pytest.raises(FMICallException, match="fmi2DoStep") as wrong_time:
             fmu.doStep(currentCommunicationPoint=2.5, communicationStepSize=1e-3)
+        assert wrong_time.value.status == fmi2Error
         fmu.terminate()
         fmu.freeInstance()
     finally:

@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from scipy.linalg import expm
-from third_party_fmus import fmus  # noqa: F401  (session fixture)
 
 from testbench.plant import ParameterError, Plant
 
@@ -245,7 +244,7 @@ def test_two_instances_of_one_fmu_step_independently(fmus, tmp_path):
         b.reset()
         e = math.exp(-1e-3 / 0.05)
         ya = yb = 0.5
-        for k in range(50):
+        for _ in range(50):
             a.set_inputs({"u": 1.0})
             b.set_inputs({"u": -1.0})
             a.advance(1e-3)

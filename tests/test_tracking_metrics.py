@@ -121,7 +121,6 @@ def test_metrics_from_tracks_equal_an_independent_computation():
     t = np.round(np.arange(0.01, 6.0, 0.01), 10)
     mech = np.where(t < 3.0, 0.9978, 0.9989) + 0j
     elec = 0.78 - 0.01 * t / 6 + 0j
-    true = np.stack([mech, elec], axis=1)
     # an estimate that relaxes to the step with time constant 0.3 s plus jitter
     lag = np.where(t < 3.0, 0.0, (0.9978 - 0.9989) * np.exp(-(t - 3.0) / 0.3))
     est_mech = mech + lag + 2e-6 * rng.standard_normal(t.size)

@@ -1,8 +1,7 @@
 """Session fixture: the hand-written third-party test FMUs (``tests/fmu_sources``), built once.
 
-Imported by the test modules that need them (``from third_party_fmus import build_fmus, fmus``);
-pytest then registers one session fixture per module, so the build itself is cached here to
-run once per session.
+A pytest plugin of the suite (``pytest_plugins`` in tests/conftest.py): a test names ``fmus`` as
+an argument; ``build_fmus`` (the builder module) is imported where a test builds one itself.
 """
 
 from __future__ import annotations
@@ -16,12 +15,8 @@ _spec = importlib.util.spec_from_file_location("build_fmus", Path(__file__).pare
 build_fmus = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(build_fmus)
 
-_CACHE: dict[str, Path] = {}
-
 
 @pytest.fixture(scope="session")
 def fmus(tmp_path_factory) -> dict[str, Path]:
     """dict FMU name -> Path of a freshly built third-party test FMU."""
-    if not _CACHE:
-        _CACHE.update(build_fmus.build_all(tmp_path_factory.mktemp("third_party_fmus")))
-    return dict(_CACHE)
+    return build_fmus.build_all(tmp_path_factory.mktemp("third_party_fmus"))

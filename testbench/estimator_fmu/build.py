@@ -4,7 +4,8 @@ The FMU holds the C sources of ``c/`` (package data: the FMI front end, the inst
 the estimator's recursion), a generated ``fxb_config.h`` with the sizes, offsets and start
 values of this estimator (defines only), the model description and a Linux binary compiled
 with the exporter's :func:`testbench.exporter.build.compile_binary` (gcc, ``-std=c99``: ISO C
-mode, so no floating-point contraction, which keeps the C's doubles equal to Python's). Variables (value references in ``c/fxb_estimator.h``):
+mode, so no floating-point contraction, which keeps the C's doubles equal to Python's).
+Variables (value references in ``c/fxb_estimator.h``):
 
 ========================  ==========  ===========================================
 name                      causality   meaning

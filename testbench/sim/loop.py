@@ -19,9 +19,9 @@ No estimator is ever given an Fx signal here: the measured force of identificati
 recorded (column ``fx_meas_FL``) for the identifier, which works on the recorded data
 (:mod:`testbench.campaign.identification`). A plant without an input the driver sets or an
 output the loop records is refused before the run with a :class:`CellError` naming the signal;
-a plant error stops the cell with a :class:`CellError`. A method that cannot be built, raises, or returns a non-finite estimate is
-stopped for that wheel (its column is NaN from then on) and the failure, naming the method,
-wheel and time, is reported in ``failures``; the other methods go on, so one diverging
+a plant error stops the cell with a :class:`CellError`. A method that cannot be built, raises,
+or returns a non-finite estimate is stopped for that wheel (its column is NaN from then on) and
+the failure, naming the method, wheel and time, is reported in ``failures``; the other methods go on, so one diverging
 estimator does not hide the comparison of the others.
 """
 
