@@ -36,6 +36,7 @@ import time
 import types
 import warnings
 from pathlib import Path
+from typing import Any
 
 __all__ = ["kernels", "interpreted", "numba_enabled", "compile_seconds", "KERNEL_MODULES", "KernelUser"]
 
@@ -128,6 +129,8 @@ def kernels() -> types.SimpleNamespace:
 def _source_hash(mods: list[types.ModuleType]) -> str:
     h = hashlib.sha256()
     for mod in mods:
+        if mod.__file__ is None:
+            raise RuntimeError(f"kernel module {mod.__name__} has no source file to hash")
         h.update(Path(mod.__file__).read_bytes())
     return h.hexdigest()[:16]
 
@@ -163,7 +166,7 @@ def _compile() -> types.SimpleNamespace:
     saved = numba.config.CACHE_DIR
     numba.config.CACHE_DIR = _cache_dir(mods)
     try:
-        table: dict[object, object] = {}
+        table: dict[object, Any] = {}  # kernel -> its numba dispatcher
         spaces = []
         for mod in mods:
             space = dict(vars(mod))

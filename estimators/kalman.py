@@ -19,6 +19,8 @@ The innovation ``nu``, its covariance ``S`` and the normalised innovation square
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from . import _filter_kernels as _fk
@@ -123,7 +125,7 @@ class FxKalmanFilter:
         self.reset()
 
     @classmethod
-    def from_params(cls, params: EDWMParams, Ts: float, **kwargs: object) -> FxKalmanFilter:
+    def from_params(cls, params: EDWMParams, Ts: float, **kwargs: Any) -> FxKalmanFilter:
         """Filter on the exact ZOH discretisation of the EDWM with physical ``params``."""
         d = discretize(params, Ts)
         return cls(d.Ad, d.Bd, d.Dd, Ts, **kwargs)

@@ -256,7 +256,7 @@ def run_mil(
 try:  # the fixture exists only where pytest does (a test extra, not a runtime dependency)
     import pytest as _pytest
 except ImportError:  # pragma: no cover
-    _pytest = None
+    _pytest = None  # type: ignore[assignment]  # no pytest: no fixture below
 
 if _pytest is not None:
 

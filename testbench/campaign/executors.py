@@ -155,7 +155,7 @@ class ProcessExecutor:
         # the manager process follows the parent's death as the workers do (_warm_worker)
         self._manager = SyncManager(ctx=self._ctx)
         self._manager.start(die_with_parent, started_here())
-        self._queue = self._manager.Queue()
+        self._queue: Any = self._manager.Queue()  # a manager proxy; None once the manager died
         # the workers' temporary files: removed at shutdown, whatever became of the workers
         self._tmpdir = tempfile.mkdtemp(prefix="fxbench-workers-")
         # the pool's worker processes as seen at each submission: a broken pool may drop them
@@ -380,7 +380,7 @@ class DaskExecutor:
         return _DaskChannel(self._queue_name)
 
     def poll_progress(self) -> list[tuple[str, int]]:
-        out = []
+        out: list[tuple[str, int]] = []
         try:
             n = self._queue.qsize()
             if n:
@@ -445,7 +445,7 @@ class _DaskChannel:
 
     def __init__(self, name: str) -> None:
         self.name = name
-        self._q = None
+        self._q: Any = None  # distributed.Queue, looked up on first use
 
     def __getstate__(self) -> dict:
         return {"name": self.name, "_q": None}

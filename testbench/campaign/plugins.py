@@ -88,6 +88,15 @@ _RESERVED = ("true", "meas", "ref")
 #: the interval timer of the per-sample path (absent where the OS has none)
 _setitimer = getattr(signal, "setitimer", None)
 _ITIMER_REAL = getattr(signal, "ITIMER_REAL", 0)
+
+
+def _set_timer(seconds: float) -> None:
+    """Arm the real-time interval timer for ``seconds`` [s] (0 disarms it); a no-op where the
+    platform has none (callers check :meth:`_Alarm.usable` first)."""
+    if _setitimer is not None:
+        _setitimer(_ITIMER_REAL, seconds)
+
+
 _TARGET = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_][\w.]*$")
 
 
@@ -193,6 +202,13 @@ def _entry_point(name: str, what: str) -> tuple[str, str | None]:
     return ep.value.replace(" ", ""), folder
 
 
+def _finite_number(kw: str, name: str, v: Any) -> float:
+    """``v`` itself if it is a finite int or float (not a bool), else a :class:`PluginError`."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise PluginError(f"{kw}.{name}: expected a finite number, got {v!r}")
+    return v
+
+
 def check_search_space(space: Any, what: str) -> dict[str, dict[str, Any]]:
     """A ``search_space`` validated: knob -> ``{"low", "high", "scale", "integer"}``.
 
@@ -215,10 +231,7 @@ def check_search_space(space: Any, what: str) -> dict[str, dict[str, Any]]:
         unknown = sorted(set(spec) - set(SPACE_KEYS))
         if unknown:
             raise PluginError(f"{kw}: unknown key(s) {unknown}; valid keys: {list(SPACE_KEYS)}")
-        lo, hi = spec.get("low"), spec.get("high")
-        for name, v in (("low", lo), ("high", hi)):
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise PluginError(f"{kw}.{name}: expected a finite number, got {v!r}")
+        lo, hi = _finite_number(kw, "low", spec.get("low")), _finite_number(kw, "high", spec.get("high"))
         if not lo < hi:
             raise PluginError(f"{kw}: expected low < high, got low = {lo!r}, high = {hi!r}")
         scale = spec.get("scale", "linear")
@@ -390,11 +403,11 @@ def _deadline(seconds: float, what: str) -> Iterator[None]:
         yield
         return
     _Alarm.what, _Alarm.seconds = what, seconds
-    _setitimer(_ITIMER_REAL, seconds)
+    _set_timer(seconds)
     try:
         yield
     finally:
-        _setitimer(_ITIMER_REAL, 0.0)
+        _set_timer(0.0)
 
 
 class PluginEstimator:
@@ -427,11 +440,11 @@ class PluginEstimator:
         """The plug-in's estimate [N] of measured ``U`` [V], ``i`` [A], ``w`` [rad/s]."""
         if _Alarm.usable():
             _Alarm.what, _Alarm.seconds = self._what, self.spec.timeout_s
-            _setitimer(_ITIMER_REAL, self.spec.timeout_s)
+            _set_timer(self.spec.timeout_s)
             try:
                 value = self._update(U, i, w)
             finally:
-                _setitimer(_ITIMER_REAL, 0.0)
+                _set_timer(0.0)
         else:
             value = self._update(U, i, w)
         try:

@@ -136,7 +136,7 @@ def load_campaign(path: str | os.PathLike[str] | None, quick: bool = False) -> C
     from ..report import CriteriaError, parse_criteria
     from ..report.statistics import StatisticsError, parse_pairs
 
-    cfg = load_config(path, quick=quick)
+    cfg = load_config(None if path is None else Path(path), quick=quick)
     try:
         criteria = parse_criteria(cfg.raw.get("criteria"), source=str(cfg.source))
         pairs = parse_pairs(cfg.raw.get("campaign", {}).get("compare"), source=str(cfg.source))

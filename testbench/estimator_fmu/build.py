@@ -228,7 +228,7 @@ def _description_fmi3(model: EstimatorModel, model_id: str, token: str, text: st
     variables = _variables(model)
     for v in variables:
         tag = "Float64" if v["type"] == "Real" else "Boolean"
-        attrs = {
+        attrs: dict[str, str] = {
             k: v[k]
             for k in ("name", "valueReference", "description", "causality", "variability", "initial", "start", "unit")
             if k in v
@@ -262,11 +262,11 @@ def _description_fmi2(model: EstimatorModel, model_id: str, token: str, text: st
     mv = ET.SubElement(root, "ModelVariables")
     variables = _variables(model)
     for v in variables:
-        attrs = {
+        attrs: dict[str, str] = {
             k: v[k] for k in ("name", "valueReference", "description", "causality", "variability", "initial") if k in v
         }
         sv = ET.SubElement(mv, "ScalarVariable", attrs)
-        typed = {k: v[k] for k in ("start", "unit") if k in v}
+        typed: dict[str, str] = {k: v[k] for k in ("start", "unit") if k in v}
         ET.SubElement(sv, v["type"], typed)
     index = {v["name"]: str(k + 1) for k, v in enumerate(variables)}
     ms = ET.SubElement(root, "ModelStructure")

@@ -270,7 +270,15 @@ def describe(est: Any, method: str, Ts: float) -> EstimatorModel:
         if core.n_samples_:
             raise ExportRefused("the observer has already processed samples (export a fresh one)")
         g = core.gains
-        values = {"Ad": core.Ad, "Bd": core.Bd, "Dd": core.Dd, "Kg": g.Kg, "Ki": g.Ki, "Kp": g.Kp, "fx0": core.q}
+        values: dict[str, Any] = {
+            "Ad": core.Ad,
+            "Bd": core.Bd,
+            "Dd": core.Dd,
+            "Kg": g.Kg,
+            "Ki": g.Ki,
+            "Kp": g.Kp,
+            "fx0": core.q,
+        }
         return EstimatorModel(method, "pi_observer", Ts, values, core.nonfinite == "skip")
     if isinstance(core, FxKalmanFilter):
         if core.n_samples_:

@@ -57,7 +57,7 @@ def _metadata(name: str, backend: str, fmi_version: str, modelica_dir: Path) -> 
         "backend": backend,
         "fmi_version": fmi_version,
         "exporter_version": EXPORTER_VERSION,
-        "tools": {"pymoca": pymoca.__version__, "casadi": casadi.__version__},
+        "tools": {"pymoca": pymoca.__version__, "casadi": casadi.__version__},  # type: ignore[attr-defined]  # not in casadi's stubs
         "generated": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
     }
 

@@ -47,7 +47,7 @@ def c_source(name: str) -> str:
         If the file is not installed (a broken installation without the package data).
     """
     try:
-        return resources.files(__package__).joinpath("c", name).read_text(encoding="utf-8")
+        return resources.files(__package__).joinpath("c").joinpath(name).read_text(encoding="utf-8")
     except (FileNotFoundError, OSError) as exc:
         raise BackendUnavailableError(
             f"the exporter's C source c/{name} is not installed with the package "

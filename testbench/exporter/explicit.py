@@ -14,6 +14,7 @@ independent parameters with numeric values stay tunable.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import casadi as ca
 
@@ -56,7 +57,7 @@ class ExplicitModel:
     states: list[Var]
     x: list[ca.MX]
     der: list[ca.MX]
-    init: list[object]
+    init: list[Any]  # per state: float, or a casadi MX of the parameters
     outputs: list[Var]
     y_sym: list[ca.MX]
     locals: list[Var] = field(default_factory=list)
@@ -161,7 +162,8 @@ def _blocks(residuals: list[ca.MX], unknowns: list[ca.MX]):
         for c in vars_:
             var_block[c] = bi
     needs = [set(var_block[c] for e in eqs for c in rows_cols.get(e, ())) - {bi} for bi, (eqs, _) in enumerate(blocks)]
-    order, done = [], set()
+    order: list[int] = []
+    done: set[int] = set()
     pending = list(range(len(blocks)))
     while pending:
         progressed = False
@@ -176,7 +178,7 @@ def _blocks(residuals: list[ca.MX], unknowns: list[ca.MX]):
     return [blocks[b] for b in order]
 
 
-def _initial_values(flat: FlatModel, states, params, dep_syms, dep_vals) -> list[object]:
+def _initial_values(flat: FlatModel, states, params, dep_syms, dep_vals) -> list[Any]:
     """Initial value of each state: a float, or an MX expression of the parameters.
 
     Initial equations (which must be linear in the states they determine) take precedence over
@@ -187,7 +189,7 @@ def _initial_values(flat: FlatModel, states, params, dep_syms, dep_vals) -> list
     def subst_dep(expr):
         return ca.substitute(expr, ca.vertcat(*dep_syms), ca.vertcat(*dep_vals)) if dep_syms else expr
 
-    init: list[object] = []
+    init: list[Any] = []
     for v in states:
         start = v.start
         if isinstance(start, ca.MX):

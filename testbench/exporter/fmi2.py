@@ -68,9 +68,12 @@ def _build_sources(fmu_tree: Path, model_c: Path) -> list[str]:
     bd = fmu_tree / "sources" / "buildDescription.xml"
     if bd.is_file():
         try:
-            names = [el.get("name") for el in ET.parse(bd).getroot().iter("SourceFile")]
+            listed = [el.get("name") for el in ET.parse(bd).getroot().iter("SourceFile")]
         except ET.ParseError as exc:
             raise _fail(bd, f"cannot parse: {exc}") from None
+        names = [n for n in listed if n is not None]
+        if len(names) < len(listed):
+            raise _fail(bd, "a <SourceFile> has no name")
         missing = [n for n in names if not (fmu_tree / "sources" / n).is_file()]
         if missing:
             raise _fail(bd, f"lists missing source file(s) {', '.join(missing)}")

@@ -108,23 +108,24 @@ def convert_description(md3: Path, model_id: str, sources: list[str]) -> Fmi2Des
         root = ET.parse(md3).getroot()
     except ET.ParseError as exc:
         raise _fail(md3, f"cannot parse: {exc}") from None
-    if root.get("fmiVersion") != "3.0" or root.find("ModelExchange") is None:
+    me = root.find("ModelExchange")
+    if root.get("fmiVersion") != "3.0" or me is None:
         raise _fail(md3, "expected an FMI 3.0 Model Exchange model description")
     token = root.get("instantiationToken") or ""
     structure = root.find("ModelStructure")
     n_z = len(structure.findall("EventIndicator")) if structure is not None else 0
 
     out = _root_element(root, token, n_z)
-    directional = root.find("ModelExchange").get("providesDirectionalDerivatives") == "true"
+    directional = me.get("providesDirectionalDerivatives") == "true"
     _interface(out, "ModelExchange", model_id, sources, directional, completedIntegratorStepNotNeeded="true")
     _interface(out, "CoSimulation", model_id, sources, directional, canHandleVariableCommunicationStepSize="true")
     for tag in ("UnitDefinitions",):
-        if root.find(tag) is not None:
-            out.append(root.find(tag))
+        if (el := root.find(tag)) is not None:
+            out.append(el)
     _type_definitions(root, out, md3)
     for tag in ("LogCategories", "DefaultExperiment"):
-        if root.find(tag) is not None:
-            out.append(root.find(tag))
+        if (el := root.find(tag)) is not None:
+            out.append(el)
     index, n_x = _variables(root, out, md3)
     _model_structure(structure, out, index, md3)
     ET.indent(out, space="  ")
@@ -132,12 +133,21 @@ def convert_description(md3: Path, model_id: str, sources: list[str]) -> Fmi2Des
     return Fmi2Description(xml, n_x, n_z, token)
 
 
+def _attr(el: ET.Element, key: str, md3: Path) -> str:
+    """Attribute ``key`` of ``el``; an :class:`Fmi2WrapError` naming the element if it is missing."""
+    value = el.get(key)
+    if value is None:
+        name = el.get("name")
+        raise _fail(md3, f"<{el.tag}>{f' {name!r}' if name else ''} has no attribute {key!r}")
+    return value
+
+
 def _root_element(root: ET.Element, token: str, n_z: int) -> ET.Element:
     out = ET.Element("fmiModelDescription")
     out.set("fmiVersion", "2.0")
     for key in _ROOT_ATTRS:
-        if root.get(key) is not None:
-            out.set(key, root.get(key))
+        if (value := root.get(key)) is not None:
+            out.set(key, value)
     out.set("guid", token)
     tool = root.get("generationTool")
     out.set("generationTool", (tool + " + " if tool else "") + "fxbench FMI 2.0 wrapper")
@@ -146,7 +156,7 @@ def _root_element(root: ET.Element, token: str, n_z: int) -> ET.Element:
 
 
 def _interface(out: ET.Element, tag: str, model_id: str, sources: list[str], directional: bool, **flags: str) -> None:
-    el = ET.SubElement(out, tag, modelIdentifier=model_id, **flags)
+    el = ET.SubElement(out, tag, {"modelIdentifier": model_id, **flags})
     if directional:
         el.set("providesDirectionalDerivative", "true")
     files = ET.SubElement(el, "SourceFiles")
@@ -163,9 +173,9 @@ def _type_definitions(root: ET.Element, out: ET.Element, md3: Path) -> None:
         base = _FMI3_VAR_TAGS.get(t.tag.replace("Type", ""))
         if base is None:
             raise _fail(md3, f"type definition <{t.tag}> has no FMI 2.0 equivalent")
-        st = ET.SubElement(types2, "SimpleType", name=t.get("name"))
-        if t.get("description"):
-            st.set("description", t.get("description"))
+        st = ET.SubElement(types2, "SimpleType", name=_attr(t, "name", md3))
+        if description := t.get("description"):
+            st.set("description", description)
         inner = ET.SubElement(st, base)
         for k, v in t.attrib.items():
             if k not in ("name", "description"):
@@ -174,7 +184,10 @@ def _type_definitions(root: ET.Element, out: ET.Element, md3: Path) -> None:
 
 def _variables(root: ET.Element, out: ET.Element, md3: Path) -> tuple[dict[str, int], int]:
     """``ScalarVariable`` s; returns (1-based index by value reference, number of states)."""
-    vars3 = [v for v in root.find("ModelVariables") if v.get("causality") != "independent"]
+    model_variables = root.find("ModelVariables")
+    if model_variables is None:
+        raise _fail(md3, "no <ModelVariables>")
+    vars3 = [v for v in model_variables if v.get("causality") != "independent"]
     index_of_vr: dict[tuple[str, str], int] = {}
     plain_index: dict[str, int] = {}
     mv = ET.SubElement(out, "ModelVariables")
@@ -185,26 +198,25 @@ def _variables(root: ET.Element, out: ET.Element, md3: Path) -> tuple[dict[str, 
             raise _fail(md3, f"variable {v.get('name')!r} of type {v.tag} has no FMI 2.0 equivalent")
         if v.find("Dimension") is not None:
             raise _fail(md3, f"array variable {v.get('name')!r} is not supported in FMI 2.0")
-        sv = ET.SubElement(mv, "ScalarVariable", name=v.get("name"), valueReference=v.get("valueReference"))
+        vr = _attr(v, "valueReference", md3)
+        sv = ET.SubElement(mv, "ScalarVariable", name=_attr(v, "name", md3), valueReference=vr)
         for key in ("description", "causality", "variability", "initial"):
-            if v.get(key) is not None:
-                sv.set(key, v.get(key))
+            if (value := v.get(key)) is not None:
+                sv.set(key, value)
         child = ET.SubElement(sv, base)
         for key in _REAL_ATTRS if base == "Real" else _INT_ATTRS if base == "Integer" else ("start",):
-            if v.get(key) is not None:
-                value = v.get(key)
+            if (value := v.get(key)) is not None:
                 if base == "Boolean" and key == "start":
                     value = "true" if value in ("true", "1") else "false"
                 child.set(key, value)
-        if v.get("derivative") is not None:
-            child.set("derivative", v.get("derivative"))  # remapped below
+        if (derivative := v.get("derivative")) is not None:
+            child.set("derivative", derivative)  # remapped below
             n_x += 1
-        index_of_vr[(base, v.get("valueReference"))] = i
-        plain_index.setdefault(v.get("valueReference"), i)
+        index_of_vr[(base, vr)] = i
+        plain_index.setdefault(vr, i)
     for sv in mv:
         real = sv.find("Real")
-        if real is not None and real.get("derivative") is not None:
-            state_vr = real.get("derivative")
+        if real is not None and (state_vr := real.get("derivative")) is not None:
             if ("Real", state_vr) not in index_of_vr:
                 raise _fail(md3, f"derivative {sv.get('name')!r} refers to unknown value reference {state_vr}")
             real.set("derivative", str(index_of_vr[("Real", state_vr)]))
@@ -220,7 +232,7 @@ def _model_structure(structure: ET.Element | None, out: ET.Element, index: dict[
     ):
         rows = []
         for el in structure.findall(tag3) if structure is not None else []:
-            idx = index.get(el.get("valueReference"))
+            idx = index.get(el.get("valueReference", ""))
             if idx is None:
                 raise _fail(md3, f"<{tag3}> refers to unknown value reference {el.get('valueReference')}")
             unk = ET.Element("Unknown", index=str(idx))

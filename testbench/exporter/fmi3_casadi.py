@@ -128,14 +128,16 @@ def fix_model_description(path: Path, model: ExplicitModel, calculated: list[str
     tree = ET.parse(path)
     root = tree.getroot()
     root.set("description", model.description)
-    root.set("generationTool", f"fxbench exporter (pymoca + casadi {ca.__version__})")
+    root.set("generationTool", f"fxbench exporter (pymoca + casadi {ca.__version__})")  # type: ignore[attr-defined]  # not in its stubs
     root.set("variableNamingConvention", "structured")
     variables = root.find("ModelVariables")
     structure = root.find("ModelStructure")
     me = root.find("ModelExchange")
+    if variables is None or structure is None or me is None:
+        raise ExportError(f"{path}: casadi wrote no <ModelVariables>, <ModelStructure> or <ModelExchange>")
     cs = ET.Element(
         "CoSimulation",
-        modelIdentifier=me.get("modelIdentifier"),
+        modelIdentifier=me.get("modelIdentifier", ""),
         canHandleVariableCommunicationStepSize="true",
         canBeInstantiatedOnlyOncePerProcess="false",
     )
@@ -145,7 +147,7 @@ def fix_model_description(path: Path, model: ExplicitModel, calculated: list[str
         if var.get("name", "").startswith("__"):
             removed.add(var.get("valueReference"))
             variables.remove(var)
-    units = sorted({v.get("unit") for v in variables if v.get("unit")})
+    units = sorted({unit for v in variables if (unit := v.get("unit"))})
     index = list(root).index(variables)
     extra = []
     if units:
@@ -164,15 +166,15 @@ def fix_model_description(path: Path, model: ExplicitModel, calculated: list[str
             structure.remove(elem)
     initial = []
     for v in variables:
-        vr = v.get("valueReference")
+        vr = v.get("valueReference", "")
         if v.get("causality") == "output" and v.get("initial", "calculated") != "exact":
             initial.append(int(vr))
         elif v.get("name") in calculated:
             initial.append(int(vr))
         elif v.get("derivative") is not None:
             initial.append(int(vr))
-    for vr in sorted(set(initial)):
-        ET.SubElement(structure, "InitialUnknown", valueReference=str(vr))
+    for vr_int in sorted(set(initial)):
+        ET.SubElement(structure, "InitialUnknown", valueReference=str(vr_int))
     if by_vr.get("0") is None or by_vr["0"].get("name") != "time":
         raise ExportError("time is expected at value reference 0 in the generated model description")
     ET.indent(tree, space="    ")

@@ -17,6 +17,7 @@ Gaps handled here, on the flattened syntax tree before CasADi symbols are genera
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 from .errors import UnknownModelError, UnsupportedConstructError
 
@@ -185,7 +186,7 @@ class FlatModel:
 
     name: str
     description: str
-    model: object
+    model: Any  # pymoca ships no type information
     comments: dict[str, str] = field(default_factory=dict)
     units: dict[str, str] = field(default_factory=dict)
 

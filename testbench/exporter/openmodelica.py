@@ -13,6 +13,7 @@ import shutil
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any, Protocol
 
 from .errors import BackendUnavailableError, ExportError
 from .sources import PACKAGE
@@ -39,7 +40,14 @@ def omc_commands(name: str, modelica_dir: Path, build_dir: Path) -> list[str]:
     ]
 
 
-def default_session():
+class OmcSession(Protocol):
+    """What the build needs of an omc session (OMPython's ``OMCSessionZMQ``)."""
+
+    def sendExpression(self, expr: str) -> Any:  # OMPython's name
+        ...
+
+
+def default_session() -> OmcSession:
     """An OMPython session to omc; raises :class:`BackendUnavailableError` if impossible."""
     if shutil.which("omc") is None:
         raise BackendUnavailableError(
@@ -55,7 +63,7 @@ def default_session():
 
 
 def export_openmodelica(
-    name: str, target: Path, modelica_dir: Path, metadata: dict, session_factory: Callable[[], object] | None = None
+    name: str, target: Path, modelica_dir: Path, metadata: dict, session_factory: Callable[[], OmcSession] | None = None
 ) -> Path:
     """Build ``target`` (FMI 2.0 ME + CS) with omc and record ``metadata`` in it.
 

@@ -56,7 +56,12 @@ class Fmi2Calls(FmiCalls):
     def initialize(self, t0: float, tolerance: float | None) -> None:
         given = tolerance is not None
         self.call(
-            "fmi2SetupExperiment", int(given), c_double(tolerance if given else 0.0), c_double(t0), 0, c_double(0.0)
+            "fmi2SetupExperiment",
+            int(given),
+            c_double(tolerance if tolerance is not None else 0.0),
+            c_double(t0),
+            0,
+            c_double(0.0),
         )
         self.call("fmi2EnterInitializationMode")
         self.call("fmi2ExitInitializationMode")

@@ -46,7 +46,7 @@ class Fmi3Calls(FmiCalls):
         self.call(
             "fmi3EnterInitializationMode",
             given,
-            c_double(tolerance if given else 0.0),
+            c_double(tolerance if tolerance is not None else 0.0),
             c_double(t0),
             False,
             c_double(0.0),

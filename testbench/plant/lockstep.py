@@ -272,8 +272,7 @@ class Plant:
         md, kind, smap, variables, params = _inspect(path, signals, parameters, interface, solver)
         iface = md.modelExchange if kind == "ModelExchange" else md.coSimulation
         self = cls()
-        self._setup(path, md, kind, smap, opts)
-        self._params = params
+        self._setup(path, md, kind, smap, opts, params)
         self._load(iface.modelIdentifier, instance_name or iface.modelIdentifier)
         try:
             self._bind(smap, variables)
@@ -306,8 +305,9 @@ class Plant:
         md, _, smap, _, _ = _inspect(Path(path), signals, parameters, interface, solver)
         return md, smap
 
-    def _setup(self, path: Path, md: Any, kind: str, smap: SignalMap, opts: _Options) -> None:
+    def _setup(self, path: Path, md: Any, kind: str, smap: SignalMap, opts: _Options, params: Any) -> None:
         self._path = path
+        self._params = params  # the start values applied at every reset (_inspect)
         self.model_description = md
         self.fmi_version = md.fmiVersion
         self.interface = kind
@@ -326,12 +326,11 @@ class Plant:
         """Extract the FMU and load its library (the files are removed again on failure)."""
         import fmpy
 
-        self._unzipdir = Path(fmpy.extract(str(self._path)))
+        unzipdir = Path(fmpy.extract(str(self._path)))
+        self._unzipdir: Path | None = unzipdir
         calls_cls = _CALLS[self.fmi_version]
         try:
-            fmu = calls_cls.load(
-                self.model_description, self._unzipdir, model_identifier, self.interface, instance_name
-            )
+            fmu = calls_cls.load(self.model_description, unzipdir, model_identifier, self.interface, instance_name)
         except Exception as exc:  # fmpy: missing library or missing FMI function
             self._remove_files()
             raise FMUPlatformError(f"{self._label}: cannot load its binary: {exc}") from None
@@ -417,12 +416,7 @@ class Plant:
         self._cs_dt = None
         if self.interface == "ModelExchange":
             self._event_iteration(initial=True)
-            if self.solver == "cvode":
-                self._integrator = CVodeIntegrator(
-                    self._model, self._t, self._opts.rtol or 1e-6, self._opts.max_num_steps
-                )
-            else:
-                self._integrator = FixedStepIntegrator(self._model, self._t, self.solver, self._opts.substeps)
+            self._integrator = self._new_integrator()
         self._inputs_dirty = False
         self._inputs_changed = False
 
@@ -638,9 +632,19 @@ class Plant:
             self._instance_alive = False
             self._calls.terminate_and_free()
 
+    def _new_integrator(self) -> CVodeIntegrator | FixedStepIntegrator:
+        """The integrator of a Model Exchange plant, started at the current time."""
+        model, solver = self._model, self.solver
+        if model is None or solver is None:  # _bind sets both for Model Exchange
+            raise RuntimeError(f"{self._label}: a Model Exchange plant without its model or solver")
+        if solver == "cvode":
+            return CVodeIntegrator(model, self._t, self._opts.rtol or 1e-6, self._opts.max_num_steps)
+        return FixedStepIntegrator(model, self._t, solver, self._opts.substeps)
+
     def _remove_files(self) -> None:
-        if getattr(self, "_unzipdir", None) is not None:
-            shutil.rmtree(self._unzipdir, ignore_errors=True)
+        unzipdir = getattr(self, "_unzipdir", None)
+        if unzipdir is not None:
+            shutil.rmtree(unzipdir, ignore_errors=True)
             self._unzipdir = None
 
     def close(self) -> None:

@@ -35,7 +35,7 @@ def element_names(var: Any) -> list[str]:
     shape = dimensions(var)
     if not shape:
         return [var.name]
-    out = [[]]
+    out: list[list[int]] = [[]]
     for d in shape:
         out = [idx + [k] for idx in out for k in range(1, d + 1)]
     return [f"{var.name}[{','.join(map(str, idx))}]" for idx in out]

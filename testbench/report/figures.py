@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -197,7 +197,7 @@ def trace_svg(
     t: np.ndarray,
     true: np.ndarray,
     est: dict[str, np.ndarray],
-    styles: dict[str, tuple[str, str, str | None]],
+    styles: Mapping[str, tuple[str, str, str | None]],
     wheel: str,
     ident: str,
     title: str,

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -112,7 +113,7 @@ def leaderboard(ratios: pd.DataFrame, pick: Pick | None = None, cases: Sequence[
             continue
         total = len(g.drop_duplicates(list(CELL_COLUMNS)))
         best_in = g.drop_duplicates(list(CELL_COLUMNS))["best"].value_counts()
-        entries = []
+        entries: list[dict[str, Any]] = []
         for method, h in g.groupby("method", sort=False):
             r = h["ratio"].to_numpy(dtype=float)
             fin = r[np.isfinite(r)]

@@ -93,11 +93,11 @@ def picks(
         groups.setdefault((r["case"], r["variant"]), {}).setdefault(r["method"], {})[r["repeat"]] = r["score"]
     for key, per_method in groups.items():
         repeats = sorted({rep for scores in per_method.values() for rep in scores})
-        scores = {
-            m: float(np.mean([s[rep] for rep in repeats]))
-            for m, s in per_method.items()
-            if all(s.get(rep) is not None for rep in repeats)
-        }
+        scores: dict[str, float] = {}
+        for m, s in per_method.items():
+            given = [v for rep in repeats if (v := s.get(rep)) is not None]
+            if len(given) == len(repeats):  # a score in every repeat
+                scores[m] = float(np.mean(given))
         ordered = [m for m in candidates if m in scores]
         best = min(ordered, key=lambda m: scores[m]) if ordered else None
         out[key] = {"method": best, "scores": scores, "repeats": len(repeats)}
@@ -139,7 +139,7 @@ def edge_hits(metadata: Mapping[str, Any]) -> list[dict[str, Any]]:
 
 
 def _space_table(metadata: Mapping[str, Any]) -> str:
-    spaces = {}
+    spaces: dict[str, Any] = {}
     for r in tuning_records(metadata):
         spaces.setdefault(r["method"], r["space"])
     if not spaces:

@@ -571,8 +571,8 @@ def parse_recorded(path: Path, data: Mapping[str, Any]) -> Any:
         score_from=score_from,
         eig_every=head.get("eig_every", 10),
         plant_parameters=params,
-        driver=None,
-        steering=None,  # type: ignore[arg-type]
+        driver=None,  # type: ignore[arg-type]  # a replayed log has no driver (Scenario.driver: no None yet)
+        steering=None,
         segments=tuple(DynoSegment(throttle=0.0, duration=n * dt) for n in log.runs),
         sensors=SensorSpec(),
         references=refs,

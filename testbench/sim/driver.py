@@ -72,6 +72,8 @@ class PiecewiseLinear:
     """
 
     points: tuple[tuple[float, float], ...]
+    #: breakpoint times [s] (set in __post_init__; the bisection's keys)
+    _tl: list[float] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         pts = tuple((float(t), float(v)) for t, v in self.points)

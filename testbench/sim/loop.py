@@ -39,7 +39,7 @@ import pandas as pd
 
 from ..scenarios import Scenario
 from .disturbances import DisturbanceCase, make_disturbance
-from .driver import DynoDriver, VehicleDriver
+from .driver import DynoDriver, DynoDriverSpec, VehicleDriver, VehicleDriverSpec
 
 __all__ = ["CellError", "Estimator", "LoopProfile", "SignalLayout", "check_scenario_signals", "simulate"]
 
@@ -150,11 +150,23 @@ def check_scenario_signals(scenario: Scenario, input_names: Sequence[str], outpu
     layout = SignalLayout.of(scenario)
     outputs = layout.required_outputs()
     for s_idx, seg in enumerate(scenario.segments):
-        if layout.vehicle:
-            driver: Any = VehicleDriver(scenario.driver, scenario.steering, scenario.dt)
-        else:
-            driver = DynoDriver(scenario.driver, seg, scenario.dt, np.random.default_rng(0))
+        driver = _make_driver(scenario, layout.vehicle, seg, scenario.dt, lambda: np.random.default_rng(0))
         _check_plant_signals(scenario, s_idx, driver, plant, outputs)
+
+
+def _make_driver(
+    scenario: Scenario, vehicle: bool, seg: Any, dt: float, rng: Callable[[], np.random.Generator]
+) -> VehicleDriver | DynoDriver:
+    """The driver of one run of ``scenario``: the vehicle's (speed profile and steering) or the
+    dynamometer's (segment ``seg``, its noise from the generator ``rng()`` makes); ``dt`` [s]."""
+    spec = scenario.driver
+    if vehicle:
+        if not isinstance(spec, VehicleDriverSpec) or scenario.steering is None:
+            raise CellError(f"scenario {scenario.name!r}: a vehicle run needs a vehicle [driver] and [steering]")
+        return VehicleDriver(spec, scenario.steering, dt)
+    if not isinstance(spec, DynoDriverSpec):
+        raise CellError(f"scenario {scenario.name!r}: a dynamometer run needs a dynamometer [driver]")
+    return DynoDriver(spec, seg, dt, rng())
 
 
 @dataclass(frozen=True)
@@ -332,11 +344,13 @@ class _Run:
         self.dt, self.n, self.wheels = sc.dt, sc.samples(seg), lay.wheels
         dist = make_disturbance(cell.case, _channels(sc), self.n, self.dt, seed)
         self.sensors = sc.sensors.build(self.dt, list(self.wheels))
-        if lay.vehicle:
-            self.driver: Any = VehicleDriver(sc.driver, sc.steering, self.dt)
-        else:
-            rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence([seed, 7])))
-            self.driver = DynoDriver(sc.driver, seg, self.dt, rng)
+        self.driver: Any = _make_driver(
+            sc,
+            lay.vehicle,
+            seg,
+            self.dt,
+            lambda: np.random.Generator(np.random.PCG64(np.random.SeedSequence([seed, 7]))),
+        )
         self.driver.reset()
         ests = self._build_estimators()
         _check_plant_signals(sc, s_idx, self.driver, cell.plant, lay.required_outputs())
@@ -355,6 +369,15 @@ class _Run:
         self.u_name = {w: lay.plant_name("U", w) for w in self.wheels}
         self.ix = {w: tuple(idx[lay.plant_name(q, w)] for q in lay.WHEEL_OUTPUTS) for w in self.wheels}
         self.ix_fxs, self.ix_roller = idx.get("Fx_sensor"), idx.get("w_roller")
+        # an identification run's measured force: its column, the sensor's output index, the disturbance
+        self.fx_meas: tuple[np.ndarray, int, list[float]] | None = None
+        if self.rec.fx_meas is not None:
+            if self.ix_fxs is None or self.dist_fx is None:
+                raise CellError(
+                    f"{sc.name}: an identification run records the measured force, but the plant has no "
+                    "output Fx_sensor or the case no force disturbance Fx_FL"
+                )
+            self.fx_meas = (self.rec.fx_meas, self.ix_fxs, self.dist_fx)
         self.ix_veh = {k: idx[k] for k in lay.VEHICLE_OUTPUTS} if lay.vehicle else {}
         self.smeas = {w: self.sensors.speed[w].measure for w in self.wheels}
         self.est_items = self._live_estimators(ests)
@@ -472,14 +495,15 @@ class _Run:
             c_wt[k] = yl[w_ix]
             c_fx[k] = yl[fx_ix]
             c_r[k] = yl[r_ix]
-        if rec.vehicle:
+        if rec.delta is not None:  # the vehicle
             for key, arr in rec.vehicle.items():
                 arr[k] = yl[self.ix_veh[key]]
             rec.delta[k] = u["delta"]
-        else:
+        elif rec.roller is not None:  # the dynamometer
             rec.roller[k] = yl[self.ix_roller] if self.ix_roller is not None else math.nan
-            if rec.fx_meas is not None:
-                rec.fx_meas[k] = self.sensors.force.measure(yl[self.ix_fxs]) + self.dist_fx[k]
+            if self.fx_meas is not None:
+                col, ix_fxs, dist_fx = self.fx_meas
+                col[k] = self.sensors.force.measure(yl[ix_fxs]) + dist_fx[k]
 
     def _advance(self, t: float, u: Mapping[str, float]) -> None:
         in_buf, in_pos = self.in_buf, self.in_pos

@@ -211,7 +211,7 @@ def cell_metrics(
             )
             rows += [_row(cell, m, w, k, v) for k, v in per_wheel[w].items()]
         for k in METRICS:
-            rows.append(_row(cell, m, "mean", k, np.mean([per_wheel[w][k] for w in wheels])))
+            rows.append(_row(cell, m, "mean", k, float(np.mean([per_wheel[w][k] for w in wheels]))))
     return pd.DataFrame(rows, columns=list(TABLE_COLUMNS))
 
 

@@ -108,7 +108,7 @@ def _run(
             cols[f"R_{w}"] = data[f"R_{w}"].copy()
         elif scenario.kind == "identification":
             cols[f"R_{w}"] = np.full(n, float(default_R))
-        meas[w] = tuple(cols[f"{q}_{w}"].tolist() for q in ("U", "i", "w"))  # type: ignore[assignment]
+        meas[w] = tuple(cols[f"{q}_{w}"].tolist() for q in ("U", "i", "w"))
     if layout.identification:
         cols["fx_meas_FL"] = data["fx_ref_FL"] + dist["Fx_FL"]
     for c in layout.VEHICLE_OUTPUTS + ("delta",):
