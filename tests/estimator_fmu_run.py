@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 import tiny_scenarios
+from campaign_toml import campaign_toml
 
 SCENARIOS = {
     "est_ident": tiny_scenarios.identification("est_ident"),
@@ -22,62 +23,18 @@ SCENARIOS = {
     "est_turn": tiny_scenarios.jturn("est_turn"),
 }
 
-CONFIG = """
-    [campaign]
-    name = "estfmu"
-    identification = "est_ident"
-    manoeuvres = ["est_dyno", "est_turn"]
-    cases = ["clean", "noise"]
-    methods = ["cffsir", "csir", "aff", "rls", "riv", "pio_model", "pi_classic", "kalman"]
-    seed = 5
-    scenario_dirs = ["scenarios"]
-    variants = ["nominal", "deviated"]
-    repeats = 1
-    [tuning]
-    budget = 1
-    metric = "rmse"
-    [tuning.space.cffsir]
-    [tuning.fixed.cffsir]
-    block_rows = 5
-    window = 200
-    update_every = 10
-    online = true
-    [tuning.space.csir]
-    [tuning.fixed.csir]
-    block_rows = 5
-    window = 200
-    update_every = 10
-    online = false
-    [tuning.space.aff]
-    [tuning.fixed.aff]
-    block_rows = 5
-    window = 200
-    update_every = 10
-    online = false
-    kp_scale = 0.2
-    [tuning.space.rls]
-    [tuning.fixed.rls]
-    beta = 0.999
-    update_every = 10
-    prefilter = 10.0
-    online = false
-    [tuning.space.riv]
-    [tuning.fixed.riv]
-    update_every = 10
-    iv_lag = 1
-    online = false
-    kp_scale = 0.3
-    [tuning.space.pio_model]
-    [tuning.fixed.pio_model]
-    poles = [-120.0, -120.0, -400.0]
-    kp_scale = 0.5
-    [tuning.space.pi_classic]
-    [tuning.fixed.pi_classic]
-    poles = [-60.0, -60.0, -200.0]
-    [tuning.space.kalman]
-    [tuning.fixed.kalman]
-    fx_rate_std = 2000.0
-"""
+#: every built-in method; the identified ones with a fixed model but cffsir (online)
+CONFIG = campaign_toml(
+    "estfmu",
+    "est_ident",
+    ["est_dyno", "est_turn"],
+    methods=["cffsir", "csir", "aff", "rls", "riv", "pio_model", "pi_classic", "kalman"],
+    cases=["clean", "noise"],
+    seed=5,
+    variants=["nominal", "deviated"],
+    metric="rmse",
+    fixed={"pio_model": {"poles": [-120.0, -120.0, -400.0], "kp_scale": 0.5}},
+)
 
 #: methods of the run with a fixed model (exportable) and the online one (refused)
 FIXED = ("csir", "aff", "rls", "riv", "pio_model", "pi_classic", "kalman")
@@ -92,7 +49,7 @@ def write_campaign(folder: Path, extra: str = "") -> Path:
     from testbench.tomlfile import loads
 
     tiny_scenarios.write_scenarios(folder, SCENARIOS)
-    cfg = loads(textwrap.dedent(CONFIG))
+    cfg = loads(CONFIG)
     for table, values in loads(textwrap.dedent(extra)).items():
         if isinstance(values, dict) and isinstance(cfg.get(table), dict):
             cfg[table].update(values)

@@ -144,3 +144,32 @@ def test_the_campaign_does_not_import_the_report(module):
 def test_estimators_import_nothing_of_the_testbench(module):
     imported = _imports(module, *_modules()[module])
     assert not {n for n in imported if n.split(".")[0] in ("testbench", "fmpy")}
+
+
+def _test_module_imports(path: Path) -> set[str]:
+    """Top-level names of the modules ``path`` imports (anywhere in the file)."""
+    names: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            names |= {a.name.split(".")[0] for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names.add(node.module.split(".")[0])
+    return names
+
+
+def test_the_import_finder_sees_a_test_module_imported_in_a_function(tmp_path):
+    planted = tmp_path / "test_x.py"
+    planted.write_text("import os\n\ndef test_a():\n    from test_campaign import TINY_CELLS\n")
+    assert _test_module_imports(planted) == {"os", "test_campaign"}
+
+
+def test_no_test_module_imports_another():
+    """Shared helpers live in support modules of tests/ (tiny_campaign.py, campaign_toml.py,
+    cli_process.py, ...): importing a test module runs its module-level fixtures and tests'
+    setup code in another module and hides what is shared."""
+    tests = ROOT / "tests"
+    found = {
+        p.name: sorted(m for m in _test_module_imports(p) if m.startswith("test_") and (tests / f"{m}.py").is_file())
+        for p in sorted(tests.glob("*.py"))
+    }
+    assert {k: v for k, v in found.items() if v} == {}

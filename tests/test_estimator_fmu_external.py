@@ -6,27 +6,17 @@ from __future__ import annotations
 
 import json
 import shutil
-import textwrap
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 from estimator_fmu_run import FIXED, write_campaign
+from third_party_fmus import RPM, without_start, write_estimator_signal_map
 
 from testbench.campaign import ConfigError, load_config, run_campaign
 from testbench.cli import main as fxbench
 from testbench.signals import WHEELS
-
-RPM = 0.10471975511965977  # rad/s per rpm
-MAPPING = f"""
-    [inputs]
-    U = "volt"
-    i = "amp"
-    w = {{ variable = "speed", scale = {RPM!r} }}
-    [outputs]
-    Fx_hat = "force"
-"""
 
 
 def _status(run_dir: Path, cell: str) -> dict:
@@ -136,7 +126,7 @@ FAULTS = {
 @pytest.fixture(scope="module")
 def bad_run(tmp_path_factory, fmus):
     folder = tmp_path_factory.mktemp("bad_estimators")
-    (folder / "map.toml").write_text(textwrap.dedent(MAPPING))
+    write_estimator_signal_map(folder)
     bad = fmus["bad_est"]
     cfg = load_config(write_campaign(folder, BAD.format(fmu=bad)))
     return run_campaign(cfg, reports_dir=folder / "reports", jobs=1, progress=False)
@@ -187,7 +177,7 @@ def test_the_report_names_each_failed_estimator_fmu_with_its_cell_wheel_and_reas
 
 def test_a_failing_run_ends_that_run_and_the_next_run_starts_afresh(tmp_path, fmus):
     """Two runs of the dynamometer: the FMU fails 0.05 s into each, fresh instance each time."""
-    (tmp_path / "map.toml").write_text(textwrap.dedent(MAPPING))
+    write_estimator_signal_map(tmp_path)
     extra = f"""
         [campaign]
         manoeuvres = ["est_dyno"]
@@ -252,7 +242,7 @@ def test_a_model_exchange_estimator_fmu_is_integrated_like_a_plant(tmp_path, fmu
 
 # ------------------------------------------------------------------------- validation
 def _problems(tmp_path: Path, table: str, fmus) -> str:
-    (tmp_path / "map.toml").write_text(textwrap.dedent(MAPPING))
+    write_estimator_signal_map(tmp_path)
     (tmp_path / "plant_map.toml").write_text('[fmu]\nplant = "ElectricDriveWheel"\n[inputs]\nU = "volt"\n')
     (tmp_path / "fz_map.toml").write_text('[inputs]\nU = "volt"\n[outputs]\nFz = "force"\n')
     (tmp_path / "not_an.fmu").write_text("hello")
@@ -293,8 +283,6 @@ def test_the_table_is_checked_before_any_cell_with_one_line_per_problem(tmp_path
 
 
 def test_an_unfed_fmu_input_is_named(tmp_path, fmus):
-    from test_faults_estimator_fmu_shapes import without_start
-
     (tmp_path / "two.toml").write_text('[inputs]\nU = "volt"\ni = "amp"\n[outputs]\nFx_hat = "force"\n')
     bare = without_start(fmus["bad_est"], tmp_path / "bare.fmu", "speed")  # with a start: kept
     msg = _problems(tmp_path, f'[estimator_fmus.x1]\nfmu = "{bare}"\nsignals = "two.toml"', fmus)

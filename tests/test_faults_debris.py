@@ -11,13 +11,13 @@ from __future__ import annotations
 import argparse
 import json
 import tempfile
-import textwrap
 from pathlib import Path
 
 import pytest
+from cell_crashes import extract_then_segfault
 from estimator_fmu_run import write_campaign as write_est_campaign
-from test_campaign import write_tiny_campaign
-from test_estimator_fmu_external import MAPPING
+from third_party_fmus import write_estimator_signal_map
+from tiny_campaign import write_tiny_campaign
 
 from testbench.campaign import executors as executors_mod
 from testbench.campaign import load_config, run_campaign
@@ -47,21 +47,6 @@ def test_check_fmu_leaves_nothing_after_a_segfault(fmus, tmpdir_, capsys):
     assert _left(tmpdir_) == []  # was: the extracted crash_cs folder
 
 
-def extract_then_segfault(task):
-    """Stands in for execute_cell in the worker: the cell's plant FMU is extracted (as loading
-    it does), then native code reads address 0."""
-    import ctypes
-
-    import fmpy
-
-    from testbench.campaign import cells
-
-    if task.cell_id == "tiny_turn__noise":
-        fmpy.extract(str(task.fmu_path))
-        ctypes.string_at(0)
-    return cells.execute_cell(task)
-
-
 @pytest.mark.parametrize("jobs", [1, 2])
 def test_a_worker_that_dies_leaves_nothing(tmp_path, tmpdir_, monkeypatch, jobs):
     monkeypatch.delenv(executors_mod.IN_PROCESS_ENV, raising=False)
@@ -75,7 +60,7 @@ def test_a_worker_that_dies_leaves_nothing(tmp_path, tmpdir_, monkeypatch, jobs)
 
 
 def test_an_estimator_fmu_child_that_dies_leaves_nothing(fmus, tmp_path, tmpdir_):
-    (tmp_path / "map.toml").write_text(textwrap.dedent(MAPPING))
+    write_estimator_signal_map(tmp_path)
     extra = f"""
         [campaign]
         manoeuvres = ["est_turn"]

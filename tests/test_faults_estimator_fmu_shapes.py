@@ -8,8 +8,6 @@ Co-Simulation the tolerance of the FMU's default experiment was not passed (fmpy
 
 from __future__ import annotations
 
-import textwrap
-import zipfile
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -17,7 +15,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from estimator_fmu_run import write_campaign
-from test_estimator_fmu_external import MAPPING
+from third_party_fmus import without_start, write_estimator_signal_map
 
 from testbench.campaign import ConfigError, load_config
 from testbench.estimator_fmu import child
@@ -25,24 +23,9 @@ from testbench.estimator_fmu.external import EstimatorFmuSpec, _check_inputs, ru
 from testbench.plant.signal_map import MappingError, SignalBinding, SignalMap
 
 
-def without_start(src: Path, dst: Path, variable: str) -> Path:
-    """A copy of an FMI 2 FMU whose input ``variable`` declares no start value."""
-    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
-        for item in zin.infolist():
-            data = zin.read(item.filename)
-            if item.filename == "modelDescription.xml":
-                text = data.decode()
-                head, _, tail = text.partition(f'name="{variable}"')
-                assert tail, variable
-                tail = tail.replace('<Real start="0"/>', "<Real/>", 1)
-                data = (head + f'name="{variable}"' + tail).encode()
-            zout.writestr(item, data)
-    return dst
-
-
 def _load(tmp_path: Path, table: str):
     (tmp_path / "two.toml").write_text('[inputs]\nU = "volt"\ni = "amp"\n[outputs]\nFx_hat = "force"\n')
-    (tmp_path / "map.toml").write_text(textwrap.dedent(MAPPING))
+    write_estimator_signal_map(tmp_path)
     return load_config(write_campaign(tmp_path, table))
 
 

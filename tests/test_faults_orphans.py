@@ -15,69 +15,24 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
-from test_campaign import TINY_CELLS, write_tiny_campaign
+from cell_crashes import segfault_in_one_cell
+from cli_process import alive_after, descendants, start_run
+from tiny_campaign import TINY_CELLS, write_tiny_campaign
 
 from testbench.campaign import executors as executors_mod
 from testbench.campaign import load_config, run_campaign
 from testbench.campaign import scheduler as scheduler_mod
 
-ROOT = Path(__file__).resolve().parents[1]
-
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
 
 
-def _processes() -> dict[int, tuple[int, str]]:
-    """pid -> (parent pid, state) of every live process (zombies left out)."""
-    out = {}
-    for entry in os.listdir("/proc"):
-        if not entry.isdigit():
-            continue
-        try:
-            stat = Path(f"/proc/{entry}/stat").read_text()
-        except OSError:
-            continue
-        fields = stat.rsplit(")", 1)[1].split()
-        if fields[0] != "Z":
-            out[int(entry)] = (int(fields[1]), fields[0])
-    return out
-
-
-def descendants(pid: int) -> set[int]:
-    """Live descendants of ``pid``."""
-    procs = _processes()
-    found, frontier = set(), {pid}
-    while frontier:
-        frontier = {p for p, (ppid, _) in procs.items() if ppid in frontier} - found
-        found |= frontier
-    return found
-
-
-def _kill_mid_run(tmp_path: Path, jobs: str, helpers: int) -> tuple[set[int], subprocess.Popen]:
+def _kill_mid_run(tmp_path: Path, jobs: int, helpers: int) -> tuple[set[int], subprocess.Popen]:
     cfg = write_tiny_campaign(tmp_path)
-    env = {k: v for k, v in os.environ.items() if k != executors_mod.IN_PROCESS_ENV}
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "testbench.cli",
-            "run",
-            str(cfg),
-            "--jobs",
-            jobs,
-            "--no-progress",
-            "--reports-dir",
-            str(tmp_path / "r"),
-        ],
-        env={**env, "PYTHONPATH": str(ROOT)},
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    proc = start_run(cfg, tmp_path / "r", jobs, cells_in_process=False)
     deadline = time.monotonic() + 300
     kids: set[int] = set()
     while time.monotonic() < deadline and proc.poll() is None:
@@ -92,34 +47,19 @@ def _kill_mid_run(tmp_path: Path, jobs: str, helpers: int) -> tuple[set[int], su
     return kids, proc
 
 
-@pytest.mark.parametrize("jobs, helpers", [("2", 3), ("1", 2)])
+@pytest.mark.parametrize("jobs, helpers", [(2, 3), (1, 2)])
 def test_kill_9_of_a_run_takes_its_pool_with_it(tmp_path, jobs, helpers):
     """Manager, workers (and the resource tracker) are gone within seconds, and the output
     pipes reach their end."""
     kids, proc = _kill_mid_run(tmp_path, jobs, helpers)
     proc.communicate(timeout=30)  # was: never returned, the orphans held the pipes open
-    deadline = time.monotonic() + 20
-    alive = kids
-    while alive and time.monotonic() < deadline:
-        time.sleep(0.1)
-        alive = kids & set(_processes())
+    alive = alive_after(kids, 20)
     what = {}
     for pid in alive:  # orphans of a failed check: described, then ended (they are ours)
         with contextlib.suppress(OSError):
             what[pid] = Path(f"/proc/{pid}/cmdline").read_bytes()[:200]
             os.kill(pid, signal.SIGKILL)
     assert not alive, what
-
-
-def segfault_in_one_cell(task):
-    """Stands in for execute_cell in the worker: native code reads address 0 in one cell."""
-    import ctypes
-
-    from testbench.campaign import cells
-
-    if task.cell_id == "tiny_turn__noise":
-        ctypes.string_at(0)
-    return cells.execute_cell(task)
 
 
 def test_jobs_1_contains_a_segfault_in_its_cell(tmp_path, monkeypatch, capsys):
@@ -156,14 +96,11 @@ def test_the_in_process_switch_runs_jobs_1_in_this_process(monkeypatch):
 def test_kill_9_takes_an_estimator_fmus_child_with_it(tmp_path):
     """The child that steps estimator FMUs (a grandchild of the run, started by the worker)
     follows the worker, which follows the run: a hanging FMU's child does not stay behind."""
-    import textwrap
-
     from estimator_fmu_run import write_campaign as write_est_campaign
-    from test_estimator_fmu_external import MAPPING
-    from third_party_fmus import build_fmus
+    from third_party_fmus import build_fmus, write_estimator_signal_map
 
     fmus = build_fmus.build_all(tmp_path / "fmus")
-    (tmp_path / "map.toml").write_text(textwrap.dedent(MAPPING))
+    write_estimator_signal_map(tmp_path)
     cfg = write_est_campaign(
         tmp_path,
         f"""
@@ -179,25 +116,7 @@ def test_kill_9_takes_an_estimator_fmus_child_with_it(tmp_path):
         timeout_s = 600.0
     """,
     )
-    env = {k: v for k, v in os.environ.items() if k != executors_mod.IN_PROCESS_ENV}
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "testbench.cli",
-            "run",
-            str(cfg),
-            "--jobs",
-            "1",
-            "--no-progress",
-            "--reports-dir",
-            str(tmp_path / "r"),
-        ],
-        env={**env, "PYTHONPATH": str(ROOT)},
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    proc = start_run(cfg, tmp_path / "r", 1, cells_in_process=False)
 
     def child_of_fmus() -> set[int]:
         out = set()
@@ -214,11 +133,7 @@ def test_kill_9_takes_an_estimator_fmus_child_with_it(tmp_path):
     assert child_of_fmus() and proc.poll() is None, proc.poll()
     proc.send_signal(signal.SIGKILL)
     proc.communicate(timeout=30)
-    deadline = time.monotonic() + 20
-    alive = kids
-    while alive and time.monotonic() < deadline:
-        time.sleep(0.1)
-        alive = kids & set(_processes())
+    alive = alive_after(kids, 20)
     for pid in alive:
         with contextlib.suppress(OSError):
             os.kill(pid, signal.SIGKILL)

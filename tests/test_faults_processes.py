@@ -13,21 +13,18 @@ from __future__ import annotations
 import json
 import os
 import signal
-import subprocess
-import sys
 import time
-from pathlib import Path
 
 import pandas as pd
 import pytest
+from cell_crashes import segfault_in_one_cell
+from cli_process import start_cli, start_run, wait_for_cells
 from tiny_campaign import TINY_CELLS, write_tiny_campaign
 
 from testbench.campaign import executors as executors_mod
 from testbench.campaign import load_config, run_campaign
 from testbench.campaign import runner as runner_mod
 from testbench.campaign import scheduler as scheduler_mod
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def _put_progress(channel) -> str:
@@ -89,23 +86,10 @@ def test_killing_the_manager_mid_run_leaves_every_cell_done(tmp_path, monkeypatc
     assert err.count("the worker pool's manager process died") == 1
 
 
-def _cli(*args: str, **kw) -> subprocess.Popen:
-    return subprocess.Popen(
-        [sys.executable, "-m", "testbench.cli", *args],
-        env={**os.environ, "PYTHONPATH": str(ROOT)},
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        **kw,
-    )
-
-
 def test_sigterm_stops_the_run_like_ctrl_c_and_resume_completes_it(tmp_path):
     cfg = write_tiny_campaign(tmp_path)
-    proc = _cli("run", str(cfg), "--jobs", "1", "--no-progress", "--reports-dir", str(tmp_path / "r"))
-    deadline = time.monotonic() + 300
-    while not list(tmp_path.glob("r/*/cells/*/status.json")) and time.monotonic() < deadline:
-        time.sleep(0.02)
+    proc = start_run(cfg, tmp_path / "r")
+    wait_for_cells(tmp_path / "r", 1)
     proc.send_signal(signal.SIGTERM)
     out, err = proc.communicate(timeout=300)
     assert proc.returncode == 143 and "Traceback" not in err, err
@@ -114,7 +98,7 @@ def test_sigterm_stops_the_run_like_ctrl_c_and_resume_completes_it(tmp_path):
     assert f"resume with: fxbench run --resume {run_dir}" in err
     meta = json.loads((run_dir / "metadata.json").read_text())
     assert meta["state"] == "interrupted" and set(meta["cells"]) == set(TINY_CELLS)
-    resumed = _cli("run", "--resume", str(run_dir), "--jobs", "1", "--no-progress")
+    resumed = start_cli("run", "--resume", str(run_dir), "--jobs", "1", "--no-progress")
     out, err = resumed.communicate(timeout=600)
     assert resumed.returncode == 0, err
     assert json.loads((run_dir / "metadata.json").read_text())["state"] == "done"
@@ -145,18 +129,6 @@ def test_a_bug_is_one_line_and_exit_3_with_the_traceback_in_a_file(tmp_path, mon
     monkeypatch.setenv("FXBENCH_TRACEBACK", "1")
     assert cli.main(["report", str(tmp_path)]) == 3
     assert "Traceback (most recent call last)" in capsys.readouterr().err
-
-
-def segfault_in_one_cell(task):
-    """Stands in for execute_cell in spawned workers: native code reads address 0 in one cell
-    (a real SIGSEGV, as a defective plant binary would)."""
-    import ctypes
-
-    from testbench.campaign import cells
-
-    if task.cell_id == "tiny_turn__noise":
-        ctypes.string_at(0)
-    return cells.execute_cell(task)
 
 
 @pytest.mark.slow

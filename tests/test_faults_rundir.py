@@ -13,21 +13,17 @@ import os
 import re
 import shutil
 import signal
-import subprocess
-import sys
-import time
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pandas as pd
 import pytest
+from cli_process import start_run, wait_for_cells
 from tiny_campaign import TINY_CELLS, write_tiny_campaign
 
 from testbench.campaign import load_config, run_campaign
 from testbench.cli import main as cli_main
 from testbench.report import finish_run
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -43,27 +39,8 @@ def killed(tmp_path_factory) -> Path:
     """A tiny run killed with SIGKILL once 3 of its 6 cells had finished (no clean-up ran)."""
     base = tmp_path_factory.mktemp("killed")
     cfg = write_tiny_campaign(base)
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "testbench.cli",
-            "run",
-            str(cfg),
-            "--jobs",
-            "1",
-            "--no-progress",
-            "--reports-dir",
-            str(base / "r"),
-        ],
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    deadline = time.monotonic() + 300
-    while len(list(base.glob("r/*/cells/*/status.json"))) < 3 and time.monotonic() < deadline:
-        time.sleep(0.02)
+    proc = start_run(cfg, base / "r", capture=False)
+    wait_for_cells(base / "r", 3)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     (run_dir,) = (base / "r").iterdir()

@@ -15,7 +15,7 @@ import zipfile
 from pathlib import Path
 
 import pytest
-from test_campaign import write_tiny_campaign
+from tiny_campaign import write_tiny_campaign
 
 from testbench import cli
 from testbench.cli import check_fmu

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from test_campaign import write_tiny_campaign
+from tiny_campaign import write_tiny_campaign
 
 from testbench import cli
 from testbench.campaign import cells as cells_mod

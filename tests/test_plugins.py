@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import tiny_scenarios
+from campaign_toml import campaign_toml, write_campaign_folder
 
 from estimators.edwm import EDWMParams
 from testbench.campaign import load_config, run_campaign
@@ -70,22 +71,14 @@ SCENARIOS = {
     "pl_turn": tiny_scenarios.jturn("pl_turn"),
 }
 
-CONFIG = """
-    [campaign]
-    name = "plugins"
-    identification = "pl_ident"
-    manoeuvres = ["pl_dyno", "pl_turn"]
-    cases = ["clean", "noise"]
-    methods = ["pio_model"]
-    seed = 3
-    scenario_dirs = ["scenarios"]
-    variants = ["nominal"]
-    repeats = 1
-    [tuning]
-    budget = 1
-    [tuning.space.pio_model]
-    [tuning.fixed.pio_model]
-    poles = [-120.0, -120.0, -400.0]
+
+def _config(manoeuvres=("pl_dyno", "pl_turn"), cases=("clean", "noise"), extra: str = "") -> str:
+    """The plug-in campaign (the model-based observer beside the plug-ins of ``extra``)."""
+    return campaign_toml("plugins", "pl_ident", manoeuvres, methods=["pio_model"], cases=cases, seed=3, extra=extra)
+
+
+#: the plug-ins of the module's run
+ESTIMATORS = """
     [estimators.zero]
     class = "userobs:Zero"
     path = "../plugins"
@@ -107,6 +100,9 @@ CONFIG = """
     options = { mode = "sleep", w_above = 40.0 }
     timeout_s = 0.3
 """
+#: the campaign without plug-ins, and with those of the module's run
+BASE = _config()
+CONFIG = _config(extra=ESTIMATORS)
 
 FAULTS = {
     "raiser": "RuntimeError: boom",
@@ -123,11 +119,7 @@ def _package(root: Path) -> Path:
 
 
 def _campaign(root: Path, text: str) -> Path:
-    folder = root / "campaign"
-    tiny_scenarios.write_scenarios(folder, SCENARIOS)
-    path = folder / "plugins.toml"
-    path.write_text(textwrap.dedent(text))
-    return path
+    return write_campaign_folder(root / "campaign", SCENARIOS, "plugins.toml", text)
 
 
 @pytest.fixture(scope="module")
@@ -197,17 +189,17 @@ def test_a_hanging_plugin_is_stopped_in_a_worker_process_too(tmp_path):
     import json
 
     _package(tmp_path)
-    text = CONFIG.split("[estimators.zero]")[0].replace(
-        'manoeuvres = ["pl_dyno", "pl_turn"]', 'manoeuvres = ["pl_turn"]'
-    )
-    text = text.replace('cases = ["clean", "noise"]', 'cases = ["clean"]')
-    text += textwrap.dedent("""
+    text = _config(
+        manoeuvres=["pl_turn"],
+        cases=["clean"],
+        extra="""
         [estimators.sleeper]
         class = "userobs:Faulty"
         path = "../plugins"
         options = { mode = "sleep", w_above = 40.0 }
         timeout_s = 0.3
-    """)
+    """,
+    )
     run_dir = run_campaign(
         load_config(_campaign(tmp_path, text)), reports_dir=tmp_path / "reports", jobs=2, progress=False
     )
@@ -268,7 +260,7 @@ def test_the_run_records_each_plugin_and_its_options_as_its_tuning_point(run):
 # ------------------------------------------------------------------------ the table
 def _problems(tmp_path: Path, table: str) -> str:
     _package(tmp_path)
-    path = _campaign(tmp_path, CONFIG.split("[estimators.zero]")[0] + textwrap.dedent(table))
+    path = _campaign(tmp_path, BASE + textwrap.dedent(table))
     with pytest.raises(ConfigError) as err:
         load_config(path)
     return str(err.value)
@@ -314,7 +306,7 @@ def test_a_bad_search_space_is_named_with_its_plugin_and_knob(tmp_path):
     )
     path = _campaign(
         tmp_path,
-        CONFIG.split("[estimators.zero]")[0] + '[estimators.spaced]\nclass = "spaced:Obs"\npath = "../plugins"\n',
+        BASE + '[estimators.spaced]\nclass = "spaced:Obs"\npath = "../plugins"\n',
     )
     with pytest.raises(
         ConfigError,
@@ -391,8 +383,7 @@ def test_the_tuner_searches_a_plugins_space_with_the_campaigns_budget(tmp_path):
     (tmp_path / "plugins").mkdir()
     (tmp_path / "plugins" / "level.py").write_text(textwrap.dedent(LEVEL))
     text = (
-        CONFIG.split("[estimators.zero]")[0]
-        .replace("budget = 1", "budget = 24")
+        BASE.replace("budget = 1", "budget = 24")
         .replace('manoeuvres = ["pl_dyno", "pl_turn"]', 'manoeuvres = ["pl_dyno"]')
         .replace('cases = ["clean", "noise"]', 'cases = ["clean"]')
         + '[estimators.level]\nclass = "level:Level"\npath = "../plugins"\n'
@@ -420,7 +411,7 @@ def test_an_installed_package_is_found_by_its_entry_point(tmp_path, monkeypatch)
     (info / "METADATA").write_text("Metadata-Version: 2.1\nName: userobs-pkg\nVersion: 1.0\n")
     (info / "entry_points.txt").write_text("[fxbench.estimators]\nzero_ep = userobs_pkg:Zero\n")
     monkeypatch.syspath_prepend(str(site))
-    path = _campaign(tmp_path, CONFIG.split("[estimators.zero]")[0] + '[estimators.ep]\nentry_point = "zero_ep"\n')
+    path = _campaign(tmp_path, BASE + '[estimators.ep]\nentry_point = "zero_ep"\n')
     cfg = load_config(path)
     spec = cfg.plugins["ep"]
     assert spec.target == "userobs_pkg:Zero" and spec.entry_point == "zero_ep"
@@ -446,7 +437,7 @@ def test_the_worked_example_of_docs_runs_md_runs(tmp_path):
     from testbench.campaign.runner import _resolve_fmus
 
     code, table = _docs_example()
-    path = _campaign(tmp_path, CONFIG.split("[estimators.zero]")[0])
+    path = _campaign(tmp_path, BASE)
     (path.parent / "plugins").mkdir()
     (path.parent / "plugins" / "wheel_inverse.py").write_text(code)
     path.write_text(path.read_text() + table)
@@ -472,9 +463,7 @@ def test_fxbench_run_refuses_a_bad_plugin_table_before_the_first_cell(tmp_path, 
     from testbench.cli import main as fxbench
 
     _package(tmp_path)
-    path = _campaign(
-        tmp_path, CONFIG.split("[estimators.zero]")[0] + '[estimators.a]\nclass = "userobs:Zer"\npath = "../plugins"\n'
-    )
+    path = _campaign(tmp_path, BASE + '[estimators.a]\nclass = "userobs:Zer"\npath = "../plugins"\n')
     code = fxbench(["run", str(path), "--reports-dir", str(tmp_path / "reports"), "--no-progress"])
     err = capsys.readouterr().err
     assert code == 2 and "[estimators.a]" in err and "has no attribute 'Zer'" in err
@@ -495,7 +484,7 @@ def test_a_plugins_eigenvalues_are_taken_when_it_gives_two(tmp_path):
     )
     path = _campaign(
         tmp_path,
-        CONFIG.split("[estimators.zero]")[0]
+        BASE
         + textwrap.dedent("""
         [estimators.two]
         class = "eig:Two"

@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import tiny_scenarios
+from campaign_toml import campaign_toml
 
 from testbench.campaign import load_config, run_campaign
 from testbench.campaign.config import ConfigError
@@ -21,32 +22,20 @@ from testbench.signals import WHEELS
 
 UNITS = {"U": "V", "i": "A", "w": "rad/s", "fx_true": "N"}
 
-CONFIG = """
-    [campaign]
-    name = "recorded"
-    identification = "rc_ident"
-    manoeuvres = ["rc_turn"]
-    cases = ["clean", "noise", "interference"]
-    methods = ["pio_model", "kalman", "csir"]
-    seed = 9
-    scenario_dirs = ["scenarios"]
-    variants = ["nominal"]
-    repeats = 1
-    [tuning]
-    budget = 1
-    [tuning.space.pio_model]
-    [tuning.fixed.pio_model]
-    poles = [-120.0, -120.0, -400.0]
-    [tuning.space.kalman]
-    [tuning.fixed.kalman]
-    fx_rate_std = 2000.0
-    [tuning.space.csir]
-    [tuning.fixed.csir]
-    block_rows = 5
-    window = 200
-    update_every = 10
-    online = false
-"""
+
+def _config(manoeuvre: str) -> str:
+    """The replay campaign: ``manoeuvre`` (a recorded log) under every case, three methods."""
+    return campaign_toml(
+        "recorded",
+        "rc_ident",
+        [manoeuvre],
+        methods=["pio_model", "kalman", "csir"],
+        cases=["clean", "noise", "interference"],
+        seed=9,
+    )
+
+
+CONFIG = _config("rc_turn")
 
 
 def write_log(path: Path, frame: pd.DataFrame, units: dict[str, str] | None = None) -> Path:
@@ -335,7 +324,7 @@ def test_a_bad_log_stops_the_campaign_before_the_first_cell(tmp_path, good):
 
 
 # ------------------------------------------------------- runs, and a log as identification run
-DYNO_CONFIG = CONFIG.replace('manoeuvres = ["rc_turn"]', 'manoeuvres = ["rc_dyno"]')
+DYNO_CONFIG = _config("rc_dyno")
 DYNO = tiny_scenarios.dynamometer("rc_dyno", ((0.18, 0.4), (0.12, 0.3)))
 
 

@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
-from test_campaign import write_tiny_campaign
+from tiny_campaign import write_tiny_campaign
 
 from testbench.campaign import ConfigError, load_config, run_campaign
 from testbench.cli import main as cli_main
