@@ -16,9 +16,20 @@ from __future__ import annotations
 import json
 import math
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+
+@dataclass(frozen=True)
+class _Timeline:
+    """The samples every job steps through: ``bounds`` (first sample of each run, then the
+    sample count), the step ``dt`` [s] and the time ``t`` [s] of every sample."""
+
+    bounds: list[int]
+    dt: float
+    t: np.ndarray
 
 
 class _Job:
@@ -30,8 +41,9 @@ class _Job:
         self.order = [(c, names.index(s)) for c, s in enumerate(("U", "i", "w")) if s in names]
         self.buf = np.zeros(len(names))
 
-    def run(self, a: int, b: int, dt: float, t: np.ndarray, run: int) -> str | None:
+    def run(self, a: int, b: int, timeline: _Timeline, run: int) -> str | None:
         """Samples a..b-1 (one run) from a fresh instance; the failure, or None."""
+        dt, t = timeline.dt, timeline.t
         try:
             self.fmu.reset(0.0)
         except Exception as exc:
@@ -102,13 +114,11 @@ def main(work: Path) -> int:
     t = np.load(work / "t.npy")
     out = np.load(work / "out.npy", mmap_mode="r+")
     done = np.load(work / "done.npy", mmap_mode="r+")
-    bounds = starts + [t.size]
+    timeline = _Timeline(starts + [t.size], float(job["dt"]), t)
     with open(work / "failures.jsonl", "a", encoding="utf-8") as log:
         for f, k in job["jobs"]:
             done[f, k] = 0
-            first = _run_job(
-                specs[f], job["wheels"][k], inputs[k], out[f, k], done, (f, k), bounds, float(job["dt"]), t
-            )
+            first = _run_job(specs[f], job["wheels"][k], inputs[k], out[f, k], done, (f, k), timeline)
             done[f, k] = t.size
             if first is not None:  # written at once: it survives a crash of a later job
                 log.write(json.dumps([f, k, first]) + "\n")
@@ -126,9 +136,7 @@ def _run_job(
     est: np.ndarray,
     done: np.ndarray,
     at: tuple,
-    bounds: list[int],
-    dt: float,
-    t: np.ndarray,
+    timeline: _Timeline,
 ) -> str | None:
     """Every run of one FMU on one wheel; the first failure, or None."""
     try:
@@ -138,8 +146,9 @@ def _run_job(
     first = None
     try:
         runner = _Job(fmu, u, est, done, at)
+        bounds = timeline.bounds
         for r in range(len(bounds) - 1):
-            why = runner.run(bounds[r], bounds[r + 1], dt, t, r + 1)
+            why = runner.run(bounds[r], bounds[r + 1], timeline, r + 1)
             first = first or why
             done[at] = bounds[r + 1]
     finally:

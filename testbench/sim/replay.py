@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -54,46 +55,39 @@ def replay(
     log = scenario.recorded
     if log is None:
         raise CellError(f"scenario {scenario.name!r} has no recorded log")
-    failures = failures if failures is not None else {}
+    cell = _Replay(
+        scenario, case, estimator_builder, tuple(methods), failures if failures is not None else {}, default_R
+    )
     data = log.arrays()
     frames, start = [], 0
     for r, seg in enumerate(scenario.segments):
         n = scenario.samples(seg)
         rows = slice(start, start + n)
-        frames.append(
-            _run(
-                scenario,
-                case,
-                _segment_seed(seed, r),
-                r,
-                {k: v[rows] for k, v in data.items()},
-                estimator_builder,
-                tuple(methods),
-                failures,
-                default_R,
-            )
-        )
+        frames.append(_run(cell, _segment_seed(seed, r), r, {k: v[rows] for k, v in data.items()}))
         start += n
         if progress is not None:
             progress(n)
     return pd.concat(frames, ignore_index=True)
 
 
-def _run(
-    scenario: Scenario,
-    case: DisturbanceCase,
-    seed: int,
-    r: int,
-    data: Mapping[str, np.ndarray],
-    estimator_builder: EstimatorBuilder | None,
-    methods: tuple[str, ...],
-    failures: dict[str, str],
-    default_R: float,
-) -> pd.DataFrame:
-    """One run of the log: its traces."""
+@dataclass(frozen=True)
+class _Replay:
+    """What every run of a replayed cell shares (the arguments of :func:`replay`)."""
+
+    scenario: Scenario
+    case: DisturbanceCase
+    estimator_builder: EstimatorBuilder | None
+    methods: tuple[str, ...]
+    failures: dict[str, str]
+    default_R: float
+
+
+def _run(cell: _Replay, seed: int, r: int, data: Mapping[str, np.ndarray]) -> pd.DataFrame:
+    """Run ``r`` of the log (its samples ``data``, disturbances from ``seed``): its traces."""
+    scenario, methods = cell.scenario, cell.methods
     layout = SignalLayout.of(scenario)
     n, wheels = data["t"].size, scenario.wheels
-    dist = make_disturbance(case, _channels(scenario), n, scenario.dt, seed)
+    dist = make_disturbance(cell.case, _channels(scenario), n, scenario.dt, seed)
     nan = np.full(n, math.nan)
     cols: dict[str, np.ndarray] = {c: nan for c in layout.columns(methods)}
     cols["t"] = data["t"].copy()
@@ -107,17 +101,17 @@ def _run(
         if f"R_{w}" in data:
             cols[f"R_{w}"] = data[f"R_{w}"].copy()
         elif scenario.kind == "identification":
-            cols[f"R_{w}"] = np.full(n, float(default_R))
+            cols[f"R_{w}"] = np.full(n, float(cell.default_R))
         meas[w] = tuple(cols[f"{q}_{w}"].tolist() for q in ("U", "i", "w"))
     if layout.identification:
         cols["fx_meas_FL"] = data["fx_ref_FL"] + dist["Fx_FL"]
     for c in layout.VEHICLE_OUTPUTS + ("delta",):
         if c in cols and c in data:
             cols[c] = data[c].copy()
-    if estimator_builder is not None:
+    if cell.estimator_builder is not None:
         for w in wheels:
             est = {(m, w): np.full(n, math.nan) for m in methods}
-            _run_wheel(w, dict(estimator_builder(w)), methods, meas[w], est, cols["t"], failures, r)
+            _run_wheel(cell, w, dict(cell.estimator_builder(w)), meas[w], est, cols["t"], r)
             for m in methods:
                 cols[f"fx_{m}_{w}"] = est[(m, w)]
     out = {c: (v.copy() if v is nan else v) for c, v in cols.items()}
@@ -127,16 +121,17 @@ def _run(
 
 
 def _run_wheel(
+    cell: _Replay,
     w: str,
     built: Mapping[str, Any],
-    methods: tuple[str, ...],
     meas: tuple[list[float], list[float], list[float]],
     estimates: dict[tuple[str, str], np.ndarray],
     t: np.ndarray,
-    failures: dict[str, str],
     r: int,
 ) -> None:
-    """Every method of wheel ``w`` over the samples; failures as in the lockstep loop."""
+    """Every method of wheel ``w`` (estimators ``built``) over the measured ``meas`` (U [V], i [A],
+    w [rad/s]) of run ``r``, into ``estimates``; failures as in the lockstep loop."""
+    methods, failures = cell.methods, cell.failures
     if tuple(built) != tuple(methods):
         raise CellError(f"estimator builder returned methods {list(built)}, expected {list(methods)}")
     U, i, wm = meas
