@@ -13,7 +13,7 @@ from pathlib import Path
 
 from ..estimator_fmu.build import EstimatorFmuError, build_fmu
 from ..estimator_fmu.model import KINDS
-from ..estimator_fmu.record import SelectionError, select_model
+from ..estimator_fmu.record import Selected, SelectionError, select_model
 from ..rundir import RunDirError
 
 __all__ = ["configure_parser", "main", "default_path"]
@@ -54,16 +54,16 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _name_parts(method: str, case: str, variant: str, repeat: int, wheel: str) -> list[str]:
-    """method, case, variant (unless nominal), ``r<repeat>`` (unless 0), wheel."""
-    return [method, case] + ([variant] if variant != "nominal" else []) + ([f"r{repeat}"] if repeat else []) + [wheel]
+def _name_parts(method: str, sel: Selected) -> list[str]:
+    """method, case, variant (unless nominal), ``r<repeat>`` (unless 0), wheel of the selection."""
+    variant = [sel.variant] if sel.variant != "nominal" else []
+    return [method, sel.case] + variant + ([f"r{sel.repeat}"] if sel.repeat else []) + [sel.wheel]
 
 
-def default_path(
-    run_dir: Path, method: str, case: str, variant: str, wheel: str, fmi_version: str, repeat: int = 0
-) -> Path:
-    """``RUN_DIR/estimator_fmus/[fmi2/]<method>__<case>[__<variant>][__r<repeat>]__<wheel>.fmu``."""
-    parts = _name_parts(method, case, variant, repeat, wheel)
+def default_path(run_dir: Path, method: str, sel: Selected, fmi_version: str) -> Path:
+    """``RUN_DIR/estimator_fmus/[fmi2/]<method>__<case>[__<variant>][__r<repeat>]__<wheel>.fmu``
+    for the selected model ``sel`` (:func:`~testbench.estimator_fmu.record.select_model`)."""
+    parts = _name_parts(method, sel)
     folder = run_dir / "estimator_fmus"
     if fmi_version == "2.0":
         folder = folder / "fmi2"
@@ -91,7 +91,7 @@ def main(args: argparse.Namespace) -> int:
         )
     except (RunDirError, SelectionError) as exc:
         return _error(str(exc))
-    name = default_path(Path(args.run_dir), args.method, sel.case, sel.variant, sel.wheel, args.fmi_version, sel.repeat)
+    name = default_path(Path(args.run_dir), args.method, sel, args.fmi_version)
     out = name
     if args.out is not None:
         out = Path(args.out)
@@ -106,9 +106,7 @@ def main(args: argparse.Namespace) -> int:
         )
     if out.is_dir():
         return _error(f"{out} is a folder: cannot write the FMU there (give --out)")
-    ident = re.sub(
-        r"\W", "_", "_".join(["fxbench"] + _name_parts(args.method, sel.case, sel.variant, sel.repeat, sel.wheel))
-    )
+    ident = re.sub(r"\W", "_", "_".join(["fxbench"] + _name_parts(args.method, sel)))
     model = sel.model
     kind = KINDS[model.kind]
     text = (
