@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 import tiny_scenarios
-from campaign_toml import campaign_toml
+from campaign_toml import campaign_toml, write_campaign_folder
 
 SCENARIOS = {
     "est_ident": tiny_scenarios.identification("est_ident"),
@@ -48,16 +48,13 @@ def write_campaign(folder: Path, extra: str = "") -> Path:
 
     from testbench.tomlfile import loads
 
-    tiny_scenarios.write_scenarios(folder, SCENARIOS)
     cfg = loads(CONFIG)
     for table, values in loads(textwrap.dedent(extra)).items():
         if isinstance(values, dict) and isinstance(cfg.get(table), dict):
             cfg[table].update(values)
         else:
             cfg[table] = values
-    path = folder / "estfmu.toml"
-    path.write_text(tomli_w.dumps(cfg))
-    return path
+    return write_campaign_folder(folder, SCENARIOS, "estfmu.toml", tomli_w.dumps(cfg))
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import tiny_scenarios
+from campaign_toml import write_campaign_folder
 
 from testbench.campaign import ConfigError, load_config, run_campaign
 from testbench.scenarios import ScenarioError, load_scenario, parse_scenario
@@ -83,17 +84,12 @@ CONFIG = """
 
 
 def _write(folder: Path) -> Path:
-    tiny_scenarios.write_scenarios(
-        folder,
-        {
-            "tiny_ident": tiny_scenarios.identification("tiny_ident"),
-            "tiny_dyno": tiny_scenarios.dynamometer("tiny_dyno", ((0.18, 0.5),)),
-            "tiny_track": TRACK.format(name="tiny_track"),
-        },
-    )
-    cfg = folder / "tinytrack.toml"
-    cfg.write_text(textwrap.dedent(CONFIG))
-    return cfg
+    scenarios = {
+        "tiny_ident": tiny_scenarios.identification("tiny_ident"),
+        "tiny_dyno": tiny_scenarios.dynamometer("tiny_dyno", ((0.18, 0.5),)),
+        "tiny_track": TRACK.format(name="tiny_track"),
+    }
+    return write_campaign_folder(folder, scenarios, "tinytrack.toml", CONFIG)
 
 
 @pytest.fixture(scope="module")
