@@ -1,6 +1,6 @@
-"""Stand-ins for ``execute_cell`` that crash the worker process in one cell of the tiny campaign
-(tests/tiny_campaign.py), for the fault tests of worker containment. Module-level functions, so
-that a worker process imports them by name."""
+"""Injected faults in one cell of the tiny campaign (tests/tiny_campaign.py): stand-ins for
+``execute_cell`` that crash the worker process (module-level functions, so that a worker process
+imports them by name), and a validation cell that raises."""
 
 from __future__ import annotations
 
@@ -31,3 +31,18 @@ def extract_then_segfault(task):
         fmpy.extract(str(task.fmu_path))
         ctypes.string_at(0)
     return cells.execute_cell(task)
+
+
+def fail_validation_cell(monkeypatch, cell_id: str, error: Exception) -> None:
+    """Validation cell ``cell_id`` raises ``error`` (as a plant failure would), the other cells
+    run as usual; for cells run in the test process (``FXBENCH_CELLS_IN_PROCESS``)."""
+    from testbench.campaign import cells
+
+    real = cells._validation
+
+    def failing(task, progress):
+        if task.cell_id == cell_id:
+            raise error
+        return real(task, progress)
+
+    monkeypatch.setattr(cells, "_validation", failing)

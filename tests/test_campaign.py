@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import tomli_w
+from cell_crashes import fail_validation_cell
 from tiny_campaign import TINY_CELLS, write_tiny_campaign
 
 from testbench.campaign import CampaignInterrupted, ConfigError, load_config, run_campaign
@@ -168,14 +169,7 @@ def test_same_seed_identical_traces_other_seed_other_noise(tiny_run, tmp_path):
 
 
 def test_failing_cell_is_recorded_and_the_others_finish(tmp_path, monkeypatch):
-    real = cells_mod._validation
-
-    def flaky(task, progress):
-        if task.cell_id == "tiny_turn__clean":
-            raise RuntimeError("injected plant failure at t = 0.2 s")
-        return real(task, progress)
-
-    monkeypatch.setattr(cells_mod, "_validation", flaky)
+    fail_validation_cell(monkeypatch, "tiny_turn__clean", RuntimeError("injected plant failure at t = 0.2 s"))
     run_dir = run_campaign(
         load_config(write_tiny_campaign(tmp_path)), reports_dir=tmp_path / "r", jobs=1, progress=False
     )

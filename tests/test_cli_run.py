@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from cell_crashes import fail_validation_cell
 from tiny_campaign import TINY_CELLS, write_tiny_campaign
 
 from testbench.cli import main as cli_main
@@ -190,16 +191,7 @@ def test_cell_error_line_is_one_line_and_bounded(tmp_path):
 
 
 def test_cli_failed_cell_exit_1(tmp_path, capsys, monkeypatch):
-    from testbench.campaign import cells as cells_mod
-
-    real = cells_mod._validation
-
-    def fail_one(task, progress):
-        if task.cell_id == "tiny_dyno__noise":
-            raise RuntimeError("FMU error injected\n  at t = 0.25 s")
-        return real(task, progress)
-
-    monkeypatch.setattr(cells_mod, "_validation", fail_one)
+    fail_validation_cell(monkeypatch, "tiny_dyno__noise", RuntimeError("FMU error injected\n  at t = 0.25 s"))
     code = cli_main(
         [
             "run",
