@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import tomli_w
+from cell_crashes import fail_validation_cell
 from tiny_campaign import TINY_CELLS, write_tiny_campaign
 
 from testbench.campaign import CampaignInterrupted, ConfigError, load_config, run_campaign
@@ -168,14 +169,7 @@ def test_same_seed_identical_traces_other_seed_other_noise(tiny_run, tmp_path):
 
 
 def test_failing_cell_is_recorded_and_the_others_finish(tmp_path, monkeypatch):
-    real = cells_mod._validation
-
-    def flaky(task, progress):
-        if task.cell_id == "tiny_turn__clean":
-            raise RuntimeError("injected plant failure at t = 0.2 s")
-        return real(task, progress)
-
-    monkeypatch.setattr(cells_mod, "_validation", flaky)
+    fail_validation_cell(monkeypatch, "tiny_turn__clean", RuntimeError("injected plant failure at t = 0.2 s"))
     run_dir = run_campaign(
         load_config(write_tiny_campaign(tmp_path)), reports_dir=tmp_path / "r", jobs=1, progress=False
     )
@@ -394,7 +388,8 @@ def _cfg_file(tmp_path, text):
         ),
         (
             '[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["cff"]\n',
-            r"unknown method 'cff'; valid methods: \['cffsir', 'csir', 'aff', 'rls', 'riv', 'pio_model', 'pi_classic', 'kalman'\]",
+            r"unknown method 'cff'; valid methods: "
+            r"\['cffsir', 'csir', 'aff', 'rls', 'riv', 'pio_model', 'pi_classic', 'kalman'\]",
         ),
         (
             '[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nseeds = 3\n',
@@ -433,7 +428,8 @@ def _cfg_file(tmp_path, text):
             r"\[tuning.pio_model\]: \['poles'\] both searched",
         ),
         (
-            '[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\n[plants.Vehicle4WIDEV]\nfmu = "nope.fmu"\n',
+            '[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\n'
+            '[plants.Vehicle4WIDEV]\nfmu = "nope.fmu"\n',
             r"FMU file '.*nope.fmu' does not exist",
         ),
         ("[campaign]\nmanoeuvres = []\n", r"\[campaign\].manoeuvres: needs at least one scenario"),

@@ -4,7 +4,8 @@ The FMU holds the C sources of ``c/`` (package data: the FMI front end, the inst
 the estimator's recursion), a generated ``fxb_config.h`` with the sizes, offsets and start
 values of this estimator (defines only), the model description and a Linux binary compiled
 with the exporter's :func:`testbench.exporter.build.compile_binary` (gcc, ``-std=c99``: ISO C
-mode, so no floating-point contraction, which keeps the C's doubles equal to Python's). Variables (value references in ``c/fxb_estimator.h``):
+mode, so no floating-point contraction, which keeps the C's doubles equal to Python's).
+Variables (value references in ``c/fxb_estimator.h``):
 
 ========================  ==========  ===========================================
 name                      causality   meaning
@@ -227,7 +228,7 @@ def _description_fmi3(model: EstimatorModel, model_id: str, token: str, text: st
     variables = _variables(model)
     for v in variables:
         tag = "Float64" if v["type"] == "Real" else "Boolean"
-        attrs = {
+        attrs: dict[str, str] = {
             k: v[k]
             for k in ("name", "valueReference", "description", "causality", "variability", "initial", "start", "unit")
             if k in v
@@ -261,11 +262,11 @@ def _description_fmi2(model: EstimatorModel, model_id: str, token: str, text: st
     mv = ET.SubElement(root, "ModelVariables")
     variables = _variables(model)
     for v in variables:
-        attrs = {
+        attrs: dict[str, str] = {
             k: v[k] for k in ("name", "valueReference", "description", "causality", "variability", "initial") if k in v
         }
         sv = ET.SubElement(mv, "ScalarVariable", attrs)
-        typed = {k: v[k] for k in ("start", "unit") if k in v}
+        typed: dict[str, str] = {k: v[k] for k in ("start", "unit") if k in v}
         ET.SubElement(sv, v["type"], typed)
     index = {v["name"]: str(k + 1) for k, v in enumerate(variables)}
     ms = ET.SubElement(root, "ModelStructure")

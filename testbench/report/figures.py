@@ -224,7 +224,7 @@ def trace_svg(
     t: np.ndarray,
     true: np.ndarray,
     est: dict[str, np.ndarray],
-    styles: dict[str, tuple[str, str, str | None]],
+    styles: Mapping[str, tuple[str, str, str | None]],
     wheel: str,
     ident: str,
     title: str,

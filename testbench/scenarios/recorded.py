@@ -532,8 +532,8 @@ def parse_recorded(path: Path, data: Mapping[str, Any]) -> Any:
         score_from=head.score_from,
         eig_every=head.eig_every,
         plant_parameters=dict(rec.plant_parameters),
-        driver=None,
-        steering=None,  # type: ignore[arg-type]
+        driver=None,  # type: ignore[arg-type]  # a replayed log has no driver (Scenario.driver: no None yet)
+        steering=None,
         segments=tuple(DynoSegment(throttle=0.0, duration=n * dt) for n in log.runs),
         sensors=SensorSpec(),
         references=refs,
