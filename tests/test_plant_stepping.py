@@ -232,7 +232,10 @@ def test_mapping_file_errors_name_file_line_and_key(tmp_path):
         load_mapping(_write(tmp_path, '[inputs]\nU = "a"\nI = \n'))
     with pytest.raises(
         MappingFileError,
-        match=r"map\.toml: unknown table \[output\]; valid tables: \['fmu', 'inputs', 'outputs'\] \(did you mean 'outputs'\?\)",
+        match=(
+            r"map\.toml: unknown table \[output\]; valid tables: \['fmu', 'inputs', 'outputs'\] "
+            r"\(did you mean 'outputs'\?\)"
+        ),
     ):
         load_mapping(_write(tmp_path, '[output]\ni = "a"\n'))
     with pytest.raises(MappingFileError, match=r"\[outputs\.w\]\.scale: 'scale' must be nonzero"):

@@ -396,7 +396,7 @@ def _identification(task: CellTask, progress: _Progress) -> CellOutcome:
         if m in heldout:
             col[held] = heldout[m]
         traces[f"fx_{m}_FL"] = col
-    chosen_ident = {m: split_hyper(m, tuning[m].chosen)[0] for m in fits}
+    chosen_ident = {m: split_hyper(m, tuning[m].chosen or {})[0] for m in fits}  # a fit has a chosen point
     track_errors: dict[str, str] = {}
     with plugin_context(task.plugins, training_data(traces)):
         tracks = eigen_tracks(

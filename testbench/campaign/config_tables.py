@@ -91,9 +91,13 @@ class TuningTable(Table):
     ``[tuning.space.<method>]`` are checked by :mod:`testbench.campaign.search_space`."""
 
     budget: int = quantity(48, ge=1, help="evaluations per method")
-    metric: Literal[TUNING_METRICS] = "rmse"
-    space: dict[_Method, dict[str, Any]] = Field({}, description="of methods ([tuning.space.<method>] knob = ...)")
-    fixed: dict[_Method, dict[str, Any]] = Field({}, description="of methods ([tuning.fixed.<method>] key = ...)")
+    metric: Literal[TUNING_METRICS] = "rmse"  # type: ignore[valid-type]  # the tuple's values, read at run time
+    space: dict[_Method, dict[str, Any]] = Field(
+        default_factory=dict, description="of methods ([tuning.space.<method>] knob = ...)"
+    )
+    fixed: dict[_Method, dict[str, Any]] = Field(
+        default_factory=dict, description="of methods ([tuning.fixed.<method>] key = ...)"
+    )
 
 
 class PlantTable(Table):

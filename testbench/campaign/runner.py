@@ -372,7 +372,7 @@ def _variant_parameters(tasks: dict[str, CellTask]) -> dict[str, dict[str, Any]]
     for t in tasks.values():
         per = out.setdefault(t.variant, {}).setdefault(t.scenario.plant, {})
         if t.scenario.name not in per:
-            per[t.scenario.name] = {"fmu_parameters": t.plant_parameters, "edwm": dataclasses.asdict(t.true_params)}
+            per[t.scenario.name] = {"fmu_parameters": t.plant_parameters, "edwm": dataclasses.asdict(t.truth)}
     return out
 
 

@@ -21,9 +21,9 @@ logs; :mod:`testbench.report.intervals`). Verdicts (``tolerance`` is a relative 
 * ``worse``: the change exceeds ``tolerance`` and is beyond noise: its 95 % interval lies above
   0 *and* its t test stays significant after Holm's correction over all the values that differ
   between the runs (the chance of any false "worse" or "better" in the whole comparison is at
-  most 5 %, however many cells there are; a value identical in every repeat is no test); without an interval, the change exceeds ``tolerance``; also a value
-  that is finite in the baseline and not in the run (diverged) and a cell that failed in the
-  run;
+  most 5 %, however many cells there are; a value identical in every repeat is no test);
+  without an interval, the change exceeds ``tolerance``; also a value that is finite in the
+  baseline and not in the run (diverged) and a cell that failed in the run;
 * ``better``: the mirror image;
 * ``unchanged``: otherwise (no change beyond noise and tolerance);
 * ``not comparable``: the cell or method is missing on one side (named in the note).
@@ -374,7 +374,7 @@ def _units(metrics: pd.DataFrame) -> dict[str, str]:
 
 
 def _failed_cells(run: RunData) -> dict[tuple[str, str, str], str]:
-    out = {}
+    out: dict[tuple[str, str, str], str] = {}
     for c in run.cells:
         if c.state != "done":
             out.setdefault(
@@ -384,8 +384,10 @@ def _failed_cells(run: RunData) -> dict[tuple[str, str, str], str]:
 
 
 def _methods(run: RunData, values: dict) -> set[str]:
-    camp = run.config.get("campaign") if isinstance(run.config.get("campaign"), dict) else {}
-    listed = camp.get("methods") if isinstance(camp.get("methods"), list) else []
+    camp = run.config.get("campaign")
+    camp = camp if isinstance(camp, dict) else {}
+    listed = camp.get("methods")
+    listed = listed if isinstance(listed, list) else []
     return set(map(str, listed)) | {k[3] for k in values}
 
 
@@ -601,7 +603,9 @@ def _side_mean(side: pd.Series) -> float:
     return float(np.mean(side.to_numpy(dtype=float))) if len(side) else math.nan
 
 
-def _one_sided(key: tuple, unit: str, side: pd.Series, missing_in: str, failed: dict, methods: set) -> CellChange:
+def _one_sided(
+    key: tuple[str, str, str, str, str], unit: str, side: pd.Series, missing_in: str, failed: dict, methods: set
+) -> CellChange:
     """A value only one side has; ``missing_in`` (``"run"`` or ``"baseline"``) is the side
     without it, ``failed`` and ``methods`` are that side's failed cells and methods. Worse when
     the run's cell failed, otherwise not comparable; the note says why."""

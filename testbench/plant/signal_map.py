@@ -300,7 +300,7 @@ def default_map(model_description: Any) -> SignalMap:
         If the FMU is not one of ours (then a mapping file is needed).
     """
     name = getattr(model_description, "modelName", None)
-    if plant_kind_of(name) is None:
+    if name is None or plant_kind_of(name) is None:
         raise MappingError(
             f"FMU model {name!r} is not one of the fxbench plants "
             f"({', '.join(PLANT_SIGNALS)}); give a signal mapping file "
@@ -331,7 +331,8 @@ def identity_map(model_description: Any) -> SignalMap:
     mapping file; signal names are then the FMU variable names, and every element of an array
     variable is a signal of its own (``y[1]``, ``y[2]``, ...).
     """
-    ins, outs = [], []
+    ins: list[SignalBinding] = []
+    outs: list[SignalBinding] = []
     for v in model_description.modelVariables:
         if v.type in _REAL_TYPES and v.type != "Float32" and v.causality in ("input", "output"):
             group = ins if v.causality == "input" else outs

@@ -329,6 +329,23 @@ def _fmt(x: float) -> str:
     return f"{x:.6g}"
 
 
+def _no_match(crit: Criterion, man: str, case: str, what: str, seen: str) -> Check:
+    """The error check of a criterion whose selection matches no ``what`` (manoeuvre, case,
+    ...); ``seen`` lists what the run has."""
+    return Check(
+        crit,
+        "/".join(crit.method),
+        man,
+        case,
+        "/".join(crit.wheel),
+        None,
+        None,
+        METRICS[crit.metric][1],
+        "error",
+        f"the selection matches no {what} with metric {crit.metric!r}; {seen}",
+    )
+
+
 def evaluate_criteria(
     criteria: Sequence[Criterion],
     metrics: pd.DataFrame,
@@ -388,29 +405,14 @@ def evaluate_criteria(
         all_methods = sorted(set(table["method"]))
         all_variants = list(dict.fromkeys(table["variant"])) or [NOMINAL]
 
-        def nothing(man: str, case: str, what: str) -> Check:
-            return Check(
-                crit,
-                "/".join(crit.method),
-                man,
-                case,
-                "/".join(crit.wheel),
-                None,
-                None,
-                METRICS[crit.metric][1],
-                "error",
-                f"the selection matches no {what} with metric {crit.metric!r}; "
-                f"manoeuvres in this run: {all_mans}, cases: {all_cases}, "
-                f"methods: {all_methods}",
-            )
-
+        seen = f"manoeuvres in this run: {all_mans}, cases: {all_cases}, methods: {all_methods}"
         if not manoeuvres:
-            checks.append(nothing("*", "/".join(crit.case), "manoeuvre"))
+            checks.append(_no_match(crit, "*", "/".join(crit.case), "manoeuvre", seen))
         for man in manoeuvres:
             mm = m[m["manoeuvre"] == man]
             cases = _expand(crit.case, [*sorted(set(mm["case"])), *[c.case for c in cells if c.manoeuvre == man]])
             if not cases:
-                checks.append(nothing(man, "*", "case"))
+                checks.append(_no_match(crit, man, "*", "case", seen))
             for case in cases:
                 mc = mm[mm["case"] == case]
                 variants = _expand(crit.variant, list(dict.fromkeys(mc["variant"])) or [NOMINAL])

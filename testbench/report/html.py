@@ -447,7 +447,7 @@ def _traces_section(run: RunData, stats: RunStatistics, pages: dict[str, str] | 
         if inline:
             out.append(shown[0])
             figures += 1
-        if paged:
+        if paged and pages is not None:
             page = cell_page_path(cell.cell_id)
             pages[page] = _cell_page(run, cell, stats, shown)
             what = f"every wheel ({', '.join(wheels)})" if len(wheels) > 1 else "wheel " + wheels[0]
@@ -573,7 +573,7 @@ def _identification_section(run: RunData, stats: RunStatistics, pages: dict[str,
                 cls = "wfig single" if len(wheels) == 1 else "wfig"
                 figures += 1
                 out.append(f'<figure class="{cls}" data-wheel="{w}" id="{esc(fid)}">{svg}' + caption)
-        if paged:
+        if paged and pages is not None:
             page = cell_page_path(cell.cell_id)
             pages[page] = _cell_page(run, cell, stats, page_figures, "Eigenvalues", "../index.html#identification")
             out.append(

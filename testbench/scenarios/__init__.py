@@ -269,7 +269,7 @@ def _read_vehicle(data: Mapping[str, Any], head: Head, ok: bool, where: str, pro
     if "segments" in data:
         problems.append(f"{where}: [[segments]] is for dynamometer scenarios only")
     kw = check(VehicleDriverTable, data.get("driver", {}), where, problems, root="driver")
-    given = {}
+    given: dict[str, Any] = {}
     if kw is not None:
         try:
             given["speed_profile"] = as_points(kw.speed_profile, f"{where} [driver].speed_profile")

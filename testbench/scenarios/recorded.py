@@ -486,7 +486,11 @@ def parse_recorded(path: Path, data: Mapping[str, Any]) -> Any:
     hint = " (a recorded scenario has no driver, sensors or plant run: the log is what was measured)"
     rec = check(RecordedFile, data, where, problems, hint=hint)
     refs = _references(
-        data, rec and rec.disturbance_reference, "identification" if ident else "validation", where, problems
+        data,
+        rec.disturbance_reference if rec is not None else None,
+        "identification" if ident else "validation",
+        where,
+        problems,
     )
     if rec is not None and rec.scenario.name != path.stem:
         problems.append(

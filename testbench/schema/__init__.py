@@ -23,6 +23,7 @@ import math
 import types
 import typing
 from collections.abc import Iterable, Sequence
+from types import GenericAlias
 from typing import Annotated, Any, TypeVar
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, create_model
@@ -299,7 +300,7 @@ def _text(err: Any, field: FieldInfo | None) -> str:
     got = f", got {value!r}"
     help_ = f" ({field.description})" if field is not None and field.description else ""
     if kind in ("model_type", "dict_type", "model_attributes_type"):  # help reads "of plants (...)"
-        return "must be a table" + (f" {field.description}" if help_ else "") + got
+        return "must be a table" + (f" {field.description}" if field is not None and field.description else "") + got
     if kind in _TYPES:
         return f"expected {_TYPES[kind]}{got}{help_}"
     if kind == "string_too_short":
@@ -368,7 +369,7 @@ def _is_int(field: FieldInfo) -> bool:
     return any(a is int for a in _models_in(field.annotation))
 
 
-def dataclass_table(cls: type, **types: Any) -> type[Table]:
+def dataclass_table(cls: type, **types: Any) -> Any:
     """The :class:`Table` of a dataclass's init fields (one definition: the dataclass's): each
     key optional but for the fields without a default, of the field's type (a tuple is a TOML
     array: ``list[float]``; ``types`` overrides a field's). Build the object from
@@ -380,7 +381,7 @@ def dataclass_table(cls: type, **types: Any) -> type[Table]:
             continue
         typ = types.get(f.name, hints[f.name])
         if typing.get_origin(typ) is tuple:
-            typ = list[typing.get_args(typ)[0]]
+            typ = GenericAlias(list, (typing.get_args(typ)[0],))  # tuple[X, ...] read as list[X]
         required = f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
         fields[f.name] = (typ, ...) if required else (typ | None, None)
     return create_model(f"{cls.__name__}Table", __base__=Table, __doc__=f"The table of {cls.__name__}.", **fields)
