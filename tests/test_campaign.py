@@ -587,6 +587,13 @@ def test_default_and_quick_configs():
         for m in observers
         if m != "pi_classic"
     )
+    # every identified method searches the same prefilter knob (5..80 Hz, its top end none),
+    # none has a fixed one
+    identified = ("cffsir", "csir", "aff", "rls", "riv")
+    assert all(
+        full.spaces[m]["prefilter"] == {"low": 5.0, "high": 80.0, "scale": "log", "integer": False} for m in identified
+    )
+    assert not any("prefilter" in full.fixed.get(m, {}) for m in identified)
     assert quick.identification.duration < full.identification.duration
     assert all(q.duration < f.duration for q, f in zip(quick.manoeuvres, full.manoeuvres))
     with pytest.raises(ConfigError, match="does not exist"):

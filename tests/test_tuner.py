@@ -168,3 +168,44 @@ def test_the_module_example_runs():
 
     result = doctest.testmod(tuner)
     assert result.attempted > 0 and result.failed == 0
+
+
+def test_the_prefilter_knob_searches_cutoffs_and_none_on_the_lattice_of_an_identification_knob():
+    kn = KNOBS["prefilter"]
+    # the five values an identification knob takes (lattice 1/4): 5, 10, 20, 40 Hz and none
+    assert [kn.value(u) for u in (0.0, 0.25, 0.5, 0.75)] == pytest.approx([5.0, 10.0, 20.0, 40.0])
+    assert kn.value(1.0) is None and kn.unit(None) == 1.0
+    assert kn.unit(20.0) == pytest.approx(0.5)
+    with pytest.raises(ValueError, match="no 'off' value"):
+        KNOBS["memory_time"].unit(None)
+    # the value None is the keyword prefilter=None (no prefilter), a cutoff a float [Hz]
+    assert hyperparameters("rls", {"prefilter": None}, {}, 1e-3) == {"prefilter": None}
+    assert hyperparameters("rls", {"prefilter": 10.0}, {}, 1e-3) == {"prefilter": 10.0}
+    # equal reach: every identified method searches it, over the same range; "off" kept when a
+    # space narrows the range, and recorded
+    for m in ("cffsir", "csir", "aff", "rls", "riv"):
+        assert default_space(m)["prefilter"] == default_space("rls")["prefilter"]
+    narrowed = check_space("csir", {"prefilter": {"low": 10.0}})["prefilter"]
+    assert narrowed.off_high and narrowed.value(1.0) is None and narrowed.value(0.0) == pytest.approx(10.0)
+    from testbench.campaign.search_space import space_record
+
+    assert space_record({"prefilter": kn})["prefilter"]["off_high"] is True
+    assert "off_high" not in space_record({"kp_scale": KNOBS["kp_scale"]})["kp_scale"]
+    # the tuner records None, flags it at the high edge, and finds "none" when it is best
+    r = tune(
+        {"prefilter": kn},
+        lambda v: 0.0 if v["prefilter"] is None else 1.0 / v["prefilter"],
+        48,
+        seed=3,
+        expensive=("prefilter",),
+    )
+    assert r.best_values == {"prefilter": None} and r.at_edge == {"prefilter": "high"}
+    assert len(r.trials) == 5  # each lattice value once
+    r = tune(
+        {"prefilter": kn},
+        lambda v: 1.0 if v["prefilter"] is None else abs(v["prefilter"] - 20.0),
+        48,
+        seed=3,
+        expensive=("prefilter",),
+    )
+    assert r.best_values["prefilter"] == pytest.approx(20.0) and r.at_edge == {"prefilter": False}

@@ -15,6 +15,10 @@ Knobs with a meaning of their own (the rest are passed on as hyperparameters of 
   every identified method.
 * ``memory_time`` [s]: the forgetting factor as its memory ``Ts / (1 - beta)``, so
   ``beta = 1 - Ts / memory_time``.
+* ``prefilter`` [Hz]: the cutoff of the identifier's common low-pass
+  (:class:`estimators.prefilter.CommonLowPass`), log-scaled; the upper end of its range is
+  *no prefilter* (value None, keyword ``prefilter=None``), so one knob searches "which cutoff,
+  or none" (:attr:`Knob.off_high`).
 * ``kp_scale``, ``window``, ``fx_rate_std``: passed on as they are.
 """
 
@@ -62,6 +66,9 @@ class Knob:
         Values rounded to integers.
     why : str
         Why the range ends where it does (shown in the report next to an edge hit).
+    off_high : bool
+        The upper end of the range (``u = 1``) is "off": the value there is None (the
+        ``prefilter`` knob: no prefilter); ``high`` only anchors the scale below it.
     """
 
     name: str
@@ -70,10 +77,13 @@ class Knob:
     scale: str = "linear"
     integer: bool = False
     why: str = ""
+    off_high: bool = False
 
-    def value(self, u: float) -> float | int:
-        """The knob's value at unit coordinate ``u`` in [0, 1]."""
+    def value(self, u: float) -> float | int | None:
+        """The knob's value at unit coordinate ``u`` in [0, 1] (None: "off", :attr:`off_high`)."""
         u = min(max(float(u), 0.0), 1.0)
+        if self.off_high and u >= 1.0:
+            return None
         if self.scale == "log":
             v = math.exp(math.log(self.low) + u * (math.log(self.high) - math.log(self.low)))
         else:
@@ -81,8 +91,12 @@ class Knob:
         v = min(max(v, self.low), self.high)
         return int(round(v)) if self.integer else float(v)
 
-    def unit(self, value: float) -> float:
-        """The unit coordinate of ``value`` (inverse of :meth:`value`)."""
+    def unit(self, value: float | None) -> float:
+        """The unit coordinate of ``value`` (inverse of :meth:`value`; None is the "off" end)."""
+        if value is None:
+            if not self.off_high:
+                raise ValueError(f"knob {self.name!r} has no 'off' value (None)")
+            return 1.0
         if self.scale == "log":
             u = (math.log(value) - math.log(self.low)) / (math.log(self.high) - math.log(self.low))
         else:
@@ -134,17 +148,29 @@ KNOBS: dict[str, Knob] = {
             "log",
             why="1 N/sqrt(s): a constant force; 1e6 N/sqrt(s): 3e4 N per sample, no smoothing",
         ),
+        Knob(
+            "prefilter",
+            5.0,
+            80.0,
+            "log",
+            off_high=True,
+            why="5 Hz: an eighth of the EDWM's electrical mode (about 40 Hz at the nominal "
+            "winding), half the 10 Hz that removed the speed sensor's lag bias; the upper end "
+            "(80 Hz on the scale) is no prefilter: the raw data, on which the electrical "
+            "eigenvalue is identified best clean (docs/findings.md); the five values an "
+            "identification knob takes: 5, 10, 20, 40 Hz and none",
+        ),
     )
 }
 
 _OBSERVER = ("pole_bandwidth", "kp_scale")
 #: the knobs each built-in method searches when its campaign gives it no [tuning.space.<method>]
 DEFAULT_SPACES: dict[str, tuple[str, ...]] = {
-    "cffsir": ("memory_time",) + _OBSERVER,
-    "csir": ("window",) + _OBSERVER,
-    "aff": ("memory_time",) + _OBSERVER,
-    "rls": ("memory_time",) + _OBSERVER,
-    "riv": ("memory_time",) + _OBSERVER,
+    "cffsir": ("memory_time", "prefilter") + _OBSERVER,
+    "csir": ("window", "prefilter") + _OBSERVER,
+    "aff": ("memory_time", "prefilter") + _OBSERVER,
+    "rls": ("memory_time", "prefilter") + _OBSERVER,
+    "riv": ("memory_time", "prefilter") + _OBSERVER,
     "pio_model": _OBSERVER,
     "pi_classic": ("pole_bandwidth",),
     "kalman": ("fx_rate_std",),
@@ -224,7 +250,9 @@ def check_space(method: str, space: Any, where: str = "") -> dict[str, Knob]:
             shared.scale,
             shared.integer,
         )
-        out[str(name)] = Knob(str(name), low, high, scale, integer, shared.why if same else "")
+        out[str(name)] = Knob(
+            str(name), low, high, scale, integer, shared.why if same else "", shared is not None and shared.off_high
+        )
     return out
 
 
@@ -242,14 +270,17 @@ def hyperparameters(method: str, values: Mapping[str, Any], fixed: Mapping[str, 
             point["poles"] = (-w, -w, -ratio * w)
         elif name == "memory_time":
             point["beta"] = 1.0 - Ts / float(v)
+        elif name == "prefilter":
+            point["prefilter"] = None if v is None else float(v)
         else:
             point[name] = v
     return point
 
 
 def space_record(knobs: Mapping[str, Knob]) -> dict[str, dict[str, Any]]:
-    """The space as the tuning record holds it (JSON): per knob its range and why it ends there."""
-    return {k: dict(kn.as_dict(), why=kn.why) for k, kn in knobs.items()}
+    """The space as the tuning record holds it (JSON): per knob its range and why it ends there
+    (``"off_high": true`` for a knob whose upper end is "off", :attr:`Knob.off_high`)."""
+    return {k: dict(kn.as_dict(), why=kn.why, **({"off_high": True} if kn.off_high else {})) for k, kn in knobs.items()}
 
 
 def is_identifier_knob(method: str, name: str) -> bool:

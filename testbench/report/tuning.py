@@ -150,7 +150,8 @@ def _space_table(metadata: Mapping[str, Any]) -> str:
             rows.append(
                 f"<tr><td>{esc(method_label(method))}</td><td>{esc(knob)}</td>"
                 f'<td class="num">{esc(fmt_value(spec.get("low")))}</td>'
-                f'<td class="num">{esc(fmt_value(spec.get("high")))}</td>'
+                f'<td class="num">{esc(fmt_value(spec.get("high")))}'
+                f"{' = off' if spec.get('off_high') else ''}</td>"
                 f"<td>{esc(spec.get('scale', ''))}{' (integer)' if spec.get('integer') else ''}</td>"
                 f"<td>{esc(spec.get('why', ''))}</td></tr>"
             )
