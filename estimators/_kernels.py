@@ -88,7 +88,8 @@ R_RING = 33  # rows of the ring (window, or 1)
 C_Q = 34  # columns of Q (min(n + 1, l i))
 N_IST = 35
 
-# ---- float64 state (fa[:N_FST + l*l]): scalar state, configuration, the structured A
+# ---- float64 state (fa[:N_FST + l*l + m + l]): scalar state, configuration, the structured A,
+# the channels' noise variances
 F_LOGW = 0
 F_BETA_LAST = 1
 F_AFF_SLOW = 2  # NaN: not initialised
@@ -102,8 +103,11 @@ F_TAU_SLOW = 9
 F_DOWNDATE_TOL = 10
 F_ROW_BETA = 11  # block-row weighting factor (<= 0: none)
 F_RCOND_TOL = 12
-N_FST = 13
-F_A = N_FST  # structured extraction: the current A (l x l, row-major) follows the scalars
+F_WSUM = 13  # total weight sum_k w_k of the columns M represents (the noise moments' factor)
+F_NOISE = 14  # structured extraction: subtract the noise moments (0/1; variances at F_A + l*l)
+N_FST = 15
+F_A = N_FST  # structured extraction: the current A (l x l, row-major) follows the scalars,
+# then the noise variance of every channel (m inputs, then l outputs; data units^2)
 
 N_WORK = 7  # scratch rows of length d: phi, e, coef, dg, v, u2, w
 
@@ -135,7 +139,7 @@ class RecState(NamedTuple):
     Q: np.ndarray  # (l i, k) warm-start basis of the subspace extraction
     work: np.ndarray  # (N_WORK, d) scratch rows
     ist: np.ndarray  # the int64 state (ia)
-    fst: np.ndarray  # the float64 scalars and the structured A
+    fst: np.ndarray  # the float64 scalars, the structured A, the noise variances
 
 
 def new_state(
@@ -165,7 +169,7 @@ def new_state(
         (O_Q, l * i * k),
         (O_WORK, N_WORK * d),
     )
-    off = N_FST + l * l
+    off = N_FST + l * l + m + l
     for slot, size in sizes:
         ia[slot] = off
         off += size
@@ -191,7 +195,7 @@ def views(fa, ia):
         fa[ia[O_Q] : ia[O_Q] + l * i * k].reshape((l * i, k)),
         fa[ia[O_WORK] : ia[O_WORK] + N_WORK * d].reshape((N_WORK, d)),
         ia,
-        fa[: N_FST + l * l],
+        fa[: N_FST + l * l + m + l],
     )
 
 
@@ -358,10 +362,13 @@ def _update_moments(st, phi, beta, full, logw):  # pragma: no cover - compiled
     for a in range(d):
         for b in range(d):
             M[a, b] = M[a, b] * beta + phi[a] * phi[b]
+    st.fst[F_WSUM] = st.fst[F_WSUM] * beta + 1.0
     if full:
         ring = st.ring
         slot = st.ist[I_RING_POS]
-        r1 = math.sqrt(math.exp(logw - st.ring_logw[slot]))
+        w1 = math.exp(logw - st.ring_logw[slot])
+        st.fst[F_WSUM] -= w1
+        r1 = math.sqrt(w1)
         for a in range(d):
             ra = ring[slot, a] * r1
             for b in range(d):
@@ -561,7 +568,16 @@ def extract_structured(fa, ia):  # pragma: no cover - compiled
     cb = cond_bound(st.S, st.M, mi)
     if not cb * fst[F_RCOND_TOL] < 1.0:
         return COND_FAIL, np.zeros((l, l)), np.zeros((l, ist[I_M])), cb
-    ok, A, B, cond = structured_fit(st.M, mi, l, ist[I_M], ist[I_ROWS], st.wts, fst[F_RCOND_TOL])
+    m = ist[I_M]
+    comp = np.zeros(l + m)  # the noise moments of x = [y; u] over the block-row pairs
+    if fst[F_NOISE] != 0.0:
+        nv = F_A + l * l
+        f = (ist[I_ROWS] - 1) * fst[F_WSUM]
+        for a in range(l):
+            comp[a] = f * fst[nv + m + a]
+        for a in range(m):
+            comp[l + a] = f * fst[nv + a]
+    ok, A, B, cond = structured_fit(st.M, mi, l, m, ist[I_ROWS], st.wts, fst[F_RCOND_TOL], comp)
     if not ok:
         return FALLBACK, A, B, cond
     for a in range(l):
@@ -968,7 +984,7 @@ def _chol_solve(Nm, R):  # pragma: no cover - compiled
 
 
 # ------------------------------------------------------------------ structured extraction
-def structured_fit(M, mi, l, m, i, wts, rcond_tol):  # noqa: E741
+def structured_fit(M, mi, l, m, i, wts, rcond_tol, comp):  # noqa: E741
     """Least-squares model ``x+ = A x + B u`` with known ``C = I`` from the Hankel moments.
 
     ``M`` (d, d) is the weighted moment matrix ``sum_k w_k phi_k phi_k^T`` of the
@@ -979,12 +995,17 @@ def structured_fit(M, mi, l, m, i, wts, rcond_tol):  # noqa: E741
 
         sum_r R_xx(r) [A B]^T = sum_r R_xy(r),   x_r = [y_r; u_r]
 
-    solved after a Jacobi scaling. Returns ``(ok, A (l, l), B (l, m), cond)``; ``ok`` is False
-    when the scaled normal matrix is singular or its condition number exceeds ``1/rcond_tol``
-    (``cond`` is that condition number).
+    solved after a Jacobi scaling. ``comp`` (l + m,) is subtracted from the diagonal of
+    ``sum_r R_xx(r)`` first: the noise moments of white measurement noise on ``x = [y; u]``
+    (bias compensation, ``docs/method.md`` section 4b; zeros: plain least squares). Returns
+    ``(ok, A (l, l), B (l, m), cond)``; ``ok`` is False when the scaled normal matrix is
+    singular (a compensation larger than the data's moments among the causes) or its condition
+    number exceeds ``1/rcond_tol`` (``cond`` is that condition number).
     """
     Rxx, Rxy = _structured_moments(M, mi, l, m, i, wts)
     q = l + m
+    for a in range(q):
+        Rxx[a, a] -= comp[a]
     A = np.zeros((l, l))
     B = np.zeros((l, m))
     sc = np.zeros(q)
@@ -1104,7 +1125,7 @@ def signatures(nt) -> dict:
         "extract": nt.Tuple((nt.int64, f8m, f8m, f8m, f8m, f8c, nt.float64, nt.int64))(f8c, i8c, nt.float64, nt.int64),
         "extract_structured": nt.Tuple((nt.int64, f8m, f8m, nt.float64))(f8c, i8c),
         "structured_fit": nt.Tuple((nt.boolean, f8m, f8m, nt.float64))(
-            f8m, nt.int64, nt.int64, nt.int64, nt.int64, f8c, nt.float64
+            f8m, nt.int64, nt.int64, nt.int64, nt.int64, f8c, nt.float64, f8c
         ),
         "model_from_basis": nt.Tuple((nt.int64, f8m, f8m, f8m, f8m, f8m, f8m))(
             f8m, f8m, nt.int64, nt.int64, nt.int64, nt.int64, nt.float64, nt.boolean

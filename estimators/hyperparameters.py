@@ -64,6 +64,8 @@ def check_hyperparameters(
     for key, valid in _IDENTIFY_ONLY.items():
         if key in kw and kw.pop(key) not in valid:
             raise ValueError(f"{key} must be one of {list(valid)}, got {ident_kw[key]!r}")
+    if kw.get("noise_std") == "from_data":  # estimated by identify from the data: a stand-in
+        kw["noise_std"] = (0.0, 0.0, 0.0, 0.0)
     est = dict(est_kw)
     identification = None
     if method in IDENTIFIED_METHODS:

@@ -53,6 +53,7 @@ from .edwm import EDWMParams, continuous_matrices, discretize
 from .errors import ModelExtractionError, NotReadyError
 from .kalman import FxKalmanFilter
 from .least_squares import RecursiveIV, RecursiveLeastSquares
+from .noise import eiv_noise_std
 from .observer import DEFAULT_POLES, PIObserver, pole_coefficients
 from .prefilter import CommonLowPass
 from .recursive import _OPTION_DEFAULTS as _RECURSIVE_OPTIONS
@@ -114,8 +115,8 @@ REGRESSION_OPTIONS = {"delta": 1e9, "min_rows": None, "iv_lag": 1}
 #: hyperparameter point gives to the estimator); the other keys of a point are
 #: :func:`make_estimator`'s
 IDENTIFIER_KEYWORDS = frozenset(
-    {"scales", "fx_alignment", "block_rows", "window", "beta", "update_every", "prefilter"}
-    | (set(_RECURSIVE_OPTIONS) - {"dt", "nonfinite"})
+    {"scales", "fx_alignment", "block_rows", "window", "beta", "update_every", "prefilter", "noise_std"}
+    | (set(_RECURSIVE_OPTIONS) - {"dt", "nonfinite", "noise_var"})
     | set(REGRESSION_OPTIONS)
 )
 
@@ -203,6 +204,12 @@ class OnlineIdentifier:
         Signal scales; None means 1 (no scaling).
     prefilter : float, optional
         Cutoff [Hz] of the common low-pass; None: no prefilter.
+    noise_std : sequence of 4 float, optional
+        Subspace variants with ``extraction="structured"``: standard deviations of white
+        measurement noise on ``(U [V], Fx [N], i [A], w [rad/s])`` as the identifier gets them;
+        the structured extraction subtracts their moments (bias-compensated least squares,
+        :mod:`estimators.structured`). Refused with a prefilter (filtered noise is not white).
+        None: plain least squares.
     **options
         Further :class:`RecursiveN4SID` options (``feedthrough`` defaults to False here: the EDWM
         has no direct feedthrough; ``extraction``) or, for rls and riv, ``delta``, ``min_rows``
@@ -220,10 +227,32 @@ class OnlineIdentifier:
         update_every: int = 10,
         scales: Sequence[float] | None = None,
         prefilter: float | None = None,
+        noise_std: Sequence[float] | None = None,
         **options: object,
     ) -> None:
         self.Ts = check_sample_time(Ts)
         self.variant = variant
+        sc = np.ones(4) if scales is None else np.asarray(scales, dtype=float).reshape(-1)
+        if sc.shape != (4,) or not np.all(np.isfinite(sc)) or np.any(sc <= 0):
+            raise ValueError(f"scales must be 4 finite values > 0 (U, Fx, i, w), got {scales!r}")
+        if noise_std is not None:
+            if variant in REGRESSION_METHODS:
+                raise ValueError(
+                    f"noise_std (bias compensation) is an option of the subspace "
+                    f"identifiers' structured extraction, not of {variant!r}"
+                )
+            if prefilter is not None:
+                raise ValueError(
+                    "noise_std (bias compensation for white noise) cannot be "
+                    "combined with a prefilter (the filtered noise is coloured)"
+                )
+            ns = np.asarray(noise_std, dtype=float).reshape(-1)
+            if ns.shape != (4,) or not np.all(np.isfinite(ns)) or np.any(ns < 0):
+                raise ValueError(
+                    "noise_std must be 4 finite standard deviations >= 0 "
+                    f"(U [V], Fx [N], i [A], w [rad/s]), got {noise_std!r}"
+                )
+            options = {**options, "noise_var": (ns / sc) ** 2}  # in the scaled data's units
         if variant in REGRESSION_METHODS:
             if block_rows is not None or window is not None:
                 raise ValueError(
@@ -256,9 +285,6 @@ class OnlineIdentifier:
                 dt=self.Ts,
                 **opts,
             )
-        sc = np.ones(4) if scales is None else np.asarray(scales, dtype=float).reshape(-1)
-        if sc.shape != (4,) or not np.all(np.isfinite(sc)) or np.any(sc <= 0):
-            raise ValueError(f"scales must be 4 finite values > 0 (U, Fx, i, w), got {scales!r}")
         self.scales = sc
         self.prefilter = None if prefilter is None else CommonLowPass(prefilter, self.Ts, 4)
         # the kernel's state (estimators._online_kernels): inverse scales, prefilter flags,
@@ -465,12 +491,16 @@ def identify(
         average over the interval the ZOH model integrates, for a force that varies
         continuously (a plant FMU); on a smooth force (5-60 Hz sines) it cut the error of the
         identified force column from 31 % to 7 % (``tests/test_est_pipeline.py``, i = 3).
+        With ``noise_std``, the force's noise standard deviation is divided by sqrt(2) for
+        ``"midpoint"`` (the mean of two samples of white noise).
     segments : numpy.ndarray, optional
         Run label of every sample, shape (N,): the record is several runs (each from
         standstill) and no Hankel column, regression row, prefilter state or midpoint average
         spans the start of a new run (:meth:`OnlineIdentifier.break_sequence`). None: one run.
     **hyper
-        As :func:`make_identifier`.
+        As :func:`make_identifier`; besides, ``noise_std="from_data"`` estimates the noise
+        standard deviations of the bias compensation from this record
+        (:func:`estimators.noise.eiv_noise_std`).
 
     Raises
     ------
@@ -501,8 +531,16 @@ def identify(
         last = np.concatenate([starts[1:], [False]])  # last sample of a run: no next one
         mid[last] = F[last]
         arrays[1] = mid
+        if hyper.get("noise_std") not in (None, "from_data"):  # mean of two: half the variance
+            ns = [float(v) for v in hyper["noise_std"]]  # type: ignore[union-attr]
+            hyper = {**hyper, "noise_std": [ns[0], ns[1] / math.sqrt(2.0), ns[2], ns[3]]}
     elif fx_alignment != "zoh":
         raise ValueError(f"fx_alignment must be 'zoh' or 'midpoint', got {fx_alignment!r}")
+    if isinstance(hyper.get("noise_std"), str):
+        if hyper["noise_std"] != "from_data":
+            raise ValueError(f"noise_std must be 4 standard deviations or 'from_data', got {hyper['noise_std']!r}")
+        # estimated from the record itself, the force as aligned (estimators.noise)
+        hyper = {**hyper, "noise_std": eiv_noise_std(*arrays, segments=segments).tolist()}
     if scales is None:
         # RMS as peak * RMS(x / peak): no overflow of x * x for any finite data
         peaks = [float(np.max(np.abs(a))) if N else 0.0 for a in arrays]

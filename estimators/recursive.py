@@ -150,6 +150,9 @@ _OPTION_DEFAULTS = {
     "nonfinite": "raise",
     "dt": None,
     "extraction": "subspace",  # or "structured" (known C = I: n == l, no feedthrough)
+    # structured extraction: white measurement-noise variances (m inputs, then l outputs, in
+    # the data's units squared) whose moments are subtracted (bias compensation); None: none
+    "noise_var": None,
     # adaptive forgetting ("aff")
     "beta_min": None,  # None: max(0.5, 1 - 10 (1 - beta)), and <= beta
     "aff_threshold": 10.0,
@@ -232,7 +235,12 @@ class RecursiveN4SID(_jit.KernelUser):
         ``beta_min``, ``aff_threshold`` (kappa, default 10), ``aff_tau_fast`` (default
         ``block_rows``), ``aff_tau_slow`` (default ``4 window``) [columns]; ``extraction``
         (``"subspace"``, default, or ``"structured"``: known ``C = I``, needs ``n == l`` and
-        ``feedthrough=False``; the identifier then also keeps the moments ``M``).
+        ``feedthrough=False``; the identifier then also keeps the moments ``M``);
+        ``noise_var`` (structured extraction only: the variances of white measurement noise on
+        every channel, ``m`` inputs then ``l`` outputs, in the data's units squared; their
+        moments ``(i - 1) W sigma^2``, ``W`` the total column weight, are subtracted from the
+        normal equations: bias-compensated least squares, ``docs/method.md`` section 4b;
+        None, the default: plain least squares, the paper's recursion unchanged either way).
 
     Notes
     -----
@@ -413,6 +421,18 @@ class RecursiveN4SID(_jit.KernelUser):
                 f"(y = x: n == l, feedthrough=False); got n={self.n}, l={self.l}, "
                 f"feedthrough={self.feedthrough}"
             )
+        nv = opts["noise_var"]
+        self.noise_var = None
+        if nv is not None:
+            if self.extraction != "structured":
+                raise ValueError("noise_var (bias compensation) needs extraction='structured'")
+            arr = np.asarray(nv, dtype=float).reshape(-1)
+            if arr.shape != (self.m + self.l,) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
+                raise ValueError(
+                    f"noise_var must be {self.m + self.l} finite variances >= 0 (m = {self.m} "
+                    f"inputs, then l = {self.l} outputs), got {nv!r}"
+                )
+            self.noise_var = arr
 
     def _set_aff_options(self, opts: dict) -> None:
         """The adaptive forgetting's options (variant ``"aff"``)."""
@@ -451,6 +471,10 @@ class RecursiveN4SID(_jit.KernelUser):
         fst[K.F_DOWNDATE_TOL] = self.downdate_tol
         fst[K.F_ROW_BETA] = -1.0 if self.row_beta is None else self.row_beta
         fst[K.F_RCOND_TOL] = self.rcond_tol
+        if self.noise_var is not None:
+            fst[K.F_NOISE] = 1.0
+            nv = K.F_A + self.l * self.l
+            fst[nv : nv + self.m + self.l] = self.noise_var
         if self.variant == "aff":
             fst[K.F_BETA_MIN] = self.beta_min
             fst[K.F_KAPPA] = self.aff_threshold
@@ -631,6 +655,7 @@ class RecursiveN4SID(_jit.KernelUser):
             rows = self._ring
             lw = self._ring_logw
         w = np.exp(self._logw - lw)
+        self._fst[K.F_WSUM] = float(np.sum(w))  # resynchronised with M (_moments)
         M = (rows * w[:, None]).T @ rows
         # the product of two different operands is not symmetric to the last bit on every
         # BLAS kernel; the moments are, as the recursion keeps them: the upper triangle mirrored

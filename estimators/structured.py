@@ -17,7 +17,22 @@ the regression over the represented columns. With ``x_r = [y_r; u_r]``, the mome
     R_{xx}(r) = \\sum_k w_k x_{r,k} x_{r,k}^T, \\quad R_{xy}(r) = \\sum_k w_k x_{r,k} y_{r+1,k}^T
 
 i.e. weighted least squares of ``y[t+1]`` on ``[y[t]; u[t]]`` over the samples the window,
-forgetting and correction of the recursion represent. It is solved after a Jacobi scaling;
+forgetting and correction of the recursion represent.
+
+**Bias compensation** (``noise_var``). Measured with white noise, ``x_r = x_r^o + v_r`` with
+``E v v^T = Sigma = diag(sigma^2)``, least squares is biased (errors in variables): the
+regressors' moments hold ``W Sigma`` per block-row pair besides the noise-free ones
+(``W = sum_k w_k``, the total column weight), while ``R_xy`` has no noise term (the noise of
+``y_(r+1)`` is independent of ``x_r``). For ``W -> inf``,
+``[A B]^T_LS -> (R^o + Sigma)^-1 R^o [A B]^T``; subtracting the noise moments,
+
+.. math::
+
+    \\Big(\\sum_r R_{xx}(r) - (i - 1) W \\Sigma\\Big) [A\\; B]^T = \\sum_r R_{xy}(r)
+
+is consistent (bias-compensated least squares). It needs the noise variances (known sensor
+noise, or estimated from data) and white noise: after a low-pass the noise is coloured and
+``R_xy`` has a noise term too. It is solved after a Jacobi scaling;
 a condition number of the scaled normal matrix above ``1 / rcond_tol`` is a failure (the data do
 not determine the model). The routine itself is :func:`estimators._kernels.structured_fit`
 (one implementation, compiled by numba when available, :mod:`estimators._jit`).
@@ -64,6 +79,8 @@ def structured_from_moments(
     row_beta: float | None = None,
     dt: float | None = None,
     rcond_tol: float = RCOND_TOL,
+    noise_var: np.ndarray | None = None,
+    total_weight: float | None = None,
 ) -> StateSpaceModel:
     """Model ``(A, B, C = I, D = 0)`` from the weighted Hankel moment matrix ``M``.
 
@@ -74,6 +91,9 @@ def structured_from_moments(
         ``(m i + l i, m i + l i)``, inputs first (:func:`estimators.subspace_core.moments`).
     row_beta : float, optional
         Block-row weighting factor the columns carry (CFF-SIR); it is undone.
+    noise_var : numpy.ndarray, optional
+        Variances of white noise on the ``m`` inputs, then the ``l`` outputs (the data's units
+        squared): bias compensation (module docstring), with ``total_weight`` ``W``.
 
     Raises
     ------
@@ -86,7 +106,16 @@ def structured_from_moments(
     M = np.array(M, dtype=float, order="C")  # a writeable C copy: the kernel's argument type
     if M.shape != (mi + l * i, mi + l * i):
         raise ValueError(f"M must have shape {(mi + l * i,) * 2}, got {M.shape}")
-    ok, A, B, cond = _jit.kernels().structured_fit(M, mi, l, m, i, wts, float(rcond_tol))
+    comp = np.zeros(l + m)
+    if noise_var is not None:
+        nv = np.asarray(noise_var, dtype=float).reshape(-1)
+        if nv.shape != (m + l,) or total_weight is None:
+            raise ValueError(
+                f"noise_var must have {m + l} values (inputs, then outputs) and total_weight must be given"
+            )
+        comp[:l] = (i - 1) * float(total_weight) * nv[m:]
+        comp[l:] = (i - 1) * float(total_weight) * nv[:m]
+    ok, A, B, cond = _jit.kernels().structured_fit(M, mi, l, m, i, wts, float(rcond_tol), comp)
     if not ok:
         raise ModelExtractionError(
             "structured extraction: the normal equations of x+ = A x + B u are singular "
@@ -104,6 +133,7 @@ def structured_ls(
     row_beta: float | None = None,
     dt: float | None = None,
     rcond_tol: float = RCOND_TOL,
+    noise_var: np.ndarray | None = None,
 ) -> StateSpaceModel:
     """Batch structured fit of ``x+ = A x + B u`` with ``y = x`` from whole arrays.
 
@@ -111,7 +141,8 @@ def structured_ls(
     ``extraction="structured"``: the same model from the Hankel columns of ``u`` (N, m) and
     ``y`` (N, l) with column weights ``weights`` (N - block_rows + 1,) and block-row weighting
     ``row_beta``. With ``block_rows = 2`` and no weights it is ordinary least squares of
-    ``y[t+1]`` on ``[y[t]; u[t]]``.
+    ``y[t+1]`` on ``[y[t]; u[t]]``; with ``noise_var`` (m + l variances, inputs first) the
+    bias-compensated fit (module docstring).
 
     Raises
     ------
@@ -135,4 +166,5 @@ def structured_ls(
     if row_beta is not None:
         check_beta(row_beta, "row_beta")
     M = hankel_moments(u2, y2, block_rows, w, row_beta)
-    return structured_from_moments(M, m, l, block_rows, row_beta, dt, rcond_tol)
+    W = float(ncol if w is None else np.sum(w))
+    return structured_from_moments(M, m, l, block_rows, row_beta, dt, rcond_tol, noise_var, W)

@@ -27,7 +27,7 @@ def _default(key: str):
         return None
     if key == "fx_alignment":
         return "zoh"
-    if key == "prefilter":
+    if key in ("prefilter", "noise_std"):
         return None
     if key == "feedthrough":
         return False  # the pipeline's default (the EDWM has no feedthrough)
