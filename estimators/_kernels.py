@@ -105,7 +105,8 @@ F_ROW_BETA = 11  # block-row weighting factor (<= 0: none)
 F_RCOND_TOL = 12
 F_WSUM = 13  # total weight sum_k w_k of the columns M represents (the noise moments' factor)
 F_NOISE = 14  # structured extraction: subtract the noise moments (0/1; variances at F_A + l*l)
-N_FST = 15
+F_INFO_RCOND = 15  # structured extraction: no new model while cond(normal matrix) > 1 / this
+N_FST = 16
 F_A = N_FST  # structured extraction: the current A (l x l, row-major) follows the scalars,
 # then the noise variance of every channel (m inputs, then l outputs; data units^2)
 
@@ -577,7 +578,9 @@ def extract_structured(fa, ia):  # pragma: no cover - compiled
             comp[a] = f * fst[nv + m + a]
         for a in range(m):
             comp[l + a] = f * fst[nv + a]
-    ok, A, B, cond = structured_fit(st.M, mi, l, m, ist[I_ROWS], st.wts, fst[F_RCOND_TOL], comp)
+    # excitation-aware updating: the stricter of the two limits on the normal matrix
+    rtol = max(fst[F_RCOND_TOL], fst[F_INFO_RCOND])
+    ok, A, B, cond = structured_fit(st.M, mi, l, m, ist[I_ROWS], st.wts, rtol, comp)
     if not ok:
         return FALLBACK, A, B, cond
     for a in range(l):

@@ -153,6 +153,9 @@ _OPTION_DEFAULTS = {
     # structured extraction: white measurement-noise variances (m inputs, then l outputs, in
     # the data's units squared) whose moments are subtracted (bias compensation); None: none
     "noise_var": None,
+    # structured extraction, excitation-aware updating: no new model (the last one kept) while
+    # the condition number of the Jacobi-scaled normal matrix exceeds this; None: 1 / rcond_tol
+    "info_cond_max": None,
     # adaptive forgetting ("aff")
     "beta_min": None,  # None: max(0.5, 1 - 10 (1 - beta)), and <= beta
     "aff_threshold": 10.0,
@@ -240,7 +243,11 @@ class RecursiveN4SID(_jit.KernelUser):
         every channel, ``m`` inputs then ``l`` outputs, in the data's units squared; their
         moments ``(i - 1) W sigma^2``, ``W`` the total column weight, are subtracted from the
         normal equations: bias-compensated least squares, ``docs/method.md`` section 4b;
-        None, the default: plain least squares, the paper's recursion unchanged either way).
+        None, the default: plain least squares, the paper's recursion unchanged either way);
+        ``info_cond_max`` (structured extraction only: excitation-aware updating, no new model
+        while the condition number of the Jacobi-scaled normal matrix of ``x+ = A x + B u``,
+        the window's information matrix, exceeds it; the last model is kept and the event
+        counted in ``extraction_failures_``; None: ``1 / rcond_tol``).
 
     Notes
     -----
@@ -433,6 +440,15 @@ class RecursiveN4SID(_jit.KernelUser):
                     f"inputs, then l = {self.l} outputs), got {nv!r}"
                 )
             self.noise_var = arr
+        icm = opts["info_cond_max"]
+        self.info_cond_max = None
+        if icm is not None:
+            if self.extraction != "structured":
+                raise ValueError("info_cond_max (excitation-aware updating) needs extraction='structured'")
+            icm = check_real(icm, "info_cond_max")
+            if not icm > 1.0:
+                raise ValueError(f"info_cond_max must be > 1 (a condition number), got {icm!r}")
+            self.info_cond_max = icm
 
     def _set_aff_options(self, opts: dict) -> None:
         """The adaptive forgetting's options (variant ``"aff"``)."""
@@ -471,6 +487,7 @@ class RecursiveN4SID(_jit.KernelUser):
         fst[K.F_DOWNDATE_TOL] = self.downdate_tol
         fst[K.F_ROW_BETA] = -1.0 if self.row_beta is None else self.row_beta
         fst[K.F_RCOND_TOL] = self.rcond_tol
+        fst[K.F_INFO_RCOND] = 0.0 if self.info_cond_max is None else 1.0 / self.info_cond_max
         if self.noise_var is not None:
             fst[K.F_NOISE] = 1.0
             nv = K.F_A + self.l * self.l
@@ -721,9 +738,14 @@ class RecursiveN4SID(_jit.KernelUser):
             return False
         if status != K.OK:
             self.extraction_failures_ += 1
+            limit = (
+                ""
+                if self.info_cond_max is None
+                else (f", above info_cond_max = {self.info_cond_max:.3g}: the last model is kept")
+            )
             self.last_error_ = (
                 "structured extraction: the normal equations of x+ = A x + B u are singular "
-                f"(condition {info:.3g} of the scaled [x; u] moments): the data do not "
+                f"(condition {info:.3g} of the scaled [x; u] moments{limit}): the data do not "
                 "determine the model (too little or collinear excitation)"
             )
             return False

@@ -250,3 +250,39 @@ def test_noise_estimate_of_noise_free_data_is_zero_and_bad_input_is_named():
         eiv_noise_std(u[:10, 0], u[:, 1], x[:, 0], x[:, 1])
     with pytest.raises(ValueError, match="noise_std must be 4 standard deviations or 'from_data'"):
         identify("csir", u[:, 0], u[:, 1], x[:, 0], x[:, 1], 1e-3, noise_std="guess", extraction="structured")
+
+
+def test_excitation_aware_updating_keeps_the_last_model_while_the_window_is_not_informative():
+    """info_cond_max: when the two inputs become nearly collinear (the second the first plus
+    1e-4 of its own), the window's normal matrix is ill-conditioned (about 1e8: the paper's
+    recursion still runs, its own limit is 1e12); with the option the identifier keeps the
+    model of the last informative window, without it B follows the noise."""
+    rng = np.random.default_rng(21)
+    N1, N2 = 1500, 1500
+    u = rng.standard_normal((N1 + N2, 2))
+    u[N1:, 1] = u[N1:, 0] + 1e-4 * rng.standard_normal(N2)
+    x = np.zeros((N1 + N2, 2))
+    for t in range(N1 + N2 - 1):
+        x[t + 1] = A_TRUE @ x[t] + B_TRUE @ u[t]
+    y = x + rng.standard_normal(x.shape) * 1e-3
+    kw = dict(window=400, feedthrough=False, extraction="structured", update_every=10)
+    held = RecursiveN4SID(2, 2, 2, 2, "csir", info_cond_max=1e4, **kw)
+    free = RecursiveN4SID(2, 2, 2, 2, "csir", **kw)
+    for t in range(N1 + N2):
+        held.update(u[t], y[t])
+        free.update(u[t], y[t])
+        if t == N1 + 500:
+            stuck = np.hstack([held.model().A, held.model().B])
+    assert free.excitation_ok_ and free.extraction_failures_ == 0  # the paper's limits pass
+    got = np.hstack([held.model().A, held.model().B])
+    # the last update was while the window still held informative columns: none since the
+    # window is all collinear (the last N2 - 400 samples)
+    np.testing.assert_array_equal(got, stuck)
+    assert np.abs(got - THETA).max() < 0.01
+    assert held.extraction_failures_ > 0 and "info_cond_max" in held.last_error_
+    err_free = np.abs(free.model().B - B_TRUE).max()
+    assert err_free > 10 * np.abs(got[:, 2:] - B_TRUE).max(), err_free
+    with pytest.raises(ValueError, match="info_cond_max must be > 1"):
+        RecursiveN4SID(2, 2, 2, 2, "csir", info_cond_max=0.5, **kw)
+    with pytest.raises(ValueError, match="info_cond_max .* needs extraction='structured'"):
+        RecursiveN4SID(2, 2, 2, 2, "csir", window=400, feedthrough=False, info_cond_max=1e4)
