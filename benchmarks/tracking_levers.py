@@ -12,7 +12,8 @@ stationary stretch (``[tracking]`` of the scenario) also ``track_delay`` [s] and
 ``track_spread`` [-]. Levers: the common prefilter (as the tuner chose it; 10 Hz; 40 Hz;
 none), the bias-compensated structured extraction without prefilter (``noise_std =
 "from_data"``, subspace methods), excitation-aware updating (``info_cond_max`` 1e3, 1e5:
-subspace methods), the force alignment, the update interval, the memory (ten
+subspace methods), directional forgetting (rls, with the chosen prefilter and without), the
+force alignment, the update interval, the memory (ten
 times shorter / longer) and AFF's threshold. The run needs the traces of every repeat
 (``[campaign] traces = "all"``). Nothing here feeds back into a campaign: it measures what a
 lever would do.
@@ -56,6 +57,9 @@ def levers(method: str, base: dict) -> dict[str, dict]:
         # worse conditioned than this
         out["info cond 1e3"] = {**base, "info_cond_max": 1e3}
         out["info cond 1e5"] = {**base, "info_cond_max": 1e5}
+    if method == "rls":  # forget only along the excited direction
+        out["directional forgetting"] = {**base, "forgetting": "directional"}
+        out["directional, no prefilter"] = {**raw, "forgetting": "directional"}
     out["fx zoh"] = {**base, "fx_alignment": "zoh"}
     out["update every 1"] = {**base, "update_every": 1}
     if "beta" in base and base["beta"] < 1.0:

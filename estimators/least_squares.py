@@ -19,6 +19,23 @@ rows ``k = 0 .. K-1``,
 ``P = R^-1``: ``g = P phi / (beta + phi^T P phi)``, ``Theta += (y[k+1] - Theta phi) g^T``,
 ``P = (P - g phi^T P) / beta`` (kept symmetric).
 
+**Directional forgetting** (``forgetting="directional"``, least squares only): exponential
+forgetting discounts the information of every direction, also of those the data no longer excite
+(``P`` grows there: estimator windup). Directional forgetting changes the information matrix
+along the new regressor only,
+
+.. math::
+
+    R_k = R_{k-1} + \\varepsilon_k \\varphi \\varphi^T, \\qquad
+    \\varepsilon_k = \\beta - \\frac{1 - \\beta}{r_k}, \\quad r_k = \\varphi^T P_{k-1} \\varphi
+
+(``beta`` when ``r_k = 0``), so that the information about the excited combination
+``phi^T theta``, ``1 / (phi^T P phi)``, is forgotten exponentially with the new sample added,
+``1 / r_k' = beta (1 / r_k + 1)``, while every direction orthogonal to ``phi`` keeps its
+information. In ``P`` form: ``g = P phi / (1 + eps r)``, ``Theta += (y[k+1] - Theta phi) g^T``,
+``P = P - eps g (P phi)^T``; its normal equations are
+``R_k Theta_k^T = R_(k-1) Theta_(k-1)^T + phi (y[k+1]^T - (1 - eps) phi^T Theta_(k-1)^T)``.
+
 **RIV** (:class:`RecursiveIV`): least squares is biased when the regressors carry noise
 (errors in variables: ``y[t]`` is measured with noise, and that noise is also in the equation
 error). Instruments correlated with the regressors but not with the noise make the estimate
@@ -81,7 +98,16 @@ class _RecursiveRegression(_jit.KernelUser):
         min_rows: int | None = None,
         dt: float | None = None,
         nonfinite: str = "raise",
+        forgetting: str = "exponential",
     ) -> None:
+        if forgetting not in ("exponential", "directional"):
+            raise ValueError(f"forgetting must be 'exponential' or 'directional', got {forgetting!r}")
+        if forgetting == "directional" and self._IV:
+            raise ValueError(
+                "forgetting='directional' is an option of recursive least squares "
+                "(rls), not of the instrumental variables (riv)"
+            )
+        self.forgetting = forgetting
         self.n = check_positive_int(n, "n")
         self.m = check_positive_int(m, "m")
         self.beta = check_beta(beta)
@@ -96,6 +122,7 @@ class _RecursiveRegression(_jit.KernelUser):
         self._ri, self._ra = RK.new_state(self.n, self.m, self._LAG)
         ri = self._ri
         ri[RK.R_IV] = self._IV
+        ri[RK.R_DIRECTIONAL] = forgetting == "directional"
         ri[RK.R_MIN_ROWS] = self.min_rows
         ri[RK.R_UPDATE_EVERY] = self.update_every
         self._ra[RK.A_BETA] = self.beta
@@ -204,6 +231,9 @@ class RecursiveLeastSquares(_RecursiveRegression):
         Prior ``P_0 = delta I`` (large: a weak prior toward ``Theta = 0``).
     update_every : int
         A new model every this many rows (after ``min_rows``, default ``2 (n + m)``).
+    forgetting : {"exponential", "directional"}
+        How ``beta`` forgets (module docstring): every direction alike, or only along the new
+        regressor.
 
     Examples
     --------

@@ -105,9 +105,9 @@ SUBSPACE_DEFAULTS = {
     "rls": {"beta": 1.0, "update_every": 10},
     "riv": {"beta": 1.0, "update_every": 10, "iv_lag": 1},
 }
-#: options of the regression identifiers (RecursiveLeastSquares, RecursiveIV; iv_lag: riv only)
-#: and their defaults, besides beta and update_every
-REGRESSION_OPTIONS = {"delta": 1e9, "min_rows": None, "iv_lag": 1}
+#: options of the regression identifiers (RecursiveLeastSquares, RecursiveIV; iv_lag: riv
+#: only; forgetting="directional": rls only) and their defaults, besides beta and update_every
+REGRESSION_OPTIONS = {"delta": 1e9, "min_rows": None, "iv_lag": 1, "forgetting": "exponential"}
 
 #: hyperparameters of the identifier (keywords of :func:`identify` and :func:`make_identifier`:
 #: their own, :class:`OnlineIdentifier`'s, the :class:`RecursiveN4SID` options and those of the
