@@ -59,7 +59,7 @@ def levers(method: str, base: dict) -> dict[str, dict]:
         out["info cond 1e5"] = {**base, "info_cond_max": 1e5}
     if method == "rls":  # forget only along the excited direction
         out["directional forgetting"] = {**base, "forgetting": "directional"}
-        out["directional, no prefilter"] = {**raw, "forgetting": "directional"}
+        out["directional without prefilter"] = {**raw, "forgetting": "directional"}
     out["fx zoh"] = {**base, "fx_alignment": "zoh"}
     out["update every 1"] = {**base, "update_every": 1}
     if "beta" in base and base["beta"] < 1.0:
