@@ -531,16 +531,10 @@ def identify(
         last = np.concatenate([starts[1:], [False]])  # last sample of a run: no next one
         mid[last] = F[last]
         arrays[1] = mid
-        if hyper.get("noise_std") not in (None, "from_data"):  # mean of two: half the variance
-            ns = [float(v) for v in hyper["noise_std"]]  # type: ignore[union-attr]
-            hyper = {**hyper, "noise_std": [ns[0], ns[1] / math.sqrt(2.0), ns[2], ns[3]]}
     elif fx_alignment != "zoh":
         raise ValueError(f"fx_alignment must be 'zoh' or 'midpoint', got {fx_alignment!r}")
-    if isinstance(hyper.get("noise_std"), str):
-        if hyper["noise_std"] != "from_data":
-            raise ValueError(f"noise_std must be 4 standard deviations or 'from_data', got {hyper['noise_std']!r}")
-        # estimated from the record itself, the force as aligned (estimators.noise)
-        hyper = {**hyper, "noise_std": eiv_noise_std(*arrays, segments=segments).tolist()}
+    if hyper.get("noise_std") is not None:
+        hyper = {**hyper, "noise_std": _noise_std(hyper["noise_std"], arrays, segments, fx_alignment)}
     if scales is None:
         # RMS as peak * RMS(x / peak): no overflow of x * x for any finite data
         peaks = [float(np.max(np.abs(a))) if N else 0.0 for a in arrays]
@@ -561,6 +555,30 @@ def identify(
             track[t] = ev
     model = ident.model_physical()
     return IdentificationResult(method, model, ident, track)
+
+
+def _noise_std(
+    noise_std: object, arrays: list[np.ndarray], segments: np.ndarray | None, fx_alignment: str
+) -> list[float] | object:
+    """The noise standard deviations the bias compensation gets: ``"from_data"`` estimated from
+    the record as the identifier gets it (:func:`estimators.noise.eiv_noise_std`), a given
+    force noise divided by sqrt(2) for ``"midpoint"`` (the mean of two samples); other values
+    are left to :class:`OnlineIdentifier` to check."""
+    if isinstance(noise_std, str):
+        if noise_std != "from_data":
+            raise ValueError(f"noise_std must be 4 standard deviations or 'from_data', got {noise_std!r}")
+        return eiv_noise_std(*arrays, segments=segments).tolist()
+    if fx_alignment == "midpoint":
+        try:
+            ns = np.asarray(noise_std, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"noise_std must be 4 standard deviations (U [V], Fx [N], i [A], "
+                f"w [rad/s]) or 'from_data', got {noise_std!r}"
+            ) from None
+        if ns.shape == (4,):
+            return [ns[0], ns[1] / math.sqrt(2.0), ns[2], ns[3]]
+    return noise_std
 
 
 def physical_edwm(model: StateSpaceModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
