@@ -583,13 +583,12 @@ def test_default_and_quick_configs():
         for m in observers
         if m != "pi_classic"
     )
-    # every identified method searches the same prefilter knob (5..80 Hz, its top end none),
-    # none has a fixed one
+    # the prefilter is not searched by default (searching it dilutes the shared budget, see
+    # docs/findings.md): 10 Hz for the subspace methods and rls, raw data for riv
     identified = ("cffsir", "csir", "aff", "rls", "riv")
-    assert all(
-        full.spaces[m]["prefilter"] == {"low": 5.0, "high": 80.0, "scale": "log", "integer": False} for m in identified
-    )
-    assert not any("prefilter" in full.fixed.get(m, {}) for m in identified)
+    assert not any("prefilter" in full.spaces[m] for m in identified)
+    assert all(full.fixed[m]["prefilter"] == 10.0 for m in ("cffsir", "csir", "aff", "rls"))
+    assert "prefilter" not in full.fixed.get("riv", {})
     assert quick.identification.duration < full.identification.duration
     assert all(q.duration < f.duration for q, f in zip(quick.manoeuvres, full.manoeuvres))
     with pytest.raises(ConfigError, match="does not exist"):
