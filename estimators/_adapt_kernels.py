@@ -11,6 +11,12 @@ the error-system matrix ``Ae`` of the last design, then the buffer of recent ali
 ``[U, Fx^, i, w, i+, w+]`` (one row of 6 per sample). The observer keeps its own array
 (:func:`estimators._filter_kernels.pio_step`, coefficients from ``P_COEF``).
 
+The electrically adapted PIO (:class:`estimators.electrical_adapt.ElectricalAdaptFxEstimator`)
+has its own per-sample kernel (:func:`electrical_sample`, state ``es``, the ``E_*`` indices): the
+observer step, the forgetting least squares of the winding resistance (and optionally the
+back-EMF constant) from the electrical equation, and the rebuilt model given to the observer
+with the same pole placement.
+
 The model update of a candidate (:func:`take_candidate`) is the equations of
 ``docs/method.md`` (mode 3) for two states in closed form: the 2x2 eigenvalues and matrix
 functions (``f(A) = f(l1) I + f[l1, l2] (A - l1 I)``), the zero-order hold by the exponential of
@@ -33,7 +39,7 @@ from ._online_kernels import regression_sample, subspace_sample
 from ._regression_kernels import MODEL
 from ._regression_kernels import views as regression_views
 
-__all__ = ["mode3_sample", "take_candidate", "physical_states"]
+__all__ = ["mode3_sample", "take_candidate", "physical_states", "electrical_sample"]
 
 M_PREV = 0  # previous sample U, i, w
 M_HAS_PREV = 3  # the previous sample is there (finite) (1) or not (0)
@@ -527,6 +533,131 @@ def _dlyap3(Ae, d0, d1):  # pragma: no cover - compiled
     return W
 
 
+# ------------------------------------------------------------------ the electrical adaptation
+# State ``es`` of :class:`estimators.electrical_adapt.ElectricalAdaptFxEstimator`: the first
+# N_MS values laid out as ``ms`` (only the pole-placement coefficients M_PHI1..M_KP_SCALE and
+# the error-system matrix M_AE are used, by :func:`_design`), then the E_* values.
+E_PREV = N_MS  # previous sample U, i, w
+E_HAS_PREV = N_MS + 3
+E_TS = N_MS + 4
+E_L = N_MS + 5  # datasheet L [H], Kt [N m/A], J [kg m^2], b [N m s/rad], r [m]
+E_KT = N_MS + 6
+E_J = N_MS + 7
+E_B = N_MS + 8
+E_RW = N_MS + 9
+E_BETA = N_MS + 10  # forgetting factor
+E_ADAPT_KA = N_MS + 11  # Ka adapted with R (1) or kept at the datasheet value (0)
+E_LAM0 = N_MS + 12  # prior information of R [A^2] and Ka [(rad/s)^2]
+E_TH0 = N_MS + 14  # prior (datasheet) R [Ohm], Ka [V s/rad]
+E_S = N_MS + 16  # forgotten data information S00, S01, S11
+E_SV = N_MS + 19  # forgotten data moments s0, s1
+E_THETA = N_MS + 21  # current estimate R^, Ka^
+E_MODEL = N_MS + 23  # R, Ka of the observer's model
+E_EVERY = N_MS + 25  # samples between model checks
+E_SINCE = N_MS + 26
+E_TOL = N_MS + 27  # relative change of R (or Ka) that rebuilds the model
+E_CODE = N_MS + 28  # 0: nothing; else the status of a rebuild + 1 (ACCEPTED + 1 = taken)
+E_ROWS = N_MS + 29  # regression rows added
+N_ES = N_MS + 30
+
+# a rebuild's status besides ACCEPTED, DESIGN_NO_FORCE, DESIGN_UNSTABLE, NAN_NEW
+NOT_PHYSICAL = 12  # R^ or Ka^ not finite and > 0: the model is kept
+
+
+def electrical_sample(U, i, w, es, s):  # pragma: no cover - compiled
+    """One sample of the electrically adapted PIO: the observer step on ``s``
+    (:func:`estimators._filter_kernels.pio_step`), then the row of the previous sample,
+    ``U[t-1] - L (i[t] - i[t-1]) / Ts = R (i[t-1] + i[t]) / 2 + Ka (w[t-1] + w[t]) / 2``, into
+    the forgetting least squares with a prior (``estimators.electrical_adapt``), and every
+    ``E_EVERY`` rows, when R^ (or Ka^) moved by more than ``E_TOL`` relative, the model rebuilt
+    (:func:`_electrical_rebuild`). Returns Fx^ (NaN: the caller decides); ``es[E_CODE]``."""
+    fx = pio_step(U, i, w, s)
+    es[E_CODE] = 0.0
+    if fx != fx:
+        es[E_HAS_PREV] = 0.0
+        return fx
+    if es[E_HAS_PREV] != 0.0:
+        pu, pi, pw = es[E_PREV], es[E_PREV + 1], es[E_PREV + 2]
+        y = pu - es[E_L] * (i - pi) / es[E_TS]
+        p0 = 0.5 * (pi + i)
+        p1 = 0.5 * (pw + w)
+        beta = es[E_BETA]
+        l0 = es[E_LAM0]
+        l1 = es[E_LAM0 + 1]
+        if es[E_ADAPT_KA] != 0.0:
+            s00 = beta * es[E_S] + p0 * p0
+            s01 = beta * es[E_S + 1] + p0 * p1
+            s11 = beta * es[E_S + 2] + p1 * p1
+            v0 = beta * es[E_SV] + p0 * y
+            v1 = beta * es[E_SV + 1] + p1 * y
+            es[E_S] = s00
+            es[E_S + 1] = s01
+            es[E_S + 2] = s11
+            es[E_SV] = v0
+            es[E_SV + 1] = v1
+            a00 = l0 + s00
+            a11 = l1 + s11
+            r0 = l0 * es[E_TH0] + v0
+            r1 = l1 * es[E_TH0 + 1] + v1
+            det = a00 * a11 - s01 * s01
+            es[E_THETA] = (a11 * r0 - s01 * r1) / det
+            es[E_THETA + 1] = (a00 * r1 - s01 * r0) / det
+        else:
+            yk = y - es[E_TH0 + 1] * p1
+            s00 = beta * es[E_S] + p0 * p0
+            v0 = beta * es[E_SV] + p0 * yk
+            es[E_S] = s00
+            es[E_SV] = v0
+            es[E_THETA] = (l0 * es[E_TH0] + v0) / (l0 + s00)
+        es[E_ROWS] += 1.0
+        es[E_SINCE] += 1.0
+        if es[E_SINCE] >= es[E_EVERY]:
+            es[E_SINCE] = 0.0
+            tol = es[E_TOL]
+            if (
+                abs(es[E_THETA] - es[E_MODEL]) > tol * es[E_MODEL]
+                or abs(es[E_THETA + 1] - es[E_MODEL + 1]) > tol * es[E_MODEL + 1]
+            ):
+                es[E_CODE] = _electrical_rebuild(es, s) + 1.0
+    es[E_PREV] = U
+    es[E_PREV + 1] = i
+    es[E_PREV + 2] = w
+    es[E_HAS_PREV] = 1.0
+    return fx
+
+
+def _electrical_rebuild(es, s):  # pragma: no cover - compiled
+    """The EDWM with ``R^, Ka^`` (``es[E_THETA:]``) in its electrical equation and the datasheet
+    mechanical equation, discretised (:func:`zoh2`) and given to the observer with new gains
+    (:func:`_design`); the status (ACCEPTED: ``es[E_MODEL:]`` updated)."""
+    R = es[E_THETA]
+    Ka = es[E_THETA + 1]
+    if not (math.isfinite(R) and math.isfinite(Ka) and R > 0.0 and Ka > 0.0):
+        return NOT_PHYSICAL
+    L = es[E_L]
+    J = es[E_J]
+    Ac = np.empty((2, 2))
+    Ac[0, 0] = -R / L
+    Ac[0, 1] = -Ka / L
+    Ac[1, 0] = es[E_KT] / J
+    Ac[1, 1] = -es[E_B] / J
+    Bc = np.zeros((2, 2))
+    Bc[0, 0] = 1.0 / L
+    Bc[1, 1] = -es[E_RW] / J
+    An = np.empty((2, 2))
+    BD = np.empty((2, 2))
+    zoh2(Ac, Bc, es[E_TS], An, BD)
+    for r in range(2):
+        for c in range(2):
+            if not (math.isfinite(An[r, c]) and math.isfinite(BD[r, c])):
+                return NAN_NEW
+    status = _design(An, BD, es, s)
+    if status == ACCEPTED:
+        es[E_MODEL] = R
+        es[E_MODEL + 1] = Ka
+    return status
+
+
 KERNELS = (
     "mode3_sample",
     "_extract_and_test",
@@ -544,6 +675,8 @@ KERNELS = (
     "_design",
     "_schur_stable3",
     "_dlyap3",
+    "electrical_sample",
+    "_electrical_rebuild",
 )
 
 
@@ -555,4 +688,5 @@ def signatures(nt) -> dict:
         "take_candidate": nt.int64(f8m, f8m, f8c, f8c),
         "take_subspace_candidate": nt.int64(f8m, f8m, f8m, f8c, f8c),
         "physical_states": nt.boolean(f8m, f8m, f8c, f8m, f8m),
+        "electrical_sample": f8(f8, f8, f8, f8c, f8c),
     }

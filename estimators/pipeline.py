@@ -9,6 +9,10 @@ Method ids and what they build (:func:`make_estimator`):
 
 ``pio_model``
     Mode 1, model-based: nominal physical parameters, exact ZOH model, improved PIO.
+``pio_adapt``
+    The nominal model with its electrical equation adapted online: the winding resistance
+    (optionally the back-EMF constant) by forgetting least squares from the measured ``U, i,
+    w``, the mechanical equation kept; improved PIO (:mod:`estimators.electrical_adapt`).
 ``pi_classic``
     Baseline: the same nominal model with the classic PI observer (``Kp = 0``).
 ``kalman``
@@ -50,6 +54,7 @@ import numpy as np
 from . import _adapt_kernels as AK
 from . import _online_kernels as OLK
 from .edwm import EDWMParams, continuous_matrices, discretize
+from .electrical_adapt import ElectricalAdaptFxEstimator
 from .errors import ModelExtractionError, NotReadyError
 from .kalman import FxKalmanFilter
 from .least_squares import RecursiveIV, RecursiveLeastSquares
@@ -85,7 +90,7 @@ __all__ = [
     "physical_edwm",
 ]
 
-METHODS = ("cffsir", "csir", "aff", "rls", "riv", "pio_model", "pi_classic", "kalman")
+METHODS = ("cffsir", "csir", "aff", "rls", "riv", "pio_model", "pio_adapt", "pi_classic", "kalman")
 #: the paper's recursive subspace identifiers (recursion of the Hankel-data compression)
 SUBSPACE_METHODS = ("cffsir", "csir", "aff")
 #: recursive regressions on the EDWM structure (every state measured, C = I)
@@ -868,6 +873,7 @@ def _rejection_message(status: int, A: np.ndarray) -> str:
 
 # ----------------------------------------------------------------------------- factory
 _OBSERVER_KEYS = {"poles", "kp_scale", "nonfinite"}
+_ADAPT_KEYS = {"beta", "adapt_ka", "prior_samples", "update_every", "rebuild_tol", "poles", "kp_scale", "nonfinite"}
 _KALMAN_KEYS = {"meas_std", "process_std", "fx_rate_std", "fx0", "fx0_std", "nonfinite", "model"}
 _SUBSPACE_KEYS = {
     "online",
@@ -898,7 +904,7 @@ def make_estimator(
     Ts : float
         Sample time [s].
     params : EDWMParams, optional
-        Nominal physical parameters (required by ``pio_model``, ``pi_classic`` and by ``kalman``
+        Nominal physical parameters (required by ``pio_model``, ``pio_adapt``, ``pi_classic`` and by ``kalman``
         unless ``model="identified"``).
     identification : IdentificationResult, optional
         From :func:`identify` with the same method (required by the identified methods;
@@ -908,6 +914,9 @@ def make_estimator(
 
         * ``pio_model``, ``pi_classic``: ``poles`` (3 continuous poles [rad/s]), ``kp_scale``
           (``pio_model`` only), ``nonfinite``.
+        * ``pio_adapt``: ``beta``, ``adapt_ka``, ``prior_samples``, ``update_every``,
+          ``rebuild_tol``, ``poles``, ``kp_scale``, ``nonfinite``
+          (:class:`estimators.electrical_adapt.ElectricalAdaptFxEstimator`).
         * ``kalman``: ``meas_std``, ``process_std``, ``fx_rate_std``, ``fx0``, ``fx0_std``,
           ``nonfinite``, ``model`` ("nominal" or "identified").
         * ``cffsir``, ``csir``, ``aff``, ``rls``, ``riv``: ``online`` (mode 3, default True), ``poles``,
@@ -928,6 +937,7 @@ def make_estimator(
         "pio_model": _OBSERVER_KEYS,
         "pi_classic": _OBSERVER_KEYS - {"kp_scale"},
         "kalman": _KALMAN_KEYS,
+        "pio_adapt": _ADAPT_KEYS,
     }.get(method, _SUBSPACE_KEYS)
     unknown = sorted(set(hyper) - allowed)
     if unknown:
@@ -937,6 +947,10 @@ def make_estimator(
             raise ValueError(f"method {method!r} needs params=EDWMParams(...) (nominal model)")
         obs = PIObserver.from_params(params, Ts, improved=(method == "pio_model"), **hyper)
         return ModelBasedEstimator(obs, method)
+    if method == "pio_adapt":
+        if not isinstance(params, EDWMParams):
+            raise ValueError("method 'pio_adapt' needs params=EDWMParams(...) (nominal model)")
+        return ElectricalAdaptFxEstimator(params, Ts, **hyper)
     if method == "kalman":
         kw = dict(hyper)
         which = kw.pop("model", "nominal")

@@ -16,6 +16,7 @@ MODULES = [
     "estimators.least_squares",
     "estimators.prefilter",
     "estimators.quality",
+    "estimators.electrical_adapt",
 ]
 
 

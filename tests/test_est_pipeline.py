@@ -44,10 +44,17 @@ def test_every_method_recovers_a_force_step_noise_free(identified, method):
     assert np.all(np.isfinite(fx))
     # constant force after the step: integral action (observers) and the random-walk state
     # (Kalman) remove the error; exact or exactly identified models
-    tol = 1.0 if method == "kalman" else 1e-3
+    # pio_adapt: its model's R comes from the trapezoidal regression of the electrical
+    # equation, within 1e-3 relative of the truth on this rough input (a new voltage level
+    # every sample, started from rest); measured 7e-4, giving 0.08 N
+    tol = {"kalman": 1.0, "pio_adapt": 0.2}.get(method, 1e-3)
     assert np.abs(fx[-300:] - F[-300:]).max() < tol
     ev = est.eigenvalues()
-    np.testing.assert_allclose(np.sort_complex(ev), np.sort_complex(np.linalg.eigvals(discretize(P, TS).Ad)), atol=1e-7)
+    np.testing.assert_allclose(
+        np.sort_complex(ev),
+        np.sort_complex(np.linalg.eigvals(discretize(P, TS).Ad)),
+        atol=1e-3 if method == "pio_adapt" else 1e-7,
+    )
 
 
 @pytest.mark.parametrize("method", IDENTIFIED_METHODS)

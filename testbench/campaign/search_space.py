@@ -146,6 +146,7 @@ DEFAULT_SPACES: dict[str, tuple[str, ...]] = {
     "rls": ("memory_time",) + _OBSERVER,
     "riv": ("memory_time",) + _OBSERVER,
     "pio_model": _OBSERVER,
+    "pio_adapt": ("memory_time",) + _OBSERVER,
     "pi_classic": ("pole_bandwidth",),
     "kalman": ("fx_rate_std",),
 }

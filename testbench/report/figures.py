@@ -33,6 +33,7 @@ METHOD_LABELS = {
     "pio_model": "model-based PIO",
     "pi_classic": "classic PI observer",
     "kalman": "Kalman",
+    "pio_adapt": "PIO, adapted R",
 }
 _FX = re.compile(r"^fx_(?P<m>.+)_(?P<w>FL|FR|RL|RR)$")
 
