@@ -84,6 +84,25 @@ def _run_estimator(est: Any, data: Mapping[str, np.ndarray]) -> np.ndarray:
     )
 
 
+def _online_track(build: Callable[[], Any], data: Mapping[str, np.ndarray], idx: np.ndarray) -> np.ndarray:
+    """Eigenvalues (T, 2) at the samples ``idx`` of a model-based estimator that adapts its model
+    online (``pio_adapt``), run over ``data`` as the loop runs it: built afresh at the start of
+    every segment (a run from standstill)."""
+    out = np.full((idx.size, 2), np.nan, dtype=complex)
+    want = np.zeros(len(data["U"]), dtype=bool)
+    want[idx] = True
+    pos = np.cumsum(want) - 1
+    seg = data.get("segment")
+    est = None
+    for k, (U, i, w) in enumerate(zip(data["U"].tolist(), data["i"].tolist(), data["w"].tolist())):
+        if est is None or (seg is not None and k > 0 and seg[k] != seg[k - 1]):
+            est = build()
+        est.update(U, i, w)
+        if want[k]:
+            out[pos[k]] = np.asarray(est.eigenvalues(), dtype=complex)[:2]
+    return out
+
+
 def tune_and_fit(
     traces: pd.DataFrame,
     methods: tuple[str, ...],
@@ -351,10 +370,13 @@ def eigen_tracks(
                 continue
         else:
             model_est = build_estimator(m, Ts, params, fit, fits[m]["est_kw"])
-            ev = model_est.eigenvalues()
-            if ev is None:
-                continue
-            est = np.tile(np.asarray(ev, dtype=complex)[:2], (idx.size, 1))
+            if getattr(model_est, "online", False):  # adapts its model to the data it estimates
+                est = _online_track(lambda: build_estimator(m, Ts, params, fit, fits[m]["est_kw"]), full, idx)
+            else:
+                ev = model_est.eigenvalues()
+                if ev is None:
+                    continue
+                est = np.tile(np.asarray(ev, dtype=complex)[:2], (idx.size, 1))
         # pair each estimate with the true eigenvalues (closest permutation of two)
         direct = np.abs(est[:, 0] - true[:, 0]) + np.abs(est[:, 1] - true[:, 1])
         swapped = np.abs(est[:, 1] - true[:, 0]) + np.abs(est[:, 0] - true[:, 1])
