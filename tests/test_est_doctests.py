@@ -17,6 +17,7 @@ MODULES = [
     "estimators.prefilter",
     "estimators.quality",
     "estimators.electrical_adapt",
+    "estimators.greybox",
 ]
 
 
