@@ -572,9 +572,19 @@ def test_resolved_config_round_trips_through_load_config(tmp_path, quick):
 
 def test_default_and_quick_configs():
     full, quick = load_config(None), load_config(None, quick=True)
-    assert [s.name for s in full.manoeuvres] == ["dyno_valid", "jturn", "sine_steer"]
+    assert [s.name for s in full.manoeuvres] == ["dyno_valid", "jturn", "sine_steer", "heat_launches"]
     assert [c.name for c in full.cases] == ["clean", "noise", "interference"]
-    assert set(full.methods) == {"cffsir", "csir", "aff", "rls", "riv", "pio_model", "pi_classic", "kalman"}
+    assert set(full.methods) == {
+        "cffsir",
+        "csir",
+        "aff",
+        "rls",
+        "riv",
+        "pio_model",
+        "pio_adapt",
+        "pi_classic",
+        "kalman",
+    }
     # one budget for all; every observer-based method searches the same pole bandwidth and kp_scale
     assert full.tuning_budget == 48
     observers = [m for m in full.methods if m not in ("kalman",)]
