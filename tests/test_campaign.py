@@ -394,7 +394,7 @@ def _cfg_file(tmp_path, text):
         ),
         (
             '[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["cff"]\n',
-            r"unknown method 'cff'; valid methods: \['cffsir', 'csir', 'aff', 'rls', 'riv', 'pio_model', 'pi_classic', 'kalman'\]",
+            r"unknown method 'cff'; valid methods: \['cffsir', 'csir', 'aff', 'rls', 'riv', 'pio_model', 'pio_adapt', 'pi_classic', 'kalman'\]",
         ),
         (
             '[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nseeds = 3\n',
