@@ -16,6 +16,8 @@ MODULES = [
     "estimators.least_squares",
     "estimators.prefilter",
     "estimators.quality",
+    "estimators.electrical_adapt",
+    "estimators.greybox",
 ]
 
 

@@ -45,6 +45,7 @@ METHOD_LABELS = {
     "rls": "recursive least squares",
     "riv": "recursive instrumental variables",
     "pio_model": "model-based PIO",
+    "pio_adapt": "PIO, adapted R",
     "pi_classic": "classic PI observer",
     "kalman": "Kalman",
 }

@@ -172,6 +172,7 @@ DEFAULT_SPACES: dict[str, tuple[str, ...]] = {
     "rls": ("memory_time", "prefilter") + _OBSERVER,
     "riv": ("memory_time", "prefilter") + _OBSERVER,
     "pio_model": _OBSERVER,
+    "pio_adapt": ("memory_time",) + _OBSERVER,
     "pi_classic": ("pole_bandwidth",),
     "kalman": ("fx_rate_std",),
 }
