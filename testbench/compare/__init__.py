@@ -6,19 +6,14 @@ its interval and verdict, the comparison page, its JUnit, and the files it write
 report (its statistics, intervals, figures, page and JUnit builders); the report imports nothing
 of it (``tests/test_architecture.py``).
 
-Modules: :mod:`.comparison` (comparability and the changes: pure logic on two runs),
+Modules: :mod:`.comparability` (configuration, plants, seeds: whether and how two runs compare),
+:mod:`.comparison` (the change per cell, its interval and verdict: pure logic on two runs),
 :mod:`.page` (the HTML page), :mod:`.junit` (JUnit and the one-line message of a change),
 :mod:`.finish` (reading both runs, refusing unfinished ones, writing the files).
 """
 
-from .comparison import (
-    DEFAULT_TOLERANCE,
-    BaselineComparison,
-    CellChange,
-    NotComparableError,
-    compare_runs,
-    config_differences,
-)
+from .comparability import NotComparableError, config_differences
+from .comparison import DEFAULT_TOLERANCE, BaselineComparison, CellChange, compare_runs
 from .finish import COMPARE_DIR, ComparisonOutcome, UnfinishedRunError, finish_comparison
 from .junit import change_message
 
