@@ -14,7 +14,7 @@ from pydantic import AfterValidator, BeforeValidator, Field, model_validator
 
 from estimators.pipeline import METHODS
 
-from ..plant.lockstep import SOLVERS
+from ..plant.inspection import SOLVERS
 from ..rundir import TRACE_PRECISIONS, TRACES, TRACES_DEFAULT
 from ..schema import Table, choice, entries, quantity
 from ..sim.disturbances import CASES

@@ -32,8 +32,9 @@ from testbench.plant.errors import (
     PlantError,
 )
 from testbench.plant.fmu_file import binary_platforms, read_fmu_description
+from testbench.plant.inspection import SOLVERS
 from testbench.plant.isolation import IsolationTimeout, run_isolated
-from testbench.plant.lockstep import SOLVERS, Plant
+from testbench.plant.lockstep import Plant
 from testbench.plant.signal_map import (
     MappingError,
     SignalMap,

@@ -15,6 +15,8 @@ Modules, from the file to the stepping:
 ``fmi2``, ``fmi3`` what differs between FMI 2.0 and FMI 3.0
 ``model``          the Model Exchange model as the integrators see it
 ``integrators``    CVODE and the fixed-step methods
+``inspection``     what is checked before the binary loads: options, interface, map, start values
+``buffer_layout``  where the bound inputs and outputs sit in the FMI value buffers
 ``lockstep``       :class:`Plant`
 ``errors``         the exceptions
 ``check_fmu``      ``fxbench check-fmu``
@@ -31,7 +33,8 @@ from testbench.plant.errors import (
     PlantStateError,
 )
 from testbench.plant.fmu_file import binary_platforms, read_fmu_description
-from testbench.plant.lockstep import SOLVERS, Plant
+from testbench.plant.inspection import SOLVERS
+from testbench.plant.lockstep import Plant
 from testbench.plant.signal_map import MappingError, MappingFileError, SignalMap
 
 __all__ = [

@@ -28,7 +28,9 @@ an adaptive Dormand-Prince 5(4) in C).
 
 The version-specific FMI calls are :mod:`testbench.plant.fmi2` and :mod:`testbench.plant.fmi3`;
 the integrators (:mod:`testbench.plant.integrators`) see the Model Exchange model through a
-:class:`testbench.plant.model.ModelExchangeModel`.
+:class:`testbench.plant.model.ModelExchangeModel`; what is checked before the binary loads is
+:mod:`testbench.plant.inspection`, where the signals sit in the FMI buffers
+:mod:`testbench.plant.buffer_layout`.
 """
 
 from __future__ import annotations
@@ -37,154 +39,26 @@ import difflib
 import math
 import shutil
 from collections.abc import Mapping
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from testbench.plant.errors import (
-    FMIStatusError,
-    FMUFileError,
-    FMUPlatformError,
-    IntegrationError,
-    PlantStateError,
-)
+from testbench.plant.buffer_layout import BufferLayout
+from testbench.plant.errors import FMIStatusError, FMUPlatformError, IntegrationError, PlantStateError
 from testbench.plant.fmi2 import Fmi2Calls
 from testbench.plant.fmi3 import Fmi3Calls
-from testbench.plant.fmi_calls import FmiCalls, real_buffer, vr_buffer
-from testbench.plant.fmu_file import (
-    choose_interface,
-    provides_directional_derivatives,
-    read_fmu_description,
-    require_binary,
-)
-from testbench.plant.integrators import ME_SOLVERS, CVodeIntegrator, FixedStepIntegrator
+from testbench.plant.fmi_calls import FmiCalls, real_buffer
+from testbench.plant.fmu_file import provides_directional_derivatives
+from testbench.plant.inspection import PlantOptions, check_options, fmu_label, inspect_fmu
+from testbench.plant.integrators import CVodeIntegrator, FixedStepIntegrator
 from testbench.plant.model import ModelExchangeModel
-from testbench.plant.parameters import validate_start_values
-from testbench.plant.signal_map import (
-    MappingError,
-    SignalMap,
-    VariableElement,
-    default_map,
-    load_mapping,
-    resolve,
-)
-from testbench.plant.variables import n_elements, start_values
+from testbench.plant.signal_map import SignalMap, VariableElement
+from testbench.plant.variables import n_elements
 
-__all__ = ["Plant", "SOLVERS"]
-
-SOLVERS = ME_SOLVERS + ("cs",)
-"""``solver`` of :meth:`Plant.from_fmu`: an integrator of the plant for Model Exchange, or
-``"cs"``: the FMU integrates itself (its Co-Simulation interface)."""
+__all__ = ["Plant"]
 
 _CALLS: dict[str, type[FmiCalls]] = {"2.0": Fmi2Calls, "3.0": Fmi3Calls}
-
-
-def _inspect(
-    path: Path,
-    signals: SignalMap | str | Path | None,
-    parameters: Mapping[str, Any] | None,
-    interface: str | None,
-    solver: str,
-) -> tuple:
-    """Model description, interface kind, signal map, resolved variables and start values of
-    an FMU, checked without loading its binary (:meth:`Plant.inspect`)."""
-    md = read_fmu_description(path)
-    kind = choose_interface(md, _interface_of(solver, interface, md, path), path)
-    iface = md.modelExchange if kind == "ModelExchange" else md.coSimulation
-    require_binary(path, md, iface)
-    if signals is None:
-        smap = default_map(md)
-    elif isinstance(signals, SignalMap):
-        smap = signals
-    else:
-        smap = load_mapping(signals)
-    variables = resolve(smap, md)
-    return md, kind, smap, variables, validate_start_values(md, parameters or {}, _label_of(path, md))
-
-
-def _label_of(path: Path, md: Any) -> str:
-    """How messages name an FMU."""
-    return f"FMU {path.name} ({md.modelName})"
-
-
-@dataclass(frozen=True)
-class _Options:
-    """Integration options of :meth:`Plant.from_fmu` (see there)."""
-
-    solver: str
-    rtol: float | None
-    substeps: int
-    max_num_steps: int
-    directional_derivatives: bool
-
-
-def _check_options(opts: _Options) -> None:
-    if opts.solver not in SOLVERS:
-        raise ValueError(f"solver must be one of {', '.join(SOLVERS)}, got {opts.solver!r}")
-    if not (isinstance(opts.substeps, int) and opts.substeps >= 1):
-        raise ValueError(f"substeps must be an integer >= 1, got {opts.substeps!r}")
-    if opts.rtol is not None and not (0.0 < opts.rtol < 1.0):
-        raise ValueError(f"rtol must be in (0, 1), got {opts.rtol!r}")
-
-
-@dataclass(frozen=True)
-class _Layout:
-    """Where the bound elements of one direction (inputs or outputs) sit in the FMI buffer.
-
-    The buffer holds every element of each distinct bound variable (value references
-    :attr:`vr`, in order of first use); :attr:`positions` are the bound elements' places in
-    it.  ``direct``: scalars, each bound once, in order (the buffer is the signal vector).
-    """
-
-    variables: tuple[Any, ...]
-    vr: Any
-    n_refs: int
-    n_values: int
-    positions: np.ndarray
-    starts: np.ndarray
-    direct: bool
-
-    @classmethod
-    def of(cls, refs: list[VariableElement], label: str) -> _Layout:
-        if any(r.variable.type == "Float32" for r in refs):
-            raise MappingError(f"{label}: Float32 signals are not supported; map Float64 variables")
-        variables: list[Any] = []
-        offset: dict[int, int] = {}
-        for r in refs:
-            if r.variable.valueReference not in offset:
-                offset[r.variable.valueReference] = sum(n_elements(v) for v in variables)
-                variables.append(r.variable)
-        n_values = sum(n_elements(v) for v in variables)
-        positions = np.array([offset[r.variable.valueReference] + r.index for r in refs], dtype=np.intp)
-        starts = np.concatenate([start_values(v) for v in variables]) if variables else np.zeros(0)
-        direct = n_values == len(refs) and bool(np.all(positions == np.arange(len(refs))))
-        return cls(
-            tuple(variables),
-            vr_buffer(v.valueReference for v in variables),
-            len(variables),
-            n_values,
-            positions,
-            starts,
-            direct,
-        )
-
-
-def _interface_of(solver: str, interface: str | None, md: Any, path: Path) -> str | None:
-    """The interface ``solver="cs"`` asks for (checked against ``interface`` and the FMU)."""
-    if solver != "cs":
-        return interface
-    if interface is not None and interface.lower() not in ("cs", "cosimulation"):
-        raise ValueError(
-            f"solver 'cs' integrates inside the FMU (Co-Simulation); it contradicts interface={interface!r}"
-        )
-    if md.coSimulation is None:
-        raise FMUFileError(
-            f"{path}: solver 'cs' needs a Co-Simulation interface, and this FMU "
-            f"has Model Exchange only; use solver 'cvode' (or 'rk4') for it"
-        )
-    return "CoSimulation"
 
 
 class Plant:
@@ -266,10 +140,10 @@ class Plant:
         ------
         FMUFileError, FMUPlatformError, MappingError, ParameterError, ValueError
         """
-        opts = _Options(solver, rtol, substeps, max_num_steps, bool(directional_derivatives))
-        _check_options(opts)
+        opts = PlantOptions(solver, rtol, substeps, max_num_steps, bool(directional_derivatives))
+        check_options(opts)
         path = Path(path)
-        md, kind, smap, variables, params = _inspect(path, signals, parameters, interface, solver)
+        md, kind, smap, variables, params = inspect_fmu(path, signals, parameters, interface, solver)
         iface = md.modelExchange if kind == "ModelExchange" else md.coSimulation
         self = cls()
         self._setup(path, md, kind, smap, opts, params)
@@ -302,12 +176,12 @@ class Plant:
         FMUFileError, FMUPlatformError, MappingError, ParameterError
             As :meth:`from_fmu`.
         """
-        md, _, smap, _, _ = _inspect(Path(path), signals, parameters, interface, solver)
+        md, _, smap, _, _ = inspect_fmu(Path(path), signals, parameters, interface, solver)
         return md, smap
 
-    def _setup(self, path: Path, md: Any, kind: str, smap: SignalMap, opts: _Options, params: Any) -> None:
+    def _setup(self, path: Path, md: Any, kind: str, smap: SignalMap, opts: PlantOptions, params: Any) -> None:
         self._path = path
-        self._params = params  # the start values applied at every reset (_inspect)
+        self._params = params  # the start values applied at every reset (inspect_fmu)
         self.model_description = md
         self.fmi_version = md.fmiVersion
         self.interface = kind
@@ -315,7 +189,7 @@ class Plant:
         self.signal_map = smap
         self._opts = opts
         self.use_directional_derivatives = opts.directional_derivatives
-        self._label = _label_of(path, md)
+        self._label = fmu_label(path, md)
         self._t = 0.0
         self._next_event = math.inf
         self._integrator: Any = None
@@ -344,8 +218,8 @@ class Plant:
         self.input_names = smap.input_signals
         self.output_names = smap.output_signals
         self._in_index = {s: k for k, s in enumerate(self.input_names)}
-        ins = _Layout.of([variables[b.variable] for b in smap.inputs], self._label)
-        outs = _Layout.of([variables[b.variable] for b in smap.outputs], self._label)
+        ins = BufferLayout.of([variables[b.variable] for b in smap.inputs], self._label)
+        outs = BufferLayout.of([variables[b.variable] for b in smap.outputs], self._label)
         self._ins, self._outs = ins, outs
         self._in_vr, self._out_vr = ins.vr, outs.vr
         self._n_in, self._n_out = len(smap.inputs), len(smap.outputs)
