@@ -149,7 +149,7 @@ def test_estimators_import_nothing_of_the_testbench(module):
 def test_the_comparison_builds_on_the_report():
     """testbench.compare uses the report's statistics, figures, page and JUnit builders: the
     direction the layering test below forbids the other way round is really taken."""
-    assert "testbench.report.html" in GRAPH["testbench.compare.page"]
+    assert "testbench.report.page" in GRAPH["testbench.compare.page"]
     assert "testbench.report.junit" in GRAPH["testbench.compare.junit"]
     assert "testbench.report.intervals" in GRAPH["testbench.compare.comparison"]
 

@@ -332,7 +332,7 @@ def test_comparison_page_and_report_share_one_head(tmp_path):
     from testbench import __version__
     from testbench.compare.page import _PAGE_CSS
     from testbench.report import finish_run
-    from testbench.report.html import CSP, CSS
+    from testbench.report.page import CSP, CSS
 
     base, run = run_pair(tmp_path, FixtureSpec(name="base"), FixtureSpec(name="run<b>&\"x'"))
     page = finish_comparison(base, run).index_html.read_text(encoding="utf-8")

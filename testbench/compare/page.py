@@ -11,7 +11,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..report.figures import fmt_value, method_label, trace_layout, trace_svg, zoom_window
-from ..report.html import SEP, page, slug
+from ..report.page import SEP, page, slug
 from ..report.svg import colour_for, esc
 from ..report.tables import case_label, unit_html
 from ..rundir import CellStatus, RunData
