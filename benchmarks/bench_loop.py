@@ -21,7 +21,7 @@ import tempfile
 import time
 
 from testbench.campaign import load_config
-from testbench.campaign.cells import cell_id_of
+from testbench.campaign.cell_task import cell_id_of
 from testbench.campaign.identification import tune_and_fit
 from testbench.campaign.methods import build_estimator, nominal_params
 from testbench.campaign.runner import _resolve_fmus, cell_seed

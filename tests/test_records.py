@@ -14,7 +14,7 @@ from tiny_campaign import write_tiny_campaign
 
 import testbench
 from testbench.campaign import load_config, run_campaign
-from testbench.campaign.cells import CellOutcome
+from testbench.campaign.cell_task import CellOutcome
 from testbench.rundir import (
     FORMAT_VERSION,
     CellStatus,

@@ -30,7 +30,7 @@ from estimators.validation import format_bytes, machine_memory
 
 from ..scenarios import Scenario
 from ..sim.loop import CellError, SignalLayout, check_scenario_signals
-from .cells import CellTask
+from .cell_task import CellTask
 from .config import CampaignConfig
 from .methods import nominal_params, split_hyper
 from .search_space import SpaceError, check_space, hyperparameters

@@ -38,7 +38,8 @@ from ..rundir import (
 )
 from ..sim.loop import SignalLayout
 from ..sim.metrics import TABLE_COLUMNS
-from .cells import CellTask, metrics_of
+from .cell_task import CellTask
+from .cells import metrics_of
 
 __all__ = ["check_same_campaign", "verify_finished"]
 

@@ -34,7 +34,8 @@ from ..rundir import (
     write_parquet,
 )
 from ..sim.metrics import TABLE_COLUMNS
-from .cells import CellTask, metrics_of
+from .cell_task import CellTask
+from .cells import metrics_of
 from .config import CampaignConfig
 from .identification import tuning_record
 from .methods import method_display

@@ -53,15 +53,8 @@ from ..rundir import (
 )
 from ..scenarios import Scenario
 from ..sim.disturbances import DisturbanceCase
-from .cells import (
-    NUMERIC_THREADS,
-    CellTask,
-    cell_id_of,
-    ident_spec_of,
-    numeric_threads,
-    replay_training,
-    training_hash,
-)
+from .cell_task import CellTask, cell_id_of
+from .cells import NUMERIC_THREADS, ident_spec_of, numeric_threads, replay_training, training_hash
 from .config import CampaignConfig, ConfigError, load_config
 from .executors import make_executor
 from .methods import nominal_params, start_values, variant_parameters

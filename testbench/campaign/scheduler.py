@@ -32,7 +32,8 @@ from ..rundir import (
     write_parquet,
 )
 from ..rundir.records import TuningRecord
-from .cells import CellOutcome, CellTask, execute_cell, failed_outcome
+from .cell_task import CellOutcome, CellTask
+from .cells import execute_cell, failed_outcome
 from .progress import CellProgress
 
 __all__ = ["CellScheduler", "write_outcome"]
