@@ -195,6 +195,16 @@ def test_an_online_estimator_is_refused_by_describe(method):
         describe(est, method, 1e-3)
 
 
+def test_the_adapted_pio_is_refused_as_adapting_its_resistance():
+    """pio_adapt has no identifier (no mode 3): the refusal says what adapts and what exports."""
+    from testbench.estimator_fmu import ExportRefused
+
+    est = make_estimator("pio_adapt", 1e-3, params=EDWMParams())
+    with pytest.raises(ExportRefused, match=r"winding resistance follows the data.*pio_model") as info:
+        describe(est, "pio_adapt", 1e-3)
+    assert "mode 3" not in str(info.value)
+
+
 @pytest.mark.parametrize("fmi_version", ["3.0", "2.0"])
 @pytest.mark.parametrize("method", sorted(ESTIMATORS))
 def test_fmu_equals_the_python_estimator(tmp_path, method, fmi_version):

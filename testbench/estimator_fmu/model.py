@@ -228,11 +228,17 @@ class EstimatorModel:
 
 def _core_of(est: Any, method: str) -> Any:
     """The filter object inside a pipeline estimator, or ExportRefused."""
-    if getattr(est, "identifier", None) is not None or getattr(est, "online", False):
+    if getattr(est, "identifier", None) is not None:
         raise ExportRefused(
             "it adapts its model online (mode 3: the identifier keeps running on the data being "
             "estimated), so there is no fixed model to put in an FMU; fixed-model estimators "
             "export, e.g. this method tuned with online = false (mode 2)"
+        )
+    if getattr(est, "online", False):
+        raise ExportRefused(
+            "it adapts its model online (its winding resistance follows the data being estimated), "
+            "so there is no fixed model to put in an FMU; the frozen datasheet model (pio_model) "
+            "exports"
         )
     for attr in ("core", "observer"):
         core = getattr(est, attr, None)
