@@ -33,7 +33,8 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from estimators.edwm import EDWMParams, discretize  # noqa: E402
-from estimators.pipeline import IDENTIFIED_METHODS, METHODS, identify, make_estimator  # noqa: E402
+from estimators.pipeline import identify, make_estimator  # noqa: E402
+from estimators.registry import IDENTIFIED_METHODS, METHODS  # noqa: E402
 
 TS = 1e-3
 

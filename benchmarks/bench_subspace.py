@@ -43,8 +43,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from estimators import _jit  # noqa: E402
 from estimators.edwm import EDWMParams, discretize  # noqa: E402
-from estimators.pipeline import IDENTIFIED_METHODS, identify, make_estimator  # noqa: E402
+from estimators.pipeline import identify, make_estimator  # noqa: E402
 from estimators.recursive import RecursiveN4SID  # noqa: E402
+from estimators.registry import IDENTIFIED_METHODS  # noqa: E402
 from estimators.subspace import n4sid  # noqa: E402
 from estimators.subspace_core import extract_model  # noqa: E402
 

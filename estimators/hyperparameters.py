@@ -25,12 +25,9 @@ from typing import Any
 import numpy as np
 
 from .edwm import EDWMParams, discretize
-from .pipeline import (
-    IDENTIFIED_METHODS,
-    IdentificationResult,
-    make_estimator,
-    make_identifier,
-)
+from .factory import make_estimator
+from .identification import IdentificationResult, make_identifier
+from .registry import IDENTIFIED_METHODS
 from .statespace import StateSpaceModel
 
 __all__ = ["check_hyperparameters"]

@@ -5,15 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from estimators.pipeline import (
-    IDENTIFIER_KEYWORDS,
-    METHODS,
-    REGRESSION_OPTIONS,
-    SUBSPACE_DEFAULTS,
-    identify,
-    make_estimator,
-)
+from estimators.pipeline import identify, make_estimator
 from estimators.recursive import _OPTION_DEFAULTS
+from estimators.registry import IDENTIFIER_KEYWORDS, METHODS, REGRESSION_OPTIONS, SUBSPACE_DEFAULTS
 from testbench.campaign.methods import split_hyper
 
 

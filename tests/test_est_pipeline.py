@@ -6,7 +6,9 @@ from est_helpers import TS, edwm_io, simulate_edwm_scalar
 
 from estimators.edwm import EDWMParams, continuous_matrices, discretize
 from estimators.errors import NotReadyError
-from estimators.pipeline import IDENTIFIED_METHODS, METHODS, SUBSPACE_METHODS, identify, make_estimator, zoh_integral
+from estimators.pipeline import identify, make_estimator
+from estimators.registry import IDENTIFIED_METHODS, METHODS, SUBSPACE_METHODS
+from estimators.zoh import zoh_integral
 
 P = EDWMParams()
 
@@ -261,7 +263,7 @@ def test_segments_break_the_record_into_runs():
 def test_online_models_keep_the_offline_mechanical_equation(identified):
     """Mode 3 takes the electrical equation of an online model and keeps the continuous
     mechanical equation (and force vector) of the offline identification."""
-    from estimators.pipeline import continuous_equivalent
+    from estimators.zoh import continuous_equivalent
 
     N = 3000
     rng = np.random.default_rng(42)

@@ -18,14 +18,10 @@ from estimators.edwm import EDWMParams, discretize
 from estimators.errors import DivergenceError
 from estimators.kalman import FxKalmanFilter
 from estimators.observer import PIObserver
-from estimators.pipeline import (
-    IDENTIFIED_METHODS,
-    METHODS,
-    OnlineIdentifier,
-    identify,
-    make_estimator,
-)
+from estimators.online_identifier import OnlineIdentifier
+from estimators.pipeline import identify, make_estimator
 from estimators.recursive import RecursiveN4SID
+from estimators.registry import IDENTIFIED_METHODS, METHODS
 from estimators.subspace import n4sid
 
 P = EDWMParams()

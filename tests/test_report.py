@@ -350,7 +350,7 @@ def test_ratio_of_a_non_finite_value_is_nan(tmp_path):
 
 
 def test_every_method_id_has_a_display_name():
-    from estimators.pipeline import METHODS
+    from estimators.registry import METHODS
     from testbench.campaign.methods import METHOD_LABELS
 
     assert set(METHODS) <= set(METHOD_LABELS), sorted(set(METHODS) - set(METHOD_LABELS))

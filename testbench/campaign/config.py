@@ -60,7 +60,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from estimators.pipeline import METHODS
+from estimators.registry import METHODS
 
 from ..estimator_fmu.external import read_estimator_fmus
 from ..rundir import TRACES_DEFAULT

@@ -12,7 +12,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, BeforeValidator, Field, model_validator
 
-from estimators.pipeline import METHODS
+from estimators.registry import METHODS
 
 from ..plant.lockstep import SOLVERS
 from ..rundir import TRACE_PRECISIONS, TRACES, TRACES_DEFAULT

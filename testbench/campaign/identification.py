@@ -43,8 +43,8 @@ import pandas as pd
 
 from estimators.edwm import EDWMParams, discrete_eigenvalues, discretize
 from estimators.noise import residual_noise_std
-from estimators.pipeline import IDENTIFIED_METHODS
 from estimators.quality import identification_quality
+from estimators.registry import IDENTIFIED_METHODS
 
 from ..rundir.records import MethodTuning
 from ..sim.loop import CellError

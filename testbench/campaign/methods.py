@@ -20,7 +20,8 @@ from typing import Any
 import numpy as np
 
 from estimators.edwm import EDWMParams
-from estimators.pipeline import IDENTIFIED_METHODS, IDENTIFIER_KEYWORDS, METHODS, identify, make_estimator
+from estimators.pipeline import identify, make_estimator
+from estimators.registry import IDENTIFIED_METHODS, IDENTIFIER_KEYWORDS, METHODS
 
 from .plugins import build_plugin, is_plugin
 

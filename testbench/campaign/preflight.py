@@ -25,7 +25,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from estimators.hyperparameters import check_hyperparameters
-from estimators.pipeline import IDENTIFIED_METHODS, METHODS
+from estimators.registry import IDENTIFIED_METHODS, METHODS
 from estimators.validation import format_bytes, machine_memory
 
 from ..scenarios import Scenario

@@ -29,7 +29,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from estimators.pipeline import IDENTIFIED_METHODS, IDENTIFIER_KEYWORDS
+from estimators.registry import IDENTIFIED_METHODS, IDENTIFIER_KEYWORDS
 
 __all__ = [
     "Knob",

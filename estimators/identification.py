@@ -1,0 +1,215 @@
+"""Offline identification of the discrete EDWM from dynamometer data with measured Fx (mode 2).
+
+:func:`identify` runs a method's recursive identifier (:func:`make_identifier`, an
+:class:`estimators.online_identifier.OnlineIdentifier`) over a record and returns an
+:class:`IdentificationResult`: the final model in physical coordinates and the identifier that
+the online estimators continue from.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import ModelExtractionError
+from .noise import eiv_noise_std
+from .online_identifier import OnlineIdentifier
+from .registry import IDENTIFIED_METHODS, SUBSPACE_DEFAULTS
+from .statespace import StateSpaceModel
+
+__all__ = ["IdentificationResult", "make_identifier", "identify", "physical_edwm"]
+
+
+@dataclass
+class IdentificationResult:
+    """Outcome of :func:`identify`: the final physical model and the identifier holding it.
+
+    Attributes
+    ----------
+    method : str
+    model : StateSpaceModel
+        Physical-coordinate model (``C = I``, ``B = [B_U, B_Fx]``).
+    identifier : OnlineIdentifier
+        The identifier after the data (its window holds the last identification columns); the
+        online estimators continue from a copy of it.
+    eigenvalue_track : numpy.ndarray
+        Discrete eigenvalues after each sample, shape (N, 2) (NaN before the first model).
+    """
+
+    method: str
+    model: StateSpaceModel
+    identifier: OnlineIdentifier
+    eigenvalue_track: np.ndarray
+
+
+def make_identifier(
+    method: str, Ts: float, *, scales: Sequence[float] | None = None, **hyper: object
+) -> OnlineIdentifier:
+    """An :class:`OnlineIdentifier` configured for an identified method id.
+
+    Parameters
+    ----------
+    method : str
+        One of :data:`IDENTIFIED_METHODS`: ``"csir"``, ``"cffsir"``, ``"aff"``, ``"rls"``,
+        ``"riv"``.
+    Ts : float
+        Sample time [s].
+    scales : sequence of 4 float, optional
+        Signal scales (U, Fx, i, w).
+    **hyper
+        ``block_rows``, ``window`` (subspace methods), ``beta``, ``update_every``,
+        ``prefilter`` (defaults per method in :data:`SUBSPACE_DEFAULTS`), any
+        :class:`RecursiveN4SID` option (subspace methods) or ``delta``, ``min_rows``,
+        ``iv_lag`` (rls, riv).
+    """
+    if method not in IDENTIFIED_METHODS:
+        raise ValueError(f"unknown identification method {method!r}; valid: {list(IDENTIFIED_METHODS)}")
+    cfg = {**SUBSPACE_DEFAULTS[method], **hyper}
+    return OnlineIdentifier(method, Ts, scales=scales, **cfg)
+
+
+def _identification_signal(name: str, a: np.ndarray) -> np.ndarray:
+    """One signal of :func:`identify` as a float array of shape (N,); ValueError naming it when
+    it is not 1-D (was: flattened, so ``(N/2, 2)`` became N samples), complex or not finite."""
+    raw = np.asarray(a)
+    if raw.ndim != 1:
+        raise ValueError(f"identification data {name!r} must have shape (N,), got shape {raw.shape}")
+    if np.iscomplexobj(raw):
+        raise ValueError(f"identification data {name!r} is complex ({raw.dtype}); expected real samples")
+    arr = raw.astype(float)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"identification data {name!r} contains NaN/Inf")
+    return arr
+
+
+def identify(
+    method: str,
+    U: np.ndarray,
+    Fx: np.ndarray,
+    i: np.ndarray,
+    w: np.ndarray,
+    Ts: float,
+    *,
+    scales: Sequence[float] | None = None,
+    fx_alignment: str = "zoh",
+    segments: np.ndarray | None = None,
+    **hyper: object,
+) -> IdentificationResult:
+    """Identify the discrete EDWM offline from dynamometer data with measured Fx (mode 2).
+
+    The recursive identifier of ``method`` (any of :data:`IDENTIFIED_METHODS`) runs over the
+    whole record (so the result is what
+    that variant knows at the end of the record; the eigenvalue track is returned too).
+
+    Parameters
+    ----------
+    U, Fx, i, w : numpy.ndarray
+        Voltage [V], measured force [N], current [A], wheel speed [rad/s], each shape (N,).
+    Ts : float
+        Sample time [s].
+    scales : sequence of 4 float, optional
+        Signal scales; default: the RMS of each signal over the record.
+    fx_alignment : {"zoh", "midpoint"}
+        ``"zoh"``: sample t of the force input is ``Fx[t]`` (exact when Fx is held over each
+        sample, as the discrete EDWM assumes). ``"midpoint"``: ``(Fx[t] + Fx[t+1]) / 2``, the
+        average over the interval the ZOH model integrates, for a force that varies
+        continuously (a plant FMU); on a smooth force (5-60 Hz sines) it cut the error of the
+        identified force column from 31 % to 7 % (``tests/test_est_pipeline.py``, i = 3).
+        With ``noise_std``, the force's noise standard deviation is divided by sqrt(2) for
+        ``"midpoint"`` (the mean of two samples of white noise).
+    segments : numpy.ndarray, optional
+        Run label of every sample, shape (N,): the record is several runs (each from
+        standstill) and no Hankel column, regression row, prefilter state or midpoint average
+        spans the start of a new run (:meth:`OnlineIdentifier.break_sequence`). None: one run.
+    **hyper
+        As :func:`make_identifier`; besides, ``noise_std="from_data"`` estimates the noise
+        standard deviations of the bias compensation from this record
+        (:func:`estimators.noise.eiv_noise_std`).
+
+    Raises
+    ------
+    ValueError
+        Arrays that are not 1-D, complex, of different lengths or with NaN/Inf.
+    NotReadyError
+        If no model could be identified (too little or not exciting data); the message says why.
+    ModelExtractionError
+        If the final model's ``C`` cannot be inverted (no physical coordinates).
+    """
+    arrays = [_identification_signal(name, a) for name, a in (("U", U), ("Fx", Fx), ("i", i), ("w", w))]
+    N = arrays[0].shape[0]
+    if any(a.shape[0] != N for a in arrays):
+        raise ValueError(
+            "identification arrays must have equal length, got "
+            + ", ".join(f"{n}={a.shape[0]}" for n, a in zip(("U", "Fx", "i", "w"), arrays))
+        )
+    if segments is None:
+        starts = np.zeros(N, dtype=bool)
+    else:
+        seg = np.asarray(segments).reshape(-1)
+        if seg.shape[0] != N:
+            raise ValueError(f"segments must have one label per sample ({N}), got {seg.shape[0]}")
+        starts = np.concatenate([[False], seg[1:] != seg[:-1]])
+    if fx_alignment == "midpoint":
+        F = arrays[1]
+        mid = np.concatenate([0.5 * (F[:-1] + F[1:]), F[-1:]])
+        last = np.concatenate([starts[1:], [False]])  # last sample of a run: no next one
+        mid[last] = F[last]
+        arrays[1] = mid
+    elif fx_alignment != "zoh":
+        raise ValueError(f"fx_alignment must be 'zoh' or 'midpoint', got {fx_alignment!r}")
+    if hyper.get("noise_std") is not None:
+        hyper = {**hyper, "noise_std": _noise_std(hyper["noise_std"], arrays, segments, fx_alignment)}
+    if scales is None:
+        # RMS as peak * RMS(x / peak): no overflow of x * x for any finite data
+        peaks = [float(np.max(np.abs(a))) if N else 0.0 for a in arrays]
+        scales = np.array(
+            [p * math.sqrt(float(np.mean((a / p) ** 2))) if p > 0 else 1.0 for a, p in zip(arrays, peaks)]
+        )
+    ident = make_identifier(method, Ts, scales=scales, **hyper)
+    track = np.full((N, 2), np.nan + 0j)
+    Ua, Fa, ia, wa = (a.tolist() for a in arrays)  # Python floats: the cheapest per sample
+    breaks = set(np.flatnonzero(starts).tolist())
+    ev = None  # the eigenvalues change only with a new model
+    for t in range(N):
+        if t in breaks:
+            ident.break_sequence()
+        if ident.update(Ua[t], Fa[t], ia[t], wa[t]):
+            ev = ident.eigenvalues()
+        if ev is not None:
+            track[t] = ev
+    model = ident.model_physical()
+    return IdentificationResult(method, model, ident, track)
+
+
+def _noise_std(
+    noise_std: object, arrays: list[np.ndarray], segments: np.ndarray | None, fx_alignment: str
+) -> list[float] | object:
+    """The noise standard deviations the bias compensation gets: ``"from_data"`` estimated from
+    the record as the identifier gets it (:func:`estimators.noise.eiv_noise_std`), a given
+    force noise divided by sqrt(2) for ``"midpoint"`` (the mean of two samples); other values
+    are left to :class:`OnlineIdentifier` to check."""
+    if isinstance(noise_std, str):
+        if noise_std != "from_data":
+            raise ValueError(f"noise_std must be 4 standard deviations or 'from_data', got {noise_std!r}")
+        return eiv_noise_std(*arrays, segments=segments).tolist()
+    if fx_alignment == "midpoint":
+        try:
+            ns = np.asarray(noise_std, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"noise_std must be 4 standard deviations (U [V], Fx [N], i [A], "
+                f"w [rad/s]) or 'from_data', got {noise_std!r}"
+            ) from None
+        if ns.shape == (4,):
+            return [ns[0], ns[1] / math.sqrt(2.0), ns[2], ns[3]]
+    return noise_std
+
+
+def physical_edwm(model: StateSpaceModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(Ad, Bd_U, Dd_Fx)`` of a physical-coordinate model (``C = I``, inputs ``[U, Fx]``)."""
+    if model.n != 2 or model.m != 2 or not np.allclose(model.C, np.eye(2)):
+        raise ModelExtractionError("expected a physical-coordinate EDWM model (n = 2, inputs [U, Fx], C = I)")
+    return model.A, model.B[:, 0], model.B[:, 1]
