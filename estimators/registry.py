@@ -29,9 +29,15 @@ Method ids and what they build (:func:`estimators.factory.make_estimator`):
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import Literal
+
 from .recursive import _OPTION_DEFAULTS as _RECURSIVE_OPTIONS
 
 __all__ = [
+    "MethodEntry",
+    "REGISTRY",
+    "METHOD_LABELS",
     "METHODS",
     "SUBSPACE_METHODS",
     "REGRESSION_METHODS",
@@ -41,13 +47,50 @@ __all__ = [
     "IDENTIFIER_KEYWORDS",
 ]
 
-METHODS = ("cffsir", "csir", "aff", "rls", "riv", "pio_model", "pio_adapt", "pi_classic", "kalman")
+#: how a method gets its model: ``"subspace"`` (identified by a recursive subspace identifier),
+#: ``"regression"`` (identified by a recursive regression), ``"nominal"`` (the nominal physical
+#: parameters, adapted online or not)
+MethodKind = Literal["subspace", "regression", "nominal"]
+
+
+@dataclass(frozen=True)
+class MethodEntry:
+    """One built-in method: its ``id`` (configs, traces, metrics), the ``label`` the report shows
+    and its ``kind`` (:data:`MethodKind`)."""
+
+    id: str
+    label: str
+    kind: MethodKind
+
+    @property
+    def identified(self) -> bool:
+        """Whether the model is identified from dynamometer data (identify, then make_estimator)."""
+        return self.kind != "nominal"
+
+
+#: every built-in method, in the order the report shows them
+REGISTRY: tuple[MethodEntry, ...] = (
+    MethodEntry("cffsir", "CFF-SIR", "subspace"),
+    MethodEntry("csir", "C-SIR", "subspace"),
+    MethodEntry("aff", "adaptive forgetting", "subspace"),
+    MethodEntry("rls", "recursive least squares", "regression"),
+    MethodEntry("riv", "recursive instrumental variables", "regression"),
+    MethodEntry("pio_model", "model-based PIO", "nominal"),
+    MethodEntry("pio_adapt", "PIO, adapted R", "nominal"),
+    MethodEntry("pi_classic", "classic PI observer", "nominal"),
+    MethodEntry("kalman", "Kalman", "nominal"),
+)
+
+#: the built-in method ids, in :data:`REGISTRY` order
+METHODS = tuple(m.id for m in REGISTRY)
+#: method id -> the label the report shows
+METHOD_LABELS = {m.id: m.label for m in REGISTRY}
 #: the paper's recursive subspace identifiers (recursion of the Hankel-data compression)
-SUBSPACE_METHODS = ("cffsir", "csir", "aff")
+SUBSPACE_METHODS = tuple(m.id for m in REGISTRY if m.kind == "subspace")
 #: recursive regressions on the EDWM structure (every state measured, C = I)
-REGRESSION_METHODS = ("rls", "riv")
+REGRESSION_METHODS = tuple(m.id for m in REGISTRY if m.kind == "regression")
 #: methods whose model is identified from dynamometer data (identify, then make_estimator)
-IDENTIFIED_METHODS = SUBSPACE_METHODS + REGRESSION_METHODS
+IDENTIFIED_METHODS = tuple(m.id for m in REGISTRY if m.identified)
 
 #: default hyperparameters of the identified methods (per method). The subspace methods use the
 #: structured extraction (known C = I, docs/method.md section 4b; ``extraction="subspace"`` is

@@ -1,4 +1,5 @@
-"""The estimation methods as the campaign builds them, on top of :mod:`estimators.pipeline`.
+"""The estimation methods as the campaign builds them, on top of :mod:`estimators.pipeline` and its
+method registry (:mod:`estimators.registry`).
 
 A hyperparameter point (one point the tuner tries, plus the fixed values) is split into the
 identifier's keywords (:func:`estimators.pipeline.identify`: ``block_rows``, ``window``, ``beta``,
@@ -21,7 +22,7 @@ import numpy as np
 
 from estimators.edwm import EDWMParams
 from estimators.pipeline import identify, make_estimator
-from estimators.registry import IDENTIFIED_METHODS, IDENTIFIER_KEYWORDS, METHODS
+from estimators.registry import IDENTIFIED_METHODS, IDENTIFIER_KEYWORDS, METHODS, REGISTRY
 
 from .plugins import build_plugin, is_plugin
 
@@ -37,24 +38,15 @@ __all__ = [
     "method_display",
 ]
 
-#: what the report shows for each method id of :data:`estimators.pipeline.METHODS` (a plug-in
-#: or an estimator FMU shows its id); recorded per run in metadata.json (:func:`method_display`)
-METHOD_LABELS = {
-    "cffsir": "CFF-SIR",
-    "csir": "C-SIR",
-    "aff": "adaptive forgetting",
-    "rls": "recursive least squares",
-    "riv": "recursive instrumental variables",
-    "pio_model": "model-based PIO",
-    "pio_adapt": "PIO, adapted R",
-    "pi_classic": "classic PI observer",
-    "kalman": "Kalman",
-}
+#: what the report shows for each built-in method id: the labels of the method registry
+#: (:data:`estimators.registry.REGISTRY`; a plug-in or an estimator FMU shows its id); recorded
+#: per run in metadata.json (:func:`method_display`)
+METHOD_LABELS = {m.id: m.label for m in REGISTRY}
 
 
 def method_display(methods: tuple[str, ...] | list[str]) -> dict[str, Any]:
     """What a run records of its methods for the report (``metadata.json``): ``method_order``
-    (the built-in ids in :data:`estimators.pipeline.METHODS` order, then the others sorted),
+    (the built-in ids in :data:`estimators.registry.METHODS` order, then the others sorted),
     ``method_labels`` (id -> the label shown) and ``identified_methods`` (those identified from
     the dynamometer data: the candidates of the report's pick)."""
     known = [m for m in METHODS if m in methods]
@@ -174,7 +166,7 @@ def fit_identification(method: str, data: Mapping[str, np.ndarray], Ts: float, i
 
     Returns
     -------
-    estimators.pipeline.IdentificationResult or None
+    estimators.identification.IdentificationResult or None
         None for methods without identification (a plug-in's ``fit`` gets the cell's
         identification data when it is built: :func:`build_estimator`).
     """
