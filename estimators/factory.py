@@ -4,6 +4,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from .edwm import EDWMParams, discretize
 from .electrical_adapt import ElectricalAdaptFxEstimator
 from .identification import IdentificationResult, physical_edwm
@@ -36,7 +38,7 @@ def make_estimator(
     *,
     params: EDWMParams | None = None,
     identification: IdentificationResult | None = None,
-    **hyper: object,
+    **hyper: Any,
 ) -> FxEstimator:
     """Build the per-wheel estimator of a method id.
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -46,7 +47,7 @@ class IdentificationResult:
 
 
 def make_identifier(
-    method: str, Ts: float, *, scales: Sequence[float] | None = None, **hyper: object
+    method: str, Ts: float, *, scales: Sequence[float] | np.ndarray | None = None, **hyper: Any
 ) -> OnlineIdentifier:
     """An :class:`OnlineIdentifier` configured for an identified method id.
 
@@ -93,10 +94,10 @@ def identify(
     w: np.ndarray,
     Ts: float,
     *,
-    scales: Sequence[float] | None = None,
+    scales: Sequence[float] | np.ndarray | None = None,
     fx_alignment: str = "zoh",
     segments: np.ndarray | None = None,
-    **hyper: object,
+    **hyper: Any,
 ) -> IdentificationResult:
     """Identify the discrete EDWM offline from dynamometer data with measured Fx (mode 2).
 
@@ -194,7 +195,8 @@ def _noise_std(
     if isinstance(noise_std, str):
         if noise_std != "from_data":
             raise ValueError(f"noise_std must be 4 standard deviations or 'from_data', got {noise_std!r}")
-        return eiv_noise_std(*arrays, segments=segments).tolist()
+        U, F, i, w = arrays
+        return eiv_noise_std(U, F, i, w, segments=segments).tolist()
     if fx_alignment == "midpoint":
         try:
             ns = np.asarray(noise_std, dtype=float).reshape(-1)

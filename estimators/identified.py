@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -20,6 +21,8 @@ from .errors import ModelExtractionError, NotReadyError
 from .identification import IdentificationResult, physical_edwm
 from .interface import check_sample
 from .observer import DEFAULT_POLES, PIObserver, pole_coefficients
+from .online_identifier import OnlineIdentifier
+from .recursive import RecursiveN4SID
 from .validation import check_memory, check_positive_int, check_real
 from .zoh import continuous_equivalent, no_log_message, zoh_integral
 
@@ -63,6 +66,10 @@ class IdentifiedFxEstimator:
         Why the last online model was refused.
     """
 
+    #: why the last online model was refused: a message, or the kernel's status with the values
+    #: the message is formed from when it is read (:attr:`last_rejection_`); None: none was
+    _rejection: str | tuple[Any, ...] | None
+
     def __init__(
         self,
         identification: IdentificationResult,
@@ -82,7 +89,7 @@ class IdentifiedFxEstimator:
         if identification.identifier.Ts != self.Ts:
             raise ValueError(f"Ts={Ts} differs from the identification sample time {identification.identifier.Ts}")
         self.online = bool(online)
-        self.identifier = copy.deepcopy(identification.identifier) if online else None
+        self.identifier: OnlineIdentifier | None = copy.deepcopy(identification.identifier) if online else None
         if self.identifier is not None:
             # the data estimated on are a new record, which may start in operation (at speed)
             self.identifier.break_sequence(at_rest=False)
@@ -104,6 +111,7 @@ class IdentifiedFxEstimator:
             # Fx column anchor (mode 3): continuous Fx input vector of the offline model
             self._Dc = np.linalg.solve(gamma, Dd)
         else:
+            assert isinstance(params, EDWMParams)  # refused above otherwise
             self._Dc = continuous_matrices(params).D[:, 0]
             Dd = gamma @ self._Dc
         # mode 3 anchor: the offline model's continuous mechanical equation (row w of A_c and
@@ -125,7 +133,8 @@ class IdentifiedFxEstimator:
             "the online acceptance test's sample buffer (6 float64 per sample)",
         )
         self._ms = self._online_state(identification.identifier.scales, poles)
-        self._kstep = None  # the per-sample kernel and its arguments, looked up on first use
+        # the per-sample kernel and its arguments, looked up on first use
+        self._kstep: tuple[Any, tuple[np.ndarray, ...]] | None = None
 
     def _online_state(self, scales: np.ndarray, poles: Sequence[complex]) -> np.ndarray:
         """The mode-3 kernels' state (:mod:`estimators._adapt_kernels`): the fixed parts of the
@@ -174,9 +183,10 @@ class IdentifiedFxEstimator:
             return fx
         if code == AK.TAKEN:  # a model formed and tested in the kernel
             self._taken()
-        elif code == AK.NOT_EXTRACTED:
-            ms = self._ms
-            self.identifier.rec._structured_outcome(int(ms[AK.M_EXTRACT]), None, None, float(ms[AK.M_EXINFO]))
+        elif code == AK.NOT_EXTRACTED:  # (the structured extraction of a subspace identifier)
+            ms, rec = self._ms, self.identifier.rec
+            assert isinstance(rec, RecursiveN4SID)
+            rec._structured_outcome(int(ms[AK.M_EXTRACT]), None, None, float(ms[AK.M_EXINFO]))
         elif self.identifier._after_sample(int(code)):
             self._take_model()
         return fx
@@ -184,20 +194,28 @@ class IdentifiedFxEstimator:
     def _taken(self) -> None:
         """The Python part of a model the kernel formed and tested: the identifier's model
         (built when asked for), then the outcome of the test."""
-        ident = self.identifier
+        ident = self._online()
         ident.rec._kernel_model(self._ms, AK.M_MODEL)
         ident._phys = None
         ident._eig = None
         self._outcome(int(self._ms[AK.M_CAND]), None)
 
-    def _bind_kernel(self) -> tuple:
-        """The per-sample kernel of this identifier and its state arrays."""
+    def _online(self) -> OnlineIdentifier:
+        """The online identifier (mode 3: the callers of this run only with one)."""
         ident = self.identifier
+        if ident is None:
+            raise RuntimeError(f"{self.method}: mode 2 (online=False) has no online identifier")
+        return ident
+
+    def _bind_kernel(self) -> tuple[Any, tuple[np.ndarray, ...]]:
+        """The per-sample kernel of this identifier and its state arrays."""
+        ident = self._online()
         rec = ident.rec
-        ids = (rec._ra, rec._ri) if ident._regression else (rec._fa, rec._ia)
+        ids = (rec._fa, rec._ia) if isinstance(rec, RecursiveN4SID) else (rec._ra, rec._ri)
         self._ms[AK.M_REGRESSION] = ident._regression
-        self._kstep = (rec._kernels().mode3_sample, (self._ms, self.observer._s, ident._os, ident._lp) + ids)
-        return self._kstep
+        step = (rec._kernels().mode3_sample, (self._ms, self.observer._s, ident._os, ident._lp) + ids)
+        self._kstep = step
+        return step
 
     def _take_model(self) -> None:
         """Test the identifier's new model and give it to the observer when it passes.
@@ -211,7 +229,7 @@ class IdentifiedFxEstimator:
         taken when it is finite and stable and its one-step prediction cost on the recent
         samples is not above the current model's (:func:`estimators._adapt_kernels.take_candidate`).
         """
-        ident, ms = self.identifier, self._ms
+        ident, ms = self._online(), self._ms
         kern = ident.rec._kernels()
         try:
             if ident._states_measured:

@@ -221,7 +221,7 @@ class FxKalmanFilter:
         return self._update2(u, float(y[0]), float(y[1]))
 
     def _update2(self, u: float, y0: float, y1: float) -> float:
-        """The update on floats (trusted entry: :meth:`update` and :mod:`estimators.pipeline`
+        """The update on floats (trusted entry: :meth:`update` and :mod:`estimators.interface`
         check the arguments): one call of the kernel
         :func:`estimators._filter_kernels.kalman_step` (the equations of the module docstring,
         written out for ``H = [I 0]`` and the symmetric covariance, Joseph form)."""

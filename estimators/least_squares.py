@@ -60,6 +60,8 @@ standstill) drops the past samples, so no row or instrument spans it.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from . import _jit
@@ -129,7 +131,7 @@ class _RecursiveRegression(_jit.KernelUser):
         self._bind_views()
         self.P[:] = np.eye(q) * self.delta
         self.n_skipped_ = 0
-        self._model: StateSpaceModel | None = None
+        self._model = None  # the LazyModel descriptor: StateSpaceModel or None
         self._kern = None  # the kernels, looked up on the first sample
 
     def _bind_views(self) -> None:
@@ -256,10 +258,10 @@ class RecursiveIV(_RecursiveRegression):
 
     _IV = 1
 
-    def __init__(self, n: int, m: int, *, iv_lag: int = 1, **kwargs: object) -> None:
+    def __init__(self, n: int, m: int, *, iv_lag: int = 1, **kwargs: Any) -> None:
         self.iv_lag = check_positive_int(iv_lag, "iv_lag")
         self._LAG = self.iv_lag
-        super().__init__(n, m, **kwargs)  # type: ignore[arg-type]
+        super().__init__(n, m, **kwargs)
 
 
 def _rows(u: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -71,6 +71,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -263,6 +264,8 @@ class PIObserver:
     gains : ObserverGains
     """
 
+    _nx: int  # states of the model (set with the first model)
+
     def __init__(
         self,
         Ad: np.ndarray,
@@ -353,13 +356,13 @@ class PIObserver:
 
     # ------------------------------------------------------------ builders
     @classmethod
-    def from_params(cls, params: EDWMParams, Ts: float, **kwargs: object) -> PIObserver:
+    def from_params(cls, params: EDWMParams, Ts: float, **kwargs: Any) -> PIObserver:
         """Observer on the exact ZOH discretisation of the EDWM with physical ``params``."""
         d = discretize(params, Ts)
         return cls(d.Ad, d.Bd, d.Dd, Ts, **kwargs)
 
     @classmethod
-    def from_continuous(cls, A: np.ndarray, B: np.ndarray, D: np.ndarray, Ts: float, **kwargs: object) -> PIObserver:
+    def from_continuous(cls, A: np.ndarray, B: np.ndarray, D: np.ndarray, Ts: float, **kwargs: Any) -> PIObserver:
         """Observer from continuous ``A`` (2, 2), ``B`` (2,) for U, ``D`` (2,) for Fx (ZOH)."""
         A = np.asarray(A, dtype=float)
         cont = ContinuousEDWM(
@@ -498,7 +501,7 @@ class PIObserver:
         :func:`estimators._filter_kernels.pio_step` on the state array.
 
         Trusted entry: ``u, y0, y1`` are floats (:meth:`update` and
-        :mod:`estimators.pipeline` check them); NaN/Inf go to :meth:`_update_array`.
+        :mod:`estimators.interface` check them); NaN/Inf go to :meth:`_update_array`.
         """
         step = self._kstep
         if step is None:

@@ -9,6 +9,7 @@ coordinates. :func:`estimators.identification.make_identifier` builds it with a 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -72,10 +73,10 @@ class OnlineIdentifier:
         window: int | None = None,
         beta: float = 1.0,
         update_every: int = 10,
-        scales: Sequence[float] | None = None,
+        scales: Sequence[float] | np.ndarray | None = None,
         prefilter: float | None = None,
         noise_std: Sequence[float] | None = None,
-        **options: object,
+        **options: Any,
     ) -> None:
         self.Ts = check_sample_time(Ts)
         self.variant = variant
@@ -113,7 +114,9 @@ class OnlineIdentifier:
                     f"{sorted(valid | {'beta', 'update_every', 'prefilter', 'scales'})}"
                 )
             cls = RecursiveLeastSquares if variant == "rls" else RecursiveIV
-            self.rec = cls(2, 2, beta=beta, update_every=update_every, dt=self.Ts, **options)
+            self.rec: RecursiveLeastSquares | RecursiveIV | RecursiveN4SID = cls(
+                2, 2, beta=beta, update_every=update_every, dt=self.Ts, **options
+            )
         else:
             opts = {"feedthrough": False, **options}
             if variant in ("rn4sid", "ff"):
@@ -156,10 +159,10 @@ class OnlineIdentifier:
             Fx = as_real_scalar(Fx, "Fx", " [N]")
         rec, os = self.rec, self._os
         kern = rec._kernels()
-        if self._regression:
-            code = kern.regression_sample(U, Fx, i, w, os, self._lp, rec._ra, rec._ri)
-        else:
+        if isinstance(rec, RecursiveN4SID):
             code = kern.subspace_sample(U, Fx, i, w, os, self._lp, rec._fa, rec._ia)
+        else:
+            code = kern.regression_sample(U, Fx, i, w, os, self._lp, rec._ra, rec._ri)
         return self._after_sample(code)
 
     def _after_sample(self, code: int) -> bool:
@@ -167,11 +170,9 @@ class OnlineIdentifier:
         when a new model was extracted."""
         if code <= 1 and code >= 0:  # filling, added / no row, row: nothing to do (most samples)
             return False
-        if code < 0:  # the sample (for the messages of the NaN policy)
-            os = self._os
-            new = self.rec._after_step(code, os[OLK.O_U : OLK.O_U + 2], os[OLK.O_Y : OLK.O_Y + 2])
-        else:
-            new = self.rec._after_step(code, None, None)
+        # the sample (read by the messages of the NaN policy only: code < 0)
+        os = self._os
+        new = self.rec._after_step(code, os[OLK.O_U : OLK.O_U + 2], os[OLK.O_Y : OLK.O_Y + 2])
         if new:
             self._phys = None
             self._eig = None

@@ -30,7 +30,7 @@ Method ids and what they build (:func:`estimators.factory.make_estimator`):
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 from .recursive import _OPTION_DEFAULTS as _RECURSIVE_OPTIONS
 
@@ -96,7 +96,7 @@ IDENTIFIED_METHODS = tuple(m.id for m in REGISTRY if m.identified)
 #: structured extraction (known C = I, docs/method.md section 4b; ``extraction="subspace"`` is
 #: the paper's SVD extraction) with 2 block rows. No prefilter by default (exact for exact
 #: data); on bench data give ``prefilter`` (the default campaign: 10 Hz, docs/findings.md)
-SUBSPACE_DEFAULTS = {
+SUBSPACE_DEFAULTS: dict[str, dict[str, Any]] = {
     "csir": {"block_rows": 2, "window": 1000, "beta": 1.0, "update_every": 10, "extraction": "structured"},
     "cffsir": {"block_rows": 2, "window": 1000, "beta": 0.999, "update_every": 10, "extraction": "structured"},
     "aff": {"block_rows": 2, "window": 1000, "beta": 0.999, "update_every": 10, "extraction": "structured"},
@@ -105,7 +105,7 @@ SUBSPACE_DEFAULTS = {
 }
 #: options of the regression identifiers (RecursiveLeastSquares, RecursiveIV; iv_lag: riv
 #: only; forgetting="directional": rls only) and their defaults, besides beta and update_every
-REGRESSION_OPTIONS = {"delta": 1e9, "min_rows": None, "iv_lag": 1, "forgetting": "exponential"}
+REGRESSION_OPTIONS: dict[str, Any] = {"delta": 1e9, "min_rows": None, "iv_lag": 1, "forgetting": "exponential"}
 
 #: hyperparameters of the identifier (keywords of :func:`identify` and :func:`make_identifier`:
 #: their own, :class:`OnlineIdentifier`'s, the :class:`RecursiveN4SID` options and those of the

@@ -321,3 +321,21 @@ def test_online_prefilter_starts_from_the_first_sample_in_operation():
         identification=identify("csir", *edwm_io(1500, seed=45)[0].T, *edwm_io(1500, seed=45)[1].T, TS, prefilter=10.0),
     )
     assert est.identifier._prefilter_from_next  # the online identifier starts in operation
+
+
+def test_the_pipeline_is_the_documented_api_of_its_modules():
+    """estimators.pipeline re-exports the API docs/architecture.md names, the same objects as
+    the modules that hold them."""
+    import estimators.factory
+    import estimators.identification
+    import estimators.interface
+    import estimators.pipeline as pipeline
+
+    assert sorted(pipeline.__all__) == sorted(
+        ["FxEstimator", "IdentificationResult", "identify", "make_identifier", "make_estimator"]
+    )
+    assert pipeline.make_estimator is estimators.factory.make_estimator
+    assert pipeline.identify is estimators.identification.identify
+    assert pipeline.make_identifier is estimators.identification.make_identifier
+    assert pipeline.IdentificationResult is estimators.identification.IdentificationResult
+    assert pipeline.FxEstimator is estimators.interface.FxEstimator

@@ -231,8 +231,9 @@ def check_space(method: str, space: Any, where: str = "") -> dict[str, Knob]:
         for key in ("low", "high"):
             if key not in spec and shared is None:
                 raise SpaceError(f"{w}: missing {key!r} (only the shared knobs {sorted(KNOBS)} have a default range)")
-        low = _number(spec["low"], f"{w}.low") if "low" in spec else shared.low
-        high = _number(spec["high"], f"{w}.high") if "high" in spec else shared.high
+        # (a missing key without a shared knob was refused above)
+        low = _number(spec["low"], f"{w}.low") if "low" in spec or shared is None else shared.low
+        high = _number(spec["high"], f"{w}.high") if "high" in spec or shared is None else shared.high
         scale = spec.get("scale", shared.scale if shared else "linear")
         if scale not in ("linear", "log"):
             raise SpaceError(f'{w}.scale: expected "linear" or "log", got {scale!r}')
@@ -245,15 +246,15 @@ def check_space(method: str, space: Any, where: str = "") -> dict[str, Knob]:
             raise SpaceError(f"{w}: a log scale needs low > 0, got low = {low}")
         if integer and math.ceil(low) > math.floor(high):
             raise SpaceError(f"{w}: no integer between low = {low} and high = {high}")
-        same = shared is not None and (low, high, scale, integer) == (
+        why = ""  # the shared knob's reason holds for its own range only
+        if shared is not None and (low, high, scale, integer) == (
             shared.low,
             shared.high,
             shared.scale,
             shared.integer,
-        )
-        out[str(name)] = Knob(
-            str(name), low, high, scale, integer, shared.why if same else "", shared is not None and shared.off_high
-        )
+        ):
+            why = shared.why
+        out[str(name)] = Knob(str(name), low, high, scale, integer, why, shared is not None and shared.off_high)
     return out
 
 

@@ -186,7 +186,9 @@ def memory_sweep(
             continue
         knob, values = MEMORY_SWEEP[m]
         base = split_hyper(m, spec["chosen"][m])[0]
-        points = [(knob, v, {**base, knob: v}) for v in (values if sweep else ())]
+        points: list[tuple[str, float | None, dict[str, Any]]] = [
+            (knob, v, {**base, knob: v}) for v in (values if sweep else ())
+        ]
         if base.get("prefilter") is not None:
             points.append(("prefilter", None, {k: x for k, x in base.items() if k != "prefilter"}))
         for knob_, v, kw in points:

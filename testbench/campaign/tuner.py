@@ -146,8 +146,10 @@ class _Search:
         except Exception as exc:  # recorded; the point loses
             trial = Trial(values, unit, None, f"{type(exc).__name__}: {exc}", stage)
         res.trials.append(trial)
-        if trial.score is not None and (res.best is None or trial.score < res.trials[res.best].score):
-            res.best = len(res.trials) - 1
+        if trial.score is not None:
+            best = None if res.best is None else res.trials[res.best].score
+            if best is None or trial.score < best:
+                res.best = len(res.trials) - 1
         return math.inf if trial.score is None else trial.score
 
     def start(self) -> None:
@@ -179,7 +181,7 @@ class _Search:
                         u[j] = _snap(u[j], _REFINE_LATTICE)
                     n = len(self.res.trials)
                     s = self.evaluate(u, "refine")
-                    if s is not None and s < base.score:
+                    if s is not None and base.score is not None and s < base.score:
                         centre, improved = n, True
                         break
                 if len(self.res.trials) >= limit:
@@ -191,6 +193,8 @@ class _Search:
         """The best start point at least 1/4 away from the best one in some knob (a cheap one,
         when there are cheap knobs: the expensive ones are searched on their lattice anyway)."""
         res, first = self.res, self.res.best
+        if first is None:  # no start point succeeded
+            return None
         dims = [j for j, c in enumerate(self.costly) if not c] or list(range(len(self.names)))
         ref = res.trials[first].unit
         far = [

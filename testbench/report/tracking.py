@@ -197,7 +197,8 @@ def _sweep_block(df: pd.DataFrame, man: str) -> str:
                 )
                 if knob != "prefilter" and dl[3] and sp[3] and sp[0] > 0:  # the memory points
                     x, y = math.log10(sp[0]), dl[0]
-                    xs.append(x), ys.append(y)
+                    xs.append(x)
+                    ys.append(y)
                     col = colour_for(m, r)
                     if math.isfinite(dl[1]):  # an error bar with caps (never of zero width)
                         c = 0.01
