@@ -7,5 +7,6 @@ Modules: :mod:`~estimators.edwm` (model, ZOH, eigenvalues), :mod:`~estimators.su
 (``n4sid``, ``RecursiveN4SID``), :mod:`~estimators.recursive`, :mod:`~estimators.subspace_core`,
 :mod:`~estimators.statespace`, :mod:`~estimators.observer` (classic PI and improved PIO),
 :mod:`~estimators.kalman`, :mod:`~estimators.pipeline` (what the testbench runs),
+:mod:`~estimators.registry` (the method ids, labels and kinds),
 :mod:`~estimators.errors`. Equations as implemented: ``docs/method.md``.
 """

@@ -44,7 +44,7 @@ def check_hyperparameters(
     Parameters
     ----------
     method : str
-        A method id of :data:`estimators.pipeline.METHODS`.
+        A method id of :data:`estimators.registry.METHODS`.
     Ts : float
         Sample time [s].
     params : EDWMParams
