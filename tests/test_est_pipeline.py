@@ -6,7 +6,9 @@ from est_helpers import TS, edwm_io, simulate_edwm_scalar
 
 from estimators.edwm import EDWMParams, continuous_matrices, discretize
 from estimators.errors import NotReadyError
-from estimators.pipeline import IDENTIFIED_METHODS, METHODS, SUBSPACE_METHODS, identify, make_estimator, zoh_integral
+from estimators.pipeline import identify, make_estimator
+from estimators.registry import IDENTIFIED_METHODS, METHODS, SUBSPACE_METHODS
+from estimators.zoh import zoh_integral
 
 P = EDWMParams()
 
@@ -261,7 +263,7 @@ def test_segments_break_the_record_into_runs():
 def test_online_models_keep_the_offline_mechanical_equation(identified):
     """Mode 3 takes the electrical equation of an online model and keeps the continuous
     mechanical equation (and force vector) of the offline identification."""
-    from estimators.pipeline import continuous_equivalent
+    from estimators.zoh import continuous_equivalent
 
     N = 3000
     rng = np.random.default_rng(42)
@@ -319,3 +321,21 @@ def test_online_prefilter_starts_from_the_first_sample_in_operation():
         identification=identify("csir", *edwm_io(1500, seed=45)[0].T, *edwm_io(1500, seed=45)[1].T, TS, prefilter=10.0),
     )
     assert est.identifier._prefilter_from_next  # the online identifier starts in operation
+
+
+def test_the_pipeline_is_the_documented_api_of_its_modules():
+    """estimators.pipeline re-exports the API docs/architecture.md names, the same objects as
+    the modules that hold them."""
+    import estimators.factory
+    import estimators.identification
+    import estimators.interface
+    import estimators.pipeline as pipeline
+
+    assert sorted(pipeline.__all__) == sorted(
+        ["FxEstimator", "IdentificationResult", "identify", "make_identifier", "make_estimator"]
+    )
+    assert pipeline.make_estimator is estimators.factory.make_estimator
+    assert pipeline.identify is estimators.identification.identify
+    assert pipeline.make_identifier is estimators.identification.make_identifier
+    assert pipeline.IdentificationResult is estimators.identification.IdentificationResult
+    assert pipeline.FxEstimator is estimators.interface.FxEstimator
