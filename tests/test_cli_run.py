@@ -39,12 +39,14 @@ def test_quick_campaign_end_to_end(quick_run):
     variants = {v for _, _, v, _ in cfg_cells}
     repeats = {r for _, _, _, r in cfg_cells}
     assert {(m, c) for m, c, _, _ in cfg_cells} == {
-        (m, c) for m in ("dyno_ident", "dyno_valid", "jturn", "sine_steer") for c in ("clean", "noise", "interference")
+        (m, c)
+        for m in ("dyno_ident", "dyno_valid", "jturn", "sine_steer", "heat_launches")
+        for c in ("clean", "noise", "interference")
     }
-    assert len(cfg_cells) == 12 * len(variants) * len(repeats) == len(statuses)
+    assert len(cfg_cells) == 15 * len(variants) * len(repeats) == len(statuses)
     assert all(st["state"] == "done" for st in statuses), [st["cell_id"] for st in statuses]
     m = pd.read_parquet(run_dir / "metrics.parquet")
-    methods = ["cffsir", "csir", "aff", "rls", "riv", "pio_model", "pi_classic", "kalman"]
+    methods = ["cffsir", "csir", "aff", "rls", "riv", "pio_model", "pio_adapt", "pi_classic", "kalman"]
     for st in statuses:
         man, case = st["manoeuvre"], st["case"]
         if man == "dyno_ident":
