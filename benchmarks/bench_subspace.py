@@ -9,11 +9,12 @@ window 1000); the per-wheel estimators of ``estimators.pipeline`` of every ident
 mode 3 (online, the default of ``make_estimator``) and mode 2 (what the default campaign runs);
 and a breakdown of where the time goes (column update vs model extraction).
 
-Both paths of ``RecursiveN4SID`` are timed: its kernels (:mod:`estimators._kernels`) compiled
-by numba and the same kernels interpreted (``FXBENCH_NO_NUMBA=1``). The batch
-baseline is the library's own ``estimators.subspace.n4sid`` (numpy: Hankel moments by one BLAS
-product, Cholesky, ``eigh`` of ``Xi``, least squares), unchanged. The first-call compile cost
-of the kernels is measured in a fresh process with an empty numba cache, then with the cache.
+Both paths of ``RecursiveN4SID`` are timed: its kernels (:mod:`estimators._rec_update`,
+:mod:`estimators._rec_extract`) compiled by numba and the same kernels interpreted
+(``FXBENCH_NO_NUMBA=1``). The batch baseline is the library's own ``estimators.subspace.n4sid``
+(numpy: Hankel moments by one BLAS product, Cholesky, ``eigh`` of ``Xi``, least squares),
+unchanged. The first-call compile cost of the kernels is measured in a fresh process with an
+empty numba cache, then with the cache.
 
 Times are CPU times of this process (``time.process_time``), so that other jobs on a shared
 machine inflate them less than wall-clock times would; the load average is printed.

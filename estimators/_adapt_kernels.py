@@ -33,11 +33,12 @@ import math
 import numpy as np
 
 from ._filter_kernels import P_COEF, pio_step
-from ._kernels import EXTRACT, I_SINCE_EXTRACT, I_STRUCT, extract_structured
-from ._kernels import OK as EXTRACTED
 from ._online_kernels import regression_sample, subspace_sample
+from ._rec_state import EXTRACT, I_SINCE_EXTRACT, I_STRUCT
+from ._rec_state import OK as EXTRACTED
 from ._regression_kernels import MODEL
 from ._regression_kernels import views as regression_views
+from ._structured_kernels import extract_structured
 
 __all__ = ["mode3_sample", "take_candidate", "physical_states", "electrical_sample"]
 

@@ -43,7 +43,11 @@ __all__ = ["kernels", "interpreted", "numba_enabled", "compile_seconds", "KERNEL
 #: the modules whose ``KERNELS`` make up the kernel namespaces (callees before callers is not
 #: needed: every kernel is replaced by its dispatcher before any is compiled)
 KERNEL_MODULES = (
-    "estimators._kernels",
+    "estimators._rec_state",
+    "estimators._rec_update",
+    "estimators._rec_extract",
+    "estimators._structured_kernels",
+    "estimators._dense_kernels",
     "estimators._filter_kernels",
     "estimators._regression_kernels",
     "estimators._online_kernels",

@@ -12,7 +12,7 @@ own array (:class:`estimators.prefilter.CommonLowPass`), the identifier its own
 from __future__ import annotations
 
 from ._filter_kernels import lowpass_steady, lowpass_step
-from ._kernels import step
+from ._rec_update import step
 from ._regression_kernels import reg_step
 
 __all__ = ["subspace_sample", "regression_sample"]

@@ -72,9 +72,11 @@ Numerical care
 
 Implementations
 ---------------
-The per-sample work and the model extractions are the kernels of :mod:`estimators._kernels`,
-written once and run compiled by numba (lazily on the first ``update``, cached on disk) or,
-when numba is absent or ``FXBENCH_NO_NUMBA=1`` is set, interpreted (:mod:`estimators._jit`).
+The per-sample work and the model extractions are the kernels of :mod:`estimators._rec_update`,
+:mod:`estimators._rec_extract` and :mod:`estimators._structured_kernels` (state layout:
+:mod:`estimators._rec_state`), written once and run compiled by numba (lazily on the first
+``update``, cached on disk) or, when numba is absent or ``FXBENCH_NO_NUMBA=1`` is set,
+interpreted (:mod:`estimators._jit`).
 The identifier's state is two arrays the kernels update in place; this class holds the
 configuration, the exact restarts (:func:`estimators.subspace_core.compression_from_moments`)
 and the full-``eigh`` extraction.
@@ -110,7 +112,7 @@ import numpy as np
 from scipy.linalg import LinAlgError
 
 from . import _jit
-from . import _kernels as K
+from . import _rec_state as layout
 from .errors import InsufficientExcitationError, ModelExtractionError, NotReadyError
 from .statespace import LazyModel, StateSpaceModel
 from .subspace_core import (
@@ -251,7 +253,7 @@ class RecursiveN4SID(_jit.KernelUser):
 
     Notes
     -----
-    The kernels (:mod:`estimators._kernels`) run compiled by numba, or interpreted when numba
+    The kernels (:mod:`estimators._rec_update` and the extractions) run compiled by numba, or interpreted when numba
     is absent or ``FXBENCH_NO_NUMBA=1``; both give the same numbers (tested). The subspace
     extraction finds the leading subspace of ``Xi`` by a few warm-started subspace iterations
     (the full ``eigh`` for the first model after a (re)start and as the fallback); those
@@ -299,21 +301,21 @@ class RecursiveN4SID(_jit.KernelUser):
         which needs none).
     """
 
-    # scalar state of the kernels (see estimators._kernels)
-    _pos = _IntState(K.I_POS)
-    _run = _IntState(K.I_RUN)
-    _ring_pos = _IntState(K.I_RING_POS)
-    _ring_count = _IntState(K.I_RING_COUNT)
-    _running = _IntState(K.I_RUNNING, as_bool=True)
-    _since_refresh = _IntState(K.I_SINCE_REFRESH)
-    _since_extract = _IntState(K.I_SINCE_EXTRACT)
-    _aff_count = _IntState(K.I_AFF_COUNT)
-    n_samples_ = _IntState(K.I_N_SAMPLES)
-    n_columns_ = _IntState(K.I_N_COLUMNS)
-    _logw = _FloatState(K.F_LOGW)
-    beta_ = _FloatState(K.F_BETA_LAST)
-    _aff_slow = _FloatState(K.F_AFF_SLOW, none_is_nan=True)
-    _aff_fast = _FloatState(K.F_AFF_FAST)
+    # scalar state of the kernels (see estimators._rec_state)
+    _pos = _IntState(layout.I_POS)
+    _run = _IntState(layout.I_RUN)
+    _ring_pos = _IntState(layout.I_RING_POS)
+    _ring_count = _IntState(layout.I_RING_COUNT)
+    _running = _IntState(layout.I_RUNNING, as_bool=True)
+    _since_refresh = _IntState(layout.I_SINCE_REFRESH)
+    _since_extract = _IntState(layout.I_SINCE_EXTRACT)
+    _aff_count = _IntState(layout.I_AFF_COUNT)
+    n_samples_ = _IntState(layout.I_N_SAMPLES)
+    n_columns_ = _IntState(layout.I_N_COLUMNS)
+    _logw = _FloatState(layout.F_LOGW)
+    beta_ = _FloatState(layout.F_BETA_LAST)
+    _aff_slow = _FloatState(layout.F_AFF_SLOW, none_is_nan=True)
+    _aff_fast = _FloatState(layout.F_AFF_FAST)
 
     #: the current model (built on first access when a kernel extracted it)
     _model = LazyModel()
@@ -477,28 +479,28 @@ class RecursiveN4SID(_jit.KernelUser):
         # M is kept without a window (for the exact refresh) and, with a window, for the
         # structured extraction (which reads the moments themselves)
         keep_m = self.window is None or structured
-        self._ia, self._fa = K.new_state(self.n, self.m, self.l, self.block_rows, self.window, keep_m)
+        self._ia, self._fa = layout.new_state(self.n, self.m, self.l, self.block_rows, self.window, keep_m)
         ist, fst = self._ia, self._fa
-        ist[K.I_REFRESH_EVERY] = self.refresh_every
-        ist[K.I_UPDATE_EVERY] = self.update_every
-        ist[K.I_AFF] = self.variant == "aff"
-        ist[K.I_HAS_M] = keep_m
-        ist[K.I_STRUCT] = structured
-        ist[K.I_FEEDTHROUGH] = self.feedthrough
-        fst[K.F_BETA] = self.beta
-        fst[K.F_DOWNDATE_TOL] = self.downdate_tol
-        fst[K.F_ROW_BETA] = -1.0 if self.row_beta is None else self.row_beta
-        fst[K.F_RCOND_TOL] = self.rcond_tol
-        fst[K.F_INFO_RCOND] = 0.0 if self.info_cond_max is None else 1.0 / self.info_cond_max
+        ist[layout.I_REFRESH_EVERY] = self.refresh_every
+        ist[layout.I_UPDATE_EVERY] = self.update_every
+        ist[layout.I_AFF] = self.variant == "aff"
+        ist[layout.I_HAS_M] = keep_m
+        ist[layout.I_STRUCT] = structured
+        ist[layout.I_FEEDTHROUGH] = self.feedthrough
+        fst[layout.F_BETA] = self.beta
+        fst[layout.F_DOWNDATE_TOL] = self.downdate_tol
+        fst[layout.F_ROW_BETA] = -1.0 if self.row_beta is None else self.row_beta
+        fst[layout.F_RCOND_TOL] = self.rcond_tol
+        fst[layout.F_INFO_RCOND] = 0.0 if self.info_cond_max is None else 1.0 / self.info_cond_max
         if self.noise_var is not None:
-            fst[K.F_NOISE] = 1.0
-            nv = K.F_A + self.l * self.l
+            fst[layout.F_NOISE] = 1.0
+            nv = layout.F_A + self.l * self.l
             fst[nv : nv + self.m + self.l] = self.noise_var
         if self.variant == "aff":
-            fst[K.F_BETA_MIN] = self.beta_min
-            fst[K.F_KAPPA] = self.aff_threshold
-            fst[K.F_TAU_FAST] = self.aff_tau_fast
-            fst[K.F_TAU_SLOW] = self.aff_tau_slow
+            fst[layout.F_BETA_MIN] = self.beta_min
+            fst[layout.F_KAPPA] = self.aff_threshold
+            fst[layout.F_TAU_FAST] = self.aff_tau_fast
+            fst[layout.F_TAU_SLOW] = self.aff_tau_slow
         self._bind_views()
         self._wts[: self.mi] = self._tm
         self._wts[self.mi :] = self._tl
@@ -521,13 +523,13 @@ class RecursiveN4SID(_jit.KernelUser):
         self._kern = None
 
     def _bind_views(self) -> None:
-        """Names for the views of the state arrays (the kernels' :class:`~._kernels.RecState`)."""
-        st = K.views(self._fa, self._ia)
+        """Names for the views of the state arrays (the kernels' :class:`~._rec_state.RecState`)."""
+        st = layout.views(self._fa, self._ia)
         self._ist, self._fst = st.ist, st.fst
         self._buf, self._wts, self._S, self._Q = st.buf, st.wts, st.S, st.Q
         self._ub = self._buf[:, : self.m]
         self._yb = self._buf[:, self.m :]
-        self._M = st.M if self._ist[K.I_HAS_M] else None
+        self._M = st.M if self._ist[layout.I_HAS_M] else None
         if self.window is not None:
             self._ring, self._ring_logw = st.ring, st.ring_logw
         self._phi = st.work[0]
@@ -573,18 +575,18 @@ class RecursiveN4SID(_jit.KernelUser):
             try:
                 code = kern.step(u_t, y_t, self._fa, self._ia)
             except TypeError:  # not float64 1-D arrays
-                code = K.BAD_INPUT
+                code = layout.BAD_INPUT
         else:
-            code = K.BAD_INPUT
-        if code == K.BAD_INPUT:
+            code = layout.BAD_INPUT
+        if code == layout.BAD_INPUT:
             u_t, y_t = self._as_sample(u_t, y_t)
             code = kern.step(u_t, y_t, self._fa, self._ia)
         return self._after_step(code, u_t, y_t)
 
     def _after_step(self, code: int, u_t: np.ndarray, y_t: np.ndarray) -> bool:
-        """The caller's part of :func:`estimators._kernels.step`'s code for sample ``u_t``,
+        """The caller's part of :func:`estimators._rec_update.step`'s code for sample ``u_t``,
         ``y_t``: the NaN policy (the kernel changed nothing), then :meth:`_after_column`."""
-        if code == K.NONFINITE:
+        if code == layout.NONFINITE:
             if self.nonfinite == "raise":
                 raise ValueError(
                     f"non-finite sample at sample {self.n_samples_}: u_t={np.ravel(u_t).tolist()}"
@@ -598,13 +600,13 @@ class RecursiveN4SID(_jit.KernelUser):
 
     def _after_column(self, code: int) -> bool:
         """The caller's part of a kernel's code: extraction, excitation loss, (re)start."""
-        if code == K.ADDED or code == K.FILLING:
+        if code == layout.ADDED or code == layout.FILLING:
             return False
-        if code == K.EXTRACT:
+        if code == layout.EXTRACT:
             return self._extract()
-        if self._ist[K.I_LOST]:
-            self._ist[K.I_LOST] = 0
-            self._lose_excitation(self._downdate_msg(self._fst[K.F_LAST_D]))
+        if self._ist[layout.I_LOST]:
+            self._ist[layout.I_LOST] = 0
+            self._lose_excitation(self._downdate_msg(self._fst[layout.F_LAST_D]))
         return self._slow_path()
 
     def _as_sample(self, u_t: object, y_t: object) -> tuple[np.ndarray, np.ndarray]:
@@ -674,7 +676,7 @@ class RecursiveN4SID(_jit.KernelUser):
             rows = self._ring
             lw = self._ring_logw
         w = np.exp(self._logw - lw)
-        self._fst[K.F_WSUM] = float(np.sum(w))  # resynchronised with M (_moments)
+        self._fst[layout.F_WSUM] = float(np.sum(w))  # resynchronised with M (_moments)
         M = (rows * w[:, None]).T @ rows
         # the product of two different operands is not symmetric to the last bit on every
         # BLAS kernel; the moments are, as the recursion keeps them: the upper triangle mirrored
@@ -721,24 +723,24 @@ class RecursiveN4SID(_jit.KernelUser):
 
     # ---------------------------------------------------------- model access
     def _extract(self) -> bool:
-        self._ist[K.I_SINCE_EXTRACT] = 0
+        self._ist[layout.I_SINCE_EXTRACT] = 0
         if self.extraction == "structured":
             return self._extract_structured()
         return self._extract_subspace()
 
     def _extract_structured(self) -> bool:
         """Structured extraction (known ``C = I``) from the moments ``M``
-        (:func:`estimators._kernels.extract_structured`)."""
+        (:func:`estimators._structured_kernels.extract_structured`)."""
         status, A, B, info = self._kernels().extract_structured(self._fa, self._ia)
         return self._structured_outcome(status, A, B, info)
 
     def _structured_outcome(self, status: int, A: np.ndarray | None, B: np.ndarray | None, info: float) -> bool:
-        """The Python part of :func:`estimators._kernels.extract_structured`'s outcome."""
+        """The Python part of :func:`estimators._structured_kernels.extract_structured`'s outcome."""
         self.subspace_iterations_ = 0
-        if status == K.COND_FAIL:
+        if status == layout.COND_FAIL:
             self._lose_excitation(f"cond(U U^T) bound {info:.3g}")
             return False
-        if status != K.OK:
+        if status != layout.OK:
             self.extraction_failures_ += 1
             limit = (
                 ""
@@ -766,11 +768,11 @@ class RecursiveN4SID(_jit.KernelUser):
         status, A, B, C, D, sv, info, iters = self._kernels().extract(
             self._fa, self._ia, self.SUBSPACE_TOL, self.SUBSPACE_MAXITER
         )
-        if status == K.OK:
+        if status == layout.OK:
             self.subspace_iterations_ = iters
             self._model = StateSpaceModel._trusted(A, B, C, D, self.dt, sv)
             return True
-        if status == K.COND_FAIL:
+        if status == layout.COND_FAIL:
             self._lose_excitation(f"cond(U U^T) bound {info:.3g}")
             return False
         return self._extract_full()
@@ -802,7 +804,7 @@ class RecursiveN4SID(_jit.KernelUser):
         self._Q[:, : self.n] = Sn
         if k > self.n:
             self._Q[:, self.n] = Sp[:, -1]
-        self._ist[K.I_HAS_Q] = 1
+        self._ist[layout.I_HAS_Q] = 1
         return True
 
     def model(self) -> StateSpaceModel:

@@ -34,8 +34,9 @@ is consistent (bias-compensated least squares). It needs the noise variances (kn
 noise, or estimated from data) and white noise: after a low-pass the noise is coloured and
 ``R_xy`` has a noise term too. It is solved after a Jacobi scaling;
 a condition number of the scaled normal matrix above ``1 / rcond_tol`` is a failure (the data do
-not determine the model). The routine itself is :func:`estimators._kernels.structured_fit`
-(one implementation, compiled by numba when available, :mod:`estimators._jit`).
+not determine the model). The routine itself is
+:func:`estimators._structured_kernels.structured_fit` (one implementation, compiled by numba
+when available, :mod:`estimators._jit`).
 
 Why not recover ``U W U^T`` from the swept matrix: the recursion keeps ``P = (U W U^T)^-1``, and
 inverting it multiplies the recursion's rounding by the condition number of ``U W U^T``, which a

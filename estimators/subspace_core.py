@@ -29,7 +29,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
-from . import _jit, _kernels
+from . import _jit, _rec_state
 from .errors import InsufficientExcitationError, ModelExtractionError
 from .statespace import StateSpaceModel
 
@@ -209,7 +209,7 @@ def extract_model(
        equations are formed with the projector ``I - S_n S_n^T = S_perp S_perp^T`` and solved
        by Cholesky, by ``lstsq`` (minimum norm) when they are singular.
 
-    Steps 2 and 3 are :func:`estimators._kernels.model_from_basis`, the same routine the
+    Steps 2 and 3 are :func:`estimators._rec_extract.model_from_basis`, the same routine the
     recursion's warm-started extraction uses.
 
     ``ref_energy`` (optional, e.g. ``trace(Y W Y^T)``) makes the rank test absolute: singular
@@ -262,7 +262,7 @@ def _extract_model_full(
         )
     kern = _jit.kernels()
     Sn = np.ascontiguousarray(evecs[:, li - n :][:, ::-1])
-    # sign convention (the warm-started extraction's, estimators._kernels): the entry of largest
+    # sign convention (the warm-started extraction's, estimators._rec_extract): the entry of largest
     # magnitude of each basis vector is positive, so the realisation does not depend on the
     # eigensolver's arbitrary signs
     kern.sign_convention(Sn, n)
@@ -271,12 +271,12 @@ def _extract_model_full(
     status, A, B, C, D, Nm, Rm = kern.model_from_basis(
         Sn, np.array(H, dtype=float, order="C"), n, m, l, block_rows, beta, bool(feedthrough)
     )
-    if status == _kernels.A_SINGULAR:
+    if status == _rec_state.A_SINGULAR:
         raise ModelExtractionError(
             "the shift equations of the extended observability matrix are singular "
             "(S_n[:-l] has rank below n): no state matrix A can be extracted"
         )
-    if status == _kernels.BD_SINGULAR:  # the least-squares solution of minimum norm
+    if status == _rec_state.BD_SINGULAR:  # the least-squares solution of minimum norm
         theta = np.linalg.lstsq(Nm, Rm, rcond=None)[0]
         off = l if feedthrough else 0
         B = theta[off:]

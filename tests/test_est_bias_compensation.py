@@ -7,7 +7,7 @@ import pytest
 from est_helpers import batch_weights, rel_err
 
 from estimators import _jit
-from estimators import _kernels as K
+from estimators import _rec_state as K
 from estimators.pipeline import identify
 from estimators.recursive import RecursiveN4SID
 from estimators.structured import structured_ls

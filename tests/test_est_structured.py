@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from est_helpers import TS, assert_recovers_edwm, batch_weights, edwm_io, rel_err
 
-from estimators import _jit, _kernels
+from estimators import _jit, _structured_kernels
 from estimators.errors import ModelExtractionError
 from estimators.recursive import RecursiveN4SID
 from estimators.structured import structured_from_moments, structured_ls
@@ -103,10 +103,10 @@ def test_aff_structured_novelty_is_zero_on_the_model_and_grows_off_it():
     e0 = np.array([1.0, -2.0])
     e = np.concatenate([np.linalg.matrix_power(A, k) @ e0 for k in range(i)])
     wy = 0.9 ** np.repeat(np.arange(i - 1, -1, -1), 2).astype(float)  # block-row weights
-    assert _kernels.shift_residual(e * wy, wy, A, i) < 1e-28
+    assert _structured_kernels.shift_residual(e * wy, wy, A, i) < 1e-28
     e_bad = e.copy()
     e_bad[-1] += 0.5
-    assert _kernels.shift_residual(e_bad * wy, wy, A, i) == pytest.approx(0.25, rel=1e-12)
+    assert _structured_kernels.shift_residual(e_bad * wy, wy, A, i) == pytest.approx(0.25, rel=1e-12)
 
 
 @pytest.mark.skipif(not _jit.numba_enabled(), reason="numba not installed or FXBENCH_NO_NUMBA set")
