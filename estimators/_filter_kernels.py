@@ -32,6 +32,12 @@ P_STARTED = 6  # 0 before the first sample (x^ then starts at the measurement)
 P_N = 7  # samples processed
 P_STATUS = 8
 P_COEF = 9  # Ad (row-major), Bd, Dd, Kg (row-major), Ki, Kp: 16 values
+P_AD = P_COEF  # Ad (2 x 2, row-major): discrete state matrix of x = [i, w]
+P_BD = P_COEF + 4  # Bd (2,): input column of U [V]
+P_DD = P_COEF + 6  # Dd (2,): column of Fx [N]
+P_KG = P_COEF + 8  # Kg (2 x 2, row-major): output-error gain
+P_KI = P_COEF + 12  # Ki (1 x 2): integral gain [N per unit of e, per sample]
+P_KP = P_COEF + 14  # Kp (1 x 2): proportional gain [N per unit of e]
 P_SIZE = P_COEF + 16
 
 # ---- Kalman filter: z = [i, w, Fx], upper triangle of P, diagnostics, then coefficients
@@ -47,6 +53,11 @@ K_NU = 15  # innovation nu (2)
 K_S = 17  # its covariance s00, s01, s11
 K_NIS = 20
 K_COEF = 21  # a00, a01, a10, a11, b0, b1, d0, d1, q0, q1, q2, r0, r1: 13 values
+K_AD = K_COEF  # Ad (2 x 2, row-major): a00, a01, a10, a11
+K_BD = K_COEF + 4  # Bd (2,): b0, b1 (input U [V])
+K_DD = K_COEF + 6  # Dd (2,): d0, d1 (column of Fx [N])
+K_QD = K_COEF + 8  # diagonal of the process noise Q: q0, q1 (i, w), q2 (Fx random walk [N^2])
+K_RD = K_COEF + 11  # diagonal of the measurement noise R: r0 [A^2], r1 [(rad/s)^2]
 K_SIZE = K_COEF + 13
 
 
@@ -67,14 +78,14 @@ def pio_step(u, y0, y1, s):  # pragma: no cover - compiled
     else:
         x0 = s[P_X0]
         x1 = s[P_X1]
-    c = P_COEF
-    e0 = y0 - x0
+    e0 = y0 - x0  # e = y - x^
     e1 = y1 - x1
     q = s[P_Q]
-    fx = q + s[c + 14] * e0 + s[c + 15] * e1
-    n0 = s[c] * x0 + s[c + 1] * x1 + s[c + 4] * u + s[c + 6] * fx + s[c + 8] * e0 + s[c + 9] * e1
-    n1 = s[c + 2] * x0 + s[c + 3] * x1 + s[c + 5] * u + s[c + 7] * fx + s[c + 10] * e0 + s[c + 11] * e1
-    qn = q + s[c + 12] * e0 + s[c + 13] * e1
+    fx = q + s[P_KP] * e0 + s[P_KP + 1] * e1  # Fx^ = q + Kp e
+    # x^+ = Ad x^ + Bd U + Dd Fx^ + Kg e, row by row
+    n0 = s[P_AD] * x0 + s[P_AD + 1] * x1 + s[P_BD] * u + s[P_DD] * fx + s[P_KG] * e0 + s[P_KG + 1] * e1
+    n1 = s[P_AD + 2] * x0 + s[P_AD + 3] * x1 + s[P_BD + 1] * u + s[P_DD + 1] * fx + s[P_KG + 2] * e0 + s[P_KG + 3] * e1
+    qn = q + s[P_KI] * e0 + s[P_KI + 1] * e1  # q+ = q + Ki e
     if not (math.isfinite(fx) and math.isfinite(n0) and math.isfinite(n1) and math.isfinite(qn)):
         s[P_STATUS] = ST_DIVERGED
         return math.nan
@@ -91,8 +102,15 @@ def pio_step(u, y0, y1, s):  # pragma: no cover - compiled
 
 
 def kalman_step(u, y0, y1, s):  # pragma: no cover - compiled
-    """One sample of the Kalman filter (``docs/method.md`` section 3): measurement update with
-    ``y = [y0, y1]`` (Joseph form), output ``Fx^ = z[2]``, time update with ``U = u``.
+    """One sample of the Kalman filter (``docs/method.md`` section 3) on the augmented state
+    ``z = [i, w, Fx]`` ([A, rad/s, N]) with ``Fx`` a random walk::
+
+        z+ = F z + G U,  F = [[Ad, Dd], [0, 1]],  G = [Bd; 0],  y = H z + v,  H = [I 0]
+
+    measurement update with ``y = [y0, y1]`` (Joseph form, :func:`_kalman_correct`), output
+    ``Fx^ = z[2]``, time update with ``U = u`` [V] (:func:`_kalman_predict`). The first finite
+    sample starts the filter at ``z = [y, Fx0]``, ``P[:2, :2] = R``. ``P`` is symmetric and kept
+    as its upper triangle ``p00 .. p22`` (``s[K_P:]``).
 
     A NaN/Inf sample under policy "skip" has no measurement update (and no time update when
     ``u`` is not finite); under "raise" it returns NaN with ``s[K_STATUS]`` = ST_NONFINITE.
@@ -116,15 +134,15 @@ def kalman_step(u, y0, y1, s):  # pragma: no cover - compiled
     n0 = n1 = s00 = s01 = s11 = nis = 0.0
     if not finite:
         pass
-    elif s[K_STARTED] == 0.0:
+    elif s[K_STARTED] == 0.0:  # start: z[:2] = y, P[:2, :2] = R
         z0 = y0
         z1 = y1
-        p00 = s[K_COEF + 11]
+        p00 = s[K_RD]
         p01 = 0.0
-        p11 = s[K_COEF + 12]
+        p11 = s[K_RD + 1]
     else:
         has_nu = True
-        n0 = y0 - z0
+        n0 = y0 - z0  # innovation nu = y - H z
         n1 = y1 - z1
         z0, z1, z2, p00, p01, p02, p11, p12, p22, s00, s01, s11, nis = _kalman_correct(
             s, (z0, z1, z2), (p00, p01, p02, p11, p12, p22), n0, n1
@@ -170,23 +188,29 @@ def kalman_step(u, y0, y1, s):  # pragma: no cover - compiled
 
 
 def _kalman_correct(s, z, p, n0, n1):  # pragma: no cover - compiled
-    """Measurement update for ``H = [I 0]``: ``S = P[:2, :2] + R``, ``K = P[:, :2] S^-1`` (2x2
-    inverse in closed form), ``z += K nu``, Joseph form ``P = A P A^T + K R K^T`` with
-    ``A = I - K H`` on the upper triangle. Returns ``(z, P, S, NIS)`` as 13 floats."""
+    """Measurement update for ``H = [I 0]``, ``R = diag(r0, r1)``, innovation ``nu = y - H z``::
+
+        S = H P H^T + R = P[:2, :2] + R          (innovation covariance)
+        K = P H^T S^-1 = P[:, :2] S^-1           (2 x 2 inverse in closed form)
+        z <- z + K nu,   NIS = nu^T S^-1 nu
+        P <- (I - K H) P (I - K H)^T + K R K^T   (Joseph form, on the upper triangle)
+
+    Returns ``(z, P, S, NIS)`` as 13 floats."""
     z0, z1, z2 = z
     p00, p01, p02, p11, p12, p22 = p
-    r0 = s[K_COEF + 11]
-    r1 = s[K_COEF + 12]
-    s00, s01, s11 = p00 + r0, p01, p11 + r1
+    r0 = s[K_RD]
+    r1 = s[K_RD + 1]
+    s00, s01, s11 = p00 + r0, p01, p11 + r1  # S = P[:2, :2] + R
     det = s00 * s11 - s01 * s01
-    i00, i01, i11 = s11 / det, -s01 / det, s00 / det
-    k00, k01 = p00 * i00 + p01 * i01, p00 * i01 + p01 * i11
+    i00, i01, i11 = s11 / det, -s01 / det, s00 / det  # S^-1 = adj(S) / det(S)
+    k00, k01 = p00 * i00 + p01 * i01, p00 * i01 + p01 * i11  # K = P[:, :2] S^-1, row by row
     k10, k11 = p01 * i00 + p11 * i01, p01 * i01 + p11 * i11
     k20, k21 = p02 * i00 + p12 * i01, p02 * i01 + p12 * i11
-    z0 += k00 * n0 + k01 * n1
+    z0 += k00 * n0 + k01 * n1  # z <- z + K nu
     z1 += k10 * n0 + k11 * n1
     z2 += k20 * n0 + k21 * n1
-    nis = n0 * (i00 * n0 + i01 * n1) + n1 * (i01 * n0 + i11 * n1)
+    nis = n0 * (i00 * n0 + i01 * n1) + n1 * (i01 * n0 + i11 * n1)  # nu^T S^-1 nu
+    # M = (I - K H) P (all three rows; P symmetric: p10 = p01, p20 = p02, p21 = p12)
     m00 = (1.0 - k00) * p00 - k01 * p01
     m01 = (1.0 - k00) * p01 - k01 * p11
     m02 = (1.0 - k00) * p02 - k01 * p12
@@ -196,6 +220,7 @@ def _kalman_correct(s, z, p, n0, n1):  # pragma: no cover - compiled
     m20 = -k20 * p00 - k21 * p01 + p02
     m21 = -k20 * p01 - k21 * p11 + p12
     m22 = -k20 * p02 - k21 * p12 + p22
+    # P <- M (I - K H)^T + K R K^T, upper triangle
     p00, p01, p02, p11, p12, p22 = (
         m00 * (1.0 - k00) - m01 * k01 + r0 * k00 * k00 + r1 * k01 * k01,
         -m00 * k10 + m01 * (1.0 - k11) + r0 * k00 * k10 + r1 * k01 * k11,
@@ -208,21 +233,27 @@ def _kalman_correct(s, z, p, n0, n1):  # pragma: no cover - compiled
 
 
 def _kalman_predict(s, u, z, p):  # pragma: no cover - compiled
-    """Time update ``z = F z + G u``, ``P = F P F^T + Q`` with ``F = [[Ad, Dd], [0, 1]]`` on
-    the upper triangle; returns ``(z0, z1, P)`` (``z2`` is unchanged)."""
-    c = K_COEF
-    a00, a01, a10, a11 = s[c], s[c + 1], s[c + 2], s[c + 3]
-    b0, b1, d0, d1 = s[c + 4], s[c + 5], s[c + 6], s[c + 7]
-    q0, q1, q2 = s[c + 8], s[c + 9], s[c + 10]
+    """Time update with ``F = [[Ad, Dd], [0, 1]]``, ``G = [Bd; 0]``, ``Q = diag(q0, q1, q2)``::
+
+        z <- F z + G U                 (z2 = Fx^ unchanged: a random walk)
+        P <- F P F^T + Q = T F^T + Q,  T = F P (its first two rows; row 2 of F P is P[2])
+
+    on the upper triangle; returns ``(z0, z1, P)``."""
+    a00, a01, a10, a11 = s[K_AD], s[K_AD + 1], s[K_AD + 2], s[K_AD + 3]
+    b0, b1, d0, d1 = s[K_BD], s[K_BD + 1], s[K_DD], s[K_DD + 1]
+    q0, q1, q2 = s[K_QD], s[K_QD + 1], s[K_QD + 2]
     z0, z1, z2 = z
     p00, p01, p02, p11, p12, p22 = p
+    # z[:2] <- Ad z[:2] + Dd z2 + Bd U
     z0, z1 = a00 * z0 + a01 * z1 + d0 * z2 + b0 * u, a10 * z0 + a11 * z1 + d1 * z2 + b1 * u
+    # T = (F P)[:2]: t_rj = sum_k F[r, k] P[k, j]
     t00 = a00 * p00 + a01 * p01 + d0 * p02
     t01 = a00 * p01 + a01 * p11 + d0 * p12
     t02 = a00 * p02 + a01 * p12 + d0 * p22
     t10 = a10 * p00 + a11 * p01 + d1 * p02
     t11 = a10 * p01 + a11 * p11 + d1 * p12
     t12 = a10 * p02 + a11 * p12 + d1 * p22
+    # P = T F^T + Q: (F P F^T)[r, 2] = T[r, 2] and (F P F^T)[2, 2] = p22 (row 2 of F is e_2)
     return (
         z0,
         z1,
