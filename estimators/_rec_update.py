@@ -2,22 +2,40 @@
 section 5), written once (compiled by numba or interpreted, :mod:`estimators._jit`).
 
 A sample ``(u, y)`` enters the doubled sample buffer; once ``i`` consecutive valid samples are
-there, the block-row weighted Hankel column
+there, the block-row weighted Hankel column ``phi = T [u_0; ...; u_(i-1); y_0; ...; y_(i-1)]``,
+``T = diag(T_m, T_l)``, is added. The three quantities of the paper, ``P = (U W U^T)^-1``,
+``G = Y W U^T`` and ``Xi = Y W Y^T - G P G^T``, are kept together with ``H = G P`` in one
+symmetric *swept* matrix
 
-    phi = T [u_0; ...; u_(i-1); y_0; ...; y_(i-1)],   T = diag(T_m, T_l)
+.. math::
 
-goes into the swept matrix ``S = [[-P, H^T], [H, Xi]]`` (``P = (U W U^T)^-1``, ``H = G P``,
-``G = Y W U^T``, ``Xi = Y W Y^T - G P G^T``) by one rank-one update with forgetting ``beta``
+    S = \\begin{bmatrix} -P & H^T \\\\ H & \\Xi \\end{bmatrix}
 
-    v = [P u; e],  e = y - H u,  alpha = 1 / (beta + u^T P u)
-    S <- D (S + alpha v v^T) D,   D = diag(beta^-1/2 I_mi, beta^1/2 I_li)
+Adding a column ``(u, y)`` with forgetting ``beta`` is one rank-one update and a
+diagonal scaling: with ``v = [P u; e]``, ``e = y - H u = y - G P u`` and
+``alpha = 1 / (beta + u^T P u)``,
 
-and, once the window is full, the downdate of the leaving column ``(u1, y1)`` scaled by the
-square root of its weight,
+.. math::
 
-    S <- S - v1 v1^T / d,  v1 = [P u1; y1 - H u1],  d = 1 - u1^T P u1
+    S \\leftarrow D_\\beta (S + \\alpha v v^T) D_\\beta, \\quad
+    D_\\beta = \\mathrm{diag}(\\beta^{-1/2} I_{mi}, \\beta^{1/2} I_{li})
 
-fused with the update into one pass that keeps ``S`` exactly symmetric. The weighted moments
+which reproduces the paper's forgetting update ``P <- (P - alpha Pu Pu^T)/beta``,
+``Xi <- beta (Xi + alpha e e^T)`` exactly (and ``H <- H + alpha e (Pu)^T``). Removing the oldest
+column of the window, already scaled by the square root of its weight (``beta^(p/2)`` for
+constant ``beta``, CFF-SIR), is the rank-one downdate
+
+.. math::
+
+    S \\leftarrow S - v_1 v_1^T / d, \\quad v_1 = [P u_1; \\varepsilon], \\quad
+    \\varepsilon = y_1 - G P u_1, \\quad d = 1 - u_1^T P u_1
+
+which is the paper's correction ``dXi = y1 y1^T - G (P - P2) G^T - y1 u1^T P2 G^T
+- (G - y1 u1^T) P2 u1 y1^T`` simplified (it equals ``eps eps^T / d``; the identity is tested).
+
+In the kernels the update and the downdate are fused into one pass over ``S``, row by row,
+``S_jk <- (S_jk + a v_j v_k) (d_j d_k) - w_j w_k`` (:func:`_sym_update`: every term a
+symmetric product, so ``S`` stays exactly symmetric). The weighted moments
 ``M = sum_k w_k phi_k phi_k^T`` follow the same weights when they are kept. The state layout is
 :mod:`estimators._rec_state`; the return codes (``FILLING`` .. ``SLOW_PATH``) are defined there.
 """

@@ -26,34 +26,11 @@ which the identifier then keeps as well (for the states measured, ``y = x``: the
 
 The recursion
 -------------
-The three quantities of the paper, ``P = (U W U^T)^-1``, ``G = Y W U^T`` and
-``Xi = Y W Y^T - G P G^T``, are kept together with ``H = G P`` in one symmetric *swept* matrix
-
-.. math::
-
-    S = \\begin{bmatrix} -P & H^T \\\\ H & \\Xi \\end{bmatrix}
-
-Adding a column ``(u, y)`` with forgetting ``beta`` is one rank-one update and a
-diagonal scaling: with ``v = [P u; e]``, ``e = y - H u = y - G P u`` and
-``alpha = 1 / (beta + u^T P u)``,
-
-.. math::
-
-    S \\leftarrow D_\\beta (S + \\alpha v v^T) D_\\beta, \\quad
-    D_\\beta = \\mathrm{diag}(\\beta^{-1/2} I_{mi}, \\beta^{1/2} I_{li})
-
-which reproduces the paper's forgetting update ``P <- (P - alpha Pu Pu^T)/beta``,
-``Xi <- beta (Xi + alpha e e^T)`` exactly (and ``H <- H + alpha e (Pu)^T``). Removing the oldest
-column of the window, already scaled by the square root of its weight (``beta^(p/2)`` for
-constant ``beta``, CFF-SIR), is the rank-one downdate
-
-.. math::
-
-    S \\leftarrow S - v_1 v_1^T / d, \\quad v_1 = [P u_1; \\varepsilon], \\quad
-    \\varepsilon = y_1 - G P u_1, \\quad d = 1 - u_1^T P u_1
-
-which is the paper's correction ``dXi = y1 y1^T - G (P - P2) G^T - y1 u1^T P2 G^T
-- (G - y1 u1^T) P2 u1 y1^T`` simplified (it equals ``eps eps^T / d``; the identity is tested).
+The paper's ``P = (U W U^T)^-1``, ``G = Y W U^T`` and ``Xi = Y W Y^T - G P G^T`` are kept with
+``H = G P`` in one symmetric swept matrix ``S = [[-P, H^T], [H, Xi]]``: a new column is one
+rank-one update with a diagonal scaling (the forgetting), the column leaving the window one
+rank-one downdate. The equations, and how they reproduce the paper's, are in
+:mod:`estimators._rec_update` (``docs/method.md`` section 5).
 
 Numerical care
 --------------
@@ -111,59 +88,18 @@ import math
 import numpy as np
 from scipy.linalg import LinAlgError
 
-from . import _jit
 from . import _rec_state as layout
-from .errors import InsufficientExcitationError, ModelExtractionError, NotReadyError
-from .statespace import LazyModel, StateSpaceModel
-from .subspace_core import (
-    RCOND_TOL,
-    Compression,
-    _extract_model_full,
-    block_row_weights,
-    compression_from_moments,
-)
-from .validation import (
-    as_real_vector,
-    check_beta,
-    check_memory,
-    check_nonfinite_policy,
-    check_orders,
-    check_positive_int,
-    check_real,
-    check_sample_time,
-)
+from .errors import InsufficientExcitationError, NotReadyError
+from .recursive_extraction import ModelExtraction
+from .recursive_options import EXTRACTIONS, OPTION_DEFAULTS, VARIANTS
+from .statespace import StateSpaceModel
+from .subspace_core import Compression, block_row_weights, compression_from_moments
+from .validation import as_real_vector, check_memory
 
 __all__ = ["RecursiveN4SID", "VARIANTS", "EXTRACTIONS"]
 
-VARIANTS = ("rn4sid", "ff", "csir", "cffsir", "aff")
-#: model extractions from the compressed data: the subspace one (SVD of Xi, any n, m, l) and
-#: the structured one (known C = I, least squares from the moments, estimators.structured)
-EXTRACTIONS = ("subspace", "structured")
-_WINDOWED = ("csir", "cffsir", "aff")
-
-_OPTION_DEFAULTS = {
-    "feedthrough": True,
-    "row_weighting": None,  # None: True for cffsir/aff, False otherwise
-    "refresh_every": 2000,
-    "check_every": None,  # None: block_rows
-    "rcond_tol": RCOND_TOL,
-    "downdate_tol": 1e-9,
-    "min_columns": None,  # None: m*block_rows + n
-    "nonfinite": "raise",
-    "dt": None,
-    "extraction": "subspace",  # or "structured" (known C = I: n == l, no feedthrough)
-    # structured extraction: white measurement-noise variances (m inputs, then l outputs, in
-    # the data's units squared) whose moments are subtracted (bias compensation); None: none
-    "noise_var": None,
-    # structured extraction, excitation-aware updating: no new model (the last one kept) while
-    # the condition number of the Jacobi-scaled normal matrix exceeds this; None: 1 / rcond_tol
-    "info_cond_max": None,
-    # adaptive forgetting ("aff")
-    "beta_min": None,  # None: max(0.5, 1 - 10 (1 - beta)), and <= beta
-    "aff_threshold": 10.0,
-    "aff_tau_fast": None,  # None: block_rows [columns]
-    "aff_tau_slow": None,  # None: 4 * window [columns]
-}
+#: the option defaults (the name the pipeline and the campaign read)
+_OPTION_DEFAULTS = OPTION_DEFAULTS
 
 
 class _IntState:
@@ -206,7 +142,7 @@ class _FloatState:
         obj._fst[self.idx] = math.nan if value is None else float(value)
 
 
-class RecursiveN4SID(_jit.KernelUser):
+class RecursiveN4SID(ModelExtraction):
     """Recursive subspace identifier fed one sample at a time.
 
     Parameters
@@ -317,14 +253,6 @@ class RecursiveN4SID(_jit.KernelUser):
     _aff_slow = _FloatState(layout.F_AFF_SLOW, none_is_nan=True)
     _aff_fast = _FloatState(layout.F_AFF_FAST)
 
-    #: the current model (built on first access when a kernel extracted it)
-    _model = LazyModel()
-
-    #: subspace iterations of the warm-started extraction before falling back to the full eigh
-    SUBSPACE_MAXITER = 12
-    #: convergence: Ritz residual norms <= this times the gap theta_n - theta_(n+1)
-    SUBSPACE_TOL = 1e-12
-
     def __init__(
         self,
         n: int,
@@ -337,37 +265,8 @@ class RecursiveN4SID(_jit.KernelUser):
         update_every: int = 1,
         **options: object,
     ) -> None:
-        unknown = sorted(set(options) - set(_OPTION_DEFAULTS))
-        if unknown:
-            raise ValueError(
-                f"unknown option(s) {unknown} for RecursiveN4SID; valid options: {sorted(_OPTION_DEFAULTS)}"
-            )
-        opts = {**_OPTION_DEFAULTS, **options}
-        if variant not in VARIANTS:
-            raise ValueError(f"variant must be one of {list(VARIANTS)}, got {variant!r}")
-        self.n = check_positive_int(n, "n")
-        self.m = check_positive_int(m, "m")
-        self.l = check_positive_int(l, "l")
-        check_orders(self.n, block_rows, self.l)
-        self.block_rows = i = int(block_rows)
-        self.variant = variant
-        self.beta = check_beta(beta)
-        if variant in ("rn4sid", "csir") and self.beta != 1.0:
-            raise ValueError(
-                f"beta must be 1 for variant {variant!r} (no forgetting), got {beta!r}; use "
-                "'ff' or 'cffsir' for forgetting"
-            )
-        self.mi = self.m * i
-        self.li = self.l * i
-        self.window = self._checked_window(window)
-        self.update_every = check_positive_int(update_every, "update_every")
-        self._set_options(opts)
-        if variant == "aff":
-            self._set_aff_options(opts)
-        else:
-            for key in ("beta_min", "aff_threshold", "aff_tau_fast", "aff_tau_slow"):
-                if key in options:
-                    raise ValueError(f"option {key!r} is only used by variant 'aff'")
+        super().__init__(n, m, l, block_rows, variant, beta, window, update_every, **options)
+        i = self.block_rows
         d = self.mi + self.li
         check_memory(
             8
@@ -382,96 +281,6 @@ class RecursiveN4SID(_jit.KernelUser):
         self._tm = block_row_weights(self.row_beta, i, self.m)
         self._tl = block_row_weights(self.row_beta, i, self.l)
         self._reset_state()
-
-    def _checked_window(self, window: object) -> int | None:
-        """The window [columns] of a windowed variant (required there, refused otherwise)."""
-        need = self.mi + self.n
-        if self.variant not in _WINDOWED:
-            if window is not None:
-                raise ValueError(f"window is only used by variants {list(_WINDOWED)}, not {self.variant!r}")
-            return None
-        if window is None:
-            raise ValueError(f"window is required for variant {self.variant!r}")
-        window = check_positive_int(window, "window")
-        if window < need:
-            raise ValueError(
-                f"window={window} is too small for block_rows={self.block_rows}: need at least "
-                f"m*block_rows + n = {need} columns (so that U U^T is invertible and Xi has "
-                "rank n); several times that is advisable with noise"
-            )
-        return window
-
-    def _set_options(self, opts: dict) -> None:
-        """The options every variant has (``**options`` of the constructor)."""
-        i, window, need = self.block_rows, self.window, self.mi + self.n
-        self.feedthrough = bool(opts["feedthrough"])
-        rw = opts["row_weighting"]
-        if rw is not None and not isinstance(rw, (bool, np.bool_)):
-            raise ValueError(f"row_weighting must be True, False or None (the variant's default), got {rw!r}")
-        self.row_weighting = (self.variant in ("cffsir", "aff")) if rw is None else bool(rw)
-        self.row_beta = self.beta if (self.row_weighting and self.beta != 1.0) else None
-        self.refresh_every = check_positive_int(opts["refresh_every"], "refresh_every")
-        ce = opts["check_every"]
-        self.check_every = i if ce is None else check_positive_int(ce, "check_every")
-        self.rcond_tol = check_real(opts["rcond_tol"], "rcond_tol")
-        self.downdate_tol = check_real(opts["downdate_tol"], "downdate_tol")
-        mc = opts["min_columns"]
-        self.min_columns = need if mc is None else check_positive_int(mc, "min_columns")
-        if self.min_columns < need:
-            raise ValueError(f"min_columns must be >= m*block_rows + n = {need}, got {mc!r}")
-        if window is not None and self.min_columns > window:
-            raise ValueError(f"min_columns={self.min_columns} exceeds window={window}")
-        self.nonfinite = check_nonfinite_policy(opts["nonfinite"])
-        self.dt = None if opts["dt"] is None else check_sample_time(opts["dt"], "dt")
-        self.extraction = opts["extraction"]
-        if self.extraction not in EXTRACTIONS:
-            raise ValueError(f"extraction must be one of {list(EXTRACTIONS)}, got {self.extraction!r}")
-        if self.extraction == "structured" and (self.n != self.l or self.feedthrough):
-            raise ValueError(
-                "extraction='structured' identifies x+ = A x + B u with the states measured "
-                f"(y = x: n == l, feedthrough=False); got n={self.n}, l={self.l}, "
-                f"feedthrough={self.feedthrough}"
-            )
-        nv = opts["noise_var"]
-        self.noise_var = None
-        if nv is not None:
-            if self.extraction != "structured":
-                raise ValueError("noise_var (bias compensation) needs extraction='structured'")
-            arr = np.asarray(nv, dtype=float).reshape(-1)
-            if arr.shape != (self.m + self.l,) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
-                raise ValueError(
-                    f"noise_var must be {self.m + self.l} finite variances >= 0 (m = {self.m} "
-                    f"inputs, then l = {self.l} outputs), got {nv!r}"
-                )
-            self.noise_var = arr
-        icm = opts["info_cond_max"]
-        self.info_cond_max = None
-        if icm is not None:
-            if self.extraction != "structured":
-                raise ValueError("info_cond_max (excitation-aware updating) needs extraction='structured'")
-            icm = check_real(icm, "info_cond_max")
-            if not icm > 1.0:
-                raise ValueError(f"info_cond_max must be > 1 (a condition number), got {icm!r}")
-            self.info_cond_max = icm
-
-    def _set_aff_options(self, opts: dict) -> None:
-        """The adaptive forgetting's options (variant ``"aff"``)."""
-        bmin = opts["beta_min"]
-        if bmin is None:
-            bmin = min(self.beta, max(0.5, 1.0 - 10.0 * (1.0 - self.beta)))
-        self.beta_min = check_beta(bmin, "beta_min")
-        if self.beta_min > self.beta:
-            raise ValueError(f"beta_min={self.beta_min} must not exceed beta={self.beta} (the upper bound)")
-        kappa = check_real(opts["aff_threshold"], "aff_threshold")
-        if not kappa > 1.0:
-            raise ValueError(f"aff_threshold must be > 1, got {opts['aff_threshold']!r}")
-        self.aff_threshold = kappa
-        tf = opts["aff_tau_fast"]
-        ts = opts["aff_tau_slow"]
-        self.aff_tau_fast = float(self.block_rows) if tf is None else check_real(tf, "aff_tau_fast")
-        self.aff_tau_slow = float(4 * self.window) if ts is None else check_real(ts, "aff_tau_slow")
-        if not (self.aff_tau_fast >= 1.0 and self.aff_tau_slow >= 1.0):
-            raise ValueError("aff_tau_fast and aff_tau_slow must be >= 1 [columns]")
 
     # ------------------------------------------------------------------ state
     def _reset_state(self) -> None:
@@ -509,7 +318,7 @@ class RecursiveN4SID(_jit.KernelUser):
         self._since_refresh = 0
         self._since_check = 0
         self._since_extract = 0
-        self._model: StateSpaceModel | None = None
+        self._model = None
         self._aff_slow = None
         self._aff_fast = 1.0
         self.beta_ = self.beta
@@ -686,6 +495,7 @@ class RecursiveN4SID(_jit.KernelUser):
 
     def _moments(self) -> np.ndarray:
         if self.window is None:
+            assert self._M is not None  # kept whenever there is no window (_reset_state)
             return self._M
         M = self._window_moments()
         if self._M is not None:  # the recursively kept window moments: resynchronised
@@ -722,91 +532,6 @@ class RecursiveN4SID(_jit.KernelUser):
         S[mi:, mi:] = comp.Xi
 
     # ---------------------------------------------------------- model access
-    def _extract(self) -> bool:
-        self._ist[layout.I_SINCE_EXTRACT] = 0
-        if self.extraction == "structured":
-            return self._extract_structured()
-        return self._extract_subspace()
-
-    def _extract_structured(self) -> bool:
-        """Structured extraction (known ``C = I``) from the moments ``M``
-        (:func:`estimators._structured_kernels.extract_structured`)."""
-        status, A, B, info = self._kernels().extract_structured(self._fa, self._ia)
-        return self._structured_outcome(status, A, B, info)
-
-    def _structured_outcome(self, status: int, A: np.ndarray | None, B: np.ndarray | None, info: float) -> bool:
-        """The Python part of :func:`estimators._structured_kernels.extract_structured`'s outcome."""
-        self.subspace_iterations_ = 0
-        if status == layout.COND_FAIL:
-            self._lose_excitation(f"cond(U U^T) bound {info:.3g}")
-            return False
-        if status != layout.OK:
-            self.extraction_failures_ += 1
-            limit = (
-                ""
-                if self.info_cond_max is None
-                else (f", above info_cond_max = {self.info_cond_max:.3g}: the last model is kept")
-            )
-            self.last_error_ = (
-                "structured extraction: the normal equations of x+ = A x + B u are singular "
-                f"(condition {info:.3g} of the scaled [x; u] moments{limit}): the data do not "
-                "determine the model (too little or collinear excitation)"
-            )
-            return False
-        l = self.l  # noqa: E741
-        self._model = StateSpaceModel._trusted(A, B, np.eye(l), np.zeros((l, self.m)), self.dt)
-        return True
-
-    def _kernel_model(self, src: np.ndarray, off: int) -> None:
-        """A structured model a kernel extracted (and left at ``src[off:]``: A, then B)."""
-        self.subspace_iterations_ = 0
-        LazyModel.pending(self, src, off, self.l, self.m, self.dt)
-
-    def _extract_subspace(self) -> bool:
-        """Subspace extraction by the warm-started kernel; the full ``eigh`` decides the first
-        model after a (re)start and the hard cases."""
-        status, A, B, C, D, sv, info, iters = self._kernels().extract(
-            self._fa, self._ia, self.SUBSPACE_TOL, self.SUBSPACE_MAXITER
-        )
-        if status == layout.OK:
-            self.subspace_iterations_ = iters
-            self._model = StateSpaceModel._trusted(A, B, C, D, self.dt, sv)
-            return True
-        if status == layout.COND_FAIL:
-            self._lose_excitation(f"cond(U U^T) bound {info:.3g}")
-            return False
-        return self._extract_full()
-
-    def _extract_full(self) -> bool:
-        """Subspace extraction with the full ``eigh`` of ``Xi`` (it also gives the next warm
-        start: the ``n + 1`` leading eigenvectors)."""
-        self.subspace_iterations_ = -1
-        mi = self.mi
-        S = self._S
-        try:
-            model, Sn, Sp = _extract_model_full(
-                S[mi:, mi:],
-                S[mi:, :mi],
-                self.n,
-                self.m,
-                self.l,
-                self.block_rows,
-                row_beta=self.row_beta,
-                feedthrough=self.feedthrough,
-                dt=self.dt,
-            )
-        except (ModelExtractionError, np.linalg.LinAlgError) as exc:
-            self.extraction_failures_ += 1
-            self.last_error_ = str(exc)
-            return False
-        self._model = model
-        k = self._Q.shape[1]
-        self._Q[:, : self.n] = Sn
-        if k > self.n:
-            self._Q[:, self.n] = Sp[:, -1]
-        self._ist[layout.I_HAS_Q] = 1
-        return True
-
     def model(self) -> StateSpaceModel:
         """The current identified model ``(A, B, C, D)``.
 
