@@ -2,9 +2,10 @@
 update in place (compiled by numba or interpreted, :mod:`estimators._jit`).
 
 An identifier's whole state is ``ia`` (int64) and ``fa`` (float64). Their entries come in
-named groups; the scalars are addressed by the constants below, every array through one
+named groups; the scalars are addressed by the constants below, the arrays through one
 accessor, :func:`views` (a :class:`RecState` of views, used alike by the kernels and the
-Python class):
+Python class), the structured model and the noise variances through :func:`model_A` and
+:func:`noise_var` (apart, so that the per-sample :func:`views` builds no view it does not need):
 
 =========================  =============================================================
 group                      entries
@@ -17,8 +18,8 @@ group                      entries
 ``fa`` scalars             ``F_LOGW`` .. ``F_LAST_D``: cumulative log weight, last and
                            adapted forgetting factors, last downdate denominator
 ``fa`` configuration       ``F_BETA`` .. ``F_INFO_RCOND``: forgetting, tolerances
-``fa`` structured model    ``RecState.A`` (l x l) at ``F_A``
-``fa`` noise variances     ``RecState.noise_var`` (m inputs, then l outputs; data units^2)
+``fa`` structured model    ``A`` (l x l) at ``F_A``: :func:`model_A`
+``fa`` noise variances     m inputs, then l outputs (data units^2): :func:`noise_var`
 ``fa`` arrays              ``buf``, ``wts``, ``S``, ``M``, ``ring``, ``ring_logw``, ``Q``,
                            ``work`` (see :class:`RecState`)
 =========================  =============================================================
@@ -131,8 +132,6 @@ class RecState(NamedTuple):
     work: np.ndarray  # (N_WORK, d) scratch rows
     ist: np.ndarray  # the int64 state (ia)
     fst: np.ndarray  # the float64 scalars, the structured A, the noise variances
-    A: np.ndarray  # (l, l) structured extraction: the current model A (fst[F_A:], row-major)
-    noise_var: np.ndarray  # (m + l,) noise variances of the channels (inputs, then outputs)
 
 
 def new_state(
@@ -189,14 +188,22 @@ def views(fa, ia):
         fa[ia[O_WORK] : ia[O_WORK] + N_WORK * d].reshape((N_WORK, d)),
         ia,
         fa[: N_FST + l * l + m + l],
-        fa[F_A : F_A + l * l].reshape((l, l)),
-        fa[F_A + l * l : F_A + l * l + m + l],
     )
 
 
-KERNELS = ("views",)
+def model_A(fst, l):  # noqa: E741
+    """The structured extraction's current ``A`` (l x l, a view of ``fst[F_A:]``)."""
+    return fst[F_A : F_A + l * l].reshape((l, l))
+
+
+def noise_var(fst, m, l):  # noqa: E741
+    """The channels' noise variances (m inputs, then l outputs; data units^2; a view)."""
+    return fst[F_A + l * l : F_A + l * l + m + l]
+
+
+KERNELS = ("views", "model_A", "noise_var")
 
 
 def signatures(nt) -> dict:
-    """Signatures of the kernels called from Python: none (:func:`views` runs inside the others)."""
+    """Signatures of the kernels called from Python: none (they run inside the others)."""
     return {}

@@ -86,6 +86,7 @@ from ._rec_state import (
     I_WINDOW,
     NONFINITE,
     SLOW_PATH,
+    model_A,
     views,
 )
 from ._structured_kernels import shift_residual
@@ -207,7 +208,7 @@ def _adaptive_beta(st, phi):  # pragma: no cover - compiled
     for a in range(li):
         ee += e[a] * e[a]
     if ist[I_STRUCT] != 0:
-        r = shift_residual(e[:li], st.wts[mi:], st.A, ist[I_ROWS])
+        r = shift_residual(e[:li], st.wts[mi:], model_A(fst, ist[I_L]), ist[I_ROWS])
     else:
         r = _outside_basis(e, st.Q, li, ist[I_N], st.work[2])
     beta = fst[F_BETA]

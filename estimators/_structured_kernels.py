@@ -33,6 +33,8 @@ from ._rec_state import (
     I_MI,
     I_ROWS,
     OK,
+    model_A,
+    noise_var,
     views,
 )
 
@@ -41,8 +43,8 @@ __all__ = ["extract_structured", "structured_fit", "shift_residual"]
 
 def extract_structured(fa, ia):  # pragma: no cover - compiled
     """Structured model from the moments: ``(status, A, B, info)``; status OK (the model is
-    also the novelty's, ``RecState.A``), COND_FAIL (``info`` the condition bound) or FALLBACK
-    (singular normal equations, ``info`` their condition)."""
+    also kept as the novelty's, :func:`~estimators._rec_state.model_A`), COND_FAIL (``info``
+    the condition bound) or FALLBACK (singular normal equations, ``info`` their condition)."""
     st = views(fa, ia)
     ist = st.ist
     fst = st.fst
@@ -56,18 +58,20 @@ def extract_structured(fa, ia):  # pragma: no cover - compiled
     if fst[F_NOISE] != 0.0:
         # (i - 1) W sigma^2: i - 1 block-row pairs, W the total column weight
         f = (ist[I_ROWS] - 1) * fst[F_WSUM]
+        nv = noise_var(fst, m, l)
         for a in range(l):
-            comp[a] = f * st.noise_var[m + a]
+            comp[a] = f * nv[m + a]
         for a in range(m):
-            comp[l + a] = f * st.noise_var[a]
+            comp[l + a] = f * nv[a]
     # excitation-aware updating: the stricter of the two limits on the normal matrix
     rtol = max(fst[F_RCOND_TOL], fst[F_INFO_RCOND])
     ok, A, B, cond = structured_fit(st.M, mi, l, m, ist[I_ROWS], st.wts, rtol, comp)
     if not ok:
         return FALLBACK, A, B, cond
+    kept = model_A(fst, l)
     for a in range(l):
         for b in range(l):
-            st.A[a, b] = A[a, b]
+            kept[a, b] = A[a, b]
     ist[I_HAS_Q] = 1  # the novelty of the adaptive forgetting has its model
     return OK, A, B, 0.0
 

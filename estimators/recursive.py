@@ -303,8 +303,7 @@ class RecursiveN4SID(ModelExtraction):
         fst[layout.F_INFO_RCOND] = 0.0 if self.info_cond_max is None else 1.0 / self.info_cond_max
         if self.noise_var is not None:
             fst[layout.F_NOISE] = 1.0
-            nv = layout.F_A + self.l * self.l
-            fst[nv : nv + self.m + self.l] = self.noise_var
+            layout.noise_var(fst, self.m, self.l)[:] = self.noise_var
         if self.variant == "aff":
             fst[layout.F_BETA_MIN] = self.beta_min
             fst[layout.F_KAPPA] = self.aff_threshold

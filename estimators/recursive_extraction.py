@@ -48,6 +48,7 @@ class ModelExtraction(RecursiveConfig, _jit.KernelUser):
         raise NotImplementedError
 
     def _extract(self) -> bool:
+        """A new model by the configured extraction; True when one was taken."""
         self._ist[layout.I_SINCE_EXTRACT] = 0
         if self.extraction == "structured":
             return self._extract_structured()

@@ -87,8 +87,6 @@ def test_state_views_partition_the_arrays(window, keep_m):
         "ring_logw": (rows,),
         "Q": (l * i, min(n + 1, l * i)),
         "work": (layout.N_WORK, d),
-        "A": (l, l),
-        "noise_var": (m + l,),
     }
     owner = np.full(fa.size, -1)
     for k, name in enumerate(["fst", *shapes]):
@@ -98,15 +96,16 @@ def test_state_views_partition_the_arrays(window, keep_m):
         assert np.shares_memory(view, fa), name
         start = (view.__array_interface__["data"][0] - fa.__array_interface__["data"][0]) // 8
         region = owner[start : start + view.size]
-        if name in ("A", "noise_var"):  # inside the scalars' block, after the named scalars
-            assert np.all(region == 0), name
-            continue
         assert np.all(region == -1), f"{name} overlaps another view"
         region[:] = k
     assert np.all(owner >= 0)  # nothing of fa outside a view
-    # the named regions are where the offsets say
+    # the structured model and the noise variances: after the named scalars, inside fst
+    A = layout.model_A(st.fst, l)
+    nv = layout.noise_var(st.fst, m, l)
+    assert A.shape == (l, l) and nv.shape == (m + l,)
     fa[layout.F_A : layout.F_A + l * l] = np.arange(l * l)
-    np.testing.assert_array_equal(st.A, np.arange(l * l).reshape(l, l))
+    np.testing.assert_array_equal(A, np.arange(l * l).reshape(l, l))
     fa[layout.F_A + l * l : layout.F_A + l * l + m + l] = 7.0
-    np.testing.assert_array_equal(st.noise_var, 7.0)
-    assert st.ist is ia and st.fst.size == layout.N_FST + l * l + m + l
+    np.testing.assert_array_equal(nv, 7.0)
+    assert layout.N_FST + l * l + m + l == st.fst.size
+    assert st.ist is ia
