@@ -51,6 +51,7 @@ KERNEL_MODULES = (
     "estimators._filter_kernels",
     "estimators._regression_kernels",
     "estimators._online_kernels",
+    "estimators._lin2_kernels",
     "estimators._adapt_kernels",
 )
 
