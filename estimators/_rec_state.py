@@ -17,7 +17,8 @@ group                      entries
                            ``C_Q`` their row/column counts (filled by :func:`new_state`)
 ``fa`` scalars             ``F_LOGW`` .. ``F_LAST_D``: cumulative log weight, last and
                            adapted forgetting factors, last downdate denominator
-``fa`` configuration       ``F_BETA`` .. ``F_INFO_RCOND``: forgetting, tolerances
+``fa`` configuration       ``F_BETA`` .. ``F_INFO_RCOND``: forgetting, tolerances (and
+                           ``F_WSUM``, the total column weight the kernels keep)
 ``fa`` structured model    ``A`` (l x l) at ``F_A``: :func:`model_A`
 ``fa`` noise variances     m inputs, then l outputs (data units^2): :func:`noise_var`
 ``fa`` arrays              ``buf``, ``wts``, ``S``, ``M``, ``ring``, ``ring_logw``, ``Q``,
@@ -34,7 +35,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["RecState", "new_state", "views"]
+__all__ = ["RecState", "new_state", "views", "model_A", "noise_var"]
 
 # ---- int64 state (ia): counters, then configuration, then the layout of fa
 # counters (advanced by the kernels)
@@ -94,7 +95,7 @@ F_TAU_SLOW = 9
 F_DOWNDATE_TOL = 10
 F_ROW_BETA = 11  # block-row weighting factor (<= 0: none)
 F_RCOND_TOL = 12
-F_WSUM = 13  # total weight sum_k w_k of the columns M represents (the noise moments' factor)
+F_WSUM = 13  # state: total weight sum_k w_k of the columns M represents (noise moments' factor)
 F_NOISE = 14  # structured extraction: subtract the noise moments (0/1; variances at F_A + l*l)
 F_INFO_RCOND = 15  # structured extraction: no new model while cond(normal matrix) > 1 / this
 N_FST = 16
