@@ -276,7 +276,7 @@ def _update_swept(st, phi, beta, full, logw):  # pragma: no cover - compiled
     work = st.work
     mi = ist[I_MI]
     d = S.shape[0]
-    dg = work[3]
+    dg = work[3]  # D_beta = diag(beta^-1/2 I_mi, beta^1/2 I_li)
     bm = 1.0 if beta == 1.0 else beta**-0.5
     bp = 1.0 if beta == 1.0 else beta**0.5
     for a in range(mi):
@@ -287,18 +287,18 @@ def _update_swept(st, phi, beta, full, logw):  # pragma: no cover - compiled
     w = work[6]
     slot = ist[I_RING_POS]
     s1 = 0.0
-    if full:
+    if full:  # the leaving column u1 scaled by sqrt(w1), w1 its weight, and by beta^-1/2
         u2 = work[5]
         s1 = math.sqrt(math.exp(logw - st.ring_logw[slot]))
         binv = 1.0 if beta == 1.0 else beta**-0.5
         for b in range(mi):
             u2[b] = st.ring[slot, b] * (s1 * binv)
-    denom = beta + _swept_products(st, phi, full)
+    denom = beta + _swept_products(st, phi, full)  # beta + u^T P u
     alpha = 1.0 / denom
     if full:
         _downdate(st, beta, alpha, s1, slot)
         return
-    sa = 1.0 / math.sqrt(denom)
+    sa = 1.0 / math.sqrt(denom)  # v <- sqrt(alpha) v: S <- D (S + v v^T) D
     for a in range(d):
         v[a] *= sa
     for a in range(d):
@@ -360,28 +360,29 @@ def _downdate(st, beta, alpha, s1, slot):  # pragma: no cover - compiled
     v = work[4]
     u2 = work[5]
     w = work[6]
-    vu = 0.0
+    vu = 0.0  # v_u . u1~
     for b in range(mi):
         vu += v[b] * u2[b]
-    for a in range(d):
+    for a in range(d):  # S[:, :mi] u1~ + alpha v (v_u . u1~) = (S + alpha v v^T)[:, :mi] u1~
         w[a] = w[a] + (alpha * vu) * v[a]
+    # times -D: S[:, :mi] = [-P; H], so this is [P' u1; -H' u1] (scaled by sqrt(w1))
     if beta == 1.0:
         for a in range(d):
             w[a] = -w[a]
     else:
         for a in range(d):
             w[a] = w[a] * -dg[a]
-    for a in range(mi, d):
+    for a in range(mi, d):  # + [0; y1]: v1 = [P' u1; y1 - H' u1]
         w[a] += ring[slot, a] * s1
     s = 0.0
     for b in range(mi):
         s += ring[slot, b] * w[b]
-    dd = 1.0 - s1 * s
+    dd = 1.0 - s1 * s  # d = 1 - u1^T P' u1, u1 the leaving column times sqrt(w1)
     sa = math.sqrt(alpha)
     for a in range(d):
         v[a] *= sa
     ok = dd > st.fst[F_DOWNDATE_TOL]
-    if ok:
+    if ok:  # w = v1 / sqrt(d): S <- S' - v1 v1^T / d
         sd = 1.0 / math.sqrt(dd)
         for a in range(d):
             w[a] *= sd
