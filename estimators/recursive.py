@@ -26,34 +26,11 @@ which the identifier then keeps as well (for the states measured, ``y = x``: the
 
 The recursion
 -------------
-The three quantities of the paper, ``P = (U W U^T)^-1``, ``G = Y W U^T`` and
-``Xi = Y W Y^T - G P G^T``, are kept together with ``H = G P`` in one symmetric *swept* matrix
-
-.. math::
-
-    S = \\begin{bmatrix} -P & H^T \\\\ H & \\Xi \\end{bmatrix}
-
-Adding a column ``(u, y)`` with forgetting ``beta`` is one rank-one update and a
-diagonal scaling: with ``v = [P u; e]``, ``e = y - H u = y - G P u`` and
-``alpha = 1 / (beta + u^T P u)``,
-
-.. math::
-
-    S \\leftarrow D_\\beta (S + \\alpha v v^T) D_\\beta, \\quad
-    D_\\beta = \\mathrm{diag}(\\beta^{-1/2} I_{mi}, \\beta^{1/2} I_{li})
-
-which reproduces the paper's forgetting update ``P <- (P - alpha Pu Pu^T)/beta``,
-``Xi <- beta (Xi + alpha e e^T)`` exactly (and ``H <- H + alpha e (Pu)^T``). Removing the oldest
-column of the window, already scaled by the square root of its weight (``beta^(p/2)`` for
-constant ``beta``, CFF-SIR), is the rank-one downdate
-
-.. math::
-
-    S \\leftarrow S - v_1 v_1^T / d, \\quad v_1 = [P u_1; \\varepsilon], \\quad
-    \\varepsilon = y_1 - G P u_1, \\quad d = 1 - u_1^T P u_1
-
-which is the paper's correction ``dXi = y1 y1^T - G (P - P2) G^T - y1 u1^T P2 G^T
-- (G - y1 u1^T) P2 u1 y1^T`` simplified (it equals ``eps eps^T / d``; the identity is tested).
+The paper's ``P = (U W U^T)^-1``, ``G = Y W U^T`` and ``Xi = Y W Y^T - G P G^T`` are kept with
+``H = G P`` in one symmetric swept matrix ``S = [[-P, H^T], [H, Xi]]``: a new column is one
+rank-one update with a diagonal scaling (the forgetting), the column leaving the window one
+rank-one downdate. The equations, and how they reproduce the paper's, are in
+:mod:`estimators._rec_update` (``docs/method.md`` section 5).
 
 Numerical care
 --------------
@@ -72,9 +49,11 @@ Numerical care
 
 Implementations
 ---------------
-The per-sample work and the model extractions are the kernels of :mod:`estimators._kernels`,
-written once and run compiled by numba (lazily on the first ``update``, cached on disk) or,
-when numba is absent or ``FXBENCH_NO_NUMBA=1`` is set, interpreted (:mod:`estimators._jit`).
+The per-sample work and the model extractions are the kernels of :mod:`estimators._rec_update`,
+:mod:`estimators._rec_extract` and :mod:`estimators._structured_kernels` (state layout:
+:mod:`estimators._rec_state`), written once and run compiled by numba (lazily on the first
+``update``, cached on disk) or, when numba is absent or ``FXBENCH_NO_NUMBA=1`` is set,
+interpreted (:mod:`estimators._jit`).
 The identifier's state is two arrays the kernels update in place; this class holds the
 configuration, the exact restarts (:func:`estimators.subspace_core.compression_from_moments`)
 and the full-``eigh`` extraction.
@@ -109,59 +88,18 @@ import math
 import numpy as np
 from scipy.linalg import LinAlgError
 
-from . import _jit
-from . import _kernels as K
-from .errors import InsufficientExcitationError, ModelExtractionError, NotReadyError
-from .statespace import LazyModel, StateSpaceModel
-from .subspace_core import (
-    RCOND_TOL,
-    Compression,
-    _extract_model_full,
-    block_row_weights,
-    compression_from_moments,
-)
-from .validation import (
-    as_real_vector,
-    check_beta,
-    check_memory,
-    check_nonfinite_policy,
-    check_orders,
-    check_positive_int,
-    check_real,
-    check_sample_time,
-)
+from . import _rec_state as layout
+from .errors import InsufficientExcitationError, NotReadyError
+from .recursive_extraction import ModelExtraction
+from .recursive_options import EXTRACTIONS, OPTION_DEFAULTS, VARIANTS
+from .statespace import StateSpaceModel
+from .subspace_core import Compression, block_row_weights, compression_from_moments
+from .validation import as_real_vector, check_memory
 
 __all__ = ["RecursiveN4SID", "VARIANTS", "EXTRACTIONS"]
 
-VARIANTS = ("rn4sid", "ff", "csir", "cffsir", "aff")
-#: model extractions from the compressed data: the subspace one (SVD of Xi, any n, m, l) and
-#: the structured one (known C = I, least squares from the moments, estimators.structured)
-EXTRACTIONS = ("subspace", "structured")
-_WINDOWED = ("csir", "cffsir", "aff")
-
-_OPTION_DEFAULTS = {
-    "feedthrough": True,
-    "row_weighting": None,  # None: True for cffsir/aff, False otherwise
-    "refresh_every": 2000,
-    "check_every": None,  # None: block_rows
-    "rcond_tol": RCOND_TOL,
-    "downdate_tol": 1e-9,
-    "min_columns": None,  # None: m*block_rows + n
-    "nonfinite": "raise",
-    "dt": None,
-    "extraction": "subspace",  # or "structured" (known C = I: n == l, no feedthrough)
-    # structured extraction: white measurement-noise variances (m inputs, then l outputs, in
-    # the data's units squared) whose moments are subtracted (bias compensation); None: none
-    "noise_var": None,
-    # structured extraction, excitation-aware updating: no new model (the last one kept) while
-    # the condition number of the Jacobi-scaled normal matrix exceeds this; None: 1 / rcond_tol
-    "info_cond_max": None,
-    # adaptive forgetting ("aff")
-    "beta_min": None,  # None: max(0.5, 1 - 10 (1 - beta)), and <= beta
-    "aff_threshold": 10.0,
-    "aff_tau_fast": None,  # None: block_rows [columns]
-    "aff_tau_slow": None,  # None: 4 * window [columns]
-}
+#: the option defaults (the name the pipeline and the campaign read)
+_OPTION_DEFAULTS = OPTION_DEFAULTS
 
 
 class _IntState:
@@ -204,7 +142,7 @@ class _FloatState:
         obj._fst[self.idx] = math.nan if value is None else float(value)
 
 
-class RecursiveN4SID(_jit.KernelUser):
+class RecursiveN4SID(ModelExtraction):
     """Recursive subspace identifier fed one sample at a time.
 
     Parameters
@@ -251,7 +189,7 @@ class RecursiveN4SID(_jit.KernelUser):
 
     Notes
     -----
-    The kernels (:mod:`estimators._kernels`) run compiled by numba, or interpreted when numba
+    The kernels (:mod:`estimators._rec_update` and the extractions) run compiled by numba, or interpreted when numba
     is absent or ``FXBENCH_NO_NUMBA=1``; both give the same numbers (tested). The subspace
     extraction finds the leading subspace of ``Xi`` by a few warm-started subspace iterations
     (the full ``eigh`` for the first model after a (re)start and as the fallback); those
@@ -299,29 +237,21 @@ class RecursiveN4SID(_jit.KernelUser):
         which needs none).
     """
 
-    # scalar state of the kernels (see estimators._kernels)
-    _pos = _IntState(K.I_POS)
-    _run = _IntState(K.I_RUN)
-    _ring_pos = _IntState(K.I_RING_POS)
-    _ring_count = _IntState(K.I_RING_COUNT)
-    _running = _IntState(K.I_RUNNING, as_bool=True)
-    _since_refresh = _IntState(K.I_SINCE_REFRESH)
-    _since_extract = _IntState(K.I_SINCE_EXTRACT)
-    _aff_count = _IntState(K.I_AFF_COUNT)
-    n_samples_ = _IntState(K.I_N_SAMPLES)
-    n_columns_ = _IntState(K.I_N_COLUMNS)
-    _logw = _FloatState(K.F_LOGW)
-    beta_ = _FloatState(K.F_BETA_LAST)
-    _aff_slow = _FloatState(K.F_AFF_SLOW, none_is_nan=True)
-    _aff_fast = _FloatState(K.F_AFF_FAST)
-
-    #: the current model (built on first access when a kernel extracted it)
-    _model = LazyModel()
-
-    #: subspace iterations of the warm-started extraction before falling back to the full eigh
-    SUBSPACE_MAXITER = 12
-    #: convergence: Ritz residual norms <= this times the gap theta_n - theta_(n+1)
-    SUBSPACE_TOL = 1e-12
+    # scalar state of the kernels (see estimators._rec_state)
+    _pos = _IntState(layout.I_POS)
+    _run = _IntState(layout.I_RUN)
+    _ring_pos = _IntState(layout.I_RING_POS)
+    _ring_count = _IntState(layout.I_RING_COUNT)
+    _running = _IntState(layout.I_RUNNING, as_bool=True)
+    _since_refresh = _IntState(layout.I_SINCE_REFRESH)
+    _since_extract = _IntState(layout.I_SINCE_EXTRACT)
+    _aff_count = _IntState(layout.I_AFF_COUNT)
+    n_samples_ = _IntState(layout.I_N_SAMPLES)
+    n_columns_ = _IntState(layout.I_N_COLUMNS)
+    _logw = _FloatState(layout.F_LOGW)
+    beta_ = _FloatState(layout.F_BETA_LAST)
+    _aff_slow = _FloatState(layout.F_AFF_SLOW, none_is_nan=True)
+    _aff_fast = _FloatState(layout.F_AFF_FAST)
 
     def __init__(
         self,
@@ -335,37 +265,8 @@ class RecursiveN4SID(_jit.KernelUser):
         update_every: int = 1,
         **options: object,
     ) -> None:
-        unknown = sorted(set(options) - set(_OPTION_DEFAULTS))
-        if unknown:
-            raise ValueError(
-                f"unknown option(s) {unknown} for RecursiveN4SID; valid options: {sorted(_OPTION_DEFAULTS)}"
-            )
-        opts = {**_OPTION_DEFAULTS, **options}
-        if variant not in VARIANTS:
-            raise ValueError(f"variant must be one of {list(VARIANTS)}, got {variant!r}")
-        self.n = check_positive_int(n, "n")
-        self.m = check_positive_int(m, "m")
-        self.l = check_positive_int(l, "l")
-        check_orders(self.n, block_rows, self.l)
-        self.block_rows = i = int(block_rows)
-        self.variant = variant
-        self.beta = check_beta(beta)
-        if variant in ("rn4sid", "csir") and self.beta != 1.0:
-            raise ValueError(
-                f"beta must be 1 for variant {variant!r} (no forgetting), got {beta!r}; use "
-                "'ff' or 'cffsir' for forgetting"
-            )
-        self.mi = self.m * i
-        self.li = self.l * i
-        self.window = self._checked_window(window)
-        self.update_every = check_positive_int(update_every, "update_every")
-        self._set_options(opts)
-        if variant == "aff":
-            self._set_aff_options(opts)
-        else:
-            for key in ("beta_min", "aff_threshold", "aff_tau_fast", "aff_tau_slow"):
-                if key in options:
-                    raise ValueError(f"option {key!r} is only used by variant 'aff'")
+        super().__init__(n, m, l, block_rows, variant, beta, window, update_every, **options)
+        i = self.block_rows
         d = self.mi + self.li
         check_memory(
             8
@@ -381,124 +282,33 @@ class RecursiveN4SID(_jit.KernelUser):
         self._tl = block_row_weights(self.row_beta, i, self.l)
         self._reset_state()
 
-    def _checked_window(self, window: object) -> int | None:
-        """The window [columns] of a windowed variant (required there, refused otherwise)."""
-        need = self.mi + self.n
-        if self.variant not in _WINDOWED:
-            if window is not None:
-                raise ValueError(f"window is only used by variants {list(_WINDOWED)}, not {self.variant!r}")
-            return None
-        if window is None:
-            raise ValueError(f"window is required for variant {self.variant!r}")
-        window = check_positive_int(window, "window")
-        if window < need:
-            raise ValueError(
-                f"window={window} is too small for block_rows={self.block_rows}: need at least "
-                f"m*block_rows + n = {need} columns (so that U U^T is invertible and Xi has "
-                "rank n); several times that is advisable with noise"
-            )
-        return window
-
-    def _set_options(self, opts: dict) -> None:
-        """The options every variant has (``**options`` of the constructor)."""
-        i, window, need = self.block_rows, self.window, self.mi + self.n
-        self.feedthrough = bool(opts["feedthrough"])
-        rw = opts["row_weighting"]
-        if rw is not None and not isinstance(rw, (bool, np.bool_)):
-            raise ValueError(f"row_weighting must be True, False or None (the variant's default), got {rw!r}")
-        self.row_weighting = (self.variant in ("cffsir", "aff")) if rw is None else bool(rw)
-        self.row_beta = self.beta if (self.row_weighting and self.beta != 1.0) else None
-        self.refresh_every = check_positive_int(opts["refresh_every"], "refresh_every")
-        ce = opts["check_every"]
-        self.check_every = i if ce is None else check_positive_int(ce, "check_every")
-        self.rcond_tol = check_real(opts["rcond_tol"], "rcond_tol")
-        self.downdate_tol = check_real(opts["downdate_tol"], "downdate_tol")
-        mc = opts["min_columns"]
-        self.min_columns = need if mc is None else check_positive_int(mc, "min_columns")
-        if self.min_columns < need:
-            raise ValueError(f"min_columns must be >= m*block_rows + n = {need}, got {mc!r}")
-        if window is not None and self.min_columns > window:
-            raise ValueError(f"min_columns={self.min_columns} exceeds window={window}")
-        self.nonfinite = check_nonfinite_policy(opts["nonfinite"])
-        self.dt = None if opts["dt"] is None else check_sample_time(opts["dt"], "dt")
-        self.extraction = opts["extraction"]
-        if self.extraction not in EXTRACTIONS:
-            raise ValueError(f"extraction must be one of {list(EXTRACTIONS)}, got {self.extraction!r}")
-        if self.extraction == "structured" and (self.n != self.l or self.feedthrough):
-            raise ValueError(
-                "extraction='structured' identifies x+ = A x + B u with the states measured "
-                f"(y = x: n == l, feedthrough=False); got n={self.n}, l={self.l}, "
-                f"feedthrough={self.feedthrough}"
-            )
-        nv = opts["noise_var"]
-        self.noise_var = None
-        if nv is not None:
-            if self.extraction != "structured":
-                raise ValueError("noise_var (bias compensation) needs extraction='structured'")
-            arr = np.asarray(nv, dtype=float).reshape(-1)
-            if arr.shape != (self.m + self.l,) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
-                raise ValueError(
-                    f"noise_var must be {self.m + self.l} finite variances >= 0 (m = {self.m} "
-                    f"inputs, then l = {self.l} outputs), got {nv!r}"
-                )
-            self.noise_var = arr
-        icm = opts["info_cond_max"]
-        self.info_cond_max = None
-        if icm is not None:
-            if self.extraction != "structured":
-                raise ValueError("info_cond_max (excitation-aware updating) needs extraction='structured'")
-            icm = check_real(icm, "info_cond_max")
-            if not icm > 1.0:
-                raise ValueError(f"info_cond_max must be > 1 (a condition number), got {icm!r}")
-            self.info_cond_max = icm
-
-    def _set_aff_options(self, opts: dict) -> None:
-        """The adaptive forgetting's options (variant ``"aff"``)."""
-        bmin = opts["beta_min"]
-        if bmin is None:
-            bmin = min(self.beta, max(0.5, 1.0 - 10.0 * (1.0 - self.beta)))
-        self.beta_min = check_beta(bmin, "beta_min")
-        if self.beta_min > self.beta:
-            raise ValueError(f"beta_min={self.beta_min} must not exceed beta={self.beta} (the upper bound)")
-        kappa = check_real(opts["aff_threshold"], "aff_threshold")
-        if not kappa > 1.0:
-            raise ValueError(f"aff_threshold must be > 1, got {opts['aff_threshold']!r}")
-        self.aff_threshold = kappa
-        tf = opts["aff_tau_fast"]
-        ts = opts["aff_tau_slow"]
-        self.aff_tau_fast = float(self.block_rows) if tf is None else check_real(tf, "aff_tau_fast")
-        self.aff_tau_slow = float(4 * self.window) if ts is None else check_real(ts, "aff_tau_slow")
-        if not (self.aff_tau_fast >= 1.0 and self.aff_tau_slow >= 1.0):
-            raise ValueError("aff_tau_fast and aff_tau_slow must be >= 1 [columns]")
-
     # ------------------------------------------------------------------ state
     def _reset_state(self) -> None:
         structured = self.extraction == "structured"
         # M is kept without a window (for the exact refresh) and, with a window, for the
         # structured extraction (which reads the moments themselves)
         keep_m = self.window is None or structured
-        self._ia, self._fa = K.new_state(self.n, self.m, self.l, self.block_rows, self.window, keep_m)
+        self._ia, self._fa = layout.new_state(self.n, self.m, self.l, self.block_rows, self.window, keep_m)
         ist, fst = self._ia, self._fa
-        ist[K.I_REFRESH_EVERY] = self.refresh_every
-        ist[K.I_UPDATE_EVERY] = self.update_every
-        ist[K.I_AFF] = self.variant == "aff"
-        ist[K.I_HAS_M] = keep_m
-        ist[K.I_STRUCT] = structured
-        ist[K.I_FEEDTHROUGH] = self.feedthrough
-        fst[K.F_BETA] = self.beta
-        fst[K.F_DOWNDATE_TOL] = self.downdate_tol
-        fst[K.F_ROW_BETA] = -1.0 if self.row_beta is None else self.row_beta
-        fst[K.F_RCOND_TOL] = self.rcond_tol
-        fst[K.F_INFO_RCOND] = 0.0 if self.info_cond_max is None else 1.0 / self.info_cond_max
+        ist[layout.I_REFRESH_EVERY] = self.refresh_every
+        ist[layout.I_UPDATE_EVERY] = self.update_every
+        ist[layout.I_AFF] = self.variant == "aff"
+        ist[layout.I_HAS_M] = keep_m
+        ist[layout.I_STRUCT] = structured
+        ist[layout.I_FEEDTHROUGH] = self.feedthrough
+        fst[layout.F_BETA] = self.beta
+        fst[layout.F_DOWNDATE_TOL] = self.downdate_tol
+        fst[layout.F_ROW_BETA] = -1.0 if self.row_beta is None else self.row_beta
+        fst[layout.F_RCOND_TOL] = self.rcond_tol
+        fst[layout.F_INFO_RCOND] = 0.0 if self.info_cond_max is None else 1.0 / self.info_cond_max
         if self.noise_var is not None:
-            fst[K.F_NOISE] = 1.0
-            nv = K.F_A + self.l * self.l
-            fst[nv : nv + self.m + self.l] = self.noise_var
+            fst[layout.F_NOISE] = 1.0
+            layout.noise_var(fst, self.m, self.l)[:] = self.noise_var
         if self.variant == "aff":
-            fst[K.F_BETA_MIN] = self.beta_min
-            fst[K.F_KAPPA] = self.aff_threshold
-            fst[K.F_TAU_FAST] = self.aff_tau_fast
-            fst[K.F_TAU_SLOW] = self.aff_tau_slow
+            fst[layout.F_BETA_MIN] = self.beta_min
+            fst[layout.F_KAPPA] = self.aff_threshold
+            fst[layout.F_TAU_FAST] = self.aff_tau_fast
+            fst[layout.F_TAU_SLOW] = self.aff_tau_slow
         self._bind_views()
         self._wts[: self.mi] = self._tm
         self._wts[self.mi :] = self._tl
@@ -507,7 +317,7 @@ class RecursiveN4SID(_jit.KernelUser):
         self._since_refresh = 0
         self._since_check = 0
         self._since_extract = 0
-        self._model: StateSpaceModel | None = None
+        self._model = None
         self._aff_slow = None
         self._aff_fast = 1.0
         self.beta_ = self.beta
@@ -521,13 +331,13 @@ class RecursiveN4SID(_jit.KernelUser):
         self._kern = None
 
     def _bind_views(self) -> None:
-        """Names for the views of the state arrays (the kernels' :class:`~._kernels.RecState`)."""
-        st = K.views(self._fa, self._ia)
+        """Names for the views of the state arrays (the kernels' :class:`~._rec_state.RecState`)."""
+        st = layout.views(self._fa, self._ia)
         self._ist, self._fst = st.ist, st.fst
         self._buf, self._wts, self._S, self._Q = st.buf, st.wts, st.S, st.Q
         self._ub = self._buf[:, : self.m]
         self._yb = self._buf[:, self.m :]
-        self._M = st.M if self._ist[K.I_HAS_M] else None
+        self._M = st.M if self._ist[layout.I_HAS_M] else None
         if self.window is not None:
             self._ring, self._ring_logw = st.ring, st.ring_logw
         self._phi = st.work[0]
@@ -573,18 +383,18 @@ class RecursiveN4SID(_jit.KernelUser):
             try:
                 code = kern.step(u_t, y_t, self._fa, self._ia)
             except TypeError:  # not float64 1-D arrays
-                code = K.BAD_INPUT
+                code = layout.BAD_INPUT
         else:
-            code = K.BAD_INPUT
-        if code == K.BAD_INPUT:
+            code = layout.BAD_INPUT
+        if code == layout.BAD_INPUT:
             u_t, y_t = self._as_sample(u_t, y_t)
             code = kern.step(u_t, y_t, self._fa, self._ia)
         return self._after_step(code, u_t, y_t)
 
     def _after_step(self, code: int, u_t: np.ndarray, y_t: np.ndarray) -> bool:
-        """The caller's part of :func:`estimators._kernels.step`'s code for sample ``u_t``,
+        """The caller's part of :func:`estimators._rec_update.step`'s code for sample ``u_t``,
         ``y_t``: the NaN policy (the kernel changed nothing), then :meth:`_after_column`."""
-        if code == K.NONFINITE:
+        if code == layout.NONFINITE:
             if self.nonfinite == "raise":
                 raise ValueError(
                     f"non-finite sample at sample {self.n_samples_}: u_t={np.ravel(u_t).tolist()}"
@@ -598,13 +408,13 @@ class RecursiveN4SID(_jit.KernelUser):
 
     def _after_column(self, code: int) -> bool:
         """The caller's part of a kernel's code: extraction, excitation loss, (re)start."""
-        if code == K.ADDED or code == K.FILLING:
+        if code == layout.ADDED or code == layout.FILLING:
             return False
-        if code == K.EXTRACT:
+        if code == layout.EXTRACT:
             return self._extract()
-        if self._ist[K.I_LOST]:
-            self._ist[K.I_LOST] = 0
-            self._lose_excitation(self._downdate_msg(self._fst[K.F_LAST_D]))
+        if self._ist[layout.I_LOST]:
+            self._ist[layout.I_LOST] = 0
+            self._lose_excitation(self._downdate_msg(self._fst[layout.F_LAST_D]))
         return self._slow_path()
 
     def _as_sample(self, u_t: object, y_t: object) -> tuple[np.ndarray, np.ndarray]:
@@ -674,7 +484,7 @@ class RecursiveN4SID(_jit.KernelUser):
             rows = self._ring
             lw = self._ring_logw
         w = np.exp(self._logw - lw)
-        self._fst[K.F_WSUM] = float(np.sum(w))  # resynchronised with M (_moments)
+        self._fst[layout.F_WSUM] = float(np.sum(w))  # resynchronised with M (_moments)
         M = (rows * w[:, None]).T @ rows
         # the product of two different operands is not symmetric to the last bit on every
         # BLAS kernel; the moments are, as the recursion keeps them: the upper triangle mirrored
@@ -684,6 +494,7 @@ class RecursiveN4SID(_jit.KernelUser):
 
     def _moments(self) -> np.ndarray:
         if self.window is None:
+            assert self._M is not None  # kept whenever there is no window (_reset_state)
             return self._M
         M = self._window_moments()
         if self._M is not None:  # the recursively kept window moments: resynchronised
@@ -720,91 +531,6 @@ class RecursiveN4SID(_jit.KernelUser):
         S[mi:, mi:] = comp.Xi
 
     # ---------------------------------------------------------- model access
-    def _extract(self) -> bool:
-        self._ist[K.I_SINCE_EXTRACT] = 0
-        if self.extraction == "structured":
-            return self._extract_structured()
-        return self._extract_subspace()
-
-    def _extract_structured(self) -> bool:
-        """Structured extraction (known ``C = I``) from the moments ``M``
-        (:func:`estimators._kernels.extract_structured`)."""
-        status, A, B, info = self._kernels().extract_structured(self._fa, self._ia)
-        return self._structured_outcome(status, A, B, info)
-
-    def _structured_outcome(self, status: int, A: np.ndarray | None, B: np.ndarray | None, info: float) -> bool:
-        """The Python part of :func:`estimators._kernels.extract_structured`'s outcome."""
-        self.subspace_iterations_ = 0
-        if status == K.COND_FAIL:
-            self._lose_excitation(f"cond(U U^T) bound {info:.3g}")
-            return False
-        if status != K.OK:
-            self.extraction_failures_ += 1
-            limit = (
-                ""
-                if self.info_cond_max is None
-                else (f", above info_cond_max = {self.info_cond_max:.3g}: the last model is kept")
-            )
-            self.last_error_ = (
-                "structured extraction: the normal equations of x+ = A x + B u are singular "
-                f"(condition {info:.3g} of the scaled [x; u] moments{limit}): the data do not "
-                "determine the model (too little or collinear excitation)"
-            )
-            return False
-        l = self.l  # noqa: E741
-        self._model = StateSpaceModel._trusted(A, B, np.eye(l), np.zeros((l, self.m)), self.dt)
-        return True
-
-    def _kernel_model(self, src: np.ndarray, off: int) -> None:
-        """A structured model a kernel extracted (and left at ``src[off:]``: A, then B)."""
-        self.subspace_iterations_ = 0
-        LazyModel.pending(self, src, off, self.l, self.m, self.dt)
-
-    def _extract_subspace(self) -> bool:
-        """Subspace extraction by the warm-started kernel; the full ``eigh`` decides the first
-        model after a (re)start and the hard cases."""
-        status, A, B, C, D, sv, info, iters = self._kernels().extract(
-            self._fa, self._ia, self.SUBSPACE_TOL, self.SUBSPACE_MAXITER
-        )
-        if status == K.OK:
-            self.subspace_iterations_ = iters
-            self._model = StateSpaceModel._trusted(A, B, C, D, self.dt, sv)
-            return True
-        if status == K.COND_FAIL:
-            self._lose_excitation(f"cond(U U^T) bound {info:.3g}")
-            return False
-        return self._extract_full()
-
-    def _extract_full(self) -> bool:
-        """Subspace extraction with the full ``eigh`` of ``Xi`` (it also gives the next warm
-        start: the ``n + 1`` leading eigenvectors)."""
-        self.subspace_iterations_ = -1
-        mi = self.mi
-        S = self._S
-        try:
-            model, Sn, Sp = _extract_model_full(
-                S[mi:, mi:],
-                S[mi:, :mi],
-                self.n,
-                self.m,
-                self.l,
-                self.block_rows,
-                row_beta=self.row_beta,
-                feedthrough=self.feedthrough,
-                dt=self.dt,
-            )
-        except (ModelExtractionError, np.linalg.LinAlgError) as exc:
-            self.extraction_failures_ += 1
-            self.last_error_ = str(exc)
-            return False
-        self._model = model
-        k = self._Q.shape[1]
-        self._Q[:, : self.n] = Sn
-        if k > self.n:
-            self._Q[:, self.n] = Sp[:, -1]
-        self._ist[K.I_HAS_Q] = 1
-        return True
-
     def model(self) -> StateSpaceModel:
         """The current identified model ``(A, B, C, D)``.
 
