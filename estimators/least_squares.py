@@ -15,8 +15,9 @@ rows ``k = 0 .. K-1``,
     \\Theta_K R_K = \\sum_k \\beta^{K-1-k} y[k+1] \\varphi[k]^T, \\qquad
     R_K = \\beta^K \\delta^{-1} I + \\sum_k \\beta^{K-1-k} \\varphi[k] \\varphi[k]^T
 
-(prior ``Theta_0 = 0`` with weight ``delta^-1 I``, default ``delta = 1e9``: negligible for scaled signals), computed by the classic recursion with
-``P = R^-1``: ``g = P phi / (beta + phi^T P phi)``, ``Theta += (y[k+1] - Theta phi) g^T``,
+(prior ``Theta_0 = 0`` with weight ``delta^-1 I``, default ``delta = 1e9``: negligible for
+scaled signals), computed by the classic recursion with ``P = R^-1``:
+``g = P phi / (beta + phi^T P phi)``, ``Theta += (y[k+1] - Theta phi) g^T``,
 ``P = (P - g phi^T P) / beta`` (kept symmetric).
 
 **Directional forgetting** (``forgetting="directional"``, least squares only): exponential
