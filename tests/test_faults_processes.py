@@ -146,3 +146,36 @@ def test_a_segfault_in_native_code_fails_its_cell_alone_and_names_the_signal(tmp
     )
     assert all(s["state"] == "done" for s in states.values())
     assert "Traceback" not in capsys.readouterr().err
+
+
+class _ReapedElsewhere:
+    """A dead worker whose exit code shows only on a later poll: the pool's manager thread
+    reaped it first (a waitpid that loses that race sees ECHILD and reports nothing)."""
+
+    def __init__(self, polls_before: int, code: int) -> None:
+        self.polls, self.code, self.joins = polls_before, code, 0
+
+    @property
+    def exitcode(self):
+        if self.polls > 0:
+            self.polls -= 1
+            return None
+        return self.code
+
+    def join(self, timeout=None):
+        self.joins += 1
+
+
+def test_the_crash_detail_waits_for_an_exit_code_another_thread_reaped():
+    from testbench.campaign.executors import ProcessExecutor
+
+    ex = ProcessExecutor(1)
+    try:
+        late = _ReapedElsewhere(polls_before=3, code=-signal.SIGSEGV)
+        ex._seen = {1: late}
+        ex._pool = type("NoTable", (), {"_processes": {}})()
+        assert ex.crash_detail() == "SIGSEGV (Segmentation fault)"
+        assert late.joins >= 2  # polled again after the first join found nothing
+    finally:
+        ex._pool = ex._new_pool()
+        ex.shutdown()

@@ -191,8 +191,12 @@ class ProcessExecutor:
         ends = set()
         self._note_workers()
         for proc in list(self._seen.values()):
-            if proc.exitcode is None:
-                proc.join(timeout=5)  # the pool saw its pipe close; the process may still be exiting
+            # The pool saw its pipe close; the process may still be exiting, and the pool's own
+            # manager thread reaps it at the same time: a waitpid that loses that race reports
+            # nothing (ECHILD) until the winner has stored the exit code, so poll, not one join.
+            deadline = time.monotonic() + 5.0
+            while proc.exitcode is None and time.monotonic() < deadline:
+                proc.join(timeout=0.05)
             code = proc.exitcode
             if code is None or code == 0 or code == -signal.SIGTERM:
                 continue
