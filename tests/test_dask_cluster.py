@@ -107,3 +107,30 @@ def test_a_dask_cluster_in_separate_processes_equals_this_process(tmp_path, dask
         pd.read_parquet(inline / "metrics.parquet"), pd.read_parquet(dask / "metrics.parquet"), check_exact=True
     )
     assert (inline / "metrics.csv").read_bytes() == (dask / "metrics.csv").read_bytes()
+
+
+def test_a_dask_worker_process_runs_one_cell_at_a_time():
+    """one_cell_at_a_time (what DaskExecutor submits) never lets two cells of one process
+    overlap, however many threads call it."""
+    import threading
+
+    from testbench.campaign.executors import one_cell_at_a_time
+
+    inside, most, guard = [0], [0], threading.Lock()
+
+    def cell(k: int) -> int:
+        with guard:
+            inside[0] += 1
+            most[0] = max(most[0], inside[0])
+        time.sleep(0.01)
+        with guard:
+            inside[0] -= 1
+        return k
+
+    out: list[int] = []
+    threads = [threading.Thread(target=lambda k=k: out.append(one_cell_at_a_time(cell, k))) for k in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert sorted(out) == list(range(8)) and most[0] == 1
