@@ -47,7 +47,6 @@ from .reading import (
     finished_cells,
     load_run,
     read_estimator_record,
-    read_json,
     read_metadata,
     read_parquet,
     read_status,
@@ -64,6 +63,7 @@ from .records import (
     RecordVersionError,
     RunMetadata,
     TuningRecord,
+    read_json,
     read_record,
 )
 from .writing import (

@@ -21,7 +21,6 @@ from .records import CellStatus, EstimatorsRecord, RecordVersionError, RunMetada
 __all__ = [
     "RunData",
     "load_run",
-    "read_json",
     "read_parquet",
     "read_status",
     "finished_cells",
@@ -31,18 +30,6 @@ __all__ = [
     "cell_file_problems",
     "traces_kept",
 ]
-
-
-def read_json(path: Path) -> Any:
-    """Read a JSON file, naming the file on failure."""
-    try:
-        return json.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise RunDirError(f"{path} does not exist") from None
-    except OSError as exc:
-        raise RunDirError(f"{path}: cannot read ({exc.strerror})") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise RunDirError(f"{path} is not valid JSON: {exc}") from None
 
 
 def read_parquet(path: Path) -> pd.DataFrame:

@@ -51,6 +51,7 @@ __all__ = [
     "TuningRecord",
     "EstimatorsRecord",
     "RunMetadata",
+    "read_json",
     "read_record",
 ]
 
@@ -225,6 +226,18 @@ def _nested(kind: type[R], value: Any, where: str, problems: list[str]) -> R | N
         return None
 
 
+def read_json(path: Path) -> Any:
+    """Read a JSON file, naming the file on failure."""
+    try:
+        return json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise RunDirError(f"{path} does not exist") from None
+    except OSError as exc:
+        raise RunDirError(f"{path}: cannot read ({exc.strerror})") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise RunDirError(f"{path} is not valid JSON: {exc}") from None
+
+
 def read_record(path: Path, kind: type[R]) -> R:
     """The record ``kind`` of the JSON file at ``path``.
 
@@ -233,15 +246,7 @@ def read_record(path: Path, kind: type[R]) -> R:
     RunDirError
         The file is missing, not JSON, or not such a record (:meth:`Record.from_json`).
     """
-    try:
-        raw = json.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise RunDirError(f"{path} does not exist") from None
-    except OSError as exc:
-        raise RunDirError(f"{path}: cannot read ({exc.strerror})") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise RunDirError(f"{path} is not valid JSON: {exc}") from None
-    return kind.from_json(raw, str(path))
+    return kind.from_json(read_json(path), str(path))
 
 
 # ----------------------------------------------------------------------------- status.json
