@@ -4,19 +4,13 @@
  * Co-Simulation: classical RK4 with 200 equal substeps per communication step (inputs held),
  * accurate to far below the tests' tolerances for the eigenvalues of the default A
  * (-1 +- 2j, -3 1/s).  Every other FMI 3.0 function exists and returns fmi3Error. */
-#include <stdlib.h>
-#include <string.h>
-#include <stdio.h>
-#include "fmi3PlatformTypes.h"
+#include "fmi3_common.h"
 
-#define EXPORT __attribute__((visibility("default")))
 #define TOKEN "{4f1b2c3d-5e6f-4a7b-8c9d-0e1f2a3b4c5d}"
 #define NX 3
 #define NU 2
 #define NY 2
 #define CS_SUBSTEPS 200
-typedef enum { OK = 0, WARNING, DISCARD, ERROR, FATAL } Status;
-typedef void (*LogFn)(void *env, int status, const char *category, const char *message);
 enum { VR_TIME = 0, VR_A, VR_B, VR_C, VR_U, VR_X, VR_DX, VR_Y, NVR };
 static const size_t SIZE[NVR] = {1, NX * NX, NX * NU, NY * NX, NU, NX, NX, NY};
 
@@ -80,8 +74,6 @@ static void *instantiate(const char *token, void *env, LogFn log) {
     return m;
 }
 
-EXPORT const char *fmi3GetVersion(void) { return "3.0"; }
-EXPORT int fmi3SetDebugLogging(void *c, fmi3Boolean on, size_t n, const char *const cat[]) { return OK; }
 EXPORT void *fmi3InstantiateModelExchange(const char *name, const char *token, const char *res,
         fmi3Boolean visible, fmi3Boolean logging, void *env, LogFn log) {
     return instantiate(token, env, log);
@@ -181,22 +173,3 @@ EXPORT int fmi3DoStep(void *c, fmi3Float64 t, fmi3Float64 h, fmi3Boolean ns, fmi
     *event = fmi3False; *term = fmi3False; *early = fmi3False; *last = t + h;
     return OK;
 }
-
-#define UNSUPPORTED(name) EXPORT int name(void) { return ERROR; }
-UNSUPPORTED(fmi3ActivateModelPartition) UNSUPPORTED(fmi3DeserializeFMUState)
-UNSUPPORTED(fmi3EnterConfigurationMode) UNSUPPORTED(fmi3EvaluateDiscreteStates)
-UNSUPPORTED(fmi3ExitConfigurationMode) UNSUPPORTED(fmi3FreeFMUState)
-UNSUPPORTED(fmi3GetAdjointDerivative) UNSUPPORTED(fmi3GetBinary) UNSUPPORTED(fmi3GetBoolean)
-UNSUPPORTED(fmi3GetClock) UNSUPPORTED(fmi3GetDirectionalDerivative) UNSUPPORTED(fmi3GetFMUState)
-UNSUPPORTED(fmi3GetFloat32) UNSUPPORTED(fmi3GetInt16) UNSUPPORTED(fmi3GetInt32)
-UNSUPPORTED(fmi3GetInt64) UNSUPPORTED(fmi3GetInt8) UNSUPPORTED(fmi3GetIntervalDecimal)
-UNSUPPORTED(fmi3GetIntervalFraction) UNSUPPORTED(fmi3GetNumberOfVariableDependencies)
-UNSUPPORTED(fmi3GetOutputDerivatives) UNSUPPORTED(fmi3GetShiftDecimal) UNSUPPORTED(fmi3GetShiftFraction)
-UNSUPPORTED(fmi3GetString) UNSUPPORTED(fmi3GetUInt16) UNSUPPORTED(fmi3GetUInt32) UNSUPPORTED(fmi3GetUInt64)
-UNSUPPORTED(fmi3GetUInt8) UNSUPPORTED(fmi3GetVariableDependencies) UNSUPPORTED(fmi3SerializeFMUState)
-UNSUPPORTED(fmi3SerializedFMUStateSize) UNSUPPORTED(fmi3SetBinary) UNSUPPORTED(fmi3SetBoolean)
-UNSUPPORTED(fmi3SetClock) UNSUPPORTED(fmi3SetFMUState) UNSUPPORTED(fmi3SetFloat32)
-UNSUPPORTED(fmi3SetInt16) UNSUPPORTED(fmi3SetInt32) UNSUPPORTED(fmi3SetInt64) UNSUPPORTED(fmi3SetInt8)
-UNSUPPORTED(fmi3SetIntervalDecimal) UNSUPPORTED(fmi3SetIntervalFraction) UNSUPPORTED(fmi3SetShiftDecimal)
-UNSUPPORTED(fmi3SetShiftFraction) UNSUPPORTED(fmi3SetString) UNSUPPORTED(fmi3SetUInt16)
-UNSUPPORTED(fmi3SetUInt32) UNSUPPORTED(fmi3SetUInt64) UNSUPPORTED(fmi3SetUInt8)

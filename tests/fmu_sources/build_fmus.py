@@ -1,8 +1,9 @@
 """Build the hand-written test FMUs of this folder (gcc + zip), for the test suite.
 
 Each ``<name>.c`` here with its ``<name>.xml`` (the modelDescription) becomes ``<name>.fmu``
-with a binary for this platform and, optionally, its C sources.  FMI 2.0 FMUs include
-``fmi2_common.h``; the FMI headers come from fmpy's ``c-code`` folder.
+with a binary for this platform and, optionally, its C sources.  The test FMUs include the
+shared headers of this folder (:data:`SHARED_HEADERS`: FMI 2.0 ``fmi2_common.h`` and
+``fmi2_stubs.h``, FMI 3.0 ``fmi3_common.h``); the FMI headers come from fmpy's ``c-code`` folder.
 """
 
 from __future__ import annotations
@@ -27,6 +28,9 @@ FMUS = {
     "crash_cs": "2.0",
     "bad_est": "2.0",
 }
+
+#: FMI version -> the headers of this folder its test FMUs may include (shipped with the sources)
+SHARED_HEADERS = {"2.0": ("fmi2_common.h", "fmi2_stubs.h"), "3.0": ("fmi3_common.h",)}
 
 
 def _platform(fmi_version: str) -> str:
@@ -66,8 +70,8 @@ def build_fmu(name: str, out_dir: Path, *, binary: bool = True, sources: bool = 
         src = work / "sources"
         src.mkdir()
         shutil.copy(HERE / f"{name}.c", src)
-        if version == "2.0":
-            shutil.copy(HERE / "fmi2_common.h", src)
+        for header in SHARED_HEADERS[version]:
+            shutil.copy(HERE / header, src)
     tmp = fmu.with_suffix(".tmp")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
         for f in sorted(work.rglob("*")):

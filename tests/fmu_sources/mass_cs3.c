@@ -2,23 +2,15 @@
  * over the step:  s += v h + F h^2 / (2 m),  v += F h / m.
  * Only the functions a co-simulation host calls are implemented; every other FMI 3.0
  * function exists (hosts look them up) and returns fmi3Error. */
-#include <stdlib.h>
-#include <string.h>
-#include <stdio.h>
-#include "fmi3PlatformTypes.h"
+#include "fmi3_common.h"
 
-#define EXPORT __attribute__((visibility("default")))
 #define TOKEN "{8c4e810f-3df3-4a00-8276-176fa3c9f004}"
-typedef enum { OK = 0, WARNING, DISCARD, ERROR, FATAL } Status;
-typedef void (*LogFn)(void *env, int status, const char *category, const char *message);
 enum { TIME = 0, F = 1, S = 2, V = 3, MASS = 4, NR = 5 };
 
 typedef struct { double r[NR]; void *env; LogFn log; } Inst;
 
 static void logmsg(Inst *m, const char *msg) { if (m->log) m->log(m->env, ERROR, "error", msg); }
 
-EXPORT const char *fmi3GetVersion(void) { return "3.0"; }
-EXPORT int fmi3SetDebugLogging(void *c, fmi3Boolean on, size_t n, const char *const cat[]) { return OK; }
 EXPORT void *fmi3InstantiateCoSimulation(const char *name, const char *token, const char *res,
         fmi3Boolean visible, fmi3Boolean logging, fmi3Boolean eventMode, fmi3Boolean early,
         const fmi3ValueReference req[], size_t nreq, void *env, LogFn log, void *intermediate) {
@@ -71,26 +63,10 @@ EXPORT int fmi3DoStep(void *c, fmi3Float64 t, fmi3Float64 h, fmi3Boolean ns, fmi
     return OK;
 }
 
-#define UNSUPPORTED(name) EXPORT int name(void) { return ERROR; }
-UNSUPPORTED(fmi3ActivateModelPartition) UNSUPPORTED(fmi3CompletedIntegratorStep)
-UNSUPPORTED(fmi3DeserializeFMUState) UNSUPPORTED(fmi3EnterConfigurationMode)
-UNSUPPORTED(fmi3EnterContinuousTimeMode) UNSUPPORTED(fmi3EnterEventMode)
-UNSUPPORTED(fmi3EvaluateDiscreteStates) UNSUPPORTED(fmi3ExitConfigurationMode)
-UNSUPPORTED(fmi3FreeFMUState) UNSUPPORTED(fmi3GetAdjointDerivative) UNSUPPORTED(fmi3GetBinary)
-UNSUPPORTED(fmi3GetBoolean) UNSUPPORTED(fmi3GetClock) UNSUPPORTED(fmi3GetContinuousStateDerivatives)
-UNSUPPORTED(fmi3GetContinuousStates) UNSUPPORTED(fmi3GetDirectionalDerivative)
-UNSUPPORTED(fmi3GetEventIndicators) UNSUPPORTED(fmi3GetFMUState) UNSUPPORTED(fmi3GetFloat32)
-UNSUPPORTED(fmi3GetInt16) UNSUPPORTED(fmi3GetInt32) UNSUPPORTED(fmi3GetInt64) UNSUPPORTED(fmi3GetInt8)
-UNSUPPORTED(fmi3GetIntervalDecimal) UNSUPPORTED(fmi3GetIntervalFraction)
+/* no Model Exchange interface */
+UNSUPPORTED(fmi3CompletedIntegratorStep) UNSUPPORTED(fmi3EnterContinuousTimeMode)
+UNSUPPORTED(fmi3EnterEventMode) UNSUPPORTED(fmi3GetContinuousStateDerivatives)
+UNSUPPORTED(fmi3GetContinuousStates) UNSUPPORTED(fmi3GetEventIndicators)
 UNSUPPORTED(fmi3GetNominalsOfContinuousStates) UNSUPPORTED(fmi3GetNumberOfContinuousStates)
-UNSUPPORTED(fmi3GetNumberOfEventIndicators) UNSUPPORTED(fmi3GetNumberOfVariableDependencies)
-UNSUPPORTED(fmi3GetOutputDerivatives) UNSUPPORTED(fmi3GetShiftDecimal) UNSUPPORTED(fmi3GetShiftFraction)
-UNSUPPORTED(fmi3GetString) UNSUPPORTED(fmi3GetUInt16) UNSUPPORTED(fmi3GetUInt32) UNSUPPORTED(fmi3GetUInt64)
-UNSUPPORTED(fmi3GetUInt8) UNSUPPORTED(fmi3GetVariableDependencies) UNSUPPORTED(fmi3SerializeFMUState)
-UNSUPPORTED(fmi3SerializedFMUStateSize) UNSUPPORTED(fmi3SetBinary) UNSUPPORTED(fmi3SetBoolean)
-UNSUPPORTED(fmi3SetClock) UNSUPPORTED(fmi3SetContinuousStates) UNSUPPORTED(fmi3SetFMUState)
-UNSUPPORTED(fmi3SetFloat32) UNSUPPORTED(fmi3SetInt16) UNSUPPORTED(fmi3SetInt32) UNSUPPORTED(fmi3SetInt64)
-UNSUPPORTED(fmi3SetInt8) UNSUPPORTED(fmi3SetIntervalDecimal) UNSUPPORTED(fmi3SetIntervalFraction)
-UNSUPPORTED(fmi3SetShiftDecimal) UNSUPPORTED(fmi3SetShiftFraction) UNSUPPORTED(fmi3SetString)
-UNSUPPORTED(fmi3SetTime) UNSUPPORTED(fmi3SetUInt16) UNSUPPORTED(fmi3SetUInt32) UNSUPPORTED(fmi3SetUInt64)
-UNSUPPORTED(fmi3SetUInt8) UNSUPPORTED(fmi3UpdateDiscreteStates)
+UNSUPPORTED(fmi3GetNumberOfEventIndicators) UNSUPPORTED(fmi3SetContinuousStates)
+UNSUPPORTED(fmi3SetTime) UNSUPPORTED(fmi3UpdateDiscreteStates)
