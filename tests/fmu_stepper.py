@@ -11,6 +11,7 @@ from __future__ import annotations
 import shutil
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from fmpy import extract, read_model_description
@@ -18,7 +19,59 @@ from fmpy.fmi3 import FMU3Model
 from fmpy.sundials import CVodeSolver
 
 
-class Me3Stepper:
+class _Fmi3Instance:
+    """An extracted and initialised FMI 3 instance, the part both steppers share: the model
+    description ``md``, value references ``vr`` by name, and set / get / close by name."""
+
+    md: Any
+    vr: dict[str, int]
+    fmu: Any
+    _dir: str
+
+    def _open(
+        self,
+        path: Path | str,
+        start_values: dict[str, float] | None,
+        *,
+        model_exchange: bool,
+        tolerance: float | None,
+    ) -> None:
+        """Extract ``path``, instantiate its ME (or CS) interface, set ``start_values`` in
+        initialisation mode (``tolerance`` as the experiment tolerance) and leave it."""
+        from fmpy.fmi3 import FMU3Slave
+
+        self.md = read_model_description(str(path))
+        self._dir = tempfile.mkdtemp(prefix="fxb_step_" if model_exchange else "fxb_cs_")
+        extract(str(path), self._dir)
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        interface = self.md.modelExchange if model_exchange else self.md.coSimulation
+        self.fmu = (FMU3Model if model_exchange else FMU3Slave)(
+            guid=self.md.instantiationToken,
+            unzipDirectory=self._dir,
+            modelIdentifier=interface.modelIdentifier,
+            instanceName="test" if model_exchange else "test_cs",
+        )
+        self.fmu.instantiate()
+        self.fmu.enterInitializationMode(tolerance=tolerance, startTime=0.0)
+        for name, value in (start_values or {}).items():
+            self.fmu.setFloat64([self.vr[name]], [float(value)])
+        self.fmu.exitInitializationMode()
+
+    def set(self, values: dict[str, float]) -> None:
+        """Set real variables by name."""
+        names = list(values)
+        self.fmu.setFloat64([self.vr[n] for n in names], [float(values[n]) for n in names])
+
+    def get(self, names: list[str]) -> np.ndarray:
+        return np.array(self.fmu.getFloat64([self.vr[n] for n in names], len(names)))
+
+    def close(self) -> None:
+        self.fmu.terminate()
+        self.fmu.freeInstance()
+        shutil.rmtree(self._dir, ignore_errors=True)
+
+
+class Me3Stepper(_Fmi3Instance):
     """Instantiate an FMI 3 ME FMU, initialise it and integrate it sample by sample.
 
     Parameters
@@ -42,21 +95,7 @@ class Me3Stepper:
         max_step: float = 1e-3,
         restart: bool = True,
     ):
-        self.md = read_model_description(str(path))
-        self._dir = tempfile.mkdtemp(prefix="fxb_step_")
-        extract(str(path), self._dir)
-        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.fmu = FMU3Model(
-            guid=self.md.instantiationToken,
-            unzipDirectory=self._dir,
-            modelIdentifier=self.md.modelExchange.modelIdentifier,
-            instanceName="test",
-        )
-        self.fmu.instantiate()
-        self.fmu.enterInitializationMode(startTime=0.0)
-        for name, value in (start_values or {}).items():
-            self.fmu.setFloat64([self.vr[name]], [float(value)])
-        self.fmu.exitInitializationMode()
+        self._open(path, start_values, model_exchange=True, tolerance=None)
         self.fmu.updateDiscreteStates()
         self.fmu.enterContinuousTimeMode()
         self.nx = self.md.numberOfContinuousStates
@@ -98,8 +137,7 @@ class Me3Stepper:
 
     def set(self, values: dict[str, float]) -> None:
         """Set inputs; the solver restarts at the current time."""
-        names = list(values)
-        self.fmu.setFloat64([self.vr[n] for n in names], [float(values[n]) for n in names])
+        super().set(values)
         if self._solver is not None and self._restart:
             self._solver.reset(self.t)
 
@@ -114,51 +152,15 @@ class Me3Stepper:
         self.fmu.completedIntegratorStep()
         self.t = t_next
 
-    def get(self, names: list[str]) -> np.ndarray:
-        return np.array(self.fmu.getFloat64([self.vr[n] for n in names], len(names)))
 
-    def close(self) -> None:
-        self.fmu.terminate()
-        self.fmu.freeInstance()
-        shutil.rmtree(self._dir, ignore_errors=True)
-
-
-class Cs3Stepper:
+class Cs3Stepper(_Fmi3Instance):
     """The FMU's own FMI 3 Co-Simulation interface (embedded Dormand-Prince 5(4)), one
     ``doStep`` per sample; ``tolerance`` is handed to it as the experiment tolerance."""
 
     def __init__(self, path: Path | str, start_values: dict[str, float] | None = None, tolerance: float | None = None):
-        from fmpy.fmi3 import FMU3Slave
-
-        self.md = read_model_description(str(path))
-        self._dir = tempfile.mkdtemp(prefix="fxb_cs_")
-        extract(str(path), self._dir)
-        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.fmu = FMU3Slave(
-            guid=self.md.instantiationToken,
-            unzipDirectory=self._dir,
-            modelIdentifier=self.md.coSimulation.modelIdentifier,
-            instanceName="test_cs",
-        )
-        self.fmu.instantiate()
-        self.fmu.enterInitializationMode(tolerance=tolerance, startTime=0.0)
-        for name, value in (start_values or {}).items():
-            self.fmu.setFloat64([self.vr[name]], [float(value)])
-        self.fmu.exitInitializationMode()
+        self._open(path, start_values, model_exchange=False, tolerance=tolerance)
         self.t = 0.0
-
-    def set(self, values: dict[str, float]) -> None:
-        names = list(values)
-        self.fmu.setFloat64([self.vr[n] for n in names], [float(values[n]) for n in names])
 
     def advance(self, t_next: float) -> None:
         self.fmu.doStep(currentCommunicationPoint=self.t, communicationStepSize=t_next - self.t)
         self.t = t_next
-
-    def get(self, names: list[str]) -> np.ndarray:
-        return np.array(self.fmu.getFloat64([self.vr[n] for n in names], len(names)))
-
-    def close(self) -> None:
-        self.fmu.terminate()
-        self.fmu.freeInstance()
-        shutil.rmtree(self._dir, ignore_errors=True)
