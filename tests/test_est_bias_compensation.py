@@ -30,6 +30,14 @@ def _system(N, seed):
     return u, x, u + v[:, :2], x + v[:, 2:]
 
 
+def _identify_structured(um, ym, N, **options):
+    """identify("csir") with the structured extraction over one window of all ``N`` samples
+    (block rows 2, sample time 1e-3 s); ``options`` add noise_std and update_every."""
+    return identify(
+        "csir", um[:, 0], um[:, 1], ym[:, 0], ym[:, 1], 1e-3, window=N, block_rows=2, extraction="structured", **options
+    )
+
+
 def _theory_ls_limit():
     """Theory: plain least squares converges to ``(R + S)^-1 R Theta^T`` with ``R`` the
     covariance of the noise-free regressor ``[x; u]`` (stationary: ``P = A P A^T + B B^T``)
@@ -170,19 +178,7 @@ def test_the_pipeline_compensates_in_physical_units():
     data (the pipeline scales the signals; the model does not depend on the scales)."""
     N = 6000
     u, _, um, ym = _system(N, seed=11)
-    res = identify(
-        "csir",
-        um[:, 0],
-        um[:, 1],
-        ym[:, 0],
-        ym[:, 1],
-        1e-3,
-        window=N,
-        block_rows=2,
-        extraction="structured",
-        noise_std=SIGMA,
-        update_every=1,
-    )
+    res = _identify_structured(um, ym, N, noise_std=SIGMA, update_every=1)
     ref = structured_ls(um, ym, 2, noise_var=SIGMA**2)
     got = res.model
     assert rel_err(np.hstack([got.A, got.B]), np.hstack([ref.A, ref.B])) < 1e-8
@@ -209,31 +205,8 @@ def test_noise_estimated_from_data_converges_and_so_does_the_model():
         if N == 200000:
             assert est[1] == 0.0
             np.testing.assert_allclose(est, sigma, atol=0.02)
-            comp = identify(
-                "csir",
-                um[:, 0],
-                um[:, 1],
-                ym[:, 0],
-                ym[:, 1],
-                1e-3,
-                window=N,
-                block_rows=2,
-                extraction="structured",
-                noise_std="from_data",
-                update_every=1000,
-            )
-            plain = identify(
-                "csir",
-                um[:, 0],
-                um[:, 1],
-                ym[:, 0],
-                ym[:, 1],
-                1e-3,
-                window=N,
-                block_rows=2,
-                extraction="structured",
-                update_every=1000,
-            )
+            comp = _identify_structured(um, ym, N, noise_std="from_data", update_every=1000)
+            plain = _identify_structured(um, ym, N, update_every=1000)
             e_comp = np.abs(np.hstack([comp.model.A, comp.model.B]) - THETA).max()
             e_plain = np.abs(np.hstack([plain.model.A, plain.model.B]) - THETA).max()
             assert e_comp < 0.01 and e_plain > 5 * e_comp, (e_comp, e_plain)
