@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+import tomli_w
 from estimator_fmu_run import FIXED, write_campaign
 from third_party_fmus import RPM, without_start, write_estimator_signal_map
 
@@ -82,37 +83,6 @@ def test_an_exported_estimator_given_back_scores_the_same_metrics(given_back):
 
 
 # ------------------------------------------------------------------------ containment
-BAD = """
-    [campaign]
-    manoeuvres = ["est_turn"]
-    cases = ["clean"]
-    variants = ["nominal"]
-    methods = ["pio_model"]
-    [estimator_fmus.linear]
-    fmu = "{fmu}"
-    signals = "map.toml"
-    [estimator_fmus.segfault]
-    fmu = "{fmu}"
-    signals = "map.toml"
-    parameters = {{ fault_mode = 1, fault_after = 0.1, fault_wheel = 2 }}
-    [estimator_fmus.hangs]
-    fmu = "{fmu}"
-    signals = "map.toml"
-    parameters = {{ fault_mode = 4, fault_after = 0.2, fault_wheel = 1 }}
-    timeout_s = 1.0
-    [estimator_fmus.errors]
-    fmu = "{fmu}"
-    signals = "map.toml"
-    parameters = {{ fault_mode = 2, fault_after = 0.05, fault_wheel = 3 }}
-    [estimator_fmus.nans]
-    fmu = "{fmu}"
-    signals = "map.toml"
-    parameters = {{ fault_mode = 3, fault_after = 0.3, fault_wheel = 4 }}
-    [estimator_fmus.exits]
-    fmu = "{fmu}"
-    signals = "map.toml"
-    parameters = {{ fault_mode = 5, fault_after = 0.15, fault_wheel = 1 }}
-"""
 #: id -> (wheel it fails on, time of the fault [s], words of the message)
 FAULTS = {
     "segfault": ("FR", 0.1, "crashed the process running it (SIGSEGV) at t = 0.100 s (run 1)"),
@@ -121,6 +91,21 @@ FAULTS = {
     "nans": ("RR", 0.3, "non-finite Fx estimate (nan) at t = 0.300 s (run 1)"),
     "exits": ("FL", 0.15, "exited with status 7"),
 }
+#: id -> fault_mode of the test FMU bad_est (1 segfault, 2 fmi2DoStep error, 3 NaN, 4 hangs, 5 exit)
+FAULT_MODES = {"segfault": 1, "hangs": 4, "errors": 2, "nans": 3, "exits": 5}
+
+
+def _bad_estimators_toml(fmu: Path) -> str:
+    """The campaign (est_turn, clean, pio_model) with bad_est as ``linear`` (no fault) and once per
+    :data:`FAULTS` entry, failing in its mode on its wheel (1..4: FL, FR, RL, RR) from its time;
+    ``hangs`` with a 1 s progress timeout."""
+    tables: dict[str, dict] = {"linear": {"fmu": str(fmu), "signals": "map.toml"}}
+    for ident, (wheel, t_fault, _) in FAULTS.items():
+        fault = {"fault_mode": FAULT_MODES[ident], "fault_after": t_fault, "fault_wheel": WHEELS.index(wheel) + 1}
+        tables[ident] = {"fmu": str(fmu), "signals": "map.toml", "parameters": fault}
+    tables["hangs"]["timeout_s"] = 1.0
+    campaign = {"manoeuvres": ["est_turn"], "cases": ["clean"], "variants": ["nominal"], "methods": ["pio_model"]}
+    return tomli_w.dumps({"campaign": campaign, "estimator_fmus": tables})
 
 
 @pytest.fixture(scope="module")
@@ -128,7 +113,7 @@ def bad_run(tmp_path_factory, fmus):
     folder = tmp_path_factory.mktemp("bad_estimators")
     write_estimator_signal_map(folder)
     bad = fmus["bad_est"]
-    cfg = load_config(write_campaign(folder, BAD.format(fmu=bad)))
+    cfg = load_config(write_campaign(folder, _bad_estimators_toml(bad)))
     return run_campaign(cfg, reports_dir=folder / "reports", jobs=1, progress=False)
 
 
