@@ -71,3 +71,18 @@ def write_campaign_folder(folder: Path, scenarios: Mapping[str, str], filename: 
     path = folder / filename
     path.write_text(textwrap.dedent(text))
     return path
+
+
+#: the ChassisDynamometer FMU's signals, each the name of its own variable: inputs, outputs
+DYNO_INPUTS = ("U", "T_load")
+DYNO_OUTPUTS = ("i", "w", "Fx", "Fx_sensor", "w_roller", "R")
+
+
+def write_dyno_signal_map(path: Path, *, without: str, declare_plant: bool = False) -> Path:
+    """Write ``path``: the signal map of the ChassisDynamometer FMU, every signal but ``without``
+    mapped to its own variable; with ``declare_plant`` an ``[fmu] plant`` table first."""
+    raw: dict[str, Any] = {"fmu": {"plant": "ChassisDynamometer"}} if declare_plant else {}
+    raw["inputs"] = {s: s for s in DYNO_INPUTS if s != without}
+    raw["outputs"] = {s: s for s in DYNO_OUTPUTS if s != without}
+    path.write_text(tomli_w.dumps(raw))
+    return path

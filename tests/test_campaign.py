@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import tomli_w
+from campaign_toml import write_dyno_signal_map
 from cell_crashes import fail_validation_cell
 from tiny_campaign import TINY_CELLS, write_tiny_campaign
 
@@ -614,22 +615,7 @@ def test_dyno_fmu_without_t_load_input_names_the_signal_and_the_scenario_key(tmp
     from testbench.sim.loop import CellError
 
     fmu = ensure_fmu("ChassisDynamometer")
-    mapping = tmp_path / "dyno_without_t_load.toml"
-    mapping.write_text(
-        textwrap.dedent("""
-        [fmu]
-        plant = "ChassisDynamometer"
-        [inputs]
-        U = "U"
-        [outputs]
-        i = "i"
-        w = "w"
-        Fx = "Fx"
-        Fx_sensor = "Fx_sensor"
-        w_roller = "w_roller"
-        R = "R"
-    """)
-    )
+    mapping = write_dyno_signal_map(tmp_path / "dyno_without_t_load.toml", without="T_load", declare_plant=True)
     s = load_scenario("dyno_ident")
     assert s.driver.load_excitation == 100.0 and s.segments[-1].load_excitation == 0.0
     held_out = dataclasses.replace(s.segments[-1], duration=0.05)
@@ -657,20 +643,7 @@ def test_plant_without_a_recorded_output_names_the_signal(tmp_path):
     from testbench.sim.loop import CellError
 
     fmu = ensure_fmu("ChassisDynamometer")
-    mapping = tmp_path / "dyno_without_fx_sensor.toml"
-    mapping.write_text(
-        textwrap.dedent("""
-        [inputs]
-        U = "U"
-        T_load = "T_load"
-        [outputs]
-        i = "i"
-        w = "w"
-        Fx = "Fx"
-        w_roller = "w_roller"
-        R = "R"
-    """)
-    )
+    mapping = write_dyno_signal_map(tmp_path / "dyno_without_fx_sensor.toml", without="Fx_sensor")
     s = load_scenario("dyno_ident")
     s = dataclasses.replace(s, segments=(dataclasses.replace(s.segments[0], duration=0.05),))
     with pytest.raises(

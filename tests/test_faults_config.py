@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import re
 import shutil
-import textwrap
 import zipfile
 from pathlib import Path
 
 import pytest
+from campaign_toml import write_dyno_signal_map
 from tiny_campaign import write_tiny_campaign
 
 from testbench.campaign import CampaignError, ConfigError, load_config, run_campaign
@@ -255,19 +255,7 @@ def test_a_broken_signal_mapping_is_refused_before_the_run(tmp_path):
 
 
 def test_a_mapping_without_a_recorded_signal_is_refused_before_the_run(tmp_path):
-    (tmp_path / "m.toml").write_text(
-        textwrap.dedent("""
-        [inputs]
-        U = "U"
-        T_load = "T_load"
-        [outputs]
-        i = "i"
-        w = "w"
-        Fx = "Fx"
-        w_roller = "w_roller"
-        R = "R"
-    """)
-    )
+    write_dyno_signal_map(tmp_path / "m.toml", without="Fx_sensor")
     shutil.copy(ensure_fmu("ChassisDynamometer"), tmp_path / "c.fmu")
     cfg = tiny(tmp_path, extra='\n[plants.ChassisDynamometer]\nfmu = "c.fmu"\nsignals = "m.toml"\n')
     refused(
