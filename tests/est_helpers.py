@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from estimators.edwm import EDWMParams, discretize
 
@@ -77,3 +78,21 @@ def batch_weights(beta, window, ncol):
 def rel_err(a, b):
     """Largest absolute difference relative to the largest entry of the reference ``b``."""
     return np.abs(a - b).max() / np.abs(b).max()
+
+
+def assert_nonfinite_policy(make, state):
+    """The policy for a non-finite measurement (NaN, then +inf, in the current) of an online
+    estimator ``make(**options)``, updated with ``update(U [V], y_t = [i A, w rad/s])``: by default
+    the update raises, naming sample 1; with ``nonfinite="skip"`` it returns a finite estimate,
+    keeps its attribute ``state`` finite and counts one skipped sample. Returns the raising
+    estimator of the last case."""
+    for bad in (np.nan, np.inf):
+        strict = make()
+        strict.update(100.0, [1.0, 1.0])
+        with pytest.raises(ValueError, match="non-finite sample 1"):
+            strict.update(100.0, [bad, 1.0])
+        skip = make(nonfinite="skip")
+        skip.update(100.0, [1.0, 1.0])
+        fx = skip.update(100.0, [bad, 1.0])
+        assert np.isfinite(fx) and np.all(np.isfinite(getattr(skip, state))) and skip.n_skipped_ == 1, bad
+    return strict

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from est_helpers import TS
+from est_helpers import TS, assert_nonfinite_policy
 from scipy.stats import chi2
 
 from estimators.edwm import EDWMParams, discretize
@@ -79,11 +79,4 @@ def test_kalman_bad_arguments(kw, match):
 
 
 def test_kalman_nonfinite_policy():
-    kf = FxKalmanFilter.from_params(P, TS)
-    kf.update(100.0, [1.0, 1.0])
-    with pytest.raises(ValueError, match="non-finite sample 1"):
-        kf.update(100.0, [np.inf, 1.0])
-    kf = FxKalmanFilter.from_params(P, TS, nonfinite="skip")
-    kf.update(100.0, [1.0, 1.0])
-    assert np.isfinite(kf.update(100.0, [np.nan, 1.0]))
-    assert kf.n_skipped_ == 1 and np.all(np.isfinite(kf.Pz))
+    assert_nonfinite_policy(lambda **options: FxKalmanFilter.from_params(P, TS, **options), "Pz")

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from est_helpers import TS, simulate_edwm_scalar
+from est_helpers import TS, assert_nonfinite_policy, simulate_edwm_scalar
 
 from estimators.edwm import EDWMParams, continuous_matrices, discretize
 from estimators.errors import ObserverDesignError
@@ -141,14 +141,7 @@ def test_design_errors():
 
 
 def test_nonfinite_policy():
-    obs = PIObserver.from_params(P, TS)
-    obs.update(100.0, [1.0, 1.0])
-    with pytest.raises(ValueError, match="non-finite sample 1"):
-        obs.update(100.0, [np.nan, 1.0])
-    skip = PIObserver.from_params(P, TS, nonfinite="skip")
-    skip.update(100.0, [1.0, 1.0])
-    fx = skip.update(100.0, [np.nan, 1.0])
-    assert np.isfinite(fx) and np.all(np.isfinite(skip.x_hat)) and skip.n_skipped_ == 1
+    obs = assert_nonfinite_policy(lambda **options: PIObserver.from_params(P, TS, **options), "x_hat")
     with pytest.raises(ValueError, match=r"y_t must have shape \(2,\)"):
         obs.update(1.0, [1.0, 2.0, 3.0])
 
