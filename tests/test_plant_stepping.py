@@ -14,6 +14,7 @@ from pathlib import Path
 import fmpy
 import numpy as np
 import pytest
+from plant_runs import outputs_of_steps
 from scipy.linalg import expm
 
 from testbench.plant import FMUFileError, Plant, PlantStateError
@@ -130,14 +131,9 @@ def test_fmi3_me_stiff_linear_matches_matrix_exponential(casadi_fmu, tiny_map, s
     ref = _zoh_reference(A_TINY, B_TINY, C, [1.0, 0.0], u, dt)
     with Plant.from_fmu(casadi_fmu, signals=tiny_map, parameters={"a": A_TINY[0, 0]}, solver=solver, **kwargs) as plant:
         assert plant.fmi_version == "3.0" and plant.interface == "ModelExchange"
-        plant.reset(0.0)
-        got = []
-        for uk in u:
-            plant.set_inputs({"u": float(uk)})
-            plant.advance(dt)
-            got.append(plant.output_array())
+        got = outputs_of_steps(plant, "u", u, dt)
         stats = plant.stats()
-    np.testing.assert_allclose(np.array(got), ref, rtol=0, atol=atol * np.abs(ref).max())
+    np.testing.assert_allclose(got, ref, rtol=0, atol=atol * np.abs(ref).max())
     assert stats["steps"] > 0 and stats["rhs_evaluations"] >= stats["steps"]
 
 
@@ -353,13 +349,8 @@ def test_fmi2_wrapper_of_a_casadi_fmu_matches_matrix_exponential(casadi_fmi2, ti
     ref = _zoh_reference(A_TINY, B_TINY, C, [1.0, 0.0], u, dt)
     with Plant.from_fmu(casadi_fmi2, signals=tiny_map, parameters={"a": A_TINY[0, 0]}, **options) as plant:
         assert plant.fmi_version == "2.0"
-        plant.reset(0.0)
-        got = []
-        for uk in u:
-            plant.set_inputs({"u": float(uk)})
-            plant.advance(dt)
-            got.append(plant.output_array())
-    np.testing.assert_allclose(np.array(got), ref, rtol=0, atol=atol * np.abs(ref).max())
+        got = outputs_of_steps(plant, "u", u, dt)
+    np.testing.assert_allclose(got, ref, rtol=0, atol=atol * np.abs(ref).max())
 
 
 def test_fmi2_wrapper_input_errors(casadi_fmu, tmp_path):

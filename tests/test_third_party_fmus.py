@@ -9,9 +9,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from plant_runs import outputs_of_steps
 from scipy.linalg import expm
 
-from testbench.plant import ParameterError, Plant
+from testbench.plant import MappingError, ParameterError, Plant
 
 
 def _mapping(tmp_path: Path, text: str) -> Path:
@@ -124,13 +125,8 @@ def test_fmi2_me_stiff_linear_matches_matrix_exponential(fmus, tmp_path, solver,
     u = np.random.default_rng(11).uniform(-1, 1, n)
     ref = _stiff_reference(u, dt, t_switch)
     with Plant.from_fmu(fmus["stiff_me"], signals=mapping, solver=solver, **kwargs) as plant:
-        plant.reset(0.0)
-        got = []
-        for uk in u:
-            plant.set_inputs({"u": float(uk)})
-            plant.advance(dt)
-            got.append(plant.output_array())
-    np.testing.assert_allclose(np.array(got), ref, rtol=0, atol=tol)
+        got = outputs_of_steps(plant, "u", u, dt)
+    np.testing.assert_allclose(got, ref, rtol=0, atol=tol)
 
 
 def _ball_height(t: float, h0: float = 1.0, g: float = 9.81, e: float = 0.8) -> float:
@@ -325,27 +321,30 @@ def test_fmi3_array_states_inputs_outputs_match_the_closed_form(fmus, tmp_path, 
         np.testing.assert_allclose(got[-1, 3], want_dx1, rtol=0, atol=tol * 10 * scale)
 
 
-def test_fmi3_array_mapping_and_parameter_errors(fmus, tmp_path):
-    from testbench.plant import MappingError
-
-    whole = _mapping(tmp_path, '[inputs]\nu = "u"\n[outputs]\ny = "y[1]"\n')
-    with pytest.raises(
-        MappingError,
-        match=r"'u' is an array of dimensions \[2\]; map one "
-        r"element, e.g. 'u\[1\]'",
-    ):
-        Plant.from_fmu(fmus["array_ss3"], signals=whole)
-    outside = _mapping(tmp_path, '[outputs]\ny = "y[3]"\nz = "x[1,1]"\n')
-    with pytest.raises(
-        MappingError,
-        match=r"(?s)'y\[3\]' is outside the array 'y' of "
-        r"dimensions \[2\].*'x\[1,1\]' is outside",
-    ):
-        Plant.from_fmu(fmus["array_ss3"], signals=outside)
-    ok = _mapping(tmp_path, '[outputs]\ny = "y[1]"\n')
-    with pytest.raises(
-        ParameterError,
-        match=r"(?s)'A' has 9 elements \(\[3x3\]\), got 4 "
-        r"values.*'C\[3,1\]' is outside.*'B' is an array",
-    ):
-        Plant.from_fmu(fmus["array_ss3"], signals=ok, parameters={"A": [1.0, 2.0, 3.0, 4.0], "C[3,1]": 1.0, "B": 2.0})
+@pytest.mark.parametrize(
+    "mapping, parameters, error, words",
+    [
+        (
+            '[inputs]\nu = "u"\n[outputs]\ny = "y[1]"\n',
+            None,
+            MappingError,
+            r"'u' is an array of dimensions \[2\]; map one element, e.g. 'u\[1\]'",
+        ),
+        (
+            '[outputs]\ny = "y[3]"\nz = "x[1,1]"\n',
+            None,
+            MappingError,
+            r"(?s)'y\[3\]' is outside the array 'y' of dimensions \[2\].*'x\[1,1\]' is outside",
+        ),
+        (
+            '[outputs]\ny = "y[1]"\n',
+            {"A": [1.0, 2.0, 3.0, 4.0], "C[3,1]": 1.0, "B": 2.0},
+            ParameterError,
+            r"(?s)'A' has 9 elements \(\[3x3\]\), got 4 values.*'C\[3,1\]' is outside.*'B' is an array",
+        ),
+    ],
+    ids=["whole_array_mapped", "outside_the_array", "parameter_shapes"],
+)
+def test_fmi3_array_mapping_and_parameter_errors(fmus, tmp_path, mapping, parameters, error, words):
+    with pytest.raises(error, match=words):
+        Plant.from_fmu(fmus["array_ss3"], signals=_mapping(tmp_path, mapping), parameters=parameters)
