@@ -53,6 +53,18 @@ def write_package(folder: Path, body: str) -> Path:
     return path
 
 
+def _when_model(name: str, description: str) -> str:
+    """Package text of model ``name``: a state that a when-equation reinitialises (unsupported)."""
+    return f"""  model {name} "{description}"
+    Real x(start = 0, fixed = true) "x";
+  equation
+    der(x) = 1;
+    when x > 1 then
+      reinit(x, 0);
+    end when;
+  end {name};"""
+
+
 def run_cli(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="fxbench export")
     cli.configure_parser(parser)
@@ -354,17 +366,7 @@ def test_division_atan_noevent_smooth_and_initial_equation(tmp_path):
 @pytest.mark.parametrize(
     "body,match",
     [
-        (
-            """  model M "m"
-    Real x(start = 0, fixed = true) "x";
-  equation
-    der(x) = 1;
-    when x > 1 then
-      reinit(x, 0);
-    end when;
-  end M;""",
-            "when-equation",
-        ),
+        (_when_model("M", "m"), "when-equation"),
         (
             """  model M "m"
     Real x(start = 0, fixed = true) "x";
@@ -601,17 +603,7 @@ def test_cli_user_errors_exit_nonzero_without_traceback(tmp_path, capsys, monkey
     if setup == "syntax":
         write_package(tmp_path / "mo", '  model ElectricDriveWheel "e"\n  Real x\n  end ElectricDriveWheel;')
     elif setup == "when":
-        write_package(
-            tmp_path / "mo",
-            """  model ElectricDriveWheel "e"
-    Real x(start = 0, fixed = true) "x";
-  equation
-    der(x) = 1;
-    when x > 1 then
-      reinit(x, 0);
-    end when;
-  end ElectricDriveWheel;""",
-        )
+        write_package(tmp_path / "mo", _when_model("ElectricDriveWheel", "e"))
     rc = run_cli([a.replace("{tmp}", str(tmp_path)) for a in argv])
     err = capsys.readouterr().err
     assert rc == code
