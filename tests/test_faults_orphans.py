@@ -19,13 +19,11 @@ import time
 from pathlib import Path
 
 import pytest
-from cell_crashes import segfault_in_one_cell
+from cell_crashes import run_with_a_segfaulting_cell
 from cli_process import alive_after, descendants, start_run
-from tiny_campaign import TINY_CELLS, write_tiny_campaign
+from tiny_campaign import write_tiny_campaign
 
 from testbench.campaign import executors as executors_mod
-from testbench.campaign import load_config, run_campaign
-from testbench.campaign import scheduler as scheduler_mod
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
 
@@ -65,12 +63,7 @@ def test_kill_9_of_a_run_takes_its_pool_with_it(tmp_path, jobs, helpers):
 def test_jobs_1_contains_a_segfault_in_its_cell(tmp_path, monkeypatch, capsys):
     """Was: the run died with the cell (exit 139, no report)."""
     monkeypatch.delenv(executors_mod.IN_PROCESS_ENV, raising=False)
-    monkeypatch.setattr(scheduler_mod, "execute_cell", segfault_in_one_cell)
-    run_dir = run_campaign(
-        load_config(write_tiny_campaign(tmp_path)), reports_dir=tmp_path / "r", jobs=1, progress=False
-    )
-    states = {c: json.loads((run_dir / "cells" / c / "status.json").read_text()) for c in TINY_CELLS}
-    bad = states.pop("tiny_turn__noise")
+    run_dir, bad, states = run_with_a_segfaulting_cell(tmp_path, monkeypatch, jobs=1)
     assert bad["state"] == "failed"
     # the containment is what is tested here; the signal's name (test_faults_processes) needs
     # the dead worker's exit status, which a loaded machine may not have reaped in time

@@ -17,7 +17,7 @@ import time
 
 import pandas as pd
 import pytest
-from cell_crashes import segfault_in_one_cell
+from cell_crashes import run_with_a_segfaulting_cell
 from cli_process import start_cli, start_run, wait_for_cells
 from tiny_campaign import TINY_CELLS, write_tiny_campaign
 
@@ -133,12 +133,7 @@ def test_a_bug_is_one_line_and_exit_3_with_the_traceback_in_a_file(tmp_path, mon
 
 @pytest.mark.slow
 def test_a_segfault_in_native_code_fails_its_cell_alone_and_names_the_signal(tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(scheduler_mod, "execute_cell", segfault_in_one_cell)
-    run_dir = run_campaign(
-        load_config(write_tiny_campaign(tmp_path)), reports_dir=tmp_path / "r", jobs=2, progress=False
-    )
-    states = {c: json.loads((run_dir / "cells" / c / "status.json").read_text()) for c in TINY_CELLS}
-    bad = states.pop("tiny_turn__noise")
+    _, bad, states = run_with_a_segfaulting_cell(tmp_path, monkeypatch, jobs=2)
     assert bad["state"] == "failed"
     assert bad["error"].startswith(
         "the worker process died while running this cell alone, killed by "
