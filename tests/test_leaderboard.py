@@ -33,32 +33,9 @@ def _table(repeats: int = 4, seed: int = 5) -> pd.DataFrame:
             for k, m in enumerate(METHODS):
                 v = level[m] * (1.5 if case == "noise" and m == "rls" else 1.0) * (1 + 0.05 * rng.standard_normal())
                 for w in ("FL", "mean"):
-                    rows.append(
-                        dict(
-                            manoeuvre=man,
-                            case=case,
-                            variant="nominal",
-                            repeat=r,
-                            method=m,
-                            wheel=w,
-                            metric="mae",
-                            value=v,
-                            unit="N",
-                        )
-                    )
-                    rows.append(
-                        dict(
-                            manoeuvre=man,
-                            case=case,
-                            variant="nominal",
-                            repeat=r,
-                            method=m,
-                            wheel=w,
-                            metric="track_delay",
-                            value=0.01 * (k + 1),
-                            unit="s",
-                        )
-                    )
+                    key = dict(manoeuvre=man, case=case, variant="nominal", repeat=r, method=m, wheel=w)
+                    rows.append(dict(key, metric="mae", value=v, unit="N"))
+                    rows.append(dict(key, metric="track_delay", value=0.01 * (k + 1), unit="s"))
     return pd.DataFrame(rows)
 
 

@@ -105,20 +105,25 @@ def test_edge_hits_name_the_knob_the_end_and_why():
     assert len(tuning_records(_meta())) == 12
 
 
+def _mae_row(manoeuvre: str, case: str, repeat: int, method: str, value: float) -> dict:
+    """One row of a tidy metrics table: the mean absolute error [N] over the wheels (nominal)."""
+    return dict(
+        manoeuvre=manoeuvre,
+        case=case,
+        variant="nominal",
+        repeat=repeat,
+        method=method,
+        wheel="mean",
+        metric="mae",
+        value=value,
+        unit="N",
+    )
+
+
 def test_the_section_shows_spaces_scores_and_edges_and_labels_the_oracle():
     m = pd.DataFrame(
         [
-            dict(
-                manoeuvre="jturn",
-                case="noise",
-                variant="nominal",
-                repeat=r,
-                method=meth,
-                wheel="mean",
-                metric="mae",
-                value=v,
-                unit="N",
-            )
+            _mae_row("jturn", "noise", r, meth, v)
             for r in (0, 1)
             for meth, v in (("cffsir", 20.0 + r), ("csir", 10.0 + r), ("pio_model", 5.0 + r))
         ]
@@ -142,32 +147,8 @@ def test_statistics_name_the_best_method_of_every_cell_and_each_ratio_to_it():
     rows = []
     for r in range(3):
         for meth, v in (("a", 2.0), ("b", 3.0), ("c", float("nan"))):
-            rows.append(
-                dict(
-                    manoeuvre="m",
-                    case="clean",
-                    variant="nominal",
-                    repeat=r,
-                    method=meth,
-                    wheel="mean",
-                    metric="mae",
-                    value=v + r,
-                    unit="N",
-                )
-            )
-        rows.append(
-            dict(
-                manoeuvre="m",
-                case="noise",
-                variant="nominal",
-                repeat=r,
-                method="a",
-                wheel="mean",
-                metric="mae",
-                value=1.0,
-                unit="N",
-            )
-        )
+            rows.append(_mae_row("m", "clean", r, meth, v + r))
+        rows.append(_mae_row("m", "noise", r, "a", 1.0))
     s = summarise(pd.DataFrame(rows)).set_index(["case", "method"])
     assert s.loc[("clean", "a"), "best_method"] == s.loc[("clean", "b"), "best_method"] == "a"
     assert s.loc[("clean", "b"), "ratio_to_best"] == pytest.approx(4.0 / 3.0)  # means 3 and 4
