@@ -149,42 +149,15 @@ def test_criteria_can_bound_the_upper_end_of_the_interval(repeats_run):
     st = pd.read_csv(run / "statistics.csv").set_index(["manoeuvre", "case", "variant", "method", "wheel", "metric"])
     row = st.loc[("jturn", "noise", "nominal", "cffsir", "mean", "mae")]
     between = (row["mean"] + row.ci_high) / 2  # the mean passes, the upper end not
+    cffsir = {"metric": "mae", "method": "cffsir"}
+    on_noise = {**cffsir, "manoeuvre": "jturn", "case": "noise", "variant": "nominal"}
+    better = {"better_than": "csir", "statistic": "ci_high"}
     crit = parse_criteria(
         [
-            {
-                "metric": "mae",
-                "method": "cffsir",
-                "manoeuvre": "jturn",
-                "case": "noise",
-                "variant": "nominal",
-                "max": between,
-            },
-            {
-                "metric": "mae",
-                "method": "cffsir",
-                "manoeuvre": "jturn",
-                "case": "noise",
-                "variant": "nominal",
-                "max": between,
-                "statistic": "ci_high",
-            },
-            {
-                "metric": "mae",
-                "method": "cffsir",
-                "manoeuvre": "dyno_validation",
-                "case": "clean",
-                "better_than": "csir",
-                "statistic": "ci_high",
-            },
-            {
-                "metric": "mae",
-                "method": "cffsir",
-                "manoeuvre": "jturn",
-                "case": "clean",
-                "variant": "nominal",
-                "better_than": "csir",
-                "statistic": "ci_high",
-            },
+            {**on_noise, "max": between},
+            {**on_noise, "max": between, "statistic": "ci_high"},
+            {**cffsir, "manoeuvre": "dyno_validation", "case": "clean", **better},
+            {**cffsir, "manoeuvre": "jturn", "case": "clean", "variant": "nominal", **better},
         ]
     )
     checks = evaluate_criteria(crit, data.metrics, data.cells)
