@@ -7,6 +7,15 @@ from __future__ import annotations
 import textwrap
 from pathlib import Path
 
+#: the two dynamometer scenarios' roller inertia [kg m^2] and disturbance reference (U V, i A, w rad/s)
+_DYNO_PLANT_AND_REFERENCE = """
+        [plant_parameters]
+        Jroller = 10.0
+        [disturbance_reference]
+        U = 60.0
+        i = 40.0
+        w = 60.0"""
+
 
 def identification(name: str) -> str:
     """Dynamometer identification: two throttle levels with excitation, 1.1 s."""
@@ -29,13 +38,7 @@ def identification(name: str) -> str:
         duration = 0.6
         [[segments]]
         throttle = 0.15
-        duration = 0.5
-        [plant_parameters]
-        Jroller = 10.0
-        [disturbance_reference]
-        U = 60.0
-        i = 40.0
-        w = 60.0
+        duration = 0.5{_DYNO_PLANT_AND_REFERENCE}
         Fx = 100.0
     """
 
@@ -58,13 +61,7 @@ def dynamometer(name: str, segments: tuple[tuple[float, float], ...]) -> str:
         score_from = 0.2
         seed = 22
         [driver]
-        u_max = 300.0{text}
-        [plant_parameters]
-        Jroller = 10.0
-        [disturbance_reference]
-        U = 60.0
-        i = 40.0
-        w = 60.0
+        u_max = 300.0{text}{_DYNO_PLANT_AND_REFERENCE}
     """
 
 
