@@ -156,13 +156,19 @@ def _cut_rows(path: Path) -> None:
     pd.read_parquet(path).head(10).to_parquet(path)
 
 
+def _writes(name: str, text: str):
+    """Damage: the cell folder's file ``name`` holds ``text``."""
+    return lambda d: (d / name).write_text(text)
+
+
+def _edits_json(name: str, change):
+    """Damage: the cell folder's JSON file ``name`` is rewritten as ``change(its content)``."""
+    return lambda d: (d / name).write_text(json.dumps(change(json.loads((d / name).read_text()))))
+
+
 DAMAGE = {
     "traces-truncated": (DYNO, lambda d: _truncate(d / "traces.parquet"), r"traces\.parquet: cannot read Parquet"),
-    "traces-text": (
-        DYNO,
-        lambda d: (d / "traces.parquet").write_text("not parquet"),
-        r"traces\.parquet: cannot read Parquet",
-    ),
+    "traces-text": (DYNO, _writes("traces.parquet", "not parquet"), r"traces\.parquet: cannot read Parquet"),
     "traces-deleted": (DYNO, lambda d: (d / "traces.parquet").unlink(), r"traces\.parquet does not exist"),
     "traces-of-another-cell": (
         DYNO,
@@ -174,12 +180,8 @@ DAMAGE = {
         lambda d: _cut_rows(d / "traces.parquet"),
         r"traces\.parquet: 10 rows, but status\.json records 500 samples",
     ),
-    "status-not-json": (DYNO, lambda d: (d / "status.json").write_text("{nope"), r"status\.json is not valid JSON"),
-    "status-a-list": (
-        DYNO,
-        lambda d: (d / "status.json").write_text("[1, 2]"),
-        r"status\.json: expected a JSON object, got list",
-    ),
+    "status-not-json": (DYNO, _writes("status.json", "{nope"), r"status\.json is not valid JSON"),
+    "status-a-list": (DYNO, _writes("status.json", "[1, 2]"), r"status\.json: expected a JSON object, got list"),
     "status-latin1": (
         DYNO,
         lambda d: (d / "status.json").write_bytes(b'{"state": "done\xe9"}'),
@@ -187,9 +189,7 @@ DAMAGE = {
     ),
     "status-other-cell": (
         DYNO,
-        lambda d: (d / "status.json").write_text(
-            json.dumps({**json.loads((d / "status.json").read_text()), "cell_id": "tiny_turn__noise"})
-        ),
+        _edits_json("status.json", lambda status: {**status, "cell_id": "tiny_turn__noise"}),
         r"status\.json: cell_id is 'tiny_turn__noise', not 'tiny_dyno__noise'",
     ),
     "ident-traces-truncated": (
@@ -197,12 +197,10 @@ DAMAGE = {
         lambda d: _truncate(d / "traces.parquet"),
         r"traces\.parquet: cannot read Parquet",
     ),
-    "ident-tuning-not-json": (IDENT, lambda d: (d / "tuning.json").write_text("{"), r"tuning\.json is not valid JSON"),
+    "ident-tuning-not-json": (IDENT, _writes("tuning.json", "{"), r"tuning\.json is not valid JSON"),
     "ident-tuning-no-method": (
         IDENT,
-        lambda d: (d / "tuning.json").write_text(
-            json.dumps({k: v for k, v in json.loads((d / "tuning.json").read_text()).items() if k != "kalman"})
-        ),
+        _edits_json("tuning.json", lambda records: {k: v for k, v in records.items() if k != "kalman"}),
         r"tuning\.json: no tuning record for method\(s\) \['kalman'\]",
     ),
     "ident-tracks-truncated": (

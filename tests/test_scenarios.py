@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import textwrap
 
@@ -49,34 +50,8 @@ def test_quick_identification_holds_out_a_run_without_absorber_excitation():
 
 
 def test_keep_segments_selects_the_runs_by_number(tmp_path):
-    p = _write(
-        tmp_path,
-        "k",
-        """
-        [scenario]
-        name = "k"
-        kind = "validation"
-        plant = "ChassisDynamometer"
-        dt = 0.001
-        seed = 3
-        [[segments]]
-        throttle = 0.1
-        duration = 2.0
-        [[segments]]
-        throttle = 0.2
-        duration = 2.0
-        [[segments]]
-        throttle = 0.3
-        duration = 2.0
-        [quick]
-        keep_segments = [1, 3]
-        segment_duration = 0.8
-        [disturbance_reference]
-        U = 1.0
-        i = 1.0
-        w = 1.0
-    """,
-    )
+    quick = "[quick]\nkeep_segments = [1, 3]\nsegment_duration = 0.8\n"
+    p = _write(tmp_path, "k", _dyno_scenario("k", "validation", [(0.1, 2.0), (0.2, 2.0), (0.3, 2.0)], quick))
     q = parse_scenario(p).quick_version()
     assert [(s.throttle, s.duration) for s in q.segments] == [(0.1, 0.8), (0.3, 0.8)]
 
@@ -90,6 +65,19 @@ def _write(tmp_path, name, text):
     p = tmp_path / f"{name}.toml"
     p.write_text(textwrap.dedent(text))
     return p
+
+
+def _dyno_scenario(
+    name: str, kind: str, segments: list[tuple[float, float]], tables: str = "", *, fx_reference: bool = False
+) -> str:
+    """A minimal dynamometer scenario (dt 1 ms, seed 3): the (throttle, duration [s]) segments,
+    then ``tables`` (TOML), then a unit disturbance reference of U, i, w (and Fx)."""
+    runs = "".join(f"[[segments]]\nthrottle = {throttle}\nduration = {duration}\n" for throttle, duration in segments)
+    reference = "U = 1.0\ni = 1.0\nw = 1.0\n" + ("Fx = 1.0\n" if fx_reference else "")
+    return (
+        f'[scenario]\nname = "{name}"\nkind = "{kind}"\nplant = "ChassisDynamometer"\ndt = 0.001\nseed = 3\n'
+        f"{runs}{tables}[disturbance_reference]\n{reference}"
+    )
 
 
 VEHICLE = """
@@ -162,26 +150,7 @@ def test_scenario_errors(tmp_path, edit, match):
 
 
 def test_identification_needs_two_segments(tmp_path):
-    p = _write(
-        tmp_path,
-        "idn",
-        """
-        [scenario]
-        name = "idn"
-        kind = "identification"
-        plant = "ChassisDynamometer"
-        dt = 0.001
-        seed = 3
-        [[segments]]
-        throttle = 0.2
-        duration = 1.0
-        [disturbance_reference]
-        U = 1.0
-        i = 1.0
-        w = 1.0
-        Fx = 1.0
-    """,
-    )
+    p = _write(tmp_path, "idn", _dyno_scenario("idn", "identification", [(0.2, 1.0)], fx_reference=True))
     with pytest.raises(ScenarioError, match=r"needs >= 2 \[\[segments\]\]"):
         parse_scenario(p)
 
@@ -234,14 +203,7 @@ def test_dyno_driver_load_torque_prbs():
     """Absorber-torque PRBS: +-amplitude on its own clock, 0 while the throttle is closed, absent
     when disabled, and the voltage sequence of a seed unchanged by it."""
     plain = DynoDriverSpec(u_max=300.0, throttle_rate=1.0, excitation=0.02, excitation_period=0.02)
-    spec = DynoDriverSpec(
-        u_max=300.0,
-        throttle_rate=1.0,
-        excitation=0.02,
-        excitation_period=0.02,
-        load_excitation=80.0,
-        load_excitation_period=0.01,
-    )
+    spec = dataclasses.replace(plain, load_excitation=80.0, load_excitation_period=0.01)
     seg = DynoSegment(throttle=0.2, duration=2.0)
     a = DynoDriver(spec, seg, 1e-3, np.random.default_rng(5))
     b = DynoDriver(plain, seg, 1e-3, np.random.default_rng(5))
@@ -350,31 +312,8 @@ def test_segments_that_are_not_tables_are_named(tmp_path):
     ],
 )
 def test_quick_table_is_checked(tmp_path, kind, quick, match):
-    p = _write(
-        tmp_path,
-        "q",
-        f"""
-        [scenario]
-        name = "q"
-        kind = "{kind}"
-        plant = "ChassisDynamometer"
-        dt = 0.001
-        seed = 3
-        [[segments]]
-        throttle = 0.2
-        duration = 1.0
-        [[segments]]
-        throttle = 0.3
-        duration = 1.0
-        [quick]
-        {quick}
-        [disturbance_reference]
-        U = 1.0
-        i = 1.0
-        w = 1.0
-        Fx = 1.0
-    """,
-    )
+    text = _dyno_scenario("q", kind, [(0.2, 1.0), (0.3, 1.0)], f"[quick]\n{quick}\n", fx_reference=True)
+    p = _write(tmp_path, "q", text)
     with pytest.raises(ScenarioError, match=match):
         parse_scenario(p)
 
