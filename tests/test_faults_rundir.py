@@ -156,6 +156,11 @@ def _cut_rows(path: Path) -> None:
     pd.read_parquet(path).head(10).to_parquet(path)
 
 
+def _truncates(name: str):
+    """Damage: the cell folder's file ``name`` loses its second half."""
+    return lambda d: _truncate(d / name)
+
+
 def _writes(name: str, text: str):
     """Damage: the cell folder's file ``name`` holds ``text``."""
     return lambda d: (d / name).write_text(text)
@@ -167,7 +172,7 @@ def _edits_json(name: str, change):
 
 
 DAMAGE = {
-    "traces-truncated": (DYNO, lambda d: _truncate(d / "traces.parquet"), r"traces\.parquet: cannot read Parquet"),
+    "traces-truncated": (DYNO, _truncates("traces.parquet"), r"traces\.parquet: cannot read Parquet"),
     "traces-text": (DYNO, _writes("traces.parquet", "not parquet"), r"traces\.parquet: cannot read Parquet"),
     "traces-deleted": (DYNO, lambda d: (d / "traces.parquet").unlink(), r"traces\.parquet does not exist"),
     "traces-of-another-cell": (
@@ -192,22 +197,14 @@ DAMAGE = {
         _edits_json("status.json", lambda status: {**status, "cell_id": "tiny_turn__noise"}),
         r"status\.json: cell_id is 'tiny_turn__noise', not 'tiny_dyno__noise'",
     ),
-    "ident-traces-truncated": (
-        IDENT,
-        lambda d: _truncate(d / "traces.parquet"),
-        r"traces\.parquet: cannot read Parquet",
-    ),
+    "ident-traces-truncated": (IDENT, _truncates("traces.parquet"), r"traces\.parquet: cannot read Parquet"),
     "ident-tuning-not-json": (IDENT, _writes("tuning.json", "{"), r"tuning\.json is not valid JSON"),
     "ident-tuning-no-method": (
         IDENT,
         _edits_json("tuning.json", lambda records: {k: v for k, v in records.items() if k != "kalman"}),
         r"tuning\.json: no tuning record for method\(s\) \['kalman'\]",
     ),
-    "ident-tracks-truncated": (
-        IDENT,
-        lambda d: _truncate(d / "eigenvalues.parquet"),
-        r"eigenvalues\.parquet: cannot read Parquet",
-    ),
+    "ident-tracks-truncated": (IDENT, _truncates("eigenvalues.parquet"), r"eigenvalues\.parquet: cannot read Parquet"),
 }
 
 
