@@ -9,6 +9,7 @@ import json
 import math
 import xml.etree.ElementTree as ET
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -24,8 +25,11 @@ from testbench.rundir import load_run
 DEGRADED = ("jturn", "noise")
 
 
-def run_pair(tmp_path: Path, base: FixtureSpec, run: FixtureSpec) -> tuple[Path, Path]:
-    return (write_run(tmp_path / "b", base), write_run(tmp_path / "r", run))
+def run_pair(tmp_path: Path, base: FixtureSpec | None = None, **run: Any) -> tuple[Path, Path]:
+    """A baseline (``base``; default the fixture named "base") and a run: the fixture named "run"
+    with the fields ``run`` (a ``name`` among them replaces it), written under ``tmp_path``."""
+    spec = FixtureSpec(**{"name": "run", **run})
+    return (write_run(tmp_path / "b", base or FixtureSpec(name="base")), write_run(tmp_path / "r", spec))
 
 
 def edit_config(run: Path, old: str, new: str) -> None:
@@ -36,7 +40,7 @@ def edit_config(run: Path, old: str, new: str) -> None:
 
 
 def test_identical_runs_are_unchanged_everywhere(tmp_path, capsys):
-    base, run = run_pair(tmp_path, FixtureSpec(name="base"), FixtureSpec(name="run"))
+    base, run = run_pair(tmp_path)
     assert fxbench(["compare", str(base), str(run)]) == 0
     out = capsys.readouterr().out.strip().splitlines()
     assert out[-1] == str(run / "compare" / "index.html")
@@ -51,9 +55,7 @@ def test_identical_runs_are_unchanged_everywhere(tmp_path, capsys):
 
 
 def test_degraded_method_is_worse_in_exactly_its_cell_single_seed(tmp_path, capsys):
-    base, run = run_pair(
-        tmp_path, FixtureSpec(name="base"), FixtureSpec(name="run", cell_errors={DEGRADED: {"cffsir": (3.0, 2.0)}})
-    )
+    base, run = run_pair(tmp_path, cell_errors={DEGRADED: {"cffsir": (3.0, 2.0)}})
     assert fxbench(["compare", str(base), str(run)]) == 1
     out = capsys.readouterr().out
     t = pd.read_csv(run / "compare" / "compare.csv")
@@ -77,9 +79,7 @@ def test_degraded_method_is_worse_in_exactly_its_cell_single_seed(tmp_path, caps
 
 def test_degraded_method_with_repeats_carries_its_interval(tmp_path):
     base, run = run_pair(
-        tmp_path,
-        FixtureSpec(name="base", repeats=4),
-        FixtureSpec(name="run", repeats=4, cell_errors={DEGRADED: {"cffsir": (1.3, 2.0)}}),
+        tmp_path, FixtureSpec(name="base", repeats=4), repeats=4, cell_errors={DEGRADED: {"cffsir": (1.3, 2.0)}}
     )
     comp = compare_runs(load_run(base), load_run(run))
     assert comp.mode == "paired"
@@ -98,9 +98,7 @@ def test_degraded_method_with_repeats_carries_its_interval(tmp_path):
 def test_unpaired_runs_without_a_change_raise_no_false_alarm(tmp_path):
     # different seeds, 5 repeats each, nothing changed: the family-wise correction keeps the
     # whole comparison free of false verdicts (single 95 % intervals would flag ~2.5 % of them)
-    base, run = run_pair(
-        tmp_path, FixtureSpec(name="base", repeats=5), FixtureSpec(name="run", repeats=5, seed=99, campaign_seed=3)
-    )
+    base, run = run_pair(tmp_path, FixtureSpec(name="base", repeats=5), repeats=5, seed=99, campaign_seed=3)
     comp = compare_runs(load_run(base), load_run(run))
     assert comp.mode == "unpaired" and any("different seeds" in n for n in comp.notes)
     assert comp.count("worse") == comp.count("better") == 0
@@ -108,7 +106,7 @@ def test_unpaired_runs_without_a_change_raise_no_false_alarm(tmp_path):
 
 
 def test_different_configuration_is_refused_naming_the_key(tmp_path, capsys):
-    base, run = run_pair(tmp_path, FixtureSpec(name="base"), FixtureSpec(name="run"))
+    base, run = run_pair(tmp_path)
     edit_config(run, "[campaign]\n", "[disturbance]\nlevel = 0.1\n\n[campaign]\n")
     assert fxbench(["compare", str(base), str(run)]) == 2
     err = capsys.readouterr().err.strip()
@@ -123,12 +121,8 @@ def test_different_configuration_is_refused_naming_the_key(tmp_path, capsys):
 def test_presentation_and_selection_keys_do_not_refuse(tmp_path):
     base, run = run_pair(
         tmp_path,
-        FixtureSpec(name="base"),
-        FixtureSpec(
-            name="run",
-            errors={"cffsir": (1.0, 2.0), "csir": (2.0, 4.0)},
-            criteria_toml='[[criteria]]\nmetric = "mae"\nmethod = "csir"\nmax = 1e9\n',
-        ),
+        errors={"cffsir": (1.0, 2.0), "csir": (2.0, 4.0)},
+        criteria_toml='[[criteria]]\nmetric = "mae"\nmethod = "csir"\nmax = 1e9\n',
     )
     edit_config(run, "[campaign]\n", '[campaign]\ndescription = "another text"\n')
     assert config_differences(load_run(base).config, load_run(run).config) == []
@@ -140,7 +134,7 @@ def test_presentation_and_selection_keys_do_not_refuse(tmp_path):
 
 
 def test_different_plant_fmu_is_refused(tmp_path, capsys):
-    base, run = run_pair(tmp_path, FixtureSpec(name="base"), FixtureSpec(name="run", plant_hash="77" * 32))
+    base, run = run_pair(tmp_path, plant_hash="77" * 32)
     assert fxbench(["compare", str(base), str(run)]) == 2
     err = capsys.readouterr().err
     assert (
@@ -149,7 +143,7 @@ def test_different_plant_fmu_is_refused(tmp_path, capsys):
 
 
 def test_fmu_file_hash_decides_without_a_source_hash(tmp_path):
-    base, run = run_pair(tmp_path, FixtureSpec(name="base"), FixtureSpec(name="run"))
+    base, run = run_pair(tmp_path)
     for r, fmu_hash in ((base, "ab"), (run, "cd")):
         meta = json.loads((r / "metadata.json").read_text())
         for rec in meta["fmus"].values():
@@ -163,7 +157,7 @@ def test_fmu_file_hash_decides_without_a_source_hash(tmp_path):
 
 
 def test_single_seed_runs_with_different_seeds_are_refused(tmp_path):
-    base, run = run_pair(tmp_path, FixtureSpec(name="base"), FixtureSpec(name="run", campaign_seed=7))
+    base, run = run_pair(tmp_path, campaign_seed=7)
     with pytest.raises(NotComparableError) as exc:
         compare_runs(load_run(base), load_run(run))
     assert "seed campaign: 2025 in the baseline, 7 in the run" in exc.value.differences
@@ -171,9 +165,7 @@ def test_single_seed_runs_with_different_seeds_are_refused(tmp_path):
 
 
 def test_failed_cell_and_diverged_value_in_the_run_are_worse(tmp_path):
-    base, run = run_pair(
-        tmp_path, FixtureSpec(name="base"), FixtureSpec(name="run", failed=[("sine_steering", "noise")])
-    )
+    base, run = run_pair(tmp_path, failed=[("sine_steering", "noise")])
     m = pd.read_parquet(run / "metrics.parquet")
     hit = (m.manoeuvre == "jturn") & (m.case == "clean") & (m.method == "csir")
     m.loc[hit, "value"] = np.nan
@@ -190,9 +182,7 @@ def test_failed_cell_and_diverged_value_in_the_run_are_worse(tmp_path):
 
 
 def test_cell_only_in_one_run_is_not_comparable(tmp_path):
-    base, run = run_pair(
-        tmp_path, FixtureSpec(name="base"), FixtureSpec(name="run", validation=("jturn", "sine_steering"))
-    )
+    base, run = run_pair(tmp_path, validation=("jturn", "sine_steering"))
     comp = compare_runs(load_run(base), load_run(run))
     nc = [c for c in comp.changes if c.verdict == "not comparable"]
     assert {c.manoeuvre for c in nc} == {"dyno_validation"}
@@ -213,9 +203,7 @@ def test_bad_tolerance_and_missing_run_are_user_errors(tmp_path, capsys):
 
 
 def test_tolerance_decides_single_seed_changes(tmp_path):
-    base, run = run_pair(
-        tmp_path, FixtureSpec(name="base"), FixtureSpec(name="run", cell_errors={DEGRADED: {"cffsir": (1.1, 2.0)}})
-    )
+    base, run = run_pair(tmp_path, cell_errors={DEGRADED: {"cffsir": (1.1, 2.0)}})
     comp = compare_runs(load_run(base), load_run(run), tolerance=0.0, metrics=["mae"])
     mae = next(c for c in comp.changes if (c.manoeuvre, c.case, c.method) == ("jturn", "noise", "cffsir"))
     assert mae.verdict == "worse" and 0 < mae.change < 0.05
@@ -226,12 +214,8 @@ def test_tolerance_decides_single_seed_changes(tmp_path):
 def test_comparison_page(tmp_path):
     base, run = run_pair(
         tmp_path,
-        FixtureSpec(name="base"),
-        FixtureSpec(
-            name="run",
-            cell_errors={DEGRADED: {"cffsir": (3.0, 2.0)}, ("jturn", "clean"): {"csir": (0.5, 1.0)}},
-            errors={"cffsir": (1.0, 2.0), "csir": (2.0, 4.0), "pio_model": (0.5, 6.0), MARKUP: (1.0, 1.0)},
-        ),
+        cell_errors={DEGRADED: {"cffsir": (3.0, 2.0)}, ("jturn", "clean"): {"csir": (0.5, 1.0)}},
+        errors={"cffsir": (1.0, 2.0), "csir": (2.0, 4.0), "pio_model": (0.5, 6.0), MARKUP: (1.0, 1.0)},
     )
     out = finish_comparison(base, run)
     text = out.index_html.read_text(encoding="utf-8")
@@ -302,7 +286,7 @@ def test_run_with_baseline_end_to_end(tmp_path, capsys):
 def test_single_repeat_run_against_a_baseline_with_repeats_compares_repeat_zero(tmp_path):
     # the same seeds: repeat 0 of both saw the same samples, so it is compared with repeat 0
     # (not with the baseline's mean over its repeats), with the tolerance alone
-    base, run = run_pair(tmp_path, FixtureSpec(name="base", repeats=3), FixtureSpec(name="run"))
+    base, run = run_pair(tmp_path, FixtureSpec(name="base", repeats=3))
     comp = compare_runs(load_run(base), load_run(run))
     assert comp.mode == "tolerance"
     assert all(c.verdict == "unchanged" and c.change == 0 and (c.n_baseline, c.n_run) == (1, 1) for c in comp.changes)
@@ -334,7 +318,7 @@ def test_comparison_page_and_report_share_one_head(tmp_path):
     from testbench.report import finish_run
     from testbench.report.page import CSP, CSS
 
-    base, run = run_pair(tmp_path, FixtureSpec(name="base"), FixtureSpec(name="run<b>&\"x'"))
+    base, run = run_pair(tmp_path, name="run<b>&\"x'")
     page = finish_comparison(base, run).index_html.read_text(encoding="utf-8")
     report = finish_run(run).index_html.read_text(encoding="utf-8")
     name = "run&lt;b&gt;&amp;&quot;x&#x27;"  # the run's name, escaped
@@ -363,7 +347,9 @@ def test_a_value_on_one_side_only_names_the_side_that_lacks_it(tmp_path):
     full, part = run_pair(
         tmp_path,
         FixtureSpec(name="full", errors={"cffsir": (1.0, 2.0), "csir": (2.0, 4.0), "pio_model": (0.5, 6.0)}),
-        FixtureSpec(name="part", errors={"cffsir": (1.0, 2.0), "csir": (2.0, 4.0)}, failed=[("jturn", "noise")]),
+        name="part",
+        errors={"cffsir": (1.0, 2.0), "csir": (2.0, 4.0)},
+        failed=[("jturn", "noise")],
     )
     fwd, back = compare_runs(load_run(full), load_run(part)), compare_runs(load_run(part), load_run(full))
     for comp, missing_in in ((fwd, "run"), (back, "baseline")):
