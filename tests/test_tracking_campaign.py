@@ -124,9 +124,10 @@ def test_tracking_cells_write_metrics_equal_to_an_independent_computation(track_
             after = t >= 1.0
             step = abs(tv[after][0] - tv[~after][-1])
             inside = np.abs(e[after] - tv[after]) <= BAND * step
-            if not inside[-1]:
-                want_delay = math.nan
+            if not inside[-1]:  # not settled: censored at the post-step stretch
+                want_delay, want_censored = t[after][-1] - 1.0, 1.0
             else:
+                want_censored = 0.0
                 k = len(inside)
                 while k > 0 and inside[k - 1]:
                     k -= 1
@@ -139,19 +140,18 @@ def test_tracking_cells_write_metrics_equal_to_an_independent_computation(track_
             )["value"]
             assert got["eig_err"] == pytest.approx(want_err, rel=1e-9)
             assert got["track_spread"] == pytest.approx(want_spread, rel=1e-9, abs=1e-15)
-            if math.isnan(want_delay):
-                assert math.isnan(got["track_delay"])
-            else:
-                assert got["track_delay"] == pytest.approx(want_delay, abs=1e-9)
+            assert got["track_delay"] == pytest.approx(want_delay, abs=1e-9)
+            assert got["track_delay_censored"] == want_censored
         # the truth moved at the step: the inertia doubled, the mechanical eigenvalue rose
         pio = tr[(tr["method"] == "pio_model")]
         before = pio[(pio["t"] < 1.0)]["true_re"].max()
         assert pio[(pio["t"] > 1.0)]["true_re"].max() > before + 5e-4
-    # the frozen model does not move: it never settles on the new eigenvalue
-    frozen = m[(m.manoeuvre == "tiny_track") & (m.method == "pio_model") & (m.metric == "track_delay")]
-    assert frozen["value"].isna().all()
-    units = m[m.metric.isin(["track_delay", "track_spread"])].groupby("metric")["unit"].first()
-    assert units.to_dict() == {"track_delay": "s", "track_spread": "-"}
+    # the frozen model does not move: it never settles on the new eigenvalue (censored)
+    frozen = m[(m.manoeuvre == "tiny_track") & (m.method == "pio_model")].set_index(["repeat", "wheel", "metric"])
+    assert (frozen.xs("track_delay_censored", level="metric")["value"] == 1.0).all()
+    assert (frozen.xs("track_delay", level="metric")["value"] > 0.5).all()  # the stretch, about 0.6 s
+    units = m[m.metric.isin(["track_delay", "track_spread", "track_delay_censored"])].groupby("metric")["unit"].first()
+    assert units.to_dict() == {"track_delay": "s", "track_spread": "-", "track_delay_censored": "-"}
 
 
 def test_tracking_run_resumes_and_reports(track_run):
@@ -241,7 +241,7 @@ def _check_point(rec, kw, tr, cfg):
     from estimators.edwm import EDWMParams
     from estimators.pipeline import identify
     from testbench.campaign.tracking import true_eigenvalues
-    from testbench.sim.tracking_metrics import track_delay, track_spread, tracked_eigenvalue
+    from testbench.sim.tracking_metrics import track_delay_censored, track_spread, tracked_eigenvalue
 
     F = tr["fx_meas_FL"].to_numpy()
     ident = identify(
@@ -259,8 +259,8 @@ def _check_point(rec, kw, tr, cfg):
     est = np.where(sw[:, None], est[:, ::-1], est)
     e, tv = tracked_eigenvalue(est, true, "mechanical")
     assert rec["track_spread"] == pytest.approx(track_spread(t, e, tv, 0.6, 1.0), rel=1e-9)
-    d = track_delay(t, e, tv, 1.0)
-    assert (rec["track_delay"] is None and math.isnan(d)) or rec["track_delay"] == pytest.approx(d, abs=1e-9)
+    d, censored = track_delay_censored(t, e, tv, 1.0)
+    assert rec["track_delay"] == pytest.approx(d, abs=1e-9) and rec["track_delay_censored"] is censored
 
 
 def test_report_tracking_block_shows_the_statistics_and_the_claim(track_run):
@@ -285,7 +285,8 @@ def test_report_tracking_block_shows_the_statistics_and_the_claim(track_run):
     ].iloc[0]
     assert fmt_value(float(row["mean"])) in sec
     assert "<h4>Memory-knob sweep and the prefilter lever, without noise or interference</h4>" in sec
-    # the trade-off figure has a point only where a delay is finite in some repeat
+    # the trade-off figure has a point only where the delay settles in every repeat (a
+    # censored delay is a lower bound, not a point of the frontier)
     sweep = [
         r
         for c in (0, 1)
@@ -293,7 +294,11 @@ def test_report_tracking_block_shows_the_statistics_and_the_claim(track_run):
             "memory_sweep"
         ]
     ]
-    settled = any(r["track_delay"] is not None and r["track_spread"] for r in sweep)
+    points: dict[tuple, list] = {}
+    for r in sweep:
+        if r["knob"] != "prefilter":
+            points.setdefault((r["method"], r["value"]), []).append(r)
+    settled = any(all(r["track_delay_censored"] is False and r["track_spread"] for r in rs) for rs in points.values())
     assert ('id="sweep-tiny-track-clean"' in sec) == settled
     assert re.search(r'<figure class="wfig single" id="track-tiny-track--clean--r0">', sec)
     # no CFF-SIR in this campaign: the claim has no comparison to count

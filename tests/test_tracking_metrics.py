@@ -14,7 +14,15 @@ from estimators.edwm import EDWMParams
 from estimators.pipeline import identify
 from testbench.campaign.tracking import mechanical_parameters, true_eigenvalues
 from testbench.sim.metrics import MetricsError
-from testbench.sim.tracking_metrics import BAND, track_delay, track_spread, tracked_eigenvalue, tracking_metrics
+from testbench.sim.tracking_metrics import (
+    BAND,
+    CENSORED,
+    track_delay,
+    track_delay_censored,
+    track_spread,
+    tracked_eigenvalue,
+    tracking_metrics,
+)
 
 TS = 1e-3
 
@@ -104,6 +112,26 @@ def test_forgetting_recursion_delay_matches_its_memory_time_constant(beta):
     assert delay == pytest.approx(tau * math.log(1.0 / BAND), rel=0.2), (delay, tau)
 
 
+def test_forgetting_recursion_cut_before_it_settles_is_censored_at_the_stretch():
+    """The same planted R step with beta = 0.998 (settles after tau ln 10 = 1.15 s), the run cut
+    0.5 s after the step: the delay is right-censored, its value the 0.5 s stretch; the uncut
+    run settles, with a delay longer than that stretch (the censored value is a lower bound)."""
+    beta, n, k_step = 0.998, 7000, 3000
+    p0, p1 = EDWMParams(R=0.25), EDWMParams(R=0.275)
+    law = lambda k: p0 if k < k_step else p1  # noqa: E731
+    U, F, i, w = _simulate(law, n, seed=3, U0=0.0, F0=0.0)
+    true = _true_track(law, n)
+    est = _paired(identify("rls", U, F, i, w, TS, beta=beta, update_every=1).eigenvalue_track, true)
+    t = np.arange(n) * TS
+    e, tr = tracked_eigenvalue(est, true, "electrical")
+    cut = k_step + 501  # samples up to 0.5 s after the step
+    delay, censored = track_delay_censored(t[:cut], e[:cut], tr[:cut], k_step * TS)
+    assert censored and delay == pytest.approx(0.5, abs=1e-9)
+    full, full_censored = track_delay_censored(t, e, tr, k_step * TS)
+    assert not full_censored and full > delay
+    assert full == pytest.approx(TS / (1.0 - beta) * math.log(1.0 / BAND), rel=0.2)
+
+
 def _brute_delay(t, est, true, t_step, band):
     """track_delay by its definition, scanning forward: the first time after the step from
     which every later estimate is inside the band."""
@@ -154,16 +182,27 @@ def test_metrics_from_tracks_equal_an_independent_computation():
     assert m[("FL", "track_delay")] == pytest.approx(expected_delay, abs=1e-12)
     assert m[("mean", "track_delay")] == m[("FL", "track_delay")]
     assert m[("FL", "track_spread")] == pytest.approx(expected_spread, rel=1e-12)
+    assert m[("FL", CENSORED)] == 0.0 and m[("mean", CENSORED)] == 0.0  # it settles
+    # the same tracks cut 0.5 s after the step (before the relaxation enters the band):
+    # censored at the stretch, the last recorded time after the step minus the step time
+    cut = tracks[tracks["t"] <= 3.5]
+    mc = tracking_metrics(cut, "track_step", "clean", spec).set_index(["wheel", "metric"])["value"]
+    assert mc[("FL", CENSORED)] == 1.0
+    assert mc[("FL", "track_delay")] == pytest.approx(t[t <= 3.5][-1] - 3.0, abs=1e-12)
+    assert math.isnan(_brute_delay(t[t <= 3.5], est_mech[t <= 3.5], mech[t <= 3.5], 3.0, BAND))
     # the exponential relaxation enters 10 % of the step after about 0.3 ln 10 s
     assert expected_delay == pytest.approx(0.3 * math.log(10), abs=0.05)
 
 
-def test_delay_is_nan_when_the_estimate_never_settles_and_zero_step():
+def test_delay_is_censored_when_the_estimate_never_settles_and_nan_for_a_zero_step():
     t = np.arange(10) * 0.1
     true = np.where(t < 0.5, 1.0, 2.0) + 0j
     est = np.full(10, 1.0 + 0j)  # frozen: never reaches the new value
-    assert math.isnan(track_delay(t, est, true, 0.5))
+    # the delay is longer than the post-step stretch 0.5 .. 0.9 s: that stretch, flagged
+    assert track_delay_censored(t, est, true, 0.5) == (pytest.approx(0.4, abs=1e-12), True)
+    assert track_delay(t, est, true, 0.5) == pytest.approx(0.4, abs=1e-12)
     assert math.isnan(track_delay(t, true, np.ones(10, complex), 0.5))  # no step
+    assert track_delay_censored(t, true, true, 0.5) == (0.0, False)
     assert track_delay(t, true, true, 0.5) == 0.0  # on the truth from the first sample on
     with pytest.raises(MetricsError, match="before and after the step"):
         track_delay(t, est, true, 5.0)

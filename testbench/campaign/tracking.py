@@ -166,11 +166,12 @@ def memory_sweep(
     each knob value (when the scenario's ``[tracking]`` has both a step and a stationary
     stretch) and, when its chosen point low-passes the data, once without the prefilter at the
     chosen memory (knob ``"prefilter"``, value None: the lever on the electrical eigenvalue,
-    docs/findings.md); records ``method``, ``knob``, ``value``, ``track_delay``,
+    docs/findings.md); records ``method``, ``knob``, ``value``, ``track_delay`` (a lower bound
+    when not settled), ``track_delay_censored`` (True: not settled by the end of the run),
     ``track_spread``, ``eig_err`` (None: not defined or not finite) and ``error`` (the message
     of a failed fit, else None)."""
     from ..sim.metrics import eigenvalue_error
-    from ..sim.tracking_metrics import track_delay, track_spread, tracked_eigenvalue
+    from ..sim.tracking_metrics import track_delay_censored, track_spread, tracked_eigenvalue
     from .identification import measured_data
     from .methods import fit_identification
 
@@ -197,6 +198,7 @@ def memory_sweep(
                 "knob": knob_,
                 "value": v,
                 "track_delay": None,
+                "track_delay_censored": None,
                 "track_spread": None,
                 "eig_err": None,
                 "error": None,
@@ -209,7 +211,9 @@ def memory_sweep(
                 e, tv = tracked_eigenvalue(est, true, tracking["eigenvalue"])
                 ok = scored & np.all(np.isfinite(est), axis=1)
                 if tracking.get("step_time") is not None:
-                    rec["track_delay"] = track_delay(t, e, tv, tracking["step_time"])
+                    rec["track_delay"], rec["track_delay_censored"] = track_delay_censored(
+                        t, e, tv, tracking["step_time"]
+                    )
                 if tracking.get("stationary") is not None:
                     rec["track_spread"] = track_spread(t, e, tv, *tracking["stationary"])
                 rec["eig_err"] = eigenvalue_error(est[ok], true[ok]) if ok.any() else float("nan")

@@ -24,6 +24,8 @@ import numpy as np
 import pandas as pd
 
 from ..rundir import AXES, with_axes
+from ..sim.tracking_metrics import CENSORED
+from .censored import censored_pair
 from .intervals import LEVEL, mean_interval, paired_ratio_interval, ratio_verdict
 
 __all__ = [
@@ -273,7 +275,10 @@ def compare_methods(
     cell_keys = [k for k in CELL_KEYS if k != "method"]
     values, units = m["value"].to_numpy(dtype=float), m["unit"].to_numpy(dtype=object)
     methods, repeats = m["method"].to_numpy(dtype=object), m["repeat"].to_numpy()
+    censored = _censor_flags(m)
     for key, idx in _groups(m, cell_keys, repeats):
+        if key[-1] == CENSORED:  # a flag of track_delay, compared with it (no ratio of its own)
+            continue
         by_method: dict[str, dict[int, float]] = {}
         for i in idx:  # rows in repeat order: each method's repeats ascending
             by_method.setdefault(methods[i], {})[int(repeats[i])] = values[i]
@@ -283,12 +288,16 @@ def compare_methods(
                 continue
             a, b = by_method[meth], by_method[ref]
             common = sorted(set(a) & set(b))
-            iv = paired_ratio_interval(
-                np.array([a[r] for r in common], dtype=float),
-                np.array([b[r] for r in common], dtype=float),
-                level,
-                what=(meth, ref),
-            )
+            va = np.array([a[r] for r in common], dtype=float)
+            vb = np.array([b[r] for r in common], dtype=float)
+            flags = censored.get(key[:-1]) if key[-1] == "track_delay" else None
+            if flags:  # a right-censored metric (testbench.report.censored)
+                ca = np.array([flags.get((meth, r), False) for r in common], dtype=bool)
+                cb = np.array([flags.get((ref, r), False) for r in common], dtype=bool)
+                iv, verdict = censored_pair(va, vb, ca, cb, level, what=(meth, ref))
+            else:
+                iv = paired_ratio_interval(va, vb, level, what=(meth, ref))
+                verdict = ratio_verdict(iv)
             notes = [iv.note] if iv.note else []
             for side, other, name in ((a, b, ref), (b, a, meth)):
                 lost = sorted(set(side) - set(other))
@@ -307,11 +316,22 @@ def compare_methods(
                     ratio=iv.ratio,
                     ci_low=iv.low,
                     ci_high=iv.high,
-                    verdict=ratio_verdict(iv),
+                    verdict=verdict,
                     note="; ".join(notes),
                 )
             )
     return pd.DataFrame(rows, columns=list(PAIR_COLUMNS))
+
+
+def _censor_flags(m: pd.DataFrame) -> dict[tuple, dict[tuple[str, int], bool]]:
+    """The ``track_delay_censored`` flags of a metrics table: per (manoeuvre, case, variant,
+    wheel), ``{(method, repeat): censored}``."""
+    sel = m[m["metric"] == CENSORED]
+    out: dict[tuple, dict[tuple[str, int], bool]] = {}
+    cols = [sel[k].to_numpy(dtype=object) for k in ("manoeuvre", "case", "variant", "wheel", "method")]
+    for man, case, variant, wheel, meth, rep, v in zip(*cols, sel["repeat"].to_numpy(), sel["value"].to_numpy()):
+        out.setdefault((man, case, variant, wheel), {})[(meth, int(rep))] = bool(v > 0.5)
+    return out
 
 
 @dataclass(frozen=True)

@@ -16,6 +16,7 @@ import pandas as pd
 from ..rundir import RunData
 from ..signals import WHEELS
 from ..sim.disturbances import CASES
+from .censored import NEITHER_SETTLES
 from .criteria import METRICS, Check
 from .failures import MethodFailure, failed_keys, method_failures
 from .figures import fmt_value, method_label, order_methods
@@ -86,6 +87,7 @@ VERDICT_STYLE = {
     WORSE: ("bad", "worse"),
     NOT_DISTINGUISHABLE: ("nd", "not distinguishable"),
     NO_VERDICT: ("single", ""),
+    NEITHER_SETTLES: ("nd", "neither settles"),  # track_delay (testbench.report.censored)
 }
 
 

@@ -18,6 +18,8 @@ import numpy as np
 import pandas as pd
 
 from ..rundir import RunData
+from ..sim.tracking_metrics import CENSORED
+from .censored import NEITHER_SETTLES
 from .figures import fmt_value, identical_tracks, method_label, order_methods
 from .intervals import mean_interval
 from .statistics import RunStatistics
@@ -46,7 +48,9 @@ def _table(stats: RunStatistics, man: str, variant: str) -> str:
         mc = m[m["case"] == case]
         for meth in order_methods(sorted(set(mc["method"]))):
             vals = "".join(
-                f'<td class="num">{mean_html(stats.mean(man, case, variant, meth, k))}</td>' for k, _ in metrics
+                f'<td class="num">{mean_html(stats.mean(man, case, variant, meth, k))}'
+                f"{_censored_html(stats, man, case, variant, meth) if k == 'track_delay' else ''}</td>"
+                for k, _ in metrics
             )
             rows.append(f"<tr><td>{esc(case_label(case))}</td><td>{esc(method_label(meth))}</td>{vals}</tr>")
         for meth, ref in _PAIRS:
@@ -62,6 +66,16 @@ def _table(stats: RunStatistics, man: str, variant: str) -> str:
                 f"{esc(method_label(meth))} / {esc(method_label(ref))}</td>{''.join(cells)}</tr>"
             )
     return f'<table class="tracking"><thead>{head}</thead><tbody>{"".join(rows)}</tbody></table>'
+
+
+def _censored_html(stats: RunStatistics, man: str, case: str, variant: str, meth: str) -> str:
+    """`` (not settled in k of n)`` after a ``track_delay`` mean whose repeats are censored:
+    the mean is then one of lower bounds (testbench.sim.tracking_metrics)."""
+    row = stats.mean(man, case, variant, meth, CENSORED)
+    if row is None or not row["n"] or not math.isfinite(row["mean"]) or row["mean"] <= 0.0:
+        return ""
+    k, n = round(row["mean"] * row["n"]), int(row["n"])
+    return f' <span class="censored">(not settled in {k} of {n}: at least)</span>'
 
 
 def _figure(rows: pd.DataFrame, fid: str, title: str) -> str:
@@ -106,8 +120,25 @@ def _figure(rows: pd.DataFrame, fid: str, title: str) -> str:
     return render_figure(panels, 1000, 40 + len(methods) * (row_h + gap), fid, title, legend)
 
 
+def _why(row: pd.Series) -> str:
+    """Why one CFF-SIR / C-SIR comparison does not support the claim, from its paired row."""
+    v, ratio, lo, hi = row["verdict"], row["ratio"], row["ci_low"], row["ci_high"]
+    means = f"CFF-SIR {fmt_value(row['mean_method'])}, C-SIR {fmt_value(row['mean_reference'])}"
+    if v == NEITHER_SETTLES:
+        return f"neither settles within 10 % of the step by the end of the run in any repeat ({means}, lower bounds)"
+    if v == "worse":
+        return f"CFF-SIR is worse: ratio {fmt_value(ratio)} {interval_text(lo, hi)} ({means})"
+    if v == "not distinguishable":
+        return (
+            f"the interval {interval_text(lo, hi)} of the ratio {fmt_value(ratio)} contains 1: the repeats "
+            f"do not separate the two ({means})"
+        )
+    return f"no verdict: {row['note'] or 'no interval'} ({means})"
+
+
 def _claim(stats: RunStatistics, mans: list[str], variant: str) -> str:
-    """The verdict on the paper's claim, counted over the tracking cells and metrics."""
+    """The verdict on the paper's claim, counted over the tracking cells and metrics, with
+    every comparison that does not support it and why (all from paired.csv)."""
     p = stats.paired
     sel = p[
         (p["method"] == "cffsir")
@@ -137,9 +168,17 @@ def _claim(stats: RunStatistics, mans: list[str], variant: str) -> str:
         text = "The claim holds in some cells and fails in others (listed above)."
     else:
         text = "The claim is not shown on these runs: no comparison distinguishes CFF-SIR from C-SIR at 95 %."
+    fails = sel[sel["verdict"] != "better"]
+    why = ""
+    if not fails.empty:
+        lis = "".join(
+            f"<li>{esc(r['manoeuvre'])}, {esc(case_label(r['case']))}, <b>{esc(r['metric'])}</b>: {esc(_why(r))}</li>"
+            for _, r in fails.iterrows()
+        )
+        why = f"<p>Where the claim does not hold ({len(fails)} of {len(sel)} comparisons), and why:</p><ul>{lis}</ul>"
     return (
         "<h3>The paper's claim: CFF-SIR tracks time-varying parameters better than C-SIR</h3>"
-        f"<ul>{''.join(items)}</ul><p>{esc(text)}</p>"
+        f'<ul class="claim-counts">{"".join(items)}</ul><p>{esc(text)}</p>{why}'
     )
 
 
@@ -155,6 +194,11 @@ def _sweep_frame(cells: list) -> pd.DataFrame:
     df = pd.DataFrame(rows)
     for k in ("track_delay", "track_spread", "eig_err", "value"):
         df[k] = pd.to_numeric(df[k], errors="coerce")
+    # censored: a delay recorded as its lower bound; runs from before the flag recorded None
+    flag = df["track_delay_censored"] if "track_delay_censored" in df else pd.Series(None, index=df.index)
+    df["censored"] = [
+        bool(f) if f is not None and f == f else not math.isfinite(d) for f, d in zip(flag, df["track_delay"])
+    ]
     return df
 
 
@@ -165,6 +209,12 @@ def _interval(values: np.ndarray) -> tuple[float, float, float, int]:
         return math.nan, math.nan, math.nan, 0
     mi = mean_interval(v, lower_bound=0.0)
     return float(mi.mean), float(mi.low), float(mi.high), int(v.size)
+
+
+def _bound_mean(values: np.ndarray) -> float:
+    """The mean of the finite values (censored delays: a mean of lower bounds), NaN without any."""
+    v = values[np.isfinite(values)]
+    return float(v.mean()) if v.size else math.nan
 
 
 def _sweep_block(df: pd.DataFrame, man: str) -> str:
@@ -183,17 +233,21 @@ def _sweep_block(df: pd.DataFrame, man: str) -> str:
             for knob, v in points:
                 dv = dm[(dm["knob"] == knob) & (dm["value"].fillna(-1.0) == v)]
                 n = len(dv)
-                dl = _interval(dv["track_delay"].to_numpy(dtype=float))
+                cens = dv["censored"].to_numpy(dtype=bool)
+                delays = dv["track_delay"].to_numpy(dtype=float)
+                # censored repeats: the mean of lower bounds, no interval, not on the frontier
+                dl = _interval(delays) if not cens.any() else (_bound_mean(delays), math.nan, math.nan, 0)
                 sp = _interval(dv["track_spread"].to_numpy(dtype=float))
                 ee = _interval(dv["eig_err"].to_numpy(dtype=float))
                 cells = "".join(
-                    f'<td class="num">{fmt_value(x[0])} <span class="ci">{interval_text(x[1], x[2])}</span></td>'
+                    f'<td class="num">{"at least " if x is dl and cens.any() else ""}{fmt_value(x[0])} '
+                    f'<span class="ci">{interval_text(x[1], x[2])}</span></td>'
                     for x in (dl, sp, ee)
                 )
                 shown = "none" if v < 0 else str(int(v)) if float(v).is_integer() else f"{v:g}"
                 rows.append(
                     f"<tr><td>{esc(method_label(m))}</td><td>{esc(dv['knob'].iloc[0])} = "
-                    f'{esc(shown)}</td><td class="num">{dl[3]} of {n}</td>{cells}</tr>'
+                    f'{esc(shown)}</td><td class="num">{int((~cens).sum())} of {n}</td>{cells}</tr>'
                 )
                 if knob != "prefilter" and dl[3] and sp[3] and sp[0] > 0:  # the memory points
                     x, y = math.log10(sp[0]), dl[0]
@@ -253,8 +307,9 @@ def _sweep_block(df: pd.DataFrame, man: str) -> str:
             out.append(
                 f'<figure class="wfig single" id="{esc(fid)}">'
                 + render_figure([panel], 1000, 390, fid, f"trade-off {man} {case}", legend)
-                + "<figcaption>Lower left dominates: faster and steadier. Points whose "
-                "delay is NaN in every repeat (never settled) are left out.</figcaption></figure>"
+                + "<figcaption>Lower left dominates: faster and steadier. A knob value that "
+                "does not settle in every repeat has a censored delay (at least the value in "
+                "the table) and is left out of the figure.</figcaption></figure>"
             )
     return "".join(out)
 
@@ -275,7 +330,9 @@ def tracking_section(run: RunData, stats: RunStatistics) -> str:
         "identification cell chose; the model-based methods keep their fixed (datasheet) "
         "model. eig_err: mean distance of the identified discrete eigenvalues to the true "
         "ones; track_delay: after the step, the time until the tracked eigenvalue stays "
-        "within 10 % of the step of its true value (NaN: never settled); track_spread: the "
+        "within 10 % of the step of its true value (a method still outside the band at the end "
+        "of the run has a censored delay: the post-step stretch is shown as a lower bound, "
+        "and the paired verdicts treat it as one); track_spread: the "
         "standard deviation of its error over a stationary stretch. Means over the repeats "
         "with 95 % intervals; ratios paired by repeat (lower is better).</p>",
     ]

@@ -58,6 +58,7 @@ METRIC_UNITS: dict[str, str] = {
     "eig_err": "-",
     "track_delay": "s",  # tracking runs (testbench.sim.tracking_metrics)
     "track_spread": "-",
+    "track_delay_censored": "-",  # 1: track_delay not settled, its value a lower bound
 }
 #: columns of the tidy metrics table (metrics.csv; docs/architecture.md, "The variant and repeat axes")
 TABLE_COLUMNS = ("manoeuvre", "case", "variant", "repeat", "method", "wheel", "metric", "value", "unit")

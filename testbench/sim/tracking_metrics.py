@@ -11,8 +11,12 @@ identified and :math:`\\lambda_t` the true value of that eigenvalue:
   :math:`\\Delta = |\\lambda_{t_s^+} - \\lambda_{t_s^-}|` (the first recorded true value at or
   after the step against the last one before it): the time from :math:`t_s` to the first
   recorded time from which on :math:`|\\hat\\lambda_t - \\lambda_t| \\le 0.1\\,\\Delta` holds up
-  to the end of the run; NaN when the last recorded estimate is outside that band (the
-  method did not settle), or when the step is zero;
+  to the end of the run; NaN when the step is zero. A method whose last recorded estimate is
+  outside that band has not settled by the end of the run: its delay is *right-censored*,
+  longer than the post-step stretch :math:`t_{end} - t_s` (the last recorded time after the
+  step), and ``track_delay`` is that stretch, a lower bound, with ``track_delay_censored`` = 1
+  (0 for a settled delay; :func:`track_delay_censored`). The paired verdicts treat censored
+  values as the lower bounds they are (:mod:`testbench.report.censored`);
 * ``track_spread`` [-], over a stationary stretch :math:`[t_0, t_1]`: the standard deviation of
   :math:`d_t = \\hat\\lambda_t - \\lambda_t`, :math:`\\sqrt{\\overline{|d_t - \\bar d|^2}}` (the
   identified eigenvalue's jitter about the truth; equal to the standard deviation of
@@ -35,10 +39,22 @@ import pandas as pd
 
 from .metrics import TABLE_COLUMNS, MetricsError, _row
 
-__all__ = ["TRACKING_METRICS", "BAND", "tracked_eigenvalue", "track_delay", "track_spread", "tracking_metrics"]
+__all__ = [
+    "TRACKING_METRICS",
+    "CENSORED",
+    "BAND",
+    "tracked_eigenvalue",
+    "track_delay",
+    "track_delay_censored",
+    "track_spread",
+    "tracking_metrics",
+]
 
 #: the tracking metrics, in table order
 TRACKING_METRICS: tuple[str, ...] = ("track_delay", "track_spread")
+#: the metric flagging a right-censored ``track_delay`` of the same cell, method and wheel
+#: (1: not settled by the end of the run, the value is a lower bound; 0: settled)
+CENSORED = "track_delay_censored"
 #: the band of ``track_delay``: this fraction of the step
 BAND = 0.1
 
@@ -69,7 +85,15 @@ def tracked_eigenvalue(est: np.ndarray, true: np.ndarray, which: str) -> tuple[n
 
 
 def track_delay(t: np.ndarray, est: np.ndarray, true: np.ndarray, step_time: float, band: float = BAND) -> float:
-    """``track_delay`` [s] of one eigenvalue (module docstring).
+    """``track_delay`` [s] of one eigenvalue (module docstring): the first value of
+    :func:`track_delay_censored` (a lower bound when the method did not settle)."""
+    return track_delay_censored(t, est, true, step_time, band)[0]
+
+
+def track_delay_censored(
+    t: np.ndarray, est: np.ndarray, true: np.ndarray, step_time: float, band: float = BAND
+) -> tuple[float, bool]:
+    """``track_delay`` [s] of one eigenvalue and whether it is right-censored (module docstring).
 
     Parameters
     ----------
@@ -81,6 +105,13 @@ def track_delay(t: np.ndarray, est: np.ndarray, true: np.ndarray, step_time: flo
         Time of the parameter step [s].
     band : float
         Fraction of the step.
+
+    Returns
+    -------
+    (float, bool)
+        ``(delay, False)`` for a method that settles; ``(t_end - step_time, True)`` for one
+        whose last recorded estimate is outside the band (the delay is longer than that);
+        ``(nan, False)`` for a zero step.
     """
     t = np.asarray(t, dtype=float)
     est, true = np.asarray(est, dtype=complex), np.asarray(true, dtype=complex)
@@ -89,14 +120,14 @@ def track_delay(t: np.ndarray, est: np.ndarray, true: np.ndarray, step_time: flo
         raise MetricsError(f"track_delay: no recorded time before and after the step at {step_time:g} s")
     step = abs(true[after][0] - true[before][-1])
     if not step > 0:
-        return float("nan")
+        return float("nan"), False
     err = np.abs(est[after] - true[after])
     inside = err <= band * step  # NaN compares False: no model is outside the band
     if not inside[-1]:
-        return float("nan")
+        return float(t[after][-1] - step_time), True
     outside = np.flatnonzero(~inside)
     first = 0 if outside.size == 0 else int(outside[-1]) + 1
-    return float(t[after][first] - step_time)
+    return float(t[after][first] - step_time), False
 
 
 def track_spread(t: np.ndarray, est: np.ndarray, true: np.ndarray, t0: float, t1: float) -> float:
@@ -116,7 +147,8 @@ def tracking_metrics(
     """Tidy ``track_delay`` and ``track_spread`` rows of one tracking cell from its eigenvalue
     tracks; ``spec`` is the scenario's ``[tracking]`` table (a metric without its step or
     stationary stretch there is not computed). Every method gets a row per metric for its wheel
-    and the ``mean`` row, as ``eig_err``."""
+    and the ``mean`` row, as ``eig_err``; with a step also a :data:`CENSORED` row (1.0 or 0.0)
+    after its ``track_delay`` row."""
     cell = (manoeuvre, case, variant, repeat)
     rows: list[dict] = []
     if tracks.empty or not spec:
@@ -135,7 +167,9 @@ def tracking_metrics(
         e, tr = tracked_eigenvalue(est, tru, spec["eigenvalue"])
         values = {}
         if spec.get("step_time") is not None:
-            values["track_delay"] = track_delay(t, e, tr, spec["step_time"])
+            delay, censored = track_delay_censored(t, e, tr, spec["step_time"])
+            values["track_delay"] = delay
+            values[CENSORED] = 1.0 if censored else 0.0
         if spec.get("stationary") is not None:
             values["track_spread"] = track_spread(t, e, tr, *spec["stationary"])
         for metric, v in values.items():
