@@ -37,7 +37,7 @@ from testbench.campaign.methods import fit_identification, split_hyper  # noqa: 
 from testbench.campaign.tracking import true_eigenvalues  # noqa: E402
 from testbench.scenarios import load_scenario  # noqa: E402
 from testbench.sim.metrics import eigenvalue_error  # noqa: E402
-from testbench.sim.tracking_metrics import track_delay, track_spread, tracked_eigenvalue  # noqa: E402
+from testbench.sim.tracking_metrics import track_delay_censored, track_spread, tracked_eigenvalue  # noqa: E402
 
 METHODS = ("cffsir", "csir", "aff", "rls", "riv")
 SUBSPACE = ("cffsir", "csir", "aff")
@@ -85,7 +85,7 @@ def cell_metrics(
 ) -> dict[str, float]:
     """``eig_err`` and, per the scenario's ``tracking`` table, ``track_delay`` [s] and
     ``track_spread`` [-] of ``method`` with identifier keywords ``kw`` over the cell's record
-    (NaN: not defined)."""
+    (NaN: not defined; a delay that is right-censored, not settled by the end of the run)."""
     idx = np.arange(every - 1, len(traces), every)
     t = traces["t"].to_numpy()[idx]
     scored = traces["scored"].to_numpy(dtype=bool)[idx]
@@ -102,8 +102,8 @@ def cell_metrics(
     if tracking.get("eigenvalue"):
         e, tv = tracked_eigenvalue(est, truth, tracking["eigenvalue"])
         if tracking.get("step_time") is not None:
-            d = track_delay(t, e, tv, tracking["step_time"])
-            out["track_delay"] = float("nan") if d is None else float(d)
+            d, censored = track_delay_censored(t, e, tv, tracking["step_time"])
+            out["track_delay"] = float("nan") if censored else float(d)  # NaN: not settled
         if tracking.get("stationary") is not None:
             sp = track_spread(t, e, tv, *tracking["stationary"])
             out["track_spread"] = float("nan") if sp is None else float(sp)
