@@ -145,3 +145,17 @@ def test_the_claim_text_follows_the_verdicts():
     assert faster != neither
     slower = _claim_text({"cffsir": [STRETCH] * 3, "csir": [0.3, 0.35, 0.32]}, {"cffsir": [T] * 3, "csir": three})
     assert "CFF-SIR is worse" in slower and "The claim does not hold on these runs" in slower
+
+
+def test_the_tracking_table_marks_censored_means_and_neither_settles():
+    from testbench.report.tracking import _table
+
+    m = _tracking_metrics(
+        {"cffsir": [STRETCH] * 3, "csir": [STRETCH, 0.4, STRETCH]}, {"cffsir": [T] * 3, "csir": [T, F, T]}
+    )
+    html = _table(run_statistics(m), "track_x", "nominal")
+    assert "(not settled in 3 of 3: at least)" in html  # cffsir
+    assert "(not settled in 2 of 3: at least)" in html  # csir
+    both = _tracking_metrics({"cffsir": [STRETCH] * 3, "csir": [STRETCH] * 3}, {"cffsir": [T] * 3, "csir": [T] * 3})
+    html = _table(run_statistics(both), "track_x", "nominal")
+    assert '<span class="verdict-word">neither settles</span>' in html and "NaN" not in html

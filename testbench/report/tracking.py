@@ -60,6 +60,8 @@ def _table(stats: RunStatistics, man: str, variant: str) -> str:
             cells = []
             for p in pairs:
                 cls, text = ratio_html(p)
+                if p is not None and p["verdict"] == NEITHER_SETTLES:  # no ratio to show
+                    text = f'<span class="verdict-word">{esc(NEITHER_SETTLES)}</span>'
                 cells.append(f'<td class="num {cls}">{text}</td>')
             rows.append(
                 f'<tr class="ratio"><td>{esc(case_label(case))}</td><td>'
