@@ -159,3 +159,37 @@ def test_the_tracking_table_marks_censored_means_and_neither_settles():
     both = _tracking_metrics({"cffsir": [STRETCH] * 3, "csir": [STRETCH] * 3}, {"cffsir": [T] * 3, "csir": [T] * 3})
     html = _table(run_statistics(both), "track_x", "nominal")
     assert '<span class="verdict-word">neither settles</span>' in html and "NaN" not in html
+
+
+def test_a_censored_delay_fails_max_and_better_than_criteria():
+    """A delay that did not settle in one repeat is a lower bound: a generous max fails on it,
+    a method that settles in every repeat passes."""
+    from testbench.report.criteria import evaluate_criteria, parse_criteria
+
+    m = _tracking_metrics(
+        {"csir": [0.4, STRETCH, 0.5], "rls": [0.3, 0.35, 0.32]}, {"csir": [F, T, F], "rls": [F, F, F]}
+    )
+    crit = parse_criteria(
+        [
+            {"metric": "track_delay", "method": ["csir", "rls"], "manoeuvre": "track_x", "case": "clean", "max": 100.0},
+            {
+                "metric": "track_delay",
+                "method": "csir",
+                "manoeuvre": "track_x",
+                "case": "clean",
+                "better_than": "rls",
+                "factor": 100.0,
+            },
+        ]
+    )
+    got = {
+        (c.criterion.metric, c.method, c.criterion.max is None): (c.status, c.message)
+        for c in evaluate_criteria(crit, m)
+    }
+    status = {k: v[0] for k, v in got.items()}
+    assert status == {
+        ("track_delay", "csir", False): "failed",
+        ("track_delay", "rls", False): "passed",
+        ("track_delay", "csir", True): "failed",
+    }
+    assert "not settled by the end of the run in 1 of 3 repeats" in got[("track_delay", "csir", False)][1]

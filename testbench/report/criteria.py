@@ -26,7 +26,8 @@ Syntax (TOML, in the configuration given to ``fxbench run``)::
     # cffsir / csir is below factor (better with confidence, not by the luck of one seed)
 
 At least one of ``max``, ``min``, ``better_than`` is required; when several are given all must
-hold.  Every metric is an error measure, so *lower is better*.  With repeats the value judged is
+hold. A ``track_delay`` that is right-censored in some repeat (``track_delay_censored``: the
+method did not settle, the value is a lower bound) fails ``max`` and ``better_than``.  Every metric is an error measure, so *lower is better*.  With repeats the value judged is
 the mean over them (``statistic = "mean"``) or the upper end of its 95 % interval
 (``statistic = "ci_high"``, which needs at least two repeats: with one the check is an error
 saying so).  A criterion whose selectors
@@ -53,6 +54,7 @@ from ..rundir import CellStatus
 from ..schema import Table, check, choice, did_you_mean, quantity
 from ..signals import WHEELS
 from ..sim.metrics import METRIC_UNITS
+from ..sim.tracking_metrics import CENSORED
 from .statistics import NOMINAL, RunStatistics, compare_methods, run_statistics
 
 _DESCRIPTIONS = {
@@ -452,6 +454,19 @@ def _fmt_row(row: dict[str, Any], unit: str) -> str:
     return text
 
 
+def _censored_repeats(
+    stats: RunStatistics, metric: str, man: str, case: str, variant: str, method: str, wheel: str
+) -> str:
+    """``"k of n repeats"`` when ``metric`` is ``track_delay`` and k > 0 of its repeats are
+    right-censored (``track_delay_censored``), else ``""``."""
+    if metric != "track_delay":
+        return ""
+    row = stats.mean(man, case, variant, method, CENSORED, wheel)
+    if row is None or not row["n"] or not math.isfinite(row["mean"]) or row["mean"] <= 0.0:
+        return ""
+    return f"{round(row['mean'] * row['n'])} of {int(row['n'])} repeats"
+
+
 def _check_one(
     crit: Criterion,
     stats: RunStatistics,
@@ -502,6 +517,10 @@ def _check_one(
     other: float | None = None
     if not math.isfinite(value):
         failures.append(f"value is {value!r} (estimator diverged?)")
+    censored = _censored_repeats(stats, crit.metric, man, case, variant, method, wheel)
+    if censored and (crit.max is not None or crit.better_than is not None):
+        # a right-censored delay is a lower bound: no upper bound or comparison can pass on it
+        failures.append(f"not settled by the end of the run in {censored} (its delay is longer than the value)")
     if crit.max is not None and not value <= crit.max:
         failures.append(f"> max {_fmt(crit.max)} {unit}")
     elif crit.max is not None:
