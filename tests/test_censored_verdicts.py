@@ -193,3 +193,19 @@ def test_a_censored_delay_fails_max_and_better_than_criteria():
         ("track_delay", "csir", True): "failed",
     }
     assert "not settled by the end of the run in 1 of 3 repeats" in got[("track_delay", "csir", False)][1]
+
+
+def test_baseline_comparison_reads_a_censored_delay_as_the_old_nan():
+    """fxbench compare: a run with censored delays gives the same values as a run from before
+    the flag, which recorded NaN for a delay that did not settle (so an old baseline and a new
+    run of the same data are unchanged, not 'better')."""
+    from testbench.compare.comparison import _values
+
+    new = _tracking_metrics({"csir": [0.4, STRETCH, 0.5]}, {"csir": [F, T, F]})
+    old = new[new["metric"] != CENSORED].copy()
+    old.loc[(old["metric"] == "track_delay") & (old["repeat"] == 1), "value"] = math.nan
+    vn, vo = _values(new, None), _values(old, None)
+    assert set(vn) == set(vo)  # no flag rows compared
+    key = ("track_x", "clean", "nominal", "csir", "track_delay")
+    np.testing.assert_array_equal(vn[key].to_numpy(), vo[key].to_numpy())
+    assert math.isnan(vn[key].loc[1]) and vn[key].loc[0] == 0.4

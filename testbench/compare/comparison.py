@@ -34,6 +34,7 @@ import pandas as pd
 from ..report.intervals import LEVEL, holm, independent_ratio_interval, paired_ratio_interval
 from ..report.statistics import check_unique
 from ..rundir import RunData, with_axes
+from ..sim.tracking_metrics import CENSORED
 from .comparability import comparison_mode, comparison_notes
 
 __all__ = [
@@ -201,12 +202,28 @@ def _values(
     m = with_axes(metrics)
     check_unique(m)
     m = m[m["wheel"] == "mean"]
+    m = _censored_as_nan(m)
     if metrics_used is not None:
         m = m[m["metric"].isin(list(metrics_used))]
     out = {}
     for key, g in m.groupby(["manoeuvre", "case", "variant", "method", "metric"], sort=False):
         out[key] = g.set_index("repeat")["value"].astype(float).sort_index()
     return out
+
+
+def _censored_as_nan(m: pd.DataFrame) -> pd.DataFrame:
+    """A right-censored ``track_delay`` (``track_delay_censored`` 1: not settled, the value a
+    lower bound) as NaN, what runs from before the flag recorded, and without the flag rows:
+    settled against not settled is then better or worse, not settled in both unchanged."""
+    flag = m["metric"] == CENSORED
+    if not flag.any():
+        return m
+    keys = ["manoeuvre", "case", "variant", "method", "wheel", "repeat"]
+    cens = m.loc[flag & (m["value"] > 0.5), keys].drop_duplicates().assign(_censored=True)
+    out = m[~flag].merge(cens, on=keys, how="left")
+    hit = out["_censored"].eq(True).to_numpy() & (out["metric"] == "track_delay").to_numpy()
+    out.loc[hit, "value"] = np.nan
+    return out.drop(columns="_censored")
 
 
 def _units(metrics: pd.DataFrame) -> dict[str, str]:
