@@ -145,6 +145,10 @@ def test_the_claim_text_follows_the_verdicts():
     assert faster != neither
     slower = _claim_text({"cffsir": [STRETCH] * 3, "csir": [0.3, 0.35, 0.32]}, {"cffsir": [T] * 3, "csir": three})
     assert "CFF-SIR is worse" in slower and "The claim does not hold on these runs" in slower
+    mixed = _claim_text(
+        {"cffsir": [0.3, STRETCH, 0.32], "csir": [STRETCH, 0.3, 0.5]}, {"cffsir": [F, T, F], "csir": [T, F, F]}
+    )
+    assert "not distinguishable with censored delays" in mixed and "both ways" in mixed
 
 
 def test_the_tracking_table_marks_censored_means_and_neither_settles():

@@ -131,6 +131,8 @@ def _why(row: pd.Series) -> str:
     if v == "worse":
         return f"CFF-SIR is worse: ratio {fmt_value(ratio)} {interval_text(lo, hi)} ({means})"
     if v == "not distinguishable":
+        if "not settled" in str(row["note"]):  # censored delays (testbench.report.censored)
+            return f"not distinguishable with censored delays: {row['note']} ({means})"
         return (
             f"the interval {interval_text(lo, hi)} of the ratio {fmt_value(ratio)} contains 1: the repeats "
             f"do not separate the two ({means})"
