@@ -327,8 +327,11 @@ def test_a_failing_tracking_criterion_fails_the_run(track_run, tmp_path):
         {"metric": "track_spread", "method": "csir", "manoeuvre": "tiny_track", "max": 2.0 * spread},
         {"metric": "track_spread", "method": "csir", "manoeuvre": "tiny_track", "max": 0.5 * spread},
     ]
-    if len(delay) and delay.notna().all():  # a delay is measured only when the estimate settled
-        criteria.append({"metric": "track_delay", "method": "csir", "manoeuvre": "tiny_track", "max": 1e9})
+    # a generous max on the delay: passes when csir settled in every repeat, fails on a
+    # censored repeat (its value is then only a lower bound)
+    censored = rows[rows.metric == "track_delay_censored"]["value"]
+    assert len(delay) == 2 and delay.notna().all() and len(censored) == 2
+    criteria.append({"metric": "track_delay", "method": "csir", "manoeuvre": "tiny_track", "max": 1e9})
     run = tmp_path / "run"
     shutil.copytree(run_dir, run)
     config = read_toml(run / "config.toml", ValueError)
@@ -340,6 +343,6 @@ def test_a_failing_tracking_criterion_fails_the_run(track_run, tmp_path):
     doc = json.loads((run / "criteria.json").read_text())
     got = [(c["criterion"], c["manoeuvre"], c["metric"], c["status"]) for c in doc["checks"]]
     want = [(0, "tiny_track", "track_spread", "passed"), (1, "tiny_track", "track_spread", "failed")]
-    want += [(2, "tiny_track", "track_delay", "passed")] if len(criteria) == 3 else []
+    want += [(2, "tiny_track", "track_delay", "failed" if (censored > 0.5).any() else "passed")]
     assert got == want
     assert math.isclose(doc["checks"][1]["value"], spread, rel_tol=1e-12)
