@@ -179,7 +179,8 @@ def _claim(stats: RunStatistics, mans: list[str], variant: str) -> str:
             f"<li>{esc(r['manoeuvre'])}, {esc(case_label(r['case']))}, <b>{esc(r['metric'])}</b>: {esc(_why(r))}</li>"
             for _, r in fails.iterrows()
         )
-        why = f"<p>Where the claim does not hold ({len(fails)} of {len(sel)} comparisons), and why:</p><ul>{lis}</ul>"
+        head = f"Where the claim is not supported ({len(fails)} of {len(sel)} comparisons), and why:"
+        why = f"<p>{head}</p><ul>{lis}</ul>"
     return (
         "<h3>The paper's claim: CFF-SIR tracks time-varying parameters better than C-SIR</h3>"
         f'<ul class="claim-counts">{"".join(items)}</ul><p>{esc(text)}</p>{why}'
