@@ -116,12 +116,17 @@ def test_bad_interference_params(kwargs, match):
 def test_bad_case_and_unknown_key():
     with pytest.raises(DisturbanceError, match=r"unknown disturbance case 'noisy'.*clean"):
         DisturbanceCase("noisy")
-    with pytest.raises(DisturbanceError, match=r"unknown key\(s\) \['spikes'\].*spike_rate"):
+    with pytest.raises(DisturbanceError, match=r"unknown key 'spikes'; valid keys: \[.*\(did you mean .*'spike_rate'"):
         InterferenceParams.from_mapping({"spikes": 3})
-    with pytest.raises(DisturbanceError, match=r"\[x\]: key 'spike_rate' expects a number, got 'often'"):
+    with pytest.raises(DisturbanceError, match=r"\[x\]\.spike_rate: expected float, got 'often' \(mean number"):
         InterferenceParams.from_mapping({"spike_rate": "often"}, "[x]")
-    with pytest.raises(DisturbanceError, match=r"\[x\]: expected a table of parameters, got 3"):
+    with pytest.raises(DisturbanceError, match=r"\[x\]: must be a table, got 3"):
         InterferenceParams.from_mapping(3, "[x]")
+    # every problem at once, each with its unit and range; the order of a pair once the values are numbers
+    with pytest.raises(DisturbanceError, match=r"burst_rate: expected a number >= 0 1/s, got -1.*; .*offset_max"):
+        InterferenceParams.from_mapping({"burst_rate": -1, "offset_max": "big"})
+    with pytest.raises(DisturbanceError, match=r"\[x\]: interference parameters need spike_min <= spike_max, got 6.0"):
+        InterferenceParams.from_mapping({"spike_min": 6}, "[x]")
     assert InterferenceParams.from_mapping({"spike_rate": 4}) == InterferenceParams(spike_rate=4.0)
     with pytest.raises(DisturbanceError, match="too high"):
         interference(10, 0.1, 1.0, InterferenceParams(spike_rate=20.0), np.random.default_rng(0))

@@ -362,18 +362,12 @@ def _read_scenarios(
 
 def _read_disturbance(dist: DisturbanceTable, case_names: list[str], rd: _Reader) -> list[DisturbanceCase]:
     """``[disturbance]`` and ``[disturbance.interference]`` -> the cases of ``case_names``."""
-    interf = InterferenceParams()
     try:
-        interf = InterferenceParams.from_mapping(dist.interference, f"{rd.where} [disturbance.interference]")
-    except (DisturbanceError, TypeError, ValueError) as exc:
-        rd.add(str(exc))
-    cases: list[DisturbanceCase] = []
-    for c in case_names:
-        try:
-            cases.append(DisturbanceCase(c, dist.level, interf))
-        except DisturbanceError as exc:
-            rd.add(str(exc))
-    return cases
+        interf = InterferenceParams(**dist.interference.model_dump(exclude_unset=True))
+    except DisturbanceError as exc:
+        rd.add(f"{rd.where} [disturbance.interference]: {exc}")
+        return []
+    return [DisturbanceCase(c, dist.level, interf) for c in case_names]
 
 
 def _read_tuning(tuning: TuningTable, rd: _Reader) -> dict[str, dict[str, dict[str, Any]]]:

@@ -17,7 +17,7 @@ from estimators.registry import METHODS
 from ..plant.inspection import SOLVERS
 from ..rundir import TRACE_PRECISIONS, TRACES, TRACES_DEFAULT
 from ..schema import Table, choice, entries, quantity
-from ..sim.disturbances import CASES
+from ..sim.disturbances import CASES, InterferenceTable
 
 __all__ = ["MAX_REPEATS", "PLANTS", "TUNING_METRICS", "VARIANTS", "ConfigFile"]
 
@@ -79,11 +79,10 @@ class QuickTable(Table):
 
 
 class DisturbanceTable(Table):
-    """``[disturbance]``; ``[disturbance.interference]`` is read by
-    :meth:`testbench.sim.disturbances.InterferenceParams.from_mapping`."""
+    """``[disturbance]`` and ``[disturbance.interference]``."""
 
     level: float = quantity(0.05, ge=0, lt=1, help="noise level, a fraction of the reference levels")
-    interference: dict[str, Any] = {}
+    interference: InterferenceTable = InterferenceTable()
 
 
 class TuningTable(Table):

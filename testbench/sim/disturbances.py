@@ -42,10 +42,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..schema import Table, check, quantity
+
 __all__ = [
     "CASES",
     "DisturbanceError",
     "InterferenceParams",
+    "InterferenceTable",
     "DisturbanceCase",
     "channel_rng",
     "white_noise",
@@ -94,35 +97,43 @@ class InterferenceParams:
     offset_max: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("spike_rate", "burst_rate", "offset_rate", "burst_sigma", "offset_max"):
-            value = getattr(self, name)
-            if not np.isfinite(value) or value < 0:
-                raise DisturbanceError(f"interference parameter {name!r} must be finite and >= 0, got {value!r}")
-        if not 0 <= self.spike_min <= self.spike_max:
-            raise DisturbanceError(
-                "interference parameters need 0 <= spike_min <= spike_max, "
-                f"got spike_min={self.spike_min!r}, spike_max={self.spike_max!r}"
-            )
-        if not 0 < self.burst_min_s <= self.burst_max_s:
-            raise DisturbanceError(
-                "interference parameters need 0 < burst_min_s <= burst_max_s, "
-                f"got burst_min_s={self.burst_min_s!r}, burst_max_s={self.burst_max_s!r}"
-            )
+        problems: list[str] = []
+        check(InterferenceTable, vars(self), "", problems, root="interference", tables=False)
+        for lo, hi in (("spike_min", "spike_max"), ("burst_min_s", "burst_max_s")):
+            if not problems and getattr(self, lo) > getattr(self, hi):
+                problems.append(
+                    f"interference parameters need {lo} <= {hi}, got {vars(self)[lo]!r} > {vars(self)[hi]!r}"
+                )
+        if problems:
+            raise DisturbanceError("; ".join(problems))
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, float], where: str = "interference") -> InterferenceParams:
-        """Build from a TOML table, rejecting unknown keys (the error lists the valid ones) and
-        values that are not numbers (the error names the key)."""
-        if not isinstance(data, Mapping):
-            raise DisturbanceError(f"{where}: expected a table of parameters, got {data!r}")
-        valid = set(cls.__dataclass_fields__)
-        unknown = sorted(set(data) - valid)
-        if unknown:
-            raise DisturbanceError(f"{where}: unknown key(s) {unknown}; valid keys: {sorted(valid)}")
-        for key, value in data.items():
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise DisturbanceError(f"{where}: key {key!r} expects a number, got {value!r}")
-        return cls(**{k: float(v) for k, v in data.items()})
+        """Build from a TOML table (:class:`InterferenceTable`); every problem, with ``where``
+        and the key, is in the :class:`DisturbanceError`."""
+        problems: list[str] = []
+        table = check(InterferenceTable, data, "", problems, root=where, tables=False)
+        if table is not None:
+            try:
+                return cls(**table.model_dump(exclude_unset=True))
+            except DisturbanceError as exc:
+                problems.append(f"{where}: {exc}")
+        raise DisturbanceError("; ".join(problems))
+
+
+class InterferenceTable(Table):
+    """The keys of :class:`InterferenceParams` with their units and ranges (the
+    ``[disturbance.interference]`` table of a campaign file; a key left out keeps its default)."""
+
+    spike_rate: float | None = quantity(None, ge=0, unit="1/s", help="mean number of spikes per second")
+    spike_min: float | None = quantity(None, ge=0, help="smallest spike height, in units of the level a_c")
+    spike_max: float | None = quantity(None, ge=0, help="largest spike height, in units of a_c")
+    burst_rate: float | None = quantity(None, ge=0, unit="1/s", help="mean number of burst starts per second")
+    burst_min_s: float | None = quantity(None, gt=0, unit="s", help="shortest burst")
+    burst_max_s: float | None = quantity(None, gt=0, unit="s", help="longest burst")
+    burst_sigma: float | None = quantity(None, ge=0, help="standard deviation of the noise in a burst, in units of a_c")
+    offset_rate: float | None = quantity(None, ge=0, unit="1/s", help="mean number of offset jumps per second")
+    offset_max: float | None = quantity(None, ge=0, help="largest offset magnitude, in units of a_c")
 
 
 @dataclass(frozen=True)
