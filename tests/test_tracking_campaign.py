@@ -176,7 +176,7 @@ def test_tracking_table_errors_name_the_key(tmp_path):
     text = textwrap.dedent(TRACK.format(name="bad"))
     for old, new, match in [
         ('eigenvalue = "mechanical"', 'eigenvalue = "slow"', r"\[tracking\]\.eigenvalue: expected one of"),
-        ("step_time = 1.0", "step_time = -1.0", r"\[tracking\]\.step_time: expected a time > 0 s"),
+        ("step_time = 1.0", "step_time = -1.0", r"\[tracking\]\.step_time: expected a number > 0 s"),
         ("stationary = [0.6, 1.0]", "stationary = [1.0, 0.6]", r"\[tracking\]\.stationary: expected \[t0, t1\]"),
         ("step_time = 1.0", "step = 1.0", r"\[tracking\]: unknown key 'step'"),
         ('kind = "tracking"', 'kind = "validation"', r"\[tracking\] is for tracking scenarios only"),

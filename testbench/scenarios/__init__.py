@@ -369,7 +369,7 @@ def parse_scenario(path: Path | str) -> Scenario:
         else _read_dyno(data, head, where, problems)
     )
     quick = _read_quick(data, drive, kind, where, problems)
-    tracking = read_tracking(data, kind, where, problems)
+    tracking = read_tracking(data, tables.tracking if tables else None, kind, where, problems)
     if kind == "tracking" and plant != "ChassisDynamometer":
         problems.append(
             f"{where} [scenario].plant: a tracking scenario runs on the "

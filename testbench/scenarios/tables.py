@@ -13,6 +13,7 @@ from pydantic import Field
 
 from ..schema import Table, dataclass_table, quantity
 from ..sim.driver import DynoDriverSpec, DynoSegment, SteeringProfile, VehicleDriverSpec
+from .tracking import TrackingTable
 
 __all__ = ["DynoDriverTable", "DynoQuick", "Head", "References", "ScenarioFile", "SegmentTable", "SteeringTable"]
 __all__ += ["RecordedFile", "RecordedHead", "VehicleDriverTable", "VehicleQuick"]
@@ -75,7 +76,7 @@ class ScenarioFile(Table):
     segments: Any = None
     sensors: Any = None
     disturbance_reference: References = References()
-    tracking: Any = None
+    tracking: TrackingTable | None = None
 
 
 class RecordedHead(Table):

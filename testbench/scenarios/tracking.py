@@ -16,49 +16,44 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import Any
+from typing import Annotated, Any, Literal
 
-__all__ = ["TRACKED_EIGENVALUES", "read_tracking"]
+from pydantic import BeforeValidator, Field
+
+from ..schema import Table, quantity
+
+__all__ = ["TRACKED_EIGENVALUES", "TrackingTable", "read_tracking"]
 
 #: the eigenvalue a tracking run scores
 TRACKED_EIGENVALUES = ("mechanical", "electrical")
-_KEYS = {"eigenvalue", "step_time", "stationary"}
 
 
-def _number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+def _interval(value: Any) -> tuple[float, float]:
+    ok = isinstance(value, list) and len(value) == 2
+    ok = ok and all(isinstance(t, (int, float)) and not isinstance(t, bool) and math.isfinite(t) for t in value)
+    if not (ok and 0 <= value[0] < value[1]):
+        raise ValueError(f"expected [t0, t1] with 0 <= t0 < t1 [s], got {value!r}")
+    return float(value[0]), float(value[1])
 
 
-def read_tracking(data: Mapping[str, Any], kind: str, where: str, problems: list[str]) -> dict[str, Any]:
-    """``[tracking]`` -> ``{"eigenvalue": str, "step_time": float | None, "stationary":
-    (t0, t1) | None}`` for a tracking scenario, ``{}`` for the others; problems are appended."""
-    raw = data.get("tracking")
+class TrackingTable(Table):
+    """``[tracking]``."""
+
+    eigenvalue: Literal[TRACKED_EIGENVALUES] = Field(..., description="the eigenvalue the change moves")  # type: ignore[valid-type]
+    step_time: float | None = quantity(None, gt=0, unit="s", help="the time of a parameter step")
+    stationary: Annotated[tuple[float, float], BeforeValidator(_interval)] | None = None
+
+
+def read_tracking(
+    data: Mapping[str, Any], table: TrackingTable | None, kind: str, where: str, problems: list[str]
+) -> dict[str, Any]:
+    """``[tracking]`` (``table``: as checked, None if absent or wrong) -> ``{"eigenvalue": str,
+    "step_time": float | None, "stationary": (t0, t1) | None}`` for a tracking scenario, ``{}``
+    for the others; problems are appended."""
     if kind != "tracking":
-        if raw is not None:
+        if "tracking" in data:
             problems.append(f'{where}: [tracking] is for tracking scenarios only (kind = "tracking")')
         return {}
-    if not isinstance(raw, dict):
+    if "tracking" not in data:
         problems.append(f"{where}: a tracking scenario needs a [tracking] table (eigenvalue, step_time, stationary)")
-        return {}
-    w = f"{where} [tracking]"
-    for key in raw:
-        if key not in _KEYS:
-            problems.append(f"{w}: unknown key {key!r}; valid keys: {sorted(_KEYS)}")
-    out: dict[str, Any] = {"eigenvalue": None, "step_time": None, "stationary": None}
-    eig = raw.get("eigenvalue")
-    if eig not in TRACKED_EIGENVALUES:
-        problems.append(f"{w}.eigenvalue: expected one of {list(TRACKED_EIGENVALUES)}, got {eig!r}")
-    else:
-        out["eigenvalue"] = eig
-    if "step_time" in raw:
-        if not _number(raw["step_time"]) or raw["step_time"] <= 0:
-            problems.append(f"{w}.step_time: expected a time > 0 s, got {raw['step_time']!r}")
-        else:
-            out["step_time"] = float(raw["step_time"])
-    if "stationary" in raw:
-        st = raw["stationary"]
-        if not isinstance(st, list) or len(st) != 2 or not all(map(_number, st)) or not 0 <= st[0] < st[1]:
-            problems.append(f"{w}.stationary: expected [t0, t1] with 0 <= t0 < t1 [s], got {st!r}")
-        else:
-            out["stationary"] = (float(st[0]), float(st[1]))
-    return out
+    return table.model_dump() if table is not None else {}
