@@ -23,6 +23,7 @@ from testbench.campaign.plugins import (
     check_search_space,
     plugin_context,
     plugin_search_space,
+    read_plugins,
 )
 from testbench.signals import WHEELS
 
@@ -284,7 +285,11 @@ def _problems(tmp_path: Path, table: str) -> str:
         ('[estimators.a]\nclass = "userobs:time"\npath = "../plugins"\n', "is not a class"),
         ('[estimators.a]\nclass = "userobs:NoUpdate"\npath = "../plugins"\n', "has no method update"),
         ('[estimators.pio_model]\nclass = "userobs:Zero"\npath = "../plugins"\n', "already a method"),
-        ('[estimators.a]\nklass = "userobs:Zero"\n', "unknown key(s) ['klass']"),
+        (
+            '[estimators.a]\nklass = "userobs:Zero"\n',
+            "unknown key 'klass'; valid keys: ['class', 'entry_point', 'options', 'path', 'timeout_s'] "
+            "(did you mean 'class'?)",
+        ),
         ('[estimators.a]\nclass = "userobs:Zero"\npath = "../plugins"\ntimeout_s = 0\n', "timeout_s"),
         ('[estimators.a]\nentry_point = "no-such-entry"\n', "no entry point 'no-such-entry'"),
     ],
@@ -310,20 +315,45 @@ def test_a_bad_search_space_is_named_with_its_plugin_and_knob(tmp_path):
     )
     with pytest.raises(
         ConfigError,
-        match=r"\[estimators.spaced\].search_space\['gain'\]: a log "
+        match=r"\[estimators.spaced\] search_space: knob 'gain': a log "
         r"scale needs low > 0",
     ):
         load_config(path)
 
 
+def test_every_problem_of_the_table_at_once_each_on_its_line():
+    problems: list[str] = []
+    table = {
+        "a": {"class": 3, "timeout_s": -1},
+        "b": {"class": "x:y", "entry_point": "e"},
+        "c": {"class": "m:X", "options": {"Ts": 1.0}},
+        "d": {"klass": "m:X"},
+    }
+    assert read_plugins(table, Path("."), "f.toml", ["rls"], problems) == {}
+    assert problems == [
+        'f.toml [estimators.a].class: expected str, got 3 ("module:attribute" of the class)',
+        "f.toml [estimators.a].timeout_s: expected a number > 0 s, got -1 (seconds one call may take)",
+        "f.toml [estimators.b]: give exactly one of 'class' (\"module:attribute\") and 'entry_point' "
+        "(a name of group 'fxbench.estimators')",
+        "f.toml [estimators.c]: options: ['Ts'] are given by the testbench, not by options",
+        "f.toml [estimators.d]: unknown key 'klass'; valid keys: ['class', 'entry_point', 'options', 'path', "
+        "'timeout_s'] (did you mean 'class'?)",
+    ]  # (an entry's consistency is checked once its keys and types are right)
+
+
 @pytest.mark.parametrize(
     "space, words",
     [
-        ({"k": {"low": 1.0, "high": 1.0}}, "low < high"),
-        ({"k": {"low": 1.0, "high": 2.0, "scale": "cubic"}}, "'log' or 'linear'"),
-        ({"k": {"low": 1.0, "high": 2.0, "step": 1}}, "unknown key(s) ['step']"),
+        ({"k": {"low": 1.0, "high": 1.0}}, "knob 'k': low = 1.0 must be below high = 1.0"),
+        (
+            {"k": {"low": 1.0, "high": 2.0, "scale": "cubic"}},
+            "knob 'k'.scale: expected one of ['linear', 'log'], got 'cubic'",
+        ),
+        ({"k": {"low": 1.0, "high": 2.0, "step": 1}}, "knob 'k': unknown key 'step'"),
         ({"k": {"low": 1.2, "high": 1.8, "integer": True}}, "no integer between"),
-        ({"k": {"low": "a", "high": 2.0}}, "expected a finite number"),
+        ({"k": {"low": "a", "high": 2.0}}, "knob 'k'.low: expected float, got 'a'"),
+        ({"k": {"high": 2.0}}, "knob 'k': missing 'low'"),
+        ({"k k": {"low": 1.0, "high": 2.0}}, "a knob must be a keyword name"),
         ([1, 2], "expected a mapping"),
     ],
 )

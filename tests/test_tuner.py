@@ -112,12 +112,32 @@ def test_a_space_is_checked_naming_the_method_and_the_knob():
         check_space("rls", {"memory_time": {"low": 5.0, "high": 1.0}})
     with pytest.raises(SpaceError, match=r"method 'plug', knob 'gain': a log scale needs low > 0"):
         check_space("plug", {"gain": {"low": 0.0, "high": 1.0, "scale": "log"}})
-    with pytest.raises(SpaceError, match=r"knob 'gain': unknown key\(s\) \['lo'\]"):
+    with pytest.raises(SpaceError, match=r"knob 'gain': unknown key 'lo'; valid keys: .* \(did you mean 'low'\?\)"):
         check_space("plug", {"gain": {"lo": 0.0, "high": 1.0}})
-    with pytest.raises(SpaceError, match=r"knob 'gain'.scale: expected \"linear\" or \"log\""):
+    with pytest.raises(SpaceError, match=r"knob 'gain'.scale: expected one of \['linear', 'log'\], got 'ln'"):
         check_space("plug", {"gain": {"low": 0.0, "high": 1.0, "scale": "ln"}})
     with pytest.raises(SpaceError, match=r"knob 'gain': expected an inline table"):
         check_space("plug", {"gain": [0.0, 1.0]})
+
+
+def test_a_space_reports_every_problem_at_once():
+    space = {"a": {"low": "1", "high": 2.0}, "b": {"low": 2.0, "high": 1.0, "scale": "log"}, "c": {"high": 1.0}}
+    with pytest.raises(SpaceError) as exc:
+        check_space("plug", space, "f.toml [tuning.space.plug]:")
+    problems = str(exc.value).split("; ")
+    assert problems == [
+        "f.toml [tuning.space.plug]: method 'plug', knob 'a'.low: expected float, got '1' (the lower end of the range)",
+        "f.toml [tuning.space.plug]: method 'plug', knob 'b': low = 2.0 must be below high = 1.0",
+        "f.toml [tuning.space.plug]: method 'plug', knob 'c': missing 'low' (only the shared knobs "
+        f"{sorted(KNOBS)} have a default range)",
+    ]
+    with pytest.raises(SpaceError, match=r"knob 'n': no integer between low = 0.2 and high = 0.8"):
+        check_space("plug", {"n": {"low": 0.2, "high": 0.8, "integer": True}})
+    # a shared knob keeps its reason only while its range is the shared one
+    same = check_space("rls", {"memory_time": dict(KNOBS["memory_time"].as_dict())})["memory_time"]
+    assert same.why == KNOBS["memory_time"].why != ""
+    narrowed = check_space("rls", {"memory_time": {"high": KNOBS["memory_time"].high / 2}})["memory_time"]
+    assert narrowed.why == "" and narrowed.low == KNOBS["memory_time"].low
 
 
 def test_knobs_become_the_estimators_hyperparameters():

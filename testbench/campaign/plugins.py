@@ -48,7 +48,6 @@ import contextlib
 import contextvars
 import importlib
 import inspect
-import math
 import re
 import signal
 import sys
@@ -59,8 +58,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from pydantic import Field, model_validator
 
 from estimators.edwm import EDWMParams
+
+from ..schema import Table, check, quantity
+from .search_space import SpaceError, check_space
 
 __all__ = [
     "ENTRY_POINT_GROUP",
@@ -79,10 +82,8 @@ __all__ = [
 ]
 
 ENTRY_POINT_GROUP = "fxbench.estimators"
-KEYS = ("class", "entry_point", "path", "options", "timeout_s")
 #: keywords the testbench passes to every plug-in's constructor
 PROTOCOL_KEYWORDS = ("Ts", "params")
-SPACE_KEYS = ("low", "high", "scale", "integer")
 _ID = re.compile(r"^[a-z][a-z0-9_]*$")
 _RESERVED = ("true", "meas", "ref")
 #: the interval timer of the per-sample path (absent where the OS has none)
@@ -202,50 +203,40 @@ def _entry_point(name: str, what: str) -> tuple[str, str | None]:
     return ep.value.replace(" ", ""), folder
 
 
-def _finite_number(kw: str, name: str, v: Any) -> float:
-    """``v`` itself if it is a finite int or float (not a bool), else a :class:`PluginError`."""
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise PluginError(f"{kw}.{name}: expected a finite number, got {v!r}")
-    return v
-
-
 def check_search_space(space: Any, what: str) -> dict[str, dict[str, Any]]:
-    """A ``search_space`` validated: knob -> ``{"low", "high", "scale", "integer"}``.
+    """A ``search_space`` validated (:func:`testbench.campaign.search_space.check_space`, with
+    both ends of every range given): knob -> ``{"low", "high", "scale", "integer"}``.
 
     Raises
     ------
     PluginError
-        Naming ``what`` and the knob.
+        With every problem, naming ``what`` and the knob.
     """
     if not isinstance(space, Mapping):
         raise PluginError(
             f"{what}.search_space: expected a mapping knob -> {{low, high, scale, integer}}, got {type(space).__name__}"
         )
-    out = {}
-    for knob, spec in space.items():
-        kw = f"{what}.search_space[{knob!r}]"
-        if not isinstance(knob, str) or not knob.isidentifier():
-            raise PluginError(f"{kw}: a knob must be a keyword name")
-        if not isinstance(spec, Mapping):
-            raise PluginError(f"{kw}: expected a mapping with keys {list(SPACE_KEYS)}")
-        unknown = sorted(set(spec) - set(SPACE_KEYS))
-        if unknown:
-            raise PluginError(f"{kw}: unknown key(s) {unknown}; valid keys: {list(SPACE_KEYS)}")
-        lo, hi = _finite_number(kw, "low", spec.get("low")), _finite_number(kw, "high", spec.get("high"))
-        if not lo < hi:
-            raise PluginError(f"{kw}: expected low < high, got low = {lo!r}, high = {hi!r}")
-        scale = spec.get("scale", "linear")
-        if scale not in ("log", "linear"):
-            raise PluginError(f"{kw}.scale: expected 'log' or 'linear', got {scale!r}")
-        if scale == "log" and not lo > 0:
-            raise PluginError(f"{kw}: a log scale needs low > 0, got {lo!r}")
-        integer = spec.get("integer", False)
-        if not isinstance(integer, bool):
-            raise PluginError(f"{kw}.integer: expected true or false, got {integer!r}")
-        if integer and math.ceil(lo) > math.floor(hi):
-            raise PluginError(f"{kw}: no integer between low = {lo!r} and high = {hi!r}")
-        out[knob] = {"low": float(lo), "high": float(hi), "scale": scale, "integer": integer}
-    return out
+    problems = [f"{what}.search_space[{k!r}]: a knob must be a keyword name" for k in space if not _keyword(k)]
+    problems += [
+        f"{what} search_space: knob {k!r}: missing {end!r} (a plug-in's knob gives its range)"
+        for k, spec in space.items()
+        for end in ("low", "high")
+        if isinstance(spec, Mapping) and end not in spec
+    ]
+    filled = {
+        k: dict({"scale": "linear", "integer": False}, **v) if isinstance(v, Mapping) else v for k, v in space.items()
+    }
+    try:
+        knobs = check_space("", filled, f"{what} search_space:") if not problems else {}
+    except SpaceError as exc:
+        problems.append(str(exc))
+    if problems:
+        raise PluginError("; ".join(problems))
+    return {k: kn.as_dict() for k, kn in knobs.items()}
+
+
+def _keyword(name: Any) -> bool:
+    return isinstance(name, str) and name.isidentifier()
 
 
 def _check_class(cls: Any, options: Mapping[str, Any], what: str) -> dict[str, dict[str, Any]]:
@@ -308,13 +299,42 @@ def read_plugins(
     for ident, entry in table.items():
         key = f"{where} [estimators.{ident}]"
         try:
-            out[str(ident)] = _read_entry(str(ident), entry, base, key, taken)
+            spec = _read_entry(str(ident), entry, base, key, taken, problems)
         except PluginError as exc:
             problems.append(str(exc))
+            continue
+        if spec is not None:
+            out[spec.id] = spec
     return out
 
 
-def _read_entry(ident: str, entry: Any, base: Path, key: str, taken: Sequence[str]) -> PluginSpec:
+class _EntryTable(Table):
+    """One ``[estimators.<id>]`` table as written (``path`` relative to the campaign file)."""
+
+    class_: str | None = Field(None, alias="class", description='"module:attribute" of the class')
+    entry_point: str | None = Field(None, description=f"a name of the entry point group {ENTRY_POINT_GROUP!r}")
+    path: str | None = Field(None, description="a folder put first on the import path")
+    options: dict[str, Any] = Field({}, description="of constructor keywords")
+    timeout_s: float = quantity(30.0, unit="s", gt=0, help="seconds one call may take")
+
+    @model_validator(mode="after")
+    def _consistent(self) -> _EntryTable:
+        if (self.class_ is None) == (self.entry_point is None):
+            raise ValueError(
+                f"give exactly one of 'class' (\"module:attribute\") and 'entry_point' (a name of group "
+                f"{ENTRY_POINT_GROUP!r})"
+            )
+        clash = sorted(set(self.options) & set(PROTOCOL_KEYWORDS))
+        if clash:
+            raise ValueError(f"options: {clash} are given by the testbench, not by options")
+        return self
+
+
+def _read_entry(
+    ident: str, entry: Any, base: Path, key: str, taken: Sequence[str], problems: list[str]
+) -> PluginSpec | None:
+    """The spec of one entry; the table's problems are appended (None then), a problem of its
+    class raises :class:`PluginError`."""
     if not _ID.match(ident) or ident in _RESERVED:
         raise PluginError(
             f"{key}: the id must be lower case letters, digits and _ (starting "
@@ -325,50 +345,21 @@ def _read_entry(ident: str, entry: Any, base: Path, key: str, taken: Sequence[st
             f"{key}: the id {ident!r} is already a method of this campaign "
             "(built-in or estimator FMU); choose another name"
         )
-    if not isinstance(entry, dict):
-        raise PluginError(f"{key}: expected a table with key 'class' or 'entry_point'")
-    unknown = sorted(set(entry) - set(KEYS))
-    if unknown:
-        raise PluginError(f"{key}: unknown key(s) {unknown}; valid keys: {list(KEYS)}")
-    if ("class" in entry) == ("entry_point" in entry):
-        raise PluginError(
-            f"{key}: give exactly one of 'class' (\"module:attribute\") and "
-            f"'entry_point' (a name of group {ENTRY_POINT_GROUP!r})"
-        )
-    options = entry.get("options", {})
-    if not isinstance(options, dict):
-        raise PluginError(f"{key}.options: expected a table of constructor keywords, got {options!r}")
-    clash = sorted(set(options) & set(PROTOCOL_KEYWORDS))
-    if clash:
-        raise PluginError(f"{key}.options: {clash} are given by the testbench, not by options")
-    timeout = entry.get("timeout_s", 30.0)
-    if (
-        isinstance(timeout, bool)
-        or not isinstance(timeout, (int, float))
-        or not timeout > 0
-        or not math.isfinite(timeout)
-    ):
-        raise PluginError(f"{key}.timeout_s: expected a number of seconds > 0, got {timeout!r}")
-    path = None
-    if "path" in entry:
-        if not isinstance(entry["path"], str):
-            raise PluginError(f"{key}.path: expected a folder name, got {entry['path']!r}")
-        folder = (base / entry["path"]).resolve()
-        if not folder.is_dir():
-            raise PluginError(f"{key}.path: folder {str(folder)!r} does not exist")
-        path = str(folder)
-    ep_name = None
-    if "entry_point" in entry:
-        ep_name = str(entry["entry_point"])
-        target, ep_path = _entry_point(ep_name, key)
+    where, _, table = key.rpartition(" [")
+    t = check(_EntryTable, entry, where, problems, root=table.rstrip("]"))
+    if t is None:
+        return None
+    path = None if t.path is None else str((base / t.path).resolve())
+    if path is not None and not Path(path).is_dir():
+        raise PluginError(f"{key}.path: folder {path!r} does not exist")
+    target = t.class_
+    if t.entry_point is not None:
+        target, ep_path = _entry_point(t.entry_point, key)
         path = path or ep_path
-    else:
-        target = entry["class"]
-        if not isinstance(target, str):
-            raise PluginError(f'{key}.class: expected "module:attribute", got {target!r}')
+    assert target is not None  # one of class and entry_point (_EntryTable)
     cls = load_class(target, path, key)
-    space = _check_class(cls, options, key)
-    return PluginSpec(ident, target, path, dict(options), float(timeout), space, ep_name)
+    space = _check_class(cls, t.options, key)
+    return PluginSpec(ident, target, path, dict(t.options), t.timeout_s, space, t.entry_point)
 
 
 # --------------------------------------------------------------------------- running

@@ -24,15 +24,19 @@ Knobs with a meaning of their own (the rest are passed on as hyperparameters of 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 from estimators.registry import IDENTIFIED_METHODS, IDENTIFIER_KEYWORDS
 
+from ..schema import Table, check, quantity
+
 __all__ = [
     "Knob",
+    "KnobTable",
     "KNOBS",
     "DEFAULT_SPACES",
     "POLE_RATIO",
@@ -177,18 +181,20 @@ DEFAULT_SPACES: dict[str, tuple[str, ...]] = {
     "kalman": ("fx_rate_std",),
 }
 
-_KNOB_KEYS = ("low", "high", "scale", "integer")
-
 
 def default_space(method: str) -> dict[str, dict[str, Any]]:
     """The search space a built-in method has without ``[tuning.space.<method>]``."""
     return {k: KNOBS[k].as_dict() for k in DEFAULT_SPACES.get(method, ())}
 
 
-def _number(value: Any, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise SpaceError(f"{where}: expected a finite number, got {value!r}")
-    return float(value)
+class KnobTable(Table):
+    """One knob of ``[tuning.space.<method>]`` (or a plug-in's ``search_space``); a key left out
+    is the shared knob's (:data:`KNOBS`)."""
+
+    low: float | None = quantity(None, help="the lower end of the range")
+    high: float | None = quantity(None, help="the upper end of the range")
+    scale: Literal["linear", "log"] | None = None
+    integer: bool | None = None
 
 
 def check_space(method: str, space: Any, where: str = "") -> dict[str, Knob]:
@@ -197,7 +203,7 @@ def check_space(method: str, space: Any, where: str = "") -> dict[str, Knob]:
     Parameters
     ----------
     method : str
-        Named in messages.
+        Named in messages ("": a plug-in's space, named by ``where``).
     space : mapping knob -> mapping
         ``{"low": ..., "high": ..., "scale": "linear" | "log", "integer": bool}`` per knob;
         ``low`` and ``high`` may be left out for a knob of :data:`KNOBS` (its shared range),
@@ -213,49 +219,49 @@ def check_space(method: str, space: Any, where: str = "") -> dict[str, Knob]:
     Raises
     ------
     SpaceError
-        Naming the method and knob: a knob that is not a table, an unknown key, a missing or
-        non-numeric bound, ``low >= high``, a log scale reaching 0, an unknown scale.
+        With every problem, each naming the method and knob (:class:`KnobTable`: an unknown key,
+        a bound that is no finite number, an unknown scale; a missing bound of a knob not in
+        :data:`KNOBS`, ``low >= high``, a log scale reaching 0, no integer in the range).
     """
     pre = f"{where} " if where else ""
     if not isinstance(space, Mapping):
         raise SpaceError(f"{pre}search space of method {method!r}: expected a table of knobs, got {space!r}")
+    problems: list[str] = []
     out: dict[str, Knob] = {}
     for name, spec in space.items():
-        w = f"{pre}method {method!r}, knob {name!r}"
+        w = f"{pre}method {method!r}, knob {name!r}" if method else f"{pre}knob {name!r}"
         if not isinstance(spec, Mapping):
-            raise SpaceError(f'{w}: expected an inline table {{ low = ..., high = ..., scale = "log" }}, got {spec!r}')
-        bad = sorted(set(spec) - set(_KNOB_KEYS))
-        if bad:
-            raise SpaceError(f"{w}: unknown key(s) {bad}; valid keys: {list(_KNOB_KEYS)}")
-        shared = KNOBS.get(str(name))
-        for key in ("low", "high"):
-            if key not in spec and shared is None:
-                raise SpaceError(f"{w}: missing {key!r} (only the shared knobs {sorted(KNOBS)} have a default range)")
-        # (a missing key without a shared knob was refused above)
-        low = _number(spec["low"], f"{w}.low") if "low" in spec or shared is None else shared.low
-        high = _number(spec["high"], f"{w}.high") if "high" in spec or shared is None else shared.high
-        scale = spec.get("scale", shared.scale if shared else "linear")
-        if scale not in ("linear", "log"):
-            raise SpaceError(f'{w}.scale: expected "linear" or "log", got {scale!r}')
-        integer = spec.get("integer", shared.integer if shared else False)
-        if not isinstance(integer, bool):
-            raise SpaceError(f"{w}.integer: expected true or false, got {integer!r}")
-        if not low < high:
-            raise SpaceError(f"{w}: low = {low} must be below high = {high}")
-        if scale == "log" and not low > 0:
-            raise SpaceError(f"{w}: a log scale needs low > 0, got low = {low}")
-        if integer and math.ceil(low) > math.floor(high):
-            raise SpaceError(f"{w}: no integer between low = {low} and high = {high}")
-        why = ""  # the shared knob's reason holds for its own range only
-        if shared is not None and (low, high, scale, integer) == (
-            shared.low,
-            shared.high,
-            shared.scale,
-            shared.integer,
-        ):
-            why = shared.why
-        out[str(name)] = Knob(str(name), low, high, scale, integer, why, shared is not None and shared.off_high)
+            problems.append(f'{w}: expected an inline table {{ low = ..., high = ..., scale = "log" }}, got {spec!r}')
+            continue
+        table = check(KnobTable, spec, "", problems, root=w, tables=False)
+        knob = None if table is None else _knob(str(name), table.model_dump(exclude_none=True), w, problems)
+        if knob is not None:
+            out[str(name)] = knob
+    if problems:
+        raise SpaceError("; ".join(problems))
     return out
+
+
+def _knob(name: str, given: dict[str, Any], w: str, problems: list[str]) -> Knob | None:
+    """The knob of a checked table (the shared knob's range, scale and reason where it gives
+    none; the reason only while the range is the shared one); its problems are appended."""
+    shared = KNOBS.get(name)
+    if shared is None:
+        missing = [k for k in ("low", "high") if k not in given]
+        if missing:
+            problems.append(f"{w}: missing {missing[0]!r} (only the shared knobs {sorted(KNOBS)} have a default range)")
+            return None
+    knob = dataclasses.replace(shared, **given) if shared else Knob(name, **given)
+    if shared is not None and knob.as_dict() != shared.as_dict():
+        knob = dataclasses.replace(knob, why="")
+    low, high = knob.low, knob.high
+    found = [
+        (not low < high, f"low = {low} must be below high = {high}"),
+        (knob.scale == "log" and not low > 0, f"a log scale needs low > 0, got low = {low}"),
+        (knob.integer and math.ceil(low) > math.floor(high), f"no integer between low = {low} and high = {high}"),
+    ]
+    problems.extend(f"{w}: {text}" for bad, text in found if bad)
+    return None if any(bad for bad, _ in found) else knob
 
 
 def hyperparameters(method: str, values: Mapping[str, Any], fixed: Mapping[str, Any], Ts: float) -> dict[str, Any]:
