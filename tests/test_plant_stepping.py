@@ -238,7 +238,7 @@ def test_mapping_file_errors_name_file_line_and_key(tmp_path):
         ),
     ):
         load_mapping(_write(tmp_path, '[output]\ni = "a"\n'))
-    with pytest.raises(MappingFileError, match=r"\[outputs\.w\]\.scale: 'scale' must be nonzero"):
+    with pytest.raises(MappingFileError, match=r"\[outputs\.w\]\.scale: expected a non-zero number, got 0"):
         load_mapping(_write(tmp_path, '[outputs]\nw = { variable = "hub.w", scale = 0 }\n'))
     with pytest.raises(
         MappingFileError, match=r"\[outputs\.w\]: unknown key 'sign'; valid keys: \['offset', 'scale', 'variable'\]"

@@ -301,7 +301,7 @@ def test_a_missing_file_or_unknown_format_is_named(tmp_path, good):
 @pytest.mark.parametrize(
     "channels, words",
     [
-        ('U_FX = "U_FL"\n', "[recorded.channels].U_FX: unknown testbench signal; did you mean"),
+        ('U_FX = "U_FL"\n', "[recorded.channels].U_FX: unknown testbench signal (did you mean 'U_F"),
         ('U_FL = "U_FL"\nw_FL = "w_FL"\n', "wheel FL needs U_FL, i_FL and w_FL; missing ['i_FL']"),
         (
             'U_FL = { chan = "U_FL" }\n',

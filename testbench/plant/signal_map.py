@@ -31,7 +31,7 @@ from typing import Annotated, Any
 from pydantic import AfterValidator, BeforeValidator, Field
 
 from testbench.plant.variables import element_names, n_elements, split_element
-from testbench.schema import Table, check, choice
+from testbench.schema import Table, check, choice, nonzero
 from testbench.signals import PLANT_SIGNALS
 from testbench.tomlfile import TOMLDecodeError, loads
 
@@ -193,17 +193,11 @@ def _identifier(signal: str) -> str:
     return signal
 
 
-def _nonzero(scale: float) -> float:
-    if scale == 0:
-        raise ValueError("'scale' must be nonzero")
-    return scale
-
-
 class _Binding(Table):
     """One signal's FMU variable: ``signal = scale * variable + offset``."""
 
     variable: str = Field(..., min_length=1, description="the FMU variable name")
-    scale: Annotated[float, AfterValidator(_nonzero)] = 1.0
+    scale: Annotated[float, AfterValidator(nonzero)] = 1.0
     offset: float = 0.0
 
 

@@ -38,7 +38,6 @@ NaN, ``dt`` fits, and the units match. :class:`RecordedLog.arrays` reads it agai
 
 from __future__ import annotations
 
-import difflib
 import functools
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -48,7 +47,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import AfterValidator, BeforeValidator, Field
 
-from ..schema import Table, check
+from ..schema import Table, check, did_you_mean, nonzero
 from ..signals import WHEELS
 
 __all__ = ["JITTER", "SIGNAL_UNITS", "FORMATS", "LogError", "RecordedLog", "read_log", "parse_recorded"]
@@ -187,8 +186,7 @@ def _missing(path: Path, names: list[str], have: list[str]) -> None:
     if missing:
         parts = []
         for n in missing:
-            close = difflib.get_close_matches(n, have, n=3, cutoff=0.6)
-            parts.append(f"{n!r}" + (f" (did you mean {', '.join(map(repr, close))}?)" if close else ""))
+            parts.append(f"{n!r}" + did_you_mean(n, have))
         raise LogError(
             f"{path}: no channel {', '.join(parts)} in the log; it has {len(have)} channel(s): {sorted(have)[:40]}"
         )
@@ -265,10 +263,9 @@ def _read_mdf(path: Path, names: list[str]) -> tuple[dict[str, np.ndarray], dict
 # ------------------------------------------------------------------------------ checking
 def _signal(sig: str) -> str:
     if sig not in SIGNAL_UNITS:
-        close = difflib.get_close_matches(sig, list(SIGNAL_UNITS), n=3)
         raise ValueError(
             "unknown testbench signal"
-            + (f"; did you mean {close}?" if close else "")
+            + did_you_mean(sig, SIGNAL_UNITS)
             + "; valid: U_<w>, i_<w>, w_<w>, fx_ref_<w>, R_<w> (w in FL, FR, RL, RR), "
             + ", ".join(VEHICLE_SIGNALS)
             + ", "
@@ -286,17 +283,11 @@ def _channel(spec: Any) -> Any:
     return spec
 
 
-def _nonzero(scale: float) -> float:
-    if scale == 0:
-        raise ValueError("expected a finite non-zero number, got 0")
-    return scale
-
-
 class _ChannelTable(Table):
     """One testbench signal's channel in the log: ``signal = scale * channel``."""
 
     channel: str = Field(..., description="the channel's name in the log")
-    scale: Annotated[float, AfterValidator(_nonzero)] = 1.0
+    scale: Annotated[float, AfterValidator(nonzero)] = 1.0
     unit: str | None = Field(None, description="the unit the file gives the channel")
 
 

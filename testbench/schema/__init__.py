@@ -37,6 +37,7 @@ __all__ = [
     "close_matches",
     "did_you_mean",
     "entries",
+    "nonzero",
     "quantity",
 ]
 
@@ -107,6 +108,13 @@ def choice(values: Sequence[str], noun: str, plural: str = "") -> Any:
         return value
 
     return AfterValidator(one_of)
+
+
+def nonzero(value: float) -> float:
+    """A number other than 0 (``Annotated[float, AfterValidator(nonzero)]``: a scale factor)."""
+    if value == 0:
+        raise ValueError("expected a non-zero number, got 0")
+    return value
 
 
 def check(
