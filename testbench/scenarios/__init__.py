@@ -213,7 +213,7 @@ def _read_head(data: Mapping[str, Any], path: Path, problems: list[str]) -> tupl
     if head is None:
         raw = raw if isinstance(raw, dict) else {}
         if raw.get("kind") not in KINDS or raw.get("plant") not in PLANTS:
-            raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
+            raise_problems(problems)
         head = Head.model_construct(**{k: v for k, v in raw.items() if k in Head.model_fields})
     if head.name != path.stem and "name" in raw:
         problems.append(f"{where} [scenario].name: must equal the file name stem {path.stem!r}, got {head.name!r}")
@@ -375,33 +375,38 @@ def parse_scenario(path: Path | str) -> Scenario:
             f"{where} [scenario].plant: a tracking scenario runs on the "
             f"ChassisDynamometer (its force is measured), got {plant!r}"
         )
-    if problems or tables is None:
-        raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
-    scenario = Scenario(
-        name=head.name,
-        title=head.name if head.title is None else head.title,
-        description=head.description,
-        kind=kind,
-        plant=plant,
-        dt=head.dt,
-        seed=head.seed,
-        score_from=head.score_from,
-        eig_every=head.eig_every,
+    raise_problems(problems)
+    assert tables is not None  # (check() reported why it is None)
+    return build_scenario(
+        head,
+        path,
         plant_parameters=dict(tables.plant_parameters),
-        driver=drive.driver,  # type: ignore[arg-type]
+        driver=drive.driver,
         steering=drive.steering,
         segments=drive.segments,
         sensors=sensors,
         references=refs,
-        source=path,
         quick=quick,
         tracking=tracking,
     )
-    problems = _timing_problems(scenario, where)
-    if quick and not problems:
-        problems = _timing_problems(scenario.quick_version(), where, " with --quick ([quick])")
+
+
+def raise_problems(problems: list[str]) -> None:
+    """Raise the :class:`ScenarioError` of a file's problems, if any (one per line)."""
     if problems:
         raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
+
+
+def build_scenario(head: Any, path: Path, **tables: Any) -> Scenario:
+    """The :class:`Scenario` of a checked ``[scenario]`` table (``head``: name, title, kind,
+    plant, dt, seed, ...) and the objects of the other tables (``tables`` override the head's
+    values); its runs' timing checked, with and without ``--quick``."""
+    given = {k: getattr(head, k) for k in ("name", "description", "kind", "plant", "dt", "seed", "score_from")}
+    given.update(title=head.name if head.title is None else head.title, eig_every=head.eig_every, source=path)
+    scenario = Scenario(**dict(given, **tables))
+    raise_problems(_timing_problems(scenario, str(path)))
+    if scenario.quick:
+        raise_problems(_timing_problems(scenario.quick_version(), str(path), " with --quick ([quick])"))
     return scenario
 
 

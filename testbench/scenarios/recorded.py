@@ -468,7 +468,7 @@ def parse_recorded(path: Path, data: Mapping[str, Any]) -> Any:
     """
     from ..sim.driver import DynoSegment
     from ..sim.sensors import SensorSpec
-    from . import Scenario, ScenarioError, _references, _timing_problems
+    from . import _references, build_scenario, raise_problems
     from .tables import RecordedFile
 
     where = str(path)
@@ -487,14 +487,14 @@ def parse_recorded(path: Path, data: Mapping[str, Any]) -> Any:
         problems.append(
             f"{where} [scenario].name: must equal the file name stem {path.stem!r}, got {rec.scenario.name!r}"
         )
-    if problems or rec is None:
-        raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
+    raise_problems(problems)
+    assert rec is not None  # (check() reported why it is None)
     head = rec.scenario
     plant = head.plant or ("ChassisDynamometer" if ident else "Vehicle4WIDEV")
     dt = head.dt
     log, dt = check_log(data.get("recorded"), path.parent, dt, where, problems)
-    if problems or log is None:
-        raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
+    raise_problems(problems)
+    assert log is not None  # (check_log() reported why it is None)
     if plant != "Vehicle4WIDEV" and log.wheels != ("FL",):
         problems.append(f"{where} [recorded.channels]: a {plant} log has the wheel FL only, got {list(log.wheels)}")
     if ident:
@@ -514,28 +514,18 @@ def parse_recorded(path: Path, data: Mapping[str, Any]) -> Any:
                 f"'{RUN_SIGNAL}' channel; the last run is held out for tuning), got "
                 f"{len(log.runs)}"
             )
-    if problems:
-        raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
-    scenario = Scenario(
-        name=head.name,
-        title=head.name if head.title is None else head.title,
-        description=head.description,
+    raise_problems(problems)
+    return build_scenario(
+        head,
+        path,
         kind=log.role,
         plant=plant,
         dt=float(dt),
-        seed=head.seed,
-        score_from=head.score_from,
-        eig_every=head.eig_every,
         plant_parameters=dict(rec.plant_parameters),
-        driver=None,  # type: ignore[arg-type]  # a replayed log has no driver (Scenario.driver: no None yet)
+        driver=None,  # a replayed log has no driver (Scenario.driver: no None yet)
         steering=None,
         segments=tuple(DynoSegment(throttle=0.0, duration=n * dt) for n in log.runs),
         sensors=SensorSpec(),
         references=refs,
-        source=path,
         recorded=log,
     )
-    problems = _timing_problems(scenario, where)
-    if problems:
-        raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
-    return scenario
