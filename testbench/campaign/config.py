@@ -481,18 +481,8 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
     # the full configuration that ran: --resume and the report must not depend on today's default
     resolved = copy.deepcopy(raw)
     rc = resolved.setdefault("campaign", {})
-    rc.update(
-        scenario_dirs=[str(d) for d in dirs],
-        quick=bool(quick),
-        name=name,
-        description=description,
-        seed=camp.seed,
-        solver=camp.solver,
-        cases=list(camp.cases),
-        methods=list(camp.methods),
-        variants=list(camp.variants),
-        repeats=repeats,
-    )
+    rc.update(scenario_dirs=[str(d) for d in dirs], quick=bool(quick), name=name, description=description)
+    rc.update(camp.model_dump(include={"seed", "solver", "cases", "methods", "variants"}), repeats=repeats)
     resolved.setdefault("tuning", {}).update(budget=tuning.budget, metric=tuning.metric, space=copy.deepcopy(spaces))
     resolved["criteria"] = [dict(t) for t in tables.criteria]
     if plants:
@@ -514,8 +504,7 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
         manoeuvres=tuple(mans),
         cases=tuple(cases),
         methods=tuple(camp.methods) + tuple(plugins),
-        seed=camp.seed,
-        solver=camp.solver,
+        **camp.model_dump(include={"seed", "solver", "traces", "trace_precision"}),
         tuning_budget=tuning.budget,
         tuning_metric=tuning.metric,
         spaces=spaces,
@@ -530,6 +519,4 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
         variant_factors=factors,
         repeats=repeats,
         tracking=tuple(tracking),
-        traces=camp.traces,
-        trace_precision=camp.trace_precision,
     )
