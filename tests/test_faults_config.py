@@ -251,7 +251,7 @@ def test_a_broken_signal_mapping_is_refused_before_the_run(tmp_path):
     (tmp_path / "m.toml").write_text("[[[")
     shutil.copy(ensure_fmu("ChassisDynamometer"), tmp_path / "c.fmu")
     cfg = tiny(tmp_path, extra='\n[plants.ChassisDynamometer]\nfmu = "c.fmu"\nsignals = "m.toml"\n')
-    refused(cfg, tmp_path, r"plant ChassisDynamometer: TOML syntax error in mapping file .*m\.toml")
+    refused(cfg, tmp_path, r"plant ChassisDynamometer: .*m\.toml: not valid TOML")
 
 
 def test_a_mapping_without_a_recorded_signal_is_refused_before_the_run(tmp_path):

@@ -226,10 +226,14 @@ def test_builtin_maps_are_the_identity_over_the_declared_signals():
 
 
 def test_mapping_file_errors_name_file_line_and_key(tmp_path):
-    with pytest.raises(MappingFileError, match="mapping file not found: .*nope.toml"):
+    with pytest.raises(MappingFileError, match="mapping file '.*nope.toml' does not exist"):
         load_mapping(tmp_path / "nope.toml")
-    with pytest.raises(MappingFileError, match=r"TOML syntax error in mapping file .*map.toml.*line 3"):
+    with pytest.raises(MappingFileError, match=r"map.toml: not valid TOML: .*line 3"):
         load_mapping(_write(tmp_path, '[inputs]\nU = "a"\nI = \n'))
+    utf16 = tmp_path / "utf16.toml"
+    utf16.write_bytes('[inputs]\nU = "a"\n'.encode("utf-16"))
+    with pytest.raises(MappingFileError, match=r"utf16.toml: saved as UTF-16; TOML files must be UTF-8"):
+        load_mapping(utf16)
     with pytest.raises(
         MappingFileError,
         match=(

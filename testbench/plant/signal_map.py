@@ -33,7 +33,7 @@ from pydantic import AfterValidator, BeforeValidator, Field
 from testbench.plant.variables import element_names, n_elements, split_element
 from testbench.schema import Table, check, choice, nonzero
 from testbench.signals import PLANT_SIGNALS
-from testbench.tomlfile import TOMLDecodeError, loads
+from testbench.tomlfile import read_toml
 
 _SIGNAL_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _REAL_TYPES = ("Real", "Float64", "Float32")
@@ -239,23 +239,12 @@ def load_mapping(path: str | Path) -> SignalMap:
     Raises
     ------
     MappingFileError
-        Missing file, TOML syntax error (with line and column), unknown section or key,
+        Missing or unreadable file, not UTF-8, TOML syntax error (with line and column,
+        :func:`testbench.tomlfile.read_toml`), unknown section or key,
         bad value, a signal name not known for the declared plant kind, a duplicate signal.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise MappingFileError(f"mapping file not found: {path}") from None
-    except OSError as exc:
-        raise MappingFileError(f"cannot read mapping file {path}: {exc.strerror}") from None
-    except UnicodeDecodeError as exc:
-        raise MappingFileError(f"mapping file {path} is not UTF-8 text: {exc}") from None
-    try:
-        data = loads(text)
-    except TOMLDecodeError as exc:
-        raise MappingFileError(f"TOML syntax error in mapping file {path}: {exc}") from None
-
+    data = read_toml(path, MappingFileError, "mapping file")
     problems: list[str] = []
     tables = check(MappingTables, data, str(path), problems)
     if tables is None:
