@@ -328,7 +328,7 @@ def test_segments_that_are_not_tables_are_named(tmp_path):
         ),
         ("validation", "keep_segments = [2, 1]", r"\[quick\]\.keep_segments: expected increasing run numbers"),
         ("validation", "keep_segments = [0]", r"\[quick\]\.keep_segments: expected increasing run numbers"),
-        ("validation", 'keep_segments = ["1"]', r"\[quick\]\.keep_segments: expected run numbers \(integers"),
+        ("validation", 'keep_segments = ["1"]', r"\[quick\]\.keep_segments\[0\]: expected int, got '1'"),
         ("validation", "keep_segments = 1", r"\[quick\]\.keep_segments: expected list, got 1"),
         (
             "validation",

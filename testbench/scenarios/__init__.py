@@ -327,23 +327,14 @@ def _read_quick(data: Mapping[str, Any], drive: _Drive, kind: str, where: str, p
     kept = "(runs kept by --quick" + (", the last held out for tuning" if least == 2 else "") + ")"
     if "segments" in quick and quick["segments"] < least:
         problems.append(f"{where} [quick].segments: expected >= {least} {kept[:-1]}), got {quick['segments']!r}")
-    if "keep_segments" in quick:
-        keep = quick["keep_segments"]
-        kw_ = f"{where} [quick].keep_segments"
-        segments = drive.segments
-        if "segments" in quick:
-            problems.append(f"{kw_}: give either 'segments' (the first runs) or 'keep_segments', not both")
-        if not all(isinstance(n, int) and not isinstance(n, bool) for n in keep):
-            problems.append(f"{kw_}: expected run numbers (integers from 1), got {keep!r}")
-        elif len(keep) < least:
-            problems.append(f"{kw_}: expected >= {least} run number(s) {kept[:-1]}), got {keep!r}")
-        elif any(b <= a for a, b in zip(keep, keep[1:])) or (
-            segments and not all(1 <= n <= len(segments) for n in keep)
-        ):
-            problems.append(
-                f"{kw_}: expected increasing run numbers in 1..{len(segments)} "
-                f"(the [[segments]] entries, numbered from 1), got {keep!r}"
-            )
+    keep, runs = quick.get("keep_segments"), len(drive.segments)
+    if keep is not None and len(keep) < least:
+        problems.append(f"{where} [quick].keep_segments: expected >= {least} run number(s) {kept[:-1]}), got {keep!r}")
+    elif keep is not None and runs and keep[-1] > runs:
+        problems.append(
+            f"{where} [quick].keep_segments: expected increasing run numbers in 1..{runs} "
+            f"(the [[segments]] entries, numbered from 1), got {keep!r}"
+        )
     return quick
 
 

@@ -7,9 +7,9 @@ loader, :mod:`testbench.scenarios`.
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import Field
+from pydantic import AfterValidator, Field, model_validator
 
 from ..schema import Table, dataclass_table, quantity
 from ..sim.driver import DynoDriverSpec, DynoSegment, SteeringProfile, VehicleDriverSpec
@@ -49,12 +49,25 @@ class VehicleQuick(Table):
     duration: float | None = quantity(None, unit="s", gt=0)
 
 
+def _run_numbers(runs: list[int]) -> list[int]:
+    if not runs or runs[0] < 1 or any(b <= a for a, b in zip(runs, runs[1:])):
+        raise ValueError(f"expected increasing run numbers (the [[segments]] entries, numbered from 1), got {runs!r}")
+    return runs
+
+
 class DynoQuick(Table):
-    """``[quick]`` of a dynamometer scenario (run numbers checked by the loader)."""
+    """``[quick]`` of a dynamometer scenario (how many runs an identification scenario keeps,
+    and that the run numbers exist, is checked by the loader)."""
 
     segment_duration: float | None = quantity(None, unit="s", gt=0)
-    segments: int | None = None
-    keep_segments: list[Any] | None = None
+    segments: int | None = Field(None, description="the first runs kept")
+    keep_segments: Annotated[list[int], AfterValidator(_run_numbers)] | None = None
+
+    @model_validator(mode="after")
+    def _one_of(self) -> DynoQuick:
+        if self.segments is not None and self.keep_segments is not None:
+            raise ValueError("give either 'segments' (the first runs) or 'keep_segments', not both")
+        return self
 
 
 #: the tables of the driver, the steering and a run: from their dataclasses
