@@ -23,7 +23,6 @@ from testbench.campaign.plugins import (
     check_search_space,
     plugin_context,
     plugin_search_space,
-    read_plugins,
 )
 from testbench.signals import WHEELS
 
@@ -321,22 +320,30 @@ def test_a_bad_search_space_is_named_with_its_plugin_and_knob(tmp_path):
         load_config(path)
 
 
-def test_every_problem_of_the_table_at_once_each_on_its_line():
-    problems: list[str] = []
-    table = {
-        "a": {"class": 3, "timeout_s": -1},
-        "b": {"class": "x:y", "entry_point": "e"},
-        "c": {"class": "m:X", "options": {"Ts": 1.0}},
-        "d": {"klass": "m:X"},
-    }
-    assert read_plugins(table, Path("."), "f.toml", ["rls"], problems) == {}
-    assert problems == [
-        'f.toml [estimators.a].class: expected str, got 3 ("module:attribute" of the class)',
-        "f.toml [estimators.a].timeout_s: expected a number > 0 s, got -1 (seconds one call may take)",
-        "f.toml [estimators.b]: give exactly one of 'class' (\"module:attribute\") and 'entry_point' "
+def test_every_problem_of_the_table_at_once_each_on_its_line(tmp_path):
+    msg = _problems(
+        tmp_path,
+        """
+        [estimators.a]
+        class = 3
+        timeout_s = -1
+        [estimators.b]
+        class = "x:y"
+        entry_point = "e"
+        [estimators.c]
+        class = "m:X"
+        options = { Ts = 1.0 }
+        [estimators.d]
+        klass = "m:X"
+        """,
+    )
+    assert [line.split(".toml ", 1)[1] for line in msg.splitlines()[1:]] == [
+        '[estimators.a].class: expected str, got 3 ("module:attribute" of the class)',
+        "[estimators.a].timeout_s: expected a number > 0 s, got -1 (seconds one call may take)",
+        "[estimators.b]: give exactly one of 'class' (\"module:attribute\") and 'entry_point' "
         "(a name of group 'fxbench.estimators')",
-        "f.toml [estimators.c]: options: ['Ts'] are given by the testbench, not by options",
-        "f.toml [estimators.d]: unknown key 'klass'; valid keys: ['class', 'entry_point', 'options', 'path', "
+        "[estimators.c]: options: ['Ts'] are given by the testbench, not by options",
+        "[estimators.d]: unknown key 'klass'; valid keys: ['class', 'entry_point', 'options', 'path', "
         "'timeout_s'] (did you mean 'class'?)",
     ]  # (an entry's consistency is checked once its keys and types are right)
 

@@ -468,10 +468,9 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
     tuning = tables.tuning
     spaces = _read_tuning(tuning, rd)
     plants = _read_plants(tables.plants, rd)
-    estimator_fmus = read_estimator_fmus(raw.get("estimator_fmus"), rd.src.parent, rd.where, METHODS, rd.problems)
-    plugins = read_plugins(
-        raw.get("estimators"), rd.src.parent, rd.where, list(METHODS) + list(estimator_fmus), rd.problems
-    )
+    estimator_fmus = read_estimator_fmus(tables.estimator_fmus, rd.src.parent, rd.where, METHODS, rd.problems)
+    taken = list(METHODS) + list(estimator_fmus)
+    plugins = read_plugins(tables.estimators, rd.src.parent, rd.where, taken, rd.problems)
     _check_optional(camp.optional, list(camp.methods) + list(plugins), estimator_fmus, rd)
     factors = _read_variants(tables.variants, camp.variants, rd)
     rd.raise_if_problems()

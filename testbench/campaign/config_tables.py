@@ -14,10 +14,12 @@ from pydantic import AfterValidator, BeforeValidator, Field, model_validator
 
 from estimators.registry import METHODS
 
+from ..estimator_fmu.external import EstimatorFmuTable
 from ..plant.inspection import SOLVERS
 from ..rundir import TRACE_PRECISIONS, TRACES, TRACES_DEFAULT
 from ..schema import Table, choice, entries, quantity
 from ..sim.disturbances import CASES, InterferenceTable
+from .plugins import PluginTable
 
 __all__ = ["MAX_REPEATS", "PLANTS", "TUNING_METRICS", "VARIANTS", "ConfigFile"]
 
@@ -138,6 +140,8 @@ class ConfigFile(Table):
     variants: dict[Annotated[str, AfterValidator(_variant_name)], dict[str, _Factor]] = Field(
         {}, description="of variants ([variants.deviated] motorKt = 0.94, ...)"
     )
-    # read by testbench.estimator_fmu.external and testbench.campaign.plugins
-    estimator_fmus: Any = None
-    estimators: Any = None
+    # their ids, files and classes are checked by read_estimator_fmus and read_plugins
+    estimator_fmus: dict[str, EstimatorFmuTable] = Field(
+        {}, description="of estimator FMUs ([estimator_fmus.<id>] fmu = ...)"
+    )
+    estimators: dict[str, PluginTable] = Field({}, description='of plug-ins ([estimators.<id>] class = "module:attr")')

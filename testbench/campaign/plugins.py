@@ -62,13 +62,14 @@ from pydantic import Field, model_validator
 
 from estimators.edwm import EDWMParams
 
-from ..schema import Table, check, quantity
+from ..schema import Table, quantity
 from .search_space import SpaceError, check_space
 
 __all__ = [
     "ENTRY_POINT_GROUP",
     "PluginError",
     "PluginSpec",
+    "PluginTable",
     "PluginTimeout",
     "PluginEstimator",
     "read_plugins",
@@ -272,15 +273,15 @@ def _check_class(cls: Any, options: Mapping[str, Any], what: str) -> dict[str, d
 
 
 def read_plugins(
-    table: Any, base: Path, where: str, taken: Sequence[str], problems: list[str]
+    tables: Mapping[str, PluginTable], base: Path, where: str, taken: Sequence[str], problems: list[str]
 ) -> dict[str, PluginSpec]:
-    """Validate ``[estimators]`` (importing every class); each problem is appended to
-    ``problems`` (one line, naming the plug-in and the key).
+    """The checked ``[estimators.<id>]`` tables against their ids and classes (importing every
+    class); each problem is appended to ``problems`` (one line, naming the plug-in and the key).
 
     Parameters
     ----------
-    table : object
-        The parsed ``estimators`` table (None: none).
+    tables : mapping id -> PluginTable
+        As the campaign file's check gave them (:class:`testbench.campaign.config_tables.ConfigFile`).
     base : Path
         Folder ``path`` is relative to (the campaign file's).
     where : str
@@ -288,27 +289,16 @@ def read_plugins(
     taken : sequence of str
         Method ids a plug-in's id must not take (the built-in methods, the estimator FMUs).
     """
-    if table is None:
-        return {}
-    if not isinstance(table, dict):
-        problems.append(
-            f'{where} [estimators]: must be a table of plug-ins ([estimators.<id>] class = "module:attribute")'
-        )
-        return {}
     out = {}
-    for ident, entry in table.items():
-        key = f"{where} [estimators.{ident}]"
+    for ident, table in tables.items():
         try:
-            spec = _read_entry(str(ident), entry, base, key, taken, problems)
+            out[ident] = _read_entry(ident, table, base, f"{where} [estimators.{ident}]", taken)
         except PluginError as exc:
             problems.append(str(exc))
-            continue
-        if spec is not None:
-            out[spec.id] = spec
     return out
 
 
-class _EntryTable(Table):
+class PluginTable(Table):
     """One ``[estimators.<id>]`` table as written (``path`` relative to the campaign file)."""
 
     class_: str | None = Field(None, alias="class", description='"module:attribute" of the class')
@@ -318,7 +308,7 @@ class _EntryTable(Table):
     timeout_s: float = quantity(30.0, unit="s", gt=0, help="seconds one call may take")
 
     @model_validator(mode="after")
-    def _consistent(self) -> _EntryTable:
+    def _consistent(self) -> PluginTable:
         if (self.class_ is None) == (self.entry_point is None):
             raise ValueError(
                 f"give exactly one of 'class' (\"module:attribute\") and 'entry_point' (a name of group "
@@ -330,11 +320,7 @@ class _EntryTable(Table):
         return self
 
 
-def _read_entry(
-    ident: str, entry: Any, base: Path, key: str, taken: Sequence[str], problems: list[str]
-) -> PluginSpec | None:
-    """The spec of one entry; the table's problems are appended (None then), a problem of its
-    class raises :class:`PluginError`."""
+def _read_entry(ident: str, t: PluginTable, base: Path, key: str, taken: Sequence[str]) -> PluginSpec:
     if not _ID.match(ident) or ident in _RESERVED:
         raise PluginError(
             f"{key}: the id must be lower case letters, digits and _ (starting "
@@ -345,10 +331,6 @@ def _read_entry(
             f"{key}: the id {ident!r} is already a method of this campaign "
             "(built-in or estimator FMU); choose another name"
         )
-    where, _, table = key.rpartition(" [")
-    t = check(_EntryTable, entry, where, problems, root=table.rstrip("]"))
-    if t is None:
-        return None
     path = None if t.path is None else str((base / t.path).resolve())
     if path is not None and not Path(path).is_dir():
         raise PluginError(f"{key}.path: folder {path!r} does not exist")
@@ -356,7 +338,7 @@ def _read_entry(
     if t.entry_point is not None:
         target, ep_path = _entry_point(t.entry_point, key)
         path = path or ep_path
-    assert target is not None  # one of class and entry_point (_EntryTable)
+    assert target is not None  # one of class and entry_point (PluginTable)
     cls = load_class(target, path, key)
     space = _check_class(cls, t.options, key)
     return PluginSpec(ident, target, path, dict(t.options), t.timeout_s, space, t.entry_point)

@@ -44,9 +44,9 @@ import numpy as np
 from pydantic import Field
 
 from ..lifeline import lifeline_env
-from ..schema import Table, check, quantity
+from ..schema import Table, quantity
 
-__all__ = ["EstimatorFmuSpec", "INPUTS", "OUTPUT", "read_estimator_fmus", "run_estimator_fmus"]
+__all__ = ["EstimatorFmuSpec", "EstimatorFmuTable", "INPUTS", "OUTPUT", "read_estimator_fmus", "run_estimator_fmus"]
 
 #: testbench signals an estimator FMU may take, and the one it must give
 INPUTS = ("U", "i", "w")
@@ -100,15 +100,15 @@ class EstimatorFmuSpec:
 
 # --------------------------------------------------------------------------- validation
 def read_estimator_fmus(
-    table: Any, base: Path, where: str, builtin: Sequence[str], problems: list[str]
+    tables: Mapping[str, EstimatorFmuTable], base: Path, where: str, builtin: Sequence[str], problems: list[str]
 ) -> dict[str, EstimatorFmuSpec]:
-    """Validate ``[estimator_fmus]``; every problem is appended to ``problems`` (one line each,
-    naming the key).
+    """The checked ``[estimator_fmus.<id>]`` tables against their ids and FMUs; every problem is
+    appended to ``problems`` (one line each, naming the key).
 
     Parameters
     ----------
-    table : object
-        The parsed ``estimator_fmus`` table (None: none).
+    tables : mapping id -> EstimatorFmuTable
+        As the campaign file's check gave them (:class:`testbench.campaign.config_tables.ConfigFile`).
     base : Path
         Folder relative paths are resolved against (the campaign file's).
     where : str
@@ -118,24 +118,19 @@ def read_estimator_fmus(
     problems : list of str
         Receives the problems.
     """
-    if table is None:
-        return {}
-    if not isinstance(table, dict):
-        problems.append(f"{where} [estimator_fmus]: must be a table of estimators ([estimator_fmus.<id>] fmu = ...)")
-        return {}
     out = {}
-    for ident, entry in table.items():
+    for ident, table in tables.items():
         key = f"{where} [estimator_fmus.{ident}]"
         before = len(problems)
-        spec = _read_entry(str(ident), entry, base, key, builtin, problems)
-        if spec is not None and len(problems) == before:
+        spec = _read_entry(ident, table, base, key, builtin, problems)
+        if len(problems) == before:
             kind = _check_fmu(spec, key, problems)
             if kind is not None:
                 out[spec.id] = replace(spec, interface=kind)
     return out
 
 
-class _EntryTable(Table):
+class EstimatorFmuTable(Table):
     """One ``[estimator_fmus.<id>]`` table as written (paths relative to the campaign file)."""
 
     fmu: str = Field(..., description="the FMU file")
@@ -148,8 +143,8 @@ class _EntryTable(Table):
 
 
 def _read_entry(
-    ident: str, entry: Any, base: Path, key: str, builtin: Sequence[str], problems: list[str]
-) -> EstimatorFmuSpec | None:
+    ident: str, t: EstimatorFmuTable, base: Path, key: str, builtin: Sequence[str], problems: list[str]
+) -> EstimatorFmuSpec:
     if not _ID.match(ident) or ident in _RESERVED:
         problems.append(
             f"{key}: the id must be lower case letters, digits and _ (starting "
@@ -157,10 +152,6 @@ def _read_entry(
         )
     elif ident in builtin:
         problems.append(f"{key}: the id {ident!r} is a built-in method; choose another name")
-    where, _, table = key.rpartition(" [")
-    t = check(_EntryTable, entry, where, problems, root=table.rstrip("]"))
-    if t is None:
-        return None
     fmu = (base / t.fmu).resolve()
     if not fmu.is_file():
         problems.append(f"{key}.fmu: FMU file {str(fmu)!r} does not exist")
