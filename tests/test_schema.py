@@ -5,7 +5,9 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from testbench.schema import Table, check, choice, close_matches, quantity
+from pydantic import AfterValidator
+
+from testbench.schema import Table, check, choice, close_matches, existing_file, nonzero, quantity
 
 
 class _Inner(Table):
@@ -123,3 +125,30 @@ def test_an_array_of_tables_of_a_file_is_numbered_from_one():
         "d.toml [[segments]] #2.duration: expected a number > 0 s, got -1.0",
         "d.toml [[segments]] #3: must be a table, got 3",
     ]
+
+
+def test_existing_file_resolves_against_the_folder_and_names_a_missing_one(tmp_path):
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "a.fmu").write_text("x")
+    problems: list[str] = []
+    assert existing_file(tmp_path / "sub", "a.fmu", "f.toml [plants.X].fmu", "FMU file", problems) == str(
+        (tmp_path / "sub" / "a.fmu").resolve()
+    )
+    assert existing_file(tmp_path, None, "f.toml [plants.X].signals", "mapping file", problems) is None
+    assert problems == []
+    missing = existing_file(tmp_path / "sub", "../b.toml", "f.toml [plants.X].signals", "mapping file", problems)
+    assert missing == str((tmp_path / "b.toml").resolve())
+    assert problems == [f"f.toml [plants.X].signals: mapping file {missing!r} does not exist"]
+    existing_file(tmp_path, "sub", "w", "FMU file", problems)  # a folder is no file
+    assert problems[-1].startswith("w: FMU file ") and problems[-1].endswith("does not exist")
+
+
+class _Scaled(Table):
+    scale: Annotated[float, AfterValidator(nonzero)] = 1.0
+
+
+def test_nonzero_refuses_zero_only():
+    problems: list[str] = []
+    assert check(_Scaled, {"scale": -0.5}, "m.toml", problems) == _Scaled(scale=-0.5)
+    assert check(_Scaled, {"scale": 0}, "m.toml", problems, root="outputs.w") is None
+    assert problems == ["m.toml [outputs.w].scale: expected a non-zero number, got 0"]

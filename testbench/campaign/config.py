@@ -65,7 +65,7 @@ from estimators.registry import METHODS
 from ..estimator_fmu.external import read_estimator_fmus
 from ..rundir import TRACES_DEFAULT
 from ..scenarios import Scenario, ScenarioError, available_scenarios, load_scenario
-from ..schema import check, did_you_mean
+from ..schema import check, did_you_mean, existing_file
 from ..sim.disturbances import DisturbanceCase, DisturbanceError, InterferenceParams
 from ..tomlfile import read_toml
 from .config_tables import VARIANTS, CampaignTable, ConfigFile, DisturbanceTable, PlantTable, TuningTable
@@ -410,13 +410,9 @@ def _read_plants(plants: Mapping[str, PlantTable], rd: _Reader) -> dict[str, dic
     out: dict[str, dict[str, Any]] = {}
     for name, spec in plants.items():
         pw = f"{rd.where} [plants.{name}]"
-        fmu = (rd.src.parent / spec.fmu).resolve()
-        if not fmu.is_file():
-            rd.add(f"{pw}.fmu: FMU file {str(fmu)!r} does not exist")
-        sig = None if spec.signals is None else (rd.src.parent / spec.signals).resolve()
-        if sig is not None and not sig.is_file():
-            rd.add(f"{pw}.signals: mapping file {str(sig)!r} does not exist")
-        out[name] = {"fmu": str(fmu), "signals": str(sig) if sig else None}
+        fmu = existing_file(rd.src.parent, spec.fmu, f"{pw}.fmu", "FMU file", rd.problems)
+        sig = existing_file(rd.src.parent, spec.signals, f"{pw}.signals", "mapping file", rd.problems)
+        out[name] = {"fmu": fmu, "signals": sig}
     return out
 
 

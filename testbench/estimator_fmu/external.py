@@ -44,7 +44,7 @@ import numpy as np
 from pydantic import Field
 
 from ..lifeline import lifeline_env
-from ..schema import Table, quantity
+from ..schema import Table, existing_file, quantity
 
 __all__ = ["EstimatorFmuSpec", "EstimatorFmuTable", "INPUTS", "OUTPUT", "read_estimator_fmus", "run_estimator_fmus"]
 
@@ -152,25 +152,15 @@ def _read_entry(
         )
     elif ident in builtin:
         problems.append(f"{key}: the id {ident!r} is a built-in method; choose another name")
-    fmu = (base / t.fmu).resolve()
-    if not fmu.is_file():
-        problems.append(f"{key}.fmu: FMU file {str(fmu)!r} does not exist")
-    sig = None if t.signals is None else (base / t.signals).resolve()
-    if sig is not None and not sig.is_file():
-        problems.append(f"{key}.signals: mapping file {str(sig)!r} does not exist")
+    fmu = existing_file(base, t.fmu, f"{key}.fmu", "FMU file", problems)
+    sig = existing_file(base, t.signals, f"{key}.signals", "mapping file", problems)
     from ..plant import SOLVERS
 
     if t.solver not in SOLVERS:
         problems.append(f"{key}.solver: expected one of {list(SOLVERS)}, got {t.solver!r}")
+    interface = "ModelExchange" if t.interface == "me" else t.interface or ""
     return EstimatorFmuSpec(
-        ident,
-        str(fmu),
-        None if sig is None else str(sig),
-        dict(t.parameters),
-        "ModelExchange" if t.interface == "me" else t.interface or "",
-        t.solver,
-        t.timeout_s,
-        t.rtol,
+        ident, str(fmu), sig, interface=interface, **t.model_dump(exclude={"fmu", "signals", "interface"})
     )
 
 

@@ -23,6 +23,7 @@ import math
 import types
 import typing
 from collections.abc import Iterable, Sequence
+from pathlib import Path
 from types import GenericAlias
 from typing import Annotated, Any, TypeVar
 
@@ -37,6 +38,7 @@ __all__ = [
     "close_matches",
     "did_you_mean",
     "entries",
+    "existing_file",
     "nonzero",
     "quantity",
 ]
@@ -108,6 +110,17 @@ def choice(values: Sequence[str], noun: str, plural: str = "") -> Any:
         return value
 
     return AfterValidator(one_of)
+
+
+def existing_file(base: Path, name: str | None, where: str, what: str, problems: list[str]) -> str | None:
+    """``base / name`` resolved (a path a file gives relative to its folder; None stays None);
+    ``<where>: <what> '<path>' does not exist`` is appended when it is no file."""
+    if name is None:
+        return None
+    path = (base / name).resolve()
+    if not path.is_file():
+        problems.append(f"{where}: {what} {str(path)!r} does not exist")
+    return str(path)
 
 
 def nonzero(value: float) -> float:
