@@ -65,7 +65,7 @@ from estimators.registry import METHODS
 from ..estimator_fmu.external import read_estimator_fmus
 from ..rundir import TRACES_DEFAULT
 from ..scenarios import Scenario, ScenarioError, available_scenarios, load_scenario
-from ..schema import check, did_you_mean
+from ..schema import check, did_you_mean, existing_file
 from ..sim.disturbances import DisturbanceCase, DisturbanceError, InterferenceParams
 from ..tomlfile import read_toml
 from .config_tables import VARIANTS, CampaignTable, ConfigFile, DisturbanceTable, PlantTable, TuningTable
@@ -362,18 +362,12 @@ def _read_scenarios(
 
 def _read_disturbance(dist: DisturbanceTable, case_names: list[str], rd: _Reader) -> list[DisturbanceCase]:
     """``[disturbance]`` and ``[disturbance.interference]`` -> the cases of ``case_names``."""
-    interf = InterferenceParams()
     try:
-        interf = InterferenceParams.from_mapping(dist.interference, f"{rd.where} [disturbance.interference]")
-    except (DisturbanceError, TypeError, ValueError) as exc:
-        rd.add(str(exc))
-    cases: list[DisturbanceCase] = []
-    for c in case_names:
-        try:
-            cases.append(DisturbanceCase(c, dist.level, interf))
-        except DisturbanceError as exc:
-            rd.add(str(exc))
-    return cases
+        interf = InterferenceParams(**dist.interference.model_dump(exclude_unset=True))
+    except DisturbanceError as exc:
+        rd.add(f"{rd.where} [disturbance.interference]: {exc}")
+        return []
+    return [DisturbanceCase(c, dist.level, interf) for c in case_names]
 
 
 def _read_tuning(tuning: TuningTable, rd: _Reader) -> dict[str, dict[str, dict[str, Any]]]:
@@ -416,13 +410,9 @@ def _read_plants(plants: Mapping[str, PlantTable], rd: _Reader) -> dict[str, dic
     out: dict[str, dict[str, Any]] = {}
     for name, spec in plants.items():
         pw = f"{rd.where} [plants.{name}]"
-        fmu = (rd.src.parent / spec.fmu).resolve()
-        if not fmu.is_file():
-            rd.add(f"{pw}.fmu: FMU file {str(fmu)!r} does not exist")
-        sig = None if spec.signals is None else (rd.src.parent / spec.signals).resolve()
-        if sig is not None and not sig.is_file():
-            rd.add(f"{pw}.signals: mapping file {str(sig)!r} does not exist")
-        out[name] = {"fmu": str(fmu), "signals": str(sig) if sig else None}
+        fmu = existing_file(rd.src.parent, spec.fmu, f"{pw}.fmu", "FMU file", rd.problems)
+        sig = existing_file(rd.src.parent, spec.signals, f"{pw}.signals", "mapping file", rd.problems)
+        out[name] = {"fmu": fmu, "signals": sig}
     return out
 
 
@@ -474,10 +464,9 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
     tuning = tables.tuning
     spaces = _read_tuning(tuning, rd)
     plants = _read_plants(tables.plants, rd)
-    estimator_fmus = read_estimator_fmus(raw.get("estimator_fmus"), rd.src.parent, rd.where, METHODS, rd.problems)
-    plugins = read_plugins(
-        raw.get("estimators"), rd.src.parent, rd.where, list(METHODS) + list(estimator_fmus), rd.problems
-    )
+    estimator_fmus = read_estimator_fmus(tables.estimator_fmus, rd.src.parent, rd.where, METHODS, rd.problems)
+    taken = list(METHODS) + list(estimator_fmus)
+    plugins = read_plugins(tables.estimators, rd.src.parent, rd.where, taken, rd.problems)
     _check_optional(camp.optional, list(camp.methods) + list(plugins), estimator_fmus, rd)
     factors = _read_variants(tables.variants, camp.variants, rd)
     rd.raise_if_problems()
@@ -487,18 +476,8 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
     # the full configuration that ran: --resume and the report must not depend on today's default
     resolved = copy.deepcopy(raw)
     rc = resolved.setdefault("campaign", {})
-    rc.update(
-        scenario_dirs=[str(d) for d in dirs],
-        quick=bool(quick),
-        name=name,
-        description=description,
-        seed=camp.seed,
-        solver=camp.solver,
-        cases=list(camp.cases),
-        methods=list(camp.methods),
-        variants=list(camp.variants),
-        repeats=repeats,
-    )
+    rc.update(scenario_dirs=[str(d) for d in dirs], quick=bool(quick), name=name, description=description)
+    rc.update(camp.model_dump(include={"seed", "solver", "cases", "methods", "variants"}), repeats=repeats)
     resolved.setdefault("tuning", {}).update(budget=tuning.budget, metric=tuning.metric, space=copy.deepcopy(spaces))
     resolved["criteria"] = [dict(t) for t in tables.criteria]
     if plants:
@@ -520,8 +499,7 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
         manoeuvres=tuple(mans),
         cases=tuple(cases),
         methods=tuple(camp.methods) + tuple(plugins),
-        seed=camp.seed,
-        solver=camp.solver,
+        **camp.model_dump(include={"seed", "solver", "traces", "trace_precision"}),
         tuning_budget=tuning.budget,
         tuning_metric=tuning.metric,
         spaces=spaces,
@@ -536,6 +514,4 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
         variant_factors=factors,
         repeats=repeats,
         tracking=tuple(tracking),
-        traces=camp.traces,
-        trace_precision=camp.trace_precision,
     )

@@ -38,7 +38,6 @@ NaN, ``dt`` fits, and the units match. :class:`RecordedLog.arrays` reads it agai
 
 from __future__ import annotations
 
-import difflib
 import functools
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -48,7 +47,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import AfterValidator, BeforeValidator, Field
 
-from ..schema import Table, check
+from ..schema import Table, check, did_you_mean, nonzero
 from ..signals import WHEELS
 
 __all__ = ["JITTER", "SIGNAL_UNITS", "FORMATS", "LogError", "RecordedLog", "read_log", "parse_recorded"]
@@ -187,8 +186,7 @@ def _missing(path: Path, names: list[str], have: list[str]) -> None:
     if missing:
         parts = []
         for n in missing:
-            close = difflib.get_close_matches(n, have, n=3, cutoff=0.6)
-            parts.append(f"{n!r}" + (f" (did you mean {', '.join(map(repr, close))}?)" if close else ""))
+            parts.append(f"{n!r}" + did_you_mean(n, have))
         raise LogError(
             f"{path}: no channel {', '.join(parts)} in the log; it has {len(have)} channel(s): {sorted(have)[:40]}"
         )
@@ -265,10 +263,9 @@ def _read_mdf(path: Path, names: list[str]) -> tuple[dict[str, np.ndarray], dict
 # ------------------------------------------------------------------------------ checking
 def _signal(sig: str) -> str:
     if sig not in SIGNAL_UNITS:
-        close = difflib.get_close_matches(sig, list(SIGNAL_UNITS), n=3)
         raise ValueError(
             "unknown testbench signal"
-            + (f"; did you mean {close}?" if close else "")
+            + did_you_mean(sig, SIGNAL_UNITS)
             + "; valid: U_<w>, i_<w>, w_<w>, fx_ref_<w>, R_<w> (w in FL, FR, RL, RR), "
             + ", ".join(VEHICLE_SIGNALS)
             + ", "
@@ -286,17 +283,11 @@ def _channel(spec: Any) -> Any:
     return spec
 
 
-def _nonzero(scale: float) -> float:
-    if scale == 0:
-        raise ValueError("expected a finite non-zero number, got 0")
-    return scale
-
-
 class _ChannelTable(Table):
     """One testbench signal's channel in the log: ``signal = scale * channel``."""
 
     channel: str = Field(..., description="the channel's name in the log")
-    scale: Annotated[float, AfterValidator(_nonzero)] = 1.0
+    scale: Annotated[float, AfterValidator(nonzero)] = 1.0
     unit: str | None = Field(None, description="the unit the file gives the channel")
 
 
@@ -477,7 +468,7 @@ def parse_recorded(path: Path, data: Mapping[str, Any]) -> Any:
     """
     from ..sim.driver import DynoSegment
     from ..sim.sensors import SensorSpec
-    from . import Scenario, ScenarioError, _references, _timing_problems
+    from . import _references, build_scenario, raise_problems
     from .tables import RecordedFile
 
     where = str(path)
@@ -496,14 +487,14 @@ def parse_recorded(path: Path, data: Mapping[str, Any]) -> Any:
         problems.append(
             f"{where} [scenario].name: must equal the file name stem {path.stem!r}, got {rec.scenario.name!r}"
         )
-    if problems or rec is None:
-        raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
+    raise_problems(problems)
+    assert rec is not None  # (check() reported why it is None)
     head = rec.scenario
     plant = head.plant or ("ChassisDynamometer" if ident else "Vehicle4WIDEV")
     dt = head.dt
     log, dt = check_log(data.get("recorded"), path.parent, dt, where, problems)
-    if problems or log is None:
-        raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
+    raise_problems(problems)
+    assert log is not None  # (check_log() reported why it is None)
     if plant != "Vehicle4WIDEV" and log.wheels != ("FL",):
         problems.append(f"{where} [recorded.channels]: a {plant} log has the wheel FL only, got {list(log.wheels)}")
     if ident:
@@ -523,28 +514,18 @@ def parse_recorded(path: Path, data: Mapping[str, Any]) -> Any:
                 f"'{RUN_SIGNAL}' channel; the last run is held out for tuning), got "
                 f"{len(log.runs)}"
             )
-    if problems:
-        raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
-    scenario = Scenario(
-        name=head.name,
-        title=head.name if head.title is None else head.title,
-        description=head.description,
+    raise_problems(problems)
+    return build_scenario(
+        head,
+        path,
         kind=log.role,
         plant=plant,
         dt=float(dt),
-        seed=head.seed,
-        score_from=head.score_from,
-        eig_every=head.eig_every,
         plant_parameters=dict(rec.plant_parameters),
-        driver=None,  # type: ignore[arg-type]  # a replayed log has no driver (Scenario.driver: no None yet)
+        driver=None,  # a replayed log has no driver (Scenario.driver: no None yet)
         steering=None,
         segments=tuple(DynoSegment(throttle=0.0, duration=n * dt) for n in log.runs),
         sensors=SensorSpec(),
         references=refs,
-        source=path,
         recorded=log,
     )
-    problems = _timing_problems(scenario, where)
-    if problems:
-        raise ScenarioError("invalid scenario:\n  " + "\n  ".join(problems))
-    return scenario
