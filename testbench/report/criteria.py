@@ -27,8 +27,9 @@ Syntax (TOML, in the configuration given to ``fxbench run``)::
 
 At least one of ``max``, ``min``, ``better_than`` is required; when several are given all must
 hold. A ``track_delay`` that is right-censored in some repeat (``track_delay_censored``: the
-method did not settle, the value is a lower bound) fails ``max`` and ``better_than``.  Every metric is an error measure, so *lower is better*.  With repeats the value judged is
-the mean over them (``statistic = "mean"``) or the upper end of its 95 % interval
+method did not settle, the value is a lower bound) fails ``max`` and ``better_than``.  Every
+metric is an error measure, so *lower is better*.  With repeats the value judged is the mean
+over them (``statistic = "mean"``) or the upper end of its 95 % interval
 (``statistic = "ci_high"``, which needs at least two repeats: with one the check is an error
 saying so).  A criterion whose selectors
 expand to several (manoeuvre, case, wheel) combinations gives one check per combination (one
