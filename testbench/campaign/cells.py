@@ -37,7 +37,7 @@ from ..sim.metrics import TABLE_COLUMNS, cell_metrics, identification_metrics
 from ..sim.replay import replay
 from ..sim.tracking_metrics import tracking_metrics
 from .cell_task import CellOutcome, CellTask
-from .identification import eigen_tracks, measured_data, tune_and_fit
+from .identification import TrackSetup, eigen_tracks, measured_data, tune_and_fit
 from .methods import build_estimator, fit_identification, split_hyper
 from .plugins import plugin_context
 from .tracking import memory_sweep, tracking_tracks
@@ -202,18 +202,7 @@ def _identification(task: CellTask, progress: _Progress) -> CellOutcome:
     chosen_ident = {m: split_hyper(m, tuning[m].chosen or {})[0] for m in fits}  # a fit has a chosen point
     track_errors: dict[str, str] = {}
     with plugin_context(task.plugins, training_data(traces)):
-        tracks = eigen_tracks(
-            traces,
-            task.methods,
-            fits,
-            task.params,
-            task.truth,
-            Ts,
-            task.scenario.eig_every,
-            task.cell_id,
-            chosen_ident,
-            track_errors,
-        )
+        tracks = eigen_tracks(traces, _track_setup(task), fits, chosen_ident, track_errors)
     tracks.insert(1, "variant", task.variant)
     tracks.insert(2, "repeat", task.repeat)
     summary = {m: {"chosen": t.chosen, "score": t.chosen_score} for m, t in tuning.items()}
@@ -235,23 +224,12 @@ def _identification(task: CellTask, progress: _Progress) -> CellOutcome:
 
 def _tracking(task: CellTask, progress: _Progress) -> CellOutcome:
     """A tracking cell (:mod:`testbench.campaign.tracking`)."""
-    Ts = task.scenario.dt
     if task.ident_spec is None:
         raise CellError(f"cell {task.cell_id}: no identification result to start from")
     traces = simulate(task.scenario, task.case, task.seed, _plant_factory(task), None, (), progress)
     errors: dict[str, str] = {}
-    tracks = tracking_tracks(
-        traces,
-        task.methods,
-        task.ident_spec,
-        task.params,
-        task.truth,
-        task.plant_values,
-        Ts,
-        task.scenario.eig_every,
-        task.cell_id,
-        errors,
-    )
+    setup = _track_setup(task)
+    tracks = tracking_tracks(traces, setup, task.ident_spec, task.plant_values, errors)
     if tracks.empty:
         raise CellError("no eigenvalue track: " + "; ".join(f"{m}: {e}" for m, e in errors.items()))
     tracks.insert(1, "variant", task.variant)
@@ -261,19 +239,15 @@ def _tracking(task: CellTask, progress: _Progress) -> CellOutcome:
         m: {"chosen": p} for m, p in task.ident_spec.get("chosen", {}).items() if m in task.methods
     }
     out.info["method_failures"] = {f"{m}/FL": f"eigenvalue track: {e}" for m, e in errors.items()}
-    sweep = memory_sweep(
-        traces,
-        task.methods,
-        task.ident_spec,
-        task.truth,
-        task.plant_values,
-        Ts,
-        task.scenario.eig_every,
-        task.scenario.tracking,
-    )
+    sweep = memory_sweep(traces, setup, task.ident_spec, task.plant_values, task.scenario.tracking)
     if sweep:  # the delay/spread trade-off of the report (testbench/report/tracking.py)
         out.info["memory_sweep"] = sweep
     return out
+
+
+def _track_setup(task: CellTask) -> TrackSetup:
+    """The eigenvalue tracks' setup of an identification or tracking cell."""
+    return TrackSetup(task.cell_id, task.methods, task.params, task.truth, task.scenario.dt, task.scenario.eig_every)
 
 
 def training_data(traces: pd.DataFrame) -> dict[str, np.ndarray]:

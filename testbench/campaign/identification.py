@@ -52,7 +52,7 @@ from .methods import build_estimator, fit_identification, split_hyper
 from .search_space import check_space, hyperparameters, is_identifier_knob, space_record
 from .tuner import tune, tuner_seed
 
-__all__ = ["measured_data", "tune_and_fit", "TuneResult", "tuning_record", "eigen_tracks"]
+__all__ = ["measured_data", "tune_and_fit", "TuneResult", "tuning_record", "TrackSetup", "eigen_tracks"]
 
 
 def measured_data(traces: pd.DataFrame, mask: np.ndarray | None = None) -> dict[str, np.ndarray]:
@@ -347,32 +347,55 @@ def _winner_record(
     }
 
 
+@dataclass(frozen=True)
+class TrackSetup:
+    """What the eigenvalue tracks of one cell are computed with, beside its traces.
+
+    ``params`` are the nominal parameters the model-based methods were given (their fixed
+    model's eigenvalues), ``true_params`` the plant's own (the true eigenvalues); ``Ts`` is the
+    sample time [s] and a track has a point every ``every`` samples.
+    """
+
+    cell_id: str
+    methods: tuple[str, ...]
+    params: EDWMParams
+    true_params: EDWMParams
+    Ts: float
+    every: int
+
+    def sample_index(self, n: int) -> np.ndarray:
+        """The samples of the track points in a record of ``n`` samples."""
+        return np.arange(self.every - 1, n, self.every)
+
+
+def paired_with_truth(est: np.ndarray, true: np.ndarray) -> np.ndarray:
+    """``est`` (T, 2) with each row's pair in the order closest to ``true`` (T, 2): of the two
+    permutations the one with the smaller sum of distances, the given order on a tie or NaN."""
+    direct = np.abs(est[:, 0] - true[:, 0]) + np.abs(est[:, 1] - true[:, 1])
+    swapped = np.abs(est[:, 1] - true[:, 0]) + np.abs(est[:, 0] - true[:, 1])
+    return np.where((swapped < direct)[:, None], est[:, ::-1], est)
+
+
 def eigen_tracks(
     traces: pd.DataFrame,
-    methods: tuple[str, ...],
+    setup: TrackSetup,
     fits: Mapping[str, Any],
-    params: EDWMParams,
-    true_params: EDWMParams,
-    Ts: float,
-    every: int,
-    cell_id: str,
     chosen_ident: Mapping[str, Mapping[str, Any]],
     track_errors: dict[str, str],
 ) -> pd.DataFrame:
     """Step 4: long table cell_id, t, method, wheel, k, eig_re, eig_im, true_re, true_im, scored.
 
-    ``params`` are the nominal parameters the model-based methods were given (their fixed
-    model's eigenvalues), ``true_params`` the plant's own (the true eigenvalues, with its winding
-    resistance at each sample); ``chosen_ident`` gives the identifier keywords of each subspace
-    method's chosen point; methods whose whole-record identification fails are skipped and
-    reported in ``track_errors``.
+    The true eigenvalues are those of ``setup.true_params`` with the plant's winding resistance
+    at each sample; ``chosen_ident`` gives the identifier keywords of each subspace method's
+    chosen point; methods whose whole-record identification fails are skipped and reported in
+    ``track_errors``.
     """
-    n = len(traces)
-    idx = np.arange(every - 1, n, every)
+    methods, params, Ts, cell_id = setup.methods, setup.params, setup.Ts, setup.cell_id
+    idx = setup.sample_index(len(traces))
     t = traces["t"].to_numpy()[idx]
     scored = traces["scored"].to_numpy(dtype=bool)[idx]
     R = traces["R_FL"].to_numpy()[idx]
-    true = discrete_eigenvalues(true_params, Ts, R=R)  # (T, 2): the plant's own, at its R(t)
+    true = discrete_eigenvalues(setup.true_params, Ts, R=R)  # (T, 2): the plant's own, at its R(t)
     frames = []
     full = measured_data(traces)
     for m in methods:
@@ -394,12 +417,7 @@ def eigen_tracks(
                 if ev is None:
                     continue
                 est = np.tile(np.asarray(ev, dtype=complex)[:2], (idx.size, 1))
-        # pair each estimate with the true eigenvalues (closest permutation of two)
-        direct = np.abs(est[:, 0] - true[:, 0]) + np.abs(est[:, 1] - true[:, 1])
-        swapped = np.abs(est[:, 1] - true[:, 0]) + np.abs(est[:, 0] - true[:, 1])
-        sw = swapped < direct
-        paired = est.copy()
-        paired[sw] = est[sw][:, ::-1]
+        paired = paired_with_truth(est, true)
         for k in range(2):
             frames.append(
                 pd.DataFrame(

@@ -30,7 +30,7 @@ import pandas as pd
 
 from estimators.edwm import EDWMParams
 
-from .identification import eigen_tracks
+from .identification import TrackSetup, eigen_tracks, paired_with_truth
 from .methods import split_hyper
 
 __all__ = ["MECHANICAL_PARAMETERS", "mechanical_parameters", "true_eigenvalues", "tracking_tracks"]
@@ -78,14 +78,9 @@ def true_eigenvalues(
 
 def tracking_tracks(
     traces: pd.DataFrame,
-    methods: tuple[str, ...],
+    setup: TrackSetup,
     spec: Mapping[str, Any],
-    params: EDWMParams,
-    true_params: EDWMParams,
     plant_values: Mapping[str, float],
-    Ts: float,
-    every: int,
-    cell_id: str,
     errors: dict[str, str],
 ) -> pd.DataFrame:
     """Steps 2 and 3 of the module docstring: the eigenvalue tracks of a tracking cell.
@@ -97,41 +92,35 @@ def tracking_tracks(
     chosen = spec.get("chosen", {})
     fits: dict[str, Any] = {}
     chosen_ident: dict[str, Any] = {}
-    for m in methods:
+    for m in setup.methods:
         if m not in chosen:
             errors[m] = spec.get("errors", {}).get(m, "identification cell: no chosen hyperparameters")
             continue
         ident_kw, est_kw = split_hyper(m, chosen[m])
         fits[m] = {"identification": None, "est_kw": est_kw}
         chosen_ident[m] = ident_kw
-    tracks = eigen_tracks(traces, methods, fits, params, true_params, Ts, every, cell_id, chosen_ident, errors)
-    return _with_truth(tracks, traces, true_params, Ts, every, plant_values)
+    tracks = eigen_tracks(traces, setup, fits, chosen_ident, errors)
+    return _with_truth(tracks, traces, setup, plant_values)
 
 
 def _with_truth(
-    tracks: pd.DataFrame,
-    traces: pd.DataFrame,
-    true_params: EDWMParams,
-    Ts: float,
-    every: int,
-    plant_values: Mapping[str, float],
+    tracks: pd.DataFrame, traces: pd.DataFrame, setup: TrackSetup, plant_values: Mapping[str, float]
 ) -> pd.DataFrame:
     """``tracks`` (:func:`eigen_tracks`: the truth from R alone) with the true eigenvalues of
     :func:`true_eigenvalues` (R, b and J at each recorded time), each identified pair paired
     with them again by the closest permutation."""
     if tracks.empty:
         return tracks
-    idx = np.arange(every - 1, len(traces), every)
-    true = true_eigenvalues(true_params, Ts, traces["t"].to_numpy()[idx], traces["R_FL"].to_numpy()[idx], plant_values)
+    idx = setup.sample_index(len(traces))
+    t, R = traces["t"].to_numpy()[idx], traces["R_FL"].to_numpy()[idx]
+    true = true_eigenvalues(setup.true_params, setup.Ts, t, R, plant_values)
     out = tracks.copy()
     for m in pd.unique(out["method"]):
         rows = np.flatnonzero((out["method"] == m).to_numpy())  # sorted by t, then k
         est = (out["eig_re"].to_numpy()[rows] + 1j * out["eig_im"].to_numpy()[rows]).reshape(-1, 2)
         if est.shape[0] != idx.size:
             raise ValueError(f"eigenvalue track of {m}: {est.shape[0]} times, expected {idx.size}")
-        direct = np.abs(est[:, 0] - true[:, 0]) + np.abs(est[:, 1] - true[:, 1])
-        swapped = np.abs(est[:, 1] - true[:, 0]) + np.abs(est[:, 0] - true[:, 1])
-        est = np.where((swapped < direct)[:, None], est[:, ::-1], est)
+        est = paired_with_truth(est, true)
         for col, values in (("eig_re", est.real), ("eig_im", est.imag), ("true_re", true.real), ("true_im", true.imag)):
             out.loc[out.index[rows], col] = values.reshape(-1)
     return out
@@ -153,12 +142,9 @@ MEMORY_SWEEP: dict[str, tuple[str, tuple[float, ...]]] = {
 
 def memory_sweep(
     traces: pd.DataFrame,
-    methods: tuple[str, ...],
+    setup: TrackSetup,
     spec: Mapping[str, Any],
-    true_params: EDWMParams,
     plant_values: Mapping[str, float],
-    Ts: float,
-    every: int,
     tracking: Mapping[str, Any],
 ) -> list[dict[str, Any]]:
     """The memory-knob sweep and the prefilter lever of one tracking cell: per method of
@@ -175,13 +161,14 @@ def memory_sweep(
     from .methods import fit_identification
 
     sweep = tracking.get("step_time") is not None and tracking.get("stationary") is not None
-    idx = np.arange(every - 1, len(traces), every)
+    Ts = setup.Ts
+    idx = setup.sample_index(len(traces))
     t = traces["t"].to_numpy()[idx]
     scored = traces["scored"].to_numpy(dtype=bool)[idx]
-    true = true_eigenvalues(true_params, Ts, t, traces["R_FL"].to_numpy()[idx], plant_values)
+    true = true_eigenvalues(setup.true_params, Ts, t, traces["R_FL"].to_numpy()[idx], plant_values)
     data = measured_data(traces)
     out: list[dict[str, Any]] = []
-    for m in methods:
+    for m in setup.methods:
         if m not in MEMORY_SWEEP or m not in spec.get("chosen", {}):
             continue
         knob, values = MEMORY_SWEEP[m]
@@ -202,10 +189,7 @@ def memory_sweep(
                 "error": None,
             }
             try:
-                est = fit_identification(m, data, Ts, kw).eigenvalue_track[idx]
-                direct = np.abs(est[:, 0] - true[:, 0]) + np.abs(est[:, 1] - true[:, 1])
-                swapped = np.abs(est[:, 1] - true[:, 0]) + np.abs(est[:, 0] - true[:, 1])
-                est = np.where((swapped < direct)[:, None], est[:, ::-1], est)
+                est = paired_with_truth(fit_identification(m, data, Ts, kw).eigenvalue_track[idx], true)
                 e, tv = tracked_eigenvalue(est, true, tracking["eigenvalue"])
                 ok = scored & np.all(np.isfinite(est), axis=1)
                 if tracking.get("step_time") is not None:
