@@ -3,10 +3,10 @@ for bit, and both equal the filters' matrix equations written independently with
 
 import numpy as np
 import pytest
-from est_helpers import TS
+from est_helpers import TS, simulate_edwm_scalar
 
 from estimators import _jit
-from estimators.edwm import EDWMParams, discretize
+from estimators.edwm import EDWMParams
 from estimators.kalman import FxKalmanFilter
 from estimators.observer import PIObserver
 
@@ -14,15 +14,12 @@ P = EDWMParams()
 
 
 def _data(N=1500, seed=3, nan_at=(400, 401, 1100)):
+    """The EDWM's response to a random binary voltage and a Gaussian force, measured with noise
+    and with NaN currents at ``nan_at``: float lists U, i, w."""
     rng = np.random.default_rng(seed)
-    d = discretize(P, TS)
     U = 100.0 + 20.0 * np.sign(rng.standard_normal(N))
     F = 500.0 + 100.0 * rng.standard_normal(N)
-    x = np.zeros(2)
-    y = np.empty((N, 2))
-    for t in range(N):
-        y[t] = x
-        x = d.Ad @ x + d.Bd[:, 0] * U[t] + d.Dd[:, 0] * F[t]
+    y = simulate_edwm_scalar(P, TS, U, F)
     y += 0.05 * rng.standard_normal(y.shape)
     y[list(nan_at), 0] = np.nan
     return U.tolist(), y[:, 0].tolist(), y[:, 1].tolist()
