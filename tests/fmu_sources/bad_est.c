@@ -4,7 +4,9 @@
  * fault_wheel (0 every instance, 1..4 the instance whose name ends in _FL, _FR, _RL, _RR):
  *   fault_mode 0 none, 1 segmentation fault, 2 fmi2DoStep returns fmi2Error, 3 NaN output,
  *   4 hangs (busy loop), 5 exit(7) from inside the FMU.
- * Variable names deliberately differ from the testbench signal names. */
+ * Variable names deliberately differ from the testbench signal names. Like the other test
+ * FMUs it shares no code with the exporter's wrapper (see fmi2_common.h): the FMI 2.0 stubs
+ * both spell alike are the standard's API. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>

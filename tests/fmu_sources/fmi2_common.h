@@ -11,6 +11,10 @@
  *   model_do_step(M*, h)       co-simulation step of length h from M->time
  *   model_outputs(M*)          compute outputs from states and inputs (before every get)
  * and then includes this file.  Written for the tests; no dependency beyond libc/libm.
+ * Deliberately independent of the exporter's wrapper (testbench/exporter/c/fxbench_fmi2.c):
+ * these FMUs stand for third-party FMUs the runtime must load, so they share no code with the
+ * product; what the two spell alike (the FMI 2.0 functions every FMU must export, such as the
+ * FMU-state stubs that return fmi2Error) is the standard's API, not logic to fold.
  */
 #include <stdlib.h>
 #include <string.h>
