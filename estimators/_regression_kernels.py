@@ -155,57 +155,27 @@ def _matvec(P, x, out):  # pragma: no cover - compiled
 
 
 def _ls_row(st, x, y_next):  # pragma: no cover - compiled
-    """Least squares with forgetting: ``g = P x / (beta + x^T P x)``, ``Theta += err g^T``,
-    ``P = (P - g x^T P) / beta``, symmetrised; directional forgetting: :func:`_ls_row_directional`."""
-    if st.ri[R_DIRECTIONAL] != 0:
-        return _ls_row_directional(st, x, y_next)
-    P = st.P
-    q = x.shape[0]
-    beta = st.ra[A_BETA]
-    Pphi = st.work[2]
-    g = st.work[3]
-    _matvec(P, x, Pphi)
-    s = 0.0
-    for a in range(q):
-        s += x[a] * Pphi[a]
-    den = beta + s
-    for a in range(q):
-        g[a] = Pphi[a] / den
-    _residual(st, x, y_next)
-    for i in range(st.Theta.shape[0]):
-        for b in range(q):
-            st.Theta[i, b] += st.err[i] * g[b]
-    for a in range(q):
-        for b in range(q):
-            P[a, b] -= g[a] * Pphi[b]
-    if beta != 1.0:
-        for a in range(q):
-            for b in range(q):
-                P[a, b] /= beta
-    for a in range(q):
-        for b in range(a + 1, q):
-            v = 0.5 * (P[a, b] + P[b, a])
-            P[a, b] = v
-            P[b, a] = v
-    return True
-
-
-def _ls_row_directional(st, x, y_next):  # pragma: no cover - compiled
-    """Least squares with directional forgetting: with ``r = x^T P x`` and
-    ``eps = beta - (1 - beta) / r`` (``beta`` when ``r = 0``), the information matrix changes
+    """Least squares with forgetting, ``r = x^T P x``: exponential, ``g = P x / (beta + r)``,
+    ``Theta += err g^T``, ``P = (P - g (P x)^T) / beta``; directional (``R_DIRECTIONAL``), with
+    ``eps = beta - (1 - beta) / r`` (``beta`` when ``r = 0``) the information matrix changes
     along ``x`` only, ``R <- R + eps x x^T``: ``g = P x / (1 + eps r)``, ``Theta += err g^T``,
-    ``P = P - eps g (P x)^T``, symmetrised (``docs/method.md`` section 5b)."""
+    ``P = P - eps g (P x)^T``; both symmetrised (``docs/method.md`` section 5b)."""
     P = st.P
     q = x.shape[0]
     beta = st.ra[A_BETA]
+    directional = st.ri[R_DIRECTIONAL] != 0
     Pphi = st.work[2]
     g = st.work[3]
     _matvec(P, x, Pphi)
     r = 0.0
     for a in range(q):
         r += x[a] * Pphi[a]
-    eps = beta - (1.0 - beta) / r if r > 0.0 else beta
-    den = 1.0 + eps * r
+    if directional:
+        eps = beta - (1.0 - beta) / r if r > 0.0 else beta
+        den = 1.0 + eps * r
+    else:
+        eps = 1.0  # eps * g is g to the bit
+        den = beta + r
     for a in range(q):
         g[a] = Pphi[a] / den
     _residual(st, x, y_next)
@@ -216,6 +186,10 @@ def _ls_row_directional(st, x, y_next):  # pragma: no cover - compiled
         ga = eps * g[a]
         for b in range(q):
             P[a, b] -= ga * Pphi[b]
+    if beta != 1.0 and not directional:
+        for a in range(q):
+            for b in range(q):
+                P[a, b] /= beta
     for a in range(q):
         for b in range(a + 1, q):
             v = 0.5 * (P[a, b] + P[b, a])
@@ -287,7 +261,7 @@ def _push_output(st, y):  # pragma: no cover - compiled
     ri[R_HCOUNT] = min(ri[R_HCOUNT] + 1, lag)
 
 
-KERNELS = ("views", "reg_step", "_residual", "_matvec", "_ls_row", "_ls_row_directional", "_iv_row", "_push_output")
+KERNELS = ("views", "reg_step", "_residual", "_matvec", "_ls_row", "_iv_row", "_push_output")
 
 
 def signatures(nt) -> dict:
