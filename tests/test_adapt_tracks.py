@@ -49,7 +49,7 @@ def test_adapting_method_is_run_over_the_data_and_follows_R():
         for m in ("pio_adapt", "pio_model")
     }
     errors: dict[str, str] = {}
-    tracks = eigen_tracks(tr, TrackSetup("c", ("pio_adapt", "pio_model"), P, P, TS, 10), fits, {}, errors)
+    tracks = eigen_tracks(tr, TrackSetup("c", ("pio_adapt", "pio_model"), P, P, {}, TS, 10), fits, {}, errors)
     assert not errors
     frozen = tracks[tracks.method == "pio_model"]
     assert frozen.groupby("k").eig_re.nunique().max() == 1  # the datasheet model, constant

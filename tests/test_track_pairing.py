@@ -9,7 +9,7 @@ from testbench.campaign.identification import TrackSetup, paired_with_truth
 
 
 def test_a_track_keeps_every_every_th_sample_ending_each_block():
-    setup = TrackSetup("c", ("csir",), EDWMParams(), EDWMParams(), 1e-3, 10)
+    setup = TrackSetup("c", ("csir",), EDWMParams(), EDWMParams(), {}, 1e-3, 10)
     np.testing.assert_array_equal(setup.sample_index(35), [9, 19, 29])
     assert setup.sample_index(9).size == 0
 

@@ -229,7 +229,7 @@ def _tracking(task: CellTask, progress: _Progress) -> CellOutcome:
     traces = simulate(task.scenario, task.case, task.seed, _plant_factory(task), None, (), progress)
     errors: dict[str, str] = {}
     setup = _track_setup(task)
-    tracks = tracking_tracks(traces, setup, task.ident_spec, task.plant_values, errors)
+    tracks = tracking_tracks(traces, setup, task.ident_spec, errors)
     if tracks.empty:
         raise CellError("no eigenvalue track: " + "; ".join(f"{m}: {e}" for m, e in errors.items()))
     tracks.insert(1, "variant", task.variant)
@@ -239,7 +239,7 @@ def _tracking(task: CellTask, progress: _Progress) -> CellOutcome:
         m: {"chosen": p} for m, p in task.ident_spec.get("chosen", {}).items() if m in task.methods
     }
     out.info["method_failures"] = {f"{m}/FL": f"eigenvalue track: {e}" for m, e in errors.items()}
-    sweep = memory_sweep(traces, setup, task.ident_spec, task.plant_values, task.scenario.tracking)
+    sweep = memory_sweep(traces, setup, task.ident_spec, task.scenario.tracking)
     if sweep:  # the delay/spread trade-off of the report (testbench/report/tracking.py)
         out.info["memory_sweep"] = sweep
     return out
@@ -247,7 +247,10 @@ def _tracking(task: CellTask, progress: _Progress) -> CellOutcome:
 
 def _track_setup(task: CellTask) -> TrackSetup:
     """The eigenvalue tracks' setup of an identification or tracking cell."""
-    return TrackSetup(task.cell_id, task.methods, task.params, task.truth, task.scenario.dt, task.scenario.eig_every)
+    scenario = task.scenario
+    return TrackSetup(
+        task.cell_id, task.methods, task.params, task.truth, task.plant_values, scenario.dt, scenario.eig_every
+    )
 
 
 def training_data(traces: pd.DataFrame) -> dict[str, np.ndarray]:

@@ -352,14 +352,17 @@ class TrackSetup:
     """What the eigenvalue tracks of one cell are computed with, beside its traces.
 
     ``params`` are the nominal parameters the model-based methods were given (their fixed
-    model's eigenvalues), ``true_params`` the plant's own (the true eigenvalues); ``Ts`` is the
-    sample time [s] and a track has a point every ``every`` samples.
+    model's eigenvalues), ``true_params`` the plant's own (the true eigenvalues) and
+    ``plant_values`` the FMU parameters it runs with (a tracking cell's drag and inertia:
+    :func:`testbench.campaign.tracking.true_eigenvalues`); ``Ts`` is the sample time [s] and a
+    track has a point every ``every`` samples.
     """
 
     cell_id: str
     methods: tuple[str, ...]
     params: EDWMParams
     true_params: EDWMParams
+    plant_values: Mapping[str, float]
     Ts: float
     every: int
 

@@ -77,11 +77,7 @@ def true_eigenvalues(
 
 
 def tracking_tracks(
-    traces: pd.DataFrame,
-    setup: TrackSetup,
-    spec: Mapping[str, Any],
-    plant_values: Mapping[str, float],
-    errors: dict[str, str],
+    traces: pd.DataFrame, setup: TrackSetup, spec: Mapping[str, Any], errors: dict[str, str]
 ) -> pd.DataFrame:
     """Steps 2 and 3 of the module docstring: the eigenvalue tracks of a tracking cell.
 
@@ -100,12 +96,10 @@ def tracking_tracks(
         fits[m] = {"identification": None, "est_kw": est_kw}
         chosen_ident[m] = ident_kw
     tracks = eigen_tracks(traces, setup, fits, chosen_ident, errors)
-    return _with_truth(tracks, traces, setup, plant_values)
+    return _with_truth(tracks, traces, setup)
 
 
-def _with_truth(
-    tracks: pd.DataFrame, traces: pd.DataFrame, setup: TrackSetup, plant_values: Mapping[str, float]
-) -> pd.DataFrame:
+def _with_truth(tracks: pd.DataFrame, traces: pd.DataFrame, setup: TrackSetup) -> pd.DataFrame:
     """``tracks`` (:func:`eigen_tracks`: the truth from R alone) with the true eigenvalues of
     :func:`true_eigenvalues` (R, b and J at each recorded time), each identified pair paired
     with them again by the closest permutation."""
@@ -113,7 +107,7 @@ def _with_truth(
         return tracks
     idx = setup.sample_index(len(traces))
     t, R = traces["t"].to_numpy()[idx], traces["R_FL"].to_numpy()[idx]
-    true = true_eigenvalues(setup.true_params, setup.Ts, t, R, plant_values)
+    true = true_eigenvalues(setup.true_params, setup.Ts, t, R, setup.plant_values)
     out = tracks.copy()
     for m in pd.unique(out["method"]):
         rows = np.flatnonzero((out["method"] == m).to_numpy())  # sorted by t, then k
@@ -141,11 +135,7 @@ MEMORY_SWEEP: dict[str, tuple[str, tuple[float, ...]]] = {
 
 
 def memory_sweep(
-    traces: pd.DataFrame,
-    setup: TrackSetup,
-    spec: Mapping[str, Any],
-    plant_values: Mapping[str, float],
-    tracking: Mapping[str, Any],
+    traces: pd.DataFrame, setup: TrackSetup, spec: Mapping[str, Any], tracking: Mapping[str, Any]
 ) -> list[dict[str, Any]]:
     """The memory-knob sweep and the prefilter lever of one tracking cell: per method of
     :data:`MEMORY_SWEEP` with a chosen point in ``spec``, the identifier over the whole run with
@@ -165,7 +155,7 @@ def memory_sweep(
     idx = setup.sample_index(len(traces))
     t = traces["t"].to_numpy()[idx]
     scored = traces["scored"].to_numpy(dtype=bool)[idx]
-    true = true_eigenvalues(setup.true_params, Ts, t, traces["R_FL"].to_numpy()[idx], plant_values)
+    true = true_eigenvalues(setup.true_params, Ts, t, traces["R_FL"].to_numpy()[idx], setup.plant_values)
     data = measured_data(traces)
     out: list[dict[str, Any]] = []
     for m in setup.methods:
