@@ -253,20 +253,11 @@ class RecursiveN4SID(ModelExtraction):
     _aff_slow = _FloatState(layout.F_AFF_SLOW, none_is_nan=True)
     _aff_fast = _FloatState(layout.F_AFF_FAST)
 
-    def __init__(
-        self,
-        n: int,
-        m: int,
-        l: int,  # noqa: E741
-        block_rows: int,
-        variant: str,
-        beta: float = 1.0,
-        window: int | None = None,
-        update_every: int = 1,
-        **options: object,
-    ) -> None:
-        super().__init__(n, m, l, block_rows, variant, beta, window, update_every, **options)
-        i = self.block_rows
+    def _configured(self) -> None:
+        """The state arrays, once the constructor
+        (:class:`~estimators.recursive_options.RecursiveConfig`) has checked the arguments;
+        refused when they would not fit in memory."""
+        i, window = self.block_rows, self.window
         d = self.mi + self.li
         check_memory(
             8
@@ -275,7 +266,7 @@ class RecursiveN4SID(ModelExtraction):
                 + (window or 0) * (d + 1)
                 + 2 * self.li**2
             ),
-            f"block_rows={block_rows}" + (f", window={window}" if window is not None else ""),
+            f"block_rows={i}" + (f", window={window}" if window is not None else ""),
             "the identifier's moment matrices and column window",
         )
         self._tm = block_row_weights(self.row_beta, i, self.m)

@@ -108,6 +108,12 @@ class RecursiveConfig:
             for key in AFF_OPTIONS:
                 if key in options:
                     raise ValueError(f"option {key!r} is only used by variant 'aff'")
+        self._configured()
+
+    def _configured(self) -> None:
+        """Called last by the constructor, every hyperparameter checked: where a subclass sets up
+        its state (:class:`estimators.recursive.RecursiveN4SID`), so that it keeps this
+        signature without repeating it; nothing here."""
 
     def _checked_window(self, window: object) -> int | None:
         """The window [columns] of a windowed variant (required there, refused otherwise)."""
