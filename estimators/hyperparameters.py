@@ -33,7 +33,7 @@ from .statespace import StateSpaceModel
 __all__ = ["check_hyperparameters"]
 
 #: keywords of identify() that the identifier itself does not take, with their valid values
-_IDENTIFY_ONLY = {"fx_alignment": ("zoh", "midpoint")}
+_IDENTIFY_ONLY = {"fx_alignment": ("zoh", "midpoint"), "electrical_row": (None, "compensated")}
 
 
 def check_hyperparameters(

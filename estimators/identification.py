@@ -15,13 +15,13 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ModelExtractionError
+from .errors import ModelExtractionError, NotReadyError
 from .noise import eiv_noise_std
 from .online_identifier import OnlineIdentifier
 from .registry import IDENTIFIED_METHODS, SUBSPACE_DEFAULTS
 from .statespace import StateSpaceModel
 
-__all__ = ["IdentificationResult", "make_identifier", "identify", "physical_edwm"]
+__all__ = ["IdentificationResult", "make_identifier", "identify", "physical_edwm", "split_rows"]
 
 
 @dataclass
@@ -38,12 +38,16 @@ class IdentificationResult:
         online estimators continue from a copy of it.
     eigenvalue_track : numpy.ndarray
         Discrete eigenvalues after each sample, shape (N, 2) (NaN before the first model).
+    electrical_identifier : OnlineIdentifier or None
+        With ``electrical_row="compensated"`` (:func:`identify`): the second identifier, whose
+        current equation (first row of ``A`` and ``B``) the model carries; None otherwise.
     """
 
     method: str
     model: StateSpaceModel
     identifier: OnlineIdentifier
     eigenvalue_track: np.ndarray
+    electrical_identifier: OnlineIdentifier | None = None
 
 
 def make_identifier(
@@ -128,7 +132,13 @@ def identify(
     **hyper
         As :func:`make_identifier`; besides, ``noise_std="from_data"`` estimates the noise
         standard deviations of the bias compensation from this record
-        (:func:`estimators.noise.eiv_noise_std`).
+        (:func:`estimators.noise.eiv_noise_std`), and ``electrical_row="compensated"`` (subspace
+        methods with a ``prefilter``; mode 2 only) takes the model's current equation (the
+        first row of ``A`` and ``B``) from a second identifier of the same method and memory
+        run alongside on the raw record with the bias compensation (``noise_std="from_data"``,
+        no prefilter), and the wheel-speed equation from the prefiltered one
+        (:func:`split_rows`; ``docs/method.md`` section 5, "Row-split extraction"). Default
+        None: both rows from the one identifier.
 
     Raises
     ------
@@ -161,6 +171,11 @@ def identify(
         arrays[1] = mid
     elif fx_alignment != "zoh":
         raise ValueError(f"fx_alignment must be 'zoh' or 'midpoint', got {fx_alignment!r}")
+    hyper = dict(hyper)
+    electrical_row = hyper.pop("electrical_row", None)
+    if electrical_row is not None:
+        hyper_el = _electrical_hyper(method, electrical_row, hyper)
+        hyper_el["noise_std"] = _noise_std("from_data", arrays, segments, fx_alignment)
     if hyper.get("noise_std") is not None:
         hyper = {**hyper, "noise_std": _noise_std(hyper["noise_std"], arrays, segments, fx_alignment)}
     if scales is None:
@@ -170,9 +185,19 @@ def identify(
             [p * math.sqrt(float(np.mean((a / p) ** 2))) if p > 0 else 1.0 for a, p in zip(arrays, peaks)]
         )
     ident = make_identifier(method, Ts, scales=scales, **hyper)
-    track = np.full((N, 2), np.nan + 0j)
     Ua, Fa, ia, wa = (a.tolist() for a in arrays)  # Python floats: the cheapest per sample
     breaks = set(np.flatnonzero(starts).tolist())
+    if electrical_row is not None:
+        el = make_identifier(method, Ts, scales=scales, **hyper_el)
+        track = _split_track(ident, el, (Ua, Fa, ia, wa), breaks)
+        if not el.has_model():
+            raise NotReadyError(
+                "electrical_row='compensated': the raw-data identifier of the current equation "
+                f"found no model ({getattr(el.rec, 'last_error_', None) or 'too little exciting data'})"
+            )
+        model = split_rows(el.model_physical(), ident.model_physical())
+        return IdentificationResult(method, model, ident, track, el)
+    track = np.full((N, 2), np.nan + 0j)
     ev = None  # the eigenvalues change only with a new model
     for t in range(N):
         if t in breaks:
@@ -183,6 +208,63 @@ def identify(
             track[t] = ev
     model = ident.model_physical()
     return IdentificationResult(method, model, ident, track)
+
+
+def split_rows(electrical: StateSpaceModel, mechanical: StateSpaceModel) -> StateSpaceModel:
+    """The physical EDWM model with the current equation (first row of ``A`` and ``B``) of
+    ``electrical`` and the wheel-speed equation (second row) of ``mechanical``.
+
+    Both are physical-coordinate models (``C = I``, ``B = [B_U, B_Fx]``) with the same sample
+    time. With ``C = I`` each row of ``x[t+1] = A x[t] + B u[t]`` is its own regression on the
+    same regressors, so the rows of two fits of the same system combine into one model.
+    """
+    A = np.vstack([electrical.A[0], mechanical.A[1]])
+    B = np.vstack([electrical.B[0], mechanical.B[1]])
+    return StateSpaceModel(A, B, np.eye(2), np.zeros((2, 2)), mechanical.dt)
+
+
+def _electrical_hyper(method: str, electrical_row: object, hyper: dict[str, Any]) -> dict[str, Any]:
+    """The second identifier's keywords of ``electrical_row="compensated"``: the same method and
+    memory on the raw record (no prefilter), bias-compensated."""
+    if electrical_row != "compensated":
+        raise ValueError(f"electrical_row must be None or 'compensated', got {electrical_row!r}")
+    if method not in SUBSPACE_DEFAULTS or method in ("rls", "riv"):
+        raise ValueError(
+            f"electrical_row='compensated' is an option of the subspace identifiers (the bias-compensated "
+            f"structured extraction), not of {method!r}"
+        )
+    if hyper.get("prefilter") is None:
+        raise ValueError(
+            "electrical_row='compensated' needs a prefilter (the wheel-speed equation's data); "
+            "without one, use noise_std='from_data' for both rows"
+        )
+    if hyper.get("noise_std") is not None:
+        raise ValueError("electrical_row='compensated' sets the current equation's noise_std itself; give no noise_std")
+    return {k: v for k, v in hyper.items() if k != "prefilter"}
+
+
+def _split_track(
+    ident: OnlineIdentifier,
+    el: OnlineIdentifier,
+    samples: tuple[list[float], list[float], list[float], list[float]],
+    breaks: set[int],
+) -> np.ndarray:
+    """Both identifiers over the record; the eigenvalues of the row-split model
+    (:func:`split_rows`) after each sample, NaN until both have a model."""
+    Ua, Fa, ia, wa = samples
+    track = np.full((len(Ua), 2), np.nan + 0j)
+    ev = None
+    for t in range(len(Ua)):
+        if t in breaks:
+            ident.break_sequence()
+            el.break_sequence()
+        new = ident.update(Ua[t], Fa[t], ia[t], wa[t])
+        new = el.update(Ua[t], Fa[t], ia[t], wa[t]) or new
+        if new and ident.has_model() and el.has_model():
+            ev = np.linalg.eigvals(split_rows(el.model_physical(), ident.model_physical()).A)
+        if ev is not None:
+            track[t] = ev
+    return track
 
 
 def _noise_std(

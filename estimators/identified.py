@@ -89,6 +89,11 @@ class IdentifiedFxEstimator:
         if identification.identifier.Ts != self.Ts:
             raise ValueError(f"Ts={Ts} differs from the identification sample time {identification.identifier.Ts}")
         self.online = bool(online)
+        if self.online and identification.electrical_identifier is not None:
+            raise ValueError(
+                "online=True (mode 3) is not available for a model identified with "
+                "electrical_row='compensated' (two identifiers on differently filtered data); use online=False"
+            )
         self.identifier: OnlineIdentifier | None = copy.deepcopy(identification.identifier) if online else None
         if self.identifier is not None:
             # the data estimated on are a new record, which may start in operation (at speed)

@@ -114,6 +114,7 @@ REGRESSION_OPTIONS: dict[str, Any] = {"delta": 1e9, "min_rows": None, "iv_lag": 
 #: :func:`make_estimator`'s
 IDENTIFIER_KEYWORDS = frozenset(
     {"scales", "fx_alignment", "block_rows", "window", "beta", "update_every", "prefilter", "noise_std"}
+    | {"electrical_row"}  # identify(): the current equation from a second, raw-data fit
     | (set(_RECURSIVE_OPTIONS) - {"dt", "nonfinite", "noise_var"})
     | set(REGRESSION_OPTIONS)
 )

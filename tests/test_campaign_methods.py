@@ -21,7 +21,7 @@ def _default(key: str):
         return None
     if key == "fx_alignment":
         return "zoh"
-    if key in ("prefilter", "noise_std"):
+    if key in ("prefilter", "noise_std", "electrical_row"):
         return None
     if key == "feedthrough":
         return False  # the pipeline's default (the EDWM has no feedthrough)
