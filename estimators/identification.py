@@ -137,7 +137,7 @@ def identify(
         first row of ``A`` and ``B``) from a second identifier of the same method and memory
         run alongside on the raw record with the bias compensation (``noise_std="from_data"``,
         no prefilter), and the wheel-speed equation from the prefiltered one
-        (:func:`split_rows`; ``docs/method.md`` section 5, "Row-split extraction"). Default
+        (:func:`split_rows`; ``docs/method.md`` section 5d). Default
         None: both rows from the one identifier.
 
     Raises
