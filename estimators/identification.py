@@ -8,6 +8,7 @@ the online estimators continue from.
 
 from __future__ import annotations
 
+import cmath
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -233,6 +234,11 @@ def _electrical_hyper(method: str, electrical_row: object, hyper: dict[str, Any]
             f"electrical_row='compensated' is an option of the subspace identifiers (the bias-compensated "
             f"structured extraction), not of {method!r}"
         )
+    if hyper.get("extraction", SUBSPACE_DEFAULTS[method].get("extraction")) != "structured":
+        raise ValueError(
+            "electrical_row='compensated' needs extraction='structured' (known C = I: the model's rows are the "
+            "current and the wheel-speed equations)"
+        )
     if hyper.get("prefilter") is None:
         raise ValueError(
             "electrical_row='compensated' needs a prefilter (the wheel-speed equation's data); "
@@ -250,20 +256,28 @@ def _split_track(
     breaks: set[int],
 ) -> np.ndarray:
     """Both identifiers over the record; the eigenvalues of the row-split model
-    (:func:`split_rows`) after each sample, NaN until both have a model."""
+    (:func:`split_rows`) after each sample, NaN until both have a model.
+
+    The rows are combined in the identifiers' common scaled coordinates (the structured
+    extraction's ``C = I`` there; the physical model is a diagonal similarity of it, with the
+    same eigenvalues)."""
     Ua, Fa, ia, wa = samples
-    track = np.full((len(Ua), 2), np.nan + 0j)
-    ev = None
-    for t in range(len(Ua)):
+    N = len(Ua)
+    changes: list[tuple[int, tuple[complex, complex]]] = []
+    for t in range(N):
         if t in breaks:
             ident.break_sequence()
             el.break_sequence()
         new = ident.update(Ua[t], Fa[t], ia[t], wa[t])
         new = el.update(Ua[t], Fa[t], ia[t], wa[t]) or new
         if new and ident.has_model() and el.has_model():
-            ev = np.linalg.eigvals(split_rows(el.model_physical(), ident.model_physical()).A)
-        if ev is not None:
-            track[t] = ev
+            (a, b), (c, d) = el.rec.model().A[0].tolist(), ident.rec.model().A[1].tolist()
+            half, det = 0.5 * (a + d), a * d - b * c
+            root = cmath.sqrt(half * half - det)
+            changes.append((t, (half + root, half - root)))
+    track = np.full((N, 2), np.nan + 0j)
+    for k, (t, ev) in enumerate(changes):
+        track[t : changes[k + 1][0] if k + 1 < len(changes) else N] = ev
     return track
 
 

@@ -133,6 +133,8 @@ def test_the_split_is_refused_where_it_does_not_apply():
         _fit(data, prefilter=10.0, electrical_row="raw")
     with pytest.raises(ValueError, match="give no noise_std"):
         _fit(data, prefilter=10.0, electrical_row="compensated", noise_std="from_data")
+    with pytest.raises(ValueError, match="needs extraction='structured'"):
+        _fit(data, prefilter=10.0, electrical_row="compensated", extraction="subspace")
     with pytest.raises(ValueError, match="not of 'rls'"):
         identify("rls", U, F, i, w, TS, prefilter=10.0, electrical_row="compensated")
     res = _fit(data, prefilter=10.0, electrical_row="compensated")
@@ -148,3 +150,31 @@ def test_check_hyperparameters_knows_the_option():
     check_hyperparameters("csir", TS, p, {"window": 500, "prefilter": 10.0, "electrical_row": "compensated"}, {})
     with pytest.raises(ValueError, match="electrical_row must be one of"):
         check_hyperparameters("csir", TS, p, {"window": 500, "electrical_row": "raw"}, {})
+
+
+def test_the_track_is_the_split_models_eigenvalues_after_every_sample():
+    # independent computation: both identifiers stepped here, the physical models combined by
+    # split_rows and their eigenvalues taken by numpy at every sample
+    from estimators.identification import make_identifier
+    from estimators.noise import eiv_noise_std
+
+    U, F, i, w = _edwm_data(3000, seed=6)
+    kw = {"window": 1500, "block_rows": 2, "update_every": 10, "extraction": "structured"}
+    res = identify("csir", U, F, i, w, TS, prefilter=10.0, electrical_row="compensated", **kw)
+    scales = res.identifier.scales
+    plain = make_identifier("csir", TS, scales=scales, prefilter=10.0, **kw)
+    comp = make_identifier("csir", TS, scales=scales, noise_std=eiv_noise_std(U, F, i, w).tolist(), **kw)
+    want = np.full((len(U), 2), np.nan)
+    ev = None
+    for t in range(len(U)):
+        a = plain.update(U[t], F[t], i[t], w[t])
+        b = comp.update(U[t], F[t], i[t], w[t])
+        if (a or b) and plain.has_model() and comp.has_model():
+            ev = np.sort(np.linalg.eigvals(split_rows(comp.model_physical(), plain.model_physical()).A).real)
+        if ev is not None:
+            want[t] = ev
+    got = np.sort(res.eigenvalue_track.real, axis=1)
+    assert np.isfinite(want).sum() > 1000
+    np.testing.assert_array_equal(np.isfinite(got), np.isfinite(want))
+    ok = np.isfinite(want)
+    np.testing.assert_allclose(got[ok], want[ok], rtol=0, atol=1e-12)
