@@ -13,12 +13,12 @@ from __future__ import annotations
 import contextlib
 import os
 import shutil
-import threading
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import casadi as ca
 
+from ..plant.cwd_lock import CWD_LOCK
 from .build import compile_binary, copy_c_source, write_defines
 from .errors import ExportError
 from .explicit import ExplicitModel
@@ -28,15 +28,17 @@ from .patches import CONFIG_HEADER, INTEGRATOR_HEADER, PATCH_SOURCE, config_defi
 PLATFORM_TUPLE = "x86_64-linux"
 
 
-_CWD_LOCK = threading.Lock()
+_CWD_LOCK = CWD_LOCK  # also held while fmpy loads a plant's library (it changes the directory too)
 
 
 @contextlib.contextmanager
 def _cwd(path: Path):
     """casadi writes the FMU files into the current directory: change it for the export only.
 
-    Exports in threads of one process are serialised by a lock; other threads of the process
-    that use relative paths during an export would still see the changed directory.
+    Exports in threads of one process, and fmpy's loads of plant libraries (which change the
+    directory too), are serialised by one lock (:mod:`testbench.plant.cwd_lock`);
+    other threads of the process that use relative paths during an export would still see the
+    changed directory.
     """
     with _CWD_LOCK:
         old = os.getcwd()

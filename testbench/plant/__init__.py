@@ -13,6 +13,7 @@ Modules, from the file to the stepping:
 ``parameters``     start values checked against the model description
 ``fmi_calls``      the status-checked FMI calls common to both versions, ctypes buffers
 ``fmi2``, ``fmi3`` what differs between FMI 2.0 and FMI 3.0
+``cwd_lock``       the lock of the working directory (fmpy changes it to load a library)
 ``model``          the Model Exchange model as the integrators see it
 ``integrators``    CVODE and the fixed-step methods
 ``inspection``     what is checked before the binary loads: options, interface, map, start values

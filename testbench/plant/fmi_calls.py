@@ -26,6 +26,7 @@ from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
+from testbench.plant.cwd_lock import library_load
 from testbench.plant.errors import FMIStatusError
 
 __all__ = [
@@ -112,12 +113,13 @@ class FmiCalls:
         """fmpy's FMU object for ``kind`` ("ModelExchange" or "CoSimulation"), library loaded."""
         module, model_class, slave_class = cls._fmpy_classes
         fmu_class = getattr(importlib.import_module(module), model_class if kind == "ModelExchange" else slave_class)
-        return fmu_class(
-            guid=getattr(md, cls._token_attribute),
-            unzipDirectory=str(unzipdir),
-            modelIdentifier=model_identifier,
-            instanceName=instance_name,
-        )
+        with library_load():  # fmpy changes the working directory of the process meanwhile
+            return fmu_class(
+                guid=getattr(md, cls._token_attribute),
+                unzipDirectory=str(unzipdir),
+                modelIdentifier=model_identifier,
+                instanceName=instance_name,
+            )
 
     # ------------------------------------------------------------------ calls and status
     def raw(self, fname: str) -> Any:
