@@ -16,14 +16,20 @@ size); the threaded runs compare every thread's outputs with the same plant step
 from __future__ import annotations
 
 import os
+import threading
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from testbench.plant import FMUPlatformError, Plant
+from testbench.plant.fmi_calls import vr_buffer
 
 exporter = pytest.importorskip("testbench.exporter")
+
+STEPS = 40
+DT = 1e-3
 
 
 @pytest.fixture(scope="module")
@@ -34,6 +40,83 @@ def plant_fmus() -> dict[tuple[str, str], Path]:
         out[name, "3.0"] = Path(exporter.ensure_fmu(name)).resolve()
         out[name, "2.0"] = Path(exporter.ensure_fmi2(name)).resolve()
     return out
+
+
+def _inputs(plant: Plant, k: int) -> np.ndarray:
+    """Inputs of sample ``k``: a different value per input and sample (V, N m, rad)."""
+    n = len(plant.input_names)
+    return 0.5 + 0.1 * np.arange(n) + 0.05 * (k % 7)
+
+
+def _run(path: Path, solver: str) -> np.ndarray:
+    """Outputs of ``STEPS`` samples of a fresh plant (rows: samples)."""
+    with Plant.from_fmu(path, solver=solver) as plant:
+        plant.reset(0.0)
+        rows = []
+        for k in range(STEPS):
+            plant.set_input_array(_inputs(plant, k))
+            plant.advance(DT)
+            rows.append(plant.output_array())
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("version", ["3.0", "2.0"])
+@pytest.mark.parametrize("name", ["Vehicle4WIDEV", "ChassisDynamometer"])
+def test_a_co_simulation_step_writes_into_no_object_made_after_the_plant(plant_fmus, name, version):
+    """Objects made after the plant (here value reference buffers like the dynamometer's two
+    inputs, 41 and 42) keep their values through its steps: the FMU writes only into objects
+    the plant holds."""
+    with Plant.from_fmu(plant_fmus[name, version], solver="cs") as plant:
+        plant.reset(0.0)
+        later = [vr_buffer([41, 42]) for _ in range(200)]
+        for k in range(5):
+            plant.set_input_array(_inputs(plant, k))
+            plant.advance(DT)
+        changed = [list(b) for b in later if list(b) != [41, 42]]
+    assert not changed, f"the plant's DoStep wrote into objects it does not own: {changed[:3]}"
+
+
+@pytest.mark.parametrize(
+    "pair",
+    [
+        (("Vehicle4WIDEV", "3.0"), ("Vehicle4WIDEV", "3.0")),
+        (("ChassisDynamometer", "3.0"), ("Vehicle4WIDEV", "3.0")),
+        (("Vehicle4WIDEV", "2.0"), ("ChassisDynamometer", "2.0")),
+        (("Vehicle4WIDEV", "3.0"), ("ChassisDynamometer", "2.0")),
+    ],
+    ids=["same-fmu-fmi3", "dyno-vehicle-fmi3", "vehicle-dyno-fmi2", "fmi3-fmi2"],
+)
+@pytest.mark.parametrize("solver", ["cs", "cvode"])
+def test_two_threads_step_their_own_plants_as_one_thread_does(plant_fmus, pair, solver):
+    """Two threads, each loading, stepping and closing its own plant again and again, get the
+    outputs of the same plant stepped alone, and the process keeps its working directory."""
+    paths = [plant_fmus[key] for key in pair]
+    alone = [_run(p, solver) for p in paths]
+    cwd = os.getcwd()
+    rounds = 12 if solver == "cs" else 4
+    results: list[list[np.ndarray]] = [[], []]
+    errors: list[str] = []
+    start = threading.Barrier(2)
+
+    def work(k: int) -> None:
+        start.wait()
+        try:
+            for _ in range(rounds):
+                results[k].append(_run(paths[k], solver))
+        except Exception as exc:  # reported below, with the thread
+            errors.append(f"thread {k} ({paths[k].name}): {type(exc).__name__}: {exc}")
+
+    threads = [threading.Thread(target=work, args=(k,)) for k in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors, errors
+    assert os.getcwd() == cwd
+    for k in range(2):
+        assert len(results[k]) == rounds
+        for got in results[k]:
+            np.testing.assert_array_equal(got, alone[k])
 
 
 def test_a_failed_library_load_leaves_the_working_directory(plant_fmus, tmp_path):

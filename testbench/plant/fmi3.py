@@ -69,13 +69,18 @@ class Fmi3Calls(FmiCalls):
         inst, check, name = self.instance, self.check, self.name
         vp = c_void_p
         f = self.fresh("fmi3DoStep", [vp, c_double, c_double, c_bool, vp, vp, vp, vp])
-        event, terminate, early, last = c_bool(False), c_bool(False), c_bool(False), c_double(0.0)
-        refs = [ctypes.addressof(x) for x in (event, terminate, early, last)]
+        # The FMU writes all four outputs through these addresses at every step, so the closure
+        # must hold all four objects: one it does not name is freed when this builder returns,
+        # its memory goes to the next Python object of that size (e.g. another plant's value
+        # reference buffer), and every DoStep then writes a zero into that object.
+        flags = (c_bool(False), c_bool(False), c_bool(False), c_double(0.0))
+        refs = [ctypes.addressof(x) for x in flags]
 
         def do_step(t: float, dt: float) -> None:
             st = f(inst, t, dt, True, *refs)
             if st:
                 check("fmi3DoStep", st)
+            _event, terminate, early, last = flags
             if terminate.value:
                 raise FMIStatusError(f"{name}: fmi3DoStep asked to terminate at t={t:.9g} s", "fmi3DoStep")
             if early.value:
