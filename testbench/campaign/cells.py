@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import threading
 import time
 import traceback
 from collections.abc import Iterator, Mapping
@@ -475,11 +476,33 @@ def numeric_threads(n: int) -> Iterator[dict[str, int]]:
     identifiers' metrics, between a local process (OpenBLAS with one thread per core) and a Dask
     worker (whose nanny sets ``OPENBLAS_NUM_THREADS=1``). With the limit every executor, and
     every machine whatever its core count, computes the same numbers.
+
+    The pools belong to the process, so blocks on several threads of one process (cells on a
+    multi-threaded Dask worker) share one limit: set by the first block to start, lifted when
+    the last one ends (one ending first would lift it under the others). A block asking for
+    another ``n`` than the running ones raises ``ValueError``.
     """
     from threadpoolctl import threadpool_info, threadpool_limits
 
-    with threadpool_limits(limits=n):
+    with _NUMERIC_LOCK:
+        if not _numeric_blocks:
+            _numeric_blocks.update(limiter=threadpool_limits(limits=n), n=n, count=0)
+        elif _numeric_blocks["n"] != n:
+            raise ValueError(f"numeric_threads({n}) inside numeric_threads({_numeric_blocks['n']}) of this process")
+        _numeric_blocks["count"] += 1
         inside = {
             f"{p['internal_api']} {p.get('version') or ''}".strip(): int(p["num_threads"]) for p in threadpool_info()
         }
+    try:
         yield inside
+    finally:
+        with _NUMERIC_LOCK:
+            _numeric_blocks["count"] -= 1
+            if not _numeric_blocks["count"]:
+                _numeric_blocks.pop("limiter").restore_original_limits()
+                _numeric_blocks.clear()
+
+
+_NUMERIC_LOCK = threading.Lock()
+#: the limit of :func:`numeric_threads` while blocks run in this process: limiter, n, count
+_numeric_blocks: dict[str, Any] = {}
