@@ -15,6 +15,7 @@ import os
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -109,28 +110,32 @@ def test_a_dask_cluster_in_separate_processes_equals_this_process(tmp_path, dask
     assert (inline / "metrics.csv").read_bytes() == (dask / "metrics.csv").read_bytes()
 
 
-def test_a_dask_worker_process_runs_one_cell_at_a_time():
-    """one_cell_at_a_time (what DaskExecutor submits) never lets two cells of one process
-    overlap, however many threads call it."""
-    import threading
+_TWO_CELLS = threading.Barrier(2)
 
-    from testbench.campaign.executors import one_cell_at_a_time
 
-    inside, most, guard = [0], [0], threading.Lock()
+def _cell_meeting_another(k: int) -> int:
+    """A task that finishes only when a second one runs at the same time (in this process)."""
+    _TWO_CELLS.wait(timeout=20)
+    return threading.get_ident()
 
-    def cell(k: int) -> int:
-        with guard:
-            inside[0] += 1
-            most[0] = max(most[0], inside[0])
-        time.sleep(0.01)
-        with guard:
-            inside[0] -= 1
-        return k
 
-    out: list[int] = []
-    threads = [threading.Thread(target=lambda k=k: out.append(one_cell_at_a_time(cell, k))) for k in range(8)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    assert sorted(out) == list(range(8)) and most[0] == 1
+def test_a_multi_threaded_dask_worker_runs_two_cells_at_once():
+    """Cells are safe on threads of one process (issue 22: tests/test_plant_threads.py,
+    tests/test_cells_on_threads.py), so a worker with two threads runs two at once (with the
+    per-process cell lock of before, the second waited for the first and the meeting timed
+    out)."""
+    from distributed import LocalCluster
+
+    from testbench.campaign.executors import DaskExecutor
+
+    _TWO_CELLS.reset()
+    with LocalCluster(
+        n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None, protocol="tcp", host="127.0.0.1"
+    ) as cluster:
+        executor = DaskExecutor(cluster.scheduler_address)
+        try:
+            futures = [executor.submit(_cell_meeting_another, k) for k in range(2)]
+            threads = [f.result(timeout=60) for f in futures]
+        finally:
+            executor.shutdown()
+    assert len(set(threads)) == 2

@@ -20,7 +20,6 @@ import shutil
 import signal
 import sys
 import tempfile
-import threading
 import time
 import uuid
 from collections.abc import Callable, Iterable
@@ -360,23 +359,6 @@ def probe_scheduler(address: str, timeout: float | None = None) -> None:
         )
 
 
-#: one cell at a time in a Dask worker process, whatever its number of threads (below)
-_CELL_LOCK = threading.Lock()
-
-
-def one_cell_at_a_time(fn: Callable[..., Any], *args: Any) -> Any:
-    """Run ``fn(*args)`` (a cell task) holding the worker process's cell lock.
-
-    Two cells run at once in one multi-threaded Dask worker process (``dask worker`` starts as
-    many threads as cores) intermittently fail with a plant FMU refusing a value reference
-    (``fmi3SetFloat64: invalid value reference 0``): cells are not yet safe to run on threads of
-    one process. Until that is found, a worker process runs its cells one after another; for
-    parallel cells start workers with one thread each (``dask worker ADDRESS --nthreads 1
-    --nworkers N``)."""
-    with _CELL_LOCK:
-        return fn(*args)
-
-
 class DaskExecutor:
     """Submits tasks to a dask.distributed scheduler at ``address`` (``--scheduler``)."""
 
@@ -413,7 +395,7 @@ class DaskExecutor:
         return out
 
     def submit(self, fn: Callable[..., Any], *args: Any) -> Any:
-        return self._client.submit(one_cell_at_a_time, fn, *args, pure=False)
+        return self._client.submit(fn, *args, pure=False)
 
     def wait(self, futures: Iterable[Any], timeout: float) -> tuple[list[Any], list[Any]]:
         # poll the futures' states (distributed.wait would need a default client)
