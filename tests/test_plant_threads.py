@@ -134,3 +134,64 @@ def test_a_failed_library_load_leaves_the_working_directory(plant_fmus, tmp_path
     with pytest.raises(FMUPlatformError, match="cannot load its binary"):
         Plant.from_fmu(bad, solver="cs")
     assert os.getcwd() == cwd
+
+
+@pytest.mark.parametrize("version", ["3.0", "2.0"])
+def test_two_instances_of_one_loaded_library_step_on_two_threads_as_alone(plant_fmus, version, tmp_path):
+    """Hosts that load an FMU's library once and instantiate it twice (other toolchains; fmpy
+    on one extracted folder) step the two instances on two threads: our exported C keeps no
+    state outside the instance, so each gets what it gets alone."""
+    import fmpy
+    from fmpy.fmi2 import FMU2Slave
+    from fmpy.fmi3 import FMU3Slave
+
+    from testbench.plant.cwd_lock import library_load
+
+    path = plant_fmus["Vehicle4WIDEV", version]
+    md = fmpy.read_model_description(str(path))
+    unzipdir = fmpy.extract(str(path), tmp_path / "once")
+    real = ("Float64", "Real")
+    vr_in = [v.valueReference for v in md.modelVariables if v.causality == "input" and v.type in real]
+    vr_out = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type in real]
+    fmi3 = version == "3.0"
+
+    def load(k: int):
+        token, model_id = (md.instantiationToken if fmi3 else md.guid), md.coSimulation.modelIdentifier
+        with library_load():
+            cls = FMU3Slave if fmi3 else FMU2Slave
+            return cls(guid=token, unzipDirectory=unzipdir, modelIdentifier=model_id, instanceName=f"i{k}")
+
+    def run(fmu, k: int, out: list) -> None:
+        fmu.instantiate()
+        if not fmi3:
+            fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        for s in range(4 * STEPS):
+            u = [1.0 + 0.5 * k + 0.1 * j + 0.05 * (s % 7) for j in range(len(vr_in))]
+            (fmu.setFloat64 if fmi3 else fmu.setReal)(vr_in, u)
+            fmu.doStep(currentCommunicationPoint=s * DT, communicationStepSize=DT)
+            out.append(list((fmu.getFloat64 if fmi3 else fmu.getReal)(vr_out)))
+        fmu.terminate()
+        # the FMI function: fmpy's freeInstance also unloads the library, which the other
+        # instance still runs in
+        getattr(fmu, "fmi3FreeInstance" if fmi3 else "fmi2FreeInstance")(fmu.component)
+
+    fmus = [load(0), load(1)]
+    try:
+        assert fmus[0].dll._handle == fmus[1].dll._handle  # one library, two instances
+        alone: list[list] = [[], []]
+        for k in range(2):
+            run(fmus[k], k, alone[k])
+        together: list[list] = [[], []]
+        threads = [threading.Thread(target=run, args=(fmus[k], k, together[k])) for k in range(2)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    finally:
+        for fmu in fmus:
+            fmu.freeLibrary()
+    assert alone[0] != alone[1]  # the two instances follow different inputs
+    for k in range(2):
+        np.testing.assert_array_equal(np.array(together[k]), np.array(alone[k]))
