@@ -195,3 +195,20 @@ def test_two_instances_of_one_loaded_library_step_on_two_threads_as_alone(plant_
     assert alone[0] != alone[1]  # the two instances follow different inputs
     for k in range(2):
         np.testing.assert_array_equal(np.array(together[k]), np.array(alone[k]))
+
+
+def test_each_fmi2_plant_keeps_its_own_log_messages(plant_fmus):
+    """fmpy's logging proxy keeps one host logger per process (the last one installed): the
+    message of plant A, instantiated first, went to plant B (and, B closed and collected, to
+    a freed callback). Each FMI 2 plant now names its own FMU's message in its error."""
+    from ctypes import c_double
+
+    from testbench.plant import FMIStatusError
+
+    path = plant_fmus["ChassisDynamometer", "2.0"]
+    with Plant.from_fmu(path, solver="cs") as a, Plant.from_fmu(path, solver="cs") as b:
+        a.reset(0.0)
+        b.reset(0.0)  # instantiated last
+        with pytest.raises(FMIStatusError, match=r"FMU log: .*communication point 5 s differs"):
+            a._calls.call("fmi2DoStep", c_double(5.0), c_double(DT), 1)  # not the FMU's time
+        assert not b._calls.log

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import ctypes
+import itertools
 import math
+import weakref
 from collections.abc import Callable, Sequence
 from ctypes import byref, c_double, c_int, c_void_p
 from typing import Any
@@ -12,6 +14,38 @@ from testbench.plant.errors import FMIStatusError
 from testbench.plant.fmi_calls import DiscreteUpdate, FmiCalls, RealAccess
 
 __all__ = ["Fmi2Calls"]
+
+# fmpy 0.3.32's logging proxy (fmpy.logging.addLoggerProxy, C) formats an FMU's printf-style
+# message and hands it to ONE host logger per process, a static variable set to the logger of
+# the last instance it was given. So every FMI 2 instance of the process gets the same logger,
+# this module's, which hands the message to the instance's calls by the component environment
+# the instance was created with (a per-instance logger sent plant A's messages to plant B,
+# and, B closed and collected, to a freed callback).
+_INSTANCES: weakref.WeakValueDictionary[int, Fmi2Calls] = weakref.WeakValueDictionary()
+_KEYS = itertools.count(1)
+_LOGGER: list[Any] = []  # the process's logger callback, made at the first instantiation
+
+
+def _register(calls: Fmi2Calls) -> int:
+    """The component environment of a new instance of ``calls`` (a key of :data:`_INSTANCES`)."""
+    key = next(_KEYS)
+    _INSTANCES[key] = calls
+    return key
+
+
+def _dispatch(env: Any, instance: Any, status: int, category: Any, message: Any) -> None:
+    calls = _INSTANCES.get(env or 0)
+    if calls is not None:  # an instance whose plant is gone: nothing to tell
+        calls.record(status, category, message)
+
+
+def _process_logger() -> Any:
+    """The one FMI 2 logger callback of the process (kept alive for its whole life)."""
+    if not _LOGGER:
+        from fmpy.fmi2 import fmi2CallbackLoggerTYPE
+
+        _LOGGER.append(fmi2CallbackLoggerTYPE(_dispatch))
+    return _LOGGER[0]
 
 
 class Fmi2Calls(FmiCalls):
@@ -26,22 +60,19 @@ class Fmi2Calls(FmiCalls):
     _fmpy_classes = ("fmpy.fmi2", "FMU2Model", "FMU2Slave")
     _token_attribute = "guid"
 
-    def _log(self, env: Any, instance: Any, status: int, category: Any, message: Any) -> None:
-        self.record(status, category, message)
-
     def instantiate(self, visible: bool = False) -> None:
         from fmpy import calloc, free
         from fmpy.fmi2 import (
             fmi2CallbackAllocateMemoryTYPE,
             fmi2CallbackFreeMemoryTYPE,
             fmi2CallbackFunctions,
-            fmi2CallbackLoggerTYPE,
         )
         from fmpy.logging import addLoggerProxy
 
         try:
             cb = fmi2CallbackFunctions()
-            cb.logger = fmi2CallbackLoggerTYPE(self._log)
+            cb.logger = _process_logger()
+            cb.componentEnvironment = _register(self)
             cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
             cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
             addLoggerProxy(byref(cb))
