@@ -11,6 +11,9 @@ Two defects made a campaign cell on a multi-threaded Dask worker fail now and th
 
 The first is caught deterministically (Python reuses a freed block for the next object of its
 size); the threaded runs compare every thread's outputs with the same plant stepped alone.
+
+And one of FMI 2 plants in one process, threads or not: fmpy's logging proxy keeps one host
+logger per process, so a plant's FMU messages went to the plant instantiated last.
 """
 
 from __future__ import annotations
