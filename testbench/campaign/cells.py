@@ -490,10 +490,10 @@ def numeric_threads(n: int) -> Iterator[dict[str, int]]:
         elif _numeric_blocks["n"] != n:
             raise ValueError(f"numeric_threads({n}) inside numeric_threads({_numeric_blocks['n']}) of this process")
         _numeric_blocks["count"] += 1
+    try:
         inside = {
             f"{p['internal_api']} {p.get('version') or ''}".strip(): int(p["num_threads"]) for p in threadpool_info()
         }
-    try:
         yield inside
     finally:
         with _NUMERIC_LOCK:
