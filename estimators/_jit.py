@@ -53,6 +53,7 @@ KERNEL_MODULES = (
     "estimators._online_kernels",
     "estimators._lin2_kernels",
     "estimators._adapt_kernels",
+    "estimators._batch_kernels",
 )
 
 _lock = threading.Lock()

@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from estimators.batch import run_samples
 from estimators.edwm import EDWMParams, discrete_eigenvalues, discretize
 from estimators.noise import residual_noise_std
 from estimators.quality import identification_quality
@@ -79,11 +80,9 @@ def _score(fx: np.ndarray, ref: np.ndarray, metric: str) -> float:
 
 
 def _run_estimator(est: Any, data: Mapping[str, np.ndarray]) -> np.ndarray:
-    """``est.update`` over the samples of ``data``, given Python floats as in the loop."""
-    update = est.update
-    return np.array(
-        [update(U, i, w) for U, i, w in zip(data["U"].tolist(), data["i"].tolist(), data["w"].tolist())], dtype=float
-    )
+    """``est.update`` over the samples of ``data``, as in the loop (a filter on a fixed model in
+    one compiled loop, bit for bit the same: :func:`estimators.batch.run_samples`)."""
+    return run_samples(est, data["U"], data["i"], data["w"])
 
 
 def _online_track(build: Callable[[], Any], data: Mapping[str, np.ndarray], idx: np.ndarray) -> np.ndarray:
