@@ -10,6 +10,7 @@ per sample, so the estimates and the state after the run are bit for bit the sam
 Python call of every sample. A sample the kernel leaves to the caller (a NaN/Inf input, a
 diverging state) goes through ``update`` itself, which applies the estimator's policy (or
 raises as it would). Every other estimator is fed one ``update`` per sample.
+An online identifier fed a whole record: :mod:`estimators.identifier_feed`.
 """
 
 from __future__ import annotations

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from .errors import ModelExtractionError
+from .identifier_feed import feed_identifier
 from .noise import eiv_noise_std
 from .online_identifier import OnlineIdentifier
 from .registry import IDENTIFIED_METHODS, SUBSPACE_DEFAULTS
@@ -170,17 +171,7 @@ def identify(
             [p * math.sqrt(float(np.mean((a / p) ** 2))) if p > 0 else 1.0 for a, p in zip(arrays, peaks)]
         )
     ident = make_identifier(method, Ts, scales=scales, **hyper)
-    track = np.full((N, 2), np.nan + 0j)
-    Ua, Fa, ia, wa = (a.tolist() for a in arrays)  # Python floats: the cheapest per sample
-    breaks = set(np.flatnonzero(starts).tolist())
-    ev = None  # the eigenvalues change only with a new model
-    for t in range(N):
-        if t in breaks:
-            ident.break_sequence()
-        if ident.update(Ua[t], Fa[t], ia[t], wa[t]):
-            ev = ident.eigenvalues()
-        if ev is not None:
-            track[t] = ev
+    track = feed_identifier(ident, arrays[0], arrays[1], arrays[2], arrays[3], starts)  # compiled runs
     model = ident.model_physical()
     return IdentificationResult(method, model, ident, track)
 
