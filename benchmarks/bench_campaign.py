@@ -9,6 +9,13 @@ time of the run's processes (user + system, workers included) and the load avera
 after (other processes on the machine stretch the wall time; the CPU time less so).
 
     python benchmarks/bench_campaign.py [CONFIG] [--quick] [--runs N] [--jobs 1 2] [--keep DIR]
+    python benchmarks/bench_campaign.py --trees BASE OTHER [...] --jobs 2 --runs 3
+
+With ``--trees``, each run uses the fxbench of one source tree (a git worktree of another
+commit: ``PYTHONPATH`` and the working directory set to it), the trees taking turns (BASE,
+OTHER, BASE, OTHER, ...) so that a change of the machine's load hits them alike; it prints the
+median wall and CPU time per tree and their ratios to the first tree, and whether every run of a
+tree wrote the same metrics.csv (the same numbers).
 
 Figures depend on the machine and its load (other processes share the cores); the FMUs and the
 numba cache should be warm (run the campaign once before).
@@ -36,10 +43,13 @@ def _children_cpu() -> float:
     return ru.ru_utime + ru.ru_stime
 
 
-def run_once(config: str | None, quick: bool, jobs: int, keep: str | None = None) -> tuple[float, dict[str, Any], int]:
+def run_once(
+    config: str | None, quick: bool, jobs: int, keep: str | None = None, tree: str | None = None
+) -> tuple[float, dict[str, Any], int]:
     """One ``fxbench run``: (wall time [s], cell wall time summed per kind [s], the run's CPU
     time [s] as ``"cpu"`` and the SHA-256 of its metrics.csv as ``"metrics"``, exit code);
-    ``keep``: a folder the run directory is made in and left (default: a temporary one)."""
+    ``keep``: a folder the run directory is made in and left (default: a temporary one);
+    ``tree``: the source tree whose fxbench runs (default: the one this interpreter imports)."""
     if keep:
         os.makedirs(keep, exist_ok=True)
     where = (
@@ -53,9 +63,15 @@ def run_once(config: str | None, quick: bool, jobs: int, keep: str | None = None
             + (["--quick"] if quick else [])
             + ([config] if config else [])
         )
+        env, cwd = None, None
+        if tree is not None:
+            env = {**os.environ, "PYTHONPATH": os.path.abspath(tree)}
+            cwd = os.path.abspath(tree)
+            if config:
+                cmd[-1] = os.path.abspath(config)
         cpu0 = _children_cpu()
         t0 = time.perf_counter()
-        res = subprocess.run(cmd, capture_output=True, text=True)
+        res = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=cwd)
         wall = time.perf_counter() - t0
         work: dict[str, Any] = {"identification": 0.0, "validation": 0.0, "cpu": _children_cpu() - cpu0}
         for st in Path(tmp).glob("*/cells/*/status.json"):
@@ -77,7 +93,17 @@ def main() -> None:
     ap.add_argument(
         "--keep", metavar="DIR", default=None, help="make the run directories in DIR and keep them (default: deleted)"
     )
+    ap.add_argument(
+        "--trees",
+        nargs="+",
+        metavar="DIR",
+        default=None,
+        help="source trees to compare, taking turns (ratios to the first)",
+    )
     a = ap.parse_args()
+    if a.trees:
+        compare_trees(a.trees, a.config, a.quick, a.jobs, a.runs, a.keep)
+        return
     label = (a.config or "default campaign") + (" --quick" if a.quick else "")
     medians = {}
     for jobs in a.jobs:
@@ -100,6 +126,43 @@ def main() -> None:
         for jobs, m in medians.items():
             if jobs != 1:
                 print(f"speed-up --jobs {jobs} vs --jobs 1: {medians[1] / m:.2f}x")
+
+
+def compare_trees(
+    trees: list[str], config: str | None, quick: bool, jobs_list: list[int], runs: int, keep: str | None
+) -> None:
+    """The campaign of each tree, the trees taking turns; medians and ratios to the first."""
+    label = (config or "default campaign") + (" --quick" if quick else "")
+    for jobs in jobs_list:
+        walls: dict[str, list[float]] = {t: [] for t in trees}
+        cpus: dict[str, list[float]] = {t: [] for t in trees}
+        hashes: dict[str, set[str]] = {t: set() for t in trees}
+        for n in range(runs):
+            for tree in trees:
+                load0 = os.getloadavg()[0]
+                wall, work, code = run_once(config, quick, jobs, keep, tree)
+                walls[tree].append(wall)
+                cpus[tree].append(work["cpu"])
+                hashes[tree].add(work["metrics"])
+                kinds = ", ".join(f"{k} {v:.1f} s" for k, v in sorted(work.items()) if k not in ("cpu", "metrics"))
+                print(
+                    f"{label}, --jobs {jobs}, run {n + 1}, {tree}: {wall:6.1f} s wall, CPU "
+                    f"{work['cpu']:.1f} s (exit {code}); cells' own wall time: {kinds}; load "
+                    f"average {load0:.2f} before, {os.getloadavg()[0]:.2f} after; metrics.csv "
+                    f"sha256 {work['metrics']}",
+                    flush=True,
+                )
+        base = trees[0]
+        w0, c0 = statistics.median(walls[base]), statistics.median(cpus[base])
+        print(f"medians over {runs} run(s), --jobs {jobs}:")
+        for tree in trees:
+            w, c = statistics.median(walls[tree]), statistics.median(cpus[tree])
+            same = "one metrics.csv" if len(hashes[tree]) == 1 else f"{len(hashes[tree])} different metrics.csv"
+            print(
+                f"  {tree}: wall {w:.1f} s ({w / w0:.2f}x of the first), CPU {c:.1f} s "
+                f"({c / c0:.2f}x); {same} ({', '.join(sorted(hashes[tree]))})",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":
