@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from .errors import ModelExtractionError, NotReadyError
+from .identifier_feed import feed_identifier
 from .noise import eiv_noise_std
 from .online_identifier import OnlineIdentifier
 from .registry import IDENTIFIED_METHODS, SUBSPACE_DEFAULTS
@@ -186,11 +187,9 @@ def identify(
             [p * math.sqrt(float(np.mean((a / p) ** 2))) if p > 0 else 1.0 for a, p in zip(arrays, peaks)]
         )
     ident = make_identifier(method, Ts, scales=scales, **hyper)
-    Ua, Fa, ia, wa = (a.tolist() for a in arrays)  # Python floats: the cheapest per sample
-    breaks = set(np.flatnonzero(starts).tolist())
     if electrical_row is not None:
         el = make_identifier(method, Ts, scales=scales, **hyper_el)
-        track = _split_track(ident, el, (Ua, Fa, ia, wa), breaks)
+        track = _split_track(ident, el, arrays, starts)
         if not el.has_model():
             raise NotReadyError(
                 "electrical_row='compensated': the raw-data identifier of the current equation "
@@ -198,15 +197,7 @@ def identify(
             )
         model = split_rows(el.model_physical(), ident.model_physical())
         return IdentificationResult(method, model, ident, track, el)
-    track = np.full((N, 2), np.nan + 0j)
-    ev = None  # the eigenvalues change only with a new model
-    for t in range(N):
-        if t in breaks:
-            ident.break_sequence()
-        if ident.update(Ua[t], Fa[t], ia[t], wa[t]):
-            ev = ident.eigenvalues()
-        if ev is not None:
-            track[t] = ev
+    track = feed_identifier(ident, arrays[0], arrays[1], arrays[2], arrays[3], starts)  # compiled runs
     model = ident.model_physical()
     return IdentificationResult(method, model, ident, track)
 
@@ -250,28 +241,31 @@ def _electrical_hyper(method: str, electrical_row: object, hyper: dict[str, Any]
 
 
 def _split_track(
-    ident: OnlineIdentifier,
-    el: OnlineIdentifier,
-    samples: tuple[list[float], list[float], list[float], list[float]],
-    breaks: set[int],
+    ident: OnlineIdentifier, el: OnlineIdentifier, arrays: list[np.ndarray], starts: np.ndarray
 ) -> np.ndarray:
-    """Both identifiers over the record; the eigenvalues of the row-split model
-    (:func:`split_rows`) after each sample, NaN until both have a model.
+    """Both identifiers over the record (each fed by :func:`feed_identifier`; they share no
+    state, so one after the other is one sample of each at a time); the eigenvalues of the
+    row-split model (:func:`split_rows`) after each sample, NaN until both have a model.
 
     The rows are combined in the identifiers' common scaled coordinates (the structured
     extraction's ``C = I`` there; the physical model is a diagonal similarity of it, with the
     same eigenvalues)."""
-    Ua, Fa, ia, wa = samples
-    N = len(Ua)
+    rows: dict[str, list[tuple[int, list[float]]]] = {"w": [], "i": []}
+    U, F, i, w = arrays
+    feed_identifier(
+        ident, U, F, i, w, starts, on_model=lambda t: rows["w"].append((t, ident.rec.model().A[1].tolist()))
+    )
+    feed_identifier(el, U, F, i, w, starts, on_model=lambda t: rows["i"].append((t, el.rec.model().A[0].tolist())))
+    N = len(arrays[0])
     changes: list[tuple[int, tuple[complex, complex]]] = []
-    for t in range(N):
-        if t in breaks:
-            ident.break_sequence()
-            el.break_sequence()
-        new = ident.update(Ua[t], Fa[t], ia[t], wa[t])
-        new = el.update(Ua[t], Fa[t], ia[t], wa[t]) or new
-        if new and ident.has_model() and el.has_model():
-            (a, b), (c, d) = el.rec.model().A[0].tolist(), ident.rec.model().A[1].tolist()
+    latest: dict[str, list[float]] = {}
+    merged = sorted([(t, "w", r) for t, r in rows["w"]] + [(t, "i", r) for t, r in rows["i"]], key=lambda e: e[0])
+    for k, (t, key, row) in enumerate(merged):
+        latest[key] = row
+        if k + 1 < len(merged) and merged[k + 1][0] == t:
+            continue  # the other identifier's model of the same sample comes next
+        if len(latest) == 2:
+            (a, b), (c, d) = latest["i"], latest["w"]
             half, det = 0.5 * (a + d), a * d - b * c
             root = cmath.sqrt(half * half - det)
             changes.append((t, (half + root, half - root)))
