@@ -42,7 +42,7 @@ def _documented_metrics_layout() -> tuple[list[str], set[str]]:
     text = (Path(__file__).resolve().parents[1] / "docs" / "architecture.md").read_text()
     found = re.search(
         r"metrics\.csv, metrics\.parquet +tidy table, columns in this order:\n"
-        r" +(.+)\n +metric in \{(.+)\}",
+        r" +(.+)\n +metric in \{([^}]+)\}",  # the set may wrap over lines
         text,
     )
     assert found, "docs/architecture.md no longer lists the columns of metrics.csv"
