@@ -8,7 +8,7 @@ sample as the per-sample path does (:func:`estimators.batch.run_samples`). An on
 identifier's run (the samples of :mod:`estimators._online_kernels`) stops after the first
 sample whose code asks the identifier's Python part for something (an extraction, a restart,
 the NaN policy: every code but 0 and 1) and returns its index and code
-(:func:`estimators.batch.feed_identifier`).
+(:func:`estimators.identifier_feed.feed_identifier`).
 """
 
 from __future__ import annotations
