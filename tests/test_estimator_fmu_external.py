@@ -190,6 +190,31 @@ def test_a_failing_run_ends_that_run_and_the_next_run_starts_afresh(tmp_path, fm
     assert "failing on purpose" in msg and "(run 1)" in msg
 
 
+def test_a_short_timeout_does_not_count_the_child_start_up(tmp_path, fmus):
+    """timeout_s 0.15 s is shorter than the child's own start-up (Python, its imports, the FMU's
+    extraction: about 0.3 s here); before a job's first sample the supervisor allows
+    STARTUP_S, so a healthy FMU runs to the end (before, it was stopped at t = 0)."""
+    write_estimator_signal_map(tmp_path)
+    extra = f"""
+        [campaign]
+        manoeuvres = ["est_dyno"]
+        cases = ["clean"]
+        variants = ["nominal"]
+        methods = ["pi_classic"]
+        [estimator_fmus.quick]
+        fmu = "{fmus["bad_est"]}"
+        signals = "map.toml"
+        timeout_s = 0.15
+        parameters = {{ fault_mode = 0 }}
+    """
+    run_dir = run_campaign(
+        load_config(write_campaign(tmp_path, extra)), reports_dir=tmp_path / "reports", jobs=1, progress=False
+    )
+    assert _status(run_dir, "est_dyno__clean")["method_failures"] == {}
+    tr = pd.read_parquet(run_dir / "cells" / "est_dyno__clean" / "traces.parquet")
+    np.testing.assert_allclose(tr["fx_quick_FL"].to_numpy(), _linear(tr, "FL"), rtol=1e-12, atol=1e-9)
+
+
 def test_a_model_exchange_estimator_fmu_is_integrated_like_a_plant(tmp_path, fmus):
     """The child's stepping of an ME FMU (CVODE, fresh instance per run) equals stepping it
     in this process with the plant runtime."""

@@ -75,7 +75,8 @@ class EstimatorFmuSpec:
     solver : str
         Integrator of a Model Exchange FMU.
     timeout_s : float
-        Seconds without a finished sample after which the FMU's process is stopped.
+        Seconds without a finished sample after which the FMU's process is stopped (before a
+        job's first sample at least ``STARTUP_S``, 30 s: start-up and instantiation).
     rtol : float or None
         Relative tolerance [-]: of CVODE for a Model Exchange FMU (None: 1e-6), handed to a
         Co-Simulation FMU's own integrator (None: the tolerance its default experiment
@@ -310,9 +311,15 @@ def _current(jobs: list[tuple[int, int]], done: np.ndarray) -> tuple[int, int]:
     return started[-1] if started else jobs[0]
 
 
+#: seconds a job may take to its first finished sample (the child's start-up, the FMU's
+#: extraction and instantiation) when its ``timeout_s`` is shorter [s]
+STARTUP_S = 30.0
+
+
 def _run_child(work: Path, jobs: list[tuple[int, int]], timeouts: list[float], done: np.ndarray) -> str | None:
     """Run the child on ``work`` until it exits; None when it finished normally, else why not
-    (it is stopped when the job it is on finishes no sample for that FMU's ``timeout_s``)."""
+    (it is stopped when the job it is on finishes no sample for that FMU's ``timeout_s``; before
+    its first sample, for at least :data:`STARTUP_S`)."""
     cmd = [sys.executable, "-m", "testbench.estimator_fmu.child", str(work)]
     tmp = work / "tmp"  # the FMU's extracted folder goes here: removed with work, after any end
     tmp.mkdir(exist_ok=True)
@@ -326,13 +333,17 @@ def _run_child(work: Path, jobs: list[tuple[int, int]], timeouts: list[float], d
                 break
             except subprocess.TimeoutExpired:
                 pass
-            timeout_s = timeouts[_current(jobs, done)[0]]
+            current = _current(jobs, done)
+            timeout_s = timeouts[current[0]]
+            # before the job's first finished sample the child may still be starting (Python,
+            # its imports, extracting and instantiating the FMU): at least STARTUP_S for that
+            limit = timeout_s if done[current] > 0 else max(timeout_s, STARTUP_S)
             if not np.array_equal(done, last):
                 last, since = done.copy(), time.monotonic()
-            elif time.monotonic() - since > timeout_s:
+            elif time.monotonic() - since > limit:
                 proc.kill()
                 proc.wait()
-                return f"the estimator FMU made no progress for {timeout_s:g} s (stopped)"
+                return f"the estimator FMU made no progress for {limit:g} s (stopped)"
     if code == 0 and (work / "finished").is_file():
         return None
     if code < 0:
