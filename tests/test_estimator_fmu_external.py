@@ -5,6 +5,7 @@ FMU fails that method on that wheel only; the table is checked before the first 
 from __future__ import annotations
 
 import json
+import os
 import shutil
 from pathlib import Path
 
@@ -160,23 +161,30 @@ def test_the_report_names_each_failed_estimator_fmu_with_its_cell_wheel_and_reas
     assert out.index("method FAILED") < out.index(str(outcome.index_html))  # path stays last
 
 
-def test_a_failing_run_ends_that_run_and_the_next_run_starts_afresh(tmp_path, fmus):
-    """Two runs of the dynamometer: the FMU fails 0.05 s into each, fresh instance each time."""
+def _dyno_run_with(tmp_path: Path, ident: str, fmu: Path, *entry: str) -> Path:
+    """The run directory of one clean, nominal ``est_dyno`` cell (pi_classic) with the estimator
+    FMU ``fmu`` as ``[estimator_fmus.<ident>]``, ``entry`` the table's further lines."""
     write_estimator_signal_map(tmp_path)
+    lines = "\n        ".join(entry)
     extra = f"""
         [campaign]
         manoeuvres = ["est_dyno"]
         cases = ["clean"]
         variants = ["nominal"]
         methods = ["pi_classic"]
-        [estimator_fmus.errors]
-        fmu = "{fmus["bad_est"]}"
+        [estimator_fmus.{ident}]
+        fmu = "{fmu}"
         signals = "map.toml"
-        parameters = {{ fault_mode = 2, fault_after = 0.05 }}
+        {lines}
     """
-    run_dir = run_campaign(
+    return run_campaign(
         load_config(write_campaign(tmp_path, extra)), reports_dir=tmp_path / "reports", jobs=1, progress=False
     )
+
+
+def test_a_failing_run_ends_that_run_and_the_next_run_starts_afresh(tmp_path, fmus):
+    """Two runs of the dynamometer: the FMU fails 0.05 s into each, fresh instance each time."""
+    run_dir = _dyno_run_with(tmp_path, "errors", fmus["bad_est"], "parameters = { fault_mode = 2, fault_after = 0.05 }")
     tr = pd.read_parquet(run_dir / "cells" / "est_dyno__clean" / "traces.parquet")
     got, ref = tr["fx_errors_FL"].to_numpy(), _linear(tr, "FL")
     seg, t = tr["segment"].to_numpy(), tr["t"].to_numpy()
@@ -190,26 +198,16 @@ def test_a_failing_run_ends_that_run_and_the_next_run_starts_afresh(tmp_path, fm
     assert "failing on purpose" in msg and "(run 1)" in msg
 
 
-def test_a_short_timeout_does_not_count_the_child_start_up(tmp_path, fmus):
-    """timeout_s 0.15 s is shorter than the child's own start-up (Python, its imports, the FMU's
-    extraction: about 0.3 s here); before a job's first sample the supervisor allows
-    STARTUP_S, so a healthy FMU runs to the end (before, it was stopped at t = 0)."""
-    write_estimator_signal_map(tmp_path)
-    extra = f"""
-        [campaign]
-        manoeuvres = ["est_dyno"]
-        cases = ["clean"]
-        variants = ["nominal"]
-        methods = ["pi_classic"]
-        [estimator_fmus.quick]
-        fmu = "{fmus["bad_est"]}"
-        signals = "map.toml"
-        timeout_s = 0.15
-        parameters = {{ fault_mode = 0 }}
-    """
-    run_dir = run_campaign(
-        load_config(write_campaign(tmp_path, extra)), reports_dir=tmp_path / "reports", jobs=1, progress=False
-    )
+def test_a_short_timeout_does_not_count_the_child_start_up(tmp_path, fmus, monkeypatch):
+    """The child's start-up (Python, its imports, the FMU's extraction) is made to last at least
+    0.5 s (a sitecustomize that sleeps), longer than timeout_s 0.15 s; before a job's first
+    sample the supervisor allows STARTUP_S, so a healthy FMU runs to the end (before, it was
+    stopped at t = 0)."""
+    slow = tmp_path / "slow_start"
+    slow.mkdir()
+    (slow / "sitecustomize.py").write_text("import time\n\ntime.sleep(0.5)\n")
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [str(slow), os.environ.get("PYTHONPATH")])))
+    run_dir = _dyno_run_with(tmp_path, "quick", fmus["bad_est"], "timeout_s = 0.15", "parameters = { fault_mode = 0 }")
     assert _status(run_dir, "est_dyno__clean")["method_failures"] == {}
     tr = pd.read_parquet(run_dir / "cells" / "est_dyno__clean" / "traces.parquet")
     np.testing.assert_allclose(tr["fx_quick_FL"].to_numpy(), _linear(tr, "FL"), rtol=1e-12, atol=1e-9)
