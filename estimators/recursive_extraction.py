@@ -17,7 +17,7 @@ from . import _rec_state as layout
 from .errors import ModelExtractionError
 from .recursive_options import RecursiveConfig
 from .statespace import LazyModel, StateSpaceModel
-from .subspace_core import _extract_model_full
+from .subspace_core import extract_model
 
 __all__ = ["ModelExtraction"]
 
@@ -110,7 +110,7 @@ class ModelExtraction(RecursiveConfig, _jit.KernelUser):
         mi = self.mi
         S = self._S
         try:
-            model, Sn, Sp = _extract_model_full(
+            model, Sn, Sp = extract_model(
                 S[mi:, mi:],
                 S[mi:, :mi],
                 self.n,

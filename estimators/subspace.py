@@ -134,7 +134,7 @@ def n4sid(
     _check_moments_finite(M, u2, y2)
     comp = compression_from_moments(M, mi, rcond_tol)
     _check_moments_finite(comp.Xi, u2, y2)
-    model, _ = extract_model(
+    return extract_model(
         comp.Xi,
         comp.H,
         n,
@@ -145,8 +145,7 @@ def n4sid(
         feedthrough=feedthrough,
         dt=dt,
         ref_energy=float(np.trace(M[mi:, mi:])),
-    )
-    return model
+    ).model
 
 
 def _check_moments_finite(M: np.ndarray, u: np.ndarray, y: np.ndarray) -> None:

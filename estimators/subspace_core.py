@@ -41,6 +41,7 @@ __all__ = [
     "compression_from_moments",
     "batch_compression",
     "hankel_moments",
+    "Extraction",
     "extract_model",
 ]
 
@@ -55,6 +56,16 @@ class Compression(NamedTuple):
     G: np.ndarray
     H: np.ndarray
     Xi: np.ndarray
+
+
+class Extraction(NamedTuple):
+    """What :func:`extract_model` finds: the model, the basis ``S_n`` (l i, n) of the identified
+    subspace and ``S_perp`` (l i, l i - n) of its complement, both in the (row-weighted)
+    coordinates of ``Xi``."""
+
+    model: StateSpaceModel
+    S_n: np.ndarray
+    S_perp: np.ndarray
 
 
 def block_row_weights(beta: float | None, block_rows: int, dim: int) -> np.ndarray:
@@ -187,7 +198,7 @@ def extract_model(
     feedthrough: bool = True,
     dt: float | None = None,
     ref_energy: float | None = None,
-) -> tuple[StateSpaceModel, np.ndarray]:
+) -> Extraction:
     """State-space model from the compression ``Xi`` and ``H = G P`` (``docs/method.md`` 4).
 
     Steps (all on small matrices: ``Xi`` is ``l i x l i``):
@@ -220,33 +231,16 @@ def extract_model(
 
     Returns
     -------
-    model : StateSpaceModel
-    S_perp : numpy.ndarray
-        Orthonormal basis of the complement of the identified subspace, shape (l i, l i - n),
-        in the (row-weighted) coordinates of ``Xi`` (used by the adaptive forgetting).
+    Extraction
+        ``(model, S_n, S_perp)``: ``S_n`` is the basis above (the recursion's next warm start),
+        ``S_perp`` the orthonormal basis of the complement of the identified subspace (used by
+        the adaptive forgetting).
 
     Raises
     ------
     ModelExtractionError
         If ``Xi`` carries no n-dimensional signal subspace (rank < n) or is not finite.
     """
-    model, _, Sp = _extract_model_full(Xi, H, n, m, l, block_rows, row_beta, feedthrough, dt, ref_energy)
-    return model, Sp
-
-
-def _extract_model_full(
-    Xi: np.ndarray,
-    H: np.ndarray,
-    n: int,
-    m: int,
-    l: int,  # noqa: E741
-    block_rows: int,
-    row_beta: float | None = None,
-    feedthrough: bool = True,
-    dt: float | None = None,
-    ref_energy: float | None = None,
-) -> tuple[StateSpaceModel, np.ndarray, np.ndarray]:
-    """:func:`extract_model` that also returns ``S_n`` (l i, n): ``(model, S_n, S_perp)``."""
     li = l * block_rows
     # one reduction each (a sum of finite values overflowing is left to the exact test)
     if not math.isfinite(float(Xi.sum()) + float(H.sum())) and not (np.isfinite(Xi).all() and np.isfinite(H).all()):
@@ -281,4 +275,4 @@ def _extract_model_full(
         off = l if feedthrough else 0
         B = theta[off:]
         D = theta[:l] if feedthrough else np.zeros((l, m))
-    return StateSpaceModel._trusted(A, B, C, D, dt, sv), Sn, Sp
+    return Extraction(StateSpaceModel._trusted(A, B, C, D, dt, sv), Sn, Sp)

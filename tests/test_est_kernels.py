@@ -127,7 +127,7 @@ def test_compiled_model_recovers_true_system_noise_free():
     model = rec.model()
     assert_recovers_edwm(model, d)
     # the batch extraction of the same compression gives the same realisation (sign convention)
-    ref, _ = extract_model(rec.Xi, rec.H, 2, 2, 2, 10, row_beta=rec.row_beta, feedthrough=False)
+    ref = extract_model(rec.Xi, rec.H, 2, 2, 2, 10, row_beta=rec.row_beta, feedthrough=False).model
     for name in "ABC":
         np.testing.assert_allclose(getattr(model, name), getattr(ref, name), rtol=1e-9, atol=1e-12)
 
