@@ -20,7 +20,6 @@ Seeds as the campaign's (campaign seed 2025).
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -29,6 +28,8 @@ import numpy as np
 import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from finished_run_args import finished_run_parser  # noqa: E402
 
 from testbench.campaign.cells import ident_spec_of, refit  # noqa: E402
 from testbench.campaign.methods import build_estimator, nominal_params  # noqa: E402
@@ -101,14 +102,11 @@ def run_one(run_dir: Path, case: str, repeat: int, scen, fmu: Path) -> dict[str,
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("run_dir", type=Path)
-    ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--cases", default="clean,noise,interference")
+    ap = finished_run_parser(__doc__)
     a = ap.parse_args(argv)
     scen = load_scenario("heat_launches")
     fmu = ROOT / "fmu" / "Vehicle4WIDEV.fmu"
-    for case in a.cases.split(","):
+    for case in a.cases:
         res = [run_one(a.run_dir, case, r, scen, fmu) for r in range(a.repeats)]
         r0, r1 = min(r["R_min"] for r in res), max(r["R_max"] for r in res)
         print(

@@ -21,7 +21,6 @@ lever would do.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -30,6 +29,8 @@ import numpy as np
 import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from finished_run_args import finished_run_parser  # noqa: E402
 
 from estimators.edwm import EDWMParams  # noqa: E402
 from testbench.campaign.identification import measured_data  # noqa: E402
@@ -111,10 +112,7 @@ def cell_metrics(
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("run_dir", type=Path)
-    ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--cases", default="clean,noise,interference")
+    ap = finished_run_parser(__doc__)
     ap.add_argument("--csv", type=Path, default=None, help="also write every row to this CSV")
     ap.add_argument("--levers", default=None, help="comma-separated lever names to run (default: all)")
     a = ap.parse_args(argv)
@@ -125,7 +123,7 @@ def main(argv: list[str] | None = None) -> None:
         st = json.loads((cell / "status.json").read_text())
         if st["state"] != "done" or st.get("variant", "nominal") != "nominal" or st["repeat"] >= a.repeats:
             continue
-        if st["kind"] not in ("identification", "tracking") or st["case"] not in a.cases.split(","):
+        if st["kind"] not in ("identification", "tracking") or st["case"] not in a.cases:
             continue
         key = next(
             k
