@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 from scipy import stats
+from scipy.optimize import brentq
 
 from testbench.report.intervals import (
     BETTER,
@@ -20,6 +21,7 @@ from testbench.report.intervals import (
     independent_ratio_interval,
     mean_interval,
     paired_ratio_interval,
+    proportion_interval,
     ratio_verdict,
 )
 
@@ -262,3 +264,48 @@ def test_lower_bound_clips_without_losing_coverage():
         hits += c.low <= mu <= c.high
     lo, hi = binomial_band(0.95, DRAWS)
     assert lo <= hits / DRAWS <= hi
+
+
+@pytest.mark.parametrize(
+    "k, n, low, high",
+    # Wilson score intervals at 95 % published by Newcombe (Statistics in Medicine 17:857, 1998,
+    # Table I, method 3), to the 4 decimals printed there
+    [(81, 263, 0.2553, 0.3662), (15, 148, 0.0624, 0.1605), (0, 20, 0.0, 0.1611), (1, 29, 0.0061, 0.1718)],
+)
+def test_proportion_interval_is_the_published_wilson_interval(k, n, low, high):
+    iv = proportion_interval([1.0] * k + [0.0] * (n - k))
+    assert (iv.n, iv.mean) == (n, k / n)
+    assert (round(iv.low, 4), round(iv.high, 4)) == (low, high)
+    assert iv.note == f"{k} of {n} repeats: Wilson score interval of the fraction"
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 5, 10])
+def test_proportion_interval_inverts_the_score_test_and_stays_in_0_1(n):
+    """The ends solve |p^ - p| = z sqrt(p (1 - p) / n) (root-found here, not the closed form),
+    and lie in [0, 1], where the t interval of the same 0/1 values does not."""
+    z = stats.norm.ppf(0.975)
+    for k in range(n + 1):
+        flags = np.r_[np.ones(k), np.zeros(n - k)]
+        iv = proportion_interval(flags)
+        p_hat = k / n
+
+        def score(p, p_hat=p_hat):
+            return abs(p_hat - p) - z * math.sqrt(p * (1.0 - p) / n)
+
+        inside = min(max(p_hat, 1e-15), 1.0 - 1e-15)  # the score is negative there
+        lo = 0.0 if k == 0 else brentq(score, 1e-15, inside)
+        hi = 1.0 if k == n else brentq(score, inside, 1.0 - 1e-15)
+        assert (iv.low, iv.high) == (pytest.approx(lo, abs=1e-12), pytest.approx(hi, abs=1e-12))
+        assert 0.0 <= iv.low <= p_hat <= iv.high <= 1.0
+        if 0 < k < n and n > 2:
+            t = mean_interval(flags)
+            assert iv.low > 0.0 and (t.low < 0.0 or t.high > 1.0 or iv.high < 1.0)
+    assert proportion_interval(np.zeros(n)).low == 0.0 and proportion_interval(np.ones(n)).high == 1.0
+
+
+def test_proportion_interval_refuses_values_that_are_not_flags():
+    with pytest.raises(ValueError, match=r"flags must be 0 or 1, got \[0.5\]"):
+        proportion_interval([1.0, 0.5, 0.0])
+    assert proportion_interval([]).note == "no values"
+    nan = proportion_interval([1.0, math.nan])
+    assert math.isnan(nan.low) and "not finite" in nan.note

@@ -168,3 +168,32 @@ def test_configured_pairs():
 def test_malformed_pairs(raw, message):
     with pytest.raises(StatisticsError, match=message):
         parse_pairs(raw, source="my.toml")
+
+
+def test_the_censoring_flag_gets_the_wilson_interval_of_the_fraction_flagged():
+    """track_delay_censored (0/1 per repeat): the fraction flagged with an interval inside
+    [0, 1]; with 1 of 5 flagged the t interval's lower end would be below 0."""
+    flags = [1.0, 0.0, 0.0, 0.0, 0.0]
+    m = pd.concat(
+        [
+            table({("track", "clean", "nominal", "csir"): flags}, metric="track_delay_censored", unit="-"),
+            table(
+                {("track", "clean", "nominal", "csir"): [0.2, 0.3, 0.25, 0.22, 0.28]}, metric="track_delay", unit="s"
+            ),
+        ]
+    )
+    s = summarise(m).set_index("metric")
+    flag = s.loc["track_delay_censored"]
+    z, n, p = stats.norm.ppf(0.975), 5, 0.2
+    centre, half = (p + z * z / (2 * n)), z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    assert flag["mean"] == pytest.approx(0.2)
+    assert (flag.ci_low, flag.ci_high) == (
+        pytest.approx((centre - half) / (1 + z * z / n), rel=1e-12),
+        pytest.approx((centre + half) / (1 + z * z / n), rel=1e-12),
+    )
+    assert 0.0 < flag.ci_low < 0.2 < flag.ci_high < 1.0 and "Wilson" in flag.note
+    x = np.array(flags)
+    assert x.mean() - stats.t.ppf(0.975, 4) * x.std(ddof=1) / math.sqrt(5) < 0.0  # what t would give
+    delay = s.loc["track_delay"]  # the delay itself keeps the t interval
+    y = np.array([0.2, 0.3, 0.25, 0.22, 0.28])
+    assert delay.ci_high == pytest.approx(y.mean() + stats.t.ppf(0.975, 4) * y.std(ddof=1) / math.sqrt(5))

@@ -46,6 +46,7 @@ import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TypeAlias
 
 import numpy as np
 from scipy import stats as _st
@@ -55,10 +56,12 @@ __all__ = [
     "MeanInterval",
     "RatioInterval",
     "mean_interval",
+    "proportion_interval",
     "paired_ratio_interval",
     "independent_ratio_interval",
     "ratio_verdict",
     "holm",
+    "counted",
     "BETTER",
     "WORSE",
     "NOT_DISTINGUISHABLE",
@@ -68,8 +71,15 @@ __all__ = [
 #: confidence level of every interval of the testbench
 LEVEL = 0.95
 
+#: one value per repeat
+Values: TypeAlias = Sequence[float] | np.ndarray
+#: the names of a ratio's two sides in notes (numerator, denominator), e.g. method ids
+Sides: TypeAlias = tuple[str, str]
+
 #: verdicts of a ratio against 1 (lower is better: every metric is an error measure)
 BETTER, WORSE, NOT_DISTINGUISHABLE, NO_VERDICT = ("better", "worse", "not distinguishable", "no verdict")
+
+_SIDES = ("numerator", "denominator")
 
 
 @dataclass(frozen=True)
@@ -182,7 +192,7 @@ def holm(p_values: Sequence[float] | np.ndarray, alpha: float = 1.0 - LEVEL) -> 
     return out
 
 
-def _as_array(values: Sequence[float] | np.ndarray, what: str) -> np.ndarray:
+def _as_array(values: Values, what: str) -> np.ndarray:
     x = np.asarray(values, dtype=float)
     if x.ndim != 1:
         raise ValueError(f"{what}: expected a 1-D sequence of values, got shape {x.shape}")
@@ -195,13 +205,12 @@ def _non_finite_mean(x: np.ndarray) -> float:
         return float(np.mean(x))
 
 
-def _repeats(n: int) -> str:
-    return f"{n} repeat" + ("" if n == 1 else "s")
+def counted(count: int, noun: str) -> str:
+    """``count`` and ``noun``, plural unless one: ``"1 repeat"``, ``"3 repeats"``."""
+    return f"{count} {noun}{'' if count == 1 else 's'}"
 
 
-def mean_interval(
-    values: Sequence[float] | np.ndarray, level: float = LEVEL, lower_bound: float | None = None
-) -> MeanInterval:
+def mean_interval(values: Values, level: float = LEVEL, lower_bound: float | None = None) -> MeanInterval:
     """Mean of repeated values and its Student t confidence interval.
 
     Parameters
@@ -234,7 +243,7 @@ def mean_interval(
             nan,
             nan,
             nan,
-            f"{bad} of {_repeats(n)} not finite (diverged estimate?): the mean is not finite, no interval",
+            f"{bad} of {counted(n, 'repeat')} not finite (diverged estimate?): the mean is not finite, no interval",
         )
     mean = float(np.mean(x))
     if n == 1:
@@ -247,7 +256,7 @@ def mean_interval(
             0.0,
             mean,
             mean,
-            f"the same value in all {_repeats(n)}: zero spread, the interval is the value itself",
+            f"the same value in all {counted(n, 'repeat')}: zero spread, the interval is the value itself",
         )
     half = _t(level, n - 1) * std / math.sqrt(n)
     low = mean - half
@@ -263,7 +272,59 @@ def mean_interval(
     return MeanInterval(n, mean, std, low, mean + half)
 
 
-def _pair_checks(a: np.ndarray, b: np.ndarray, n: int, what: tuple[str, str]) -> RatioInterval | None:
+def proportion_interval(flags: Values, level: float = LEVEL) -> MeanInterval:
+    """Fraction of repeats with a flag set and its Wilson score interval.
+
+    With ``k`` of ``n`` flags set, :math:`\\hat p = k / n` and :math:`z` the two-sided normal
+    quantile of ``level``, the interval is
+
+    .. math:: \\frac{\\hat p + z^2 / 2n \\pm z \\sqrt{\\hat p (1 - \\hat p) / n + z^2 / 4n^2}}{1 + z^2 / n},
+
+    which stays in [0, 1] (the Student t interval of a mean of 0/1 values leaves it near 0 and
+    1) and is not degenerate when every repeat has the same flag; one repeat has an interval
+    too.
+
+    Parameters
+    ----------
+    flags : sequence of float, shape (n,)
+        One flag per repeat, 0 or 1 (e.g. ``track_delay_censored``).
+    level : float
+        Confidence level (default 0.95).
+
+    Returns
+    -------
+    MeanInterval
+        ``mean`` the fraction, ``std`` the sample standard deviation of the flags (NaN for one),
+        ``note`` naming the method; no interval without values or with a non-finite flag.
+
+    Raises
+    ------
+    ValueError
+        A finite flag other than 0 or 1.
+    """
+    x = _as_array(flags, "proportion_interval")
+    n = x.size
+    nan = math.nan
+    if n == 0:
+        return MeanInterval(0, nan, nan, nan, nan, "no values")
+    if not np.isfinite(x).all():
+        return MeanInterval(n, _non_finite_mean(x), nan, nan, nan, "a flag not finite: no interval")
+    if not np.isin(x, (0.0, 1.0)).all():
+        raise ValueError(f"proportion_interval: flags must be 0 or 1, got {sorted(set(x.tolist()) - {0.0, 1.0})}")
+    k = int(np.count_nonzero(x))
+    p = k / n
+    z = _t(level, math.inf)  # the normal quantile
+    scale = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / scale
+    half = z / scale * math.sqrt(p * (1.0 - p) / n + z * z / (4 * n * n))
+    std = float(np.std(x, ddof=1)) if n > 1 else nan
+    note = f"{k} of {counted(n, 'repeat')}: Wilson score interval of the fraction"
+    low = 0.0 if k == 0 else max(0.0, centre - half)  # the exact ends, free of rounding
+    high = 1.0 if k == n else min(1.0, centre + half)
+    return MeanInterval(n, p, std, low, high, note)
+
+
+def _pair_checks(a: np.ndarray, b: np.ndarray, n: int, what: Sides) -> RatioInterval | None:
     """The result for inputs without a regular interval (no values, non-finite or
     non-positive values), else None."""
     nan = math.nan
@@ -273,7 +334,7 @@ def _pair_checks(a: np.ndarray, b: np.ndarray, n: int, what: tuple[str, str]) ->
     for x, name in ((a, what[0]), (b, what[1])):
         bad = int(np.count_nonzero(~np.isfinite(x)))
         if bad:
-            parts.append(f"{bad} of {_repeats(x.size)} of the {name} not finite")
+            parts.append(f"{bad} of {counted(x.size, 'repeat')} of the {name} not finite")
     ma, mb = _non_finite_mean(a), _non_finite_mean(b)
     if parts:
         return RatioInterval(
@@ -282,7 +343,7 @@ def _pair_checks(a: np.ndarray, b: np.ndarray, n: int, what: tuple[str, str]) ->
     for x, name in ((a, what[0]), (b, what[1])):
         bad = int(np.count_nonzero(x <= 0.0))
         if bad:
-            parts.append(f"{bad} of {_repeats(x.size)} of the {name} <= 0")
+            parts.append(f"{bad} of {counted(x.size, 'repeat')} of the {name} <= 0")
     if parts:
         return RatioInterval(
             n, ma, mb, nan, nan, nan, " and ".join(parts) + ": the log ratio is undefined, no interval"
@@ -290,12 +351,7 @@ def _pair_checks(a: np.ndarray, b: np.ndarray, n: int, what: tuple[str, str]) ->
     return None
 
 
-def paired_ratio_interval(
-    a: Sequence[float] | np.ndarray,
-    b: Sequence[float] | np.ndarray,
-    level: float = LEVEL,
-    what: tuple[str, str] = ("numerator", "denominator"),
-) -> RatioInterval:
+def paired_ratio_interval(a: Values, b: Values, level: float = LEVEL, what: Sides = _SIDES) -> RatioInterval:
     """Ratio of paired repeats of two positive error measures, with its interval.
 
     Parameters
@@ -332,16 +388,20 @@ def paired_ratio_interval(
         return RatioInterval(1, ma, mb, ma / mb, math.nan, math.nan, "1 repeat: no interval")
     d = np.log(a / b)
     dbar = float(np.mean(d))
-    ratio = math.exp(dbar)
     sd = float(np.std(d, ddof=1))
     if sd == 0.0:
-        return _zero_spread(
-            n, ma, mb, dbar, f"the same ratio in all {_repeats(n)}: zero spread, the interval is the ratio itself"
-        )
-    se = sd / math.sqrt(n)
-    half = _t(level, n - 1) * se
+        note = f"the same ratio in all {counted(n, 'repeat')}: zero spread, the interval is the ratio itself"
+        return _zero_spread(n, ma, mb, dbar, note)
+    return _log_ratio_interval(n, ma, mb, dbar, sd / math.sqrt(n), n - 1, level)
+
+
+def _log_ratio_interval(n: int, ma: float, mb: float, dbar: float, se: float, df: float, level: float) -> RatioInterval:
+    """The interval ``exp(dbar -+ t_df se)`` of the ratio ``exp(dbar)`` from a mean log ratio
+    ``dbar`` with standard error ``se > 0`` on ``df`` degrees of freedom, and the p-value of
+    the t test it inverts (means ``ma``, ``mb`` of the sides shown)."""
+    half = _t(level, df) * se
     return RatioInterval(
-        n, ma, mb, ratio, math.exp(dbar - half), math.exp(dbar + half), p_value=_p_two_sided(dbar / se, n - 1)
+        n, ma, mb, math.exp(dbar), math.exp(dbar - half), math.exp(dbar + half), p_value=_p_two_sided(dbar / se, df)
     )
 
 
@@ -352,12 +412,7 @@ def _zero_spread(n: int, ma: float, mb: float, dbar: float, note: str) -> RatioI
     return RatioInterval(n, ma, mb, ratio, ratio, ratio, note, 1.0 if dbar == 0.0 else 0.0)
 
 
-def independent_ratio_interval(
-    a: Sequence[float] | np.ndarray,
-    b: Sequence[float] | np.ndarray,
-    level: float = LEVEL,
-    what: tuple[str, str] = ("numerator", "denominator"),
-) -> RatioInterval:
+def independent_ratio_interval(a: Values, b: Values, level: float = LEVEL, what: Sides = _SIDES) -> RatioInterval:
     """Ratio of two independent samples of positive error measures, with its interval.
 
     Used when the two sides do not share their repeats (different seeds): Welch's interval of
@@ -395,11 +450,7 @@ def independent_ratio_interval(
     if va == 0.0 and vb == 0.0:
         return _zero_spread(n, ma, mb, dbar, "zero spread on both sides: the interval is the ratio itself")
     df = (va + vb) ** 2 / (va * va / (a.size - 1) + vb * vb / (b.size - 1))
-    se = math.sqrt(va + vb)
-    half = _t(level, df) * se
-    return RatioInterval(
-        n, ma, mb, ratio, math.exp(dbar - half), math.exp(dbar + half), p_value=_p_two_sided(dbar / se, df)
-    )
+    return _log_ratio_interval(n, ma, mb, dbar, math.sqrt(va + vb), df, level)
 
 
 def ratio_verdict(interval: RatioInterval, threshold: float = 1.0) -> str:

@@ -5,7 +5,8 @@ Pure table arithmetic on the tidy metrics table (pandas in, pandas out, no I/O);
 are :mod:`testbench.report.intervals`.
 
 * :func:`summarise`: per manoeuvre, case, variant, method, wheel and metric, the mean over the
-  repeats with its 95 % Student t interval (``ci_low``, ``ci_high``).
+  repeats with its 95 % Student t interval (``ci_low``, ``ci_high``); for the censoring flag
+  ``track_delay_censored`` the fraction of repeats flagged with its Wilson score interval.
 * :func:`compare_methods`: per cell, wheel and metric, the ratio of a method's error to a
   reference method's (CFF-SIR / C-SIR and every pair the configuration names), paired by repeat,
   with its interval and a verdict (better, worse, not distinguishable, no verdict).
@@ -26,7 +27,7 @@ import pandas as pd
 from ..rundir import AXES, with_axes
 from ..sim.tracking_metrics import CENSORED
 from .censored import censored_pair
-from .intervals import LEVEL, mean_interval, paired_ratio_interval, ratio_verdict
+from .intervals import LEVEL, mean_interval, paired_ratio_interval, proportion_interval, ratio_verdict
 
 __all__ = [
     "NOMINAL",
@@ -123,7 +124,8 @@ def summarise(metrics: pd.DataFrame, level: float = LEVEL) -> pd.DataFrame:
         Columns :data:`STAT_COLUMNS`, in the order in which the cells first occur: ``n`` the
         number of repeats, ``mean`` and ``std`` (sample, ``ddof = 1``) in the metric's unit,
         ``ci_low``/``ci_high`` the Student t interval (NaN without one; its lower end at
-        least 0, every metric being an error measure), ``note`` why an interval is missing,
+        least 0, every metric being an error measure; the flag ``track_delay_censored``: the
+        Wilson score interval of the fraction flagged, in [0, 1]), ``note`` why an interval is missing,
         degenerate or clipped at 0 (empty otherwise); ``best_method`` the method with the lowest
         mean of the cell, wheel and metric (the reference of the cell, chosen on these very
         values: an oracle, not a recommendation) and ``ratio_to_best`` this row's mean over its.
@@ -133,8 +135,10 @@ def summarise(metrics: pd.DataFrame, level: float = LEVEL) -> pd.DataFrame:
     rows: list[dict[str, Any]] = []
     values, units = m["value"].to_numpy(dtype=float), m["unit"].to_numpy(dtype=object)
     for key, idx in _groups(m, CELL_KEYS, m["repeat"].to_numpy()):
-        # every metric is an error measure (>= 0): an interval reaching below 0 is clipped
-        iv = mean_interval(values[idx], level, lower_bound=0.0)
+        if key[-1] == CENSORED:  # a 0/1 flag per repeat: the fraction flagged, in [0, 1]
+            iv = proportion_interval(values[idx], level)
+        else:  # every metric is an error measure (>= 0): an interval reaching below 0 is clipped
+            iv = mean_interval(values[idx], level, lower_bound=0.0)
         rows.append(
             dict(
                 zip(CELL_KEYS, key),

@@ -10,7 +10,7 @@ from ..rundir import RunData
 from .criteria import Check
 from .failures import failed_keys, method_failures
 from .figures import fmt_value, method_label
-from .intervals import BETTER, NO_VERDICT, NOT_DISTINGUISHABLE, WORSE
+from .intervals import BETTER, NO_VERDICT, NOT_DISTINGUISHABLE, WORSE, counted
 from .leaderboard import Pick
 from .page import slug
 from .reference import CITATION_FULL, published_table_for
@@ -29,11 +29,6 @@ from .tables import (
 )
 
 __all__ = ["summary_section", "validation_manoeuvres"]
-
-
-def _n(count: int, noun: str) -> str:
-    """'1 cell', '3 cells'."""
-    return f"{count} {noun}{'' if count == 1 else 's'}"
 
 
 def validation_manoeuvres(run: RunData) -> list[str]:
@@ -59,7 +54,7 @@ def _glance(run: RunData, checks: Sequence[Check] | None, stats: RunStatistics) 
     bad = [c for c in checks or () if not c.passed]
     if bad:
         items.append(
-            f"<li><strong>{_n(len(bad), 'acceptance check')} failed</strong> "
+            f"<li><strong>{counted(len(bad), 'acceptance check')} failed</strong> "
             '(<a href="#criteria">all criteria</a>):<ul>'
             + "".join(f"<li>{esc(c.test_name)}: {esc(c.message)}</li>" for c in bad)
             + "</ul></li>"
@@ -102,7 +97,7 @@ def _glance(run: RunData, checks: Sequence[Check] | None, stats: RunStatistics) 
             f"{stats.repeats} repeats, 95 % interval of the ratio CFF-SIR / C-SIR): "
             f"<strong>better in {len(counts[BETTER])}, worse in {len(counts[WORSE])}, not "
             f"distinguishable in {len(counts[NOT_DISTINGUISHABLE])}</strong> of "
-            f"{_n(len(rows), 'validation cell')}"
+            f"{counted(len(rows), 'validation cell')}"
         )
         if counts[NO_VERDICT]:
             head += f", no verdict in {len(counts[NO_VERDICT])} (no interval)"
@@ -118,7 +113,7 @@ def _glance(run: RunData, checks: Sequence[Check] | None, stats: RunStatistics) 
     fails = method_failures(run)
     if fails:
         items.append(
-            f"<li><strong>{_n(len(fails), 'method failure')}</strong> (a method that "
+            f"<li><strong>{counted(len(fails), 'method failure')}</strong> (a method that "
             "stopped inside a finished cell: its metrics from then on are NaN, not a "
             "result): "
             + esc("; ".join(f"{method_label(f.method)} in {f.where}" for f in fails))
