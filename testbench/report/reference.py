@@ -37,18 +37,9 @@ class PublishedValue:
 
 @dataclass(frozen=True)
 class PublishedTable:
-    """One of the paper's Tables 1-3.
-
-    Attributes
-    ----------
-    number : int
-        Table number in the paper.
-    title : str
-        Table caption (abridged).
-    values : dict
-        ``(case, method) -> PublishedValue`` with case in ``clean, noise, interference`` and
-        method in ``cffsir, csir``.
-    """
+    """One of the paper's Tables 1-3: its ``number`` in the paper, its caption ``title``
+    (abridged) and its ``values``, ``(case, method) -> PublishedValue`` for the cases ``clean,
+    noise, interference`` and the methods ``cffsir, csir``."""
 
     number: int
     title: str
