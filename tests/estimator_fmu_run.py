@@ -10,8 +10,10 @@ identified methods csir, aff, rls and riv run in mode 2 (fixed model), cffsir in
 from __future__ import annotations
 
 import textwrap
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import pytest
 import tiny_scenarios
@@ -55,6 +57,23 @@ def write_campaign(folder: Path, extra: str = "") -> Path:
         else:
             cfg[table] = values
     return write_campaign_folder(folder, SCENARIOS, "estfmu.toml", tomli_w.dumps(cfg))
+
+
+def write_one_cell(folder: Path, manoeuvre: str, method: str, fmus: Mapping[str, Mapping[str, Any]]) -> Path:
+    """:func:`write_campaign` reduced to one clean, nominal cell of ``manoeuvre`` with the
+    built-in ``method`` and the estimator FMUs ``fmus`` (id -> its ``[estimator_fmus.<id>]``
+    table, paths as :class:`~pathlib.Path`); ``signals`` is ``map.toml`` unless given, the
+    estimator map of tests/third_party_fmus.py, written beside the configuration."""
+    import tomli_w
+    from third_party_fmus import write_estimator_signal_map
+
+    write_estimator_signal_map(folder)
+    tables = {
+        ident: {"signals": "map.toml", **{k: str(v) if isinstance(v, Path) else v for k, v in table.items()}}
+        for ident, table in fmus.items()
+    }
+    cell = {"manoeuvres": [manoeuvre], "cases": ["clean"], "variants": ["nominal"], "methods": [method]}
+    return write_campaign(folder, tomli_w.dumps({"campaign": cell, "estimator_fmus": tables}))
 
 
 @dataclass(frozen=True)

@@ -8,12 +8,13 @@ import json
 import os
 import shutil
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
 import pytest
 import tomli_w
-from estimator_fmu_run import FIXED, write_campaign
+from estimator_fmu_run import FIXED, write_campaign, write_one_cell
 from third_party_fmus import RPM, without_start, write_estimator_signal_map
 
 from testbench.campaign import ConfigError, load_config, run_campaign
@@ -161,30 +162,16 @@ def test_the_report_names_each_failed_estimator_fmu_with_its_cell_wheel_and_reas
     assert out.index("method FAILED") < out.index(str(outcome.index_html))  # path stays last
 
 
-def _dyno_run_with(tmp_path: Path, ident: str, fmu: Path, *entry: str) -> Path:
+def _dyno_run_with(tmp_path: Path, ident: str, fmu: Path, **entry: Any) -> Path:
     """The run directory of one clean, nominal ``est_dyno`` cell (pi_classic) with the estimator
-    FMU ``fmu`` as ``[estimator_fmus.<ident>]``, ``entry`` the table's further lines."""
-    write_estimator_signal_map(tmp_path)
-    lines = "\n        ".join(entry)
-    extra = f"""
-        [campaign]
-        manoeuvres = ["est_dyno"]
-        cases = ["clean"]
-        variants = ["nominal"]
-        methods = ["pi_classic"]
-        [estimator_fmus.{ident}]
-        fmu = "{fmu}"
-        signals = "map.toml"
-        {lines}
-    """
-    return run_campaign(
-        load_config(write_campaign(tmp_path, extra)), reports_dir=tmp_path / "reports", jobs=1, progress=False
-    )
+    FMU ``fmu`` as ``[estimator_fmus.<ident>]``, ``entry`` the table's further keys."""
+    cfg = write_one_cell(tmp_path, "est_dyno", "pi_classic", {ident: {"fmu": fmu, **entry}})
+    return run_campaign(load_config(cfg), reports_dir=tmp_path / "reports", jobs=1, progress=False)
 
 
 def test_a_failing_run_ends_that_run_and_the_next_run_starts_afresh(tmp_path, fmus):
     """Two runs of the dynamometer: the FMU fails 0.05 s into each, fresh instance each time."""
-    run_dir = _dyno_run_with(tmp_path, "errors", fmus["bad_est"], "parameters = { fault_mode = 2, fault_after = 0.05 }")
+    run_dir = _dyno_run_with(tmp_path, "errors", fmus["bad_est"], parameters={"fault_mode": 2, "fault_after": 0.05})
     tr = pd.read_parquet(run_dir / "cells" / "est_dyno__clean" / "traces.parquet")
     got, ref = tr["fx_errors_FL"].to_numpy(), _linear(tr, "FL")
     seg, t = tr["segment"].to_numpy(), tr["t"].to_numpy()
@@ -207,7 +194,7 @@ def test_a_short_timeout_does_not_count_the_child_start_up(tmp_path, fmus, monke
     slow.mkdir()
     (slow / "sitecustomize.py").write_text("import time\n\ntime.sleep(0.5)\n")
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [str(slow), os.environ.get("PYTHONPATH")])))
-    run_dir = _dyno_run_with(tmp_path, "quick", fmus["bad_est"], "timeout_s = 0.15", "parameters = { fault_mode = 0 }")
+    run_dir = _dyno_run_with(tmp_path, "quick", fmus["bad_est"], timeout_s=0.15, parameters={"fault_mode": 0})
     assert _status(run_dir, "est_dyno__clean")["method_failures"] == {}
     tr = pd.read_parquet(run_dir / "cells" / "est_dyno__clean" / "traces.parquet")
     np.testing.assert_allclose(tr["fx_quick_FL"].to_numpy(), _linear(tr, "FL"), rtol=1e-12, atol=1e-9)

@@ -15,8 +15,7 @@ from pathlib import Path
 
 import pytest
 from cell_crashes import extract_then_segfault
-from estimator_fmu_run import write_campaign as write_est_campaign
-from third_party_fmus import write_estimator_signal_map
+from estimator_fmu_run import write_one_cell
 from tiny_campaign import write_tiny_campaign
 
 from testbench.campaign import executors as executors_mod
@@ -60,23 +59,12 @@ def test_a_worker_that_dies_leaves_nothing(tmp_path, tmpdir_, monkeypatch, jobs)
 
 
 def test_an_estimator_fmu_child_that_dies_leaves_nothing(fmus, tmp_path, tmpdir_):
-    write_estimator_signal_map(tmp_path)
-    extra = f"""
-        [campaign]
-        manoeuvres = ["est_turn"]
-        cases = ["clean"]
-        variants = ["nominal"]
-        methods = ["pio_model"]
-        [estimator_fmus.segfault]
-        fmu = "{fmus["bad_est"]}"
-        signals = "map.toml"
-        parameters = {{ fault_mode = 1, fault_after = 0.1, fault_wheel = 2 }}
-        [estimator_fmus.exits]
-        fmu = "{fmus["bad_est"]}"
-        signals = "map.toml"
-        parameters = {{ fault_mode = 5, fault_after = 0.15, fault_wheel = 1 }}
-    """
-    cfg = load_config(write_est_campaign(tmp_path, extra))
+    bad = fmus["bad_est"]
+    tables = {
+        "segfault": {"fmu": bad, "parameters": {"fault_mode": 1, "fault_after": 0.1, "fault_wheel": 2}},
+        "exits": {"fmu": bad, "parameters": {"fault_mode": 5, "fault_after": 0.15, "fault_wheel": 1}},
+    }
+    cfg = load_config(write_one_cell(tmp_path, "est_turn", "pio_model", tables))
     run_dir = run_campaign(cfg, reports_dir=tmp_path / "r", jobs=1, progress=False)
     status = (run_dir / "cells" / "est_turn__clean" / "status.json").read_text()
     assert "SIGSEGV" in status and "exited with status 7" in status

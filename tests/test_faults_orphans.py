@@ -89,26 +89,12 @@ def test_the_in_process_switch_runs_jobs_1_in_this_process(monkeypatch):
 def test_kill_9_takes_an_estimator_fmus_child_with_it(tmp_path):
     """The child that steps estimator FMUs (a grandchild of the run, started by the worker)
     follows the worker, which follows the run: a hanging FMU's child does not stay behind."""
-    from estimator_fmu_run import write_campaign as write_est_campaign
-    from third_party_fmus import build_fmus, write_estimator_signal_map
+    from estimator_fmu_run import write_one_cell
+    from third_party_fmus import build_fmus
 
     fmus = build_fmus.build_all(tmp_path / "fmus")
-    write_estimator_signal_map(tmp_path)
-    cfg = write_est_campaign(
-        tmp_path,
-        f"""
-        [campaign]
-        manoeuvres = ["est_turn"]
-        cases = ["clean"]
-        variants = ["nominal"]
-        methods = ["pio_model"]
-        [estimator_fmus.hangs]
-        fmu = "{fmus["bad_est"]}"
-        signals = "map.toml"
-        parameters = {{ fault_mode = 4, fault_after = 0.0, fault_wheel = 1 }}
-        timeout_s = 600.0
-    """,
-    )
+    hangs = {"fmu": fmus["bad_est"], "parameters": {"fault_mode": 4, "fault_after": 0.0, "fault_wheel": 1}}
+    cfg = write_one_cell(tmp_path, "est_turn", "pio_model", {"hangs": {**hangs, "timeout_s": 600.0}})
     proc = start_run(cfg, tmp_path / "r", 1, cells_in_process=False)
 
     def child_of_fmus() -> set[int]:
