@@ -75,7 +75,10 @@ def cell_log(traces: pd.DataFrame, wheels=WHEELS, reference=WHEELS) -> tuple[pd.
     return pd.DataFrame(cols), units
 
 
-def scenario_text(name: str, file: str, time: str, channels: str, extra: str = "") -> str:
+def scenario_text(name: str, file: str, time: str = "t", channels: str | None = None, extra: str = "") -> str:
+    """A recorded scenario over the log ``file``: its time channel, ``[recorded.channels]``
+    (default: :func:`channel_lines`) and ``extra`` lines of ``[scenario]``."""
+    channels = channel_lines() if channels is None else channels
     return (
         textwrap.dedent(f"""
         [scenario]
@@ -196,19 +199,14 @@ def good(simulated):
     return cell_log(simulated[1])
 
 
-def _error(
-    tmp_path: Path,
-    frame: pd.DataFrame,
-    units: dict,
-    suffix: str = ".csv",
-    channels: str | None = None,
-    extra: str = "",
-    time: str = "t",
-) -> str:
-    log = write_log(tmp_path / "logs" / f"log{suffix}", frame, units) if frame is not None else None
-    name = f"log{suffix}" if log is not None else f"log{suffix}"
+def _error(tmp_path: Path, frame: pd.DataFrame | None, units: dict, suffix: str = ".csv", **scenario: str) -> str:
+    """The message of the ScenarioError of the scenario ``bad`` over ``logs/log<suffix>``,
+    written from ``frame`` and ``units`` (no file for None); ``scenario``: the keywords of
+    :func:`scenario_text` (``time``, ``channels``, ``extra``)."""
+    if frame is not None:
+        write_log(tmp_path / "logs" / f"log{suffix}", frame, units)
     path = tmp_path / "bad.toml"
-    path.write_text(scenario_text("bad", f"logs/{name}", time, channels or channel_lines(), extra))
+    path.write_text(scenario_text("bad", f"logs/log{suffix}", **scenario))
     with pytest.raises(ScenarioError) as err:
         parse_scenario(path)
     return str(err.value)
