@@ -8,6 +8,7 @@ import textwrap
 
 import numpy as np
 import pytest
+from tiny_scenarios import scenario_table
 
 from testbench.scenarios import ScenarioError, available_scenarios, load_scenario, parse_scenario
 from testbench.sim.driver import (
@@ -74,20 +75,17 @@ def _dyno_scenario(
     then ``tables`` (TOML), then a unit disturbance reference of U, i, w (and Fx)."""
     runs = "".join(f"[[segments]]\nthrottle = {throttle}\nduration = {duration}\n" for throttle, duration in segments)
     reference = "U = 1.0\ni = 1.0\nw = 1.0\n" + ("Fx = 1.0\n" if fx_reference else "")
-    return (
-        f'[scenario]\nname = "{name}"\nkind = "{kind}"\nplant = "ChassisDynamometer"\ndt = 0.001\nseed = 3\n'
-        f"{runs}{tables}[disturbance_reference]\n{reference}"
-    )
+    header = textwrap.dedent(scenario_table(name, kind, "ChassisDynamometer", seed=3)).lstrip()
+    return f"{header}\n{runs}{tables}[disturbance_reference]\n{reference}"
 
 
-VEHICLE = """
-    [scenario]
-    name = "{name}"
-    kind = "validation"
-    plant = "Vehicle4WIDEV"
-    dt = 0.001
-    duration = 2.0
-    seed = 1
+def vehicle(name: str) -> str:
+    """A vehicle validation scenario: 2 s at 10 to 12 m/s with sine steering."""
+    header = scenario_table(name, "validation", "Vehicle4WIDEV", duration=2.0, seed=1)
+    return textwrap.dedent(header) + textwrap.dedent(VEHICLE_TABLES)
+
+
+VEHICLE_TABLES = """
     [driver]
     speed_profile = [[0.0, 10.0], [2.0, 12.0]]
     [steering]
@@ -101,7 +99,7 @@ VEHICLE = """
 
 
 def test_user_scenario_in_extra_folder(tmp_path):
-    _write(tmp_path, "my_turn", VEHICLE.format(name="my_turn"))
+    _write(tmp_path, "my_turn", vehicle("my_turn"))
     assert "my_turn" in available_scenarios([tmp_path])
     s = load_scenario("my_turn", [tmp_path])
     assert s.duration == 2.0 and s.steering.kind == "sine"
@@ -109,7 +107,7 @@ def test_user_scenario_in_extra_folder(tmp_path):
 
 def test_malformed_scenario_reports_every_problem(tmp_path):
     text = (
-        VEHICLE.format(name="bad")
+        vehicle("bad")
         .replace("dt = 0.001", "dt = 0.001\nsamplerate = 1000")
         .replace("kp_gain", "")
         .replace("[steering]", "[steering]\nshape = 'step'")
@@ -144,7 +142,7 @@ def test_malformed_scenario_reports_every_problem(tmp_path):
     ids=["kind", "plant", "seed", "name", "table", "profile", "segments", "reference", "toml"],
 )
 def test_scenario_errors(tmp_path, edit, match):
-    p = _write(tmp_path, "x", edit(VEHICLE.format(name="x")))
+    p = _write(tmp_path, "x", edit(vehicle("x")))
     with pytest.raises(ScenarioError, match=match):
         parse_scenario(p)
 

@@ -17,17 +17,22 @@ _DYNO_PLANT_AND_REFERENCE = """
         w = 60.0"""
 
 
-def identification(name: str) -> str:
-    """Dynamometer identification: two throttle levels with excitation, 1.1 s."""
+def scenario_table(name: str, kind: str, plant: str, **keys: float) -> str:
+    """The ``[scenario]`` table of a test scenario: sample time 1 ms, then ``keys`` in order
+    (``duration`` [s], ``score_from`` [s], ``seed``, ``eig_every``, ...)."""
+    lines = "".join(f"\n        {key} = {value}" for key, value in keys.items())
     return f"""
         [scenario]
         name = "{name}"
-        kind = "identification"
-        plant = "ChassisDynamometer"
-        dt = 0.001
-        score_from = 0.2
-        seed = 11
-        eig_every = 20
+        kind = "{kind}"
+        plant = "{plant}"
+        dt = 0.001{lines}"""
+
+
+def identification(name: str) -> str:
+    """Dynamometer identification: two throttle levels with excitation, 1.1 s."""
+    header = scenario_table(name, "identification", "ChassisDynamometer", score_from=0.2, seed=11, eig_every=20)
+    return f"""{header}
         [driver]
         u_max = 300.0
         throttle_rate = 2.0
@@ -52,14 +57,8 @@ def dynamometer(name: str, segments: tuple[tuple[float, float], ...]) -> str:
         duration = {duration}"""
         for throttle, duration in segments
     )
-    return f"""
-        [scenario]
-        name = "{name}"
-        kind = "validation"
-        plant = "ChassisDynamometer"
-        dt = 0.001
-        score_from = 0.2
-        seed = 22
+    header = scenario_table(name, "validation", "ChassisDynamometer", score_from=0.2, seed=22)
+    return f"""{header}
         [driver]
         u_max = 300.0{text}{_DYNO_PLANT_AND_REFERENCE}
     """
@@ -67,15 +66,8 @@ def dynamometer(name: str, segments: tuple[tuple[float, float], ...]) -> str:
 
 def jturn(name: str) -> str:
     """Vehicle J-turn at 15 m/s: a 30 degree steering step at 0.1 s, 0.4 s."""
-    return f"""
-        [scenario]
-        name = "{name}"
-        kind = "validation"
-        plant = "Vehicle4WIDEV"
-        dt = 0.001
-        duration = 0.4
-        score_from = 0.1
-        seed = 33
+    header = scenario_table(name, "validation", "Vehicle4WIDEV", duration=0.4, score_from=0.1, seed=33)
+    return f"""{header}
         [plant_parameters]
         vx0 = 15.0
         [driver]
