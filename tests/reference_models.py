@@ -2,64 +2,56 @@
 
 Written from the equations in docs/plant.md, not generated from the Modelica sources, so that a
 mismatch with an exported FMU points at either the Modelica model, the exporter, or the
-documentation. Parameter defaults are the documented values.
+documentation. Parameter defaults are read from the parameter tables of docs/plant.md, so a
+default changed in the documentation but not in the model (or the other way round) fails the
+physics tests.
 """
 
 from __future__ import annotations
 
 import math
+import re
+from pathlib import Path
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
 WHEELS = ("FL", "FR", "RL", "RR")
 
-EDWM = dict(
-    R20=0.25,
-    L=1e-3,
-    Ka=0.8,
-    Kt=0.8,
-    J=1.2,
-    b=0.05,
-    r=0.3,
-    alphaCu=3.93e-3,
-    Cth=2000.0,
-    Rth=0.1,
-    Tamb=293.15,
-    thermal=1.0,
-)
-TIRE = dict(
-    Fz0=3000.0,
-    FzMin=50.0,
-    mu0=1.0,
-    dmu=-0.1,
-    CKx=20.0,
-    Cx=1.65,
-    Ex=0.1,
-    CKy=15.0,
-    Cy=1.3,
-    Ey=0.1,
-    sigmaX=0.3,
-    sigmaY=0.5,
-    vLow=0.5,
-    dX=1500.0,
-)
-VEHICLE = dict(
-    m=1200.0,
-    Iz=1500.0,
-    lf=1.1,
-    lr=1.3,
-    tw=1.45,
-    h=0.5,
-    g=9.81,
-    rho=1.2,
-    CdA=0.64,
-    fr=0.012,
-    vRoll=0.1,
-    tauLT=0.05,
-    vx0=0.0,
-)
-DYNO = dict(Rroller=0.6, Jroller=108.0, Fz=3000.0, roadA=35.0, roadB=1.0, roadC=0.1, vRoad=0.1, tauSensor=0.002)
+#: docs/plant.md, whose parameter tables give the documented values
+PLANT_DOC = Path(__file__).resolve().parents[1] / "docs" / "plant.md"
+
+
+def documented_parameters(section: int, doc: Path = PLANT_DOC) -> dict[str, float]:
+    """The parameter table of section ``section`` of ``doc``: ``| names | values | unit | ... |``
+    rows, names and values of a row split at commas; rows without numbers (the header, "as
+    sections 1-2") are passed over."""
+    text = doc.read_text(encoding="utf-8")
+    found = re.search(rf"^## {section}\. [^\n]*\n(.*?)(?=^## |\Z)", text, re.M | re.S)
+    if found is None:
+        raise ValueError(f"{doc}: no section '## {section}.'")
+    out: dict[str, float] = {}
+    for line in found.group(1).splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if not line.startswith("|") or len(cells) < 3:
+            continue
+        names = [n.strip() for n in cells[0].split(",")]
+        try:
+            values = [float(v) for v in cells[1].split(",")]
+        except ValueError:
+            continue
+        if len(names) != len(values):
+            raise ValueError(f"{doc} section {section}: {len(names)} names and {len(values)} values in {line!r}")
+        out.update(zip(names, values))
+    if not out:
+        raise ValueError(f"{doc} section {section}: no parameter table")
+    return out
+
+
+EDWM = documented_parameters(1)
+TIRE = documented_parameters(2)
+VEHICLE = documented_parameters(3)
+DYNO = documented_parameters(4)
 
 
 def edwm_matrices(R=0.25, L=1e-3, Ka=0.8, Kt=0.8, J=1.2, b=0.05, r=0.3):

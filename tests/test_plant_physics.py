@@ -288,16 +288,7 @@ def _edwm_varying_reference(U, Fx, start, t_end, R=0.25):
     (docs/plant.md section 1), sampled every DT."""
     from scipy.integrate import solve_ivp
 
-    p = {
-        **ref.EDWM,
-        "tStep": 1e9,
-        "bStep": 1.0,
-        "JStep": 1.0,
-        "bSineAmp": 0.0,
-        "JSineAmp": 0.0,
-        "sinePeriod": 10.0,
-        **start,
-    }
+    p = {**ref.EDWM, **start}  # the documented defaults: no step (tStep 1e9), no sine
 
     def mech(t):
         s = np.sin(2 * np.pi * t / p["sinePeriod"])
