@@ -24,20 +24,13 @@ repeats = 1
 [quick]           # --quick runs the default's [quick] repeats unless told otherwise
 repeats = 1
 
-[tuning]
-budget = 2
-metric = "rmse"
+[tuning]          # one fixed point per method: the gate, not the tuner, is under test
+budget = 1
 [tuning.space.cffsir]
-memory_time = { low = 0.2, high = 1.0, scale = "log" }
-[tuning.fixed.cffsir]
-window = 1000
-block_rows = 10
-update_every = 10
 [tuning.space.csir]
-window = { low = 500, high = 1000, integer = true }
-[tuning.fixed.csir]
-block_rows = 10
-update_every = 10
+[tuning.fixed]
+cffsir = { window = 1000, block_rows = 10, update_every = 10 }
+csir = { window = 700, block_rows = 10, update_every = 10 }
 """
 
 PASSING = """
