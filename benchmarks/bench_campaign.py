@@ -86,20 +86,12 @@ def run_once(
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("config", nargs="?", default=None, help="campaign TOML (default: the built-in one)")
+    ap.add_argument("config", nargs="?", help="campaign TOML (default: the built-in one)")
     ap.add_argument("--quick", action="store_true", help="the --quick campaign")
     ap.add_argument("--runs", type=int, default=1, help="runs per job count (median printed)")
     ap.add_argument("--jobs", type=int, nargs="+", default=[1, 2], help="job counts to time")
-    ap.add_argument(
-        "--keep", metavar="DIR", default=None, help="make the run directories in DIR and keep them (default: deleted)"
-    )
-    ap.add_argument(
-        "--trees",
-        nargs="+",
-        metavar="DIR",
-        default=None,
-        help="source trees to compare, taking turns (ratios to the first)",
-    )
+    ap.add_argument("--keep", metavar="DIR", help="make the run directories in DIR and keep them (default: deleted)")
+    ap.add_argument("--trees", nargs="+", metavar="DIR", help="source trees to time in turns (ratios to the first)")
     a = ap.parse_args()
     if a.trees:
         compare_trees(a.trees, a.config, a.quick, a.jobs, a.runs, a.keep)
