@@ -187,14 +187,15 @@ def test_a_failing_run_ends_that_run_and_the_next_run_starts_afresh(tmp_path, fm
 
 def test_a_short_timeout_does_not_count_the_child_start_up(tmp_path, fmus, monkeypatch):
     """The child's start-up (Python, its imports, the FMU's extraction) is made to last at least
-    0.5 s (a sitecustomize that sleeps), longer than timeout_s 0.15 s; before a job's first
-    sample the supervisor allows STARTUP_S, so a healthy FMU runs to the end (before, it was
-    stopped at t = 0)."""
+    2 s (a sitecustomize that sleeps), longer than timeout_s 1 s; before a job's first sample
+    the supervisor allows STARTUP_S, so a healthy FMU runs to the end (before, it was stopped
+    at t = 0). The timeout is not shorter: after the first sample it bounds the time between
+    samples, which on a loaded machine exceeded 0.15 s."""
     slow = tmp_path / "slow_start"
     slow.mkdir()
-    (slow / "sitecustomize.py").write_text("import time\n\ntime.sleep(0.5)\n")
+    (slow / "sitecustomize.py").write_text("import time\n\ntime.sleep(2.0)\n")
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [str(slow), os.environ.get("PYTHONPATH")])))
-    run_dir = _dyno_run_with(tmp_path, "quick", fmus["bad_est"], timeout_s=0.15, parameters={"fault_mode": 0})
+    run_dir = _dyno_run_with(tmp_path, "quick", fmus["bad_est"], timeout_s=1.0, parameters={"fault_mode": 0})
     assert _status(run_dir, "est_dyno__clean")["method_failures"] == {}
     tr = pd.read_parquet(run_dir / "cells" / "est_dyno__clean" / "traces.parquet")
     np.testing.assert_allclose(tr["fx_quick_FL"].to_numpy(), _linear(tr, "FL"), rtol=1e-12, atol=1e-9)
