@@ -27,7 +27,15 @@ import pandas as pd
 from ..rundir import AXES, with_axes
 from ..sim.tracking_metrics import CENSORED
 from .censored import censored_pair
-from .intervals import LEVEL, mean_interval, paired_ratio_interval, proportion_interval, ratio_verdict
+from .intervals import (
+    LEVEL,
+    MeanInterval,
+    RatioInterval,
+    mean_interval,
+    paired_ratio_interval,
+    proportion_interval,
+    ratio_verdict,
+)
 
 __all__ = [
     "NOMINAL",
@@ -143,12 +151,10 @@ def summarise(metrics: pd.DataFrame, level: float = LEVEL) -> pd.DataFrame:
             dict(
                 zip(CELL_KEYS, key),
                 unit=_unit(units[np.sort(idx)]),
-                n=iv.n,
                 mean=iv.mean,
                 std=iv.std,
-                ci_low=iv.low,
-                ci_high=iv.high,
                 note=iv.note,
+                **_interval_columns(iv),
             )
         )
     return with_reference(pd.DataFrame(rows, columns=list(STAT_COLUMNS)))
@@ -194,6 +200,11 @@ def _groups(m: pd.DataFrame, keys: Sequence[str], within: np.ndarray) -> Iterato
     for idx in np.split(order, bounds) if order.size else []:
         first = int(idx.min())
         yield tuple(c[first] for c in cols), idx
+
+
+def _interval_columns(iv: MeanInterval | RatioInterval) -> dict[str, Any]:
+    """The columns both tables take from an interval: ``n`` (repeats), ``ci_low``, ``ci_high``."""
+    return {"n": iv.n, "ci_low": iv.low, "ci_high": iv.high}
 
 
 def _unit(units: np.ndarray) -> str:
@@ -314,14 +325,12 @@ def compare_methods(
                     method=meth,
                     reference=ref,
                     unit=unit,
-                    n=iv.n,
                     mean_method=iv.mean_a,
                     mean_reference=iv.mean_b,
                     ratio=iv.ratio,
-                    ci_low=iv.low,
-                    ci_high=iv.high,
                     verdict=verdict,
                     note="; ".join(notes),
+                    **_interval_columns(iv),
                 )
             )
     return pd.DataFrame(rows, columns=list(PAIR_COLUMNS))
