@@ -26,7 +26,7 @@ import numpy as np
 
 from .edwm import EDWMParams, discretize
 from .factory import make_estimator
-from .identification import IdentificationResult, make_identifier
+from .identification import IdentificationResult, _electrical_hyper, make_identifier
 from .registry import IDENTIFIED_METHODS
 from .statespace import StateSpaceModel
 
@@ -61,6 +61,8 @@ def check_hyperparameters(
     for key, valid in _IDENTIFY_ONLY.items():
         if key in kw and kw.pop(key) not in valid:
             raise ValueError(f"{key} must be one of {list(valid)}, got {ident_kw[key]!r}")
+    if ident_kw.get("electrical_row") is not None and method in IDENTIFIED_METHODS:
+        _electrical_hyper(method, ident_kw["electrical_row"], kw)  # where the row split is defined
     if kw.get("noise_std") == "from_data":  # estimated by identify from the data: a stand-in
         kw["noise_std"] = (0.0, 0.0, 0.0, 0.0)
     est = dict(est_kw)

@@ -134,13 +134,13 @@ def identify(
     **hyper
         As :func:`make_identifier`; besides, ``noise_std="from_data"`` estimates the noise
         standard deviations of the bias compensation from this record
-        (:func:`estimators.noise.eiv_noise_std`), and ``electrical_row="compensated"`` (subspace
-        methods with a ``prefilter``; mode 2 only) takes the model's current equation (the
-        first row of ``A`` and ``B``) from a second identifier of the same method and memory
-        run alongside on the raw record with the bias compensation (``noise_std="from_data"``,
-        no prefilter), and the wheel-speed equation from the prefiltered one
-        (:func:`split_rows`; ``docs/method.md`` section 5d). Default
-        None: both rows from the one identifier.
+        (:func:`estimators.noise.eiv_noise_std`), and ``electrical_row="compensated"`` (every
+        identified method with a ``prefilter``; mode 2 only) takes the model's current equation
+        (the first row of ``A`` and ``B``) from a second identifier of the same method and
+        memory run alongside on the raw record with the bias compensation
+        (``noise_std="from_data"``, no prefilter; riv: its instruments, no ``noise_std``), and
+        the wheel-speed equation from the prefiltered one (:func:`split_rows`;
+        ``docs/method.md`` section 5d). Default None: both rows from the one identifier.
 
     Raises
     ------
@@ -177,7 +177,8 @@ def identify(
     electrical_row = hyper.pop("electrical_row", None)
     if electrical_row is not None:
         hyper_el = _electrical_hyper(method, electrical_row, hyper)
-        hyper_el["noise_std"] = _noise_std("from_data", arrays, segments, fx_alignment)
+        if method != "riv":  # riv: its instruments handle the noise of the raw data
+            hyper_el["noise_std"] = _noise_std("from_data", arrays, segments, fx_alignment)
     if hyper.get("noise_std") is not None:
         hyper = {**hyper, "noise_std": _noise_std(hyper["noise_std"], arrays, segments, fx_alignment)}
     if scales is None:
@@ -217,24 +218,39 @@ def split_rows(electrical: StateSpaceModel, mechanical: StateSpaceModel) -> Stat
 
 def _electrical_hyper(method: str, electrical_row: object, hyper: dict[str, Any]) -> dict[str, Any]:
     """The second identifier's keywords of ``electrical_row="compensated"``: the same method and
-    memory on the raw record (no prefilter), bias-compensated."""
+    memory on the raw record (no prefilter), bias-compensated (subspace methods, rls: the
+    caller adds ``noise_std``) or, for riv, as it is (its instruments are its compensation).
+
+    Raises
+    ------
+    ValueError
+        Where the split is not defined (the message names the option)."""
     if electrical_row != "compensated":
         raise ValueError(f"electrical_row must be None or 'compensated', got {electrical_row!r}")
-    if method not in SUBSPACE_DEFAULTS or method in ("rls", "riv"):
+    if method not in SUBSPACE_DEFAULTS:
         raise ValueError(
-            f"electrical_row='compensated' is an option of the subspace identifiers (the bias-compensated "
-            f"structured extraction), not of {method!r}"
+            f"electrical_row='compensated' is an option of the identified methods {sorted(SUBSPACE_DEFAULTS)}, "
+            f"not of {method!r}"
         )
-    if hyper.get("extraction", SUBSPACE_DEFAULTS[method].get("extraction")) != "structured":
+    if method == "rls" and hyper.get("forgetting", "exponential") != "exponential":
+        raise ValueError(
+            "electrical_row='compensated' for rls needs forgetting='exponential' (the bias-compensated "
+            "least squares of the current equation removes the noise moments of the total row weight)"
+        )
+    if method not in ("rls", "riv") and (
+        hyper.get("extraction", SUBSPACE_DEFAULTS[method].get("extraction")) != "structured"
+    ):
         raise ValueError(
             "electrical_row='compensated' needs extraction='structured' (known C = I: the model's rows are the "
             "current and the wheel-speed equations)"
         )
     if hyper.get("prefilter") is None:
-        raise ValueError(
-            "electrical_row='compensated' needs a prefilter (the wheel-speed equation's data); "
-            "without one, use noise_std='from_data' for both rows"
+        alone = (
+            "riv alone is already its raw-data fit"
+            if method == "riv"
+            else "without one, use noise_std='from_data' for both rows"
         )
+        raise ValueError(f"electrical_row='compensated' needs a prefilter (the wheel-speed equation's data); {alone}")
     if hyper.get("noise_std") is not None:
         raise ValueError("electrical_row='compensated' sets the current equation's noise_std itself; give no noise_std")
     return {k: v for k, v in hyper.items() if k != "prefilter"}

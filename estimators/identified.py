@@ -20,6 +20,7 @@ from .edwm import EDWMParams, continuous_matrices
 from .errors import ModelExtractionError, NotReadyError
 from .identification import IdentificationResult, physical_edwm
 from .interface import check_sample
+from .least_squares import RecursiveLeastSquares
 from .observer import DEFAULT_POLES, PIObserver, pole_coefficients
 from .online_identifier import OnlineIdentifier
 from .recursive import RecursiveN4SID
@@ -94,6 +95,12 @@ class IdentifiedFxEstimator:
                 "online=True (mode 3) is not available for a model identified with "
                 "electrical_row='compensated' (two identifiers on differently filtered data); use online=False"
             )
+        if self.online and isinstance(getattr(identification.identifier, "rec", None), RecursiveLeastSquares):
+            if identification.identifier.rec.noise_var is not None:
+                raise ValueError(
+                    "online=True (mode 3) is not available for rls with noise_std (its bias compensation is "
+                    "applied at the offline model extraction, not in the online kernels); use online=False"
+                )
         self.identifier: OnlineIdentifier | None = copy.deepcopy(identification.identifier) if online else None
         if self.identifier is not None:
             # the data estimated on are a new record, which may start in operation (at speed)

@@ -37,6 +37,23 @@ information. In ``P`` form: ``g = P phi / (1 + eps r)``, ``Theta += (y[k+1] - Th
 ``P = P - eps g (P phi)^T``; its normal equations are
 ``R_k Theta_k^T = R_(k-1) Theta_(k-1)^T + phi (y[k+1]^T - (1 - eps) phi^T Theta_(k-1)^T)``.
 
+**Bias-compensated least squares** (``noise_var``, least squares with exponential forgetting
+only). With white measurement noise of variances ``D = diag(sigma^2)`` on the regressors
+``phi = [y; u]`` the information matrix holds ``W D`` besides the noise-free moments
+(``W_K = sum_k beta^(K-1-k)``, the total row weight), while the right-hand side has no noise
+term (the noise of ``y[k+1]`` is independent of ``phi[k]``), so least squares tends to
+``(R^o + D)^-1 R^o Theta^T`` (errors in variables). The compensated estimate solves
+``(R_K - W_K D) Theta_bc^T = R_K Theta_K^T``; with the ``P = R^-1`` the recursion keeps,
+
+.. math::
+
+    \\Theta_{bc}^T = (I - W_K P_K D)^{-1} \\Theta_K^T
+
+computed at each model extraction (every ``update_every`` rows), not per sample, so the
+recursion itself is unchanged. An extraction fails (the previous model is kept,
+``last_error_`` says why) while ``R - W D`` is not positive definite: the noise moments exceed
+the data's in some direction (early in a record, when the prior still dominates ``R``).
+
 **RIV** (:class:`RecursiveIV`): least squares is biased when the regressors carry noise
 (errors in variables: ``y[t]`` is measured with noise, and that noise is also in the equation
 error). Instruments correlated with the regressors but not with the noise make the estimate
@@ -55,12 +72,14 @@ Rows start once ``d`` past samples exist; a break (:meth:`break_sequence`, a new
 standstill) drops the past samples, so no row or instrument spans it.
 
 :func:`batch_ls` and :func:`batch_iv` are the batch formulas the recursions equal (tested to
-1e-9). Both identifiers have the interface the pipeline's online identifier drives
-(``update(u, y) -> bool``, ``has_model``, ``model``, ``eigenvalues``, ``break_sequence``).
+1e-9; ``batch_ls(..., noise_var=...)`` the compensated one). Both identifiers have the
+interface the pipeline's online identifier drives (``update(u, y) -> bool``, ``has_model``,
+``model``, ``eigenvalues``, ``break_sequence``).
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -69,6 +88,7 @@ from . import _jit
 from . import _regression_kernels as RK
 from .errors import NotReadyError
 from .statespace import LazyModel, StateSpaceModel
+from .subspace_core import RCOND_TOL
 from .validation import (
     as_real_vector,
     check_beta,
@@ -102,6 +122,7 @@ class _RecursiveRegression(_jit.KernelUser):
         dt: float | None = None,
         nonfinite: str = "raise",
         forgetting: str = "exponential",
+        noise_var: Any = None,
     ) -> None:
         if forgetting not in ("exponential", "directional"):
             raise ValueError(f"forgetting must be 'exponential' or 'directional', got {forgetting!r}")
@@ -111,6 +132,7 @@ class _RecursiveRegression(_jit.KernelUser):
                 "(rls), not of the instrumental variables (riv)"
             )
         self.forgetting = forgetting
+        self.noise_var = self._check_noise_var(noise_var, n, m, forgetting)
         self.n = check_positive_int(n, "n")
         self.m = check_positive_int(m, "m")
         self.beta = check_beta(beta)
@@ -132,8 +154,71 @@ class _RecursiveRegression(_jit.KernelUser):
         self._bind_views()
         self.P[:] = np.eye(q) * self.delta
         self.n_skipped_ = 0
+        #: model extractions the bias compensation refused (the previous model is kept)
+        self.extraction_failures_ = 0
+        #: why the last compensated extraction failed, if it did
+        self.last_error_: str | None = None
         self._model = None  # the LazyModel descriptor: StateSpaceModel or None
         self._kern = None  # the kernels, looked up on the first sample
+
+    def _check_noise_var(self, noise_var: Any, n: int, m: int, forgetting: str) -> np.ndarray | None:
+        """``noise_var`` (``m`` inputs, then ``n`` outputs, as :class:`RecursiveN4SID`) as the
+        variances of ``phi = [y; u]`` (outputs first), or None."""
+        if noise_var is None:
+            return None
+        if self._IV:
+            raise ValueError(
+                "noise_var (bias compensation) is an option of recursive least squares (rls), not of the "
+                "instrumental variables (riv): the instruments are its remedy for noisy regressors"
+            )
+        if forgetting != "exponential":
+            raise ValueError(
+                "noise_var (bias compensation) needs forgetting='exponential' (the noise moments are the "
+                "total row weight times the variances; directional forgetting weighs each direction its own way)"
+            )
+        try:
+            nv = np.asarray(noise_var, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            nv = np.full(1, np.nan)
+        if nv.shape != (m + n,) or not np.all(np.isfinite(nv)) or np.any(nv < 0):
+            raise ValueError(
+                f"noise_var must be {m + n} finite variances >= 0 (m = {m} inputs, then n = {n} outputs), "
+                f"got {noise_var!r}"
+            )
+        return np.concatenate([nv[m:], nv[:m]])
+
+    @property
+    def total_weight_(self) -> float:
+        """``W = sum_k beta^(K-1-k)`` over the ``K`` rows processed (the weight of the noise
+        moments in the information matrix)."""
+        K, b = self.rows_, self.beta
+        return float(K) if b == 1.0 else -math.expm1(K * math.log(b)) / (1.0 - b)
+
+    def _compensated_theta(self) -> np.ndarray | None:
+        """``Theta_bc = Theta (I - W P D)^-T`` (module docstring), or None (``last_error_``
+        set) while ``R - W D`` is not positive definite."""
+        assert self.noise_var is not None
+        q = self.n + self.m
+        W = self.total_weight_
+        d = self.noise_var
+        sd = np.sqrt(d)
+        # R - W D = R^(1/2) (I - W R^(-1/2) D R^(-1/2)) R^(1/2): positive definite iff the
+        # symmetric I - W D^(1/2) P D^(1/2) (the same nonzero eigenvalues) is
+        lam = float(np.linalg.eigvalsh(np.eye(q) - W * (sd[:, None] * self.P * sd[None, :]))[0])
+        if not lam > RCOND_TOL:
+            self.extraction_failures_ += 1
+            self.last_error_ = (
+                "bias compensation: the information matrix minus the noise moments is not positive "
+                f"definite (smallest eigenvalue {lam:.3g} of I - W D^1/2 P D^1/2 after {self.rows_} rows): "
+                "the noise moments exceed the data's"
+            )
+            return None
+        theta = np.linalg.solve(np.eye(q) - W * (self.P * d[None, :]), self.Theta.T).T
+        if not np.all(np.isfinite(theta)):
+            self.extraction_failures_ += 1
+            self.last_error_ = "bias compensation: the compensated estimate is not finite"
+            return None
+        return theta
 
     def _bind_views(self) -> None:
         st = RK.views(self._ra, self._ri)
@@ -176,9 +261,15 @@ class _RecursiveRegression(_jit.KernelUser):
         """The caller's part of a kernel code: the NaN policy, a new model object."""
         if code == RK.MODEL:
             n = self.n
+            theta = self.Theta
+            if self.noise_var is not None:
+                comp = self._compensated_theta()
+                if comp is None:
+                    return False  # the previous model is kept
+                theta = comp
             self._model = StateSpaceModel._trusted(
-                self.Theta[:, :n].copy(),
-                self.Theta[:, n:].copy(),
+                theta[:, :n].copy(),
+                theta[:, n:].copy(),
                 np.eye(n),
                 np.zeros((n, self.m)),
                 self.dt,
@@ -196,6 +287,8 @@ class _RecursiveRegression(_jit.KernelUser):
 
     def _kernel_model(self, src: np.ndarray, off: int) -> None:
         """A model a kernel formed (``[A B]`` of ``Theta`` copied to ``src[off:]``)."""
+        if self.noise_var is not None:  # the kernels form least squares without compensation
+            raise RuntimeError("a bias-compensated least-squares model is formed by _after_step, not by a kernel")
         LazyModel.pending(self, src, off, self.n, self.m, self.dt)
 
     def has_model(self) -> bool:
@@ -237,6 +330,10 @@ class RecursiveLeastSquares(_RecursiveRegression):
     forgetting : {"exponential", "directional"}
         How ``beta`` forgets (module docstring): every direction alike, or only along the new
         regressor.
+    noise_var : sequence of m + n float, optional
+        Variances of white measurement noise on the ``m`` inputs, then the ``n`` outputs (the
+        data's units squared): bias-compensated least squares (module docstring), exponential
+        forgetting only. None: plain least squares.
 
     Examples
     --------
@@ -275,14 +372,22 @@ def _rows(u: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.hstack([y, u]), y
 
 
-def batch_ls(u: np.ndarray, y: np.ndarray, beta: float = 1.0, delta: float = 1e9) -> np.ndarray:
+def batch_ls(
+    u: np.ndarray, y: np.ndarray, beta: float = 1.0, delta: float = 1e9, noise_var: np.ndarray | None = None
+) -> np.ndarray:
     """``Theta = [A B]`` of the forgetting-weighted least squares over whole arrays (the batch
-    formula :class:`RecursiveLeastSquares` equals), ``u`` (N, m), ``y`` (N, n)."""
+    formula :class:`RecursiveLeastSquares` equals), ``u`` (N, m), ``y`` (N, n); with
+    ``noise_var`` (m input, then n output variances) the bias-compensated one,
+    ``(R - W D) Theta^T = C^T`` with ``W`` the sum of the row weights."""
     phi, y2 = _rows(u, y)
     X, T = phi[:-1], y2[1:]
     K = X.shape[0]
     w = beta ** np.arange(K - 1, -1, -1, dtype=float)
     R = (beta**K / delta) * np.eye(X.shape[1]) + (X * w[:, None]).T @ X
+    if noise_var is not None:
+        m = u.shape[1] if np.ndim(u) == 2 else 1
+        nv = np.asarray(noise_var, dtype=float).reshape(-1)
+        R = R - np.sum(w) * np.diag(np.concatenate([nv[m:], nv[:m]]))
     C = (T * w[:, None]).T @ X
     return np.linalg.solve(R.T, C.T).T
 

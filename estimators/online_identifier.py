@@ -53,11 +53,12 @@ class OnlineIdentifier:
     prefilter : float, optional
         Cutoff [Hz] of the common low-pass; None: no prefilter.
     noise_std : sequence of 4 float, optional
-        Subspace variants with ``extraction="structured"``: standard deviations of white
+        Subspace variants with ``extraction="structured"`` and rls: standard deviations of white
         measurement noise on ``(U [V], Fx [N], i [A], w [rad/s])`` as the identifier gets them;
-        the structured extraction subtracts their moments (bias-compensated least squares,
-        :mod:`estimators.structured`). Refused with a prefilter (filtered noise is not white).
-        None: plain least squares.
+        the structured extraction (rls: the model extraction) subtracts their moments
+        (bias-compensated least squares, :mod:`estimators.structured`,
+        :mod:`estimators.least_squares`). Refused with a prefilter (filtered noise is not
+        white). None: plain least squares.
     **options
         Further :class:`RecursiveN4SID` options (``feedthrough`` defaults to False here: the EDWM
         has no direct feedthrough; ``extraction``) or, for rls and riv, ``delta``, ``min_rows``
@@ -84,10 +85,10 @@ class OnlineIdentifier:
         if sc.shape != (4,) or not np.all(np.isfinite(sc)) or np.any(sc <= 0):
             raise ValueError(f"scales must be 4 finite values > 0 (U, Fx, i, w), got {scales!r}")
         if noise_std is not None:
-            if variant in REGRESSION_METHODS:
+            if variant in REGRESSION_METHODS and variant != "rls":
                 raise ValueError(
                     f"noise_std (bias compensation) is an option of the subspace "
-                    f"identifiers' structured extraction, not of {variant!r}"
+                    f"identifiers' structured extraction and of rls, not of {variant!r}"
                 )
             if prefilter is not None:
                 raise ValueError(
@@ -100,7 +101,7 @@ class OnlineIdentifier:
                     "noise_std must be 4 finite standard deviations >= 0 "
                     f"(U [V], Fx [N], i [A], w [rad/s]), got {noise_std!r}"
                 )
-            options = {**options, "noise_var": (ns / sc) ** 2}  # in the scaled data's units
+            noise_var = (ns / sc) ** 2  # in the scaled data's units
         if variant in REGRESSION_METHODS:
             if block_rows is not None or window is not None:
                 raise ValueError(
@@ -114,11 +115,15 @@ class OnlineIdentifier:
                     f"{sorted(valid | {'beta', 'update_every', 'prefilter', 'scales'})}"
                 )
             cls = RecursiveLeastSquares if variant == "rls" else RecursiveIV
+            if noise_std is not None:
+                options = {**options, "noise_var": noise_var}
             self.rec: RecursiveLeastSquares | RecursiveIV | RecursiveN4SID = cls(
                 2, 2, beta=beta, update_every=update_every, dt=self.Ts, **options
             )
         else:
             opts = {"feedthrough": False, **options}
+            if noise_std is not None:
+                opts["noise_var"] = noise_var
             if variant in ("rn4sid", "ff"):
                 window = None
             elif window is None:

@@ -167,8 +167,8 @@ def test_bad_noise_options_are_refused_naming_them():
     args = (u[:, 0], u[:, 1], x[:, 0], x[:, 1], 1e-3)
     with pytest.raises(ValueError, match="cannot be combined with a prefilter"):
         identify("csir", *args, noise_std=[0.1] * 4, prefilter=10.0)
-    with pytest.raises(ValueError, match="not of 'rls'"):
-        identify("rls", *args, noise_std=[0.1] * 4)
+    with pytest.raises(ValueError, match="not of 'riv'"):
+        identify("riv", *args, noise_std=[0.1] * 4)
     with pytest.raises(ValueError, match=r"noise_std must be 4 finite standard deviations"):
         identify("csir", *args, noise_std=[0.1] * 3)
 

@@ -5,7 +5,9 @@ Against theory: the improved PIO's force estimate does not depend on the model's
 equation at all (its design rule reads Fx from the wheel-speed error, docs/method.md section 2),
 so the split changes no force estimate; on a simulated EDWM with white measurement noise the
 split's current equation converges to the true one while the prefiltered fit's stays biased;
-the split model is exactly the two fits' rows; noise-free LTI data give the true model."""
+the split model is exactly the two fits' rows; noise-free LTI data give the true model. The
+same for the regression baselines: rls (current equation from bias-compensated least squares,
+tests/test_est_bcls.py) and riv (current equation from raw-data RIV)."""
 
 import numpy as np
 import pytest
@@ -135,8 +137,8 @@ def test_the_split_is_refused_where_it_does_not_apply():
         _fit(data, prefilter=10.0, electrical_row="compensated", noise_std="from_data")
     with pytest.raises(ValueError, match="needs extraction='structured'"):
         _fit(data, prefilter=10.0, electrical_row="compensated", extraction="subspace")
-    with pytest.raises(ValueError, match="not of 'rls'"):
-        identify("rls", U, F, i, w, TS, prefilter=10.0, electrical_row="compensated")
+    with pytest.raises(ValueError, match="option of the identified methods .* not of 'kalman'"):
+        identify("kalman", U, F, i, w, TS, prefilter=10.0, electrical_row="compensated")
     res = _fit(data, prefilter=10.0, electrical_row="compensated")
     with pytest.raises(ValueError, match="online=True"):
         IdentifiedFxEstimator(res, TS, online=True)
@@ -178,3 +180,98 @@ def test_the_track_is_the_split_models_eigenvalues_after_every_sample():
     np.testing.assert_array_equal(np.isfinite(got), np.isfinite(want))
     ok = np.isfinite(want)
     np.testing.assert_allclose(got[ok], want[ok], rtol=0, atol=1e-12)
+
+
+def _rls_fit(data, **kw):
+    U, F, i, w = data
+    return identify("rls", U, F, i, w, TS, update_every=50, **kw)
+
+
+def test_the_rls_split_model_is_the_prefiltered_fits_speed_row_and_the_compensated_fits_current_row():
+    data = _edwm_data(8000, seed=1)
+    split = _rls_fit(data, prefilter=10.0, electrical_row="compensated")
+    plain = _rls_fit(data, prefilter=10.0)
+    comp = _rls_fit(data, noise_std="from_data")
+    np.testing.assert_array_equal(split.model.A[1], plain.model.A[1])
+    np.testing.assert_array_equal(split.model.B[1], plain.model.B[1])
+    np.testing.assert_array_equal(split.model.A[0], comp.model.A[0])
+    np.testing.assert_array_equal(split.model.B[0], comp.model.B[0])
+    np.testing.assert_allclose(
+        np.sort(split.eigenvalue_track[-1].real), np.sort(np.linalg.eigvals(split.model.A).real), rtol=1e-12
+    )
+    assert split.identifier.prefilter is not None and split.electrical_identifier.prefilter is None
+    assert split.electrical_identifier.rec.noise_var is not None and split.identifier.rec.noise_var is None
+
+
+def test_the_riv_split_takes_the_current_row_from_raw_riv_and_the_speed_row_from_prefiltered_riv():
+    U, F, i, w = _edwm_data(8000, seed=5)
+    kw = {"update_every": 50, "iv_lag": 1}
+    split = identify("riv", U, F, i, w, TS, prefilter=10.0, electrical_row="compensated", **kw)
+    plain = identify("riv", U, F, i, w, TS, prefilter=10.0, **kw)
+    raw = identify("riv", U, F, i, w, TS, **kw)
+    np.testing.assert_array_equal(split.model.A, np.vstack([raw.model.A[0], plain.model.A[1]]))
+    np.testing.assert_array_equal(split.model.B, np.vstack([raw.model.B[0], plain.model.B[1]]))
+    assert split.electrical_identifier.prefilter is None
+
+
+@pytest.mark.parametrize("kp_scale", [0.0, 1.0])
+def test_the_rls_force_estimate_is_that_of_the_prefiltered_fit(kp_scale):
+    # the improved PIO reads Fx from the wheel-speed equation only (docs/method.md section 2),
+    # so the split changes rls's Fx^ by rounding only although its current equation changed
+    data = _edwm_data(8000, seed=3)
+    split = _rls_fit(data, prefilter=10.0, electrical_row="compensated")
+    plain = _rls_fit(data, prefilter=10.0)
+    assert np.abs(split.model.A[0] - plain.model.A[0]).max() > 1e-3  # the current rows differ
+    U, _, i, w = _edwm_data(3000, seed=9)
+    kw = {"poles": (-80.0, -80.0, -1500.0), "kp_scale": kp_scale}
+    a = IdentifiedFxEstimator(split, TS, online=False, **kw)
+    b = IdentifiedFxEstimator(plain, TS, online=False, **kw)
+    fa = np.array([a.update(float(x), float(c), float(s)) for x, c, s in zip(U, i, w)])
+    fb = np.array([b.update(float(x), float(c), float(s)) for x, c, s in zip(U, i, w)])
+    assert np.ptp(fb) > 10.0
+    np.testing.assert_allclose(fa, fb, rtol=1e-9, atol=1e-9 * np.abs(fb).max())
+
+
+def test_with_noise_the_rls_split_current_equation_converges_and_the_prefiltered_one_stays_biased():
+    errs, plain_errs = [], []
+    for N in (4000, 40000):
+        data = _edwm_data(N, seed=N)
+        split = _rls_fit(data, prefilter=10.0, electrical_row="compensated")
+        plain = _rls_fit(data, prefilter=10.0)
+        errs.append(np.abs(np.sort(np.linalg.eigvals(split.model.A).real) - EIG_TRUE).max())
+        plain_errs.append(np.abs(np.sort(np.linalg.eigvals(plain.model.A).real) - EIG_TRUE).max())
+    assert min(plain_errs) > 0.01, plain_errs
+    assert errs[1] < 1e-3 and errs[1] < 0.6 * errs[0], errs
+    assert max(plain_errs) > 20 * errs[1]
+
+
+def test_the_regression_split_and_compensation_are_refused_where_they_do_not_apply():
+    data = _edwm_data(1000, seed=3)
+    U, F, i, w = data
+    with pytest.raises(ValueError, match="not of 'riv'"):
+        identify("riv", U, F, i, w, TS, noise_std=[0.1] * 4)
+    with pytest.raises(ValueError, match="for rls needs forgetting='exponential'"):
+        _rls_fit(data, prefilter=10.0, electrical_row="compensated", forgetting="directional")
+    with pytest.raises(ValueError, match="needs a prefilter .* use noise_std='from_data'"):
+        _rls_fit(data, electrical_row="compensated")
+    with pytest.raises(ValueError, match="needs a prefilter .* riv alone is already its raw-data fit"):
+        identify("riv", U, F, i, w, TS, electrical_row="compensated")
+    with pytest.raises(ValueError, match="give no noise_std"):
+        _rls_fit(data, prefilter=10.0, electrical_row="compensated", noise_std="from_data")
+    with pytest.raises(ValueError, match="cannot be combined with a prefilter"):
+        _rls_fit(data, prefilter=10.0, noise_std="from_data")
+    with pytest.raises(ValueError, match="for rls needs forgetting='exponential'"):
+        check_hyperparameters(
+            "rls",
+            TS,
+            EDWMParams(),
+            {"prefilter": 10.0, "electrical_row": "compensated", "forgetting": "directional"},
+            {},
+        )
+    res = _rls_fit(data, prefilter=10.0, electrical_row="compensated")
+    with pytest.raises(ValueError, match="online=True"):
+        IdentifiedFxEstimator(res, TS, online=True)
+    comp = _rls_fit(data, noise_std="from_data")
+    with pytest.raises(ValueError, match="online=True .* rls with noise_std"):
+        IdentifiedFxEstimator(comp, TS, online=True)
+    assert np.isfinite(IdentifiedFxEstimator(comp, TS, online=False).update(50.0, 100.0, 40.0))
