@@ -1,6 +1,7 @@
 """Per-sample cost of ``identify`` with the row-split extraction (``electrical_row =
 "compensated"``, docs/method.md section 5d) against the prefiltered identifier alone, for the
-three subspace methods with the default campaign's fixed hyperparameters.
+three subspace methods and the regression baselines rls and riv with the default campaign's
+fixed hyperparameters.
 
     python benchmarks/bench_row_split.py [--samples N] [--repeats R]
 
@@ -31,11 +32,14 @@ from bench_est_update import record  # noqa: E402
 from estimators.pipeline import identify  # noqa: E402
 
 TS = 1e-3
-BASE = {"block_rows": 2, "update_every": 10, "extraction": "structured", "prefilter": 10.0}
+SUBSPACE = {"block_rows": 2, "update_every": 10, "extraction": "structured", "prefilter": 10.0}
+REGRESSION = {"update_every": 10, "prefilter": 10.0}
 METHODS = {
-    "cffsir": {"window": 12000, "beta": 0.9995},
-    "csir": {"window": 3000},
-    "aff": {"window": 12000, "beta": 0.9995},
+    "cffsir": {**SUBSPACE, "window": 12000, "beta": 0.9995},
+    "csir": {**SUBSPACE, "window": 3000},
+    "aff": {**SUBSPACE, "window": 12000, "beta": 0.9995},
+    "rls": {**REGRESSION, "beta": 0.9995},
+    "riv": {**REGRESSION, "beta": 0.9995, "iv_lag": 1},
 }
 
 
@@ -49,11 +53,11 @@ def main() -> None:
     for m, kw in METHODS.items():
         times: dict[str, list[float]] = {"plain": [], "split": []}
         # warm-up: the compiled kernels load on the first call
-        identify(m, U[:500], F[:500], i[:500], w[:500], TS, **BASE, **{**kw, "window": 400})
+        identify(m, U[:500], F[:500], i[:500], w[:500], TS, **{**kw, **({"window": 400} if "window" in kw else {})})
         for _ in range(a.repeats):
             for lab, extra in (("plain", {}), ("split", {"electrical_row": "compensated"})):
                 t0 = time.perf_counter()
-                identify(m, U, F, i, w, TS, fx_alignment="midpoint", **BASE, **kw, **extra)
+                identify(m, U, F, i, w, TS, fx_alignment="midpoint", **kw, **extra)
                 times[lab].append((time.perf_counter() - t0) / len(U) * 1e6)
         p, s = times["plain"], times["split"]
         print(

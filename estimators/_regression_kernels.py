@@ -16,7 +16,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["RegState", "new_state", "views", "reg_step"]
+from ._dense_kernels import _chol_solve
+
+__all__ = ["RegState", "new_state", "views", "reg_step", "bcls_theta"]
 
 R_N = 0  # outputs = states
 R_M = 1  # inputs
@@ -261,10 +263,45 @@ def _push_output(st, y):  # pragma: no cover - compiled
     ri[R_HCOUNT] = min(ri[R_HCOUNT] + 1, lag)
 
 
-KERNELS = ("views", "reg_step", "_residual", "_matvec", "_ls_row", "_iv_row", "_push_output")
+def bcls_theta(ra, ri, sd, W, out):  # pragma: no cover - compiled
+    """Bias-compensated least squares from the state (``docs/method.md`` section 5b):
+    ``out = Theta_bc`` (n, q) with ``Theta_bc^T = (I - W P D)^-1 Theta^T``, ``D = diag(sd^2)``
+    (the regressors' noise variances, ``phi`` order), ``W`` the total row weight, by
+    ``(I - W P D)^-1 = I + W P D^1/2 (I - W D^1/2 P D^1/2)^-1 D^1/2`` and a Cholesky solve of
+    the symmetric ``I - W D^1/2 P D^1/2`` (positive definite iff ``R - W D`` is). Returns its
+    smallest squared Cholesky pivot, 0 when it is not positive definite (``out`` untouched)."""
+    st = views(ra, ri)
+    P = st.P
+    Theta = st.Theta
+    n = Theta.shape[0]
+    q = Theta.shape[1]
+    S = np.empty((q, q))
+    rhs = np.empty((q, n))
+    for a in range(q):
+        for b in range(q):
+            S[a, b] = -W * (sd[a] * P[a, b] * sd[b])
+        S[a, a] += 1.0
+        for i in range(n):
+            rhs[a, i] = sd[a] * Theta[i, a]
+    ok, X, piv = _chol_solve(S, rhs)
+    if not ok:
+        return 0.0
+    for i in range(n):
+        for a in range(q):
+            t = 0.0
+            for b in range(q):
+                t += P[a, b] * (sd[b] * X[b, i])
+            out[i, a] = Theta[i, a] + W * t
+    return piv
+
+
+KERNELS = ("views", "reg_step", "_residual", "_matvec", "_ls_row", "_iv_row", "_push_output", "bcls_theta")
 
 
 def signatures(nt) -> dict:
     """Signatures of the kernels called from Python (compiled eagerly)."""
     f8v = nt.float64[:]
-    return {"reg_step": nt.int64(f8v, f8v, nt.float64[::1], nt.int64[::1])}
+    return {
+        "reg_step": nt.int64(f8v, f8v, nt.float64[::1], nt.int64[::1]),
+        "bcls_theta": nt.float64(nt.float64[::1], nt.int64[::1], nt.float64[::1], nt.float64, nt.float64[:, ::1]),
+    }

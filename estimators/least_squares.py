@@ -50,9 +50,12 @@ term (the noise of ``y[k+1]`` is independent of ``phi[k]``), so least squares te
     \\Theta_{bc}^T = (I - W_K P_K D)^{-1} \\Theta_K^T
 
 computed at each model extraction (every ``update_every`` rows), not per sample, so the
-recursion itself is unchanged. An extraction fails (the previous model is kept,
-``last_error_`` says why) while ``R - W D`` is not positive definite: the noise moments exceed
-the data's in some direction (early in a record, when the prior still dominates ``R``).
+recursion itself is unchanged (the kernel :func:`estimators._regression_kernels.bcls_theta`,
+through ``(I - W P D)^-1 = I + W P D^1/2 (I - W D^1/2 P D^1/2)^-1 D^1/2`` and a Cholesky solve
+of the symmetric middle factor). An extraction fails (the previous model is kept,
+``last_error_`` says why) while ``R - W D`` is not positive definite (that factor has no
+Cholesky factor: a pivot at or below 1e-14 of its largest diagonal entry): the noise moments
+exceed the data's in some direction (early in a record, when the prior still dominates ``R``).
 
 **RIV** (:class:`RecursiveIV`): least squares is biased when the regressors carry noise
 (errors in variables: ``y[t]`` is measured with noise, and that noise is also in the equation
@@ -88,7 +91,6 @@ from . import _jit
 from . import _regression_kernels as RK
 from .errors import NotReadyError
 from .statespace import LazyModel, StateSpaceModel
-from .subspace_core import RCOND_TOL
 from .validation import (
     as_real_vector,
     check_beta,
@@ -133,6 +135,8 @@ class _RecursiveRegression(_jit.KernelUser):
             )
         self.forgetting = forgetting
         self.noise_var = self._check_noise_var(noise_var, n, m, forgetting)
+        #: the regressors' noise standard deviations (``phi`` order) the kernel takes
+        self._noise_sd = None if self.noise_var is None else np.sqrt(self.noise_var)
         self.n = check_positive_int(n, "n")
         self.m = check_positive_int(m, "m")
         self.beta = check_beta(beta)
@@ -195,28 +199,19 @@ class _RecursiveRegression(_jit.KernelUser):
         return float(K) if b == 1.0 else -math.expm1(K * math.log(b)) / (1.0 - b)
 
     def _compensated_theta(self) -> np.ndarray | None:
-        """``Theta_bc = Theta (I - W P D)^-T`` (module docstring), or None (``last_error_``
-        set) while ``R - W D`` is not positive definite."""
-        assert self.noise_var is not None
-        q = self.n + self.m
-        W = self.total_weight_
-        d = self.noise_var
-        sd = np.sqrt(d)
-        # R - W D = R^(1/2) (I - W R^(-1/2) D R^(-1/2)) R^(1/2): positive definite iff the
-        # symmetric I - W D^(1/2) P D^(1/2) (the same nonzero eigenvalues) is
-        lam = float(np.linalg.eigvalsh(np.eye(q) - W * (sd[:, None] * self.P * sd[None, :]))[0])
-        if not lam > RCOND_TOL:
+        """``Theta_bc = Theta (I - W P D)^-T`` (module docstring; the kernel
+        :func:`estimators._regression_kernels.bcls_theta`), or None (``last_error_`` set) while
+        ``R - W D`` is not positive definite."""
+        assert self._noise_sd is not None
+        theta = np.empty((self.n, self.n + self.m))
+        piv = self._kernels().bcls_theta(self._ra, self._ri, self._noise_sd, self.total_weight_, theta)
+        if not (piv > 0.0 and np.all(np.isfinite(theta))):
             self.extraction_failures_ += 1
             self.last_error_ = (
                 "bias compensation: the information matrix minus the noise moments is not positive "
-                f"definite (smallest eigenvalue {lam:.3g} of I - W D^1/2 P D^1/2 after {self.rows_} rows): "
-                "the noise moments exceed the data's"
+                f"definite after {self.rows_} rows (I - W D^1/2 P D^1/2 has no Cholesky factor): the "
+                "noise moments exceed the data's"
             )
-            return None
-        theta = np.linalg.solve(np.eye(q) - W * (self.P * d[None, :]), self.Theta.T).T
-        if not np.all(np.isfinite(theta)):
-            self.extraction_failures_ += 1
-            self.last_error_ = "bias compensation: the compensated estimate is not finite"
             return None
         return theta
 

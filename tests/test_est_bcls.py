@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from scipy.signal import lfilter
 
+from estimators import _jit
 from estimators.errors import NotReadyError
 from estimators.least_squares import RecursiveIV, RecursiveLeastSquares, batch_ls
 
@@ -35,19 +36,19 @@ def _final(rls: RecursiveLeastSquares, u: np.ndarray, y: np.ndarray) -> np.ndarr
 def test_plain_ls_is_biased_by_the_known_amount_and_the_compensated_estimate_converges():
     var_x = B1**2 / (1.0 - A1**2)  # stationary variance of the noise-free output
     a_ls = A1 * var_x / (var_x + SIGMA**2)  # (R + Sigma)^-1 R theta, R = diag(var_x, 1)
-    errs: dict[int, list[float]] = {2000: [], 50000: []}
+    errs: dict[int, list[float]] = {1000: [], 20000: []}
     for N in errs:
         for seed in range(4):
             u, y = _arx(N, seed)
             bc = _final(RecursiveLeastSquares(1, 1, noise_var=[0.0, SIGMA**2], update_every=N - 1), u, y)
             errs[N].append(bc[0] - A1)
-            if N == 50000:
+            if N == 20000:
                 ls = _final(RecursiveLeastSquares(1, 1, update_every=N - 1), u, y)
                 assert abs(ls[0] - a_ls) < 0.01 and abs(ls[0] - A1) > 0.19, ls  # the known bias
                 assert abs(ls[1] - B1) < 0.01 and abs(bc[1] - B1) < 0.01  # u exact: b unbiased
     rms = {N: float(np.sqrt(np.mean(np.square(e)))) for N, e in errs.items()}
-    assert max(abs(e) for e in errs[50000]) < 0.01, errs
-    assert rms[50000] < 0.4 * rms[2000], rms  # about 1/sqrt(N): 0.2 expected
+    assert max(abs(e) for e in errs[20000]) < 0.01, errs
+    assert rms[20000] < 0.4 * rms[1000], rms  # about 1/sqrt(N): 0.22 expected
 
 
 def _batch_bcls(phi: np.ndarray, target: np.ndarray, beta: float, delta: float, d_phi: np.ndarray) -> np.ndarray:
@@ -113,3 +114,20 @@ def test_bad_compensation_options_are_refused_naming_them():
         RecursiveLeastSquares(2, 2, noise_var=[0.1, -1.0, 0.1, 0.1])
     with pytest.raises(ValueError, match="noise_var must be 4 finite variances"):
         RecursiveLeastSquares(2, 2, noise_var=[0.1] * 3)
+
+
+@pytest.mark.skipif(not _jit.numba_enabled(), reason="numba not installed or FXBENCH_NO_NUMBA set")
+def test_compiled_and_interpreted_compensation_agree():
+    u, y = _arx(3000, seed=4)
+    fast = RecursiveLeastSquares(1, 1, beta=0.999, noise_var=[0.0, SIGMA**2], update_every=7)
+    slow = RecursiveLeastSquares(1, 1, beta=0.999, noise_var=[0.0, SIGMA**2], update_every=7)
+    slow._kern = _jit.interpreted()
+    models = 0
+    for t in range(len(u)):
+        a, b = fast.update([u[t]], [y[t]]), slow.update([u[t]], [y[t]])
+        assert a == b
+        if a:
+            models += 1
+            np.testing.assert_allclose(fast.model().A, slow.model().A, rtol=1e-12)
+            np.testing.assert_allclose(fast.model().B, slow.model().B, rtol=1e-12)
+    assert models > 100 and fast.compiled and not slow.compiled
