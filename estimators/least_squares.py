@@ -205,7 +205,7 @@ class _RecursiveRegression(_jit.KernelUser):
         assert self._noise_sd is not None
         theta = np.empty((self.n, self.n + self.m))
         piv = self._kernels().bcls_theta(self._ra, self._ri, self._noise_sd, self.total_weight_, theta)
-        if not (piv > 0.0 and np.all(np.isfinite(theta))):
+        if not (piv > 0.0 and math.isfinite(float(theta.sum()))):  # a NaN/Inf entry makes the sum one
             self.extraction_failures_ += 1
             self.last_error_ = (
                 "bias compensation: the information matrix minus the noise moments is not positive "

@@ -595,11 +595,12 @@ def test_default_and_quick_configs():
         if m != "pi_classic"
     )
     # the prefilter is not searched by default (searching it dilutes the shared budget, see
-    # docs/findings.md): 10 Hz for the subspace methods and rls, raw data for riv
+    # docs/findings.md): 10 Hz for every identified method, each with the row split (its
+    # current equation from a raw-data fit of the same method: the same reach for all)
     identified = ("cffsir", "csir", "aff", "rls", "riv")
     assert not any("prefilter" in full.spaces[m] for m in identified)
-    assert all(full.fixed[m]["prefilter"] == 10.0 for m in ("cffsir", "csir", "aff", "rls"))
-    assert "prefilter" not in full.fixed.get("riv", {})
+    assert all(full.fixed[m]["prefilter"] == 10.0 for m in identified)
+    assert all(full.fixed[m]["electrical_row"] == "compensated" for m in identified)
     assert quick.identification.duration < full.identification.duration
     assert all(q.duration < f.duration for q, f in zip(quick.manoeuvres, full.manoeuvres))
     with pytest.raises(ConfigError, match="does not exist"):
