@@ -92,10 +92,10 @@ def test_quick_campaign_end_to_end(quick_run):
         tun = json.loads((run_dir / "cells" / st["cell_id"] / "tuning.json").read_text())
         for meth in ("cffsir", "csir", "aff", "rls", "riv"):
             q = tun[meth]["quality"]
-            # clean: close to 1; riv identifies from the raw data, which --quick's one training
-            # run of 1.5 s does not determine (its w entry 0.3..0.7 at every memory the tuner
-            # tries): the tuner picks it by its Fx score, so only its sign is checked here
-            lo, hi = (0.0, np.inf) if meth == "riv" else (0.5, 2.0)
+            # clean: close to 1 (riv too: its wheel-speed equation, which holds the force
+            # column, is fitted on the prefiltered data like every other method's; from the raw
+            # data --quick's one training run of 1.5 s did not determine it)
+            lo, hi = (0.5, 2.0)
             assert lo < q["force_ratio"][1] < hi, (meth, q["force_ratio"])
             assert q["prediction_samples"] > 1000 and all(v > 0 for v in q["prediction_rmse"])
             ref_w[st["variant"]] = q["reference_force_column"][1]
