@@ -442,7 +442,11 @@ def test_a_dynamometer_log_serves_as_the_identification_run(dyno_sim, tmp_path):
     [
         (lambda t: t.replace('run = "run"\n', ""), "an identification log needs >= 2 runs"),
         (lambda t: t.replace('fx_ref_FL = "Fx"\n', ""), "needs the measured force fx_ref_FL"),
-        (lambda t: t.replace("Fx = 100.0\n", ""), "[disturbance_reference]: missing key 'Fx'"),
+        (
+            lambda t: t.replace("Fx = 100.0\n", ""),
+            "[disturbance_reference]: missing required key 'Fx' (reference level r_c of the measured force [N], "
+            "needed here)",
+        ),
         (
             lambda t: t.replace('plant = "ChassisDynamometer"', 'plant = "Vehicle4WIDEV"'),
             "an identification log is a dynamometer run",

@@ -137,8 +137,14 @@ def test_malformed_scenario_reports_every_problem(tmp_path):
         (lambda t: t.replace('name = "x"', 'name = "y"'), r"must equal the file name stem 'x'"),
         (lambda t: t + "\n[extras]\na = 1\n", r"unknown table \[extras\]"),
         (lambda t: t.replace("[[0.0, 10.0], [2.0, 12.0]]", "[[1.0, 10.0], [0.5, 12.0]]"), r"times must increase"),
-        (lambda t: t + "\n[[segments]]\nthrottle = 0.1\nduration = 1.0\n", r"\[\[segments\]\] is for dynamometer"),
-        (lambda t: t.replace("i = 20.0\n", ""), r"missing key 'i' \(A\)"),
+        (
+            lambda t: t + "\n[[segments]]\nthrottle = 0.1\nduration = 1.0\n",
+            r"x\.toml segments: \[\[segments\]\] are for dynamometer scenarios only \(a vehicle scenario runs once",
+        ),
+        (
+            lambda t: t.replace("i = 20.0\n", ""),
+            r"\[disturbance_reference\]: missing required key 'i' \(reference level r_c of the currents \[A\]\)",
+        ),
         (lambda t: "this is = = not toml", r"not valid TOML"),
     ],
     ids=["kind", "plant", "seed", "name", "table", "profile", "segments", "reference", "toml"],
@@ -271,17 +277,23 @@ def test_segments_that_are_not_tables_are_named(tmp_path):
 @pytest.mark.parametrize(
     "kind, quick, match",
     [
-        ("validation", "segments = 0", r"\[quick\]\.segments: expected >= 1 \(runs kept by --quick\), got 0"),
+        (
+            "validation",
+            "segments = 0",
+            r"\[quick\]\.segments: expected an integer >= 1, got 0 \(the first runs kept by --quick\)",
+        ),
         (
             "identification",
             "segments = 1",
-            r"\[quick\]\.segments: expected >= 2 \(runs kept by --quick, the last held out for tuning\), got 1",
+            r"\[quick\]\.segments: expected an integer >= 2, got 1 "
+            r"\(the first runs kept by --quick, the last held out for tuning\)",
         ),
         ("validation", "segment_duration = -1.0", r"\[quick\]\.segment_duration: expected a number > 0 s, got -1\.0"),
         (
             "identification",
             "keep_segments = [2]",
-            r"\[quick\]\.keep_segments: expected >= 2 run number\(s\) \(runs kept by --quick, the last held out",
+            r"\[quick\]\.keep_segments: needs at least 2 entries "
+            r"\(the runs kept by --quick, the last held out for tuning\)",
         ),
         (
             "validation",
@@ -331,3 +343,72 @@ def test_driver_parameters_must_be_finite_and_positive(build, message):
     with pytest.raises(DriverError) as exc:
         build()
     assert str(exc.value) == message
+
+
+@pytest.mark.parametrize(
+    "text, expected",
+    [
+        (
+            _dyno_scenario("k", "validation", [(0.2, 1.0)], "[steering]\nkind = 'sine'\n"),
+            "k.toml [steering]: [steering] is for vehicle scenarios only",
+        ),
+        (
+            _dyno_scenario("k", "validation", [(0.2, 1.0)]).replace("seed = 3\n", "seed = 3\nduration = 2.0\n"),
+            "k.toml [scenario].duration: a dynamometer scenario's duration is the sum of its [[segments]]; "
+            "remove the key",
+        ),
+        (
+            _dyno_scenario("k", "validation", []),
+            "k.toml segments: needs at least one [[segments]] entry (throttle, duration)",
+        ),
+        (
+            _dyno_scenario("k", "tracking", [(0.2, 1.0)], fx_reference=True),
+            "k.toml [tracking]: missing required key 'eigenvalue' (the eigenvalue the change moves)",
+        ),
+        (
+            _dyno_scenario("k", "identification", [(0.2, 1.0), (0.3, 1.0)]),
+            "k.toml [disturbance_reference]: missing required key 'Fx' (reference level r_c of the measured "
+            "force [N], needed here)",
+        ),
+        (
+            _dyno_scenario("k", "validation", [(0.2, 1.0), (1.5, 1.0)]),
+            "k.toml [[segments]] #2: segment throttle must be in [0, 1], got 1.5",
+        ),
+        (
+            VEHICLE.format(name="k").replace('kind = "validation"', 'kind = "tracking"'),
+            "k.toml [scenario].kind: expected one of ['identification', 'validation'], got 'tracking' "
+            "(a tracking scenario runs on the ChassisDynamometer (its force is measured))",
+        ),
+        (
+            VEHICLE.format(name="k").replace("speed_profile", "split = [0.5, 0.5, 0.5, 0.5]\n    speed_profile"),
+            "k.toml [driver]: driver 'split' needs 4 fractions summing to 1, got [0.5, 0.5, 0.5, 0.5]",
+        ),
+        (
+            VEHICLE.format(name="k").replace("duration = 2.0\n", ""),
+            "k.toml [scenario]: missing required key 'duration' (the run of a vehicle scenario)",
+        ),
+        (
+            VEHICLE.format(name="k") + "[sensors]\nspeed_method = 'hall'\n",
+            "k.toml [sensors]: wheel speed sensor 'method' must be 'period' or 'count', got 'hall'",
+        ),
+    ],
+    ids=[
+        "dyno-steering",
+        "dyno-duration",
+        "dyno-no-run",
+        "tracking-table",
+        "ident-force-level",
+        "segment-check",
+        "vehicle-tracking",
+        "driver-check",
+        "vehicle-duration",
+        "sensor-check",
+    ],
+)
+def test_a_file_is_checked_against_the_schema_of_its_plant_and_kind(tmp_path, text, expected):
+    """What a plant or a kind refuses or needs, and the dataclasses' own checks, each named by its
+    table: one line per problem."""
+    p = _write(tmp_path, "k", text)
+    with pytest.raises(ScenarioError) as err:
+        parse_scenario(p)
+    assert str(err.value).splitlines()[1:] == [f"  {p.parent}/{expected}"]

@@ -179,7 +179,11 @@ def test_tracking_table_errors_name_the_key(tmp_path):
         ("step_time = 1.0", "step_time = -1.0", r"\[tracking\]\.step_time: expected a number > 0 s"),
         ("stationary = [0.6, 1.0]", "stationary = [1.0, 0.6]", r"\[tracking\]\.stationary: expected \[t0, t1\]"),
         ("step_time = 1.0", "step = 1.0", r"\[tracking\]: unknown key 'step'"),
-        ('kind = "tracking"', 'kind = "validation"', r"\[tracking\] is for tracking scenarios only"),
+        (
+            'kind = "tracking"',
+            'kind = "validation"',
+            r'\[tracking\]: a table of tracking scenarios only \(kind = "tracking"\)',
+        ),
         ("[tracking]", "[tracking_]", r"unknown table \[tracking_\]"),
     ]:
         assert old in text

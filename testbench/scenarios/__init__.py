@@ -23,34 +23,24 @@ A file of ``kind = "recorded"`` replays a measurement log instead (``[recorded]`
 channels; :mod:`testbench.scenarios.recorded`): a validation run (or, with ``role =
 "identification"``, an identification run) with ``recorded`` set.
 
-Every problem found in a file is reported at once, naming the file, the key, what was expected
-and what arrived (:class:`ScenarioError`).
+A file is checked against the schema of its plant and kind (:mod:`testbench.scenarios.tables`),
+which builds its driver, steering, runs and sensors. Every problem found in a file is reported
+at once, naming the file, the key, what was expected and what arrived (:class:`ScenarioError`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from ..schema import check
 from ..signals import WHEELS
-from ..sim.driver import DriverError, DynoDriverSpec, DynoSegment, SteeringProfile, VehicleDriverSpec, as_points
-from ..sim.sensors import SENSOR_TABLE, SensorError, SensorSpec
+from ..sim.driver import DynoDriverSpec, DynoSegment, SteeringProfile, VehicleDriverSpec
+from ..sim.sensors import SensorSpec
 from ..tomlfile import read_toml
-from .tables import (
-    DynoDriverTable,
-    DynoQuick,
-    Head,
-    References,
-    ScenarioFile,
-    SegmentTable,
-    SteeringTable,
-    VehicleDriverTable,
-    VehicleQuick,
-)
-from .tracking import read_tracking
+from .tables import FILES, DynoFile, ScenarioFile, VehicleFile
 
 __all__ = [
     "BUILTIN_DIR",
@@ -67,8 +57,6 @@ __all__ = [
 BUILTIN_DIR = Path(__file__).resolve().parent
 KINDS = ("identification", "validation", "tracking")
 PLANTS = ("Vehicle4WIDEV", "ChassisDynamometer")
-#: channels that carry a disturbance reference level, and their units
-REFERENCE_CHANNELS = {"U": "V", "i": "A", "w": "rad/s", "Fx": "N"}
 
 
 class ScenarioError(ValueError):
@@ -203,182 +191,34 @@ def load_scenario(name_or_path: str | Path, extra: Iterable[Path | str] = ()) ->
     return parse_scenario(known[str(name_or_path)])
 
 
-def _read_head(data: Mapping[str, Any], path: Path, problems: list[str]) -> tuple[Head, bool]:
-    """``[scenario]`` and whether it passed. Raises when ``kind`` or ``plant`` is missing or
-    invalid: the other tables are read according to them."""
-    where = str(path)
-    raw = data.get("scenario", {})
-    head = check(Head, raw, where, problems, root="scenario")
-    ok = head is not None
-    if head is None:
-        raw = raw if isinstance(raw, dict) else {}
-        if raw.get("kind") not in KINDS or raw.get("plant") not in PLANTS:
-            raise_problems(problems)
-        head = Head.model_construct(**{k: v for k, v in raw.items() if k in Head.model_fields})
-    if head.name != path.stem and "name" in raw:
-        problems.append(f"{where} [scenario].name: must equal the file name stem {path.stem!r}, got {head.name!r}")
-    return head, ok
-
-
-def _read_sensors(data: Mapping[str, Any], where: str, problems: list[str]) -> SensorSpec:
-    """``[sensors]``."""
-    table = check(SENSOR_TABLE, data.get("sensors", {}), where, problems, root="sensors")
-    try:
-        return SensorSpec.from_table(table) if table is not None else SensorSpec()
-    except SensorError as exc:
-        problems.append(f"{where} [sensors]: {exc}")
-        return SensorSpec()
-
-
-def _references(
-    data: Mapping[str, Any], refs: References | None, kind: str, where: str, problems: list[str]
-) -> dict[str, float]:
-    """``[disturbance_reference]`` (checked as ``refs``): U, i, w (and Fx on identification and
-    tracking runs) must be given."""
-    given = data.get("disturbance_reference", {})
-    needed = ("U", "i", "w") + (("Fx",) if kind in ("identification", "tracking") else ())
-    for ch in needed:
-        if not isinstance(given, dict) or ch not in given:
-            problems.append(f"{where} [disturbance_reference]: missing key {ch!r} ({REFERENCE_CHANNELS[ch]})")
-    return {} if refs is None else refs.model_dump(exclude_none=True)
-
-
-@dataclass(frozen=True)
-class _Drive:
-    """What the plant-specific tables give: driver, steering, runs and ``[quick]``'s table."""
-
-    driver: VehicleDriverSpec | DynoDriverSpec | None
-    steering: SteeringProfile | None
-    segments: tuple[DynoSegment, ...]
-    quick: type[VehicleQuick] | type[DynoQuick]
-
-
-def _build(cls: type, table: Any, where: str, problems: list[str], **given: Any) -> Any:
-    """``cls(**table's keys, **given)``, or None after the problem its checks found."""
-    if table is None:
-        return None
-    try:
-        return cls(**dict(table.model_dump(exclude_unset=True), **given))
-    except (DriverError, TypeError, ValueError) as exc:
-        problems.append(f"{where}: {exc}")
-        return None
-
-
-def _read_vehicle(data: Mapping[str, Any], head: Head, ok: bool, where: str, problems: list[str]) -> _Drive:
-    """Vehicle scenario: ``[driver]`` (VehicleDriverSpec), ``[steering]``, one run of ``duration``."""
-    if "segments" in data:
-        problems.append(f"{where}: [[segments]] is for dynamometer scenarios only")
-    kw = check(VehicleDriverTable, data.get("driver", {}), where, problems, root="driver")
-    given: dict[str, Any] = {}
-    if kw is not None:
-        try:
-            given["speed_profile"] = as_points(kw.speed_profile, f"{where} [driver].speed_profile")
-        except DriverError as exc:
-            problems.append(f"{where} [driver]: {exc}")
-            kw = None
-        if kw is not None and kw.split is not None:
-            given["split"] = tuple(kw.split)
-    driver = _build(VehicleDriverSpec, kw, f"{where} [driver]", problems, **given)
-    st = check(SteeringTable, data.get("steering", {}), where, problems, root="steering")
-    steering = _build(SteeringProfile, st, f"{where} [steering]", problems)
-    segments: tuple[DynoSegment, ...] = ()
-    if head.duration is None:  # absent (a wrong value is the head's problem)
-        problems.append(f"{where} [scenario].duration: expected a finite number > 0 s, got None")
-    elif ok:
-        segments = (DynoSegment(throttle=0.0, duration=head.duration),)
-    return _Drive(driver, steering, segments, VehicleQuick)
-
-
-def _read_dyno(data: Mapping[str, Any], head: Head, where: str, problems: list[str]) -> _Drive:
-    """Dynamometer scenario: ``[driver]`` (DynoDriverSpec) and the runs ``[[segments]]``."""
-    if "steering" in data:
-        problems.append(f"{where}: [steering] is for vehicle scenarios only")
-    if isinstance(data.get("scenario"), dict) and "duration" in data["scenario"]:
-        problems.append(
-            f"{where} [scenario].duration: a dynamometer scenario's duration is the sum of "
-            "its [[segments]]; remove the key"
-        )
-    kw = check(DynoDriverTable, data.get("driver", {}), where, problems, root="driver")
-    driver = _build(DynoDriverSpec, kw, f"{where} [driver]", problems)
-    raw_segs = data.get("segments", [])
-    if not isinstance(raw_segs, list) or not raw_segs:
-        problems.append(f"{where}: needs at least one [[segments]] entry (throttle, duration)")
-        raw_segs = []
-    segs = []
-    for n, seg in enumerate(raw_segs):
-        table = check(SegmentTable, seg, where, problems, root=f"[[segments]] #{n + 1}", tables=False)
-        built = _build(DynoSegment, table, f"{where} [[segments]] #{n + 1}", problems)
-        if built is not None:
-            segs.append(built)
-    if head.kind == "identification" and len(segs) < 2:
-        problems.append(
-            f"{where}: an identification scenario needs >= 2 [[segments]] (the last is held out "
-            "for tuning the hyperparameters)"
-        )
-    return _Drive(driver, None, tuple(segs), DynoQuick)
-
-
-def _read_quick(data: Mapping[str, Any], drive: _Drive, kind: str, where: str, problems: list[str]) -> dict[str, Any]:
-    """``[quick]``: durations > 0 s; runs kept (``segments`` or ``keep_segments``, at least two
-    for an identification scenario, the last being the held-out run)."""
-    table = check(drive.quick, data.get("quick", {}), where, problems, root="quick")
-    quick = {} if table is None else table.model_dump(exclude_none=True)
-    least = 2 if kind == "identification" else 1
-    kept = "(runs kept by --quick" + (", the last held out for tuning" if least == 2 else "") + ")"
-    if "segments" in quick and quick["segments"] < least:
-        problems.append(f"{where} [quick].segments: expected >= {least} {kept[:-1]}), got {quick['segments']!r}")
-    keep, runs = quick.get("keep_segments"), len(drive.segments)
-    if keep is not None and len(keep) < least:
-        problems.append(f"{where} [quick].keep_segments: expected >= {least} run number(s) {kept[:-1]}), got {keep!r}")
-    elif keep is not None and runs and keep[-1] > runs:
-        problems.append(
-            f"{where} [quick].keep_segments: expected increasing run numbers in 1..{runs} "
-            f"(the [[segments]] entries, numbered from 1), got {keep!r}"
-        )
-    return quick
-
-
 def parse_scenario(path: Path | str) -> Scenario:
-    """Read and validate one scenario file (all problems reported together)."""
+    """Read and validate one scenario file (all problems reported together) against the schema
+    of its plant and kind (:data:`testbench.scenarios.tables.FILES`)."""
     path = Path(path)
     data = read_toml(path, ScenarioError, "scenario file")
-    head_table = data.get("scenario")
-    if isinstance(head_table, dict) and head_table.get("kind") == "recorded":
+    head = data["scenario"] if isinstance(data.get("scenario"), dict) else {}
+    if head.get("kind") == "recorded":
         from .recorded import parse_recorded
 
         return parse_recorded(path, data)
-    where = str(path)
     problems: list[str] = []
-    tables = check(ScenarioFile, data, where, problems)
-    head, ok = _read_head(data, path, problems)
-    kind, plant = head.kind, head.plant
-    sensors = _read_sensors(data, where, problems)
-    refs = _references(data, tables.disturbance_reference if tables else None, kind, where, problems)
-    drive = (
-        _read_vehicle(data, head, ok, where, problems)
-        if plant == "Vehicle4WIDEV"
-        else _read_dyno(data, head, where, problems)
-    )
-    quick = _read_quick(data, drive, kind, where, problems)
-    tracking = read_tracking(data, tables.tracking if tables else None, kind, where, problems)
-    if kind == "tracking" and plant != "ChassisDynamometer":
-        problems.append(
-            f"{where} [scenario].plant: a tracking scenario runs on the "
-            f"ChassisDynamometer (its force is measured), got {plant!r}"
-        )
+    file = check(FILES.get((head.get("plant"), head.get("kind")), ScenarioFile), data, str(path), problems)
+    if "name" in head and head["name"] != path.stem:
+        problems.append(f"{path} [scenario].name: must equal the file name stem {path.stem!r}, got {head['name']!r}")
     raise_problems(problems)
-    assert tables is not None  # (check() reported why it is None)
+    assert isinstance(file, (VehicleFile, DynoFile))  # (a ScenarioFile has problems)
+    vehicle = isinstance(file, VehicleFile)
     return build_scenario(
-        head,
+        file.scenario,
         path,
-        plant_parameters=dict(tables.plant_parameters),
-        driver=drive.driver,
-        steering=drive.steering,
-        segments=drive.segments,
-        sensors=sensors,
-        references=refs,
-        quick=quick,
-        tracking=tracking,
+        plant_parameters=dict(file.plant_parameters),
+        driver=file.driver,
+        steering=file.steering if vehicle else None,
+        segments=(DynoSegment(throttle=0.0, duration=file.scenario.duration),) if vehicle else tuple(file.segments),
+        sensors=file.sensors,
+        references=file.disturbance_reference.model_dump(exclude_none=True),
+        quick=file.quick.model_dump(exclude_none=True),
+        tracking={} if file.tracking is None else file.tracking.model_dump(),
     )
 
 

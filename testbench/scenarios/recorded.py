@@ -468,21 +468,14 @@ def parse_recorded(path: Path, data: Mapping[str, Any]) -> Any:
     """
     from ..sim.driver import DynoSegment
     from ..sim.sensors import SensorSpec
-    from . import _references, build_scenario, raise_problems
-    from .tables import RecordedFile
+    from . import build_scenario, raise_problems
+    from .tables import RecordedFile, RecordedIdentFile
 
     where = str(path)
     problems: list[str] = []
     ident = isinstance(data.get("recorded"), dict) and data["recorded"].get("role") == "identification"
     hint = " (a recorded scenario has no driver, sensors or plant run: the log is what was measured)"
-    rec = check(RecordedFile, data, where, problems, hint=hint)
-    refs = _references(
-        data,
-        rec.disturbance_reference if rec is not None else None,
-        "identification" if ident else "validation",
-        where,
-        problems,
-    )
+    rec = check(RecordedIdentFile if ident else RecordedFile, data, where, problems, hint=hint)
     if rec is not None and rec.scenario.name != path.stem:
         problems.append(
             f"{where} [scenario].name: must equal the file name stem {path.stem!r}, got {rec.scenario.name!r}"
@@ -526,6 +519,6 @@ def parse_recorded(path: Path, data: Mapping[str, Any]) -> Any:
         steering=None,
         segments=tuple(DynoSegment(throttle=0.0, duration=n * dt) for n in log.runs),
         sensors=SensorSpec(),
-        references=refs,
+        references=rec.disturbance_reference.model_dump(exclude_none=True),
         recorded=log,
     )

@@ -15,14 +15,13 @@ Keys (all times within the run [s], from its start):
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from typing import Annotated, Any, Literal
 
 from pydantic import BeforeValidator, Field
 
 from ..schema import Table, quantity
 
-__all__ = ["TRACKED_EIGENVALUES", "TrackingTable", "read_tracking"]
+__all__ = ["TRACKED_EIGENVALUES", "TrackingTable"]
 
 #: the eigenvalue a tracking run scores
 TRACKED_EIGENVALUES = ("mechanical", "electrical")
@@ -42,18 +41,3 @@ class TrackingTable(Table):
     eigenvalue: Literal[TRACKED_EIGENVALUES] = Field(..., description="the eigenvalue the change moves")  # type: ignore[valid-type]
     step_time: float | None = quantity(None, gt=0, unit="s", help="the time of a parameter step")
     stationary: Annotated[tuple[float, float], BeforeValidator(_interval)] | None = None
-
-
-def read_tracking(
-    data: Mapping[str, Any], table: TrackingTable | None, kind: str, where: str, problems: list[str]
-) -> dict[str, Any]:
-    """``[tracking]`` (``table``: as checked, None if absent or wrong) -> ``{"eigenvalue": str,
-    "step_time": float | None, "stationary": (t0, t1) | None}`` for a tracking scenario, ``{}``
-    for the others; problems are appended."""
-    if kind != "tracking":
-        if "tracking" in data:
-            problems.append(f'{where}: [tracking] is for tracking scenarios only (kind = "tracking")')
-        return {}
-    if "tracking" not in data:
-        problems.append(f"{where}: a tracking scenario needs a [tracking] table (eigenvalue, step_time, stationary)")
-    return table.model_dump() if table is not None else {}

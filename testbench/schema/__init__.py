@@ -406,3 +406,51 @@ def dataclass_table(cls: type, **types: Any) -> Any:
         required = f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
         fields[f.name] = (typ, ...) if required else (typ | None, None)
     return create_model(f"{cls.__name__}Table", __base__=Table, __doc__=f"The table of {cls.__name__}.", **fields)
+
+
+# building objects from checked tables, and keys a variant of a table refuses
+T = TypeVar("T")
+
+
+def given(table: BaseModel) -> dict[str, Any]:
+    """The keys a checked table was given, with their values (a TOML array as a tuple), to build
+    an object from: what was left out keeps the object's default."""
+    out = {}
+    for key in table.model_fields_set:
+        value = getattr(table, key)
+        out[key] = tuple(value) if isinstance(value, list) else value
+    return out
+
+
+def built(model: type[BaseModel], make: typing.Callable[..., Any]) -> Any:
+    """The type of a table read as the object ``make(**given(table))`` (``key: built(T, cls)``):
+    its keys are checked by ``model``, then what ``make`` refuses (a ValueError, such as a
+    dataclass's ``__post_init__`` check across keys) is the table's problem."""
+
+    def build(table: BaseModel) -> Any:
+        return make(**given(table))
+
+    return Annotated[model, AfterValidator(build)]
+
+
+def refused(reason: str) -> Any:
+    """The type of a key this variant of a table does not take (``key: refused("...") = None``):
+    giving it is the problem ``<file> [table].key: <reason>``."""
+
+    def refuse(value: Any) -> Any:
+        raise ValueError(reason)
+
+    return Annotated[Any, AfterValidator(refuse)]
+
+
+def read_as(model: type[BaseModel], make: typing.Callable[..., T], data: Any, root: str, error: type[Exception]) -> T:
+    """``make(**given(table))`` of ``data`` checked as ``model``, or ``error`` listing every problem
+    ("; "-joined, the keys named from ``root``) or what ``make`` refused (``<root>: ...``)."""
+    problems: list[str] = []
+    table = check(model, data, "", problems, root=root, tables=False)
+    if table is not None:
+        try:
+            return make(**given(table))
+        except ValueError as exc:
+            problems.append(f"{root}: {exc}")
+    raise error("; ".join(problems))

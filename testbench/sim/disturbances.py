@@ -42,7 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..schema import Table, check, quantity
+from ..schema import Table, quantity, read_as
 
 __all__ = [
     "CASES",
@@ -97,28 +97,18 @@ class InterferenceParams:
     offset_max: float = 1.0
 
     def __post_init__(self) -> None:
-        problems: list[str] = []
-        check(InterferenceTable, vars(self), "", problems, root="interference", tables=False)
+        read_as(InterferenceTable, dict, vars(self), "interference", DisturbanceError)
         for lo, hi in (("spike_min", "spike_max"), ("burst_min_s", "burst_max_s")):
-            if not problems and getattr(self, lo) > getattr(self, hi):
-                problems.append(
-                    f"interference parameters need {lo} <= {hi}, got {vars(self)[lo]!r} > {vars(self)[hi]!r}"
+            if getattr(self, lo) > getattr(self, hi):
+                raise DisturbanceError(
+                    f"interference parameters need {lo} <= {hi}, got {getattr(self, lo)!r} > {getattr(self, hi)!r}"
                 )
-        if problems:
-            raise DisturbanceError("; ".join(problems))
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, float], where: str = "interference") -> InterferenceParams:
         """Build from a TOML table (:class:`InterferenceTable`); every problem, with ``where``
         and the key, is in the :class:`DisturbanceError`."""
-        problems: list[str] = []
-        table = check(InterferenceTable, data, "", problems, root=where, tables=False)
-        if table is not None:
-            try:
-                return cls(**table.model_dump(exclude_unset=True))
-            except DisturbanceError as exc:
-                problems.append(f"{where}: {exc}")
-        raise DisturbanceError("; ".join(problems))
+        return read_as(InterferenceTable, cls, data, where, DisturbanceError)
 
 
 class InterferenceTable(Table):

@@ -35,6 +35,7 @@ import bisect
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -391,13 +392,10 @@ class DynoDriver:
         return cmd
 
 
-def as_points(value: Sequence[Sequence[float]], where: str) -> PiecewiseLinear:
-    """Parse a TOML list of ``[t, value]`` pairs into a :class:`PiecewiseLinear`."""
+def as_points(value: Any) -> PiecewiseLinear:
+    """A TOML list of ``[t, value]`` pairs as a :class:`PiecewiseLinear` (:class:`DriverError`)."""
     try:
         pts = tuple((float(a), float(b)) for a, b in value)
     except (TypeError, ValueError) as exc:
-        raise DriverError(f"{where}: expected a list of [t, value] pairs, got {value!r}") from exc
-    try:
-        return PiecewiseLinear(pts)
-    except DriverError as exc:
-        raise DriverError(f"{where}: {exc}") from exc
+        raise DriverError(f"expected a list of [t, value] pairs, got {value!r}") from exc
+    return PiecewiseLinear(pts)

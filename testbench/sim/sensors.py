@@ -29,7 +29,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..schema import check, dataclass_table
+from ..schema import dataclass_table, read_as
 
 __all__ = [
     "SensorError",
@@ -241,17 +241,13 @@ class SensorSpec:
     def from_mapping(cls, data: Mapping[str, object], where: str = "[sensors]") -> SensorSpec:
         """Build from a TOML table (:data:`SENSOR_TABLE`: no unknown key, nothing converted with
         loss or from another kind); every problem is in the :class:`SensorError`."""
-        problems: list[str] = []
-        table = check(SENSOR_TABLE, dict(data), "", problems, root=where, tables=False)
-        if table is None:
-            raise SensorError("; ".join(problems))
-        return cls.from_table(table)
+        return read_as(SENSOR_TABLE, cls.checked, dict(data), where, SensorError)
 
     @classmethod
-    def from_table(cls, table: Any) -> SensorSpec:
-        """Build from a checked :data:`SENSOR_TABLE`; every parameter is validated now, at the
-        boundary (:class:`SensorError`)."""
-        spec = cls(**table.model_dump(exclude_unset=True))
+    def checked(cls, **given: Any) -> SensorSpec:
+        """The spec of the parameters ``given``, every one validated now, at the boundary
+        (:class:`SensorError`)."""
+        spec = cls(**given)
         spec.build(1e-3, ["FL"])
         return spec
 
