@@ -201,7 +201,7 @@ def test_dyno_driver_throttle_ramp_and_prbs_reproducible():
     assert ua[0] == 0.0
     late = ua[500:]  # throttle reached 0.2 at 0.2 s
     np.testing.assert_allclose(np.abs(late - 60.0), 6.0, rtol=1e-12)
-    with pytest.raises(DriverError, match=r"throttle must be in \[0, 1\]"):
+    with pytest.raises(DriverError, match=r"segment parameter 'throttle' must be in \[0, 1\], got 1\.5"):
         DynoSegment(throttle=1.5, duration=1.0)
 
 
@@ -224,9 +224,9 @@ def test_dyno_driver_load_torque_prbs():
     per = tl[10:].reshape(-1, 10)
     assert np.all(per == per[:, :1])
     assert (tl > 0).any() and (tl < 0).any()
-    with pytest.raises(DriverError, match=r"'load_excitation' must be a torque >= 0 N m, got -1.0"):
+    with pytest.raises(DriverError, match=r"driver parameter 'load_excitation' must be >= 0 N m, got -1\.0"):
         DynoDriverSpec(load_excitation=-1.0)
-    with pytest.raises(DriverError, match=r"'load_excitation_period' must be > 0"):
+    with pytest.raises(DriverError, match=r"driver parameter 'load_excitation_period' must be > 0 s, got 0\.0"):
         DynoDriverSpec(load_excitation=10.0, load_excitation_period=0.0)
 
 
@@ -240,7 +240,7 @@ def test_dyno_segment_overrides_the_load_excitation(tmp_path):
         spec, DynoSegment(throttle=0.2, duration=1.0, load_excitation=20.0), 1e-3, np.random.default_rng(1)
     )
     np.testing.assert_allclose([abs(strong.command(k * 1e-3)["T_load"]) for k in range(1, 1000)], 20.0)
-    with pytest.raises(DriverError, match=r"segment 'load_excitation' must be a torque >= 0 N m"):
+    with pytest.raises(DriverError, match=r"segment parameter 'load_excitation' must be >= 0 N m, got -5\.0"):
         DynoSegment(throttle=0.2, duration=1.0, load_excitation=-5.0)
     # the built-in identification scenario holds its last (held-out) run without absorber PRBS
     sc = load_scenario("dyno_ident")
@@ -334,9 +334,12 @@ def test_quick_table_is_checked(tmp_path, kind, quick, match):
     "build, message",
     [
         (lambda: SteeringProfile(kind="step", ratio=0.0), "steering parameter 'ratio' must be > 0, got 0.0"),
-        (lambda: SteeringProfile(frequency_hz=math.inf), "steering parameter 'frequency_hz' must be > 0, got inf"),
-        (lambda: DynoDriverSpec(u_max=math.nan), "driver parameter 'u_max' must be > 0, got nan"),
-        (lambda: DynoDriverSpec(throttle_rate=-2.0), "driver parameter 'throttle_rate' must be > 0, got -2.0"),
+        (lambda: SteeringProfile(frequency_hz=math.inf), "steering parameter 'frequency_hz' must be > 0 Hz, got inf"),
+        (lambda: DynoDriverSpec(u_max=math.nan), "driver parameter 'u_max' must be > 0 V, got nan"),
+        (lambda: DynoDriverSpec(throttle_rate=-2.0), "driver parameter 'throttle_rate' must be > 0 1/s, got -2.0"),
+        (lambda: DynoSegment(throttle=0.5, duration=0.0), "segment parameter 'duration' must be > 0 s, got 0.0"),
+        (lambda: DynoDriverSpec(excitation=1.5), "driver parameter 'excitation' must be in [0, 1], got 1.5"),
+        (lambda: SteeringProfile(t0=math.nan), "steering parameter 't0' must be a finite number, got nan"),
     ],
 )
 def test_driver_parameters_must_be_finite_and_positive(build, message):
@@ -372,7 +375,7 @@ def test_driver_parameters_must_be_finite_and_positive(build, message):
         ),
         (
             _dyno_scenario("k", "validation", [(0.2, 1.0), (1.5, 1.0)]),
-            "k.toml [[segments]] #2: segment throttle must be in [0, 1], got 1.5",
+            "k.toml [[segments]] #2: segment parameter 'throttle' must be in [0, 1], got 1.5",
         ),
         (
             VEHICLE.format(name="k").replace('kind = "validation"', 'kind = "tracking"'),

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass
 
+import numpy as np
 import pytest
 
-from testbench.schema import Table, built, check, given, quantity, read_as, refused
+from testbench.schema import Table, built, check, check_ranges, given, quantity, ranged, read_as, refused
 
 
 @dataclass(frozen=True)
@@ -69,3 +72,40 @@ def test_read_as_raises_every_problem_or_what_the_object_refused():
     )
     with pytest.raises(_Error, match=r"^\[x\]: split must sum to 1, got \[1\.0, 1\.0\]$"):
         read_as(_SpecTable, _Spec, {"split": [1.0, 1.0]}, "[x]", _Error)
+
+
+@dataclass(frozen=True)
+class _Run:
+    throttle: float = ranged(ge=0, le=1)
+    duration: float = ranged(gt=0, unit="s")
+    load: float | None = ranged(None, ge=0, unit="N m")
+    t0: float = ranged(0.0, unit="s")
+
+    def __post_init__(self) -> None:
+        check_ranges(self, "run parameter", _Error)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(throttle=1.5, duration=1.0), "run parameter 'throttle' must be in [0, 1], got 1.5"),
+        (dict(throttle=0.5, duration=0.0), "run parameter 'duration' must be > 0 s, got 0.0"),
+        (dict(throttle=0.5, duration=math.inf), "run parameter 'duration' must be > 0 s, got inf"),
+        (dict(throttle=0.5, duration=1.0, load=-1.0), "run parameter 'load' must be >= 0 N m, got -1.0"),
+        (dict(throttle=0.5, duration=1.0, t0=math.nan), "run parameter 't0' must be a finite number, got nan"),
+        (dict(throttle=True, duration=1.0), "run parameter 'throttle' must be in [0, 1], got True"),
+        (dict(throttle=0.5, duration="1"), "run parameter 'duration' must be > 0 s, got '1'"),
+    ],
+)
+def test_check_ranges_names_the_field_its_range_and_unit(kwargs, message):
+    with pytest.raises(_Error) as exc:
+        _Run(**kwargs)
+    assert str(exc.value) == message
+
+
+def test_ranged_fields_keep_their_defaults_and_take_any_real_number():
+    run = _Run(throttle=np.float64(1.0), duration=np.int64(2))
+    assert run.load is None and run.t0 == 0.0 and run.duration == 2
+    assert [f.default for f in dataclasses.fields(_Run)][2:] == [None, 0.0]
+    with pytest.raises(TypeError):
+        _Run(throttle=0.5)  # type: ignore[call-arg]  # a ranged field without a default is required

@@ -307,17 +307,20 @@ def parse_criteria(raw: Any, source: str = "config.toml") -> list[Criterion]:
     if not isinstance(raw, list) or not all(isinstance(t, dict) for t in raw):
         raise CriteriaError(f"{source}: 'criteria' must be an array of tables ([[criteria]]); got {type(raw).__name__}")
     problems: list[str] = []
-    out: list[Criterion] = []
-    for i, table in enumerate(raw):
-        t = check(_CriterionTable, table, f"{source}:", problems, root=f"criteria[{i}]", tables=False)
-        if t is None:
-            continue
-        kw = {k: getattr(t, k) for k in ("max", "min", "better_than", "factor", "description", "variant", "statistic")}
-        sel = (t.method, t.manoeuvre, t.case, t.wheel)
-        out.append(Criterion(i, t.name or t.default_name(), t.metric, *sel, **kw))
-    if problems:
+    file = check(_Criteria, {"criteria": raw}, f"{source}:", problems, tables=False)
+    if file is None:
         raise CriteriaError("invalid acceptance criteria:\n  " + "\n  ".join(problems))
-    return out
+    keys = ("method", "manoeuvre", "case", "wheel", "max", "min", "better_than", "factor", "description", "variant")
+    return [
+        Criterion(i, t.name or t.default_name(), t.metric, statistic=t.statistic, **{k: getattr(t, k) for k in keys})
+        for i, t in enumerate(file.criteria)
+    ]
+
+
+class _Criteria(Table):
+    """The ``[[criteria]]`` tables of a configuration, each checked (every problem at once)."""
+
+    criteria: list[_CriterionTable]
 
 
 def _expand(selected: Sequence[str], available: Iterable[str]) -> list[str]:

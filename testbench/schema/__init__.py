@@ -20,6 +20,8 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import numbers
+import operator
 import types
 import typing
 from collections.abc import Iterable, Sequence
@@ -454,3 +456,28 @@ def read_as(model: type[BaseModel], make: typing.Callable[..., T], data: Any, ro
         except ValueError as exc:
             problems.append(f"{root}: {exc}")
     raise error("; ".join(problems))
+
+
+def ranged(default: Any = dataclasses.MISSING, **bounds: Any) -> Any:
+    """A dataclass field with a range and unit, as :func:`quantity` takes them (``rate: float =
+    ranged(300.0, gt=0, unit="deg/s")``; no default: required), which :func:`check_ranges` checks
+    in ``__post_init__``."""
+    spec = quantity(... if default is dataclasses.MISSING else default, **bounds)
+    return dataclasses.field(default=default, metadata={"quantity": spec})
+
+
+def check_ranges(obj: Any, what: str, error: type[Exception]) -> None:
+    """Raise ``error`` (``<what> 'rate' must be > 0 deg/s, got -1.0``) for the first field of the
+    dataclass ``obj`` that is not a finite number in the range :func:`ranged` declared (None
+    passes where it is the default)."""
+    for f in dataclasses.fields(obj):
+        spec, value = f.metadata.get("quantity"), getattr(obj, f.name)
+        if spec is None or (value is None and f.default is None):
+            continue
+        bounds = [(k, getattr(m, k)) for m in spec.metadata for k in _OPS if getattr(m, k, None) is not None]
+        number = isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
+        if not (number and all(_OPS[k](value, b) for k, b in bounds)):
+            raise error(f"{what} {f.name!r} must be{_range(spec) if bounds else ' a finite number'}, got {value!r}")
+
+
+_OPS = {"gt": operator.gt, "ge": operator.ge, "lt": operator.lt, "le": operator.le}

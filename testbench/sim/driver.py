@@ -33,12 +33,13 @@ from __future__ import annotations
 
 import bisect
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from ..schema import check_ranges, ranged
 from ..signals import WHEELS
 
 __all__ = [
@@ -60,14 +61,6 @@ _W_KEYS = tuple(f"w_{w}" for w in WHEELS)
 
 class DriverError(ValueError):
     """A driver, speed-profile or steering definition is invalid."""
-
-
-def _require_positive(params: object, names: Sequence[str], what: str) -> None:
-    """Raise DriverError unless every attribute ``names`` of ``params`` is finite and > 0."""
-    for name in names:
-        v = getattr(params, name)
-        if not (math.isfinite(v) and v > 0):
-            raise DriverError(f"{what} {name!r} must be > 0, got {v!r}")
 
 
 @dataclass(frozen=True)
@@ -136,16 +129,16 @@ class SteeringProfile:
     """
 
     kind: str = "none"
-    t0: float = 0.0
-    amplitude_deg: float = 0.0
-    rate_deg_s: float = 300.0
-    frequency_hz: float = 0.5
-    ratio: float = 16.0
+    t0: float = ranged(0.0, unit="s")
+    amplitude_deg: float = ranged(0.0, unit="deg")
+    rate_deg_s: float = ranged(300.0, gt=0, unit="deg/s")
+    frequency_hz: float = ranged(0.5, gt=0, unit="Hz")
+    ratio: float = ranged(16.0, gt=0)
 
     def __post_init__(self) -> None:
         if self.kind not in ("none", "step", "sine"):
             raise DriverError(f"steering kind must be 'none', 'step' or 'sine', got {self.kind!r}")
-        _require_positive(self, ("rate_deg_s", "frequency_hz", "ratio"), "steering parameter")
+        check_ranges(self, "steering parameter", DriverError)
 
     def steering_wheel_deg(self, t: float) -> float:
         """Steering-wheel angle at ``t`` [deg]."""
@@ -192,20 +185,17 @@ class VehicleDriverSpec:
     kp: float = 400.0
     ki: float = 200.0
     mass_ff: float = 1200.0
-    radius: float = 0.3
+    radius: float = ranged(0.3, gt=0, unit="m")
     split: tuple[float, float, float, float] = (0.25, 0.25, 0.25, 0.25)
-    R_nominal: float = 0.25
-    Kt: float = 0.8
-    Ka: float = 0.8
-    u_max: float = 300.0
+    R_nominal: float = ranged(0.25, gt=0, unit="Ohm")
+    Kt: float = ranged(0.8, gt=0, unit="N m/A")
+    Ka: float = ranged(0.8, gt=0, unit="V s/rad")
+    u_max: float = ranged(300.0, gt=0, unit="V")
 
     def __post_init__(self) -> None:
         if len(self.split) != 4 or not math.isclose(sum(self.split), 1.0, rel_tol=1e-9):
             raise DriverError(f"driver 'split' needs 4 fractions summing to 1, got {list(self.split)}")
-        for name in ("radius", "R_nominal", "Kt", "Ka", "u_max"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise DriverError(f"driver parameter {name!r} must be > 0, got {v!r}")
+        check_ranges(self, "driver parameter", DriverError)
 
 
 @dataclass
@@ -268,18 +258,12 @@ class DynoSegment:
         the validation runs).
     """
 
-    throttle: float
-    duration: float
-    load_excitation: float | None = None
+    throttle: float = ranged(ge=0, le=1)
+    duration: float = ranged(gt=0, unit="s")
+    load_excitation: float | None = ranged(None, ge=0, unit="N m")
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.throttle <= 1.0:
-            raise DriverError(f"segment throttle must be in [0, 1], got {self.throttle!r}")
-        if not (math.isfinite(self.duration) and self.duration > 0):
-            raise DriverError(f"segment duration must be > 0 s, got {self.duration!r}")
-        le = self.load_excitation
-        if le is not None and not (math.isfinite(le) and le >= 0):
-            raise DriverError(f"segment 'load_excitation' must be a torque >= 0 N m, got {le!r}")
+        check_ranges(self, "segment parameter", DriverError)
 
 
 @dataclass(frozen=True)
@@ -303,21 +287,15 @@ class DynoDriverSpec:
         Clock period of the absorber-torque PRBS [s].
     """
 
-    u_max: float = 300.0
-    throttle_rate: float = 2.0
-    excitation: float = 0.0
-    excitation_period: float = 0.05
-    load_excitation: float = 0.0
-    load_excitation_period: float = 0.01
+    u_max: float = ranged(300.0, gt=0, unit="V")
+    throttle_rate: float = ranged(2.0, gt=0, unit="1/s")
+    excitation: float = ranged(0.0, ge=0, le=1)
+    excitation_period: float = ranged(0.05, gt=0, unit="s")
+    load_excitation: float = ranged(0.0, ge=0, unit="N m")
+    load_excitation_period: float = ranged(0.01, gt=0, unit="s")
 
     def __post_init__(self) -> None:
-        _require_positive(
-            self, ("u_max", "throttle_rate", "excitation_period", "load_excitation_period"), "driver parameter"
-        )
-        if not 0.0 <= self.excitation <= 1.0:
-            raise DriverError(f"driver 'excitation' must be in [0, 1], got {self.excitation!r}")
-        if not (math.isfinite(self.load_excitation) and self.load_excitation >= 0):
-            raise DriverError(f"driver 'load_excitation' must be a torque >= 0 N m, got {self.load_excitation!r}")
+        check_ranges(self, "driver parameter", DriverError)
 
 
 @dataclass
