@@ -487,3 +487,24 @@ def test_fxbench_run_refuses_a_bad_log_before_the_first_cell(tmp_path, good, cap
     err = capsys.readouterr().err
     assert code == 2 and "turn.mf4" in err and "is irregular" in err, err
     assert not (tmp_path / "reports").exists() or not any((tmp_path / "reports").iterdir())
+
+
+def test_the_recorded_table_is_checked_with_the_rest_of_the_file(tmp_path):
+    """[recorded] is declared in the file's schema: its problems come with the other tables' (the
+    log is read once they pass), and a missing one is named."""
+    path = tmp_path / "both.toml"
+    text = scenario_text("both", "logs/none.csv", "time", channel_lines()).replace("seed = 33", "seed = -1")
+    path.write_text(text.replace('file = "logs/none.csv"\n', ""))
+    with pytest.raises(ScenarioError) as err:
+        parse_scenario(path)
+    assert str(err.value).splitlines()[1:] == [
+        f"  {path} [scenario].seed: expected an integer >= 0, got -1 (the base seed)",
+        f"  {path} [recorded]: missing required key 'file' (the log file, relative to the scenario file)",
+    ]
+    good = scenario_text("both", "logs/none.csv", "time", channel_lines())
+    path.write_text(good[: good.index("[recorded]")] + good[good.index("[disturbance_reference]") :])
+    with pytest.raises(ScenarioError) as err:
+        parse_scenario(path)
+    assert str(err.value).splitlines()[1:] == [
+        f"  {path}: missing required key 'recorded' (of the log: file, time, channels)"
+    ]

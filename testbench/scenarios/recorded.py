@@ -291,7 +291,7 @@ class _ChannelTable(Table):
     unit: str | None = Field(None, description="the unit the file gives the channel")
 
 
-class _RecordedTable(Table):
+class RecordedTable(Table):
     """``[recorded]`` of a recorded scenario."""
 
     file: str = Field(..., description="the log file, relative to the scenario file")
@@ -392,18 +392,12 @@ def _check_units(units: Mapping[str, str], time: str, channels: list[Channel], p
 
 
 def check_log(
-    table: Any, base: Path, dt: float | None, where: str, problems: list[str]
+    rec: RecordedTable, base: Path, dt: float | None, where: str, problems: list[str]
 ) -> tuple[RecordedLog | None, float]:
-    """``[recorded]`` of a scenario file, and the log it names, checked; (log or None, dt).
+    """The log a checked ``[recorded]`` table names, checked; (log or None, dt).
 
     ``dt``: the scenario's sample time (None: the log's). Problems are appended to ``problems``.
     """
-    if not isinstance(table, dict):
-        problems.append(f"{where}: a recorded scenario needs a [recorded] table (file, time, channels)")
-        return None, dt or 0.0
-    rec = check(_RecordedTable, table, where, problems, root="recorded")
-    if rec is None:
-        return None, dt or 0.0
     channels = [Channel(sig, c.channel, c.scale, c.unit) for sig, c in rec.channels.items()]
     wheels, scored = _wheels(channels, where, problems)
     if problems:
@@ -485,7 +479,7 @@ def parse_recorded(path: Path, data: Mapping[str, Any]) -> Any:
     head = rec.scenario
     plant = head.plant or ("ChassisDynamometer" if ident else "Vehicle4WIDEV")
     dt = head.dt
-    log, dt = check_log(data.get("recorded"), path.parent, dt, where, problems)
+    log, dt = check_log(rec.recorded, path.parent, dt, where, problems)
     raise_problems(problems)
     assert log is not None  # (check_log() reported why it is None)
     if plant != "Vehicle4WIDEV" and log.wheels != ("FL",):

@@ -17,6 +17,7 @@ from pydantic import AfterValidator, Field, model_validator
 from ..schema import Table, built, dataclass_table, quantity, refused
 from ..sim.driver import DynoDriverSpec, DynoSegment, SteeringProfile, VehicleDriverSpec, as_points
 from ..sim.sensors import SENSOR_TABLE, SensorSpec
+from .recorded import RecordedTable
 from .tracking import TrackingTable
 
 __all__ = ["FILES", "DynoFile", "DynoQuick", "Head", "References", "ScenarioFile", "VehicleFile", "VehicleQuick"]
@@ -237,7 +238,7 @@ class RecordedFile(Table):
     """A recorded scenario file (:mod:`testbench.scenarios.recorded` reads ``[recorded]``)."""
 
     scenario: RecordedHead
-    recorded: Any = None
+    recorded: RecordedTable = Field(..., description="of the log: file, time, channels")
     plant_parameters: dict[str, float] = Field({}, description="FMU parameter start values")
     disturbance_reference: References = _REFERENCES
 
