@@ -47,8 +47,9 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import AfterValidator, BeforeValidator, Field
 
-from ..schema import Table, check, did_you_mean, nonzero
+from ..schema import Table, check, did_you_mean, nonzero, quantity
 from ..signals import WHEELS
+from .tables import ForceReferences, References
 
 __all__ = ["JITTER", "SIGNAL_UNITS", "FORMATS", "LogError", "RecordedLog", "read_log", "parse_recorded"]
 
@@ -302,6 +303,36 @@ class RecordedTable(Table):
     role: Literal[ROLES] = "validation"  # type: ignore[valid-type]
 
 
+class RecordedHead(Table):
+    """``[scenario]`` of a recorded scenario (``kind = "recorded"``): no driver, sensors or plant
+    run, the log is what was measured."""
+
+    name: str = Field(..., description="the file name stem")
+    title: str | None = None
+    description: str = ""
+    kind: Literal["recorded"]
+    plant: Literal["Vehicle4WIDEV", "ChassisDynamometer"] | None = None
+    dt: float | None = quantity(None, unit="s", gt=0, help="the campaign's sample time (default: the log's)")
+    score_from: float = quantity(0.5, unit="s", ge=0, help="earlier samples of each run are not scored")
+    seed: int = quantity(0, ge=0, help="the base seed")
+    eig_every: int = quantity(10, ge=1, help="eigenvalues recorded every this many samples")
+
+
+class RecordedFile(Table):
+    """A recorded scenario file (:mod:`testbench.scenarios.recorded` reads ``[recorded]``)."""
+
+    scenario: RecordedHead
+    recorded: RecordedTable = Field(..., description="of the log: file, time, channels")
+    plant_parameters: dict[str, float] = Field({}, description="FMU parameter start values")
+    disturbance_reference: References = Field({}, validate_default=True)
+
+
+class RecordedIdentFile(RecordedFile):
+    """A recorded identification log (``role = "identification"``): its force level too."""
+
+    disturbance_reference: ForceReferences = Field({}, validate_default=True)
+
+
 def _wheels(channels: list[Channel], where: str, problems: list[str]) -> tuple[tuple[str, ...], tuple[str, ...]]:
     given = {c.signal for c in channels}
     wheels, scored = [], []
@@ -463,7 +494,6 @@ def parse_recorded(path: Path, data: Mapping[str, Any]) -> Any:
     from ..sim.driver import DynoSegment
     from ..sim.sensors import SensorSpec
     from . import build_scenario, raise_problems
-    from .tables import RecordedFile, RecordedIdentFile
 
     where = str(path)
     problems: list[str] = []

@@ -5,7 +5,8 @@ tables.
 :data:`FILES` gives the schema of a file by the plant and kind of its ``[scenario]`` table.
 The driver, the steering, the runs and the sensors are built while the file is checked
 (:func:`testbench.schema.built`), so the checks of their dataclasses (:mod:`testbench.sim.driver`,
-:mod:`testbench.sim.sensors`) are the file's problems too, named by their table.
+:mod:`testbench.sim.sensors`) are the file's problems too, named by their table. A recorded
+file's schema (``kind = "recorded"``) is in :mod:`testbench.scenarios.recorded`.
 """
 
 from __future__ import annotations
@@ -17,11 +18,10 @@ from pydantic import AfterValidator, Field, model_validator
 from ..schema import Table, built, dataclass_table, quantity, refused
 from ..sim.driver import DynoDriverSpec, DynoSegment, SteeringProfile, VehicleDriverSpec, as_points
 from ..sim.sensors import SENSOR_TABLE, SensorSpec
-from .recorded import RecordedTable
 from .tracking import TrackingTable
 
 __all__ = ["FILES", "DynoFile", "DynoQuick", "Head", "References", "ScenarioFile", "VehicleFile", "VehicleQuick"]
-__all__ += ["ForceReferences", "RecordedFile", "RecordedHead", "RecordedIdentFile"]
+__all__ += ["ForceReferences"]
 
 
 class Head(Table):
@@ -217,33 +217,3 @@ FILES: dict[tuple[Any, Any], type[Table]] = {
     ("ChassisDynamometer", "identification"): DynoIdentFile,
     ("ChassisDynamometer", "tracking"): TrackingFile,
 }
-
-
-class RecordedHead(Table):
-    """``[scenario]`` of a recorded scenario (``kind = "recorded"``): no driver, sensors or plant
-    run, the log is what was measured."""
-
-    name: str = Field(..., description="the file name stem")
-    title: str | None = None
-    description: str = ""
-    kind: Literal["recorded"]
-    plant: Literal["Vehicle4WIDEV", "ChassisDynamometer"] | None = None
-    dt: float | None = quantity(None, unit="s", gt=0, help="the campaign's sample time (default: the log's)")
-    score_from: float = quantity(0.5, unit="s", ge=0, help="earlier samples of each run are not scored")
-    seed: int = quantity(0, ge=0, help="the base seed")
-    eig_every: int = quantity(10, ge=1, help="eigenvalues recorded every this many samples")
-
-
-class RecordedFile(Table):
-    """A recorded scenario file (:mod:`testbench.scenarios.recorded` reads ``[recorded]``)."""
-
-    scenario: RecordedHead
-    recorded: RecordedTable = Field(..., description="of the log: file, time, channels")
-    plant_parameters: dict[str, float] = Field({}, description="FMU parameter start values")
-    disturbance_reference: References = _REFERENCES
-
-
-class RecordedIdentFile(RecordedFile):
-    """A recorded identification log (``role = "identification"``): its force level too."""
-
-    disturbance_reference: ForceReferences = _REFERENCES
