@@ -133,6 +133,11 @@ def test_malformed_scenario_reports_every_problem(tmp_path):
             r"kind: expected one of \['identification', 'validation', 'tracking', 'recorded'\]",
         ),
         (lambda t: t.replace('plant = "Vehicle4WIDEV"', 'plant = "Bus"'), r"plant: expected one of"),
+        (
+            lambda t: t.replace('plant = "Vehicle4WIDEV"', 'plant = ["Vehicle4WIDEV"]'),
+            r"x\.toml \[scenario\]\.plant: expected one of \['Vehicle4WIDEV', 'ChassisDynamometer'\], "
+            r"got \['Vehicle4WIDEV'\]",
+        ),
         (lambda t: t.replace("seed = 1\n", ""), r"missing required key 'seed'"),
         (lambda t: t.replace('name = "x"', 'name = "y"'), r"must equal the file name stem 'x'"),
         (lambda t: t + "\n[extras]\na = 1\n", r"unknown table \[extras\]"),
@@ -147,7 +152,7 @@ def test_malformed_scenario_reports_every_problem(tmp_path):
         ),
         (lambda t: "this is = = not toml", r"not valid TOML"),
     ],
-    ids=["kind", "plant", "seed", "name", "table", "profile", "segments", "reference", "toml"],
+    ids=["kind", "plant", "plant-list", "seed", "name", "table", "profile", "segments", "reference", "toml"],
 )
 def test_scenario_errors(tmp_path, edit, match):
     p = _write(tmp_path, "x", edit(VEHICLE.format(name="x")))

@@ -202,7 +202,8 @@ def parse_scenario(path: Path | str) -> Scenario:
 
         return parse_recorded(path, data)
     problems: list[str] = []
-    file = check(FILES.get((head.get("plant"), head.get("kind")), ScenarioFile), data, str(path), problems)
+    schema = FILES.get((str(head.get("plant")), str(head.get("kind"))), ScenarioFile)  # (a list is no key)
+    file = check(schema, data, str(path), problems)
     if "name" in head and head["name"] != path.stem:
         problems.append(f"{path} [scenario].name: must equal the file name stem {path.stem!r}, got {head['name']!r}")
     raise_problems(problems)
