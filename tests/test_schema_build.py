@@ -95,6 +95,11 @@ class _Run:
         (dict(throttle=0.5, duration=1.0, t0=math.nan), "run parameter 't0' must be a finite number, got nan"),
         (dict(throttle=True, duration=1.0), "run parameter 'throttle' must be in [0, 1], got True"),
         (dict(throttle=0.5, duration="1"), "run parameter 'duration' must be > 0 s, got '1'"),
+        (
+            dict(throttle=2.0, duration=-1.0, load=-3.0),
+            "run parameter 'throttle' must be in [0, 1], got 2.0; run parameter 'duration' must be > 0 s, got -1.0; "
+            "run parameter 'load' must be >= 0 N m, got -3.0",
+        ),
     ],
 )
 def test_check_ranges_names_the_field_its_range_and_unit(kwargs, message):

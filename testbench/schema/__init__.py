@@ -467,9 +467,10 @@ def ranged(default: Any = dataclasses.MISSING, **bounds: Any) -> Any:
 
 
 def check_ranges(obj: Any, what: str, error: type[Exception]) -> None:
-    """Raise ``error`` (``<what> 'rate' must be > 0 deg/s, got -1.0``) for the first field of the
-    dataclass ``obj`` that is not a finite number in the range :func:`ranged` declared (None
-    passes where it is the default)."""
+    """Raise ``error`` (``<what> 'rate' must be > 0 deg/s, got -1.0``, "; "-joined) for every field
+    of the dataclass ``obj`` that is not a finite number in the range :func:`ranged` declared
+    (None passes where it is the default)."""
+    problems = []
     for f in dataclasses.fields(obj):
         spec, value = f.metadata.get("quantity"), getattr(obj, f.name)
         if spec is None or (value is None and f.default is None):
@@ -477,7 +478,9 @@ def check_ranges(obj: Any, what: str, error: type[Exception]) -> None:
         bounds = [(k, getattr(m, k)) for m in spec.metadata for k in _OPS if getattr(m, k, None) is not None]
         number = isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
         if not (number and all(_OPS[k](value, b) for k, b in bounds)):
-            raise error(f"{what} {f.name!r} must be{_range(spec) if bounds else ' a finite number'}, got {value!r}")
+            problems.append(f"{what} {f.name!r} must be{_range(spec) if bounds else ' a finite number'}, got {value!r}")
+    if problems:
+        raise error("; ".join(problems))
 
 
 _OPS = {"gt": operator.gt, "ge": operator.ge, "lt": operator.lt, "le": operator.le}
