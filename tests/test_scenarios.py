@@ -131,15 +131,26 @@ def test_malformed_scenario_reports_every_problem(tmp_path):
             r"kind: expected one of \['identification', 'validation', 'tracking', 'recorded'\]",
         ),
         (lambda t: t.replace('plant = "Vehicle4WIDEV"', 'plant = "Bus"'), r"plant: expected one of"),
+        (
+            lambda t: t.replace('plant = "Vehicle4WIDEV"', 'plant = ["Vehicle4WIDEV"]'),
+            r"x\.toml \[scenario\]\.plant: expected one of \['Vehicle4WIDEV', 'ChassisDynamometer'\], "
+            r"got \['Vehicle4WIDEV'\]",
+        ),
         (lambda t: t.replace("seed = 1\n", ""), r"missing required key 'seed'"),
         (lambda t: t.replace('name = "x"', 'name = "y"'), r"must equal the file name stem 'x'"),
         (lambda t: t + "\n[extras]\na = 1\n", r"unknown table \[extras\]"),
         (lambda t: t.replace("[[0.0, 10.0], [2.0, 12.0]]", "[[1.0, 10.0], [0.5, 12.0]]"), r"times must increase"),
-        (lambda t: t + "\n[[segments]]\nthrottle = 0.1\nduration = 1.0\n", r"\[\[segments\]\] is for dynamometer"),
-        (lambda t: t.replace("i = 20.0\n", ""), r"missing key 'i' \(A\)"),
+        (
+            lambda t: t + "\n[[segments]]\nthrottle = 0.1\nduration = 1.0\n",
+            r"x\.toml segments: \[\[segments\]\] are for dynamometer scenarios only \(a vehicle scenario runs once",
+        ),
+        (
+            lambda t: t.replace("i = 20.0\n", ""),
+            r"\[disturbance_reference\]: missing required key 'i' \(reference level r_c of the currents \[A\]\)",
+        ),
         (lambda t: "this is = = not toml", r"not valid TOML"),
     ],
-    ids=["kind", "plant", "seed", "name", "table", "profile", "segments", "reference", "toml"],
+    ids=["kind", "plant", "plant-list", "seed", "name", "table", "profile", "segments", "reference", "toml"],
 )
 def test_scenario_errors(tmp_path, edit, match):
     p = _write(tmp_path, "x", edit(vehicle("x")))
@@ -193,7 +204,7 @@ def test_dyno_driver_throttle_ramp_and_prbs_reproducible():
     assert ua[0] == 0.0
     late = ua[500:]  # throttle reached 0.2 at 0.2 s
     np.testing.assert_allclose(np.abs(late - 60.0), 6.0, rtol=1e-12)
-    with pytest.raises(DriverError, match=r"throttle must be in \[0, 1\]"):
+    with pytest.raises(DriverError, match=r"segment parameter 'throttle' must be in \[0, 1\], got 1\.5"):
         DynoSegment(throttle=1.5, duration=1.0)
 
 
@@ -216,9 +227,9 @@ def test_dyno_driver_load_torque_prbs():
     per = tl[10:].reshape(-1, 10)
     assert np.all(per == per[:, :1])
     assert (tl > 0).any() and (tl < 0).any()
-    with pytest.raises(DriverError, match=r"'load_excitation' must be a torque >= 0 N m, got -1.0"):
+    with pytest.raises(DriverError, match=r"driver parameter 'load_excitation' must be >= 0 N m, got -1\.0"):
         DynoDriverSpec(load_excitation=-1.0)
-    with pytest.raises(DriverError, match=r"'load_excitation_period' must be > 0"):
+    with pytest.raises(DriverError, match=r"driver parameter 'load_excitation_period' must be > 0 s, got 0\.0"):
         DynoDriverSpec(load_excitation=10.0, load_excitation_period=0.0)
 
 
@@ -232,7 +243,7 @@ def test_dyno_segment_overrides_the_load_excitation(tmp_path):
         spec, DynoSegment(throttle=0.2, duration=1.0, load_excitation=20.0), 1e-3, np.random.default_rng(1)
     )
     np.testing.assert_allclose([abs(strong.command(k * 1e-3)["T_load"]) for k in range(1, 1000)], 20.0)
-    with pytest.raises(DriverError, match=r"segment 'load_excitation' must be a torque >= 0 N m"):
+    with pytest.raises(DriverError, match=r"segment parameter 'load_excitation' must be >= 0 N m, got -5\.0"):
         DynoSegment(throttle=0.2, duration=1.0, load_excitation=-5.0)
     # the built-in identification scenario holds its last (held-out) run without absorber PRBS
     sc = load_scenario("dyno_ident")
@@ -269,17 +280,23 @@ def test_segments_that_are_not_tables_are_named(tmp_path):
 @pytest.mark.parametrize(
     "kind, quick, match",
     [
-        ("validation", "segments = 0", r"\[quick\]\.segments: expected >= 1 \(runs kept by --quick\), got 0"),
+        (
+            "validation",
+            "segments = 0",
+            r"\[quick\]\.segments: expected an integer >= 1, got 0 \(the first runs kept by --quick\)",
+        ),
         (
             "identification",
             "segments = 1",
-            r"\[quick\]\.segments: expected >= 2 \(runs kept by --quick, the last held out for tuning\), got 1",
+            r"\[quick\]\.segments: expected an integer >= 2, got 1 "
+            r"\(the first runs kept by --quick, the last held out for tuning\)",
         ),
         ("validation", "segment_duration = -1.0", r"\[quick\]\.segment_duration: expected a number > 0 s, got -1\.0"),
         (
             "identification",
             "keep_segments = [2]",
-            r"\[quick\]\.keep_segments: expected >= 2 run number\(s\) \(runs kept by --quick, the last held out",
+            r"\[quick\]\.keep_segments: needs at least 2 entries "
+            r"\(the runs kept by --quick, the last held out for tuning\)",
         ),
         (
             "validation",
@@ -320,12 +337,84 @@ def test_quick_table_is_checked(tmp_path, kind, quick, match):
     "build, message",
     [
         (lambda: SteeringProfile(kind="step", ratio=0.0), "steering parameter 'ratio' must be > 0, got 0.0"),
-        (lambda: SteeringProfile(frequency_hz=math.inf), "steering parameter 'frequency_hz' must be > 0, got inf"),
-        (lambda: DynoDriverSpec(u_max=math.nan), "driver parameter 'u_max' must be > 0, got nan"),
-        (lambda: DynoDriverSpec(throttle_rate=-2.0), "driver parameter 'throttle_rate' must be > 0, got -2.0"),
+        (lambda: SteeringProfile(frequency_hz=math.inf), "steering parameter 'frequency_hz' must be > 0 Hz, got inf"),
+        (lambda: DynoDriverSpec(u_max=math.nan), "driver parameter 'u_max' must be > 0 V, got nan"),
+        (lambda: DynoDriverSpec(throttle_rate=-2.0), "driver parameter 'throttle_rate' must be > 0 1/s, got -2.0"),
+        (lambda: DynoSegment(throttle=0.5, duration=0.0), "segment parameter 'duration' must be > 0 s, got 0.0"),
+        (lambda: DynoDriverSpec(excitation=1.5), "driver parameter 'excitation' must be in [0, 1], got 1.5"),
+        (lambda: SteeringProfile(t0=math.nan), "steering parameter 't0' must be a finite number, got nan"),
     ],
 )
 def test_driver_parameters_must_be_finite_and_positive(build, message):
     with pytest.raises(DriverError) as exc:
         build()
     assert str(exc.value) == message
+
+
+@pytest.mark.parametrize(
+    "text, expected",
+    [
+        (
+            _dyno_scenario("k", "validation", [(0.2, 1.0)], "[steering]\nkind = 'sine'\n"),
+            "k.toml [steering]: [steering] is for vehicle scenarios only",
+        ),
+        (
+            _dyno_scenario("k", "validation", [(0.2, 1.0)]).replace("seed = 3\n", "seed = 3\nduration = 2.0\n"),
+            "k.toml [scenario].duration: a dynamometer scenario's duration is the sum of its [[segments]]; "
+            "remove the key",
+        ),
+        (
+            _dyno_scenario("k", "validation", []),
+            "k.toml segments: needs at least one [[segments]] entry (throttle, duration)",
+        ),
+        (
+            _dyno_scenario("k", "tracking", [(0.2, 1.0)], fx_reference=True),
+            "k.toml [tracking]: missing required key 'eigenvalue' (the eigenvalue the change moves)",
+        ),
+        (
+            _dyno_scenario("k", "identification", [(0.2, 1.0), (0.3, 1.0)]),
+            "k.toml [disturbance_reference]: missing required key 'Fx' (reference level r_c of the measured "
+            "force [N], needed here)",
+        ),
+        (
+            _dyno_scenario("k", "validation", [(0.2, 1.0), (1.5, 1.0)]),
+            "k.toml [[segments]] #2: segment parameter 'throttle' must be in [0, 1], got 1.5",
+        ),
+        (
+            VEHICLE.format(name="k").replace('kind = "validation"', 'kind = "tracking"'),
+            "k.toml [scenario].kind: expected one of ['identification', 'validation'], got 'tracking' "
+            "(a tracking scenario runs on the ChassisDynamometer (its force is measured))",
+        ),
+        (
+            VEHICLE.format(name="k").replace("speed_profile", "split = [0.5, 0.5, 0.5, 0.5]\n    speed_profile"),
+            "k.toml [driver]: driver 'split' needs 4 fractions summing to 1, got [0.5, 0.5, 0.5, 0.5]",
+        ),
+        (
+            VEHICLE.format(name="k").replace("duration = 2.0\n", ""),
+            "k.toml [scenario]: missing required key 'duration' (the run of a vehicle scenario)",
+        ),
+        (
+            VEHICLE.format(name="k") + "[sensors]\nspeed_method = 'hall'\n",
+            "k.toml [sensors]: wheel speed sensor 'method' must be 'period' or 'count', got 'hall'",
+        ),
+    ],
+    ids=[
+        "dyno-steering",
+        "dyno-duration",
+        "dyno-no-run",
+        "tracking-table",
+        "ident-force-level",
+        "segment-check",
+        "vehicle-tracking",
+        "driver-check",
+        "vehicle-duration",
+        "sensor-check",
+    ],
+)
+def test_a_file_is_checked_against_the_schema_of_its_plant_and_kind(tmp_path, text, expected):
+    """What a plant or a kind refuses or needs, and the dataclasses' own checks, each named by its
+    table: one line per problem."""
+    p = _write(tmp_path, "k", text)
+    with pytest.raises(ScenarioError) as err:
+        parse_scenario(p)
+    assert str(err.value).splitlines()[1:] == [f"  {p.parent}/{expected}"]

@@ -47,8 +47,9 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import AfterValidator, BeforeValidator, Field
 
-from ..schema import Table, check, did_you_mean, nonzero
+from ..schema import Table, check, did_you_mean, nonzero, quantity
 from ..signals import WHEELS
+from .tables import ForceReferences, References
 
 __all__ = ["JITTER", "SIGNAL_UNITS", "FORMATS", "LogError", "RecordedLog", "read_log", "parse_recorded"]
 
@@ -291,7 +292,7 @@ class _ChannelTable(Table):
     unit: str | None = Field(None, description="the unit the file gives the channel")
 
 
-class _RecordedTable(Table):
+class RecordedTable(Table):
     """``[recorded]`` of a recorded scenario."""
 
     file: str = Field(..., description="the log file, relative to the scenario file")
@@ -300,6 +301,36 @@ class _RecordedTable(Table):
         Field(..., min_length=1, description='of testbench signal = channel (U_FL = "...", i_FL = ..., w_FL = ...)')
     )
     role: Literal[ROLES] = "validation"  # type: ignore[valid-type]
+
+
+class RecordedHead(Table):
+    """``[scenario]`` of a recorded scenario (``kind = "recorded"``): no driver, sensors or plant
+    run, the log is what was measured."""
+
+    name: str = Field(..., description="the file name stem")
+    title: str | None = None
+    description: str = ""
+    kind: Literal["recorded"]
+    plant: Literal["Vehicle4WIDEV", "ChassisDynamometer"] | None = None
+    dt: float | None = quantity(None, unit="s", gt=0, help="the campaign's sample time (default: the log's)")
+    score_from: float = quantity(0.5, unit="s", ge=0, help="earlier samples of each run are not scored")
+    seed: int = quantity(0, ge=0, help="the base seed")
+    eig_every: int = quantity(10, ge=1, help="eigenvalues recorded every this many samples")
+
+
+class RecordedFile(Table):
+    """A recorded scenario file (:mod:`testbench.scenarios.recorded` reads ``[recorded]``)."""
+
+    scenario: RecordedHead
+    recorded: RecordedTable = Field(..., description="of the log: file, time, channels")
+    plant_parameters: dict[str, float] = Field({}, description="FMU parameter start values")
+    disturbance_reference: References = Field({}, validate_default=True)
+
+
+class RecordedIdentFile(RecordedFile):
+    """A recorded identification log (``role = "identification"``): its force level too."""
+
+    disturbance_reference: ForceReferences = Field({}, validate_default=True)
 
 
 def _wheels(channels: list[Channel], where: str, problems: list[str]) -> tuple[tuple[str, ...], tuple[str, ...]]:
@@ -392,18 +423,12 @@ def _check_units(units: Mapping[str, str], time: str, channels: list[Channel], p
 
 
 def check_log(
-    table: Any, base: Path, dt: float | None, where: str, problems: list[str]
+    rec: RecordedTable, base: Path, dt: float | None, where: str, problems: list[str]
 ) -> tuple[RecordedLog | None, float]:
-    """``[recorded]`` of a scenario file, and the log it names, checked; (log or None, dt).
+    """The log a checked ``[recorded]`` table names, checked; (log or None, dt).
 
     ``dt``: the scenario's sample time (None: the log's). Problems are appended to ``problems``.
     """
-    if not isinstance(table, dict):
-        problems.append(f"{where}: a recorded scenario needs a [recorded] table (file, time, channels)")
-        return None, dt or 0.0
-    rec = check(_RecordedTable, table, where, problems, root="recorded")
-    if rec is None:
-        return None, dt or 0.0
     channels = [Channel(sig, c.channel, c.scale, c.unit) for sig, c in rec.channels.items()]
     wheels, scored = _wheels(channels, where, problems)
     if problems:
@@ -468,21 +493,13 @@ def parse_recorded(path: Path, data: Mapping[str, Any]) -> Any:
     """
     from ..sim.driver import DynoSegment
     from ..sim.sensors import SensorSpec
-    from . import _references, build_scenario, raise_problems
-    from .tables import RecordedFile
+    from . import build_scenario, raise_problems
 
     where = str(path)
     problems: list[str] = []
     ident = isinstance(data.get("recorded"), dict) and data["recorded"].get("role") == "identification"
     hint = " (a recorded scenario has no driver, sensors or plant run: the log is what was measured)"
-    rec = check(RecordedFile, data, where, problems, hint=hint)
-    refs = _references(
-        data,
-        rec.disturbance_reference if rec is not None else None,
-        "identification" if ident else "validation",
-        where,
-        problems,
-    )
+    rec = check(RecordedIdentFile if ident else RecordedFile, data, where, problems, hint=hint)
     if rec is not None and rec.scenario.name != path.stem:
         problems.append(
             f"{where} [scenario].name: must equal the file name stem {path.stem!r}, got {rec.scenario.name!r}"
@@ -492,7 +509,7 @@ def parse_recorded(path: Path, data: Mapping[str, Any]) -> Any:
     head = rec.scenario
     plant = head.plant or ("ChassisDynamometer" if ident else "Vehicle4WIDEV")
     dt = head.dt
-    log, dt = check_log(data.get("recorded"), path.parent, dt, where, problems)
+    log, dt = check_log(rec.recorded, path.parent, dt, where, problems)
     raise_problems(problems)
     assert log is not None  # (check_log() reported why it is None)
     if plant != "Vehicle4WIDEV" and log.wheels != ("FL",):
@@ -526,6 +543,6 @@ def parse_recorded(path: Path, data: Mapping[str, Any]) -> Any:
         steering=None,
         segments=tuple(DynoSegment(throttle=0.0, duration=n * dt) for n in log.runs),
         sensors=SensorSpec(),
-        references=refs,
+        references=rec.disturbance_reference.model_dump(exclude_none=True),
         recorded=log,
     )

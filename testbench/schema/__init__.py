@@ -20,6 +20,8 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import numbers
+import operator
 import types
 import typing
 from collections.abc import Iterable, Sequence
@@ -406,3 +408,79 @@ def dataclass_table(cls: type, **types: Any) -> Any:
         required = f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
         fields[f.name] = (typ, ...) if required else (typ | None, None)
     return create_model(f"{cls.__name__}Table", __base__=Table, __doc__=f"The table of {cls.__name__}.", **fields)
+
+
+# building objects from checked tables, and keys a variant of a table refuses
+T = TypeVar("T")
+
+
+def given(table: BaseModel) -> dict[str, Any]:
+    """The keys a checked table was given, with their values (a TOML array as a tuple), to build
+    an object from: what was left out keeps the object's default."""
+    out = {}
+    for key in table.model_fields_set:
+        value = getattr(table, key)
+        out[key] = tuple(value) if isinstance(value, list) else value
+    return out
+
+
+def built(model: type[BaseModel], make: typing.Callable[..., Any]) -> Any:
+    """The type of a table read as the object ``make(**given(table))`` (``key: built(T, cls)``):
+    its keys are checked by ``model``, then what ``make`` refuses (a ValueError, such as a
+    dataclass's ``__post_init__`` check across keys) is the table's problem."""
+
+    def build(table: BaseModel) -> Any:
+        return make(**given(table))
+
+    return Annotated[model, AfterValidator(build)]
+
+
+def refused(reason: str) -> Any:
+    """The type of a key this variant of a table does not take (``key: refused("...") = None``):
+    giving it is the problem ``<file> [table].key: <reason>``."""
+
+    def refuse(value: Any) -> Any:
+        raise ValueError(reason)
+
+    return Annotated[Any, AfterValidator(refuse)]
+
+
+def read_as(model: type[BaseModel], make: typing.Callable[..., T], data: Any, root: str, error: type[Exception]) -> T:
+    """``make(**given(table))`` of ``data`` checked as ``model``, or ``error`` listing every problem
+    ("; "-joined, the keys named from ``root``) or what ``make`` refused (``<root>: ...``)."""
+    problems: list[str] = []
+    table = check(model, data, "", problems, root=root, tables=False)
+    if table is not None:
+        try:
+            return make(**given(table))
+        except ValueError as exc:
+            problems.append(f"{root}: {exc}")
+    raise error("; ".join(problems))
+
+
+def ranged(default: Any = dataclasses.MISSING, **bounds: Any) -> Any:
+    """A dataclass field with a range and unit, as :func:`quantity` takes them (``rate: float =
+    ranged(300.0, gt=0, unit="deg/s")``; no default: required), which :func:`check_ranges` checks
+    in ``__post_init__``."""
+    spec = quantity(... if default is dataclasses.MISSING else default, **bounds)
+    return dataclasses.field(default=default, metadata={"quantity": spec})
+
+
+def check_ranges(obj: Any, what: str, error: type[Exception]) -> None:
+    """Raise ``error`` (``<what> 'rate' must be > 0 deg/s, got -1.0``, "; "-joined) for every field
+    of the dataclass ``obj`` that is not a finite number in the range :func:`ranged` declared
+    (None passes where it is the default)."""
+    problems = []
+    for f in dataclasses.fields(obj):
+        spec, value = f.metadata.get("quantity"), getattr(obj, f.name)
+        if spec is None or (value is None and f.default is None):
+            continue
+        bounds = [(k, getattr(m, k)) for m in spec.metadata for k in _OPS if getattr(m, k, None) is not None]
+        number = isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
+        if not (number and all(_OPS[k](value, b) for k, b in bounds)):
+            problems.append(f"{what} {f.name!r} must be{_range(spec) if bounds else ' a finite number'}, got {value!r}")
+    if problems:
+        raise error("; ".join(problems))
+
+
+_OPS = {"gt": operator.gt, "ge": operator.ge, "lt": operator.lt, "le": operator.le}
