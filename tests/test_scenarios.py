@@ -381,20 +381,20 @@ def test_driver_parameters_must_be_finite_and_positive(build, message):
             "k.toml [[segments]] #2: segment parameter 'throttle' must be in [0, 1], got 1.5",
         ),
         (
-            VEHICLE.format(name="k").replace('kind = "validation"', 'kind = "tracking"'),
+            vehicle("k").replace('kind = "validation"', 'kind = "tracking"'),
             "k.toml [scenario].kind: expected one of ['identification', 'validation'], got 'tracking' "
             "(a tracking scenario runs on the ChassisDynamometer (its force is measured))",
         ),
         (
-            VEHICLE.format(name="k").replace("speed_profile", "split = [0.5, 0.5, 0.5, 0.5]\n    speed_profile"),
+            vehicle("k").replace("speed_profile", "split = [0.5, 0.5, 0.5, 0.5]\n    speed_profile"),
             "k.toml [driver]: driver 'split' needs 4 fractions summing to 1, got [0.5, 0.5, 0.5, 0.5]",
         ),
         (
-            VEHICLE.format(name="k").replace("duration = 2.0\n", ""),
+            vehicle("k").replace("duration = 2.0\n", ""),
             "k.toml [scenario]: missing required key 'duration' (the run of a vehicle scenario)",
         ),
         (
-            VEHICLE.format(name="k") + "[sensors]\nspeed_method = 'hall'\n",
+            vehicle("k") + "[sensors]\nspeed_method = 'hall'\n",
             "k.toml [sensors]: wheel speed sensor 'method' must be 'period' or 'count', got 'hall'",
         ),
     ],
