@@ -405,7 +405,7 @@ def _cfg_file(tmp_path, text):
         (
             '[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["csir", "kalman"]\n'
             "[tuning]\nbudget = 2\n[tuning.grid.csir]\nwindow = [100, 200]\n",
-            r"\[tuning.grid.<method>\]: grids are no longer read; give each tuned hyperparameter's range "
+            r"\[tuning.grid\]: grids are no longer read; give each tuned hyperparameter's range "
             r"instead, \[tuning.space.<method>\] knob = \{ low = ",
         ),
         (

@@ -272,6 +272,11 @@ def _problems(tmp_path: Path, table: str, fmus) -> str:
         ('[estimator_fmus.kalman]\nfmu = "{bad}"\nsignals = "map.toml"', "'kalman' is a built-in method"),
         ('[estimator_fmus.true]\nfmu = "{bad}"\nsignals = "map.toml"', "[estimator_fmus.true]: the id must be"),
         ('[estimator_fmus.Bad-Id]\nfmu = "{bad}"\nsignals = "map.toml"', "the id must be lower case"),
+        (  # the plug-ins' reserved ids are the estimator FMUs': one check of a further method's id
+            '[estimator_fmus.ref]\nfmu = "{bad}"\nsignals = "map.toml"',
+            "[estimator_fmus.ref]: the id must be lower case letters, digits and _ (starting with a letter), "
+            "not 'true', 'meas', 'ref'",
+        ),
         ('[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "map.toml"\ncolour = 1', "unknown key 'colour'; valid keys: ["),
         (
             '[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "map.toml"\ninterface = "me"',

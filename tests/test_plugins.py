@@ -283,7 +283,20 @@ def _problems(tmp_path: Path, table: str) -> str:
         ),
         ('[estimators.a]\nclass = "userobs:time"\npath = "../plugins"\n', "is not a class"),
         ('[estimators.a]\nclass = "userobs:NoUpdate"\npath = "../plugins"\n', "has no method update"),
-        ('[estimators.pio_model]\nclass = "userobs:Zero"\npath = "../plugins"\n', "already a method"),
+        (
+            '[estimators.pio_model]\nclass = "userobs:Zero"\npath = "../plugins"\n',
+            "[estimators.pio_model]: the id 'pio_model' is a built-in method; choose another name",
+        ),
+        (
+            '[estimators.ref]\nclass = "userobs:Zero"\npath = "../plugins"\n',
+            "[estimators.ref]: the id must be lower case letters, digits and _ (starting with a letter), "
+            "not 'true', 'meas', 'ref'",
+        ),
+        (
+            '[estimators.a]\nclass = "userobs:Zero"\npath = "../plugins"\n'
+            '[estimator_fmus.a]\nfmu = "../plugins/userobs.py"\n',
+            "[estimators.a]: the id 'a' is an estimator FMU's too ([estimator_fmus.a])",
+        ),
         (
             '[estimators.a]\nklass = "userobs:Zero"\n',
             "unknown key 'klass'; valid keys: ['class', 'entry_point', 'options', 'path', 'timeout_s'] "

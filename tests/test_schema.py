@@ -3,11 +3,24 @@ dotted key named, close matches for misspellings, unit and range in the message.
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import AfterValidator
+import pytest
+from pydantic import AfterValidator, Field, model_validator
 
-from testbench.schema import Table, check, choice, close_matches, existing_file, nonzero, quantity
+from testbench.schema import (
+    Problems,
+    Table,
+    check,
+    choice,
+    close_matches,
+    existing_path,
+    nonzero,
+    quantity,
+    raise_problems,
+    retired,
+    unknown,
+)
 
 
 class _Inner(Table):
@@ -127,20 +140,100 @@ def test_an_array_of_tables_of_a_file_is_numbered_from_one():
     ]
 
 
-def test_existing_file_resolves_against_the_folder_and_names_a_missing_one(tmp_path):
+class _Plant(Table):
+    fmu: Annotated[str, existing_path("FMU file")]
+    signals: Annotated[str, existing_path("mapping file")] | None = None
+    folder: Annotated[str, existing_path("folder", folder=True)] | None = None
+
+
+class _Plants(Table):
+    plants: dict[str, _Plant] = {}
+
+
+def test_a_path_is_read_from_the_file_s_folder_and_a_missing_one_is_named(tmp_path):
     (tmp_path / "sub").mkdir()
     (tmp_path / "sub" / "a.fmu").write_text("x")
     problems: list[str] = []
-    assert existing_file(tmp_path / "sub", "a.fmu", "f.toml [plants.X].fmu", "FMU file", problems) == str(
-        (tmp_path / "sub" / "a.fmu").resolve()
+    got = check(_Plants, {"plants": {"X": {"fmu": "a.fmu", "folder": "."}}}, "f.toml", problems, base=tmp_path / "sub")
+    assert problems == [] and got is not None
+    assert got.plants["X"] == _Plant(fmu=str((tmp_path / "sub" / "a.fmu").resolve()), folder=str(tmp_path / "sub"))
+    data = {"plants": {"X": {"fmu": "sub", "signals": "../b.toml", "folder": "a.fmu"}}}
+    assert check(_Plants, data, "f.toml", problems, base=tmp_path / "sub") is None
+    assert sorted(problems) == sorted(
+        [
+            f"f.toml [plants.X].fmu: FMU file {str(tmp_path / 'sub' / 'sub')!r} does not exist",
+            f"f.toml [plants.X].signals: mapping file {str(tmp_path / 'b.toml')!r} does not exist",
+            f"f.toml [plants.X].folder: folder {str(tmp_path / 'sub' / 'a.fmu')!r} does not exist",  # a file
+        ]
     )
-    assert existing_file(tmp_path, None, "f.toml [plants.X].signals", "mapping file", problems) is None
-    assert problems == []
-    missing = existing_file(tmp_path / "sub", "../b.toml", "f.toml [plants.X].signals", "mapping file", problems)
-    assert missing == str((tmp_path / "b.toml").resolve())
-    assert problems == [f"f.toml [plants.X].signals: mapping file {missing!r} does not exist"]
-    existing_file(tmp_path, "sub", "w", "FMU file", problems)  # a folder is no file
-    assert problems[-1].startswith("w: FMU file ") and problems[-1].endswith("does not exist")
+
+
+def test_without_a_base_a_path_is_read_from_the_working_folder(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "a.fmu").write_text("x")
+    got = check(_Plant, {"fmu": "a.fmu"}, "f.toml", [])
+    assert got is not None and got.fmu == str((tmp_path / "a.fmu").resolve())
+
+
+class _Tuning(Table):
+    budget: int = 48
+    grid: Annotated[Any, retired("grids are no longer read; give a range in [tuning.space]")] = Field(
+        default=None, exclude=True
+    )
+
+
+def test_a_retired_key_is_refused_with_what_to_write_instead_and_is_no_valid_key():
+    problems: list[str] = []
+    check(_Tuning, {"grid": {"csir": {"window": [1, 2]}}, "budgt": 2}, "t.toml", problems)
+    assert sorted(problems) == [
+        "t.toml [grid]: grids are no longer read; give a range in [tuning.space]",
+        "t.toml: unknown table [budgt]; valid tables: ['budget'] (did you mean 'budget'?)",
+    ]
+    assert check(_Tuning, {"budget": 3}, "t.toml", problems) == _Tuning(budget=3)
+    assert "grid" not in _Tuning(budget=3).model_dump()
+
+
+class _Run(Table):
+    methods: list[str] = ["a", "b"]
+    optional: list[str] = []
+    extra: dict[str, dict[str, float]] = {}
+
+    @model_validator(mode="after")
+    def _across(self) -> _Run:
+        Problems.raise_any(
+            [(("optional",), f"{m!r} is not a method; its methods: {self.methods}") for m in self.optional]
+            + [(("extra", k, "x"), "x must come with y") for k, v in self.extra.items() if "x" in v and "y" not in v]
+        )
+        return self
+
+
+class _RunFile(Table):
+    run: _Run = _Run()
+
+
+def test_a_check_across_keys_names_each_problem_s_own_key():
+    problems: list[str] = []
+    data = {"run": {"optional": ["c", "d"], "extra": {"k": {"x": 1.0}, "j": {"x": 1.0, "y": 2.0}}}}
+    assert check(_RunFile, data, "r.toml", problems) is None
+    assert problems == [
+        "r.toml [run].optional: 'c' is not a method; its methods: ['a', 'b']",
+        "r.toml [run].optional: 'd' is not a method; its methods: ['a', 'b']",
+        "r.toml [run.extra.k].x: x must come with y",
+    ]
+    assert check(_RunFile, {"run": {"optional": []}}, "r.toml", problems) == _RunFile()
+
+
+def test_a_name_a_reader_knows_the_list_of_gets_the_message_of_a_choice():
+    assert unknown("scenario", "jtrun", ["jturn", "sine_steer"]) == (
+        "unknown scenario 'jtrun'; valid scenarios: ['jturn', 'sine_steer'] (did you mean 'jturn'?)"
+    )
+
+
+def test_raise_problems_raises_all_of_them_or_nothing():
+    raise_problems(ValueError, "invalid file", [])
+    with pytest.raises(ValueError) as err:
+        raise_problems(ValueError, "invalid file", ["a: one", "b: two"])
+    assert str(err.value) == "invalid file:\n  a: one\n  b: two"
 
 
 class _Scaled(Table):

@@ -204,8 +204,8 @@ def test_campaign_tracking_key_is_checked(tmp_path):
     cfg.write_text(cfg.read_text().replace('tracking = ["tiny_track"]', 'tracking = ["tiny_dyno"]'))
     with pytest.raises(
         ConfigError,
-        match=r"\[campaign\]\.tracking: 'tiny_dyno' is an validation "
-        r"scenario; expected a tracking scenario",
+        match=r"\[campaign\]\.tracking: scenario 'tiny_dyno' is of kind 'validation' on the "
+        r"ChassisDynamometer; expected a tracking scenario \(kind = \"tracking\"\)",
     ):
         load_config(cfg)
     cfg.write_text(cfg.read_text().replace('tracking = ["tiny_dyno"]', "tracking = []"))

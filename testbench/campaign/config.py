@@ -55,7 +55,6 @@ or values.
 from __future__ import annotations
 
 import copy
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -65,12 +64,12 @@ from estimators.registry import METHODS
 from ..estimator_fmu.external import read_estimator_fmus
 from ..rundir import TRACES_DEFAULT
 from ..scenarios import Scenario, ScenarioError, available_scenarios, load_scenario
-from ..schema import check, did_you_mean, existing_file
+from ..schema import check, raise_problems, unknown
 from ..sim.disturbances import DisturbanceCase, DisturbanceError, InterferenceParams
 from ..tomlfile import read_toml
-from .config_tables import VARIANTS, CampaignTable, ConfigFile, DisturbanceTable, PlantTable, TuningTable
-from .plugins import plugin_search_space, read_plugins
-from .search_space import SpaceError, check_space, default_space, hyperparameters
+from .config_tables import VARIANTS, CampaignTable, ConfigFile, DisturbanceTable, TuningTable
+from .plugins import read_plugins
+from .search_space import KNOB_KEYWORDS, SpaceError, check_space, default_space
 
 __all__ = ["ConfigError", "CampaignConfig", "DEFAULT_CONFIG", "VARIANTS", "load_config", "merge_over_default"]
 
@@ -184,6 +183,22 @@ class CampaignConfig:
         raise ConfigError(f"scenario {name!r} is not in this campaign")
 
 
+#: how deep a table of the user's file is laid over the default's key by key (1: its keys; 2:
+#: also the keys of the tables in it); a table not named here is replaced whole ([[criteria]])
+_LAYERS = {
+    "campaign": 1,
+    "quick": 1,
+    "plants": 1,
+    "estimator_fmus": 1,
+    "estimators": 1,
+    "disturbance": 2,
+    "variants": 2,
+    "tuning": 2,
+}
+#: ``[campaign]`` keys a user's file does not inherit: its name, and what names methods
+_OWN = ("name", "description", "tracking", "compare")
+
+
 def _read(path: Path) -> dict[str, Any]:
     return read_toml(path, ConfigError, "configuration file")
 
@@ -191,7 +206,7 @@ def _read(path: Path) -> dict[str, Any]:
 def merge_over_default(default: dict[str, Any], user: dict[str, Any]) -> dict[str, Any]:
     """The user's configuration laid over the default one (neither argument is modified).
 
-    Rules (docs/runs.md, section 1):
+    Rules (docs/runs.md, section 1; the depths are :data:`_LAYERS`):
 
     * ``[campaign]``, ``[disturbance]``, ``[disturbance.interference]``, ``[tuning]`` (its
       ``budget`` and ``metric``): key by key; a key the user gives replaces the default's value;
@@ -221,211 +236,98 @@ def merge_over_default(default: dict[str, Any], user: dict[str, Any]) -> dict[st
     dict
         The merged configuration.
     """
-    out = copy.deepcopy(default)
-    user = copy.deepcopy(user)
-    camp = out.get("campaign")
-    if isinstance(camp, dict):
-        camp.pop("name", None)
-        camp.pop("description", None)
-        camp.pop("tracking", None)  # tracking runs and extra pairs only where the user's
-        camp.pop("compare", None)  # campaign names them (its methods may be others)
-
-    def keywise(base: Any, over: Any, nested: tuple[str, ...] = ()) -> Any:
-        if not (isinstance(base, dict) and isinstance(over, dict)):
-            return over
-        merged = dict(base)
-        for key, value in over.items():
-            merged[key] = keywise(base.get(key), value) if key in nested else value
-        return merged
-
-    for key, value in user.items():
-        if key == "disturbance":
-            out[key] = keywise(out.get(key), value, ("interference",))
-        elif key == "tuning" and isinstance(value, dict) and isinstance(out.get(key), dict):
-            base = out[key]
-            merged = keywise(base, {k: v for k, v in value.items() if k not in ("space", "fixed")})
-            given = {m for t in ("space", "fixed") if isinstance(value.get(t), dict) for m in value[t]}
-            for table in ("space", "fixed"):
-                if table in value and not isinstance(value[table], dict):
-                    merged[table] = value[table]
-                    continue
-                section = {m: p for m, p in dict(base.get(table) or {}).items() if m not in given}
-                section.update(value.get(table, {}))
-                merged[table] = section
-            out[key] = merged
-        elif key in ("campaign", "plants", "estimator_fmus", "quick", "estimators"):
-            out[key] = keywise(out.get(key), value)
-        elif key == "variants":
-            out[key] = keywise(out.get(key), value, tuple(value) if isinstance(value, dict) else ())
-        else:  # criteria and anything else (unknown tables are reported by the validation)
-            out[key] = value
-    return out
+    out, user = copy.deepcopy(default), copy.deepcopy(user)
+    if isinstance(out.get("campaign"), dict):
+        for key in _OWN:
+            out["campaign"].pop(key, None)
+    tuning, given = out.get("tuning"), user.get("tuning")
+    if isinstance(tuning, dict) and isinstance(given, dict):  # a method named: both its tables are the user's
+        named = {m for t in ("space", "fixed") if isinstance(given.get(t), dict) for m in given[t]}
+        for t in ("space", "fixed"):
+            if isinstance(tuning.get(t), dict):
+                tuning[t] = {m: p for m, p in tuning[t].items() if m not in named}
+    return {**out, **{key: _layer(out.get(key), value, _LAYERS.get(key, 0)) for key, value in user.items()}}
 
 
-@dataclass
-class _Reader:
-    """What the checks share: the file (for messages and relative paths) and the list every
-    problem is appended to."""
-
-    src: Path
-    problems: list[str] = field(default_factory=list)
-
-    @property
-    def where(self) -> str:
-        return str(self.src)
-
-    def add(self, message: str) -> None:
-        self.problems.append(message)
-
-    def raise_if_problems(self) -> None:
-        if self.problems:
-            raise ConfigError("invalid configuration:\n  " + "\n  ".join(self.problems))
-
-
-def _check_tables(raw: dict[str, Any], rd: _Reader) -> ConfigFile:
-    """The file against its declared tables (:mod:`testbench.campaign.config_tables`): raises
-    with every problem, since the checks that follow read the tables' values."""
-    tuning = raw.get("tuning")
-    if isinstance(tuning, dict) and "grid" in tuning:
-        rd.add(
-            f"{rd.where} [tuning.grid.<method>]: grids are no longer read; give each tuned "
-            "hyperparameter's range instead, [tuning.space.<method>] knob = { low = ..., "
-            'high = ..., scale = "log" } (docs/runs.md, section 4), or one value in '
-            "[tuning.fixed.<method>]"
-        )
-        raw = dict(raw, tuning={k: v for k, v in tuning.items() if k != "grid"})
-    tables = check(ConfigFile, raw, rd.where, rd.problems)
-    rd.raise_if_problems()
-    assert tables is not None
-    return tables
-
-
-def _check_optional(optional: list[str], methods: list[str], estimator_fmus: dict[str, Any], rd: _Reader) -> None:
-    """``[campaign].optional``: methods of this campaign (built-in, plug-in or estimator FMU ids) whose
-    failure inside a cell is reported but does not make the run fail."""
-    valid = list(methods) + list(estimator_fmus)
-    for m in optional:
-        if m not in valid:
-            rd.add(f"{rd.where} [campaign].optional: {m!r} is not a method of this campaign; its methods: {valid}")
+def _layer(base: Any, over: Any, depth: int) -> Any:
+    """``over`` laid over ``base`` key by key, ``depth`` tables deep (what is no table replaces)."""
+    if depth == 0 or not (isinstance(base, dict) and isinstance(over, dict)):
+        return over
+    return {**base, **{key: _layer(base.get(key), value, depth - 1) for key, value in over.items()}}
 
 
 def _read_scenarios(
-    camp: CampaignTable, quick: bool, rd: _Reader
+    camp: CampaignTable, quick: bool, src: Path, problems: list[str]
 ) -> tuple[list[Path], Scenario | None, list[Scenario], list[Scenario]]:
     """``[campaign]`` ``scenario_dirs``, ``identification``, ``manoeuvres`` and ``tracking`` ->
     (folders, identification, validation and tracking scenarios), each the ``--quick`` version
     if asked."""
-    where = rd.where
+    where = f"{src} [campaign]"
     dirs = []
     for d in camp.scenario_dirs:
         try:
-            dirs.append((rd.src.parent / d).resolve())
+            dirs.append((src.parent / d).resolve())
         except (RuntimeError, OSError) as exc:  # a symlink loop (RuntimeError before 3.13)
-            raise ConfigError(f"{where} [campaign].scenario_dirs: {d!r} cannot be resolved: {exc}") from None
+            raise ConfigError(f"{where}.scenario_dirs: {d!r} cannot be resolved: {exc}") from None
     try:
         known = available_scenarios(dirs)
     except ScenarioError as exc:
-        raise ConfigError(f"{where} [campaign].scenario_dirs: {exc}") from None
+        raise ConfigError(f"{where}.scenario_dirs: {exc}") from None
 
-    def listed(key: str, names: list[str], kind: str = "", why: str = "") -> list[Scenario]:
+    def listed(key: str, names: list[str], kind: str, why: str, plant: str | None = None) -> list[Scenario]:
         out = []
         for name in names:
-            if name not in known:
-                valid = sorted(known)
-                close = did_you_mean(name, valid)
-                rd.add(f"{where} [campaign].{key}: unknown scenario {name!r}; valid scenarios: {valid}{close}")
-                continue
             try:
-                s = load_scenario(name, dirs)
+                s = load_scenario(name, dirs) if name in known else None
             except ScenarioError as exc:
-                rd.add(str(exc))
+                problems.append(str(exc))
                 continue
-            if kind and s.kind != kind:
-                rd.add(f"{where} [campaign].{key}: {name!r} is an {s.kind} scenario; {why}")
-                continue
-            out.append(s.quick_version() if quick else s)
+            if s is None:
+                problems.append(f"{where}.{key}: {unknown('scenario', name, sorted(known))}")
+            elif s.kind != kind or plant not in (None, s.plant):
+                problems.append(f"{where}.{key}: scenario {name!r} is of kind {s.kind!r} on the {s.plant}; {why}")
+            else:
+                out.append(s.quick_version() if quick else s)
         if len({s.name for s in out}) != len(out):
-            rd.add(f"{where} [campaign].{key}: a scenario is listed twice")
+            problems.append(f"{where}.{key}: a scenario is listed twice")
         return out
 
-    ident = next(iter(listed("identification", [camp.identification])), None)
-    if ident is not None and (ident.kind != "identification" or ident.plant != "ChassisDynamometer"):
-        rd.add(
-            f"{where} [campaign].identification: scenario {ident.name!r} must be an identification "
-            f"run on the ChassisDynamometer (kind={ident.kind!r}, plant={ident.plant!r})"
-        )
+    why = "the identification must be an identification run on the ChassisDynamometer"
+    ident = listed("identification", [camp.identification], "identification", why, "ChassisDynamometer")
     why = "manoeuvres must be validation scenarios (no estimator sees Fx on them)"
     mans = listed("manoeuvres", camp.manoeuvres, "validation", why)
     tracking = listed("tracking", camp.tracking, "tracking", 'expected a tracking scenario (kind = "tracking")')
-    return dirs, ident, mans, tracking
+    return dirs, next(iter(ident), None), mans, tracking
 
 
-def _read_disturbance(dist: DisturbanceTable, case_names: list[str], rd: _Reader) -> list[DisturbanceCase]:
+def _read_disturbance(
+    dist: DisturbanceTable, case_names: list[str], where: str, problems: list[str]
+) -> list[DisturbanceCase]:
     """``[disturbance]`` and ``[disturbance.interference]`` -> the cases of ``case_names``."""
     try:
         interf = InterferenceParams(**dist.interference.model_dump(exclude_unset=True))
     except DisturbanceError as exc:
-        rd.add(f"{rd.where} [disturbance.interference]: {exc}")
+        problems.append(f"{where} [disturbance.interference]: {exc}")
         return []
     return [DisturbanceCase(c, dist.level, interf) for c in case_names]
 
 
-def _read_tuning(tuning: TuningTable, rd: _Reader) -> dict[str, dict[str, dict[str, Any]]]:
+def _read_tuning(tuning: TuningTable, where: str, problems: list[str]) -> dict[str, dict[str, dict[str, Any]]]:
     """The search space of every built-in method: ``[tuning.space.<method>]`` or, without the
-    table, the method's default space (:func:`testbench.campaign.search_space.default_space`)."""
-    where = rd.where
+    table, the method's default space (:func:`testbench.campaign.search_space.default_space`);
+    a knob may not also be fixed, nor the keyword it sets (:data:`KNOB_KEYWORDS`)."""
     spaces: dict[str, dict[str, dict[str, Any]]] = {}
     for m in METHODS:  # every built-in method, so that the resolved spaces do not depend on [campaign]
-        raw = tuning.space.get(m, default_space(m))
         try:
-            knobs = check_space(m, raw, f"{where} [tuning.space.{m}]:")
+            knobs = check_space(m, tuning.space.get(m, default_space(m)), f"{where} [tuning.space.{m}]:")
         except SpaceError as exc:
-            rd.add(str(exc))
+            problems.append(str(exc))
             continue
         spaces[m] = {k: kn.as_dict() for k, kn in knobs.items()}
-        targets = set(hyperparameters(m, {k: kn.low for k, kn in knobs.items()}, {}, 1.0))
-        overlap = sorted((set(knobs) | targets) & set(tuning.fixed.get(m, {})))
+        overlap = sorted((set(knobs) | {KNOB_KEYWORDS.get(k, k) for k in knobs}) & set(tuning.fixed.get(m, {})))
         if overlap:
-            rd.add(f"{where} [tuning.{m}]: {overlap} both searched ([tuning.space.{m}]) and fixed")
+            problems.append(f"{where} [tuning.{m}]: {overlap} both searched ([tuning.space.{m}]) and fixed")
     return spaces
-
-
-def _plugin_spaces(plugins: Mapping[str, Any], rd: _Reader) -> dict[str, dict[str, dict[str, Any]]]:
-    """The search space of every plug-in (its class's ``search_space``) in the tuner's form,
-    less the knobs its ``options`` give a value (the campaign fixes those)."""
-    out: dict[str, dict[str, dict[str, Any]]] = {}
-    for pid, spec in plugins.items():
-        try:
-            knobs = check_space(pid, plugin_search_space(pid, plugins), f"{rd.where} [estimators.{pid}] search_space:")
-        except SpaceError as exc:
-            rd.add(str(exc))
-            continue
-        out[pid] = {k: kn.as_dict() for k, kn in knobs.items() if k not in spec.options}
-    rd.raise_if_problems()
-    return out
-
-
-def _read_plants(plants: Mapping[str, PlantTable], rd: _Reader) -> dict[str, dict[str, Any]]:
-    """``[plants.<name>]`` ``fmu``, ``signals`` (paths relative to the file) -> absolute paths."""
-    out: dict[str, dict[str, Any]] = {}
-    for name, spec in plants.items():
-        pw = f"{rd.where} [plants.{name}]"
-        fmu = existing_file(rd.src.parent, spec.fmu, f"{pw}.fmu", "FMU file", rd.problems)
-        sig = existing_file(rd.src.parent, spec.signals, f"{pw}.signals", "mapping file", rd.problems)
-        out[name] = {"fmu": fmu, "signals": sig}
-    return out
-
-
-def _read_variants(
-    factors: Mapping[str, dict[str, float]], variants: list[str], rd: _Reader
-) -> dict[str, dict[str, float]]:
-    """The factors of the campaign's variants (``nominal``: none); a variant without its
-    ``[variants.<name>]`` table is a problem."""
-    out: dict[str, dict[str, float]] = {"nominal": {}, **{k: dict(v) for k, v in factors.items()}}
-    for v in variants:
-        if v != "nominal" and not out.get(v):
-            rd.add(f"{rd.where} [campaign].variants: {v!r} needs its factors in [variants.{v}]")
-    return {v: out[v] for v in variants if v in out}
 
 
 def load_config(path: str | Path | None = None, quick: bool = False) -> CampaignConfig:
@@ -446,55 +348,51 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
     Raises
     ------
     ConfigError
-        With every problem found (file, key, what was expected, valid keys/values).
+        With every problem found (file, key, what was expected, valid keys/values): first those
+        of the file's declaration (:class:`testbench.campaign.config_tables.ConfigFile`), then
+        those the scenarios, search spaces, FMUs and plug-in classes find.
     """
     src = DEFAULT_CONFIG if path is None else Path(path)
     raw = _read(src)
     if src.resolve() != DEFAULT_CONFIG:
         raw = merge_over_default(_read(DEFAULT_CONFIG), raw)
-    rd = _Reader(src)
-    tables = _check_tables(raw, rd)
-    camp = tables.campaign
+    where, problems = str(src), list[str]()
+    tables = check(ConfigFile, raw, where, problems, base=src.parent)
+    raise_problems(ConfigError, "invalid configuration", problems)
+    assert tables is not None
+    camp, tuning = tables.campaign, tables.tuning
     quick = quick or camp.quick
-    repeats = camp.repeats
-    if quick and tables.quick.repeats is not None:
-        repeats = min(repeats, tables.quick.repeats)
-    dirs, ident, mans, tracking = _read_scenarios(camp, quick, rd)
-    cases = _read_disturbance(tables.disturbance, camp.cases, rd)
-    tuning = tables.tuning
-    spaces = _read_tuning(tuning, rd)
-    plants = _read_plants(tables.plants, rd)
-    estimator_fmus = read_estimator_fmus(tables.estimator_fmus, rd.src.parent, rd.where, METHODS, rd.problems)
-    taken = list(METHODS) + list(estimator_fmus)
-    plugins = read_plugins(tables.estimators, rd.src.parent, rd.where, taken, rd.problems)
-    _check_optional(camp.optional, list(camp.methods) + list(plugins), estimator_fmus, rd)
-    factors = _read_variants(tables.variants, camp.variants, rd)
-    rd.raise_if_problems()
+    repeats = min(camp.repeats, tables.quick.repeats or camp.repeats) if quick else camp.repeats
+    dirs, ident, mans, tracking = _read_scenarios(camp, quick, src, problems)
+    cases = _read_disturbance(tables.disturbance, camp.cases, where, problems)
+    spaces = _read_tuning(tuning, where, problems)
+    estimator_fmus = read_estimator_fmus(tables.estimator_fmus, where, problems)
+    plugins = read_plugins(tables.estimators, where, problems)
+    raise_problems(ConfigError, "invalid configuration", problems)
 
     name = src.stem if camp.name is None else camp.name
-    description = camp.description
     # the full configuration that ran: --resume and the report must not depend on today's default
     resolved = copy.deepcopy(raw)
     rc = resolved.setdefault("campaign", {})
-    rc.update(scenario_dirs=[str(d) for d in dirs], quick=bool(quick), name=name, description=description)
+    rc.update(scenario_dirs=[str(d) for d in dirs], quick=bool(quick), name=name, description=camp.description)
     rc.update(camp.model_dump(include={"seed", "solver", "cases", "methods", "variants"}), repeats=repeats)
     resolved.setdefault("tuning", {}).update(budget=tuning.budget, metric=tuning.metric, space=copy.deepcopy(spaces))
     resolved["criteria"] = [dict(t) for t in tables.criteria]
-    if plants:
-        resolved["plants"] = {k: {kk: vv for kk, vv in v.items() if vv is not None} for k, v in plants.items()}
-    if estimator_fmus:
-        resolved["estimator_fmus"] = {k: v.resolved() for k, v in estimator_fmus.items()}
-    if plugins:
-        resolved["estimators"] = {k: v.resolved() for k, v in plugins.items()}
-    # a plug-in is a method of every cell: its options are its fixed keywords, its declared
-    # search space (testbench.campaign.plugins.plugin_search_space) is searched by the tuner
-    # with the same budget as every method
+    further = {
+        "plants": {k: v.model_dump(exclude_none=True) for k, v in tables.plants.items()},
+        "estimator_fmus": {k: v.resolved() for k, v in estimator_fmus.items()},
+        "estimators": {k: v.resolved() for k, v in plugins.items()},
+    }
+    resolved.update({k: v for k, v in further.items() if v})
+    # a plug-in is a method of every cell: its options are its fixed keywords, its class's
+    # search space (less the knobs its options fix) is searched by the tuner with the same
+    # budget as every method; config.toml keeps the built-in spaces only
     fixed = dict({m: dict(p) for m, p in tuning.fixed.items()}, **{k: dict(v.options) for k, v in plugins.items()})
-    # (config.toml keeps the built-in spaces only: a plug-in's comes from its class)
-    spaces = dict(spaces, **_plugin_spaces(plugins, rd))
+    for pid, spec in plugins.items():
+        spaces[pid] = {k: dict(kn) for k, kn in spec.search_space.items() if k not in spec.options}
     return CampaignConfig(
         name=name,
-        description=description,
+        description=camp.description,
         identification=ident,  # type: ignore[arg-type]
         manoeuvres=tuple(mans),
         cases=tuple(cases),
@@ -505,13 +403,13 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
         spaces=spaces,
         fixed=fixed,
         quick=bool(quick),
-        plants=plants,
+        plants={k: v.model_dump() for k, v in tables.plants.items()},
         raw=resolved,
         source=src,
         estimator_fmus=estimator_fmus,
         plugins=plugins,
         variants=tuple(camp.variants),
-        variant_factors=factors,
+        variant_factors={v: dict(tables.variants.get(v, {})) for v in camp.variants},
         repeats=repeats,
         tracking=tuple(tracking),
     )

@@ -1,13 +1,16 @@
 """The tables of a campaign file, declared (:mod:`testbench.schema`): keys, types, ranges, units.
 
-What one table cannot know (a scenario that must exist and be of the right kind, a method's
-search space, an FMU file on disk, a method of this campaign) is checked by
-:mod:`testbench.campaign.config` once the file has passed these declarations.
+The checks across tables (a plug-in id that is an estimator FMU's, the optional methods, the
+variants' factors) are :meth:`ConfigFile._across`. What other files decide (a scenario that
+must exist and be of the right kind, a method's search space, what an FMU or a plug-in's class
+holds) is checked by :mod:`testbench.campaign.config` once the file has passed these
+declarations.
 """
 
 from __future__ import annotations
 
 import math
+import re
 from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, BeforeValidator, Field, model_validator
@@ -17,11 +20,11 @@ from estimators.registry import METHODS
 from ..estimator_fmu.external import EstimatorFmuTable
 from ..plant.inspection import SOLVERS
 from ..rundir import TRACE_PRECISIONS, TRACES, TRACES_DEFAULT
-from ..schema import Table, choice, entries, quantity
+from ..schema import Problems, Table, choice, entries, existing_path, quantity, retired
 from ..sim.disturbances import CASES, InterferenceTable
 from .plugins import PluginTable
 
-__all__ = ["MAX_REPEATS", "PLANTS", "TUNING_METRICS", "VARIANTS", "ConfigFile"]
+__all__ = ["MAX_REPEATS", "PLANTS", "RESERVED_IDS", "TUNING_METRICS", "VARIANTS", "ConfigFile"]
 
 MAX_REPEATS = 1000
 #: plant variants: the nominal plant (the FMU as built, with the scenario's parameters) and one
@@ -32,6 +35,25 @@ PLANTS = ("ChassisDynamometer", "Vehicle4WIDEV")
 TUNING_METRICS = ("rmse", "mae", "mse", "max_abs")
 
 _Method = Annotated[str, choice(METHODS, "method")]
+#: ids no plug-in or estimator FMU may take: they would be read as something else in the trace
+#: columns fx_<id>_<wheel> (the true and the measured force) and as the reference ``ref``
+RESERVED_IDS = ("true", "meas", "ref")
+_ID = re.compile(r"^[a-z][a-z0-9_]*$")
+
+
+def _new_method(ident: str) -> str:
+    """The id of a further method, a plug-in's or an estimator FMU's: free for it."""
+    if not _ID.match(ident) or ident in RESERVED_IDS:
+        raise ValueError(
+            "the id must be lower case letters, digits and _ (starting with a letter), "
+            f"not {', '.join(map(repr, RESERVED_IDS))}"
+        )
+    if ident in METHODS:
+        raise ValueError(f"the id {ident!r} is a built-in method; choose another name")
+    return ident
+
+
+_NewMethod = Annotated[str, AfterValidator(_new_method)]
 
 
 def _twice(values: list[Any]) -> bool:
@@ -87,6 +109,13 @@ class DisturbanceTable(Table):
     interference: InterferenceTable = InterferenceTable()
 
 
+_NO_GRIDS = retired(
+    "grids are no longer read; give each tuned hyperparameter's range instead, [tuning.space.<method>] "
+    'knob = { low = ..., high = ..., scale = "log" } (docs/runs.md, section 4), or one value in '
+    "[tuning.fixed.<method>]"
+)
+
+
 class TuningTable(Table):
     """``[tuning]``: one budget for every method (the fairness rule); the knobs of
     ``[tuning.space.<method>]`` are checked by :mod:`testbench.campaign.search_space`."""
@@ -99,13 +128,14 @@ class TuningTable(Table):
     fixed: dict[_Method, dict[str, Any]] = Field(
         default_factory=dict, description="of methods ([tuning.fixed.<method>] key = ...)"
     )
+    grid: Annotated[Any, _NO_GRIDS] = Field(default=None, exclude=True)
 
 
 class PlantTable(Table):
     """``[plants.<name>]``: an FMU instead of the built-in plant (paths relative to the file)."""
 
-    fmu: str = Field(..., description="the FMU file")
-    signals: str | None = Field(None, description="the signal mapping file")
+    fmu: Annotated[str, existing_path("FMU file")] = Field(..., description="the FMU file")
+    signals: Annotated[str, existing_path("mapping file")] | None = Field(None, description="the signal mapping file")
 
 
 def _variant_name(name: str) -> str:
@@ -140,8 +170,32 @@ class ConfigFile(Table):
     variants: dict[Annotated[str, AfterValidator(_variant_name)], dict[str, _Factor]] = Field(
         {}, description="of variants ([variants.deviated] motorKt = 0.94, ...)"
     )
-    # their ids, files and classes are checked by read_estimator_fmus and read_plugins
-    estimator_fmus: dict[str, EstimatorFmuTable] = Field(
+    # what their FMUs and classes hold is checked by read_estimator_fmus and read_plugins
+    estimator_fmus: dict[_NewMethod, EstimatorFmuTable] = Field(
         {}, description="of estimator FMUs ([estimator_fmus.<id>] fmu = ...)"
     )
-    estimators: dict[str, PluginTable] = Field({}, description='of plug-ins ([estimators.<id>] class = "module:attr")')
+    estimators: dict[_NewMethod, PluginTable] = Field(
+        {}, description='of plug-ins ([estimators.<id>] class = "module:attr")'
+    )
+
+    @model_validator(mode="after")
+    def _across(self) -> ConfigFile:
+        methods = [*self.campaign.methods, *self.estimators, *self.estimator_fmus]
+        Problems.raise_any(
+            [
+                (("estimators", i), f"the id {i!r} is an estimator FMU's too ([estimator_fmus.{i}])")
+                for i in self.estimators
+                if i in self.estimator_fmus
+            ]
+            + [
+                (("campaign", "optional"), f"{m!r} is not a method of this campaign; its methods: {methods}")
+                for m in self.campaign.optional
+                if m not in methods
+            ]
+            + [
+                (("campaign", "variants"), f"{v!r} needs its factors in [variants.{v}]")
+                for v in self.campaign.variants
+                if v != "nominal" and not self.variants.get(v)
+            ]
+        )
+        return self

@@ -52,17 +52,17 @@ import re
 import signal
 import sys
 import threading
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 from pydantic import Field, model_validator
 
 from estimators.edwm import EDWMParams
 
-from ..schema import Table, quantity
+from ..schema import Table, existing_path, quantity
 from .search_space import SpaceError, check_space
 
 __all__ = [
@@ -85,8 +85,6 @@ __all__ = [
 ENTRY_POINT_GROUP = "fxbench.estimators"
 #: keywords the testbench passes to every plug-in's constructor
 PROTOCOL_KEYWORDS = ("Ts", "params")
-_ID = re.compile(r"^[a-z][a-z0-9_]*$")
-_RESERVED = ("true", "meas", "ref")
 #: the interval timer of the per-sample path (absent where the OS has none)
 _setitimer = getattr(signal, "setitimer", None)
 _ITIMER_REAL = getattr(signal, "ITIMER_REAL", 0)
@@ -272,38 +270,29 @@ def _check_class(cls: Any, options: Mapping[str, Any], what: str) -> dict[str, d
     return space
 
 
-def read_plugins(
-    tables: Mapping[str, PluginTable], base: Path, where: str, taken: Sequence[str], problems: list[str]
-) -> dict[str, PluginSpec]:
-    """The checked ``[estimators.<id>]`` tables against their ids and classes (importing every
-    class); each problem is appended to ``problems`` (one line, naming the plug-in and the key).
-
-    Parameters
-    ----------
-    tables : mapping id -> PluginTable
-        As the campaign file's check gave them (:class:`testbench.campaign.config_tables.ConfigFile`).
-    base : Path
-        Folder ``path`` is relative to (the campaign file's).
-    where : str
-        The campaign file, for messages.
-    taken : sequence of str
-        Method ids a plug-in's id must not take (the built-in methods, the estimator FMUs).
-    """
+def read_plugins(tables: Mapping[str, PluginTable], where: str, problems: list[str]) -> dict[str, PluginSpec]:
+    """The ``[estimators.<id>]`` tables, checked by the campaign file's declaration
+    (:class:`testbench.campaign.config_tables.ConfigFile`), with their classes loaded and
+    checked against the protocol; every problem is appended to ``problems`` (``where``: the
+    campaign file)."""
     out = {}
     for ident, table in tables.items():
         try:
-            out[ident] = _read_entry(ident, table, base, f"{where} [estimators.{ident}]", taken)
+            out[ident] = _read_entry(ident, table, f"{where} [estimators.{ident}]")
         except PluginError as exc:
             problems.append(str(exc))
     return out
 
 
 class PluginTable(Table):
-    """One ``[estimators.<id>]`` table as written (``path`` relative to the campaign file)."""
+    """One ``[estimators.<id>]`` table (``path`` relative to the campaign file, read as an
+    absolute one; the id is checked with the campaign's other method ids, ``ConfigFile``)."""
 
     class_: str | None = Field(None, alias="class", description='"module:attribute" of the class')
     entry_point: str | None = Field(None, description=f"a name of the entry point group {ENTRY_POINT_GROUP!r}")
-    path: str | None = Field(None, description="a folder put first on the import path")
+    path: Annotated[str, existing_path("folder", folder=True)] | None = Field(
+        None, description="a folder put first on the import path"
+    )
     options: dict[str, Any] = Field({}, description="of constructor keywords")
     timeout_s: float = quantity(30.0, unit="s", gt=0, help="seconds one call may take")
 
@@ -320,21 +309,8 @@ class PluginTable(Table):
         return self
 
 
-def _read_entry(ident: str, t: PluginTable, base: Path, key: str, taken: Sequence[str]) -> PluginSpec:
-    if not _ID.match(ident) or ident in _RESERVED:
-        raise PluginError(
-            f"{key}: the id must be lower case letters, digits and _ (starting "
-            f"with a letter), not {', '.join(map(repr, _RESERVED))}"
-        )
-    if ident in taken:
-        raise PluginError(
-            f"{key}: the id {ident!r} is already a method of this campaign "
-            "(built-in or estimator FMU); choose another name"
-        )
-    path = None if t.path is None else str((base / t.path).resolve())
-    if path is not None and not Path(path).is_dir():
-        raise PluginError(f"{key}.path: folder {path!r} does not exist")
-    target = t.class_
+def _read_entry(ident: str, t: PluginTable, key: str) -> PluginSpec:
+    path, target = t.path, t.class_
     if t.entry_point is not None:
         target, ep_path = _entry_point(t.entry_point, key)
         path = path or ep_path

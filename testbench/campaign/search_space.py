@@ -46,10 +46,13 @@ __all__ = [
     "hyperparameters",
     "space_record",
     "is_identifier_knob",
+    "KNOB_KEYWORDS",
 ]
 
 #: third error pole / force-pair bandwidth (fixed keyword ``pole_ratio`` overrides it)
 POLE_RATIO = 4.0
+#: the keyword of a knob that is not passed on under its own name (:func:`hyperparameters`)
+KNOB_KEYWORDS = {"pole_bandwidth": "poles", "memory_time": "beta"}
 
 
 class SpaceError(ValueError):
@@ -293,5 +296,5 @@ def space_record(knobs: Mapping[str, Knob]) -> dict[str, dict[str, Any]]:
 
 def is_identifier_knob(method: str, name: str) -> bool:
     """Whether a knob changes the identification (an expensive fit) rather than the observer."""
-    keyword = {"memory_time": "beta", "pole_bandwidth": "poles"}.get(name, name)
+    keyword = KNOB_KEYWORDS.get(name, name)
     return method in IDENTIFIED_METHODS and keyword in IDENTIFIER_KEYWORDS

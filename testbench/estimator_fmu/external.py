@@ -29,7 +29,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import re
 import signal
 import subprocess
 import sys
@@ -38,22 +37,20 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import Field
 
 from ..lifeline import lifeline_env
-from ..schema import Table, existing_file, quantity
+from ..plant.inspection import SOLVERS
+from ..schema import Table, existing_path, quantity
 
 __all__ = ["EstimatorFmuSpec", "EstimatorFmuTable", "INPUTS", "OUTPUT", "read_estimator_fmus", "run_estimator_fmus"]
 
 #: testbench signals an estimator FMU may take, and the one it must give
 INPUTS = ("U", "i", "w")
 OUTPUT = "Fx_hat"
-_ID = re.compile(r"^[a-z][a-z0-9_]*$")
-#: ids that would be read as something else in the trace columns fx_<id>_<wheel>
-_RESERVED = ("true", "meas")
 
 
 @dataclass(frozen=True)
@@ -100,69 +97,33 @@ class EstimatorFmuSpec:
 
 
 # --------------------------------------------------------------------------- validation
-def read_estimator_fmus(
-    tables: Mapping[str, EstimatorFmuTable], base: Path, where: str, builtin: Sequence[str], problems: list[str]
-) -> dict[str, EstimatorFmuSpec]:
-    """The checked ``[estimator_fmus.<id>]`` tables against their ids and FMUs; every problem is
-    appended to ``problems`` (one line each, naming the key).
-
-    Parameters
-    ----------
-    tables : mapping id -> EstimatorFmuTable
-        As the campaign file's check gave them (:class:`testbench.campaign.config_tables.ConfigFile`).
-    base : Path
-        Folder relative paths are resolved against (the campaign file's).
-    where : str
-        The campaign file, for messages.
-    builtin : sequence of str
-        Method ids an external id must not take.
-    problems : list of str
-        Receives the problems.
-    """
-    out = {}
-    for ident, table in tables.items():
-        key = f"{where} [estimator_fmus.{ident}]"
-        before = len(problems)
-        spec = _read_entry(ident, table, base, key, builtin, problems)
-        if len(problems) == before:
-            kind = _check_fmu(spec, key, problems)
-            if kind is not None:
-                out[spec.id] = replace(spec, interface=kind)
-    return out
-
-
 class EstimatorFmuTable(Table):
-    """One ``[estimator_fmus.<id>]`` table as written (paths relative to the campaign file)."""
+    """One ``[estimator_fmus.<id>]`` table (paths relative to the campaign file, read as absolute
+    ones; the id is checked with the campaign's other method ids, ``ConfigFile``)."""
 
-    fmu: str = Field(..., description="the FMU file")
-    signals: str | None = Field(None, description="the signal mapping file")
+    fmu: Annotated[str, existing_path("FMU file")] = Field(..., description="the FMU file")
+    signals: Annotated[str, existing_path("mapping file")] | None = Field(None, description="the signal mapping file")
     parameters: dict[str, Any] = Field({}, description="of FMU variable = value")
     interface: Literal["cs", "me"] | None = None
-    solver: str = "cvode"
+    solver: Literal[SOLVERS] = Field("cvode", description="the integrator of a Model Exchange FMU")  # type: ignore[valid-type]
     timeout_s: float = quantity(30.0, unit="s", gt=0, help="without a finished sample, the FMU is stopped")
     rtol: float | None = quantity(None, gt=0, lt=1, help="a relative tolerance, e.g. 1e-8")
 
 
-def _read_entry(
-    ident: str, t: EstimatorFmuTable, base: Path, key: str, builtin: Sequence[str], problems: list[str]
-) -> EstimatorFmuSpec:
-    if not _ID.match(ident) or ident in _RESERVED:
-        problems.append(
-            f"{key}: the id must be lower case letters, digits and _ (starting "
-            f"with a letter), not {', '.join(map(repr, _RESERVED))}"
-        )
-    elif ident in builtin:
-        problems.append(f"{key}: the id {ident!r} is a built-in method; choose another name")
-    fmu = existing_file(base, t.fmu, f"{key}.fmu", "FMU file", problems)
-    sig = existing_file(base, t.signals, f"{key}.signals", "mapping file", problems)
-    from ..plant import SOLVERS
-
-    if t.solver not in SOLVERS:
-        problems.append(f"{key}.solver: expected one of {list(SOLVERS)}, got {t.solver!r}")
-    interface = "ModelExchange" if t.interface == "me" else t.interface or ""
-    return EstimatorFmuSpec(
-        ident, str(fmu), sig, interface=interface, **t.model_dump(exclude={"fmu", "signals", "interface"})
-    )
+def read_estimator_fmus(
+    tables: Mapping[str, EstimatorFmuTable], where: str, problems: list[str]
+) -> dict[str, EstimatorFmuSpec]:
+    """The ``[estimator_fmus.<id>]`` tables, checked by the campaign file's declaration
+    (:class:`testbench.campaign.config_tables.ConfigFile`), against their FMUs; every problem is
+    appended to ``problems`` (one line each, ``where`` the campaign file and the key)."""
+    out = {}
+    for ident, table in tables.items():
+        interface = {"cs": "CoSimulation", "me": "ModelExchange", None: ""}[table.interface]
+        spec = EstimatorFmuSpec(ident, interface=interface, **table.model_dump(exclude={"interface"}))
+        kind = _check_fmu(spec, f"{where} [estimator_fmus.{ident}]", problems)
+        if kind is not None:
+            out[ident] = replace(spec, interface=kind)
+    return out
 
 
 def _check_fmu(spec: EstimatorFmuSpec, key: str, problems: list[str]) -> str | None:

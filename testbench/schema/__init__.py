@@ -3,7 +3,8 @@
 A reader declares each table as a :class:`Table` (a pydantic model that refuses unknown keys and
 converts nothing: a string is no number, ``true`` is no integer, ``nan`` and ``inf`` are no
 finite numbers), its numbers with :func:`quantity` (unit, range and help in one place), its
-names from a fixed list with :func:`choice`. :func:`check` validates a parsed table and turns
+names from a fixed list with :func:`choice`, a path relative to the file with
+:func:`existing_path`, a key no longer read with :func:`retired`. :func:`check` validates a parsed table and turns
 every problem pydantic finds (all of them, not the first) into one line of the form::
 
     <file> [table.sub].key: expected a number > 0 s, got -1.0 (the sample time)
@@ -11,8 +12,9 @@ every problem pydantic finds (all of them, not the first) into one line of the f
     <file> criteria[0]: missing required key 'method' (a method id such as 'cffsir')
 
 The file and the dotted key are named, a misspelled key or name gets its close matches, a
-number its unit and allowed range. What depends on other files (a scenario that must exist, a
-method of this campaign) stays with the reader.
+number its unit and allowed range. A check across keys is a validator of the table that raises
+:class:`Problems`, each problem at its own key. What depends on other files (a scenario that
+must exist, a method of this campaign) stays with the reader.
 """
 
 from __future__ import annotations
@@ -27,10 +29,11 @@ from pathlib import Path
 from types import GenericAlias
 from typing import Annotated, Any, TypeVar
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, create_model
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, create_model
 from pydantic.fields import FieldInfo
 
 __all__ = [
+    "Problems",
     "Table",
     "check",
     "choice",
@@ -38,9 +41,12 @@ __all__ = [
     "close_matches",
     "did_you_mean",
     "entries",
-    "existing_file",
+    "existing_path",
     "nonzero",
     "quantity",
+    "raise_problems",
+    "retired",
+    "unknown",
 ]
 
 M = TypeVar("M", bound=BaseModel)
@@ -102,25 +108,68 @@ def choice(values: Sequence[str], noun: str, plural: str = "") -> Any:
     """A string type that must be one of ``values``; a wrong one is ``unknown <noun> 'x';
     valid <plural or noun + s>: [...]`` with the close matches (``Annotated[str, choice(...)]``)."""
     valid = list(values)
-    many = plural or f"{noun}s"
 
     def one_of(value: str) -> str:
         if value not in valid:
-            raise ValueError(f"unknown {noun} {value!r}; valid {many}: {valid}{did_you_mean(value, valid)}")
+            raise ValueError(unknown(noun, value, valid, plural))
         return value
 
     return AfterValidator(one_of)
 
 
-def existing_file(base: Path, name: str | None, where: str, what: str, problems: list[str]) -> str | None:
-    """``base / name`` resolved (a path a file gives relative to its folder; None stays None);
-    ``<where>: <what> '<path>' does not exist`` is appended when it is no file."""
-    if name is None:
-        return None
-    path = (base / name).resolve()
-    if not path.is_file():
-        problems.append(f"{where}: {what} {str(path)!r} does not exist")
-    return str(path)
+def unknown(noun: str, value: str, valid: Sequence[str], plural: str = "") -> str:
+    """``unknown <noun> 'x'; valid <plural or noun + s>: [...]`` with the close matches (for a
+    name that must be one of a list only a reader knows, such as the scenarios found)."""
+    return f"unknown {noun} {value!r}; valid {plural or noun + 's'}: {list(valid)}{did_you_mean(value, valid)}"
+
+
+def existing_path(what: str, folder: bool = False) -> Any:
+    """A path the file gives relative to its own folder (``check(..., base=folder)``; without
+    one, the working folder), read as the absolute path; ``<what> '<path>' does not exist`` when
+    it is no file (``folder``: no folder). ``Annotated[str, existing_path("FMU file")]``."""
+
+    def resolved(value: str, info: ValidationInfo) -> str:
+        try:
+            path = (Path((info.context or {}).get("base", ".")) / value).resolve()
+        except (RuntimeError, OSError) as exc:  # a symlink loop (RuntimeError before 3.13)
+            raise ValueError(f"{what} {value!r} cannot be resolved: {exc}") from None
+        if not (path.is_dir() if folder else path.is_file()):
+            raise ValueError(f"{what} {str(path)!r} does not exist")
+        return str(path)
+
+    return AfterValidator(resolved)
+
+
+def retired(message: str) -> Any:
+    """A key no longer read: given, it is refused with ``message`` (what to write instead); it
+    is no valid key (``grid: Annotated[Any, retired("...")] = Field(None, exclude=True)``)."""
+
+    def refuse(value: Any) -> Any:
+        raise ValueError(message)
+
+    return AfterValidator(refuse)
+
+
+class Problems(ValueError):
+    """Raised by a validator of a table for problems at keys below it: ``(keys, text)`` each,
+    ``keys`` a tuple from the table (``("campaign", "optional")``); each is one message."""
+
+    def __init__(self, found: Iterable[tuple[tuple[Any, ...], str]]) -> None:
+        self.found = list(found)
+        super().__init__("; ".join(text for _, text in self.found))
+
+    @classmethod
+    def raise_any(cls, found: Iterable[tuple[tuple[Any, ...], str]]) -> None:
+        """Raise the problems ``found``, if there are any."""
+        problems = cls(found)
+        if problems.found:
+            raise problems
+
+
+def raise_problems(error: type[Exception], title: str, problems: Sequence[str]) -> None:
+    """Raise ``error("<title>:\n  <problem>\n  ...")`` when there are problems."""
+    if problems:
+        raise error(f"{title}:\n  " + "\n  ".join(problems))
 
 
 def nonzero(value: float) -> float:
@@ -138,6 +187,7 @@ def check(
     root: str = "",
     tables: bool = True,
     hint: str = "",
+    base: Path | None = None,
 ) -> M | None:
     """``data`` validated as ``model``; every problem is appended to ``problems`` (None then).
 
@@ -154,9 +204,11 @@ def check(
         Write the keys that lead to a table as ``[a.b]`` (a campaign file) rather than ``a.b``.
     hint : str
         Added to the message of an unknown key (why it has no place here).
+    base : Path or None
+        The folder the file's relative paths start from (:func:`existing_path`).
     """
     try:
-        return model.model_validate(data)
+        return model.model_validate(data, context=None if base is None else {"base": base})
     except ValidationError as exc:
         problems.extend(messages(exc, model, data, where, root, tables, hint))
         return None
@@ -183,6 +235,10 @@ def messages(
             else:
                 text = _missing(model, parent, key)
             out.append(_join(where, _path(root, parent, data, tables, whole=True)) + f": {text}")
+            continue
+        found = (err.get("ctx") or {}).get("error")
+        if isinstance(found, Problems):  # a validator's problems, each at its key
+            out.extend(_join(where, _path(root, (*loc, *keys), data, tables)) + f": {t}" for keys, t in found.found)
             continue
         whole = kind in ("model_type", "dict_type", "model_attributes_type")  # the key names a table
         path = _path(root, loc, data, tables, whole=whole)
@@ -288,7 +344,7 @@ def _keys(model: type[BaseModel], parent: tuple[Any, ...]) -> list[str]:
     annotation, _ = _at(model, parent) if parent else (model, None)
     for a in _models_in(annotation):
         if isinstance(a, type) and issubclass(a, BaseModel):
-            return sorted(f.alias or n for n, f in a.model_fields.items())
+            return sorted(f.alias or n for n, f in a.model_fields.items() if not f.exclude)
     return []
 
 
