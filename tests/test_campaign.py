@@ -443,6 +443,10 @@ def _cfg_file(tmp_path, text):
             'tuning = 3\n[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\n',
             r"\[tuning\]: must be a table",
         ),
+        (
+            '[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["csir", "kalman", "csir"]\n',
+            r"\[campaign\]\.methods: method 'csir' is listed twice",
+        ),
     ],
     ids=[
         "scenario",
@@ -461,6 +465,7 @@ def _cfg_file(tmp_path, text):
         "table",
         "plants-not-table",
         "tuning-not-table",
+        "method-twice",
     ],
 )
 def test_config_errors_name_the_key_and_the_valid_values(tmp_path, text, match):

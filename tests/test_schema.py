@@ -14,6 +14,7 @@ from testbench.schema import (
     check,
     choice,
     close_matches,
+    distinct,
     existing_path,
     nonzero,
     quantity,
@@ -227,6 +228,19 @@ def test_a_name_a_reader_knows_the_list_of_gets_the_message_of_a_choice():
     assert unknown("scenario", "jtrun", ["jturn", "sine_steer"]) == (
         "unknown scenario 'jtrun'; valid scenarios: ['jturn', 'sine_steer'] (did you mean 'jturn'?)"
     )
+
+
+def test_a_distinct_list_names_what_it_lists_twice():
+    class _Methods(Table):
+        methods: Annotated[list[str], distinct("method")] = []
+
+    problems: list[str] = []
+    assert check(_Methods, {"methods": ["a", "b"]}, "m.toml", problems) == _Methods(methods=["a", "b"])
+    check(_Methods, {"methods": ["a", "b", "a", "c", "b", "a"]}, "m.toml", problems)
+    assert problems == ["m.toml methods: method 'a', 'b' are listed twice"]
+    problems.clear()
+    check(_Methods, {"methods": ["a", "a"]}, "m.toml", problems)
+    assert problems == ["m.toml methods: method 'a' is listed twice"]
 
 
 def test_raise_problems_raises_all_of_them_or_nothing():

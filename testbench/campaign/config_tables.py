@@ -20,7 +20,7 @@ from estimators.registry import METHODS
 from ..estimator_fmu.external import EstimatorFmuTable
 from ..plant.inspection import SOLVERS
 from ..rundir import TRACE_PRECISIONS, TRACES, TRACES_DEFAULT
-from ..schema import Problems, Table, choice, entries, existing_path, quantity, retired
+from ..schema import Problems, Table, choice, distinct, entries, existing_path, quantity, retired
 from ..sim.disturbances import CASES, InterferenceTable
 from .plugins import PluginTable
 
@@ -56,10 +56,6 @@ def _new_method(ident: str) -> str:
 _NewMethod = Annotated[str, AfterValidator(_new_method)]
 
 
-def _twice(values: list[Any]) -> bool:
-    return len(set(map(str, values))) != len(values)
-
-
 class CampaignTable(Table):
     """``[campaign]``."""
 
@@ -67,15 +63,15 @@ class CampaignTable(Table):
     description: str = ""
     identification: str = Field(..., description="the identification scenario, on the ChassisDynamometer")
     manoeuvres: list[str] = entries(..., item="scenario", help="validation scenarios")
-    cases: list[Annotated[str, choice(CASES, "case")]] = list(CASES)
-    methods: list[_Method] = entries(list(METHODS), item="method")
+    cases: Annotated[list[Annotated[str, choice(CASES, "case")]], distinct("case")] = list(CASES)
+    methods: Annotated[list[_Method], distinct("method")] = entries(list(METHODS), item="method")
     seed: int = quantity(0, ge=0, help="the campaign seed")
     scenario_dirs: list[str] = Field([], description="scenario folders or files, relative to the file")
     solver: Literal[tuple(SOLVERS)] = Field("cvode", description="the plant integrator")  # type: ignore[valid-type]
     quick: bool = False
     compare: list[Any] = Field([], description="[[method, reference], ...]: extra paired comparisons")
-    variants: list[Annotated[str, choice(VARIANTS, "plant variant", "variants")]] = entries(
-        ["nominal"], item="plant variant"
+    variants: Annotated[list[Annotated[str, choice(VARIANTS, "plant variant", "variants")]], distinct("variant")] = (
+        entries(["nominal"], item="plant variant")
     )
     repeats: int = quantity(1, ge=1, le=MAX_REPEATS, help="runs of every cell")
     tracking: list[str] = Field([], description="tracking scenarios")
@@ -86,14 +82,6 @@ class CampaignTable(Table):
         TRACE_PRECISIONS[0], description="float32: the estimates stored rounded"
     )
     optional: list[str] = Field([], description="methods whose failure in a cell does not fail the run")
-
-    @model_validator(mode="after")
-    def _once(self) -> CampaignTable:
-        if _twice(self.methods) or _twice(self.cases):
-            raise ValueError("a method or case is listed twice")
-        if _twice(self.variants):
-            raise ValueError("a variant is listed twice")
-        return self
 
 
 class QuickTable(Table):
@@ -180,22 +168,22 @@ class ConfigFile(Table):
 
     @model_validator(mode="after")
     def _across(self) -> ConfigFile:
-        methods = [*self.campaign.methods, *self.estimators, *self.estimator_fmus]
-        Problems.raise_any(
-            [
-                (("estimators", i), f"the id {i!r} is an estimator FMU's too ([estimator_fmus.{i}])")
-                for i in self.estimators
-                if i in self.estimator_fmus
-            ]
-            + [
-                (("campaign", "optional"), f"{m!r} is not a method of this campaign; its methods: {methods}")
-                for m in self.campaign.optional
-                if m not in methods
-            ]
-            + [
-                (("campaign", "variants"), f"{v!r} needs its factors in [variants.{v}]")
-                for v in self.campaign.variants
-                if v != "nominal" and not self.variants.get(v)
-            ]
-        )
+        camp = self.campaign
+        methods = [*camp.methods, *self.estimators, *self.estimator_fmus]
+        found = [
+            (("estimators", i), f"the id {i!r} is an estimator FMU's too ([estimator_fmus.{i}])")
+            for i in self.estimators
+            if i in self.estimator_fmus
+        ]
+        found += [
+            (("campaign", "optional"), f"{m!r} is not a method of this campaign; its methods: {methods}")
+            for m in camp.optional
+            if m not in methods
+        ]
+        found += [
+            (("campaign", "variants"), f"{v!r} needs its factors in [variants.{v}]")
+            for v in camp.variants
+            if v != "nominal" and not self.variants.get(v)
+        ]
+        Problems.raise_any(found)
         return self

@@ -38,6 +38,7 @@ __all__ = [
     "check",
     "choice",
     "dataclass_table",
+    "distinct",
     "close_matches",
     "did_you_mean",
     "entries",
@@ -115,6 +116,19 @@ def choice(values: Sequence[str], noun: str, plural: str = "") -> Any:
         return value
 
     return AfterValidator(one_of)
+
+
+def distinct(noun: str) -> Any:
+    """A list that names nothing twice; ``<noun> 'x' is listed twice`` otherwise
+    (``Annotated[list[str], distinct("method")]``)."""
+
+    def once(values: list[Any]) -> list[Any]:
+        twice = list(dict.fromkeys(v for i, v in enumerate(values) if v in values[:i]))
+        if twice:
+            raise ValueError(f"{noun} {', '.join(map(repr, twice))} {'is' if len(twice) == 1 else 'are'} listed twice")
+        return values
+
+    return AfterValidator(once)
 
 
 def unknown(noun: str, value: str, valid: Sequence[str], plural: str = "") -> str:
