@@ -99,6 +99,14 @@ def test_close_matches_ignore_case_and_give_nothing_for_a_stranger():
     assert close_matches("zzz", ["seed", "solver"]) == []
 
 
+def test_close_matches_by_part_add_the_names_that_hold_it_or_begin_it():
+    names = ["U", "i", "w", "Fx", "drive.omega"]
+    assert close_matches("w_FL", names) == []  # too far for difflib alone
+    assert close_matches("w_FL", names, parts=True) == ["w"]  # a per-wheel name of a one-wheel signal
+    assert close_matches("omega", names, parts=True) == ["drive.omega"]
+    assert close_matches("W", [*names, "w_ref", "w_max"], n=2, parts=True) == ["w", "w_ref"]  # at most n
+
+
 def test_a_dataclass_table_takes_the_fields_and_leaves_the_defaults_to_the_dataclass():
     import dataclasses
 

@@ -21,7 +21,6 @@ binaries; the model description comes from the caller (``fmpy.read_model_descrip
 
 from __future__ import annotations
 
-import difflib
 import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
@@ -31,7 +30,7 @@ from typing import Annotated, Any
 from pydantic import AfterValidator, BeforeValidator, Field
 
 from testbench.plant.variables import element_names, n_elements, split_element
-from testbench.schema import Table, check, choice, nonzero
+from testbench.schema import Table, check, choice, close_matches, nonzero
 from testbench.signals import PLANT_SIGNALS
 from testbench.tomlfile import read_toml
 
@@ -116,24 +115,8 @@ class SignalMap:
         return tuple(s for s in ins + outs if s not in have)
 
 
-def close_matches(name: str, candidates: Iterable[str], n: int = 5) -> list[str]:
-    """Candidates resembling ``name`` (difflib, then case-insensitive substring matches)."""
-    cands = list(candidates)
-    found = difflib.get_close_matches(name, cands, n=n, cutoff=0.6)
-    if len(found) < n:
-        lower = name.lower()
-        for c in cands:
-            cl = c.lower()
-            # substring, or a per-wheel name of a single-wheel signal ("w_FL" -> "w")
-            if c not in found and (lower in cl or lower.startswith(cl + "_")):
-                found.append(c)
-                if len(found) == n:
-                    break
-    return found
-
-
 def _suggest(name: str, candidates: Iterable[str]) -> str:
-    found = close_matches(name, candidates)
+    found = close_matches(name, candidates, n=5, parts=True)
     return f" Close matches: {', '.join(found)}." if found else " No close match."
 
 
@@ -387,7 +370,7 @@ def _resolve_binding(section: str, b: SignalBinding, variables: Mapping[str, Any
         return f"{what}: variable {b.variable!r} is of type {var.type}, expected a real (Real/Float64/Float32)"
     if section == "inputs" and var.causality != "input":
         inputs = _inputs(variables)
-        hint = close_matches(b.variable, inputs)
+        hint = close_matches(b.variable, inputs, n=5, parts=True)
         hint_text = (
             f" Close matches: {', '.join(hint)}."
             if hint

@@ -60,11 +60,16 @@ class Table(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True, frozen=True, allow_inf_nan=False, populate_by_name=True)
 
 
-def close_matches(name: str, candidates: Iterable[str], n: int = 3) -> list[str]:
-    """The candidates closest to ``name`` (case-insensitive; best first, at most ``n``)."""
+def close_matches(name: str, candidates: Iterable[str], n: int = 3, parts: bool = False) -> list[str]:
+    """The candidates closest to ``name`` (case-insensitive; best first, at most ``n``); with
+    ``parts``, then those that hold ``name`` or begin it before a ``_`` (``w_FL``: ``w``)."""
     cands = [str(c) for c in candidates]
     lower = {c.lower(): c for c in cands}
-    return [lower[m] for m in difflib.get_close_matches(str(name).lower(), list(lower), n=n, cutoff=0.6)]
+    low = str(name).lower()
+    found = [lower[m] for m in difflib.get_close_matches(low, list(lower), n=n, cutoff=0.6)]
+    if parts:
+        found += [c for c in cands if c not in found and (low in c.lower() or low.startswith(c.lower() + "_"))]
+    return found[:n]
 
 
 def did_you_mean(name: str, candidates: Iterable[str]) -> str:
