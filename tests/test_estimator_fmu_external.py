@@ -253,6 +253,7 @@ def _problems(tmp_path: Path, table: str, fmus) -> str:
     write_estimator_signal_map(tmp_path)
     (tmp_path / "plant_map.toml").write_text('[fmu]\nplant = "ElectricDriveWheel"\n[inputs]\nU = "volt"\n')
     (tmp_path / "fz_map.toml").write_text('[inputs]\nU = "volt"\n[outputs]\nFz = "force"\n')
+    (tmp_path / "noforce_map.toml").write_text('[inputs]\nU = "volt"\n')
     (tmp_path / "not_an.fmu").write_text("hello")
     text = table.format(bad=fmus["bad_est"], lag=fmus["lag_cs"])
     with pytest.raises(ConfigError) as info:
@@ -266,8 +267,18 @@ def _problems(tmp_path: Path, table: str, fmus) -> str:
         ('[estimator_fmus.x1]\nfmu = "missing.fmu"', "[estimator_fmus.x1].fmu: FMU file"),
         ('[estimator_fmus.x1]\nfmu = "not_an.fmu"', "not an FMU: not a zip archive"),
         ('[estimator_fmus.x1]\nfmu = "{bad}"', "no variable 'Fx_hat'; give signals"),
-        ('[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "plant_map.toml"', "an estimator's map has no plant"),
-        ('[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "fz_map.toml"', "not Fz"),
+        (
+            '[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "plant_map.toml"',
+            "plant_map.toml [fmu].plant: an estimator FMU's map names no plant, got 'ElectricDriveWheel'",
+        ),
+        (
+            '[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "fz_map.toml"',
+            "fz_map.toml [outputs].Fz: not an output signal of an estimator FMU. No close match.",
+        ),
+        (
+            '[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "noforce_map.toml"',
+            "noforce_map.toml: an estimator FMU's map binds its force: [outputs] Fx_hat = \"...\"",
+        ),
         ('[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "nomap.toml"', "[estimator_fmus.x1].signals: mapping file"),
         ('[estimator_fmus.kalman]\nfmu = "{bad}"\nsignals = "map.toml"', "'kalman' is a built-in method"),
         ('[estimator_fmus.true]\nfmu = "{bad}"\nsignals = "map.toml"', "[estimator_fmus.true]: the id must be"),

@@ -163,18 +163,9 @@ def signal_map(signals: str | None, md: Any) -> Any:
             )
         smap = SignalMap(ins, (SignalBinding(OUTPUT, OUTPUT),), None, "U, i, w, Fx_hat by name")
     else:
-        smap = load_mapping(signals)
-        if smap.plant_kind is not None:
-            raise MappingError(
-                f"{signals}: [fmu] plant = {smap.plant_kind!r} is for plant FMUs; an estimator's map has no plant"
-            )
-        bad = [s for s in smap.input_signals if s not in INPUTS]
-        bad += [s for s in smap.output_signals if s != OUTPUT]
-        if bad or OUTPUT not in smap.output_signals:
-            raise MappingError(
-                f"{signals}: an estimator maps inputs {', '.join(INPUTS)} and the "
-                f"output {OUTPUT}" + (f"; not {', '.join(bad)}" if bad else "")
-            )
+        smap = load_mapping(signals, (INPUTS, (OUTPUT,)), "an estimator FMU")
+        if OUTPUT not in smap.output_signals:
+            raise MappingError(f'{signals}: an estimator FMU\'s map binds its force: [outputs] {OUTPUT} = "..."')
     if not smap.inputs:
         raise MappingError(f"no input of the FMU is mapped to {', '.join(INPUTS)}")
     resolve(smap, md)

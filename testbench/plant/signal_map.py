@@ -202,8 +202,13 @@ class MappingTables(Table):
     outputs: _Bindings = Field({}, description="of signal = variable")
 
 
-def load_mapping(path: str | Path) -> SignalMap:
+def load_mapping(
+    path: str | Path, signals: tuple[tuple[str, ...], tuple[str, ...]] | None = None, what: str = ""
+) -> SignalMap:
     """Read a third-party FMU's signal mapping from a TOML file.
+
+    ``signals`` (inputs, outputs) are the signals a map of ``what`` may bind (an estimator
+    FMU's: it names no plant); None: those of its ``[fmu] plant``, any without one.
 
     Format (see ``docs/fmu-exchange.md``)::
 
@@ -233,12 +238,15 @@ def load_mapping(path: str | Path) -> SignalMap:
     if tables is None:
         raise MappingFileError("invalid signal mapping:\n  " + "\n  ".join(problems))
     kind = tables.fmu.plant
+    if signals is not None and kind is not None:
+        problems.append(f"{path} [fmu].plant: {what}'s map names no plant, got {kind!r}")
+    named = signals or (PLANT_SIGNALS[kind] if kind is not None else None)
     sections: dict[str, tuple[SignalBinding, ...]] = {}
     for section in ("inputs", "outputs"):
         table: dict[str, _Binding] = getattr(tables, section)
-        allowed = PLANT_SIGNALS[kind][0 if section == "inputs" else 1] if kind is not None else table
+        allowed = named[0 if section == "inputs" else 1] if named is not None else table
         problems += [
-            f"{path} [{section}].{signal}: not an {section[:-1]} signal of {kind}.{_suggest(signal, allowed)}"
+            f"{path} [{section}].{signal}: not an {section[:-1]} signal of {what or kind}.{_suggest(signal, allowed)}"
             for signal in table
             if signal not in allowed
         ]
