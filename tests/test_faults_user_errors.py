@@ -43,9 +43,11 @@ def test_a_symlink_loop_in_scenario_dirs(tmp_path, capsys):
     (tmp_path / "b").symlink_to(tmp_path / "a")
     cfg.write_text(cfg.read_text().replace('scenario_dirs = ["scenarios"]', 'scenario_dirs = ["a"]'))
     assert cli.main(["run", str(cfg), "--no-progress", "--reports-dir", str(tmp_path / "r")]) == 2
-    line = _one_line(capsys.readouterr().err)
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and err.startswith("fxbench run: error: invalid configuration:\n"), err
+    (line,) = err.splitlines()[1:]
     assert line.startswith(
-        f"fxbench run: error: {cfg} [campaign].scenario_dirs: 'a' cannot be resolved: Symlink loop from"
+        f"  {cfg} [campaign].scenario_dirs[0]: scenario folder or file 'a' cannot be resolved: Symlink loop from"
     )
 
 

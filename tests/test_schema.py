@@ -184,6 +184,23 @@ def test_without_a_base_a_path_is_read_from_the_working_folder(tmp_path, monkeyp
     assert got is not None and got.fmu == str((tmp_path / "a.fmu").resolve())
 
 
+def test_a_path_that_may_be_a_file_or_a_folder(tmp_path):
+    class _Dirs(Table):
+        dirs: list[Annotated[str, existing_path("scenario folder or file", folder=None)]] = []
+
+    class _Campaign(Table):
+        campaign: _Dirs
+
+    (tmp_path / "s.toml").write_text("x")
+    problems: list[str] = []
+    got = check(_Campaign, {"campaign": {"dirs": [".", "s.toml"]}}, "c.toml", problems, base=tmp_path)
+    assert problems == [] and got is not None
+    assert got.campaign.dirs == [str(tmp_path), str(tmp_path / "s.toml")]
+    check(_Campaign, {"campaign": {"dirs": [".", "nope"]}}, "c.toml", problems, base=tmp_path)
+    missing = str(tmp_path / "nope")
+    assert problems == [f"c.toml [campaign].dirs[1]: scenario folder or file {missing!r} does not exist"]
+
+
 class _Tuning(Table):
     budget: int = 48
     grid: Annotated[Any, retired("grids are no longer read; give a range in [tuning.space]")] = Field(

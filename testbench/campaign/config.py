@@ -257,21 +257,15 @@ def _layer(base: Any, over: Any, depth: int) -> Any:
 
 
 def _read_scenarios(
-    camp: CampaignTable, quick: bool, src: Path, problems: list[str]
+    camp: CampaignTable, quick: bool, where: str, problems: list[str]
 ) -> tuple[list[Path], Scenario | None, list[Scenario], list[Scenario]]:
     """``[campaign]`` ``scenario_dirs``, ``identification``, ``manoeuvres`` and ``tracking`` ->
     (folders, identification, validation and tracking scenarios), each the ``--quick`` version
     if asked."""
-    where = f"{src} [campaign]"
-    dirs = []
-    for d in camp.scenario_dirs:
-        try:
-            dirs.append((src.parent / d).resolve())
-        except (RuntimeError, OSError) as exc:  # a symlink loop (RuntimeError before 3.13)
-            raise ConfigError(f"{where}.scenario_dirs: {d!r} cannot be resolved: {exc}") from None
+    where, dirs = f"{where} [campaign]", [Path(d) for d in camp.scenario_dirs]  # absolute (ConfigFile)
     try:
         known = available_scenarios(dirs)
-    except ScenarioError as exc:
+    except ScenarioError as exc:  # removed since the check
         raise ConfigError(f"{where}.scenario_dirs: {exc}") from None
 
     def listed(key: str, names: list[str], kind: str, why: str, plant: str | None = None) -> list[Scenario]:
@@ -363,7 +357,7 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
     camp, tuning = tables.campaign, tables.tuning
     quick = quick or camp.quick
     repeats = min(camp.repeats, tables.quick.repeats or camp.repeats) if quick else camp.repeats
-    dirs, ident, mans, tracking = _read_scenarios(camp, quick, src, problems)
+    dirs, ident, mans, tracking = _read_scenarios(camp, quick, where, problems)
     cases = _read_disturbance(tables.disturbance, camp.cases, where, problems)
     spaces = _read_tuning(tuning, where, problems)
     estimator_fmus = read_estimator_fmus(tables.estimator_fmus, where, problems)

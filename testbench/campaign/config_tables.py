@@ -66,7 +66,9 @@ class CampaignTable(Table):
     cases: Annotated[list[Annotated[str, choice(CASES, "case")]], distinct("case")] = list(CASES)
     methods: Annotated[list[_Method], distinct("method")] = entries(list(METHODS), item="method")
     seed: int = quantity(0, ge=0, help="the campaign seed")
-    scenario_dirs: list[str] = Field([], description="scenario folders or files, relative to the file")
+    scenario_dirs: list[Annotated[str, existing_path("scenario folder or file", folder=None)]] = Field(
+        [], description="scenario folders or files, relative to the file"
+    )
     solver: Literal[tuple(SOLVERS)] = Field("cvode", description="the plant integrator")  # type: ignore[valid-type]
     quick: bool = False
     compare: list[Any] = Field([], description="[[method, reference], ...]: extra paired comparisons")

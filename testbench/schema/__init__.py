@@ -142,17 +142,17 @@ def unknown(noun: str, value: str, valid: Sequence[str], plural: str = "") -> st
     return f"unknown {noun} {value!r}; valid {plural or noun + 's'}: {list(valid)}{did_you_mean(value, valid)}"
 
 
-def existing_path(what: str, folder: bool = False) -> Any:
+def existing_path(what: str, folder: bool | None = False) -> Any:
     """A path the file gives relative to its own folder (``check(..., base=folder)``; without
     one, the working folder), read as the absolute path; ``<what> '<path>' does not exist`` when
-    it is no file (``folder``: no folder). ``Annotated[str, existing_path("FMU file")]``."""
+    it is no file (``folder``: no folder; None: neither). ``Annotated[str, existing_path("FMU file")]``."""
 
     def resolved(value: str, info: ValidationInfo) -> str:
         try:
             path = (Path((info.context or {}).get("base", ".")) / value).resolve()
         except (RuntimeError, OSError) as exc:  # a symlink loop (RuntimeError before 3.13)
             raise ValueError(f"{what} {value!r} cannot be resolved: {exc}") from None
-        if not (path.is_dir() if folder else path.is_file()):
+        if not (path.exists() if folder is None else path.is_dir() if folder else path.is_file()):
             raise ValueError(f"{what} {str(path)!r} does not exist")
         return str(path)
 
