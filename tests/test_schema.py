@@ -16,10 +16,12 @@ from testbench.schema import (
     close_matches,
     distinct,
     existing_path,
+    matching,
     nonzero,
     quantity,
     raise_problems,
     retired,
+    shorthand,
     unknown,
 )
 
@@ -266,6 +268,31 @@ def test_a_distinct_list_names_what_it_lists_twice():
     problems.clear()
     check(_Methods, {"methods": ["a", "a"]}, "m.toml", problems)
     assert problems == ["m.toml methods: method 'a' is listed twice"]
+
+
+class _Bind(Table):
+    variable: str
+    scale: float = 1.0
+
+
+class _Map(Table):
+    inputs: dict[
+        Annotated[str, matching(r"[A-Za-z_]\w*", "a signal name")],
+        Annotated[_Bind, shorthand("variable", "a variable name or a table { variable = ... }")],
+    ] = {}
+
+
+def test_a_shorthand_string_stands_for_the_table_and_a_key_must_match_its_pattern():
+    problems: list[str] = []
+    got = check(_Map, {"inputs": {"U": "drive.v", "w": {"variable": "hub.w", "scale": 2.0}}}, "m.toml", problems)
+    assert problems == [] and got is not None
+    assert got.inputs == {"U": _Bind(variable="drive.v"), "w": _Bind(variable="hub.w", scale=2.0)}
+    check(_Map, {"inputs": {"U": 3, "2w": "hub.w", "i": {"scale": 2.0}}}, "m.toml", problems)
+    assert sorted(problems) == [
+        "m.toml [inputs.i]: missing required key 'variable'",
+        "m.toml [inputs].2w: expected a signal name, got '2w'",
+        "m.toml [inputs].U: expected a variable name or a table { variable = ... }, got 3",
+    ]
 
 
 def test_raise_problems_raises_all_of_them_or_nothing():

@@ -21,20 +21,19 @@ binaries; the model description comes from the caller (``fmpy.read_model_descrip
 
 from __future__ import annotations
 
-import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any
 
-from pydantic import AfterValidator, BeforeValidator, Field
+from pydantic import AfterValidator, Field
 
 from testbench.plant.variables import element_names, n_elements, split_element
-from testbench.schema import Table, check, choice, close_matches, nonzero
+from testbench.schema import Table, check, choice, close_matches, matching, nonzero, raise_problems, shorthand
 from testbench.signals import PLANT_SIGNALS
 from testbench.tomlfile import read_toml
 
-_SIGNAL_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_SIGNAL_NAME = r"[A-Za-z_][A-Za-z0-9_]*"
 _REAL_TYPES = ("Real", "Float64", "Float32")
 
 
@@ -158,24 +157,6 @@ def builtin_map(plant_kind: str) -> SignalMap:
     )
 
 
-def _binding(value: Any) -> Any:
-    """``signal = "variable"`` is ``{ variable = "variable" }``."""
-    if isinstance(value, str):
-        return {"variable": value}
-    if not isinstance(value, Mapping):
-        raise ValueError(
-            'expected a variable name string or a table { variable = "...", scale = 1.0, offset = 0.0 }, '
-            f"got {value!r}"
-        )
-    return value
-
-
-def _identifier(signal: str) -> str:
-    if not _SIGNAL_NAME.match(signal):
-        raise ValueError(f"signal name {signal!r} must be an identifier (letters, digits, _)")
-    return signal
-
-
 class _Binding(Table):
     """One signal's FMU variable: ``signal = scale * variable + offset``."""
 
@@ -184,7 +165,13 @@ class _Binding(Table):
     offset: float = 0.0
 
 
-_Bindings = dict[Annotated[str, AfterValidator(_identifier)], Annotated[_Binding, BeforeValidator(_binding)]]
+_Bindings = dict[
+    Annotated[str, matching(_SIGNAL_NAME, "a signal name (letters, digits, _; not starting with a digit)")],
+    Annotated[
+        _Binding,
+        shorthand("variable", 'a variable name or a table { variable = "...", scale = 1.0, offset = 0.0 }'),
+    ],
+]
 
 
 class _Meta(Table):
@@ -235,8 +222,8 @@ def load_mapping(
     data = read_toml(path, MappingFileError, "mapping file")
     problems: list[str] = []
     tables = check(MappingTables, data, str(path), problems)
-    if tables is None:
-        raise MappingFileError("invalid signal mapping:\n  " + "\n  ".join(problems))
+    raise_problems(MappingFileError, "invalid signal mapping", problems)
+    assert tables is not None
     kind = tables.fmu.plant
     if signals is not None and kind is not None:
         problems.append(f"{path} [fmu].plant: {what}'s map names no plant, got {kind!r}")
@@ -254,8 +241,7 @@ def load_mapping(
     problems += [f"{path}: signal {s!r} is mapped twice" for s in sorted(set(tables.inputs) & set(tables.outputs))]
     if not sections["inputs"] and not sections["outputs"]:
         problems.append(f"{path}: maps no signal; add [inputs] and/or [outputs] entries")
-    if problems:
-        raise MappingFileError("invalid signal mapping:\n  " + "\n  ".join(problems))
+    raise_problems(MappingFileError, "invalid signal mapping", problems)
     return SignalMap(
         inputs=sections["inputs"],
         outputs=sections["outputs"],

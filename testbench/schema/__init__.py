@@ -22,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import re
 import types
 import typing
 from collections.abc import Iterable, Sequence
@@ -29,7 +30,16 @@ from pathlib import Path
 from types import GenericAlias
 from typing import Annotated, Any, TypeVar
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, create_model
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    ValidationError,
+    ValidationInfo,
+    create_model,
+)
 from pydantic.fields import FieldInfo
 
 __all__ = [
@@ -43,10 +53,12 @@ __all__ = [
     "did_you_mean",
     "entries",
     "existing_path",
+    "matching",
     "nonzero",
     "quantity",
     "raise_problems",
     "retired",
+    "shorthand",
     "unknown",
 ]
 
@@ -121,6 +133,34 @@ def choice(values: Sequence[str], noun: str, plural: str = "") -> Any:
         return value
 
     return AfterValidator(one_of)
+
+
+def shorthand(key: str, expected: str) -> Any:
+    """A table that may be written as the string of its one key: ``"x"`` is ``{ <key> = "x" }``;
+    a value that is neither is ``expected <expected>, got ...``
+    (``Annotated[Binding, shorthand("variable", "a variable name or a table { variable = ... }")]``)."""
+
+    def expand(value: Any) -> Any:
+        if isinstance(value, str):
+            return {key: value}
+        if not isinstance(value, dict):
+            raise ValueError(f"expected {expected}, got {value!r}")
+        return value
+
+    return BeforeValidator(expand)
+
+
+def matching(pattern: str, expected: str) -> Any:
+    """A string that matches the regular expression ``pattern`` whole; ``expected <expected>,
+    got 'x'`` otherwise (``Annotated[str, matching(r"[A-Za-z_]\\w*", "an identifier")]``)."""
+    regex = re.compile(pattern)
+
+    def matches(value: str) -> str:
+        if not regex.fullmatch(value):
+            raise ValueError(f"expected {expected}, got {value!r}")
+        return value
+
+    return AfterValidator(matches)
 
 
 def distinct(noun: str) -> Any:
