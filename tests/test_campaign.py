@@ -447,6 +447,10 @@ def _cfg_file(tmp_path, text):
             '[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["csir", "kalman", "csir"]\n',
             r"\[campaign\]\.methods: method 'csir' is listed twice",
         ),
+        (
+            '[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn", "sine_steer", "jturn"]\n',
+            r"\[campaign\]\.manoeuvres: scenario 'jturn' is listed twice",
+        ),
     ],
     ids=[
         "scenario",
@@ -466,6 +470,7 @@ def _cfg_file(tmp_path, text):
         "plants-not-table",
         "tuning-not-table",
         "method-twice",
+        "manoeuvre-twice",
     ],
 )
 def test_config_errors_name_the_key_and_the_valid_values(tmp_path, text, match):

@@ -23,6 +23,7 @@ from testbench.schema import (
     retired,
     shorthand,
     unknown,
+    validated,
 )
 
 
@@ -292,6 +293,18 @@ def test_a_shorthand_string_stands_for_the_table_and_a_key_must_match_its_patter
         "m.toml [inputs.i]: missing required key 'variable'",
         "m.toml [inputs].2w: expected a signal name, got '2w'",
         "m.toml [inputs].U: expected a variable name or a table { variable = ... }, got 3",
+    ]
+
+
+def test_validated_gives_the_table_or_raises_every_problem():
+    assert validated(_File, {"head": {"name": "a"}}, "f.toml", ValueError, "invalid file").head.name == "a"
+    with pytest.raises(KeyError) as err:
+        validated(_File, {"head": {"dt": 0}, "haed": {}}, "f.toml", KeyError, "invalid file")
+    assert err.value.args[0].splitlines() == [
+        "invalid file:",
+        "  f.toml [head]: missing required key 'name' (the scenario's name)",
+        "  f.toml [head].dt: expected a number > 0 s, got 0 (sample time)",
+        "  f.toml: unknown table [haed]; valid tables: ['head', 'inner'] (did you mean 'head'?)",
     ]
 
 

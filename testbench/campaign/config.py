@@ -64,7 +64,7 @@ from estimators.registry import METHODS
 from ..estimator_fmu.external import read_estimator_fmus
 from ..rundir import TRACES_DEFAULT
 from ..scenarios import Scenario, ScenarioError, available_scenarios, load_scenario
-from ..schema import check, raise_problems, unknown
+from ..schema import raise_problems, unknown, validated
 from ..sim.disturbances import DisturbanceCase, DisturbanceError, InterferenceParams
 from ..tomlfile import read_toml
 from .config_tables import VARIANTS, CampaignTable, ConfigFile, DisturbanceTable, TuningTable
@@ -282,8 +282,6 @@ def _read_scenarios(
                 problems.append(f"{where}.{key}: scenario {name!r} is of kind {s.kind!r} on the {s.plant}; {why}")
             else:
                 out.append(s.quick_version() if quick else s)
-        if len({s.name for s in out}) != len(out):
-            problems.append(f"{where}.{key}: a scenario is listed twice")
         return out
 
     why = "the identification must be an identification run on the ChassisDynamometer"
@@ -351,9 +349,7 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
     if src.resolve() != DEFAULT_CONFIG:
         raw = merge_over_default(_read(DEFAULT_CONFIG), raw)
     where, problems = str(src), list[str]()
-    tables = check(ConfigFile, raw, where, problems, base=src.parent)
-    raise_problems(ConfigError, "invalid configuration", problems)
-    assert tables is not None
+    tables = validated(ConfigFile, raw, where, ConfigError, "invalid configuration", base=src.parent)
     camp, tuning = tables.campaign, tables.tuning
     quick = quick or camp.quick
     repeats = min(camp.repeats, tables.quick.repeats or camp.repeats) if quick else camp.repeats
@@ -386,12 +382,11 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> Campaign
         spaces[pid] = {k: dict(kn) for k, kn in spec.search_space.items() if k not in spec.options}
     return CampaignConfig(
         name=name,
-        description=camp.description,
         identification=ident,  # type: ignore[arg-type]
         manoeuvres=tuple(mans),
         cases=tuple(cases),
         methods=tuple(camp.methods) + tuple(plugins),
-        **camp.model_dump(include={"seed", "solver", "traces", "trace_precision"}),
+        **camp.model_dump(include={"description", "seed", "solver", "traces", "trace_precision"}),
         tuning_budget=tuning.budget,
         tuning_metric=tuning.metric,
         spaces=spaces,

@@ -62,7 +62,7 @@ class CampaignTable(Table):
     name: str | None = Field(None, description="part of the run directory's name")
     description: str = ""
     identification: str = Field(..., description="the identification scenario, on the ChassisDynamometer")
-    manoeuvres: list[str] = entries(..., item="scenario", help="validation scenarios")
+    manoeuvres: Annotated[list[str], distinct("scenario")] = entries(..., item="scenario", help="validation scenarios")
     cases: Annotated[list[Annotated[str, choice(CASES, "case")]], distinct("case")] = list(CASES)
     methods: Annotated[list[_Method], distinct("method")] = entries(list(METHODS), item="method")
     seed: int = quantity(0, ge=0, help="the campaign seed")
@@ -76,7 +76,7 @@ class CampaignTable(Table):
         entries(["nominal"], item="plant variant")
     )
     repeats: int = quantity(1, ge=1, le=MAX_REPEATS, help="runs of every cell")
-    tracking: list[str] = Field([], description="tracking scenarios")
+    tracking: Annotated[list[str], distinct("scenario")] = Field([], description="tracking scenarios")
     traces: Literal[tuple(TRACES)] = Field(  # type: ignore[valid-type]
         TRACES_DEFAULT, description="which cells keep their traces.parquet"
     )

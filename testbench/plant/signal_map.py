@@ -29,7 +29,7 @@ from typing import Annotated, Any
 from pydantic import AfterValidator, Field
 
 from testbench.plant.variables import element_names, n_elements, split_element
-from testbench.schema import Table, check, choice, close_matches, matching, nonzero, raise_problems, shorthand
+from testbench.schema import Table, choice, close_matches, matching, nonzero, raise_problems, shorthand, validated
 from testbench.signals import PLANT_SIGNALS
 from testbench.tomlfile import read_toml
 
@@ -220,10 +220,8 @@ def load_mapping(
     """
     path = Path(path)
     data = read_toml(path, MappingFileError, "mapping file")
+    tables = validated(MappingTables, data, str(path), MappingFileError, "invalid signal mapping")
     problems: list[str] = []
-    tables = check(MappingTables, data, str(path), problems)
-    raise_problems(MappingFileError, "invalid signal mapping", problems)
-    assert tables is not None
     kind = tables.fmu.plant
     if signals is not None and kind is not None:
         problems.append(f"{path} [fmu].plant: {what}'s map names no plant, got {kind!r}")

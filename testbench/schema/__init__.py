@@ -60,6 +60,7 @@ __all__ = [
     "retired",
     "shorthand",
     "unknown",
+    "validated",
 ]
 
 M = TypeVar("M", bound=BaseModel)
@@ -271,6 +272,16 @@ def check(
     except ValidationError as exc:
         problems.extend(messages(exc, model, data, where, root, tables, hint))
         return None
+
+
+def validated(model: type[M], data: Any, where: str, error: type[Exception], title: str, base: Path | None = None) -> M:
+    """``data`` validated as ``model`` (:func:`check`), or ``error`` raised with every problem
+    (:func:`raise_problems`: ``<title>:`` and one line each)."""
+    problems: list[str] = []
+    table = check(model, data, where, problems, base=base)
+    raise_problems(error, title, problems)
+    assert table is not None
+    return table
 
 
 def messages(
