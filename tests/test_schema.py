@@ -308,6 +308,25 @@ def test_validated_gives_the_table_or_raises_every_problem():
     ]
 
 
+def test_a_number_inside_a_table_or_list_gets_its_own_unit_and_range():
+    class _Factors(Table):
+        factors: dict[str, Annotated[float, quantity(..., gt=0, help="a factor")]] = {}
+        times: list[Annotated[float, quantity(..., unit="s", ge=0)]] = []
+
+    class _File(Table):
+        run: _Factors
+
+    problems: list[str] = []
+    got = check(_File, {"run": {"factors": {"a": 2, "b": 0.5}, "times": [0, 1.5]}}, "v.toml", problems)
+    assert problems == [] and got is not None and got.run.factors == {"a": 2.0, "b": 0.5}
+    check(_File, {"run": {"factors": {"a": 0, "b": "x"}, "times": [1.0, -1]}}, "v.toml", problems)
+    assert problems == [
+        "v.toml [run.factors].a: expected a number > 0, got 0 (a factor)",
+        "v.toml [run.factors].b: expected float, got 'x' (a factor)",
+        "v.toml [run].times[1]: expected a number >= 0 s, got -1",
+    ]
+
+
 def test_raise_problems_raises_all_of_them_or_nothing():
     raise_problems(ValueError, "invalid file", [])
     with pytest.raises(ValueError) as err:

@@ -214,8 +214,14 @@ def test_a_user_changes_one_factor_and_keeps_the_others(tmp_path):
     [
         ('[campaign]\nvariants = ["hot"]\n', r"unknown plant variant 'hot'; valid variants: \['nominal', 'deviated'\]"),
         ("[campaign]\nvariants = []\n", r"needs at least one plant variant"),
-        ("[variants.deviated]\nmotorKt = 0.0\n", r"\[variants.deviated\].motorKt: expected a factor > 0"),
-        ("[variants.deviated]\nmotorKt = true\n", r"\[variants.deviated\].motorKt: expected a factor > 0"),
+        (
+            "[variants.deviated]\nmotorKt = 0.0\n",
+            r"\[variants.deviated\].motorKt: expected a number > 0, got 0.0 \(a factor on the nominal value\)",
+        ),
+        (
+            "[variants.deviated]\nmotorKt = true\n",
+            r"\[variants.deviated\].motorKt: expected float, got True \(a factor on the nominal value\)",
+        ),
         ("[variants.nominal]\nmotorKt = 0.9\n", r"the nominal variant is the plant as given"),
         ("[variants.cold]\nmotorKt = 0.9\n", r"\[variants.cold\]: unknown plant variant"),
     ],

@@ -9,11 +9,10 @@ declarations.
 
 from __future__ import annotations
 
-import math
 import re
 from typing import Annotated, Any, Literal
 
-from pydantic import AfterValidator, BeforeValidator, Field, model_validator
+from pydantic import AfterValidator, Field, model_validator
 
 from estimators.registry import METHODS
 
@@ -136,14 +135,7 @@ def _variant_name(name: str) -> str:
     return name
 
 
-def _factor(value: Any) -> float:
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0
-    if not ok:
-        raise ValueError(f"expected a factor > 0 on the nominal value, got {value!r}")
-    return float(value)
-
-
-_Factor = Annotated[float, BeforeValidator(_factor)]
+_Factor = Annotated[float, quantity(..., gt=0, help="a factor on the nominal value")]
 
 
 class ConfigFile(Table):

@@ -377,8 +377,16 @@ def _step(annotation: Any, key: Any) -> Any:
         ):
             args = typing.get_args(a)
             if args:
-                return args[-1] if origin is not tuple else args[0], None
+                item = args[-1] if origin is not tuple else args[0]
+                return item, _declared(item)  # an item's own quantity (unit, range, help), if any
     return None, None
+
+
+def _declared(annotation: Any) -> FieldInfo | None:
+    """The field declaration inside ``Annotated[float, quantity(...)]``, or None."""
+    if typing.get_origin(annotation) is Annotated:
+        return next((m for m in typing.get_args(annotation)[1:] if isinstance(m, FieldInfo)), None)
+    return None
 
 
 def _field_named(model: type[BaseModel], key: Any) -> FieldInfo | None:
