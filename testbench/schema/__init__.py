@@ -2,10 +2,13 @@
 
 A reader declares each table as a :class:`Table` (a pydantic model that refuses unknown keys and
 converts nothing: a string is no number, ``true`` is no integer, ``nan`` and ``inf`` are no
-finite numbers), its numbers with :func:`quantity` (unit, range and help in one place), its
-names from a fixed list with :func:`choice`, a path relative to the file with
-:func:`existing_path`, a key no longer read with :func:`retired`. :func:`check` validates a parsed table and turns
-every problem pydantic finds (all of them, not the first) into one line of the form::
+finite numbers), its numbers with :func:`quantity` (unit, range and help in one place; also
+inside a list or table, ``Annotated[float, quantity(...)]``), its names from a fixed list with
+:func:`choice`, a list without repeats with :func:`distinct`, a path relative to the file with
+:func:`existing_path`, a pattern with :func:`matching`, a table that may be written as one
+string with :func:`shorthand`, a key no longer read with :func:`retired`. :func:`check`
+validates a parsed table and turns every problem pydantic finds (all of them, not the first)
+into one line of the form (:func:`validated` raises them)::
 
     <file> [table.sub].key: expected a number > 0 s, got -1.0 (the sample time)
     <file> [campaign]: unknown key 'seeds'; valid keys: ['cases', ...] (did you mean 'seed'?)
