@@ -353,8 +353,8 @@ def test_every_problem_of_the_table_at_once_each_on_its_line(tmp_path):
     assert [line.split(".toml ", 1)[1] for line in msg.splitlines()[1:]] == [
         '[estimators.a].class: expected str, got 3 ("module:attribute" of the class)',
         "[estimators.a].timeout_s: expected a number > 0 s, got -1 (seconds one call may take)",
-        "[estimators.b]: give exactly one of 'class' (\"module:attribute\") and 'entry_point' "
-        "(a name of group 'fxbench.estimators')",
+        "[estimators.b]: give exactly one of 'class' (\"module:attribute\" of the class) and 'entry_point' "
+        "(a name of the entry point group 'fxbench.estimators')",
         "[estimators.c]: options: ['Ts'] are given by the testbench, not by options",
         "[estimators.d]: unknown key 'klass'; valid keys: ['class', 'entry_point', 'options', 'path', "
         "'timeout_s'] (did you mean 'class'?)",

@@ -15,6 +15,7 @@ from testbench.schema import (
     choice,
     close_matches,
     distinct,
+    exactly_one,
     existing_path,
     matching,
     nonzero,
@@ -325,6 +326,20 @@ def test_a_number_inside_a_table_or_list_gets_its_own_unit_and_range():
         "v.toml [run.factors].b: expected float, got 'x' (a factor)",
         "v.toml [run].times[1]: expected a number >= 0 s, got -1",
     ]
+
+
+def test_exactly_one_of_two_keys_names_both_with_their_help():
+    class _Source(Table):
+        class_: str | None = Field(None, alias="class", description="a module:attribute")
+        entry_point: str | None = None
+        _one = exactly_one("class_", "entry_point")
+
+    problems: list[str] = []
+    assert check(_Source, {"class": "m:X"}, "p.toml", problems) == _Source(**{"class": "m:X"})
+    assert check(_Source, {"entry_point": "e"}, "p.toml", problems) == _Source(entry_point="e")
+    check(_Source, {}, "p.toml", problems, root="plugin")
+    check(_Source, {"class": "m:X", "entry_point": "e"}, "p.toml", problems, root="plugin")
+    assert problems == ["p.toml [plugin]: give exactly one of 'class' (a module:attribute) and 'entry_point'"] * 2
 
 
 def test_raise_problems_raises_all_of_them_or_nothing():

@@ -62,7 +62,7 @@ from pydantic import Field, model_validator
 
 from estimators.edwm import EDWMParams
 
-from ..schema import Table, existing_path, quantity
+from ..schema import Table, exactly_one, existing_path, quantity
 from .search_space import SpaceError, check_space
 
 __all__ = [
@@ -296,13 +296,10 @@ class PluginTable(Table):
     options: dict[str, Any] = Field({}, description="of constructor keywords")
     timeout_s: float = quantity(30.0, unit="s", gt=0, help="seconds one call may take")
 
+    _one = exactly_one("class_", "entry_point")
+
     @model_validator(mode="after")
     def _consistent(self) -> PluginTable:
-        if (self.class_ is None) == (self.entry_point is None):
-            raise ValueError(
-                f"give exactly one of 'class' (\"module:attribute\") and 'entry_point' (a name of group "
-                f"{ENTRY_POINT_GROUP!r})"
-            )
         clash = sorted(set(self.options) & set(PROTOCOL_KEYWORDS))
         if clash:
             raise ValueError(f"options: {clash} are given by the testbench, not by options")

@@ -42,6 +42,7 @@ from pydantic import (
     ValidationError,
     ValidationInfo,
     create_model,
+    model_validator,
 )
 from pydantic.fields import FieldInfo
 
@@ -55,6 +56,7 @@ __all__ = [
     "close_matches",
     "did_you_mean",
     "entries",
+    "exactly_one",
     "existing_path",
     "matching",
     "nonzero",
@@ -165,6 +167,23 @@ def matching(pattern: str, expected: str) -> Any:
         return value
 
     return AfterValidator(matches)
+
+
+def exactly_one(*names: str) -> Any:
+    """A validator of a table: exactly one of the fields ``names`` given (not None), else ``give
+    exactly one of 'a' (<its help>) and 'b' (...)``. In the table's body:
+    ``_one = exactly_one("class_", "entry_point")``."""
+
+    def one(table: BaseModel) -> BaseModel:
+        if sum(getattr(table, n) is not None for n in names) != 1:
+            fields = [type(table).model_fields[n] for n in names]
+            keys = [
+                repr(f.alias or n) + (f" ({f.description})" if f.description else "") for n, f in zip(names, fields)
+            ]
+            raise ValueError(f"give exactly one of {' and '.join(keys)}")
+        return table
+
+    return model_validator(mode="after")(one)
 
 
 def distinct(noun: str) -> Any:
