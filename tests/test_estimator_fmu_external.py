@@ -277,16 +277,22 @@ def _problems(tmp_path: Path, table: str, fmus) -> str:
         ),
         (
             '[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "noforce_map.toml"',
-            "noforce_map.toml: an estimator FMU's map binds its force: [outputs] Fx_hat = \"...\"",
+            'noforce_map.toml: an estimator FMU\'s map binds its force: [outputs] Fx_hat = "..."',
         ),
         ('[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "nomap.toml"', "[estimator_fmus.x1].signals: mapping file"),
         ('[estimator_fmus.kalman]\nfmu = "{bad}"\nsignals = "map.toml"', "'kalman' is a built-in method"),
-        ('[estimator_fmus.true]\nfmu = "{bad}"\nsignals = "map.toml"', "[estimator_fmus.true]: the id must be"),
-        ('[estimator_fmus.Bad-Id]\nfmu = "{bad}"\nsignals = "map.toml"', "the id must be lower case"),
+        (
+            '[estimator_fmus.true]\nfmu = "{bad}"\nsignals = "map.toml"',
+            "[estimator_fmus.true]: the id 'true' is reserved ('true', 'meas', 'ref'); choose another name",
+        ),
+        (
+            '[estimator_fmus.Bad-Id]\nfmu = "{bad}"\nsignals = "map.toml"',
+            "[estimator_fmus.Bad-Id]: expected an id of lower case letters, digits and _, starting with a letter, "
+            "got 'Bad-Id'",
+        ),
         (  # the plug-ins' reserved ids are the estimator FMUs': one check of a further method's id
             '[estimator_fmus.ref]\nfmu = "{bad}"\nsignals = "map.toml"',
-            "[estimator_fmus.ref]: the id must be lower case letters, digits and _ (starting with a letter), "
-            "not 'true', 'meas', 'ref'",
+            "[estimator_fmus.ref]: the id 'ref' is reserved ('true', 'meas', 'ref'); choose another name",
         ),
         ('[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "map.toml"\ncolour = 1', "unknown key 'colour'; valid keys: ["),
         (

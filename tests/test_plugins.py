@@ -289,8 +289,7 @@ def _problems(tmp_path: Path, table: str) -> str:
         ),
         (
             '[estimators.ref]\nclass = "userobs:Zero"\npath = "../plugins"\n',
-            "[estimators.ref]: the id must be lower case letters, digits and _ (starting with a letter), "
-            "not 'true', 'meas', 'ref'",
+            "[estimators.ref]: the id 'ref' is reserved ('true', 'meas', 'ref'); choose another name",
         ),
         (
             '[estimators.a]\nclass = "userobs:Zero"\npath = "../plugins"\n'

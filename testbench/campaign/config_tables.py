@@ -9,7 +9,6 @@ declarations.
 
 from __future__ import annotations
 
-import re
 from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, Field, model_validator
@@ -19,7 +18,7 @@ from estimators.registry import METHODS
 from ..estimator_fmu.external import EstimatorFmuTable
 from ..plant.inspection import SOLVERS
 from ..rundir import TRACE_PRECISIONS, TRACES, TRACES_DEFAULT
-from ..schema import Problems, Table, choice, distinct, entries, existing_path, quantity, retired
+from ..schema import Problems, Table, choice, distinct, entries, existing_path, matching, quantity, retired
 from ..sim.disturbances import CASES, InterferenceTable
 from .plugins import PluginTable
 
@@ -37,22 +36,20 @@ _Method = Annotated[str, choice(METHODS, "method")]
 #: ids no plug-in or estimator FMU may take: they would be read as something else in the trace
 #: columns fx_<id>_<wheel> (the true and the measured force) and as the reference ``ref``
 RESERVED_IDS = ("true", "meas", "ref")
-_ID = re.compile(r"^[a-z][a-z0-9_]*$")
+_ID = r"[a-z][a-z0-9_]*"
 
 
 def _new_method(ident: str) -> str:
     """The id of a further method, a plug-in's or an estimator FMU's: free for it."""
-    if not _ID.match(ident) or ident in RESERVED_IDS:
-        raise ValueError(
-            "the id must be lower case letters, digits and _ (starting with a letter), "
-            f"not {', '.join(map(repr, RESERVED_IDS))}"
-        )
-    if ident in METHODS:
-        raise ValueError(f"the id {ident!r} is a built-in method; choose another name")
+    if ident in METHODS or ident in RESERVED_IDS:
+        what = "a built-in method" if ident in METHODS else f"reserved ({', '.join(map(repr, RESERVED_IDS))})"
+        raise ValueError(f"the id {ident!r} is {what}; choose another name")
     return ident
 
 
-_NewMethod = Annotated[str, AfterValidator(_new_method)]
+_NewMethod = Annotated[
+    str, matching(_ID, "an id of lower case letters, digits and _, starting with a letter"), AfterValidator(_new_method)
+]
 
 
 class CampaignTable(Table):
