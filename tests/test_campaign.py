@@ -405,7 +405,7 @@ def _cfg_file(tmp_path, text):
         (
             '[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["csir", "kalman"]\n'
             "[tuning]\nbudget = 2\n[tuning.grid.csir]\nwindow = [100, 200]\n",
-            r"\[tuning.grid.<method>\]: grids are no longer read; give each tuned hyperparameter's range "
+            r"\[tuning.grid\]: grids are no longer read; give each tuned hyperparameter's range "
             r"instead, \[tuning.space.<method>\] knob = \{ low = ",
         ),
         (
@@ -443,6 +443,14 @@ def _cfg_file(tmp_path, text):
             'tuning = 3\n[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\n',
             r"\[tuning\]: must be a table",
         ),
+        (
+            '[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn"]\nmethods = ["csir", "kalman", "csir"]\n',
+            r"\[campaign\]\.methods: method 'csir' is listed twice",
+        ),
+        (
+            '[campaign]\nidentification = "dyno_ident"\nmanoeuvres = ["jturn", "sine_steer", "jturn"]\n',
+            r"\[campaign\]\.manoeuvres: scenario 'jturn' is listed twice",
+        ),
     ],
     ids=[
         "scenario",
@@ -461,6 +469,8 @@ def _cfg_file(tmp_path, text):
         "table",
         "plants-not-table",
         "tuning-not-table",
+        "method-twice",
+        "manoeuvre-twice",
     ],
 )
 def test_config_errors_name_the_key_and_the_valid_values(tmp_path, text, match):

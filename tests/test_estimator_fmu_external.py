@@ -241,6 +241,7 @@ def _problems(tmp_path: Path, table: str, fmus) -> str:
     write_estimator_signal_map(tmp_path)
     (tmp_path / "plant_map.toml").write_text('[fmu]\nplant = "ElectricDriveWheel"\n[inputs]\nU = "volt"\n')
     (tmp_path / "fz_map.toml").write_text('[inputs]\nU = "volt"\n[outputs]\nFz = "force"\n')
+    (tmp_path / "noforce_map.toml").write_text('[inputs]\nU = "volt"\n')
     (tmp_path / "not_an.fmu").write_text("hello")
     text = table.format(bad=fmus["bad_est"], lag=fmus["lag_cs"])
     with pytest.raises(ConfigError) as info:
@@ -254,12 +255,33 @@ def _problems(tmp_path: Path, table: str, fmus) -> str:
         ('[estimator_fmus.x1]\nfmu = "missing.fmu"', "[estimator_fmus.x1].fmu: FMU file"),
         ('[estimator_fmus.x1]\nfmu = "not_an.fmu"', "not an FMU: not a zip archive"),
         ('[estimator_fmus.x1]\nfmu = "{bad}"', "no variable 'Fx_hat'; give signals"),
-        ('[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "plant_map.toml"', "an estimator's map has no plant"),
-        ('[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "fz_map.toml"', "not Fz"),
+        (
+            '[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "plant_map.toml"',
+            "plant_map.toml [fmu].plant: an estimator FMU's map names no plant, got 'ElectricDriveWheel'",
+        ),
+        (
+            '[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "fz_map.toml"',
+            "fz_map.toml [outputs].Fz: not an output signal of an estimator FMU. No close match.",
+        ),
+        (
+            '[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "noforce_map.toml"',
+            'noforce_map.toml: an estimator FMU\'s map binds its force: [outputs] Fx_hat = "..."',
+        ),
         ('[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "nomap.toml"', "[estimator_fmus.x1].signals: mapping file"),
         ('[estimator_fmus.kalman]\nfmu = "{bad}"\nsignals = "map.toml"', "'kalman' is a built-in method"),
-        ('[estimator_fmus.true]\nfmu = "{bad}"\nsignals = "map.toml"', "[estimator_fmus.true]: the id must be"),
-        ('[estimator_fmus.Bad-Id]\nfmu = "{bad}"\nsignals = "map.toml"', "the id must be lower case"),
+        (
+            '[estimator_fmus.true]\nfmu = "{bad}"\nsignals = "map.toml"',
+            "[estimator_fmus.true]: the id 'true' is reserved ('true', 'meas', 'ref'); choose another name",
+        ),
+        (
+            '[estimator_fmus.Bad-Id]\nfmu = "{bad}"\nsignals = "map.toml"',
+            "[estimator_fmus.Bad-Id]: expected an id of lower case letters, digits and _, starting with a letter, "
+            "got 'Bad-Id'",
+        ),
+        (  # the plug-ins' reserved ids are the estimator FMUs': one check of a further method's id
+            '[estimator_fmus.ref]\nfmu = "{bad}"\nsignals = "map.toml"',
+            "[estimator_fmus.ref]: the id 'ref' is reserved ('true', 'meas', 'ref'); choose another name",
+        ),
         ('[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "map.toml"\ncolour = 1', "unknown key 'colour'; valid keys: ["),
         (
             '[estimator_fmus.x1]\nfmu = "{bad}"\nsignals = "map.toml"\ninterface = "me"',

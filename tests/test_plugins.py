@@ -283,7 +283,19 @@ def _problems(tmp_path: Path, table: str) -> str:
         ),
         ('[estimators.a]\nclass = "userobs:time"\npath = "../plugins"\n', "is not a class"),
         ('[estimators.a]\nclass = "userobs:NoUpdate"\npath = "../plugins"\n', "has no method update"),
-        ('[estimators.pio_model]\nclass = "userobs:Zero"\npath = "../plugins"\n', "already a method"),
+        (
+            '[estimators.pio_model]\nclass = "userobs:Zero"\npath = "../plugins"\n',
+            "[estimators.pio_model]: the id 'pio_model' is a built-in method; choose another name",
+        ),
+        (
+            '[estimators.ref]\nclass = "userobs:Zero"\npath = "../plugins"\n',
+            "[estimators.ref]: the id 'ref' is reserved ('true', 'meas', 'ref'); choose another name",
+        ),
+        (
+            '[estimators.a]\nclass = "userobs:Zero"\npath = "../plugins"\n'
+            '[estimator_fmus.a]\nfmu = "../plugins/userobs.py"\n',
+            "[estimators.a]: the id 'a' is an estimator FMU's too ([estimator_fmus.a])",
+        ),
         (
             '[estimators.a]\nklass = "userobs:Zero"\n',
             "unknown key 'klass'; valid keys: ['class', 'entry_point', 'options', 'path', 'timeout_s'] "
@@ -340,8 +352,8 @@ def test_every_problem_of_the_table_at_once_each_on_its_line(tmp_path):
     assert [line.split(".toml ", 1)[1] for line in msg.splitlines()[1:]] == [
         '[estimators.a].class: expected str, got 3 ("module:attribute" of the class)',
         "[estimators.a].timeout_s: expected a number > 0 s, got -1 (seconds one call may take)",
-        "[estimators.b]: give exactly one of 'class' (\"module:attribute\") and 'entry_point' "
-        "(a name of group 'fxbench.estimators')",
+        "[estimators.b]: give exactly one of 'class' (\"module:attribute\" of the class) and 'entry_point' "
+        "(a name of the entry point group 'fxbench.estimators')",
         "[estimators.c]: options: ['Ts'] are given by the testbench, not by options",
         "[estimators.d]: unknown key 'klass'; valid keys: ['class', 'entry_point', 'options', 'path', "
         "'timeout_s'] (did you mean 'class'?)",

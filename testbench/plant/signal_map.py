@@ -21,21 +21,19 @@ binaries; the model description comes from the caller (``fmpy.read_model_descrip
 
 from __future__ import annotations
 
-import difflib
-import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any
 
-from pydantic import AfterValidator, BeforeValidator, Field
+from pydantic import AfterValidator, Field
 
 from testbench.plant.variables import element_names, n_elements, split_element
-from testbench.schema import Table, check, choice, nonzero
+from testbench.schema import Table, choice, close_matches, matching, nonzero, raise_problems, shorthand, validated
 from testbench.signals import PLANT_SIGNALS
 from testbench.tomlfile import read_toml
 
-_SIGNAL_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_SIGNAL_NAME = r"[A-Za-z_][A-Za-z0-9_]*"
 _REAL_TYPES = ("Real", "Float64", "Float32")
 
 
@@ -116,24 +114,8 @@ class SignalMap:
         return tuple(s for s in ins + outs if s not in have)
 
 
-def close_matches(name: str, candidates: Iterable[str], n: int = 5) -> list[str]:
-    """Candidates resembling ``name`` (difflib, then case-insensitive substring matches)."""
-    cands = list(candidates)
-    found = difflib.get_close_matches(name, cands, n=n, cutoff=0.6)
-    if len(found) < n:
-        lower = name.lower()
-        for c in cands:
-            cl = c.lower()
-            # substring, or a per-wheel name of a single-wheel signal ("w_FL" -> "w")
-            if c not in found and (lower in cl or lower.startswith(cl + "_")):
-                found.append(c)
-                if len(found) == n:
-                    break
-    return found
-
-
 def _suggest(name: str, candidates: Iterable[str]) -> str:
-    found = close_matches(name, candidates)
+    found = close_matches(name, candidates, n=5, parts=True)
     return f" Close matches: {', '.join(found)}." if found else " No close match."
 
 
@@ -175,24 +157,6 @@ def builtin_map(plant_kind: str) -> SignalMap:
     )
 
 
-def _binding(value: Any) -> Any:
-    """``signal = "variable"`` is ``{ variable = "variable" }``."""
-    if isinstance(value, str):
-        return {"variable": value}
-    if not isinstance(value, Mapping):
-        raise ValueError(
-            'expected a variable name string or a table { variable = "...", scale = 1.0, offset = 0.0 }, '
-            f"got {value!r}"
-        )
-    return value
-
-
-def _identifier(signal: str) -> str:
-    if not _SIGNAL_NAME.match(signal):
-        raise ValueError(f"signal name {signal!r} must be an identifier (letters, digits, _)")
-    return signal
-
-
 class _Binding(Table):
     """One signal's FMU variable: ``signal = scale * variable + offset``."""
 
@@ -201,7 +165,13 @@ class _Binding(Table):
     offset: float = 0.0
 
 
-_Bindings = dict[Annotated[str, AfterValidator(_identifier)], Annotated[_Binding, BeforeValidator(_binding)]]
+_Bindings = dict[
+    Annotated[str, matching(_SIGNAL_NAME, "a signal name (letters, digits, _; not starting with a digit)")],
+    Annotated[
+        _Binding,
+        shorthand("variable", 'a variable name or a table { variable = "...", scale = 1.0, offset = 0.0 }'),
+    ],
+]
 
 
 class _Meta(Table):
@@ -219,8 +189,13 @@ class MappingTables(Table):
     outputs: _Bindings = Field({}, description="of signal = variable")
 
 
-def load_mapping(path: str | Path) -> SignalMap:
+def load_mapping(
+    path: str | Path, signals: tuple[tuple[str, ...], tuple[str, ...]] | None = None, what: str = ""
+) -> SignalMap:
     """Read a third-party FMU's signal mapping from a TOML file.
+
+    ``signals`` (inputs, outputs) are the signals a map of ``what`` may bind (an estimator
+    FMU's: it names no plant); None: those of its ``[fmu] plant``, any without one.
 
     Format (see ``docs/fmu-exchange.md``)::
 
@@ -245,17 +220,18 @@ def load_mapping(path: str | Path) -> SignalMap:
     """
     path = Path(path)
     data = read_toml(path, MappingFileError, "mapping file")
+    tables = validated(MappingTables, data, str(path), MappingFileError, "invalid signal mapping")
     problems: list[str] = []
-    tables = check(MappingTables, data, str(path), problems)
-    if tables is None:
-        raise MappingFileError("invalid signal mapping:\n  " + "\n  ".join(problems))
     kind = tables.fmu.plant
+    if signals is not None and kind is not None:
+        problems.append(f"{path} [fmu].plant: {what}'s map names no plant, got {kind!r}")
+    named = signals or (PLANT_SIGNALS[kind] if kind is not None else None)
     sections: dict[str, tuple[SignalBinding, ...]] = {}
     for section in ("inputs", "outputs"):
         table: dict[str, _Binding] = getattr(tables, section)
-        allowed = PLANT_SIGNALS[kind][0 if section == "inputs" else 1] if kind is not None else table
+        allowed = named[0 if section == "inputs" else 1] if named is not None else table
         problems += [
-            f"{path} [{section}].{signal}: not an {section[:-1]} signal of {kind}.{_suggest(signal, allowed)}"
+            f"{path} [{section}].{signal}: not an {section[:-1]} signal of {what or kind}.{_suggest(signal, allowed)}"
             for signal in table
             if signal not in allowed
         ]
@@ -263,8 +239,7 @@ def load_mapping(path: str | Path) -> SignalMap:
     problems += [f"{path}: signal {s!r} is mapped twice" for s in sorted(set(tables.inputs) & set(tables.outputs))]
     if not sections["inputs"] and not sections["outputs"]:
         problems.append(f"{path}: maps no signal; add [inputs] and/or [outputs] entries")
-    if problems:
-        raise MappingFileError("invalid signal mapping:\n  " + "\n  ".join(problems))
+    raise_problems(MappingFileError, "invalid signal mapping", problems)
     return SignalMap(
         inputs=sections["inputs"],
         outputs=sections["outputs"],
@@ -387,7 +362,7 @@ def _resolve_binding(section: str, b: SignalBinding, variables: Mapping[str, Any
         return f"{what}: variable {b.variable!r} is of type {var.type}, expected a real (Real/Float64/Float32)"
     if section == "inputs" and var.causality != "input":
         inputs = _inputs(variables)
-        hint = close_matches(b.variable, inputs)
+        hint = close_matches(b.variable, inputs, n=5, parts=True)
         hint_text = (
             f" Close matches: {', '.join(hint)}."
             if hint

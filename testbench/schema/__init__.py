@@ -2,17 +2,22 @@
 
 A reader declares each table as a :class:`Table` (a pydantic model that refuses unknown keys and
 converts nothing: a string is no number, ``true`` is no integer, ``nan`` and ``inf`` are no
-finite numbers), its numbers with :func:`quantity` (unit, range and help in one place), its
-names from a fixed list with :func:`choice`. :func:`check` validates a parsed table and turns
-every problem pydantic finds (all of them, not the first) into one line of the form::
+finite numbers), its numbers with :func:`quantity` (unit, range and help in one place; also
+inside a list or table, ``Annotated[float, quantity(...)]``), its names from a fixed list with
+:func:`choice`, a list without repeats with :func:`distinct`, a path relative to the file with
+:func:`existing_path`, a pattern with :func:`matching`, a table that may be written as one
+string with :func:`shorthand`, a key no longer read with :func:`retired`. :func:`check`
+validates a parsed table and turns every problem pydantic finds (all of them, not the first)
+into one line of the form (:func:`validated` raises them)::
 
     <file> [table.sub].key: expected a number > 0 s, got -1.0 (the sample time)
     <file> [campaign]: unknown key 'seeds'; valid keys: ['cases', ...] (did you mean 'seed'?)
     <file> criteria[0]: missing required key 'method' (a method id such as 'cffsir')
 
 The file and the dotted key are named, a misspelled key or name gets its close matches, a
-number its unit and allowed range. What depends on other files (a scenario that must exist, a
-method of this campaign) stays with the reader.
+number its unit and allowed range. A check across keys is a validator of the table that raises
+:class:`Problems`, each problem at its own key. What depends on other files (a scenario that
+must exist, a method of this campaign) stays with the reader.
 """
 
 from __future__ import annotations
@@ -29,20 +34,38 @@ from pathlib import Path
 from types import GenericAlias
 from typing import Annotated, Any, TypeVar
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, create_model
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    create_model,
+)
 from pydantic.fields import FieldInfo
 
+from .forms import distinct, exactly_one, existing_path, matching, retired, shorthand
+
 __all__ = [
+    "Problems",
     "Table",
     "check",
     "choice",
     "dataclass_table",
+    "distinct",
     "close_matches",
     "did_you_mean",
     "entries",
-    "existing_file",
+    "exactly_one",
+    "existing_path",
+    "matching",
     "nonzero",
     "quantity",
+    "raise_problems",
+    "retired",
+    "shorthand",
+    "unknown",
+    "validated",
 ]
 
 M = TypeVar("M", bound=BaseModel)
@@ -55,11 +78,16 @@ class Table(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True, frozen=True, allow_inf_nan=False, populate_by_name=True)
 
 
-def close_matches(name: str, candidates: Iterable[str], n: int = 3) -> list[str]:
-    """The candidates closest to ``name`` (case-insensitive; best first, at most ``n``)."""
+def close_matches(name: str, candidates: Iterable[str], n: int = 3, parts: bool = False) -> list[str]:
+    """The candidates closest to ``name`` (case-insensitive; best first, at most ``n``); with
+    ``parts``, then those that hold ``name`` or begin it before a ``_`` (``w_FL``: ``w``)."""
     cands = [str(c) for c in candidates]
     lower = {c.lower(): c for c in cands}
-    return [lower[m] for m in difflib.get_close_matches(str(name).lower(), list(lower), n=n, cutoff=0.6)]
+    low = str(name).lower()
+    found = [lower[m] for m in difflib.get_close_matches(low, list(lower), n=n, cutoff=0.6)]
+    if parts:
+        found += [c for c in cands if c not in found and (low in c.lower() or low.startswith(c.lower() + "_"))]
+    return found[:n]
 
 
 def did_you_mean(name: str, candidates: Iterable[str]) -> str:
@@ -104,25 +132,41 @@ def choice(values: Sequence[str], noun: str, plural: str = "") -> Any:
     """A string type that must be one of ``values``; a wrong one is ``unknown <noun> 'x';
     valid <plural or noun + s>: [...]`` with the close matches (``Annotated[str, choice(...)]``)."""
     valid = list(values)
-    many = plural or f"{noun}s"
 
     def one_of(value: str) -> str:
         if value not in valid:
-            raise ValueError(f"unknown {noun} {value!r}; valid {many}: {valid}{did_you_mean(value, valid)}")
+            raise ValueError(unknown(noun, value, valid, plural))
         return value
 
     return AfterValidator(one_of)
 
 
-def existing_file(base: Path, name: str | None, where: str, what: str, problems: list[str]) -> str | None:
-    """``base / name`` resolved (a path a file gives relative to its folder; None stays None);
-    ``<where>: <what> '<path>' does not exist`` is appended when it is no file."""
-    if name is None:
-        return None
-    path = (base / name).resolve()
-    if not path.is_file():
-        problems.append(f"{where}: {what} {str(path)!r} does not exist")
-    return str(path)
+def unknown(noun: str, value: str, valid: Sequence[str], plural: str = "") -> str:
+    """``unknown <noun> 'x'; valid <plural or noun + s>: [...]`` with the close matches (for a
+    name that must be one of a list only a reader knows, such as the scenarios found)."""
+    return f"unknown {noun} {value!r}; valid {plural or noun + 's'}: {list(valid)}{did_you_mean(value, valid)}"
+
+
+class Problems(ValueError):
+    """Raised by a validator of a table for problems at keys below it: ``(keys, text)`` each,
+    ``keys`` a tuple from the table (``("campaign", "optional")``); each is one message."""
+
+    def __init__(self, found: Iterable[tuple[tuple[Any, ...], str]]) -> None:
+        self.found = list(found)
+        super().__init__("; ".join(text for _, text in self.found))
+
+    @classmethod
+    def raise_any(cls, found: Iterable[tuple[tuple[Any, ...], str]]) -> None:
+        """Raise the problems ``found``, if there are any."""
+        problems = cls(found)
+        if problems.found:
+            raise problems
+
+
+def raise_problems(error: type[Exception], title: str, problems: Sequence[str]) -> None:
+    """Raise ``error("<title>:\n  <problem>\n  ...")`` when there are problems."""
+    if problems:
+        raise error(f"{title}:\n  " + "\n  ".join(problems))
 
 
 def nonzero(value: float) -> float:
@@ -140,6 +184,7 @@ def check(
     root: str = "",
     tables: bool = True,
     hint: str = "",
+    base: Path | None = None,
 ) -> M | None:
     """``data`` validated as ``model``; every problem is appended to ``problems`` (None then).
 
@@ -156,12 +201,24 @@ def check(
         Write the keys that lead to a table as ``[a.b]`` (a campaign file) rather than ``a.b``.
     hint : str
         Added to the message of an unknown key (why it has no place here).
+    base : Path or None
+        The folder the file's relative paths start from (:func:`existing_path`).
     """
     try:
-        return model.model_validate(data)
+        return model.model_validate(data, context=None if base is None else {"base": base})
     except ValidationError as exc:
         problems.extend(messages(exc, model, data, where, root, tables, hint))
         return None
+
+
+def validated(model: type[M], data: Any, where: str, error: type[Exception], title: str, base: Path | None = None) -> M:
+    """``data`` validated as ``model`` (:func:`check`), or ``error`` raised with every problem
+    (:func:`raise_problems`: ``<title>:`` and one line each)."""
+    problems: list[str] = []
+    table = check(model, data, where, problems, base=base)
+    raise_problems(error, title, problems)
+    assert table is not None
+    return table
 
 
 def messages(
@@ -185,6 +242,10 @@ def messages(
             else:
                 text = _missing(model, parent, key)
             out.append(_join(where, _path(root, parent, data, tables, whole=True)) + f": {text}")
+            continue
+        found = (err.get("ctx") or {}).get("error")
+        if isinstance(found, Problems):  # a validator's problems, each at its key
+            out.extend(_join(where, _path(root, (*loc, *keys), data, tables)) + f": {t}" for keys, t in found.found)
             continue
         whole = kind in ("model_type", "dict_type", "model_attributes_type")  # the key names a table
         path = _path(root, loc, data, tables, whole=whole)
@@ -253,8 +314,16 @@ def _step(annotation: Any, key: Any) -> Any:
         ):
             args = typing.get_args(a)
             if args:
-                return args[-1] if origin is not tuple else args[0], None
+                item = args[-1] if origin is not tuple else args[0]
+                return item, _declared(item)  # an item's own quantity (unit, range, help), if any
     return None, None
+
+
+def _declared(annotation: Any) -> FieldInfo | None:
+    """The field declaration inside ``Annotated[float, quantity(...)]``, or None."""
+    if typing.get_origin(annotation) is Annotated:
+        return next((m for m in typing.get_args(annotation)[1:] if isinstance(m, FieldInfo)), None)
+    return None
 
 
 def _field_named(model: type[BaseModel], key: Any) -> FieldInfo | None:
@@ -290,7 +359,7 @@ def _keys(model: type[BaseModel], parent: tuple[Any, ...]) -> list[str]:
     annotation, _ = _at(model, parent) if parent else (model, None)
     for a in _models_in(annotation):
         if isinstance(a, type) and issubclass(a, BaseModel):
-            return sorted(f.alias or n for n, f in a.model_fields.items())
+            return sorted(f.alias or n for n, f in a.model_fields.items() if not f.exclude)
     return []
 
 
