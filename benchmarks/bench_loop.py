@@ -2,11 +2,15 @@
 
 Prints, for one identification cell and one validation cell of each plant (clean case, all
 methods on all wheels): wall time per simulated second split into plant, driver, sensors,
-every estimator method and recording, and the real-time factor (simulated s per wall s).
+every estimator method and recording, the real-time factor (simulated s per wall s) and the
+cell's CPU time. ``--estimators both`` runs every validation cell with the estimators after
+the plant (the default) and with the lockstep reference path, and prints the CPU ratio and
+whether the traces are the same.
 With ``--campaign`` it also times ``fxbench run`` (default campaign or ``--quick``) with
 ``--jobs 1`` and ``--jobs 2``.
 
-    python benchmarks/bench_loop.py [--duration S] [--campaign | --campaign-only] [--quick]
+    python benchmarks/bench_loop.py [--duration S] [--estimators after|lockstep|both]
+                                    [--campaign | --campaign-only] [--quick]
 
 Figures depend on the machine and its load (other processes share the cores).
 """
@@ -36,7 +40,7 @@ def _shorten(scen, duration):
     return scen
 
 
-def bench_cells(duration: float) -> None:
+def bench_cells(duration: float, paths: tuple[str, ...] = ("after",)) -> None:
     cfg = load_config(None)
     fmus = _resolve_fmus(cfg)
     case = cfg.case("clean")
@@ -84,35 +88,42 @@ def bench_cells(duration: float) -> None:
             }
 
         methods = tuple(m for m in cfg.methods if m in fits)
-        prof = LoopProfile()
-        t0 = time.perf_counter()
-        simulate(
-            scen,
-            case,
-            cell_seed(cfg.seed, scen.seed),
-            lambda scen=scen: Plant.from_fmu(
-                fmus[scen.plant]["path"], parameters=scen.plant_parameters, solver=cfg.solver
-            ),
-            builder,
-            methods,
-            profile=prof,
-        )
-        wall = time.perf_counter() - t0
-        sim = scen.duration
-        parts = {
-            "plant": prof.plant,
-            "driver": prof.driver,
-            "sensors": prof.sensors,
-            **{f"est:{m}": v for m, v in prof.estimators.items()},
-            "recording": prof.recording,
-        }
-        print(
-            f"{cell_id_of(scen.name, 'clean'):<22}{sim:7.1f}{wall:8.2f}{sim / wall:7.2f}  "
-            f"({len(scen.wheels)} wheel(s) x {len(methods)} methods)"
-        )
-        for k, v in parts.items():
-            print(f"{'':<44}{v / sim:8.4f}  {k}")
-        print(f"{'':<44}{(wall - prof.total()) / sim:8.4f}  loop overhead (untimed)")
+        cpu, traces = {}, {}
+        for path in paths:
+            prof = LoopProfile()
+            t0, c0 = time.perf_counter(), time.process_time()
+            traces[path] = simulate(
+                scen,
+                case,
+                cell_seed(cfg.seed, scen.seed),
+                lambda scen=scen: Plant.from_fmu(
+                    fmus[scen.plant]["path"], parameters=scen.plant_parameters, solver=cfg.solver
+                ),
+                builder,
+                methods,
+                profile=prof,
+                estimators=path,
+            )
+            wall, cpu[path] = time.perf_counter() - t0, time.process_time() - c0
+            sim = scen.duration
+            parts = {
+                "plant": prof.plant,
+                "driver": prof.driver,
+                "sensors": prof.sensors,
+                **{f"est:{m}": v for m, v in prof.estimators.items()},
+                "recording": prof.recording,
+            }
+            print(
+                f"{cell_id_of(scen.name, 'clean'):<22}{sim:7.1f}{wall:8.2f}{sim / wall:7.2f}  "
+                f"({len(scen.wheels)} wheel(s) x {len(methods)} methods; estimators {path}; "
+                f"CPU {cpu[path]:.2f} s)"
+            )
+            for k, v in parts.items():
+                print(f"{'':<44}{v / sim:8.4f}  {k}")
+            print(f"{'':<44}{(wall - prof.total()) / sim:8.4f}  loop overhead (untimed)")
+        if len(paths) == 2:
+            same = traces[paths[0]].equals(traces[paths[1]])
+            print(f"{'':<22}CPU {paths[0]} / {paths[1]}: {cpu[paths[0]] / cpu[paths[1]]:.2f}; same traces: {same}")
 
 
 def bench_campaign(quick: bool) -> None:
@@ -138,12 +149,18 @@ def bench_campaign(quick: bool) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=3.0, help="simulated seconds per vehicle cell")
+    ap.add_argument(
+        "--estimators",
+        choices=("after", "lockstep", "both"),
+        default="after",
+        help="where the validation cells' estimators run (both: each, and their ratio)",
+    )
     ap.add_argument("--campaign", action="store_true", help="also time whole campaigns")
     ap.add_argument("--quick", action="store_true", help="time the quick campaign instead of the default")
     ap.add_argument("--campaign-only", action="store_true", help="skip the per-cell breakdown")
     a = ap.parse_args()
     if not a.campaign_only:
-        bench_cells(a.duration)
+        bench_cells(a.duration, ("after", "lockstep") if a.estimators == "both" else (a.estimators,))
     if a.campaign or a.campaign_only:
         print()
         bench_campaign(a.quick)

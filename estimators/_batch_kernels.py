@@ -8,15 +8,18 @@ sample as the per-sample path does (:func:`estimators.batch.run_samples`). An on
 identifier's run (the samples of :mod:`estimators._online_kernels`) stops after the first
 sample whose code asks the identifier's Python part for something (an extraction, a restart,
 the NaN policy: every code but 0 and 1) and returns its index and code
-(:func:`estimators.identifier_feed.feed_identifier`).
+(:func:`estimators.identifier_feed.feed_identifier`). The electrically adapted PIO's run
+(:func:`adapt_run`) stops after the first sample whose step returned NaN or asks for the
+estimator's Python part (a rebuilt model to adopt or refuse) and returns its index.
 """
 
 from __future__ import annotations
 
+from ._adapt_kernels import E_CODE, electrical_sample
 from ._filter_kernels import kalman_step, pio_step
 from ._online_kernels import regression_sample, subspace_sample
 
-__all__ = ["pio_run", "kalman_run", "subspace_run", "regression_run"]
+__all__ = ["pio_run", "kalman_run", "subspace_run", "regression_run", "adapt_run"]
 
 
 def pio_run(volt, cur, speed, s, out, start):  # pragma: no cover - compiled
@@ -63,7 +66,22 @@ def regression_run(volt, force, cur, speed, os, lp, ra, ri, start, stop):  # pra
     return stop, 0
 
 
-KERNELS = ("pio_run", "kalman_run", "subspace_run", "regression_run")
+def adapt_run(volt, cur, speed, es, s, out, start):  # pragma: no cover - compiled
+    """:func:`~estimators._adapt_kernels.electrical_sample` on samples ``start, start + 1, ...``
+    of ``volt`` [V], ``cur`` [A], ``speed`` [rad/s] with the adaptation state ``es`` and the
+    observer's state ``s``, each estimate Fx^ [N] (NaN included) into ``out``; returns the index
+    of the first sample after which the estimator's Python part is needed (its step returned
+    NaN, or ``es[E_CODE]`` is set: a rebuilt model's outcome), or ``len(volt)``."""
+    n = volt.shape[0]
+    for k in range(start, n):
+        fx = electrical_sample(volt[k], cur[k], speed[k], es, s)
+        out[k] = fx
+        if fx != fx or es[E_CODE] != 0.0:
+            return k
+    return n
+
+
+KERNELS = ("pio_run", "kalman_run", "subspace_run", "regression_run", "adapt_run")
 
 
 def signatures(nt) -> dict:
@@ -71,4 +89,5 @@ def signatures(nt) -> dict:
     f8c, i8c, i8 = nt.float64[::1], nt.int64[::1], nt.int64
     sig = i8(f8c, f8c, f8c, f8c, f8c, i8)
     ident = nt.UniTuple(i8, 2)(f8c, f8c, f8c, f8c, f8c, f8c, f8c, i8c, i8, i8)
-    return {"pio_run": sig, "kalman_run": sig, "subspace_run": ident, "regression_run": ident}
+    adapt = i8(f8c, f8c, f8c, f8c, f8c, f8c, i8)
+    return {"pio_run": sig, "kalman_run": sig, "subspace_run": ident, "regression_run": ident, "adapt_run": adapt}

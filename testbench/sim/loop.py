@@ -15,6 +15,15 @@ At every sample :math:`t_k = k\\,T_s` of every run (segment) of a scenario:
    discrete EDWM :math:`x_{k+1} = A_d x_k + B_d U_k + D_d F_{x,k}`, :math:`y_k = x_k`;
 5. everything is recorded; the inputs are set and the plant advances by :math:`T_s`.
 
+No estimate feeds back into the plant or the driver, so step 4 need not run inside the loop:
+by default (``estimators="after"``) every estimator runs after the run's last sample over the
+recorded measured columns ``U_<w>``, ``i_<w>``, ``w_<w>`` (the very values step 4 would pass),
+one method and wheel at a time, with :func:`estimators.batch.run_until_failure` (a fixed
+model's observer in a compiled loop, one ``update`` per sample for the others). The estimates,
+the failures and their messages are those of the lockstep path (``estimators="lockstep"``,
+which calls every ``update`` inside the loop, sample by sample); an estimator whose attribute
+``lockstep`` is true is always updated inside the loop.
+
 No estimator is ever given an Fx signal here: the measured force of identification runs is
 recorded (column ``fx_meas_FL``) for the identifier, which works on the recorded data
 (:mod:`testbench.campaign.identification`). A plant without an input the driver sets or an
@@ -32,10 +41,12 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import SimpleNamespace
-from typing import Any, Protocol
+from typing import Any, Literal, Protocol
 
 import numpy as np
 import pandas as pd
+
+from estimators.batch import run_until_failure
 
 from ..scenarios import Scenario
 from .disturbances import DisturbanceCase, make_disturbance
@@ -92,6 +103,15 @@ def _timed(
             prof.estimators[method] = prof.estimators.get(method, 0.0) + clock() - t0
 
     return call
+
+
+def failure_reason(fx: np.ndarray, stop: int, error: Exception | None) -> str:
+    """Why an estimator failed at sample ``stop`` of a run, as the loop reports it: the
+    exception its ``update`` raised, or the non-finite estimate ``fx[stop]`` it returned (the
+    result of :func:`estimators.batch.run_until_failure`)."""
+    if error is not None:
+        return f"{type(error).__name__}: {error}"
+    return f"non-finite Fx estimate ({float(fx[stop])!r})"
 
 
 def _channels(scenario: Scenario) -> dict[str, float]:
@@ -240,6 +260,12 @@ class _Cell:
     progress: Callable[[int], None] | None
     profile: LoopProfile | None
     failures: dict[str, str]
+    estimators: Literal["after", "lockstep"] = "after"
+
+
+#: where :func:`simulate` updates the estimators: after each run over its recorded
+#: measurements, or inside the loop at every sample (the reference path)
+ESTIMATOR_PATHS = ("after", "lockstep")
 
 
 def simulate(
@@ -252,6 +278,7 @@ def simulate(
     progress: Callable[[int], None] | None = None,
     profile: LoopProfile | None = None,
     failures: dict[str, str] | None = None,
+    estimators: Literal["after", "lockstep"] = "after",
 ) -> pd.DataFrame:
     """Run every segment of ``scenario`` in lockstep and return the traces.
 
@@ -277,6 +304,10 @@ def simulate(
     failures : dict, optional
         Filled with ``"<method>/<wheel>" -> message`` for every estimator that failed (a builder
         may also return an exception instance in place of an estimator that could not be built).
+    estimators : {"after", "lockstep"}
+        ``"after"`` (default): the estimators of a run are updated after its last sample, over
+        its recorded measurements; ``"lockstep"``: inside the loop, at every sample. The same
+        traces and failures either way (module docstring).
 
     Returns
     -------
@@ -285,6 +316,8 @@ def simulate(
         ``U_true_<w>``, ``i_true_<w>``, ``w_true_<w>``, ``R_<w>`` (true winding resistance) and,
         for identification runs, ``fx_meas_FL`` (measured force).
     """
+    if estimators not in ESTIMATOR_PATHS:
+        raise ValueError(f"estimators must be one of {ESTIMATOR_PATHS}, got {estimators!r}")
     frames = []
     t_offset = 0.0
     plant = plant_factory()
@@ -298,6 +331,7 @@ def simulate(
         progress,
         profile,
         failures if failures is not None else {},
+        estimators,
     )
     try:
         for s_idx, seg in enumerate(scenario.segments):
@@ -380,7 +414,7 @@ class _Run:
             self.fx_meas = (self.rec.fx_meas, self.ix_fxs, self.dist_fx)
         self.ix_veh = {k: idx[k] for k in lay.VEHICLE_OUTPUTS} if lay.vehicle else {}
         self.smeas = {w: self.sensors.speed[w].measure for w in self.wheels}
-        self.est_items = self._live_estimators(ests)
+        self.est_items, self.after = self._live_estimators(ests)
         self.rec_items = [(w, self.rec.wheel[w], self.ix[w], self.u_name[w]) for w in self.wheels]
 
     def _build_estimators(self) -> dict[str, dict[str, Estimator]]:
@@ -395,22 +429,28 @@ class _Run:
             ests[w] = built
         return ests
 
-    def _live_estimators(self, ests: dict[str, dict[str, Estimator]]) -> dict[str, list]:
-        """(method, its ``update``, its trace column) per wheel (``update`` timed into the
-        profile when there is one); an estimator that could not be built is a failure from
-        t = 0."""
+    def _live_estimators(
+        self, ests: dict[str, dict[str, Estimator]]
+    ) -> tuple[dict[str, list], dict[str, list[tuple[str, Estimator, np.ndarray]]]]:
+        """Per wheel, the estimators updated inside the loop as (method, its ``update``, its
+        trace column; ``update`` timed into the profile when there is one), and those that run
+        after the run's last sample as (method, estimator, its trace column). An estimator that
+        could not be built is a failure from t = 0."""
         out: dict[str, list] = {}
-        prof = self.cell.profile
+        after: dict[str, list[tuple[str, Estimator, np.ndarray]]] = {}
+        prof, lockstep = self.cell.profile, self.cell.estimators == "lockstep"
         for w in self.wheels:
-            out[w] = []
+            out[w], after[w] = [], []
             for m, est in ests.get(w, {}).items():
                 if isinstance(est, BaseException):
                     self.cell.failures.setdefault(f"{m}/{w}", f"could not be built: {type(est).__name__}: {est}")
                     self.rec.estimate[(m, w)][:] = math.nan
-                else:
+                elif lockstep or getattr(est, "lockstep", False) is True:
                     update = est.update if prof is None else _timed(est.update, m, prof)
                     out[w].append((m, update, self.rec.estimate[(m, w)]))
-        return out
+                else:
+                    after[w].append((m, est, self.rec.estimate[(m, w)]))
+        return out, after
 
     def run(self) -> pd.DataFrame:
         """Step the run's ``n`` samples; the traces of the run."""
@@ -419,6 +459,7 @@ class _Run:
         clock = time.perf_counter
         plant, vmeas, imeas = cell.plant, self.sensors.voltage.measure, self.sensors.current.measure
         out_names, smeas, dist, ix, u_name = self.out_names, self.smeas, self.dist, self.ix, self.u_name
+        lockstep = any(self.est_items.values())
         for k in range(n):
             t = k * self.dt
             if prof is not None:
@@ -439,7 +480,8 @@ class _Run:
             if prof is not None:
                 t3 = clock()
                 prof.sensors += t3 - t2
-            self._estimate(k, t, meas)
+            if lockstep:
+                self._estimate(k, t, meas)
             if prof is not None:
                 t4 = clock()
             self._record(k, t, u, yl, meas)
@@ -454,7 +496,29 @@ class _Run:
                 progress(every)
         if progress is not None and n % every:
             progress(n % every)
+        self._estimate_after()
         return self.rec.frame(self.s_idx, np.arange(n) * self.dt >= cell.scenario.score_from)
+
+    def _estimate_after(self) -> None:
+        """The estimators of ``self.after`` over the run's recorded measurements, one method and
+        wheel at a time (:func:`estimators.batch.run_until_failure`); a failing one is stopped
+        at its failing sample (NaN from there on) and reported as :meth:`_estimate` reports it,
+        the failures of the run in the order the lockstep path meets them (by sample, then
+        wheel, then method)."""
+        prof, clock = self.cell.profile, time.perf_counter
+        stops: list[tuple[int, int, int, str, str, str]] = []
+        for w_idx, (w, items) in enumerate(self.after.items()):
+            U, i, wm = self.rec.wheel[w][:3]
+            for m_idx, (m, est, col) in enumerate(items):
+                t0 = clock()
+                fx, stop, error = run_until_failure(est, U, i, wm)
+                if prof is not None:
+                    prof.estimators[m] = prof.estimators.get(m, 0.0) + clock() - t0
+                col[:stop] = fx[:stop]
+                if stop < self.n:
+                    stops.append((stop, w_idx, m_idx, m, w, failure_reason(fx, stop, error)))
+        for k, _, _, m, w, why in sorted(stops):
+            self._stop(m, w, k, k * self.dt, why, None)
 
     def _estimate(self, k: int, t: float, meas: Mapping[str, tuple[float, float, float]]) -> None:
         """Every live estimator of every wheel on the same measured sample; a failing one is
@@ -467,12 +531,11 @@ class _Run:
                 try:
                     fx_hat = float(update(Um, im, wm))
                 except Exception as exc:  # one method failing must not stop the others
-                    dead = self._stop(m, w, k, t, f"{type(exc).__name__}: {exc}", dead)
+                    dead = self._stop(m, w, k, t, failure_reason(col, k, exc), dead)
                     continue
-                if isfinite(fx_hat):
-                    col[k] = fx_hat
-                else:
-                    dead = self._stop(m, w, k, t, f"non-finite Fx estimate ({fx_hat!r})", dead)
+                col[k] = fx_hat
+                if not isfinite(fx_hat):
+                    dead = self._stop(m, w, k, t, failure_reason(col, k, None), dead)
             if dead:
                 self.est_items[w] = [item for item in items if item[0] not in dead]
 

@@ -30,9 +30,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from estimators.batch import run_until_failure
+
 from ..scenarios import Scenario
 from .disturbances import DisturbanceCase, make_disturbance
-from .loop import CellError, EstimatorBuilder, SignalLayout, _channels, _segment_seed
+from .loop import CellError, EstimatorBuilder, SignalLayout, _channels, _segment_seed, failure_reason
 
 __all__ = ["replay"]
 
@@ -91,7 +93,7 @@ def _run(cell: _Replay, seed: int, r: int, data: Mapping[str, np.ndarray]) -> pd
     nan = np.full(n, math.nan)
     cols: dict[str, np.ndarray] = {c: nan for c in layout.columns(methods)}
     cols["t"] = data["t"].copy()
-    meas: dict[str, tuple[list[float], list[float], list[float]]] = {}
+    meas: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
     for w in wheels:
         for q in ("U", "i", "w"):
             cols[f"{q}_{w}"] = data[f"{q}_{w}"] + dist[f"{q}_{w}"]
@@ -102,7 +104,7 @@ def _run(cell: _Replay, seed: int, r: int, data: Mapping[str, np.ndarray]) -> pd
             cols[f"R_{w}"] = data[f"R_{w}"].copy()
         elif scenario.kind == "identification":
             cols[f"R_{w}"] = np.full(n, float(cell.default_R))
-        meas[w] = tuple(cols[f"{q}_{w}"].tolist() for q in ("U", "i", "w"))
+        meas[w] = (cols[f"U_{w}"], cols[f"i_{w}"], cols[f"w_{w}"])
     if layout.identification:
         cols["fx_meas_FL"] = data["fx_ref_FL"] + dist["Fx_FL"]
     for c in layout.VEHICLE_OUTPUTS + ("delta",):
@@ -124,31 +126,25 @@ def _run_wheel(
     cell: _Replay,
     w: str,
     built: Mapping[str, Any],
-    meas: tuple[list[float], list[float], list[float]],
+    meas: tuple[np.ndarray, np.ndarray, np.ndarray],
     estimates: dict[tuple[str, str], np.ndarray],
     t: np.ndarray,
     r: int,
 ) -> None:
     """Every method of wheel ``w`` (estimators ``built``) over the measured ``meas`` (U [V], i [A],
-    w [rad/s]) of run ``r``, into ``estimates``; failures as in the lockstep loop."""
+    w [rad/s]) of run ``r``, into ``estimates``, one method after the other
+    (:func:`estimators.batch.run_until_failure`); failures as in the lockstep loop."""
     methods, failures = cell.methods, cell.failures
     if tuple(built) != tuple(methods):
         raise CellError(f"estimator builder returned methods {list(built)}, expected {list(methods)}")
     U, i, wm = meas
-    isfinite = math.isfinite
     for m, est in built.items():
         col = estimates[(m, w)]
         if isinstance(est, BaseException):
             failures.setdefault(f"{m}/{w}", f"could not be built: {type(est).__name__}: {est}")
             continue
-        update = est.update
-        for k in range(len(U)):
-            try:
-                fx = float(update(U[k], i[k], wm[k]))
-            except Exception as exc:  # one method failing must not stop the others
-                failures.setdefault(f"{m}/{w}", f"{type(exc).__name__}: {exc} at t = {t[k]:.3f} s (run {r + 1})")
-                break
-            if not isfinite(fx):
-                failures.setdefault(f"{m}/{w}", f"non-finite Fx estimate ({fx!r}) at t = {t[k]:.3f} s (run {r + 1})")
-                break
-            col[k] = fx
+        fx, stop, error = run_until_failure(est, U, i, wm)  # one method failing must not stop the others
+        col[:stop] = fx[:stop]
+        if stop < len(U):
+            why = failure_reason(fx, stop, error)
+            failures.setdefault(f"{m}/{w}", f"{why} at t = {t[stop]:.3f} s (run {r + 1})")
