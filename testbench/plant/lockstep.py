@@ -237,7 +237,7 @@ class Plant:
         self._in_identity = all(b.is_identity for b in smap.inputs)
         self._out_identity = all(b.is_identity for b in smap.outputs)
         self._in_discrete = any(v.variability == "discrete" for v in ins.variables)
-        self._in_written = np.full(self._n_in, np.nan)
+        self._in_written: list[float] = [math.nan] * self._n_in  # the values last written (none yet)
         self._inputs_changed = False
         self._inputs_dirty = False
         starts = ins.starts[ins.positions] if self._n_in else np.zeros(0)
@@ -376,12 +376,14 @@ class Plant:
         else:
             np.subtract(self._in_signal, self._in_offset, out=arr)
             np.divide(arr, self._in_scale, out=arr)
-        if not np.isfinite(arr).all():
+        # Python floats: for the few inputs of a plant, cheaper than two numpy reductions
+        values = arr.tolist()
+        if not all(map(math.isfinite, values)):
             bad = [n for n, v in zip(self.input_names, self._in_signal) if not math.isfinite(v)]
             raise ValueError(f"{self._label}: non-finite input value for {', '.join(bad)}")
-        if (arr != self._in_written).any():  # as np.array_equal: -0.0 == 0.0
+        if values != self._in_written:  # elementwise ==, as np.array_equal: -0.0 == 0.0
             self._inputs_changed = True
-            self._in_written[:] = arr
+            self._in_written = values
         ins = self._ins
         if not ins.direct:
             self._in_all[ins.positions] = self._in_arr
