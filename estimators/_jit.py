@@ -54,6 +54,7 @@ KERNEL_MODULES = (
     "estimators._lin2_kernels",
     "estimators._adapt_kernels",
     "estimators._batch_kernels",
+    "estimators._feed_kernels",
 )
 
 _lock = threading.Lock()
