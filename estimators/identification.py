@@ -253,9 +253,11 @@ def _split_track(
     rows: dict[str, list[tuple[int, list[float]]]] = {"w": [], "i": []}
     U, F, i, w = arrays
     feed_identifier(
-        ident, U, F, i, w, starts, on_model=lambda t: rows["w"].append((t, ident.rec.model().A[1].tolist()))
+        ident, U, F, i, w, starts, on_models=lambda ts, A: rows["w"].extend(zip(ts.tolist(), A[:, 1].tolist()))
     )
-    feed_identifier(el, U, F, i, w, starts, on_model=lambda t: rows["i"].append((t, el.rec.model().A[0].tolist())))
+    feed_identifier(
+        el, U, F, i, w, starts, on_models=lambda ts, A: rows["i"].extend(zip(ts.tolist(), A[:, 0].tolist()))
+    )
     N = len(arrays[0])
     changes: list[tuple[int, tuple[complex, complex]]] = []
     latest: dict[str, list[float]] = {}

@@ -196,3 +196,36 @@ def test_the_ordered_closed_form_is_the_models_eigenvalues():
             assert ok and np.array_equal(np.array([l1, l2]), want), A
         ok, _, _ = kern.ordered_eig2(np.array([[np.inf, 0.0], [0.0, 1.0]]))
         assert not ok  # not finite: left to LAPACK, as the model does
+
+
+@pytest.mark.parametrize(
+    "method, kw",
+    [
+        ("rls", {}),
+        ("riv", {"prefilter": 10.0}),
+        ("csir", {"window": 700}),
+        ("aff", {"window": 700, "prefilter": 10.0}),
+        ("csir", {"window": 700, "extraction": "subspace", "block_rows": 4}),
+    ],
+)
+def test_on_models_gets_every_model_in_order_as_the_per_sample_updates(method, kw):
+    U, F, i, w = _record(4000)
+    starts = np.zeros(U.size, dtype=bool)
+    starts[[1200, 2900]] = True
+    kw = {"scales": SCALES, "update_every": 10, **kw}
+    a, b = make_identifier(method, TS, **kw), make_identifier(method, TS, **kw)
+    batches = []
+    got = feed_identifier(a, U, F, i, w, starts, on_models=lambda ts, A: batches.append((ts, A)))
+    want, want_models = _one_by_one(b, U, F, i, w, starts)
+    assert np.array_equal(got, want, equal_nan=True) and len(want_models) > 10
+    ts = np.concatenate([t for t, _ in batches])
+    As = np.concatenate([A for _, A in batches])
+    assert ts.tolist() == [t for t, _, _ in want_models]
+    assert np.array_equal(As, np.array([A for _, A, _ in want_models]))
+    ma, mb = a.rec.model(), b.rec.model()
+    assert (
+        np.array_equal(ma.A, mb.A) and np.array_equal(ma.B, mb.B) and np.array_equal(a.eigenvalues(), b.eigenvalues())
+    )
+    for name in ("_fa", "_ia", "_ra", "_ri"):
+        if hasattr(a.rec, name):
+            assert np.array_equal(getattr(a.rec, name), getattr(b.rec, name), equal_nan=True), name
