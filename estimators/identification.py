@@ -9,6 +9,7 @@ the online estimators continue from.
 from __future__ import annotations
 
 import cmath
+import hashlib
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -287,8 +288,7 @@ def _noise_std(
     if isinstance(noise_std, str):
         if noise_std != "from_data":
             raise ValueError(f"noise_std must be 4 standard deviations or 'from_data', got {noise_std!r}")
-        U, F, i, w = arrays
-        return eiv_noise_std(U, F, i, w, segments=segments).tolist()
+        return _eiv_noise_std_of(arrays, segments)
     if fx_alignment == "midpoint":
         try:
             ns = np.asarray(noise_std, dtype=float).reshape(-1)
@@ -300,6 +300,34 @@ def _noise_std(
         if ns.shape == (4,):
             return [ns[0], ns[1] / math.sqrt(2.0), ns[2], ns[3]]
     return noise_std
+
+
+#: the noise estimates of the last records seen (content hash -> stds): the fits of one record
+#: with different memories (the tuner's, the tracking runs' sweeps) estimate it once
+_EIV_MEMO: dict[bytes, list[float]] = {}
+_EIV_MEMO_SIZE = 8
+
+
+def _eiv_noise_std_of(arrays: list[np.ndarray], segments: np.ndarray | None) -> list[float]:
+    """:func:`estimators.noise.eiv_noise_std` of the record ``arrays`` (U, F, i, w) and its
+    ``segments``, computed once per content (the same floats: the same call on the same data)."""
+    U, F, i, w = arrays
+    h = hashlib.blake2b(digest_size=20)
+    for a in [*arrays, segments]:
+        if a is None:
+            h.update(b"none")
+            continue
+        arr = np.ascontiguousarray(a)
+        if arr.dtype.hasobject:  # labels without a byte image: not remembered
+            return eiv_noise_std(U, F, i, w, segments=segments).tolist()
+        h.update(f"{arr.dtype.str}{arr.shape}".encode())
+        h.update(arr.tobytes())
+    key = h.digest()
+    if key not in _EIV_MEMO:
+        if len(_EIV_MEMO) >= _EIV_MEMO_SIZE:
+            _EIV_MEMO.pop(next(iter(_EIV_MEMO)))  # the oldest
+        _EIV_MEMO[key] = eiv_noise_std(U, F, i, w, segments=segments).tolist()
+    return list(_EIV_MEMO[key])
 
 
 def physical_edwm(model: StateSpaceModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
