@@ -11,6 +11,7 @@ from __future__ import annotations
 import cmath
 import hashlib
 import math
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -306,6 +307,7 @@ def _noise_std(
 #: with different memories (the tuner's, the tracking runs' sweeps) estimate it once
 _EIV_MEMO: dict[bytes, list[float]] = {}
 _EIV_MEMO_SIZE = 8
+_EIV_LOCK = threading.Lock()
 
 
 def _eiv_noise_std_of(arrays: list[np.ndarray], segments: np.ndarray | None) -> list[float]:
@@ -323,11 +325,15 @@ def _eiv_noise_std_of(arrays: list[np.ndarray], segments: np.ndarray | None) -> 
         h.update(f"{arr.dtype.str}{arr.shape}".encode())
         h.update(arr.tobytes())
     key = h.digest()
-    if key not in _EIV_MEMO:
-        if len(_EIV_MEMO) >= _EIV_MEMO_SIZE:
-            _EIV_MEMO.pop(next(iter(_EIV_MEMO)))  # the oldest
-        _EIV_MEMO[key] = eiv_noise_std(U, F, i, w, segments=segments).tolist()
-    return list(_EIV_MEMO[key])
+    with _EIV_LOCK:  # cells may run in threads of one process (a Dask worker)
+        hit = _EIV_MEMO.get(key)
+    if hit is None:
+        hit = eiv_noise_std(U, F, i, w, segments=segments).tolist()
+        with _EIV_LOCK:
+            while len(_EIV_MEMO) >= _EIV_MEMO_SIZE:
+                _EIV_MEMO.pop(next(iter(_EIV_MEMO)))  # the oldest
+            _EIV_MEMO[key] = hit
+    return list(hit)
 
 
 def physical_edwm(model: StateSpaceModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

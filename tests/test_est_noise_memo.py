@@ -87,3 +87,16 @@ def test_the_memo_keeps_a_few_records(calls):
         w2[0] += k
         identification_module._eiv_noise_std_of([U, F, i, w2], None)
     assert len(identification_module._EIV_MEMO) == identification_module._EIV_MEMO_SIZE
+
+
+def test_threads_share_the_memo_safely(calls):
+    from concurrent.futures import ThreadPoolExecutor
+
+    records = []
+    for k in range(12):
+        U, F, i, w = _record(1200, seed=30 + k % 6)
+        records.append([U, F, i, w])
+    with ThreadPoolExecutor(4) as pool:
+        got = list(pool.map(lambda r: identification_module._eiv_noise_std_of(r, None), records * 3))
+    want = [eiv_noise_std(*r).tolist() for r in records * 3]
+    assert got == want
