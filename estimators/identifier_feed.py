@@ -84,6 +84,10 @@ def feed_identifier(
         rec = ident.rec  # the state arrays, looked up afresh (a restart may replace them)
         if isinstance(rec, RecursiveN4SID) and rec.extraction != "structured":
             j, code = kern.subspace_run(*arrays, ident._os, ident._lp, rec._fa, rec._ia, k, stop)
+        elif not isinstance(rec, RecursiveN4SID) and rec.noise_var is not None:
+            # bias-compensated least squares: its Python part forms each model (the kernels'
+            # models are plain least squares)
+            j, code = kern.regression_run(*arrays, ident._os, ident._lp, rec._ra, rec._ri, k, stop)
         else:  # the models in the compiled run, then the samples after the last of them
             j, code, k, ev = _model_run(ident, kern, arrays, k, stop, track, ev, on_model, on_models)
         if ev is not None:

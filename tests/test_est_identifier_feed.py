@@ -63,6 +63,24 @@ def test_the_track_model_and_state_are_those_of_the_per_sample_updates(method, p
     assert np.array_equal(ma.A, mb.A) and np.array_equal(ma.B, mb.B)
 
 
+def test_bias_compensated_least_squares_is_fed_with_its_own_models():
+    """rls with a noise level forms each model in its Python part (the compensated solve); the
+    compiled feed must not give it the kernels' plain least-squares models."""
+    U, F, i, w = _record(noise=0.05)
+    starts = np.zeros(U.size, dtype=bool)
+    starts[3000] = True
+    kw = {"scales": _scales(U, F, i, w), "update_every": 7, "noise_std": [0.0, 0.0, 0.05, 0.05]}
+    a, b = make_identifier("rls", TS, **kw), make_identifier("rls", TS, **kw)
+    plain = make_identifier("rls", TS, scales=kw["scales"], update_every=7)
+    got = feed_identifier(a, U, F, i, w, starts)
+    want = _one_by_one(b, U, F, i, w, starts)
+    assert np.isfinite(want[-1]).all()
+    assert np.array_equal(got, want, equal_nan=True)
+    assert np.array_equal(a.model_physical().A, b.model_physical().A)
+    # the compensation moved the model: the check above would not see plain least squares
+    assert not np.allclose(feed_identifier(plain, U, F, i, w, starts)[-1], want[-1], rtol=1e-6)
+
+
 @pytest.mark.parametrize("method", ["csir", "cffsir"])
 def test_nonfinite_samples_take_the_identifiers_policy(method):
     U, F, i, w = _record(3000)
