@@ -78,6 +78,8 @@ CONFIG = """
     [tuning.fixed.rls]
     update_every = 10
     prefilter = 10.0
+    electrical_row = "compensated"
+    online = false
     [tuning.space.pio_model]
     pole_bandwidth = { low = 60.0, high = 120.0, scale = "log" }
 """
@@ -227,7 +229,8 @@ def test_memory_sweep_points_equal_a_fit_of_their_own(track_run):
     cell = "tiny_track__clean__r1"
     st = json.loads((run_dir / "cells" / cell / "status.json").read_text())
     sweep = st["memory_sweep"]
-    # the memory sweep, and the prefilter lever of rls (its points low-pass the data)
+    # the memory sweep, and the prefilter lever of rls (its points low-pass the data and split
+    # the rows; the lever fits both rows on the raw data)
     assert {(r["method"], r["knob"], r["value"]) for r in sweep} == {
         (m, MEMORY_SWEEP[m][0], v) for m in ("csir", "rls") for v in MEMORY_SWEEP[m][1]
     } | {("rls", "prefilter", None)}
@@ -235,7 +238,7 @@ def test_memory_sweep_points_equal_a_fit_of_their_own(track_run):
     chosen_beta = st["hyperparameters"]["rls"]["chosen"]["beta"]
     tr = pd.read_parquet(run_dir / "cells" / cell / "traces.parquet")
     for rec, kw in (
-        (next(r for r in sweep if r["method"] == "rls" and r["value"] == 0.995), {"beta": 0.995, "prefilter": 10.0}),
+        (next(r for r in sweep if r["method"] == "rls" and r["value"] == 0.995), {"beta": 0.995, "prefilter": 10.0, "electrical_row": "compensated"}),
         (next(r for r in sweep if r["knob"] == "prefilter"), {"beta": chosen_beta}),
     ):
         _check_point(rec, kw, tr, cfg)

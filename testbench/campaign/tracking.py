@@ -141,7 +141,8 @@ def memory_sweep(
     :data:`MEMORY_SWEEP` with a chosen point in ``spec``, the identifier over the whole run with
     each knob value (when the scenario's ``[tracking]`` has both a step and a stationary
     stretch) and, when its chosen point low-passes the data, once without the prefilter at the
-    chosen memory (knob ``"prefilter"``, value None: the lever on the electrical eigenvalue,
+    chosen memory (knob ``"prefilter"``, value None: both rows fitted on the raw data, without
+    the row split, which needs the prefilter; the lever on the electrical eigenvalue,
     docs/findings.md); records ``method``, ``knob``, ``value``, ``track_delay`` (a lower bound
     when not settled), ``track_delay_censored`` (True: not settled by the end of the run),
     ``track_spread``, ``eig_err`` (None: not defined or not finite) and ``error`` (the message
@@ -167,8 +168,9 @@ def memory_sweep(
         points: list[tuple[str, float | None, dict[str, Any]]] = [
             (knob, v, {**base, knob: v}) for v in (values if sweep else ())
         ]
-        if base.get("prefilter") is not None:
-            points.append(("prefilter", None, {k: x for k, x in base.items() if k != "prefilter"}))
+        if base.get("prefilter") is not None:  # the row split needs the prefilter: both dropped
+            raw = {k: x for k, x in base.items() if k not in ("prefilter", "electrical_row")}
+            points.append(("prefilter", None, raw))
         for knob_, v, kw in points:
             rec: dict[str, Any] = {
                 "method": m,
