@@ -61,14 +61,15 @@ def check_hyperparameters(
     for key, valid in _IDENTIFY_ONLY.items():
         if key in kw and kw.pop(key) not in valid:
             raise ValueError(f"{key} must be one of {list(valid)}, got {ident_kw[key]!r}")
-    if ident_kw.get("electrical_row") is not None and method in IDENTIFIED_METHODS:
+    split = ident_kw.get("electrical_row") is not None and method in IDENTIFIED_METHODS
+    if split:
         _electrical_hyper(method, ident_kw["electrical_row"], kw)  # where the row split is defined
     if kw.get("noise_std") == "from_data":  # estimated by identify from the data: a stand-in
         kw["noise_std"] = (0.0, 0.0, 0.0, 0.0)
     est = dict(est_kw)
     identification = None
     if method in IDENTIFIED_METHODS:
-        identification = _nominal(method, params, Ts, make_identifier(method, Ts, **kw))
+        identification = _nominal(method, params, Ts, make_identifier(method, Ts, **kw), split)
     elif kw:
         raise ValueError(f"method {method!r} has no identifier; it takes no {sorted(kw)}")
     elif method == "kalman" and est.get("model") == "identified":
@@ -76,8 +77,13 @@ def check_hyperparameters(
     make_estimator(method, Ts, params=params, identification=identification, **est)
 
 
-def _nominal(method: str, params: EDWMParams, Ts: float, identifier: Any) -> IdentificationResult:
-    """An identification result holding the nominal EDWM in physical coordinates."""
+def _nominal(
+    method: str, params: EDWMParams, Ts: float, identifier: Any, split: bool = False
+) -> IdentificationResult:
+    """An identification result holding the nominal EDWM in physical coordinates (``split``:
+    as the row split's, its second identifier stood in by ``identifier``, so the estimator
+    refuses what it refuses for a split model)."""
     d = discretize(params, Ts)
     model = StateSpaceModel(d.Ad, np.hstack([d.Bd, d.Dd]), np.eye(2), np.zeros((2, 2)), Ts)
-    return IdentificationResult(method, model, identifier, np.empty((0, 2), dtype=complex))
+    electrical = identifier if split else None
+    return IdentificationResult(method, model, identifier, np.empty((0, 2), dtype=complex), electrical)

@@ -149,7 +149,11 @@ def test_the_split_is_refused_where_it_does_not_apply():
 
 def test_check_hyperparameters_knows_the_option():
     p = EDWMParams()
-    check_hyperparameters("csir", TS, p, {"window": 500, "prefilter": 10.0, "electrical_row": "compensated"}, {})
+    split = {"window": 500, "prefilter": 10.0, "electrical_row": "compensated"}
+    check_hyperparameters("csir", TS, p, split, {"online": False})
+    # mode 3 (the estimator's default) is refused for a split model before any data is read
+    with pytest.raises(ValueError, match="online=True .* electrical_row='compensated'"):
+        check_hyperparameters("csir", TS, p, split, {})
     with pytest.raises(ValueError, match="electrical_row must be one of"):
         check_hyperparameters("csir", TS, p, {"window": 500, "electrical_row": "raw"}, {})
 
