@@ -238,7 +238,10 @@ def test_memory_sweep_points_equal_a_fit_of_their_own(track_run):
     chosen_beta = st["hyperparameters"]["rls"]["chosen"]["beta"]
     tr = pd.read_parquet(run_dir / "cells" / cell / "traces.parquet")
     for rec, kw in (
-        (next(r for r in sweep if r["method"] == "rls" and r["value"] == 0.995), {"beta": 0.995, "prefilter": 10.0, "electrical_row": "compensated"}),
+        (
+            next(r for r in sweep if r["method"] == "rls" and r["value"] == 0.995),
+            {"beta": 0.995, "prefilter": 10.0, "electrical_row": "compensated"},
+        ),
         (next(r for r in sweep if r["knob"] == "prefilter"), {"beta": chosen_beta}),
     ):
         _check_point(rec, kw, tr, cfg)
