@@ -268,30 +268,25 @@ def _split_track(
     The rows are combined in the identifiers' common scaled coordinates (the structured
     extraction's ``C = I`` there; the physical model is a diagonal similarity of it, with the
     same eigenvalues)."""
-    rows: dict[str, list[tuple[int, list[float]]]] = {"w": [], "i": []}
+    parts: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {"w": [], "i": []}
     U, F, i, w = arrays
-    feed_identifier(
-        ident, U, F, i, w, starts, on_models=lambda ts, A: rows["w"].extend(zip(ts.tolist(), A[:, 1].tolist()))
-    )
-    feed_identifier(
-        el, U, F, i, w, starts, on_models=lambda ts, A: rows["i"].extend(zip(ts.tolist(), A[:, 0].tolist()))
-    )
+    feed_identifier(ident, U, F, i, w, starts, on_models=lambda ts, A: parts["w"].append((ts.copy(), A[:, 1].copy())))
+    feed_identifier(el, U, F, i, w, starts, on_models=lambda ts, A: parts["i"].append((ts.copy(), A[:, 0].copy())))
     N = len(arrays[0])
-    changes: list[tuple[int, tuple[complex, complex]]] = []
-    latest: dict[str, list[float]] = {}
-    merged = sorted([(t, "w", r) for t, r in rows["w"]] + [(t, "i", r) for t, r in rows["i"]], key=lambda e: e[0])
-    for k, (t, key, row) in enumerate(merged):
-        latest[key] = row
-        if k + 1 < len(merged) and merged[k + 1][0] == t:
-            continue  # the other identifier's model of the same sample comes next
-        if len(latest) == 2:
-            (a, b), (c, d) = latest["i"], latest["w"]
-            half, det = 0.5 * (a + d), a * d - b * c
-            root = cmath.sqrt(half * half - det)
-            changes.append((t, (half + root, half - root)))
     track = np.full((N, 2), np.nan + 0j)
-    for k, (t, ev) in enumerate(changes):
-        track[t : changes[k + 1][0] if k + 1 < len(changes) else N] = ev
+    if not parts["w"] or not parts["i"]:
+        return track
+    # each identifier's models in sample order (one a sample at most); the split model changes
+    # at every sample where either brings one, once both have a model
+    tw, rw = (np.concatenate(x) for x in zip(*parts["w"]))
+    ti, ri = (np.concatenate(x) for x in zip(*parts["i"]))
+    t = np.union1d(tw, ti)
+    t = t[t >= max(tw[0], ti[0])]
+    (a, b), (c, d) = ri[np.searchsorted(ti, t, "right") - 1].T, rw[np.searchsorted(tw, t, "right") - 1].T
+    half, det = 0.5 * (a + d), a * d - b * c
+    root = np.array([cmath.sqrt(x) for x in (half * half - det).tolist()], dtype=complex)
+    ev = np.stack([half + root, half - root], axis=1)
+    track[t[0] :] = np.repeat(ev, np.diff(np.append(t, N)), axis=0)
     return track
 
 
