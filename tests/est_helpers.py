@@ -34,6 +34,15 @@ def edwm_io(N, seed=0, params=None, Ts=TS):
     return u, y, d
 
 
+def noisy_edwm_record(n, seed, noise):
+    """``U`` [V], ``Fx`` [N] and the EDWM's ``i`` [A], ``w`` [rad/s] (:func:`edwm_io`, seeded
+    ``seed``), the outputs with white noise of standard deviation ``noise`` (seeded ``seed + 1``)."""
+    u, y, _ = edwm_io(n, seed=seed)
+    rng = np.random.default_rng(seed + 1)
+    U, F = u[:, 0].copy(), u[:, 1].copy()
+    return U, F, y[:, 0] + noise * rng.standard_normal(n), y[:, 1] + noise * rng.standard_normal(n)
+
+
 def random_stable_system(n, m, l, seed, radius=0.9):  # noqa: E741
     """A random real stable MIMO system (A, B, C, D)."""
     rng = np.random.default_rng(seed)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from est_helpers import TS, edwm_io
+from est_helpers import TS, edwm_io, noisy_edwm_record
 
 from estimators import _jit
 from estimators.batch import _batch_kernel, run_samples
@@ -17,9 +17,9 @@ P = EDWMParams()
 
 
 def _record(n=3000, seed=3, noise=0.01):
-    u, y, _ = edwm_io(n, seed=seed)
-    rng = np.random.default_rng(seed + 1)
-    return u[:, 0].copy(), y[:, 0] + noise * rng.standard_normal(n), y[:, 1] + noise * rng.standard_normal(n)
+    """``U`` [V], ``i`` [A], ``w`` [rad/s] of :func:`est_helpers.noisy_edwm_record`."""
+    U, _, i, w = noisy_edwm_record(n, seed, noise)
+    return U, i, w
 
 
 def _one_by_one(est, U, i, w):

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from est_helpers import TS, edwm_io
+from est_helpers import TS, noisy_edwm_record
 
 from estimators.identification import make_identifier
 from estimators.identifier_feed import feed_identifier
@@ -14,10 +14,7 @@ from estimators.registry import IDENTIFIED_METHODS
 
 
 def _record(n=6000, seed=5, noise=0.005):
-    u, y, _ = edwm_io(n, seed=seed)
-    rng = np.random.default_rng(seed + 1)
-    U, F = u[:, 0].copy(), u[:, 1].copy()
-    return U, F, y[:, 0] + noise * rng.standard_normal(n), y[:, 1] + noise * rng.standard_normal(n)
+    return noisy_edwm_record(n, seed, noise)
 
 
 def _one_by_one(ident, U, F, i, w, starts):

@@ -86,11 +86,13 @@ def test_the_improved_pio_force_estimate_does_not_depend_on_the_current_equation
     assert np.abs(fc - fa).max() > 1e-3
 
 
-def test_the_split_model_is_the_prefiltered_fits_speed_row_and_the_compensated_fits_current_row():
+@pytest.mark.parametrize("method", ["csir", "rls"])
+def test_the_split_model_is_the_prefiltered_fits_speed_row_and_the_compensated_fits_current_row(method):
+    fit = {"csir": _fit, "rls": _rls_fit}[method]
     data = _edwm_data(8000, seed=1)
-    split = _fit(data, prefilter=10.0, electrical_row="compensated")
-    plain = _fit(data, prefilter=10.0)
-    comp = _fit(data, noise_std="from_data")
+    split = fit(data, prefilter=10.0, electrical_row="compensated")
+    plain = fit(data, prefilter=10.0)
+    comp = fit(data, noise_std="from_data")
     np.testing.assert_array_equal(split.model.A[1], plain.model.A[1])
     np.testing.assert_array_equal(split.model.B[1], plain.model.B[1])
     np.testing.assert_array_equal(split.model.A[0], comp.model.A[0])
@@ -100,6 +102,8 @@ def test_the_split_model_is_the_prefiltered_fits_speed_row_and_the_compensated_f
         np.sort(split.eigenvalue_track[-1].real), np.sort(np.linalg.eigvals(split.model.A).real), rtol=1e-12
     )
     assert split.identifier.prefilter is not None and split.electrical_identifier.prefilter is None
+    if method == "rls":  # bias-compensated least squares for the current row only
+        assert split.electrical_identifier.rec.noise_var is not None and split.identifier.rec.noise_var is None
 
 
 def test_noise_free_lti_data_give_the_true_model_with_the_split():
@@ -110,12 +114,14 @@ def test_noise_free_lti_data_give_the_true_model_with_the_split():
     )
 
 
-def test_with_noise_the_split_current_equation_converges_and_the_prefiltered_one_stays_biased():
+@pytest.mark.parametrize("method", ["csir", "rls"])
+def test_with_noise_the_split_current_equation_converges_and_the_prefiltered_one_stays_biased(method):
+    fit = {"csir": _fit, "rls": _rls_fit}[method]
     errs, plain_errs = [], []
     for N in (4000, 40000):
         data = _edwm_data(N, seed=N)
-        split = _fit(data, prefilter=10.0, electrical_row="compensated")
-        plain = _fit(data, prefilter=10.0)
+        split = fit(data, prefilter=10.0, electrical_row="compensated")
+        plain = fit(data, prefilter=10.0)
         errs.append(np.abs(np.sort(np.linalg.eigvals(split.model.A).real) - EIG_TRUE).max())
         plain_errs.append(np.abs(np.sort(np.linalg.eigvals(plain.model.A).real) - EIG_TRUE).max())
     # the prefiltered fit's electrical eigenvalue is biased (the filtered noise is coloured:
@@ -191,22 +197,6 @@ def _rls_fit(data, **kw):
     return identify("rls", U, F, i, w, TS, update_every=50, **kw)
 
 
-def test_the_rls_split_model_is_the_prefiltered_fits_speed_row_and_the_compensated_fits_current_row():
-    data = _edwm_data(8000, seed=1)
-    split = _rls_fit(data, prefilter=10.0, electrical_row="compensated")
-    plain = _rls_fit(data, prefilter=10.0)
-    comp = _rls_fit(data, noise_std="from_data")
-    np.testing.assert_array_equal(split.model.A[1], plain.model.A[1])
-    np.testing.assert_array_equal(split.model.B[1], plain.model.B[1])
-    np.testing.assert_array_equal(split.model.A[0], comp.model.A[0])
-    np.testing.assert_array_equal(split.model.B[0], comp.model.B[0])
-    np.testing.assert_allclose(
-        np.sort(split.eigenvalue_track[-1].real), np.sort(np.linalg.eigvals(split.model.A).real), rtol=1e-12
-    )
-    assert split.identifier.prefilter is not None and split.electrical_identifier.prefilter is None
-    assert split.electrical_identifier.rec.noise_var is not None and split.identifier.rec.noise_var is None
-
-
 def test_the_riv_split_takes_the_current_row_from_raw_riv_and_the_speed_row_from_prefiltered_riv():
     U, F, i, w = _edwm_data(8000, seed=5)
     kw = {"update_every": 50, "iv_lag": 1}
@@ -234,19 +224,6 @@ def test_the_rls_force_estimate_is_that_of_the_prefiltered_fit(kp_scale):
     fb = np.array([b.update(float(x), float(c), float(s)) for x, c, s in zip(U, i, w)])
     assert np.ptp(fb) > 10.0
     np.testing.assert_allclose(fa, fb, rtol=1e-9, atol=1e-9 * np.abs(fb).max())
-
-
-def test_with_noise_the_rls_split_current_equation_converges_and_the_prefiltered_one_stays_biased():
-    errs, plain_errs = [], []
-    for N in (4000, 40000):
-        data = _edwm_data(N, seed=N)
-        split = _rls_fit(data, prefilter=10.0, electrical_row="compensated")
-        plain = _rls_fit(data, prefilter=10.0)
-        errs.append(np.abs(np.sort(np.linalg.eigvals(split.model.A).real) - EIG_TRUE).max())
-        plain_errs.append(np.abs(np.sort(np.linalg.eigvals(plain.model.A).real) - EIG_TRUE).max())
-    assert min(plain_errs) > 0.01, plain_errs
-    assert errs[1] < 1e-3 and errs[1] < 0.6 * errs[0], errs
-    assert max(plain_errs) > 20 * errs[1]
 
 
 def test_the_regression_split_and_compensation_are_refused_where_they_do_not_apply():

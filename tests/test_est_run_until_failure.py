@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from est_helpers import TS, edwm_io
+from est_helpers import TS, edwm_io, noisy_edwm_record
 
 from estimators.batch import _runner, run_samples, run_until_failure
 from estimators.edwm import EDWMParams
@@ -17,9 +17,9 @@ P = EDWMParams()
 
 
 def _record(n=2000, seed=5, noise=0.01):
-    u, y, _ = edwm_io(n, seed=seed)
-    rng = np.random.default_rng(seed + 1)
-    return u[:, 0].copy(), y[:, 0] + noise * rng.standard_normal(n), y[:, 1] + noise * rng.standard_normal(n)
+    """``U`` [V], ``i`` [A], ``w`` [rad/s] of :func:`est_helpers.noisy_edwm_record`."""
+    U, _, i, w = noisy_edwm_record(n, seed, noise)
+    return U, i, w
 
 
 def _lockstep(est, U, i, w):

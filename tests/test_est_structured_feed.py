@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from est_helpers import TS, edwm_io
+from est_helpers import TS, noisy_edwm_record
 
 import estimators.identification as identification_module
 from estimators import _jit
@@ -18,10 +18,7 @@ from estimators.statespace import StateSpaceModel
 
 
 def _record(n=5000, seed=11, noise=0.005):
-    u, y, _ = edwm_io(n, seed=seed)
-    rng = np.random.default_rng(seed + 1)
-    U, F = u[:, 0].copy(), u[:, 1].copy()
-    return U, F, y[:, 0] + noise * rng.standard_normal(n), y[:, 1] + noise * rng.standard_normal(n)
+    return noisy_edwm_record(n, seed, noise)
 
 
 def _one_by_one(ident, U, F, i, w, starts):
