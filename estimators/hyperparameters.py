@@ -77,9 +77,7 @@ def check_hyperparameters(
     make_estimator(method, Ts, params=params, identification=identification, **est)
 
 
-def _nominal(
-    method: str, params: EDWMParams, Ts: float, identifier: Any, split: bool = False
-) -> IdentificationResult:
+def _nominal(method: str, params: EDWMParams, Ts: float, identifier: Any, split: bool = False) -> IdentificationResult:
     """An identification result holding the nominal EDWM in physical coordinates (``split``:
     as the row split's, its second identifier stood in by ``identifier``, so the estimator
     refuses what it refuses for a split model)."""
